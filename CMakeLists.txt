@@ -1,0 +1,34 @@
+cmake_minimum_required(VERSION 3.25)
+project(orthofuse VERSION 0.1.0 LANGUAGES C CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(ORTHOFUSE_BUILD_TESTS "Build the unit tests" ON)
+option(ORTHOFUSE_BUILD_BENCH "Build the benchmarks in tools/bench" ON)
+
+list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake /usr/share/cmake/geographiclib)
+
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(Ceres REQUIRED)
+find_package(OpenCVModules REQUIRED COMPONENTS core imgproc features2d flann calib3d imgcodecs)
+find_package(GeographicLib REQUIRED)
+find_package(TIFF REQUIRED)
+find_package(OpenMP REQUIRED COMPONENTS CXX)
+find_path(GEOTIFF_INCLUDE_DIR geotiff.h PATH_SUFFIXES geotiff REQUIRED)
+find_library(GEOTIFF_LIBRARY NAMES geotiff REQUIRED)
+
+include(OrthofuseHelpers)
+
+add_subdirectory(lib/orthofuse)
+add_subdirectory(tools)
+if(ORTHOFUSE_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  add_subdirectory(tests)
+endif()
