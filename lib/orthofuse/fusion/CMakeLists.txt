@@ -1,3 +1,3 @@
-# PLACEHOLDER until the fusion module lands.
-add_library(orthofuse_fusion INTERFACE)
-add_library(orthofuse::fusion ALIAS orthofuse_fusion)
+orthofuse_add_library(fusion
+  SRCS ekf.cc fuse_flight.cc options.cc priors.cc trajectory.cc
+  PUBLIC_DEPS orthofuse::sensor orthofuse::geometry orthofuse::util Eigen3::Eigen)
