@@ -20,5 +20,5 @@ function(orthofuse_add_test name)
   target_compile_options(${name} PRIVATE -Wall -Wextra)
   include(GoogleTest)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60
-    PROPERTIES ENVIRONMENT "ORTHOFUSE_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
+    PROPERTIES TIMEOUT 600 ENVIRONMENT "ORTHOFUSE_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
 endfunction()

@@ -1,1 +1,2 @@
-# tests for sensor
+orthofuse_add_test(sensor_test SRCS camera_test.cc flight_io_test.cc
+  DEPS orthofuse::sensor opencv_imgcodecs opencv_core)

@@ -1,5 +1,6 @@
 #include "orthofuse/sensor/camera.h"
 
+#include <Eigen/LU>
 #include <cmath>
 
 namespace orthofuse {

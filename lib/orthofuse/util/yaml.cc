@@ -125,6 +125,7 @@ class Parser {
         if (i_ < lines_.size() && lines_[i_].indent > indent) seq.items.push_back(ParseBlock(lines_[i_].indent));
         else seq.items.push_back(YamlNode{YamlNode::Kind::kNull, l.number, "", {}, {}});
       } else {
+        ++i_;
         seq.items.push_back(ParseInlineValue(rest, l.number));
       }
     }
