@@ -101,9 +101,10 @@ void Transition::LeftMultiply(ErrorCovariance* a_ptr) const {
   const Eigen::Matrix<double, 3, kErrorDim> rv = a.middleRows<3>(kVel);
   const auto rg = a.middleRows<3>(kGyroBias);
   const auto ra = a.middleRows<3>(kAccelBias);
-  a.middleRows<3>(kTheta).noalias() += theta_bg * rg;
-  a.middleRows<3>(kPos).noalias() += p_theta * rt + p_v * rv + p_bg * rg + p_ba * ra;
-  a.middleRows<3>(kVel).noalias() += v_theta * rt + v_bg * rg + v_ba * ra;
+  a.middleRows<3>(kTheta).noalias() += theta_bg.lazyProduct(rg);
+  a.middleRows<3>(kPos).noalias() +=
+      p_theta.lazyProduct(rt) + p_v * rv + p_bg.lazyProduct(rg) + p_ba.lazyProduct(ra);
+  a.middleRows<3>(kVel).noalias() += v_theta.lazyProduct(rt) + v_bg.lazyProduct(rg) + v_ba.lazyProduct(ra);
 }
 
 void Transition::PropagateCovariance(ErrorCovariance* p_ptr) const {
@@ -115,11 +116,11 @@ void Transition::PropagateCovariance(ErrorCovariance* p_ptr) const {
   const auto pg = p.middleRows<3>(kGyroBias);
   const auto pa = p.middleRows<3>(kAccelBias);
   m.middleRows<3>(0) = pt;
-  m.middleRows<3>(0).noalias() += theta_bg * pg;
+  m.middleRows<3>(0).noalias() += theta_bg.lazyProduct(pg);
   m.middleRows<3>(3) = p.middleRows<3>(kPos) + p_v * pv;
-  m.middleRows<3>(3).noalias() += p_theta * pt + p_bg * pg + p_ba * pa;
+  m.middleRows<3>(3).noalias() += p_theta.lazyProduct(pt) + p_bg.lazyProduct(pg) + p_ba.lazyProduct(pa);
   m.middleRows<3>(6) = pv;
-  m.middleRows<3>(6).noalias() += v_theta * pt + v_bg * pg + v_ba * pa;
+  m.middleRows<3>(6).noalias() += v_theta.lazyProduct(pt) + v_bg.lazyProduct(pg) + v_ba.lazyProduct(pa);
   // P' = M Phi^T. Columns of the bias blocks of P' are those of M; by
   // symmetry that also gives the bias rows. The 9x9 top-left block:
   const auto mt = m.middleCols<3>(kTheta);
@@ -128,11 +129,13 @@ void Transition::PropagateCovariance(ErrorCovariance* p_ptr) const {
   const auto ma = m.middleCols<3>(kAccelBias);
   Eigen::Matrix<double, 9, 9> top;
   top.middleCols<3>(0) = mt;
-  top.middleCols<3>(0).noalias() += mg * theta_bg.transpose();
+  top.middleCols<3>(0).noalias() += mg.lazyProduct(theta_bg.transpose());
   top.middleCols<3>(3) = m.middleCols<3>(kPos) + p_v * mv;
-  top.middleCols<3>(3).noalias() += mt * p_theta.transpose() + mg * p_bg.transpose() + ma * p_ba.transpose();
+  top.middleCols<3>(3).noalias() += mt.lazyProduct(p_theta.transpose()) + mg.lazyProduct(p_bg.transpose()) +
+                                    ma.lazyProduct(p_ba.transpose());
   top.middleCols<3>(6) = mv;
-  top.middleCols<3>(6).noalias() += mt * v_theta.transpose() + mg * v_bg.transpose() + ma * v_ba.transpose();
+  top.middleCols<3>(6).noalias() += mt.lazyProduct(v_theta.transpose()) + mg.lazyProduct(v_bg.transpose()) +
+                                    ma.lazyProduct(v_ba.transpose());
   p.topLeftCorner<9, 9>() = 0.5 * (top + top.transpose());
   p.topRightCorner<9, 6>() = m.rightCols<6>();
   p.bottomLeftCorner<6, 9>() = m.rightCols<6>().transpose();
@@ -279,10 +282,10 @@ bool KalmanUpdate(const Eigen::Matrix<double, M, 1>& innovation, const Eigen::Ma
   *dx = pht * s_inv_y;
   // Joseph form: (I - K H) P (I - K H)' + K R K'.
   ErrorCovariance a = p;
-  a.noalias() -= k * pht.transpose();                               // (I - K H) P
+  a.noalias() -= k * pht.transpose();  // (I - K H) P
   Eigen::Matrix<double, kErrorDim, M> ah;
-  ah.noalias() = a.template leftCols<9>() * h9.transpose();         // (I - K H) P H'
-  a.noalias() -= ah * k.transpose();                                // ... (I - K H)'
+  ah.noalias() = a.template leftCols<9>() * h9.transpose();  // (I - K H) P H'
+  a.noalias() -= ah * k.transpose();                         // ... (I - K H)'
   a.noalias() += k * r * k.transpose();
   p = 0.5 * (a + a.transpose());
   return true;
@@ -297,7 +300,7 @@ template bool KalmanUpdate<3>(const Eigen::Matrix<double, 3, 1>&, const Eigen::M
 
 double NormalGravity(double lat_deg, double height_m) {
   // WGS84 constants (NIMA TR8350.2, eqs. 4-1 and 4-3).
-  constexpr double kGammaE = 9.7803253359;      // m/s^2 at the equator
+  constexpr double kGammaE = 9.7803253359;  // m/s^2 at the equator
   constexpr double kK = 0.00193185265241;
   constexpr double kE2 = 0.00669437999013;
   constexpr double kA = 6378137.0;
@@ -305,7 +308,8 @@ double NormalGravity(double lat_deg, double height_m) {
   constexpr double kM = 0.00344978650684;
   const double s2 = std::pow(std::sin(lat_deg * M_PI / 180.0), 2);
   const double gamma = kGammaE * (1 + kK * s2) / std::sqrt(1 - kE2 * s2);
-  return gamma * (1 - 2.0 / kA * (1 + kF + kM - 2 * kF * s2) * height_m + 3.0 * height_m * height_m / (kA * kA));
+  return gamma *
+         (1 - 2.0 / kA * (1 + kF + kM - 2 * kF * s2) * height_m + 3.0 * height_m * height_m / (kA * kA));
 }
 
 }  // namespace fusion

@@ -39,8 +39,8 @@ using ErrorCovariance = Eigen::Matrix<double, kErrorDim, kErrorDim>;
 
 struct NavState {
   Eigen::Quaterniond world_from_body = Eigen::Quaterniond::Identity();
-  Eigen::Vector3d p_in_world = Eigen::Vector3d::Zero();     // m
-  Eigen::Vector3d v_in_world = Eigen::Vector3d::Zero();     // m/s
+  Eigen::Vector3d p_in_world = Eigen::Vector3d::Zero();  // m
+  Eigen::Vector3d v_in_world = Eigen::Vector3d::Zero();  // m/s
   Eigen::Vector3d gyro_bias_radps = Eigen::Vector3d::Zero();
   Eigen::Vector3d accel_bias_mps2 = Eigen::Vector3d::Zero();
 };
@@ -136,12 +136,14 @@ template <int M>
 bool KalmanUpdate(const Eigen::Matrix<double, M, 1>& innovation, const Eigen::Matrix<double, M, kErrorDim>& h,
                   const Eigen::Matrix<double, M, M>& r, double gate, ErrorCovariance* p, ErrorVector* dx,
                   double* nis);
-extern template bool KalmanUpdate<1>(const Eigen::Matrix<double, 1, 1>&, const Eigen::Matrix<double, 1, kErrorDim>&,
-                                     const Eigen::Matrix<double, 1, 1>&, double, ErrorCovariance*, ErrorVector*,
-                                     double*);
-extern template bool KalmanUpdate<3>(const Eigen::Matrix<double, 3, 1>&, const Eigen::Matrix<double, 3, kErrorDim>&,
-                                     const Eigen::Matrix<double, 3, 3>&, double, ErrorCovariance*, ErrorVector*,
-                                     double*);
+extern template bool KalmanUpdate<1>(const Eigen::Matrix<double, 1, 1>&,
+                                     const Eigen::Matrix<double, 1, kErrorDim>&,
+                                     const Eigen::Matrix<double, 1, 1>&, double, ErrorCovariance*,
+                                     ErrorVector*, double*);
+extern template bool KalmanUpdate<3>(const Eigen::Matrix<double, 3, 1>&,
+                                     const Eigen::Matrix<double, 3, kErrorDim>&,
+                                     const Eigen::Matrix<double, 3, 3>&, double, ErrorCovariance*,
+                                     ErrorVector*, double*);
 
 // Normal gravity (m/s^2) on the WGS84 ellipsoid at a latitude (Somigliana),
 // reduced to an ellipsoidal height by the free-air gradient.

@@ -49,21 +49,21 @@ struct Fix {
   Vector3d antenna_in_world = Vector3d::Zero();  // m
   Vector3d sigma_m = Vector3d::Zero();           // scaled and floored
   bool has_heading = false;
-  double yaw_rad = 0;                            // ENU yaw of the body x axis
+  double yaw_rad = 0;  // ENU yaw of the body x axis
   double sigma_yaw_rad = 0;
 };
 
 // The forward filter at one covariance node.
 struct ForwardNode {
-  size_t imu_index = 0;            // index in flight.imu.samples
-  NavState x_pred, x_upd;          // before / after the GNSS update
+  size_t imu_index = 0;    // index in flight.imu.samples
+  NavState x_pred, x_upd;  // before / after the GNSS update
   ErrorCovariance p_pred, p_upd;
-  Transition phi;                  // from the previous node to this one
+  Transition phi;  // from the previous node to this one
 };
 
 struct Start {
   size_t imu_index = 0;
-  size_t fix_index = 0;                             // consumed by the initialisation
+  size_t fix_index = 0;                                           // consumed by the initialisation
   size_t heading_fix_index = std::numeric_limits<size_t>::max();  // idem, if any
   NavState x;
   ErrorCovariance p = ErrorCovariance::Zero();
@@ -71,11 +71,16 @@ struct Start {
 
 bool FixTypeUsed(GnssFix fix, const FusionOptions::Gnss& o) {
   switch (fix) {
-    case GnssFix::kSingle: return o.use_single;
-    case GnssFix::kDgps: return o.use_dgps;
-    case GnssFix::kRtkFloat: return o.use_rtk_float;
-    case GnssFix::kRtkFixed: return o.use_rtk_fixed;
-    case GnssFix::kNone: return false;
+    case GnssFix::kSingle:
+      return o.use_single;
+    case GnssFix::kDgps:
+      return o.use_dgps;
+    case GnssFix::kRtkFloat:
+      return o.use_rtk_float;
+    case GnssFix::kRtkFixed:
+      return o.use_rtk_fixed;
+    case GnssFix::kNone:
+      return false;
   }
   return false;
 }
@@ -92,11 +97,13 @@ void CheckImu(const ImuSensor& imu, const std::string& file) {
   }
   for (size_t i = 0; i < s.size(); ++i) {
     if (!s[i].gyro_radps.allFinite() || !s[i].accel_mps2.allFinite()) {
-      throw InputError(file, 0, "IMU sample " + std::to_string(i) + " at " + Sec(s[i].t_ns) + " is not finite");
+      throw InputError(file, 0,
+                       "IMU sample " + std::to_string(i) + " at " + Sec(s[i].t_ns) + " is not finite");
     }
     if (i > 0 && s[i].t_ns <= s[i - 1].t_ns) {
-      throw InputError(file, 0, "IMU timestamps not strictly increasing at sample " + std::to_string(i) + " (" +
-                                    Sec(s[i].t_ns) + " after " + Sec(s[i - 1].t_ns) + ")");
+      throw InputError(file, 0,
+                       "IMU timestamps not strictly increasing at sample " + std::to_string(i) + " (" +
+                           Sec(s[i].t_ns) + " after " + Sec(s[i - 1].t_ns) + ")");
     }
   }
 }
@@ -112,8 +119,9 @@ std::vector<Fix> PrepareFixes(const Flight& flight, const LocalFrame& frame, con
   for (size_t i = 0; i < rows.size(); ++i) {
     const GnssSample& g = rows[i];
     if (i > 0 && g.t_ns <= rows[i - 1].t_ns) {
-      throw InputError(file, 0, "GNSS timestamps not strictly increasing at row " + std::to_string(i) + " (" +
-                                    Sec(g.t_ns) + ")");
+      throw InputError(
+          file, 0,
+          "GNSS timestamps not strictly increasing at row " + std::to_string(i) + " (" + Sec(g.t_ns) + ")");
     }
     if (!g.has_position()) {
       ++report->gnss_no_fix;
@@ -121,9 +129,11 @@ std::vector<Fix> PrepareFixes(const Flight& flight, const LocalFrame& frame, con
     }
     ++with_position;
     if (!std::isfinite(g.position.lat_deg) || !std::isfinite(g.position.lon_deg) ||
-        !std::isfinite(g.position.height_m) || !g.sigma_enu_m.allFinite() || (g.sigma_enu_m.array() < 0).any()) {
-      throw InputError(file, 0, "GNSS row " + std::to_string(i) + " at " + Sec(g.t_ns) + " has fix " +
-                                    GnssFixName(g.fix) + " but a non-finite position or a bad sigma");
+        !std::isfinite(g.position.height_m) || !g.sigma_enu_m.allFinite() ||
+        (g.sigma_enu_m.array() < 0).any()) {
+      throw InputError(file, 0,
+                       "GNSS row " + std::to_string(i) + " at " + Sec(g.t_ns) + " has fix " +
+                           GnssFixName(g.fix) + " but a non-finite position or a bad sigma");
     }
     if (!FixTypeUsed(g.fix, o.gnss)) {
       ++report->gnss_fix_type_unused;
@@ -136,17 +146,19 @@ std::vector<Fix> PrepareFixes(const Flight& flight, const LocalFrame& frame, con
     if (o.gnss.use_heading && g.has_heading()) {
       f.has_heading = true;
       f.yaw_rad = WrapAngle(M_PI / 2 - g.heading_deg * kDegToRad);
-      f.sigma_yaw_rad = std::max(o.gnss.sigma_scale * g.sigma_heading_deg, o.gnss.min_heading_sigma_deg) * kDegToRad;
+      f.sigma_yaw_rad =
+          std::max(o.gnss.sigma_scale * g.sigma_heading_deg, o.gnss.min_heading_sigma_deg) * kDegToRad;
     }
     fixes.push_back(f);
   }
   if (with_position == 0) {
-    throw InputError(file, 0, "no valid GNSS fix: all " + std::to_string(rows.size()) +
-                                  " rows have fix 0 (no position)");
+    throw InputError(
+        file, 0, "no valid GNSS fix: all " + std::to_string(rows.size()) + " rows have fix 0 (no position)");
   }
   if (fixes.empty()) {
-    throw InputError(file, 0, "no usable GNSS fix: the " + std::to_string(with_position) +
-                                  " fixes with a position are of types disabled in FusionOptions::gnss");
+    throw InputError(file, 0,
+                     "no usable GNSS fix: the " + std::to_string(with_position) +
+                         " fixes with a position are of types disabled in FusionOptions::gnss");
   }
   for (size_t i = 1; i < fixes.size(); ++i) {
     if (Seconds(fixes[i].t_ns - fixes[i - 1].t_ns) > o.gnss.gap_s) {
@@ -157,7 +169,8 @@ std::vector<Fix> PrepareFixes(const Flight& flight, const LocalFrame& frame, con
 }
 
 size_t NearestImuIndex(const std::vector<ImuSample>& imu, int64_t t_ns) {
-  auto it = std::lower_bound(imu.begin(), imu.end(), t_ns, [](const ImuSample& s, int64_t t) { return s.t_ns < t; });
+  auto it = std::lower_bound(imu.begin(), imu.end(), t_ns,
+                             [](const ImuSample& s, int64_t t) { return s.t_ns < t; });
   if (it == imu.end()) return imu.size() - 1;
   const size_t i = static_cast<size_t>(it - imu.begin());
   if (i > 0 && t_ns - imu[i - 1].t_ns < imu[i].t_ns - t_ns) return i - 1;
@@ -248,8 +261,9 @@ Start Initialise(const Flight& flight, const std::vector<Fix>& fixes, const Fusi
   size_t f0 = 0;
   while (f0 < fixes.size() && fixes[f0].t_ns < imu.front().t_ns - tolerance_ns) ++f0;
   if (f0 == fixes.size() || fixes[f0].t_ns > imu.back().t_ns) {
-    throw InputError(gnss_file, 0, "no GNSS fix inside the IMU time span [" + Sec(imu.front().t_ns) + ", " +
-                                       Sec(imu.back().t_ns) + "]");
+    throw InputError(
+        gnss_file, 0,
+        "no GNSS fix inside the IMU time span [" + Sec(imu.front().t_ns) + ", " + Sec(imu.back().t_ns) + "]");
   }
   const int64_t max_delay_ns = static_cast<int64_t>(o.init.max_yaw_delay_s * 1e9);
 
@@ -267,13 +281,14 @@ Start Initialise(const Flight& flight, const std::vector<Fix>& fixes, const Fusi
     } else if (track.found) {
       yaw = track;
       report->init_attitude_source = "gravity + GNSS track";
-      Warn(report, std::string(flight.HasHeading() && o.gnss.use_heading ? "no heading at the start"
-                                                                          : "no heading") +
-                       ": yaw initialised from GNSS track at " + Sec(track.t_ns));
+      Warn(report,
+           std::string(flight.HasHeading() && o.gnss.use_heading ? "no heading at the start" : "no heading") +
+               ": yaw initialised from GNSS track at " + Sec(track.t_ns));
     } else {
-      throw InputError(gnss_file, 0,
-                       "cannot initialise the yaw: no dual-antenna heading and the GNSS track never reaches " +
-                           std::to_string(o.init.min_track_speed_mps) + " m/s");
+      throw InputError(
+          gnss_file, 0,
+          "cannot initialise the yaw: no dual-antenna heading and the GNSS track never reaches " +
+              std::to_string(o.init.min_track_speed_mps) + " m/s");
     }
   }
   if (yaw.t_ns - fixes[f0].t_ns > max_delay_ns) {
@@ -318,13 +333,14 @@ Start Initialise(const Flight& flight, const std::vector<Fix>& fixes, const Fusi
   if (fb < fixes.size() && fixes[fb].t_ns - a.t_ns <= 3 * vb_ns) {
     const double dt = Seconds(fixes[fb].t_ns - a.t_ns);
     st.x.v_in_world = (fixes[fb].antenna_in_world - a.antenna_in_world) / dt;
-    sigma_v = std::hypot(o.init.velocity_sigma_mps, std::hypot(a.sigma_m.norm(), fixes[fb].sigma_m.norm()) / dt);
+    sigma_v =
+        std::hypot(o.init.velocity_sigma_mps, std::hypot(a.sigma_m.norm(), fixes[fb].sigma_m.norm()) / dt);
   } else {
     Warn(report, "no second GNSS fix within " + std::to_string(3 * o.init.velocity_baseline_s) +
                      " s of the first: initial velocity unknown (0 +- 10 m/s)");
   }
-  st.x.p_in_world =
-      a.antenna_in_world - st.x.world_from_body * flight.gnss.lever_arm_m - Seconds(a.t_ns - t0) * st.x.v_in_world;
+  st.x.p_in_world = a.antenna_in_world - st.x.world_from_body * flight.gnss.lever_arm_m -
+                    Seconds(a.t_ns - t0) * st.x.v_in_world;
 
   const double srp = o.init.roll_pitch_sigma_deg * kDegToRad;
   st.p.diagonal().segment<3>(kTheta) << srp * srp, srp * srp, sigma_yaw * sigma_yaw;
@@ -415,9 +431,9 @@ class GnssUpdater {
 };
 
 StepNoise NoiseFor(const ImuNoise& n, const FusionOptions::Imu& o, double dt) {
-  return StepNoise::FromDensities(o.gyro_noise_scale * n.gyro_noise_density, o.accel_noise_scale * n.accel_noise_density,
-                                  o.gyro_random_walk_scale * n.gyro_random_walk,
-                                  o.accel_random_walk_scale * n.accel_random_walk, dt);
+  return StepNoise::FromDensities(
+      o.gyro_noise_scale * n.gyro_noise_density, o.accel_noise_scale * n.accel_noise_density,
+      o.gyro_random_walk_scale * n.gyro_random_walk, o.accel_random_walk_scale * n.accel_random_walk, dt);
 }
 
 FusedTrajectory::Sample ToSample(int64_t t_ns, const NavState& x) {
@@ -481,13 +497,14 @@ FusedTrajectory FuseFlight(const Flight& flight, const LocalFrame& frame, const 
   const auto& frames = flight.cam.frames;
   if (!frames.empty()) {
     if (frames.front().t_ns < imu.front().t_ns) {
-      throw InputError(imu_file, 0, "no IMU samples before the first frame: the IMU starts at " +
-                                        Sec(imu.front().t_ns) + ", the first frame is at " +
-                                        Sec(frames.front().t_ns));
+      throw InputError(imu_file, 0,
+                       "no IMU samples before the first frame: the IMU starts at " + Sec(imu.front().t_ns) +
+                           ", the first frame is at " + Sec(frames.front().t_ns));
     }
     if (frames.back().t_ns > imu.back().t_ns) {
-      throw InputError(imu_file, 0, "no IMU samples after the last frame: the IMU ends at " + Sec(imu.back().t_ns) +
-                                        ", the last frame is at " + Sec(frames.back().t_ns));
+      throw InputError(imu_file, 0,
+                       "no IMU samples after the last frame: the IMU ends at " + Sec(imu.back().t_ns) +
+                           ", the last frame is at " + Sec(frames.back().t_ns));
     }
   }
   const std::vector<Fix> fixes = PrepareFixes(flight, frame, options, gnss_file, report);
@@ -499,18 +516,21 @@ FusedTrajectory FuseFlight(const Flight& flight, const LocalFrame& frame, const 
   const Start start = Initialise(flight, fixes, options, gnss_file, report);
   const size_t j0 = start.imu_index;
   if (!frames.empty() && frames.front().t_ns < imu[j0].t_ns) {
-    throw InputError(gnss_file, 0, "the filter can only start at " + Sec(imu[j0].t_ns) +
-                                       " (first usable GNSS fix and yaw), after the first frame at " +
-                                       Sec(frames.front().t_ns));
+    throw InputError(gnss_file, 0,
+                     "the filter can only start at " + Sec(imu[j0].t_ns) +
+                         " (first usable GNSS fix and yaw), after the first frame at " +
+                         Sec(frames.front().t_ns));
   }
   if (flight.radar && !flight.radar->scans.empty() &&
-      (flight.radar->scans.front().t_ns < imu[j0].t_ns || flight.radar->scans.back().t_ns > imu.back().t_ns)) {
+      (flight.radar->scans.front().t_ns < imu[j0].t_ns ||
+       flight.radar->scans.back().t_ns > imu.back().t_ns)) {
     Warn(report, "some radar scans lie outside the fused time range [" + Sec(imu[j0].t_ns) + ", " +
                      Sec(imu.back().t_ns) + "]: they have no prior pose");
   }
 
-  const double g = options.imu.gravity_mps2 > 0 ? options.imu.gravity_mps2
-                                                  : NormalGravity(frame.origin().lat_deg, frame.origin().height_m);
+  const double g = options.imu.gravity_mps2 > 0
+                       ? options.imu.gravity_mps2
+                       : NormalGravity(frame.origin().lat_deg, frame.origin().height_m);
   const Vector3d gravity_in_world(0, 0, -g);
   const int64_t node_ns = static_cast<int64_t>(options.max_node_interval_s * 1e9);
   const int64_t imu_gap_ns = static_cast<int64_t>(options.imu.gap_s * 1e9);
@@ -596,7 +616,8 @@ FusedTrajectory FuseFlight(const Flight& flight, const LocalFrame& frame, const 
   // ---------------------------------------------------------------- backward
   timer.Restart();
   size_t max_len = 0;
-  for (size_t k = 1; k < nodes.size(); ++k) max_len = std::max(max_len, nodes[k].imu_index - nodes[k - 1].imu_index);
+  for (size_t k = 1; k < nodes.size(); ++k)
+    max_len = std::max(max_len, nodes[k].imu_index - nodes[k - 1].imu_index);
   std::vector<Transition> phis(max_len);
   std::vector<StepNoise> noises(max_len);
   std::vector<ErrorVector> mus(max_len + 1);

@@ -34,10 +34,10 @@ std::string FusionOptions::Validate() const {
       Range("gnss.gap_s", gnss.gap_s, 0, false),
       Range("gating.position_chi2", gating.position_chi2, 0, false),
       Range("gating.heading_chi2", gating.heading_chi2, 0, false),
-      gating.max_consecutive_rejections >= 1 ? std::string()
-                                             : "gating.max_consecutive_rejections = " +
-                                                   std::to_string(gating.max_consecutive_rejections) +
-                                                   " must be >= 1",
+      gating.max_consecutive_rejections >= 1
+          ? std::string()
+          : "gating.max_consecutive_rejections = " + std::to_string(gating.max_consecutive_rejections) +
+                " must be >= 1",
       Range("init.gravity_window_s", init.gravity_window_s, 0, false),
       Range("init.min_track_speed_mps", init.min_track_speed_mps, 0, false),
       Range("init.track_baseline_s", init.track_baseline_s, 0, false),
@@ -67,8 +67,8 @@ std::string FusionReport::Summary() const {
     << " nodes\n";
   s << "attitude initialised from " << init_attitude_source << "\n";
   s << "GNSS rows " << gnss_rows << ": used " << gnss_used << ", rejected by gating " << gnss_rejected
-    << ", no fix " << gnss_no_fix << ", fix type unused " << gnss_fix_type_unused << ", outside " << gnss_outside
-    << ", gating resets " << gating_resets << "\n";
+    << ", no fix " << gnss_no_fix << ", fix type unused " << gnss_fix_type_unused << ", outside "
+    << gnss_outside << ", gating resets " << gating_resets << "\n";
   s << "heading updates used " << heading_used << ", rejected " << heading_rejected << "\n";
   for (const TimeGap& g : gnss_gaps) {
     s << "GNSS gap " << g.duration_s() << " s from " << 1e-9 * static_cast<double>(g.begin_t_ns) << " s\n";

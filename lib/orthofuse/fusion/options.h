@@ -70,25 +70,25 @@ struct FusionOptions {
   struct Init {
     // Roll and pitch from the mean specific force over this window after
     // the start (rotation during the window compensated by the gyro), s.
-    double gravity_window_s = 0.5;        // > 0
+    double gravity_window_s = 0.5;  // > 0
     // Without a heading fix, yaw comes from the GNSS track: the first pair of
     // fixes track_baseline_s apart with a horizontal speed above
     // min_track_speed_mps; the body x axis is assumed along the track.
-    double min_track_speed_mps = 2.0;     // m/s, > 0
-    double track_baseline_s = 1.0;        // s, > 0
+    double min_track_speed_mps = 2.0;  // m/s, > 0
+    double track_baseline_s = 1.0;     // s, > 0
     // The start (the first usable fix) may precede the first yaw
     // observation (heading fix or track) by at most this much: the yaw is
     // carried back to the start by the gyro. Otherwise the filter starts
     // this long before the observation (reported as a warning), s.
-    double max_yaw_delay_s = 10.0;        // s, >= 0
+    double max_yaw_delay_s = 10.0;  // s, >= 0
     // Velocity from the first fixes, over this baseline, s.
-    double velocity_baseline_s = 0.5;     // s, > 0
+    double velocity_baseline_s = 0.5;  // s, > 0
     // Initial 1-sigma uncertainties.
-    double roll_pitch_sigma_deg = 3.0;    // deg, > 0
-    double track_yaw_sigma_deg = 10.0;    // deg, > 0 (yaw from the track)
-    double velocity_sigma_mps = 1.0;      // m/s, > 0 (added to the fix noise)
-    double gyro_bias_sigma_radps = 0.005; // rad/s, > 0
-    double accel_bias_sigma_mps2 = 0.1;   // m/s^2, > 0
+    double roll_pitch_sigma_deg = 3.0;     // deg, > 0
+    double track_yaw_sigma_deg = 10.0;     // deg, > 0 (yaw from the track)
+    double velocity_sigma_mps = 1.0;       // m/s, > 0 (added to the fix noise)
+    double gyro_bias_sigma_radps = 0.005;  // rad/s, > 0
+    double accel_bias_sigma_mps2 = 0.1;    // m/s^2, > 0
   } init;
 
   // Empty if usable, else the first problem (names the field).
@@ -104,25 +104,25 @@ struct TimeGap {
 
 // What happened in a FuseFlight call. Counts are over gnss0 rows.
 struct FusionReport {
-  bool smoothed = false;          // the backward pass ran (offline mode)
-  int64_t start_t_ns = 0;         // time covered by the trajectory
+  bool smoothed = false;   // the backward pass ran (offline mode)
+  int64_t start_t_ns = 0;  // time covered by the trajectory
   int64_t end_t_ns = 0;
-  int imu_samples = 0;            // IMU samples integrated
-  int nodes = 0;                  // covariance nodes (see max_node_interval_s)
+  int imu_samples = 0;  // IMU samples integrated
+  int nodes = 0;        // covariance nodes (see max_node_interval_s)
 
-  int gnss_rows = 0;              // all rows of gnss0
-  int gnss_no_fix = 0;            // fix 0
-  int gnss_outside = 0;           // outside the covered time range
-  int gnss_fix_type_unused = 0;   // fix type disabled in the options
-  int gnss_used = 0;              // fused (including the one that initialises)
-  int gnss_rejected = 0;          // rejected by the chi-square gate
+  int gnss_rows = 0;             // all rows of gnss0
+  int gnss_no_fix = 0;           // fix 0
+  int gnss_outside = 0;          // outside the covered time range
+  int gnss_fix_type_unused = 0;  // fix type disabled in the options
+  int gnss_used = 0;             // fused (including the one that initialises)
+  int gnss_rejected = 0;         // rejected by the chi-square gate
   std::vector<int64_t> gnss_rejected_t_ns;
-  int gating_resets = 0;          // see Gating::max_consecutive_rejections
+  int gating_resets = 0;  // see Gating::max_consecutive_rejections
   int heading_used = 0;
   int heading_rejected = 0;
   std::vector<int64_t> heading_rejected_t_ns;
 
-  std::vector<TimeGap> gnss_gaps; // between consecutive position fixes
+  std::vector<TimeGap> gnss_gaps;  // between consecutive position fixes
   std::vector<TimeGap> imu_gaps;
 
   // How the attitude was initialised: "gravity + dual-antenna heading" or
@@ -130,8 +130,8 @@ struct FusionReport {
   std::string init_attitude_source;
   std::vector<std::string> warnings;  // also logged
 
-  double forward_seconds = 0;     // wall time of the forward pass
-  double smoother_seconds = 0;    // wall time of the backward pass
+  double forward_seconds = 0;   // wall time of the forward pass
+  double smoother_seconds = 0;  // wall time of the backward pass
 
   // A few lines for logs / the CLI.
   std::string Summary() const;

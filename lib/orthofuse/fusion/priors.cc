@@ -55,7 +55,8 @@ std::string FormatSecondsExact(int64_t t_ns) {
   return buf;
 }
 
-PoseWithCovariance SensorPose(const FusedTrajectory& trajectory, int64_t t_ns, const Rigid3d& body_from_sensor) {
+PoseWithCovariance SensorPose(const FusedTrajectory& trajectory, int64_t t_ns,
+                              const Rigid3d& body_from_sensor) {
   const PoseWithCovariance body = trajectory.BodyAt(t_ns);
   PoseWithCovariance out;
   out.t_ns = t_ns;
@@ -88,8 +89,8 @@ std::vector<PoseWithCovariance> RadarPriors(const Flight& flight, const FusedTra
   return out;
 }
 
-void WriteCameraPriors(const Flight& flight, const LocalFrame& frame, const std::vector<PoseWithCovariance>& cams,
-                       const std::string& out_dir) {
+void WriteCameraPriors(const Flight& flight, const LocalFrame& frame,
+                       const std::vector<PoseWithCovariance>& cams, const std::string& out_dir) {
   if (cams.size() != flight.cam.frames.size()) {
     throw std::invalid_argument("WriteCameraPriors: " + std::to_string(cams.size()) + " poses for " +
                                 std::to_string(flight.cam.frames.size()) + " frames");
@@ -107,7 +108,8 @@ void WriteCameraPriors(const Flight& flight, const LocalFrame& frame, const std:
                 flight.name.c_str(), o.lat_deg, o.lon_deg, o.height_m);
   tum += line;
   std::string csv =
-      "#frame,timestamp [ns],filename,sigma_e [m],sigma_n [m],sigma_u [m],sigma_rot_e [deg],sigma_rot_n [deg],"
+      "#frame,timestamp [ns],filename,sigma_e [m],sigma_n [m],sigma_u [m],sigma_rot_e [deg],sigma_rot_n "
+      "[deg],"
       "sigma_rot_u [deg]\n";
   csv.reserve(csv.size() + 128 * cams.size());
   for (size_t i = 0; i < cams.size(); ++i) {
@@ -115,8 +117,8 @@ void WriteCameraPriors(const Flight& flight, const LocalFrame& frame, const std:
     Eigen::Quaterniond q = c.world_from_x.rotation.normalized();
     if (q.w() < 0) q.coeffs() = -q.coeffs();
     const Eigen::Vector3d& t = c.world_from_x.translation;
-    std::snprintf(line, sizeof(line), "%s %.6f %.6f %.6f %.9f %.9f %.9f %.9f\n", FormatSecondsExact(c.t_ns).c_str(),
-                  t.x(), t.y(), t.z(), q.x(), q.y(), q.z(), q.w());
+    std::snprintf(line, sizeof(line), "%s %.6f %.6f %.6f %.9f %.9f %.9f %.9f\n",
+                  FormatSecondsExact(c.t_ns).c_str(), t.x(), t.y(), t.z(), q.x(), q.y(), q.z(), q.w());
     tum += line;
     const Eigen::Matrix<double, 6, 1> d = c.covariance.diagonal().cwiseMax(0.0).cwiseSqrt();
     std::snprintf(line, sizeof(line), "%zu,%" PRId64 ",%s,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f\n", i, c.t_ns,
@@ -154,12 +156,12 @@ std::vector<PoseWithCovariance> ReadCameraPriors(const std::string& out_dir) {
         i = j;
       }
       if (tok.size() != 8) {
-        throw InputError(tum_path, line_no, "expected 8 fields 't tx ty tz qx qy qz qw', got " +
-                                                std::to_string(tok.size()));
+        throw InputError(tum_path, line_no,
+                         "expected 8 fields 't tx ty tz qx qy qz qw', got " + std::to_string(tok.size()));
       }
       PoseWithCovariance p;
-      if (!ParseSecondsExact(tok[0], &p.t_ns)) throw InputError(tum_path, line_no, "bad timestamp '" +
-                                                                    std::string(tok[0]) + "'");
+      if (!ParseSecondsExact(tok[0], &p.t_ns))
+        throw InputError(tum_path, line_no, "bad timestamp '" + std::string(tok[0]) + "'");
       double v[7];
       for (int k = 0; k < 7; ++k) {
         if (!ParseDouble(tok[k + 1], &v[k]) || !std::isfinite(v[k])) {
@@ -178,7 +180,8 @@ std::vector<PoseWithCovariance> ReadCameraPriors(const std::string& out_dir) {
   while (csv.Next()) {
     csv.ExpectFields(9);
     if (row >= out.size()) csv.Fail("more rows than " + tum_path + " has poses");
-    if (csv.Int64(0) != static_cast<int64_t>(row)) csv.Fail("frame index " + std::to_string(row) + " expected");
+    if (csv.Int64(0) != static_cast<int64_t>(row))
+      csv.Fail("frame index " + std::to_string(row) + " expected");
     if (csv.Int64(1) != out[row].t_ns) csv.Fail("timestamp differs from " + tum_path);
     for (int k = 0; k < 6; ++k) {
       const double s = csv.Double(3 + k);
@@ -191,8 +194,9 @@ std::vector<PoseWithCovariance> ReadCameraPriors(const std::string& out_dir) {
     ++row;
   }
   if (row != out.size()) {
-    throw InputError(csv_path, 0, std::to_string(row) + " rows for " + std::to_string(out.size()) + " poses in " +
-                                      tum_path);
+    throw InputError(
+        csv_path, 0,
+        std::to_string(row) + " rows for " + std::to_string(out.size()) + " poses in " + tum_path);
   }
   return out;
 }

@@ -22,7 +22,8 @@ namespace orthofuse {
 namespace fusion {
 
 // Pose of a sensor at t_ns. Throws std::out_of_range outside the trajectory.
-PoseWithCovariance SensorPose(const FusedTrajectory& trajectory, int64_t t_ns, const Rigid3d& body_from_sensor);
+PoseWithCovariance SensorPose(const FusedTrajectory& trajectory, int64_t t_ns,
+                              const Rigid3d& body_from_sensor);
 
 // One world_from_cam prior per flight.cam.frames entry (same order), at
 // CameraFrame::t_ns (the common clock: cam0 time_offset_ns already applied).
@@ -46,8 +47,8 @@ constexpr const char* kPriorSigmasFile = "prior_sigmas.csv";
 //    sigma_rot_u [deg]": 1-sigma of the camera position and of the rotation
 //    error about the world E, N, U axes (sigma_rot_u ~ yaw).
 // out_dir is created if missing. cams.size() must equal the frame count.
-void WriteCameraPriors(const Flight& flight, const LocalFrame& frame, const std::vector<PoseWithCovariance>& cams,
-                       const std::string& out_dir);
+void WriteCameraPriors(const Flight& flight, const LocalFrame& frame,
+                       const std::vector<PoseWithCovariance>& cams, const std::string& out_dir);
 
 // Reads the two files back (as written by WriteCameraPriors): poses with a
 // diagonal covariance from the sigmas. Throws InputError naming the file

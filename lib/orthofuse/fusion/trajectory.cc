@@ -34,15 +34,17 @@ FusedTrajectory::FusedTrajectory(std::vector<Sample> samples, std::vector<Node> 
   }
   for (size_t i = 1; i < nodes_.size(); ++i) {
     if (nodes_[i].t_ns <= nodes_[i - 1].t_ns) {
-      throw std::invalid_argument("FusedTrajectory: node times not strictly increasing at " + std::to_string(i));
+      throw std::invalid_argument("FusedTrajectory: node times not strictly increasing at " +
+                                  std::to_string(i));
     }
   }
 }
 
 void FusedTrajectory::CheckCovers(int64_t t_ns) const {
   if (!Covers(t_ns)) {
-    throw std::out_of_range("fused trajectory: query at " + Seconds(t_ns) + " is outside the covered range [" +
-                            Seconds(start_t_ns()) + ", " + Seconds(end_t_ns()) + "]");
+    throw std::out_of_range("fused trajectory: query at " + Seconds(t_ns) +
+                            " is outside the covered range [" + Seconds(start_t_ns()) + ", " +
+                            Seconds(end_t_ns()) + "]");
   }
 }
 
@@ -66,7 +68,8 @@ size_t FusedTrajectory::LocateNode(int64_t t_ns, double* alpha) const {
                              [](int64_t t, const Node& n) { return t < n.t_ns; });
   size_t i = static_cast<size_t>(it - nodes_.begin());
   i = std::min(std::max<size_t>(i, 1), nodes_.size() - 1) - 1;
-  *alpha = static_cast<double>(t_ns - nodes_[i].t_ns) / static_cast<double>(nodes_[i + 1].t_ns - nodes_[i].t_ns);
+  *alpha =
+      static_cast<double>(t_ns - nodes_[i].t_ns) / static_cast<double>(nodes_[i + 1].t_ns - nodes_[i].t_ns);
   return i;
 }
 
@@ -80,8 +83,8 @@ Rigid3d FusedTrajectory::WorldFromBody(int64_t t_ns) const {
   // Cubic Hermite basis.
   const double s2 = s * s, s3 = s2 * s;
   const double h00 = 2 * s3 - 3 * s2 + 1, h10 = s3 - 2 * s2 + s, h01 = -2 * s3 + 3 * s2, h11 = s3 - s2;
-  const Eigen::Vector3d p = h00 * a.p_in_world + (h10 * h) * a.v_in_world + h01 * b.p_in_world +
-                            (h11 * h) * b.v_in_world;
+  const Eigen::Vector3d p =
+      h00 * a.p_in_world + (h10 * h) * a.v_in_world + h01 * b.p_in_world + (h11 * h) * b.v_in_world;
   return Rigid3d(a.world_from_body.slerp(s, b.world_from_body), p);
 }
 

@@ -17,7 +17,7 @@ namespace fusion {
 // covariance of [dtheta (rad), dp (m)] in that order.
 struct PoseWithCovariance {
   int64_t t_ns = 0;
-  Rigid3d world_from_x;                 // x = body, camera or radar, by context
+  Rigid3d world_from_x;                                         // x = body, camera or radar, by context
   Eigen::Vector3d velocity_in_world = Eigen::Vector3d::Zero();  // m/s, of the frame x origin
   // 6x6 covariance of [rotation error (rad, world frame), position (m)].
   Eigen::Matrix<double, 6, 6> covariance = Eigen::Matrix<double, 6, 6>::Identity();
