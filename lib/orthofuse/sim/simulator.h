@@ -12,6 +12,38 @@
 //
 // Everything is deterministic for (options, seed).
 //
+// Conventions (see also sensor/flight.h):
+//  - World W: ENU tangent plane at options.origin, metres. Scene heights are
+//    world z (ENU up), i.e. relative to the origin's ellipsoidal height (the
+//    tangent plane departs from the ellipsoid by d^2 / 2R, ~2 cm at 500 m).
+//  - Body B: the IMU, FLU (x forward, y left, z up); a level stationary IMU
+//    reads a_z = +9.80665. Attitude world_from_body = Rz(yaw) Ry(pitch) Rx(roll)
+//    with yaw the ENU yaw of the body x axis; GNSS heading = 90 deg - yaw.
+//  - Camera: OpenCV (x right, y down, z optical axis). Nominal mounting is
+//    x_c = -y_B, y_c = -x_B, z_c = -z_B (nadir, image top = flight direction,
+//    width across track) times a small (< 1 deg) mounting error, offset a few
+//    cm from the IMU; written as T_BS in cam0/sensor.yaml.
+//  - Radar: same nominal orientation as the camera (z down along the
+//    boresight, x right: azimuth = atan2(x, z) across track over the 120 deg
+//    FOV, elevation = atan2(y, z) along track over 60 deg).
+//  - GNSS antenna lever arm (-0.05, 0, 0.15) m in B; dual-antenna baseline
+//    1 m along body x when heading is enabled.
+//
+// Scenes: `road` ground heights ~10-18 m above the origin height with a paved
+// road along the strips; `hill` ~20-33 m (one large hill); `flat` ~5 m with
+// +-0.15 m undulation. Trees and buildings are rendered flat on the ground
+// (dark crowns and roofs with cast shadows painted into the texture), but
+// they have height for the radar (Scene::SurfaceHeight).
+//
+// Flight: lawnmower strips along Scene::FieldAzimuthRad(), centred on the
+// origin, strip spacing = footprint width * (1 - side_overlap), alternate
+// directions joined by slow (5 m/s) semicircular turns. Frames are triggered
+// every trigger_distance_m on the strips only. The trajectory is a uniform
+// quintic B-spline in position (knots 0.25 s) and in roll/pitch/yaw (knots
+// 0.1 s), so velocity, acceleration and body rates are analytic and the IMU
+// truth (f = R_wb^T (a_w - g_w), g_w = (0, 0, -9.80665)) is exact. Sensor
+// data span [first frame - 2.5 s, last frame + 2.5 s].
+//
 //   sim::SimOptions opt;  opt.scene = sim::SceneKind::kRoad;  opt.seed = 7;
 //   sim::SimulatedFlight s = sim::Simulate(opt);        // sensors + truth, no pixels
 //   cv::Mat img = sim::RenderFrame(s, 0);              // 8-bit BGR, on demand
@@ -56,10 +88,18 @@ struct SimOptions {
   int radar_points_per_scan = 250;
   double jpeg_quality = 92;     // 0..100
   GeodeticPoint origin{45.0500, 7.6000, 260.0};  // world origin; ellipsoidal height
+  int frames_per_strip = 0;     // 0: scene default (road 42, hill 37, flat 40)
+  double side_overlap = 0.65;   // 0..0.9, between neighbouring strips
+  double rtk_float_s = 12.0;    // RTK float stretch (fix 5) in the first strip; 0 = none
+  double gnss_dropout_s = 3.0;  // GNSS outage (fix 0) in the second (or last) strip; 0 = none
+  bool imu_noise = true;        // false: IMU reads the truth exactly (no noise, zero biases)
 
   // Empty if valid, else what is wrong (names the field).
   std::string Validate() const;
 };
+
+// What a ray hits first (Scene::IntersectSurface).
+enum class SurfaceType { kGround = 0, kCanopy = 1, kRoof = 2 };
 
 // The scene: analytic terrain and texture, deterministic from (kind, seed).
 // Coordinates are world ENU metres.
@@ -79,6 +119,21 @@ class Scene {
   // Linear RGB albedo in [0, 1] at (x, y), prefiltered for a sampling
   // footprint of `footprint_m` (anti-aliasing).
   Eigen::Vector3f Albedo(double x, double y, double footprint_m) const;
+  // Crop canopy height above ground in crop parcels (m), else 0. Not part of
+  // SurfaceHeight: the radar sees it as vegetation returns.
+  double CropHeight(double x, double y) const;
+  // ENU yaw (rad) of the field grid and the road; the strips fly along it.
+  double FieldAzimuthRad() const;
+  // Intersection of the ray origin + t * dir (dir pointing down, any length)
+  // with the bare earth: smallest t > 0, Newton on the smooth heightfield.
+  // False if dir is not downward or no intersection within t <= max_t.
+  bool IntersectGround(const Eigen::Vector3d& origin, const Eigen::Vector3d& dir, double max_t,
+                       double* t) const;
+  // First intersection with the surface the radar sees: bare earth, tree
+  // crowns (ellipsoids: radius 2-4 m, top 5-13 m above ground) and buildings
+  // (gable roofs and walls). Crops are not included (see CropHeight).
+  bool IntersectSurface(const Eigen::Vector3d& origin, const Eigen::Vector3d& dir, double max_t, double* t,
+                        SurfaceType* type) const;
 
  private:
   struct Impl;
@@ -101,6 +156,23 @@ struct Truth {
   double grid_cell_m = 1.0;
   int grid_cols = 0, grid_rows = 0;
   std::vector<float> grid_height_m;     // row-major, row r is y0 + r * cell
+  // Per frame multiplicative exposure gain (1 = nominal), used by RenderFrame.
+  std::vector<double> frame_exposure_gain;
+  // Strip index of every frame (strips alternate direction).
+  std::vector<int> frame_strip;
+  // GNSS degradations ([begin, end) on the common clock; begin == end == 0
+  // when absent): RTK float stretch (fix 5) and outage (fix 0).
+  int64_t rtk_float_begin_ns = 0, rtk_float_end_ns = 0;
+  int64_t gnss_dropout_begin_ns = 0, gnss_dropout_end_ns = 0;
+  // Per GNSS sample: true antenna position error of the reported position,
+  // ENU m (NaN during the dropout).
+  std::vector<Eigen::Vector3d> gnss_error_enu_m;
+  // What each radar point is (parallel to flight.radar->points).
+  enum class RadarReturn : uint8_t { kGround = 0, kVegetation = 1, kStructure = 2, kClutter = 3, kMultipath = 4 };
+  std::vector<RadarReturn> radar_return;
+
+  // Bilinear bare-earth height from the grid (NaN outside it).
+  double GridHeightAt(double x, double y) const;
 
   // Interpolated truth body pose (linear / slerp between IMU samples).
   Rigid3d WorldFromBodyAt(int64_t t_ns) const;
