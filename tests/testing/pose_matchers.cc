@@ -43,15 +43,26 @@ std::string SourceDir() {
   return ORTHOFUSE_TEST_SOURCE_DIR;
 }
 
+namespace {
+std::filesystem::path TestRoot() {
+  return std::filesystem::temp_directory_path() / ("orthofuse_test_" + std::to_string(::getpid()));
+}
+void RemoveTestRoot() {
+  std::error_code ec;
+  if (!std::getenv("ORTHOFUSE_KEEP_TEST_DIRS")) std::filesystem::remove_all(TestRoot(), ec);
+}
+}  // namespace
+
 std::string MakeTempDir(const std::string& tag) {
+  static const bool registered = (std::atexit(RemoveTestRoot), true);
+  (void)registered;
   const ::testing::TestInfo* info = ::testing::UnitTest::GetInstance()->current_test_info();
   std::string name = tag;
   if (info) name += std::string("_") + info->test_suite_name() + "_" + info->name();
   for (char& c : name) {
     if (c == '/') c = '_';
   }
-  const std::filesystem::path dir =
-      std::filesystem::temp_directory_path() / ("orthofuse_test_" + std::to_string(::getpid())) / name;
+  const std::filesystem::path dir = TestRoot() / name;
   std::filesystem::remove_all(dir);
   std::filesystem::create_directories(dir);
   return dir.string();

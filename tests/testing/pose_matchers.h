@@ -15,7 +15,8 @@ namespace testing {
 
 // Test data folder: $ORTHOFUSE_SOURCE_DIR (set by ctest) or the compile-time source dir.
 std::string SourceDir();
-// A fresh empty directory under the system temp dir, unique to this test.
+// A fresh empty directory under the system temp dir, unique to this test;
+// all are removed at exit unless ORTHOFUSE_KEEP_TEST_DIRS is set.
 std::string MakeTempDir(const std::string& tag);
 
 }  // namespace testing

@@ -1,0 +1,3 @@
+# Benchmarks: programs that print figures (never run by ctest).
+add_executable(reader_bench reader_bench.cc)
+target_link_libraries(reader_bench PRIVATE orthofuse::sensor opencv_imgcodecs)
