@@ -1,7 +1,8 @@
 add_executable(orthofuse
   main.cc args.cc
-  cmd_simulate.cc cmd_info.cc cmd_fuse.cc cmd_terrain.cc)
+  cmd_simulate.cc cmd_info.cc cmd_fuse.cc cmd_terrain.cc cmd_match.cc cmd_sfm.cc)
 target_compile_definitions(orthofuse PRIVATE ORTHOFUSE_VERSION="${PROJECT_VERSION}")
 target_link_libraries(orthofuse PRIVATE
-  orthofuse::sim orthofuse::sensor orthofuse::fusion orthofuse::terrain orthofuse::io)
+  orthofuse::sim orthofuse::sensor orthofuse::fusion orthofuse::terrain orthofuse::io
+  orthofuse::feature orthofuse::matching orthofuse::sfm)
 target_compile_options(orthofuse PRIVATE -Wall -Wextra)

@@ -9,6 +9,8 @@ int RunSimulate(int argc, char** argv);
 int RunInfo(int argc, char** argv);
 int RunFuse(int argc, char** argv);
 int RunTerrain(int argc, char** argv);
+int RunMatch(int argc, char** argv);
+int RunSfm(int argc, char** argv);
 
 }  // namespace cli
 }  // namespace orthofuse

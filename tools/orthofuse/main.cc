@@ -21,6 +21,8 @@ const Command kCommands[] = {
     {"info", orthofuse::cli::RunInfo, "print what a flight contains and any problems"},
     {"fuse", orthofuse::cli::RunFuse, "GNSS/IMU EKF: prior pose for every frame"},
     {"terrain", orthofuse::cli::RunTerrain, "radar DTM as a GeoTIFF"},
+    {"match", orthofuse::cli::RunMatch, "prior-guided feature matching of the frame pairs"},
+    {"sfm", orthofuse::cli::RunSfm, "incremental SfM with sensor priors and bundle adjustment"},
 };
 
 void PrintUsage(FILE* out) {
