@@ -11,6 +11,8 @@ int RunFuse(int argc, char** argv);
 int RunTerrain(int argc, char** argv);
 int RunMatch(int argc, char** argv);
 int RunSfm(int argc, char** argv);
+int RunOrtho(int argc, char** argv);
+int RunEvaluate(int argc, char** argv);
 
 }  // namespace cli
 }  // namespace orthofuse

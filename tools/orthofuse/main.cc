@@ -23,6 +23,8 @@ const Command kCommands[] = {
     {"terrain", orthofuse::cli::RunTerrain, "radar DTM as a GeoTIFF"},
     {"match", orthofuse::cli::RunMatch, "prior-guided feature matching of the frame pairs"},
     {"sfm", orthofuse::cli::RunSfm, "incremental SfM with sensor priors and bundle adjustment"},
+    {"ortho", orthofuse::cli::RunOrtho, "orthophoto GeoTIFF from poses and terrain"},
+    {"evaluate", orthofuse::cli::RunEvaluate, "compare an output folder with a simulated flight's truth"},
 };
 
 void PrintUsage(FILE* out) {
