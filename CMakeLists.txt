@@ -20,6 +20,8 @@ find_package(OpenCVModules REQUIRED COMPONENTS core imgproc features2d flann cal
 find_package(GeographicLib REQUIRED)
 find_package(TIFF REQUIRED)
 find_package(OpenMP REQUIRED COMPONENTS CXX)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(EXIV2 REQUIRED IMPORTED_TARGET exiv2)
 find_path(GEOTIFF_INCLUDE_DIR geotiff.h PATH_SUFFIXES geotiff REQUIRED)
 find_library(GEOTIFF_LIBRARY NAMES geotiff REQUIRED)
 
