@@ -127,8 +127,12 @@ TEST(FuseAnalyticTest, CovarianceIsConsistentWithTheErrors) {
   // Normalised estimation error squared of the body position, averaged over
   // the flight, should be near 3 (chi-square, 3 dof) for a consistent
   // filter; accept [0.3, 10] since the samples are strongly correlated.
+  // The analytic GNSS errors are white: the filter's own covariance (without
+  // the correlated-error floor) is the one to check.
   const AnalyticFlight a(AnalyticOptions{});
-  const FusedTrajectory traj = FuseFlight(a.flight(), a.frame(), Options(a), nullptr);
+  FusionOptions o = Options(a);
+  o.gnss.correlated_error_fraction = 0;
+  const FusedTrajectory traj = FuseFlight(a.flight(), a.frame(), o, nullptr);
   double nees = 0;
   int n = 0;
   for (double t = 2; t < 28; t += 0.25) {

@@ -47,18 +47,42 @@ double Seconds(int64_t dt_ns) { return 1e-9 * static_cast<double>(dt_ns); }
 struct Fix {
   int64_t t_ns = 0;
   Vector3d antenna_in_world = Vector3d::Zero();  // m
-  Vector3d sigma_m = Vector3d::Zero();           // scaled and floored
+  Vector3d sigma_m = Vector3d::Zero();           // as fused: scaled and floored
+  Vector3d reported_sigma_m = Vector3d::Zero();  // as reported x sigma_scale
   bool has_heading = false;
   double yaw_rad = 0;  // ENU yaw of the body x axis
   double sigma_yaw_rad = 0;
 };
 
-// The forward filter at one covariance node.
+// A symmetric 15x15 matrix as its upper triangle (column by column), to
+// halve the memory of the stored forward covariances.
+class PackedCovariance {
+ public:
+  void Pack(const ErrorCovariance& m) {
+    double* out = upper_;
+    for (int c = 0; c < kErrorDim; ++c) {
+      for (int r = 0; r <= c; ++r) *out++ = m(r, c);
+    }
+  }
+  void Unpack(ErrorCovariance* m) const {
+    const double* in = upper_;
+    for (int c = 0; c < kErrorDim; ++c) {
+      for (int r = 0; r <= c; ++r) (*m)(r, c) = (*m)(c, r) = *in++;
+    }
+  }
+
+ private:
+  double upper_[kErrorDim * (kErrorDim + 1) / 2];
+};
+
+// The forward filter at one covariance node. Between nodes the forward
+// states live in the output samples (attitude, position, velocity) and the
+// biases are those of the preceding node (no update changes them there).
 struct ForwardNode {
-  size_t imu_index = 0;    // index in flight.imu.samples
-  NavState x_pred, x_upd;  // before / after the GNSS update
-  ErrorCovariance p_pred, p_upd;
-  Transition phi;  // from the previous node to this one
+  size_t imu_index = 0;            // index in flight.imu.samples
+  NavState x_pred, x_upd;          // before / after the GNSS update
+  PackedCovariance p_pred, p_upd;
+  Vector3d floor_var_m2 = Vector3d::Zero();  // see Gnss::correlated_error_fraction
 };
 
 struct Start {
@@ -83,6 +107,17 @@ bool FixTypeUsed(GnssFix fix, const FusionOptions::Gnss& o) {
       return false;
   }
   return false;
+}
+
+double FixTypeSigmaScale(GnssFix fix, const FusionOptions::Gnss& o) {
+  switch (fix) {
+    case GnssFix::kSingle: return o.single_sigma_scale;
+    case GnssFix::kDgps: return o.dgps_sigma_scale;
+    case GnssFix::kRtkFloat: return o.rtk_float_sigma_scale;
+    case GnssFix::kRtkFixed: return o.rtk_fixed_sigma_scale;
+    case GnssFix::kNone: return 1.0;
+  }
+  return 1.0;
 }
 
 void Warn(FusionReport* report, const std::string& what) {
@@ -142,7 +177,8 @@ std::vector<Fix> PrepareFixes(const Flight& flight, const LocalFrame& frame, con
     Fix f;
     f.t_ns = g.t_ns;
     f.antenna_in_world = frame.ToEnu(g.position);
-    f.sigma_m = (o.gnss.sigma_scale * g.sigma_enu_m).cwiseMax(o.gnss.min_sigma_m);
+    f.reported_sigma_m = (o.gnss.sigma_scale * g.sigma_enu_m).cwiseMax(o.gnss.min_sigma_m);
+    f.sigma_m = FixTypeSigmaScale(g.fix, o.gnss) * f.reported_sigma_m;
     if (o.gnss.use_heading && g.has_heading()) {
       f.has_heading = true;
       f.yaw_rad = WrapAngle(M_PI / 2 - g.heading_deg * kDegToRad);
@@ -446,15 +482,23 @@ FusedTrajectory::Sample ToSample(int64_t t_ns, const NavState& x) {
 }
 
 FusedTrajectory::Node ToNode(int64_t t_ns, const NavState& x, const ErrorCovariance& before,
-                             const ErrorCovariance& after) {
+                             const ErrorCovariance& after, const Vector3d& floor_var_m2) {
   FusedTrajectory::Node n;
   n.t_ns = t_ns;
   n.covariance_before = before.topLeftCorner<6, 6>();
   n.covariance_after = after.topLeftCorner<6, 6>();
+  n.covariance_before.diagonal().tail<3>() += floor_var_m2;
+  n.covariance_after.diagonal().tail<3>() += floor_var_m2;
   n.velocity_sigma_mps = after.diagonal().segment<3>(kVel).cwiseMax(0.0).cwiseSqrt();
   n.gyro_bias_radps = x.gyro_bias_radps;
   n.accel_bias_mps2 = x.accel_bias_mps2;
   return n;
+}
+
+// Variance the reported position never drops below near a fix (see
+// FusionOptions::Gnss::correlated_error_fraction).
+Vector3d FloorVariance(const Fix& fix, const FusionOptions::Gnss& o) {
+  return (o.correlated_error_fraction * fix.reported_sigma_m).cwiseAbs2();
 }
 
 // Solves P x = b for a covariance P via a Cholesky factor of D P D with
@@ -544,23 +588,25 @@ FusedTrajectory FuseFlight(const Flight& flight, const LocalFrame& frame, const 
 
   // ---------------------------------------------------------------- forward
   Timer timer;
-  std::vector<NavState> forward(n);
+  std::vector<FusedTrajectory::Sample> samples(n);
   std::vector<ForwardNode> nodes;
   nodes.reserve(static_cast<size_t>((imu.back().t_ns - imu[j0].t_ns) / std::max<int64_t>(node_ns, 1)) +
                 fixes.size() + 2);
   NavState x = start.x;
   ErrorCovariance p = start.p;
-  forward[0] = x;
+  samples[0] = ToSample(imu[j0].t_ns, x);
+  Vector3d floor_var = FloorVariance(fixes[start.fix_index], options.gnss);
   {
-    ForwardNode first;
+    ForwardNode& first = nodes.emplace_back();
     first.imu_index = j0;
     first.x_pred = first.x_upd = x;
-    first.p_pred = first.p_upd = p;
-    nodes.push_back(first);
+    first.p_pred.Pack(p);
+    first.p_upd.Pack(p);
+    first.floor_var_m2 = floor_var;
   }
   GnssUpdater updater(flight, options, report);
   size_t next_fix = start.fix_index + 1;
-  Transition step, since_node = Transition::Identity();
+  Transition step;
   int64_t t_node = imu[j0].t_ns;
   for (size_t j = j0; j + 1 < imu.size(); ++j) {
     const ImuSample& a = imu[j];
@@ -570,7 +616,6 @@ FusedTrajectory FuseFlight(const Flight& flight, const LocalFrame& frame, const 
     PropagateImu(a, b, gravity_in_world, &x, &step);
     step.PropagateCovariance(&p);
     NoiseFor(flight.imu.noise, options.imu, Seconds(dt_ns)).AddTo(&p);
-    since_node = step.After(since_node);
     const bool last = j + 2 == imu.size();
     const int64_t boundary = last ? b.t_ns + dt_ns / 2 : b.t_ns + (imu[j + 2].t_ns - b.t_ns) / 2;
     const bool measurement = next_fix < fixes.size() && fixes[next_fix].t_ns <= boundary;
@@ -578,18 +623,22 @@ FusedTrajectory FuseFlight(const Flight& flight, const LocalFrame& frame, const 
       ForwardNode& node = nodes.emplace_back();
       node.imu_index = j + 1;
       node.x_pred = x;
-      node.p_pred = p;
-      node.phi = since_node;
+      node.p_pred.Pack(p);
       const Vector3d gyro_unbiased = b.gyro_radps - x.gyro_bias_radps;
+      if (measurement) floor_var.setZero();
+      int fused = 0;
       for (; next_fix < fixes.size() && fixes[next_fix].t_ns <= boundary; ++next_fix) {
         updater.Update(fixes[next_fix], next_fix, start.heading_fix_index, b.t_ns, gyro_unbiased, &x, &p);
+        floor_var += FloorVariance(fixes[next_fix], options.gnss);
+        ++fused;
       }
+      if (fused > 1) floor_var /= fused;
       node.x_upd = x;
-      node.p_upd = p;
-      since_node = Transition::Identity();
+      node.p_upd.Pack(p);
+      node.floor_var_m2 = floor_var;
       t_node = b.t_ns;
     }
-    forward[j + 1 - j0] = x;
+    samples[j + 1 - j0] = ToSample(b.t_ns, x);
   }
   report->gnss_outside += static_cast<int>(fixes.size() - next_fix);
   report->nodes = static_cast<int>(nodes.size());
@@ -602,12 +651,13 @@ FusedTrajectory FuseFlight(const Flight& flight, const LocalFrame& frame, const 
                      Sec(imu.back().t_ns));
   }
 
-  std::vector<FusedTrajectory::Sample> samples(n);
   std::vector<FusedTrajectory::Node> out_nodes(nodes.size());
+  ErrorCovariance pa, pb;
   if (options.online) {
-    for (size_t i = 0; i < n; ++i) samples[i] = ToSample(imu[j0 + i].t_ns, forward[i]);
     for (size_t k = 0; k < nodes.size(); ++k) {
-      out_nodes[k] = ToNode(imu[nodes[k].imu_index].t_ns, nodes[k].x_upd, nodes[k].p_pred, nodes[k].p_upd);
+      nodes[k].p_pred.Unpack(&pb);
+      nodes[k].p_upd.Unpack(&pa);
+      out_nodes[k] = ToNode(imu[nodes[k].imu_index].t_ns, nodes[k].x_upd, pb, pa, nodes[k].floor_var_m2);
     }
     report->smoothed = false;
     return FusedTrajectory(std::move(samples), std::move(out_nodes), false);
@@ -616,48 +666,63 @@ FusedTrajectory FuseFlight(const Flight& flight, const LocalFrame& frame, const 
   // ---------------------------------------------------------------- backward
   timer.Restart();
   size_t max_len = 0;
-  for (size_t k = 1; k < nodes.size(); ++k)
+  for (size_t k = 1; k < nodes.size(); ++k) {
     max_len = std::max(max_len, nodes[k].imu_index - nodes[k - 1].imu_index);
+  }
   std::vector<Transition> phis(max_len);
   std::vector<StepNoise> noises(max_len);
   std::vector<ErrorVector> mus(max_len + 1);
 
   NavState xs_next = nodes.back().x_upd;
-  ErrorCovariance ps_next = nodes.back().p_upd;
-  samples[n - 1] = ToSample(imu.back().t_ns, xs_next);
-  out_nodes.back() = ToNode(imu.back().t_ns, xs_next, ps_next, ps_next);
+  ErrorCovariance ps_next;
+  nodes.back().p_upd.Unpack(&ps_next);
+  out_nodes.back() = ToNode(imu.back().t_ns, xs_next, ps_next, ps_next, nodes.back().floor_var_m2);
   for (size_t k = nodes.size() - 1; k-- > 0;) {
     const ForwardNode& na = nodes[k];
     const ForwardNode& nb = nodes[k + 1];
     const size_t ja = na.imu_index;
     const size_t len = nb.imu_index - ja;
-    const CovarianceSolver solver(nb.p_pred);
+    na.p_upd.Unpack(&pa);
+    nb.p_pred.Unpack(&pb);
+    const CovarianceSolver solver(pb);
+    // Re-linearise the interval exactly as the forward pass did (same
+    // states, same IMU samples, same arithmetic) and compose its transition.
+    Transition phi_ab = Transition::Identity();
+    NavState fwd = na.x_upd;
     for (size_t i = 0; i < len; ++i) {
-      NavState tmp = forward[ja + i - j0];
+      const FusedTrajectory::Sample& sf = samples[ja + i - j0];
+      fwd.world_from_body = sf.world_from_body;
+      fwd.p_in_world = sf.p_in_world;
+      fwd.v_in_world = sf.v_in_world;
+      NavState tmp = fwd;
       PropagateImu(imu[ja + i], imu[ja + i + 1], gravity_in_world, &tmp, &phis[i]);
       noises[i] = NoiseFor(flight.imu.noise, options.imu, Seconds(imu[ja + i + 1].t_ns - imu[ja + i].t_ns));
+      phi_ab = phis[i].After(phi_ab);
     }
     mus[len] = solver.Solve(StateDifference(xs_next, nb.x_pred));
     for (size_t i = len; i-- > 0;) mus[i] = phis[i].ApplyTransposed(mus[i + 1]);
-    ErrorVector d = na.p_upd * mus[0];
+    ErrorVector d = pa * mus[0];
     NavState xs = na.x_upd;
     InjectError(d, &xs);
     samples[ja - j0] = ToSample(imu[ja].t_ns, xs);
     for (size_t i = 0; i + 1 < len; ++i) {
       d = phis[i].Apply(d) + noises[i].Apply(mus[i + 1]);
-      NavState s = forward[ja + i + 1 - j0];
-      InjectError(d, &s);
-      samples[ja + i + 1 - j0] = ToSample(imu[ja + i + 1].t_ns, s);
+      FusedTrajectory::Sample& sf = samples[ja + i + 1 - j0];
+      fwd.world_from_body = sf.world_from_body;
+      fwd.p_in_world = sf.p_in_world;
+      fwd.v_in_world = sf.v_in_world;
+      InjectError(d, &fwd);
+      sf = ToSample(sf.t_ns, fwd);
     }
     // RTS covariance: C' = P_{b|a}^-1 Phi P_a, P_a^s = P_a + C (P_b^s - P_{b|a}) C'.
-    ErrorCovariance phi_pa = na.p_upd;
-    nb.phi.LeftMultiply(&phi_pa);
+    ErrorCovariance phi_pa = pa;
+    phi_ab.LeftMultiply(&phi_pa);
     const ErrorCovariance ct = solver.Solve(phi_pa);
-    ErrorCovariance ps = na.p_upd;
-    ps.noalias() += ct.transpose() * (ps_next - nb.p_pred) * ct;
-    ps_next = 0.5 * (ps + ps.transpose());
+    ps_next -= pb;
+    pa.noalias() += ct.transpose() * ps_next * ct;
+    ps_next = 0.5 * (pa + pa.transpose());
     xs_next = xs;
-    out_nodes[k] = ToNode(imu[ja].t_ns, xs, ps_next, ps_next);
+    out_nodes[k] = ToNode(imu[ja].t_ns, xs, ps_next, ps_next, na.floor_var_m2);
   }
   report->smoothed = true;
   report->smoother_seconds = timer.ElapsedSeconds();

@@ -32,6 +32,11 @@ std::string FusionOptions::Validate() const {
       Range("gnss.min_sigma_m", gnss.min_sigma_m, 0, false),
       Range("gnss.min_heading_sigma_deg", gnss.min_heading_sigma_deg, 0, false),
       Range("gnss.gap_s", gnss.gap_s, 0, false),
+      Range("gnss.rtk_fixed_sigma_scale", gnss.rtk_fixed_sigma_scale, 0.1, true),
+      Range("gnss.rtk_float_sigma_scale", gnss.rtk_float_sigma_scale, 0.1, true),
+      Range("gnss.dgps_sigma_scale", gnss.dgps_sigma_scale, 0.1, true),
+      Range("gnss.single_sigma_scale", gnss.single_sigma_scale, 0.1, true),
+      Range("gnss.correlated_error_fraction", gnss.correlated_error_fraction, 0, true),
       Range("gating.position_chi2", gating.position_chi2, 0, false),
       Range("gating.heading_chi2", gating.heading_chi2, 0, false),
       gating.max_consecutive_rejections >= 1

@@ -45,6 +45,22 @@ struct FusionOptions {
     double min_sigma_m = 0.005;           // m, > 0
     double min_heading_sigma_deg = 0.05;  // deg, > 0
     bool use_heading = true;              // fuse the dual-antenna heading
+    // Extra de-weighting per fix type (x the scaled sigma), for errors that
+    // are strongly time-correlated, which the filter would otherwise average
+    // as if independent: an RTK float solution wanders with its unresolved
+    // ambiguities over seconds, so its 10 Hz fixes carry far less
+    // information than their sigma says.
+    double rtk_fixed_sigma_scale = 1.0;  // >= 0.1
+    double rtk_float_sigma_scale = 3.0;  // >= 0.1
+    double dgps_sigma_scale = 1.0;       // >= 0.1
+    double single_sigma_scale = 1.0;     // >= 0.1
+    // For the same reason the fused position is no more accurate, in
+    // absolute terms, than the fixes' slowly varying error: the reported pose
+    // covariance (not the filter's) gets (fraction * scaled fix sigma)^2
+    // added to its position block, from the fixes at or before that time.
+    // 0 reports the filter's covariance, which then describes the precision
+    // relative to the GNSS error, not the accuracy.
+    double correlated_error_fraction = 1.0;  // >= 0
     // Fix types that are fused; others are counted as unused.
     bool use_single = true;
     bool use_dgps = true;
