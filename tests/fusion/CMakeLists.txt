@@ -1,2 +1,2 @@
-orthofuse_add_test(fusion_test SRCS ekf_test.cc fuse_analytic_test.cc
-  DEPS orthofuse::fusion)
+orthofuse_add_test(fusion_test SRCS ekf_test.cc fuse_analytic_test.cc fuse_flight_test.cc priors_test.cc
+  DEPS orthofuse::fusion orthofuse::sim)
