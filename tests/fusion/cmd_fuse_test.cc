@@ -65,13 +65,15 @@ TEST(FuseCommandTest, WritesCameraPriorsThatMatchTheTruth) {
   double err2 = 0;
   for (size_t i = 0; i < cams.size(); ++i) {
     EXPECT_EQ(cams[i].t_ns, s.flight.cam.frames[i].t_ns);
-    EXPECT_THAT(cams[i].world_from_x, orthofuse::testing::PoseNear(expected[i].world_from_x, 2e-6, 1e-6)) << i;
+    EXPECT_THAT(cams[i].world_from_x, orthofuse::testing::PoseNear(expected[i].world_from_x, 2e-6, 1e-6))
+        << i;
     for (int k = 0; k < 6; ++k) {
       EXPECT_NEAR(std::sqrt(cams[i].covariance(k, k)), std::sqrt(expected[i].covariance(k, k)), 1e-6) << i;
     }
     // ... and that is near the truth (one straight strip: roll/pitch are
     // only as good as the accelerometer bias allows, ~0.5 deg).
-    EXPECT_THAT(cams[i].world_from_x, orthofuse::testing::PoseNear(s.truth.world_from_cam[i], 0.15, 1.0)) << i;
+    EXPECT_THAT(cams[i].world_from_x, orthofuse::testing::PoseNear(s.truth.world_from_cam[i], 0.15, 1.0))
+        << i;
     err2 += (cams[i].world_from_x.translation - s.truth.world_from_cam[i].translation).squaredNorm();
   }
   EXPECT_LT(std::sqrt(err2 / cams.size()), 0.05);

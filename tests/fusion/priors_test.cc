@@ -44,7 +44,7 @@ Eigen::Matrix<double, 6, 6> SomeCovariance() {
   Eigen::Matrix<double, 6, 6> a;
   for (int i = 0; i < 36; ++i) a.data()[i] = u(rng);
   Eigen::Matrix<double, 6, 6> c = a * a.transpose();
-  c.topLeftCorner<3, 3>() *= 1e-4;   // ~0.6 deg
+  c.topLeftCorner<3, 3>() *= 1e-4;  // ~0.6 deg
   c.topRightCorner<3, 3>() *= 1e-2;
   c.bottomLeftCorner<3, 3>() *= 1e-2;
   c.bottomRightCorner<3, 3>() *= 1e-2;  // ~10 cm
@@ -62,8 +62,9 @@ TEST(SensorPoseTest, ComposesTheExtrinsicAndPropagatesTheCovariance) {
   EXPECT_THAT(s.world_from_x, orthofuse::testing::PoseNear(expected, 1e-12, 1e-9));
   // Velocity of the sensor origin: v + w x (R t_bs), w = 0.2 rad/s about up.
   const Eigen::Vector3d lever = traj.WorldFromBody(t).rotation * body_from_sensor.translation;
-  EXPECT_LT((s.velocity_in_world - (Eigen::Vector3d(10, 0, 0) + Eigen::Vector3d(0, 0, 0.2).cross(lever))).norm(),
-            1e-9);
+  EXPECT_LT(
+      (s.velocity_in_world - (Eigen::Vector3d(10, 0, 0) + Eigen::Vector3d(0, 0, 0.2).cross(lever))).norm(),
+      1e-9);
   // Covariance by finite differences of the composition: perturb the body
   // pose by each basis error (world rotation, position) and read the sensor
   // pose error in the same parametrisation.
@@ -108,7 +109,8 @@ TEST(CameraPriorsTest, WritesTumAndSigmasThatReadBackExactly) {
   bool header_names_origin = false;
   while (std::getline(in, line)) {
     if (line[0] == '#') {
-      header_names_origin |= line.find("ENU at lat 45.050000000 deg, lon 7.600000000 deg") != std::string::npos;
+      header_names_origin |=
+          line.find("ENU at lat 45.050000000 deg, lon 7.600000000 deg") != std::string::npos;
       continue;
     }
     std::istringstream ss(line);
@@ -131,7 +133,8 @@ TEST(CameraPriorsTest, WritesTumAndSigmasThatReadBackExactly) {
     EXPECT_THAT(back[i].world_from_x, orthofuse::testing::PoseNear(cams[i].world_from_x, 1e-6, 1e-6));
     for (int k = 0; k < 6; ++k) {
       const double scale = k < 3 ? 180 / M_PI : 1.0;  // written in deg / m with 6 decimals
-      EXPECT_NEAR(std::sqrt(back[i].covariance(k, k)) * scale, std::sqrt(cams[i].covariance(k, k)) * scale, 1e-6);
+      EXPECT_NEAR(std::sqrt(back[i].covariance(k, k)) * scale, std::sqrt(cams[i].covariance(k, k)) * scale,
+                  1e-6);
     }
   }
   // Atomic writes leave no temporaries behind.

@@ -109,36 +109,64 @@ void Transition::LeftMultiply(ErrorCovariance* a_ptr) const {
 
 void Transition::PropagateCovariance(ErrorCovariance* p_ptr) const {
   ErrorCovariance& p = *p_ptr;
-  // M = Phi P: only the first nine rows change.
-  Eigen::Matrix<double, 9, kErrorDim> m;
-  const auto pt = p.middleRows<3>(kTheta);
-  const auto pv = p.middleRows<3>(kVel);
-  const auto pg = p.middleRows<3>(kGyroBias);
-  const auto pa = p.middleRows<3>(kAccelBias);
-  m.middleRows<3>(0) = pt;
-  m.middleRows<3>(0).noalias() += theta_bg.lazyProduct(pg);
-  m.middleRows<3>(3) = p.middleRows<3>(kPos) + p_v * pv;
-  m.middleRows<3>(3).noalias() += p_theta.lazyProduct(pt) + p_bg.lazyProduct(pg) + p_ba.lazyProduct(pa);
-  m.middleRows<3>(6) = pv;
-  m.middleRows<3>(6).noalias() += v_theta.lazyProduct(pt) + v_bg.lazyProduct(pg) + v_ba.lazyProduct(pa);
-  // P' = M Phi^T. Columns of the bias blocks of P' are those of M; by
-  // symmetry that also gives the bias rows. The 9x9 top-left block:
-  const auto mt = m.middleCols<3>(kTheta);
-  const auto mv = m.middleCols<3>(kVel);
-  const auto mg = m.middleCols<3>(kGyroBias);
-  const auto ma = m.middleCols<3>(kAccelBias);
-  Eigen::Matrix<double, 9, 9> top;
-  top.middleCols<3>(0) = mt;
-  top.middleCols<3>(0).noalias() += mg.lazyProduct(theta_bg.transpose());
-  top.middleCols<3>(3) = m.middleCols<3>(kPos) + p_v * mv;
-  top.middleCols<3>(3).noalias() += mt.lazyProduct(p_theta.transpose()) + mg.lazyProduct(p_bg.transpose()) +
-                                    ma.lazyProduct(p_ba.transpose());
-  top.middleCols<3>(6) = mv;
-  top.middleCols<3>(6).noalias() += mt.lazyProduct(v_theta.transpose()) + mg.lazyProduct(v_bg.transpose()) +
-                                    ma.lazyProduct(v_ba.transpose());
-  p.topLeftCorner<9, 9>() = 0.5 * (top + top.transpose());
-  p.topRightCorner<9, 6>() = m.rightCols<6>();
-  p.bottomLeftCorner<6, 9>() = m.rightCols<6>().transpose();
+  // Work on contiguous 3x3 blocks (block index 0..4 = dtheta, dp, dv, db_g,
+  // db_a): the strided 3x15 views of the 15x15 matrix cost ~4x more.
+  Matrix3d b[5][5];
+  for (int j = 0; j < 5; ++j) {
+    for (int i = 0; i < 5; ++i) b[i][j] = p.block<3, 3>(3 * i, 3 * j);
+  }
+  // M = Phi P, rows dtheta, dp, dv (bias rows are those of P).
+  Matrix3d m[3][5];
+  for (int j = 0; j < 5; ++j) {
+    m[0][j] = b[0][j];
+    m[0][j].noalias() += theta_bg * b[3][j];
+    m[1][j] = b[1][j] + p_v * b[2][j];
+    m[1][j].noalias() += p_theta * b[0][j];
+    m[1][j].noalias() += p_bg * b[3][j];
+    m[1][j].noalias() += p_ba * b[4][j];
+    m[2][j] = b[2][j];
+    m[2][j].noalias() += v_theta * b[0][j];
+    m[2][j].noalias() += v_bg * b[3][j];
+    m[2][j].noalias() += v_ba * b[4][j];
+  }
+  // P' = M Phi^T: the upper blocks of the first nine rows/columns, the
+  // cross blocks with the biases are M's bias columns.
+  for (int i = 0; i < 3; ++i) {
+    const Matrix3d& mt = m[i][0];
+    const Matrix3d& mg = m[i][3];
+    const Matrix3d& ma = m[i][4];
+    if (i == 0) {
+      Matrix3d out = mt;
+      out.noalias() += mg * theta_bg.transpose();
+      p.block<3, 3>(0, 0) = 0.5 * (out + out.transpose());
+    }
+    if (i <= 1) {
+      Matrix3d out = m[i][1] + p_v * m[i][2];
+      out.noalias() += mt * p_theta.transpose();
+      out.noalias() += mg * p_bg.transpose();
+      out.noalias() += ma * p_ba.transpose();
+      if (i == 1) {
+        p.block<3, 3>(3, 3) = 0.5 * (out + out.transpose());
+      } else {
+        p.block<3, 3>(0, 3) = out;
+        p.block<3, 3>(3, 0) = out.transpose();
+      }
+    }
+    Matrix3d out = m[i][2];
+    out.noalias() += mt * v_theta.transpose();
+    out.noalias() += mg * v_bg.transpose();
+    out.noalias() += ma * v_ba.transpose();
+    if (i == 2) {
+      p.block<3, 3>(6, 6) = 0.5 * (out + out.transpose());
+    } else {
+      p.block<3, 3>(3 * i, 6) = out;
+      p.block<3, 3>(6, 3 * i) = out.transpose();
+    }
+    for (int j = 3; j < 5; ++j) {
+      p.block<3, 3>(3 * i, 3 * j) = m[i][j];
+      p.block<3, 3>(3 * j, 3 * i) = m[i][j].transpose();
+    }
+  }
 }
 
 ErrorCovariance Transition::Dense() const {
@@ -193,29 +221,48 @@ ErrorVector StepNoise::Apply(const ErrorVector& dx) const {
 
 // ---------------------------------------------------------------- Mechanisation
 
+namespace {
+
+// The transition with r0 = x.world_from_body as a matrix. The attitude at
+// the interval midpoint is taken to first order, r0 (I + [w]x dt / 2): it
+// only enters the Jacobian, where the O((|w| dt)^2) difference is far below
+// the linearisation error, and it saves a sine and a cosine per step.
+void Linearize(const ImuSample& a, const ImuSample& b, const NavState& x, const Matrix3d& r0, Transition* t) {
+  const double dt = 1e-9 * static_cast<double>(b.t_ns - a.t_ns);
+  const Vector3d w = 0.5 * (a.gyro_radps + b.gyro_radps) - x.gyro_bias_radps;
+  const Vector3d f = 0.5 * (a.accel_mps2 + b.accel_mps2) - x.accel_bias_mps2;
+  Matrix3d rm = r0;
+  rm.noalias() += r0 * Skew((0.5 * dt) * w);
+  const Matrix3d af = Skew(rm * f);
+  const Matrix3d af_rm = af * rm;
+  const double dt2 = dt * dt;
+  t->theta_bg = -dt * rm;
+  t->p_theta = (-0.5 * dt2) * af;
+  t->p_v = dt;
+  t->p_bg = (dt2 * dt / 6.0) * af_rm;
+  t->p_ba = (-0.5 * dt2) * rm;
+  t->v_theta = -dt * af;
+  t->v_bg = (0.5 * dt2) * af_rm;
+  t->v_ba = -dt * rm;
+}
+
+}  // namespace
+
+void ImuTransition(const ImuSample& a, const ImuSample& b, const NavState& x, Transition* transition) {
+  Linearize(a, b, x, x.world_from_body.toRotationMatrix(), transition);
+}
+
 void PropagateImu(const ImuSample& a, const ImuSample& b, const Vector3d& gravity_in_world, NavState* x,
                   Transition* transition) {
   const double dt = 1e-9 * static_cast<double>(b.t_ns - a.t_ns);
   const Vector3d w = 0.5 * (a.gyro_radps + b.gyro_radps) - x->gyro_bias_radps;
-  const Vector3d f0 = a.accel_mps2 - x->accel_bias_mps2;
-  const Vector3d f1 = b.accel_mps2 - x->accel_bias_mps2;
   const Matrix3d r0 = x->world_from_body.toRotationMatrix();
+  if (transition) Linearize(a, b, *x, r0, transition);
   const Quaterniond q1 = (x->world_from_body * ExpQuat(w * dt)).normalized();
   const Matrix3d r1 = q1.toRotationMatrix();
-  const Vector3d acc = 0.5 * (r0 * f0 + r1 * f1) + gravity_in_world;
-  if (transition) {
-    const Matrix3d rm = r0 * ExpQuat(0.5 * dt * w).toRotationMatrix();
-    const Matrix3d af = Skew(rm * (0.5 * (f0 + f1)));
-    const double dt2 = dt * dt;
-    transition->theta_bg = -dt * rm;
-    transition->p_theta = (-0.5 * dt2) * af;
-    transition->p_v = dt;
-    transition->p_bg.noalias() = (dt2 * dt / 6.0) * af * rm;
-    transition->p_ba = (-0.5 * dt2) * rm;
-    transition->v_theta = -dt * af;
-    transition->v_bg.noalias() = (0.5 * dt2) * af * rm;
-    transition->v_ba = -dt * rm;
-  }
+  const Vector3d acc =
+      0.5 * (r0 * (a.accel_mps2 - x->accel_bias_mps2) + r1 * (b.accel_mps2 - x->accel_bias_mps2)) +
+      gravity_in_world;
   x->p_in_world += dt * x->v_in_world + (0.5 * dt * dt) * acc;
   x->v_in_world += dt * acc;
   x->world_from_body = q1;
@@ -265,7 +312,7 @@ bool KalmanUpdate(const Eigen::Matrix<double, M, 1>& innovation, const Eigen::Ma
   ErrorCovariance& p = *p_ptr;
   const Eigen::Matrix<double, M, 9> h9 = h.template leftCols<9>();
   Eigen::Matrix<double, kErrorDim, M> pht;
-  pht.noalias() = p.template leftCols<9>() * h9.transpose();
+  pht.noalias() = p.template leftCols<9>().lazyProduct(h9.transpose());
   Eigen::Matrix<double, M, M> s = r;
   s.noalias() += h9 * pht.template topRows<9>();
   s = 0.5 * (s + s.transpose()).eval();
@@ -281,12 +328,14 @@ bool KalmanUpdate(const Eigen::Matrix<double, M, 1>& innovation, const Eigen::Ma
   const Eigen::Matrix<double, kErrorDim, M> k = llt.solve(pht.transpose()).transpose();
   *dx = pht * s_inv_y;
   // Joseph form: (I - K H) P (I - K H)' + K R K'.
+  // (Small fixed-size products: coefficient-based, not Eigen's GEMM path.)
   ErrorCovariance a = p;
-  a.noalias() -= k * pht.transpose();  // (I - K H) P
+  a.noalias() -= k.lazyProduct(pht.transpose());  // (I - K H) P
   Eigen::Matrix<double, kErrorDim, M> ah;
-  ah.noalias() = a.template leftCols<9>() * h9.transpose();  // (I - K H) P H'
-  a.noalias() -= ah * k.transpose();                         // ... (I - K H)'
-  a.noalias() += k * r * k.transpose();
+  ah.noalias() = a.template leftCols<9>().lazyProduct(h9.transpose());  // (I - K H) P H'
+  a.noalias() -= ah.lazyProduct(k.transpose());                         // ... (I - K H)'
+  const Eigen::Matrix<double, kErrorDim, M> kr = k.lazyProduct(r);
+  a.noalias() += kr.lazyProduct(k.transpose());
   p = 0.5 * (a + a.transpose());
   return true;
 }

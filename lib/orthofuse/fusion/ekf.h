@@ -104,9 +104,15 @@ struct StepNoise {
 // error transition over it. Mechanisation: rotation by the mean bias-free
 // rate over the interval (exact for a constant rate), trapezoidal rule on
 // the world-frame acceleration R f + g, p += v dt + a dt^2 / 2.
-// `transition` (may be null) is evaluated at the interval midpoint.
+// `transition` (may be null) is evaluated at the interval midpoint (see
+// ImuTransition).
 void PropagateImu(const ImuSample& a, const ImuSample& b, const Eigen::Vector3d& gravity_in_world,
                   NavState* x, Transition* transition);
+
+// The error transition of PropagateImu over [a.t_ns, b.t_ns] from the state
+// x at a, without propagating x: the mean bias-free rate and specific force
+// over the interval, the attitude at the midpoint to first order in w dt.
+void ImuTransition(const ImuSample& a, const ImuSample& b, const NavState& x, Transition* transition);
 
 // GNSS antenna position model, predicted for a fix dt_s after the state's
 // time (|dt_s| is at most half an IMU interval):

@@ -10,6 +10,9 @@
 // and mu_j = Phi(b, j)' lambda gives two matrix-vector recursions:
 //   mu_b = lambda,       mu_j = Phi_j' mu_{j+1}                (backward)
 //   dx_a = P_a mu_a,     dx_{j+1} = Phi_j dx_j + Q_j mu_{j+1}  (forward)
+// (with the covariance propagated in blocks of a few IMU steps, Q_j is the
+// block's noise at a block's last step and zero inside it, as in the
+// forward pass).
 // dx_a is the RTS correction of node k and dx_b reproduces x_b^s [-] x_b^-,
 // so the states between nodes are smoothed exactly at O(15^2) per sample.
 // The 15x15 RTS covariance recursion runs only at the nodes.
@@ -79,8 +82,8 @@ class PackedCovariance {
 // states live in the output samples (attitude, position, velocity) and the
 // biases are those of the preceding node (no update changes them there).
 struct ForwardNode {
-  size_t imu_index = 0;            // index in flight.imu.samples
-  NavState x_pred, x_upd;          // before / after the GNSS update
+  size_t imu_index = 0;    // index in flight.imu.samples
+  NavState x_pred, x_upd;  // before / after the GNSS update
   PackedCovariance p_pred, p_upd;
   Vector3d floor_var_m2 = Vector3d::Zero();  // see Gnss::correlated_error_fraction
 };
@@ -111,11 +114,16 @@ bool FixTypeUsed(GnssFix fix, const FusionOptions::Gnss& o) {
 
 double FixTypeSigmaScale(GnssFix fix, const FusionOptions::Gnss& o) {
   switch (fix) {
-    case GnssFix::kSingle: return o.single_sigma_scale;
-    case GnssFix::kDgps: return o.dgps_sigma_scale;
-    case GnssFix::kRtkFloat: return o.rtk_float_sigma_scale;
-    case GnssFix::kRtkFixed: return o.rtk_fixed_sigma_scale;
-    case GnssFix::kNone: return 1.0;
+    case GnssFix::kSingle:
+      return o.single_sigma_scale;
+    case GnssFix::kDgps:
+      return o.dgps_sigma_scale;
+    case GnssFix::kRtkFloat:
+      return o.rtk_float_sigma_scale;
+    case GnssFix::kRtkFixed:
+      return o.rtk_fixed_sigma_scale;
+    case GnssFix::kNone:
+      return 1.0;
   }
   return 1.0;
 }
@@ -577,6 +585,7 @@ FusedTrajectory FuseFlight(const Flight& flight, const LocalFrame& frame, const 
                        : NormalGravity(frame.origin().lat_deg, frame.origin().height_m);
   const Vector3d gravity_in_world(0, 0, -g);
   const int64_t node_ns = static_cast<int64_t>(options.max_node_interval_s * 1e9);
+  const int64_t block_ns = static_cast<int64_t>(options.covariance_interval_s * 1e9);
   const int64_t imu_gap_ns = static_cast<int64_t>(options.imu.gap_s * 1e9);
   const size_t n = imu.size() - j0;  // states
   report->imu_samples = static_cast<int>(n);
@@ -606,20 +615,27 @@ FusedTrajectory FuseFlight(const Flight& flight, const LocalFrame& frame, const 
   }
   GnssUpdater updater(flight, options, report);
   size_t next_fix = start.fix_index + 1;
-  Transition step;
-  int64_t t_node = imu[j0].t_ns;
+  Transition step, block = Transition::Identity();
+  int64_t t_node = imu[j0].t_ns, t_block = imu[j0].t_ns;
   for (size_t j = j0; j + 1 < imu.size(); ++j) {
     const ImuSample& a = imu[j];
     const ImuSample& b = imu[j + 1];
     const int64_t dt_ns = b.t_ns - a.t_ns;
     if (dt_ns > imu_gap_ns) report->imu_gaps.push_back({a.t_ns, b.t_ns});
     PropagateImu(a, b, gravity_in_world, &x, &step);
-    step.PropagateCovariance(&p);
-    NoiseFor(flight.imu.noise, options.imu, Seconds(dt_ns)).AddTo(&p);
+    block = step.After(block);
     const bool last = j + 2 == imu.size();
     const int64_t boundary = last ? b.t_ns + dt_ns / 2 : b.t_ns + (imu[j + 2].t_ns - b.t_ns) / 2;
     const bool measurement = next_fix < fixes.size() && fixes[next_fix].t_ns <= boundary;
-    if (measurement || last || b.t_ns - t_node >= node_ns) {
+    const bool is_node = measurement || last || b.t_ns - t_node >= node_ns;
+    if (is_node || b.t_ns - t_block >= block_ns) {
+      // Covariance block (see FusionOptions::covariance_interval_s).
+      block.PropagateCovariance(&p);
+      NoiseFor(flight.imu.noise, options.imu, Seconds(b.t_ns - t_block)).AddTo(&p);
+      block = Transition::Identity();
+      t_block = b.t_ns;
+    }
+    if (is_node) {
       ForwardNode& node = nodes.emplace_back();
       node.imu_index = j + 1;
       node.x_pred = x;
@@ -687,17 +703,24 @@ FusedTrajectory FuseFlight(const Flight& flight, const LocalFrame& frame, const 
     const CovarianceSolver solver(pb);
     // Re-linearise the interval exactly as the forward pass did (same
     // states, same IMU samples, same arithmetic) and compose its transition.
+    // The same covariance blocks too: their noise enters at their ends.
     Transition phi_ab = Transition::Identity();
     NavState fwd = na.x_upd;
+    int64_t t_block_b = imu[ja].t_ns;
     for (size_t i = 0; i < len; ++i) {
       const FusedTrajectory::Sample& sf = samples[ja + i - j0];
       fwd.world_from_body = sf.world_from_body;
       fwd.p_in_world = sf.p_in_world;
       fwd.v_in_world = sf.v_in_world;
-      NavState tmp = fwd;
-      PropagateImu(imu[ja + i], imu[ja + i + 1], gravity_in_world, &tmp, &phis[i]);
-      noises[i] = NoiseFor(flight.imu.noise, options.imu, Seconds(imu[ja + i + 1].t_ns - imu[ja + i].t_ns));
+      ImuTransition(imu[ja + i], imu[ja + i + 1], fwd, &phis[i]);
       phi_ab = phis[i].After(phi_ab);
+      const int64_t t_end = imu[ja + i + 1].t_ns;
+      if (i + 1 == len || t_end - t_block_b >= block_ns) {
+        noises[i] = NoiseFor(flight.imu.noise, options.imu, Seconds(t_end - t_block_b));
+        t_block_b = t_end;
+      } else {
+        noises[i] = StepNoise();
+      }
     }
     mus[len] = solver.Solve(StateDifference(xs_next, nb.x_pred));
     for (size_t i = len; i-- > 0;) mus[i] = phis[i].ApplyTransposed(mus[i + 1]);
@@ -719,7 +742,8 @@ FusedTrajectory FuseFlight(const Flight& flight, const LocalFrame& frame, const 
     phi_ab.LeftMultiply(&phi_pa);
     const ErrorCovariance ct = solver.Solve(phi_pa);
     ps_next -= pb;
-    pa.noalias() += ct.transpose() * ps_next * ct;
+    const ErrorCovariance dp_ct = ps_next.lazyProduct(ct);
+    pa.noalias() += ct.transpose().lazyProduct(dp_ct);
     ps_next = 0.5 * (pa + pa.transpose());
     xs_next = xs;
     out_nodes[k] = ToNode(imu[ja].t_ns, xs, ps_next, ps_next, na.floor_var_m2);

@@ -22,6 +22,7 @@ std::string Range(const char* name, double v, double lo, bool lo_inclusive, doub
 std::string FusionOptions::Validate() const {
   const std::string checks[] = {
       Range("max_node_interval_s", max_node_interval_s, 0, false, 10.0),
+      Range("covariance_interval_s", covariance_interval_s, 0, true, 1.0),
       Range("imu.gyro_noise_scale", imu.gyro_noise_scale, 1e-3, true),
       Range("imu.accel_noise_scale", imu.accel_noise_scale, 1e-3, true),
       Range("imu.gyro_random_walk_scale", imu.gyro_random_walk_scale, 1e-3, true),

@@ -20,6 +20,12 @@ struct FusionOptions {
   // nodes are smoothed exactly by an adjoint recursion (see fuse_flight.cc),
   // the pose covariance between nodes is interpolated linearly.
   double max_node_interval_s = 0.1;  // s, > 0
+  // The error covariance is propagated over blocks of IMU steps this long
+  // (the product of the steps' exact transitions, with the continuous-time
+  // noise of the whole block added at its end), which is 4x cheaper than
+  // per sample at 200 Hz and changes the covariance by far less than its
+  // own accuracy. 0 = every IMU sample. Blocks never span a node.
+  double covariance_interval_s = 0.02;  // s, >= 0
 
   struct Imu {
     // The continuous-time noise comes from imu0/sensor.yaml (Flight::imu.noise,
