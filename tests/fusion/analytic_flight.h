@@ -28,6 +28,8 @@ struct AnalyticOptions {
   double first_frame_s = 1.0;  // after the IMU start
   double size_m = 80;          // half-width of the figure eight
   double omega_radps = 0.12;   // its angular rate (speed ~10 m/s)
+  double hover_s = 0;          // hover this long first (position fixed)
+  double ramp_s = 0;           // then speed up smoothly over this long
   double height_m = 50;
   double gravity_mps2 = 9.80665;
   bool heading = true;
@@ -55,24 +57,17 @@ class AnalyticFlight {
   int64_t Ns(double t_s) const { return o_.t0_ns + static_cast<int64_t>(std::llround(t_s * 1e9)); }
 
   // A figure eight (so that the body-frame specific force changes and the
-  // accelerometer biases are observable), nose along the track.
-  Eigen::Vector3d Position(double t) const {
-    const double w = o_.omega_radps;
-    return {o_.size_m * std::sin(w * t), 0.4 * o_.size_m * std::sin(2 * w * t),
-            o_.height_m + 2.0 * std::sin(0.3 * t)};
-  }
-  Eigen::Vector3d Velocity(double t) const {
-    const double w = o_.omega_radps;
-    return {o_.size_m * w * std::cos(w * t), 0.8 * o_.size_m * w * std::cos(2 * w * t),
-            0.6 * std::cos(0.3 * t)};
-  }
+  // accelerometer biases are observable), nose along the track, flown along
+  // the path coordinate tau(t): tau = t, or with options.hover_s a hover
+  // (tau = 0) and a smooth start over options.ramp_s.
+  Eigen::Vector3d Position(double t) const { return Path(Tau(t), 0); }
+  Eigen::Vector3d Velocity(double t) const { return Path(Tau(t), 1) * TauDot(t); }
   Eigen::Vector3d Acceleration(double t) const {
-    const double w = o_.omega_radps;
-    return {-o_.size_m * w * w * std::sin(w * t), -1.6 * o_.size_m * w * w * std::sin(2 * w * t),
-            -0.18 * std::sin(0.3 * t)};
+    const double td = TauDot(t);
+    return Path(Tau(t), 2) * td * td + Path(Tau(t), 1) * TauDdot(t);
   }
   Eigen::Quaterniond Attitude(double t) const {
-    const Eigen::Vector3d v = Velocity(t);
+    const Eigen::Vector3d v = Path(Tau(t), 1);  // the tangent, also while hovering
     const double yaw = std::atan2(v.y(), v.x());
     const double roll = 0.05 * std::sin(0.7 * t) - 0.03;
     const double pitch = 0.04 * std::cos(0.5 * t);
@@ -88,6 +83,34 @@ class AnalyticFlight {
   }
 
  private:
+  // d^k/dtau^k of the figure eight.
+  Eigen::Vector3d Path(double tau, int k) const {
+    const double w = o_.omega_radps, a = o_.size_m, b = 0.4 * o_.size_m;
+    const double s1 = std::sin(w * tau), c1 = std::cos(w * tau), s2 = std::sin(2 * w * tau),
+                 c2 = std::cos(2 * w * tau), s3 = std::sin(0.3 * tau), c3 = std::cos(0.3 * tau);
+    if (k == 0) return {a * s1, b * s2, o_.height_m + 2.0 * s3};
+    if (k == 1) return {a * w * c1, 2 * b * w * c2, 0.6 * c3};
+    return {-a * w * w * s1, -4 * b * w * w * s2, -0.18 * s3};
+  }
+  // Path coordinate: 0 while hovering, then a smoothstep ramp of the speed.
+  double Tau(double t) const {
+    const double u = (t - o_.hover_s) / std::max(o_.ramp_s, 1e-9);
+    if (u <= 0) return 0;
+    if (u < 1) return o_.ramp_s * (u * u * u - 0.5 * u * u * u * u);
+    return 0.5 * o_.ramp_s + (t - o_.hover_s - o_.ramp_s);
+  }
+  double TauDot(double t) const {
+    const double u = (t - o_.hover_s) / std::max(o_.ramp_s, 1e-9);
+    if (u <= 0) return 0;
+    if (u < 1) return 3 * u * u - 2 * u * u * u;
+    return 1;
+  }
+  double TauDdot(double t) const {
+    const double u = (t - o_.hover_s) / std::max(o_.ramp_s, 1e-9);
+    if (u <= 0 || u >= 1) return 0;
+    return (6 * u - 6 * u * u) / o_.ramp_s;
+  }
+
   void Build() {
     std::mt19937_64 rng(o_.seed);
     std::normal_distribution<double> n01(0.0, 1.0);

@@ -171,6 +171,40 @@ TEST(FuseAnalyticTest, YawFromTrackWithoutHeading) {
   EXPECT_LT(e.rms_position_m, 0.03);
 }
 
+TEST(FuseAnalyticTest, HoverStartWithoutHeadingWaitsForMotionAndCarriesTheYawBack) {
+  // 4 s hover, 3 s speed-up, no heading: the track yaw is only available
+  // once moving, and is carried back to the start by the gyro.
+  AnalyticOptions ao;
+  ao.heading = false;
+  ao.hover_s = 4;
+  ao.ramp_s = 3;
+  const AnalyticFlight a(ao);
+  ASSERT_LT((a.Position(0) - a.Position(3.9)).norm(), 1e-12);
+  FusionReport report;
+  const FusedTrajectory traj = FuseFlight(a.flight(), a.frame(), Options(a), &report);
+  EXPECT_EQ(report.init_attitude_source, "gravity + GNSS track");
+  EXPECT_THAT(report.warnings, ::testing::Contains(HasSubstr("yaw initialised from GNSS track at")));
+  EXPECT_EQ(traj.start_t_ns(), a.flight().imu.samples.front().t_ns);  // started at once, not when moving
+  // The yaw during the hover is right too (carried back, then smoothed).
+  for (double t : {0.5, 2.0, 3.5}) {
+    EXPECT_THAT(traj.WorldFromBody(a.Ns(t)), orthofuse::testing::PoseNear(a.WorldFromBody(t), 0.03, 0.3))
+        << t;
+  }
+  const Errors e = CameraErrors(a, CameraPriors(a.flight(), traj));
+  EXPECT_LT(e.rms_rotation_deg, 0.3);
+
+  // With a shorter allowed delay the filter starts later instead, and the
+  // frames before that are refused.
+  FusionOptions o = Options(a);
+  o.init.max_yaw_delay_s = 1.0;
+  try {
+    FuseFlight(a.flight(), a.frame(), o, nullptr);
+    FAIL() << "no exception";
+  } catch (const InputError& e) {
+    EXPECT_THAT(e.problem(), HasSubstr("after the first frame"));
+  }
+}
+
 TEST(FuseAnalyticTest, QueriesOutsideTheTrajectoryThrow) {
   const AnalyticFlight a(AnalyticOptions{});
   const FusedTrajectory traj = FuseFlight(a.flight(), a.frame(), Options(a), nullptr);
