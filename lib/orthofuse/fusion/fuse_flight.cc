@@ -46,6 +46,13 @@ std::string Sec(int64_t t_ns) {
 
 double Seconds(int64_t dt_ns) { return 1e-9 * static_cast<double>(dt_ns); }
 
+// A number for a message, with `digits` decimals.
+std::string Num(double v, int digits) {
+  char buf[48];
+  std::snprintf(buf, sizeof(buf), "%.*f", digits, v);
+  return buf;
+}
+
 // A GNSS row prepared for the filter.
 struct Fix {
   int64_t t_ns = 0;
@@ -222,8 +229,7 @@ size_t NearestImuIndex(const std::vector<ImuSample>& imu, int64_t t_ns) {
 }
 
 // Rotation body(j0) <- body(t) by integrating the gyro (zero bias) from
-// sample j0 to t_ns; also the mean over [t(j0), t(j0) + window] of the
-// specific force rotated into body(j0).
+// sample j0 to t_ns.
 Quaterniond IntegrateGyro(const std::vector<ImuSample>& imu, size_t j0, int64_t t_ns) {
   Quaterniond q = Quaterniond::Identity();
   size_t j = j0;
@@ -235,6 +241,8 @@ Quaterniond IntegrateGyro(const std::vector<ImuSample>& imu, size_t j0, int64_t 
   return q.normalized();
 }
 
+// Mean over [t(j0), t(j0) + window] of the specific force rotated into
+// body(j0) by the gyro (zero bias).
 Vector3d MeanSpecificForce(const std::vector<ImuSample>& imu, size_t j0, double window_s) {
   Quaterniond q = Quaterniond::Identity();
   Vector3d sum = imu[j0].accel_mps2;
@@ -332,7 +340,7 @@ Start Initialise(const Flight& flight, const std::vector<Fix>& fixes, const Fusi
       throw InputError(
           gnss_file, 0,
           "cannot initialise the yaw: no dual-antenna heading and the GNSS track never reaches " +
-              std::to_string(o.init.min_track_speed_mps) + " m/s");
+              Num(o.init.min_track_speed_mps, 1) + " m/s");
     }
   }
   if (yaw.t_ns - fixes[f0].t_ns > max_delay_ns) {
@@ -353,7 +361,7 @@ Start Initialise(const Flight& flight, const std::vector<Fix>& fixes, const Fusi
   const Vector3d f = MeanSpecificForce(imu, j0, o.init.gravity_window_s);
   const double g_norm = f.norm();
   if (g_norm < 4.9 || g_norm > 14.7) {
-    Warn(report, "mean specific force at the start is " + std::to_string(g_norm) +
+    Warn(report, "mean specific force at the start is " + Num(g_norm, 2) +
                      " m/s^2, far from gravity: roll and pitch may be wrong");
   }
   const double roll = std::atan2(f.y(), f.z());
@@ -380,7 +388,7 @@ Start Initialise(const Flight& flight, const std::vector<Fix>& fixes, const Fusi
     sigma_v =
         std::hypot(o.init.velocity_sigma_mps, std::hypot(a.sigma_m.norm(), fixes[fb].sigma_m.norm()) / dt);
   } else {
-    Warn(report, "no second GNSS fix within " + std::to_string(3 * o.init.velocity_baseline_s) +
+    Warn(report, "no second GNSS fix within " + Num(3 * o.init.velocity_baseline_s, 2) +
                      " s of the first: initial velocity unknown (0 +- 10 m/s)");
   }
   st.x.p_in_world = a.antenna_in_world - st.x.world_from_body * flight.gnss.lever_arm_m -
@@ -426,7 +434,7 @@ class GnssUpdater {
       ++report_->gating_resets;
       Warn(report_, "GNSS gating reset at " + Sec(fix.t_ns) + ": " + std::to_string(position_streak_) +
                         " consecutive fixes rejected, the filter was re-anchored (innovation " +
-                        std::to_string(y.norm()) + " m)");
+                        Num(y.norm(), 3) + " m)");
       position_streak_ = 0;
     } else {
       if (position_streak_ == 1) streak_start_ns_ = fix.t_ns;
@@ -456,8 +464,7 @@ class GnssUpdater {
       ++report_->heading_used;
       ++report_->gating_resets;
       Warn(report_, "heading gating reset at " + Sec(fix.t_ns) + ": " + std::to_string(heading_streak_) +
-                        " consecutive headings rejected (innovation " + std::to_string(yy(0) / kDegToRad) +
-                        " deg)");
+                        " consecutive headings rejected (innovation " + Num(yy(0) / kDegToRad, 2) + " deg)");
       heading_streak_ = 0;
     } else {
       ++report_->heading_rejected;
@@ -561,8 +568,8 @@ FusedTrajectory FuseFlight(const Flight& flight, const LocalFrame& frame, const 
   }
   const std::vector<Fix> fixes = PrepareFixes(flight, frame, options, gnss_file, report);
   for (const TimeGap& g : report->gnss_gaps) {
-    Warn(report, "GNSS gap of " + std::to_string(g.duration_s()) + " s from " + Sec(g.begin_t_ns) +
-                     ": coasting on the IMU");
+    Warn(report,
+         "GNSS gap of " + Num(g.duration_s(), 2) + " s from " + Sec(g.begin_t_ns) + ": coasting on the IMU");
   }
 
   const Start start = Initialise(flight, fixes, options, gnss_file, report);
@@ -660,7 +667,7 @@ FusedTrajectory FuseFlight(const Flight& flight, const LocalFrame& frame, const 
   report->nodes = static_cast<int>(nodes.size());
   report->forward_seconds = timer.ElapsedSeconds();
   for (const TimeGap& gap : report->imu_gaps) {
-    Warn(report, "IMU gap of " + std::to_string(gap.duration_s()) + " s from " + Sec(gap.begin_t_ns));
+    Warn(report, "IMU gap of " + Num(gap.duration_s(), 3) + " s from " + Sec(gap.begin_t_ns));
   }
   if (fixes.back().t_ns < imu.back().t_ns - static_cast<int64_t>(options.gnss.gap_s * 1e9)) {
     Warn(report, "the last GNSS fix is at " + Sec(fixes.back().t_ns) + ": coasting on the IMU to " +
