@@ -16,6 +16,7 @@
 // scene is unbounded and needs no storage.
 #include <algorithm>
 #include <cmath>
+#include <vector>
 
 #include "orthofuse/sim/random.h"
 #include "orthofuse/sim/simulator.h"
@@ -35,7 +36,7 @@ using internal::ValueNoise;
 
 constexpr double kTreeCellM = 10.0;       // one candidate tree per cell
 constexpr double kMaxTreeRadiusM = 4.0;   // crown radius + shadow offset <= cell
-constexpr double kMaxShadowM = 6.0;       // cap of the cast-shadow offset
+constexpr double kMaxShadowM = 5.5;       // cap of the cast-shadow offset (reach <= cell)
 constexpr double kBuildingCellM = 100.0;  // one candidate building per cell
 constexpr double kHedgeSpacingM = 7.0;
 constexpr double kTrackHalfWidthM = 1.6;
@@ -43,6 +44,7 @@ constexpr double kMarginHalfWidthM = 0.4;
 constexpr double kHedgeMarginHalfWidthM = 2.0;
 constexpr double kRoadHalfWidthM = 3.0;
 constexpr double kShoulderM = 0.8;
+constexpr double kMinFootprintM = 0.003;   // finer footprints are clamped
 
 enum ParcelType { kCrop = 0, kPloughed = 1, kMeadow = 2, kStubble = 3 };
 enum EdgeKind { kPlainEdge = 0, kTrackEdge = 1, kHedgeEdge = 2 };
@@ -71,6 +73,17 @@ struct Parcel {
   int kind_u0 = 0, kind_u1 = 0, kind_v0 = 0, kind_v1 = 0;
   double b_u0 = 0, b_u1 = 0;                  // u of the two band boundaries
   int type = 0;
+};
+
+// Trees and buildings that may touch a region, in a canonical order (by
+// hash) so that compositing does not depend on how they were gathered.
+struct Features {
+  std::vector<Tree> trees;
+  std::vector<Building> buildings;
+  void Clear() {
+    trees.clear();
+    buildings.clear();
+  }
 };
 
 inline Eigen::Vector3f Mix(const Eigen::Vector3f& a, const Eigen::Vector3f& b, float t) {
@@ -130,16 +143,15 @@ struct Scene::Impl {
     return std::abs(v - (road_v0 + road_amp * std::sin(ph))) / std::sqrt(1.0 + slope * slope);
   }
 
-  bool TreeInCell(int64_t ci, int64_t cj, Tree* t) const;
-  bool HedgeTree(int64_t edge, double b_u, int64_t k, Tree* t) const;
+  // Trees (with ground_z only if with_ground: it costs a terrain evaluation).
+  bool TreeInCell(int64_t ci, int64_t cj, Tree* t, bool with_ground) const;
+  bool HedgeTree(int64_t edge, double b_u, int64_t k, Tree* t, bool with_ground) const;
   // Calls f(tree) for every tree whose crown or shadow may reach (x, y).
-  template <typename F>
-  void ForEachTree(double x, double y, const Parcel& parcel, double u, double v, F&& f) const;
+  // Every tree and building whose crown, roof, yard or shadow may reach a
+  // point of the box [xmin, xmax] x [ymin, ymax] grown by `grow_m`.
+  void Gather(double xmin, double xmax, double ymin, double ymax, double grow_m, bool with_ground,
+              Features* out) const;
   bool BuildingInCell(int64_t bi, int64_t bj, Building* b) const;
-  bool FindBuilding(double x, double y, Building* b) const {
-    return BuildingInCell(static_cast<int64_t>(std::floor(x / kBuildingCellM)),
-                          static_cast<int64_t>(std::floor(y / kBuildingCellM)), b);
-  }
 
   static double CrownSemiAxisZ(const Tree& t) { return 0.45 * t.h; }
   double CrownCentreZ(const Tree& t) const { return t.ground_z + t.h - CrownSemiAxisZ(t); }
@@ -148,7 +160,7 @@ struct Scene::Impl {
   bool RaySurface(const Eigen::Vector3d& o, const Eigen::Vector3d& d, double max_t, double t_ground, double* t,
                   SurfaceType* type) const;
   double Crop(double x, double y) const;
-  Eigen::Vector3f Albedo(double x, double y, double fp) const;
+  Eigen::Vector3f Shade(double x, double y, double fp, const Features& features) const;
 };
 
 Scene::Impl::Impl(SceneKind k, uint64_t s) : kind(k), seed(s) {
@@ -220,6 +232,10 @@ double Scene::Impl::Height(double x, double y, double* gx, double* gy) const {
   for (int i = 0; i < num_waves; ++i) {
     const Wave& w = waves[i];
     const double ph = w.kx * x + w.ky * y + w.phase;
+    if (gx == nullptr && gy == nullptr) {
+      h += w.amp * std::sin(ph);
+      continue;
+    }
     h += w.amp * std::sin(ph);
     const double c = w.amp * std::cos(ph);
     dx += c * w.kx;
@@ -267,14 +283,14 @@ Parcel Scene::Impl::FindParcel(double u, double v) const {
   return p;
 }
 
-bool Scene::Impl::TreeInCell(int64_t ci, int64_t cj, Tree* t) const {
+bool Scene::Impl::TreeInCell(int64_t ci, int64_t cj, Tree* t, bool with_ground) const {
   const uint32_t h = HashLattice(ci, cj, s_tree);
   const double p = Unit(h, 0);
-  if (p > 0.6) return false;  // above the densest woods
+  if (p > 0.5) return false;  // above the densest woods
   const double x = (static_cast<double>(ci) + Unit(h, 1)) * kTreeCellM;
   const double y = (static_cast<double>(cj) + Unit(h, 2)) * kTreeCellM;
   const float wood = ValueNoise(x / 140.0, y / 140.0, s_wood);
-  const double density = 0.012 + 0.588 * internal::Smoothstep(0.30f, 0.45f, wood);
+  const double density = 0.03 + 0.47 * internal::Smoothstep(0.30f, 0.45f, wood);
   if (p >= density) return false;
   if (road) {
     double u, v;
@@ -287,11 +303,11 @@ bool Scene::Impl::TreeInCell(int64_t ci, int64_t cj, Tree* t) const {
   t->h = 6.0 + 7.0 * Unit(h, 4);
   t->tint = static_cast<float>(0.8 + 0.4 * Unit(h, 5));
   t->hash = h;
-  t->ground_z = Height(t->x, t->y, nullptr, nullptr);
+  t->ground_z = with_ground ? Height(t->x, t->y, nullptr, nullptr) : 0.0;
   return true;
 }
 
-bool Scene::Impl::HedgeTree(int64_t edge, double b_u, int64_t k, Tree* t) const {
+bool Scene::Impl::HedgeTree(int64_t edge, double b_u, int64_t k, Tree* t, bool with_ground) const {
   const uint32_t h = HashLattice(edge, k, s_tree ^ 0x68e31da4u);
   if (Unit(h, 0) > 0.8) return false;  // gaps in the hedgerow
   const double u = b_u + 1.2 * (Unit(h, 1) - 0.5);
@@ -302,31 +318,62 @@ bool Scene::Impl::HedgeTree(int64_t edge, double b_u, int64_t k, Tree* t) const 
   t->h = 5.0 + 6.0 * Unit(h, 4);
   t->tint = static_cast<float>(0.8 + 0.4 * Unit(h, 5));
   t->hash = h;
-  t->ground_z = Height(t->x, t->y, nullptr, nullptr);
+  t->ground_z = with_ground ? Height(t->x, t->y, nullptr, nullptr) : 0.0;
   return true;
 }
 
-template <typename F>
-void Scene::Impl::ForEachTree(double x, double y, const Parcel& parcel, double /*u*/, double v, F&& f) const {
-  constexpr double kReach = kMaxTreeRadiusM + kMaxShadowM;
-  const int64_t ci = static_cast<int64_t>(std::floor(x / kTreeCellM));
-  const int64_t cj = static_cast<int64_t>(std::floor(y / kTreeCellM));
+void Scene::Impl::Gather(double xmin, double xmax, double ymin, double ymax, double grow_m, bool with_ground,
+                         Features* out) const {
+  out->Clear();
+  // Reach of a tree: crown radius (x1.13 raggedness) or shadow offset + radius.
+  const double reach = kMaxTreeRadiusM * 1.13 + kMaxShadowM + grow_m;
   Tree t;
-  for (int64_t dj = -1; dj <= 1; ++dj) {
-    for (int64_t di = -1; di <= 1; ++di) {
-      if (TreeInCell(ci + di, cj + dj, &t)) f(t);
+  const int64_t ci0 = static_cast<int64_t>(std::floor((xmin - reach) / kTreeCellM));
+  const int64_t ci1 = static_cast<int64_t>(std::floor((xmax + reach) / kTreeCellM));
+  const int64_t cj0 = static_cast<int64_t>(std::floor((ymin - reach) / kTreeCellM));
+  const int64_t cj1 = static_cast<int64_t>(std::floor((ymax + reach) / kTreeCellM));
+  for (int64_t cj = cj0; cj <= cj1; ++cj) {
+    for (int64_t ci = ci0; ci <= ci1; ++ci) {
+      if (TreeInCell(ci, cj, &t, with_ground)) out->trees.push_back(t);
     }
   }
-  auto hedge = [&](int64_t edge, double b_u, double du) {
-    if (du > kReach + 1.0) return;
-    const int64_t k0 = static_cast<int64_t>(std::floor((v - kReach) / kHedgeSpacingM)) - 1;
-    const int64_t k1 = static_cast<int64_t>(std::floor((v + kReach) / kHedgeSpacingM)) + 1;
-    for (int64_t k = k0; k <= k1; ++k) {
-      if (HedgeTree(edge, b_u, k, &t)) f(t);
+  // Hedgerows: band boundaries within reach of the box (in the field frame).
+  double umin = 1e300, umax = -1e300, vmin = 1e300, vmax = -1e300;
+  for (double x : {xmin, xmax}) {
+    for (double y : {ymin, ymax}) {
+      double u, v;
+      ToField(x, y, &u, &v);
+      umin = std::min(umin, u);
+      umax = std::max(umax, u);
+      vmin = std::min(vmin, v);
+      vmax = std::max(vmax, v);
     }
-  };
-  if (parcel.kind_u0 == kHedgeEdge) hedge(parcel.edge_u0, parcel.b_u0, parcel.du0);
-  if (parcel.kind_u1 == kHedgeEdge) hedge(parcel.edge_u1, parcel.b_u1, parcel.du1);
+  }
+  umin -= reach + 1.0;
+  umax += reach + 1.0;
+  vmin -= reach + 1.0;
+  vmax += reach + 1.0;
+  for (int64_t i = static_cast<int64_t>(std::floor(umin / band_w)) - 1;
+       i <= static_cast<int64_t>(std::floor(umax / band_w)) + 1; ++i) {
+    const double b_u = BandBoundary(i);
+    if (b_u < umin || b_u > umax || UEdgeKind(i) != kHedgeEdge) continue;
+    for (int64_t k = static_cast<int64_t>(std::floor(vmin / kHedgeSpacingM)) - 1;
+         k <= static_cast<int64_t>(std::floor(vmax / kHedgeSpacingM)) + 1; ++k) {
+      if (HedgeTree(i, b_u, k, &t, with_ground)) out->trees.push_back(t);
+    }
+  }
+  std::sort(out->trees.begin(), out->trees.end(), [](const Tree& a, const Tree& b) {
+    return a.hash != b.hash ? a.hash < b.hash : (a.x != b.x ? a.x < b.x : a.y < b.y);
+  });
+  // Buildings (with yard and shadow) stay inside their own cell.
+  Building bd;
+  for (int64_t bj = static_cast<int64_t>(std::floor((ymin - grow_m) / kBuildingCellM));
+       bj <= static_cast<int64_t>(std::floor((ymax + grow_m) / kBuildingCellM)); ++bj) {
+    for (int64_t bi = static_cast<int64_t>(std::floor((xmin - grow_m) / kBuildingCellM));
+         bi <= static_cast<int64_t>(std::floor((xmax + grow_m) / kBuildingCellM)); ++bi) {
+      if (BuildingInCell(bi, bj, &bd)) out->buildings.push_back(bd);
+    }
+  }
 }
 
 bool Scene::Impl::BuildingInCell(int64_t bi, int64_t bj, Building* b) const {
@@ -355,20 +402,18 @@ bool Scene::Impl::BuildingInCell(int64_t bi, int64_t bj, Building* b) const {
 double Scene::Impl::Surface(double x, double y, SurfaceType* type) const {
   double top = Height(x, y, nullptr, nullptr);
   SurfaceType what = SurfaceType::kGround;
-  double u, v;
-  ToField(x, y, &u, &v);
-  const Parcel parcel = FindParcel(u, v);
-  ForEachTree(x, y, parcel, u, v, [&](const Tree& t) {
+  thread_local Features features;
+  Gather(x, x, y, y, 0.0, true, &features);
+  for (const Tree& t : features.trees) {
     const double d2 = (x - t.x) * (x - t.x) + (y - t.y) * (y - t.y);
-    if (d2 >= t.r * t.r) return;
+    if (d2 >= t.r * t.r) continue;
     const double z = CrownCentreZ(t) + CrownSemiAxisZ(t) * std::sqrt(1.0 - d2 / (t.r * t.r));
     if (z > top) {
       top = z;
       what = SurfaceType::kCanopy;
     }
-  });
-  Building b;
-  if (FindBuilding(x, y, &b)) {
+  }
+  for (const Building& b : features.buildings) {
     const double z = RoofZ(b, x, y);
     if (z > top) {
       top = z;
@@ -419,7 +464,7 @@ bool Scene::Impl::RaySurface(const Eigen::Vector3d& o, const Eigen::Vector3d& d,
   Tree t;
   for (int64_t cj = cj0; cj <= cj1; ++cj) {
     for (int64_t ci = ci0; ci <= ci1; ++ci) {
-      if (TreeInCell(ci, cj, &t)) test_tree(t);
+      if (TreeInCell(ci, cj, &t, true)) test_tree(t);
     }
   }
   // Hedgerow trees along band boundaries crossing the corridor's field-frame box.
@@ -434,7 +479,7 @@ bool Scene::Impl::RaySurface(const Eigen::Vector3d& o, const Eigen::Vector3d& d,
     if (b_u < umin || b_u > umax || UEdgeKind(i) != kHedgeEdge) continue;
     for (int64_t k = static_cast<int64_t>(std::floor(vmin / kHedgeSpacingM)) - 1;
          k <= static_cast<int64_t>(std::floor(vmax / kHedgeSpacingM)) + 1; ++k) {
-      if (HedgeTree(i, b_u, k, &t)) test_tree(t);
+      if (HedgeTree(i, b_u, k, &t, true)) test_tree(t);
     }
   }
   // Buildings: march the corridor inside each building's rectangle.
@@ -503,8 +548,7 @@ double Scene::Impl::Crop(double x, double y) const {
   }
 }
 
-Eigen::Vector3f Scene::Impl::Albedo(double x, double y, double fp) const {
-  fp = std::max(fp, 0.003);
+Eigen::Vector3f Scene::Impl::Shade(double x, double y, double fp, const Features& features) const {
   double u, v;
   ToField(x, y, &u, &v);
   const Parcel p = FindParcel(u, v);
@@ -595,12 +639,13 @@ Eigen::Vector3f Scene::Impl::Albedo(double x, double y, double fp) const {
     }
   }
 
-  // Fine texture (soil, leaves, gravel): 6 octaves from 3.2 m to 0.1 m.
-  col *= 1.0f + 2.0f * tex_amp * Fbm(x, y, fp, 3.2, 6, 0.8f, s_tex + 31u);
+  // Texture (soil, plants, gravel): 3.2-0.8 m patches and 0.8-0.1 m grain,
+  // the grain with ~8 % linear (~3.5 % sRGB) contrast: features at 3.5 cm GSD.
+  col *= 1.0f + tex_amp * (0.8f * Fbm(x, y, fp, 3.2, 3, 0.8f, s_tex + 31u) +
+                           4.0f * Fbm(x, y, fp, 0.8, 4, 0.9f, s_tex + 37u));
 
   // Buildings: gravel yard, cast shadow, gable roof with tiles and a ridge.
-  Building b;
-  if (FindBuilding(x, y, &b)) {
+  for (const Building& b : features.buildings) {
     const double ex = x - b.cx, ey = y - b.cy;
     const double lx = b.cos_a * ex + b.sin_a * ey, ly = -b.sin_a * ex + b.cos_a * ey;
     const double yard = std::min(b.half_len + 4.0 - std::abs(lx), b.half_wid + 4.0 - std::abs(ly));
@@ -608,10 +653,15 @@ Eigen::Vector3f Scene::Impl::Albedo(double x, double y, double fp) const {
     if (ycov > 0) {
       col = Mix(col, Eigen::Vector3f(0.17f, 0.16f, 0.14f) *
                          (1.0f + 0.3f * Fbm(x, y, fp, 0.8, 3, 0.8f, s_tex + 41u)), ycov);
+      // Shadow: the footprint swept along the shadow offset (5 samples).
       const double off = std::min(b.ridge_h * shadow_per_m, kMaxShadowM);
-      const double sx = ex + off * sun_xy.x(), sy = ey + off * sun_xy.y();
-      const double slx = b.cos_a * sx + b.sin_a * sy, sly = -b.sin_a * sx + b.cos_a * sy;
-      const float scov = EdgeCoverage(std::min(b.half_len - std::abs(slx), b.half_wid - std::abs(sly)), fp);
+      float scov = 0;
+      for (int k = 1; k <= 5; ++k) {
+        const double sx = ex + 0.2 * k * off * sun_xy.x(), sy = ey + 0.2 * k * off * sun_xy.y();
+        const double slx = b.cos_a * sx + b.sin_a * sy, sly = -b.sin_a * sx + b.cos_a * sy;
+        scov = std::max(scov, EdgeCoverage(std::min(b.half_len - std::abs(slx), b.half_wid - std::abs(sly)),
+                                           std::max(fp, 0.15)));
+      }
       col *= 1.0f - 0.55f * scov;
       const float rcov = EdgeCoverage(std::min(b.half_len - std::abs(lx), b.half_wid - std::abs(ly)), fp);
       if (rcov > 0) {
@@ -631,25 +681,32 @@ Eigen::Vector3f Scene::Impl::Albedo(double x, double y, double fp) const {
   }
 
   // Trees: shadows first, then crowns (flat on the ground).
-  Tree trees[32];
-  int n = 0;
-  ForEachTree(x, y, p, u, v, [&](const Tree& t) {
-    if (n < 32) trees[n++] = t;
-  });
+  const std::vector<Tree>& trees = features.trees;
+  const int n = static_cast<int>(trees.size());
   if (n > 0) {
+    // The crown's shadow is swept from below the crown (its bottom, 0.1 h)
+    // to the offset of its top: a capsule with a soft, ragged edge.
     float shadow = 0;
+    const double soft = std::max(fp, 0.25);
     for (int i = 0; i < n; ++i) {
       const Tree& t = trees[i];
       const double off = std::min(t.h * shadow_per_m, kMaxShadowM);
-      const double sx = t.x - off * sun_xy.x() - x, sy = t.y - off * sun_xy.y() - y;
-      shadow = std::max(shadow, EdgeCoverage(1.05 * t.r - std::sqrt(sx * sx + sy * sy), fp));
+      const double ax = t.x - 0.1 * off * sun_xy.x(), ay = t.y - 0.1 * off * sun_xy.y();
+      const double bx = -0.9 * off * sun_xy.x(), by = -0.9 * off * sun_xy.y();  // segment a -> a + b
+      const double px = x - ax, py = y - ay;
+      const double s = std::clamp((px * bx + py * by) / (bx * bx + by * by + 1e-12), 0.0, 1.0);
+      const double qx = px - s * bx, qy = py - s * by;
+      if (qx * qx + qy * qy > (1.3 * t.r + soft) * (1.3 * t.r + soft)) continue;
+      const double dist = std::sqrt(qx * qx + qy * qy);
+      const double r_eff = t.r * (0.95 + 0.12 * ValueNoise(x / 0.9, y / 0.9, t.hash + 7u));
+      shadow = std::max(shadow, EdgeCoverage(r_eff - dist, soft));
     }
     col *= 1.0f - 0.5f * shadow;
     for (int i = 0; i < n; ++i) {
       const Tree& t = trees[i];
       const double dx = x - t.x, dy = y - t.y;
+      if (dx * dx + dy * dy > (t.r * 1.25 + fp) * (t.r * 1.25 + fp)) continue;
       const double d = std::sqrt(dx * dx + dy * dy);
-      if (d > t.r * 1.25 + fp) continue;
       const double r_eff = t.r * (1.0 + 0.13 * ValueNoise(x / 0.9, y / 0.9, t.hash));
       const float cov = EdgeCoverage(r_eff - d, fp);
       if (cov <= 0) continue;
@@ -676,7 +733,26 @@ uint64_t Scene::seed() const { return impl_->seed; }
 double Scene::GroundHeight(double x, double y) const { return impl_->Height(x, y, nullptr, nullptr); }
 double Scene::SurfaceHeight(double x, double y) const { return impl_->Surface(x, y, nullptr); }
 Eigen::Vector3f Scene::Albedo(double x, double y, double footprint_m) const {
-  return impl_->Albedo(x, y, footprint_m);
+  thread_local Features features;
+  const double fp = std::max(footprint_m, kMinFootprintM);
+  impl_->Gather(x, x, y, y, fp, false, &features);
+  return impl_->Shade(x, y, fp, features);
+}
+
+void Scene::AlbedoBatch(const double* x, const double* y, const double* footprint_m, size_t n,
+                        Eigen::Vector3f* out) const {
+  if (n == 0) return;
+  double xmin = x[0], xmax = x[0], ymin = y[0], ymax = y[0], fp_max = kMinFootprintM;
+  for (size_t i = 0; i < n; ++i) {
+    xmin = std::min(xmin, x[i]);
+    xmax = std::max(xmax, x[i]);
+    ymin = std::min(ymin, y[i]);
+    ymax = std::max(ymax, y[i]);
+    fp_max = std::max(fp_max, footprint_m[i]);
+  }
+  thread_local Features features;
+  impl_->Gather(xmin, xmax, ymin, ymax, fp_max, false, &features);
+  for (size_t i = 0; i < n; ++i) out[i] = impl_->Shade(x[i], y[i], std::max(footprint_m[i], kMinFootprintM), features);
 }
 double Scene::CropHeight(double x, double y) const { return impl_->Crop(x, y); }
 double Scene::FieldAzimuthRad() const { return impl_->field_az; }

@@ -119,6 +119,11 @@ class Scene {
   // Linear RGB albedo in [0, 1] at (x, y), prefiltered for a sampling
   // footprint of `footprint_m` (anti-aliasing).
   Eigen::Vector3f Albedo(double x, double y, double footprint_m) const;
+  // Albedo of n points at once: the same values as n Albedo() calls, but
+  // trees and buildings are looked up once for the points' bounding box, so
+  // it is much faster for points close together (an image tile).
+  void AlbedoBatch(const double* x, const double* y, const double* footprint_m, size_t n,
+                   Eigen::Vector3f* out) const;
   // Crop canopy height above ground in crop parcels (m), else 0. Not part of
   // SurfaceHeight: the radar sees it as vegetation returns.
   double CropHeight(double x, double y) const;

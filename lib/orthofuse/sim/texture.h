@@ -28,10 +28,13 @@ inline float ValueNoise(double x, double y, uint32_t seed) {
   tx = tx * tx * tx * (tx * (tx * 6.0f - 15.0f) + 10.0f);
   ty = ty * ty * ty * (ty * (ty * 6.0f - 15.0f) + 10.0f);
   constexpr float kScale = 2.0f / 16777216.0f;
-  const float v00 = (HashLattice(ix, iy, seed) >> 8) * kScale - 1.0f;
-  const float v10 = (HashLattice(ix + 1, iy, seed) >> 8) * kScale - 1.0f;
-  const float v01 = (HashLattice(ix, iy + 1, seed) >> 8) * kScale - 1.0f;
-  const float v11 = (HashLattice(ix + 1, iy + 1, seed) >> 8) * kScale - 1.0f;
+  // One murmur finaliser per corner over a linear combination of the indices.
+  const uint32_t hx0 = static_cast<uint32_t>(ix) * 0x8DA6B343u, hx1 = hx0 + 0x8DA6B343u;
+  const uint32_t hy0 = static_cast<uint32_t>(iy) * 0xD8163841u ^ seed, hy1 = (static_cast<uint32_t>(iy) + 1u) * 0xD8163841u ^ seed;
+  const float v00 = (Fmix32(hx0 ^ hy0) >> 8) * kScale - 1.0f;
+  const float v10 = (Fmix32(hx1 ^ hy0) >> 8) * kScale - 1.0f;
+  const float v01 = (Fmix32(hx0 ^ hy1) >> 8) * kScale - 1.0f;
+  const float v11 = (Fmix32(hx1 ^ hy1) >> 8) * kScale - 1.0f;
   const float a = v00 + (v10 - v00) * tx;
   const float b = v01 + (v11 - v01) * tx;
   return a + (b - a) * ty;
