@@ -162,7 +162,7 @@ void SimulateGnss(const SimOptions& o, const FlightPlan& plan, Flight* flight, T
       const Eigen::Vector3d x_axis = s.world_from_body * Eigen::Vector3d::UnitX();
       const double yaw_deg = std::atan2(x_axis.y(), x_axis.x()) / kDeg;
       g.heading_deg = WrapDeg360(90.0 - yaw_deg + e_heading);
-      g.sigma_heading_deg = in_float ? 0.4 : 0.25;
+      g.sigma_heading_deg = in_float ? 0.45 : 0.3;
     } else {
       g.heading_deg = g.sigma_heading_deg = kNan;
     }
@@ -255,7 +255,9 @@ void SimulateRadar(const SimOptions& o, const FlightPlan& plan, const Scene& sce
       const double range = p_r.norm() + rng.Normal(0.06);
       const double m_az = std::atan2(p_r.x(), p_r.z()) + rng.Normal(0.5 * kDeg);
       const double m_el = std::atan2(p_r.y(), p_r.z()) + rng.Normal(0.5 * kDeg);
+      // The radar reports only inside its FOV and range window.
       if (range < radar.min_range_m || range > radar.max_range_m) continue;
+      if (std::abs(m_az) > half_az || std::abs(m_el) > half_el) continue;
       const Eigen::Vector3d q = range * Eigen::Vector3d(std::tan(m_az), std::tan(m_el), 1.0).normalized();
       RadarPoint rp;
       rp.x = static_cast<float>(q.x());

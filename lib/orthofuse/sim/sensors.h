@@ -24,8 +24,9 @@ void SimulateImu(const SimOptions& options, const FlightPlan& plan, Flight* flig
 //    m; reported (1.53, 1.53, 2.55) m, fix 1.
 //  Dropout (both modes, gnss_dropout_s in the middle of strip 1, or late in
 //    strip 0 for single-strip flights): fix 0, NaN position and heading.
-//  Heading: white 0.25 deg + Gauss-Markov 0.05 deg (tau 100 s); reported
-//    0.25 deg (0.4 deg in RTK float); NaN when options.heading is false.
+//  Heading: white 0.25 deg (0.35 in RTK float) + Gauss-Markov 0.05 deg
+//    (tau 100 s); reported 0.3 deg (0.45 in RTK float), conservative like
+//    real receivers; NaN when options.heading is false.
 void SimulateGnss(const SimOptions& options, const FlightPlan& plan, Flight* flight, Truth* truth);
 
 // 20 Hz radar scans of ~radar_points_per_scan points: 6 % clutter (uniform

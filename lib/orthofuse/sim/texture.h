@@ -41,9 +41,13 @@ inline float ValueNoise(double x, double y, uint32_t seed) {
 }
 
 // Weight of a noise octave of wavelength lambda sampled with footprint fp:
-// 1 for lambda >= 3 fp, fading to 0 at lambda <= 1.5 fp (prefiltering).
+// the response of a box pixel of width fp to that wavelength, sinc(fp /
+// lambda), and 0 below lambda = fp (past its first zero).
 inline float OctaveWeight(double lambda_m, double footprint_m) {
-  return std::clamp(static_cast<float>((lambda_m / footprint_m - 1.5) / 1.5), 0.0f, 1.0f);
+  const double x = footprint_m / lambda_m;
+  if (x >= 1.0) return 0.0f;
+  if (x < 1e-6) return 1.0f;
+  return static_cast<float>(std::sin(M_PI * x) / (M_PI * x));
 }
 
 // Fractal (fBm) value noise: `octaves` octaves from wavelength lambda_max_m
