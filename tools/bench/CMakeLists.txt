@@ -1,3 +1,7 @@
 # Benchmarks: programs that print figures (never run by ctest).
 add_executable(reader_bench reader_bench.cc)
 target_link_libraries(reader_bench PRIVATE orthofuse::sensor opencv_imgcodecs)
+
+# Simulator: Simulate() and RenderFrame() timings.
+add_executable(sim_bench sim_bench.cc)
+target_link_libraries(sim_bench PRIVATE orthofuse::sim OpenMP::OpenMP_CXX)

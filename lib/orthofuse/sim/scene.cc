@@ -442,7 +442,13 @@ bool Scene::Impl::RaySurface(const Eigen::Vector3d& o, const Eigen::Vector3d& d,
   const Eigen::Vector3d pa = o + t_a * d, pb = o + t_ground * d;
   const double xmin = std::min(pa.x(), pb.x()), xmax = std::max(pa.x(), pb.x());
   const double ymin = std::min(pa.y(), pb.y()), ymax = std::max(pa.y(), pb.y());
-  auto test_tree = [&](const Tree& t) {
+  const double sx = pb.x() - pa.x(), sy = pb.y() - pa.y(), s2 = sx * sx + sy * sy;
+  auto test_tree = [&](Tree t) {
+    // Cheap 2D rejection first: the crown must reach the corridor's trace.
+    const double f = s2 > 0 ? std::clamp(((t.x - pa.x()) * sx + (t.y - pa.y()) * sy) / s2, 0.0, 1.0) : 0.0;
+    const double qx = pa.x() + f * sx - t.x, qy = pa.y() + f * sy - t.y;
+    if (qx * qx + qy * qy > t.r * t.r) return;
+    t.ground_z = Height(t.x, t.y, nullptr, nullptr);
     const double c = CrownSemiAxisZ(t);
     const Eigen::Vector3d inv(1.0 / t.r, 1.0 / t.r, 1.0 / c);
     const Eigen::Vector3d oc = (o - Eigen::Vector3d(t.x, t.y, CrownCentreZ(t))).cwiseProduct(inv);
@@ -464,7 +470,7 @@ bool Scene::Impl::RaySurface(const Eigen::Vector3d& o, const Eigen::Vector3d& d,
   Tree t;
   for (int64_t cj = cj0; cj <= cj1; ++cj) {
     for (int64_t ci = ci0; ci <= ci1; ++ci) {
-      if (TreeInCell(ci, cj, &t, true)) test_tree(t);
+      if (TreeInCell(ci, cj, &t, false)) test_tree(t);
     }
   }
   // Hedgerow trees along band boundaries crossing the corridor's field-frame box.
@@ -479,7 +485,7 @@ bool Scene::Impl::RaySurface(const Eigen::Vector3d& o, const Eigen::Vector3d& d,
     if (b_u < umin || b_u > umax || UEdgeKind(i) != kHedgeEdge) continue;
     for (int64_t k = static_cast<int64_t>(std::floor(vmin / kHedgeSpacingM)) - 1;
          k <= static_cast<int64_t>(std::floor(vmax / kHedgeSpacingM)) + 1; ++k) {
-      if (HedgeTree(i, b_u, k, &t, true)) test_tree(t);
+      if (HedgeTree(i, b_u, k, &t, false)) test_tree(t);
     }
   }
   // Buildings: march the corridor inside each building's rectangle.
