@@ -1,7 +1,7 @@
 # tests for sim
 orthofuse_add_test(sim_test
   SRCS scene_test.cc simulator_test.cc sensors_test.cc render_test.cc sim_io_test.cc
-  DEPS orthofuse_testing_sim orthofuse::sim orthofuse::sensor opencv_imgproc opencv_imgcodecs)
+  DEPS orthofuse_testing_sim orthofuse::sim orthofuse::sensor opencv_imgproc opencv_imgcodecs OpenMP::OpenMP_CXX)
 
 # The 'simulate' subcommand, compiled in (no need to link the whole CLI).
 orthofuse_add_test(cmd_simulate_test

@@ -3,7 +3,9 @@
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
+#include <omp.h>
 
+#include <algorithm>
 #include <cmath>
 
 #include "orthofuse/util/error.h"
@@ -88,6 +90,28 @@ TEST(SimulateTest, SameSeedSameDataDifferentSeedDifferentData) {
   EXPECT_NE(a.flight.imu.samples[10].accel_mps2, c.flight.imu.samples[10].accel_mps2);
   EXPECT_NE(a.truth.world_from_cam[0].translation, c.truth.world_from_cam[0].translation);
   EXPECT_NE(a.flight.radar->points[5].x, c.flight.radar->points[5].x);
+}
+
+// Parallel parts (radar scans, pixels) must not depend on the thread count.
+TEST(SimulateTest, ResultsDoNotDependOnTheNumberOfThreads) {
+  SmallFlightSpec spec;
+  spec.frames = 4;
+  spec.width = 160;
+  spec.height = 90;
+  const int threads = omp_get_max_threads();
+  omp_set_num_threads(1);
+  const SimulatedFlight one = SmallFlight(spec);
+  const cv::Mat img_one = RenderFrame(one, 2);
+  omp_set_num_threads(std::max(2, threads));
+  const SimulatedFlight many = SmallFlight(spec);
+  const cv::Mat img_many = RenderFrame(many, 2);
+  omp_set_num_threads(threads);
+  ASSERT_EQ(one.flight.radar->points.size(), many.flight.radar->points.size());
+  for (size_t i = 0; i < one.flight.radar->points.size(); ++i) {
+    ASSERT_EQ(one.flight.radar->points[i].z, many.flight.radar->points[i].z);
+  }
+  EXPECT_EQ(one.truth.grid_height_m, many.truth.grid_height_m);
+  EXPECT_EQ(cv::norm(img_one, img_many, cv::NORM_INF), 0.0);
 }
 
 // The default road flight: 84 frames on 2 strips, 8 m apart along track,

@@ -164,7 +164,7 @@ struct Scene::Impl {
 };
 
 Scene::Impl::Impl(SceneKind k, uint64_t s) : kind(k), seed(s) {
-  const uint64_t base = internal::SubSeed(s, internal::kStreamScene);
+  const uint64_t base = internal::SubSeed(s, internal::kStreamScene, static_cast<uint64_t>(k));
   auto sub = [&](uint64_t i) { return static_cast<uint32_t>(internal::Mix64(base + i)); };
   s_terrain = sub(1);
   s_band = sub(2);
