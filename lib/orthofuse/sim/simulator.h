@@ -42,7 +42,31 @@
 // quintic B-spline in position (knots 0.25 s) and in roll/pitch/yaw (knots
 // 0.1 s), so velocity, acceleration and body rates are analytic and the IMU
 // truth (f = R_wb^T (a_w - g_w), g_w = (0, 0, -9.80665)) is exact. Sensor
-// data span [first frame - 2.5 s, last frame + 2.5 s].
+// data span [first frame - 2.5 s, last frame + 2.5 s]; the clock starts at
+// 1.7e18 ns (Unix time in 2023).
+//
+// Sensors (sensors.h has the details):
+//  - Camera: fx = 1430 px * width / 1920 (3.5 cm GSD at 50 m for 1920 px),
+//    principal point ~centre, k1 -0.08, k2 0.02, p1 1e-4, p2 -2e-4.
+//  - IMU: the ImuNoise defaults of sensor/flight.h (white noise
+//    density * sqrt(rate), bias random walks), initial biases N(0, 0.002
+//    rad/s) and N(0, 0.05 m/s^2) per axis; Truth has the bias per sample.
+//  - GNSS: RTK fixed ~1 cm horizontal / 2 cm vertical (reported 1.2 / 2.0 cm),
+//    a float stretch of rtk_float_s (fix 5, ~15-25 cm, reported 25-40 cm) in
+//    strip 0, an outage of gnss_dropout_s (fix 0, NaN rows) in strip 1;
+//    single: fix 1, 1.5 m / 2.5 m Gauss-Markov (tau 60 s). Heading ~0.25 deg
+//    (reported 0.3 deg). Truth has the true error of every row.
+//  - Radar: 20 Hz scans of radar_points_per_scan rays uniform in (azimuth,
+//    elevation); ground / tree-crown / roof / crop returns, ~6 % clutter, ~4 %
+//    multipath (below the ground), range noise 6 cm, angle noise 0.5 deg,
+//    doppler = radial velocity + 5 cm/s noise. Truth labels every point.
+// Rendering (RenderFrame): exact rays on an 8 px grid (distortion, terrain
+// intersection) interpolated per pixel, Albedo prefiltered by the pixel
+// footprint, per-frame exposure gain (+-15 %), vignetting 0.4 + 0.6 cos^4,
+// shot + read noise, sRGB, 8 bit. ~0.5 s per 1920x1080 frame on 2 cores.
+//
+// Unit tests: tests/testing/synthetic_flight.h (testing::SmallFlight) builds
+// small flights (320x180 frames, same geometry) in memory.
 //
 //   sim::SimOptions opt;  opt.scene = sim::SceneKind::kRoad;  opt.seed = 7;
 //   sim::SimulatedFlight s = sim::Simulate(opt);        // sensors + truth, no pixels
@@ -79,14 +103,14 @@ struct SimOptions {
   GnssMode gnss = GnssMode::kRtk;
   bool radar = true;            // write radar0
   bool heading = true;          // dual-antenna heading in gnss0
-  double speed_mps = 10.0;
-  double agl_m = 50.0;          // nominal height above ground
-  double trigger_distance_m = 8.0;
-  double imu_rate_hz = 200.0;
-  double gnss_rate_hz = 10.0;
-  double radar_rate_hz = 20.0;
-  int radar_points_per_scan = 250;
-  double jpeg_quality = 92;     // 0..100
+  double speed_mps = 10.0;       // m/s on the strips (turns are flown slower)
+  double agl_m = 50.0;          // nominal height above ground, m
+  double trigger_distance_m = 8.0;  // m travelled between frames on a strip
+  double imu_rate_hz = 200.0;   // Hz
+  double gnss_rate_hz = 10.0;   // Hz
+  double radar_rate_hz = 20.0;  // Hz
+  int radar_points_per_scan = 250;  // rays per scan (a few are lost: out of range / FOV)
+  double jpeg_quality = 92;     // 1..100
   GeodeticPoint origin{45.0500, 7.6000, 260.0};  // world origin; ellipsoidal height
   int frames_per_strip = 0;     // 0: scene default (road 42, hill 37, flat 40)
   double side_overlap = 0.65;   // 0..0.9, between neighbouring strips
