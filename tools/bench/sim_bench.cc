@@ -2,11 +2,13 @@
 //
 //   sim_bench [--frames N] [--render K]
 // prints the time to simulate the default road (84 frames) and hill (222
-// frames) flights, and the wall time per rendered 1920x1080 and 480x270
-// frame (median of K frames, all cores) plus the single-core Albedo cost.
+// frames) flights, and the wall and CPU time per rendered 1920x1080 and
+// 480x270 frame (median of K frames, all cores) plus the single-core cost of
+// one Scene::Albedo call. CPU time does not depend on the machine's load.
 #include <omp.h>
 
 #include <algorithm>
+#include <ctime>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -38,10 +40,11 @@ int main(int argc, char** argv) {
     o.scene = kind;
     o.num_frames = kind == sim::SceneKind::kRoad ? 84 : 222;
     Timer t;
+    const std::clock_t c0 = std::clock();
     const sim::SimulatedFlight s = sim::Simulate(o);
-    const double t_sim = t.ElapsedSeconds();
-    std::printf("simulate %s %d frames: %.2f s (%.0f s of flight, %zu radar points)\n", sim::SceneKindName(kind),
-                o.num_frames, t_sim, (s.truth.body_t_ns.back() - s.truth.body_t_ns.front()) * 1e-9,
+    const double t_sim = t.ElapsedSeconds(), cpu_sim = static_cast<double>(std::clock() - c0) / CLOCKS_PER_SEC;
+    std::printf("simulate %s %d frames: %.2f s wall, %.2f s CPU (%.0f s of flight, %zu radar points)\n",
+                sim::SceneKindName(kind), o.num_frames, t_sim, cpu_sim, (s.truth.body_t_ns.back() - s.truth.body_t_ns.front()) * 1e-9,
                 s.flight.radar ? s.flight.radar->points.size() : size_t{0});
     if (kind != sim::SceneKind::kRoad) continue;
     for (const auto& size : std::vector<std::pair<int, int>>{{1920, 1080}, {480, 270}}) {
@@ -50,13 +53,16 @@ int main(int argc, char** argv) {
       ro.height = size.second;
       ro.radar = false;
       const sim::SimulatedFlight rs = sim::Simulate(ro);
-      std::vector<double> times;
+      std::vector<double> times, cpu;
       for (int k = 0; k < render; ++k) {
         Timer tr;
+        const std::clock_t c0 = std::clock();
         const cv::Mat img = sim::RenderFrame(rs, static_cast<size_t>(k * 7) % rs.truth.world_from_cam.size());
+        cpu.push_back(static_cast<double>(std::clock() - c0) / CLOCKS_PER_SEC);
         times.push_back(tr.ElapsedSeconds());
       }
-      std::printf("render %dx%d: %.3f s per frame (median of %d)\n", size.first, size.second, Median(times), render);
+      std::printf("render %dx%d: %.3f s wall, %.3f s CPU (all threads) per frame (median of %d)\n", size.first,
+                  size.second, Median(times), Median(cpu), render);
     }
     // Single-core Albedo (point evaluation, the evaluation API).
     Timer ta;
