@@ -28,6 +28,10 @@ int RunSimulate(int argc, char** argv) {
   p.Flag("--no-radar", "do not write radar0");
   p.Flag("--no-heading", "no dual-antenna heading in gnss0");
   p.Option("--jpeg-quality", "Q", "JPEG quality 1..100", "92");
+  p.Option("--frames-per-strip", "N", "frames per strip (0: scene default, road 42, hill 37, flat 40)", "0");
+  p.Option("--radar-points", "N", "radar points per scan", "250");
+  p.Option("--rtk-float-s", "S", "length of the RTK float stretch (rtk mode; 0 = none)", "12");
+  p.Option("--dropout-s", "S", "length of the GNSS outage (0 = none)", "3");
   if (!p.Parse(argc, argv)) return p.exit_code();
 
   if (!p.Has("--out") || p.Get("--out").empty()) throw UsageError{"--out DIR is required"};
@@ -50,6 +54,10 @@ int RunSimulate(int argc, char** argv) {
   options.radar = !p.Has("--no-radar");
   options.heading = !p.Has("--no-heading");
   options.jpeg_quality = p.GetDouble("--jpeg-quality", 1, 100);
+  options.frames_per_strip = static_cast<int>(p.GetInt("--frames-per-strip", 0, 200000));
+  options.radar_points_per_scan = static_cast<int>(p.GetInt("--radar-points", 1, 100000));
+  options.rtk_float_s = p.GetDouble("--rtk-float-s", 0, 600);
+  options.gnss_dropout_s = p.GetDouble("--dropout-s", 0, 600);
 
   const Timer timer;
   const sim::SimulatedFlight s = sim::Simulate(options);
