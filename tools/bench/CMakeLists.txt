@@ -1,5 +1,11 @@
 # Benchmarks: programs that print figures (never run by ctest).
 add_executable(reader_bench reader_bench.cc)
 target_link_libraries(reader_bench PRIVATE orthofuse::sensor opencv_imgcodecs)
+
+# Simulator: Simulate() and RenderFrame() timings.
+add_executable(sim_bench sim_bench.cc)
+target_link_libraries(sim_bench PRIVATE orthofuse::sim OpenMP::OpenMP_CXX)
+
+# GNSS/IMU fusion: FuseFlight timings and accuracy against the simulator truth.
 add_executable(fusion_bench fusion_bench.cc)
 target_link_libraries(fusion_bench PRIVATE orthofuse::fusion orthofuse::sim)

@@ -28,19 +28,26 @@ inline float ValueNoise(double x, double y, uint32_t seed) {
   tx = tx * tx * tx * (tx * (tx * 6.0f - 15.0f) + 10.0f);
   ty = ty * ty * ty * (ty * (ty * 6.0f - 15.0f) + 10.0f);
   constexpr float kScale = 2.0f / 16777216.0f;
-  const float v00 = (HashLattice(ix, iy, seed) >> 8) * kScale - 1.0f;
-  const float v10 = (HashLattice(ix + 1, iy, seed) >> 8) * kScale - 1.0f;
-  const float v01 = (HashLattice(ix, iy + 1, seed) >> 8) * kScale - 1.0f;
-  const float v11 = (HashLattice(ix + 1, iy + 1, seed) >> 8) * kScale - 1.0f;
+  // One murmur finaliser per corner over a linear combination of the indices.
+  const uint32_t hx0 = static_cast<uint32_t>(ix) * 0x8DA6B343u, hx1 = hx0 + 0x8DA6B343u;
+  const uint32_t hy0 = static_cast<uint32_t>(iy) * 0xD8163841u ^ seed, hy1 = (static_cast<uint32_t>(iy) + 1u) * 0xD8163841u ^ seed;
+  const float v00 = (Fmix32(hx0 ^ hy0) >> 8) * kScale - 1.0f;
+  const float v10 = (Fmix32(hx1 ^ hy0) >> 8) * kScale - 1.0f;
+  const float v01 = (Fmix32(hx0 ^ hy1) >> 8) * kScale - 1.0f;
+  const float v11 = (Fmix32(hx1 ^ hy1) >> 8) * kScale - 1.0f;
   const float a = v00 + (v10 - v00) * tx;
   const float b = v01 + (v11 - v01) * tx;
   return a + (b - a) * ty;
 }
 
 // Weight of a noise octave of wavelength lambda sampled with footprint fp:
-// 1 for lambda >= 3 fp, fading to 0 at lambda <= 1.5 fp (prefiltering).
+// the response of a box pixel of width fp to that wavelength, sinc(fp /
+// lambda), and 0 below lambda = fp (past its first zero).
 inline float OctaveWeight(double lambda_m, double footprint_m) {
-  return std::clamp(static_cast<float>((lambda_m / footprint_m - 1.5) / 1.5), 0.0f, 1.0f);
+  const double x = footprint_m / lambda_m;
+  if (x >= 1.0) return 0.0f;
+  if (x < 1e-6) return 1.0f;
+  return static_cast<float>(std::sin(M_PI * x) / (M_PI * x));
 }
 
 // Fractal (fBm) value noise: `octaves` octaves from wavelength lambda_max_m
