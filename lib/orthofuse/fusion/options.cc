@@ -82,7 +82,7 @@ std::string FusionReport::Summary() const {
   for (const TimeGap& g : imu_gaps) {
     s << "IMU gap " << g.duration_s() << " s from " << 1e-9 * static_cast<double>(g.begin_t_ns) << " s\n";
   }
-  for (const std::string& w : warnings) s << "warning: " << w << "\n";
+  if (!warnings.empty()) s << warnings.size() << " warning(s), logged and in FusionReport::warnings\n";
   s << "time: forward " << 1e3 * forward_seconds << " ms, smoother " << 1e3 * smoother_seconds << " ms";
   return s.str();
 }

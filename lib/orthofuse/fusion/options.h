@@ -155,7 +155,8 @@ struct FusionReport {
   double forward_seconds = 0;   // wall time of the forward pass
   double smoother_seconds = 0;  // wall time of the backward pass
 
-  // A few lines for logs / the CLI.
+  // A few lines for logs / the CLI (the warnings themselves are logged when
+  // they happen).
   std::string Summary() const;
 };
 
