@@ -2,10 +2,16 @@
 // heading, 200 Hz IMU; 66 frames = ~70 s = ~14k IMU samples) and times
 // FuseFlight: the first call in the process (cold: its buffers are fresh
 // pages) and the median / best of the following calls, offline (forward +
-// RTS smoother) and online (forward only). Prints milliseconds. Then prints
+// RTS smoother) and online (forward only; timed after the offline calls, so
+// never cold). Prints milliseconds. Then prints
 // the accuracy against the simulator's truth on the 84-frame road flight
-// (seed 7) with RTK, single-point GNSS and without heading.
+// (seed 7) with RTK, single-point GNSS and without heading. Times are wall
+// clock and process CPU time (user + system, page faults included); on the
+// shared machine the CPU time is the load-independent figure.
 //   fusion_bench [FRAMES [REPEATS]]
+#include <sys/resource.h>
+#include <time.h>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -21,27 +27,50 @@ using namespace orthofuse;
 
 namespace {
 
+long MinorFaults() {
+  rusage u;
+  getrusage(RUSAGE_SELF, &u);
+  return u.ru_minflt;
+}
+
+double CpuMs() {
+  timespec ts;
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return 1e3 * static_cast<double>(ts.tv_sec) + 1e-6 * static_cast<double>(ts.tv_nsec);
+}
+
 struct Figures {
   double cold_ms = 0, median_ms = 0, best_ms = 0, forward_ms = 0, smoother_ms = 0;
+  double cold_cpu_ms = 0, median_cpu_ms = 0;
+  long cold_faults = 0, last_faults = 0;  // minor page faults
 };
 
 Figures Time(const Flight& flight, const LocalFrame& frame, const fusion::FusionOptions& options,
              int repeats) {
   Figures f;
   fusion::FusionReport report;
-  std::vector<double> ms;
+  std::vector<double> ms, cpu;
   for (int i = 0; i <= repeats; ++i) {
+    const long faults0 = MinorFaults();
+    const double cpu0 = CpuMs();
     Timer t;
     const fusion::FusedTrajectory traj = fusion::FuseFlight(flight, frame, options, &report);
     const double elapsed = 1e3 * t.ElapsedSeconds();
+    const double elapsed_cpu = CpuMs() - cpu0;
     if (traj.empty()) std::abort();
+    f.last_faults = MinorFaults() - faults0;
     if (i == 0) {
+      f.cold_faults = f.last_faults;
       f.cold_ms = elapsed;
+      f.cold_cpu_ms = elapsed_cpu;
     } else {
       ms.push_back(elapsed);
+      cpu.push_back(elapsed_cpu);
     }
   }
   std::sort(ms.begin(), ms.end());
+  std::sort(cpu.begin(), cpu.end());
+  f.median_cpu_ms = cpu[cpu.size() / 2];
   f.median_ms = ms[ms.size() / 2];
   f.best_ms = ms.front();
   f.forward_ms = 1e3 * report.forward_seconds;
@@ -106,11 +135,14 @@ int main(int argc, char** argv) {
   online.online = true;
   const Figures b = Time(flight, frame, online, repeats);
   std::printf(
-      "offline (forward + RTS): cold %.2f ms, median %.2f ms, best %.2f ms (forward %.2f + smoother %.2f)\n",
-      a.cold_ms, a.median_ms, a.best_ms, a.forward_ms, a.smoother_ms);
-  std::printf("online (forward only):   cold %.2f ms, median %.2f ms, best %.2f ms\n", b.cold_ms, b.median_ms,
-              b.best_ms);
-  std::printf("per IMU sample (offline median): %.3f us\n", 1e3 * a.median_ms / flight.imu.samples.size());
+      "offline (forward + RTS): wall cold %.2f ms, median %.2f ms, best %.2f ms (last: forward %.2f + "
+      "smoother %.2f); CPU cold %.2f ms, median %.2f ms; minor page faults cold %ld, last %ld\n",
+      a.cold_ms, a.median_ms, a.best_ms, a.forward_ms, a.smoother_ms, a.cold_cpu_ms, a.median_cpu_ms,
+      a.cold_faults, a.last_faults);
+  std::printf("online (forward only):   wall median %.2f ms, best %.2f ms; CPU median %.2f ms\n", b.median_ms,
+              b.best_ms, b.median_cpu_ms);
+  std::printf("per IMU sample (offline, median CPU): %.3f us\n",
+              1e3 * a.median_cpu_ms / flight.imu.samples.size());
 
   std::printf("accuracy vs truth, road seed 7, 84 frames, offline:\n");
   PrintAccuracy("RTK + heading:", sim::GnssMode::kRtk, true);
