@@ -18,16 +18,21 @@
 //     the start by the gyro); velocity from the first fixes; position from
 //     the first fix minus the lever arm.
 //  2. Forward pass at the IMU rate: strapdown mechanisation in ENU with
-//     gravity, covariance propagation of the 15-dim error state (ekf.h), and
-//     at each GNSS epoch a position update (lever arm, per-fix sigmas) and a
-//     heading update, both chi-square gated. Through GNSS dropouts the filter
-//     coasts on the IMU.
+//     gravity, covariance propagation of the 15-dim error state (ekf.h) in
+//     20 ms blocks, and at each GNSS epoch (at the nearest IMU sample, the
+//     time difference compensated) a position update (lever arm, per-fix
+//     sigmas) and a heading update, both chi-square gated. Through GNSS
+//     dropouts the filter coasts on the IMU.
 //  3. Backward pass (offline mode): Rauch-Tung-Striebel on the error state
 //     over the covariance nodes (Rauch, Tung, Striebel, AIAA J. 3(8), 1965;
 //     error-state form as in Sola 2017), and inside each node interval the
 //     exact fixed-interval smoothing of the IMU-rate states by the adjoint
 //     recursion dx_j = P_j Phi(k+1, j)' P_{k+1|k}^-1 dx_{k+1} evaluated with
 //     matrix-vector products only (see fuse_flight.cc).
+// Reported covariances add the GNSS fixes' own sigma to the position block
+// (FusionOptions::Gnss::correlated_error_fraction): receiver errors are
+// time-correlated, and the filter's covariance alone would state the
+// precision, not the accuracy.
 #pragma once
 
 #include <vector>

@@ -22,9 +22,10 @@ struct FusionOptions {
   double max_node_interval_s = 0.1;  // s, > 0
   // The error covariance is propagated over blocks of IMU steps this long
   // (the product of the steps' exact transitions, with the continuous-time
-  // noise of the whole block added at its end), which is 4x cheaper than
-  // per sample at 200 Hz and changes the covariance by far less than its
-  // own accuracy. 0 = every IMU sample. Blocks never span a node.
+  // noise of the whole block added at its end): a quarter of the
+  // covariance work of doing it per sample at 200 Hz, for a change in the
+  // covariance far below its own accuracy. 0 = every IMU sample. Blocks
+  // never span a node.
   double covariance_interval_s = 0.02;  // s, >= 0
 
   struct Imu {
