@@ -1,1 +1,3 @@
-# tests for io
+orthofuse_add_test(io_geotiff_test
+  SRCS geotiff_test.cc
+  DEPS orthofuse::io TIFF::TIFF)

@@ -1,3 +1,5 @@
-# PLACEHOLDER until the io module lands.
-add_library(orthofuse_io INTERFACE)
-add_library(orthofuse::io ALIAS orthofuse_io)
+orthofuse_add_library(io
+  SRCS geotiff.cc
+  PUBLIC_DEPS orthofuse::util
+  PRIVATE_DEPS TIFF::TIFF ${GEOTIFF_LIBRARY} OpenMP::OpenMP_CXX)
+target_include_directories(orthofuse_io PRIVATE ${GEOTIFF_INCLUDE_DIR})

@@ -1,0 +1,110 @@
+// GeoTIFF raster output (and a reader for what we write): north-up rasters in
+// a projected CRS given by its EPSG code (WGS84 / UTM for every orthofuse
+// output).
+//
+// Layout written: tiled (default 256 x 256), deflate-compressed (floating
+// point predictor for float32, horizontal differencing for uint8), pixel
+// interleaved, optional internal overviews (reduced-resolution IFDs after the
+// full-resolution one, 2x mean each, nodata / alpha aware) as in a
+// cloud-optimised GeoTIFF. Georeferencing: ModelPixelScaleTag +
+// ModelTiepointTag (upper-left corner of the upper-left pixel),
+// GTModelTypeGeoKey = projected, GTRasterTypeGeoKey = PixelIsArea,
+// ProjectedCSTypeGeoKey = EPSG code; nodata as the GDAL_NODATA ASCII tag
+// (42113) that GDAL, QGIS and rasterio read. Files are written atomically.
+//
+//   io::GeoTransform geo{32632, 395000.0, 4990000.0, 1.0};
+//   io::RasterView r = io::RasterView::Float32(width, height, heights.data());
+//   io::WriteGeoTiff("dtm.tif", r, geo, -9999.0);            // float32 DTM
+//   io::WriteGeoTiff("ortho.tif", io::RasterView::Uint8(w, h, 4, rgba.data()), geo);
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace orthofuse {
+namespace io {
+
+// Position of a north-up raster with square pixels in a projected CRS.
+// Pixel (col, row) covers easting [x_min_m + col * p, x_min_m + (col + 1) * p]
+// and northing [y_max_m - (row + 1) * p, y_max_m - row * p] (PixelIsArea).
+struct GeoTransform {
+  int epsg = 0;              // projected CRS, e.g. 32632 = WGS84 / UTM zone 32N
+  double x_min_m = 0;        // easting of the west edge of column 0
+  double y_max_m = 0;        // northing of the north edge of row 0
+  double pixel_size_m = 1;   // pixel side, m (> 0)
+
+  // Easting / northing of the centre of pixel (col, row).
+  double CenterX(double col) const { return x_min_m + (col + 0.5) * pixel_size_m; }
+  double CenterY(double row) const { return y_max_m - (row + 0.5) * pixel_size_m; }
+};
+
+enum class SampleType { kFloat32, kUint8 };
+
+// Pixels in memory: row-major, top (north) row first, bands interleaved per
+// pixel (RGBARGBA...). Not owning. Band meaning:
+//   float32: any number of bands, each a quantity (min-is-black);
+//   uint8:   1 = grey, 3 = RGB, 4 = RGB + unassociated alpha (0 = no data).
+struct RasterView {
+  int width = 0;
+  int height = 0;
+  int bands = 1;
+  SampleType type = SampleType::kFloat32;
+  const void* pixels = nullptr;
+
+  static RasterView Float32(int width, int height, const float* pixels, int bands = 1) {
+    return {width, height, bands, SampleType::kFloat32, pixels};
+  }
+  static RasterView Uint8(int width, int height, int bands, const uint8_t* pixels) {
+    return {width, height, bands, SampleType::kUint8, pixels};
+  }
+  // Empty if usable, else what is wrong.
+  std::string Validate() const;
+};
+
+struct GeoTiffOptions {
+  int tile_size_px = 256;      // tile width = height, multiple of 16
+  int deflate_level = 6;       // zlib level 1 (fast) .. 9 (small)
+  bool predictor = true;       // float predictor (float32) / horizontal differencing (uint8)
+  // Internal overview levels, each half the previous size. 0 = none; -1 =
+  // as many as needed for the smallest to fit in one tile.
+  int overview_levels = 0;
+
+  // Empty if valid, else what is wrong (names the field).
+  std::string Validate() const;
+};
+
+// Writes `raster` to `path` atomically. `nodata` (float32 rasters) is
+// recorded in the GDAL_NODATA tag; NaN pixels are valid "no data" too and
+// are written as `nodata` when it is set. Throws OptionsError for bad
+// options / raster / transform, std::runtime_error when the file cannot be
+// written.
+void WriteGeoTiff(const std::string& path, const RasterView& raster, const GeoTransform& geo,
+                  std::optional<double> nodata = std::nullopt, const GeoTiffOptions& options = {});
+
+// A raster read back from a GeoTIFF (full resolution only).
+struct GeoTiffRaster {
+  int width = 0;
+  int height = 0;
+  int bands = 0;
+  SampleType type = SampleType::kFloat32;
+  GeoTransform geo;
+  std::optional<double> nodata;
+  int num_overviews = 0;              // reduced-resolution IFDs found after the first
+  std::vector<float> float_pixels;    // type == kFloat32, width * height * bands
+  std::vector<uint8_t> uint8_pixels;  // type == kUint8
+
+  float FloatAt(int col, int row, int band = 0) const {
+    return float_pixels[(static_cast<size_t>(row) * width + col) * bands + band];
+  }
+};
+
+// Reads a north-up projected GeoTIFF of the kind WriteGeoTiff writes (tiled
+// or stripped, float32 or uint8, pixel interleaved, ModelPixelScale +
+// ModelTiepoint georeferencing with an EPSG ProjectedCSTypeGeoKey). Throws
+// InputError(path, 0, problem) for anything else.
+GeoTiffRaster ReadGeoTiff(const std::string& path);
+
+}  // namespace io
+}  // namespace orthofuse
