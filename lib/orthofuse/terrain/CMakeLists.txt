@@ -1,3 +1,4 @@
-# PLACEHOLDER until the terrain module lands.
-add_library(orthofuse_terrain INTERFACE)
-add_library(orthofuse::terrain ALIAS orthofuse_terrain)
+orthofuse_add_library(terrain
+  SRCS terrain.cc dtm_grid.cc point_filters.cc radar_terrain.cc dtm_geotiff.cc
+  PUBLIC_DEPS orthofuse::io orthofuse::sensor orthofuse::geometry orthofuse::util Eigen3::Eigen
+  PRIVATE_DEPS OpenMP::OpenMP_CXX)
