@@ -14,8 +14,9 @@ namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
-// Points bucketed by x-y cell for neighbour search. Buckets are stored
-// contiguously (counting sort) with the points copied in bucket order.
+// Points bucketed by x-y cell for neighbour search, stored in bucket order
+// (counting sort; buckets row-major, so a row of buckets is one contiguous
+// range) as separate coordinate arrays.
 class BucketGrid {
  public:
   BucketGrid(const std::vector<Eigen::Vector3d>& points, int k_hint) {
@@ -26,14 +27,9 @@ class BucketGrid {
       x1 = std::max(x1, p.x());
       y1 = std::max(y1, p.y());
     }
-    const double n = std::max<double>(1.0, static_cast<double>(points.size()));
-    const double area = std::max((x1 - x0) * (y1 - y0), 1e-6);
-    // About k_hint points per bucket on average, at most 16M buckets.
-    bucket_m_ = std::sqrt(area * std::max(1, k_hint) / n);
-    bucket_m_ = std::max(bucket_m_, std::sqrt(area / 16e6));
-    bucket_m_ = std::max(bucket_m_, 1e-3);
     x0_ = x0;
     y0_ = y0;
+    bucket_m_ = BucketSize(points, x0, y0, x1, y1, k_hint);
     cols_ = static_cast<int>((x1 - x0) / bucket_m_) + 1;
     rows_ = static_cast<int>((y1 - y0) / bucket_m_) + 1;
     const size_t num_buckets = static_cast<size_t>(cols_) * rows_;
@@ -44,69 +40,100 @@ class BucketGrid {
       ++start_[bucket_of[i] + 1];
     }
     for (size_t b = 0; b < num_buckets; ++b) start_[b + 1] += start_[b];
-    sorted_.resize(points.size());
+    xs_.resize(points.size());
+    ys_.resize(points.size());
+    zs_.resize(points.size());
     original_index_.resize(points.size());
     std::vector<uint32_t> next(start_.begin(), start_.end() - 1);
     for (size_t i = 0; i < points.size(); ++i) {
       const uint32_t at = next[bucket_of[i]]++;
-      sorted_[at] = points[i];
+      xs_[at] = points[i].x();
+      ys_[at] = points[i].y();
+      zs_[at] = points[i].z();
       original_index_[at] = static_cast<uint32_t>(i);
     }
   }
 
-  size_t size() const { return sorted_.size(); }
-  const Eigen::Vector3d& SortedPoint(size_t s) const { return sorted_[s]; }
+  size_t size() const { return xs_.size(); }
   uint32_t OriginalIndex(size_t s) const { return original_index_[s]; }
 
   // Mean distance from sorted point s to its k nearest other points; those
-  // farther than max_distance_m (finite) count as max_distance_m.
-  double MeanKnnDistance(size_t s, int k, double max_distance_m, std::vector<double>* best) const {
-    const Eigen::Vector3d& q = sorted_[s];
-    const int qc = Col(q.x()), qr = Row(q.y());
+  // farther than max_distance_m (finite) count as max_distance_m. `best`
+  // is scratch space.
+  double MeanKnnDistance(size_t s, int k, double max_distance_m, std::vector<double>* best_buffer) const {
+    const double qx = xs_[s], qy = ys_[s], qz = zs_[s];
+    const int qc = Col(qx), qr = Row(qy);
     // Distance from q to its own bucket's edges: ring rho (Chebyshev distance
     // rho in buckets) lies at least (rho - 1) * bucket + edge away.
-    const double bx = q.x() - (x0_ + qc * bucket_m_), by = q.y() - (y0_ + qr * bucket_m_);
-    const double edge = std::min({bx, bucket_m_ - bx, by, bucket_m_ - by});
-    const double max2 = max_distance_m * max_distance_m;
-    best->clear();  // sorted squared distances, at most k
-    auto scan_bucket = [&](int c, int r) {
-      if (c < 0 || r < 0 || c >= cols_ || r >= rows_) return;
-      const size_t b = BucketIndex(c, r);
-      for (uint32_t j = start_[b]; j < start_[b + 1]; ++j) {
-        if (j == s) continue;
-        const double d2 = (sorted_[j] - q).squaredNorm();
-        if (d2 > max2) continue;
-        if (static_cast<int>(best->size()) == k && d2 >= best->back()) continue;
-        best->insert(std::upper_bound(best->begin(), best->end(), d2), d2);
-        if (static_cast<int>(best->size()) > k) best->pop_back();
+    const double bx = qx - (x0_ + qc * bucket_m_), by = qy - (y0_ + qr * bucket_m_);
+    const double edge = std::max(0.0, std::min({bx, bucket_m_ - bx, by, bucket_m_ - by}));
+    std::vector<double>& best = *best_buffer;  // sorted squared distances, count of them valid
+    best.resize(k);
+    int count = 0;
+    double worst = max_distance_m * max_distance_m;  // admission threshold
+    // Sorted points [begin, end) of consecutive buckets.
+    auto scan = [&](uint32_t begin, uint32_t end) {
+      for (uint32_t j = begin; j < end; ++j) {
+        const double dx = xs_[j] - qx, dy = ys_[j] - qy, dz = zs_[j] - qz;
+        const double d2 = dx * dx + dy * dy + dz * dz;
+        if (d2 > worst || (d2 == worst && count == k) || j == s) continue;
+        int at = count < k ? count++ : k - 1;
+        while (at > 0 && best[at - 1] > d2) {
+          best[at] = best[at - 1];
+          --at;
+        }
+        best[at] = d2;
+        if (count == k) worst = best[k - 1];
       }
     };
+    // Buckets [c0, c1] of row r (clamped).
+    auto scan_row = [&](int r, int c0, int c1) {
+      if (r < 0 || r >= rows_) return;
+      c0 = std::max(c0, 0);
+      c1 = std::min(c1, cols_ - 1);
+      if (c0 > c1) return;
+      scan(start_[BucketIndex(c0, r)], start_[BucketIndex(c1, r) + 1]);
+    };
     const int max_ring = static_cast<int>(std::ceil(max_distance_m / bucket_m_)) + 1;
-    for (int rho = 0; rho <= max_ring; ++rho) {
-      if (rho > 0) {
-        const double bound = (rho - 1) * bucket_m_ + edge;
-        if (bound > max_distance_m) break;
-        if (static_cast<int>(best->size()) == k && bound * bound >= best->back()) break;
-      }
-      if (rho == 0) {
-        scan_bucket(qc, qr);
-        continue;
-      }
-      for (int d = -rho; d <= rho; ++d) {
-        scan_bucket(qc + d, qr - rho);
-        scan_bucket(qc + d, qr + rho);
-      }
-      for (int d = -rho + 1; d <= rho - 1; ++d) {
-        scan_bucket(qc - rho, qr + d);
-        scan_bucket(qc + rho, qr + d);
+    scan_row(qr, qc, qc);
+    for (int rho = 1; rho <= max_ring; ++rho) {
+      const double bound = (rho - 1) * bucket_m_ + edge;
+      if (bound > max_distance_m || (count == k && bound * bound >= worst)) break;
+      scan_row(qr - rho, qc - rho, qc + rho);
+      scan_row(qr + rho, qc - rho, qc + rho);
+      for (int r = qr - rho + 1; r <= qr + rho - 1; ++r) {
+        scan_row(r, qc - rho, qc - rho);
+        scan_row(r, qc + rho, qc + rho);
       }
     }
-    double sum = (k - static_cast<int>(best->size())) * max_distance_m;
-    for (double d2 : *best) sum += std::sqrt(d2);
+    double sum = (k - count) * max_distance_m;
+    for (int i = 0; i < count; ++i) sum += std::sqrt(best[i]);
     return sum / k;
   }
 
  private:
+  // About k_hint points per bucket where there are points: the occupied
+  // area is measured on a coarse 4 m raster (the bounding box of a survey
+  // with turns is mostly empty). At most 16M buckets.
+  static double BucketSize(const std::vector<Eigen::Vector3d>& points, double x0, double y0, double x1, double y1,
+                           int k_hint) {
+    const double area = std::max((x1 - x0) * (y1 - y0), 1e-6);
+    double coarse = std::max(4.0, std::sqrt(area / 4e6));
+    const int cols = static_cast<int>((x1 - x0) / coarse) + 1, rows = static_cast<int>((y1 - y0) / coarse) + 1;
+    std::vector<uint8_t> occupied(static_cast<size_t>(cols) * rows, 0);
+    size_t num_occupied = 0;
+    for (const Eigen::Vector3d& p : points) {
+      uint8_t& o = occupied[static_cast<size_t>((p.y() - y0) / coarse) * cols + static_cast<size_t>((p.x() - x0) / coarse)];
+      num_occupied += !o;
+      o = 1;
+    }
+    const double occupied_area = std::min(area, num_occupied * coarse * coarse);
+    const double n = std::max<double>(1.0, static_cast<double>(points.size()));
+    double b = std::sqrt(occupied_area * std::max(1, k_hint) / n);
+    b = std::max(b, std::sqrt(area / 16e6));
+    return std::max(b, 1e-3);
+  }
+
   int Col(double x) const { return std::min(cols_ - 1, std::max(0, static_cast<int>((x - x0_) / bucket_m_))); }
   int Row(double y) const { return std::min(rows_ - 1, std::max(0, static_cast<int>((y - y0_) / bucket_m_))); }
   size_t BucketIndex(int c, int r) const { return static_cast<size_t>(r) * cols_ + c; }
@@ -114,9 +141,31 @@ class BucketGrid {
   double x0_ = 0, y0_ = 0, bucket_m_ = 1;
   int cols_ = 0, rows_ = 0;
   std::vector<uint32_t> start_;
-  std::vector<Eigen::Vector3d> sorted_;
+  std::vector<double> xs_, ys_, zs_;
   std::vector<uint32_t> original_index_;
 };
+
+// Stable LSD radix sort of (key, index) pairs on the low `key_bits` bits
+// (11 bits per pass): linear time, where std::sort of 300k pairs is the
+// slowest step of voxel downsampling.
+void RadixSortByKey(std::vector<std::pair<uint64_t, uint32_t>>* items, int key_bits) {
+  constexpr int kDigitBits = 11;
+  constexpr size_t kBuckets = size_t{1} << kDigitBits;
+  std::vector<std::pair<uint64_t, uint32_t>> tmp(items->size());
+  std::vector<size_t> offset(kBuckets);
+  for (int shift = 0; shift < key_bits; shift += kDigitBits) {
+    std::fill(offset.begin(), offset.end(), 0);
+    for (const auto& it : *items) ++offset[(it.first >> shift) & (kBuckets - 1)];
+    size_t sum = 0;
+    for (size_t& o : offset) {
+      const size_t count = o;
+      o = sum;
+      sum += count;
+    }
+    for (const auto& it : *items) tmp[offset[(it.first >> shift) & (kBuckets - 1)]++] = it;
+    items->swap(tmp);
+  }
+}
 
 }  // namespace
 
@@ -152,13 +201,18 @@ std::vector<Eigen::Vector3d> VoxelDownsample(const std::vector<Eigen::Vector3d>&
     lo = lo.cwiseMin(p);
     hi = hi.cwiseMax(p);
   }
-  // 21 bits per axis relative to the lowest voxel.
-  constexpr double kMaxVoxels = static_cast<double>(1 << 21);
+  // Key: voxel indices relative to the lowest voxel, packed x-major with as
+  // many bits per axis as its span needs.
   const Eigen::Vector3d base = (lo / voxel_m).array().floor();
   const Eigen::Vector3d span = (hi / voxel_m).array().floor() - base.array();
-  if (span.maxCoeff() >= kMaxVoxels) {
+  int bits[3];
+  for (int a = 0; a < 3; ++a) {
+    bits[a] = 1;
+    while (bits[a] < 63 && std::ldexp(1.0, bits[a]) <= span[a]) ++bits[a];
+  }
+  if (bits[0] + bits[1] + bits[2] > 63) {
     throw OptionsError("VoxelDownsample: the points span " + std::to_string((hi - lo).maxCoeff()) +
-                       " m, more than 2^21 voxels of " + std::to_string(voxel_m) + " m");
+                       " m, too many voxels of " + std::to_string(voxel_m) + " m for a 63-bit key");
   }
   std::vector<std::pair<uint64_t, uint32_t>> keyed(finite.size());
 #pragma omp parallel for schedule(static)
@@ -166,9 +220,9 @@ std::vector<Eigen::Vector3d> VoxelDownsample(const std::vector<Eigen::Vector3d>&
     const Eigen::Vector3d v = (finite[i] / voxel_m).array().floor() - base.array();
     const uint64_t ix = static_cast<uint64_t>(v.x()), iy = static_cast<uint64_t>(v.y()),
                    iz = static_cast<uint64_t>(v.z());
-    keyed[i] = {(ix << 42) | (iy << 21) | iz, static_cast<uint32_t>(i)};
+    keyed[i] = {(ix << (bits[1] + bits[2])) | (iy << bits[2]) | iz, static_cast<uint32_t>(i)};
   }
-  std::sort(keyed.begin(), keyed.end());
+  RadixSortByKey(&keyed, bits[0] + bits[1] + bits[2]);
   std::vector<Eigen::Vector3d> out;
   for (size_t a = 0; a < keyed.size();) {
     size_t b = a;

@@ -30,7 +30,10 @@ std::vector<double> MeanNeighborDistances(const std::vector<Eigen::Vector3d>& po
 
 struct OutlierOptions {
   int neighbors = 8;             // k of the k-nearest-neighbour mean distance
-  double std_multiplier = 2.0;   // outlier if mean distance > mean + std_multiplier * std (over all points)
+  // Outlier if mean distance > mean + std_multiplier * std (over all points).
+  // 1.0 as PCL; radar multipath forms a sparse ghost layer below the ground
+  // that 2.0 mostly keeps (72 % of it on the simulated road flight, 14 % at 1.0).
+  double std_multiplier = 1.0;
   double max_distance_m = 5.0;   // neighbour search radius; farther neighbours count as this, m
 
   // Empty if valid, else what is wrong (names the field).

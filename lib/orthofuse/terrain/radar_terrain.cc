@@ -12,7 +12,7 @@ namespace {
 
 constexpr double kDegToRad = M_PI / 180.0;
 
-enum class Gate : uint8_t { kAccepted, kRange, kFov, kSnr };
+enum class Gate : uint8_t { kAccepted, kRange, kFov, kSnr, kOffNadir };
 
 }  // namespace
 
@@ -20,6 +20,7 @@ std::string RadarGatingOptions::Validate() const {
   if (!(min_range_m >= 0)) return "gating.min_range_m must be >= 0";
   if (!(max_range_m > min_range_m)) return "gating.max_range_m must be > gating.min_range_m";
   if (!(fov_margin_deg >= 0 && fov_margin_deg < 90)) return "gating.fov_margin_deg must be in [0, 90)";
+  if (!(max_off_nadir_deg > 0 && max_off_nadir_deg <= 90)) return "gating.max_off_nadir_deg must be in (0, 90]";
   if (std::isnan(min_snr_db)) return "gating.min_snr_db must be a number";
   return "";
 }
@@ -35,7 +36,8 @@ std::string RadarTerrainOptions::Validate() const {
 std::string RadarTerrainReport::Summary() const {
   std::ostringstream s;
   s << "radar terrain: " << points_in << " returns in " << scans << " scans; gated out " << points_out_of_range
-    << " range, " << points_out_of_fov << " fov, " << points_low_snr << " snr; " << points_after_voxel
+    << " range, " << points_out_of_fov << " fov, " << points_off_nadir << " off-nadir, " << points_low_snr
+    << " snr; " << points_after_voxel
     << " voxels, " << outliers_removed << " outliers; " << grid.cells << " cells: " << grid.cells_measured
     << " measured, " << grid.cells_rejected << " rejected, " << grid.cells_filled << " filled, "
     << grid.cells_nodata << " nodata; " << total_s << " s";
@@ -68,31 +70,46 @@ std::vector<Eigen::Vector3d> RadarPointsInWorld(const RadarSensor& radar, const 
   const double max_range = std::min(radar.max_range_m, gating.max_range_m);
   const double max_az = std::max(0.0, 0.5 * radar.fov_azimuth_deg - gating.fov_margin_deg) * kDegToRad;
   const double max_el = std::max(0.0, 0.5 * radar.fov_elevation_deg - gating.fov_margin_deg) * kDegToRad;
+  // |atan2(x, z)| <= a  <=>  z > 0 and |x| <= z tan(a), for a < 90 deg.
+  const bool tangent_test = max_az < 0.5 * M_PI && max_el < 0.5 * M_PI;
+  const double tan_az = std::tan(max_az), tan_el = std::tan(max_el);
+  const double min_cos_off_nadir = std::cos(gating.max_off_nadir_deg * kDegToRad);
+  // Points outside every scan have no time, hence no pose: out of range.
   std::vector<Gate> gate(radar.points.size(), Gate::kRange);
-#pragma omp parallel for schedule(static)
-  for (size_t i = 0; i < radar.points.size(); ++i) {
-    const RadarPoint& p = radar.points[i];
-    const double range = std::sqrt(double(p.x) * p.x + double(p.y) * p.y + double(p.z) * p.z);
-    if (!(range >= min_range && range <= max_range)) {  // also rejects NaN
-      gate[i] = Gate::kRange;
-    } else if (!(std::abs(std::atan2(p.x, p.z)) <= max_az && std::abs(std::atan2(p.y, p.z)) <= max_el)) {
-      gate[i] = Gate::kFov;
-    } else if (!(p.snr_db >= gating.min_snr_db)) {
-      gate[i] = Gate::kSnr;
-    } else {
-      gate[i] = Gate::kAccepted;
+#pragma omp parallel for schedule(dynamic, 16)
+  for (size_t s = 0; s < radar.scans.size(); ++s) {
+    const Eigen::Matrix3d rotation = world_from_radar[s].rotation.toRotationMatrix();
+    for (uint32_t i = radar.scans[s].begin; i < radar.scans[s].end; ++i) {
+      const RadarPoint& p = radar.points[i];
+      const Eigen::Vector3d p_in_radar(p.x, p.y, p.z);
+      const double range = p_in_radar.norm();
+      const bool in_fov = tangent_test ? (p.z > 0 && std::abs(p.x) <= p.z * tan_az && std::abs(p.y) <= p.z * tan_el)
+                                       : (std::abs(std::atan2(p.x, p.z)) <= max_az &&
+                                          std::abs(std::atan2(p.y, p.z)) <= max_el);
+      if (!(range >= min_range && range <= max_range)) {  // also rejects NaN
+        gate[i] = Gate::kRange;
+      } else if (!in_fov) {
+        gate[i] = Gate::kFov;
+      } else if (!(p.snr_db >= gating.min_snr_db)) {
+        gate[i] = Gate::kSnr;
+      } else if (-(rotation.row(2).dot(p_in_radar)) < min_cos_off_nadir * range) {
+        gate[i] = Gate::kOffNadir;  // the ray in world is more than max_off_nadir_deg from straight down
+      } else {
+        gate[i] = Gate::kAccepted;
+      }
     }
   }
-  report->points_out_of_range = report->points_out_of_fov = report->points_low_snr = report->points_gated = 0;
-  std::vector<uint32_t> out_index(radar.points.size() + 1, 0);  // exclusive prefix count of accepted points
+  report->points_out_of_range = report->points_out_of_fov = report->points_low_snr = 0;
+  report->points_off_nadir = report->points_gated = 0;
+  std::vector<uint32_t> out_index(radar.points.size());  // index in the output of accepted points
   for (size_t i = 0; i < radar.points.size(); ++i) {
     switch (gate[i]) {
       case Gate::kRange: ++report->points_out_of_range; break;
       case Gate::kFov: ++report->points_out_of_fov; break;
       case Gate::kSnr: ++report->points_low_snr; break;
-      case Gate::kAccepted: ++report->points_gated; break;
+      case Gate::kOffNadir: ++report->points_off_nadir; break;
+      case Gate::kAccepted: out_index[i] = static_cast<uint32_t>(report->points_gated++); break;
     }
-    out_index[i + 1] = out_index[i] + (gate[i] == Gate::kAccepted);
   }
   std::vector<Eigen::Vector3d> out(report->points_gated);
 #pragma omp parallel for schedule(dynamic, 16)
@@ -104,20 +121,6 @@ std::vector<Eigen::Vector3d> RadarPointsInWorld(const RadarSensor& radar, const 
       const RadarPoint& p = radar.points[i];
       out[out_index[i]] = rotation * Eigen::Vector3d(p.x, p.y, p.z) + pose.translation;
     }
-  }
-  // Points not in any scan have no time, hence no pose: drop them.
-  size_t in_scans = 0;
-  for (const RadarScan& scan : radar.scans) in_scans += scan.end - scan.begin;
-  if (in_scans != radar.points.size()) {
-    std::vector<Eigen::Vector3d> kept;
-    kept.reserve(out.size());
-    for (const RadarScan& scan : radar.scans) {
-      for (uint32_t i = scan.begin; i < scan.end; ++i) {
-        if (gate[i] == Gate::kAccepted) kept.push_back(out[out_index[i]]);
-      }
-    }
-    report->points_gated = kept.size();
-    out.swap(kept);
   }
   return out;
 }

@@ -6,7 +6,8 @@
 //     the options'), azimuth atan2(x, z) and elevation atan2(y, z) within the
 //     sensor's fields of view (less a margin), SNR above a floor;
 //  2. every accepted return to the world frame with the radar pose at its
-//     scan time, world_from_radar = world_from_body(t) * body_from_radar;
+//     scan time, world_from_radar = world_from_body(t) * body_from_radar,
+//     and an incidence gate there (ray angle from the vertical);
 //  3. voxel downsampling (centroids), statistical outlier removal (mean kNN
 //     distance; clutter, isolated multipath);
 //  4. gridding (Terrain::FromPoints): low-percentile control values, spike
@@ -46,6 +47,12 @@ struct RadarGatingOptions {
   // Field-of-view gate: each edge of the sensor's azimuth / elevation field
   // of view moved inward by this (angle accuracy degrades at the edges).
   double fov_margin_deg = 0.0;    // deg, >= 0
+  // Incidence gate: returns whose ray is more than this from the world
+  // vertical are dropped. The height error of a return grows as
+  // range * angle_noise * sin(off-nadir) (0.5 deg angle noise at 50 m AGL:
+  // 0.1 m at 10 deg, 0.4 m at 45 deg, 0.8 m at 60 deg), and a low
+  // percentile of noisy heights is biased low; the swath stays wide.
+  double max_off_nadir_deg = 40.0;  // deg, (0, 90]
   double min_snr_db = -1.0e9;     // returns weaker than this are dropped, dB
 
   std::string Validate() const;
@@ -67,6 +74,7 @@ struct RadarTerrainReport {
   size_t points_in = 0;              // radar returns in the sensor
   size_t points_out_of_range = 0;    // range gate (incl. non-finite returns)
   size_t points_out_of_fov = 0;      // field-of-view gate
+  size_t points_off_nadir = 0;       // incidence gate
   size_t points_low_snr = 0;         // SNR gate
   size_t points_gated = 0;           // returns that passed every gate
   size_t points_after_voxel = 0;     // voxel centroids

@@ -79,7 +79,11 @@ struct GridGeometry {
 //     reach stay no data.
 struct GridOptions {
   double cell_m = 1.0;               // grid cell side, m
-  double ground_percentile = 10.0;   // percentile (0 = lowest, 50 = median) of a cell's heights, %
+  // Percentile (0 = lowest, 50 = median) of a cell's heights, %. Low to
+  // prefer ground under crops and canopy, not the lowest: with height noise
+  // sigma the 10th percentile sits 1.3 sigma low (the simulated radar at
+  // 0.5 deg angle noise: 25 gives bias -0.04 m, 10 gives -0.17 m).
+  double ground_percentile = 25.0;
   int min_points_per_cell = 1;       // cells with fewer points are empty (then filled)
   // Spike check over a (2w+1)^2 window.
   int spike_window_cells = 2;        // half-width w, cells; 0 disables the check
@@ -87,7 +91,7 @@ struct GridOptions {
   int spike_min_neighbors = 4;       // measured neighbours needed to judge a cell
   // Progressive morphological filter. Windows 3, 5, 9, 17, ... cells (2^k + 1)
   // up to ground_max_window_m, which must exceed the largest object to remove.
-  double ground_max_window_m = 0.0;       // m; 0 disables the filter
+  double ground_max_window_m = 12.0;      // m (windows 3, 5, 9 cells at 1 m); 0 disables the filter
   double ground_slope = 0.3;              // terrain slope allowed for, m/m
   double ground_initial_threshold_m = 0.5;  // dh_0, m
   double ground_max_threshold_m = 2.5;      // dh_max, m
