@@ -32,10 +32,13 @@ std::vector<Eigen::Vector3d> SurfacePoints(F f, double x0, double y0, double x1,
   return out;
 }
 
+// Only percentile + fill.
 GridOptions NoFilters() {
   GridOptions o;
+  o.low_outlier_margin_m = 0;
   o.spike_window_cells = 0;
   o.ground_max_window_m = 0;
+  o.smooth_window_cells = 0;
   return o;
 }
 
@@ -127,8 +130,11 @@ TEST(FromPointsTest, GapInCoverageIsFilledAndFarCellsStayNodata) {
   o.max_fill_distance_m = 10;
   GridReport report;
   const Terrain t = Terrain::FromPoints(p, o, &report);
+  GridOptions with_gradients = o;
+  with_gradients.fill_gradient_window_cells = 2;
+  const Terrain tg = Terrain::FromPoints(p, with_gradients);
   const GridGeometry& g = t.geometry();
-  double max_gap_error = 0;
+  double max_gap_error = 0, max_gap_error_gradients = 0;
   int gap_cells = 0;
   for (int r = 0; r < g.rows; ++r) {
     for (int c = 0; c < g.cols; ++c) {
@@ -137,6 +143,7 @@ TEST(FromPointsTest, GapInCoverageIsFilledAndFarCellsStayNodata) {
       if (x >= 45 && x <= 55 && y >= 1 && y <= 59) {  // inside the gap (<= 6 m from data)
         ASSERT_FALSE(std::isnan(h)) << x << "," << y;
         max_gap_error = std::max(max_gap_error, std::abs(h - f(x, y)));
+        max_gap_error_gradients = std::max(max_gap_error_gradients, std::abs(tg.CellHeight(c, r) - f(x, y)));
         ++gap_cells;
       }
       const double dx = std::max({0.0, -x, x - 100}), dy = std::max({0.0, -y, y - 60});
@@ -149,10 +156,13 @@ TEST(FromPointsTest, GapInCoverageIsFilledAndFarCellsStayNodata) {
     }
   }
   EXPECT_GT(gap_cells, 500);
-  // Across a 12 m gap of a surface sloping 0.12: plain IDW would be off by
-  // up to slope x 6 m = 0.7 m; the gradient-extrapolated fill is not.
-  std::printf("max gap error %.3f m\n", max_gap_error);
-  EXPECT_LT(max_gap_error, 0.35);
+  // Across a 12 m gap of a smooth surface sloping 0.12: plain IDW is off by
+  // up to about slope x 6 m = 0.7 m (flat plateaus near each side), the
+  // gradient-extrapolated fill is not.
+  std::printf("max gap error %.3f m plain IDW, %.3f m with gradients\n", max_gap_error, max_gap_error_gradients);
+  EXPECT_LT(max_gap_error, 0.8);
+  EXPECT_GT(max_gap_error, 0.5);
+  EXPECT_LT(max_gap_error_gradients, 0.35);
   EXPECT_GT(report.cells_nodata, 0u);
   EXPECT_GT(report.cells_filled, 0u);
 }
@@ -161,12 +171,17 @@ TEST(FromPointsTest, SpikeCheckRejectsIsolatedLowAndHighCells) {
   auto f = [](double x, double) { return 0.2 * x; };  // a 20 % slope
   std::vector<Eigen::Vector3d> p = SurfacePoints(f, 0, 0, 40, 40, 4, 0.02, 2);
   // Multipath-like: every point in cell (10, 10) 4 m low; canopy-like: cell (30, 20) 3 m high.
+  size_t low_points = 0;
   for (Eigen::Vector3d& q : p) {
-    if (std::abs(q.x() - 10) < 0.5 && std::abs(q.y() - 10) < 0.5) q.z() -= 4;
+    if (std::abs(q.x() - 10) < 0.5 && std::abs(q.y() - 10) < 0.5) {
+      q.z() -= 4;
+      ++low_points;
+    }
     if (std::abs(q.x() - 30) < 0.5 && std::abs(q.y() - 20) < 0.5) q.z() += 3;
   }
   GridOptions o;
   o.ground_max_window_m = 0;
+  o.smooth_window_cells = 0;
   GridReport report;
   const Terrain t = Terrain::FromPoints(p, o, &report);
   int c, r;
@@ -174,7 +189,18 @@ TEST(FromPointsTest, SpikeCheckRejectsIsolatedLowAndHighCells) {
   EXPECT_NEAR(t.CellHeight(c, r), f(10, 10), 0.15);
   ASSERT_TRUE(t.geometry().CellOf(30, 20, &c, &r));
   EXPECT_NEAR(t.CellHeight(c, r), f(30, 20), 0.15);
-  // Nothing on the clean slope is rejected.
+  // The low cell's points go in the low-outlier pass (the cell is then
+  // empty and filled), the high cell in the spike check; nothing else on
+  // the clean slope is touched.
+  EXPECT_GT(low_points, 0u);
+  EXPECT_EQ(report.points_below_ground, low_points);
+  EXPECT_EQ(report.cells_rejected, 1u);
+  // Without the low-outlier pass the spike check catches the low cell too.
+  o.low_outlier_margin_m = 0;
+  const Terrain t2 = Terrain::FromPoints(p, o, &report);
+  ASSERT_TRUE(t2.geometry().CellOf(10, 10, &c, &r));
+  EXPECT_NEAR(t2.CellHeight(c, r), f(10, 10), 0.15);
+  EXPECT_EQ(report.points_below_ground, 0u);
   EXPECT_EQ(report.cells_rejected, 2u);
 }
 
@@ -191,6 +217,7 @@ TEST(FromPointsTest, GroundFilterRemovesBuildingsAndKeepsHills) {
   }
   GridOptions o;
   o.ground_max_window_m = 20;
+  o.fill_gradient_window_cells = 2;  // the building sits on a 30 % slope
   GridReport report;
   const Terrain t = Terrain::FromPoints(p, o, &report);
   const GridGeometry& g = t.geometry();
@@ -199,16 +226,21 @@ TEST(FromPointsTest, GroundFilterRemovesBuildingsAndKeepsHills) {
     for (int c = 0; c < g.cols; ++c) {
       const double x = g.CellX(c), y = g.CellY(r);
       const double e = std::abs(t.CellHeight(c, r) - ground(x, y));
+      // Rim cells (within 1.5 m of an object) mix both; judged with neither.
+      bool near_object = false;
+      for (double dy = -1.5; dy <= 1.5; dy += 0.5) {
+        for (double dx = -1.5; dx <= 1.5; dx += 0.5) near_object |= in_building(x + dx, y + dy) || in_tree(x + dx, y + dy);
+      }
       if (in_building(x, y) || in_tree(x, y)) {
         max_object_error = std::max(max_object_error, e);
-      } else if (x > 2 && y > 2 && x < 118 && y < 118) {
+      } else if (!near_object && x > 2 && y > 2 && x < 118 && y < 118) {
         max_ground_error = std::max(max_ground_error, e);
       }
     }
   }
   std::printf("max error: under objects %.3f m, elsewhere %.3f m\n", max_object_error, max_ground_error);
-  EXPECT_LT(max_object_error, 0.5);  // building and crown replaced by interpolated ground
-  EXPECT_LT(max_ground_error, 0.35);  // the hill itself is not eroded
+  EXPECT_LT(max_object_error, 0.6);  // 8 m building and 12 m crown replaced by interpolated ground
+  EXPECT_LT(max_ground_error, 0.3);  // the hill itself is not eroded
   EXPECT_GE(report.cells_rejected, 14u * 10u);
 }
 

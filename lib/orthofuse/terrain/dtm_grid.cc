@@ -66,6 +66,46 @@ std::vector<float> ControlValues(const std::vector<Eigen::Vector3d>& points, con
     const size_t count = start[c + 1] - start[c];
     if (count >= min_points && count > 0) control[c] = Percentile(z.data() + start[c], count, o.ground_percentile);
   }
+  if (o.low_outlier_margin_m <= 0) return control;
+
+  // Second pass without the points far below the local ground level: the
+  // reference is a low quantile of the first-pass values around each cell
+  // (robust to the few cells a low outlier pulled down, and not lifted by
+  // canopy cells), so multipath and clutter that survived the outlier
+  // removal no longer drag the percentile down.
+  const int w = o.low_outlier_window_cells;
+  std::vector<float> reference(num_cells, kNanF);
+#pragma omp parallel
+  {
+    std::vector<float> window;
+#pragma omp for schedule(dynamic, 16)
+    for (int r = 0; r < g.rows; ++r) {
+      for (int c = 0; c < g.cols; ++c) {
+        if (std::isnan(control[g.Index(c, r)])) continue;
+        window.clear();
+        for (int rr = std::max(0, r - w); rr <= std::min(g.rows - 1, r + w); ++rr) {
+          for (int cc = std::max(0, c - w); cc <= std::min(g.cols - 1, c + w); ++cc) {
+            const float v = control[g.Index(cc, rr)];
+            if (!std::isnan(v)) window.push_back(v);
+          }
+        }
+        reference[g.Index(c, r)] = Percentile(window.data(), window.size(), o.low_outlier_reference_percentile);
+      }
+    }
+  }
+  size_t dropped = 0;
+#pragma omp parallel for schedule(dynamic, 1024) reduction(+ : dropped)
+  for (size_t c = 0; c < num_cells; ++c) {
+    if (std::isnan(reference[c])) continue;
+    const float floor = reference[c] - static_cast<float>(o.low_outlier_margin_m);
+    float* begin = z.data() + start[c];
+    float* end = z.data() + start[c + 1];
+    float* kept_end = std::partition(begin, end, [floor](float v) { return v >= floor; });
+    dropped += end - kept_end;
+    const size_t count = kept_end - begin;
+    control[c] = count >= min_points && count > 0 ? Percentile(begin, count, o.ground_percentile) : kNanF;
+  }
+  report->points_below_ground = dropped;
   return control;
 }
 
@@ -148,6 +188,53 @@ void Morph(const GridGeometry& g, int h, const std::vector<float>& in, std::vect
       for (int r = 0; r < g.rows; ++r) (*out)[g.Index(c, r)] = line_out[r];
     }
   }
+}
+
+// Median over the (2w+1)^2 window of each measured cell, taking a neighbour
+// only together with its mirror image through the cell (both measured):
+// the sample is then centro-symmetric and a plane keeps its value exactly,
+// also at the edge of the data, where a plain median would be biased by
+// slope x offset. Where no mirror pair is complete (the cell would stay
+// unsmoothed, and a stray return in it uncorrected) the plain median of the
+// measured window cells is used.
+std::vector<float> SymmetricMedianSmooth(const GridGeometry& g, int w, const std::vector<float>& in) {
+  std::vector<float> out(in.size(), kNanF);
+#pragma omp parallel
+  {
+    std::vector<float> window;
+#pragma omp for schedule(dynamic, 16)
+    for (int r = 0; r < g.rows; ++r) {
+      for (int c = 0; c < g.cols; ++c) {
+        const float v0 = in[g.Index(c, r)];
+        if (std::isnan(v0)) continue;
+        window.assign(1, v0);
+        for (int dr = -w; dr <= w; ++dr) {
+          for (int dc = -w; dc <= w; ++dc) {
+            if (dr < 0 || (dr == 0 && dc <= 0)) continue;  // each pair once
+            const int c1 = c + dc, r1 = r + dr, c2 = c - dc, r2 = r - dr;
+            if (c1 < 0 || r1 < 0 || c2 < 0 || r2 < 0 || c1 >= g.cols || c2 >= g.cols || r1 >= g.rows || r2 >= g.rows) {
+              continue;
+            }
+            const float a = in[g.Index(c1, r1)], b = in[g.Index(c2, r2)];
+            if (std::isnan(a) || std::isnan(b)) continue;
+            window.push_back(a);
+            window.push_back(b);
+          }
+        }
+        if (window.size() == 1) {  // no complete pair: the plain median of the window
+          window.clear();
+          for (int rr = std::max(0, r - w); rr <= std::min(g.rows - 1, r + w); ++rr) {
+            for (int cc = std::max(0, c - w); cc <= std::min(g.cols - 1, c + w); ++cc) {
+              const float v = in[g.Index(cc, rr)];
+              if (!std::isnan(v)) window.push_back(v);
+            }
+          }
+        }
+        out[g.Index(c, r)] = Percentile(window.data(), window.size(), 50.0);
+      }
+    }
+  }
+  return out;
 }
 
 // Progressive morphological filter (Zhang et al. 2003): rejects cells that
@@ -427,6 +514,12 @@ std::string GridOptions::Validate() const {
   if (!(cell_m > 0) || !std::isfinite(cell_m)) return "cell_m must be > 0";
   if (!(ground_percentile >= 0 && ground_percentile <= 100)) return "ground_percentile must be in [0, 100]";
   if (min_points_per_cell < 1) return "min_points_per_cell must be >= 1";
+  if (!(low_outlier_margin_m >= 0) || !std::isfinite(low_outlier_margin_m)) return "low_outlier_margin_m must be >= 0";
+  if (low_outlier_window_cells < 1 || low_outlier_window_cells > 20) return "low_outlier_window_cells must be in [1, 20]";
+  if (!(low_outlier_reference_percentile >= 0 && low_outlier_reference_percentile <= 100)) {
+    return "low_outlier_reference_percentile must be in [0, 100]";
+  }
+  if (smooth_window_cells < 0 || smooth_window_cells > 10) return "smooth_window_cells must be in [0, 10]";
   if (spike_window_cells < 0 || spike_window_cells > 50) return "spike_window_cells must be in [0, 50]";
   if (!(spike_threshold_m > 0)) return "spike_threshold_m must be > 0";
   if (spike_min_neighbors < 1) return "spike_min_neighbors must be >= 1";
@@ -492,6 +585,7 @@ Terrain Terrain::FromPoints(const std::vector<Eigen::Vector3d>& points, const Gr
   for (float v : control) report.cells_measured += !std::isnan(v);
   report.cells_rejected = RejectSpikes(g, options, &control);
   report.cells_rejected += GroundFilter(g, options, &control);
+  if (options.smooth_window_cells > 0) control = SymmetricMedianSmooth(g, options.smooth_window_cells, control);
   std::vector<float> heights;
   Fill(g, options, control, &heights, &report);
   if (report_out) *report_out = report;

@@ -56,10 +56,13 @@ struct GridGeometry {
 
 // How points become a grid (each step in Terrain::FromPoints, in order):
 //  1. control values: per cell a low percentile of its points' heights
-//     (ground, not canopy);
+//     (ground, not canopy), taken a second time without the points lower
+//     than the local ground level (median of the first-pass values around
+//     the cell) by more than a margin: multipath and clutter that outlier
+//     removal left would otherwise drag a cell with a few returns down;
 //  2. spike check: a cell differing from the median of the measured cells
-//     around it by more than spike_threshold_m is rejected (leftover
-//     multipath below the ground, isolated canopy or clutter cells);
+//     around it by more than spike_threshold_m is rejected (isolated canopy
+//     or clutter cells);
 //  3. ground filter: the progressive morphological filter of Zhang et al.,
 //     "A progressive morphological filter for removing nonground measurements
 //     from airborne LIDAR data", IEEE TGRS 41(4), 2003: openings of the
@@ -69,22 +72,33 @@ struct GridGeometry {
 //     cells on the rim of those objects (within ground_rim_cells) higher
 //     by more than dh_0 than the final opening or the median of the ground
 //     cells around them (their few returns mix ground and roof / canopy);
-//  4. fill: empty and rejected cells get the inverse-distance weighted mean
+//  4. smoothing: 3x3 (or wider) median of the measured cells, neighbours
+//     taken in mirror pairs where enough exist so that slopes are not
+//     biased at data edges; with a few returns per cell one stray return
+//     still moves a cell's percentile;
+//  5. fill: empty and rejected cells get the inverse-distance weighted mean
 //     (weights 1 / d^power) of the k nearest measured cells within
-//     max_fill_distance_m, each contributing its value extrapolated along
-//     its local least-squares plane gradient (Shepard's method with linear
-//     nodal functions, Franke & Nielson, "Smooth interpolation of large sets
-//     of scattered data", IJNME 15, 1980): exact on planes, without plain
-//     IDW's flat plateaus (error = slope x distance) on slopes; cells out of
-//     reach stay no data.
+//     max_fill_distance_m; cells out of reach stay no data. Optionally each
+//     neighbour contributes its value extrapolated along its local
+//     least-squares plane gradient (Shepard's method with linear nodal
+//     functions, Franke & Nielson, "Smooth interpolation of large sets of
+//     scattered data", IJNME 15, 1980): exact on planes, without plain IDW's
+//     plateaus (error = slope x distance) on steep smooth slopes, but it
+//     extrapolates local features and noise: off by default (a 60 m hole in
+//     the simulated road flight: max error 0.30 m plain, 1.17 m with it).
 struct GridOptions {
   double cell_m = 1.0;               // grid cell side, m
   // Percentile (0 = lowest, 50 = median) of a cell's heights, %. Low to
   // prefer ground under crops and canopy, not the lowest: with height noise
-  // sigma the 10th percentile sits 1.3 sigma low (the simulated radar at
-  // 0.5 deg angle noise: 25 gives bias -0.04 m, 10 gives -0.17 m).
-  double ground_percentile = 25.0;
+  // sigma the 10th percentile sits 1.3 sigma low.
+  double ground_percentile = 30.0;
   int min_points_per_cell = 1;       // cells with fewer points are empty (then filled)
+  // Second pass of step 1: points lower than the local ground level by
+  // more than the margin are dropped. Ground level = the reference
+  // percentile of the first-pass values in a (2w+1)^2 window.
+  double low_outlier_margin_m = 0.75;            // m; 0 disables the pass
+  int low_outlier_window_cells = 2;              // half-width w, cells
+  double low_outlier_reference_percentile = 50;  // %
   // Spike check over a (2w+1)^2 window.
   int spike_window_cells = 2;        // half-width w, cells; 0 disables the check
   double spike_threshold_m = 1.0;    // m
@@ -96,11 +110,12 @@ struct GridOptions {
   double ground_initial_threshold_m = 0.5;  // dh_0, m
   double ground_max_threshold_m = 2.5;      // dh_max, m
   int ground_rim_cells = 2;                 // rim width checked around non-ground cells, cells
+  int smooth_window_cells = 1;              // median window half-width, cells; 0 disables smoothing
   // Fill.
   int fill_neighbors = 5;             // k nearest measured cells
   double fill_power = 2.0;            // IDW exponent
   double max_fill_distance_m = 10.0;  // m; beyond it a cell stays no data
-  int fill_gradient_window_cells = 2; // half-width of the plane fit for nodal gradients, cells; 0 = plain IDW
+  int fill_gradient_window_cells = 0; // half-width of the plane fit for nodal gradients, cells; 0 = plain IDW
   double fill_max_slope = 1.0;        // nodal gradients are clamped to this, m/m
   double margin_m = 0.0;              // grid extent beyond the points' bounding box, m
   // If valid (x_min < x_max, y_min < y_max) the grid covers these bounds
@@ -115,6 +130,7 @@ struct GridOptions {
 struct GridReport {
   size_t points_in = 0;         // points given
   size_t points_used = 0;       // points inside the grid with finite coordinates
+  size_t points_below_ground = 0;  // dropped by the low-outlier pass
   size_t cells = 0;             // cells in the grid
   size_t cells_measured = 0;    // cells with a control value from their own points
   size_t cells_rejected = 0;    // measured cells rejected by the neighbourhood check
