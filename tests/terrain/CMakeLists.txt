@@ -1,5 +1,5 @@
 orthofuse_add_test(terrain_test
-  SRCS terrain_test.cc point_filters_test.cc dtm_grid_test.cc
+  SRCS terrain_test.cc point_filters_test.cc dtm_grid_test.cc dtm_geotiff_test.cc
   DEPS orthofuse::terrain)
 
 # Acceptance tests on simulated flights (seconds each).
