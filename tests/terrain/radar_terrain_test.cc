@@ -51,17 +51,24 @@ TEST(RadarPointsInWorldTest, GatesCountAndTransformWithTheScanPose) {
       Return(1, 1, 40, 5.0),                 // weak
       Return(50 * std::tan(0.8), 0, 50),     // azimuth 45.8 deg: inside the fov, off-nadir > 40
       Return(-3, 4, 30),                     // accepted (second scan)
+      Return(0, 0, 30),                      // in no scan: no time, no pose
+      Return(0, 1, 30),                      // third scan, which has no pose
   };
-  radar.scans = {{1000, 0, 9}, {2000, 9, 10}};
+  radar.scans = {{1000, 0, 9}, {2000, 9, 10}, {3000, 11, 12}};
   const Rigid3d pose_a(Eigen::Quaterniond(Eigen::AngleAxisd(0.3, Eigen::Vector3d::UnitZ())), {10, 20, 60});
   const Rigid3d pose_b(Eigen::Quaterniond(Eigen::AngleAxisd(-1.2, Eigen::Vector3d::UnitZ())), {-5, 7, 55});
-  auto pose_at = [&](int64_t t) { return t == 1000 ? pose_a : pose_b; };
+  auto pose_at = [&](int64_t t) -> std::optional<Rigid3d> {
+    if (t == 3000) return std::nullopt;
+    return t == 1000 ? pose_a : pose_b;
+  };
   RadarGatingOptions gating;
   gating.min_snr_db = 10;
   RadarTerrainReport report;
   const std::vector<Eigen::Vector3d> world = RadarPointsInWorld(radar, pose_at, gating, &report);
-  EXPECT_EQ(report.points_in, 10u);
-  EXPECT_EQ(report.scans, 2u);
+  EXPECT_EQ(report.points_in, 12u);
+  EXPECT_EQ(report.scans, 3u);
+  EXPECT_EQ(report.scans_without_pose, 1u);
+  EXPECT_EQ(report.points_without_pose, 2u);
   EXPECT_EQ(report.points_out_of_range, 3u);
   EXPECT_EQ(report.points_out_of_fov, 3u);
   EXPECT_EQ(report.points_low_snr, 1u);

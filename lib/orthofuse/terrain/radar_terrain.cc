@@ -12,7 +12,7 @@ namespace {
 
 constexpr double kDegToRad = M_PI / 180.0;
 
-enum class Gate : uint8_t { kAccepted, kRange, kFov, kSnr, kOffNadir };
+enum class Gate : uint8_t { kAccepted, kNoPose, kRange, kFov, kSnr, kOffNadir };
 
 }  // namespace
 
@@ -35,7 +35,8 @@ std::string RadarTerrainOptions::Validate() const {
 
 std::string RadarTerrainReport::Summary() const {
   std::ostringstream s;
-  s << "radar terrain: " << points_in << " returns in " << scans << " scans; gated out " << points_out_of_range
+  s << "radar terrain: " << points_in << " returns in " << scans << " scans (" << scans_without_pose
+    << " without pose); gated out " << points_out_of_range
     << " range, " << points_out_of_fov << " fov, " << points_off_nadir << " off-nadir, " << points_low_snr
     << " snr; " << points_after_voxel
     << " voxels, " << outliers_removed << " outliers; " << grid.cells << " cells: " << grid.cells_measured
@@ -62,8 +63,16 @@ std::vector<Eigen::Vector3d> RadarPointsInWorld(const RadarSensor& radar, const 
 
   // Poses first, serially: the pose source need not be thread-safe.
   std::vector<Rigid3d> world_from_radar(radar.scans.size());
+  std::vector<uint8_t> has_pose(radar.scans.size(), 0);
+  report->scans_without_pose = 0;
   for (size_t s = 0; s < radar.scans.size(); ++s) {
-    world_from_radar[s] = world_from_body(radar.scans[s].t_ns) * radar.body_from_radar;
+    const std::optional<Rigid3d> world_from_body_at = world_from_body(radar.scans[s].t_ns);
+    has_pose[s] = world_from_body_at.has_value();
+    if (has_pose[s]) {
+      world_from_radar[s] = *world_from_body_at * radar.body_from_radar;
+    } else {
+      ++report->scans_without_pose;
+    }
   }
 
   const double min_range = std::max(radar.min_range_m, gating.min_range_m);
@@ -74,10 +83,11 @@ std::vector<Eigen::Vector3d> RadarPointsInWorld(const RadarSensor& radar, const 
   const bool tangent_test = max_az < 0.5 * M_PI && max_el < 0.5 * M_PI;
   const double tan_az = std::tan(max_az), tan_el = std::tan(max_el);
   const double min_cos_off_nadir = std::cos(gating.max_off_nadir_deg * kDegToRad);
-  // Points outside every scan have no time, hence no pose: out of range.
-  std::vector<Gate> gate(radar.points.size(), Gate::kRange);
+  // Points outside every scan have no time, hence no pose.
+  std::vector<Gate> gate(radar.points.size(), Gate::kNoPose);
 #pragma omp parallel for schedule(dynamic, 16)
   for (size_t s = 0; s < radar.scans.size(); ++s) {
+    if (!has_pose[s]) continue;
     const Eigen::Matrix3d rotation = world_from_radar[s].rotation.toRotationMatrix();
     for (uint32_t i = radar.scans[s].begin; i < radar.scans[s].end; ++i) {
       const RadarPoint& p = radar.points[i];
@@ -100,10 +110,11 @@ std::vector<Eigen::Vector3d> RadarPointsInWorld(const RadarSensor& radar, const 
     }
   }
   report->points_out_of_range = report->points_out_of_fov = report->points_low_snr = 0;
-  report->points_off_nadir = report->points_gated = 0;
+  report->points_off_nadir = report->points_gated = report->points_without_pose = 0;
   std::vector<uint32_t> out_index(radar.points.size());  // index in the output of accepted points
   for (size_t i = 0; i < radar.points.size(); ++i) {
     switch (gate[i]) {
+      case Gate::kNoPose: ++report->points_without_pose; break;
       case Gate::kRange: ++report->points_out_of_range; break;
       case Gate::kFov: ++report->points_out_of_fov; break;
       case Gate::kSnr: ++report->points_low_snr; break;

@@ -15,17 +15,23 @@
 //
 // The pose source is any function of time: sim truth in tests
 // (Truth::WorldFromBodyAt), the fused trajectory in the pipeline
-// (fusion::FusedTrajectory::WorldFromBody). It is called once per scan, from
-// one thread.
+// (fusion::FusedTrajectory::WorldFromBody where it Covers the time). It is
+// called once per scan, from one thread.
 //
 //   terrain::RadarTerrainReport report;
 //   terrain::Terrain dtm = terrain::BuildRadarTerrain(
-//       *flight.radar, [&](int64_t t) { return traj.WorldFromBody(t); }, {}, &report);
+//       *flight.radar,
+//       [&](int64_t t) -> std::optional<Rigid3d> {
+//         if (!traj.Covers(t)) return std::nullopt;
+//         return traj.WorldFromBody(t);
+//       },
+//       {}, &report);
 #pragma once
 
 #include <cstddef>
 #include <cstdint>
 #include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -37,8 +43,10 @@
 namespace orthofuse {
 namespace terrain {
 
-// world_from_body at a time on the common clock (ns).
-using BodyPoseAt = std::function<Rigid3d(int64_t t_ns)>;
+// world_from_body at a time on the common clock (ns); std::nullopt where the
+// source has no pose (outside the fused trajectory): those scans are
+// skipped. A callable returning Rigid3d converts.
+using BodyPoseAt = std::function<std::optional<Rigid3d>(int64_t t_ns)>;
 
 struct RadarGatingOptions {
   // Range gate: the sensor's [min_range_m, max_range_m] intersected with these.
@@ -71,7 +79,9 @@ struct RadarTerrainOptions {
 
 struct RadarTerrainReport {
   size_t scans = 0;
+  size_t scans_without_pose = 0;     // the pose source had no pose at their time
   size_t points_in = 0;              // radar returns in the sensor
+  size_t points_without_pose = 0;    // in scans without pose, or in no scan
   size_t points_out_of_range = 0;    // range gate (incl. non-finite returns)
   size_t points_out_of_fov = 0;      // field-of-view gate
   size_t points_off_nadir = 0;       // incidence gate
