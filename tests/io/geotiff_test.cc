@@ -14,17 +14,17 @@
 #include <string>
 #include <vector>
 
-#include "orthofuse/util/error.h"
 #include "io/gdal_cli.h"
+#include "orthofuse/util/error.h"
 #include "testing/pose_matchers.h"
 
 namespace orthofuse {
 namespace io {
 namespace {
 
-using ::testing::HasSubstr;
 using testing::GdalInfo;
 using testing::GdalValueAt;
+using ::testing::HasSubstr;
 using testing::HaveGdalTools;
 using testing::ParseGdalPair;
 
@@ -131,7 +131,8 @@ TEST(GeoTiffTest, OverviewsAreNodataAwareMeans) {
   // (5, 3) = mean of the 2x2 block at (10, 6); the pixel size doubles.
   int status = 0;
   const std::string ov1 = path + ".ov1.tif";
-  const std::string out = testing::RunCommand("gdal_translate -q -ovr 0 '" + path + "' '" + ov1 + "'", &status);
+  const std::string out =
+      testing::RunCommand("gdal_translate -q -ovr 0 '" + path + "' '" + ov1 + "'", &status);
   ASSERT_EQ(status, 0) << out;
   const GeoTiffRaster o = ReadGeoTiff(ov1);
   ASSERT_EQ(o.width, 300);

@@ -87,7 +87,8 @@ TEST(ResampleToUtmTest, SlopedTerrainIsSampledAtTheRotatedPosition) {
   // A steep slope along x makes the sampling position visible: the UTM grid
   // is rotated by ~1 deg against ENU, a 10 m error in x would be 1.5 m here.
   const GridGeometry g{-300, -200, 1.0, 601, 401};
-  const Terrain t = Sampled(g, [](double x, double y) { return 20 + 0.15 * x - 0.05 * y + 2 * std::sin(y / 30); });
+  const Terrain t =
+      Sampled(g, [](double x, double y) { return 20 + 0.15 * x - 0.05 * y + 2 * std::sin(y / 30); });
   const UtmDtm dtm = ResampleToUtm(t, frame, 1.0);
   std::mt19937_64 rng(4);
   std::uniform_int_distribution<int> col(0, dtm.width - 1), row(0, dtm.height - 1);

@@ -123,8 +123,9 @@ TEST(FromPointsTest, GapInCoverageIsFilledAndFarCellsStayNodata) {
   // band; the grid extends 25 m beyond the data on every side.
   auto f = [](double x, double y) { return 0.1 * x + 0.05 * y + 2 * std::sin(x / 40); };
   std::vector<Eigen::Vector3d> p = SurfacePoints(f, 0, 0, 100, 60, 3, 0.03, 1);
-  p.erase(std::remove_if(p.begin(), p.end(), [](const Eigen::Vector3d& q) { return q.x() > 44 && q.x() < 56; }),
-          p.end());
+  p.erase(
+      std::remove_if(p.begin(), p.end(), [](const Eigen::Vector3d& q) { return q.x() > 44 && q.x() < 56; }),
+      p.end());
   GridOptions o;
   o.margin_m = 25;
   o.max_fill_distance_m = 10;
@@ -159,7 +160,8 @@ TEST(FromPointsTest, GapInCoverageIsFilledAndFarCellsStayNodata) {
   // Across a 12 m gap of a smooth surface sloping 0.12: plain IDW is off by
   // up to about slope x 6 m = 0.7 m (flat plateaus near each side), the
   // gradient-extrapolated fill is not.
-  std::printf("max gap error %.3f m plain IDW, %.3f m with gradients\n", max_gap_error, max_gap_error_gradients);
+  std::printf("max gap error %.3f m plain IDW, %.3f m with gradients\n", max_gap_error,
+              max_gap_error_gradients);
   EXPECT_LT(max_gap_error, 0.8);
   EXPECT_GT(max_gap_error, 0.5);
   EXPECT_LT(max_gap_error_gradients, 0.35);
@@ -207,7 +209,9 @@ TEST(FromPointsTest, SpikeCheckRejectsIsolatedLowAndHighCells) {
 TEST(FromPointsTest, GroundFilterRemovesBuildingsAndKeepsHills) {
   // A Gaussian hill (25 m high, sigma 40 m) with a 14 x 10 m, 8 m tall
   // building on its flank and a 7 m wide 12 m tall tree crown.
-  auto ground = [](double x, double y) { return 25 * std::exp(-((x - 60) * (x - 60) + (y - 60) * (y - 60)) / 3200); };
+  auto ground = [](double x, double y) {
+    return 25 * std::exp(-((x - 60) * (x - 60) + (y - 60) * (y - 60)) / 3200);
+  };
   auto in_building = [](double x, double y) { return x > 20 && x < 34 && y > 50 && y < 60; };
   auto in_tree = [](double x, double y) { return std::hypot(x - 90, y - 80) < 3.5; };
   std::vector<Eigen::Vector3d> p = SurfacePoints(ground, 0, 0, 120, 120, 3, 0.03, 3);
@@ -229,7 +233,8 @@ TEST(FromPointsTest, GroundFilterRemovesBuildingsAndKeepsHills) {
       // Rim cells (within 1.5 m of an object) mix both; judged with neither.
       bool near_object = false;
       for (double dy = -1.5; dy <= 1.5; dy += 0.5) {
-        for (double dx = -1.5; dx <= 1.5; dx += 0.5) near_object |= in_building(x + dx, y + dy) || in_tree(x + dx, y + dy);
+        for (double dx = -1.5; dx <= 1.5; dx += 0.5)
+          near_object |= in_building(x + dx, y + dy) || in_tree(x + dx, y + dy);
       }
       if (in_building(x, y) || in_tree(x, y)) {
         max_object_error = std::max(max_object_error, e);

@@ -15,10 +15,10 @@ namespace {
 
 TEST(VoxelDownsampleTest, OneCentroidPerVoxelIndependentOfOrder) {
   std::vector<Eigen::Vector3d> points = {
-      {0.01, 0.02, 0.03}, {0.09, 0.08, 0.07},  // voxel (0, 0, 0) at 0.1 m
-      {0.15, 0.05, 0.05},                      // voxel (1, 0, 0)
-      {-0.05, 0.05, 0.05}, {-0.01, 0.01, 0.01},  // voxel (-1, 0, 0)
-      {std::nan(""), 0, 0},                    // dropped
+      {0.01, 0.02, 0.03},   {0.09, 0.08, 0.07},   // voxel (0, 0, 0) at 0.1 m
+      {0.15, 0.05, 0.05},                         // voxel (1, 0, 0)
+      {-0.05, 0.05, 0.05},  {-0.01, 0.01, 0.01},  // voxel (-1, 0, 0)
+      {std::nan(""), 0, 0},                       // dropped
   };
   std::vector<Eigen::Vector3d> out = VoxelDownsample(points, 0.1);
   ASSERT_EQ(out.size(), 3u);

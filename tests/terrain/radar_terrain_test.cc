@@ -41,18 +41,18 @@ TEST(RadarPointsInWorldTest, GatesCountAndTransformWithTheScanPose) {
   radar.min_range_m = 0.5;
   radar.max_range_m = 120;
   radar.points = {
-      Return(1, 2, 50),                      // accepted
-      Return(0, 0, 0.3),                     // too close
-      Return(0, 0, 150),                     // too far
-      Return(std::nan(""), 0, 10),           // not a number: range gate
-      Return(50 * std::tan(1.1), 0, 50),     // azimuth 63 deg > 60
-      Return(0, 50 * std::tan(0.55), 50),    // elevation 31.5 deg > 30
-      Return(0, 0, -20),                     // behind the sensor
-      Return(1, 1, 40, 5.0),                 // weak
-      Return(50 * std::tan(0.8), 0, 50),     // azimuth 45.8 deg: inside the fov, off-nadir > 40
-      Return(-3, 4, 30),                     // accepted (second scan)
-      Return(0, 0, 30),                      // in no scan: no time, no pose
-      Return(0, 1, 30),                      // third scan, which has no pose
+      Return(1, 2, 50),                    // accepted
+      Return(0, 0, 0.3),                   // too close
+      Return(0, 0, 150),                   // too far
+      Return(std::nan(""), 0, 10),         // not a number: range gate
+      Return(50 * std::tan(1.1), 0, 50),   // azimuth 63 deg > 60
+      Return(0, 50 * std::tan(0.55), 50),  // elevation 31.5 deg > 30
+      Return(0, 0, -20),                   // behind the sensor
+      Return(1, 1, 40, 5.0),               // weak
+      Return(50 * std::tan(0.8), 0, 50),   // azimuth 45.8 deg: inside the fov, off-nadir > 40
+      Return(-3, 4, 30),                   // accepted (second scan)
+      Return(0, 0, 30),                    // in no scan: no time, no pose
+      Return(0, 1, 30),                    // third scan, which has no pose
   };
   radar.scans = {{1000, 0, 9}, {2000, 9, 10}, {3000, 11, 12}};
   const Rigid3d pose_a(Eigen::Quaterniond(Eigen::AngleAxisd(0.3, Eigen::Vector3d::UnitZ())), {10, 20, 60});
@@ -186,7 +186,8 @@ TEST_P(SimulatedSceneTest, MeetsTheAccuracyTargetUnderTheFlight) {
   const Terrain dtm = BuildWithTruth(s, *s.flight.radar, {}, &report);
   const DtmErrorStats stats =
       CompareToReference(dtm, TruthGrid(s.truth), s.truth.grid_height_m, UnderTheFlight(s));
-  std::printf("%s: %s\n  %s\n", sim::SceneKindName(GetParam()), report.Summary().c_str(), stats.Summary().c_str());
+  std::printf("%s: %s\n  %s\n", sim::SceneKindName(GetParam()), report.Summary().c_str(),
+              stats.Summary().c_str());
   EXPECT_GT(stats.cells, 20000u);
   EXPECT_EQ(stats.coverage, 1.0);
   EXPECT_LE(stats.median_abs_m, 0.25);
@@ -215,7 +216,8 @@ TEST(SimulatedFlightTest, TwentyPercentGrossOutliersMoveTheDtmByLessThan30cm) {
   for (const RadarScan& scan : clean.scans) {
     RadarScan out{scan.t_ns, static_cast<uint32_t>(dirty.points.size()), 0};
     const uint32_t n = scan.end - scan.begin;
-    dirty.points.insert(dirty.points.end(), clean.points.begin() + scan.begin, clean.points.begin() + scan.end);
+    dirty.points.insert(dirty.points.end(), clean.points.begin() + scan.begin,
+                        clean.points.begin() + scan.end);
     for (uint32_t k = 0; k < n / 4; ++k) {  // n / 4 added = 20 % of the result
       const Eigen::Vector3d dir =
           Eigen::Vector3d((2 * u(rng) - 1) * tan_az, (2 * u(rng) - 1) * tan_el, 1.0).normalized();
@@ -303,7 +305,8 @@ TEST(SimulatedFlightTest, CoverageGapIsFilledUpToReachAndNodataBeyond) {
       }
     }
   }
-  std::printf("gap: %zu cells filled (max error %.3f m), %zu core cells no data\n", filled, max_fill_error, nodata);
+  std::printf("gap: %zu cells filled (max error %.3f m), %zu core cells no data\n", filled, max_fill_error,
+              nodata);
   EXPECT_GT(near_edge, 1500u);
   EXPECT_GT(nodata, 1000u);  // the 37 x 37 m core
   EXPECT_LT(max_fill_error, 0.6);

@@ -20,19 +20,20 @@ using SurfaceFn = std::function<double(double x, double y)>;
 
 // Radar frame z (boresight) = body -z (down), x = body x, y = body -y.
 inline Rigid3d DownwardRadarInBody() {
-  return Rigid3d(Eigen::Quaterniond(Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitX())), Eigen::Vector3d(0, 0, -0.1));
+  return Rigid3d(Eigen::Quaterniond(Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitX())),
+                 Eigen::Vector3d(0, 0, -0.1));
 }
 
 struct SyntheticRadarOptions {
   uint64_t seed = 1;
   double x_start_m = 0, x_end_m = 100;  // straight line along world x at y = line_y_m
   double line_y_m = 0;
-  double agl_m = 30;                    // above the surface under the platform
+  double agl_m = 30;  // above the surface under the platform
   double speed_mps = 10;
   double rate_hz = 20;
   int points_per_scan = 200;
   double range_sigma_m = 0.05;
-  double gross_outlier_fraction = 0;    // returns at a random range along their ray
+  double gross_outlier_fraction = 0;  // returns at a random range along their ray
   // Returns whose world x falls in [gap_x_min_m, gap_x_max_m] are dropped.
   double gap_x_min_m = 1, gap_x_max_m = 0;
 };
@@ -50,7 +51,8 @@ struct SyntheticRadar {
 };
 
 // Range along a ray (origin o, unit direction d) to the surface z = f(x, y).
-inline double CastRay(const SurfaceFn& f, const Eigen::Vector3d& o, const Eigen::Vector3d& d, double max_range) {
+inline double CastRay(const SurfaceFn& f, const Eigen::Vector3d& o, const Eigen::Vector3d& d,
+                      double max_range) {
   double t0 = 0, step = 0.25;
   for (double t = step; t <= max_range; t += step) {
     const Eigen::Vector3d p = o + t * d;

@@ -78,7 +78,8 @@ TEST(TerrainCliTest, WritesAGeoreferencedDtmThatMatchesTheTruth) {
   for (int row = 0; row < g.rows; ++row) {
     for (int col = 0; col < g.cols; ++col) {
       if (!under[g.Index(col, row)]) continue;
-      const Eigen::Vector3d utm = frame.EnuToUtm({g.CellX(col), g.CellY(row), s.truth.grid_height_m[g.Index(col, row)]});
+      const Eigen::Vector3d utm =
+          frame.EnuToUtm({g.CellX(col), g.CellY(row), s.truth.grid_height_m[g.Index(col, row)]});
       const int c = static_cast<int>(std::floor((utm.x() - dtm.geo.x_min_m) / dtm.geo.pixel_size_m));
       const int rr = static_cast<int>(std::floor((dtm.geo.y_max_m - utm.y()) / dtm.geo.pixel_size_m));
       ++cells;
@@ -99,8 +100,8 @@ TEST(TerrainCliTest, WritesAGeoreferencedDtmThatMatchesTheTruth) {
   EXPECT_GE(static_cast<double>(errors.size()) / cells, 0.99);  // covered
   std::sort(errors.begin(), errors.end());
   const double median = errors[errors.size() / 2], p95 = errors[errors.size() * 95 / 100];
-  std::printf("dtm.tif vs truth over %zu cells under the flight: median %.3f m, p95 %.3f m\n", errors.size(), median,
-              p95);
+  std::printf("dtm.tif vs truth over %zu cells under the flight: median %.3f m, p95 %.3f m\n", errors.size(),
+              median, p95);
   EXPECT_LE(median, 0.25);
   EXPECT_LE(p95, 0.6);
 

@@ -27,10 +27,10 @@ Terrain Sampled(const GridGeometry& g, F f) {
 
 TEST(GridGeometryTest, CoveringAlignsCentresToMultiplesOfTheCell) {
   const GridGeometry g = GridGeometry::Covering({0.3, -7.6, 10.7, 2.4}, 1.0);
-  EXPECT_DOUBLE_EQ(g.x0_m, 0.0);    // cell 0 covers [-0.5, 0.5) which holds 0.3
-  EXPECT_DOUBLE_EQ(g.y0_m, -8.0);   // cell -8 covers [-8.5, -7.5) which holds -7.6
-  EXPECT_EQ(g.cols, 12);            // cells 0 .. 11 (10.7 is in [10.5, 11.5))
-  EXPECT_EQ(g.rows, 11);            // cells -8 .. 2
+  EXPECT_DOUBLE_EQ(g.x0_m, 0.0);   // cell 0 covers [-0.5, 0.5) which holds 0.3
+  EXPECT_DOUBLE_EQ(g.y0_m, -8.0);  // cell -8 covers [-8.5, -7.5) which holds -7.6
+  EXPECT_EQ(g.cols, 12);           // cells 0 .. 11 (10.7 is in [10.5, 11.5))
+  EXPECT_EQ(g.rows, 11);           // cells -8 .. 2
   int c, r;
   ASSERT_TRUE(g.CellOf(10.49, 2.49, &c, &r));
   EXPECT_EQ(c, 10);
@@ -77,9 +77,9 @@ TEST(TerrainTest, BilinearHeightIsExactOnAPlaneAndNanOutside) {
 
 TEST(TerrainTest, HeightRenormalisesOverCornersWithData) {
   const GridGeometry g{0, 0, 1, 3, 3};
-  std::vector<float> h = {1, 2, 3,  //
+  std::vector<float> h = {1, 2,    3,  //
                           4, kNan, 6,  //
-                          7, 8, 9};
+                          7, 8,    9};
   const Terrain t(g, h);
   // Between cells (0,0)=1, (1,0)=2, (0,1)=4, (1,1)=NaN at fx = fy = 0.5:
   // weights 1/4 each without the NaN -> (1 + 2 + 4) / 3.

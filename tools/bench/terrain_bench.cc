@@ -31,7 +31,8 @@ std::vector<std::vector<Eigen::Vector2d>> StripTracks(const sim::Truth& truth) {
 }
 
 int Usage() {
-  std::fprintf(stderr, "usage: terrain_bench [--scene road|hill|flat|all] [--seed N] [--frames N] [--runs N]\n");
+  std::fprintf(stderr,
+               "usage: terrain_bench [--scene road|hill|flat|all] [--seed N] [--frames N] [--runs N]\n");
   return 2;
 }
 
@@ -91,17 +92,22 @@ int main(int argc, char** argv) {
       if (report.total_s < best.total_s) best = report;
     }
     std::printf("  %s\n", best.Summary().c_str());
-    std::printf("  seconds (best of %d): transform+gate %.4f, voxel %.4f, outliers %.4f, grid %.4f, total %.4f\n",
-                runs, best.transform_s, best.voxel_s, best.outliers_s, best.grid_s, best.total_s);
+    std::printf(
+        "  seconds (best of %d): transform+gate %.4f, voxel %.4f, outliers %.4f, grid %.4f, total %.4f\n",
+        runs, best.transform_s, best.voxel_s, best.outliers_s, best.grid_s, best.total_s);
 
-    terrain::GridGeometry truth_grid{s.truth.grid_x0_m, s.truth.grid_y0_m, s.truth.grid_cell_m, s.truth.grid_cols,
-                                     s.truth.grid_rows};
+    terrain::GridGeometry truth_grid{s.truth.grid_x0_m, s.truth.grid_y0_m, s.truth.grid_cell_m,
+                                     s.truth.grid_cols, s.truth.grid_rows};
     const double half_width_m = 0.5 * opt.agl_m * s.flight.cam.model.width / s.flight.cam.model.fx;
-    const std::vector<uint8_t> under = terrain::CellsNearTracks(truth_grid, StripTracks(s.truth), half_width_m);
-    const terrain::DtmErrorStats stats = terrain::CompareToReference(dtm, truth_grid, s.truth.grid_height_m, under);
-    std::printf("  under the flight (footprint half-width %.1f m): %s\n", half_width_m, stats.Summary().c_str());
+    const std::vector<uint8_t> under =
+        terrain::CellsNearTracks(truth_grid, StripTracks(s.truth), half_width_m);
+    const terrain::DtmErrorStats stats =
+        terrain::CompareToReference(dtm, truth_grid, s.truth.grid_height_m, under);
+    std::printf("  under the flight (footprint half-width %.1f m): %s\n", half_width_m,
+                stats.Summary().c_str());
     const terrain::DtmErrorStats all = terrain::CompareToReference(dtm, truth_grid, s.truth.grid_height_m);
-    std::printf("  whole truth grid (%d x %d): %s\n", truth_grid.cols, truth_grid.rows, all.Summary().c_str());
+    std::printf("  whole truth grid (%d x %d): %s\n", truth_grid.cols, truth_grid.rows,
+                all.Summary().c_str());
   }
   return 0;
 }

@@ -44,13 +44,14 @@ terrain::Terrain GroundPlane(const Flight& flight, const fusion::FusedTrajectory
 }  // namespace
 
 int RunTerrain(int argc, char** argv) {
-  ArgParser p("orthofuse terrain FLIGHT OUT [options]",
-              "Builds the terrain model (DTM) of a flight from its downward radar: every return to the world\n"
-              "frame with the fused GNSS/IMU pose of its scan, gating, voxel downsampling, outlier removal,\n"
-              "a low-percentile grid with ground filtering and IDW fill. Writes OUT/dtm.tif: float32 GeoTIFF,\n"
-              "WGS84 / UTM (zone of the flight origin), WGS84 ellipsoidal heights, nodata -9999 where the\n"
-              "radar saw nothing within reach. Without radar0 it fails unless --plane-agl gives the flight\n"
-              "height above ground for a flat fallback.");
+  ArgParser p(
+      "orthofuse terrain FLIGHT OUT [options]",
+      "Builds the terrain model (DTM) of a flight from its downward radar: every return to the world\n"
+      "frame with the fused GNSS/IMU pose of its scan, gating, voxel downsampling, outlier removal,\n"
+      "a low-percentile grid with ground filtering and IDW fill. Writes OUT/dtm.tif: float32 GeoTIFF,\n"
+      "WGS84 / UTM (zone of the flight origin), WGS84 ellipsoidal heights, nodata -9999 where the\n"
+      "radar saw nothing within reach. Without radar0 it fails unless --plane-agl gives the flight\n"
+      "height above ground for a flat fallback.");
   p.Positional("FLIGHT", "flight folder (docs: flight_format.md)");
   p.Positional("OUT", "output folder (created if missing)");
   p.Option("--cell", "M", "DTM cell size, m", "1.0");
@@ -77,7 +78,8 @@ int RunTerrain(int argc, char** argv) {
   const Flight flight = ReadFlight(p.Get("FLIGHT"), read_options);
   const LocalFrame frame(flight.Origin());
   fusion::FusionReport fusion_report;
-  const fusion::FusedTrajectory trajectory = fusion::FuseFlight(flight, frame, fusion::FusionOptions(), &fusion_report);
+  const fusion::FusedTrajectory trajectory =
+      fusion::FuseFlight(flight, frame, fusion::FusionOptions(), &fusion_report);
 
   terrain::Terrain dtm;
   std::string what;
@@ -113,10 +115,11 @@ int RunTerrain(int argc, char** argv) {
   if (!p.Has("--quiet")) {
     const terrain::GridGeometry& g = dtm.geometry();
     std::printf("%s\n%s\n", fusion_report.Summary().c_str(), what.c_str());
-    std::printf("wrote %s: %d x %d cells of %.2f m (world), EPSG:%d, heights %.2f..%.2f m above the origin "
-                "(%.3f s total)\n",
-                path.c_str(), g.cols, g.rows, g.cell_m, frame.utm_zone().Epsg(), dtm.min_height_m(),
-                dtm.max_height_m(), timer.ElapsedSeconds());
+    std::printf(
+        "wrote %s: %d x %d cells of %.2f m (world), EPSG:%d, heights %.2f..%.2f m above the origin "
+        "(%.3f s total)\n",
+        path.c_str(), g.cols, g.rows, g.cell_m, frame.utm_zone().Epsg(), dtm.min_height_m(),
+        dtm.max_height_m(), timer.ElapsedSeconds());
   }
   return kOk;
 }

@@ -104,8 +104,9 @@ Level Downsample(const Level& src, const RasterView& r, std::optional<double> no
               ++n;
             }
           }
-          o[out + b] = n > 0 ? static_cast<float>(sum / n)
-                             : (nodata ? static_cast<float>(*nodata) : std::numeric_limits<float>::quiet_NaN());
+          o[out + b] = n > 0
+                           ? static_cast<float>(sum / n)
+                           : (nodata ? static_cast<float>(*nodata) : std::numeric_limits<float>::quiet_NaN());
         }
       } else {
         const uint8_t* in = src.pixels;
@@ -145,8 +146,9 @@ void WriteLevel(TIFF* tif, const Level& level, const RasterView& r, std::optiona
   TIFFSetField(tif, TIFFTAG_IMAGELENGTH, static_cast<uint32_t>(level.height));
   TIFFSetField(tif, TIFFTAG_SAMPLESPERPIXEL, static_cast<uint16_t>(bands));
   TIFFSetField(tif, TIFFTAG_BITSPERSAMPLE, static_cast<uint16_t>(8 * SampleBytes(r.type)));
-  TIFFSetField(tif, TIFFTAG_SAMPLEFORMAT,
-               static_cast<uint16_t>(r.type == SampleType::kFloat32 ? SAMPLEFORMAT_IEEEFP : SAMPLEFORMAT_UINT));
+  TIFFSetField(
+      tif, TIFFTAG_SAMPLEFORMAT,
+      static_cast<uint16_t>(r.type == SampleType::kFloat32 ? SAMPLEFORMAT_IEEEFP : SAMPLEFORMAT_UINT));
   TIFFSetField(tif, TIFFTAG_PLANARCONFIG, PLANARCONFIG_CONTIG);
   const bool rgb = r.type == SampleType::kUint8 && bands >= 3;
   TIFFSetField(tif, TIFFTAG_PHOTOMETRIC, rgb ? PHOTOMETRIC_RGB : PHOTOMETRIC_MINISBLACK);
@@ -184,7 +186,8 @@ void WriteLevel(TIFF* tif, const Level& level, const RasterView& r, std::optiona
         const int src_y = ty + y;
         const int n_in = src_y < level.height ? std::min(tile, level.width - tx) : 0;
         if (n_in > 0) {
-          const uint8_t* row_in = level.pixels + (static_cast<size_t>(src_y) * level.width + tx) * pixel_bytes;
+          const uint8_t* row_in =
+              level.pixels + (static_cast<size_t>(src_y) * level.width + tx) * pixel_bytes;
           std::memcpy(row_out, row_in, n_in * pixel_bytes);
           if (replace_nan) {
             float* f = reinterpret_cast<float*>(row_out);
@@ -257,7 +260,8 @@ void WriteGeoTiff(const std::string& path, const RasterView& raster, const GeoTr
     throw OptionsError("WriteGeoTiff(" + path + "): geotransform must be finite with a positive pixel size");
   }
   if (nodata && raster.type == SampleType::kUint8) {
-    throw OptionsError("WriteGeoTiff(" + path + "): uint8 rasters mark no data with an alpha band, not nodata");
+    throw OptionsError("WriteGeoTiff(" + path +
+                       "): uint8 rasters mark no data with an alpha band, not nodata");
   }
   RegisterTags();
 
@@ -273,7 +277,8 @@ void WriteGeoTiff(const std::string& path, const RasterView& raster, const GeoTr
 
   WriteFileAtomically(path, [&](const std::string& tmp) {
     // BigTIFF ("w8") only when the classic 4 GiB offset limit could be reached.
-    const double bytes = static_cast<double>(raster.width) * raster.height * raster.bands * SampleBytes(raster.type);
+    const double bytes =
+        static_cast<double>(raster.width) * raster.height * raster.bands * SampleBytes(raster.type);
     TiffPtr tif(TIFFOpen(tmp.c_str(), bytes > 3.5e9 ? "w8" : "w"));
     if (!tif) throw std::runtime_error("cannot create " + tmp);
     for (size_t i = 0; i < levels.size(); ++i) {
@@ -321,7 +326,8 @@ GeoTiffRaster ReadGeoTiff(const std::string& path) {
   uint16_t count = 0;
   double* scale = nullptr;
   double* tie = nullptr;
-  if (!TIFFGetField(t, TIFFTAG_GEOPIXELSCALE, &count, &scale) || count < 2) throw fail("no ModelPixelScaleTag");
+  if (!TIFFGetField(t, TIFFTAG_GEOPIXELSCALE, &count, &scale) || count < 2)
+    throw fail("no ModelPixelScaleTag");
   if (!TIFFGetField(t, TIFFTAG_GEOTIEPOINTS, &count, &tie) || count < 6) throw fail("no ModelTiepointTag");
   if (std::abs(scale[0] - scale[1]) > 1e-9 * std::abs(scale[0])) throw fail("pixels are not square");
   out.geo.pixel_size_m = scale[0];
@@ -331,7 +337,8 @@ GeoTiffRaster ReadGeoTiff(const std::string& path) {
     GtifPtr gtif(GTIFNew(t));
     if (!gtif) throw fail("cannot read the GeoTIFF key directory");
     unsigned short epsg = 0, raster_type = RasterPixelIsArea;
-    if (!GTIFKeyGetSHORT(gtif.get(), ProjectedCSTypeGeoKey, &epsg, 0, 1)) throw fail("no ProjectedCSTypeGeoKey");
+    if (!GTIFKeyGetSHORT(gtif.get(), ProjectedCSTypeGeoKey, &epsg, 0, 1))
+      throw fail("no ProjectedCSTypeGeoKey");
     GTIFKeyGetSHORT(gtif.get(), GTRasterTypeGeoKey, &raster_type, 0, 1);
     if (raster_type == RasterPixelIsPoint) {
       // The tiepoint names the centre of the pixel: move it to the corner.

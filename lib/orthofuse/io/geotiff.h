@@ -30,10 +30,10 @@ namespace io {
 // Pixel (col, row) covers easting [x_min_m + col * p, x_min_m + (col + 1) * p]
 // and northing [y_max_m - (row + 1) * p, y_max_m - row * p] (PixelIsArea).
 struct GeoTransform {
-  int epsg = 0;              // projected CRS, e.g. 32632 = WGS84 / UTM zone 32N
-  double x_min_m = 0;        // easting of the west edge of column 0
-  double y_max_m = 0;        // northing of the north edge of row 0
-  double pixel_size_m = 1;   // pixel side, m (> 0)
+  int epsg = 0;             // projected CRS, e.g. 32632 = WGS84 / UTM zone 32N
+  double x_min_m = 0;       // easting of the west edge of column 0
+  double y_max_m = 0;       // northing of the north edge of row 0
+  double pixel_size_m = 1;  // pixel side, m (> 0)
 
   // Easting / northing of the centre of pixel (col, row).
   double CenterX(double col) const { return x_min_m + (col + 0.5) * pixel_size_m; }
@@ -64,9 +64,9 @@ struct RasterView {
 };
 
 struct GeoTiffOptions {
-  int tile_size_px = 256;      // tile width = height, multiple of 16
-  int deflate_level = 6;       // zlib level 1 (fast) .. 9 (small)
-  bool predictor = true;       // float predictor (float32) / horizontal differencing (uint8)
+  int tile_size_px = 256;  // tile width = height, multiple of 16
+  int deflate_level = 6;   // zlib level 1 (fast) .. 9 (small)
+  bool predictor = true;   // float predictor (float32) / horizontal differencing (uint8)
   // Internal overview levels, each half the previous size. 0 = none; -1 =
   // as many as needed for the smallest to fit in one tile.
   int overview_levels = 0;

@@ -12,14 +12,14 @@ namespace terrain {
 std::string DtmErrorStats::Summary() const {
   std::ostringstream s;
   s.precision(3);
-  s << std::fixed << "|dtm - ref| over " << cells << " cells (coverage " << 100 * coverage
-    << " %): median " << median_abs_m << " m, p95 " << p95_abs_m << " m, max " << max_abs_m << " m, bias "
-    << mean_m << " m";
+  s << std::fixed << "|dtm - ref| over " << cells << " cells (coverage " << 100 * coverage << " %): median "
+    << median_abs_m << " m, p95 " << p95_abs_m << " m, max " << max_abs_m << " m, bias " << mean_m << " m";
   return s.str();
 }
 
 std::vector<uint8_t> CellsNearTracks(const GridGeometry& grid,
-                                     const std::vector<std::vector<Eigen::Vector2d>>& tracks_xy, double radius_m) {
+                                     const std::vector<std::vector<Eigen::Vector2d>>& tracks_xy,
+                                     double radius_m) {
   std::vector<uint8_t> mask(grid.NumCells(), 0);
   const int reach = static_cast<int>(std::ceil(radius_m / grid.cell_m)) + 1;
   const double r2 = radius_m * radius_m;
@@ -41,13 +41,14 @@ std::vector<uint8_t> CellsNearTracks(const GridGeometry& grid,
     }
   };
   for (const std::vector<Eigen::Vector2d>& track : tracks_xy) {
-    for (size_t i = 0; i < track.size(); ++i) mark_segment(track[i], track[std::min(i + 1, track.size() - 1)]);
+    for (size_t i = 0; i < track.size(); ++i)
+      mark_segment(track[i], track[std::min(i + 1, track.size() - 1)]);
   }
   return mask;
 }
 
-DtmErrorStats CompareToReference(const Terrain& dtm, const GridGeometry& grid, const std::vector<float>& reference,
-                                 const std::vector<uint8_t>& mask) {
+DtmErrorStats CompareToReference(const Terrain& dtm, const GridGeometry& grid,
+                                 const std::vector<float>& reference, const std::vector<uint8_t>& mask) {
   if (reference.size() != grid.NumCells() || (!mask.empty() && mask.size() != grid.NumCells())) {
     throw OptionsError("CompareToReference: reference heights / mask do not match the reference grid");
   }
@@ -70,7 +71,8 @@ DtmErrorStats CompareToReference(const Terrain& dtm, const GridGeometry& grid, c
   if (errors.empty()) return stats;
   stats.mean_m = sum / errors.size();
   auto quantile = [&](double q) {
-    const size_t k = std::min(errors.size() - 1, static_cast<size_t>(std::floor(q * (errors.size() - 1) + 0.5)));
+    const size_t k =
+        std::min(errors.size() - 1, static_cast<size_t>(std::floor(q * (errors.size() - 1) + 0.5)));
     std::nth_element(errors.begin(), errors.begin() + k, errors.end());
     return errors[k];
   };

@@ -16,8 +16,8 @@ constexpr double kHeightStepM = 100.0;  // finite difference for the d/dh terms
 // Exact UTM -> ENU quantities at one lattice node: the ENU point of the UTM
 // position at ellipsoidal height h_ref and its derivative along h.
 struct Node {
-  Eigen::Vector3d p_ref;   // world point at h_ref
-  Eigen::Vector3d dp_dh;   // world displacement per metre of ellipsoidal height
+  Eigen::Vector3d p_ref;  // world point at h_ref
+  Eigen::Vector3d dp_dh;  // world displacement per metre of ellipsoidal height
 };
 
 }  // namespace
@@ -32,9 +32,8 @@ std::string DtmExportOptions::Validate() const {
 UtmDtm ResampleToUtm(const Terrain& terrain, const LocalFrame& frame, double pixel_m) {
   if (terrain.empty()) throw OptionsError("ResampleToUtm: the terrain has no grid");
   if (!(pixel_m > 0) || !std::isfinite(pixel_m)) throw OptionsError("ResampleToUtm: pixel_m must be > 0");
-  const double h_ref_world = terrain.NumValidCells() > 0
-                                 ? 0.5 * (terrain.min_height_m() + terrain.max_height_m())
-                                 : 0.0;
+  const double h_ref_world =
+      terrain.NumValidCells() > 0 ? 0.5 * (terrain.min_height_m() + terrain.max_height_m()) : 0.0;
   const double h_ref = frame.origin().height_m + h_ref_world;  // ellipsoidal
 
   // UTM bounding box of the terrain's extent (edges sampled: they map to
@@ -46,7 +45,8 @@ UtmDtm ResampleToUtm(const Terrain& terrain, const LocalFrame& frame, double pix
     const double a = static_cast<double>(i) / kEdgeSamples;
     const double x = extent.x_min_m + a * (extent.x_max_m - extent.x_min_m);
     const double y = extent.y_min_m + a * (extent.y_max_m - extent.y_min_m);
-    const Eigen::Vector2d pts[4] = {{x, extent.y_min_m}, {x, extent.y_max_m}, {extent.x_min_m, y}, {extent.x_max_m, y}};
+    const Eigen::Vector2d pts[4] = {
+        {x, extent.y_min_m}, {x, extent.y_max_m}, {extent.x_min_m, y}, {extent.x_max_m, y}};
     for (const Eigen::Vector2d& p : pts) {
       const Eigen::Vector3d utm = frame.EnuToUtm({p.x(), p.y(), h_ref_world});
       e_min = std::min(e_min, utm.x());

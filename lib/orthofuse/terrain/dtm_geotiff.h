@@ -26,9 +26,9 @@ namespace orthofuse {
 namespace terrain {
 
 struct DtmExportOptions {
-  double pixel_m = 0.0;         // UTM pixel side, m; 0 = the terrain's cell size
-  double nodata = -9999.0;      // value written for cells without data
-  io::GeoTiffOptions tiff;      // layout / compression
+  double pixel_m = 0.0;     // UTM pixel side, m; 0 = the terrain's cell size
+  double nodata = -9999.0;  // value written for cells without data
+  io::GeoTiffOptions tiff;  // layout / compression
 
   std::string Validate() const;
 };

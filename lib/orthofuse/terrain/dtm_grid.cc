@@ -1,13 +1,12 @@
 // Terrain::FromPoints: points -> control values -> spike check -> ground
 // filter -> fill (the steps documented at GridOptions in terrain.h).
+#include <Eigen/Cholesky>
+#include <Eigen/LU>
 #include <algorithm>
 #include <cmath>
 #include <limits>
 #include <string>
 #include <vector>
-
-#include <Eigen/Cholesky>
-#include <Eigen/LU>
 
 #include "orthofuse/terrain/terrain.h"
 #include "orthofuse/util/error.h"
@@ -44,7 +43,8 @@ std::vector<float> ControlValues(const std::vector<Eigen::Vector3d>& points, con
   for (size_t i = 0; i < n; ++i) {
     int c, r;
     const Eigen::Vector3d& p = points[i];
-    cell_of[i] = p.allFinite() && g.CellOf(p.x(), p.y(), &c, &r) ? static_cast<uint32_t>(g.Index(c, r)) : kOutside;
+    cell_of[i] =
+        p.allFinite() && g.CellOf(p.x(), p.y(), &c, &r) ? static_cast<uint32_t>(g.Index(c, r)) : kOutside;
   }
   std::vector<uint32_t> start(num_cells + 1, 0);
   for (size_t i = 0; i < n; ++i) {
@@ -64,7 +64,8 @@ std::vector<float> ControlValues(const std::vector<Eigen::Vector3d>& points, con
 #pragma omp parallel for schedule(dynamic, 1024)
   for (size_t c = 0; c < num_cells; ++c) {
     const size_t count = start[c + 1] - start[c];
-    if (count >= min_points && count > 0) control[c] = Percentile(z.data() + start[c], count, o.ground_percentile);
+    if (count >= min_points && count > 0)
+      control[c] = Percentile(z.data() + start[c], count, o.ground_percentile);
   }
   if (o.low_outlier_margin_m <= 0) return control;
 
@@ -89,7 +90,8 @@ std::vector<float> ControlValues(const std::vector<Eigen::Vector3d>& points, con
             if (!std::isnan(v)) window.push_back(v);
           }
         }
-        reference[g.Index(c, r)] = Percentile(window.data(), window.size(), o.low_outlier_reference_percentile);
+        reference[g.Index(c, r)] =
+            Percentile(window.data(), window.size(), o.low_outlier_reference_percentile);
       }
     }
   }
@@ -149,7 +151,8 @@ size_t RejectSpikes(const GridGeometry& g, const GridOptions& o, std::vector<flo
 // van Herk / Gil-Werman algorithm (3 comparisons per sample for any h).
 // Samples equal to the identity (+inf for min, -inf for max) mean "no data".
 template <bool kMax>
-void RunningExtremum(const float* in, int n, int h, float* out, std::vector<float>* prefix, std::vector<float>* suffix) {
+void RunningExtremum(const float* in, int n, int h, float* out, std::vector<float>* prefix,
+                     std::vector<float>* suffix) {
   const int window = 2 * h + 1;
   const float identity = kMax ? -kInfF : kInfF;
   auto better = [](float a, float b) { return kMax ? std::max(a, b) : std::min(a, b); };
@@ -179,7 +182,8 @@ void Morph(const GridGeometry& g, int h, const std::vector<float>& in, std::vect
     std::vector<float> prefix, suffix, line_in(g.rows), line_out(g.rows);
 #pragma omp for schedule(static)
     for (int r = 0; r < g.rows; ++r) {
-      RunningExtremum<kMax>(in.data() + g.Index(0, r), g.cols, h, tmp.data() + g.Index(0, r), &prefix, &suffix);
+      RunningExtremum<kMax>(in.data() + g.Index(0, r), g.cols, h, tmp.data() + g.Index(0, r), &prefix,
+                            &suffix);
     }
 #pragma omp for schedule(static)
     for (int c = 0; c < g.cols; ++c) {
@@ -212,7 +216,8 @@ std::vector<float> SymmetricMedianSmooth(const GridGeometry& g, int w, const std
           for (int dc = -w; dc <= w; ++dc) {
             if (dr < 0 || (dr == 0 && dc <= 0)) continue;  // each pair once
             const int c1 = c + dc, r1 = r + dr, c2 = c - dc, r2 = r - dr;
-            if (c1 < 0 || r1 < 0 || c2 < 0 || r2 < 0 || c1 >= g.cols || c2 >= g.cols || r1 >= g.rows || r2 >= g.rows) {
+            if (c1 < 0 || r1 < 0 || c2 < 0 || r2 < 0 || c1 >= g.cols || c2 >= g.cols || r1 >= g.rows ||
+                r2 >= g.rows) {
               continue;
             }
             const float a = in[g.Index(c1, r1)], b = in[g.Index(c2, r2)];
@@ -255,10 +260,11 @@ size_t GroundFilter(const GridGeometry& g, const GridOptions& o, std::vector<flo
       if (v == kInfF) v = -kInfF;  // no data in the window: ignored by the dilation
     }
     Morph<true>(g, window / 2, eroded, &opened);
-    const double dh = window <= 3 ? o.ground_initial_threshold_m
-                                  : std::min(o.ground_initial_threshold_m +
-                                                 o.ground_slope * (window - previous_window) * g.cell_m,
-                                             o.ground_max_threshold_m);
+    const double dh =
+        window <= 3
+            ? o.ground_initial_threshold_m
+            : std::min(o.ground_initial_threshold_m + o.ground_slope * (window - previous_window) * g.cell_m,
+                       o.ground_max_threshold_m);
     for (size_t i = 0; i < num_cells; ++i) {
       if (surface[i] == kInfF) continue;
       if (opened[i] != -kInfF && surface[i] - opened[i] > dh) nonground[i] = 1;
@@ -328,7 +334,8 @@ std::vector<float> SquaredDistanceToData(const GridGeometry& g, const std::vecto
   const float big = 1e20f;
   std::vector<float> d(values.size());
   for (size_t i = 0; i < values.size(); ++i) d[i] = std::isnan(values[i]) ? big : 0.0f;
-  auto transform_1d = [big](const float* f, int n, float* out, std::vector<int>* v_buf, std::vector<float>* z_buf) {
+  auto transform_1d = [big](const float* f, int n, float* out, std::vector<int>* v_buf,
+                            std::vector<float>* z_buf) {
     std::vector<int>& v = *v_buf;
     std::vector<float>& z = *z_buf;
     v.resize(n);
@@ -428,8 +435,8 @@ std::vector<Eigen::Vector2f> Gradients(const GridGeometry& g, const std::vector<
 // Fills empty cells within reach by inverse-distance weighting of the k
 // nearest measured cells (ring search outwards on the grid), each
 // contributing its value extrapolated along its local gradient.
-void Fill(const GridGeometry& g, const GridOptions& o, const std::vector<float>& control, std::vector<float>* out,
-          GridReport* report) {
+void Fill(const GridGeometry& g, const GridOptions& o, const std::vector<float>& control,
+          std::vector<float>* out, GridReport* report) {
   *out = control;
   const double reach_cells = o.max_fill_distance_m / g.cell_m;
   const float reach2 = static_cast<float>(reach_cells * reach_cells);
@@ -444,8 +451,8 @@ void Fill(const GridGeometry& g, const GridOptions& o, const std::vector<float>&
 #pragma omp parallel reduction(+ : filled, nodata)
   {
     struct Candidate {
-      float d2;   // squared distance, cells^2
-      int dc, dr; // offset from the cell being filled to the candidate
+      float d2;    // squared distance, cells^2
+      int dc, dr;  // offset from the cell being filled to the candidate
     };
     std::vector<Candidate> best;  // sorted by d2
     best.reserve(k + 1);
@@ -493,7 +500,8 @@ void Fill(const GridGeometry& g, const GridOptions& o, const std::vector<float>&
         double sum = 0, weight = 0;
         for (const Candidate& b : best) {
           const size_t j = g.Index(c + b.dc, r + b.dr);
-          const double wgt = 1.0 / std::pow(static_cast<double>(b.d2) * g.cell_m * g.cell_m, 0.5 * o.fill_power);
+          const double wgt =
+              1.0 / std::pow(static_cast<double>(b.d2) * g.cell_m * g.cell_m, 0.5 * o.fill_power);
           // Value extrapolated from the candidate back to this cell.
           const double v = control[j] - g.cell_m * (grad[j].x() * b.dc + grad[j].y() * b.dr);
           sum += wgt * v;
@@ -514,8 +522,10 @@ std::string GridOptions::Validate() const {
   if (!(cell_m > 0) || !std::isfinite(cell_m)) return "cell_m must be > 0";
   if (!(ground_percentile >= 0 && ground_percentile <= 100)) return "ground_percentile must be in [0, 100]";
   if (min_points_per_cell < 1) return "min_points_per_cell must be >= 1";
-  if (!(low_outlier_margin_m >= 0) || !std::isfinite(low_outlier_margin_m)) return "low_outlier_margin_m must be >= 0";
-  if (low_outlier_window_cells < 1 || low_outlier_window_cells > 20) return "low_outlier_window_cells must be in [1, 20]";
+  if (!(low_outlier_margin_m >= 0) || !std::isfinite(low_outlier_margin_m))
+    return "low_outlier_margin_m must be >= 0";
+  if (low_outlier_window_cells < 1 || low_outlier_window_cells > 20)
+    return "low_outlier_window_cells must be in [1, 20]";
   if (!(low_outlier_reference_percentile >= 0 && low_outlier_reference_percentile <= 100)) {
     return "low_outlier_reference_percentile must be in [0, 100]";
   }
@@ -523,7 +533,8 @@ std::string GridOptions::Validate() const {
   if (spike_window_cells < 0 || spike_window_cells > 50) return "spike_window_cells must be in [0, 50]";
   if (!(spike_threshold_m > 0)) return "spike_threshold_m must be > 0";
   if (spike_min_neighbors < 1) return "spike_min_neighbors must be >= 1";
-  if (!(ground_max_window_m >= 0) || !std::isfinite(ground_max_window_m)) return "ground_max_window_m must be >= 0";
+  if (!(ground_max_window_m >= 0) || !std::isfinite(ground_max_window_m))
+    return "ground_max_window_m must be >= 0";
   if (!(ground_slope >= 0)) return "ground_slope must be >= 0";
   if (ground_rim_cells < 0 || ground_rim_cells > 10) return "ground_rim_cells must be in [0, 10]";
   if (!(ground_initial_threshold_m > 0)) return "ground_initial_threshold_m must be > 0";
@@ -536,7 +547,8 @@ std::string GridOptions::Validate() const {
     return "fill_gradient_window_cells must be in [0, 20]";
   }
   if (!(fill_max_slope >= 0) || !std::isfinite(fill_max_slope)) return "fill_max_slope must be >= 0";
-  if (!(max_fill_distance_m >= 0) || !std::isfinite(max_fill_distance_m)) return "max_fill_distance_m must be >= 0";
+  if (!(max_fill_distance_m >= 0) || !std::isfinite(max_fill_distance_m))
+    return "max_fill_distance_m must be >= 0";
   if (!(margin_m >= 0) || !std::isfinite(margin_m)) return "margin_m must be >= 0";
   const bool bounds_given = bounds.x_min_m < bounds.x_max_m && bounds.y_min_m < bounds.y_max_m;
   const bool bounds_unset = !bounds.Valid();
@@ -573,10 +585,10 @@ Terrain Terrain::FromPoints(const std::vector<Eigen::Vector3d>& points, const Gr
   const double cells = ((bounds.x_max_m - bounds.x_min_m) / options.cell_m + 2) *
                        ((bounds.y_max_m - bounds.y_min_m) / options.cell_m + 2);
   if (cells > static_cast<double>(kMaxCells)) {
-    throw OptionsError("Terrain::FromPoints: the points span " + std::to_string(bounds.x_max_m - bounds.x_min_m) +
-                       " x " + std::to_string(bounds.y_max_m - bounds.y_min_m) + " m, more than " +
-                       std::to_string(kMaxCells) + " cells of " + std::to_string(options.cell_m) +
-                       " m; remove stray points or set GridOptions::bounds");
+    throw OptionsError(
+        "Terrain::FromPoints: the points span " + std::to_string(bounds.x_max_m - bounds.x_min_m) + " x " +
+        std::to_string(bounds.y_max_m - bounds.y_min_m) + " m, more than " + std::to_string(kMaxCells) +
+        " cells of " + std::to_string(options.cell_m) + " m; remove stray points or set GridOptions::bounds");
   }
   const GridGeometry g = GridGeometry::Covering(bounds, options.cell_m);
   report.cells = g.NumCells();
@@ -585,7 +597,8 @@ Terrain Terrain::FromPoints(const std::vector<Eigen::Vector3d>& points, const Gr
   for (float v : control) report.cells_measured += !std::isnan(v);
   report.cells_rejected = RejectSpikes(g, options, &control);
   report.cells_rejected += GroundFilter(g, options, &control);
-  if (options.smooth_window_cells > 0) control = SymmetricMedianSmooth(g, options.smooth_window_cells, control);
+  if (options.smooth_window_cells > 0)
+    control = SymmetricMedianSmooth(g, options.smooth_window_cells, control);
   std::vector<float> heights;
   Fill(g, options, control, &heights, &report);
   if (report_out) *report_out = report;

@@ -115,15 +115,17 @@ class BucketGrid {
   // About k_hint points per bucket where there are points: the occupied
   // area is measured on a coarse 4 m raster (the bounding box of a survey
   // with turns is mostly empty). At most 16M buckets.
-  static double BucketSize(const std::vector<Eigen::Vector3d>& points, double x0, double y0, double x1, double y1,
-                           int k_hint) {
+  static double BucketSize(const std::vector<Eigen::Vector3d>& points, double x0, double y0, double x1,
+                           double y1, int k_hint) {
     const double area = std::max((x1 - x0) * (y1 - y0), 1e-6);
     double coarse = std::max(4.0, std::sqrt(area / 4e6));
-    const int cols = static_cast<int>((x1 - x0) / coarse) + 1, rows = static_cast<int>((y1 - y0) / coarse) + 1;
+    const int cols = static_cast<int>((x1 - x0) / coarse) + 1,
+              rows = static_cast<int>((y1 - y0) / coarse) + 1;
     std::vector<uint8_t> occupied(static_cast<size_t>(cols) * rows, 0);
     size_t num_occupied = 0;
     for (const Eigen::Vector3d& p : points) {
-      uint8_t& o = occupied[static_cast<size_t>((p.y() - y0) / coarse) * cols + static_cast<size_t>((p.x() - x0) / coarse)];
+      uint8_t& o = occupied[static_cast<size_t>((p.y() - y0) / coarse) * cols +
+                            static_cast<size_t>((p.x() - x0) / coarse)];
       num_occupied += !o;
       o = 1;
     }
@@ -134,8 +136,12 @@ class BucketGrid {
     return std::max(b, 1e-3);
   }
 
-  int Col(double x) const { return std::min(cols_ - 1, std::max(0, static_cast<int>((x - x0_) / bucket_m_))); }
-  int Row(double y) const { return std::min(rows_ - 1, std::max(0, static_cast<int>((y - y0_) / bucket_m_))); }
+  int Col(double x) const {
+    return std::min(cols_ - 1, std::max(0, static_cast<int>((x - x0_) / bucket_m_)));
+  }
+  int Row(double y) const {
+    return std::min(rows_ - 1, std::max(0, static_cast<int>((y - y0_) / bucket_m_)));
+  }
   size_t BucketIndex(int c, int r) const { return static_cast<size_t>(r) * cols_ + c; }
 
   double x0_ = 0, y0_ = 0, bucket_m_ = 1;
@@ -241,7 +247,8 @@ std::string OutlierOptions::Validate() const {
   return "";
 }
 
-std::vector<bool> StatisticalInliers(const std::vector<Eigen::Vector3d>& points, const OutlierOptions& options) {
+std::vector<bool> StatisticalInliers(const std::vector<Eigen::Vector3d>& points,
+                                     const OutlierOptions& options) {
   if (std::string e = options.Validate(); !e.empty()) throw OptionsError("OutlierOptions: " + e);
   std::vector<bool> keep(points.size(), true);
   if (points.size() < 2) return keep;

@@ -20,7 +20,8 @@ namespace terrain {
 // voxels at integer multiples of voxel_m). Output ordered by voxel
 // (x-major key order), independent of the input order. Non-finite points
 // are dropped. voxel_m <= 0 returns the finite points unchanged.
-std::vector<Eigen::Vector3d> VoxelDownsample(const std::vector<Eigen::Vector3d>& points_in_world, double voxel_m);
+std::vector<Eigen::Vector3d> VoxelDownsample(const std::vector<Eigen::Vector3d>& points_in_world,
+                                             double voxel_m);
 
 // Mean 3-D distance from each point to its k nearest other points (m).
 // Neighbours farther than max_distance_m (> 0, finite) are not searched for:
@@ -29,12 +30,12 @@ std::vector<double> MeanNeighborDistances(const std::vector<Eigen::Vector3d>& po
                                           double max_distance_m);
 
 struct OutlierOptions {
-  int neighbors = 8;             // k of the k-nearest-neighbour mean distance
+  int neighbors = 8;  // k of the k-nearest-neighbour mean distance
   // Outlier if mean distance > mean + std_multiplier * std (over all points).
   // 1.0 as PCL; radar multipath forms a sparse ghost layer below the ground
   // that 2.0 mostly keeps (72 % of it on the simulated road flight, 14 % at 1.0).
   double std_multiplier = 1.0;
-  double max_distance_m = 5.0;   // neighbour search radius; farther neighbours count as this, m
+  double max_distance_m = 5.0;  // neighbour search radius; farther neighbours count as this, m
 
   // Empty if valid, else what is wrong (names the field).
   std::string Validate() const;
@@ -42,7 +43,8 @@ struct OutlierOptions {
 
 // Statistical outlier removal: keep[i] = false for outliers. Throws
 // OptionsError on bad options.
-std::vector<bool> StatisticalInliers(const std::vector<Eigen::Vector3d>& points, const OutlierOptions& options);
+std::vector<bool> StatisticalInliers(const std::vector<Eigen::Vector3d>& points,
+                                     const OutlierOptions& options);
 
 }  // namespace terrain
 }  // namespace orthofuse

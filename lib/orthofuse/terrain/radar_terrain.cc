@@ -20,7 +20,8 @@ std::string RadarGatingOptions::Validate() const {
   if (!(min_range_m >= 0)) return "gating.min_range_m must be >= 0";
   if (!(max_range_m > min_range_m)) return "gating.max_range_m must be > gating.min_range_m";
   if (!(fov_margin_deg >= 0 && fov_margin_deg < 90)) return "gating.fov_margin_deg must be in [0, 90)";
-  if (!(max_off_nadir_deg > 0 && max_off_nadir_deg <= 90)) return "gating.max_off_nadir_deg must be in (0, 90]";
+  if (!(max_off_nadir_deg > 0 && max_off_nadir_deg <= 90))
+    return "gating.max_off_nadir_deg must be in (0, 90]";
   if (std::isnan(min_snr_db)) return "gating.min_snr_db must be a number";
   return "";
 }
@@ -36,17 +37,17 @@ std::string RadarTerrainOptions::Validate() const {
 std::string RadarTerrainReport::Summary() const {
   std::ostringstream s;
   s << "radar terrain: " << points_in << " returns in " << scans << " scans (" << scans_without_pose
-    << " without pose); gated out " << points_out_of_range
-    << " range, " << points_out_of_fov << " fov, " << points_off_nadir << " off-nadir, " << points_low_snr
-    << " snr; " << points_after_voxel
-    << " voxels, " << outliers_removed << " outliers; " << grid.cells << " cells: " << grid.cells_measured
-    << " measured, " << grid.cells_rejected << " rejected, " << grid.cells_filled << " filled, "
-    << grid.cells_nodata << " nodata; " << total_s << " s";
+    << " without pose); gated out " << points_out_of_range << " range, " << points_out_of_fov << " fov, "
+    << points_off_nadir << " off-nadir, " << points_low_snr << " snr; " << points_after_voxel << " voxels, "
+    << outliers_removed << " outliers; " << grid.cells << " cells: " << grid.cells_measured << " measured, "
+    << grid.cells_rejected << " rejected, " << grid.cells_filled << " filled, " << grid.cells_nodata
+    << " nodata; " << total_s << " s";
   return s.str();
 }
 
 std::vector<Eigen::Vector3d> RadarPointsInWorld(const RadarSensor& radar, const BodyPoseAt& world_from_body,
-                                                const RadarGatingOptions& gating, RadarTerrainReport* report_out) {
+                                                const RadarGatingOptions& gating,
+                                                RadarTerrainReport* report_out) {
   if (std::string e = gating.Validate(); !e.empty()) throw OptionsError("RadarGatingOptions: " + e);
   RadarTerrainReport local;
   RadarTerrainReport* report = report_out ? report_out : &local;
@@ -54,7 +55,8 @@ std::vector<Eigen::Vector3d> RadarPointsInWorld(const RadarSensor& radar, const 
   report->points_in = radar.points.size();
   for (size_t s = 0; s < radar.scans.size(); ++s) {
     const RadarScan& scan = radar.scans[s];
-    if (scan.begin > scan.end || scan.end > radar.points.size() || (s > 0 && scan.begin < radar.scans[s - 1].end)) {
+    if (scan.begin > scan.end || scan.end > radar.points.size() ||
+        (s > 0 && scan.begin < radar.scans[s - 1].end)) {
       throw InputError("radar0/data.csv", 0,
                        "scan " + std::to_string(s) + " indexes points [" + std::to_string(scan.begin) + ", " +
                            std::to_string(scan.end) + ") of " + std::to_string(radar.points.size()));
@@ -93,9 +95,10 @@ std::vector<Eigen::Vector3d> RadarPointsInWorld(const RadarSensor& radar, const 
       const RadarPoint& p = radar.points[i];
       const Eigen::Vector3d p_in_radar(p.x, p.y, p.z);
       const double range = p_in_radar.norm();
-      const bool in_fov = tangent_test ? (p.z > 0 && std::abs(p.x) <= p.z * tan_az && std::abs(p.y) <= p.z * tan_el)
-                                       : (std::abs(std::atan2(p.x, p.z)) <= max_az &&
-                                          std::abs(std::atan2(p.y, p.z)) <= max_el);
+      const bool in_fov =
+          tangent_test
+              ? (p.z > 0 && std::abs(p.x) <= p.z * tan_az && std::abs(p.y) <= p.z * tan_el)
+              : (std::abs(std::atan2(p.x, p.z)) <= max_az && std::abs(std::atan2(p.y, p.z)) <= max_el);
       if (!(range >= min_range && range <= max_range)) {  // also rejects NaN
         gate[i] = Gate::kRange;
       } else if (!in_fov) {
@@ -114,12 +117,24 @@ std::vector<Eigen::Vector3d> RadarPointsInWorld(const RadarSensor& radar, const 
   std::vector<uint32_t> out_index(radar.points.size());  // index in the output of accepted points
   for (size_t i = 0; i < radar.points.size(); ++i) {
     switch (gate[i]) {
-      case Gate::kNoPose: ++report->points_without_pose; break;
-      case Gate::kRange: ++report->points_out_of_range; break;
-      case Gate::kFov: ++report->points_out_of_fov; break;
-      case Gate::kSnr: ++report->points_low_snr; break;
-      case Gate::kOffNadir: ++report->points_off_nadir; break;
-      case Gate::kAccepted: out_index[i] = static_cast<uint32_t>(report->points_gated++); break;
+      case Gate::kNoPose:
+        ++report->points_without_pose;
+        break;
+      case Gate::kRange:
+        ++report->points_out_of_range;
+        break;
+      case Gate::kFov:
+        ++report->points_out_of_fov;
+        break;
+      case Gate::kSnr:
+        ++report->points_low_snr;
+        break;
+      case Gate::kOffNadir:
+        ++report->points_off_nadir;
+        break;
+      case Gate::kAccepted:
+        out_index[i] = static_cast<uint32_t>(report->points_gated++);
+        break;
     }
   }
   std::vector<Eigen::Vector3d> out(report->points_gated);

@@ -50,26 +50,26 @@ using BodyPoseAt = std::function<std::optional<Rigid3d>(int64_t t_ns)>;
 
 struct RadarGatingOptions {
   // Range gate: the sensor's [min_range_m, max_range_m] intersected with these.
-  double min_range_m = 0.0;       // m
-  double max_range_m = 1.0e9;     // m
+  double min_range_m = 0.0;    // m
+  double max_range_m = 1.0e9;  // m
   // Field-of-view gate: each edge of the sensor's azimuth / elevation field
   // of view moved inward by this (angle accuracy degrades at the edges).
-  double fov_margin_deg = 0.0;    // deg, >= 0
+  double fov_margin_deg = 0.0;  // deg, >= 0
   // Incidence gate: returns whose ray is more than this from the world
   // vertical are dropped. The height error of a return grows as
   // range * angle_noise * sin(off-nadir) (0.5 deg angle noise at 50 m AGL:
   // 0.1 m at 10 deg, 0.4 m at 45 deg, 0.8 m at 60 deg), and a low
   // percentile of noisy heights is biased low; the swath stays wide.
   double max_off_nadir_deg = 40.0;  // deg, (0, 90]
-  double min_snr_db = -1.0e9;     // returns weaker than this are dropped, dB
+  double min_snr_db = -1.0e9;       // returns weaker than this are dropped, dB
 
   std::string Validate() const;
 };
 
 struct RadarTerrainOptions {
   RadarGatingOptions gating;
-  double voxel_m = 0.2;           // voxel side for downsampling, m; 0 disables
-  bool remove_outliers = true;    // statistical outlier removal
+  double voxel_m = 0.2;         // voxel side for downsampling, m; 0 disables
+  bool remove_outliers = true;  // statistical outlier removal
   OutlierOptions outliers;
   GridOptions grid;
 
@@ -79,17 +79,17 @@ struct RadarTerrainOptions {
 
 struct RadarTerrainReport {
   size_t scans = 0;
-  size_t scans_without_pose = 0;     // the pose source had no pose at their time
-  size_t points_in = 0;              // radar returns in the sensor
-  size_t points_without_pose = 0;    // in scans without pose, or in no scan
-  size_t points_out_of_range = 0;    // range gate (incl. non-finite returns)
-  size_t points_out_of_fov = 0;      // field-of-view gate
-  size_t points_off_nadir = 0;       // incidence gate
-  size_t points_low_snr = 0;         // SNR gate
-  size_t points_gated = 0;           // returns that passed every gate
-  size_t points_after_voxel = 0;     // voxel centroids
-  size_t outliers_removed = 0;       // statistical outliers among the centroids
-  GridReport grid;                   // cells measured / rejected / filled / nodata
+  size_t scans_without_pose = 0;   // the pose source had no pose at their time
+  size_t points_in = 0;            // radar returns in the sensor
+  size_t points_without_pose = 0;  // in scans without pose, or in no scan
+  size_t points_out_of_range = 0;  // range gate (incl. non-finite returns)
+  size_t points_out_of_fov = 0;    // field-of-view gate
+  size_t points_off_nadir = 0;     // incidence gate
+  size_t points_low_snr = 0;       // SNR gate
+  size_t points_gated = 0;         // returns that passed every gate
+  size_t points_after_voxel = 0;   // voxel centroids
+  size_t outliers_removed = 0;     // statistical outliers among the centroids
+  GridReport grid;                 // cells measured / rejected / filled / nodata
   double transform_s = 0, voxel_s = 0, outliers_s = 0, grid_s = 0, total_s = 0;  // wall-clock time, s
 
   std::string Summary() const;  // one line for the log

@@ -12,8 +12,10 @@ namespace terrain {
 GridGeometry GridGeometry::Covering(const Bounds2d& bounds, double cell_m) {
   ORTHOFUSE_CHECK(bounds.Valid() && cell_m > 0, "GridGeometry::Covering needs valid bounds and cell");
   // Cell k (centre k * cell_m) covers [(k - 0.5) cell, (k + 0.5) cell).
-  const double kx0 = std::floor(bounds.x_min_m / cell_m + 0.5), kx1 = std::floor(bounds.x_max_m / cell_m + 0.5);
-  const double ky0 = std::floor(bounds.y_min_m / cell_m + 0.5), ky1 = std::floor(bounds.y_max_m / cell_m + 0.5);
+  const double kx0 = std::floor(bounds.x_min_m / cell_m + 0.5),
+               kx1 = std::floor(bounds.x_max_m / cell_m + 0.5);
+  const double ky0 = std::floor(bounds.y_min_m / cell_m + 0.5),
+               ky1 = std::floor(bounds.y_max_m / cell_m + 0.5);
   GridGeometry g;
   g.cell_m = cell_m;
   g.x0_m = kx0 * cell_m;
@@ -32,7 +34,8 @@ bool GridGeometry::CellOf(double x, double y, int* col, int* row) const {
 }
 
 Bounds2d GridGeometry::Extent() const {
-  return {x0_m - 0.5 * cell_m, y0_m - 0.5 * cell_m, x0_m + (cols - 0.5) * cell_m, y0_m + (rows - 0.5) * cell_m};
+  return {x0_m - 0.5 * cell_m, y0_m - 0.5 * cell_m, x0_m + (cols - 0.5) * cell_m,
+          y0_m + (rows - 0.5) * cell_m};
 }
 
 Terrain::Terrain(const GridGeometry& geometry, std::vector<float> heights_m)
@@ -104,7 +107,8 @@ double Terrain::Height(double x_m, double y_m) const {
   return weight > 1e-12 ? sum / weight : kNan;
 }
 
-bool Terrain::IntersectRay(const Eigen::Vector3d& origin, const Eigen::Vector3d& dir, Eigen::Vector3d* hit) const {
+bool Terrain::IntersectRay(const Eigen::Vector3d& origin, const Eigen::Vector3d& dir,
+                           Eigen::Vector3d* hit) const {
   if (num_valid_ == 0 || !origin.allFinite() || !dir.allFinite() || dir.squaredNorm() == 0) return false;
   constexpr double kInf = std::numeric_limits<double>::infinity();
   // Parameter interval where the ray is inside the grid's x-y extent and
@@ -113,7 +117,8 @@ bool Terrain::IntersectRay(const Eigen::Vector3d& origin, const Eigen::Vector3d&
   const Bounds2d e = geometry_.Extent();
   // The height slab gets a small margin so that a flat terrain still has a
   // non-empty interval with the sign change inside it.
-  const double margin_m = 1e-3 * geometry_.cell_m + 1e-6 * std::max(std::abs(min_height_m_), std::abs(max_height_m_));
+  const double margin_m =
+      1e-3 * geometry_.cell_m + 1e-6 * std::max(std::abs(min_height_m_), std::abs(max_height_m_));
   const double lo[3] = {e.x_min_m, e.y_min_m, min_height_m_ - margin_m};
   const double hi[3] = {e.x_max_m, e.y_max_m, max_height_m_ + margin_m};
   for (int a = 0; a < 3; ++a) {
@@ -136,8 +141,9 @@ bool Terrain::IntersectRay(const Eigen::Vector3d& origin, const Eigen::Vector3d&
   };
   const double horizontal = dir.head<2>().norm();
   const double span = t_hi - t_lo;
-  const int steps = horizontal > 0 ? std::max(1, static_cast<int>(std::ceil(span * horizontal / (0.5 * geometry_.cell_m))))
-                                   : 1;
+  const int steps =
+      horizontal > 0 ? std::max(1, static_cast<int>(std::ceil(span * horizontal / (0.5 * geometry_.cell_m))))
+                     : 1;
   const double dt = span / steps;
   double t_prev = t_lo, f_prev = f(t_lo);
   if (f_prev == 0) {

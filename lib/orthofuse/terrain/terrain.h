@@ -87,12 +87,12 @@ struct GridGeometry {
 //     extrapolates local features and noise: off by default (a 60 m hole in
 //     the simulated road flight: max error 0.30 m plain, 1.17 m with it).
 struct GridOptions {
-  double cell_m = 1.0;               // grid cell side, m
+  double cell_m = 1.0;  // grid cell side, m
   // Percentile (0 = lowest, 50 = median) of a cell's heights, %. Low to
   // prefer ground under crops and canopy, not the lowest: with height noise
   // sigma the 10th percentile sits 1.3 sigma low.
   double ground_percentile = 30.0;
-  int min_points_per_cell = 1;       // cells with fewer points are empty (then filled)
+  int min_points_per_cell = 1;  // cells with fewer points are empty (then filled)
   // Second pass of step 1: points lower than the local ground level by
   // more than the margin are dropped. Ground level = the reference
   // percentile of the first-pass values in a (2w+1)^2 window.
@@ -100,13 +100,13 @@ struct GridOptions {
   int low_outlier_window_cells = 2;              // half-width w, cells
   double low_outlier_reference_percentile = 50;  // %
   // Spike check over a (2w+1)^2 window.
-  int spike_window_cells = 2;        // half-width w, cells; 0 disables the check
-  double spike_threshold_m = 1.0;    // m
-  int spike_min_neighbors = 4;       // measured neighbours needed to judge a cell
+  int spike_window_cells = 2;      // half-width w, cells; 0 disables the check
+  double spike_threshold_m = 1.0;  // m
+  int spike_min_neighbors = 4;     // measured neighbours needed to judge a cell
   // Progressive morphological filter. Windows 3, 5, 9, 17, ... cells (2^k + 1)
   // up to ground_max_window_m, which must exceed the largest object to remove.
-  double ground_max_window_m = 12.0;      // m (windows 3, 5, 9 cells at 1 m); 0 disables the filter
-  double ground_slope = 0.3;              // terrain slope allowed for, m/m
+  double ground_max_window_m = 12.0;        // m (windows 3, 5, 9 cells at 1 m); 0 disables the filter
+  double ground_slope = 0.3;                // terrain slope allowed for, m/m
   double ground_initial_threshold_m = 0.5;  // dh_0, m
   double ground_max_threshold_m = 2.5;      // dh_max, m
   int ground_rim_cells = 2;                 // rim width checked around non-ground cells, cells
@@ -115,9 +115,10 @@ struct GridOptions {
   int fill_neighbors = 5;             // k nearest measured cells
   double fill_power = 2.0;            // IDW exponent
   double max_fill_distance_m = 10.0;  // m; beyond it a cell stays no data
-  int fill_gradient_window_cells = 0; // half-width of the plane fit for nodal gradients, cells; 0 = plain IDW
-  double fill_max_slope = 1.0;        // nodal gradients are clamped to this, m/m
-  double margin_m = 0.0;              // grid extent beyond the points' bounding box, m
+  // Half-width of the plane fit for the nodal gradients, cells; 0 = plain IDW.
+  int fill_gradient_window_cells = 0;
+  double fill_max_slope = 1.0;  // nodal gradients are clamped to this, m/m
+  double margin_m = 0.0;        // grid extent beyond the points' bounding box, m
   // If valid (x_min < x_max, y_min < y_max) the grid covers these bounds
   // instead of the points' bounding box; points outside are ignored.
   Bounds2d bounds{0, 0, -1, -1};
@@ -128,14 +129,14 @@ struct GridOptions {
 
 // What gridding did.
 struct GridReport {
-  size_t points_in = 0;         // points given
-  size_t points_used = 0;       // points inside the grid with finite coordinates
+  size_t points_in = 0;            // points given
+  size_t points_used = 0;          // points inside the grid with finite coordinates
   size_t points_below_ground = 0;  // dropped by the low-outlier pass
-  size_t cells = 0;             // cells in the grid
-  size_t cells_measured = 0;    // cells with a control value from their own points
-  size_t cells_rejected = 0;    // measured cells rejected by the neighbourhood check
-  size_t cells_filled = 0;      // empty cells given a value by interpolation
-  size_t cells_nodata = 0;      // cells left without a value
+  size_t cells = 0;                // cells in the grid
+  size_t cells_measured = 0;       // cells with a control value from their own points
+  size_t cells_rejected = 0;       // measured cells rejected by the neighbourhood check
+  size_t cells_filled = 0;         // empty cells given a value by interpolation
+  size_t cells_nodata = 0;         // cells left without a value
 };
 
 class Terrain {
