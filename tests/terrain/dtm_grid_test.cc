@@ -233,8 +233,9 @@ TEST(FromPointsTest, GroundFilterRemovesBuildingsAndKeepsHills) {
       // Rim cells (within 1.5 m of an object) mix both; judged with neither.
       bool near_object = false;
       for (double dy = -1.5; dy <= 1.5; dy += 0.5) {
-        for (double dx = -1.5; dx <= 1.5; dx += 0.5)
+        for (double dx = -1.5; dx <= 1.5; dx += 0.5) {
           near_object |= in_building(x + dx, y + dy) || in_tree(x + dx, y + dy);
+        }
       }
       if (in_building(x, y) || in_tree(x, y)) {
         max_object_error = std::max(max_object_error, e);

@@ -22,7 +22,7 @@ TEST(VoxelDownsampleTest, OneCentroidPerVoxelIndependentOfOrder) {
   };
   std::vector<Eigen::Vector3d> out = VoxelDownsample(points, 0.1);
   ASSERT_EQ(out.size(), 3u);
-  // Key order: x-major from the lowest voxel.
+  // Key order: by y, then x, then z voxel index (here one row along x).
   EXPECT_TRUE(out[0].isApprox(Eigen::Vector3d(-0.03, 0.03, 0.03), 1e-12));
   EXPECT_TRUE(out[1].isApprox(Eigen::Vector3d(0.05, 0.05, 0.05), 1e-12));
   EXPECT_TRUE(out[2].isApprox(Eigen::Vector3d(0.15, 0.05, 0.05), 1e-12));

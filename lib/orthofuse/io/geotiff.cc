@@ -326,8 +326,9 @@ GeoTiffRaster ReadGeoTiff(const std::string& path) {
   uint16_t count = 0;
   double* scale = nullptr;
   double* tie = nullptr;
-  if (!TIFFGetField(t, TIFFTAG_GEOPIXELSCALE, &count, &scale) || count < 2)
+  if (!TIFFGetField(t, TIFFTAG_GEOPIXELSCALE, &count, &scale) || count < 2) {
     throw fail("no ModelPixelScaleTag");
+  }
   if (!TIFFGetField(t, TIFFTAG_GEOTIEPOINTS, &count, &tie) || count < 6) throw fail("no ModelTiepointTag");
   if (std::abs(scale[0] - scale[1]) > 1e-9 * std::abs(scale[0])) throw fail("pixels are not square");
   out.geo.pixel_size_m = scale[0];
@@ -337,8 +338,9 @@ GeoTiffRaster ReadGeoTiff(const std::string& path) {
     GtifPtr gtif(GTIFNew(t));
     if (!gtif) throw fail("cannot read the GeoTIFF key directory");
     unsigned short epsg = 0, raster_type = RasterPixelIsArea;
-    if (!GTIFKeyGetSHORT(gtif.get(), ProjectedCSTypeGeoKey, &epsg, 0, 1))
+    if (!GTIFKeyGetSHORT(gtif.get(), ProjectedCSTypeGeoKey, &epsg, 0, 1)) {
       throw fail("no ProjectedCSTypeGeoKey");
+    }
     GTIFKeyGetSHORT(gtif.get(), GTRasterTypeGeoKey, &raster_type, 0, 1);
     if (raster_type == RasterPixelIsPoint) {
       // The tiepoint names the centre of the pixel: move it to the corner.

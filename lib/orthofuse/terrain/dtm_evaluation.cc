@@ -41,8 +41,9 @@ std::vector<uint8_t> CellsNearTracks(const GridGeometry& grid,
     }
   };
   for (const std::vector<Eigen::Vector2d>& track : tracks_xy) {
-    for (size_t i = 0; i < track.size(); ++i)
+    for (size_t i = 0; i < track.size(); ++i) {
       mark_segment(track[i], track[std::min(i + 1, track.size() - 1)]);
+    }
   }
   return mask;
 }

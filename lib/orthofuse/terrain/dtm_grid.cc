@@ -64,8 +64,9 @@ std::vector<float> ControlValues(const std::vector<Eigen::Vector3d>& points, con
 #pragma omp parallel for schedule(dynamic, 1024)
   for (size_t c = 0; c < num_cells; ++c) {
     const size_t count = start[c + 1] - start[c];
-    if (count >= min_points && count > 0)
+    if (count >= min_points && count > 0) {
       control[c] = Percentile(z.data() + start[c], count, o.ground_percentile);
+    }
   }
   if (o.low_outlier_margin_m <= 0) return control;
 
@@ -522,10 +523,12 @@ std::string GridOptions::Validate() const {
   if (!(cell_m > 0) || !std::isfinite(cell_m)) return "cell_m must be > 0";
   if (!(ground_percentile >= 0 && ground_percentile <= 100)) return "ground_percentile must be in [0, 100]";
   if (min_points_per_cell < 1) return "min_points_per_cell must be >= 1";
-  if (!(low_outlier_margin_m >= 0) || !std::isfinite(low_outlier_margin_m))
+  if (!(low_outlier_margin_m >= 0) || !std::isfinite(low_outlier_margin_m)) {
     return "low_outlier_margin_m must be >= 0";
-  if (low_outlier_window_cells < 1 || low_outlier_window_cells > 20)
+  }
+  if (low_outlier_window_cells < 1 || low_outlier_window_cells > 20) {
     return "low_outlier_window_cells must be in [1, 20]";
+  }
   if (!(low_outlier_reference_percentile >= 0 && low_outlier_reference_percentile <= 100)) {
     return "low_outlier_reference_percentile must be in [0, 100]";
   }
@@ -533,8 +536,9 @@ std::string GridOptions::Validate() const {
   if (spike_window_cells < 0 || spike_window_cells > 50) return "spike_window_cells must be in [0, 50]";
   if (!(spike_threshold_m > 0)) return "spike_threshold_m must be > 0";
   if (spike_min_neighbors < 1) return "spike_min_neighbors must be >= 1";
-  if (!(ground_max_window_m >= 0) || !std::isfinite(ground_max_window_m))
+  if (!(ground_max_window_m >= 0) || !std::isfinite(ground_max_window_m)) {
     return "ground_max_window_m must be >= 0";
+  }
   if (!(ground_slope >= 0)) return "ground_slope must be >= 0";
   if (ground_rim_cells < 0 || ground_rim_cells > 10) return "ground_rim_cells must be in [0, 10]";
   if (!(ground_initial_threshold_m > 0)) return "ground_initial_threshold_m must be > 0";
@@ -547,8 +551,9 @@ std::string GridOptions::Validate() const {
     return "fill_gradient_window_cells must be in [0, 20]";
   }
   if (!(fill_max_slope >= 0) || !std::isfinite(fill_max_slope)) return "fill_max_slope must be >= 0";
-  if (!(max_fill_distance_m >= 0) || !std::isfinite(max_fill_distance_m))
+  if (!(max_fill_distance_m >= 0) || !std::isfinite(max_fill_distance_m)) {
     return "max_fill_distance_m must be >= 0";
+  }
   if (!(margin_m >= 0) || !std::isfinite(margin_m)) return "margin_m must be >= 0";
   const bool bounds_given = bounds.x_min_m < bounds.x_max_m && bounds.y_min_m < bounds.y_max_m;
   const bool bounds_unset = !bounds.Valid();
@@ -597,8 +602,9 @@ Terrain Terrain::FromPoints(const std::vector<Eigen::Vector3d>& points, const Gr
   for (float v : control) report.cells_measured += !std::isnan(v);
   report.cells_rejected = RejectSpikes(g, options, &control);
   report.cells_rejected += GroundFilter(g, options, &control);
-  if (options.smooth_window_cells > 0)
+  if (options.smooth_window_cells > 0) {
     control = SymmetricMedianSmooth(g, options.smooth_window_cells, control);
+  }
   std::vector<float> heights;
   Fill(g, options, control, &heights, &report);
   if (report_out) *report_out = report;

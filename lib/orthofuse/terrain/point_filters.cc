@@ -16,7 +16,7 @@ constexpr double kInf = std::numeric_limits<double>::infinity();
 
 // Points bucketed by x-y cell for neighbour search, stored in bucket order
 // (counting sort; buckets row-major, so a row of buckets is one contiguous
-// range) as separate coordinate arrays.
+// range).
 class BucketGrid {
  public:
   BucketGrid(const std::vector<Eigen::Vector3d>& points, int k_hint) {
@@ -33,6 +33,7 @@ class BucketGrid {
     cols_ = static_cast<int>((x1 - x0) / bucket_m_) + 1;
     rows_ = static_cast<int>((y1 - y0) / bucket_m_) + 1;
     const size_t num_buckets = static_cast<size_t>(cols_) * rows_;
+    inv_bucket_ = 1.0 / bucket_m_;
     std::vector<uint32_t> bucket_of(points.size());
     start_.assign(num_buckets + 1, 0);
     for (size_t i = 0; i < points.size(); ++i) {
@@ -40,28 +41,22 @@ class BucketGrid {
       ++start_[bucket_of[i] + 1];
     }
     for (size_t b = 0; b < num_buckets; ++b) start_[b + 1] += start_[b];
-    xs_.resize(points.size());
-    ys_.resize(points.size());
-    zs_.resize(points.size());
-    original_index_.resize(points.size());
+    // One record per point: the scatter touches one cache line per point.
+    sorted_.resize(points.size());
     std::vector<uint32_t> next(start_.begin(), start_.end() - 1);
     for (size_t i = 0; i < points.size(); ++i) {
-      const uint32_t at = next[bucket_of[i]]++;
-      xs_[at] = points[i].x();
-      ys_[at] = points[i].y();
-      zs_[at] = points[i].z();
-      original_index_[at] = static_cast<uint32_t>(i);
+      sorted_[next[bucket_of[i]]++] = {points[i].x(), points[i].y(), points[i].z(), static_cast<uint32_t>(i)};
     }
   }
 
-  size_t size() const { return xs_.size(); }
-  uint32_t OriginalIndex(size_t s) const { return original_index_[s]; }
+  size_t size() const { return sorted_.size(); }
+  uint32_t OriginalIndex(size_t s) const { return sorted_[s].index; }
 
   // Mean distance from sorted point s to its k nearest other points; those
   // farther than max_distance_m (finite) count as max_distance_m. `best`
   // is scratch space.
   double MeanKnnDistance(size_t s, int k, double max_distance_m, std::vector<double>* best_buffer) const {
-    const double qx = xs_[s], qy = ys_[s], qz = zs_[s];
+    const double qx = sorted_[s].x, qy = sorted_[s].y, qz = sorted_[s].z;
     const int qc = Col(qx), qr = Row(qy);
     // Distance from q to its own bucket's edges: ring rho (Chebyshev distance
     // rho in buckets) lies at least (rho - 1) * bucket + edge away.
@@ -74,7 +69,8 @@ class BucketGrid {
     // Sorted points [begin, end) of consecutive buckets.
     auto scan = [&](uint32_t begin, uint32_t end) {
       for (uint32_t j = begin; j < end; ++j) {
-        const double dx = xs_[j] - qx, dy = ys_[j] - qy, dz = zs_[j] - qz;
+        const Record& p = sorted_[j];
+        const double dx = p.x - qx, dy = p.y - qy, dz = p.z - qz;
         const double d2 = dx * dx + dy * dy + dz * dz;
         if (d2 > worst || (d2 == worst && count == k) || j == s) continue;
         int at = count < k ? count++ : k - 1;
@@ -144,11 +140,14 @@ class BucketGrid {
   }
   size_t BucketIndex(int c, int r) const { return static_cast<size_t>(r) * cols_ + c; }
 
-  double x0_ = 0, y0_ = 0, bucket_m_ = 1;
+  struct Record {
+    double x, y, z;
+    uint32_t index;  // in the input
+  };
+  double x0_ = 0, y0_ = 0, bucket_m_ = 1, inv_bucket_ = 1;
   int cols_ = 0, rows_ = 0;
   std::vector<uint32_t> start_;
-  std::vector<double> xs_, ys_, zs_;
-  std::vector<uint32_t> original_index_;
+  std::vector<Record> sorted_;
 };
 
 // Stable LSD radix sort of (key, index) pairs on the low `key_bits` bits
@@ -207,8 +206,9 @@ std::vector<Eigen::Vector3d> VoxelDownsample(const std::vector<Eigen::Vector3d>&
     lo = lo.cwiseMin(p);
     hi = hi.cwiseMax(p);
   }
-  // Key: voxel indices relative to the lowest voxel, packed x-major with as
-  // many bits per axis as its span needs.
+  // Key: voxel indices relative to the lowest voxel, packed y-major (rows of
+  // the later x-y grids, so that their counting sorts scatter nearly in
+  // order) with as many bits per axis as its span needs.
   const Eigen::Vector3d base = (lo / voxel_m).array().floor();
   const Eigen::Vector3d span = (hi / voxel_m).array().floor() - base.array();
   int bits[3];
@@ -226,7 +226,7 @@ std::vector<Eigen::Vector3d> VoxelDownsample(const std::vector<Eigen::Vector3d>&
     const Eigen::Vector3d v = (finite[i] / voxel_m).array().floor() - base.array();
     const uint64_t ix = static_cast<uint64_t>(v.x()), iy = static_cast<uint64_t>(v.y()),
                    iz = static_cast<uint64_t>(v.z());
-    keyed[i] = {(ix << (bits[1] + bits[2])) | (iy << bits[2]) | iz, static_cast<uint32_t>(i)};
+    keyed[i] = {(iy << (bits[0] + bits[2])) | (ix << bits[2]) | iz, static_cast<uint32_t>(i)};
   }
   RadixSortByKey(&keyed, bits[0] + bits[1] + bits[2]);
   std::vector<Eigen::Vector3d> out;

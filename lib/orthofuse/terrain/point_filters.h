@@ -17,8 +17,8 @@ namespace orthofuse {
 namespace terrain {
 
 // One point per occupied cube of side voxel_m (the centroid of its points;
-// voxels at integer multiples of voxel_m). Output ordered by voxel
-// (x-major key order), independent of the input order. Non-finite points
+// voxels at integer multiples of voxel_m). Output ordered by voxel (y, then
+// x, then z index), independent of the input order. Non-finite points
 // are dropped. voxel_m <= 0 returns the finite points unchanged.
 std::vector<Eigen::Vector3d> VoxelDownsample(const std::vector<Eigen::Vector3d>& points_in_world,
                                              double voxel_m);

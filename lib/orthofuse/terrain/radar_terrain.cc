@@ -20,8 +20,9 @@ std::string RadarGatingOptions::Validate() const {
   if (!(min_range_m >= 0)) return "gating.min_range_m must be >= 0";
   if (!(max_range_m > min_range_m)) return "gating.max_range_m must be > gating.min_range_m";
   if (!(fov_margin_deg >= 0 && fov_margin_deg < 90)) return "gating.fov_margin_deg must be in [0, 90)";
-  if (!(max_off_nadir_deg > 0 && max_off_nadir_deg <= 90))
+  if (!(max_off_nadir_deg > 0 && max_off_nadir_deg <= 90)) {
     return "gating.max_off_nadir_deg must be in (0, 90]";
+  }
   if (std::isnan(min_snr_db)) return "gating.min_snr_db must be a number";
   return "";
 }
@@ -39,9 +40,9 @@ std::string RadarTerrainReport::Summary() const {
   s << "radar terrain: " << points_in << " returns in " << scans << " scans (" << scans_without_pose
     << " without pose); gated out " << points_out_of_range << " range, " << points_out_of_fov << " fov, "
     << points_off_nadir << " off-nadir, " << points_low_snr << " snr; " << points_after_voxel << " voxels, "
-    << outliers_removed << " outliers; " << grid.cells << " cells: " << grid.cells_measured << " measured, "
-    << grid.cells_rejected << " rejected, " << grid.cells_filled << " filled, " << grid.cells_nodata
-    << " nodata; " << total_s << " s";
+    << outliers_removed << " outliers, " << grid.points_below_ground << " below ground; " << grid.cells
+    << " cells: " << grid.cells_measured << " measured, " << grid.cells_rejected << " rejected, "
+    << grid.cells_filled << " filled, " << grid.cells_nodata << " nodata; " << total_s << " s";
   return s.str();
 }
 
