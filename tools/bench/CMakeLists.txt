@@ -1,7 +1,14 @@
 # Benchmarks: programs that print figures (never run by ctest).
 add_executable(reader_bench reader_bench.cc)
 target_link_libraries(reader_bench PRIVATE orthofuse::sensor opencv_imgcodecs)
+
+# Simulator: Simulate() and RenderFrame() timings.
+add_executable(sim_bench sim_bench.cc)
+target_link_libraries(sim_bench PRIVATE orthofuse::sim OpenMP::OpenMP_CXX)
+
 add_executable(fusion_bench fusion_bench.cc)
 target_link_libraries(fusion_bench PRIVATE orthofuse::fusion orthofuse::sim)
+
+# Radar DTM: seconds per stage and accuracy against the simulator's truth.
 add_executable(terrain_bench terrain_bench.cc)
 target_link_libraries(terrain_bench PRIVATE orthofuse::terrain orthofuse::sim)
