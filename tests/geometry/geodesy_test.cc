@@ -41,7 +41,7 @@ TEST(LocalFrame, EnuAxesAndScale) {
 TEST(LocalFrame, RoundTripsThroughGeodeticAndUtm) {
   const LocalFrame f({45.05, 7.6, 260.0});
   EXPECT_EQ(f.utm_zone().Epsg(), 32632);
-  for (const Eigen::Vector3d p : {Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(812.3, -455.1, 37.2),
+  for (const Eigen::Vector3d& p : {Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(812.3, -455.1, 37.2),
                                   Eigen::Vector3d(-2500, 3100, -12)}) {
     const GeodeticPoint g = f.ToGeodetic(p);
     EXPECT_LT((f.ToEnu(g) - p).norm(), 1e-8);
