@@ -1,13 +1,15 @@
 // Radar DTM speed and accuracy on simulated flights: simulates each scene
 // (road and hill by default; 84 frames give the issue's ~350k radar
 // returns), builds the DTM with the truth poses (best of N runs; threads as
-// OMP_NUM_THREADS says), and prints seconds per stage and |DTM - truth| over
-// the cells under the flight (within the camera footprint of the strips).
+// OMP_NUM_THREADS says), and prints wall seconds per stage, the CPU time of
+// all threads, and |DTM - truth| over the cells under the flight (within the
+// camera footprint of the strips).
 //   terrain_bench [--scene road|hill|flat|all] [--seed N] [--frames N] [--runs N]
 #include <algorithm>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <ctime>
 #include <string>
 #include <vector>
 
@@ -84,17 +86,21 @@ int main(int argc, char** argv) {
     terrain::RadarTerrainOptions options;
     terrain::RadarTerrainReport best;
     best.total_s = 1e30;
+    double best_cpu_s = 1e30;
     terrain::Terrain dtm;
     for (int r = 0; r < runs; ++r) {
       terrain::RadarTerrainReport report;
+      const std::clock_t c0 = std::clock();
       dtm = terrain::BuildRadarTerrain(
           radar, [&](int64_t t) { return s.truth.WorldFromBodyAt(t); }, options, &report);
+      best_cpu_s = std::min(best_cpu_s, static_cast<double>(std::clock() - c0) / CLOCKS_PER_SEC);
       if (report.total_s < best.total_s) best = report;
     }
     std::printf("  %s\n", best.Summary().c_str());
     std::printf(
-        "  seconds (best of %d): transform+gate %.4f, voxel %.4f, outliers %.4f, grid %.4f, total %.4f\n",
-        runs, best.transform_s, best.voxel_s, best.outliers_s, best.grid_s, best.total_s);
+        "  seconds (best of %d): transform+gate %.4f, voxel %.4f, outliers %.4f, grid %.4f, total %.4f wall;"
+        " %.4f CPU of all threads (load-independent)\n",
+        runs, best.transform_s, best.voxel_s, best.outliers_s, best.grid_s, best.total_s, best_cpu_s);
 
     terrain::GridGeometry truth_grid{s.truth.grid_x0_m, s.truth.grid_y0_m, s.truth.grid_cell_m,
                                      s.truth.grid_cols, s.truth.grid_rows};
