@@ -1,5 +1,6 @@
 // Terrain::FromPoints: points -> control values -> spike check -> ground
-// filter -> fill (the steps documented at GridOptions in terrain.h).
+// filter -> smoothing -> fill (the steps documented at GridOptions in
+// terrain.h).
 #include <Eigen/Cholesky>
 #include <Eigen/LU>
 #include <algorithm>
@@ -30,6 +31,22 @@ float Percentile(float* values, size_t n, double percentile) {
   if (k + 1 >= n) return lo;
   const float hi = *std::min_element(values + k + 1, values + n);
   return static_cast<float>(lo + (pos - k) * (hi - lo));
+}
+
+// Replaces *out by the measured (non-NaN) values in the (2w+1)^2 window
+// around (c, r), clamped to the grid; the centre unless skip_centre, and no
+// cell where `exclude` (optional) is set.
+void GatherWindow(const GridGeometry& g, const std::vector<float>& values, int c, int r, int w,
+                  bool skip_centre, std::vector<float>* out, const std::vector<uint8_t>* exclude = nullptr) {
+  out->clear();
+  for (int rr = std::max(0, r - w); rr <= std::min(g.rows - 1, r + w); ++rr) {
+    for (int cc = std::max(0, c - w); cc <= std::min(g.cols - 1, c + w); ++cc) {
+      const size_t j = g.Index(cc, rr);
+      if ((skip_centre && rr == r && cc == c) || std::isnan(values[j]) || (exclude && (*exclude)[j]))
+        continue;
+      out->push_back(values[j]);
+    }
+  }
 }
 
 // Control value per cell from its points (NaN when it has too few).
@@ -71,10 +88,10 @@ std::vector<float> ControlValues(const std::vector<Eigen::Vector3d>& points, con
   if (o.low_outlier_margin_m <= 0) return control;
 
   // Second pass without the points far below the local ground level: the
-  // reference is a low quantile of the first-pass values around each cell
-  // (robust to the few cells a low outlier pulled down, and not lifted by
-  // canopy cells), so multipath and clutter that survived the outlier
-  // removal no longer drag the percentile down.
+  // reference is a quantile (the median by default) of the first-pass values
+  // around each cell, robust to the few cells a low outlier pulled down, so
+  // multipath and clutter that survived the outlier removal no longer drag
+  // the percentile down.
   const int w = o.low_outlier_window_cells;
   std::vector<float> reference(num_cells, kNanF);
 #pragma omp parallel
@@ -84,13 +101,7 @@ std::vector<float> ControlValues(const std::vector<Eigen::Vector3d>& points, con
     for (int r = 0; r < g.rows; ++r) {
       for (int c = 0; c < g.cols; ++c) {
         if (std::isnan(control[g.Index(c, r)])) continue;
-        window.clear();
-        for (int rr = std::max(0, r - w); rr <= std::min(g.rows - 1, r + w); ++rr) {
-          for (int cc = std::max(0, c - w); cc <= std::min(g.cols - 1, c + w); ++cc) {
-            const float v = control[g.Index(cc, rr)];
-            if (!std::isnan(v)) window.push_back(v);
-          }
-        }
+        GatherWindow(g, control, c, r, w, /*skip_centre=*/false, &window);
         reference[g.Index(c, r)] =
             Percentile(window.data(), window.size(), o.low_outlier_reference_percentile);
       }
@@ -128,13 +139,7 @@ size_t RejectSpikes(const GridGeometry& g, const GridOptions& o, std::vector<flo
       for (int c = 0; c < g.cols; ++c) {
         const float v = in[g.Index(c, r)];
         if (std::isnan(v)) continue;
-        neighbors.clear();
-        for (int rr = std::max(0, r - w); rr <= std::min(g.rows - 1, r + w); ++rr) {
-          for (int cc = std::max(0, c - w); cc <= std::min(g.cols - 1, c + w); ++cc) {
-            const float u = in[g.Index(cc, rr)];
-            if ((rr != r || cc != c) && !std::isnan(u)) neighbors.push_back(u);
-          }
-        }
+        GatherWindow(g, in, c, r, w, /*skip_centre=*/true, &neighbors);
         if (static_cast<int>(neighbors.size()) < o.spike_min_neighbors) continue;
         const size_t mid = neighbors.size() / 2;
         std::nth_element(neighbors.begin(), neighbors.begin() + mid, neighbors.end());
@@ -228,13 +233,7 @@ std::vector<float> SymmetricMedianSmooth(const GridGeometry& g, int w, const std
           }
         }
         if (window.size() == 1) {  // no complete pair: the plain median of the window
-          window.clear();
-          for (int rr = std::max(0, r - w); rr <= std::min(g.rows - 1, r + w); ++rr) {
-            for (int cc = std::max(0, c - w); cc <= std::min(g.cols - 1, c + w); ++cc) {
-              const float v = in[g.Index(cc, rr)];
-              if (!std::isnan(v)) window.push_back(v);
-            }
-          }
+          GatherWindow(g, in, c, r, w, /*skip_centre=*/false, &window);
         }
         out[g.Index(c, r)] = Percentile(window.data(), window.size(), 50.0);
       }
@@ -304,13 +303,7 @@ size_t GroundFilter(const GridGeometry& g, const GridOptions& o, std::vector<flo
           reject[i] = 1;
           continue;
         }
-        neighbors.clear();
-        for (int rr = std::max(0, r - w); rr <= std::min(g.rows - 1, r + w); ++rr) {
-          for (int cc = std::max(0, c - w); cc <= std::min(g.cols - 1, c + w); ++cc) {
-            const size_t j = g.Index(cc, rr);
-            if (j != i && !nonground[j] && !std::isnan((*control)[j])) neighbors.push_back((*control)[j]);
-          }
-        }
+        GatherWindow(g, *control, c, r, w, /*skip_centre=*/true, &neighbors, &nonground);
         if (static_cast<int>(neighbors.size()) < o.spike_min_neighbors) continue;
         const size_t mid = neighbors.size() / 2;
         std::nth_element(neighbors.begin(), neighbors.begin() + mid, neighbors.end());
