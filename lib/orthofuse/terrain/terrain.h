@@ -72,7 +72,7 @@ struct GridGeometry {
 //     cells on the rim of those objects (within ground_rim_cells) higher
 //     by more than dh_0 than the final opening or the median of the ground
 //     cells around them (their few returns mix ground and roof / canopy);
-//  4. smoothing: 3x3 (or wider) median of the measured cells, neighbours
+//  4. smoothing: 5x5 median of the measured cells, neighbours
 //     taken in mirror pairs where enough exist so that slopes are not
 //     biased at data edges; with a few returns per cell one stray return
 //     still moves a cell's percentile;
@@ -85,7 +85,7 @@ struct GridGeometry {
 //     scattered data", IJNME 15, 1980): exact on planes, without plain IDW's
 //     plateaus (error = slope x distance) on steep smooth slopes, but it
 //     extrapolates local features and noise: off by default (a 60 m hole in
-//     the simulated road flight: max error 0.30 m plain, 1.17 m with it).
+//     the simulated road flight: max error 0.39 m plain, 1.25 m with it).
 struct GridOptions {
   double cell_m = 1.0;  // grid cell side, m
   // Percentile (0 = lowest, 50 = median) of a cell's heights, %. Low to
@@ -110,7 +110,7 @@ struct GridOptions {
   double ground_initial_threshold_m = 0.5;  // dh_0, m
   double ground_max_threshold_m = 2.5;      // dh_max, m
   int ground_rim_cells = 2;                 // rim width checked around non-ground cells, cells
-  int smooth_window_cells = 1;              // median window half-width, cells; 0 disables smoothing
+  int smooth_window_cells = 2;              // median window half-width, cells; 0 disables smoothing
   // Fill.
   int fill_neighbors = 5;             // k nearest measured cells
   double fill_power = 2.0;            // IDW exponent
