@@ -72,10 +72,10 @@ struct GridGeometry {
 //     cells on the rim of those objects (within ground_rim_cells) higher
 //     by more than dh_0 than the final opening or the median of the ground
 //     cells around them (their few returns mix ground and roof / canopy);
-//  4. smoothing: 5x5 median of the measured cells, neighbours
-//     taken in mirror pairs where enough exist so that slopes are not
-//     biased at data edges; with a few returns per cell one stray return
-//     still moves a cell's percentile;
+//  4. smoothing: 5x5 median of the measured cells, neighbours taken in
+//     mirror pairs so that slopes are not biased at data edges (the plain
+//     median where no pair is complete): with a few returns per cell one
+//     stray return still moves a cell's percentile;
 //  5. fill: empty and rejected cells get the inverse-distance weighted mean
 //     (weights 1 / d^power) of the k nearest measured cells within
 //     max_fill_distance_m; cells out of reach stay no data. Optionally each
