@@ -1,0 +1,150 @@
+#include "orthofuse/ortho/frame_image.h"
+
+#include <sys/mman.h>
+
+#include <cstdio>
+#include <cstring>
+#include <mutex>
+#include <new>
+#include <vector>
+
+#include <opencv2/imgcodecs.hpp>
+
+#include "orthofuse/ortho/opencv_frames.h"
+#include "orthofuse/util/error.h"
+
+namespace orthofuse {
+namespace ortho {
+
+FrameImage FrameImage::Copy(int width, int height, int channels, const uint8_t* pixels, size_t stride_bytes) {
+  auto buffer = std::make_shared<std::vector<uint8_t>>(static_cast<size_t>(width) * height * channels);
+  const size_t row_bytes = static_cast<size_t>(width) * channels;
+  for (int y = 0; y < height; ++y) {
+    std::memcpy(buffer->data() + y * row_bytes, pixels + y * stride_bytes, row_bytes);
+  }
+  FrameImage f;
+  f.width = width;
+  f.height = height;
+  f.channels = channels;
+  f.stride_bytes = row_bytes;
+  f.data = buffer->data();
+  f.owner = buffer;
+  return f;
+}
+
+namespace {
+
+// Frame-sized pixel buffers, recycled: decoding 84 frames into fresh
+// allocations costs ~1500 page faults each (expensive on virtual machines),
+// so decoded frames go into pooled buffers (huge pages requested) that
+// return to the pool when the last FrameImage using them is dropped. The
+// pool holds at most as many buffers as frames were alive at once.
+class BufferPool : public std::enable_shared_from_this<BufferPool> {
+ public:
+  explicit BufferPool(size_t bytes) : bytes_(bytes) {}
+  ~BufferPool() {
+    for (void* p : free_) munmap(p, bytes_);
+  }
+  // A buffer whose ownership ends by returning it to the pool.
+  std::shared_ptr<uint8_t> Acquire() {
+    void* p = nullptr;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      if (!free_.empty()) {
+        p = free_.back();
+        free_.pop_back();
+      }
+    }
+    if (!p) {
+      p = mmap(nullptr, bytes_, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+      if (p == MAP_FAILED) throw std::bad_alloc();
+#ifdef MADV_HUGEPAGE
+      madvise(p, bytes_, MADV_HUGEPAGE);
+#endif
+    }
+    std::shared_ptr<BufferPool> self = shared_from_this();
+    return std::shared_ptr<uint8_t>(static_cast<uint8_t*>(p), [self](uint8_t* q) { self->Release(q); });
+  }
+
+ private:
+  void Release(void* p) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    free_.push_back(p);
+  }
+  size_t bytes_;
+  std::mutex mutex_;
+  std::vector<void*> free_;
+};
+
+std::vector<uint8_t> ReadFileBytes(const std::string& path) {
+  std::vector<uint8_t> bytes;
+  FILE* f = std::fopen(path.c_str(), "rb");
+  if (!f) throw InputError(path, 0, "cannot open the frame image");
+  std::fseek(f, 0, SEEK_END);
+  const long size = std::ftell(f);
+  std::fseek(f, 0, SEEK_SET);
+  if (size > 0) {
+    bytes.resize(static_cast<size_t>(size));
+    if (std::fread(bytes.data(), 1, bytes.size(), f) != bytes.size()) bytes.clear();
+  }
+  std::fclose(f);
+  if (bytes.empty()) throw InputError(path, 0, "cannot read the frame image");
+  return bytes;
+}
+
+}  // namespace
+
+FrameSource FramesFromFlight(const CameraSensor& cam) {
+  FrameSource source;
+  source.num_frames = cam.frames.size();
+  // The loaders own copies of the paths: the source may outlive `cam`.
+  auto paths = std::make_shared<std::vector<std::string>>();
+  for (size_t i = 0; i < cam.frames.size(); ++i) paths->push_back(cam.FramePath(i));
+  const int width = cam.model.width, height = cam.model.height;
+  auto pool = std::make_shared<BufferPool>(static_cast<size_t>(width) * height * 3);
+  source.load = [paths, width, height, pool](size_t i) {
+    const std::string& path = paths->at(i);
+    const std::vector<uint8_t> bytes = ReadFileBytes(path);
+    std::shared_ptr<uint8_t> buffer = pool->Acquire();
+    cv::Mat m(height, width, CV_8UC3, buffer.get());
+    cv::imdecode(bytes, cv::IMREAD_COLOR, &m);  // decodes into the buffer when the size matches
+    if (m.empty()) throw InputError(path, 0, "cannot decode the frame image");
+    if (m.cols != width || m.rows != height) {
+      throw InputError(path, 0, "frame is " + std::to_string(m.cols) + "x" + std::to_string(m.rows) +
+                                    ", the camera model says " + std::to_string(width) + "x" +
+                                    std::to_string(height));
+    }
+    FrameImage f;
+    f.width = width;
+    f.height = height;
+    f.channels = 3;
+    f.stride_bytes = m.step[0];
+    if (m.data == buffer.get()) {
+      f.data = buffer.get();
+      f.owner = buffer;
+    } else {  // decoded elsewhere (e.g. a grey JPEG converted): keep OpenCV's buffer
+      f = FrameImageFromMat(m);
+    }
+    return f;
+  };
+  source.load_reduced = [paths](size_t i) {
+    const std::string& path = paths->at(i);
+    cv::Mat m = cv::imread(path, cv::IMREAD_REDUCED_COLOR_8);
+    if (m.empty()) throw InputError(path, 0, "cannot decode the frame image");
+    return FrameImageFromMat(m);
+  };
+  if (!cam.mask_path.empty()) {
+    cv::Mat mask = cv::imread(cam.mask_path, cv::IMREAD_GRAYSCALE);
+    if (mask.empty()) throw InputError(cam.mask_path, 0, "cannot decode the camera mask image");
+    if (mask.cols != width || mask.rows != height) {
+      throw InputError(cam.mask_path, 0, "mask is " + std::to_string(mask.cols) + "x" + std::to_string(mask.rows) +
+                                             ", the camera is " + std::to_string(width) + "x" +
+                                             std::to_string(height));
+    }
+    source.mask = FrameImageFromMat(mask);
+  }
+  return source;
+}
+
+}  // namespace ortho
+}  // namespace orthofuse

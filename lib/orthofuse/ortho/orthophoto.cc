@@ -1,0 +1,983 @@
+#include "orthofuse/ortho/orthophoto.h"
+
+#include <omp.h>
+#include <sys/mman.h>
+
+#include <Eigen/Eigenvalues>
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <ctime>
+#include <exception>
+#include <limits>
+#include <mutex>
+#include <new>
+#include <numeric>
+#include <sstream>
+#include <unordered_map>
+
+#include <opencv2/imgproc.hpp>
+
+#include "orthofuse/ortho/frame_cache.h"
+#include "orthofuse/ortho/map_projection.h"
+#include "orthofuse/ortho/opencv_frames.h"
+#include "orthofuse/ortho/parallel.h"
+#include "orthofuse/util/error.h"
+#include "orthofuse/util/log.h"
+#include "orthofuse/util/timer.h"
+
+namespace orthofuse {
+namespace ortho {
+namespace {
+
+double CpuSeconds() { return static_cast<double>(std::clock()) / CLOCKS_PER_SEC; }
+
+constexpr double kNan = std::numeric_limits<double>::quiet_NaN();
+constexpr int kBorderRaysPerEdge = 32;
+constexpr double kHullMarginPx = 4;  // footprint hulls are widened by this (output px) before the exact test
+constexpr int kGsdGrid = 5;       // pixels per axis sampled for the pixel footprint
+constexpr double kGsdStepPx = 4;  // finite-difference step for the pixel footprint, px
+constexpr int kVignetteLut = 1024;
+
+bool FinitePose(const Rigid3d& p) {
+  return p.translation.allFinite() && p.rotation.coeffs().allFinite() &&
+         std::abs(p.rotation.squaredNorm() - 1.0) < 1e-6;
+}
+
+double Median(std::vector<double> v) {
+  if (v.empty()) return kNan;
+  const size_t mid = v.size() / 2;
+  std::nth_element(v.begin(), v.begin() + mid, v.end());
+  return v[mid];
+}
+
+double SmoothStep(double t) {
+  if (t <= 0) return 0;
+  if (t >= 1) return 1;
+  return t * t * (3 - 2 * t);
+}
+
+// Per frame: pose, footprint box (map and world), median pixel footprint.
+struct FrameGeometry {
+  bool usable = false;
+  Eigen::Matrix3d cam_from_world = Eigen::Matrix3d::Identity();
+  Eigen::Vector3d centre = Eigen::Vector3d::Zero();
+  double map_x_min = 0, map_y_min = 0, map_x_max = 0, map_y_max = 0;
+  terrain::Bounds2d world_box;
+  double pixel_footprint_m = kNan;
+  std::vector<double> footprint_samples;  // for the GSD
+  std::vector<Eigen::Vector2d> hull_map;  // convex hull of the footprint, map coordinates (E, N)
+  std::vector<Eigen::Vector2d> hull_px;   // the same in output cell coordinates (x = col, y = row)
+};
+
+// Andrew's monotone chain; counter-clockwise, no repeated end point.
+std::vector<Eigen::Vector2d> ConvexHull(std::vector<Eigen::Vector2d> p) {
+  std::sort(p.begin(), p.end(), [](const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
+    return a.x() < b.x() || (a.x() == b.x() && a.y() < b.y());
+  });
+  if (p.size() < 3) return p;
+  auto cross = [](const Eigen::Vector2d& o, const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
+    return (a.x() - o.x()) * (b.y() - o.y()) - (a.y() - o.y()) * (b.x() - o.x());
+  };
+  std::vector<Eigen::Vector2d> h(2 * p.size());
+  size_t k = 0;
+  for (size_t i = 0; i < p.size(); ++i) {
+    while (k >= 2 && cross(h[k - 2], h[k - 1], p[i]) <= 0) --k;
+    h[k++] = p[i];
+  }
+  for (size_t i = p.size() - 1, t = k + 1; i > 0; --i) {
+    while (k >= t && cross(h[k - 2], h[k - 1], p[i - 1]) <= 0) --k;
+    h[k++] = p[i - 1];
+  }
+  h.resize(k - 1);
+  return h;
+}
+
+// For every row r in [row0, row1): the columns [lo[r], hi[r]] that the
+// convex polygon (cell coordinates: x = col, y = row) covers in the band of
+// rows [r - m, r + m], widened by m (lo > hi: none). The extreme columns of
+// a convex polygon in a band lie on its edges, so walking each edge over the
+// rows it spans is exact and O(vertices + rows).
+void TileRowIntervals(const std::vector<Eigen::Vector2d>& poly, int row0, int row1, double m, std::vector<double>* lo,
+                      std::vector<double>* hi) {
+  lo->assign(row1 - row0, std::numeric_limits<double>::max());
+  hi->assign(row1 - row0, std::numeric_limits<double>::lowest());
+  const size_t n = poly.size();
+  for (size_t i = 0; i < n; ++i) {
+    const Eigen::Vector2d& p = poly[i];
+    const Eigen::Vector2d& q = poly[(i + 1) % n];
+    const double ya = std::min(p.y(), q.y()), yb = std::max(p.y(), q.y());
+    const int r_begin = std::max(row0, static_cast<int>(std::ceil(ya - m)));
+    const int r_end = std::min(row1 - 1, static_cast<int>(std::floor(yb + m)));
+    const double dy = q.y() - p.y();
+    auto x_at = [&](double y) { return dy == 0 ? p.x() : p.x() + (y - p.y()) / dy * (q.x() - p.x()); };
+    for (int r = r_begin; r <= r_end; ++r) {
+      double xa, xb;
+      if (dy == 0) {
+        xa = p.x();
+        xb = q.x();
+      } else {
+        xa = x_at(std::clamp(r - m, ya, yb));
+        xb = x_at(std::clamp(r + m, ya, yb));
+      }
+      double& l = (*lo)[r - row0];
+      double& h = (*hi)[r - row0];
+      l = std::min(l, std::min(xa, xb) - m);
+      h = std::max(h, std::max(xa, xb) + m);
+    }
+  }
+}
+
+// Terrain::Height with an inlined fast path for cells whose four corners
+// have data (the same bilinear interpolation), for the per-cell loop.
+class TerrainSampler {
+ public:
+  explicit TerrainSampler(const terrain::Terrain& t)
+      : t_(t), g_(t.geometry()), h_(t.heights().data()), inv_cell_(1.0 / t.geometry().cell_m) {}
+  double Height(double x, double y) const {
+    const double u = (x - g_.x0_m) * inv_cell_, v = (y - g_.y0_m) * inv_cell_;
+    if (u >= 0 && v >= 0 && u < g_.cols - 1 && v < g_.rows - 1) {
+      const int c = static_cast<int>(u), r = static_cast<int>(v);
+      const double fx = u - c, fy = v - r;
+      const float* p = h_ + static_cast<size_t>(r) * g_.cols + c;
+      const float a = p[0], b = p[1], cc = p[g_.cols], d = p[g_.cols + 1];
+      if (!std::isnan(a + b + cc + d)) return (1 - fy) * ((1 - fx) * a + fx * b) + fy * ((1 - fx) * cc + fx * d);
+    }
+    return t_.Height(x, y);
+  }
+
+ private:
+  const terrain::Terrain& t_;
+  const terrain::GridGeometry& g_;
+  const float* h_;
+  double inv_cell_;
+};
+
+// Ground point of the viewing ray through `pixel`.
+bool GroundHit(const CameraModel& camera, const Rigid3d& world_from_cam, const terrain::Terrain& terrain,
+               const Eigen::Vector2d& pixel, Eigen::Vector3d* hit) {
+  const Eigen::Vector3d ray = world_from_cam.rotation * camera.Unproject(pixel);
+  if (!(ray.z() < 0)) return false;
+  return terrain.IntersectRay(world_from_cam.translation, ray, hit);
+}
+
+std::vector<double> PixelFootprints(const CameraModel& camera, const Rigid3d& world_from_cam,
+                                    const terrain::Terrain& terrain) {
+  std::vector<double> out;
+  for (int j = 0; j < kGsdGrid; ++j) {
+    for (int i = 0; i < kGsdGrid; ++i) {
+      const Eigen::Vector2d p((0.1 + 0.8 * i / (kGsdGrid - 1)) * camera.width,
+                              (0.1 + 0.8 * j / (kGsdGrid - 1)) * camera.height);
+      Eigen::Vector3d x0, x1, x2;
+      if (!GroundHit(camera, world_from_cam, terrain, p, &x0) ||
+          !GroundHit(camera, world_from_cam, terrain, p + Eigen::Vector2d(kGsdStepPx, 0), &x1) ||
+          !GroundHit(camera, world_from_cam, terrain, p + Eigen::Vector2d(0, kGsdStepPx), &x2)) {
+        continue;
+      }
+      const Eigen::Vector3d a = x1 - x0, b = x2 - x0;
+      const double area = std::abs(a.x() * b.y() - a.y() * b.x()) / (kGsdStepPx * kGsdStepPx);
+      if (area > 0 && std::isfinite(area)) out.push_back(std::sqrt(area));
+    }
+  }
+  return out;
+}
+
+FrameGeometry ComputeFrameGeometry(const CameraModel& camera, const Rigid3d& world_from_cam,
+                                   const terrain::Terrain& terrain, const MapProjection& proj,
+                                   double max_tan) {
+  FrameGeometry g;
+  if (!FinitePose(world_from_cam)) return g;
+  const Eigen::Vector3d axis = world_from_cam.rotation * Eigen::Vector3d::UnitZ();
+  if (!(axis.z() < -0.2)) return g;  // not looking down (more than ~78 deg off nadir)
+  const Eigen::Vector3d c = world_from_cam.translation;
+  const double z_floor = terrain.min_height_m();
+  if (!(c.z() > z_floor)) return g;
+  g.cam_from_world = world_from_cam.rotation.conjugate().toRotationMatrix();
+  g.centre = c;
+
+  // Border rays, limited to the view cone the ortho uses.
+  std::vector<Eigen::Vector3d> ground;
+  const int n = kBorderRaysPerEdge;
+  for (int k = 0; k < 4 * n; ++k) {
+    const int side = k / n, j = k % n;
+    const double t = static_cast<double>(j) / n;
+    const double w = camera.width - 1.0, h = camera.height - 1.0;
+    Eigen::Vector2d px;
+    switch (side) {
+      case 0: px = {t * w, 0}; break;
+      case 1: px = {w, t * h}; break;
+      case 2: px = {w - t * w, h}; break;
+      default: px = {0, h - t * h}; break;
+    }
+    Eigen::Vector3d ray = world_from_cam.rotation * camera.Unproject(px);
+    const double horiz = std::hypot(ray.x(), ray.y());
+    if (!(ray.z() < 0) || horiz > max_tan * -ray.z()) {
+      const double s = horiz > 0 ? max_tan / horiz : 0;
+      ray = Eigen::Vector3d(ray.x() * s, ray.y() * s, -1.0);
+    }
+    Eigen::Vector3d hit;
+    if (!terrain.IntersectRay(c, ray, &hit)) {
+      // Off the terrain: the lowest terrain height gives the farthest reach.
+      const double t_plane = (c.z() - z_floor) / -ray.z();
+      hit = c + t_plane * ray;
+    }
+    ground.push_back(hit);
+  }
+  g.world_box = {std::numeric_limits<double>::max(), std::numeric_limits<double>::max(),
+                 std::numeric_limits<double>::lowest(), std::numeric_limits<double>::lowest()};
+  g.map_x_min = g.map_y_min = std::numeric_limits<double>::max();
+  g.map_x_max = g.map_y_max = std::numeric_limits<double>::lowest();
+  std::vector<Eigen::Vector2d> ground_map;
+  for (const Eigen::Vector3d& p : ground) {
+    g.world_box.x_min_m = std::min(g.world_box.x_min_m, p.x());
+    g.world_box.y_min_m = std::min(g.world_box.y_min_m, p.y());
+    g.world_box.x_max_m = std::max(g.world_box.x_max_m, p.x());
+    g.world_box.y_max_m = std::max(g.world_box.y_max_m, p.y());
+    const Eigen::Vector2d en = proj.WorldToMap(p);
+    ground_map.push_back(en);
+    g.map_x_min = std::min(g.map_x_min, en.x());
+    g.map_y_min = std::min(g.map_y_min, en.y());
+    g.map_x_max = std::max(g.map_x_max, en.x());
+    g.map_y_max = std::max(g.map_y_max, en.y());
+  }
+  g.hull_map = ConvexHull(ground_map);
+  g.footprint_samples = PixelFootprints(camera, world_from_cam, terrain);
+  g.pixel_footprint_m = Median(g.footprint_samples);
+  g.usable = std::isfinite(g.map_x_min) && std::isfinite(g.map_x_max);
+  return g;
+}
+
+// A decoded, pre-processed frame (BGR, 8-bit, the camera's size).
+struct PreparedFrame {
+  cv::Mat bgr;
+  FrameImage source;  // keeps the loader's buffer alive when bgr aliases it
+};
+
+struct Tile {
+  int col0 = 0, row0 = 0, col1 = 0, row1 = 0;  // cells [col0, col1) x [row0, row1)
+  double centre_x = 0, centre_y = 0;           // map coordinates
+  std::vector<int> frames;                     // candidate frames
+};
+
+// Loads the sweep order would cause with an LRU cache of `capacity` frames.
+size_t SimulateLoads(const std::vector<Tile>& tiles, const std::vector<int>& order, size_t capacity) {
+  std::unordered_map<int, size_t> last_use;
+  size_t loads = 0, clock = 0;
+  for (int t : order) {
+    ++clock;
+    for (int f : tiles[t].frames) {
+      auto it = last_use.find(f);
+      if (it != last_use.end()) {
+        it->second = clock;
+        continue;
+      }
+      ++loads;
+      last_use[f] = clock;
+      while (last_use.size() > capacity) {
+        auto oldest = last_use.end();
+        for (auto jt = last_use.begin(); jt != last_use.end(); ++jt) {
+          if (jt->second < clock && (oldest == last_use.end() || jt->second < oldest->second)) oldest = jt;
+        }
+        if (oldest == last_use.end()) break;  // all in use by this tile
+        last_use.erase(oldest);
+      }
+    }
+  }
+  return loads;
+}
+
+// Sweep order of the tiles: bands across the principal axis of the camera
+// centres, serpentine along it; the band count that the cache simulation
+// says needs the fewest frame loads.
+std::vector<int> OrderTiles(const std::vector<Tile>& tiles, const std::vector<FrameGeometry>& geometry,
+                            size_t capacity) {
+  std::vector<int> active;
+  for (size_t i = 0; i < tiles.size(); ++i) {
+    if (!tiles[i].frames.empty()) active.push_back(static_cast<int>(i));
+  }
+  Eigen::Vector2d mean = Eigen::Vector2d::Zero();
+  int n = 0;
+  for (const FrameGeometry& g : geometry) {
+    if (!g.usable) continue;
+    mean += Eigen::Vector2d(0.5 * (g.map_x_min + g.map_x_max), 0.5 * (g.map_y_min + g.map_y_max));
+    ++n;
+  }
+  if (n < 2 || active.size() < 2) return active;
+  mean /= n;
+  Eigen::Matrix2d cov = Eigen::Matrix2d::Zero();
+  for (const FrameGeometry& g : geometry) {
+    if (!g.usable) continue;
+    const Eigen::Vector2d d =
+        Eigen::Vector2d(0.5 * (g.map_x_min + g.map_x_max), 0.5 * (g.map_y_min + g.map_y_max)) - mean;
+    cov += d * d.transpose();
+  }
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eig(cov);
+  const Eigen::Vector2d along = eig.eigenvectors().col(1), across(-along.y(), along.x());
+  std::vector<double> a(tiles.size()), b(tiles.size());
+  double b_min = std::numeric_limits<double>::max(), b_max = std::numeric_limits<double>::lowest();
+  for (int t : active) {
+    const Eigen::Vector2d c(tiles[t].centre_x, tiles[t].centre_y);
+    a[t] = along.dot(c - mean);
+    b[t] = across.dot(c - mean);
+    b_min = std::min(b_min, b[t]);
+    b_max = std::max(b_max, b[t]);
+  }
+  std::vector<int> best;
+  size_t best_loads = std::numeric_limits<size_t>::max();
+  for (int bands = 1; bands <= 8; ++bands) {
+    const double width = (b_max - b_min) / bands + 1e-9;
+    auto band = [&](int t) { return std::min(bands - 1, static_cast<int>((b[t] - b_min) / width)); };
+    std::vector<int> order = active;
+    std::stable_sort(order.begin(), order.end(), [&](int p, int q) {
+      const int bp = band(p), bq = band(q);
+      if (bp != bq) return bp < bq;
+      return (bp % 2 == 0) ? a[p] < a[q] : a[p] > a[q];
+    });
+    const size_t loads = SimulateLoads(tiles, order, capacity);
+    if (loads < best_loads) {
+      best_loads = loads;
+      best = order;
+    }
+  }
+  return best;
+}
+
+// A candidate frame of a tile, flattened for the per-cell loop.
+struct Candidate {
+  int frame = 0;
+  double r[9];                 // cam_from_world rotation, row-major
+  double cx = 0, cy = 0, cz = 0;
+  const uint8_t* pixels = nullptr;
+  size_t stride = 0;
+  float inv_gain = 1;
+};
+
+struct Projection {
+  double u = 0, v = 0, r2 = 0, range = 0;
+};
+
+class Resampler {
+ public:
+  Resampler(const CameraModel& camera, const FrameImage& mask, int margin_px, const IlluminationModel& light)
+      : cam_(camera), mask_(mask) {
+    u_min_ = margin_px;
+    v_min_ = margin_px;
+    u_max_ = camera.width - 1.0 - margin_px;
+    v_max_ = camera.height - 1.0 - margin_px;
+    // Largest undistorted radius in the image (corners), with some room: beyond
+    // it the distortion polynomial is not trusted (it may fold back).
+    double r2 = 0;
+    for (const Eigen::Vector2d& p : {Eigen::Vector2d(-0.5, -0.5), Eigen::Vector2d(camera.width - 0.5, -0.5),
+                                     Eigen::Vector2d(-0.5, camera.height - 0.5),
+                                     Eigen::Vector2d(camera.width - 0.5, camera.height - 0.5)}) {
+      r2 = std::max(r2, camera.PixelToNormalized(p).squaredNorm());
+    }
+    r2_limit_ = 1.44 * r2;
+    vig_scale_ = (kVignetteLut - 1) / r2_limit_;
+    inv_vignetting_.resize(kVignetteLut + 1);
+    for (int i = 0; i <= kVignetteLut; ++i) {
+      inv_vignetting_[i] = static_cast<float>(1.0 / light.Vignetting(std::min(i, kVignetteLut - 1) / vig_scale_));
+    }
+    // Linear value of a fractional sRGB code (1/16 level steps).
+    for (int i = 0; i <= 255 * 16; ++i) {
+      const double s = i / (16.0 * 255.0);
+      lin16_[i] = static_cast<float>(s <= 0.04045 ? s / 12.92 : std::pow((s + 0.055) / 1.055, 2.4));
+    }
+    to_srgb_ = LinearToSrgb8Table();
+  }
+
+  bool Project(const Candidate& c, double x, double y, double z, Projection* out) const {
+    const double dx = x - c.cx, dy = y - c.cy, dz = z - c.cz;
+    const double pz = c.r[6] * dx + c.r[7] * dy + c.r[8] * dz;
+    if (pz <= 1e-6) return false;
+    const double inv = 1.0 / pz;
+    const double xn = (c.r[0] * dx + c.r[1] * dy + c.r[2] * dz) * inv;
+    const double yn = (c.r[3] * dx + c.r[4] * dy + c.r[5] * dz) * inv;
+    const double r2 = xn * xn + yn * yn;
+    if (r2 > r2_limit_) return false;
+    const double radial = 1.0 + r2 * (cam_.k1 + cam_.k2 * r2);
+    const double xd = xn * radial + 2.0 * cam_.p1 * xn * yn + cam_.p2 * (r2 + 2.0 * xn * xn);
+    const double yd = yn * radial + cam_.p1 * (r2 + 2.0 * yn * yn) + 2.0 * cam_.p2 * xn * yn;
+    const double u = cam_.fx * xd + cam_.cx, v = cam_.fy * yd + cam_.cy;
+    if (!(u >= u_min_ && u <= u_max_ && v >= v_min_ && v <= v_max_)) return false;
+    if (!mask_.empty() && mask_.Row(static_cast<int>(v + 0.5))[static_cast<int>(u + 0.5)] == 0) return false;
+    out->u = u;
+    out->v = v;
+    out->r2 = r2;
+    out->range = std::sqrt(dx * dx + dy * dy + dz * dz);
+    return true;
+  }
+
+  // Distance (px) of a projection from the usable image border.
+  double EdgeDistancePx(const Projection& p) const {
+    return std::min(std::min(p.u - u_min_, u_max_ - p.u), std::min(p.v - v_min_, v_max_ - p.v));
+  }
+
+  // Bilinear BGR sample -> linear RGB, normalised for gain and vignetting.
+  void Sample(const Candidate& c, const Projection& p, float rgb[3]) const {
+    int x0 = static_cast<int>(p.u), y0 = static_cast<int>(p.v);
+    float ax = static_cast<float>(p.u - x0), ay = static_cast<float>(p.v - y0);
+    if (x0 >= cam_.width - 1) {
+      x0 = cam_.width - 2;
+      ax = 1.0f;
+    }
+    if (y0 >= cam_.height - 1) {
+      y0 = cam_.height - 2;
+      ay = 1.0f;
+    }
+    const uint8_t* q0 = c.pixels + static_cast<size_t>(y0) * c.stride + 3 * static_cast<size_t>(x0);
+    const uint8_t* q1 = q0 + c.stride;
+    const float w00 = (1 - ax) * (1 - ay), w10 = ax * (1 - ay), w01 = (1 - ax) * ay, w11 = ax * ay;
+    const int vi = std::min(kVignetteLut, static_cast<int>(p.r2 * vig_scale_));
+    const float k = c.inv_gain * inv_vignetting_[vi];
+    for (int ch = 0; ch < 3; ++ch) {
+      const float s = w00 * q0[ch] + w10 * q0[3 + ch] + w01 * q1[ch] + w11 * q1[3 + ch];
+      rgb[2 - ch] = lin16_[static_cast<int>(s * 16.0f + 0.5f)] * k;  // BGR -> RGB
+    }
+  }
+
+  uint8_t ToSrgb(float linear) const {
+    if (!(linear > 0.0f)) return 0;
+    if (linear >= 1.0f) return 255;
+    return to_srgb_[static_cast<int>(linear * 65535.0f + 0.5f)];
+  }
+
+ private:
+  const CameraModel& cam_;
+  const FrameImage& mask_;
+  double u_min_, v_min_, u_max_, v_max_;
+  double r2_limit_, vig_scale_;
+  std::vector<float> inv_vignetting_;
+  float lin16_[255 * 16 + 1];
+  const uint8_t* to_srgb_;
+};
+
+}  // namespace
+
+template <typename T>
+void* ZeroPageAllocator<T>::AllocateZeroPages(size_t bytes) {
+  if (bytes == 0) return nullptr;
+  void* p = mmap(nullptr, bytes, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+  if (p == MAP_FAILED) throw std::bad_alloc();
+#ifdef MADV_HUGEPAGE
+  madvise(p, bytes, MADV_HUGEPAGE);  // a hint; failure is harmless
+#endif
+  return p;
+}
+
+template <typename T>
+void ZeroPageAllocator<T>::FreeZeroPages(void* p, size_t bytes) {
+  if (p) munmap(p, bytes);
+}
+
+template struct ZeroPageAllocator<uint8_t>;
+
+std::string OrthoOptions::Validate() const {
+  std::ostringstream e;
+  if (!(gsd_m >= 0) || !std::isfinite(gsd_m) || gsd_m > 100) e << "gsd_m must be in [0, 100] m (0 = auto)";
+  else if (epsg < 0 || epsg > 32767) e << "epsg must be 0 (UTM of the origin) or an EPSG code";
+  else if (tile_px < 16 || tile_px > 8192) e << "tile_px must be in [16, 8192]";
+  else if (!(feather_px >= 0 && feather_px <= 1000)) e << "feather_px must be in [0, 1000] px";
+  else if (!(min_view_cos > 0 && min_view_cos <= 1)) e << "min_view_cos must be in (0, 1]";
+  else if (image_margin_px < 0 || image_margin_px > 1000) e << "image_margin_px must be in [0, 1000] px";
+  else if (max_cached_frames < 1 || max_cached_frames > 100000) e << "max_cached_frames must be in [1, 100000]";
+  else if (threads < 0 || threads > 1024) e << "threads must be in [0, 1024] (0 = all)";
+  else if (max_output_pixels < 1) e << "max_output_pixels must be positive";
+  else if (std::string t = tiff.Validate(); !t.empty()) e << "tiff: " << t;
+  else if (std::string i = illumination.Validate(); !i.empty()) e << "illumination: " << i;
+  return e.str();
+}
+
+std::string OrthoReport::Summary() const {
+  std::ostringstream s;
+  s.setf(std::ios::fixed);
+  s.precision(4);
+  s << "ortho: " << width << " x " << height << " px at " << gsd_m << " m, EPSG:" << geo.epsg << " ("
+    << crs_name << ")\n";
+  s.precision(3);
+  s << "  frames: " << frames_in << " in, " << frames_skipped << " skipped, " << frames_used << " used, "
+    << frame_loads << " loads, " << frames_blurred << " pre-blurred\n";
+  s << "  tiles: " << tiles_processed << " of " << tiles << "; coverage " << 100.0 * coverage << " % of the grid\n";
+  s << "  illumination: " << illumination.samples << " samples, " << illumination.observations
+    << " observations, log-intensity rms " << illumination.rms_log_before << " -> " << illumination.rms_log_after;
+  if (!illumination.vignetting.empty()) {
+    s << ", vignetting at the corner-ish r=0.7: " << illumination.Vignetting(0.49);
+  }
+  s << "\n  wall (cpu) s: geometry " << geometry_s << " (" << geometry_cpu_s << "), illumination " << illumination_s
+    << " (" << illumination_cpu_s << "), tiles " << tiles_s << " (" << tiles_cpu_s << "), write " << write_s << " ("
+    << write_cpu_s << "), total " << total_s << " (" << total_cpu_s << ")";
+  return s.str();
+}
+
+double EstimateGsd(const CameraModel& camera, const std::vector<Rigid3d>& world_from_cam,
+                   const terrain::Terrain& terrain) {
+  std::vector<std::vector<double>> per_frame(world_from_cam.size());
+  internal::ParallelFor(static_cast<long>(world_from_cam.size()), 0, 1, [&](long i) {
+    if (FinitePose(world_from_cam[i])) per_frame[i] = PixelFootprints(camera, world_from_cam[i], terrain);
+  });
+  std::vector<double> all;
+  for (const auto& v : per_frame) all.insert(all.end(), v.begin(), v.end());
+  return Median(all);
+}
+
+OrthoImage ComputeOrthophoto(const FrameSource& frames, const CameraModel& camera,
+                             const std::vector<Rigid3d>& world_from_cam, const terrain::Terrain& terrain,
+                             const LocalFrame& frame, const OrthoOptions& options, OrthoReport* report_out) {
+  Timer total_timer;
+  const double cpu_start = CpuSeconds();
+  double cpu_mark = cpu_start;
+  auto cpu_lap = [&cpu_mark]() {
+    const double now = CpuSeconds(), d = now - cpu_mark;
+    cpu_mark = now;
+    return d;
+  };
+  if (std::string e = options.Validate(); !e.empty()) throw OptionsError("OrthoOptions: " + e);
+  if (std::string e = camera.Validate(); !e.empty()) throw OptionsError("ComputeOrthophoto: camera: " + e);
+  if (camera.width < 2 || camera.height < 2) throw OptionsError("ComputeOrthophoto: camera smaller than 2x2 px");
+  if (!frames.load) throw OptionsError("ComputeOrthophoto: the frame source has no loader");
+  if (world_from_cam.size() != frames.num_frames) {
+    throw OptionsError("ComputeOrthophoto: " + std::to_string(world_from_cam.size()) + " poses for " +
+                       std::to_string(frames.num_frames) + " frames");
+  }
+  if (terrain.empty() || terrain.NumValidCells() == 0) throw OptionsError("ComputeOrthophoto: empty terrain");
+  if (!frames.mask.empty() && (frames.mask.width != camera.width || frames.mask.height != camera.height ||
+                               frames.mask.channels != 1)) {
+    throw OptionsError("ComputeOrthophoto: the camera mask must be 1 channel of the camera's size");
+  }
+  const int threads = options.threads > 0 ? options.threads : omp_get_max_threads();
+  const size_t n = world_from_cam.size();
+  OrthoReport report;
+  report.frames_in = n;
+  const MapProjection proj(frame, options.epsg);
+  report.crs_name = proj.name();
+
+  // 1. Frame geometry.
+  Timer timer;
+  const double max_tan = std::sqrt(1.0 / (options.min_view_cos * options.min_view_cos) - 1.0);
+  std::vector<FrameGeometry> geometry(n);
+  internal::ParallelFor(static_cast<long>(n), threads, 1, [&](long i) {
+    geometry[i] = ComputeFrameGeometry(camera, world_from_cam[i], terrain, proj, max_tan);
+  });
+  std::vector<double> footprints;
+  for (const FrameGeometry& g : geometry) {
+    if (!g.usable) {
+      ++report.frames_skipped;
+      continue;
+    }
+    footprints.insert(footprints.end(), g.footprint_samples.begin(), g.footprint_samples.end());
+  }
+  if (report.frames_skipped == n) throw OptionsError("ComputeOrthophoto: no frame has a usable pose over the terrain");
+
+  // 2. Output grid.
+  double gsd = options.gsd_m;
+  if (gsd <= 0) {
+    gsd = Median(footprints);
+    if (!std::isfinite(gsd)) throw OptionsError("ComputeOrthophoto: no frame ray hits the terrain (GSD unknown)");
+    gsd = std::max(1e-4, std::round(gsd * 1e4) * 1e-4);  // 0.1 mm steps
+  }
+  double x_min = std::numeric_limits<double>::max(), y_min = x_min;
+  double x_max = std::numeric_limits<double>::lowest(), y_max = x_max;
+  for (const FrameGeometry& g : geometry) {
+    if (!g.usable) continue;
+    x_min = std::min(x_min, g.map_x_min);
+    y_min = std::min(y_min, g.map_y_min);
+    x_max = std::max(x_max, g.map_x_max);
+    y_max = std::max(y_max, g.map_y_max);
+  }
+  {
+    // Within the terrain's extent (its outline, mapped).
+    const terrain::Bounds2d t = terrain.geometry().Extent();
+    double tx_min = std::numeric_limits<double>::max(), ty_min = tx_min;
+    double tx_max = std::numeric_limits<double>::lowest(), ty_max = tx_max;
+    for (int k = 0; k <= 16; ++k) {
+      const double f = k / 16.0;
+      for (const Eigen::Vector3d& p :
+           {Eigen::Vector3d(t.x_min_m + f * (t.x_max_m - t.x_min_m), t.y_min_m, 0),
+            Eigen::Vector3d(t.x_min_m + f * (t.x_max_m - t.x_min_m), t.y_max_m, 0),
+            Eigen::Vector3d(t.x_min_m, t.y_min_m + f * (t.y_max_m - t.y_min_m), 0),
+            Eigen::Vector3d(t.x_max_m, t.y_min_m + f * (t.y_max_m - t.y_min_m), 0)}) {
+        const Eigen::Vector2d en = proj.WorldToMap(p);
+        tx_min = std::min(tx_min, en.x());
+        ty_min = std::min(ty_min, en.y());
+        tx_max = std::max(tx_max, en.x());
+        ty_max = std::max(ty_max, en.y());
+      }
+    }
+    x_min = std::max(x_min, tx_min);
+    y_min = std::max(y_min, ty_min);
+    x_max = std::min(x_max, tx_max);
+    y_max = std::min(y_max, ty_max);
+  }
+  if (!(x_min < x_max && y_min < y_max)) throw OptionsError("ComputeOrthophoto: the frames do not see the terrain");
+  io::GeoTransform geo;
+  geo.epsg = proj.epsg();
+  geo.pixel_size_m = gsd;
+  geo.x_min_m = std::floor(x_min / gsd) * gsd;
+  geo.y_max_m = std::ceil(y_max / gsd) * gsd;
+  const double cols_d = std::ceil((x_max - geo.x_min_m) / gsd), rows_d = std::ceil((geo.y_max_m - y_min) / gsd);
+  if (cols_d * rows_d > static_cast<double>(options.max_output_pixels)) {
+    std::ostringstream e;
+    e << "ComputeOrthophoto: a " << cols_d << " x " << rows_d << " px grid at GSD " << gsd
+      << " m exceeds max_output_pixels = " << options.max_output_pixels << " (choose a larger GSD)";
+    throw OptionsError(e.str());
+  }
+  const int width = std::max(1, static_cast<int>(cols_d)), height = std::max(1, static_cast<int>(rows_d));
+
+  // Footprint hulls in cell coordinates (x = col, y = row).
+  for (FrameGeometry& g : geometry) {
+    for (const Eigen::Vector2d& en : g.hull_map) {
+      g.hull_px.emplace_back((en.x() - geo.x_min_m) / gsd - 0.5, (geo.y_max_m - en.y()) / gsd - 0.5);
+    }
+  }
+  // Tiles and their candidate frames: footprint box overlap, then the hull's
+  // row intervals within the tile.
+  const int tp = options.tile_px;
+  std::vector<Tile> tiles;
+  for (int r0 = 0; r0 < height; r0 += tp) {
+    for (int c0 = 0; c0 < width; c0 += tp) {
+      Tile t;
+      t.col0 = c0;
+      t.row0 = r0;
+      t.col1 = std::min(width, c0 + tp);
+      t.row1 = std::min(height, r0 + tp);
+      t.centre_x = geo.x_min_m + 0.5 * (t.col0 + t.col1) * gsd;
+      t.centre_y = geo.y_max_m - 0.5 * (t.row0 + t.row1) * gsd;
+      tiles.push_back(std::move(t));
+    }
+  }
+  internal::ParallelFor(static_cast<long>(tiles.size()), threads, 1, [&](long k) {
+    Tile& t = tiles[k];
+    const double tx0 = geo.x_min_m + t.col0 * gsd, tx1 = geo.x_min_m + t.col1 * gsd;
+    const double ty1 = geo.y_max_m - t.row0 * gsd, ty0 = geo.y_max_m - t.row1 * gsd;
+    std::vector<double> lo, hi;
+    for (size_t i = 0; i < n; ++i) {
+      const FrameGeometry& g = geometry[i];
+      if (!g.usable || g.map_x_max < tx0 || g.map_x_min > tx1 || g.map_y_max < ty0 || g.map_y_min > ty1) continue;
+      TileRowIntervals(g.hull_px, t.row0, t.row1, kHullMarginPx, &lo, &hi);
+      bool touches = false;
+      for (size_t r = 0; r < lo.size() && !touches; ++r) touches = lo[r] <= t.col1 - 1 && hi[r] >= t.col0;
+      if (touches) t.frames.push_back(static_cast<int>(i));
+    }
+  });
+  const std::vector<int> order = OrderTiles(tiles, geometry, static_cast<size_t>(options.max_cached_frames));
+  std::vector<char> touched(n, 0);
+  for (int t : order) {
+    for (int f : tiles[t].frames) touched[f] = 1;
+  }
+  report.geometry_s = timer.ElapsedSeconds();
+  report.geometry_cpu_s = cpu_lap();
+
+  // 3. Illumination.
+  timer.Restart();
+  IlluminationModel light = IlluminationModel::Identity(n);
+  if (options.illumination.enabled) {
+    std::vector<IlluminationFrame> reduced(n);
+    internal::ParallelFor(static_cast<long>(n), threads, 1, [&](long i) {
+      if (!touched[i]) return;
+      {
+        IlluminationFrame& f = reduced[i];
+        FrameImage img = frames.load_reduced ? frames.load_reduced(i) : FrameImage();
+        if (img.empty()) {
+          const FrameImage full = frames.load(i);
+          if (full.empty()) throw InputError("frame " + std::to_string(i), 0, "the loader returned no image");
+          cv::Mat small;
+          cv::resize(MatView(full), small, cv::Size((full.width + 7) / 8, (full.height + 7) / 8), 0, 0,
+                     cv::INTER_AREA);
+          img = FrameImageFromMat(small);
+        }
+        f.usable = true;
+        f.world_from_cam = world_from_cam[i];
+        f.reduced = img;
+        f.x_min_m = geometry[i].world_box.x_min_m;
+        f.y_min_m = geometry[i].world_box.y_min_m;
+        f.x_max_m = geometry[i].world_box.x_max_m;
+        f.y_max_m = geometry[i].world_box.y_max_m;
+      }
+    });
+    terrain::Bounds2d area{std::numeric_limits<double>::max(), std::numeric_limits<double>::max(),
+                           std::numeric_limits<double>::lowest(), std::numeric_limits<double>::lowest()};
+    for (size_t i = 0; i < n; ++i) {
+      if (!touched[i]) continue;
+      area.x_min_m = std::min(area.x_min_m, geometry[i].world_box.x_min_m);
+      area.y_min_m = std::min(area.y_min_m, geometry[i].world_box.y_min_m);
+      area.x_max_m = std::max(area.x_max_m, geometry[i].world_box.x_max_m);
+      area.y_max_m = std::max(area.y_max_m, geometry[i].world_box.y_max_m);
+    }
+    light = SolveIllumination(reduced, camera, terrain, area, options.illumination);
+  }
+  report.illumination_s = timer.ElapsedSeconds();
+  report.illumination_cpu_s = cpu_lap();
+
+  // 4. Tiles.
+  timer.Restart();
+  OrthoImage image;
+  image.geo = geo;
+  image.width = width;
+  image.height = height;
+  image.rgba.resize(static_cast<size_t>(width) * height * 4);  // zero pages, see ZeroPageAllocator
+  if (options.keep_source_map) image.source_frame.assign(static_cast<size_t>(width) * height, -1);
+
+  std::vector<float> blur_sigma(n, 0.0f);
+  for (size_t i = 0; i < n; ++i) {
+    const double ratio = gsd / geometry[i].pixel_footprint_m;
+    if (options.pre_blur && std::isfinite(ratio) && ratio > 1.0) {
+      const double sigma = 0.5 * std::sqrt(ratio * ratio - 1.0);
+      if (sigma >= 0.3) blur_sigma[i] = static_cast<float>(std::min(sigma, 20.0));
+    }
+  }
+  std::atomic<size_t> blurred{0};
+  internal::LruFrameCache<PreparedFrame> cache(
+      static_cast<size_t>(options.max_cached_frames), [&](size_t i) -> std::shared_ptr<const PreparedFrame> {
+        auto p = std::make_shared<PreparedFrame>();
+        p->source = frames.load(i);
+        const FrameImage& f = p->source;
+        const std::string name = "frame " + std::to_string(i);
+        if (f.empty()) throw InputError(name, 0, "the loader returned no image");
+        if (f.width != camera.width || f.height != camera.height) {
+          throw InputError(name, 0, "image is " + std::to_string(f.width) + "x" + std::to_string(f.height) +
+                                        ", the camera model says " + std::to_string(camera.width) + "x" +
+                                        std::to_string(camera.height));
+        }
+        if (f.channels == 3) {
+          p->bgr = MatView(f);
+        } else if (f.channels == 1) {
+          cv::cvtColor(MatView(f), p->bgr, cv::COLOR_GRAY2BGR);
+        } else {
+          throw InputError(name, 0, "image must have 1 or 3 channels");
+        }
+        if (blur_sigma[i] > 0) {
+          cv::Mat out;
+          cv::GaussianBlur(p->bgr, out, cv::Size(0, 0), blur_sigma[i], blur_sigma[i], cv::BORDER_REPLICATE);
+          p->bgr = out;
+          p->source = FrameImage();
+          ++blurred;
+        }
+        return p;
+      });
+
+  const Resampler resampler(camera, frames.mask, options.image_margin_px, light);
+  const TerrainSampler heights(terrain);
+  const double feather_m = options.feather_px * gsd;
+  const double inv_feather = feather_m > 0 ? 1.0 / feather_m : 0.0;
+  const double inv_fx = 1.0 / camera.fx;
+  const double mid_height = 0.5 * (terrain.min_height_m() + terrain.max_height_m());
+  std::vector<std::vector<char>> used_by_thread(threads, std::vector<char>(n, 0));
+  std::atomic<size_t> tiles_done{0};
+  std::atomic<size_t> covered_cells{0};
+
+  internal::ParallelFor(static_cast<long>(order.size()), threads, 1, [&](long k) {
+    {
+      const Tile& tile = tiles[order[k]];
+      std::vector<char>& used = used_by_thread[omp_get_thread_num()];
+      // Frames of the tile.
+      std::vector<std::shared_ptr<const PreparedFrame>> held;
+      std::vector<Candidate> cands;
+      double dz_floor = std::numeric_limits<double>::max();
+      // Frames another thread is decoding are waited for last, so that the
+      // threads decode different frames in parallel.
+      held.resize(tile.frames.size());
+      for (size_t q = 0; q < tile.frames.size(); ++q) held[q] = cache.GetUnlessLoading(tile.frames[q]);
+      for (size_t q = 0; q < tile.frames.size(); ++q) {
+        if (!held[q]) held[q] = cache.Get(tile.frames[q]);
+      }
+      for (size_t q = 0; q < tile.frames.size(); ++q) {
+        const int f = tile.frames[q];
+        Candidate c;
+        c.frame = f;
+        const Eigen::Matrix3d& r = geometry[f].cam_from_world;
+        for (int a = 0; a < 3; ++a) {
+          for (int b = 0; b < 3; ++b) c.r[3 * a + b] = r(a, b);
+        }
+        c.cx = geometry[f].centre.x();
+        c.cy = geometry[f].centre.y();
+        c.cz = geometry[f].centre.z();
+        c.pixels = held[q]->bgr.ptr<uint8_t>(0);
+        c.stride = held[q]->bgr.step[0];
+        c.inv_gain = static_cast<float>(1.0 / light.gain[f]);
+        cands.push_back(c);
+        dz_floor = std::min(dz_floor, c.cz - terrain.max_height_m());
+      }
+      const int m = static_cast<int>(cands.size());
+      std::vector<std::vector<double>> iv_lo(m), iv_hi(m);
+      for (int j = 0; j < m; ++j) TileRowIntervals(geometry[cands[j].frame].hull_px, tile.row0, tile.row1, kHullMarginPx, &iv_lo[j], &iv_hi[j]);
+      std::vector<int> col_lo(m), col_hi(m);
+      // World map of the tile at its terrain height.
+      const Eigen::Vector3d centre_w = proj.MapToWorld({tile.centre_x, tile.centre_y}, mid_height);
+      double z_ref = terrain.Height(centre_w.x(), centre_w.y());
+      if (!std::isfinite(z_ref)) z_ref = mid_height;
+      const TileWorldMap wmap(proj, geo, tile.col0, tile.row0, tile.col1 - 1, tile.row1 - 1, z_ref);
+      const double inv_dz_floor = dz_floor > 0 ? 1.0 / dz_floor : 1e9;
+      const double max_tan2 = max_tan * max_tan;
+
+      // Per cell: the candidates whose footprint row interval holds it, with
+      // their tan^2, ranked lazily (selection: usually one or two are needed).
+      std::vector<int> row_active;
+      std::vector<double> t2(m);
+      std::vector<int> order_c(m);
+      size_t covered_here = 0;
+      for (int row = tile.row0; row < tile.row1; ++row) {
+        uint8_t* out_row = image.rgba.data() + static_cast<size_t>(row) * width * 4;
+        int32_t* src_row = options.keep_source_map ? image.source_frame.data() + static_cast<size_t>(row) * width
+                                                   : nullptr;
+        int row_lo = tile.col1, row_hi = tile.col0 - 1;
+        row_active.clear();
+        for (int j = 0; j < m; ++j) {
+          const double lo = iv_lo[j][row - tile.row0], hi = iv_hi[j][row - tile.row0];
+          if (lo > hi) continue;
+          col_lo[j] = static_cast<int>(std::max<double>(std::ceil(lo), tile.col0));
+          col_hi[j] = static_cast<int>(std::min<double>(std::floor(hi), tile.col1 - 1));
+          if (col_lo[j] > col_hi[j]) continue;
+          row_active.push_back(j);
+          row_lo = std::min(row_lo, col_lo[j]);
+          row_hi = std::max(row_hi, col_hi[j]);
+        }
+        for (int col = row_lo; col <= row_hi; ++col) {
+          double x, y;
+          wmap.At(col, row, &x, &y);
+          const double z = heights.Height(x, y);
+          if (!std::isfinite(z)) continue;
+          int k = 0;
+          for (int j : row_active) {
+            if (col < col_lo[j] || col > col_hi[j]) continue;
+            const Candidate& c = cands[j];
+            const double dx = x - c.cx, dy = y - c.cy, dz = c.cz - z;
+            const double h2 = dx * dx + dy * dy;
+            if (!(dz > 0) || h2 > max_tan2 * dz * dz) continue;
+            t2[j] = h2 / (dz * dz);
+            order_c[k++] = j;
+          }
+          // Moves the smallest tan^2 of order_c[pos, k) to pos.
+          auto select = [&](int pos) {
+            int best = pos;
+            for (int q = pos + 1; q < k; ++q) {
+              if (t2[order_c[q]] < t2[order_c[best]]) best = q;
+            }
+            std::swap(order_c[pos], order_c[best]);
+          };
+          // A: the best-scored frame that sees the cell.
+          int ia = -1, pos = 0;
+          Projection pa, pb;
+          for (; pos < k; ++pos) {
+            select(pos);
+            if (resampler.Project(cands[order_c[pos]], x, y, z, &pa)) {
+              ia = order_c[pos++];
+              break;
+            }
+          }
+          if (ia < 0) continue;
+          ++covered_here;
+          const Candidate& ca = cands[ia];
+          const double dz_a = ca.cz - z;
+          const double tan_a = std::sqrt(t2[ia]);
+          if (feather_m > 0 && pos < k) {
+            const double edge_m = resampler.EdgeDistancePx(pa) * pa.range * inv_fx;
+            const double edge_w = edge_m >= feather_m ? 1.0 : SmoothStep(edge_m * inv_feather);
+            select(pos);
+            // B is needed only if the cell may lie within half a feather of a
+            // seam: |grad(tan_B - tan_A)| <= 1/dz_A + 1/dz_B bounds the distance.
+            const double reach = tan_a + 0.5 * feather_m * (1.0 / dz_a + inv_dz_floor);
+            const bool near_seam = t2[order_c[pos]] < reach * reach;
+            if (near_seam || edge_w < 1.0) {
+              int ib = -1;
+              for (; pos < k; ++pos) {
+                select(pos);
+                if (resampler.Project(cands[order_c[pos]], x, y, z, &pb)) {
+                  ib = order_c[pos];
+                  break;
+                }
+              }
+              if (ib >= 0) {
+                const Candidate& cb = cands[ib];
+                const double dz_b = cb.cz - z;
+                const double dxa = x - ca.cx, dya = y - ca.cy, dxb = x - cb.cx, dyb = y - cb.cy;
+                const double ra = std::max(std::sqrt(dxa * dxa + dya * dya), 1e-6);
+                const double rb = std::max(std::sqrt(dxb * dxb + dyb * dyb), 1e-6);
+                const double gx = dxb / (rb * dz_b) - dxa / (ra * dz_a), gy = dyb / (rb * dz_b) - dya / (ra * dz_a);
+                const double s = (std::sqrt(t2[ib]) - tan_a) / std::max(std::sqrt(gx * gx + gy * gy), 1e-9);
+                const double lambda = SmoothStep(0.5 + s * inv_feather) * edge_w;
+                if (lambda < 1.0) {
+                  float rgb_a[3] = {0, 0, 0}, rgb_b[3];
+                  if (lambda > 0) resampler.Sample(ca, pa, rgb_a);
+                  resampler.Sample(cb, pb, rgb_b);
+                  const float l = static_cast<float>(lambda);
+                  const size_t o = static_cast<size_t>(col) * 4;
+                  out_row[o + 0] = resampler.ToSrgb(l * rgb_a[0] + (1 - l) * rgb_b[0]);
+                  out_row[o + 1] = resampler.ToSrgb(l * rgb_a[1] + (1 - l) * rgb_b[1]);
+                  out_row[o + 2] = resampler.ToSrgb(l * rgb_a[2] + (1 - l) * rgb_b[2]);
+                  out_row[o + 3] = 255;
+                  if (lambda > 0) used[ca.frame] = 1;
+                  used[cb.frame] = 1;
+                  if (src_row) src_row[col] = lambda >= 0.5 ? ca.frame : cb.frame;
+                  continue;
+                }
+              }
+            }
+          }
+          float rgb[3];
+          resampler.Sample(ca, pa, rgb);
+          const size_t o = static_cast<size_t>(col) * 4;
+          out_row[o + 0] = resampler.ToSrgb(rgb[0]);
+          out_row[o + 1] = resampler.ToSrgb(rgb[1]);
+          out_row[o + 2] = resampler.ToSrgb(rgb[2]);
+          out_row[o + 3] = 255;
+          used[ca.frame] = 1;
+          if (src_row) src_row[col] = ca.frame;
+        }
+      }
+      covered_cells += covered_here;
+      ++tiles_done;
+    }
+  });
+  report.tiles_s = timer.ElapsedSeconds();
+  report.tiles_cpu_s = cpu_lap();
+
+  const size_t covered = covered_cells;
+  for (size_t i = 0; i < n; ++i) {
+    bool u = false;
+    for (int t = 0; t < threads; ++t) u = u || used_by_thread[t][i];
+    report.frames_used += u;
+  }
+  report.gsd_m = gsd;
+  report.geo = geo;
+  report.width = width;
+  report.height = height;
+  report.frame_loads = cache.loads();
+  report.frames_blurred = blurred;
+  report.tiles = tiles.size();
+  report.tiles_processed = tiles_done;
+  report.cells_covered = covered;
+  report.coverage = static_cast<double>(covered) / (static_cast<double>(width) * height);
+  report.illumination = light;
+  report.total_s = total_timer.ElapsedSeconds();
+  report.total_cpu_s = CpuSeconds() - cpu_start;
+  if (report_out) *report_out = report;
+  return image;
+}
+
+void WriteOrthoGeoTiff(const OrthoImage& image, const std::string& path, const io::GeoTiffOptions& tiff) {
+  io::WriteGeoTiff(path, io::RasterView::Uint8(image.width, image.height, 4, image.rgba.data()), image.geo,
+                   std::nullopt, tiff);
+}
+
+OrthoReport BuildOrthophoto(const FrameSource& frames, const CameraModel& camera,
+                            const std::vector<Rigid3d>& world_from_cam, const terrain::Terrain& terrain,
+                            const LocalFrame& frame, const OrthoOptions& options, const std::string& out_tif) {
+  Timer total;
+  const double cpu0 = CpuSeconds();
+  OrthoReport report;
+  OrthoOptions opt = options;
+  opt.keep_source_map = false;
+  const OrthoImage image = ComputeOrthophoto(frames, camera, world_from_cam, terrain, frame, opt, &report);
+  Timer timer;
+  const double cpu1 = CpuSeconds();
+  WriteOrthoGeoTiff(image, out_tif, options.tiff);
+  report.write_s = timer.ElapsedSeconds();
+  report.write_cpu_s = CpuSeconds() - cpu1;
+  report.total_s = total.ElapsedSeconds();
+  report.total_cpu_s = CpuSeconds() - cpu0;
+  return report;
+}
+
+}  // namespace ortho
+}  // namespace orthofuse

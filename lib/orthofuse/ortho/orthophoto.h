@@ -1,0 +1,172 @@
+// The orthophoto: the frames draped over the terrain and resampled on a
+// north-up map grid (WGS84 / UTM of the flight origin by default), written as
+// a tiled, compressed RGBA GeoTIFF with internal overviews.
+//
+// Algorithm (the paper's Algorithm 1, with blending and normalisation):
+//  1. Frame geometry: per registered frame the ground footprint (border rays
+//     intersected with the terrain), its map bounding box and the median
+//     ground footprint of its pixels.
+//  2. Output grid: GSD = options.gsd_m, or the median pixel footprint over
+//     all frames ("native" GSD); extent = the union of the footprints within
+//     the terrain, snapped to multiples of the GSD.
+//  3. Illumination normalisation (illumination.h): per-frame exposure gains
+//     and the lens vignetting from the overlaps of reduced frames.
+//  4. Tiles of tile_px^2 cells, in an order that keeps the frames each needs
+//     in a small LRU cache (chosen by simulating the cache over candidate
+//     sweep orders), processed in parallel. Per tile only the frames whose
+//     footprint box touches it; per frame, once, at load: Gaussian pre-blur
+//     when the output GSD is coarser than the frame's pixel footprint
+//     (anti-aliasing, sigma = 0.5 sqrt(ratio^2 - 1) px, the blur that brings
+//     a pixel-sized footprint to the output's).
+//  5. Per cell: map position -> world x, y (map_projection.h: exact at tile
+//     corners, bilinear inside); z = terrain height; for each candidate frame
+//     the view score (cosine of the angle between the line of sight and the
+//     vertical; ranked by tan^2 = horizontal^2 / vertical^2, no square root);
+//     best-first, project into the frame (distortion included) until a frame
+//     that sees the cell is found (A), and the next one (B) when the cell is
+//     near a seam. Seam blending (feathering): the signed distance s (m) of
+//     the cell from the seam between A and B, i.e. the zero of
+//     tan_B - tan_A, to first order s = (tan_B - tan_A) / |grad tan_B - grad
+//     tan_A|, and the distance e (m) of the cell from A's image border give
+//     A's weight lambda = smoothstep(1/2 + s / f) * smoothstep(e / f) over a
+//     feather width f; colour = lambda A + (1 - lambda) B in linear light,
+//     each sample bilinear, sRGB-decoded and divided by its frame's gain
+//     and vignetting. Across the A/B bisector lambda is continuous (1/2 on
+//     it), at A's border it reaches 0, so no seam shows as a step.
+//  6. Output: RGB + alpha (255 where a frame covers the cell, 0 elsewhere).
+//
+//   ortho::OrthoOptions opt;                         // opt.Validate() == "" when usable
+//   ortho::OrthoReport report = ortho::BuildOrthophoto(
+//       ortho::FramesFromFlight(flight.cam), flight.cam.model, world_from_cam, dtm, frame, opt,
+//       out_dir + "/ortho.tif");
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "orthofuse/geometry/geodesy.h"
+#include "orthofuse/geometry/rigid3.h"
+#include "orthofuse/io/geotiff.h"
+#include "orthofuse/ortho/frame_image.h"
+#include "orthofuse/ortho/illumination.h"
+#include "orthofuse/sensor/camera.h"
+#include "orthofuse/terrain/terrain.h"
+
+namespace orthofuse {
+namespace ortho {
+
+struct OrthoOptions {
+  double gsd_m = 0.0;              // output pixel side, m; 0 = median ground footprint of a frame pixel
+  int epsg = 0;                    // output CRS; 0 = WGS84 / UTM zone of the origin (map_projection.h)
+  int tile_px = 512;               // processing tile side, px (memory and parallel grain)
+  double feather_px = 16.0;        // cross-fade width across seams and frame borders, output px; 0 = hard seams
+  bool pre_blur = true;            // anti-aliasing blur of frames whose pixels are finer than the GSD
+  double min_view_cos = 0.5;       // cells seen more obliquely (cos of the angle to the vertical) are not used
+  int image_margin_px = 0;         // frame border left unused (lens defects), px
+  IlluminationOptions illumination;  // exposure gains and vignetting (enabled by default)
+  int max_cached_frames = 32;      // decoded frames kept in memory (~6 MB each at 1080p)
+  int threads = 0;                 // worker threads; 0 = all OpenMP threads
+  int64_t max_output_pixels = 1000000000;  // refuse larger grids (4 bytes per pixel in memory)
+  bool keep_source_map = false;    // fill OrthoImage::source_frame (4 bytes per pixel, tests / QA)
+  // GeoTIFF layout: tiled 256 px, deflate level 1 (3x faster than 6 for ~10 % more bytes),
+  // predictor, all internal overviews down to one tile.
+  io::GeoTiffOptions tiff{256, 1, true, -1};
+
+  // Empty if valid, else what is wrong (names the field).
+  std::string Validate() const;
+};
+
+// What the ortho stage did. Times are wall-clock seconds.
+struct OrthoReport {
+  double gsd_m = 0;                // output pixel side, m
+  io::GeoTransform geo;            // grid position (EPSG, corner, pixel size)
+  int width = 0, height = 0;       // px
+  std::string crs_name;            // e.g. "WGS 84 / UTM zone 32N"
+  size_t frames_in = 0;            // poses given
+  size_t frames_skipped = 0;       // not registered (non-finite pose) or not looking down
+  size_t frames_used = 0;          // frames that gave at least one output cell
+  size_t frame_loads = 0;          // full-resolution decodes (> frames_used when the cache re-loads)
+  size_t frames_blurred = 0;       // frames pre-blurred for anti-aliasing
+  size_t tiles = 0;                // tiles in the grid
+  size_t tiles_processed = 0;      // tiles that some frame touches
+  size_t cells_covered = 0;        // cells with data (alpha 255)
+  double coverage = 0;             // cells_covered / cells of the grid
+  IlluminationModel illumination;  // solved gains and vignetting
+  double geometry_s = 0;           // frame footprints, GSD, grid, tile order
+  double illumination_s = 0;       // reduced frame loads + solve
+  double tiles_s = 0;              // frame loads, pre-blur and resampling of all tiles
+  double write_s = 0;              // GeoTIFF (overviews + compression)
+  double total_s = 0;
+  // Process CPU time (all threads) of the same stages: on an idle machine
+  // wall ~ cpu / threads for the parallel stages; on a shared one the CPU
+  // time still says what the stage costs.
+  double geometry_cpu_s = 0, illumination_cpu_s = 0, tiles_cpu_s = 0, write_cpu_s = 0, total_cpu_s = 0;
+
+  std::string Summary() const;     // a few lines for the log
+};
+
+// Allocator for large pixel buffers: fresh zero pages from mmap (no memset:
+// cells never written stay zero for free), transparent huge pages requested
+// (a 300 MB raster is ~150 page faults instead of ~80000), and
+// value-initialisation skipped (the pages are zero already).
+template <typename T>
+struct ZeroPageAllocator {
+  using value_type = T;
+  ZeroPageAllocator() = default;
+  template <typename U>
+  ZeroPageAllocator(const ZeroPageAllocator<U>&) {}
+  T* allocate(size_t n) { return static_cast<T*>(AllocateZeroPages(n * sizeof(T))); }
+  void deallocate(T* p, size_t n) { FreeZeroPages(p, n * sizeof(T)); }
+  template <typename U>
+  void construct(U*) noexcept {}  // default-init: the memory is zero already
+  template <typename U, typename... Args>
+  void construct(U* p, Args&&... args) {
+    ::new (static_cast<void*>(p)) U(std::forward<Args>(args)...);
+  }
+  template <typename U>
+  bool operator==(const ZeroPageAllocator<U>&) const { return true; }
+  template <typename U>
+  bool operator!=(const ZeroPageAllocator<U>&) const { return false; }
+  static void* AllocateZeroPages(size_t bytes);
+  static void FreeZeroPages(void* p, size_t bytes);
+};
+using PixelBuffer = std::vector<uint8_t, ZeroPageAllocator<uint8_t>>;
+
+// The orthophoto in memory: RGBA, row-major, north row first.
+struct OrthoImage {
+  io::GeoTransform geo;
+  int width = 0, height = 0;
+  PixelBuffer rgba;
+  // Per cell the frame with the largest blend weight, -1 where no data
+  // (only with options.keep_source_map).
+  std::vector<int32_t> source_frame;
+};
+
+// The median ground footprint (m) of a frame pixel over the registered frames
+// (a 5 x 5 sample of pixels per frame, rays intersected with the terrain), the
+// default GSD. NaN if no ray hits the terrain.
+double EstimateGsd(const CameraModel& camera, const std::vector<Rigid3d>& world_from_cam,
+                   const terrain::Terrain& terrain);
+
+// Computes the orthophoto. world_from_cam[i] is frame i's pose in the world
+// frame of `frame`; frames whose pose is not finite are skipped (not
+// registered). Throws OptionsError on bad options or inconsistent inputs
+// (pose count != frame count, invalid camera, empty terrain, a grid above
+// max_output_pixels), and rethrows a frame loader's exception.
+OrthoImage ComputeOrthophoto(const FrameSource& frames, const CameraModel& camera,
+                             const std::vector<Rigid3d>& world_from_cam, const terrain::Terrain& terrain,
+                             const LocalFrame& frame, const OrthoOptions& options, OrthoReport* report = nullptr);
+
+// ComputeOrthophoto + the GeoTIFF (written atomically to out_tif).
+OrthoReport BuildOrthophoto(const FrameSource& frames, const CameraModel& camera,
+                            const std::vector<Rigid3d>& world_from_cam, const terrain::Terrain& terrain,
+                            const LocalFrame& frame, const OrthoOptions& options, const std::string& out_tif);
+
+// Writes an OrthoImage as an RGBA GeoTIFF (atomic).
+void WriteOrthoGeoTiff(const OrthoImage& image, const std::string& path, const io::GeoTiffOptions& tiff);
+
+}  // namespace ortho
+}  // namespace orthofuse

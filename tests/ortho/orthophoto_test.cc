@@ -1,0 +1,391 @@
+#include "orthofuse/ortho/orthophoto.h"
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <cmath>
+#include <cstdio>
+#include <sstream>
+#include <stdexcept>
+
+#include "io/gdal_cli.h"
+#include "orthofuse/io/geotiff.h"
+#include "orthofuse/ortho/evaluate.h"
+#include "orthofuse/ortho/map_projection.h"
+#include "orthofuse/sim/simulator.h"
+#include "orthofuse/util/error.h"
+#include "ortho/ortho_fixture.h"
+#include "testing/pose_matchers.h"
+
+namespace orthofuse {
+namespace {
+
+using ::testing::HasSubstr;
+using testing::GetSmallFlight;
+using testing::SmallFlight;
+
+ortho::OrthoImage Build(const SmallFlight& f, const ortho::OrthoOptions& opt, ortho::OrthoReport* report = nullptr,
+                        const std::vector<Rigid3d>* poses = nullptr) {
+  return ortho::ComputeOrthophoto(f.Source(), f.sim.flight.cam.model, poses ? *poses : f.sim.truth.world_from_cam,
+                                  f.truth_terrain, f.frame, opt, report);
+}
+
+// The done-when targets on the small flight with truth poses and terrain:
+// geolocation (patch NCC against the truth texture), coverage of the flown
+// footprint, and no brightness step across the seams.
+TEST(Orthophoto, GeolocationCoverageAndSeamsOnASimulatedFlight) {
+  const SmallFlight& f = GetSmallFlight();
+  ortho::OrthoOptions opt;
+  opt.keep_source_map = true;
+  ortho::OrthoReport report;
+  const ortho::OrthoImage img = Build(f, opt, &report);
+  // Native GSD: the median pixel footprint, ~50 m AGL / fx (357.5 px) off nadir a bit larger.
+  EXPECT_GT(report.gsd_m, 0.135);
+  EXPECT_LT(report.gsd_m, 0.150);
+  EXPECT_EQ(report.geo.epsg, 32632);
+  EXPECT_EQ(report.frames_used, f.frames.size());
+  EXPECT_EQ(report.frames_skipped, 0u);
+
+  const ortho::MapProjection proj(f.frame, 0);
+  const ortho::GeolocationResult g = ortho::EvaluateGeolocation(img, proj, *f.sim.scene, {});
+  EXPECT_GE(g.patches_used, 40u);
+  // Exact poses and terrain: only resampling is left, far below the 1.5 GSD target.
+  EXPECT_LT(g.rms_px, 0.15);
+  EXPECT_LT(g.p95_px, 0.3);
+  EXPECT_LT(std::abs(g.mean_east_m), 0.05 * report.gsd_m);
+  EXPECT_LT(std::abs(g.mean_north_m), 0.05 * report.gsd_m);
+
+  const ortho::CoverageResult c =
+      ortho::EvaluateCoverage(img, proj, *f.sim.scene, f.sim.flight.cam.model, f.sim.truth.world_from_cam, 2);
+  EXPECT_GT(c.footprint_samples, 10000u);
+  EXPECT_GE(c.fraction, 0.99);
+
+  // Seams: the simulator's exposure changes by ~8 % between frames; right at
+  // the seams and just outside the feather band the step must be < 1 %.
+  const std::vector<float> truth = ortho::RenderTruthGrey(img, proj, *f.sim.scene, 0, 0, img.width, img.height);
+  for (int gap : {0, 9}) {
+    ortho::SeamOptions so;
+    so.gap_px = gap;
+    const ortho::SeamResult s = ortho::EvaluateSeams(img, truth, so);
+    EXPECT_GE(s.seams.size(), 15u) << "gap " << gap;
+    EXPECT_LT(s.rms_step, 0.01) << "gap " << gap;
+    EXPECT_LT(s.max_abs_step, 0.03) << "gap " << gap;
+  }
+}
+
+// The seam measure sees the exposure patchwork when normalisation and
+// blending are off, and feathering alone already softens the step at the
+// seam (the test above could not pass by blindness of the measure).
+TEST(Orthophoto, SeamStepsShowWithoutNormalisationAndShrinkWithFeathering) {
+  const SmallFlight& f = GetSmallFlight();
+  const ortho::MapProjection proj(f.frame, 0);
+  ortho::OrthoOptions opt;
+  opt.keep_source_map = true;
+  opt.illumination.enabled = false;
+  opt.feather_px = 0;
+  const ortho::OrthoImage hard = Build(f, opt);
+  opt.feather_px = 16;
+  const ortho::OrthoImage soft = Build(f, opt);
+  const std::vector<float> truth = ortho::RenderTruthGrey(hard, proj, *f.sim.scene, 0, 0, hard.width, hard.height);
+  const ortho::SeamResult s_hard = ortho::EvaluateSeams(hard, truth, {});
+  const ortho::SeamResult s_soft = ortho::EvaluateSeams(soft, truth, {});
+  EXPECT_GT(s_hard.rms_step, 0.03);
+  EXPECT_LT(s_soft.rms_step, 0.6 * s_hard.rms_step);
+}
+
+TEST(Orthophoto, GeoTiffReadsBackWithGdal) {
+  if (!testing::HaveGdalTools()) GTEST_SKIP() << "gdalinfo / gdallocationinfo not on PATH";
+  const SmallFlight& f = GetSmallFlight();
+  const std::string path = testing::MakeTempDir("ortho") + "/ortho.tif";
+  const ortho::OrthoReport report = ortho::BuildOrthophoto(f.Source(), f.sim.flight.cam.model,
+                                                           f.sim.truth.world_from_cam, f.truth_terrain, f.frame, {},
+                                                           path);
+  const std::string info = testing::GdalInfo(path);
+  EXPECT_THAT(info, HasSubstr("ID[\"EPSG\",32632]"));
+  EXPECT_THAT(info, HasSubstr("Size is " + std::to_string(report.width) + ", " + std::to_string(report.height)));
+  double ox, oy, px, py;
+  ASSERT_TRUE(testing::ParseGdalPair(info, "Origin", &ox, &oy)) << info;
+  ASSERT_TRUE(testing::ParseGdalPair(info, "Pixel Size", &px, &py)) << info;
+  EXPECT_NEAR(ox, report.geo.x_min_m, 1e-6);
+  EXPECT_NEAR(oy, report.geo.y_max_m, 1e-6);
+  EXPECT_NEAR(px, report.gsd_m, 1e-9);
+  EXPECT_NEAR(py, -report.gsd_m, 1e-9);
+  EXPECT_THAT(info, HasSubstr("ColorInterp=Alpha"));
+  EXPECT_THAT(info, HasSubstr("Overviews:"));
+
+  // A known ground point: the nadir of frame 3, to UTM through GeographicLib
+  // directly (not our map projection); GDAL must find the same pixel, with
+  // data and the value our raster has there.
+  const io::GeoTiffRaster r = io::ReadGeoTiff(path);
+  const Eigen::Vector3d c = f.sim.truth.world_from_cam[3].translation;
+  const Eigen::Vector3d nadir(c.x(), c.y(), f.truth_terrain.Height(c.x(), c.y()));
+  const Eigen::Vector3d utm = f.frame.EnuToUtm(nadir);
+  int status = 0;
+  char cmd[1024];
+  std::snprintf(cmd, sizeof(cmd), "gdallocationinfo -geoloc '%s' %.4f %.4f", path.c_str(), utm.x(), utm.y());
+  const std::string out = testing::RunCommand(cmd, &status);
+  ASSERT_EQ(status, 0) << out;
+  int col = -1, row = -1;
+  const size_t at = out.find("Location: (");
+  ASSERT_NE(at, std::string::npos) << out;
+  ASSERT_EQ(std::sscanf(out.c_str() + at, "Location: (%dP,%dL)", &col, &row), 2) << out;
+  EXPECT_EQ(col, static_cast<int>(std::floor((utm.x() - report.geo.x_min_m) / report.gsd_m)));
+  EXPECT_EQ(row, static_cast<int>(std::floor((report.geo.y_max_m - utm.y()) / report.gsd_m)));
+  ASSERT_GE(col, 0);
+  ASSERT_GE(row, 0);
+  const uint8_t* px_ours = r.uint8_pixels.data() + (static_cast<size_t>(row) * r.width + col) * 4;
+  EXPECT_EQ(px_ours[3], 255);
+  for (int band = 1; band <= 4; ++band) {
+    std::snprintf(cmd, sizeof(cmd), "gdallocationinfo -valonly -b %d -geoloc '%s' %.4f %.4f", band, path.c_str(),
+                  utm.x(), utm.y());
+    const std::string v = testing::RunCommand(cmd, &status);
+    ASSERT_EQ(status, 0) << v;
+    EXPECT_EQ(std::atoi(v.c_str()), px_ours[band - 1]) << "band " << band;
+  }
+}
+
+// Same input, same output, whatever the thread count and the frame cache
+// size (a cache of 2 frames re-decodes frames but must not change a pixel).
+TEST(Orthophoto, DeterministicAcrossThreadsAndCacheSizes) {
+  const SmallFlight& f = GetSmallFlight();
+  ortho::OrthoOptions opt;
+  opt.threads = 2;
+  opt.tile_px = 128;
+  ortho::OrthoReport r2;
+  const ortho::OrthoImage a = Build(f, opt, &r2);
+  opt.threads = 1;
+  opt.max_cached_frames = 2;
+  ortho::OrthoReport r1;
+  const ortho::OrthoImage b = Build(f, opt, &r1);
+  ASSERT_EQ(a.width, b.width);
+  ASSERT_EQ(a.height, b.height);
+  EXPECT_TRUE(a.rgba == b.rgba);
+  EXPECT_EQ(r2.frame_loads, f.frames.size());  // the default cache holds the window
+  EXPECT_GT(r1.frame_loads, f.frames.size());  // 2 frames do not
+  EXPECT_EQ(r1.cells_covered, r2.cells_covered);
+  // The tile size only moves the exact/interpolated map corners (< 1e-6 m):
+  // at most a rounding step of one level in a few cells.
+  opt.tile_px = 512;
+  const ortho::OrthoImage c = Build(f, opt);
+  ASSERT_EQ(c.rgba.size(), a.rgba.size());
+  size_t differ = 0;
+  int worst = 0;
+  for (size_t i = 0; i < a.rgba.size(); ++i) {
+    const int d = std::abs(static_cast<int>(a.rgba[i]) - static_cast<int>(c.rgba[i]));
+    differ += d != 0;
+    worst = std::max(worst, d);
+  }
+  EXPECT_LE(worst, 1);
+  EXPECT_LT(differ, a.rgba.size() / 1000);
+}
+
+// The frames are loaded on demand and released: on a 40-frame strip with a
+// 3-frame cache, never more than the cache plus the frames of the tiles in
+// flight are alive at once. (Cheap frames: noise images, no rendering.)
+TEST(Orthophoto, KeepsOnlyABoundedWindowOfFramesAlive) {
+  sim::SimOptions o;
+  o.width = 160;
+  o.height = 90;
+  o.num_frames = 40;
+  o.frames_per_strip = 40;
+  o.radar = false;
+  o.seed = 5;
+  const sim::SimulatedFlight s = sim::Simulate(o);
+  std::vector<cv::Mat> frames(s.truth.world_from_cam.size());
+  for (size_t i = 0; i < frames.size(); ++i) {
+    frames[i].create(o.height, o.width, CV_8UC3);
+    cv::RNG rng(i + 1);
+    rng.fill(frames[i], cv::RNG::UNIFORM, 20, 230);
+  }
+  auto alive = std::make_shared<std::atomic<int>>(0);
+  auto peak = std::make_shared<std::atomic<int>>(0);
+  ortho::FrameSource src;
+  src.num_frames = frames.size();
+  src.load = [&frames, alive, peak](size_t i) {
+    ortho::FrameImage img = ortho::FrameImageFromMat(frames.at(i));
+    const int now = ++*alive;
+    for (int p = *peak; now > p && !peak->compare_exchange_weak(p, now);) {
+    }
+    // Counts down when the last user of the frame lets go.
+    auto token = std::shared_ptr<void>(nullptr, [alive](void*) { --*alive; });
+    auto owner = img.owner;
+    img.owner = std::shared_ptr<const void>(new int(0), [owner, token](const int* p) { delete p; });
+    return img;
+  };
+  ortho::OrthoOptions opt;
+  opt.max_cached_frames = 3;
+  opt.threads = 2;
+  opt.tile_px = 32;                  // ~13 m at the 0.42 m GSD of 160 px frames
+  opt.illumination.enabled = false;  // its reduced copies would count too
+  ortho::OrthoReport report;
+  ortho::ComputeOrthophoto(src, s.flight.cam.model, s.truth.world_from_cam, testing::TruthTerrain(s.truth),
+                           LocalFrame(o.origin), opt, &report);
+  EXPECT_EQ(alive->load(), 0);
+  EXPECT_EQ(report.frames_used, frames.size());
+  // A 13 m tile meets at most (38 m footprint + 13 m) / 8 m + 1 ~ 8 frames.
+  EXPECT_LE(peak->load(), 3 + 2 * 8) << "loads " << report.frame_loads;
+  EXPECT_GT(report.frame_loads, frames.size());
+}
+
+TEST(Orthophoto, SkipsFramesWithoutAPose) {
+  const SmallFlight& f = GetSmallFlight();
+  std::vector<Rigid3d> poses = f.sim.truth.world_from_cam;
+  poses[5].translation = Eigen::Vector3d::Constant(std::nan(""));
+  ortho::OrthoReport report;
+  const ortho::OrthoImage img = Build(f, {}, &report, &poses);
+  EXPECT_EQ(report.frames_skipped, 1u);
+  EXPECT_EQ(report.frames_used, f.frames.size() - 1);
+  // Its neighbours cover for it (8 m trigger distance, 38 m footprints).
+  const ortho::MapProjection proj(f.frame, 0);
+  const ortho::CoverageResult c =
+      ortho::EvaluateCoverage(img, proj, *f.sim.scene, f.sim.flight.cam.model, f.sim.truth.world_from_cam, 3);
+  EXPECT_GE(c.fraction, 0.98);
+}
+
+// At 3x the native GSD the anti-aliasing blur brings the ortho closer to
+// the truth texture prefiltered for that GSD.
+TEST(Orthophoto, PreBlurReducesAliasingAtCoarseGsd) {
+  const SmallFlight& f = GetSmallFlight();
+  ortho::OrthoOptions opt;
+  opt.gsd_m = 0.42;
+  ortho::OrthoReport with_report;
+  const ortho::OrthoImage with = Build(f, opt, &with_report);
+  opt.pre_blur = false;
+  ortho::OrthoReport without_report;
+  const ortho::OrthoImage without = Build(f, opt, &without_report);
+  EXPECT_EQ(with_report.frames_blurred, f.frames.size());
+  EXPECT_EQ(without_report.frames_blurred, 0u);
+  const ortho::MapProjection proj(f.frame, 0);
+  const std::vector<float> truth = ortho::RenderTruthGrey(with, proj, *f.sim.scene, 0, 0, with.width, with.height);
+  // Relative RMS difference to the truth after a global gain fit.
+  auto error = [&](const ortho::OrthoImage& img) {
+    const std::vector<float> g = ortho::OrthoLinearGrey(img);
+    double st = 0, so = 0, n = 0;
+    for (size_t i = 0; i < g.size(); ++i) {
+      if (std::isnan(g[i])) continue;
+      st += truth[i];
+      so += g[i];
+      ++n;
+    }
+    const double k = st / so;
+    double e2 = 0;
+    for (size_t i = 0; i < g.size(); ++i) {
+      if (!std::isnan(g[i])) e2 += (k * g[i] - truth[i]) * (k * g[i] - truth[i]);
+    }
+    return std::sqrt(e2 / n) / (st / n);
+  };
+  const double e_with = error(with), e_without = error(without);
+  EXPECT_LT(e_with, 0.9 * e_without) << e_with << " vs " << e_without;
+}
+
+// Another UTM zone (GeographicLib; the origin at 7.6 E is in zone 32, 31 is
+// the one west of it) and a non-UTM CRS (PROJ): the ortho is georeferenced
+// in that CRS as well as in the origin's zone.
+TEST(Orthophoto, OtherProjectedCrs) {
+  const SmallFlight& f = GetSmallFlight();
+  for (int epsg : {32631, 3857}) {
+    ortho::OrthoOptions opt;
+    opt.epsg = epsg;
+    if (epsg == 3857) opt.gsd_m = 0.2;  // web mercator metres are 1/cos(lat) = 1.41 ground metres
+    ortho::OrthoReport report;
+    const ortho::OrthoImage img = Build(f, opt, &report);
+    EXPECT_EQ(img.geo.epsg, epsg);
+    const ortho::MapProjection proj(f.frame, epsg);
+    const ortho::GeolocationResult g = ortho::EvaluateGeolocation(img, proj, *f.sim.scene, {});
+    EXPECT_GE(g.patches_used, 20u) << epsg;
+    EXPECT_LT(g.rms_px, 0.2) << epsg;
+  }
+}
+
+TEST(Orthophoto, RejectsBadOptionsAndInputs) {
+  const SmallFlight& f = GetSmallFlight();
+  const CameraModel& cam = f.sim.flight.cam.model;
+  auto build = [&](const ortho::OrthoOptions& o) {
+    return ortho::ComputeOrthophoto(f.Source(), cam, f.sim.truth.world_from_cam, f.truth_terrain, f.frame, o);
+  };
+  for (auto mutate : std::vector<std::function<void(ortho::OrthoOptions*)>>{
+           [](ortho::OrthoOptions* o) { o->tile_px = 0; },
+           [](ortho::OrthoOptions* o) { o->gsd_m = -1; },
+           [](ortho::OrthoOptions* o) { o->feather_px = std::nan(""); },
+           [](ortho::OrthoOptions* o) { o->min_view_cos = 0; },
+           [](ortho::OrthoOptions* o) { o->max_cached_frames = 0; },
+           [](ortho::OrthoOptions* o) { o->tiff.deflate_level = 12; },
+           [](ortho::OrthoOptions* o) { o->illumination.irls_iterations = 0; },
+           [](ortho::OrthoOptions* o) { o->epsg = 4326; },   // geographic, not projected
+           [](ortho::OrthoOptions* o) { o->epsg = 32637; },  // a UTM zone 30 deg east of the flight
+           [](ortho::OrthoOptions* o) { o->gsd_m = 1e-3; },  // grid far above max_output_pixels
+       }) {
+    ortho::OrthoOptions o;
+    o.max_output_pixels = 50000000;
+    mutate(&o);
+    EXPECT_THROW(build(o), OptionsError);
+  }
+  // Pose count, empty terrain, camera.
+  std::vector<Rigid3d> fewer(f.sim.truth.world_from_cam.begin(), f.sim.truth.world_from_cam.end() - 1);
+  EXPECT_THROW(ortho::ComputeOrthophoto(f.Source(), cam, fewer, f.truth_terrain, f.frame, {}), OptionsError);
+  EXPECT_THROW(ortho::ComputeOrthophoto(f.Source(), cam, f.sim.truth.world_from_cam, terrain::Terrain(), f.frame, {}),
+               OptionsError);
+  CameraModel bad = cam;
+  bad.fx = 0;
+  EXPECT_THROW(ortho::ComputeOrthophoto(f.Source(), bad, f.sim.truth.world_from_cam, f.truth_terrain, f.frame, {}),
+               OptionsError);
+  // Every pose skipped (looking up).
+  std::vector<Rigid3d> up = f.sim.truth.world_from_cam;
+  for (Rigid3d& p : up) p.rotation = Eigen::Quaterniond::Identity();  // camera z = world up
+  try {
+    ortho::ComputeOrthophoto(f.Source(), cam, up, f.truth_terrain, f.frame, {});
+    ADD_FAILURE() << "no throw";
+  } catch (const OptionsError& e) {
+    EXPECT_THAT(e.what(), HasSubstr("no frame has a usable pose"));
+  }
+}
+
+TEST(Orthophoto, FrameLoaderErrorsPropagateWithTheFrame) {
+  const SmallFlight& f = GetSmallFlight();
+  const CameraModel& cam = f.sim.flight.cam.model;
+  ortho::FrameSource wrong_size = f.Source();
+  wrong_size.load = [&f](size_t i) {
+    cv::Mat half;
+    cv::Mat(f.frames.at(i), cv::Rect(0, 0, 100, 100)).copyTo(half);
+    return ortho::FrameImageFromMat(half);
+  };
+  ortho::OrthoOptions opt;
+  opt.illumination.enabled = false;
+  try {
+    ortho::ComputeOrthophoto(wrong_size, cam, f.sim.truth.world_from_cam, f.truth_terrain, f.frame, opt);
+    ADD_FAILURE() << "no throw";
+  } catch (const InputError& e) {
+    EXPECT_THAT(e.what(), HasSubstr("frame "));
+    EXPECT_THAT(e.what(), HasSubstr("image is 100x100, the camera model says 480x270"));
+  }
+  ortho::FrameSource throwing = f.Source();
+  throwing.load = [](size_t i) -> ortho::FrameImage {
+    if (i == 7) throw InputError("cam0/data/7.jpg", 0, "cannot decode the frame image");
+    return ortho::FrameImage();
+  };
+  try {
+    ortho::ComputeOrthophoto(throwing, cam, f.sim.truth.world_from_cam, f.truth_terrain, f.frame, opt);
+    ADD_FAILURE() << "no throw";
+  } catch (const InputError& e) {
+    // Either frame 7's error or the empty image of another frame, whichever a thread met first.
+    EXPECT_THAT(e.what(), ::testing::AnyOf(HasSubstr("7.jpg"), HasSubstr("the loader returned no image")));
+  }
+}
+
+TEST(Orthophoto, EstimateGsdIsTheMedianPixelFootprint) {
+  const SmallFlight& f = GetSmallFlight();
+  const double gsd = ortho::EstimateGsd(f.sim.flight.cam.model, f.sim.truth.world_from_cam, f.truth_terrain);
+  // At the principal point the footprint is the height above ground / fx; off
+  // axis it grows (range and incidence), so the median is a little larger.
+  const Eigen::Vector3d c = f.sim.truth.world_from_cam[0].translation;
+  const double nadir = (c.z() - f.truth_terrain.Height(c.x(), c.y())) / f.sim.flight.cam.model.fx;
+  EXPECT_GT(gsd, nadir);
+  EXPECT_LT(gsd, 1.15 * nadir);
+  std::vector<Rigid3d> none(3);
+  for (Rigid3d& p : none) p.translation = Eigen::Vector3d::Constant(std::nan(""));
+  EXPECT_TRUE(std::isnan(ortho::EstimateGsd(f.sim.flight.cam.model, none, f.truth_terrain)));
+}
+
+}  // namespace
+}  // namespace orthofuse

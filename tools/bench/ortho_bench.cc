@@ -1,0 +1,162 @@
+// Ortho stage speed on the flight size: a simulated RTK road flight
+// of 84 frames of 1920x1080, rendered once and cached as JPEGs in a folder
+// (reused by later runs), frames streamed from disk as the pipeline does.
+// Builds the orthophoto at native GSD with the truth poses over the truth
+// terrain (or the radar DTM), best of N runs, and prints the stage breakdown
+// (geometry, illumination incl. reduced decodes, tiles incl. full decodes,
+// GeoTIFF write). With --evaluate it also reads ortho.tif back and prints
+// geolocation RMS and coverage against the truth.
+//   ortho_bench [--cache DIR] [--frames N] [--seed N] [--runs N] [--gsd M] [--dtm truth|radar]
+//               [--threads N] [--deflate LEVEL] [--cache-frames N] [--no-write]
+//               [--evaluate]
+#include <omp.h>
+
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+#include "orthofuse/io/geotiff.h"
+#include "orthofuse/ortho/evaluate.h"
+#include "orthofuse/ortho/orthophoto.h"
+#include "orthofuse/sensor/flight_io.h"
+#include "orthofuse/sim/simulator.h"
+#include "orthofuse/terrain/radar_terrain.h"
+#include "orthofuse/util/timer.h"
+
+using namespace orthofuse;
+
+namespace {
+
+int Usage() {
+  std::fprintf(stderr,
+               "usage: ortho_bench [--cache DIR] [--frames N] [--seed N] [--runs N] [--gsd M] [--dtm truth|radar]\n"
+               "                   [--threads N] [--deflate LEVEL] [--cache-frames N] [--no-write] [--evaluate]\n");
+  return 2;
+}
+
+terrain::Terrain TruthTerrain(const sim::Truth& t) {
+  terrain::GridGeometry g;
+  g.x0_m = t.grid_x0_m;
+  g.y0_m = t.grid_y0_m;
+  g.cell_m = t.grid_cell_m;
+  g.cols = t.grid_cols;
+  g.rows = t.grid_rows;
+  return terrain::Terrain(g, t.grid_height_m);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::string cache = (std::filesystem::temp_directory_path() / "orthofuse_ortho_bench").string();
+  std::string dtm = "truth";
+  int frames = 84, runs = 3, threads = 0, deflate = 0, cache_frames = 0;
+  uint64_t seed = 1;
+  double gsd = 0;
+  bool evaluate = false, no_write = false;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--evaluate" || a == "--no-write") {
+      (a == "--evaluate" ? evaluate : no_write) = true;
+      continue;
+    }
+    if (i + 1 >= argc) return Usage();
+    const char* v = argv[++i];
+    if (a == "--cache") cache = v;
+    else if (a == "--frames") frames = std::atoi(v);
+    else if (a == "--seed") seed = std::strtoull(v, nullptr, 10);
+    else if (a == "--runs") runs = std::max(1, std::atoi(v));
+    else if (a == "--gsd") gsd = std::atof(v);
+    else if (a == "--dtm") dtm = v;
+    else if (a == "--threads") threads = std::atoi(v);
+    else if (a == "--deflate") deflate = std::atoi(v);
+    else if (a == "--cache-frames") cache_frames = std::atoi(v);
+    else return Usage();
+  }
+  if (dtm != "truth" && dtm != "radar") return Usage();
+  if (evaluate && no_write) return Usage();
+
+  sim::SimOptions o;
+  o.scene = sim::SceneKind::kRoad;
+  o.seed = seed;
+  o.num_frames = frames;
+  Timer timer;
+  const sim::SimulatedFlight s = sim::Simulate(o);
+  std::printf("simulate: %d frames %dx%d road seed %llu in %.2f s\n", frames, o.width, o.height,
+              static_cast<unsigned long long>(seed), timer.ElapsedSeconds());
+  const std::string stamp_path = cache + "/bench.stamp";
+  const std::string stamp = "road " + std::to_string(seed) + " " + std::to_string(frames) + " 1920x1080\n";
+  std::string old;
+  if (std::ifstream in(stamp_path); in) std::getline(in, old);
+  if (old + "\n" != stamp) {
+    timer.Restart();
+    std::filesystem::remove_all(cache);
+    sim::WriteSimulation(s, cache);
+    std::ofstream(stamp_path) << stamp;
+    std::printf("rendered and cached the frames in %s in %.2f s\n", cache.c_str(), timer.ElapsedSeconds());
+  } else {
+    std::printf("frames cached in %s\n", cache.c_str());
+  }
+  FlightReadOptions ro;
+  ro.check_frames = false;
+  const Flight flight = ReadFlight(cache + "/flight", ro);
+  const LocalFrame frame(o.origin);
+
+  terrain::Terrain terrain;
+  timer.Restart();
+  if (dtm == "truth") {
+    terrain = TruthTerrain(s.truth);
+  } else {
+    terrain = terrain::BuildRadarTerrain(*s.flight.radar, [&](int64_t t) { return s.truth.WorldFromBodyAt(t); }, {});
+  }
+  std::printf("terrain (%s): %d x %d cells of %.2f m in %.2f s\n", dtm.c_str(), terrain.geometry().cols,
+              terrain.geometry().rows, terrain.geometry().cell_m, timer.ElapsedSeconds());
+
+  ortho::OrthoOptions opt;
+  opt.gsd_m = gsd;
+  opt.threads = threads;
+  if (deflate > 0) opt.tiff.deflate_level = deflate;
+  if (cache_frames > 0) opt.max_cached_frames = cache_frames;
+  const std::string out = cache + "/ortho.tif";
+  std::printf("threads: %d\n", threads > 0 ? threads : omp_get_max_threads());
+  double best = 1e30;
+  ortho::OrthoReport best_report;
+  for (int r = 0; r < runs; ++r) {
+    ortho::OrthoReport rep;
+    if (no_write) {
+      ortho::ComputeOrthophoto(ortho::FramesFromFlight(flight.cam), flight.cam.model, s.truth.world_from_cam, terrain,
+                               frame, opt, &rep);
+    } else {
+      rep = ortho::BuildOrthophoto(ortho::FramesFromFlight(flight.cam), flight.cam.model, s.truth.world_from_cam,
+                                   terrain, frame, opt, out);
+    }
+    std::printf("run %d: wall %.3f s = geometry %.3f + illumination %.3f + tiles %.3f + write %.3f; cpu %.3f s = "
+                "%.3f + %.3f + %.3f + %.3f\n",
+                r + 1, rep.total_s, rep.geometry_s, rep.illumination_s, rep.tiles_s, rep.write_s, rep.total_cpu_s,
+                rep.geometry_cpu_s, rep.illumination_cpu_s, rep.tiles_cpu_s, rep.write_cpu_s);
+    if (rep.total_s < best) {
+      best = rep.total_s;
+      best_report = rep;
+    }
+  }
+  std::printf("best of %d:\n%s\n", runs, best_report.Summary().c_str());
+  std::printf("cells: %.1f M (%.1f M covered)", 1e-6 * best_report.width * best_report.height,
+              1e-6 * best_report.cells_covered);
+  if (!no_write) std::printf("; file %.1f MB", 1e-6 * std::filesystem::file_size(out));
+  std::printf("\n");
+
+  if (evaluate) {
+    timer.Restart();
+    const ortho::OrthoImage img = ortho::OrthoFromGeoTiff(io::ReadGeoTiff(out), out);
+    const ortho::MapProjection proj(frame, img.geo.epsg);
+    const ortho::GeolocationResult g = ortho::EvaluateGeolocation(img, proj, *s.scene, {});
+    const ortho::CoverageResult c =
+        ortho::EvaluateCoverage(img, proj, *s.scene, s.flight.cam.model, s.truth.world_from_cam, 8);
+    std::printf("evaluate (%.1f s): geolocation rms %.3f GSD (%.4f m), p95 %.3f GSD over %zu of %zu patches; "
+                "coverage %.2f %% of the flown footprint (%.0f m^2)\n",
+                timer.ElapsedSeconds(), g.rms_px, g.rms_m, g.p95_px, g.patches_used, g.patches_tried,
+                100.0 * c.fraction, c.footprint_area_m2);
+  }
+  return 0;
+}
