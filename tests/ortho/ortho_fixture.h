@@ -1,9 +1,11 @@
 // A small rendered simulated flight shared by the ortho tests: 480x270
-// frames (GSD ~14 cm), two strips of 8, truth poses and the truth terrain,
-// frames rendered once per test process (~1-2 s) and served from memory.
+// frames (GSD ~14 cm), two strips of 8, truth poses and the truth terrain.
+// The frames are rendered on first use (~1-2 s per test process) and served
+// from memory; tests that need only poses and terrain do not render.
 #pragma once
 
 #include <memory>
+#include <mutex>
 #include <vector>
 
 #include <opencv2/core.hpp>
@@ -16,20 +18,6 @@
 namespace orthofuse {
 namespace testing {
 
-struct SmallFlight {
-  sim::SimulatedFlight sim;
-  std::vector<cv::Mat> frames;  // rendered, BGR
-  terrain::Terrain truth_terrain;
-  LocalFrame frame{GeodeticPoint{}};
-
-  ortho::FrameSource Source() const {
-    ortho::FrameSource s;
-    s.num_frames = frames.size();
-    s.load = [this](size_t i) { return ortho::FrameImageFromMat(frames.at(i)); };
-    return s;
-  }
-};
-
 // Terrain from the simulator's truth grid.
 inline terrain::Terrain TruthTerrain(const sim::Truth& t) {
   terrain::GridGeometry g;
@@ -41,10 +29,9 @@ inline terrain::Terrain TruthTerrain(const sim::Truth& t) {
   return terrain::Terrain(g, t.grid_height_m);
 }
 
-// Built once per process (rendering is the slow part).
-inline const SmallFlight& GetSmallFlight() {
-  static const std::unique_ptr<SmallFlight> flight = [] {
-    auto f = std::make_unique<SmallFlight>();
+class SmallFlight {
+ public:
+  SmallFlight() {
     sim::SimOptions o;
     o.scene = sim::SceneKind::kRoad;
     o.seed = 3;
@@ -53,14 +40,39 @@ inline const SmallFlight& GetSmallFlight() {
     o.num_frames = 16;
     o.frames_per_strip = 8;
     o.radar = false;
-    f->sim = sim::Simulate(o);
-    f->frames.resize(f->sim.truth.world_from_cam.size());
-    for (size_t i = 0; i < f->frames.size(); ++i) f->frames[i] = sim::RenderFrame(f->sim, i);
-    f->truth_terrain = TruthTerrain(f->sim.truth);
-    f->frame = LocalFrame(o.origin);
-    return f;
-  }();
-  return *flight;
+    sim = sim::Simulate(o);
+    truth_terrain = TruthTerrain(sim.truth);
+    frame = LocalFrame(o.origin);
+  }
+
+  sim::SimulatedFlight sim;
+  terrain::Terrain truth_terrain;
+  LocalFrame frame{GeodeticPoint{}};
+
+  size_t num_frames() const { return sim.truth.world_from_cam.size(); }
+  // The rendered frames (BGR), rendered once on first call.
+  const std::vector<cv::Mat>& Frames() const {
+    std::call_once(rendered_, [this] {
+      frames_.resize(num_frames());
+      for (size_t i = 0; i < frames_.size(); ++i) frames_[i] = sim::RenderFrame(sim, i);
+    });
+    return frames_;
+  }
+  ortho::FrameSource Source() const {
+    ortho::FrameSource s;
+    s.num_frames = num_frames();
+    s.load = [this](size_t i) { return ortho::FrameImageFromMat(Frames().at(i)); };
+    return s;
+  }
+
+ private:
+  mutable std::once_flag rendered_;
+  mutable std::vector<cv::Mat> frames_;
+};
+
+inline const SmallFlight& GetSmallFlight() {
+  static const SmallFlight flight;
+  return flight;
 }
 
 }  // namespace testing

@@ -44,7 +44,7 @@ TEST(Orthophoto, GeolocationCoverageAndSeamsOnASimulatedFlight) {
   EXPECT_GT(report.gsd_m, 0.135);
   EXPECT_LT(report.gsd_m, 0.150);
   EXPECT_EQ(report.geo.epsg, 32632);
-  EXPECT_EQ(report.frames_used, f.frames.size());
+  EXPECT_EQ(report.frames_used, f.num_frames());
   EXPECT_EQ(report.frames_skipped, 0u);
 
   const ortho::MapProjection proj(f.frame, 0);
@@ -161,8 +161,8 @@ TEST(Orthophoto, DeterministicAcrossThreadsAndCacheSizes) {
   ASSERT_EQ(a.width, b.width);
   ASSERT_EQ(a.height, b.height);
   EXPECT_TRUE(a.rgba == b.rgba);
-  EXPECT_EQ(r2.frame_loads, f.frames.size());  // the default cache holds the window
-  EXPECT_GT(r1.frame_loads, f.frames.size());  // 2 frames do not
+  EXPECT_EQ(r2.frame_loads, f.num_frames());  // the default cache holds the window
+  EXPECT_GT(r1.frame_loads, f.num_frames());  // 2 frames do not
   EXPECT_EQ(r1.cells_covered, r2.cells_covered);
   // The tile size only moves the exact/interpolated map corners (< 1e-6 m):
   // at most a rounding step of one level in a few cells.
@@ -235,7 +235,7 @@ TEST(Orthophoto, SkipsFramesWithoutAPose) {
   ortho::OrthoReport report;
   const ortho::OrthoImage img = Build(f, {}, &report, &poses);
   EXPECT_EQ(report.frames_skipped, 1u);
-  EXPECT_EQ(report.frames_used, f.frames.size() - 1);
+  EXPECT_EQ(report.frames_used, f.num_frames() - 1);
   // Its neighbours cover for it (8 m trigger distance, 38 m footprints).
   const ortho::MapProjection proj(f.frame, 0);
   const ortho::CoverageResult c =
@@ -254,7 +254,7 @@ TEST(Orthophoto, PreBlurReducesAliasingAtCoarseGsd) {
   opt.pre_blur = false;
   ortho::OrthoReport without_report;
   const ortho::OrthoImage without = Build(f, opt, &without_report);
-  EXPECT_EQ(with_report.frames_blurred, f.frames.size());
+  EXPECT_EQ(with_report.frames_blurred, f.num_frames());
   EXPECT_EQ(without_report.frames_blurred, 0u);
   const ortho::MapProjection proj(f.frame, 0);
   const std::vector<float> truth = ortho::RenderTruthGrey(with, proj, *f.sim.scene, 0, 0, with.width, with.height);
@@ -347,7 +347,7 @@ TEST(Orthophoto, FrameLoaderErrorsPropagateWithTheFrame) {
   ortho::FrameSource wrong_size = f.Source();
   wrong_size.load = [&f](size_t i) {
     cv::Mat half;
-    cv::Mat(f.frames.at(i), cv::Rect(0, 0, 100, 100)).copyTo(half);
+    cv::Mat(f.Frames().at(i), cv::Rect(0, 0, 100, 100)).copyTo(half);
     return ortho::FrameImageFromMat(half);
   };
   ortho::OrthoOptions opt;

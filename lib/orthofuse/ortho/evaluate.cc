@@ -48,6 +48,7 @@ std::string GeolocationOptions::Validate() const {
   else if (!(min_peak_margin >= 0)) e << "min_peak_margin must be >= 0";
   else if (!(min_contrast >= 0)) e << "min_contrast must be >= 0";
   else if (!(min_isotropy >= 0 && min_isotropy <= 1)) e << "min_isotropy must be in [0, 1]";
+  else if (refine_iterations < 1 || refine_iterations > 50) e << "refine_iterations must be in [1, 50]";
   return e.str();
 }
 
@@ -91,7 +92,7 @@ std::vector<float> OrthoLinearGrey(const OrthoImage& ortho) {
 }
 
 std::vector<float> RenderTruthGrey(const OrthoImage& ortho, const MapProjection& projection, const sim::Scene& scene,
-                                   int col0, int row0, int cols, int rows) {
+                                   int col0, int row0, int cols, int rows, double dcol, double drow) {
   std::vector<float> out(static_cast<size_t>(cols) * rows);
   const int bx = (cols + kBlockPx - 1) / kBlockPx, by = (rows + kBlockPx - 1) / kBlockPx;
   const double gsd = ortho.geo.pixel_size_m;
@@ -106,7 +107,7 @@ std::vector<float> RenderTruthGrey(const OrthoImage& ortho, const MapProjection&
     std::vector<Eigen::Vector3f> albedo(n);
     size_t k = 0;
     for (int r = r0; r < r1; ++r) {
-      for (int c = c0; c < c1; ++c, ++k) map.At(c, r, &x[k], &y[k]);
+      for (int c = c0; c < c1; ++c, ++k) map.At(c + dcol, r + drow, &x[k], &y[k]);
     }
     scene.AlbedoBatch(x.data(), y.data(), fp.data(), n, albedo.data());
     k = 0;
@@ -156,6 +157,9 @@ GeolocationResult EvaluateGeolocation(const OrthoImage& ortho, const MapProjecti
     }
     if (!complete) return;
     tried[k] = 1;
+    cv::Scalar patch_mean, patch_std;
+    cv::meanStdDev(patch, patch_mean, patch_std);
+    if (!(patch_mean[0] > 0) || patch_std[0] / patch_mean[0] < 0.5 * options.min_contrast) return;
     const int W = N + 2 * S;
     const std::vector<float> truth = RenderTruthGrey(ortho, projection, scene, c0 - S, r0 - S, W, W);
     cv::Mat window(W, W, CV_32F, const_cast<float*>(truth.data()));
@@ -203,10 +207,38 @@ GeolocationResult EvaluateGeolocation(const OrthoImage& ortho, const MapProjecti
       }
     }
     if (second > best - options.min_peak_margin) return;
-    const double dx = at.x - S + ParabolaPeak(score.at<float>(at.y, at.x - 1), score.at<float>(at.y, at.x),
-                                              score.at<float>(at.y, at.x + 1));
-    const double dy = at.y - S + ParabolaPeak(score.at<float>(at.y - 1, at.x), score.at<float>(at.y, at.x),
-                                              score.at<float>(at.y + 1, at.x));
+    double dx = at.x - S + ParabolaPeak(score.at<float>(at.y, at.x - 1), score.at<float>(at.y, at.x),
+                                        score.at<float>(at.y, at.x + 1));
+    double dy = at.y - S + ParabolaPeak(score.at<float>(at.y - 1, at.x), score.at<float>(at.y, at.x),
+                                        score.at<float>(at.y + 1, at.x));
+    // Gauss-Newton on ortho = a T(p + d) + b: unknowns (a, b, a ddx, a ddy),
+    // T and its gradient rendered at the current d (one cell of margin).
+    bool converged = false;
+    for (int it = 0; it < options.refine_iterations; ++it) {
+      const int M = N + 2;
+      const std::vector<float> t = RenderTruthGrey(ortho, projection, scene, c0 - 1, r0 - 1, M, M, dx, dy);
+      Eigen::Matrix4d h = Eigen::Matrix4d::Zero();
+      Eigen::Vector4d g = Eigen::Vector4d::Zero();
+      for (int r = 0; r < N; ++r) {
+        for (int c = 0; c < N; ++c) {
+          const size_t i = static_cast<size_t>(r + 1) * M + c + 1;
+          const Eigen::Vector4d j(t[i], 1.0, 0.5 * (t[i + 1] - t[i - 1]), 0.5 * (t[i + M] - t[i - M]));
+          h += j * j.transpose();
+          g += j * patch.at<float>(r, c);
+        }
+      }
+      const Eigen::Vector4d sol = h.ldlt().solve(g);
+      if (!sol.allFinite() || !(sol(0) > 0)) break;
+      const double ddx = sol(2) / sol(0), ddy = sol(3) / sol(0);
+      if (std::abs(ddx) > 1 || std::abs(ddy) > 1) break;  // not a small correction: keep the NCC estimate
+      dx += ddx;
+      dy += ddy;
+      if (std::hypot(ddx, ddy) < 0.002) {
+        converged = true;
+        break;
+      }
+    }
+    if (!converged || std::abs(dx) > S || std::abs(dy) > S) return;
     // ortho(p) ~ truth(p + d): the content sits at p in the ortho but at p + d in truth.
     PatchOffset& o = found[k];
     o.col = c0 + 0.5 * N;

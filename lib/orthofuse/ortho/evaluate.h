@@ -5,9 +5,11 @@
 //    the ortho, the truth texture (sim::Scene::Albedo, prefiltered for the
 //    GSD) is rendered on the same map grid, with a margin of search_px, and
 //    the normalised cross-correlation of the ortho's linear grey patch over
-//    the shifts of the truth window gives the shift at its peak, refined to
-//    sub-pixel by a parabola through the peak and its neighbours in x and in
-//    y. Patches without data, with too little texture (relative contrast),
+//    the shifts of the truth window gives the integer shift at its peak,
+//    refined to sub-pixel by Gauss-Newton on ortho = a truth(p + d) + b with
+//    the truth re-rendered at the current d each step (no interpolation bias:
+//    the truth is analytic), i.e. Lucas & Kanade, "An iterative image
+//    registration technique", IJCAI 1981, with a gain and offset. Patches without data, with too little texture (relative contrast),
 //    with one-dimensional texture (crop rows, road edges: small ratio of the
 //    structure-tensor eigenvalues), a weak or ambiguous peak, or a peak on
 //    the border of the search window are skipped. The geolocation error of a
@@ -51,6 +53,7 @@ struct GeolocationOptions {
   int step_px = 0;             // spacing of the patch centres, px; 0 = patch_px
   int search_px = 8;           // largest shift searched, px
   int max_patches = 600;       // the grid is thinned to at most this many patches
+  int refine_iterations = 6;   // Gauss-Newton steps of the sub-pixel refinement (stops at 0.002 px)
   double min_ncc = 0.6;        // weaker correlation peaks are skipped
   double min_peak_margin = 0.02;  // the best peak must beat any other local maximum by this much NCC
   double min_contrast = 0.03;  // std / mean of the truth patch (linear grey)
@@ -124,9 +127,10 @@ OrthoImage OrthoFromGeoTiff(const io::GeoTiffRaster& raster, const std::string& 
 std::vector<float> OrthoLinearGrey(const OrthoImage& ortho);
 
 // The truth texture (linear grey albedo) on the ortho's grid, cells
-// [col0, col0 + cols) x [row0, row0 + rows) (they may extend past the ortho).
+// [col0, col0 + cols) x [row0, row0 + rows) (they may extend past the ortho),
+// each sampled at its centre moved by (dcol, drow) pixels.
 std::vector<float> RenderTruthGrey(const OrthoImage& ortho, const MapProjection& projection, const sim::Scene& scene,
-                                   int col0, int row0, int cols, int rows);
+                                   int col0, int row0, int cols, int rows, double dcol = 0, double drow = 0);
 
 GeolocationResult EvaluateGeolocation(const OrthoImage& ortho, const MapProjection& projection,
                                       const sim::Scene& scene, const GeolocationOptions& options);

@@ -71,8 +71,8 @@ class TileWorldMap {
   TileWorldMap(const MapProjection& projection, const io::GeoTransform& geo, int col0, int row0, int col1,
                int row1, double world_z_m);
 
-  // World x, y (m) of the centre of cell (col, row).
-  void At(int col, int row, double* x_m, double* y_m) const {
+  // World x, y (m) of the centre of cell (col, row); fractional cells interpolate.
+  void At(double col, double row, double* x_m, double* y_m) const {
     const double u = (col - col0_) * inv_w_, v = (row - row0_) * inv_h_;
     const double a = (1 - u) * (1 - v), b = u * (1 - v), c = (1 - u) * v, d = u * v;
     *x_m = a * x_[0] + b * x_[1] + c * x_[2] + d * x_[3];

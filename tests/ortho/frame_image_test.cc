@@ -1,0 +1,198 @@
+#include "orthofuse/ortho/frame_image.h"
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <chrono>
+#include <stdexcept>
+#include <thread>
+#include <vector>
+
+#include <opencv2/imgcodecs.hpp>
+
+#include "orthofuse/ortho/frame_cache.h"
+#include "orthofuse/ortho/opencv_frames.h"
+#include "orthofuse/util/error.h"
+#include "testing/pose_matchers.h"
+
+namespace orthofuse {
+namespace {
+
+using ::testing::HasSubstr;
+
+cv::Mat Noise(int w, int h, int seed) {
+  cv::Mat m(h, w, CV_8UC3);
+  cv::RNG rng(seed);
+  rng.fill(m, cv::RNG::UNIFORM, 0, 256);
+  return m;
+}
+
+CameraSensor WriteFrames(const std::string& dir, int n, int w, int h) {
+  CameraSensor cam;
+  cam.model.width = w;
+  cam.model.height = h;
+  cam.data_dir = dir;
+  for (int i = 0; i < n; ++i) {
+    const std::string name = std::to_string(i) + ".png";
+    cv::imwrite(dir + "/" + name, Noise(w, h, i));
+    cam.frames.push_back({static_cast<int64_t>(i), name});
+  }
+  return cam;
+}
+
+TEST(FrameImage, FramesFromFlightDecodesFromDisk) {
+  const std::string dir = testing::MakeTempDir("frames");
+  const CameraSensor cam = WriteFrames(dir, 3, 64, 40);
+  const ortho::FrameSource src = ortho::FramesFromFlight(cam);
+  ASSERT_EQ(src.num_frames, 3u);
+  for (size_t i = 0; i < 3; ++i) {
+    const ortho::FrameImage f = src.load(i);
+    ASSERT_EQ(f.width, 64);
+    ASSERT_EQ(f.height, 40);
+    ASSERT_EQ(f.channels, 3);
+    const cv::Mat expected = Noise(64, 40, static_cast<int>(i));
+    EXPECT_EQ(cv::norm(ortho::MatView(f), expected, cv::NORM_INF), 0.0);  // PNG: lossless
+    const ortho::FrameImage r = src.load_reduced(i);
+    EXPECT_EQ(r.width, 8);
+    EXPECT_EQ(r.height, 5);
+  }
+  EXPECT_TRUE(src.mask.empty());
+}
+
+// Decoded frames go into recycled buffers: the second frame reuses the first's.
+TEST(FrameImage, DecodeBuffersAreRecycled) {
+  const std::string dir = testing::MakeTempDir("frames");
+  const ortho::FrameSource src = ortho::FramesFromFlight(WriteFrames(dir, 2, 64, 40));
+  const uint8_t* first = nullptr;
+  {
+    const ortho::FrameImage a = src.load(0);
+    first = a.data;
+  }
+  const ortho::FrameImage b = src.load(1);
+  EXPECT_EQ(b.data, first);
+  const ortho::FrameImage c = src.load(0);  // b still alive: a new buffer
+  EXPECT_NE(c.data, b.data);
+  EXPECT_EQ(cv::norm(ortho::MatView(b), Noise(64, 40, 1), cv::NORM_INF), 0.0);
+}
+
+TEST(FrameImage, ErrorsNameTheFile) {
+  const std::string dir = testing::MakeTempDir("frames");
+  CameraSensor cam = WriteFrames(dir, 2, 64, 40);
+  cam.model.width = 80;  // the files are 64 wide
+  cam.frames.push_back({2, "missing.png"});
+  const ortho::FrameSource src = ortho::FramesFromFlight(cam);
+  try {
+    src.load(0);
+    ADD_FAILURE() << "wrong size accepted";
+  } catch (const InputError& e) {
+    EXPECT_THAT(e.what(), HasSubstr(dir + "/0.png: frame is 64x40, the camera model says 80x40"));
+  }
+  try {
+    src.load(2);
+    ADD_FAILURE() << "missing file accepted";
+  } catch (const InputError& e) {
+    EXPECT_THAT(e.what(), HasSubstr(dir + "/missing.png: cannot open"));
+  }
+  cam.model.width = 64;
+  cam.mask_path = dir + "/mask.png";
+  cv::imwrite(cam.mask_path, cv::Mat(10, 10, CV_8UC1, cv::Scalar(255)));
+  try {
+    ortho::FramesFromFlight(cam);
+    ADD_FAILURE() << "wrong mask accepted";
+  } catch (const InputError& e) {
+    EXPECT_THAT(e.what(), HasSubstr(cam.mask_path + ": mask is 10x10, the camera is 64x40"));
+  }
+  cv::imwrite(cam.mask_path, cv::Mat(40, 64, CV_8UC1, cv::Scalar(255)));
+  const ortho::FrameSource with_mask = ortho::FramesFromFlight(cam);
+  EXPECT_EQ(with_mask.mask.width, 64);
+  EXPECT_EQ(with_mask.mask.channels, 1);
+}
+
+TEST(FrameImage, CopyAndMatAdapters) {
+  const cv::Mat m = Noise(7, 5, 3);
+  const ortho::FrameImage wrapped = ortho::FrameImageFromMat(m);
+  EXPECT_EQ(wrapped.data, m.data);  // no copy
+  const ortho::FrameImage copy = ortho::FrameImage::Copy(7, 5, 3, m.data, m.step[0]);
+  EXPECT_NE(copy.data, m.data);
+  EXPECT_EQ(cv::norm(ortho::MatView(copy), m, cv::NORM_INF), 0.0);
+  EXPECT_TRUE(ortho::FrameImageFromMat(cv::Mat(3, 3, CV_32F)).empty());
+  EXPECT_TRUE(ortho::MatView(ortho::FrameImage()).empty());
+}
+
+using Cache = ortho::internal::LruFrameCache<int>;
+
+TEST(LruFrameCache, EvictsLeastRecentlyUsedIdleFrames) {
+  std::atomic<int> loads{0};
+  Cache cache(2, [&](size_t i) {
+    ++loads;
+    return std::make_shared<const int>(static_cast<int>(i));
+  });
+  EXPECT_EQ(*cache.Get(0), 0);
+  EXPECT_EQ(*cache.Get(1), 1);
+  EXPECT_EQ(*cache.Get(0), 0);  // hit
+  EXPECT_EQ(loads, 2);
+  EXPECT_EQ(*cache.Get(2), 2);  // evicts 1, the least recently used
+  EXPECT_EQ(cache.size(), 2u);
+  EXPECT_EQ(*cache.Get(0), 0);
+  EXPECT_EQ(loads, 3);
+  EXPECT_EQ(*cache.Get(1), 1);
+  EXPECT_EQ(loads, 4);
+  EXPECT_EQ(cache.loads(), 4u);
+}
+
+TEST(LruFrameCache, NeverEvictsFramesInUse) {
+  Cache cache(1, [](size_t i) { return std::make_shared<const int>(static_cast<int>(i)); });
+  const Cache::Ptr a = cache.Get(0), b = cache.Get(1), c = cache.Get(2);
+  EXPECT_EQ(cache.size(), 3u);  // all held
+  const Cache::Ptr again = cache.Get(0);
+  EXPECT_EQ(again.get(), a.get());
+}
+
+// Many threads asking for the same frames: each is loaded once, waiters get
+// the loaded one; GetUnlessLoading does not wait.
+TEST(LruFrameCache, ConcurrentGetsLoadEachFrameOnce) {
+  std::atomic<int> loads{0};
+  Cache cache(100, [&](size_t i) {
+    ++loads;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    return std::make_shared<const int>(static_cast<int>(i));
+  });
+  std::vector<std::thread> threads;
+  std::atomic<int> wrong{0};
+  for (int t = 0; t < 8; ++t) {
+    threads.emplace_back([&, t] {
+      for (int k = 0; k < 10; ++k) {
+        const size_t i = (k + t) % 5;
+        if (*cache.Get(i) != static_cast<int>(i)) ++wrong;
+      }
+    });
+  }
+  for (std::thread& th : threads) th.join();
+  EXPECT_EQ(wrong, 0);
+  EXPECT_EQ(loads, 5);
+
+  Cache slow(4, [](size_t i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(200));
+    return std::make_shared<const int>(static_cast<int>(i));
+  });
+  std::thread loader([&] { slow.Get(7); });
+  std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  EXPECT_EQ(slow.GetUnlessLoading(7), nullptr);  // being loaded by the other thread
+  loader.join();
+  EXPECT_EQ(*slow.GetUnlessLoading(7), 7);
+}
+
+TEST(LruFrameCache, LoaderErrorsReachEveryCallerAndAreNotCached) {
+  std::atomic<int> calls{0};
+  Cache cache(4, [&](size_t i) -> Cache::Ptr {
+    if (++calls == 1) throw std::runtime_error("frame " + std::to_string(i) + " unreadable");
+    return std::make_shared<const int>(static_cast<int>(i));
+  });
+  EXPECT_THROW(cache.Get(3), std::runtime_error);
+  EXPECT_EQ(*cache.Get(3), 3);  // retried
+  EXPECT_EQ(calls, 2);
+}
+
+}  // namespace
+}  // namespace orthofuse
