@@ -13,3 +13,7 @@ target_link_libraries(fusion_bench PRIVATE orthofuse::fusion orthofuse::sim)
 # Radar DTM: seconds per stage and accuracy against the simulator's truth.
 add_executable(terrain_bench terrain_bench.cc)
 target_link_libraries(terrain_bench PRIVATE orthofuse::terrain orthofuse::sim)
+
+add_executable(ortho_bench ortho_bench.cc)
+target_link_libraries(ortho_bench PRIVATE orthofuse::ortho orthofuse::sim orthofuse::terrain
+  orthofuse::sensor OpenMP::OpenMP_CXX)
