@@ -1,0 +1,568 @@
+#include "orthofuse/sfm/bundle_adjustment.h"
+
+#include <ceres/ceres.h>
+
+#include <algorithm>
+#include <cstdio>
+#include <cstdlib>
+#include <cmath>
+#include <memory>
+#include <sstream>
+#include <unordered_set>
+#include <unordered_map>
+#include <vector>
+
+#include "orthofuse/sfm/cost_functions.h"
+#include "orthofuse/util/error.h"
+#include "orthofuse/util/timer.h"
+
+namespace orthofuse {
+namespace sfm {
+namespace {
+
+constexpr double kDegPerRad = 180.0 / M_PI;
+
+std::unique_ptr<ceres::LossFunction> MakeLoss(LossKind kind, double scale) {
+  switch (kind) {
+    case LossKind::kTrivial: return nullptr;
+    case LossKind::kHuber: return std::make_unique<ceres::HuberLoss>(scale);
+    case LossKind::kCauchy: return std::make_unique<ceres::CauchyLoss>(scale);
+    case LossKind::kSoftL1: return std::make_unique<ceres::SoftLOneLoss>(scale);
+  }
+  return nullptr;
+}
+
+ceres::LinearSolverType ChooseLinearSolver(const CeresSolverOptions& o, size_t num_variable_images) {
+  using L = CeresSolverOptions::LinearSolver;
+  switch (o.linear_solver) {
+    case L::kDenseSchur: return ceres::DENSE_SCHUR;
+    case L::kSparseSchur: return ceres::SPARSE_SCHUR;
+    case L::kIterativeSchur: return ceres::ITERATIVE_SCHUR;
+    case L::kAuto: break;
+  }
+  if (num_variable_images <= static_cast<size_t>(o.dense_schur_max_images)) return ceres::DENSE_SCHUR;
+  if (ceres::IsSparseLinearAlgebraLibraryTypeAvailable(ceres::SUITE_SPARSE)) return ceres::SPARSE_SCHUR;
+  return ceres::ITERATIVE_SCHUR;
+}
+
+ceres::Solver::Options ToCeresOptions(const CeresSolverOptions& o, size_t num_variable_images) {
+  ceres::Solver::Options s;
+  s.linear_solver_type = ChooseLinearSolver(o, num_variable_images);
+  if (s.linear_solver_type == ceres::SPARSE_SCHUR) {
+    s.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
+  }
+  if (s.linear_solver_type == ceres::ITERATIVE_SCHUR) s.preconditioner_type = ceres::SCHUR_JACOBI;
+  s.max_num_iterations = o.max_num_iterations;
+  s.function_tolerance = o.function_tolerance;
+  s.gradient_tolerance = o.gradient_tolerance;
+  s.parameter_tolerance = o.parameter_tolerance;
+  if (o.max_solver_time_s > 0) s.max_solver_time_in_seconds = o.max_solver_time_s;
+  s.num_threads = o.num_threads;
+  s.minimizer_progress_to_stdout = o.print_progress;
+  s.logging_type = o.print_progress ? ceres::PER_MINIMIZER_ITERATION : ceres::SILENT;
+  return s;
+}
+
+}  // namespace
+
+const char* LinearSolverName(CeresSolverOptions::LinearSolver solver) {
+  using L = CeresSolverOptions::LinearSolver;
+  switch (solver) {
+    case L::kAuto: return "auto";
+    case L::kDenseSchur: return "dense_schur";
+    case L::kSparseSchur: return "sparse_schur";
+    case L::kIterativeSchur: return "iterative_schur";
+  }
+  return "unknown";
+}
+
+const char* LossKindName(LossKind kind) {
+  switch (kind) {
+    case LossKind::kTrivial: return "trivial";
+    case LossKind::kHuber: return "huber";
+    case LossKind::kCauchy: return "cauchy";
+    case LossKind::kSoftL1: return "soft_l1";
+  }
+  return "unknown";
+}
+
+std::string CeresSolverOptions::Validate() const {
+  std::ostringstream e;
+  if (dense_schur_max_images < 1) e << "dense_schur_max_images must be >= 1 (got " << dense_schur_max_images << ")";
+  else if (max_num_iterations < 1) e << "max_num_iterations must be >= 1 (got " << max_num_iterations << ")";
+  else if (!(function_tolerance > 0)) e << "function_tolerance must be > 0";
+  else if (!(gradient_tolerance > 0)) e << "gradient_tolerance must be > 0";
+  else if (!(parameter_tolerance > 0)) e << "parameter_tolerance must be > 0";
+  else if (!(max_solver_time_s >= 0)) e << "max_solver_time_s must be >= 0";
+  else if (num_threads < 1) e << "num_threads must be >= 1 (got " << num_threads << ")";
+  return e.str();
+}
+
+std::string BundleAdjustmentOptions::Validate() const {
+  std::ostringstream e;
+  if (!(reprojection.keypoint_sigma_px > 0)) e << "reprojection.keypoint_sigma_px must be > 0";
+  else if (!(reprojection.loss_scale_px > 0)) e << "reprojection.loss_scale_px must be > 0";
+  else if (!(gnss.sigma_scale > 0)) e << "gnss.sigma_scale must be > 0";
+  else if (!(attitude.sigma_scale > 0)) e << "attitude.sigma_scale must be > 0";
+  else if (!(attitude.min_sigma_deg >= 0)) e << "attitude.min_sigma_deg must be >= 0";
+  else if (!(terrain.sigma_m > 0)) e << "terrain.sigma_m must be > 0";
+  else if (!(terrain.max_triangulation_angle_deg > 0 && terrain.max_triangulation_angle_deg <= 180)) {
+    e << "terrain.max_triangulation_angle_deg must be in (0, 180]";
+  } else if (!(terrain.loss_scale_sigmas > 0)) e << "terrain.loss_scale_sigmas must be > 0";
+  else if (!(terrain.gradient_step_m > 0)) e << "terrain.gradient_step_m must be > 0";
+  else {
+    const std::string s = solver.Validate();
+    if (!s.empty()) e << "solver." << s;
+  }
+  return e.str();
+}
+
+std::string BundleAdjustmentConfig::Validate(const Reconstruction& rec) const {
+  if (images_.empty()) return "no images";
+  for (image_t id : images_) {
+    if (id >= rec.NumImages()) return "unknown image " + std::to_string(id);
+    if (!rec.image(id).registered) return "image " + std::to_string(id) + " is not registered";
+  }
+  for (image_t id : constant_poses_) {
+    if (!images_.count(id)) return "constant pose of image " + std::to_string(id) + " that is not in the config";
+  }
+  return "";
+}
+
+std::string BundleAdjustmentSummary::Summary() const {
+  std::ostringstream s;
+  s.precision(4);
+  s << "BA: " << num_variable_images << " images (+" << num_constant_images << " const), " << num_variable_points
+    << " points, " << num_reprojection_residuals << " obs, " << num_gnss_priors << " gnss, " << num_attitude_priors
+    << " att, " << num_terrain_residuals << " terrain; " << iterations << " it, " << linear_solver << ", cost "
+    << initial_cost << " -> " << final_cost << ", rmse " << reprojection_rmse_px << " px, gnss rms "
+    << gnss_residual_rms_m << " m, att rms " << attitude_residual_rms_deg << " deg, " << seconds << " s";
+  return s.str();
+}
+
+double MaxTriangulationAngleDeg(const Reconstruction& rec, const Point3D& point) {
+  // Unit rays; the largest angle is the smallest dot product over pairs.
+  constexpr size_t kMaxRays = 12;
+  Eigen::Vector3d rays[kMaxRays];
+  size_t n = 0;
+  const size_t step = std::max<size_t>(1, point.track.size() / kMaxRays + (point.track.size() % kMaxRays ? 1 : 0));
+  for (size_t i = 0; i < point.track.size() && n < kMaxRays; i += step) {
+    const Image& im = rec.image(point.track[i].image_id);
+    const Eigen::Vector3d r = point.xyz - im.ProjectionCenter();
+    const double norm = r.norm();
+    if (norm > 0) rays[n++] = r / norm;
+  }
+  double min_dot = 1.0;
+  for (size_t i = 0; i < n; ++i) {
+    for (size_t j = i + 1; j < n; ++j) min_dot = std::min(min_dot, rays[i].dot(rays[j]));
+  }
+  return std::acos(std::clamp(min_dot, -1.0, 1.0)) * kDegPerRad;
+}
+
+BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config, const BundleAdjustmentOptions& options,
+                                     const TerrainHeightFn& terrain, Reconstruction* rec) {
+  ORTHOFUSE_CHECK(rec != nullptr, "null reconstruction");
+  {
+    const std::string p = options.Validate();
+    if (!p.empty()) throw OptionsError("BundleAdjustmentOptions: " + p);
+    const std::string c = config.Validate(*rec);
+    if (!c.empty()) throw OptionsError("BundleAdjustmentConfig: " + c);
+  }
+  Timer timer;
+  BundleAdjustmentSummary summary;
+  const double sigma_px = options.reprojection.keypoint_sigma_px;
+
+  // 1. What enters: poses (config images, then the images of outside
+  // observations, held constant) and points, each in increasing id order.
+  // The parameters live in contiguous arrays in that order, so that Ceres'
+  // orderings (sets of addresses) and hence the result do not depend on
+  // where the Reconstruction happens to be allocated.
+  std::vector<point3D_t> point_ids;
+  for (image_t id : config.images()) {
+    for (const Point2D& p : rec->image(id).points2D) {
+      if (p.HasPoint3D() && config.IsPointIncluded(p.point3D_id)) point_ids.push_back(p.point3D_id);
+    }
+  }
+  std::sort(point_ids.begin(), point_ids.end());
+  point_ids.erase(std::unique(point_ids.begin(), point_ids.end()), point_ids.end());
+  std::vector<image_t> pose_ids(config.images().begin(), config.images().end());
+  if (config.include_outside_observations) {
+    for (point3D_t pid : point_ids) {
+      for (const TrackElement& e : rec->point3D(pid).track) {
+        if (!config.HasImage(e.image_id) && rec->image(e.image_id).registered) pose_ids.push_back(e.image_id);
+      }
+    }
+    std::sort(pose_ids.begin(), pose_ids.end());
+    pose_ids.erase(std::unique(pose_ids.begin(), pose_ids.end()), pose_ids.end());
+  }
+  std::unordered_map<image_t, size_t> pose_index;
+  std::unordered_map<point3D_t, size_t> point_index;
+  pose_index.reserve(pose_ids.size());
+  point_index.reserve(point_ids.size());
+  std::vector<double> poses(7 * pose_ids.size());   // per image: q (x, y, z, w), t
+  std::vector<double> points(3 * point_ids.size());
+  for (size_t i = 0; i < pose_ids.size(); ++i) {
+    pose_index[pose_ids[i]] = i;
+    const Rigid3d& T = rec->image(pose_ids[i]).cam_from_world;
+    std::copy(T.rotation.coeffs().data(), T.rotation.coeffs().data() + 4, &poses[7 * i]);
+    std::copy(T.translation.data(), T.translation.data() + 3, &poses[7 * i + 4]);
+  }
+  for (size_t i = 0; i < point_ids.size(); ++i) {
+    point_index[point_ids[i]] = i;
+    const Eigen::Vector3d& xyz = rec->point3D(point_ids[i]).xyz;
+    std::copy(xyz.data(), xyz.data() + 3, &points[3 * i]);
+  }
+  auto q_of = [&](size_t i) { return &poses[7 * i]; };
+  auto t_of = [&](size_t i) { return &poses[7 * i + 4]; };
+  auto x_of = [&](size_t i) { return &points[3 * i]; };
+
+  ceres::Problem::Options problem_options;
+  problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  problem_options.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  ceres::Problem problem(problem_options);
+  const std::unique_ptr<ceres::LossFunction> reprojection_loss = MakeLoss(
+      options.reprojection.loss, options.reprojection.loss_scale_px / options.reprojection.keypoint_sigma_px);
+  const std::unique_ptr<ceres::LossFunction> terrain_loss =
+      MakeLoss(options.terrain.loss, options.terrain.loss_scale_sigmas);
+  ceres::EigenQuaternionManifold quaternion_manifold;
+
+  // Intrinsics blocks (only when refined).
+  const bool refine_intrinsics = config.intrinsics.Any();
+  std::vector<std::array<double, kNumIntrinsics>> intrinsics(rec->NumCameras());
+  std::unique_ptr<ceres::Manifold> intrinsics_manifold;
+  if (refine_intrinsics) {
+    std::vector<int> constant;
+    if (!config.intrinsics.focal_length) constant.push_back(0);
+    if (!config.intrinsics.separate_focal) constant.push_back(1);
+    if (!config.intrinsics.principal_point) {
+      constant.push_back(2);
+      constant.push_back(3);
+    }
+    if (!config.intrinsics.distortion) {
+      for (int i = 4; i < 8; ++i) constant.push_back(i);
+    }
+    if (!constant.empty()) intrinsics_manifold = std::make_unique<ceres::SubsetManifold>(kNumIntrinsics, constant);
+    for (size_t c = 0; c < rec->NumCameras(); ++c) IntrinsicsToParams(rec->cameras()[c].model, intrinsics[c].data());
+  }
+
+  std::vector<char> pose_constant(pose_ids.size(), 0);
+  for (size_t i = 0; i < pose_ids.size(); ++i) {
+    pose_constant[i] = !config.HasImage(pose_ids[i]) || config.IsConstantPose(pose_ids[i]);
+    problem.AddParameterBlock(q_of(i), 4, &quaternion_manifold);
+    problem.AddParameterBlock(t_of(i), 3);
+    if (pose_constant[i]) {
+      problem.SetParameterBlockConstant(q_of(i));
+      problem.SetParameterBlockConstant(t_of(i));
+    }
+  }
+  std::vector<char> point_used(point_ids.size(), 0);
+  auto add_observation = [&](const Image& im, size_t pose, const Point2D& p2d) {
+    const size_t pt = point_index.at(p2d.point3D_id);
+    const Eigen::Map<const Eigen::Vector3d> X(x_of(pt));
+    if ((im.cam_from_world * X).z() <= 1e-6) {
+      ++summary.num_skipped_observations;
+      return;
+    }
+    if (refine_intrinsics) {
+      problem.AddResidualBlock(ReprojectionErrorWithIntrinsicsCostFunctor::Create(p2d.xy, sigma_px),
+                               reprojection_loss.get(), q_of(pose), t_of(pose), x_of(pt),
+                               intrinsics[im.camera_id - 1].data());
+    } else {
+      problem.AddResidualBlock(ReprojectionErrorCostFunction::Create(rec->camera(im.camera_id).model, p2d.xy, sigma_px),
+                               reprojection_loss.get(), q_of(pose), t_of(pose), x_of(pt));
+    }
+    ++summary.num_reprojection_residuals;
+    point_used[pt] = 1;
+  };
+  // Observations: of the config images, then (local BA) of the same points
+  // in the images outside.
+  for (image_t id : config.images()) {
+    const Image& im = rec->image(id);
+    const size_t pose = pose_index.at(id);
+    for (const Point2D& p2d : im.points2D) {
+      if (p2d.HasPoint3D() && config.IsPointIncluded(p2d.point3D_id)) add_observation(im, pose, p2d);
+    }
+  }
+  if (config.include_outside_observations) {
+    for (point3D_t pid : point_ids) {
+      for (const TrackElement& e : rec->point3D(pid).track) {
+        if (config.HasImage(e.image_id)) continue;
+        const Image& im = rec->image(e.image_id);
+        if (!im.registered) continue;
+        add_observation(im, pose_index.at(e.image_id), im.points2D[e.point2D_idx]);
+      }
+    }
+  }
+  for (size_t i = 0; i < point_ids.size(); ++i) {
+    if (!point_used[i]) continue;
+    if (config.IsConstantPoint(point_ids[i])) {
+      problem.SetParameterBlockConstant(x_of(i));
+      ++summary.num_constant_points;
+    } else {
+      ++summary.num_variable_points;
+    }
+  }
+
+  // 2. Priors on the variable poses.
+  size_t num_variable_with_gnss = 0, num_variable_with_attitude = 0;
+  for (size_t i = 0; i < pose_ids.size(); ++i) {
+    if (pose_constant[i]) continue;
+    const Image& im = rec->image(pose_ids[i]);
+    const Camera& cam = rec->camera(im.camera_id);
+    if (options.gnss.enabled && im.prior.has_gnss) {
+      const Eigen::Vector3d lever_in_cam = cam.body_from_cam.Inverse() * rec->gnss_lever_arm_in_body();
+      const Eigen::Matrix3d cov = im.prior.antenna_covariance * (options.gnss.sigma_scale * options.gnss.sigma_scale);
+      problem.AddResidualBlock(GnssPositionPriorCostFunctor::Create(lever_in_cam, im.prior.antenna_in_world, cov),
+                               nullptr, q_of(i), t_of(i));
+      ++num_variable_with_gnss;
+    }
+    if (options.attitude.enabled && im.prior.has_pose) {
+      const double min_sigma = options.attitude.min_sigma_deg / kDegPerRad;
+      const Eigen::Matrix3d cov = im.prior.covariance.topLeftCorner<3, 3>() *
+                                      (options.attitude.sigma_scale * options.attitude.sigma_scale) +
+                                  Eigen::Matrix3d::Identity() * (min_sigma * min_sigma);
+      problem.AddResidualBlock(AttitudePriorCostFunctor::Create(im.prior.world_from_cam.rotation, cov), nullptr,
+                               q_of(i));
+      ++num_variable_with_attitude;
+    }
+  }
+  summary.num_gnss_priors = num_variable_with_gnss;
+  summary.num_attitude_priors = num_variable_with_attitude;
+
+  // 3. Terrain residuals on weakly triangulated variable points.
+  std::vector<size_t> terrain_points;
+  if (options.terrain.enabled && terrain) {
+    for (size_t i = 0; i < point_ids.size(); ++i) {
+      if (!point_used[i] || config.IsConstantPoint(point_ids[i])) continue;
+      const Point3D& point = rec->point3D(point_ids[i]);
+      if (options.terrain.max_triangulation_angle_deg < 180 &&
+          MaxTriangulationAngleDeg(*rec, point) >= options.terrain.max_triangulation_angle_deg) {
+        continue;
+      }
+      double h = 0;
+      Eigen::Vector2d g;
+      if (!TerrainPlaneAt(terrain, point.xyz.x(), point.xyz.y(), options.terrain.gradient_step_m, &h, &g)) continue;
+      problem.AddResidualBlock(
+          HeightAboveTerrainCostFunctor::Create(point.xyz.head<2>(), h, g, options.terrain.sigma_m),
+          terrain_loss.get(), x_of(i));
+      terrain_points.push_back(i);
+    }
+  }
+  summary.num_terrain_residuals = terrain_points.size();
+
+  // Gauge.
+  size_t num_constant = 0;
+  for (char c : pose_constant) num_constant += c ? 1 : 0;
+  summary.num_constant_images = num_constant;
+  summary.num_variable_images = pose_ids.size() - num_constant;
+  if (!config.constant_poses().empty()) {
+    summary.gauge = "constant poses";
+  } else if (num_variable_with_gnss >= 3 || (num_variable_with_gnss >= 2 && num_variable_with_attitude >= 1)) {
+    summary.gauge = "priors";
+  } else if (num_constant > 0) {
+    summary.gauge = "constant poses";  // images outside a local window
+  } else {
+    throw OptionsError("BundleAdjustmentConfig: the gauge is not fixed: no constant pose and only " +
+                       std::to_string(num_variable_with_gnss) + " GNSS priors on variable images");
+  }
+  if (refine_intrinsics) {
+    for (size_t c = 0; c < intrinsics.size(); ++c) {
+      if (!problem.HasParameterBlock(intrinsics[c].data())) continue;
+      if (intrinsics_manifold) problem.SetManifold(intrinsics[c].data(), intrinsics_manifold.get());
+    }
+    summary.intrinsics_refined = true;
+  }
+
+  ceres::Solver::Options solver_options = ToCeresOptions(options.solver, summary.num_variable_images);
+  // Schur elimination order: points first, then poses and intrinsics.
+  auto ordering = std::make_shared<ceres::ParameterBlockOrdering>();
+  for (size_t i = 0; i < point_ids.size(); ++i) {
+    if (point_used[i]) ordering->AddElementToGroup(x_of(i), 0);
+  }
+  for (size_t i = 0; i < pose_ids.size(); ++i) {
+    ordering->AddElementToGroup(q_of(i), 1);
+    ordering->AddElementToGroup(t_of(i), 1);
+  }
+  for (auto& block : intrinsics) {
+    if (refine_intrinsics && problem.HasParameterBlock(block.data())) ordering->AddElementToGroup(block.data(), 1);
+  }
+  solver_options.linear_solver_ordering = ordering;
+  summary.linear_solver = ceres::LinearSolverTypeToString(solver_options.linear_solver_type);
+
+  ceres::Solver::Summary ceres_summary;
+  if (problem.NumResidualBlocks() > 0) ceres::Solve(solver_options, &problem, &ceres_summary);
+  summary.usable = ceres_summary.IsSolutionUsable();
+  summary.termination = ceres_summary.message;
+  summary.iterations = static_cast<int>(ceres_summary.iterations.size());
+  summary.initial_cost = ceres_summary.initial_cost;
+  summary.final_cost = ceres_summary.final_cost;
+
+  // Copy back (only a usable solution).
+  if (summary.usable) {
+    if (refine_intrinsics) {
+      for (size_t c = 0; c < intrinsics.size(); ++c) {
+        ParamsToIntrinsics(intrinsics[c].data(), &rec->camera(static_cast<camera_t>(c + 1)).model);
+      }
+    }
+    for (size_t i = 0; i < pose_ids.size(); ++i) {
+      if (pose_constant[i]) continue;
+      Rigid3d& T = rec->image(pose_ids[i]).cam_from_world;
+      T.rotation.coeffs() = Eigen::Map<const Eigen::Vector4d>(q_of(i));
+      T.rotation.normalize();
+      T.translation = Eigen::Map<const Eigen::Vector3d>(t_of(i));
+    }
+    for (size_t i = 0; i < point_ids.size(); ++i) {
+      if (point_used[i]) rec->point3D(point_ids[i]).xyz = Eigen::Map<const Eigen::Vector3d>(x_of(i));
+    }
+  }
+
+  // Residual statistics after the solve.
+  double sum_px = 0;
+  size_t n_px = 0;
+  for (size_t i = 0; i < point_ids.size(); ++i) {
+    if (!point_used[i]) continue;
+    const Point3D& point = rec->point3D(point_ids[i]);
+    for (const TrackElement& e : point.track) {
+      if (!pose_index.count(e.image_id)) continue;
+      double err = 0;
+      if (rec->ReprojectionError(point, e, &err)) {
+        sum_px += err * err;
+        ++n_px;
+      }
+    }
+  }
+  summary.reprojection_rmse_px = n_px ? std::sqrt(sum_px / n_px) : 0.0;
+  double sum_gnss = 0, sum_att = 0;
+  for (size_t i = 0; i < pose_ids.size(); ++i) {
+    if (pose_constant[i]) continue;
+    const Image& im = rec->image(pose_ids[i]);
+    const Rigid3d world_from_cam = im.world_from_cam();
+    if (options.gnss.enabled && im.prior.has_gnss) {
+      const Rigid3d world_from_body = world_from_cam * rec->camera(im.camera_id).body_from_cam.Inverse();
+      sum_gnss += (world_from_body * rec->gnss_lever_arm_in_body() - im.prior.antenna_in_world).squaredNorm();
+    }
+    if (options.attitude.enabled && im.prior.has_pose) {
+      const double a = RotationDistanceRad(world_from_cam.rotation, im.prior.world_from_cam.rotation) * kDegPerRad;
+      sum_att += a * a;
+    }
+  }
+  summary.gnss_residual_rms_m = num_variable_with_gnss ? std::sqrt(sum_gnss / num_variable_with_gnss) : 0.0;
+  summary.attitude_residual_rms_deg =
+      num_variable_with_attitude ? std::sqrt(sum_att / num_variable_with_attitude) : 0.0;
+  double sum_t = 0;
+  for (size_t i : terrain_points) {
+    const Eigen::Vector3d& x = rec->point3D(point_ids[i]).xyz;
+    const double h = terrain(x.x(), x.y());
+    if (std::isfinite(h)) sum_t += (x.z() - h) * (x.z() - h);
+  }
+  summary.terrain_residual_rms_m = terrain_points.empty() ? 0.0 : std::sqrt(sum_t / terrain_points.size());
+  summary.seconds = timer.ElapsedSeconds();
+  return summary;
+}
+
+std::vector<point3D_t> SelectPointsForBundleAdjustment(const Reconstruction& rec, const std::vector<image_t>& images,
+                                                       int min_observations_per_image) {
+  std::unordered_map<image_t, int> count;
+  for (image_t id : images) count[id] = 0;
+  std::unordered_set<point3D_t> selected;
+  std::vector<point3D_t> out;
+  std::vector<std::pair<size_t, point3D_t>> candidates;  // (-track length, id)
+  for (image_t id : images) {
+    if (count[id] >= min_observations_per_image) continue;
+    candidates.clear();
+    for (const Point2D& p : rec.image(id).points2D) {
+      if (p.HasPoint3D() && !selected.count(p.point3D_id)) {
+        candidates.push_back({~rec.point3D(p.point3D_id).track.size(), p.point3D_id});
+      }
+    }
+    std::sort(candidates.begin(), candidates.end());
+    for (const auto& [neg_len, pid] : candidates) {
+      if (count[id] >= min_observations_per_image) break;
+      selected.insert(pid);
+      out.push_back(pid);
+      for (const TrackElement& e : rec.point3D(pid).track) {
+        auto it = count.find(e.image_id);
+        if (it != count.end()) ++it->second;
+      }
+    }
+  }
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+size_t RefinePoints(const std::vector<point3D_t>& ids, const BundleAdjustmentOptions& options,
+                    const TerrainHeightFn& terrain, int iterations, int num_threads, Reconstruction* rec) {
+  const double sigma_px = options.reprojection.keypoint_sigma_px;
+  const double loss_scale = options.reprojection.loss_scale_px / sigma_px;  // in whitened units
+  const std::unique_ptr<ceres::LossFunction> loss = MakeLoss(options.reprojection.loss, loss_scale);
+  const std::unique_ptr<ceres::LossFunction> terrain_loss =
+      MakeLoss(options.terrain.loss, options.terrain.loss_scale_sigmas);
+  const bool use_terrain = options.terrain.enabled && static_cast<bool>(terrain);
+  // IRLS weight of a residual with squared norm s: rho'(s).
+  auto weight = [](const ceres::LossFunction* l, double s) {
+    if (l == nullptr) return 1.0;
+    double rho[3];
+    l->Evaluate(s, rho);
+    return rho[1];
+  };
+  std::vector<Point3D*> points;
+  points.reserve(ids.size());
+  for (point3D_t id : ids) {
+    if (rec->ExistsPoint3D(id)) points.push_back(&rec->point3D(id));
+  }
+  const int n = static_cast<int>(points.size());
+  const Reconstruction& crec = *rec;
+#pragma omp parallel for num_threads(num_threads) schedule(dynamic, 64)
+  for (int i = 0; i < n; ++i) {
+    Point3D& point = *points[i];
+    const bool weak = use_terrain && (options.terrain.max_triangulation_angle_deg >= 180 ||
+                                      MaxTriangulationAngleDeg(crec, point) < options.terrain.max_triangulation_angle_deg);
+    for (int it = 0; it < iterations; ++it) {
+      Eigen::Matrix3d H = Eigen::Matrix3d::Zero();
+      Eigen::Vector3d g = Eigen::Vector3d::Zero();
+      bool ok = true;
+      for (const TrackElement& e : point.track) {
+        const Image& im = crec.image(e.image_id);
+        if ((im.cam_from_world * point.xyz).z() <= 1e-6) {
+          ok = false;
+          break;
+        }
+        const ReprojectionErrorCostFunction cost(crec.camera(im.camera_id).model, im.points2D[e.point2D_idx].xy,
+                                                 sigma_px);
+        const double* params[3] = {im.cam_from_world.rotation.coeffs().data(), im.cam_from_world.translation.data(),
+                                   point.xyz.data()};
+        double r[2];
+        double J[6];
+        double* jac[3] = {nullptr, nullptr, J};
+        cost.Evaluate(params, r, jac);
+        const Eigen::Map<const Eigen::Matrix<double, 2, 3, Eigen::RowMajor>> Jm(J);
+        const Eigen::Map<const Eigen::Vector2d> rv(r);
+        const double w = weight(loss.get(), rv.squaredNorm());
+        H.noalias() += w * Jm.transpose() * Jm;
+        g.noalias() += w * Jm.transpose() * rv;
+      }
+      if (!ok) break;
+      if (weak) {
+        double h = 0;
+        Eigen::Vector2d grad;
+        if (TerrainPlaneAt(terrain, point.xyz.x(), point.xyz.y(), options.terrain.gradient_step_m, &h, &grad)) {
+          const double r = (point.xyz.z() - h) / options.terrain.sigma_m;
+          const Eigen::Vector3d J = Eigen::Vector3d(-grad.x(), -grad.y(), 1.0) / options.terrain.sigma_m;
+          const double w = weight(terrain_loss.get(), r * r);
+          H.noalias() += w * J * J.transpose();
+          g.noalias() += w * J * r;
+        }
+      }
+      Eigen::LDLT<Eigen::Matrix3d> ldlt(H);
+      if (ldlt.info() != Eigen::Success || !(ldlt.vectorD().minCoeff() > 1e-12 * std::max(1.0, H.trace()))) break;
+      const Eigen::Vector3d delta = -ldlt.solve(g);
+      if (!delta.allFinite()) break;
+      point.xyz += delta;
+      if (delta.squaredNorm() < 1e-12) break;
+    }
+  }
+  return points.size();
+}
+
+}  // namespace sfm
+}  // namespace orthofuse

@@ -1,0 +1,540 @@
+#include "orthofuse/sfm/incremental_mapper.h"
+
+#include <algorithm>
+#include <cmath>
+#include <iterator>
+#include <limits>
+#include <random>
+#include <sstream>
+
+#include "orthofuse/sfm/triangulation.h"
+#include "orthofuse/util/error.h"
+#include "orthofuse/util/log.h"
+#include "orthofuse/util/timer.h"
+
+namespace orthofuse {
+namespace sfm {
+namespace {
+
+constexpr double kDegPerRad = 180.0 / M_PI;
+
+// Sorted a minus sorted b.
+std::vector<point3D_t> Difference(const std::vector<point3D_t>& a, const std::vector<point3D_t>& b) {
+  std::vector<point3D_t> d;
+  std::set_difference(a.begin(), a.end(), b.begin(), b.end(), std::back_inserter(d));
+  return d;
+}
+
+}  // namespace
+
+const char* RegistrationKindName(RegistrationKind kind) {
+  switch (kind) {
+    case RegistrationKind::kPnp: return "pnp";
+    case RegistrationKind::kSeededAtPrior: return "seeded";
+    case RegistrationKind::kNotRegistered: return "not_registered";
+  }
+  return "unknown";
+}
+
+std::string IncrementalMapperOptions::Validate() const {
+  std::ostringstream e;
+  const std::string t = tracks.Validate();
+  const std::string p = registration.pnp.Validate();
+  const std::string b = ba.Validate();
+  if (num_threads < 1) e << "num_threads must be >= 1 (got " << num_threads << ")";
+  else if (!t.empty()) e << "tracks." << t;
+  else if (!p.empty()) e << "registration.pnp." << p;
+  else if (registration.min_num_correspondences < 3) e << "registration.min_num_correspondences must be >= 3";
+  else if (!(registration.max_prior_position_deviation_m > 0)) {
+    e << "registration.max_prior_position_deviation_m must be > 0";
+  } else if (!(registration.max_prior_position_deviation_sigmas >= 0)) {
+    e << "registration.max_prior_position_deviation_sigmas must be >= 0";
+  } else if (!(registration.max_prior_rotation_deviation_deg > 0)) {
+    e << "registration.max_prior_rotation_deviation_deg must be > 0";
+  } else if (registration.min_num_seed_tracks < 1) e << "registration.min_num_seed_tracks must be >= 1";
+  else if (!(triangulation.min_angle_deg > 0)) e << "triangulation.min_angle_deg must be > 0";
+  else if (!(triangulation.max_reprojection_error_px > 0)) e << "triangulation.max_reprojection_error_px must be > 0";
+  else if (triangulation.refine_iterations < 0) e << "triangulation.refine_iterations must be >= 0";
+  else if (!(triangulation.max_terrain_range_m > 0)) e << "triangulation.max_terrain_range_m must be > 0";
+  else if (local_ba.interval_images < 1) e << "local_ba.interval_images must be >= 1";
+  else if (local_ba.window_images < 1) e << "local_ba.window_images must be >= 1";
+  else if (local_ba.max_num_iterations < 1) e << "local_ba.max_num_iterations must be >= 1";
+  else if (local_ba.observations_per_image < 0) e << "local_ba.observations_per_image must be >= 0";
+  else if (global_ba.observations_per_image < 0) e << "global_ba.observations_per_image must be >= 0";
+  else if (global_ba.point_iterations < 1) e << "global_ba.point_iterations must be >= 1";
+  else if (global_ba.max_num_iterations < 1) e << "global_ba.max_num_iterations must be >= 1";
+  else if (global_ba.rounds < 1) e << "global_ba.rounds must be >= 1";
+  else if (global_ba.min_images_for_self_calibration < 1) e << "global_ba.min_images_for_self_calibration must be >= 1";
+  else if (global_ba.min_points_for_self_calibration < 1) e << "global_ba.min_points_for_self_calibration must be >= 1";
+  else if (!(filter.max_reprojection_error_px > 0)) e << "filter.max_reprojection_error_px must be > 0";
+  else if (filter.min_image_observations < 0) e << "filter.min_image_observations must be >= 0";
+  else if (!b.empty()) e << "ba." << b;
+  return e.str();
+}
+
+std::string MapperSummary::Summary() const {
+  std::ostringstream s;
+  s.setf(std::ios::fixed);
+  s.precision(3);
+  s << "registered " << num_registered << " / " << num_images << " frames (" << num_registered_pnp << " by PnP, "
+    << num_seeded_at_prior << " seeded at the prior), " << unregistered.size() << " flagged unregistered, "
+    << no_gnss_prior.size() << " without a GNSS prior\n"
+    << "points " << num_points3D << ", observations " << num_observations << ", mean track length "
+    << mean_track_length << ", terrain-initialised " << num_terrain_initialised << "\n"
+    << "reprojection RMSE " << reprojection_rmse_px << " px, GNSS prior residual RMS " << gnss_residual_rms_m
+    << " m, attitude prior residual RMS " << attitude_residual_rms_deg << " deg"
+    << (self_calibrated ? ", self-calibrated" : "") << "\n"
+    << "tracks " << num_tracks << " (" << num_conflicting_tracks << " conflicting split), local BAs "
+    << num_local_ba << "\n"
+    << "time: tracks " << tracks_seconds << " s, registration " << registration_seconds << " s, triangulation "
+    << triangulation_seconds << " s, local BA " << local_ba_seconds << " s, global BA " << global_ba_seconds
+    << " s, total " << total_seconds << " s\n";
+  return s.str();
+}
+
+struct IncrementalMapper::State {
+  const IncrementalMapperOptions& o;
+  const TerrainHeightFn& terrain;
+  Reconstruction* rec;
+  TrackSet tracks;
+  std::vector<point3D_t> track_point;                     // per track
+  std::vector<std::vector<Eigen::Vector2d>> normalized;   // per image, per point2D
+  std::vector<image_t> registered_order;
+  MapperSummary summary;
+  int since_local_ba = 0;
+  Eigen::Vector3d prior_offset = Eigen::Vector3d::Zero();  // model - prior camera centre, m
+  image_t last_pnp = kInvalidImageId;
+
+  void UpdatePriorOffset() {
+    if (last_pnp == kInvalidImageId) return;
+    const Image& im = rec->image(last_pnp);
+    if (im.registered && im.prior.has_pose) {
+      prior_offset = im.ProjectionCenter() - im.prior.world_from_cam.translation;
+    }
+  }
+
+  State(const IncrementalMapperOptions& options, const TerrainHeightFn& t, Reconstruction* r)
+      : o(options), terrain(t), rec(r) {}
+
+  point3D_t PointOfTrack(track_t t) {
+    point3D_t& id = track_point[t];
+    if (id != kInvalidPoint3DId && !rec->ExistsPoint3D(id)) id = kInvalidPoint3DId;
+    return id;
+  }
+
+  BundleAdjustmentOptions BaOptions(int max_iterations) const {
+    BundleAdjustmentOptions b = o.ba;
+    b.solver.max_num_iterations = max_iterations;
+    b.solver.num_threads = o.num_threads;
+    return b;
+  }
+
+  // Initial pose: the prior shifted by the model-minus-prior offset of the
+  // last frame registered by PnP, else the last registered image.
+  bool InitialPose(image_t id, Rigid3d* pose) const {
+    const Image& im = rec->image(id);
+    if (im.prior.has_pose) {
+      Rigid3d world_from_cam = im.prior.world_from_cam;
+      world_from_cam.translation += prior_offset;
+      *pose = world_from_cam.Inverse();
+      return true;
+    }
+    for (auto it = registered_order.rbegin(); it != registered_order.rend(); ++it) {
+      *pose = rec->image(*it).cam_from_world;
+      return true;
+    }
+    return false;
+  }
+
+  RegistrationKind RegisterImage(image_t id) {
+    Image& im = rec->image(id);
+    const Camera& cam = rec->camera(im.camera_id);
+    Rigid3d initial;
+    if (!InitialPose(id, &initial)) return RegistrationKind::kNotRegistered;
+    im.cam_from_world = initial;
+
+    // 2D-3D correspondences through the tracks.
+    std::vector<Eigen::Vector2d> xs;
+    std::vector<Eigen::Vector3d> Xs;
+    std::vector<std::pair<point2D_t, point3D_t>> which;
+    for (point2D_t k = 0; k < im.points2D.size(); ++k) {
+      const track_t t = im.points2D[k].track_id;
+      if (t == kInvalidTrackId) continue;
+      const point3D_t pid = PointOfTrack(t);
+      if (pid == kInvalidPoint3DId) continue;
+      xs.push_back(normalized[id][k]);
+      Xs.push_back(rec->point3D(pid).xyz);
+      which.push_back({k, pid});
+    }
+    if (xs.size() >= static_cast<size_t>(o.registration.min_num_correspondences)) {
+      std::mt19937_64 rng(o.seed * 0x9E3779B97F4A7C15ull + id);
+      const double focal = 0.5 * (cam.model.fx + cam.model.fy);
+      const AbsolutePoseResult r = EstimateAbsolutePose(xs, Xs, initial, focal, o.registration.pnp, &rng);
+      const double dp = (r.cam_from_world.Inverse().translation - initial.Inverse().translation).norm();
+      const double dr = RotationDistanceRad(r.cam_from_world.rotation, initial.rotation) * kDegPerRad;
+      double max_dp = o.registration.max_prior_position_deviation_m;
+      if (im.prior.has_gnss) {
+        const double sigma = std::sqrt(im.prior.antenna_covariance.diagonal().maxCoeff());
+        max_dp = std::max(max_dp, o.registration.max_prior_position_deviation_sigmas * sigma);
+      }
+      if (r.success && dp <= max_dp && dr <= o.registration.max_prior_rotation_deviation_deg) {
+        im.cam_from_world = r.cam_from_world;
+        rec->RegisterImage(id);
+        for (size_t i = 0; i < which.size(); ++i) {
+          if (r.inlier_mask[i]) rec->AddObservation(which[i].second, {id, which[i].first});
+        }
+        last_pnp = id;
+        UpdatePriorOffset();
+        return RegistrationKind::kPnp;
+      }
+      ORTHOFUSE_LOG(kDebug, "sfm: frame " << id << " PnP failed (" << r.num_inliers << " / " << xs.size()
+                                           << " inliers, " << dp << " m / " << dr << " deg from the prior)");
+    }
+    // Seed at the prior if it shares enough tracks with the model.
+    size_t ties = 0;
+    const bool first = registered_order.empty();
+    for (const Point2D& p : im.points2D) {
+      if (p.track_id == kInvalidTrackId) continue;
+      if (first) {
+        ++ties;
+        continue;
+      }
+      for (const TrackElement& e : tracks.tracks[p.track_id].elements) {
+        if (e.image_id != id && rec->image(e.image_id).registered) {
+          ++ties;
+          break;
+        }
+      }
+    }
+    if (ties >= static_cast<size_t>(o.registration.min_num_seed_tracks)) {
+      rec->RegisterImage(id);
+      im.flags |= kFlagSeededAtPrior;
+      return RegistrationKind::kSeededAtPrior;
+    }
+    return RegistrationKind::kNotRegistered;
+  }
+
+  double ReprojectionErrorPx(const TrackElement& e, const Eigen::Vector3d& X) const {
+    const Image& im = rec->image(e.image_id);
+    Eigen::Vector2d px;
+    if (!ProjectToImage(rec->camera(im.camera_id).model, im.cam_from_world, X, &px)) {
+      return std::numeric_limits<double>::infinity();
+    }
+    return (px - im.points2D[e.point2D_idx].xy).norm();
+  }
+
+  // Triangulates track t from its observations in registered images.
+  void TriangulateTrack(track_t t) {
+    std::vector<TrackElement> elements;
+    for (const TrackElement& e : tracks.tracks[t].elements) {
+      const Image& im = rec->image(e.image_id);
+      if (im.registered && !im.points2D[e.point2D_idx].HasPoint3D()) elements.push_back(e);
+    }
+    if (elements.size() < 2) return;
+    const double max_err = o.triangulation.max_reprojection_error_px;
+    Eigen::Vector3d X;
+    std::vector<Rigid3d> cams;
+    std::vector<Eigen::Vector2d> xs;
+    bool ok = false;
+    while (elements.size() >= 2) {
+      cams.clear();
+      xs.clear();
+      for (const TrackElement& e : elements) {
+        cams.push_back(rec->image(e.image_id).cam_from_world);
+        xs.push_back(normalized[e.image_id][e.point2D_idx]);
+      }
+      if (!TriangulateMultiView(cams, xs, o.triangulation.refine_iterations, &X)) break;
+      size_t worst = 0;
+      double worst_err = -1;
+      for (size_t i = 0; i < elements.size(); ++i) {
+        const double err = ReprojectionErrorPx(elements[i], X);
+        if (err > worst_err) {
+          worst_err = err;
+          worst = i;
+        }
+      }
+      if (worst_err <= max_err) {
+        ok = true;
+        break;
+      }
+      elements.erase(elements.begin() + worst);
+    }
+    double max_angle = 0;
+    if (ok) {
+      for (size_t i = 0; i < elements.size(); ++i) {
+        const Eigen::Vector3d ci = rec->image(elements[i].image_id).ProjectionCenter();
+        for (size_t j = i + 1; j < elements.size(); ++j) {
+          max_angle = std::max(max_angle,
+                               TriangulationAngleDeg(ci, rec->image(elements[j].image_id).ProjectionCenter(), X));
+        }
+      }
+    }
+    bool on_terrain = false;
+    if (!ok || max_angle < o.triangulation.min_angle_deg) {
+      // Weak (or failed) triangulation: the radar terrain gives the depth
+      // along the newest observation's ray, if every observation agrees.
+      if (!(o.triangulation.terrain_for_weak_points && terrain)) return;
+      if (!ok) {
+        elements.clear();
+        for (const TrackElement& e : tracks.tracks[t].elements) {
+          const Image& im = rec->image(e.image_id);
+          if (im.registered && !im.points2D[e.point2D_idx].HasPoint3D()) elements.push_back(e);
+        }
+      }
+      const TrackElement& newest = elements.back();
+      const Image& im = rec->image(newest.image_id);
+      const Eigen::Vector2d& n = normalized[newest.image_id][newest.point2D_idx];
+      const Eigen::Vector3d ray = im.cam_from_world.rotation.conjugate() * Eigen::Vector3d(n.x(), n.y(), 1.0);
+      Eigen::Vector3d hit;
+      if (!IntersectTerrain(terrain, im.ProjectionCenter(), ray, o.triangulation.max_terrain_range_m, &hit)) return;
+      std::vector<TrackElement> agreeing;
+      for (const TrackElement& e : elements) {
+        if (ReprojectionErrorPx(e, hit) <= max_err) agreeing.push_back(e);
+      }
+      if (agreeing.size() < 2) return;
+      elements.swap(agreeing);
+      X = hit;
+      on_terrain = true;
+    }
+    const point3D_t pid = rec->AddPoint3D(X, elements, t);
+    track_point[t] = pid;
+    if (on_terrain) ++summary.num_terrain_initialised;
+  }
+
+  void Triangulate(image_t id) {
+    const Image& im = rec->image(id);
+    for (point2D_t k = 0; k < im.points2D.size(); ++k) {
+      const Point2D& p = im.points2D[k];
+      if (p.track_id == kInvalidTrackId || p.HasPoint3D()) continue;
+      if (PointOfTrack(p.track_id) != kInvalidPoint3DId) continue;  // a PnP outlier of an existing point
+      TriangulateTrack(p.track_id);
+    }
+  }
+
+  // Removes observations with a reprojection error above the threshold (or
+  // behind the camera) among the given points; returns how many.
+  size_t FilterPoints(const std::vector<point3D_t>& ids) {
+    const double max_err = o.filter.max_reprojection_error_px;
+    std::vector<TrackElement> bad;
+    for (point3D_t pid : ids) {
+      if (!rec->ExistsPoint3D(pid)) continue;
+      const Point3D& point = rec->point3D(pid);
+      for (const TrackElement& e : point.track) {
+        double err = 0;
+        if (!rec->ReprojectionError(point, e, &err) || err > max_err) bad.push_back(e);
+      }
+    }
+    for (const TrackElement& e : bad) rec->DeleteObservation(e.image_id, e.point2D_idx);
+    return bad.size();
+  }
+
+  std::vector<point3D_t> PointsSeenBy(const std::vector<image_t>& images) const {
+    std::vector<point3D_t> ids;
+    for (image_t id : images) {
+      for (const Point2D& p : rec->image(id).points2D) {
+        if (p.HasPoint3D()) ids.push_back(p.point3D_id);
+      }
+    }
+    std::sort(ids.begin(), ids.end());
+    ids.erase(std::unique(ids.begin(), ids.end()), ids.end());
+    return ids;
+  }
+
+  void LocalBa() {
+    Timer timer;
+    const size_t n = std::min(registered_order.size(), static_cast<size_t>(o.local_ba.window_images));
+    const std::vector<image_t> window(registered_order.end() - n, registered_order.end());
+    BundleAdjustmentConfig config;
+    for (image_t id : window) config.AddImage(id);
+    config.include_outside_observations = true;
+    // With too few priors in the window (e.g. the first frames in a GNSS
+    // gap), the oldest frame of the window holds the gauge.
+    size_t gnss = 0;
+    for (image_t id : window) gnss += rec->image(id).prior.has_gnss ? 1 : 0;
+    bool outside = false;
+    for (point3D_t pid : PointsSeenBy(window)) {
+      for (const TrackElement& e : rec->point3D(pid).track) {
+        if (!config.HasImage(e.image_id)) outside = true;
+      }
+      if (outside) break;
+    }
+    if (gnss < 3 && !outside) config.SetConstantPose(window.front());
+    const std::vector<point3D_t> seen = PointsSeenBy(window);
+    std::vector<point3D_t> subset;
+    if (o.local_ba.observations_per_image > 0) {
+      subset = SelectPointsForBundleAdjustment(*rec, window, o.local_ba.observations_per_image);
+      config.RestrictToPoints(subset);
+    }
+    const BundleAdjustmentOptions ba = BaOptions(o.local_ba.max_num_iterations);
+    const BundleAdjustmentSummary s = BundleAdjust(config, ba, terrain, rec);
+    ORTHOFUSE_LOG(kDebug, "sfm: local " << s.Summary());
+    if (o.local_ba.observations_per_image > 0) RefinePoints(Difference(seen, subset), ba, terrain, 3, o.num_threads, rec);
+    FilterPoints(seen);
+    UpdatePriorOffset();
+    ++summary.num_local_ba;
+    summary.local_ba_seconds += timer.ElapsedSeconds();
+  }
+
+  void GlobalBa() {
+    Timer timer;
+    const std::vector<image_t> ids = rec->RegisteredImageIds();
+    if (ids.empty()) return;
+    BundleAdjustmentConfig config;
+    for (image_t id : ids) config.AddImage(id);
+    const IntrinsicsRefinement& sc = o.global_ba.self_calibration;
+    if (sc.Any()) {
+      if (ids.size() < static_cast<size_t>(o.global_ba.min_images_for_self_calibration)) {
+        summary.self_calibration_note = "too few registered frames for self-calibration";
+      } else if (rec->NumPoints3D() < static_cast<size_t>(o.global_ba.min_points_for_self_calibration)) {
+        summary.self_calibration_note = "too few points for self-calibration";
+      } else {
+        config.intrinsics = sc;
+      }
+    }
+    size_t gnss = 0;
+    for (image_t id : ids) gnss += rec->image(id).prior.has_gnss ? 1 : 0;
+    if (gnss < 3) config.SetConstantPose(ids.front());  // no georeference: the first frame holds the gauge
+    const BundleAdjustmentOptions ba = BaOptions(o.global_ba.max_num_iterations);
+    for (int round = 0; round < o.global_ba.rounds; ++round) {
+      const std::vector<point3D_t> all = rec->Point3DIds();
+      std::vector<point3D_t> subset;
+      if (o.global_ba.observations_per_image > 0) {
+        subset = SelectPointsForBundleAdjustment(*rec, ids, o.global_ba.observations_per_image);
+        config.RestrictToPoints(subset);
+      }
+      summary.last_global_ba = BundleAdjust(config, ba, terrain, rec);
+      ORTHOFUSE_LOG(kDebug, "sfm: global " << summary.last_global_ba.Summary());
+      if (o.global_ba.observations_per_image > 0) {
+        RefinePoints(Difference(all, subset), ba, terrain, o.global_ba.point_iterations, o.num_threads, rec);
+      }
+      const size_t removed = FilterPoints(all);
+      if (removed == 0) break;
+    }
+    summary.self_calibrated = config.intrinsics.Any();
+    summary.global_ba_seconds += timer.ElapsedSeconds();
+  }
+};
+
+IncrementalMapper::IncrementalMapper(const IncrementalMapperOptions& options, TerrainHeightFn terrain)
+    : options_(options), terrain_(std::move(terrain)) {}
+IncrementalMapper::~IncrementalMapper() = default;
+
+MapperSummary IncrementalMapper::Run(const std::vector<matching::PairMatches>& matches, Reconstruction* rec) {
+  ORTHOFUSE_CHECK(rec != nullptr, "null reconstruction");
+  const std::string problem = options_.Validate();
+  if (!problem.empty()) throw OptionsError("IncrementalMapperOptions: " + problem);
+  if (rec->NumRegisteredImages() != 0 || rec->NumPoints3D() != 0) {
+    throw InputError("<reconstruction>", 0, "the mapper needs a fresh reconstruction (no registered images)");
+  }
+  Timer total;
+  State st(options_, terrain_, rec);
+  MapperSummary& sum = st.summary;
+  sum.num_images = rec->NumImages();
+  sum.kind.assign(rec->NumImages(), RegistrationKind::kNotRegistered);
+
+  // 1. Tracks.
+  {
+    Timer timer;
+    std::vector<size_t> num_keypoints(rec->NumImages());
+    for (size_t i = 0; i < rec->NumImages(); ++i) num_keypoints[i] = rec->image(static_cast<image_t>(i)).points2D.size();
+    st.tracks = BuildTracks(num_keypoints, matches, options_.tracks);
+    st.track_point.assign(st.tracks.tracks.size(), kInvalidPoint3DId);
+    for (track_t t = 0; t < st.tracks.tracks.size(); ++t) {
+      for (const TrackElement& e : st.tracks.tracks[t].elements) {
+        rec->image(e.image_id).points2D[e.point2D_idx].track_id = t;
+      }
+    }
+    sum.num_tracks = st.tracks.tracks.size();
+    sum.num_conflicting_tracks = st.tracks.num_conflicting_components;
+    // Undistorted normalised coordinates of the tracked keypoints.
+    st.normalized.resize(rec->NumImages());
+    const int n = static_cast<int>(rec->NumImages());
+#pragma omp parallel for num_threads(options_.num_threads) schedule(dynamic, 1)
+    for (int i = 0; i < n; ++i) {
+      const Image& im = rec->image(static_cast<image_t>(i));
+      const CameraModel& cam = rec->camera(im.camera_id).model;
+      std::vector<Eigen::Vector2d>& out = st.normalized[i];
+      out.assign(im.points2D.size(), Eigen::Vector2d::Constant(std::numeric_limits<double>::quiet_NaN()));
+      for (size_t k = 0; k < im.points2D.size(); ++k) {
+        if (im.points2D[k].track_id != kInvalidTrackId) out[k] = cam.PixelToNormalized(im.points2D[k].xy);
+      }
+    }
+    sum.tracks_seconds = timer.ElapsedSeconds();
+  }
+
+  // 2-4. Sequential registration, triangulation, local BA.
+  for (image_t id = 0; id < rec->NumImages(); ++id) {
+    Timer timer;
+    const RegistrationKind kind = st.RegisterImage(id);
+    sum.registration_seconds += timer.ElapsedSeconds();
+    sum.kind[id] = kind;
+    if (kind == RegistrationKind::kNotRegistered) {
+      ORTHOFUSE_LOG(kInfo, "sfm: frame " << id << " (" << rec->image(id).name
+                                         << ") could not be registered; it keeps its prior pose");
+      continue;
+    }
+    if (kind == RegistrationKind::kPnp) ++sum.num_registered_pnp;
+    else ++sum.num_seeded_at_prior;
+    st.registered_order.push_back(id);
+    timer.Restart();
+    st.Triangulate(id);
+    sum.triangulation_seconds += timer.ElapsedSeconds();
+    if (options_.local_ba.enabled && ++st.since_local_ba >= options_.local_ba.interval_images &&
+        rec->NumPoints3D() > 0) {
+      st.LocalBa();
+      st.since_local_ba = 0;
+    }
+  }
+
+  // 5. Global BA.
+  if (rec->NumPoints3D() > 0) st.GlobalBa();
+
+  // 6. Frames with too few observations leave the model.
+  for (image_t id : rec->RegisteredImageIds()) {
+    Image& im = rec->image(id);
+    if (im.num_points3D() < static_cast<uint32_t>(options_.filter.min_image_observations)) {
+      ORTHOFUSE_LOG(kInfo, "sfm: frame " << id << " (" << im.name << ") has only " << im.num_points3D()
+                                         << " points after BA; unregistered, it keeps its prior pose");
+      rec->DeRegisterImage(id);
+    }
+  }
+  for (image_t id = 0; id < rec->NumImages(); ++id) {
+    Image& im = rec->image(id);
+    if (!im.registered) {
+      im.flags |= kFlagNotRegistered;
+      if (im.prior.has_pose) im.cam_from_world = im.prior.world_from_cam.Inverse();
+      sum.unregistered.push_back(id);
+    }
+    if (!im.prior.has_gnss) sum.no_gnss_prior.push_back(id);
+  }
+
+  // Summary.
+  sum.num_registered = rec->NumRegisteredImages();
+  sum.num_points3D = rec->NumPoints3D();
+  sum.num_observations = rec->ComputeNumObservations();
+  sum.mean_track_length = rec->ComputeMeanTrackLength();
+  sum.reprojection_rmse_px = rec->UpdateReprojectionErrors();
+  double sum_gnss = 0, sum_att = 0;
+  size_t n_gnss = 0, n_att = 0;
+  for (image_t id : rec->RegisteredImageIds()) {
+    const Image& im = rec->image(id);
+    const Rigid3d world_from_cam = im.world_from_cam();
+    if (im.prior.has_gnss) {
+      const Rigid3d world_from_body = world_from_cam * rec->camera(im.camera_id).body_from_cam.Inverse();
+      sum_gnss += (world_from_body * rec->gnss_lever_arm_in_body() - im.prior.antenna_in_world).squaredNorm();
+      ++n_gnss;
+    }
+    if (im.prior.has_pose) {
+      const double a = RotationDistanceRad(world_from_cam.rotation, im.prior.world_from_cam.rotation) * kDegPerRad;
+      sum_att += a * a;
+      ++n_att;
+    }
+  }
+  sum.gnss_residual_rms_m = n_gnss ? std::sqrt(sum_gnss / n_gnss) : 0.0;
+  sum.attitude_residual_rms_deg = n_att ? std::sqrt(sum_att / n_att) : 0.0;
+  sum.total_seconds = total.ElapsedSeconds();
+  return sum;
+}
+
+}  // namespace sfm
+}  // namespace orthofuse

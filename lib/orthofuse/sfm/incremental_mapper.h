@@ -1,0 +1,183 @@
+// Sequential incremental SfM for a survey flight with sensor priors.
+//
+// A general incremental mapper (COLMAP: Schonberger & Frahm, "Structure-
+// from-Motion Revisited", CVPR 2016) must choose an initial pair and the
+// next best view, and fixes the gauge arbitrarily. Our frames arrive in
+// flight order with fused GNSS/IMU poses, so the mapper is much simpler:
+//  1. tracks from the verified matches (track_builder.h);
+//  2. for each frame in order: start from its fused prior pose (shifted by the
+//     model-minus-prior offset of the previous frame); if enough of
+//     its keypoints belong to tracks that already have a 3D point, refine
+//     the pose by PnP-RANSAC on those 2D-3D matches (absolute_pose.h) and
+//     add the inliers to the points; otherwise, if it shares enough tracks
+//     with registered frames (the first frames of the flight, or after a
+//     gap in the texture), register it at its prior pose ("seeded", refined
+//     later by BA); otherwise leave it unregistered at its prior (flagged);
+//  3. triangulate the tracks the new frame completes: multi-view DLT +
+//     Gauss-Newton (triangulation.h), with a reprojection check (worst
+//     observation dropped until all pass) and a triangulation-angle check;
+//     a point whose angle is too small for the images (short baseline) is
+//     initialised on the terrain along the newest ray (the radar depth) and
+//     gets a height-above-terrain residual in BA;
+//  4. every local_ba.interval_images registered frames, a local BA over the
+//     last local_ba.window_images registered frames (with the priors; the
+//     older frames that see the same points held constant), then outlier
+//     observations are removed, so the cost per frame stays flat;
+//  5. at the end a global BA of all frames, the gauge fixed by the GNSS and
+//     attitude priors (no frozen frame), optionally with self-calibration of
+//     the intrinsics, repeated after outlier removal.
+//  Both BAs adjust the poses with a subset of the points that gives every
+//  frame observations_per_image observations (SelectPointsForBundleAdjustment:
+//  the longest tracks); the other points are then refined with the poses
+//  fixed (RefinePoints), which is cheap and exact for them;
+//  6. frames left with too few observations are unregistered and keep their
+//     prior pose (flagged).
+// The result is in the world frame of the priors (ENU at the origin).
+//
+//   sfm::IncrementalMapperOptions options;          // Validate() == ""
+//   sfm::IncrementalMapper mapper(options, terrain);
+//   sfm::MapperSummary summary = mapper.Run(pair_matches, &rec);
+//   std::cout << summary.Summary();
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "orthofuse/matching/types.h"
+#include "orthofuse/sfm/absolute_pose.h"
+#include "orthofuse/sfm/bundle_adjustment.h"
+#include "orthofuse/sfm/reconstruction.h"
+#include "orthofuse/sfm/terrain_prior.h"
+#include "orthofuse/sfm/track_builder.h"
+
+namespace orthofuse {
+namespace sfm {
+
+struct IncrementalMapperOptions {
+  uint64_t seed = 1;       // RANSAC seed (each frame uses seed + image id)
+  int num_threads = 2;     // OpenMP and Ceres threads, >= 1
+
+  TrackBuilderOptions tracks;
+
+  struct Registration {
+    AbsolutePoseOptions pnp;             // PnP-RANSAC thresholds
+    int min_num_correspondences = 20;    // 2D-3D matches needed to try PnP, >= 3
+    // The prior is first moved by the offset between the model and the prior
+    // of the last frame registered by PnP (the slowly varying GNSS error of
+    // single-point fixes). A PnP pose further than
+    // max(max_prior_position_deviation_m, max_prior_position_deviation_sigmas
+    // x the frame's largest GNSS sigma) from that, or rotated more than
+    // max_prior_rotation_deviation_deg, is rejected (a wrong solution).
+    double max_prior_position_deviation_m = 5.0;       // m, > 0
+    double max_prior_position_deviation_sigmas = 5.0;  // >= 0
+    double max_prior_rotation_deviation_deg = 3.0;     // deg, > 0
+    // Tracks shared with registered frames needed to register a frame at
+    // its prior pose when PnP is not possible or fails (the first frame needs
+    // this many tracked keypoints).
+    int min_num_seed_tracks = 30;        // >= 1
+  } registration;
+
+  struct Triangulation {
+    double min_angle_deg = 2.0;               // largest ray angle below this = weak, deg, > 0
+    double max_reprojection_error_px = 3.0;   // per observation, px, > 0
+    int refine_iterations = 3;                // Gauss-Newton steps after the DLT, >= 0
+    bool terrain_for_weak_points = true;      // weak points start on the terrain (if one is given)
+    double max_terrain_range_m = 2000.0;      // ray length searched for the terrain, m, > 0
+  } triangulation;
+
+  struct LocalBa {
+    bool enabled = true;
+    int interval_images = 8;     // run after this many new registered frames, >= 1
+    int window_images = 10;      // variable frames: the last ones registered, >= 1
+    int max_num_iterations = 3;  // >= 1
+    // Points in the BA: enough for this many observations per window frame
+    // (0 = all); the others are refined afterwards with the poses fixed.
+    int observations_per_image = 300;  // >= 0
+  } local_ba;
+
+  struct GlobalBa {
+    int max_num_iterations = 10;  // per round, >= 1
+    int rounds = 2;               // BA, remove outliers, BA again..., >= 1
+    int observations_per_image = 600;  // as local_ba.observations_per_image, >= 0
+    int point_iterations = 4;     // structure-only Gauss-Newton steps of the other points, >= 1
+    // Self-calibration (refined only in the global BA, and only when the
+    // flight supports it: enough registered frames and points).
+    IntrinsicsRefinement self_calibration;
+    int min_images_for_self_calibration = 20;    // >= 1
+    int min_points_for_self_calibration = 1000;  // >= 1
+  } global_ba;
+
+  struct Filter {
+    double max_reprojection_error_px = 3.0;  // observations above are removed after each BA, px, > 0
+    int min_image_observations = 20;         // frames with fewer 3D points at the end are unregistered, >= 0
+  } filter;
+
+  // Terms, weights and solver of every BA (max_num_iterations and num_threads
+  // are overridden by local_ba / global_ba and num_threads).
+  BundleAdjustmentOptions ba;
+
+  std::string Validate() const;
+};
+
+// How one frame was registered.
+enum class RegistrationKind { kPnp, kSeededAtPrior, kNotRegistered };
+const char* RegistrationKindName(RegistrationKind kind);
+
+struct MapperSummary {
+  size_t num_images = 0;
+  size_t num_registered = 0;          // in the model at the end
+  size_t num_registered_pnp = 0;      // registered by PnP (before the final check)
+  size_t num_seeded_at_prior = 0;     // registered at the prior pose
+  std::vector<image_t> unregistered;  // flagged: not in the model, pose = prior
+  std::vector<image_t> no_gnss_prior; // flagged: in a GNSS gap
+  size_t num_points3D = 0;
+  size_t num_observations = 0;
+  size_t num_terrain_initialised = 0; // weak points started on the terrain
+  double mean_track_length = 0;       // observations per point
+  double reprojection_rmse_px = 0;    // all observations of the final model
+  double gnss_residual_rms_m = 0;     // predicted vs measured antenna, registered frames with a prior
+  double attitude_residual_rms_deg = 0;  // estimate vs fused attitude, registered frames
+  bool self_calibrated = false;       // intrinsics refined in the global BA
+  std::string self_calibration_note;  // why not, when requested
+
+  // Tracks.
+  size_t num_tracks = 0;
+  size_t num_conflicting_tracks = 0;
+
+  // Work and time.
+  int num_local_ba = 0;
+  double tracks_seconds = 0;
+  double registration_seconds = 0;    // PnP + seeding
+  double triangulation_seconds = 0;
+  double local_ba_seconds = 0;
+  double global_ba_seconds = 0;
+  double total_seconds = 0;
+  BundleAdjustmentSummary last_global_ba;
+
+  std::vector<RegistrationKind> kind;  // per image, as registered in the sequential pass
+
+  std::string Summary() const;  // a few lines for logs / the CLI
+};
+
+class IncrementalMapper {
+ public:
+  // terrain may be empty (no terrain priors).
+  IncrementalMapper(const IncrementalMapperOptions& options, TerrainHeightFn terrain);
+  ~IncrementalMapper();
+
+  // Reconstructs `rec` (from sensor_priors.h MakeReconstruction: images at
+  // their priors, none registered, no points) from the pair matches. Throws
+  // OptionsError on bad options and InputError on matches inconsistent with
+  // rec (see BuildTracks), or if rec already has registered images.
+  MapperSummary Run(const std::vector<matching::PairMatches>& matches, Reconstruction* rec);
+
+ private:
+  struct State;
+  IncrementalMapperOptions options_;
+  TerrainHeightFn terrain_;
+};
+
+}  // namespace sfm
+}  // namespace orthofuse

@@ -1,0 +1,174 @@
+#include "orthofuse/sfm/incremental_mapper.h"
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <algorithm>
+
+#include "orthofuse/util/error.h"
+#include "sfm/sfm_test_scene.h"
+#include "testing/pose_matchers.h"
+
+namespace orthofuse {
+namespace sfm {
+namespace {
+
+using testing::ComputePoseErrors;
+using testing::PoseErrors;
+
+testing::SfmSceneOptions RoadScene(sim::GnssMode gnss, uint64_t seed) {
+  testing::SfmSceneOptions so;
+  so.sim.scene = sim::SceneKind::kRoad;
+  so.sim.gnss = gnss;
+  so.sim.seed = seed;
+  so.observations.seed = seed;
+  so.observations.features_per_frame = 1000;
+  return so;
+}
+
+std::vector<Rigid3d> PriorPoses(const testing::SfmScene& scene) {
+  std::vector<Rigid3d> poses;
+  for (const auto& p : scene.camera_priors) poses.push_back(p.world_from_x);
+  return poses;
+}
+
+// The acceptance test: RTK road flight (with its RTK-float stretch
+// and GNSS dropout), 84 frames.
+TEST(IncrementalMapper, RtkRoadFlightBeatsThePriors) {
+  const testing::SfmScene scene = testing::MakeSfmScene(RoadScene(sim::GnssMode::kRtk, 7));
+  Reconstruction rec = scene.MakeReconstruction();
+  const PoseErrors prior = ComputePoseErrors(PriorPoses(scene), scene.sim.truth.world_from_cam);
+
+  IncrementalMapper mapper(IncrementalMapperOptions{}, scene.terrain);
+  const MapperSummary summary = mapper.Run(scene.obs.matches, &rec);
+  const PoseErrors sfm = ComputePoseErrors(rec, scene.sim.truth.world_from_cam);
+  RecordProperty("position_rmse_m", std::to_string(sfm.position_rmse_m));
+  RecordProperty("rotation_rmse_deg", std::to_string(sfm.rotation_rmse_deg));
+
+  EXPECT_EQ(summary.num_registered, rec.NumImages());
+  EXPECT_TRUE(summary.unregistered.empty());
+  EXPECT_EQ(sfm.n, rec.NumImages());
+  EXPECT_LE(sfm.position_rmse_m, 0.03) << "prior " << prior.position_rmse_m;
+  EXPECT_LE(sfm.rotation_rmse_deg, 0.05) << "prior " << prior.rotation_rmse_deg;
+  // Better than the fused priors it started from.
+  EXPECT_LT(sfm.position_rmse_m, 0.7 * prior.position_rmse_m);
+  EXPECT_LT(sfm.rotation_rmse_deg, 0.5 * prior.rotation_rmse_deg);
+  EXPECT_LT(summary.reprojection_rmse_px, 1.0);
+  EXPECT_GT(summary.reprojection_rmse_px, 0.3);  // the synthetic noise is 0.5 px per axis
+  // The frames of the 3 s GNSS dropout have no GNSS prior, yet are registered.
+  EXPECT_GE(summary.no_gnss_prior.size(), 2u);
+  for (image_t id : summary.no_gnss_prior) {
+    EXPECT_TRUE(rec.image(id).registered);
+    EXPECT_TRUE(rec.image(id).flags & kFlagNoGnssPrior);
+    EXPECT_THAT(rec.image(id).world_from_cam(), orthofuse::testing::PoseNear(scene.sim.truth.world_from_cam[id], 0.05, 0.1));
+  }
+  EXPECT_GT(summary.num_points3D, 5000u);
+  EXPECT_GT(summary.mean_track_length, 3.0);
+  EXPECT_GT(summary.num_local_ba, 5);
+  // The gauge of the global BA is held by the priors, not by a frozen frame.
+  EXPECT_EQ(summary.last_global_ba.gauge, "priors");
+  EXPECT_EQ(summary.last_global_ba.num_constant_images, 0u);
+  EXPECT_EQ(summary.last_global_ba.num_variable_images, rec.NumImages());
+  EXPECT_GT(summary.last_global_ba.num_gnss_priors, 70u);
+  EXPECT_LT(summary.gnss_residual_rms_m, 0.2);
+}
+
+// Single-point GNSS (1.5 m, correlated): the absolute position follows the
+// GNSS, but the images fix the shape of the block.
+TEST(IncrementalMapper, SingleGnssImagesFixTheRelativeGeometry) {
+  const testing::SfmScene scene = testing::MakeSfmScene(RoadScene(sim::GnssMode::kSingle, 3));
+  Reconstruction rec = scene.MakeReconstruction();
+  IncrementalMapper mapper(IncrementalMapperOptions{}, TerrainHeightFn());
+  const MapperSummary summary = mapper.Run(scene.obs.matches, &rec);
+  EXPECT_EQ(summary.num_registered, rec.NumImages());
+
+  const double aligned = testing::AlignedPositionRmse(rec, scene.sim.truth.world_from_cam);
+  const PoseErrors absolute = ComputePoseErrors(rec, scene.sim.truth.world_from_cam);
+  // The priors after the same alignment, for comparison.
+  Reconstruction prior_rec = scene.MakeReconstruction();
+  for (image_t id = 0; id < prior_rec.NumImages(); ++id) prior_rec.RegisterImage(id);
+  const double prior_aligned = testing::AlignedPositionRmse(prior_rec, scene.sim.truth.world_from_cam);
+  RecordProperty("aligned_rmse_m", std::to_string(aligned));
+  EXPECT_GT(absolute.position_rmse_m, 0.3);  // the GNSS error is really there
+  EXPECT_LE(aligned, 0.10) << "priors aligned " << prior_aligned << ", absolute " << absolute.position_rmse_m;
+  EXPECT_LT(aligned, 0.5 * prior_aligned);
+  EXPECT_LT(summary.reprojection_rmse_px, 1.0);
+}
+
+// A frame whose matches are all lost (e.g. a blurred image) keeps its prior
+// pose, is flagged, and the rest of the flight is reconstructed.
+TEST(IncrementalMapper, UnmatchedFrameKeepsItsPriorAndIsFlagged) {
+  testing::SfmSceneOptions so = RoadScene(sim::GnssMode::kRtk, 11);
+  so.sim.num_frames = 24;
+  so.sim.frames_per_strip = 24;
+  testing::SfmScene scene = testing::MakeSfmScene(so);
+  const uint32_t lost = 12;
+  auto& m = scene.obs.matches;
+  m.erase(std::remove_if(m.begin(), m.end(),
+                         [&](const matching::PairMatches& p) { return p.frame_a == lost || p.frame_b == lost; }),
+          m.end());
+  Reconstruction rec = scene.MakeReconstruction();
+  IncrementalMapperOptions options;
+  options.local_ba.interval_images = 4;
+  IncrementalMapper mapper(options, scene.terrain);
+  const MapperSummary summary = mapper.Run(scene.obs.matches, &rec);
+  ASSERT_EQ(summary.unregistered.size(), 1u);
+  EXPECT_EQ(summary.unregistered[0], lost);
+  EXPECT_EQ(summary.kind[lost], RegistrationKind::kNotRegistered);
+  EXPECT_EQ(summary.num_registered, rec.NumImages() - 1);
+  const Image& im = rec.image(lost);
+  EXPECT_FALSE(im.registered);
+  EXPECT_TRUE(im.flags & kFlagNotRegistered);
+  EXPECT_THAT(im.world_from_cam(), orthofuse::testing::PoseNear(scene.camera_priors[lost].world_from_x, 1e-9, 1e-9));
+  EXPECT_EQ(im.num_points3D(), 0u);
+  // The frames after it are registered by PnP (through the frames around the gap).
+  EXPECT_EQ(summary.kind[lost + 1], RegistrationKind::kPnp);
+  const PoseErrors err = ComputePoseErrors(rec, scene.sim.truth.world_from_cam);
+  EXPECT_LE(err.position_rmse_m, 0.04);
+}
+
+// Same input and seed: the same model, bit for bit with one thread (with two,
+// Ceres' parallel Schur complement sums in a varying order: equal to rounding).
+TEST(IncrementalMapper, SameSeedSameResult) {
+  testing::SfmSceneOptions so = RoadScene(sim::GnssMode::kRtk, 5);
+  so.sim.num_frames = 16;
+  so.sim.frames_per_strip = 16;
+  so.observations.features_per_frame = 400;
+  const testing::SfmScene scene = testing::MakeSfmScene(so);
+  for (int threads : {1, 2}) {
+    Reconstruction a = scene.MakeReconstruction(), b = scene.MakeReconstruction();
+    IncrementalMapperOptions options;
+    options.num_threads = threads;
+    IncrementalMapper(options, scene.terrain).Run(scene.obs.matches, &a);
+    IncrementalMapper(options, scene.terrain).Run(scene.obs.matches, &b);
+    const double tol = threads == 1 ? 0.0 : 1e-7;
+    ASSERT_EQ(a.NumPoints3D(), b.NumPoints3D());
+    ASSERT_GT(a.NumPoints3D(), 1000u);
+    for (image_t id = 0; id < a.NumImages(); ++id) {
+      EXPECT_LE((a.image(id).cam_from_world.translation - b.image(id).cam_from_world.translation).norm(), tol);
+      EXPECT_LE((a.image(id).cam_from_world.rotation.coeffs() - b.image(id).cam_from_world.rotation.coeffs()).norm(), tol);
+    }
+    double max_diff = 0;
+    for (point3D_t id : a.Point3DIds()) max_diff = std::max(max_diff, (a.point3D(id).xyz - b.point3D(id).xyz).norm());
+    EXPECT_LE(max_diff, tol) << threads << " threads";
+  }
+}
+
+TEST(IncrementalMapper, RejectsBadOptionsAndAUsedReconstruction) {
+  IncrementalMapperOptions bad;
+  bad.local_ba.window_images = 0;
+  EXPECT_THAT(bad.Validate(), ::testing::HasSubstr("local_ba.window_images"));
+  Reconstruction rec;
+  EXPECT_THROW(IncrementalMapper(bad, TerrainHeightFn()).Run({}, &rec), OptionsError);
+  bad = IncrementalMapperOptions();
+  bad.ba.reprojection.keypoint_sigma_px = -1;
+  EXPECT_THAT(bad.Validate(), ::testing::HasSubstr("ba.reprojection.keypoint_sigma_px"));
+  bad = IncrementalMapperOptions();
+  bad.registration.pnp.confidence = 1.5;
+  EXPECT_THAT(bad.Validate(), ::testing::HasSubstr("registration.pnp.confidence"));
+  EXPECT_EQ(IncrementalMapperOptions().Validate(), "");
+}
+
+}  // namespace
+}  // namespace sfm
+}  // namespace orthofuse
