@@ -92,6 +92,48 @@ std::string MapperSummary::Summary() const {
   return s.str();
 }
 
+std::string MapperSummary::ToJson() const {
+  std::ostringstream j;
+  j.precision(10);
+  auto ids = [](const std::vector<image_t>& v) {
+    std::ostringstream o;
+    o << "[";
+    for (size_t i = 0; i < v.size(); ++i) o << (i ? ", " : "") << v[i];
+    o << "]";
+    return o.str();
+  };
+  std::string note;
+  for (char c : self_calibration_note) {
+    if (c == '"' || c == '\\') note += '\\';
+    note += c;
+  }
+  j << "{\n"
+    << "  \"frames\": " << num_images << ",\n"
+    << "  \"registered_frames\": " << num_registered << ",\n"
+    << "  \"registered_by_pnp\": " << num_registered_pnp << ",\n"
+    << "  \"seeded_at_prior\": " << num_seeded_at_prior << ",\n"
+    << "  \"unregistered_frames\": " << ids(unregistered) << ",\n"
+    << "  \"frames_without_gnss_prior\": " << ids(no_gnss_prior) << ",\n"
+    << "  \"points\": " << num_points3D << ",\n"
+    << "  \"observations\": " << num_observations << ",\n"
+    << "  \"terrain_initialised_points\": " << num_terrain_initialised << ",\n"
+    << "  \"mean_track_length\": " << mean_track_length << ",\n"
+    << "  \"reprojection_rmse_px\": " << reprojection_rmse_px << ",\n"
+    << "  \"gnss_prior_residual_rms_m\": " << gnss_residual_rms_m << ",\n"
+    << "  \"attitude_prior_residual_rms_deg\": " << attitude_residual_rms_deg << ",\n"
+    << "  \"self_calibrated\": " << (self_calibrated ? "true" : "false") << ",\n"
+    << "  \"self_calibration_note\": \"" << note << "\",\n"
+    << "  \"tracks\": " << num_tracks << ",\n"
+    << "  \"conflicting_tracks\": " << num_conflicting_tracks << ",\n"
+    << "  \"local_bundle_adjustments\": " << num_local_ba << ",\n"
+    << "  \"global_ba_gauge\": \"" << last_global_ba.gauge << "\",\n"
+    << "  \"seconds\": {\"tracks\": " << tracks_seconds << ", \"registration\": " << registration_seconds
+    << ", \"triangulation\": " << triangulation_seconds << ", \"local_ba\": " << local_ba_seconds
+    << ", \"global_ba\": " << global_ba_seconds << ", \"total\": " << total_seconds << "}\n"
+    << "}\n";
+  return j.str();
+}
+
 struct IncrementalMapper::State {
   const IncrementalMapperOptions& o;
   const TerrainHeightFn& terrain;

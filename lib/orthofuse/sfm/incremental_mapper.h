@@ -159,6 +159,8 @@ struct MapperSummary {
   std::vector<RegistrationKind> kind;  // per image, as registered in the sequential pass
 
   std::string Summary() const;  // a few lines for logs / the CLI
+  // The same as a JSON object (summary.json of `orthofuse sfm`).
+  std::string ToJson() const;
 };
 
 class IncrementalMapper {
