@@ -6,6 +6,10 @@ target_link_libraries(reader_bench PRIVATE orthofuse::sensor opencv_imgcodecs)
 add_executable(sim_bench sim_bench.cc)
 target_link_libraries(sim_bench PRIVATE orthofuse::sim OpenMP::OpenMP_CXX)
 
+# GNSS/IMU fusion: FuseFlight timings and accuracy against the simulator truth.
+add_executable(fusion_bench fusion_bench.cc)
+target_link_libraries(fusion_bench PRIVATE orthofuse::fusion orthofuse::sim)
+
 # SfM mapper + BA speed on synthetic observations (sfm module).
 add_executable(sfm_bench sfm_bench.cc)
 target_link_libraries(sfm_bench PRIVATE orthofuse::sfm orthofuse::sfm_synthetic orthofuse::sim orthofuse::fusion)

@@ -39,8 +39,8 @@ using ErrorCovariance = Eigen::Matrix<double, kErrorDim, kErrorDim>;
 
 struct NavState {
   Eigen::Quaterniond world_from_body = Eigen::Quaterniond::Identity();
-  Eigen::Vector3d p_in_world = Eigen::Vector3d::Zero();     // m
-  Eigen::Vector3d v_in_world = Eigen::Vector3d::Zero();     // m/s
+  Eigen::Vector3d p_in_world = Eigen::Vector3d::Zero();  // m
+  Eigen::Vector3d v_in_world = Eigen::Vector3d::Zero();  // m/s
   Eigen::Vector3d gyro_bias_radps = Eigen::Vector3d::Zero();
   Eigen::Vector3d accel_bias_mps2 = Eigen::Vector3d::Zero();
 };
@@ -104,9 +104,15 @@ struct StepNoise {
 // error transition over it. Mechanisation: rotation by the mean bias-free
 // rate over the interval (exact for a constant rate), trapezoidal rule on
 // the world-frame acceleration R f + g, p += v dt + a dt^2 / 2.
-// `transition` (may be null) is evaluated at the interval midpoint.
+// `transition` (may be null) is evaluated at the interval midpoint (see
+// ImuTransition).
 void PropagateImu(const ImuSample& a, const ImuSample& b, const Eigen::Vector3d& gravity_in_world,
                   NavState* x, Transition* transition);
+
+// The error transition of PropagateImu over [a.t_ns, b.t_ns] from the state
+// x at a, without propagating x: the mean bias-free rate and specific force
+// over the interval, the attitude at the midpoint to first order in w dt.
+void ImuTransition(const ImuSample& a, const ImuSample& b, const NavState& x, Transition* transition);
 
 // GNSS antenna position model, predicted for a fix dt_s after the state's
 // time (|dt_s| is at most half an IMU interval):
@@ -136,12 +142,14 @@ template <int M>
 bool KalmanUpdate(const Eigen::Matrix<double, M, 1>& innovation, const Eigen::Matrix<double, M, kErrorDim>& h,
                   const Eigen::Matrix<double, M, M>& r, double gate, ErrorCovariance* p, ErrorVector* dx,
                   double* nis);
-extern template bool KalmanUpdate<1>(const Eigen::Matrix<double, 1, 1>&, const Eigen::Matrix<double, 1, kErrorDim>&,
-                                     const Eigen::Matrix<double, 1, 1>&, double, ErrorCovariance*, ErrorVector*,
-                                     double*);
-extern template bool KalmanUpdate<3>(const Eigen::Matrix<double, 3, 1>&, const Eigen::Matrix<double, 3, kErrorDim>&,
-                                     const Eigen::Matrix<double, 3, 3>&, double, ErrorCovariance*, ErrorVector*,
-                                     double*);
+extern template bool KalmanUpdate<1>(const Eigen::Matrix<double, 1, 1>&,
+                                     const Eigen::Matrix<double, 1, kErrorDim>&,
+                                     const Eigen::Matrix<double, 1, 1>&, double, ErrorCovariance*,
+                                     ErrorVector*, double*);
+extern template bool KalmanUpdate<3>(const Eigen::Matrix<double, 3, 1>&,
+                                     const Eigen::Matrix<double, 3, kErrorDim>&,
+                                     const Eigen::Matrix<double, 3, 3>&, double, ErrorCovariance*,
+                                     ErrorVector*, double*);
 
 // Normal gravity (m/s^2) on the WGS84 ellipsoid at a latitude (Somigliana),
 // reduced to an ellipsoidal height by the free-air gradient.

@@ -10,6 +10,9 @@
 // and mu_j = Phi(b, j)' lambda gives two matrix-vector recursions:
 //   mu_b = lambda,       mu_j = Phi_j' mu_{j+1}                (backward)
 //   dx_a = P_a mu_a,     dx_{j+1} = Phi_j dx_j + Q_j mu_{j+1}  (forward)
+// (with the covariance propagated in blocks of a few IMU steps, Q_j is the
+// block's noise at a block's last step and zero inside it, as in the
+// forward pass).
 // dx_a is the RTS correction of node k and dx_b reproduces x_b^s [-] x_b^-,
 // so the states between nodes are smoothed exactly at O(15^2) per sample.
 // The 15x15 RTS covariance recursion runs only at the nodes.
@@ -43,27 +46,58 @@ std::string Sec(int64_t t_ns) {
 
 double Seconds(int64_t dt_ns) { return 1e-9 * static_cast<double>(dt_ns); }
 
+// A number for a message, with `digits` decimals.
+std::string Num(double v, int digits) {
+  char buf[48];
+  std::snprintf(buf, sizeof(buf), "%.*f", digits, v);
+  return buf;
+}
+
 // A GNSS row prepared for the filter.
 struct Fix {
   int64_t t_ns = 0;
   Vector3d antenna_in_world = Vector3d::Zero();  // m
-  Vector3d sigma_m = Vector3d::Zero();           // scaled and floored
+  Vector3d sigma_m = Vector3d::Zero();           // as fused: scaled and floored
+  Vector3d reported_sigma_m = Vector3d::Zero();  // as reported x sigma_scale
   bool has_heading = false;
-  double yaw_rad = 0;                            // ENU yaw of the body x axis
+  double yaw_rad = 0;  // ENU yaw of the body x axis
   double sigma_yaw_rad = 0;
 };
 
-// The forward filter at one covariance node.
+// A symmetric 15x15 matrix as its upper triangle (column by column), to
+// halve the memory of the stored forward covariances.
+class PackedCovariance {
+ public:
+  void Pack(const ErrorCovariance& m) {
+    double* out = upper_;
+    for (int c = 0; c < kErrorDim; ++c) {
+      for (int r = 0; r <= c; ++r) *out++ = m(r, c);
+    }
+  }
+  void Unpack(ErrorCovariance* m) const {
+    const double* in = upper_;
+    for (int c = 0; c < kErrorDim; ++c) {
+      for (int r = 0; r <= c; ++r) (*m)(r, c) = (*m)(c, r) = *in++;
+    }
+  }
+
+ private:
+  double upper_[kErrorDim * (kErrorDim + 1) / 2];
+};
+
+// The forward filter at one covariance node. Between nodes the forward
+// states live in the output samples (attitude, position, velocity) and the
+// biases are those of the preceding node (no update changes them there).
 struct ForwardNode {
-  size_t imu_index = 0;            // index in flight.imu.samples
-  NavState x_pred, x_upd;          // before / after the GNSS update
-  ErrorCovariance p_pred, p_upd;
-  Transition phi;                  // from the previous node to this one
+  size_t imu_index = 0;    // index in flight.imu.samples
+  NavState x_pred, x_upd;  // before / after the GNSS update
+  PackedCovariance p_pred, p_upd;
+  Vector3d floor_var_m2 = Vector3d::Zero();  // see Gnss::correlated_error_fraction
 };
 
 struct Start {
   size_t imu_index = 0;
-  size_t fix_index = 0;                             // consumed by the initialisation
+  size_t fix_index = 0;                                           // consumed by the initialisation
   size_t heading_fix_index = std::numeric_limits<size_t>::max();  // idem, if any
   NavState x;
   ErrorCovariance p = ErrorCovariance::Zero();
@@ -71,13 +105,34 @@ struct Start {
 
 bool FixTypeUsed(GnssFix fix, const FusionOptions::Gnss& o) {
   switch (fix) {
-    case GnssFix::kSingle: return o.use_single;
-    case GnssFix::kDgps: return o.use_dgps;
-    case GnssFix::kRtkFloat: return o.use_rtk_float;
-    case GnssFix::kRtkFixed: return o.use_rtk_fixed;
-    case GnssFix::kNone: return false;
+    case GnssFix::kSingle:
+      return o.use_single;
+    case GnssFix::kDgps:
+      return o.use_dgps;
+    case GnssFix::kRtkFloat:
+      return o.use_rtk_float;
+    case GnssFix::kRtkFixed:
+      return o.use_rtk_fixed;
+    case GnssFix::kNone:
+      return false;
   }
   return false;
+}
+
+double FixTypeSigmaScale(GnssFix fix, const FusionOptions::Gnss& o) {
+  switch (fix) {
+    case GnssFix::kSingle:
+      return o.single_sigma_scale;
+    case GnssFix::kDgps:
+      return o.dgps_sigma_scale;
+    case GnssFix::kRtkFloat:
+      return o.rtk_float_sigma_scale;
+    case GnssFix::kRtkFixed:
+      return o.rtk_fixed_sigma_scale;
+    case GnssFix::kNone:
+      return 1.0;
+  }
+  return 1.0;
 }
 
 void Warn(FusionReport* report, const std::string& what) {
@@ -92,11 +147,13 @@ void CheckImu(const ImuSensor& imu, const std::string& file) {
   }
   for (size_t i = 0; i < s.size(); ++i) {
     if (!s[i].gyro_radps.allFinite() || !s[i].accel_mps2.allFinite()) {
-      throw InputError(file, 0, "IMU sample " + std::to_string(i) + " at " + Sec(s[i].t_ns) + " is not finite");
+      throw InputError(file, 0,
+                       "IMU sample " + std::to_string(i) + " at " + Sec(s[i].t_ns) + " is not finite");
     }
     if (i > 0 && s[i].t_ns <= s[i - 1].t_ns) {
-      throw InputError(file, 0, "IMU timestamps not strictly increasing at sample " + std::to_string(i) + " (" +
-                                    Sec(s[i].t_ns) + " after " + Sec(s[i - 1].t_ns) + ")");
+      throw InputError(file, 0,
+                       "IMU timestamps not strictly increasing at sample " + std::to_string(i) + " (" +
+                           Sec(s[i].t_ns) + " after " + Sec(s[i - 1].t_ns) + ")");
     }
   }
 }
@@ -112,8 +169,9 @@ std::vector<Fix> PrepareFixes(const Flight& flight, const LocalFrame& frame, con
   for (size_t i = 0; i < rows.size(); ++i) {
     const GnssSample& g = rows[i];
     if (i > 0 && g.t_ns <= rows[i - 1].t_ns) {
-      throw InputError(file, 0, "GNSS timestamps not strictly increasing at row " + std::to_string(i) + " (" +
-                                    Sec(g.t_ns) + ")");
+      throw InputError(
+          file, 0,
+          "GNSS timestamps not strictly increasing at row " + std::to_string(i) + " (" + Sec(g.t_ns) + ")");
     }
     if (!g.has_position()) {
       ++report->gnss_no_fix;
@@ -121,9 +179,11 @@ std::vector<Fix> PrepareFixes(const Flight& flight, const LocalFrame& frame, con
     }
     ++with_position;
     if (!std::isfinite(g.position.lat_deg) || !std::isfinite(g.position.lon_deg) ||
-        !std::isfinite(g.position.height_m) || !g.sigma_enu_m.allFinite() || (g.sigma_enu_m.array() < 0).any()) {
-      throw InputError(file, 0, "GNSS row " + std::to_string(i) + " at " + Sec(g.t_ns) + " has fix " +
-                                    GnssFixName(g.fix) + " but a non-finite position or a bad sigma");
+        !std::isfinite(g.position.height_m) || !g.sigma_enu_m.allFinite() ||
+        (g.sigma_enu_m.array() < 0).any()) {
+      throw InputError(file, 0,
+                       "GNSS row " + std::to_string(i) + " at " + Sec(g.t_ns) + " has fix " +
+                           GnssFixName(g.fix) + " but a non-finite position or a bad sigma");
     }
     if (!FixTypeUsed(g.fix, o.gnss)) {
       ++report->gnss_fix_type_unused;
@@ -132,21 +192,24 @@ std::vector<Fix> PrepareFixes(const Flight& flight, const LocalFrame& frame, con
     Fix f;
     f.t_ns = g.t_ns;
     f.antenna_in_world = frame.ToEnu(g.position);
-    f.sigma_m = (o.gnss.sigma_scale * g.sigma_enu_m).cwiseMax(o.gnss.min_sigma_m);
+    f.reported_sigma_m = (o.gnss.sigma_scale * g.sigma_enu_m).cwiseMax(o.gnss.min_sigma_m);
+    f.sigma_m = FixTypeSigmaScale(g.fix, o.gnss) * f.reported_sigma_m;
     if (o.gnss.use_heading && g.has_heading()) {
       f.has_heading = true;
       f.yaw_rad = WrapAngle(M_PI / 2 - g.heading_deg * kDegToRad);
-      f.sigma_yaw_rad = std::max(o.gnss.sigma_scale * g.sigma_heading_deg, o.gnss.min_heading_sigma_deg) * kDegToRad;
+      f.sigma_yaw_rad =
+          std::max(o.gnss.sigma_scale * g.sigma_heading_deg, o.gnss.min_heading_sigma_deg) * kDegToRad;
     }
     fixes.push_back(f);
   }
   if (with_position == 0) {
-    throw InputError(file, 0, "no valid GNSS fix: all " + std::to_string(rows.size()) +
-                                  " rows have fix 0 (no position)");
+    throw InputError(
+        file, 0, "no valid GNSS fix: all " + std::to_string(rows.size()) + " rows have fix 0 (no position)");
   }
   if (fixes.empty()) {
-    throw InputError(file, 0, "no usable GNSS fix: the " + std::to_string(with_position) +
-                                  " fixes with a position are of types disabled in FusionOptions::gnss");
+    throw InputError(file, 0,
+                     "no usable GNSS fix: the " + std::to_string(with_position) +
+                         " fixes with a position are of types disabled in FusionOptions::gnss");
   }
   for (size_t i = 1; i < fixes.size(); ++i) {
     if (Seconds(fixes[i].t_ns - fixes[i - 1].t_ns) > o.gnss.gap_s) {
@@ -157,7 +220,8 @@ std::vector<Fix> PrepareFixes(const Flight& flight, const LocalFrame& frame, con
 }
 
 size_t NearestImuIndex(const std::vector<ImuSample>& imu, int64_t t_ns) {
-  auto it = std::lower_bound(imu.begin(), imu.end(), t_ns, [](const ImuSample& s, int64_t t) { return s.t_ns < t; });
+  auto it = std::lower_bound(imu.begin(), imu.end(), t_ns,
+                             [](const ImuSample& s, int64_t t) { return s.t_ns < t; });
   if (it == imu.end()) return imu.size() - 1;
   const size_t i = static_cast<size_t>(it - imu.begin());
   if (i > 0 && t_ns - imu[i - 1].t_ns < imu[i].t_ns - t_ns) return i - 1;
@@ -165,8 +229,7 @@ size_t NearestImuIndex(const std::vector<ImuSample>& imu, int64_t t_ns) {
 }
 
 // Rotation body(j0) <- body(t) by integrating the gyro (zero bias) from
-// sample j0 to t_ns; also the mean over [t(j0), t(j0) + window] of the
-// specific force rotated into body(j0).
+// sample j0 to t_ns.
 Quaterniond IntegrateGyro(const std::vector<ImuSample>& imu, size_t j0, int64_t t_ns) {
   Quaterniond q = Quaterniond::Identity();
   size_t j = j0;
@@ -178,6 +241,8 @@ Quaterniond IntegrateGyro(const std::vector<ImuSample>& imu, size_t j0, int64_t 
   return q.normalized();
 }
 
+// Mean over [t(j0), t(j0) + window] of the specific force rotated into
+// body(j0) by the gyro (zero bias).
 Vector3d MeanSpecificForce(const std::vector<ImuSample>& imu, size_t j0, double window_s) {
   Quaterniond q = Quaterniond::Identity();
   Vector3d sum = imu[j0].accel_mps2;
@@ -248,8 +313,9 @@ Start Initialise(const Flight& flight, const std::vector<Fix>& fixes, const Fusi
   size_t f0 = 0;
   while (f0 < fixes.size() && fixes[f0].t_ns < imu.front().t_ns - tolerance_ns) ++f0;
   if (f0 == fixes.size() || fixes[f0].t_ns > imu.back().t_ns) {
-    throw InputError(gnss_file, 0, "no GNSS fix inside the IMU time span [" + Sec(imu.front().t_ns) + ", " +
-                                       Sec(imu.back().t_ns) + "]");
+    throw InputError(
+        gnss_file, 0,
+        "no GNSS fix inside the IMU time span [" + Sec(imu.front().t_ns) + ", " + Sec(imu.back().t_ns) + "]");
   }
   const int64_t max_delay_ns = static_cast<int64_t>(o.init.max_yaw_delay_s * 1e9);
 
@@ -267,13 +333,14 @@ Start Initialise(const Flight& flight, const std::vector<Fix>& fixes, const Fusi
     } else if (track.found) {
       yaw = track;
       report->init_attitude_source = "gravity + GNSS track";
-      Warn(report, std::string(flight.HasHeading() && o.gnss.use_heading ? "no heading at the start"
-                                                                          : "no heading") +
-                       ": yaw initialised from GNSS track at " + Sec(track.t_ns));
+      Warn(report,
+           std::string(flight.HasHeading() && o.gnss.use_heading ? "no heading at the start" : "no heading") +
+               ": yaw initialised from GNSS track at " + Sec(track.t_ns));
     } else {
-      throw InputError(gnss_file, 0,
-                       "cannot initialise the yaw: no dual-antenna heading and the GNSS track never reaches " +
-                           std::to_string(o.init.min_track_speed_mps) + " m/s");
+      throw InputError(
+          gnss_file, 0,
+          "cannot initialise the yaw: no dual-antenna heading and the GNSS track never reaches " +
+              Num(o.init.min_track_speed_mps, 1) + " m/s");
     }
   }
   if (yaw.t_ns - fixes[f0].t_ns > max_delay_ns) {
@@ -294,7 +361,7 @@ Start Initialise(const Flight& flight, const std::vector<Fix>& fixes, const Fusi
   const Vector3d f = MeanSpecificForce(imu, j0, o.init.gravity_window_s);
   const double g_norm = f.norm();
   if (g_norm < 4.9 || g_norm > 14.7) {
-    Warn(report, "mean specific force at the start is " + std::to_string(g_norm) +
+    Warn(report, "mean specific force at the start is " + Num(g_norm, 2) +
                      " m/s^2, far from gravity: roll and pitch may be wrong");
   }
   const double roll = std::atan2(f.y(), f.z());
@@ -318,13 +385,14 @@ Start Initialise(const Flight& flight, const std::vector<Fix>& fixes, const Fusi
   if (fb < fixes.size() && fixes[fb].t_ns - a.t_ns <= 3 * vb_ns) {
     const double dt = Seconds(fixes[fb].t_ns - a.t_ns);
     st.x.v_in_world = (fixes[fb].antenna_in_world - a.antenna_in_world) / dt;
-    sigma_v = std::hypot(o.init.velocity_sigma_mps, std::hypot(a.sigma_m.norm(), fixes[fb].sigma_m.norm()) / dt);
+    sigma_v =
+        std::hypot(o.init.velocity_sigma_mps, std::hypot(a.sigma_m.norm(), fixes[fb].sigma_m.norm()) / dt);
   } else {
-    Warn(report, "no second GNSS fix within " + std::to_string(3 * o.init.velocity_baseline_s) +
+    Warn(report, "no second GNSS fix within " + Num(3 * o.init.velocity_baseline_s, 2) +
                      " s of the first: initial velocity unknown (0 +- 10 m/s)");
   }
-  st.x.p_in_world =
-      a.antenna_in_world - st.x.world_from_body * flight.gnss.lever_arm_m - Seconds(a.t_ns - t0) * st.x.v_in_world;
+  st.x.p_in_world = a.antenna_in_world - st.x.world_from_body * flight.gnss.lever_arm_m -
+                    Seconds(a.t_ns - t0) * st.x.v_in_world;
 
   const double srp = o.init.roll_pitch_sigma_deg * kDegToRad;
   st.p.diagonal().segment<3>(kTheta) << srp * srp, srp * srp, sigma_yaw * sigma_yaw;
@@ -366,7 +434,7 @@ class GnssUpdater {
       ++report_->gating_resets;
       Warn(report_, "GNSS gating reset at " + Sec(fix.t_ns) + ": " + std::to_string(position_streak_) +
                         " consecutive fixes rejected, the filter was re-anchored (innovation " +
-                        std::to_string(y.norm()) + " m)");
+                        Num(y.norm(), 3) + " m)");
       position_streak_ = 0;
     } else {
       if (position_streak_ == 1) streak_start_ns_ = fix.t_ns;
@@ -396,8 +464,7 @@ class GnssUpdater {
       ++report_->heading_used;
       ++report_->gating_resets;
       Warn(report_, "heading gating reset at " + Sec(fix.t_ns) + ": " + std::to_string(heading_streak_) +
-                        " consecutive headings rejected (innovation " + std::to_string(yy(0) / kDegToRad) +
-                        " deg)");
+                        " consecutive headings rejected (innovation " + Num(yy(0) / kDegToRad, 2) + " deg)");
       heading_streak_ = 0;
     } else {
       ++report_->heading_rejected;
@@ -415,9 +482,9 @@ class GnssUpdater {
 };
 
 StepNoise NoiseFor(const ImuNoise& n, const FusionOptions::Imu& o, double dt) {
-  return StepNoise::FromDensities(o.gyro_noise_scale * n.gyro_noise_density, o.accel_noise_scale * n.accel_noise_density,
-                                  o.gyro_random_walk_scale * n.gyro_random_walk,
-                                  o.accel_random_walk_scale * n.accel_random_walk, dt);
+  return StepNoise::FromDensities(
+      o.gyro_noise_scale * n.gyro_noise_density, o.accel_noise_scale * n.accel_noise_density,
+      o.gyro_random_walk_scale * n.gyro_random_walk, o.accel_random_walk_scale * n.accel_random_walk, dt);
 }
 
 FusedTrajectory::Sample ToSample(int64_t t_ns, const NavState& x) {
@@ -430,15 +497,23 @@ FusedTrajectory::Sample ToSample(int64_t t_ns, const NavState& x) {
 }
 
 FusedTrajectory::Node ToNode(int64_t t_ns, const NavState& x, const ErrorCovariance& before,
-                             const ErrorCovariance& after) {
+                             const ErrorCovariance& after, const Vector3d& floor_var_m2) {
   FusedTrajectory::Node n;
   n.t_ns = t_ns;
   n.covariance_before = before.topLeftCorner<6, 6>();
   n.covariance_after = after.topLeftCorner<6, 6>();
+  n.covariance_before.diagonal().tail<3>() += floor_var_m2;
+  n.covariance_after.diagonal().tail<3>() += floor_var_m2;
   n.velocity_sigma_mps = after.diagonal().segment<3>(kVel).cwiseMax(0.0).cwiseSqrt();
   n.gyro_bias_radps = x.gyro_bias_radps;
   n.accel_bias_mps2 = x.accel_bias_mps2;
   return n;
+}
+
+// Variance the reported position never drops below near a fix (see
+// FusionOptions::Gnss::correlated_error_fraction).
+Vector3d FloorVariance(const Fix& fix, const FusionOptions::Gnss& o) {
+  return (o.correlated_error_fraction * fix.reported_sigma_m).cwiseAbs2();
 }
 
 // Solves P x = b for a covariance P via a Cholesky factor of D P D with
@@ -481,38 +556,43 @@ FusedTrajectory FuseFlight(const Flight& flight, const LocalFrame& frame, const 
   const auto& frames = flight.cam.frames;
   if (!frames.empty()) {
     if (frames.front().t_ns < imu.front().t_ns) {
-      throw InputError(imu_file, 0, "no IMU samples before the first frame: the IMU starts at " +
-                                        Sec(imu.front().t_ns) + ", the first frame is at " +
-                                        Sec(frames.front().t_ns));
+      throw InputError(imu_file, 0,
+                       "no IMU samples before the first frame: the IMU starts at " + Sec(imu.front().t_ns) +
+                           ", the first frame is at " + Sec(frames.front().t_ns));
     }
     if (frames.back().t_ns > imu.back().t_ns) {
-      throw InputError(imu_file, 0, "no IMU samples after the last frame: the IMU ends at " + Sec(imu.back().t_ns) +
-                                        ", the last frame is at " + Sec(frames.back().t_ns));
+      throw InputError(imu_file, 0,
+                       "no IMU samples after the last frame: the IMU ends at " + Sec(imu.back().t_ns) +
+                           ", the last frame is at " + Sec(frames.back().t_ns));
     }
   }
   const std::vector<Fix> fixes = PrepareFixes(flight, frame, options, gnss_file, report);
   for (const TimeGap& g : report->gnss_gaps) {
-    Warn(report, "GNSS gap of " + std::to_string(g.duration_s()) + " s from " + Sec(g.begin_t_ns) +
-                     ": coasting on the IMU");
+    Warn(report,
+         "GNSS gap of " + Num(g.duration_s(), 2) + " s from " + Sec(g.begin_t_ns) + ": coasting on the IMU");
   }
 
   const Start start = Initialise(flight, fixes, options, gnss_file, report);
   const size_t j0 = start.imu_index;
   if (!frames.empty() && frames.front().t_ns < imu[j0].t_ns) {
-    throw InputError(gnss_file, 0, "the filter can only start at " + Sec(imu[j0].t_ns) +
-                                       " (first usable GNSS fix and yaw), after the first frame at " +
-                                       Sec(frames.front().t_ns));
+    throw InputError(gnss_file, 0,
+                     "the filter can only start at " + Sec(imu[j0].t_ns) +
+                         " (first usable GNSS fix and yaw), after the first frame at " +
+                         Sec(frames.front().t_ns));
   }
   if (flight.radar && !flight.radar->scans.empty() &&
-      (flight.radar->scans.front().t_ns < imu[j0].t_ns || flight.radar->scans.back().t_ns > imu.back().t_ns)) {
+      (flight.radar->scans.front().t_ns < imu[j0].t_ns ||
+       flight.radar->scans.back().t_ns > imu.back().t_ns)) {
     Warn(report, "some radar scans lie outside the fused time range [" + Sec(imu[j0].t_ns) + ", " +
                      Sec(imu.back().t_ns) + "]: they have no prior pose");
   }
 
-  const double g = options.imu.gravity_mps2 > 0 ? options.imu.gravity_mps2
-                                                  : NormalGravity(frame.origin().lat_deg, frame.origin().height_m);
+  const double g = options.imu.gravity_mps2 > 0
+                       ? options.imu.gravity_mps2
+                       : NormalGravity(frame.origin().lat_deg, frame.origin().height_m);
   const Vector3d gravity_in_world(0, 0, -g);
   const int64_t node_ns = static_cast<int64_t>(options.max_node_interval_s * 1e9);
+  const int64_t block_ns = static_cast<int64_t>(options.covariance_interval_s * 1e9);
   const int64_t imu_gap_ns = static_cast<int64_t>(options.imu.gap_s * 1e9);
   const size_t n = imu.size() - j0;  // states
   report->imu_samples = static_cast<int>(n);
@@ -524,70 +604,83 @@ FusedTrajectory FuseFlight(const Flight& flight, const LocalFrame& frame, const 
 
   // ---------------------------------------------------------------- forward
   Timer timer;
-  std::vector<NavState> forward(n);
+  std::vector<FusedTrajectory::Sample> samples(n);
   std::vector<ForwardNode> nodes;
   nodes.reserve(static_cast<size_t>((imu.back().t_ns - imu[j0].t_ns) / std::max<int64_t>(node_ns, 1)) +
                 fixes.size() + 2);
   NavState x = start.x;
   ErrorCovariance p = start.p;
-  forward[0] = x;
+  samples[0] = ToSample(imu[j0].t_ns, x);
+  Vector3d floor_var = FloorVariance(fixes[start.fix_index], options.gnss);
   {
-    ForwardNode first;
+    ForwardNode& first = nodes.emplace_back();
     first.imu_index = j0;
     first.x_pred = first.x_upd = x;
-    first.p_pred = first.p_upd = p;
-    nodes.push_back(first);
+    first.p_pred.Pack(p);
+    first.p_upd.Pack(p);
+    first.floor_var_m2 = floor_var;
   }
   GnssUpdater updater(flight, options, report);
   size_t next_fix = start.fix_index + 1;
-  Transition step, since_node = Transition::Identity();
-  int64_t t_node = imu[j0].t_ns;
+  Transition step, block = Transition::Identity();
+  int64_t t_node = imu[j0].t_ns, t_block = imu[j0].t_ns;
   for (size_t j = j0; j + 1 < imu.size(); ++j) {
     const ImuSample& a = imu[j];
     const ImuSample& b = imu[j + 1];
     const int64_t dt_ns = b.t_ns - a.t_ns;
     if (dt_ns > imu_gap_ns) report->imu_gaps.push_back({a.t_ns, b.t_ns});
     PropagateImu(a, b, gravity_in_world, &x, &step);
-    step.PropagateCovariance(&p);
-    NoiseFor(flight.imu.noise, options.imu, Seconds(dt_ns)).AddTo(&p);
-    since_node = step.After(since_node);
+    block = step.After(block);
     const bool last = j + 2 == imu.size();
     const int64_t boundary = last ? b.t_ns + dt_ns / 2 : b.t_ns + (imu[j + 2].t_ns - b.t_ns) / 2;
     const bool measurement = next_fix < fixes.size() && fixes[next_fix].t_ns <= boundary;
-    if (measurement || last || b.t_ns - t_node >= node_ns) {
+    const bool is_node = measurement || last || b.t_ns - t_node >= node_ns;
+    if (is_node || b.t_ns - t_block >= block_ns) {
+      // Covariance block (see FusionOptions::covariance_interval_s).
+      block.PropagateCovariance(&p);
+      NoiseFor(flight.imu.noise, options.imu, Seconds(b.t_ns - t_block)).AddTo(&p);
+      block = Transition::Identity();
+      t_block = b.t_ns;
+    }
+    if (is_node) {
       ForwardNode& node = nodes.emplace_back();
       node.imu_index = j + 1;
       node.x_pred = x;
-      node.p_pred = p;
-      node.phi = since_node;
+      node.p_pred.Pack(p);
       const Vector3d gyro_unbiased = b.gyro_radps - x.gyro_bias_radps;
+      if (measurement) floor_var.setZero();
+      int fused = 0;
       for (; next_fix < fixes.size() && fixes[next_fix].t_ns <= boundary; ++next_fix) {
         updater.Update(fixes[next_fix], next_fix, start.heading_fix_index, b.t_ns, gyro_unbiased, &x, &p);
+        floor_var += FloorVariance(fixes[next_fix], options.gnss);
+        ++fused;
       }
+      if (fused > 1) floor_var /= fused;
       node.x_upd = x;
-      node.p_upd = p;
-      since_node = Transition::Identity();
+      node.p_upd.Pack(p);
+      node.floor_var_m2 = floor_var;
       t_node = b.t_ns;
     }
-    forward[j + 1 - j0] = x;
+    samples[j + 1 - j0] = ToSample(b.t_ns, x);
   }
   report->gnss_outside += static_cast<int>(fixes.size() - next_fix);
   report->nodes = static_cast<int>(nodes.size());
   report->forward_seconds = timer.ElapsedSeconds();
   for (const TimeGap& gap : report->imu_gaps) {
-    Warn(report, "IMU gap of " + std::to_string(gap.duration_s()) + " s from " + Sec(gap.begin_t_ns));
+    Warn(report, "IMU gap of " + Num(gap.duration_s(), 3) + " s from " + Sec(gap.begin_t_ns));
   }
   if (fixes.back().t_ns < imu.back().t_ns - static_cast<int64_t>(options.gnss.gap_s * 1e9)) {
     Warn(report, "the last GNSS fix is at " + Sec(fixes.back().t_ns) + ": coasting on the IMU to " +
                      Sec(imu.back().t_ns));
   }
 
-  std::vector<FusedTrajectory::Sample> samples(n);
   std::vector<FusedTrajectory::Node> out_nodes(nodes.size());
+  ErrorCovariance pa, pb;
   if (options.online) {
-    for (size_t i = 0; i < n; ++i) samples[i] = ToSample(imu[j0 + i].t_ns, forward[i]);
     for (size_t k = 0; k < nodes.size(); ++k) {
-      out_nodes[k] = ToNode(imu[nodes[k].imu_index].t_ns, nodes[k].x_upd, nodes[k].p_pred, nodes[k].p_upd);
+      nodes[k].p_pred.Unpack(&pb);
+      nodes[k].p_upd.Unpack(&pa);
+      out_nodes[k] = ToNode(imu[nodes[k].imu_index].t_ns, nodes[k].x_upd, pb, pa, nodes[k].floor_var_m2);
     }
     report->smoothed = false;
     return FusedTrajectory(std::move(samples), std::move(out_nodes), false);
@@ -596,47 +689,71 @@ FusedTrajectory FuseFlight(const Flight& flight, const LocalFrame& frame, const 
   // ---------------------------------------------------------------- backward
   timer.Restart();
   size_t max_len = 0;
-  for (size_t k = 1; k < nodes.size(); ++k) max_len = std::max(max_len, nodes[k].imu_index - nodes[k - 1].imu_index);
+  for (size_t k = 1; k < nodes.size(); ++k) {
+    max_len = std::max(max_len, nodes[k].imu_index - nodes[k - 1].imu_index);
+  }
   std::vector<Transition> phis(max_len);
   std::vector<StepNoise> noises(max_len);
   std::vector<ErrorVector> mus(max_len + 1);
 
   NavState xs_next = nodes.back().x_upd;
-  ErrorCovariance ps_next = nodes.back().p_upd;
-  samples[n - 1] = ToSample(imu.back().t_ns, xs_next);
-  out_nodes.back() = ToNode(imu.back().t_ns, xs_next, ps_next, ps_next);
+  ErrorCovariance ps_next;
+  nodes.back().p_upd.Unpack(&ps_next);
+  out_nodes.back() = ToNode(imu.back().t_ns, xs_next, ps_next, ps_next, nodes.back().floor_var_m2);
   for (size_t k = nodes.size() - 1; k-- > 0;) {
     const ForwardNode& na = nodes[k];
     const ForwardNode& nb = nodes[k + 1];
     const size_t ja = na.imu_index;
     const size_t len = nb.imu_index - ja;
-    const CovarianceSolver solver(nb.p_pred);
+    na.p_upd.Unpack(&pa);
+    nb.p_pred.Unpack(&pb);
+    const CovarianceSolver solver(pb);
+    // Re-linearise the interval exactly as the forward pass did (same
+    // states, same IMU samples, same arithmetic) and compose its transition.
+    // The same covariance blocks too: their noise enters at their ends.
+    Transition phi_ab = Transition::Identity();
+    NavState fwd = na.x_upd;
+    int64_t t_block_b = imu[ja].t_ns;
     for (size_t i = 0; i < len; ++i) {
-      NavState tmp = forward[ja + i - j0];
-      PropagateImu(imu[ja + i], imu[ja + i + 1], gravity_in_world, &tmp, &phis[i]);
-      noises[i] = NoiseFor(flight.imu.noise, options.imu, Seconds(imu[ja + i + 1].t_ns - imu[ja + i].t_ns));
+      const FusedTrajectory::Sample& sf = samples[ja + i - j0];
+      fwd.world_from_body = sf.world_from_body;
+      fwd.p_in_world = sf.p_in_world;
+      fwd.v_in_world = sf.v_in_world;
+      ImuTransition(imu[ja + i], imu[ja + i + 1], fwd, &phis[i]);
+      phi_ab = phis[i].After(phi_ab);
+      const int64_t t_end = imu[ja + i + 1].t_ns;
+      if (i + 1 == len || t_end - t_block_b >= block_ns) {
+        noises[i] = NoiseFor(flight.imu.noise, options.imu, Seconds(t_end - t_block_b));
+        t_block_b = t_end;
+      } else {
+        noises[i] = StepNoise();
+      }
     }
     mus[len] = solver.Solve(StateDifference(xs_next, nb.x_pred));
     for (size_t i = len; i-- > 0;) mus[i] = phis[i].ApplyTransposed(mus[i + 1]);
-    ErrorVector d = na.p_upd * mus[0];
+    ErrorVector d = pa * mus[0];
     NavState xs = na.x_upd;
     InjectError(d, &xs);
     samples[ja - j0] = ToSample(imu[ja].t_ns, xs);
     for (size_t i = 0; i + 1 < len; ++i) {
       d = phis[i].Apply(d) + noises[i].Apply(mus[i + 1]);
-      NavState s = forward[ja + i + 1 - j0];
-      InjectError(d, &s);
-      samples[ja + i + 1 - j0] = ToSample(imu[ja + i + 1].t_ns, s);
+      FusedTrajectory::Sample& sf = samples[ja + i + 1 - j0];
+      fwd.world_from_body = sf.world_from_body;
+      fwd.p_in_world = sf.p_in_world;
+      fwd.v_in_world = sf.v_in_world;
+      InjectError(d, &fwd);
+      sf = ToSample(sf.t_ns, fwd);
     }
     // RTS covariance: C' = P_{b|a}^-1 Phi P_a, P_a^s = P_a + C (P_b^s - P_{b|a}) C'.
-    ErrorCovariance phi_pa = na.p_upd;
-    nb.phi.LeftMultiply(&phi_pa);
+    ErrorCovariance phi_pa = pa;
+    phi_ab.LeftMultiply(&phi_pa);
     const ErrorCovariance ct = solver.Solve(phi_pa);
-    ErrorCovariance ps = na.p_upd;
-    ps.noalias() += ct.transpose() * (ps_next - nb.p_pred) * ct;
-    ps_next = 0.5 * (ps + ps.transpose());
+    ps_next -= pb;
+    const ErrorCovariance dp_ct = ps_next.lazyProduct(ct);
+    pa.noalias() += ct.transpose().lazyProduct(dp_ct);
+    ps_next = 0.5 * (pa + pa.transpose());
     xs_next = xs;
-    out_nodes[k] = ToNode(imu[ja].t_ns, xs, ps_next, ps_next);
+    out_nodes[k] = ToNode(imu[ja].t_ns, xs, ps_next, ps_next, na.floor_var_m2);
   }
   report->smoothed = true;
   report->smoother_seconds = timer.ElapsedSeconds();
