@@ -2,7 +2,7 @@
 # + fused priors) and one executable for the module.
 add_library(orthofuse_sfm_test_scene STATIC sfm_test_scene.cc)
 target_include_directories(orthofuse_sfm_test_scene PUBLIC ${PROJECT_SOURCE_DIR}/tests)
-target_link_libraries(orthofuse_sfm_test_scene PUBLIC orthofuse::sfm orthofuse::sfm_synthetic orthofuse::sim
+target_link_libraries(orthofuse_sfm_test_scene PUBLIC orthofuse::sfm orthofuse::sim
   orthofuse::fusion)
 
 orthofuse_add_test(sfm_test
@@ -10,3 +10,8 @@ orthofuse_add_test(sfm_test
        reconstruction_io_test.cc reconstruction_test.cc sensor_priors_test.cc terrain_prior_test.cc
        track_builder_test.cc triangulation_test.cc
   DEPS orthofuse_sfm_test_scene orthofuse::sfm Ceres::ceres)
+
+# The `orthofuse sfm` command, run as a program.
+orthofuse_add_test(sfm_cli_test SRCS cmd_sfm_test.cc DEPS orthofuse::sim orthofuse::util)
+target_compile_definitions(sfm_cli_test PRIVATE ORTHOFUSE_BIN="$<TARGET_FILE:orthofuse>")
+add_dependencies(sfm_cli_test orthofuse)

@@ -14,4 +14,4 @@ target_link_libraries(terrain_bench PRIVATE orthofuse::terrain orthofuse::sim)
 
 # SfM mapper + BA speed on synthetic observations (sfm module).
 add_executable(sfm_bench sfm_bench.cc)
-target_link_libraries(sfm_bench PRIVATE orthofuse::sfm orthofuse::sfm_synthetic orthofuse::sim orthofuse::fusion)
+target_link_libraries(sfm_bench PRIVATE orthofuse::sfm orthofuse::sim orthofuse::fusion)

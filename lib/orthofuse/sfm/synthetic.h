@@ -1,6 +1,6 @@
-// Synthetic keypoints and verified matches for SfM tests and benchmarks
-// (target orthofuse::sfm_synthetic, not part of the library proper), in the
-// spirit of COLMAP's scene/synthetic.h: no images are rendered; landmarks
+// Synthetic keypoints and verified matches for SfM tests, benchmarks and
+// `orthofuse sfm --synthetic-observations`, in the spirit of COLMAP's
+// scene/synthetic.h: no images are rendered; landmarks
 // are scattered on the ground, projected through the true camera poses with
 // the camera model, detected with some probability, perturbed by pixel
 // noise, and matched between overlapping frames with a fraction of wrong
