@@ -128,7 +128,9 @@ BundleAdjustmentConfig AllImages(const Reconstruction& rec) {
 TEST(BundleAdjust, ConvergesToTheTruthFromPerturbedPosesAndPoints) {
   Block b = MakeBlock(2, 8, 8.0, 500, 0.3, 1);
   PerturbAll(&b, 0.3, 0.3, 0.5, 2);
-  const BundleAdjustmentSummary s = BundleAdjust(AllImages(b.rec), {}, TerrainHeightFn(), &b.rec);
+  BundleAdjustmentOptions options;
+  options.gnss.sigma_scale = 1.0;  // these priors are exact and independent
+  const BundleAdjustmentSummary s = BundleAdjust(AllImages(b.rec), options, TerrainHeightFn(), &b.rec);
   EXPECT_TRUE(s.usable) << s.termination;
   EXPECT_EQ(s.num_variable_images, 16u);
   EXPECT_EQ(s.num_constant_images, 0u);

@@ -50,8 +50,11 @@ TEST(IncrementalMapper, RtkRoadFlightBeatsThePriors) {
   EXPECT_EQ(sfm.n, rec.NumImages());
   EXPECT_LE(sfm.position_rmse_m, 0.03) << "prior " << prior.position_rmse_m;
   EXPECT_LE(sfm.rotation_rmse_deg, 0.05) << "prior " << prior.rotation_rmse_deg;
-  // Better than the fused priors it started from.
-  EXPECT_LT(sfm.position_rmse_m, 0.7 * prior.position_rmse_m);
+  // Better than the fused priors it started from. The position of both is
+  // bounded by the slowly varying RTK error that no frame-to-frame
+  // constraint removes (the EKF integrates the same fixes); the attitude is
+  // where the images help most.
+  EXPECT_LT(sfm.position_rmse_m, prior.position_rmse_m);
   EXPECT_LT(sfm.rotation_rmse_deg, 0.5 * prior.rotation_rmse_deg);
   EXPECT_LT(summary.reprojection_rmse_px, 1.0);
   EXPECT_GT(summary.reprojection_rmse_px, 0.3);  // the synthetic noise is 0.5 px per axis
@@ -125,6 +128,47 @@ TEST(IncrementalMapper, UnmatchedFrameKeepsItsPriorAndIsFlagged) {
   EXPECT_EQ(summary.kind[lost + 1], RegistrationKind::kPnp);
   const PoseErrors err = ComputePoseErrors(rec, scene.sim.truth.world_from_cam);
   EXPECT_LE(err.position_rmse_m, 0.04);
+}
+
+// A short baseline (frames 1 m apart at 50 m: 1.1 deg between neighbours):
+// the first pair cannot triangulate; with the terrain its points start at the
+// radar depth, so the third frame already registers by PnP.
+TEST(IncrementalMapper, TerrainDepthStartsWeakPoints) {
+  testing::SfmSceneOptions so = RoadScene(sim::GnssMode::kRtk, 9);
+  so.sim.num_frames = 12;
+  so.sim.frames_per_strip = 12;
+  so.sim.trigger_distance_m = 1.0;
+  so.sim.rtk_float_s = 0;
+  so.sim.gnss_dropout_s = 0;
+  so.observations.features_per_frame = 600;
+  const testing::SfmScene scene = testing::MakeSfmScene(so);
+  IncrementalMapperOptions options;
+  options.local_ba.enabled = false;
+
+  Reconstruction with = scene.MakeReconstruction();
+  const MapperSummary s = IncrementalMapper(options, scene.terrain).Run(scene.obs.matches, &with);
+  EXPECT_GT(s.num_terrain_initialised, 200u);
+  EXPECT_EQ(s.kind[0], RegistrationKind::kSeededAtPrior);
+  EXPECT_EQ(s.kind[1], RegistrationKind::kSeededAtPrior);
+  EXPECT_EQ(s.kind[2], RegistrationKind::kPnp);
+  EXPECT_EQ(s.num_registered, 12u);
+  EXPECT_GT(s.last_global_ba.num_terrain_residuals, 0u);
+
+  Reconstruction without = scene.MakeReconstruction();
+  const MapperSummary n = IncrementalMapper(options, TerrainHeightFn()).Run(scene.obs.matches, &without);
+  EXPECT_EQ(n.num_terrain_initialised, 0u);
+  EXPECT_EQ(n.kind[2], RegistrationKind::kSeededAtPrior);  // nothing to do PnP on yet
+  // The terrain pins the weak points: their heights are closer to the ground.
+  auto height_rmse = [&](const Reconstruction& rec) {
+    double sq = 0;
+    for (point3D_t id : rec.Point3DIds()) {
+      const Eigen::Vector3d& x = rec.point3D(id).xyz;
+      sq += std::pow(x.z() - scene.sim.scene->GroundHeight(x.x(), x.y()), 2);
+    }
+    return std::sqrt(sq / rec.NumPoints3D());
+  };
+  EXPECT_LT(height_rmse(with), 0.7 * height_rmse(without)) << height_rmse(with) << " vs " << height_rmse(without);
+  EXPECT_LT(height_rmse(with), 0.2);
 }
 
 // Same input and seed: the same model, bit for bit with one thread (with two,

@@ -89,7 +89,11 @@ struct BundleAdjustmentOptions {
 
   struct Gnss {
     bool enabled = true;             // GNSS antenna position priors
-    double sigma_scale = 1.0;        // x the prior's sigma, > 0
+    // x the prior's sigma, > 0. GNSS errors are correlated over tens of
+    // seconds (many frames) but enter as independent per frame; inflating
+    // them keeps the block from bending to follow their slow wander
+    // (simulated RTK road flights: 0.039 -> 0.031 deg rotation RMSE at 2).
+    double sigma_scale = 2.0;
   } gnss;
 
   struct Attitude {

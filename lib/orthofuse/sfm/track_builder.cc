@@ -4,7 +4,6 @@
 #include <iterator>
 #include <numeric>
 #include <sstream>
-#include <unordered_map>
 
 #include "orthofuse/util/error.h"
 
@@ -157,28 +156,31 @@ TrackSet BuildTracks(const std::vector<size_t>& num_keypoints, const std::vector
   // 2. Split the conflicting components: constrained greedy union over their
   // edges by increasing distance; a set keeps the sorted list of its images.
   if (options.split_conflicts && result.num_conflicting_components > 0) {
-    std::vector<Edge> conflict_edges;
-    for (const Edge& e : edges) {
-      if (conflicting[uf.Find(e.a)]) conflict_edges.push_back(e);
-    }
-    std::stable_sort(conflict_edges.begin(), conflict_edges.end(),
-                     [](const Edge& x, const Edge& y) { return x.distance < y.distance; });
+    // Local ids 0..m-1 for the nodes of conflicting components.
     std::vector<uint32_t> nodes;
     for (uint32_t r = 0; r < num_nodes; ++r) {
       if (conflicting[r]) nodes.insert(nodes.end(), grouped.begin() + root_count[r], grouped.begin() + root_count[r + 1]);
     }
     std::sort(nodes.begin(), nodes.end());
-    UnionFind split(num_nodes);
-    // Images of each set, indexed by the set's root node.
-    std::unordered_map<uint32_t, std::vector<image_t>> set_images;
-    set_images.reserve(nodes.size());
-    for (uint32_t n : nodes) set_images[n] = {node_image[n]};
+    std::vector<uint32_t> local(num_nodes, 0);
+    for (uint32_t i = 0; i < nodes.size(); ++i) local[nodes[i]] = i;
+    std::vector<Edge> conflict_edges;  // in local ids
+    for (const Edge& e : edges) {
+      if (conflicting[uf.Find(e.a)]) conflict_edges.push_back({local[e.a], local[e.b], e.distance});
+    }
+    std::sort(conflict_edges.begin(), conflict_edges.end(), [](const Edge& x, const Edge& y) {
+      return x.distance != y.distance ? x.distance < y.distance : (x.a != y.a ? x.a < y.a : x.b < y.b);
+    });
+    UnionFind split(nodes.size());
+    // Sorted images of each set, indexed by the set's root.
+    std::vector<std::vector<image_t>> set_images(nodes.size());
+    for (uint32_t i = 0; i < nodes.size(); ++i) set_images[i] = {node_image[nodes[i]]};
     std::vector<image_t> merged;
     for (const Edge& e : conflict_edges) {
       const uint32_t ra = split.Find(e.a), rb = split.Find(e.b);
       if (ra == rb) continue;
-      std::vector<image_t>& ia = set_images[ra];
-      std::vector<image_t>& ib = set_images[rb];
+      const std::vector<image_t>& ia = set_images[ra];
+      const std::vector<image_t>& ib = set_images[rb];
       merged.clear();
       std::merge(ia.begin(), ia.end(), ib.begin(), ib.end(), std::back_inserter(merged));
       if (std::adjacent_find(merged.begin(), merged.end()) != merged.end()) {
@@ -186,13 +188,12 @@ TrackSet BuildTracks(const std::vector<size_t>& num_keypoints, const std::vector
         continue;
       }
       const uint32_t root = split.Union(ra, rb);
-      const uint32_t other = root == ra ? rb : ra;
       set_images[root].swap(merged);
-      set_images.erase(other);
+      std::vector<image_t>().swap(set_images[root == ra ? rb : ra]);
     }
-    std::vector<std::pair<uint32_t, uint32_t>> split_by_root;
+    std::vector<std::pair<uint32_t, uint32_t>> split_by_root;  // (root, local id): local ids keep node order
     split_by_root.reserve(nodes.size());
-    for (uint32_t n : nodes) split_by_root.push_back({split.Find(n), n});
+    for (uint32_t i = 0; i < nodes.size(); ++i) split_by_root.push_back({split.Find(i), i});
     std::sort(split_by_root.begin(), split_by_root.end());
     for (size_t i = 0; i < split_by_root.size();) {
       size_t j = i;
@@ -200,7 +201,7 @@ TrackSet BuildTracks(const std::vector<size_t>& num_keypoints, const std::vector
       if (static_cast<int>(j - i) >= options.min_track_length) {
         std::vector<TrackElement> t;
         t.reserve(j - i);
-        for (size_t k = i; k < j; ++k) t.push_back(element(split_by_root[k].second));
+        for (size_t k = i; k < j; ++k) t.push_back(element(nodes[split_by_root[k].second]));
         components.push_back(std::move(t));
         ++result.num_split_tracks;
       }
