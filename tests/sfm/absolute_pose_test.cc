@@ -65,7 +65,8 @@ TEST(EstimateAbsolutePose, RecoversThePoseFromAnOffPriorWithOutliers) {
   const AbsolutePoseResult r =
       EstimateAbsolutePose(s.normalized, s.points, Perturb(s.cam_from_world, 3.0, 1.0), focal, {}, &rng);
   ASSERT_TRUE(r.success);
-  EXPECT_THAT(r.cam_from_world.Inverse(), orthofuse::testing::PoseNear(s.cam_from_world.Inverse(), 1e-6, 1e-6));
+  EXPECT_THAT(r.cam_from_world.Inverse(),
+              orthofuse::testing::PoseNear(s.cam_from_world.Inverse(), 1e-6, 1e-6));
   // The inliers are exactly the clean correspondences (outliers land far away).
   size_t wrong = 0, clean = 0;
   for (size_t i = 0; i < s.points.size(); ++i) {
@@ -86,7 +87,8 @@ TEST(EstimateAbsolutePose, NoisyObservationsGiveAnAccuratePose) {
       EstimateAbsolutePose(s.normalized, s.points, Perturb(s.cam_from_world, 1.5, 0.3), focal, {}, &rng);
   ASSERT_TRUE(r.success);
   // 0.5 px noise, 600 points: centimetres and hundredths of a degree.
-  EXPECT_THAT(r.cam_from_world.Inverse(), orthofuse::testing::PoseNear(s.cam_from_world.Inverse(), 0.03, 0.01));
+  EXPECT_THAT(r.cam_from_world.Inverse(),
+              orthofuse::testing::PoseNear(s.cam_from_world.Inverse(), 0.03, 0.01));
   EXPECT_GT(r.inlier_rmse_px, 0.4);
   EXPECT_LT(r.inlier_rmse_px, 1.0);
 }

@@ -40,7 +40,8 @@ struct Block {
   std::vector<Eigen::Vector3d> truth_points;  // by point id - 1
 };
 
-Block MakeBlock(int strips, int per_strip, double baseline_m, int num_points, double noise_px, uint64_t seed) {
+Block MakeBlock(int strips, int per_strip, double baseline_m, int num_points, double noise_px,
+                uint64_t seed) {
   std::mt19937_64 rng(seed);
   std::normal_distribution<double> noise(0, noise_px);
   std::uniform_real_distribution<double> u(0, 1);
@@ -59,8 +60,9 @@ Block MakeBlock(int strips, int per_strip, double baseline_m, int num_points, do
     for (int k = 0; k < per_strip; ++k) {
       const double x = baseline_m * k, y = 25.0 * s;
       const double yaw = (s % 2 ? M_PI : 0.0) + 0.02 * (u(rng) - 0.5);
-      const Eigen::Quaterniond world_from_body(Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()) *
-                                               Eigen::AngleAxisd(0.03 * (u(rng) - 0.5), Eigen::Vector3d::UnitX()));
+      const Eigen::Quaterniond world_from_body(
+          Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()) *
+          Eigen::AngleAxisd(0.03 * (u(rng) - 0.5), Eigen::Vector3d::UnitX()));
       const Rigid3d world_from_body_pose(world_from_body, Eigen::Vector3d(x, y, Ground(x, y) + 50.0));
       const Rigid3d world_from_cam = world_from_body_pose * cam.body_from_cam;
       Image im;
@@ -90,7 +92,8 @@ Block MakeBlock(int strips, int per_strip, double baseline_m, int num_points, do
     std::vector<Eigen::Vector2d> pixels;
     for (image_t i = 0; i < b.rec.NumImages(); ++i) {
       Eigen::Vector2d px;
-      if (!ProjectToImage(cam.model, b.truth_cam_from_world[i], X, &px) || !cam.model.InImage(px, 2)) continue;
+      if (!ProjectToImage(cam.model, b.truth_cam_from_world[i], X, &px) || !cam.model.InImage(px, 2))
+        continue;
       Image& im = b.rec.image(i);
       Point2D p;
       p.xy = px + Eigen::Vector2d(noise(rng), noise(rng));
@@ -145,7 +148,8 @@ TEST(BundleAdjust, ConvergesToTheTruthFromPerturbedPosesAndPoints) {
                 orthofuse::testing::PoseNear(b.truth_cam_from_world[i].Inverse(), 0.01, 0.01));
   }
   double sq = 0;
-  for (point3D_t id : b.rec.Point3DIds()) sq += (b.rec.point3D(id).xyz - b.truth_points[id - 1]).squaredNorm();
+  for (point3D_t id : b.rec.Point3DIds())
+    sq += (b.rec.point3D(id).xyz - b.truth_points[id - 1]).squaredNorm();
   EXPECT_LT(std::sqrt(sq / b.rec.NumPoints3D()), 0.03);
   // 0.3 px per axis: RMSE of the 2D residual ~0.42 px less the fitted dof.
   EXPECT_GT(s.reprojection_rmse_px, 0.2);
@@ -232,9 +236,11 @@ TEST(BundleAdjust, LocalWindowHoldsTheOutsideImagesConstant) {
   EXPECT_EQ(s.num_variable_images, 4u);
   EXPECT_GT(s.num_constant_images, 0u);  // the frames 2-5 that share points with 6-9
   EXPECT_LE(s.num_constant_images, 6u);
-  for (image_t id = 0; id < 6; ++id) EXPECT_EQ(b.rec.image(id).cam_from_world.translation, before[id].translation);
+  for (image_t id = 0; id < 6; ++id)
+    EXPECT_EQ(b.rec.image(id).cam_from_world.translation, before[id].translation);
   for (image_t id = 6; id < 10; ++id) {
-    EXPECT_THAT(b.rec.image(id).world_from_cam(), orthofuse::testing::PoseNear(b.truth_cam_from_world[id].Inverse(), 0.03, 0.03));
+    EXPECT_THAT(b.rec.image(id).world_from_cam(),
+                orthofuse::testing::PoseNear(b.truth_cam_from_world[id].Inverse(), 0.03, 0.03));
   }
   // Restricting to a subset of points: only their observations enter.
   BundleAdjustmentConfig subset = config;
@@ -305,7 +311,8 @@ TEST(BundleAdjust, TerrainConstrainsWeaklyTriangulatedPoints) {
   const BundleAdjustmentSummary s = BundleAdjust(config, options, terrain, &b.rec);
   EXPECT_EQ(s.num_terrain_residuals, b.rec.NumPoints3D());  // all are weak (< 1 deg)
   double sq = 0;
-  for (point3D_t id : b.rec.Point3DIds()) sq += std::pow(b.rec.point3D(id).xyz.z() - b.truth_points[id - 1].z(), 2);
+  for (point3D_t id : b.rec.Point3DIds())
+    sq += std::pow(b.rec.point3D(id).xyz.z() - b.truth_points[id - 1].z(), 2);
   EXPECT_LT(std::sqrt(sq / b.rec.NumPoints3D()), 0.03);
   EXPECT_LT(s.terrain_residual_rms_m, 0.03);
   EXPECT_LT(MaxTriangulationAngleDeg(b.rec, b.rec.point3D(1)), 2.0);

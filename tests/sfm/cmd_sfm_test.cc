@@ -1,7 +1,6 @@
 // `orthofuse sfm` as a user runs it, on a small simulated flight.
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
-
 #include <sys/wait.h>
 
 #include <array>

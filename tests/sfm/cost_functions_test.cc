@@ -44,7 +44,8 @@ Geometry RandomGeometry(std::mt19937_64* rng) {
   Geometry s;
   const Eigen::Quaterniond nadir(Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitX()));
   const Eigen::Quaterniond yaw(Eigen::AngleAxisd(M_PI * u(*rng), Eigen::Vector3d::UnitZ()));
-  const Eigen::Quaterniond tilt(Eigen::AngleAxisd(0.05 * u(*rng), Eigen::Vector3d(u(*rng), u(*rng), 0).normalized()));
+  const Eigen::Quaterniond tilt(
+      Eigen::AngleAxisd(0.05 * u(*rng), Eigen::Vector3d(u(*rng), u(*rng), 0).normalized()));
   const Eigen::Vector3d center(100 * u(*rng), 100 * u(*rng), 60 + 5 * u(*rng));
   const Rigid3d world_from_cam((yaw * tilt * nadir).normalized(), center);
   s.cam_from_world = world_from_cam.Inverse();
@@ -97,9 +98,10 @@ TEST(ReprojectionErrorCostFunctor, EqualsTheCameraModelAndGradientsCheck) {
     EXPECT_NEAR(r[0], -0.7 / 2.0, 1e-7);
     EXPECT_NEAR(r[1], 1.3 / 2.0, 1e-7);
     std::unique_ptr<ceres::CostFunction> cost(ReprojectionErrorCostFunctor::Create(cam, observed, 2.0));
-    ExpectGradientsMatch(*cost, {s.cam_from_world.rotation.coeffs().data(), s.cam_from_world.translation.data(),
-                                 s.point.data()},
-                         {true, false, false});
+    ExpectGradientsMatch(
+        *cost,
+        {s.cam_from_world.rotation.coeffs().data(), s.cam_from_world.translation.data(), s.point.data()},
+        {true, false, false});
   }
 }
 
@@ -124,11 +126,13 @@ TEST(ReprojectionErrorCostFunction, MatchesTheAutodiffFunctor) {
     EXPECT_NEAR(ra[1], rb[1], 1e-9);
     const int sizes[3] = {8, 6, 6};
     for (int b = 0; b < 3; ++b) {
-      for (int k = 0; k < sizes[b]; ++k) EXPECT_NEAR(Ja[b][k], Jb[b][k], 1e-7 * (1 + std::abs(Jb[b][k]))) << b << " " << k;
+      for (int k = 0; k < sizes[b]; ++k)
+        EXPECT_NEAR(Ja[b][k], Jb[b][k], 1e-7 * (1 + std::abs(Jb[b][k]))) << b << " " << k;
     }
-    ExpectGradientsMatch(*analytic, {s.cam_from_world.rotation.coeffs().data(), s.cam_from_world.translation.data(),
-                                     s.point.data()},
-                         {true, false, false});
+    ExpectGradientsMatch(
+        *analytic,
+        {s.cam_from_world.rotation.coeffs().data(), s.cam_from_world.translation.data(), s.point.data()},
+        {true, false, false});
     // Jacobians may be requested for some blocks only.
     double* partial[3] = {nullptr, nullptr, Ja[2]};
     ASSERT_TRUE(analytic->Evaluate(params, ra, partial));
@@ -160,8 +164,9 @@ TEST(ReprojectionErrorWithIntrinsicsCostFunctor, ExactValueAndGradients) {
     Geometry s = RandomGeometry(&rng);
     std::unique_ptr<ceres::CostFunction> cost(
         ReprojectionErrorWithIntrinsicsCostFunctor::Create(Eigen::Vector2d(960, 540), 1.0));
-    ExpectGradientsMatch(*cost, {s.cam_from_world.rotation.coeffs().data(), s.cam_from_world.translation.data(),
-                                 s.point.data(), intrinsics},
+    ExpectGradientsMatch(*cost,
+                         {s.cam_from_world.rotation.coeffs().data(), s.cam_from_world.translation.data(),
+                          s.point.data(), intrinsics},
                          {true, false, false, false});
   }
 }
@@ -204,7 +209,8 @@ TEST(GnssPositionPriorCostFunctor, Gradients) {
     Geometry s = RandomGeometry(&rng);
     std::unique_ptr<ceres::CostFunction> cost(
         GnssPositionPriorCostFunctor::Create(Eigen::Vector3d(0.1, -0.05, 0.2), s.point, cov));
-    ExpectGradientsMatch(*cost, {s.cam_from_world.rotation.coeffs().data(), s.cam_from_world.translation.data()},
+    ExpectGradientsMatch(*cost,
+                         {s.cam_from_world.rotation.coeffs().data(), s.cam_from_world.translation.data()},
                          {true, false});
   }
 }
@@ -237,7 +243,8 @@ TEST(AttitudePriorCostFunctor, Gradients) {
   for (int i = 0; i < 10; ++i) {
     const Eigen::Quaterniond prior = RandomRotation(&rng);
     Eigen::Quaterniond estimate =
-        (Eigen::Quaterniond(Eigen::AngleAxisd(0.03, Eigen::Vector3d(1, 2, 3).normalized())) * prior).conjugate();
+        (Eigen::Quaterniond(Eigen::AngleAxisd(0.03, Eigen::Vector3d(1, 2, 3).normalized())) * prior)
+            .conjugate();
     std::unique_ptr<ceres::CostFunction> cost(AttitudePriorCostFunctor::Create(prior, cov));
     ExpectGradientsMatch(*cost, {estimate.coeffs().data()}, {true});
   }

@@ -63,7 +63,8 @@ TEST(IncrementalMapper, RtkRoadFlightBeatsThePriors) {
   for (image_t id : summary.no_gnss_prior) {
     EXPECT_TRUE(rec.image(id).registered);
     EXPECT_TRUE(rec.image(id).flags & kFlagNoGnssPrior);
-    EXPECT_THAT(rec.image(id).world_from_cam(), orthofuse::testing::PoseNear(scene.sim.truth.world_from_cam[id], 0.05, 0.1));
+    EXPECT_THAT(rec.image(id).world_from_cam(),
+                orthofuse::testing::PoseNear(scene.sim.truth.world_from_cam[id], 0.05, 0.1));
   }
   EXPECT_GT(summary.num_points3D, 5000u);
   EXPECT_GT(summary.mean_track_length, 3.0);
@@ -107,9 +108,10 @@ TEST(IncrementalMapper, UnmatchedFrameKeepsItsPriorAndIsFlagged) {
   testing::SfmScene scene = testing::MakeSfmScene(so);
   const uint32_t lost = 12;
   auto& m = scene.obs.matches;
-  m.erase(std::remove_if(m.begin(), m.end(),
-                         [&](const matching::PairMatches& p) { return p.frame_a == lost || p.frame_b == lost; }),
-          m.end());
+  m.erase(
+      std::remove_if(m.begin(), m.end(),
+                     [&](const matching::PairMatches& p) { return p.frame_a == lost || p.frame_b == lost; }),
+      m.end());
   Reconstruction rec = scene.MakeReconstruction();
   IncrementalMapperOptions options;
   options.local_ba.interval_images = 4;
@@ -122,7 +124,8 @@ TEST(IncrementalMapper, UnmatchedFrameKeepsItsPriorAndIsFlagged) {
   const Image& im = rec.image(lost);
   EXPECT_FALSE(im.registered);
   EXPECT_TRUE(im.flags & kFlagNotRegistered);
-  EXPECT_THAT(im.world_from_cam(), orthofuse::testing::PoseNear(scene.camera_priors[lost].world_from_x, 1e-9, 1e-9));
+  EXPECT_THAT(im.world_from_cam(),
+              orthofuse::testing::PoseNear(scene.camera_priors[lost].world_from_x, 1e-9, 1e-9));
   EXPECT_EQ(im.num_points3D(), 0u);
   // The frames after it are registered by PnP (through the frames around the gap).
   EXPECT_EQ(summary.kind[lost + 1], RegistrationKind::kPnp);
@@ -167,7 +170,8 @@ TEST(IncrementalMapper, TerrainDepthStartsWeakPoints) {
     }
     return std::sqrt(sq / rec.NumPoints3D());
   };
-  EXPECT_LT(height_rmse(with), 0.7 * height_rmse(without)) << height_rmse(with) << " vs " << height_rmse(without);
+  EXPECT_LT(height_rmse(with), 0.7 * height_rmse(without))
+      << height_rmse(with) << " vs " << height_rmse(without);
   EXPECT_LT(height_rmse(with), 0.2);
 }
 
@@ -189,11 +193,15 @@ TEST(IncrementalMapper, SameSeedSameResult) {
     ASSERT_EQ(a.NumPoints3D(), b.NumPoints3D());
     ASSERT_GT(a.NumPoints3D(), 1000u);
     for (image_t id = 0; id < a.NumImages(); ++id) {
-      EXPECT_LE((a.image(id).cam_from_world.translation - b.image(id).cam_from_world.translation).norm(), tol);
-      EXPECT_LE((a.image(id).cam_from_world.rotation.coeffs() - b.image(id).cam_from_world.rotation.coeffs()).norm(), tol);
+      EXPECT_LE((a.image(id).cam_from_world.translation - b.image(id).cam_from_world.translation).norm(),
+                tol);
+      EXPECT_LE((a.image(id).cam_from_world.rotation.coeffs() - b.image(id).cam_from_world.rotation.coeffs())
+                    .norm(),
+                tol);
     }
     double max_diff = 0;
-    for (point3D_t id : a.Point3DIds()) max_diff = std::max(max_diff, (a.point3D(id).xyz - b.point3D(id).xyz).norm());
+    for (point3D_t id : a.Point3DIds())
+      max_diff = std::max(max_diff, (a.point3D(id).xyz - b.point3D(id).xyz).norm());
     EXPECT_LE(max_diff, tol) << threads << " threads";
   }
 }

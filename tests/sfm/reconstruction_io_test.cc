@@ -102,7 +102,8 @@ TEST(WriteColmapText, CamerasImagesPointsInColmapConventions) {
   EXPECT_THAT(points[0], ::testing::StartsWith("1 1.000000 2.000000 -40.000000 10 20 30 "));
   EXPECT_THAT(points[0], ::testing::EndsWith(" 1 1 2 1"));  // (IMAGE_ID, POINT2D_IDX) pairs
   EXPECT_THAT(points[1], ::testing::EndsWith(" 1 2 2 0"));
-  EXPECT_THAT(ReadTextFile(dir + "/points3D.txt"), ::testing::HasSubstr("# Number of points: 2, mean track length: 2"));
+  EXPECT_THAT(ReadTextFile(dir + "/points3D.txt"),
+              ::testing::HasSubstr("# Number of points: 2, mean track length: 2"));
 }
 
 TEST(WritePointsPly, BinaryLittleEndianDoubles) {

@@ -57,7 +57,8 @@ TEST(Reconstruction, ObservationsKeepTracksAndCountsConsistent) {
 TEST(Reconstruction, ReprojectionErrors) {
   Reconstruction rec = ThreeImages();
   // X = (0.5, 0, 10): in image i at x = (0.5 - i) / 10 * 500 + 319.5.
-  for (image_t i = 0; i < 3; ++i) rec.image(i).points2D[0].xy = Eigen::Vector2d((0.5 - i) * 50 + 319.5, 239.5);
+  for (image_t i = 0; i < 3; ++i)
+    rec.image(i).points2D[0].xy = Eigen::Vector2d((0.5 - i) * 50 + 319.5, 239.5);
   rec.image(2).points2D[0].xy.y() += 3.0;  // 3 px off
   const point3D_t id = rec.AddPoint3D({0.5, 0, 10}, {{0, 0}, {1, 0}, {2, 0}});
   double e = 0;

@@ -15,9 +15,9 @@ SfmScene MakeSfmScene(const SfmSceneOptions& options) {
   s.sim = sim::Simulate(options.sim);
   s.frame = std::make_unique<LocalFrame>(s.sim.flight.Origin());
   const sim::Scene* scene = s.sim.scene.get();
-  s.obs = SynthesizeObservations(s.sim.flight.cam.model, s.sim.truth.world_from_cam,
-                                 [scene](double x, double y) { return scene->GroundHeight(x, y); },
-                                 options.observations);
+  s.obs = SynthesizeObservations(
+      s.sim.flight.cam.model, s.sim.truth.world_from_cam,
+      [scene](double x, double y) { return scene->GroundHeight(x, y); }, options.observations);
   fusion::FusionOptions fo;
   fusion::FusionReport report;
   const fusion::FusedTrajectory traj = fusion::FuseFlight(s.sim.flight, *s.frame, fo, &report);

@@ -19,7 +19,7 @@ namespace sfm {
 namespace testing {
 
 struct SfmSceneOptions {
-  sim::SimOptions sim;                  // radar off by default (not needed here)
+  sim::SimOptions sim;  // radar off by default (not needed here)
   SyntheticObservationOptions observations;
   SfmSceneOptions() { sim.radar = false; }
 };
@@ -40,14 +40,15 @@ SfmScene MakeSfmScene(const SfmSceneOptions& options);
 // Errors of the registered images of `rec` against the truth camera poses.
 struct PoseErrors {
   size_t n = 0;
-  double position_rmse_m = 0;   // no alignment (the model is georeferenced)
+  double position_rmse_m = 0;  // no alignment (the model is georeferenced)
   double rotation_rmse_deg = 0;
   double max_position_m = 0;
   double max_rotation_deg = 0;
 };
 PoseErrors ComputePoseErrors(const Reconstruction& rec, const std::vector<Rigid3d>& truth_world_from_cam);
 // The same for a list of poses (e.g. the priors), all frames.
-PoseErrors ComputePoseErrors(const std::vector<Rigid3d>& world_from_cam, const std::vector<Rigid3d>& truth_world_from_cam);
+PoseErrors ComputePoseErrors(const std::vector<Rigid3d>& world_from_cam,
+                             const std::vector<Rigid3d>& truth_world_from_cam);
 // Camera centre RMSE after the best-fit similarity (Umeyama, PAMI 13(4),
 // 1991) of the registered images' centres onto the truth.
 double AlignedPositionRmse(const Reconstruction& rec, const std::vector<Rigid3d>& truth_world_from_cam);

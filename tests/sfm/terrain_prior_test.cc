@@ -22,10 +22,12 @@ TEST(TerrainPrior, PlaneAndGradient) {
 }
 
 TEST(TerrainPrior, IntersectsRaysWithTheTerrain) {
-  const TerrainHeightFn hills = [](double x, double y) { return 12.0 + 4.0 * std::sin(0.05 * x) * std::cos(0.03 * y); };
+  const TerrainHeightFn hills = [](double x, double y) {
+    return 12.0 + 4.0 * std::sin(0.05 * x) * std::cos(0.03 * y);
+  };
   const Eigen::Vector3d origin(5, -3, 70);
-  for (const Eigen::Vector3d& dir : {Eigen::Vector3d(0, 0, -1), Eigen::Vector3d(0.4, -0.2, -1),
-                                     Eigen::Vector3d(-3, 1, -5)}) {
+  for (const Eigen::Vector3d& dir :
+       {Eigen::Vector3d(0, 0, -1), Eigen::Vector3d(0.4, -0.2, -1), Eigen::Vector3d(-3, 1, -5)}) {
     Eigen::Vector3d hit;
     ASSERT_TRUE(IntersectTerrain(hills, origin, dir, 1000, &hit));
     EXPECT_NEAR(hit.z(), hills(hit.x(), hit.y()), 1e-6);
@@ -36,7 +38,8 @@ TEST(TerrainPrior, IntersectsRaysWithTheTerrain) {
   Eigen::Vector3d hit;
   EXPECT_FALSE(IntersectTerrain(hills, origin, Eigen::Vector3d(1, 0, 0.1), 1000, &hit));  // upward
   EXPECT_FALSE(IntersectTerrain(hills, origin, Eigen::Vector3d(0, 0, -1), 20, &hit));     // out of range
-  EXPECT_FALSE(IntersectTerrain(hills, Eigen::Vector3d(0, 0, 5), Eigen::Vector3d(0, 0, -1), 1000, &hit));  // below
+  EXPECT_FALSE(
+      IntersectTerrain(hills, Eigen::Vector3d(0, 0, 5), Eigen::Vector3d(0, 0, -1), 1000, &hit));  // below
   const TerrainHeightFn unknown = [](double, double) { return std::nan(""); };
   EXPECT_FALSE(IntersectTerrain(unknown, origin, Eigen::Vector3d(0, 0, -1), 1000, &hit));
 }

@@ -66,8 +66,8 @@ Observations ObtainObservations(const Flight& flight, const std::string& synthet
   options.features_per_frame = features;
   const sim::Scene* scene = truth.scene.get();
   sfm::SyntheticObservations s = sfm::SynthesizeObservations(
-      flight.cam.model, truth.truth.world_from_cam, [scene](double x, double y) { return scene->GroundHeight(x, y); },
-      options);
+      flight.cam.model, truth.truth.world_from_cam,
+      [scene](double x, double y) { return scene->GroundHeight(x, y); }, options);
   obs.features = std::move(s.features);
   obs.matches = std::move(s.matches);
   obs.source = "synthetic keypoints and matches from " + synthetic_truth_dir + " (" +
@@ -79,14 +79,15 @@ Observations ObtainObservations(const Flight& flight, const std::string& synthet
 }  // namespace
 
 int RunSfm(int argc, char** argv) {
-  ArgParser p("orthofuse sfm FLIGHT OUT [options]",
-              "Reconstructs the flight by sequential incremental SfM: every frame starts from its fused\n"
-              "GNSS/IMU pose, is refined by PnP-RANSAC on the points of the frames before it, new points are\n"
-              "triangulated (weak ones on the radar DTM), local bundle adjustment runs over a sliding window\n"
-              "and a global one at the end, with GNSS antenna and attitude priors (the result is in the\n"
-              "flight's ENU world frame, no alignment needed). Writes OUT/trajectory.txt (TUM, camera to\n"
-              "world, every frame: unregistered ones keep their prior), OUT/sparse/{cameras,images,points3D}.txt\n"
-              "(COLMAP text), OUT/points.ply and OUT/summary.json.");
+  ArgParser p(
+      "orthofuse sfm FLIGHT OUT [options]",
+      "Reconstructs the flight by sequential incremental SfM: every frame starts from its fused\n"
+      "GNSS/IMU pose, is refined by PnP-RANSAC on the points of the frames before it, new points are\n"
+      "triangulated (weak ones on the radar DTM), local bundle adjustment runs over a sliding window\n"
+      "and a global one at the end, with GNSS antenna and attitude priors (the result is in the\n"
+      "flight's ENU world frame, no alignment needed). Writes OUT/trajectory.txt (TUM, camera to\n"
+      "world, every frame: unregistered ones keep their prior), OUT/sparse/{cameras,images,points3D}.txt\n"
+      "(COLMAP text), OUT/points.ply and OUT/summary.json.");
   p.Positional("FLIGHT", "flight folder (docs: flight_format.md)");
   p.Positional("OUT", "output folder (created if missing)");
   p.Option("--synthetic-observations", "TRUTH",

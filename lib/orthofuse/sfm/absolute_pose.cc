@@ -23,16 +23,17 @@ Eigen::Matrix3d Skew(const Eigen::Vector3d& v) {
 void ApplyUpdate(const Eigen::Matrix<double, 6, 1>& delta, Rigid3d* cam_from_world) {
   const Eigen::Vector3d omega = delta.head<3>();
   const double angle = omega.norm();
-  const Eigen::Quaterniond dq =
-      angle > 1e-15 ? Eigen::Quaterniond(Eigen::AngleAxisd(angle, omega / angle)) : Eigen::Quaterniond::Identity();
+  const Eigen::Quaterniond dq = angle > 1e-15 ? Eigen::Quaterniond(Eigen::AngleAxisd(angle, omega / angle))
+                                              : Eigen::Quaterniond::Identity();
   cam_from_world->rotation = (dq * cam_from_world->rotation).normalized();
   cam_from_world->translation = dq * cam_from_world->translation + delta.tail<3>();
 }
 
 // Accumulates the normal equations of one correspondence: p_c = R X + t,
 // r = p_c.xy / p_c.z - x, with d p_c = -[p_c]x omega + dt. False if behind.
-bool Accumulate(const Rigid3d& cam_from_world, const Eigen::Vector3d& X, const Eigen::Vector2d& x, double weight,
-                Eigen::Matrix<double, 6, 6>* H, Eigen::Matrix<double, 6, 1>* g, double* sq_error) {
+bool Accumulate(const Rigid3d& cam_from_world, const Eigen::Vector3d& X, const Eigen::Vector2d& x,
+                double weight, Eigen::Matrix<double, 6, 6>* H, Eigen::Matrix<double, 6, 1>* g,
+                double* sq_error) {
   const Eigen::Vector3d pc = cam_from_world * X;
   if (pc.z() <= 1e-6) return false;
   const double iz = 1.0 / pc.z();
@@ -76,14 +77,22 @@ size_t CountInliers(const std::vector<Eigen::Vector2d>& xs, const std::vector<Ei
 
 std::string AbsolutePoseOptions::Validate() const {
   std::ostringstream e;
-  if (!(max_error_px > 0)) e << "max_error_px must be > 0";
-  else if (min_num_inliers < 3) e << "min_num_inliers must be >= 3";
-  else if (!(min_inlier_ratio >= 0 && min_inlier_ratio <= 1)) e << "min_inlier_ratio must be in [0, 1]";
-  else if (min_num_trials < 1) e << "min_num_trials must be >= 1";
-  else if (max_num_trials < min_num_trials) e << "max_num_trials must be >= min_num_trials";
-  else if (!(confidence > 0 && confidence < 1)) e << "confidence must be in (0, 1)";
-  else if (gauss_newton_iterations < 1) e << "gauss_newton_iterations must be >= 1";
-  else if (refine_iterations < 0) e << "refine_iterations must be >= 0";
+  if (!(max_error_px > 0))
+    e << "max_error_px must be > 0";
+  else if (min_num_inliers < 3)
+    e << "min_num_inliers must be >= 3";
+  else if (!(min_inlier_ratio >= 0 && min_inlier_ratio <= 1))
+    e << "min_inlier_ratio must be in [0, 1]";
+  else if (min_num_trials < 1)
+    e << "min_num_trials must be >= 1";
+  else if (max_num_trials < min_num_trials)
+    e << "max_num_trials must be >= min_num_trials";
+  else if (!(confidence > 0 && confidence < 1))
+    e << "confidence must be in (0, 1)";
+  else if (gauss_newton_iterations < 1)
+    e << "gauss_newton_iterations must be >= 1";
+  else if (refine_iterations < 0)
+    e << "refine_iterations must be >= 0";
   return e.str();
 }
 
@@ -111,8 +120,9 @@ bool RefineAbsolutePose(const std::vector<Eigen::Vector2d>& xs, const std::vecto
   return true;
 }
 
-AbsolutePoseResult EstimateAbsolutePose(const std::vector<Eigen::Vector2d>& xs, const std::vector<Eigen::Vector3d>& Xs,
-                                        const Rigid3d& prior, double focal_px, const AbsolutePoseOptions& options,
+AbsolutePoseResult EstimateAbsolutePose(const std::vector<Eigen::Vector2d>& xs,
+                                        const std::vector<Eigen::Vector3d>& Xs, const Rigid3d& prior,
+                                        double focal_px, const AbsolutePoseOptions& options,
                                         std::mt19937_64* rng) {
   const std::string problem = options.Validate();
   if (!problem.empty()) throw OptionsError("AbsolutePoseOptions: " + problem);
@@ -136,8 +146,10 @@ AbsolutePoseResult EstimateAbsolutePose(const std::vector<Eigen::Vector2d>& xs, 
   for (; trial < max_trials; ++trial) {
     size_t s[3];
     s[0] = pick(*rng);
-    do s[1] = pick(*rng); while (s[1] == s[0]);
-    do s[2] = pick(*rng); while (s[2] == s[0] || s[2] == s[1]);
+    do s[1] = pick(*rng);
+    while (s[1] == s[0]);
+    do s[2] = pick(*rng);
+    while (s[2] == s[0] || s[2] == s[1]);
     if ((xs[s[0]] - xs[s[1]]).norm() < min_separation || (xs[s[0]] - xs[s[2]]).norm() < min_separation ||
         (xs[s[1]] - xs[s[2]]).norm() < min_separation) {
       continue;
@@ -154,13 +166,16 @@ AbsolutePoseResult EstimateAbsolutePose(const std::vector<Eigen::Vector2d>& xs, 
       // samples from exploding (they then fail the residual check below).
       H.diagonal().array() += 1e-12 * std::max(1.0, H.diagonal().maxCoeff());
       const Eigen::Matrix<double, 6, 1> delta = -H.ldlt().solve(g);
-      if (!delta.allFinite()) ok = false;
-      else ApplyUpdate(delta, &pose);
+      if (!delta.allFinite())
+        ok = false;
+      else
+        ApplyUpdate(delta, &pose);
     }
     if (!ok) continue;
     // The sample itself must be fitted.
     bool fitted = true;
-    for (size_t k = 0; k < 3; ++k) fitted = fitted && SquaredError(pose, Xs[s[k]], xs[s[k]]) < 0.01 * sq_threshold;
+    for (size_t k = 0; k < 3; ++k)
+      fitted = fitted && SquaredError(pose, Xs[s[k]], xs[s[k]]) < 0.01 * sq_threshold;
     if (!fitted) continue;
     double sum = 0;
     const size_t inliers = CountInliers(xs, Xs, pose, sq_threshold, nullptr, &sum);

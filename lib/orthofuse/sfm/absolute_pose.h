@@ -28,25 +28,25 @@ namespace orthofuse {
 namespace sfm {
 
 struct AbsolutePoseOptions {
-  double max_error_px = 3.0;      // inlier threshold on the reprojection error, px, > 0
-  int min_num_inliers = 12;       // success needs at least this many inliers, >= 3
-  double min_inlier_ratio = 0.2;  // ... and this fraction of the correspondences, [0, 1]
-  int min_num_trials = 10;        // RANSAC trials, >= 1
-  int max_num_trials = 300;       // >= min_num_trials
-  double confidence = 0.9999;     // of having drawn one all-inlier sample, (0, 1)
+  double max_error_px = 3.0;        // inlier threshold on the reprojection error, px, > 0
+  int min_num_inliers = 12;         // success needs at least this many inliers, >= 3
+  double min_inlier_ratio = 0.2;    // ... and this fraction of the correspondences, [0, 1]
+  int min_num_trials = 10;          // RANSAC trials, >= 1
+  int max_num_trials = 300;         // >= min_num_trials
+  double confidence = 0.9999;       // of having drawn one all-inlier sample, (0, 1)
   int gauss_newton_iterations = 8;  // per hypothesis, >= 1
-  int refine_iterations = 10;     // final IRLS Gauss-Newton iterations, >= 0
+  int refine_iterations = 10;       // final IRLS Gauss-Newton iterations, >= 0
 
   std::string Validate() const;
 };
 
 struct AbsolutePoseResult {
   bool success = false;
-  Rigid3d cam_from_world;        // the estimate (the prior when !success)
+  Rigid3d cam_from_world;         // the estimate (the prior when !success)
   std::vector<char> inlier_mask;  // per correspondence
   size_t num_inliers = 0;
   int num_trials = 0;
-  double inlier_rmse_px = 0;     // approx. (normalised error x focal)
+  double inlier_rmse_px = 0;  // approx. (normalised error x focal)
 };
 
 // points_normalized[i] (undistorted normalised image coordinates, x/z, y/z)

@@ -3,13 +3,12 @@
 #include <ceres/ceres.h>
 
 #include <algorithm>
-#include <cstdio>
-#include <cstdlib>
+#include <array>
 #include <cmath>
 #include <memory>
 #include <sstream>
-#include <unordered_set>
 #include <unordered_map>
+#include <unordered_set>
 #include <vector>
 
 #include "orthofuse/sfm/cost_functions.h"
@@ -24,10 +23,14 @@ constexpr double kDegPerRad = 180.0 / M_PI;
 
 std::unique_ptr<ceres::LossFunction> MakeLoss(LossKind kind, double scale) {
   switch (kind) {
-    case LossKind::kTrivial: return nullptr;
-    case LossKind::kHuber: return std::make_unique<ceres::HuberLoss>(scale);
-    case LossKind::kCauchy: return std::make_unique<ceres::CauchyLoss>(scale);
-    case LossKind::kSoftL1: return std::make_unique<ceres::SoftLOneLoss>(scale);
+    case LossKind::kTrivial:
+      return nullptr;
+    case LossKind::kHuber:
+      return std::make_unique<ceres::HuberLoss>(scale);
+    case LossKind::kCauchy:
+      return std::make_unique<ceres::CauchyLoss>(scale);
+    case LossKind::kSoftL1:
+      return std::make_unique<ceres::SoftLOneLoss>(scale);
   }
   return nullptr;
 }
@@ -35,10 +38,14 @@ std::unique_ptr<ceres::LossFunction> MakeLoss(LossKind kind, double scale) {
 ceres::LinearSolverType ChooseLinearSolver(const CeresSolverOptions& o, size_t num_variable_images) {
   using L = CeresSolverOptions::LinearSolver;
   switch (o.linear_solver) {
-    case L::kDenseSchur: return ceres::DENSE_SCHUR;
-    case L::kSparseSchur: return ceres::SPARSE_SCHUR;
-    case L::kIterativeSchur: return ceres::ITERATIVE_SCHUR;
-    case L::kAuto: break;
+    case L::kDenseSchur:
+      return ceres::DENSE_SCHUR;
+    case L::kSparseSchur:
+      return ceres::SPARSE_SCHUR;
+    case L::kIterativeSchur:
+      return ceres::ITERATIVE_SCHUR;
+    case L::kAuto:
+      break;
   }
   if (num_variable_images <= static_cast<size_t>(o.dense_schur_max_images)) return ceres::DENSE_SCHUR;
   if (ceres::IsSparseLinearAlgebraLibraryTypeAvailable(ceres::SUITE_SPARSE)) return ceres::SPARSE_SCHUR;
@@ -68,48 +75,71 @@ ceres::Solver::Options ToCeresOptions(const CeresSolverOptions& o, size_t num_va
 const char* LinearSolverName(CeresSolverOptions::LinearSolver solver) {
   using L = CeresSolverOptions::LinearSolver;
   switch (solver) {
-    case L::kAuto: return "auto";
-    case L::kDenseSchur: return "dense_schur";
-    case L::kSparseSchur: return "sparse_schur";
-    case L::kIterativeSchur: return "iterative_schur";
+    case L::kAuto:
+      return "auto";
+    case L::kDenseSchur:
+      return "dense_schur";
+    case L::kSparseSchur:
+      return "sparse_schur";
+    case L::kIterativeSchur:
+      return "iterative_schur";
   }
   return "unknown";
 }
 
 const char* LossKindName(LossKind kind) {
   switch (kind) {
-    case LossKind::kTrivial: return "trivial";
-    case LossKind::kHuber: return "huber";
-    case LossKind::kCauchy: return "cauchy";
-    case LossKind::kSoftL1: return "soft_l1";
+    case LossKind::kTrivial:
+      return "trivial";
+    case LossKind::kHuber:
+      return "huber";
+    case LossKind::kCauchy:
+      return "cauchy";
+    case LossKind::kSoftL1:
+      return "soft_l1";
   }
   return "unknown";
 }
 
 std::string CeresSolverOptions::Validate() const {
   std::ostringstream e;
-  if (dense_schur_max_images < 1) e << "dense_schur_max_images must be >= 1 (got " << dense_schur_max_images << ")";
-  else if (max_num_iterations < 1) e << "max_num_iterations must be >= 1 (got " << max_num_iterations << ")";
-  else if (!(function_tolerance > 0)) e << "function_tolerance must be > 0";
-  else if (!(gradient_tolerance > 0)) e << "gradient_tolerance must be > 0";
-  else if (!(parameter_tolerance > 0)) e << "parameter_tolerance must be > 0";
-  else if (!(max_solver_time_s >= 0)) e << "max_solver_time_s must be >= 0";
-  else if (num_threads < 1) e << "num_threads must be >= 1 (got " << num_threads << ")";
+  if (dense_schur_max_images < 1)
+    e << "dense_schur_max_images must be >= 1 (got " << dense_schur_max_images << ")";
+  else if (max_num_iterations < 1)
+    e << "max_num_iterations must be >= 1 (got " << max_num_iterations << ")";
+  else if (!(function_tolerance > 0))
+    e << "function_tolerance must be > 0";
+  else if (!(gradient_tolerance > 0))
+    e << "gradient_tolerance must be > 0";
+  else if (!(parameter_tolerance > 0))
+    e << "parameter_tolerance must be > 0";
+  else if (!(max_solver_time_s >= 0))
+    e << "max_solver_time_s must be >= 0";
+  else if (num_threads < 1)
+    e << "num_threads must be >= 1 (got " << num_threads << ")";
   return e.str();
 }
 
 std::string BundleAdjustmentOptions::Validate() const {
   std::ostringstream e;
-  if (!(reprojection.keypoint_sigma_px > 0)) e << "reprojection.keypoint_sigma_px must be > 0";
-  else if (!(reprojection.loss_scale_px > 0)) e << "reprojection.loss_scale_px must be > 0";
-  else if (!(gnss.sigma_scale > 0)) e << "gnss.sigma_scale must be > 0";
-  else if (!(attitude.sigma_scale > 0)) e << "attitude.sigma_scale must be > 0";
-  else if (!(attitude.min_sigma_deg >= 0)) e << "attitude.min_sigma_deg must be >= 0";
-  else if (!(terrain.sigma_m > 0)) e << "terrain.sigma_m must be > 0";
+  if (!(reprojection.keypoint_sigma_px > 0))
+    e << "reprojection.keypoint_sigma_px must be > 0";
+  else if (!(reprojection.loss_scale_px > 0))
+    e << "reprojection.loss_scale_px must be > 0";
+  else if (!(gnss.sigma_scale > 0))
+    e << "gnss.sigma_scale must be > 0";
+  else if (!(attitude.sigma_scale > 0))
+    e << "attitude.sigma_scale must be > 0";
+  else if (!(attitude.min_sigma_deg >= 0))
+    e << "attitude.min_sigma_deg must be >= 0";
+  else if (!(terrain.sigma_m > 0))
+    e << "terrain.sigma_m must be > 0";
   else if (!(terrain.max_triangulation_angle_deg > 0 && terrain.max_triangulation_angle_deg <= 180)) {
     e << "terrain.max_triangulation_angle_deg must be in (0, 180]";
-  } else if (!(terrain.loss_scale_sigmas > 0)) e << "terrain.loss_scale_sigmas must be > 0";
-  else if (!(terrain.gradient_step_m > 0)) e << "terrain.gradient_step_m must be > 0";
+  } else if (!(terrain.loss_scale_sigmas > 0))
+    e << "terrain.loss_scale_sigmas must be > 0";
+  else if (!(terrain.gradient_step_m > 0))
+    e << "terrain.gradient_step_m must be > 0";
   else {
     const std::string s = solver.Validate();
     if (!s.empty()) e << "solver." << s;
@@ -124,7 +154,8 @@ std::string BundleAdjustmentConfig::Validate(const Reconstruction& rec) const {
     if (!rec.image(id).registered) return "image " + std::to_string(id) + " is not registered";
   }
   for (image_t id : constant_poses_) {
-    if (!images_.count(id)) return "constant pose of image " + std::to_string(id) + " that is not in the config";
+    if (!images_.count(id))
+      return "constant pose of image " + std::to_string(id) + " that is not in the config";
   }
   return "";
 }
@@ -132,11 +163,12 @@ std::string BundleAdjustmentConfig::Validate(const Reconstruction& rec) const {
 std::string BundleAdjustmentSummary::Summary() const {
   std::ostringstream s;
   s.precision(4);
-  s << "BA: " << num_variable_images << " images (+" << num_constant_images << " const), " << num_variable_points
-    << " points, " << num_reprojection_residuals << " obs, " << num_gnss_priors << " gnss, " << num_attitude_priors
-    << " att, " << num_terrain_residuals << " terrain; " << iterations << " it, " << linear_solver << ", cost "
-    << initial_cost << " -> " << final_cost << ", rmse " << reprojection_rmse_px << " px, gnss rms "
-    << gnss_residual_rms_m << " m, att rms " << attitude_residual_rms_deg << " deg, " << seconds << " s";
+  s << "BA: " << num_variable_images << " images (+" << num_constant_images << " const), "
+    << num_variable_points << " points, " << num_reprojection_residuals << " obs, " << num_gnss_priors
+    << " gnss, " << num_attitude_priors << " att, " << num_terrain_residuals << " terrain; " << iterations
+    << " it, " << linear_solver << ", cost " << initial_cost << " -> " << final_cost << ", rmse "
+    << reprojection_rmse_px << " px, gnss rms " << gnss_residual_rms_m << " m, att rms "
+    << attitude_residual_rms_deg << " deg, " << seconds << " s";
   return s.str();
 }
 
@@ -145,7 +177,8 @@ double MaxTriangulationAngleDeg(const Reconstruction& rec, const Point3D& point)
   constexpr size_t kMaxRays = 12;
   Eigen::Vector3d rays[kMaxRays];
   size_t n = 0;
-  const size_t step = std::max<size_t>(1, point.track.size() / kMaxRays + (point.track.size() % kMaxRays ? 1 : 0));
+  const size_t step =
+      std::max<size_t>(1, point.track.size() / kMaxRays + (point.track.size() % kMaxRays ? 1 : 0));
   for (size_t i = 0; i < point.track.size() && n < kMaxRays; i += step) {
     const Image& im = rec.image(point.track[i].image_id);
     const Eigen::Vector3d r = point.xyz - im.ProjectionCenter();
@@ -159,8 +192,9 @@ double MaxTriangulationAngleDeg(const Reconstruction& rec, const Point3D& point)
   return std::acos(std::clamp(min_dot, -1.0, 1.0)) * kDegPerRad;
 }
 
-BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config, const BundleAdjustmentOptions& options,
-                                     const TerrainHeightFn& terrain, Reconstruction* rec) {
+BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config,
+                                     const BundleAdjustmentOptions& options, const TerrainHeightFn& terrain,
+                                     Reconstruction* rec) {
   ORTHOFUSE_CHECK(rec != nullptr, "null reconstruction");
   {
     const std::string p = options.Validate();
@@ -199,7 +233,7 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config, const
   std::unordered_map<point3D_t, size_t> point_index;
   pose_index.reserve(pose_ids.size());
   point_index.reserve(point_ids.size());
-  std::vector<double> poses(7 * pose_ids.size());   // per image: q (x, y, z, w), t
+  std::vector<double> poses(7 * pose_ids.size());  // per image: q (x, y, z, w), t
   std::vector<double> points(3 * point_ids.size());
   for (size_t i = 0; i < pose_ids.size(); ++i) {
     pose_index[pose_ids[i]] = i;
@@ -241,8 +275,10 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config, const
     if (!config.intrinsics.distortion) {
       for (int i = 4; i < 8; ++i) constant.push_back(i);
     }
-    if (!constant.empty()) intrinsics_manifold = std::make_unique<ceres::SubsetManifold>(kNumIntrinsics, constant);
-    for (size_t c = 0; c < rec->NumCameras(); ++c) IntrinsicsToParams(rec->cameras()[c].model, intrinsics[c].data());
+    if (!constant.empty())
+      intrinsics_manifold = std::make_unique<ceres::SubsetManifold>(kNumIntrinsics, constant);
+    for (size_t c = 0; c < rec->NumCameras(); ++c)
+      IntrinsicsToParams(rec->cameras()[c].model, intrinsics[c].data());
   }
 
   std::vector<char> pose_constant(pose_ids.size(), 0);
@@ -268,8 +304,9 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config, const
                                reprojection_loss.get(), q_of(pose), t_of(pose), x_of(pt),
                                intrinsics[im.camera_id - 1].data());
     } else {
-      problem.AddResidualBlock(ReprojectionErrorCostFunction::Create(rec->camera(im.camera_id).model, p2d.xy, sigma_px),
-                               reprojection_loss.get(), q_of(pose), t_of(pose), x_of(pt));
+      problem.AddResidualBlock(
+          ReprojectionErrorCostFunction::Create(rec->camera(im.camera_id).model, p2d.xy, sigma_px),
+          reprojection_loss.get(), q_of(pose), t_of(pose), x_of(pt));
     }
     ++summary.num_reprojection_residuals;
     point_used[pt] = 1;
@@ -311,9 +348,11 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config, const
     const Camera& cam = rec->camera(im.camera_id);
     if (options.gnss.enabled && im.prior.has_gnss) {
       const Eigen::Vector3d lever_in_cam = cam.body_from_cam.Inverse() * rec->gnss_lever_arm_in_body();
-      const Eigen::Matrix3d cov = im.prior.antenna_covariance * (options.gnss.sigma_scale * options.gnss.sigma_scale);
-      problem.AddResidualBlock(GnssPositionPriorCostFunctor::Create(lever_in_cam, im.prior.antenna_in_world, cov),
-                               nullptr, q_of(i), t_of(i));
+      const Eigen::Matrix3d cov =
+          im.prior.antenna_covariance * (options.gnss.sigma_scale * options.gnss.sigma_scale);
+      problem.AddResidualBlock(
+          GnssPositionPriorCostFunctor::Create(lever_in_cam, im.prior.antenna_in_world, cov), nullptr,
+          q_of(i), t_of(i));
       ++num_variable_with_gnss;
     }
     if (options.attitude.enabled && im.prior.has_pose) {
@@ -321,8 +360,8 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config, const
       const Eigen::Matrix3d cov = im.prior.covariance.topLeftCorner<3, 3>() *
                                       (options.attitude.sigma_scale * options.attitude.sigma_scale) +
                                   Eigen::Matrix3d::Identity() * (min_sigma * min_sigma);
-      problem.AddResidualBlock(AttitudePriorCostFunctor::Create(im.prior.world_from_cam.rotation, cov), nullptr,
-                               q_of(i));
+      problem.AddResidualBlock(AttitudePriorCostFunctor::Create(im.prior.world_from_cam.rotation, cov),
+                               nullptr, q_of(i));
       ++num_variable_with_attitude;
     }
   }
@@ -341,7 +380,8 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config, const
       }
       double h = 0;
       Eigen::Vector2d g;
-      if (!TerrainPlaneAt(terrain, point.xyz.x(), point.xyz.y(), options.terrain.gradient_step_m, &h, &g)) continue;
+      if (!TerrainPlaneAt(terrain, point.xyz.x(), point.xyz.y(), options.terrain.gradient_step_m, &h, &g))
+        continue;
       problem.AddResidualBlock(
           HeightAboveTerrainCostFunctor::Create(point.xyz.head<2>(), h, g, options.terrain.sigma_m),
           terrain_loss.get(), x_of(i));
@@ -357,7 +397,8 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config, const
   summary.num_variable_images = pose_ids.size() - num_constant;
   if (!config.constant_poses().empty()) {
     summary.gauge = "constant poses";
-  } else if (num_variable_with_gnss >= 3 || (num_variable_with_gnss >= 2 && num_variable_with_attitude >= 1)) {
+  } else if (num_variable_with_gnss >= 3 ||
+             (num_variable_with_gnss >= 2 && num_variable_with_attitude >= 1)) {
     summary.gauge = "priors";
   } else if (num_constant > 0) {
     summary.gauge = "constant poses";  // images outside a local window
@@ -384,7 +425,8 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config, const
     ordering->AddElementToGroup(t_of(i), 1);
   }
   for (auto& block : intrinsics) {
-    if (refine_intrinsics && problem.HasParameterBlock(block.data())) ordering->AddElementToGroup(block.data(), 1);
+    if (refine_intrinsics && problem.HasParameterBlock(block.data()))
+      ordering->AddElementToGroup(block.data(), 1);
   }
   solver_options.linear_solver_ordering = ordering;
   summary.linear_solver = ceres::LinearSolverTypeToString(solver_options.linear_solver_type);
@@ -442,7 +484,8 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config, const
       sum_gnss += (world_from_body * rec->gnss_lever_arm_in_body() - im.prior.antenna_in_world).squaredNorm();
     }
     if (options.attitude.enabled && im.prior.has_pose) {
-      const double a = RotationDistanceRad(world_from_cam.rotation, im.prior.world_from_cam.rotation) * kDegPerRad;
+      const double a =
+          RotationDistanceRad(world_from_cam.rotation, im.prior.world_from_cam.rotation) * kDegPerRad;
       sum_att += a * a;
     }
   }
@@ -460,7 +503,8 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config, const
   return summary;
 }
 
-std::vector<point3D_t> SelectPointsForBundleAdjustment(const Reconstruction& rec, const std::vector<image_t>& images,
+std::vector<point3D_t> SelectPointsForBundleAdjustment(const Reconstruction& rec,
+                                                       const std::vector<image_t>& images,
                                                        int min_observations_per_image) {
   std::unordered_map<image_t, int> count;
   for (image_t id : images) count[id] = 0;
@@ -515,8 +559,9 @@ size_t RefinePoints(const std::vector<point3D_t>& ids, const BundleAdjustmentOpt
 #pragma omp parallel for num_threads(num_threads) schedule(dynamic, 64)
   for (int i = 0; i < n; ++i) {
     Point3D& point = *points[i];
-    const bool weak = use_terrain && (options.terrain.max_triangulation_angle_deg >= 180 ||
-                                      MaxTriangulationAngleDeg(crec, point) < options.terrain.max_triangulation_angle_deg);
+    const bool weak =
+        use_terrain && (options.terrain.max_triangulation_angle_deg >= 180 ||
+                        MaxTriangulationAngleDeg(crec, point) < options.terrain.max_triangulation_angle_deg);
     for (int it = 0; it < iterations; ++it) {
       Eigen::Matrix3d H = Eigen::Matrix3d::Zero();
       Eigen::Vector3d g = Eigen::Vector3d::Zero();
@@ -527,10 +572,10 @@ size_t RefinePoints(const std::vector<point3D_t>& ids, const BundleAdjustmentOpt
           ok = false;
           break;
         }
-        const ReprojectionErrorCostFunction cost(crec.camera(im.camera_id).model, im.points2D[e.point2D_idx].xy,
-                                                 sigma_px);
-        const double* params[3] = {im.cam_from_world.rotation.coeffs().data(), im.cam_from_world.translation.data(),
-                                   point.xyz.data()};
+        const ReprojectionErrorCostFunction cost(crec.camera(im.camera_id).model,
+                                                 im.points2D[e.point2D_idx].xy, sigma_px);
+        const double* params[3] = {im.cam_from_world.rotation.coeffs().data(),
+                                   im.cam_from_world.translation.data(), point.xyz.data()};
         double r[2];
         double J[6];
         double* jac[3] = {nullptr, nullptr, J};
@@ -545,7 +590,8 @@ size_t RefinePoints(const std::vector<point3D_t>& ids, const BundleAdjustmentOpt
       if (weak) {
         double h = 0;
         Eigen::Vector2d grad;
-        if (TerrainPlaneAt(terrain, point.xyz.x(), point.xyz.y(), options.terrain.gradient_step_m, &h, &grad)) {
+        if (TerrainPlaneAt(terrain, point.xyz.x(), point.xyz.y(), options.terrain.gradient_step_m, &h,
+                           &grad)) {
           const double r = (point.xyz.z() - h) / options.terrain.sigma_m;
           const Eigen::Vector3d J = Eigen::Vector3d(-grad.x(), -grad.y(), 1.0) / options.terrain.sigma_m;
           const double w = weight(terrain_loss.get(), r * r);
@@ -554,7 +600,8 @@ size_t RefinePoints(const std::vector<point3D_t>& ids, const BundleAdjustmentOpt
         }
       }
       Eigen::LDLT<Eigen::Matrix3d> ldlt(H);
-      if (ldlt.info() != Eigen::Success || !(ldlt.vectorD().minCoeff() > 1e-12 * std::max(1.0, H.trace()))) break;
+      if (ldlt.info() != Eigen::Success || !(ldlt.vectorD().minCoeff() > 1e-12 * std::max(1.0, H.trace())))
+        break;
       const Eigen::Vector3d delta = -ldlt.solve(g);
       if (!delta.allFinite()) break;
       point.xyz += delta;

@@ -84,11 +84,11 @@ struct BundleAdjustmentOptions {
   struct Reprojection {
     double keypoint_sigma_px = 1.0;  // 1-sigma of a keypoint, px, > 0
     LossKind loss = LossKind::kHuber;
-    double loss_scale_px = 2.0;      // robust loss scale, px, > 0
+    double loss_scale_px = 2.0;  // robust loss scale, px, > 0
   } reprojection;
 
   struct Gnss {
-    bool enabled = true;             // GNSS antenna position priors
+    bool enabled = true;  // GNSS antenna position priors
     // x the prior's sigma, > 0. GNSS errors are correlated over tens of
     // seconds (many frames) but enter as independent per frame; inflating
     // them keeps the block from bending to follow their slow wander
@@ -97,24 +97,24 @@ struct BundleAdjustmentOptions {
   } gnss;
 
   struct Attitude {
-    bool enabled = true;             // fused attitude priors
+    bool enabled = true;  // fused attitude priors
     // The EKF attitude errors are correlated from frame to frame (and the
     // filter tends to be optimistic); the covariance is inflated:
     // Sigma = sigma_scale^2 Sigma_ekf + min_sigma^2 I.
-    double sigma_scale = 3.0;        // > 0
-    double min_sigma_deg = 0.02;     // deg, >= 0
+    double sigma_scale = 3.0;     // > 0
+    double min_sigma_deg = 0.02;  // deg, >= 0
   } attitude;
 
   struct Terrain {
-    bool enabled = true;             // height-above-terrain residuals (needs a terrain)
-    double sigma_m = 0.15;           // 1-sigma of the DTM height, m, > 0
+    bool enabled = true;    // height-above-terrain residuals (needs a terrain)
+    double sigma_m = 0.15;  // 1-sigma of the DTM height, m, > 0
     // Only points whose largest triangulation angle (between any two of their
     // rays) is below this get the residual: the terrain constrains the points
     // that the images constrain weakly. 180 applies it to every point.
     double max_triangulation_angle_deg = 6.0;  // deg, (0, 180]
-    LossKind loss = LossKind::kCauchy;  // non-ground points (trees, roofs) are outliers
-    double loss_scale_sigmas = 2.0;  // robust scale in units of sigma_m, > 0
-    double gradient_step_m = 1.0;    // central-difference step of the linearisation, m, > 0
+    LossKind loss = LossKind::kCauchy;         // non-ground points (trees, roofs) are outliers
+    double loss_scale_sigmas = 2.0;            // robust scale in units of sigma_m, > 0
+    double gradient_step_m = 1.0;              // central-difference step of the linearisation, m, > 0
   } terrain;
 
   CeresSolverOptions solver;
@@ -123,16 +123,16 @@ struct BundleAdjustmentOptions {
 };
 
 struct BundleAdjustmentSummary {
-  bool usable = false;               // Ceres returned a usable solution
-  std::string termination;           // Ceres' message
+  bool usable = false;      // Ceres returned a usable solution
+  std::string termination;  // Ceres' message
   int iterations = 0;
   double initial_cost = 0, final_cost = 0;  // 0.5 sum |r|^2 with robust losses
   double seconds = 0;
-  std::string linear_solver;         // the one used
-  std::string gauge;                 // "priors" or "constant poses"
+  std::string linear_solver;  // the one used
+  std::string gauge;          // "priors" or "constant poses"
 
   size_t num_variable_images = 0;
-  size_t num_constant_images = 0;    // in the config, or outside observations
+  size_t num_constant_images = 0;  // in the config, or outside observations
   size_t num_variable_points = 0;
   size_t num_constant_points = 0;
   size_t num_reprojection_residuals = 0;
@@ -144,9 +144,9 @@ struct BundleAdjustmentSummary {
 
   // After the solve, over the terms in the problem.
   double reprojection_rmse_px = 0;
-  double gnss_residual_rms_m = 0;      // |predicted - measured antenna|
+  double gnss_residual_rms_m = 0;        // |predicted - measured antenna|
   double attitude_residual_rms_deg = 0;  // angle between estimate and prior
-  double terrain_residual_rms_m = 0;   // |z - h(x, y)|
+  double terrain_residual_rms_m = 0;     // |z - h(x, y)|
 
   std::string Summary() const;  // one line
 };
@@ -155,8 +155,9 @@ struct BundleAdjustmentSummary {
 // Throws OptionsError if options.Validate() or config.Validate(*rec) fail, or
 // if the gauge would be free: no constant pose and fewer than two GNSS
 // priors (with attitude priors) or three (without) on variable images.
-BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config, const BundleAdjustmentOptions& options,
-                                     const TerrainHeightFn& terrain, Reconstruction* rec);
+BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config,
+                                     const BundleAdjustmentOptions& options, const TerrainHeightFn& terrain,
+                                     Reconstruction* rec);
 
 // A subset of the points seen by `images` that gives each image at least
 // min_observations_per_image observations where it has them: images are
@@ -165,7 +166,8 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config, const
 // on all points for a fraction of the cost (the structure has ~3 orders of
 // magnitude more unknowns than the poses); RefinePoints then moves the
 // remaining points to the adjusted poses.
-std::vector<point3D_t> SelectPointsForBundleAdjustment(const Reconstruction& rec, const std::vector<image_t>& images,
+std::vector<point3D_t> SelectPointsForBundleAdjustment(const Reconstruction& rec,
+                                                       const std::vector<image_t>& images,
                                                        int min_observations_per_image);
 
 // Structure-only adjustment: each point separately, poses and intrinsics

@@ -16,14 +16,14 @@ struct CeresSolverOptions {
   // SCHUR_JACOBI preconditioner when no sparse library is available.
   enum class LinearSolver { kAuto, kDenseSchur, kSparseSchur, kIterativeSchur };
   LinearSolver linear_solver = LinearSolver::kAuto;
-  int dense_schur_max_images = 150;    // images, >= 1
-  int max_num_iterations = 50;         // >= 1
-  double function_tolerance = 1e-6;    // relative cost change, > 0
-  double gradient_tolerance = 1e-10;   // > 0
-  double parameter_tolerance = 1e-8;   // relative step, > 0
-  double max_solver_time_s = 0;        // wall time cap, s; 0 = none
-  int num_threads = 2;                 // Jacobian evaluation and linear solver, >= 1
-  bool print_progress = false;         // Ceres' per-iteration log to stdout
+  int dense_schur_max_images = 150;   // images, >= 1
+  int max_num_iterations = 50;        // >= 1
+  double function_tolerance = 1e-6;   // relative cost change, > 0
+  double gradient_tolerance = 1e-10;  // > 0
+  double parameter_tolerance = 1e-8;  // relative step, > 0
+  double max_solver_time_s = 0;       // wall time cap, s; 0 = none
+  int num_threads = 2;                // Jacobian evaluation and linear solver, >= 1
+  bool print_progress = false;        // Ceres' per-iteration log to stdout
 
   std::string Validate() const;
 };

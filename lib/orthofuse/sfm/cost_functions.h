@@ -22,8 +22,8 @@
 #pragma once
 
 #include <ceres/autodiff_cost_function.h>
-#include <ceres/sized_cost_function.h>
 #include <ceres/rotation.h>
+#include <ceres/sized_cost_function.h>
 
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
@@ -96,8 +96,8 @@ class ReprojectionErrorCostFunctor {
   }
 
   template <typename T>
-  bool operator()(const T* cam_from_world_rotation, const T* cam_from_world_translation, const T* point_in_world,
-                  T* residuals) const {
+  bool operator()(const T* cam_from_world_rotation, const T* cam_from_world_translation,
+                  const T* point_in_world, T* residuals) const {
     const Eigen::Map<const Eigen::Quaternion<T>> q(cam_from_world_rotation);
     const Eigen::Map<const Eigen::Matrix<T, 3, 1>> t(cam_from_world_translation);
     const Eigen::Map<const Eigen::Matrix<T, 3, 1>> p(point_in_world);
@@ -127,11 +127,21 @@ class ReprojectionErrorCostFunctor {
 // [[1/p_z, 0, -x/p_z], [0, 1/p_z, -y/p_z]]. Tested against the functor.
 class ReprojectionErrorCostFunction : public ceres::SizedCostFunction<2, 4, 3, 3> {
  public:
-  ReprojectionErrorCostFunction(const CameraModel& camera, const Eigen::Vector2d& observed_px, double sigma_px)
-      : fx_(camera.fx), fy_(camera.fy), cx_(camera.cx), cy_(camera.cy), k1_(camera.k1), k2_(camera.k2),
-        p1_(camera.p1), p2_(camera.p2), observed_px_(observed_px), inv_sigma_(1.0 / sigma_px) {}
+  ReprojectionErrorCostFunction(const CameraModel& camera, const Eigen::Vector2d& observed_px,
+                                double sigma_px)
+      : fx_(camera.fx),
+        fy_(camera.fy),
+        cx_(camera.cx),
+        cy_(camera.cy),
+        k1_(camera.k1),
+        k2_(camera.k2),
+        p1_(camera.p1),
+        p2_(camera.p2),
+        observed_px_(observed_px),
+        inv_sigma_(1.0 / sigma_px) {}
 
-  static ceres::CostFunction* Create(const CameraModel& camera, const Eigen::Vector2d& observed_px, double sigma_px) {
+  static ceres::CostFunction* Create(const CameraModel& camera, const Eigen::Vector2d& observed_px,
+                                     double sigma_px) {
     return new ReprojectionErrorCostFunction(camera, observed_px, sigma_px);
   }
 
@@ -170,8 +180,8 @@ class ReprojectionErrorCostFunction : public ceres::SizedCostFunction<2, 4, 3, 3
       Eigen::Matrix<double, 3, 4> dRX_dq;
       Eigen::Matrix3d skew_X;
       skew_X << 0, -X.z(), X.y(), X.z(), 0, -X.x(), -X.y(), X.x(), 0;
-      dRX_dq.leftCols<3>() =
-          -2.0 * w * skew_X + 2.0 * (v.dot(X) * Eigen::Matrix3d::Identity() + v * X.transpose() - 2.0 * X * v.transpose());
+      dRX_dq.leftCols<3>() = -2.0 * w * skew_X + 2.0 * (v.dot(X) * Eigen::Matrix3d::Identity() +
+                                                        v * X.transpose() - 2.0 * X * v.transpose());
       dRX_dq.col(3) = 2.0 * vxX;
       Eigen::Map<Eigen::Matrix<double, 2, 4, Eigen::RowMajor>> J_q(jacobians[0]);
       J_q = J * dRX_dq;
@@ -205,13 +215,14 @@ class ReprojectionErrorWithIntrinsicsCostFunctor {
       : observed_px_(observed_px), inv_sigma_(1.0 / sigma_px) {}
 
   static ceres::CostFunction* Create(const Eigen::Vector2d& observed_px, double sigma_px) {
-    return new ceres::AutoDiffCostFunction<ReprojectionErrorWithIntrinsicsCostFunctor, 2, 4, 3, 3, kNumIntrinsics>(
+    return new ceres::AutoDiffCostFunction<ReprojectionErrorWithIntrinsicsCostFunctor, 2, 4, 3, 3,
+                                           kNumIntrinsics>(
         new ReprojectionErrorWithIntrinsicsCostFunctor(observed_px, sigma_px));
   }
 
   template <typename T>
-  bool operator()(const T* cam_from_world_rotation, const T* cam_from_world_translation, const T* point_in_world,
-                  const T* intrinsics, T* residuals) const {
+  bool operator()(const T* cam_from_world_rotation, const T* cam_from_world_translation,
+                  const T* point_in_world, const T* intrinsics, T* residuals) const {
     const Eigen::Map<const Eigen::Quaternion<T>> q(cam_from_world_rotation);
     const Eigen::Map<const Eigen::Matrix<T, 3, 1>> t(cam_from_world_translation);
     const Eigen::Map<const Eigen::Matrix<T, 3, 1>> p(point_in_world);
@@ -237,13 +248,14 @@ class ReprojectionErrorWithIntrinsicsCostFunctor {
 // Residual 3, blocks 4, 3.
 class GnssPositionPriorCostFunctor {
  public:
-  GnssPositionPriorCostFunctor(const Eigen::Vector3d& lever_arm_in_cam, const Eigen::Vector3d& antenna_in_world,
-                               const Eigen::Matrix3d& covariance)
+  GnssPositionPriorCostFunctor(const Eigen::Vector3d& lever_arm_in_cam,
+                               const Eigen::Vector3d& antenna_in_world, const Eigen::Matrix3d& covariance)
       : lever_arm_in_cam_(lever_arm_in_cam),
         antenna_in_world_(antenna_in_world),
         sqrt_information_(SqrtInformation<3>(covariance)) {}
 
-  static ceres::CostFunction* Create(const Eigen::Vector3d& lever_arm_in_cam, const Eigen::Vector3d& antenna_in_world,
+  static ceres::CostFunction* Create(const Eigen::Vector3d& lever_arm_in_cam,
+                                     const Eigen::Vector3d& antenna_in_world,
                                      const Eigen::Matrix3d& covariance) {
     return new ceres::AutoDiffCostFunction<GnssPositionPriorCostFunctor, 3, 4, 3>(
         new GnssPositionPriorCostFunctor(lever_arm_in_cam, antenna_in_world, covariance));
@@ -273,7 +285,8 @@ class GnssPositionPriorCostFunctor {
 class AttitudePriorCostFunctor {
  public:
   AttitudePriorCostFunctor(const Eigen::Quaterniond& world_from_cam_prior, const Eigen::Matrix3d& covariance)
-      : world_from_cam_prior_(world_from_cam_prior.normalized()), sqrt_information_(SqrtInformation<3>(covariance)) {}
+      : world_from_cam_prior_(world_from_cam_prior.normalized()),
+        sqrt_information_(SqrtInformation<3>(covariance)) {}
 
   static ceres::CostFunction* Create(const Eigen::Quaterniond& world_from_cam_prior,
                                      const Eigen::Matrix3d& covariance) {
@@ -307,7 +320,10 @@ class HeightAboveTerrainCostFunctor {
  public:
   HeightAboveTerrainCostFunctor(const Eigen::Vector2d& anchor_xy, double height_at_anchor_m,
                                 const Eigen::Vector2d& gradient, double sigma_m)
-      : anchor_xy_(anchor_xy), height_m_(height_at_anchor_m), gradient_(gradient), inv_sigma_(1.0 / sigma_m) {}
+      : anchor_xy_(anchor_xy),
+        height_m_(height_at_anchor_m),
+        gradient_(gradient),
+        inv_sigma_(1.0 / sigma_m) {}
 
   static ceres::CostFunction* Create(const Eigen::Vector2d& anchor_xy, double height_at_anchor_m,
                                      const Eigen::Vector2d& gradient, double sigma_m) {

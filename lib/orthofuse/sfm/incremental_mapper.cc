@@ -6,6 +6,7 @@
 #include <limits>
 #include <random>
 #include <sstream>
+#include <unordered_map>
 
 #include "orthofuse/sfm/triangulation.h"
 #include "orthofuse/util/error.h"
@@ -29,9 +30,12 @@ std::vector<point3D_t> Difference(const std::vector<point3D_t>& a, const std::ve
 
 const char* RegistrationKindName(RegistrationKind kind) {
   switch (kind) {
-    case RegistrationKind::kPnp: return "pnp";
-    case RegistrationKind::kSeededAtPrior: return "seeded";
-    case RegistrationKind::kNotRegistered: return "not_registered";
+    case RegistrationKind::kPnp:
+      return "pnp";
+    case RegistrationKind::kSeededAtPrior:
+      return "seeded";
+    case RegistrationKind::kNotRegistered:
+      return "not_registered";
   }
   return "unknown";
 }
@@ -41,34 +45,56 @@ std::string IncrementalMapperOptions::Validate() const {
   const std::string t = tracks.Validate();
   const std::string p = registration.pnp.Validate();
   const std::string b = ba.Validate();
-  if (num_threads < 1) e << "num_threads must be >= 1 (got " << num_threads << ")";
-  else if (!t.empty()) e << "tracks." << t;
-  else if (!p.empty()) e << "registration.pnp." << p;
-  else if (registration.min_num_correspondences < 3) e << "registration.min_num_correspondences must be >= 3";
+  if (num_threads < 1)
+    e << "num_threads must be >= 1 (got " << num_threads << ")";
+  else if (!t.empty())
+    e << "tracks." << t;
+  else if (!p.empty())
+    e << "registration.pnp." << p;
+  else if (registration.min_num_correspondences < 3)
+    e << "registration.min_num_correspondences must be >= 3";
   else if (!(registration.max_prior_position_deviation_m > 0)) {
     e << "registration.max_prior_position_deviation_m must be > 0";
   } else if (!(registration.max_prior_position_deviation_sigmas >= 0)) {
     e << "registration.max_prior_position_deviation_sigmas must be >= 0";
   } else if (!(registration.max_prior_rotation_deviation_deg > 0)) {
     e << "registration.max_prior_rotation_deviation_deg must be > 0";
-  } else if (registration.min_num_seed_tracks < 1) e << "registration.min_num_seed_tracks must be >= 1";
-  else if (!(triangulation.min_angle_deg > 0)) e << "triangulation.min_angle_deg must be > 0";
-  else if (!(triangulation.max_reprojection_error_px > 0)) e << "triangulation.max_reprojection_error_px must be > 0";
-  else if (triangulation.refine_iterations < 0) e << "triangulation.refine_iterations must be >= 0";
-  else if (!(triangulation.max_terrain_range_m > 0)) e << "triangulation.max_terrain_range_m must be > 0";
-  else if (local_ba.interval_images < 1) e << "local_ba.interval_images must be >= 1";
-  else if (local_ba.window_images < 1) e << "local_ba.window_images must be >= 1";
-  else if (local_ba.max_num_iterations < 1) e << "local_ba.max_num_iterations must be >= 1";
-  else if (local_ba.observations_per_image < 0) e << "local_ba.observations_per_image must be >= 0";
-  else if (global_ba.observations_per_image < 0) e << "global_ba.observations_per_image must be >= 0";
-  else if (global_ba.point_iterations < 1) e << "global_ba.point_iterations must be >= 1";
-  else if (global_ba.max_num_iterations < 1) e << "global_ba.max_num_iterations must be >= 1";
-  else if (global_ba.rounds < 1) e << "global_ba.rounds must be >= 1";
-  else if (global_ba.min_images_for_self_calibration < 1) e << "global_ba.min_images_for_self_calibration must be >= 1";
-  else if (global_ba.min_points_for_self_calibration < 1) e << "global_ba.min_points_for_self_calibration must be >= 1";
-  else if (!(filter.max_reprojection_error_px > 0)) e << "filter.max_reprojection_error_px must be > 0";
-  else if (filter.min_image_observations < 0) e << "filter.min_image_observations must be >= 0";
-  else if (!b.empty()) e << "ba." << b;
+  } else if (registration.min_num_seed_tracks < 1)
+    e << "registration.min_num_seed_tracks must be >= 1";
+  else if (!(triangulation.min_angle_deg > 0))
+    e << "triangulation.min_angle_deg must be > 0";
+  else if (!(triangulation.max_reprojection_error_px > 0))
+    e << "triangulation.max_reprojection_error_px must be > 0";
+  else if (triangulation.refine_iterations < 0)
+    e << "triangulation.refine_iterations must be >= 0";
+  else if (!(triangulation.max_terrain_range_m > 0))
+    e << "triangulation.max_terrain_range_m must be > 0";
+  else if (local_ba.interval_images < 1)
+    e << "local_ba.interval_images must be >= 1";
+  else if (local_ba.window_images < 1)
+    e << "local_ba.window_images must be >= 1";
+  else if (local_ba.max_num_iterations < 1)
+    e << "local_ba.max_num_iterations must be >= 1";
+  else if (local_ba.observations_per_image < 0)
+    e << "local_ba.observations_per_image must be >= 0";
+  else if (global_ba.observations_per_image < 0)
+    e << "global_ba.observations_per_image must be >= 0";
+  else if (global_ba.point_iterations < 1)
+    e << "global_ba.point_iterations must be >= 1";
+  else if (global_ba.max_num_iterations < 1)
+    e << "global_ba.max_num_iterations must be >= 1";
+  else if (global_ba.rounds < 1)
+    e << "global_ba.rounds must be >= 1";
+  else if (global_ba.min_images_for_self_calibration < 1)
+    e << "global_ba.min_images_for_self_calibration must be >= 1";
+  else if (global_ba.min_points_for_self_calibration < 1)
+    e << "global_ba.min_points_for_self_calibration must be >= 1";
+  else if (!(filter.max_reprojection_error_px > 0))
+    e << "filter.max_reprojection_error_px must be > 0";
+  else if (filter.min_image_observations < 0)
+    e << "filter.min_image_observations must be >= 0";
+  else if (!b.empty())
+    e << "ba." << b;
   return e.str();
 }
 
@@ -76,9 +102,9 @@ std::string MapperSummary::Summary() const {
   std::ostringstream s;
   s.setf(std::ios::fixed);
   s.precision(3);
-  s << "registered " << num_registered << " / " << num_images << " frames (" << num_registered_pnp << " by PnP, "
-    << num_seeded_at_prior << " seeded at the prior), " << unregistered.size() << " flagged unregistered, "
-    << no_gnss_prior.size() << " without a GNSS prior\n"
+  s << "registered " << num_registered << " / " << num_images << " frames (" << num_registered_pnp
+    << " by PnP, " << num_seeded_at_prior << " seeded at the prior), " << unregistered.size()
+    << " flagged unregistered, " << no_gnss_prior.size() << " without a GNSS prior\n"
     << "points " << num_points3D << ", observations " << num_observations << ", mean track length "
     << mean_track_length << ", terrain-initialised " << num_terrain_initialised << "\n"
     << "reprojection RMSE " << reprojection_rmse_px << " px, GNSS prior residual RMS " << gnss_residual_rms_m
@@ -86,9 +112,9 @@ std::string MapperSummary::Summary() const {
     << (self_calibrated ? ", self-calibrated" : "") << "\n"
     << "tracks " << num_tracks << " (" << num_conflicting_tracks << " conflicting split), local BAs "
     << num_local_ba << "\n"
-    << "time: tracks " << tracks_seconds << " s, registration " << registration_seconds << " s, triangulation "
-    << triangulation_seconds << " s, local BA " << local_ba_seconds << " s, global BA " << global_ba_seconds
-    << " s, total " << total_seconds << " s\n";
+    << "time: tracks " << tracks_seconds << " s, registration " << registration_seconds
+    << " s, triangulation " << triangulation_seconds << " s, local BA " << local_ba_seconds
+    << " s, global BA " << global_ba_seconds << " s, total " << total_seconds << " s\n";
   return s.str();
 }
 
@@ -139,8 +165,8 @@ struct IncrementalMapper::State {
   const TerrainHeightFn& terrain;
   Reconstruction* rec;
   TrackSet tracks;
-  std::vector<point3D_t> track_point;                     // per track
-  std::vector<std::vector<Eigen::Vector2d>> normalized;   // per image, per point2D
+  std::vector<point3D_t> track_point;                    // per track
+  std::vector<std::vector<Eigen::Vector2d>> normalized;  // per image, per point2D
   std::vector<image_t> registered_order;
   MapperSummary summary;
   int since_local_ba = 0;
@@ -230,7 +256,7 @@ struct IncrementalMapper::State {
         return RegistrationKind::kPnp;
       }
       ORTHOFUSE_LOG(kDebug, "sfm: frame " << id << " PnP failed (" << r.num_inliers << " / " << xs.size()
-                                           << " inliers, " << dp << " m / " << dr << " deg from the prior)");
+                                          << " inliers, " << dp << " m / " << dr << " deg from the prior)");
     }
     // Seed at the prior if it shares enough tracks with the model.
     size_t ties = 0;
@@ -306,8 +332,8 @@ struct IncrementalMapper::State {
       for (size_t i = 0; i < elements.size(); ++i) {
         const Eigen::Vector3d ci = rec->image(elements[i].image_id).ProjectionCenter();
         for (size_t j = i + 1; j < elements.size(); ++j) {
-          max_angle = std::max(max_angle,
-                               TriangulationAngleDeg(ci, rec->image(elements[j].image_id).ProjectionCenter(), X));
+          max_angle = std::max(
+              max_angle, TriangulationAngleDeg(ci, rec->image(elements[j].image_id).ProjectionCenter(), X));
         }
       }
     }
@@ -328,7 +354,8 @@ struct IncrementalMapper::State {
       const Eigen::Vector2d& n = normalized[newest.image_id][newest.point2D_idx];
       const Eigen::Vector3d ray = im.cam_from_world.rotation.conjugate() * Eigen::Vector3d(n.x(), n.y(), 1.0);
       Eigen::Vector3d hit;
-      if (!IntersectTerrain(terrain, im.ProjectionCenter(), ray, o.triangulation.max_terrain_range_m, &hit)) return;
+      if (!IntersectTerrain(terrain, im.ProjectionCenter(), ray, o.triangulation.max_terrain_range_m, &hit))
+        return;
       std::vector<TrackElement> agreeing;
       for (const TrackElement& e : elements) {
         if (ReprojectionErrorPx(e, hit) <= max_err) agreeing.push_back(e);
@@ -388,29 +415,40 @@ struct IncrementalMapper::State {
     const std::vector<image_t> window(registered_order.end() - n, registered_order.end());
     BundleAdjustmentConfig config;
     for (image_t id : window) config.AddImage(id);
-    config.include_outside_observations = true;
-    // With too few priors in the window (e.g. the first frames in a GNSS
-    // gap), the oldest frame of the window holds the gauge.
+    const std::vector<point3D_t> seen = PointsSeenBy(window);
+    const std::vector<point3D_t> subset =
+        o.local_ba.observations_per_image > 0
+            ? SelectPointsForBundleAdjustment(*rec, window, o.local_ba.observations_per_image)
+            : seen;
+    config.RestrictToPoints(subset);
+    // The older frames that see the most of these points enter with their
+    // poses held constant (at most max_constant_images: the cost of a
+    // window stays flat however many strips overlap it).
+    std::unordered_map<image_t, int> shared;
+    for (point3D_t pid : subset) {
+      for (const TrackElement& e : rec->point3D(pid).track) {
+        if (!config.HasImage(e.image_id) && rec->image(e.image_id).registered) ++shared[e.image_id];
+      }
+    }
+    std::vector<std::pair<int, image_t>> outside;
+    for (const auto& [id, count] : shared) outside.push_back({-count, id});
+    std::sort(outside.begin(), outside.end());
+    if (outside.size() > static_cast<size_t>(o.local_ba.max_constant_images)) {
+      outside.resize(o.local_ba.max_constant_images);
+    }
+    for (const auto& [count, id] : outside) {
+      config.AddImage(id);
+      config.SetConstantPose(id);
+    }
+    // Without older frames and with too few priors in the window (e.g. the
+    // first frames in a GNSS gap), the oldest frame of the window holds the gauge.
     size_t gnss = 0;
     for (image_t id : window) gnss += rec->image(id).prior.has_gnss ? 1 : 0;
-    bool outside = false;
-    for (point3D_t pid : PointsSeenBy(window)) {
-      for (const TrackElement& e : rec->point3D(pid).track) {
-        if (!config.HasImage(e.image_id)) outside = true;
-      }
-      if (outside) break;
-    }
-    if (gnss < 3 && !outside) config.SetConstantPose(window.front());
-    const std::vector<point3D_t> seen = PointsSeenBy(window);
-    std::vector<point3D_t> subset;
-    if (o.local_ba.observations_per_image > 0) {
-      subset = SelectPointsForBundleAdjustment(*rec, window, o.local_ba.observations_per_image);
-      config.RestrictToPoints(subset);
-    }
+    if (gnss < 3 && outside.empty()) config.SetConstantPose(window.front());
     const BundleAdjustmentOptions ba = BaOptions(o.local_ba.max_num_iterations);
     const BundleAdjustmentSummary s = BundleAdjust(config, ba, terrain, rec);
     ORTHOFUSE_LOG(kDebug, "sfm: local " << s.Summary());
-    if (o.local_ba.observations_per_image > 0) RefinePoints(Difference(seen, subset), ba, terrain, 3, o.num_threads, rec);
+    if (subset.size() < seen.size()) RefinePoints(Difference(seen, subset), ba, terrain, 3, o.num_threads, rec);
     FilterPoints(seen);
     UpdatePriorOffset();
     ++summary.num_local_ba;
@@ -478,7 +516,8 @@ MapperSummary IncrementalMapper::Run(const std::vector<matching::PairMatches>& m
   {
     Timer timer;
     std::vector<size_t> num_keypoints(rec->NumImages());
-    for (size_t i = 0; i < rec->NumImages(); ++i) num_keypoints[i] = rec->image(static_cast<image_t>(i)).points2D.size();
+    for (size_t i = 0; i < rec->NumImages(); ++i)
+      num_keypoints[i] = rec->image(static_cast<image_t>(i)).points2D.size();
     st.tracks = BuildTracks(num_keypoints, matches, options_.tracks);
     st.track_point.assign(st.tracks.tracks.size(), kInvalidPoint3DId);
     for (track_t t = 0; t < st.tracks.tracks.size(); ++t) {
@@ -505,7 +544,9 @@ MapperSummary IncrementalMapper::Run(const std::vector<matching::PairMatches>& m
   }
 
   // 2-4. Sequential registration, triangulation, local BA.
+  sum.frame_seconds.assign(rec->NumImages(), 0.0);
   for (image_t id = 0; id < rec->NumImages(); ++id) {
+    const Timer frame_timer;
     Timer timer;
     const RegistrationKind kind = st.RegisterImage(id);
     sum.registration_seconds += timer.ElapsedSeconds();
@@ -515,8 +556,10 @@ MapperSummary IncrementalMapper::Run(const std::vector<matching::PairMatches>& m
                                          << ") could not be registered; it keeps its prior pose");
       continue;
     }
-    if (kind == RegistrationKind::kPnp) ++sum.num_registered_pnp;
-    else ++sum.num_seeded_at_prior;
+    if (kind == RegistrationKind::kPnp)
+      ++sum.num_registered_pnp;
+    else
+      ++sum.num_seeded_at_prior;
     st.registered_order.push_back(id);
     timer.Restart();
     st.Triangulate(id);
@@ -526,6 +569,7 @@ MapperSummary IncrementalMapper::Run(const std::vector<matching::PairMatches>& m
       st.LocalBa();
       st.since_local_ba = 0;
     }
+    sum.frame_seconds[id] = frame_timer.ElapsedSeconds();
   }
 
   // 5. Global BA.
@@ -567,7 +611,8 @@ MapperSummary IncrementalMapper::Run(const std::vector<matching::PairMatches>& m
       ++n_gnss;
     }
     if (im.prior.has_pose) {
-      const double a = RotationDistanceRad(world_from_cam.rotation, im.prior.world_from_cam.rotation) * kDegPerRad;
+      const double a =
+          RotationDistanceRad(world_from_cam.rotation, im.prior.world_from_cam.rotation) * kDegPerRad;
       sum_att += a * a;
       ++n_att;
     }

@@ -21,8 +21,9 @@
 //     gets a height-above-terrain residual in BA;
 //  4. every local_ba.interval_images registered frames, a local BA over the
 //     last local_ba.window_images registered frames (with the priors; the
-//     older frames that see the same points held constant), then outlier
-//     observations are removed, so the cost per frame stays flat;
+//     older frames that see most of the same points held constant, at most
+//     local_ba.max_constant_images), then outlier observations are removed,
+//     so the cost per frame stays flat;
 //  5. at the end a global BA of all frames, the gauge fixed by the GNSS and
 //     attitude priors (no frozen frame), optionally with self-calibration of
 //     the intrinsics, repeated after outlier removal.
@@ -56,14 +57,14 @@ namespace orthofuse {
 namespace sfm {
 
 struct IncrementalMapperOptions {
-  uint64_t seed = 1;       // RANSAC seed (each frame uses seed + image id)
-  int num_threads = 2;     // OpenMP and Ceres threads, >= 1
+  uint64_t seed = 1;    // RANSAC seed (each frame uses seed + image id)
+  int num_threads = 2;  // OpenMP and Ceres threads, >= 1
 
   TrackBuilderOptions tracks;
 
   struct Registration {
-    AbsolutePoseOptions pnp;             // PnP-RANSAC thresholds
-    int min_num_correspondences = 20;    // 2D-3D matches needed to try PnP, >= 3
+    AbsolutePoseOptions pnp;           // PnP-RANSAC thresholds
+    int min_num_correspondences = 20;  // 2D-3D matches needed to try PnP, >= 3
     // The prior is first moved by the offset between the model and the prior
     // of the last frame registered by PnP (the slowly varying GNSS error of
     // single-point fixes). A PnP pose further than
@@ -76,15 +77,15 @@ struct IncrementalMapperOptions {
     // Tracks shared with registered frames needed to register a frame at
     // its prior pose when PnP is not possible or fails (the first frame needs
     // this many tracked keypoints).
-    int min_num_seed_tracks = 30;        // >= 1
+    int min_num_seed_tracks = 30;  // >= 1
   } registration;
 
   struct Triangulation {
-    double min_angle_deg = 2.0;               // largest ray angle below this = weak, deg, > 0
-    double max_reprojection_error_px = 3.0;   // per observation, px, > 0
-    int refine_iterations = 3;                // Gauss-Newton steps after the DLT, >= 0
-    bool terrain_for_weak_points = true;      // weak points start on the terrain (if one is given)
-    double max_terrain_range_m = 2000.0;      // ray length searched for the terrain, m, > 0
+    double min_angle_deg = 2.0;              // largest ray angle below this = weak, deg, > 0
+    double max_reprojection_error_px = 3.0;  // per observation, px, > 0
+    int refine_iterations = 3;               // Gauss-Newton steps after the DLT, >= 0
+    bool terrain_for_weak_points = true;     // weak points start on the terrain (if one is given)
+    double max_terrain_range_m = 2000.0;     // ray length searched for the terrain, m, > 0
   } triangulation;
 
   struct LocalBa {
@@ -95,13 +96,16 @@ struct IncrementalMapperOptions {
     // Points in the BA: enough for this many observations per window frame
     // (0 = all); the others are refined afterwards with the poses fixed.
     int observations_per_image = 300;  // >= 0
+    // Older frames observing those points, held constant: the ones sharing
+    // the most points, at most this many.
+    int max_constant_images = 20;  // >= 0
   } local_ba;
 
   struct GlobalBa {
-    int max_num_iterations = 10;  // per round, >= 1
-    int rounds = 2;               // BA, remove outliers, BA again..., >= 1
+    int max_num_iterations = 10;       // per round, >= 1
+    int rounds = 2;                    // BA, remove outliers, BA again..., >= 1
     int observations_per_image = 600;  // as local_ba.observations_per_image, >= 0
-    int point_iterations = 4;     // structure-only Gauss-Newton steps of the other points, >= 1
+    int point_iterations = 4;          // structure-only Gauss-Newton steps of the other points, >= 1
     // Self-calibration (refined only in the global BA, and only when the
     // flight supports it: enough registered frames and points).
     IntrinsicsRefinement self_calibration;
@@ -127,20 +131,20 @@ const char* RegistrationKindName(RegistrationKind kind);
 
 struct MapperSummary {
   size_t num_images = 0;
-  size_t num_registered = 0;          // in the model at the end
-  size_t num_registered_pnp = 0;      // registered by PnP (before the final check)
-  size_t num_seeded_at_prior = 0;     // registered at the prior pose
-  std::vector<image_t> unregistered;  // flagged: not in the model, pose = prior
-  std::vector<image_t> no_gnss_prior; // flagged: in a GNSS gap
+  size_t num_registered = 0;           // in the model at the end
+  size_t num_registered_pnp = 0;       // registered by PnP (before the final check)
+  size_t num_seeded_at_prior = 0;      // registered at the prior pose
+  std::vector<image_t> unregistered;   // flagged: not in the model, pose = prior
+  std::vector<image_t> no_gnss_prior;  // flagged: in a GNSS gap
   size_t num_points3D = 0;
   size_t num_observations = 0;
-  size_t num_terrain_initialised = 0; // weak points started on the terrain
-  double mean_track_length = 0;       // observations per point
-  double reprojection_rmse_px = 0;    // all observations of the final model
-  double gnss_residual_rms_m = 0;     // predicted vs measured antenna, registered frames with a prior
+  size_t num_terrain_initialised = 0;    // weak points started on the terrain
+  double mean_track_length = 0;          // observations per point
+  double reprojection_rmse_px = 0;       // all observations of the final model
+  double gnss_residual_rms_m = 0;        // predicted vs measured antenna, registered frames with a prior
   double attitude_residual_rms_deg = 0;  // estimate vs fused attitude, registered frames
-  bool self_calibrated = false;       // intrinsics refined in the global BA
-  std::string self_calibration_note;  // why not, when requested
+  bool self_calibrated = false;          // intrinsics refined in the global BA
+  std::string self_calibration_note;     // why not, when requested
 
   // Tracks.
   size_t num_tracks = 0;
@@ -149,7 +153,7 @@ struct MapperSummary {
   // Work and time.
   int num_local_ba = 0;
   double tracks_seconds = 0;
-  double registration_seconds = 0;    // PnP + seeding
+  double registration_seconds = 0;  // PnP + seeding
   double triangulation_seconds = 0;
   double local_ba_seconds = 0;
   double global_ba_seconds = 0;
@@ -157,6 +161,9 @@ struct MapperSummary {
   BundleAdjustmentSummary last_global_ba;
 
   std::vector<RegistrationKind> kind;  // per image, as registered in the sequential pass
+  // Per image, wall time of its sequential step: registration, triangulation
+  // and the local BA it triggered (the streaming cost per frame), s.
+  std::vector<double> frame_seconds;
 
   std::string Summary() const;  // a few lines for logs / the CLI
   // The same as a JSON object (summary.json of `orthofuse sfm`).

@@ -50,7 +50,8 @@ Point3D& Reconstruction::point3D(point3D_t id) {
   return it->second;
 }
 
-point3D_t Reconstruction::AddPoint3D(const Eigen::Vector3d& xyz, std::vector<TrackElement> track, track_t track_id) {
+point3D_t Reconstruction::AddPoint3D(const Eigen::Vector3d& xyz, std::vector<TrackElement> track,
+                                     track_t track_id) {
   const point3D_t id = next_point3D_id_++;
   for (const TrackElement& e : track) {
     Image& im = image(e.image_id);
@@ -151,8 +152,8 @@ double Reconstruction::ComputeMeanTrackLength() const {
   return points3D_.empty() ? 0.0 : static_cast<double>(ComputeNumObservations()) / points3D_.size();
 }
 
-bool ProjectToImage(const CameraModel& camera, const Rigid3d& cam_from_world, const Eigen::Vector3d& p_in_world,
-                    Eigen::Vector2d* pixel) {
+bool ProjectToImage(const CameraModel& camera, const Rigid3d& cam_from_world,
+                    const Eigen::Vector3d& p_in_world, Eigen::Vector2d* pixel) {
   return camera.Project(cam_from_world * p_in_world, pixel);
 }
 

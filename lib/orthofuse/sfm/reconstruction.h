@@ -59,10 +59,10 @@ struct ImagePrior {
 // Why an image is flagged (bits of Image::flags).
 enum ImageFlag : uint32_t {
   kFlagNone = 0,
-  kFlagNoGnssPrior = 1u << 0,     // in a GNSS gap: no position prior
-  kFlagNoPosePrior = 1u << 1,     // no fused pose: no attitude prior
-  kFlagSeededAtPrior = 1u << 2,   // registered at its prior pose (start, or PnP failed), then refined by BA
-  kFlagNotRegistered = 1u << 3,   // could not be registered: pose = prior, not in the model
+  kFlagNoGnssPrior = 1u << 0,    // in a GNSS gap: no position prior
+  kFlagNoPosePrior = 1u << 1,    // no fused pose: no attitude prior
+  kFlagSeededAtPrior = 1u << 2,  // registered at its prior pose (start, or PnP failed), then refined by BA
+  kFlagNotRegistered = 1u << 3,  // could not be registered: pose = prior, not in the model
 };
 
 // Keypoint of an image and, once triangulated, its 3D point.
@@ -76,16 +76,18 @@ struct Point2D {
 struct Image {
   image_t image_id = kInvalidImageId;  // == frame index
   camera_t camera_id = kInvalidCameraId;
-  std::string name;                    // frame file name
-  int64_t t_ns = 0;                    // frame time, common clock
-  Rigid3d cam_from_world;              // the estimate (prior until registered)
+  std::string name;        // frame file name
+  int64_t t_ns = 0;        // frame time, common clock
+  Rigid3d cam_from_world;  // the estimate (prior until registered)
   bool registered = false;
-  uint32_t flags = kFlagNone;          // ImageFlag bits
+  uint32_t flags = kFlagNone;  // ImageFlag bits
   ImagePrior prior;
   std::vector<Point2D> points2D;
 
   Rigid3d world_from_cam() const { return cam_from_world.Inverse(); }
-  Eigen::Vector3d ProjectionCenter() const { return cam_from_world.rotation.conjugate() * -cam_from_world.translation; }
+  Eigen::Vector3d ProjectionCenter() const {
+    return cam_from_world.rotation.conjugate() * -cam_from_world.translation;
+  }
   uint32_t num_points3D() const { return num_points3D_; }
 
  private:
@@ -165,8 +167,8 @@ class Reconstruction {
 };
 
 // Pixel of a world point in an image (distorted); false if behind the camera.
-bool ProjectToImage(const CameraModel& camera, const Rigid3d& cam_from_world, const Eigen::Vector3d& p_in_world,
-                    Eigen::Vector2d* pixel);
+bool ProjectToImage(const CameraModel& camera, const Rigid3d& cam_from_world,
+                    const Eigen::Vector3d& p_in_world, Eigen::Vector2d* pixel);
 
 }  // namespace sfm
 }  // namespace orthofuse

@@ -61,8 +61,9 @@ void WriteTumTrajectory(const Reconstruction& rec, const LocalFrame& frame, cons
     for (const Image& im : rec.images()) {
       const Rigid3d w = im.world_from_cam();
       const Eigen::Quaterniond& q = w.rotation;
-      std::fprintf(f, "%s %.6f %.6f %.6f %.12f %.12f %.12f %.12f\n", fusion::FormatSecondsExact(im.t_ns).c_str(),
-                   w.translation.x(), w.translation.y(), w.translation.z(), q.x(), q.y(), q.z(), q.w());
+      std::fprintf(f, "%s %.6f %.6f %.6f %.12f %.12f %.12f %.12f\n",
+                   fusion::FormatSecondsExact(im.t_ns).c_str(), w.translation.x(), w.translation.y(),
+                   w.translation.z(), q.x(), q.y(), q.z(), q.w());
     }
     out.Close();
   });
@@ -80,8 +81,8 @@ void WriteColmapText(const Reconstruction& rec, const std::string& dir) {
                  rec.NumCameras());
     for (const Camera& c : rec.cameras()) {
       const CameraModel& m = c.model;
-      std::fprintf(f, "%u OPENCV %d %d %.10g %.10g %.10g %.10g %.10g %.10g %.10g %.10g\n", c.camera_id, m.width,
-                   m.height, m.fx, m.fy, m.cx + 0.5, m.cy + 0.5, m.k1, m.k2, m.p1, m.p2);
+      std::fprintf(f, "%u OPENCV %d %d %.10g %.10g %.10g %.10g %.10g %.10g %.10g %.10g\n", c.camera_id,
+                   m.width, m.height, m.fx, m.fy, m.cx + 0.5, m.cy + 0.5, m.k1, m.k2, m.p1, m.p2);
     }
     out.Close();
   });
@@ -101,8 +102,8 @@ void WriteColmapText(const Reconstruction& rec, const std::string& dir) {
       if (!im.registered) continue;
       const Eigen::Quaterniond& q = im.cam_from_world.rotation;
       const Eigen::Vector3d& t = im.cam_from_world.translation;
-      std::fprintf(f, "%u %.15g %.15g %.15g %.15g %.10f %.10f %.10f %u %s\n", im.image_id + 1, q.w(), q.x(), q.y(),
-                   q.z(), t.x(), t.y(), t.z(), im.camera_id, im.name.c_str());
+      std::fprintf(f, "%u %.15g %.15g %.15g %.15g %.10f %.10f %.10f %u %s\n", im.image_id + 1, q.w(), q.x(),
+                   q.y(), q.z(), t.x(), t.y(), t.z(), im.camera_id, im.name.c_str());
       bool first = true;
       for (const Point2D& p : im.points2D) {
         std::fprintf(f, first ? "%.4f %.4f %lld" : " %.4f %.4f %lld", p.xy.x() + 0.5, p.xy.y() + 0.5,
@@ -123,8 +124,9 @@ void WriteColmapText(const Reconstruction& rec, const std::string& dir) {
                  rec.NumPoints3D(), rec.ComputeMeanTrackLength());
     for (point3D_t id : rec.Point3DIds()) {
       const Point3D& p = rec.point3D(id);
-      std::fprintf(f, "%llu %.6f %.6f %.6f %u %u %u %.6f", static_cast<unsigned long long>(id), p.xyz.x(), p.xyz.y(),
-                   p.xyz.z(), p.color[0], p.color[1], p.color[2], p.error_px < 0 ? 0.0 : p.error_px);
+      std::fprintf(f, "%llu %.6f %.6f %.6f %u %u %u %.6f", static_cast<unsigned long long>(id), p.xyz.x(),
+                   p.xyz.y(), p.xyz.z(), p.color[0], p.color[1], p.color[2],
+                   p.error_px < 0 ? 0.0 : p.error_px);
       for (const TrackElement& e : p.track) std::fprintf(f, " %u %u", e.image_id + 1, e.point2D_idx);
       std::fprintf(f, "\n");
     }

@@ -13,11 +13,16 @@ namespace {
 // Larger is better.
 int FixRank(GnssFix fix) {
   switch (fix) {
-    case GnssFix::kNone: return 0;
-    case GnssFix::kSingle: return 1;
-    case GnssFix::kDgps: return 2;
-    case GnssFix::kRtkFloat: return 3;
-    case GnssFix::kRtkFixed: return 4;
+    case GnssFix::kNone:
+      return 0;
+    case GnssFix::kSingle:
+      return 1;
+    case GnssFix::kDgps:
+      return 2;
+    case GnssFix::kRtkFloat:
+      return 3;
+    case GnssFix::kRtkFixed:
+      return 4;
   }
   return 0;
 }
@@ -25,11 +30,16 @@ int FixRank(GnssFix fix) {
 bool Usable(const GnssSample& s, const GnssPriorOptions& o) {
   if (!s.has_position() || !s.sigma_enu_m.allFinite()) return false;
   switch (s.fix) {
-    case GnssFix::kSingle: return o.use_single;
-    case GnssFix::kDgps: return o.use_dgps;
-    case GnssFix::kRtkFloat: return o.use_rtk_float;
-    case GnssFix::kRtkFixed: return o.use_rtk_fixed;
-    case GnssFix::kNone: return false;
+    case GnssFix::kSingle:
+      return o.use_single;
+    case GnssFix::kDgps:
+      return o.use_dgps;
+    case GnssFix::kRtkFloat:
+      return o.use_rtk_float;
+    case GnssFix::kRtkFixed:
+      return o.use_rtk_fixed;
+    case GnssFix::kNone:
+      return false;
   }
   return false;
 }
@@ -42,9 +52,12 @@ std::string FlightName(const Flight& flight, const std::string& relative) {
 
 std::string GnssPriorOptions::Validate() const {
   std::ostringstream e;
-  if (!(max_interpolation_gap_s > 0)) e << "max_interpolation_gap_s must be > 0 (got " << max_interpolation_gap_s << ")";
-  else if (!(sigma_scale > 0)) e << "sigma_scale must be > 0 (got " << sigma_scale << ")";
-  else if (!(min_sigma_m > 0)) e << "min_sigma_m must be > 0 (got " << min_sigma_m << ")";
+  if (!(max_interpolation_gap_s > 0))
+    e << "max_interpolation_gap_s must be > 0 (got " << max_interpolation_gap_s << ")";
+  else if (!(sigma_scale > 0))
+    e << "sigma_scale must be > 0 (got " << sigma_scale << ")";
+  else if (!(min_sigma_m > 0))
+    e << "min_sigma_m must be > 0 (got " << min_sigma_m << ")";
   return e.str();
 }
 
@@ -68,11 +81,11 @@ ImagePrior InterpolateGnssPrior(const GnssSensor& gnss, const std::vector<Eigen:
   const GnssSample& b = s[hi];
   const int64_t max_gap_ns = static_cast<int64_t>(options.max_interpolation_gap_s * 1e9);
   if (b.t_ns - a.t_ns > max_gap_ns) return prior;
-  const double alpha = b.t_ns == a.t_ns ? 0.0 : static_cast<double>(t_ns - a.t_ns) / static_cast<double>(b.t_ns - a.t_ns);
+  const double alpha =
+      b.t_ns == a.t_ns ? 0.0 : static_cast<double>(t_ns - a.t_ns) / static_cast<double>(b.t_ns - a.t_ns);
   prior.has_gnss = true;
   prior.antenna_in_world = (1 - alpha) * antenna_in_world[lo - 1] + alpha * antenna_in_world[hi];
-  const Eigen::Vector3d sigma =
-      ((1 - alpha) * a.sigma_enu_m + alpha * b.sigma_enu_m) * options.sigma_scale;
+  const Eigen::Vector3d sigma = ((1 - alpha) * a.sigma_enu_m + alpha * b.sigma_enu_m) * options.sigma_scale;
   prior.antenna_covariance = sigma.cwiseMax(options.min_sigma_m).array().square().matrix().asDiagonal();
   prior.fix = FixRank(a.fix) <= FixRank(b.fix) ? a.fix : b.fix;
   return prior;
@@ -121,12 +134,14 @@ Reconstruction MakeReconstruction(const Flight& flight, const std::vector<featur
                                   const std::vector<ImagePrior>& priors) {
   const size_t n = flight.cam.frames.size();
   if (features.size() != n) {
-    throw InputError("<features>", 0, "expected one feature set per frame (" + std::to_string(n) + "), got " +
-                                          std::to_string(features.size()));
+    throw InputError("<features>", 0,
+                     "expected one feature set per frame (" + std::to_string(n) + "), got " +
+                         std::to_string(features.size()));
   }
   if (priors.size() != n) {
-    throw InputError("<image priors>", 0, "expected one prior per frame (" + std::to_string(n) + "), got " +
-                                              std::to_string(priors.size()));
+    throw InputError(
+        "<image priors>", 0,
+        "expected one prior per frame (" + std::to_string(n) + "), got " + std::to_string(priors.size()));
   }
   const std::string cam_problem = flight.cam.model.Validate();
   if (!cam_problem.empty()) throw InputError(FlightName(flight, "cam0/sensor.yaml"), 0, cam_problem);
@@ -150,8 +165,8 @@ Reconstruction MakeReconstruction(const Flight& flight, const std::vector<featur
     im.points2D.resize(kps.size());
     for (size_t k = 0; k < kps.size(); ++k) {
       if (!std::isfinite(kps[k].x) || !std::isfinite(kps[k].y)) {
-        throw InputError("<features>", 0, "frame " + std::to_string(i) + " keypoint " + std::to_string(k) +
-                                              " is not finite");
+        throw InputError("<features>", 0,
+                         "frame " + std::to_string(i) + " keypoint " + std::to_string(k) + " is not finite");
       }
       im.points2D[k].xy = Eigen::Vector2d(kps[k].x, kps[k].y);
     }

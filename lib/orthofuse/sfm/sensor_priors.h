@@ -28,8 +28,8 @@ struct GnssPriorOptions {
   // The two fixes bracketing a frame may be at most this far apart, s.
   double max_interpolation_gap_s = 0.5;  // s, > 0
   // Reported sigmas are multiplied by sigma_scale and floored at min_sigma_m.
-  double sigma_scale = 1.0;              // > 0
-  double min_sigma_m = 0.005;            // m, > 0
+  double sigma_scale = 1.0;    // > 0
+  double min_sigma_m = 0.005;  // m, > 0
   // Fix types used as priors.
   bool use_single = true;
   bool use_dgps = true;
@@ -39,12 +39,12 @@ struct GnssPriorOptions {
   std::string Validate() const;
 };
 
-// One ImagePrior per flight.cam.frames entry. camera_priors must be empty
-// (no attitude prior: images start from the GNSS position only, which the
-// mapper does not support) or have one entry per frame, each a
-// world_from_cam pose at the frame time. Throws OptionsError on bad options,
-// InputError when camera_priors has the wrong size or a time that does not
-// match its frame.
+// One ImagePrior per flight.cam.frames entry. camera_priors (world_from_cam
+// at each frame time, fusion::CameraPriors) has one entry per frame, or is
+// empty: then no frame has a pose prior (no attitude prior, no initial pose;
+// the mapper then cannot start). Throws OptionsError on bad options,
+// InputError when camera_priors has the wrong size, a time that does not
+// match its frame, or a non-finite value.
 std::vector<ImagePrior> MakeImagePriors(const Flight& flight, const LocalFrame& frame,
                                         const std::vector<fusion::PoseWithCovariance>& camera_priors,
                                         const GnssPriorOptions& options);

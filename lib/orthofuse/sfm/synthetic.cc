@@ -1,6 +1,7 @@
 #include "orthofuse/sfm/synthetic.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <random>
 #include <sstream>
@@ -31,19 +32,29 @@ Eigen::Vector2d CornerOnGround(const CameraModel& cam, const Rigid3d& world_from
 
 std::string SyntheticObservationOptions::Validate() const {
   std::ostringstream e;
-  if (features_per_frame < 10) e << "features_per_frame must be >= 10";
-  else if (!(detection_probability > 0 && detection_probability <= 1)) e << "detection_probability must be in (0, 1]";
-  else if (!(clutter_fraction >= 0 && clutter_fraction <= 0.9)) e << "clutter_fraction must be in [0, 0.9]";
-  else if (!(pixel_noise_px >= 0)) e << "pixel_noise_px must be >= 0";
-  else if (!(match_recall > 0 && match_recall <= 1)) e << "match_recall must be in (0, 1]";
-  else if (!(outlier_fraction >= 0 && outlier_fraction <= 0.5)) e << "outlier_fraction must be in [0, 0.5]";
-  else if (min_pair_matches < 1) e << "min_pair_matches must be >= 1";
-  else if (!(margin_px >= 0)) e << "margin_px must be >= 0";
-  else if (!(max_pair_distance_m >= 0)) e << "max_pair_distance_m must be >= 0";
+  if (features_per_frame < 10)
+    e << "features_per_frame must be >= 10";
+  else if (!(detection_probability > 0 && detection_probability <= 1))
+    e << "detection_probability must be in (0, 1]";
+  else if (!(clutter_fraction >= 0 && clutter_fraction <= 0.9))
+    e << "clutter_fraction must be in [0, 0.9]";
+  else if (!(pixel_noise_px >= 0))
+    e << "pixel_noise_px must be >= 0";
+  else if (!(match_recall > 0 && match_recall <= 1))
+    e << "match_recall must be in (0, 1]";
+  else if (!(outlier_fraction >= 0 && outlier_fraction <= 0.5))
+    e << "outlier_fraction must be in [0, 0.5]";
+  else if (min_pair_matches < 1)
+    e << "min_pair_matches must be >= 1";
+  else if (!(margin_px >= 0))
+    e << "margin_px must be >= 0";
+  else if (!(max_pair_distance_m >= 0))
+    e << "max_pair_distance_m must be >= 0";
   return e.str();
 }
 
-SyntheticObservations SynthesizeObservations(const CameraModel& cam, const std::vector<Rigid3d>& world_from_cam,
+SyntheticObservations SynthesizeObservations(const CameraModel& cam,
+                                             const std::vector<Rigid3d>& world_from_cam,
                                              const std::function<double(double, double)>& ground,
                                              const SyntheticObservationOptions& o) {
   const std::string problem = o.Validate();

@@ -12,7 +12,8 @@ bool TerrainPlaneAt(const TerrainHeightFn& terrain, double x_m, double y_m, doub
   const double h = terrain(x_m, y_m);
   const double hx0 = terrain(x_m - step_m, y_m), hx1 = terrain(x_m + step_m, y_m);
   const double hy0 = terrain(x_m, y_m - step_m), hy1 = terrain(x_m, y_m + step_m);
-  if (!std::isfinite(h) || !std::isfinite(hx0) || !std::isfinite(hx1) || !std::isfinite(hy0) || !std::isfinite(hy1)) {
+  if (!std::isfinite(h) || !std::isfinite(hx0) || !std::isfinite(hx1) || !std::isfinite(hy0) ||
+      !std::isfinite(hy1)) {
     return false;
   }
   *height_m = h;
@@ -21,7 +22,8 @@ bool TerrainPlaneAt(const TerrainHeightFn& terrain, double x_m, double y_m, doub
 }
 
 bool IntersectTerrain(const TerrainHeightFn& terrain, const Eigen::Vector3d& origin_in_world,
-                      const Eigen::Vector3d& direction_in_world, double max_range_m, Eigen::Vector3d* hit_in_world) {
+                      const Eigen::Vector3d& direction_in_world, double max_range_m,
+                      Eigen::Vector3d* hit_in_world) {
   if (!terrain) return false;
   const double norm = direction_in_world.norm();
   if (!(norm > 0)) return false;

@@ -24,7 +24,8 @@ bool TerrainPlaneAt(const TerrainHeightFn& terrain, double x_m, double y_m, doub
 // the ray is not downward, meets unknown terrain (NaN) or does not reach it
 // within t * |direction| <= max_range_m.
 bool IntersectTerrain(const TerrainHeightFn& terrain, const Eigen::Vector3d& origin_in_world,
-                      const Eigen::Vector3d& direction_in_world, double max_range_m, Eigen::Vector3d* hit_in_world);
+                      const Eigen::Vector3d& direction_in_world, double max_range_m,
+                      Eigen::Vector3d* hit_in_world);
 
 }  // namespace sfm
 }  // namespace orthofuse

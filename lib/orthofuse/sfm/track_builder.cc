@@ -51,7 +51,8 @@ struct Edge {
 }  // namespace
 
 std::string TrackBuilderOptions::Validate() const {
-  if (min_track_length < 2) return "min_track_length must be >= 2 (got " + std::to_string(min_track_length) + ")";
+  if (min_track_length < 2)
+    return "min_track_length must be >= 2 (got " + std::to_string(min_track_length) + ")";
   return "";
 }
 
@@ -62,8 +63,8 @@ double TrackSet::MeanTrackLength() const {
   return static_cast<double>(n) / tracks.size();
 }
 
-TrackSet BuildTracks(const std::vector<size_t>& num_keypoints, const std::vector<matching::PairMatches>& pairs,
-                     const TrackBuilderOptions& options) {
+TrackSet BuildTracks(const std::vector<size_t>& num_keypoints,
+                     const std::vector<matching::PairMatches>& pairs, const TrackBuilderOptions& options) {
   const std::string problem = options.Validate();
   if (!problem.empty()) throw OptionsError("TrackBuilderOptions: " + problem);
 
@@ -93,8 +94,8 @@ TrackSet BuildTracks(const std::vector<size_t>& num_keypoints, const std::vector
       throw InputError(kMatchesName, 0, m.str());
     };
     if (pm.frame_a >= pm.frame_b) fail("frame_a must be < frame_b");
-    if (pm.frame_b >= num_keypoints.size()) fail("frame index out of range (" +
-                                                 std::to_string(num_keypoints.size()) + " frames)");
+    if (pm.frame_b >= num_keypoints.size())
+      fail("frame index out of range (" + std::to_string(num_keypoints.size()) + " frames)");
     for (size_t m = 0; m < pm.matches.size(); ++m) {
       const matching::FeatureMatch& fm = pm.matches[m];
       if (fm.a >= num_keypoints[pm.frame_a] || fm.b >= num_keypoints[pm.frame_b]) {
@@ -159,7 +160,8 @@ TrackSet BuildTracks(const std::vector<size_t>& num_keypoints, const std::vector
     // Local ids 0..m-1 for the nodes of conflicting components.
     std::vector<uint32_t> nodes;
     for (uint32_t r = 0; r < num_nodes; ++r) {
-      if (conflicting[r]) nodes.insert(nodes.end(), grouped.begin() + root_count[r], grouped.begin() + root_count[r + 1]);
+      if (conflicting[r])
+        nodes.insert(nodes.end(), grouped.begin() + root_count[r], grouped.begin() + root_count[r + 1]);
     }
     std::sort(nodes.begin(), nodes.end());
     std::vector<uint32_t> local(num_nodes, 0);

@@ -25,7 +25,7 @@ namespace orthofuse {
 namespace sfm {
 
 struct TrackBuilderOptions {
-  int min_track_length = 2;   // observations, >= 2
+  int min_track_length = 2;     // observations, >= 2
   bool split_conflicts = true;  // false: drop conflicting components whole
 
   std::string Validate() const;
@@ -36,12 +36,12 @@ struct Track {
 };
 
 struct TrackSet {
-  std::vector<Track> tracks;             // ordered by their first element
-  size_t num_matches = 0;                // edges read (duplicates included)
-  size_t num_components = 0;             // components of >= 2 keypoints before splitting
-  size_t num_conflicting_components = 0; // components with two keypoints in one image
-  size_t num_split_tracks = 0;           // tracks produced by splitting them
-  size_t num_dropped_edges = 0;          // edges skipped while splitting
+  std::vector<Track> tracks;              // ordered by their first element
+  size_t num_matches = 0;                 // edges read (duplicates included)
+  size_t num_components = 0;              // components of >= 2 keypoints before splitting
+  size_t num_conflicting_components = 0;  // components with two keypoints in one image
+  size_t num_split_tracks = 0;            // tracks produced by splitting them
+  size_t num_dropped_edges = 0;           // edges skipped while splitting
   double MeanTrackLength() const;
 };
 
@@ -49,8 +49,8 @@ struct TrackSet {
 // (file "<pair matches>", naming the pair and match) when a match indexes a
 // frame or keypoint out of range, or a pair has frame_a >= frame_b; throws
 // OptionsError on bad options. Only pairs with `verified` set are used.
-TrackSet BuildTracks(const std::vector<size_t>& num_keypoints, const std::vector<matching::PairMatches>& pairs,
-                     const TrackBuilderOptions& options);
+TrackSet BuildTracks(const std::vector<size_t>& num_keypoints,
+                     const std::vector<matching::PairMatches>& pairs, const TrackBuilderOptions& options);
 
 }  // namespace sfm
 }  // namespace orthofuse

@@ -19,8 +19,9 @@ namespace sfm {
 
 // False if the system is degenerate or the point is not in front of every
 // view. refine_iterations Gauss-Newton steps (0 = DLT only).
-bool TriangulateMultiView(const std::vector<Rigid3d>& cams_from_world, const std::vector<Eigen::Vector2d>& normalized,
-                          int refine_iterations, Eigen::Vector3d* p_in_world);
+bool TriangulateMultiView(const std::vector<Rigid3d>& cams_from_world,
+                          const std::vector<Eigen::Vector2d>& normalized, int refine_iterations,
+                          Eigen::Vector3d* p_in_world);
 
 // Angle at the point between the rays from two projection centres, degrees.
 double TriangulationAngleDeg(const Eigen::Vector3d& center_a, const Eigen::Vector3d& center_b,

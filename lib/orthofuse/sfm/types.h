@@ -25,7 +25,9 @@ constexpr track_t kInvalidTrackId = std::numeric_limits<track_t>::max();
 struct TrackElement {
   image_t image_id = kInvalidImageId;
   point2D_t point2D_idx = kInvalidPoint2DIdx;
-  bool operator==(const TrackElement& o) const { return image_id == o.image_id && point2D_idx == o.point2D_idx; }
+  bool operator==(const TrackElement& o) const {
+    return image_id == o.image_id && point2D_idx == o.point2D_idx;
+  }
 };
 
 }  // namespace sfm
