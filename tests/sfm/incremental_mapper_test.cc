@@ -4,7 +4,9 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <iostream>
 
+#include "orthofuse/sfm/sensor_priors.h"
 #include "orthofuse/util/error.h"
 #include "sfm/sfm_test_scene.h"
 #include "testing/pose_matchers.h"
@@ -173,6 +175,49 @@ TEST(IncrementalMapper, TerrainDepthStartsWeakPoints) {
   EXPECT_LT(height_rmse(with), 0.7 * height_rmse(without))
       << height_rmse(with) << " vs " << height_rmse(without);
   EXPECT_LT(height_rmse(with), 0.2);
+}
+
+// A wrong calibration (0.2 % focal, radial distortion, principal point):
+// with self-calibration the global BA recovers it and the poses, which the
+// wrong model otherwise biases (a focal error trades against height).
+TEST(IncrementalMapper, SelfCalibrationFixesAWrongCalibration) {
+  const testing::SfmScene scene = testing::MakeSfmScene(RoadScene(sim::GnssMode::kRtk, 21));
+  Flight flight = scene.sim.flight;
+  const CameraModel truth = flight.cam.model;
+  flight.cam.model.fx *= 1.002;
+  flight.cam.model.fy *= 1.002;
+  flight.cam.model.k1 += 0.003;
+  flight.cam.model.cx += 2.0;
+  const std::vector<ImagePrior> priors = MakeImagePriors(flight, *scene.frame, scene.camera_priors, {});
+
+  Reconstruction plain = MakeReconstruction(flight, scene.obs.features, priors);
+  IncrementalMapper(IncrementalMapperOptions{}, scene.terrain).Run(scene.obs.matches, &plain);
+  IncrementalMapperOptions options;
+  options.global_ba.self_calibration.focal_length = true;
+  options.global_ba.self_calibration.principal_point = true;
+  options.global_ba.self_calibration.distortion = true;
+  Reconstruction calibrated = MakeReconstruction(flight, scene.obs.features, priors);
+  const MapperSummary s = IncrementalMapper(options, scene.terrain).Run(scene.obs.matches, &calibrated);
+  ASSERT_TRUE(s.self_calibrated) << s.self_calibration_note;
+  EXPECT_TRUE(s.last_global_ba.intrinsics_refined);
+  const CameraModel& est = calibrated.camera(1).model;
+  EXPECT_NEAR(est.fx, truth.fx, 0.25 * 0.002 * truth.fx);
+  EXPECT_NEAR(est.k1, truth.k1, 0.001);
+  EXPECT_NEAR(est.cx, truth.cx, 1.0);
+  const PoseErrors e_plain = ComputePoseErrors(plain, scene.sim.truth.world_from_cam);
+  const PoseErrors e_cal = ComputePoseErrors(calibrated, scene.sim.truth.world_from_cam);
+  EXPECT_LT(e_cal.position_rmse_m, 0.03);
+  EXPECT_LT(e_cal.rotation_rmse_deg, 0.05);
+  EXPECT_LT(e_cal.position_rmse_m, 0.5 * e_plain.position_rmse_m);
+  EXPECT_LT(e_cal.rotation_rmse_deg, 0.5 * e_plain.rotation_rmse_deg);
+  EXPECT_LT(s.reprojection_rmse_px, 1.0);
+
+  // Without a terrain the focal length is not refined (and the summary says why).
+  Reconstruction no_terrain = MakeReconstruction(flight, scene.obs.features, priors);
+  const MapperSummary n = IncrementalMapper(options, TerrainHeightFn()).Run(scene.obs.matches, &no_terrain);
+  EXPECT_THAT(n.self_calibration_note, ::testing::HasSubstr("focal length kept"));
+  EXPECT_EQ(no_terrain.camera(1).model.fx, flight.cam.model.fx);
+  EXPECT_NE(no_terrain.camera(1).model.k1, flight.cam.model.k1);
 }
 
 // Same input and seed: the same model, bit for bit with one thread (with two,

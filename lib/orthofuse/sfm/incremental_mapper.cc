@@ -469,12 +469,21 @@ struct IncrementalMapper::State {
         summary.self_calibration_note = "too few points for self-calibration";
       } else {
         config.intrinsics = sc;
+        if (sc.focal_length && !terrain) {
+          config.intrinsics.focal_length = false;
+          summary.self_calibration_note =
+              "focal length kept: without the terrain it trades against the depth of the ground";
+        }
       }
     }
     size_t gnss = 0;
     for (image_t id : ids) gnss += rec->image(id).prior.has_gnss ? 1 : 0;
     if (gnss < 3) config.SetConstantPose(ids.front());  // no georeference: the first frame holds the gauge
-    const BundleAdjustmentOptions ba = BaOptions(o.global_ba.max_num_iterations);
+    BundleAdjustmentOptions ba = BaOptions(o.global_ba.max_num_iterations);
+    // Nadir frames at a constant height above ground see the same image for
+    // (f, ground depth) and (f (1 + e), depth (1 + e)): the GNSS fixes the
+    // cameras but not the ground. The terrain on every point does.
+    if (config.intrinsics.focal_length) ba.terrain.max_triangulation_angle_deg = 180;
     for (int round = 0; round < o.global_ba.rounds; ++round) {
       const std::vector<point3D_t> all = rec->Point3DIds();
       std::vector<point3D_t> subset;

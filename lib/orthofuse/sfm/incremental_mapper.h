@@ -107,7 +107,10 @@ struct IncrementalMapperOptions {
     int observations_per_image = 600;  // as local_ba.observations_per_image, >= 0
     int point_iterations = 4;          // structure-only Gauss-Newton steps of the other points, >= 1
     // Self-calibration (refined only in the global BA, and only when the
-    // flight supports it: enough registered frames and points).
+    // flight supports it: enough registered frames and points, and for the
+    // focal length a terrain: nadir frames at a constant height above ground
+    // cannot tell a focal error from a ground-depth error, so with focal
+    // refinement every point gets the height-above-terrain residual).
     IntrinsicsRefinement self_calibration;
     int min_images_for_self_calibration = 20;    // >= 1
     int min_points_for_self_calibration = 1000;  // >= 1
