@@ -9,8 +9,15 @@ target_link_libraries(sim_bench PRIVATE orthofuse::sim OpenMP::OpenMP_CXX)
 # GNSS/IMU fusion: FuseFlight timings and accuracy against the simulator truth.
 add_executable(fusion_bench fusion_bench.cc)
 target_link_libraries(fusion_bench PRIVATE orthofuse::fusion orthofuse::sim)
+
+# Radar DTM: seconds per stage and accuracy against the simulator's truth.
 add_executable(terrain_bench terrain_bench.cc)
 target_link_libraries(terrain_bench PRIVATE orthofuse::terrain orthofuse::sim)
+
+# Orthophoto generation speed.
+add_executable(ortho_bench ortho_bench.cc)
+target_link_libraries(ortho_bench PRIVATE orthofuse::ortho orthofuse::sim orthofuse::terrain
+  orthofuse::sensor OpenMP::OpenMP_CXX)
 
 # SfM mapper + BA speed on synthetic observations (sfm module).
 add_executable(sfm_bench sfm_bench.cc)

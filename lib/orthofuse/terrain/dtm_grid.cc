@@ -1,5 +1,6 @@
 // Terrain::FromPoints: points -> control values -> spike check -> ground
-// filter -> fill (the steps documented at GridOptions in terrain.h).
+// filter -> smoothing -> fill (the steps documented at GridOptions in
+// terrain.h).
 #include <Eigen/Cholesky>
 #include <Eigen/LU>
 #include <algorithm>
@@ -30,6 +31,22 @@ float Percentile(float* values, size_t n, double percentile) {
   if (k + 1 >= n) return lo;
   const float hi = *std::min_element(values + k + 1, values + n);
   return static_cast<float>(lo + (pos - k) * (hi - lo));
+}
+
+// Replaces *out by the measured (non-NaN) values in the (2w+1)^2 window
+// around (c, r), clamped to the grid; the centre unless skip_centre, and no
+// cell where `exclude` (optional) is set.
+void GatherWindow(const GridGeometry& g, const std::vector<float>& values, int c, int r, int w,
+                  bool skip_centre, std::vector<float>* out, const std::vector<uint8_t>* exclude = nullptr) {
+  out->clear();
+  for (int rr = std::max(0, r - w); rr <= std::min(g.rows - 1, r + w); ++rr) {
+    for (int cc = std::max(0, c - w); cc <= std::min(g.cols - 1, c + w); ++cc) {
+      const size_t j = g.Index(cc, rr);
+      if ((skip_centre && rr == r && cc == c) || std::isnan(values[j]) || (exclude && (*exclude)[j]))
+        continue;
+      out->push_back(values[j]);
+    }
+  }
 }
 
 // Control value per cell from its points (NaN when it has too few).
@@ -64,16 +81,17 @@ std::vector<float> ControlValues(const std::vector<Eigen::Vector3d>& points, con
 #pragma omp parallel for schedule(dynamic, 1024)
   for (size_t c = 0; c < num_cells; ++c) {
     const size_t count = start[c + 1] - start[c];
-    if (count >= min_points && count > 0)
+    if (count >= min_points && count > 0) {
       control[c] = Percentile(z.data() + start[c], count, o.ground_percentile);
+    }
   }
   if (o.low_outlier_margin_m <= 0) return control;
 
   // Second pass without the points far below the local ground level: the
-  // reference is a low quantile of the first-pass values around each cell
-  // (robust to the few cells a low outlier pulled down, and not lifted by
-  // canopy cells), so multipath and clutter that survived the outlier
-  // removal no longer drag the percentile down.
+  // reference is a quantile (the median by default) of the first-pass values
+  // around each cell, robust to the few cells a low outlier pulled down, so
+  // multipath and clutter that survived the outlier removal no longer drag
+  // the percentile down.
   const int w = o.low_outlier_window_cells;
   std::vector<float> reference(num_cells, kNanF);
 #pragma omp parallel
@@ -83,13 +101,7 @@ std::vector<float> ControlValues(const std::vector<Eigen::Vector3d>& points, con
     for (int r = 0; r < g.rows; ++r) {
       for (int c = 0; c < g.cols; ++c) {
         if (std::isnan(control[g.Index(c, r)])) continue;
-        window.clear();
-        for (int rr = std::max(0, r - w); rr <= std::min(g.rows - 1, r + w); ++rr) {
-          for (int cc = std::max(0, c - w); cc <= std::min(g.cols - 1, c + w); ++cc) {
-            const float v = control[g.Index(cc, rr)];
-            if (!std::isnan(v)) window.push_back(v);
-          }
-        }
+        GatherWindow(g, control, c, r, w, /*skip_centre=*/false, &window);
         reference[g.Index(c, r)] =
             Percentile(window.data(), window.size(), o.low_outlier_reference_percentile);
       }
@@ -127,13 +139,7 @@ size_t RejectSpikes(const GridGeometry& g, const GridOptions& o, std::vector<flo
       for (int c = 0; c < g.cols; ++c) {
         const float v = in[g.Index(c, r)];
         if (std::isnan(v)) continue;
-        neighbors.clear();
-        for (int rr = std::max(0, r - w); rr <= std::min(g.rows - 1, r + w); ++rr) {
-          for (int cc = std::max(0, c - w); cc <= std::min(g.cols - 1, c + w); ++cc) {
-            const float u = in[g.Index(cc, rr)];
-            if ((rr != r || cc != c) && !std::isnan(u)) neighbors.push_back(u);
-          }
-        }
+        GatherWindow(g, in, c, r, w, /*skip_centre=*/true, &neighbors);
         if (static_cast<int>(neighbors.size()) < o.spike_min_neighbors) continue;
         const size_t mid = neighbors.size() / 2;
         std::nth_element(neighbors.begin(), neighbors.begin() + mid, neighbors.end());
@@ -227,13 +233,7 @@ std::vector<float> SymmetricMedianSmooth(const GridGeometry& g, int w, const std
           }
         }
         if (window.size() == 1) {  // no complete pair: the plain median of the window
-          window.clear();
-          for (int rr = std::max(0, r - w); rr <= std::min(g.rows - 1, r + w); ++rr) {
-            for (int cc = std::max(0, c - w); cc <= std::min(g.cols - 1, c + w); ++cc) {
-              const float v = in[g.Index(cc, rr)];
-              if (!std::isnan(v)) window.push_back(v);
-            }
-          }
+          GatherWindow(g, in, c, r, w, /*skip_centre=*/false, &window);
         }
         out[g.Index(c, r)] = Percentile(window.data(), window.size(), 50.0);
       }
@@ -303,13 +303,7 @@ size_t GroundFilter(const GridGeometry& g, const GridOptions& o, std::vector<flo
           reject[i] = 1;
           continue;
         }
-        neighbors.clear();
-        for (int rr = std::max(0, r - w); rr <= std::min(g.rows - 1, r + w); ++rr) {
-          for (int cc = std::max(0, c - w); cc <= std::min(g.cols - 1, c + w); ++cc) {
-            const size_t j = g.Index(cc, rr);
-            if (j != i && !nonground[j] && !std::isnan((*control)[j])) neighbors.push_back((*control)[j]);
-          }
-        }
+        GatherWindow(g, *control, c, r, w, /*skip_centre=*/true, &neighbors, &nonground);
         if (static_cast<int>(neighbors.size()) < o.spike_min_neighbors) continue;
         const size_t mid = neighbors.size() / 2;
         std::nth_element(neighbors.begin(), neighbors.begin() + mid, neighbors.end());
@@ -522,10 +516,12 @@ std::string GridOptions::Validate() const {
   if (!(cell_m > 0) || !std::isfinite(cell_m)) return "cell_m must be > 0";
   if (!(ground_percentile >= 0 && ground_percentile <= 100)) return "ground_percentile must be in [0, 100]";
   if (min_points_per_cell < 1) return "min_points_per_cell must be >= 1";
-  if (!(low_outlier_margin_m >= 0) || !std::isfinite(low_outlier_margin_m))
+  if (!(low_outlier_margin_m >= 0) || !std::isfinite(low_outlier_margin_m)) {
     return "low_outlier_margin_m must be >= 0";
-  if (low_outlier_window_cells < 1 || low_outlier_window_cells > 20)
+  }
+  if (low_outlier_window_cells < 1 || low_outlier_window_cells > 20) {
     return "low_outlier_window_cells must be in [1, 20]";
+  }
   if (!(low_outlier_reference_percentile >= 0 && low_outlier_reference_percentile <= 100)) {
     return "low_outlier_reference_percentile must be in [0, 100]";
   }
@@ -533,8 +529,9 @@ std::string GridOptions::Validate() const {
   if (spike_window_cells < 0 || spike_window_cells > 50) return "spike_window_cells must be in [0, 50]";
   if (!(spike_threshold_m > 0)) return "spike_threshold_m must be > 0";
   if (spike_min_neighbors < 1) return "spike_min_neighbors must be >= 1";
-  if (!(ground_max_window_m >= 0) || !std::isfinite(ground_max_window_m))
+  if (!(ground_max_window_m >= 0) || !std::isfinite(ground_max_window_m)) {
     return "ground_max_window_m must be >= 0";
+  }
   if (!(ground_slope >= 0)) return "ground_slope must be >= 0";
   if (ground_rim_cells < 0 || ground_rim_cells > 10) return "ground_rim_cells must be in [0, 10]";
   if (!(ground_initial_threshold_m > 0)) return "ground_initial_threshold_m must be > 0";
@@ -547,8 +544,9 @@ std::string GridOptions::Validate() const {
     return "fill_gradient_window_cells must be in [0, 20]";
   }
   if (!(fill_max_slope >= 0) || !std::isfinite(fill_max_slope)) return "fill_max_slope must be >= 0";
-  if (!(max_fill_distance_m >= 0) || !std::isfinite(max_fill_distance_m))
+  if (!(max_fill_distance_m >= 0) || !std::isfinite(max_fill_distance_m)) {
     return "max_fill_distance_m must be >= 0";
+  }
   if (!(margin_m >= 0) || !std::isfinite(margin_m)) return "margin_m must be >= 0";
   const bool bounds_given = bounds.x_min_m < bounds.x_max_m && bounds.y_min_m < bounds.y_max_m;
   const bool bounds_unset = !bounds.Valid();
@@ -597,8 +595,9 @@ Terrain Terrain::FromPoints(const std::vector<Eigen::Vector3d>& points, const Gr
   for (float v : control) report.cells_measured += !std::isnan(v);
   report.cells_rejected = RejectSpikes(g, options, &control);
   report.cells_rejected += GroundFilter(g, options, &control);
-  if (options.smooth_window_cells > 0)
+  if (options.smooth_window_cells > 0) {
     control = SymmetricMedianSmooth(g, options.smooth_window_cells, control);
+  }
   std::vector<float> heights;
   Fill(g, options, control, &heights, &report);
   if (report_out) *report_out = report;
