@@ -14,6 +14,11 @@ target_link_libraries(fusion_bench PRIVATE orthofuse::fusion orthofuse::sim)
 add_executable(terrain_bench terrain_bench.cc)
 target_link_libraries(terrain_bench PRIVATE orthofuse::terrain orthofuse::sim)
 
+# Orthophoto generation speed.
 add_executable(ortho_bench ortho_bench.cc)
 target_link_libraries(ortho_bench PRIVATE orthofuse::ortho orthofuse::sim orthofuse::terrain
   orthofuse::sensor OpenMP::OpenMP_CXX)
+
+# SfM mapper + BA speed on synthetic observations (sfm module).
+add_executable(sfm_bench sfm_bench.cc)
+target_link_libraries(sfm_bench PRIVATE orthofuse::sfm orthofuse::sim orthofuse::fusion)
