@@ -2,6 +2,7 @@
 // descriptors are rows of bytes that a backend can wrap without copying.
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 #include <vector>
 

@@ -1,0 +1,64 @@
+// Matching of all selected pairs of a flight, on all cores.
+//
+// Stages, each one OpenMP-parallel and timed separately (wall clock):
+//  1. prepare: per frame undistortion, lifting onto the ground, bucketing
+//     (PrepareFrame), once per frame whatever its number of pairs;
+//  2. match: the matcher on every pair (putative matches);
+//  3. verify: essential-matrix RANSAC on every pair (VerifyPair), seeded by
+//     PairSeed(options.seed, a, b).
+// Output: one PairMatches per input pair, in the input order, whatever the
+// thread schedule (deterministic for the same inputs and seed).
+//
+//   matching::MatchFlightOptions opt;    // guided BF, homogenisation 4
+//   matching::MatchFlightStats stats;
+//   std::vector<matching::ImagePair> pairs = matching::SelectPairs(priors, camera, ground, {});
+//   std::vector<matching::PairMatches> m = matching::MatchFlight(features, priors, camera, ground, pairs, opt, &stats);
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "orthofuse/feature/types.h"
+#include "orthofuse/matching/matcher.h"
+#include "orthofuse/matching/pair_selection.h"
+#include "orthofuse/matching/types.h"
+#include "orthofuse/matching/verify.h"
+
+namespace orthofuse {
+namespace matching {
+
+struct MatchFlightOptions {
+  MatcherOptions matcher;
+  VerifyOptions verify;
+  uint64_t seed = 1;            // RANSAC and FLANN seeds derive from it per pair
+
+  // Empty if valid, else what is wrong (names the field).
+  std::string Validate() const;
+};
+
+struct MatchFlightStats {
+  size_t num_pairs = 0;
+  size_t num_verified = 0;
+  size_t num_candidates = 0;   // summed over pairs
+  size_t num_putative = 0;
+  size_t num_inliers = 0;
+  double prepare_seconds = 0;  // wall clock of each stage, s
+  double match_seconds = 0;
+  double verify_seconds = 0;
+  double total_seconds = 0;
+
+  double InlierRatio() const { return num_putative ? static_cast<double>(num_inliers) / num_putative : 0.0; }
+  std::string Summary() const;  // one line for the log
+};
+
+// features[i] and priors[i] belong to frame i; pairs index them. Throws
+// OptionsError on bad options, std::invalid_argument if a pair indexes a
+// missing frame or features and priors differ in size.
+std::vector<PairMatches> MatchFlight(const std::vector<feature::FeatureSet>& features,
+                                     const std::vector<CameraPrior>& priors, const CameraModel& camera,
+                                     const Ground& ground, const std::vector<ImagePair>& pairs,
+                                     const MatchFlightOptions& options, MatchFlightStats* stats = nullptr);
+
+}  // namespace matching
+}  // namespace orthofuse
