@@ -1,1 +1,3 @@
-# tests for matching
+orthofuse_add_test(matching_test
+  SRCS descriptor_match_test.cc matcher_test.cc
+  DEPS orthofuse::matching)

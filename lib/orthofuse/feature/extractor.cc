@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <ctime>
 #include <exception>
 #include <limits>
 #include <sstream>
@@ -25,12 +26,15 @@ void CheckOptions(const ExtractorOptions& options) {
   if (!problem.empty()) throw OptionsError("ExtractorOptions: " + problem);
 }
 
+int MaxWorkingWidth(const ExtractorOptions& options) {
+  return options.kind == FeatureKind::kSift ? options.sift.max_working_width_px : options.orb.max_working_width_px;
+}
+
 cv::Size WorkingSize(int full_width, int full_height, const ExtractorOptions& options) {
-  if (options.max_working_width_px <= 0 || full_width <= options.max_working_width_px) {
-    return {full_width, full_height};
-  }
-  const double s = static_cast<double>(options.max_working_width_px) / full_width;
-  return {options.max_working_width_px, std::max(1, static_cast<int>(std::lround(full_height * s)))};
+  const int max_width = MaxWorkingWidth(options);
+  if (max_width <= 0 || full_width <= max_width) return {full_width, full_height};
+  const double s = static_cast<double>(max_width) / full_width;
+  return {max_width, std::max(1, static_cast<int>(std::lround(full_height * s)))};
 }
 
 cv::Mat ToGrey(const cv::Mat& image) {
@@ -75,6 +79,204 @@ int UnpackSiftOctave(int packed) {
   return octave < 128 ? octave : (octave | -128);
 }
 
+double ProcessCpuSeconds() {
+  timespec ts;
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
+
+// Full-resolution pixel of working pixel (x, y): pixel centres at integers
+// in both, s = full / working size.
+inline float ToFull(double x_work, double s) { return static_cast<float>((x_work + 0.5) * s - 0.5); }
+
+bool MaskedOut(const cv::Mat& mask, float x, float y) {
+  if (mask.empty()) return false;
+  const int ix = std::clamp(static_cast<int>(std::lround(x)), 0, mask.cols - 1);
+  const int iy = std::clamp(static_cast<int>(std::lround(y)), 0, mask.rows - 1);
+  return mask.at<uint8_t>(iy, ix) == 0;
+}
+
+// Orientation by the intensity centroid (Rosin 1999; ORB, Rublee et al.
+// 2011, sec. 3.2) over the disc of radius `half` around (cx, cy), degrees in
+// [0, 360), y down. umax[v] = half-width of the disc at row offset v.
+float IntensityCentroidAngle(const cv::Mat& img, int cx, int cy, int half, const std::vector<int>& umax) {
+  const uint8_t* center = img.ptr<uint8_t>(cy) + cx;
+  const ptrdiff_t step = static_cast<ptrdiff_t>(img.step1());
+  long m01 = 0, m10 = 0;
+  for (int u = -half; u <= half; ++u) m10 += static_cast<long>(u) * center[u];
+  for (int v = 1; v <= half; ++v) {
+    long v_sum = 0;
+    const int d = umax[v];
+    for (int u = -d; u <= d; ++u) {
+      const int plus = center[u + v * step], minus = center[u - v * step];
+      v_sum += plus - minus;
+      m10 += static_cast<long>(u) * (plus + minus);
+    }
+    m01 += v * v_sum;
+  }
+  double a = std::atan2(static_cast<double>(m01), static_cast<double>(m10)) * 180.0 / M_PI;
+  if (a < 0) a += 360.0;
+  if (a >= 360.0) a -= 360.0;
+  return static_cast<float>(a);
+}
+
+// Grid-adaptive ORB. OpenCV's ORB ranks all FAST corners of a level by one
+// global Harris ranking and keeps the top N, so faint farmland loses its
+// corners to the few textured spots before any grid could spread them.
+// Instead: FAST (low threshold, non-max suppressed) on every pyramid level,
+// every corner a candidate with its FAST score; SelectGridAdaptive keeps
+// max_features over the full-resolution grid; intensity-centroid
+// orientation; OpenCV's rotated-BRIEF descriptors on the kept ones (its
+// pyramid matches ours: level L is the working image / s^L, sizes rounded).
+void ExtractOrb(const cv::Mat& grey, const cv::Mat& work_mask, const cv::Mat& full_mask, double sx, double sy,
+                int full_width, int full_height, const ExtractorOptions& options, FeatureSet* out) {
+  const auto& o = options.orb;
+  const int half = o.patch_size / 2;
+  const int border = o.patch_size + 1;  // ORB's edge threshold is the patch size
+  struct Candidate {
+    int level;
+    float x, y;  // level pixels
+  };
+  std::vector<cv::Mat> levels;
+  std::vector<double> level_scale;  // s^L
+  std::vector<Candidate> cands;
+  std::vector<GridCandidate> grid;
+  std::vector<cv::KeyPoint> fast;
+  for (int L = 0; L < o.num_levels; ++L) {
+    const double scale = std::pow(o.scale_factor, L);
+    const cv::Size size(cvRound(grey.cols / scale), cvRound(grey.rows / scale));
+    if (size.width <= 2 * border + 1 || size.height <= 2 * border + 1) break;
+    cv::Mat img;
+    if (L == 0) {
+      img = grey;
+    } else {
+      cv::resize(levels.back(), img, size, 0, 0, cv::INTER_LINEAR_EXACT);
+    }
+    cv::Mat lmask;
+    if (!work_mask.empty()) {
+      if (L == 0) {
+        lmask = work_mask;
+      } else {
+        cv::resize(work_mask, lmask, size, 0, 0, cv::INTER_AREA);
+        lmask = lmask == 255;
+      }
+    }
+    levels.push_back(img);
+    level_scale.push_back(scale);
+    fast.clear();
+    cv::FAST(img, fast, o.fast_threshold, true);
+    const double lsx = sx * grey.cols / static_cast<double>(size.width);
+    const double lsy = sy * grey.rows / static_cast<double>(size.height);
+    for (const cv::KeyPoint& k : fast) {
+      if (k.pt.x < border || k.pt.y < border || k.pt.x >= size.width - border || k.pt.y >= size.height - border) continue;
+      if (!lmask.empty() && lmask.at<uint8_t>(cvRound(k.pt.y), cvRound(k.pt.x)) == 0) continue;
+      const float xf = ToFull(k.pt.x, lsx), yf = ToFull(k.pt.y, lsy);
+      if (MaskedOut(full_mask, xf, yf)) continue;
+      cands.push_back({L, k.pt.x, k.pt.y});
+      grid.push_back({xf, yf, k.response});
+    }
+  }
+  const std::vector<size_t> selected = SelectGridAdaptive(grid, full_width, full_height, options.grid_cell_px,
+                                                          static_cast<size_t>(options.max_features));
+  if (selected.empty()) return;
+
+  std::vector<int> umax(half + 1);
+  for (int v = 0; v <= half; ++v) umax[v] = cvRound(std::sqrt(static_cast<double>(half * half - v * v)));
+  std::vector<cv::KeyPoint> kps;
+  kps.reserve(selected.size());
+  for (size_t k = 0; k < selected.size(); ++k) {
+    const Candidate& c = cands[selected[k]];
+    const double scale = level_scale[c.level];
+    cv::KeyPoint kp;
+    // OpenCV's ORB maps level coordinates to level 0 by x * s^L.
+    kp.pt = cv::Point2f(static_cast<float>(c.x * scale), static_cast<float>(c.y * scale));
+    kp.octave = c.level;
+    kp.size = static_cast<float>(o.patch_size * scale);
+    kp.angle = IntensityCentroidAngle(levels[c.level], cvRound(c.x), cvRound(c.y), half, umax);
+    kp.response = grid[selected[k]].response;
+    kp.class_id = static_cast<int>(k);
+    kps.push_back(kp);
+  }
+  cv::Ptr<cv::ORB> orb = cv::ORB::create(static_cast<int>(kps.size()), static_cast<float>(o.scale_factor),
+                                         static_cast<int>(levels.size()), o.patch_size, 0, 2, cv::ORB::HARRIS_SCORE,
+                                         o.patch_size, o.fast_threshold);
+  cv::Mat desc;
+  orb->compute(grey, kps, desc);
+  ORTHOFUSE_CHECK(desc.empty() || (desc.type() == CV_8UC1 && desc.cols == 32), "ORB descriptor layout");
+
+  // compute() regroups the keypoints by level; class_id leads back.
+  std::vector<int> row_of(selected.size(), -1);
+  for (size_t r = 0; r < kps.size(); ++r) row_of[kps[r].class_id] = static_cast<int>(r);
+  const size_t rb = out->descriptors.RowBytes();
+  out->keypoints.reserve(selected.size());
+  out->descriptors.data.reserve(selected.size() * rb);
+  for (size_t k = 0; k < selected.size(); ++k) {
+    if (row_of[k] < 0) continue;
+    const cv::KeyPoint& kp = kps[row_of[k]];
+    Keypoint p;
+    p.x = grid[selected[k]].x;
+    p.y = grid[selected[k]].y;
+    p.size = static_cast<float>(kp.size * 0.5 * (sx + sy));
+    p.angle_deg = kp.angle;
+    p.response = kp.response;
+    p.octave = kp.octave;
+    out->keypoints.push_back(p);
+    const uint8_t* row = desc.ptr<uint8_t>(row_of[k]);
+    out->descriptors.data.insert(out->descriptors.data.end(), row, row + rb);
+  }
+}
+
+// SIFT through OpenCV (DoG, sub-pixel extrema, 128-d descriptors). The
+// detector keeps the candidate_factor * max_features strongest (contrast),
+// the grid selection spreads max_features of them.
+void ExtractSift(const cv::Mat& grey, const cv::Mat& work_mask, const cv::Mat& full_mask, double sx, double sy,
+                 int full_width, int full_height, const ExtractorOptions& options, FeatureSet* out) {
+  const auto& o = options.sift;
+  const int pool = static_cast<int>(std::min<double>(std::numeric_limits<int>::max() / 2,
+                                                     std::ceil(options.candidate_factor * options.max_features)));
+  cv::Ptr<cv::SIFT> sift = cv::SIFT::create(pool, o.num_octave_layers, o.contrast_threshold, o.edge_threshold, o.sigma);
+  std::vector<cv::KeyPoint> kps;
+  cv::Mat desc;
+  sift->detectAndCompute(grey, work_mask, kps, desc);
+  // OpenCV 4.6 SIFT doubles the image (INTER_LINEAR, pixel-centre aligned)
+  // but maps keypoints back by x / 2, which puts every keypoint 0.25 px
+  // right of and below its true position (OpenCV issue #23223, addressed in
+  // 4.8 by the opt-in enable_precise_upscale): undone here.
+  constexpr double kUpscaleShift = 0.25;
+  std::vector<GridCandidate> grid;
+  std::vector<size_t> row;
+  for (size_t i = 0; i < kps.size(); ++i) {
+    const float xf = ToFull(kps[i].pt.x - kUpscaleShift, sx), yf = ToFull(kps[i].pt.y - kUpscaleShift, sy);
+    if (MaskedOut(full_mask, xf, yf)) continue;
+    grid.push_back({xf, yf, kps[i].response});
+    row.push_back(i);
+  }
+  const std::vector<size_t> selected = SelectGridAdaptive(grid, full_width, full_height, options.grid_cell_px,
+                                                          static_cast<size_t>(options.max_features));
+  if (selected.empty()) return;
+  ORTHOFUSE_CHECK(desc.type() == CV_32FC1 && desc.cols == 128, "SIFT descriptor layout");
+  const size_t rb = out->descriptors.RowBytes();
+  out->descriptors.data.resize(selected.size() * rb);
+  for (size_t k = 0; k < selected.size(); ++k) {
+    const cv::KeyPoint& kp = kps[row[selected[k]]];
+    Keypoint p;
+    p.x = grid[selected[k]].x;
+    p.y = grid[selected[k]].y;
+    p.size = static_cast<float>(kp.size * 0.5 * (sx + sy));
+    p.angle_deg = kp.angle;
+    p.response = kp.response;
+    p.octave = UnpackSiftOctave(kp.octave);
+    out->keypoints.push_back(p);
+    float* d = reinterpret_cast<float*>(out->descriptors.data.data() + k * rb);
+    std::memcpy(d, desc.ptr<float>(static_cast<int>(row[selected[k]])), rb);
+    if (o.root_sift) {
+      RootSift(d, 128);
+    } else {
+      UnitL2(d, 128);
+    }
+  }
+}
+
 }  // namespace
 
 const char* FeatureKindName(FeatureKind kind) {
@@ -106,8 +308,10 @@ std::string ExtractorOptions::Validate() const {
   auto finite = [](double v) { return std::isfinite(v); };
   if (kind != FeatureKind::kOrb && kind != FeatureKind::kSift) e << "kind is not a known feature kind";
   else if (max_features < 1 || max_features > 1000000) e << "max_features must be in [1, 1e6] (got " << max_features << ")";
-  else if (max_working_width_px < 0 || (max_working_width_px > 0 && max_working_width_px < 32)) {
-    e << "max_working_width_px must be 0 (full resolution) or >= 32 px (got " << max_working_width_px << ")";
+  else if (orb.max_working_width_px < 0 || (orb.max_working_width_px > 0 && orb.max_working_width_px < 32)) {
+    e << "orb.max_working_width_px must be 0 (full resolution) or >= 32 px (got " << orb.max_working_width_px << ")";
+  } else if (sift.max_working_width_px < 0 || (sift.max_working_width_px > 0 && sift.max_working_width_px < 32)) {
+    e << "sift.max_working_width_px must be 0 (full resolution) or >= 32 px (got " << sift.max_working_width_px << ")";
   } else if (grid_cell_px < 0) {
     e << "grid_cell_px must be >= 0 px (got " << grid_cell_px << ")";
   } else if (!finite(candidate_factor) || candidate_factor < 1.0 || candidate_factor > 100.0) {
@@ -155,69 +359,13 @@ FeatureSet ExtractFeaturesFromReduced(const cv::Mat& image, int full_width, int 
   const double sx = static_cast<double>(full_width) / work.width;
   const double sy = static_cast<double>(full_height) / work.height;
 
-  const int pool = static_cast<int>(std::min<double>(std::numeric_limits<int>::max() / 2,
-                                                     std::ceil(options.candidate_factor * options.max_features)));
-  std::vector<cv::KeyPoint> kps;
-  cv::Mat desc;
-  if (options.kind == FeatureKind::kOrb) {
-    const auto& o = options.orb;
-    cv::Ptr<cv::ORB> orb = cv::ORB::create(pool, static_cast<float>(o.scale_factor), o.num_levels, o.patch_size, 0,
-                                           2, cv::ORB::HARRIS_SCORE, o.patch_size, o.fast_threshold);
-    orb->detectAndCompute(grey, work_mask, kps, desc);
-  } else {
-    const auto& o = options.sift;
-    cv::Ptr<cv::SIFT> sift = cv::SIFT::create(pool, o.num_octave_layers, o.contrast_threshold, o.edge_threshold, o.sigma);
-    sift->detectAndCompute(grey, work_mask, kps, desc);
-  }
-
-  // Candidates in full-resolution coordinates, masked at full resolution.
-  std::vector<GridCandidate> cands;
-  std::vector<size_t> cand_row;
-  cands.reserve(kps.size());
-  cand_row.reserve(kps.size());
-  for (size_t i = 0; i < kps.size(); ++i) {
-    const float x = static_cast<float>((kps[i].pt.x + 0.5) * sx - 0.5);
-    const float y = static_cast<float>((kps[i].pt.y + 0.5) * sy - 0.5);
-    if (!mask.empty()) {
-      const int ix = std::clamp(static_cast<int>(std::lround(x)), 0, full_width - 1);
-      const int iy = std::clamp(static_cast<int>(std::lround(y)), 0, full_height - 1);
-      if (mask.at<uint8_t>(iy, ix) == 0) continue;
-    }
-    cands.push_back({x, y, kps[i].response});
-    cand_row.push_back(i);
-  }
-  const std::vector<size_t> selected = SelectGridAdaptive(cands, full_width, full_height, options.grid_cell_px,
-                                                          static_cast<size_t>(options.max_features));
-
   FeatureSet out;
   out.descriptors.kind = DescriptorKindOf(options.kind);
   out.descriptors.dim = DescriptorDim(options.kind);
-  const size_t row_bytes = out.descriptors.RowBytes();
-  out.keypoints.reserve(selected.size());
-  out.descriptors.data.resize(selected.size() * row_bytes);
-  const double size_scale = 0.5 * (sx + sy);
-  for (size_t k = 0; k < selected.size(); ++k) {
-    const size_t i = cand_row[selected[k]];
-    const cv::KeyPoint& kp = kps[i];
-    Keypoint p;
-    p.x = cands[selected[k]].x;
-    p.y = cands[selected[k]].y;
-    p.size = static_cast<float>(kp.size * size_scale);
-    p.angle_deg = kp.angle;
-    p.response = kp.response;
-    p.octave = options.kind == FeatureKind::kSift ? UnpackSiftOctave(kp.octave) : kp.octave;
-    out.keypoints.push_back(p);
-    uint8_t* dst = out.descriptors.data.data() + k * row_bytes;
-    ORTHOFUSE_CHECK(static_cast<size_t>(desc.cols * desc.elemSize()) == row_bytes, "descriptor width");
-    std::memcpy(dst, desc.ptr<uint8_t>(static_cast<int>(i)), row_bytes);
-    if (options.kind == FeatureKind::kSift) {
-      float* d = reinterpret_cast<float*>(dst);
-      if (options.sift.root_sift) {
-        RootSift(d, out.descriptors.dim);
-      } else {
-        UnitL2(d, out.descriptors.dim);
-      }
-    }
+  if (options.kind == FeatureKind::kOrb) {
+    ExtractOrb(grey, work_mask, mask, sx, sy, full_width, full_height, options, &out);
+  } else {
+    ExtractSift(grey, work_mask, mask, sx, sy, full_width, full_height, options, &out);
   }
   return out;
 }
@@ -232,6 +380,7 @@ std::vector<FeatureSet> ExtractFeaturesBatch(size_t num_frames, int full_width, 
                                              const ExtractorOptions& options, ExtractionStats* stats) {
   CheckOptions(options);
   Timer wall;
+  const double cpu0 = ProcessCpuSeconds();
   std::vector<FeatureSet> out(num_frames);
   std::vector<double> load_s(num_frames, 0.0), extract_s(num_frames, 0.0);
   std::vector<std::exception_ptr> errors(num_frames);
@@ -261,6 +410,7 @@ std::vector<FeatureSet> ExtractFeaturesBatch(size_t num_frames, int full_width, 
       stats->extract_seconds += extract_s[i];
     }
     stats->wall_seconds = wall.ElapsedSeconds();
+    stats->cpu_seconds = ProcessCpuSeconds() - cpu0;
   }
   return out;
 }

@@ -14,7 +14,7 @@
 // ~180 deg).
 //
 // Speed: the detector runs on a working image whose width is at most
-// max_working_width_px (INTER_AREA downscale; for flights on disk JPEG
+// orb/sift.max_working_width_px (INTER_AREA downscale; for flights on disk JPEG
 // frames are decoded directly at 1/2 or 1/4 size, which libjpeg does by
 // DCT scaling at a fraction of the full decode cost). The detector produces
 // up to candidate_factor * max_features candidates; SelectGridAdaptive
@@ -52,24 +52,33 @@ struct ExtractorOptions {
   // budget (tools/bench/match_bench, docs/matching.md).
   FeatureKind kind = FeatureKind::kOrb;
   int max_features = 2000;            // per-frame cap, keypoints (>= 1)
-  // Detection runs on the frame downscaled to at most this width, pixels;
-  // 0 = full resolution. 960 halves a 1920x1080 frame.
-  int max_working_width_px = 960;
   // Grid-adaptive selection cell side, FULL-resolution pixels; 0 = off (the
   // max_features strongest candidates are kept).
   int grid_cell_px = 80;
-  // The detector is asked for up to candidate_factor * max_features
-  // candidates, the grid selection keeps max_features of them (>= 1).
+  // SIFT: the detector is asked for up to candidate_factor * max_features
+  // candidates, the grid selection keeps max_features of them (>= 1). ORB
+  // takes every FAST corner as a candidate.
   double candidate_factor = 3.0;
 
   struct Orb {
+    // Detection on the frame downscaled to at most this width, px; 0 = full
+    // resolution (default: FAST + BRIEF are cheap enough, and half-resolution
+    // corners are only good to ~2 px, which costs verified inliers).
+    int max_working_width_px = 0;
     int fast_threshold = 10;    // FAST intensity threshold, grey levels (1..255); low for faint farmland
-    int num_levels = 4;         // pyramid levels (1..16)
+    // Pyramid levels (1..16). Nadir frames of one flight share their scale
+    // (terrain-following), so two levels suffice; more only add coarse,
+    // poorly localised corners.
+    int num_levels = 2;
     double scale_factor = 1.3;  // pyramid decimation ratio (1 < s <= 2)
     int patch_size = 31;        // BRIEF patch and border, working pixels (>= 7)
   } orb;
 
   struct Sift {
+    // Detection on the frame downscaled to at most this width, px; 0 = full
+    // resolution. OpenCV's SIFT doubles its input internally, so 960 for a
+    // 1920 px frame costs about what full resolution would without doubling.
+    int max_working_width_px = 960;
     int num_octave_layers = 3;         // DoG layers per octave (1..8)
     double contrast_threshold = 0.02;  // DoG contrast threshold (> 0); OpenCV default 0.04, lower for farmland
     double edge_threshold = 10;        // principal curvature ratio limit (> 1)
@@ -105,6 +114,7 @@ struct ExtractionStats {
   double wall_seconds = 0;          // whole batch, wall clock
   double load_seconds = 0;          // image loading/decoding, summed over threads
   double extract_seconds = 0;       // detection + description, summed over threads
+  double cpu_seconds = 0;           // CPU time of the process during the batch (all threads), s
 };
 
 // Returns frame `i` as an 8-bit image of full resolution or downscaled by an

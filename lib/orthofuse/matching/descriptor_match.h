@@ -46,7 +46,25 @@ struct MatchScratch {
   std::vector<float> col_best;
   std::vector<uint32_t> col_arg;
   std::vector<uint8_t> gathered_b;  // descriptors of the b subset, contiguous
+  std::vector<uint32_t> keys, col_key;  // binary path: distance << 16 | index
 };
+
+// `count` contiguous descriptor rows (of the layout of the a descriptors)
+// whose keypoint ids are ids[0 .. count) (ids == nullptr: first_id + k).
+struct DescriptorRun {
+  const uint8_t* rows = nullptr;
+  size_t count = 0;
+  const uint32_t* ids = nullptr;
+  uint32_t first_id = 0;
+};
+
+// Matches every a in `a_idx` (indices into the rows of `a`) against the b
+// rows given as contiguous runs (the candidates are all rows of all runs).
+// Appends the matches to *out in a_idx order. Exact (no approximation). This
+// is the kernel of every brute-force matcher: binary rows are read in place.
+void MatchRunsBruteForce(const feature::Descriptors& a, const uint32_t* a_idx, size_t num_a, const DescriptorRun* b_runs,
+                         size_t num_runs, const DescriptorMatchRules& rules, MatchScratch* scratch,
+                         std::vector<FeatureMatch>* out);
 
 // Matches every a in `a_idx` against the b's in `b_idx` (indices into the
 // descriptor rows of `a` / `b`, which must have the same kind and dim).

@@ -1,6 +1,7 @@
 #include "orthofuse/matching/match_flight.h"
 
 #include <cstdio>
+#include <ctime>
 #include <exception>
 #include <stdexcept>
 
@@ -10,6 +11,12 @@
 namespace orthofuse {
 namespace matching {
 namespace {
+
+double ProcessCpuSeconds() {
+  timespec ts;
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
 
 void RethrowFirst(const std::vector<std::exception_ptr>& errors) {
   for (const std::exception_ptr& e : errors) {
@@ -30,10 +37,12 @@ std::string MatchFlightOptions::Validate() const {
 std::string MatchFlightStats::Summary() const {
   char buf[512];
   std::snprintf(buf, sizeof(buf),
-                "%zu pairs, %zu verified; candidates %zu, putative %zu, inliers %zu (ratio %.3f); "
-                "prepare %.3f s, match %.3f s, verify %.3f s, total %.3f s",
-                num_pairs, num_verified, num_candidates, num_putative, num_inliers, InlierRatio(), prepare_seconds,
-                match_seconds, verify_seconds, total_seconds);
+                "%zu pairs, %zu verified; candidates %zu, comparisons %.4g, putative %zu, inliers %zu (ratio %.3f); "
+                "wall s: prepare %.3f, match %.3f, verify %.3f, total %.3f; CPU s: prepare %.3f, match %.3f, "
+                "verify %.3f",
+                num_pairs, num_verified, num_candidates, static_cast<double>(num_comparisons), num_putative, num_inliers, InlierRatio(), prepare_seconds,
+                match_seconds, verify_seconds, total_seconds, prepare_cpu_seconds, match_cpu_seconds,
+                verify_cpu_seconds);
   return buf;
 }
 
@@ -62,6 +71,7 @@ std::vector<PairMatches> MatchFlight(const std::vector<feature::FeatureSet>& fea
 
   // 1. Per-frame preparation (only frames that take part in a pair).
   Timer t;
+  double cpu = ProcessCpuSeconds();
   std::vector<PreparedFrame> prepared(features.size());
   std::vector<std::exception_ptr> errors(std::max(features.size(), pairs.size()));
   const long nf = static_cast<long>(features.size());
@@ -76,6 +86,8 @@ std::vector<PairMatches> MatchFlight(const std::vector<feature::FeatureSet>& fea
   }
   RethrowFirst(errors);
   const double prepare_s = t.ElapsedSeconds();
+  const double prepare_cpu = ProcessCpuSeconds() - cpu;
+  cpu = ProcessCpuSeconds();
 
   // 2. Putative matches. Pairs are handed out dynamically (their cost varies
   // with overlap); each result goes to its own slot.
@@ -92,10 +104,14 @@ std::vector<PairMatches> MatchFlight(const std::vector<feature::FeatureSet>& fea
   }
   RethrowFirst(errors);
   const double match_s = t.ElapsedSeconds();
+  const double match_cpu = ProcessCpuSeconds() - cpu;
+  cpu = ProcessCpuSeconds();
 
   // 3. Verification.
   t.Restart();
   std::vector<PairMatches> out(pairs.size());
+  uint64_t comparisons = 0;
+  for (const PutativeMatches& pm : putative) comparisons += pm.num_comparisons;
 #pragma omp parallel for schedule(dynamic, 1)
   for (long k = 0; k < np; ++k) {
     try {
@@ -126,6 +142,7 @@ std::vector<PairMatches> MatchFlight(const std::vector<feature::FeatureSet>& fea
   }
   RethrowFirst(errors);
   const double verify_s = t.ElapsedSeconds();
+  const double verify_cpu = ProcessCpuSeconds() - cpu;
 
   if (stats) {
     *stats = MatchFlightStats();
@@ -136,9 +153,13 @@ std::vector<PairMatches> MatchFlight(const std::vector<feature::FeatureSet>& fea
       stats->num_putative += r.num_putative;
       stats->num_inliers += r.matches.size();
     }
+    stats->num_comparisons = comparisons;
     stats->prepare_seconds = prepare_s;
     stats->match_seconds = match_s;
     stats->verify_seconds = verify_s;
+    stats->prepare_cpu_seconds = prepare_cpu;
+    stats->match_cpu_seconds = match_cpu;
+    stats->verify_cpu_seconds = verify_cpu;
     stats->total_seconds = total.ElapsedSeconds();
   }
   return out;

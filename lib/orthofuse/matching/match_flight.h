@@ -43,10 +43,16 @@ struct MatchFlightStats {
   size_t num_candidates = 0;   // summed over pairs
   size_t num_putative = 0;
   size_t num_inliers = 0;
+  uint64_t num_comparisons = 0;  // descriptor pairs compared (brute force), summed over pairs
   double prepare_seconds = 0;  // wall clock of each stage, s
   double match_seconds = 0;
   double verify_seconds = 0;
   double total_seconds = 0;
+  // CPU time of the process in each stage (all threads), s: what the stage
+  // costs independently of other load on the machine.
+  double prepare_cpu_seconds = 0;
+  double match_cpu_seconds = 0;
+  double verify_cpu_seconds = 0;
 
   double InlierRatio() const { return num_putative ? static_cast<double>(num_inliers) / num_putative : 0.0; }
   std::string Summary() const;  // one line for the log

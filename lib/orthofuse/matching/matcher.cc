@@ -33,6 +33,53 @@ double LargestEigenvalue(const Eigen::Matrix3d& m) {
   return std::max(0.0, es.eigenvalues().maxCoeff());
 }
 
+// CameraModel::PixelToNormalized by Newton's method with the analytic
+// Jacobian of the radial-tangential model, started at the distorted point
+// (the same fixed point as the camera's numeric-Jacobian iteration, ~1e-12;
+// falls back to it if 10 steps do not converge).
+Eigen::Vector2d PixelToNormalizedFast(const CameraModel& c, double px, double py) {
+  const double xd = (px - c.cx) / c.fx, yd = (py - c.cy) / c.fy;
+  // Start from the first-order radial inverse (saves ~2 Newton steps).
+  const double rd2 = xd * xd + yd * yd;
+  const double inv0 = 1.0 / (1.0 + rd2 * (c.k1 + c.k2 * rd2));
+  double x = xd * inv0, y = yd * inv0;
+  for (int it = 0; it < 10; ++it) {
+    const double r2 = x * x + y * y;
+    const double rad = 1.0 + r2 * (c.k1 + c.k2 * r2);
+    const double drad = 2.0 * c.k1 + 4.0 * c.k2 * r2;  // d rad / d(r2) * 2
+    const double fx = x * rad + 2.0 * c.p1 * x * y + c.p2 * (r2 + 2.0 * x * x) - xd;
+    const double fy = y * rad + c.p1 * (r2 + 2.0 * y * y) + 2.0 * c.p2 * x * y - yd;
+    if (fx * fx + fy * fy < 1e-26) return {x, y};
+    const double j11 = rad + x * x * drad + 2.0 * c.p1 * y + 6.0 * c.p2 * x;
+    const double j12 = x * y * drad + 2.0 * c.p1 * x + 2.0 * c.p2 * y;
+    const double j21 = j12;
+    const double j22 = rad + y * y * drad + 6.0 * c.p1 * y + 2.0 * c.p2 * x;
+    const double det = j11 * j22 - j12 * j21;
+    if (!(std::abs(det) > 1e-12)) break;
+    x -= (j22 * fx - j12 * fy) / det;
+    y -= (-j21 * fx + j11 * fy) / det;
+  }
+  return c.PixelToNormalized({px, py});
+}
+
+// Terrain::Height for the common case (inside the grid, four valid corners:
+// plain bilinear on the cell heights, the same value), inlined because the
+// lifting calls it a few times per keypoint; anything else goes to Height.
+inline double DtmHeight(const terrain::Terrain& t, double x, double y) {
+  const terrain::GridGeometry& g = t.geometry();
+  const double u = (x - g.x0_m) / g.cell_m, v = (y - g.y0_m) / g.cell_m;
+  if (u >= 0 && v >= 0 && u < g.cols - 1 && v < g.rows - 1) {
+    const int c0 = static_cast<int>(u), r0 = static_cast<int>(v);
+    const double fx = u - c0, fy = v - r0;
+    const float* h = t.heights().data() + static_cast<size_t>(r0) * g.cols + c0;
+    const float h00 = h[0], h10 = h[1], h01 = h[g.cols], h11 = h[g.cols + 1];
+    if (!std::isnan(h00) && !std::isnan(h10) && !std::isnan(h01) && !std::isnan(h11)) {
+      return (1 - fx) * (1 - fy) * h00 + fx * (1 - fy) * h10 + (1 - fx) * fy * h01 + fx * fy * h11;
+    }
+  }
+  return t.Height(x, y);
+}
+
 uint64_t Mix64(uint64_t x) {
   x += 0x9E3779B97F4A7C15ull;
   x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ull;
@@ -185,8 +232,15 @@ class UnguidedMatcher : public Matcher {
     std::vector<uint32_t> ia(na), ib(nb);
     std::iota(ia.begin(), ia.end(), 0u);
     std::iota(ib.begin(), ib.end(), 0u);
-    std::unique_ptr<SubsetMatcher> sm = MakeSubsetMatcher(options_);
-    sm->Match(a.features->descriptors, ia.data(), na, b.features->descriptors, ib.data(), nb, &out.matches);
+    if (options_.kind == MatcherKind::kBruteForce) {
+      out.num_comparisons = static_cast<uint64_t>(na) * nb;
+      MatchScratch scratch;
+      const DescriptorRun run{b.features->descriptors.data.data(), nb, nullptr, 0};
+      MatchRunsBruteForce(a.features->descriptors, ia.data(), na, &run, 1, options_.rules, &scratch, &out.matches);
+    } else {
+      std::unique_ptr<SubsetMatcher> sm = MakeSubsetMatcher(options_);
+      sm->Match(a.features->descriptors, ia.data(), na, b.features->descriptors, ib.data(), nb, &out.matches);
+    }
     out.num_candidates = static_cast<uint32_t>(na);
     out.seconds = timer.ElapsedSeconds();
     return out;
@@ -223,9 +277,11 @@ PutativeMatches GuidedMatcher::Match(const PreparedFrame& a, const PreparedFrame
 
   // Search padding per lifting class (0: on the DTM, 1: on the flat plane).
   const double depth_m = a.median_depth_m > 0 ? a.median_depth_m : 1.0;
+  const double baseline_m = (a.prior.world_from_cam.translation - b.prior.world_from_cam.translation).norm();
   double pad[2], sig[2];
   for (int c = 0; c < 2; ++c) {
-    sig[c] = SearchSigmaPx(a.prior, b.prior, camera_, depth_m, c == 0 ? g.dtm_sigma_m : g.flat_sigma_m);
+    sig[c] = SearchSigmaPx(a.lmax_rotation_var, a.lmax_position_var, b.lmax_rotation_var, b.lmax_position_var,
+                           baseline_m, camera_, depth_m, c == 0 ? g.dtm_sigma_m : g.flat_sigma_m);
     pad[c] = std::min<double>(g.max_padding_px, std::max<double>(options_.EffectivePadding(), g.sigma_multiplier * sig[c]));
     if (!std::isfinite(pad[c])) pad[c] = g.max_padding_px;
   }
@@ -238,20 +294,95 @@ PutativeMatches GuidedMatcher::Match(const PreparedFrame& a, const PreparedFrame
   const int nblocks = nbx * nby;
   std::vector<uint32_t> start(2 * nblocks + 1, 0);
   uint32_t candidates = 0, flat_candidates = 0;
-  for (size_t i = 0; i < na; ++i) {
-    const Eigen::Vector3d& p = a.points_in_world[i];
-    if (!std::isfinite(p.x())) continue;
+  // Cheap rejection first: the image grown by the padding, in undistorted
+  // normalized coordinates, lies inside [nx0, nx1] x [ny0, ny1] (bounds of
+  // its undistorted border, 2 % wider); outside it no projection is needed.
+  const double pad_max = std::max(pad[0], pad[1]);
+  double nx0 = 1e300, nx1 = -1e300, ny0 = 1e300, ny1 = -1e300;
+  for (int k = 0; k <= 16; ++k) {
+    const double u = -0.5 - pad_max + (W + 2 * pad_max) * k / 16.0;
+    const double v = -0.5 - pad_max + (H + 2 * pad_max) * k / 16.0;
+    for (const Eigen::Vector2d& px : {Eigen::Vector2d(u, -0.5 - pad_max), Eigen::Vector2d(u, H - 0.5 + pad_max),
+                                      Eigen::Vector2d(-0.5 - pad_max, v), Eigen::Vector2d(W - 0.5 + pad_max, v)}) {
+      const Eigen::Vector2d n = PixelToNormalizedFast(camera_, px.x(), px.y());
+      nx0 = std::min(nx0, n.x());
+      nx1 = std::max(nx1, n.x());
+      ny0 = std::min(ny0, n.y());
+      ny1 = std::max(ny1, n.y());
+    }
+  }
+  const double mx = 0.02 * (nx1 - nx0), my = 0.02 * (ny1 - ny0);
+  nx0 -= mx;
+  nx1 += mx;
+  ny0 -= my;
+  ny1 += my;
+  const CameraModel& cm = camera_;
+  const double inv_block = 1.0 / block;
+  // Undistorted normalized (x, y) of p_in_b, or false if outside the bounds.
+  auto normalized_in_b = [&](const Eigen::Vector3d& p, double* x, double* y) {
     const Eigen::Vector3d pb = R_bw * p + t_bw;
-    Eigen::Vector2d q;
-    if (!camera_.Project(pb, &q)) continue;
+    if (!(pb.z() > 1e-9)) return false;
+    *x = pb.x() / pb.z();
+    *y = pb.y() / pb.z();
+    return true;
+  };
+  auto predict = [&](uint32_t i) {
+    const Eigen::Vector3d& p = a.points_in_world[i];
+    if (!std::isfinite(p.x())) return;
+    double x, y;
+    if (!normalized_in_b(p, &x, &y) || x < nx0 || x > nx1 || y < ny0 || y > ny1) return;
+    // Distortion (as CameraModel::Project, inlined).
+    const double r2 = x * x + y * y;
+    const double rad = 1.0 + r2 * (cm.k1 + cm.k2 * r2);
+    const double qx = cm.fx * (x * rad + 2.0 * cm.p1 * x * y + cm.p2 * (r2 + 2.0 * x * x)) + cm.cx;
+    const double qy = cm.fy * (y * rad + cm.p1 * (r2 + 2.0 * y * y) + 2.0 * cm.p2 * x * y) + cm.cy;
     const int c = a.on_dtm[i] ? 0 : 1;
-    if (!camera_.InImage(q, -pad[c])) continue;
-    const int bx = std::clamp(static_cast<int>(std::floor((q.x() + 0.5) / block)), 0, nbx - 1);
-    const int by = std::clamp(static_cast<int>(std::floor((q.y() + 0.5) / block)), 0, nby - 1);
+    if (qx < -0.5 - pad[c] || qy < -0.5 - pad[c] || qx > W - 0.5 + pad[c] || qy > H - 0.5 + pad[c]) return;
+    // Block index: truncation is floor for u > 0, and u <= 0 clamps to 0.
+    const double ux = (qx + 0.5) * inv_block, uy = (qy + 0.5) * inv_block;
+    const int bx = ux <= 0 ? 0 : std::min(static_cast<int>(ux), nbx - 1);
+    const int by = uy <= 0 ? 0 : std::min(static_cast<int>(uy), nby - 1);
     key[i] = c * nblocks + by * nbx + bx;
     ++start[key[i] + 1];
     ++candidates;
     flat_candidates += c;
+  };
+  // Tiles of A whose four lifted corners project (undistorted, normalized)
+  // beyond the bounds on one side, by more than the relief parallax
+  // f * baseline * relief / depth^2 (+ 16 px), cannot have a candidate.
+  const int TC = PreparedFrame::kTileCells;
+  const double f = std::max(cm.fx, cm.fy);
+  const double relief_px = 16.0 + f * baseline_m * a.relief_m / (depth_m * depth_m);
+  const double rx = relief_px / cm.fx, ry = relief_px / cm.fy;
+  const int ncols = a.tile_cols + 1;
+  for (int ty = 0; ty < a.tile_rows; ++ty) {
+    for (int tx = 0; tx < a.tile_cols; ++tx) {
+      bool skip = true;
+      int side = 0;  // bit set of the sides every corner is beyond: 1 left, 2 right, 4 top, 8 bottom
+      side = 15;
+      for (int k = 0; k < 4 && skip; ++k) {
+        const Eigen::Vector3d& p = a.tile_corners_in_world[(ty + k / 2) * ncols + tx + k % 2];
+        double x, y;
+        if (!std::isfinite(p.x()) || !normalized_in_b(p, &x, &y)) {
+          skip = false;
+          break;
+        }
+        int s = 0;
+        if (x < nx0 - rx) s |= 1;
+        if (x > nx1 + rx) s |= 2;
+        if (y < ny0 - ry) s |= 4;
+        if (y > ny1 + ry) s |= 8;
+        side &= s;
+        if (side == 0) skip = false;
+      }
+      if (skip) continue;
+      for (int cy = ty * TC; cy < std::min((ty + 1) * TC, a.grid_rows); ++cy) {
+        for (int cx = tx * TC; cx < std::min((tx + 1) * TC, a.grid_cols); ++cx) {
+          const int cell = cy * a.grid_cols + cx;
+          for (uint32_t m = a.cell_start[cell]; m < a.cell_start[cell + 1]; ++m) predict(a.cell_items[m]);
+        }
+      }
+    }
   }
   std::partial_sum(start.begin(), start.end(), start.begin());
   std::vector<uint32_t> items(candidates);
@@ -265,14 +396,20 @@ PutativeMatches GuidedMatcher::Match(const PreparedFrame& a, const PreparedFrame
   out.sigma_px = sig[flat_candidates * 2 > candidates ? 1 : 0];
   out.padding_px = pad[flat_candidates * 2 > candidates ? 1 : 0];
 
-  // 3. Per block: A points predicted into it vs B points in the padded block.
-  std::unique_ptr<SubsetMatcher> sm = MakeSubsetMatcher(options_);
+  // 3. Per block: A points predicted into it vs B points in the padded block
+  // (rounded out to B's bucket cells). For brute force the B side is read
+  // in place from B's cell-ordered descriptor copy, one run per cell row.
+  const bool brute_force = options_.kind == MatcherKind::kGuidedBruteForce;
+  std::unique_ptr<SubsetMatcher> sm = brute_force ? nullptr : MakeSubsetMatcher(options_);
+  MatchScratch scratch;
   const feature::Descriptors& da = a.features->descriptors;
   const feature::Descriptors& db = b.features->descriptors;
-  const std::vector<feature::Keypoint>& kb = b.features->keypoints;
-  std::vector<uint32_t> b_idx;
+  const size_t rb = db.RowBytes();
+  std::vector<uint32_t> b_ids;
+  std::vector<DescriptorRun> runs;
   std::vector<FeatureMatch> block_matches, all;
   all.reserve(candidates);
+  const int cell = b.cell_px;
   for (int by = 0; by < nby; ++by) {
     for (int bx = 0; bx < nbx; ++bx) {
       block_matches.clear();
@@ -280,26 +417,36 @@ PutativeMatches GuidedMatcher::Match(const PreparedFrame& a, const PreparedFrame
         const int k = c * nblocks + by * nbx + bx;
         const uint32_t n_a = start[k + 1] - start[k];
         if (n_a == 0) continue;
-        const double x0 = bx * block - 0.5 - pad[c], x1 = (bx + 1) * block - 0.5 + pad[c];
-        const double y0 = by * block - 0.5 - pad[c], y1 = (by + 1) * block - 0.5 + pad[c];
-        const int cx0 = std::max(0, static_cast<int>(std::floor((x0 + 0.5) / b.cell_px)));
-        const int cx1 = std::min(b.grid_cols - 1, static_cast<int>(std::floor((x1 + 0.5) / b.cell_px)));
-        const int cy0 = std::max(0, static_cast<int>(std::floor((y0 + 0.5) / b.cell_px)));
-        const int cy1 = std::min(b.grid_rows - 1, static_cast<int>(std::floor((y1 + 0.5) / b.cell_px)));
-        b_idx.clear();
+        // Padded block in u = x + 0.5 coordinates (pixel edges at integers).
+        const double u0 = bx * block - pad[c], u1 = (bx + 1) * block + pad[c];
+        const double v0 = by * block - pad[c], v1 = (by + 1) * block + pad[c];
+        const int cx0 = std::max(0, static_cast<int>(std::floor(u0 / cell)));
+        const int cx1 = std::min(b.grid_cols - 1, static_cast<int>(std::ceil(u1 / cell)) - 1);
+        const int cy0 = std::max(0, static_cast<int>(std::floor(v0 / cell)));
+        const int cy1 = std::min(b.grid_rows - 1, static_cast<int>(std::ceil(v1 / cell)) - 1);
+        b_ids.clear();
+        runs.clear();
+        size_t num_b_block = 0;
         for (int cy = cy0; cy <= cy1; ++cy) {
-          for (int cx = cx0; cx <= cx1; ++cx) {
-            const int cell = cy * b.grid_cols + cx;
-            for (uint32_t m = b.cell_start[cell]; m < b.cell_start[cell + 1]; ++m) {
-              const uint32_t j = b.cell_items[m];
-              const feature::Keypoint& kp = kb[j];
-              if (kp.x >= x0 && kp.x < x1 && kp.y >= y0 && kp.y < y1) b_idx.push_back(j);
-            }
+          const uint32_t first = b.cell_start[cy * b.grid_cols + cx0];
+          const uint32_t last = b.cell_start[cy * b.grid_cols + cx1 + 1];
+          if (last <= first) continue;
+          if (brute_force) {
+            runs.push_back({b.cell_descriptors.data() + static_cast<size_t>(first) * rb, last - first,
+                            b.cell_items.data() + first, 0});
+          } else {
+            b_ids.insert(b_ids.end(), b.cell_items.begin() + first, b.cell_items.begin() + last);
           }
+          num_b_block += last - first;
         }
-        if (b_idx.empty()) continue;
-        std::sort(b_idx.begin(), b_idx.end());
-        sm->Match(da, items.data() + start[k], n_a, db, b_idx.data(), b_idx.size(), &block_matches);
+        if (num_b_block == 0) continue;
+        if (brute_force) {
+          out.num_comparisons += static_cast<uint64_t>(n_a) * num_b_block;
+          MatchRunsBruteForce(da, items.data() + start[k], n_a, runs.data(), runs.size(), options_.rules, &scratch,
+                              &block_matches);
+        } else {
+          sm->Match(da, items.data() + start[k], n_a, db, b_ids.data(), b_ids.size(), &block_matches);
+        }
       }
       if (g.homogenize_per_block > 0 && block_matches.size() > static_cast<size_t>(g.homogenize_per_block)) {
         const size_t keep = static_cast<size_t>(g.homogenize_per_block);
@@ -313,13 +460,22 @@ PutativeMatches GuidedMatcher::Match(const PreparedFrame& a, const PreparedFrame
     }
   }
 
-  // A B keypoint reached from two blocks keeps its better match.
-  std::sort(all.begin(), all.end(), [](const FeatureMatch& x, const FeatureMatch& y) {
-    if (x.b != y.b) return x.b < y.b;
-    return x.distance != y.distance ? x.distance < y.distance : x.a < y.a;
-  });
-  all.erase(std::unique(all.begin(), all.end(), [](const FeatureMatch& x, const FeatureMatch& y) { return x.b == y.b; }),
-            all.end());
+  // A B keypoint reached from two blocks keeps its better match (lower
+  // distance, then lower A index); output in ascending A order.
+  constexpr uint32_t kNone = 0xFFFFFFFFu;
+  std::vector<uint32_t> owner(b.features->size(), kNone);
+  for (uint32_t k = 0; k < all.size(); ++k) {
+    uint32_t& o = owner[all[k].b];
+    if (o == kNone || all[k].distance < all[o].distance ||
+        (all[k].distance == all[o].distance && all[k].a < all[o].a)) {
+      o = k;
+    }
+  }
+  size_t kept = 0;
+  for (uint32_t k = 0; k < all.size(); ++k) {
+    if (owner[all[k].b] == k) all[kept++] = all[k];
+  }
+  all.resize(kept);
   std::sort(all.begin(), all.end(), [](const FeatureMatch& x, const FeatureMatch& y) { return x.a < y.a; });
   out.matches = std::move(all);
   out.seconds = timer.ElapsedSeconds();
@@ -329,10 +485,43 @@ PutativeMatches GuidedMatcher::Match(const PreparedFrame& a, const PreparedFrame
 }  // namespace
 
 bool Ground::Intersect(const Eigen::Vector3d& origin, const Eigen::Vector3d& dir, Eigen::Vector3d* hit,
-                       bool* on_dtm) const {
-  if (terrain && !terrain->empty() && terrain->IntersectRay(origin, dir, hit)) {
-    if (on_dtm) *on_dtm = true;
-    return true;
+                       bool* on_dtm, double height_hint_m) const {
+  if (terrain && !terrain->empty() && terrain->NumValidCells() > 0) {
+    // Root of g(z) = H(P(z)) - z, P(z) = origin + (z - origin.z) / dir.z * dir:
+    // a fixed-point step, then secant steps (superlinear; 2-3 evaluations of
+    // H from a neighbouring keypoint's height).
+    if (dir.z() < 0 && origin.allFinite() && dir.allFinite()) {
+      constexpr double kTolerance = 1e-3;  // m
+      auto g = [&](double z, double* h) {
+        const double t = (z - origin.z()) / dir.z();
+        if (!(t > 0)) return std::numeric_limits<double>::quiet_NaN();
+        *h = DtmHeight(*terrain, origin.x() + t * dir.x(), origin.y() + t * dir.y());
+        return *h - z;
+      };
+      double z0 = std::isfinite(height_hint_m) ? height_hint_m
+                  : std::isfinite(fallback_height_m) ? fallback_height_m
+                                                     : 0.5 * (terrain->min_height_m() + terrain->max_height_m());
+      double h = 0;
+      double g0 = g(z0, &h);
+      double z1 = h, g1 = std::isfinite(g0) ? g(z1, &h) : g0;
+      for (int it = 0; it < 12 && std::isfinite(g0) && std::isfinite(g1); ++it) {
+        if (std::abs(g1) < kTolerance) {
+          *hit = origin + ((h - origin.z()) / dir.z()) * dir;
+          if (on_dtm) *on_dtm = true;
+          return true;
+        }
+        const double slope = (g1 - g0) / (z1 - z0);
+        const double z2 = std::abs(z1 - z0) > 1e-12 && std::abs(slope) > 1e-6 ? z1 - g1 / slope : z1 + g1;
+        z0 = z1;
+        g0 = g1;
+        z1 = z2;
+        g1 = g(z1, &h);
+      }
+    }
+    if (terrain->IntersectRay(origin, dir, hit)) {
+      if (on_dtm) *on_dtm = true;
+      return true;
+    }
   }
   if (on_dtm) *on_dtm = false;
   if (!std::isfinite(fallback_height_m) || !(dir.z() < 0) || !origin.allFinite()) return false;
@@ -403,19 +592,25 @@ std::string MatcherOptions::Validate() const {
   return e.str();
 }
 
-double SearchSigmaPx(const CameraPrior& a, const CameraPrior& b, const CameraModel& camera, double depth_m,
+double SearchSigmaPx(double lmax_rotation_var_a, double lmax_position_var_a, double lmax_rotation_var_b,
+                     double lmax_position_var_b, double baseline_m, const CameraModel& camera, double depth_m,
                      double sigma_h_m) {
   const double f = std::max(camera.fx, camera.fy);
-  const double var_rot = LargestEigenvalue(a.covariance.topLeftCorner<3, 3>()) +
-                         LargestEigenvalue(b.covariance.topLeftCorner<3, 3>());
-  const double var_pos = LargestEigenvalue(a.covariance.bottomRightCorner<3, 3>()) +
-                         LargestEigenvalue(b.covariance.bottomRightCorner<3, 3>());
   const double z = std::max(depth_m, 1e-3);
-  const double baseline = (a.world_from_cam.translation - b.world_from_cam.translation).norm();
-  const double s_pos = f * std::sqrt(var_pos) / z;
-  const double s_rot = f * std::sqrt(var_rot);
-  const double s_h = f * baseline * sigma_h_m / (z * z);
+  const double s_pos = f * std::sqrt(lmax_position_var_a + lmax_position_var_b) / z;
+  const double s_rot = f * std::sqrt(lmax_rotation_var_a + lmax_rotation_var_b);
+  const double s_h = f * baseline_m * sigma_h_m / (z * z);
   return std::sqrt(s_pos * s_pos + s_rot * s_rot + s_h * s_h);
+}
+
+double SearchSigmaPx(const CameraPrior& a, const CameraPrior& b, const CameraModel& camera, double depth_m,
+                     double sigma_h_m) {
+  return SearchSigmaPx(LargestEigenvalue(a.covariance.topLeftCorner<3, 3>()),
+                       LargestEigenvalue(a.covariance.bottomRightCorner<3, 3>()),
+                       LargestEigenvalue(b.covariance.topLeftCorner<3, 3>()),
+                       LargestEigenvalue(b.covariance.bottomRightCorner<3, 3>()),
+                       (a.world_from_cam.translation - b.world_from_cam.translation).norm(), camera, depth_m,
+                       sigma_h_m);
 }
 
 PreparedFrame PrepareFrame(uint32_t frame, const feature::FeatureSet& features, const CameraPrior& prior,
@@ -426,33 +621,14 @@ PreparedFrame PrepareFrame(uint32_t frame, const feature::FeatureSet& features, 
   p.features = &features;
   p.prior = prior;
   p.cam_from_world = prior.world_from_cam.Inverse();
+  p.lmax_rotation_var = LargestEigenvalue(prior.covariance.topLeftCorner<3, 3>());
+  p.lmax_position_var = LargestEigenvalue(prior.covariance.bottomRightCorner<3, 3>());
   const size_t n = features.size();
   p.normalized.resize(n);
   for (size_t i = 0; i < n; ++i) {
-    p.normalized[i] = camera.PixelToNormalized({features.keypoints[i].x, features.keypoints[i].y});
+    p.normalized[i] = PixelToNormalizedFast(camera, features.keypoints[i].x, features.keypoints[i].y);
   }
   if (!IsGuided(options.kind)) return p;
-
-  // Lift every keypoint onto the ground.
-  p.points_in_world.assign(n, Eigen::Vector3d::Constant(kNan));
-  p.on_dtm.assign(n, 0);
-  const Eigen::Matrix3d R_wc = prior.world_from_cam.rotation.toRotationMatrix();
-  const Eigen::Vector3d c_w = prior.world_from_cam.translation;
-  std::vector<double> depths;
-  depths.reserve(n);
-  for (size_t i = 0; i < n; ++i) {
-    const Eigen::Vector3d ray_w = R_wc * Eigen::Vector3d(p.normalized[i].x(), p.normalized[i].y(), 1.0);
-    Eigen::Vector3d hit;
-    bool on_dtm = false;
-    if (!ground.Intersect(c_w, ray_w, &hit, &on_dtm)) continue;
-    p.points_in_world[i] = hit;
-    p.on_dtm[i] = on_dtm ? 1 : 0;
-    depths.push_back((p.cam_from_world * hit).z());
-  }
-  if (!depths.empty()) {
-    std::nth_element(depths.begin(), depths.begin() + depths.size() / 2, depths.end());
-    p.median_depth_m = depths[depths.size() / 2];
-  }
 
   // Bucket the keypoints by cells of a quarter block (the B side of a pair).
   p.cell_px = std::max(4, options.guided.block_px / 4);
@@ -461,9 +637,11 @@ PreparedFrame PrepareFrame(uint32_t frame, const feature::FeatureSet& features, 
   const size_t cells = static_cast<size_t>(p.grid_cols) * p.grid_rows;
   p.cell_start.assign(cells + 1, 0);
   std::vector<uint32_t> cell_of(n);
+  const double inv_cell = 1.0 / p.cell_px;
   for (size_t i = 0; i < n; ++i) {
-    const int cx = std::clamp(static_cast<int>(std::floor((features.keypoints[i].x + 0.5) / p.cell_px)), 0, p.grid_cols - 1);
-    const int cy = std::clamp(static_cast<int>(std::floor((features.keypoints[i].y + 0.5) / p.cell_px)), 0, p.grid_rows - 1);
+    const double ux = (features.keypoints[i].x + 0.5) * inv_cell, uy = (features.keypoints[i].y + 0.5) * inv_cell;
+    const int cx = ux <= 0 ? 0 : std::min(static_cast<int>(ux), p.grid_cols - 1);
+    const int cy = uy <= 0 ? 0 : std::min(static_cast<int>(uy), p.grid_rows - 1);
     cell_of[i] = static_cast<uint32_t>(cy * p.grid_cols + cx);
     ++p.cell_start[cell_of[i] + 1];
   }
@@ -471,6 +649,58 @@ PreparedFrame PrepareFrame(uint32_t frame, const feature::FeatureSet& features, 
   p.cell_items.resize(n);
   std::vector<uint32_t> fill(p.cell_start.begin(), p.cell_start.end() - 1);
   for (size_t i = 0; i < n; ++i) p.cell_items[fill[cell_of[i]]++] = static_cast<uint32_t>(i);
+  // Lift every keypoint onto the ground, in cell order.
+  p.points_in_world.assign(n, Eigen::Vector3d::Constant(kNan));
+  p.on_dtm.assign(n, 0);
+  const Eigen::Matrix3d R_wc = prior.world_from_cam.rotation.toRotationMatrix();
+  const Eigen::Vector3d c_w = prior.world_from_cam.translation;
+  std::vector<double> depths;
+  depths.reserve(n);
+  double hint = kNan;  // the previous keypoint's ground height: a close start
+  double z_min = 1e300, z_max = -1e300;
+  bool any_flat = false;
+  for (size_t m = 0; m < n; ++m) {  // cell order: the hint is a neighbour's height
+    const uint32_t i = p.cell_items[m];
+    const Eigen::Vector3d ray_w = R_wc * Eigen::Vector3d(p.normalized[i].x(), p.normalized[i].y(), 1.0);
+    Eigen::Vector3d hit;
+    bool on_dtm = false;
+    if (!ground.Intersect(c_w, ray_w, &hit, &on_dtm, hint)) continue;
+    if (on_dtm) hint = hit.z();
+    any_flat |= !on_dtm;
+    z_min = std::min(z_min, hit.z());
+    z_max = std::max(z_max, hit.z());
+    p.points_in_world[i] = hit;
+    p.on_dtm[i] = on_dtm ? 1 : 0;
+    depths.push_back((p.cam_from_world * hit).z());
+  }
+  if (!depths.empty()) {
+    std::nth_element(depths.begin(), depths.begin() + depths.size() / 2, depths.end());
+    p.median_depth_m = depths[depths.size() / 2];
+    p.relief_m = z_max - z_min + (any_flat ? 2.0 * options.guided.flat_sigma_m : 0.0);
+  }
+
+  // Tile corners on the ground (the culling of Match).
+  const int tile_px = p.cell_px * PreparedFrame::kTileCells;
+  p.tile_cols = (p.grid_cols + PreparedFrame::kTileCells - 1) / PreparedFrame::kTileCells;
+  p.tile_rows = (p.grid_rows + PreparedFrame::kTileCells - 1) / PreparedFrame::kTileCells;
+  p.tile_corners_in_world.assign(static_cast<size_t>(p.tile_cols + 1) * (p.tile_rows + 1),
+                                 Eigen::Vector3d::Constant(kNan));
+  for (int ty = 0; ty <= p.tile_rows; ++ty) {
+    for (int tx = 0; tx <= p.tile_cols; ++tx) {
+      const Eigen::Vector2d n01 = PixelToNormalizedFast(camera, tx * tile_px - 0.5, ty * tile_px - 0.5);
+      Eigen::Vector3d hit;
+      if (ground.Intersect(c_w, R_wc * Eigen::Vector3d(n01.x(), n01.y(), 1.0), &hit, nullptr, hint)) {
+        p.tile_corners_in_world[static_cast<size_t>(ty) * (p.tile_cols + 1) + tx] = hit;
+      }
+    }
+  }
+  if (options.kind == MatcherKind::kGuidedBruteForce) {
+    const size_t rb = features.descriptors.RowBytes();
+    p.cell_descriptors.resize(n * rb);
+    for (size_t m = 0; m < n; ++m) {
+      std::memcpy(p.cell_descriptors.data() + m * rb, features.descriptors.data.data() + p.cell_items[m] * rb, rb);
+    }
+  }
   return p;
 }
 

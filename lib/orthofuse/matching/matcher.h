@@ -10,7 +10,8 @@
 //     model (distortion applied), giving each A keypoint a predicted pixel;
 //  3. B's pixel plane is divided into square blocks of block_px; each block's
 //     A points (those predicted into it) are matched against the B keypoints
-//     inside the block grown by the padding on every side, by brute force
+//     inside the block grown by the padding on every side (rounded out to
+//     the bucket cells of block_px / 4), by brute force
 //     (descriptor_match.h) or FLANN; ratio test and mutual check inside the
 //     block; optionally only the homogenize_per_block best matches of a block
 //     are kept; a B keypoint matched from two blocks keeps the better match.
@@ -63,9 +64,15 @@ struct Ground {
 
   // Intersection of origin + t * direction (t > 0) with the DTM, else with the
   // plane. False if both miss (e.g. ray not pointing down, fallback NaN).
-  // *on_dtm (may be null) tells which one was hit.
+  // *on_dtm (may be null) tells which one was hit. For a downward ray the DTM
+  // is intersected by solving z = H(x(z), y(z)) along the ray (secant
+  // iteration from height_hint_m, else the plane height; it converges while
+  // the terrain slope times the ray's tangent off the vertical is < 1: nadir
+  // views of farmland) to 1 mm in height; where it does not converge, by
+  // Terrain::IntersectRay (first crossing by ray marching).
   bool Intersect(const Eigen::Vector3d& origin_in_world, const Eigen::Vector3d& direction_in_world,
-                 Eigen::Vector3d* hit_in_world, bool* on_dtm = nullptr) const;
+                 Eigen::Vector3d* hit_in_world, bool* on_dtm = nullptr,
+                 double height_hint_m = std::numeric_limits<double>::quiet_NaN()) const;
 };
 
 enum class MatcherKind {
@@ -122,11 +129,24 @@ struct PreparedFrame {
   std::vector<Eigen::Vector3d> points_in_world;
   std::vector<uint8_t> on_dtm;
   double median_depth_m = 0;   // median camera-frame z of the lifted points, m
+  double relief_m = 0;         // height range of the lifted points (+ 2 flat_sigma_m if any is on the plane), m
+  double lmax_rotation_var = 0;  // largest eigenvalue of the prior's rotation covariance, rad^2
+  double lmax_position_var = 0;  // largest eigenvalue of the prior's position covariance, m^2
   // Guided only: keypoints bucketed by cells of cell_px in the distorted
   // image: cell (cx, cy) holds cell_items[cell_start[k] .. cell_start[k+1]),
   // k = cy * grid_cols + cx.
   int cell_px = 0, grid_cols = 0, grid_rows = 0;
   std::vector<uint32_t> cell_start, cell_items;
+  // Guided brute force only: the descriptor rows in cell_items order, so the
+  // B side of a block is a few contiguous runs (one per cell row).
+  std::vector<uint8_t> cell_descriptors;
+  // Guided only: tiles of kTileCells x kTileCells cells; the image points at
+  // the tile corners lifted onto the ground ((tile_cols + 1) x (tile_rows + 1),
+  // row-major, NaN when missed). A tile whose corners all project far
+  // outside B (beyond padding + relief parallax) is skipped as a whole.
+  static constexpr int kTileCells = 4;
+  int tile_cols = 0, tile_rows = 0;
+  std::vector<Eigen::Vector3d> tile_corners_in_world;
 };
 
 // Builds the per-frame data. Throws OptionsError on bad options or camera.
@@ -137,6 +157,7 @@ PreparedFrame PrepareFrame(uint32_t frame, const feature::FeatureSet& features, 
 struct PutativeMatches {
   std::vector<FeatureMatch> matches;  // a = keypoint of A, b = keypoint of B, ascending a
   uint32_t num_candidates = 0;        // A keypoints predicted inside B (guided) or all of A (unguided)
+  uint64_t num_comparisons = 0;       // descriptor pairs compared (brute force; 0 for FLANN)
   double padding_px = 0;              // search padding used (guided), px
   double sigma_px = 0;                // predicted-pixel uncertainty (guided), px
   double seconds = 0;                 // wall time of Match, s
@@ -168,6 +189,10 @@ PutativeMatches MatchPair(const feature::FeatureSet& a, const CameraPrior& prior
 // distance between the two prior camera centres. The rotation term bounds
 // the shift of the image centre (roll/pitch) and of the corners (yaw, r <= f).
 double SearchSigmaPx(const CameraPrior& a, const CameraPrior& b, const CameraModel& camera, double depth_m,
+                     double sigma_h_m);
+// The same from the largest eigenvalues (PreparedFrame::lmax_*), computed once per frame.
+double SearchSigmaPx(double lmax_rotation_var_a, double lmax_position_var_a, double lmax_rotation_var_b,
+                     double lmax_position_var_b, double baseline_m, const CameraModel& camera, double depth_m,
                      double sigma_h_m);
 
 }  // namespace matching
