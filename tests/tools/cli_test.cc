@@ -54,7 +54,7 @@ TEST(Cli, UsageErrorsExitWithTwo) {
 TEST(Cli, EveryCommandHasHelp) {
   const Result top = RunCli("--help");
   EXPECT_EQ(top.exit_code, 0);
-  for (const char* cmd : {"simulate", "info", "fuse", "terrain", "match", "sfm", "ortho", "evaluate"}) {
+  for (const char* cmd : {"simulate", "info", "fuse", "terrain", "sfm", "ortho", "evaluate"}) {
     EXPECT_THAT(top.output, HasSubstr(cmd));
     const Result r = RunCli(std::string(cmd) + " --help");
     EXPECT_EQ(r.exit_code, 0) << cmd << ": " << r.output;

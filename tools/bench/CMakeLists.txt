@@ -22,3 +22,8 @@ target_link_libraries(ortho_bench PRIVATE orthofuse::ortho orthofuse::sim orthof
 # SfM mapper + BA speed on synthetic observations (sfm module).
 add_executable(sfm_bench sfm_bench.cc)
 target_link_libraries(sfm_bench PRIVATE orthofuse::sfm orthofuse::sim orthofuse::fusion)
+
+# Feature matching: guided vs unguided (work in progress, issue 5).
+add_executable(match_bench match_bench.cc)
+target_link_libraries(match_bench PRIVATE orthofuse::matching orthofuse::feature orthofuse::fusion orthofuse::terrain
+  orthofuse::sim orthofuse::sensor OpenMP::OpenMP_CXX)
