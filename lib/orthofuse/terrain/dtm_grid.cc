@@ -20,6 +20,14 @@ constexpr float kNanF = std::numeric_limits<float>::quiet_NaN();
 constexpr float kInfF = std::numeric_limits<float>::infinity();
 // A grid larger than this is a symptom of stray far-away points.
 constexpr size_t kMaxCells = 200'000'000;
+// Below this many cells the grid passes run on one thread: together they
+// cost well under 1 us per cell (0.05 s for the 133k cells of the simulated
+// road flight), so threads would gain little, while each of their ~25
+// fork/joins can stall for a scheduler time slice when the cores are shared
+// (a preempted thread holding a barrier).
+constexpr size_t kParallelMinCells = 1'000'000;
+
+bool ParallelGrid(const GridGeometry& g) { return g.NumCells() >= kParallelMinCells; }
 
 // Percentile (linear interpolation between order statistics, "type 7") of
 // values[0, n); reorders the values.
@@ -56,7 +64,7 @@ std::vector<float> ControlValues(const std::vector<Eigen::Vector3d>& points, con
   // Counting sort of the point heights by cell.
   std::vector<uint32_t> cell_of(n);
   constexpr uint32_t kOutside = std::numeric_limits<uint32_t>::max();
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for if (ParallelGrid(g)) schedule(static)
   for (size_t i = 0; i < n; ++i) {
     int c, r;
     const Eigen::Vector3d& p = points[i];
@@ -78,7 +86,7 @@ std::vector<float> ControlValues(const std::vector<Eigen::Vector3d>& points, con
   }
   std::vector<float> control(num_cells, kNanF);
   const size_t min_points = static_cast<size_t>(o.min_points_per_cell);
-#pragma omp parallel for schedule(dynamic, 1024)
+#pragma omp parallel for if (ParallelGrid(g)) schedule(dynamic, 1024)
   for (size_t c = 0; c < num_cells; ++c) {
     const size_t count = start[c + 1] - start[c];
     if (count >= min_points && count > 0) {
@@ -94,7 +102,7 @@ std::vector<float> ControlValues(const std::vector<Eigen::Vector3d>& points, con
   // the percentile down.
   const int w = o.low_outlier_window_cells;
   std::vector<float> reference(num_cells, kNanF);
-#pragma omp parallel
+#pragma omp parallel if (ParallelGrid(g))
   {
     std::vector<float> window;
 #pragma omp for schedule(dynamic, 16)
@@ -108,7 +116,7 @@ std::vector<float> ControlValues(const std::vector<Eigen::Vector3d>& points, con
     }
   }
   size_t dropped = 0;
-#pragma omp parallel for schedule(dynamic, 1024) reduction(+ : dropped)
+#pragma omp parallel for if (ParallelGrid(g)) schedule(dynamic, 1024) reduction(+ : dropped)
   for (size_t c = 0; c < num_cells; ++c) {
     if (std::isnan(reference[c])) continue;
     const float floor = reference[c] - static_cast<float>(o.low_outlier_margin_m);
@@ -130,7 +138,7 @@ size_t RejectSpikes(const GridGeometry& g, const GridOptions& o, std::vector<flo
   if (w == 0) return 0;
   const std::vector<float> in = *control;
   size_t rejected = 0;
-#pragma omp parallel reduction(+ : rejected)
+#pragma omp parallel if (ParallelGrid(g)) reduction(+ : rejected)
   {
     std::vector<float> neighbors;
     neighbors.reserve((2 * w + 1) * (2 * w + 1));
@@ -183,7 +191,7 @@ template <bool kMax>
 void Morph(const GridGeometry& g, int h, const std::vector<float>& in, std::vector<float>* out) {
   std::vector<float> tmp(in.size());
   out->resize(in.size());
-#pragma omp parallel
+#pragma omp parallel if (ParallelGrid(g))
   {
     std::vector<float> prefix, suffix, line_in(g.rows), line_out(g.rows);
 #pragma omp for schedule(static)
@@ -209,7 +217,7 @@ void Morph(const GridGeometry& g, int h, const std::vector<float>& in, std::vect
 // measured window cells is used.
 std::vector<float> SymmetricMedianSmooth(const GridGeometry& g, int w, const std::vector<float>& in) {
   std::vector<float> out(in.size(), kNanF);
-#pragma omp parallel
+#pragma omp parallel if (ParallelGrid(g))
   {
     std::vector<float> window;
 #pragma omp for schedule(dynamic, 16)
@@ -280,7 +288,7 @@ size_t GroundFilter(const GridGeometry& g, const GridOptions& o, std::vector<flo
   const int rim = o.ground_rim_cells;
   const int w = std::max(2, o.spike_window_cells);
   std::vector<uint8_t> reject = nonground;
-#pragma omp parallel
+#pragma omp parallel if (ParallelGrid(g))
   {
     std::vector<float> neighbors;
 #pragma omp for schedule(dynamic, 16)
@@ -362,7 +370,7 @@ std::vector<float> SquaredDistanceToData(const GridGeometry& g, const std::vecto
     }
   };
   std::vector<float> tmp(values.size());
-#pragma omp parallel
+#pragma omp parallel if (ParallelGrid(g))
   {
     std::vector<int> v;
     std::vector<float> z, line_in(std::max(g.rows, g.cols)), line_out(std::max(g.rows, g.cols));
@@ -386,7 +394,7 @@ std::vector<float> SquaredDistanceToData(const GridGeometry& g, const std::vecto
 std::vector<Eigen::Vector2f> Gradients(const GridGeometry& g, const std::vector<float>& control, int w,
                                        double max_slope) {
   std::vector<Eigen::Vector2f> grad(control.size(), Eigen::Vector2f::Zero());
-#pragma omp parallel for schedule(dynamic, 16)
+#pragma omp parallel for if (ParallelGrid(g)) schedule(dynamic, 16)
   for (int r = 0; r < g.rows; ++r) {
     for (int c = 0; c < g.cols; ++c) {
       const float v0 = control[g.Index(c, r)];
@@ -442,7 +450,7 @@ void Fill(const GridGeometry& g, const GridOptions& o, const std::vector<float>&
           : std::vector<Eigen::Vector2f>(control.size(), Eigen::Vector2f::Zero());
   const int k = o.fill_neighbors;
   size_t filled = 0, nodata = 0;
-#pragma omp parallel reduction(+ : filled, nodata)
+#pragma omp parallel if (ParallelGrid(g)) reduction(+ : filled, nodata)
   {
     struct Candidate {
       float d2;    // squared distance, cells^2

@@ -150,24 +150,29 @@ class BucketGrid {
   std::vector<Record> sorted_;
 };
 
-// Stable LSD radix sort of (key, index) pairs on the low `key_bits` bits
-// (11 bits per pass): linear time, where std::sort of 300k pairs is the
-// slowest step of voxel downsampling.
-void RadixSortByKey(std::vector<std::pair<uint64_t, uint32_t>>* items, int key_bits) {
+struct VoxelRecord {
+  uint64_t key;
+  Eigen::Vector3d p;
+};
+
+// Stable LSD radix sort by the low `key_bits` bits of the key (11 bits per
+// pass): linear time, where std::sort of 300k records is the slowest step of
+// voxel downsampling.
+void RadixSortByKey(std::vector<VoxelRecord>* items, int key_bits) {
   constexpr int kDigitBits = 11;
   constexpr size_t kBuckets = size_t{1} << kDigitBits;
-  std::vector<std::pair<uint64_t, uint32_t>> tmp(items->size());
+  std::vector<VoxelRecord> tmp(items->size());
   std::vector<size_t> offset(kBuckets);
   for (int shift = 0; shift < key_bits; shift += kDigitBits) {
     std::fill(offset.begin(), offset.end(), 0);
-    for (const auto& it : *items) ++offset[(it.first >> shift) & (kBuckets - 1)];
+    for (const VoxelRecord& it : *items) ++offset[(it.key >> shift) & (kBuckets - 1)];
     size_t sum = 0;
     for (size_t& o : offset) {
       const size_t count = o;
       o = sum;
       sum += count;
     }
-    for (const auto& it : *items) tmp[offset[(it.first >> shift) & (kBuckets - 1)]++] = it;
+    for (const VoxelRecord& it : *items) tmp[offset[(it.key >> shift) & (kBuckets - 1)]++] = it;
     items->swap(tmp);
   }
 }
@@ -194,17 +199,21 @@ std::vector<double> MeanNeighborDistances(const std::vector<Eigen::Vector3d>& po
 }
 
 std::vector<Eigen::Vector3d> VoxelDownsample(const std::vector<Eigen::Vector3d>& points, double voxel_m) {
-  std::vector<Eigen::Vector3d> finite;
-  finite.reserve(points.size());
+  Eigen::Vector3d lo = Eigen::Vector3d::Constant(kInf), hi = Eigen::Vector3d::Constant(-kInf);
+  size_t num_finite = 0;
   for (const Eigen::Vector3d& p : points) {
-    if (p.allFinite()) finite.push_back(p);
-  }
-  if (!(voxel_m > 0) || finite.empty()) return finite;
-  Eigen::Vector3d lo = finite[0];
-  Eigen::Vector3d hi = finite[0];
-  for (const Eigen::Vector3d& p : finite) {
+    if (!p.allFinite()) continue;
     lo = lo.cwiseMin(p);
     hi = hi.cwiseMax(p);
+    ++num_finite;
+  }
+  if (!(voxel_m > 0) || num_finite == 0) {
+    std::vector<Eigen::Vector3d> finite;
+    finite.reserve(num_finite);
+    for (const Eigen::Vector3d& p : points) {
+      if (p.allFinite()) finite.push_back(p);
+    }
+    return finite;
   }
   // Key: voxel indices relative to the lowest voxel, packed y-major (rows of
   // the later x-y grids, so that their counting sorts scatter nearly in
@@ -220,20 +229,24 @@ std::vector<Eigen::Vector3d> VoxelDownsample(const std::vector<Eigen::Vector3d>&
     throw OptionsError("VoxelDownsample: the points span " + std::to_string((hi - lo).maxCoeff()) +
                        " m, too many voxels of " + std::to_string(voxel_m) + " m for a 63-bit key");
   }
-  std::vector<std::pair<uint64_t, uint32_t>> keyed(finite.size());
-#pragma omp parallel for schedule(static)
-  for (size_t i = 0; i < finite.size(); ++i) {
-    const Eigen::Vector3d v = (finite[i] / voxel_m).array().floor() - base.array();
+  // The records carry the coordinates so that the centroids are summed in
+  // one sequential pass after the sort.
+  std::vector<VoxelRecord> records;
+  records.reserve(num_finite);
+  for (const Eigen::Vector3d& p : points) {
+    if (!p.allFinite()) continue;
+    const Eigen::Vector3d v = (p / voxel_m).array().floor() - base.array();
     const uint64_t ix = static_cast<uint64_t>(v.x()), iy = static_cast<uint64_t>(v.y()),
                    iz = static_cast<uint64_t>(v.z());
-    keyed[i] = {(iy << (bits[0] + bits[2])) | (ix << bits[2]) | iz, static_cast<uint32_t>(i)};
+    records.push_back({(iy << (bits[0] + bits[2])) | (ix << bits[2]) | iz, p});
   }
-  RadixSortByKey(&keyed, bits[0] + bits[1] + bits[2]);
+  RadixSortByKey(&records, bits[0] + bits[1] + bits[2]);
   std::vector<Eigen::Vector3d> out;
-  for (size_t a = 0; a < keyed.size();) {
+  out.reserve(records.size());
+  for (size_t a = 0; a < records.size();) {
     size_t b = a;
     Eigen::Vector3d sum = Eigen::Vector3d::Zero();
-    for (; b < keyed.size() && keyed[b].first == keyed[a].first; ++b) sum += finite[keyed[b].second];
+    for (; b < records.size() && records[b].key == records[a].key; ++b) sum += records[b].p;
     out.push_back(sum / static_cast<double>(b - a));
     a = b;
   }
