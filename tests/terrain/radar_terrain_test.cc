@@ -205,7 +205,7 @@ INSTANTIATE_TEST_SUITE_P(RoadAndHill, SimulatedSceneTest,
 // help) move the DTM on open ground by at most 0.3 m. Within 2 m of trees
 // and roofs (16 % of the cells here) the ground under the crown is estimated
 // from the few returns that penetrate it and a handful of cells move more
-// (0.33 m at most here): the test asks p99.9 <= 0.3 m and max <= 0.6 m over
+// (0.32 m at most here): the test asks p99.9 <= 0.3 m and max <= 0.6 m over
 // all cells under the flight.
 TEST(SimulatedFlightTest, TwentyPercentGrossOutliersMoveOpenGroundByAtMost30cm) {
   const sim::SimulatedFlight s = SimulateScene(sim::SceneKind::kRoad, 42);

@@ -105,7 +105,7 @@ struct GridOptions {
   int spike_min_neighbors = 4;     // measured neighbours needed to judge a cell
   // Progressive morphological filter. Windows 3, 5, 9, 17, ... cells (2^k + 1)
   // up to ground_max_window_m, which must exceed the largest object to remove.
-  double ground_max_window_m = 12.0;        // m (windows 3, 5, 9 cells at 1 m); 0 disables the filter
+  double ground_max_window_m = 20.0;        // m (windows 3, 5, 9, 17 cells at 1 m); 0 disables the filter
   double ground_slope = 0.3;                // terrain slope allowed for, m/m
   double ground_initial_threshold_m = 0.5;  // dh_0, m
   double ground_max_threshold_m = 2.5;      // dh_max, m
