@@ -15,6 +15,7 @@
 #include "orthofuse/sim/simulator.h"
 #include "orthofuse/terrain/dtm_evaluation.h"
 #include "orthofuse/util/error.h"
+#include "terrain/simulated_dtm.h"
 #include "terrain/synthetic_radar.h"
 
 namespace orthofuse {
@@ -150,30 +151,11 @@ Terrain BuildWithTruth(const sim::SimulatedFlight& s, const RadarSensor& radar,
       radar, [&](int64_t t) { return s.truth.WorldFromBodyAt(t); }, options, report);
 }
 
-GridGeometry TruthGrid(const sim::Truth& truth) {
-  return {truth.grid_x0_m, truth.grid_y0_m, truth.grid_cell_m, truth.grid_cols, truth.grid_rows};
-}
-
-// Cells under the flight: within the camera footprint half-width of the
-// strips (polylines through the true camera positions of each strip).
-std::vector<uint8_t> UnderTheFlight(const sim::SimulatedFlight& s) {
-  std::vector<std::vector<Eigen::Vector2d>> tracks;
-  for (size_t i = 0; i < s.truth.world_from_cam.size(); ++i) {
-    if (i == 0 || s.truth.frame_strip[i] != s.truth.frame_strip[i - 1]) tracks.emplace_back();
-    tracks.back().push_back(s.truth.world_from_cam[i].translation.head<2>());
-  }
-  const double half_width_m = 0.5 * s.options.agl_m * s.flight.cam.model.width / s.flight.cam.model.fx;
-  return CellsNearTracks(TruthGrid(s.truth), tracks, half_width_m);
-}
+using testing::TruthGrid;
+using testing::UnderTheFlight;
 
 sim::SimulatedFlight SimulateScene(sim::SceneKind kind, int frames = 84) {
-  sim::SimOptions o;
-  o.scene = kind;
-  o.seed = 1;
-  o.num_frames = frames;
-  o.width = 480;  // no pixels are rendered; the footprint does not depend on the resolution
-  o.height = 270;
-  return sim::Simulate(o);
+  return testing::SimulateScene(kind, frames);
 }
 
 class SimulatedSceneTest : public ::testing::TestWithParam<sim::SceneKind> {};

@@ -17,6 +17,7 @@
 #include "orthofuse/sensor/flight_io.h"
 #include "orthofuse/sim/simulator.h"
 #include "orthofuse/terrain/dtm_evaluation.h"
+#include "terrain/simulated_dtm.h"
 #include "testing/pose_matchers.h"
 
 namespace orthofuse {
@@ -35,21 +36,17 @@ Result RunTerrain(const std::string& args) {
   return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
 }
 
-sim::SimulatedFlight SimulateRoad(bool radar) {
-  sim::SimOptions o;
-  o.scene = sim::SceneKind::kRoad;
-  o.seed = 3;
-  o.num_frames = 42;  // one strip and a half: seconds to simulate and fuse
-  o.width = 480;
-  o.height = 270;
-  o.radar = radar;
-  return sim::Simulate(o);
+// A simulated road flight (42 frames: seconds to simulate and fuse) written
+// to dir/flight.
+sim::SimulatedFlight WriteRoadFlight(const std::string& dir, bool radar) {
+  sim::SimulatedFlight s = testing::SimulateScene(sim::SceneKind::kRoad, 42, /*seed=*/3, radar);
+  WriteFlight(s.flight, dir + "/flight");
+  return s;
 }
 
 TEST(TerrainCliTest, WritesAGeoreferencedDtmThatMatchesTheTruth) {
-  const sim::SimulatedFlight s = SimulateRoad(true);
   const std::string dir = testing::MakeTempDir("terrain_cli");
-  WriteFlight(s.flight, dir + "/flight");
+  const sim::SimulatedFlight s = WriteRoadFlight(dir, true);
   const Result r = RunTerrain(dir + "/flight " + dir + "/out");
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_THAT(r.output, HasSubstr("radar terrain:"));
@@ -63,15 +60,8 @@ TEST(TerrainCliTest, WritesAGeoreferencedDtmThatMatchesTheTruth) {
   // Truth cells under the strips, each as (easting, northing, ellipsoidal
   // height) of its bare-earth point.
   const LocalFrame frame(s.flight.Origin());
-  std::vector<std::vector<Eigen::Vector2d>> tracks(1);
-  for (size_t i = 0; i < s.truth.world_from_cam.size(); ++i) {
-    if (i > 0 && s.truth.frame_strip[i] != s.truth.frame_strip[i - 1]) tracks.emplace_back();
-    tracks.back().push_back(s.truth.world_from_cam[i].translation.head<2>());
-  }
-  const terrain::GridGeometry g{s.truth.grid_x0_m, s.truth.grid_y0_m, s.truth.grid_cell_m, s.truth.grid_cols,
-                                s.truth.grid_rows};
-  const double half_width_m = 0.5 * s.options.agl_m * s.flight.cam.model.width / s.flight.cam.model.fx;
-  const std::vector<uint8_t> under = terrain::CellsNearTracks(g, tracks, half_width_m);
+  const terrain::GridGeometry g = testing::TruthGrid(s.truth);
+  const std::vector<uint8_t> under = testing::UnderTheFlight(s);
   std::vector<double> errors;
   size_t cells = 0;
   Eigen::Vector3d probe = Eigen::Vector3d::Zero();
@@ -112,9 +102,8 @@ TEST(TerrainCliTest, WritesAGeoreferencedDtmThatMatchesTheTruth) {
 }
 
 TEST(TerrainCliTest, WithoutRadarFailsUnlessAFlatFallbackIsAskedFor) {
-  const sim::SimulatedFlight s = SimulateRoad(false);
   const std::string dir = testing::MakeTempDir("terrain_cli");
-  WriteFlight(s.flight, dir + "/flight");
+  const sim::SimulatedFlight s = WriteRoadFlight(dir, false);
   const Result r = RunTerrain(dir + "/flight " + dir + "/out");
   EXPECT_EQ(r.exit_code, 3) << r.output;
   EXPECT_THAT(r.output, HasSubstr("/radar0: missing"));
