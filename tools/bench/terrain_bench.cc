@@ -99,7 +99,7 @@ int main(int argc, char** argv) {
     std::printf("  %s\n", best.Summary().c_str());
     std::printf(
         "  seconds (best of %d): transform+gate %.4f, voxel %.4f, outliers %.4f, grid %.4f, total %.4f wall;"
-        " %.4f CPU of all threads (load-independent)\n",
+        " %.4f CPU of all threads (less load-dependent than wall)\n",
         runs, best.transform_s, best.voxel_s, best.outliers_s, best.grid_s, best.total_s, best_cpu_s);
 
     terrain::GridGeometry truth_grid{s.truth.grid_x0_m, s.truth.grid_y0_m, s.truth.grid_cell_m,
