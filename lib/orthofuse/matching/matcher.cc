@@ -118,7 +118,12 @@ class BruteForceSubsets : public SubsetMatcher {
 // pair, so results are reproducible.
 class FlannSubsets : public SubsetMatcher {
  public:
-  FlannSubsets(const DescriptorMatchRules& rules, const MatcherOptions::Flann& flann) : rules_(rules), flann_(flann) {}
+  FlannSubsets(const DescriptorMatchRules& rules, const MatcherOptions::Flann& flann)
+      : rules_(rules),
+        flann_(flann),
+        lsh_params_(flann.lsh_tables, flann.lsh_key_bits, flann.lsh_multi_probe),
+        kd_params_(flann.kd_trees),
+        search_params_(flann.checks) {}
 
   void Match(const feature::Descriptors& a, const uint32_t* a_idx, size_t num_a, const feature::Descriptors& b,
              const uint32_t* b_idx, size_t num_b, std::vector<FeatureMatch>* out) override {
@@ -166,19 +171,23 @@ class FlannSubsets : public SubsetMatcher {
     return dist.type() == CV_32S ? static_cast<double>(dist.at<int>(row, col)) : static_cast<double>(dist.at<float>(row, col));
   }
 
-  void Search(const cv::Mat& data, const cv::Mat& query, int k, cv::Mat* idx, cv::Mat* dist) const {
+  // One index object and one set of parameters for all the searches of a
+  // pair (their construction costs more than a small block's search).
+  void Search(const cv::Mat& data, const cv::Mat& query, int k, cv::Mat* idx, cv::Mat* dist) {
     if (data.type() == CV_8U) {
-      cv::flann::Index index(data, cv::flann::LshIndexParams(flann_.lsh_tables, flann_.lsh_key_bits, flann_.lsh_multi_probe),
-                             cvflann::FLANN_DIST_HAMMING);
-      index.knnSearch(query, *idx, *dist, k, cv::flann::SearchParams(flann_.checks));
+      index_.build(data, lsh_params_, cvflann::FLANN_DIST_HAMMING);
     } else {
-      cv::flann::Index index(data, cv::flann::KDTreeIndexParams(flann_.kd_trees), cvflann::FLANN_DIST_L2);
-      index.knnSearch(query, *idx, *dist, k, cv::flann::SearchParams(flann_.checks));
+      index_.build(data, kd_params_, cvflann::FLANN_DIST_L2);
     }
+    index_.knnSearch(query, *idx, *dist, k, search_params_);
   }
 
   DescriptorMatchRules rules_;
   MatcherOptions::Flann flann_;
+  cv::flann::LshIndexParams lsh_params_;
+  cv::flann::KDTreeIndexParams kd_params_;
+  cv::flann::SearchParams search_params_;
+  cv::flann::Index index_;
   std::vector<uint8_t> buf_a_, buf_b_;
   cv::Mat idx_ab_, dist_ab_, idx_ba_, dist_ba_;
 };

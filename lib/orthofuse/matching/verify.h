@@ -1,12 +1,16 @@
 // Geometric verification of putative matches: essential-matrix RANSAC on the
 // undistorted keypoints (calibrated camera), seeded.
 //
-// The estimator is OpenCV's USAC (Ivashechkin, Barath & Matas, "USAC: a
-// universal framework for robust estimation", 2021) with the five-point
-// minimal solver (Nister, PAMI 2004), MSAC scoring and inner local
-// optimisation, its random generator seeded per pair (PairSeed), followed by
-// the cheirality check of cv::recoverPose, which also gives the relative
-// pose b_from_a (rotation, unit translation). An essential matrix is used
+// The estimator is OpenCV's RANSAC (Fischler & Bolles 1981) with the
+// five-point minimal solver (Nister, PAMI 2004) and the Sampson distance,
+// followed by the cheirality check of cv::recoverPose, which also gives the
+// relative pose b_from_a (rotation, unit translation). OpenCV's RANSAC uses a
+// fixed-seed generator, so the seed acts through a seeded permutation of the
+// correspondences. (OpenCV 4.6's USAC, which takes a seed, was rejected: with
+// the same pixel threshold it keeps ~72 % of the true inliers of a nadir pair
+// against RANSAC's ~97 %.)
+// The pose is then refined on all inliers (Levenberg-Marquardt on their
+// Sampson distances); the inlier set is RANSAC's. An essential matrix is used
 // rather than a fundamental matrix because survey scenes are close to planar,
 // where F is degenerate and E is not (calibrated case).
 #pragma once

@@ -1,0 +1,220 @@
+// Extraction + pair selection + guided matching + verification on a small
+// rendered flight of the simulator (2 strips of 8 frames, 640 x 360), judged
+// against the simulator's truth.
+#include "orthofuse/matching/match_flight.h"
+
+#include <gtest/gtest.h>
+#include <omp.h>
+
+#include <cmath>
+#include <random>
+
+#include "orthofuse/feature/extractor.h"
+#include "orthofuse/sim/simulator.h"
+#include "orthofuse/util/error.h"
+
+namespace orthofuse {
+namespace matching {
+namespace {
+
+struct Flight16 {
+  sim::SimulatedFlight sim;
+  terrain::Terrain dtm;
+  std::vector<feature::FeatureSet> features;
+  std::vector<CameraPrior> priors;
+  std::vector<ImagePair> pairs;
+};
+
+// Priors: truth + seeded noise (5 cm, 0.08 deg), with that covariance.
+std::vector<CameraPrior> NoisyPriors(const sim::Truth& t, uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> n(0, 1);
+  const double sigma_pos = 0.05, sigma_rot = 0.08 * M_PI / 180;
+  std::vector<CameraPrior> out(t.world_from_cam.size());
+  for (size_t i = 0; i < out.size(); ++i) {
+    const Eigen::Vector3d dr(n(rng) * sigma_rot, n(rng) * sigma_rot, n(rng) * sigma_rot);
+    const Eigen::Vector3d dp(n(rng) * sigma_pos, n(rng) * sigma_pos, n(rng) * sigma_pos);
+    out[i].world_from_cam = t.world_from_cam[i];
+    out[i].world_from_cam.rotation =
+        Eigen::Quaterniond(Eigen::AngleAxisd(dr.norm(), dr.normalized())) * out[i].world_from_cam.rotation;
+    out[i].world_from_cam.translation += dp;
+    out[i].covariance.setZero();
+    out[i].covariance.topLeftCorner<3, 3>().diagonal().setConstant(sigma_rot * sigma_rot);
+    out[i].covariance.bottomRightCorner<3, 3>().diagonal().setConstant(sigma_pos * sigma_pos);
+  }
+  return out;
+}
+
+// Fraction of matches whose A keypoint, lifted with A's TRUE pose onto the
+// true ground and projected with B's TRUE pose, lands within max_px of B's.
+double TrueFraction(const Flight16& f, const std::vector<PairMatches>& result, double max_px, size_t* checked) {
+  const CameraModel& cam = f.sim.flight.cam.model;
+  size_t good = 0, n = 0;
+  for (const PairMatches& pm : result) {
+    const Rigid3d& wa = f.sim.truth.world_from_cam[pm.frame_a];
+    const Rigid3d bw = f.sim.truth.world_from_cam[pm.frame_b].Inverse();
+    for (const FeatureMatch& m : pm.matches) {
+      const feature::Keypoint& ka = f.features[pm.frame_a].keypoints[m.a];
+      const feature::Keypoint& kb = f.features[pm.frame_b].keypoints[m.b];
+      const Eigen::Vector3d ray = wa.rotation * cam.Unproject({ka.x, ka.y});
+      double t = 0;
+      ++n;
+      Eigen::Vector2d q;
+      if (f.sim.scene->IntersectGround(wa.translation, ray, 1e4, &t) && cam.Project(bw * (wa.translation + t * ray), &q) &&
+          (q - Eigen::Vector2d(kb.x, kb.y)).norm() <= max_px) {
+        ++good;
+      }
+    }
+  }
+  *checked = n;
+  return n ? static_cast<double>(good) / n : 0.0;
+}
+
+class MatchFlightTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    f_ = new Flight16;
+    sim::SimOptions o;
+    o.num_frames = 16;
+    o.frames_per_strip = 8;
+    o.width = 640;
+    o.height = 360;
+    o.radar = false;
+    o.seed = 5;
+    f_->sim = sim::Simulate(o);
+    const sim::Truth& t = f_->sim.truth;
+    terrain::GridGeometry g;
+    g.x0_m = t.grid_x0_m;
+    g.y0_m = t.grid_y0_m;
+    g.cell_m = t.grid_cell_m;
+    g.cols = t.grid_cols;
+    g.rows = t.grid_rows;
+    f_->dtm = terrain::Terrain(g, t.grid_height_m);
+    feature::ExtractorOptions eo;
+    eo.max_features = 1000;
+    f_->features = feature::ExtractFeaturesBatch(
+        t.world_from_cam.size(), o.width, o.height, [&](size_t i) { return sim::RenderFrame(f_->sim, i); }, {}, eo);
+    f_->priors = NoisyPriors(t, 17);
+    f_->pairs = SelectPairs(f_->priors, f_->sim.flight.cam.model, Ground{&f_->dtm, 0.0}, {});
+  }
+  static void TearDownTestSuite() {
+    delete f_;
+    f_ = nullptr;
+  }
+  static Ground GroundOf() { return Ground{&f_->dtm, 0.5 * (f_->dtm.min_height_m() + f_->dtm.max_height_m())}; }
+  static std::vector<PairMatches> Match(const MatchFlightOptions& o, MatchFlightStats* stats = nullptr) {
+    return MatchFlight(f_->features, f_->priors, f_->sim.flight.cam.model, GroundOf(), f_->pairs, o, stats);
+  }
+  static bool CrossStrip(const PairMatches& p) {
+    return f_->sim.truth.frame_strip[p.frame_a] != f_->sim.truth.frame_strip[p.frame_b];
+  }
+  static Flight16* f_;
+};
+Flight16* MatchFlightTest::f_ = nullptr;
+
+TEST_F(MatchFlightTest, GuidedMatchesAreTrueCorrespondencesAndCrossStripPairsVerify) {
+  size_t cross_pairs = 0, overlapping = 0;
+  for (const ImagePair& p : f_->pairs) {
+    cross_pairs += f_->sim.truth.frame_strip[p.a] != f_->sim.truth.frame_strip[p.b];
+    overlapping += p.overlap >= 0.3;
+  }
+  ASSERT_GE(cross_pairs, 20u);
+  // Homogenisation off, and at 16 per block (the 18 blocks of a 640 x 360
+  // frame then allow 288 matches, about the density of the default 4 on the
+  // 144 blocks of a 1920 x 1080 frame).
+  for (int homogenize : {0, 16}) {
+    SCOPED_TRACE(homogenize);
+    MatchFlightOptions o;
+    o.matcher.guided.homogenize_per_block = homogenize;
+    MatchFlightStats stats;
+    const std::vector<PairMatches> result = Match(o, &stats);
+    ASSERT_EQ(result.size(), f_->pairs.size());
+    size_t checked = 0;
+    const double fraction = TrueFraction(*f_, result, 2.0, &checked);
+    EXPECT_GE(fraction, 0.95) << "of " << checked;
+    EXPECT_GT(checked, homogenize ? 4000u : 5000u);
+    size_t cross_verified = 0, overlapping_verified = 0;
+    for (size_t k = 0; k < result.size(); ++k) {
+      EXPECT_EQ(result[k].frame_a, f_->pairs[k].a);
+      EXPECT_EQ(result[k].frame_b, f_->pairs[k].b);
+      EXPECT_LE(result[k].matches.size(), result[k].num_putative);
+      EXPECT_LE(result[k].num_putative, result[k].num_candidates);
+      if (homogenize) {
+        EXPECT_LE(result[k].num_putative, 6u * 3u * homogenize);
+      }
+      EXPECT_EQ(result[k].verified, result[k].matches.size() >= static_cast<size_t>(o.verify.min_inliers));
+      if (CrossStrip(result[k]) && result[k].verified) ++cross_verified;
+      if (f_->pairs[k].overlap >= 0.3 && result[k].verified) ++overlapping_verified;
+    }
+    // Cross-strip pairs (opposite headings: features rotated by ~180 deg) verify too.
+    EXPECT_GE(cross_verified, cross_pairs * 9 / 10) << "of " << cross_pairs;
+    EXPECT_GE(overlapping_verified, overlapping * 19 / 20) << "of " << overlapping;
+    EXPECT_EQ(stats.num_pairs, result.size());
+  }
+}
+
+TEST_F(MatchFlightTest, SameSeedSameOutputOnAnyNumberOfThreads) {
+  for (MatcherKind kind : {MatcherKind::kGuidedBruteForce, MatcherKind::kGuidedFlann}) {
+    SCOPED_TRACE(MatcherKindName(kind));
+    MatchFlightOptions o;
+    o.matcher.kind = kind;
+    o.seed = 3;
+    const int threads = omp_get_max_threads();
+    omp_set_num_threads(1);
+    const std::vector<PairMatches> one = Match(o);
+    omp_set_num_threads(std::max(2, threads));
+    const std::vector<PairMatches> two = Match(o);
+    omp_set_num_threads(threads);
+    ASSERT_EQ(one.size(), two.size());
+    for (size_t k = 0; k < one.size(); ++k) {
+      ASSERT_EQ(one[k].verified, two[k].verified);
+      ASSERT_EQ(one[k].num_putative, two[k].num_putative);
+      ASSERT_EQ(one[k].matches.size(), two[k].matches.size());
+      for (size_t m = 0; m < one[k].matches.size(); ++m) {
+        ASSERT_EQ(one[k].matches[m].a, two[k].matches[m].a);
+        ASSERT_EQ(one[k].matches[m].b, two[k].matches[m].b);
+      }
+      ASSERT_EQ(one[k].b_from_a_rotation, two[k].b_from_a_rotation);
+    }
+  }
+}
+
+TEST_F(MatchFlightTest, GuidedFindsAtLeastAsManyVerifiedInliersAsUnguided) {
+  MatchFlightOptions o;
+  o.matcher.guided.homogenize_per_block = 0;
+  MatchFlightStats guided, unguided;
+  Match(o, &guided);
+  o.matcher.kind = MatcherKind::kBruteForce;
+  const std::vector<PairMatches> u = Match(o, &unguided);
+  EXPECT_GE(guided.num_inliers, unguided.num_inliers);
+  EXPECT_LT(guided.num_comparisons * 10, unguided.num_comparisons);
+  EXPECT_LT(guided.num_candidates, unguided.num_candidates);
+}
+
+TEST_F(MatchFlightTest, BadInputsAreRejected) {
+  MatchFlightOptions o;
+  std::vector<ImagePair> bad = f_->pairs;
+  bad.push_back({3, 99, false, 0});
+  EXPECT_THROW(MatchFlight(f_->features, f_->priors, f_->sim.flight.cam.model, GroundOf(), bad, o),
+               std::invalid_argument);
+  bad.back() = {4, 4, false, 0};
+  EXPECT_THROW(MatchFlight(f_->features, f_->priors, f_->sim.flight.cam.model, GroundOf(), bad, o),
+               std::invalid_argument);
+  std::vector<CameraPrior> fewer(f_->priors.begin(), f_->priors.end() - 1);
+  EXPECT_THROW(MatchFlight(f_->features, fewer, f_->sim.flight.cam.model, GroundOf(), f_->pairs, o),
+               std::invalid_argument);
+  o.verify.min_inliers = 2;
+  EXPECT_THROW(Match(o), OptionsError);
+  o = MatchFlightOptions();
+  o.matcher.rules.ratio = 2;
+  try {
+    Match(o);
+    FAIL() << "bad options accepted";
+  } catch (const OptionsError& e) {
+    EXPECT_NE(std::string(e.what()).find("matcher.rules.ratio"), std::string::npos) << e.what();
+  }
+}
+
+}  // namespace
+}  // namespace matching
+}  // namespace orthofuse
