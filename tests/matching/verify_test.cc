@@ -20,6 +20,7 @@ struct Correspondences {
   std::vector<bool> is_inlier;
   Eigen::Matrix3d b_from_a_rotation;
   Eigen::Vector3d b_from_a_direction;
+  Rigid3d b_from_a;
 };
 
 // Two nadir views 10 m apart over hilly ground (+-10 m), 300 true
@@ -39,6 +40,7 @@ Correspondences Make(uint64_t seed) {
   const Eigen::Quaterniond tilt(Eigen::AngleAxisd(0.03, Eigen::Vector3d(0.3, 1, 0.2).normalized()));
   const Rigid3d world_from_b(tilt * Eigen::Quaterniond(down), {8, 6, 51});
   const Rigid3d b_from_a = world_from_b.Inverse() * world_from_a;
+  c.b_from_a = b_from_a;
   c.b_from_a_rotation = b_from_a.rotation.toRotationMatrix();
   c.b_from_a_direction = b_from_a.translation.normalized();
   const Rigid3d a_from_world = world_from_a.Inverse(), b_from_world = world_from_b.Inverse();
@@ -88,6 +90,38 @@ TEST(VerifyPairTest, SeparatesInliersFromOutliersAndRecoversThePose) {
   EXPECT_LT(std::acos(std::clamp(v.b_from_a_direction.dot(c.b_from_a_direction), -1.0, 1.0)) * 180 / M_PI, 1.0);
 }
 
+TEST(VerifyPairTest, GrowsTheModelFromAGoodPriorAndFallsBackToRansacFromABadOne) {
+  const Correspondences c = Make(5);
+  // A prior 0.3 deg and a few degrees of direction off: refined to the truth.
+  Rigid3d prior = c.b_from_a;
+  prior.rotation = Eigen::Quaterniond(Eigen::AngleAxisd(0.3 * M_PI / 180, Eigen::Vector3d(1, 2, 0).normalized())) *
+                   prior.rotation;
+  prior.translation += 0.05 * prior.translation.norm() * Eigen::Vector3d(1, -1, 0.5);
+  const Verification good = VerifyPair(c.na, c.nb, c.matches, c.camera, VerifyOptions(), 7, &prior);
+  ASSERT_TRUE(good.verified);
+  EXPECT_TRUE(good.from_prior);
+  int true_kept = 0, false_kept = 0;
+  for (size_t k = 0; k < c.matches.size(); ++k) {
+    if (c.is_inlier[c.matches[k].a]) true_kept += good.inlier[k];
+    else false_kept += good.inlier[k];
+  }
+  EXPECT_GE(true_kept, 285);
+  EXPECT_LE(false_kept, 3);
+  EXPECT_LT(AngleDeg(good.b_from_a_rotation, c.b_from_a_rotation), 0.1);
+  EXPECT_LT(std::acos(std::clamp(good.b_from_a_direction.dot(c.b_from_a_direction), -1.0, 1.0)) * 180 / M_PI, 1.0);
+  // A prior 40 deg off explains nothing: RANSAC decides.
+  Rigid3d bad = c.b_from_a;
+  bad.rotation = Eigen::Quaterniond(Eigen::AngleAxisd(40 * M_PI / 180, Eigen::Vector3d::UnitX())) * bad.rotation;
+  const Verification fallback = VerifyPair(c.na, c.nb, c.matches, c.camera, VerifyOptions(), 7, &bad);
+  ASSERT_TRUE(fallback.verified);
+  EXPECT_FALSE(fallback.from_prior);
+  EXPECT_GE(fallback.num_inliers, 285);
+  // The prior can be switched off.
+  VerifyOptions no_prior;
+  no_prior.use_prior = false;
+  EXPECT_FALSE(VerifyPair(c.na, c.nb, c.matches, c.camera, no_prior, 7, &prior).from_prior);
+}
+
 TEST(VerifyPairTest, SameSeedSameResult) {
   const Correspondences c = Make(2);
   const Verification a = VerifyPair(c.na, c.nb, c.matches, c.camera, VerifyOptions(), 99);
@@ -129,6 +163,9 @@ TEST(VerifyOptionsTest, BadOptionsAreRejected) {
   o = VerifyOptions();
   o.confidence = 1.0;
   EXPECT_NE(o.Validate().find("confidence"), std::string::npos);
+  o = VerifyOptions();
+  o.prior_accept_ratio = 1.5;
+  EXPECT_NE(o.Validate().find("prior_accept_ratio"), std::string::npos);
   o = VerifyOptions();
   o.min_inliers = 4;
   EXPECT_NE(o.Validate().find("min_inliers"), std::string::npos);

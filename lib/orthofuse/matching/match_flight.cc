@@ -124,8 +124,9 @@ std::vector<PairMatches> MatchFlight(const std::vector<feature::FeatureSet>& fea
       r.num_putative = static_cast<uint32_t>(pm.matches.size());
       r.match_seconds = pm.seconds;
       Timer vt;
+      const Rigid3d b_from_a = priors[p.b].world_from_cam.Inverse() * priors[p.a].world_from_cam;
       const Verification v = VerifyPair(prepared[p.a].normalized, prepared[p.b].normalized, pm.matches, camera,
-                                        options.verify, PairSeed(options.seed, p.a, p.b));
+                                        options.verify, PairSeed(options.seed, p.a, p.b), &b_from_a);
       r.verify_seconds = vt.ElapsedSeconds();
       r.verified = v.verified;
       if (v.verified) {

@@ -100,6 +100,9 @@ std::string VerifyOptions::Validate() const {
   else if (!(confidence > 0 && confidence < 1)) e << "confidence must be in (0, 1) (got " << confidence << ")";
   else if (max_iterations < 1) e << "max_iterations must be >= 1 (got " << max_iterations << ")";
   else if (min_inliers < 5) e << "min_inliers must be >= 5 (got " << min_inliers << ")";
+  else if (!(prior_accept_ratio >= 0 && prior_accept_ratio <= 1)) {
+    e << "prior_accept_ratio must be in [0, 1] (got " << prior_accept_ratio << ")";
+  }
   return e.str();
 }
 
@@ -115,30 +118,107 @@ uint64_t PairSeed(uint64_t seed, uint32_t frame_a, uint32_t frame_b) {
   return x ^ (x >> 32);
 }
 
+namespace {
+
+// Inliers of (R, t) among all correspondences: Sampson distance <= thr
+// (normalized units) and the point in front of both cameras (positive
+// depths of the least-squares solution of la R xa - lb xb = -t).
+int ClassifyInliers(const Eigen::Matrix3d& R, const Eigen::Vector3d& t, const std::vector<Eigen::Vector3d>& xa,
+                    const std::vector<Eigen::Vector3d>& xb, double thr, std::vector<uint8_t>* inlier) {
+  Eigen::VectorXd r;
+  SampsonResiduals(R, t, xa, xb, &r);
+  inlier->assign(xa.size(), 0);
+  int n = 0;
+  for (size_t i = 0; i < xa.size(); ++i) {
+    if (!(std::abs(r[static_cast<Eigen::Index>(i)]) <= thr)) continue;
+    const Eigen::Vector3d u = R * xa[i], v = xb[i];
+    const double uu = u.dot(u), vv = v.dot(v), uv = u.dot(v);
+    const double det = uu * vv - uv * uv;
+    if (!(det > 1e-18)) continue;  // parallel rays: no depth
+    const double tu = -t.dot(u), tv = -t.dot(v);
+    const double la = (vv * tu - uv * tv) / det, lb = (uv * tu - uu * tv) / det;
+    if (la > 0 && lb > 0) {
+      (*inlier)[i] = 1;
+      ++n;
+    }
+  }
+  return n;
+}
+
+// From a starting pose (the priors' b_from_a), alternate classification at
+// a shrinking threshold (4x, 2x, 1x the final one) and refinement on the
+// inliers. Returns the final inlier count.
+int FitFromStart(const std::vector<Eigen::Vector3d>& xa, const std::vector<Eigen::Vector3d>& xb, double thr,
+                 Eigen::Matrix3d* R, Eigen::Vector3d* t, std::vector<uint8_t>* inlier) {
+  std::vector<Eigen::Vector3d> ia, ib;
+  for (double scale : {4.0, 2.0, 1.0, 1.0}) {
+    ClassifyInliers(*R, *t, xa, xb, scale * thr, inlier);
+    ia.clear();
+    ib.clear();
+    for (size_t i = 0; i < xa.size(); ++i) {
+      if (!(*inlier)[i]) continue;
+      ia.push_back(xa[i]);
+      ib.push_back(xb[i]);
+    }
+    RefinePose(ia, ib, R, t);
+  }
+  return ClassifyInliers(*R, *t, xa, xb, thr, inlier);
+}
+
+}  // namespace
+
 Verification VerifyPair(const std::vector<Eigen::Vector2d>& normalized_a,
                         const std::vector<Eigen::Vector2d>& normalized_b, const std::vector<FeatureMatch>& matches,
-                        const CameraModel& camera, const VerifyOptions& options, uint64_t seed) {
+                        const CameraModel& camera, const VerifyOptions& options, uint64_t seed,
+                        const Rigid3d* b_from_a_prior) {
   const std::string problem = options.Validate();
   if (!problem.empty()) throw OptionsError("VerifyOptions: " + problem);
   Verification v;
   v.inlier.assign(matches.size(), 0);
   if (matches.size() < static_cast<size_t>(options.min_inliers)) return v;
-
-  // Undistorted pixels of an ideal pinhole with the camera's K, so the
-  // threshold is in pixels. The correspondences go in a seeded random order:
-  // OpenCV's RANSAC draws its samples from a fixed-seed generator, so the
-  // order is what makes the result depend on (and only on) the seed.
   const int n = static_cast<int>(matches.size());
+  std::vector<Eigen::Vector3d> xa(n), xb(n);
+  for (int i = 0; i < n; ++i) {
+    const FeatureMatch& m = matches[i];
+    ORTHOFUSE_CHECK(m.a < normalized_a.size() && m.b < normalized_b.size(), "match index out of range");
+    xa[i] = Eigen::Vector3d(normalized_a[m.a].x(), normalized_a[m.a].y(), 1.0);
+    xb[i] = Eigen::Vector3d(normalized_b[m.b].x(), normalized_b[m.b].y(), 1.0);
+  }
+  const double thr = options.max_error_px / std::max(camera.fx, camera.fy);  // normalized units
+
+  // 1. From the prior relative pose, if any: accepted as it is when it
+  // explains enough of the matches (no RANSAC needed).
+  int prior_inliers = -1;
+  Eigen::Matrix3d prior_R;
+  Eigen::Vector3d prior_t;
+  std::vector<uint8_t> prior_mask;
+  if (b_from_a_prior && options.use_prior && b_from_a_prior->translation.norm() > 1e-9) {
+    prior_R = b_from_a_prior->rotation.toRotationMatrix();
+    prior_t = b_from_a_prior->translation.normalized();
+    prior_inliers = FitFromStart(xa, xb, thr, &prior_R, &prior_t, &prior_mask);
+    if (prior_inliers >= options.min_inliers && prior_inliers >= options.prior_accept_ratio * n) {
+      v.inlier = prior_mask;
+      v.num_inliers = prior_inliers;
+      v.verified = true;
+      v.from_prior = true;
+      v.b_from_a_rotation = prior_R;
+      v.b_from_a_direction = prior_t;
+      return v;
+    }
+  }
+
+  // 2. Five-point RANSAC. Undistorted pixels of an ideal pinhole with the
+  // camera's K, so the threshold is in pixels. The correspondences go in a
+  // seeded random order: OpenCV's RANSAC draws its samples from a fixed-seed
+  // generator, so the order is what makes the result depend on the seed.
   std::vector<int> order(n);
   for (int i = 0; i < n; ++i) order[i] = i;
   std::mt19937_64 rng(seed);
   for (int i = n - 1; i > 0; --i) std::swap(order[i], order[static_cast<int>(rng() % static_cast<uint64_t>(i + 1))]);
   cv::Mat pa(n, 2, CV_64F), pb(n, 2, CV_64F);
   for (int r = 0; r < n; ++r) {
-    const FeatureMatch& m = matches[order[r]];
-    ORTHOFUSE_CHECK(m.a < normalized_a.size() && m.b < normalized_b.size(), "match index out of range");
-    const Eigen::Vector2d& a = normalized_a[m.a];
-    const Eigen::Vector2d& b = normalized_b[m.b];
+    const Eigen::Vector3d& a = xa[order[r]];
+    const Eigen::Vector3d& b = xb[order[r]];
     pa.at<double>(r, 0) = camera.fx * a.x() + camera.cx;
     pa.at<double>(r, 1) = camera.fy * a.y() + camera.cy;
     pb.at<double>(r, 0) = camera.fx * b.x() + camera.cx;
@@ -146,38 +226,47 @@ Verification VerifyPair(const std::vector<Eigen::Vector2d>& normalized_a,
   }
   const cv::Matx33d K(camera.fx, 0, camera.cx, 0, camera.fy, camera.cy, 0, 0, 1);
   cv::Mat mask, E;
+  bool ransac_ok = true;
   try {
     E = cv::findEssentialMat(pa, pb, K, cv::RANSAC, options.confidence, options.max_error_px, options.max_iterations,
                              mask);
   } catch (const cv::Exception&) {
-    return v;  // degenerate input (e.g. all points identical): not verified
+    ransac_ok = false;  // degenerate input (e.g. all points identical)
   }
-  if (E.rows < 3 || E.cols != 3 || mask.empty()) return v;
-  // Several solutions may come back stacked; the first is the best scored.
-  cv::Mat R, t;
-  mask.convertTo(mask, CV_8U);
-  const int good = cv::recoverPose(E.rowRange(0, 3), pa, pb, K, R, t, mask);
-  if (good < options.min_inliers) return v;
-  for (int r = 0; r < n; ++r) v.inlier[order[r]] = mask.at<uint8_t>(r) ? 1 : 0;
-  int kept = 0;
-  for (uint8_t in : v.inlier) kept += in;
-  v.num_inliers = kept;
+  ransac_ok = ransac_ok && E.rows >= 3 && E.cols == 3 && !mask.empty();
+  int ransac_inliers = -1;
+  Eigen::Matrix3d ransac_R;
+  Eigen::Vector3d ransac_t;
+  std::vector<uint8_t> ransac_mask;
+  if (ransac_ok) {
+    // Several solutions may come back stacked; the first is the best scored.
+    cv::Mat R, t;
+    mask.convertTo(mask, CV_8U);
+    cv::recoverPose(E.rowRange(0, 3), pa, pb, K, R, t, mask);
+    cv::cv2eigen(R, ransac_R);
+    Eigen::Vector3d tt;
+    cv::cv2eigen(t, tt);
+    ransac_t = tt.normalized();
+    std::vector<Eigen::Vector3d> ia, ib;
+    for (int r = 0; r < n; ++r) {
+      if (!mask.at<uint8_t>(r)) continue;
+      ia.push_back(xa[order[r]]);
+      ib.push_back(xb[order[r]]);
+    }
+    RefinePose(ia, ib, &ransac_R, &ransac_t);
+    ransac_inliers = ClassifyInliers(ransac_R, ransac_t, xa, xb, thr, &ransac_mask);
+  }
+
+  // 3. The better of the two.
+  const bool use_prior = prior_inliers > ransac_inliers;
+  const int best = use_prior ? prior_inliers : ransac_inliers;
+  if (best < options.min_inliers) return v;
+  v.inlier = use_prior ? prior_mask : ransac_mask;
+  v.num_inliers = best;
   v.verified = true;
-  cv::cv2eigen(R, v.b_from_a_rotation);
-  Eigen::Vector3d tt;
-  cv::cv2eigen(t, tt);
-  v.b_from_a_direction = tt.normalized();
-  std::vector<Eigen::Vector3d> xa, xb;
-  xa.reserve(kept);
-  xb.reserve(kept);
-  for (size_t i = 0; i < matches.size(); ++i) {
-    if (!v.inlier[i]) continue;
-    const Eigen::Vector2d& a = normalized_a[matches[i].a];
-    const Eigen::Vector2d& b = normalized_b[matches[i].b];
-    xa.emplace_back(a.x(), a.y(), 1.0);
-    xb.emplace_back(b.x(), b.y(), 1.0);
-  }
-  RefinePose(xa, xb, &v.b_from_a_rotation, &v.b_from_a_direction);
+  v.from_prior = use_prior;
+  v.b_from_a_rotation = use_prior ? prior_R : ransac_R;
+  v.b_from_a_direction = use_prior ? prior_t : ransac_t;
   return v;
 }
 
