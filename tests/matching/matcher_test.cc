@@ -343,7 +343,7 @@ TEST(PrepareFrameTest, LiftsOntoTheDtmOrThePlaneAndUndistortsExactly) {
     ASSERT_NEAR((p.normalized[i] - n).norm(), 0.0, 1e-10);
     const Eigen::Vector3d& q = p.points_in_world[i];
     ASSERT_TRUE(p.on_dtm[i]);
-    ASSERT_NEAR(q.z(), s.dtm.Height(q.x(), q.y()), 1.5e-3);
+    ASSERT_NEAR(q.z(), s.dtm.Height(q.x(), q.y()), 2.5e-3);
     // The same point as the DTM's own ray marching.
     Eigen::Vector3d hit;
     const Eigen::Vector3d ray = s.world_from_a.rotation * Eigen::Vector3d(n.x(), n.y(), 1.0);

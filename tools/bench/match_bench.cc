@@ -17,13 +17,15 @@
 //    projected with B's TRUE pose lands within 2 px of B's keypoint).
 //
 //   match_bench [--cache DIR] [--frames N] [--width W --height H] [--features orb,sift]
-//               [--matchers bf,flann,bf-noprior,flann-noprior] [--seed S]
+//               [--matchers bf,flann,bf-noprior,flann-noprior] [--seed S] [--repeat N]
+//               [--work-width PX] [--max-features N] [--grid PX] [--orb-levels N] [--fast T]
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
+#include <fstream>
 #include <map>
 #include <sstream>
 #include <string>
@@ -51,7 +53,10 @@ struct Args {
   std::vector<std::string> features{"orb", "sift"};
   std::vector<std::string> matchers{"bf", "flann", "bf-noprior", "flann-noprior"};
   double true_px = 2.0;
-  int repeat = 1;  // MatchFlight runs per matcher (the last one is reported); > 1 for profiling
+  // Matching runs per matcher: one full run (matching + verification) gives
+  // the counts; the matching time reported is the best of `repeat` runs
+  // (the machine is shared: the minimum is the least disturbed).
+  int repeat = 3;
   feature::ExtractorOptions extractor;  // kind set per run from `features`
 };
 
@@ -138,18 +143,27 @@ void CheckTruth(const sim::SimulatedFlight& s, const std::vector<feature::Featur
 struct Row {
   std::string feature, matcher;
   int homogenize = 0;
-  double extract_s = 0, match_s = 0, verify_s = 0;
+  double extract_s = 0, extract_cpu_s = 0, match_s = 0, match_cpu_s = 0, verify_s = 0;
   size_t candidates = 0, putative = 0, inliers = 0, verified_pairs = 0, pairs = 0;
+  uint64_t comparisons = 0;
   double true_fraction = 0;
   size_t cross_strip_verified = 0;
 };
+
+std::string LoadAverage() {
+  std::ifstream f("/proc/loadavg");
+  std::string a, b, c;
+  f >> a >> b >> c;
+  return a + " " + b + " " + c;
+}
 
 }  // namespace
 
 int main(int argc, char** argv) {
   const Args args = Parse(argc, argv);
-  std::printf("match_bench: road scene, %d frames %dx%d, seed %llu, %d threads\n", args.frames, args.width,
-              args.height, static_cast<unsigned long long>(args.seed), omp_get_max_threads());
+  std::printf("match_bench: road scene, %d frames %dx%d, seed %llu, %d threads; load average %s\n", args.frames,
+              args.width, args.height, static_cast<unsigned long long>(args.seed), omp_get_max_threads(),
+              LoadAverage().c_str());
 
   sim::SimOptions so;
   so.scene = sim::SceneKind::kRoad;
@@ -229,18 +243,29 @@ int main(int argc, char** argv) {
       for (int h : homs) {
         mopt.matcher.guided.homogenize_per_block = h;
         matching::MatchFlightStats ms;
-        std::vector<matching::PairMatches> result;
-        for (int rep = 0; rep < args.repeat; ++rep) {
-          result = matching::MatchFlight(features, priors, flight.cam.model, ground, pairs, mopt, &ms);
+        const std::vector<matching::PairMatches> result =
+            matching::MatchFlight(features, priors, flight.cam.model, ground, pairs, mopt, &ms);
+        double best_match_s = ms.prepare_seconds + ms.match_seconds;
+        double best_match_cpu = ms.prepare_cpu_seconds + ms.match_cpu_seconds;
+        matching::MatchFlightOptions again = mopt;
+        again.verify_pairs = false;
+        for (int rep = 1; rep < args.repeat; ++rep) {
+          matching::MatchFlightStats rs;
+          matching::MatchFlight(features, priors, flight.cam.model, ground, pairs, again, &rs);
+          best_match_s = std::min(best_match_s, rs.prepare_seconds + rs.match_seconds);
+          best_match_cpu = std::min(best_match_cpu, rs.prepare_cpu_seconds + rs.match_cpu_seconds);
         }
         Row r;
         r.feature = fname;
         r.matcher = mname;
         r.homogenize = h;
         r.extract_s = es.wall_seconds;
-        r.match_s = ms.match_seconds + ms.prepare_seconds;
+        r.extract_cpu_s = es.cpu_seconds;
+        r.match_s = best_match_s;
+        r.match_cpu_s = best_match_cpu;
         r.verify_s = ms.verify_seconds;
         r.candidates = ms.num_candidates;
+        r.comparisons = ms.num_comparisons;
         r.putative = ms.num_putative;
         r.inliers = ms.num_inliers;
         r.verified_pairs = ms.num_verified;
@@ -263,10 +288,12 @@ int main(int argc, char** argv) {
     std::printf("\n");
   }
 
-  // The table. Speed-up: matching time of the unguided baseline of the same
-  // backend (bf-noprior for bf, flann-noprior for flann) over this row's.
-  std::printf("| features | matcher | homog. | extraction s | matching s | verification s | putative | verified inliers "
-              "| inlier ratio | verified pairs | cross-strip verified | true matches (%.0f px) | speed-up |\n",
+  // The table. Speed-up: matching time (best of `repeat`, wall clock, both
+  // cores; per-frame preparation included) of the unguided baseline of the
+  // same backend (bf-noprior for bf, flann-noprior for flann) over this row's.
+  std::printf("load average at the end: %s\n", LoadAverage().c_str());
+  std::printf("| features | matcher | homog. | extraction s | matching s (CPU s) | speed-up | verification s | putative "
+              "| verified inliers | inlier ratio | verified pairs | cross-strip verified | true (%.0f px) |\n",
               args.true_px);
   std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
   for (const Row& r : rows) {
@@ -278,11 +305,19 @@ int main(int argc, char** argv) {
     char sp[32];
     if (speedup > 0) std::snprintf(sp, sizeof(sp), "%.1fx", speedup);
     else std::snprintf(sp, sizeof(sp), "-");
-    std::printf("| %s | %s | %s | %.2f | %.3f | %.3f | %zu | %zu | %.3f | %zu/%zu | %zu | %.4f | %s |\n",
+    std::printf("| %s | %s | %s | %.2f | %.3f (%.3f) | %s | %.3f | %zu | %zu | %.3f | %zu/%zu | %zu | %.4f |\n",
                 r.feature.c_str(), r.matcher.c_str(), r.homogenize ? std::to_string(r.homogenize).c_str() : "off",
-                r.extract_s, r.match_s, r.verify_s, r.putative, r.inliers,
+                r.extract_s, r.match_s, r.match_cpu_s, sp, r.verify_s, r.putative, r.inliers,
                 r.putative ? static_cast<double>(r.inliers) / r.putative : 0.0, r.verified_pairs, r.pairs,
-                r.cross_strip_verified, r.true_fraction, sp);
+                r.cross_strip_verified, r.true_fraction);
   }
+  std::printf("\ndescriptor comparisons (brute force):");
+  for (const Row& r : rows) {
+    if (r.comparisons) {
+      std::printf(" %s %s hom %d: %.4g;", r.feature.c_str(), r.matcher.c_str(), r.homogenize,
+                  static_cast<double>(r.comparisons));
+    }
+  }
+  std::printf("\n");
   return 0;
 }

@@ -165,11 +165,12 @@ void ReduceChunk(const float* dist, size_t n, size_t nb, uint32_t row0, bool col
 // fewer than 65536 rows on either side and distances < 65536 bits.
 ORTHOFUSE_CLONES_POPCNT
 void HammingKeysChunk(const uint8_t* a_base, const uint32_t* a_idx, size_t n, const DescriptorRun* runs,
-                      size_t num_runs, size_t nb, size_t row_bytes, uint32_t* keys) {
+                      size_t num_runs, size_t nb, size_t stride, size_t row_bytes, uint32_t* keys) {
   const size_t words = row_bytes / 8;
   for (size_t i = 0; i < n; ++i) {
     const uint8_t* a = a_base + static_cast<size_t>(a_idx[i]) * row_bytes;
-    uint32_t* out = keys + i * nb;
+    uint32_t* out = keys + i * stride;
+    for (size_t j = nb; j < stride; ++j) out[j] = 0xFFFFFFFFu;  // padding: never a minimum
     uint32_t col = 0;
     for (size_t r = 0; r < num_runs; ++r) {
       const uint8_t* b = runs[r].rows;
@@ -197,13 +198,16 @@ void HammingKeysChunk(const uint8_t* a_base, const uint32_t* a_idx, size_t n, co
 }
 
 // Row top-2 and (with `columns`) column minima col_key[j] = min(distance << 16
-// | row) over the chunk's keys. Rows are numbered from row0.
+// | row) over the chunk's keys. Rows are numbered from row0. Rows are `stride`
+// keys apart, stride a multiple of 8 padded with 0xFFFFFFFF, so the vector
+// loops have no scalar remainder (guided rows are short: ~40 keys).
 ORTHOFUSE_CLONES_AVX2
-void ReduceKeysChunk(const uint32_t* keys, size_t n, size_t nb, uint32_t row0, bool columns,
+void ReduceKeysChunk(const uint32_t* keys, size_t n, size_t stride, uint32_t row0, bool columns,
                      MatchScratch::RowBest* best, uint32_t* col_key) {
+  const size_t nb = stride;
   constexpr uint32_t kNone = 0xFFFFFFFFu;
   for (size_t i = 0; i < n; ++i) {
-    const uint32_t* row = keys + i * nb;
+    const uint32_t* row = keys + i * stride;
     uint32_t k1 = kNone;
     for (size_t j = 0; j < nb; ++j) k1 = std::min(k1, row[j]);
     // Keys are unique in a row (the index is in them): all but k1 compete.
@@ -277,12 +281,13 @@ void MatchRunsBruteForce(const feature::Descriptors& a, const uint32_t* a_idx, s
       runs = &joined;
       nr = 1;
     }
-    scratch->keys.resize(std::min(num_a, kChunkRows) * num_b);
-    scratch->col_key.assign(num_b, 0xFFFFFFFFu);
+    const size_t stride = (num_b + 7) / 8 * 8;
+    scratch->keys.resize(std::min(num_a, kChunkRows) * stride);
+    scratch->col_key.assign(stride, 0xFFFFFFFFu);
     for (size_t c0 = 0; c0 < num_a; c0 += kChunkRows) {
       const size_t n = std::min(kChunkRows, num_a - c0);
-      HammingKeysChunk(a.data.data(), a_idx + c0, n, runs, nr, num_b, row_bytes, scratch->keys.data());
-      ReduceKeysChunk(scratch->keys.data(), n, num_b, static_cast<uint32_t>(c0), rules.mutual, best.data() + c0,
+      HammingKeysChunk(a.data.data(), a_idx + c0, n, runs, nr, num_b, stride, row_bytes, scratch->keys.data());
+      ReduceKeysChunk(scratch->keys.data(), n, stride, static_cast<uint32_t>(c0), rules.mutual, best.data() + c0,
                       scratch->col_key.data());
     }
   } else {

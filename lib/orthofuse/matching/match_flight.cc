@@ -123,6 +123,10 @@ std::vector<PairMatches> MatchFlight(const std::vector<feature::FeatureSet>& fea
       r.num_candidates = pm.num_candidates;
       r.num_putative = static_cast<uint32_t>(pm.matches.size());
       r.match_seconds = pm.seconds;
+      if (!options.verify_pairs) {
+        r.matches = pm.matches;
+        continue;
+      }
       Timer vt;
       const Rigid3d b_from_a = priors[p.b].world_from_cam.Inverse() * priors[p.a].world_from_cam;
       const Verification v = VerifyPair(prepared[p.a].normalized, prepared[p.b].normalized, pm.matches, camera,
@@ -152,7 +156,7 @@ std::vector<PairMatches> MatchFlight(const std::vector<feature::FeatureSet>& fea
       stats->num_verified += r.verified;
       stats->num_candidates += r.num_candidates;
       stats->num_putative += r.num_putative;
-      stats->num_inliers += r.matches.size();
+      if (r.verified) stats->num_inliers += r.matches.size();
     }
     stats->num_comparisons = comparisons;
     stats->prepare_seconds = prepare_s;

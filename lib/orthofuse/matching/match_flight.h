@@ -32,6 +32,9 @@ struct MatchFlightOptions {
   MatcherOptions matcher;
   VerifyOptions verify;
   uint64_t seed = 1;            // RANSAC and FLANN seeds derive from it per pair
+  // false: skip stage 3; PairMatches then hold the putative matches
+  // (verified = false), for inspection and benchmarking of the matching alone.
+  bool verify_pairs = true;
 
   // Empty if valid, else what is wrong (names the field).
   std::string Validate() const;

@@ -80,6 +80,20 @@ inline double DtmHeight(const terrain::Terrain& t, double x, double y) {
   return t.Height(x, y);
 }
 
+// Cells of the bucket grid (cell_px, cols x rows) that the block (bx, by) of
+// block_px grown by pad_px covers, in u = x + 0.5 coordinates.
+struct CellRange {
+  int cx0, cx1, cy0, cy1;
+};
+inline CellRange PaddedBlockCells(int bx, int by, int block_px, double pad_px, int cell_px, int cols, int rows) {
+  const double u0 = bx * block_px - pad_px, u1 = (bx + 1) * block_px + pad_px;
+  const double v0 = by * block_px - pad_px, v1 = (by + 1) * block_px + pad_px;
+  return {std::max(0, static_cast<int>(std::floor(u0 / cell_px))),
+          std::min(cols - 1, static_cast<int>(std::ceil(u1 / cell_px)) - 1),
+          std::max(0, static_cast<int>(std::floor(v0 / cell_px))),
+          std::min(rows - 1, static_cast<int>(std::ceil(v1 / cell_px)) - 1)};
+}
+
 uint64_t Mix64(uint64_t x) {
   x += 0x9E3779B97F4A7C15ull;
   x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ull;
@@ -259,6 +273,14 @@ class UnguidedMatcher : public Matcher {
   MatcherOptions options_;
 };
 
+struct GuidedWorkspace {
+  std::vector<int> key;
+  std::vector<uint32_t> start, items, fill, owner, b_ids;
+  std::vector<DescriptorRun> runs;
+  std::vector<FeatureMatch> block_matches, all;
+  MatchScratch scratch;
+};
+
 class GuidedMatcher : public Matcher {
  public:
   GuidedMatcher(const MatcherOptions& o, const CameraModel& camera) : options_(o), camera_(camera) {}
@@ -299,9 +321,13 @@ PutativeMatches GuidedMatcher::Match(const PreparedFrame& a, const PreparedFrame
   const size_t na = a.features->size();
   const Eigen::Matrix3d R_bw = b.cam_from_world.rotation.toRotationMatrix();
   const Eigen::Vector3d t_bw = b.cam_from_world.translation;
-  std::vector<int> key(na, -1);  // class * nbx * nby + block, -1 = not a candidate
+  // Per-thread buffers, reused across pairs.
+  thread_local GuidedWorkspace ws;
+  std::vector<int>& key = ws.key;  // class * nbx * nby + block, -1 = not a candidate
+  key.assign(na, -1);
   const int nblocks = nbx * nby;
-  std::vector<uint32_t> start(2 * nblocks + 1, 0);
+  std::vector<uint32_t>& start = ws.start;
+  start.assign(2 * nblocks + 1, 0);
   uint32_t candidates = 0, flat_candidates = 0;
   // Cheap rejection first: the image grown by the padding, in undistorted
   // normalized coordinates, lies inside [nx0, nx1] x [ny0, ny1] (bounds of
@@ -394,9 +420,11 @@ PutativeMatches GuidedMatcher::Match(const PreparedFrame& a, const PreparedFrame
     }
   }
   std::partial_sum(start.begin(), start.end(), start.begin());
-  std::vector<uint32_t> items(candidates);
+  std::vector<uint32_t>& items = ws.items;
+  items.resize(candidates);
   {
-    std::vector<uint32_t> fill(start.begin(), start.end() - 1);
+    std::vector<uint32_t>& fill = ws.fill;
+    fill.assign(start.begin(), start.end() - 1);
     for (size_t i = 0; i < na; ++i) {
       if (key[i] >= 0) items[fill[key[i]]++] = static_cast<uint32_t>(i);
     }
@@ -410,15 +438,17 @@ PutativeMatches GuidedMatcher::Match(const PreparedFrame& a, const PreparedFrame
   // in place from B's cell-ordered descriptor copy, one run per cell row.
   const bool brute_force = options_.kind == MatcherKind::kGuidedBruteForce;
   std::unique_ptr<SubsetMatcher> sm = brute_force ? nullptr : MakeSubsetMatcher(options_);
-  MatchScratch scratch;
+  MatchScratch& scratch = ws.scratch;
   const feature::Descriptors& da = a.features->descriptors;
   const feature::Descriptors& db = b.features->descriptors;
   const size_t rb = db.RowBytes();
-  std::vector<uint32_t> b_ids;
-  std::vector<DescriptorRun> runs;
-  std::vector<FeatureMatch> block_matches, all;
+  std::vector<uint32_t>& b_ids = ws.b_ids;
+  std::vector<DescriptorRun>& runs = ws.runs;
+  std::vector<FeatureMatch>& block_matches = ws.block_matches;
+  std::vector<FeatureMatch>& all = ws.all;
+  all.clear();
   all.reserve(candidates);
-  const int cell = b.cell_px;
+  const bool windows = brute_force && !b.window_start.empty() && b.window_block_px == block;
   for (int by = 0; by < nby; ++by) {
     for (int bx = 0; bx < nbx; ++bx) {
       block_matches.clear();
@@ -426,27 +456,32 @@ PutativeMatches GuidedMatcher::Match(const PreparedFrame& a, const PreparedFrame
         const int k = c * nblocks + by * nbx + bx;
         const uint32_t n_a = start[k + 1] - start[k];
         if (n_a == 0) continue;
-        // Padded block in u = x + 0.5 coordinates (pixel edges at integers).
-        const double u0 = bx * block - pad[c], u1 = (bx + 1) * block + pad[c];
-        const double v0 = by * block - pad[c], v1 = (by + 1) * block + pad[c];
-        const int cx0 = std::max(0, static_cast<int>(std::floor(u0 / cell)));
-        const int cx1 = std::min(b.grid_cols - 1, static_cast<int>(std::ceil(u1 / cell)) - 1);
-        const int cy0 = std::max(0, static_cast<int>(std::floor(v0 / cell)));
-        const int cy1 = std::min(b.grid_rows - 1, static_cast<int>(std::ceil(v1 / cell)) - 1);
         b_ids.clear();
         runs.clear();
         size_t num_b_block = 0;
-        for (int cy = cy0; cy <= cy1; ++cy) {
-          const uint32_t first = b.cell_start[cy * b.grid_cols + cx0];
-          const uint32_t last = b.cell_start[cy * b.grid_cols + cx1 + 1];
-          if (last <= first) continue;
-          if (brute_force) {
-            runs.push_back({b.cell_descriptors.data() + static_cast<size_t>(first) * rb, last - first,
-                            b.cell_items.data() + first, 0});
-          } else {
-            b_ids.insert(b_ids.end(), b.cell_items.begin() + first, b.cell_items.begin() + last);
+        if (windows && pad[c] == b.window_pad_px) {
+          // The frame's precomputed window of this block.
+          const int w = by * nbx + bx;
+          const uint32_t first = b.window_start[w], last = b.window_start[w + 1];
+          if (last > first) {
+            runs.push_back({b.window_descriptors.data() + static_cast<size_t>(first) * rb, last - first,
+                            b.window_ids.data() + first, 0});
           }
-          num_b_block += last - first;
+          num_b_block = last - first;
+        } else {
+          const CellRange r = PaddedBlockCells(bx, by, block, pad[c], b.cell_px, b.grid_cols, b.grid_rows);
+          for (int cy = r.cy0; cy <= r.cy1; ++cy) {
+            const uint32_t first = b.cell_start[cy * b.grid_cols + r.cx0];
+            const uint32_t last = b.cell_start[cy * b.grid_cols + r.cx1 + 1];
+            if (last <= first) continue;
+            if (brute_force) {
+              runs.push_back({b.cell_descriptors.data() + static_cast<size_t>(first) * rb, last - first,
+                              b.cell_items.data() + first, 0});
+            } else {
+              b_ids.insert(b_ids.end(), b.cell_items.begin() + first, b.cell_items.begin() + last);
+            }
+            num_b_block += last - first;
+          }
         }
         if (num_b_block == 0) continue;
         if (brute_force) {
@@ -472,7 +507,8 @@ PutativeMatches GuidedMatcher::Match(const PreparedFrame& a, const PreparedFrame
   // A B keypoint reached from two blocks keeps its better match (lower
   // distance, then lower A index); output in ascending A order.
   constexpr uint32_t kNone = 0xFFFFFFFFu;
-  std::vector<uint32_t> owner(b.features->size(), kNone);
+  std::vector<uint32_t>& owner = ws.owner;
+  owner.assign(b.features->size(), kNone);
   for (uint32_t k = 0; k < all.size(); ++k) {
     uint32_t& o = owner[all[k].b];
     if (o == kNone || all[k].distance < all[o].distance ||
@@ -486,7 +522,7 @@ PutativeMatches GuidedMatcher::Match(const PreparedFrame& a, const PreparedFrame
   }
   all.resize(kept);
   std::sort(all.begin(), all.end(), [](const FeatureMatch& x, const FeatureMatch& y) { return x.a < y.a; });
-  out.matches = std::move(all);
+  out.matches = all;
   out.seconds = timer.ElapsedSeconds();
   return out;
 }
@@ -500,7 +536,7 @@ bool Ground::Intersect(const Eigen::Vector3d& origin, const Eigen::Vector3d& dir
     // a fixed-point step, then secant steps (superlinear; 2-3 evaluations of
     // H from a neighbouring keypoint's height).
     if (dir.z() < 0 && origin.allFinite() && dir.allFinite()) {
-      constexpr double kTolerance = 1e-3;  // m
+      constexpr double kTolerance = 2e-3;  // m (the DTM itself is good to decimetres)
       auto g = [&](double z, double* h) {
         const double t = (z - origin.z()) / dir.z();
         if (!(t > 0)) return std::numeric_limits<double>::quiet_NaN();
@@ -700,6 +736,32 @@ PreparedFrame PrepareFrame(uint32_t frame, const feature::FeatureSet& features, 
       Eigen::Vector3d hit;
       if (ground.Intersect(c_w, R_wc * Eigen::Vector3d(n01.x(), n01.y(), 1.0), &hit, nullptr, hint)) {
         p.tile_corners_in_world[static_cast<size_t>(ty) * (p.tile_cols + 1) + tx] = hit;
+      }
+    }
+  }
+  if (options.kind == MatcherKind::kGuidedBruteForce && features.descriptors.kind == feature::DescriptorKind::kBinary) {
+    const size_t rb = features.descriptors.RowBytes();
+    const int block = options.guided.block_px;
+    const int nbx = (camera.width + block - 1) / block, nby = (camera.height + block - 1) / block;
+    p.window_block_px = block;
+    p.window_pad_px = options.EffectivePadding();
+    p.window_start.assign(static_cast<size_t>(nbx) * nby + 1, 0);
+    p.window_ids.reserve(3 * n);
+    p.window_descriptors.reserve(3 * n * rb);
+    for (int by = 0; by < nby; ++by) {
+      for (int bx = 0; bx < nbx; ++bx) {
+        const CellRange r = PaddedBlockCells(bx, by, block, p.window_pad_px, p.cell_px, p.grid_cols, p.grid_rows);
+        for (int cy = r.cy0; cy <= r.cy1; ++cy) {
+          const uint32_t first = p.cell_start[cy * p.grid_cols + r.cx0];
+          const uint32_t last = p.cell_start[cy * p.grid_cols + r.cx1 + 1];
+          for (uint32_t m = first; m < last; ++m) {
+            const uint32_t id = p.cell_items[m];
+            p.window_ids.push_back(id);
+            const uint8_t* row = features.descriptors.data.data() + static_cast<size_t>(id) * rb;
+            p.window_descriptors.insert(p.window_descriptors.end(), row, row + rb);
+          }
+        }
+        p.window_start[by * nbx + bx + 1] = static_cast<uint32_t>(p.window_ids.size());
       }
     }
   }

@@ -68,7 +68,7 @@ struct Ground {
   // is intersected by solving z = H(x(z), y(z)) along the ray (secant
   // iteration from height_hint_m, else the plane height; it converges while
   // the terrain slope times the ray's tangent off the vertical is < 1: nadir
-  // views of farmland) to 1 mm in height; where it does not converge, by
+  // views of farmland) to 2 mm in height; where it does not converge, by
   // Terrain::IntersectRay (first crossing by ray marching).
   bool Intersect(const Eigen::Vector3d& origin_in_world, const Eigen::Vector3d& direction_in_world,
                  Eigen::Vector3d* hit_in_world, bool* on_dtm = nullptr,
@@ -147,6 +147,15 @@ struct PreparedFrame {
   static constexpr int kTileCells = 4;
   int tile_cols = 0, tile_rows = 0;
   std::vector<Eigen::Vector3d> tile_corners_in_world;
+  // Guided brute force, binary descriptors: for every block of the B role at
+  // the default padding (window_pad_px, blocks of window_block_px), the
+  // padded window's descriptor rows stored contiguously: rows
+  // window_start[k] .. window_start[k+1] of window_descriptors, keypoint ids
+  // in window_ids. Built once per frame (~2.25x the descriptors), it spares
+  // each pair the gathering of the window (other paddings gather).
+  int window_block_px = 0, window_pad_px = 0;
+  std::vector<uint32_t> window_start, window_ids;
+  std::vector<uint8_t> window_descriptors;
 };
 
 // Builds the per-frame data. Throws OptionsError on bad options or camera.
