@@ -9,7 +9,7 @@ orthofuse_add_test(sfm_test
   SRCS absolute_pose_test.cc bundle_adjustment_test.cc cost_functions_test.cc incremental_mapper_test.cc
        reconstruction_io_test.cc reconstruction_test.cc sensor_priors_test.cc terrain_prior_test.cc
        track_builder_test.cc triangulation_test.cc
-  DEPS orthofuse_sfm_test_scene orthofuse::sfm Ceres::ceres)
+  DEPS orthofuse_sfm_test_scene orthofuse::sfm orthofuse::ortho Ceres::ceres)
 
 # The `orthofuse sfm` command, run as a program.
 orthofuse_add_test(sfm_cli_test SRCS cmd_sfm_test.cc DEPS orthofuse::sim orthofuse::util)

@@ -7,6 +7,7 @@
 #include <fstream>
 #include <sstream>
 
+#include "orthofuse/ortho/tum.h"
 #include "orthofuse/util/text.h"
 #include "testing/pose_matchers.h"
 
@@ -69,6 +70,18 @@ TEST(WriteTumTrajectory, EveryFrameCameraToWorld) {
   EXPECT_NEAR(z, 3.0, 1e-9);
   EXPECT_NEAR(std::abs(qx), 1.0, 1e-9);  // 180 deg about x
   EXPECT_NEAR(qw, 0.0, 1e-9);
+
+  // The ortho stage reads it back: times, poses and the origin.
+  const ortho::TumTrajectory back = ortho::ReadTumTrajectory(dir + "/trajectory.txt");
+  ASSERT_EQ(back.poses.size(), 3u);
+  ASSERT_TRUE(back.origin.has_value());
+  EXPECT_NEAR(back.origin->lat_deg, 45.05, 1e-9);
+  EXPECT_NEAR(back.origin->height_m, 260.0, 1e-9);
+  for (size_t i = 0; i < 3; ++i) {
+    EXPECT_EQ(back.poses[i].t_ns, rec.image(static_cast<image_t>(i)).t_ns);
+    EXPECT_THAT(back.poses[i].world_from_x,
+                orthofuse::testing::PoseNear(rec.image(static_cast<image_t>(i)).world_from_cam(), 1e-6, 1e-6));
+  }
 }
 
 TEST(WriteColmapText, CamerasImagesPointsInColmapConventions) {
