@@ -1,16 +1,18 @@
 // Mapper + bundle adjustment speed on synthetic observations: for each flight
-// length (frames), simulates the road flight (sim::Simulate, RTK), fuses the
-// priors (fusion::FuseFlight), synthesises FEATURES keypoints per frame with
-// matches (sfm/synthetic.h) and runs the incremental mapper. Prints the
-// time of each stage (wall and process CPU), the sequential part per frame
-// (registration + triangulation + local BA, which must stay flat as the
-// flight grows) and the accuracy against the truth. Input preparation is
-// not timed.
+// length (frames), simulates the road flight (sim::Simulate, RTK unless
+// --gnss single), fuses the priors (fusion::FuseFlight), synthesises FEATURES
+// keypoints per frame with matches (sfm/synthetic.h) and runs the
+// incremental mapper. Prints the wall time of each stage and the process CPU
+// time of the whole run (less sensitive to other load on a shared machine),
+// the sequential step per frame (registration + triangulation + local BA,
+// MapperSummary::frame_seconds) as the mean over all frames, the first 84 and
+// the last 84 (it must stay flat as the flight grows), and the accuracy
+// against the truth. Input preparation is not timed.
 //   sfm_bench [--frames 84,250,500] [--features 2000] [--threads 2] [--seed 1] [--repeat 1]
 //             [--local-interval N] [--local-window N] [--local-iterations N]
 //             [--global-iterations N] [--global-rounds N] [--local-obs N] [--global-obs N]
-//             [--attitude-scale X] [--no-attitude 1] [--gnss rtk|single]   (mapper options, defaults
-//             otherwise)
+//             [--attitude-scale X] [--no-attitude 1] [--gnss-scale X] [--gnss rtk|single]
+//   (mapper options; defaults otherwise). SFM_BENCH_DEBUG=1 prints every BA.
 #include <time.h>
 
 #include <Eigen/Geometry>
@@ -95,7 +97,7 @@ int main(int argc, char** argv) {
           "usage: sfm_bench [--frames 84,250,500] [--features N] [--threads N] [--seed N] [--repeat N]\n"
           "                 [--local-interval N] [--local-window N] [--local-iterations N]\n"
           "                 [--global-iterations N] [--global-rounds N] [--local-obs N] [--global-obs N]\n"
-          "                 [--attitude-scale X] [--no-attitude 1] [--gnss rtk|single]\n");
+          "                 [--attitude-scale X] [--no-attitude 1] [--gnss-scale X] [--gnss rtk|single]\n");
       return 2;
     }
   }
