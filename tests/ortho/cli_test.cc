@@ -35,8 +35,8 @@ const std::string& SimulatedDir() {
   static const std::string dir = [] {
     const std::string d = testing::MakeTempDir("ortho_cli");
     sim::SimOptions o;
-    o.width = 480;
-    o.height = 270;
+    o.width = 320;  // GSD ~21 cm: fast to render, enough texture for the evaluation
+    o.height = 180;
     o.num_frames = 16;
     o.frames_per_strip = 8;
     o.seed = 2;

@@ -180,6 +180,22 @@ TEST(Orthophoto, DeterministicAcrossThreadsAndCacheSizes) {
   EXPECT_LT(differ, a.rgba.size() / 1000);
 }
 
+// The single-frame block fast path is an optimisation only: bit-identical
+// output with and without it, with and without feathering.
+TEST(Orthophoto, BlockFastPathChangesNothing) {
+  const SmallFlight& f = GetSmallFlight();
+  for (double feather : {16.0, 0.0}) {
+    ortho::OrthoOptions opt;
+    opt.feather_px = feather;
+    opt.keep_source_map = true;
+    const ortho::OrthoImage fast = Build(f, opt);
+    opt.block_fast_path = false;
+    const ortho::OrthoImage slow = Build(f, opt);
+    EXPECT_TRUE(fast.rgba == slow.rgba) << "feather " << feather;
+    EXPECT_TRUE(fast.source_frame == slow.source_frame) << "feather " << feather;
+  }
+}
+
 // The frames are loaded on demand and released: on a 40-frame strip with a
 // 3-frame cache, never more than the cache plus the frames of the tiles in
 // flight are alive at once. (Cheap frames: noise images, no rendering.)

@@ -8,17 +8,19 @@
 // geolocation RMS and coverage against the truth.
 //   ortho_bench [--cache DIR] [--frames N] [--seed N] [--runs N] [--gsd M] [--dtm truth|radar]
 //               [--threads N] [--deflate LEVEL] [--cache-frames N] [--no-write]
-//               [--evaluate]
+//               [--sfm-points N] [--no-fast-path] [--evaluate]
 #include <omp.h>
 
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <random>
 #include <string>
 
 #include "orthofuse/io/geotiff.h"
 #include "orthofuse/ortho/evaluate.h"
+#include "orthofuse/ortho/ortho_terrain.h"
 #include "orthofuse/ortho/orthophoto.h"
 #include "orthofuse/sensor/flight_io.h"
 #include "orthofuse/sim/simulator.h"
@@ -32,7 +34,8 @@ namespace {
 int Usage() {
   std::fprintf(stderr,
                "usage: ortho_bench [--cache DIR] [--frames N] [--seed N] [--runs N] [--gsd M] [--dtm truth|radar]\n"
-               "                   [--threads N] [--deflate LEVEL] [--cache-frames N] [--no-write] [--evaluate]\n");
+               "                   [--threads N] [--deflate LEVEL] [--cache-frames N] [--no-write]\n"
+               "                   [--sfm-points N] [--no-fast-path] [--evaluate]\n");
   return 2;
 }
 
@@ -51,14 +54,14 @@ terrain::Terrain TruthTerrain(const sim::Truth& t) {
 int main(int argc, char** argv) {
   std::string cache = (std::filesystem::temp_directory_path() / "orthofuse_ortho_bench").string();
   std::string dtm = "truth";
-  int frames = 84, runs = 3, threads = 0, deflate = 0, cache_frames = 0;
+  int frames = 84, runs = 3, threads = 0, deflate = 0, cache_frames = 0, sfm_points = 0;
   uint64_t seed = 1;
   double gsd = 0;
-  bool evaluate = false, no_write = false;
+  bool evaluate = false, no_write = false, no_fast_path = false;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
-    if (a == "--evaluate" || a == "--no-write") {
-      (a == "--evaluate" ? evaluate : no_write) = true;
+    if (a == "--evaluate" || a == "--no-write" || a == "--no-fast-path") {
+      (a == "--evaluate" ? evaluate : a == "--no-write" ? no_write : no_fast_path) = true;
       continue;
     }
     if (i + 1 >= argc) return Usage();
@@ -72,6 +75,7 @@ int main(int argc, char** argv) {
     else if (a == "--threads") threads = std::atoi(v);
     else if (a == "--deflate") deflate = std::atoi(v);
     else if (a == "--cache-frames") cache_frames = std::atoi(v);
+    else if (a == "--sfm-points") sfm_points = std::atoi(v);
     else return Usage();
   }
   if (dtm != "truth" && dtm != "radar") return Usage();
@@ -112,12 +116,54 @@ int main(int argc, char** argv) {
   }
   std::printf("terrain (%s): %d x %d cells of %.2f m in %.2f s\n", dtm.c_str(), terrain.geometry().cols,
               terrain.geometry().rows, terrain.geometry().cell_m, timer.ElapsedSeconds());
+  // Terrain error under the flight (within 30 m of a camera), what the ortho
+  // geolocation multiplies by tan(view angle).
+  auto terrain_error = [&](const terrain::Terrain& t) {
+    double e2 = 0;
+    size_t n = 0;
+    for (double x = -300; x <= 300; x += 1.0) {
+      for (double y = -300; y <= 300; y += 1.0) {
+        bool near = false;
+        for (const Rigid3d& p : s.truth.world_from_cam) {
+          near = near || (p.translation.head<2>() - Eigen::Vector2d(x, y)).norm() < 30;
+        }
+        const double h = t.Height(x, y);
+        if (!near || !std::isfinite(h)) continue;
+        const double e = h - s.scene->GroundHeight(x, y);
+        e2 += e * e;
+        ++n;
+      }
+    }
+    return std::sqrt(e2 / std::max<size_t>(n, 1));
+  };
+  if (evaluate) std::printf("terrain rms error under the flight: %.3f m\n", terrain_error(terrain));
+  if (sfm_points > 0) {
+    // Stand-ins for RTK SfM points: ground points under the frames (where
+    // features are triangulated), 2 cm noise, 5 % on tree crowns (+6 m).
+    std::mt19937_64 rng(seed);
+    std::normal_distribution<double> noise(0.0, 0.02);
+    std::uniform_real_distribution<double> u(-1, 1), unit(0, 1);
+    std::vector<Eigen::Vector3d> pts;
+    for (int k = 0; k < sfm_points; ++k) {
+      const Rigid3d& p = s.truth.world_from_cam[k % s.truth.world_from_cam.size()];
+      const double x = p.translation.x() + 30 * u(rng), y = p.translation.y() + 30 * u(rng);
+      pts.emplace_back(x, y, s.scene->GroundHeight(x, y) + noise(rng) + (unit(rng) < 0.05 ? 6.0 : 0.0));
+    }
+    timer.Restart();
+    ortho::TerrainFusionReport fr;
+    terrain = ortho::FuseTerrainWithPoints(terrain, pts, {}, &fr);
+    std::printf("fused with %d SfM-like points in %.2f s: offset %.3f m, %zu kept, residual rms %.3f -> %.3f m\n",
+                sfm_points, timer.ElapsedSeconds(), fr.global_offset_m, fr.points_kept, fr.rms_residual_before_m,
+                fr.rms_residual_after_m);
+    if (evaluate) std::printf("fused terrain rms error under the flight: %.3f m\n", terrain_error(terrain));
+  }
 
   ortho::OrthoOptions opt;
   opt.gsd_m = gsd;
   opt.threads = threads;
   if (deflate > 0) opt.tiff.deflate_level = deflate;
   if (cache_frames > 0) opt.max_cached_frames = cache_frames;
+  opt.block_fast_path = !no_fast_path;
   const std::string out = cache + "/ortho.tif";
   std::printf("threads: %d\n", threads > 0 ? threads : omp_get_max_threads());
   double best = 1e30;

@@ -44,8 +44,8 @@ namespace ortho {
 struct TerrainFusionOptions {
   double cell_m = 0.0;             // output grid cell, m; 0 = the DTM's cell
   double max_residual_m = 1.5;     // points farther than this from the DTM (after the global offset) are off-ground
-  int min_points_per_cell = 2;     // cells with fewer kept points give no correction
-  double smoothing_sigma_m = 2.0;  // Gaussian of the correction field, m
+  int min_points_per_cell = 1;     // cells with fewer kept points give no correction
+  double smoothing_sigma_m = 1.5;  // Gaussian of the correction field, m
   double prior_weight = 1.0;       // w0, in points: how fast the correction fades where points are sparse
 
   // Empty if valid, else what is wrong (names the field).

@@ -39,6 +39,7 @@ constexpr double kHullMarginPx = 4;  // footprint hulls are widened by this (out
 constexpr int kGsdGrid = 5;       // pixels per axis sampled for the pixel footprint
 constexpr double kGsdStepPx = 4;  // finite-difference step for the pixel footprint, px
 constexpr int kVignetteLut = 1024;
+constexpr int kBlockPx = 8;      // cells per side of the blocks tried for the single-frame fast path
 
 bool FinitePose(const Rigid3d& p) {
   return p.translation.allFinite() && p.rotation.coeffs().allFinite() &&
@@ -498,7 +499,8 @@ std::string OrthoReport::Summary() const {
   s.precision(3);
   s << "  frames: " << frames_in << " in, " << frames_skipped << " skipped, " << frames_used << " used, "
     << frame_loads << " loads, " << frames_blurred << " pre-blurred\n";
-  s << "  tiles: " << tiles_processed << " of " << tiles << "; coverage " << 100.0 * coverage << " % of the grid\n";
+  s << "  tiles: " << tiles_processed << " of " << tiles << "; coverage " << 100.0 * coverage << " % of the grid, "
+    << (cells_covered ? 100.0 * cells_fast_path / cells_covered : 0.0) << " % of the cells by single-frame blocks\n";
   s << "  illumination: " << illumination.samples << " samples, " << illumination.observations
     << " observations, log-intensity rms " << illumination.rms_log_before << " -> " << illumination.rms_log_after;
   if (!illumination.vignetting.empty()) {
@@ -765,6 +767,7 @@ OrthoImage ComputeOrthophoto(const FrameSource& frames, const CameraModel& camer
   std::vector<std::vector<char>> used_by_thread(threads, std::vector<char>(n, 0));
   std::atomic<size_t> tiles_done{0};
   std::atomic<size_t> covered_cells{0};
+  std::atomic<size_t> fast_cells{0};
 
   internal::ParallelFor(static_cast<long>(order.size()), threads, 1, [&](long k) {
     {
@@ -810,122 +813,226 @@ OrthoImage ComputeOrthophoto(const FrameSource& frames, const CameraModel& camer
       const double inv_dz_floor = dz_floor > 0 ? 1.0 / dz_floor : 1e9;
       const double max_tan2 = max_tan * max_tan;
 
-      // Per cell: the candidates whose footprint row interval holds it, with
-      // their tan^2, ranked lazily (selection: usually one or two are needed).
-      std::vector<int> row_active;
+      // Column interval of every candidate on every row of the tile.
+      const int tile_rows = tile.row1 - tile.row0;
+      std::vector<int> lo_c(static_cast<size_t>(tile_rows) * m), hi_c(static_cast<size_t>(tile_rows) * m);
+      for (int r = 0; r < tile_rows; ++r) {
+        for (int j = 0; j < m; ++j) {
+          const double lo = iv_lo[j][r], hi = iv_hi[j][r];
+          int& l = lo_c[static_cast<size_t>(r) * m + j];
+          int& h = hi_c[static_cast<size_t>(r) * m + j];
+          l = lo > hi ? tile.col1 : static_cast<int>(std::max<double>(std::ceil(lo), tile.col0));
+          h = lo > hi ? tile.col0 - 1 : static_cast<int>(std::min<double>(std::floor(hi), tile.col1 - 1));
+        }
+      }
       std::vector<double> t2(m);
       std::vector<int> order_c(m);
       size_t covered_here = 0;
-      for (int row = tile.row0; row < tile.row1; ++row) {
-        uint8_t* out_row = image.rgba.data() + static_cast<size_t>(row) * width * 4;
-        int32_t* src_row = options.keep_source_map ? image.source_frame.data() + static_cast<size_t>(row) * width
-                                                   : nullptr;
-        int row_lo = tile.col1, row_hi = tile.col0 - 1;
-        row_active.clear();
-        for (int j = 0; j < m; ++j) {
-          const double lo = iv_lo[j][row - tile.row0], hi = iv_hi[j][row - tile.row0];
-          if (lo > hi) continue;
-          col_lo[j] = static_cast<int>(std::max<double>(std::ceil(lo), tile.col0));
-          col_hi[j] = static_cast<int>(std::min<double>(std::floor(hi), tile.col1 - 1));
-          if (col_lo[j] > col_hi[j]) continue;
-          row_active.push_back(j);
-          row_lo = std::min(row_lo, col_lo[j]);
-          row_hi = std::max(row_hi, col_hi[j]);
+
+      auto put = [&](int row, int col, const float rgb[3], int frame_id) {
+        uint8_t* o = image.rgba.data() + (static_cast<size_t>(row) * width + col) * 4;
+        o[0] = resampler.ToSrgb(rgb[0]);
+        o[1] = resampler.ToSrgb(rgb[1]);
+        o[2] = resampler.ToSrgb(rgb[2]);
+        o[3] = 255;
+        if (options.keep_source_map) image.source_frame[static_cast<size_t>(row) * width + col] = frame_id;
+        ++covered_here;
+      };
+
+      // Signed distance (m, first order) of the cell from the seam where frame
+      // c's view score overtakes a's: (tan_c - tan_a) / |grad tan_c - grad tan_a|.
+      auto seam_distance = [&](const Candidate& ca, const Candidate& cc, double x, double y, double z,
+                               double tan_a, double tan_c) {
+        const double dz_a = ca.cz - z, dz_c = cc.cz - z;
+        const double dxa = x - ca.cx, dya = y - ca.cy, dxc = x - cc.cx, dyc = y - cc.cy;
+        const double ra = std::max(std::sqrt(dxa * dxa + dya * dya), 1e-6);
+        const double rc = std::max(std::sqrt(dxc * dxc + dyc * dyc), 1e-6);
+        const double gx = dxc / (rc * dz_c) - dxa / (ra * dz_a), gy = dyc / (rc * dz_c) - dya / (ra * dz_a);
+        return (tan_c - tan_a) / std::max(std::sqrt(gx * gx + gy * gy), 1e-9);
+      };
+
+      // The full per-cell procedure: candidates whose row interval holds the
+      // cell ranked lazily by tan^2 (selection: usually one or two needed).
+      auto slow_cell = [&](int row, int col, const std::vector<int>& active) {
+        double x, y;
+        wmap.At(col, row, &x, &y);
+        const double z = heights.Height(x, y);
+        if (!std::isfinite(z)) return;
+        const int* lo = &lo_c[static_cast<size_t>(row - tile.row0) * m];
+        const int* hi = &hi_c[static_cast<size_t>(row - tile.row0) * m];
+        int k = 0;
+        for (int j : active) {
+          if (col < lo[j] || col > hi[j]) continue;
+          const Candidate& c = cands[j];
+          const double dx = x - c.cx, dy = y - c.cy, dz = c.cz - z;
+          const double h2 = dx * dx + dy * dy;
+          if (!(dz > 0) || h2 > max_tan2 * dz * dz) continue;
+          t2[j] = h2 / (dz * dz);
+          order_c[k++] = j;
         }
-        for (int col = row_lo; col <= row_hi; ++col) {
+        // Moves the smallest tan^2 of order_c[pos, k) to pos.
+        auto select = [&](int pos) {
+          int best = pos;
+          for (int q = pos + 1; q < k; ++q) {
+            if (t2[order_c[q]] < t2[order_c[best]]) best = q;
+          }
+          std::swap(order_c[pos], order_c[best]);
+        };
+        // A: the best-scored frame that sees the cell.
+        int ia = -1, pos = 0;
+        Projection pa, pb;
+        for (; pos < k; ++pos) {
+          select(pos);
+          if (resampler.Project(cands[order_c[pos]], x, y, z, &pa)) {
+            ia = order_c[pos++];
+            break;
+          }
+        }
+        if (ia < 0) return;
+        const Candidate& ca = cands[ia];
+        const double dz_a = ca.cz - z;
+        const double tan_a = std::sqrt(t2[ia]);
+        if (feather_m > 0 && pos < k) {
+          const double edge_m = resampler.EdgeDistancePx(pa) * pa.range * inv_fx;
+          const double edge_w = edge_m >= feather_m ? 1.0 : SmoothStep(edge_m * inv_feather);
+          select(pos);
+          // B is needed only if the cell may lie within half a feather of a
+          // seam: |grad(tan_B - tan_A)| <= 1/dz_A + 1/dz_B bounds the distance.
+          const double reach = tan_a + 0.5 * feather_m * (1.0 / dz_a + inv_dz_floor);
+          if (t2[order_c[pos]] < reach * reach || edge_w < 1.0) {
+            int ib = -1;
+            for (; pos < k; ++pos) {
+              select(pos);
+              if (resampler.Project(cands[order_c[pos]], x, y, z, &pb)) {
+                ib = order_c[pos];
+                break;
+              }
+            }
+            if (ib >= 0) {
+              const Candidate& cb = cands[ib];
+              const double s = seam_distance(ca, cb, x, y, z, tan_a, std::sqrt(t2[ib]));
+              const double lambda = SmoothStep(0.5 + s * inv_feather) * edge_w;
+              if (lambda < 1.0) {
+                float rgb_a[3] = {0, 0, 0}, rgb_b[3], rgb[3];
+                if (lambda > 0) resampler.Sample(ca, pa, rgb_a);
+                resampler.Sample(cb, pb, rgb_b);
+                const float l = static_cast<float>(lambda);
+                for (int ch = 0; ch < 3; ++ch) rgb[ch] = l * rgb_a[ch] + (1 - l) * rgb_b[ch];
+                if (lambda > 0) used[ca.frame] = 1;
+                used[cb.frame] = 1;
+                put(row, col, rgb, lambda >= 0.5 ? ca.frame : cb.frame);
+                return;
+              }
+            }
+          }
+        }
+        float rgb[3];
+        resampler.Sample(ca, pa, rgb);
+        used[ca.frame] = 1;
+        put(row, col, rgb, ca.frame);
+      };
+
+      // Fast path for a block of cells [c0, c1] x [r0, r1]: if one frame A is
+      // the best-scored at the four corners against every candidate of the
+      // block, every other frame's seam is farther than half the feather plus
+      // the block diagonal, and A's image border farther than the feather
+      // plus the diagonal, then the full procedure gives A alone (lambda = 1)
+      // in every cell of the block (score differences and border distances
+      // change by at most the diagonal across the block), so only A is
+      // projected there.
+      const double diag_m = 1.25 * std::sqrt(2.0) * (kBlockPx + 1) * gsd;
+      auto block_frame = [&](int c0, int r0, int c1, int r1, const std::vector<int>& block_cands) -> int {
+        if (!options.block_fast_path || !frames.mask.empty() || block_cands.empty()) return -1;
+        int a = -1;
+        const int cc[4] = {c0, c1, c0, c1}, rr[4] = {r0, r0, r1, r1};
+        for (int q = 0; q < 4; ++q) {
           double x, y;
-          wmap.At(col, row, &x, &y);
+          wmap.At(cc[q], rr[q], &x, &y);
           const double z = heights.Height(x, y);
-          if (!std::isfinite(z)) continue;
-          int k = 0;
-          for (int j : row_active) {
-            if (col < col_lo[j] || col > col_hi[j]) continue;
+          if (!std::isfinite(z)) return -1;
+          int best = -1;
+          double best_t2 = std::numeric_limits<double>::infinity();
+          for (int j : block_cands) {
             const Candidate& c = cands[j];
             const double dx = x - c.cx, dy = y - c.cy, dz = c.cz - z;
             const double h2 = dx * dx + dy * dy;
-            if (!(dz > 0) || h2 > max_tan2 * dz * dz) continue;
+            if (!(dz > 0) || h2 > max_tan2 * dz * dz) return -1;
             t2[j] = h2 / (dz * dz);
-            order_c[k++] = j;
-          }
-          // Moves the smallest tan^2 of order_c[pos, k) to pos.
-          auto select = [&](int pos) {
-            int best = pos;
-            for (int q = pos + 1; q < k; ++q) {
-              if (t2[order_c[q]] < t2[order_c[best]]) best = q;
-            }
-            std::swap(order_c[pos], order_c[best]);
-          };
-          // A: the best-scored frame that sees the cell.
-          int ia = -1, pos = 0;
-          Projection pa, pb;
-          for (; pos < k; ++pos) {
-            select(pos);
-            if (resampler.Project(cands[order_c[pos]], x, y, z, &pa)) {
-              ia = order_c[pos++];
-              break;
+            if (t2[j] < best_t2) {
+              best_t2 = t2[j];
+              best = j;
             }
           }
-          if (ia < 0) continue;
-          ++covered_here;
-          const Candidate& ca = cands[ia];
-          const double dz_a = ca.cz - z;
-          const double tan_a = std::sqrt(t2[ia]);
-          if (feather_m > 0 && pos < k) {
-            const double edge_m = resampler.EdgeDistancePx(pa) * pa.range * inv_fx;
-            const double edge_w = edge_m >= feather_m ? 1.0 : SmoothStep(edge_m * inv_feather);
-            select(pos);
-            // B is needed only if the cell may lie within half a feather of a
-            // seam: |grad(tan_B - tan_A)| <= 1/dz_A + 1/dz_B bounds the distance.
-            const double reach = tan_a + 0.5 * feather_m * (1.0 / dz_a + inv_dz_floor);
-            const bool near_seam = t2[order_c[pos]] < reach * reach;
-            if (near_seam || edge_w < 1.0) {
-              int ib = -1;
-              for (; pos < k; ++pos) {
-                select(pos);
-                if (resampler.Project(cands[order_c[pos]], x, y, z, &pb)) {
-                  ib = order_c[pos];
-                  break;
-                }
+          if (a >= 0 && best != a) return -1;
+          a = best;
+          Projection pa;
+          if (!resampler.Project(cands[a], x, y, z, &pa)) return -1;
+          if (resampler.EdgeDistancePx(pa) * pa.range * inv_fx < feather_m + diag_m) return -1;
+          const double tan_a = std::sqrt(t2[a]);
+          for (int j : block_cands) {
+            if (j != a && seam_distance(cands[a], cands[j], x, y, z, tan_a, std::sqrt(t2[j])) < 0.5 * feather_m + diag_m) {
+              return -1;
+            }
+          }
+        }
+        return a;
+      };
+
+      std::vector<int> block_cands;
+      size_t fast_here = 0;
+      std::vector<char> in_block(m);
+      for (int br = tile.row0; br < tile.row1; br += kBlockPx) {
+        const int br1 = std::min(tile.row1, br + kBlockPx) - 1;
+        // Columns any candidate covers in these rows.
+        int band_lo = tile.col1, band_hi = tile.col0 - 1;
+        for (int r = br; r <= br1; ++r) {
+          for (int j = 0; j < m; ++j) {
+            band_lo = std::min(band_lo, lo_c[static_cast<size_t>(r - tile.row0) * m + j]);
+            band_hi = std::max(band_hi, hi_c[static_cast<size_t>(r - tile.row0) * m + j]);
+          }
+        }
+        for (int bc = band_lo; bc <= band_hi; bc += kBlockPx) {
+          const int bc1 = std::min(band_hi, bc + kBlockPx - 1);
+          block_cands.clear();
+          std::fill(in_block.begin(), in_block.end(), 0);
+          for (int r = br; r <= br1; ++r) {
+            for (int j = 0; j < m; ++j) {
+              const size_t i = static_cast<size_t>(r - tile.row0) * m + j;
+              if (!in_block[j] && lo_c[i] <= bc1 && hi_c[i] >= bc) {
+                in_block[j] = 1;
+                block_cands.push_back(j);
               }
-              if (ib >= 0) {
-                const Candidate& cb = cands[ib];
-                const double dz_b = cb.cz - z;
-                const double dxa = x - ca.cx, dya = y - ca.cy, dxb = x - cb.cx, dyb = y - cb.cy;
-                const double ra = std::max(std::sqrt(dxa * dxa + dya * dya), 1e-6);
-                const double rb = std::max(std::sqrt(dxb * dxb + dyb * dyb), 1e-6);
-                const double gx = dxb / (rb * dz_b) - dxa / (ra * dz_a), gy = dyb / (rb * dz_b) - dya / (ra * dz_a);
-                const double s = (std::sqrt(t2[ib]) - tan_a) / std::max(std::sqrt(gx * gx + gy * gy), 1e-9);
-                const double lambda = SmoothStep(0.5 + s * inv_feather) * edge_w;
-                if (lambda < 1.0) {
-                  float rgb_a[3] = {0, 0, 0}, rgb_b[3];
-                  if (lambda > 0) resampler.Sample(ca, pa, rgb_a);
-                  resampler.Sample(cb, pb, rgb_b);
-                  const float l = static_cast<float>(lambda);
-                  const size_t o = static_cast<size_t>(col) * 4;
-                  out_row[o + 0] = resampler.ToSrgb(l * rgb_a[0] + (1 - l) * rgb_b[0]);
-                  out_row[o + 1] = resampler.ToSrgb(l * rgb_a[1] + (1 - l) * rgb_b[1]);
-                  out_row[o + 2] = resampler.ToSrgb(l * rgb_a[2] + (1 - l) * rgb_b[2]);
-                  out_row[o + 3] = 255;
-                  if (lambda > 0) used[ca.frame] = 1;
-                  used[cb.frame] = 1;
-                  if (src_row) src_row[col] = lambda >= 0.5 ? ca.frame : cb.frame;
+            }
+          }
+          const int a = block_frame(bc, br, bc1, br1, block_cands);
+          if (a >= 0) {
+            const Candidate& ca = cands[a];
+            for (int r = br; r <= br1; ++r) {
+              for (int c = bc; c <= bc1; ++c) {
+                double x, y;
+                wmap.At(c, r, &x, &y);
+                const double z = heights.Height(x, y);
+                Projection pa;
+                if (!std::isfinite(z) || !resampler.Project(ca, x, y, z, &pa)) {
+                  slow_cell(r, c, block_cands);  // cannot happen with finite corners; stay exact anyway
                   continue;
                 }
+                float rgb[3];
+                resampler.Sample(ca, pa, rgb);
+                put(r, c, rgb, ca.frame);
+                ++fast_here;
               }
             }
+            used[ca.frame] = 1;
+            continue;
           }
-          float rgb[3];
-          resampler.Sample(ca, pa, rgb);
-          const size_t o = static_cast<size_t>(col) * 4;
-          out_row[o + 0] = resampler.ToSrgb(rgb[0]);
-          out_row[o + 1] = resampler.ToSrgb(rgb[1]);
-          out_row[o + 2] = resampler.ToSrgb(rgb[2]);
-          out_row[o + 3] = 255;
-          used[ca.frame] = 1;
-          if (src_row) src_row[col] = ca.frame;
+          for (int r = br; r <= br1; ++r) {
+            for (int c = bc; c <= bc1; ++c) slow_cell(r, c, block_cands);
+          }
         }
       }
       covered_cells += covered_here;
+      fast_cells += fast_here;
       ++tiles_done;
     }
   });
@@ -947,6 +1054,7 @@ OrthoImage ComputeOrthophoto(const FrameSource& frames, const CameraModel& camer
   report.tiles = tiles.size();
   report.tiles_processed = tiles_done;
   report.cells_covered = covered;
+  report.cells_fast_path = fast_cells;
   report.coverage = static_cast<double>(covered) / (static_cast<double>(width) * height);
   report.illumination = light;
   report.total_s = total_timer.ElapsedSeconds();

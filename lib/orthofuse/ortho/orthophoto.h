@@ -33,6 +33,10 @@
 //     each sample bilinear, sRGB-decoded and divided by its frame's gain
 //     and vignetting. Across the A/B bisector lambda is continuous (1/2 on
 //     it), at A's border it reaches 0, so no seam shows as a step.
+//     Blocks of 8 x 8 cells whose four corners prove that one frame wins
+//     everywhere in the block without blending (score and border margins
+//     larger than the feather plus the block diagonal) skip the ranking and
+//     project only that frame: the same result, ~2x faster per cell.
 //  6. Output: RGB + alpha (255 where a frame covers the cell, 0 elsewhere).
 //
 //   ortho::OrthoOptions opt;                         // opt.Validate() == "" when usable
@@ -71,6 +75,7 @@ struct OrthoOptions {
   int threads = 0;                 // worker threads; 0 = all OpenMP threads
   int64_t max_output_pixels = 1000000000;  // refuse larger grids (4 bytes per pixel in memory)
   bool keep_source_map = false;    // fill OrthoImage::source_frame (4 bytes per pixel, tests / QA)
+  bool block_fast_path = true;     // single-frame 8x8 blocks away from seams (same result; false for tests)
   // GeoTIFF layout: tiled 256 px, deflate level 1 (3x faster than 6 for ~10 % more bytes),
   // predictor, all internal overviews down to one tile.
   io::GeoTiffOptions tiff{256, 1, true, -1};
@@ -93,6 +98,7 @@ struct OrthoReport {
   size_t tiles = 0;                // tiles in the grid
   size_t tiles_processed = 0;      // tiles that some frame touches
   size_t cells_covered = 0;        // cells with data (alpha 255)
+  size_t cells_fast_path = 0;      // of those, resampled by the single-frame block fast path
   double coverage = 0;             // cells_covered / cells of the grid
   IlluminationModel illumination;  // solved gains and vignetting
   double geometry_s = 0;           // frame footprints, GSD, grid, tile order
