@@ -1,13 +1,13 @@
 // Terrain::FromPoints: points -> control values -> spike check -> ground
-// filter -> fill (the steps documented at GridOptions in terrain.h).
+// filter -> smoothing -> fill (the steps documented at GridOptions in
+// terrain.h).
+#include <Eigen/Cholesky>
+#include <Eigen/LU>
 #include <algorithm>
 #include <cmath>
 #include <limits>
 #include <string>
 #include <vector>
-
-#include <Eigen/Cholesky>
-#include <Eigen/LU>
 
 #include "orthofuse/terrain/terrain.h"
 #include "orthofuse/util/error.h"
@@ -33,6 +33,22 @@ float Percentile(float* values, size_t n, double percentile) {
   return static_cast<float>(lo + (pos - k) * (hi - lo));
 }
 
+// Replaces *out by the measured (non-NaN) values in the (2w+1)^2 window
+// around (c, r), clamped to the grid; the centre unless skip_centre, and no
+// cell where `exclude` (optional) is set.
+void GatherWindow(const GridGeometry& g, const std::vector<float>& values, int c, int r, int w,
+                  bool skip_centre, std::vector<float>* out, const std::vector<uint8_t>* exclude = nullptr) {
+  out->clear();
+  for (int rr = std::max(0, r - w); rr <= std::min(g.rows - 1, r + w); ++rr) {
+    for (int cc = std::max(0, c - w); cc <= std::min(g.cols - 1, c + w); ++cc) {
+      const size_t j = g.Index(cc, rr);
+      if ((skip_centre && rr == r && cc == c) || std::isnan(values[j]) || (exclude && (*exclude)[j]))
+        continue;
+      out->push_back(values[j]);
+    }
+  }
+}
+
 // Control value per cell from its points (NaN when it has too few).
 std::vector<float> ControlValues(const std::vector<Eigen::Vector3d>& points, const GridGeometry& g,
                                  const GridOptions& o, GridReport* report) {
@@ -44,7 +60,8 @@ std::vector<float> ControlValues(const std::vector<Eigen::Vector3d>& points, con
   for (size_t i = 0; i < n; ++i) {
     int c, r;
     const Eigen::Vector3d& p = points[i];
-    cell_of[i] = p.allFinite() && g.CellOf(p.x(), p.y(), &c, &r) ? static_cast<uint32_t>(g.Index(c, r)) : kOutside;
+    cell_of[i] =
+        p.allFinite() && g.CellOf(p.x(), p.y(), &c, &r) ? static_cast<uint32_t>(g.Index(c, r)) : kOutside;
   }
   std::vector<uint32_t> start(num_cells + 1, 0);
   for (size_t i = 0; i < n; ++i) {
@@ -64,8 +81,45 @@ std::vector<float> ControlValues(const std::vector<Eigen::Vector3d>& points, con
 #pragma omp parallel for schedule(dynamic, 1024)
   for (size_t c = 0; c < num_cells; ++c) {
     const size_t count = start[c + 1] - start[c];
-    if (count >= min_points && count > 0) control[c] = Percentile(z.data() + start[c], count, o.ground_percentile);
+    if (count >= min_points && count > 0) {
+      control[c] = Percentile(z.data() + start[c], count, o.ground_percentile);
+    }
   }
+  if (o.low_outlier_margin_m <= 0) return control;
+
+  // Second pass without the points far below the local ground level: the
+  // reference is a quantile (the median by default) of the first-pass values
+  // around each cell, robust to the few cells a low outlier pulled down, so
+  // multipath and clutter that survived the outlier removal no longer drag
+  // the percentile down.
+  const int w = o.low_outlier_window_cells;
+  std::vector<float> reference(num_cells, kNanF);
+#pragma omp parallel
+  {
+    std::vector<float> window;
+#pragma omp for schedule(dynamic, 16)
+    for (int r = 0; r < g.rows; ++r) {
+      for (int c = 0; c < g.cols; ++c) {
+        if (std::isnan(control[g.Index(c, r)])) continue;
+        GatherWindow(g, control, c, r, w, /*skip_centre=*/false, &window);
+        reference[g.Index(c, r)] =
+            Percentile(window.data(), window.size(), o.low_outlier_reference_percentile);
+      }
+    }
+  }
+  size_t dropped = 0;
+#pragma omp parallel for schedule(dynamic, 1024) reduction(+ : dropped)
+  for (size_t c = 0; c < num_cells; ++c) {
+    if (std::isnan(reference[c])) continue;
+    const float floor = reference[c] - static_cast<float>(o.low_outlier_margin_m);
+    float* begin = z.data() + start[c];
+    float* end = z.data() + start[c + 1];
+    float* kept_end = std::partition(begin, end, [floor](float v) { return v >= floor; });
+    dropped += end - kept_end;
+    const size_t count = kept_end - begin;
+    control[c] = count >= min_points && count > 0 ? Percentile(begin, count, o.ground_percentile) : kNanF;
+  }
+  report->points_below_ground = dropped;
   return control;
 }
 
@@ -85,13 +139,7 @@ size_t RejectSpikes(const GridGeometry& g, const GridOptions& o, std::vector<flo
       for (int c = 0; c < g.cols; ++c) {
         const float v = in[g.Index(c, r)];
         if (std::isnan(v)) continue;
-        neighbors.clear();
-        for (int rr = std::max(0, r - w); rr <= std::min(g.rows - 1, r + w); ++rr) {
-          for (int cc = std::max(0, c - w); cc <= std::min(g.cols - 1, c + w); ++cc) {
-            const float u = in[g.Index(cc, rr)];
-            if ((rr != r || cc != c) && !std::isnan(u)) neighbors.push_back(u);
-          }
-        }
+        GatherWindow(g, in, c, r, w, /*skip_centre=*/true, &neighbors);
         if (static_cast<int>(neighbors.size()) < o.spike_min_neighbors) continue;
         const size_t mid = neighbors.size() / 2;
         std::nth_element(neighbors.begin(), neighbors.begin() + mid, neighbors.end());
@@ -109,7 +157,8 @@ size_t RejectSpikes(const GridGeometry& g, const GridOptions& o, std::vector<flo
 // van Herk / Gil-Werman algorithm (3 comparisons per sample for any h).
 // Samples equal to the identity (+inf for min, -inf for max) mean "no data".
 template <bool kMax>
-void RunningExtremum(const float* in, int n, int h, float* out, std::vector<float>* prefix, std::vector<float>* suffix) {
+void RunningExtremum(const float* in, int n, int h, float* out, std::vector<float>* prefix,
+                     std::vector<float>* suffix) {
   const int window = 2 * h + 1;
   const float identity = kMax ? -kInfF : kInfF;
   auto better = [](float a, float b) { return kMax ? std::max(a, b) : std::min(a, b); };
@@ -139,7 +188,8 @@ void Morph(const GridGeometry& g, int h, const std::vector<float>& in, std::vect
     std::vector<float> prefix, suffix, line_in(g.rows), line_out(g.rows);
 #pragma omp for schedule(static)
     for (int r = 0; r < g.rows; ++r) {
-      RunningExtremum<kMax>(in.data() + g.Index(0, r), g.cols, h, tmp.data() + g.Index(0, r), &prefix, &suffix);
+      RunningExtremum<kMax>(in.data() + g.Index(0, r), g.cols, h, tmp.data() + g.Index(0, r), &prefix,
+                            &suffix);
     }
 #pragma omp for schedule(static)
     for (int c = 0; c < g.cols; ++c) {
@@ -148,6 +198,48 @@ void Morph(const GridGeometry& g, int h, const std::vector<float>& in, std::vect
       for (int r = 0; r < g.rows; ++r) (*out)[g.Index(c, r)] = line_out[r];
     }
   }
+}
+
+// Median over the (2w+1)^2 window of each measured cell, taking a neighbour
+// only together with its mirror image through the cell (both measured):
+// the sample is then centro-symmetric and a plane keeps its value exactly,
+// also at the edge of the data, where a plain median would be biased by
+// slope x offset. Where no mirror pair is complete (the cell would stay
+// unsmoothed, and a stray return in it uncorrected) the plain median of the
+// measured window cells is used.
+std::vector<float> SymmetricMedianSmooth(const GridGeometry& g, int w, const std::vector<float>& in) {
+  std::vector<float> out(in.size(), kNanF);
+#pragma omp parallel
+  {
+    std::vector<float> window;
+#pragma omp for schedule(dynamic, 16)
+    for (int r = 0; r < g.rows; ++r) {
+      for (int c = 0; c < g.cols; ++c) {
+        const float v0 = in[g.Index(c, r)];
+        if (std::isnan(v0)) continue;
+        window.assign(1, v0);
+        for (int dr = -w; dr <= w; ++dr) {
+          for (int dc = -w; dc <= w; ++dc) {
+            if (dr < 0 || (dr == 0 && dc <= 0)) continue;  // each pair once
+            const int c1 = c + dc, r1 = r + dr, c2 = c - dc, r2 = r - dr;
+            if (c1 < 0 || r1 < 0 || c2 < 0 || r2 < 0 || c1 >= g.cols || c2 >= g.cols || r1 >= g.rows ||
+                r2 >= g.rows) {
+              continue;
+            }
+            const float a = in[g.Index(c1, r1)], b = in[g.Index(c2, r2)];
+            if (std::isnan(a) || std::isnan(b)) continue;
+            window.push_back(a);
+            window.push_back(b);
+          }
+        }
+        if (window.size() == 1) {  // no complete pair: the plain median of the window
+          GatherWindow(g, in, c, r, w, /*skip_centre=*/false, &window);
+        }
+        out[g.Index(c, r)] = Percentile(window.data(), window.size(), 50.0);
+      }
+    }
+  }
+  return out;
 }
 
 // Progressive morphological filter (Zhang et al. 2003): rejects cells that
@@ -168,10 +260,11 @@ size_t GroundFilter(const GridGeometry& g, const GridOptions& o, std::vector<flo
       if (v == kInfF) v = -kInfF;  // no data in the window: ignored by the dilation
     }
     Morph<true>(g, window / 2, eroded, &opened);
-    const double dh = window <= 3 ? o.ground_initial_threshold_m
-                                  : std::min(o.ground_initial_threshold_m +
-                                                 o.ground_slope * (window - previous_window) * g.cell_m,
-                                             o.ground_max_threshold_m);
+    const double dh =
+        window <= 3
+            ? o.ground_initial_threshold_m
+            : std::min(o.ground_initial_threshold_m + o.ground_slope * (window - previous_window) * g.cell_m,
+                       o.ground_max_threshold_m);
     for (size_t i = 0; i < num_cells; ++i) {
       if (surface[i] == kInfF) continue;
       if (opened[i] != -kInfF && surface[i] - opened[i] > dh) nonground[i] = 1;
@@ -210,13 +303,7 @@ size_t GroundFilter(const GridGeometry& g, const GridOptions& o, std::vector<flo
           reject[i] = 1;
           continue;
         }
-        neighbors.clear();
-        for (int rr = std::max(0, r - w); rr <= std::min(g.rows - 1, r + w); ++rr) {
-          for (int cc = std::max(0, c - w); cc <= std::min(g.cols - 1, c + w); ++cc) {
-            const size_t j = g.Index(cc, rr);
-            if (j != i && !nonground[j] && !std::isnan((*control)[j])) neighbors.push_back((*control)[j]);
-          }
-        }
+        GatherWindow(g, *control, c, r, w, /*skip_centre=*/true, &neighbors, &nonground);
         if (static_cast<int>(neighbors.size()) < o.spike_min_neighbors) continue;
         const size_t mid = neighbors.size() / 2;
         std::nth_element(neighbors.begin(), neighbors.begin() + mid, neighbors.end());
@@ -241,7 +328,8 @@ std::vector<float> SquaredDistanceToData(const GridGeometry& g, const std::vecto
   const float big = 1e20f;
   std::vector<float> d(values.size());
   for (size_t i = 0; i < values.size(); ++i) d[i] = std::isnan(values[i]) ? big : 0.0f;
-  auto transform_1d = [big](const float* f, int n, float* out, std::vector<int>* v_buf, std::vector<float>* z_buf) {
+  auto transform_1d = [big](const float* f, int n, float* out, std::vector<int>* v_buf,
+                            std::vector<float>* z_buf) {
     std::vector<int>& v = *v_buf;
     std::vector<float>& z = *z_buf;
     v.resize(n);
@@ -341,8 +429,8 @@ std::vector<Eigen::Vector2f> Gradients(const GridGeometry& g, const std::vector<
 // Fills empty cells within reach by inverse-distance weighting of the k
 // nearest measured cells (ring search outwards on the grid), each
 // contributing its value extrapolated along its local gradient.
-void Fill(const GridGeometry& g, const GridOptions& o, const std::vector<float>& control, std::vector<float>* out,
-          GridReport* report) {
+void Fill(const GridGeometry& g, const GridOptions& o, const std::vector<float>& control,
+          std::vector<float>* out, GridReport* report) {
   *out = control;
   const double reach_cells = o.max_fill_distance_m / g.cell_m;
   const float reach2 = static_cast<float>(reach_cells * reach_cells);
@@ -357,8 +445,8 @@ void Fill(const GridGeometry& g, const GridOptions& o, const std::vector<float>&
 #pragma omp parallel reduction(+ : filled, nodata)
   {
     struct Candidate {
-      float d2;   // squared distance, cells^2
-      int dc, dr; // offset from the cell being filled to the candidate
+      float d2;    // squared distance, cells^2
+      int dc, dr;  // offset from the cell being filled to the candidate
     };
     std::vector<Candidate> best;  // sorted by d2
     best.reserve(k + 1);
@@ -406,7 +494,8 @@ void Fill(const GridGeometry& g, const GridOptions& o, const std::vector<float>&
         double sum = 0, weight = 0;
         for (const Candidate& b : best) {
           const size_t j = g.Index(c + b.dc, r + b.dr);
-          const double wgt = 1.0 / std::pow(static_cast<double>(b.d2) * g.cell_m * g.cell_m, 0.5 * o.fill_power);
+          const double wgt =
+              1.0 / std::pow(static_cast<double>(b.d2) * g.cell_m * g.cell_m, 0.5 * o.fill_power);
           // Value extrapolated from the candidate back to this cell.
           const double v = control[j] - g.cell_m * (grad[j].x() * b.dc + grad[j].y() * b.dr);
           sum += wgt * v;
@@ -427,10 +516,22 @@ std::string GridOptions::Validate() const {
   if (!(cell_m > 0) || !std::isfinite(cell_m)) return "cell_m must be > 0";
   if (!(ground_percentile >= 0 && ground_percentile <= 100)) return "ground_percentile must be in [0, 100]";
   if (min_points_per_cell < 1) return "min_points_per_cell must be >= 1";
+  if (!(low_outlier_margin_m >= 0) || !std::isfinite(low_outlier_margin_m)) {
+    return "low_outlier_margin_m must be >= 0";
+  }
+  if (low_outlier_window_cells < 1 || low_outlier_window_cells > 20) {
+    return "low_outlier_window_cells must be in [1, 20]";
+  }
+  if (!(low_outlier_reference_percentile >= 0 && low_outlier_reference_percentile <= 100)) {
+    return "low_outlier_reference_percentile must be in [0, 100]";
+  }
+  if (smooth_window_cells < 0 || smooth_window_cells > 10) return "smooth_window_cells must be in [0, 10]";
   if (spike_window_cells < 0 || spike_window_cells > 50) return "spike_window_cells must be in [0, 50]";
   if (!(spike_threshold_m > 0)) return "spike_threshold_m must be > 0";
   if (spike_min_neighbors < 1) return "spike_min_neighbors must be >= 1";
-  if (!(ground_max_window_m >= 0) || !std::isfinite(ground_max_window_m)) return "ground_max_window_m must be >= 0";
+  if (!(ground_max_window_m >= 0) || !std::isfinite(ground_max_window_m)) {
+    return "ground_max_window_m must be >= 0";
+  }
   if (!(ground_slope >= 0)) return "ground_slope must be >= 0";
   if (ground_rim_cells < 0 || ground_rim_cells > 10) return "ground_rim_cells must be in [0, 10]";
   if (!(ground_initial_threshold_m > 0)) return "ground_initial_threshold_m must be > 0";
@@ -443,7 +544,9 @@ std::string GridOptions::Validate() const {
     return "fill_gradient_window_cells must be in [0, 20]";
   }
   if (!(fill_max_slope >= 0) || !std::isfinite(fill_max_slope)) return "fill_max_slope must be >= 0";
-  if (!(max_fill_distance_m >= 0) || !std::isfinite(max_fill_distance_m)) return "max_fill_distance_m must be >= 0";
+  if (!(max_fill_distance_m >= 0) || !std::isfinite(max_fill_distance_m)) {
+    return "max_fill_distance_m must be >= 0";
+  }
   if (!(margin_m >= 0) || !std::isfinite(margin_m)) return "margin_m must be >= 0";
   const bool bounds_given = bounds.x_min_m < bounds.x_max_m && bounds.y_min_m < bounds.y_max_m;
   const bool bounds_unset = !bounds.Valid();
@@ -480,10 +583,10 @@ Terrain Terrain::FromPoints(const std::vector<Eigen::Vector3d>& points, const Gr
   const double cells = ((bounds.x_max_m - bounds.x_min_m) / options.cell_m + 2) *
                        ((bounds.y_max_m - bounds.y_min_m) / options.cell_m + 2);
   if (cells > static_cast<double>(kMaxCells)) {
-    throw OptionsError("Terrain::FromPoints: the points span " + std::to_string(bounds.x_max_m - bounds.x_min_m) +
-                       " x " + std::to_string(bounds.y_max_m - bounds.y_min_m) + " m, more than " +
-                       std::to_string(kMaxCells) + " cells of " + std::to_string(options.cell_m) +
-                       " m; remove stray points or set GridOptions::bounds");
+    throw OptionsError(
+        "Terrain::FromPoints: the points span " + std::to_string(bounds.x_max_m - bounds.x_min_m) + " x " +
+        std::to_string(bounds.y_max_m - bounds.y_min_m) + " m, more than " + std::to_string(kMaxCells) +
+        " cells of " + std::to_string(options.cell_m) + " m; remove stray points or set GridOptions::bounds");
   }
   const GridGeometry g = GridGeometry::Covering(bounds, options.cell_m);
   report.cells = g.NumCells();
@@ -492,6 +595,9 @@ Terrain Terrain::FromPoints(const std::vector<Eigen::Vector3d>& points, const Gr
   for (float v : control) report.cells_measured += !std::isnan(v);
   report.cells_rejected = RejectSpikes(g, options, &control);
   report.cells_rejected += GroundFilter(g, options, &control);
+  if (options.smooth_window_cells > 0) {
+    control = SymmetricMedianSmooth(g, options.smooth_window_cells, control);
+  }
   std::vector<float> heights;
   Fill(g, options, control, &heights, &report);
   if (report_out) *report_out = report;
