@@ -54,7 +54,8 @@ double JsonNumber(const std::string& json, const std::string& key) {
 
 TEST(OrthoCli, OrthoThenEvaluateOnASimulatedFlight) {
   const std::string dir = SimulatedDir(), out = dir + "/out";
-  const Result r = RunCli("ortho " + dir + "/flight " + out + " --trajectory " + dir + "/truth/camera_poses.txt");
+  const Result r =
+      RunCli("ortho " + dir + "/flight " + out + " --trajectory " + dir + "/truth/camera_poses.txt");
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_THAT(r.output, HasSubstr("16 of 16 frames with a pose"));
   EXPECT_THAT(r.output, HasSubstr("terrain radar"));
@@ -104,7 +105,7 @@ TEST(OrthoCli, OrthoRejectsBadInputWithClearMessages) {
 TEST(OrthoCli, OrthoOnAPlaneWithAnotherCrs) {
   const std::string dir = SimulatedDir(), out = testing::MakeTempDir("ortho_cli_plane");
   const Result r = RunCli("ortho " + dir + "/flight " + out + " --trajectory " + dir +
-                       "/truth/camera_poses.txt --plane-agl 50 --epsg 32631 --gsd 0.25 --no-overviews");
+                          "/truth/camera_poses.txt --plane-agl 50 --epsg 32631 --gsd 0.25 --no-overviews");
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const io::GeoTiffRaster tif = io::ReadGeoTiff(out + "/ortho.tif");
   EXPECT_EQ(tif.geo.epsg, 32631);

@@ -5,9 +5,9 @@
 
 #include <cmath>
 
+#include "ortho/ortho_fixture.h"
 #include "orthofuse/terrain/dtm_geotiff.h"
 #include "orthofuse/util/error.h"
-#include "ortho/ortho_fixture.h"
 #include "testing/pose_matchers.h"
 
 namespace orthofuse {
@@ -20,8 +20,8 @@ using testing::SmallFlight;
 const ortho::OrthoImage& SmallOrtho() {
   static const ortho::OrthoImage img = [] {
     const SmallFlight& f = GetSmallFlight();
-    return ortho::ComputeOrthophoto(f.Source(), f.sim.flight.cam.model, f.sim.truth.world_from_cam, f.truth_terrain,
-                                    f.frame, {});
+    return ortho::ComputeOrthophoto(f.Source(), f.sim.flight.cam.model, f.sim.truth.world_from_cam,
+                                    f.truth_terrain, f.frame, {});
   }();
   return img;
 }

@@ -5,11 +5,10 @@
 
 #include <atomic>
 #include <chrono>
+#include <opencv2/imgcodecs.hpp>
 #include <stdexcept>
 #include <thread>
 #include <vector>
-
-#include <opencv2/imgcodecs.hpp>
 
 #include "orthofuse/ortho/frame_cache.h"
 #include "orthofuse/ortho/opencv_frames.h"

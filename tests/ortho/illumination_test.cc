@@ -3,11 +3,10 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
-
 #include <opencv2/imgproc.hpp>
 
-#include "orthofuse/util/error.h"
 #include "ortho/ortho_fixture.h"
+#include "orthofuse/util/error.h"
 
 namespace orthofuse {
 namespace {
@@ -49,7 +48,8 @@ double GainError(const std::vector<double>& est, const std::vector<double>& trut
   for (size_t i = 0; i < est.size(); ++i) mean += std::log(est[i] / truth[i]);
   mean /= est.size();
   double worst = 0;
-  for (size_t i = 0; i < est.size(); ++i) worst = std::max(worst, std::abs(std::log(est[i] / truth[i]) - mean));
+  for (size_t i = 0; i < est.size(); ++i)
+    worst = std::max(worst, std::abs(std::log(est[i] / truth[i]) - mean));
   return worst;
 }
 
@@ -57,8 +57,8 @@ double GainError(const std::vector<double>& est, const std::vector<double>& trut
 TEST(Illumination, RecoversExposureGainsAndVignetting) {
   const SmallFlight& f = GetSmallFlight();
   std::vector<cv::Mat> keep;
-  const ortho::IlluminationModel m = ortho::SolveIllumination(ReducedFrames(f, &keep), f.sim.flight.cam.model,
-                                                              f.truth_terrain, Area(f), {});
+  const ortho::IlluminationModel m =
+      ortho::SolveIllumination(ReducedFrames(f, &keep), f.sim.flight.cam.model, f.truth_terrain, Area(f), {});
   ASSERT_EQ(m.gain.size(), f.num_frames());
   EXPECT_GT(m.samples, 1000u);
   EXPECT_LT(m.rms_log_after, 0.3 * m.rms_log_before);
@@ -117,13 +117,17 @@ TEST(Illumination, RejectsBadOptions) {
   for (auto mutate : std::vector<std::function<void(ortho::IlluminationOptions*)>>{
            [](ortho::IlluminationOptions* o) { o->vignetting_terms = 9; },
            [](ortho::IlluminationOptions* o) { o->observation_sigma = 0; },
-           [](ortho::IlluminationOptions* o) { o->min_level = 200; o->max_level = 100; },
+           [](ortho::IlluminationOptions* o) {
+             o->min_level = 200;
+             o->max_level = 100;
+           },
            [](ortho::IlluminationOptions* o) { o->max_samples = 1; },
        }) {
     ortho::IlluminationOptions o;
     mutate(&o);
     EXPECT_FALSE(o.Validate().empty());
-    EXPECT_THROW(ortho::SolveIllumination({}, f.sim.flight.cam.model, f.truth_terrain, Area(f), o), OptionsError);
+    EXPECT_THROW(ortho::SolveIllumination({}, f.sim.flight.cam.model, f.truth_terrain, Area(f), o),
+                 OptionsError);
   }
 }
 

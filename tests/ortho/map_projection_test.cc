@@ -66,7 +66,7 @@ TEST(MapProjection, ConvergenceAndScaleAreAccountedFor) {
   const Eigen::Vector3d a = proj.MapToWorld(o, 0), b = proj.MapToWorld(o + Eigen::Vector2d(100, 0), 0);
   const Eigen::Vector3d d = b - a;
   const double angle_deg = std::atan2(d.y(), d.x()) * 180 / M_PI;
-  EXPECT_NEAR(angle_deg, 0.99, 0.05);      // map east points slightly north of ENU east here
+  EXPECT_NEAR(angle_deg, 0.99, 0.05);                      // map east points slightly north of ENU east here
   EXPECT_NEAR(d.head<2>().norm(), 100.0 / 0.99962, 0.01);  // 1 / k, k at 110 km from the meridian
 }
 
@@ -92,10 +92,10 @@ TEST(MapProjection, OtherZonesAndProjCrs) {
 
 TEST(MapProjection, RejectsUnusableCodes) {
   const LocalFrame frame(kOrigin);
-  EXPECT_THROW(ortho::MapProjection(frame, 4326), OptionsError);   // geographic
+  EXPECT_THROW(ortho::MapProjection(frame, 4326), OptionsError);    // geographic
   EXPECT_THROW(ortho::MapProjection(frame, 999999), OptionsError);  // unknown
-  EXPECT_THROW(ortho::MapProjection(frame, 2225), OptionsError);   // US survey feet
-  EXPECT_THROW(ortho::MapProjection(frame, 32640), OptionsError);  // zone 40 cannot reach 7.6 E
+  EXPECT_THROW(ortho::MapProjection(frame, 2225), OptionsError);    // US survey feet
+  EXPECT_THROW(ortho::MapProjection(frame, 32640), OptionsError);   // zone 40 cannot reach 7.6 E
 }
 
 }  // namespace

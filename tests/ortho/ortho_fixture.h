@@ -6,9 +6,8 @@
 
 #include <memory>
 #include <mutex>
-#include <vector>
-
 #include <opencv2/core.hpp>
+#include <vector>
 
 #include "orthofuse/ortho/frame_image.h"
 #include "orthofuse/ortho/opencv_frames.h"

@@ -17,7 +17,9 @@ namespace {
 
 using ::testing::HasSubstr;
 
-double Ground(double x, double y) { return 12.0 + 0.02 * x - 0.01 * y + 0.8 * std::sin(x / 25.0) * std::cos(y / 30.0); }
+double Ground(double x, double y) {
+  return 12.0 + 0.02 * x - 0.01 * y + 0.8 * std::sin(x / 25.0) * std::cos(y / 30.0);
+}
 
 // A radar-like DTM: the ground + a 0.4 m bias + a smooth 0.2 m error, on 1 m cells.
 terrain::Terrain BiasedDtm() {
@@ -47,8 +49,10 @@ std::vector<Eigen::Vector3d> SfmPoints(uint64_t seed) {
   for (int i = 0; i < 2 * 115 * 110; ++i) {
     const double px = x(rng), py = y(rng), k = u(rng);
     double z = Ground(px, py) + noise(rng);
-    if (k < 0.06) z += tree(rng);
-    else if (k < 0.07) z -= 3.0;
+    if (k < 0.06)
+      z += tree(rng);
+    else if (k < 0.07)
+      z -= 3.0;
     p.emplace_back(px, py, z);
   }
   return p;
@@ -109,7 +113,8 @@ TEST(OrthoTerrain, DtmGeoTiffRoundTrip) {
   EXPECT_NEAR(back.geometry().cell_m, 1.0, 1e-9);
   double worst = 0;
   for (double x = -80; x <= 80; x += 3.7) {
-    for (double y = -45; y <= 45; y += 3.1) worst = std::max(worst, std::abs(back.Height(x, y) - dtm.Height(x, y)));
+    for (double y = -45; y <= 45; y += 3.1)
+      worst = std::max(worst, std::abs(back.Height(x, y) - dtm.Height(x, y)));
   }
   // Two bilinear resamplings of a surface with ~1e-3 /m curvature: mm level.
   EXPECT_LT(worst, 0.01);

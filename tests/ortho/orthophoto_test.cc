@@ -10,25 +10,26 @@
 #include <stdexcept>
 
 #include "io/gdal_cli.h"
+#include "ortho/ortho_fixture.h"
 #include "orthofuse/io/geotiff.h"
 #include "orthofuse/ortho/evaluate.h"
 #include "orthofuse/ortho/map_projection.h"
 #include "orthofuse/sim/simulator.h"
 #include "orthofuse/util/error.h"
-#include "ortho/ortho_fixture.h"
 #include "testing/pose_matchers.h"
 
 namespace orthofuse {
 namespace {
 
-using ::testing::HasSubstr;
 using testing::GetSmallFlight;
+using ::testing::HasSubstr;
 using testing::SmallFlight;
 
-ortho::OrthoImage Build(const SmallFlight& f, const ortho::OrthoOptions& opt, ortho::OrthoReport* report = nullptr,
-                        const std::vector<Rigid3d>* poses = nullptr) {
-  return ortho::ComputeOrthophoto(f.Source(), f.sim.flight.cam.model, poses ? *poses : f.sim.truth.world_from_cam,
-                                  f.truth_terrain, f.frame, opt, report);
+ortho::OrthoImage Build(const SmallFlight& f, const ortho::OrthoOptions& opt,
+                        ortho::OrthoReport* report = nullptr, const std::vector<Rigid3d>* poses = nullptr) {
+  return ortho::ComputeOrthophoto(f.Source(), f.sim.flight.cam.model,
+                                  poses ? *poses : f.sim.truth.world_from_cam, f.truth_terrain, f.frame, opt,
+                                  report);
 }
 
 // The done-when targets on the small flight with truth poses and terrain:
@@ -63,7 +64,8 @@ TEST(Orthophoto, GeolocationCoverageAndSeamsOnASimulatedFlight) {
 
   // Seams: the simulator's exposure changes by ~8 % between frames; right at
   // the seams and just outside the feather band the step must be < 1 %.
-  const std::vector<float> truth = ortho::RenderTruthGrey(img, proj, *f.sim.scene, 0, 0, img.width, img.height);
+  const std::vector<float> truth =
+      ortho::RenderTruthGrey(img, proj, *f.sim.scene, 0, 0, img.width, img.height);
   for (int gap : {0, 9}) {
     ortho::SeamOptions so;
     so.gap_px = gap;
@@ -87,7 +89,8 @@ TEST(Orthophoto, SeamStepsShowWithoutNormalisationAndShrinkWithFeathering) {
   const ortho::OrthoImage hard = Build(f, opt);
   opt.feather_px = 16;
   const ortho::OrthoImage soft = Build(f, opt);
-  const std::vector<float> truth = ortho::RenderTruthGrey(hard, proj, *f.sim.scene, 0, 0, hard.width, hard.height);
+  const std::vector<float> truth =
+      ortho::RenderTruthGrey(hard, proj, *f.sim.scene, 0, 0, hard.width, hard.height);
   const ortho::SeamResult s_hard = ortho::EvaluateSeams(hard, truth, {});
   const ortho::SeamResult s_soft = ortho::EvaluateSeams(soft, truth, {});
   EXPECT_GT(s_hard.rms_step, 0.03);
@@ -98,12 +101,12 @@ TEST(Orthophoto, GeoTiffReadsBackWithGdal) {
   if (!testing::HaveGdalTools()) GTEST_SKIP() << "gdalinfo / gdallocationinfo not on PATH";
   const SmallFlight& f = GetSmallFlight();
   const std::string path = testing::MakeTempDir("ortho") + "/ortho.tif";
-  const ortho::OrthoReport report = ortho::BuildOrthophoto(f.Source(), f.sim.flight.cam.model,
-                                                           f.sim.truth.world_from_cam, f.truth_terrain, f.frame, {},
-                                                           path);
+  const ortho::OrthoReport report = ortho::BuildOrthophoto(
+      f.Source(), f.sim.flight.cam.model, f.sim.truth.world_from_cam, f.truth_terrain, f.frame, {}, path);
   const std::string info = testing::GdalInfo(path);
   EXPECT_THAT(info, HasSubstr("ID[\"EPSG\",32632]"));
-  EXPECT_THAT(info, HasSubstr("Size is " + std::to_string(report.width) + ", " + std::to_string(report.height)));
+  EXPECT_THAT(info,
+              HasSubstr("Size is " + std::to_string(report.width) + ", " + std::to_string(report.height)));
   double ox, oy, px, py;
   ASSERT_TRUE(testing::ParseGdalPair(info, "Origin", &ox, &oy)) << info;
   ASSERT_TRUE(testing::ParseGdalPair(info, "Pixel Size", &px, &py)) << info;
@@ -137,8 +140,8 @@ TEST(Orthophoto, GeoTiffReadsBackWithGdal) {
   const uint8_t* px_ours = r.uint8_pixels.data() + (static_cast<size_t>(row) * r.width + col) * 4;
   EXPECT_EQ(px_ours[3], 255);
   for (int band = 1; band <= 4; ++band) {
-    std::snprintf(cmd, sizeof(cmd), "gdallocationinfo -valonly -b %d -geoloc '%s' %.4f %.4f", band, path.c_str(),
-                  utm.x(), utm.y());
+    std::snprintf(cmd, sizeof(cmd), "gdallocationinfo -valonly -b %d -geoloc '%s' %.4f %.4f", band,
+                  path.c_str(), utm.x(), utm.y());
     const std::string v = testing::RunCommand(cmd, &status);
     ASSERT_EQ(status, 0) << v;
     EXPECT_EQ(std::atoi(v.c_str()), px_ours[band - 1]) << "band " << band;
@@ -273,7 +276,8 @@ TEST(Orthophoto, PreBlurReducesAliasingAtCoarseGsd) {
   EXPECT_EQ(with_report.frames_blurred, f.num_frames());
   EXPECT_EQ(without_report.frames_blurred, 0u);
   const ortho::MapProjection proj(f.frame, 0);
-  const std::vector<float> truth = ortho::RenderTruthGrey(with, proj, *f.sim.scene, 0, 0, with.width, with.height);
+  const std::vector<float> truth =
+      ortho::RenderTruthGrey(with, proj, *f.sim.scene, 0, 0, with.width, with.height);
   // Relative RMS difference to the truth after a global gain fit.
   auto error = [&](const ortho::OrthoImage& img) {
     const std::vector<float> g = ortho::OrthoLinearGrey(img);
@@ -321,8 +325,7 @@ TEST(Orthophoto, RejectsBadOptionsAndInputs) {
     return ortho::ComputeOrthophoto(f.Source(), cam, f.sim.truth.world_from_cam, f.truth_terrain, f.frame, o);
   };
   for (auto mutate : std::vector<std::function<void(ortho::OrthoOptions*)>>{
-           [](ortho::OrthoOptions* o) { o->tile_px = 0; },
-           [](ortho::OrthoOptions* o) { o->gsd_m = -1; },
+           [](ortho::OrthoOptions* o) { o->tile_px = 0; }, [](ortho::OrthoOptions* o) { o->gsd_m = -1; },
            [](ortho::OrthoOptions* o) { o->feather_px = std::nan(""); },
            [](ortho::OrthoOptions* o) { o->min_view_cos = 0; },
            [](ortho::OrthoOptions* o) { o->max_cached_frames = 0; },
@@ -340,12 +343,14 @@ TEST(Orthophoto, RejectsBadOptionsAndInputs) {
   // Pose count, empty terrain, camera.
   std::vector<Rigid3d> fewer(f.sim.truth.world_from_cam.begin(), f.sim.truth.world_from_cam.end() - 1);
   EXPECT_THROW(ortho::ComputeOrthophoto(f.Source(), cam, fewer, f.truth_terrain, f.frame, {}), OptionsError);
-  EXPECT_THROW(ortho::ComputeOrthophoto(f.Source(), cam, f.sim.truth.world_from_cam, terrain::Terrain(), f.frame, {}),
-               OptionsError);
+  EXPECT_THROW(
+      ortho::ComputeOrthophoto(f.Source(), cam, f.sim.truth.world_from_cam, terrain::Terrain(), f.frame, {}),
+      OptionsError);
   CameraModel bad = cam;
   bad.fx = 0;
-  EXPECT_THROW(ortho::ComputeOrthophoto(f.Source(), bad, f.sim.truth.world_from_cam, f.truth_terrain, f.frame, {}),
-               OptionsError);
+  EXPECT_THROW(
+      ortho::ComputeOrthophoto(f.Source(), bad, f.sim.truth.world_from_cam, f.truth_terrain, f.frame, {}),
+      OptionsError);
   // Every pose skipped (looking up).
   std::vector<Rigid3d> up = f.sim.truth.world_from_cam;
   for (Rigid3d& p : up) p.rotation = Eigen::Quaterniond::Identity();  // camera z = world up

@@ -23,7 +23,8 @@ std::string Write(const std::string& name, const std::string& text) {
 TEST(Tum, RoundTripIsExactToTheNanosecondAndKeepsTheOrigin) {
   ortho::TumTrajectory t;
   t.origin = GeodeticPoint{45.05, 7.6, 260.25};
-  t.poses.push_back({1700000000123456789, Rigid3d(Eigen::Quaterniond(0.5, 0.5, -0.5, 0.5), {1.5, -2.25, 50.125})});
+  t.poses.push_back(
+      {1700000000123456789, Rigid3d(Eigen::Quaterniond(0.5, 0.5, -0.5, 0.5), {1.5, -2.25, 50.125})});
   t.poses.push_back({1700000000923456789, Rigid3d(Eigen::Quaterniond(0, 1, 0, 0), {-3, 4, 51})});
   const std::string path = testing::MakeTempDir("tum") + "/t.txt";
   ortho::WriteTumTrajectory(path, t, "test trajectory");
@@ -40,13 +41,13 @@ TEST(Tum, RoundTripIsExactToTheNanosecondAndKeepsTheOrigin) {
 }
 
 TEST(Tum, ReadsTheFusionHeader) {
-  const std::string path =
-      Write("prior.txt",
-            "# orthofuse prior camera trajectory of flight 'x' (GNSS/IMU EKF)\n"
-            "# camera-to-world (world_from_cam); world = ENU at lat 45.050000000 deg, lon 7.600000000 deg, h 260.0000 "
-            "m (WGS84 ellipsoidal)\n"
-            "# t_seconds tx ty tz qx qy qz qw\n"
-            "1700000001.5 1 2 3 0 0 0 1\n");
+  const std::string path = Write("prior.txt",
+                                 "# orthofuse prior camera trajectory of flight 'x' (GNSS/IMU EKF)\n"
+                                 "# camera-to-world (world_from_cam); world = ENU at lat 45.050000000 deg, "
+                                 "lon 7.600000000 deg, h 260.0000 "
+                                 "m (WGS84 ellipsoidal)\n"
+                                 "# t_seconds tx ty tz qx qy qz qw\n"
+                                 "1700000001.5 1 2 3 0 0 0 1\n");
   const ortho::TumTrajectory r = ortho::ReadTumTrajectory(path);
   ASSERT_TRUE(r.origin.has_value());
   EXPECT_EQ(r.poses.at(0).t_ns, 1700000001500000000);

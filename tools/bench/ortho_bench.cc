@@ -32,10 +32,11 @@ using namespace orthofuse;
 namespace {
 
 int Usage() {
-  std::fprintf(stderr,
-               "usage: ortho_bench [--cache DIR] [--frames N] [--seed N] [--runs N] [--gsd M] [--dtm truth|radar]\n"
-               "                   [--threads N] [--deflate LEVEL] [--cache-frames N] [--no-write]\n"
-               "                   [--sfm-points N] [--no-fast-path] [--evaluate]\n");
+  std::fprintf(
+      stderr,
+      "usage: ortho_bench [--cache DIR] [--frames N] [--seed N] [--runs N] [--gsd M] [--dtm truth|radar]\n"
+      "                   [--threads N] [--deflate LEVEL] [--cache-frames N] [--no-write]\n"
+      "                   [--sfm-points N] [--no-fast-path] [--evaluate]\n");
   return 2;
 }
 
@@ -66,17 +67,28 @@ int main(int argc, char** argv) {
     }
     if (i + 1 >= argc) return Usage();
     const char* v = argv[++i];
-    if (a == "--cache") cache = v;
-    else if (a == "--frames") frames = std::atoi(v);
-    else if (a == "--seed") seed = std::strtoull(v, nullptr, 10);
-    else if (a == "--runs") runs = std::max(1, std::atoi(v));
-    else if (a == "--gsd") gsd = std::atof(v);
-    else if (a == "--dtm") dtm = v;
-    else if (a == "--threads") threads = std::atoi(v);
-    else if (a == "--deflate") deflate = std::atoi(v);
-    else if (a == "--cache-frames") cache_frames = std::atoi(v);
-    else if (a == "--sfm-points") sfm_points = std::atoi(v);
-    else return Usage();
+    if (a == "--cache")
+      cache = v;
+    else if (a == "--frames")
+      frames = std::atoi(v);
+    else if (a == "--seed")
+      seed = std::strtoull(v, nullptr, 10);
+    else if (a == "--runs")
+      runs = std::max(1, std::atoi(v));
+    else if (a == "--gsd")
+      gsd = std::atof(v);
+    else if (a == "--dtm")
+      dtm = v;
+    else if (a == "--threads")
+      threads = std::atoi(v);
+    else if (a == "--deflate")
+      deflate = std::atoi(v);
+    else if (a == "--cache-frames")
+      cache_frames = std::atoi(v);
+    else if (a == "--sfm-points")
+      sfm_points = std::atoi(v);
+    else
+      return Usage();
   }
   if (dtm != "truth" && dtm != "radar") return Usage();
   if (evaluate && no_write) return Usage();
@@ -112,7 +124,8 @@ int main(int argc, char** argv) {
   if (dtm == "truth") {
     terrain = TruthTerrain(s.truth);
   } else {
-    terrain = terrain::BuildRadarTerrain(*s.flight.radar, [&](int64_t t) { return s.truth.WorldFromBodyAt(t); }, {});
+    terrain = terrain::BuildRadarTerrain(*s.flight.radar,
+                                         [&](int64_t t) { return s.truth.WorldFromBodyAt(t); }, {});
   }
   std::printf("terrain (%s): %d x %d cells of %.2f m in %.2f s\n", dtm.c_str(), terrain.geometry().cols,
               terrain.geometry().rows, terrain.geometry().cell_m, timer.ElapsedSeconds());
@@ -152,9 +165,10 @@ int main(int argc, char** argv) {
     timer.Restart();
     ortho::TerrainFusionReport fr;
     terrain = ortho::FuseTerrainWithPoints(terrain, pts, {}, &fr);
-    std::printf("fused with %d SfM-like points in %.2f s: offset %.3f m, %zu kept, residual rms %.3f -> %.3f m\n",
-                sfm_points, timer.ElapsedSeconds(), fr.global_offset_m, fr.points_kept, fr.rms_residual_before_m,
-                fr.rms_residual_after_m);
+    std::printf(
+        "fused with %d SfM-like points in %.2f s: offset %.3f m, %zu kept, residual rms %.3f -> %.3f m\n",
+        sfm_points, timer.ElapsedSeconds(), fr.global_offset_m, fr.points_kept, fr.rms_residual_before_m,
+        fr.rms_residual_after_m);
     if (evaluate) std::printf("fused terrain rms error under the flight: %.3f m\n", terrain_error(terrain));
   }
 
@@ -171,16 +185,17 @@ int main(int argc, char** argv) {
   for (int r = 0; r < runs; ++r) {
     ortho::OrthoReport rep;
     if (no_write) {
-      ortho::ComputeOrthophoto(ortho::FramesFromFlight(flight.cam), flight.cam.model, s.truth.world_from_cam, terrain,
-                               frame, opt, &rep);
+      ortho::ComputeOrthophoto(ortho::FramesFromFlight(flight.cam), flight.cam.model, s.truth.world_from_cam,
+                               terrain, frame, opt, &rep);
     } else {
-      rep = ortho::BuildOrthophoto(ortho::FramesFromFlight(flight.cam), flight.cam.model, s.truth.world_from_cam,
-                                   terrain, frame, opt, out);
+      rep = ortho::BuildOrthophoto(ortho::FramesFromFlight(flight.cam), flight.cam.model,
+                                   s.truth.world_from_cam, terrain, frame, opt, out);
     }
-    std::printf("run %d: wall %.3f s = geometry %.3f + illumination %.3f + tiles %.3f + write %.3f; cpu %.3f s = "
-                "%.3f + %.3f + %.3f + %.3f\n",
-                r + 1, rep.total_s, rep.geometry_s, rep.illumination_s, rep.tiles_s, rep.write_s, rep.total_cpu_s,
-                rep.geometry_cpu_s, rep.illumination_cpu_s, rep.tiles_cpu_s, rep.write_cpu_s);
+    std::printf(
+        "run %d: wall %.3f s = geometry %.3f + illumination %.3f + tiles %.3f + write %.3f; cpu %.3f s = "
+        "%.3f + %.3f + %.3f + %.3f\n",
+        r + 1, rep.total_s, rep.geometry_s, rep.illumination_s, rep.tiles_s, rep.write_s, rep.total_cpu_s,
+        rep.geometry_cpu_s, rep.illumination_cpu_s, rep.tiles_cpu_s, rep.write_cpu_s);
     if (rep.total_s < best) {
       best = rep.total_s;
       best_report = rep;
@@ -199,10 +214,11 @@ int main(int argc, char** argv) {
     const ortho::GeolocationResult g = ortho::EvaluateGeolocation(img, proj, *s.scene, {});
     const ortho::CoverageResult c =
         ortho::EvaluateCoverage(img, proj, *s.scene, s.flight.cam.model, s.truth.world_from_cam, 8);
-    std::printf("evaluate (%.1f s): geolocation rms %.3f GSD (%.4f m), p95 %.3f GSD over %zu of %zu patches; "
-                "coverage %.2f %% of the flown footprint (%.0f m^2)\n",
-                timer.ElapsedSeconds(), g.rms_px, g.rms_m, g.p95_px, g.patches_used, g.patches_tried,
-                100.0 * c.fraction, c.footprint_area_m2);
+    std::printf(
+        "evaluate (%.1f s): geolocation rms %.3f GSD (%.4f m), p95 %.3f GSD over %zu of %zu patches; "
+        "coverage %.2f %% of the flown footprint (%.0f m^2)\n",
+        timer.ElapsedSeconds(), g.rms_px, g.rms_m, g.p95_px, g.patches_used, g.patches_tried,
+        100.0 * c.fraction, c.footprint_area_m2);
   }
   return 0;
 }

@@ -51,23 +51,25 @@ std::string Quote(const std::string& s) {
 std::string AteJson(const std::string& file, const ortho::AteResult& a) {
   std::ostringstream j;
   j << "{\"file\": " << Quote(file) << ", \"matched\": " << a.matched << ", \"rms_m\": " << Num(a.rms_m)
-    << ", \"rms_horizontal_m\": " << Num(a.rms_horizontal_m) << ", \"rms_vertical_m\": " << Num(a.rms_vertical_m)
-    << ", \"max_m\": " << Num(a.max_m) << ", \"rms_rotation_deg\": " << Num(a.rms_rotation_deg) << "}";
+    << ", \"rms_horizontal_m\": " << Num(a.rms_horizontal_m)
+    << ", \"rms_vertical_m\": " << Num(a.rms_vertical_m) << ", \"max_m\": " << Num(a.max_m)
+    << ", \"rms_rotation_deg\": " << Num(a.rms_rotation_deg) << "}";
   return j.str();
 }
 
 }  // namespace
 
 int RunEvaluate(int argc, char** argv) {
-  ArgParser p("orthofuse evaluate --truth DIR/truth OUT [--flight DIR] [--patch PX] [--search PX]",
-              "Compares an output folder with a simulated flight's truth (orthofuse simulate) and writes\n"
-              "OUT/evaluation.json:\n"
-              "  ortho.tif: geolocation error (NCC of 64x64 patches against the truth texture rendered on the\n"
-              "             same map grid, sub-pixel peak; RMS and p95 in GSD and metres; low-texture and\n"
-              "             ambiguous patches skipped) and coverage of the flown footprint;\n"
-              "  dtm.tif: height error against the bare earth;\n"
-              "  trajectory.txt / prior_trajectory.txt: camera position and rotation error (ATE, no alignment).\n"
-              "Files that are absent are skipped; at least one must be present.");
+  ArgParser p(
+      "orthofuse evaluate --truth DIR/truth OUT [--flight DIR] [--patch PX] [--search PX]",
+      "Compares an output folder with a simulated flight's truth (orthofuse simulate) and writes\n"
+      "OUT/evaluation.json:\n"
+      "  ortho.tif: geolocation error (NCC of 64x64 patches against the truth texture rendered on the\n"
+      "             same map grid, sub-pixel peak; RMS and p95 in GSD and metres; low-texture and\n"
+      "             ambiguous patches skipped) and coverage of the flown footprint;\n"
+      "  dtm.tif: height error against the bare earth;\n"
+      "  trajectory.txt / prior_trajectory.txt: camera position and rotation error (ATE, no alignment).\n"
+      "Files that are absent are skipped; at least one must be present.");
   p.Positional("OUT", "output folder to evaluate");
   p.Option("--truth", "DIR", "truth folder of the simulated flight (DIR/truth from orthofuse simulate)");
   p.Option("--flight", "DIR", "the simulated flight folder, for the camera model (default: TRUTH/../flight)");
@@ -95,18 +97,22 @@ int RunEvaluate(int argc, char** argv) {
     go.search_px = static_cast<int>(p.GetInt("--search", 2, 256));
     const ortho::GeolocationResult g = ortho::EvaluateGeolocation(ortho, proj, *truth.scene, go);
     const double gsd = ortho.geo.pixel_size_m;
-    std::printf("ortho %s: %d x %d px, GSD %.4f m, EPSG:%d\n", ortho_path.c_str(), ortho.width, ortho.height, gsd,
-                ortho.geo.epsg);
-    std::printf("  geolocation: rms %.3f GSD (%.4f m), p95 %.3f GSD (%.4f m), max %.3f GSD, bias E %.4f N %.4f m, "
-                "%zu of %zu patches\n",
-                g.rms_px, g.rms_m, g.p95_px, g.p95_m, g.max_px, g.mean_east_m, g.mean_north_m, g.patches_used,
-                g.patches_tried);
+    std::printf("ortho %s: %d x %d px, GSD %.4f m, EPSG:%d\n", ortho_path.c_str(), ortho.width, ortho.height,
+                gsd, ortho.geo.epsg);
+    std::printf(
+        "  geolocation: rms %.3f GSD (%.4f m), p95 %.3f GSD (%.4f m), max %.3f GSD, bias E %.4f N %.4f m, "
+        "%zu of %zu patches\n",
+        g.rms_px, g.rms_m, g.p95_px, g.p95_m, g.max_px, g.mean_east_m, g.mean_north_m, g.patches_used,
+        g.patches_tried);
     json << ",\n  \"ortho\": {\"file\": " << Quote(ortho_path) << ", \"width\": " << ortho.width
-         << ", \"height\": " << ortho.height << ", \"gsd_m\": " << Num(gsd) << ", \"epsg\": " << ortho.geo.epsg
-         << ",\n    \"geolocation\": {\"patches_tried\": " << g.patches_tried << ", \"patches_used\": "
-         << g.patches_used << ", \"rms_gsd\": " << Num(g.rms_px) << ", \"p95_gsd\": " << Num(g.p95_px)
-         << ", \"max_gsd\": " << Num(g.max_px) << ", \"rms_m\": " << Num(g.rms_m) << ", \"p95_m\": " << Num(g.p95_m)
-         << ", \"bias_east_m\": " << Num(g.mean_east_m) << ", \"bias_north_m\": " << Num(g.mean_north_m) << "}";
+         << ", \"height\": " << ortho.height << ", \"gsd_m\": " << Num(gsd)
+         << ", \"epsg\": " << ortho.geo.epsg
+         << ",\n    \"geolocation\": {\"patches_tried\": " << g.patches_tried
+         << ", \"patches_used\": " << g.patches_used << ", \"rms_gsd\": " << Num(g.rms_px)
+         << ", \"p95_gsd\": " << Num(g.p95_px) << ", \"max_gsd\": " << Num(g.max_px)
+         << ", \"rms_m\": " << Num(g.rms_m) << ", \"p95_m\": " << Num(g.p95_m)
+         << ", \"bias_east_m\": " << Num(g.mean_east_m) << ", \"bias_north_m\": " << Num(g.mean_north_m)
+         << "}";
     // Coverage needs the camera model of the simulated flight.
     const std::string flight_dir =
         p.Has("--flight") ? p.Get("--flight") : (std::filesystem::path(truth_dir) / ".." / "flight").string();
@@ -114,12 +120,12 @@ int RunEvaluate(int argc, char** argv) {
       FlightReadOptions ro;
       ro.check_frames = false;
       const Flight flight = ReadFlight(flight_dir, ro);
-      const ortho::CoverageResult c = ortho::EvaluateCoverage(ortho, proj, *truth.scene, flight.cam.model,
-                                                              truth.truth.world_from_cam, 4);
+      const ortho::CoverageResult c =
+          ortho::EvaluateCoverage(ortho, proj, *truth.scene, flight.cam.model, truth.truth.world_from_cam, 4);
       std::printf("  coverage: %.2f %% of the flown footprint (%.0f m^2)\n", 100.0 * c.fraction,
                   c.footprint_area_m2);
-      json << ",\n    \"coverage\": {\"fraction\": " << Num(c.fraction) << ", \"footprint_area_m2\": "
-           << Num(c.footprint_area_m2) << "}";
+      json << ",\n    \"coverage\": {\"fraction\": " << Num(c.fraction)
+           << ", \"footprint_area_m2\": " << Num(c.footprint_area_m2) << "}";
     } else {
       std::printf("  coverage: skipped (no flight folder %s for the camera model; pass --flight)\n",
                   flight_dir.c_str());
@@ -136,9 +142,9 @@ int RunEvaluate(int argc, char** argv) {
     const ortho::DtmErrorResult d = ortho::EvaluateDtm(dtm, proj, *truth.scene);
     std::printf("dtm %s: %zu cells, error mean %.3f m, rms %.3f m, p95 |e| %.3f m, max |e| %.3f m\n",
                 dtm_path.c_str(), d.cells, d.mean_m, d.rms_m, d.p95_abs_m, d.max_abs_m);
-    json << ",\n  \"dtm\": {\"file\": " << Quote(dtm_path) << ", \"cells\": " << d.cells << ", \"mean_m\": "
-         << Num(d.mean_m) << ", \"rms_m\": " << Num(d.rms_m) << ", \"p95_abs_m\": " << Num(d.p95_abs_m)
-         << ", \"max_abs_m\": " << Num(d.max_abs_m) << "}";
+    json << ",\n  \"dtm\": {\"file\": " << Quote(dtm_path) << ", \"cells\": " << d.cells
+         << ", \"mean_m\": " << Num(d.mean_m) << ", \"rms_m\": " << Num(d.rms_m)
+         << ", \"p95_abs_m\": " << Num(d.p95_abs_m) << ", \"max_abs_m\": " << Num(d.max_abs_m) << "}";
   }
 
   for (const char* name : {"trajectory", "prior_trajectory"}) {
@@ -147,14 +153,16 @@ int RunEvaluate(int argc, char** argv) {
     ++evaluated;
     const ortho::TumTrajectory tum = ortho::ReadTumTrajectory(path);
     const ortho::AteResult a = ortho::EvaluateTrajectory(tum, truth.truth, frame);
-    std::printf("%s %s: %zu poses matched, ATE rms %.4f m (horizontal %.4f, vertical %.4f), max %.4f m, "
-                "rotation rms %.4f deg\n",
-                name, path.c_str(), a.matched, a.rms_m, a.rms_horizontal_m, a.rms_vertical_m, a.max_m,
-                a.rms_rotation_deg);
+    std::printf(
+        "%s %s: %zu poses matched, ATE rms %.4f m (horizontal %.4f, vertical %.4f), max %.4f m, "
+        "rotation rms %.4f deg\n",
+        name, path.c_str(), a.matched, a.rms_m, a.rms_horizontal_m, a.rms_vertical_m, a.max_m,
+        a.rms_rotation_deg);
     json << ",\n  \"" << name << "\": " << AteJson(path, a);
   }
   if (evaluated == 0) {
-    throw InputError(out_dir, 0, "nothing to evaluate (no ortho.tif, dtm.tif, trajectory.txt or prior_trajectory.txt)");
+    throw InputError(out_dir, 0,
+                     "nothing to evaluate (no ortho.tif, dtm.tif, trajectory.txt or prior_trajectory.txt)");
   }
   json << "\n}\n";
   WriteTextFileAtomically(out_dir + "/evaluation.json", json.str());

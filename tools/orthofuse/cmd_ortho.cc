@@ -37,8 +37,8 @@ terrain::Terrain PlaneUnderCameras(const std::vector<Rigid3d>& poses, double z) 
   }
   if (!b.Valid()) throw std::runtime_error("no frame has a pose");
   const double margin = std::max(50.0, 2.0 * (top - z));
-  return terrain::Terrain::Plane(z, {b.x_min_m - margin, b.y_min_m - margin, b.x_max_m + margin, b.y_max_m + margin},
-                                 5.0);
+  return terrain::Terrain::Plane(
+      z, {b.x_min_m - margin, b.y_min_m - margin, b.x_max_m + margin, b.y_max_m + margin}, 5.0);
 }
 
 }  // namespace
@@ -91,7 +91,8 @@ int RunOrtho(int argc, char** argv) {
   if (std::string e = opt.Validate(); !e.empty()) throw OptionsError(e);
 
   const Flight flight = ReadFlight(p.Get("FLIGHT"));
-  for (const std::string& w : flight.warnings) std::fprintf(stderr, "orthofuse ortho: warning: %s\n", w.c_str());
+  for (const std::string& w : flight.warnings)
+    std::fprintf(stderr, "orthofuse ortho: warning: %s\n", w.c_str());
 
   // Poses.
   std::string tum_path = p.Get("--trajectory");
@@ -104,8 +105,9 @@ int RunOrtho(int argc, char** argv) {
     }
   }
   if (tum_path.empty()) {
-    throw UsageError{"no camera poses: pass --trajectory TUM (orthofuse fuse / sfm write OUT/prior_trajectory.txt"
-                     " / OUT/trajectory.txt)"};
+    throw UsageError{
+        "no camera poses: pass --trajectory TUM (orthofuse fuse / sfm write OUT/prior_trajectory.txt"
+        " / OUT/trajectory.txt)"};
   }
   const ortho::TumTrajectory tum = ortho::ReadTumTrajectory(tum_path);
   // World frame: the one the trajectory names, else the flight's.
@@ -113,8 +115,8 @@ int RunOrtho(int argc, char** argv) {
   std::vector<int64_t> t_ns;
   for (const CameraFrame& f : flight.cam.frames) t_ns.push_back(f.t_ns);
   const std::vector<Rigid3d> poses = ortho::PosesAtTimes(tum, t_ns);
-  const size_t with_pose = std::count_if(poses.begin(), poses.end(),
-                                         [](const Rigid3d& r) { return r.translation.allFinite(); });
+  const size_t with_pose =
+      std::count_if(poses.begin(), poses.end(), [](const Rigid3d& r) { return r.translation.allFinite(); });
   if (with_pose == 0) {
     throw InputError(tum_path, 0, "no pose matches a frame time of the flight (within 1 ms)");
   }
@@ -150,8 +152,8 @@ int RunOrtho(int argc, char** argv) {
 
   MakeDirectories(out_dir);
   const std::string out_tif = out_dir + "/ortho.tif";
-  const ortho::OrthoReport report = ortho::BuildOrthophoto(ortho::FramesFromFlight(flight.cam), flight.cam.model,
-                                                           poses, terrain, frame, opt, out_tif);
+  const ortho::OrthoReport report = ortho::BuildOrthophoto(
+      ortho::FramesFromFlight(flight.cam), flight.cam.model, poses, terrain, frame, opt, out_tif);
   std::printf("ortho: %s: %zu of %zu frames with a pose (%s), terrain %s\n", flight.name.c_str(), with_pose,
               poses.size(), tum_path.c_str(), terrain_what.c_str());
   std::printf("%s\n", report.Summary().c_str());

@@ -2,14 +2,13 @@
 
 #include <Eigen/Eigenvalues>
 #include <algorithm>
-#include <cmath>
 #include <atomic>
+#include <cmath>
 #include <limits>
 #include <map>
 #include <memory>
-#include <sstream>
-
 #include <opencv2/imgproc.hpp>
+#include <sstream>
 
 #include "orthofuse/ortho/illumination.h"
 #include "orthofuse/ortho/parallel.h"
@@ -24,7 +23,8 @@ constexpr int kBlockPx = 128;  // exact map -> world conversion at the corners o
 
 double Percentile(std::vector<double> v, double p) {
   if (v.empty()) return kNan;
-  const size_t k = std::min(v.size() - 1, static_cast<size_t>(std::ceil(p / 100.0 * v.size())) - (p > 0 ? 1 : 0));
+  const size_t k =
+      std::min(v.size() - 1, static_cast<size_t>(std::ceil(p / 100.0 * v.size())) - (p > 0 ? 1 : 0));
   std::nth_element(v.begin(), v.begin() + k, v.end());
   return v[k];
 }
@@ -40,22 +40,32 @@ double ParabolaPeak(double a, double b, double c) {
 
 std::string GeolocationOptions::Validate() const {
   std::ostringstream e;
-  if (patch_px < 8 || patch_px > 1024) e << "patch_px must be in [8, 1024]";
-  else if (step_px < 0) e << "step_px must be >= 0";
-  else if (search_px < 2 || search_px > 256) e << "search_px must be in [2, 256]";
-  else if (max_patches < 1) e << "max_patches must be >= 1";
-  else if (!(min_ncc > -1 && min_ncc < 1)) e << "min_ncc must be in (-1, 1)";
-  else if (!(min_peak_margin >= 0)) e << "min_peak_margin must be >= 0";
-  else if (!(min_contrast >= 0)) e << "min_contrast must be >= 0";
-  else if (!(min_isotropy >= 0 && min_isotropy <= 1)) e << "min_isotropy must be in [0, 1]";
-  else if (refine_iterations < 1 || refine_iterations > 50) e << "refine_iterations must be in [1, 50]";
+  if (patch_px < 8 || patch_px > 1024)
+    e << "patch_px must be in [8, 1024]";
+  else if (step_px < 0)
+    e << "step_px must be >= 0";
+  else if (search_px < 2 || search_px > 256)
+    e << "search_px must be in [2, 256]";
+  else if (max_patches < 1)
+    e << "max_patches must be >= 1";
+  else if (!(min_ncc > -1 && min_ncc < 1))
+    e << "min_ncc must be in (-1, 1)";
+  else if (!(min_peak_margin >= 0))
+    e << "min_peak_margin must be >= 0";
+  else if (!(min_contrast >= 0))
+    e << "min_contrast must be >= 0";
+  else if (!(min_isotropy >= 0 && min_isotropy <= 1))
+    e << "min_isotropy must be in [0, 1]";
+  else if (refine_iterations < 1 || refine_iterations > 50)
+    e << "refine_iterations must be in [1, 50]";
   return e.str();
 }
 
 OrthoImage OrthoFromGeoTiff(const io::GeoTiffRaster& raster, const std::string& path) {
   if (raster.type != io::SampleType::kUint8) throw InputError(path, 0, "an orthophoto must be 8-bit");
   if (raster.bands != 1 && raster.bands != 3 && raster.bands != 4) {
-    throw InputError(path, 0, "an orthophoto must have 1, 3 or 4 bands (got " + std::to_string(raster.bands) + ")");
+    throw InputError(path, 0,
+                     "an orthophoto must have 1, 3 or 4 bands (got " + std::to_string(raster.bands) + ")");
   }
   OrthoImage o;
   o.geo = raster.geo;
@@ -91,8 +101,9 @@ std::vector<float> OrthoLinearGrey(const OrthoImage& ortho) {
   return g;
 }
 
-std::vector<float> RenderTruthGrey(const OrthoImage& ortho, const MapProjection& projection, const sim::Scene& scene,
-                                   int col0, int row0, int cols, int rows, double dcol, double drow) {
+std::vector<float> RenderTruthGrey(const OrthoImage& ortho, const MapProjection& projection,
+                                   const sim::Scene& scene, int col0, int row0, int cols, int rows,
+                                   double dcol, double drow) {
   std::vector<float> out(static_cast<size_t>(cols) * rows);
   const int bx = (cols + kBlockPx - 1) / kBlockPx, by = (rows + kBlockPx - 1) / kBlockPx;
   const double gsd = ortho.geo.pixel_size_m;
@@ -101,7 +112,8 @@ std::vector<float> RenderTruthGrey(const OrthoImage& ortho, const MapProjection&
     const int c1 = std::min(col0 + cols, c0 + kBlockPx), r1 = std::min(row0 + rows, r0 + kBlockPx);
     const Eigen::Vector3d mid = projection.MapToWorld(
         {ortho.geo.CenterX(0.5 * (c0 + c1 - 1)), ortho.geo.CenterY(0.5 * (r0 + r1 - 1))}, 0.0);
-    const TileWorldMap map(projection, ortho.geo, c0, r0, c1 - 1, r1 - 1, scene.GroundHeight(mid.x(), mid.y()));
+    const TileWorldMap map(projection, ortho.geo, c0, r0, c1 - 1, r1 - 1,
+                           scene.GroundHeight(mid.x(), mid.y()));
     const size_t n = static_cast<size_t>(c1 - c0) * (r1 - r0);
     std::vector<double> x(n), y(n), fp(n, gsd);
     std::vector<Eigen::Vector3f> albedo(n);
@@ -132,7 +144,8 @@ GeolocationResult EvaluateGeolocation(const OrthoImage& ortho, const MapProjecti
     return static_cast<size_t>((ortho.width - N) / s + 1) * static_cast<size_t>((ortho.height - N) / s + 1);
   };
   while (count(step) > static_cast<size_t>(options.max_patches)) {
-    step = static_cast<int>(std::ceil(step * std::sqrt(static_cast<double>(count(step)) / options.max_patches)));
+    step =
+        static_cast<int>(std::ceil(step * std::sqrt(static_cast<double>(count(step)) / options.max_patches)));
   }
   std::vector<std::pair<int, int>> corners;  // patch top-left (col, row)
   for (int r = 0; r + N <= ortho.height; r += step) {
@@ -207,10 +220,12 @@ GeolocationResult EvaluateGeolocation(const OrthoImage& ortho, const MapProjecti
       }
     }
     if (second > best - options.min_peak_margin) return;
-    double dx = at.x - S + ParabolaPeak(score.at<float>(at.y, at.x - 1), score.at<float>(at.y, at.x),
-                                        score.at<float>(at.y, at.x + 1));
-    double dy = at.y - S + ParabolaPeak(score.at<float>(at.y - 1, at.x), score.at<float>(at.y, at.x),
-                                        score.at<float>(at.y + 1, at.x));
+    double dx = at.x - S +
+                ParabolaPeak(score.at<float>(at.y, at.x - 1), score.at<float>(at.y, at.x),
+                             score.at<float>(at.y, at.x + 1));
+    double dy = at.y - S +
+                ParabolaPeak(score.at<float>(at.y - 1, at.x), score.at<float>(at.y, at.x),
+                             score.at<float>(at.y + 1, at.x));
     // Gauss-Newton on ortho = a T(p + d) + b: unknowns (a, b, a ddx, a ddy),
     // T and its gradient rendered at the current d (one cell of margin).
     bool converged = false;
@@ -275,9 +290,9 @@ GeolocationResult EvaluateGeolocation(const OrthoImage& ortho, const MapProjecti
   return result;
 }
 
-CoverageResult EvaluateCoverage(const OrthoImage& ortho, const MapProjection& projection, const sim::Scene& scene,
-                                const CameraModel& camera, const std::vector<Rigid3d>& truth_world_from_cam,
-                                int step_px) {
+CoverageResult EvaluateCoverage(const OrthoImage& ortho, const MapProjection& projection,
+                                const sim::Scene& scene, const CameraModel& camera,
+                                const std::vector<Rigid3d>& truth_world_from_cam, int step_px) {
   if (step_px < 1) throw OptionsError("EvaluateCoverage: step_px must be >= 1");
   if (std::string e = camera.Validate(); !e.empty()) throw OptionsError("EvaluateCoverage: camera: " + e);
   CoverageResult result;
@@ -292,8 +307,8 @@ CoverageResult EvaluateCoverage(const OrthoImage& ortho, const MapProjection& pr
   std::vector<char> ok(n, 0);
   internal::ParallelFor(static_cast<long>(n), 0, 1, [&](long i) {
     const Rigid3d& pose = truth_world_from_cam[i];
-    Box b{std::numeric_limits<double>::max(), std::numeric_limits<double>::max(),
-          std::numeric_limits<double>::lowest(), std::numeric_limits<double>::lowest(),
+    Box b{std::numeric_limits<double>::max(),           std::numeric_limits<double>::max(),
+          std::numeric_limits<double>::lowest(),        std::numeric_limits<double>::lowest(),
           pose.rotation.conjugate().toRotationMatrix(), pose.translation};
     bool all = true;
     for (int k = 0; k < 32 && all; ++k) {
@@ -301,10 +316,18 @@ CoverageResult EvaluateCoverage(const OrthoImage& ortho, const MapProjection& pr
       const double t = (k % 8) / 8.0, w = camera.width - 0.5, h = camera.height - 0.5;
       Eigen::Vector2d px;
       switch (side) {
-        case 0: px = {-0.5 + t * (w + 0.5), -0.5}; break;
-        case 1: px = {w, -0.5 + t * (h + 0.5)}; break;
-        case 2: px = {w - t * (w + 0.5), h}; break;
-        default: px = {-0.5, h - t * (h + 0.5)}; break;
+        case 0:
+          px = {-0.5 + t * (w + 0.5), -0.5};
+          break;
+        case 1:
+          px = {w, -0.5 + t * (h + 0.5)};
+          break;
+        case 2:
+          px = {w - t * (w + 0.5), h};
+          break;
+        default:
+          px = {-0.5, h - t * (h + 0.5)};
+          break;
       }
       const Eigen::Vector3d ray = pose.rotation * camera.Unproject(px);
       double tt;
@@ -322,7 +345,8 @@ CoverageResult EvaluateCoverage(const OrthoImage& ortho, const MapProjection& pr
     boxes[i] = b;
     ok[i] = 1;
   });
-  double x0 = std::numeric_limits<double>::max(), y0 = x0, x1 = std::numeric_limits<double>::lowest(), y1 = x1;
+  double x0 = std::numeric_limits<double>::max(), y0 = x0, x1 = std::numeric_limits<double>::lowest(),
+         y1 = x1;
   for (size_t i = 0; i < n; ++i) {
     if (!ok[i]) continue;
     x0 = std::min(x0, boxes[i].x0);
@@ -346,7 +370,8 @@ CoverageResult EvaluateCoverage(const OrthoImage& ortho, const MapProjection& pr
     const int i1 = std::min(sc, i0 + kBlockPx), j1 = std::min(sr, j0 + kBlockPx);
     const int c0 = c_begin + i0 * step_px, c1 = c_begin + (i1 - 1) * step_px;
     const int r0 = r_begin + j0 * step_px, r1 = r_begin + (j1 - 1) * step_px;
-    const Eigen::Vector3d mid = projection.MapToWorld({geo.CenterX(0.5 * (c0 + c1)), geo.CenterY(0.5 * (r0 + r1))}, 0);
+    const Eigen::Vector3d mid =
+        projection.MapToWorld({geo.CenterX(0.5 * (c0 + c1)), geo.CenterY(0.5 * (r0 + r1))}, 0);
     const TileWorldMap map(projection, geo, c0, r0, c1, r1, scene.GroundHeight(mid.x(), mid.y()));
     const double bx0 = geo.x_min_m + c0 * gsd, bx1 = geo.x_min_m + (c1 + 1) * gsd;
     const double by1 = geo.y_max_m - r0 * gsd, by0 = geo.y_max_m - (r1 + 1) * gsd;
@@ -391,7 +416,8 @@ CoverageResult EvaluateCoverage(const OrthoImage& ortho, const MapProjection& pr
   return result;
 }
 
-DtmErrorResult EvaluateDtm(const io::GeoTiffRaster& dtm, const MapProjection& projection, const sim::Scene& scene) {
+DtmErrorResult EvaluateDtm(const io::GeoTiffRaster& dtm, const MapProjection& projection,
+                           const sim::Scene& scene) {
   DtmErrorResult result;
   if (dtm.type != io::SampleType::kFloat32 || dtm.bands != 1) return result;
   std::vector<double> err(static_cast<size_t>(dtm.width) * dtm.height, kNan);
@@ -430,7 +456,8 @@ std::string SeamOptions::Validate() const {
   return "";
 }
 
-SeamResult EvaluateSeams(const OrthoImage& ortho, const std::vector<float>& truth_grey, const SeamOptions& options) {
+SeamResult EvaluateSeams(const OrthoImage& ortho, const std::vector<float>& truth_grey,
+                         const SeamOptions& options) {
   if (std::string e = options.Validate(); !e.empty()) throw OptionsError("SeamOptions: " + e);
   const size_t n = static_cast<size_t>(ortho.width) * ortho.height;
   if (ortho.source_frame.size() != n) throw OptionsError("EvaluateSeams: the ortho has no source map");
@@ -497,7 +524,8 @@ SeamResult EvaluateSeams(const OrthoImage& ortho, const std::vector<float>& trut
   return result;
 }
 
-AteResult EvaluateTrajectory(const TumTrajectory& estimate, const sim::Truth& truth, const LocalFrame& truth_frame) {
+AteResult EvaluateTrajectory(const TumTrajectory& estimate, const sim::Truth& truth,
+                             const LocalFrame& truth_frame) {
   AteResult result;
   // Estimate world -> truth world (identity when the origins agree).
   bool same = true;

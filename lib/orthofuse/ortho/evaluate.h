@@ -9,8 +9,8 @@
 //    refined to sub-pixel by Gauss-Newton on ortho = a truth(p + d) + b with
 //    the truth re-rendered at the current d each step (no interpolation bias:
 //    the truth is analytic), i.e. Lucas & Kanade, "An iterative image
-//    registration technique", IJCAI 1981, with a gain and offset. Patches without data, with too little texture (relative contrast),
-//    with one-dimensional texture (crop rows, road edges: small ratio of the
+//    registration technique", IJCAI 1981, with a gain and offset. Patches without data, with too little
+//    texture (relative contrast), with one-dimensional texture (crop rows, road edges: small ratio of the
 //    structure-tensor eigenvalues), a weak or ambiguous peak, or a peak on
 //    the border of the search window are skipped. The geolocation error of a
 //    patch is the ortho position of its content minus the true position.
@@ -49,22 +49,22 @@ namespace orthofuse {
 namespace ortho {
 
 struct GeolocationOptions {
-  int patch_px = 64;           // patch side, px
-  int step_px = 0;             // spacing of the patch centres, px; 0 = patch_px
-  int search_px = 8;           // largest shift searched, px
-  int max_patches = 600;       // the grid is thinned to at most this many patches
-  int refine_iterations = 6;   // Gauss-Newton steps of the sub-pixel refinement (stops at 0.002 px)
-  double min_ncc = 0.6;        // weaker correlation peaks are skipped
+  int patch_px = 64;              // patch side, px
+  int step_px = 0;                // spacing of the patch centres, px; 0 = patch_px
+  int search_px = 8;              // largest shift searched, px
+  int max_patches = 600;          // the grid is thinned to at most this many patches
+  int refine_iterations = 6;      // Gauss-Newton steps of the sub-pixel refinement (stops at 0.002 px)
+  double min_ncc = 0.6;           // weaker correlation peaks are skipped
   double min_peak_margin = 0.02;  // the best peak must beat any other local maximum by this much NCC
-  double min_contrast = 0.03;  // std / mean of the truth patch (linear grey)
-  double min_isotropy = 0.2;   // smaller / larger eigenvalue of the truth patch's structure tensor
+  double min_contrast = 0.03;     // std / mean of the truth patch (linear grey)
+  double min_isotropy = 0.2;      // smaller / larger eigenvalue of the truth patch's structure tensor
 
   // Empty if valid, else what is wrong (names the field).
   std::string Validate() const;
 };
 
 struct PatchOffset {
-  double col = 0, row = 0;          // patch centre in the ortho, px
+  double col = 0, row = 0;                     // patch centre in the ortho, px
   double error_east_m = 0, error_north_m = 0;  // ortho position of the content minus truth
   double ncc = 0;
 };
@@ -86,7 +86,7 @@ struct CoverageResult {
 };
 
 struct DtmErrorResult {
-  size_t cells = 0;              // valid DTM pixels over the truth terrain
+  size_t cells = 0;  // valid DTM pixels over the truth terrain
   double rms_m = 0, mean_m = 0, p95_abs_m = 0, max_abs_m = 0;
 };
 
@@ -102,18 +102,18 @@ struct SeamOptions {
 struct SeamStep {
   int frame_a = 0, frame_b = 0;  // a < b
   size_t crossings = 0;
-  double mean_step = 0;          // log(q_b / q_a), ~ relative brightness step
+  double mean_step = 0;  // log(q_b / q_a), ~ relative brightness step
 };
 
 struct SeamResult {
-  size_t crossings = 0;          // crossings measured (in reported seams)
-  double rms_step = 0;           // crossing-weighted RMS of the per-seam mean steps
-  double max_abs_step = 0;       // largest per-seam |mean step|
+  size_t crossings = 0;     // crossings measured (in reported seams)
+  double rms_step = 0;      // crossing-weighted RMS of the per-seam mean steps
+  double max_abs_step = 0;  // largest per-seam |mean step|
   std::vector<SeamStep> seams;
 };
 
 struct AteResult {
-  size_t matched = 0;            // poses matched to truth frames by time (within 1 ms)
+  size_t matched = 0;  // poses matched to truth frames by time (within 1 ms)
   double rms_m = 0, rms_horizontal_m = 0, rms_vertical_m = 0, max_m = 0;
   double rms_rotation_deg = 0;
 };
@@ -129,26 +129,30 @@ std::vector<float> OrthoLinearGrey(const OrthoImage& ortho);
 // The truth texture (linear grey albedo) on the ortho's grid, cells
 // [col0, col0 + cols) x [row0, row0 + rows) (they may extend past the ortho),
 // each sampled at its centre moved by (dcol, drow) pixels.
-std::vector<float> RenderTruthGrey(const OrthoImage& ortho, const MapProjection& projection, const sim::Scene& scene,
-                                   int col0, int row0, int cols, int rows, double dcol = 0, double drow = 0);
+std::vector<float> RenderTruthGrey(const OrthoImage& ortho, const MapProjection& projection,
+                                   const sim::Scene& scene, int col0, int row0, int cols, int rows,
+                                   double dcol = 0, double drow = 0);
 
 GeolocationResult EvaluateGeolocation(const OrthoImage& ortho, const MapProjection& projection,
                                       const sim::Scene& scene, const GeolocationOptions& options);
 
 // Footprint sampled every step_px ortho pixels over the union of the truth
 // cameras' footprints (which may extend past the ortho: uncovered there).
-CoverageResult EvaluateCoverage(const OrthoImage& ortho, const MapProjection& projection, const sim::Scene& scene,
-                                const CameraModel& camera, const std::vector<Rigid3d>& truth_world_from_cam,
-                                int step_px = 4);
+CoverageResult EvaluateCoverage(const OrthoImage& ortho, const MapProjection& projection,
+                                const sim::Scene& scene, const CameraModel& camera,
+                                const std::vector<Rigid3d>& truth_world_from_cam, int step_px = 4);
 
-DtmErrorResult EvaluateDtm(const io::GeoTiffRaster& dtm, const MapProjection& projection, const sim::Scene& scene);
+DtmErrorResult EvaluateDtm(const io::GeoTiffRaster& dtm, const MapProjection& projection,
+                           const sim::Scene& scene);
 
 // `truth_grey` is RenderTruthGrey over the whole ortho. Throws OptionsError
 // if the ortho has no source map or the sizes differ.
-SeamResult EvaluateSeams(const OrthoImage& ortho, const std::vector<float>& truth_grey, const SeamOptions& options);
+SeamResult EvaluateSeams(const OrthoImage& ortho, const std::vector<float>& truth_grey,
+                         const SeamOptions& options);
 
 // `truth_frame` is the truth world frame (ENU at the simulation origin).
-AteResult EvaluateTrajectory(const TumTrajectory& estimate, const sim::Truth& truth, const LocalFrame& truth_frame);
+AteResult EvaluateTrajectory(const TumTrajectory& estimate, const sim::Truth& truth,
+                             const LocalFrame& truth_frame);
 
 }  // namespace ortho
 }  // namespace orthofuse

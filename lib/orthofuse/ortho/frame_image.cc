@@ -6,9 +6,8 @@
 #include <cstring>
 #include <mutex>
 #include <new>
-#include <vector>
-
 #include <opencv2/imgcodecs.hpp>
+#include <vector>
 
 #include "orthofuse/ortho/opencv_frames.h"
 #include "orthofuse/util/error.h"
@@ -110,9 +109,9 @@ FrameSource FramesFromFlight(const CameraSensor& cam) {
     cv::imdecode(bytes, cv::IMREAD_COLOR, &m);  // decodes into the buffer when the size matches
     if (m.empty()) throw InputError(path, 0, "cannot decode the frame image");
     if (m.cols != width || m.rows != height) {
-      throw InputError(path, 0, "frame is " + std::to_string(m.cols) + "x" + std::to_string(m.rows) +
-                                    ", the camera model says " + std::to_string(width) + "x" +
-                                    std::to_string(height));
+      throw InputError(path, 0,
+                       "frame is " + std::to_string(m.cols) + "x" + std::to_string(m.rows) +
+                           ", the camera model says " + std::to_string(width) + "x" + std::to_string(height));
     }
     FrameImage f;
     f.width = width;
@@ -137,9 +136,9 @@ FrameSource FramesFromFlight(const CameraSensor& cam) {
     cv::Mat mask = cv::imread(cam.mask_path, cv::IMREAD_GRAYSCALE);
     if (mask.empty()) throw InputError(cam.mask_path, 0, "cannot decode the camera mask image");
     if (mask.cols != width || mask.rows != height) {
-      throw InputError(cam.mask_path, 0, "mask is " + std::to_string(mask.cols) + "x" + std::to_string(mask.rows) +
-                                             ", the camera is " + std::to_string(width) + "x" +
-                                             std::to_string(height));
+      throw InputError(cam.mask_path, 0,
+                       "mask is " + std::to_string(mask.cols) + "x" + std::to_string(mask.rows) +
+                           ", the camera is " + std::to_string(width) + "x" + std::to_string(height));
     }
     source.mask = FrameImageFromMat(mask);
   }

@@ -4,9 +4,8 @@
 #include <Eigen/Sparse>
 #include <algorithm>
 #include <cmath>
-#include <sstream>
-
 #include <opencv2/imgproc.hpp>
+#include <sstream>
 
 #include "orthofuse/ortho/opencv_frames.h"
 #include "orthofuse/ortho/parallel.h"
@@ -38,7 +37,8 @@ cv::Mat LinearLuminance(const FrameImage& f, double blur_sigma) {
       }
     }
   }
-  if (blur_sigma > 0) cv::GaussianBlur(out, out, cv::Size(0, 0), blur_sigma, blur_sigma, cv::BORDER_REPLICATE);
+  if (blur_sigma > 0)
+    cv::GaussianBlur(out, out, cv::Size(0, 0), blur_sigma, blur_sigma, cv::BORDER_REPLICATE);
   return out;
 }
 
@@ -55,13 +55,20 @@ float Bilinear(const cv::Mat& m, double x, double y) {
 
 std::string IlluminationOptions::Validate() const {
   std::ostringstream e;
-  if (vignetting_terms < 0 || vignetting_terms > 6) e << "vignetting_terms must be in [0, 6]";
-  else if (max_samples < 10 || max_samples > 10000000) e << "max_samples must be in [10, 1e7]";
-  else if (!(sample_spacing_m >= 0) || !std::isfinite(sample_spacing_m)) e << "sample_spacing_m must be >= 0";
-  else if (!(observation_sigma > 0) || !std::isfinite(observation_sigma)) e << "observation_sigma must be > 0";
-  else if (!(huber_threshold > 0) || !std::isfinite(huber_threshold)) e << "huber_threshold must be > 0";
-  else if (irls_iterations < 1 || irls_iterations > 50) e << "irls_iterations must be in [1, 50]";
-  else if (!(gain_prior_sigma > 0) || !std::isfinite(gain_prior_sigma)) e << "gain_prior_sigma must be > 0";
+  if (vignetting_terms < 0 || vignetting_terms > 6)
+    e << "vignetting_terms must be in [0, 6]";
+  else if (max_samples < 10 || max_samples > 10000000)
+    e << "max_samples must be in [10, 1e7]";
+  else if (!(sample_spacing_m >= 0) || !std::isfinite(sample_spacing_m))
+    e << "sample_spacing_m must be >= 0";
+  else if (!(observation_sigma > 0) || !std::isfinite(observation_sigma))
+    e << "observation_sigma must be > 0";
+  else if (!(huber_threshold > 0) || !std::isfinite(huber_threshold))
+    e << "huber_threshold must be > 0";
+  else if (irls_iterations < 1 || irls_iterations > 50)
+    e << "irls_iterations must be in [1, 50]";
+  else if (!(gain_prior_sigma > 0) || !std::isfinite(gain_prior_sigma))
+    e << "gain_prior_sigma must be > 0";
   else if (!(min_level >= 0 && min_level < max_level && max_level <= 255)) {
     e << "min_level / max_level must satisfy 0 <= min_level < max_level <= 255";
   } else if (!(blur_sigma_px >= 0 && blur_sigma_px <= 10)) {
@@ -232,8 +239,10 @@ IlluminationModel SolveIllumination(const std::vector<IlluminationFrame>& frames
       }
       const Eigen::MatrixXd h = d.transpose() * w.asDiagonal() * d;
       const Eigen::VectorXd g = d.transpose() * w.cwiseProduct(t);
-      auto global = [&](uint32_t local) { return local < m ? static_cast<int>(obs[b + local].frame)
-                                                           : static_cast<int>(n) + static_cast<int>(local - m); };
+      auto global = [&](uint32_t local) {
+        return local < m ? static_cast<int>(obs[b + local].frame)
+                         : static_cast<int>(n) + static_cast<int>(local - m);
+      };
       for (uint32_t a = 0; a < m + K; ++a) {
         rhs(global(a)) += g(a);
         for (uint32_t c = 0; c < m + K; ++c) triplets.emplace_back(global(a), global(c), h(a, c));
@@ -241,7 +250,8 @@ IlluminationModel SolveIllumination(const std::vector<IlluminationFrame>& frames
     }
     if (it == 0) rms_before = std::sqrt(sum_t2 / std::max(sum_w, 1e-12));
     const double gain_prior = 1.0 / (options.gain_prior_sigma * options.gain_prior_sigma);
-    for (size_t i = 0; i < n; ++i) triplets.emplace_back(static_cast<int>(i), static_cast<int>(i), gain_prior);
+    for (size_t i = 0; i < n; ++i)
+      triplets.emplace_back(static_cast<int>(i), static_cast<int>(i), gain_prior);
     for (int k = 0; k < K; ++k) triplets.emplace_back(static_cast<int>(n) + k, static_cast<int>(n) + k, 1e-2);
     Eigen::SparseMatrix<double> hmat(dim, dim);
     hmat.setFromTriplets(triplets.begin(), triplets.end());

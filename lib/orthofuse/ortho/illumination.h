@@ -41,17 +41,17 @@ namespace orthofuse {
 namespace ortho {
 
 struct IlluminationOptions {
-  bool enabled = true;                // false: every gain 1 and no vignetting correction
-  int vignetting_terms = 3;           // K, terms c_k r^(2k) of log V; 0 = do not model vignetting
-  int max_samples = 20000;            // ground samples (each seen by several frames)
-  double sample_spacing_m = 0.0;      // ground spacing of the samples, m; 0 = from max_samples and the area
-  double observation_sigma = 0.03;    // expected scatter of one log-intensity observation (~3 %)
-  double huber_threshold = 2.0;       // Huber loss threshold, in observation sigmas
-  int irls_iterations = 4;            // reweighting passes (>= 1)
-  double gain_prior_sigma = 0.5;      // prior of each log gain around 0 (keeps unconstrained frames at 1)
-  double min_level = 4.0;             // 8-bit levels; darker samples (noise, shadows) are not used
-  double max_level = 250.0;           // 8-bit levels; brighter samples (clipping) are not used
-  double blur_sigma_px = 1.0;         // Gaussian blur of the reduced frames, reduced pixels
+  bool enabled = true;              // false: every gain 1 and no vignetting correction
+  int vignetting_terms = 3;         // K, terms c_k r^(2k) of log V; 0 = do not model vignetting
+  int max_samples = 20000;          // ground samples (each seen by several frames)
+  double sample_spacing_m = 0.0;    // ground spacing of the samples, m; 0 = from max_samples and the area
+  double observation_sigma = 0.03;  // expected scatter of one log-intensity observation (~3 %)
+  double huber_threshold = 2.0;     // Huber loss threshold, in observation sigmas
+  int irls_iterations = 4;          // reweighting passes (>= 1)
+  double gain_prior_sigma = 0.5;    // prior of each log gain around 0 (keeps unconstrained frames at 1)
+  double min_level = 4.0;           // 8-bit levels; darker samples (noise, shadows) are not used
+  double max_level = 250.0;         // 8-bit levels; brighter samples (clipping) are not used
+  double blur_sigma_px = 1.0;       // Gaussian blur of the reduced frames, reduced pixels
 
   // Empty if valid, else what is wrong (names the field).
   std::string Validate() const;
@@ -62,10 +62,10 @@ struct IlluminationModel {
   std::vector<double> gain;        // g_i per frame (1 = the flight's mean exposure)
   std::vector<double> vignetting;  // c_1..c_K (empty: V = 1)
   // What the solve saw.
-  size_t samples = 0;              // ground samples seen by >= 2 frames
-  size_t observations = 0;         // (sample, frame) pairs in those
-  double rms_log_before = 0;       // RMS of the centred log intensities with g = 1, V = 1
-  double rms_log_after = 0;        // RMS of the residuals of the solution
+  size_t samples = 0;         // ground samples seen by >= 2 frames
+  size_t observations = 0;    // (sample, frame) pairs in those
+  double rms_log_before = 0;  // RMS of the centred log intensities with g = 1, V = 1
+  double rms_log_after = 0;   // RMS of the residuals of the solution
 
   // V(r) for r^2 = x^2 + y^2 of the undistorted normalised coordinates.
   double Vignetting(double r2) const;
@@ -77,9 +77,9 @@ struct IlluminationModel {
 
 // One frame as the solve sees it.
 struct IlluminationFrame {
-  bool usable = false;       // false: frame not registered / not loaded (gain stays 1)
+  bool usable = false;  // false: frame not registered / not loaded (gain stays 1)
   Rigid3d world_from_cam;
-  FrameImage reduced;        // reduced-size frame (BGR or grey), any size with the camera's aspect
+  FrameImage reduced;  // reduced-size frame (BGR or grey), any size with the camera's aspect
   double x_min_m = 0, y_min_m = 0, x_max_m = 0, y_max_m = 0;  // world footprint bounding box
 };
 
@@ -93,8 +93,8 @@ IlluminationModel SolveIllumination(const std::vector<IlluminationFrame>& frames
 // sRGB transfer curve (IEC 61966-2-1): 8-bit code -> linear [0, 1], and a
 // fast linear [0, 1] -> 8-bit code (table of 65536 entries, exact rounding
 // of the curve to 1/65535 in linear).
-const float* SrgbToLinearTable();      // 256 entries
-const uint8_t* LinearToSrgb8Table();   // 65536 entries: code of linear i / 65535
+const float* SrgbToLinearTable();     // 256 entries
+const uint8_t* LinearToSrgb8Table();  // 65536 entries: code of linear i / 65535
 inline uint8_t LinearToSrgb8(float linear) {
   if (!(linear > 0.0f)) return 0;  // also NaN
   if (linear >= 1.0f) return 255;

@@ -54,8 +54,8 @@ MapProjection::MapProjection(const LocalFrame& frame, int epsg) : frame_(frame) 
     try {
       WorldToMap(Eigen::Vector3d::Zero());
     } catch (const std::exception& e) {
-      throw OptionsError("epsg " + std::to_string(epsg) + " (" + name_ + ") cannot map the flight origin: " +
-                         e.what());
+      throw OptionsError("epsg " + std::to_string(epsg) + " (" + name_ +
+                         ") cannot map the flight origin: " + e.what());
     }
     return;
   }

@@ -3,7 +3,6 @@
 #pragma once
 
 #include <memory>
-
 #include <opencv2/core.hpp>
 
 #include "orthofuse/ortho/frame_image.h"

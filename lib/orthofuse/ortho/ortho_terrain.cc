@@ -29,7 +29,8 @@ double MedianOf(std::vector<double>* v) {
 std::vector<double> Gaussian(const std::vector<double>& in, int cols, int rows, double sigma_cells) {
   const int radius = std::max(1, static_cast<int>(std::ceil(3.0 * sigma_cells)));
   std::vector<double> k(2 * radius + 1);
-  for (int i = -radius; i <= radius; ++i) k[i + radius] = std::exp(-0.5 * i * i / (sigma_cells * sigma_cells));
+  for (int i = -radius; i <= radius; ++i)
+    k[i + radius] = std::exp(-0.5 * i * i / (sigma_cells * sigma_cells));
   std::vector<double> tmp(in.size(), 0.0), out(in.size(), 0.0);
 #pragma omp parallel for schedule(static)
   for (int r = 0; r < rows; ++r) {
@@ -58,26 +59,33 @@ std::vector<double> Gaussian(const std::vector<double>& in, int cols, int rows, 
 
 std::string TerrainFusionOptions::Validate() const {
   std::ostringstream e;
-  if (!(cell_m >= 0) || !std::isfinite(cell_m)) e << "cell_m must be >= 0 (0 = the DTM's cell)";
-  else if (!(max_residual_m > 0) || !std::isfinite(max_residual_m)) e << "max_residual_m must be > 0";
-  else if (min_points_per_cell < 1) e << "min_points_per_cell must be >= 1";
-  else if (!(smoothing_sigma_m > 0) || !std::isfinite(smoothing_sigma_m)) e << "smoothing_sigma_m must be > 0";
-  else if (!(prior_weight > 0) || !std::isfinite(prior_weight)) e << "prior_weight must be > 0";
+  if (!(cell_m >= 0) || !std::isfinite(cell_m))
+    e << "cell_m must be >= 0 (0 = the DTM's cell)";
+  else if (!(max_residual_m > 0) || !std::isfinite(max_residual_m))
+    e << "max_residual_m must be > 0";
+  else if (min_points_per_cell < 1)
+    e << "min_points_per_cell must be >= 1";
+  else if (!(smoothing_sigma_m > 0) || !std::isfinite(smoothing_sigma_m))
+    e << "smoothing_sigma_m must be > 0";
+  else if (!(prior_weight > 0) || !std::isfinite(prior_weight))
+    e << "prior_weight must be > 0";
   return e.str();
 }
 
-terrain::Terrain FuseTerrainWithPoints(const terrain::Terrain& dtm, const std::vector<Eigen::Vector3d>& points_in_world,
+terrain::Terrain FuseTerrainWithPoints(const terrain::Terrain& dtm,
+                                       const std::vector<Eigen::Vector3d>& points_in_world,
                                        const TerrainFusionOptions& options, TerrainFusionReport* report_out) {
   if (std::string e = options.Validate(); !e.empty()) throw OptionsError("TerrainFusionOptions: " + e);
   if (dtm.empty() || dtm.NumValidCells() == 0) throw OptionsError("FuseTerrainWithPoints: empty DTM");
   TerrainFusionReport report;
   report.points_in = points_in_world.size();
-  const terrain::GridGeometry g = options.cell_m > 0
-                                      ? terrain::GridGeometry::Covering(dtm.geometry().Extent(), options.cell_m)
-                                      : dtm.geometry();
+  const terrain::GridGeometry g =
+      options.cell_m > 0 ? terrain::GridGeometry::Covering(dtm.geometry().Extent(), options.cell_m)
+                         : dtm.geometry();
   std::vector<float> base(g.NumCells());
   for (int r = 0; r < g.rows; ++r) {
-    for (int c = 0; c < g.cols; ++c) base[g.Index(c, r)] = static_cast<float>(dtm.Height(g.CellX(c), g.CellY(r)));
+    for (int c = 0; c < g.cols; ++c)
+      base[g.Index(c, r)] = static_cast<float>(dtm.Height(g.CellX(c), g.CellY(r)));
   }
 
   // Residuals, global offset, gate.
@@ -124,8 +132,9 @@ terrain::Terrain FuseTerrainWithPoints(const terrain::Terrain& dtm, const std::v
   const std::vector<double> gw = Gaussian(w, g.cols, g.rows, sigma_cells);
   std::vector<float> fused(g.NumCells());
   for (size_t j = 0; j < g.NumCells(); ++j) {
-    fused[j] = std::isnan(base[j]) ? base[j]
-                                   : static_cast<float>(base[j] + m0 + gwc[j] / (gw[j] + options.prior_weight));
+    fused[j] = std::isnan(base[j])
+                   ? base[j]
+                   : static_cast<float>(base[j] + m0 + gwc[j] / (gw[j] + options.prior_weight));
   }
   terrain::Terrain out(g, std::move(fused));
 
@@ -156,7 +165,8 @@ terrain::Terrain TerrainFromDtmGeoTiff(const std::string& path, const LocalFrame
   } catch (const OptionsError& e) {
     throw InputError(path, 0, std::string("unsupported CRS: ") + e.what());
   }
-  if (!(cell_m >= 0) || !std::isfinite(cell_m)) throw OptionsError("TerrainFromDtmGeoTiff: cell_m must be >= 0");
+  if (!(cell_m >= 0) || !std::isfinite(cell_m))
+    throw OptionsError("TerrainFromDtmGeoTiff: cell_m must be >= 0");
   const double cell = cell_m > 0 ? cell_m : r.geo.pixel_size_m;
   // World bounds of the raster (its outline, mapped).
   terrain::Bounds2d b{std::numeric_limits<double>::max(), std::numeric_limits<double>::max(),
@@ -165,8 +175,9 @@ terrain::Terrain TerrainFromDtmGeoTiff(const std::string& path, const LocalFrame
   const double n1 = r.geo.y_max_m, n0 = r.geo.y_max_m - r.height * r.geo.pixel_size_m;
   for (int k = 0; k <= 8; ++k) {
     const double f = k / 8.0;
-    for (const Eigen::Vector2d& en : {Eigen::Vector2d(e0 + f * (e1 - e0), n0), Eigen::Vector2d(e0 + f * (e1 - e0), n1),
-                                      Eigen::Vector2d(e0, n0 + f * (n1 - n0)), Eigen::Vector2d(e1, n0 + f * (n1 - n0))}) {
+    for (const Eigen::Vector2d& en :
+         {Eigen::Vector2d(e0 + f * (e1 - e0), n0), Eigen::Vector2d(e0 + f * (e1 - e0), n1),
+          Eigen::Vector2d(e0, n0 + f * (n1 - n0)), Eigen::Vector2d(e1, n0 + f * (n1 - n0))}) {
       const Eigen::Vector3d p = proj->MapToWorld(en, 0.0);
       b.x_min_m = std::min(b.x_min_m, p.x());
       b.y_min_m = std::min(b.y_min_m, p.y());
@@ -218,8 +229,8 @@ terrain::Terrain RadarTerrainFromCameraPoses(const Flight& flight, const std::ve
                                              terrain::RadarTerrainReport* report) {
   if (!flight.radar) throw OptionsError("RadarTerrainFromCameraPoses: the flight has no radar0");
   if (world_from_cam.size() != flight.cam.frames.size()) {
-    throw OptionsError("RadarTerrainFromCameraPoses: " + std::to_string(world_from_cam.size()) + " poses for " +
-                       std::to_string(flight.cam.frames.size()) + " frames");
+    throw OptionsError("RadarTerrainFromCameraPoses: " + std::to_string(world_from_cam.size()) +
+                       " poses for " + std::to_string(flight.cam.frames.size()) + " frames");
   }
   const Rigid3d cam_from_body = flight.cam.body_from_cam.Inverse();
   std::vector<std::pair<int64_t, Rigid3d>> body;  // (t_ns, world_from_body), time order
@@ -236,7 +247,8 @@ terrain::Terrain RadarTerrainFromCameraPoses(const Flight& flight, const std::ve
   radar.points.clear();
   radar.scans.clear();
   for (const RadarScan& s : in.scans) {
-    auto it = std::upper_bound(body.begin(), body.end(), s.t_ns, [](int64_t t, const auto& b) { return t < b.first; });
+    auto it = std::upper_bound(body.begin(), body.end(), s.t_ns,
+                               [](int64_t t, const auto& b) { return t < b.first; });
     if (it == body.begin() || it == body.end()) continue;
     const auto& a = *(it - 1);
     if (it->first - a.first > max_gap_ns) continue;
@@ -252,7 +264,8 @@ terrain::Terrain RadarTerrainFromCameraPoses(const Flight& flight, const std::ve
                        " radar scans lie between frames with poses (need 10)");
   }
   auto pose_at = [&body](int64_t t) {
-    auto it = std::upper_bound(body.begin(), body.end(), t, [](int64_t tt, const auto& b) { return tt < b.first; });
+    auto it =
+        std::upper_bound(body.begin(), body.end(), t, [](int64_t tt, const auto& b) { return tt < b.first; });
     if (it == body.begin()) return body.front().second;
     if (it == body.end()) return body.back().second;
     const auto& a = *(it - 1);

@@ -42,8 +42,9 @@ namespace orthofuse {
 namespace ortho {
 
 struct TerrainFusionOptions {
-  double cell_m = 0.0;             // output grid cell, m; 0 = the DTM's cell
-  double max_residual_m = 1.5;     // points farther than this from the DTM (after the global offset) are off-ground
+  double cell_m = 0.0;  // output grid cell, m; 0 = the DTM's cell
+  double max_residual_m =
+      1.5;  // points farther than this from the DTM (after the global offset) are off-ground
   int min_points_per_cell = 1;     // cells with fewer kept points give no correction
   double smoothing_sigma_m = 1.5;  // Gaussian of the correction field, m
   double prior_weight = 1.0;       // w0, in points: how fast the correction fades where points are sparse
@@ -53,11 +54,11 @@ struct TerrainFusionOptions {
 };
 
 struct TerrainFusionReport {
-  size_t points_in = 0;       // points given
-  size_t points_on_dtm = 0;   // with a DTM height under them
-  size_t points_kept = 0;     // within max_residual_m of the global offset
+  size_t points_in = 0;      // points given
+  size_t points_on_dtm = 0;  // with a DTM height under them
+  size_t points_kept = 0;    // within max_residual_m of the global offset
   size_t cells_with_points = 0;
-  double global_offset_m = 0; // m0: median point height minus DTM height
+  double global_offset_m = 0;        // m0: median point height minus DTM height
   double rms_residual_before_m = 0;  // kept points vs the DTM
   double rms_residual_after_m = 0;   // kept points vs the fused terrain
 };
@@ -65,8 +66,10 @@ struct TerrainFusionReport {
 // DTM + correction from the points (world frame). Throws OptionsError on bad
 // options or an empty DTM. With no usable point the DTM is returned
 // (resampled to cell_m).
-terrain::Terrain FuseTerrainWithPoints(const terrain::Terrain& dtm, const std::vector<Eigen::Vector3d>& points_in_world,
-                                       const TerrainFusionOptions& options, TerrainFusionReport* report = nullptr);
+terrain::Terrain FuseTerrainWithPoints(const terrain::Terrain& dtm,
+                                       const std::vector<Eigen::Vector3d>& points_in_world,
+                                       const TerrainFusionOptions& options,
+                                       TerrainFusionReport* report = nullptr);
 
 // A DTM GeoTIFF (float32, projected CRS, WGS84 ellipsoidal heights, as
 // terrain::WriteDtmGeoTiff writes) as a world-frame Terrain of `frame` with
@@ -82,7 +85,8 @@ terrain::Terrain TerrainFromDtmGeoTiff(const std::string& path, const LocalFrame
 // whose pose is not finite are left out. Throws OptionsError if the flight
 // has no radar or too few scans lie between frames.
 terrain::Terrain RadarTerrainFromCameraPoses(const Flight& flight, const std::vector<Rigid3d>& world_from_cam,
-                                             const terrain::RadarTerrainOptions& options, double max_gap_s = 3.0,
+                                             const terrain::RadarTerrainOptions& options,
+                                             double max_gap_s = 3.0,
                                              terrain::RadarTerrainReport* report = nullptr);
 
 }  // namespace ortho

@@ -4,7 +4,6 @@
 #include <sys/mman.h>
 
 #include <Eigen/Eigenvalues>
-
 #include <algorithm>
 #include <atomic>
 #include <cmath>
@@ -14,10 +13,9 @@
 #include <mutex>
 #include <new>
 #include <numeric>
+#include <opencv2/imgproc.hpp>
 #include <sstream>
 #include <unordered_map>
-
-#include <opencv2/imgproc.hpp>
 
 #include "orthofuse/ortho/frame_cache.h"
 #include "orthofuse/ortho/map_projection.h"
@@ -36,10 +34,10 @@ double CpuSeconds() { return static_cast<double>(std::clock()) / CLOCKS_PER_SEC;
 constexpr double kNan = std::numeric_limits<double>::quiet_NaN();
 constexpr int kBorderRaysPerEdge = 32;
 constexpr double kHullMarginPx = 4;  // footprint hulls are widened by this (output px) before the exact test
-constexpr int kGsdGrid = 5;       // pixels per axis sampled for the pixel footprint
-constexpr double kGsdStepPx = 4;  // finite-difference step for the pixel footprint, px
+constexpr int kGsdGrid = 5;          // pixels per axis sampled for the pixel footprint
+constexpr double kGsdStepPx = 4;     // finite-difference step for the pixel footprint, px
 constexpr int kVignetteLut = 1024;
-constexpr int kBlockPx = 8;      // cells per side of the blocks tried for the single-frame fast path
+constexpr int kBlockPx = 8;  // cells per side of the blocks tried for the single-frame fast path
 
 bool FinitePose(const Rigid3d& p) {
   return p.translation.allFinite() && p.rotation.coeffs().allFinite() &&
@@ -100,8 +98,8 @@ std::vector<Eigen::Vector2d> ConvexHull(std::vector<Eigen::Vector2d> p) {
 // rows [r - m, r + m], widened by m (lo > hi: none). The extreme columns of
 // a convex polygon in a band lie on its edges, so walking each edge over the
 // rows it spans is exact and O(vertices + rows).
-void TileRowIntervals(const std::vector<Eigen::Vector2d>& poly, int row0, int row1, double m, std::vector<double>* lo,
-                      std::vector<double>* hi) {
+void TileRowIntervals(const std::vector<Eigen::Vector2d>& poly, int row0, int row1, double m,
+                      std::vector<double>* lo, std::vector<double>* hi) {
   lo->assign(row1 - row0, std::numeric_limits<double>::max());
   hi->assign(row1 - row0, std::numeric_limits<double>::lowest());
   const size_t n = poly.size();
@@ -143,7 +141,8 @@ class TerrainSampler {
       const double fx = u - c, fy = v - r;
       const float* p = h_ + static_cast<size_t>(r) * g_.cols + c;
       const float a = p[0], b = p[1], cc = p[g_.cols], d = p[g_.cols + 1];
-      if (!std::isnan(a + b + cc + d)) return (1 - fy) * ((1 - fx) * a + fx * b) + fy * ((1 - fx) * cc + fx * d);
+      if (!std::isnan(a + b + cc + d))
+        return (1 - fy) * ((1 - fx) * a + fx * b) + fy * ((1 - fx) * cc + fx * d);
     }
     return t_.Height(x, y);
   }
@@ -206,10 +205,18 @@ FrameGeometry ComputeFrameGeometry(const CameraModel& camera, const Rigid3d& wor
     const double w = camera.width - 1.0, h = camera.height - 1.0;
     Eigen::Vector2d px;
     switch (side) {
-      case 0: px = {t * w, 0}; break;
-      case 1: px = {w, t * h}; break;
-      case 2: px = {w - t * w, h}; break;
-      default: px = {0, h - t * h}; break;
+      case 0:
+        px = {t * w, 0};
+        break;
+      case 1:
+        px = {w, t * h};
+        break;
+      case 2:
+        px = {w - t * w, h};
+        break;
+      default:
+        px = {0, h - t * h};
+        break;
     }
     Eigen::Vector3d ray = world_from_cam.rotation * camera.Unproject(px);
     const double horiz = std::hypot(ray.x(), ray.y());
@@ -347,7 +354,7 @@ std::vector<int> OrderTiles(const std::vector<Tile>& tiles, const std::vector<Fr
 // A candidate frame of a tile, flattened for the per-cell loop.
 struct Candidate {
   int frame = 0;
-  double r[9];                 // cam_from_world rotation, row-major
+  double r[9];  // cam_from_world rotation, row-major
   double cx = 0, cy = 0, cz = 0;
   const uint8_t* pixels = nullptr;
   size_t stride = 0;
@@ -378,7 +385,8 @@ class Resampler {
     vig_scale_ = (kVignetteLut - 1) / r2_limit_;
     inv_vignetting_.resize(kVignetteLut + 1);
     for (int i = 0; i <= kVignetteLut; ++i) {
-      inv_vignetting_[i] = static_cast<float>(1.0 / light.Vignetting(std::min(i, kVignetteLut - 1) / vig_scale_));
+      inv_vignetting_[i] =
+          static_cast<float>(1.0 / light.Vignetting(std::min(i, kVignetteLut - 1) / vig_scale_));
     }
     // Linear value of a fractional sRGB code (1/16 level steps).
     for (int i = 0; i <= 255 * 16; ++i) {
@@ -476,17 +484,28 @@ template struct ZeroPageAllocator<uint8_t>;
 
 std::string OrthoOptions::Validate() const {
   std::ostringstream e;
-  if (!(gsd_m >= 0) || !std::isfinite(gsd_m) || gsd_m > 100) e << "gsd_m must be in [0, 100] m (0 = auto)";
-  else if (epsg < 0 || epsg > 32767) e << "epsg must be 0 (UTM of the origin) or an EPSG code";
-  else if (tile_px < 16 || tile_px > 8192) e << "tile_px must be in [16, 8192]";
-  else if (!(feather_px >= 0 && feather_px <= 1000)) e << "feather_px must be in [0, 1000] px";
-  else if (!(min_view_cos > 0 && min_view_cos <= 1)) e << "min_view_cos must be in (0, 1]";
-  else if (image_margin_px < 0 || image_margin_px > 1000) e << "image_margin_px must be in [0, 1000] px";
-  else if (max_cached_frames < 1 || max_cached_frames > 100000) e << "max_cached_frames must be in [1, 100000]";
-  else if (threads < 0 || threads > 1024) e << "threads must be in [0, 1024] (0 = all)";
-  else if (max_output_pixels < 1) e << "max_output_pixels must be positive";
-  else if (std::string t = tiff.Validate(); !t.empty()) e << "tiff: " << t;
-  else if (std::string i = illumination.Validate(); !i.empty()) e << "illumination: " << i;
+  if (!(gsd_m >= 0) || !std::isfinite(gsd_m) || gsd_m > 100)
+    e << "gsd_m must be in [0, 100] m (0 = auto)";
+  else if (epsg < 0 || epsg > 32767)
+    e << "epsg must be 0 (UTM of the origin) or an EPSG code";
+  else if (tile_px < 16 || tile_px > 8192)
+    e << "tile_px must be in [16, 8192]";
+  else if (!(feather_px >= 0 && feather_px <= 1000))
+    e << "feather_px must be in [0, 1000] px";
+  else if (!(min_view_cos > 0 && min_view_cos <= 1))
+    e << "min_view_cos must be in (0, 1]";
+  else if (image_margin_px < 0 || image_margin_px > 1000)
+    e << "image_margin_px must be in [0, 1000] px";
+  else if (max_cached_frames < 1 || max_cached_frames > 100000)
+    e << "max_cached_frames must be in [1, 100000]";
+  else if (threads < 0 || threads > 1024)
+    e << "threads must be in [0, 1024] (0 = all)";
+  else if (max_output_pixels < 1)
+    e << "max_output_pixels must be positive";
+  else if (std::string t = tiff.Validate(); !t.empty())
+    e << "tiff: " << t;
+  else if (std::string i = illumination.Validate(); !i.empty())
+    e << "illumination: " << i;
   return e.str();
 }
 
@@ -499,16 +518,18 @@ std::string OrthoReport::Summary() const {
   s.precision(3);
   s << "  frames: " << frames_in << " in, " << frames_skipped << " skipped, " << frames_used << " used, "
     << frame_loads << " loads, " << frames_blurred << " pre-blurred\n";
-  s << "  tiles: " << tiles_processed << " of " << tiles << "; coverage " << 100.0 * coverage << " % of the grid, "
-    << (cells_covered ? 100.0 * cells_fast_path / cells_covered : 0.0) << " % of the cells by single-frame blocks\n";
+  s << "  tiles: " << tiles_processed << " of " << tiles << "; coverage " << 100.0 * coverage
+    << " % of the grid, " << (cells_covered ? 100.0 * cells_fast_path / cells_covered : 0.0)
+    << " % of the cells by single-frame blocks\n";
   s << "  illumination: " << illumination.samples << " samples, " << illumination.observations
-    << " observations, log-intensity rms " << illumination.rms_log_before << " -> " << illumination.rms_log_after;
+    << " observations, log-intensity rms " << illumination.rms_log_before << " -> "
+    << illumination.rms_log_after;
   if (!illumination.vignetting.empty()) {
     s << ", vignetting at the corner-ish r=0.7: " << illumination.Vignetting(0.49);
   }
-  s << "\n  wall (cpu) s: geometry " << geometry_s << " (" << geometry_cpu_s << "), illumination " << illumination_s
-    << " (" << illumination_cpu_s << "), tiles " << tiles_s << " (" << tiles_cpu_s << "), write " << write_s << " ("
-    << write_cpu_s << "), total " << total_s << " (" << total_cpu_s << ")";
+  s << "\n  wall (cpu) s: geometry " << geometry_s << " (" << geometry_cpu_s << "), illumination "
+    << illumination_s << " (" << illumination_cpu_s << "), tiles " << tiles_s << " (" << tiles_cpu_s
+    << "), write " << write_s << " (" << write_cpu_s << "), total " << total_s << " (" << total_cpu_s << ")";
   return s.str();
 }
 
@@ -536,7 +557,8 @@ OrthoImage ComputeOrthophoto(const FrameSource& frames, const CameraModel& camer
   };
   if (std::string e = options.Validate(); !e.empty()) throw OptionsError("OrthoOptions: " + e);
   if (std::string e = camera.Validate(); !e.empty()) throw OptionsError("ComputeOrthophoto: camera: " + e);
-  if (camera.width < 2 || camera.height < 2) throw OptionsError("ComputeOrthophoto: camera smaller than 2x2 px");
+  if (camera.width < 2 || camera.height < 2)
+    throw OptionsError("ComputeOrthophoto: camera smaller than 2x2 px");
   if (!frames.load) throw OptionsError("ComputeOrthophoto: the frame source has no loader");
   if (world_from_cam.size() != frames.num_frames) {
     throw OptionsError("ComputeOrthophoto: " + std::to_string(world_from_cam.size()) + " poses for " +
@@ -569,13 +591,15 @@ OrthoImage ComputeOrthophoto(const FrameSource& frames, const CameraModel& camer
     }
     footprints.insert(footprints.end(), g.footprint_samples.begin(), g.footprint_samples.end());
   }
-  if (report.frames_skipped == n) throw OptionsError("ComputeOrthophoto: no frame has a usable pose over the terrain");
+  if (report.frames_skipped == n)
+    throw OptionsError("ComputeOrthophoto: no frame has a usable pose over the terrain");
 
   // 2. Output grid.
   double gsd = options.gsd_m;
   if (gsd <= 0) {
     gsd = Median(footprints);
-    if (!std::isfinite(gsd)) throw OptionsError("ComputeOrthophoto: no frame ray hits the terrain (GSD unknown)");
+    if (!std::isfinite(gsd))
+      throw OptionsError("ComputeOrthophoto: no frame ray hits the terrain (GSD unknown)");
     gsd = std::max(1e-4, std::round(gsd * 1e4) * 1e-4);  // 0.1 mm steps
   }
   double x_min = std::numeric_limits<double>::max(), y_min = x_min;
@@ -611,13 +635,15 @@ OrthoImage ComputeOrthophoto(const FrameSource& frames, const CameraModel& camer
     x_max = std::min(x_max, tx_max);
     y_max = std::min(y_max, ty_max);
   }
-  if (!(x_min < x_max && y_min < y_max)) throw OptionsError("ComputeOrthophoto: the frames do not see the terrain");
+  if (!(x_min < x_max && y_min < y_max))
+    throw OptionsError("ComputeOrthophoto: the frames do not see the terrain");
   io::GeoTransform geo;
   geo.epsg = proj.epsg();
   geo.pixel_size_m = gsd;
   geo.x_min_m = std::floor(x_min / gsd) * gsd;
   geo.y_max_m = std::ceil(y_max / gsd) * gsd;
-  const double cols_d = std::ceil((x_max - geo.x_min_m) / gsd), rows_d = std::ceil((geo.y_max_m - y_min) / gsd);
+  const double cols_d = std::ceil((x_max - geo.x_min_m) / gsd),
+               rows_d = std::ceil((geo.y_max_m - y_min) / gsd);
   if (cols_d * rows_d > static_cast<double>(options.max_output_pixels)) {
     std::ostringstream e;
     e << "ComputeOrthophoto: a " << cols_d << " x " << rows_d << " px grid at GSD " << gsd
@@ -655,7 +681,8 @@ OrthoImage ComputeOrthophoto(const FrameSource& frames, const CameraModel& camer
     std::vector<double> lo, hi;
     for (size_t i = 0; i < n; ++i) {
       const FrameGeometry& g = geometry[i];
-      if (!g.usable || g.map_x_max < tx0 || g.map_x_min > tx1 || g.map_y_max < ty0 || g.map_y_min > ty1) continue;
+      if (!g.usable || g.map_x_max < tx0 || g.map_x_min > tx1 || g.map_y_max < ty0 || g.map_y_min > ty1)
+        continue;
       TileRowIntervals(g.hull_px, t.row0, t.row1, kHullMarginPx, &lo, &hi);
       bool touches = false;
       for (size_t r = 0; r < lo.size() && !touches; ++r) touches = lo[r] <= t.col1 - 1 && hi[r] >= t.col0;
@@ -677,25 +704,23 @@ OrthoImage ComputeOrthophoto(const FrameSource& frames, const CameraModel& camer
     std::vector<IlluminationFrame> reduced(n);
     internal::ParallelFor(static_cast<long>(n), threads, 1, [&](long i) {
       if (!touched[i]) return;
-      {
-        IlluminationFrame& f = reduced[i];
-        FrameImage img = frames.load_reduced ? frames.load_reduced(i) : FrameImage();
-        if (img.empty()) {
-          const FrameImage full = frames.load(i);
-          if (full.empty()) throw InputError("frame " + std::to_string(i), 0, "the loader returned no image");
-          cv::Mat small;
-          cv::resize(MatView(full), small, cv::Size((full.width + 7) / 8, (full.height + 7) / 8), 0, 0,
-                     cv::INTER_AREA);
-          img = FrameImageFromMat(small);
-        }
-        f.usable = true;
-        f.world_from_cam = world_from_cam[i];
-        f.reduced = img;
-        f.x_min_m = geometry[i].world_box.x_min_m;
-        f.y_min_m = geometry[i].world_box.y_min_m;
-        f.x_max_m = geometry[i].world_box.x_max_m;
-        f.y_max_m = geometry[i].world_box.y_max_m;
+      IlluminationFrame& f = reduced[i];
+      FrameImage img = frames.load_reduced ? frames.load_reduced(i) : FrameImage();
+      if (img.empty()) {
+        const FrameImage full = frames.load(i);
+        if (full.empty()) throw InputError("frame " + std::to_string(i), 0, "the loader returned no image");
+        cv::Mat small;
+        cv::resize(MatView(full), small, cv::Size((full.width + 7) / 8, (full.height + 7) / 8), 0, 0,
+                   cv::INTER_AREA);
+        img = FrameImageFromMat(small);
       }
+      f.usable = true;
+      f.world_from_cam = world_from_cam[i];
+      f.reduced = img;
+      f.x_min_m = geometry[i].world_box.x_min_m;
+      f.y_min_m = geometry[i].world_box.y_min_m;
+      f.x_max_m = geometry[i].world_box.x_max_m;
+      f.y_max_m = geometry[i].world_box.y_max_m;
     });
     terrain::Bounds2d area{std::numeric_limits<double>::max(), std::numeric_limits<double>::max(),
                            std::numeric_limits<double>::lowest(), std::numeric_limits<double>::lowest()};
@@ -737,9 +762,10 @@ OrthoImage ComputeOrthophoto(const FrameSource& frames, const CameraModel& camer
         const std::string name = "frame " + std::to_string(i);
         if (f.empty()) throw InputError(name, 0, "the loader returned no image");
         if (f.width != camera.width || f.height != camera.height) {
-          throw InputError(name, 0, "image is " + std::to_string(f.width) + "x" + std::to_string(f.height) +
-                                        ", the camera model says " + std::to_string(camera.width) + "x" +
-                                        std::to_string(camera.height));
+          throw InputError(name, 0,
+                           "image is " + std::to_string(f.width) + "x" + std::to_string(f.height) +
+                               ", the camera model says " + std::to_string(camera.width) + "x" +
+                               std::to_string(camera.height));
         }
         if (f.channels == 3) {
           p->bgr = MatView(f);
@@ -770,271 +796,272 @@ OrthoImage ComputeOrthophoto(const FrameSource& frames, const CameraModel& camer
   std::atomic<size_t> fast_cells{0};
 
   internal::ParallelFor(static_cast<long>(order.size()), threads, 1, [&](long k) {
-    {
-      const Tile& tile = tiles[order[k]];
-      std::vector<char>& used = used_by_thread[omp_get_thread_num()];
-      // Frames of the tile.
-      std::vector<std::shared_ptr<const PreparedFrame>> held;
-      std::vector<Candidate> cands;
-      double dz_floor = std::numeric_limits<double>::max();
-      // Frames another thread is decoding are waited for last, so that the
-      // threads decode different frames in parallel.
-      held.resize(tile.frames.size());
-      for (size_t q = 0; q < tile.frames.size(); ++q) held[q] = cache.GetUnlessLoading(tile.frames[q]);
-      for (size_t q = 0; q < tile.frames.size(); ++q) {
-        if (!held[q]) held[q] = cache.Get(tile.frames[q]);
+    const Tile& tile = tiles[order[k]];
+    std::vector<char>& used = used_by_thread[omp_get_thread_num()];
+    // Frames of the tile.
+    std::vector<std::shared_ptr<const PreparedFrame>> held;
+    std::vector<Candidate> cands;
+    double dz_floor = std::numeric_limits<double>::max();
+    // Frames another thread is decoding are waited for last, so that the
+    // threads decode different frames in parallel.
+    held.resize(tile.frames.size());
+    for (size_t q = 0; q < tile.frames.size(); ++q) held[q] = cache.GetUnlessLoading(tile.frames[q]);
+    for (size_t q = 0; q < tile.frames.size(); ++q) {
+      if (!held[q]) held[q] = cache.Get(tile.frames[q]);
+    }
+    for (size_t q = 0; q < tile.frames.size(); ++q) {
+      const int f = tile.frames[q];
+      Candidate c;
+      c.frame = f;
+      const Eigen::Matrix3d& r = geometry[f].cam_from_world;
+      for (int a = 0; a < 3; ++a) {
+        for (int b = 0; b < 3; ++b) c.r[3 * a + b] = r(a, b);
       }
-      for (size_t q = 0; q < tile.frames.size(); ++q) {
-        const int f = tile.frames[q];
-        Candidate c;
-        c.frame = f;
-        const Eigen::Matrix3d& r = geometry[f].cam_from_world;
-        for (int a = 0; a < 3; ++a) {
-          for (int b = 0; b < 3; ++b) c.r[3 * a + b] = r(a, b);
+      c.cx = geometry[f].centre.x();
+      c.cy = geometry[f].centre.y();
+      c.cz = geometry[f].centre.z();
+      c.pixels = held[q]->bgr.ptr<uint8_t>(0);
+      c.stride = held[q]->bgr.step[0];
+      c.inv_gain = static_cast<float>(1.0 / light.gain[f]);
+      cands.push_back(c);
+      dz_floor = std::min(dz_floor, c.cz - terrain.max_height_m());
+    }
+    const int m = static_cast<int>(cands.size());
+    std::vector<std::vector<double>> iv_lo(m), iv_hi(m);
+    for (int j = 0; j < m; ++j)
+      TileRowIntervals(geometry[cands[j].frame].hull_px, tile.row0, tile.row1, kHullMarginPx, &iv_lo[j],
+                       &iv_hi[j]);
+    std::vector<int> col_lo(m), col_hi(m);
+    // World map of the tile at its terrain height.
+    const Eigen::Vector3d centre_w = proj.MapToWorld({tile.centre_x, tile.centre_y}, mid_height);
+    double z_ref = terrain.Height(centre_w.x(), centre_w.y());
+    if (!std::isfinite(z_ref)) z_ref = mid_height;
+    const TileWorldMap wmap(proj, geo, tile.col0, tile.row0, tile.col1 - 1, tile.row1 - 1, z_ref);
+    const double inv_dz_floor = dz_floor > 0 ? 1.0 / dz_floor : 1e9;
+    const double max_tan2 = max_tan * max_tan;
+
+    // Column interval of every candidate on every row of the tile.
+    const int tile_rows = tile.row1 - tile.row0;
+    std::vector<int> lo_c(static_cast<size_t>(tile_rows) * m), hi_c(static_cast<size_t>(tile_rows) * m);
+    for (int r = 0; r < tile_rows; ++r) {
+      for (int j = 0; j < m; ++j) {
+        const double lo = iv_lo[j][r], hi = iv_hi[j][r];
+        int& l = lo_c[static_cast<size_t>(r) * m + j];
+        int& h = hi_c[static_cast<size_t>(r) * m + j];
+        l = lo > hi ? tile.col1 : static_cast<int>(std::max<double>(std::ceil(lo), tile.col0));
+        h = lo > hi ? tile.col0 - 1 : static_cast<int>(std::min<double>(std::floor(hi), tile.col1 - 1));
+      }
+    }
+    std::vector<double> t2(m);
+    std::vector<int> order_c(m);
+    size_t covered_here = 0;
+
+    auto put = [&](int row, int col, const float rgb[3], int frame_id) {
+      uint8_t* o = image.rgba.data() + (static_cast<size_t>(row) * width + col) * 4;
+      o[0] = resampler.ToSrgb(rgb[0]);
+      o[1] = resampler.ToSrgb(rgb[1]);
+      o[2] = resampler.ToSrgb(rgb[2]);
+      o[3] = 255;
+      if (options.keep_source_map) image.source_frame[static_cast<size_t>(row) * width + col] = frame_id;
+      ++covered_here;
+    };
+
+    // Signed distance (m, first order) of the cell from the seam where frame
+    // c's view score overtakes a's: (tan_c - tan_a) / |grad tan_c - grad tan_a|.
+    auto seam_distance = [&](const Candidate& ca, const Candidate& cc, double x, double y, double z,
+                             double tan_a, double tan_c) {
+      const double dz_a = ca.cz - z, dz_c = cc.cz - z;
+      const double dxa = x - ca.cx, dya = y - ca.cy, dxc = x - cc.cx, dyc = y - cc.cy;
+      const double ra = std::max(std::sqrt(dxa * dxa + dya * dya), 1e-6);
+      const double rc = std::max(std::sqrt(dxc * dxc + dyc * dyc), 1e-6);
+      const double gx = dxc / (rc * dz_c) - dxa / (ra * dz_a), gy = dyc / (rc * dz_c) - dya / (ra * dz_a);
+      return (tan_c - tan_a) / std::max(std::sqrt(gx * gx + gy * gy), 1e-9);
+    };
+
+    // The full per-cell procedure: candidates whose row interval holds the
+    // cell ranked lazily by tan^2 (selection: usually one or two needed).
+    auto slow_cell = [&](int row, int col, const std::vector<int>& active) {
+      double x, y;
+      wmap.At(col, row, &x, &y);
+      const double z = heights.Height(x, y);
+      if (!std::isfinite(z)) return;
+      const int* lo = &lo_c[static_cast<size_t>(row - tile.row0) * m];
+      const int* hi = &hi_c[static_cast<size_t>(row - tile.row0) * m];
+      int k = 0;
+      for (int j : active) {
+        if (col < lo[j] || col > hi[j]) continue;
+        const Candidate& c = cands[j];
+        const double dx = x - c.cx, dy = y - c.cy, dz = c.cz - z;
+        const double h2 = dx * dx + dy * dy;
+        if (!(dz > 0) || h2 > max_tan2 * dz * dz) continue;
+        t2[j] = h2 / (dz * dz);
+        order_c[k++] = j;
+      }
+      // Moves the smallest tan^2 of order_c[pos, k) to pos.
+      auto select = [&](int pos) {
+        int best = pos;
+        for (int q = pos + 1; q < k; ++q) {
+          if (t2[order_c[q]] < t2[order_c[best]]) best = q;
         }
-        c.cx = geometry[f].centre.x();
-        c.cy = geometry[f].centre.y();
-        c.cz = geometry[f].centre.z();
-        c.pixels = held[q]->bgr.ptr<uint8_t>(0);
-        c.stride = held[q]->bgr.step[0];
-        c.inv_gain = static_cast<float>(1.0 / light.gain[f]);
-        cands.push_back(c);
-        dz_floor = std::min(dz_floor, c.cz - terrain.max_height_m());
-      }
-      const int m = static_cast<int>(cands.size());
-      std::vector<std::vector<double>> iv_lo(m), iv_hi(m);
-      for (int j = 0; j < m; ++j) TileRowIntervals(geometry[cands[j].frame].hull_px, tile.row0, tile.row1, kHullMarginPx, &iv_lo[j], &iv_hi[j]);
-      std::vector<int> col_lo(m), col_hi(m);
-      // World map of the tile at its terrain height.
-      const Eigen::Vector3d centre_w = proj.MapToWorld({tile.centre_x, tile.centre_y}, mid_height);
-      double z_ref = terrain.Height(centre_w.x(), centre_w.y());
-      if (!std::isfinite(z_ref)) z_ref = mid_height;
-      const TileWorldMap wmap(proj, geo, tile.col0, tile.row0, tile.col1 - 1, tile.row1 - 1, z_ref);
-      const double inv_dz_floor = dz_floor > 0 ? 1.0 / dz_floor : 1e9;
-      const double max_tan2 = max_tan * max_tan;
-
-      // Column interval of every candidate on every row of the tile.
-      const int tile_rows = tile.row1 - tile.row0;
-      std::vector<int> lo_c(static_cast<size_t>(tile_rows) * m), hi_c(static_cast<size_t>(tile_rows) * m);
-      for (int r = 0; r < tile_rows; ++r) {
-        for (int j = 0; j < m; ++j) {
-          const double lo = iv_lo[j][r], hi = iv_hi[j][r];
-          int& l = lo_c[static_cast<size_t>(r) * m + j];
-          int& h = hi_c[static_cast<size_t>(r) * m + j];
-          l = lo > hi ? tile.col1 : static_cast<int>(std::max<double>(std::ceil(lo), tile.col0));
-          h = lo > hi ? tile.col0 - 1 : static_cast<int>(std::min<double>(std::floor(hi), tile.col1 - 1));
+        std::swap(order_c[pos], order_c[best]);
+      };
+      // A: the best-scored frame that sees the cell.
+      int ia = -1, pos = 0;
+      Projection pa, pb;
+      for (; pos < k; ++pos) {
+        select(pos);
+        if (resampler.Project(cands[order_c[pos]], x, y, z, &pa)) {
+          ia = order_c[pos++];
+          break;
         }
       }
-      std::vector<double> t2(m);
-      std::vector<int> order_c(m);
-      size_t covered_here = 0;
+      if (ia < 0) return;
+      const Candidate& ca = cands[ia];
+      const double dz_a = ca.cz - z;
+      const double tan_a = std::sqrt(t2[ia]);
+      if (feather_m > 0 && pos < k) {
+        const double edge_m = resampler.EdgeDistancePx(pa) * pa.range * inv_fx;
+        const double edge_w = edge_m >= feather_m ? 1.0 : SmoothStep(edge_m * inv_feather);
+        select(pos);
+        // B is needed only if the cell may lie within half a feather of a
+        // seam: |grad(tan_B - tan_A)| <= 1/dz_A + 1/dz_B bounds the distance.
+        const double reach = tan_a + 0.5 * feather_m * (1.0 / dz_a + inv_dz_floor);
+        if (t2[order_c[pos]] < reach * reach || edge_w < 1.0) {
+          int ib = -1;
+          for (; pos < k; ++pos) {
+            select(pos);
+            if (resampler.Project(cands[order_c[pos]], x, y, z, &pb)) {
+              ib = order_c[pos];
+              break;
+            }
+          }
+          if (ib >= 0) {
+            const Candidate& cb = cands[ib];
+            const double s = seam_distance(ca, cb, x, y, z, tan_a, std::sqrt(t2[ib]));
+            const double lambda = SmoothStep(0.5 + s * inv_feather) * edge_w;
+            if (lambda < 1.0) {
+              float rgb_a[3] = {0, 0, 0}, rgb_b[3], rgb[3];
+              if (lambda > 0) resampler.Sample(ca, pa, rgb_a);
+              resampler.Sample(cb, pb, rgb_b);
+              const float l = static_cast<float>(lambda);
+              for (int ch = 0; ch < 3; ++ch) rgb[ch] = l * rgb_a[ch] + (1 - l) * rgb_b[ch];
+              if (lambda > 0) used[ca.frame] = 1;
+              used[cb.frame] = 1;
+              put(row, col, rgb, lambda >= 0.5 ? ca.frame : cb.frame);
+              return;
+            }
+          }
+        }
+      }
+      float rgb[3];
+      resampler.Sample(ca, pa, rgb);
+      used[ca.frame] = 1;
+      put(row, col, rgb, ca.frame);
+    };
 
-      auto put = [&](int row, int col, const float rgb[3], int frame_id) {
-        uint8_t* o = image.rgba.data() + (static_cast<size_t>(row) * width + col) * 4;
-        o[0] = resampler.ToSrgb(rgb[0]);
-        o[1] = resampler.ToSrgb(rgb[1]);
-        o[2] = resampler.ToSrgb(rgb[2]);
-        o[3] = 255;
-        if (options.keep_source_map) image.source_frame[static_cast<size_t>(row) * width + col] = frame_id;
-        ++covered_here;
-      };
-
-      // Signed distance (m, first order) of the cell from the seam where frame
-      // c's view score overtakes a's: (tan_c - tan_a) / |grad tan_c - grad tan_a|.
-      auto seam_distance = [&](const Candidate& ca, const Candidate& cc, double x, double y, double z,
-                               double tan_a, double tan_c) {
-        const double dz_a = ca.cz - z, dz_c = cc.cz - z;
-        const double dxa = x - ca.cx, dya = y - ca.cy, dxc = x - cc.cx, dyc = y - cc.cy;
-        const double ra = std::max(std::sqrt(dxa * dxa + dya * dya), 1e-6);
-        const double rc = std::max(std::sqrt(dxc * dxc + dyc * dyc), 1e-6);
-        const double gx = dxc / (rc * dz_c) - dxa / (ra * dz_a), gy = dyc / (rc * dz_c) - dya / (ra * dz_a);
-        return (tan_c - tan_a) / std::max(std::sqrt(gx * gx + gy * gy), 1e-9);
-      };
-
-      // The full per-cell procedure: candidates whose row interval holds the
-      // cell ranked lazily by tan^2 (selection: usually one or two needed).
-      auto slow_cell = [&](int row, int col, const std::vector<int>& active) {
+    // Fast path for a block of cells [c0, c1] x [r0, r1]: if one frame A is
+    // the best-scored at the four corners against every candidate of the
+    // block, every other frame's seam is farther than half the feather plus
+    // the block diagonal, and A's image border farther than the feather
+    // plus the diagonal, then the full procedure gives A alone (lambda = 1)
+    // in every cell of the block (score differences and border distances
+    // change by at most the diagonal across the block), so only A is
+    // projected there.
+    const double diag_m = 1.25 * std::sqrt(2.0) * (kBlockPx + 1) * gsd;
+    auto block_frame = [&](int c0, int r0, int c1, int r1, const std::vector<int>& block_cands) -> int {
+      if (!options.block_fast_path || !frames.mask.empty() || block_cands.empty()) return -1;
+      int a = -1;
+      const int cc[4] = {c0, c1, c0, c1}, rr[4] = {r0, r0, r1, r1};
+      for (int q = 0; q < 4; ++q) {
         double x, y;
-        wmap.At(col, row, &x, &y);
+        wmap.At(cc[q], rr[q], &x, &y);
         const double z = heights.Height(x, y);
-        if (!std::isfinite(z)) return;
-        const int* lo = &lo_c[static_cast<size_t>(row - tile.row0) * m];
-        const int* hi = &hi_c[static_cast<size_t>(row - tile.row0) * m];
-        int k = 0;
-        for (int j : active) {
-          if (col < lo[j] || col > hi[j]) continue;
+        if (!std::isfinite(z)) return -1;
+        int best = -1;
+        double best_t2 = std::numeric_limits<double>::infinity();
+        for (int j : block_cands) {
           const Candidate& c = cands[j];
           const double dx = x - c.cx, dy = y - c.cy, dz = c.cz - z;
           const double h2 = dx * dx + dy * dy;
-          if (!(dz > 0) || h2 > max_tan2 * dz * dz) continue;
+          if (!(dz > 0) || h2 > max_tan2 * dz * dz) return -1;
           t2[j] = h2 / (dz * dz);
-          order_c[k++] = j;
-        }
-        // Moves the smallest tan^2 of order_c[pos, k) to pos.
-        auto select = [&](int pos) {
-          int best = pos;
-          for (int q = pos + 1; q < k; ++q) {
-            if (t2[order_c[q]] < t2[order_c[best]]) best = q;
-          }
-          std::swap(order_c[pos], order_c[best]);
-        };
-        // A: the best-scored frame that sees the cell.
-        int ia = -1, pos = 0;
-        Projection pa, pb;
-        for (; pos < k; ++pos) {
-          select(pos);
-          if (resampler.Project(cands[order_c[pos]], x, y, z, &pa)) {
-            ia = order_c[pos++];
-            break;
+          if (t2[j] < best_t2) {
+            best_t2 = t2[j];
+            best = j;
           }
         }
-        if (ia < 0) return;
-        const Candidate& ca = cands[ia];
-        const double dz_a = ca.cz - z;
-        const double tan_a = std::sqrt(t2[ia]);
-        if (feather_m > 0 && pos < k) {
-          const double edge_m = resampler.EdgeDistancePx(pa) * pa.range * inv_fx;
-          const double edge_w = edge_m >= feather_m ? 1.0 : SmoothStep(edge_m * inv_feather);
-          select(pos);
-          // B is needed only if the cell may lie within half a feather of a
-          // seam: |grad(tan_B - tan_A)| <= 1/dz_A + 1/dz_B bounds the distance.
-          const double reach = tan_a + 0.5 * feather_m * (1.0 / dz_a + inv_dz_floor);
-          if (t2[order_c[pos]] < reach * reach || edge_w < 1.0) {
-            int ib = -1;
-            for (; pos < k; ++pos) {
-              select(pos);
-              if (resampler.Project(cands[order_c[pos]], x, y, z, &pb)) {
-                ib = order_c[pos];
-                break;
-              }
-            }
-            if (ib >= 0) {
-              const Candidate& cb = cands[ib];
-              const double s = seam_distance(ca, cb, x, y, z, tan_a, std::sqrt(t2[ib]));
-              const double lambda = SmoothStep(0.5 + s * inv_feather) * edge_w;
-              if (lambda < 1.0) {
-                float rgb_a[3] = {0, 0, 0}, rgb_b[3], rgb[3];
-                if (lambda > 0) resampler.Sample(ca, pa, rgb_a);
-                resampler.Sample(cb, pb, rgb_b);
-                const float l = static_cast<float>(lambda);
-                for (int ch = 0; ch < 3; ++ch) rgb[ch] = l * rgb_a[ch] + (1 - l) * rgb_b[ch];
-                if (lambda > 0) used[ca.frame] = 1;
-                used[cb.frame] = 1;
-                put(row, col, rgb, lambda >= 0.5 ? ca.frame : cb.frame);
-                return;
-              }
-            }
-          }
-        }
-        float rgb[3];
-        resampler.Sample(ca, pa, rgb);
-        used[ca.frame] = 1;
-        put(row, col, rgb, ca.frame);
-      };
-
-      // Fast path for a block of cells [c0, c1] x [r0, r1]: if one frame A is
-      // the best-scored at the four corners against every candidate of the
-      // block, every other frame's seam is farther than half the feather plus
-      // the block diagonal, and A's image border farther than the feather
-      // plus the diagonal, then the full procedure gives A alone (lambda = 1)
-      // in every cell of the block (score differences and border distances
-      // change by at most the diagonal across the block), so only A is
-      // projected there.
-      const double diag_m = 1.25 * std::sqrt(2.0) * (kBlockPx + 1) * gsd;
-      auto block_frame = [&](int c0, int r0, int c1, int r1, const std::vector<int>& block_cands) -> int {
-        if (!options.block_fast_path || !frames.mask.empty() || block_cands.empty()) return -1;
-        int a = -1;
-        const int cc[4] = {c0, c1, c0, c1}, rr[4] = {r0, r0, r1, r1};
-        for (int q = 0; q < 4; ++q) {
-          double x, y;
-          wmap.At(cc[q], rr[q], &x, &y);
-          const double z = heights.Height(x, y);
-          if (!std::isfinite(z)) return -1;
-          int best = -1;
-          double best_t2 = std::numeric_limits<double>::infinity();
-          for (int j : block_cands) {
-            const Candidate& c = cands[j];
-            const double dx = x - c.cx, dy = y - c.cy, dz = c.cz - z;
-            const double h2 = dx * dx + dy * dy;
-            if (!(dz > 0) || h2 > max_tan2 * dz * dz) return -1;
-            t2[j] = h2 / (dz * dz);
-            if (t2[j] < best_t2) {
-              best_t2 = t2[j];
-              best = j;
-            }
-          }
-          if (a >= 0 && best != a) return -1;
-          a = best;
-          Projection pa;
-          if (!resampler.Project(cands[a], x, y, z, &pa)) return -1;
-          if (resampler.EdgeDistancePx(pa) * pa.range * inv_fx < feather_m + diag_m) return -1;
-          const double tan_a = std::sqrt(t2[a]);
-          for (int j : block_cands) {
-            if (j != a && seam_distance(cands[a], cands[j], x, y, z, tan_a, std::sqrt(t2[j])) < 0.5 * feather_m + diag_m) {
-              return -1;
-            }
-          }
-        }
-        return a;
-      };
-
-      std::vector<int> block_cands;
-      size_t fast_here = 0;
-      std::vector<char> in_block(m);
-      for (int br = tile.row0; br < tile.row1; br += kBlockPx) {
-        const int br1 = std::min(tile.row1, br + kBlockPx) - 1;
-        // Columns any candidate covers in these rows.
-        int band_lo = tile.col1, band_hi = tile.col0 - 1;
-        for (int r = br; r <= br1; ++r) {
-          for (int j = 0; j < m; ++j) {
-            band_lo = std::min(band_lo, lo_c[static_cast<size_t>(r - tile.row0) * m + j]);
-            band_hi = std::max(band_hi, hi_c[static_cast<size_t>(r - tile.row0) * m + j]);
-          }
-        }
-        for (int bc = band_lo; bc <= band_hi; bc += kBlockPx) {
-          const int bc1 = std::min(band_hi, bc + kBlockPx - 1);
-          block_cands.clear();
-          std::fill(in_block.begin(), in_block.end(), 0);
-          for (int r = br; r <= br1; ++r) {
-            for (int j = 0; j < m; ++j) {
-              const size_t i = static_cast<size_t>(r - tile.row0) * m + j;
-              if (!in_block[j] && lo_c[i] <= bc1 && hi_c[i] >= bc) {
-                in_block[j] = 1;
-                block_cands.push_back(j);
-              }
-            }
-          }
-          const int a = block_frame(bc, br, bc1, br1, block_cands);
-          if (a >= 0) {
-            const Candidate& ca = cands[a];
-            for (int r = br; r <= br1; ++r) {
-              for (int c = bc; c <= bc1; ++c) {
-                double x, y;
-                wmap.At(c, r, &x, &y);
-                const double z = heights.Height(x, y);
-                Projection pa;
-                if (!std::isfinite(z) || !resampler.Project(ca, x, y, z, &pa)) {
-                  slow_cell(r, c, block_cands);  // cannot happen with finite corners; stay exact anyway
-                  continue;
-                }
-                float rgb[3];
-                resampler.Sample(ca, pa, rgb);
-                put(r, c, rgb, ca.frame);
-                ++fast_here;
-              }
-            }
-            used[ca.frame] = 1;
-            continue;
-          }
-          for (int r = br; r <= br1; ++r) {
-            for (int c = bc; c <= bc1; ++c) slow_cell(r, c, block_cands);
+        if (a >= 0 && best != a) return -1;
+        a = best;
+        Projection pa;
+        if (!resampler.Project(cands[a], x, y, z, &pa)) return -1;
+        if (resampler.EdgeDistancePx(pa) * pa.range * inv_fx < feather_m + diag_m) return -1;
+        const double tan_a = std::sqrt(t2[a]);
+        for (int j : block_cands) {
+          if (j != a && seam_distance(cands[a], cands[j], x, y, z, tan_a, std::sqrt(t2[j])) <
+                            0.5 * feather_m + diag_m) {
+            return -1;
           }
         }
       }
-      covered_cells += covered_here;
-      fast_cells += fast_here;
-      ++tiles_done;
+      return a;
+    };
+
+    std::vector<int> block_cands;
+    size_t fast_here = 0;
+    std::vector<char> in_block(m);
+    for (int br = tile.row0; br < tile.row1; br += kBlockPx) {
+      const int br1 = std::min(tile.row1, br + kBlockPx) - 1;
+      // Columns any candidate covers in these rows.
+      int band_lo = tile.col1, band_hi = tile.col0 - 1;
+      for (int r = br; r <= br1; ++r) {
+        for (int j = 0; j < m; ++j) {
+          band_lo = std::min(band_lo, lo_c[static_cast<size_t>(r - tile.row0) * m + j]);
+          band_hi = std::max(band_hi, hi_c[static_cast<size_t>(r - tile.row0) * m + j]);
+        }
+      }
+      for (int bc = band_lo; bc <= band_hi; bc += kBlockPx) {
+        const int bc1 = std::min(band_hi, bc + kBlockPx - 1);
+        block_cands.clear();
+        std::fill(in_block.begin(), in_block.end(), 0);
+        for (int r = br; r <= br1; ++r) {
+          for (int j = 0; j < m; ++j) {
+            const size_t i = static_cast<size_t>(r - tile.row0) * m + j;
+            if (!in_block[j] && lo_c[i] <= bc1 && hi_c[i] >= bc) {
+              in_block[j] = 1;
+              block_cands.push_back(j);
+            }
+          }
+        }
+        const int a = block_frame(bc, br, bc1, br1, block_cands);
+        if (a >= 0) {
+          const Candidate& ca = cands[a];
+          for (int r = br; r <= br1; ++r) {
+            for (int c = bc; c <= bc1; ++c) {
+              double x, y;
+              wmap.At(c, r, &x, &y);
+              const double z = heights.Height(x, y);
+              Projection pa;
+              if (!std::isfinite(z) || !resampler.Project(ca, x, y, z, &pa)) {
+                slow_cell(r, c, block_cands);  // cannot happen with finite corners; stay exact anyway
+                continue;
+              }
+              float rgb[3];
+              resampler.Sample(ca, pa, rgb);
+              put(r, c, rgb, ca.frame);
+              ++fast_here;
+            }
+          }
+          used[ca.frame] = 1;
+          continue;
+        }
+        for (int r = br; r <= br1; ++r) {
+          for (int c = bc; c <= bc1; ++c) slow_cell(r, c, block_cands);
+        }
+      }
     }
+    covered_cells += covered_here;
+    fast_cells += fast_here;
+    ++tiles_done;
   });
   report.tiles_s = timer.ElapsedSeconds();
   report.tiles_cpu_s = cpu_lap();
@@ -1070,7 +1097,8 @@ void WriteOrthoGeoTiff(const OrthoImage& image, const std::string& path, const i
 
 OrthoReport BuildOrthophoto(const FrameSource& frames, const CameraModel& camera,
                             const std::vector<Rigid3d>& world_from_cam, const terrain::Terrain& terrain,
-                            const LocalFrame& frame, const OrthoOptions& options, const std::string& out_tif) {
+                            const LocalFrame& frame, const OrthoOptions& options,
+                            const std::string& out_tif) {
   Timer total;
   const double cpu0 = CpuSeconds();
   OrthoReport report;

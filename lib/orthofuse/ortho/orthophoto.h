@@ -63,19 +63,19 @@ namespace orthofuse {
 namespace ortho {
 
 struct OrthoOptions {
-  double gsd_m = 0.0;              // output pixel side, m; 0 = median ground footprint of a frame pixel
-  int epsg = 0;                    // output CRS; 0 = WGS84 / UTM zone of the origin (map_projection.h)
-  int tile_px = 512;               // processing tile side, px (memory and parallel grain)
-  double feather_px = 16.0;        // cross-fade width across seams and frame borders, output px; 0 = hard seams
-  bool pre_blur = true;            // anti-aliasing blur of frames whose pixels are finer than the GSD
-  double min_view_cos = 0.5;       // cells seen more obliquely (cos of the angle to the vertical) are not used
-  int image_margin_px = 0;         // frame border left unused (lens defects), px
-  IlluminationOptions illumination;  // exposure gains and vignetting (enabled by default)
-  int max_cached_frames = 32;      // decoded frames kept in memory (~6 MB each at 1080p)
-  int threads = 0;                 // worker threads; 0 = all OpenMP threads
+  double gsd_m = 0.0;         // output pixel side, m; 0 = median ground footprint of a frame pixel
+  int epsg = 0;               // output CRS; 0 = WGS84 / UTM zone of the origin (map_projection.h)
+  int tile_px = 512;          // processing tile side, px (memory and parallel grain)
+  double feather_px = 16.0;   // cross-fade width across seams and frame borders, output px; 0 = hard seams
+  bool pre_blur = true;       // anti-aliasing blur of frames whose pixels are finer than the GSD
+  double min_view_cos = 0.5;  // cells seen more obliquely (cos of the angle to the vertical) are not used
+  int image_margin_px = 0;    // frame border left unused (lens defects), px
+  IlluminationOptions illumination;        // exposure gains and vignetting (enabled by default)
+  int max_cached_frames = 32;              // decoded frames kept in memory (~6 MB each at 1080p)
+  int threads = 0;                         // worker threads; 0 = all OpenMP threads
   int64_t max_output_pixels = 1000000000;  // refuse larger grids (4 bytes per pixel in memory)
-  bool keep_source_map = false;    // fill OrthoImage::source_frame (4 bytes per pixel, tests / QA)
-  bool block_fast_path = true;     // single-frame 8x8 blocks away from seams (same result; false for tests)
+  bool keep_source_map = false;            // fill OrthoImage::source_frame (4 bytes per pixel, tests / QA)
+  bool block_fast_path = true;  // single-frame 8x8 blocks away from seams (same result; false for tests)
   // GeoTIFF layout: tiled 256 px, deflate level 1 (3x faster than 6 for ~10 % more bytes),
   // predictor, all internal overviews down to one tile.
   io::GeoTiffOptions tiff{256, 1, true, -1};
@@ -111,7 +111,7 @@ struct OrthoReport {
   // time still says what the stage costs.
   double geometry_cpu_s = 0, illumination_cpu_s = 0, tiles_cpu_s = 0, write_cpu_s = 0, total_cpu_s = 0;
 
-  std::string Summary() const;     // a few lines for the log
+  std::string Summary() const;  // a few lines for the log
 };
 
 // Allocator for large pixel buffers: fresh zero pages from mmap (no memset:
@@ -133,9 +133,13 @@ struct ZeroPageAllocator {
     ::new (static_cast<void*>(p)) U(std::forward<Args>(args)...);
   }
   template <typename U>
-  bool operator==(const ZeroPageAllocator<U>&) const { return true; }
+  bool operator==(const ZeroPageAllocator<U>&) const {
+    return true;
+  }
   template <typename U>
-  bool operator!=(const ZeroPageAllocator<U>&) const { return false; }
+  bool operator!=(const ZeroPageAllocator<U>&) const {
+    return false;
+  }
   static void* AllocateZeroPages(size_t bytes);
   static void FreeZeroPages(void* p, size_t bytes);
 };
@@ -164,7 +168,8 @@ double EstimateGsd(const CameraModel& camera, const std::vector<Rigid3d>& world_
 // max_output_pixels), and rethrows a frame loader's exception.
 OrthoImage ComputeOrthophoto(const FrameSource& frames, const CameraModel& camera,
                              const std::vector<Rigid3d>& world_from_cam, const terrain::Terrain& terrain,
-                             const LocalFrame& frame, const OrthoOptions& options, OrthoReport* report = nullptr);
+                             const LocalFrame& frame, const OrthoOptions& options,
+                             OrthoReport* report = nullptr);
 
 // ComputeOrthophoto + the GeoTIFF (written atomically to out_tif).
 OrthoReport BuildOrthophoto(const FrameSource& frames, const CameraModel& camera,

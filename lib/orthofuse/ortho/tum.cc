@@ -24,7 +24,8 @@ std::optional<GeodeticPoint> ParseOrigin(const std::string& line) {
                   &g.height_m) != 3) {
     return std::nullopt;
   }
-  if (!std::isfinite(g.lat_deg) || !std::isfinite(g.lon_deg) || !std::isfinite(g.height_m)) return std::nullopt;
+  if (!std::isfinite(g.lat_deg) || !std::isfinite(g.lon_deg) || !std::isfinite(g.height_m))
+    return std::nullopt;
   return g;
 }
 
@@ -32,7 +33,8 @@ std::string FormatSeconds(int64_t t_ns) {
   const bool neg = t_ns < 0;
   const uint64_t a = neg ? static_cast<uint64_t>(-(t_ns + 1)) + 1 : static_cast<uint64_t>(t_ns);
   char buf[48];
-  std::snprintf(buf, sizeof(buf), "%s%" PRIu64 ".%09" PRIu64, neg ? "-" : "", a / uint64_t{1000000000}, a % uint64_t{1000000000});
+  std::snprintf(buf, sizeof(buf), "%s%" PRIu64 ".%09" PRIu64, neg ? "-" : "", a / uint64_t{1000000000},
+                a % uint64_t{1000000000});
   return buf;
 }
 
@@ -81,7 +83,8 @@ TumTrajectory ReadTumTrajectory(const std::string& path) {
     std::istringstream ss(line);
     for (std::string t; ss >> t;) tok.push_back(t);
     if (tok.size() != 8) {
-      throw InputError(path, line_no, "expected 8 fields 't tx ty tz qx qy qz qw', got " + std::to_string(tok.size()));
+      throw InputError(path, line_no,
+                       "expected 8 fields 't tx ty tz qx qy qz qw', got " + std::to_string(tok.size()));
     }
     TumPose p;
     if (!ParseSecondsToNs(tok[0], &p.t_ns)) throw InputError(path, line_no, "bad timestamp '" + tok[0] + "'");
@@ -93,7 +96,8 @@ TumTrajectory ReadTumTrajectory(const std::string& path) {
     }
     const Eigen::Quaterniond q(v[6], v[3], v[4], v[5]);
     if (std::abs(q.norm() - 1.0) > 1e-5) {
-      throw InputError(path, line_no, "quaternion (qx qy qz qw) is not unit (norm " + std::to_string(q.norm()) + ")");
+      throw InputError(path, line_no,
+                       "quaternion (qx qy qz qw) is not unit (norm " + std::to_string(q.norm()) + ")");
     }
     if (!out.poses.empty() && p.t_ns <= out.poses.back().t_ns) {
       throw InputError(path, line_no, "timestamp " + tok[0] + " does not increase");
@@ -105,7 +109,8 @@ TumTrajectory ReadTumTrajectory(const std::string& path) {
   return out;
 }
 
-void WriteTumTrajectory(const std::string& path, const TumTrajectory& trajectory, const std::string& comment) {
+void WriteTumTrajectory(const std::string& path, const TumTrajectory& trajectory,
+                        const std::string& comment) {
   std::string s;
   char line[512];
   if (!comment.empty()) s += "# " + comment + "\n";
@@ -121,8 +126,8 @@ void WriteTumTrajectory(const std::string& path, const TumTrajectory& trajectory
     Eigen::Quaterniond q = p.world_from_x.rotation.normalized();
     if (q.w() < 0) q.coeffs() = -q.coeffs();
     const Eigen::Vector3d& t = p.world_from_x.translation;
-    std::snprintf(line, sizeof(line), "%s %.6f %.6f %.6f %.9f %.9f %.9f %.9f\n", FormatSeconds(p.t_ns).c_str(),
-                  t.x(), t.y(), t.z(), q.x(), q.y(), q.z(), q.w());
+    std::snprintf(line, sizeof(line), "%s %.6f %.6f %.6f %.9f %.9f %.9f %.9f\n",
+                  FormatSeconds(p.t_ns).c_str(), t.x(), t.y(), t.z(), q.x(), q.y(), q.z(), q.w());
     s += line;
   }
   WriteTextFileAtomically(path, s);
@@ -151,7 +156,8 @@ std::vector<Rigid3d> PosesAtTimes(const TumTrajectory& trajectory, const std::ve
     if (nearest && best <= tolerance_ns) {
       pose = nearest->world_from_x;
     } else if (interpolate && it != p.begin() && it != p.end() && it->t_ns - (it - 1)->t_ns <= max_gap_ns) {
-      const double alpha = static_cast<double>(t - (it - 1)->t_ns) / static_cast<double>(it->t_ns - (it - 1)->t_ns);
+      const double alpha =
+          static_cast<double>(t - (it - 1)->t_ns) / static_cast<double>(it->t_ns - (it - 1)->t_ns);
       pose = Interpolate((it - 1)->world_from_x, it->world_from_x, alpha);
     }
     out.push_back(pose);

@@ -22,8 +22,8 @@ struct TumPose {
 };
 
 struct TumTrajectory {
-  std::vector<TumPose> poses;          // file order
-  std::optional<GeodeticPoint> origin; // from the header, when it names one
+  std::vector<TumPose> poses;           // file order
+  std::optional<GeodeticPoint> origin;  // from the header, when it names one
 };
 
 // Throws InputError naming the file and line for a malformed line (field
