@@ -247,6 +247,51 @@ TEST(Orthophoto, KeepsOnlyABoundedWindowOfFramesAlive) {
   EXPECT_GT(report.frame_loads, frames.size());
 }
 
+// Masked pixels (landing gear in view) are never sampled: the frames are
+// painted magenta there, a colour the scene does not have.
+TEST(Orthophoto, CameraMaskIsHonoured) {
+  const SmallFlight& f = GetSmallFlight();
+  const CameraModel& cam = f.sim.flight.cam.model;
+  const cv::Rect band(cam.width / 2 - 40, 0, 80, cam.height);  // a vertical band in the middle
+  auto painted = std::make_shared<std::vector<cv::Mat>>();
+  for (const cv::Mat& m : f.Frames()) {
+    painted->push_back(m.clone());
+    painted->back()(band).setTo(cv::Scalar(255, 0, 255));
+  }
+  ortho::FrameSource src;
+  src.num_frames = f.num_frames();
+  src.load = [painted](size_t i) { return ortho::FrameImageFromMat(painted->at(i)); };
+  auto mask = std::make_shared<cv::Mat>(cam.height, cam.width, CV_8UC1, cv::Scalar(255));
+  (*mask)(band).setTo(0);
+  auto count_magenta = [](const ortho::OrthoImage& img) {
+    size_t n = 0;
+    for (size_t i = 0; i < img.rgba.size(); i += 4) {
+      n += img.rgba[i + 3] && img.rgba[i] > 150 && img.rgba[i + 1] < 60 && img.rgba[i + 2] > 150;
+    }
+    return n;
+  };
+  ortho::OrthoOptions opt;
+  const ortho::OrthoImage unmasked =
+      ortho::ComputeOrthophoto(src, cam, f.sim.truth.world_from_cam, f.truth_terrain, f.frame, opt);
+  src.mask = ortho::FrameImageFromMat(*mask);
+  ortho::OrthoReport report;
+  const ortho::OrthoImage masked =
+      ortho::ComputeOrthophoto(src, cam, f.sim.truth.world_from_cam, f.truth_terrain, f.frame, opt, &report);
+  EXPECT_GT(count_magenta(unmasked), 10000u);  // the band is where the best view is
+  EXPECT_EQ(count_magenta(masked), 0u);
+  EXPECT_GT(report.coverage, 0.3);  // the neighbours fill in
+  // The illumination solve does not see the paint either: the gains are right.
+  double worst = 0, mean = 0;
+  for (size_t i = 0; i < f.num_frames(); ++i) {
+    mean += std::log(report.illumination.gain[i] / f.sim.truth.frame_exposure_gain[i]) / f.num_frames();
+  }
+  for (size_t i = 0; i < f.num_frames(); ++i) {
+    worst = std::max(
+        worst, std::abs(std::log(report.illumination.gain[i] / f.sim.truth.frame_exposure_gain[i]) - mean));
+  }
+  EXPECT_LT(worst, 0.015);
+}
+
 TEST(Orthophoto, SkipsFramesWithoutAPose) {
   const SmallFlight& f = GetSmallFlight();
   std::vector<Rigid3d> poses = f.sim.truth.world_from_cam;

@@ -123,9 +123,12 @@ const uint8_t* LinearToSrgb8Table() {
 
 IlluminationModel SolveIllumination(const std::vector<IlluminationFrame>& frames, const CameraModel& camera,
                                     const terrain::Terrain& terrain, const terrain::Bounds2d& area,
-                                    const IlluminationOptions& options) {
+                                    const IlluminationOptions& options, const FrameImage& mask) {
   if (std::string e = options.Validate(); !e.empty()) throw OptionsError("IlluminationOptions: " + e);
   if (std::string e = camera.Validate(); !e.empty()) throw OptionsError("SolveIllumination: camera: " + e);
+  if (!mask.empty() && (mask.width != camera.width || mask.height != camera.height || mask.channels != 1)) {
+    throw OptionsError("SolveIllumination: the mask must be 1 channel of the camera's size");
+  }
   const size_t n = frames.size();
   IlluminationModel model = IlluminationModel::Identity(n);
   if (!options.enabled || n < 2 || !area.Valid() || terrain.empty()) return model;
@@ -175,6 +178,24 @@ IlluminationModel SolveIllumination(const std::vector<IlluminationFrame>& frames
         const double u = (px.x() + 0.5) * sx - 0.5, v = (px.y() + 0.5) * sy - 0.5;
         // Two reduced pixels from the border: the blur there mixes in the replicated edge.
         if (!(u >= 2 && v >= 2 && u <= lum[i].cols - 3 && v <= lum[i].rows - 3)) continue;
+        if (!mask.empty()) {
+          // Masked anywhere under the reduced pixel's blurred support (~3 reduced px).
+          const int r = static_cast<int>(std::ceil(2.0 / sx));
+          const int mx = static_cast<int>(px.x() + 0.5), my = static_cast<int>(px.y() + 0.5);
+          bool masked = false;
+          for (int yy = std::max(0, my - r); yy <= std::min(camera.height - 1, my + r) && !masked;
+               yy += std::max(1, r / 2)) {
+            const uint8_t* row = mask.Row(yy);
+            for (int xx = std::max(0, mx - r); xx <= std::min(camera.width - 1, mx + r);
+                 xx += std::max(1, r / 2)) {
+              if (row[xx] == 0) {
+                masked = true;
+                break;
+              }
+            }
+          }
+          if (masked) continue;
+        }
         const double value = Bilinear(lum[i], u, v);
         if (!(value >= min_lin && value <= max_lin)) continue;
         const Eigen::Vector2d xn = pc.head<2>() / pc.z();

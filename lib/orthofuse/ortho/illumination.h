@@ -83,12 +83,13 @@ struct IlluminationFrame {
   double x_min_m = 0, y_min_m = 0, x_max_m = 0, y_max_m = 0;  // world footprint bounding box
 };
 
-// Solves the model. `area` bounds the ground samples (world x/y). Throws
-// OptionsError on bad options. With too few overlaps (no sample seen by two
-// frames) it returns the identity model (samples == 0).
+// Solves the model. `area` bounds the ground samples (world x/y); `mask`
+// (optional, full-resolution, 0 = unusable pixel) keeps masked pixels out.
+// Throws OptionsError on bad options. With too few overlaps (no sample seen
+// by two frames) it returns the identity model (samples == 0).
 IlluminationModel SolveIllumination(const std::vector<IlluminationFrame>& frames, const CameraModel& camera,
                                     const terrain::Terrain& terrain, const terrain::Bounds2d& area,
-                                    const IlluminationOptions& options);
+                                    const IlluminationOptions& options, const FrameImage& mask = FrameImage());
 
 // sRGB transfer curve (IEC 61966-2-1): 8-bit code -> linear [0, 1], and a
 // fast linear [0, 1] -> 8-bit code (table of 65536 entries, exact rounding

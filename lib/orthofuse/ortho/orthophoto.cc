@@ -410,12 +410,21 @@ class Resampler {
     const double yd = yn * radial + cam_.p1 * (r2 + 2.0 * yn * yn) + 2.0 * cam_.p2 * xn * yn;
     const double u = cam_.fx * xd + cam_.cx, v = cam_.fy * yd + cam_.cy;
     if (!(u >= u_min_ && u <= u_max_ && v >= v_min_ && v <= v_max_)) return false;
-    if (!mask_.empty() && mask_.Row(static_cast<int>(v + 0.5))[static_cast<int>(u + 0.5)] == 0) return false;
+    if (!mask_.empty() && !Unmasked(u, v)) return false;
     out->u = u;
     out->v = v;
     out->r2 = r2;
     out->range = std::sqrt(dx * dx + dy * dy + dz * dz);
     return true;
+  }
+
+  // All four bilinear taps of (u, v) are usable pixels of the mask.
+  bool Unmasked(double u, double v) const {
+    const int x0 = std::min(static_cast<int>(u), cam_.width - 2),
+              y0 = std::min(static_cast<int>(v), cam_.height - 2);
+    const uint8_t* r0 = mask_.Row(y0) + x0;
+    const uint8_t* r1 = mask_.Row(y0 + 1) + x0;
+    return r0[0] && r0[1] && r1[0] && r1[1];
   }
 
   // Distance (px) of a projection from the usable image border.
@@ -731,7 +740,7 @@ OrthoImage ComputeOrthophoto(const FrameSource& frames, const CameraModel& camer
       area.x_max_m = std::max(area.x_max_m, geometry[i].world_box.x_max_m);
       area.y_max_m = std::max(area.y_max_m, geometry[i].world_box.y_max_m);
     }
-    light = SolveIllumination(reduced, camera, terrain, area, options.illumination);
+    light = SolveIllumination(reduced, camera, terrain, area, options.illumination, frames.mask);
   }
   report.illumination_s = timer.ElapsedSeconds();
   report.illumination_cpu_s = cpu_lap();
