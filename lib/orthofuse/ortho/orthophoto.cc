@@ -840,7 +840,6 @@ OrthoImage ComputeOrthophoto(const FrameSource& frames, const CameraModel& camer
     for (int j = 0; j < m; ++j)
       TileRowIntervals(geometry[cands[j].frame].hull_px, tile.row0, tile.row1, kHullMarginPx, &iv_lo[j],
                        &iv_hi[j]);
-    std::vector<int> col_lo(m), col_hi(m);
     // World map of the tile at its terrain height.
     const Eigen::Vector3d centre_w = proj.MapToWorld({tile.centre_x, tile.centre_y}, mid_height);
     double z_ref = terrain.Height(centre_w.x(), centre_w.y());
