@@ -1,0 +1,160 @@
+// The whole pipeline: a survey (a flight folder with IMU/GNSS/radar, or a
+// folder of geotagged photos) to an output folder with the orthophoto.
+//
+//   flight folder:  read -> fuse (EKF) -> radar DTM  \
+//                                                     > Survey -> extract -> pairs -> match -> SfM
+//   photo folder:   EXIF/XMP priors -> ground plane  /      -> DTM (+ SfM points) -> ortho -> report
+//
+// A Survey is everything the stages after the sensor front end need: the
+// camera (model, frames on disk, mask), GNSS, the fused camera priors with
+// their covariances, and a terrain to match on. LoadFlightSurvey builds it
+// from a flight folder; photo::LoadPhotoSurvey (photo/photo_survey.h) from a
+// photo folder; RunSurvey does the rest. Run detects the kind of input.
+//
+// Output folder (every file written atomically: temp + rename; a re-run
+// replaces them; a failed run leaves the previous good files in place):
+//   ortho.tif             RGBA GeoTIFF, UTM of the origin (or --epsg)
+//   dtm.tif               float32 GeoTIFF, the terrain under the ortho
+//   trajectory.txt        TUM, world_from_cam after SfM (ENU at the origin)
+//   prior_trajectory.txt  TUM, the priors (+ prior_sigmas.csv)
+//   sparse/               COLMAP text model (cameras, images, points3D)
+//   points.ply            SfM points (geodetic frame via the origin)
+//   report.json           stage timings, counts, accuracy summaries, warnings
+//
+//   pipeline::PipelineOptions options;          // Validate() == ""
+//   options.progress = [](const pipeline::Progress& p) { ... };
+//   pipeline::PipelineReport report = pipeline::Run("flight/", "out/", options);
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <limits>
+#include <string>
+#include <vector>
+
+#include "orthofuse/feature/extractor.h"
+#include "orthofuse/fusion/fusion.h"
+#include "orthofuse/geometry/geodesy.h"
+#include "orthofuse/matching/match_flight.h"
+#include "orthofuse/matching/pair_selection.h"
+#include "orthofuse/ortho/ortho_terrain.h"
+#include "orthofuse/ortho/orthophoto.h"
+#include "orthofuse/sensor/flight.h"
+#include "orthofuse/sfm/incremental_mapper.h"
+#include "orthofuse/sfm/sensor_priors.h"
+#include "orthofuse/terrain/radar_terrain.h"
+#include "orthofuse/terrain/terrain.h"
+
+namespace orthofuse {
+namespace pipeline {
+
+// Where the terrain used for matching came from.
+enum class TerrainSource { kRadar, kPlane, kNone };
+const char* TerrainSourceName(TerrainSource source);  // "radar", "plane", "none"
+
+// Input of the stages after the sensor front end.
+struct Survey {
+  std::string kind;  // "flight" or "photos"
+  // Camera (model, body_from_cam, frames: data_dir + filenames, mask) and
+  // GNSS (samples at or near the frame times, sigmas, lever arm). IMU and
+  // radar may be empty (photo folders).
+  Flight flight;
+  LocalFrame frame;  // world = ENU at this origin
+  // One per flight.cam.frames entry: world_from_cam with its 6x6 covariance
+  // [rotation (rad), position (m)] (fusion::CameraPriors, or the metadata).
+  std::vector<fusion::PoseWithCovariance> camera_priors;
+  // Terrain for matching (and for the ortho when there is nothing better).
+  terrain::Terrain terrain;
+  TerrainSource terrain_source = TerrainSource::kNone;
+  // World z of the ground plane used where the terrain has no data, m.
+  double ground_height_m = std::numeric_limits<double>::quiet_NaN();
+  // true: after SfM, the ortho DTM is built from the SfM points (robust
+  // grid) instead of fusing them into `terrain` (no radar).
+  bool terrain_from_sfm = false;
+  // true: refine the intrinsics in the global BA (no lab calibration).
+  bool self_calibrate = false;
+  // Width of the images features are extracted from, px; 0 = the
+  // extractor's default (large photos are extracted downscaled, the ortho
+  // uses full resolution).
+  int extraction_width_px = 0;
+  std::vector<std::string> warnings;  // non-fatal problems met building it
+};
+
+// Progress of a run, sent at the start and end of every stage (and within
+// long stages). Called on the thread that called Run / RunSurvey.
+struct Progress {
+  std::string stage;     // "read", "fuse", "terrain", "extract", "match", "sfm", "dtm", "ortho", "report"
+  int stage_index = 0;   // 0-based
+  int num_stages = 0;
+  double fraction = 0;   // of this stage, 0..1
+  double elapsed_s = 0;  // since the run started
+  std::string message;   // one line, e.g. "84 frames, 2000 features each"
+};
+using ProgressFn = std::function<void(const Progress&)>;
+
+struct PipelineOptions {
+  int threads = 0;  // worker threads for every stage; 0 = all cores (OpenMP default)
+  uint64_t seed = 1;  // every randomised stage derives its seed from this
+
+  fusion::FusionOptions fusion;
+  terrain::RadarTerrainOptions terrain;
+  feature::ExtractorOptions features;
+  matching::PairSelectionOptions pairs;
+  matching::MatchFlightOptions matching;
+  sfm::GnssPriorOptions gnss_priors;
+  sfm::IncrementalMapperOptions sfm;
+  ortho::TerrainFusionOptions terrain_fusion;
+  ortho::OrthoOptions ortho;
+
+  bool write_ortho = true;  // false: stop after the DTM (no ortho.tif)
+  ProgressFn progress;      // may be empty
+
+  // Empty if valid, else what is wrong (names the field).
+  std::string Validate() const;
+};
+
+struct StageReport {
+  std::string name;
+  double wall_s = 0;
+  double cpu_s = 0;      // process CPU time, all threads
+  std::string summary;   // one line
+};
+
+struct PipelineReport {
+  std::string input;       // input folder
+  std::string kind;        // "flight" or "photos"
+  std::string output_dir;
+  std::vector<StageReport> stages;
+  size_t num_frames = 0;
+  size_t num_registered = 0;
+  size_t num_points3D = 0;
+  double reprojection_rmse_px = 0;
+  double gnss_residual_rms_m = 0;
+  double ortho_gsd_m = 0;
+  int ortho_epsg = 0;
+  int ortho_width = 0, ortho_height = 0;
+  double total_wall_s = 0;
+  double total_cpu_s = 0;
+  std::vector<std::string> warnings;
+  std::vector<std::string> outputs;  // files written, relative to output_dir
+
+  std::string ToJson() const;  // report.json
+  std::string Summary() const; // a few lines for the CLI
+};
+
+// Reads a flight folder, fuses GNSS/IMU, builds the radar DTM (a plane at
+// the ground below the flight when there is no radar). Throws InputError
+// (file, line, problem) on bad input, OptionsError on bad options.
+Survey LoadFlightSurvey(const std::string& flight_dir, const PipelineOptions& options,
+                        PipelineReport* report = nullptr);
+
+// Extraction, matching, SfM, DTM, ortho and report.json into out_dir
+// (created if missing).
+PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const PipelineOptions& options,
+                         PipelineReport report = {});
+
+// A flight folder (has cam0/) or a folder of geotagged photos.
+PipelineReport Run(const std::string& input_dir, const std::string& out_dir, const PipelineOptions& options);
+
+}  // namespace pipeline
+}  // namespace orthofuse
