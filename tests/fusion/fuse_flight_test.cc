@@ -341,3 +341,52 @@ TEST(FuseFlightTest, RadarPriorsAtEveryScan) {
 }  // namespace
 }  // namespace fusion
 }  // namespace orthofuse
+
+namespace orthofuse {
+namespace fusion {
+namespace {
+
+// Per world axis: RMS of the true attitude error of the camera priors and
+// RMS of the reported 1-sigma, over all frames, deg.
+struct AttitudeCalibration {
+  Eigen::Vector3d error_rms_deg = Eigen::Vector3d::Zero();
+  Eigen::Vector3d sigma_rms_deg = Eigen::Vector3d::Zero();
+};
+
+AttitudeCalibration Calibration(const sim::SimulatedFlight& s, const std::vector<PoseWithCovariance>& cams) {
+  AttitudeCalibration c;
+  for (size_t i = 0; i < cams.size(); ++i) {
+    const Eigen::Vector3d dtheta =
+        LogQuat(s.truth.world_from_cam[i].rotation * cams[i].world_from_x.rotation.conjugate());
+    c.error_rms_deg += (dtheta * kRadToDeg).cwiseAbs2();
+    c.sigma_rms_deg += cams[i].covariance.topLeftCorner<3, 3>().diagonal() * kRadToDeg * kRadToDeg;
+  }
+  c.error_rms_deg = (c.error_rms_deg / cams.size()).cwiseSqrt();
+  c.sigma_rms_deg = (c.sigma_rms_deg / cams.size()).cwiseSqrt();
+  return c;
+}
+
+// The reported attitude sigma of the camera priors matches the true error
+// per world axis (RMS over the frames) on RTK and single-point flights: a
+// filter that is over-confident (ratio < 0.7) makes BA trust a biased
+// attitude; one that is over-cautious (ratio > 1.6) throws away the IMU's
+// tilt information.
+TEST(FuseFlightTest, AttitudeSigmaIsCalibrated) {
+  for (sim::GnssMode mode : {sim::GnssMode::kRtk, sim::GnssMode::kSingle}) {
+    const sim::SimulatedFlight& s = Sim(mode, true);
+    const AttitudeCalibration c = Calibration(s, CameraPriors(s.flight, Fuse(s.flight, FusionOptions(), nullptr)));
+    for (int k = 0; k < 3; ++k) {
+      const double ratio = c.sigma_rms_deg(k) / c.error_rms_deg(k);
+      EXPECT_GT(ratio, 0.7) << "mode " << static_cast<int>(mode) << " axis " << k << ": sigma "
+                            << c.sigma_rms_deg(k) << " deg, error " << c.error_rms_deg(k) << " deg";
+      EXPECT_LT(ratio, 1.6) << "mode " << static_cast<int>(mode) << " axis " << k << ": sigma "
+                            << c.sigma_rms_deg(k) << " deg, error " << c.error_rms_deg(k) << " deg";
+    }
+    // And the error itself stays that of a good EKF.
+    EXPECT_LT(c.error_rms_deg.norm(), 0.12);
+  }
+}
+
+}  // namespace
+}  // namespace fusion
+}  // namespace orthofuse

@@ -121,6 +121,43 @@ TEST(EstimateAbsolutePose, SameSeedSameResultAndFailureIsReported) {
   EXPECT_THROW(EstimateAbsolutePose(s.normalized, s.points, prior, 1430, bad, &a), OptionsError);
 }
 
+// The position alone at a known attitude: from 3 m off it recovers the
+// camera centre to millimetres on noise-free data with 20 % outliers, holds
+// the rotation exactly, and flags the outliers; with the rotation 0.05 deg
+// off (a fused attitude) the centre is still within its tilt x depth (5 cm).
+TEST(EstimateAbsolutePosition, RecoversThePositionAtTheGivenAttitude) {
+  const PnpScene s = MakeScene(200, 0.2, 0.0, 31);
+  const Rigid3d start = Perturb(s.cam_from_world, 3.0, 0.0);
+  const AbsolutePoseResult r = EstimateAbsolutePosition(s.normalized, s.points, start, 1430, {});
+  ASSERT_TRUE(r.success);
+  EXPECT_EQ(r.cam_from_world.rotation.coeffs(), start.rotation.coeffs());
+  EXPECT_LT((r.cam_from_world.Inverse().translation - s.cam_from_world.Inverse().translation).norm(), 1e-3);
+  size_t flagged_outliers = 0, outliers = 0;
+  for (size_t i = 0; i < s.is_outlier.size(); ++i) {
+    outliers += s.is_outlier[i];
+    flagged_outliers += s.is_outlier[i] && !r.inlier_mask[i];
+  }
+  EXPECT_GE(flagged_outliers + 2, outliers);
+  EXPECT_GE(r.num_inliers, s.is_outlier.size() - outliers);
+
+  const Rigid3d tilted = Perturb(s.cam_from_world, 3.0, 0.05);
+  const AbsolutePoseResult t = EstimateAbsolutePosition(s.normalized, s.points, tilted, 1430, {});
+  ASSERT_TRUE(t.success);
+  const double dp = (t.cam_from_world.Inverse().translation - s.cam_from_world.Inverse().translation).norm();
+  EXPECT_GT(dp, 0.005);  // the attitude error shows up as a shift...
+  EXPECT_LT(dp, 0.05 * M_PI / 180 * 50 * 1.5);  // ...of about tilt x depth
+
+  // Too few correspondences: no success, the initial pose returned.
+  const std::vector<Eigen::Vector2d> few(s.normalized.begin(), s.normalized.begin() + 5);
+  const std::vector<Eigen::Vector3d> few3(s.points.begin(), s.points.begin() + 5);
+  const AbsolutePoseResult f = EstimateAbsolutePosition(few, few3, start, 1430, {});
+  EXPECT_FALSE(f.success);
+  EXPECT_EQ(f.cam_from_world.translation, start.translation);
+  AbsolutePoseOptions bad;
+  bad.max_error_px = 0;
+  EXPECT_THROW(EstimateAbsolutePosition(s.normalized, s.points, start, 1430, bad), OptionsError);
+}
+
 }  // namespace
 }  // namespace sfm
 }  // namespace orthofuse

@@ -27,3 +27,5 @@ target_link_libraries(sfm_bench PRIVATE orthofuse::sfm orthofuse::sim orthofuse:
 add_executable(match_bench match_bench.cc)
 target_link_libraries(match_bench PRIVATE orthofuse::matching orthofuse::feature orthofuse::fusion orthofuse::terrain
   orthofuse::sim orthofuse::sensor OpenMP::OpenMP_CXX)
+# sfm_bench --flight: real features and guided matches of a flight on disk.
+target_link_libraries(sfm_bench PRIVATE orthofuse::matching orthofuse::feature orthofuse::terrain orthofuse::sensor)

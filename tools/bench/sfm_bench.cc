@@ -13,22 +13,42 @@
 //             [--global-iterations N] [--global-rounds N] [--local-obs N] [--global-obs N]
 //             [--attitude-scale X] [--no-attitude 1] [--gnss-scale X] [--gnss rtk|single]
 //   (mapper options; defaults otherwise). SFM_BENCH_DEBUG=1 prints every BA.
+//
+// Real matches (--flight): reads a flight written by `orthofuse simulate`
+// (FLIGHT, and its truth folder TRUTH), fuses the priors, builds the radar
+// DTM from the fused trajectory, extracts FEATURES ORB keypoints per frame
+// and matches the selected pairs with the prior-guided matcher and
+// verification (the chain of `orthofuse match`; these stages are timed and
+// printed but are not the subject), then runs the mapper --repeat times on
+// the same matches and prints per run: wall and process CPU time of the
+// mapper + BA (and the best of the runs), the stages, the accuracy of the
+// priors and of the model against the truth, and the sequential step per
+// frame (registration + triangulation + local BA) in bins of frames, to show
+// that it stays flat as the flight grows.
+//   sfm_bench --flight /tmp/ofm_road84/flight --truth /tmp/ofm_road84/truth [--features 2000]
+//             [--repeat 3] [--threads 2] [--seed 1] [--bin 12] (and the mapper options above)
 #include <time.h>
 
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <optional>
 #include <sstream>
 #include <string>
 #include <vector>
 
+#include "orthofuse/feature/extractor.h"
 #include "orthofuse/fusion/fusion.h"
+#include "orthofuse/matching/match_flight.h"
+#include "orthofuse/sensor/flight_io.h"
 #include "orthofuse/sfm/incremental_mapper.h"
 #include "orthofuse/sfm/sensor_priors.h"
 #include "orthofuse/sfm/synthetic.h"
 #include "orthofuse/sim/simulator.h"
+#include "orthofuse/terrain/radar_terrain.h"
 #include "orthofuse/util/log.h"
 #include "orthofuse/util/timer.h"
 
@@ -50,6 +70,158 @@ std::vector<int> ParseList(const char* s) {
   return v;
 }
 
+
+struct PoseErrorStats {
+  double position_rmse_m = 0, rotation_rmse_deg = 0, max_position_m = 0, max_rotation_deg = 0;
+  double aligned_rmse_m = 0;  // after a best-fit similarity
+};
+
+// Registered (or all, when `registered` is empty) poses against the truth.
+PoseErrorStats PoseErrorsOf(const std::vector<Rigid3d>& world_from_cam, const std::vector<bool>& registered,
+                            const std::vector<Rigid3d>& truth) {
+  PoseErrorStats e;
+  std::vector<size_t> ids;
+  for (size_t i = 0; i < world_from_cam.size(); ++i)
+    if (registered.empty() || registered[i]) ids.push_back(i);
+  if (ids.empty()) return e;
+  Eigen::Matrix3Xd src(3, ids.size()), dst(3, ids.size());
+  double sp = 0, sr = 0;
+  for (size_t k = 0; k < ids.size(); ++k) {
+    const Rigid3d& est = world_from_cam[ids[k]];
+    const double dp = (est.translation - truth[ids[k]].translation).norm();
+    const double dr = RotationDistanceRad(est.rotation, truth[ids[k]].rotation) * 180 / M_PI;
+    sp += dp * dp;
+    sr += dr * dr;
+    e.max_position_m = std::max(e.max_position_m, dp);
+    e.max_rotation_deg = std::max(e.max_rotation_deg, dr);
+    src.col(k) = est.translation;
+    dst.col(k) = truth[ids[k]].translation;
+  }
+  e.position_rmse_m = std::sqrt(sp / ids.size());
+  e.rotation_rmse_deg = std::sqrt(sr / ids.size());
+  const Eigen::Matrix4d T = Eigen::umeyama(src, dst, true);
+  e.aligned_rmse_m = std::sqrt(
+      ((T.topLeftCorner<3, 3>() * src).colwise() + T.topRightCorner<3, 1>() - dst).colwise().squaredNorm().mean());
+  return e;
+}
+
+// The --flight mode: real features and matches of a flight on disk.
+int RunOnFlight(const std::string& flight_dir, const std::string& truth_dir, int features, int threads,
+                int repeat, uint64_t seed, int bin, sfm::IncrementalMapperOptions mo) {
+  Timer t;
+  const Flight flight = ReadFlight(flight_dir);
+  const sim::LoadedTruth truth = sim::LoadTruth(truth_dir);
+  const LocalFrame frame(flight.Origin());
+  fusion::FusionReport fusion_report;
+  const fusion::FusedTrajectory traj = fusion::FuseFlight(flight, frame, fusion::FusionOptions{}, &fusion_report);
+  const std::vector<fusion::PoseWithCovariance> cams = fusion::CameraPriors(flight, traj);
+  terrain::Terrain dtm;
+  if (flight.radar) {
+    terrain::RadarTerrainOptions topt;
+    topt.grid.ground_max_window_m = 24.0;  // as `orthofuse match`
+    terrain::RadarTerrainReport treport;
+    dtm = terrain::BuildRadarTerrain(
+        *flight.radar,
+        [&](int64_t tn) -> std::optional<Rigid3d> {
+          if (!traj.Covers(tn)) return std::nullopt;
+          return traj.WorldFromBody(tn);
+        },
+        topt, &treport);
+  }
+  if (dtm.empty() || dtm.NumValidCells() == 0) {
+    std::fprintf(stderr, "sfm_bench: %s has no usable radar0 (the radar DTM is empty)\n", flight_dir.c_str());
+    return 1;
+  }
+  const matching::Ground ground{&dtm, 0.5 * (dtm.min_height_m() + dtm.max_height_m())};
+  std::vector<matching::CameraPrior> match_priors(cams.size());
+  for (size_t i = 0; i < cams.size(); ++i) {
+    match_priors[i].world_from_cam = cams[i].world_from_x;
+    match_priors[i].covariance = cams[i].covariance;
+  }
+  const double prep_s = t.ElapsedSeconds();
+  t.Restart();
+  feature::ExtractorOptions eo;
+  eo.max_features = features;
+  feature::ExtractionStats es;
+  const std::vector<feature::FeatureSet> fs = feature::ExtractFlightFeatures(flight, eo, &es);
+  const double extract_s = t.ElapsedSeconds();
+  t.Restart();
+  const std::vector<matching::ImagePair> pairs = matching::SelectPairs(match_priors, flight.cam.model, ground, {});
+  matching::MatchFlightOptions mfo;
+  mfo.seed = seed;
+  matching::MatchFlightStats ms;
+  const std::vector<matching::PairMatches> matches =
+      matching::MatchFlight(fs, match_priors, flight.cam.model, ground, pairs, mfo, &ms);
+  const double match_s = t.ElapsedSeconds();
+  size_t num_keypoints = 0;
+  for (const auto& f : fs) num_keypoints += f.keypoints.size();
+  std::printf("sfm_bench: %s, %zu frames %dx%d, %d threads; real ORB features (%.0f / frame) and guided matches\n",
+              flight_dir.c_str(), fs.size(), flight.cam.model.width, flight.cam.model.height, threads,
+              static_cast<double>(num_keypoints) / std::max<size_t>(1, fs.size()));
+  std::printf("inputs (not timed below): read + fuse + radar DTM %.2f s, extract %.2f s, match %.2f s; %s\n",
+              prep_s, extract_s, match_s, ms.Summary().c_str());
+  const std::vector<sfm::ImagePrior> priors = sfm::MakeImagePriors(flight, frame, cams, {});
+  const auto& truth_poses = truth.truth.world_from_cam;
+  if (truth_poses.size() != fs.size()) {
+    std::fprintf(stderr, "sfm_bench: the truth has %zu frames, the flight %zu\n", truth_poses.size(), fs.size());
+    return 1;
+  }
+  std::vector<Rigid3d> prior_poses;
+  for (const auto& c : cams) prior_poses.push_back(c.world_from_x);
+  const PoseErrorStats pe = PoseErrorsOf(prior_poses, {}, truth_poses);
+  std::printf("fused priors vs truth: %.2f cm / %.4f deg RMSE (max %.2f cm / %.4f deg), sim3-aligned %.2f cm\n",
+              100 * pe.position_rmse_m, pe.rotation_rmse_deg, 100 * pe.max_position_m, pe.max_rotation_deg,
+              100 * pe.aligned_rmse_m);
+  const sfm::TerrainHeightFn terrain = [&dtm](double x, double y) { return dtm.Height(x, y); };
+  mo.num_threads = threads;
+  mo.seed = seed;
+  double best_wall = 1e30, best_cpu = 1e30;
+  sfm::MapperSummary last;
+  for (int r = 0; r < repeat; ++r) {
+    sfm::Reconstruction rec = sfm::MakeReconstruction(flight, fs, priors);
+    sfm::IncrementalMapper mapper(mo, terrain);
+    const double cpu0 = CpuSeconds();
+    Timer wall;
+    const sfm::MapperSummary m = mapper.Run(matches, &rec);
+    const double wall_s = wall.ElapsedSeconds(), cpu_s = CpuSeconds() - cpu0;
+    best_wall = std::min(best_wall, wall_s);
+    best_cpu = std::min(best_cpu, cpu_s);
+    std::vector<Rigid3d> poses;
+    std::vector<bool> reg;
+    for (const sfm::Image& im : rec.images()) {
+      poses.push_back(im.world_from_cam());
+      reg.push_back(im.registered);
+    }
+    const PoseErrorStats e = PoseErrorsOf(poses, reg, truth_poses);
+    std::printf(
+        "run %d: mapper + BA %.3f s wall, %.3f s CPU | tracks %.3f, register %.3f, triangulate %.3f, local BA %.3f "
+        "(%d), global BA %.3f | %zu/%zu registered (%zu PnP), %zu points, %zu obs, track %.2f, reproj %.3f px | "
+        "%.2f cm / %.4f deg RMSE (max %.2f cm / %.4f deg), sim3 %.2f cm\n",
+        r, wall_s, cpu_s, m.tracks_seconds, m.registration_seconds, m.triangulation_seconds, m.local_ba_seconds,
+        m.num_local_ba, m.global_ba_seconds, m.num_registered, m.num_images, m.num_registered_pnp,
+        m.num_points3D, m.num_observations, m.mean_track_length, m.reprojection_rmse_px, 100 * e.position_rmse_m,
+        e.rotation_rmse_deg, 100 * e.max_position_m, e.max_rotation_deg, 100 * e.aligned_rmse_m);
+    std::fflush(stdout);
+    last = m;
+  }
+  std::printf("best of %d: mapper + BA %.3f s wall, %.3f s CPU\n", repeat, best_wall, best_cpu);
+  std::printf("sequential step per frame (last run), mean ms per bin of %d frames:\n ", bin);
+  for (size_t b = 0; b < last.frame_seconds.size(); b += bin) {
+    const size_t e = std::min(last.frame_seconds.size(), b + bin);
+    double s = 0;
+    for (size_t i = b; i < e; ++i) s += last.frame_seconds[i];
+    std::printf(" [%zu-%zu] %.1f", b, e - 1, 1e3 * s / (e - b));
+  }
+  std::printf("\n");
+  double load[3] = {0, 0, 0};
+  if (FILE* f = std::fopen("/proc/loadavg", "r")) {
+    if (std::fscanf(f, "%lf %lf %lf", &load[0], &load[1], &load[2]) != 3) load[0] = -1;
+    std::fclose(f);
+  }
+  std::printf("load average %.2f %.2f %.2f\n", load[0], load[1], load[2]);
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -58,6 +230,8 @@ int main(int argc, char** argv) {
   uint64_t seed = 1;
   bool gnss_single = false;
   sfm::IncrementalMapperOptions mo;
+  std::string flight_dir, truth_dir;
+  int bin = 12;
   for (int i = 1; i + 1 < argc; i += 2) {
     if (!std::strcmp(argv[i], "--frames"))
       frames = ParseList(argv[i + 1]);
@@ -89,6 +263,12 @@ int main(int argc, char** argv) {
       mo.ba.attitude.enabled = std::atoi(argv[i + 1]) == 0;
     else if (!std::strcmp(argv[i], "--gnss-scale"))
       mo.ba.gnss.sigma_scale = std::atof(argv[i + 1]);
+    else if (!std::strcmp(argv[i], "--flight"))
+      flight_dir = argv[i + 1];
+    else if (!std::strcmp(argv[i], "--truth"))
+      truth_dir = argv[i + 1];
+    else if (!std::strcmp(argv[i], "--bin"))
+      bin = std::max(1, std::atoi(argv[i + 1]));
     else if (!std::strcmp(argv[i], "--gnss"))
       gnss_single = !std::strcmp(argv[i + 1], "single");
     else {
@@ -97,11 +277,19 @@ int main(int argc, char** argv) {
           "usage: sfm_bench [--frames 84,250,500] [--features N] [--threads N] [--seed N] [--repeat N]\n"
           "                 [--local-interval N] [--local-window N] [--local-iterations N]\n"
           "                 [--global-iterations N] [--global-rounds N] [--local-obs N] [--global-obs N]\n"
-          "                 [--attitude-scale X] [--no-attitude 1] [--gnss-scale X] [--gnss rtk|single]\n");
+          "                 [--attitude-scale X] [--no-attitude 1] [--gnss-scale X] [--gnss rtk|single]\n"
+          "       sfm_bench --flight DIR --truth DIR [--features N] [--repeat N] [--bin N] (mapper options)\n");
       return 2;
     }
   }
   SetLogLevel(std::getenv("SFM_BENCH_DEBUG") ? LogLevel::kDebug : LogLevel::kWarning);
+  if (!flight_dir.empty()) {
+    if (truth_dir.empty()) {
+      std::fprintf(stderr, "sfm_bench: --flight needs --truth (the simulator's truth folder)\n");
+      return 2;
+    }
+    return RunOnFlight(flight_dir, truth_dir, features, threads, repeat, seed, bin, mo);
+  }
   std::printf("sfm_bench: road scene, %s, %d features/frame, %d threads\n",
               gnss_single ? "single GNSS" : "RTK", features, threads);
   std::printf("(seconds; per frame: the sequential step of a frame in ms, mean over all frames, the first 84\n"

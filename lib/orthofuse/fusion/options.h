@@ -36,7 +36,14 @@ struct FusionOptions {
     double gyro_noise_scale = 2.0;         // x gyro_noise_density, >= 1e-3
     double accel_noise_scale = 2.0;        // x accel_noise_density, >= 1e-3
     double gyro_random_walk_scale = 2.0;   // x gyro_random_walk, >= 1e-3
-    double accel_random_walk_scale = 2.0;  // x accel_random_walk, >= 1e-3
+    // The accelerometer bias walk is the state that sets the roll / pitch
+    // uncertainty (a tilt error and a horizontal bias are one signal until the
+    // aircraft accelerates). At 2.0 the reported roll / pitch sigma of the
+    // camera priors was twice the true error on the simulated road flights
+    // (0.134 deg vs 0.064-0.071 deg RMS); at 1.0 it is 0.081-0.095 deg vs
+    // 0.065-0.078 deg, and yaw stays at 0.033 vs 0.031 deg
+    // (FuseFlightTest.AttitudeSigmaIsCalibrated).
+    double accel_random_walk_scale = 1.0;  // x accel_random_walk, >= 1e-3
     // Magnitude of gravity, m/s^2; 0 = WGS84 normal gravity (Somigliana,
     // with the free-air correction) at the origin's latitude and height.
     double gravity_mps2 = 0.0;

@@ -96,8 +96,12 @@ std::string AbsolutePoseOptions::Validate() const {
   return e.str();
 }
 
-bool RefineAbsolutePose(const std::vector<Eigen::Vector2d>& xs, const std::vector<Eigen::Vector3d>& Xs,
-                        const std::vector<int>& indices, int iterations, double huber, Rigid3d* pose) {
+namespace {
+
+// Iteratively reweighted Gauss-Newton on the pose, or (translation_only) on
+// its translation with the rotation held.
+bool Refine(const std::vector<Eigen::Vector2d>& xs, const std::vector<Eigen::Vector3d>& Xs,
+            const std::vector<int>& indices, int iterations, double huber, bool translation_only, Rigid3d* pose) {
   for (int it = 0; it < iterations; ++it) {
     Eigen::Matrix<double, 6, 6> H = Eigen::Matrix<double, 6, 6>::Zero();
     Eigen::Matrix<double, 6, 1> g = Eigen::Matrix<double, 6, 1>::Zero();
@@ -108,16 +112,71 @@ bool RefineAbsolutePose(const std::vector<Eigen::Vector2d>& xs, const std::vecto
       double sq = 0;
       Accumulate(*pose, Xs[i], xs[i], w, &H, &g, &sq);
     }
-    Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(H);
-    if (ldlt.info() != Eigen::Success || !(ldlt.vectorD().minCoeff() > 1e-12 * std::max(1.0, H.trace()))) {
-      return false;
+    Eigen::Matrix<double, 6, 1> delta = Eigen::Matrix<double, 6, 1>::Zero();
+    if (translation_only) {
+      const Eigen::Matrix3d Ht = H.bottomRightCorner<3, 3>();
+      Eigen::LDLT<Eigen::Matrix3d> ldlt(Ht);
+      if (ldlt.info() != Eigen::Success || !(ldlt.vectorD().minCoeff() > 1e-12 * std::max(1.0, Ht.trace()))) {
+        return false;
+      }
+      delta.tail<3>() = -ldlt.solve(g.tail<3>());
+    } else {
+      Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(H);
+      if (ldlt.info() != Eigen::Success || !(ldlt.vectorD().minCoeff() > 1e-12 * std::max(1.0, H.trace()))) {
+        return false;
+      }
+      delta = -ldlt.solve(g);
     }
-    const Eigen::Matrix<double, 6, 1> delta = -ldlt.solve(g);
     if (!delta.allFinite()) return false;
     ApplyUpdate(delta, pose);
     if (delta.squaredNorm() < 1e-14) break;  // ~1e-7 rad and m
   }
   return true;
+}
+
+}  // namespace
+
+bool RefineAbsolutePose(const std::vector<Eigen::Vector2d>& xs, const std::vector<Eigen::Vector3d>& Xs,
+                        const std::vector<int>& indices, int iterations, double huber, Rigid3d* pose) {
+  return Refine(xs, Xs, indices, iterations, huber, false, pose);
+}
+
+AbsolutePoseResult EstimateAbsolutePosition(const std::vector<Eigen::Vector2d>& xs,
+                                            const std::vector<Eigen::Vector3d>& Xs, const Rigid3d& initial,
+                                            double focal_px, const AbsolutePoseOptions& options) {
+  const std::string problem = options.Validate();
+  if (!problem.empty()) throw OptionsError("AbsolutePoseOptions: " + problem);
+  ORTHOFUSE_CHECK(xs.size() == Xs.size(), "2D and 3D point counts differ");
+  ORTHOFUSE_CHECK(focal_px > 0, "bad focal");
+  AbsolutePoseResult result;
+  result.cam_from_world = initial;
+  const size_t n = xs.size();
+  if (n < 3 || n < static_cast<size_t>(options.min_num_inliers)) return result;
+  const double threshold = options.max_error_px / focal_px;
+  const double sq_threshold = threshold * threshold;
+  // All correspondences with a Huber loss of 10 thresholds first (the
+  // initial pose may be metres off), then twice on the inliers.
+  std::vector<int> idx(n);
+  for (size_t i = 0; i < n; ++i) idx[i] = static_cast<int>(i);
+  Rigid3d pose = initial;
+  if (!Refine(xs, Xs, idx, options.refine_iterations, 10 * threshold, true, &pose)) return result;
+  std::vector<char> mask;
+  for (int round = 0; round < 2; ++round) {
+    CountInliers(xs, Xs, pose, sq_threshold, &mask, nullptr);
+    idx.clear();
+    for (size_t i = 0; i < n; ++i) {
+      if (mask[i]) idx.push_back(static_cast<int>(i));
+    }
+    if (idx.size() < 3) return result;
+    if (!Refine(xs, Xs, idx, options.refine_iterations, 0.5 * threshold, true, &pose)) return result;
+  }
+  double sum = 0;
+  result.num_inliers = CountInliers(xs, Xs, pose, sq_threshold, &result.inlier_mask, &sum);
+  result.cam_from_world = pose;
+  result.inlier_rmse_px = result.num_inliers ? std::sqrt(sum / result.num_inliers) * focal_px : 0.0;
+  result.success = result.num_inliers >= static_cast<size_t>(options.min_num_inliers) &&
+                   result.num_inliers >= options.min_inlier_ratio * n;
+  return result;
 }
 
 AbsolutePoseResult EstimateAbsolutePose(const std::vector<Eigen::Vector2d>& xs,

@@ -57,6 +57,19 @@ AbsolutePoseResult EstimateAbsolutePose(const std::vector<Eigen::Vector2d>& poin
                                         const Rigid3d& cam_from_world_prior, double focal_px,
                                         const AbsolutePoseOptions& options, std::mt19937_64* rng);
 
+// The camera position alone, the rotation held at initial's (the fused
+// attitude): robust Gauss-Newton from `initial` on all correspondences, then
+// twice on the inliers of max_error_px (no sampling, so no rng). Nadir views
+// of flat ground cannot tell a small tilt from a shift (both move the image
+// almost uniformly), so with noisy, weakly triangulated points the 6-dof PnP
+// can land degrees and metres off; with the attitude known to ~0.1 deg the 3
+// unknowns are well determined. Success as for EstimateAbsolutePose (inlier
+// count and ratio). Throws OptionsError on bad options.
+AbsolutePoseResult EstimateAbsolutePosition(const std::vector<Eigen::Vector2d>& points_normalized,
+                                            const std::vector<Eigen::Vector3d>& points_in_world,
+                                            const Rigid3d& initial, double focal_px,
+                                            const AbsolutePoseOptions& options);
+
 // Gauss-Newton refinement of cam_from_world on the given correspondences
 // (normalised coordinates), Huber weights with threshold huber_normalized.
 // Returns false if the normal equations become singular.

@@ -128,6 +128,8 @@ std::string BundleAdjustmentOptions::Validate() const {
     e << "reprojection.loss_scale_px must be > 0";
   else if (!(gnss.sigma_scale > 0))
     e << "gnss.sigma_scale must be > 0";
+  else if (!(gnss.gap_sigma_scale > 0))
+    e << "gnss.gap_sigma_scale must be > 0";
   else if (!(attitude.sigma_scale > 0))
     e << "attitude.sigma_scale must be > 0";
   else if (!(attitude.min_sigma_deg >= 0))
@@ -165,7 +167,7 @@ std::string BundleAdjustmentSummary::Summary() const {
   s.precision(4);
   s << "BA: " << num_variable_images << " images (+" << num_constant_images << " const), "
     << num_variable_points << " points, " << num_reprojection_residuals << " obs, " << num_gnss_priors
-    << " gnss, " << num_attitude_priors << " att, " << num_terrain_residuals << " terrain; " << iterations
+    << " gnss (+" << num_gap_position_priors << " gap), " << num_attitude_priors << " att, " << num_terrain_residuals << " terrain; " << iterations
     << " it, " << linear_solver << ", cost " << initial_cost << " -> " << final_cost << ", rmse "
     << reprojection_rmse_px << " px, gnss rms " << gnss_residual_rms_m << " m, att rms "
     << attitude_residual_rms_deg << " deg, " << seconds << " s";
@@ -354,6 +356,14 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config,
           GnssPositionPriorCostFunctor::Create(lever_in_cam, im.prior.antenna_in_world, cov), nullptr,
           q_of(i), t_of(i));
       ++num_variable_with_gnss;
+    } else if (options.gnss.enabled && options.gnss.fused_position_in_gaps && im.prior.has_pose) {
+      // The camera centre: the antenna prior's functor with a zero lever arm.
+      const Eigen::Matrix3d cov = im.prior.covariance.bottomRightCorner<3, 3>() *
+                                  (options.gnss.gap_sigma_scale * options.gnss.gap_sigma_scale);
+      problem.AddResidualBlock(GnssPositionPriorCostFunctor::Create(Eigen::Vector3d::Zero(),
+                                                                    im.prior.world_from_cam.translation, cov),
+                               nullptr, q_of(i), t_of(i));
+      ++summary.num_gap_position_priors;
     }
     if (options.attitude.enabled && im.prior.has_pose) {
       const double min_sigma = options.attitude.min_sigma_deg / kDegPerRad;

@@ -5,6 +5,7 @@
 // Cost (each term whitened, see cost_functions.h):
 //   sum over observations    rho_px(|pi(K, cam_from_world * X) - x|^2 / sigma_px^2)
 // + sum over images          |U_gnss (world_from_body * lever_arm - p_antenna)|^2
+// + sum over images in gaps  |U_fused (c - c_fused)|^2 (camera centre c, no GNSS prior)
 // + sum over images          |U_att Log(R_wc * R_wc_prior')|^2
 // + sum over weak points     rho_t((z - h_terrain(x, y))^2 / sigma_t^2)
 // The configuration says what is variable; the gauge (7 dof of a similarity)
@@ -94,14 +95,23 @@ struct BundleAdjustmentOptions {
     // them keeps the block from bending to follow their slow wander
     // (simulated RTK road flights: 0.039 -> 0.031 deg rotation RMSE at 2).
     double sigma_scale = 2.0;
+    // Images without a GNSS prior (in a GNSS gap) get the fused camera
+    // position instead (ImagePrior::world_from_cam, which the EKF + smoother
+    // bridge across the gap with the IMU), weighted by the position block of
+    // ImagePrior::covariance x gap_sigma_scale^2. Without it only the
+    // images, which cannot tell a small shift from a small tilt, place those
+    // frames (simulated 24-frame road flight, 2 s gap: 7 cm errors).
+    bool fused_position_in_gaps = true;
+    double gap_sigma_scale = 1.0;  // > 0
   } gnss;
 
   struct Attitude {
     bool enabled = true;  // fused attitude priors
-    // The EKF attitude errors are correlated from frame to frame (and the
-    // filter tends to be optimistic); the covariance is inflated:
-    // Sigma = sigma_scale^2 Sigma_ekf + min_sigma^2 I.
-    double sigma_scale = 3.0;     // > 0
+    // Sigma = sigma_scale^2 Sigma_ekf + min_sigma^2 I. The EKF's attitude
+    // sigma matches its true error (FuseFlightTest.AttitudeSigmaIsCalibrated),
+    // so no inflation by default (it was 3 when the fusion reported a tilt
+    // sigma twice its error); min_sigma covers the frame-to-frame correlation.
+    double sigma_scale = 2.0;     // > 0
     double min_sigma_deg = 0.02;  // deg, >= 0
   } attitude;
 
@@ -138,6 +148,7 @@ struct BundleAdjustmentSummary {
   size_t num_reprojection_residuals = 0;
   size_t num_skipped_observations = 0;  // point behind the camera at setup
   size_t num_gnss_priors = 0;
+  size_t num_gap_position_priors = 0;  // fused camera positions of images in a GNSS gap
   size_t num_attitude_priors = 0;
   size_t num_terrain_residuals = 0;
   bool intrinsics_refined = false;

@@ -103,7 +103,8 @@ std::string MapperSummary::Summary() const {
   s.setf(std::ios::fixed);
   s.precision(3);
   s << "registered " << num_registered << " / " << num_images << " frames (" << num_registered_pnp
-    << " by PnP, " << num_seeded_at_prior << " seeded at the prior), " << unregistered.size()
+    << " by PnP, of them " << num_position_only << " position-only; " << num_seeded_at_prior
+    << " seeded at the prior), " << unregistered.size()
     << " flagged unregistered, " << no_gnss_prior.size() << " without a GNSS prior\n"
     << "points " << num_points3D << ", observations " << num_observations << ", mean track length "
     << mean_track_length << ", terrain-initialised " << num_terrain_initialised << "\n"
@@ -137,6 +138,7 @@ std::string MapperSummary::ToJson() const {
     << "  \"frames\": " << num_images << ",\n"
     << "  \"registered_frames\": " << num_registered << ",\n"
     << "  \"registered_by_pnp\": " << num_registered_pnp << ",\n"
+    << "  \"position_only\": " << num_position_only << ",\n"
     << "  \"seeded_at_prior\": " << num_seeded_at_prior << ",\n"
     << "  \"unregistered_frames\": " << ids(unregistered) << ",\n"
     << "  \"frames_without_gnss_prior\": " << ids(no_gnss_prior) << ",\n"
@@ -245,7 +247,22 @@ struct IncrementalMapper::State {
         const double sigma = std::sqrt(im.prior.antenna_covariance.diagonal().maxCoeff());
         max_dp = std::max(max_dp, o.registration.max_prior_position_deviation_sigmas * sigma);
       }
-      if (r.success && dp <= max_dp && dr <= o.registration.max_prior_rotation_deviation_deg) {
+      AbsolutePoseResult accepted = r;
+      bool ok = r.success && dp <= max_dp && dr <= o.registration.max_prior_rotation_deviation_deg;
+      if (!ok && o.registration.position_only_fallback) {
+        // A 6-dof solution far from the prior (the tilt-shift ambiguity of
+        // nadir views): the position alone at the fused attitude.
+        ORTHOFUSE_LOG(kDebug, "sfm: frame " << id << " PnP rejected (" << r.num_inliers << " / " << xs.size()
+                                            << " inliers, " << dp << " m / " << dr
+                                            << " deg from the prior); trying the position alone");
+        accepted = EstimateAbsolutePosition(xs, Xs, initial, focal, o.registration.pnp);
+        const double dp2 =
+            (accepted.cam_from_world.Inverse().translation - initial.Inverse().translation).norm();
+        ok = accepted.success && dp2 <= max_dp;
+        if (ok) ++summary.num_position_only;
+      }
+      if (ok) {
+        const AbsolutePoseResult& r = accepted;
         im.cam_from_world = r.cam_from_world;
         rec->RegisterImage(id);
         for (size_t i = 0; i < which.size(); ++i) {

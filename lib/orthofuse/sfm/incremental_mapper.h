@@ -78,6 +78,11 @@ struct IncrementalMapperOptions {
     // its prior pose when PnP is not possible or fails (the first frame needs
     // this many tracked keypoints).
     int min_num_seed_tracks = 30;  // >= 1
+    // When the 6-dof PnP fails or is rejected, estimate the position alone at
+    // the fused attitude (EstimateAbsolutePosition) before falling back to
+    // seeding at the prior. Real matches on the simulated road flights: the
+    // 6-dof PnP of 4-6 of 24 frames landed 1-16 m / 4-17 deg off the prior.
+    bool position_only_fallback = true;
   } registration;
 
   struct Triangulation {
@@ -137,6 +142,7 @@ struct MapperSummary {
   size_t num_registered = 0;           // in the model at the end
   size_t num_registered_pnp = 0;       // registered by PnP (before the final check)
   size_t num_seeded_at_prior = 0;      // registered at the prior pose
+  size_t num_position_only = 0;        // of the PnP ones: position alone at the fused attitude
   std::vector<image_t> unregistered;   // flagged: not in the model, pose = prior
   std::vector<image_t> no_gnss_prior;  // flagged: in a GNSS gap
   size_t num_points3D = 0;
