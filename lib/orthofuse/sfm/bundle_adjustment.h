@@ -107,10 +107,15 @@ struct BundleAdjustmentOptions {
 
   struct Attitude {
     bool enabled = true;  // fused attitude priors
-    // Sigma = sigma_scale^2 Sigma_ekf + min_sigma^2 I. The EKF's attitude
-    // sigma matches its true error (FuseFlightTest.AttitudeSigmaIsCalibrated),
-    // so no inflation by default (it was 3 when the fusion reported a tilt
-    // sigma twice its error); min_sigma covers the frame-to-frame correlation.
+    // Sigma = sigma_scale^2 Sigma_ekf + min_sigma^2 I. The EKF's per-frame
+    // attitude sigma matches its true error
+    // (FuseFlightTest.AttitudeSigmaIsCalibrated), but the errors are
+    // correlated over many frames (a slowly varying accelerometer bias tilts
+    // a whole strip), which independent priors would over-count. Measured on
+    // the simulated road flights: 1 fails the self-calibration test (the BA
+    // follows the biased tilt: 0.054 deg), 2 passes every test and gives
+    // 0.022 deg on the 84-frame 1080p flight with real matches (sfm_bench).
+    // (It was 3 while the fusion reported a tilt sigma twice its error.)
     double sigma_scale = 2.0;     // > 0
     double min_sigma_deg = 0.02;  // deg, >= 0
   } attitude;
