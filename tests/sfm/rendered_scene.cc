@@ -13,8 +13,8 @@ namespace testing {
 
 RenderedSceneOptions::RenderedSceneOptions() {
   sim.scene = sim::SceneKind::kRoad;
-  sim.num_frames = 24;
-  sim.frames_per_strip = 12;
+  sim.num_frames = 32;
+  sim.frames_per_strip = 16;
   sim.width = 640;
   sim.height = 360;
   sim.rtk_float_s = 4.0;

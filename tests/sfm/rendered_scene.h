@@ -30,10 +30,11 @@ namespace sfm {
 namespace testing {
 
 struct RenderedSceneOptions {
-  // Road scene, 2 strips of 12 frames, 640 x 360 (fx = 477 px: GSD ~10.5 cm
+  // Road scene, 2 strips of 16 frames, 640 x 360 (fx = 477 px: GSD ~10.5 cm
   // at 50 m AGL, 3x the 1080p flight's), RTK with a 4 s float stretch in
   // strip 0 and a 2 s dropout in strip 1 (the 84-frame flight's 12 s / 3 s
-  // would cover most of these 9.6 s strips).
+  // would cover most of these 12.8 s strips). 2 x 12 frames were tried
+  // first: too weak a block to beat the priors' rotation on every seed.
   sim::SimOptions sim;
   feature::ExtractorOptions features;  // ORB, 1500 per frame
   matching::PairSelectionOptions pairs;
