@@ -44,7 +44,7 @@ void Print(const char* what, const testing::RenderedScene& scene, const MapperSu
 // small flight (the EKF already averages the RTK fixes with the IMU); on the
 // 84-frame 1080p flight it does (docs/sfm.md, sfm_bench). Other seeds of the
 // same small flight were measured too (docs/sfm.md): 5 gives 2.07 cm /
-// 0.076 deg (priors 0.089 deg), 11 gives 3.2 cm / 0.061 deg, beyond these
+// 0.076 deg (priors 0.089 deg), 11 gives 3.19 cm / 0.060 deg, beyond these
 // limits: at this frame size the limits hold for this seed, not for every one.
 TEST(RealMatches, RtkRoadFlightBeatsThePriorRotation) {
   Timer timer;
