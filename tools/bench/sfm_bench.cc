@@ -9,7 +9,7 @@
 // the last 84 (it must stay flat as the flight grows), and the accuracy
 // against the truth. Input preparation is not timed.
 //   sfm_bench [--frames 84,250,500] [--features 2000] [--threads 2] [--seed 1] [--repeat 1]
-//             [--local-interval N] [--local-window N] [--local-iterations N]
+//             [--local-interval N] [--local-window N] [--local-iterations N] [--local-constant N]
 //             [--global-iterations N] [--global-rounds N] [--local-obs N] [--global-obs N]
 //             [--attitude-scale X] [--no-attitude 1] [--gnss-scale X] [--gnss rtk|single]
 //   (mapper options; defaults otherwise). SFM_BENCH_DEBUG=1 prints every BA.
@@ -253,6 +253,8 @@ int main(int argc, char** argv) {
       mo.global_ba.max_num_iterations = std::atoi(argv[i + 1]);
     else if (!std::strcmp(argv[i], "--global-rounds"))
       mo.global_ba.rounds = std::atoi(argv[i + 1]);
+    else if (!std::strcmp(argv[i], "--local-constant"))
+      mo.local_ba.max_constant_images = std::atoi(argv[i + 1]);
     else if (!std::strcmp(argv[i], "--local-obs"))
       mo.local_ba.observations_per_image = std::atoi(argv[i + 1]);
     else if (!std::strcmp(argv[i], "--global-obs"))
@@ -275,7 +277,7 @@ int main(int argc, char** argv) {
       std::fprintf(
           stderr,
           "usage: sfm_bench [--frames 84,250,500] [--features N] [--threads N] [--seed N] [--repeat N]\n"
-          "                 [--local-interval N] [--local-window N] [--local-iterations N]\n"
+          "                 [--local-interval N] [--local-window N] [--local-iterations N] [--local-constant N]\n"
           "                 [--global-iterations N] [--global-rounds N] [--local-obs N] [--global-obs N]\n"
           "                 [--attitude-scale X] [--no-attitude 1] [--gnss-scale X] [--gnss rtk|single]\n"
           "       sfm_bench --flight DIR --truth DIR [--features N] [--repeat N] [--bin N] (mapper options)\n");
