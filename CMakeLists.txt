@@ -24,6 +24,7 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(EXIV2 REQUIRED IMPORTED_TARGET exiv2)
 find_path(GEOTIFF_INCLUDE_DIR geotiff.h PATH_SUFFIXES geotiff REQUIRED)
 find_library(GEOTIFF_LIBRARY NAMES geotiff REQUIRED)
+find_library(LIBDEFLATE_LIBRARY NAMES deflate REQUIRED)  # libdeflate-dev: parallel GeoTIFF tile compression
 
 include(OrthofuseHelpers)
 

@@ -21,7 +21,7 @@ packages=(
   libeigen3-dev libceres-dev libsuitesparse-dev libgoogle-glog-dev libgflags-dev
   libopencv-core-dev libopencv-imgproc-dev libopencv-features2d-dev
   libopencv-flann-dev libopencv-calib3d-dev libopencv-imgcodecs-dev
-  libgeographiclib-dev libtiff-dev libgeotiff-dev libexiv2-dev
+  libgeographiclib-dev libtiff-dev libgeotiff-dev libdeflate-dev libexiv2-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   gdal-bin
 )

@@ -5,6 +5,8 @@
 #include <geovalues.h>
 #include <tiffio.h>
 #include <xtiffio.h>
+#include <libdeflate.h>
+#include <omp.h>
 
 #include <algorithm>
 #include <cmath>
@@ -179,10 +181,10 @@ void WriteLevel(TIFF* tif, const Level& level, const RasterView& r, std::optiona
   }
   const bool replace_nan = r.type == SampleType::kFloat32 && nodata.has_value();
   const float nan_replacement = replace_nan ? static_cast<float>(*nodata) : 0.0f;
-  for (int ty = 0; ty < level.height; ty += tile) {
-    for (int tx = 0; tx < level.width; tx += tile) {
+  // The tile of (tx, ty) into `out` (tile x tile pixels, padded beyond the edge).
+  auto fill_tile = [&](int tx, int ty, uint8_t* out) {
       for (int y = 0; y < tile; ++y) {
-        uint8_t* row_out = buffer.data() + static_cast<size_t>(y) * tile * pixel_bytes;
+        uint8_t* row_out = out + static_cast<size_t>(y) * tile * pixel_bytes;
         const int src_y = ty + y;
         const int n_in = src_y < level.height ? std::min(tile, level.width - tx) : 0;
         if (n_in > 0) {
@@ -198,10 +200,64 @@ void WriteLevel(TIFF* tif, const Level& level, const RasterView& r, std::optiona
         }
         for (int x = n_in; x < tile; ++x) std::memcpy(row_out + x * pixel_bytes, pad.data(), pixel_bytes);
       }
-      const ttile_t index = TIFFComputeTile(tif, tx, ty, 0, 0);
-      if (TIFFWriteEncodedTile(tif, index, buffer.data(), static_cast<tmsize_t>(buffer.size())) < 0) {
-        throw std::runtime_error("cannot write a tile");
+  };
+  const int tiles_x = (level.width + tile - 1) / tile, tiles_y = (level.height + tile - 1) / tile;
+  const int num_tiles = tiles_x * tiles_y;
+
+  if (r.type == SampleType::kUint8) {
+    // 8-bit rasters (the orthophoto: the big ones): tiles are filled,
+    // predicted and deflated on all threads, in batches (bounded memory), and
+    // written in order as raw tiles; the bytes are what libtiff's own codec
+    // would store (zlib stream, horizontal differencing per tile row).
+    const int threads = std::max(1, omp_get_max_threads());
+    const int batch = 16 * threads;
+    const size_t raw_bytes = buffer.size();
+    std::vector<std::vector<uint8_t>> encoded(batch);
+    std::vector<size_t> encoded_bytes(batch, 0);
+    for (int first = 0; first < num_tiles; first += batch) {
+      const int count = std::min(batch, num_tiles - first);
+      int failed = 0;
+#pragma omp parallel num_threads(threads) reduction(+ : failed)
+      {
+        std::vector<uint8_t> work(raw_bytes);
+        libdeflate_compressor* c = libdeflate_alloc_compressor(options.deflate_level);
+        if (!c) {
+          ++failed;
+        } else {
+#pragma omp for schedule(dynamic, 1)
+          for (int k = 0; k < count; ++k) {
+            const int t = first + k;
+            fill_tile((t % tiles_x) * tile, (t / tiles_x) * tile, work.data());
+            if (options.predictor) {
+              const size_t row_bytes = static_cast<size_t>(tile) * pixel_bytes;
+              for (int y = 0; y < tile; ++y) {
+                uint8_t* row = work.data() + y * row_bytes;
+                for (size_t i = row_bytes - 1; i >= pixel_bytes; --i) row[i] -= row[i - pixel_bytes];
+              }
+            }
+            std::vector<uint8_t>& e = encoded[k];
+            e.resize(libdeflate_zlib_compress_bound(c, raw_bytes));
+            encoded_bytes[k] = libdeflate_zlib_compress(c, work.data(), raw_bytes, e.data(), e.size());
+            if (encoded_bytes[k] == 0) ++failed;
+          }
+          libdeflate_free_compressor(c);
+        }
       }
+      if (failed) throw std::runtime_error("cannot compress a tile");
+      for (int k = 0; k < count; ++k) {
+        if (TIFFWriteRawTile(tif, first + k, encoded[k].data(), static_cast<tmsize_t>(encoded_bytes[k])) < 0) {
+          throw std::runtime_error("cannot write a tile");
+        }
+      }
+    }
+    return;
+  }
+  for (int t = 0; t < num_tiles; ++t) {
+    const int tx = (t % tiles_x) * tile, ty = (t / tiles_x) * tile;
+    fill_tile(tx, ty, buffer.data());
+    const ttile_t index = TIFFComputeTile(tif, tx, ty, 0, 0);
+    if (TIFFWriteEncodedTile(tif, index, buffer.data(), static_cast<tmsize_t>(buffer.size())) < 0) {
+      throw std::runtime_error("cannot write a tile");
     }
   }
 }
