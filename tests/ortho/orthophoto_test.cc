@@ -191,12 +191,45 @@ TEST(Orthophoto, BlockFastPathChangesNothing) {
     ortho::OrthoOptions opt;
     opt.feather_px = feather;
     opt.keep_source_map = true;
+    opt.interpolate_blocks = false;
     const ortho::OrthoImage fast = Build(f, opt);
     opt.block_fast_path = false;
     const ortho::OrthoImage slow = Build(f, opt);
     EXPECT_TRUE(fast.rgba == slow.rgba) << "feather " << feather;
     EXPECT_TRUE(fast.source_frame == slow.source_frame) << "feather " << feather;
   }
+}
+
+// Interpolating pixel positions inside the fast-path blocks moves samples by
+// far less than a pixel: the same cells and sources, colours within two
+// levels at most, almost all within one (a rounding step).
+TEST(Orthophoto, InterpolatedBlocksStayWithinAFractionOfAPixel) {
+  const SmallFlight& f = GetSmallFlight();
+  ortho::OrthoOptions opt;
+  opt.keep_source_map = true;
+  ortho::OrthoReport report;
+  const ortho::OrthoImage fast = Build(f, opt, &report);
+  opt.interpolate_blocks = false;
+  const ortho::OrthoImage exact = Build(f, opt);
+  ASSERT_EQ(fast.rgba.size(), exact.rgba.size());
+  EXPECT_GT(report.cells_fast_path, report.cells_covered / 5);  // the path is exercised
+  EXPECT_TRUE(fast.source_frame == exact.source_frame);
+  size_t within_one = 0, colour = 0;
+  int worst = 0;
+  for (size_t i = 0; i < fast.rgba.size(); ++i) {
+    const int d = std::abs(static_cast<int>(fast.rgba[i]) - static_cast<int>(exact.rgba[i]));
+    if (i % 4 == 3) {
+      EXPECT_EQ(d, 0) << "alpha differs at cell " << i / 4;
+      continue;
+    }
+    ++colour;
+    within_one += d <= 1;
+    worst = std::max(worst, d);
+  }
+  EXPECT_GT(static_cast<double>(within_one) / colour, 0.999) << within_one << " of " << colour;
+  EXPECT_LE(worst, 2);
+  std::printf("interpolated blocks: %.5f of the colour samples within one level, worst %d\n",
+              static_cast<double>(within_one) / colour, worst);
 }
 
 // The frames are loaded on demand and released: on a 40-frame strip with a

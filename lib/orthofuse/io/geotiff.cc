@@ -214,6 +214,27 @@ void WriteLevel(TIFF* tif, const Level& level, const RasterView& r, std::optiona
     const size_t raw_bytes = buffer.size();
     std::vector<std::vector<uint8_t>> encoded(batch);
     std::vector<size_t> encoded_bytes(batch, 0);
+    // An orthophoto's bounding grid is mostly empty (alpha 0): tiles whose
+    // pixels are all zero share one encoding, made once.
+    auto all_zero = [&](int tx, int ty) {
+      const int n_in = std::min(tile, level.width - tx);
+      const size_t bytes = static_cast<size_t>(n_in) * pixel_bytes;
+      for (int y = ty; y < std::min(level.height, ty + tile); ++y) {
+        const uint8_t* row = level.pixels + (static_cast<size_t>(y) * level.width + tx) * pixel_bytes;
+        if (row[0] != 0 || std::memcmp(row, row + 1, bytes - 1) != 0) return false;
+      }
+      return true;
+    };
+    std::vector<uint8_t> zero_tile;
+    {
+      std::vector<uint8_t> zeros(raw_bytes, 0);
+      libdeflate_compressor* c = libdeflate_alloc_compressor(options.deflate_level);
+      if (!c) throw std::runtime_error("cannot allocate a deflate compressor");
+      zero_tile.resize(libdeflate_zlib_compress_bound(c, raw_bytes));
+      zero_tile.resize(libdeflate_zlib_compress(c, zeros.data(), raw_bytes, zero_tile.data(), zero_tile.size()));
+      libdeflate_free_compressor(c);
+      if (zero_tile.empty()) throw std::runtime_error("cannot compress a tile");
+    }
     for (int first = 0; first < num_tiles; first += batch) {
       const int count = std::min(batch, num_tiles - first);
       int failed = 0;
@@ -227,6 +248,10 @@ void WriteLevel(TIFF* tif, const Level& level, const RasterView& r, std::optiona
 #pragma omp for schedule(dynamic, 1)
           for (int k = 0; k < count; ++k) {
             const int t = first + k;
+            if (all_zero((t % tiles_x) * tile, (t / tiles_x) * tile)) {
+              encoded_bytes[k] = 0;  // zero_tile
+              continue;
+            }
             fill_tile((t % tiles_x) * tile, (t / tiles_x) * tile, work.data());
             if (options.predictor) {
               const size_t row_bytes = static_cast<size_t>(tile) * pixel_bytes;
@@ -238,14 +263,17 @@ void WriteLevel(TIFF* tif, const Level& level, const RasterView& r, std::optiona
             std::vector<uint8_t>& e = encoded[k];
             e.resize(libdeflate_zlib_compress_bound(c, raw_bytes));
             encoded_bytes[k] = libdeflate_zlib_compress(c, work.data(), raw_bytes, e.data(), e.size());
-            if (encoded_bytes[k] == 0) ++failed;
+            if (encoded_bytes[k] == 0) ++failed;  // cannot happen with the bound
           }
           libdeflate_free_compressor(c);
         }
       }
       if (failed) throw std::runtime_error("cannot compress a tile");
       for (int k = 0; k < count; ++k) {
-        if (TIFFWriteRawTile(tif, first + k, encoded[k].data(), static_cast<tmsize_t>(encoded_bytes[k])) < 0) {
+        const bool zero = encoded_bytes[k] == 0;
+        uint8_t* data = zero ? zero_tile.data() : encoded[k].data();
+        const size_t bytes = zero ? zero_tile.size() : encoded_bytes[k];
+        if (TIFFWriteRawTile(tif, first + k, data, static_cast<tmsize_t>(bytes)) < 0) {
           throw std::runtime_error("cannot write a tile");
         }
       }

@@ -1041,6 +1041,51 @@ OrthoImage ComputeOrthophoto(const FrameSource& frames, const CameraModel& camer
           }
         }
         const int a = block_frame(bc, br, bc1, br1, block_cands);
+        if (a >= 0 && options.interpolate_blocks) {
+          // Exact projections at the four corners, bilinear inside: across
+          // 8 cells (~0.3 m) the cell -> pixel map is affine to well under
+          // 0.01 px except where the block straddles a kink of the bilinear
+          // DTM (a DTM cell edge), where the height is interpolated linearly
+          // instead: the shift is the kink's height error times the tangent
+          // of the view angle, a few mm, ~0.1 GSD at most.
+          const Candidate& ca = cands[a];
+          Projection pc[4];
+          bool ok = true;
+          const int cc[4] = {bc, bc1, bc, bc1}, rr[4] = {br, br, br1, br1};
+          for (int q = 0; q < 4 && ok; ++q) {
+            double x, y;
+            wmap.At(cc[q], rr[q], &x, &y);
+            const double z = heights.Height(x, y);
+            ok = std::isfinite(z) && resampler.Project(ca, x, y, z, &pc[q]);
+          }
+          if (ok) {
+            const double inv_w = bc1 > bc ? 1.0 / (bc1 - bc) : 0.0, inv_h = br1 > br ? 1.0 / (br1 - br) : 0.0;
+            for (int r = br; r <= br1; ++r) {
+              const double fy = (r - br) * inv_h;
+              // Left and right edges of the row, then along it.
+              Projection left, step;
+              left.u = pc[0].u + fy * (pc[2].u - pc[0].u);
+              left.v = pc[0].v + fy * (pc[2].v - pc[0].v);
+              left.r2 = pc[0].r2 + fy * (pc[2].r2 - pc[0].r2);
+              step.u = (pc[1].u + fy * (pc[3].u - pc[1].u) - left.u) * inv_w;
+              step.v = (pc[1].v + fy * (pc[3].v - pc[1].v) - left.v) * inv_w;
+              step.r2 = (pc[1].r2 + fy * (pc[3].r2 - pc[1].r2) - left.r2) * inv_w;
+              for (int c = bc; c <= bc1; ++c) {
+                const double k = c - bc;
+                Projection p;
+                p.u = left.u + k * step.u;
+                p.v = left.v + k * step.v;
+                p.r2 = left.r2 + k * step.r2;
+                float rgb[3];
+                resampler.Sample(ca, p, rgb);
+                put(r, c, rgb, ca.frame);
+              }
+            }
+            fast_here += static_cast<size_t>(br1 - br + 1) * (bc1 - bc + 1);
+            used[ca.frame] = 1;
+            continue;
+          }
+        }
         if (a >= 0) {
           const Candidate& ca = cands[a];
           for (int r = br; r <= br1; ++r) {

@@ -76,6 +76,9 @@ struct OrthoOptions {
   int64_t max_output_pixels = 1000000000;  // refuse larger grids (4 bytes per pixel in memory)
   bool keep_source_map = false;            // fill OrthoImage::source_frame (4 bytes per pixel, tests / QA)
   bool block_fast_path = true;  // single-frame 8x8 blocks away from seams (same result; false for tests)
+  // In those blocks, pixel positions interpolated between exact projections
+  // at the block corners (< 0.1 GSD from exact; false: every cell exact).
+  bool interpolate_blocks = true;
   // GeoTIFF layout: tiled 256 px, deflate level 1 (3x faster than 6 for ~10 % more bytes),
   // predictor, all internal overviews down to one tile.
   io::GeoTiffOptions tiff{256, 1, true, -1};
