@@ -6,3 +6,6 @@ target_link_libraries(orthofuse PRIVATE
   orthofuse::sim orthofuse::sensor orthofuse::fusion orthofuse::terrain orthofuse::io
   orthofuse::feature orthofuse::matching orthofuse::sfm orthofuse::ortho)
 target_compile_options(orthofuse PRIVATE -Wall -Wextra)
+# orthofuse run: the end-to-end pipeline.
+target_sources(orthofuse PRIVATE cmd_run.cc)
+target_link_libraries(orthofuse PRIVATE orthofuse::pipeline)

@@ -25,6 +25,7 @@ const Command kCommands[] = {
     {"sfm", orthofuse::cli::RunSfm, "incremental SfM with sensor priors and bundle adjustment"},
     {"ortho", orthofuse::cli::RunOrtho, "orthophoto GeoTIFF from poses and terrain"},
     {"evaluate", orthofuse::cli::RunEvaluate, "compare an output folder with a simulated flight's truth"},
+    {"run", orthofuse::cli::RunRun, "the whole pipeline: flight folder -> ortho.tif, dtm.tif, trajectory, report"},
 };
 
 void PrintUsage(FILE* out) {

@@ -1,9 +1,9 @@
 // The whole pipeline: a survey (a flight folder with IMU/GNSS/radar, or a
 // folder of geotagged photos) to an output folder with the orthophoto.
 //
-//   flight folder:  read -> fuse (EKF) -> radar DTM  \
+//   flight folder:  read -> fuse (EKF) -> radar DTM  --.
 //                                                     > Survey -> extract -> pairs -> match -> SfM
-//   photo folder:   EXIF/XMP priors -> ground plane  /      -> DTM (+ SfM points) -> ortho -> report
+//   photo folder:   EXIF/XMP priors -> ground plane  --'      -> DTM (+ SfM points) -> ortho -> report
 //
 // A Survey is everything the stages after the sensor front end need: the
 // camera (model, frames on disk, mask), GNSS, the fused camera priors with
@@ -27,6 +27,7 @@
 #pragma once
 
 #include <cstdint>
+#include <cstdio>
 #include <functional>
 #include <limits>
 #include <string>
@@ -35,12 +36,14 @@
 #include "orthofuse/feature/extractor.h"
 #include "orthofuse/fusion/fusion.h"
 #include "orthofuse/geometry/geodesy.h"
+#include "orthofuse/geometry/rigid3.h"
 #include "orthofuse/matching/match_flight.h"
 #include "orthofuse/matching/pair_selection.h"
 #include "orthofuse/ortho/ortho_terrain.h"
 #include "orthofuse/ortho/orthophoto.h"
 #include "orthofuse/sensor/flight.h"
 #include "orthofuse/sfm/incremental_mapper.h"
+#include "orthofuse/sfm/reconstruction.h"
 #include "orthofuse/sfm/sensor_priors.h"
 #include "orthofuse/terrain/radar_terrain.h"
 #include "orthofuse/terrain/terrain.h"
@@ -59,7 +62,7 @@ struct Survey {
   // GNSS (samples at or near the frame times, sigmas, lever arm). IMU and
   // radar may be empty (photo folders).
   Flight flight;
-  LocalFrame frame;  // world = ENU at this origin
+  LocalFrame frame{GeodeticPoint{}};  // world = ENU at this origin
   // One per flight.cam.frames entry: world_from_cam with its 6x6 covariance
   // [rotation (rad), position (m)] (fusion::CameraPriors, or the metadata).
   std::vector<fusion::PoseWithCovariance> camera_priors;
@@ -106,6 +109,13 @@ struct PipelineOptions {
   ortho::TerrainFusionOptions terrain_fusion;
   ortho::OrthoOptions ortho;
 
+  // Without radar (flight folders): the terrain is a horizontal plane this
+  // far below the median camera height (the GNSS-derived ground), m (> 0).
+  double plane_agl_m = 50.0;
+  // terrain_from_sfm: the SfM points grid the DTM only when there are at
+  // least this many (else the survey's terrain / plane is used), points.
+  int min_sfm_terrain_points = 200;
+
   bool write_ortho = true;  // false: stop after the DTM (no ortho.tif)
   ProgressFn progress;      // may be empty
 
@@ -130,6 +140,18 @@ struct PipelineReport {
   size_t num_points3D = 0;
   double reprojection_rmse_px = 0;
   double gnss_residual_rms_m = 0;
+  // Added by the implementation (pipeline.cc), all filled by RunSurvey:
+  std::string terrain_source;         // "radar", "plane", "none" (matching terrain)
+  std::string ortho_terrain;          // what the ortho was draped on, one line
+  size_t num_features = 0;            // keypoints over all frames
+  size_t num_pairs = 0;               // selected image pairs
+  size_t num_verified_pairs = 0;      // pairs with a verified relative pose
+  size_t num_matches = 0;             // verified matches over all pairs
+  double mean_track_length = 0;       // observations per 3D point
+  double attitude_residual_rms_deg = 0;  // SfM attitude vs the fused priors, registered frames
+  double prior_position_change_rms_m = 0;  // |SfM - prior| camera centres, registered frames
+  bool self_calibrated = false;
+  double ortho_coverage = 0;          // covered cells / cells of the ortho grid
   double ortho_gsd_m = 0;
   int ortho_epsg = 0;
   int ortho_width = 0, ortho_height = 0;
@@ -155,6 +177,40 @@ PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const
 
 // A flight folder (has cam0/) or a folder of geotagged photos.
 PipelineReport Run(const std::string& input_dir, const std::string& out_dir, const PipelineOptions& options);
+
+// ---- The pieces of RunSurvey, for `orthofuse sfm` and tests ----------------
+
+// Keypoints of every frame and the verified matches of the selected pairs.
+struct Observations {
+  std::vector<feature::FeatureSet> features;   // features[i]: frame i
+  std::vector<matching::PairMatches> matches;  // one per selected pair
+};
+
+// Stages "extract" and "match": feature extraction (options.features, the
+// survey's extraction width and cam0 mask), pair selection and prior-guided
+// matching on the survey's terrain. Appends the stage reports (may be null).
+Observations ExtractAndMatch(const Survey& survey, const PipelineOptions& options,
+                             PipelineReport* report = nullptr);
+
+struct SparseModel {
+  sfm::Reconstruction reconstruction;  // world = survey.frame's ENU
+  sfm::MapperSummary summary;
+};
+
+// Stage "sfm": sensor priors, initial model, incremental mapper with the
+// survey's radar terrain (if any) as height prior. Consumes `observations`
+// (the descriptors are freed once the model holds the keypoints).
+SparseModel Reconstruct(const Survey& survey, Observations&& observations, const PipelineOptions& options,
+                        PipelineReport* report = nullptr);
+
+// world_from_cam of every frame: the SfM estimate where registered, else
+// the frame's prior.
+std::vector<Rigid3d> FramePoses(const Survey& survey, const sfm::Reconstruction& rec);
+
+// Plain progress lines ("[3/9] extract  ...") on `out` (stderr by default):
+// the CLI's progress output, behind ProgressFn so that a TTY bar can
+// replace it.
+ProgressFn PlainProgressPrinter(std::FILE* out = stderr);
 
 }  // namespace pipeline
 }  // namespace orthofuse

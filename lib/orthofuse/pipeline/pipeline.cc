@@ -1,0 +1,640 @@
+// The end-to-end run (pipeline.h).
+//
+// Output atomicity: every output is first written into a staging folder
+// inside out_dir (".orthofuse-run.<pid>.tmp", same file system, so renames
+// are atomic), and only when every stage succeeded are the outputs renamed
+// into place (files replace their old version in one rename; sparse/ is
+// swapped by two renames). Outputs of an earlier run that this run does not
+// produce (ortho.tif with write_ortho = false) are removed then, so the
+// folder never mixes two runs. A failure before that point removes the
+// staging folder and leaves the previous outputs untouched.
+#include "orthofuse/pipeline/pipeline.h"
+
+#include <omp.h>
+#include <time.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <optional>
+#include <sstream>
+#include <utility>
+
+#include "orthofuse/feature/extractor.h"
+#include "orthofuse/fusion/fusion.h"
+#include "orthofuse/ortho/frame_image.h"
+#include "orthofuse/sensor/flight_io.h"
+#include "orthofuse/sfm/reconstruction_io.h"
+#include "orthofuse/terrain/dtm_geotiff.h"
+#include "orthofuse/util/error.h"
+#include "orthofuse/util/file.h"
+#include "orthofuse/util/log.h"
+#include "orthofuse/util/timer.h"
+
+namespace orthofuse {
+namespace pipeline {
+namespace {
+
+namespace fs = std::filesystem;
+
+const char* const kStageNames[] = {"read", "fuse", "terrain", "extract", "match", "sfm", "dtm", "ortho", "report"};
+constexpr int kNumStages = 9;
+
+// Every file or folder a run may leave in out_dir.
+const char* const kOutputs[] = {"ortho.tif",  "dtm.tif",    "trajectory.txt", "prior_trajectory.txt",
+                                "prior_sigmas.csv", "sparse", "points.ply", "report.json"};
+
+int StageIndex(const std::string& name) {
+  for (int i = 0; i < kNumStages; ++i) {
+    if (name == kStageNames[i]) return i;
+  }
+  return 0;
+}
+
+double ProcessCpuSeconds() {
+  timespec ts{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
+
+double TotalWall(const PipelineReport& r) {
+  double s = 0;
+  for (const StageReport& st : r.stages) s += st.wall_s;
+  return s;
+}
+
+// One stage: progress at its start and end, wall + CPU time into the report.
+class Stage {
+ public:
+  Stage(const std::string& name, const PipelineOptions& options, PipelineReport* report,
+        const std::string& message = "")
+      : name_(name), options_(options), report_(report), cpu0_(ProcessCpuSeconds()) {
+    elapsed0_ = report_ ? TotalWall(*report_) : 0.0;
+    Send(0.0, message);
+  }
+  // Progress within the stage.
+  void Send(double fraction, const std::string& message) const {
+    if (!options_.progress) return;
+    Progress p;
+    p.stage = name_;
+    p.stage_index = StageIndex(name_);
+    p.num_stages = kNumStages;
+    p.fraction = fraction;
+    p.elapsed_s = elapsed0_ + timer_.ElapsedSeconds();
+    p.message = message;
+    options_.progress(p);
+  }
+  void End(const std::string& summary) {
+    StageReport s;
+    s.name = name_;
+    s.wall_s = timer_.ElapsedSeconds();
+    s.cpu_s = ProcessCpuSeconds() - cpu0_;
+    s.summary = summary.substr(0, summary.find('\n'));  // one line
+    if (report_) report_->stages.push_back(s);
+    Send(1.0, s.summary);
+  }
+
+ private:
+  std::string name_;
+  const PipelineOptions& options_;
+  PipelineReport* report_;
+  Timer timer_;
+  double cpu0_;
+  double elapsed0_ = 0;
+};
+
+// Sets the OpenMP thread count for the lifetime of the object (0 = leave).
+class ThreadScope {
+ public:
+  explicit ThreadScope(int threads) : old_(omp_get_max_threads()), set_(threads > 0) {
+    if (set_) omp_set_num_threads(threads);
+  }
+  ~ThreadScope() {
+    if (set_) omp_set_num_threads(old_);
+  }
+
+ private:
+  int old_;
+  bool set_;
+};
+
+std::string Fmt(const char* format, double a) {
+  char buf[64];
+  std::snprintf(buf, sizeof(buf), format, a);
+  return buf;
+}
+
+double Median(std::vector<double> v) {
+  if (v.empty()) return std::nan("");
+  std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+  return v[v.size() / 2];
+}
+
+// A horizontal plane at world height z under the cameras, wide enough for
+// their footprints (twice the height above it, at least 50 m beyond them).
+terrain::Terrain PlaneUnderCameras(const std::vector<fusion::PoseWithCovariance>& cams, double z) {
+  terrain::Bounds2d b{1e300, 1e300, -1e300, -1e300};
+  double top = z;
+  for (const fusion::PoseWithCovariance& c : cams) {
+    const Eigen::Vector3d& p = c.world_from_x.translation;
+    if (!p.allFinite()) continue;
+    b = {std::min(b.x_min_m, p.x()), std::min(b.y_min_m, p.y()), std::max(b.x_max_m, p.x()),
+         std::max(b.y_max_m, p.y())};
+    top = std::max(top, p.z());
+  }
+  if (!b.Valid()) return {};
+  const double margin = std::max(50.0, 2.0 * (top - z));
+  return terrain::Terrain::Plane(z, {b.x_min_m - margin, b.y_min_m - margin, b.x_max_m + margin, b.y_max_m + margin},
+                                 5.0);
+}
+
+std::vector<matching::CameraPrior> MatchingPriors(const Survey& survey) {
+  std::vector<matching::CameraPrior> priors(survey.camera_priors.size());
+  for (size_t i = 0; i < priors.size(); ++i) {
+    priors[i].world_from_cam = survey.camera_priors[i].world_from_x;
+    priors[i].covariance = survey.camera_priors[i].covariance;
+  }
+  return priors;
+}
+
+std::string JsonString(const std::string& s) {
+  std::string o = "\"";
+  for (const char c : s) {
+    switch (c) {
+      case '"': o += "\\\""; break;
+      case '\\': o += "\\\\"; break;
+      case '\n': o += "\\n"; break;
+      case '\t': o += "\\t"; break;
+      default:
+        if (static_cast<unsigned char>(c) < 0x20) {
+          char buf[8];
+          std::snprintf(buf, sizeof(buf), "\\u%04x", c);
+          o += buf;
+        } else {
+          o += c;
+        }
+    }
+  }
+  return o + "\"";
+}
+
+std::string JsonNumber(double v) {
+  if (!std::isfinite(v)) return "null";
+  char buf[64];
+  std::snprintf(buf, sizeof(buf), "%.6g", v);
+  return buf;
+}
+
+// Staging folder for one run's outputs (see the file comment).
+class Staging {
+ public:
+  explicit Staging(const std::string& out_dir) : out_dir_(out_dir) {
+    MakeDirectories(out_dir);
+    dir_ = out_dir + "/.orthofuse-run." + std::to_string(getpid()) + ".tmp";
+    std::error_code ec;
+    fs::remove_all(dir_, ec);
+    MakeDirectories(dir_);
+  }
+  ~Staging() {
+    std::error_code ec;
+    fs::remove_all(dir_, ec);  // nothing left after Commit; everything after a failure
+  }
+  std::string Path(const std::string& name) const { return dir_ + "/" + name; }
+
+  // Moves every output written into the staging folder to out_dir and
+  // removes the known outputs this run did not write. Returns the names moved.
+  std::vector<std::string> Commit() {
+    std::vector<std::string> moved;
+    for (const char* name : kOutputs) {
+      const std::string src = Path(name), dst = out_dir_ + "/" + name;
+      std::error_code ec;
+      if (!fs::exists(src, ec)) {
+        fs::remove_all(dst, ec);
+        continue;
+      }
+      if (fs::is_directory(src)) {
+        const std::string old = Path(std::string(".old.") + name);
+        if (fs::exists(dst, ec)) fs::rename(dst, old);
+        fs::rename(src, dst);
+      } else {
+        fs::rename(src, dst);
+      }
+      moved.push_back(name);
+    }
+    return moved;
+  }
+
+ private:
+  std::string out_dir_;
+  std::string dir_;
+};
+
+}  // namespace
+
+const char* TerrainSourceName(TerrainSource source) {
+  switch (source) {
+    case TerrainSource::kRadar: return "radar";
+    case TerrainSource::kPlane: return "plane";
+    case TerrainSource::kNone: return "none";
+  }
+  return "none";
+}
+
+std::string PipelineOptions::Validate() const {
+  if (threads < 0) return "threads must be >= 0 (0 = all cores)";
+  if (!(plane_agl_m > 0) || !std::isfinite(plane_agl_m)) return "plane_agl_m must be a positive number of metres";
+  if (min_sfm_terrain_points < 1) return "min_sfm_terrain_points must be >= 1";
+  const std::pair<const char*, std::string> subs[] = {
+      {"fusion", fusion.Validate()},         {"terrain", terrain.Validate()},
+      {"features", features.Validate()},     {"pairs", pairs.Validate()},
+      {"matching", matching.Validate()},     {"gnss_priors", gnss_priors.Validate()},
+      {"sfm", sfm.Validate()},               {"terrain_fusion", terrain_fusion.Validate()},
+      {"ortho", ortho.Validate()},
+  };
+  for (const auto& [name, e] : subs) {
+    if (!e.empty()) return std::string(name) + ": " + e;
+  }
+  return "";
+}
+
+std::string PipelineReport::ToJson() const {
+  std::ostringstream j;
+  j << "{\n";
+  j << "  \"input\": " << JsonString(input) << ",\n";
+  j << "  \"kind\": " << JsonString(kind) << ",\n";
+  j << "  \"output_dir\": " << JsonString(output_dir) << ",\n";
+  j << "  \"stages\": [\n";
+  for (size_t i = 0; i < stages.size(); ++i) {
+    const StageReport& s = stages[i];
+    j << "    {\"name\": " << JsonString(s.name) << ", \"wall_s\": " << JsonNumber(s.wall_s)
+      << ", \"cpu_s\": " << JsonNumber(s.cpu_s) << ", \"summary\": " << JsonString(s.summary) << "}"
+      << (i + 1 < stages.size() ? "," : "") << "\n";
+  }
+  j << "  ],\n";
+  j << "  \"total_wall_s\": " << JsonNumber(total_wall_s) << ",\n";
+  j << "  \"total_cpu_s\": " << JsonNumber(total_cpu_s) << ",\n";
+  j << "  \"frames\": " << num_frames << ",\n";
+  j << "  \"registered_frames\": " << num_registered << ",\n";
+  j << "  \"features\": " << num_features << ",\n";
+  j << "  \"pairs\": " << num_pairs << ",\n";
+  j << "  \"verified_pairs\": " << num_verified_pairs << ",\n";
+  j << "  \"matches\": " << num_matches << ",\n";
+  j << "  \"points3D\": " << num_points3D << ",\n";
+  j << "  \"mean_track_length\": " << JsonNumber(mean_track_length) << ",\n";
+  j << "  \"reprojection_rmse_px\": " << JsonNumber(reprojection_rmse_px) << ",\n";
+  j << "  \"gnss_residual_rms_m\": " << JsonNumber(gnss_residual_rms_m) << ",\n";
+  j << "  \"attitude_residual_rms_deg\": " << JsonNumber(attitude_residual_rms_deg) << ",\n";
+  j << "  \"prior_position_change_rms_m\": " << JsonNumber(prior_position_change_rms_m) << ",\n";
+  j << "  \"self_calibrated\": " << (self_calibrated ? "true" : "false") << ",\n";
+  j << "  \"terrain_source\": " << JsonString(terrain_source) << ",\n";
+  j << "  \"ortho_terrain\": " << JsonString(ortho_terrain) << ",\n";
+  j << "  \"ortho\": {\"epsg\": " << ortho_epsg << ", \"gsd_m\": " << JsonNumber(ortho_gsd_m)
+    << ", \"width\": " << ortho_width << ", \"height\": " << ortho_height
+    << ", \"coverage\": " << JsonNumber(ortho_coverage) << "},\n";
+  j << "  \"warnings\": [";
+  for (size_t i = 0; i < warnings.size(); ++i) j << (i ? ", " : "") << JsonString(warnings[i]);
+  j << "],\n";
+  j << "  \"outputs\": [";
+  for (size_t i = 0; i < outputs.size(); ++i) j << (i ? ", " : "") << JsonString(outputs[i]);
+  j << "]\n}\n";
+  return j.str();
+}
+
+std::string PipelineReport::Summary() const {
+  std::ostringstream s;
+  char buf[512];
+  std::snprintf(buf, sizeof(buf), "%s %s: %zu frames, %zu registered, %zu points (track %.2f), reprojection %.3f px, "
+                "GNSS residual %.3f m\n",
+                kind.c_str(), input.c_str(), num_frames, num_registered, num_points3D, mean_track_length,
+                reprojection_rmse_px, gnss_residual_rms_m);
+  s << buf;
+  if (ortho_width > 0) {
+    std::snprintf(buf, sizeof(buf), "ortho: %d x %d px at %.4f m, EPSG:%d, %.1f %% of the grid covered\n",
+                  ortho_width, ortho_height, ortho_gsd_m, ortho_epsg, 100.0 * ortho_coverage);
+    s << buf;
+  }
+  s << "time:";
+  for (const StageReport& st : stages) {
+    std::snprintf(buf, sizeof(buf), " %s %.2f", st.name.c_str(), st.wall_s);
+    s << buf;
+  }
+  std::snprintf(buf, sizeof(buf), "; total %.2f s wall, %.2f s CPU\n", total_wall_s, total_cpu_s);
+  s << buf;
+  for (const std::string& w : warnings) s << "warning: " << w << "\n";
+  return s.str();
+}
+
+ProgressFn PlainProgressPrinter(std::FILE* out) {
+  return [out](const Progress& p) {
+    if (p.fraction <= 0.0) return;  // one line per stage, when it ends
+    std::fprintf(out, "[%d/%d] %-8s %6.2f s  %s\n", p.stage_index + 1, p.num_stages, p.stage.c_str(),
+                 p.elapsed_s, p.message.c_str());
+    std::fflush(out);
+  };
+}
+
+Survey LoadFlightSurvey(const std::string& flight_dir, const PipelineOptions& options, PipelineReport* report) {
+  if (std::string e = options.Validate(); !e.empty()) throw OptionsError("PipelineOptions: " + e);
+  const ThreadScope threads(options.threads);
+  Survey survey;
+  survey.kind = "flight";
+  if (report) {
+    report->input = flight_dir;
+    report->kind = "flight";
+  }
+
+  Stage read("read", options, report);
+  FlightReadOptions read_options;
+  read_options.check_frames = true;
+  survey.flight = ReadFlight(flight_dir, read_options);
+  survey.frame = LocalFrame(survey.flight.Origin());
+  for (const std::string& w : survey.flight.warnings) survey.warnings.push_back(w);
+  read.End(std::to_string(survey.flight.cam.frames.size()) + " frames " +
+           std::to_string(survey.flight.cam.model.width) + "x" + std::to_string(survey.flight.cam.model.height) +
+           (survey.flight.radar ? ", radar" : ", no radar"));
+
+  Stage fuse("fuse", options, report);
+  fusion::FusionReport fusion_report;
+  const fusion::FusedTrajectory trajectory =
+      fusion::FuseFlight(survey.flight, survey.frame, options.fusion, &fusion_report);
+  survey.camera_priors = fusion::CameraPriors(survey.flight, trajectory);
+  for (const std::string& w : fusion_report.warnings) survey.warnings.push_back("fusion: " + w);
+  fuse.End(fusion_report.Summary());
+
+  Stage ter("terrain", options, report);
+  std::string what;
+  if (survey.flight.radar) {
+    terrain::RadarTerrainReport terrain_report;
+    survey.terrain = terrain::BuildRadarTerrain(
+        *survey.flight.radar,
+        [&](int64_t t_ns) -> std::optional<Rigid3d> {
+          if (!trajectory.Covers(t_ns)) return std::nullopt;
+          return trajectory.WorldFromBody(t_ns);
+        },
+        options.terrain, &terrain_report);
+    if (!survey.terrain.empty() && survey.terrain.NumValidCells() > 0) {
+      survey.terrain_source = TerrainSource::kRadar;
+      survey.ground_height_m = 0.5 * (survey.terrain.min_height_m() + survey.terrain.max_height_m());
+      what = "radar DTM: " + terrain_report.Summary();
+    } else {
+      survey.terrain = {};
+      survey.warnings.push_back("terrain: no radar return survived gating and filtering (" +
+                                terrain_report.Summary() + "); a plane is used instead");
+    }
+  }
+  if (survey.terrain_source != TerrainSource::kRadar) {
+    std::vector<double> z;
+    for (const fusion::PoseWithCovariance& c : survey.camera_priors) z.push_back(c.world_from_x.translation.z());
+    survey.ground_height_m = Median(z) - options.plane_agl_m;
+    survey.terrain = PlaneUnderCameras(survey.camera_priors, survey.ground_height_m);
+    survey.terrain_source = survey.terrain.empty() ? TerrainSource::kNone : TerrainSource::kPlane;
+    what = "plane at z = " + Fmt("%.2f", survey.ground_height_m) + " m (" + Fmt("%.1f", options.plane_agl_m) +
+           " m below the median camera height)";
+    if (!survey.flight.radar) survey.warnings.push_back("no radar0: the terrain is a " + what);
+  }
+  ter.End(what);
+  return survey;
+}
+
+Observations ExtractAndMatch(const Survey& survey, const PipelineOptions& options, PipelineReport* report) {
+  if (std::string e = options.Validate(); !e.empty()) throw OptionsError("PipelineOptions: " + e);
+  const ThreadScope threads(options.threads);
+  const Flight& flight = survey.flight;
+  if (survey.camera_priors.size() != flight.cam.frames.size()) {
+    throw OptionsError("Survey: " + std::to_string(survey.camera_priors.size()) + " camera priors for " +
+                       std::to_string(flight.cam.frames.size()) + " frames");
+  }
+  Observations obs;
+
+  feature::ExtractorOptions eopt = options.features;
+  if (survey.extraction_width_px > 0) {
+    eopt.orb.max_working_width_px = survey.extraction_width_px;
+    eopt.sift.max_working_width_px = survey.extraction_width_px;
+  }
+  Stage extract("extract", options, report,
+                std::to_string(flight.cam.frames.size()) + " frames, " + feature::FeatureKindName(eopt.kind));
+  feature::ExtractionStats es;
+  obs.features = feature::ExtractFlightFeatures(flight, eopt, &es);
+  if (report) report->num_features = es.num_features;
+  extract.End(std::to_string(es.num_features) + " " + feature::FeatureKindName(eopt.kind) + " features in " +
+              std::to_string(es.num_frames) + " frames");
+
+  Stage match("match", options, report);
+  const std::vector<matching::CameraPrior> priors = MatchingPriors(survey);
+  const matching::Ground ground{survey.terrain.empty() ? nullptr : &survey.terrain, survey.ground_height_m};
+  const std::vector<matching::ImagePair> pairs = matching::SelectPairs(priors, flight.cam.model, ground, options.pairs);
+  matching::MatchFlightOptions mopt = options.matching;
+  mopt.seed = options.seed;
+  matching::MatchFlightStats ms;
+  obs.matches = matching::MatchFlight(obs.features, priors, flight.cam.model, ground, pairs, mopt, &ms);
+  if (report) {
+    report->num_pairs = ms.num_pairs;
+    report->num_verified_pairs = ms.num_verified;
+    report->num_matches = ms.num_inliers;
+  }
+  match.End(std::to_string(pairs.size()) + " pairs, " + std::to_string(ms.num_verified) + " verified, " +
+            std::to_string(ms.num_inliers) + " matches");
+  return obs;
+}
+
+SparseModel Reconstruct(const Survey& survey, Observations&& observations, const PipelineOptions& options,
+                        PipelineReport* report) {
+  if (std::string e = options.Validate(); !e.empty()) throw OptionsError("PipelineOptions: " + e);
+  const ThreadScope threads(options.threads);
+  Stage stage("sfm", options, report);
+  SparseModel model;
+  const std::vector<sfm::ImagePrior> priors =
+      sfm::MakeImagePriors(survey.flight, survey.frame, survey.camera_priors, options.gnss_priors);
+  model.reconstruction = sfm::MakeReconstruction(survey.flight, observations.features, priors);
+  observations.features.clear();
+  observations.features.shrink_to_fit();
+
+  sfm::IncrementalMapperOptions mopt = options.sfm;
+  mopt.seed = options.seed;
+  mopt.num_threads = options.threads > 0 ? options.threads : std::max(1, omp_get_max_threads());
+  if (survey.self_calibrate) {
+    mopt.global_ba.self_calibration.focal_length = true;
+    mopt.global_ba.self_calibration.principal_point = true;
+    mopt.global_ba.self_calibration.distortion = true;
+  }
+  sfm::TerrainHeightFn terrain_fn;
+  if (survey.terrain_source == TerrainSource::kRadar && survey.terrain.NumValidCells() > 0) {
+    const terrain::Terrain* t = &survey.terrain;
+    terrain_fn = [t](double x, double y) { return t->Height(x, y); };
+  }
+  sfm::IncrementalMapper mapper(mopt, terrain_fn);
+  model.summary = mapper.Run(observations.matches, &model.reconstruction);
+  observations.matches.clear();
+  observations.matches.shrink_to_fit();
+
+  const sfm::MapperSummary& s = model.summary;
+  if (report) {
+    report->num_frames = s.num_images;
+    report->num_registered = s.num_registered;
+    report->num_points3D = s.num_points3D;
+    report->mean_track_length = s.mean_track_length;
+    report->reprojection_rmse_px = s.reprojection_rmse_px;
+    report->gnss_residual_rms_m = s.gnss_residual_rms_m;
+    report->attitude_residual_rms_deg = s.attitude_residual_rms_deg;
+    report->self_calibrated = s.self_calibrated;
+    double sq = 0;
+    size_t n = 0;
+    for (const sfm::Image& im : model.reconstruction.images()) {
+      if (!im.registered || im.image_id >= survey.camera_priors.size()) continue;
+      sq += (im.ProjectionCenter() - survey.camera_priors[im.image_id].world_from_x.translation).squaredNorm();
+      ++n;
+    }
+    report->prior_position_change_rms_m = n ? std::sqrt(sq / n) : 0.0;
+    if (s.num_registered < s.num_images) {
+      report->warnings.push_back("sfm: " + std::to_string(s.num_images - s.num_registered) +
+                                 " frames not registered (their prior poses are used)");
+    }
+    if (survey.self_calibrate && !s.self_calibrated) {
+      report->warnings.push_back("sfm: self-calibration skipped: " + s.self_calibration_note);
+    }
+  }
+  char buf[256];
+  std::snprintf(buf, sizeof(buf), "registered %zu / %zu frames, %zu points, track %.2f, reprojection %.3f px",
+                s.num_registered, s.num_images, s.num_points3D, s.mean_track_length, s.reprojection_rmse_px);
+  stage.End(buf);
+  return model;
+}
+
+std::vector<Rigid3d> FramePoses(const Survey& survey, const sfm::Reconstruction& rec) {
+  std::vector<Rigid3d> poses(survey.flight.cam.frames.size());
+  for (size_t i = 0; i < poses.size(); ++i) {
+    if (i < rec.NumImages() && rec.image(static_cast<sfm::image_t>(i)).registered) {
+      poses[i] = rec.image(static_cast<sfm::image_t>(i)).world_from_cam();
+    } else if (i < survey.camera_priors.size()) {
+      poses[i] = survey.camera_priors[i].world_from_x;
+    } else {
+      poses[i].translation.setConstant(std::nan(""));
+    }
+  }
+  return poses;
+}
+
+PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const PipelineOptions& options,
+                         PipelineReport report) {
+  if (std::string e = options.Validate(); !e.empty()) throw OptionsError("PipelineOptions: " + e);
+  if (out_dir.empty()) throw OptionsError("RunSurvey: out_dir is empty");
+  const ThreadScope threads(options.threads);
+  const double cpu0 = ProcessCpuSeconds();
+  const double wall_before = TotalWall(report);
+  double cpu_before = 0;
+  for (const StageReport& s : report.stages) cpu_before += s.cpu_s;
+  Timer timer;
+  report.kind = survey.kind;
+  report.output_dir = out_dir;
+  report.num_frames = survey.flight.cam.frames.size();
+  report.terrain_source = TerrainSourceName(survey.terrain_source);
+  for (const std::string& w : survey.warnings) {
+    if (std::find(report.warnings.begin(), report.warnings.end(), w) == report.warnings.end()) {
+      report.warnings.push_back(w);
+    }
+  }
+  if (survey.flight.cam.frames.empty()) throw InputError(survey.flight.root, 0, "the survey has no frames");
+
+  Staging staging(out_dir);
+
+  Observations obs = ExtractAndMatch(survey, options, &report);
+  SparseModel model = Reconstruct(survey, std::move(obs), options, &report);
+  const sfm::Reconstruction& rec = model.reconstruction;
+
+  // DTM under the ortho.
+  Stage dtm_stage("dtm", options, &report);
+  std::vector<Eigen::Vector3d> points;
+  points.reserve(rec.NumPoints3D());
+  for (const sfm::point3D_t id : rec.Point3DIds()) points.push_back(rec.point3D(id).xyz);
+  terrain::Terrain dtm;
+  if (survey.terrain_from_sfm || survey.terrain.empty()) {
+    if (points.size() >= static_cast<size_t>(options.min_sfm_terrain_points)) {
+      terrain::GridOptions grid;
+      grid.cell_m = 1.0;
+      grid.ground_percentile = 30.0;
+      grid.max_fill_distance_m = 60.0;  // sparse points: fill out to the footprint edges
+      grid.margin_m = 30.0;
+      terrain::GridReport gr;
+      dtm = terrain::Terrain::FromPoints(points, grid, &gr);
+      report.ortho_terrain = "SfM points gridded (" + std::to_string(gr.points_used) + " points, " +
+                             std::to_string(gr.cells_measured) + " cells measured)";
+    }
+    if (dtm.empty() || dtm.NumValidCells() == 0) {
+      if (survey.terrain.empty()) throw std::runtime_error("no terrain for the ortho: no SfM points and no plane");
+      dtm = survey.terrain;
+      report.ortho_terrain = std::string(TerrainSourceName(survey.terrain_source)) + " (too few SfM points: " +
+                             std::to_string(points.size()) + ")";
+      report.warnings.push_back("dtm: " + report.ortho_terrain);
+    }
+  } else {
+    ortho::TerrainFusionReport fr;
+    dtm = ortho::FuseTerrainWithPoints(survey.terrain, points, options.terrain_fusion, &fr);
+    char buf[256];
+    std::snprintf(buf, sizeof(buf),
+                  "%s fused with %zu of %zu SfM points (offset %.3f m, residual rms %.3f -> %.3f m)",
+                  TerrainSourceName(survey.terrain_source), fr.points_kept, fr.points_in, fr.global_offset_m,
+                  fr.rms_residual_before_m, fr.rms_residual_after_m);
+    report.ortho_terrain = buf;
+  }
+  terrain::WriteDtmGeoTiff(staging.Path("dtm.tif"), dtm, survey.frame);
+  dtm_stage.End(report.ortho_terrain);
+
+  // Ortho.
+  if (options.write_ortho) {
+    Stage ortho_stage("ortho", options, &report);
+    const std::vector<Rigid3d> poses = FramePoses(survey, rec);
+    const CameraModel& camera = rec.NumCameras() > 0 ? rec.cameras().front().model : survey.flight.cam.model;
+    ortho::OrthoOptions oopt = options.ortho;
+    if (options.threads > 0) oopt.threads = options.threads;
+    const ortho::OrthoReport orep = ortho::BuildOrthophoto(ortho::FramesFromFlight(survey.flight.cam), camera,
+                                                           poses, dtm, survey.frame, oopt, staging.Path("ortho.tif"));
+    report.ortho_gsd_m = orep.gsd_m;
+    report.ortho_epsg = orep.geo.epsg;
+    report.ortho_width = orep.width;
+    report.ortho_height = orep.height;
+    report.ortho_coverage = orep.coverage;
+    char buf[256];
+    std::snprintf(buf, sizeof(buf), "%d x %d px at %.4f m, EPSG:%d, %zu frames used", orep.width, orep.height,
+                  orep.gsd_m, orep.geo.epsg, orep.frames_used);
+    ortho_stage.End(buf);
+  }
+
+  // Trajectories, model, points, report.
+  Stage out_stage("report", options, &report);
+  sfm::WriteTumTrajectory(rec, survey.frame, staging.Path("trajectory.txt"));
+  fusion::WriteCameraPriors(survey.flight, survey.frame, survey.camera_priors, staging.Path(""));
+  sfm::WriteColmapText(rec, staging.Path("sparse"));
+  sfm::WritePointsPly(rec, survey.frame, staging.Path("points.ply"));
+  report.outputs.clear();
+  for (const char* name : kOutputs) {
+    if (std::string(name) == "ortho.tif" && !options.write_ortho) continue;
+    report.outputs.push_back(std::string(name) == "sparse" ? "sparse/" : name);
+  }
+  out_stage.End("wrote " + std::to_string(report.outputs.size()) + " outputs");
+  report.total_wall_s = wall_before + timer.ElapsedSeconds();
+  report.total_cpu_s = cpu_before + (ProcessCpuSeconds() - cpu0);
+  WriteTextFileAtomically(staging.Path("report.json"), report.ToJson());
+  staging.Commit();
+  return report;
+}
+
+PipelineReport Run(const std::string& input_dir, const std::string& out_dir, const PipelineOptions& options) {
+  if (std::string e = options.Validate(); !e.empty()) throw OptionsError("PipelineOptions: " + e);
+  std::error_code ec;
+  if (!fs::is_directory(input_dir, ec)) {
+    throw InputError(input_dir, 0, fs::exists(input_dir, ec) ? "is not a folder" : "no such folder");
+  }
+  PipelineReport report;
+  report.input = input_dir;
+  if (fs::exists(input_dir + "/cam0", ec)) {
+    const Survey survey = LoadFlightSurvey(input_dir, options, &report);
+    return RunSurvey(survey, out_dir, options, std::move(report));
+  }
+  // HOOK(photo): return RunSurvey(photo::LoadPhotoSurvey(input_dir, options, &report), out_dir, options, report);
+  throw InputError(input_dir, 0, "no cam0/: photo folders need the photo module (photo/photo_survey.h)");
+}
+
+}  // namespace pipeline
+}  // namespace orthofuse
