@@ -50,7 +50,7 @@ TEST(CmdSfm, ReconstructsASimulatedFlight) {
 
   const std::string out = dir + "/out";
   const Result r = RunCli("sfm " + dir + "/sim/flight " + out + " --synthetic-observations " + dir +
-                          "/sim/truth --features 800 --threads 2");
+                          "/sim/truth --synthetic-features 800 --threads 2");
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_THAT(r.output, HasSubstr("registered 14 / 14 frames"));
   for (const char* f : {"trajectory.txt", "sparse/cameras.txt", "sparse/images.txt", "sparse/points3D.txt",
@@ -88,19 +88,45 @@ TEST(CmdSfm, ExitCodes) {
   EXPECT_THAT(r.output, HasSubstr("--synthetic-observations"));
 }
 
-TEST(CmdSfm, WithoutMatchingItSaysWhatIsMissing) {
+// Real frames: extraction, prior-guided matching and the mapper.
+TEST(CmdSfm, ReconstructsTheRenderedFrames) {
   const std::string dir = testing::MakeTempDir("cmd_sfm");
   sim::SimOptions o;
-  o.num_frames = 4;
-  o.frames_per_strip = 4;
-  o.width = 160;
-  o.height = 90;
-  o.radar = false;
-  sim::WriteSimulation(sim::Simulate(o), dir + "/sim");
-  const Result r = RunCli("sfm " + dir + "/sim/flight " + dir + "/out");
-  EXPECT_EQ(r.exit_code, 1) << r.output;
-  EXPECT_THAT(r.output, HasSubstr("feature extraction and matching are not built"));
-  EXPECT_FALSE(std::filesystem::exists(dir + "/out/trajectory.txt"));
+  o.num_frames = 12;
+  o.frames_per_strip = 12;
+  o.width = 640;
+  o.height = 360;
+  o.seed = 5;
+  o.rtk_float_s = 0;
+  o.gnss_dropout_s = 0;
+  const sim::SimulatedFlight s = sim::Simulate(o);
+  sim::WriteSimulation(s, dir + "/sim");
+  const std::string out = dir + "/out";
+  const Result r = RunCli("sfm " + dir + "/sim/flight " + out + " --threads 2");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("registered 12 / 12 frames"));
+  EXPECT_THAT(r.output, HasSubstr("[5/9] match"));
+  const std::string summary = ReadTextFile(out + "/summary.json");
+  EXPECT_THAT(summary, HasSubstr("\"registered_frames\": 12,"));
+  for (const char* f : {"trajectory.txt", "sparse/cameras.txt", "sparse/images.txt", "sparse/points3D.txt",
+                        "points.ply"}) {
+    EXPECT_TRUE(std::filesystem::exists(out + "/" + f)) << f;
+  }
+  std::istringstream in(ReadTextFile(out + "/trajectory.txt"));
+  size_t i = 0;
+  double sq = 0;
+  for (std::string line; std::getline(in, line);) {
+    if (line.empty() || line[0] == '#') continue;
+    std::istringstream l(line);
+    std::string t;
+    double x, y, z;
+    l >> t >> x >> y >> z;
+    ASSERT_LT(i, s.truth.world_from_cam.size());
+    sq += (Eigen::Vector3d(x, y, z) - s.truth.world_from_cam[i].translation).squaredNorm();
+    ++i;
+  }
+  EXPECT_EQ(i, 12u);
+  EXPECT_LT(std::sqrt(sq / 12), 0.05);  // RTK fixed
 }
 
 }  // namespace

@@ -15,6 +15,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -59,6 +60,12 @@ double ProcessCpuSeconds() {
   return ts.tv_sec + 1e-9 * ts.tv_nsec;
 }
 
+int64_t SteadyNowNs() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(
+             std::chrono::steady_clock::now().time_since_epoch())
+      .count();
+}
+
 double TotalWall(const PipelineReport& r) {
   double s = 0;
   for (const StageReport& st : r.stages) s += st.wall_s;
@@ -71,7 +78,8 @@ class Stage {
   Stage(const std::string& name, const PipelineOptions& options, PipelineReport* report,
         const std::string& message = "")
       : name_(name), options_(options), report_(report), cpu0_(ProcessCpuSeconds()) {
-    elapsed0_ = report_ ? TotalWall(*report_) : 0.0;
+    if (report_ && report_->start_steady_ns == 0) report_->start_steady_ns = SteadyNowNs();
+    start_ns_ = report_ ? report_->start_steady_ns : SteadyNowNs();
     Send(0.0, message);
   }
   // Progress within the stage.
@@ -82,7 +90,7 @@ class Stage {
     p.stage_index = StageIndex(name_);
     p.num_stages = kNumStages;
     p.fraction = fraction;
-    p.elapsed_s = elapsed0_ + timer_.ElapsedSeconds();
+    p.elapsed_s = 1e-9 * static_cast<double>(SteadyNowNs() - start_ns_);
     p.message = message;
     options_.progress(p);
   }
@@ -102,7 +110,7 @@ class Stage {
   PipelineReport* report_;
   Timer timer_;
   double cpu0_;
-  double elapsed0_ = 0;
+  int64_t start_ns_ = 0;
 };
 
 // Sets the OpenMP thread count for the lifetime of the object (0 = leave).
@@ -613,7 +621,8 @@ PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const
     report.outputs.push_back(std::string(name) == "sparse" ? "sparse/" : name);
   }
   out_stage.End("wrote " + std::to_string(report.outputs.size()) + " outputs");
-  report.total_wall_s = wall_before + timer.ElapsedSeconds();
+  report.total_wall_s = report.start_steady_ns > 0 ? 1e-9 * static_cast<double>(SteadyNowNs() - report.start_steady_ns)
+                                                  : wall_before + timer.ElapsedSeconds();
   report.total_cpu_s = cpu_before + (ProcessCpuSeconds() - cpu0);
   WriteTextFileAtomically(staging.Path("report.json"), report.ToJson());
   staging.Commit();

@@ -152,6 +152,9 @@ struct PipelineReport {
   double prior_position_change_rms_m = 0;  // |SfM - prior| camera centres, registered frames
   bool self_calibrated = false;
   double ortho_coverage = 0;          // covered cells / cells of the ortho grid
+  // Steady-clock time the run started, ns (set by the first stage; the
+  // origin of Progress::elapsed_s). Not in the JSON.
+  int64_t start_steady_ns = 0;
   double ortho_gsd_m = 0;
   int ortho_epsg = 0;
   int ortho_width = 0, ortho_height = 0;
