@@ -27,3 +27,8 @@ target_link_libraries(sfm_bench PRIVATE orthofuse::sfm orthofuse::sim orthofuse:
 add_executable(match_bench match_bench.cc)
 target_link_libraries(match_bench PRIVATE orthofuse::matching orthofuse::feature orthofuse::fusion orthofuse::terrain
   orthofuse::sim orthofuse::sensor OpenMP::OpenMP_CXX)
+
+# End to end: pipeline::Run on the 84-frame 1080p road flight, stage breakdown + accuracy.
+add_executable(run_bench run_bench.cc)
+target_link_libraries(run_bench PRIVATE orthofuse::pipeline orthofuse::ortho orthofuse::sim orthofuse::io
+  OpenMP::OpenMP_CXX)
