@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
-# README demo: installs what is missing, builds (Release), then runs orthofuse
-# on the bundled sample flight data_samples/road24/flight, writing out/
-# (prior_trajectory.txt, prior_sigmas.csv, dtm.tif, ortho.tif).
+# README demo: installs what is missing, builds (Release), then runs the whole
+# pipeline (orthofuse run) on the bundled sample flight
+# data_samples/road24/flight, writing out/ (ortho.tif, dtm.tif,
+# trajectory.txt, prior_trajectory.txt, prior_sigmas.csv, sparse/, points.ply,
+# report.json).
 # Usage: scripts/demo.sh [OUT_DIR]
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -9,13 +11,8 @@ out="${1:-$here/out}"
 bash "$here/scripts/setup.sh"
 bin="$here/build/tools/orthofuse/orthofuse"
 flight="$here/data_samples/road24/flight"
-mkdir -p "$out"
-# The stages that exist today (the end-to-end 'orthofuse run' with matching
-# and SfM is not built yet): GNSS/IMU priors, radar DTM, ortho over the DTM
-# with the prior poses.
 "$bin" info "$flight"
-"$bin" fuse "$flight" "$out"
-"$bin" terrain "$flight" "$out"
-"$bin" ortho "$flight" "$out"
+# fuse -> radar DTM -> features -> prior-guided matching -> SfM -> DTM + SfM points -> ortho
+"$bin" run "$flight" "$out"
 echo "demo outputs in $out:"
 ls -l "$out"
