@@ -130,9 +130,10 @@ TEST(Pipeline, RunWritesEveryOutputAndTheyParse) {
 
   // report.json: the fields, and what the report says was written.
   const std::string json = Slurp(f.out() + "/report.json");
-  for (const char* key : {"\"stages\"", "\"total_wall_s\"", "\"total_cpu_s\"", "\"registered_frames\": 24,",
-                          "\"points3D\"", "\"reprojection_rmse_px\"", "\"gnss_residual_rms_m\"",
-                          "\"ortho\": {\"epsg\": 32632", "\"warnings\"", "\"outputs\"", "\"terrain_source\": \"radar\""}) {
+  for (const char* key :
+       {"\"stages\"", "\"total_wall_s\"", "\"total_cpu_s\"", "\"registered_frames\": 24,", "\"points3D\"",
+        "\"reprojection_rmse_px\"", "\"gnss_residual_rms_m\"", "\"ortho\": {\"epsg\": 32632", "\"warnings\"",
+        "\"outputs\"", "\"terrain_source\": \"radar\""}) {
     EXPECT_THAT(json, HasSubstr(key));
   }
   EXPECT_THAT(json, HasSubstr("GNSS gap"));  // the dropout is reported as a warning
@@ -176,8 +177,8 @@ TEST(Pipeline, AccuracyAgainstTheTruth) {
   // float stretch pulls it by up to ~8 cm).
   const ortho::AteResult sfm =
       ortho::EvaluateTrajectory(ortho::ReadTumTrajectory(f.out() + "/trajectory.txt"), f.sim.truth, frame);
-  const ortho::AteResult prior =
-      ortho::EvaluateTrajectory(ortho::ReadTumTrajectory(f.out() + "/prior_trajectory.txt"), f.sim.truth, frame);
+  const ortho::AteResult prior = ortho::EvaluateTrajectory(
+      ortho::ReadTumTrajectory(f.out() + "/prior_trajectory.txt"), f.sim.truth, frame);
   EXPECT_EQ(sfm.matched, 24u);
   EXPECT_LT(sfm.rms_m, 0.06);
   EXPECT_LT(sfm.rms_vertical_m, 0.03);
@@ -196,7 +197,8 @@ TEST(Pipeline, AccuracyAgainstTheTruth) {
   EXPECT_GE(c.fraction, 0.97);
 
   // The DTM under the ortho (radar fused with the SfM points).
-  const ortho::DtmErrorResult d = ortho::EvaluateDtm(io::ReadGeoTiff(f.out() + "/dtm.tif"), proj, *f.sim.scene);
+  const ortho::DtmErrorResult d =
+      ortho::EvaluateDtm(io::ReadGeoTiff(f.out() + "/dtm.tif"), proj, *f.sim.scene);
   EXPECT_GT(d.cells, 10000u);
   EXPECT_LT(d.rms_m, 0.2);
   EXPECT_LT(std::abs(d.mean_m), 0.1);
@@ -220,7 +222,8 @@ TEST(Pipeline, NoSeamVisibleWithTheRunsPosesAndTerrain) {
   const ortho::OrthoImage img =
       ortho::ComputeOrthophoto(ortho::FramesFromFlight(flight.cam), flight.cam.model, poses, dtm, frame, opt);
   const ortho::MapProjection proj(frame, 0);
-  const std::vector<float> truth = ortho::RenderTruthGrey(img, proj, *f.sim.scene, 0, 0, img.width, img.height);
+  const std::vector<float> truth =
+      ortho::RenderTruthGrey(img, proj, *f.sim.scene, 0, 0, img.width, img.height);
   const ortho::SeamResult s = ortho::EvaluateSeams(img, truth, {});
   EXPECT_GE(s.seams.size(), 15u);
   // The simulator's exposure differs by ~8 % between frames; with hard

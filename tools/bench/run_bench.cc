@@ -96,8 +96,10 @@ int main(int argc, char** argv) {
     for (const char* name : {"trajectory.txt", "prior_trajectory.txt"}) {
       const ortho::AteResult a =
           ortho::EvaluateTrajectory(ortho::ReadTumTrajectory(out + "/" + name), truth.truth, frame);
-      std::printf("ATE %-20s rms %.4f m (horizontal %.4f, vertical %.4f), max %.4f m, rotation rms %.4f deg, %zu poses\n",
-                  name, a.rms_m, a.rms_horizontal_m, a.rms_vertical_m, a.max_m, a.rms_rotation_deg, a.matched);
+      std::printf(
+          "ATE %-20s rms %.4f m (horizontal %.4f, vertical %.4f), max %.4f m, rotation rms %.4f deg, %zu "
+          "poses\n",
+          name, a.rms_m, a.rms_horizontal_m, a.rms_vertical_m, a.max_m, a.rms_rotation_deg, a.matched);
     }
     const std::string tif = out + "/ortho.tif";
     const ortho::OrthoImage img = ortho::OrthoFromGeoTiff(io::ReadGeoTiff(tif), tif);
@@ -105,14 +107,15 @@ int main(int argc, char** argv) {
     const ortho::GeolocationResult g = ortho::EvaluateGeolocation(img, proj, *truth.scene, {});
     FlightReadOptions ro;
     ro.check_frames = false;
-    const ortho::CoverageResult c = ortho::EvaluateCoverage(img, proj, *truth.scene, ReadFlight(dir + "/flight", ro).cam.model,
-                                                            truth.truth.world_from_cam, 8);
+    const ortho::CoverageResult c = ortho::EvaluateCoverage(
+        img, proj, *truth.scene, ReadFlight(dir + "/flight", ro).cam.model, truth.truth.world_from_cam, 8);
     const ortho::DtmErrorResult d = ortho::EvaluateDtm(io::ReadGeoTiff(out + "/dtm.tif"), proj, *truth.scene);
     std::printf(
-        "ortho geolocation rms %.3f GSD (%.4f m), p95 %.3f GSD over %zu of %zu patches; coverage %.2f %% of the "
+        "ortho geolocation rms %.3f GSD (%.4f m), p95 %.3f GSD over %zu of %zu patches; coverage %.2f %% of "
+        "the "
         "flown footprint\ndtm error rms %.3f m, mean %.3f m over %zu cells\n(evaluation %.1f s)\n",
-        g.rms_px, g.rms_m, g.p95_px, g.patches_used, g.patches_tried, 100.0 * c.fraction, d.rms_m, d.mean_m, d.cells,
-        t.ElapsedSeconds());
+        g.rms_px, g.rms_m, g.p95_px, g.patches_used, g.patches_tried, 100.0 * c.fraction, d.rms_m, d.mean_m,
+        d.cells, t.ElapsedSeconds());
   }
   return 0;
 }

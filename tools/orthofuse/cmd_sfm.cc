@@ -78,7 +78,8 @@ int RunSfm(int argc, char** argv) {
   p.Option("--seed", "N", "random seed (RANSAC, synthetic observations)", "1");
   p.Option("--threads", "N", "threads", "2");
   p.Option("--plane-agl", "M", "without radar: ground plane M below the median camera height", "50");
-  p.Flag("--no-terrain", "do not use the radar DTM in SfM (weak points, height residuals); matching still does");
+  p.Flag("--no-terrain",
+         "do not use the radar DTM in SfM (weak points, height residuals); matching still does");
   p.Flag("--self-calibrate", "refine focal length, principal point and distortion in the global BA");
   p.Flag("--verbose", "also print the debug log (every BA, every failed PnP)");
   p.Flag("--quiet", "print errors only");

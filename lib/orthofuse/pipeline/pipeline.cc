@@ -40,12 +40,13 @@ namespace {
 
 namespace fs = std::filesystem;
 
-const char* const kStageNames[] = {"read", "fuse", "terrain", "extract", "match", "sfm", "dtm", "ortho", "report"};
+const char* const kStageNames[] = {"read", "fuse", "terrain", "extract", "match",
+                                   "sfm",  "dtm",  "ortho",   "report"};
 constexpr int kNumStages = 9;
 
 // Every file or folder a run may leave in out_dir.
-const char* const kOutputs[] = {"ortho.tif",  "dtm.tif",    "trajectory.txt", "prior_trajectory.txt",
-                                "prior_sigmas.csv", "sparse", "points.ply", "report.json"};
+const char* const kOutputs[] = {"ortho.tif",        "dtm.tif", "trajectory.txt", "prior_trajectory.txt",
+                                "prior_sigmas.csv", "sparse",  "points.ply",     "report.json"};
 
 int StageIndex(const std::string& name) {
   for (int i = 0; i < kNumStages; ++i) {
@@ -154,8 +155,8 @@ terrain::Terrain PlaneUnderCameras(const std::vector<fusion::PoseWithCovariance>
   }
   if (!b.Valid()) return {};
   const double margin = std::max(50.0, 2.0 * (top - z));
-  return terrain::Terrain::Plane(z, {b.x_min_m - margin, b.y_min_m - margin, b.x_max_m + margin, b.y_max_m + margin},
-                                 5.0);
+  return terrain::Terrain::Plane(
+      z, {b.x_min_m - margin, b.y_min_m - margin, b.x_max_m + margin, b.y_max_m + margin}, 5.0);
 }
 
 std::vector<matching::CameraPrior> MatchingPriors(const Survey& survey) {
@@ -171,10 +172,18 @@ std::string JsonString(const std::string& s) {
   std::string o = "\"";
   for (const char c : s) {
     switch (c) {
-      case '"': o += "\\\""; break;
-      case '\\': o += "\\\\"; break;
-      case '\n': o += "\\n"; break;
-      case '\t': o += "\\t"; break;
+      case '"':
+        o += "\\\"";
+        break;
+      case '\\':
+        o += "\\\\";
+        break;
+      case '\n':
+        o += "\\n";
+        break;
+      case '\t':
+        o += "\\t";
+        break;
       default:
         if (static_cast<unsigned char>(c) < 0x20) {
           char buf[8];
@@ -243,22 +252,26 @@ class Staging {
 
 const char* TerrainSourceName(TerrainSource source) {
   switch (source) {
-    case TerrainSource::kRadar: return "radar";
-    case TerrainSource::kPlane: return "plane";
-    case TerrainSource::kNone: return "none";
+    case TerrainSource::kRadar:
+      return "radar";
+    case TerrainSource::kPlane:
+      return "plane";
+    case TerrainSource::kNone:
+      return "none";
   }
   return "none";
 }
 
 std::string PipelineOptions::Validate() const {
   if (threads < 0) return "threads must be >= 0 (0 = all cores)";
-  if (!(plane_agl_m > 0) || !std::isfinite(plane_agl_m)) return "plane_agl_m must be a positive number of metres";
+  if (!(plane_agl_m > 0) || !std::isfinite(plane_agl_m))
+    return "plane_agl_m must be a positive number of metres";
   if (min_sfm_terrain_points < 1) return "min_sfm_terrain_points must be >= 1";
   const std::pair<const char*, std::string> subs[] = {
-      {"fusion", fusion.Validate()},         {"terrain", terrain.Validate()},
-      {"features", features.Validate()},     {"pairs", pairs.Validate()},
-      {"matching", matching.Validate()},     {"gnss_priors", gnss_priors.Validate()},
-      {"sfm", sfm.Validate()},               {"terrain_fusion", terrain_fusion.Validate()},
+      {"fusion", fusion.Validate()},     {"terrain", terrain.Validate()},
+      {"features", features.Validate()}, {"pairs", pairs.Validate()},
+      {"matching", matching.Validate()}, {"gnss_priors", gnss_priors.Validate()},
+      {"sfm", sfm.Validate()},           {"terrain_fusion", terrain_fusion.Validate()},
       {"ortho", ortho.Validate()},
   };
   for (const auto& [name, e] : subs) {
@@ -313,7 +326,8 @@ std::string PipelineReport::ToJson() const {
 std::string PipelineReport::Summary() const {
   std::ostringstream s;
   char buf[512];
-  std::snprintf(buf, sizeof(buf), "%s %s: %zu frames, %zu registered, %zu points (track %.2f), reprojection %.3f px, "
+  std::snprintf(buf, sizeof(buf),
+                "%s %s: %zu frames, %zu registered, %zu points (track %.2f), reprojection %.3f px, "
                 "GNSS residual %.3f m\n",
                 kind.c_str(), input.c_str(), num_frames, num_registered, num_points3D, mean_track_length,
                 reprojection_rmse_px, gnss_residual_rms_m);
@@ -343,7 +357,8 @@ ProgressFn PlainProgressPrinter(std::FILE* out) {
   };
 }
 
-Survey LoadFlightSurvey(const std::string& flight_dir, const PipelineOptions& options, PipelineReport* report) {
+Survey LoadFlightSurvey(const std::string& flight_dir, const PipelineOptions& options,
+                        PipelineReport* report) {
   if (std::string e = options.Validate(); !e.empty()) throw OptionsError("PipelineOptions: " + e);
   const ThreadScope threads(options.threads);
   Survey survey;
@@ -360,8 +375,8 @@ Survey LoadFlightSurvey(const std::string& flight_dir, const PipelineOptions& op
   survey.frame = LocalFrame(survey.flight.Origin());
   for (const std::string& w : survey.flight.warnings) survey.warnings.push_back(w);
   read.End(std::to_string(survey.flight.cam.frames.size()) + " frames " +
-           std::to_string(survey.flight.cam.model.width) + "x" + std::to_string(survey.flight.cam.model.height) +
-           (survey.flight.radar ? ", radar" : ", no radar"));
+           std::to_string(survey.flight.cam.model.width) + "x" +
+           std::to_string(survey.flight.cam.model.height) + (survey.flight.radar ? ", radar" : ", no radar"));
 
   Stage fuse("fuse", options, report);
   fusion::FusionReport fusion_report;
@@ -394,7 +409,8 @@ Survey LoadFlightSurvey(const std::string& flight_dir, const PipelineOptions& op
   }
   if (survey.terrain_source != TerrainSource::kRadar) {
     std::vector<double> z;
-    for (const fusion::PoseWithCovariance& c : survey.camera_priors) z.push_back(c.world_from_x.translation.z());
+    for (const fusion::PoseWithCovariance& c : survey.camera_priors)
+      z.push_back(c.world_from_x.translation.z());
     survey.ground_height_m = Median(z) - options.plane_agl_m;
     survey.terrain = PlaneUnderCameras(survey.camera_priors, survey.ground_height_m);
     survey.terrain_source = survey.terrain.empty() ? TerrainSource::kNone : TerrainSource::kPlane;
@@ -432,7 +448,8 @@ Observations ExtractAndMatch(const Survey& survey, const PipelineOptions& option
   Stage match("match", options, report);
   const std::vector<matching::CameraPrior> priors = MatchingPriors(survey);
   const matching::Ground ground{survey.terrain.empty() ? nullptr : &survey.terrain, survey.ground_height_m};
-  const std::vector<matching::ImagePair> pairs = matching::SelectPairs(priors, flight.cam.model, ground, options.pairs);
+  const std::vector<matching::ImagePair> pairs =
+      matching::SelectPairs(priors, flight.cam.model, ground, options.pairs);
   matching::MatchFlightOptions mopt = options.matching;
   mopt.seed = options.seed;
   matching::MatchFlightStats ms;
@@ -491,7 +508,8 @@ SparseModel Reconstruct(const Survey& survey, Observations&& observations, const
     size_t n = 0;
     for (const sfm::Image& im : model.reconstruction.images()) {
       if (!im.registered || im.image_id >= survey.camera_priors.size()) continue;
-      sq += (im.ProjectionCenter() - survey.camera_priors[im.image_id].world_from_x.translation).squaredNorm();
+      sq +=
+          (im.ProjectionCenter() - survey.camera_priors[im.image_id].world_from_x.translation).squaredNorm();
       ++n;
     }
     report->prior_position_change_rms_m = n ? std::sqrt(sq / n) : 0.0;
@@ -570,10 +588,11 @@ PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const
                              std::to_string(gr.cells_measured) + " cells measured)";
     }
     if (dtm.empty() || dtm.NumValidCells() == 0) {
-      if (survey.terrain.empty()) throw std::runtime_error("no terrain for the ortho: no SfM points and no plane");
+      if (survey.terrain.empty())
+        throw std::runtime_error("no terrain for the ortho: no SfM points and no plane");
       dtm = survey.terrain;
-      report.ortho_terrain = std::string(TerrainSourceName(survey.terrain_source)) + " (too few SfM points: " +
-                             std::to_string(points.size()) + ")";
+      report.ortho_terrain = std::string(TerrainSourceName(survey.terrain_source)) +
+                             " (too few SfM points: " + std::to_string(points.size()) + ")";
       report.warnings.push_back("dtm: " + report.ortho_terrain);
     }
   } else {
@@ -596,8 +615,9 @@ PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const
     const CameraModel& camera = rec.NumCameras() > 0 ? rec.cameras().front().model : survey.flight.cam.model;
     ortho::OrthoOptions oopt = options.ortho;
     if (options.threads > 0) oopt.threads = options.threads;
-    const ortho::OrthoReport orep = ortho::BuildOrthophoto(ortho::FramesFromFlight(survey.flight.cam), camera,
-                                                           poses, dtm, survey.frame, oopt, staging.Path("ortho.tif"));
+    const ortho::OrthoReport orep =
+        ortho::BuildOrthophoto(ortho::FramesFromFlight(survey.flight.cam), camera, poses, dtm, survey.frame,
+                               oopt, staging.Path("ortho.tif"));
     report.ortho_gsd_m = orep.gsd_m;
     report.ortho_epsg = orep.geo.epsg;
     report.ortho_width = orep.width;
@@ -621,8 +641,9 @@ PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const
     report.outputs.push_back(std::string(name) == "sparse" ? "sparse/" : name);
   }
   out_stage.End("wrote " + std::to_string(report.outputs.size()) + " outputs");
-  report.total_wall_s = report.start_steady_ns > 0 ? 1e-9 * static_cast<double>(SteadyNowNs() - report.start_steady_ns)
-                                                  : wall_before + timer.ElapsedSeconds();
+  report.total_wall_s = report.start_steady_ns > 0
+                            ? 1e-9 * static_cast<double>(SteadyNowNs() - report.start_steady_ns)
+                            : wall_before + timer.ElapsedSeconds();
   report.total_cpu_s = cpu_before + (ProcessCpuSeconds() - cpu0);
   WriteTextFileAtomically(staging.Path("report.json"), report.ToJson());
   staging.Commit();
@@ -641,7 +662,8 @@ PipelineReport Run(const std::string& input_dir, const std::string& out_dir, con
     const Survey survey = LoadFlightSurvey(input_dir, options, &report);
     return RunSurvey(survey, out_dir, options, std::move(report));
   }
-  // HOOK(photo): return RunSurvey(photo::LoadPhotoSurvey(input_dir, options, &report), out_dir, options, report);
+  // HOOK(photo): return RunSurvey(photo::LoadPhotoSurvey(input_dir, options, &report), out_dir, options,
+  // report);
   throw InputError(input_dir, 0, "no cam0/: photo folders need the photo module (photo/photo_survey.h)");
 }
 

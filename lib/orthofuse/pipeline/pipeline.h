@@ -86,8 +86,8 @@ struct Survey {
 // Progress of a run, sent at the start and end of every stage (and within
 // long stages). Called on the thread that called Run / RunSurvey.
 struct Progress {
-  std::string stage;     // "read", "fuse", "terrain", "extract", "match", "sfm", "dtm", "ortho", "report"
-  int stage_index = 0;   // 0-based
+  std::string stage;    // "read", "fuse", "terrain", "extract", "match", "sfm", "dtm", "ortho", "report"
+  int stage_index = 0;  // 0-based
   int num_stages = 0;
   double fraction = 0;   // of this stage, 0..1
   double elapsed_s = 0;  // since the run started
@@ -96,7 +96,7 @@ struct Progress {
 using ProgressFn = std::function<void(const Progress&)>;
 
 struct PipelineOptions {
-  int threads = 0;  // worker threads for every stage; 0 = all cores (OpenMP default)
+  int threads = 0;    // worker threads for every stage; 0 = all cores (OpenMP default)
   uint64_t seed = 1;  // every randomised stage derives its seed from this
 
   fusion::FusionOptions fusion;
@@ -126,13 +126,13 @@ struct PipelineOptions {
 struct StageReport {
   std::string name;
   double wall_s = 0;
-  double cpu_s = 0;      // process CPU time, all threads
-  std::string summary;   // one line
+  double cpu_s = 0;     // process CPU time, all threads
+  std::string summary;  // one line
 };
 
 struct PipelineReport {
-  std::string input;       // input folder
-  std::string kind;        // "flight" or "photos"
+  std::string input;  // input folder
+  std::string kind;   // "flight" or "photos"
   std::string output_dir;
   std::vector<StageReport> stages;
   size_t num_frames = 0;
@@ -141,17 +141,17 @@ struct PipelineReport {
   double reprojection_rmse_px = 0;
   double gnss_residual_rms_m = 0;
   // Added by the implementation (pipeline.cc), all filled by RunSurvey:
-  std::string terrain_source;         // "radar", "plane", "none" (matching terrain)
-  std::string ortho_terrain;          // what the ortho was draped on, one line
-  size_t num_features = 0;            // keypoints over all frames
-  size_t num_pairs = 0;               // selected image pairs
-  size_t num_verified_pairs = 0;      // pairs with a verified relative pose
-  size_t num_matches = 0;             // verified matches over all pairs
-  double mean_track_length = 0;       // observations per 3D point
-  double attitude_residual_rms_deg = 0;  // SfM attitude vs the fused priors, registered frames
+  std::string terrain_source;              // "radar", "plane", "none" (matching terrain)
+  std::string ortho_terrain;               // what the ortho was draped on, one line
+  size_t num_features = 0;                 // keypoints over all frames
+  size_t num_pairs = 0;                    // selected image pairs
+  size_t num_verified_pairs = 0;           // pairs with a verified relative pose
+  size_t num_matches = 0;                  // verified matches over all pairs
+  double mean_track_length = 0;            // observations per 3D point
+  double attitude_residual_rms_deg = 0;    // SfM attitude vs the fused priors, registered frames
   double prior_position_change_rms_m = 0;  // |SfM - prior| camera centres, registered frames
   bool self_calibrated = false;
-  double ortho_coverage = 0;          // covered cells / cells of the ortho grid
+  double ortho_coverage = 0;  // covered cells / cells of the ortho grid
   // Steady-clock time the run started, ns (set by the first stage; the
   // origin of Progress::elapsed_s). Not in the JSON.
   int64_t start_steady_ns = 0;
@@ -163,8 +163,8 @@ struct PipelineReport {
   std::vector<std::string> warnings;
   std::vector<std::string> outputs;  // files written, relative to output_dir
 
-  std::string ToJson() const;  // report.json
-  std::string Summary() const; // a few lines for the CLI
+  std::string ToJson() const;   // report.json
+  std::string Summary() const;  // a few lines for the CLI
 };
 
 // Reads a flight folder, fuses GNSS/IMU, builds the radar DTM (a plane at
