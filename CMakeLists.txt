@@ -28,6 +28,10 @@ find_library(GEOTIFF_LIBRARY NAMES geotiff REQUIRED)
 include(OrthofuseHelpers)
 
 add_subdirectory(lib/orthofuse)
+# --- issue 9 (api): the embedding library and its install / CMake package ---
+add_subdirectory(lib/orthofuse/api)
+include(OrthofuseInstall)
+# --- end issue 9 ---
 add_subdirectory(tools)
 if(ORTHOFUSE_BUILD_TESTS)
   enable_testing()

@@ -1,0 +1,514 @@
+// orthofuse::Pipeline (orthofuse.h): the batch run over pipeline::Run and
+// the streaming front end (sample buffers, frame files, preview worker).
+#include <algorithm>
+#include <atomic>
+#include <cctype>
+#include <cmath>
+#include <condition_variable>
+#include <cstdio>
+#include <ctime>
+#include <filesystem>
+#include <mutex>
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <stdexcept>
+#include <thread>
+#include <unistd.h>
+#include <utility>
+
+#include "orthofuse/api/convert.h"
+#include "orthofuse/api/preview.h"
+#include "orthofuse/orthofuse.h"
+#include "orthofuse/sensor/flight_io.h"
+#include "orthofuse/sensor/image_header.h"
+#include "orthofuse/util/error.h"
+#include "orthofuse/util/file.h"
+#include "orthofuse/util/timer.h"
+
+#ifdef ORTHOFUSE_API_HAVE_PIPELINE
+#include "orthofuse/matching/matcher.h"
+#include "orthofuse/pipeline/pipeline.h"
+#endif
+
+namespace orthofuse {
+namespace fs = std::filesystem;
+
+namespace {
+
+std::string Absolute(const std::string& path) {
+  std::error_code ec;
+  const fs::path p = fs::absolute(path, ec);
+  return ec ? path : p.lexically_normal().string();
+}
+
+std::string FrameFileName(size_t index, const std::string& ext) {
+  char buf[32];
+  std::snprintf(buf, sizeof(buf), "%06zu", index);
+  return buf + ext;
+}
+
+std::string LowerExtension(const std::string& path) {
+  std::string ext = fs::path(path).extension().string();
+  for (char& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return ext;
+}
+
+#ifdef ORTHOFUSE_API_HAVE_PIPELINE
+pipeline::PipelineOptions ToPipelineOptions(const Options& o) {
+  pipeline::PipelineOptions p;
+  p.threads = o.threads;
+  p.seed = o.seed;
+  p.ortho.gsd_m = o.gsd_m;
+  p.ortho.epsg = o.epsg;
+  matching::ParseMatcherKind(o.matcher, &p.matching.matcher.kind);
+  p.features.max_features = o.max_features;
+  p.features.kind = o.features == "sift" ? feature::FeatureKind::kSift : feature::FeatureKind::kOrb;
+  p.write_ortho = o.write_ortho;
+  if (o.progress) {
+    ProgressCallback cb = o.progress;
+    p.progress = [cb](const pipeline::Progress& in) {
+      Progress out;
+      out.stage = in.stage;
+      out.stage_index = in.stage_index;
+      out.num_stages = in.num_stages;
+      out.fraction = in.fraction;
+      out.elapsed_s = in.elapsed_s;
+      out.message = in.message;
+      cb(out);
+    };
+  }
+  return p;
+}
+
+Result ToResult(const pipeline::PipelineReport& r, const std::string& out_dir) {
+  Result out;
+  out.output_dir = Absolute(out_dir);
+  auto path_if = [&](const char* name) {
+    return std::find(r.outputs.begin(), r.outputs.end(), name) != r.outputs.end() ? out.output_dir + "/" + name
+                                                                                  : std::string();
+  };
+  out.ortho_path = path_if("ortho.tif");
+  out.dtm_path = path_if("dtm.tif");
+  out.trajectory_path = path_if("trajectory.txt");
+  out.report_path = path_if("report.json");
+  out.kind = r.kind;
+  out.num_frames = r.num_frames;
+  out.num_registered = r.num_registered;
+  out.num_points3D = r.num_points3D;
+  out.reprojection_rmse_px = r.reprojection_rmse_px;
+  out.ortho_gsd_m = r.ortho_gsd_m;
+  out.ortho_epsg = r.ortho_epsg;
+  out.ortho_width = r.ortho_width;
+  out.ortho_height = r.ortho_height;
+  out.total_wall_s = r.total_wall_s;
+  out.total_cpu_s = r.total_cpu_s;
+  for (const pipeline::StageReport& s : r.stages) out.stages.push_back({s.name, s.wall_s, s.cpu_s});
+  out.warnings = r.warnings;
+  out.outputs = r.outputs;
+  return out;
+}
+#endif
+
+Result RunBatch(const Options& options, const std::string& input_dir, const std::string& output_dir) {
+#ifdef ORTHOFUSE_API_HAVE_PIPELINE
+  const pipeline::PipelineOptions p = ToPipelineOptions(options);
+  if (std::string e = p.Validate(); !e.empty()) throw OptionsError(e);
+  return ToResult(pipeline::Run(input_dir, output_dir, p), output_dir);
+#else
+  (void)options;
+  (void)input_dir;
+  (void)output_dir;
+  throw std::runtime_error(
+      "orthofuse was built without the pipeline module (lib/orthofuse/pipeline): batch runs and "
+      "Finish() are unavailable in this build");
+#endif
+}
+
+void CheckFinite(const double* v, int n, const std::string& what, int64_t t_ns) {
+  for (int i = 0; i < n; ++i) {
+    if (!std::isfinite(v[i])) {
+      throw InputError("<stream>", 0, what + " at t_ns " + std::to_string(t_ns) + " has a non-finite value");
+    }
+  }
+}
+
+}  // namespace
+
+struct Pipeline::Impl {
+  Options options;
+
+  // Stream state. `mu` guards everything below it; `frame_mu` serialises
+  // PushFrame* (file I/O happens outside `mu`).
+  std::mutex frame_mu;
+  mutable std::mutex mu;
+  std::condition_variable wake;
+  bool running = false;
+  bool stopping = false;
+  StreamConfig config;
+  std::string work_dir, flight_dir, frames_dir;
+  Flight flight;  // samples and frames so far (frames as files in frames_dir)
+  int frames_since_preview = 0;
+  int previews = 0;
+  std::string last_preview_error;
+  Timer since_start;
+  std::thread worker;
+
+  void RequireRunning(const char* call) const {
+    if (!running || stopping) {
+      throw OptionsError(std::string("Pipeline::") + call + ": no stream is running (call Start first)");
+    }
+  }
+
+  void StopWorker() {
+    {
+      std::lock_guard<std::mutex> lock(mu);
+      stopping = true;
+    }
+    wake.notify_all();
+    if (worker.joinable()) worker.join();
+  }
+
+  void WorkerLoop() {
+    int sequence = 0;
+    for (;;) {
+      Flight snapshot;
+      {
+        std::unique_lock<std::mutex> lock(mu);
+        wake.wait(lock, [&] {
+          return stopping || (config.preview_every_frames > 0 && frames_since_preview >= config.preview_every_frames);
+        });
+        if (stopping) return;
+        frames_since_preview = 0;
+        snapshot = flight;  // samples are small; frames are file names
+      }
+      const int frames = static_cast<int>(snapshot.cam.frames.size());
+      const std::string out_tif = Absolute(config.output_dir) + "/preview.tif";
+      Progress p;
+      p.stage = "preview";
+      p.stage_index = sequence++;
+      p.frames_received = frames;
+      try {
+        const api::PreviewReport r = api::BuildPreview(std::move(snapshot), config, out_tif);
+        {
+          std::lock_guard<std::mutex> lock(mu);
+          ++previews;
+          last_preview_error.clear();
+        }
+        p.fraction = 1;
+        p.preview_path = out_tif;
+        p.message = std::to_string(r.frames_used) + " of " + std::to_string(frames) + " frames, " +
+                    std::to_string(r.width) + "x" + std::to_string(r.height) + " px, terrain " + r.terrain +
+                    ", " + std::to_string(r.wall_s) + " s";
+      } catch (const std::exception& e) {
+        std::lock_guard<std::mutex> lock(mu);
+        last_preview_error = e.what();
+        p.message = std::string("no preview yet: ") + e.what();
+      }
+      p.elapsed_s = since_start.ElapsedSeconds();
+      if (options.progress) {
+        try {
+          options.progress(p);
+        } catch (...) {
+          // A throwing callback must not kill the worker (std::terminate).
+        }
+      }
+    }
+  }
+
+  // Appends a frame already placed at frames_dir/name (under frame_mu).
+  void AppendFrame(int64_t t_common_ns, const std::string& name) {
+    std::lock_guard<std::mutex> lock(mu);
+    flight.cam.frames.push_back({t_common_ns, name});
+    ++frames_since_preview;
+    wake.notify_all();
+  }
+
+  // Validates the time of the next frame (under frame_mu); returns its
+  // common-clock time and index.
+  int64_t NextFrameTime(int64_t t_ns, size_t* index) {
+    std::lock_guard<std::mutex> lock(mu);
+    RequireRunning("PushFrame");
+    const int64_t t = t_ns + config.camera.time_offset_ns;
+    if (!flight.cam.frames.empty() && t <= flight.cam.frames.back().t_ns) {
+      throw InputError("<stream>", 0,
+                       "frame at t_ns " + std::to_string(t_ns) + " is not after the previous frame (t_ns " +
+                           std::to_string(flight.cam.frames.back().t_ns - config.camera.time_offset_ns) + ")");
+    }
+    *index = flight.cam.frames.size();
+    return t;
+  }
+};
+
+Pipeline::Pipeline(Options options) : impl_(std::make_unique<Impl>()) {
+  if (std::string e = options.Check(); !e.empty()) throw OptionsError(e);
+  impl_->options = std::move(options);
+}
+
+Pipeline::~Pipeline() {
+  if (impl_) impl_->StopWorker();
+}
+Pipeline::Pipeline(Pipeline&&) noexcept = default;
+Pipeline& Pipeline::operator=(Pipeline&& other) noexcept {
+  if (this != &other) {
+    if (impl_) impl_->StopWorker();
+    impl_ = std::move(other.impl_);
+  }
+  return *this;
+}
+
+const Options& Pipeline::options() const { return impl_->options; }
+
+Result Pipeline::Run(const std::string& input_dir, const std::string& output_dir) {
+  {
+    std::lock_guard<std::mutex> lock(impl_->mu);
+    if (impl_->running) throw OptionsError("Pipeline::Run: a stream is running (call Finish first)");
+  }
+  if (input_dir.empty()) throw OptionsError("Pipeline::Run: input_dir is empty");
+  if (output_dir.empty()) throw OptionsError("Pipeline::Run: output_dir is empty");
+  return RunBatch(impl_->options, input_dir, output_dir);
+}
+
+void Pipeline::Start(const StreamConfig& config) {
+  Impl& s = *impl_;
+  if (std::string e = config.Check(); !e.empty()) throw OptionsError(e);
+  {
+    std::lock_guard<std::mutex> lock(s.mu);
+    if (s.running) throw OptionsError("Pipeline::Start: a stream is already running (call Finish first)");
+  }
+  if (s.worker.joinable()) s.worker.join();
+  s.config = config;
+  s.work_dir = Absolute(config.work_dir.empty() ? config.output_dir + "/stream" : config.work_dir);
+  s.flight_dir = s.work_dir + "/flight";
+  s.frames_dir = s.flight_dir + "/cam0/data";
+  // A fresh work folder: frames of an earlier stream must not leak in.
+  std::error_code ec;
+  fs::remove_all(s.flight_dir, ec);
+  if (ec) throw std::runtime_error("cannot clear the stream work folder " + s.flight_dir + ": " + ec.message());
+  MakeDirectories(s.frames_dir);
+  MakeDirectories(config.output_dir);
+  if (!config.camera.mask_path.empty()) {
+    const std::string mask_copy = s.flight_dir + "/cam0/" + fs::path(config.camera.mask_path).filename().string();
+    fs::copy_file(config.camera.mask_path, mask_copy, fs::copy_options::overwrite_existing, ec);
+    if (ec) throw InputError(config.camera.mask_path, 0, "cannot copy the camera mask: " + ec.message());
+    s.config.camera.mask_path = mask_copy;
+  }
+  s.flight = api::EmptyFlightFromConfig(s.config, s.frames_dir);
+  s.flight.root = s.flight_dir;
+  s.frames_since_preview = 0;
+  s.previews = 0;
+  s.last_preview_error.clear();
+  s.stopping = false;
+  s.running = true;
+  s.since_start.Restart();
+  s.worker = std::thread([&s] { s.WorkerLoop(); });
+}
+
+void Pipeline::PushImu(const ImuReading& sample) {
+  Impl& s = *impl_;
+  CheckFinite(sample.gyro_radps, 3, "IMU sample", sample.t_ns);
+  CheckFinite(sample.accel_mps2, 3, "IMU sample", sample.t_ns);
+  std::lock_guard<std::mutex> lock(s.mu);
+  s.RequireRunning("PushImu");
+  auto& v = s.flight.imu.samples;
+  if (!v.empty() && sample.t_ns <= v.back().t_ns) {
+    throw InputError("<stream>", 0, "IMU sample at t_ns " + std::to_string(sample.t_ns) +
+                                        " is not after the previous one (t_ns " + std::to_string(v.back().t_ns) + ")");
+  }
+  ImuSample out;
+  out.t_ns = sample.t_ns;
+  out.gyro_radps = Eigen::Vector3d(sample.gyro_radps[0], sample.gyro_radps[1], sample.gyro_radps[2]);
+  out.accel_mps2 = Eigen::Vector3d(sample.accel_mps2[0], sample.accel_mps2[1], sample.accel_mps2[2]);
+  v.push_back(out);
+}
+
+void Pipeline::PushGnss(const GnssReading& sample) {
+  Impl& s = *impl_;
+  const std::string at = "GNSS sample at t_ns " + std::to_string(sample.t_ns);
+  if (sample.fix != 0 && sample.fix != 1 && sample.fix != 2 && sample.fix != 4 && sample.fix != 5) {
+    throw InputError("<stream>", 0, at + " has fix " + std::to_string(sample.fix) + " (expected 0, 1, 2, 4 or 5)");
+  }
+  if (sample.fix != 0) {
+    const double pos[3] = {sample.latitude_deg, sample.longitude_deg, sample.height_m};
+    CheckFinite(pos, 3, "GNSS sample", sample.t_ns);
+    CheckFinite(sample.sigma_enu_m, 3, "GNSS sample", sample.t_ns);
+    if (std::abs(sample.latitude_deg) > 90 || std::abs(sample.longitude_deg) > 180) {
+      throw InputError("<stream>", 0, at + " has latitude/longitude out of range");
+    }
+    for (double sg : sample.sigma_enu_m) {
+      if (sg <= 0) throw InputError("<stream>", 0, at + " has a sigma <= 0");
+    }
+  }
+  std::lock_guard<std::mutex> lock(s.mu);
+  s.RequireRunning("PushGnss");
+  auto& v = s.flight.gnss.samples;
+  if (!v.empty() && sample.t_ns <= v.back().t_ns) {
+    throw InputError("<stream>", 0, at + " is not after the previous one (t_ns " + std::to_string(v.back().t_ns) + ")");
+  }
+  GnssSample out;
+  out.t_ns = sample.t_ns;
+  out.fix = static_cast<GnssFix>(sample.fix);
+  if (sample.fix != 0) {
+    out.position = {sample.latitude_deg, sample.longitude_deg, sample.height_m};
+    out.sigma_enu_m = Eigen::Vector3d(sample.sigma_enu_m[0], sample.sigma_enu_m[1], sample.sigma_enu_m[2]);
+  }
+  out.heading_deg = sample.heading_deg;
+  out.sigma_heading_deg = sample.sigma_heading_deg;
+  v.push_back(out);
+}
+
+void Pipeline::PushRadarScan(int64_t t_ns, const RadarReturn* points, size_t num_points) {
+  Impl& s = *impl_;
+  if (num_points > 0 && points == nullptr) throw OptionsError("Pipeline::PushRadarScan: points is null");
+  for (size_t i = 0; i < num_points; ++i) {
+    const RadarReturn& p = points[i];
+    if (!std::isfinite(p.x_m) || !std::isfinite(p.y_m) || !std::isfinite(p.z_m) || !std::isfinite(p.doppler_mps) ||
+        !std::isfinite(p.snr_db)) {
+      throw InputError("<stream>", 0, "radar scan at t_ns " + std::to_string(t_ns) + ": return " +
+                                          std::to_string(i) + " has a non-finite value");
+    }
+  }
+  std::lock_guard<std::mutex> lock(s.mu);
+  s.RequireRunning("PushRadarScan");
+  if (!s.flight.radar) throw OptionsError("Pipeline::PushRadarScan: the stream was started with has_radar = false");
+  RadarSensor& r = *s.flight.radar;
+  if (!r.scans.empty() && t_ns <= r.scans.back().t_ns) {
+    throw InputError("<stream>", 0, "radar scan at t_ns " + std::to_string(t_ns) +
+                                        " is not after the previous one (t_ns " + std::to_string(r.scans.back().t_ns) +
+                                        ")");
+  }
+  if (num_points == 0) return;  // nothing to record (the format has one row per return)
+  if (r.points.size() + num_points > UINT32_MAX) throw InputError("<stream>", 0, "too many radar returns");
+  RadarScan scan;
+  scan.t_ns = t_ns;
+  scan.begin = static_cast<uint32_t>(r.points.size());
+  for (size_t i = 0; i < num_points; ++i) {
+    const RadarReturn& p = points[i];
+    r.points.push_back({p.x_m, p.y_m, p.z_m, p.doppler_mps, p.snr_db});
+  }
+  scan.end = static_cast<uint32_t>(r.points.size());
+  r.scans.push_back(scan);
+}
+
+void Pipeline::PushFrame(int64_t t_ns, const std::string& image_path) {
+  Impl& s = *impl_;
+  std::lock_guard<std::mutex> frame_lock(s.frame_mu);
+  size_t index = 0;
+  const int64_t t = s.NextFrameTime(t_ns, &index);
+  ImageHeader header;
+  if (std::string e = ReadImageHeader(image_path, &header); !e.empty()) throw InputError(image_path, 0, e);
+  if (header.width != s.config.camera.width || header.height != s.config.camera.height) {
+    throw InputError(image_path, 0,
+                     "frame is " + std::to_string(header.width) + "x" + std::to_string(header.height) +
+                         ", the camera is " + std::to_string(s.config.camera.width) + "x" +
+                         std::to_string(s.config.camera.height));
+  }
+  std::string ext = LowerExtension(image_path);
+  if (ext == ".jpeg") ext = ".jpg";
+  if (ext != ".jpg" && ext != ".png") ext = ".jpg";  // header said JPEG or PNG; keep a readable name
+  const std::string name = FrameFileName(index, ext);
+  const std::string dst = s.frames_dir + "/" + name;
+  std::error_code ec;
+  fs::remove(dst, ec);
+  fs::create_hard_link(image_path, dst, ec);
+  if (ec) {
+    ec.clear();
+    fs::copy_file(image_path, dst + ".tmp", fs::copy_options::overwrite_existing, ec);
+    if (!ec) fs::rename(dst + ".tmp", dst, ec);
+    if (ec) throw InputError(image_path, 0, "cannot copy the frame into " + s.frames_dir + ": " + ec.message());
+  }
+  s.AppendFrame(t, name);
+}
+
+void Pipeline::PushFramePixels(int64_t t_ns, const uint8_t* pixels, int width, int height, size_t stride_bytes,
+                               PixelFormat format) {
+  Impl& s = *impl_;
+  if (pixels == nullptr) throw OptionsError("Pipeline::PushFramePixels: pixels is null");
+  std::lock_guard<std::mutex> frame_lock(s.frame_mu);
+  size_t index = 0;
+  const int64_t t = s.NextFrameTime(t_ns, &index);
+  if (width != s.config.camera.width || height != s.config.camera.height) {
+    throw InputError("<stream>", 0,
+                     "frame at t_ns " + std::to_string(t_ns) + " is " + std::to_string(width) + "x" +
+                         std::to_string(height) + ", the camera is " + std::to_string(s.config.camera.width) + "x" +
+                         std::to_string(s.config.camera.height));
+  }
+  int channels = 3, code = -1;
+  switch (format) {
+    case PixelFormat::kGray8: channels = 1; break;
+    case PixelFormat::kBgr8: channels = 3; break;
+    case PixelFormat::kRgb8: channels = 3; code = cv::COLOR_RGB2BGR; break;
+    case PixelFormat::kRgba8: channels = 4; code = cv::COLOR_RGBA2BGR; break;
+    case PixelFormat::kBgra8: channels = 4; code = cv::COLOR_BGRA2BGR; break;
+  }
+  if (stride_bytes < static_cast<size_t>(width) * channels) {
+    throw OptionsError("Pipeline::PushFramePixels: stride_bytes " + std::to_string(stride_bytes) +
+                       " < width * channels");
+  }
+  const cv::Mat view(height, width, CV_8UC(channels), const_cast<uint8_t*>(pixels), stride_bytes);
+  cv::Mat out = view;
+  if (code >= 0) cv::cvtColor(view, out, code);
+  const std::string ext = s.config.encode_png ? ".png" : ".jpg";
+  const std::string name = FrameFileName(index, ext);
+  const std::string dst = s.frames_dir + "/" + name;
+  std::vector<int> params;
+  if (s.config.encode_png) {
+    params = {cv::IMWRITE_PNG_COMPRESSION, 1};  // fast; frames are transient
+  } else {
+    params = {cv::IMWRITE_JPEG_QUALITY, 95};
+  }
+  WriteFileAtomically(dst, [&](const std::string& tmp) {
+    std::vector<uint8_t> bytes;
+    if (!cv::imencode(ext, out, bytes, params)) throw std::runtime_error("cannot encode frame " + dst);
+    std::FILE* f = std::fopen(tmp.c_str(), "wb");
+    if (!f) throw std::runtime_error("cannot write " + tmp);
+    const size_t n = std::fwrite(bytes.data(), 1, bytes.size(), f);
+    if (std::fclose(f) != 0 || n != bytes.size()) throw std::runtime_error("cannot write " + tmp);
+  });
+  s.AppendFrame(t, name);
+}
+
+StreamStatus Pipeline::Status() const {
+  const Impl& s = *impl_;
+  std::lock_guard<std::mutex> lock(s.mu);
+  StreamStatus st;
+  st.running = s.running;
+  st.frames = static_cast<int>(s.flight.cam.frames.size());
+  st.imu_samples = s.flight.imu.samples.size();
+  st.gnss_samples = s.flight.gnss.samples.size();
+  if (s.flight.radar) {
+    st.radar_scans = s.flight.radar->scans.size();
+    st.radar_points = s.flight.radar->points.size();
+  }
+  st.previews = s.previews;
+  st.last_preview_error = s.last_preview_error;
+  return st;
+}
+
+Result Pipeline::Finish() {
+  Impl& s = *impl_;
+  Timer timer;
+  {
+    std::lock_guard<std::mutex> lock(s.mu);
+    s.RequireRunning("Finish");
+  }
+  std::lock_guard<std::mutex> frame_lock(s.frame_mu);  // no frame half pushed
+  s.StopWorker();
+  Flight flight;
+  int previews = 0;
+  {
+    std::lock_guard<std::mutex> lock(s.mu);
+    flight = std::move(s.flight);
+    s.flight = Flight();
+    previews = s.previews;
+    s.running = false;
+  }
+  if (flight.cam.frames.empty()) throw InputError("<stream>", 0, "no frame was pushed");
+  WriteFlight(flight, s.flight_dir);
+  Result r = RunBatch(s.options, s.flight_dir, s.config.output_dir);
+  r.num_previews = previews;
+  r.finish_wall_s = timer.ElapsedSeconds();
+  return r;
+}
+
+}  // namespace orthofuse

@@ -1,0 +1,273 @@
+// orthofuse: the public C++ API. A survey flight (a flight folder, a folder
+// of geotagged photos, or sensor samples and frames pushed live) to a
+// georeferenced orthophoto GeoTIFF.
+//
+// This header and orthofuse/util/error.h (the exceptions) are the whole
+// embedding interface: plain structs and a pimpl facade, only the standard
+// library (no Eigen, Ceres or OpenCV types). Link orthofuse::orthofuse
+// (find_package(orthofuse) after `cmake --install`, see docs/api.md).
+// C callers: orthofuse/orthofuse_c.h.
+//
+// Errors: the entry points throw
+//   orthofuse::OptionsError  bad options / config / a call out of order (what() names the field);
+//   orthofuse::InputError    bad input data (what() is "FILE:LINE: PROBLEM");
+//   std::runtime_error       anything else (I/O failure, a stage that cannot proceed).
+// Options::Check() and StreamConfig::Check() return "" when valid, else the
+// problem; the entry points call them and throw OptionsError with that text.
+//
+// Batch:
+//   orthofuse::Options options;                  // options.Check() == ""
+//   options.gsd_m = 0.05;
+//   options.progress = [](const orthofuse::Progress& p) { std::printf("%s %.0f%%\n", p.stage.c_str(), 100 * p.fraction); };
+//   orthofuse::Pipeline pipeline(options);
+//   orthofuse::Result r = pipeline.Run("flight/", "out/");   // r.ortho_path = "out/ortho.tif"
+//
+// Streaming (samples and frames as they arrive, from any thread):
+//   orthofuse::StreamConfig config = orthofuse::StreamConfigFromFlight("flight/");  // or fill it in
+//   config.output_dir = "out/";
+//   pipeline.Start(config);
+//   pipeline.PushImu({t_ns, {wx, wy, wz}, {ax, ay, az}});   // any order across sensors,
+//   pipeline.PushGnss(gnss);                                  // time order within one sensor
+//   pipeline.PushRadarScan(t_ns, points.data(), points.size());
+//   pipeline.PushFrame(t_ns, "/camera/000123.jpg");         // or PushFramePixels(...)
+//   ...                                                      // progress: "preview" with preview_path
+//   orthofuse::Result r = pipeline.Finish();                 // same outputs as Run on the same data
+//
+// What streaming does (see docs/api.md): samples are kept in memory (they
+// are small: ~100 bytes per IMU / GNSS sample, 20 bytes per radar return);
+// frames are kept as files (hard-linked, copied or encoded into
+// <work_dir>/flight/cam0/data), never as decoded images. A background worker
+// refreshes a coarse preview ortho (preview.tif: prior poses from the fusion
+// of the samples so far, the radar DTM so far) every preview_every_frames
+// frames. Finish() writes the assembled flight folder and runs the batch
+// pipeline on it, so its outputs are those of Run on the same data.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "orthofuse/util/error.h"
+
+namespace orthofuse {
+
+// "0.1.0"
+const char* VersionString();
+
+// Progress of a run, sent at the start and end of every stage. Batch: on the
+// thread that called Run / Finish. Streaming previews ("preview"): on the
+// background worker thread; keep the callback short and thread-safe.
+struct Progress {
+  std::string stage;         // "read", "fuse", "terrain", "extract", "match", "sfm", "dtm", "ortho",
+                             // "report"; streaming also "preview"
+  int stage_index = 0;       // 0-based (preview: the preview's sequence number)
+  int num_stages = 0;        // 0 for previews
+  double fraction = 0;       // of this stage, 0..1
+  double elapsed_s = 0;      // since Run / Start, s
+  std::string message;       // one line
+  std::string preview_path;  // "preview": the preview GeoTIFF just written, else ""
+  int frames_received = 0;   // streaming: frames pushed so far
+};
+using ProgressCallback = std::function<void(const Progress&)>;
+
+// The most used options of the pipeline; everything else keeps the library
+// defaults (docs/api.md).
+struct Options {
+  int threads = 0;            // worker threads of every stage; 0 = all cores
+  uint64_t seed = 1;          // seed of every randomised stage (same input + seed = same output)
+  double gsd_m = 0.0;         // ortho pixel side, m; 0 = native (median ground footprint of a pixel)
+  int epsg = 0;               // ortho CRS; 0 = WGS84 / UTM zone of the flight origin
+  std::string matcher = "bf";  // "bf", "flann" (prior-guided), "bf-noprior", "flann-noprior"
+  int max_features = 2000;    // keypoints per frame, >= 1
+  std::string features = "orb";  // "orb" or "sift"
+  bool write_ortho = true;    // false: stop after the DTM (no ortho.tif)
+  ProgressCallback progress;  // may be empty
+
+  // "" if valid, else what is wrong (names the field).
+  std::string Check() const;
+};
+
+struct StageTiming {
+  std::string name;
+  double wall_s = 0;  // s
+  double cpu_s = 0;   // process CPU time, all threads, s
+};
+
+// What a run produced. Paths are absolute; a path is "" when the file was not
+// written (e.g. ortho_path with write_ortho = false).
+struct Result {
+  std::string output_dir;
+  std::string ortho_path;       // RGBA GeoTIFF
+  std::string dtm_path;         // float32 GeoTIFF, ellipsoidal heights
+  std::string trajectory_path;  // TUM world_from_cam after SfM (ENU at the origin)
+  std::string report_path;      // report.json
+  std::string kind;             // "flight" or "photos"
+  size_t num_frames = 0;
+  size_t num_registered = 0;
+  size_t num_points3D = 0;
+  double reprojection_rmse_px = 0;
+  double ortho_gsd_m = 0;
+  int ortho_epsg = 0;
+  int ortho_width = 0, ortho_height = 0;  // px
+  double total_wall_s = 0;                // s
+  double total_cpu_s = 0;                 // s
+  std::vector<StageTiming> stages;
+  std::vector<std::string> warnings;
+  std::vector<std::string> outputs;  // files written, relative to output_dir
+  // Streaming only: wall time of Finish() (last frame pushed -> result), s,
+  // and the previews written during the stream.
+  double finish_wall_s = 0;
+  int num_previews = 0;
+};
+
+// A 4x4 row-major rigid transform (p_to = T * p_from), like the flight
+// format's T_BS.
+struct Transform {
+  double m[16] = {1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1};
+};
+
+// Sensor set-up of a stream: what the sensor.yaml files of a flight folder
+// hold (docs/flight_format.md). Body frame = IMU frame.
+struct StreamConfig {
+  std::string output_dir;  // required; created if missing
+  // Where the flight folder is assembled (frames, data.csv files); "" =
+  // output_dir + "/stream". Must not be inside an input frame folder.
+  std::string work_dir;
+  std::string name = "stream";  // flight name (report.json)
+
+  // Geodetic origin of the world frame (ENU); without one the first GNSS fix is used.
+  bool has_origin = false;
+  double origin_latitude_deg = 0, origin_longitude_deg = 0, origin_height_m = 0;  // WGS84, ellipsoidal
+
+  struct Camera {
+    int width = 0, height = 0;              // px
+    double fx = 0, fy = 0, cx = 0, cy = 0;  // px
+    double k1 = 0, k2 = 0, p1 = 0, p2 = 0;  // radial-tangential (OpenCV order)
+    Transform body_from_cam;                // T_BS of cam0
+    double rate_hz = 1.0;                   // nominal frame rate, Hz
+    int64_t time_offset_ns = 0;             // added to PushFrame times, ns
+    std::string mask_path;                  // 8-bit mask (0 = ignore pixel); "" = none
+  } camera;
+  struct Imu {
+    double rate_hz = 200;                  // Hz
+    double gyro_noise_density = 1.7e-4;    // rad/s/sqrt(Hz)
+    double gyro_random_walk = 2.0e-5;      // rad/s^2/sqrt(Hz)
+    double accel_noise_density = 2.0e-3;   // m/s^2/sqrt(Hz)
+    double accel_random_walk = 3.0e-3;     // m/s^3/sqrt(Hz)
+  } imu;
+  struct Gnss {
+    double rate_hz = 10;                // Hz
+    double lever_arm_m[3] = {0, 0, 0};  // antenna position in the body frame, m
+    double antenna_baseline_m = 0;      // dual-antenna baseline, m; 0 = unknown
+  } gnss;
+  bool has_radar = false;  // false: PushRadarScan is an error, the DTM is a plane
+  struct Radar {
+    Transform body_from_radar;       // T_BS of radar0
+    double rate_hz = 10;             // Hz
+    double fov_azimuth_deg = 120;    // full angle, deg
+    double fov_elevation_deg = 60;   // full angle, deg
+    double min_range_m = 0.5;        // m
+    double max_range_m = 200;        // m
+  } radar;
+
+  // Preview ortho: refreshed every this many new frames (0 = no preview), at
+  // this GSD (coarse: it is a quick look), into output_dir/preview.tif.
+  int preview_every_frames = 10;  // frames, >= 0
+  double preview_gsd_m = 0.5;     // m, > 0
+  // Preview terrain without radar (or before the radar covers the frames): a
+  // plane this far below the median camera height, m, > 0.
+  double preview_agl_m = 50;
+  // Frames pushed as pixels are encoded as PNG (lossless) or JPEG (quality 95).
+  bool encode_png = true;
+
+  // "" if valid, else what is wrong (names the field).
+  std::string Check() const;
+};
+
+// The sensor set-up of a flight folder's sensor.yaml files (cam0, imu0,
+// gnss0, radar0 if present; the origin of flight.yaml), output_dir empty.
+// For replaying a recorded flight as a stream, and for tests. Throws
+// InputError on a bad flight folder.
+StreamConfig StreamConfigFromFlight(const std::string& flight_dir);
+
+struct ImuReading {
+  int64_t t_ns = 0;              // common clock, ns
+  double gyro_radps[3] = {0, 0, 0};  // angular rate, body frame, rad/s
+  double accel_mps2[3] = {0, 0, 0};  // specific force, body frame, m/s^2
+};
+
+struct GnssReading {
+  int64_t t_ns = 0;                   // common clock, ns
+  double latitude_deg = 0, longitude_deg = 0, height_m = 0;  // antenna, WGS84 ellipsoidal
+  double sigma_enu_m[3] = {0, 0, 0};  // 1-sigma east, north, up, m
+  double heading_deg = 0;             // body x axis clockwise from north; NaN = none
+  double sigma_heading_deg = 0;       // deg; NaN = none
+  int fix = 0;                        // NMEA GGA: 0 none, 1 single, 2 DGPS, 4 RTK fixed, 5 RTK float
+};
+
+struct RadarReturn {
+  float x_m = 0, y_m = 0, z_m = 0;  // radar frame (z = boresight), m
+  float doppler_mps = 0;            // m/s
+  float snr_db = 0;                 // dB
+};
+
+// Pixel layouts accepted by PushFramePixels (8 bits per channel).
+enum class PixelFormat { kGray8, kRgb8, kBgr8, kRgba8, kBgra8 };
+
+// Counters of a running stream (thread-safe snapshot).
+struct StreamStatus {
+  bool running = false;
+  int frames = 0;
+  size_t imu_samples = 0, gnss_samples = 0, radar_scans = 0, radar_points = 0;
+  int previews = 0;                // previews written
+  std::string last_preview_error;  // why the last preview attempt failed ("" = none)
+};
+
+// The pipeline facade. One Pipeline runs one batch job or one stream at a
+// time; Run / Start / Finish from one thread, Push* from any threads
+// (serialised internally). Not copyable; movable.
+class Pipeline {
+ public:
+  // Throws OptionsError if options.Check() fails.
+  explicit Pipeline(Options options = {});
+  ~Pipeline();  // a running stream is abandoned (its worker stopped), no outputs finalised
+  Pipeline(Pipeline&&) noexcept;
+  Pipeline& operator=(Pipeline&&) noexcept;
+  Pipeline(const Pipeline&) = delete;
+  Pipeline& operator=(const Pipeline&) = delete;
+
+  const Options& options() const;
+
+  // Batch: a flight folder (has cam0/) or a folder of geotagged photos ->
+  // output_dir (created). Throws OptionsError while a stream is running.
+  Result Run(const std::string& input_dir, const std::string& output_dir);
+
+  // Streaming. Start throws OptionsError on a bad config or if a stream is
+  // running. Push* throw OptionsError before Start / after Finish, InputError
+  // on a bad sample (non-finite value, time going backwards within the
+  // sensor, a frame that is missing or has the wrong size).
+  void Start(const StreamConfig& config);
+  void PushImu(const ImuReading& sample);
+  void PushGnss(const GnssReading& sample);
+  void PushRadarScan(int64_t t_ns, const RadarReturn* points, size_t num_points);
+  // A frame already on disk (JPEG / PNG of the configured size): hard-linked
+  // (else copied) into the work folder; the caller may delete it afterwards.
+  void PushFrame(int64_t t_ns, const std::string& image_path);
+  // A frame in memory (width x height of the config, stride_bytes per row):
+  // encoded on the calling thread into the work folder; not kept in memory.
+  void PushFramePixels(int64_t t_ns, const uint8_t* pixels, int width, int height, size_t stride_bytes,
+                       PixelFormat format);
+  StreamStatus Status() const;
+  // Stops the preview worker, writes the flight folder and runs the
+  // pipeline on it. The stream is over afterwards (also when this throws).
+  Result Finish();
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace orthofuse
