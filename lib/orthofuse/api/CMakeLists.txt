@@ -7,7 +7,7 @@ if(TARGET orthofuse_pipeline)
 endif()
 find_package(Threads REQUIRED)
 orthofuse_add_library(api
-  SRCS options.cc preview.cc pipeline_api.cc c_api.cc
+  SRCS options.cc preview.cc pipeline_api.cc c_api.cc replay.cc
   PUBLIC_DEPS orthofuse::util
   PRIVATE_DEPS ${_api_private_deps})
 target_compile_definitions(orthofuse_api PRIVATE ORTHOFUSE_VERSION_STRING="${PROJECT_VERSION}")

@@ -446,8 +446,12 @@ void Pipeline::PushFramePixels(int64_t t_ns, const uint8_t* pixels, int width, i
                        " < width * channels");
   }
   const cv::Mat view(height, width, CV_8UC(channels), const_cast<uint8_t*>(pixels), stride_bytes);
-  cv::Mat out = view;
-  if (code >= 0) cv::cvtColor(view, out, code);
+  cv::Mat out;  // a fresh buffer: never convert in place in the caller's pixels
+  if (code >= 0) {
+    cv::cvtColor(view, out, code);
+  } else {
+    out = view;
+  }
   const std::string ext = s.config.encode_png ? ".png" : ".jpg";
   const std::string name = FrameFileName(index, ext);
   const std::string dst = s.frames_dir + "/" + name;

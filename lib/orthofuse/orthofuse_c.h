@@ -1,0 +1,158 @@
+/* orthofuse C API: the C++ facade (orthofuse/orthofuse.h) behind opaque
+ * handles, for ground-station software written in C or bound from other
+ * languages (ctypes, cgo, P/Invoke). C99/C11; no exception crosses this
+ * boundary: every call returns an orthofuse_status, and on failure
+ * orthofuse_last_error(p) returns the message (file, line and problem for
+ * bad input; the field for bad options).
+ *
+ *   orthofuse_pipeline* p = orthofuse_pipeline_create();
+ *   orthofuse_set_gsd_m(p, 0.05);
+ *   if (orthofuse_run(p, "flight/", "out/") != ORTHOFUSE_OK)
+ *     fprintf(stderr, "%s\n", orthofuse_last_error(p));
+ *   orthofuse_result r;
+ *   orthofuse_get_result(p, &r);   (r.ortho_path, r.num_registered, ...)
+ *   orthofuse_pipeline_destroy(p);
+ *
+ * Streaming: orthofuse_stream_start_from_flight (the sensor set-up of a
+ * flight folder's sensor.yaml files) or orthofuse_stream_start (a filled
+ * orthofuse_stream_config), then orthofuse_push_imu / _gnss / _radar_scan /
+ * _frame / _frame_pixels from any threads, then orthofuse_stream_finish.
+ *
+ * Threads: one pipeline handle may be pushed to from several threads. The
+ * last-error message is thread-local (like errno): it is the message of the
+ * last call made by the calling thread, on any handle, and "" after a call
+ * that succeeded; a failing push on one thread never overwrites another
+ * thread's message. Strings in an orthofuse_result are owned by the handle
+ * and valid until the next run / finish on that handle, or its destroy. */
+#ifndef ORTHOFUSE_ORTHOFUSE_C_H_
+#define ORTHOFUSE_ORTHOFUSE_C_H_
+
+#include <stddef.h>
+#include <stdint.h>
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+typedef enum orthofuse_status {
+  ORTHOFUSE_OK = 0,
+  ORTHOFUSE_ERROR_OPTIONS = 1,  /* bad option / config value or a call out of order */
+  ORTHOFUSE_ERROR_INPUT = 2,    /* bad input data (file, line, problem in the message) */
+  ORTHOFUSE_ERROR_RUNTIME = 3,  /* I/O failure or a stage that could not proceed */
+  ORTHOFUSE_ERROR_NULL = 4,     /* a required pointer argument was NULL */
+  ORTHOFUSE_ERROR_INTERNAL = 5  /* anything else (a bug: please report the message) */
+} orthofuse_status;
+
+/* "OK", "options error", ... (static strings). */
+const char* orthofuse_status_name(orthofuse_status status);
+/* "0.1.0" */
+const char* orthofuse_version(void);
+
+typedef struct orthofuse_pipeline orthofuse_pipeline;
+
+/* NULL only when out of memory. Options start at the C++ defaults. */
+orthofuse_pipeline* orthofuse_pipeline_create(void);
+/* Stops a running stream's worker; NULL is ignored. */
+void orthofuse_pipeline_destroy(orthofuse_pipeline* p);
+/* The message of the calling thread's last call ("" if it succeeded). Never
+ * NULL. p is unused (kept for bindings that expect a handle argument). */
+const char* orthofuse_last_error(const orthofuse_pipeline* p);
+
+/* Options (orthofuse::Options; see orthofuse.h for defaults and units).
+ * Setters validate the value and reject a bad one with
+ * ORTHOFUSE_ERROR_OPTIONS (the option keeps its previous value). */
+orthofuse_status orthofuse_set_threads(orthofuse_pipeline* p, int threads);
+orthofuse_status orthofuse_set_seed(orthofuse_pipeline* p, uint64_t seed);
+orthofuse_status orthofuse_set_gsd_m(orthofuse_pipeline* p, double gsd_m);
+orthofuse_status orthofuse_set_epsg(orthofuse_pipeline* p, int epsg);
+orthofuse_status orthofuse_set_matcher(orthofuse_pipeline* p, const char* matcher);   /* "bf", "flann", ... */
+orthofuse_status orthofuse_set_features(orthofuse_pipeline* p, const char* features); /* "orb", "sift" */
+orthofuse_status orthofuse_set_max_features(orthofuse_pipeline* p, int max_features);
+orthofuse_status orthofuse_set_write_ortho(orthofuse_pipeline* p, int write_ortho);   /* 0 / 1 */
+
+/* Progress: stage name, fraction of the stage (0..1), message, and the
+ * preview GeoTIFF path for stage "preview" ("" otherwise). Called on the
+ * thread that runs the stage (previews: the stream's worker thread). The
+ * strings are valid during the call only. NULL callback = none. */
+typedef void (*orthofuse_progress_fn)(void* user, const char* stage, double fraction, const char* message,
+                                      const char* preview_path);
+orthofuse_status orthofuse_set_progress(orthofuse_pipeline* p, orthofuse_progress_fn fn, void* user);
+
+/* Batch run: a flight folder or a folder of geotagged photos. */
+orthofuse_status orthofuse_run(orthofuse_pipeline* p, const char* input_dir, const char* output_dir);
+
+/* The result of the last successful orthofuse_run / orthofuse_stream_finish
+ * (zeros and "" before one). */
+typedef struct orthofuse_result {
+  const char* output_dir;
+  const char* ortho_path;       /* "" when not written */
+  const char* dtm_path;
+  const char* trajectory_path;
+  const char* report_path;
+  size_t num_frames;
+  size_t num_registered;
+  size_t num_points3D;
+  double reprojection_rmse_px;
+  double ortho_gsd_m;
+  int ortho_epsg;
+  int ortho_width, ortho_height; /* px */
+  double total_wall_s, total_cpu_s;
+  double finish_wall_s;          /* streaming: wall time of orthofuse_stream_finish, s */
+  int num_previews;
+  size_t num_warnings;           /* orthofuse_result_warning(p, i) */
+} orthofuse_result;
+orthofuse_status orthofuse_get_result(const orthofuse_pipeline* p, orthofuse_result* out);
+/* Warning i of the last result; NULL when i is out of range. */
+const char* orthofuse_result_warning(const orthofuse_pipeline* p, size_t i);
+
+/* Streaming. The config mirrors orthofuse::StreamConfig (4x4 row-major T_BS). */
+typedef struct orthofuse_stream_config {
+  const char* output_dir; /* required */
+  const char* work_dir;   /* NULL or "" = output_dir/stream */
+  int has_origin;
+  double origin_latitude_deg, origin_longitude_deg, origin_height_m;
+  int width, height;
+  double fx, fy, cx, cy, k1, k2, p1, p2;
+  double body_from_cam[16];
+  double camera_rate_hz;
+  int64_t camera_time_offset_ns;
+  double imu_rate_hz;
+  double gyro_noise_density, gyro_random_walk, accel_noise_density, accel_random_walk;
+  double gnss_rate_hz;
+  double lever_arm_m[3];
+  double antenna_baseline_m;
+  int has_radar;
+  double body_from_radar[16];
+  double radar_rate_hz, fov_azimuth_deg, fov_elevation_deg, min_range_m, max_range_m;
+  int preview_every_frames; /* 0 = no preview */
+  double preview_gsd_m;
+  double preview_agl_m;
+} orthofuse_stream_config;
+/* Fills *config with the C++ defaults (identity transforms, no radar). */
+void orthofuse_stream_config_init(orthofuse_stream_config* config);
+orthofuse_status orthofuse_stream_start(orthofuse_pipeline* p, const orthofuse_stream_config* config);
+/* The sensor set-up of flight_dir's sensor.yaml files, output to output_dir. */
+orthofuse_status orthofuse_stream_start_from_flight(orthofuse_pipeline* p, const char* flight_dir,
+                                                    const char* output_dir);
+orthofuse_status orthofuse_push_imu(orthofuse_pipeline* p, int64_t t_ns, const double gyro_radps[3],
+                                    const double accel_mps2[3]);
+/* heading_deg / sigma_heading_deg: NAN when there is none; fix: NMEA GGA code. */
+orthofuse_status orthofuse_push_gnss(orthofuse_pipeline* p, int64_t t_ns, double latitude_deg, double longitude_deg,
+                                     double height_m, const double sigma_enu_m[3], double heading_deg,
+                                     double sigma_heading_deg, int fix);
+/* points: num_points x 5 floats (x, y, z [m, radar frame], doppler [m/s], snr [dB]). */
+orthofuse_status orthofuse_push_radar_scan(orthofuse_pipeline* p, int64_t t_ns, const float* points,
+                                           size_t num_points);
+orthofuse_status orthofuse_push_frame(orthofuse_pipeline* p, int64_t t_ns, const char* image_path);
+/* channels: 1 (grey), 3 (RGB) or 4 (RGBA); stride_bytes per row. */
+orthofuse_status orthofuse_push_frame_pixels(orthofuse_pipeline* p, int64_t t_ns, const uint8_t* pixels, int width,
+                                             int height, size_t stride_bytes, int channels);
+/* Frames pushed so far (or -1 with p == NULL). */
+int orthofuse_stream_frames(const orthofuse_pipeline* p);
+orthofuse_status orthofuse_stream_finish(orthofuse_pipeline* p);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* ORTHOFUSE_ORTHOFUSE_C_H_ */
