@@ -30,9 +30,9 @@ include(OrthofuseHelpers)
 add_subdirectory(lib/orthofuse)
 # --- issue 9 (api): the embedding library and its install / CMake package ---
 add_subdirectory(lib/orthofuse/api)
-include(OrthofuseInstall)
 # --- end issue 9 ---
 add_subdirectory(tools)
+include(OrthofuseInstall)  # issue 9 (api): after every installed target exists
 if(ORTHOFUSE_BUILD_TESTS)
   enable_testing()
   find_package(GTest REQUIRED)

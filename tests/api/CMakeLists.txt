@@ -21,3 +21,12 @@ endif()
 add_test(NAME c_api_test
   COMMAND c_api_test ${PROJECT_SOURCE_DIR}/data_samples/road24/flight ${CMAKE_CURRENT_BINARY_DIR}/c_api_test_out)
 set_tests_properties(c_api_test PROPERTIES TIMEOUT 300)
+
+# The installed-package consumer: install this build into a temp prefix, build
+# docs/sample-project with find_package(orthofuse), run it on the sample flight.
+if(TARGET orthofuse_pipeline)
+  add_test(NAME sample_project
+    COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/build_sample_project.sh ${PROJECT_BINARY_DIR}
+            ${CMAKE_CURRENT_BINARY_DIR}/sample_project)
+  set_tests_properties(sample_project PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
+endif()
