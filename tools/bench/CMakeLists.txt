@@ -27,3 +27,7 @@ target_link_libraries(sfm_bench PRIVATE orthofuse::sfm orthofuse::sim orthofuse:
 add_executable(match_bench match_bench.cc)
 target_link_libraries(match_bench PRIVATE orthofuse::matching orthofuse::feature orthofuse::fusion orthofuse::terrain
   orthofuse::sim orthofuse::sensor OpenMP::OpenMP_CXX)
+
+# Public API streaming: last frame -> Finish() latency vs a batch Run() (issue 9).
+add_executable(api_stream_bench api_stream_bench.cc)
+target_link_libraries(api_stream_bench PRIVATE orthofuse::orthofuse orthofuse::sensor orthofuse::util)
