@@ -120,10 +120,12 @@ int main(int argc, char** argv) {
     } else {
       r = pipeline.Run(flight, out);
     }
-    std::printf("%zu of %zu frames registered, %zu points, ortho %dx%d px at %.3f m (EPSG:%d)\n", r.num_registered,
-                r.num_frames, r.num_points3D, r.ortho_width, r.ortho_height, r.ortho_gsd_m, r.ortho_epsg);
+    std::printf("%zu of %zu frames registered, %zu points, ortho %dx%d px at %.3f m (EPSG:%d)\n",
+                r.num_registered, r.num_frames, r.num_points3D, r.ortho_width, r.ortho_height, r.ortho_gsd_m,
+                r.ortho_epsg);
     std::printf("ortho: %s\n", r.ortho_path.c_str());
-    if (stream) std::printf("Finish(): %.2f s after the last frame, %d previews\n", r.finish_wall_s, r.num_previews);
+    if (stream)
+      std::printf("Finish(): %.2f s after the last frame, %d previews\n", r.finish_wall_s, r.num_previews);
     return r.ortho_path.empty() ? 1 : 0;
   } catch (const orthofuse::InputError& e) {
     std::fprintf(stderr, "input error: %s\n", e.what());

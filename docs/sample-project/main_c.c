@@ -14,8 +14,8 @@ int main(int argc, char** argv) {
   if (orthofuse_set_threads(p, 0) != ORTHOFUSE_OK || orthofuse_run(p, argv[1], argv[2]) != ORTHOFUSE_OK) {
     fprintf(stderr, "orthofuse: %s\n", orthofuse_last_error(p));
   } else if (orthofuse_get_result(p, &r) == ORTHOFUSE_OK) {
-    printf("orthofuse %s (C API): %zu of %zu frames registered, ortho %s\n", orthofuse_version(), r.num_registered,
-           r.num_frames, r.ortho_path);
+    printf("orthofuse %s (C API): %zu of %zu frames registered, ortho %s\n", orthofuse_version(),
+           r.num_registered, r.num_frames, r.ortho_path);
     code = r.ortho_path[0] != '\0' ? 0 : 1;
   }
   orthofuse_pipeline_destroy(p);

@@ -18,9 +18,9 @@
 // Batch:
 //   orthofuse::Options options;                  // options.Check() == ""
 //   options.gsd_m = 0.05;
-//   options.progress = [](const orthofuse::Progress& p) { std::printf("%s %.0f%%\n", p.stage.c_str(), 100 * p.fraction); };
-//   orthofuse::Pipeline pipeline(options);
-//   orthofuse::Result r = pipeline.Run("flight/", "out/");   // r.ortho_path = "out/ortho.tif"
+//   options.progress = [](const orthofuse::Progress& p) { std::printf("%s %.0f%%\n", p.stage.c_str(), 100 *
+//   p.fraction); }; orthofuse::Pipeline pipeline(options); orthofuse::Result r = pipeline.Run("flight/",
+//   "out/");   // r.ortho_path = "out/ortho.tif"
 //
 // Streaming (samples and frames as they arrive, from any thread):
 //   orthofuse::StreamConfig config = orthofuse::StreamConfigFromFlight("flight/");  // or fill it in
@@ -76,15 +76,15 @@ using ProgressCallback = std::function<void(const Progress&)>;
 // The most used options of the pipeline; everything else keeps the library
 // defaults (docs/api.md).
 struct Options {
-  int threads = 0;            // worker threads of every stage; 0 = all cores
-  uint64_t seed = 1;          // seed of every randomised stage (same input + seed = same output)
-  double gsd_m = 0.0;         // ortho pixel side, m; 0 = native (median ground footprint of a pixel)
-  int epsg = 0;               // ortho CRS; 0 = WGS84 / UTM zone of the flight origin
-  std::string matcher = "bf";  // "bf", "flann" (prior-guided), "bf-noprior", "flann-noprior"
-  int max_features = 2000;    // keypoints per frame, >= 1
+  int threads = 0;               // worker threads of every stage; 0 = all cores
+  uint64_t seed = 1;             // seed of every randomised stage (same input + seed = same output)
+  double gsd_m = 0.0;            // ortho pixel side, m; 0 = native (median ground footprint of a pixel)
+  int epsg = 0;                  // ortho CRS; 0 = WGS84 / UTM zone of the flight origin
+  std::string matcher = "bf";    // "bf", "flann" (prior-guided), "bf-noprior", "flann-noprior"
+  int max_features = 2000;       // keypoints per frame, >= 1
   std::string features = "orb";  // "orb" or "sift"
-  bool write_ortho = true;    // false: stop after the DTM (no ortho.tif)
-  ProgressCallback progress;  // may be empty
+  bool write_ortho = true;       // false: stop after the DTM (no ortho.tif)
+  ProgressCallback progress;     // may be empty
 
   // "" if valid, else what is wrong (names the field).
   std::string Check() const;
@@ -152,11 +152,11 @@ struct StreamConfig {
     std::string mask_path;                  // 8-bit mask (0 = ignore pixel); "" = none
   } camera;
   struct Imu {
-    double rate_hz = 200;                  // Hz
-    double gyro_noise_density = 1.7e-4;    // rad/s/sqrt(Hz)
-    double gyro_random_walk = 2.0e-5;      // rad/s^2/sqrt(Hz)
-    double accel_noise_density = 2.0e-3;   // m/s^2/sqrt(Hz)
-    double accel_random_walk = 3.0e-3;     // m/s^3/sqrt(Hz)
+    double rate_hz = 200;                 // Hz
+    double gyro_noise_density = 1.7e-4;   // rad/s/sqrt(Hz)
+    double gyro_random_walk = 2.0e-5;     // rad/s^2/sqrt(Hz)
+    double accel_noise_density = 2.0e-3;  // m/s^2/sqrt(Hz)
+    double accel_random_walk = 3.0e-3;    // m/s^3/sqrt(Hz)
   } imu;
   struct Gnss {
     double rate_hz = 10;                // Hz
@@ -165,12 +165,12 @@ struct StreamConfig {
   } gnss;
   bool has_radar = false;  // false: PushRadarScan is an error, the DTM is a plane
   struct Radar {
-    Transform body_from_radar;       // T_BS of radar0
-    double rate_hz = 10;             // Hz
-    double fov_azimuth_deg = 120;    // full angle, deg
-    double fov_elevation_deg = 60;   // full angle, deg
-    double min_range_m = 0.5;        // m
-    double max_range_m = 200;        // m
+    Transform body_from_radar;      // T_BS of radar0
+    double rate_hz = 10;            // Hz
+    double fov_azimuth_deg = 120;   // full angle, deg
+    double fov_elevation_deg = 60;  // full angle, deg
+    double min_range_m = 0.5;       // m
+    double max_range_m = 200;       // m
   } radar;
 
   // Preview ortho: refreshed every this many new frames (0 = no preview), at
@@ -194,18 +194,18 @@ struct StreamConfig {
 StreamConfig StreamConfigFromFlight(const std::string& flight_dir);
 
 struct ImuReading {
-  int64_t t_ns = 0;              // common clock, ns
+  int64_t t_ns = 0;                  // common clock, ns
   double gyro_radps[3] = {0, 0, 0};  // angular rate, body frame, rad/s
   double accel_mps2[3] = {0, 0, 0};  // specific force, body frame, m/s^2
 };
 
 struct GnssReading {
-  int64_t t_ns = 0;                   // common clock, ns
+  int64_t t_ns = 0;                                          // common clock, ns
   double latitude_deg = 0, longitude_deg = 0, height_m = 0;  // antenna, WGS84 ellipsoidal
-  double sigma_enu_m[3] = {0, 0, 0};  // 1-sigma east, north, up, m
-  double heading_deg = 0;             // body x axis clockwise from north; NaN = none
-  double sigma_heading_deg = 0;       // deg; NaN = none
-  int fix = 0;                        // NMEA GGA: 0 none, 1 single, 2 DGPS, 4 RTK fixed, 5 RTK float
+  double sigma_enu_m[3] = {0, 0, 0};                         // 1-sigma east, north, up, m
+  double heading_deg = 0;                                    // body x axis clockwise from north; NaN = none
+  double sigma_heading_deg = 0;                              // deg; NaN = none
+  int fix = 0;  // NMEA GGA: 0 none, 1 single, 2 DGPS, 4 RTK fixed, 5 RTK float
 };
 
 struct RadarReturn {

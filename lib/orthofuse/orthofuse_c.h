@@ -36,11 +36,11 @@ extern "C" {
 
 typedef enum orthofuse_status {
   ORTHOFUSE_OK = 0,
-  ORTHOFUSE_ERROR_OPTIONS = 1,  /* bad option / config value or a call out of order */
-  ORTHOFUSE_ERROR_INPUT = 2,    /* bad input data (file, line, problem in the message) */
-  ORTHOFUSE_ERROR_RUNTIME = 3,  /* I/O failure or a stage that could not proceed */
-  ORTHOFUSE_ERROR_NULL = 4,     /* a required pointer argument was NULL */
-  ORTHOFUSE_ERROR_INTERNAL = 5  /* anything else (a bug: please report the message) */
+  ORTHOFUSE_ERROR_OPTIONS = 1, /* bad option / config value or a call out of order */
+  ORTHOFUSE_ERROR_INPUT = 2,   /* bad input data (file, line, problem in the message) */
+  ORTHOFUSE_ERROR_RUNTIME = 3, /* I/O failure or a stage that could not proceed */
+  ORTHOFUSE_ERROR_NULL = 4,    /* a required pointer argument was NULL */
+  ORTHOFUSE_ERROR_INTERNAL = 5 /* anything else (a bug: please report the message) */
 } orthofuse_status;
 
 /* "OK", "options error", ... (static strings). */
@@ -68,7 +68,7 @@ orthofuse_status orthofuse_set_epsg(orthofuse_pipeline* p, int epsg);
 orthofuse_status orthofuse_set_matcher(orthofuse_pipeline* p, const char* matcher);   /* "bf", "flann", ... */
 orthofuse_status orthofuse_set_features(orthofuse_pipeline* p, const char* features); /* "orb", "sift" */
 orthofuse_status orthofuse_set_max_features(orthofuse_pipeline* p, int max_features);
-orthofuse_status orthofuse_set_write_ortho(orthofuse_pipeline* p, int write_ortho);   /* 0 / 1 */
+orthofuse_status orthofuse_set_write_ortho(orthofuse_pipeline* p, int write_ortho); /* 0 / 1 */
 
 /* Progress: stage name, fraction of the stage (0..1), message, and the
  * preview GeoTIFF path for stage "preview" ("" otherwise). Called on the
@@ -85,7 +85,7 @@ orthofuse_status orthofuse_run(orthofuse_pipeline* p, const char* input_dir, con
  * (zeros and "" before one). */
 typedef struct orthofuse_result {
   const char* output_dir;
-  const char* ortho_path;       /* "" when not written */
+  const char* ortho_path; /* "" when not written */
   const char* dtm_path;
   const char* trajectory_path;
   const char* report_path;
@@ -97,9 +97,9 @@ typedef struct orthofuse_result {
   int ortho_epsg;
   int ortho_width, ortho_height; /* px */
   double total_wall_s, total_cpu_s;
-  double finish_wall_s;          /* streaming: wall time of orthofuse_stream_finish, s */
+  double finish_wall_s; /* streaming: wall time of orthofuse_stream_finish, s */
   int num_previews;
-  size_t num_warnings;           /* orthofuse_result_warning(p, i) */
+  size_t num_warnings; /* orthofuse_result_warning(p, i) */
 } orthofuse_result;
 orthofuse_status orthofuse_get_result(const orthofuse_pipeline* p, orthofuse_result* out);
 /* Warning i of the last result; NULL when i is out of range. */
@@ -137,16 +137,16 @@ orthofuse_status orthofuse_stream_start_from_flight(orthofuse_pipeline* p, const
 orthofuse_status orthofuse_push_imu(orthofuse_pipeline* p, int64_t t_ns, const double gyro_radps[3],
                                     const double accel_mps2[3]);
 /* heading_deg / sigma_heading_deg: NAN when there is none; fix: NMEA GGA code. */
-orthofuse_status orthofuse_push_gnss(orthofuse_pipeline* p, int64_t t_ns, double latitude_deg, double longitude_deg,
-                                     double height_m, const double sigma_enu_m[3], double heading_deg,
-                                     double sigma_heading_deg, int fix);
+orthofuse_status orthofuse_push_gnss(orthofuse_pipeline* p, int64_t t_ns, double latitude_deg,
+                                     double longitude_deg, double height_m, const double sigma_enu_m[3],
+                                     double heading_deg, double sigma_heading_deg, int fix);
 /* points: num_points x 5 floats (x, y, z [m, radar frame], doppler [m/s], snr [dB]). */
 orthofuse_status orthofuse_push_radar_scan(orthofuse_pipeline* p, int64_t t_ns, const float* points,
                                            size_t num_points);
 orthofuse_status orthofuse_push_frame(orthofuse_pipeline* p, int64_t t_ns, const char* image_path);
 /* channels: 1 (grey), 3 (RGB) or 4 (RGBA); stride_bytes per row. */
-orthofuse_status orthofuse_push_frame_pixels(orthofuse_pipeline* p, int64_t t_ns, const uint8_t* pixels, int width,
-                                             int height, size_t stride_bytes, int channels);
+orthofuse_status orthofuse_push_frame_pixels(orthofuse_pipeline* p, int64_t t_ns, const uint8_t* pixels,
+                                             int width, int height, size_t stride_bytes, int channels);
 /* Frames pushed so far (or -1 with p == NULL). */
 int orthofuse_stream_frames(const orthofuse_pipeline* p);
 orthofuse_status orthofuse_stream_finish(orthofuse_pipeline* p);

@@ -1,7 +1,5 @@
 // The public C++ API: option checks, the stream's input checks, the flight a
 // stream assembles, pixel frames, the preview ortho.
-#include "orthofuse/orthofuse.h"
-
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
@@ -20,6 +18,7 @@
 #include "orthofuse/io/geotiff.h"
 #include "orthofuse/ortho/evaluate.h"
 #include "orthofuse/ortho/map_projection.h"
+#include "orthofuse/orthofuse.h"
 #include "orthofuse/sensor/flight_io.h"
 #include "orthofuse/sim/simulator.h"
 #include "testing/pose_matchers.h"
@@ -83,7 +82,8 @@ TEST(ApiStreamConfig, CheckNamesTheBadField) {
   EXPECT_THAT(check([](StreamConfig& x) { x.camera.width = 0; }), HasSubstr("camera.width"));
   EXPECT_THAT(check([](StreamConfig& x) { x.camera.fx = -1; }), HasSubstr("camera.fx"));
   EXPECT_THAT(check([](StreamConfig& x) { x.camera.body_from_cam.m[0] = 2; }), HasSubstr("body_from_cam"));
-  EXPECT_THAT(check([](StreamConfig& x) { x.radar.body_from_radar.m[12] = 1; }), HasSubstr("body_from_radar"));
+  EXPECT_THAT(check([](StreamConfig& x) { x.radar.body_from_radar.m[12] = 1; }),
+              HasSubstr("body_from_radar"));
   EXPECT_THAT(check([](StreamConfig& x) { x.imu.rate_hz = 0; }), HasSubstr("imu.rate_hz"));
   EXPECT_THAT(check([](StreamConfig& x) { x.origin_latitude_deg = 95; }), HasSubstr("origin_latitude_deg"));
   EXPECT_THAT(check([](StreamConfig& x) { x.preview_every_frames = -1; }), HasSubstr("preview_every_frames"));
@@ -179,7 +179,7 @@ TEST(ApiStream, AssemblesTheFlightThatWasPushed) {
 #else
   EXPECT_THROW(p.Finish(), std::runtime_error);  // no pipeline module in this build
 #endif
-  EXPECT_THROW(p.PushImu({}), OptionsError);     // the stream is over
+  EXPECT_THROW(p.PushImu({}), OptionsError);  // the stream is over
   const Flight a = ReadFlight(c.output_dir + "/stream/flight");
   EXPECT_EQ(a.name, original.name);
   ASSERT_TRUE(a.origin_hint.has_value());
@@ -190,7 +190,8 @@ TEST(ApiStream, AssemblesTheFlightThatWasPushed) {
   ASSERT_EQ(a.cam.frames.size(), original.cam.frames.size());
   for (size_t i = 0; i < a.cam.frames.size(); ++i) {
     EXPECT_EQ(a.cam.frames[i].t_ns, original.cam.frames[i].t_ns);
-    EXPECT_EQ(std::filesystem::file_size(a.cam.FramePath(i)), std::filesystem::file_size(original.cam.FramePath(i)));
+    EXPECT_EQ(std::filesystem::file_size(a.cam.FramePath(i)),
+              std::filesystem::file_size(original.cam.FramePath(i)));
   }
   ASSERT_EQ(a.imu.samples.size(), original.imu.samples.size());
   for (size_t i = 0; i < a.imu.samples.size(); ++i) {
@@ -236,7 +237,7 @@ TEST(ApiStream, PixelFramesAreEncodedLosslessly) {
     for (int x = 0; x < 640; x += 5) {
       const cv::Vec3b a = rgb.at<cv::Vec3b>(y, x), b = back.at<cv::Vec3b>(y, x);
       ASSERT_EQ(a, kept.at<cv::Vec3b>(y, x));  // the caller's buffer is untouched
-      ASSERT_EQ(a[0], b[2]);  // RGB in, BGR file
+      ASSERT_EQ(a[0], b[2]);                   // RGB in, BGR file
       ASSERT_EQ(a[1], b[1]);
       ASSERT_EQ(a[2], b[0]);
     }
@@ -291,7 +292,8 @@ TEST(ApiStream, PreviewGrowsAndIsGeoreferenced) {
   {
     std::lock_guard<std::mutex> lock(mu);
     ASSERT_EQ(preview_paths.size(), 3u);
-    EXPECT_EQ(preview_paths[2], std::filesystem::absolute(c.output_dir + "/preview.tif").lexically_normal().string());
+    EXPECT_EQ(preview_paths[2],
+              std::filesystem::absolute(c.output_dir + "/preview.tif").lexically_normal().string());
     EXPECT_EQ(preview_frames[2], 12);
   }
 

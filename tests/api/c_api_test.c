@@ -11,24 +11,24 @@
 
 static int g_failures = 0;
 
-#define CHECK(cond)                                                  \
-  do {                                                               \
-    if (!(cond)) {                                                   \
+#define CHECK(cond)                                                            \
+  do {                                                                         \
+    if (!(cond)) {                                                             \
       fprintf(stderr, "%s:%d: CHECK failed: %s\n", __FILE__, __LINE__, #cond); \
-      ++g_failures;                                                  \
-    }                                                                \
+      ++g_failures;                                                            \
+    }                                                                          \
   } while (0)
 
 /* The status is `want` and the message contains `needle`. */
-#define CHECK_ERROR(call, want, needle)                                                              \
-  do {                                                                                               \
-    orthofuse_status st_ = (call);                                                                   \
-    const char* msg_ = orthofuse_last_error(p);                                                      \
-    if (st_ != (want) || strstr(msg_, (needle)) == NULL) {                                           \
-      fprintf(stderr, "%s:%d: %s -> %s '%s', want %s with '%s'\n", __FILE__, __LINE__, #call,        \
-              orthofuse_status_name(st_), msg_, orthofuse_status_name(want), (needle));              \
-      ++g_failures;                                                                                  \
-    }                                                                                                \
+#define CHECK_ERROR(call, want, needle)                                                       \
+  do {                                                                                        \
+    orthofuse_status st_ = (call);                                                            \
+    const char* msg_ = orthofuse_last_error(p);                                               \
+    if (st_ != (want) || strstr(msg_, (needle)) == NULL) {                                    \
+      fprintf(stderr, "%s:%d: %s -> %s '%s', want %s with '%s'\n", __FILE__, __LINE__, #call, \
+              orthofuse_status_name(st_), msg_, orthofuse_status_name(want), (needle));       \
+      ++g_failures;                                                                           \
+    }                                                                                         \
   } while (0)
 
 static int g_progress_calls = 0;
@@ -101,14 +101,16 @@ int main(int argc, char** argv) {
 
   snprintf(path, sizeof path, "%s/stream_c", out);
   CHECK(orthofuse_stream_start_from_flight(p, flight, path) == ORTHOFUSE_OK);
-  CHECK_ERROR(orthofuse_stream_start_from_flight(p, flight, path), ORTHOFUSE_ERROR_OPTIONS, "already running");
+  CHECK_ERROR(orthofuse_stream_start_from_flight(p, flight, path), ORTHOFUSE_ERROR_OPTIONS,
+              "already running");
   CHECK_ERROR(orthofuse_set_threads(p, 1), ORTHOFUSE_ERROR_OPTIONS, "stream is running");
   CHECK(orthofuse_push_imu(p, 1000, gyro, accel) == ORTHOFUSE_OK);
   CHECK_ERROR(orthofuse_push_imu(p, 1000, gyro, accel), ORTHOFUSE_ERROR_INPUT, "not after");
   const double bad_accel[3] = {0, NAN, 9.81};
   CHECK_ERROR(orthofuse_push_imu(p, 2000, gyro, bad_accel), ORTHOFUSE_ERROR_INPUT, "non-finite");
   CHECK(orthofuse_push_gnss(p, 1000, 45.05, 7.6, 320.0, sigma, NAN, NAN, 4) == ORTHOFUSE_OK);
-  CHECK_ERROR(orthofuse_push_gnss(p, 2000, 45.05, 7.6, 320.0, sigma, NAN, NAN, 9), ORTHOFUSE_ERROR_INPUT, "fix 9");
+  CHECK_ERROR(orthofuse_push_gnss(p, 2000, 45.05, 7.6, 320.0, sigma, NAN, NAN, 9), ORTHOFUSE_ERROR_INPUT,
+              "fix 9");
   const float radar[10] = {1, 2, 40, 0.5f, 20, -1, 3, 41, 0.2f, 18};
   CHECK(orthofuse_push_radar_scan(p, 1500, radar, 2) == ORTHOFUSE_OK);
   CHECK_ERROR(orthofuse_push_radar_scan(p, 1500, radar, 2), ORTHOFUSE_ERROR_INPUT, "not after");

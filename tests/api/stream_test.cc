@@ -9,8 +9,8 @@
 
 #include "orthofuse/api/replay.h"
 #include "orthofuse/io/geotiff.h"
-#include "orthofuse/orthofuse.h"
 #include "orthofuse/ortho/tum.h"
+#include "orthofuse/orthofuse.h"
 #include "orthofuse/sensor/flight_io.h"
 #include "testing/pose_matchers.h"
 
@@ -46,7 +46,8 @@ TEST(ApiStreamVsBatch, SameRegistrationTrajectoryAndOrtho) {
   EXPECT_EQ(s.num_frames, b.num_frames);
   EXPECT_GE(b.num_registered, 20u);
   EXPECT_EQ(s.num_registered, b.num_registered);
-  EXPECT_NEAR(static_cast<double>(s.num_points3D), static_cast<double>(b.num_points3D), 0.02 * b.num_points3D);
+  EXPECT_NEAR(static_cast<double>(s.num_points3D), static_cast<double>(b.num_points3D),
+              0.02 * b.num_points3D);
   EXPECT_NEAR(s.reprojection_rmse_px, b.reprojection_rmse_px, 0.02);
   EXPECT_GT(s.finish_wall_s, 0);
 
@@ -71,8 +72,10 @@ TEST(ApiStreamVsBatch, SameRegistrationTrajectoryAndOrtho) {
   EXPECT_NEAR(os.geo.y_max_m, ob.geo.y_max_m, 1e-6);
   EXPECT_DOUBLE_EQ(os.geo.pixel_size_m, ob.geo.pixel_size_m);
   EXPECT_EQ(s.ortho_width, b.ortho_width);
-  std::printf("stream vs batch: %zu/%zu registered, Finish() %.2f s after the last frame (batch run %.2f s), %d previews\n",
-              s.num_registered, s.num_frames, s.finish_wall_s, b.total_wall_s, s.num_previews);
+  std::printf(
+      "stream vs batch: %zu/%zu registered, Finish() %.2f s after the last frame (batch run %.2f s), %d "
+      "previews\n",
+      s.num_registered, s.num_frames, s.finish_wall_s, b.total_wall_s, s.num_previews);
 }
 
 }  // namespace

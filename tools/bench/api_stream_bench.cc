@@ -60,13 +60,20 @@ int main(int argc, char** argv) {
   try {
     const orthofuse::Flight flight = orthofuse::ReadFlight(flight_dir);
     orthofuse::Options options;
-    orthofuse::Pipeline pipeline(options);
+    orthofuse::Options stream_options = options;
+    stream_options.progress = [](const orthofuse::Progress& p) {
+      if (p.stage == "preview") {
+        std::printf("  preview %d at %.2f s: %d frames pushed, %s\n", p.stage_index, p.elapsed_s, p.frames_received,
+                    p.message.c_str());
+      }
+    };
+    orthofuse::Pipeline pipeline(stream_options);
     orthofuse::StreamConfig config = orthofuse::StreamConfigFromFlight(flight_dir);
     config.output_dir = out + "/stream";
     config.preview_every_frames = preview_every;
     std::printf("api_stream_bench: %s, %zu frames %dx%d, speed %.1fx, preview every %d frames, load %.1f\n",
-                flight_dir.c_str(), flight.cam.frames.size(), flight.cam.model.width, flight.cam.model.height, speed,
-                preview_every, LoadAverage());
+                flight_dir.c_str(), flight.cam.frames.size(), flight.cam.model.width, flight.cam.model.height,
+                speed, preview_every, LoadAverage());
     orthofuse::Timer stream_timer;
     const double cpu0 = CpuSeconds();
     pipeline.Start(config);
@@ -80,8 +87,8 @@ int main(int argc, char** argv) {
     const double cpu1 = CpuSeconds();
     const orthofuse::Result r = pipeline.Finish();
     const double finish_s = finish_timer.ElapsedSeconds(), cpu_finish = CpuSeconds() - cpu1;
-    std::printf("stream: %.2f s wall / %.2f s CPU for the playback (incl. %d previews, last error '%s')\n", stream_s,
-                cpu_stream, st.previews, st.last_preview_error.c_str());
+    std::printf("stream: %.2f s wall / %.2f s CPU for the playback (incl. %d previews, last error '%s')\n",
+                stream_s, cpu_stream, st.previews, st.last_preview_error.c_str());
     std::printf("last frame -> Finish() returned: %.2f s wall, %.2f s CPU (load %.1f); %zu/%zu registered\n",
                 finish_s, cpu_finish, LoadAverage(), r.num_registered, r.num_frames);
     for (const orthofuse::StageTiming& s : r.stages) {
@@ -92,8 +99,8 @@ int main(int argc, char** argv) {
       orthofuse::Timer t;
       const double c0 = CpuSeconds();
       const orthofuse::Result rb = b.Run(flight_dir, out + "/batch");
-      std::printf("batch Run(): %.2f s wall, %.2f s CPU; %zu/%zu registered\n", t.ElapsedSeconds(), CpuSeconds() - c0,
-                  rb.num_registered, rb.num_frames);
+      std::printf("batch Run(): %.2f s wall, %.2f s CPU; %zu/%zu registered\n", t.ElapsedSeconds(),
+                  CpuSeconds() - c0, rb.num_registered, rb.num_frames);
     }
   } catch (const std::exception& e) {
     std::fprintf(stderr, "api_stream_bench: %s\n", e.what());

@@ -1,8 +1,6 @@
 // The C API (orthofuse/orthofuse_c.h) over orthofuse::Pipeline. Every entry
 // point catches every exception (Guard) and turns it into a status code and
 // the thread-local last-error message.
-#include "orthofuse/orthofuse_c.h"
-
 #include <cmath>
 #include <exception>
 #include <memory>
@@ -11,6 +9,7 @@
 #include <vector>
 
 #include "orthofuse/orthofuse.h"
+#include "orthofuse/orthofuse_c.h"
 #include "orthofuse/util/error.h"
 
 struct orthofuse_pipeline {
@@ -60,7 +59,8 @@ orthofuse_status SetOption(orthofuse_pipeline* p, const char* func, F&& change) 
   if (p->stream) return Fail(ORTHOFUSE_ERROR_OPTIONS, std::string(func) + ": a stream is running");
   orthofuse::Options o = p->options;
   change(o);
-  if (std::string e = o.Check(); !e.empty()) return Fail(ORTHOFUSE_ERROR_OPTIONS, std::string(func) + ": " + e);
+  if (std::string e = o.Check(); !e.empty())
+    return Fail(ORTHOFUSE_ERROR_OPTIONS, std::string(func) + ": " + e);
   p->options = o;
   g_last_error.clear();
   return ORTHOFUSE_OK;
@@ -90,12 +90,18 @@ extern "C" {
 
 const char* orthofuse_status_name(orthofuse_status status) {
   switch (status) {
-    case ORTHOFUSE_OK: return "OK";
-    case ORTHOFUSE_ERROR_OPTIONS: return "options error";
-    case ORTHOFUSE_ERROR_INPUT: return "input error";
-    case ORTHOFUSE_ERROR_RUNTIME: return "runtime error";
-    case ORTHOFUSE_ERROR_NULL: return "null argument";
-    case ORTHOFUSE_ERROR_INTERNAL: return "internal error";
+    case ORTHOFUSE_OK:
+      return "OK";
+    case ORTHOFUSE_ERROR_OPTIONS:
+      return "options error";
+    case ORTHOFUSE_ERROR_INPUT:
+      return "input error";
+    case ORTHOFUSE_ERROR_RUNTIME:
+      return "runtime error";
+    case ORTHOFUSE_ERROR_NULL:
+      return "null argument";
+    case ORTHOFUSE_ERROR_INTERNAL:
+      return "internal error";
   }
   return "unknown status";
 }
@@ -291,7 +297,8 @@ orthofuse_status orthofuse_stream_start_from_flight(orthofuse_pipeline* p, const
   ORTHOFUSE_C_REQUIRE(flight_dir);
   ORTHOFUSE_C_REQUIRE(output_dir);
   orthofuse::StreamConfig s;
-  if (orthofuse_status st = Guard([&] { s = orthofuse::StreamConfigFromFlight(flight_dir); }); st != ORTHOFUSE_OK) {
+  if (orthofuse_status st = Guard([&] { s = orthofuse::StreamConfigFromFlight(flight_dir); });
+      st != ORTHOFUSE_OK) {
     return st;
   }
   s.output_dir = output_dir;
@@ -316,9 +323,9 @@ orthofuse_status orthofuse_push_imu(orthofuse_pipeline* p, int64_t t_ns, const d
   return Guard([&] { p->stream->PushImu(r); });
 }
 
-orthofuse_status orthofuse_push_gnss(orthofuse_pipeline* p, int64_t t_ns, double latitude_deg, double longitude_deg,
-                                     double height_m, const double sigma_enu_m[3], double heading_deg,
-                                     double sigma_heading_deg, int fix) {
+orthofuse_status orthofuse_push_gnss(orthofuse_pipeline* p, int64_t t_ns, double latitude_deg,
+                                     double longitude_deg, double height_m, const double sigma_enu_m[3],
+                                     double heading_deg, double sigma_heading_deg, int fix) {
   ORTHOFUSE_C_REQUIRE_STREAM(p);
   ORTHOFUSE_C_REQUIRE(sigma_enu_m);
   orthofuse::GnssReading g;
@@ -353,15 +360,21 @@ orthofuse_status orthofuse_push_frame(orthofuse_pipeline* p, int64_t t_ns, const
   return Guard([&] { p->stream->PushFrame(t_ns, image_path); });
 }
 
-orthofuse_status orthofuse_push_frame_pixels(orthofuse_pipeline* p, int64_t t_ns, const uint8_t* pixels, int width,
-                                             int height, size_t stride_bytes, int channels) {
+orthofuse_status orthofuse_push_frame_pixels(orthofuse_pipeline* p, int64_t t_ns, const uint8_t* pixels,
+                                             int width, int height, size_t stride_bytes, int channels) {
   ORTHOFUSE_C_REQUIRE_STREAM(p);
   ORTHOFUSE_C_REQUIRE(pixels);
   orthofuse::PixelFormat format;
   switch (channels) {
-    case 1: format = orthofuse::PixelFormat::kGray8; break;
-    case 3: format = orthofuse::PixelFormat::kRgb8; break;
-    case 4: format = orthofuse::PixelFormat::kRgba8; break;
+    case 1:
+      format = orthofuse::PixelFormat::kGray8;
+      break;
+    case 3:
+      format = orthofuse::PixelFormat::kRgb8;
+      break;
+    case 4:
+      format = orthofuse::PixelFormat::kRgba8;
+      break;
     default:
       return Fail(ORTHOFUSE_ERROR_OPTIONS,
                   "orthofuse_push_frame_pixels: channels must be 1, 3 or 4, got " + std::to_string(channels));

@@ -5,8 +5,8 @@
 
 #include <string>
 
-#include "orthofuse/orthofuse.h"
 #include "orthofuse/geometry/rigid3.h"
+#include "orthofuse/orthofuse.h"
 #include "orthofuse/sensor/flight.h"
 
 namespace orthofuse {

@@ -20,8 +20,8 @@ const char* VersionString() { return ORTHOFUSE_VERSION_STRING; }
 std::string Options::Check() const {
   if (threads < 0) return "Options.threads must be >= 0 (0 = all cores), got " + std::to_string(threads);
   if (!std::isfinite(gsd_m) || gsd_m < 0) return "Options.gsd_m must be finite and >= 0 m (0 = native)";
-  if (epsg < 0 || epsg > 32767) return "Options.epsg must be 0 (UTM of the origin) or an EPSG code, got " +
-                                       std::to_string(epsg);
+  if (epsg < 0 || epsg > 32767)
+    return "Options.epsg must be 0 (UTM of the origin) or an EPSG code, got " + std::to_string(epsg);
   matching::MatcherKind kind;
   if (!matching::ParseMatcherKind(matcher, &kind)) {
     return "Options.matcher must be one of bf, flann, bf-noprior, flann-noprior, got '" + matcher + "'";
@@ -76,9 +76,11 @@ std::string StreamConfig::Check() const {
     if (!std::isfinite(k)) return "StreamConfig.camera.k1/k2/p1/p2 must be finite";
   }
   if (!Positive(c.rate_hz)) return "StreamConfig.camera.rate_hz must be > 0 Hz";
-  if (std::string e = CheckTransform(c.body_from_cam, "StreamConfig.camera.body_from_cam"); !e.empty()) return e;
+  if (std::string e = CheckTransform(c.body_from_cam, "StreamConfig.camera.body_from_cam"); !e.empty())
+    return e;
   if (!Positive(imu.rate_hz)) return "StreamConfig.imu.rate_hz must be > 0 Hz";
-  for (double v : {imu.gyro_noise_density, imu.gyro_random_walk, imu.accel_noise_density, imu.accel_random_walk}) {
+  for (double v :
+       {imu.gyro_noise_density, imu.gyro_random_walk, imu.accel_noise_density, imu.accel_random_walk}) {
     if (!Positive(v)) return "StreamConfig.imu noise densities and random walks must be > 0";
   }
   if (!Positive(gnss.rate_hz)) return "StreamConfig.gnss.rate_hz must be > 0 Hz";
@@ -89,12 +91,13 @@ std::string StreamConfig::Check() const {
     return "StreamConfig.gnss.antenna_baseline_m must be >= 0 m";
   }
   if (has_radar) {
-    if (std::string e = CheckTransform(radar.body_from_radar, "StreamConfig.radar.body_from_radar"); !e.empty()) {
+    if (std::string e = CheckTransform(radar.body_from_radar, "StreamConfig.radar.body_from_radar");
+        !e.empty()) {
       return e;
     }
     if (!Positive(radar.rate_hz)) return "StreamConfig.radar.rate_hz must be > 0 Hz";
-    if (!Positive(radar.fov_azimuth_deg) || radar.fov_azimuth_deg > 180 || !Positive(radar.fov_elevation_deg) ||
-        radar.fov_elevation_deg > 180) {
+    if (!Positive(radar.fov_azimuth_deg) || radar.fov_azimuth_deg > 180 ||
+        !Positive(radar.fov_elevation_deg) || radar.fov_elevation_deg > 180) {
       return "StreamConfig.radar.fov_azimuth_deg/fov_elevation_deg must be within (0, 180] deg";
     }
     if (!std::isfinite(radar.min_range_m) || radar.min_range_m < 0 || !std::isfinite(radar.max_range_m) ||
@@ -134,7 +137,8 @@ Flight EmptyFlightFromConfig(const StreamConfig& config, const std::string& fram
   Flight f;
   f.name = config.name;
   if (config.has_origin) {
-    f.origin_hint = GeodeticPoint{config.origin_latitude_deg, config.origin_longitude_deg, config.origin_height_m};
+    f.origin_hint =
+        GeodeticPoint{config.origin_latitude_deg, config.origin_longitude_deg, config.origin_height_m};
   }
   f.notes = "assembled from a stream (orthofuse::Pipeline::Start / Push*)";
   const StreamConfig::Camera& c = config.camera;
@@ -157,12 +161,13 @@ Flight EmptyFlightFromConfig(const StreamConfig& config, const std::string& fram
   f.imu.noise = {config.imu.gyro_noise_density, config.imu.gyro_random_walk, config.imu.accel_noise_density,
                  config.imu.accel_random_walk};
   f.gnss.rate_hz = config.gnss.rate_hz;
-  f.gnss.lever_arm_m = Eigen::Vector3d(config.gnss.lever_arm_m[0], config.gnss.lever_arm_m[1],
-                                       config.gnss.lever_arm_m[2]);
+  f.gnss.lever_arm_m =
+      Eigen::Vector3d(config.gnss.lever_arm_m[0], config.gnss.lever_arm_m[1], config.gnss.lever_arm_m[2]);
   f.gnss.antenna_baseline_m = config.gnss.antenna_baseline_m;
   if (config.has_radar) {
     RadarSensor r;
-    r.body_from_radar = RigidFromTransform(config.radar.body_from_radar, "StreamConfig.radar.body_from_radar");
+    r.body_from_radar =
+        RigidFromTransform(config.radar.body_from_radar, "StreamConfig.radar.body_from_radar");
     r.rate_hz = config.radar.rate_hz;
     r.fov_azimuth_deg = config.radar.fov_azimuth_deg;
     r.fov_elevation_deg = config.radar.fov_elevation_deg;

@@ -1,5 +1,7 @@
 // orthofuse::Pipeline (orthofuse.h): the batch run over pipeline::Run and
 // the streaming front end (sample buffers, frame files, preview worker).
+#include <unistd.h>
+
 #include <algorithm>
 #include <atomic>
 #include <cctype>
@@ -14,7 +16,6 @@
 #include <opencv2/imgproc.hpp>
 #include <stdexcept>
 #include <thread>
-#include <unistd.h>
 #include <utility>
 
 #include "orthofuse/api/convert.h"
@@ -85,8 +86,9 @@ Result ToResult(const pipeline::PipelineReport& r, const std::string& out_dir) {
   Result out;
   out.output_dir = Absolute(out_dir);
   auto path_if = [&](const char* name) {
-    return std::find(r.outputs.begin(), r.outputs.end(), name) != r.outputs.end() ? out.output_dir + "/" + name
-                                                                                  : std::string();
+    return std::find(r.outputs.begin(), r.outputs.end(), name) != r.outputs.end()
+               ? out.output_dir + "/" + name
+               : std::string();
   };
   out.ortho_path = path_if("ortho.tif");
   out.dtm_path = path_if("dtm.tif");
@@ -176,7 +178,8 @@ struct Pipeline::Impl {
       {
         std::unique_lock<std::mutex> lock(mu);
         wake.wait(lock, [&] {
-          return stopping || (config.preview_every_frames > 0 && frames_since_preview >= config.preview_every_frames);
+          return stopping ||
+                 (config.preview_every_frames > 0 && frames_since_preview >= config.preview_every_frames);
         });
         if (stopping) return;
         frames_since_preview = 0;
@@ -233,7 +236,8 @@ struct Pipeline::Impl {
     if (!flight.cam.frames.empty() && t <= flight.cam.frames.back().t_ns) {
       throw InputError("<stream>", 0,
                        "frame at t_ns " + std::to_string(t_ns) + " is not after the previous frame (t_ns " +
-                           std::to_string(flight.cam.frames.back().t_ns - config.camera.time_offset_ns) + ")");
+                           std::to_string(flight.cam.frames.back().t_ns - config.camera.time_offset_ns) +
+                           ")");
     }
     *index = flight.cam.frames.size();
     return t;
@@ -284,11 +288,13 @@ void Pipeline::Start(const StreamConfig& config) {
   // A fresh work folder: frames of an earlier stream must not leak in.
   std::error_code ec;
   fs::remove_all(s.flight_dir, ec);
-  if (ec) throw std::runtime_error("cannot clear the stream work folder " + s.flight_dir + ": " + ec.message());
+  if (ec)
+    throw std::runtime_error("cannot clear the stream work folder " + s.flight_dir + ": " + ec.message());
   MakeDirectories(s.frames_dir);
   MakeDirectories(config.output_dir);
   if (!config.camera.mask_path.empty()) {
-    const std::string mask_copy = s.flight_dir + "/cam0/" + fs::path(config.camera.mask_path).filename().string();
+    const std::string mask_copy =
+        s.flight_dir + "/cam0/" + fs::path(config.camera.mask_path).filename().string();
     fs::copy_file(config.camera.mask_path, mask_copy, fs::copy_options::overwrite_existing, ec);
     if (ec) throw InputError(config.camera.mask_path, 0, "cannot copy the camera mask: " + ec.message());
     s.config.camera.mask_path = mask_copy;
@@ -312,8 +318,9 @@ void Pipeline::PushImu(const ImuReading& sample) {
   s.RequireRunning("PushImu");
   auto& v = s.flight.imu.samples;
   if (!v.empty() && sample.t_ns <= v.back().t_ns) {
-    throw InputError("<stream>", 0, "IMU sample at t_ns " + std::to_string(sample.t_ns) +
-                                        " is not after the previous one (t_ns " + std::to_string(v.back().t_ns) + ")");
+    throw InputError("<stream>", 0,
+                     "IMU sample at t_ns " + std::to_string(sample.t_ns) +
+                         " is not after the previous one (t_ns " + std::to_string(v.back().t_ns) + ")");
   }
   ImuSample out;
   out.t_ns = sample.t_ns;
@@ -326,7 +333,8 @@ void Pipeline::PushGnss(const GnssReading& sample) {
   Impl& s = *impl_;
   const std::string at = "GNSS sample at t_ns " + std::to_string(sample.t_ns);
   if (sample.fix != 0 && sample.fix != 1 && sample.fix != 2 && sample.fix != 4 && sample.fix != 5) {
-    throw InputError("<stream>", 0, at + " has fix " + std::to_string(sample.fix) + " (expected 0, 1, 2, 4 or 5)");
+    throw InputError("<stream>", 0,
+                     at + " has fix " + std::to_string(sample.fix) + " (expected 0, 1, 2, 4 or 5)");
   }
   if (sample.fix != 0) {
     const double pos[3] = {sample.latitude_deg, sample.longitude_deg, sample.height_m};
@@ -343,7 +351,8 @@ void Pipeline::PushGnss(const GnssReading& sample) {
   s.RequireRunning("PushGnss");
   auto& v = s.flight.gnss.samples;
   if (!v.empty() && sample.t_ns <= v.back().t_ns) {
-    throw InputError("<stream>", 0, at + " is not after the previous one (t_ns " + std::to_string(v.back().t_ns) + ")");
+    throw InputError("<stream>", 0,
+                     at + " is not after the previous one (t_ns " + std::to_string(v.back().t_ns) + ")");
   }
   GnssSample out;
   out.t_ns = sample.t_ns;
@@ -362,20 +371,22 @@ void Pipeline::PushRadarScan(int64_t t_ns, const RadarReturn* points, size_t num
   if (num_points > 0 && points == nullptr) throw OptionsError("Pipeline::PushRadarScan: points is null");
   for (size_t i = 0; i < num_points; ++i) {
     const RadarReturn& p = points[i];
-    if (!std::isfinite(p.x_m) || !std::isfinite(p.y_m) || !std::isfinite(p.z_m) || !std::isfinite(p.doppler_mps) ||
-        !std::isfinite(p.snr_db)) {
-      throw InputError("<stream>", 0, "radar scan at t_ns " + std::to_string(t_ns) + ": return " +
-                                          std::to_string(i) + " has a non-finite value");
+    if (!std::isfinite(p.x_m) || !std::isfinite(p.y_m) || !std::isfinite(p.z_m) ||
+        !std::isfinite(p.doppler_mps) || !std::isfinite(p.snr_db)) {
+      throw InputError("<stream>", 0,
+                       "radar scan at t_ns " + std::to_string(t_ns) + ": return " + std::to_string(i) +
+                           " has a non-finite value");
     }
   }
   std::lock_guard<std::mutex> lock(s.mu);
   s.RequireRunning("PushRadarScan");
-  if (!s.flight.radar) throw OptionsError("Pipeline::PushRadarScan: the stream was started with has_radar = false");
+  if (!s.flight.radar)
+    throw OptionsError("Pipeline::PushRadarScan: the stream was started with has_radar = false");
   RadarSensor& r = *s.flight.radar;
   if (!r.scans.empty() && t_ns <= r.scans.back().t_ns) {
-    throw InputError("<stream>", 0, "radar scan at t_ns " + std::to_string(t_ns) +
-                                        " is not after the previous one (t_ns " + std::to_string(r.scans.back().t_ns) +
-                                        ")");
+    throw InputError("<stream>", 0,
+                     "radar scan at t_ns " + std::to_string(t_ns) + " is not after the previous one (t_ns " +
+                         std::to_string(r.scans.back().t_ns) + ")");
   }
   if (num_points == 0) return;  // nothing to record (the format has one row per return)
   if (r.points.size() + num_points > UINT32_MAX) throw InputError("<stream>", 0, "too many radar returns");
@@ -415,13 +426,14 @@ void Pipeline::PushFrame(int64_t t_ns, const std::string& image_path) {
     ec.clear();
     fs::copy_file(image_path, dst + ".tmp", fs::copy_options::overwrite_existing, ec);
     if (!ec) fs::rename(dst + ".tmp", dst, ec);
-    if (ec) throw InputError(image_path, 0, "cannot copy the frame into " + s.frames_dir + ": " + ec.message());
+    if (ec)
+      throw InputError(image_path, 0, "cannot copy the frame into " + s.frames_dir + ": " + ec.message());
   }
   s.AppendFrame(t, name);
 }
 
-void Pipeline::PushFramePixels(int64_t t_ns, const uint8_t* pixels, int width, int height, size_t stride_bytes,
-                               PixelFormat format) {
+void Pipeline::PushFramePixels(int64_t t_ns, const uint8_t* pixels, int width, int height,
+                               size_t stride_bytes, PixelFormat format) {
   Impl& s = *impl_;
   if (pixels == nullptr) throw OptionsError("Pipeline::PushFramePixels: pixels is null");
   std::lock_guard<std::mutex> frame_lock(s.frame_mu);
@@ -430,16 +442,29 @@ void Pipeline::PushFramePixels(int64_t t_ns, const uint8_t* pixels, int width, i
   if (width != s.config.camera.width || height != s.config.camera.height) {
     throw InputError("<stream>", 0,
                      "frame at t_ns " + std::to_string(t_ns) + " is " + std::to_string(width) + "x" +
-                         std::to_string(height) + ", the camera is " + std::to_string(s.config.camera.width) + "x" +
-                         std::to_string(s.config.camera.height));
+                         std::to_string(height) + ", the camera is " + std::to_string(s.config.camera.width) +
+                         "x" + std::to_string(s.config.camera.height));
   }
   int channels = 3, code = -1;
   switch (format) {
-    case PixelFormat::kGray8: channels = 1; break;
-    case PixelFormat::kBgr8: channels = 3; break;
-    case PixelFormat::kRgb8: channels = 3; code = cv::COLOR_RGB2BGR; break;
-    case PixelFormat::kRgba8: channels = 4; code = cv::COLOR_RGBA2BGR; break;
-    case PixelFormat::kBgra8: channels = 4; code = cv::COLOR_BGRA2BGR; break;
+    case PixelFormat::kGray8:
+      channels = 1;
+      break;
+    case PixelFormat::kBgr8:
+      channels = 3;
+      break;
+    case PixelFormat::kRgb8:
+      channels = 3;
+      code = cv::COLOR_RGB2BGR;
+      break;
+    case PixelFormat::kRgba8:
+      channels = 4;
+      code = cv::COLOR_RGBA2BGR;
+      break;
+    case PixelFormat::kBgra8:
+      channels = 4;
+      code = cv::COLOR_BGRA2BGR;
+      break;
   }
   if (stride_bytes < static_cast<size_t>(width) * channels) {
     throw OptionsError("Pipeline::PushFramePixels: stride_bytes " + std::to_string(stride_bytes) +

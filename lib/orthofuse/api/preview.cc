@@ -35,10 +35,14 @@ CameraModel Reduced(const CameraModel& m, int f) {
 
 int ImreadFlag(int f) {
   switch (f) {
-    case 2: return cv::IMREAD_REDUCED_COLOR_2;
-    case 4: return cv::IMREAD_REDUCED_COLOR_4;
-    case 8: return cv::IMREAD_REDUCED_COLOR_8;
-    default: return cv::IMREAD_COLOR;
+    case 2:
+      return cv::IMREAD_REDUCED_COLOR_2;
+    case 4:
+      return cv::IMREAD_REDUCED_COLOR_4;
+    case 8:
+      return cv::IMREAD_REDUCED_COLOR_8;
+    default:
+      return cv::IMREAD_COLOR;
   }
 }
 
@@ -58,11 +62,13 @@ PreviewReport BuildPreview(Flight flight, const StreamConfig& config, const std:
 
   const LocalFrame frame(flight.Origin());
   const fusion::FusedTrajectory traj = fusion::FuseFlight(flight, frame, fusion::FusionOptions{}, nullptr);
-  frames.erase(std::remove_if(frames.begin(), frames.end(), [&](const CameraFrame& f) { return !traj.Covers(f.t_ns); }),
+  frames.erase(std::remove_if(frames.begin(), frames.end(),
+                              [&](const CameraFrame& f) { return !traj.Covers(f.t_ns); }),
                frames.end());
   if (frames.empty()) throw std::runtime_error("preview: no frame within the fused trajectory yet");
   std::vector<Rigid3d> world_from_cam;
-  for (const fusion::PoseWithCovariance& p : fusion::CameraPriors(flight, traj)) world_from_cam.push_back(p.world_from_x);
+  for (const fusion::PoseWithCovariance& p : fusion::CameraPriors(flight, traj))
+    world_from_cam.push_back(p.world_from_x);
   report.frames_used = static_cast<int>(world_from_cam.size());
 
   // Terrain: the radar so far, else a plane below the cameras.
@@ -92,9 +98,9 @@ PreviewReport BuildPreview(Flight flight, const StreamConfig& config, const std:
     }
     std::nth_element(z.begin(), z.begin() + z.size() / 2, z.end());
     const double margin = std::max(50.0, 3.0 * config.preview_agl_m);
-    dtm = terrain::Terrain::Plane(z[z.size() / 2] - config.preview_agl_m,
-                                  {b.x_min_m - margin, b.y_min_m - margin, b.x_max_m + margin, b.y_max_m + margin},
-                                  5.0);
+    dtm = terrain::Terrain::Plane(
+        z[z.size() / 2] - config.preview_agl_m,
+        {b.x_min_m - margin, b.y_min_m - margin, b.x_max_m + margin, b.y_max_m + margin}, 5.0);
     report.terrain = "plane " + std::to_string(config.preview_agl_m) + " m below the cameras";
   }
 
@@ -105,7 +111,8 @@ PreviewReport BuildPreview(Flight flight, const StreamConfig& config, const std:
   int f = 1;
   if (std::isfinite(native_gsd_m) && native_gsd_m > 0) {
     for (int c : {2, 4, 8}) {
-      if (c * native_gsd_m * 1.5 <= config.preview_gsd_m && full.width % c == 0 && full.height % c == 0) f = c;
+      if (c * native_gsd_m * 1.5 <= config.preview_gsd_m && full.width % c == 0 && full.height % c == 0)
+        f = c;
     }
   }
   report.reduction = f;

@@ -10,9 +10,9 @@ namespace orthofuse {
 namespace api {
 
 struct PreviewReport {
-  int frames_used = 0;     // frames with a fused prior pose
-  int reduction = 1;       // frames decoded at 1/reduction of their size
-  std::string terrain;     // "radar (N returns)" or "plane ..."
+  int frames_used = 0;        // frames with a fused prior pose
+  int reduction = 1;          // frames decoded at 1/reduction of their size
+  std::string terrain;        // "radar (N returns)" or "plane ..."
   int width = 0, height = 0;  // px
   double wall_s = 0;
 };
