@@ -7,6 +7,7 @@
 #include <chrono>
 #include <cmath>
 #include <filesystem>
+#include <memory>
 #include <mutex>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -217,6 +218,33 @@ TEST(ApiStream, AssemblesTheFlightThatWasPushed) {
     ASSERT_EQ(a.radar->points[i].snr_db, original.radar->points[i].snr_db);
   }
   EXPECT_THAT(a.radar->body_from_radar, testing::PoseNear(original.radar->body_from_radar, 1e-12, 1e-10));
+}
+
+// Sensors from one thread, frames from another, previews running: every
+// sample arrives, in order, and a pipeline destroyed mid-stream stops cleanly.
+TEST(ApiStream, ConcurrentProducers) {
+  const Flight original = ReadFlight(Road24());
+  StreamConfig c = StreamConfigFromFlight(Road24());
+  c.output_dir = testing::MakeTempDir("api_concurrent");
+  c.preview_every_frames = 3;
+  auto p = std::make_unique<Pipeline>();
+  p->Start(c);
+  Flight sensors = original, frames = original;
+  sensors.cam.frames.clear();
+  frames.imu.samples.clear();
+  frames.gnss.samples.clear();
+  frames.radar.reset();
+  std::thread a([&] { api::ReplayFlight(sensors, *p); });
+  std::thread b([&] { api::ReplayFlight(frames, *p); });
+  a.join();
+  b.join();
+  const StreamStatus st = p->Status();
+  EXPECT_EQ(st.frames, 24);
+  EXPECT_EQ(st.imu_samples, original.imu.samples.size());
+  EXPECT_EQ(st.gnss_samples, original.gnss.samples.size());
+  EXPECT_EQ(st.radar_scans, original.radar->scans.size());
+  EXPECT_EQ(st.radar_points, original.radar->points.size());
+  p.reset();  // running stream abandoned: the worker is stopped and joined
 }
 
 TEST(ApiStream, PixelFramesAreEncodedLosslessly) {
