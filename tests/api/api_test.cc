@@ -363,6 +363,11 @@ TEST(ApiStream, PreviewGrowsAndIsGeoreferenced) {
   const auto full = bias(0.4, 1), reduced = bias(0.8, 2);
   EXPECT_NEAR(reduced.first, full.first, 0.1);
   EXPECT_NEAR(reduced.second, full.second, 0.1);
+
+  // A cancelled preview (Finish() while it runs) throws and writes nothing.
+  const std::atomic<bool> cancel{true};
+  EXPECT_THROW(api::BuildPreview(flight, c, dir + "/cancelled.tif", &cancel), api::PreviewCancelled);
+  EXPECT_FALSE(std::filesystem::exists(dir + "/cancelled.tif"));
 }
 
 }  // namespace

@@ -151,6 +151,7 @@ struct Pipeline::Impl {
   std::string work_dir, flight_dir, frames_dir;
   Flight flight;  // samples and frames so far (frames as files in frames_dir)
   int frames_since_preview = 0;
+  std::atomic<bool> cancel_preview{false};  // Finish: abandon a preview in progress
   int previews = 0;
   std::string last_preview_error;
   Timer since_start;
@@ -167,6 +168,7 @@ struct Pipeline::Impl {
       std::lock_guard<std::mutex> lock(mu);
       stopping = true;
     }
+    cancel_preview = true;  // a preview in progress stops at its next frame load
     wake.notify_all();
     if (worker.joinable()) worker.join();
   }
@@ -192,7 +194,7 @@ struct Pipeline::Impl {
       p.stage_index = sequence++;
       p.frames_received = frames;
       try {
-        const api::PreviewReport r = api::BuildPreview(std::move(snapshot), config, out_tif);
+        const api::PreviewReport r = api::BuildPreview(std::move(snapshot), config, out_tif, &cancel_preview);
         {
           std::lock_guard<std::mutex> lock(mu);
           ++previews;
@@ -203,6 +205,8 @@ struct Pipeline::Impl {
         p.message = std::to_string(r.frames_used) + " of " + std::to_string(frames) + " frames, " +
                     std::to_string(r.width) + "x" + std::to_string(r.height) + " px, terrain " + r.terrain +
                     ", " + std::to_string(r.wall_s) + " s";
+      } catch (const api::PreviewCancelled&) {
+        return;  // Finish or the destructor: no callback for an abandoned preview
       } catch (const std::exception& e) {
         std::lock_guard<std::mutex> lock(mu);
         last_preview_error = e.what();
@@ -305,6 +309,7 @@ void Pipeline::Start(const StreamConfig& config) {
   s.previews = 0;
   s.last_preview_error.clear();
   s.stopping = false;
+  s.cancel_preview = false;
   s.running = true;
   s.since_start.Restart();
   s.worker = std::thread([&s] { s.WorkerLoop(); });

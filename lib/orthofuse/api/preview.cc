@@ -48,8 +48,12 @@ int ImreadFlag(int f) {
 
 }  // namespace
 
-PreviewReport BuildPreview(Flight flight, const StreamConfig& config, const std::string& out_tif) {
+PreviewReport BuildPreview(Flight flight, const StreamConfig& config, const std::string& out_tif,
+                           const std::atomic<bool>* cancel) {
   Timer timer;
+  const auto check_cancel = [cancel] {
+    if (cancel != nullptr && cancel->load(std::memory_order_relaxed)) throw PreviewCancelled();
+  };
   PreviewReport report;
   if (flight.imu.samples.size() < 2) throw std::runtime_error("preview: fewer than 2 IMU samples so far");
   // Frames the IMU does not cover yet cannot be fused.
@@ -60,6 +64,7 @@ PreviewReport BuildPreview(Flight flight, const StreamConfig& config, const std:
                frames.end());
   if (frames.empty()) throw std::runtime_error("preview: no frame within the IMU samples so far");
 
+  check_cancel();
   const LocalFrame frame(flight.Origin());
   const fusion::FusedTrajectory traj = fusion::FuseFlight(flight, frame, fusion::FusionOptions{}, nullptr);
   frames.erase(std::remove_if(frames.begin(), frames.end(),
@@ -71,6 +76,7 @@ PreviewReport BuildPreview(Flight flight, const StreamConfig& config, const std:
     world_from_cam.push_back(p.world_from_x);
   report.frames_used = static_cast<int>(world_from_cam.size());
 
+  check_cancel();
   // Terrain: the radar so far, else a plane below the cameras.
   terrain::Terrain dtm;
   if (flight.radar && !flight.radar->scans.empty()) {
@@ -106,6 +112,7 @@ PreviewReport BuildPreview(Flight flight, const StreamConfig& config, const std:
 
   // Decode frames reduced so that a reduced pixel is still finer than the
   // preview GSD (by 1.5x), in steps the JPEG decoder does for free.
+  check_cancel();
   const CameraModel& full = flight.cam.model;
   const double native_gsd_m = ortho::EstimateGsd(full, world_from_cam, dtm);
   int f = 1;
@@ -121,7 +128,8 @@ PreviewReport BuildPreview(Flight flight, const StreamConfig& config, const std:
   source.num_frames = frames.size();
   std::vector<std::string> paths;
   for (size_t i = 0; i < frames.size(); ++i) paths.push_back(flight.cam.FramePath(i));
-  source.load = [paths, f, camera](size_t i) {
+  source.load = [paths, f, camera, check_cancel](size_t i) {
+    check_cancel();
     cv::Mat m = cv::imread(paths[i], ImreadFlag(f));
     if (m.empty()) throw InputError(paths[i], 0, "unreadable frame");
     if (m.cols != camera.width || m.rows != camera.height) {

@@ -1,6 +1,8 @@
 // Internal: the streaming preview ortho (a quick look at the frames so far).
 #pragma once
 
+#include <atomic>
+#include <stdexcept>
 #include <string>
 
 #include "orthofuse/orthofuse.h"
@@ -22,7 +24,14 @@ struct PreviewReport {
 // cameras without one), and writes a coarse ortho (config.preview_gsd_m, no
 // illumination solve, frames decoded reduced) to out_tif atomically, on one
 // thread. Throws (std::exception) when there is not yet enough data to fuse.
-PreviewReport BuildPreview(Flight flight, const StreamConfig& config, const std::string& out_tif);
+// `cancel` (may be null) is polled between the steps and before every frame
+// load; once it is true the build stops within one frame decode by throwing
+// PreviewCancelled (out_tif is then left as it was).
+struct PreviewCancelled : std::runtime_error {
+  PreviewCancelled() : std::runtime_error("preview cancelled") {}
+};
+PreviewReport BuildPreview(Flight flight, const StreamConfig& config, const std::string& out_tif,
+                           const std::atomic<bool>* cancel = nullptr);
 
 }  // namespace api
 }  // namespace orthofuse
