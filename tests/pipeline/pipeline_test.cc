@@ -266,6 +266,48 @@ TEST(Pipeline, ARerunReplacesOutputsAndAFailedRunKeepsThePreviousOnes) {
   EXPECT_FALSE(HasStagingLeft(out));
 }
 
+// Without radar0 the terrain is a plane under the GNSS heights; the SfM
+// points then give the ortho its terrain level.
+TEST(Pipeline, WithoutRadarAPlaneAndTheSfmPointsCarryTheOrtho) {
+  sim::SimOptions o = SampleOptions();
+  o.radar = false;
+  o.num_frames = 12;
+  o.frames_per_strip = 12;
+  o.rtk_float_s = 0;
+  o.gnss_dropout_s = 0;
+  o.seed = 3;
+  const std::string dir = testing::MakeTempDir("pipeline_noradar");
+  const sim::SimulatedFlight s = sim::Simulate(o);
+  sim::WriteSimulation(s, dir);
+  const pipeline::PipelineReport r = pipeline::Run(dir + "/flight", dir + "/out", TestOptions());
+  EXPECT_EQ(r.terrain_source, "plane");
+  EXPECT_THAT(r.warnings, ::testing::Contains(HasSubstr("no radar0")));
+  EXPECT_THAT(r.ortho_terrain, HasSubstr("SfM points gridded"));
+  EXPECT_EQ(r.num_registered, 12u);
+
+  const LocalFrame frame(s.flight.Origin());
+  const std::string tif = dir + "/out/ortho.tif";
+  const ortho::OrthoImage img = ortho::OrthoFromGeoTiff(io::ReadGeoTiff(tif), tif);
+  const ortho::MapProjection proj(frame, img.geo.epsg);
+  const ortho::GeolocationResult g = ortho::EvaluateGeolocation(img, proj, *s.scene, {});
+  EXPECT_GE(g.patches_used, 40u);
+  // 2.4 GSD (0.24 m): the attitude error (0.25 deg ATE, SfM on ~1000
+  // matches does not improve the priors' 0.28 deg here) times 50 m AGL.
+  EXPECT_LE(g.rms_px, 3.0);
+  const ortho::CoverageResult c =
+      ortho::EvaluateCoverage(img, proj, *s.scene, s.flight.cam.model, s.truth.world_from_cam, 4);
+  EXPECT_GE(c.fraction, 0.97);
+  const ortho::AteResult a =
+      ortho::EvaluateTrajectory(ortho::ReadTumTrajectory(dir + "/out/trajectory.txt"), s.truth, frame);
+  EXPECT_LT(a.rms_m, 0.05);
+  // The SfM-point DTM (wrong 2-view points 10-150 m off removed before
+  // gridding; with them the RMS was 23 m): 0.34 m.
+  const ortho::DtmErrorResult d = ortho::EvaluateDtm(io::ReadGeoTiff(dir + "/out/dtm.tif"), proj, *s.scene);
+  EXPECT_GT(d.cells, 10000u);
+  EXPECT_LT(d.rms_m, 0.5);
+  EXPECT_LT(d.max_abs_m, 5.0);
+}
+
 TEST(Pipeline, BadInputNamesTheFile) {
   const Fixture& f = GetFixture();
   const std::string tmp = testing::MakeTempDir("pipeline_bad");

@@ -159,6 +159,26 @@ terrain::Terrain PlaneUnderCameras(const std::vector<fusion::PoseWithCovariance>
       z, {b.x_min_m - margin, b.y_min_m - margin, b.x_max_m + margin, b.y_max_m + margin}, 5.0);
 }
 
+// The points whose height is within max(k * 1.4826 MAD, floor_m) of the
+// median height: SfM points from a wrong match (a 2-view track of a
+// repeated texture) can be tens of metres off, and one of them in a sparse
+// grid would be spread over its neighbourhood by the fill.
+std::vector<Eigen::Vector3d> RobustHeightInliers(const std::vector<Eigen::Vector3d>& points, double k,
+                                                 double floor_m) {
+  if (points.empty()) return {};
+  std::vector<double> z(points.size());
+  for (size_t i = 0; i < points.size(); ++i) z[i] = points[i].z();
+  const double med = Median(z);
+  for (double& v : z) v = std::abs(v - med);
+  const double limit = std::max(k * 1.4826 * Median(z), floor_m);
+  std::vector<Eigen::Vector3d> kept;
+  kept.reserve(points.size());
+  for (const Eigen::Vector3d& p : points) {
+    if (std::abs(p.z() - med) <= limit) kept.push_back(p);
+  }
+  return kept;
+}
+
 std::vector<matching::CameraPrior> MatchingPriors(const Survey& survey) {
   std::vector<matching::CameraPrior> priors(survey.camera_priors.size());
   for (size_t i = 0; i < priors.size(); ++i) {
@@ -575,16 +595,18 @@ PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const
   points.reserve(rec.NumPoints3D());
   for (const sfm::point3D_t id : rec.Point3DIds()) points.push_back(rec.point3D(id).xyz);
   terrain::Terrain dtm;
-  if (survey.terrain_from_sfm || survey.terrain.empty()) {
-    if (points.size() >= static_cast<size_t>(options.min_sfm_terrain_points)) {
+  if (survey.terrain_from_sfm || survey.terrain.empty() || survey.terrain_source == TerrainSource::kPlane) {
+    const std::vector<Eigen::Vector3d> inliers = RobustHeightInliers(points, 6.0, 3.0);
+    if (inliers.size() >= static_cast<size_t>(options.min_sfm_terrain_points)) {
       terrain::GridOptions grid;
       grid.cell_m = 1.0;
       grid.ground_percentile = 30.0;
       grid.max_fill_distance_m = 60.0;  // sparse points: fill out to the footprint edges
       grid.margin_m = 30.0;
       terrain::GridReport gr;
-      dtm = terrain::Terrain::FromPoints(points, grid, &gr);
-      report.ortho_terrain = "SfM points gridded (" + std::to_string(gr.points_used) + " points, " +
+      dtm = terrain::Terrain::FromPoints(inliers, grid, &gr);
+      report.ortho_terrain = "SfM points gridded (" + std::to_string(gr.points_used) + " of " +
+                             std::to_string(points.size()) + " points, " +
                              std::to_string(gr.cells_measured) + " cells measured)";
     }
     if (dtm.empty() || dtm.NumValidCells() == 0) {
