@@ -237,6 +237,8 @@ TEST(Pipeline, ARerunReplacesOutputsAndAFailedRunKeepsThePreviousOnes) {
   const std::string out = testing::MakeTempDir("pipeline_rerun");
   fs::copy(f.out(), out, fs::copy_options::recursive | fs::copy_options::overwrite_existing);
   std::ofstream(out + "/unrelated.txt") << "keep me\n";
+  // What a killed run leaves (pid 2^22 + 1 is above Linux's pid_max of 2^22).
+  fs::create_directories(out + "/.orthofuse-run.4194305.tmp/sparse");
   const std::string ortho_before = Slurp(out + "/ortho.tif");
   const std::string json_before = Slurp(out + "/report.json");
   const std::string traj_before = Slurp(out + "/trajectory.txt");

@@ -7,13 +7,18 @@
 // swapped by two renames). Outputs of an earlier run that this run does not
 // produce (ortho.tif with write_ortho = false) are removed then, so the
 // folder never mixes two runs. A failure before that point removes the
-// staging folder and leaves the previous outputs untouched.
+// staging folder and leaves the previous outputs untouched; the staging
+// folder of a killed run (its process gone) is removed by the next run.
 #include "orthofuse/pipeline/pipeline.h"
 
 #include <omp.h>
+#include <signal.h>
 #include <time.h>
 #include <unistd.h>
 
+#include <cerrno>
+#include <cstdlib>
+#include <cstring>
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -224,12 +229,29 @@ std::string JsonNumber(double v) {
   return buf;
 }
 
+constexpr const char* kStagingPrefix = ".orthofuse-run.";
+
+// Staging folders of runs that were killed (their process is gone); a live
+// run's folder, even from another process, is left alone.
+void RemoveStaleStaging(const std::string& out_dir) {
+  std::error_code ec;
+  for (fs::directory_iterator it(out_dir, ec), end; !ec && it != end; it.increment(ec)) {
+    const std::string name = it->path().filename().string();
+    if (name.rfind(kStagingPrefix, 0) != 0) continue;
+    const long pid = std::strtol(name.c_str() + std::strlen(kStagingPrefix), nullptr, 10);
+    if (pid > 0 && (kill(static_cast<pid_t>(pid), 0) == 0 || errno == EPERM)) continue;  // alive
+    std::error_code ec2;
+    fs::remove_all(it->path(), ec2);
+  }
+}
+
 // Staging folder for one run's outputs (see the file comment).
 class Staging {
  public:
   explicit Staging(const std::string& out_dir) : out_dir_(out_dir) {
     MakeDirectories(out_dir);
-    dir_ = out_dir + "/.orthofuse-run." + std::to_string(getpid()) + ".tmp";
+    dir_ = out_dir + "/" + kStagingPrefix + std::to_string(getpid()) + ".tmp";
+    RemoveStaleStaging(out_dir);
     std::error_code ec;
     fs::remove_all(dir_, ec);
     MakeDirectories(dir_);
