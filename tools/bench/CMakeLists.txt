@@ -31,3 +31,8 @@ target_link_libraries(match_bench PRIVATE orthofuse::matching orthofuse::feature
 # Public API streaming: last frame -> Finish() latency vs a batch Run() (issue 9).
 add_executable(api_stream_bench api_stream_bench.cc)
 target_link_libraries(api_stream_bench PRIVATE orthofuse::orthofuse orthofuse::sensor orthofuse::util)
+
+# End to end: pipeline::Run on the 84-frame 1080p road flight, stage breakdown + accuracy.
+add_executable(run_bench run_bench.cc)
+target_link_libraries(run_bench PRIVATE orthofuse::pipeline orthofuse::ortho orthofuse::sim orthofuse::io
+  OpenMP::OpenMP_CXX)

@@ -7,14 +7,20 @@
 // swapped by two renames). Outputs of an earlier run that this run does not
 // produce (ortho.tif with write_ortho = false) are removed then, so the
 // folder never mixes two runs. A failure before that point removes the
-// staging folder and leaves the previous outputs untouched.
+// staging folder and leaves the previous outputs untouched; the staging
+// folder of a killed run (its process gone) is removed by the next run.
 #include "orthofuse/pipeline/pipeline.h"
 
 #include <omp.h>
+#include <signal.h>
 #include <time.h>
 #include <unistd.h>
 
+#include <cerrno>
+#include <cstdlib>
+#include <cstring>
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -39,12 +45,13 @@ namespace {
 
 namespace fs = std::filesystem;
 
-const char* const kStageNames[] = {"read", "fuse", "terrain", "extract", "match", "sfm", "dtm", "ortho", "report"};
+const char* const kStageNames[] = {"read", "fuse", "terrain", "extract", "match",
+                                   "sfm",  "dtm",  "ortho",   "report"};
 constexpr int kNumStages = 9;
 
 // Every file or folder a run may leave in out_dir.
-const char* const kOutputs[] = {"ortho.tif",  "dtm.tif",    "trajectory.txt", "prior_trajectory.txt",
-                                "prior_sigmas.csv", "sparse", "points.ply", "report.json"};
+const char* const kOutputs[] = {"ortho.tif",        "dtm.tif", "trajectory.txt", "prior_trajectory.txt",
+                                "prior_sigmas.csv", "sparse",  "points.ply",     "report.json"};
 
 int StageIndex(const std::string& name) {
   for (int i = 0; i < kNumStages; ++i) {
@@ -59,6 +66,12 @@ double ProcessCpuSeconds() {
   return ts.tv_sec + 1e-9 * ts.tv_nsec;
 }
 
+int64_t SteadyNowNs() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(
+             std::chrono::steady_clock::now().time_since_epoch())
+      .count();
+}
+
 double TotalWall(const PipelineReport& r) {
   double s = 0;
   for (const StageReport& st : r.stages) s += st.wall_s;
@@ -71,7 +84,8 @@ class Stage {
   Stage(const std::string& name, const PipelineOptions& options, PipelineReport* report,
         const std::string& message = "")
       : name_(name), options_(options), report_(report), cpu0_(ProcessCpuSeconds()) {
-    elapsed0_ = report_ ? TotalWall(*report_) : 0.0;
+    if (report_ && report_->start_steady_ns == 0) report_->start_steady_ns = SteadyNowNs();
+    start_ns_ = report_ ? report_->start_steady_ns : SteadyNowNs();
     Send(0.0, message);
   }
   // Progress within the stage.
@@ -82,7 +96,7 @@ class Stage {
     p.stage_index = StageIndex(name_);
     p.num_stages = kNumStages;
     p.fraction = fraction;
-    p.elapsed_s = elapsed0_ + timer_.ElapsedSeconds();
+    p.elapsed_s = 1e-9 * static_cast<double>(SteadyNowNs() - start_ns_);
     p.message = message;
     options_.progress(p);
   }
@@ -102,7 +116,7 @@ class Stage {
   PipelineReport* report_;
   Timer timer_;
   double cpu0_;
-  double elapsed0_ = 0;
+  int64_t start_ns_ = 0;
 };
 
 // Sets the OpenMP thread count for the lifetime of the object (0 = leave).
@@ -146,8 +160,28 @@ terrain::Terrain PlaneUnderCameras(const std::vector<fusion::PoseWithCovariance>
   }
   if (!b.Valid()) return {};
   const double margin = std::max(50.0, 2.0 * (top - z));
-  return terrain::Terrain::Plane(z, {b.x_min_m - margin, b.y_min_m - margin, b.x_max_m + margin, b.y_max_m + margin},
-                                 5.0);
+  return terrain::Terrain::Plane(
+      z, {b.x_min_m - margin, b.y_min_m - margin, b.x_max_m + margin, b.y_max_m + margin}, 5.0);
+}
+
+// The points whose height is within max(k * 1.4826 MAD, floor_m) of the
+// median height: SfM points from a wrong match (a 2-view track of a
+// repeated texture) can be tens of metres off, and one of them in a sparse
+// grid would be spread over its neighbourhood by the fill.
+std::vector<Eigen::Vector3d> RobustHeightInliers(const std::vector<Eigen::Vector3d>& points, double k,
+                                                 double floor_m) {
+  if (points.empty()) return {};
+  std::vector<double> z(points.size());
+  for (size_t i = 0; i < points.size(); ++i) z[i] = points[i].z();
+  const double med = Median(z);
+  for (double& v : z) v = std::abs(v - med);
+  const double limit = std::max(k * 1.4826 * Median(z), floor_m);
+  std::vector<Eigen::Vector3d> kept;
+  kept.reserve(points.size());
+  for (const Eigen::Vector3d& p : points) {
+    if (std::abs(p.z() - med) <= limit) kept.push_back(p);
+  }
+  return kept;
 }
 
 std::vector<matching::CameraPrior> MatchingPriors(const Survey& survey) {
@@ -163,10 +197,18 @@ std::string JsonString(const std::string& s) {
   std::string o = "\"";
   for (const char c : s) {
     switch (c) {
-      case '"': o += "\\\""; break;
-      case '\\': o += "\\\\"; break;
-      case '\n': o += "\\n"; break;
-      case '\t': o += "\\t"; break;
+      case '"':
+        o += "\\\"";
+        break;
+      case '\\':
+        o += "\\\\";
+        break;
+      case '\n':
+        o += "\\n";
+        break;
+      case '\t':
+        o += "\\t";
+        break;
       default:
         if (static_cast<unsigned char>(c) < 0x20) {
           char buf[8];
@@ -187,12 +229,29 @@ std::string JsonNumber(double v) {
   return buf;
 }
 
+constexpr const char* kStagingPrefix = ".orthofuse-run.";
+
+// Staging folders of runs that were killed (their process is gone); a live
+// run's folder, even from another process, is left alone.
+void RemoveStaleStaging(const std::string& out_dir) {
+  std::error_code ec;
+  for (fs::directory_iterator it(out_dir, ec), end; !ec && it != end; it.increment(ec)) {
+    const std::string name = it->path().filename().string();
+    if (name.rfind(kStagingPrefix, 0) != 0) continue;
+    const long pid = std::strtol(name.c_str() + std::strlen(kStagingPrefix), nullptr, 10);
+    if (pid > 0 && (kill(static_cast<pid_t>(pid), 0) == 0 || errno == EPERM)) continue;  // alive
+    std::error_code ec2;
+    fs::remove_all(it->path(), ec2);
+  }
+}
+
 // Staging folder for one run's outputs (see the file comment).
 class Staging {
  public:
   explicit Staging(const std::string& out_dir) : out_dir_(out_dir) {
     MakeDirectories(out_dir);
-    dir_ = out_dir + "/.orthofuse-run." + std::to_string(getpid()) + ".tmp";
+    dir_ = out_dir + "/" + kStagingPrefix + std::to_string(getpid()) + ".tmp";
+    RemoveStaleStaging(out_dir);
     std::error_code ec;
     fs::remove_all(dir_, ec);
     MakeDirectories(dir_);
@@ -235,22 +294,26 @@ class Staging {
 
 const char* TerrainSourceName(TerrainSource source) {
   switch (source) {
-    case TerrainSource::kRadar: return "radar";
-    case TerrainSource::kPlane: return "plane";
-    case TerrainSource::kNone: return "none";
+    case TerrainSource::kRadar:
+      return "radar";
+    case TerrainSource::kPlane:
+      return "plane";
+    case TerrainSource::kNone:
+      return "none";
   }
   return "none";
 }
 
 std::string PipelineOptions::Validate() const {
   if (threads < 0) return "threads must be >= 0 (0 = all cores)";
-  if (!(plane_agl_m > 0) || !std::isfinite(plane_agl_m)) return "plane_agl_m must be a positive number of metres";
+  if (!(plane_agl_m > 0) || !std::isfinite(plane_agl_m))
+    return "plane_agl_m must be a positive number of metres";
   if (min_sfm_terrain_points < 1) return "min_sfm_terrain_points must be >= 1";
   const std::pair<const char*, std::string> subs[] = {
-      {"fusion", fusion.Validate()},         {"terrain", terrain.Validate()},
-      {"features", features.Validate()},     {"pairs", pairs.Validate()},
-      {"matching", matching.Validate()},     {"gnss_priors", gnss_priors.Validate()},
-      {"sfm", sfm.Validate()},               {"terrain_fusion", terrain_fusion.Validate()},
+      {"fusion", fusion.Validate()},     {"terrain", terrain.Validate()},
+      {"features", features.Validate()}, {"pairs", pairs.Validate()},
+      {"matching", matching.Validate()}, {"gnss_priors", gnss_priors.Validate()},
+      {"sfm", sfm.Validate()},           {"terrain_fusion", terrain_fusion.Validate()},
       {"ortho", ortho.Validate()},
   };
   for (const auto& [name, e] : subs) {
@@ -305,7 +368,8 @@ std::string PipelineReport::ToJson() const {
 std::string PipelineReport::Summary() const {
   std::ostringstream s;
   char buf[512];
-  std::snprintf(buf, sizeof(buf), "%s %s: %zu frames, %zu registered, %zu points (track %.2f), reprojection %.3f px, "
+  std::snprintf(buf, sizeof(buf),
+                "%s %s: %zu frames, %zu registered, %zu points (track %.2f), reprojection %.3f px, "
                 "GNSS residual %.3f m\n",
                 kind.c_str(), input.c_str(), num_frames, num_registered, num_points3D, mean_track_length,
                 reprojection_rmse_px, gnss_residual_rms_m);
@@ -335,7 +399,8 @@ ProgressFn PlainProgressPrinter(std::FILE* out) {
   };
 }
 
-Survey LoadFlightSurvey(const std::string& flight_dir, const PipelineOptions& options, PipelineReport* report) {
+Survey LoadFlightSurvey(const std::string& flight_dir, const PipelineOptions& options,
+                        PipelineReport* report) {
   if (std::string e = options.Validate(); !e.empty()) throw OptionsError("PipelineOptions: " + e);
   const ThreadScope threads(options.threads);
   Survey survey;
@@ -352,8 +417,8 @@ Survey LoadFlightSurvey(const std::string& flight_dir, const PipelineOptions& op
   survey.frame = LocalFrame(survey.flight.Origin());
   for (const std::string& w : survey.flight.warnings) survey.warnings.push_back(w);
   read.End(std::to_string(survey.flight.cam.frames.size()) + " frames " +
-           std::to_string(survey.flight.cam.model.width) + "x" + std::to_string(survey.flight.cam.model.height) +
-           (survey.flight.radar ? ", radar" : ", no radar"));
+           std::to_string(survey.flight.cam.model.width) + "x" +
+           std::to_string(survey.flight.cam.model.height) + (survey.flight.radar ? ", radar" : ", no radar"));
 
   Stage fuse("fuse", options, report);
   fusion::FusionReport fusion_report;
@@ -386,7 +451,8 @@ Survey LoadFlightSurvey(const std::string& flight_dir, const PipelineOptions& op
   }
   if (survey.terrain_source != TerrainSource::kRadar) {
     std::vector<double> z;
-    for (const fusion::PoseWithCovariance& c : survey.camera_priors) z.push_back(c.world_from_x.translation.z());
+    for (const fusion::PoseWithCovariance& c : survey.camera_priors)
+      z.push_back(c.world_from_x.translation.z());
     survey.ground_height_m = Median(z) - options.plane_agl_m;
     survey.terrain = PlaneUnderCameras(survey.camera_priors, survey.ground_height_m);
     survey.terrain_source = survey.terrain.empty() ? TerrainSource::kNone : TerrainSource::kPlane;
@@ -424,7 +490,8 @@ Observations ExtractAndMatch(const Survey& survey, const PipelineOptions& option
   Stage match("match", options, report);
   const std::vector<matching::CameraPrior> priors = MatchingPriors(survey);
   const matching::Ground ground{survey.terrain.empty() ? nullptr : &survey.terrain, survey.ground_height_m};
-  const std::vector<matching::ImagePair> pairs = matching::SelectPairs(priors, flight.cam.model, ground, options.pairs);
+  const std::vector<matching::ImagePair> pairs =
+      matching::SelectPairs(priors, flight.cam.model, ground, options.pairs);
   matching::MatchFlightOptions mopt = options.matching;
   mopt.seed = options.seed;
   matching::MatchFlightStats ms;
@@ -483,7 +550,8 @@ SparseModel Reconstruct(const Survey& survey, Observations&& observations, const
     size_t n = 0;
     for (const sfm::Image& im : model.reconstruction.images()) {
       if (!im.registered || im.image_id >= survey.camera_priors.size()) continue;
-      sq += (im.ProjectionCenter() - survey.camera_priors[im.image_id].world_from_x.translation).squaredNorm();
+      sq +=
+          (im.ProjectionCenter() - survey.camera_priors[im.image_id].world_from_x.translation).squaredNorm();
       ++n;
     }
     report->prior_position_change_rms_m = n ? std::sqrt(sq / n) : 0.0;
@@ -549,23 +617,26 @@ PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const
   points.reserve(rec.NumPoints3D());
   for (const sfm::point3D_t id : rec.Point3DIds()) points.push_back(rec.point3D(id).xyz);
   terrain::Terrain dtm;
-  if (survey.terrain_from_sfm || survey.terrain.empty()) {
-    if (points.size() >= static_cast<size_t>(options.min_sfm_terrain_points)) {
+  if (survey.terrain_from_sfm || survey.terrain.empty() || survey.terrain_source == TerrainSource::kPlane) {
+    const std::vector<Eigen::Vector3d> inliers = RobustHeightInliers(points, 6.0, 3.0);
+    if (inliers.size() >= static_cast<size_t>(options.min_sfm_terrain_points)) {
       terrain::GridOptions grid;
       grid.cell_m = 1.0;
       grid.ground_percentile = 30.0;
       grid.max_fill_distance_m = 60.0;  // sparse points: fill out to the footprint edges
       grid.margin_m = 30.0;
       terrain::GridReport gr;
-      dtm = terrain::Terrain::FromPoints(points, grid, &gr);
-      report.ortho_terrain = "SfM points gridded (" + std::to_string(gr.points_used) + " points, " +
+      dtm = terrain::Terrain::FromPoints(inliers, grid, &gr);
+      report.ortho_terrain = "SfM points gridded (" + std::to_string(gr.points_used) + " of " +
+                             std::to_string(points.size()) + " points, " +
                              std::to_string(gr.cells_measured) + " cells measured)";
     }
     if (dtm.empty() || dtm.NumValidCells() == 0) {
-      if (survey.terrain.empty()) throw std::runtime_error("no terrain for the ortho: no SfM points and no plane");
+      if (survey.terrain.empty())
+        throw std::runtime_error("no terrain for the ortho: no SfM points and no plane");
       dtm = survey.terrain;
-      report.ortho_terrain = std::string(TerrainSourceName(survey.terrain_source)) + " (too few SfM points: " +
-                             std::to_string(points.size()) + ")";
+      report.ortho_terrain = std::string(TerrainSourceName(survey.terrain_source)) +
+                             " (too few SfM points: " + std::to_string(points.size()) + ")";
       report.warnings.push_back("dtm: " + report.ortho_terrain);
     }
   } else {
@@ -588,8 +659,9 @@ PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const
     const CameraModel& camera = rec.NumCameras() > 0 ? rec.cameras().front().model : survey.flight.cam.model;
     ortho::OrthoOptions oopt = options.ortho;
     if (options.threads > 0) oopt.threads = options.threads;
-    const ortho::OrthoReport orep = ortho::BuildOrthophoto(ortho::FramesFromFlight(survey.flight.cam), camera,
-                                                           poses, dtm, survey.frame, oopt, staging.Path("ortho.tif"));
+    const ortho::OrthoReport orep =
+        ortho::BuildOrthophoto(ortho::FramesFromFlight(survey.flight.cam), camera, poses, dtm, survey.frame,
+                               oopt, staging.Path("ortho.tif"));
     report.ortho_gsd_m = orep.gsd_m;
     report.ortho_epsg = orep.geo.epsg;
     report.ortho_width = orep.width;
@@ -613,7 +685,9 @@ PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const
     report.outputs.push_back(std::string(name) == "sparse" ? "sparse/" : name);
   }
   out_stage.End("wrote " + std::to_string(report.outputs.size()) + " outputs");
-  report.total_wall_s = wall_before + timer.ElapsedSeconds();
+  report.total_wall_s = report.start_steady_ns > 0
+                            ? 1e-9 * static_cast<double>(SteadyNowNs() - report.start_steady_ns)
+                            : wall_before + timer.ElapsedSeconds();
   report.total_cpu_s = cpu_before + (ProcessCpuSeconds() - cpu0);
   WriteTextFileAtomically(staging.Path("report.json"), report.ToJson());
   staging.Commit();
@@ -632,7 +706,8 @@ PipelineReport Run(const std::string& input_dir, const std::string& out_dir, con
     const Survey survey = LoadFlightSurvey(input_dir, options, &report);
     return RunSurvey(survey, out_dir, options, std::move(report));
   }
-  // HOOK(photo): return RunSurvey(photo::LoadPhotoSurvey(input_dir, options, &report), out_dir, options, report);
+  // HOOK(photo): return RunSurvey(photo::LoadPhotoSurvey(input_dir, options, &report), out_dir, options,
+  // report);
   throw InputError(input_dir, 0, "no cam0/: photo folders need the photo module (photo/photo_survey.h)");
 }
 
