@@ -105,7 +105,10 @@ orthofuse_status orthofuse_get_result(const orthofuse_pipeline* p, orthofuse_res
 /* Warning i of the last result; NULL when i is out of range. */
 const char* orthofuse_result_warning(const orthofuse_pipeline* p, size_t i);
 
-/* Streaming. The config mirrors orthofuse::StreamConfig (4x4 row-major T_BS). */
+/* Streaming. The config mirrors orthofuse::StreamConfig (4x4 row-major T_BS)
+ * except for the camera mask and the frame encoding (PNG): a stream that
+ * needs a mask starts from a flight folder whose cam0/sensor.yaml names it
+ * (orthofuse_stream_start_from_flight). */
 typedef struct orthofuse_stream_config {
   const char* output_dir; /* required */
   const char* work_dir;   /* NULL or "" = output_dir/stream */

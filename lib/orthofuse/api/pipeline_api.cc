@@ -526,11 +526,11 @@ Result Pipeline::Finish() {
     std::lock_guard<std::mutex> lock(s.mu);
     s.RequireRunning("Finish");
   }
-  std::lock_guard<std::mutex> frame_lock(s.frame_mu);  // no frame half pushed
-  s.StopWorker();
   Flight flight;
   int previews = 0;
   {
+    std::lock_guard<std::mutex> frame_lock(s.frame_mu);  // no frame half pushed
+    s.StopWorker();  // later pushes throw OptionsError
     std::lock_guard<std::mutex> lock(s.mu);
     flight = std::move(s.flight);
     s.flight = Flight();
