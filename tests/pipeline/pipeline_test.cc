@@ -321,7 +321,8 @@ TEST(Pipeline, BadInputNamesTheFile) {
     EXPECT_EQ(e.file(), tmp + "/missing");
     EXPECT_THAT(e.problem(), HasSubstr("no such folder"));
   }
-  // A folder without cam0/ (photos): the photo module's job.
+  // A folder without cam0/ (photos): the photo module's job, refused while
+  // no photo loader is installed, handed to it when one is.
   fs::create_directories(tmp + "/photos");
   try {
     pipeline::Run(tmp + "/photos", tmp + "/out", o);
@@ -329,6 +330,21 @@ TEST(Pipeline, BadInputNamesTheFile) {
   } catch (const InputError& e) {
     EXPECT_THAT(e.problem(), HasSubstr("no cam0/"));
   }
+  std::string asked;
+  pipeline::SetPhotoSurveyLoader(
+      [&asked](const std::string& dir, const pipeline::PipelineOptions&, pipeline::PipelineReport*) {
+        asked = dir;
+        throw InputError(dir + "/IMG_0001.JPG", 0, "no GPS position in the EXIF");
+        return pipeline::Survey();
+      });
+  try {
+    pipeline::Run(tmp + "/photos", tmp + "/out", o);
+    ADD_FAILURE() << "no exception";
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.file(), tmp + "/photos/IMG_0001.JPG");
+  }
+  EXPECT_EQ(asked, tmp + "/photos");
+  pipeline::SetPhotoSurveyLoader(nullptr);
   // A corrupt IMU row.
   fs::copy(f.dir + "/flight", tmp + "/flight", fs::copy_options::recursive);
   {

@@ -65,6 +65,10 @@ int RunRun(int argc, char** argv) {
   if (!quiet) options.progress = pipeline::PlainProgressPrinter(stderr);
   if (std::string e = options.Validate(); !e.empty()) throw OptionsError(e);
 
+  // HOOK(photo): once lib/orthofuse/photo is linked here, install its front end so that photo
+  // folders run too (pipeline.h, SetPhotoSurveyLoader):
+  //   pipeline::SetPhotoSurveyLoader([](const std::string& d, const pipeline::PipelineOptions&,
+  //                                     pipeline::PipelineReport*) { return photo::LoadPhotoSurvey(d); });
   const pipeline::PipelineReport report = pipeline::Run(p.Get("INPUT"), p.Get("OUT"), options);
   if (json) {
     std::fputs(report.ToJson().c_str(), stdout);

@@ -24,6 +24,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <mutex>
 #include <optional>
 #include <sstream>
 #include <utility>
@@ -291,6 +292,21 @@ class Staging {
 };
 
 }  // namespace
+
+std::mutex& PhotoLoaderMutex() {
+  static std::mutex m;
+  return m;
+}
+
+SurveyLoader& PhotoLoader() {
+  static SurveyLoader loader;
+  return loader;
+}
+
+void SetPhotoSurveyLoader(SurveyLoader loader) {
+  const std::lock_guard<std::mutex> lock(PhotoLoaderMutex());
+  PhotoLoader() = std::move(loader);
+}
 
 const char* TerrainSourceName(TerrainSource source) {
   switch (source) {
@@ -706,9 +722,19 @@ PipelineReport Run(const std::string& input_dir, const std::string& out_dir, con
     const Survey survey = LoadFlightSurvey(input_dir, options, &report);
     return RunSurvey(survey, out_dir, options, std::move(report));
   }
-  // HOOK(photo): return RunSurvey(photo::LoadPhotoSurvey(input_dir, options, &report), out_dir, options,
-  // report);
-  throw InputError(input_dir, 0, "no cam0/: photo folders need the photo module (photo/photo_survey.h)");
+  SurveyLoader photo;
+  {
+    const std::lock_guard<std::mutex> lock(PhotoLoaderMutex());
+    photo = PhotoLoader();
+  }
+  if (!photo) {
+    throw InputError(input_dir, 0,
+                     "no cam0/: photo folders need the photo module (none installed: "
+                     "pipeline::SetPhotoSurveyLoader)");
+  }
+  Survey survey = photo(input_dir, options, &report);
+  report.kind = survey.kind;
+  return RunSurvey(survey, out_dir, options, std::move(report));
 }
 
 }  // namespace pipeline

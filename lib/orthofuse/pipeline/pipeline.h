@@ -178,8 +178,22 @@ Survey LoadFlightSurvey(const std::string& flight_dir, const PipelineOptions& op
 PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const PipelineOptions& options,
                          PipelineReport report = {});
 
-// A flight folder (has cam0/) or a folder of geotagged photos.
+// A flight folder (has cam0/) or a folder of geotagged photos (through the
+// installed photo loader, below; without one such a folder is refused with an
+// InputError). Throws InputError naming the folder when it does not exist.
 PipelineReport Run(const std::string& input_dir, const std::string& out_dir, const PipelineOptions& options);
+
+// The photo front end. photo::LoadPhotoSurvey (photo/photo_survey.h) builds
+// on this header, so this library cannot call it without a dependency
+// cycle; whoever links both (the orthofuse CLI, the embedding API) installs
+// it once at startup:
+//   pipeline::SetPhotoSurveyLoader([](const std::string& dir, const pipeline::PipelineOptions&,
+//                                     pipeline::PipelineReport*) { return photo::LoadPhotoSurvey(dir); });
+// The loader may append stage reports to `report`. Thread-safe; an empty
+// function uninstalls it.
+using SurveyLoader =
+    std::function<Survey(const std::string& input_dir, const PipelineOptions& options, PipelineReport* report)>;
+void SetPhotoSurveyLoader(SurveyLoader loader);
 
 // ---- The pieces of RunSurvey, for `orthofuse sfm` and tests ----------------
 
