@@ -137,6 +137,12 @@ TEST(Pipeline, RunWritesEveryOutputAndTheyParse) {
     EXPECT_THAT(json, HasSubstr(key));
   }
   EXPECT_THAT(json, HasSubstr("GNSS gap"));  // the dropout is reported as a warning
+  EXPECT_THAT(json,
+              HasSubstr("\"terrain_fusion\": {\"points_kept\": " + std::to_string(r.terrain_points_kept)));
+  EXPECT_GT(r.terrain_points_kept, 0.9 * r.num_points3D);
+  // The SfM points lie closer to the fused DTM than to the radar one.
+  EXPECT_LT(r.terrain_residual_after_m, r.terrain_residual_before_m);
+  EXPECT_GT(r.gnss_used, 300);
   EXPECT_EQ(r.outputs.size(), 8u);
   for (const std::string& o : r.outputs) EXPECT_TRUE(fs::exists(f.out() + "/" + o)) << o;
   EXPECT_EQ(r.stages.size(), 9u);
@@ -254,9 +260,10 @@ TEST(Pipeline, ARerunReplacesOutputsAndAFailedRunKeepsThePreviousOnes) {
 
   // A good run without the ortho: everything replaced, the stale ortho.tif
   // removed (it would not match the new run), other files left alone. Same
-  // input and seed: the same trajectory to the byte.
+  // input and seed, on 1 thread instead of 2: the same trajectory to the byte.
   pipeline::PipelineOptions no_ortho = TestOptions();
   no_ortho.write_ortho = false;
+  no_ortho.threads = 1;
   const pipeline::PipelineReport r = pipeline::Run(f.dir + "/flight", out, no_ortho);
   EXPECT_FALSE(fs::exists(out + "/ortho.tif"));
   EXPECT_TRUE(fs::exists(out + "/unrelated.txt"));

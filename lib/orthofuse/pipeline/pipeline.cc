@@ -16,13 +16,13 @@
 #include <time.h>
 #include <unistd.h>
 
-#include <cerrno>
-#include <cstdlib>
-#include <cstring>
 #include <algorithm>
+#include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <mutex>
 #include <optional>
@@ -369,6 +369,12 @@ std::string PipelineReport::ToJson() const {
   j << "  \"self_calibrated\": " << (self_calibrated ? "true" : "false") << ",\n";
   j << "  \"terrain_source\": " << JsonString(terrain_source) << ",\n";
   j << "  \"ortho_terrain\": " << JsonString(ortho_terrain) << ",\n";
+  j << "  \"terrain_fusion\": {\"points_kept\": " << terrain_points_kept
+    << ", \"offset_m\": " << JsonNumber(terrain_offset_m)
+    << ", \"residual_rms_before_m\": " << JsonNumber(terrain_residual_before_m)
+    << ", \"residual_rms_after_m\": " << JsonNumber(terrain_residual_after_m) << "},\n";
+  j << "  \"gnss_used\": " << gnss_used << ",\n";
+  j << "  \"gnss_rejected\": " << gnss_rejected << ",\n";
   j << "  \"ortho\": {\"epsg\": " << ortho_epsg << ", \"gsd_m\": " << JsonNumber(ortho_gsd_m)
     << ", \"width\": " << ortho_width << ", \"height\": " << ortho_height
     << ", \"coverage\": " << JsonNumber(ortho_coverage) << "},\n";
@@ -442,6 +448,10 @@ Survey LoadFlightSurvey(const std::string& flight_dir, const PipelineOptions& op
       fusion::FuseFlight(survey.flight, survey.frame, options.fusion, &fusion_report);
   survey.camera_priors = fusion::CameraPriors(survey.flight, trajectory);
   for (const std::string& w : fusion_report.warnings) survey.warnings.push_back("fusion: " + w);
+  if (report) {
+    report->gnss_used = fusion_report.gnss_used;
+    report->gnss_rejected = fusion_report.gnss_rejected;
+  }
   fuse.End(fusion_report.Summary());
 
   Stage ter("terrain", options, report);
@@ -644,8 +654,8 @@ PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const
       terrain::GridReport gr;
       dtm = terrain::Terrain::FromPoints(inliers, grid, &gr);
       report.ortho_terrain = "SfM points gridded (" + std::to_string(gr.points_used) + " of " +
-                             std::to_string(points.size()) + " points, " +
-                             std::to_string(gr.cells_measured) + " cells measured)";
+                             std::to_string(points.size()) + " points, " + std::to_string(gr.cells_measured) +
+                             " cells measured)";
     }
     if (dtm.empty() || dtm.NumValidCells() == 0) {
       if (survey.terrain.empty())
@@ -664,6 +674,10 @@ PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const
                   TerrainSourceName(survey.terrain_source), fr.points_kept, fr.points_in, fr.global_offset_m,
                   fr.rms_residual_before_m, fr.rms_residual_after_m);
     report.ortho_terrain = buf;
+    report.terrain_points_kept = fr.points_kept;
+    report.terrain_offset_m = fr.global_offset_m;
+    report.terrain_residual_before_m = fr.rms_residual_before_m;
+    report.terrain_residual_after_m = fr.rms_residual_after_m;
   }
   terrain::WriteDtmGeoTiff(staging.Path("dtm.tif"), dtm, survey.frame);
   dtm_stage.End(report.ortho_terrain);

@@ -152,6 +152,14 @@ struct PipelineReport {
   double prior_position_change_rms_m = 0;  // |SfM - prior| camera centres, registered frames
   bool self_calibrated = false;
   double ortho_coverage = 0;  // covered cells / cells of the ortho grid
+  // The ortho DTM from a survey terrain + SfM points (FuseTerrainWithPoints):
+  // points kept, their median height above the terrain, RMS residual
+  // before / after the fusion, m. Zero when the DTM came from the points alone.
+  size_t terrain_points_kept = 0;
+  double terrain_offset_m = 0;
+  double terrain_residual_before_m = 0, terrain_residual_after_m = 0;
+  // GNSS rows the EKF fused / rejected by its gate (flight surveys).
+  int gnss_used = 0, gnss_rejected = 0;
   // Steady-clock time the run started, ns (set by the first stage; the
   // origin of Progress::elapsed_s). Not in the JSON.
   int64_t start_steady_ns = 0;
@@ -191,8 +199,8 @@ PipelineReport Run(const std::string& input_dir, const std::string& out_dir, con
 //                                     pipeline::PipelineReport*) { return photo::LoadPhotoSurvey(dir); });
 // The loader may append stage reports to `report`. Thread-safe; an empty
 // function uninstalls it.
-using SurveyLoader =
-    std::function<Survey(const std::string& input_dir, const PipelineOptions& options, PipelineReport* report)>;
+using SurveyLoader = std::function<Survey(const std::string& input_dir, const PipelineOptions& options,
+                                          PipelineReport* report)>;
 void SetPhotoSurveyLoader(SurveyLoader loader);
 
 // ---- The pieces of RunSurvey, for `orthofuse sfm` and tests ----------------
