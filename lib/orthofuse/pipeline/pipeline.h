@@ -18,7 +18,7 @@
 //   trajectory.txt        TUM, world_from_cam after SfM (ENU at the origin)
 //   prior_trajectory.txt  TUM, the priors (+ prior_sigmas.csv)
 //   sparse/               COLMAP text model (cameras, images, points3D)
-//   points.ply            SfM points (geodetic frame via the origin)
+//   points.ply            SfM points, binary PLY, world ENU of the origin (m) + RGB
 //   report.json           stage timings, counts, accuracy summaries, warnings
 //
 //   pipeline::PipelineOptions options;          // Validate() == ""
@@ -83,8 +83,10 @@ struct Survey {
   std::vector<std::string> warnings;  // non-fatal problems met building it
 };
 
-// Progress of a run, sent at the start and end of every stage (and within
-// long stages). Called on the thread that called Run / RunSurvey.
+// Progress of a run: sent at the start (fraction 0) and at the end
+// (fraction 1, message = the stage summary) of every stage; the stages
+// themselves report no intermediate fractions yet. Called on the thread that
+// called Run / RunSurvey.
 struct Progress {
   std::string stage;    // "read", "fuse", "terrain", "extract", "match", "sfm", "dtm", "ortho", "report"
   int stage_index = 0;  // 0-based
@@ -96,8 +98,12 @@ struct Progress {
 using ProgressFn = std::function<void(const Progress&)>;
 
 struct PipelineOptions {
-  int threads = 0;    // worker threads for every stage; 0 = all cores (OpenMP default)
-  uint64_t seed = 1;  // every randomised stage derives its seed from this
+  // Worker threads for every stage (OpenMP; overrides sfm.num_threads and,
+  // when > 0, ortho.threads); 0 = all cores (the OpenMP default). Outputs do
+  // not depend on it.
+  int threads = 0;
+  // Seed of every randomised stage (overrides matching.seed and sfm.seed).
+  uint64_t seed = 1;
 
   fusion::FusionOptions fusion;
   terrain::RadarTerrainOptions terrain;
