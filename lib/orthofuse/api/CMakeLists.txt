@@ -5,12 +5,18 @@ set(_api_private_deps orthofuse::ortho orthofuse::terrain orthofuse::fusion orth
 if(TARGET orthofuse_pipeline)
   list(APPEND _api_private_deps orthofuse::pipeline)
 endif()
+if(TARGET orthofuse_photo)  # photo folders: the API installs pipeline::SetPhotoSurveyLoader
+  list(APPEND _api_private_deps orthofuse::photo)
+endif()
 find_package(Threads REQUIRED)
 orthofuse_add_library(api
   SRCS options.cc preview.cc pipeline_api.cc c_api.cc replay.cc
   PUBLIC_DEPS orthofuse::util
   PRIVATE_DEPS ${_api_private_deps})
 target_compile_definitions(orthofuse_api PRIVATE ORTHOFUSE_VERSION_STRING="${PROJECT_VERSION}")
+if(TARGET orthofuse_photo)
+  target_compile_definitions(orthofuse_api PRIVATE ORTHOFUSE_API_HAVE_PHOTO=1)
+endif()
 if(TARGET orthofuse_pipeline)
   target_compile_definitions(orthofuse_api PRIVATE ORTHOFUSE_API_HAVE_PIPELINE=1)
 else()

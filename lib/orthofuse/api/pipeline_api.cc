@@ -31,6 +31,9 @@
 #include "orthofuse/matching/matcher.h"
 #include "orthofuse/pipeline/pipeline.h"
 #endif
+#ifdef ORTHOFUSE_API_HAVE_PHOTO
+#include "orthofuse/photo/photo_survey.h"
+#endif
 
 namespace orthofuse {
 namespace fs = std::filesystem;
@@ -114,6 +117,15 @@ Result ToResult(const pipeline::PipelineReport& r, const std::string& out_dir) {
 
 Result RunBatch(const Options& options, const std::string& input_dir, const std::string& output_dir) {
 #ifdef ORTHOFUSE_API_HAVE_PIPELINE
+#ifdef ORTHOFUSE_API_HAVE_PHOTO
+  // pipeline cannot link photo (photo includes pipeline.h): whoever links
+  // both installs the photo front end, once (pipeline.h, SetPhotoSurveyLoader).
+  static std::once_flag photo_loader_installed;
+  std::call_once(photo_loader_installed, [] {
+    pipeline::SetPhotoSurveyLoader([](const std::string& dir, const pipeline::PipelineOptions&,
+                                      pipeline::PipelineReport*) { return photo::LoadPhotoSurvey(dir); });
+  });
+#endif
   const pipeline::PipelineOptions p = ToPipelineOptions(options);
   if (std::string e = p.Validate(); !e.empty()) throw OptionsError(e);
   return ToResult(pipeline::Run(input_dir, output_dir, p), output_dir);
