@@ -137,6 +137,12 @@ TEST(Pipeline, RunWritesEveryOutputAndTheyParse) {
     EXPECT_THAT(json, HasSubstr(key));
   }
   EXPECT_THAT(json, HasSubstr("GNSS gap"));  // the dropout is reported as a warning
+  EXPECT_THAT(json,
+              HasSubstr("\"terrain_fusion\": {\"points_kept\": " + std::to_string(r.terrain_points_kept)));
+  EXPECT_GT(r.terrain_points_kept, 0.9 * r.num_points3D);
+  // The SfM points lie closer to the fused DTM than to the radar one.
+  EXPECT_LT(r.terrain_residual_after_m, r.terrain_residual_before_m);
+  EXPECT_GT(r.gnss_used, 300);
   EXPECT_EQ(r.outputs.size(), 8u);
   for (const std::string& o : r.outputs) EXPECT_TRUE(fs::exists(f.out() + "/" + o)) << o;
   EXPECT_EQ(r.stages.size(), 9u);
@@ -237,6 +243,8 @@ TEST(Pipeline, ARerunReplacesOutputsAndAFailedRunKeepsThePreviousOnes) {
   const std::string out = testing::MakeTempDir("pipeline_rerun");
   fs::copy(f.out(), out, fs::copy_options::recursive | fs::copy_options::overwrite_existing);
   std::ofstream(out + "/unrelated.txt") << "keep me\n";
+  // What a killed run leaves (pid 2^22 + 1 is above Linux's pid_max of 2^22).
+  fs::create_directories(out + "/.orthofuse-run.4194305.tmp/sparse");
   const std::string ortho_before = Slurp(out + "/ortho.tif");
   const std::string json_before = Slurp(out + "/report.json");
   const std::string traj_before = Slurp(out + "/trajectory.txt");
@@ -252,9 +260,10 @@ TEST(Pipeline, ARerunReplacesOutputsAndAFailedRunKeepsThePreviousOnes) {
 
   // A good run without the ortho: everything replaced, the stale ortho.tif
   // removed (it would not match the new run), other files left alone. Same
-  // input and seed: the same trajectory to the byte.
+  // input and seed, on 1 thread instead of 2: the same trajectory to the byte.
   pipeline::PipelineOptions no_ortho = TestOptions();
   no_ortho.write_ortho = false;
+  no_ortho.threads = 1;
   const pipeline::PipelineReport r = pipeline::Run(f.dir + "/flight", out, no_ortho);
   EXPECT_FALSE(fs::exists(out + "/ortho.tif"));
   EXPECT_TRUE(fs::exists(out + "/unrelated.txt"));
@@ -264,6 +273,48 @@ TEST(Pipeline, ARerunReplacesOutputsAndAFailedRunKeepsThePreviousOnes) {
   EXPECT_THAT(Slurp(out + "/report.json"), HasSubstr("\"width\": 0"));
   EXPECT_TRUE(fs::exists(out + "/sparse/points3D.txt"));
   EXPECT_FALSE(HasStagingLeft(out));
+}
+
+// Without radar0 the terrain is a plane under the GNSS heights; the SfM
+// points then give the ortho its terrain level.
+TEST(Pipeline, WithoutRadarAPlaneAndTheSfmPointsCarryTheOrtho) {
+  sim::SimOptions o = SampleOptions();
+  o.radar = false;
+  o.num_frames = 12;
+  o.frames_per_strip = 12;
+  o.rtk_float_s = 0;
+  o.gnss_dropout_s = 0;
+  o.seed = 3;
+  const std::string dir = testing::MakeTempDir("pipeline_noradar");
+  const sim::SimulatedFlight s = sim::Simulate(o);
+  sim::WriteSimulation(s, dir);
+  const pipeline::PipelineReport r = pipeline::Run(dir + "/flight", dir + "/out", TestOptions());
+  EXPECT_EQ(r.terrain_source, "plane");
+  EXPECT_THAT(r.warnings, ::testing::Contains(HasSubstr("no radar0")));
+  EXPECT_THAT(r.ortho_terrain, HasSubstr("SfM points gridded"));
+  EXPECT_EQ(r.num_registered, 12u);
+
+  const LocalFrame frame(s.flight.Origin());
+  const std::string tif = dir + "/out/ortho.tif";
+  const ortho::OrthoImage img = ortho::OrthoFromGeoTiff(io::ReadGeoTiff(tif), tif);
+  const ortho::MapProjection proj(frame, img.geo.epsg);
+  const ortho::GeolocationResult g = ortho::EvaluateGeolocation(img, proj, *s.scene, {});
+  EXPECT_GE(g.patches_used, 40u);
+  // 2.4 GSD (0.24 m): the attitude error (0.25 deg ATE, SfM on ~1000
+  // matches does not improve the priors' 0.28 deg here) times 50 m AGL.
+  EXPECT_LE(g.rms_px, 3.0);
+  const ortho::CoverageResult c =
+      ortho::EvaluateCoverage(img, proj, *s.scene, s.flight.cam.model, s.truth.world_from_cam, 4);
+  EXPECT_GE(c.fraction, 0.97);
+  const ortho::AteResult a =
+      ortho::EvaluateTrajectory(ortho::ReadTumTrajectory(dir + "/out/trajectory.txt"), s.truth, frame);
+  EXPECT_LT(a.rms_m, 0.05);
+  // The SfM-point DTM (wrong 2-view points 10-150 m off removed before
+  // gridding; with them the RMS was 23 m): 0.34 m.
+  const ortho::DtmErrorResult d = ortho::EvaluateDtm(io::ReadGeoTiff(dir + "/out/dtm.tif"), proj, *s.scene);
+  EXPECT_GT(d.cells, 10000u);
+  EXPECT_LT(d.rms_m, 0.5);
+  EXPECT_LT(d.max_abs_m, 5.0);
 }
 
 TEST(Pipeline, BadInputNamesTheFile) {
@@ -277,7 +328,8 @@ TEST(Pipeline, BadInputNamesTheFile) {
     EXPECT_EQ(e.file(), tmp + "/missing");
     EXPECT_THAT(e.problem(), HasSubstr("no such folder"));
   }
-  // A folder without cam0/ (photos): the photo module's job.
+  // A folder without cam0/ (photos): the photo module's job, refused while
+  // no photo loader is installed, handed to it when one is.
   fs::create_directories(tmp + "/photos");
   try {
     pipeline::Run(tmp + "/photos", tmp + "/out", o);
@@ -285,6 +337,21 @@ TEST(Pipeline, BadInputNamesTheFile) {
   } catch (const InputError& e) {
     EXPECT_THAT(e.problem(), HasSubstr("no cam0/"));
   }
+  std::string asked;
+  pipeline::SetPhotoSurveyLoader(
+      [&asked](const std::string& dir, const pipeline::PipelineOptions&, pipeline::PipelineReport*) {
+        asked = dir;
+        throw InputError(dir + "/IMG_0001.JPG", 0, "no GPS position in the EXIF");
+        return pipeline::Survey();
+      });
+  try {
+    pipeline::Run(tmp + "/photos", tmp + "/out", o);
+    ADD_FAILURE() << "no exception";
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.file(), tmp + "/photos/IMG_0001.JPG");
+  }
+  EXPECT_EQ(asked, tmp + "/photos");
+  pipeline::SetPhotoSurveyLoader(nullptr);
   // A corrupt IMU row.
   fs::copy(f.dir + "/flight", tmp + "/flight", fs::copy_options::recursive);
   {

@@ -7,18 +7,24 @@
 // swapped by two renames). Outputs of an earlier run that this run does not
 // produce (ortho.tif with write_ortho = false) are removed then, so the
 // folder never mixes two runs. A failure before that point removes the
-// staging folder and leaves the previous outputs untouched.
+// staging folder and leaves the previous outputs untouched; the staging
+// folder of a killed run (its process gone) is removed by the next run.
 #include "orthofuse/pipeline/pipeline.h"
 
 #include <omp.h>
+#include <signal.h>
 #include <time.h>
 #include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
+#include <cstring>
 #include <filesystem>
+#include <mutex>
 #include <optional>
 #include <sstream>
 #include <utility>
@@ -159,6 +165,26 @@ terrain::Terrain PlaneUnderCameras(const std::vector<fusion::PoseWithCovariance>
       z, {b.x_min_m - margin, b.y_min_m - margin, b.x_max_m + margin, b.y_max_m + margin}, 5.0);
 }
 
+// The points whose height is within max(k * 1.4826 MAD, floor_m) of the
+// median height: SfM points from a wrong match (a 2-view track of a
+// repeated texture) can be tens of metres off, and one of them in a sparse
+// grid would be spread over its neighbourhood by the fill.
+std::vector<Eigen::Vector3d> RobustHeightInliers(const std::vector<Eigen::Vector3d>& points, double k,
+                                                 double floor_m) {
+  if (points.empty()) return {};
+  std::vector<double> z(points.size());
+  for (size_t i = 0; i < points.size(); ++i) z[i] = points[i].z();
+  const double med = Median(z);
+  for (double& v : z) v = std::abs(v - med);
+  const double limit = std::max(k * 1.4826 * Median(z), floor_m);
+  std::vector<Eigen::Vector3d> kept;
+  kept.reserve(points.size());
+  for (const Eigen::Vector3d& p : points) {
+    if (std::abs(p.z() - med) <= limit) kept.push_back(p);
+  }
+  return kept;
+}
+
 std::vector<matching::CameraPrior> MatchingPriors(const Survey& survey) {
   std::vector<matching::CameraPrior> priors(survey.camera_priors.size());
   for (size_t i = 0; i < priors.size(); ++i) {
@@ -204,12 +230,29 @@ std::string JsonNumber(double v) {
   return buf;
 }
 
+constexpr const char* kStagingPrefix = ".orthofuse-run.";
+
+// Staging folders of runs that were killed (their process is gone); a live
+// run's folder, even from another process, is left alone.
+void RemoveStaleStaging(const std::string& out_dir) {
+  std::error_code ec;
+  for (fs::directory_iterator it(out_dir, ec), end; !ec && it != end; it.increment(ec)) {
+    const std::string name = it->path().filename().string();
+    if (name.rfind(kStagingPrefix, 0) != 0) continue;
+    const long pid = std::strtol(name.c_str() + std::strlen(kStagingPrefix), nullptr, 10);
+    if (pid > 0 && (kill(static_cast<pid_t>(pid), 0) == 0 || errno == EPERM)) continue;  // alive
+    std::error_code ec2;
+    fs::remove_all(it->path(), ec2);
+  }
+}
+
 // Staging folder for one run's outputs (see the file comment).
 class Staging {
  public:
   explicit Staging(const std::string& out_dir) : out_dir_(out_dir) {
     MakeDirectories(out_dir);
-    dir_ = out_dir + "/.orthofuse-run." + std::to_string(getpid()) + ".tmp";
+    dir_ = out_dir + "/" + kStagingPrefix + std::to_string(getpid()) + ".tmp";
+    RemoveStaleStaging(out_dir);
     std::error_code ec;
     fs::remove_all(dir_, ec);
     MakeDirectories(dir_);
@@ -249,6 +292,21 @@ class Staging {
 };
 
 }  // namespace
+
+std::mutex& PhotoLoaderMutex() {
+  static std::mutex m;
+  return m;
+}
+
+SurveyLoader& PhotoLoader() {
+  static SurveyLoader loader;
+  return loader;
+}
+
+void SetPhotoSurveyLoader(SurveyLoader loader) {
+  const std::lock_guard<std::mutex> lock(PhotoLoaderMutex());
+  PhotoLoader() = std::move(loader);
+}
 
 const char* TerrainSourceName(TerrainSource source) {
   switch (source) {
@@ -311,6 +369,12 @@ std::string PipelineReport::ToJson() const {
   j << "  \"self_calibrated\": " << (self_calibrated ? "true" : "false") << ",\n";
   j << "  \"terrain_source\": " << JsonString(terrain_source) << ",\n";
   j << "  \"ortho_terrain\": " << JsonString(ortho_terrain) << ",\n";
+  j << "  \"terrain_fusion\": {\"points_kept\": " << terrain_points_kept
+    << ", \"offset_m\": " << JsonNumber(terrain_offset_m)
+    << ", \"residual_rms_before_m\": " << JsonNumber(terrain_residual_before_m)
+    << ", \"residual_rms_after_m\": " << JsonNumber(terrain_residual_after_m) << "},\n";
+  j << "  \"gnss_used\": " << gnss_used << ",\n";
+  j << "  \"gnss_rejected\": " << gnss_rejected << ",\n";
   j << "  \"ortho\": {\"epsg\": " << ortho_epsg << ", \"gsd_m\": " << JsonNumber(ortho_gsd_m)
     << ", \"width\": " << ortho_width << ", \"height\": " << ortho_height
     << ", \"coverage\": " << JsonNumber(ortho_coverage) << "},\n";
@@ -384,6 +448,10 @@ Survey LoadFlightSurvey(const std::string& flight_dir, const PipelineOptions& op
       fusion::FuseFlight(survey.flight, survey.frame, options.fusion, &fusion_report);
   survey.camera_priors = fusion::CameraPriors(survey.flight, trajectory);
   for (const std::string& w : fusion_report.warnings) survey.warnings.push_back("fusion: " + w);
+  if (report) {
+    report->gnss_used = fusion_report.gnss_used;
+    report->gnss_rejected = fusion_report.gnss_rejected;
+  }
   fuse.End(fusion_report.Summary());
 
   Stage ter("terrain", options, report);
@@ -575,17 +643,19 @@ PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const
   points.reserve(rec.NumPoints3D());
   for (const sfm::point3D_t id : rec.Point3DIds()) points.push_back(rec.point3D(id).xyz);
   terrain::Terrain dtm;
-  if (survey.terrain_from_sfm || survey.terrain.empty()) {
-    if (points.size() >= static_cast<size_t>(options.min_sfm_terrain_points)) {
+  if (survey.terrain_from_sfm || survey.terrain.empty() || survey.terrain_source == TerrainSource::kPlane) {
+    const std::vector<Eigen::Vector3d> inliers = RobustHeightInliers(points, 6.0, 3.0);
+    if (inliers.size() >= static_cast<size_t>(options.min_sfm_terrain_points)) {
       terrain::GridOptions grid;
       grid.cell_m = 1.0;
       grid.ground_percentile = 30.0;
       grid.max_fill_distance_m = 60.0;  // sparse points: fill out to the footprint edges
       grid.margin_m = 30.0;
       terrain::GridReport gr;
-      dtm = terrain::Terrain::FromPoints(points, grid, &gr);
-      report.ortho_terrain = "SfM points gridded (" + std::to_string(gr.points_used) + " points, " +
-                             std::to_string(gr.cells_measured) + " cells measured)";
+      dtm = terrain::Terrain::FromPoints(inliers, grid, &gr);
+      report.ortho_terrain = "SfM points gridded (" + std::to_string(gr.points_used) + " of " +
+                             std::to_string(points.size()) + " points, " + std::to_string(gr.cells_measured) +
+                             " cells measured)";
     }
     if (dtm.empty() || dtm.NumValidCells() == 0) {
       if (survey.terrain.empty())
@@ -604,6 +674,10 @@ PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const
                   TerrainSourceName(survey.terrain_source), fr.points_kept, fr.points_in, fr.global_offset_m,
                   fr.rms_residual_before_m, fr.rms_residual_after_m);
     report.ortho_terrain = buf;
+    report.terrain_points_kept = fr.points_kept;
+    report.terrain_offset_m = fr.global_offset_m;
+    report.terrain_residual_before_m = fr.rms_residual_before_m;
+    report.terrain_residual_after_m = fr.rms_residual_after_m;
   }
   terrain::WriteDtmGeoTiff(staging.Path("dtm.tif"), dtm, survey.frame);
   dtm_stage.End(report.ortho_terrain);
@@ -662,9 +736,19 @@ PipelineReport Run(const std::string& input_dir, const std::string& out_dir, con
     const Survey survey = LoadFlightSurvey(input_dir, options, &report);
     return RunSurvey(survey, out_dir, options, std::move(report));
   }
-  // HOOK(photo): return RunSurvey(photo::LoadPhotoSurvey(input_dir, options, &report), out_dir, options,
-  // report);
-  throw InputError(input_dir, 0, "no cam0/: photo folders need the photo module (photo/photo_survey.h)");
+  SurveyLoader photo;
+  {
+    const std::lock_guard<std::mutex> lock(PhotoLoaderMutex());
+    photo = PhotoLoader();
+  }
+  if (!photo) {
+    throw InputError(input_dir, 0,
+                     "no cam0/: photo folders need the photo module (none installed: "
+                     "pipeline::SetPhotoSurveyLoader)");
+  }
+  Survey survey = photo(input_dir, options, &report);
+  report.kind = survey.kind;
+  return RunSurvey(survey, out_dir, options, std::move(report));
 }
 
 }  // namespace pipeline

@@ -18,7 +18,7 @@
 //   trajectory.txt        TUM, world_from_cam after SfM (ENU at the origin)
 //   prior_trajectory.txt  TUM, the priors (+ prior_sigmas.csv)
 //   sparse/               COLMAP text model (cameras, images, points3D)
-//   points.ply            SfM points (geodetic frame via the origin)
+//   points.ply            SfM points, binary PLY, world ENU of the origin (m) + RGB
 //   report.json           stage timings, counts, accuracy summaries, warnings
 //
 //   pipeline::PipelineOptions options;          // Validate() == ""
@@ -83,8 +83,10 @@ struct Survey {
   std::vector<std::string> warnings;  // non-fatal problems met building it
 };
 
-// Progress of a run, sent at the start and end of every stage (and within
-// long stages). Called on the thread that called Run / RunSurvey.
+// Progress of a run: sent at the start (fraction 0) and at the end
+// (fraction 1, message = the stage summary) of every stage; the stages
+// themselves report no intermediate fractions yet. Called on the thread that
+// called Run / RunSurvey.
 struct Progress {
   std::string stage;    // "read", "fuse", "terrain", "extract", "match", "sfm", "dtm", "ortho", "report"
   int stage_index = 0;  // 0-based
@@ -96,8 +98,12 @@ struct Progress {
 using ProgressFn = std::function<void(const Progress&)>;
 
 struct PipelineOptions {
-  int threads = 0;    // worker threads for every stage; 0 = all cores (OpenMP default)
-  uint64_t seed = 1;  // every randomised stage derives its seed from this
+  // Worker threads for every stage (OpenMP; overrides sfm.num_threads and,
+  // when > 0, ortho.threads); 0 = all cores (the OpenMP default). Outputs do
+  // not depend on it.
+  int threads = 0;
+  // Seed of every randomised stage (overrides matching.seed and sfm.seed).
+  uint64_t seed = 1;
 
   fusion::FusionOptions fusion;
   terrain::RadarTerrainOptions terrain;
@@ -152,6 +158,14 @@ struct PipelineReport {
   double prior_position_change_rms_m = 0;  // |SfM - prior| camera centres, registered frames
   bool self_calibrated = false;
   double ortho_coverage = 0;  // covered cells / cells of the ortho grid
+  // The ortho DTM from a survey terrain + SfM points (FuseTerrainWithPoints):
+  // points kept, their median height above the terrain, RMS residual
+  // before / after the fusion, m. Zero when the DTM came from the points alone.
+  size_t terrain_points_kept = 0;
+  double terrain_offset_m = 0;
+  double terrain_residual_before_m = 0, terrain_residual_after_m = 0;
+  // GNSS rows the EKF fused / rejected by its gate (flight surveys).
+  int gnss_used = 0, gnss_rejected = 0;
   // Steady-clock time the run started, ns (set by the first stage; the
   // origin of Progress::elapsed_s). Not in the JSON.
   int64_t start_steady_ns = 0;
@@ -178,8 +192,22 @@ Survey LoadFlightSurvey(const std::string& flight_dir, const PipelineOptions& op
 PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const PipelineOptions& options,
                          PipelineReport report = {});
 
-// A flight folder (has cam0/) or a folder of geotagged photos.
+// A flight folder (has cam0/) or a folder of geotagged photos (through the
+// installed photo loader, below; without one such a folder is refused with an
+// InputError). Throws InputError naming the folder when it does not exist.
 PipelineReport Run(const std::string& input_dir, const std::string& out_dir, const PipelineOptions& options);
+
+// The photo front end. photo::LoadPhotoSurvey (photo/photo_survey.h) builds
+// on this header, so this library cannot call it without a dependency
+// cycle; whoever links both (the orthofuse CLI, the embedding API) installs
+// it once at startup:
+//   pipeline::SetPhotoSurveyLoader([](const std::string& dir, const pipeline::PipelineOptions&,
+//                                     pipeline::PipelineReport*) { return photo::LoadPhotoSurvey(dir); });
+// The loader may append stage reports to `report`. Thread-safe; an empty
+// function uninstalls it.
+using SurveyLoader = std::function<Survey(const std::string& input_dir, const PipelineOptions& options,
+                                          PipelineReport* report)>;
+void SetPhotoSurveyLoader(SurveyLoader loader);
 
 // ---- The pieces of RunSurvey, for `orthofuse sfm` and tests ----------------
 
