@@ -152,7 +152,13 @@ TEST(Pipeline, RunWritesEveryOutputAndTheyParse) {
     EXPECT_GE(s.cpu_s, 0) << s.name;
     wall += s.wall_s;
   }
-  EXPECT_NEAR(r.total_wall_s, wall, 0.05 * wall + 0.05);
+  // The total is the run's clock: the stages plus the little between them.
+  EXPECT_GE(r.total_wall_s, wall - 1e-6);
+  EXPECT_LT(r.total_wall_s, 1.2 * wall + 0.5);
+  double cpu = 0;
+  for (const pipeline::StageReport& s : r.stages) cpu += s.cpu_s;
+  EXPECT_GE(r.total_cpu_s, cpu - 1e-6);
+  EXPECT_GT(r.total_cpu_s, 0.0);
 }
 
 TEST(Pipeline, ProgressReportsEveryStageInOrder) {
