@@ -115,6 +115,18 @@ TEST(RunCli, TheReadmeDemoWritesAGeoreferencedOrthoOnTheSampleFlight) {
   EXPECT_LT(h, 275.0);
 }
 
+TEST(RunCli, QuietPrintsNothingAndNoOrthoSkipsTheOrtho) {
+  const std::string out = testing::MakeTempDir("run_cli_quiet") + "/out";
+  const Result r = RunCli("run " + SampleFlight() + " " + out + " --quiet --no-ortho --threads 2");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_EQ(r.output, "");  // stdout and stderr
+  EXPECT_FALSE(fs::exists(out + "/ortho.tif"));
+  for (const char* f : {"dtm.tif", "trajectory.txt", "sparse/points3D.txt", "points.ply", "report.json"}) {
+    EXPECT_TRUE(fs::exists(out + "/" + f)) << f;
+  }
+  EXPECT_THAT(ReadTextFile(out + "/report.json"), Not(HasSubstr("\"ortho.tif\"")));
+}
+
 TEST(RunCli, ExitCodesQuietAndErrors) {
   const std::string tmp = testing::MakeTempDir("run_cli_codes");
   Result r = RunCli("run /nonexistent/flight " + tmp + "/out");
