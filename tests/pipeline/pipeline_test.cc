@@ -43,7 +43,9 @@ sim::SimOptions SampleOptions() {
   return o;
 }
 
-// The flight, rendered once per process, and one run of the pipeline on it.
+// The flight, rendered once per process, and one run of the pipeline on it
+// (ctest runs every test in its own process: few tests use it, each checks
+// many things).
 struct Fixture {
   std::string dir;  // dir/flight, dir/truth, dir/out
   sim::SimulatedFlight sim;
@@ -58,12 +60,20 @@ pipeline::PipelineOptions TestOptions() {
   return o;
 }
 
-const Fixture& GetFixture() {
-  static const Fixture* f = [] {
+Fixture* RenderedFlight() {
+  static Fixture* f = [] {
     auto* x = new Fixture;
     x->dir = testing::MakeTempDir("pipeline");
     x->sim = sim::Simulate(SampleOptions());
     sim::WriteSimulation(x->sim, x->dir);
+    return x;
+  }();
+  return f;
+}
+
+const Fixture& GetFixture() {
+  static const Fixture* f = [] {
+    Fixture* x = RenderedFlight();
     pipeline::PipelineOptions o = TestOptions();
     o.progress = [x](const pipeline::Progress& p) { x->progress.push_back(p); };
     x->report = pipeline::Run(x->dir + "/flight", x->out(), o);
@@ -159,10 +169,8 @@ TEST(Pipeline, RunWritesEveryOutputAndTheyParse) {
   for (const pipeline::StageReport& s : r.stages) cpu += s.cpu_s;
   EXPECT_GE(r.total_cpu_s, cpu - 1e-6);
   EXPECT_GT(r.total_cpu_s, 0.0);
-}
 
-TEST(Pipeline, ProgressReportsEveryStageInOrder) {
-  const Fixture& f = GetFixture();
+  // Progress: every stage in order, one line each, on one clock.
   const std::vector<std::string> names = {"read", "fuse", "terrain", "extract", "match",
                                           "sfm",  "dtm",  "ortho",   "report"};
   std::vector<std::string> ended;
@@ -180,7 +188,7 @@ TEST(Pipeline, ProgressReportsEveryStageInOrder) {
   EXPECT_EQ(ended, names);
 }
 
-TEST(Pipeline, AccuracyAgainstTheTruth) {
+TEST(Pipeline, AccuracyAndSeamsAgainstTheTruth) {
   const Fixture& f = GetFixture();
   const LocalFrame frame(f.sim.flight.Origin());
   // Trajectory (no alignment: georeferencing is measured). The fused RTK
@@ -214,15 +222,11 @@ TEST(Pipeline, AccuracyAgainstTheTruth) {
   EXPECT_GT(d.cells, 10000u);
   EXPECT_LT(d.rms_m, 0.2);
   EXPECT_LT(std::abs(d.mean_m), 0.1);
-}
 
-TEST(Pipeline, NoSeamVisibleWithTheRunsPosesAndTerrain) {
-  const Fixture& f = GetFixture();
-  const LocalFrame frame(f.sim.flight.Origin());
-  // The run's own outputs (refined poses, fused DTM) through the ortho
-  // stage again, keeping the source map that the seam measure needs.
+  // Seams: the run's own outputs (refined poses, fused DTM) through the
+  // ortho stage again, keeping the source map that the seam measure needs.
   std::vector<int64_t> t_ns;
-  for (const CameraFrame& c : f.sim.flight.cam.frames) t_ns.push_back(c.t_ns);
+  for (const CameraFrame& cf : f.sim.flight.cam.frames) t_ns.push_back(cf.t_ns);
   const std::vector<Rigid3d> poses =
       ortho::PosesAtTimes(ortho::ReadTumTrajectory(f.out() + "/trajectory.txt"), t_ns);
   const terrain::Terrain dtm = ortho::TerrainFromDtmGeoTiff(f.out() + "/dtm.tif", frame);
@@ -231,12 +235,12 @@ TEST(Pipeline, NoSeamVisibleWithTheRunsPosesAndTerrain) {
   ortho::OrthoOptions opt;
   opt.keep_source_map = true;
   opt.threads = 2;
-  const ortho::OrthoImage img =
+  const ortho::OrthoImage seams_img =
       ortho::ComputeOrthophoto(ortho::FramesFromFlight(flight.cam), flight.cam.model, poses, dtm, frame, opt);
-  const ortho::MapProjection proj(frame, 0);
+  const ortho::MapProjection proj_utm(frame, 0);
   const std::vector<float> truth =
-      ortho::RenderTruthGrey(img, proj, *f.sim.scene, 0, 0, img.width, img.height);
-  const ortho::SeamResult s = ortho::EvaluateSeams(img, truth, {});
+      ortho::RenderTruthGrey(seams_img, proj_utm, *f.sim.scene, 0, 0, seams_img.width, seams_img.height);
+  const ortho::SeamResult s = ortho::EvaluateSeams(seams_img, truth, {});
   EXPECT_GE(s.seams.size(), 15u);
   // The simulator's exposure differs by ~8 % between frames; with hard
   // seams and no normalisation the step is > 3 % (orthophoto_test).
@@ -324,8 +328,15 @@ TEST(Pipeline, WithoutRadarAPlaneAndTheSfmPointsCarryTheOrtho) {
 }
 
 TEST(Pipeline, BadInputNamesTheFile) {
-  const Fixture& f = GetFixture();
+  // A tiny flight: every case fails before extraction.
   const std::string tmp = testing::MakeTempDir("pipeline_bad");
+  sim::SimOptions so = SampleOptions();
+  so.num_frames = 6;
+  so.frames_per_strip = 6;
+  so.width = 160;
+  so.height = 90;
+  const sim::SimulatedFlight small = sim::Simulate(so);
+  sim::WriteSimulation(small, tmp + "/good");
   const pipeline::PipelineOptions o = TestOptions();
   try {
     pipeline::Run(tmp + "/missing", tmp + "/out", o);
@@ -359,7 +370,7 @@ TEST(Pipeline, BadInputNamesTheFile) {
   EXPECT_EQ(asked, tmp + "/photos");
   pipeline::SetPhotoSurveyLoader(nullptr);
   // A corrupt IMU row.
-  fs::copy(f.dir + "/flight", tmp + "/flight", fs::copy_options::recursive);
+  fs::copy(tmp + "/good/flight", tmp + "/flight", fs::copy_options::recursive);
   {
     std::string imu = Slurp(tmp + "/flight/imu0/data.csv");
     const size_t line3 = imu.find('\n', imu.find('\n', imu.find('\n') + 1) + 1);
@@ -375,8 +386,8 @@ TEST(Pipeline, BadInputNamesTheFile) {
   }
   // A frame that is not a JPEG.
   fs::remove_all(tmp + "/flight");
-  fs::copy(f.dir + "/flight", tmp + "/flight", fs::copy_options::recursive);
-  const std::string frame3 = tmp + "/flight/cam0/data/" + f.sim.flight.cam.frames[3].filename;
+  fs::copy(tmp + "/good/flight", tmp + "/flight", fs::copy_options::recursive);
+  const std::string frame3 = tmp + "/flight/cam0/data/" + small.flight.cam.frames[3].filename;
   std::ofstream(frame3, std::ios::binary | std::ios::trunc) << "garbage";
   try {
     pipeline::Run(tmp + "/flight", tmp + "/out", o);
@@ -384,14 +395,14 @@ TEST(Pipeline, BadInputNamesTheFile) {
   } catch (const InputError& e) {
     EXPECT_THAT(e.file(), HasSubstr("/flight/cam0/data.csv"));
     EXPECT_EQ(e.line(), 5);  // header + frames 0..3
-    EXPECT_THAT(e.problem(), HasSubstr(f.sim.flight.cam.frames[3].filename + "' is unreadable"));
+    EXPECT_THAT(e.problem(), HasSubstr(small.flight.cam.frames[3].filename + "' is unreadable"));
   }
   EXPECT_FALSE(fs::exists(tmp + "/out/report.json"));
   // Bad options.
   pipeline::PipelineOptions bad = o;
   bad.threads = -1;
   EXPECT_THAT(bad.Validate(), HasSubstr("threads"));
-  EXPECT_THROW(pipeline::Run(f.dir + "/flight", tmp + "/out", bad), OptionsError);
+  EXPECT_THROW(pipeline::Run(tmp + "/good/flight", tmp + "/out", bad), OptionsError);
   bad = o;
   bad.features.max_features = 0;
   EXPECT_THAT(bad.Validate(), HasSubstr("features: "));
