@@ -36,3 +36,6 @@ target_link_libraries(api_stream_bench PRIVATE orthofuse::orthofuse orthofuse::s
 add_executable(run_bench run_bench.cc)
 target_link_libraries(run_bench PRIVATE orthofuse::pipeline orthofuse::ortho orthofuse::sim orthofuse::io
   OpenMP::OpenMP_CXX)
+
+# sfm_bench --flight: real features and guided matches of a flight on disk.
+target_link_libraries(sfm_bench PRIVATE orthofuse::matching orthofuse::feature orthofuse::terrain orthofuse::sensor)
