@@ -27,3 +27,9 @@ target_link_libraries(sfm_bench PRIVATE orthofuse::sfm orthofuse::sim orthofuse:
 add_executable(match_bench match_bench.cc)
 target_link_libraries(match_bench PRIVATE orthofuse::matching orthofuse::feature orthofuse::fusion orthofuse::terrain
   orthofuse::sim orthofuse::sensor OpenMP::OpenMP_CXX)
+
+# The paper's Tables 2-4 (matching variants -> mapper -> ATE -> orthophoto) on a simulated
+# flight folder, and the COLMAP side-by-side helpers (issue 10; tools/bench/run_paper_tables.sh).
+add_executable(paper_bench paper_bench.cc)
+target_link_libraries(paper_bench PRIVATE orthofuse::sfm orthofuse::ortho orthofuse::matching orthofuse::feature
+  orthofuse::fusion orthofuse::terrain orthofuse::sim orthofuse::sensor OpenMP::OpenMP_CXX)

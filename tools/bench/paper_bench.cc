@@ -1,0 +1,534 @@
+// The paper's Tables 2-4 on a simulated flight folder (`orthofuse simulate`
+// output: DIR/flight + DIR/truth), and the helpers of the COLMAP side-by-side
+// run (tools/bench/colmap/run_colmap.sh).
+//
+// Default mode, for each variant (matcher x homogenisation):
+//  - shared stages, timed once: read the flight, GNSS/IMU fusion (camera
+//    priors), radar DTM, pair selection, feature extraction (both cores);
+//  - per variant: matching + verification (MatchFlight), incremental mapper +
+//    BA (sfm::IncrementalMapper with the sensor and terrain priors), then ATE
+//    against the simulator's truth (camera centres and rotations of the
+//    registered frames, in the georeferenced world frame: no alignment);
+//  - Table 4: the orthophoto (ortho::BuildOrthophoto on the mapper's poses,
+//    unregistered frames at their prior) for the --ortho variants, and the
+//    total time from reading the flight to the written GeoTIFF.
+// Prints Markdown tables (wall s and process CPU s of every stage; the
+// machine may be shared) and the peak resident memory.
+//
+//   paper_bench --data DIR [--name road] [--features orb|sift]
+//               [--variants bf:4,bf:0,flann:4,flann:0,bf-noprior,flann-noprior]
+//               [--ortho bf:4] [--out DIR] [--seed S] [--threads N]
+//
+// COLMAP helpers (same --data):
+//   paper_bench --data DIR --colmap-priors OUT_DIR
+//       writes OUT_DIR/positions_enu.txt ("name x y z": the fused GNSS/IMU
+//       camera centre of every frame, world ENU m, the frame model_aligner
+//       aligns COLMAP's model to) and OUT_DIR/camera.txt (the OPENCV camera
+//       parameters in COLMAP's pixel convention: centre of the first pixel at
+//       0.5, ours at 0).
+//   paper_bench --data DIR --colmap-ate MODEL_TXT_DIR [--label NAME]
+//       reads COLMAP's images.txt (aligned model, text format) and prints the
+//       registered-frame count and ATE vs the truth, as a Markdown row.
+#include <sys/resource.h>
+#include <time.h>
+
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include <omp.h>
+
+#include "orthofuse/feature/extractor.h"
+#include "orthofuse/fusion/fusion.h"
+#include "orthofuse/matching/match_flight.h"
+#include "orthofuse/ortho/frame_image.h"
+#include "orthofuse/ortho/orthophoto.h"
+#include "orthofuse/sensor/flight_io.h"
+#include "orthofuse/sfm/incremental_mapper.h"
+#include "orthofuse/sfm/sensor_priors.h"
+#include "orthofuse/sim/simulator.h"
+#include "orthofuse/terrain/radar_terrain.h"
+#include "orthofuse/util/log.h"
+#include "orthofuse/util/timer.h"
+
+using namespace orthofuse;
+
+namespace {
+
+double CpuSeconds() {
+  timespec ts;
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
+
+double PeakRssMb() {
+  rusage ru;
+  getrusage(RUSAGE_SELF, &ru);
+  return ru.ru_maxrss / 1024.0;  // ru_maxrss is in KiB on Linux
+}
+
+std::string LoadAverage() {
+  std::ifstream f("/proc/loadavg");
+  std::string a, b, c;
+  f >> a >> b >> c;
+  return a + " " + b + " " + c;
+}
+
+std::vector<std::string> SplitList(const std::string& s) {
+  std::vector<std::string> out;
+  std::stringstream ss(s);
+  std::string item;
+  while (std::getline(ss, item, ',')) {
+    if (!item.empty()) out.push_back(item);
+  }
+  return out;
+}
+
+// Wall and CPU time of a stage.
+struct Span {
+  double wall_s = 0, cpu_s = 0;
+  Span& operator+=(const Span& o) {
+    wall_s += o.wall_s;
+    cpu_s += o.cpu_s;
+    return *this;
+  }
+};
+
+class Stopwatch {
+ public:
+  Stopwatch() : cpu0_(CpuSeconds()) {}
+  Span Stop() const { return {timer_.ElapsedSeconds(), CpuSeconds() - cpu0_}; }
+
+ private:
+  Timer timer_;
+  double cpu0_;
+};
+
+std::string Fmt(const Span& s) {
+  char buf[64];
+  std::snprintf(buf, sizeof(buf), "%.2f (%.2f)", s.wall_s, s.cpu_s);
+  return buf;
+}
+
+// A matcher variant "bf:4" = guided BF with homogenisation 4 per block;
+// "bf-noprior" = unguided (no homogenisation: it needs the prior's blocks).
+struct Variant {
+  std::string name;  // as given
+  matching::MatcherKind kind = matching::MatcherKind::kGuidedBruteForce;
+  int homogenize = 0;
+};
+
+Variant ParseVariant(const std::string& s) {
+  Variant v;
+  v.name = s;
+  const size_t colon = s.find(':');
+  const std::string matcher = s.substr(0, colon);
+  if (!matching::ParseMatcherKind(matcher, &v.kind)) {
+    throw std::invalid_argument("unknown matcher '" + matcher + "' in variant '" + s + "'");
+  }
+  if (colon != std::string::npos) {
+    v.homogenize = std::atoi(s.c_str() + colon + 1);
+    if (v.homogenize < 0) throw std::invalid_argument("negative homogenisation in variant '" + s + "'");
+    if (!matching::IsGuided(v.kind) && v.homogenize > 0) {
+      throw std::invalid_argument("variant '" + s + "': homogenisation needs a guided matcher");
+    }
+  }
+  return v;
+}
+
+std::string VariantLabel(const Variant& v) {
+  std::string label = v.name.substr(0, v.name.find(':'));
+  if (matching::IsGuided(v.kind)) {
+    label += v.homogenize ? ", homog. " + std::to_string(v.homogenize) : ", no homog.";
+  }
+  return label;
+}
+
+// ATE of poses against the truth (same frame ids): RMSE of camera centres
+// (m) and rotation angles (deg).
+struct Ate {
+  size_t n = 0;
+  double trans_rmse_m = 0, rot_rmse_deg = 0, trans_max_m = 0;
+};
+
+void AddAte(const Rigid3d& est, const Rigid3d& truth, Ate* a) {
+  const double dt = (est.translation - truth.translation).norm();
+  const double dr = RotationDistanceRad(est.rotation, truth.rotation) * 180.0 / M_PI;
+  a->trans_rmse_m += dt * dt;
+  a->rot_rmse_deg += dr * dr;
+  a->trans_max_m = std::max(a->trans_max_m, dt);
+  ++a->n;
+}
+
+void FinishAte(Ate* a) {
+  if (a->n == 0) return;
+  a->trans_rmse_m = std::sqrt(a->trans_rmse_m / a->n);
+  a->rot_rmse_deg = std::sqrt(a->rot_rmse_deg / a->n);
+}
+
+struct Args {
+  std::string data, name, out, colmap_priors, colmap_ate, label = "colmap";
+  std::string features = "orb";
+  std::vector<std::string> variants{"bf:4", "bf:0", "flann:4", "flann:0", "bf-noprior", "flann-noprior"};
+  std::vector<std::string> ortho{"bf:4"};
+  uint64_t seed = 1;
+  int threads = 0;
+};
+
+[[noreturn]] void Usage(int code) {
+  std::fprintf(code ? stderr : stdout,
+               "usage: paper_bench --data DIR [--name NAME] [--features orb|sift] [--variants V,...]\n"
+               "                   [--ortho V,...|none] [--out DIR] [--seed S] [--threads N]\n"
+               "       paper_bench --data DIR --colmap-priors OUT_DIR\n"
+               "       paper_bench --data DIR --colmap-ate MODEL_TXT_DIR [--label NAME]\n"
+               "variants: bf, flann (guided) with :H homogenisation per block (bf:4, bf:0), bf-noprior,\n"
+               "flann-noprior (unguided)\n");
+  std::exit(code);
+}
+
+Args Parse(int argc, char** argv) {
+  Args a;
+  for (int i = 1; i < argc; ++i) {
+    const std::string k = argv[i];
+    if (k == "--help") Usage(0);
+    if (i + 1 >= argc) {
+      std::fprintf(stderr, "paper_bench: %s needs a value\n", k.c_str());
+      Usage(2);
+    }
+    const std::string v = argv[++i];
+    if (k == "--data") a.data = v;
+    else if (k == "--name") a.name = v;
+    else if (k == "--features") a.features = v;
+    else if (k == "--variants") a.variants = SplitList(v);
+    else if (k == "--ortho") a.ortho = v == "none" ? std::vector<std::string>{} : SplitList(v);
+    else if (k == "--out") a.out = v;
+    else if (k == "--seed") a.seed = std::strtoull(v.c_str(), nullptr, 10);
+    else if (k == "--threads") a.threads = std::atoi(v.c_str());
+    else if (k == "--colmap-priors") a.colmap_priors = v;
+    else if (k == "--colmap-ate") a.colmap_ate = v;
+    else if (k == "--label") a.label = v;
+    else {
+      std::fprintf(stderr, "paper_bench: unknown option %s\n", k.c_str());
+      Usage(2);
+    }
+  }
+  if (a.data.empty()) Usage(2);
+  if (a.name.empty()) a.name = std::filesystem::path(a.data).filename().string();
+  if (a.out.empty()) a.out = (std::filesystem::temp_directory_path() / ("paper_bench_" + a.name)).string();
+  return a;
+}
+
+int WriteColmapPriors(const Args& args) {
+  const Flight flight = ReadFlight(args.data + "/flight");
+  const LocalFrame frame(flight.Origin());
+  const fusion::FusedTrajectory traj = fusion::FuseFlight(flight, frame, fusion::FusionOptions(), nullptr);
+  const std::vector<fusion::PoseWithCovariance> cams = fusion::CameraPriors(flight, traj);
+  std::filesystem::create_directories(args.colmap_priors);
+  std::ofstream pos(args.colmap_priors + "/positions_enu.txt");
+  pos.precision(10);
+  for (size_t i = 0; i < cams.size(); ++i) {
+    const Eigen::Vector3d& c = cams[i].world_from_x.translation;
+    pos << flight.cam.frames[i].filename << ' ' << c.x() << ' ' << c.y() << ' ' << c.z() << '\n';
+  }
+  const CameraModel& m = flight.cam.model;
+  std::ofstream cam(args.colmap_priors + "/camera.txt");
+  cam.precision(12);
+  cam << m.fx << ',' << m.fy << ',' << m.cx + 0.5 << ',' << m.cy + 0.5 << ',' << m.k1 << ',' << m.k2 << ',' << m.p1
+      << ',' << m.p2 << '\n';
+  if (!pos || !cam) {
+    std::fprintf(stderr, "paper_bench: cannot write %s\n", args.colmap_priors.c_str());
+    return 1;
+  }
+  std::printf("wrote %zu positions and the camera to %s\n", cams.size(), args.colmap_priors.c_str());
+  return 0;
+}
+
+// COLMAP images.txt: per image "IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME"
+// (cam_from_world) then one line of 2D points.
+int ColmapAte(const Args& args) {
+  const Flight flight = ReadFlight(args.data + "/flight");
+  const sim::LoadedTruth truth = sim::LoadTruth(args.data + "/truth");
+  std::map<std::string, size_t> index;
+  for (size_t i = 0; i < flight.cam.frames.size(); ++i) index[flight.cam.frames[i].filename] = i;
+  const std::string path = args.colmap_ate + "/images.txt";
+  std::ifstream f(path);
+  if (!f) {
+    std::fprintf(stderr, "paper_bench: cannot read %s\n", path.c_str());
+    return 1;
+  }
+  std::string line;
+  Ate ate;
+  int line_no = 0;
+  bool header_line = true;
+  while (std::getline(f, line)) {
+    ++line_no;
+    if (line.empty() || line[0] == '#') continue;
+    if (!header_line) {  // the 2D points of the previous image
+      header_line = true;
+      continue;
+    }
+    header_line = false;
+    std::istringstream ss(line);
+    long id, cam_id;
+    double qw, qx, qy, qz, tx, ty, tz;
+    std::string name;
+    if (!(ss >> id >> qw >> qx >> qy >> qz >> tx >> ty >> tz >> cam_id >> name)) {
+      std::fprintf(stderr, "paper_bench: %s:%d: not an image line\n", path.c_str(), line_no);
+      return 1;
+    }
+    const auto it = index.find(name);
+    if (it == index.end()) {
+      std::fprintf(stderr, "paper_bench: %s:%d: image '%s' is not a frame of the flight\n", path.c_str(), line_no,
+                   name.c_str());
+      return 1;
+    }
+    Rigid3d cam_from_world;
+    cam_from_world.rotation = Eigen::Quaterniond(qw, qx, qy, qz).normalized().toRotationMatrix();
+    cam_from_world.translation = Eigen::Vector3d(tx, ty, tz);
+    AddAte(cam_from_world.Inverse(), truth.truth.world_from_cam[it->second], &ate);
+  }
+  FinishAte(&ate);
+  std::printf("| %s | %zu/%zu | %.2f | %.2f | %.4f |\n", args.label.c_str(), ate.n, flight.cam.frames.size(),
+              100 * ate.trans_rmse_m, 100 * ate.trans_max_m, ate.rot_rmse_deg);
+  return 0;
+}
+
+struct VariantResult {
+  Variant v;
+  Span match, mapper, ortho;
+  size_t verified_pairs = 0, inliers = 0, points = 0, registered = 0, observations = 0;
+  double rmse_px = 0;
+  Ate ate;
+  bool has_ortho = false;
+  double ortho_coverage = 0;
+  int ortho_w = 0, ortho_h = 0;
+  std::string error;  // non-empty if the variant failed
+};
+
+int RunTables(const Args& args) {
+  SetLogLevel(LogLevel::kWarning);
+  if (args.threads > 0) omp_set_num_threads(args.threads);
+  std::vector<Variant> variants;
+  for (const std::string& s : args.variants) variants.push_back(ParseVariant(s));
+  for (const std::string& s : args.ortho) ParseVariant(s);  // validate early
+  const double cpu_start = CpuSeconds();
+  Timer total_timer;
+  std::printf("paper_bench: %s (%s), features %s, %d threads; load average %s\n", args.name.c_str(),
+              args.data.c_str(), args.features.c_str(), omp_get_max_threads(), LoadAverage().c_str());
+
+  // Shared stages.
+  Stopwatch sw;
+  const Flight flight = ReadFlight(args.data + "/flight");
+  const Span read_span = sw.Stop();
+  sw = Stopwatch();
+  const LocalFrame frame(flight.Origin());
+  fusion::FusionReport fusion_report;
+  const fusion::FusedTrajectory traj = fusion::FuseFlight(flight, frame, fusion::FusionOptions(), &fusion_report);
+  const std::vector<fusion::PoseWithCovariance> cams = fusion::CameraPriors(flight, traj);
+  const Span fuse_span = sw.Stop();
+  sw = Stopwatch();
+  terrain::RadarTerrainReport treport;
+  const terrain::Terrain dtm = terrain::BuildRadarTerrain(
+      *flight.radar, [&](int64_t t) { return traj.WorldFromBody(t); }, terrain::RadarTerrainOptions(), &treport);
+  const Span dtm_span = sw.Stop();
+
+  const sim::LoadedTruth truth = sim::LoadTruth(args.data + "/truth");
+  if (truth.truth.world_from_cam.size() != flight.cam.frames.size()) {
+    std::fprintf(stderr, "paper_bench: truth has %zu camera poses, the flight %zu frames\n",
+                 truth.truth.world_from_cam.size(), flight.cam.frames.size());
+    return 1;
+  }
+  Ate prior_ate;
+  std::vector<matching::CameraPrior> mpriors(cams.size());
+  for (size_t i = 0; i < cams.size(); ++i) {
+    mpriors[i].world_from_cam = cams[i].world_from_x;
+    mpriors[i].covariance = cams[i].covariance;
+    AddAte(cams[i].world_from_x, truth.truth.world_from_cam[i], &prior_ate);
+  }
+  FinishAte(&prior_ate);
+  const double fallback_h = 0.5 * (dtm.min_height_m() + dtm.max_height_m());
+  const matching::Ground ground{&dtm, fallback_h};
+
+  sw = Stopwatch();
+  const std::vector<matching::ImagePair> pairs = matching::SelectPairs(mpriors, flight.cam.model, ground, {});
+  const Span pairs_span = sw.Stop();
+
+  feature::ExtractorOptions eopt;
+  if (!feature::ParseFeatureKind(args.features, &eopt.kind)) {
+    std::fprintf(stderr, "paper_bench: unknown feature kind '%s'\n", args.features.c_str());
+    return 2;
+  }
+  sw = Stopwatch();
+  feature::ExtractionStats es;
+  const std::vector<feature::FeatureSet> features = feature::ExtractFlightFeatures(flight, eopt, &es);
+  const Span extract_span = sw.Stop();
+  std::printf("shared: read %s, fuse %s, radar DTM %s, pairs %s (%zu pairs), extraction %s (%.0f features/frame); "
+              "wall (CPU) s\n",
+              Fmt(read_span).c_str(), Fmt(fuse_span).c_str(), Fmt(dtm_span).c_str(), Fmt(pairs_span).c_str(),
+              pairs.size(), Fmt(extract_span).c_str(),
+              static_cast<double>(es.num_features) / std::max<size_t>(1, es.num_frames));
+
+  const std::vector<sfm::ImagePrior> priors = sfm::MakeImagePriors(flight, frame, cams, {});
+  const terrain::Terrain* dtm_ptr = &dtm;
+  const sfm::TerrainHeightFn terrain_fn = [dtm_ptr](double x, double y) { return dtm_ptr->Height(x, y); };
+  std::filesystem::create_directories(args.out);
+
+  std::vector<VariantResult> results;
+  for (const Variant& v : variants) {
+    VariantResult r;
+    r.v = v;
+    try {
+      matching::MatchFlightOptions mopt;
+      mopt.seed = args.seed;
+      mopt.matcher.kind = v.kind;
+      mopt.matcher.guided.homogenize_per_block = v.homogenize;
+      matching::MatchFlightStats ms;
+      sw = Stopwatch();
+      const std::vector<matching::PairMatches> matches =
+          matching::MatchFlight(features, mpriors, flight.cam.model, ground, pairs, mopt, &ms);
+      r.match = sw.Stop();
+      r.verified_pairs = ms.num_verified;
+      r.inliers = ms.num_inliers;
+
+      sfm::IncrementalMapperOptions mo;
+      mo.seed = args.seed;
+      mo.num_threads = omp_get_max_threads();
+      sw = Stopwatch();
+      sfm::Reconstruction rec = sfm::MakeReconstruction(flight, features, priors);
+      sfm::IncrementalMapper mapper(mo, terrain_fn);
+      const sfm::MapperSummary summary = mapper.Run(matches, &rec);
+      r.mapper = sw.Stop();
+      r.points = summary.num_points3D;
+      r.observations = summary.num_observations;
+      r.registered = summary.num_registered;
+      r.rmse_px = summary.reprojection_rmse_px;
+      std::vector<Rigid3d> world_from_cam(rec.NumImages());
+      for (const sfm::Image& im : rec.images()) {
+        world_from_cam[im.image_id] = im.world_from_cam();
+        if (im.registered) AddAte(im.world_from_cam(), truth.truth.world_from_cam[im.image_id], &r.ate);
+      }
+      FinishAte(&r.ate);
+
+      if (std::find(args.ortho.begin(), args.ortho.end(), v.name) != args.ortho.end()) {
+        sw = Stopwatch();
+        const std::string tif = args.out + "/ortho_" + v.name.substr(0, v.name.find(':')) + "_h" +
+                                std::to_string(v.homogenize) + ".tif";
+        const ortho::OrthoReport orep = ortho::BuildOrthophoto(ortho::FramesFromFlight(flight.cam), flight.cam.model,
+                                                               world_from_cam, dtm, frame, ortho::OrthoOptions(), tif);
+        r.ortho = sw.Stop();
+        r.has_ortho = true;
+        r.ortho_coverage = orep.coverage;
+        r.ortho_w = orep.width;
+        r.ortho_h = orep.height;
+      }
+    } catch (const std::exception& e) {
+      r.error = e.what();
+    }
+    std::printf("  %-24s match %s, mapper %s, %zu/%zu pairs verified, %zu inliers, %zu points, %zu/%zu registered, "
+                "ATE %.2f cm / %.4f deg%s%s\n",
+                VariantLabel(v).c_str(), Fmt(r.match).c_str(), Fmt(r.mapper).c_str(), r.verified_pairs, pairs.size(),
+                r.inliers, r.points, r.registered, flight.cam.frames.size(), 100 * r.ate.trans_rmse_m,
+                r.ate.rot_rmse_deg, r.error.empty() ? "" : "; FAILED: ", r.error.c_str());
+    std::fflush(stdout);
+    results.push_back(r);
+  }
+
+  const size_t n = flight.cam.frames.size();
+  std::printf("\nload average at the end: %s; peak resident memory %.0f MB; whole run %.1f s wall, %.1f s CPU\n\n",
+              LoadAverage().c_str(), PeakRssMb(), total_timer.ElapsedSeconds(), CpuSeconds() - cpu_start);
+
+  std::printf("Table 2 (%s, %zu frames %dx%d, %s features): wall s (process CPU s); total = extraction + matching "
+              "+ mapper\n\n",
+              args.name.c_str(), n, flight.cam.model.width, flight.cam.model.height, args.features.c_str());
+  std::printf("| variant | extraction s | matching + verification s | mapper + BA s | total s | verified pairs | "
+              "inliers | 3D points | registered |\n|---|---|---|---|---|---|---|---|---|\n");
+  for (const VariantResult& r : results) {
+    Span total = extract_span;
+    total += r.match;
+    total += r.mapper;
+    if (!r.error.empty()) {
+      std::printf("| %s | failed: %s |||||||\n", VariantLabel(r.v).c_str(), r.error.c_str());
+      continue;
+    }
+    std::printf("| %s | %s | %s | %s | %s | %zu/%zu | %zu | %zu | %zu/%zu |\n", VariantLabel(r.v).c_str(),
+                Fmt(extract_span).c_str(), Fmt(r.match).c_str(), Fmt(r.mapper).c_str(), Fmt(total).c_str(),
+                r.verified_pairs, pairs.size(), r.inliers, r.points, r.registered, n);
+  }
+
+  std::printf("\nTable 3 (%s): ATE of the registered frames against the simulator's truth, georeferenced (no "
+              "alignment)\n\n",
+              args.name.c_str());
+  std::printf("| variant | registered | ATE translation RMSE cm | max cm | ATE rotation RMSE deg | reprojection RMSE "
+              "px |\n|---|---|---|---|---|---|\n");
+  std::printf("| GNSS/IMU priors only | %zu/%zu | %.2f | %.2f | %.4f | - |\n", prior_ate.n, n,
+              100 * prior_ate.trans_rmse_m, 100 * prior_ate.trans_max_m, prior_ate.rot_rmse_deg);
+  for (const VariantResult& r : results) {
+    if (!r.error.empty()) continue;
+    std::printf("| %s | %zu/%zu | %.2f | %.2f | %.4f | %.3f |\n", VariantLabel(r.v).c_str(), r.ate.n, n,
+                100 * r.ate.trans_rmse_m, 100 * r.ate.trans_max_m, r.ate.rot_rmse_deg, r.rmse_px);
+  }
+
+  Span prep = read_span;
+  prep += fuse_span;
+  prep += dtm_span;
+  prep += pairs_span;
+  std::printf("\nTable 4 (%s): time to a finished orthophoto (GeoTIFF written), wall s (process CPU s); "
+              "inputs = read + fusion + radar DTM + pair selection\n\n",
+              args.name.c_str());
+  std::printf("| variant | inputs s | extraction s | matching s | mapper s | orthophoto s | total s | per frame s | "
+              "orthophoto px | coverage |\n|---|---|---|---|---|---|---|---|---|---|\n");
+  for (const VariantResult& r : results) {
+    if (!r.has_ortho) continue;
+    Span total = prep;
+    total += extract_span;
+    total += r.match;
+    total += r.mapper;
+    total += r.ortho;
+    std::printf("| %s | %s | %s | %s | %s | %s | %s | %.3f | %dx%d | %.3f |\n", VariantLabel(r.v).c_str(),
+                Fmt(prep).c_str(), Fmt(extract_span).c_str(), Fmt(r.match).c_str(), Fmt(r.mapper).c_str(),
+                Fmt(r.ortho).c_str(), Fmt(total).c_str(), total.wall_s / n, r.ortho_w, r.ortho_h, r.ortho_coverage);
+  }
+  // One row of the scaling table (run_paper_tables.sh: one process per flight
+  // length, so the peak memory is this length's): the first --ortho variant.
+  for (const VariantResult& r : results) {
+    if (!r.has_ortho || !r.error.empty()) continue;
+    Span total = prep;
+    total += extract_span;
+    total += r.match;
+    total += r.mapper;
+    total += r.ortho;
+    const double ms = 1e3 / n;
+    std::printf("\nscaling row: | %zu | %dx%d | %s | %.1f | %.1f | %.1f | %.1f | %.1f | %.1f | %.1f | %.0f | %zu/%zu | %.2f |\n",
+                n, flight.cam.model.width, flight.cam.model.height, VariantLabel(r.v).c_str(), prep.wall_s * ms,
+                extract_span.wall_s * ms, r.match.wall_s * ms, r.mapper.wall_s * ms, r.ortho.wall_s * ms,
+                total.wall_s * ms, total.cpu_s * ms, PeakRssMb(), r.registered, n, 100 * r.ate.trans_rmse_m);
+    break;
+  }
+  for (const VariantResult& r : results) {
+    if (!r.error.empty()) return 1;
+  }
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const Args args = Parse(argc, argv);
+  try {
+    if (!args.colmap_priors.empty()) return WriteColmapPriors(args);
+    if (!args.colmap_ate.empty()) return ColmapAte(args);
+    return RunTables(args);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "paper_bench: %s\n", e.what());
+    return 1;
+  }
+}
