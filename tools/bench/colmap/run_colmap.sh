@@ -25,6 +25,7 @@
 #     COLMAP_SEQUENTIAL_OVERLAP=10      (COLMAP's default)
 #     COLMAP_SPATIAL_NEIGHBORS=10       (COLMAP's default is 50: 5x the pairs)
 #     COLMAP_MAX_FEATURES=8192          (COLMAP's default)
+#     COLMAP_MAX_IMAGE_SIZE=3200        (COLMAP's default: SIFT on the full 1920 px frame)
 #     NICE=19                   niceness of every stage (shared machine)
 set -u -o pipefail
 
@@ -42,6 +43,7 @@ MATCHERS=${COLMAP_MATCHERS:-sequential spatial}
 OVERLAP=${COLMAP_SEQUENTIAL_OVERLAP:-10}
 NEIGHBORS=${COLMAP_SPATIAL_NEIGHBORS:-10}
 MAX_FEATURES=${COLMAP_MAX_FEATURES:-8192}
+MAX_IMAGE_SIZE=${COLMAP_MAX_IMAGE_SIZE:-3200}
 NICE=${NICE:-19}
 IMAGES=$DATA/flight/cam0/data
 
@@ -67,10 +69,32 @@ NUM_FRAMES=$(ls "$IMAGES" | wc -l)
 "$PAPER_BENCH" --data "$DATA" --colmap-priors "$WORK" || exit 1
 CAMERA_PARAMS=$(cat "$WORK/camera.txt")
 
+SECONDS_START=$(date +%s)
 STAGE_ROWS=()
 ATE_ROWS=()
 NOTES=()
 TOTAL_WALL=()
+
+# The summary so far (rewritten after every stage: a run stopped early keeps
+# what finished).
+write_summary() {
+  {
+    echo "COLMAP $($COLMAP -h 2>&1 | sed -n 's/^COLMAP \([0-9.]*\).*/\1/p' | head -1) (CPU, $THREADS threads," \
+      "niced $NICE) on $NUM_FRAMES frames of $DATA; SIFT max $MAX_FEATURES features on frames downscaled to at most $MAX_IMAGE_SIZE px, sequential overlap $OVERLAP," \
+      "spatial $NEIGHBORS neighbours; each stage under timeout $TIMEOUT_S s; load average when written" \
+      "$(cut -d' ' -f1-3 /proc/loadavg); script running for $(( $(date +%s) - SECONDS_START )) s"
+    echo
+    echo "| COLMAP stage | wall s | CPU s (user + sys) | peak memory MB | status |"
+    echo "|---|---|---|---|---|"
+    printf '%s\n' "${STAGE_ROWS[@]}"
+    echo
+    echo "| run | registered | ATE translation RMSE cm | max cm | ATE rotation RMSE deg |"
+    echo "|---|---|---|---|---|"
+    ((${#ATE_ROWS[@]})) && printf '%s\n' "${ATE_ROWS[@]}"
+    echo
+    for n in "${NOTES[@]}"; do echo "- $n"; done
+  } >"$SUMMARY.tmp" && mv "$SUMMARY.tmp" "$SUMMARY"
+}
 
 # run_stage NAME LOG cmd...: runs the command niced under timeout and
 # /usr/bin/time -v; appends a row "| NAME | wall | cpu | peak MB | status |".
@@ -105,6 +129,7 @@ EOF
 )
   STAGE_ROWS+=("| $name | $wall | $cpu | $mem | $status |")
   echo "[run_colmap] $name: wall $wall s, CPU $cpu s, peak $mem MB, $status"
+  write_summary
   [[ $status == ok ]]
 }
 
@@ -121,7 +146,6 @@ largest_model() {
   echo "$best $best_n $models"
 }
 
-SECONDS_START=$(date +%s)
 echo "[run_colmap] $NUM_FRAMES frames of $DATA, $THREADS threads, load average $(cut -d' ' -f1-3 /proc/loadavg)"
 rm -f "$WORK/database.db"
 EXTRACT_OK=1
@@ -129,7 +153,7 @@ run_stage "feature_extractor" "$WORK/feature_extractor.log" "$COLMAP" feature_ex
   --database_path "$WORK/database.db" --image_path "$IMAGES" \
   --ImageReader.single_camera 1 --ImageReader.camera_model OPENCV --ImageReader.camera_params "$CAMERA_PARAMS" \
   --SiftExtraction.use_gpu 0 --SiftExtraction.num_threads "$THREADS" \
-  --SiftExtraction.max_num_features "$MAX_FEATURES" || EXTRACT_OK=0
+  --SiftExtraction.max_num_features "$MAX_FEATURES" --SiftExtraction.max_image_size "$MAX_IMAGE_SIZE" || EXTRACT_OK=0
 
 for matcher in $MATCHERS; do
   [[ $EXTRACT_OK -eq 1 ]] || break
@@ -187,22 +211,8 @@ EOF
   "$COLMAP" model_converter --input_path "$dir/aligned" --output_path "$dir/aligned_txt" --output_type TXT \
     >"$dir/model_converter.log" 2>&1 || { NOTES+=("$matcher: model_converter failed"); continue; }
   row=$("$PAPER_BENCH" --data "$DATA" --colmap-ate "$dir/aligned_txt" --label "COLMAP $matcher") && ATE_ROWS+=("$row")
+  write_summary
 done
 
-{
-  echo "COLMAP $($COLMAP -h 2>&1 | sed -n 's/^COLMAP \([0-9.]*\).*/\1/p' | head -1) (CPU, $THREADS threads," \
-    "niced $NICE) on $NUM_FRAMES frames of $DATA; SIFT max $MAX_FEATURES features, sequential overlap $OVERLAP," \
-    "spatial $NEIGHBORS neighbours; each stage under timeout $TIMEOUT_S s; load average at the end" \
-    "$(cut -d' ' -f1-3 /proc/loadavg); whole script $(( $(date +%s) - SECONDS_START )) s"
-  echo
-  echo "| COLMAP stage | wall s | CPU s (user + sys) | peak memory MB | status |"
-  echo "|---|---|---|---|---|"
-  printf '%s\n' "${STAGE_ROWS[@]}"
-  echo
-  echo "| run | registered | ATE translation RMSE cm | max cm | ATE rotation RMSE deg |"
-  echo "|---|---|---|---|---|"
-  ((${#ATE_ROWS[@]})) && printf '%s\n' "${ATE_ROWS[@]}"
-  echo
-  for n in "${NOTES[@]}"; do echo "- $n"; done
-} >"$SUMMARY"
+write_summary
 cat "$SUMMARY"
