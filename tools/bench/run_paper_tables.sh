@@ -15,7 +15,8 @@
 #     SCALING_FRAMES="250 500 1000"   SCALING_SIZE="320 180"
 #     COLMAP_WORK=$DATA_ROOT/ofm_colmap_road84   RUN_COLMAP=1 (0: reuse COLMAP_WORK/summary.md
 #                           from an earlier run_colmap.sh, said so in the output)
-#     HILL=1                include the hill flight (0 to skip)
+#     HILL=1                include the hill flight, simulated if missing (0: skip; auto: only if
+#                           already simulated)
 #     NICE=19               niceness of the simulations and of COLMAP (long CPU-heavy runs)
 #     BENCH_NICE=0          niceness of the orthofuse benchmarks (minutes of CPU; at 19 on a loaded
 #                           machine they would take hours)
@@ -49,23 +50,41 @@ for b in "$ORTHOFUSE" "$PAPER_BENCH" "$MATCH_BENCH"; do
   fi
 done
 
-# simulate DIR ARGS...: once (kept for later runs).
+# complete DIR: every frame of a simulated flight is on disk.
+complete() {
+  local n
+  n=$(sed -n 's/^num_frames: //p' "$1/truth/scene.yaml" 2>/dev/null)
+  [[ -n $n && $(ls "$1/flight/cam0/data" 2>/dev/null | wc -l) -eq $n ]]
+}
+# simulate DIR ARGS...: once (kept for later runs); fails if DIR holds an
+# incomplete simulation (another process may still be writing it).
 simulate() {
   local dir=$1
   shift
-  if [[ ! -f $dir/truth/scene.yaml ]]; then
-    echo "[paper_tables] simulating $dir: $*"
-    nice -n "$NICE" "$ORTHOFUSE" simulate --out "$dir" "$@" >"$LOG_DIR/$(basename "$dir")_simulate.log" 2>&1 || {
-      echo "run_paper_tables.sh: simulation of $dir failed (see $LOG_DIR)" >&2
-      exit 1
-    }
+  complete "$dir" && return 0
+  if [[ -e $dir/truth/scene.yaml ]]; then
+    echo "run_paper_tables.sh: $dir holds an incomplete simulation (still being written?)" >&2
+    return 1
   fi
+  echo "[paper_tables] simulating $dir: $*"
+  nice -n "$NICE" "$ORTHOFUSE" simulate --out "$dir" "$@" >"$LOG_DIR/$(basename "$dir")_simulate.log" 2>&1 || {
+    echo "run_paper_tables.sh: simulation of $dir failed (see $LOG_DIR)" >&2
+    return 1
+  }
 }
-simulate "$ROAD" --scene road --frames 84
-[[ $HILL -eq 1 ]] && simulate "$HILLDIR" --scene hill --frames 222
+simulate "$ROAD" --scene road --frames 84 || exit 1
+HILL_NOTE=""
+if [[ $HILL == auto ]]; then
+  if complete "$HILLDIR"; then HILL=1; else
+    HILL=0
+    HILL_NOTE="The hill flight ($HILLDIR, 222 frames) was not complete on disk when this ran: no hill tables."
+  fi
+elif [[ $HILL -eq 1 ]]; then
+  simulate "$HILLDIR" --scene hill --frames 222 || exit 1
+fi
 for n in $SCALING_FRAMES; do
   simulate "$DATA_ROOT/ofm_scale_${n}_${SCALE_W}x${SCALE_H}" --scene road --frames "$n" --width "$SCALE_W" \
-    --height "$SCALE_H"
+    --height "$SCALE_H" || exit 1
 done
 
 STARTED=$(date -u '+%Y-%m-%d %H:%M UTC')
@@ -101,7 +120,7 @@ run "$LOG_DIR/match_road_sift.log" "$MATCH_BENCH" --cache "$ROAD" --features sif
 SCALING_ROWS=()
 for n in $SCALING_FRAMES; do
   dir=$DATA_ROOT/ofm_scale_${n}_${SCALE_W}x${SCALE_H}
-  run "$LOG_DIR/scaling_$n.log" "$PAPER_BENCH" --data "$dir" --name "scale$n" --variants bf:4 --ortho bf:4 \
+  run "$LOG_DIR/scaling_$n.log" "$PAPER_BENCH" --data "$dir" --name "scale$n" --variants bf:0 --ortho bf:0 \
     --out "$DATA_ROOT/ofm_paper_scale$n"
   SCALING_ROWS+=("$(sed -n 's/^scaling row: //p' "$LOG_DIR/scaling_$n.log")")
 done
@@ -192,6 +211,7 @@ EOF
   echo
   section "$LOG_DIR/paper_road.log" "Table 4"
   echo
+  [[ -n $HILL_NOTE ]] && { echo "$HILL_NOTE"; echo; }
   if [[ $HILL -eq 1 ]]; then
     echo "## Hill flight (222 frames): Tables 2, 3, 4"
     echo
@@ -242,8 +262,11 @@ EOF
   echo
   echo "## Scaling with flight length ($SCALE_W x $SCALE_H frames)"
   echo
-  echo "One \`$PAPER_BENCH --data DIR --variants bf:4 --ortho bf:4\` process per length (peak memory = that"
+  echo "One \`$PAPER_BENCH --data DIR --variants bf:0 --ortho bf:0\` process per length (peak memory = that"
   echo "process's maximum resident set). Per-frame times in ms, wall; total CPU ms per frame beside it."
+  echo "Guided BF without homogenisation: at this frame size a 120 px block holds few keypoints and 4 per"
+  echo "block leave too few matches for the mapper. Registration and ATE at this reduced size say how far"
+  echo "the small frames carry, not the accuracy at full size (Tables 3)."
   echo
   echo "| frames | size | variant | inputs ms/frame | extraction | matching | mapper | orthophoto | total ms/frame | total CPU ms/frame | peak memory MB | registered | ATE cm |"
   echo "|---|---|---|---|---|---|---|---|---|---|---|---|---|"
