@@ -18,6 +18,8 @@
 //   paper_bench --data DIR [--name road] [--features orb|sift]
 //               [--variants bf:4,bf:0,flann:4,flann:0,bf-noprior,flann-noprior]
 //               [--ortho bf:4] [--out DIR] [--seed S] [--threads N]
+//               [--max-features N] [--fast T] [--orb-levels N] [--orb-patch PX] [--grid PX]
+//   (extractor options, feature/extractor.h; defaults otherwise)
 //
 // COLMAP helpers (same --data):
 //   paper_bench --data DIR --colmap-priors OUT_DIR
@@ -182,12 +184,14 @@ struct Args {
   std::vector<std::string> ortho{"bf:4"};
   uint64_t seed = 1;
   int threads = 0;
+  feature::ExtractorOptions extractor;  // kind from `features`; the flags below override defaults
 };
 
 [[noreturn]] void Usage(int code) {
   std::fprintf(code ? stderr : stdout,
                "usage: paper_bench --data DIR [--name NAME] [--features orb|sift] [--variants V,...]\n"
                "                   [--ortho V,...|none] [--out DIR] [--seed S] [--threads N]\n"
+               "                   [--max-features N] [--fast T] [--orb-levels N] [--orb-patch PX] [--grid PX]\n"
                "       paper_bench --data DIR --colmap-priors OUT_DIR\n"
                "       paper_bench --data DIR --colmap-ate MODEL_TXT_DIR [--label NAME]\n"
                "variants: bf, flann (guided) with :H homogenisation per block (bf:4, bf:0), bf-noprior,\n"
@@ -216,6 +220,11 @@ Args Parse(int argc, char** argv) {
     else if (k == "--colmap-priors") a.colmap_priors = v;
     else if (k == "--colmap-ate") a.colmap_ate = v;
     else if (k == "--label") a.label = v;
+    else if (k == "--max-features") a.extractor.max_features = std::atoi(v.c_str());
+    else if (k == "--fast") a.extractor.orb.fast_threshold = std::atoi(v.c_str());
+    else if (k == "--orb-levels") a.extractor.orb.num_levels = std::atoi(v.c_str());
+    else if (k == "--orb-patch") a.extractor.orb.patch_size = std::atoi(v.c_str());
+    else if (k == "--grid") a.extractor.grid_cell_px = std::atoi(v.c_str());
     else {
       std::fprintf(stderr, "paper_bench: unknown option %s\n", k.c_str());
       Usage(2);
@@ -362,7 +371,7 @@ int RunTables(const Args& args) {
   const std::vector<matching::ImagePair> pairs = matching::SelectPairs(mpriors, flight.cam.model, ground, {});
   const Span pairs_span = sw.Stop();
 
-  feature::ExtractorOptions eopt;
+  feature::ExtractorOptions eopt = args.extractor;
   if (!feature::ParseFeatureKind(args.features, &eopt.kind)) {
     std::fprintf(stderr, "paper_bench: unknown feature kind '%s'\n", args.features.c_str());
     return 2;

@@ -38,6 +38,10 @@ REUSE_LOGS=${REUSE_LOGS:-0}
 HILL=${HILL:-1}
 NICE=${NICE:-19}
 BENCH_NICE=${BENCH_NICE:-0}
+# Small frames: the default extractor (FAST 10, 31 px patch, 80 px grid cells,
+# 2000 features) finds ~330 corners in a 320x180 frame and the mapper loses
+# the flight (26/1000 frames registered); these settings keep ~800 per frame.
+SCALING_EXTRACTOR=${SCALING_EXTRACTOR:---fast 5 --orb-patch 15 --grid 20 --max-features 800}
 ORTHOFUSE=$BUILD/tools/orthofuse/orthofuse
 PAPER_BENCH=$BUILD/tools/bench/paper_bench
 MATCH_BENCH=$BUILD/tools/bench/match_bench
@@ -135,7 +139,7 @@ run "$LOG_DIR/match_road_sift.log" "$MATCH_BENCH" --cache "$ROAD" --features sif
 SCALING_ROWS=()
 for n in $SCALING_FRAMES; do
   dir=$DATA_ROOT/ofm_scale_${n}_${SCALE_W}x${SCALE_H}
-  run "$LOG_DIR/scaling_$n.log" "$PAPER_BENCH" --data "$dir" --name "scale$n" --variants bf:0 --ortho bf:0 \
+  run "$LOG_DIR/scaling_$n.log" "$PAPER_BENCH" --data "$dir" --name "scale$n" --variants bf:0 --ortho bf:0 $SCALING_EXTRACTOR \
     --out "$DATA_ROOT/ofm_paper_scale$n"
   SCALING_ROWS+=("$(sed -n 's/^scaling row: //p' "$LOG_DIR/scaling_$n.log")")
 done
@@ -280,11 +284,12 @@ EOF
   echo
   echo "## Scaling with flight length ($SCALE_W x $SCALE_H frames)"
   echo
-  echo "One \`$PAPER_BENCH --data DIR --variants bf:0 --ortho bf:0\` process per length (peak memory = that"
-  echo "process's maximum resident set). Per-frame times in ms, wall; total CPU ms per frame beside it."
-  echo "Guided BF without homogenisation: at this frame size a 120 px block holds few keypoints and 4 per"
-  echo "block leave too few matches for the mapper. Registration and ATE at this reduced size say how far"
-  echo "the small frames carry, not the accuracy at full size (Tables 3)."
+  echo "One \`$PAPER_BENCH --data DIR --variants bf:0 --ortho bf:0 $SCALING_EXTRACTOR\` process per length"
+  echo "(peak memory = that process's maximum resident set). Per-frame times in ms, wall; total CPU ms per"
+  echo "frame beside it. Guided BF without homogenisation, and an extractor set for the small frames (FAST"
+  echo "threshold 5, 15 px patch, 20 px grid cells, 800 features): with the 1080p defaults a 320x180 frame"
+  echo "keeps ~330 corners and the mapper loses the flight. Registration and ATE at this reduced size say"
+  echo "how far the small frames carry, not the accuracy at full size (Tables 3)."
   echo
   echo "| frames | size | variant | inputs ms/frame | extraction | matching | mapper | orthophoto | total ms/frame | total CPU ms/frame | peak memory MB | registered | ATE cm |"
   echo "|---|---|---|---|---|---|---|---|---|---|---|---|---|"
