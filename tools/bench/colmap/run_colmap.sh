@@ -8,7 +8,7 @@
 # frame), model_converter to text, and the ATE against the simulator's truth
 # (paper_bench --colmap-ate).
 #
-# Every stage runs under `timeout` and `/usr/bin/time -v` (wall, user + sys
+# Every stage runs under `/usr/bin/time -v` and `timeout` (wall, user + sys
 # CPU, peak resident memory). A stage that fails or times out is reported and
 # the matcher's remaining stages are skipped. If the mapper splits the flight
 # into several models or leaves frames out, the summary says so; the ATE is
@@ -102,7 +102,7 @@ run_stage() {
   local name=$1 log=$2
   shift 2
   local status=ok rc
-  timeout "$TIMEOUT_S" /usr/bin/time -v -o "$log.time" nice -n "$NICE" "$@" >"$log" 2>&1
+  /usr/bin/time -v -o "$log.time" timeout "$TIMEOUT_S" nice -n "$NICE" "$@" >"$log" 2>&1
   rc=$?
   if [[ $rc -eq 124 ]]; then
     status="timed out after ${TIMEOUT_S} s"
