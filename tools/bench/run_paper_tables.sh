@@ -96,7 +96,7 @@ done
 
 T0=$(date +%s)
 if [[ $REUSE_LOGS -eq 1 && -f $LOG_DIR/started ]]; then
-  STARTED="$(cat "$LOG_DIR/started"); the benchmark logs of that run reused by REUSE_LOGS=1 at $(date -u '+%H:%M UTC')"
+  STARTED="$(cat "$LOG_DIR/started"); rerun with REUSE_LOGS=1 at $(date -u '+%H:%M UTC'): logs already in $LOG_DIR reused, missing ones run then; each program prints its own load average"
 else
   REUSE_LOGS=0
   date -u '+%Y-%m-%d %H:%M UTC' >"$LOG_DIR/started"
