@@ -39,3 +39,9 @@ target_link_libraries(run_bench PRIVATE orthofuse::pipeline orthofuse::ortho ort
 
 # sfm_bench --flight: real features and guided matches of a flight on disk.
 target_link_libraries(sfm_bench PRIVATE orthofuse::matching orthofuse::feature orthofuse::terrain orthofuse::sensor)
+
+# The paper's Tables 2-4 (matching variants -> mapper -> ATE -> orthophoto) on a simulated
+# flight folder, and the COLMAP side-by-side helpers (issue 10; tools/bench/run_paper_tables.sh).
+add_executable(paper_bench paper_bench.cc)
+target_link_libraries(paper_bench PRIVATE orthofuse::sfm orthofuse::ortho orthofuse::matching orthofuse::feature
+  orthofuse::fusion orthofuse::terrain orthofuse::sim orthofuse::sensor OpenMP::OpenMP_CXX)
