@@ -111,6 +111,8 @@ void ReadDjiXmp(const XmpReader& x, PhotoMetadata* m) {
   m->calibrated_focal_px = x.Number(ns + "CalibratedFocalLength");
   m->calibrated_cx_px = x.Number(ns + "CalibratedOpticalCenterX");
   m->calibrated_cy_px = x.Number(ns + "CalibratedOpticalCenterY");
+  const double dewarp_flag = x.Number(ns + "DewarpFlag");
+  if (std::isfinite(dewarp_flag)) m->dewarp_flag = static_cast<int>(dewarp_flag);
   const double flag = x.Number(ns + "RtkFlag");
   if (std::isfinite(flag)) m->rtk_flag = static_cast<int>(flag);
   m->rtk_std_lon_m = x.Number(ns + "RtkStdLon");
@@ -212,6 +214,17 @@ PhotoMetadata ReadPhotoMetadata(const std::string& path) {
   m.focal_length_mm = ExifNumber(exif, "Exif.Photo.FocalLength");
   m.focal_length_35mm = ExifNumber(exif, "Exif.Photo.FocalLengthIn35mmFilm");
   if (m.focal_length_35mm <= 0) m.focal_length_35mm = NAN;
+  if (!(m.focal_length_mm > 0)) m.focal_length_mm = NAN;
+  // FocalPlaneResolutionUnit: 2 = inch (the default), 3 = cm, 4 = mm, 5 = um.
+  const double fp_res = ExifNumber(exif, "Exif.Photo.FocalPlaneXResolution");
+  double fp_unit = ExifNumber(exif, "Exif.Photo.FocalPlaneResolutionUnit");
+  if (!std::isfinite(fp_unit)) fp_unit = 2;
+  const double mm_per_unit = fp_unit == 2 ? 25.4 : fp_unit == 3 ? 10.0 : fp_unit == 4 ? 1.0 : fp_unit == 5 ? 1e-3 : NAN;
+  if (fp_res > 0 && std::isfinite(mm_per_unit)) m.focal_plane_px_per_mm = fp_res / mm_per_unit;
+  const double pixel_x = ExifNumber(exif, "Exif.Photo.PixelXDimension");
+  if (pixel_x >= 1 && pixel_x < 1e6) m.exif_pixel_x_dimension = static_cast<int>(pixel_x);
+  const double orientation = ExifNumber(exif, "Exif.Image.Orientation");
+  if (orientation >= 1 && orientation <= 8) m.orientation = static_cast<int>(orientation);
   m.capture_time_s =
       ParseExifTime(ExifString(exif, "Exif.Photo.DateTimeOriginal"), ExifString(exif, "Exif.Photo.SubSecTimeOriginal"));
 

@@ -37,6 +37,13 @@ struct PhotoMetadata {
   PhotoVendor vendor = PhotoVendor::kGeneric;
   double focal_length_mm = NAN;
   double focal_length_35mm = NAN;
+  // EXIF FocalPlaneXResolution converted to pixels per mm, and the
+  // PixelXDimension it refers to (the sensor readout width; a photo resized
+  // after capture keeps the original value, so the sensor width is
+  // exif_pixel_x_dimension / focal_plane_px_per_mm, whatever `width` is).
+  double focal_plane_px_per_mm = NAN;
+  int exif_pixel_x_dimension = 0;
+  int orientation = 1;  // EXIF Orientation (1 = as stored; others are rotated / mirrored views)
   // Capture time: EXIF DateTimeOriginal (+ SubSecTimeOriginal), as seconds
   // since 1970 read as UTC (the camera clock's zone is unknown; only
   // differences matter for ordering and speed). NaN if absent.
@@ -55,6 +62,7 @@ struct PhotoMetadata {
   double calibrated_focal_px = NAN;
   double calibrated_cx_px = NAN, calibrated_cy_px = NAN;
   DjiDewarp dewarp;
+  int dewarp_flag = -1;              // DJI DewarpFlag: 1 = pixels already undistorted; -1 absent
   int rtk_flag = -1;                 // 50 = RTK fixed, 34 = float, 16 = single, 0 = none; -1 absent
   double rtk_std_lon_m = NAN, rtk_std_lat_m = NAN, rtk_std_hgt_m = NAN;
   // From the DJI maker note, when present (used if XMP lacks the angles).
