@@ -47,6 +47,12 @@ size_t FrameIndex(const pipeline::Survey& s, const std::string& filename) {
   return 0;
 }
 
+PhotoSurveyOptions NoHalfTurnCheck() {
+  PhotoSurveyOptions o;
+  o.check_half_turns = false;
+  return o;
+}
+
 TEST(PhotoAttitude, DjiGimbalNadirLooksDownWithImageTopAlongYaw) {
   // Yaw 0 (north), pitch -90: optical axis down, image right east, image top north.
   Eigen::Matrix3d r = WorldFromCamDjiGimbal(0, -90, 0).toRotationMatrix();
@@ -276,7 +282,7 @@ TEST(PhotoSurvey, TooFewPhotosAndBadInputAreClearErrors) {
 TEST(PhotoSurvey, MirafioriDjiRtk) {
   const std::string dir = Dataset("mirafiori_p4m_rtk/images");
   REQUIRE_DIR(dir);
-  const pipeline::Survey s = LoadPhotoSurvey(dir, {});
+  const pipeline::Survey s = LoadPhotoSurvey(dir, NoHalfTurnCheck());
   ASSERT_EQ(s.flight.cam.frames.size(), 33u);
   EXPECT_EQ(s.flight.cam.frames.front().filename, "DJI_0010.JPG");
   EXPECT_EQ(s.flight.cam.frames[29].filename, "DJI_0300.JPG");  // time order = name order here
@@ -306,7 +312,7 @@ TEST(PhotoSurvey, MirafioriDjiRtk) {
 TEST(PhotoSurvey, BrightonDjiPlainGps) {
   const std::string dir = Dataset("brighton_beach/images");
   REQUIRE_DIR(dir);
-  const pipeline::Survey s = LoadPhotoSurvey(dir, {});
+  const pipeline::Survey s = LoadPhotoSurvey(dir, NoHalfTurnCheck());
   ASSERT_EQ(s.flight.cam.frames.size(), 18u);
   EXPECT_EQ(s.flight.gnss.samples[3].fix, GnssFix::kSingle);
   EXPECT_DOUBLE_EQ(s.flight.gnss.samples[3].sigma_enu_m.y(), 3.0);
@@ -320,7 +326,7 @@ TEST(PhotoSurvey, BrightonDjiPlainGps) {
 TEST(PhotoSurvey, SenecaSenseFly) {
   const std::string dir = Dataset("seneca_subset/images");
   REQUIRE_DIR(dir);
-  const pipeline::Survey s = LoadPhotoSurvey(dir, {});
+  const pipeline::Survey s = LoadPhotoSurvey(dir, NoHalfTurnCheck());
   ASSERT_EQ(s.flight.cam.frames.size(), 35u);
   // AltitudeWGS84 (ellipsoidal): no geoid warning.
   EXPECT_NEAR(s.flight.gnss.samples[0].position.height_m, 285.118988, 1e-9);
@@ -349,12 +355,14 @@ PairCheck CheckPair(const pipeline::Survey& s, const std::string& file_a, const 
   const CameraModel& cam = s.flight.cam.model;
   feature::ExtractorOptions fo;
   fo.kind = feature::FeatureKind::kSift;
-  fo.max_features = 1500;
+  fo.max_features = 4000;
   fo.grid_cell_px = 0;
+  const int reduce = cam.width > 2000 ? 4 : 2;
+  fo.sift.max_working_width_px = cam.width / reduce;  // work at the decoded size
   std::vector<feature::FeatureSet> features;
   for (size_t i : {ia, ib}) {
     // Decoded at 1/2 or 1/4 size (libjpeg DCT scaling) to keep the test fast.
-    const int flag = cam.width > 2000 ? cv::IMREAD_REDUCED_GRAYSCALE_4 : cv::IMREAD_REDUCED_GRAYSCALE_2;
+    const int flag = reduce == 4 ? cv::IMREAD_REDUCED_GRAYSCALE_4 : cv::IMREAD_REDUCED_GRAYSCALE_2;
     const cv::Mat img = cv::imread(s.flight.cam.FramePath(i), flag);
     EXPECT_FALSE(img.empty());
     features.push_back(feature::ExtractFeaturesFromReduced(img, cam.width, cam.height, cv::Mat(), fo));
@@ -377,40 +385,71 @@ PairCheck CheckPair(const pipeline::Survey& s, const std::string& file_a, const 
   return out;
 }
 
-void ExpectConsistent(const pipeline::Survey& s, const std::string& a, const std::string& b, double max_rot_deg,
-                      double max_dir_deg) {
-  const PairCheck c = CheckPair(s, a, b);
-  SCOPED_TRACE(a + " - " + b);
-  EXPECT_GE(c.num_inliers, 50u);
-  EXPECT_LT(c.rotation_error_deg, max_rot_deg);
-  EXPECT_LT(c.direction_error_deg, max_dir_deg);
-  std::printf("%s - %s: %zu inliers, rotation %.2f deg, direction %.2f deg off the priors\n", a.c_str(), b.c_str(),
-              c.num_inliers, c.rotation_error_deg, c.direction_error_deg);
-}
-
 TEST(PhotoConvention, DjiGimbalMatchesTheEssentialMatrix) {
   const std::string dir = Dataset("mirafiori_p4m_rtk/images");
   REQUIRE_DIR(dir);
-  const pipeline::Survey s = LoadPhotoSurvey(dir, {});
-  // Along the strip (3 m, RTK) and across strips (yaw +107 vs -73).
-  ExpectConsistent(s, "DJI_0010.JPG", "DJI_0020.JPG", 3.0, 10.0);
-  ExpectConsistent(s, "DJI_0130.JPG", "DJI_0140.JPG", 3.0, 10.0);
+  const pipeline::Survey s = LoadPhotoSurvey(dir, NoHalfTurnCheck());
+  // Along the strip (3 m apart, RTK) and across strips (yaw +107 vs -73: a
+  // wrong yaw sign or a 90 / 180 deg error of the camera axes fails these).
+  for (const auto& [a, b] : {std::pair<const char*, const char*>{"DJI_0010.JPG", "DJI_0020.JPG"},
+                             {"DJI_0130.JPG", "DJI_0140.JPG"}}) {
+    SCOPED_TRACE(std::string(a) + " - " + b);
+    const PairCheck c = CheckPair(s, a, b);
+    EXPECT_GE(c.num_inliers, 100u);
+    EXPECT_LT(c.rotation_error_deg, 3.0);
+    EXPECT_LT(c.direction_error_deg, 10.0);
+  }
 }
 
-TEST(PhotoConvention, DjiGimbalWithoutRtkMatchesTheEssentialMatrix) {
+TEST(PhotoConvention, HalfTurnedBrightonStripIsFoundAndTurned) {
+  // DJI_0024 ... DJI_0029 were rotated by 180 deg in Windows Photo Viewer
+  // (XMP CreatorTool); their gimbal yaw is the aircraft's.
   const std::string dir = Dataset("brighton_beach/images");
   REQUIRE_DIR(dir);
+  const pipeline::Survey raw = LoadPhotoSurvey(dir, NoHalfTurnCheck());
+  PairCheck c = CheckPair(raw, "DJI_0023.JPG", "DJI_0024.JPG");
+  EXPECT_GE(c.num_inliers, 50u);
+  EXPECT_GT(c.rotation_error_deg, 170.0);  // the metadata is off by a half turn
   const pipeline::Survey s = LoadPhotoSurvey(dir, {});
-  ExpectConsistent(s, "DJI_0018.JPG", "DJI_0019.JPG", 5.0, 20.0);
-  ExpectConsistent(s, "DJI_0023.JPG", "DJI_0024.JPG", 5.0, 20.0);
+  ASSERT_EQ(s.camera_priors.size(), raw.camera_priors.size());
+  for (size_t i = 0; i < s.camera_priors.size(); ++i) {
+    const std::string& name = s.flight.cam.frames[i].filename;
+    const bool turned = name >= "DJI_0024.JPG" && name <= "DJI_0029.JPG";
+    EXPECT_NEAR(RotationDistanceRad(s.camera_priors[i].world_from_x.rotation,
+                                    raw.camera_priors[i].world_from_x.rotation) / kDeg,
+                turned ? 180.0 : 0.0, 1e-6)
+        << name;
+  }
+  EXPECT_THAT(s.warnings, Contains(HasSubstr("6 photos show pixels turned by 180 deg")));
+  for (const auto& [a, b] : {std::pair<const char*, const char*>{"DJI_0023.JPG", "DJI_0024.JPG"},
+                             {"DJI_0029.JPG", "DJI_0030.JPG"}}) {
+    SCOPED_TRACE(std::string(a) + " - " + b);
+    c = CheckPair(s, a, b);
+    EXPECT_GE(c.num_inliers, 50u);
+    EXPECT_LT(c.rotation_error_deg, 5.0);
+    EXPECT_LT(c.direction_error_deg, 20.0);
+  }
 }
 
 TEST(PhotoConvention, SenseFlyAirframeMatchesTheEssentialMatrix) {
   const std::string dir = Dataset("seneca_subset/images");
   REQUIRE_DIR(dir);
-  const pipeline::Survey s = LoadPhotoSurvey(dir, {});
-  ExpectConsistent(s, "IMG_0460.jpg", "IMG_0461.jpg", 5.0, 20.0);
-  ExpectConsistent(s, "IMG_0465.jpg", "IMG_0466.jpg", 5.0, 20.0);
+  const pipeline::Survey s = LoadPhotoSurvey(dir, NoHalfTurnCheck());
+  // Consecutive photos of the first strip. The autopilot's pitch / roll are
+  // noisy (photo_survey.h), so medians over pairs: with the image top along
+  // the nose the baseline direction is within ~15 deg; a 90 deg mount error
+  // puts it ~80 deg off, a 180 deg one ~180.
+  std::vector<double> rot, dir_err;
+  for (int i = 460; i < 465; ++i) {
+    const PairCheck c =
+        CheckPair(s, "IMG_0" + std::to_string(i) + ".jpg", "IMG_0" + std::to_string(i + 1) + ".jpg");
+    rot.push_back(c.rotation_error_deg);
+    dir_err.push_back(c.direction_error_deg);
+  }
+  std::sort(rot.begin(), rot.end());
+  std::sort(dir_err.begin(), dir_err.end());
+  EXPECT_LT(rot[2], 20.0);
+  EXPECT_LT(dir_err[2], 30.0);
 }
 
 }  // namespace

@@ -114,6 +114,8 @@ std::string PhotoSurveyOptions::Validate() const {
   if (max_extraction_width_px < 320) return "max_extraction_width_px must be >= 320";
   if (!positive(assumed_height_above_ground_m)) return "assumed_height_above_ground_m must be > 0";
   if (min_photos < 2) return "min_photos must be >= 2";
+  const std::string half_turn_problem = half_turn.Validate();
+  if (!half_turn_problem.empty()) return "half_turn." + half_turn_problem;
   return "";
 }
 
@@ -529,7 +531,7 @@ pipeline::Survey LoadPhotoSurvey(const std::string& photo_dir, const PhotoSurvey
   bounds.y_max_m += margin_m;
 
   // Survey has no default constructor (LocalFrame has none): aggregate init.
-  return pipeline::Survey{"photos",
+  pipeline::Survey survey{"photos",
                           std::move(flight),
                           frame,
                           std::move(priors),
@@ -540,6 +542,11 @@ pipeline::Survey LoadPhotoSurvey(const std::string& photo_dir, const PhotoSurvey
                           options.self_calibrate,
                           std::min(camera.width, options.max_extraction_width_px),
                           std::move(warnings)};
+  if (options.check_half_turns) {
+    const HalfTurnCheckResult check = CheckHalfTurns(&survey, options.half_turn);
+    survey.warnings.insert(survey.warnings.end(), check.warnings.begin(), check.warnings.end());
+  }
+  return survey;
 }
 
 }  // namespace photo

@@ -28,6 +28,9 @@
 //        airframe looking down (body z), image top = the nose (body x);
 //      neither: nadir with the image top along the flight track (direction
 //        to the next photo), with a wide yaw sigma.
+//    Photos whose pixels were turned by 180 deg after capture (e.g. in an
+//    image viewer) are found from the images and their priors turned
+//    (half_turn_check.h, check_half_turns).
 //    Both conventions are checked on the real photos in
 //    tests/photo/photo_survey_test.cc (relative pose of two photos from the
 //    priors vs the essential matrix of their verified matches).
@@ -56,6 +59,7 @@
 #include <string>
 #include <vector>
 
+#include "orthofuse/photo/half_turn_check.h"
 #include "orthofuse/pipeline/pipeline.h"
 #include "orthofuse/sensor/camera.h"
 #include "orthofuse/sensor/photo_metadata.h"
@@ -74,7 +78,11 @@ struct PhotoSurveyOptions {
   // the vertical.
   double gimbal_tilt_sigma_deg = 2.0;     // DJI gimbal pitch / roll
   double gimbal_yaw_sigma_deg = 5.0;      // DJI gimbal yaw (compass-based)
-  double airframe_tilt_sigma_deg = 3.0;   // senseFly autopilot pitch / roll
+  // senseFly autopilot pitch / roll: on seneca_subset the relative rotation
+  // of consecutive photos from them is off the essential matrix by a median
+  // 10.7 deg, no better than assuming zero tilt (9.5 deg): the log is not
+  // synchronous with the exposure.
+  double airframe_tilt_sigma_deg = 10.0;
   double airframe_yaw_sigma_deg = 5.0;    // senseFly heading
   double no_attitude_tilt_sigma_deg = 10.0;  // photos without attitude: assumed nadir
   double no_attitude_yaw_sigma_deg = 30.0;   // ... image top along the track
@@ -85,6 +93,11 @@ struct PhotoSurveyOptions {
   // RelativeAltitude, no senseFly Height), m (> 0).
   double assumed_height_above_ground_m = 50.0;
   int min_photos = 3;          // usable photos needed (>= 2)
+  // Find photos whose pixels are turned by 180 deg relative to their
+  // metadata (half_turn_check.h) and turn their priors; costs a reduced-size
+  // decode, SIFT and two unguided pair matches per photo.
+  bool check_half_turns = true;
+  HalfTurnCheckOptions half_turn;
   bool self_calibrate = true;  // Survey::self_calibrate
 
   // Empty if valid, else what is wrong (names the field).
