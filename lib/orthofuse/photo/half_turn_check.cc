@@ -27,7 +27,6 @@ std::string HalfTurnCheckOptions::Validate() const {
   if (min_inliers < 8) return "min_inliers must be >= 8";
   if (!(max_error_deg > 0)) return "max_error_deg must be > 0";
   if (!(min_margin_deg >= 0)) return "min_margin_deg must be >= 0";
-  if (num_threads < 0) return "num_threads must be >= 0";
   return "";
 }
 

@@ -39,8 +39,7 @@ struct HalfTurnCheckOptions {
   int min_inliers = 30;           // verified inliers for a pair to vote (>= 8)
   double max_error_deg = 25.0;    // rotation misfit of the accepted hypothesis, deg (> 0)
   double min_margin_deg = 30.0;   // the other hypothesis must be worse by this much, deg (>= 0)
-  uint64_t seed = 1;              // RANSAC seed
-  int num_threads = 0;            // OpenMP threads; 0 = default
+  uint64_t seed = 1;              // RANSAC seed (threads: the caller's OpenMP setting)
 
   std::string Validate() const;
 };

@@ -530,18 +530,18 @@ pipeline::Survey LoadPhotoSurvey(const std::string& photo_dir, const PhotoSurvey
   bounds.x_max_m += margin_m;
   bounds.y_max_m += margin_m;
 
-  // Survey has no default constructor (LocalFrame has none): aggregate init.
-  pipeline::Survey survey{"photos",
-                          std::move(flight),
-                          frame,
-                          std::move(priors),
-                          terrain::Terrain::Plane(ground_height_m, bounds),
-                          pipeline::TerrainSource::kPlane,
-                          ground_height_m,
-                          /*terrain_from_sfm=*/true,
-                          options.self_calibrate,
-                          std::min(camera.width, options.max_extraction_width_px),
-                          std::move(warnings)};
+  pipeline::Survey survey;
+  survey.kind = "photos";
+  survey.flight = std::move(flight);
+  survey.frame = frame;
+  survey.camera_priors = std::move(priors);
+  survey.terrain = terrain::Terrain::Plane(ground_height_m, bounds);
+  survey.terrain_source = pipeline::TerrainSource::kPlane;
+  survey.ground_height_m = ground_height_m;
+  survey.terrain_from_sfm = true;
+  survey.self_calibrate = options.self_calibrate;
+  survey.extraction_width_px = std::min(camera.width, options.max_extraction_width_px);
+  survey.warnings = std::move(warnings);
   if (options.check_half_turns) {
     const HalfTurnCheckResult check = CheckHalfTurns(&survey, options.half_turn);
     survey.warnings.insert(survey.warnings.end(), check.warnings.begin(), check.warnings.end());
