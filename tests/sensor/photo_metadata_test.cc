@@ -8,6 +8,7 @@
 #include <exiv2/exiv2.hpp>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <opencv2/imgcodecs.hpp>
 
 #include "orthofuse/util/error.h"
@@ -160,6 +161,96 @@ TEST(PhotoMetadata, NotAnImageIsAClearError) {
     EXPECT_THAT(e.problem(), ::testing::HasSubstr("cannot read image metadata"));
   }
   EXPECT_THROW(ReadPhotoMetadata(path + ".missing"), InputError);
+}
+
+
+// Every photo of the three shared sets against exiftool's dump
+// (metadata_exiftool.csv, `exiftool -csv -n`).
+namespace csv_check {
+
+std::vector<std::string> SplitCsvLine(const std::string& line) {
+  std::vector<std::string> out(1);
+  bool quoted = false;
+  for (char c : line) {
+    if (c == '"') {
+      quoted = !quoted;
+    } else if (c == ',' && !quoted) {
+      out.emplace_back();
+    } else if (c != '\r') {
+      out.back() += c;
+    }
+  }
+  return out;
+}
+
+std::vector<std::map<std::string, std::string>> ReadCsv(const std::string& path) {
+  std::ifstream in(path);
+  std::string line;
+  std::getline(in, line);
+  const std::vector<std::string> header = SplitCsvLine(line);
+  std::vector<std::map<std::string, std::string>> rows;
+  while (std::getline(in, line)) {
+    const std::vector<std::string> f = SplitCsvLine(line);
+    std::map<std::string, std::string> row;
+    for (size_t i = 0; i < header.size() && i < f.size(); ++i) row[header[i]] = f[i];
+    rows.push_back(row);
+  }
+  return rows;
+}
+
+void ExpectField(const std::map<std::string, std::string>& row, const std::string& key, double value, double tol) {
+  auto it = row.find(key);
+  ASSERT_NE(it, row.end()) << key;
+  EXPECT_NEAR(value, std::stod(it->second), tol) << row.at("FileName") << " " << key;
+}
+
+}  // namespace csv_check
+
+TEST(PhotoMetadata, EveryPhotoAgreesWithExiftool) {
+  using csv_check::ExpectField;
+  for (const char* set : {"mirafiori_p4m_rtk", "brighton_beach", "seneca_subset"}) {
+    const std::string csv = Dataset(std::string(set) + "/metadata_exiftool.csv");
+    if (!fs::exists(csv)) GTEST_SKIP() << "shared dataset not present: " << csv;
+    const auto rows = csv_check::ReadCsv(csv);
+    ASSERT_GE(rows.size(), 18u) << set;
+    for (const auto& row : rows) {
+      const PhotoMetadata m = ReadPhotoMetadata(Dataset(std::string(set) + "/" + row.at("SourceFile")));
+      SCOPED_TRACE(m.filename);
+      EXPECT_EQ(m.width, std::stoi(row.at("ImageWidth")));
+      EXPECT_EQ(m.height, std::stoi(row.at("ImageHeight")));
+      EXPECT_EQ(m.model, row.at("Model"));
+      ASSERT_TRUE(m.has_gps);
+      ExpectField(row, "GPSLatitude", m.latitude_deg, 1e-9);
+      ExpectField(row, "GPSLongitude", m.longitude_deg, 1e-9);
+      ExpectField(row, "GPSAltitude", m.gps_altitude_m, 1e-6);
+      ExpectField(row, "FocalLength", m.focal_length_mm, 1e-9);
+      EXPECT_TRUE(std::isfinite(m.capture_time_s));
+      if (m.vendor == PhotoVendor::kDji) {
+        ExpectField(row, "RelativeAltitude", m.relative_altitude_m, 1e-9);
+        ExpectField(row, "AbsoluteAltitude", m.absolute_altitude_m, 1e-9);
+        ExpectField(row, "GimbalYawDegree", m.gimbal_yaw_deg, 1e-9);
+        ExpectField(row, "GimbalPitchDegree", m.gimbal_pitch_deg, 1e-9);
+        ExpectField(row, "FlightYawDegree", m.flight_yaw_deg, 1e-9);
+        EXPECT_TRUE(m.has_makernote_attitude);
+        if (row.count("RtkFlag")) {
+          EXPECT_EQ(m.rtk_flag, std::stoi(row.at("RtkFlag")));
+          ExpectField(row, "RtkStdLat", m.rtk_std_lat_m, 1e-9);
+          EXPECT_EQ(m.dewarp_flag, 0);
+        }
+      } else {
+        EXPECT_EQ(m.vendor, PhotoVendor::kSenseFly);
+        ExpectField(row, "Heading", m.sensefly_heading_deg, 1e-9);
+        ExpectField(row, "PitchAngle", m.sensefly_pitch_deg, 1e-9);
+        ExpectField(row, "RollAngle", m.sensefly_roll_deg, 1e-9);
+        ExpectField(row, "Height", m.sensefly_height_agl_m, 1e-9);
+        ExpectField(row, "AltitudeWGS84", m.sensefly_altitude_wgs84_m, 1e-9);
+        // Canon EXIF: FocalPlaneXResolution 4000000/244 per inch at the 4000 px readout.
+        EXPECT_NEAR(m.focal_plane_px_per_mm, 4000000.0 / 244 / 25.4, 1e-9);
+        EXPECT_EQ(m.exif_pixel_x_dimension, 4000);
+      }
+      EXPECT_EQ(m.orientation, 1);
+    }
+  }
 }
 
 }  // namespace
