@@ -452,6 +452,32 @@ TEST(PhotoConvention, SenseFlyAirframeMatchesTheEssentialMatrix) {
   EXPECT_LT(dir_err[2], 30.0);
 }
 
+
+// pipeline::Run on a folder of 5 real RTK photos (mirafiori, 1600x1300, along
+// one strip): the photo hook, registration, accuracy vs the RTK positions.
+TEST(PhotoPipeline, RunOnFiveRtkPhotos) {
+  const std::string src = Dataset("mirafiori_p4m_rtk/images");
+  REQUIRE_DIR(src);
+  const std::string dir = testing::MakeTempDir("photos") + "/images";
+  fs::create_directory(dir);
+  for (const char* f : {"DJI_0030.JPG", "DJI_0040.JPG", "DJI_0050.JPG", "DJI_0060.JPG", "DJI_0070.JPG"}) {
+    fs::copy_file(fs::path(src) / f, fs::path(dir) / f);
+  }
+  std::ofstream(dir + "/README.txt") << "not a photo\n";
+  pipeline::PipelineOptions options;
+  options.ortho.gsd_m = 0.10;  // coarse: the test checks the run, not the ortho detail
+  options.sfm.global_ba.min_images_for_self_calibration = 100;  // 5 frames cannot self-calibrate
+  const std::string out = testing::MakeTempDir("photos_out");
+  const pipeline::PipelineReport r = pipeline::Run(dir, out, options);
+  EXPECT_EQ(r.kind, "photos");
+  EXPECT_EQ(r.num_frames, 5u);
+  EXPECT_EQ(r.num_registered, 5u);
+  EXPECT_LT(r.reprojection_rmse_px, 1.0);
+  EXPECT_LT(r.gnss_residual_rms_m, 0.05);  // RtkStd 1-2 cm
+  EXPECT_TRUE(fs::exists(out + "/ortho.tif"));
+  EXPECT_EQ(r.ortho_epsg, 32632);
+}
+
 }  // namespace
 }  // namespace photo
 }  // namespace orthofuse

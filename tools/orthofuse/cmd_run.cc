@@ -26,8 +26,9 @@ int RunRun(int argc, char** argv) {
       "atomically; a failed run leaves the previous outputs in place):\n"
       "  ortho.tif, dtm.tif, trajectory.txt, prior_trajectory.txt, prior_sigmas.csv, sparse/,\n"
       "  points.ply, report.json (stage timings, counts, accuracy summaries, warnings).\n"
-      "Folders of geotagged photos (no cam0/) need the photo module.");
-  p.Positional("INPUT", "flight folder (docs/flight_format.md)");
+      "A folder of geotagged photos (no cam0/: DJI / senseFly / EXIF GPS JPEGs) is read by the photo\n"
+      "front end instead (docs/photos.md): priors from EXIF/XMP, a ground plane, self-calibration.");
+  p.Positional("INPUT", "flight folder (docs/flight_format.md) or folder of geotagged photos");
   p.Positional("OUT", "output folder (created if missing)");
   p.Option("--threads", "N", "worker threads for every stage (0 = all cores)", "0");
   p.Option("--seed", "N", "random seed of every randomised stage (RANSAC)", "1");
