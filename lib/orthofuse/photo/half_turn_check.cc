@@ -50,11 +50,12 @@ HalfTurnCheckResult CheckHalfTurns(pipeline::Survey* survey, const HalfTurnCheck
                    : factor == 2 ? cv::IMREAD_REDUCED_GRAYSCALE_2
                                  : cv::IMREAD_GRAYSCALE;
   feature::ExtractorOptions fo;
-  fo.kind = feature::FeatureKind::kSift;
+  fo.kind = options.kind;
   fo.max_features = options.max_features;
   // Work at the decoded size (0 would mean full resolution: the reduced
   // decode would be upsampled back).
   fo.sift.max_working_width_px = std::max(32, cam.model.width / factor);
+  fo.orb.max_working_width_px = fo.sift.max_working_width_px;
   const feature::FrameLoader load = [&](size_t i) {
     cv::Mat img = cv::imread(cam.FramePath(i), flag);
     if (img.empty()) throw InputError(cam.FramePath(i), 0, "cannot decode the image");
@@ -94,6 +95,20 @@ HalfTurnCheckResult CheckHalfTurns(pipeline::Survey* survey, const HalfTurnCheck
     int parity;
   };
   std::vector<std::vector<Vote>> votes(n);
+  // Absolute votes: the baseline direction the matches show, in each
+  // photo's camera frame, against the GPS baseline seen with the prior
+  // attitude (a half turn about the optical axis reverses its x-y part).
+  std::vector<int> absolute_turned(n, 0), absolute_kept(n, 0);
+  auto absolute_vote = [&](size_t i, const Eigen::Vector3d& measured_in_cam, const Eigen::Vector3d& gps_baseline) {
+    const double sigma_m = std::sqrt(survey->camera_priors[i].covariance.block<2, 2>(3, 3).trace());
+    if (gps_baseline.head<2>().norm() < 3.0 * sigma_m) return;  // GPS cannot tell the direction
+    const Eigen::Vector3d predicted = priors[i].world_from_cam.rotation.conjugate() * gps_baseline;
+    const Eigen::Vector2d p = predicted.head<2>(), m = measured_in_cam.head<2>();
+    if (p.norm() < 1e-9 || m.norm() < 1e-9) return;
+    const double cos_angle = p.normalized().dot(m.normalized());
+    if (cos_angle < -0.5) ++absolute_turned[i];
+    if (cos_angle > 0.5) ++absolute_kept[i];
+  };
   for (const matching::PairMatches& pm : matches) {
     if (!pm.verified || static_cast<int>(pm.matches.size()) < options.min_inliers) continue;
     const Eigen::Quaterniond measured(pm.b_from_a_rotation);
@@ -104,6 +119,11 @@ HalfTurnCheckResult CheckHalfTurns(pipeline::Survey* survey, const HalfTurnCheck
     const double best = std::min(same_deg, opposite_deg), other = std::max(same_deg, opposite_deg);
     if (best > options.max_error_deg || other - best < options.min_margin_deg) continue;
     const Vote v{pm.frame_a, pm.frame_b, opposite_deg < same_deg ? 1 : 0};
+    // b_from_a direction = position of a in b's frame; a's view of b: -R^T t.
+    const Eigen::Vector3d c_a = priors[pm.frame_a].world_from_cam.translation;
+    const Eigen::Vector3d c_b = priors[pm.frame_b].world_from_cam.translation;
+    absolute_vote(pm.frame_b, pm.b_from_a_direction, c_a - c_b);
+    absolute_vote(pm.frame_a, -(pm.b_from_a_rotation.transpose() * pm.b_from_a_direction), c_b - c_a);
     votes[v.a].push_back(v);
     votes[v.b].push_back(v);
     ++result.num_votes;
@@ -131,9 +151,16 @@ HalfTurnCheckResult CheckHalfTurns(pipeline::Survey* survey, const HalfTurnCheck
         }
       }
     }
+    // The side the absolute votes say is turned; on a tie, the smaller side
+    // (the metadata of most photos is trusted).
+    long evidence = 0;  // > 0: parity-1 photos are the turned ones
     size_t ones = 0;
-    for (size_t i : component) ones += parity[i];
-    const int turned_parity = 2 * ones > component.size() ? 0 : 1;
+    for (size_t i : component) {
+      ones += parity[i];
+      const long turned_minus_kept = absolute_turned[i] - absolute_kept[i];
+      evidence += parity[i] == 1 ? turned_minus_kept : -turned_minus_kept;
+    }
+    const int turned_parity = evidence > 0 ? 1 : evidence < 0 ? 0 : (2 * ones > component.size() ? 0 : 1);
     for (size_t i : component) result.turned[i] = parity[i] == turned_parity;
   }
 

@@ -8,7 +8,7 @@
 // across the strips would find nothing. Metadata cannot tell (a 180 deg turn
 // keeps the image size), so:
 //  1. every photo is decoded at reduced size (libjpeg DCT scaling to a width
-//     >= min_decode_width_px) and gets SIFT features;
+//     >= min_decode_width_px) and gets features (ORB or SIFT);
 //  2. each photo is matched with the next `window` photos by unguided
 //     brute-force matching and 5-point RANSAC (no prior used), seeded;
 //  3. for a verified pair (>= min_inliers) the measured relative rotation is
@@ -16,10 +16,14 @@
 //     one photo about its optical axis; the better one, if within
 //     max_error_deg and clearly better than the other, says whether the pair
 //     has the same or the opposite turn parity;
-//  4. parities are propagated over the pair graph (breadth first; a
+//  4. each verified pair also votes per photo, absolutely: the baseline
+//     direction of the matches in the photo's camera frame against the GPS
+//     baseline seen with the prior attitude (opposite x-y directions = turned;
+//     only baselines longer than 3 GPS sigmas vote);
+//  5. parities are propagated over the pair graph (breadth first; a
 //     contradiction is a warning, the first assignment stays), and in each
-//     connected component the side with fewer photos is the turned one (the
-//     metadata of most photos is trusted).
+//     connected component the side the absolute votes call turned is turned
+//     (on a tie the side with fewer photos: most metadata is trusted).
 // Turned photos get world_from_cam * Rz(180 deg) (about the optical axis).
 #pragma once
 
@@ -27,6 +31,7 @@
 #include <string>
 #include <vector>
 
+#include "orthofuse/feature/extractor.h"
 #include "orthofuse/pipeline/pipeline.h"
 
 namespace orthofuse {
@@ -34,7 +39,10 @@ namespace photo {
 
 struct HalfTurnCheckOptions {
   int min_decode_width_px = 800;  // photos are decoded at 1/1, 1/2, 1/4 or 1/8 size, at least this wide, px (>= 100)
-  int max_features = 1000;        // SIFT features per photo (>= 50)
+  // Features per photo: ORB by default (on the three shared sets it finds the
+  // same turned photos as SIFT at a fraction of the CPU time).
+  feature::FeatureKind kind = feature::FeatureKind::kOrb;
+  int max_features = 1000;        // features per photo (>= 50)
   int window = 2;                 // pairs with the next N photos in capture order (>= 1)
   int min_inliers = 30;           // verified inliers for a pair to vote (>= 8)
   double max_error_deg = 25.0;    // rotation misfit of the accepted hypothesis, deg (> 0)
