@@ -169,8 +169,8 @@ TEST(PhotoIntrinsics, PrecedenceOfTheSources) {
 }
 
 // A synthetic geotagged photo: a w x h JPEG with EXIF GPS, time, and DJI XMP.
-void WritePhoto(const std::string& path, int w, int h, double lat, double lon, double alt, const std::string& time,
-                bool gps = true) {
+void WritePhoto(const std::string& path, int w, int h, double lat, double lon, double alt,
+                const std::string& time, bool gps = true) {
   cv::Mat img(h, w, CV_8UC3, cv::Scalar(90, 120, 150));
   ASSERT_TRUE(cv::imwrite(path, img));
   Exiv2::XmpProperties::registerNs("http://www.dji.com/drone-dji/1.0/", "drone-dji");
@@ -368,7 +368,8 @@ PairCheck CheckPair(const pipeline::Survey& s, const std::string& file_a, const 
     features.push_back(feature::ExtractFeaturesFromReduced(img, cam.width, cam.height, cv::Mat(), fo));
   }
   std::vector<matching::CameraPrior> priors;
-  for (size_t i : {ia, ib}) priors.push_back({s.camera_priors[i].world_from_x, s.camera_priors[i].covariance});
+  for (size_t i : {ia, ib})
+    priors.push_back({s.camera_priors[i].world_from_x, s.camera_priors[i].covariance});
   matching::MatchFlightOptions mo;
   mo.matcher.kind = matching::MatcherKind::kBruteForce;
   mo.verify.use_prior = false;
@@ -416,7 +417,8 @@ TEST(PhotoConvention, HalfTurnedBrightonStripIsFoundAndTurned) {
     const std::string& name = s.flight.cam.frames[i].filename;
     const bool turned = name >= "DJI_0024.JPG" && name <= "DJI_0029.JPG";
     EXPECT_NEAR(RotationDistanceRad(s.camera_priors[i].world_from_x.rotation,
-                                    raw.camera_priors[i].world_from_x.rotation) / kDeg,
+                                    raw.camera_priors[i].world_from_x.rotation) /
+                    kDeg,
                 turned ? 180.0 : 0.0, 1e-6)
         << name;
   }
@@ -451,7 +453,6 @@ TEST(PhotoConvention, SenseFlyAirframeMatchesTheEssentialMatrix) {
   EXPECT_LT(rot[2], 20.0);
   EXPECT_LT(dir_err[2], 30.0);
 }
-
 
 // pipeline::Run on a folder of 5 real RTK photos (mirafiori, 1600x1300, along
 // one strip): the photo hook, registration, accuracy vs the RTK positions.

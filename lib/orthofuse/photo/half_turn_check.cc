@@ -99,7 +99,8 @@ HalfTurnCheckResult CheckHalfTurns(pipeline::Survey* survey, const HalfTurnCheck
   // photo's camera frame, against the GPS baseline seen with the prior
   // attitude (a half turn about the optical axis reverses its x-y part).
   std::vector<int> absolute_turned(n, 0), absolute_kept(n, 0);
-  auto absolute_vote = [&](size_t i, const Eigen::Vector3d& measured_in_cam, const Eigen::Vector3d& gps_baseline) {
+  auto absolute_vote = [&](size_t i, const Eigen::Vector3d& measured_in_cam,
+                           const Eigen::Vector3d& gps_baseline) {
     const double sigma_m = std::sqrt(survey->camera_priors[i].covariance.block<2, 2>(3, 3).trace());
     if (gps_baseline.head<2>().norm() < 3.0 * sigma_m) return;  // GPS cannot tell the direction
     const Eigen::Vector3d predicted = priors[i].world_from_cam.rotation.conjugate() * gps_baseline;
@@ -115,7 +116,8 @@ HalfTurnCheckResult CheckHalfTurns(pipeline::Survey* survey, const HalfTurnCheck
     const Eigen::Quaterniond prior_b_from_a =
         priors[pm.frame_b].world_from_cam.rotation.conjugate() * priors[pm.frame_a].world_from_cam.rotation;
     const double same_deg = RotationDistanceRad(measured, prior_b_from_a) * kRadToDeg;
-    const double opposite_deg = RotationDistanceRad(measured, half_turn.conjugate() * prior_b_from_a) * kRadToDeg;
+    const double opposite_deg =
+        RotationDistanceRad(measured, half_turn.conjugate() * prior_b_from_a) * kRadToDeg;
     const double best = std::min(same_deg, opposite_deg), other = std::max(same_deg, opposite_deg);
     if (best > options.max_error_deg || other - best < options.min_margin_deg) continue;
     const Vote v{pm.frame_a, pm.frame_b, opposite_deg < same_deg ? 1 : 0};
@@ -173,10 +175,11 @@ HalfTurnCheckResult CheckHalfTurns(pipeline::Survey* survey, const HalfTurnCheck
     names += (num_turned++ ? ", " : "") + cam.frames[i].filename;
   }
   if (num_turned > 0) {
-    result.warnings.push_back(std::to_string(num_turned) +
-                              " photos show pixels turned by 180 deg relative to their metadata attitude (e.g. "
-                              "rotated in an image viewer): their attitude priors were turned: " +
-                              names);
+    result.warnings.push_back(
+        std::to_string(num_turned) +
+        " photos show pixels turned by 180 deg relative to their metadata attitude (e.g. "
+        "rotated in an image viewer): their attitude priors were turned: " +
+        names);
   }
   if (result.num_conflicts > 0) {
     result.warnings.push_back("half-turn check: " + std::to_string(result.num_conflicts) +

@@ -38,16 +38,17 @@ namespace orthofuse {
 namespace photo {
 
 struct HalfTurnCheckOptions {
-  int min_decode_width_px = 800;  // photos are decoded at 1/1, 1/2, 1/4 or 1/8 size, at least this wide, px (>= 100)
+  // Photos are decoded at 1/1, 1/2, 1/4 or 1/8 size, at least this wide, px (>= 100).
+  int min_decode_width_px = 800;
   // Features per photo: ORB by default (on the three shared sets it finds the
   // same turned photos as SIFT at a fraction of the CPU time).
   feature::FeatureKind kind = feature::FeatureKind::kOrb;
-  int max_features = 1000;        // features per photo (>= 50)
-  int window = 2;                 // pairs with the next N photos in capture order (>= 1)
-  int min_inliers = 30;           // verified inliers for a pair to vote (>= 8)
-  double max_error_deg = 25.0;    // rotation misfit of the accepted hypothesis, deg (> 0)
-  double min_margin_deg = 30.0;   // the other hypothesis must be worse by this much, deg (>= 0)
-  uint64_t seed = 1;              // RANSAC seed (threads: the caller's OpenMP setting)
+  int max_features = 1000;       // features per photo (>= 50)
+  int window = 2;                // pairs with the next N photos in capture order (>= 1)
+  int min_inliers = 30;          // verified inliers for a pair to vote (>= 8)
+  double max_error_deg = 25.0;   // rotation misfit of the accepted hypothesis, deg (> 0)
+  double min_margin_deg = 30.0;  // the other hypothesis must be worse by this much, deg (>= 0)
+  uint64_t seed = 1;             // RANSAC seed (threads: the caller's OpenMP setting)
 
   std::string Validate() const;
 };

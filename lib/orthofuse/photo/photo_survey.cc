@@ -64,23 +64,23 @@ struct SensorEntry {
 // 1/2" = 6.4 mm, 1" = 13.2 mm, 4/3" = 17.3 mm, APS-C 23.5 mm, full frame
 // 35.9 mm). Matched on the EXIF Model string.
 constexpr SensorEntry kSensors[] = {
-    {"FC300S", 6.17},       // Phantom 3 Professional / Advanced
-    {"FC300X", 6.17},       // Phantom 3 Professional (4K)
-    {"FC300C", 6.17},       // Phantom 3 Standard
-    {"FC330", 6.17},        // Phantom 4
-    {"FC6310", 13.2},       // Phantom 4 Pro
-    {"FC6310S", 13.2},      // Phantom 4 Pro V2
-    {"FC6310R", 13.2},      // Phantom 4 RTK
-    {"FC220", 6.17},        // Mavic Pro
-    {"FC2103", 6.17},       // Mavic Air
-    {"FC3170", 6.4},        // Mavic Air 2
-    {"FC3411", 13.2},       // Air 2S
-    {"L1D-20c", 13.2},      // Mavic 2 Pro (Hasselblad)
-    {"FC7203", 6.17},       // Mavic Mini
-    {"FC6520", 17.3},       // Zenmuse X5S
-    {"FC6540", 23.5},       // Zenmuse X7
-    {"ZenmuseP1", 35.9},    // Zenmuse P1
-    {"M3E", 17.3},          // Mavic 3 Enterprise
+    {"FC300S", 6.17},     // Phantom 3 Professional / Advanced
+    {"FC300X", 6.17},     // Phantom 3 Professional (4K)
+    {"FC300C", 6.17},     // Phantom 3 Standard
+    {"FC330", 6.17},      // Phantom 4
+    {"FC6310", 13.2},     // Phantom 4 Pro
+    {"FC6310S", 13.2},    // Phantom 4 Pro V2
+    {"FC6310R", 13.2},    // Phantom 4 RTK
+    {"FC220", 6.17},      // Mavic Pro
+    {"FC2103", 6.17},     // Mavic Air
+    {"FC3170", 6.4},      // Mavic Air 2
+    {"FC3411", 13.2},     // Air 2S
+    {"L1D-20c", 13.2},    // Mavic 2 Pro (Hasselblad)
+    {"FC7203", 6.17},     // Mavic Mini
+    {"FC6520", 17.3},     // Zenmuse X5S
+    {"FC6540", 23.5},     // Zenmuse X7
+    {"ZenmuseP1", 35.9},  // Zenmuse P1
+    {"M3E", 17.3},        // Mavic 3 Enterprise
     {"Canon PowerShot ELPH 300 HS", 6.17},
     {"Canon PowerShot S100", 7.44},
     {"Canon PowerShot S110", 7.44},
@@ -240,8 +240,8 @@ CameraModel IntrinsicsFromMetadata(const PhotoMetadata& m, std::string* source) 
     }
     if (std::isfinite(m.focal_length_mm) && sensor_width_mm > 0) {
       cam.fx = cam.fy = m.focal_length_mm * m.width / sensor_width_mm;
-      src = "EXIF FocalLength " + Fixed(m.focal_length_mm, 2) + " mm, sensor width " + Fixed(sensor_width_mm, 2) +
-            " mm from " + width_source + ": f " + Fixed(cam.fx, 1) + " px";
+      src = "EXIF FocalLength " + Fixed(m.focal_length_mm, 2) + " mm, sensor width " +
+            Fixed(sensor_width_mm, 2) + " mm from " + width_source + ": f " + Fixed(cam.fx, 1) + " px";
     } else if (std::isfinite(m.focal_length_35mm)) {
       // 35 mm equivalent: the same diagonal field of view as on a 36 x 24 mm frame.
       cam.fx = cam.fy = m.focal_length_35mm * std::hypot(m.width, m.height) / std::hypot(36.0, 24.0);
@@ -249,8 +249,8 @@ CameraModel IntrinsicsFromMetadata(const PhotoMetadata& m, std::string* source) 
             Fixed(cam.fx, 1) + " px";
     } else {
       cam.fx = cam.fy = 0.5 * m.width / std::tan(30.0 * kDegToRad);
-      src = "no focal length in the metadata: assumed a 60 deg horizontal field of view, f " + Fixed(cam.fx, 1) +
-            " px";
+      src = "no focal length in the metadata: assumed a 60 deg horizontal field of view, f " +
+            Fixed(cam.fx, 1) + " px";
     }
   }
   if (source) *source = src;
@@ -301,17 +301,18 @@ pipeline::Survey LoadPhotoSurvey(const std::string& photo_dir, const PhotoSurvey
   for (const PhotoMetadata& m : metas) ++cams[{m.model, m.width, m.height}];
   size_t num_other_camera = 0;
   if (cams.size() > 1) {
-    const auto best = std::max_element(cams.begin(), cams.end(),
-                                       [](const auto& a, const auto& b) { return a.second < b.second; })->first;
+    const auto best = std::max_element(cams.begin(), cams.end(), [](const auto& a, const auto& b) {
+                        return a.second < b.second;
+                      })->first;
     std::vector<PhotoMetadata> kept;
     for (PhotoMetadata& m : metas) {
       if (std::make_tuple(m.model, m.width, m.height) == best) {
         kept.push_back(std::move(m));
       } else {
         warnings.push_back(m.filename + ": camera '" + m.model + "' " + std::to_string(m.width) + "x" +
-                           std::to_string(m.height) + " differs from the survey's ('" + std::get<0>(best) + "' " +
-                           std::to_string(std::get<1>(best)) + "x" + std::to_string(std::get<2>(best)) +
-                           "); photo dropped");
+                           std::to_string(m.height) + " differs from the survey's ('" + std::get<0>(best) +
+                           "' " + std::to_string(std::get<1>(best)) + "x" +
+                           std::to_string(std::get<2>(best)) + "); photo dropped");
         ++num_other_camera;
       }
     }
@@ -327,14 +328,16 @@ pipeline::Survey LoadPhotoSurvey(const std::string& photo_dir, const PhotoSurvey
   }
 
   // 3. Order and times.
-  const bool all_timed =
-      std::all_of(metas.begin(), metas.end(), [](const PhotoMetadata& m) { return std::isfinite(m.capture_time_s); });
+  const bool all_timed = std::all_of(metas.begin(), metas.end(),
+                                     [](const PhotoMetadata& m) { return std::isfinite(m.capture_time_s); });
   if (all_timed) {
     std::stable_sort(metas.begin(), metas.end(), [](const PhotoMetadata& a, const PhotoMetadata& b) {
-      return a.capture_time_s != b.capture_time_s ? a.capture_time_s < b.capture_time_s : a.filename < b.filename;
+      return a.capture_time_s != b.capture_time_s ? a.capture_time_s < b.capture_time_s
+                                                  : a.filename < b.filename;
     });
   } else {
-    warnings.push_back("not every photo has an EXIF DateTimeOriginal: photos ordered by file name, 1 s apart");
+    warnings.push_back(
+        "not every photo has an EXIF DateTimeOriginal: photos ordered by file name, 1 s apart");
   }
   const size_t n = metas.size();
   std::vector<int64_t> t_ns(n);
@@ -369,8 +372,9 @@ pipeline::Survey LoadPhotoSurvey(const std::string& photo_dir, const PhotoSurvey
     geo[i] = {m.latitude_deg, m.longitude_deg, h};
   }
   if (num_height_missing > 0) {
-    warnings.push_back(std::to_string(num_height_missing) +
-                       " photos have no GPS altitude: height 0 used (their vertical sigma is widened to 100 m)");
+    warnings.push_back(
+        std::to_string(num_height_missing) +
+        " photos have no GPS altitude: height 0 used (their vertical sigma is widened to 100 m)");
   }
   if (std::isnan(first.sensefly_altitude_wgs84_m)) {
     warnings.push_back(
@@ -387,7 +391,8 @@ pipeline::Survey LoadPhotoSurvey(const std::string& photo_dir, const PhotoSurvey
   warnings.push_back("intrinsics from " + intrinsics_source + "; self-calibration " +
                      (options.self_calibrate ? "on" : "off"));
   const std::string cam_problem = camera.Validate();
-  if (!cam_problem.empty()) throw InputError(first.path, 0, "camera intrinsics from the metadata: " + cam_problem);
+  if (!cam_problem.empty())
+    throw InputError(first.path, 0, "camera intrinsics from the metadata: " + cam_problem);
   if (first.orientation != 1) {
     warnings.push_back(first.filename + ": EXIF Orientation " + std::to_string(first.orientation) +
                        ": pixels are used as stored (not rotated)");
@@ -488,9 +493,10 @@ pipeline::Survey LoadPhotoSurvey(const std::string& photo_dir, const PhotoSurvey
     if (std::isfinite(agl) && agl > 0) ground_z.push_back(p_world[i].z() - agl);
   }
   if (num_no_attitude > 0) {
-    warnings.push_back(std::to_string(num_no_attitude) +
-                       " photos have no camera attitude (no DJI gimbal / senseFly angles): assumed nadir, image top "
-                       "along the flight track");
+    warnings.push_back(
+        std::to_string(num_no_attitude) +
+        " photos have no camera attitude (no DJI gimbal / senseFly angles): assumed nadir, image top "
+        "along the flight track");
   }
   if (num_makernote > 0) {
     warnings.push_back(std::to_string(num_makernote) + " photos: attitude from the DJI maker note (no XMP)");
@@ -511,9 +517,10 @@ pipeline::Survey LoadPhotoSurvey(const std::string& photo_dir, const PhotoSurvey
     std::vector<double> z;
     for (const Eigen::Vector3d& p : p_world) z.push_back(p.z());
     ground_height_m = Median(z) - options.assumed_height_above_ground_m;
-    warnings.push_back("no photo gives its height above ground (DJI RelativeAltitude, senseFly Height): ground "
-                       "plane assumed " +
-                       Fixed(options.assumed_height_above_ground_m, 1) + " m below the median camera height");
+    warnings.push_back(
+        "no photo gives its height above ground (DJI RelativeAltitude, senseFly Height): ground "
+        "plane assumed " +
+        Fixed(options.assumed_height_above_ground_m, 1) + " m below the median camera height");
   }
   terrain::Bounds2d bounds{p_world[0].x(), p_world[0].y(), p_world[0].x(), p_world[0].y()};
   for (const Eigen::Vector3d& p : p_world) {

@@ -76,14 +76,14 @@ struct PhotoSurveyOptions {
   double rtk_float_min_sigma_m = 0.2;
   // Attitude sigmas, deg (> 0). Tilt = about the horizontal axes, yaw = about
   // the vertical.
-  double gimbal_tilt_sigma_deg = 2.0;     // DJI gimbal pitch / roll
-  double gimbal_yaw_sigma_deg = 5.0;      // DJI gimbal yaw (compass-based)
+  double gimbal_tilt_sigma_deg = 2.0;  // DJI gimbal pitch / roll
+  double gimbal_yaw_sigma_deg = 5.0;   // DJI gimbal yaw (compass-based)
   // senseFly autopilot pitch / roll: on seneca_subset the relative rotation
   // of consecutive photos from them is off the essential matrix by a median
-  // 10.7 deg, no better than assuming zero tilt (9.5 deg): the log is not
-  // synchronous with the exposure.
+  // 10.7 deg, no better than assuming zero tilt (9.5 deg; a scratch probe,
+  // docs/photos.md): probably not sampled at the exposure.
   double airframe_tilt_sigma_deg = 10.0;
-  double airframe_yaw_sigma_deg = 5.0;    // senseFly heading
+  double airframe_yaw_sigma_deg = 5.0;       // senseFly heading
   double no_attitude_tilt_sigma_deg = 10.0;  // photos without attitude: assumed nadir
   double no_attitude_yaw_sigma_deg = 30.0;   // ... image top along the track
   // Features are extracted from the photos downscaled to at most this width,
@@ -92,10 +92,10 @@ struct PhotoSurveyOptions {
   // Camera height above the ground when no photo tells it (no DJI
   // RelativeAltitude, no senseFly Height), m (> 0).
   double assumed_height_above_ground_m = 50.0;
-  int min_photos = 3;          // usable photos needed (>= 2)
+  int min_photos = 3;  // usable photos needed (>= 2)
   // Find photos whose pixels are turned by 180 deg relative to their
   // metadata (half_turn_check.h) and turn their priors; costs a reduced-size
-  // decode, SIFT and two unguided pair matches per photo.
+  // decode, ORB features and two unguided pair matches per photo.
   bool check_half_turns = true;
   HalfTurnCheckOptions half_turn;
   bool self_calibrate = true;  // Survey::self_calibrate
