@@ -10,6 +10,7 @@
 // staging folder and leaves the previous outputs untouched; the staging
 // folder of a killed run (its process gone) is removed by the next run.
 #include "orthofuse/pipeline/pipeline.h"
+#include "orthofuse/photo/photo_survey.h"
 
 #include <omp.h>
 #include <signal.h>
@@ -736,19 +737,44 @@ PipelineReport Run(const std::string& input_dir, const std::string& out_dir, con
     const Survey survey = LoadFlightSurvey(input_dir, options, &report);
     return RunSurvey(survey, out_dir, options, std::move(report));
   }
-  SurveyLoader photo;
+  // A folder of geotagged photos (photo/photo_survey.h), or whatever front
+  // end an embedding program installed (SetPhotoSurveyLoader).
+  SurveyLoader custom;
   {
     const std::lock_guard<std::mutex> lock(PhotoLoaderMutex());
-    photo = PhotoLoader();
+    custom = PhotoLoader();
   }
-  if (!photo) {
-    throw InputError(input_dir, 0,
-                     "no cam0/: photo folders need the photo module (none installed: "
-                     "pipeline::SetPhotoSurveyLoader)");
+  if (!custom && !photo::IsPhotoFolder(input_dir)) {
+    throw InputError(input_dir, 0, "neither a flight folder (no cam0/) nor a folder of photos (no .jpg/.tif/.png)");
   }
-  Survey survey = photo(input_dir, options, &report);
-  report.kind = survey.kind;
-  return RunSurvey(survey, out_dir, options, std::move(report));
+  const ThreadScope threads(options.threads);
+  report.kind = "photos";
+  Stage read("read", options, &report);
+  Survey survey;
+  if (custom) {
+    survey = custom(input_dir, options, &report);
+  } else {
+    photo::PhotoSurveyOptions photo_options;
+    photo_options.half_turn.seed = options.seed;
+    survey = photo::LoadPhotoSurvey(input_dir, photo_options);
+  }
+  read.End(std::to_string(survey.flight.cam.frames.size()) + " photos, " + survey.flight.notes);
+  // Plain-GPS priors are metres / degrees off: the tracks of frames the mapper seeds at their priors
+  // fail a 3 px triangulation check and no 3D point ever appears (brighton_beach: 3 / 18 frames
+  // registered). A loose check lets the local / global BA (with its 3 px outlier filter) converge
+  // them (16 / 18, 0.62 px; docs/photos.md). RTK priors keep the options as given.
+  PipelineOptions photo_run = options;
+  const bool all_rtk = std::all_of(survey.flight.gnss.samples.begin(), survey.flight.gnss.samples.end(),
+                                   [](const GnssSample& g) { return g.fix == GnssFix::kRtkFixed; });
+  if (!all_rtk) {
+    photo_run.sfm.triangulation.max_reprojection_error_px =
+        std::max(photo_run.sfm.triangulation.max_reprojection_error_px, 50.0);
+    photo_run.sfm.registration.max_prior_rotation_deviation_deg =
+        std::max(photo_run.sfm.registration.max_prior_rotation_deviation_deg, 10.0);
+    report.warnings.push_back(
+        "photos without RTK: SfM triangulation check 50 px, PnP prior rotation gate 10 deg (plain-GPS priors)");
+  }
+  return RunSurvey(survey, out_dir, photo_run, std::move(report));
 }
 
 }  // namespace pipeline
