@@ -6,3 +6,14 @@ target_link_libraries(orthofuse PRIVATE
   orthofuse::sim orthofuse::sensor orthofuse::fusion orthofuse::terrain orthofuse::io
   orthofuse::feature orthofuse::matching orthofuse::sfm orthofuse::ortho)
 target_compile_options(orthofuse PRIVATE -Wall -Wextra)
+# report (issue 9): orthofuse report OUT
+target_sources(orthofuse PRIVATE cmd_report.cc)
+target_link_libraries(orthofuse PRIVATE orthofuse::report)
+# Progress printer of orthofuse run (issue 9): a library so tests/tools/progress_test links it.
+add_library(orthofuse_cli_progress STATIC progress.cc)
+target_include_directories(orthofuse_cli_progress PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+# pipeline.h includes the headers of these modules (no pipeline target needed: only its structs are used).
+target_link_libraries(orthofuse_cli_progress PUBLIC orthofuse::sfm orthofuse::matching orthofuse::ortho
+  orthofuse::fusion orthofuse::terrain orthofuse::feature)
+target_compile_options(orthofuse_cli_progress PRIVATE -Wall -Wextra)
+target_link_libraries(orthofuse PRIVATE orthofuse_cli_progress)

@@ -13,6 +13,7 @@ int RunMatch(int argc, char** argv);
 int RunSfm(int argc, char** argv);
 int RunOrtho(int argc, char** argv);
 int RunEvaluate(int argc, char** argv);
+int RunReport(int argc, char** argv);
 
 }  // namespace cli
 }  // namespace orthofuse

@@ -25,6 +25,7 @@ const Command kCommands[] = {
     {"sfm", orthofuse::cli::RunSfm, "incremental SfM with sensor priors and bundle adjustment"},
     {"ortho", orthofuse::cli::RunOrtho, "orthophoto GeoTIFF from poses and terrain"},
     {"evaluate", orthofuse::cli::RunEvaluate, "compare an output folder with a simulated flight's truth"},
+    {"report", orthofuse::cli::RunReport, "report.html of an output folder (summary, trajectory, ortho, DTM, residuals)"},
 };
 
 void PrintUsage(FILE* out) {

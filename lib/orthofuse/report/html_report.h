@@ -1,0 +1,67 @@
+// report.html: one self-contained HTML file (no external resources, no
+// scripts) summarising an orthofuse output folder, in the spirit of the ODM
+// quality report. It reads whatever the folder holds (pipeline/pipeline.h
+// lists the files) and writes <out_dir>/report.html atomically:
+//
+//   section        from                               shows
+//   summary        report.json                        input, frames, registered, points, RMSEs, GSD, EPSG, totals
+//   timings        report.json "stages"               wall and CPU seconds per stage (SVG bars)
+//   trajectory     prior_trajectory.txt, trajectory.txt  plan view east/north in the ENU world (SVG), prior vs
+//                                                     refined, and histograms of |refined - prior| per frame
+//                                                     (horizontal and vertical, cm)
+//   orthophoto     ortho.tif                          thumbnail (JPEG) and coverage map (alpha, PNG)
+//   terrain        dtm.tif                            colour hillshade (PNG), height range
+//   residuals      sparse/points3D.txt                histograms of the mean reprojection error per point (px)
+//                                                     and of the track length
+//   warnings       report.json "warnings"
+//
+// A missing file makes its section say "not available"; a file that cannot
+// be read (bad JSON, malformed line) makes it show the InputError message
+// (file:line: problem), listed in HtmlReportResult::problems too; the report
+// is still written. Images are embedded as base64 data URIs, charts as
+// inline SVG. Rasters are read at full resolution and downscaled
+// (memory: one ortho raster, width * height * 4 bytes, at a time).
+//
+// report.json members read (those of pipeline::PipelineReport, all
+// optional): input, kind, output_dir, num_frames, num_registered,
+// num_points3D, reprojection_rmse_px, gnss_residual_rms_m, ortho_gsd_m,
+// ortho_epsg, ortho_width, ortho_height, total_wall_s, total_cpu_s,
+// stages [{name, wall_s, cpu_s, summary}], warnings [string], outputs [string].
+//
+//   report::HtmlReportResult r = report::WriteHtmlReport("out/");
+//   for (const std::string& p : r.problems) ...   // r.path == "out/report.html"
+#pragma once
+
+#include <cstddef>
+#include <string>
+#include <vector>
+
+namespace orthofuse {
+namespace report {
+
+struct HtmlReportOptions {
+  int thumbnail_max_px = 1200;   // longest side of the embedded ortho / coverage / DTM images, px (64..8192)
+  int jpeg_quality = 85;         // ortho thumbnail JPEG quality (1..100)
+  int histogram_bins = 40;       // bins of every histogram (1..1000)
+  std::string file_name = "report.html";  // written into out_dir (a plain file name, no '/')
+  std::string title;             // page title; empty = "orthofuse report: <out_dir>"
+
+  // Empty if valid, else what is wrong (names the field).
+  std::string Validate() const;
+};
+
+struct HtmlReportResult {
+  std::string path;                   // the file written
+  size_t bytes = 0;                   // its size
+  std::vector<std::string> sections;  // sections with content, e.g. "summary", "orthophoto"
+  std::vector<std::string> missing;   // sections without their input file ("not available")
+  std::vector<std::string> problems;  // inputs that could not be read: "file:line: problem"
+};
+
+// Writes out_dir/<options.file_name>. Throws InputError(out_dir, 0, ...) when
+// out_dir is not a directory, OptionsError for bad options,
+// std::runtime_error when the file cannot be written.
+HtmlReportResult WriteHtmlReport(const std::string& out_dir, const HtmlReportOptions& options = {});
+
+}  // namespace report
+}  // namespace orthofuse

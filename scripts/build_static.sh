@@ -1,0 +1,203 @@
+#!/usr/bin/env bash
+# Builds a self-contained orthofuse executable (`ldd`: not a dynamic
+# executable) into build-static/tools/orthofuse/orthofuse.
+#
+# Debian ships static archives (.a) for most of what orthofuse links (Ceres,
+# SuiteSparse, glog, gflags, GeographicLib, libtiff, libgeotiff, image codecs)
+# but not for OpenCV's dependencies, METIS, exiv2 or PROJ. This script fetches
+# Debian's own source packages of those (`apt-get source`, deb-src enabled in
+# /etc/apt/sources.list.d/orthofuse-deb-src.sources if missing), builds
+# minimal static archives into third_party/build/ (git-ignored) and installs
+# them into third_party/build/install/, then configures orthofuse with
+# -DORTHOFUSE_STATIC=ON (cmake/StaticLink.cmake) and builds the orthofuse
+# target. Every finished step leaves a stamp file, so a re-run reuses it.
+# OpenCV takes ~15 min on 2 idle cores; run it niced on a shared machine.
+#
+# Usage: scripts/build_static.sh [--deps-only] [--jobs N] [--build-dir DIR]
+#   --deps-only  build the third_party archives only, not orthofuse
+#   --jobs N     parallel compile jobs (default: nproc)
+#   --build-dir  orthofuse static build dir (default: build-static)
+# Docs: docs/static.md.
+set -euo pipefail
+here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+build_dir="$here/build-static"
+jobs="$(nproc)"
+deps_only=0
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --deps-only) deps_only=1 ;;
+    --jobs) jobs="$2"; shift ;;
+    --build-dir) build_dir="$2"; shift ;;
+    -h|--help) sed -n '2,20p' "$0"; exit 0 ;;
+    *) echo "build_static.sh: unknown argument '$1'" >&2; exit 2 ;;
+  esac
+  shift
+done
+
+tp="$here/third_party/build"
+src="$tp/src"
+prefix="$tp/install"
+stamps="$tp/stamps"
+multiarch="$(gcc -print-multiarch)"
+syslib="/usr/lib/$multiarch"
+mkdir -p "$src" "$prefix" "$stamps"
+
+log() { echo "build_static.sh: $*" >&2; }
+die() { echo "build_static.sh: error: $*" >&2; exit 1; }
+SUDO=""; [ "$(id -u)" -eq 0 ] || SUDO="sudo"
+
+# --- Debian packages the static link needs (beyond scripts/setup.sh's) ---
+# Static archives of codecs and of what Ceres pulls, and the tools to unpack
+# and build Debian source packages.
+packages=(dpkg-dev libsqlite3-dev libexpat1-dev zlib1g-dev libbrotli-dev libunwind-dev
+          libjpeg62-turbo-dev libpng-dev libwebp-dev libzstd-dev liblzma-dev libdeflate-dev
+          libjbig-dev liblerc-dev libblas-dev liblapack-dev)
+missing=()
+for p in "${packages[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+  log "installing ${missing[*]}"
+  export DEBIAN_FRONTEND=noninteractive
+  $SUDO apt-get update -qq
+  $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
+fi
+
+# --- deb-src: apt-get source needs source indexes ---
+ensure_deb_src() {
+  if grep -rqsE '^(Types:.*deb-src|deb-src )' /etc/apt/sources.list /etc/apt/sources.list.d/; then
+    return
+  fi
+  log "enabling deb-src (/etc/apt/sources.list.d/orthofuse-deb-src.sources)"
+  local codename
+  codename="$(. /etc/os-release && echo "$VERSION_CODENAME")"
+  $SUDO tee /etc/apt/sources.list.d/orthofuse-deb-src.sources >/dev/null <<EOF
+Types: deb-src
+URIs: http://deb.debian.org/debian
+Suites: $codename $codename-updates
+Components: main
+Signed-By: /usr/share/keyrings/debian-archive-keyring.gpg
+EOF
+  $SUDO apt-get update -qq
+}
+
+# fetch_source PKG: unpacks Debian's source package PKG (patches applied)
+# into $src/PKG-VERSION and prints that directory.
+fetch_source() {
+  local pkg="$1" dir
+  dir="$(find "$src" -maxdepth 1 -type d -name "$pkg-[0-9]*" | head -n1)"
+  if [ -z "$dir" ]; then
+    ensure_deb_src
+    log "apt-get source $pkg"
+    (cd "$src" && apt-get source -qq "$pkg" >&2)
+    dir="$(find "$src" -maxdepth 1 -type d -name "$pkg-[0-9]*" | head -n1)"
+    [ -n "$dir" ] || die "apt-get source $pkg left no $src/$pkg-*/"
+  fi
+  echo "$dir"
+}
+
+# Common CMake arguments of the third_party builds: static, Release,
+# installed into $prefix, system libraries found as .a archives.
+cmake_static=(-G Ninja -DCMAKE_BUILD_TYPE=Release -DBUILD_SHARED_LIBS=OFF
+              -DCMAKE_POSITION_INDEPENDENT_CODE=ON -DCMAKE_INSTALL_PREFIX="$prefix"
+              -DCMAKE_INSTALL_LIBDIR=lib -DCMAKE_PREFIX_PATH="$prefix")
+
+# --- OpenCV: the six modules orthofuse uses, nothing optional ---
+build_opencv() {
+  [ -f "$stamps/opencv" ] && { log "opencv: reusing $prefix"; return; }
+  local dir; dir="$(fetch_source opencv)"
+  log "opencv: configuring $dir"
+  # Same CPU baseline as Debian's package (debian/rules: SSE2, no SSE3), but
+  # no run-time dispatched AVX/AVX2/AVX-512 variants (CPU_DISPATCH empty):
+  # that halves the build; OpenCV's 8-bit image paths are bit-exact across
+  # SIMD levels (docs/static.md compares the outputs).
+  cmake -S "$dir" -B "$tp/opencv" "${cmake_static[@]}" \
+    -DBUILD_LIST=core,imgproc,features2d,flann,calib3d,imgcodecs \
+    -DCPU_BASELINE=SSE2 -DCPU_BASELINE_DISABLE=SSE3 -DCPU_DISPATCH= \
+    -DBUILD_TESTS=OFF -DBUILD_PERF_TESTS=OFF -DBUILD_EXAMPLES=OFF -DBUILD_DOCS=OFF \
+    -DBUILD_opencv_apps=OFF -DBUILD_JAVA=OFF -DBUILD_opencv_python2=OFF -DBUILD_opencv_python3=OFF \
+    -DBUILD_ZLIB=OFF -DBUILD_PNG=OFF -DBUILD_JPEG=OFF -DBUILD_TIFF=OFF -DBUILD_WEBP=OFF \
+    -DBUILD_OPENJPEG=OFF -DBUILD_JASPER=OFF -DBUILD_OPENEXR=OFF -DBUILD_PROTOBUF=OFF -DBUILD_ITT=OFF \
+    -DWITH_TBB=OFF -DWITH_IPP=OFF -DWITH_OPENCL=OFF -DWITH_OPENGL=OFF -DWITH_GDAL=OFF -DWITH_GDCM=OFF \
+    -DWITH_OPENEXR=OFF -DWITH_OPENJPEG=OFF -DWITH_JASPER=OFF -DWITH_WEBP=OFF -DWITH_FFMPEG=OFF \
+    -DWITH_GSTREAMER=OFF -DWITH_QT=OFF -DWITH_GTK=OFF -DWITH_VA=OFF -DWITH_VA_INTEL=OFF -DWITH_1394=OFF \
+    -DWITH_V4L=OFF -DWITH_PROTOBUF=OFF -DWITH_ITT=OFF -DWITH_CAROTENE=OFF -DWITH_LAPACK=OFF \
+    -DWITH_EIGEN=ON -DWITH_OPENMP=OFF -DWITH_PTHREADS_PF=ON -DWITH_ADE=OFF -DWITH_QUIRC=OFF \
+    -DWITH_IMGCODEC_HDR=ON -DWITH_IMGCODEC_SUNRASTER=ON -DWITH_IMGCODEC_PXM=ON -DWITH_IMGCODEC_PFM=ON \
+    -DWITH_PNG=ON -DWITH_JPEG=ON -DWITH_TIFF=ON -DOPENCV_GENERATE_PKGCONFIG=OFF \
+    -DZLIB_LIBRARY="$syslib/libz.a" -DZLIB_LIBRARY_RELEASE="$syslib/libz.a" \
+    -DPNG_LIBRARY="$syslib/libpng16.a" -DPNG_LIBRARY_RELEASE="$syslib/libpng16.a" \
+    -DJPEG_LIBRARY="$syslib/libjpeg.a" -DJPEG_LIBRARY_RELEASE="$syslib/libjpeg.a" \
+    -DTIFF_LIBRARY="$syslib/libtiff.a" -DTIFF_LIBRARY_RELEASE="$syslib/libtiff.a" >&2
+  log "opencv: building (-j$jobs)"
+  cmake --build "$tp/opencv" -j "$jobs" >&2
+  cmake --install "$tp/opencv" >&2
+  touch "$stamps/opencv"
+}
+
+# --- METIS (SuiteSparse's CHOLMOD, through Ceres) ---
+build_metis() {
+  [ -f "$stamps/metis" ] && { log "metis: reusing $prefix"; return; }
+  local dir; dir="$(fetch_source metis)"
+  log "metis: building $dir"
+  # Debian's METIS uses GKlib's CMake with SHARED from the makefile; ask for
+  # a static, position-independent archive.
+  cmake -S "$dir" -B "$tp/metis" -G Ninja -DCMAKE_BUILD_TYPE=Release -DSHARED=OFF \
+    -DGKLIB_PATH="$dir/GKlib" -DCMAKE_POSITION_INDEPENDENT_CODE=ON \
+    -DCMAKE_C_FLAGS="-fPIC -DIDXTYPEWIDTH=32 -DREALTYPEWIDTH=32" \
+    -DCMAKE_INSTALL_PREFIX="$prefix" >&2
+  cmake --build "$tp/metis" -j "$jobs" --target metis >&2
+  mkdir -p "$prefix/lib" "$prefix/include"
+  cp "$(find "$tp/metis" -name libmetis.a | head -n1)" "$prefix/lib/"
+  cp "$dir/include/metis.h" "$prefix/include/"
+  touch "$stamps/metis"
+}
+
+# --- exiv2 (photo metadata, sensor/) ---
+build_exiv2() {
+  [ -f "$stamps/exiv2" ] && { log "exiv2: reusing $prefix"; return; }
+  local dir; dir="$(fetch_source exiv2)"
+  log "exiv2: building $dir"
+  cmake -S "$dir" -B "$tp/exiv2" "${cmake_static[@]}" \
+    -DEXIV2_ENABLE_XMP=ON -DEXIV2_ENABLE_PNG=ON -DEXIV2_ENABLE_NLS=OFF -DEXIV2_ENABLE_WEBREADY=OFF \
+    -DEXIV2_ENABLE_CURL=OFF -DEXIV2_ENABLE_BMFF=ON -DEXIV2_BUILD_SAMPLES=OFF -DEXIV2_BUILD_EXIV2_COMMAND=OFF \
+    -DEXIV2_BUILD_UNIT_TESTS=OFF -DEXIV2_BUILD_DOC=OFF -DEXIV2_ENABLE_VIDEO=OFF \
+    -DEXPAT_LIBRARY="$syslib/libexpat.a" -DZLIB_LIBRARY="$syslib/libz.a" -DZLIB_LIBRARY_RELEASE="$syslib/libz.a" \
+    -DIconv_IS_BUILT_IN=ON >&2
+  cmake --build "$tp/exiv2" -j "$jobs" >&2
+  cmake --install "$tp/exiv2" >&2
+  touch "$stamps/exiv2"
+}
+
+# --- PROJ (libgeotiff's coordinate operations) ---
+build_proj() {
+  [ -f "$stamps/proj" ] && { log "proj: reusing $prefix"; return; }
+  local dir; dir="$(fetch_source proj)"
+  log "proj: building $dir"
+  cmake -S "$dir" -B "$tp/proj" "${cmake_static[@]}" \
+    -DBUILD_TESTING=OFF -DBUILD_APPS=OFF -DBUILD_PROJSYNC=OFF -DENABLE_CURL=OFF -DENABLE_TIFF=OFF \
+    -DSQLite3_LIBRARY="$syslib/libsqlite3.a" >&2
+  cmake --build "$tp/proj" -j "$jobs" >&2
+  cmake --install "$tp/proj" >&2
+  touch "$stamps/proj"
+}
+
+build_opencv
+build_metis
+build_exiv2
+build_proj
+[ "$deps_only" -eq 1 ] && { log "third_party archives ready in $prefix"; exit 0; }
+
+# --- orthofuse, linked -static ---
+log "orthofuse: configuring $build_dir"
+cmake -S "$here" -B "$build_dir" -G Ninja -DCMAKE_BUILD_TYPE=Release -DORTHOFUSE_STATIC=ON \
+  -DORTHOFUSE_STATIC_PREFIX="$prefix" -DORTHOFUSE_BUILD_TESTS=OFF -DORTHOFUSE_BUILD_BENCH=OFF >&2
+cmake --build "$build_dir" -j "$jobs" --target orthofuse >&2
+bin="$build_dir/tools/orthofuse/orthofuse"
+"$bin" --version >/dev/null || die "$bin does not run"
+if ldd "$bin" >/dev/null 2>&1; then
+  ldd "$bin" >&2
+  die "$bin links shared libraries"
+fi
+log "built $bin ($(du -h "$bin" | cut -f1)): ldd: $(ldd "$bin" 2>&1 | tr -d '\t')"
+echo "$bin"
