@@ -95,7 +95,7 @@ class Parser {
   }
 
   JsonValue Value(int depth) {
-    if (depth > kMaxDepth) Fail("nesting deeper than 200 levels");
+    if (depth >= kMaxDepth) Fail("nesting deeper than 200 levels");
     if (pos_ >= s_.size()) Fail("expected a value");
     const char c = s_[pos_];
     if (c == '{') return ObjectValue(depth);
