@@ -13,8 +13,9 @@
 # target. Every finished step leaves a stamp file, so a re-run reuses it.
 # OpenCV takes ~15 min on 2 idle cores; run it niced on a shared machine.
 #
-# Usage: scripts/build_static.sh [--deps-only] [--jobs N] [--build-dir DIR]
+# Usage: scripts/build_static.sh [--deps-only] [--only STEP] [--jobs N] [--build-dir DIR]
 #   --deps-only  build the third_party archives only, not orthofuse
+#   --only STEP  build one third_party step (opencv, metis, exiv2 or proj) and stop
 #   --jobs N     parallel compile jobs (default: nproc)
 #   --build-dir  orthofuse static build dir (default: build-static)
 # Docs: docs/static.md.
@@ -23,12 +24,14 @@ here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build_dir="$here/build-static"
 jobs="$(nproc)"
 deps_only=0
+only=""
 while [ $# -gt 0 ]; do
   case "$1" in
     --deps-only) deps_only=1 ;;
+    --only) only="$2"; shift ;;
     --jobs) jobs="$2"; shift ;;
     --build-dir) build_dir="$2"; shift ;;
-    -h|--help) sed -n '2,20p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,21p' "$0"; exit 0 ;;
     *) echo "build_static.sh: unknown argument '$1'" >&2; exit 2 ;;
   esac
   shift
@@ -182,10 +185,16 @@ build_proj() {
   touch "$stamps/proj"
 }
 
-build_opencv
+if [ -n "$only" ]; then
+  case "$only" in
+    opencv|metis|exiv2|proj) "build_$only"; exit 0 ;;
+    *) die "--only: unknown step '$only' (opencv, metis, exiv2, proj)" ;;
+  esac
+fi
 build_metis
 build_exiv2
 build_proj
+build_opencv
 [ "$deps_only" -eq 1 ] && { log "third_party archives ready in $prefix"; exit 0; }
 
 # --- orthofuse, linked -static ---
