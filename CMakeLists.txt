@@ -11,8 +11,13 @@ endif()
 
 option(ORTHOFUSE_BUILD_TESTS "Build the unit tests" ON)
 option(ORTHOFUSE_BUILD_BENCH "Build the benchmarks in tools/bench" ON)
+# --- static binary (issue 9): scripts/build_static.sh, cmake/StaticLink.cmake, docs/static.md ---
+option(ORTHOFUSE_STATIC "Link the executables fully static against third_party/build/install" OFF)
 
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake /usr/share/cmake/geographiclib)
+if(ORTHOFUSE_STATIC)  # static binary: prefer .a archives (before the find_package calls)
+  include(StaticLink)
+endif()
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(Ceres REQUIRED)
@@ -24,6 +29,9 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(EXIV2 REQUIRED IMPORTED_TARGET exiv2)
 find_path(GEOTIFF_INCLUDE_DIR geotiff.h PATH_SUFFIXES geotiff REQUIRED)
 find_library(GEOTIFF_LIBRARY NAMES geotiff REQUIRED)
+if(ORTHOFUSE_STATIC)  # static binary: imported targets to .a, transitive deps
+  orthofuse_static_fixup()
+endif()
 
 include(OrthofuseHelpers)
 

@@ -143,8 +143,9 @@ build_metis() {
   [ -f "$stamps/metis" ] && { log "metis: reusing $prefix"; return; }
   local dir; dir="$(fetch_source metis)"
   log "metis: building $dir"
-  # Debian's METIS uses GKlib's CMake with SHARED from the makefile; ask for
-  # a static, position-independent archive.
+  # Debian's METIS CMakeLists hard-codes set(METIS_LIBRARY_TYPE SHARED):
+  # switch it to STATIC (idempotent edit of the unpacked source).
+  sed -i 's/set(METIS_LIBRARY_TYPE SHARED)/set(METIS_LIBRARY_TYPE STATIC)/' "$dir/CMakeLists.txt"
   cmake -S "$dir" -B "$tp/metis" -G Ninja -DCMAKE_BUILD_TYPE=Release -DSHARED=OFF \
     -DGKLIB_PATH="$dir/GKlib" -DCMAKE_POSITION_INDEPENDENT_CODE=ON \
     -DCMAKE_C_FLAGS="-fPIC -DIDXTYPEWIDTH=32 -DREALTYPEWIDTH=32" \
