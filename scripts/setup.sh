@@ -23,7 +23,7 @@ packages=(
   libopencv-flann-dev libopencv-calib3d-dev libopencv-imgcodecs-dev
   libgeographiclib-dev libtiff-dev libgeotiff-dev libexiv2-dev
   libgtest-dev libgmock-dev libbenchmark-dev
-  gdal-bin
+  gdal-bin chromium
 )
 missing=()
 for p in "${packages[@]}"; do
