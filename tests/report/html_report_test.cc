@@ -87,14 +87,19 @@ std::string TableValue(const std::string& html, const std::string& name) {
   return html.substr(s, html.find("</td>", s) - s);
 }
 
+// As pipeline::PipelineReport::ToJson writes it (NaN as null).
 const char kReportJson[] = R"({
   "input": "data_samples/road24/flight", "kind": "flight", "output_dir": "out",
-  "num_frames": 24, "num_registered": 23, "num_points3D": 10,
-  "reprojection_rmse_px": 0.6125, "gnss_residual_rms_m": 0.0213,
-  "ortho_gsd_m": 0.1064, "ortho_epsg": 32632, "ortho_width": 1321, "ortho_height": 1514,
-  "total_wall_s": 4.25, "total_cpu_s": 6.5,
   "stages": [{"name": "fuse", "wall_s": 0.25, "cpu_s": 0.125, "summary": "EKF + RTS"},
              {"name": "ortho", "wall_s": 1.5, "cpu_s": 2.75, "summary": "1321 x 1514 px"}],
+  "total_wall_s": 4.25, "total_cpu_s": 6.5,
+  "frames": 24, "registered_frames": 23, "features": 48000, "pairs": 60, "verified_pairs": 58, "matches": 31000,
+  "points3D": 10, "mean_track_length": 3, "reprojection_rmse_px": 0.6125, "gnss_residual_rms_m": 0.0213,
+  "attitude_residual_rms_deg": null, "prior_position_change_rms_m": 0.05, "self_calibrated": false,
+  "terrain_source": "radar", "ortho_terrain": "radar DTM + SfM points",
+  "terrain_fusion": {"points_kept": 9, "offset_m": -0.031, "residual_rms_before_m": 0.12, "residual_rms_after_m": 0.08},
+  "gnss_used": 310, "gnss_rejected": 2,
+  "ortho": {"epsg": 32632, "gsd_m": 0.1064, "width": 1321, "height": 1514, "coverage": 0.5268},
   "warnings": ["frame 17 <not registered>"],
   "outputs": ["ortho.tif", "dtm.tif"]
 })";
@@ -149,7 +154,15 @@ TEST_F(HtmlReportTest, EverySectionFromACompleteFolder) {
   EXPECT_EQ(TableValue(html, "frames registered"), "23 of 24");
   EXPECT_EQ(TableValue(html, "reprojection RMSE"), "0.613 px");  // 0.6125 rounded
   EXPECT_EQ(TableValue(html, "GNSS residual RMS"), "2.13 cm");
-  EXPECT_EQ(TableValue(html, "ortho"), "1321 x 1514 px at 10.64 cm, EPSG:32632");
+  EXPECT_EQ(TableValue(html, "ortho"), "1321 x 1514 px at 10.64 cm, EPSG:32632, 52.7 % covered");
+  EXPECT_EQ(TableValue(html, "features / pairs / matches"),
+            "48000 features, 58 of 60 pairs verified, 31000 matches");
+  EXPECT_EQ(TableValue(html, "3D points"), "10, mean track 3.00");
+  EXPECT_EQ(TableValue(html, "attitude residual RMS"), "\u2014 deg");  // null
+  EXPECT_EQ(TableValue(html, "SfM - prior position RMS"), "5.00 cm");
+  EXPECT_EQ(TableValue(html, "GNSS used / rejected"), "310 / 2");
+  EXPECT_EQ(TableValue(html, "terrain"), "radar (matching); ortho on radar DTM + SfM points");
+  EXPECT_EQ(TableValue(html, "terrain fusion"), "9 SfM points, offset -0.031 m, residual RMS 0.120 \u2192 0.080 m");
   EXPECT_EQ(TableValue(html, "total time"), "4.25 s wall, 6.50 s CPU");
   EXPECT_THAT(html, HasSubstr("<tr><td>ortho</td><td>1.500</td><td>2.750</td><td>1321 x 1514 px</td></tr>"));
   EXPECT_THAT(html, HasSubstr("<li>frame 17 &lt;not registered&gt;</li>"));
@@ -247,6 +260,17 @@ TEST(HtmlReport, UnreadableInputsAreReportedWithFileAndLine) {
   const std::string html = ReadTextFile(r.path);
   EXPECT_THAT(html, HasSubstr("could not read: " + dir + "/report.json:3:"));
   EXPECT_THAT(html, HasSubstr("could not read: " + dir + "/sparse/points3D.txt:3:"));
+}
+
+TEST(HtmlReport, AcceptsTheStructMemberNames) {
+  const std::string dir = testing::MakeTempDir("html_report_names");
+  WriteTextFileAtomically(dir + "/report.json", R"({"num_frames": 12, "num_registered": 11, "num_points3D": 500,
+    "ortho_epsg": 32633, "ortho_gsd_m": 0.05, "ortho_width": 800, "ortho_height": 600})");
+  const std::string html = ReadTextFile(WriteHtmlReport(dir).path);
+  EXPECT_EQ(TableValue(html, "frames registered"), "11 of 12");
+  EXPECT_EQ(TableValue(html, "3D points"), "500");
+  EXPECT_EQ(TableValue(html, "ortho"), "800 x 600 px at 5.00 cm, EPSG:32633");
+  EXPECT_EQ(TableValue(html, "reprojection RMSE"), "\u2014 px");
 }
 
 TEST(HtmlReport, RejectsBadOptionsAndMissingFolder) {

@@ -6,7 +6,7 @@
 #include <cmath>
 #include <cstdio>
 #include <ctime>
-#include <fstream>
+#include <initializer_list>
 #include <limits>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -126,6 +126,18 @@ std::string Int(const JsonValue& v) {
   return v.is_number() ? std::to_string(static_cast<long long>(std::llround(v.NumberOr(0)))) : "\u2014";
 }
 
+// The first of `keys` (a path "a.b" = member b of object a) that is present.
+const JsonValue& Pick(const JsonValue& j, std::initializer_list<const char*> keys) {
+  static const JsonValue kNull;
+  for (const char* key : keys) {
+    const std::string k = key;
+    const size_t dot = k.find('.');
+    const JsonValue& v = dot == std::string::npos ? j[k] : j[k.substr(0, dot)][k.substr(dot + 1)];
+    if (!v.is_null()) return v;
+  }
+  return kNull;
+}
+
 void SummarySection(const std::optional<JsonValue>& json, const std::string& json_error, Page* page) {
   page->Section("summary", "Summary");
   if (!json) {
@@ -138,16 +150,46 @@ void SummarySection(const std::optional<JsonValue>& json, const std::string& jso
     return;
   }
   const JsonValue& j = *json;
+  auto num = [&](std::initializer_list<const char*> keys) { return Pick(j, keys).NumberOr(kNan); };
   std::string t = "<table class=\"kv\">\n";
   Row(&t, "input", j["input"].StringOr("\u2014") + " (" + j["kind"].StringOr("?") + ")");
-  Row(&t, "frames registered", Int(j["num_registered"]) + " of " + Int(j["num_frames"]));
-  Row(&t, "3D points", Int(j["num_points3D"]));
-  Row(&t, "reprojection RMSE", FormatNumber(j["reprojection_rmse_px"].NumberOr(kNan), 3) + " px");
-  Row(&t, "GNSS residual RMS", FormatNumber(j["gnss_residual_rms_m"].NumberOr(kNan) * 100, 2) + " cm");
-  Row(&t, "ortho", Int(j["ortho_width"]) + " x " + Int(j["ortho_height"]) + " px at " +
-                       FormatNumber(j["ortho_gsd_m"].NumberOr(kNan) * 100, 2) + " cm, EPSG:" + Int(j["ortho_epsg"]));
-  Row(&t, "total time", FormatNumber(j["total_wall_s"].NumberOr(kNan), 2) + " s wall, " +
-                            FormatNumber(j["total_cpu_s"].NumberOr(kNan), 2) + " s CPU");
+  Row(&t, "frames registered",
+      Int(Pick(j, {"registered_frames", "num_registered"})) + " of " + Int(Pick(j, {"frames", "num_frames"})));
+  if (j.Has("features") || j.Has("pairs")) {
+    Row(&t, "features / pairs / matches", Int(j["features"]) + " features, " + Int(j["verified_pairs"]) + " of " +
+                                              Int(j["pairs"]) + " pairs verified, " + Int(j["matches"]) + " matches");
+  }
+  Row(&t, "3D points", Int(Pick(j, {"points3D", "num_points3D"})) +
+                           (j.Has("mean_track_length") ? ", mean track " + FormatNumber(num({"mean_track_length"}), 2)
+                                                       : std::string()));
+  Row(&t, "reprojection RMSE", FormatNumber(num({"reprojection_rmse_px"}), 3) + " px");
+  Row(&t, "GNSS residual RMS", FormatNumber(num({"gnss_residual_rms_m"}) * 100, 2) + " cm");
+  if (j.Has("attitude_residual_rms_deg")) {
+    Row(&t, "attitude residual RMS", FormatNumber(num({"attitude_residual_rms_deg"}), 3) + " deg");
+  }
+  if (j.Has("prior_position_change_rms_m")) {
+    Row(&t, "SfM - prior position RMS", FormatNumber(num({"prior_position_change_rms_m"}) * 100, 2) + " cm");
+  }
+  if (j.Has("gnss_used")) Row(&t, "GNSS used / rejected", Int(j["gnss_used"]) + " / " + Int(j["gnss_rejected"]));
+  if (j.Has("terrain_source")) {
+    Row(&t, "terrain", j["terrain_source"].StringOr("?") + " (matching); ortho on " +
+                           j["ortho_terrain"].StringOr("?"));
+  }
+  if (j["terrain_fusion"].is_object()) {
+    const JsonValue& f = j["terrain_fusion"];
+    Row(&t, "terrain fusion", Int(f["points_kept"]) + " SfM points, offset " +
+                                  FormatNumber(f["offset_m"].NumberOr(kNan), 3) + " m, residual RMS " +
+                                  FormatNumber(f["residual_rms_before_m"].NumberOr(kNan), 3) + " \u2192 " +
+                                  FormatNumber(f["residual_rms_after_m"].NumberOr(kNan), 3) + " m");
+  }
+  std::string ortho = Int(Pick(j, {"ortho.width", "ortho_width"})) + " x " +
+                      Int(Pick(j, {"ortho.height", "ortho_height"})) + " px at " +
+                      FormatNumber(num({"ortho.gsd_m", "ortho_gsd_m"}) * 100, 2) + " cm, EPSG:" +
+                      Int(Pick(j, {"ortho.epsg", "ortho_epsg"}));
+  if (j["ortho"].Has("coverage")) ortho += ", " + FormatNumber(j["ortho"]["coverage"].NumberOr(kNan) * 100, 1) + " % covered";
+  Row(&t, "ortho", ortho);
+  Row(&t, "total time", FormatNumber(num({"total_wall_s"}), 2) + " s wall, " + FormatNumber(num({"total_cpu_s"}), 2) +
+                            " s CPU");
   std::string outputs;
   for (const JsonValue& o : j["outputs"].items()) outputs += (outputs.empty() ? "" : ", ") + o.StringOr("?");
   Row(&t, "outputs", outputs.empty() ? "\u2014" : outputs);

@@ -22,11 +22,17 @@
 // inline SVG. Rasters are read at full resolution and downscaled
 // (memory: one ortho raster, width * height * 4 bytes, at a time).
 //
-// report.json members read (those of pipeline::PipelineReport, all
-// optional): input, kind, output_dir, num_frames, num_registered,
-// num_points3D, reprojection_rmse_px, gnss_residual_rms_m, ortho_gsd_m,
-// ortho_epsg, ortho_width, ortho_height, total_wall_s, total_cpu_s,
-// stages [{name, wall_s, cpu_s, summary}], warnings [string], outputs [string].
+// report.json members read (as pipeline::PipelineReport::ToJson writes
+// them; all optional, null = not available): input, kind, frames,
+// registered_frames, features, pairs, verified_pairs, matches, points3D,
+// mean_track_length, reprojection_rmse_px, gnss_residual_rms_m,
+// attitude_residual_rms_deg, prior_position_change_rms_m, gnss_used,
+// gnss_rejected, terrain_source, ortho_terrain, terrain_fusion {points_kept,
+// offset_m, residual_rms_before_m, residual_rms_after_m}, ortho {epsg, gsd_m,
+// width, height, coverage}, total_wall_s, total_cpu_s, stages [{name,
+// wall_s, cpu_s, summary}], warnings [string], outputs [string]. The struct
+// member names (num_frames, num_registered, num_points3D, ortho_epsg,
+// ortho_gsd_m, ortho_width, ortho_height) are accepted too.
 //
 //   report::HtmlReportResult r = report::WriteHtmlReport("out/");
 //   for (const std::string& p : r.problems) ...   // r.path == "out/report.html"
