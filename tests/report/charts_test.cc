@@ -86,8 +86,8 @@ TEST(Hillshade, PlanesGetTheLambertianShade) {
   std::vector<float> flat(w * h, 12.0f), east_up(w * h), north_up(w * h);
   for (int r = 0; r < h; ++r) {
     for (int c = 0; c < w; ++c) {
-      east_up[r * w + c] = static_cast<float>(c * p);          // slope 1 rising east
-      north_up[r * w + c] = static_cast<float>((h - r) * p);   // slope 1 rising north
+      east_up[r * w + c] = static_cast<float>(c * p);         // slope 1 rising east
+      north_up[r * w + c] = static_cast<float>((h - r) * p);  // slope 1 rising north
     }
   }
   // Light from the north-west at 45 deg: l = (-0.5, 0.5, 0.7071).
@@ -95,9 +95,9 @@ TEST(Hillshade, PlanesGetTheLambertianShade) {
   const std::vector<uint8_t> s_east = Hillshade(east_up, w, h, p, -9999);
   const std::vector<uint8_t> s_north = Hillshade(north_up, w, h, p, -9999);
   for (int i = 0; i < w * h; ++i) {
-    EXPECT_EQ(s_flat[i], 180);   // 255 sin 45
-    EXPECT_EQ(s_east[i], 218);   // 255 (0.5 + 0.7071) / sqrt 2 (faces west, towards the light)
-    EXPECT_EQ(s_north[i], 37);   // 255 (-0.5 + 0.7071) / sqrt 2 (faces south)
+    EXPECT_EQ(s_flat[i], 180);  // 255 sin 45
+    EXPECT_EQ(s_east[i], 218);  // 255 (0.5 + 0.7071) / sqrt 2 (faces west, towards the light)
+    EXPECT_EQ(s_north[i], 37);  // 255 (-0.5 + 0.7071) / sqrt 2 (faces south)
   }
   // No data: 0 and not valid; its neighbours use one-sided differences.
   std::vector<float> holes = east_up;
@@ -114,7 +114,9 @@ TEST(Hillshade, PlanesGetTheLambertianShade) {
 }
 
 TEST(Base64, Rfc4648Vectors) {
-  auto enc = [](const std::string& s) { return Base64Encode(reinterpret_cast<const uint8_t*>(s.data()), s.size()); };
+  auto enc = [](const std::string& s) {
+    return Base64Encode(reinterpret_cast<const uint8_t*>(s.data()), s.size());
+  };
   EXPECT_EQ(enc(""), "");
   EXPECT_EQ(enc("f"), "Zg==");
   EXPECT_EQ(enc("fo"), "Zm8=");

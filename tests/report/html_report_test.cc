@@ -6,6 +6,7 @@
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
+#include <sys/wait.h>
 
 #include <array>
 #include <cmath>
@@ -18,7 +19,6 @@
 #include <regex>
 #include <sstream>
 #include <string>
-#include <sys/wait.h>
 #include <vector>
 
 #include "orthofuse/io/geotiff.h"
@@ -162,7 +162,8 @@ TEST_F(HtmlReportTest, EverySectionFromACompleteFolder) {
   EXPECT_EQ(TableValue(html, "SfM - prior position RMS"), "5.00 cm");
   EXPECT_EQ(TableValue(html, "GNSS used / rejected"), "310 / 2");
   EXPECT_EQ(TableValue(html, "terrain"), "radar (matching); ortho on radar DTM + SfM points");
-  EXPECT_EQ(TableValue(html, "terrain fusion"), "9 SfM points, offset -0.031 m, residual RMS 0.120 \u2192 0.080 m");
+  EXPECT_EQ(TableValue(html, "terrain fusion"),
+            "9 SfM points, offset -0.031 m, residual RMS 0.120 \u2192 0.080 m");
   EXPECT_EQ(TableValue(html, "total time"), "4.25 s wall, 6.50 s CPU");
   EXPECT_THAT(html, HasSubstr("<tr><td>ortho</td><td>1.500</td><td>2.750</td><td>1321 x 1514 px</td></tr>"));
   EXPECT_THAT(html, HasSubstr("<li>frame 17 &lt;not registered&gt;</li>"));
@@ -203,8 +204,8 @@ TEST_F(HtmlReportTest, EverySectionFromACompleteFolder) {
   const io::GeoTiffRaster dtm_tif = io::ReadGeoTiff(*dir_ + "/dtm.tif");
   ASSERT_EQ(dtm.channels(), 4);
   EXPECT_NEAR(static_cast<double>(dtm.cols) / dtm.rows, static_cast<double>(dtm_tif.width) / dtm_tif.height,
-              0.01);  // same aspect
-  EXPECT_GE(std::max(dtm.cols, dtm.rows), 600);                     // small DTMs are enlarged
+              0.01);                             // same aspect
+  EXPECT_GE(std::max(dtm.cols, dtm.rows), 600);  // small DTMs are enlarged
   // Transparent exactly where the DTM is nodata (nearest-neighbour enlargement).
   size_t nodata = 0;
   for (float h : dtm_tif.float_pixels) nodata += !std::isfinite(h) || h == dtm_tif.nodata.value_or(-9999);
@@ -229,8 +230,8 @@ TEST(HtmlReport, MissingPiecesSayNotAvailable) {
   const HtmlReportResult r = WriteHtmlReport(dir);
   EXPECT_THAT(r.problems, ::testing::IsEmpty());
   EXPECT_EQ(r.sections, std::vector<std::string>{"terrain"});
-  EXPECT_EQ(r.missing, (std::vector<std::string>{"summary", "timings", "trajectory", "orthophoto", "residuals",
-                                                 "warnings"}));
+  EXPECT_EQ(r.missing, (std::vector<std::string>{"summary", "timings", "trajectory", "orthophoto",
+                                                 "residuals", "warnings"}));
   const std::string html = ReadTextFile(r.path);
   EXPECT_THAT(html, HasSubstr("not available (ortho.tif)"));
   EXPECT_THAT(html, HasSubstr("not available (report.json)"));
@@ -250,13 +251,15 @@ TEST(HtmlReport, UnreadableInputsAreReportedWithFileAndLine) {
   const std::string dir = testing::MakeTempDir("html_report_bad");
   WriteTextFileAtomically(dir + "/report.json", "{\n  \"num_frames\": 24,\n  \"stages\": [1,,]\n}\n");
   fs::create_directories(dir + "/sparse");
-  WriteTextFileAtomically(dir + "/sparse/points3D.txt", "# header\n1 0 0 0 1 2 3 0.5 1 1 2 2\n2 0 0 0 1 2 3 abc 1 1\n");
+  WriteTextFileAtomically(dir + "/sparse/points3D.txt",
+                          "# header\n1 0 0 0 1 2 3 0.5 1 1 2 2\n2 0 0 0 1 2 3 abc 1 1\n");
   WriteTextFileAtomically(dir + "/ortho.tif", "not a tiff");
   const HtmlReportResult r = WriteHtmlReport(dir);
   ASSERT_EQ(r.problems.size(), 3u);
   EXPECT_THAT(r.problems[0], HasSubstr(dir + "/report.json:3: expected a value at column 16"));
   EXPECT_THAT(r.problems[1], HasSubstr(dir + "/ortho.tif"));
-  EXPECT_THAT(r.problems[2], HasSubstr(dir + "/sparse/points3D.txt:3: ERROR (column 8) is not a non-negative number"));
+  EXPECT_THAT(r.problems[2],
+              HasSubstr(dir + "/sparse/points3D.txt:3: ERROR (column 8) is not a non-negative number"));
   const std::string html = ReadTextFile(r.path);
   EXPECT_THAT(html, HasSubstr("could not read: " + dir + "/report.json:3:"));
   EXPECT_THAT(html, HasSubstr("could not read: " + dir + "/sparse/points3D.txt:3:"));
@@ -264,7 +267,8 @@ TEST(HtmlReport, UnreadableInputsAreReportedWithFileAndLine) {
 
 TEST(HtmlReport, AcceptsTheStructMemberNames) {
   const std::string dir = testing::MakeTempDir("html_report_names");
-  WriteTextFileAtomically(dir + "/report.json", R"({"num_frames": 12, "num_registered": 11, "num_points3D": 500,
+  WriteTextFileAtomically(dir + "/report.json",
+                          R"({"num_frames": 12, "num_registered": 11, "num_points3D": 500,
     "ortho_epsg": 32633, "ortho_gsd_m": 0.05, "ortho_width": 800, "ortho_height": 600})");
   const std::string html = ReadTextFile(WriteHtmlReport(dir).path);
   EXPECT_EQ(TableValue(html, "frames registered"), "11 of 12");
@@ -295,7 +299,8 @@ TEST(HtmlReport, RejectsBadOptionsAndMissingFolder) {
 
 TEST_F(HtmlReportTest, CliWritesTheReport) {
   std::string out;
-  ASSERT_EQ(RunShell(std::string(ORTHOFUSE_BIN) + " report " + *dir_ + " --name cli.html --thumbnail 300", &out), 0)
+  ASSERT_EQ(
+      RunShell(std::string(ORTHOFUSE_BIN) + " report " + *dir_ + " --name cli.html --thumbnail 300", &out), 0)
       << out;
   EXPECT_THAT(out, HasSubstr("wrote " + *dir_ + "/cli.html"));
   EXPECT_THAT(out, HasSubstr("sections: summary timings trajectory orthophoto terrain residuals warnings"));
@@ -311,15 +316,17 @@ TEST_F(HtmlReportTest, CliWritesTheReport) {
 // or markup would log). Skipped when chromium is not installed.
 TEST_F(HtmlReportTest, OpensInHeadlessChromium) {
   std::string which;
-  if (RunShell("command -v chromium", &which) != 0) GTEST_SKIP() << "chromium not installed (apt-get install chromium)";
+  if (RunShell("command -v chromium", &which) != 0)
+    GTEST_SKIP() << "chromium not installed (apt-get install chromium)";
   const HtmlReportResult r = WriteHtmlReport(*dir_);
   const std::string shot = testing::MakeTempDir("html_report_shot") + "/shot.png";
   std::string log;
-  const int rc = RunShell("timeout 120 chromium --headless --no-sandbox --disable-gpu --hide-scrollbars "
-                     "--enable-logging=stderr --v=0 --user-data-dir=" +
-                         fs::path(shot).parent_path().string() + "/profile --screenshot=" + shot +
-                         " --window-size=1200,2400 file://" + fs::absolute(r.path).string(),
-                     &log);
+  const int rc = RunShell(
+      "timeout 120 chromium --headless --no-sandbox --disable-gpu --hide-scrollbars "
+      "--enable-logging=stderr --v=0 --user-data-dir=" +
+          fs::path(shot).parent_path().string() + "/profile --screenshot=" + shot +
+          " --window-size=1200,2400 file://" + fs::absolute(r.path).string(),
+      &log);
   ASSERT_EQ(rc, 0) << log;
   EXPECT_THAT(log, Not(HasSubstr("Uncaught")));
   EXPECT_THAT(log, Not(HasSubstr("CONSOLE")));

@@ -32,7 +32,7 @@ pipeline::Progress Event(const std::string& stage, int index, double fraction, d
 TEST(Progress, FormatsEta) {
   EXPECT_EQ(ProgressPrinter::FormatEta(10, 0.01), "");  // < 2 %: no estimate yet
   EXPECT_EQ(ProgressPrinter::FormatEta(10, 0.5), "ETA 10 s");
-  EXPECT_EQ(ProgressPrinter::FormatEta(12.3, 0.45), "ETA 15 s");   // 12.3 * 0.55 / 0.45 = 15.03
+  EXPECT_EQ(ProgressPrinter::FormatEta(12.3, 0.45), "ETA 15 s");  // 12.3 * 0.55 / 0.45 = 15.03
   EXPECT_EQ(ProgressPrinter::FormatEta(25, 0.2), "ETA 1 min 40 s");
   EXPECT_EQ(ProgressPrinter::FormatEta(3000, 0.4), "ETA 1 h 15 min");  // 4500 s
   EXPECT_EQ(ProgressPrinter::FormatEta(5, 1.0), "");
@@ -50,7 +50,8 @@ TEST(Progress, FormatsTheBar) {
             "[8/9] ortho    [###################.]  99%  250 s  ETA 0 s");
   // Cut to the width, never in the middle of a UTF-8 character.
   o.width = 64;  // the 64th byte is the first of the two of the e-acute
-  const std::string cut = ProgressPrinter::FormatBar(Event("match", 2, 0.5, 0, "caf\xc3\xa9 \xc3\xa9t\xc3\xa9"), 1, o);
+  const std::string cut =
+      ProgressPrinter::FormatBar(Event("match", 2, 0.5, 0, "caf\xc3\xa9 \xc3\xa9t\xc3\xa9"), 1, o);
   EXPECT_EQ(cut, "[3/9] match    [##########..........]  50%  1.0 s  ETA 1 s  caf");
   o.width = 65;
   EXPECT_EQ(ProgressPrinter::FormatBar(Event("match", 2, 0.5, 0, "caf\xc3\xa9 \xc3\xa9t\xc3\xa9"), 1, o),
@@ -89,9 +90,9 @@ TEST(Progress, PlainPrintsOneLinePerStageAndRarelyWithin) {
   printer.Update(Event("fuse", 1, 0, 0.0));
   printer.Update(Event("fuse", 1, 1, 1.2, "EKF + RTS"));
   printer.Update(Event("match", 3, 0, 1.2));
-  printer.Update(Event("match", 3, 0.3, 5.0));         // < 10 s since the stage began: nothing
+  printer.Update(Event("match", 3, 0.3, 5.0));           // < 10 s since the stage began: nothing
   printer.Update(Event("match", 3, 0.6, 11.7, "half"));  // 10.5 s: one in-stage line
-  printer.Update(Event("match", 3, 0.7, 13.0));        // 1.3 s since that line: nothing
+  printer.Update(Event("match", 3, 0.7, 13.0));          // 1.3 s since that line: nothing
   printer.Update(Event("match", 3, 1, 20.2));
   printer.Update(Event("sfm", 4, 0, 20.2, "84 frames"));
   printer.Update(Event("ortho", 5, 0, 23.0));  // sfm never sent fraction 1: closed by the next stage

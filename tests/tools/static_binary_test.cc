@@ -4,15 +4,14 @@
 // (it is not part of every build: OpenCV from source takes ~15 min).
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
 
 #include <array>
 #include <cstdio>
 #include <cstdlib>
-#include <string>
-#include <sys/stat.h>
-#include <sys/wait.h>
-
 #include <regex>
+#include <string>
 
 #include "orthofuse/util/text.h"
 #include "testing/pose_matchers.h"
@@ -44,7 +43,8 @@ class StaticBinary : public ::testing::Test {
   void SetUp() override {
     bin_ = StaticBinaryPath();
     struct stat st;
-    if (::stat(bin_.c_str(), &st) != 0) GTEST_SKIP() << "no static binary at " << bin_ << " (scripts/build_static.sh)";
+    if (::stat(bin_.c_str(), &st) != 0)
+      GTEST_SKIP() << "no static binary at " << bin_ << " (scripts/build_static.sh)";
   }
   std::string bin_;
 };
@@ -55,7 +55,8 @@ TEST_F(StaticBinary, LddSaysNotDynamic) {
   EXPECT_NE(rc, 0) << out;  // ldd fails on a static executable
   EXPECT_THAT(out, HasSubstr("not a dynamic executable"));
   ASSERT_EQ(RunShell("file -b " + bin_ + " || true", &out), 0);
-  if (!out.empty() && out.find("cannot open") == std::string::npos && out.find("not found") == std::string::npos) {
+  if (!out.empty() && out.find("cannot open") == std::string::npos &&
+      out.find("not found") == std::string::npos) {
     EXPECT_THAT(out, HasSubstr("statically linked"));
   }
 }
@@ -79,11 +80,13 @@ TEST_F(StaticBinary, PrintsWhatTheDynamicBuildPrints) {
 // binaries: every output file byte for byte the same.
 TEST_F(StaticBinary, DemoOutputsAreIdentical) {
   const std::string flight = std::string(ORTHOFUSE_SOURCE) + "/data_samples/road24/flight";
-  const std::string out_static = testing::MakeTempDir("static_demo"), out_dynamic = testing::MakeTempDir("dynamic_demo");
+  const std::string out_static = testing::MakeTempDir("static_demo"),
+                    out_dynamic = testing::MakeTempDir("dynamic_demo");
   std::string log;
   for (const char* stage : {"fuse", "terrain", "ortho"}) {
     ASSERT_EQ(RunShell(bin_ + " " + stage + " " + flight + " " + out_static, &log), 0) << log;
-    ASSERT_EQ(RunShell(std::string(ORTHOFUSE_BIN) + " " + stage + " " + flight + " " + out_dynamic, &log), 0) << log;
+    ASSERT_EQ(RunShell(std::string(ORTHOFUSE_BIN) + " " + stage + " " + flight + " " + out_dynamic, &log), 0)
+        << log;
   }
   for (const char* file : {"prior_trajectory.txt", "prior_sigmas.csv", "dtm.tif", "ortho.tif"}) {
     const std::string a = ReadTextFile(out_static + "/" + file), b = ReadTextFile(out_dynamic + "/" + file);

@@ -27,7 +27,8 @@ int RunReport(int argc, char** argv) {
   options.histogram_bins = static_cast<int>(p.GetInt("--bins", 1, 1000));
   options.file_name = p.Get("--name");
   const report::HtmlReportResult r = report::WriteHtmlReport(p.Get("OUT"), options);
-  for (const std::string& problem : r.problems) std::fprintf(stderr, "orthofuse report: warning: %s\n", problem.c_str());
+  for (const std::string& problem : r.problems)
+    std::fprintf(stderr, "orthofuse report: warning: %s\n", problem.c_str());
   if (!p.Has("--quiet")) {
     std::string sections, missing;
     for (const std::string& s : r.sections) sections += " " + s;

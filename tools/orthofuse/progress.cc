@@ -74,7 +74,8 @@ std::string ProgressPrinter::FormatEta(double stage_elapsed_s, double fraction) 
   return buf;
 }
 
-std::string ProgressPrinter::FormatBar(const pipeline::Progress& p, double stage_elapsed_s, const Options& options) {
+std::string ProgressPrinter::FormatBar(const pipeline::Progress& p, double stage_elapsed_s,
+                                       const Options& options) {
   const double f = std::clamp(std::isfinite(p.fraction) ? p.fraction : 0.0, 0.0, 1.0);
   std::string line = StageLabel(p) + " ";
   if (f >= 1) {
@@ -123,8 +124,8 @@ void ProgressPrinter::Show(const pipeline::Progress& p) {
     line_open_ = !done;
   } else {
     if (done) {
-      Write(PlainLabel(p) + ": " +
-            (p.message.empty() ? "done" : p.message) + " (" + Seconds(stage_elapsed) + ")\n");
+      Write(PlainLabel(p) + ": " + (p.message.empty() ? "done" : p.message) + " (" + Seconds(stage_elapsed) +
+            ")\n");
     } else if (!new_stage && p.elapsed_s - last_draw_s_ >= options_.plain_interval_s) {
       Write(PlainLabel(p) + ": " + Printf("%.0f%%", std::floor(p.fraction * 100)) +
             (p.message.empty() ? "" : " " + p.message) + " (" + Seconds(stage_elapsed) + ")\n");

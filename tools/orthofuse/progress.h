@@ -36,8 +36,8 @@ class ProgressPrinter {
   using Writer = std::function<void(const std::string&)>;
 
   struct Options {
-    int width = 100;                // bar mode: line width, characters (>= 40)
-    int bar_width = 20;             // bar mode: cells of the bar
+    int width = 100;                 // bar mode: line width, characters (>= 40)
+    int bar_width = 20;              // bar mode: cells of the bar
     double redraw_interval_s = 0.1;  // bar mode: minimum event time between redraws, s
     double plain_interval_s = 10;    // plain mode: minimum event time between in-stage lines, s
   };
@@ -66,12 +66,12 @@ class ProgressPrinter {
   Mode mode_;
   Options options_;
   Writer write_;
-  pipeline::Progress last_;       // the previous event
-  std::string stage_;             // current stage ("" before the first event)
-  double stage_start_s_ = 0;      // elapsed_s of the stage's first event
-  double last_draw_s_ = -1e300;   // elapsed_s of the last bar redraw / plain line
-  bool line_open_ = false;        // bar mode: a line without its newline
-  bool stage_done_ = false;       // the stage's fraction-1 event has been shown
+  pipeline::Progress last_;      // the previous event
+  std::string stage_;            // current stage ("" before the first event)
+  double stage_start_s_ = 0;     // elapsed_s of the stage's first event
+  double last_draw_s_ = -1e300;  // elapsed_s of the last bar redraw / plain line
+  bool line_open_ = false;       // bar mode: a line without its newline
+  bool stage_done_ = false;      // the stage's fraction-1 event has been shown
 };
 
 }  // namespace cli

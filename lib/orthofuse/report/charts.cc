@@ -44,7 +44,8 @@ std::string SvgOpen(int w, int h) {
          "\" font-family=\"sans-serif\" font-size=\"12\">\n";
 }
 
-std::string Text(double x, double y, const std::string& s, const char* anchor = "middle", const char* extra = "") {
+std::string Text(double x, double y, const std::string& s, const char* anchor = "middle",
+                 const char* extra = "") {
   return "<text x=\"" + C(x) + "\" y=\"" + C(y) + "\" text-anchor=\"" + anchor + "\"" + extra + ">" +
          HtmlEscape(s) + "</text>\n";
 }
@@ -111,9 +112,11 @@ std::string SvgHistogram(const Histogram& h, const std::string& title, const std
   for (size_t i = 0; i < h.counts.size(); ++i) {
     if (h.counts[i] == 0) continue;
     const double bh = ph * h.counts[i] / max_count;
-    s += "<rect x=\"" + C(left + i * bw) + "\" y=\"" + C(top + ph - bh) + "\" width=\"" + C(std::max(0.5, bw - 1)) +
-         "\" height=\"" + C(bh) + "\" fill=\"#4c78a8\"><title>" + FormatNumber(h.min + i * h.BinWidth(), 3) + " .. " +
-         FormatNumber(h.min + (i + 1) * h.BinWidth(), 3) + ": " + std::to_string(h.counts[i]) + "</title></rect>\n";
+    s += "<rect x=\"" + C(left + i * bw) + "\" y=\"" + C(top + ph - bh) + "\" width=\"" +
+         C(std::max(0.5, bw - 1)) + "\" height=\"" + C(bh) + "\" fill=\"#4c78a8\"><title>" +
+         FormatNumber(h.min + i * h.BinWidth(), 3) + " .. " +
+         FormatNumber(h.min + (i + 1) * h.BinWidth(), 3) + ": " + std::to_string(h.counts[i]) +
+         "</title></rect>\n";
   }
   // x ticks
   const double step = NiceStep(h.max - h.min, 6);
@@ -142,8 +145,8 @@ std::string SvgHistogram(const Histogram& h, const std::string& title, const std
   return s;
 }
 
-std::string SvgXyPlot(const std::vector<Series>& series, const std::string& x_label, const std::string& y_label,
-                      bool equal_aspect, int width_px, int height_px) {
+std::string SvgXyPlot(const std::vector<Series>& series, const std::string& x_label,
+                      const std::string& y_label, bool equal_aspect, int width_px, int height_px) {
   double x0 = std::numeric_limits<double>::infinity(), x1 = -x0, y0 = x0, y1 = -x0;
   for (const Series& s : series) {
     for (size_t i = 0; i < s.x.size() && i < s.y.size(); ++i) {
@@ -183,8 +186,8 @@ std::string SvgXyPlot(const std::vector<Series>& series, const std::string& x_la
     out += Text(px(v), top + ph + 16, TickLabel(v, xs));
   }
   for (double v = std::ceil(y0 / ys) * ys; v <= y1; v += ys) {
-    out += "<line x1=\"" + C(left) + "\" y1=\"" + C(py(v)) + "\" x2=\"" + C(left + pw) + "\" y2=\"" + C(py(v)) +
-           "\" stroke=\"#e3e3e3\"/>\n";
+    out += "<line x1=\"" + C(left) + "\" y1=\"" + C(py(v)) + "\" x2=\"" + C(left + pw) + "\" y2=\"" +
+           C(py(v)) + "\" stroke=\"#e3e3e3\"/>\n";
     out += Text(left - 6, py(v) + 4, TickLabel(v, ys), "end");
   }
   out += Text(left + pw / 2, height_px - 28, x_label);
@@ -204,8 +207,8 @@ std::string SvgXyPlot(const std::vector<Series>& series, const std::string& x_la
     }
     const std::string dash = s.dashed ? " stroke-dasharray=\"6 4\"" : "";
     if (!d.empty()) {
-      out += "<path d=\"" + d + "\" fill=\"none\" stroke=\"" + HtmlEscape(s.color) + "\" stroke-width=\"1.6\"" +
-             dash + "/>\n";
+      out += "<path d=\"" + d + "\" fill=\"none\" stroke=\"" + HtmlEscape(s.color) +
+             "\" stroke-width=\"1.6\"" + dash + "/>\n";
     }
     if (s.markers) {
       for (size_t i = 0; i < s.x.size() && i < s.y.size(); ++i) {
@@ -254,8 +257,8 @@ std::string SvgBarChart(const std::vector<std::string>& labels, const std::vecto
       s += Text(left + std::max(0.0, va) / vmax * pw + 4, y + bar, FormatNumber(va, 3), "start");
     }
     if (std::isfinite(vb)) {
-      s += "<rect x=\"" + C(left) + "\" y=\"" + C(y + 2 + bar) + "\" width=\"" + C(std::max(0.0, vb) / vmax * pw) +
-           "\" height=\"" + C(bar) + "\" fill=\"#f58518\"/>\n";
+      s += "<rect x=\"" + C(left) + "\" y=\"" + C(y + 2 + bar) + "\" width=\"" +
+           C(std::max(0.0, vb) / vmax * pw) + "\" height=\"" + C(bar) + "\" fill=\"#f58518\"/>\n";
       s += Text(left + std::max(0.0, vb) / vmax * pw + 4, y + 2 * bar + 2, FormatNumber(vb, 3), "start");
     }
   }
@@ -263,8 +266,9 @@ std::string SvgBarChart(const std::vector<std::string>& labels, const std::vecto
   return s;
 }
 
-std::vector<uint8_t> Hillshade(const std::vector<float>& heights_m, int width, int height, double pixel_size_m,
-                               double nodata, double azimuth_deg, double altitude_deg, std::vector<uint8_t>* valid) {
+std::vector<uint8_t> Hillshade(const std::vector<float>& heights_m, int width, int height,
+                               double pixel_size_m, double nodata, double azimuth_deg, double altitude_deg,
+                               std::vector<uint8_t>* valid) {
   const size_t n = static_cast<size_t>(width) * height;
   std::vector<uint8_t> shade(n, 0);
   if (valid) valid->assign(n, 0);

@@ -38,8 +38,8 @@ std::string SvgHistogram(const Histogram& histogram, const std::string& title, c
 
 // A line of (x, y) points in an XY plot.
 struct Series {
-  std::string name;    // legend text
-  std::string color;   // CSS colour, e.g. "#1f77b4"
+  std::string name;   // legend text
+  std::string color;  // CSS colour, e.g. "#1f77b4"
   bool dashed = false;
   bool markers = false;  // small circles at the points
   std::vector<double> x, y;
@@ -47,8 +47,8 @@ struct Series {
 
 // An SVG XY plot of the series (non-finite points are gaps). equal_aspect:
 // one unit on x is as long as one on y (maps, trajectories).
-std::string SvgXyPlot(const std::vector<Series>& series, const std::string& x_label, const std::string& y_label,
-                      bool equal_aspect, int width_px = 760, int height_px = 520);
+std::string SvgXyPlot(const std::vector<Series>& series, const std::string& x_label,
+                      const std::string& y_label, bool equal_aspect, int width_px = 760, int height_px = 520);
 
 // Horizontal bars, two per label (e.g. wall and CPU seconds), with values.
 std::string SvgBarChart(const std::vector<std::string>& labels, const std::vector<double>& a,
@@ -61,13 +61,15 @@ std::string SvgBarChart(const std::vector<std::string>& labels, const std::vecto
 // azimuth_deg (clockwise from north) at altitude_deg above the horizon.
 // A flat cell is 255 * sin(altitude). No-data cells (NaN or == nodata) are 0
 // and set `valid` to 0 when valid != nullptr (else 255).
-std::vector<uint8_t> Hillshade(const std::vector<float>& heights_m, int width, int height, double pixel_size_m,
-                               double nodata, double azimuth_deg = 315, double altitude_deg = 45,
-                               std::vector<uint8_t>* valid = nullptr);
+std::vector<uint8_t> Hillshade(const std::vector<float>& heights_m, int width, int height,
+                               double pixel_size_m, double nodata, double azimuth_deg = 315,
+                               double altitude_deg = 45, std::vector<uint8_t>* valid = nullptr);
 
 // RFC 4648 base64 (with padding).
 std::string Base64Encode(const uint8_t* data, size_t size);
-inline std::string Base64Encode(const std::vector<uint8_t>& data) { return Base64Encode(data.data(), data.size()); }
+inline std::string Base64Encode(const std::vector<uint8_t>& data) {
+  return Base64Encode(data.data(), data.size());
+}
 
 // Number formatting for the report: `digits` after the point, "—" for NaN.
 std::string FormatNumber(double x, int digits);

@@ -30,7 +30,8 @@ std::string HtmlReportOptions::Validate() const {
   if (thumbnail_max_px < 64 || thumbnail_max_px > 8192) return "thumbnail_max_px must be in 64..8192";
   if (jpeg_quality < 1 || jpeg_quality > 100) return "jpeg_quality must be in 1..100";
   if (histogram_bins < 1 || histogram_bins > 1000) return "histogram_bins must be in 1..1000";
-  if (file_name.empty() || file_name.find('/') != std::string::npos || file_name == "." || file_name == "..") {
+  if (file_name.empty() || file_name.find('/') != std::string::npos || file_name == "." ||
+      file_name == "..") {
     return "file_name must be a plain file name";
   }
   return "";
@@ -67,28 +68,31 @@ std::string DataUri(const char* mime, const std::vector<uchar>& bytes) {
 }
 
 // Scale factor so the longer side fits max_px (never enlarges).
-double FitScale(int w, int h, int max_px) { return std::min(1.0, static_cast<double>(max_px) / std::max(w, h)); }
+double FitScale(int w, int h, int max_px) {
+  return std::min(1.0, static_cast<double>(max_px) / std::max(w, h));
+}
 
 cv::Mat Downscale(const cv::Mat& m, int max_px) {
   const double s = FitScale(m.cols, m.rows, max_px);
   if (s >= 1.0) return m;
   cv::Mat out;
-  cv::resize(m, out, cv::Size(std::max(1, static_cast<int>(std::lround(m.cols * s))),
-                              std::max(1, static_cast<int>(std::lround(m.rows * s)))),
+  cv::resize(m, out,
+             cv::Size(std::max(1, static_cast<int>(std::lround(m.cols * s))),
+                      std::max(1, static_cast<int>(std::lround(m.rows * s)))),
              0, 0, cv::INTER_AREA);
   return out;
 }
 
 std::string Img(const std::string& uri, const std::string& alt, int w, int h) {
-  return "<img src=\"" + uri + "\" alt=\"" + HtmlEscape(alt) + "\" width=\"" + std::to_string(w) + "\" height=\"" +
-         std::to_string(h) + "\">\n";
+  return "<img src=\"" + uri + "\" alt=\"" + HtmlEscape(alt) + "\" width=\"" + std::to_string(w) +
+         "\" height=\"" + std::to_string(h) + "\">\n";
 }
 
 // Colour ramp for heights: t in 0..1 -> BGR.
 cv::Vec3b Ramp(double t) {
-  static const double kStops[][3] = {// R, G, B
-                                     {40, 90, 170},  {60, 160, 90},  {170, 200, 80},
-                                     {220, 180, 90}, {160, 110, 70}, {245, 245, 245}};
+  static const double kStops[][3] = {
+      // R, G, B
+      {40, 90, 170}, {60, 160, 90}, {170, 200, 80}, {220, 180, 90}, {160, 110, 70}, {245, 245, 245}};
   constexpr int n = 6;
   t = std::clamp(t, 0.0, 1.0) * (n - 1);
   const int i = std::min(n - 2, static_cast<int>(t));
@@ -154,14 +158,17 @@ void SummarySection(const std::optional<JsonValue>& json, const std::string& jso
   std::string t = "<table class=\"kv\">\n";
   Row(&t, "input", j["input"].StringOr("\u2014") + " (" + j["kind"].StringOr("?") + ")");
   Row(&t, "frames registered",
-      Int(Pick(j, {"registered_frames", "num_registered"})) + " of " + Int(Pick(j, {"frames", "num_frames"})));
+      Int(Pick(j, {"registered_frames", "num_registered"})) + " of " +
+          Int(Pick(j, {"frames", "num_frames"})));
   if (j.Has("features") || j.Has("pairs")) {
-    Row(&t, "features / pairs / matches", Int(j["features"]) + " features, " + Int(j["verified_pairs"]) + " of " +
-                                              Int(j["pairs"]) + " pairs verified, " + Int(j["matches"]) + " matches");
+    Row(&t, "features / pairs / matches",
+        Int(j["features"]) + " features, " + Int(j["verified_pairs"]) + " of " + Int(j["pairs"]) +
+            " pairs verified, " + Int(j["matches"]) + " matches");
   }
-  Row(&t, "3D points", Int(Pick(j, {"points3D", "num_points3D"})) +
-                           (j.Has("mean_track_length") ? ", mean track " + FormatNumber(num({"mean_track_length"}), 2)
-                                                       : std::string()));
+  Row(&t, "3D points",
+      Int(Pick(j, {"points3D", "num_points3D"})) +
+          (j.Has("mean_track_length") ? ", mean track " + FormatNumber(num({"mean_track_length"}), 2)
+                                      : std::string()));
   Row(&t, "reprojection RMSE", FormatNumber(num({"reprojection_rmse_px"}), 3) + " px");
   Row(&t, "GNSS residual RMS", FormatNumber(num({"gnss_residual_rms_m"}) * 100, 2) + " cm");
   if (j.Has("attitude_residual_rms_deg")) {
@@ -170,26 +177,29 @@ void SummarySection(const std::optional<JsonValue>& json, const std::string& jso
   if (j.Has("prior_position_change_rms_m")) {
     Row(&t, "SfM - prior position RMS", FormatNumber(num({"prior_position_change_rms_m"}) * 100, 2) + " cm");
   }
-  if (j.Has("gnss_used")) Row(&t, "GNSS used / rejected", Int(j["gnss_used"]) + " / " + Int(j["gnss_rejected"]));
+  if (j.Has("gnss_used"))
+    Row(&t, "GNSS used / rejected", Int(j["gnss_used"]) + " / " + Int(j["gnss_rejected"]));
   if (j.Has("terrain_source")) {
-    Row(&t, "terrain", j["terrain_source"].StringOr("?") + " (matching); ortho on " +
-                           j["ortho_terrain"].StringOr("?"));
+    Row(&t, "terrain",
+        j["terrain_source"].StringOr("?") + " (matching); ortho on " + j["ortho_terrain"].StringOr("?"));
   }
   if (j["terrain_fusion"].is_object()) {
     const JsonValue& f = j["terrain_fusion"];
-    Row(&t, "terrain fusion", Int(f["points_kept"]) + " SfM points, offset " +
-                                  FormatNumber(f["offset_m"].NumberOr(kNan), 3) + " m, residual RMS " +
-                                  FormatNumber(f["residual_rms_before_m"].NumberOr(kNan), 3) + " \u2192 " +
-                                  FormatNumber(f["residual_rms_after_m"].NumberOr(kNan), 3) + " m");
+    Row(&t, "terrain fusion",
+        Int(f["points_kept"]) + " SfM points, offset " + FormatNumber(f["offset_m"].NumberOr(kNan), 3) +
+            " m, residual RMS " + FormatNumber(f["residual_rms_before_m"].NumberOr(kNan), 3) + " \u2192 " +
+            FormatNumber(f["residual_rms_after_m"].NumberOr(kNan), 3) + " m");
   }
   std::string ortho = Int(Pick(j, {"ortho.width", "ortho_width"})) + " x " +
                       Int(Pick(j, {"ortho.height", "ortho_height"})) + " px at " +
-                      FormatNumber(num({"ortho.gsd_m", "ortho_gsd_m"}) * 100, 2) + " cm, EPSG:" +
-                      Int(Pick(j, {"ortho.epsg", "ortho_epsg"}));
-  if (j["ortho"].Has("coverage")) ortho += ", " + FormatNumber(j["ortho"]["coverage"].NumberOr(kNan) * 100, 1) + " % covered";
+                      FormatNumber(num({"ortho.gsd_m", "ortho_gsd_m"}) * 100, 2) +
+                      " cm, EPSG:" + Int(Pick(j, {"ortho.epsg", "ortho_epsg"}));
+  if (j["ortho"].Has("coverage"))
+    ortho += ", " + FormatNumber(j["ortho"]["coverage"].NumberOr(kNan) * 100, 1) + " % covered";
   Row(&t, "ortho", ortho);
-  Row(&t, "total time", FormatNumber(num({"total_wall_s"}), 2) + " s wall, " + FormatNumber(num({"total_cpu_s"}), 2) +
-                            " s CPU");
+  Row(&t, "total time",
+      FormatNumber(num({"total_wall_s"}), 2) + " s wall, " + FormatNumber(num({"total_cpu_s"}), 2) +
+          " s CPU");
   std::string outputs;
   for (const JsonValue& o : j["outputs"].items()) outputs += (outputs.empty() ? "" : ", ") + o.StringOr("?");
   Row(&t, "outputs", outputs.empty() ? "\u2014" : outputs);
@@ -208,7 +218,8 @@ void TimingsSection(const std::optional<JsonValue>& json, Page* page) {
   }
   std::vector<std::string> names;
   std::vector<double> wall, cpu;
-  std::string t = "<table class=\"grid\">\n<tr><th>stage</th><th>wall s</th><th>CPU s</th><th>summary</th></tr>\n";
+  std::string t =
+      "<table class=\"grid\">\n<tr><th>stage</th><th>wall s</th><th>CPU s</th><th>summary</th></tr>\n";
   for (const JsonValue& s : (*json)["stages"].items()) {
     names.push_back(s["name"].StringOr("?"));
     wall.push_back(s["wall_s"].NumberOr(kNan));
@@ -227,9 +238,9 @@ void TrajectorySection(const std::string& dir, const HtmlReportOptions& options,
                        const std::optional<io::GeoTiffRaster>& ortho, Page* page) {
   page->Section("trajectory", "Trajectory (prior vs refined)");
   std::optional<ortho::TumTrajectory> prior, refined;
-  for (const auto& [name, target] : {std::pair<const char*, std::optional<ortho::TumTrajectory>*>{
-                                         "prior_trajectory.txt", &prior},
-                                     {"trajectory.txt", &refined}}) {
+  for (const auto& [name, target] :
+       {std::pair<const char*, std::optional<ortho::TumTrajectory>*>{"prior_trajectory.txt", &prior},
+        {"trajectory.txt", &refined}}) {
     const std::string path = Join(dir, name);
     if (!IsFile(path)) continue;
     try {
@@ -296,11 +307,13 @@ void TrajectorySection(const std::string& dir, const HtmlReportOptions& options,
         ss_h += horizontal_cm[i] * horizontal_cm[i];
         ss_v += vertical_cm[i] * vertical_cm[i];
       }
-      Row(&t, "refined - prior, horizontal RMS", FormatNumber(std::sqrt(ss_h / horizontal_cm.size()), 2) + " cm");
+      Row(&t, "refined - prior, horizontal RMS",
+          FormatNumber(std::sqrt(ss_h / horizontal_cm.size()), 2) + " cm");
       Row(&t, "refined - prior, vertical RMS", FormatNumber(std::sqrt(ss_v / vertical_cm.size()), 2) + " cm");
       const double hmax = std::max(1e-3, Quantile(horizontal_cm, 0.99) * 1.05);
-      const double vabs = std::max(1e-3, std::max(std::abs(Quantile(vertical_cm, 0.005)),
-                                                  std::abs(Quantile(vertical_cm, 0.995))) * 1.05);
+      const double vabs = std::max(
+          1e-3,
+          std::max(std::abs(Quantile(vertical_cm, 0.005)), std::abs(Quantile(vertical_cm, 0.995))) * 1.05);
       page->body += "<div class=\"row\">\n";
       page->body += SvgHistogram(MakeHistogram(horizontal_cm, options.histogram_bins, 0, hmax),
                                  "|refined - prior| horizontal per frame", "cm");
@@ -329,7 +342,8 @@ void OrthoSection(const std::optional<io::GeoTiffRaster>& ortho, const std::stri
   }
   const io::GeoTiffRaster& r = *ortho;
   if (r.type != io::SampleType::kUint8 || (r.bands != 3 && r.bands != 4)) {
-    page->Failed("ortho.tif: expected an RGB or RGBA uint8 raster, found " + std::to_string(r.bands) + " bands");
+    page->Failed("ortho.tif: expected an RGB or RGBA uint8 raster, found " + std::to_string(r.bands) +
+                 " bands");
     page->End();
     return;
   }
@@ -361,25 +375,30 @@ void OrthoSection(const std::optional<io::GeoTiffRaster>& ortho, const std::stri
   for (int y = 0; y < coverage.rows; ++y) {
     for (int x = 0; x < coverage.cols; ++x) {
       const double a = coverage.at<uint8_t>(y, x) / 255.0;
-      cov_bgr.at<cv::Vec3b>(y, x) = cv::Vec3b(cv::saturate_cast<uchar>(90 + 165 * a),
-                                              cv::saturate_cast<uchar>(40 + 215 * a),
-                                              cv::saturate_cast<uchar>(30 + 225 * a));
+      cov_bgr.at<cv::Vec3b>(y, x) =
+          cv::Vec3b(cv::saturate_cast<uchar>(90 + 165 * a), cv::saturate_cast<uchar>(40 + 215 * a),
+                    cv::saturate_cast<uchar>(30 + 225 * a));
     }
   }
   cv::imencode(".png", cov_bgr, png);
   std::string t = "<table class=\"kv\">\n";
-  Row(&t, "size", std::to_string(r.width) + " x " + std::to_string(r.height) + " px, " +
-                      std::to_string(r.bands) + " bands, " + std::to_string(r.num_overviews) + " overviews");
-  Row(&t, "pixel size", FormatNumber(r.geo.pixel_size_m * 100, 2) + " cm, EPSG:" + std::to_string(r.geo.epsg));
-  Row(&t, "extent", FormatNumber(r.width * r.geo.pixel_size_m, 1) + " m x " +
-                        FormatNumber(r.height * r.geo.pixel_size_m, 1) + " m");
-  Row(&t, "covered", FormatNumber(100.0 * covered / (static_cast<double>(r.width) * r.height), 2) + " % of the raster (" +
-                         FormatNumber(covered * r.geo.pixel_size_m * r.geo.pixel_size_m, 0) + " m\u00b2)");
+  Row(&t, "size",
+      std::to_string(r.width) + " x " + std::to_string(r.height) + " px, " + std::to_string(r.bands) +
+          " bands, " + std::to_string(r.num_overviews) + " overviews");
+  Row(&t, "pixel size",
+      FormatNumber(r.geo.pixel_size_m * 100, 2) + " cm, EPSG:" + std::to_string(r.geo.epsg));
+  Row(&t, "extent",
+      FormatNumber(r.width * r.geo.pixel_size_m, 1) + " m x " +
+          FormatNumber(r.height * r.geo.pixel_size_m, 1) + " m");
+  Row(&t, "covered",
+      FormatNumber(100.0 * covered / (static_cast<double>(r.width) * r.height), 2) + " % of the raster (" +
+          FormatNumber(covered * r.geo.pixel_size_m * r.geo.pixel_size_m, 0) + " m\u00b2)");
   t += "</table>\n";
   page->body += t;
-  page->body += "<div class=\"row\">\n<figure>" + Img(DataUri("image/jpeg", jpeg), "orthophoto", bgr.cols, bgr.rows) +
-                "<figcaption>orthophoto (downscaled " + FormatNumber(FitScale(r.width, r.height, options.thumbnail_max_px), 3) +
-                "x)</figcaption></figure>\n";
+  page->body +=
+      "<div class=\"row\">\n<figure>" + Img(DataUri("image/jpeg", jpeg), "orthophoto", bgr.cols, bgr.rows) +
+      "<figcaption>orthophoto (downscaled " +
+      FormatNumber(FitScale(r.width, r.height, options.thumbnail_max_px), 3) + "x)</figcaption></figure>\n";
   page->body += "<figure>" + Img(DataUri("image/png", png), "coverage", cov_bgr.cols, cov_bgr.rows) +
                 "<figcaption>coverage (alpha): white = covered</figcaption></figure>\n</div>\n";
   page->Have("orthophoto");
@@ -411,7 +430,8 @@ void TerrainSection(const std::string& dir, const HtmlReportOptions& options, Pa
   for (size_t i = 0; i < heights.size(); ++i) heights[i] = r.float_pixels[i * r.bands];
   const double nodata = r.nodata.value_or(kNan);
   std::vector<uint8_t> valid;
-  const std::vector<uint8_t> shade = Hillshade(heights, r.width, r.height, r.geo.pixel_size_m, nodata, 315, 45, &valid);
+  const std::vector<uint8_t> shade =
+      Hillshade(heights, r.width, r.height, r.geo.pixel_size_m, nodata, 315, 45, &valid);
   std::vector<double> finite;
   for (size_t i = 0; i < heights.size(); ++i) {
     if (valid[i]) finite.push_back(heights[i]);
@@ -424,8 +444,9 @@ void TerrainSection(const std::string& dir, const HtmlReportOptions& options, Pa
       if (!valid[i]) continue;
       const cv::Vec3b c = Ramp(hi > lo ? (heights[i] - lo) / (hi - lo) : 0.5);
       const double s = 0.35 + 0.65 * shade[i] / 255.0;
-      bgra.at<cv::Vec4b>(y, x) = cv::Vec4b(cv::saturate_cast<uchar>(c[0] * s), cv::saturate_cast<uchar>(c[1] * s),
-                                           cv::saturate_cast<uchar>(c[2] * s), 255);
+      bgra.at<cv::Vec4b>(y, x) =
+          cv::Vec4b(cv::saturate_cast<uchar>(c[0] * s), cv::saturate_cast<uchar>(c[1] * s),
+                    cv::saturate_cast<uchar>(c[2] * s), 255);
     }
   }
   // Small DTMs (1 m cells) are enlarged so they are not a postage stamp.
@@ -433,26 +454,31 @@ void TerrainSection(const std::string& dir, const HtmlReportOptions& options, Pa
   const int min_side = std::min(600, options.thumbnail_max_px);
   if (std::max(shown.cols, shown.rows) < min_side) {
     const double s = static_cast<double>(min_side) / std::max(shown.cols, shown.rows);
-    cv::resize(bgra, shown, cv::Size(std::lround(bgra.cols * s), std::lround(bgra.rows * s)), 0, 0, cv::INTER_NEAREST);
+    cv::resize(bgra, shown, cv::Size(std::lround(bgra.cols * s), std::lround(bgra.rows * s)), 0, 0,
+               cv::INTER_NEAREST);
   }
   std::vector<uchar> png;
   cv::imencode(".png", shown, png);
   std::string t = "<table class=\"kv\">\n";
-  Row(&t, "size", std::to_string(r.width) + " x " + std::to_string(r.height) + " cells of " +
-                      FormatNumber(r.geo.pixel_size_m, 2) + " m, EPSG:" + std::to_string(r.geo.epsg));
-  Row(&t, "cells with data", FormatNumber(100.0 * finite.size() / std::max<size_t>(1, heights.size()), 1) + " %");
+  Row(&t, "size",
+      std::to_string(r.width) + " x " + std::to_string(r.height) + " cells of " +
+          FormatNumber(r.geo.pixel_size_m, 2) + " m, EPSG:" + std::to_string(r.geo.epsg));
+  Row(&t, "cells with data",
+      FormatNumber(100.0 * finite.size() / std::max<size_t>(1, heights.size()), 1) + " %");
   Row(&t, "height (1st..99th percentile)", FormatNumber(lo, 2) + " .. " + FormatNumber(hi, 2) + " m");
   t += "</table>\n";
   page->body += t;
   page->body += "<figure>" + Img(DataUri("image/png", png), "DTM hillshade", shown.cols, shown.rows) +
                 "<figcaption>hillshade (sun azimuth 315\u00b0, altitude 45\u00b0) over height colours, " +
-                FormatNumber(lo, 1) + " m (blue) .. " + FormatNumber(hi, 1) + " m (white)</figcaption></figure>\n";
+                FormatNumber(lo, 1) + " m (blue) .. " + FormatNumber(hi, 1) +
+                " m (white)</figcaption></figure>\n";
   page->Have("terrain");
   page->End();
 }
 
 // COLMAP points3D.txt: POINT3D_ID X Y Z R G B ERROR (IMAGE_ID POINT2D_IDX)*.
-void ReadPoints3D(const std::string& path, std::vector<double>* errors_px, std::vector<double>* track_lengths) {
+void ReadPoints3D(const std::string& path, std::vector<double>* errors_px,
+                  std::vector<double>* track_lengths) {
   const std::string text = ReadTextFile(path);
   std::istringstream in(text);
   std::string line;
@@ -473,7 +499,8 @@ void ReadPoints3D(const std::string& path, std::vector<double>* errors_px, std::
     }
     double error = 0;
     if (!ParseDouble(fields[7], &error) || !std::isfinite(error) || error < 0) {
-      throw InputError(path, line_number, "ERROR (column 8) is not a non-negative number: '" + fields[7] + "'");
+      throw InputError(path, line_number,
+                       "ERROR (column 8) is not a non-negative number: '" + fields[7] + "'");
     }
     errors_px->push_back(error);
     track_lengths->push_back(static_cast<double>((fields.size() - 8) / 2));
@@ -505,8 +532,9 @@ void ResidualsSection(const std::string& dir, const HtmlReportOptions& options, 
   for (size_t i = 0; i < errors.size(); ++i) sum_e += errors[i], sum_t += tracks[i];
   std::string t = "<table class=\"kv\">\n";
   Row(&t, "points", std::to_string(errors.size()));
-  Row(&t, "mean reprojection error", FormatNumber(sum_e / errors.size(), 3) + " px (median " +
-                                         FormatNumber(Quantile(errors, 0.5), 3) + " px)");
+  Row(&t, "mean reprojection error",
+      FormatNumber(sum_e / errors.size(), 3) + " px (median " + FormatNumber(Quantile(errors, 0.5), 3) +
+          " px)");
   Row(&t, "mean track length", FormatNumber(sum_t / tracks.size(), 2) + " observations");
   t += "</table>\n";
   page->body += t;
@@ -516,7 +544,8 @@ void ResidualsSection(const std::string& dir, const HtmlReportOptions& options, 
   page->body += "<div class=\"row\">\n";
   page->body += SvgHistogram(MakeHistogram(errors, options.histogram_bins, 0, emax),
                              "mean reprojection error per point", "px");
-  page->body += SvgHistogram(MakeHistogram(tracks, tbins, 2, std::max(3.0, tmax)), "track length", "observations");
+  page->body +=
+      SvgHistogram(MakeHistogram(tracks, tbins, 2, std::max(3.0, tmax)), "track length", "observations");
   page->body += "</div>\n";
   page->Have("residuals");
   page->End();
@@ -554,7 +583,8 @@ const char kCss[] =
 HtmlReportResult WriteHtmlReport(const std::string& out_dir, const HtmlReportOptions& options) {
   const std::string invalid = options.Validate();
   if (!invalid.empty()) throw OptionsError("HtmlReportOptions: " + invalid);
-  if (!IsDirectory(out_dir)) throw InputError(out_dir, 0, "not a directory (expected an orthofuse output folder)");
+  if (!IsDirectory(out_dir))
+    throw InputError(out_dir, 0, "not a directory (expected an orthofuse output folder)");
   HtmlReportResult result;
   result.path = Join(out_dir, options.file_name);
   Page page{"", &result};
@@ -599,10 +629,13 @@ HtmlReportResult WriteHtmlReport(const std::string& out_dir, const HtmlReportOpt
   std::strftime(when, sizeof(when), "%Y-%m-%d %H:%M:%S UTC", std::gmtime(&now));
   std::string html;
   html.reserve(page.body.size() + 4096);
-  html += "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<title>" + HtmlEscape(title) +
-          "</title>\n<style>" + kCss + "</style>\n</head>\n<body>\n<h1>" + HtmlEscape(title) + "</h1>\n";
-  html += "<p>written " + std::string(when) + " by orthofuse report from " + HtmlEscape(out_dir) + "</p>\n<nav>";
-  for (const char* id : {"summary", "timings", "trajectory", "orthophoto", "terrain", "residuals", "warnings"}) {
+  html += "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<title>" +
+          HtmlEscape(title) + "</title>\n<style>" + kCss + "</style>\n</head>\n<body>\n<h1>" +
+          HtmlEscape(title) + "</h1>\n";
+  html +=
+      "<p>written " + std::string(when) + " by orthofuse report from " + HtmlEscape(out_dir) + "</p>\n<nav>";
+  for (const char* id :
+       {"summary", "timings", "trajectory", "orthophoto", "terrain", "residuals", "warnings"}) {
     html += "<a href=\"#" + std::string(id) + "\">" + id + "</a>";
   }
   html += "</nav>\n" + page.body + "</body>\n</html>\n";

@@ -4,14 +4,16 @@
 // lists the files) and writes <out_dir>/report.html atomically:
 //
 //   section        from                               shows
-//   summary        report.json                        input, frames, registered, points, RMSEs, GSD, EPSG, totals
-//   timings        report.json "stages"               wall and CPU seconds per stage (SVG bars)
-//   trajectory     prior_trajectory.txt, trajectory.txt  plan view east/north in the ENU world (SVG), prior vs
+//   summary        report.json                        input, frames, registered, points, RMSEs, GSD, EPSG,
+//   totals timings        report.json "stages"               wall and CPU seconds per stage (SVG bars)
+//   trajectory     prior_trajectory.txt, trajectory.txt  plan view east/north in the ENU world (SVG), prior
+//   vs
 //                                                     refined, and histograms of |refined - prior| per frame
 //                                                     (horizontal and vertical, cm)
 //   orthophoto     ortho.tif                          thumbnail (JPEG) and coverage map (alpha, PNG)
 //   terrain        dtm.tif                            colour hillshade (PNG), height range
-//   residuals      sparse/points3D.txt                histograms of the mean reprojection error per point (px)
+//   residuals      sparse/points3D.txt                histograms of the mean reprojection error per point
+//   (px)
 //                                                     and of the track length
 //   warnings       report.json "warnings"
 //
@@ -46,11 +48,11 @@ namespace orthofuse {
 namespace report {
 
 struct HtmlReportOptions {
-  int thumbnail_max_px = 1200;   // longest side of the embedded ortho / coverage / DTM images, px (64..8192)
-  int jpeg_quality = 85;         // ortho thumbnail JPEG quality (1..100)
-  int histogram_bins = 40;       // bins of every histogram (1..1000)
+  int thumbnail_max_px = 1200;  // longest side of the embedded ortho / coverage / DTM images, px (64..8192)
+  int jpeg_quality = 85;        // ortho thumbnail JPEG quality (1..100)
+  int histogram_bins = 40;      // bins of every histogram (1..1000)
   std::string file_name = "report.html";  // written into out_dir (a plain file name, no '/')
-  std::string title;             // page title; empty = "orthofuse report: <out_dir>"
+  std::string title;                      // page title; empty = "orthofuse report: <out_dir>"
 
   // Empty if valid, else what is wrong (names the field).
   std::string Validate() const;

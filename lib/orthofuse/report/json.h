@@ -46,7 +46,9 @@ class JsonValue {
   const std::map<std::string, JsonValue>& members() const { return members_; }
 
   double NumberOr(double fallback) const { return type_ == Type::kNumber ? number_ : fallback; }
-  std::string StringOr(const std::string& fallback) const { return type_ == Type::kString ? string_ : fallback; }
+  std::string StringOr(const std::string& fallback) const {
+    return type_ == Type::kString ? string_ : fallback;
+  }
   bool BoolOr(bool fallback) const { return type_ == Type::kBool ? bool_ : fallback; }
 
  private:
