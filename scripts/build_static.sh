@@ -174,15 +174,22 @@ build_exiv2() {
 }
 
 # --- PROJ (libgeotiff's coordinate operations) ---
+# Only the library (not proj.db, whose generation is slow and which Debian's
+# proj-data package installs), with its data directory compiled in as
+# Debian's (/usr/share/proj), so both binaries find the same proj.db.
 build_proj() {
   [ -f "$stamps/proj" ] && { log "proj: reusing $prefix"; return; }
   local dir; dir="$(fetch_source proj)"
   log "proj: building $dir"
-  cmake -S "$dir" -B "$tp/proj" "${cmake_static[@]}" \
+  cmake -S "$dir" -B "$tp/proj" "${cmake_static[@]}" -DCMAKE_INSTALL_DATADIR=/usr/share \
     -DBUILD_TESTING=OFF -DBUILD_APPS=OFF -DBUILD_PROJSYNC=OFF -DENABLE_CURL=OFF -DENABLE_TIFF=OFF \
-    -DSQLite3_LIBRARY="$syslib/libsqlite3.a" >&2
-  cmake --build "$tp/proj" -j "$jobs" >&2
-  cmake --install "$tp/proj" >&2
+    -DSQLITE3_LIBRARY="$syslib/libsqlite3.a" >&2
+  cmake --build "$tp/proj" -j "$jobs" --target proj >&2
+  mkdir -p "$prefix/lib" "$prefix/include"
+  cp "$(find "$tp/proj" -name libproj.a | head -n1)" "$prefix/lib/"
+  for h in proj.h proj_experimental.h proj_constants.h proj_symbol_rename.h geodesic.h; do
+    cp "$dir/src/$h" "$prefix/include/"
+  done
   touch "$stamps/proj"
 }
 
