@@ -123,7 +123,10 @@ TEST(Progress, ModeFollowsTheTerminal) {
   const int master = posix_openpt(O_RDWR | O_NOCTTY);
   if (master < 0 || grantpt(master) != 0 || unlockpt(master) != 0) GTEST_SKIP() << "no pseudo-terminals here";
   FILE* tty = std::fopen(ptsname(master), "w");
-  ASSERT_NE(tty, nullptr);
+  if (tty == nullptr) {
+    close(master);
+    GTEST_SKIP() << "cannot open the pty slave";
+  }
   EXPECT_EQ(ProgressPrinter::ModeFor(tty, false), ProgressPrinter::Mode::kBar);
   EXPECT_EQ(ProgressPrinter::ModeFor(tty, true), ProgressPrinter::Mode::kQuiet);
   std::fclose(tty);
