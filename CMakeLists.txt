@@ -29,6 +29,7 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(EXIV2 REQUIRED IMPORTED_TARGET exiv2)
 find_path(GEOTIFF_INCLUDE_DIR geotiff.h PATH_SUFFIXES geotiff REQUIRED)
 find_library(GEOTIFF_LIBRARY NAMES geotiff REQUIRED)
+find_library(LIBDEFLATE_LIBRARY NAMES deflate REQUIRED)  # libdeflate-dev: parallel GeoTIFF tile compression
 if(ORTHOFUSE_STATIC)  # static binary: imported targets to .a, transitive deps
   orthofuse_static_fixup()
 endif()
@@ -36,7 +37,11 @@ endif()
 include(OrthofuseHelpers)
 
 add_subdirectory(lib/orthofuse)
+# --- issue 9 (api): the embedding library and its install / CMake package ---
+add_subdirectory(lib/orthofuse/api)
+# --- end issue 9 ---
 add_subdirectory(tools)
+include(OrthofuseInstall)  # issue 9 (api): after every installed target exists
 if(ORTHOFUSE_BUILD_TESTS)
   enable_testing()
   find_package(GTest REQUIRED)
