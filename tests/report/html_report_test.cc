@@ -275,6 +275,13 @@ TEST(HtmlReport, AcceptsTheStructMemberNames) {
   EXPECT_EQ(TableValue(html, "3D points"), "500");
   EXPECT_EQ(TableValue(html, "ortho"), "800 x 600 px at 5.00 cm, EPSG:32633");
   EXPECT_EQ(TableValue(html, "reprojection RMSE"), "\u2014 px");
+  // The folder the page names (the pipeline writes into a staging folder).
+  HtmlReportOptions o;
+  o.folder_label = "final/out";
+  const std::string labelled = ReadTextFile(WriteHtmlReport(dir, o).path);
+  EXPECT_THAT(labelled, HasSubstr("<title>orthofuse report: final/out</title>"));
+  EXPECT_THAT(labelled, HasSubstr("by orthofuse report from final/out</p>"));
+  EXPECT_THAT(labelled, Not(HasSubstr(dir)));
 }
 
 TEST(HtmlReport, RejectsBadOptionsAndMissingFolder) {

@@ -104,6 +104,15 @@ TEST(Progress, PlainPrintsOneLinePerStageAndRarelyWithin) {
             "[5/9] sfm: 84 frames (2.8 s)\n");
 }
 
+TEST(Progress, DestructorClosesAnOpenBarLine) {
+  Captured out;
+  {
+    ProgressPrinter printer(ProgressPrinter::Mode::kBar, {}, out.Writer());
+    printer.Update(Event("sfm", 5, 0.5, 3.0));
+  }
+  EXPECT_EQ(out.text, "\r[6/9] sfm      [##########..........]  50%  0.0 s  ETA 0 s\x1b[K\n");
+}
+
 TEST(Progress, QuietPrintsNothing) {
   Captured out;
   ProgressPrinter printer(ProgressPrinter::Mode::kQuiet, {}, out.Writer());

@@ -48,6 +48,9 @@ class ProgressPrinter {
   // Writes to stderr (flushed after every write).
   explicit ProgressPrinter(Mode mode);
   ProgressPrinter(Mode mode, Options options, Writer write);
+  ~ProgressPrinter() { Finish(); }  // a run that threw mid-stage leaves no open line
+  ProgressPrinter(const ProgressPrinter&) = delete;
+  ProgressPrinter& operator=(const ProgressPrinter&) = delete;
 
   // Feed every event of the run, in order.
   void Update(const pipeline::Progress& p);

@@ -623,7 +623,8 @@ HtmlReportResult WriteHtmlReport(const std::string& out_dir, const HtmlReportOpt
   ResidualsSection(out_dir, options, &page);
   WarningsSection(json, &page);
 
-  const std::string title = options.title.empty() ? "orthofuse report: " + out_dir : options.title;
+  const std::string folder = options.folder_label.empty() ? out_dir : options.folder_label;
+  const std::string title = options.title.empty() ? "orthofuse report: " + folder : options.title;
   std::time_t now = std::time(nullptr);
   char when[64];
   std::strftime(when, sizeof(when), "%Y-%m-%d %H:%M:%S UTC", std::gmtime(&now));
@@ -633,7 +634,7 @@ HtmlReportResult WriteHtmlReport(const std::string& out_dir, const HtmlReportOpt
           HtmlEscape(title) + "</title>\n<style>" + kCss + "</style>\n</head>\n<body>\n<h1>" +
           HtmlEscape(title) + "</h1>\n";
   html +=
-      "<p>written " + std::string(when) + " by orthofuse report from " + HtmlEscape(out_dir) + "</p>\n<nav>";
+      "<p>written " + std::string(when) + " by orthofuse report from " + HtmlEscape(folder) + "</p>\n<nav>";
   for (const char* id :
        {"summary", "timings", "trajectory", "orthophoto", "terrain", "residuals", "warnings"}) {
     html += "<a href=\"#" + std::string(id) + "\">" + id + "</a>";

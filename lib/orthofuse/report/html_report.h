@@ -52,7 +52,10 @@ struct HtmlReportOptions {
   int jpeg_quality = 85;        // ortho thumbnail JPEG quality (1..100)
   int histogram_bins = 40;      // bins of every histogram (1..1000)
   std::string file_name = "report.html";  // written into out_dir (a plain file name, no '/')
-  std::string title;                      // page title; empty = "orthofuse report: <out_dir>"
+  std::string title;                      // page title; empty = "orthofuse report: <folder_label>"
+  // The output folder as the page names it; empty = out_dir (the pipeline
+  // writes into a staging folder and passes the final one here).
+  std::string folder_label;
 
   // Empty if valid, else what is wrong (names the field).
   std::string Validate() const;
