@@ -1,7 +1,7 @@
 // Progress of a pipeline run on the terminal (orthofuse run).
 //
 //   kBar (stderr is a TTY): one line per stage, redrawn in place with '\r'
-//     [3/9] match    [#########...........]  45%   12.3 s  ETA 15 s  84 frames
+//     [3/9] match    [#########...........]  45%  12.3 s  ETA 15 s  84 frames
 //   and left as "[3/9] match    done in 27.1 s  84 frames" when it ends;
 //   kPlain (a pipe or a file): one line when a stage ends, and one at most
 //   every plain_interval_s within a long stage,

@@ -3,19 +3,16 @@
 // quality report. It reads whatever the folder holds (pipeline/pipeline.h
 // lists the files) and writes <out_dir>/report.html atomically:
 //
-//   section        from                               shows
-//   summary        report.json                        input, frames, registered, points, RMSEs, GSD, EPSG,
-//   totals timings        report.json "stages"               wall and CPU seconds per stage (SVG bars)
-//   trajectory     prior_trajectory.txt, trajectory.txt  plan view east/north in the ENU world (SVG), prior
-//   vs
-//                                                     refined, and histograms of |refined - prior| per frame
-//                                                     (horizontal and vertical, cm)
-//   orthophoto     ortho.tif                          thumbnail (JPEG) and coverage map (alpha, PNG)
-//   terrain        dtm.tif                            colour hillshade (PNG), height range
-//   residuals      sparse/points3D.txt                histograms of the mean reprojection error per point
-//   (px)
-//                                                     and of the track length
-//   warnings       report.json "warnings"
+//   section     from                     shows
+//   summary     report.json              input, frames registered, points, RMSEs, GSD, EPSG, totals
+//   timings     report.json "stages"     wall and CPU seconds per stage (SVG bars)
+//   trajectory  prior_trajectory.txt,    plan view east/north in the ENU world (SVG), prior vs refined,
+//               trajectory.txt           histograms of |refined - prior| per frame (horizontal, vertical, cm)
+//   orthophoto  ortho.tif                thumbnail (JPEG) and coverage map (alpha, PNG)
+//   terrain     dtm.tif                  colour hillshade (PNG), height range
+//   residuals   sparse/points3D.txt      histograms of the mean reprojection error per point (px) and of
+//                                        the track length
+//   warnings    report.json "warnings"
 //
 // A missing file makes its section say "not available"; a file that cannot
 // be read (bad JSON, malformed line) makes it show the InputError message
