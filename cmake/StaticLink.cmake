@@ -25,12 +25,19 @@ set(OpenCV_DIR "${ORTHOFUSE_STATIC_PREFIX}/lib/cmake/opencv4" CACHE PATH "static
 set(BLA_STATIC ON)
 set(ENV{PKG_CONFIG_PATH} "${ORTHOFUSE_STATIC_PREFIX}/lib/pkgconfig:$ENV{PKG_CONFIG_PATH}")
 # Executables only (the project's libraries are static archives anyway).
-# Trap 2 of ../shared/notes/toolchain.md: static libgfortran (reference
-# LAPACK/BLAS under Ceres) uses weak pthread symbols; force them in or the
-# binary crashes at exit.
-string(APPEND CMAKE_EXE_LINKER_FLAGS " -static -static-libgcc -static-libstdc++ -pthread"
-  " -Wl,-u,pthread_mutex_lock -Wl,-u,pthread_mutex_unlock -Wl,-u,pthread_once"
-  " -Wl,-u,pthread_key_create -Wl,-u,pthread_getspecific -Wl,-u,pthread_setspecific")
+# Trap 2 of ../shared/notes/toolchain.md: static libgfortran (ATLAS
+# LAPACK/BLAS under Ceres) calls the pthread functions through weak
+# references (`nm libgfortran.a | grep " w "`); any left unresolved is a null
+# call: the binary crashed at exit in close_unit_1 -> pthread_mutex_destroy
+# (seen with only lock/unlock/once/key forced). Force all of them in.
+set(_ofs_weak_pthread __pthread_key_create pthread_cond_broadcast pthread_cond_destroy pthread_cond_init
+  pthread_cond_wait pthread_create pthread_getspecific pthread_join pthread_key_create pthread_key_delete
+  pthread_mutex_destroy pthread_mutex_init pthread_mutex_lock pthread_mutex_trylock pthread_mutex_unlock
+  pthread_once pthread_self pthread_setspecific)
+string(APPEND CMAKE_EXE_LINKER_FLAGS " -static -static-libgcc -static-libstdc++ -pthread")
+foreach(_sym IN LISTS _ofs_weak_pthread)
+  string(APPEND CMAKE_EXE_LINKER_FLAGS " -Wl,-u,${_sym}")
+endforeach()
 
 # Our FindBLAS / FindLAPACK (static archives + Fortran runtime) instead of
 # CMake's, also for Ceres' FindSuiteSparse (which replaces CMAKE_MODULE_PATH):
