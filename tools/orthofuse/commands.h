@@ -14,6 +14,7 @@ int RunSfm(int argc, char** argv);
 int RunOrtho(int argc, char** argv);
 int RunEvaluate(int argc, char** argv);
 int RunRun(int argc, char** argv);
+int RunReport(int argc, char** argv);
 
 }  // namespace cli
 }  // namespace orthofuse

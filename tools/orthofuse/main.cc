@@ -26,6 +26,7 @@ const Command kCommands[] = {
     {"ortho", orthofuse::cli::RunOrtho, "orthophoto GeoTIFF from poses and terrain"},
     {"evaluate", orthofuse::cli::RunEvaluate, "compare an output folder with a simulated flight's truth"},
     {"run", orthofuse::cli::RunRun, "the whole pipeline: flight folder -> ortho.tif, dtm.tif, trajectory, report"},
+    {"report", orthofuse::cli::RunReport, "report.html of an output folder (summary, trajectory, ortho, DTM, residuals)"},
 };
 
 void PrintUsage(FILE* out) {
