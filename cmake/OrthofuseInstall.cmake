@@ -17,7 +17,7 @@ set(ORTHOFUSE_INSTALL_CMAKEDIR "${CMAKE_INSTALL_LIBDIR}/cmake/orthofuse")
 
 # Modules in dependency order; the ones a branch has not built yet are skipped.
 set(_of_install_targets "")
-foreach(_m IN ITEMS util geometry sensor io sim fusion terrain feature matching sfm ortho photo pipeline api)
+foreach(_m IN ITEMS util geometry sensor io sim fusion terrain feature matching sfm ortho photo report pipeline api)
   if(TARGET orthofuse_${_m})
     list(APPEND _of_install_targets orthofuse_${_m})
     if(NOT _m STREQUAL "api")

@@ -12,6 +12,7 @@
 #include <limits>
 #include <random>
 #include <string>
+#include <tuple>
 #include <vector>
 
 #include "io/gdal_cli.h"
@@ -122,6 +123,25 @@ TEST(GeoTiffTest, OverviewsAreNodataAwareMeans) {
   const GeoTiffRaster r = ReadGeoTiff(path);
   EXPECT_EQ(r.num_overviews, 2);
   EXPECT_EQ(r.FloatAt(1, 0), v[1]);
+  EXPECT_EQ(r.overview, 0);
+  // Reading an overview directly: the smallest level with a side >= the
+  // request, pixel size scaled, corner unchanged, full size recorded.
+  for (const auto& [min_side, level, width] : {std::tuple{250, 1, 300}, {300, 1, 300}, {100, 2, 150},
+                                               {301, 0, 600}, {5000, 0, 600}}) {
+    const GeoTiffRaster l = ReadGeoTiff(path, min_side);
+    EXPECT_EQ(l.overview, level) << min_side;
+    EXPECT_EQ(l.width, width) << min_side;
+    EXPECT_EQ(l.full_width, w);
+    EXPECT_EQ(l.full_height, h);
+    EXPECT_EQ(l.num_overviews, 2);
+    EXPECT_DOUBLE_EQ(l.geo.pixel_size_m, kGeo.pixel_size_m * w / width);
+    EXPECT_DOUBLE_EQ(l.full_pixel_size_m, kGeo.pixel_size_m);
+    EXPECT_DOUBLE_EQ(l.geo.x_min_m, kGeo.x_min_m);
+    ASSERT_EQ(l.float_pixels.size(), static_cast<size_t>(l.width) * l.height);
+  }
+  // Pixel (5, 3) of overview 1 is the mean of the 2x2 block at (10, 6).
+  const GeoTiffRaster l1 = ReadGeoTiff(path, 300);
+  EXPECT_NEAR(l1.FloatAt(5, 3), (v[6 * w + 10] + v[6 * w + 11] + v[7 * w + 10] + v[7 * w + 11]) / 4.0, 1e-5);
 
   if (!HaveGdalTools()) GTEST_SKIP() << "gdalinfo / gdallocationinfo not on PATH";
   const std::string info = GdalInfo(path);

@@ -153,7 +153,7 @@ TEST(Pipeline, RunWritesEveryOutputAndTheyParse) {
   // The SfM points lie closer to the fused DTM than to the radar one.
   EXPECT_LT(r.terrain_residual_after_m, r.terrain_residual_before_m);
   EXPECT_GT(r.gnss_used, 300);
-  EXPECT_EQ(r.outputs.size(), 8u);
+  EXPECT_EQ(r.outputs.size(), 9u);  // + report.html
   for (const std::string& o : r.outputs) EXPECT_TRUE(fs::exists(f.out() + "/" + o)) << o;
   EXPECT_EQ(r.stages.size(), 9u);
   double wall = 0;
@@ -277,7 +277,7 @@ TEST(Pipeline, ARerunReplacesOutputsAndAFailedRunKeepsThePreviousOnes) {
   const pipeline::PipelineReport r = pipeline::Run(f.dir + "/flight", out, no_ortho);
   EXPECT_FALSE(fs::exists(out + "/ortho.tif"));
   EXPECT_TRUE(fs::exists(out + "/unrelated.txt"));
-  EXPECT_EQ(r.outputs.size(), 7u);
+  EXPECT_EQ(r.outputs.size(), 8u);
   EXPECT_EQ(Slurp(out + "/trajectory.txt"), traj_before);
   EXPECT_NE(Slurp(out + "/report.json"), json_before);
   EXPECT_THAT(Slurp(out + "/report.json"), HasSubstr("\"width\": 0"));

@@ -189,9 +189,15 @@ TEST_F(HtmlReportTest, EverySectionFromACompleteFolder) {
   ASSERT_EQ(pngs.size(), 2u);
   const cv::Mat& coverage = pngs[0];
   ASSERT_EQ(coverage.size(), jpegs[0].size());
+  // The page reads the smallest overview at least as large as the
+  // thumbnail, and counts its covered share.
+  const io::GeoTiffRaster level = io::ReadGeoTiff(*dir_ + "/ortho.tif", 600);
+  EXPECT_GT(level.overview, 0);
+  EXPECT_EQ(level.full_width, ortho.width);
+  EXPECT_GE(std::max(level.width, level.height), 600);
   size_t covered = 0;
-  for (size_t i = 3; i < ortho.uint8_pixels.size(); i += 4) covered += ortho.uint8_pixels[i] > 0;
-  const double covered_fraction = static_cast<double>(covered) / (ortho.width * ortho.height);
+  for (size_t i = 3; i < level.uint8_pixels.size(); i += 4) covered += level.uint8_pixels[i] > 0;
+  const double covered_fraction = static_cast<double>(covered) / (level.width * level.height);
   char expected[64];
   std::snprintf(expected, sizeof(expected), "%.2f %%", 100 * covered_fraction);
   EXPECT_THAT(TableValue(html, "covered"), HasSubstr(expected));

@@ -10,6 +10,7 @@
 #include "args.h"
 #include "commands.h"
 #include "orthofuse/pipeline/pipeline.h"
+#include "progress.h"
 #include "orthofuse/util/error.h"
 #include "orthofuse/util/log.h"
 
@@ -39,6 +40,7 @@ int RunRun(int argc, char** argv) {
   p.Option("--plane-agl", "M", "without radar: ground plane M below the median camera height", "50");
   p.Flag("--self-calibrate", "refine focal length, principal point and distortion in the global BA");
   p.Flag("--no-ortho", "stop after the DTM (no ortho.tif)");
+  p.Flag("--no-html", "do not write report.html");
   p.Flag("--json", "print report.json to stdout instead of the summary");
   p.Flag("--quiet", "no progress lines, no summary (errors only; --json still prints)");
   p.Flag("--verbose", "also print the debug log");
@@ -63,10 +65,14 @@ int RunRun(int argc, char** argv) {
     options.sfm.global_ba.self_calibration.principal_point = true;
     options.sfm.global_ba.self_calibration.distortion = true;
   }
-  if (!quiet) options.progress = pipeline::PlainProgressPrinter(stderr);
+  options.write_html_report = !p.Has("--no-html");
+  // A bar with ETA on a terminal, plain lines otherwise, nothing with --quiet.
+  ProgressPrinter printer(ProgressPrinter::ModeFor(stderr, quiet));
+  options.progress = [&printer](const pipeline::Progress& e) { printer.Update(e); };
   if (std::string e = options.Validate(); !e.empty()) throw OptionsError(e);
 
   const pipeline::PipelineReport report = pipeline::Run(p.Get("INPUT"), p.Get("OUT"), options);
+  printer.Finish();
   if (json) {
     std::fputs(report.ToJson().c_str(), stdout);
   } else if (!quiet) {

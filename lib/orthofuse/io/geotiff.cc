@@ -375,7 +375,7 @@ void WriteGeoTiff(const std::string& path, const RasterView& raster, const GeoTr
   });
 }
 
-GeoTiffRaster ReadGeoTiff(const std::string& path) {
+GeoTiffRaster ReadGeoTiff(const std::string& path, int min_side_px) {
   RegisterTags();
   auto fail = [&](const std::string& problem) -> InputError { return InputError(path, 0, problem); };
   TiffPtr tif(TIFFOpen(path.c_str(), "r"));
@@ -438,6 +438,41 @@ GeoTiffRaster ReadGeoTiff(const std::string& path) {
     out.nodata = std::strtod(nodata_text, nullptr);
   }
 
+  out.full_width = out.width;
+  out.full_height = out.height;
+  out.full_pixel_size_m = out.geo.pixel_size_m;
+  // Overview: the smallest level whose longer side is still >= min_side_px.
+  int num_overviews = 0;
+  {
+    int chosen = 0;
+    uint32_t chosen_w = width, chosen_h = height;
+    for (int dir = 1; TIFFSetDirectory(t, static_cast<tdir_t>(dir)); ++dir) {
+      ++num_overviews;
+      uint32_t w = 0, h = 0;
+      TIFFGetField(t, TIFFTAG_IMAGEWIDTH, &w);
+      TIFFGetField(t, TIFFTAG_IMAGELENGTH, &h);
+      if (min_side_px > 0 && w > 0 && h > 0 && std::max(w, h) >= static_cast<uint32_t>(min_side_px) &&
+          w < chosen_w) {
+        chosen = dir;
+        chosen_w = w;
+        chosen_h = h;
+      }
+    }
+    if (!TIFFSetDirectory(t, static_cast<tdir_t>(chosen))) throw fail("cannot re-read an image directory");
+    if (chosen > 0) {
+      uint16_t ospp = 0, obps = 0;
+      TIFFGetFieldDefaulted(t, TIFFTAG_SAMPLESPERPIXEL, &ospp);
+      TIFFGetFieldDefaulted(t, TIFFTAG_BITSPERSAMPLE, &obps);
+      if (ospp != spp || obps != bps) throw fail("overview " + std::to_string(chosen) + " differs in samples");
+      out.overview = chosen;
+      out.geo.pixel_size_m *= static_cast<double>(width) / chosen_w;
+      width = chosen_w;
+      height = chosen_h;
+      out.width = static_cast<int>(width);
+      out.height = static_cast<int>(height);
+    }
+  }
+
   // Pixels.
   const size_t pixel_bytes = SampleBytes(out.type) * out.bands;
   std::vector<uint8_t> image(static_cast<size_t>(width) * height * pixel_bytes);
@@ -473,7 +508,7 @@ GeoTiffRaster ReadGeoTiff(const std::string& path) {
   } else {
     out.uint8_pixels = std::move(image);
   }
-  while (TIFFReadDirectory(t)) ++out.num_overviews;
+  out.num_overviews = num_overviews;
   return out;
 }
 

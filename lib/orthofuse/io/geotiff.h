@@ -92,6 +92,9 @@ struct GeoTiffRaster {
   GeoTransform geo;
   std::optional<double> nodata;
   int num_overviews = 0;              // reduced-resolution IFDs found after the first
+  int overview = 0;                   // which was read: 0 = the full image, k = the k-th overview
+  int full_width = 0, full_height = 0;  // size of the full image (= width, height when overview == 0)
+  double full_pixel_size_m = 0;         // pixel size of the full image
   std::vector<float> float_pixels;    // type == kFloat32, width * height * bands
   std::vector<uint8_t> uint8_pixels;  // type == kUint8
 
@@ -104,7 +107,11 @@ struct GeoTiffRaster {
 // or stripped, float32 or uint8, pixel interleaved, ModelPixelScale +
 // ModelTiepoint georeferencing with an EPSG ProjectedCSTypeGeoKey). Throws
 // InputError(path, 0, problem) for anything else.
-GeoTiffRaster ReadGeoTiff(const std::string& path);
+// min_side_px > 0: reads the smallest internal overview whose longer side is
+// still >= min_side_px (the full image when none is), with the
+// geotransform's pixel size scaled to it (thumbnails of big orthophotos
+// without decoding them whole).
+GeoTiffRaster ReadGeoTiff(const std::string& path, int min_side_px = 0);
 
 }  // namespace io
 }  // namespace orthofuse

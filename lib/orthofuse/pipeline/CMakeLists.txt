@@ -4,4 +4,4 @@ orthofuse_add_library(pipeline
   SRCS pipeline.cc
   PUBLIC_DEPS orthofuse::photo orthofuse::ortho orthofuse::sfm orthofuse::matching orthofuse::feature orthofuse::terrain
               orthofuse::fusion orthofuse::sensor orthofuse::geometry orthofuse::util Eigen3::Eigen
-  PRIVATE_DEPS OpenMP::OpenMP_CXX)
+  PRIVATE_DEPS orthofuse::report OpenMP::OpenMP_CXX)

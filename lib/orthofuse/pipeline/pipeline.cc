@@ -10,6 +10,7 @@
 // staging folder and leaves the previous outputs untouched; the staging
 // folder of a killed run (its process gone) is removed by the next run.
 #include "orthofuse/pipeline/pipeline.h"
+#include "orthofuse/report/html_report.h"
 #include "orthofuse/photo/photo_survey.h"
 
 #include <omp.h>
@@ -53,7 +54,8 @@ constexpr int kNumStages = 9;
 
 // Every file or folder a run may leave in out_dir.
 const char* const kOutputs[] = {"ortho.tif",        "dtm.tif", "trajectory.txt", "prior_trajectory.txt",
-                                "prior_sigmas.csv", "sparse",  "points.ply",     "report.json"};
+                                "prior_sigmas.csv", "sparse",  "points.ply",     "report.json",
+                                "report.html"};
 
 int StageIndex(const std::string& name) {
   for (int i = 0; i < kNumStages; ++i) {
@@ -713,6 +715,7 @@ PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const
   report.outputs.clear();
   for (const char* name : kOutputs) {
     if (std::string(name) == "ortho.tif" && !options.write_ortho) continue;
+    if (std::string(name) == "report.html" && !options.write_html_report) continue;
     report.outputs.push_back(std::string(name) == "sparse" ? "sparse/" : name);
   }
   out_stage.End("wrote " + std::to_string(report.outputs.size()) + " outputs");
@@ -721,6 +724,13 @@ PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const
                             : wall_before + timer.ElapsedSeconds();
   report.total_cpu_s = cpu_before + (ProcessCpuSeconds() - cpu0);
   WriteTextFileAtomically(staging.Path("report.json"), report.ToJson());
+  if (options.write_html_report) {
+    // After report.json, which it reads (so its own time is not in report.json).
+    report::HtmlReportOptions html;
+    html.folder_label = out_dir;
+    const report::HtmlReportResult r = report::WriteHtmlReport(staging.Path(""), html);
+    for (const std::string& problem : r.problems) report.warnings.push_back("report.html: " + problem);
+  }
   staging.Commit();
   return report;
 }

@@ -123,6 +123,7 @@ struct PipelineOptions {
   int min_sfm_terrain_points = 200;
 
   bool write_ortho = true;  // false: stop after the DTM (no ortho.tif)
+  bool write_html_report = true;  // report.html (report/html_report.h) after report.json
   ProgressFn progress;      // may be empty
 
   // Empty if valid, else what is wrong (names the field).

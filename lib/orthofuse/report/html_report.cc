@@ -383,10 +383,10 @@ void OrthoSection(const std::optional<io::GeoTiffRaster>& ortho, const std::stri
   cv::imencode(".png", cov_bgr, png);
   std::string t = "<table class=\"kv\">\n";
   Row(&t, "size",
-      std::to_string(r.width) + " x " + std::to_string(r.height) + " px, " + std::to_string(r.bands) +
+      std::to_string(r.full_width) + " x " + std::to_string(r.full_height) + " px, " + std::to_string(r.bands) +
           " bands, " + std::to_string(r.num_overviews) + " overviews");
   Row(&t, "pixel size",
-      FormatNumber(r.geo.pixel_size_m * 100, 2) + " cm, EPSG:" + std::to_string(r.geo.epsg));
+      FormatNumber(r.full_pixel_size_m * 100, 2) + " cm, EPSG:" + std::to_string(r.geo.epsg));
   Row(&t, "extent",
       FormatNumber(r.width * r.geo.pixel_size_m, 1) + " m x " +
           FormatNumber(r.height * r.geo.pixel_size_m, 1) + " m");
@@ -608,7 +608,7 @@ HtmlReportResult WriteHtmlReport(const std::string& out_dir, const HtmlReportOpt
   const std::string ortho_path = Join(out_dir, "ortho.tif");
   if (IsFile(ortho_path)) {
     try {
-      ortho = io::ReadGeoTiff(ortho_path);
+      ortho = io::ReadGeoTiff(ortho_path, options.thumbnail_max_px);  // an overview, not the full raster
     } catch (const InputError& e) {
       ortho_error = e.what();
     }
