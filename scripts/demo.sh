@@ -3,7 +3,7 @@
 # pipeline (orthofuse run) on the bundled sample flight
 # data_samples/road24/flight, writing out/ (ortho.tif, dtm.tif,
 # trajectory.txt, prior_trajectory.txt, prior_sigmas.csv, sparse/, points.ply,
-# report.json).
+# report.json, report.html).
 # Usage: scripts/demo.sh [OUT_DIR]
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
