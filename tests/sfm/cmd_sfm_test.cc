@@ -12,29 +12,17 @@
 #include "orthofuse/sim/simulator.h"
 #include "orthofuse/util/text.h"
 #include "testing/pose_matchers.h"
+#include "testing/run_cli.h"
 
 namespace orthofuse {
 namespace {
 
 using ::testing::HasSubstr;
 
-struct Result {
-  int exit_code;
-  std::string output;
-};
+using Result = testing::CliResult;
 
-Result RunCli(const std::string& args) {
-  const std::string cmd = std::string(ORTHOFUSE_BIN) + " " + args + " 2>&1";
-  FILE* p = popen(cmd.c_str(), "r");
-  Result r{-1, ""};
-  if (!p) return r;
-  std::array<char, 4096> buf;
-  size_t n;
-  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.output.append(buf.data(), n);
-  const int status = pclose(p);
-  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
-}
+// The orthofuse binary under test with `args`.
+Result RunCli(const std::string& args) { return testing::RunCli(ORTHOFUSE_BIN, args); }
 
 TEST(CmdSfm, ReconstructsASimulatedFlight) {
   const std::string dir = testing::MakeTempDir("cmd_sfm");
