@@ -39,8 +39,11 @@
 // <work_dir>/flight/cam0/data), never as decoded images. A background worker
 // refreshes a coarse preview ortho (preview.tif: prior poses from the fusion
 // of the samples so far, the radar DTM so far) every preview_every_frames
-// frames. Finish() writes the assembled flight folder and runs the batch
-// pipeline on it, so its outputs are those of Run on the same data.
+// frames. A second background thread extracts each frame's features as it
+// arrives (extract_while_streaming). Finish() writes the assembled flight
+// folder, extracts the frames the extractor had not reached and runs the
+// rest of the batch pipeline (fusion, terrain, matching, SfM, DTM, ortho) on
+// it with those features, so its outputs are those of Run on the same data.
 #pragma once
 
 #include <cstddef>
@@ -121,6 +124,11 @@ struct Result {
   // and the previews written during the stream.
   double finish_wall_s = 0;
   int num_previews = 0;
+  // Streaming with extract_while_streaming: frames whose features were
+  // extracted during the stream (the rest were extracted in Finish(), stage
+  // "assemble"), and the CPU time that background extraction took, s.
+  int frames_extracted_live = 0;
+  double stream_extract_cpu_s = 0;
 };
 
 // A 4x4 row-major rigid transform (p_to = T * p_from), like the flight
@@ -182,6 +190,10 @@ struct StreamConfig {
   double preview_agl_m = 50;
   // Frames pushed as pixels are encoded as PNG (lossless) or JPEG (quality 95).
   bool encode_png = true;
+  // Extract the features of each frame on a background thread as it
+  // arrives (the batch extraction, frame by frame: same features), so that
+  // Finish() does not extract them. false: Finish() extracts every frame.
+  bool extract_while_streaming = true;
 
   // "" if valid, else what is wrong (names the field).
   std::string Check() const;
@@ -224,6 +236,9 @@ struct StreamStatus {
   size_t imu_samples = 0, gnss_samples = 0, radar_scans = 0, radar_points = 0;
   int previews = 0;                // previews written
   std::string last_preview_error;  // why the last preview attempt failed ("" = none)
+  int frames_extracted = 0;        // frames whose features the background extractor has
+  double extract_cpu_s = 0;        // CPU time of the background extractor so far, s
+  std::string last_extract_error;  // the last frame it could not extract (Finish() retries it)
 };
 
 // The pipeline facade. One Pipeline runs one batch job or one stream at a
@@ -261,8 +276,11 @@ class Pipeline {
   void PushFramePixels(int64_t t_ns, const uint8_t* pixels, int width, int height, size_t stride_bytes,
                        PixelFormat format);
   StreamStatus Status() const;
-  // Stops the preview worker, writes the flight folder and runs the
-  // pipeline on it. The stream is over afterwards (also when this throws).
+  // Stops the preview worker and the extractor (after its current frame),
+  // writes the flight folder, extracts the frames not yet extracted and runs
+  // the pipeline on it with the streamed features. Result::stages starts
+  // with "assemble" (that folder + the remaining extraction). The stream is
+  // over afterwards (also when this throws).
   Result Finish();
 
  private:

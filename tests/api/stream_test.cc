@@ -4,7 +4,10 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <chrono>
 #include <cmath>
+#include <fstream>
+#include <sstream>
 #include <thread>
 
 #include "orthofuse/api/replay.h"
@@ -16,6 +19,25 @@
 
 namespace orthofuse {
 namespace {
+
+// An integer field of report.json ("features": 4800), -1 when absent.
+long ReportCount(const std::string& report_path, const std::string& key) {
+  std::ifstream in(report_path);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  const std::string text = ss.str();
+  const std::string needle = "\"" + key + "\": ";
+  const size_t at = text.find(needle);
+  if (at == std::string::npos) return -1;
+  return std::stol(text.substr(at + needle.size()));
+}
+
+double StageCpu(const Result& r, const std::string& name) {
+  for (const StageTiming& s : r.stages) {
+    if (s.name == name) return s.cpu_s;
+  }
+  return -1;
+}
 
 TEST(ApiStreamVsBatch, SameRegistrationTrajectoryAndOrtho) {
   const std::string flight_dir = testing::SourceDir() + "/data_samples/road24/flight";
@@ -37,9 +59,38 @@ TEST(ApiStreamVsBatch, SameRegistrationTrajectoryAndOrtho) {
   config.preview_every_frames = 8;
   live.Start(config);
   const Flight flight = ReadFlight(flight_dir);
-  std::thread producer([&] { api::ReplayFlight(flight, live); });
+  // The first half is paced by the background extractor (each frame's
+  // features extracted before the next is pushed); the second half is pushed
+  // as fast as possible, so Finish() extracts what the extractor had not
+  // reached: both paths feed the same run.
+  api::ReplayOptions replay;
+  replay.after_frame = [&](size_t frame) {
+    if (frame >= 12) return;
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+    while (live.Status().frames_extracted < static_cast<int>(frame) + 1 &&
+           std::chrono::steady_clock::now() < deadline) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    }
+  };
+  std::thread producer([&] { api::ReplayFlight(flight, live, replay); });
   producer.join();
+  EXPECT_EQ(live.Status().last_extract_error, "");
   const Result s = live.Finish();
+
+  // Features extracted during the stream: at least the paced half, and
+  // Finish() has an "assemble" stage first and an extract stage that only
+  // copies (the batch one decodes and extracts 24 frames).
+  EXPECT_GE(s.frames_extracted_live, 12);
+  EXPECT_LE(s.frames_extracted_live, 24);
+  EXPECT_GT(s.stream_extract_cpu_s, 0);
+  ASSERT_FALSE(s.stages.empty());
+  EXPECT_EQ(s.stages.front().name, "assemble");
+  EXPECT_LT(StageCpu(s, "extract"), 0.5 * StageCpu(b, "extract"));
+  // Same features and same matches as the batch run's own extraction.
+  EXPECT_GT(ReportCount(b.report_path, "features"), 24 * 100);
+  EXPECT_EQ(ReportCount(s.report_path, "features"), ReportCount(b.report_path, "features"));
+  EXPECT_EQ(ReportCount(s.report_path, "matches"), ReportCount(b.report_path, "matches"));
+  EXPECT_EQ(ReportCount(s.report_path, "verified_pairs"), ReportCount(b.report_path, "verified_pairs"));
 
   EXPECT_EQ(b.kind, "flight");
   EXPECT_EQ(s.num_frames, 24u);
@@ -74,8 +125,8 @@ TEST(ApiStreamVsBatch, SameRegistrationTrajectoryAndOrtho) {
   EXPECT_EQ(s.ortho_width, b.ortho_width);
   std::printf(
       "stream vs batch: %zu/%zu registered, Finish() %.2f s after the last frame (batch run %.2f s), %d "
-      "previews\n",
-      s.num_registered, s.num_frames, s.finish_wall_s, b.total_wall_s, s.num_previews);
+      "previews, %d frames extracted live\n",
+      s.num_registered, s.num_frames, s.finish_wall_s, b.total_wall_s, s.num_previews, s.frames_extracted_live);
 }
 
 }  // namespace

@@ -3,7 +3,8 @@
 set(_api_private_deps orthofuse::ortho orthofuse::terrain orthofuse::fusion orthofuse::matching orthofuse::sensor
     orthofuse::geometry opencv_core opencv_imgproc opencv_imgcodecs Threads::Threads)
 if(TARGET orthofuse_pipeline)
-  list(APPEND _api_private_deps orthofuse::pipeline)
+  find_package(OpenMP REQUIRED)
+  list(APPEND _api_private_deps orthofuse::pipeline orthofuse::feature OpenMP::OpenMP_CXX)
 endif()
 find_package(Threads REQUIRED)
 orthofuse_add_library(api

@@ -28,6 +28,9 @@
 #include "orthofuse/util/timer.h"
 
 #ifdef ORTHOFUSE_API_HAVE_PIPELINE
+#include <omp.h>
+
+#include "orthofuse/feature/extractor.h"
 #include "orthofuse/matching/matcher.h"
 #include "orthofuse/pipeline/pipeline.h"
 #endif
@@ -127,6 +130,18 @@ Result RunBatch(const Options& options, const std::string& input_dir, const std:
 #endif
 }
 
+double ThreadCpuSeconds() {
+  timespec ts;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
+
+double ProcessCpuSeconds() {
+  timespec ts;
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
+
 void CheckFinite(const double* v, int n, const std::string& what, int64_t t_ns) {
   for (int i = 0; i < n; ++i) {
     if (!std::isfinite(v[i])) {
@@ -134,6 +149,17 @@ void CheckFinite(const double* v, int n, const std::string& what, int64_t t_ns) 
     }
   }
 }
+
+#ifdef ORTHOFUSE_API_HAVE_PIPELINE
+struct FeatureSlot {
+  bool done = false;
+  feature::FeatureSet features;
+};
+#else
+struct FeatureSlot {
+  bool done = false;
+};
+#endif
 
 }  // namespace
 
@@ -157,6 +183,18 @@ struct Pipeline::Impl {
   Timer since_start;
   std::thread worker;
 
+  // Background feature extraction (StreamConfig::extract_while_streaming):
+  // one thread extracts frame after frame as they arrive, so that Finish()
+  // only extracts the frames it has not reached. Guarded by `mu`.
+  std::thread extractor;
+  std::condition_variable wake_extractor;
+  bool stop_extractor = false;
+  CameraSensor extract_cam;                   // flight.cam without frames (model, data_dir, mask)
+  size_t next_extract = 0;                    // next frame index the extractor takes
+  std::vector<FeatureSlot> features;          // one per frame pushed
+  double extract_cpu_s = 0;                   // extractor thread CPU so far, s
+  std::string last_extract_error;
+
   void RequireRunning(const char* call) const {
     if (!running || stopping) {
       throw OptionsError(std::string("Pipeline::") + call + ": no stream is running (call Start first)");
@@ -167,10 +205,50 @@ struct Pipeline::Impl {
     {
       std::lock_guard<std::mutex> lock(mu);
       stopping = true;
+      stop_extractor = true;
     }
     cancel_preview = true;  // a preview in progress stops at its next frame load
     wake.notify_all();
+    wake_extractor.notify_all();
     if (worker.joinable()) worker.join();
+    if (extractor.joinable()) extractor.join();  // after the frame it is on (tens of ms)
+  }
+
+  // The extractor thread: frames in arrival order, one at a time on this
+  // thread (one OpenMP thread), exactly as the batch "extract" stage would
+  // extract them (feature::ExtractFlightFeatures on that one frame). A frame
+  // that fails is left for Finish(), whose batch extraction reports it.
+  void ExtractorLoop() {
+#ifdef ORTHOFUSE_API_HAVE_PIPELINE
+    omp_set_num_threads(1);
+    const feature::ExtractorOptions eopt = ToPipelineOptions(options).features;
+    const double cpu0 = ThreadCpuSeconds();
+    for (;;) {
+      Flight one;
+      size_t index = 0;
+      {
+        std::unique_lock<std::mutex> lock(mu);
+        extract_cpu_s = ThreadCpuSeconds() - cpu0;
+        wake_extractor.wait(lock, [&] { return stop_extractor || next_extract < flight.cam.frames.size(); });
+        if (stop_extractor) return;
+        index = next_extract++;
+        one.cam = extract_cam;
+        one.cam.frames.push_back(flight.cam.frames[index]);
+      }
+      FeatureSlot slot;
+      std::string error;
+      try {
+        std::vector<feature::FeatureSet> f = feature::ExtractFlightFeatures(one, eopt);
+        slot.features = std::move(f.at(0));
+        slot.done = true;
+      } catch (const std::exception& e) {
+        error = e.what();
+      }
+      std::lock_guard<std::mutex> lock(mu);
+      if (index < features.size()) features[index] = std::move(slot);
+      if (!error.empty()) last_extract_error = error;
+    }
+#endif
   }
 
   void WorkerLoop() {
@@ -227,8 +305,10 @@ struct Pipeline::Impl {
   void AppendFrame(int64_t t_common_ns, const std::string& name) {
     std::lock_guard<std::mutex> lock(mu);
     flight.cam.frames.push_back({t_common_ns, name});
+    features.emplace_back();
     ++frames_since_preview;
     wake.notify_all();
+    wake_extractor.notify_all();
   }
 
   // Validates the time of the next frame (under frame_mu); returns its
@@ -285,6 +365,7 @@ void Pipeline::Start(const StreamConfig& config) {
     if (s.running) throw OptionsError("Pipeline::Start: a stream is already running (call Finish first)");
   }
   if (s.worker.joinable()) s.worker.join();
+  if (s.extractor.joinable()) s.extractor.join();
   s.config = config;
   s.work_dir = Absolute(config.work_dir.empty() ? config.output_dir + "/stream" : config.work_dir);
   s.flight_dir = s.work_dir + "/flight";
@@ -310,9 +391,19 @@ void Pipeline::Start(const StreamConfig& config) {
   s.last_preview_error.clear();
   s.stopping = false;
   s.cancel_preview = false;
+  s.extract_cam = s.flight.cam;
+  s.extract_cam.frames.clear();
+  s.next_extract = 0;
+  s.features.clear();
+  s.extract_cpu_s = 0;
+  s.last_extract_error.clear();
+  s.stop_extractor = !s.config.extract_while_streaming;
   s.running = true;
   s.since_start.Restart();
   s.worker = std::thread([&s] { s.WorkerLoop(); });
+#ifdef ORTHOFUSE_API_HAVE_PIPELINE
+  if (s.config.extract_while_streaming) s.extractor = std::thread([&s] { s.ExtractorLoop(); });
+#endif
 }
 
 void Pipeline::PushImu(const ImuReading& sample) {
@@ -516,6 +607,9 @@ StreamStatus Pipeline::Status() const {
   }
   st.previews = s.previews;
   st.last_preview_error = s.last_preview_error;
+  for (const FeatureSlot& f : s.features) st.frames_extracted += f.done ? 1 : 0;
+  st.extract_cpu_s = s.extract_cpu_s;
+  st.last_extract_error = s.last_extract_error;
   return st;
 }
 
@@ -527,19 +621,83 @@ Result Pipeline::Finish() {
     s.RequireRunning("Finish");
   }
   Flight flight;
+  std::vector<FeatureSlot> slots;
   int previews = 0;
+  double extract_cpu_s = 0;
   {
     std::lock_guard<std::mutex> frame_lock(s.frame_mu);  // no frame half pushed
     s.StopWorker();  // later pushes throw OptionsError
     std::lock_guard<std::mutex> lock(s.mu);
     flight = std::move(s.flight);
     s.flight = Flight();
+    slots = std::move(s.features);
+    s.features.clear();
     previews = s.previews;
+    extract_cpu_s = s.extract_cpu_s;
     s.running = false;
   }
   if (flight.cam.frames.empty()) throw InputError("<stream>", 0, "no frame was pushed");
+#ifdef ORTHOFUSE_API_HAVE_PIPELINE
+  const pipeline::PipelineOptions p = ToPipelineOptions(s.options);
+  if (std::string e = p.Validate(); !e.empty()) throw OptionsError(e);
+  // "assemble": the flight folder on disk (the sensor files; the frames are
+  // there already) and the features of the frames the extractor did not
+  // reach, extracted in parallel now.
+  Timer assemble_timer;
+  const double assemble_cpu0 = ProcessCpuSeconds();
   WriteFlight(flight, s.flight_dir);
-  Result r = RunBatch(s.options, s.flight_dir, s.config.output_dir);
+  int live = 0;
+  std::vector<feature::FeatureSet> features;
+  if (s.config.extract_while_streaming) {
+    Flight rest;
+    rest.cam = flight.cam;
+    rest.cam.frames.clear();
+    std::vector<size_t> missing;
+    for (size_t i = 0; i < slots.size(); ++i) {
+      if (slots[i].done) {
+        ++live;
+      } else {
+        missing.push_back(i);
+        rest.cam.frames.push_back(flight.cam.frames[i]);
+      }
+    }
+    std::vector<feature::FeatureSet> extracted;
+    if (!missing.empty()) {
+      const int saved_threads = omp_get_max_threads();
+      if (p.threads > 0) omp_set_num_threads(p.threads);
+      try {
+        extracted = feature::ExtractFlightFeatures(rest, p.features);
+      } catch (...) {
+        omp_set_num_threads(saved_threads);
+        throw;
+      }
+      omp_set_num_threads(saved_threads);
+    }
+    features.resize(slots.size());
+    for (size_t i = 0; i < slots.size(); ++i) features[i] = std::move(slots[i].features);
+    for (size_t k = 0; k < missing.size(); ++k) features[missing[k]] = std::move(extracted[k]);
+  }
+  slots.clear();
+  slots.shrink_to_fit();
+  const StageTiming assemble{"assemble", assemble_timer.ElapsedSeconds(), ProcessCpuSeconds() - assemble_cpu0};
+
+  pipeline::PipelineReport report;
+  report.input = s.flight_dir;
+  pipeline::Survey survey = pipeline::LoadFlightSurvey(s.flight_dir, p, &report);
+  if (!features.empty()) {
+    if (features.size() != survey.flight.cam.frames.size()) {
+      throw std::runtime_error("stream: " + std::to_string(features.size()) + " feature sets for " +
+                               std::to_string(survey.flight.cam.frames.size()) + " frames read back");
+    }
+    survey.precomputed_features = std::move(features);
+  }
+  Result r = ToResult(pipeline::RunSurvey(survey, s.config.output_dir, p, std::move(report)), s.config.output_dir);
+  r.stages.insert(r.stages.begin(), assemble);
+  r.frames_extracted_live = live;
+  r.stream_extract_cpu_s = extract_cpu_s;
+#else
+  Result r = RunBatch(s.options, s.flight_dir, s.config.output_dir);  // throws: no pipeline module
+#endif
   r.num_previews = previews;
   r.finish_wall_s = timer.ElapsedSeconds();
   return r;

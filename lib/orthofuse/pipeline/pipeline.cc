@@ -511,10 +511,21 @@ Observations ExtractAndMatch(const Survey& survey, const PipelineOptions& option
   Stage extract("extract", options, report,
                 std::to_string(flight.cam.frames.size()) + " frames, " + feature::FeatureKindName(eopt.kind));
   feature::ExtractionStats es;
-  obs.features = feature::ExtractFlightFeatures(flight, eopt, &es);
+  if (!survey.precomputed_features.empty()) {
+    if (survey.precomputed_features.size() != flight.cam.frames.size()) {
+      throw OptionsError("Survey: " + std::to_string(survey.precomputed_features.size()) +
+                         " precomputed feature sets for " + std::to_string(flight.cam.frames.size()) + " frames");
+    }
+    obs.features = survey.precomputed_features;
+    es.num_frames = obs.features.size();
+    for (const feature::FeatureSet& f : obs.features) es.num_features += f.size();
+  } else {
+    obs.features = feature::ExtractFlightFeatures(flight, eopt, &es);
+  }
   if (report) report->num_features = es.num_features;
   extract.End(std::to_string(es.num_features) + " " + feature::FeatureKindName(eopt.kind) + " features in " +
-              std::to_string(es.num_frames) + " frames");
+              std::to_string(es.num_frames) + " frames" +
+              (survey.precomputed_features.empty() ? "" : " (precomputed)"));
 
   Stage match("match", options, report);
   const std::vector<matching::CameraPrior> priors = MatchingPriors(survey);

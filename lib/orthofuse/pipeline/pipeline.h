@@ -81,6 +81,11 @@ struct Survey {
   // uses full resolution).
   int extraction_width_px = 0;
   std::vector<std::string> warnings;  // non-fatal problems met building it
+  // Features already extracted, one per flight.cam.frames entry (the
+  // streaming API extracts each frame as it arrives), or empty: the
+  // "extract" stage then extracts them. They must be what the extract stage
+  // would give with the run's options (ExtractFlightFeatures frame by frame).
+  std::vector<feature::FeatureSet> precomputed_features;
 };
 
 // Progress of a run: sent at the start (fraction 0) and at the end
