@@ -45,3 +45,4 @@ target_link_libraries(sfm_bench PRIVATE orthofuse::matching orthofuse::feature o
 add_executable(paper_bench paper_bench.cc)
 target_link_libraries(paper_bench PRIVATE orthofuse::sfm orthofuse::ortho orthofuse::matching orthofuse::feature
   orthofuse::fusion orthofuse::terrain orthofuse::sim orthofuse::sensor OpenMP::OpenMP_CXX)
+target_link_libraries(api_stream_bench PRIVATE orthofuse::ortho orthofuse::io)

@@ -2,14 +2,23 @@
 // orthofuse::Pipeline in (scaled) real time from a producer thread, then
 // Finish(). Prints the time from the last pushed frame to Finish() returning
 // (wall and process CPU), the previews written during the stream, and a
-// batch Run() of the same folder for comparison.
-//   api_stream_bench FLIGHT OUT [--speed X] [--preview-every N] [--no-batch]
+// batch Run() of the same folder for comparison: the stage breakdown inside
+// Finish(), peak RSS of each (VmHWM, reset between them), registered frames,
+// ATE against TRUTH/camera_poses.txt when --truth is given, and the orthos'
+// size, georeferencing and pixel difference (on an overview).
+//   api_stream_bench FLIGHT OUT [--speed X] [--preview-every N] [--no-batch] [--truth DIR]
 //   (--speed 1 = real time, 0 = as fast as possible; default 4)
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <ctime>
+#include <map>
 #include <string>
 #include <thread>
+
+#include "orthofuse/io/geotiff.h"
+#include "orthofuse/ortho/tum.h"
 
 #include "orthofuse/api/replay.h"
 #include "orthofuse/orthofuse.h"
@@ -33,6 +42,50 @@ double LoadAverage() {
   return l;
 }
 
+// Peak resident set size of the process, MB (VmHWM).
+double PeakRssMb() {
+  double kb = 0;
+  if (std::FILE* f = std::fopen("/proc/self/status", "r")) {
+    char line[256];
+    while (std::fgets(line, sizeof(line), f)) {
+      if (std::strncmp(line, "VmHWM:", 6) == 0) kb = std::atof(line + 6);
+    }
+    std::fclose(f);
+  }
+  return kb / 1024.0;
+}
+
+// Resets VmHWM to the current RSS (Linux >= 4.0); false if not possible.
+bool ResetPeakRss() {
+  std::FILE* f = std::fopen("/proc/self/clear_refs", "w");
+  if (!f) return false;
+  const bool ok = std::fputs("5", f) >= 0;
+  return std::fclose(f) == 0 && ok;
+}
+
+// Camera-centre error of `path` against the truth poses, matched by time:
+// RMS and max, m, and rotation RMS, deg.
+void PrintAte(const char* label, const std::string& path, const orthofuse::ortho::TumTrajectory& truth) {
+  const orthofuse::ortho::TumTrajectory est = orthofuse::ortho::ReadTumTrajectory(path);
+  std::map<int64_t, const orthofuse::ortho::TumPose*> by_t;
+  for (const auto& p : truth.poses) by_t[p.t_ns] = &p;
+  double sq = 0, max_m = 0, rot_sq = 0;
+  size_t n = 0;
+  for (const auto& p : est.poses) {
+    auto it = by_t.find(p.t_ns);
+    if (it == by_t.end()) continue;
+    const double e = (p.world_from_x.translation - it->second->world_from_x.translation).norm();
+    const double r = p.world_from_x.rotation.angularDistance(it->second->world_from_x.rotation);
+    sq += e * e;
+    rot_sq += r * r;
+    max_m = std::max(max_m, e);
+    ++n;
+  }
+  std::printf("  %s ATE vs truth: %zu of %zu poses matched, RMS %.4f m, max %.4f m, rotation RMS %.4f deg\n",
+              label, n, est.poses.size(), n ? std::sqrt(sq / n) : 0.0, max_m,
+              n ? std::sqrt(rot_sq / n) * 180.0 / M_PI : 0.0);
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -44,6 +97,7 @@ int main(int argc, char** argv) {
   double speed = 4;
   int preview_every = 10;
   bool batch = true;
+  std::string truth_dir;
   for (int i = 3; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--speed" && i + 1 < argc) {
@@ -52,6 +106,8 @@ int main(int argc, char** argv) {
       preview_every = std::atoi(argv[++i]);
     } else if (a == "--no-batch") {
       batch = false;
+    } else if (a == "--truth" && i + 1 < argc) {
+      truth_dir = argv[++i];
     } else {
       std::fprintf(stderr, "api_stream_bench: unknown argument '%s'\n", a.c_str());
       return 2;
@@ -83,24 +139,79 @@ int main(int argc, char** argv) {
     producer.join();
     const double stream_s = stream_timer.ElapsedSeconds(), cpu_stream = CpuSeconds() - cpu0;
     const orthofuse::StreamStatus st = pipeline.Status();
+    const double playback_peak_mb = PeakRssMb();
     orthofuse::Timer finish_timer;
     const double cpu1 = CpuSeconds();
     const orthofuse::Result r = pipeline.Finish();
     const double finish_s = finish_timer.ElapsedSeconds(), cpu_finish = CpuSeconds() - cpu1;
+    const double stream_peak_mb = PeakRssMb();
     std::printf("stream: %.2f s wall / %.2f s CPU for the playback (incl. %d previews, last error '%s')\n",
                 stream_s, cpu_stream, st.previews, st.last_preview_error.c_str());
+    std::printf("  background extraction: %d of %d frames before the last push (%.2f s CPU on its thread)\n",
+                st.frames_extracted, st.frames, st.extract_cpu_s);
+    std::printf("  peak RSS during the playback (before Finish): %.0f MB\n", playback_peak_mb);
     std::printf("last frame -> Finish() returned: %.2f s wall, %.2f s CPU (load %.1f); %zu/%zu registered\n",
                 finish_s, cpu_finish, LoadAverage(), r.num_registered, r.num_frames);
+    std::printf("  %d frames extracted live, %d in Finish(); peak RSS (stream + Finish) %.0f MB\n",
+                r.frames_extracted_live, static_cast<int>(r.num_frames) - r.frames_extracted_live, stream_peak_mb);
+    double stages_cpu = 0;
     for (const orthofuse::StageTiming& s : r.stages) {
       std::printf("  %-8s %6.2f s wall %6.2f s CPU\n", s.name.c_str(), s.wall_s, s.cpu_s);
+      stages_cpu += s.cpu_s;
+    }
+    std::printf("  (stages sum %.2f s CPU; the rest of Finish() %.2f s CPU)\n", stages_cpu, cpu_finish - stages_cpu);
+    orthofuse::ortho::TumTrajectory truth;
+    if (!truth_dir.empty()) {
+      truth = orthofuse::ortho::ReadTumTrajectory(truth_dir + "/camera_poses.txt");
+      PrintAte("stream", r.trajectory_path, truth);
     }
     if (batch) {
+      const bool reset = ResetPeakRss();
       orthofuse::Pipeline b(options);
       orthofuse::Timer t;
       const double c0 = CpuSeconds();
       const orthofuse::Result rb = b.Run(flight_dir, out + "/batch");
-      std::printf("batch Run(): %.2f s wall, %.2f s CPU; %zu/%zu registered\n", t.ElapsedSeconds(),
-                  CpuSeconds() - c0, rb.num_registered, rb.num_frames);
+      std::printf("batch Run(): %.2f s wall, %.2f s CPU; %zu/%zu registered; peak RSS %.0f MB%s\n",
+                  t.ElapsedSeconds(), CpuSeconds() - c0, rb.num_registered, rb.num_frames, PeakRssMb(),
+                  reset ? "" : " (VmHWM not reset: max of stream and batch)");
+      for (const orthofuse::StageTiming& s : rb.stages) {
+        std::printf("  %-8s %6.2f s wall %6.2f s CPU\n", s.name.c_str(), s.wall_s, s.cpu_s);
+      }
+      if (!truth_dir.empty()) PrintAte("batch", rb.trajectory_path, truth);
+      std::printf("stream vs batch: registered %zu vs %zu, points %zu vs %zu, reprojection %.4f vs %.4f px\n",
+                  r.num_registered, rb.num_registered, r.num_points3D, rb.num_points3D, r.reprojection_rmse_px,
+                  rb.reprojection_rmse_px);
+      const orthofuse::ortho::TumTrajectory ts = orthofuse::ortho::ReadTumTrajectory(r.trajectory_path);
+      const orthofuse::ortho::TumTrajectory tb = orthofuse::ortho::ReadTumTrajectory(rb.trajectory_path);
+      double max_dp = 0;
+      size_t n = 0;
+      for (size_t i = 0; i < ts.poses.size() && i < tb.poses.size(); ++i) {
+        if (ts.poses[i].t_ns != tb.poses[i].t_ns) continue;
+        max_dp = std::max(max_dp, (ts.poses[i].world_from_x.translation - tb.poses[i].world_from_x.translation).norm());
+        ++n;
+      }
+      std::printf("  trajectories: %zu common poses, max camera-centre difference %.6f m\n", n, max_dp);
+      if (!r.ortho_path.empty() && !rb.ortho_path.empty()) {
+        const orthofuse::io::GeoTiffRaster os = orthofuse::io::ReadGeoTiff(r.ortho_path, 1024);
+        const orthofuse::io::GeoTiffRaster ob = orthofuse::io::ReadGeoTiff(rb.ortho_path, 1024);
+        std::printf("  ortho: stream %dx%d EPSG:%d x_min %.3f y_max %.3f px %.4f m; batch %dx%d EPSG:%d x_min %.3f "
+                    "y_max %.3f px %.4f m\n",
+                    os.full_width, os.full_height, os.geo.epsg, os.geo.x_min_m, os.geo.y_max_m, os.full_pixel_size_m,
+                    ob.full_width, ob.full_height, ob.geo.epsg, ob.geo.x_min_m, ob.geo.y_max_m, ob.full_pixel_size_m);
+        if (os.width == ob.width && os.height == ob.height && os.bands == ob.bands &&
+            !os.uint8_pixels.empty() && os.uint8_pixels.size() == ob.uint8_pixels.size()) {
+          double sum = 0;
+          size_t cnt = 0, differ = 0;
+          for (size_t i = 0; i < os.uint8_pixels.size(); ++i) {
+            const int d = std::abs(int(os.uint8_pixels[i]) - int(ob.uint8_pixels[i]));
+            sum += d;
+            differ += d > 0;
+            ++cnt;
+          }
+          std::printf("  ortho overview %dx%d: mean |difference| %.4f DN, %zu of %zu samples differ\n", os.width,
+                      os.height, sum / cnt, differ, cnt);
+        }
+      }
     }
   } catch (const std::exception& e) {
     std::fprintf(stderr, "api_stream_bench: %s\n", e.what());
