@@ -99,6 +99,7 @@ typedef struct orthofuse_result {
   double total_wall_s, total_cpu_s;
   double finish_wall_s; /* streaming: wall time of orthofuse_stream_finish, s */
   int num_previews;
+  int frames_extracted_live; /* streaming: frames whose features were extracted during the stream */
   size_t num_warnings; /* orthofuse_result_warning(p, i) */
 } orthofuse_result;
 orthofuse_status orthofuse_get_result(const orthofuse_pipeline* p, orthofuse_result* out);
@@ -130,6 +131,7 @@ typedef struct orthofuse_stream_config {
   int preview_every_frames; /* 0 = no preview */
   double preview_gsd_m;
   double preview_agl_m;
+  int extract_while_streaming; /* 1 (default): features extracted as frames arrive; 0: in finish */
 } orthofuse_stream_config;
 /* Fills *config with the C++ defaults (identity transforms, no radar). */
 void orthofuse_stream_config_init(orthofuse_stream_config* config);

@@ -123,6 +123,23 @@ TEST(ApiStreamVsBatch, SameRegistrationTrajectoryAndOrtho) {
   EXPECT_NEAR(os.geo.y_max_m, ob.geo.y_max_m, 1e-6);
   EXPECT_DOUBLE_EQ(os.geo.pixel_size_m, ob.geo.pixel_size_m);
   EXPECT_EQ(s.ortho_width, b.ortho_width);
+  // With extract_while_streaming off, Finish() extracts every frame itself
+  // (the "extract" stage does the batch's work) and the result is the same.
+  Pipeline off(options);
+  config.output_dir = dir + "/stream_off";
+  config.preview_every_frames = 0;
+  config.extract_while_streaming = false;
+  off.Start(config);
+  std::thread producer_off([&] { api::ReplayFlight(flight, off); });
+  producer_off.join();
+  EXPECT_EQ(off.Status().frames_extracted, 0);
+  const Result o = off.Finish();
+  EXPECT_EQ(o.frames_extracted_live, 0);
+  EXPECT_GT(StageCpu(o, "extract"), 2 * StageCpu(s, "extract"));
+  EXPECT_EQ(o.num_registered, b.num_registered);
+  EXPECT_EQ(ReportCount(o.report_path, "features"), ReportCount(b.report_path, "features"));
+  EXPECT_EQ(ReportCount(o.report_path, "matches"), ReportCount(b.report_path, "matches"));
+
   std::printf(
       "stream vs batch: %zu/%zu registered, Finish() %.2f s after the last frame (batch run %.2f s), %d "
       "previews, %d frames extracted live\n",

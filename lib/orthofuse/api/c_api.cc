@@ -196,6 +196,7 @@ orthofuse_status orthofuse_get_result(const orthofuse_pipeline* p, orthofuse_res
   out->total_cpu_s = r.total_cpu_s;
   out->finish_wall_s = r.finish_wall_s;
   out->num_previews = r.num_previews;
+  out->frames_extracted_live = r.frames_extracted_live;
   out->num_warnings = r.warnings.size();
   g_last_error.clear();
   return ORTHOFUSE_OK;
@@ -235,6 +236,7 @@ void orthofuse_stream_config_init(orthofuse_stream_config* config) {
   config->preview_every_frames = d.preview_every_frames;
   config->preview_gsd_m = d.preview_gsd_m;
   config->preview_agl_m = d.preview_agl_m;
+  config->extract_while_streaming = d.extract_while_streaming ? 1 : 0;
 }
 
 static orthofuse_status StartStream(orthofuse_pipeline* p, const orthofuse::StreamConfig& config) {
@@ -288,6 +290,7 @@ orthofuse_status orthofuse_stream_start(orthofuse_pipeline* p, const orthofuse_s
   s.preview_every_frames = c->preview_every_frames;
   s.preview_gsd_m = c->preview_gsd_m;
   s.preview_agl_m = c->preview_agl_m;
+  s.extract_while_streaming = c->extract_while_streaming != 0;
   return StartStream(p, s);
 }
 
