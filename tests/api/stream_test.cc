@@ -143,7 +143,8 @@ TEST(ApiStreamVsBatch, SameRegistrationTrajectoryAndOrtho) {
   std::printf(
       "stream vs batch: %zu/%zu registered, Finish() %.2f s after the last frame (batch run %.2f s), %d "
       "previews, %d frames extracted live\n",
-      s.num_registered, s.num_frames, s.finish_wall_s, b.total_wall_s, s.num_previews, s.frames_extracted_live);
+      s.num_registered, s.num_frames, s.finish_wall_s, b.total_wall_s, s.num_previews,
+      s.frames_extracted_live);
 }
 
 }  // namespace

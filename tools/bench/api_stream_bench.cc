@@ -17,10 +17,9 @@
 #include <string>
 #include <thread>
 
+#include "orthofuse/api/replay.h"
 #include "orthofuse/io/geotiff.h"
 #include "orthofuse/ortho/tum.h"
-
-#include "orthofuse/api/replay.h"
 #include "orthofuse/orthofuse.h"
 #include "orthofuse/sensor/flight_io.h"
 #include "orthofuse/util/timer.h"
@@ -153,13 +152,15 @@ int main(int argc, char** argv) {
     std::printf("last frame -> Finish() returned: %.2f s wall, %.2f s CPU (load %.1f); %zu/%zu registered\n",
                 finish_s, cpu_finish, LoadAverage(), r.num_registered, r.num_frames);
     std::printf("  %d frames extracted live, %d in Finish(); peak RSS (stream + Finish) %.0f MB\n",
-                r.frames_extracted_live, static_cast<int>(r.num_frames) - r.frames_extracted_live, stream_peak_mb);
+                r.frames_extracted_live, static_cast<int>(r.num_frames) - r.frames_extracted_live,
+                stream_peak_mb);
     double stages_cpu = 0;
     for (const orthofuse::StageTiming& s : r.stages) {
       std::printf("  %-8s %6.2f s wall %6.2f s CPU\n", s.name.c_str(), s.wall_s, s.cpu_s);
       stages_cpu += s.cpu_s;
     }
-    std::printf("  (stages sum %.2f s CPU; the rest of Finish() %.2f s CPU)\n", stages_cpu, cpu_finish - stages_cpu);
+    std::printf("  (stages sum %.2f s CPU; the rest of Finish() %.2f s CPU)\n", stages_cpu,
+                cpu_finish - stages_cpu);
     orthofuse::ortho::TumTrajectory truth;
     if (!truth_dir.empty()) {
       truth = orthofuse::ortho::ReadTumTrajectory(truth_dir + "/camera_poses.txt");
@@ -179,25 +180,27 @@ int main(int argc, char** argv) {
       }
       if (!truth_dir.empty()) PrintAte("batch", rb.trajectory_path, truth);
       std::printf("stream vs batch: registered %zu vs %zu, points %zu vs %zu, reprojection %.4f vs %.4f px\n",
-                  r.num_registered, rb.num_registered, r.num_points3D, rb.num_points3D, r.reprojection_rmse_px,
-                  rb.reprojection_rmse_px);
+                  r.num_registered, rb.num_registered, r.num_points3D, rb.num_points3D,
+                  r.reprojection_rmse_px, rb.reprojection_rmse_px);
       const orthofuse::ortho::TumTrajectory ts = orthofuse::ortho::ReadTumTrajectory(r.trajectory_path);
       const orthofuse::ortho::TumTrajectory tb = orthofuse::ortho::ReadTumTrajectory(rb.trajectory_path);
       double max_dp = 0;
       size_t n = 0;
       for (size_t i = 0; i < ts.poses.size() && i < tb.poses.size(); ++i) {
         if (ts.poses[i].t_ns != tb.poses[i].t_ns) continue;
-        max_dp = std::max(max_dp, (ts.poses[i].world_from_x.translation - tb.poses[i].world_from_x.translation).norm());
+        max_dp = std::max(
+            max_dp, (ts.poses[i].world_from_x.translation - tb.poses[i].world_from_x.translation).norm());
         ++n;
       }
       std::printf("  trajectories: %zu common poses, max camera-centre difference %.6f m\n", n, max_dp);
       if (!r.ortho_path.empty() && !rb.ortho_path.empty()) {
         const orthofuse::io::GeoTiffRaster os = orthofuse::io::ReadGeoTiff(r.ortho_path, 1024);
         const orthofuse::io::GeoTiffRaster ob = orthofuse::io::ReadGeoTiff(rb.ortho_path, 1024);
-        std::printf("  ortho: stream %dx%d EPSG:%d x_min %.3f y_max %.3f px %.4f m; batch %dx%d EPSG:%d x_min %.3f "
-                    "y_max %.3f px %.4f m\n",
-                    os.full_width, os.full_height, os.geo.epsg, os.geo.x_min_m, os.geo.y_max_m, os.full_pixel_size_m,
-                    ob.full_width, ob.full_height, ob.geo.epsg, ob.geo.x_min_m, ob.geo.y_max_m, ob.full_pixel_size_m);
+        std::printf(
+            "  ortho: stream %dx%d EPSG:%d x_min %.3f y_max %.3f px %.4f m; batch %dx%d EPSG:%d x_min %.3f "
+            "y_max %.3f px %.4f m\n",
+            os.full_width, os.full_height, os.geo.epsg, os.geo.x_min_m, os.geo.y_max_m, os.full_pixel_size_m,
+            ob.full_width, ob.full_height, ob.geo.epsg, ob.geo.x_min_m, ob.geo.y_max_m, ob.full_pixel_size_m);
         if (os.width == ob.width && os.height == ob.height && os.bands == ob.bands &&
             !os.uint8_pixels.empty() && os.uint8_pixels.size() == ob.uint8_pixels.size()) {
           double sum = 0;
@@ -208,8 +211,8 @@ int main(int argc, char** argv) {
             differ += d > 0;
             ++cnt;
           }
-          std::printf("  ortho overview %dx%d: mean |difference| %.4f DN, %zu of %zu samples differ\n", os.width,
-                      os.height, sum / cnt, differ, cnt);
+          std::printf("  ortho overview %dx%d: mean |difference| %.4f DN, %zu of %zu samples differ\n",
+                      os.width, os.height, sum / cnt, differ, cnt);
         }
       }
     }

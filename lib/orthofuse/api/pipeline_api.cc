@@ -189,10 +189,11 @@ struct Pipeline::Impl {
   std::thread extractor;
   std::condition_variable wake_extractor;
   bool stop_extractor = false;
-  CameraSensor extract_cam;                   // flight.cam without frames (model, data_dir, mask)
-  size_t next_extract = 0;                    // next frame index the extractor takes
-  std::vector<FeatureSlot> features;          // one per frame pushed
-  double extract_cpu_s = 0;                   // extractor thread CPU so far, s
+  CameraSensor extract_cam;           // flight.cam without frames (model, data_dir, mask)
+  size_t next_extract = 0;            // next frame index the extractor takes
+  std::vector<FeatureSlot> features;  // one per frame pushed
+  int frames_extracted = 0;           // slots with done = true
+  double extract_cpu_s = 0;           // extractor thread CPU so far, s
   std::string last_extract_error;
 
   void RequireRunning(const char* call) const {
@@ -245,7 +246,10 @@ struct Pipeline::Impl {
         error = e.what();
       }
       std::lock_guard<std::mutex> lock(mu);
-      if (index < features.size()) features[index] = std::move(slot);
+      if (index < features.size()) {
+        frames_extracted += slot.done ? 1 : 0;
+        features[index] = std::move(slot);
+      }
       if (!error.empty()) last_extract_error = error;
     }
 #endif
@@ -395,6 +399,7 @@ void Pipeline::Start(const StreamConfig& config) {
   s.extract_cam.frames.clear();
   s.next_extract = 0;
   s.features.clear();
+  s.frames_extracted = 0;
   s.extract_cpu_s = 0;
   s.last_extract_error.clear();
   s.stop_extractor = !s.config.extract_while_streaming;
@@ -607,7 +612,7 @@ StreamStatus Pipeline::Status() const {
   }
   st.previews = s.previews;
   st.last_preview_error = s.last_preview_error;
-  for (const FeatureSlot& f : s.features) st.frames_extracted += f.done ? 1 : 0;
+  st.frames_extracted = s.frames_extracted;
   st.extract_cpu_s = s.extract_cpu_s;
   st.last_extract_error = s.last_extract_error;
   return st;
@@ -679,7 +684,8 @@ Result Pipeline::Finish() {
   }
   slots.clear();
   slots.shrink_to_fit();
-  const StageTiming assemble{"assemble", assemble_timer.ElapsedSeconds(), ProcessCpuSeconds() - assemble_cpu0};
+  const StageTiming assemble{"assemble", assemble_timer.ElapsedSeconds(),
+                             ProcessCpuSeconds() - assemble_cpu0};
 
   pipeline::PipelineReport report;
   report.input = s.flight_dir;
@@ -691,7 +697,8 @@ Result Pipeline::Finish() {
     }
     survey.precomputed_features = std::move(features);
   }
-  Result r = ToResult(pipeline::RunSurvey(survey, s.config.output_dir, p, std::move(report)), s.config.output_dir);
+  Result r =
+      ToResult(pipeline::RunSurvey(survey, s.config.output_dir, p, std::move(report)), s.config.output_dir);
   r.stages.insert(r.stages.begin(), assemble);
   r.frames_extracted_live = live;
   r.stream_extract_cpu_s = extract_cpu_s;

@@ -514,7 +514,8 @@ Observations ExtractAndMatch(const Survey& survey, const PipelineOptions& option
   if (!survey.precomputed_features.empty()) {
     if (survey.precomputed_features.size() != flight.cam.frames.size()) {
       throw OptionsError("Survey: " + std::to_string(survey.precomputed_features.size()) +
-                         " precomputed feature sets for " + std::to_string(flight.cam.frames.size()) + " frames");
+                         " precomputed feature sets for " + std::to_string(flight.cam.frames.size()) +
+                         " frames");
     }
     obs.features = survey.precomputed_features;
     es.num_frames = obs.features.size();
