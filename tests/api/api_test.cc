@@ -6,6 +6,7 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <memory>
 #include <mutex>
@@ -219,6 +220,50 @@ TEST(ApiStream, AssemblesTheFlightThatWasPushed) {
   }
   EXPECT_THAT(a.radar->body_from_radar, testing::PoseNear(original.radar->body_from_radar, 1e-12, 1e-10));
 }
+
+#ifdef ORTHOFUSE_API_HAVE_PIPELINE
+// A frame whose header is fine but whose pixels cannot be decoded (PNG data
+// corrupted after the header): the background extractor records it, and
+// Finish() reports it as an InputError naming the frame file.
+TEST(ApiStream, UndecodableFrameIsReportedByTheExtractorAndFinish) {
+  const std::string dir = testing::MakeTempDir("api_bad_frame");
+  StreamConfig c = StreamConfigFromFlight(Road24());
+  c.output_dir = dir + "/out";
+  c.preview_every_frames = 0;
+  cv::Mat image(c.camera.height, c.camera.width, CV_8UC3);
+  cv::randu(image, 0, 255);
+  std::vector<uint8_t> bytes;
+  ASSERT_TRUE(cv::imencode(".png", image, bytes));
+  ASSERT_GT(bytes.size(), 4096u);
+  for (size_t i = bytes.size() / 2; i < bytes.size() / 2 + 64; ++i) bytes[i] ^= 0x5a;  // IDAT data + CRC
+  const std::string bad = dir + "/bad.png";
+  {
+    std::FILE* f = std::fopen(bad.c_str(), "wb");
+    ASSERT_NE(f, nullptr);
+    ASSERT_EQ(std::fwrite(bytes.data(), 1, bytes.size(), f), bytes.size());
+    std::fclose(f);
+  }
+  ASSERT_TRUE(cv::imread(bad).empty());
+
+  Pipeline p;
+  p.Start(c);
+  p.PushFrame(1700000000000000000, bad);  // the header check passes
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+  while (p.Status().last_extract_error.empty() && std::chrono::steady_clock::now() < deadline) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  const StreamStatus st = p.Status();
+  EXPECT_THAT(st.last_extract_error, HasSubstr("000000.png"));
+  EXPECT_EQ(st.frames_extracted, 0);
+  try {
+    p.Finish();
+    FAIL() << "Finish() accepted an undecodable frame";
+  } catch (const InputError& e) {
+    EXPECT_THAT(e.what(), HasSubstr("000000.png"));
+    EXPECT_THAT(e.what(), HasSubstr("cannot decode"));
+  }
+}
+#endif
 
 // Sensors from one thread, frames from another, previews running: every
 // sample arrives, in order, and a pipeline destroyed mid-stream stops cleanly.
