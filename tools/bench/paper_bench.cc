@@ -491,7 +491,8 @@ int RunTables(const Args& args) {
   prep += dtm_span;
   prep += pairs_span;
   std::printf("\nTable 4 (%s): time to a finished orthophoto (GeoTIFF written), wall s (process CPU s); "
-              "inputs = read + fusion + radar DTM + pair selection\n\n",
+              "inputs = read + fusion + radar DTM + pair selection; coverage = covered fraction of the output raster "
+              "(its bounding rectangle, not the flown footprint)\n\n",
               args.name.c_str());
   std::printf("| variant | inputs s | extraction s | matching s | mapper s | orthophoto s | total s | per frame s | "
               "orthophoto px | coverage |\n|---|---|---|---|---|---|---|---|---|---|\n");

@@ -20,13 +20,18 @@
 #   environment (defaults):
 #     PAPER_BENCH=build/tools/bench/paper_bench   COLMAP=colmap
 #     COLMAP_THREADS=2          threads of every stage
-#     COLMAP_STAGE_TIMEOUT_S=2400  per stage
+#     COLMAP_STAGE_TIMEOUT_S=900   per stage
 #     COLMAP_MATCHERS="sequential spatial"
 #     COLMAP_SEQUENTIAL_OVERLAP=10      (COLMAP's default)
 #     COLMAP_SPATIAL_NEIGHBORS=10       (COLMAP's default is 50: 5x the pairs)
-#     COLMAP_MAX_FEATURES=8192          (COLMAP's default)
-#     COLMAP_MAX_IMAGE_SIZE=3200        (COLMAP's default: SIFT on the full 1920 px frame)
-#     NICE=19                   niceness of every stage (shared machine)
+#     COLMAP_MAX_FEATURES=2000          (COLMAP's default is 8192; see below)
+#     COLMAP_MAX_IMAGE_SIZE=1920        (the full frame; COLMAP's default 3200 is larger than it)
+#     NICE=0                    niceness of every stage
+# Why 2000 features: orthofuse extracts at most 2000 per frame, and with
+# COLMAP's 8192 the sequential matcher alone does ~16x the descriptor work of
+# a 2000-feature run (105 s wall on the quiet 2-core machine), i.e. ~28 min,
+# which does not fit the one-hour budget for the whole benchmark. Pass
+# COLMAP_MAX_FEATURES=8192 to run COLMAP's default (and raise the timeout).
 set -u -o pipefail
 
 if [[ $# -ne 2 ]]; then
@@ -38,13 +43,13 @@ WORK=$2
 PAPER_BENCH=${PAPER_BENCH:-build/tools/bench/paper_bench}
 COLMAP=${COLMAP:-colmap}
 THREADS=${COLMAP_THREADS:-2}
-TIMEOUT_S=${COLMAP_STAGE_TIMEOUT_S:-2400}
+TIMEOUT_S=${COLMAP_STAGE_TIMEOUT_S:-900}
 MATCHERS=${COLMAP_MATCHERS:-sequential spatial}
 OVERLAP=${COLMAP_SEQUENTIAL_OVERLAP:-10}
 NEIGHBORS=${COLMAP_SPATIAL_NEIGHBORS:-10}
-MAX_FEATURES=${COLMAP_MAX_FEATURES:-8192}
-MAX_IMAGE_SIZE=${COLMAP_MAX_IMAGE_SIZE:-3200}
-NICE=${NICE:-19}
+MAX_FEATURES=${COLMAP_MAX_FEATURES:-2000}
+MAX_IMAGE_SIZE=${COLMAP_MAX_IMAGE_SIZE:-1920}
+NICE=${NICE:-0}
 IMAGES=$DATA/flight/cam0/data
 
 for tool in "$COLMAP" /usr/bin/time timeout /usr/bin/python3; do
