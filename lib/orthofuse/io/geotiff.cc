@@ -12,11 +12,14 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <filesystem>
 #include <limits>
 #include <memory>
 #include <mutex>
 #include <sstream>
 #include <stdexcept>
+
+#include <unistd.h>
 
 #include "orthofuse/util/error.h"
 #include "orthofuse/util/file.h"
@@ -138,14 +141,14 @@ Level Downsample(const Level& src, const RasterView& r, std::optional<double> no
   return dst;
 }
 
-// Writes one IFD (full image or overview) of tiles.
-void WriteLevel(TIFF* tif, const Level& level, const RasterView& r, std::optional<double> nodata,
-                const GeoTiffOptions& options, bool overview) {
+// The tags of one IFD (full image or overview) of tiles.
+void SetLevelTags(TIFF* tif, int width, int height, const RasterView& r, std::optional<double> nodata,
+                  const GeoTiffOptions& options, bool overview) {
   const int tile = options.tile_size_px;
   const int bands = r.bands;
   if (overview) TIFFSetField(tif, TIFFTAG_SUBFILETYPE, FILETYPE_REDUCEDIMAGE);
-  TIFFSetField(tif, TIFFTAG_IMAGEWIDTH, static_cast<uint32_t>(level.width));
-  TIFFSetField(tif, TIFFTAG_IMAGELENGTH, static_cast<uint32_t>(level.height));
+  TIFFSetField(tif, TIFFTAG_IMAGEWIDTH, static_cast<uint32_t>(width));
+  TIFFSetField(tif, TIFFTAG_IMAGELENGTH, static_cast<uint32_t>(height));
   TIFFSetField(tif, TIFFTAG_SAMPLESPERPIXEL, static_cast<uint16_t>(bands));
   TIFFSetField(tif, TIFFTAG_BITSPERSAMPLE, static_cast<uint16_t>(8 * SampleBytes(r.type)));
   TIFFSetField(
@@ -169,7 +172,15 @@ void WriteLevel(TIFF* tif, const Level& level, const RasterView& r, std::optiona
                  r.type == SampleType::kFloat32 ? PREDICTOR_FLOATINGPOINT : PREDICTOR_HORIZONTAL);
   }
   if (nodata) TIFFSetField(tif, TIFFTAG_GDAL_NODATA, NodataText(*nodata).c_str());
+}
 
+// Writes one IFD (full image or overview) of tiles: float32 rasters (the
+// uint8 ones go through GeoTiffStreamWriter).
+void WriteLevel(TIFF* tif, const Level& level, const RasterView& r, std::optional<double> nodata,
+                const GeoTiffOptions& options, bool overview) {
+  SetLevelTags(tif, level.width, level.height, r, nodata, options, overview);
+  const int tile = options.tile_size_px;
+  const int bands = r.bands;
   const size_t sample_bytes = SampleBytes(r.type);
   const size_t pixel_bytes = sample_bytes * bands;
   std::vector<uint8_t> buffer(static_cast<size_t>(tile) * tile * pixel_bytes);
@@ -204,82 +215,6 @@ void WriteLevel(TIFF* tif, const Level& level, const RasterView& r, std::optiona
   const int tiles_x = (level.width + tile - 1) / tile, tiles_y = (level.height + tile - 1) / tile;
   const int num_tiles = tiles_x * tiles_y;
 
-  if (r.type == SampleType::kUint8) {
-    // 8-bit rasters (the orthophoto: the big ones): tiles are filled,
-    // predicted and deflated on all threads, in batches (bounded memory), and
-    // written in order as raw tiles; the bytes are what libtiff's own codec
-    // would store (zlib stream, horizontal differencing per tile row).
-    const int threads = std::max(1, omp_get_max_threads());
-    const int batch = 16 * threads;
-    const size_t raw_bytes = buffer.size();
-    std::vector<std::vector<uint8_t>> encoded(batch);
-    std::vector<size_t> encoded_bytes(batch, 0);
-    // An orthophoto's bounding grid is mostly empty (alpha 0): tiles whose
-    // pixels are all zero share one encoding, made once.
-    auto all_zero = [&](int tx, int ty) {
-      const int n_in = std::min(tile, level.width - tx);
-      const size_t bytes = static_cast<size_t>(n_in) * pixel_bytes;
-      for (int y = ty; y < std::min(level.height, ty + tile); ++y) {
-        const uint8_t* row = level.pixels + (static_cast<size_t>(y) * level.width + tx) * pixel_bytes;
-        if (row[0] != 0 || std::memcmp(row, row + 1, bytes - 1) != 0) return false;
-      }
-      return true;
-    };
-    std::vector<uint8_t> zero_tile;
-    {
-      std::vector<uint8_t> zeros(raw_bytes, 0);
-      libdeflate_compressor* c = libdeflate_alloc_compressor(options.deflate_level);
-      if (!c) throw std::runtime_error("cannot allocate a deflate compressor");
-      zero_tile.resize(libdeflate_zlib_compress_bound(c, raw_bytes));
-      zero_tile.resize(libdeflate_zlib_compress(c, zeros.data(), raw_bytes, zero_tile.data(), zero_tile.size()));
-      libdeflate_free_compressor(c);
-      if (zero_tile.empty()) throw std::runtime_error("cannot compress a tile");
-    }
-    for (int first = 0; first < num_tiles; first += batch) {
-      const int count = std::min(batch, num_tiles - first);
-      int failed = 0;
-#pragma omp parallel num_threads(threads) reduction(+ : failed)
-      {
-        std::vector<uint8_t> work(raw_bytes);
-        libdeflate_compressor* c = libdeflate_alloc_compressor(options.deflate_level);
-        if (!c) {
-          ++failed;
-        } else {
-#pragma omp for schedule(dynamic, 1)
-          for (int k = 0; k < count; ++k) {
-            const int t = first + k;
-            if (all_zero((t % tiles_x) * tile, (t / tiles_x) * tile)) {
-              encoded_bytes[k] = 0;  // zero_tile
-              continue;
-            }
-            fill_tile((t % tiles_x) * tile, (t / tiles_x) * tile, work.data());
-            if (options.predictor) {
-              const size_t row_bytes = static_cast<size_t>(tile) * pixel_bytes;
-              for (int y = 0; y < tile; ++y) {
-                uint8_t* row = work.data() + y * row_bytes;
-                for (size_t i = row_bytes - 1; i >= pixel_bytes; --i) row[i] -= row[i - pixel_bytes];
-              }
-            }
-            std::vector<uint8_t>& e = encoded[k];
-            e.resize(libdeflate_zlib_compress_bound(c, raw_bytes));
-            encoded_bytes[k] = libdeflate_zlib_compress(c, work.data(), raw_bytes, e.data(), e.size());
-            if (encoded_bytes[k] == 0) ++failed;  // cannot happen with the bound
-          }
-          libdeflate_free_compressor(c);
-        }
-      }
-      if (failed) throw std::runtime_error("cannot compress a tile");
-      for (int k = 0; k < count; ++k) {
-        const bool zero = encoded_bytes[k] == 0;
-        uint8_t* data = zero ? zero_tile.data() : encoded[k].data();
-        const size_t bytes = zero ? zero_tile.size() : encoded_bytes[k];
-        if (TIFFWriteRawTile(tif, first + k, data, static_cast<tmsize_t>(bytes)) < 0) {
-          throw std::runtime_error("cannot write a tile");
-        }
-      }
-    }
-    return;
-  }
   for (int t = 0; t < num_tiles; ++t) {
     const int tx = (t % tiles_x) * tile, ty = (t / tiles_x) * tile;
     fill_tile(tx, ty, buffer.data());
@@ -289,6 +224,125 @@ void WriteLevel(TIFF* tif, const Level& level, const RasterView& r, std::optiona
     }
   }
 }
+
+// 2x2 mean of `rows` rows of a uint8 raster into (rows + 1) / 2 rows of
+// (width + 1) / 2 (the last row / column pairs with itself), as Downsample:
+// with alpha (4 bands) colour averaged over pixels with alpha > 0, alpha
+// averaged. Chunks of an even number of rows give the whole-image result.
+void DownsampleUint8Rows(const uint8_t* in, int width, int rows, int bands, uint8_t* out) {
+  const int out_w = (width + 1) / 2, out_h = (rows + 1) / 2;
+  const bool alpha = bands == 4;
+#pragma omp parallel for schedule(static)
+  for (int y = 0; y < out_h; ++y) {
+    const int y1 = std::min(2 * y + 1, rows - 1);
+    for (int x = 0; x < out_w; ++x) {
+      const int x1 = std::min(2 * x + 1, width - 1);
+      int sum[4] = {0, 0, 0, 0};
+      int n_all = 0, n_opaque = 0;
+      for (int yy = 2 * y; yy <= y1; ++yy) {
+        for (int xx = 2 * x; xx <= x1; ++xx) {
+          const uint8_t* p = in + (static_cast<size_t>(yy) * width + xx) * bands;
+          ++n_all;
+          if (alpha) {
+            sum[3] += p[3];
+            if (p[3] == 0) continue;
+          }
+          ++n_opaque;
+          for (int b = 0; b < (alpha ? 3 : bands); ++b) sum[b] += p[b];
+        }
+      }
+      uint8_t* o = out + (static_cast<size_t>(y) * out_w + x) * bands;
+      for (int b = 0; b < (alpha ? 3 : bands); ++b) {
+        o[b] = n_opaque > 0 ? static_cast<uint8_t>((sum[b] + n_opaque / 2) / n_opaque) : 0;
+      }
+      if (alpha) o[3] = static_cast<uint8_t>((sum[3] + n_all / 2) / n_all);
+    }
+  }
+}
+
+// Deflate encoding of the uint8 tiles of one row of tiles, on all threads:
+// the bytes libtiff's own codec would store (zlib stream, horizontal
+// differencing per tile row). An orthophoto's bounding grid is mostly empty
+// (alpha 0): all-zero tiles are reported as such and share one encoding.
+class TileRowEncoder {
+ public:
+  TileRowEncoder(int tile, int bands, const GeoTiffOptions& options)
+      : tile_(tile), pixel_bytes_(bands), predictor_(options.predictor),
+        raw_bytes_(static_cast<size_t>(tile) * tile * bands),
+        threads_(std::max(1, omp_get_max_threads())) {
+    for (int t = 0; t < threads_; ++t) {
+      libdeflate_compressor* c = libdeflate_alloc_compressor(options.deflate_level);
+      if (!c) throw std::runtime_error("cannot allocate a deflate compressor");
+      compressors_.push_back(c);
+      work_.emplace_back(raw_bytes_);
+    }
+    std::vector<uint8_t> zeros(raw_bytes_, 0);
+    zero_tile_.resize(libdeflate_zlib_compress_bound(compressors_[0], raw_bytes_));
+    zero_tile_.resize(libdeflate_zlib_compress(compressors_[0], zeros.data(), raw_bytes_, zero_tile_.data(),
+                                               zero_tile_.size()));
+    if (zero_tile_.empty()) throw std::runtime_error("cannot compress a tile");
+  }
+  ~TileRowEncoder() {
+    for (libdeflate_compressor* c : compressors_) libdeflate_free_compressor(c);
+  }
+  TileRowEncoder(const TileRowEncoder&) = delete;
+  TileRowEncoder& operator=(const TileRowEncoder&) = delete;
+
+  const std::vector<uint8_t>& zero_tile() const { return zero_tile_; }
+
+  // Tiles of `rows` (<= tile) rows of `width` px; (*out)[k] = tile k's
+  // encoding, empty for an all-zero tile.
+  void Encode(const uint8_t* pixels, int width, int rows, std::vector<std::vector<uint8_t>>* out) {
+    const int tiles_x = (width + tile_ - 1) / tile_;
+    out->resize(tiles_x);
+    int failed = 0;
+#pragma omp parallel for schedule(dynamic, 1) num_threads(threads_) reduction(+ : failed)
+    for (int k = 0; k < tiles_x; ++k) {
+      const int t = omp_get_thread_num();
+      if (!EncodeTile(pixels, width, rows, k * tile_, compressors_[t], work_[t].data(), &(*out)[k])) ++failed;
+    }
+    if (failed) throw std::runtime_error("cannot compress a tile");
+  }
+
+ private:
+  bool EncodeTile(const uint8_t* pixels, int width, int rows, int tx, libdeflate_compressor* c,
+                  uint8_t* work, std::vector<uint8_t>* out) const {
+    const int n_in = std::min(tile_, width - tx);
+    const size_t in_bytes = static_cast<size_t>(n_in) * pixel_bytes_;
+    bool zero = true;
+    for (int y = 0; y < rows && zero; ++y) {
+      const uint8_t* row = pixels + (static_cast<size_t>(y) * width + tx) * pixel_bytes_;
+      zero = row[0] == 0 && std::memcmp(row, row + 1, in_bytes - 1) == 0;
+    }
+    if (zero) {
+      out->clear();
+      return true;
+    }
+    const size_t row_bytes = static_cast<size_t>(tile_) * pixel_bytes_;
+    for (int y = 0; y < tile_; ++y) {
+      uint8_t* row_out = work + y * row_bytes;
+      const size_t copied = y < rows ? in_bytes : 0;
+      if (copied) std::memcpy(row_out, pixels + (static_cast<size_t>(y) * width + tx) * pixel_bytes_, copied);
+      std::memset(row_out + copied, 0, row_bytes - copied);
+      if (predictor_) {
+        for (size_t i = row_bytes - 1; i >= pixel_bytes_; --i) row_out[i] -= row_out[i - pixel_bytes_];
+      }
+    }
+    out->resize(libdeflate_zlib_compress_bound(c, raw_bytes_));
+    const size_t bytes = libdeflate_zlib_compress(c, work, raw_bytes_, out->data(), out->size());
+    out->resize(bytes);
+    return bytes > 0;
+  }
+
+  int tile_;
+  size_t pixel_bytes_;
+  bool predictor_;
+  size_t raw_bytes_;
+  int threads_;
+  std::vector<libdeflate_compressor*> compressors_;
+  std::vector<std::vector<uint8_t>> work_;
+  std::vector<uint8_t> zero_tile_;
+};
 
 void SetGeoreferencing(TIFF* tif, const GeoTransform& geo) {
   const double scale[3] = {geo.pixel_size_m, geo.pixel_size_m, 0.0};
@@ -304,10 +358,10 @@ void SetGeoreferencing(TIFF* tif, const GeoTransform& geo) {
   if (!GTIFWriteKeys(gtif.get())) throw std::runtime_error("libgeotiff: cannot write the GeoTIFF keys");
 }
 
-int NumOverviewLevels(const RasterView& r, const GeoTiffOptions& options) {
+int NumOverviewLevels(int width, int height, const GeoTiffOptions& options) {
   if (options.overview_levels >= 0) return options.overview_levels;
   int n = 0;
-  for (int w = r.width, h = r.height; w > options.tile_size_px || h > options.tile_size_px; ++n) {
+  for (int w = width, h = height; w > options.tile_size_px || h > options.tile_size_px; ++n) {
     w = (w + 1) / 2;
     h = (h + 1) / 2;
   }
@@ -347,14 +401,20 @@ void WriteGeoTiff(const std::string& path, const RasterView& raster, const GeoTr
     throw OptionsError("WriteGeoTiff(" + path +
                        "): uint8 rasters mark no data with an alpha band, not nodata");
   }
+  if (raster.type == SampleType::kUint8) {
+    GeoTiffStreamWriter writer(path, raster.width, raster.height, raster.bands, geo, options);
+    writer.AppendRows(static_cast<const uint8_t*>(raster.pixels), raster.height);
+    writer.Finish();
+    return;
+  }
   RegisterTags();
 
-  // Pyramid: level 0 aliases the caller's pixels.
+  // Pyramid (float32): level 0 aliases the caller's pixels.
   std::vector<Level> levels(1);
   levels[0].width = raster.width;
   levels[0].height = raster.height;
   levels[0].pixels = static_cast<const uint8_t*>(raster.pixels);
-  const int num_overviews = NumOverviewLevels(raster, options);
+  const int num_overviews = NumOverviewLevels(raster.width, raster.height, options);
   for (int i = 0; i < num_overviews && (levels.back().width > 1 || levels.back().height > 1); ++i) {
     levels.push_back(Downsample(levels.back(), raster, nodata));
   }
@@ -373,6 +433,179 @@ void WriteGeoTiff(const std::string& path, const RasterView& raster, const GeoTr
     TIFF* raw = tif.release();
     TIFFClose(raw);
   });
+}
+
+
+// ---------------------------------------------------------------------------
+// GeoTiffStreamWriter
+
+struct GeoTiffStreamWriter::Impl {
+  // One pyramid level: the row of tiles being filled, and (overviews) the
+  // compressed tiles kept until the full-resolution IFD is written.
+  struct StreamLevel {
+    int width = 0, height = 0;
+    int rows_in = 0;               // rows received
+    std::vector<uint8_t> pending;  // up to `tile` rows, width * bands bytes each
+    int pending_rows = 0;
+    std::vector<std::vector<uint8_t>> tiles;  // overviews: encodings, row-major; empty = all-zero tile
+    std::vector<uint8_t> reduced;             // scratch: the next level's rows of one chunk
+  };
+
+  std::string path, tmp;
+  int bands = 0;
+  GeoTiffOptions options;
+  RasterView shape;  // type and bands (pixels unused) for SetLevelTags
+  TiffPtr tif;
+  std::unique_ptr<TileRowEncoder> encoder;
+  std::vector<StreamLevel> levels;
+  std::vector<std::vector<uint8_t>> row_tiles;  // scratch: one row of encoded tiles
+  bool finished = false;
+
+  size_t RowBytes(int level) const { return static_cast<size_t>(levels[level].width) * bands; }
+
+  void Append(int k, const uint8_t* pixels, int rows) {
+    StreamLevel& l = levels[k];
+    const int tile = options.tile_size_px;
+    while (rows > 0) {
+      const int chunk = std::min(tile, l.height - (l.rows_in - l.pending_rows));  // rows of this tile row
+      if (l.pending_rows == 0 && rows >= chunk) {
+        // A whole row of tiles in the caller's memory: no copy.
+        l.rows_in += chunk;
+        Complete(k, pixels, chunk);
+        pixels += chunk * RowBytes(k);
+        rows -= chunk;
+        continue;
+      }
+      const int n = std::min(rows, chunk - l.pending_rows);
+      if (l.pending.empty()) l.pending.resize(static_cast<size_t>(tile) * RowBytes(k));
+      std::memcpy(l.pending.data() + l.pending_rows * RowBytes(k), pixels, n * RowBytes(k));
+      l.pending_rows += n;
+      l.rows_in += n;
+      pixels += n * RowBytes(k);
+      rows -= n;
+      if (l.pending_rows == chunk) {
+        Complete(k, l.pending.data(), chunk);
+        l.pending_rows = 0;
+      }
+    }
+  }
+
+  // A finished row of tiles of level k: encode, write (k = 0) or keep, and
+  // feed its 2x2 mean to level k + 1.
+  void Complete(int k, const uint8_t* pixels, int rows) {
+    StreamLevel& l = levels[k];
+    encoder->Encode(pixels, l.width, rows, &row_tiles);
+    if (k == 0) {
+      const int tiles_x = static_cast<int>(row_tiles.size());
+      const int tile_row = (l.rows_in - 1) / options.tile_size_px;
+      for (int x = 0; x < tiles_x; ++x) {
+        const std::vector<uint8_t>& e = row_tiles[x].empty() ? encoder->zero_tile() : row_tiles[x];
+        if (TIFFWriteRawTile(tif.get(), static_cast<uint32_t>(tile_row * tiles_x + x),
+                             const_cast<uint8_t*>(e.data()), static_cast<tmsize_t>(e.size())) < 0) {
+          throw std::runtime_error("cannot write a tile to " + tmp);
+        }
+      }
+    } else {
+      for (std::vector<uint8_t>& e : row_tiles) l.tiles.push_back(std::move(e));
+    }
+    if (k + 1 < static_cast<int>(levels.size())) {
+      const int out_rows = (rows + 1) / 2;
+      l.reduced.resize(static_cast<size_t>(out_rows) * RowBytes(k + 1));
+      DownsampleUint8Rows(pixels, l.width, rows, bands, l.reduced.data());
+      Append(k + 1, l.reduced.data(), out_rows);
+    }
+  }
+};
+
+GeoTiffStreamWriter::GeoTiffStreamWriter(const std::string& path, int width, int height, int bands,
+                                         const GeoTransform& geo, const GeoTiffOptions& options)
+    : impl_(std::make_unique<Impl>()) {
+  if (std::string e = options.Validate(); !e.empty()) throw OptionsError("GeoTiffOptions: " + e);
+  if (width <= 0 || height <= 0) throw OptionsError("GeoTiffStreamWriter(" + path + "): size must be positive");
+  if (bands != 1 && bands != 3 && bands != 4) {
+    throw OptionsError("GeoTiffStreamWriter(" + path + "): uint8 raster must have 1, 3 or 4 bands");
+  }
+  if (geo.epsg <= 0 || geo.epsg > 32767) throw OptionsError("WriteGeoTiff(" + path + "): invalid EPSG code");
+  if (!(geo.pixel_size_m > 0) || !std::isfinite(geo.x_min_m) || !std::isfinite(geo.y_max_m)) {
+    throw OptionsError("WriteGeoTiff(" + path + "): geotransform must be finite with a positive pixel size");
+  }
+  RegisterTags();
+  Impl& m = *impl_;
+  m.path = path;
+  m.tmp = path + ".tmp." + std::to_string(::getpid());
+  m.bands = bands;
+  m.options = options;
+  m.shape = RasterView::Uint8(width, height, bands, nullptr);
+  m.encoder = std::make_unique<TileRowEncoder>(options.tile_size_px, bands, options);
+  m.levels.resize(1);
+  m.levels[0].width = width;
+  m.levels[0].height = height;
+  const int num_overviews = NumOverviewLevels(width, height, options);
+  for (int i = 0; i < num_overviews && (m.levels.back().width > 1 || m.levels.back().height > 1); ++i) {
+    Impl::StreamLevel next;
+    next.width = (m.levels.back().width + 1) / 2;
+    next.height = (m.levels.back().height + 1) / 2;
+    m.levels.push_back(std::move(next));
+  }
+  // BigTIFF ("w8") only when the classic 4 GiB offset limit could be reached.
+  const double bytes = static_cast<double>(width) * height * bands;
+  m.tif.reset(TIFFOpen(m.tmp.c_str(), bytes > 3.5e9 ? "w8" : "w"));
+  if (!m.tif) throw std::runtime_error("cannot create " + m.tmp);
+  SetLevelTags(m.tif.get(), width, height, m.shape, std::nullopt, options, false);
+  SetGeoreferencing(m.tif.get(), geo);
+}
+
+GeoTiffStreamWriter::~GeoTiffStreamWriter() {
+  if (impl_ && !impl_->finished && impl_->tif) {
+    impl_->tif.reset();
+    std::remove(impl_->tmp.c_str());
+  }
+}
+
+int GeoTiffStreamWriter::rows_appended() const { return impl_->levels[0].rows_in; }
+
+void GeoTiffStreamWriter::AppendRows(const uint8_t* pixels, int rows) {
+  Impl& m = *impl_;
+  if (m.finished) throw OptionsError("GeoTiffStreamWriter(" + m.path + "): AppendRows after Finish");
+  if (rows < 0 || rows > m.levels[0].height - m.levels[0].rows_in) {
+    throw OptionsError("GeoTiffStreamWriter(" + m.path + "): " + std::to_string(rows) + " rows after " +
+                       std::to_string(m.levels[0].rows_in) + " exceed the height " +
+                       std::to_string(m.levels[0].height));
+  }
+  if (rows > 0 && !pixels) throw OptionsError("GeoTiffStreamWriter(" + m.path + "): no pixels");
+  m.Append(0, pixels, rows);
+}
+
+void GeoTiffStreamWriter::Finish() {
+  Impl& m = *impl_;
+  if (m.finished) throw OptionsError("GeoTiffStreamWriter(" + m.path + "): Finish called twice");
+  if (m.levels[0].rows_in != m.levels[0].height) {
+    throw OptionsError("GeoTiffStreamWriter(" + m.path + "): " + std::to_string(m.levels[0].rows_in) + " of " +
+                       std::to_string(m.levels[0].height) + " rows appended");
+  }
+  TIFF* tif = m.tif.get();
+  if (!TIFFWriteDirectory(tif)) throw std::runtime_error("cannot write a TIFF directory to " + m.tmp);
+  for (size_t k = 1; k < m.levels.size(); ++k) {
+    Impl::StreamLevel& l = m.levels[k];
+    SetLevelTags(tif, l.width, l.height, m.shape, std::nullopt, m.options, true);
+    for (size_t t = 0; t < l.tiles.size(); ++t) {
+      const std::vector<uint8_t>& e = l.tiles[t].empty() ? m.encoder->zero_tile() : l.tiles[t];
+      if (TIFFWriteRawTile(tif, static_cast<uint32_t>(t), const_cast<uint8_t*>(e.data()),
+                           static_cast<tmsize_t>(e.size())) < 0) {
+        throw std::runtime_error("cannot write a tile to " + m.tmp);
+      }
+    }
+    std::vector<std::vector<uint8_t>>().swap(l.tiles);
+    if (!TIFFWriteDirectory(tif)) throw std::runtime_error("cannot write a TIFF directory to " + m.tmp);
+  }
+  TIFFClose(m.tif.release());
+  std::error_code ec;
+  std::filesystem::rename(m.tmp, m.path, ec);
+  if (ec) {
+    std::remove(m.tmp.c_str());
+    throw std::runtime_error("cannot move " + m.tmp + " to " + m.path + ": " + ec.message());
+  }
+  m.finished = true;
 }
 
 GeoTiffRaster ReadGeoTiff(const std::string& path, int min_side_px) {

@@ -19,6 +19,7 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -82,6 +83,45 @@ struct GeoTiffOptions {
 // written.
 void WriteGeoTiff(const std::string& path, const RasterView& raster, const GeoTransform& geo,
                   std::optional<double> nodata = std::nullopt, const GeoTiffOptions& options = {});
+
+// Streaming writer for 8-bit rasters (the orthophoto) that never holds the
+// full image: rows are appended top to bottom in bands of any height; every
+// completed row of tiles is compressed on all threads and written at once,
+// and feeds the overview pyramid (each level keeps one row of tiles of
+// pixels, its compressed tiles are held until the full-resolution IFD is
+// done). Memory: ~ 2 x tile_size_px rows of the full width plus the
+// compressed overviews (a third of the file at most). The file is the same
+// as WriteGeoTiff's for the same pixels (same tags, IFD order, tile bytes),
+// written to a temporary name and renamed by Finish(); a writer destroyed
+// without Finish() removes it.
+//
+//   io::GeoTiffStreamWriter w("ortho.tif", width, height, 4, geo, options);
+//   for (...) w.AppendRows(band.data(), band_rows);   // width * 4 bytes per row
+//   w.Finish();
+class GeoTiffStreamWriter {
+ public:
+  // bands: 1 (grey), 3 (RGB) or 4 (RGB + unassociated alpha). Throws
+  // OptionsError for bad options / size / transform, std::runtime_error when
+  // the file cannot be created.
+  GeoTiffStreamWriter(const std::string& path, int width, int height, int bands, const GeoTransform& geo,
+                      const GeoTiffOptions& options = {});
+  ~GeoTiffStreamWriter();
+  GeoTiffStreamWriter(const GeoTiffStreamWriter&) = delete;
+  GeoTiffStreamWriter& operator=(const GeoTiffStreamWriter&) = delete;
+
+  // The next `rows` rows (row-major, width * bands bytes each). Throws
+  // OptionsError past the image height or after Finish().
+  void AppendRows(const uint8_t* pixels, int rows);
+  // Writes the overviews and moves the file into place. Throws OptionsError
+  // when fewer than `height` rows were appended.
+  void Finish();
+
+  int rows_appended() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
 
 // A raster read back from a GeoTIFF (full resolution only).
 struct GeoTiffRaster {
