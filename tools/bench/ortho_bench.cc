@@ -7,9 +7,13 @@
 // GeoTIFF write). With --evaluate it also reads ortho.tif back and prints
 // geolocation RMS and coverage against the truth.
 //   ortho_bench [--cache DIR] [--frames N] [--seed N] [--runs N] [--gsd M] [--dtm truth|radar]
-//               [--threads N] [--deflate LEVEL] [--cache-frames N] [--no-write]
+//               [--threads N] [--deflate LEVEL] [--cache-frames N] [--tile-px N] [--no-write]
 //               [--sfm-points N] [--no-fast-path] [--evaluate]
 #include <omp.h>
+#include <sys/resource.h>
+
+#include <algorithm>
+#include <vector>
 
 #include <cstdio>
 #include <cstdlib>
@@ -35,7 +39,7 @@ int Usage() {
   std::fprintf(
       stderr,
       "usage: ortho_bench [--cache DIR] [--frames N] [--seed N] [--runs N] [--gsd M] [--dtm truth|radar]\n"
-      "                   [--threads N] [--deflate LEVEL] [--cache-frames N] [--no-write]\n"
+      "                   [--threads N] [--deflate LEVEL] [--cache-frames N] [--tile-px N] [--no-write]\n"
       "                   [--sfm-points N] [--no-fast-path] [--evaluate]\n");
   return 2;
 }
@@ -55,7 +59,7 @@ terrain::Terrain TruthTerrain(const sim::Truth& t) {
 int main(int argc, char** argv) {
   std::string cache = (std::filesystem::temp_directory_path() / "orthofuse_ortho_bench").string();
   std::string dtm = "truth";
-  int frames = 84, runs = 3, threads = 0, deflate = 0, cache_frames = 0, sfm_points = 0;
+  int frames = 84, runs = 3, threads = 0, deflate = 0, cache_frames = 0, sfm_points = 0, tile_px = 0;
   uint64_t seed = 1;
   double gsd = 0;
   bool evaluate = false, no_write = false, no_fast_path = false;
@@ -85,6 +89,8 @@ int main(int argc, char** argv) {
       deflate = std::atoi(v);
     else if (a == "--cache-frames")
       cache_frames = std::atoi(v);
+    else if (a == "--tile-px")
+      tile_px = std::atoi(v);
     else if (a == "--sfm-points")
       sfm_points = std::atoi(v);
     else
@@ -177,11 +183,19 @@ int main(int argc, char** argv) {
   opt.threads = threads;
   if (deflate > 0) opt.tiff.deflate_level = deflate;
   if (cache_frames > 0) opt.max_cached_frames = cache_frames;
+  if (tile_px > 0) opt.tile_px = tile_px;
   opt.block_fast_path = !no_fast_path;
   const std::string out = cache + "/ortho.tif";
   std::printf("threads: %d\n", threads > 0 ? threads : omp_get_max_threads());
   double best = 1e30;
   ortho::OrthoReport best_report;
+  auto peak_rss_mb = [] {
+    rusage u{};
+    getrusage(RUSAGE_SELF, &u);
+    return u.ru_maxrss / 1024.0;
+  };
+  const double rss_before = peak_rss_mb();
+  std::vector<double> walls, cpus;
   for (int r = 0; r < runs; ++r) {
     ortho::OrthoReport rep;
     if (no_write) {
@@ -196,11 +210,19 @@ int main(int argc, char** argv) {
         "%.3f + %.3f + %.3f + %.3f\n",
         r + 1, rep.total_s, rep.geometry_s, rep.illumination_s, rep.tiles_s, rep.write_s, rep.total_cpu_s,
         rep.geometry_cpu_s, rep.illumination_cpu_s, rep.tiles_cpu_s, rep.write_cpu_s);
+    walls.push_back(rep.total_s);
+    cpus.push_back(rep.total_cpu_s);
     if (rep.total_s < best) {
       best = rep.total_s;
       best_report = rep;
     }
   }
+  std::sort(walls.begin(), walls.end());
+  std::sort(cpus.begin(), cpus.end());
+  std::printf("ortho stage over %d runs: wall min %.3f median %.3f s; cpu min %.3f median %.3f s\n", runs,
+              walls.front(), walls[walls.size() / 2], cpus.front(), cpus[cpus.size() / 2]);
+  std::printf("peak RSS %.0f MB (%.0f MB before the ortho runs: simulation, terrain)\n", peak_rss_mb(),
+              rss_before);
   std::printf("best of %d:\n%s\n", runs, best_report.Summary().c_str());
   std::printf("cells: %.1f M (%.1f M covered)", 1e-6 * best_report.width * best_report.height,
               1e-6 * best_report.cells_covered);

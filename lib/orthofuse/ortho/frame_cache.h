@@ -82,6 +82,23 @@ class LruFrameCache {
     }
   }
 
+  // Drops frame i now if it is loaded and nobody uses it (its last user is
+  // done: no need to wait for it to age out of the LRU order).
+  void Release(size_t i) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    auto it = entries_.find(i);
+    if (it == entries_.end()) return;
+    const std::shared_future<Ptr> &f = it->second.value;
+    if (f.wait_for(std::chrono::seconds(0)) != std::future_status::ready) return;
+    try {
+      if (f.get().use_count() != 1) return;
+    } catch (...) {
+      return;
+    }
+    order_.erase(it->second.position);
+    entries_.erase(it);
+  }
+
   size_t loads() const {
     std::lock_guard<std::mutex> lock(mutex_);
     return loads_;
@@ -102,9 +119,10 @@ class LruFrameCache {
     for (auto it = order_.end(); entries_.size() > capacity_ && it != order_.begin();) {
       --it;
       auto e = entries_.find(*it);
-      const std::shared_future<Ptr>& f = e->second.value;
+      const std::shared_future<Ptr> &f = e->second.value;
       const bool ready = f.wait_for(std::chrono::seconds(0)) == std::future_status::ready;
-      // use_count 1: only the future holds the frame. A failed load is removed by its loader.
+      // use_count 1: only the future holds the frame. A failed load is removed
+      // by its loader.
       bool idle = false;
       if (ready) {
         try {

@@ -7,9 +7,12 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <cstring>
 #include <ctime>
 #include <exception>
+#include <functional>
 #include <limits>
+#include <memory>
 #include <mutex>
 #include <new>
 #include <numeric>
@@ -39,7 +42,7 @@ constexpr double kGsdStepPx = 4;     // finite-difference step for the pixel foo
 constexpr int kVignetteLut = 1024;
 constexpr int kBlockPx = 8;  // cells per side of the blocks tried for the single-frame fast path
 
-bool FinitePose(const Rigid3d& p) {
+bool FinitePose(const Rigid3d &p) {
   return p.translation.allFinite() && p.rotation.coeffs().allFinite() &&
          std::abs(p.rotation.squaredNorm() - 1.0) < 1e-6;
 }
@@ -72,11 +75,11 @@ struct FrameGeometry {
 
 // Andrew's monotone chain; counter-clockwise, no repeated end point.
 std::vector<Eigen::Vector2d> ConvexHull(std::vector<Eigen::Vector2d> p) {
-  std::sort(p.begin(), p.end(), [](const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
+  std::sort(p.begin(), p.end(), [](const Eigen::Vector2d &a, const Eigen::Vector2d &b) {
     return a.x() < b.x() || (a.x() == b.x() && a.y() < b.y());
   });
   if (p.size() < 3) return p;
-  auto cross = [](const Eigen::Vector2d& o, const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
+  auto cross = [](const Eigen::Vector2d &o, const Eigen::Vector2d &a, const Eigen::Vector2d &b) {
     return (a.x() - o.x()) * (b.y() - o.y()) - (a.y() - o.y()) * (b.x() - o.x());
   };
   std::vector<Eigen::Vector2d> h(2 * p.size());
@@ -98,14 +101,14 @@ std::vector<Eigen::Vector2d> ConvexHull(std::vector<Eigen::Vector2d> p) {
 // rows [r - m, r + m], widened by m (lo > hi: none). The extreme columns of
 // a convex polygon in a band lie on its edges, so walking each edge over the
 // rows it spans is exact and O(vertices + rows).
-void TileRowIntervals(const std::vector<Eigen::Vector2d>& poly, int row0, int row1, double m,
-                      std::vector<double>* lo, std::vector<double>* hi) {
+void TileRowIntervals(const std::vector<Eigen::Vector2d> &poly, int row0, int row1, double m,
+                      std::vector<double> *lo, std::vector<double> *hi) {
   lo->assign(row1 - row0, std::numeric_limits<double>::max());
   hi->assign(row1 - row0, std::numeric_limits<double>::lowest());
   const size_t n = poly.size();
   for (size_t i = 0; i < n; ++i) {
-    const Eigen::Vector2d& p = poly[i];
-    const Eigen::Vector2d& q = poly[(i + 1) % n];
+    const Eigen::Vector2d &p = poly[i];
+    const Eigen::Vector2d &q = poly[(i + 1) % n];
     const double ya = std::min(p.y(), q.y()), yb = std::max(p.y(), q.y());
     const int r_begin = std::max(row0, static_cast<int>(std::ceil(ya - m)));
     const int r_end = std::min(row1 - 1, static_cast<int>(std::floor(yb + m)));
@@ -120,8 +123,8 @@ void TileRowIntervals(const std::vector<Eigen::Vector2d>& poly, int row0, int ro
         xa = x_at(std::clamp(r - m, ya, yb));
         xb = x_at(std::clamp(r + m, ya, yb));
       }
-      double& l = (*lo)[r - row0];
-      double& h = (*hi)[r - row0];
+      double &l = (*lo)[r - row0];
+      double &h = (*hi)[r - row0];
       l = std::min(l, std::min(xa, xb) - m);
       h = std::max(h, std::max(xa, xb) + m);
     }
@@ -132,14 +135,14 @@ void TileRowIntervals(const std::vector<Eigen::Vector2d>& poly, int row0, int ro
 // have data (the same bilinear interpolation), for the per-cell loop.
 class TerrainSampler {
  public:
-  explicit TerrainSampler(const terrain::Terrain& t)
+  explicit TerrainSampler(const terrain::Terrain &t)
       : t_(t), g_(t.geometry()), h_(t.heights().data()), inv_cell_(1.0 / t.geometry().cell_m) {}
   double Height(double x, double y) const {
     const double u = (x - g_.x0_m) * inv_cell_, v = (y - g_.y0_m) * inv_cell_;
     if (u >= 0 && v >= 0 && u < g_.cols - 1 && v < g_.rows - 1) {
       const int c = static_cast<int>(u), r = static_cast<int>(v);
       const double fx = u - c, fy = v - r;
-      const float* p = h_ + static_cast<size_t>(r) * g_.cols + c;
+      const float *p = h_ + static_cast<size_t>(r) * g_.cols + c;
       const float a = p[0], b = p[1], cc = p[g_.cols], d = p[g_.cols + 1];
       if (!std::isnan(a + b + cc + d))
         return (1 - fy) * ((1 - fx) * a + fx * b) + fy * ((1 - fx) * cc + fx * d);
@@ -148,22 +151,22 @@ class TerrainSampler {
   }
 
  private:
-  const terrain::Terrain& t_;
-  const terrain::GridGeometry& g_;
-  const float* h_;
+  const terrain::Terrain &t_;
+  const terrain::GridGeometry &g_;
+  const float *h_;
   double inv_cell_;
 };
 
 // Ground point of the viewing ray through `pixel`.
-bool GroundHit(const CameraModel& camera, const Rigid3d& world_from_cam, const terrain::Terrain& terrain,
-               const Eigen::Vector2d& pixel, Eigen::Vector3d* hit) {
+bool GroundHit(const CameraModel &camera, const Rigid3d &world_from_cam, const terrain::Terrain &terrain,
+               const Eigen::Vector2d &pixel, Eigen::Vector3d *hit) {
   const Eigen::Vector3d ray = world_from_cam.rotation * camera.Unproject(pixel);
   if (!(ray.z() < 0)) return false;
   return terrain.IntersectRay(world_from_cam.translation, ray, hit);
 }
 
-std::vector<double> PixelFootprints(const CameraModel& camera, const Rigid3d& world_from_cam,
-                                    const terrain::Terrain& terrain) {
+std::vector<double> PixelFootprints(const CameraModel &camera, const Rigid3d &world_from_cam,
+                                    const terrain::Terrain &terrain) {
   std::vector<double> out;
   for (int j = 0; j < kGsdGrid; ++j) {
     for (int i = 0; i < kGsdGrid; ++i) {
@@ -183,8 +186,8 @@ std::vector<double> PixelFootprints(const CameraModel& camera, const Rigid3d& wo
   return out;
 }
 
-FrameGeometry ComputeFrameGeometry(const CameraModel& camera, const Rigid3d& world_from_cam,
-                                   const terrain::Terrain& terrain, const MapProjection& proj,
+FrameGeometry ComputeFrameGeometry(const CameraModel &camera, const Rigid3d &world_from_cam,
+                                   const terrain::Terrain &terrain, const MapProjection &proj,
                                    double max_tan) {
   FrameGeometry g;
   if (!FinitePose(world_from_cam)) return g;
@@ -237,7 +240,7 @@ FrameGeometry ComputeFrameGeometry(const CameraModel& camera, const Rigid3d& wor
   g.map_x_min = g.map_y_min = std::numeric_limits<double>::max();
   g.map_x_max = g.map_y_max = std::numeric_limits<double>::lowest();
   std::vector<Eigen::Vector2d> ground_map;
-  for (const Eigen::Vector3d& p : ground) {
+  for (const Eigen::Vector3d &p : ground) {
     g.world_box.x_min_m = std::min(g.world_box.x_min_m, p.x());
     g.world_box.y_min_m = std::min(g.world_box.y_min_m, p.y());
     g.world_box.x_max_m = std::max(g.world_box.x_max_m, p.x());
@@ -263,100 +266,18 @@ struct PreparedFrame {
 };
 
 struct Tile {
-  int col0 = 0, row0 = 0, col1 = 0, row1 = 0;  // cells [col0, col1) x [row0, row1)
-  double centre_x = 0, centre_y = 0;           // map coordinates
-  std::vector<int> frames;                     // candidate frames
+  int col0 = 0, row0 = 0, col1 = 0,
+      row1 = 0;                       // cells [col0, col1) x [row0, row1)
+  double centre_x = 0, centre_y = 0;  // map coordinates
+  std::vector<int> frames;            // candidate frames
 };
-
-// Loads the sweep order would cause with an LRU cache of `capacity` frames.
-size_t SimulateLoads(const std::vector<Tile>& tiles, const std::vector<int>& order, size_t capacity) {
-  std::unordered_map<int, size_t> last_use;
-  size_t loads = 0, clock = 0;
-  for (int t : order) {
-    ++clock;
-    for (int f : tiles[t].frames) {
-      auto it = last_use.find(f);
-      if (it != last_use.end()) {
-        it->second = clock;
-        continue;
-      }
-      ++loads;
-      last_use[f] = clock;
-      while (last_use.size() > capacity) {
-        auto oldest = last_use.end();
-        for (auto jt = last_use.begin(); jt != last_use.end(); ++jt) {
-          if (jt->second < clock && (oldest == last_use.end() || jt->second < oldest->second)) oldest = jt;
-        }
-        if (oldest == last_use.end()) break;  // all in use by this tile
-        last_use.erase(oldest);
-      }
-    }
-  }
-  return loads;
-}
-
-// Sweep order of the tiles: bands across the principal axis of the camera
-// centres, serpentine along it; the band count that the cache simulation
-// says needs the fewest frame loads.
-std::vector<int> OrderTiles(const std::vector<Tile>& tiles, const std::vector<FrameGeometry>& geometry,
-                            size_t capacity) {
-  std::vector<int> active;
-  for (size_t i = 0; i < tiles.size(); ++i) {
-    if (!tiles[i].frames.empty()) active.push_back(static_cast<int>(i));
-  }
-  Eigen::Vector2d mean = Eigen::Vector2d::Zero();
-  int n = 0;
-  for (const FrameGeometry& g : geometry) {
-    if (!g.usable) continue;
-    mean += Eigen::Vector2d(0.5 * (g.map_x_min + g.map_x_max), 0.5 * (g.map_y_min + g.map_y_max));
-    ++n;
-  }
-  if (n < 2 || active.size() < 2) return active;
-  mean /= n;
-  Eigen::Matrix2d cov = Eigen::Matrix2d::Zero();
-  for (const FrameGeometry& g : geometry) {
-    if (!g.usable) continue;
-    const Eigen::Vector2d d =
-        Eigen::Vector2d(0.5 * (g.map_x_min + g.map_x_max), 0.5 * (g.map_y_min + g.map_y_max)) - mean;
-    cov += d * d.transpose();
-  }
-  Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eig(cov);
-  const Eigen::Vector2d along = eig.eigenvectors().col(1), across(-along.y(), along.x());
-  std::vector<double> a(tiles.size()), b(tiles.size());
-  double b_min = std::numeric_limits<double>::max(), b_max = std::numeric_limits<double>::lowest();
-  for (int t : active) {
-    const Eigen::Vector2d c(tiles[t].centre_x, tiles[t].centre_y);
-    a[t] = along.dot(c - mean);
-    b[t] = across.dot(c - mean);
-    b_min = std::min(b_min, b[t]);
-    b_max = std::max(b_max, b[t]);
-  }
-  std::vector<int> best;
-  size_t best_loads = std::numeric_limits<size_t>::max();
-  for (int bands = 1; bands <= 8; ++bands) {
-    const double width = (b_max - b_min) / bands + 1e-9;
-    auto band = [&](int t) { return std::min(bands - 1, static_cast<int>((b[t] - b_min) / width)); };
-    std::vector<int> order = active;
-    std::stable_sort(order.begin(), order.end(), [&](int p, int q) {
-      const int bp = band(p), bq = band(q);
-      if (bp != bq) return bp < bq;
-      return (bp % 2 == 0) ? a[p] < a[q] : a[p] > a[q];
-    });
-    const size_t loads = SimulateLoads(tiles, order, capacity);
-    if (loads < best_loads) {
-      best_loads = loads;
-      best = order;
-    }
-  }
-  return best;
-}
 
 // A candidate frame of a tile, flattened for the per-cell loop.
 struct Candidate {
   int frame = 0;
   double r[9];  // cam_from_world rotation, row-major
   double cx = 0, cy = 0, cz = 0;
-  const uint8_t* pixels = nullptr;
+  const uint8_t *pixels = nullptr;
   size_t stride = 0;
   float inv_gain = 1;
 };
@@ -367,7 +288,7 @@ struct Projection {
 
 class Resampler {
  public:
-  Resampler(const CameraModel& camera, const FrameImage& mask, int margin_px, const IlluminationModel& light)
+  Resampler(const CameraModel &camera, const FrameImage &mask, int margin_px, const IlluminationModel &light)
       : cam_(camera), mask_(mask) {
     u_min_ = margin_px;
     v_min_ = margin_px;
@@ -376,7 +297,7 @@ class Resampler {
     // Largest undistorted radius in the image (corners), with some room: beyond
     // it the distortion polynomial is not trusted (it may fold back).
     double r2 = 0;
-    for (const Eigen::Vector2d& p : {Eigen::Vector2d(-0.5, -0.5), Eigen::Vector2d(camera.width - 0.5, -0.5),
+    for (const Eigen::Vector2d &p : {Eigen::Vector2d(-0.5, -0.5), Eigen::Vector2d(camera.width - 0.5, -0.5),
                                      Eigen::Vector2d(-0.5, camera.height - 0.5),
                                      Eigen::Vector2d(camera.width - 0.5, camera.height - 0.5)}) {
       r2 = std::max(r2, camera.PixelToNormalized(p).squaredNorm());
@@ -396,7 +317,7 @@ class Resampler {
     to_srgb_ = LinearToSrgb8Table();
   }
 
-  bool Project(const Candidate& c, double x, double y, double z, Projection* out) const {
+  bool Project(const Candidate &c, double x, double y, double z, Projection *out) const {
     const double dx = x - c.cx, dy = y - c.cy, dz = z - c.cz;
     const double pz = c.r[6] * dx + c.r[7] * dy + c.r[8] * dz;
     if (pz <= 1e-6) return false;
@@ -422,18 +343,18 @@ class Resampler {
   bool Unmasked(double u, double v) const {
     const int x0 = std::min(static_cast<int>(u), cam_.width - 2),
               y0 = std::min(static_cast<int>(v), cam_.height - 2);
-    const uint8_t* r0 = mask_.Row(y0) + x0;
-    const uint8_t* r1 = mask_.Row(y0 + 1) + x0;
+    const uint8_t *r0 = mask_.Row(y0) + x0;
+    const uint8_t *r1 = mask_.Row(y0 + 1) + x0;
     return r0[0] && r0[1] && r1[0] && r1[1];
   }
 
   // Distance (px) of a projection from the usable image border.
-  double EdgeDistancePx(const Projection& p) const {
+  double EdgeDistancePx(const Projection &p) const {
     return std::min(std::min(p.u - u_min_, u_max_ - p.u), std::min(p.v - v_min_, v_max_ - p.v));
   }
 
   // Bilinear BGR sample -> linear RGB, normalised for gain and vignetting.
-  void Sample(const Candidate& c, const Projection& p, float rgb[3]) const {
+  void Sample(const Candidate &c, const Projection &p, float rgb[3]) const {
     int x0 = static_cast<int>(p.u), y0 = static_cast<int>(p.v);
     float ax = static_cast<float>(p.u - x0), ay = static_cast<float>(p.v - y0);
     if (x0 >= cam_.width - 1) {
@@ -444,8 +365,8 @@ class Resampler {
       y0 = cam_.height - 2;
       ay = 1.0f;
     }
-    const uint8_t* q0 = c.pixels + static_cast<size_t>(y0) * c.stride + 3 * static_cast<size_t>(x0);
-    const uint8_t* q1 = q0 + c.stride;
+    const uint8_t *q0 = c.pixels + static_cast<size_t>(y0) * c.stride + 3 * static_cast<size_t>(x0);
+    const uint8_t *q1 = q0 + c.stride;
     const float w00 = (1 - ax) * (1 - ay), w10 = ax * (1 - ay), w01 = (1 - ax) * ay, w11 = ax * ay;
     const int vi = std::min(kVignetteLut, static_cast<int>(p.r2 * vig_scale_));
     const float k = c.inv_gain * inv_vignetting_[vi];
@@ -462,21 +383,21 @@ class Resampler {
   }
 
  private:
-  const CameraModel& cam_;
-  const FrameImage& mask_;
+  const CameraModel &cam_;
+  const FrameImage &mask_;
   double u_min_, v_min_, u_max_, v_max_;
   double r2_limit_, vig_scale_;
   std::vector<float> inv_vignetting_;
   float lin16_[255 * 16 + 1];
-  const uint8_t* to_srgb_;
+  const uint8_t *to_srgb_;
 };
 
 }  // namespace
 
 template <typename T>
-void* ZeroPageAllocator<T>::AllocateZeroPages(size_t bytes) {
+void *ZeroPageAllocator<T>::AllocateZeroPages(size_t bytes) {
   if (bytes == 0) return nullptr;
-  void* p = mmap(nullptr, bytes, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+  void *p = mmap(nullptr, bytes, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
   if (p == MAP_FAILED) throw std::bad_alloc();
 #ifdef MADV_HUGEPAGE
   madvise(p, bytes, MADV_HUGEPAGE);  // a hint; failure is harmless
@@ -485,7 +406,7 @@ void* ZeroPageAllocator<T>::AllocateZeroPages(size_t bytes) {
 }
 
 template <typename T>
-void ZeroPageAllocator<T>::FreeZeroPages(void* p, size_t bytes) {
+void ZeroPageAllocator<T>::FreeZeroPages(void *p, size_t bytes) {
   if (p) munmap(p, bytes);
 }
 
@@ -526,7 +447,8 @@ std::string OrthoReport::Summary() const {
     << crs_name << ")\n";
   s.precision(3);
   s << "  frames: " << frames_in << " in, " << frames_skipped << " skipped, " << frames_used << " used, "
-    << frame_loads << " loads, " << frames_blurred << " pre-blurred\n";
+    << frame_loads << " loads, " << frames_blurred << " pre-blurred, at most " << band_frames_max
+    << " per band\n";
   s << "  tiles: " << tiles_processed << " of " << tiles << "; coverage " << 100.0 * coverage
     << " % of the grid, " << (cells_covered ? 100.0 * cells_fast_path / cells_covered : 0.0)
     << " % of the cells by single-frame blocks\n";
@@ -542,20 +464,33 @@ std::string OrthoReport::Summary() const {
   return s.str();
 }
 
-double EstimateGsd(const CameraModel& camera, const std::vector<Rigid3d>& world_from_cam,
-                   const terrain::Terrain& terrain) {
+double EstimateGsd(const CameraModel &camera, const std::vector<Rigid3d> &world_from_cam,
+                   const terrain::Terrain &terrain) {
   std::vector<std::vector<double>> per_frame(world_from_cam.size());
   internal::ParallelFor(static_cast<long>(world_from_cam.size()), 0, 1, [&](long i) {
     if (FinitePose(world_from_cam[i])) per_frame[i] = PixelFootprints(camera, world_from_cam[i], terrain);
   });
   std::vector<double> all;
-  for (const auto& v : per_frame) all.insert(all.end(), v.begin(), v.end());
+  for (const auto &v : per_frame) all.insert(all.end(), v.begin(), v.end());
   return Median(all);
 }
 
-OrthoImage ComputeOrthophoto(const FrameSource& frames, const CameraModel& camera,
-                             const std::vector<Rigid3d>& world_from_cam, const terrain::Terrain& terrain,
-                             const LocalFrame& frame, const OrthoOptions& options, OrthoReport* report_out) {
+namespace {
+
+// Receives the output grid once it is known, then the rendered rows in
+// bands, top to bottom: rows [row0, row0 + rows) of the full width, RGBA
+// (and the source map when options.keep_source_map, else nullptr).
+struct OrthoSink {
+  std::function<void(const io::GeoTransform &geo, int width, int height)> grid;
+  std::function<void(int row0, int rows, const uint8_t *rgba, const int32_t *source)> band;
+};
+
+// The ortho stage up to the pixels; `sink_s` / `sink_cpu_s` get the wall and
+// CPU time spent in sink.band (the caller books it).
+void RenderOrtho(const FrameSource &frames, const CameraModel &camera,
+                 const std::vector<Rigid3d> &world_from_cam, const terrain::Terrain &terrain,
+                 const LocalFrame &frame, const OrthoOptions &options, const OrthoSink &sink,
+                 OrthoReport *report_out, double *sink_s, double *sink_cpu_s) {
   Timer total_timer;
   const double cpu_start = CpuSeconds();
   double cpu_mark = cpu_start;
@@ -576,7 +511,9 @@ OrthoImage ComputeOrthophoto(const FrameSource& frames, const CameraModel& camer
   if (terrain.empty() || terrain.NumValidCells() == 0) throw OptionsError("ComputeOrthophoto: empty terrain");
   if (!frames.mask.empty() && (frames.mask.width != camera.width || frames.mask.height != camera.height ||
                                frames.mask.channels != 1)) {
-    throw OptionsError("ComputeOrthophoto: the camera mask must be 1 channel of the camera's size");
+    throw OptionsError(
+        "ComputeOrthophoto: the camera mask must be 1 channel "
+        "of the camera's size");
   }
   const int threads = options.threads > 0 ? options.threads : omp_get_max_threads();
   const size_t n = world_from_cam.size();
@@ -593,7 +530,7 @@ OrthoImage ComputeOrthophoto(const FrameSource& frames, const CameraModel& camer
     geometry[i] = ComputeFrameGeometry(camera, world_from_cam[i], terrain, proj, max_tan);
   });
   std::vector<double> footprints;
-  for (const FrameGeometry& g : geometry) {
+  for (const FrameGeometry &g : geometry) {
     if (!g.usable) {
       ++report.frames_skipped;
       continue;
@@ -613,7 +550,7 @@ OrthoImage ComputeOrthophoto(const FrameSource& frames, const CameraModel& camer
   }
   double x_min = std::numeric_limits<double>::max(), y_min = x_min;
   double x_max = std::numeric_limits<double>::lowest(), y_max = x_max;
-  for (const FrameGeometry& g : geometry) {
+  for (const FrameGeometry &g : geometry) {
     if (!g.usable) continue;
     x_min = std::min(x_min, g.map_x_min);
     y_min = std::min(y_min, g.map_y_min);
@@ -627,7 +564,7 @@ OrthoImage ComputeOrthophoto(const FrameSource& frames, const CameraModel& camer
     double tx_max = std::numeric_limits<double>::lowest(), ty_max = tx_max;
     for (int k = 0; k <= 16; ++k) {
       const double f = k / 16.0;
-      for (const Eigen::Vector3d& p :
+      for (const Eigen::Vector3d &p :
            {Eigen::Vector3d(t.x_min_m + f * (t.x_max_m - t.x_min_m), t.y_min_m, 0),
             Eigen::Vector3d(t.x_min_m + f * (t.x_max_m - t.x_min_m), t.y_max_m, 0),
             Eigen::Vector3d(t.x_min_m, t.y_min_m + f * (t.y_max_m - t.y_min_m), 0),
@@ -662,8 +599,8 @@ OrthoImage ComputeOrthophoto(const FrameSource& frames, const CameraModel& camer
   const int width = std::max(1, static_cast<int>(cols_d)), height = std::max(1, static_cast<int>(rows_d));
 
   // Footprint hulls in cell coordinates (x = col, y = row).
-  for (FrameGeometry& g : geometry) {
-    for (const Eigen::Vector2d& en : g.hull_map) {
+  for (FrameGeometry &g : geometry) {
+    for (const Eigen::Vector2d &en : g.hull_map) {
       g.hull_px.emplace_back((en.x() - geo.x_min_m) / gsd - 0.5, (geo.y_max_m - en.y()) / gsd - 0.5);
     }
   }
@@ -684,12 +621,12 @@ OrthoImage ComputeOrthophoto(const FrameSource& frames, const CameraModel& camer
     }
   }
   internal::ParallelFor(static_cast<long>(tiles.size()), threads, 1, [&](long k) {
-    Tile& t = tiles[k];
+    Tile &t = tiles[k];
     const double tx0 = geo.x_min_m + t.col0 * gsd, tx1 = geo.x_min_m + t.col1 * gsd;
     const double ty1 = geo.y_max_m - t.row0 * gsd, ty0 = geo.y_max_m - t.row1 * gsd;
     std::vector<double> lo, hi;
     for (size_t i = 0; i < n; ++i) {
-      const FrameGeometry& g = geometry[i];
+      const FrameGeometry &g = geometry[i];
       if (!g.usable || g.map_x_max < tx0 || g.map_x_min > tx1 || g.map_y_max < ty0 || g.map_y_min > ty1)
         continue;
       TileRowIntervals(g.hull_px, t.row0, t.row1, kHullMarginPx, &lo, &hi);
@@ -698,10 +635,22 @@ OrthoImage ComputeOrthophoto(const FrameSource& frames, const CameraModel& camer
       if (touches) t.frames.push_back(static_cast<int>(i));
     }
   });
-  const std::vector<int> order = OrderTiles(tiles, geometry, static_cast<size_t>(options.max_cached_frames));
+  // Bands of one row of tiles, rendered top to bottom (the GeoTIFF streams
+  // them out); a frame is released after the last band it touches.
+  const int tiles_x = (width + tp - 1) / tp, num_bands = (height + tp - 1) / tp;
   std::vector<char> touched(n, 0);
-  for (int t : order) {
-    for (int f : tiles[t].frames) touched[f] = 1;
+  std::vector<int> first_band(n, num_bands), last_band(n, -1);
+  for (size_t k = 0; k < tiles.size(); ++k) {
+    for (int f : tiles[k].frames) {
+      touched[f] = 1;
+      first_band[f] = std::min(first_band[f], static_cast<int>(k) / tiles_x);
+      last_band[f] = std::max(last_band[f], static_cast<int>(k) / tiles_x);
+    }
+  }
+  for (int b = 0; b < num_bands; ++b) {
+    size_t alive = 0;
+    for (size_t i = 0; i < n; ++i) alive += first_band[i] <= b && b <= last_band[i];
+    report.band_frames_max = std::max(report.band_frames_max, alive);
   }
   report.geometry_s = timer.ElapsedSeconds();
   report.geometry_cpu_s = cpu_lap();
@@ -713,7 +662,7 @@ OrthoImage ComputeOrthophoto(const FrameSource& frames, const CameraModel& camer
     std::vector<IlluminationFrame> reduced(n);
     internal::ParallelFor(static_cast<long>(n), threads, 1, [&](long i) {
       if (!touched[i]) return;
-      IlluminationFrame& f = reduced[i];
+      IlluminationFrame &f = reduced[i];
       FrameImage img = frames.load_reduced ? frames.load_reduced(i) : FrameImage();
       if (img.empty()) {
         const FrameImage full = frames.load(i);
@@ -745,14 +694,15 @@ OrthoImage ComputeOrthophoto(const FrameSource& frames, const CameraModel& camer
   report.illumination_s = timer.ElapsedSeconds();
   report.illumination_cpu_s = cpu_lap();
 
-  // 4. Tiles.
+  // 4. Tiles, a band of them at a time into a reused buffer.
   timer.Restart();
-  OrthoImage image;
-  image.geo = geo;
-  image.width = width;
-  image.height = height;
-  image.rgba.resize(static_cast<size_t>(width) * height * 4);  // zero pages, see ZeroPageAllocator
-  if (options.keep_source_map) image.source_frame.assign(static_cast<size_t>(width) * height, -1);
+  sink.grid(geo, width, height);
+  const int band_rows_max = std::min(tp, height);
+  PixelBuffer band_rgba(static_cast<size_t>(width) * band_rows_max * 4);  // zero pages
+  std::vector<int32_t> band_source;
+  if (options.keep_source_map) band_source.assign(static_cast<size_t>(width) * band_rows_max, -1);
+  std::vector<char> column_dirty(tiles_x, 0);  // the tile column holds the previous band's pixels
+  double sink_wall = 0, sink_cpu = 0;
 
   std::vector<float> blur_sigma(n, 0.0f);
   for (size_t i = 0; i < n; ++i) {
@@ -767,7 +717,7 @@ OrthoImage ComputeOrthophoto(const FrameSource& frames, const CameraModel& camer
       static_cast<size_t>(options.max_cached_frames), [&](size_t i) -> std::shared_ptr<const PreparedFrame> {
         auto p = std::make_shared<PreparedFrame>();
         p->source = frames.load(i);
-        const FrameImage& f = p->source;
+        const FrameImage &f = p->source;
         const std::string name = "frame " + std::to_string(i);
         if (f.empty()) throw InputError(name, 0, "the loader returned no image");
         if (f.width != camera.width || f.height != camera.height) {
@@ -804,320 +754,350 @@ OrthoImage ComputeOrthophoto(const FrameSource& frames, const CameraModel& camer
   std::atomic<size_t> covered_cells{0};
   std::atomic<size_t> fast_cells{0};
 
-  internal::ParallelFor(static_cast<long>(order.size()), threads, 1, [&](long k) {
-    const Tile& tile = tiles[order[k]];
-    std::vector<char>& used = used_by_thread[omp_get_thread_num()];
-    // Frames of the tile.
-    std::vector<std::shared_ptr<const PreparedFrame>> held;
-    std::vector<Candidate> cands;
-    double dz_floor = std::numeric_limits<double>::max();
-    // Frames another thread is decoding are waited for last, so that the
-    // threads decode different frames in parallel.
-    held.resize(tile.frames.size());
-    for (size_t q = 0; q < tile.frames.size(); ++q) held[q] = cache.GetUnlessLoading(tile.frames[q]);
-    for (size_t q = 0; q < tile.frames.size(); ++q) {
-      if (!held[q]) held[q] = cache.Get(tile.frames[q]);
-    }
-    for (size_t q = 0; q < tile.frames.size(); ++q) {
-      const int f = tile.frames[q];
-      Candidate c;
-      c.frame = f;
-      const Eigen::Matrix3d& r = geometry[f].cam_from_world;
-      for (int a = 0; a < 3; ++a) {
-        for (int b = 0; b < 3; ++b) c.r[3 * a + b] = r(a, b);
-      }
-      c.cx = geometry[f].centre.x();
-      c.cy = geometry[f].centre.y();
-      c.cz = geometry[f].centre.z();
-      c.pixels = held[q]->bgr.ptr<uint8_t>(0);
-      c.stride = held[q]->bgr.step[0];
-      c.inv_gain = static_cast<float>(1.0 / light.gain[f]);
-      cands.push_back(c);
-      dz_floor = std::min(dz_floor, c.cz - terrain.max_height_m());
-    }
-    const int m = static_cast<int>(cands.size());
-    std::vector<std::vector<double>> iv_lo(m), iv_hi(m);
-    for (int j = 0; j < m; ++j)
-      TileRowIntervals(geometry[cands[j].frame].hull_px, tile.row0, tile.row1, kHullMarginPx, &iv_lo[j],
-                       &iv_hi[j]);
-    // World map of the tile at its terrain height.
-    const Eigen::Vector3d centre_w = proj.MapToWorld({tile.centre_x, tile.centre_y}, mid_height);
-    double z_ref = terrain.Height(centre_w.x(), centre_w.y());
-    if (!std::isfinite(z_ref)) z_ref = mid_height;
-    const TileWorldMap wmap(proj, geo, tile.col0, tile.row0, tile.col1 - 1, tile.row1 - 1, z_ref);
-    const double inv_dz_floor = dz_floor > 0 ? 1.0 / dz_floor : 1e9;
-    const double max_tan2 = max_tan * max_tan;
-
-    // Column interval of every candidate on every row of the tile.
-    const int tile_rows = tile.row1 - tile.row0;
-    std::vector<int> lo_c(static_cast<size_t>(tile_rows) * m), hi_c(static_cast<size_t>(tile_rows) * m);
-    for (int r = 0; r < tile_rows; ++r) {
-      for (int j = 0; j < m; ++j) {
-        const double lo = iv_lo[j][r], hi = iv_hi[j][r];
-        int& l = lo_c[static_cast<size_t>(r) * m + j];
-        int& h = hi_c[static_cast<size_t>(r) * m + j];
-        l = lo > hi ? tile.col1 : static_cast<int>(std::max<double>(std::ceil(lo), tile.col0));
-        h = lo > hi ? tile.col0 - 1 : static_cast<int>(std::min<double>(std::floor(hi), tile.col1 - 1));
-      }
-    }
-    std::vector<double> t2(m);
-    std::vector<int> order_c(m);
-    size_t covered_here = 0;
-
-    auto put = [&](int row, int col, const float rgb[3], int frame_id) {
-      uint8_t* o = image.rgba.data() + (static_cast<size_t>(row) * width + col) * 4;
-      o[0] = resampler.ToSrgb(rgb[0]);
-      o[1] = resampler.ToSrgb(rgb[1]);
-      o[2] = resampler.ToSrgb(rgb[2]);
-      o[3] = 255;
-      if (options.keep_source_map) image.source_frame[static_cast<size_t>(row) * width + col] = frame_id;
-      ++covered_here;
-    };
-
-    // Signed distance (m, first order) of the cell from the seam where frame
-    // c's view score overtakes a's: (tan_c - tan_a) / |grad tan_c - grad tan_a|.
-    auto seam_distance = [&](const Candidate& ca, const Candidate& cc, double x, double y, double z,
-                             double tan_a, double tan_c) {
-      const double dz_a = ca.cz - z, dz_c = cc.cz - z;
-      const double dxa = x - ca.cx, dya = y - ca.cy, dxc = x - cc.cx, dyc = y - cc.cy;
-      const double ra = std::max(std::sqrt(dxa * dxa + dya * dya), 1e-6);
-      const double rc = std::max(std::sqrt(dxc * dxc + dyc * dyc), 1e-6);
-      const double gx = dxc / (rc * dz_c) - dxa / (ra * dz_a), gy = dyc / (rc * dz_c) - dya / (ra * dz_a);
-      return (tan_c - tan_a) / std::max(std::sqrt(gx * gx + gy * gy), 1e-9);
-    };
-
-    // The full per-cell procedure: candidates whose row interval holds the
-    // cell ranked lazily by tan^2 (selection: usually one or two needed).
-    auto slow_cell = [&](int row, int col, const std::vector<int>& active) {
-      double x, y;
-      wmap.At(col, row, &x, &y);
-      const double z = heights.Height(x, y);
-      if (!std::isfinite(z)) return;
-      const int* lo = &lo_c[static_cast<size_t>(row - tile.row0) * m];
-      const int* hi = &hi_c[static_cast<size_t>(row - tile.row0) * m];
-      int k = 0;
-      for (int j : active) {
-        if (col < lo[j] || col > hi[j]) continue;
-        const Candidate& c = cands[j];
-        const double dx = x - c.cx, dy = y - c.cy, dz = c.cz - z;
-        const double h2 = dx * dx + dy * dy;
-        if (!(dz > 0) || h2 > max_tan2 * dz * dz) continue;
-        t2[j] = h2 / (dz * dz);
-        order_c[k++] = j;
-      }
-      // Moves the smallest tan^2 of order_c[pos, k) to pos.
-      auto select = [&](int pos) {
-        int best = pos;
-        for (int q = pos + 1; q < k; ++q) {
-          if (t2[order_c[q]] < t2[order_c[best]]) best = q;
+  for (int band = 0; band < num_bands; ++band) {
+    const int band_row0 = band * tp;
+    internal::ParallelFor(static_cast<long>(tiles_x), threads, 1, [&](long k) {
+      const Tile &tile = tiles[static_cast<size_t>(band) * tiles_x + k];
+      if (column_dirty[k]) {
+        for (int r = tile.row0; r < tile.row1; ++r) {
+          const size_t first = static_cast<size_t>(r - band_row0) * width + tile.col0;
+          std::memset(band_rgba.data() + first * 4, 0, static_cast<size_t>(tile.col1 - tile.col0) * 4);
+          if (options.keep_source_map) {
+            std::fill_n(band_source.begin() + first, tile.col1 - tile.col0, -1);
+          }
         }
-        std::swap(order_c[pos], order_c[best]);
+      }
+      if (tile.frames.empty()) return;
+      std::vector<char> &used = used_by_thread[omp_get_thread_num()];
+      // Frames of the tile.
+      std::vector<std::shared_ptr<const PreparedFrame>> held;
+      std::vector<Candidate> cands;
+      double dz_floor = std::numeric_limits<double>::max();
+      // Frames another thread is decoding are waited for last, so that the
+      // threads decode different frames in parallel.
+      held.resize(tile.frames.size());
+      for (size_t q = 0; q < tile.frames.size(); ++q) held[q] = cache.GetUnlessLoading(tile.frames[q]);
+      for (size_t q = 0; q < tile.frames.size(); ++q) {
+        if (!held[q]) held[q] = cache.Get(tile.frames[q]);
+      }
+      for (size_t q = 0; q < tile.frames.size(); ++q) {
+        const int f = tile.frames[q];
+        Candidate c;
+        c.frame = f;
+        const Eigen::Matrix3d &r = geometry[f].cam_from_world;
+        for (int a = 0; a < 3; ++a) {
+          for (int b = 0; b < 3; ++b) c.r[3 * a + b] = r(a, b);
+        }
+        c.cx = geometry[f].centre.x();
+        c.cy = geometry[f].centre.y();
+        c.cz = geometry[f].centre.z();
+        c.pixels = held[q]->bgr.ptr<uint8_t>(0);
+        c.stride = held[q]->bgr.step[0];
+        c.inv_gain = static_cast<float>(1.0 / light.gain[f]);
+        cands.push_back(c);
+        dz_floor = std::min(dz_floor, c.cz - terrain.max_height_m());
+      }
+      const int m = static_cast<int>(cands.size());
+      std::vector<std::vector<double>> iv_lo(m), iv_hi(m);
+      for (int j = 0; j < m; ++j)
+        TileRowIntervals(geometry[cands[j].frame].hull_px, tile.row0, tile.row1, kHullMarginPx, &iv_lo[j],
+                         &iv_hi[j]);
+      // World map of the tile at its terrain height.
+      const Eigen::Vector3d centre_w = proj.MapToWorld({tile.centre_x, tile.centre_y}, mid_height);
+      double z_ref = terrain.Height(centre_w.x(), centre_w.y());
+      if (!std::isfinite(z_ref)) z_ref = mid_height;
+      const TileWorldMap wmap(proj, geo, tile.col0, tile.row0, tile.col1 - 1, tile.row1 - 1, z_ref);
+      const double inv_dz_floor = dz_floor > 0 ? 1.0 / dz_floor : 1e9;
+      const double max_tan2 = max_tan * max_tan;
+
+      // Column interval of every candidate on every row of the tile.
+      const int tile_rows = tile.row1 - tile.row0;
+      std::vector<int> lo_c(static_cast<size_t>(tile_rows) * m), hi_c(static_cast<size_t>(tile_rows) * m);
+      for (int r = 0; r < tile_rows; ++r) {
+        for (int j = 0; j < m; ++j) {
+          const double lo = iv_lo[j][r], hi = iv_hi[j][r];
+          int &l = lo_c[static_cast<size_t>(r) * m + j];
+          int &h = hi_c[static_cast<size_t>(r) * m + j];
+          l = lo > hi ? tile.col1 : static_cast<int>(std::max<double>(std::ceil(lo), tile.col0));
+          h = lo > hi ? tile.col0 - 1 : static_cast<int>(std::min<double>(std::floor(hi), tile.col1 - 1));
+        }
+      }
+      std::vector<double> t2(m);
+      std::vector<int> order_c(m);
+      size_t covered_here = 0;
+
+      auto put = [&](int row, int col, const float rgb[3], int frame_id) {
+        const size_t cell = static_cast<size_t>(row - band_row0) * width + col;
+        uint8_t *o = band_rgba.data() + cell * 4;
+        o[0] = resampler.ToSrgb(rgb[0]);
+        o[1] = resampler.ToSrgb(rgb[1]);
+        o[2] = resampler.ToSrgb(rgb[2]);
+        o[3] = 255;
+        if (options.keep_source_map) band_source[cell] = frame_id;
+        ++covered_here;
       };
-      // A: the best-scored frame that sees the cell.
-      int ia = -1, pos = 0;
-      Projection pa, pb;
-      for (; pos < k; ++pos) {
-        select(pos);
-        if (resampler.Project(cands[order_c[pos]], x, y, z, &pa)) {
-          ia = order_c[pos++];
-          break;
-        }
-      }
-      if (ia < 0) return;
-      const Candidate& ca = cands[ia];
-      const double dz_a = ca.cz - z;
-      const double tan_a = std::sqrt(t2[ia]);
-      if (feather_m > 0 && pos < k) {
-        const double edge_m = resampler.EdgeDistancePx(pa) * pa.range * inv_fx;
-        const double edge_w = edge_m >= feather_m ? 1.0 : SmoothStep(edge_m * inv_feather);
-        select(pos);
-        // B is needed only if the cell may lie within half a feather of a
-        // seam: |grad(tan_B - tan_A)| <= 1/dz_A + 1/dz_B bounds the distance.
-        const double reach = tan_a + 0.5 * feather_m * (1.0 / dz_a + inv_dz_floor);
-        if (t2[order_c[pos]] < reach * reach || edge_w < 1.0) {
-          int ib = -1;
-          for (; pos < k; ++pos) {
-            select(pos);
-            if (resampler.Project(cands[order_c[pos]], x, y, z, &pb)) {
-              ib = order_c[pos];
-              break;
-            }
-          }
-          if (ib >= 0) {
-            const Candidate& cb = cands[ib];
-            const double s = seam_distance(ca, cb, x, y, z, tan_a, std::sqrt(t2[ib]));
-            const double lambda = SmoothStep(0.5 + s * inv_feather) * edge_w;
-            if (lambda < 1.0) {
-              float rgb_a[3] = {0, 0, 0}, rgb_b[3], rgb[3];
-              if (lambda > 0) resampler.Sample(ca, pa, rgb_a);
-              resampler.Sample(cb, pb, rgb_b);
-              const float l = static_cast<float>(lambda);
-              for (int ch = 0; ch < 3; ++ch) rgb[ch] = l * rgb_a[ch] + (1 - l) * rgb_b[ch];
-              if (lambda > 0) used[ca.frame] = 1;
-              used[cb.frame] = 1;
-              put(row, col, rgb, lambda >= 0.5 ? ca.frame : cb.frame);
-              return;
-            }
-          }
-        }
-      }
-      float rgb[3];
-      resampler.Sample(ca, pa, rgb);
-      used[ca.frame] = 1;
-      put(row, col, rgb, ca.frame);
-    };
 
-    // Fast path for a block of cells [c0, c1] x [r0, r1]: if one frame A is
-    // the best-scored at the four corners against every candidate of the
-    // block, every other frame's seam is farther than half the feather plus
-    // the block diagonal, and A's image border farther than the feather
-    // plus the diagonal, then the full procedure gives A alone (lambda = 1)
-    // in every cell of the block (score differences and border distances
-    // change by at most the diagonal across the block), so only A is
-    // projected there.
-    const double diag_m = 1.25 * std::sqrt(2.0) * (kBlockPx + 1) * gsd;
-    auto block_frame = [&](int c0, int r0, int c1, int r1, const std::vector<int>& block_cands) -> int {
-      if (!options.block_fast_path || !frames.mask.empty() || block_cands.empty()) return -1;
-      int a = -1;
-      const int cc[4] = {c0, c1, c0, c1}, rr[4] = {r0, r0, r1, r1};
-      for (int q = 0; q < 4; ++q) {
+      // Signed distance (m, first order) of the cell from the seam where frame
+      // c's view score overtakes a's: (tan_c - tan_a) / |grad tan_c - grad
+      // tan_a|.
+      auto seam_distance = [&](const Candidate &ca, const Candidate &cc, double x, double y, double z,
+                               double tan_a, double tan_c) {
+        const double dz_a = ca.cz - z, dz_c = cc.cz - z;
+        const double dxa = x - ca.cx, dya = y - ca.cy, dxc = x - cc.cx, dyc = y - cc.cy;
+        const double ra = std::max(std::sqrt(dxa * dxa + dya * dya), 1e-6);
+        const double rc = std::max(std::sqrt(dxc * dxc + dyc * dyc), 1e-6);
+        const double gx = dxc / (rc * dz_c) - dxa / (ra * dz_a), gy = dyc / (rc * dz_c) - dya / (ra * dz_a);
+        return (tan_c - tan_a) / std::max(std::sqrt(gx * gx + gy * gy), 1e-9);
+      };
+
+      // The full per-cell procedure: candidates whose row interval holds the
+      // cell ranked lazily by tan^2 (selection: usually one or two needed).
+      auto slow_cell = [&](int row, int col, const std::vector<int> &active) {
         double x, y;
-        wmap.At(cc[q], rr[q], &x, &y);
+        wmap.At(col, row, &x, &y);
         const double z = heights.Height(x, y);
-        if (!std::isfinite(z)) return -1;
-        int best = -1;
-        double best_t2 = std::numeric_limits<double>::infinity();
-        for (int j : block_cands) {
-          const Candidate& c = cands[j];
+        if (!std::isfinite(z)) return;
+        const int *lo = &lo_c[static_cast<size_t>(row - tile.row0) * m];
+        const int *hi = &hi_c[static_cast<size_t>(row - tile.row0) * m];
+        int k = 0;
+        for (int j : active) {
+          if (col < lo[j] || col > hi[j]) continue;
+          const Candidate &c = cands[j];
           const double dx = x - c.cx, dy = y - c.cy, dz = c.cz - z;
           const double h2 = dx * dx + dy * dy;
-          if (!(dz > 0) || h2 > max_tan2 * dz * dz) return -1;
+          if (!(dz > 0) || h2 > max_tan2 * dz * dz) continue;
           t2[j] = h2 / (dz * dz);
-          if (t2[j] < best_t2) {
-            best_t2 = t2[j];
-            best = j;
+          order_c[k++] = j;
+        }
+        // Moves the smallest tan^2 of order_c[pos, k) to pos.
+        auto select = [&](int pos) {
+          int best = pos;
+          for (int q = pos + 1; q < k; ++q) {
+            if (t2[order_c[q]] < t2[order_c[best]]) best = q;
+          }
+          std::swap(order_c[pos], order_c[best]);
+        };
+        // A: the best-scored frame that sees the cell.
+        int ia = -1, pos = 0;
+        Projection pa, pb;
+        for (; pos < k; ++pos) {
+          select(pos);
+          if (resampler.Project(cands[order_c[pos]], x, y, z, &pa)) {
+            ia = order_c[pos++];
+            break;
           }
         }
-        if (a >= 0 && best != a) return -1;
-        a = best;
-        Projection pa;
-        if (!resampler.Project(cands[a], x, y, z, &pa)) return -1;
-        if (resampler.EdgeDistancePx(pa) * pa.range * inv_fx < feather_m + diag_m) return -1;
-        const double tan_a = std::sqrt(t2[a]);
-        for (int j : block_cands) {
-          if (j != a && seam_distance(cands[a], cands[j], x, y, z, tan_a, std::sqrt(t2[j])) <
-                            0.5 * feather_m + diag_m) {
-            return -1;
-          }
-        }
-      }
-      return a;
-    };
-
-    std::vector<int> block_cands;
-    size_t fast_here = 0;
-    std::vector<char> in_block(m);
-    for (int br = tile.row0; br < tile.row1; br += kBlockPx) {
-      const int br1 = std::min(tile.row1, br + kBlockPx) - 1;
-      // Columns any candidate covers in these rows.
-      int band_lo = tile.col1, band_hi = tile.col0 - 1;
-      for (int r = br; r <= br1; ++r) {
-        for (int j = 0; j < m; ++j) {
-          band_lo = std::min(band_lo, lo_c[static_cast<size_t>(r - tile.row0) * m + j]);
-          band_hi = std::max(band_hi, hi_c[static_cast<size_t>(r - tile.row0) * m + j]);
-        }
-      }
-      for (int bc = band_lo; bc <= band_hi; bc += kBlockPx) {
-        const int bc1 = std::min(band_hi, bc + kBlockPx - 1);
-        block_cands.clear();
-        std::fill(in_block.begin(), in_block.end(), 0);
-        for (int r = br; r <= br1; ++r) {
-          for (int j = 0; j < m; ++j) {
-            const size_t i = static_cast<size_t>(r - tile.row0) * m + j;
-            if (!in_block[j] && lo_c[i] <= bc1 && hi_c[i] >= bc) {
-              in_block[j] = 1;
-              block_cands.push_back(j);
-            }
-          }
-        }
-        const int a = block_frame(bc, br, bc1, br1, block_cands);
-        if (a >= 0 && options.interpolate_blocks) {
-          // Exact projections at the four corners, bilinear inside: across
-          // 8 cells (~0.3 m) the cell -> pixel map is affine to well under
-          // 0.01 px except where the block straddles a kink of the bilinear
-          // DTM (a DTM cell edge), where the height is interpolated linearly
-          // instead: the shift is the kink's height error times the tangent
-          // of the view angle, a few mm, ~0.1 GSD at most.
-          const Candidate& ca = cands[a];
-          Projection pc[4];
-          bool ok = true;
-          const int cc[4] = {bc, bc1, bc, bc1}, rr[4] = {br, br, br1, br1};
-          for (int q = 0; q < 4 && ok; ++q) {
-            double x, y;
-            wmap.At(cc[q], rr[q], &x, &y);
-            const double z = heights.Height(x, y);
-            ok = std::isfinite(z) && resampler.Project(ca, x, y, z, &pc[q]);
-          }
-          if (ok) {
-            const double inv_w = bc1 > bc ? 1.0 / (bc1 - bc) : 0.0, inv_h = br1 > br ? 1.0 / (br1 - br) : 0.0;
-            for (int r = br; r <= br1; ++r) {
-              const double fy = (r - br) * inv_h;
-              // Left and right edges of the row, then along it.
-              Projection left, step;
-              left.u = pc[0].u + fy * (pc[2].u - pc[0].u);
-              left.v = pc[0].v + fy * (pc[2].v - pc[0].v);
-              left.r2 = pc[0].r2 + fy * (pc[2].r2 - pc[0].r2);
-              step.u = (pc[1].u + fy * (pc[3].u - pc[1].u) - left.u) * inv_w;
-              step.v = (pc[1].v + fy * (pc[3].v - pc[1].v) - left.v) * inv_w;
-              step.r2 = (pc[1].r2 + fy * (pc[3].r2 - pc[1].r2) - left.r2) * inv_w;
-              for (int c = bc; c <= bc1; ++c) {
-                const double k = c - bc;
-                Projection p;
-                p.u = left.u + k * step.u;
-                p.v = left.v + k * step.v;
-                p.r2 = left.r2 + k * step.r2;
-                float rgb[3];
-                resampler.Sample(ca, p, rgb);
-                put(r, c, rgb, ca.frame);
+        if (ia < 0) return;
+        const Candidate &ca = cands[ia];
+        const double dz_a = ca.cz - z;
+        const double tan_a = std::sqrt(t2[ia]);
+        if (feather_m > 0 && pos < k) {
+          const double edge_m = resampler.EdgeDistancePx(pa) * pa.range * inv_fx;
+          const double edge_w = edge_m >= feather_m ? 1.0 : SmoothStep(edge_m * inv_feather);
+          select(pos);
+          // B is needed only if the cell may lie within half a feather of a
+          // seam: |grad(tan_B - tan_A)| <= 1/dz_A + 1/dz_B bounds the distance.
+          const double reach = tan_a + 0.5 * feather_m * (1.0 / dz_a + inv_dz_floor);
+          if (t2[order_c[pos]] < reach * reach || edge_w < 1.0) {
+            int ib = -1;
+            for (; pos < k; ++pos) {
+              select(pos);
+              if (resampler.Project(cands[order_c[pos]], x, y, z, &pb)) {
+                ib = order_c[pos];
+                break;
               }
             }
-            fast_here += static_cast<size_t>(br1 - br + 1) * (bc1 - bc + 1);
+            if (ib >= 0) {
+              const Candidate &cb = cands[ib];
+              const double s = seam_distance(ca, cb, x, y, z, tan_a, std::sqrt(t2[ib]));
+              const double lambda = SmoothStep(0.5 + s * inv_feather) * edge_w;
+              if (lambda < 1.0) {
+                float rgb_a[3] = {0, 0, 0}, rgb_b[3], rgb[3];
+                if (lambda > 0) resampler.Sample(ca, pa, rgb_a);
+                resampler.Sample(cb, pb, rgb_b);
+                const float l = static_cast<float>(lambda);
+                for (int ch = 0; ch < 3; ++ch) rgb[ch] = l * rgb_a[ch] + (1 - l) * rgb_b[ch];
+                if (lambda > 0) used[ca.frame] = 1;
+                used[cb.frame] = 1;
+                put(row, col, rgb, lambda >= 0.5 ? ca.frame : cb.frame);
+                return;
+              }
+            }
+          }
+        }
+        float rgb[3];
+        resampler.Sample(ca, pa, rgb);
+        used[ca.frame] = 1;
+        put(row, col, rgb, ca.frame);
+      };
+
+      // Fast path for a block of cells [c0, c1] x [r0, r1]: if one frame A is
+      // the best-scored at the four corners against every candidate of the
+      // block, every other frame's seam is farther than half the feather plus
+      // the block diagonal, and A's image border farther than the feather
+      // plus the diagonal, then the full procedure gives A alone (lambda = 1)
+      // in every cell of the block (score differences and border distances
+      // change by at most the diagonal across the block), so only A is
+      // projected there.
+      const double diag_m = 1.25 * std::sqrt(2.0) * (kBlockPx + 1) * gsd;
+      auto block_frame = [&](int c0, int r0, int c1, int r1, const std::vector<int> &block_cands) -> int {
+        if (!options.block_fast_path || !frames.mask.empty() || block_cands.empty()) return -1;
+        int a = -1;
+        const int cc[4] = {c0, c1, c0, c1}, rr[4] = {r0, r0, r1, r1};
+        for (int q = 0; q < 4; ++q) {
+          double x, y;
+          wmap.At(cc[q], rr[q], &x, &y);
+          const double z = heights.Height(x, y);
+          if (!std::isfinite(z)) return -1;
+          int best = -1;
+          double best_t2 = std::numeric_limits<double>::infinity();
+          for (int j : block_cands) {
+            const Candidate &c = cands[j];
+            const double dx = x - c.cx, dy = y - c.cy, dz = c.cz - z;
+            const double h2 = dx * dx + dy * dy;
+            if (!(dz > 0) || h2 > max_tan2 * dz * dz) return -1;
+            t2[j] = h2 / (dz * dz);
+            if (t2[j] < best_t2) {
+              best_t2 = t2[j];
+              best = j;
+            }
+          }
+          if (a >= 0 && best != a) return -1;
+          a = best;
+          Projection pa;
+          if (!resampler.Project(cands[a], x, y, z, &pa)) return -1;
+          if (resampler.EdgeDistancePx(pa) * pa.range * inv_fx < feather_m + diag_m) return -1;
+          const double tan_a = std::sqrt(t2[a]);
+          for (int j : block_cands) {
+            if (j != a && seam_distance(cands[a], cands[j], x, y, z, tan_a, std::sqrt(t2[j])) <
+                              0.5 * feather_m + diag_m) {
+              return -1;
+            }
+          }
+        }
+        return a;
+      };
+
+      std::vector<int> block_cands;
+      size_t fast_here = 0;
+      std::vector<char> in_block(m);
+      for (int br = tile.row0; br < tile.row1; br += kBlockPx) {
+        const int br1 = std::min(tile.row1, br + kBlockPx) - 1;
+        // Columns any candidate covers in these rows.
+        int band_lo = tile.col1, band_hi = tile.col0 - 1;
+        for (int r = br; r <= br1; ++r) {
+          for (int j = 0; j < m; ++j) {
+            band_lo = std::min(band_lo, lo_c[static_cast<size_t>(r - tile.row0) * m + j]);
+            band_hi = std::max(band_hi, hi_c[static_cast<size_t>(r - tile.row0) * m + j]);
+          }
+        }
+        for (int bc = band_lo; bc <= band_hi; bc += kBlockPx) {
+          const int bc1 = std::min(band_hi, bc + kBlockPx - 1);
+          block_cands.clear();
+          std::fill(in_block.begin(), in_block.end(), 0);
+          for (int r = br; r <= br1; ++r) {
+            for (int j = 0; j < m; ++j) {
+              const size_t i = static_cast<size_t>(r - tile.row0) * m + j;
+              if (!in_block[j] && lo_c[i] <= bc1 && hi_c[i] >= bc) {
+                in_block[j] = 1;
+                block_cands.push_back(j);
+              }
+            }
+          }
+          const int a = block_frame(bc, br, bc1, br1, block_cands);
+          if (a >= 0 && options.interpolate_blocks) {
+            // Exact projections at the four corners, bilinear inside: across
+            // 8 cells (~0.3 m) the cell -> pixel map is affine to well under
+            // 0.01 px except where the block straddles a kink of the bilinear
+            // DTM (a DTM cell edge), where the height is interpolated linearly
+            // instead: the shift is the kink's height error times the tangent
+            // of the view angle, a few mm, ~0.1 GSD at most.
+            const Candidate &ca = cands[a];
+            Projection pc[4];
+            bool ok = true;
+            const int cc[4] = {bc, bc1, bc, bc1}, rr[4] = {br, br, br1, br1};
+            for (int q = 0; q < 4 && ok; ++q) {
+              double x, y;
+              wmap.At(cc[q], rr[q], &x, &y);
+              const double z = heights.Height(x, y);
+              ok = std::isfinite(z) && resampler.Project(ca, x, y, z, &pc[q]);
+            }
+            if (ok) {
+              const double inv_w = bc1 > bc ? 1.0 / (bc1 - bc) : 0.0,
+                           inv_h = br1 > br ? 1.0 / (br1 - br) : 0.0;
+              for (int r = br; r <= br1; ++r) {
+                const double fy = (r - br) * inv_h;
+                // Left and right edges of the row, then along it.
+                Projection left, step;
+                left.u = pc[0].u + fy * (pc[2].u - pc[0].u);
+                left.v = pc[0].v + fy * (pc[2].v - pc[0].v);
+                left.r2 = pc[0].r2 + fy * (pc[2].r2 - pc[0].r2);
+                step.u = (pc[1].u + fy * (pc[3].u - pc[1].u) - left.u) * inv_w;
+                step.v = (pc[1].v + fy * (pc[3].v - pc[1].v) - left.v) * inv_w;
+                step.r2 = (pc[1].r2 + fy * (pc[3].r2 - pc[1].r2) - left.r2) * inv_w;
+                for (int c = bc; c <= bc1; ++c) {
+                  const double k = c - bc;
+                  Projection p;
+                  p.u = left.u + k * step.u;
+                  p.v = left.v + k * step.v;
+                  p.r2 = left.r2 + k * step.r2;
+                  float rgb[3];
+                  resampler.Sample(ca, p, rgb);
+                  put(r, c, rgb, ca.frame);
+                }
+              }
+              fast_here += static_cast<size_t>(br1 - br + 1) * (bc1 - bc + 1);
+              used[ca.frame] = 1;
+              continue;
+            }
+          }
+          if (a >= 0) {
+            const Candidate &ca = cands[a];
+            for (int r = br; r <= br1; ++r) {
+              for (int c = bc; c <= bc1; ++c) {
+                double x, y;
+                wmap.At(c, r, &x, &y);
+                const double z = heights.Height(x, y);
+                Projection pa;
+                if (!std::isfinite(z) || !resampler.Project(ca, x, y, z, &pa)) {
+                  slow_cell(r, c, block_cands);  // cannot happen with finite
+                                                 // corners; stay exact anyway
+                  continue;
+                }
+                float rgb[3];
+                resampler.Sample(ca, pa, rgb);
+                put(r, c, rgb, ca.frame);
+                ++fast_here;
+              }
+            }
             used[ca.frame] = 1;
             continue;
           }
-        }
-        if (a >= 0) {
-          const Candidate& ca = cands[a];
           for (int r = br; r <= br1; ++r) {
-            for (int c = bc; c <= bc1; ++c) {
-              double x, y;
-              wmap.At(c, r, &x, &y);
-              const double z = heights.Height(x, y);
-              Projection pa;
-              if (!std::isfinite(z) || !resampler.Project(ca, x, y, z, &pa)) {
-                slow_cell(r, c, block_cands);  // cannot happen with finite corners; stay exact anyway
-                continue;
-              }
-              float rgb[3];
-              resampler.Sample(ca, pa, rgb);
-              put(r, c, rgb, ca.frame);
-              ++fast_here;
-            }
+            for (int c = bc; c <= bc1; ++c) slow_cell(r, c, block_cands);
           }
-          used[ca.frame] = 1;
-          continue;
-        }
-        for (int r = br; r <= br1; ++r) {
-          for (int c = bc; c <= bc1; ++c) slow_cell(r, c, block_cands);
         }
       }
+      covered_cells += covered_here;
+      fast_cells += fast_here;
+      ++tiles_done;
+    });
+    for (int k = 0; k < tiles_x; ++k)
+      column_dirty[k] = !tiles[static_cast<size_t>(band) * tiles_x + k].frames.empty();
+    for (size_t i = 0; i < n; ++i) {
+      if (last_band[i] == band) cache.Release(i);
     }
-    covered_cells += covered_here;
-    fast_cells += fast_here;
-    ++tiles_done;
-  });
-  report.tiles_s = timer.ElapsedSeconds();
-  report.tiles_cpu_s = cpu_lap();
+    Timer sink_timer;
+    const double sink_cpu0 = CpuSeconds();
+    const int band_rows = std::min(height, band_row0 + tp) - band_row0;
+    sink.band(band_row0, band_rows, band_rgba.data(), options.keep_source_map ? band_source.data() : nullptr);
+    sink_wall += sink_timer.ElapsedSeconds();
+    sink_cpu += CpuSeconds() - sink_cpu0;
+  }
+  report.tiles_s = timer.ElapsedSeconds() - sink_wall;
+  report.tiles_cpu_s = cpu_lap() - sink_cpu;
+  *sink_s = sink_wall;
+  *sink_cpu_s = sink_cpu;
 
   const size_t covered = covered_cells;
   for (size_t i = 0; i < n; ++i) {
@@ -1140,29 +1120,65 @@ OrthoImage ComputeOrthophoto(const FrameSource& frames, const CameraModel& camer
   report.total_s = total_timer.ElapsedSeconds();
   report.total_cpu_s = CpuSeconds() - cpu_start;
   if (report_out) *report_out = report;
+}
+
+}  // namespace
+
+OrthoImage ComputeOrthophoto(const FrameSource &frames, const CameraModel &camera,
+                             const std::vector<Rigid3d> &world_from_cam, const terrain::Terrain &terrain,
+                             const LocalFrame &frame, const OrthoOptions &options, OrthoReport *report_out) {
+  OrthoImage image;
+  OrthoSink sink;
+  sink.grid = [&](const io::GeoTransform &geo, int width, int height) {
+    image.geo = geo;
+    image.width = width;
+    image.height = height;
+    image.rgba.resize(static_cast<size_t>(width) * height * 4);  // zero pages, see ZeroPageAllocator
+    if (options.keep_source_map) image.source_frame.assign(static_cast<size_t>(width) * height, -1);
+  };
+  sink.band = [&](int row0, int rows, const uint8_t *rgba, const int32_t *source) {
+    const size_t first = static_cast<size_t>(row0) * image.width,
+                 cells = static_cast<size_t>(rows) * image.width;
+    std::memcpy(image.rgba.data() + first * 4, rgba, cells * 4);
+    if (source) std::copy(source, source + cells, image.source_frame.begin() + first);
+  };
+  OrthoReport report;
+  double sink_s = 0, sink_cpu_s = 0;
+  RenderOrtho(frames, camera, world_from_cam, terrain, frame, options, sink, &report, &sink_s, &sink_cpu_s);
+  report.tiles_s += sink_s;  // assembling the image is part of the tiles here
+  report.tiles_cpu_s += sink_cpu_s;
+  if (report_out) *report_out = report;
   return image;
 }
 
-void WriteOrthoGeoTiff(const OrthoImage& image, const std::string& path, const io::GeoTiffOptions& tiff) {
+void WriteOrthoGeoTiff(const OrthoImage &image, const std::string &path, const io::GeoTiffOptions &tiff) {
   io::WriteGeoTiff(path, io::RasterView::Uint8(image.width, image.height, 4, image.rgba.data()), image.geo,
                    std::nullopt, tiff);
 }
 
-OrthoReport BuildOrthophoto(const FrameSource& frames, const CameraModel& camera,
-                            const std::vector<Rigid3d>& world_from_cam, const terrain::Terrain& terrain,
-                            const LocalFrame& frame, const OrthoOptions& options,
-                            const std::string& out_tif) {
+OrthoReport BuildOrthophoto(const FrameSource &frames, const CameraModel &camera,
+                            const std::vector<Rigid3d> &world_from_cam, const terrain::Terrain &terrain,
+                            const LocalFrame &frame, const OrthoOptions &options,
+                            const std::string &out_tif) {
   Timer total;
   const double cpu0 = CpuSeconds();
   OrthoReport report;
   OrthoOptions opt = options;
   opt.keep_source_map = false;
-  const OrthoImage image = ComputeOrthophoto(frames, camera, world_from_cam, terrain, frame, opt, &report);
+  // The GeoTIFF is written as the bands come: the full raster never exists.
+  std::unique_ptr<io::GeoTiffStreamWriter> writer;
+  OrthoSink sink;
+  sink.grid = [&](const io::GeoTransform &geo, int width, int height) {
+    writer = std::make_unique<io::GeoTiffStreamWriter>(out_tif, width, height, 4, geo, options.tiff);
+  };
+  sink.band = [&](int, int rows, const uint8_t *rgba, const int32_t *) { writer->AppendRows(rgba, rows); };
+  double sink_s = 0, sink_cpu_s = 0;
+  RenderOrtho(frames, camera, world_from_cam, terrain, frame, opt, sink, &report, &sink_s, &sink_cpu_s);
   Timer timer;
   const double cpu1 = CpuSeconds();
-  WriteOrthoGeoTiff(image, out_tif, options.tiff);
-  report.write_s = timer.ElapsedSeconds();
-  report.write_cpu_s = CpuSeconds() - cpu1;
+  writer->Finish();
+  report.write_s = sink_s + timer.ElapsedSeconds();
+  report.write_cpu_s = sink_cpu_s + CpuSeconds() - cpu1;
   report.total_s = total.ElapsedSeconds();
   report.total_cpu_s = CpuSeconds() - cpu0;
   return report;

@@ -71,7 +71,10 @@ struct OrthoOptions {
   double min_view_cos = 0.5;  // cells seen more obliquely (cos of the angle to the vertical) are not used
   int image_margin_px = 0;    // frame border left unused (lens defects), px
   IlluminationOptions illumination;        // exposure gains and vignetting (enabled by default)
-  int max_cached_frames = 32;              // decoded frames kept in memory (~6 MB each at 1080p)
+  // Decoded frames kept in memory (~6 MB each at 1080p): at least the frames
+  // touching one band of tiles (OrthoReport::band_frames_max, ~40 on a
+  // 1080p flight at native GSD), else frames are decoded more than once.
+  int max_cached_frames = 48;
   int threads = 0;                         // worker threads; 0 = all OpenMP threads
   int64_t max_output_pixels = 1000000000;  // refuse larger grids (4 bytes per pixel in memory)
   bool keep_source_map = false;            // fill OrthoImage::source_frame (4 bytes per pixel, tests / QA)
@@ -98,6 +101,7 @@ struct OrthoReport {
   size_t frames_used = 0;          // frames that gave at least one output cell
   size_t frame_loads = 0;          // full-resolution decodes (> frames_used when the cache re-loads)
   size_t frames_blurred = 0;       // frames pre-blurred for anti-aliasing
+  size_t band_frames_max = 0;      // most frames touching one band (row of tiles): frames alive at once
   size_t tiles = 0;                // tiles in the grid
   size_t tiles_processed = 0;      // tiles that some frame touches
   size_t cells_covered = 0;        // cells with data (alpha 255)
