@@ -33,9 +33,9 @@ namespace {
 
 TIFFExtendProc g_parent_extender = nullptr;
 
-void GdalTagExtender(TIFF *tif) {
+void GdalTagExtender(TIFF* tif) {
   static const TIFFFieldInfo kFields[] = {
-      {TIFFTAG_GDAL_NODATA, -1, -1, TIFF_ASCII, FIELD_CUSTOM, 1, 0, const_cast<char *>("GDALNoDataValue")},
+      {TIFFTAG_GDAL_NODATA, -1, -1, TIFF_ASCII, FIELD_CUSTOM, 1, 0, const_cast<char*>("GDALNoDataValue")},
   };
   TIFFMergeFieldInfo(tif, kFields, sizeof(kFields) / sizeof(kFields[0]));
   if (g_parent_extender) g_parent_extender(tif);
@@ -50,12 +50,12 @@ void RegisterTags() {
 }
 
 struct TiffCloser {
-  void operator()(TIFF *tif) const { TIFFClose(tif); }
+  void operator()(TIFF* tif) const { TIFFClose(tif); }
 };
 using TiffPtr = std::unique_ptr<TIFF, TiffCloser>;
 
 struct GtifFreer {
-  void operator()(GTIF *g) const { GTIFFree(g); }
+  void operator()(GTIF* g) const { GTIFFree(g); }
 };
 using GtifPtr = std::unique_ptr<GTIF, GtifFreer>;
 
@@ -78,13 +78,13 @@ std::string NodataText(double v) {
 struct Level {
   int width = 0, height = 0;
   std::vector<uint8_t> storage;  // empty for level 0
-  const uint8_t *pixels = nullptr;
+  const uint8_t* pixels = nullptr;
 };
 
 // 2x2 mean of `src`. float32: NaN and `nodata` samples are skipped (all
 // skipped -> nodata, or NaN when there is none); uint8 with alpha (4 bands):
 // colour averaged over pixels with alpha > 0, alpha averaged.
-Level Downsample(const Level &src, const RasterView &r, std::optional<double> nodata) {
+Level Downsample(const Level& src, const RasterView& r, std::optional<double> nodata) {
   Level dst;
   dst.width = (src.width + 1) / 2;
   dst.height = (src.height + 1) / 2;
@@ -97,8 +97,8 @@ Level Downsample(const Level &src, const RasterView &r, std::optional<double> no
       const int x1 = std::min(2 * x + 1, src.width - 1), y1 = std::min(2 * y + 1, src.height - 1);
       const size_t out = (static_cast<size_t>(y) * dst.width + x) * bands;
       if (r.type == SampleType::kFloat32) {
-        const float *in = reinterpret_cast<const float *>(src.pixels);
-        float *o = reinterpret_cast<float *>(dst.storage.data());
+        const float* in = reinterpret_cast<const float*>(src.pixels);
+        float* o = reinterpret_cast<float*>(dst.storage.data());
         for (int b = 0; b < bands; ++b) {
           double sum = 0;
           int n = 0;
@@ -115,14 +115,14 @@ Level Downsample(const Level &src, const RasterView &r, std::optional<double> no
                            : (nodata ? static_cast<float>(*nodata) : std::numeric_limits<float>::quiet_NaN());
         }
       } else {
-        const uint8_t *in = src.pixels;
-        uint8_t *o = dst.storage.data();
+        const uint8_t* in = src.pixels;
+        uint8_t* o = dst.storage.data();
         const bool alpha = bands == 4;
         int sum[4] = {0, 0, 0, 0};
         int n_all = 0, n_opaque = 0;
         for (int yy = 2 * y; yy <= y1; ++yy) {
           for (int xx = 2 * x; xx <= x1; ++xx) {
-            const uint8_t *p = in + (static_cast<size_t>(yy) * src.width + xx) * bands;
+            const uint8_t* p = in + (static_cast<size_t>(yy) * src.width + xx) * bands;
             ++n_all;
             if (alpha) {
               sum[3] += p[3];
@@ -143,8 +143,8 @@ Level Downsample(const Level &src, const RasterView &r, std::optional<double> no
 }
 
 // The tags of one IFD (full image or overview) of tiles.
-void SetLevelTags(TIFF *tif, int width, int height, const RasterView &r, std::optional<double> nodata,
-                  const GeoTiffOptions &options, bool overview) {
+void SetLevelTags(TIFF* tif, int width, int height, const RasterView& r, std::optional<double> nodata,
+                  const GeoTiffOptions& options, bool overview) {
   const int tile = options.tile_size_px;
   const int bands = r.bands;
   if (overview) TIFFSetField(tif, TIFFTAG_SUBFILETYPE, FILETYPE_REDUCEDIMAGE);
@@ -177,8 +177,8 @@ void SetLevelTags(TIFF *tif, int width, int height, const RasterView &r, std::op
 
 // Writes one IFD (full image or overview) of tiles: float32 rasters (the
 // uint8 ones go through GeoTiffStreamWriter).
-void WriteLevel(TIFF *tif, const Level &level, const RasterView &r, std::optional<double> nodata,
-                const GeoTiffOptions &options, bool overview) {
+void WriteLevel(TIFF* tif, const Level& level, const RasterView& r, std::optional<double> nodata,
+                const GeoTiffOptions& options, bool overview) {
   SetLevelTags(tif, level.width, level.height, r, nodata, options, overview);
   const int tile = options.tile_size_px;
   const int bands = r.bands;
@@ -195,16 +195,16 @@ void WriteLevel(TIFF *tif, const Level &level, const RasterView &r, std::optiona
   const float nan_replacement = replace_nan ? static_cast<float>(*nodata) : 0.0f;
   // The tile of (tx, ty) into `out` (tile x tile pixels, padded beyond the
   // edge).
-  auto fill_tile = [&](int tx, int ty, uint8_t *out) {
+  auto fill_tile = [&](int tx, int ty, uint8_t* out) {
     for (int y = 0; y < tile; ++y) {
-      uint8_t *row_out = out + static_cast<size_t>(y) * tile * pixel_bytes;
+      uint8_t* row_out = out + static_cast<size_t>(y) * tile * pixel_bytes;
       const int src_y = ty + y;
       const int n_in = src_y < level.height ? std::min(tile, level.width - tx) : 0;
       if (n_in > 0) {
-        const uint8_t *row_in = level.pixels + (static_cast<size_t>(src_y) * level.width + tx) * pixel_bytes;
+        const uint8_t* row_in = level.pixels + (static_cast<size_t>(src_y) * level.width + tx) * pixel_bytes;
         std::memcpy(row_out, row_in, n_in * pixel_bytes);
         if (replace_nan) {
-          float *f = reinterpret_cast<float *>(row_out);
+          float* f = reinterpret_cast<float*>(row_out);
           for (size_t i = 0; i < static_cast<size_t>(n_in) * bands; ++i) {
             if (std::isnan(f[i])) f[i] = nan_replacement;
           }
@@ -230,10 +230,10 @@ void WriteLevel(TIFF *tif, const Level &level, const RasterView &r, std::optiona
 // (width + 1) / 2 (the last row / column pairs with itself), as Downsample:
 // with alpha (4 bands) colour averaged over pixels with alpha > 0, alpha
 // averaged. Chunks of an even number of rows give the whole-image result.
-void DownsampleUint8Rows(const uint8_t *in, int width, int rows, int bands, uint8_t *out) {
+void DownsampleUint8Rows(const uint8_t* in, int width, int rows, int bands, uint8_t* out, int threads) {
   const int out_w = (width + 1) / 2, out_h = (rows + 1) / 2;
   const bool alpha = bands == 4;
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) num_threads(threads)
   for (int y = 0; y < out_h; ++y) {
     const int y1 = std::min(2 * y + 1, rows - 1);
     for (int x = 0; x < out_w; ++x) {
@@ -242,7 +242,7 @@ void DownsampleUint8Rows(const uint8_t *in, int width, int rows, int bands, uint
       int n_all = 0, n_opaque = 0;
       for (int yy = 2 * y; yy <= y1; ++yy) {
         for (int xx = 2 * x; xx <= x1; ++xx) {
-          const uint8_t *p = in + (static_cast<size_t>(yy) * width + xx) * bands;
+          const uint8_t* p = in + (static_cast<size_t>(yy) * width + xx) * bands;
           ++n_all;
           if (alpha) {
             sum[3] += p[3];
@@ -252,7 +252,7 @@ void DownsampleUint8Rows(const uint8_t *in, int width, int rows, int bands, uint
           for (int b = 0; b < (alpha ? 3 : bands); ++b) sum[b] += p[b];
         }
       }
-      uint8_t *o = out + (static_cast<size_t>(y) * out_w + x) * bands;
+      uint8_t* o = out + (static_cast<size_t>(y) * out_w + x) * bands;
       for (int b = 0; b < (alpha ? 3 : bands); ++b) {
         o[b] = n_opaque > 0 ? static_cast<uint8_t>((sum[b] + n_opaque / 2) / n_opaque) : 0;
       }
@@ -267,14 +267,14 @@ void DownsampleUint8Rows(const uint8_t *in, int width, int rows, int bands, uint
 // (alpha 0): all-zero tiles are reported as such and share one encoding.
 class TileRowEncoder {
  public:
-  TileRowEncoder(int tile, int bands, const GeoTiffOptions &options)
+  TileRowEncoder(int tile, int bands, const GeoTiffOptions& options, int threads)
       : tile_(tile),
         pixel_bytes_(bands),
         predictor_(options.predictor),
         raw_bytes_(static_cast<size_t>(tile) * tile * bands),
-        threads_(std::max(1, omp_get_max_threads())) {
+        threads_(threads > 0 ? threads : std::max(1, omp_get_max_threads())) {
     for (int t = 0; t < threads_; ++t) {
-      libdeflate_compressor *c = libdeflate_alloc_compressor(options.deflate_level);
+      libdeflate_compressor* c = libdeflate_alloc_compressor(options.deflate_level);
       if (!c) throw std::runtime_error("cannot allocate a deflate compressor");
       compressors_.push_back(c);
       work_.emplace_back(raw_bytes_);
@@ -286,16 +286,16 @@ class TileRowEncoder {
     if (zero_tile_.empty()) throw std::runtime_error("cannot compress a tile");
   }
   ~TileRowEncoder() {
-    for (libdeflate_compressor *c : compressors_) libdeflate_free_compressor(c);
+    for (libdeflate_compressor* c : compressors_) libdeflate_free_compressor(c);
   }
-  TileRowEncoder(const TileRowEncoder &) = delete;
-  TileRowEncoder &operator=(const TileRowEncoder &) = delete;
+  TileRowEncoder(const TileRowEncoder&) = delete;
+  TileRowEncoder& operator=(const TileRowEncoder&) = delete;
 
-  const std::vector<uint8_t> &zero_tile() const { return zero_tile_; }
+  const std::vector<uint8_t>& zero_tile() const { return zero_tile_; }
 
   // Tiles of `rows` (<= tile) rows of `width` px; (*out)[k] = tile k's
   // encoding, empty for an all-zero tile.
-  void Encode(const uint8_t *pixels, int width, int rows, std::vector<std::vector<uint8_t>> *out) {
+  void Encode(const uint8_t* pixels, int width, int rows, std::vector<std::vector<uint8_t>>* out) {
     const int tiles_x = (width + tile_ - 1) / tile_;
     out->resize(tiles_x);
     int failed = 0;
@@ -308,13 +308,13 @@ class TileRowEncoder {
   }
 
  private:
-  bool EncodeTile(const uint8_t *pixels, int width, int rows, int tx, libdeflate_compressor *c, uint8_t *work,
-                  std::vector<uint8_t> *out) const {
+  bool EncodeTile(const uint8_t* pixels, int width, int rows, int tx, libdeflate_compressor* c, uint8_t* work,
+                  std::vector<uint8_t>* out) const {
     const int n_in = std::min(tile_, width - tx);
     const size_t in_bytes = static_cast<size_t>(n_in) * pixel_bytes_;
     bool zero = true;
     for (int y = 0; y < rows && zero; ++y) {
-      const uint8_t *row = pixels + (static_cast<size_t>(y) * width + tx) * pixel_bytes_;
+      const uint8_t* row = pixels + (static_cast<size_t>(y) * width + tx) * pixel_bytes_;
       zero = row[0] == 0 && std::memcmp(row, row + 1, in_bytes - 1) == 0;
     }
     if (zero) {
@@ -323,7 +323,7 @@ class TileRowEncoder {
     }
     const size_t row_bytes = static_cast<size_t>(tile_) * pixel_bytes_;
     for (int y = 0; y < tile_; ++y) {
-      uint8_t *row_out = work + y * row_bytes;
+      uint8_t* row_out = work + y * row_bytes;
       const size_t copied = y < rows ? in_bytes : 0;
       if (copied) std::memcpy(row_out, pixels + (static_cast<size_t>(y) * width + tx) * pixel_bytes_, copied);
       std::memset(row_out + copied, 0, row_bytes - copied);
@@ -342,12 +342,12 @@ class TileRowEncoder {
   bool predictor_;
   size_t raw_bytes_;
   int threads_;
-  std::vector<libdeflate_compressor *> compressors_;
+  std::vector<libdeflate_compressor*> compressors_;
   std::vector<std::vector<uint8_t>> work_;
   std::vector<uint8_t> zero_tile_;
 };
 
-void SetGeoreferencing(TIFF *tif, const GeoTransform &geo) {
+void SetGeoreferencing(TIFF* tif, const GeoTransform& geo) {
   const double scale[3] = {geo.pixel_size_m, geo.pixel_size_m, 0.0};
   TIFFSetField(tif, TIFFTAG_GEOPIXELSCALE, 3, scale);
   const double tiepoint[6] = {0.0, 0.0, 0.0, geo.x_min_m, geo.y_max_m, 0.0};
@@ -361,7 +361,7 @@ void SetGeoreferencing(TIFF *tif, const GeoTransform &geo) {
   if (!GTIFWriteKeys(gtif.get())) throw std::runtime_error("libgeotiff: cannot write the GeoTIFF keys");
 }
 
-int NumOverviewLevels(int width, int height, const GeoTiffOptions &options) {
+int NumOverviewLevels(int width, int height, const GeoTiffOptions& options) {
   if (options.overview_levels >= 0) return options.overview_levels;
   int n = 0;
   for (int w = width, h = height; w > options.tile_size_px || h > options.tile_size_px; ++n) {
@@ -392,8 +392,8 @@ std::string GeoTiffOptions::Validate() const {
   return "";
 }
 
-void WriteGeoTiff(const std::string &path, const RasterView &raster, const GeoTransform &geo,
-                  std::optional<double> nodata, const GeoTiffOptions &options) {
+void WriteGeoTiff(const std::string& path, const RasterView& raster, const GeoTransform& geo,
+                  std::optional<double> nodata, const GeoTiffOptions& options) {
   if (std::string e = options.Validate(); !e.empty()) throw OptionsError("GeoTiffOptions: " + e);
   if (std::string e = raster.Validate(); !e.empty()) throw OptionsError("WriteGeoTiff(" + path + "): " + e);
   if (geo.epsg <= 0 || geo.epsg > 32767) throw OptionsError("WriteGeoTiff(" + path + "): invalid EPSG code");
@@ -406,7 +406,7 @@ void WriteGeoTiff(const std::string &path, const RasterView &raster, const GeoTr
   }
   if (raster.type == SampleType::kUint8) {
     GeoTiffStreamWriter writer(path, raster.width, raster.height, raster.bands, geo, options);
-    writer.AppendRows(static_cast<const uint8_t *>(raster.pixels), raster.height);
+    writer.AppendRows(static_cast<const uint8_t*>(raster.pixels), raster.height);
     writer.Finish();
     return;
   }
@@ -416,13 +416,13 @@ void WriteGeoTiff(const std::string &path, const RasterView &raster, const GeoTr
   std::vector<Level> levels(1);
   levels[0].width = raster.width;
   levels[0].height = raster.height;
-  levels[0].pixels = static_cast<const uint8_t *>(raster.pixels);
+  levels[0].pixels = static_cast<const uint8_t*>(raster.pixels);
   const int num_overviews = NumOverviewLevels(raster.width, raster.height, options);
   for (int i = 0; i < num_overviews && (levels.back().width > 1 || levels.back().height > 1); ++i) {
     levels.push_back(Downsample(levels.back(), raster, nodata));
   }
 
-  WriteFileAtomically(path, [&](const std::string &tmp) {
+  WriteFileAtomically(path, [&](const std::string& tmp) {
     // BigTIFF ("w8") only when the classic 4 GiB offset limit could be reached.
     const double bytes =
         static_cast<double>(raster.width) * raster.height * raster.bands * SampleBytes(raster.type);
@@ -433,7 +433,7 @@ void WriteGeoTiff(const std::string &path, const RasterView &raster, const GeoTr
       if (i == 0) SetGeoreferencing(tif.get(), geo);
       if (!TIFFWriteDirectory(tif.get())) throw std::runtime_error("cannot write a TIFF directory to " + tmp);
     }
-    TIFF *raw = tif.release();
+    TIFF* raw = tif.release();
     TIFFClose(raw);
   });
 }
@@ -461,12 +461,13 @@ struct GeoTiffStreamWriter::Impl {
   std::unique_ptr<TileRowEncoder> encoder;
   std::vector<StreamLevel> levels;
   std::vector<std::vector<uint8_t>> row_tiles;  // scratch: one row of encoded tiles
+  int threads = 1;
   bool finished = false;
 
   size_t RowBytes(int level) const { return static_cast<size_t>(levels[level].width) * bands; }
 
-  void Append(int k, const uint8_t *pixels, int rows) {
-    StreamLevel &l = levels[k];
+  void Append(int k, const uint8_t* pixels, int rows) {
+    StreamLevel& l = levels[k];
     const int tile = options.tile_size_px;
     while (rows > 0) {
       const int chunk = std::min(tile, l.height - (l.rows_in - l.pending_rows));  // rows of this tile row
@@ -494,33 +495,33 @@ struct GeoTiffStreamWriter::Impl {
 
   // A finished row of tiles of level k: encode, write (k = 0) or keep, and
   // feed its 2x2 mean to level k + 1.
-  void Complete(int k, const uint8_t *pixels, int rows) {
-    StreamLevel &l = levels[k];
+  void Complete(int k, const uint8_t* pixels, int rows) {
+    StreamLevel& l = levels[k];
     encoder->Encode(pixels, l.width, rows, &row_tiles);
     if (k == 0) {
       const int tiles_x = static_cast<int>(row_tiles.size());
       const int tile_row = (l.rows_in - 1) / options.tile_size_px;
       for (int x = 0; x < tiles_x; ++x) {
-        const std::vector<uint8_t> &e = row_tiles[x].empty() ? encoder->zero_tile() : row_tiles[x];
+        const std::vector<uint8_t>& e = row_tiles[x].empty() ? encoder->zero_tile() : row_tiles[x];
         if (TIFFWriteRawTile(tif.get(), static_cast<uint32_t>(tile_row * tiles_x + x),
-                             const_cast<uint8_t *>(e.data()), static_cast<tmsize_t>(e.size())) < 0) {
+                             const_cast<uint8_t*>(e.data()), static_cast<tmsize_t>(e.size())) < 0) {
           throw std::runtime_error("cannot write a tile to " + tmp);
         }
       }
     } else {
-      for (std::vector<uint8_t> &e : row_tiles) l.tiles.push_back(std::move(e));
+      for (std::vector<uint8_t>& e : row_tiles) l.tiles.push_back(std::move(e));
     }
     if (k + 1 < static_cast<int>(levels.size())) {
       const int out_rows = (rows + 1) / 2;
       l.reduced.resize(static_cast<size_t>(out_rows) * RowBytes(k + 1));
-      DownsampleUint8Rows(pixels, l.width, rows, bands, l.reduced.data());
+      DownsampleUint8Rows(pixels, l.width, rows, bands, l.reduced.data(), threads);
       Append(k + 1, l.reduced.data(), out_rows);
     }
   }
 };
 
-GeoTiffStreamWriter::GeoTiffStreamWriter(const std::string &path, int width, int height, int bands,
-                                         const GeoTransform &geo, const GeoTiffOptions &options)
+GeoTiffStreamWriter::GeoTiffStreamWriter(const std::string& path, int width, int height, int bands,
+                                         const GeoTransform& geo, const GeoTiffOptions& options, int threads)
     : impl_(std::make_unique<Impl>()) {
   if (std::string e = options.Validate(); !e.empty()) throw OptionsError("GeoTiffOptions: " + e);
   if (width <= 0 || height <= 0)
@@ -533,13 +534,14 @@ GeoTiffStreamWriter::GeoTiffStreamWriter(const std::string &path, int width, int
     throw OptionsError("WriteGeoTiff(" + path + "): geotransform must be finite with a positive pixel size");
   }
   RegisterTags();
-  Impl &m = *impl_;
+  Impl& m = *impl_;
   m.path = path;
   m.tmp = path + ".tmp." + std::to_string(::getpid());
   m.bands = bands;
   m.options = options;
   m.shape = RasterView::Uint8(width, height, bands, nullptr);
-  m.encoder = std::make_unique<TileRowEncoder>(options.tile_size_px, bands, options);
+  m.threads = threads > 0 ? threads : std::max(1, omp_get_max_threads());
+  m.encoder = std::make_unique<TileRowEncoder>(options.tile_size_px, bands, options, m.threads);
   m.levels.resize(1);
   m.levels[0].width = width;
   m.levels[0].height = height;
@@ -567,8 +569,8 @@ GeoTiffStreamWriter::~GeoTiffStreamWriter() {
 
 int GeoTiffStreamWriter::rows_appended() const { return impl_->levels[0].rows_in; }
 
-void GeoTiffStreamWriter::AppendRows(const uint8_t *pixels, int rows) {
-  Impl &m = *impl_;
+void GeoTiffStreamWriter::AppendRows(const uint8_t* pixels, int rows) {
+  Impl& m = *impl_;
   if (m.finished) throw OptionsError("GeoTiffStreamWriter(" + m.path + "): AppendRows after Finish");
   if (rows < 0 || rows > m.levels[0].height - m.levels[0].rows_in) {
     throw OptionsError("GeoTiffStreamWriter(" + m.path + "): " + std::to_string(rows) + " rows after " +
@@ -580,20 +582,20 @@ void GeoTiffStreamWriter::AppendRows(const uint8_t *pixels, int rows) {
 }
 
 void GeoTiffStreamWriter::Finish() {
-  Impl &m = *impl_;
+  Impl& m = *impl_;
   if (m.finished) throw OptionsError("GeoTiffStreamWriter(" + m.path + "): Finish called twice");
   if (m.levels[0].rows_in != m.levels[0].height) {
     throw OptionsError("GeoTiffStreamWriter(" + m.path + "): " + std::to_string(m.levels[0].rows_in) +
                        " of " + std::to_string(m.levels[0].height) + " rows appended");
   }
-  TIFF *tif = m.tif.get();
+  TIFF* tif = m.tif.get();
   if (!TIFFWriteDirectory(tif)) throw std::runtime_error("cannot write a TIFF directory to " + m.tmp);
   for (size_t k = 1; k < m.levels.size(); ++k) {
-    Impl::StreamLevel &l = m.levels[k];
+    Impl::StreamLevel& l = m.levels[k];
     SetLevelTags(tif, l.width, l.height, m.shape, std::nullopt, m.options, true);
     for (size_t t = 0; t < l.tiles.size(); ++t) {
-      const std::vector<uint8_t> &e = l.tiles[t].empty() ? m.encoder->zero_tile() : l.tiles[t];
-      if (TIFFWriteRawTile(tif, static_cast<uint32_t>(t), const_cast<uint8_t *>(e.data()),
+      const std::vector<uint8_t>& e = l.tiles[t].empty() ? m.encoder->zero_tile() : l.tiles[t];
+      if (TIFFWriteRawTile(tif, static_cast<uint32_t>(t), const_cast<uint8_t*>(e.data()),
                            static_cast<tmsize_t>(e.size())) < 0) {
         throw std::runtime_error("cannot write a tile to " + m.tmp);
       }
@@ -611,12 +613,12 @@ void GeoTiffStreamWriter::Finish() {
   m.finished = true;
 }
 
-GeoTiffRaster ReadGeoTiff(const std::string &path, int min_side_px) {
+GeoTiffRaster ReadGeoTiff(const std::string& path, int min_side_px) {
   RegisterTags();
-  auto fail = [&](const std::string &problem) -> InputError { return InputError(path, 0, problem); };
+  auto fail = [&](const std::string& problem) -> InputError { return InputError(path, 0, problem); };
   TiffPtr tif(TIFFOpen(path.c_str(), "r"));
   if (!tif) throw fail("cannot open as a TIFF file");
-  TIFF *t = tif.get();
+  TIFF* t = tif.get();
 
   uint32_t width = 0, height = 0;
   uint16_t spp = 1, bps = 0, format = SAMPLEFORMAT_UINT, planar = PLANARCONFIG_CONTIG;
@@ -644,8 +646,8 @@ GeoTiffRaster ReadGeoTiff(const std::string &path, int min_side_px) {
 
   // Georeferencing.
   uint16_t count = 0;
-  double *scale = nullptr;
-  double *tie = nullptr;
+  double* scale = nullptr;
+  double* tie = nullptr;
   if (!TIFFGetField(t, TIFFTAG_GEOPIXELSCALE, &count, &scale) || count < 2) {
     throw fail("no ModelPixelScaleTag");
   }
@@ -669,7 +671,7 @@ GeoTiffRaster ReadGeoTiff(const std::string &path, int min_side_px) {
     }
     out.geo.epsg = epsg;
   }
-  char *nodata_text = nullptr;
+  char* nodata_text = nullptr;
   if (TIFFGetField(t, TIFFTAG_GDAL_NODATA, &nodata_text) && nodata_text) {
     out.nodata = std::strtod(nodata_text, nullptr);
   }

@@ -100,11 +100,13 @@ void WriteGeoTiff(const std::string& path, const RasterView& raster, const GeoTr
 //   w.Finish();
 class GeoTiffStreamWriter {
  public:
-  // bands: 1 (grey), 3 (RGB) or 4 (RGB + unassociated alpha). Throws
+  // bands: 1 (grey), 3 (RGB) or 4 (RGB + unassociated alpha); threads:
+  // OpenMP threads compressing and downsampling (0 = all; 1 when the writer
+  // runs beside other work, e.g. behind the ortho's rendering). Throws
   // OptionsError for bad options / size / transform, std::runtime_error when
   // the file cannot be created.
   GeoTiffStreamWriter(const std::string& path, int width, int height, int bands, const GeoTransform& geo,
-                      const GeoTiffOptions& options = {});
+                      const GeoTiffOptions& options = {}, int threads = 0);
   ~GeoTiffStreamWriter();
   GeoTiffStreamWriter(const GeoTiffStreamWriter&) = delete;
   GeoTiffStreamWriter& operator=(const GeoTiffStreamWriter&) = delete;

@@ -88,7 +88,7 @@ class LruFrameCache {
     std::lock_guard<std::mutex> lock(mutex_);
     auto it = entries_.find(i);
     if (it == entries_.end()) return;
-    const std::shared_future<Ptr> &f = it->second.value;
+    const std::shared_future<Ptr>& f = it->second.value;
     if (f.wait_for(std::chrono::seconds(0)) != std::future_status::ready) return;
     try {
       if (f.get().use_count() != 1) return;
@@ -119,7 +119,7 @@ class LruFrameCache {
     for (auto it = order_.end(); entries_.size() > capacity_ && it != order_.begin();) {
       --it;
       auto e = entries_.find(*it);
-      const std::shared_future<Ptr> &f = e->second.value;
+      const std::shared_future<Ptr>& f = e->second.value;
       const bool ready = f.wait_for(std::chrono::seconds(0)) == std::future_status::ready;
       // use_count 1: only the future holds the frame. A failed load is removed
       // by its loader.

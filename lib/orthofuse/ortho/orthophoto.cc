@@ -11,6 +11,7 @@
 #include <ctime>
 #include <exception>
 #include <functional>
+#include <future>
 #include <limits>
 #include <memory>
 #include <mutex>
@@ -42,7 +43,7 @@ constexpr double kGsdStepPx = 4;     // finite-difference step for the pixel foo
 constexpr int kVignetteLut = 1024;
 constexpr int kBlockPx = 8;  // cells per side of the blocks tried for the single-frame fast path
 
-bool FinitePose(const Rigid3d &p) {
+bool FinitePose(const Rigid3d& p) {
   return p.translation.allFinite() && p.rotation.coeffs().allFinite() &&
          std::abs(p.rotation.squaredNorm() - 1.0) < 1e-6;
 }
@@ -75,11 +76,11 @@ struct FrameGeometry {
 
 // Andrew's monotone chain; counter-clockwise, no repeated end point.
 std::vector<Eigen::Vector2d> ConvexHull(std::vector<Eigen::Vector2d> p) {
-  std::sort(p.begin(), p.end(), [](const Eigen::Vector2d &a, const Eigen::Vector2d &b) {
+  std::sort(p.begin(), p.end(), [](const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
     return a.x() < b.x() || (a.x() == b.x() && a.y() < b.y());
   });
   if (p.size() < 3) return p;
-  auto cross = [](const Eigen::Vector2d &o, const Eigen::Vector2d &a, const Eigen::Vector2d &b) {
+  auto cross = [](const Eigen::Vector2d& o, const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
     return (a.x() - o.x()) * (b.y() - o.y()) - (a.y() - o.y()) * (b.x() - o.x());
   };
   std::vector<Eigen::Vector2d> h(2 * p.size());
@@ -101,14 +102,14 @@ std::vector<Eigen::Vector2d> ConvexHull(std::vector<Eigen::Vector2d> p) {
 // rows [r - m, r + m], widened by m (lo > hi: none). The extreme columns of
 // a convex polygon in a band lie on its edges, so walking each edge over the
 // rows it spans is exact and O(vertices + rows).
-void TileRowIntervals(const std::vector<Eigen::Vector2d> &poly, int row0, int row1, double m,
-                      std::vector<double> *lo, std::vector<double> *hi) {
+void TileRowIntervals(const std::vector<Eigen::Vector2d>& poly, int row0, int row1, double m,
+                      std::vector<double>* lo, std::vector<double>* hi) {
   lo->assign(row1 - row0, std::numeric_limits<double>::max());
   hi->assign(row1 - row0, std::numeric_limits<double>::lowest());
   const size_t n = poly.size();
   for (size_t i = 0; i < n; ++i) {
-    const Eigen::Vector2d &p = poly[i];
-    const Eigen::Vector2d &q = poly[(i + 1) % n];
+    const Eigen::Vector2d& p = poly[i];
+    const Eigen::Vector2d& q = poly[(i + 1) % n];
     const double ya = std::min(p.y(), q.y()), yb = std::max(p.y(), q.y());
     const int r_begin = std::max(row0, static_cast<int>(std::ceil(ya - m)));
     const int r_end = std::min(row1 - 1, static_cast<int>(std::floor(yb + m)));
@@ -123,8 +124,8 @@ void TileRowIntervals(const std::vector<Eigen::Vector2d> &poly, int row0, int ro
         xa = x_at(std::clamp(r - m, ya, yb));
         xb = x_at(std::clamp(r + m, ya, yb));
       }
-      double &l = (*lo)[r - row0];
-      double &h = (*hi)[r - row0];
+      double& l = (*lo)[r - row0];
+      double& h = (*hi)[r - row0];
       l = std::min(l, std::min(xa, xb) - m);
       h = std::max(h, std::max(xa, xb) + m);
     }
@@ -135,14 +136,14 @@ void TileRowIntervals(const std::vector<Eigen::Vector2d> &poly, int row0, int ro
 // have data (the same bilinear interpolation), for the per-cell loop.
 class TerrainSampler {
  public:
-  explicit TerrainSampler(const terrain::Terrain &t)
+  explicit TerrainSampler(const terrain::Terrain& t)
       : t_(t), g_(t.geometry()), h_(t.heights().data()), inv_cell_(1.0 / t.geometry().cell_m) {}
   double Height(double x, double y) const {
     const double u = (x - g_.x0_m) * inv_cell_, v = (y - g_.y0_m) * inv_cell_;
     if (u >= 0 && v >= 0 && u < g_.cols - 1 && v < g_.rows - 1) {
       const int c = static_cast<int>(u), r = static_cast<int>(v);
       const double fx = u - c, fy = v - r;
-      const float *p = h_ + static_cast<size_t>(r) * g_.cols + c;
+      const float* p = h_ + static_cast<size_t>(r) * g_.cols + c;
       const float a = p[0], b = p[1], cc = p[g_.cols], d = p[g_.cols + 1];
       if (!std::isnan(a + b + cc + d))
         return (1 - fy) * ((1 - fx) * a + fx * b) + fy * ((1 - fx) * cc + fx * d);
@@ -151,22 +152,22 @@ class TerrainSampler {
   }
 
  private:
-  const terrain::Terrain &t_;
-  const terrain::GridGeometry &g_;
-  const float *h_;
+  const terrain::Terrain& t_;
+  const terrain::GridGeometry& g_;
+  const float* h_;
   double inv_cell_;
 };
 
 // Ground point of the viewing ray through `pixel`.
-bool GroundHit(const CameraModel &camera, const Rigid3d &world_from_cam, const terrain::Terrain &terrain,
-               const Eigen::Vector2d &pixel, Eigen::Vector3d *hit) {
+bool GroundHit(const CameraModel& camera, const Rigid3d& world_from_cam, const terrain::Terrain& terrain,
+               const Eigen::Vector2d& pixel, Eigen::Vector3d* hit) {
   const Eigen::Vector3d ray = world_from_cam.rotation * camera.Unproject(pixel);
   if (!(ray.z() < 0)) return false;
   return terrain.IntersectRay(world_from_cam.translation, ray, hit);
 }
 
-std::vector<double> PixelFootprints(const CameraModel &camera, const Rigid3d &world_from_cam,
-                                    const terrain::Terrain &terrain) {
+std::vector<double> PixelFootprints(const CameraModel& camera, const Rigid3d& world_from_cam,
+                                    const terrain::Terrain& terrain) {
   std::vector<double> out;
   for (int j = 0; j < kGsdGrid; ++j) {
     for (int i = 0; i < kGsdGrid; ++i) {
@@ -186,8 +187,8 @@ std::vector<double> PixelFootprints(const CameraModel &camera, const Rigid3d &wo
   return out;
 }
 
-FrameGeometry ComputeFrameGeometry(const CameraModel &camera, const Rigid3d &world_from_cam,
-                                   const terrain::Terrain &terrain, const MapProjection &proj,
+FrameGeometry ComputeFrameGeometry(const CameraModel& camera, const Rigid3d& world_from_cam,
+                                   const terrain::Terrain& terrain, const MapProjection& proj,
                                    double max_tan) {
   FrameGeometry g;
   if (!FinitePose(world_from_cam)) return g;
@@ -240,7 +241,7 @@ FrameGeometry ComputeFrameGeometry(const CameraModel &camera, const Rigid3d &wor
   g.map_x_min = g.map_y_min = std::numeric_limits<double>::max();
   g.map_x_max = g.map_y_max = std::numeric_limits<double>::lowest();
   std::vector<Eigen::Vector2d> ground_map;
-  for (const Eigen::Vector3d &p : ground) {
+  for (const Eigen::Vector3d& p : ground) {
     g.world_box.x_min_m = std::min(g.world_box.x_min_m, p.x());
     g.world_box.y_min_m = std::min(g.world_box.y_min_m, p.y());
     g.world_box.x_max_m = std::max(g.world_box.x_max_m, p.x());
@@ -277,7 +278,7 @@ struct Candidate {
   int frame = 0;
   double r[9];  // cam_from_world rotation, row-major
   double cx = 0, cy = 0, cz = 0;
-  const uint8_t *pixels = nullptr;
+  const uint8_t* pixels = nullptr;
   size_t stride = 0;
   float inv_gain = 1;
 };
@@ -288,7 +289,7 @@ struct Projection {
 
 class Resampler {
  public:
-  Resampler(const CameraModel &camera, const FrameImage &mask, int margin_px, const IlluminationModel &light)
+  Resampler(const CameraModel& camera, const FrameImage& mask, int margin_px, const IlluminationModel& light)
       : cam_(camera), mask_(mask) {
     u_min_ = margin_px;
     v_min_ = margin_px;
@@ -297,7 +298,7 @@ class Resampler {
     // Largest undistorted radius in the image (corners), with some room: beyond
     // it the distortion polynomial is not trusted (it may fold back).
     double r2 = 0;
-    for (const Eigen::Vector2d &p : {Eigen::Vector2d(-0.5, -0.5), Eigen::Vector2d(camera.width - 0.5, -0.5),
+    for (const Eigen::Vector2d& p : {Eigen::Vector2d(-0.5, -0.5), Eigen::Vector2d(camera.width - 0.5, -0.5),
                                      Eigen::Vector2d(-0.5, camera.height - 0.5),
                                      Eigen::Vector2d(camera.width - 0.5, camera.height - 0.5)}) {
       r2 = std::max(r2, camera.PixelToNormalized(p).squaredNorm());
@@ -317,7 +318,7 @@ class Resampler {
     to_srgb_ = LinearToSrgb8Table();
   }
 
-  bool Project(const Candidate &c, double x, double y, double z, Projection *out) const {
+  bool Project(const Candidate& c, double x, double y, double z, Projection* out) const {
     const double dx = x - c.cx, dy = y - c.cy, dz = z - c.cz;
     const double pz = c.r[6] * dx + c.r[7] * dy + c.r[8] * dz;
     if (pz <= 1e-6) return false;
@@ -343,18 +344,18 @@ class Resampler {
   bool Unmasked(double u, double v) const {
     const int x0 = std::min(static_cast<int>(u), cam_.width - 2),
               y0 = std::min(static_cast<int>(v), cam_.height - 2);
-    const uint8_t *r0 = mask_.Row(y0) + x0;
-    const uint8_t *r1 = mask_.Row(y0 + 1) + x0;
+    const uint8_t* r0 = mask_.Row(y0) + x0;
+    const uint8_t* r1 = mask_.Row(y0 + 1) + x0;
     return r0[0] && r0[1] && r1[0] && r1[1];
   }
 
   // Distance (px) of a projection from the usable image border.
-  double EdgeDistancePx(const Projection &p) const {
+  double EdgeDistancePx(const Projection& p) const {
     return std::min(std::min(p.u - u_min_, u_max_ - p.u), std::min(p.v - v_min_, v_max_ - p.v));
   }
 
   // Bilinear BGR sample -> linear RGB, normalised for gain and vignetting.
-  void Sample(const Candidate &c, const Projection &p, float rgb[3]) const {
+  void Sample(const Candidate& c, const Projection& p, float rgb[3]) const {
     int x0 = static_cast<int>(p.u), y0 = static_cast<int>(p.v);
     float ax = static_cast<float>(p.u - x0), ay = static_cast<float>(p.v - y0);
     if (x0 >= cam_.width - 1) {
@@ -365,8 +366,8 @@ class Resampler {
       y0 = cam_.height - 2;
       ay = 1.0f;
     }
-    const uint8_t *q0 = c.pixels + static_cast<size_t>(y0) * c.stride + 3 * static_cast<size_t>(x0);
-    const uint8_t *q1 = q0 + c.stride;
+    const uint8_t* q0 = c.pixels + static_cast<size_t>(y0) * c.stride + 3 * static_cast<size_t>(x0);
+    const uint8_t* q1 = q0 + c.stride;
     const float w00 = (1 - ax) * (1 - ay), w10 = ax * (1 - ay), w01 = (1 - ax) * ay, w11 = ax * ay;
     const int vi = std::min(kVignetteLut, static_cast<int>(p.r2 * vig_scale_));
     const float k = c.inv_gain * inv_vignetting_[vi];
@@ -383,21 +384,21 @@ class Resampler {
   }
 
  private:
-  const CameraModel &cam_;
-  const FrameImage &mask_;
+  const CameraModel& cam_;
+  const FrameImage& mask_;
   double u_min_, v_min_, u_max_, v_max_;
   double r2_limit_, vig_scale_;
   std::vector<float> inv_vignetting_;
   float lin16_[255 * 16 + 1];
-  const uint8_t *to_srgb_;
+  const uint8_t* to_srgb_;
 };
 
 }  // namespace
 
 template <typename T>
-void *ZeroPageAllocator<T>::AllocateZeroPages(size_t bytes) {
+void* ZeroPageAllocator<T>::AllocateZeroPages(size_t bytes) {
   if (bytes == 0) return nullptr;
-  void *p = mmap(nullptr, bytes, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+  void* p = mmap(nullptr, bytes, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
   if (p == MAP_FAILED) throw std::bad_alloc();
 #ifdef MADV_HUGEPAGE
   madvise(p, bytes, MADV_HUGEPAGE);  // a hint; failure is harmless
@@ -406,7 +407,7 @@ void *ZeroPageAllocator<T>::AllocateZeroPages(size_t bytes) {
 }
 
 template <typename T>
-void ZeroPageAllocator<T>::FreeZeroPages(void *p, size_t bytes) {
+void ZeroPageAllocator<T>::FreeZeroPages(void* p, size_t bytes) {
   if (p) munmap(p, bytes);
 }
 
@@ -464,14 +465,14 @@ std::string OrthoReport::Summary() const {
   return s.str();
 }
 
-double EstimateGsd(const CameraModel &camera, const std::vector<Rigid3d> &world_from_cam,
-                   const terrain::Terrain &terrain) {
+double EstimateGsd(const CameraModel& camera, const std::vector<Rigid3d>& world_from_cam,
+                   const terrain::Terrain& terrain) {
   std::vector<std::vector<double>> per_frame(world_from_cam.size());
   internal::ParallelFor(static_cast<long>(world_from_cam.size()), 0, 1, [&](long i) {
     if (FinitePose(world_from_cam[i])) per_frame[i] = PixelFootprints(camera, world_from_cam[i], terrain);
   });
   std::vector<double> all;
-  for (const auto &v : per_frame) all.insert(all.end(), v.begin(), v.end());
+  for (const auto& v : per_frame) all.insert(all.end(), v.begin(), v.end());
   return Median(all);
 }
 
@@ -481,16 +482,18 @@ namespace {
 // bands, top to bottom: rows [row0, row0 + rows) of the full width, RGBA
 // (and the source map when options.keep_source_map, else nullptr).
 struct OrthoSink {
-  std::function<void(const io::GeoTransform &geo, int width, int height)> grid;
-  std::function<void(int row0, int rows, const uint8_t *rgba, const int32_t *source)> band;
+  std::function<void(const io::GeoTransform& geo, int width, int height)> grid;
+  std::function<void(int row0, int rows, const uint8_t* rgba, const int32_t* source)> band;
 };
 
-// The ortho stage up to the pixels; `sink_s` / `sink_cpu_s` get the wall and
-// CPU time spent in sink.band (the caller books it).
-void RenderOrtho(const FrameSource &frames, const CameraModel &camera,
-                 const std::vector<Rigid3d> &world_from_cam, const terrain::Terrain &terrain,
-                 const LocalFrame &frame, const OrthoOptions &options, const OrthoSink &sink,
-                 OrthoReport *report_out, double *sink_s, double *sink_cpu_s) {
+// The ortho stage up to the pixels; sink.band runs on another thread, one
+// band behind the rendering (bands in order). `sink_s` / `sink_cpu_s` get the
+// wall and CPU time of the sink work left after the last band (the caller
+// books it).
+void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
+                 const std::vector<Rigid3d>& world_from_cam, const terrain::Terrain& terrain,
+                 const LocalFrame& frame, const OrthoOptions& options, const OrthoSink& sink,
+                 OrthoReport* report_out, double* sink_s, double* sink_cpu_s) {
   Timer total_timer;
   const double cpu_start = CpuSeconds();
   double cpu_mark = cpu_start;
@@ -530,7 +533,7 @@ void RenderOrtho(const FrameSource &frames, const CameraModel &camera,
     geometry[i] = ComputeFrameGeometry(camera, world_from_cam[i], terrain, proj, max_tan);
   });
   std::vector<double> footprints;
-  for (const FrameGeometry &g : geometry) {
+  for (const FrameGeometry& g : geometry) {
     if (!g.usable) {
       ++report.frames_skipped;
       continue;
@@ -550,7 +553,7 @@ void RenderOrtho(const FrameSource &frames, const CameraModel &camera,
   }
   double x_min = std::numeric_limits<double>::max(), y_min = x_min;
   double x_max = std::numeric_limits<double>::lowest(), y_max = x_max;
-  for (const FrameGeometry &g : geometry) {
+  for (const FrameGeometry& g : geometry) {
     if (!g.usable) continue;
     x_min = std::min(x_min, g.map_x_min);
     y_min = std::min(y_min, g.map_y_min);
@@ -564,7 +567,7 @@ void RenderOrtho(const FrameSource &frames, const CameraModel &camera,
     double tx_max = std::numeric_limits<double>::lowest(), ty_max = tx_max;
     for (int k = 0; k <= 16; ++k) {
       const double f = k / 16.0;
-      for (const Eigen::Vector3d &p :
+      for (const Eigen::Vector3d& p :
            {Eigen::Vector3d(t.x_min_m + f * (t.x_max_m - t.x_min_m), t.y_min_m, 0),
             Eigen::Vector3d(t.x_min_m + f * (t.x_max_m - t.x_min_m), t.y_max_m, 0),
             Eigen::Vector3d(t.x_min_m, t.y_min_m + f * (t.y_max_m - t.y_min_m), 0),
@@ -599,8 +602,8 @@ void RenderOrtho(const FrameSource &frames, const CameraModel &camera,
   const int width = std::max(1, static_cast<int>(cols_d)), height = std::max(1, static_cast<int>(rows_d));
 
   // Footprint hulls in cell coordinates (x = col, y = row).
-  for (FrameGeometry &g : geometry) {
-    for (const Eigen::Vector2d &en : g.hull_map) {
+  for (FrameGeometry& g : geometry) {
+    for (const Eigen::Vector2d& en : g.hull_map) {
       g.hull_px.emplace_back((en.x() - geo.x_min_m) / gsd - 0.5, (geo.y_max_m - en.y()) / gsd - 0.5);
     }
   }
@@ -621,12 +624,12 @@ void RenderOrtho(const FrameSource &frames, const CameraModel &camera,
     }
   }
   internal::ParallelFor(static_cast<long>(tiles.size()), threads, 1, [&](long k) {
-    Tile &t = tiles[k];
+    Tile& t = tiles[k];
     const double tx0 = geo.x_min_m + t.col0 * gsd, tx1 = geo.x_min_m + t.col1 * gsd;
     const double ty1 = geo.y_max_m - t.row0 * gsd, ty0 = geo.y_max_m - t.row1 * gsd;
     std::vector<double> lo, hi;
     for (size_t i = 0; i < n; ++i) {
-      const FrameGeometry &g = geometry[i];
+      const FrameGeometry& g = geometry[i];
       if (!g.usable || g.map_x_max < tx0 || g.map_x_min > tx1 || g.map_y_max < ty0 || g.map_y_min > ty1)
         continue;
       TileRowIntervals(g.hull_px, t.row0, t.row1, kHullMarginPx, &lo, &hi);
@@ -662,7 +665,7 @@ void RenderOrtho(const FrameSource &frames, const CameraModel &camera,
     std::vector<IlluminationFrame> reduced(n);
     internal::ParallelFor(static_cast<long>(n), threads, 1, [&](long i) {
       if (!touched[i]) return;
-      IlluminationFrame &f = reduced[i];
+      IlluminationFrame& f = reduced[i];
       FrameImage img = frames.load_reduced ? frames.load_reduced(i) : FrameImage();
       if (img.empty()) {
         const FrameImage full = frames.load(i);
@@ -698,11 +701,19 @@ void RenderOrtho(const FrameSource &frames, const CameraModel &camera,
   timer.Restart();
   sink.grid(geo, width, height);
   const int band_rows_max = std::min(tp, height);
-  PixelBuffer band_rgba(static_cast<size_t>(width) * band_rows_max * 4);  // zero pages
-  std::vector<int32_t> band_source;
-  if (options.keep_source_map) band_source.assign(static_cast<size_t>(width) * band_rows_max, -1);
-  std::vector<char> column_dirty(tiles_x, 0);  // the tile column holds the previous band's pixels
-  double sink_wall = 0, sink_cpu = 0;
+  // Two band buffers: band b is rendered while band b - 1 goes through the
+  // sink (compression) on another thread, filling the cores' idle time at
+  // the end of each band. Zero pages at first; a tile column that held
+  // pixels is cleared before the buffer is reused.
+  PixelBuffer band_rgba_buf[2];
+  std::vector<int32_t> band_source_buf[2];
+  std::vector<char> column_dirty_buf[2];
+  for (int b = 0; b < 2; ++b) {
+    band_rgba_buf[b].resize(static_cast<size_t>(width) * band_rows_max * 4);
+    if (options.keep_source_map) band_source_buf[b].assign(static_cast<size_t>(width) * band_rows_max, -1);
+    column_dirty_buf[b].assign(tiles_x, 0);
+  }
+  std::future<void> sink_done;  // declared after the buffers: waited for before they go
 
   std::vector<float> blur_sigma(n, 0.0f);
   for (size_t i = 0; i < n; ++i) {
@@ -717,7 +728,7 @@ void RenderOrtho(const FrameSource &frames, const CameraModel &camera,
       static_cast<size_t>(options.max_cached_frames), [&](size_t i) -> std::shared_ptr<const PreparedFrame> {
         auto p = std::make_shared<PreparedFrame>();
         p->source = frames.load(i);
-        const FrameImage &f = p->source;
+        const FrameImage& f = p->source;
         const std::string name = "frame " + std::to_string(i);
         if (f.empty()) throw InputError(name, 0, "the loader returned no image");
         if (f.width != camera.width || f.height != camera.height) {
@@ -755,9 +766,12 @@ void RenderOrtho(const FrameSource &frames, const CameraModel &camera,
   std::atomic<size_t> fast_cells{0};
 
   for (int band = 0; band < num_bands; ++band) {
+    PixelBuffer& band_rgba = band_rgba_buf[band % 2];
+    std::vector<int32_t>& band_source = band_source_buf[band % 2];
+    std::vector<char>& column_dirty = column_dirty_buf[band % 2];
     const int band_row0 = band * tp;
     internal::ParallelFor(static_cast<long>(tiles_x), threads, 1, [&](long k) {
-      const Tile &tile = tiles[static_cast<size_t>(band) * tiles_x + k];
+      const Tile& tile = tiles[static_cast<size_t>(band) * tiles_x + k];
       if (column_dirty[k]) {
         for (int r = tile.row0; r < tile.row1; ++r) {
           const size_t first = static_cast<size_t>(r - band_row0) * width + tile.col0;
@@ -768,7 +782,7 @@ void RenderOrtho(const FrameSource &frames, const CameraModel &camera,
         }
       }
       if (tile.frames.empty()) return;
-      std::vector<char> &used = used_by_thread[omp_get_thread_num()];
+      std::vector<char>& used = used_by_thread[omp_get_thread_num()];
       // Frames of the tile.
       std::vector<std::shared_ptr<const PreparedFrame>> held;
       std::vector<Candidate> cands;
@@ -784,7 +798,7 @@ void RenderOrtho(const FrameSource &frames, const CameraModel &camera,
         const int f = tile.frames[q];
         Candidate c;
         c.frame = f;
-        const Eigen::Matrix3d &r = geometry[f].cam_from_world;
+        const Eigen::Matrix3d& r = geometry[f].cam_from_world;
         for (int a = 0; a < 3; ++a) {
           for (int b = 0; b < 3; ++b) c.r[3 * a + b] = r(a, b);
         }
@@ -816,8 +830,8 @@ void RenderOrtho(const FrameSource &frames, const CameraModel &camera,
       for (int r = 0; r < tile_rows; ++r) {
         for (int j = 0; j < m; ++j) {
           const double lo = iv_lo[j][r], hi = iv_hi[j][r];
-          int &l = lo_c[static_cast<size_t>(r) * m + j];
-          int &h = hi_c[static_cast<size_t>(r) * m + j];
+          int& l = lo_c[static_cast<size_t>(r) * m + j];
+          int& h = hi_c[static_cast<size_t>(r) * m + j];
           l = lo > hi ? tile.col1 : static_cast<int>(std::max<double>(std::ceil(lo), tile.col0));
           h = lo > hi ? tile.col0 - 1 : static_cast<int>(std::min<double>(std::floor(hi), tile.col1 - 1));
         }
@@ -828,7 +842,7 @@ void RenderOrtho(const FrameSource &frames, const CameraModel &camera,
 
       auto put = [&](int row, int col, const float rgb[3], int frame_id) {
         const size_t cell = static_cast<size_t>(row - band_row0) * width + col;
-        uint8_t *o = band_rgba.data() + cell * 4;
+        uint8_t* o = band_rgba.data() + cell * 4;
         o[0] = resampler.ToSrgb(rgb[0]);
         o[1] = resampler.ToSrgb(rgb[1]);
         o[2] = resampler.ToSrgb(rgb[2]);
@@ -840,7 +854,7 @@ void RenderOrtho(const FrameSource &frames, const CameraModel &camera,
       // Signed distance (m, first order) of the cell from the seam where frame
       // c's view score overtakes a's: (tan_c - tan_a) / |grad tan_c - grad
       // tan_a|.
-      auto seam_distance = [&](const Candidate &ca, const Candidate &cc, double x, double y, double z,
+      auto seam_distance = [&](const Candidate& ca, const Candidate& cc, double x, double y, double z,
                                double tan_a, double tan_c) {
         const double dz_a = ca.cz - z, dz_c = cc.cz - z;
         const double dxa = x - ca.cx, dya = y - ca.cy, dxc = x - cc.cx, dyc = y - cc.cy;
@@ -852,17 +866,17 @@ void RenderOrtho(const FrameSource &frames, const CameraModel &camera,
 
       // The full per-cell procedure: candidates whose row interval holds the
       // cell ranked lazily by tan^2 (selection: usually one or two needed).
-      auto slow_cell = [&](int row, int col, const std::vector<int> &active) {
+      auto slow_cell = [&](int row, int col, const std::vector<int>& active) {
         double x, y;
         wmap.At(col, row, &x, &y);
         const double z = heights.Height(x, y);
         if (!std::isfinite(z)) return;
-        const int *lo = &lo_c[static_cast<size_t>(row - tile.row0) * m];
-        const int *hi = &hi_c[static_cast<size_t>(row - tile.row0) * m];
+        const int* lo = &lo_c[static_cast<size_t>(row - tile.row0) * m];
+        const int* hi = &hi_c[static_cast<size_t>(row - tile.row0) * m];
         int k = 0;
         for (int j : active) {
           if (col < lo[j] || col > hi[j]) continue;
-          const Candidate &c = cands[j];
+          const Candidate& c = cands[j];
           const double dx = x - c.cx, dy = y - c.cy, dz = c.cz - z;
           const double h2 = dx * dx + dy * dy;
           if (!(dz > 0) || h2 > max_tan2 * dz * dz) continue;
@@ -888,7 +902,7 @@ void RenderOrtho(const FrameSource &frames, const CameraModel &camera,
           }
         }
         if (ia < 0) return;
-        const Candidate &ca = cands[ia];
+        const Candidate& ca = cands[ia];
         const double dz_a = ca.cz - z;
         const double tan_a = std::sqrt(t2[ia]);
         if (feather_m > 0 && pos < k) {
@@ -908,7 +922,7 @@ void RenderOrtho(const FrameSource &frames, const CameraModel &camera,
               }
             }
             if (ib >= 0) {
-              const Candidate &cb = cands[ib];
+              const Candidate& cb = cands[ib];
               const double s = seam_distance(ca, cb, x, y, z, tan_a, std::sqrt(t2[ib]));
               const double lambda = SmoothStep(0.5 + s * inv_feather) * edge_w;
               if (lambda < 1.0) {
@@ -940,7 +954,7 @@ void RenderOrtho(const FrameSource &frames, const CameraModel &camera,
       // change by at most the diagonal across the block), so only A is
       // projected there.
       const double diag_m = 1.25 * std::sqrt(2.0) * (kBlockPx + 1) * gsd;
-      auto block_frame = [&](int c0, int r0, int c1, int r1, const std::vector<int> &block_cands) -> int {
+      auto block_frame = [&](int c0, int r0, int c1, int r1, const std::vector<int>& block_cands) -> int {
         if (!options.block_fast_path || !frames.mask.empty() || block_cands.empty()) return -1;
         int a = -1;
         const int cc[4] = {c0, c1, c0, c1}, rr[4] = {r0, r0, r1, r1};
@@ -952,7 +966,7 @@ void RenderOrtho(const FrameSource &frames, const CameraModel &camera,
           int best = -1;
           double best_t2 = std::numeric_limits<double>::infinity();
           for (int j : block_cands) {
-            const Candidate &c = cands[j];
+            const Candidate& c = cands[j];
             const double dx = x - c.cx, dy = y - c.cy, dz = c.cz - z;
             const double h2 = dx * dx + dy * dy;
             if (!(dz > 0) || h2 > max_tan2 * dz * dz) return -1;
@@ -1012,7 +1026,7 @@ void RenderOrtho(const FrameSource &frames, const CameraModel &camera,
             // DTM (a DTM cell edge), where the height is interpolated linearly
             // instead: the shift is the kink's height error times the tangent
             // of the view angle, a few mm, ~0.1 GSD at most.
-            const Candidate &ca = cands[a];
+            const Candidate& ca = cands[a];
             Projection pc[4];
             bool ok = true;
             const int cc[4] = {bc, bc1, bc, bc1}, rr[4] = {br, br, br1, br1};
@@ -1052,7 +1066,7 @@ void RenderOrtho(const FrameSource &frames, const CameraModel &camera,
             }
           }
           if (a >= 0) {
-            const Candidate &ca = cands[a];
+            const Candidate& ca = cands[a];
             for (int r = br; r <= br1; ++r) {
               for (int c = bc; c <= bc1; ++c) {
                 double x, y;
@@ -1087,17 +1101,22 @@ void RenderOrtho(const FrameSource &frames, const CameraModel &camera,
     for (size_t i = 0; i < n; ++i) {
       if (last_band[i] == band) cache.Release(i);
     }
-    Timer sink_timer;
-    const double sink_cpu0 = CpuSeconds();
     const int band_rows = std::min(height, band_row0 + tp) - band_row0;
-    sink.band(band_row0, band_rows, band_rgba.data(), options.keep_source_map ? band_source.data() : nullptr);
-    sink_wall += sink_timer.ElapsedSeconds();
-    sink_cpu += CpuSeconds() - sink_cpu0;
+    if (sink_done.valid()) sink_done.get();  // band - 1 is out: rethrows its error
+    const uint8_t* rgba = band_rgba.data();
+    const int32_t* source = options.keep_source_map ? band_source.data() : nullptr;
+    sink_done = std::async(std::launch::async, [&sink, band_row0, band_rows, rgba, source] {
+      sink.band(band_row0, band_rows, rgba, source);
+    });
   }
-  report.tiles_s = timer.ElapsedSeconds() - sink_wall;
-  report.tiles_cpu_s = cpu_lap() - sink_cpu;
-  *sink_s = sink_wall;
-  *sink_cpu_s = sink_cpu;
+  // The tiles stage includes the sink work that overlapped the rendering;
+  // what remains after the last band is the caller's (sink_s).
+  report.tiles_s = timer.ElapsedSeconds();
+  report.tiles_cpu_s = cpu_lap();
+  Timer sink_timer;
+  if (sink_done.valid()) sink_done.get();
+  *sink_s = sink_timer.ElapsedSeconds();
+  *sink_cpu_s = cpu_lap();
 
   const size_t covered = covered_cells;
   for (size_t i = 0; i < n; ++i) {
@@ -1124,19 +1143,19 @@ void RenderOrtho(const FrameSource &frames, const CameraModel &camera,
 
 }  // namespace
 
-OrthoImage ComputeOrthophoto(const FrameSource &frames, const CameraModel &camera,
-                             const std::vector<Rigid3d> &world_from_cam, const terrain::Terrain &terrain,
-                             const LocalFrame &frame, const OrthoOptions &options, OrthoReport *report_out) {
+OrthoImage ComputeOrthophoto(const FrameSource& frames, const CameraModel& camera,
+                             const std::vector<Rigid3d>& world_from_cam, const terrain::Terrain& terrain,
+                             const LocalFrame& frame, const OrthoOptions& options, OrthoReport* report_out) {
   OrthoImage image;
   OrthoSink sink;
-  sink.grid = [&](const io::GeoTransform &geo, int width, int height) {
+  sink.grid = [&](const io::GeoTransform& geo, int width, int height) {
     image.geo = geo;
     image.width = width;
     image.height = height;
     image.rgba.resize(static_cast<size_t>(width) * height * 4);  // zero pages, see ZeroPageAllocator
     if (options.keep_source_map) image.source_frame.assign(static_cast<size_t>(width) * height, -1);
   };
-  sink.band = [&](int row0, int rows, const uint8_t *rgba, const int32_t *source) {
+  sink.band = [&](int row0, int rows, const uint8_t* rgba, const int32_t* source) {
     const size_t first = static_cast<size_t>(row0) * image.width,
                  cells = static_cast<size_t>(rows) * image.width;
     std::memcpy(image.rgba.data() + first * 4, rgba, cells * 4);
@@ -1151,15 +1170,15 @@ OrthoImage ComputeOrthophoto(const FrameSource &frames, const CameraModel &camer
   return image;
 }
 
-void WriteOrthoGeoTiff(const OrthoImage &image, const std::string &path, const io::GeoTiffOptions &tiff) {
+void WriteOrthoGeoTiff(const OrthoImage& image, const std::string& path, const io::GeoTiffOptions& tiff) {
   io::WriteGeoTiff(path, io::RasterView::Uint8(image.width, image.height, 4, image.rgba.data()), image.geo,
                    std::nullopt, tiff);
 }
 
-OrthoReport BuildOrthophoto(const FrameSource &frames, const CameraModel &camera,
-                            const std::vector<Rigid3d> &world_from_cam, const terrain::Terrain &terrain,
-                            const LocalFrame &frame, const OrthoOptions &options,
-                            const std::string &out_tif) {
+OrthoReport BuildOrthophoto(const FrameSource& frames, const CameraModel& camera,
+                            const std::vector<Rigid3d>& world_from_cam, const terrain::Terrain& terrain,
+                            const LocalFrame& frame, const OrthoOptions& options,
+                            const std::string& out_tif) {
   Timer total;
   const double cpu0 = CpuSeconds();
   OrthoReport report;
@@ -1168,10 +1187,11 @@ OrthoReport BuildOrthophoto(const FrameSource &frames, const CameraModel &camera
   // The GeoTIFF is written as the bands come: the full raster never exists.
   std::unique_ptr<io::GeoTiffStreamWriter> writer;
   OrthoSink sink;
-  sink.grid = [&](const io::GeoTransform &geo, int width, int height) {
-    writer = std::make_unique<io::GeoTiffStreamWriter>(out_tif, width, height, 4, geo, options.tiff);
+  sink.grid = [&](const io::GeoTransform& geo, int width, int height) {
+    // One thread: it runs beside the rendering threads (RenderOrtho's sink).
+    writer = std::make_unique<io::GeoTiffStreamWriter>(out_tif, width, height, 4, geo, options.tiff, 1);
   };
-  sink.band = [&](int, int rows, const uint8_t *rgba, const int32_t *) { writer->AppendRows(rgba, rows); };
+  sink.band = [&](int, int rows, const uint8_t* rgba, const int32_t*) { writer->AppendRows(rgba, rows); };
   double sink_s = 0, sink_cpu_s = 0;
   RenderOrtho(frames, camera, world_from_cam, terrain, frame, opt, sink, &report, &sink_s, &sink_cpu_s);
   Timer timer;
