@@ -9,6 +9,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <limits>
 #include <random>
 #include <string>
@@ -186,6 +187,139 @@ TEST(GeoTiffTest, RgbaRoundTripWithAlphaBand) {
   EXPECT_THAT(info, HasSubstr("ColorInterp=Red"));
   EXPECT_THAT(info, HasSubstr("ColorInterp=Alpha"));
   EXPECT_THAT(info, HasSubstr("Type=Byte"));
+}
+
+// An RGBA raster like an orthophoto: empty corners (alpha 0), an opaque
+// middle and a ragged coverage edge, random colours.
+std::vector<uint8_t> TestRgba(int w, int h, uint64_t seed) {
+  std::vector<uint8_t> rgba(static_cast<size_t>(w) * h * 4);
+  std::mt19937_64 rng(seed);
+  for (int r = 0; r < h; ++r) {
+    for (int c = 0; c < w; ++c) {
+      uint8_t* p = &rgba[(static_cast<size_t>(r) * w + c) * 4];
+      const double d = std::hypot(c - 0.5 * w, r - 0.5 * h) / (0.45 * std::min(w, h));
+      const bool covered = d < 1.0 + 0.1 * static_cast<double>(rng() % 100) / 100.0;
+      for (int b = 0; b < 3; ++b) p[b] = covered ? static_cast<uint8_t>(rng() & 0xff) : 0;
+      p[3] = covered ? 255 : 0;
+    }
+  }
+  return rgba;
+}
+
+// The reference 2x2 mean (alpha-aware: colour over covered pixels, alpha
+// averaged, odd edges pair with themselves), written out independently.
+std::vector<uint8_t> ReferenceHalf(const std::vector<uint8_t>& in, int w, int h, int* ow, int* oh) {
+  *ow = (w + 1) / 2;
+  *oh = (h + 1) / 2;
+  std::vector<uint8_t> out(static_cast<size_t>(*ow) * *oh * 4);
+  for (int y = 0; y < *oh; ++y) {
+    for (int x = 0; x < *ow; ++x) {
+      int sum[4] = {0, 0, 0, 0}, n = 0, opaque = 0;
+      for (int yy : {2 * y, std::min(2 * y + 1, h - 1)}) {
+        for (int xx : {2 * x, std::min(2 * x + 1, w - 1)}) {
+          if ((yy == 2 * y + 1 && 2 * y + 1 > h - 1) || (xx == 2 * x + 1 && 2 * x + 1 > w - 1)) continue;
+          const uint8_t* p = &in[(static_cast<size_t>(yy) * w + xx) * 4];
+          ++n;
+          sum[3] += p[3];
+          if (p[3] == 0) continue;
+          ++opaque;
+          for (int b = 0; b < 3; ++b) sum[b] += p[b];
+        }
+      }
+      uint8_t* o = &out[(static_cast<size_t>(y) * *ow + x) * 4];
+      for (int b = 0; b < 3; ++b) o[b] = opaque ? static_cast<uint8_t>((sum[b] + opaque / 2) / opaque) : 0;
+      o[3] = static_cast<uint8_t>((sum[3] + n / 2) / n);
+    }
+  }
+  return out;
+}
+
+std::vector<char> FileBytes(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  return std::vector<char>(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+}
+
+// Rows streamed in uneven bands give the very file WriteGeoTiff writes from
+// the whole raster, whose full image is the input and whose overviews are
+// the alpha-aware 2x2 means of the level above, at every level.
+TEST(GeoTiffTest, StreamWriterInUnevenBandsMatchesTheWholeRasterAndReferenceOverviews) {
+  const std::string dir = testing::MakeTempDir("geotiff");
+  const int w = 333, h = 301;  // odd: overview edges pair with themselves
+  const std::vector<uint8_t> rgba = TestRgba(w, h, 3);
+  GeoTiffOptions opt;
+  opt.tile_size_px = 32;
+  opt.overview_levels = -1;  // 333 -> 167 -> 84 -> 42 -> 21: 4 levels
+  WriteGeoTiff(dir + "/whole.tif", RasterView::Uint8(w, h, 4, rgba.data()), kGeo, std::nullopt, opt);
+  {
+    GeoTiffStreamWriter stream(dir + "/stream.tif", w, h, 4, kGeo, opt, 2);
+    int row = 0;
+    for (int k = 0; row < h; ++k) {
+      const int rows = std::min(h - row, (k * 37 + 5) % 71);  // 5, 42, 8, 45, ..., some 0
+      stream.AppendRows(rgba.data() + static_cast<size_t>(row) * w * 4, rows);
+      row += rows;
+      EXPECT_EQ(stream.rows_appended(), row);
+    }
+    stream.Finish();
+  }
+  const std::vector<char> whole = FileBytes(dir + "/whole.tif"), streamed = FileBytes(dir + "/stream.tif");
+  ASSERT_GT(whole.size(), 1000u);
+  EXPECT_TRUE(whole == streamed) << whole.size() << " vs " << streamed.size() << " bytes";
+
+  const GeoTiffRaster full = ReadGeoTiff(dir + "/stream.tif");
+  EXPECT_EQ(full.num_overviews, 4);
+  EXPECT_TRUE(full.uint8_pixels == rgba);
+  EXPECT_DOUBLE_EQ(full.geo.x_min_m, kGeo.x_min_m);
+  std::vector<uint8_t> level = rgba;
+  int lw = w, lh = h;
+  for (int k = 1; k <= 4; ++k) {
+    int nw = 0, nh = 0;
+    level = ReferenceHalf(level, lw, lh, &nw, &nh);
+    lw = nw;
+    lh = nh;
+    const GeoTiffRaster ov = ReadGeoTiff(dir + "/stream.tif", lw);
+    ASSERT_EQ(ov.overview, k);
+    ASSERT_EQ(ov.width, lw);
+    ASSERT_EQ(ov.height, lh);
+    size_t differ = 0;
+    for (size_t i = 0; i < level.size(); ++i) differ += level[i] != ov.uint8_pixels[i];
+    EXPECT_EQ(differ, 0u) << "overview " << k;
+  }
+  if (!HaveGdalTools()) GTEST_SKIP() << "gdalinfo not on PATH";
+  EXPECT_THAT(GdalInfo(dir + "/stream.tif"), HasSubstr("Overviews: 167x151, 84x76, 42x38, 21x19"));
+}
+
+// Misuse is an OptionsError naming the file; a writer dropped before Finish
+// (an error upstream) leaves no file behind, neither the target nor its
+// temporary, and an existing target is untouched.
+TEST(GeoTiffTest, StreamWriterRejectsMisuseAndLeavesNoPartialFile) {
+  const std::string dir = testing::MakeTempDir("geotiff");
+  const std::string path = dir + "/ortho.tif";
+  const std::vector<uint8_t> rgba = TestRgba(64, 40, 4);
+  EXPECT_THROW(GeoTiffStreamWriter(path, 64, 40, 2, kGeo), OptionsError);
+  EXPECT_THROW(GeoTiffStreamWriter(path, 0, 40, 4, kGeo), OptionsError);
+  EXPECT_THROW(GeoTiffStreamWriter(path, 64, 40, 4, GeoTransform{0, 0, 0, 1}), OptionsError);
+  EXPECT_THROW(GeoTiffStreamWriter(path, 64, 40, 4, kGeo, {}, -1), OptionsError);
+  {
+    std::ofstream(path) << "old";
+    GeoTiffStreamWriter w(path, 64, 40, 4, kGeo);
+    w.AppendRows(rgba.data(), 30);
+    try {
+      w.AppendRows(rgba.data(), 11);
+      ADD_FAILURE() << "rows past the height accepted";
+    } catch (const OptionsError& e) {
+      EXPECT_THAT(e.what(), HasSubstr(path));
+      EXPECT_THAT(e.what(), HasSubstr("exceed the height 40"));
+    }
+    EXPECT_THROW(w.Finish(), OptionsError);  // 30 of 40 rows
+  }
+  EXPECT_EQ(std::filesystem::directory_iterator(dir)->path().filename(), "ortho.tif");
+  EXPECT_EQ(std::distance(std::filesystem::directory_iterator(dir), std::filesystem::directory_iterator()), 1);
+  EXPECT_EQ(FileBytes(path).size(), 3u);  // the old file, untouched
+  GeoTiffStreamWriter w(path, 64, 40, 4, kGeo);
+  w.AppendRows(rgba.data(), 40);
+  w.Finish();
+  EXPECT_THROW(w.AppendRows(rgba.data(), 1), OptionsError);
+  EXPECT_TRUE(ReadGeoTiff(path).uint8_pixels == rgba);
 }
 
 TEST(GeoTiffTest, RejectsBadOptionsRasterAndGeoreferencing) {

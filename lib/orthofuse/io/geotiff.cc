@@ -238,6 +238,23 @@ void DownsampleUint8Rows(const uint8_t* in, int width, int rows, int bands, uint
     const int y1 = std::min(2 * y + 1, rows - 1);
     for (int x = 0; x < out_w; ++x) {
       const int x1 = std::min(2 * x + 1, width - 1);
+      if (alpha && x1 == 2 * x + 1 && y1 == 2 * y + 1) {
+        // A full RGBA 2x2 block all empty (most of an orthophoto's grid) or
+        // all opaque: the general loop's result, the short way.
+        const uint8_t* p = in + (static_cast<size_t>(2 * y) * width + 2 * x) * 4;
+        const uint8_t* q = p + static_cast<size_t>(width) * 4;
+        uint8_t* o = out + (static_cast<size_t>(y) * out_w + x) * 4;
+        const int a = p[3] + p[7] + q[3] + q[7];
+        if (a == 0) {
+          std::memset(o, 0, 4);
+          continue;
+        }
+        if (a == 4 * 255) {
+          for (int b = 0; b < 3; ++b) o[b] = static_cast<uint8_t>((p[b] + p[4 + b] + q[b] + q[4 + b] + 2) / 4);
+          o[3] = 255;
+          continue;
+        }
+      }
       int sum[4] = {0, 0, 0, 0};
       int n_all = 0, n_opaque = 0;
       for (int yy = 2 * y; yy <= y1; ++yy) {
@@ -529,6 +546,7 @@ GeoTiffStreamWriter::GeoTiffStreamWriter(const std::string& path, int width, int
   if (bands != 1 && bands != 3 && bands != 4) {
     throw OptionsError("GeoTiffStreamWriter(" + path + "): uint8 raster must have 1, 3 or 4 bands");
   }
+  if (threads < 0) throw OptionsError("GeoTiffStreamWriter(" + path + "): threads must be >= 0 (0 = all)");
   if (geo.epsg <= 0 || geo.epsg > 32767) throw OptionsError("WriteGeoTiff(" + path + "): invalid EPSG code");
   if (!(geo.pixel_size_m > 0) || !std::isfinite(geo.x_min_m) || !std::isfinite(geo.y_max_m)) {
     throw OptionsError("WriteGeoTiff(" + path + "): geotransform must be finite with a positive pixel size");
