@@ -3,6 +3,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <cstdio>
@@ -278,6 +279,78 @@ TEST(Orthophoto, KeepsOnlyABoundedWindowOfFramesAlive) {
   // A 13 m tile meets at most (38 m footprint + 13 m) / 8 m + 1 ~ 8 frames.
   EXPECT_LE(peak->load(), 3 + 2 * 8) << "loads " << report.frame_loads;
   EXPECT_GT(report.frame_loads, frames.size());
+}
+
+// BuildOrthophoto streams bands into the GeoTIFF: its full-resolution image
+// is exactly ComputeOrthophoto's raster, with the overviews.
+TEST(Orthophoto, StreamedGeoTiffEqualsTheInMemoryOrtho) {
+  const SmallFlight& f = GetSmallFlight();
+  ortho::OrthoOptions opt;
+  opt.tile_px = 96;  // several bands, the last one partial
+  ortho::OrthoReport mem_report;
+  const ortho::OrthoImage mem = Build(f, opt, &mem_report);
+  const std::string path = testing::MakeTempDir("ortho") + "/ortho.tif";
+  const ortho::OrthoReport report = ortho::BuildOrthophoto(
+      f.Source(), f.sim.flight.cam.model, f.sim.truth.world_from_cam, f.truth_terrain, f.frame, opt, path);
+  ASSERT_GT(report.height, 2 * opt.tile_px);
+  const io::GeoTiffRaster r = io::ReadGeoTiff(path);
+  ASSERT_EQ(r.width, mem.width);
+  ASSERT_EQ(r.height, mem.height);
+  EXPECT_GT(r.num_overviews, 0);
+  EXPECT_TRUE(r.uint8_pixels.size() == mem.rgba.size() &&
+              std::equal(mem.rgba.begin(), mem.rgba.end(), r.uint8_pixels.begin()));
+  EXPECT_EQ(report.cells_covered, mem_report.cells_covered);
+  EXPECT_EQ(report.frame_loads, f.num_frames());  // the default cache holds a band's frames
+  EXPECT_LE(report.band_frames_max, f.num_frames());
+  EXPECT_GT(report.band_frames_max, 0u);
+}
+
+// With the default cache every frame is decoded once and released after the
+// last band it touches: never more frames alive than one band needs, a
+// fraction of the strip.
+TEST(Orthophoto, FramesAreDecodedOnceAndReleasedAfterTheirLastBand) {
+  sim::SimOptions o;
+  o.width = 160;
+  o.height = 90;
+  o.num_frames = 40;
+  o.frames_per_strip = 40;
+  o.radar = false;
+  o.seed = 5;
+  const sim::SimulatedFlight s = sim::Simulate(o);
+  std::vector<cv::Mat> frames(s.truth.world_from_cam.size());
+  for (size_t i = 0; i < frames.size(); ++i) {
+    frames[i].create(o.height, o.width, CV_8UC3);
+    cv::RNG rng(i + 1);
+    rng.fill(frames[i], cv::RNG::UNIFORM, 20, 230);
+  }
+  auto alive = std::make_shared<std::atomic<int>>(0);
+  auto peak = std::make_shared<std::atomic<int>>(0);
+  ortho::FrameSource src;
+  src.num_frames = frames.size();
+  src.load = [&frames, alive, peak](size_t i) {
+    ortho::FrameImage img = ortho::FrameImageFromMat(frames.at(i));
+    const int now = ++*alive;
+    for (int p = *peak; now > p && !peak->compare_exchange_weak(p, now);) {
+    }
+    auto token = std::shared_ptr<void>(nullptr, [alive](void*) { --*alive; });
+    auto owner = img.owner;
+    img.owner = std::shared_ptr<const void>(new int(0), [owner, token](const int* p) { delete p; });
+    return img;
+  };
+  ortho::OrthoOptions opt;
+  opt.threads = 2;
+  opt.tile_px = 32;
+  opt.illumination.enabled = false;
+  ortho::OrthoReport report;
+  ortho::ComputeOrthophoto(src, s.flight.cam.model, s.truth.world_from_cam, testing::TruthTerrain(s.truth),
+                           LocalFrame(o.origin), opt, &report);
+  EXPECT_EQ(alive->load(), 0);
+  EXPECT_EQ(report.frames_used, frames.size());
+  EXPECT_EQ(report.frame_loads, frames.size());
+  EXPECT_LE(static_cast<size_t>(peak->load()), report.band_frames_max);
+  EXPECT_LT(report.band_frames_max, frames.size() / 2) << "peak " << peak->load();
+  std::printf("band window %zu frames of %zu, peak alive %d\n", report.band_frames_max, frames.size(),
+              peak->load());
 }
 
 // Masked pixels (landing gear in view) are never sampled: the frames are
