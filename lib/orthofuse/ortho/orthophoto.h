@@ -11,13 +11,19 @@
 //     the terrain, snapped to multiples of the GSD.
 //  3. Illumination normalisation (illumination.h): per-frame exposure gains
 //     and the lens vignetting from the overlaps of reduced frames.
-//  4. Tiles of tile_px^2 cells, in an order that keeps the frames each needs
-//     in a small LRU cache (chosen by simulating the cache over candidate
-//     sweep orders), processed in parallel. Per tile only the frames whose
-//     footprint box touches it; per frame, once, at load: Gaussian pre-blur
-//     when the output GSD is coarser than the frame's pixel footprint
-//     (anti-aliasing, sigma = 0.5 sqrt(ratio^2 - 1) px, the blur that brings
-//     a pixel-sized footprint to the output's).
+//  4. Tiles of tile_px^2 cells, rendered a band (one row of tiles) at a
+//     time, top to bottom, into a reused band buffer; the tiles of a band in
+//     parallel. BuildOrthophoto streams each finished band into the GeoTIFF
+//     (io::GeoTiffStreamWriter: compression and overviews on another thread,
+//     one band behind), so the full-resolution raster never exists in
+//     memory. Per tile only the frames whose footprint touches it; a frame
+//     is decoded when a tile first needs it and released after the last
+//     band it touches (frame cache, max_cached_frames), so frames alive at
+//     once = the frames of one band (OrthoReport::band_frames_max). Per
+//     frame, once, at load: Gaussian pre-blur when the output GSD is coarser
+//     than the frame's pixel footprint (anti-aliasing, sigma = 0.5 sqrt(
+//     ratio^2 - 1) px, the blur that brings a pixel-sized footprint to the
+//     output's).
 //  5. Per cell: map position -> world x, y (map_projection.h: exact at tile
 //     corners, bilinear inside); z = terrain height; for each candidate frame
 //     the view score (cosine of the angle between the line of sight and the
@@ -110,8 +116,8 @@ struct OrthoReport {
   IlluminationModel illumination;  // solved gains and vignetting
   double geometry_s = 0;           // frame footprints, GSD, grid, tile order
   double illumination_s = 0;       // reduced frame loads + solve
-  double tiles_s = 0;              // frame loads, pre-blur and resampling of all tiles
-  double write_s = 0;              // GeoTIFF (overviews + compression)
+  double tiles_s = 0;              // frame loads, pre-blur and resampling of all tiles (+ overlapped output)
+  double write_s = 0;              // GeoTIFF (overviews + compression) not overlapped with the tiles
   double total_s = 0;
   // Process CPU time (all threads) of the same stages: on an idle machine
   // wall ~ cpu / threads for the parallel stages; on a shared one the CPU
@@ -178,7 +184,11 @@ OrthoImage ComputeOrthophoto(const FrameSource& frames, const CameraModel& camer
                              const LocalFrame& frame, const OrthoOptions& options,
                              OrthoReport* report = nullptr);
 
-// ComputeOrthophoto + the GeoTIFF (written atomically to out_tif).
+// ComputeOrthophoto's raster written as the GeoTIFF (atomically to out_tif),
+// streamed band by band: memory ~ 2 bands of the full width + one band's
+// frames + the compressed overviews, not the raster. In the report, tiles_s
+// includes the compression that overlapped the rendering; write_s is what
+// remained after the last band (its compression, the overview IFDs).
 OrthoReport BuildOrthophoto(const FrameSource& frames, const CameraModel& camera,
                             const std::vector<Rigid3d>& world_from_cam, const terrain::Terrain& terrain,
                             const LocalFrame& frame, const OrthoOptions& options, const std::string& out_tif);
