@@ -313,7 +313,8 @@ TEST(GeoTiffTest, StreamWriterRejectsMisuseAndLeavesNoPartialFile) {
     EXPECT_THROW(w.Finish(), OptionsError);  // 30 of 40 rows
   }
   EXPECT_EQ(std::filesystem::directory_iterator(dir)->path().filename(), "ortho.tif");
-  EXPECT_EQ(std::distance(std::filesystem::directory_iterator(dir), std::filesystem::directory_iterator()), 1);
+  EXPECT_EQ(std::distance(std::filesystem::directory_iterator(dir), std::filesystem::directory_iterator()),
+            1);
   EXPECT_EQ(FileBytes(path).size(), 3u);  // the old file, untouched
   GeoTiffStreamWriter w(path, 64, 40, 4, kGeo);
   w.AppendRows(rgba.data(), 40);

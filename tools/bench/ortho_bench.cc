@@ -13,14 +13,13 @@
 #include <sys/resource.h>
 
 #include <algorithm>
-#include <vector>
-
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <random>
 #include <string>
+#include <vector>
 
 #include "orthofuse/io/geotiff.h"
 #include "orthofuse/ortho/evaluate.h"
