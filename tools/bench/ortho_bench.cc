@@ -195,8 +195,14 @@ int main(int argc, char** argv) {
   };
   const double rss_before = peak_rss_mb();
   std::vector<double> walls, cpus;
+  auto minor_faults = [] {
+    rusage u{};
+    getrusage(RUSAGE_SELF, &u);
+    return static_cast<long>(u.ru_minflt);
+  };
   for (int r = 0; r < runs; ++r) {
     ortho::OrthoReport rep;
+    const long faults0 = minor_faults();
     if (no_write) {
       ortho::ComputeOrthophoto(ortho::FramesFromFlight(flight.cam), flight.cam.model, s.truth.world_from_cam,
                                terrain, frame, opt, &rep);
@@ -209,6 +215,7 @@ int main(int argc, char** argv) {
         "%.3f + %.3f + %.3f + %.3f\n",
         r + 1, rep.total_s, rep.geometry_s, rep.illumination_s, rep.tiles_s, rep.write_s, rep.total_cpu_s,
         rep.geometry_cpu_s, rep.illumination_cpu_s, rep.tiles_cpu_s, rep.write_cpu_s);
+    std::printf("  page faults: %ld minor\n", minor_faults() - faults0);
     walls.push_back(rep.total_s);
     cpus.push_back(rep.total_cpu_s);
     if (rep.total_s < best) {
