@@ -770,7 +770,11 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
     std::vector<int32_t>& band_source = band_source_buf[band % 2];
     std::vector<char>& column_dirty = column_dirty_buf[band % 2];
     const int band_row0 = band * tp;
-    internal::ParallelFor(static_cast<long>(tiles_x), threads, 1, [&](long k) {
+    // Serpentine: odd bands right to left, so the frames used last in a band
+    // (the most recent in the LRU order) are the first the next band needs
+    // (a cache smaller than a band's frames then re-decodes few of them).
+    internal::ParallelFor(static_cast<long>(tiles_x), threads, 1, [&](long step) {
+      const long k = band % 2 == 0 ? step : tiles_x - 1 - step;
       const Tile& tile = tiles[static_cast<size_t>(band) * tiles_x + k];
       if (column_dirty[k]) {
         for (int r = tile.row0; r < tile.row1; ++r) {
