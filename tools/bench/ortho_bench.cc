@@ -7,16 +7,19 @@
 // GeoTIFF write). With --evaluate it also reads ortho.tif back and prints
 // geolocation RMS and coverage against the truth.
 //   ortho_bench [--cache DIR] [--frames N] [--seed N] [--runs N] [--gsd M] [--dtm truth|radar]
-//               [--threads N] [--deflate LEVEL] [--cache-frames N] [--no-write]
+//               [--threads N] [--deflate LEVEL] [--cache-frames N] [--tile-px N] [--no-write]
 //               [--sfm-points N] [--no-fast-path] [--evaluate]
 #include <omp.h>
+#include <sys/resource.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <random>
 #include <string>
+#include <vector>
 
 #include "orthofuse/io/geotiff.h"
 #include "orthofuse/ortho/evaluate.h"
@@ -35,7 +38,7 @@ int Usage() {
   std::fprintf(
       stderr,
       "usage: ortho_bench [--cache DIR] [--frames N] [--seed N] [--runs N] [--gsd M] [--dtm truth|radar]\n"
-      "                   [--threads N] [--deflate LEVEL] [--cache-frames N] [--no-write]\n"
+      "                   [--threads N] [--deflate LEVEL] [--cache-frames N] [--tile-px N] [--no-write]\n"
       "                   [--sfm-points N] [--no-fast-path] [--evaluate]\n");
   return 2;
 }
@@ -55,7 +58,7 @@ terrain::Terrain TruthTerrain(const sim::Truth& t) {
 int main(int argc, char** argv) {
   std::string cache = (std::filesystem::temp_directory_path() / "orthofuse_ortho_bench").string();
   std::string dtm = "truth";
-  int frames = 84, runs = 3, threads = 0, deflate = 0, cache_frames = 0, sfm_points = 0;
+  int frames = 84, runs = 3, threads = 0, deflate = 0, cache_frames = 0, sfm_points = 0, tile_px = 0;
   uint64_t seed = 1;
   double gsd = 0;
   bool evaluate = false, no_write = false, no_fast_path = false;
@@ -85,6 +88,8 @@ int main(int argc, char** argv) {
       deflate = std::atoi(v);
     else if (a == "--cache-frames")
       cache_frames = std::atoi(v);
+    else if (a == "--tile-px")
+      tile_px = std::atoi(v);
     else if (a == "--sfm-points")
       sfm_points = std::atoi(v);
     else
@@ -177,13 +182,27 @@ int main(int argc, char** argv) {
   opt.threads = threads;
   if (deflate > 0) opt.tiff.deflate_level = deflate;
   if (cache_frames > 0) opt.max_cached_frames = cache_frames;
+  if (tile_px > 0) opt.tile_px = tile_px;
   opt.block_fast_path = !no_fast_path;
   const std::string out = cache + "/ortho.tif";
   std::printf("threads: %d\n", threads > 0 ? threads : omp_get_max_threads());
   double best = 1e30;
   ortho::OrthoReport best_report;
+  auto peak_rss_mb = [] {
+    rusage u{};
+    getrusage(RUSAGE_SELF, &u);
+    return u.ru_maxrss / 1024.0;
+  };
+  const double rss_before = peak_rss_mb();
+  std::vector<double> walls, cpus;
+  auto minor_faults = [] {
+    rusage u{};
+    getrusage(RUSAGE_SELF, &u);
+    return static_cast<long>(u.ru_minflt);
+  };
   for (int r = 0; r < runs; ++r) {
     ortho::OrthoReport rep;
+    const long faults0 = minor_faults();
     if (no_write) {
       ortho::ComputeOrthophoto(ortho::FramesFromFlight(flight.cam), flight.cam.model, s.truth.world_from_cam,
                                terrain, frame, opt, &rep);
@@ -196,11 +215,20 @@ int main(int argc, char** argv) {
         "%.3f + %.3f + %.3f + %.3f\n",
         r + 1, rep.total_s, rep.geometry_s, rep.illumination_s, rep.tiles_s, rep.write_s, rep.total_cpu_s,
         rep.geometry_cpu_s, rep.illumination_cpu_s, rep.tiles_cpu_s, rep.write_cpu_s);
+    std::printf("  page faults: %ld minor\n", minor_faults() - faults0);
+    walls.push_back(rep.total_s);
+    cpus.push_back(rep.total_cpu_s);
     if (rep.total_s < best) {
       best = rep.total_s;
       best_report = rep;
     }
   }
+  std::sort(walls.begin(), walls.end());
+  std::sort(cpus.begin(), cpus.end());
+  std::printf("ortho stage over %d runs: wall min %.3f median %.3f s; cpu min %.3f median %.3f s\n", runs,
+              walls.front(), walls[walls.size() / 2], cpus.front(), cpus[cpus.size() / 2]);
+  std::printf("peak RSS %.0f MB (%.0f MB before the ortho runs: simulation, terrain)\n", peak_rss_mb(),
+              rss_before);
   std::printf("best of %d:\n%s\n", runs, best_report.Summary().c_str());
   std::printf("cells: %.1f M (%.1f M covered)", 1e-6 * best_report.width * best_report.height,
               1e-6 * best_report.cells_covered);
