@@ -70,7 +70,8 @@ int RunOrtho(int argc, char** argv) {
   p.Flag("--no-pre-blur", "no anti-aliasing blur when the GSD is coarser than the frames");
   p.Option("--deflate", "LEVEL", "deflate level 1 (fast) .. 9 (small)", "1");
   p.Flag("--no-overviews", "no internal overviews");
-  p.Option("--cache-frames", "N", "decoded frames kept in memory", "32");
+  p.Option("--cache-frames", "N", "decoded frames kept in memory",
+           std::to_string(ortho::OrthoOptions().max_cached_frames));
   p.Option("--threads", "N", "worker threads (0 = all cores)", "0");
   if (!p.Parse(argc, argv)) return p.exit_code();
 

@@ -148,7 +148,6 @@ PreviewReport BuildPreview(Flight flight, const StreamConfig& config, const std:
   o.gsd_m = config.preview_gsd_m;
   o.threads = 1;  // leave the other core to the caller's acquisition
   o.illumination.enabled = false;
-  o.max_cached_frames = 8;
   o.max_output_pixels = 50000000;  // a quick look; refuse absurd grids
   const ortho::OrthoReport r = ortho::BuildOrthophoto(source, camera, world_from_cam, dtm, frame, o, out_tif);
   report.width = r.width;
