@@ -769,20 +769,18 @@ PipelineReport Run(const std::string& input_dir, const std::string& out_dir, con
     survey = photo::LoadPhotoSurvey(input_dir, photo_options);
   }
   read.End(std::to_string(survey.flight.cam.frames.size()) + " photos, " + survey.flight.notes);
-  // Plain-GPS priors are metres / degrees off: the tracks of frames the mapper seeds at their priors
-  // fail a 3 px triangulation check and no 3D point ever appears (brighton_beach: 3 / 18 frames
-  // registered). A loose check lets the local / global BA (with its 3 px outlier filter) converge
-  // them (16 / 18, 0.62 px; docs/photos.md). RTK priors keep the options as given.
+  // Plain-GPS priors are metres / degrees off: a frame seeded at its prior fails the 3 px triangulation
+  // check of its tracks (brighton_beach: 3 / 18 frames registered). Without RTK the mapper predicts
+  // each frame from the verified two-view relative pose with a registered frame, the baseline scaled
+  // by the GPS (sfm relative_pose_seeding), and starts a new chain when the matches break; the BAs
+  // tie the chains through the GNSS priors. RTK priors keep the options as given.
   PipelineOptions photo_run = options;
   const bool all_rtk = std::all_of(survey.flight.gnss.samples.begin(), survey.flight.gnss.samples.end(),
                                    [](const GnssSample& g) { return g.fix == GnssFix::kRtkFixed; });
   if (!all_rtk) {
-    photo_run.sfm.triangulation.max_reprojection_error_px =
-        std::max(photo_run.sfm.triangulation.max_reprojection_error_px, 50.0);
-    photo_run.sfm.registration.max_prior_rotation_deviation_deg =
-        std::max(photo_run.sfm.registration.max_prior_rotation_deviation_deg, 10.0);
+    photo_run.sfm.registration.relative_pose_seeding = true;
     report.warnings.push_back(
-        "photos without RTK: SfM triangulation check 50 px, PnP prior rotation gate 10 deg (plain-GPS priors)");
+        "photos without RTK: SfM frames predicted from two-view relative poses scaled by the GPS baseline");
   }
   return RunSurvey(survey, out_dir, photo_run, std::move(report));
 }

@@ -61,6 +61,8 @@ std::string IncrementalMapperOptions::Validate() const {
     e << "registration.max_prior_rotation_deviation_deg must be > 0";
   } else if (registration.min_num_seed_tracks < 1)
     e << "registration.min_num_seed_tracks must be >= 1";
+  else if (registration.min_relative_pose_matches < 5)
+    e << "registration.min_relative_pose_matches must be >= 5";
   else if (!(triangulation.min_angle_deg > 0))
     e << "triangulation.min_angle_deg must be > 0";
   else if (!(triangulation.max_reprojection_error_px > 0))
@@ -108,6 +110,10 @@ std::string MapperSummary::Summary() const {
     << " flagged unregistered, " << no_gnss_prior.size() << " without a GNSS prior\n"
     << "points " << num_points3D << ", observations " << num_observations << ", mean track length "
     << mean_track_length << ", terrain-initialised " << num_terrain_initialised << "\n"
+    << (num_relative_predicted + num_chains > 1
+            ? "two-view predicted " + std::to_string(num_relative_predicted) + " frames, chains " +
+                  std::to_string(num_chains) + "\n"
+            : std::string())
     << "reprojection RMSE " << reprojection_rmse_px << " px, GNSS prior residual RMS " << gnss_residual_rms_m
     << " m, attitude prior residual RMS " << attitude_residual_rms_deg << " deg"
     << (self_calibrated ? ", self-calibrated" : "") << "\n"
@@ -139,6 +145,8 @@ std::string MapperSummary::ToJson() const {
     << "  \"registered_frames\": " << num_registered << ",\n"
     << "  \"registered_by_pnp\": " << num_registered_pnp << ",\n"
     << "  \"position_only\": " << num_position_only << ",\n"
+    << "  \"two_view_predicted\": " << num_relative_predicted << ",\n"
+    << "  \"chains\": " << num_chains << ",\n"
     << "  \"seeded_at_prior\": " << num_seeded_at_prior << ",\n"
     << "  \"unregistered_frames\": " << ids(unregistered) << ",\n"
     << "  \"frames_without_gnss_prior\": " << ids(no_gnss_prior) << ",\n"
@@ -174,6 +182,40 @@ struct IncrementalMapper::State {
   int since_local_ba = 0;
   Eigen::Vector3d prior_offset = Eigen::Vector3d::Zero();  // model - prior camera centre, m
   image_t last_pnp = kInvalidImageId;
+  const std::vector<matching::PairMatches>* matches = nullptr;
+  std::vector<std::vector<size_t>> pairs_of;  // per image, indices of its verified pairs in *matches
+
+  // The pose of `id` predicted from the verified relative pose of its pair
+  // with the registered frame it shares the most matches with, the baseline
+  // scaled by the prior camera centres (relative_pose_seeding).
+  bool RelativePrediction(image_t id, Rigid3d* cam_from_world) const {
+    const Image& im = rec->image(id);
+    if (!im.prior.has_pose) return false;
+    size_t best = 0, best_count = 0;
+    image_t best_other = 0;
+    for (size_t k : pairs_of[id]) {
+      const matching::PairMatches& p = (*matches)[k];
+      const image_t other = p.frame_a == id ? p.frame_b : p.frame_a;
+      const Image& o_im = rec->image(other);
+      if (!o_im.registered || !o_im.prior.has_pose) continue;
+      if (p.matches.size() > best_count || (p.matches.size() == best_count && other > best_other)) {
+        best_count = p.matches.size();
+        best = k;
+        best_other = other;
+      }
+    }
+    if (best_count < static_cast<size_t>(o.registration.min_relative_pose_matches)) return false;
+    const matching::PairMatches& p = (*matches)[best];
+    const Image& o_im = rec->image(best_other);
+    const double baseline_m =
+        (im.prior.world_from_cam.translation - o_im.prior.world_from_cam.translation).norm();
+    if (!(baseline_m > 1e-3) || !(p.b_from_a_direction.norm() > 0.5)) return false;
+    const Rigid3d b_from_a(Eigen::Quaterniond(p.b_from_a_rotation),
+                           p.b_from_a_direction.normalized() * baseline_m);
+    const Rigid3d id_from_other = p.frame_b == id ? b_from_a : b_from_a.Inverse();
+    *cam_from_world = id_from_other * o_im.cam_from_world;
+    return true;
+  }
 
   void UpdatePriorOffset() {
     if (last_pnp == kInvalidImageId) return;
@@ -221,6 +263,11 @@ struct IncrementalMapper::State {
     const Camera& cam = rec->camera(im.camera_id);
     Rigid3d initial;
     if (!InitialPose(id, &initial)) return RegistrationKind::kNotRegistered;
+    bool predicted = false;
+    if (o.registration.relative_pose_seeding && !registered_order.empty()) {
+      predicted = RelativePrediction(id, &initial);
+      if (predicted) ++summary.num_relative_predicted;
+    }
     im.cam_from_world = initial;
 
     // 2D-3D correspondences through the tracks.
@@ -291,9 +338,19 @@ struct IncrementalMapper::State {
         }
       }
     }
+    bool new_chain = first;
+    if (o.registration.relative_pose_seeding && !first && !predicted &&
+        ties < static_cast<size_t>(o.registration.min_num_seed_tracks)) {
+      // The chain broke (no registered frame shares enough with this one):
+      // a new chain starts here at the shifted prior if the frame has tracks.
+      ties = 0;
+      for (const Point2D& p : im.points2D) ties += p.track_id != kInvalidTrackId ? 1 : 0;
+      new_chain = true;
+    }
     if (ties >= static_cast<size_t>(o.registration.min_num_seed_tracks)) {
       rec->RegisterImage(id);
       im.flags |= kFlagSeededAtPrior;
+      if (new_chain) ++summary.num_chains;
       return RegistrationKind::kSeededAtPrior;
     }
     return RegistrationKind::kNotRegistered;
@@ -535,6 +592,14 @@ MapperSummary IncrementalMapper::Run(const std::vector<matching::PairMatches>& m
   Timer total;
   State st(options_, terrain_, rec);
   MapperSummary& sum = st.summary;
+  st.matches = &matches;
+  st.pairs_of.resize(rec->NumImages());
+  for (size_t k = 0; k < matches.size(); ++k) {
+    const matching::PairMatches& p = matches[k];
+    if (!p.verified || p.frame_a >= rec->NumImages() || p.frame_b >= rec->NumImages()) continue;
+    st.pairs_of[p.frame_a].push_back(k);
+    st.pairs_of[p.frame_b].push_back(k);
+  }
   sum.num_images = rec->NumImages();
   sum.kind.assign(rec->NumImages(), RegistrationKind::kNotRegistered);
 

@@ -83,6 +83,19 @@ struct IncrementalMapperOptions {
     // seeding at the prior. Real matches on the simulated road flights: the
     // 6-dof PnP of 4-6 of 24 frames landed 1-16 m / 4-17 deg off the prior.
     bool position_only_fallback = true;
+    // For priors too coarse to seed frames at (plain GPS: metres, degrees),
+    // predict a frame from the verified two-view relative pose of its pair
+    // with the registered frame it shares the most matches with: rotation
+    // and baseline direction from the essential matrix (PairMatches::
+    // b_from_a_*), baseline length from the prior camera centres. The
+    // prediction replaces the shifted prior as PnP start / gate reference and
+    // as the seeding pose, so tracks pass the normal triangulation check.
+    // A frame that matches no registered frame but has tracked keypoints
+    // starts a new chain at its (shifted) prior; the chains meet in the BAs
+    // through the GNSS priors. Off: the fused-prior path of flight folders.
+    bool relative_pose_seeding = false;
+    // Verified matches with a registered frame needed for the prediction.
+    int min_relative_pose_matches = 30;  // >= 5
   } registration;
 
   struct Triangulation {
@@ -143,6 +156,8 @@ struct MapperSummary {
   size_t num_registered_pnp = 0;       // registered by PnP (before the final check)
   size_t num_seeded_at_prior = 0;      // registered at the prior pose
   size_t num_position_only = 0;        // of the PnP ones: position alone at the fused attitude
+  size_t num_relative_predicted = 0;   // started from a two-view relative pose (relative_pose_seeding)
+  size_t num_chains = 0;               // chains started at a prior (the first frame + each break)
   std::vector<image_t> unregistered;   // flagged: not in the model, pose = prior
   std::vector<image_t> no_gnss_prior;  // flagged: in a GNSS gap
   size_t num_points3D = 0;
