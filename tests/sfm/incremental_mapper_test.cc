@@ -5,9 +5,11 @@
 
 #include <algorithm>
 #include <iostream>
+#include <random>
 
 #include "orthofuse/sfm/sensor_priors.h"
 #include "orthofuse/util/error.h"
+#include "orthofuse/util/log.h"
 #include "sfm/sfm_test_scene.h"
 #include "testing/pose_matchers.h"
 
@@ -31,6 +33,13 @@ testing::SfmSceneOptions RoadScene(sim::GnssMode gnss, uint64_t seed) {
 std::vector<Rigid3d> PriorPoses(const testing::SfmScene& scene) {
   std::vector<Rigid3d> poses;
   for (const auto& p : scene.camera_priors) poses.push_back(p.world_from_x);
+  return poses;
+}
+
+// The prior poses of the images of rec.
+std::vector<Rigid3d> PriorPoses(const Reconstruction& rec) {
+  std::vector<Rigid3d> poses;
+  for (image_t id = 0; id < rec.NumImages(); ++id) poses.push_back(rec.image(id).prior.world_from_cam);
   return poses;
 }
 
@@ -251,6 +260,125 @@ TEST(IncrementalMapper, SameSeedSameResult) {
   }
 }
 
+// Plain-GPS-like priors (photo folders without RTK): every prior pose is
+// moved by an independent ~1.5 m / 3 deg error, the stated sigmas are 3 m / 10
+// deg. Seeded at these priors, tracks fail the 3 px triangulation check; the
+// two-view relative pose of the verified matches (here from the truth plus
+// noise, as the matcher's 5-point RANSAC returns it) predicts them well.
+Reconstruction PlainGpsReconstruction(testing::SfmScene* scene) {
+  std::mt19937_64 rng(21);
+  std::normal_distribution<double> unit(0.0, 1.0);
+  for (matching::PairMatches& p : scene->obs.matches) {
+    const Rigid3d b_from_a = scene->sim.truth.world_from_cam[p.frame_b].Inverse() *
+                             scene->sim.truth.world_from_cam[p.frame_a];
+    const Eigen::Vector3d rot_noise = Eigen::Vector3d(unit(rng), unit(rng), unit(rng)) * (0.05 * M_PI / 180);
+    p.b_from_a_rotation =
+        (Eigen::AngleAxisd(rot_noise.norm(), rot_noise.normalized()) * b_from_a.rotation).toRotationMatrix();
+    p.b_from_a_direction =
+        (b_from_a.translation.normalized() + 0.01 * Eigen::Vector3d(unit(rng), unit(rng), unit(rng)))
+            .normalized();
+  }
+  Reconstruction rec = scene->MakeReconstruction();
+  for (image_t id = 0; id < rec.NumImages(); ++id) {
+    Image& im = rec.image(id);
+    const Eigen::Vector3d dp(1.5 * unit(rng), 1.5 * unit(rng), 2.0 * unit(rng));
+    const Eigen::Vector3d dr = Eigen::Vector3d(unit(rng), unit(rng), unit(rng)) * (3.0 * M_PI / 180);
+    im.prior.world_from_cam.translation += dp;
+    im.prior.world_from_cam.rotation =
+        Eigen::Quaterniond(Eigen::AngleAxisd(dr.norm(), dr.normalized())) * im.prior.world_from_cam.rotation;
+    im.prior.antenna_in_world += dp;
+    im.prior.antenna_covariance = Eigen::Vector3d(9.0, 9.0, 25.0).asDiagonal();
+    im.prior.covariance.setZero();
+    const double att = 10.0 * M_PI / 180;
+    im.prior.covariance.diagonal() << att * att, att * att, att * att, 9.0, 9.0, 25.0;
+    im.prior.fix = GnssFix::kSingle;
+    im.cam_from_world = im.prior.world_from_cam.Inverse();
+  }
+  return rec;
+}
+
+TEST(IncrementalMapper, RelativePoseSeedingRegistersPlainGpsPriors) {
+  testing::SfmSceneOptions so = RoadScene(sim::GnssMode::kRtk, 13);
+  so.sim.num_frames = 20;
+  so.sim.frames_per_strip = 20;
+  so.observations.features_per_frame = 600;
+  testing::SfmScene scene = testing::MakeSfmScene(so);
+  const Reconstruction start = PlainGpsReconstruction(&scene);
+
+  // Seeded at the plain-GPS priors (the flight-folder path).
+  Reconstruction at_prior = start;
+  const MapperSummary old_summary = IncrementalMapper(IncrementalMapperOptions{}, TerrainHeightFn())
+                                        .Run(scene.obs.matches, &at_prior);
+  // Predicted from the relative poses.
+  IncrementalMapperOptions options;
+  options.registration.relative_pose_seeding = true;
+  Reconstruction rec = start;
+  if (std::getenv("FUS_DEBUG")) SetLogLevel(LogLevel::kDebug);
+  const MapperSummary summary = IncrementalMapper(options, TerrainHeightFn()).Run(scene.obs.matches, &rec);
+  const double aligned = testing::AlignedPositionRmse(rec, scene.sim.truth.world_from_cam);
+  const PoseErrors absolute = ComputePoseErrors(rec, scene.sim.truth.world_from_cam);
+  std::cout << "at the priors: " << old_summary.Summary() << "relative seeding: " << summary.Summary()
+            << "aligned " << aligned << " m, absolute " << absolute.position_rmse_m << " m, "
+            << absolute.rotation_rmse_deg << " deg\n";
+  EXPECT_EQ(summary.num_registered, rec.NumImages());
+  EXPECT_GE(summary.num_relative_predicted, rec.NumImages() - 2);
+  EXPECT_EQ(summary.num_chains, 1u);
+  EXPECT_LT(summary.reprojection_rmse_px, 1.0);
+  EXPECT_GT(summary.num_points3D, 2000u);
+  // The shape from the images: far better than the 1.5-2 m prior errors.
+  // (The absolute attitude of a single straight strip is only as good as the
+  // mean of the 3 deg attitude priors: its roll about the strip is free.)
+  EXPECT_LE(aligned, 0.15);
+  const PoseErrors prior = ComputePoseErrors(PriorPoses(start), scene.sim.truth.world_from_cam);
+  EXPECT_LT(absolute.position_rmse_m, prior.position_rmse_m);
+  EXPECT_LT(absolute.rotation_rmse_deg, prior.rotation_rmse_deg);
+  // Seeded at the priors, no frame registers by PnP and most tracks fail the
+  // triangulation check (20 frames: 15 registered, 566 points).
+  EXPECT_LT(old_summary.num_registered, rec.NumImages());
+  EXPECT_EQ(old_summary.num_registered_pnp, 0u);
+  EXPECT_LT(old_summary.num_points3D, summary.num_points3D / 2);
+}
+
+// A break in the matches (no pair across frames 9 / 10): the second half
+// starts a new chain at its prior, the BAs tie both to the GNSS priors.
+TEST(IncrementalMapper, RelativePoseSeedingStartsANewChainAtABreak) {
+  testing::SfmSceneOptions so = RoadScene(sim::GnssMode::kRtk, 17);
+  so.sim.num_frames = 20;
+  so.sim.frames_per_strip = 20;
+  so.observations.features_per_frame = 600;
+  testing::SfmScene scene = testing::MakeSfmScene(so);
+  auto& m = scene.obs.matches;
+  m.erase(std::remove_if(m.begin(), m.end(),
+                         [](const matching::PairMatches& p) { return p.frame_a < 10 && p.frame_b >= 10; }),
+          m.end());
+  const Reconstruction start = PlainGpsReconstruction(&scene);
+  IncrementalMapperOptions options;
+  options.registration.relative_pose_seeding = true;
+  Reconstruction rec = start;
+  if (std::getenv("FUS_DEBUG")) SetLogLevel(LogLevel::kDebug);
+  const MapperSummary summary = IncrementalMapper(options, TerrainHeightFn()).Run(scene.obs.matches, &rec);
+  std::cout << summary.Summary();
+  EXPECT_EQ(summary.num_chains, 2u);
+  EXPECT_EQ(summary.num_registered, rec.NumImages());
+  EXPECT_LT(summary.reprojection_rmse_px, 1.0);
+  // Each chain's shape is exact; between them only the GNSS (1.5-2 m noise,
+  // 10 frames each) places them.
+  const PoseErrors absolute = ComputePoseErrors(rec, scene.sim.truth.world_from_cam);
+  const PoseErrors prior = ComputePoseErrors(PriorPoses(start), scene.sim.truth.world_from_cam);
+  // The roll of each straight 10-frame chain about itself is only as good as
+  // its attitude priors (10 deg stated): bounded by the stated sigma.
+  EXPECT_LT(absolute.rotation_rmse_deg, 10.0);
+  EXPECT_LT(absolute.position_rmse_m, prior.position_rmse_m);
+  // Within each chain the shape is exact.
+  for (int half = 0; half < 2; ++half) {
+    Reconstruction part = rec;
+    for (image_t id = 0; id < part.NumImages(); ++id) {
+      if ((id < 10) != (half == 0) && part.image(id).registered) part.DeRegisterImage(id);
+    }
+    EXPECT_LE(testing::AlignedPositionRmse(part, scene.sim.truth.world_from_cam), 0.15) << "chain " << half;
+  }
+}
+
 TEST(IncrementalMapper, RejectsBadOptionsAndAUsedReconstruction) {
   IncrementalMapperOptions bad;
   bad.local_ba.window_images = 0;
@@ -260,6 +388,9 @@ TEST(IncrementalMapper, RejectsBadOptionsAndAUsedReconstruction) {
   bad = IncrementalMapperOptions();
   bad.ba.reprojection.keypoint_sigma_px = -1;
   EXPECT_THAT(bad.Validate(), ::testing::HasSubstr("ba.reprojection.keypoint_sigma_px"));
+  bad = IncrementalMapperOptions();
+  bad.registration.min_relative_pose_matches = 2;
+  EXPECT_THAT(bad.Validate(), ::testing::HasSubstr("registration.min_relative_pose_matches"));
   bad = IncrementalMapperOptions();
   bad.registration.pnp.confidence = 1.5;
   EXPECT_THAT(bad.Validate(), ::testing::HasSubstr("registration.pnp.confidence"));

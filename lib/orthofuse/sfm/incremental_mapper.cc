@@ -183,12 +183,73 @@ struct IncrementalMapper::State {
   Eigen::Vector3d prior_offset = Eigen::Vector3d::Zero();  // model - prior camera centre, m
   image_t last_pnp = kInvalidImageId;
   const std::vector<matching::PairMatches>* matches = nullptr;
+  std::vector<image_t> chain;  // registered frames of the current chain (relative_pose_seeding)
+  std::vector<int> chain_of;   // per image, the chain it was registered in (-1: none)
+  bool chain_joined = false;   // the current chain was predicted from an older chain's frame
+
+  // Moves the current chain (its frames and the points they see) by the
+  // rigid motion about the vertical (yaw, shift) that best fits its camera
+  // centres onto their priors: a chain inherits the attitude error of the
+  // frame it started from (senseFly heading vs the crabbing camera: ~13 deg
+  // on seneca), which the relative poses carry down the strip. Yaw only: the
+  // centres of a straight strip fix no roll about it. The scale too: the
+  // chain's scale is that of the GPS baseline of its first pair (metres of
+  // noise on a baseline of tens of metres). Applied only once the chain is
+  // long enough for the GPS to fix yaw and scale within
+  // kMaxChainYawSigmaDeg, and only while the chain has not joined an older one.
+  void AlignChain() {
+    constexpr double kMaxChainYawSigmaDeg = 5.0;
+    if (chain_joined) return;
+    std::vector<Eigen::Vector3d> src, dst;
+    std::vector<double> sigma_h;
+    for (image_t id : chain) {
+      const Image& im = rec->image(id);
+      if (!im.registered || !im.prior.has_pose || !im.prior.has_gnss) continue;
+      src.push_back(im.ProjectionCenter());
+      dst.push_back(im.prior.world_from_cam.translation);
+      sigma_h.push_back(std::sqrt(std::max(im.prior.antenna_covariance(0, 0), im.prior.antenna_covariance(1, 1))));
+    }
+    if (src.size() < 3) return;
+    Eigen::Vector3d ms = Eigen::Vector3d::Zero(), md = Eigen::Vector3d::Zero();
+    for (size_t i = 0; i < src.size(); ++i) {
+      ms += src[i];
+      md += dst[i];
+    }
+    ms /= src.size();
+    md /= dst.size();
+    double sxx = 0, re = 0, im_part = 0;
+    for (size_t i = 0; i < src.size(); ++i) {
+      const Eigen::Vector2d a = (src[i] - ms).head<2>(), b = (dst[i] - md).head<2>();
+      sxx += a.squaredNorm();
+      re += a.x() * b.x() + a.y() * b.y();
+      im_part += a.x() * b.y() - a.y() * b.x();
+    }
+    std::nth_element(sigma_h.begin(), sigma_h.begin() + sigma_h.size() / 2, sigma_h.end());
+    const double yaw_sigma_deg = sigma_h[sigma_h.size() / 2] / std::sqrt(sxx) * kDegPerRad;
+    if (yaw_sigma_deg > kMaxChainYawSigmaDeg) return;
+    const double yaw = std::atan2(im_part, re);
+    const double scale = std::hypot(re, im_part) / sxx;
+    if (!(scale > 0.5 && scale < 2.0)) return;
+    const Eigen::Quaterniond rz(Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()));
+    auto move = [&](const Eigen::Vector3d& x) -> Eigen::Vector3d { return scale * (rz * (x - ms)) + md; };
+    std::vector<point3D_t> points = PointsSeenBy(chain);
+    for (point3D_t pid : points) rec->point3D(pid).xyz = move(rec->point3D(pid).xyz);
+    for (image_t id : chain) {
+      Image& im = rec->image(id);
+      if (!im.registered) continue;
+      const Rigid3d world_from_cam = im.world_from_cam();
+      im.cam_from_world = Rigid3d(rz * world_from_cam.rotation, move(world_from_cam.translation)).Inverse();
+    }
+    ORTHOFUSE_LOG(kDebug, "sfm: chain of " << chain.size() << " frames aligned to the priors: yaw "
+                                           << yaw * kDegPerRad << " deg, scale " << scale << " (sigma " << yaw_sigma_deg << " deg)");
+    UpdatePriorOffset();
+  }
   std::vector<std::vector<size_t>> pairs_of;  // per image, indices of its verified pairs in *matches
 
   // The pose of `id` predicted from the verified relative pose of its pair
   // with the registered frame it shares the most matches with, the baseline
   // scaled by the prior camera centres (relative_pose_seeding).
-  bool RelativePrediction(image_t id, Rigid3d* cam_from_world) const {
+  bool RelativePrediction(image_t id, Rigid3d* cam_from_world, double* baseline_out_m) {
     const Image& im = rec->image(id);
     if (!im.prior.has_pose) return false;
     size_t best = 0, best_count = 0;
@@ -207,6 +268,7 @@ struct IncrementalMapper::State {
     if (best_count < static_cast<size_t>(o.registration.min_relative_pose_matches)) return false;
     const matching::PairMatches& p = (*matches)[best];
     const Image& o_im = rec->image(best_other);
+    if (!chain.empty() && chain_of[best_other] != chain_of[chain.front()]) chain_joined = true;
     const double baseline_m =
         (im.prior.world_from_cam.translation - o_im.prior.world_from_cam.translation).norm();
     if (!(baseline_m > 1e-3) || !(p.b_from_a_direction.norm() > 0.5)) return false;
@@ -214,6 +276,7 @@ struct IncrementalMapper::State {
                            p.b_from_a_direction.normalized() * baseline_m);
     const Rigid3d id_from_other = p.frame_b == id ? b_from_a : b_from_a.Inverse();
     *cam_from_world = id_from_other * o_im.cam_from_world;
+    *baseline_out_m = baseline_m;
     return true;
   }
 
@@ -264,8 +327,9 @@ struct IncrementalMapper::State {
     Rigid3d initial;
     if (!InitialPose(id, &initial)) return RegistrationKind::kNotRegistered;
     bool predicted = false;
+    double predicted_baseline_m = 0;
     if (o.registration.relative_pose_seeding && !registered_order.empty()) {
-      predicted = RelativePrediction(id, &initial);
+      predicted = RelativePrediction(id, &initial, &predicted_baseline_m);
       if (predicted) ++summary.num_relative_predicted;
     }
     im.cam_from_world = initial;
@@ -294,6 +358,8 @@ struct IncrementalMapper::State {
         const double sigma = std::sqrt(im.prior.antenna_covariance.diagonal().maxCoeff());
         max_dp = std::max(max_dp, o.registration.max_prior_position_deviation_sigmas * sigma);
       }
+      // A prediction's baseline has the scale of the GPS, not of the model.
+      max_dp += predicted_baseline_m;
       AbsolutePoseResult accepted = r;
       bool ok = r.success && dp <= max_dp && dr <= o.registration.max_prior_rotation_deviation_deg;
       if (!ok && o.registration.position_only_fallback) {
@@ -350,7 +416,11 @@ struct IncrementalMapper::State {
     if (ties >= static_cast<size_t>(o.registration.min_num_seed_tracks)) {
       rec->RegisterImage(id);
       im.flags |= kFlagSeededAtPrior;
-      if (new_chain) ++summary.num_chains;
+      if (new_chain) {
+        ++summary.num_chains;
+        chain.clear();
+        chain_joined = false;
+      }
       return RegistrationKind::kSeededAtPrior;
     }
     return RegistrationKind::kNotRegistered;
@@ -593,6 +663,7 @@ MapperSummary IncrementalMapper::Run(const std::vector<matching::PairMatches>& m
   State st(options_, terrain_, rec);
   MapperSummary& sum = st.summary;
   st.matches = &matches;
+  st.chain_of.assign(rec->NumImages(), -1);
   st.pairs_of.resize(rec->NumImages());
   for (size_t k = 0; k < matches.size(); ++k) {
     const matching::PairMatches& p = matches[k];
@@ -655,6 +726,14 @@ MapperSummary IncrementalMapper::Run(const std::vector<matching::PairMatches>& m
     timer.Restart();
     st.Triangulate(id);
     sum.triangulation_seconds += timer.ElapsedSeconds();
+    if (options_.registration.relative_pose_seeding) {
+      st.chain.push_back(id);
+      st.chain_of[id] = static_cast<int>(sum.num_chains);
+      const size_t n = st.chain.size();
+      if (n == 3 || n == 4 || n == 6 || n == 8 || n == 11 || n == 16 || n == 23 || n == 32 || n == 45 ||
+          n == 64)
+        st.AlignChain();
+    }
     if (options_.local_ba.enabled && ++st.since_local_ba >= options_.local_ba.interval_images &&
         rec->NumPoints3D() > 0) {
       st.LocalBa();
