@@ -11,6 +11,7 @@
 #include <exiv2/exiv2.hpp>
 #include <filesystem>
 #include <fstream>
+#include <sstream>
 #include <opencv2/imgcodecs.hpp>
 
 #include "orthofuse/feature/extractor.h"
@@ -477,6 +478,55 @@ TEST(PhotoPipeline, RunOnFiveRtkPhotos) {
   EXPECT_LT(r.gnss_residual_rms_m, 0.05);  // RtkStd 1-2 cm
   EXPECT_TRUE(fs::exists(out + "/ortho.tif"));
   EXPECT_EQ(r.ortho_epsg, 32632);
+}
+
+// pipeline::Run on 12 real plain-GPS photos (brighton, 4000x2250, two strips,
+// the second half-turned after capture): the two-view relative-pose seeding
+// of the SfM (no RTK) registers every frame at < 1 px, and the cameras agree
+// with the EXIF GPS within its stated 3 m (horizontal) / 5 m (vertical).
+// Seeded at the plain-GPS priors with the normal 3 px triangulation check,
+// 3 of the 18 photos of the set registered (docs/photos.md).
+TEST(PhotoPipeline, RunOnTwelvePlainGpsPhotos) {
+  const std::string src = Dataset("brighton_beach/images");
+  REQUIRE_DIR(src);
+  const std::string dir = testing::MakeTempDir("photos_gps") + "/images";
+  fs::create_directory(dir);
+  for (int i = 18; i <= 29; ++i) {
+    const std::string f = "DJI_00" + std::to_string(i) + ".JPG";
+    fs::copy_file(fs::path(src) / f, fs::path(dir) / f);
+  }
+  pipeline::PipelineOptions options;
+  options.ortho.gsd_m = 0.25;  // coarse: the test checks the registration, not the ortho detail
+  const std::string out = testing::MakeTempDir("photos_gps_out");
+  const pipeline::PipelineReport r = pipeline::Run(dir, out, options);
+  EXPECT_EQ(r.kind, "photos");
+  EXPECT_EQ(r.num_frames, 12u);
+  EXPECT_EQ(r.num_registered, 12u);
+  EXPECT_LT(r.reprojection_rmse_px, 1.0);
+  EXPECT_LT(r.gnss_residual_rms_m, 3.0);
+  EXPECT_THAT(r.warnings, Contains(HasSubstr("two-view relative poses")));
+  // Per camera, against its own EXIF GPS (trajectory.txt vs prior_trajectory.txt: camera centres).
+  auto read = [](const std::string& path) {
+    std::vector<Eigen::Vector3d> c;
+    std::ifstream in(path);
+    std::string line;
+    while (std::getline(in, line)) {
+      if (line.empty() || line[0] == '#') continue;
+      std::istringstream is(line);
+      double t;
+      Eigen::Vector3d p;
+      is >> t >> p.x() >> p.y() >> p.z();
+      c.push_back(p);
+    }
+    return c;
+  };
+  const std::vector<Eigen::Vector3d> sfm = read(out + "/trajectory.txt"), prior = read(out + "/prior_trajectory.txt");
+  ASSERT_EQ(sfm.size(), 12u);
+  ASSERT_EQ(prior.size(), 12u);
+  for (size_t i = 0; i < sfm.size(); ++i) {
+    EXPECT_LT((sfm[i] - prior[i]).head<2>().norm(), 2 * 3.0 * std::sqrt(2.0)) << "frame " << i;  // 2 sigma
+    EXPECT_LT(std::abs(sfm[i].z() - prior[i].z()), 2 * 5.0) << "frame " << i;
+  }
 }
 
 }  // namespace

@@ -1,5 +1,7 @@
 #include "orthofuse/sfm/incremental_mapper.h"
 
+#include <Eigen/Eigenvalues>
+#include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
 #include <iterator>
@@ -188,15 +190,16 @@ struct IncrementalMapper::State {
   bool chain_joined = false;   // the current chain was predicted from an older chain's frame
 
   // Moves the current chain (its frames and the points they see) by the
-  // rigid motion about the vertical (yaw, shift) that best fits its camera
-  // centres onto their priors: a chain inherits the attitude error of the
-  // frame it started from (senseFly heading vs the crabbing camera: ~13 deg
-  // on seneca), which the relative poses carry down the strip. Yaw only: the
-  // centres of a straight strip fix no roll about it. The scale too: the
-  // chain's scale is that of the GPS baseline of its first pair (metres of
-  // noise on a baseline of tens of metres). Applied only once the chain is
-  // long enough for the GPS to fix yaw and scale within
-  // kMaxChainYawSigmaDeg, and only while the chain has not joined an older one.
+  // similarity that best fits its camera centres onto their priors: yaw,
+  // scale and shift about the vertical, then the tilt along the chain's main
+  // horizontal direction (heights off the GPS growing along the strip). A
+  // chain inherits the attitude error of the frame it started from (senseFly
+  // heading vs the crabbing camera: ~13 deg on seneca), which the relative
+  // poses carry down the strip, and the scale of the GPS baseline of its
+  // first pair (metres of noise on tens of metres). No roll about the strip:
+  // the centres of a straight strip do not fix it. Each part is applied only
+  // once the GPS fixes it within kMaxChainYawSigmaDeg, and only while the
+  // chain has not joined an older one.
   void AlignChain() {
     constexpr double kMaxChainYawSigmaDeg = 5.0;
     if (chain_joined) return;
@@ -231,17 +234,44 @@ struct IncrementalMapper::State {
     const double scale = std::hypot(re, im_part) / sxx;
     if (!(scale > 0.5 && scale < 2.0)) return;
     const Eigen::Quaterniond rz(Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()));
-    auto move = [&](const Eigen::Vector3d& x) -> Eigen::Vector3d { return scale * (rz * (x - ms)) + md; };
+    // The tilt along the chain's main horizontal direction u (a pitch of the
+    // chain shows as heights off the GPS growing along u), when observable:
+    // rotation about u x z.
+    Eigen::Matrix2d scatter = Eigen::Matrix2d::Zero();
+    for (const Eigen::Vector3d& c : src) {
+      const Eigen::Vector2d a = (rz * (c - ms)).head<2>();
+      scatter += a * a.transpose();
+    }
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eig(scatter);
+    const Eigen::Vector3d u(eig.eigenvectors()(0, 1), eig.eigenvectors()(1, 1), 0.0);
+    double sss = 0, ssz = 0;
+    for (size_t i = 0; i < src.size(); ++i) {
+      const Eigen::Vector3d a = scale * (rz * (src[i] - ms));
+      const double along = a.dot(u);
+      sss += along * along;
+      ssz += along * ((dst[i] - md).z() - a.z());
+    }
+    Eigen::Quaterniond rt = Eigen::Quaterniond::Identity();
+    double tilt_deg = 0;
+    // Vertical GPS sigma ~ 5/3 of the horizontal one (the photo priors).
+    if (sss > 0 && sigma_h[sigma_h.size() / 2] * 5.0 / 3.0 / std::sqrt(sss) * kDegPerRad <= kMaxChainYawSigmaDeg) {
+      const double tilt = std::atan(ssz / sss);
+      tilt_deg = tilt * kDegPerRad;
+      rt = Eigen::Quaterniond(Eigen::AngleAxisd(tilt, u.cross(Eigen::Vector3d::UnitZ()).normalized()));
+    }
+    const Eigen::Quaterniond r = rt * rz;
+    auto move = [&](const Eigen::Vector3d& x) -> Eigen::Vector3d { return scale * (r * (x - ms)) + md; };
     std::vector<point3D_t> points = PointsSeenBy(chain);
     for (point3D_t pid : points) rec->point3D(pid).xyz = move(rec->point3D(pid).xyz);
     for (image_t id : chain) {
       Image& im = rec->image(id);
       if (!im.registered) continue;
       const Rigid3d world_from_cam = im.world_from_cam();
-      im.cam_from_world = Rigid3d(rz * world_from_cam.rotation, move(world_from_cam.translation)).Inverse();
+      im.cam_from_world = Rigid3d(r * world_from_cam.rotation, move(world_from_cam.translation)).Inverse();
     }
     ORTHOFUSE_LOG(kDebug, "sfm: chain of " << chain.size() << " frames aligned to the priors: yaw "
-                                           << yaw * kDegPerRad << " deg, scale " << scale << " (sigma " << yaw_sigma_deg << " deg)");
+                                           << yaw * kDegPerRad << " deg (sigma " << yaw_sigma_deg << " deg), tilt " << tilt_deg
+                                           << " deg, scale " << scale);
     UpdatePriorOffset();
   }
   std::vector<std::vector<size_t>> pairs_of;  // per image, indices of its verified pairs in *matches
