@@ -11,8 +11,8 @@
 #include <exiv2/exiv2.hpp>
 #include <filesystem>
 #include <fstream>
-#include <sstream>
 #include <opencv2/imgcodecs.hpp>
+#include <sstream>
 
 #include "orthofuse/feature/extractor.h"
 #include "orthofuse/matching/match_flight.h"
@@ -520,7 +520,8 @@ TEST(PhotoPipeline, RunOnTwelvePlainGpsPhotos) {
     }
     return c;
   };
-  const std::vector<Eigen::Vector3d> sfm = read(out + "/trajectory.txt"), prior = read(out + "/prior_trajectory.txt");
+  const std::vector<Eigen::Vector3d> sfm = read(out + "/trajectory.txt"),
+                                     prior = read(out + "/prior_trajectory.txt");
   ASSERT_EQ(sfm.size(), 12u);
   ASSERT_EQ(prior.size(), 12u);
   for (size_t i = 0; i < sfm.size(); ++i) {

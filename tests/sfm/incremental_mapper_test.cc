@@ -269,8 +269,8 @@ Reconstruction PlainGpsReconstruction(testing::SfmScene* scene) {
   std::mt19937_64 rng(21);
   std::normal_distribution<double> unit(0.0, 1.0);
   for (matching::PairMatches& p : scene->obs.matches) {
-    const Rigid3d b_from_a = scene->sim.truth.world_from_cam[p.frame_b].Inverse() *
-                             scene->sim.truth.world_from_cam[p.frame_a];
+    const Rigid3d b_from_a =
+        scene->sim.truth.world_from_cam[p.frame_b].Inverse() * scene->sim.truth.world_from_cam[p.frame_a];
     const Eigen::Vector3d rot_noise = Eigen::Vector3d(unit(rng), unit(rng), unit(rng)) * (0.05 * M_PI / 180);
     p.b_from_a_rotation =
         (Eigen::AngleAxisd(rot_noise.norm(), rot_noise.normalized()) * b_from_a.rotation).toRotationMatrix();
@@ -307,8 +307,8 @@ TEST(IncrementalMapper, RelativePoseSeedingRegistersPlainGpsPriors) {
 
   // Seeded at the plain-GPS priors (the flight-folder path).
   Reconstruction at_prior = start;
-  const MapperSummary old_summary = IncrementalMapper(IncrementalMapperOptions{}, TerrainHeightFn())
-                                        .Run(scene.obs.matches, &at_prior);
+  const MapperSummary old_summary =
+      IncrementalMapper(IncrementalMapperOptions{}, TerrainHeightFn()).Run(scene.obs.matches, &at_prior);
   // Predicted from the relative poses.
   IncrementalMapperOptions options;
   options.registration.relative_pose_seeding = true;

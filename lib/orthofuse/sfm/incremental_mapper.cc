@@ -108,8 +108,8 @@ std::string MapperSummary::Summary() const {
   s.precision(3);
   s << "registered " << num_registered << " / " << num_images << " frames (" << num_registered_pnp
     << " by PnP, of them " << num_position_only << " position-only; " << num_seeded_at_prior
-    << " seeded at the prior), " << unregistered.size()
-    << " flagged unregistered, " << no_gnss_prior.size() << " without a GNSS prior\n"
+    << " seeded at the prior), " << unregistered.size() << " flagged unregistered, " << no_gnss_prior.size()
+    << " without a GNSS prior\n"
     << "points " << num_points3D << ", observations " << num_observations << ", mean track length "
     << mean_track_length << ", terrain-initialised " << num_terrain_initialised << "\n"
     << (num_relative_predicted + num_chains > 1
@@ -210,7 +210,8 @@ struct IncrementalMapper::State {
       if (!im.registered || !im.prior.has_pose || !im.prior.has_gnss) continue;
       src.push_back(im.ProjectionCenter());
       dst.push_back(im.prior.world_from_cam.translation);
-      sigma_h.push_back(std::sqrt(std::max(im.prior.antenna_covariance(0, 0), im.prior.antenna_covariance(1, 1))));
+      sigma_h.push_back(
+          std::sqrt(std::max(im.prior.antenna_covariance(0, 0), im.prior.antenna_covariance(1, 1))));
     }
     if (src.size() < 3) return;
     Eigen::Vector3d ms = Eigen::Vector3d::Zero(), md = Eigen::Vector3d::Zero();
@@ -254,7 +255,8 @@ struct IncrementalMapper::State {
     Eigen::Quaterniond rt = Eigen::Quaterniond::Identity();
     double tilt_deg = 0;
     // Vertical GPS sigma ~ 5/3 of the horizontal one (the photo priors).
-    if (sss > 0 && sigma_h[sigma_h.size() / 2] * 5.0 / 3.0 / std::sqrt(sss) * kDegPerRad <= kMaxChainYawSigmaDeg) {
+    if (sss > 0 &&
+        sigma_h[sigma_h.size() / 2] * 5.0 / 3.0 / std::sqrt(sss) * kDegPerRad <= kMaxChainYawSigmaDeg) {
       const double tilt = std::atan(ssz / sss);
       tilt_deg = tilt * kDegPerRad;
       rt = Eigen::Quaterniond(Eigen::AngleAxisd(tilt, u.cross(Eigen::Vector3d::UnitZ()).normalized()));
@@ -270,8 +272,8 @@ struct IncrementalMapper::State {
       im.cam_from_world = Rigid3d(r * world_from_cam.rotation, move(world_from_cam.translation)).Inverse();
     }
     ORTHOFUSE_LOG(kDebug, "sfm: chain of " << chain.size() << " frames aligned to the priors: yaw "
-                                           << yaw * kDegPerRad << " deg (sigma " << yaw_sigma_deg << " deg), tilt " << tilt_deg
-                                           << " deg, scale " << scale);
+                                           << yaw * kDegPerRad << " deg (sigma " << yaw_sigma_deg
+                                           << " deg), tilt " << tilt_deg << " deg, scale " << scale);
     UpdatePriorOffset();
   }
   std::vector<std::vector<size_t>> pairs_of;  // per image, indices of its verified pairs in *matches
