@@ -530,6 +530,31 @@ TEST(PhotoPipeline, RunOnTwelvePlainGpsPhotos) {
   }
 }
 
+// The same on the first 8 senseFly photos of seneca (NIR farmland, plain
+// GPS, a fixed-wing crabbing ~13 deg against its recorded heading), with the
+// features the full set needs (SIFT 4000, docs/photos.md): all registered,
+// < 1 px, within the GPS's stated accuracy.
+TEST(PhotoPipeline, RunOnEightSenseFlyPhotos) {
+  const std::string src = Dataset("seneca_subset/images");
+  REQUIRE_DIR(src);
+  const std::string dir = testing::MakeTempDir("photos_sensefly") + "/images";
+  fs::create_directory(dir);
+  for (int i = 460; i <= 467; ++i) {
+    const std::string f = "IMG_0" + std::to_string(i) + ".jpg";
+    fs::copy_file(fs::path(src) / f, fs::path(dir) / f);
+  }
+  pipeline::PipelineOptions options;
+  options.features.kind = feature::FeatureKind::kSift;
+  options.features.max_features = 4000;
+  options.ortho.gsd_m = 0.25;  // coarse: the test checks the registration, not the ortho detail
+  const std::string out = testing::MakeTempDir("photos_sensefly_out");
+  const pipeline::PipelineReport r = pipeline::Run(dir, out, options);
+  EXPECT_EQ(r.num_frames, 8u);
+  EXPECT_EQ(r.num_registered, 8u);
+  EXPECT_LT(r.reprojection_rmse_px, 1.0);
+  EXPECT_LT(r.gnss_residual_rms_m, 5.0);  // 3 m horizontal, 5 m vertical stated
+}
+
 }  // namespace
 }  // namespace photo
 }  // namespace orthofuse
