@@ -1,5 +1,7 @@
 #include "orthofuse/sfm/incremental_mapper.h"
 
+#include <Eigen/Eigenvalues>
+#include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
 #include <iterator>
@@ -61,6 +63,8 @@ std::string IncrementalMapperOptions::Validate() const {
     e << "registration.max_prior_rotation_deviation_deg must be > 0";
   } else if (registration.min_num_seed_tracks < 1)
     e << "registration.min_num_seed_tracks must be >= 1";
+  else if (registration.min_relative_pose_matches < 5)
+    e << "registration.min_relative_pose_matches must be >= 5";
   else if (!(triangulation.min_angle_deg > 0))
     e << "triangulation.min_angle_deg must be > 0";
   else if (!(triangulation.max_reprojection_error_px > 0))
@@ -104,10 +108,14 @@ std::string MapperSummary::Summary() const {
   s.precision(3);
   s << "registered " << num_registered << " / " << num_images << " frames (" << num_registered_pnp
     << " by PnP, of them " << num_position_only << " position-only; " << num_seeded_at_prior
-    << " seeded at the prior), " << unregistered.size()
-    << " flagged unregistered, " << no_gnss_prior.size() << " without a GNSS prior\n"
+    << " seeded at the prior), " << unregistered.size() << " flagged unregistered, " << no_gnss_prior.size()
+    << " without a GNSS prior\n"
     << "points " << num_points3D << ", observations " << num_observations << ", mean track length "
     << mean_track_length << ", terrain-initialised " << num_terrain_initialised << "\n"
+    << (num_relative_predicted + num_chains > 1
+            ? "two-view predicted " + std::to_string(num_relative_predicted) + " frames, chains " +
+                  std::to_string(num_chains) + "\n"
+            : std::string())
     << "reprojection RMSE " << reprojection_rmse_px << " px, GNSS prior residual RMS " << gnss_residual_rms_m
     << " m, attitude prior residual RMS " << attitude_residual_rms_deg << " deg"
     << (self_calibrated ? ", self-calibrated" : "") << "\n"
@@ -139,6 +147,8 @@ std::string MapperSummary::ToJson() const {
     << "  \"registered_frames\": " << num_registered << ",\n"
     << "  \"registered_by_pnp\": " << num_registered_pnp << ",\n"
     << "  \"position_only\": " << num_position_only << ",\n"
+    << "  \"two_view_predicted\": " << num_relative_predicted << ",\n"
+    << "  \"chains\": " << num_chains << ",\n"
     << "  \"seeded_at_prior\": " << num_seeded_at_prior << ",\n"
     << "  \"unregistered_frames\": " << ids(unregistered) << ",\n"
     << "  \"frames_without_gnss_prior\": " << ids(no_gnss_prior) << ",\n"
@@ -174,6 +184,133 @@ struct IncrementalMapper::State {
   int since_local_ba = 0;
   Eigen::Vector3d prior_offset = Eigen::Vector3d::Zero();  // model - prior camera centre, m
   image_t last_pnp = kInvalidImageId;
+  const std::vector<matching::PairMatches>* matches = nullptr;
+  std::vector<image_t> chain;  // registered frames of the current chain (relative_pose_seeding)
+  std::vector<int> chain_of;   // per image, the chain it was registered in (-1: none)
+  bool chain_joined = false;   // the current chain was predicted from an older chain's frame
+
+  // Moves the current chain (its frames and the points they see) by the
+  // similarity that best fits its camera centres onto their priors: yaw,
+  // scale and shift about the vertical, then the tilt along the chain's main
+  // horizontal direction (heights off the GPS growing along the strip). A
+  // chain inherits the attitude error of the frame it started from (senseFly
+  // heading vs the crabbing camera: ~13 deg on seneca), which the relative
+  // poses carry down the strip, and the scale of the GPS baseline of its
+  // first pair (metres of noise on tens of metres). No roll about the strip:
+  // the centres of a straight strip do not fix it. Each part is applied only
+  // once the GPS fixes it within kMaxChainYawSigmaDeg, and only while the
+  // chain has not joined an older one.
+  void AlignChain() {
+    constexpr double kMaxChainYawSigmaDeg = 5.0;
+    if (chain_joined) return;
+    std::vector<Eigen::Vector3d> src, dst;
+    std::vector<double> sigma_h;
+    for (image_t id : chain) {
+      const Image& im = rec->image(id);
+      if (!im.registered || !im.prior.has_pose || !im.prior.has_gnss) continue;
+      src.push_back(im.ProjectionCenter());
+      dst.push_back(im.prior.world_from_cam.translation);
+      sigma_h.push_back(
+          std::sqrt(std::max(im.prior.antenna_covariance(0, 0), im.prior.antenna_covariance(1, 1))));
+    }
+    if (src.size() < 3) return;
+    Eigen::Vector3d ms = Eigen::Vector3d::Zero(), md = Eigen::Vector3d::Zero();
+    for (size_t i = 0; i < src.size(); ++i) {
+      ms += src[i];
+      md += dst[i];
+    }
+    ms /= src.size();
+    md /= dst.size();
+    double sxx = 0, re = 0, im_part = 0;
+    for (size_t i = 0; i < src.size(); ++i) {
+      const Eigen::Vector2d a = (src[i] - ms).head<2>(), b = (dst[i] - md).head<2>();
+      sxx += a.squaredNorm();
+      re += a.x() * b.x() + a.y() * b.y();
+      im_part += a.x() * b.y() - a.y() * b.x();
+    }
+    std::nth_element(sigma_h.begin(), sigma_h.begin() + sigma_h.size() / 2, sigma_h.end());
+    const double yaw_sigma_deg = sigma_h[sigma_h.size() / 2] / std::sqrt(sxx) * kDegPerRad;
+    if (yaw_sigma_deg > kMaxChainYawSigmaDeg) return;
+    const double yaw = std::atan2(im_part, re);
+    const double scale = std::hypot(re, im_part) / sxx;
+    if (!(scale > 0.5 && scale < 2.0)) return;
+    const Eigen::Quaterniond rz(Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()));
+    // The tilt along the chain's main horizontal direction u (a pitch of the
+    // chain shows as heights off the GPS growing along u), when observable:
+    // rotation about u x z.
+    Eigen::Matrix2d scatter = Eigen::Matrix2d::Zero();
+    for (const Eigen::Vector3d& c : src) {
+      const Eigen::Vector2d a = (rz * (c - ms)).head<2>();
+      scatter += a * a.transpose();
+    }
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eig(scatter);
+    const Eigen::Vector3d u(eig.eigenvectors()(0, 1), eig.eigenvectors()(1, 1), 0.0);
+    double sss = 0, ssz = 0;
+    for (size_t i = 0; i < src.size(); ++i) {
+      const Eigen::Vector3d a = scale * (rz * (src[i] - ms));
+      const double along = a.dot(u);
+      sss += along * along;
+      ssz += along * ((dst[i] - md).z() - a.z());
+    }
+    Eigen::Quaterniond rt = Eigen::Quaterniond::Identity();
+    double tilt_deg = 0;
+    // Vertical GPS sigma ~ 5/3 of the horizontal one (the photo priors).
+    if (sss > 0 &&
+        sigma_h[sigma_h.size() / 2] * 5.0 / 3.0 / std::sqrt(sss) * kDegPerRad <= kMaxChainYawSigmaDeg) {
+      const double tilt = std::atan(ssz / sss);
+      tilt_deg = tilt * kDegPerRad;
+      rt = Eigen::Quaterniond(Eigen::AngleAxisd(tilt, u.cross(Eigen::Vector3d::UnitZ()).normalized()));
+    }
+    const Eigen::Quaterniond r = rt * rz;
+    auto move = [&](const Eigen::Vector3d& x) -> Eigen::Vector3d { return scale * (r * (x - ms)) + md; };
+    std::vector<point3D_t> points = PointsSeenBy(chain);
+    for (point3D_t pid : points) rec->point3D(pid).xyz = move(rec->point3D(pid).xyz);
+    for (image_t id : chain) {
+      Image& im = rec->image(id);
+      if (!im.registered) continue;
+      const Rigid3d world_from_cam = im.world_from_cam();
+      im.cam_from_world = Rigid3d(r * world_from_cam.rotation, move(world_from_cam.translation)).Inverse();
+    }
+    ORTHOFUSE_LOG(kDebug, "sfm: chain of " << chain.size() << " frames aligned to the priors: yaw "
+                                           << yaw * kDegPerRad << " deg (sigma " << yaw_sigma_deg
+                                           << " deg), tilt " << tilt_deg << " deg, scale " << scale);
+    UpdatePriorOffset();
+  }
+  std::vector<std::vector<size_t>> pairs_of;  // per image, indices of its verified pairs in *matches
+
+  // The pose of `id` predicted from the verified relative pose of its pair
+  // with the registered frame it shares the most matches with, the baseline
+  // scaled by the prior camera centres (relative_pose_seeding).
+  bool RelativePrediction(image_t id, Rigid3d* cam_from_world, double* baseline_out_m) {
+    const Image& im = rec->image(id);
+    if (!im.prior.has_pose) return false;
+    size_t best = 0, best_count = 0;
+    image_t best_other = 0;
+    for (size_t k : pairs_of[id]) {
+      const matching::PairMatches& p = (*matches)[k];
+      const image_t other = p.frame_a == id ? p.frame_b : p.frame_a;
+      const Image& o_im = rec->image(other);
+      if (!o_im.registered || !o_im.prior.has_pose) continue;
+      if (p.matches.size() > best_count || (p.matches.size() == best_count && other > best_other)) {
+        best_count = p.matches.size();
+        best = k;
+        best_other = other;
+      }
+    }
+    if (best_count < static_cast<size_t>(o.registration.min_relative_pose_matches)) return false;
+    const matching::PairMatches& p = (*matches)[best];
+    const Image& o_im = rec->image(best_other);
+    if (!chain.empty() && chain_of[best_other] != chain_of[chain.front()]) chain_joined = true;
+    const double baseline_m =
+        (im.prior.world_from_cam.translation - o_im.prior.world_from_cam.translation).norm();
+    if (!(baseline_m > 1e-3) || !(p.b_from_a_direction.norm() > 0.5)) return false;
+    const Rigid3d b_from_a(Eigen::Quaterniond(p.b_from_a_rotation),
+                           p.b_from_a_direction.normalized() * baseline_m);
+    const Rigid3d id_from_other = p.frame_b == id ? b_from_a : b_from_a.Inverse();
+    *cam_from_world = id_from_other * o_im.cam_from_world;
+    *baseline_out_m = baseline_m;
+    return true;
+  }
 
   void UpdatePriorOffset() {
     if (last_pnp == kInvalidImageId) return;
@@ -221,6 +358,12 @@ struct IncrementalMapper::State {
     const Camera& cam = rec->camera(im.camera_id);
     Rigid3d initial;
     if (!InitialPose(id, &initial)) return RegistrationKind::kNotRegistered;
+    bool predicted = false;
+    double predicted_baseline_m = 0;
+    if (o.registration.relative_pose_seeding && !registered_order.empty()) {
+      predicted = RelativePrediction(id, &initial, &predicted_baseline_m);
+      if (predicted) ++summary.num_relative_predicted;
+    }
     im.cam_from_world = initial;
 
     // 2D-3D correspondences through the tracks.
@@ -247,6 +390,8 @@ struct IncrementalMapper::State {
         const double sigma = std::sqrt(im.prior.antenna_covariance.diagonal().maxCoeff());
         max_dp = std::max(max_dp, o.registration.max_prior_position_deviation_sigmas * sigma);
       }
+      // A prediction's baseline has the scale of the GPS, not of the model.
+      max_dp += predicted_baseline_m;
       AbsolutePoseResult accepted = r;
       bool ok = r.success && dp <= max_dp && dr <= o.registration.max_prior_rotation_deviation_deg;
       if (!ok && o.registration.position_only_fallback) {
@@ -291,9 +436,23 @@ struct IncrementalMapper::State {
         }
       }
     }
+    bool new_chain = first;
+    if (o.registration.relative_pose_seeding && !first && !predicted &&
+        ties < static_cast<size_t>(o.registration.min_num_seed_tracks)) {
+      // The chain broke (no registered frame shares enough with this one):
+      // a new chain starts here at the shifted prior if the frame has tracks.
+      ties = 0;
+      for (const Point2D& p : im.points2D) ties += p.track_id != kInvalidTrackId ? 1 : 0;
+      new_chain = true;
+    }
     if (ties >= static_cast<size_t>(o.registration.min_num_seed_tracks)) {
       rec->RegisterImage(id);
       im.flags |= kFlagSeededAtPrior;
+      if (new_chain) {
+        ++summary.num_chains;
+        chain.clear();
+        chain_joined = false;
+      }
       return RegistrationKind::kSeededAtPrior;
     }
     return RegistrationKind::kNotRegistered;
@@ -535,6 +694,15 @@ MapperSummary IncrementalMapper::Run(const std::vector<matching::PairMatches>& m
   Timer total;
   State st(options_, terrain_, rec);
   MapperSummary& sum = st.summary;
+  st.matches = &matches;
+  st.chain_of.assign(rec->NumImages(), -1);
+  st.pairs_of.resize(rec->NumImages());
+  for (size_t k = 0; k < matches.size(); ++k) {
+    const matching::PairMatches& p = matches[k];
+    if (!p.verified || p.frame_a >= rec->NumImages() || p.frame_b >= rec->NumImages()) continue;
+    st.pairs_of[p.frame_a].push_back(k);
+    st.pairs_of[p.frame_b].push_back(k);
+  }
   sum.num_images = rec->NumImages();
   sum.kind.assign(rec->NumImages(), RegistrationKind::kNotRegistered);
 
@@ -590,6 +758,14 @@ MapperSummary IncrementalMapper::Run(const std::vector<matching::PairMatches>& m
     timer.Restart();
     st.Triangulate(id);
     sum.triangulation_seconds += timer.ElapsedSeconds();
+    if (options_.registration.relative_pose_seeding) {
+      st.chain.push_back(id);
+      st.chain_of[id] = static_cast<int>(sum.num_chains);
+      const size_t n = st.chain.size();
+      if (n == 3 || n == 4 || n == 6 || n == 8 || n == 11 || n == 16 || n == 23 || n == 32 || n == 45 ||
+          n == 64)
+        st.AlignChain();
+    }
     if (options_.local_ba.enabled && ++st.since_local_ba >= options_.local_ba.interval_images &&
         rec->NumPoints3D() > 0) {
       st.LocalBa();
