@@ -15,6 +15,27 @@
 
 namespace orthofuse {
 namespace matching {
+
+// The FLANN indices of a frame's padded windows of the widest level (the B
+// role). Binary descriptors: FLANN's multi-probe LSH (cvflann::LshIndex, the
+// index cv::flann::Index builds for FLANN_DIST_HAMMING) used directly, so
+// that a block's queries skip the wrapper's per-call parameter and matrix
+// handling; it reads the rows in place (`rows`: the windows' rows, owned here
+// so that copies of the PreparedFrame share them). A pair whose padding is
+// one cell narrower searches the same index and keeps only the candidates in
+// its window (by their cell, `cells`): with the same hash functions that is
+// exactly the candidate set of an index built over the narrower window.
+// Float descriptors: cv::flann::Index (kd-trees) over a clone of the rows,
+// used at the widest level's padding only (a kd-tree search cannot be
+// filtered that way).
+struct PreparedFrame::WindowIndices {
+  using Lsh = cvflann::LshIndex<cvflann::Hamming<unsigned char>>;
+  std::vector<uint8_t> rows;                              // binary: the widest level's rows
+  std::vector<uint32_t> cells;                            // binary: cell (cy << 16 | cx) of each row
+  std::vector<std::unique_ptr<Lsh>> lsh;                  // binary: per window; null when the window is empty
+  std::vector<std::unique_ptr<cv::flann::Index>> index;  // float: per window; null when the window is empty
+};
+
 namespace {
 
 constexpr double kNan = std::numeric_limits<double>::quiet_NaN();
@@ -172,6 +193,95 @@ class FlannSubsets : public SubsetMatcher {
     }
   }
 
+  // A's a_idx against the B keypoints of window w of `bf`'s widest level
+  // (ids bf.windows[kWindowLevels - 1].ids from start[w]) that lie in the
+  // cells `cells`, through the window's prebuilt index. The forward search
+  // (k = 2, ratio test) is FLANN's; the mutual check is exact over the
+  // block's A rows: there are a handful (~7 at the defaults), where building
+  // an index over them costs ~10x the scan. Thread-safe on a shared index:
+  // FLANN's searches only read it.
+  void MatchIndexed(const PreparedFrame& bf, size_t w, const CellRange& cells, const feature::Descriptors& a,
+                    const uint32_t* a_idx, size_t num_a, std::vector<FeatureMatch>* out) {
+    const feature::Descriptors& b = bf.features->descriptors;
+    const bool binary = a.kind == feature::DescriptorKind::kBinary;
+    const PreparedFrame::Windows& win = bf.windows[PreparedFrame::kWindowLevels - 1];
+    const uint32_t* b_ids = win.ids.data() + win.start[w];
+    const size_t num_b = win.start[w + 1] - win.start[w];
+    if (num_a == 0 || num_b == 0) return;
+    const int k = num_b >= 2 ? 2 : 1;
+    const size_t rb = a.RowBytes();
+    nn_.resize(num_a);
+    if (binary) {
+      // FLANN's LSH candidates, reduced to the best two (by
+      // distance, then index) without the std::set of its KNNUniqueResultSet.
+      PreparedFrame::WindowIndices::Lsh& lsh = *bf.window_indices->lsh[w];
+      for (size_t i = 0; i < num_a; ++i) {
+        Top2 top(k, bf.window_indices->cells.data() + win.start[w], cells);
+        lsh.findNeighbors(top, a.data.data() + static_cast<size_t>(a_idx[i]) * rb, lsh_search_);
+        nn_[i] = {top.i[0], top.i[1], static_cast<double>(top.d[0]), static_cast<double>(top.d[1])};
+      }
+    } else {
+      const cv::Mat qa = Gather(a, a_idx, num_a, &buf_a_);
+      const_cast<cv::flann::Index&>(*bf.window_indices->index[w]).knnSearch(qa, idx_ab_, dist_ab_, k, search_params_);
+      for (size_t i = 0; i < num_a; ++i) {
+        const int r = static_cast<int>(i);
+        nn_[i] = {idx_ab_.at<int>(r, 0), k == 2 ? idx_ab_.at<int>(r, 1) : -1, Dist(dist_ab_, r, 0),
+                  k == 2 ? Dist(dist_ab_, r, 1) : 0.0};
+      }
+    }
+    const double r = rules_.ratio;
+    const double ratio_k = binary ? r : r * r;  // FLANN L2 distances are squared
+    const double max_k = rules_.max_distance > 0 ? (binary ? rules_.max_distance : rules_.max_distance * rules_.max_distance)
+                                                 : std::numeric_limits<double>::infinity();
+    const int limit = static_cast<int>(num_b);
+    for (size_t i = 0; i < num_a; ++i) {
+      const Neighbours& nn = nn_[i];
+      if (nn.j1 < 0 || nn.j1 >= limit) continue;
+      if (!(nn.d1 <= max_k)) continue;
+      // No second neighbour found (LSH can miss): no competitor, passes.
+      if (r < 1.0 && nn.j2 >= 0 && nn.j2 < limit && !(nn.d1 < ratio_k * nn.d2)) continue;
+      const uint32_t bj = b_ids[nn.j1];
+      if (rules_.mutual) {
+        // b's nearest among the block's A rows (ties: the lower position) must be a.
+        const float dab = DescriptorDistance(a, a_idx[i], b, bj);
+        bool best = true;
+        for (size_t m = 0; m < num_a && best; ++m) {
+          if (m == i) continue;
+          const float d = DescriptorDistance(a, a_idx[m], b, bj);
+          best = d > dab || (d == dab && m > i);
+        }
+        if (!best) continue;
+      }
+      FeatureMatch fm;
+      fm.a = a_idx[i];
+      fm.b = bj;
+      fm.distance = static_cast<float>(binary ? nn.d1 : std::sqrt(nn.d1));
+      out->push_back(fm);
+    }
+  }
+
+  // Window w's index over n rows at `rows` (of the layout of `d`; binary
+  // rows are read in place, so they must outlive the index, float rows are
+  // cloned), with this matcher's parameters.
+  void BuildIndex(const feature::Descriptors& d, const uint8_t* rows, size_t n, size_t w,
+                  PreparedFrame::WindowIndices* out) const {
+    if (d.kind == feature::DescriptorKind::kBinary) {
+      // cvflann reads these as int (cv::flann::LshIndexParams' convention).
+      cvflann::IndexParams params;
+      params["algorithm"] = cvflann::FLANN_INDEX_LSH;
+      params["table_number"] = flann_.lsh_tables;
+      params["key_size"] = flann_.lsh_key_bits;
+      params["multi_probe_level"] = flann_.lsh_multi_probe;
+      const cvflann::Matrix<unsigned char> data(const_cast<uint8_t*>(rows), n, static_cast<size_t>(d.dim));
+      out->lsh[w] = std::make_unique<PreparedFrame::WindowIndices::Lsh>(data, params);
+      out->lsh[w]->buildIndex();
+      return;
+    }
+    const cv::Mat data(static_cast<int>(n), d.dim, CV_32F, const_cast<uint8_t*>(rows));
+    out->index[w] = std::make_unique<cv::flann::Index>();
+    out->index[w]->build(data, kd_params_, cvflann::FLANN_DIST_L2);
+  }
+
  private:
   static cv::Mat Gather(const feature::Descriptors& d, const uint32_t* idx, size_t n, std::vector<uint8_t>* buf) {
     const size_t rb = d.RowBytes();
@@ -196,8 +306,44 @@ class FlannSubsets : public SubsetMatcher {
     index_.knnSearch(query, *idx, *dist, k, search_params_);
   }
 
+  // The best two (distance, then index) of the distinct points offered.
+  // Only points whose cell (cell_of[index]: cy << 16 | cx) is in `cells` count.
+  struct Top2 : public cvflann::ResultSet<int> {
+    Top2(int k, const uint32_t* cell_of, const CellRange& cells) : k(k), cell_of(cell_of), cells(cells) {}
+    bool full() const override { return n >= k; }
+    int worstDist() const override { return n >= k ? d[k - 1] : std::numeric_limits<int>::max(); }
+    void addPoint(int dist, int index) override {
+      const int cx = static_cast<int>(cell_of[index] & 0xFFFFu), cy = static_cast<int>(cell_of[index] >> 16);
+      if (cx < cells.cx0 || cx > cells.cx1 || cy < cells.cy0 || cy > cells.cy1) return;
+      if ((n > 0 && i[0] == index) || (n > 1 && i[1] == index)) return;  // LSH offers a point once per table
+      if (n == 0 || dist < d[0] || (dist == d[0] && index < i[0])) {
+        d[1] = d[0];
+        i[1] = i[0];
+        d[0] = dist;
+        i[0] = index;
+        n = std::min(n + 1, 2);
+      } else if (k == 2 && (n == 1 || dist < d[1] || (dist == d[1] && index < i[1]))) {
+        d[1] = dist;
+        i[1] = index;
+        n = 2;
+      }
+    }
+    int k;
+    const uint32_t* cell_of;
+    CellRange cells;
+    int n = 0;
+    int d[2] = {0, 0};
+    int i[2] = {-1, -1};
+  };
+  struct Neighbours {
+    int j1, j2;     // positions in the window, -1 = none
+    double d1, d2;  // distances (bits, or squared L2)
+  };
+
   DescriptorMatchRules rules_;
   MatcherOptions::Flann flann_;
+  cvflann::SearchParams lsh_search_;
+  std::vector<Neighbours> nn_;
   cv::flann::LshIndexParams lsh_params_;
   cv::flann::KDTreeIndexParams kd_params_;
   cv::flann::SearchParams search_params_;
@@ -448,7 +594,21 @@ PutativeMatches GuidedMatcher::Match(const PreparedFrame& a, const PreparedFrame
   std::vector<FeatureMatch>& all = ws.all;
   all.clear();
   all.reserve(candidates);
-  const bool windows = brute_force && !b.window_start.empty() && b.window_block_px == block;
+  // B's precomputed windows: the level of each class's padding (-1: none,
+  // gather), checked per block against the cell range.
+  const bool flann_windows = !brute_force && b.window_indices && b.window_block_px == block;
+  const bool bf_windows = brute_force && b.window_block_px == block && !b.windows[0].start.empty();
+  FlannSubsets* flann = brute_force ? nullptr : static_cast<FlannSubsets*>(sm.get());
+  int level[2] = {-1, -1};
+  for (int c = 0; c < 2; ++c) {
+    const int l = static_cast<int>(std::ceil(pad[c] / b.cell_px)) - 1;
+    if (l < 0 || l >= PreparedFrame::kWindowLevels) continue;
+    if (bf_windows) level[c] = l;
+    // FLANN: the widest level's index, filtered; float only at the widest level.
+    if (flann_windows && (da.kind == feature::DescriptorKind::kBinary || l == PreparedFrame::kWindowLevels - 1)) {
+      level[c] = l;
+    }
+  }
   for (int by = 0; by < nby; ++by) {
     for (int bx = 0; bx < nbx; ++bx) {
       block_matches.clear();
@@ -459,17 +619,27 @@ PutativeMatches GuidedMatcher::Match(const PreparedFrame& a, const PreparedFrame
         b_ids.clear();
         runs.clear();
         size_t num_b_block = 0;
-        if (windows && pad[c] == b.window_pad_px) {
+        const CellRange r = PaddedBlockCells(bx, by, block, pad[c], b.cell_px, b.grid_cols, b.grid_rows);
+        int l = level[c];
+        if (l >= 0) {
+          const CellRange rl = PaddedBlockCells(bx, by, block, (l + 1) * b.cell_px, b.cell_px, b.grid_cols, b.grid_rows);
+          if (rl.cx0 != r.cx0 || rl.cx1 != r.cx1 || rl.cy0 != r.cy0 || rl.cy1 != r.cy1) l = -1;
+        }
+        const int w = by * nbx + bx;
+        if (l >= 0 && !brute_force) {
+          flann->MatchIndexed(b, static_cast<size_t>(w), r, da, items.data() + start[k], n_a, &block_matches);
+          continue;
+        }
+        if (l >= 0) {
           // The frame's precomputed window of this block.
-          const int w = by * nbx + bx;
-          const uint32_t first = b.window_start[w], last = b.window_start[w + 1];
+          const PreparedFrame::Windows& win = b.windows[l];
+          const uint32_t first = win.start[w], last = win.start[w + 1];
           if (last > first) {
-            runs.push_back({b.window_descriptors.data() + static_cast<size_t>(first) * rb, last - first,
-                            b.window_ids.data() + first, 0});
+            runs.push_back({win.descriptors.data() + static_cast<size_t>(first) * rb, last - first,
+                            win.ids.data() + first, 0});
           }
           num_b_block = last - first;
         } else {
-          const CellRange r = PaddedBlockCells(bx, by, block, pad[c], b.cell_px, b.grid_cols, b.grid_rows);
           for (int cy = r.cy0; cy <= r.cy1; ++cy) {
             const uint32_t first = b.cell_start[cy * b.grid_cols + r.cx0];
             const uint32_t last = b.cell_start[cy * b.grid_cols + r.cx1 + 1];
@@ -739,37 +909,78 @@ PreparedFrame PrepareFrame(uint32_t frame, const feature::FeatureSet& features, 
       }
     }
   }
-  if (options.kind == MatcherKind::kGuidedBruteForce && features.descriptors.kind == feature::DescriptorKind::kBinary) {
-    const size_t rb = features.descriptors.RowBytes();
+  // B's descriptors in cell order: a window is one contiguous run per cell row.
+  const size_t rb = features.descriptors.RowBytes();
+  p.cell_descriptors.resize(n * rb);
+  for (size_t m = 0; m < n; ++m) {
+    std::memcpy(p.cell_descriptors.data() + m * rb, features.descriptors.data.data() + p.cell_items[m] * rb, rb);
+  }
+  const bool flann = options.kind == MatcherKind::kGuidedFlann;
+  const bool binary = features.descriptors.kind == feature::DescriptorKind::kBinary;
+  if (flann || binary) {
     const int block = options.guided.block_px;
     const int nbx = (camera.width + block - 1) / block, nby = (camera.height + block - 1) / block;
+    const size_t num_windows = static_cast<size_t>(nbx) * nby;
     p.window_block_px = block;
-    p.window_pad_px = options.EffectivePadding();
-    p.window_start.assign(static_cast<size_t>(nbx) * nby + 1, 0);
-    p.window_ids.reserve(3 * n);
-    p.window_descriptors.reserve(3 * n * rb);
-    for (int by = 0; by < nby; ++by) {
-      for (int bx = 0; bx < nbx; ++bx) {
-        const CellRange r = PaddedBlockCells(bx, by, block, p.window_pad_px, p.cell_px, p.grid_cols, p.grid_rows);
-        for (int cy = r.cy0; cy <= r.cy1; ++cy) {
-          const uint32_t first = p.cell_start[cy * p.grid_cols + r.cx0];
-          const uint32_t last = p.cell_start[cy * p.grid_cols + r.cx1 + 1];
-          for (uint32_t m = first; m < last; ++m) {
-            const uint32_t id = p.cell_items[m];
-            p.window_ids.push_back(id);
-            const uint8_t* row = features.descriptors.data.data() + static_cast<size_t>(id) * rb;
-            p.window_descriptors.insert(p.window_descriptors.end(), row, row + rb);
+    for (int l = flann ? PreparedFrame::kWindowLevels - 1 : 0; l < PreparedFrame::kWindowLevels; ++l) {
+      PreparedFrame::Windows& win = p.windows[l];
+      const double pad_px = (l + 1) * p.cell_px;
+      // Pass 1: window sizes; pass 2: ids and rows, one memcpy per cell row.
+      win.start.assign(num_windows + 1, 0);
+      for (int by = 0; by < nby; ++by) {
+        for (int bx = 0; bx < nbx; ++bx) {
+          const CellRange r = PaddedBlockCells(bx, by, block, pad_px, p.cell_px, p.grid_cols, p.grid_rows);
+          uint32_t count = 0;
+          for (int cy = r.cy0; cy <= r.cy1; ++cy) {
+            count += p.cell_start[cy * p.grid_cols + r.cx1 + 1] - p.cell_start[cy * p.grid_cols + r.cx0];
+          }
+          win.start[by * nbx + bx + 1] = win.start[by * nbx + bx] + count;
+        }
+      }
+      const size_t total = win.start.back();
+      win.ids.resize(total);
+      win.descriptors.resize(total * rb);
+      for (int by = 0; by < nby; ++by) {
+        for (int bx = 0; bx < nbx; ++bx) {
+          const CellRange r = PaddedBlockCells(bx, by, block, pad_px, p.cell_px, p.grid_cols, p.grid_rows);
+          size_t out = win.start[by * nbx + bx];
+          for (int cy = r.cy0; cy <= r.cy1; ++cy) {
+            const uint32_t first = p.cell_start[cy * p.grid_cols + r.cx0];
+            const uint32_t last = p.cell_start[cy * p.grid_cols + r.cx1 + 1];
+            std::memcpy(win.ids.data() + out, p.cell_items.data() + first, (last - first) * sizeof(uint32_t));
+            std::memcpy(win.descriptors.data() + out * rb, p.cell_descriptors.data() + static_cast<size_t>(first) * rb,
+                        (last - first) * rb);
+            out += last - first;
           }
         }
-        p.window_start[by * nbx + bx + 1] = static_cast<uint32_t>(p.window_ids.size());
       }
     }
-  }
-  if (options.kind == MatcherKind::kGuidedBruteForce) {
-    const size_t rb = features.descriptors.RowBytes();
-    p.cell_descriptors.resize(n * rb);
-    for (size_t m = 0; m < n; ++m) {
-      std::memcpy(p.cell_descriptors.data() + m * rb, features.descriptors.data.data() + p.cell_items[m] * rb, rb);
+    if (flann) {
+      // One index per window of the widest level.
+      PreparedFrame::Windows& win = p.windows[PreparedFrame::kWindowLevels - 1];
+      auto indices = std::make_shared<PreparedFrame::WindowIndices>();
+      if (binary) {
+        indices->lsh.resize(num_windows);
+        indices->cells.resize(win.ids.size());
+        for (size_t m = 0; m < win.ids.size(); ++m) {
+          const uint32_t cell = cell_of[win.ids[m]];
+          indices->cells[m] = (cell / p.grid_cols) << 16 | (cell % p.grid_cols);
+        }
+      } else {
+        indices->index.resize(num_windows);
+      }
+      indices->rows = std::move(win.descriptors);
+      win.descriptors = std::vector<uint8_t>();
+      FlannSubsets builder(options.rules, options.flann);
+      for (size_t w = 0; w < num_windows; ++w) {
+        const uint32_t first = win.start[w], last = win.start[w + 1];
+        if (last == first) continue;
+        ScopedPairRng rng(options.seed ^ 0x57696E646F77ull, frame, static_cast<uint32_t>(w));  // "Window"
+        builder.BuildIndex(features.descriptors, indices->rows.data() + first * rb, last - first, w, indices.get());
+      }
+      if (!binary) indices->rows = std::vector<uint8_t>();  // cloned into the kd-tree indices
+      p.window_indices = std::move(indices);
+      p.cell_descriptors = std::vector<uint8_t>();  // FLANN reads B's rows through the indices only
     }
   }
   return p;

@@ -147,15 +147,30 @@ struct PreparedFrame {
   static constexpr int kTileCells = 4;
   int tile_cols = 0, tile_rows = 0;
   std::vector<Eigen::Vector3d> tile_corners_in_world;
-  // Guided brute force, binary descriptors: for every block of the B role at
-  // the default padding (window_pad_px, blocks of window_block_px), the
-  // padded window's descriptor rows stored contiguously: rows
-  // window_start[k] .. window_start[k+1] of window_descriptors, keypoint ids
-  // in window_ids. Built once per frame (~2.25x the descriptors), it spares
-  // each pair the gathering of the window (other paddings gather).
-  int window_block_px = 0, window_pad_px = 0;
-  std::vector<uint32_t> window_start, window_ids;
-  std::vector<uint8_t> window_descriptors;
+  // Guided brute force with binary descriptors, and guided FLANN: for every
+  // block of the B role (blocks of window_block_px), its padded windows:
+  // the block grown by l + 1 bucket cells on every side (the padding of a
+  // pair, rounded out to cells, is a whole number of cells: at the defaults
+  // 1 cell = 30 px; pairs with a wider baseline need 2), for l <
+  // kWindowLevels. Level l: keypoint ids of window k in
+  // ids[start[k] .. start[k + 1]) (cell order), and (brute force) their
+  // descriptor rows stored contiguously in the same order. Built once per
+  // frame (~2.25x + 4x the descriptors), they spare each pair the gathering
+  // of the window (wider paddings gather). Guided FLANN builds only the
+  // widest level (its index serves the narrower ones, see matcher.cc).
+  static constexpr int kWindowLevels = 2;
+  struct Windows {
+    std::vector<uint32_t> start, ids;
+    std::vector<uint8_t> descriptors;
+  };
+  int window_block_px = 0;
+  Windows windows[kWindowLevels];
+  // Guided FLANN only: one FLANN index (LSH for binary, kd-trees for float
+  // descriptors) per window of the widest level, built once per frame with the
+  // randomness seeded by (MatcherOptions::seed, frame, block), and searched
+  // (read only) by every pair in which the frame is B. Opaque (matcher.cc).
+  struct WindowIndices;
+  std::shared_ptr<const WindowIndices> window_indices;
 };
 
 // Builds the per-frame data. Throws OptionsError on bad options or camera.
