@@ -419,9 +419,18 @@ class UnguidedMatcher : public Matcher {
   MatcherOptions options_;
 };
 
+bool SameCamera(const CameraModel& x, const CameraModel& y) {
+  return x.width == y.width && x.height == y.height && x.fx == y.fx && x.fy == y.fy && x.cx == y.cx &&
+         x.cy == y.cy && x.k1 == y.k1 && x.k2 == y.k2 && x.p1 == y.p1 && x.p2 == y.p2;
+}
+
 struct GuidedWorkspace {
-  std::vector<int> key;
-  std::vector<uint32_t> start, items, fill, owner, b_ids;
+  std::vector<int> key, range_key;
+  std::vector<uint32_t> start, items, fill, owner, by_a, b_ids;
+  // The bounds of the padded image in normalized coordinates for
+  // bounds_pad_px and the camera bounds_camera (the last pair's).
+  double bounds_pad_px = -1, bounds[4] = {0, 0, 0, 0};
+  CameraModel bounds_camera;
   std::vector<DescriptorRun> runs;
   std::vector<FeatureMatch> block_matches, all;
   MatchScratch scratch;
@@ -479,24 +488,29 @@ PutativeMatches GuidedMatcher::Match(const PreparedFrame& a, const PreparedFrame
   // normalized coordinates, lies inside [nx0, nx1] x [ny0, ny1] (bounds of
   // its undistorted border, 2 % wider); outside it no projection is needed.
   const double pad_max = std::max(pad[0], pad[1]);
-  double nx0 = 1e300, nx1 = -1e300, ny0 = 1e300, ny1 = -1e300;
-  for (int k = 0; k <= 16; ++k) {
-    const double u = -0.5 - pad_max + (W + 2 * pad_max) * k / 16.0;
-    const double v = -0.5 - pad_max + (H + 2 * pad_max) * k / 16.0;
-    for (const Eigen::Vector2d& px : {Eigen::Vector2d(u, -0.5 - pad_max), Eigen::Vector2d(u, H - 0.5 + pad_max),
-                                      Eigen::Vector2d(-0.5 - pad_max, v), Eigen::Vector2d(W - 0.5 + pad_max, v)}) {
-      const Eigen::Vector2d n = PixelToNormalizedFast(camera_, px.x(), px.y());
-      nx0 = std::min(nx0, n.x());
-      nx1 = std::max(nx1, n.x());
-      ny0 = std::min(ny0, n.y());
-      ny1 = std::max(ny1, n.y());
+  if (!(ws.bounds_pad_px == pad_max && SameCamera(ws.bounds_camera, camera_))) {
+    double nx0 = 1e300, nx1 = -1e300, ny0 = 1e300, ny1 = -1e300;
+    for (int k = 0; k <= 16; ++k) {
+      const double u = -0.5 - pad_max + (W + 2 * pad_max) * k / 16.0;
+      const double v = -0.5 - pad_max + (H + 2 * pad_max) * k / 16.0;
+      for (const Eigen::Vector2d& px : {Eigen::Vector2d(u, -0.5 - pad_max), Eigen::Vector2d(u, H - 0.5 + pad_max),
+                                        Eigen::Vector2d(-0.5 - pad_max, v), Eigen::Vector2d(W - 0.5 + pad_max, v)}) {
+        const Eigen::Vector2d n = PixelToNormalizedFast(camera_, px.x(), px.y());
+        nx0 = std::min(nx0, n.x());
+        nx1 = std::max(nx1, n.x());
+        ny0 = std::min(ny0, n.y());
+        ny1 = std::max(ny1, n.y());
+      }
     }
+    const double mx = 0.02 * (nx1 - nx0), my = 0.02 * (ny1 - ny0);
+    ws.bounds[0] = nx0 - mx;
+    ws.bounds[1] = nx1 + mx;
+    ws.bounds[2] = ny0 - my;
+    ws.bounds[3] = ny1 + my;
+    ws.bounds_pad_px = pad_max;
+    ws.bounds_camera = camera_;
   }
-  const double mx = 0.02 * (nx1 - nx0), my = 0.02 * (ny1 - ny0);
-  nx0 -= mx;
-  nx1 += mx;
-  ny0 -= my;
-  ny1 += my;
+  const double nx0 = ws.bounds[0], nx1 = ws.bounds[1], ny0 = ws.bounds[2], ny1 = ws.bounds[3];
   const CameraModel& cm = camera_;
   const double inv_block = 1.0 / block;
   // Undistorted normalized (x, y) of p_in_b, or false if outside the bounds.
@@ -507,26 +521,56 @@ PutativeMatches GuidedMatcher::Match(const PreparedFrame& a, const PreparedFrame
     *y = pb.y() / pb.z();
     return true;
   };
-  auto predict = [&](uint32_t i) {
-    const Eigen::Vector3d& p = a.points_in_world[i];
-    if (!std::isfinite(p.x())) return;
-    double x, y;
-    if (!normalized_in_b(p, &x, &y) || x < nx0 || x > nx1 || y < ny0 || y > ny1) return;
-    // Distortion (as CameraModel::Project, inlined).
-    const double r2 = x * x + y * y;
-    const double rad = 1.0 + r2 * (cm.k1 + cm.k2 * r2);
-    const double qx = cm.fx * (x * rad + 2.0 * cm.p1 * x * y + cm.p2 * (r2 + 2.0 * x * x)) + cm.cx;
-    const double qy = cm.fy * (y * rad + cm.p1 * (r2 + 2.0 * y * y) + 2.0 * cm.p2 * x * y) + cm.cy;
-    const int c = a.on_dtm[i] ? 0 : 1;
-    if (qx < -0.5 - pad[c] || qy < -0.5 - pad[c] || qx > W - 0.5 + pad[c] || qy > H - 0.5 + pad[c]) return;
-    // Block index: truncation is floor for u > 0, and u <= 0 clamps to 0.
-    const double ux = (qx + 0.5) * inv_block, uy = (qy + 0.5) * inv_block;
-    const int bx = ux <= 0 ? 0 : std::min(static_cast<int>(ux), nbx - 1);
-    const int by = uy <= 0 ? 0 : std::min(static_cast<int>(uy), nby - 1);
-    key[i] = c * nblocks + by * nbx + bx;
-    ++start[key[i] + 1];
-    ++candidates;
-    flat_candidates += c;
+  // The keys of A's cell-order positions [m0, m1): branch-free over the
+  // cell-ordered coordinates (so it vectorises), then scattered to key[id].
+  const double* px = a.cell_points.data();
+  const double* py = px + na;
+  const double* pz = py + na;
+  const uint8_t* flat = a.cell_flat.data();
+  std::vector<int>& range_key = ws.range_key;
+  const double R00 = R_bw(0, 0), R01 = R_bw(0, 1), R02 = R_bw(0, 2), R10 = R_bw(1, 0), R11 = R_bw(1, 1),
+               R12 = R_bw(1, 2), R20 = R_bw(2, 0), R21 = R_bw(2, 1), R22 = R_bw(2, 2);
+  const double tx_b = t_bw.x(), ty_b = t_bw.y(), tz_b = t_bw.z();
+  const double lo_u[2] = {-0.5 - pad[0], -0.5 - pad[1]};
+  const double hi_u[2] = {W - 0.5 + pad[0], W - 0.5 + pad[1]};
+  const double hi_v[2] = {H - 0.5 + pad[0], H - 0.5 + pad[1]};
+  const double max_bx = nbx - 1, max_by = nby - 1;
+  auto predict_range = [&](uint32_t m0, uint32_t m1) {
+    const int len = static_cast<int>(m1 - m0);
+    if (len <= 0) return;
+    if (range_key.size() < static_cast<size_t>(len)) range_key.resize(len);
+    int* rk = range_key.data();
+    for (int j = 0; j < len; ++j) {
+      const size_t m = m0 + j;
+      const double X = px[m], Y = py[m], Z = pz[m];
+      const double xb = R00 * X + R01 * Y + R02 * Z + tx_b;
+      const double yb = R10 * X + R11 * Y + R12 * Z + ty_b;
+      const double zb = R20 * X + R21 * Y + R22 * Z + tz_b;
+      const bool front = zb > 1e-9;  // false for NaN (ray missed the ground)
+      const double inv_z = 1.0 / (front ? zb : 1.0);
+      const double x = xb * inv_z, y = yb * inv_z;
+      const bool in_bounds = front && x >= nx0 && x <= nx1 && y >= ny0 && y <= ny1;
+      // Distortion (as CameraModel::Project, inlined).
+      const double r2 = x * x + y * y;
+      const double rad = 1.0 + r2 * (cm.k1 + cm.k2 * r2);
+      const double qx = cm.fx * (x * rad + 2.0 * cm.p1 * x * y + cm.p2 * (r2 + 2.0 * x * x)) + cm.cx;
+      const double qy = cm.fy * (y * rad + cm.p1 * (r2 + 2.0 * y * y) + 2.0 * cm.p2 * x * y) + cm.cy;
+      const int c = flat[m];
+      const bool inside = in_bounds && qx >= lo_u[c] && qy >= lo_u[c] && qx <= hi_u[c] && qy <= hi_v[c];
+      // Block index: floor of u = q + 0.5 in blocks, clamped to the grid.
+      const double ux = inside ? (qx + 0.5) * inv_block : 0.0, uy = inside ? (qy + 0.5) * inv_block : 0.0;
+      const int bx = static_cast<int>(std::min(std::max(ux, 0.0), max_bx));
+      const int by = static_cast<int>(std::min(std::max(uy, 0.0), max_by));
+      rk[j] = inside ? c * nblocks + by * nbx + bx : -1;
+    }
+    for (int j = 0; j < len; ++j) {
+      const int k = rk[j];
+      if (k < 0) continue;
+      key[a.cell_items[m0 + j]] = k;
+      ++start[k + 1];
+      ++candidates;
+      flat_candidates += k >= nblocks;
+    }
   };
   // Tiles of A whose four lifted corners project (undistorted, normalized)
   // beyond the bounds on one side, by more than the relief parallax
@@ -557,11 +601,10 @@ PutativeMatches GuidedMatcher::Match(const PreparedFrame& a, const PreparedFrame
         if (side == 0) skip = false;
       }
       if (skip) continue;
+      // The tile's cells of one cell row are consecutive in cell order.
+      const int cx0 = tx * TC, cx1 = std::min((tx + 1) * TC, a.grid_cols);
       for (int cy = ty * TC; cy < std::min((ty + 1) * TC, a.grid_rows); ++cy) {
-        for (int cx = tx * TC; cx < std::min((tx + 1) * TC, a.grid_cols); ++cx) {
-          const int cell = cy * a.grid_cols + cx;
-          for (uint32_t m = a.cell_start[cell]; m < a.cell_start[cell + 1]; ++m) predict(a.cell_items[m]);
-        }
+        predict_range(a.cell_start[cy * a.grid_cols + cx0], a.cell_start[cy * a.grid_cols + cx1]);
       }
     }
   }
@@ -686,13 +729,21 @@ PutativeMatches GuidedMatcher::Match(const PreparedFrame& a, const PreparedFrame
       o = k;
     }
   }
+  // An A keypoint is in one block of one class, so it has at most one match:
+  // ascending A order by a scatter instead of a sort.
+  std::vector<uint32_t>& by_a = ws.by_a;
+  by_a.assign(na, kNone);
   size_t kept = 0;
   for (uint32_t k = 0; k < all.size(); ++k) {
-    if (owner[all[k].b] == k) all[kept++] = all[k];
+    if (owner[all[k].b] == k) {
+      by_a[all[k].a] = k;
+      ++kept;
+    }
   }
-  all.resize(kept);
-  std::sort(all.begin(), all.end(), [](const FeatureMatch& x, const FeatureMatch& y) { return x.a < y.a; });
-  out.matches = all;
+  out.matches.reserve(kept);
+  for (size_t i = 0; i < na; ++i) {
+    if (by_a[i] != kNone) out.matches.push_back(all[by_a[i]]);
+  }
   out.seconds = timer.ElapsedSeconds();
   return out;
 }
@@ -887,6 +938,16 @@ PreparedFrame PrepareFrame(uint32_t frame, const feature::FeatureSet& features, 
     p.points_in_world[i] = hit;
     p.on_dtm[i] = on_dtm ? 1 : 0;
     depths.push_back((p.cam_from_world * hit).z());
+  }
+  // The same in cell order, coordinates in three runs (the prediction's loads).
+  p.cell_points.resize(3 * n);
+  p.cell_flat.resize(n);
+  for (size_t m = 0; m < n; ++m) {
+    const uint32_t i = p.cell_items[m];
+    p.cell_points[m] = p.points_in_world[i].x();
+    p.cell_points[n + m] = p.points_in_world[i].y();
+    p.cell_points[2 * n + m] = p.points_in_world[i].z();
+    p.cell_flat[m] = p.on_dtm[i] ? 0 : 1;
   }
   if (!depths.empty()) {
     std::nth_element(depths.begin(), depths.begin() + depths.size() / 2, depths.end());

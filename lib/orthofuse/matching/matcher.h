@@ -137,6 +137,10 @@ struct PreparedFrame {
   // k = cy * grid_cols + cx.
   int cell_px = 0, grid_cols = 0, grid_rows = 0;
   std::vector<uint32_t> cell_start, cell_items;
+  // Guided only: points_in_world in cell_items order, as three runs (all x,
+  // then all y, then all z), and 1 where the point is on the flat plane.
+  std::vector<double> cell_points;
+  std::vector<uint8_t> cell_flat;
   // Guided brute force only: the descriptor rows in cell_items order, so the
   // B side of a block is a few contiguous runs (one per cell row).
   std::vector<uint8_t> cell_descriptors;
