@@ -998,20 +998,19 @@ PreparedFrame PrepareFrame(uint32_t frame, const feature::FeatureSet& features, 
           win.start[by * nbx + bx + 1] = win.start[by * nbx + bx] + count;
         }
       }
+      // Appended run by run into reserved storage (no zero fill first).
       const size_t total = win.start.back();
-      win.ids.resize(total);
-      win.descriptors.resize(total * rb);
+      win.ids.reserve(total);
+      win.descriptors.reserve(total * rb);
       for (int by = 0; by < nby; ++by) {
         for (int bx = 0; bx < nbx; ++bx) {
           const CellRange r = PaddedBlockCells(bx, by, block, pad_px, p.cell_px, p.grid_cols, p.grid_rows);
-          size_t out = win.start[by * nbx + bx];
           for (int cy = r.cy0; cy <= r.cy1; ++cy) {
             const uint32_t first = p.cell_start[cy * p.grid_cols + r.cx0];
             const uint32_t last = p.cell_start[cy * p.grid_cols + r.cx1 + 1];
-            std::memcpy(win.ids.data() + out, p.cell_items.data() + first, (last - first) * sizeof(uint32_t));
-            std::memcpy(win.descriptors.data() + out * rb, p.cell_descriptors.data() + static_cast<size_t>(first) * rb,
-                        (last - first) * rb);
-            out += last - first;
+            win.ids.insert(win.ids.end(), p.cell_items.begin() + first, p.cell_items.begin() + last);
+            win.descriptors.insert(win.descriptors.end(), p.cell_descriptors.begin() + static_cast<size_t>(first) * rb,
+                                   p.cell_descriptors.begin() + static_cast<size_t>(last) * rb);
           }
         }
       }
