@@ -45,3 +45,5 @@ target_link_libraries(sfm_bench PRIVATE orthofuse::matching orthofuse::feature o
 add_executable(paper_bench paper_bench.cc)
 target_link_libraries(paper_bench PRIVATE orthofuse::sfm orthofuse::ortho orthofuse::matching orthofuse::feature
   orthofuse::fusion orthofuse::terrain orthofuse::sim orthofuse::sensor OpenMP::OpenMP_CXX)
+# match_bench's check of the unguided baselines against cv::BFMatcher / cv::FlannBasedMatcher.
+target_link_libraries(match_bench PRIVATE opencv_features2d opencv_flann opencv_core)
