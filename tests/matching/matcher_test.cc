@@ -265,25 +265,31 @@ TEST_F(MatcherTest, GuidedFlannFindsTrueMatchesAndIsReproducible) {
 // matches, and a wider padding only adds candidates: the 1-cell matches are
 // (nearly all) found again with 2 cells.
 TEST_F(MatcherTest, EveryWindowPathFindsTheTrueMatches) {
-  for (MatcherKind kind : {MatcherKind::kGuidedBruteForce, MatcherKind::kGuidedFlann}) {
+  for (MatcherKind kind :
+       {MatcherKind::kGuidedBruteForce, MatcherKind::kGuidedFlann}) {
     MatchSet narrow;
     for (int padding_px : {30, 60, 90}) {
-      SCOPED_TRACE(std::string(MatcherKindName(kind)) + " padding " + std::to_string(padding_px));
+      SCOPED_TRACE(std::string(MatcherKindName(kind)) + " padding " +
+                   std::to_string(padding_px));
       MatcherOptions o;
-      o.guided.padding_px = padding_px;  // cells of 30 px: windows of 1, 2, 3 cells
+      o.guided.padding_px =
+          padding_px; // cells of 30 px: windows of 1, 2, 3 cells
       const PutativeMatches pm =
-          RunMatcher(scene_, kind, Prior(scene_.world_from_a), Prior(scene_.world_from_b), ground_, o);
+          RunMatcher(scene_, kind, Prior(scene_.world_from_a),
+                     Prior(scene_.world_from_b), ground_, o);
       EXPECT_DOUBLE_EQ(pm.padding_px, padding_px);
       const MatchSet found = ToSet(pm.matches);
       size_t correct = 0;
-      for (const auto& m : found) correct += scene_.truth.count(m);
+      for (const auto &m : found)
+        correct += scene_.truth.count(m);
       EXPECT_GE(correct, 0.9 * scene_.truth.size());
       EXPECT_LE(found.size(), correct + 0.02 * scene_.truth.size());
       if (padding_px == 30) {
         narrow = found;
       } else if (padding_px == 60) {
         size_t again = 0;
-        for (const auto& m : narrow) again += found.count(m);
+        for (const auto &m : narrow)
+          again += found.count(m);
         EXPECT_GE(again, 0.95 * narrow.size());
       }
     }

@@ -22,9 +22,12 @@
 //    parameters) knnMatch k = 2 A->B plus k = 1 B->A (ratio + mutual), timed
 //    beside bf-noprior / flann-noprior on the same pairs, one thread.
 //
-//   match_bench [--cache DIR] [--frames N] [--width W --height H] [--features orb,sift]
-//               [--matchers bf,flann,bf-noprior,flann-noprior] [--seed S] [--repeat N]
-//               [--work-width PX] [--max-features N] [--grid PX] [--orb-levels N] [--fast T]
+//   match_bench [--cache DIR] [--frames N] [--width W --height H] [--features
+//   orb,sift]
+//               [--matchers bf,flann,bf-noprior,flann-noprior] [--seed S]
+//               [--repeat N]
+//               [--work-width PX] [--max-features N] [--grid PX] [--orb-levels
+//               N] [--fast T]
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -241,34 +244,44 @@ int main(int argc, char** argv) {
                 fname.c_str(), es.num_features, es.num_frames, static_cast<double>(es.num_features) / es.num_frames,
                 es.wall_seconds, es.wall_seconds / es.num_frames, es.load_seconds / es.num_frames,
                 es.extract_seconds / es.num_frames, es.cpu_seconds / es.num_frames);
-    if (!features.empty() && features[0].descriptors.kind == feature::DescriptorKind::kBinary) {
+    if (!features.empty() &&
+        features[0].descriptors.kind == feature::DescriptorKind::kBinary) {
       // The baselines against OpenCV's matchers, single thread, same pairs.
       const size_t n = std::min<size_t>(pairs.size(), 40);
-      auto as_mat = [](const feature::FeatureSet& f) {
+      auto as_mat = [](const feature::FeatureSet &f) {
         return cv::Mat(static_cast<int>(f.size()), f.descriptors.dim, CV_8U,
-                       const_cast<uint8_t*>(f.descriptors.data.data()));
+                       const_cast<uint8_t *>(f.descriptors.data.data()));
       };
       matching::MatcherOptions mo;
       mo.seed = args.seed;
       double ours[2] = {0, 0}, cv_s[2] = {0, 0};
       size_t ours_n[2] = {0, 0}, cv_n[2] = {0, 0};
-      const int threads = omp_get_max_threads(), cv_threads = cv::getNumThreads();
+      const int threads = omp_get_max_threads(),
+                cv_threads = cv::getNumThreads();
       omp_set_num_threads(1);
       cv::setNumThreads(1);
       for (int flann = 0; flann < 2; ++flann) {
-        mo.kind = flann ? matching::MatcherKind::kFlann : matching::MatcherKind::kBruteForce;
-        const std::unique_ptr<matching::Matcher> m = matching::CreateMatcher(mo, flight.cam.model);
-        const matching::MatcherOptions::Flann& fo = mo.flann;
+        mo.kind = flann ? matching::MatcherKind::kFlann
+                        : matching::MatcherKind::kBruteForce;
+        const std::unique_ptr<matching::Matcher> m =
+            matching::CreateMatcher(mo, flight.cam.model);
+        const matching::MatcherOptions::Flann &fo = mo.flann;
         cv::Ptr<cv::DescriptorMatcher> cvm =
-            flann ? cv::Ptr<cv::DescriptorMatcher>(cv::makePtr<cv::FlannBasedMatcher>(
-                        cv::makePtr<cv::flann::LshIndexParams>(fo.lsh_tables, fo.lsh_key_bits, fo.lsh_multi_probe),
-                        cv::makePtr<cv::flann::SearchParams>(fo.checks)))
-                  : cv::Ptr<cv::DescriptorMatcher>(cv::makePtr<cv::BFMatcher>(cv::NORM_HAMMING));
+            flann ? cv::Ptr<cv::DescriptorMatcher>(
+                        cv::makePtr<cv::FlannBasedMatcher>(
+                            cv::makePtr<cv::flann::LshIndexParams>(
+                                fo.lsh_tables, fo.lsh_key_bits,
+                                fo.lsh_multi_probe),
+                            cv::makePtr<cv::flann::SearchParams>(fo.checks)))
+                  : cv::Ptr<cv::DescriptorMatcher>(
+                        cv::makePtr<cv::BFMatcher>(cv::NORM_HAMMING));
         for (size_t k = 0; k < n; ++k) {
-          const feature::FeatureSet& fa = features[pairs[k].a];
-          const feature::FeatureSet& fb = features[pairs[k].b];
-          const matching::PreparedFrame pa = matching::PrepareFrame(pairs[k].a, fa, priors[pairs[k].a], flight.cam.model, ground, mo);
-          const matching::PreparedFrame pb = matching::PrepareFrame(pairs[k].b, fb, priors[pairs[k].b], flight.cam.model, ground, mo);
+          const feature::FeatureSet &fa = features[pairs[k].a];
+          const feature::FeatureSet &fb = features[pairs[k].b];
+          const matching::PreparedFrame pa = matching::PrepareFrame(
+              pairs[k].a, fa, priors[pairs[k].a], flight.cam.model, ground, mo);
+          const matching::PreparedFrame pb = matching::PrepareFrame(
+              pairs[k].b, fb, priors[pairs[k].b], flight.cam.model, ground, mo);
           Timer t;
           ours_n[flann] += m->Match(pa, pb).matches.size();
           ours[flann] += t.ElapsedSeconds();
@@ -276,21 +289,28 @@ int main(int argc, char** argv) {
           std::vector<std::vector<cv::DMatch>> ab, ba;
           cvm->knnMatch(as_mat(fa), as_mat(fb), ab, 2);
           cvm->knnMatch(as_mat(fb), as_mat(fa), ba, 1);
-          for (const auto& v : ab) {
-            if (v.empty()) continue;
-            if (v.size() > 1 && !(v[0].distance < mo.rules.ratio * v[1].distance)) continue;
-            const auto& back = ba[v[0].trainIdx];
-            if (!back.empty() && back[0].trainIdx == v[0].queryIdx) ++cv_n[flann];
+          for (const auto &v : ab) {
+            if (v.empty())
+              continue;
+            if (v.size() > 1 &&
+                !(v[0].distance < mo.rules.ratio * v[1].distance))
+              continue;
+            const auto &back = ba[v[0].trainIdx];
+            if (!back.empty() && back[0].trainIdx == v[0].queryIdx)
+              ++cv_n[flann];
           }
           cv_s[flann] += t.ElapsedSeconds();
         }
       }
       omp_set_num_threads(threads);
       cv::setNumThreads(cv_threads);
-      std::printf("baseline check (%zu pairs, 1 thread, matching only): bf-noprior %.3f s (%zu matches) vs "
-                  "cv::BFMatcher NORM_HAMMING %.3f s (%zu); flann-noprior %.3f s (%zu) vs cv::FlannBasedMatcher "
+      std::printf("baseline check (%zu pairs, 1 thread, matching only): "
+                  "bf-noprior %.3f s (%zu matches) vs "
+                  "cv::BFMatcher NORM_HAMMING %.3f s (%zu); flann-noprior %.3f "
+                  "s (%zu) vs cv::FlannBasedMatcher "
                   "LSH %.3f s (%zu)\n",
-                  n, ours[0], ours_n[0], cv_s[0], cv_n[0], ours[1], ours_n[1], cv_s[1], cv_n[1]);
+                  n, ours[0], ours_n[0], cv_s[0], cv_n[0], ours[1], ours_n[1],
+                  cv_s[1], cv_n[1]);
     }
     for (const std::string& mname : args.matchers) {
       matching::MatchFlightOptions mopt;

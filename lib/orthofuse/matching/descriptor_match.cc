@@ -169,39 +169,49 @@ void HammingKeysChunk(const uint8_t* a_base, const uint32_t* a_idx, size_t n, co
   if (row_bytes == 32 && num_runs == 1) {
     // ORB rows, one run (every unguided pair; a guided block's window): two
     // A rows per pass, so each B row is loaded once for both.
-    const uint8_t* b = runs[0].rows;
+    const uint8_t *b = runs[0].rows;
     size_t i = 0;
     for (; i + 2 <= n; i += 2) {
-      const uint8_t* a = a_base + static_cast<size_t>(a_idx[i]) * 32;
-      const uint8_t* c = a_base + static_cast<size_t>(a_idx[i + 1]) * 32;
-      const uint64_t a0 = Load64(a), a1 = Load64(a + 8), a2 = Load64(a + 16), a3 = Load64(a + 24);
-      const uint64_t c0 = Load64(c), c1 = Load64(c + 8), c2 = Load64(c + 16), c3 = Load64(c + 24);
-      uint32_t* out0 = keys + i * stride;
-      uint32_t* out1 = out0 + stride;
+      const uint8_t *a = a_base + static_cast<size_t>(a_idx[i]) * 32;
+      const uint8_t *c = a_base + static_cast<size_t>(a_idx[i + 1]) * 32;
+      const uint64_t a0 = Load64(a), a1 = Load64(a + 8), a2 = Load64(a + 16),
+                     a3 = Load64(a + 24);
+      const uint64_t c0 = Load64(c), c1 = Load64(c + 8), c2 = Load64(c + 16),
+                     c3 = Load64(c + 24);
+      uint32_t *out0 = keys + i * stride;
+      uint32_t *out1 = out0 + stride;
       for (size_t j = 0; j < nb; ++j) {
-        const uint8_t* q = b + j * 32;
-        const uint64_t q0 = Load64(q), q1 = Load64(q + 8), q2 = Load64(q + 16), q3 = Load64(q + 24);
-        const uint32_t d0 = static_cast<uint32_t>(__builtin_popcountll(a0 ^ q0) + __builtin_popcountll(a1 ^ q1) +
-                                                  __builtin_popcountll(a2 ^ q2) + __builtin_popcountll(a3 ^ q3));
-        const uint32_t d1 = static_cast<uint32_t>(__builtin_popcountll(c0 ^ q0) + __builtin_popcountll(c1 ^ q1) +
-                                                  __builtin_popcountll(c2 ^ q2) + __builtin_popcountll(c3 ^ q3));
+        const uint8_t *q = b + j * 32;
+        const uint64_t q0 = Load64(q), q1 = Load64(q + 8), q2 = Load64(q + 16),
+                       q3 = Load64(q + 24);
+        const uint32_t d0 = static_cast<uint32_t>(
+            __builtin_popcountll(a0 ^ q0) + __builtin_popcountll(a1 ^ q1) +
+            __builtin_popcountll(a2 ^ q2) + __builtin_popcountll(a3 ^ q3));
+        const uint32_t d1 = static_cast<uint32_t>(
+            __builtin_popcountll(c0 ^ q0) + __builtin_popcountll(c1 ^ q1) +
+            __builtin_popcountll(c2 ^ q2) + __builtin_popcountll(c3 ^ q3));
         out0[j] = d0 << 16 | static_cast<uint32_t>(j);
         out1[j] = d1 << 16 | static_cast<uint32_t>(j);
       }
-      for (size_t j = nb; j < stride; ++j) out0[j] = out1[j] = 0xFFFFFFFFu;  // padding: never a minimum
+      for (size_t j = nb; j < stride; ++j)
+        out0[j] = out1[j] = 0xFFFFFFFFu; // padding: never a minimum
     }
-    if (i < n) {  // the odd last row
-      const uint8_t* a = a_base + static_cast<size_t>(a_idx[i]) * 32;
-      const uint64_t a0 = Load64(a), a1 = Load64(a + 8), a2 = Load64(a + 16), a3 = Load64(a + 24);
-      uint32_t* out0 = keys + i * stride;
+    if (i < n) { // the odd last row
+      const uint8_t *a = a_base + static_cast<size_t>(a_idx[i]) * 32;
+      const uint64_t a0 = Load64(a), a1 = Load64(a + 8), a2 = Load64(a + 16),
+                     a3 = Load64(a + 24);
+      uint32_t *out0 = keys + i * stride;
       for (size_t j = 0; j < nb; ++j) {
-        const uint8_t* q = b + j * 32;
-        const uint32_t d0 = static_cast<uint32_t>(
-            __builtin_popcountll(a0 ^ Load64(q)) + __builtin_popcountll(a1 ^ Load64(q + 8)) +
-            __builtin_popcountll(a2 ^ Load64(q + 16)) + __builtin_popcountll(a3 ^ Load64(q + 24)));
+        const uint8_t *q = b + j * 32;
+        const uint32_t d0 =
+            static_cast<uint32_t>(__builtin_popcountll(a0 ^ Load64(q)) +
+                                  __builtin_popcountll(a1 ^ Load64(q + 8)) +
+                                  __builtin_popcountll(a2 ^ Load64(q + 16)) +
+                                  __builtin_popcountll(a3 ^ Load64(q + 24)));
         out0[j] = d0 << 16 | static_cast<uint32_t>(j);
       }
-      for (size_t j = nb; j < stride; ++j) out0[j] = 0xFFFFFFFFu;
+      for (size_t j = nb; j < stride; ++j)
+        out0[j] = 0xFFFFFFFFu;
     }
     return;
   }

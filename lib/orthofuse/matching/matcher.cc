@@ -30,10 +30,12 @@ namespace matching {
 // filtered that way).
 struct PreparedFrame::WindowIndices {
   using Lsh = cvflann::LshIndex<cvflann::Hamming<unsigned char>>;
-  std::vector<uint8_t> rows;                              // binary: the widest level's rows
-  std::vector<uint32_t> cells;                            // binary: cell (cy << 16 | cx) of each row
-  std::vector<std::unique_ptr<Lsh>> lsh;                  // binary: per window; null when the window is empty
-  std::vector<std::unique_ptr<cv::flann::Index>> index;  // float: per window; null when the window is empty
+  std::vector<uint8_t> rows;   // binary: the widest level's rows
+  std::vector<uint32_t> cells; // binary: cell (cy << 16 | cx) of each row
+  std::vector<std::unique_ptr<Lsh>>
+      lsh; // binary: per window; null when the window is empty
+  std::vector<std::unique_ptr<cv::flann::Index>>
+      index; // float: per window; null when the window is empty
 };
 
 namespace {
@@ -200,57 +202,73 @@ class FlannSubsets : public SubsetMatcher {
   // block's A rows: there are a handful (~7 at the defaults), where building
   // an index over them costs ~10x the scan. Thread-safe on a shared index:
   // FLANN's searches only read it.
-  void MatchIndexed(const PreparedFrame& bf, size_t w, const CellRange& cells, const feature::Descriptors& a,
-                    const uint32_t* a_idx, size_t num_a, std::vector<FeatureMatch>* out) {
-    const feature::Descriptors& b = bf.features->descriptors;
+  void MatchIndexed(const PreparedFrame &bf, size_t w, const CellRange &cells,
+                    const feature::Descriptors &a, const uint32_t *a_idx,
+                    size_t num_a, std::vector<FeatureMatch> *out) {
+    const feature::Descriptors &b = bf.features->descriptors;
     const bool binary = a.kind == feature::DescriptorKind::kBinary;
-    const PreparedFrame::Windows& win = bf.windows[PreparedFrame::kWindowLevels - 1];
-    const uint32_t* b_ids = win.ids.data() + win.start[w];
+    const PreparedFrame::Windows &win =
+        bf.windows[PreparedFrame::kWindowLevels - 1];
+    const uint32_t *b_ids = win.ids.data() + win.start[w];
     const size_t num_b = win.start[w + 1] - win.start[w];
-    if (num_a == 0 || num_b == 0) return;
+    if (num_a == 0 || num_b == 0)
+      return;
     const int k = num_b >= 2 ? 2 : 1;
     const size_t rb = a.RowBytes();
     nn_.resize(num_a);
     if (binary) {
       // FLANN's LSH candidates, reduced to the best two (by
       // distance, then index) without the std::set of its KNNUniqueResultSet.
-      PreparedFrame::WindowIndices::Lsh& lsh = *bf.window_indices->lsh[w];
+      PreparedFrame::WindowIndices::Lsh &lsh = *bf.window_indices->lsh[w];
       for (size_t i = 0; i < num_a; ++i) {
         Top2 top(k, bf.window_indices->cells.data() + win.start[w], cells);
-        lsh.findNeighbors(top, a.data.data() + static_cast<size_t>(a_idx[i]) * rb, lsh_search_);
-        nn_[i] = {top.i[0], top.i[1], static_cast<double>(top.d[0]), static_cast<double>(top.d[1])};
+        lsh.findNeighbors(top,
+                          a.data.data() + static_cast<size_t>(a_idx[i]) * rb,
+                          lsh_search_);
+        nn_[i] = {top.i[0], top.i[1], static_cast<double>(top.d[0]),
+                  static_cast<double>(top.d[1])};
       }
     } else {
       const cv::Mat qa = Gather(a, a_idx, num_a, &buf_a_);
-      const_cast<cv::flann::Index&>(*bf.window_indices->index[w]).knnSearch(qa, idx_ab_, dist_ab_, k, search_params_);
+      const_cast<cv::flann::Index &>(*bf.window_indices->index[w])
+          .knnSearch(qa, idx_ab_, dist_ab_, k, search_params_);
       for (size_t i = 0; i < num_a; ++i) {
         const int r = static_cast<int>(i);
-        nn_[i] = {idx_ab_.at<int>(r, 0), k == 2 ? idx_ab_.at<int>(r, 1) : -1, Dist(dist_ab_, r, 0),
-                  k == 2 ? Dist(dist_ab_, r, 1) : 0.0};
+        nn_[i] = {idx_ab_.at<int>(r, 0), k == 2 ? idx_ab_.at<int>(r, 1) : -1,
+                  Dist(dist_ab_, r, 0), k == 2 ? Dist(dist_ab_, r, 1) : 0.0};
       }
     }
     const double r = rules_.ratio;
-    const double ratio_k = binary ? r : r * r;  // FLANN L2 distances are squared
-    const double max_k = rules_.max_distance > 0 ? (binary ? rules_.max_distance : rules_.max_distance * rules_.max_distance)
-                                                 : std::numeric_limits<double>::infinity();
+    const double ratio_k = binary ? r : r * r; // FLANN L2 distances are squared
+    const double max_k =
+        rules_.max_distance > 0
+            ? (binary ? rules_.max_distance
+                      : rules_.max_distance * rules_.max_distance)
+            : std::numeric_limits<double>::infinity();
     const int limit = static_cast<int>(num_b);
     for (size_t i = 0; i < num_a; ++i) {
-      const Neighbours& nn = nn_[i];
-      if (nn.j1 < 0 || nn.j1 >= limit) continue;
-      if (!(nn.d1 <= max_k)) continue;
+      const Neighbours &nn = nn_[i];
+      if (nn.j1 < 0 || nn.j1 >= limit)
+        continue;
+      if (!(nn.d1 <= max_k))
+        continue;
       // No second neighbour found (LSH can miss): no competitor, passes.
-      if (r < 1.0 && nn.j2 >= 0 && nn.j2 < limit && !(nn.d1 < ratio_k * nn.d2)) continue;
+      if (r < 1.0 && nn.j2 >= 0 && nn.j2 < limit && !(nn.d1 < ratio_k * nn.d2))
+        continue;
       const uint32_t bj = b_ids[nn.j1];
       if (rules_.mutual) {
-        // b's nearest among the block's A rows (ties: the lower position) must be a.
+        // b's nearest among the block's A rows (ties: the lower position) must
+        // be a.
         const float dab = DescriptorDistance(a, a_idx[i], b, bj);
         bool best = true;
         for (size_t m = 0; m < num_a && best; ++m) {
-          if (m == i) continue;
+          if (m == i)
+            continue;
           const float d = DescriptorDistance(a, a_idx[m], b, bj);
           best = d > dab || (d == dab && m > i);
         }
-        if (!best) continue;
+        if (!best)
+          continue;
       }
       FeatureMatch fm;
       fm.a = a_idx[i];
@@ -263,8 +281,8 @@ class FlannSubsets : public SubsetMatcher {
   // Window w's index over n rows at `rows` (of the layout of `d`; binary
   // rows are read in place, so they must outlive the index, float rows are
   // cloned), with this matcher's parameters.
-  void BuildIndex(const feature::Descriptors& d, const uint8_t* rows, size_t n, size_t w,
-                  PreparedFrame::WindowIndices* out) const {
+  void BuildIndex(const feature::Descriptors &d, const uint8_t *rows, size_t n,
+                  size_t w, PreparedFrame::WindowIndices *out) const {
     if (d.kind == feature::DescriptorKind::kBinary) {
       // cvflann reads these as int (cv::flann::LshIndexParams' convention).
       cvflann::IndexParams params;
@@ -272,12 +290,15 @@ class FlannSubsets : public SubsetMatcher {
       params["table_number"] = flann_.lsh_tables;
       params["key_size"] = flann_.lsh_key_bits;
       params["multi_probe_level"] = flann_.lsh_multi_probe;
-      const cvflann::Matrix<unsigned char> data(const_cast<uint8_t*>(rows), n, static_cast<size_t>(d.dim));
-      out->lsh[w] = std::make_unique<PreparedFrame::WindowIndices::Lsh>(data, params);
+      const cvflann::Matrix<unsigned char> data(const_cast<uint8_t *>(rows), n,
+                                                static_cast<size_t>(d.dim));
+      out->lsh[w] =
+          std::make_unique<PreparedFrame::WindowIndices::Lsh>(data, params);
       out->lsh[w]->buildIndex();
       return;
     }
-    const cv::Mat data(static_cast<int>(n), d.dim, CV_32F, const_cast<uint8_t*>(rows));
+    const cv::Mat data(static_cast<int>(n), d.dim, CV_32F,
+                       const_cast<uint8_t *>(rows));
     out->index[w] = std::make_unique<cv::flann::Index>();
     out->index[w]->build(data, kd_params_, cvflann::FLANN_DIST_L2);
   }
@@ -309,35 +330,42 @@ class FlannSubsets : public SubsetMatcher {
   // The best two (distance, then index) of the distinct points offered.
   // Only points whose cell (cell_of[index]: cy << 16 | cx) is in `cells` count.
   struct Top2 : public cvflann::ResultSet<int> {
-    Top2(int k, const uint32_t* cell_of, const CellRange& cells) : k(k), cell_of(cell_of), cells(cells) {}
+    Top2(int k, const uint32_t *cell_of, const CellRange &cells)
+        : k(k), cell_of(cell_of), cells(cells) {}
     bool full() const override { return n >= k; }
-    int worstDist() const override { return n >= k ? d[k - 1] : std::numeric_limits<int>::max(); }
+    int worstDist() const override {
+      return n >= k ? d[k - 1] : std::numeric_limits<int>::max();
+    }
     void addPoint(int dist, int index) override {
-      const int cx = static_cast<int>(cell_of[index] & 0xFFFFu), cy = static_cast<int>(cell_of[index] >> 16);
-      if (cx < cells.cx0 || cx > cells.cx1 || cy < cells.cy0 || cy > cells.cy1) return;
-      if ((n > 0 && i[0] == index) || (n > 1 && i[1] == index)) return;  // LSH offers a point once per table
+      const int cx = static_cast<int>(cell_of[index] & 0xFFFFu),
+                cy = static_cast<int>(cell_of[index] >> 16);
+      if (cx < cells.cx0 || cx > cells.cx1 || cy < cells.cy0 || cy > cells.cy1)
+        return;
+      if ((n > 0 && i[0] == index) || (n > 1 && i[1] == index))
+        return; // LSH offers a point once per table
       if (n == 0 || dist < d[0] || (dist == d[0] && index < i[0])) {
         d[1] = d[0];
         i[1] = i[0];
         d[0] = dist;
         i[0] = index;
         n = std::min(n + 1, 2);
-      } else if (k == 2 && (n == 1 || dist < d[1] || (dist == d[1] && index < i[1]))) {
+      } else if (k == 2 &&
+                 (n == 1 || dist < d[1] || (dist == d[1] && index < i[1]))) {
         d[1] = dist;
         i[1] = index;
         n = 2;
       }
     }
     int k;
-    const uint32_t* cell_of;
+    const uint32_t *cell_of;
     CellRange cells;
     int n = 0;
     int d[2] = {0, 0};
     int i[2] = {-1, -1};
   };
   struct Neighbours {
-    int j1, j2;     // positions in the window, -1 = none
-    double d1, d2;  // distances (bits, or squared L2)
+    int j1, j2;    // positions in the window, -1 = none
+    double d1, d2; // distances (bits, or squared L2)
   };
 
   DescriptorMatchRules rules_;
@@ -419,9 +447,10 @@ class UnguidedMatcher : public Matcher {
   MatcherOptions options_;
 };
 
-bool SameCamera(const CameraModel& x, const CameraModel& y) {
-  return x.width == y.width && x.height == y.height && x.fx == y.fx && x.fy == y.fy && x.cx == y.cx &&
-         x.cy == y.cy && x.k1 == y.k1 && x.k2 == y.k2 && x.p1 == y.p1 && x.p2 == y.p2;
+bool SameCamera(const CameraModel &x, const CameraModel &y) {
+  return x.width == y.width && x.height == y.height && x.fx == y.fx &&
+         x.fy == y.fy && x.cx == y.cx && x.cy == y.cy && x.k1 == y.k1 &&
+         x.k2 == y.k2 && x.p1 == y.p1 && x.p2 == y.p2;
 }
 
 struct GuidedWorkspace {
@@ -493,9 +522,13 @@ PutativeMatches GuidedMatcher::Match(const PreparedFrame& a, const PreparedFrame
     for (int k = 0; k <= 16; ++k) {
       const double u = -0.5 - pad_max + (W + 2 * pad_max) * k / 16.0;
       const double v = -0.5 - pad_max + (H + 2 * pad_max) * k / 16.0;
-      for (const Eigen::Vector2d& px : {Eigen::Vector2d(u, -0.5 - pad_max), Eigen::Vector2d(u, H - 0.5 + pad_max),
-                                        Eigen::Vector2d(-0.5 - pad_max, v), Eigen::Vector2d(W - 0.5 + pad_max, v)}) {
-        const Eigen::Vector2d n = PixelToNormalizedFast(camera_, px.x(), px.y());
+      for (const Eigen::Vector2d &px :
+           {Eigen::Vector2d(u, -0.5 - pad_max),
+            Eigen::Vector2d(u, H - 0.5 + pad_max),
+            Eigen::Vector2d(-0.5 - pad_max, v),
+            Eigen::Vector2d(W - 0.5 + pad_max, v)}) {
+        const Eigen::Vector2d n =
+            PixelToNormalizedFast(camera_, px.x(), px.y());
         nx0 = std::min(nx0, n.x());
         nx1 = std::max(nx1, n.x());
         ny0 = std::min(ny0, n.y());
@@ -510,7 +543,8 @@ PutativeMatches GuidedMatcher::Match(const PreparedFrame& a, const PreparedFrame
     ws.bounds_pad_px = pad_max;
     ws.bounds_camera = camera_;
   }
-  const double nx0 = ws.bounds[0], nx1 = ws.bounds[1], ny0 = ws.bounds[2], ny1 = ws.bounds[3];
+  const double nx0 = ws.bounds[0], nx1 = ws.bounds[1], ny0 = ws.bounds[2],
+               ny1 = ws.bounds[3];
   const CameraModel& cm = camera_;
   const double inv_block = 1.0 / block;
   // Undistorted normalized (x, y) of p_in_b, or false if outside the bounds.
@@ -523,13 +557,14 @@ PutativeMatches GuidedMatcher::Match(const PreparedFrame& a, const PreparedFrame
   };
   // The keys of A's cell-order positions [m0, m1): branch-free over the
   // cell-ordered coordinates (so it vectorises), then scattered to key[id].
-  const double* px = a.cell_points.data();
-  const double* py = px + na;
-  const double* pz = py + na;
-  const uint8_t* flat = a.cell_flat.data();
-  std::vector<int>& range_key = ws.range_key;
-  const double R00 = R_bw(0, 0), R01 = R_bw(0, 1), R02 = R_bw(0, 2), R10 = R_bw(1, 0), R11 = R_bw(1, 1),
-               R12 = R_bw(1, 2), R20 = R_bw(2, 0), R21 = R_bw(2, 1), R22 = R_bw(2, 2);
+  const double *px = a.cell_points.data();
+  const double *py = px + na;
+  const double *pz = py + na;
+  const uint8_t *flat = a.cell_flat.data();
+  std::vector<int> &range_key = ws.range_key;
+  const double R00 = R_bw(0, 0), R01 = R_bw(0, 1), R02 = R_bw(0, 2),
+               R10 = R_bw(1, 0), R11 = R_bw(1, 1), R12 = R_bw(1, 2),
+               R20 = R_bw(2, 0), R21 = R_bw(2, 1), R22 = R_bw(2, 2);
   const double tx_b = t_bw.x(), ty_b = t_bw.y(), tz_b = t_bw.z();
   const double lo_u[2] = {-0.5 - pad[0], -0.5 - pad[1]};
   const double hi_u[2] = {W - 0.5 + pad[0], W - 0.5 + pad[1]};
@@ -537,35 +572,45 @@ PutativeMatches GuidedMatcher::Match(const PreparedFrame& a, const PreparedFrame
   const double max_bx = nbx - 1, max_by = nby - 1;
   auto predict_range = [&](uint32_t m0, uint32_t m1) {
     const int len = static_cast<int>(m1 - m0);
-    if (len <= 0) return;
-    if (range_key.size() < static_cast<size_t>(len)) range_key.resize(len);
-    int* rk = range_key.data();
+    if (len <= 0)
+      return;
+    if (range_key.size() < static_cast<size_t>(len))
+      range_key.resize(len);
+    int *rk = range_key.data();
     for (int j = 0; j < len; ++j) {
       const size_t m = m0 + j;
       const double X = px[m], Y = py[m], Z = pz[m];
       const double xb = R00 * X + R01 * Y + R02 * Z + tx_b;
       const double yb = R10 * X + R11 * Y + R12 * Z + ty_b;
       const double zb = R20 * X + R21 * Y + R22 * Z + tz_b;
-      const bool front = zb > 1e-9;  // false for NaN (ray missed the ground)
+      const bool front = zb > 1e-9; // false for NaN (ray missed the ground)
       const double inv_z = 1.0 / (front ? zb : 1.0);
       const double x = xb * inv_z, y = yb * inv_z;
-      const bool in_bounds = front && x >= nx0 && x <= nx1 && y >= ny0 && y <= ny1;
+      const bool in_bounds =
+          front && x >= nx0 && x <= nx1 && y >= ny0 && y <= ny1;
       // Distortion (as CameraModel::Project, inlined).
       const double r2 = x * x + y * y;
       const double rad = 1.0 + r2 * (cm.k1 + cm.k2 * r2);
-      const double qx = cm.fx * (x * rad + 2.0 * cm.p1 * x * y + cm.p2 * (r2 + 2.0 * x * x)) + cm.cx;
-      const double qy = cm.fy * (y * rad + cm.p1 * (r2 + 2.0 * y * y) + 2.0 * cm.p2 * x * y) + cm.cy;
+      const double qx =
+          cm.fx * (x * rad + 2.0 * cm.p1 * x * y + cm.p2 * (r2 + 2.0 * x * x)) +
+          cm.cx;
+      const double qy =
+          cm.fy * (y * rad + cm.p1 * (r2 + 2.0 * y * y) + 2.0 * cm.p2 * x * y) +
+          cm.cy;
       const int c = flat[m];
-      const bool inside = in_bounds && qx >= lo_u[c] && qy >= lo_u[c] && qx <= hi_u[c] && qy <= hi_v[c];
+      const bool inside = in_bounds && qx >= lo_u[c] && qy >= lo_u[c] &&
+                          qx <= hi_u[c] && qy <= hi_v[c];
       // Block index: floor of u = q + 0.5 in blocks, clamped to the grid.
-      const double ux = inside ? (qx + 0.5) * inv_block : 0.0, uy = inside ? (qy + 0.5) * inv_block : 0.0;
+      const double ux = inside ? (qx + 0.5) * inv_block : 0.0,
+                   uy = inside ? (qy + 0.5) * inv_block : 0.0;
       const int bx = static_cast<int>(std::min(std::max(ux, 0.0), max_bx));
       const int by = static_cast<int>(std::min(std::max(uy, 0.0), max_by));
       rk[j] = inside ? c * nblocks + by * nbx + bx : -1;
     }
     for (int j = 0; j < len; ++j) {
       const int k = rk[j];
-      if (k < 0) continue;
+      if (k < 0)
+        continue;
       key[a.cell_items[m0 + j]] = k;
       ++start[k + 1];
       ++candidates;
@@ -604,7 +649,8 @@ PutativeMatches GuidedMatcher::Match(const PreparedFrame& a, const PreparedFrame
       // The tile's cells of one cell row are consecutive in cell order.
       const int cx0 = tx * TC, cx1 = std::min((tx + 1) * TC, a.grid_cols);
       for (int cy = ty * TC; cy < std::min((ty + 1) * TC, a.grid_rows); ++cy) {
-        predict_range(a.cell_start[cy * a.grid_cols + cx0], a.cell_start[cy * a.grid_cols + cx1]);
+        predict_range(a.cell_start[cy * a.grid_cols + cx0],
+                      a.cell_start[cy * a.grid_cols + cx1]);
       }
     }
   }
@@ -639,16 +685,23 @@ PutativeMatches GuidedMatcher::Match(const PreparedFrame& a, const PreparedFrame
   all.reserve(candidates);
   // B's precomputed windows: the level of each class's padding (-1: none,
   // gather), checked per block against the cell range.
-  const bool flann_windows = !brute_force && b.window_indices && b.window_block_px == block;
-  const bool bf_windows = brute_force && b.window_block_px == block && !b.windows[0].start.empty();
-  FlannSubsets* flann = brute_force ? nullptr : static_cast<FlannSubsets*>(sm.get());
+  const bool flann_windows =
+      !brute_force && b.window_indices && b.window_block_px == block;
+  const bool bf_windows =
+      brute_force && b.window_block_px == block && !b.windows[0].start.empty();
+  FlannSubsets *flann =
+      brute_force ? nullptr : static_cast<FlannSubsets *>(sm.get());
   int level[2] = {-1, -1};
   for (int c = 0; c < 2; ++c) {
     const int l = static_cast<int>(std::ceil(pad[c] / b.cell_px)) - 1;
-    if (l < 0 || l >= PreparedFrame::kWindowLevels) continue;
-    if (bf_windows) level[c] = l;
-    // FLANN: the widest level's index, filtered; float only at the widest level.
-    if (flann_windows && (da.kind == feature::DescriptorKind::kBinary || l == PreparedFrame::kWindowLevels - 1)) {
+    if (l < 0 || l >= PreparedFrame::kWindowLevels)
+      continue;
+    if (bf_windows)
+      level[c] = l;
+    // FLANN: the widest level's index, filtered; float only at the widest
+    // level.
+    if (flann_windows && (da.kind == feature::DescriptorKind::kBinary ||
+                          l == PreparedFrame::kWindowLevels - 1)) {
       level[c] = l;
     }
   }
@@ -662,24 +715,31 @@ PutativeMatches GuidedMatcher::Match(const PreparedFrame& a, const PreparedFrame
         b_ids.clear();
         runs.clear();
         size_t num_b_block = 0;
-        const CellRange r = PaddedBlockCells(bx, by, block, pad[c], b.cell_px, b.grid_cols, b.grid_rows);
+        const CellRange r = PaddedBlockCells(bx, by, block, pad[c], b.cell_px,
+                                             b.grid_cols, b.grid_rows);
         int l = level[c];
         if (l >= 0) {
-          const CellRange rl = PaddedBlockCells(bx, by, block, (l + 1) * b.cell_px, b.cell_px, b.grid_cols, b.grid_rows);
-          if (rl.cx0 != r.cx0 || rl.cx1 != r.cx1 || rl.cy0 != r.cy0 || rl.cy1 != r.cy1) l = -1;
+          const CellRange rl =
+              PaddedBlockCells(bx, by, block, (l + 1) * b.cell_px, b.cell_px,
+                               b.grid_cols, b.grid_rows);
+          if (rl.cx0 != r.cx0 || rl.cx1 != r.cx1 || rl.cy0 != r.cy0 ||
+              rl.cy1 != r.cy1)
+            l = -1;
         }
         const int w = by * nbx + bx;
         if (l >= 0 && !brute_force) {
-          flann->MatchIndexed(b, static_cast<size_t>(w), r, da, items.data() + start[k], n_a, &block_matches);
+          flann->MatchIndexed(b, static_cast<size_t>(w), r, da,
+                              items.data() + start[k], n_a, &block_matches);
           continue;
         }
         if (l >= 0) {
           // The frame's precomputed window of this block.
-          const PreparedFrame::Windows& win = b.windows[l];
+          const PreparedFrame::Windows &win = b.windows[l];
           const uint32_t first = win.start[w], last = win.start[w + 1];
           if (last > first) {
-            runs.push_back({win.descriptors.data() + static_cast<size_t>(first) * rb, last - first,
-                            win.ids.data() + first, 0});
+            runs.push_back(
+                {win.descriptors.data() + static_cast<size_t>(first) * rb,
+                 last - first, win.ids.data() + first, 0});
           }
           num_b_block = last - first;
         } else {
@@ -731,7 +791,7 @@ PutativeMatches GuidedMatcher::Match(const PreparedFrame& a, const PreparedFrame
   }
   // An A keypoint is in one block of one class, so it has at most one match:
   // ascending A order by a scatter instead of a sort.
-  std::vector<uint32_t>& by_a = ws.by_a;
+  std::vector<uint32_t> &by_a = ws.by_a;
   by_a.assign(na, kNone);
   size_t kept = 0;
   for (uint32_t k = 0; k < all.size(); ++k) {
@@ -742,7 +802,8 @@ PutativeMatches GuidedMatcher::Match(const PreparedFrame& a, const PreparedFrame
   }
   out.matches.reserve(kept);
   for (size_t i = 0; i < na; ++i) {
-    if (by_a[i] != kNone) out.matches.push_back(all[by_a[i]]);
+    if (by_a[i] != kNone)
+      out.matches.push_back(all[by_a[i]]);
   }
   out.seconds = timer.ElapsedSeconds();
   return out;
@@ -974,26 +1035,31 @@ PreparedFrame PrepareFrame(uint32_t frame, const feature::FeatureSet& features, 
   const size_t rb = features.descriptors.RowBytes();
   p.cell_descriptors.resize(n * rb);
   for (size_t m = 0; m < n; ++m) {
-    std::memcpy(p.cell_descriptors.data() + m * rb, features.descriptors.data.data() + p.cell_items[m] * rb, rb);
+    std::memcpy(p.cell_descriptors.data() + m * rb,
+                features.descriptors.data.data() + p.cell_items[m] * rb, rb);
   }
   const bool flann = options.kind == MatcherKind::kGuidedFlann;
-  const bool binary = features.descriptors.kind == feature::DescriptorKind::kBinary;
+  const bool binary =
+      features.descriptors.kind == feature::DescriptorKind::kBinary;
   if (flann || binary) {
     const int block = options.guided.block_px;
     const int nbx = (camera.width + block - 1) / block, nby = (camera.height + block - 1) / block;
     const size_t num_windows = static_cast<size_t>(nbx) * nby;
     p.window_block_px = block;
-    for (int l = flann ? PreparedFrame::kWindowLevels - 1 : 0; l < PreparedFrame::kWindowLevels; ++l) {
-      PreparedFrame::Windows& win = p.windows[l];
+    for (int l = flann ? PreparedFrame::kWindowLevels - 1 : 0;
+         l < PreparedFrame::kWindowLevels; ++l) {
+      PreparedFrame::Windows &win = p.windows[l];
       const double pad_px = (l + 1) * p.cell_px;
       // Pass 1: window sizes; pass 2: ids and rows, one memcpy per cell row.
       win.start.assign(num_windows + 1, 0);
       for (int by = 0; by < nby; ++by) {
         for (int bx = 0; bx < nbx; ++bx) {
-          const CellRange r = PaddedBlockCells(bx, by, block, pad_px, p.cell_px, p.grid_cols, p.grid_rows);
+          const CellRange r = PaddedBlockCells(bx, by, block, pad_px, p.cell_px,
+                                               p.grid_cols, p.grid_rows);
           uint32_t count = 0;
           for (int cy = r.cy0; cy <= r.cy1; ++cy) {
-            count += p.cell_start[cy * p.grid_cols + r.cx1 + 1] - p.cell_start[cy * p.grid_cols + r.cx0];
+            count += p.cell_start[cy * p.grid_cols + r.cx1 + 1] -
+                     p.cell_start[cy * p.grid_cols + r.cx0];
           }
           win.start[by * nbx + bx + 1] = win.start[by * nbx + bx] + count;
         }
@@ -1004,20 +1070,24 @@ PreparedFrame PrepareFrame(uint32_t frame, const feature::FeatureSet& features, 
       win.descriptors.reserve(total * rb);
       for (int by = 0; by < nby; ++by) {
         for (int bx = 0; bx < nbx; ++bx) {
-          const CellRange r = PaddedBlockCells(bx, by, block, pad_px, p.cell_px, p.grid_cols, p.grid_rows);
+          const CellRange r = PaddedBlockCells(bx, by, block, pad_px, p.cell_px,
+                                               p.grid_cols, p.grid_rows);
           for (int cy = r.cy0; cy <= r.cy1; ++cy) {
             const uint32_t first = p.cell_start[cy * p.grid_cols + r.cx0];
             const uint32_t last = p.cell_start[cy * p.grid_cols + r.cx1 + 1];
-            win.ids.insert(win.ids.end(), p.cell_items.begin() + first, p.cell_items.begin() + last);
-            win.descriptors.insert(win.descriptors.end(), p.cell_descriptors.begin() + static_cast<size_t>(first) * rb,
-                                   p.cell_descriptors.begin() + static_cast<size_t>(last) * rb);
+            win.ids.insert(win.ids.end(), p.cell_items.begin() + first,
+                           p.cell_items.begin() + last);
+            win.descriptors.insert(
+                win.descriptors.end(),
+                p.cell_descriptors.begin() + static_cast<size_t>(first) * rb,
+                p.cell_descriptors.begin() + static_cast<size_t>(last) * rb);
           }
         }
       }
     }
     if (flann) {
       // One index per window of the widest level.
-      PreparedFrame::Windows& win = p.windows[PreparedFrame::kWindowLevels - 1];
+      PreparedFrame::Windows &win = p.windows[PreparedFrame::kWindowLevels - 1];
       auto indices = std::make_shared<PreparedFrame::WindowIndices>();
       if (binary) {
         indices->lsh.resize(num_windows);
@@ -1034,13 +1104,20 @@ PreparedFrame PrepareFrame(uint32_t frame, const feature::FeatureSet& features, 
       FlannSubsets builder(options.rules, options.flann);
       for (size_t w = 0; w < num_windows; ++w) {
         const uint32_t first = win.start[w], last = win.start[w + 1];
-        if (last == first) continue;
-        ScopedPairRng rng(options.seed ^ 0x57696E646F77ull, frame, static_cast<uint32_t>(w));  // "Window"
-        builder.BuildIndex(features.descriptors, indices->rows.data() + first * rb, last - first, w, indices.get());
+        if (last == first)
+          continue;
+        ScopedPairRng rng(options.seed ^ 0x57696E646F77ull, frame,
+                          static_cast<uint32_t>(w)); // "Window"
+        builder.BuildIndex(features.descriptors,
+                           indices->rows.data() + first * rb, last - first, w,
+                           indices.get());
       }
-      if (!binary) indices->rows = std::vector<uint8_t>();  // cloned into the kd-tree indices
+      if (!binary)
+        indices->rows =
+            std::vector<uint8_t>(); // cloned into the kd-tree indices
       p.window_indices = std::move(indices);
-      p.cell_descriptors = std::vector<uint8_t>();  // FLANN reads B's rows through the indices only
+      p.cell_descriptors = std::vector<uint8_t>(); // FLANN reads B's rows
+                                                   // through the indices only
     }
   }
   return p;
