@@ -15,6 +15,9 @@
 //     (descriptor_match.h) or FLANN; ratio test and mutual check inside the
 //     block; optionally only the homogenize_per_block best matches of a block
 //     are kept; a B keypoint matched from two blocks keeps the better match.
+//     B's padded windows (1 and 2 cells) and, for FLANN, one index per
+//     window are built once per frame (PrepareFrame) and shared by all its
+//     pairs; guided FLANN's mutual check is exact over the block's A points.
 //  4. Padding = max(padding_px, sigma_multiplier * sigma_px) where sigma_px
 //     is the predicted-pixel uncertainty from the two priors' covariances and
 //     the terrain height uncertainty (Matcher::SearchSigmaPx).
