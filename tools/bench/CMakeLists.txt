@@ -46,3 +46,5 @@ add_executable(paper_bench paper_bench.cc)
 target_link_libraries(paper_bench PRIVATE orthofuse::sfm orthofuse::ortho orthofuse::matching orthofuse::feature
   orthofuse::fusion orthofuse::terrain orthofuse::sim orthofuse::sensor OpenMP::OpenMP_CXX)
 target_link_libraries(api_stream_bench PRIVATE orthofuse::ortho orthofuse::io)
+# match_bench's check of the unguided baselines against cv::BFMatcher / cv::FlannBasedMatcher.
+target_link_libraries(match_bench PRIVATE opencv_features2d opencv_flann opencv_core)

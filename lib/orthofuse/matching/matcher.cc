@@ -15,6 +15,29 @@
 
 namespace orthofuse {
 namespace matching {
+
+// The FLANN indices of a frame's padded windows of the widest level (the B
+// role). Binary descriptors: FLANN's multi-probe LSH (cvflann::LshIndex, the
+// index cv::flann::Index builds for FLANN_DIST_HAMMING) used directly, so
+// that a block's queries skip the wrapper's per-call parameter and matrix
+// handling; it reads the rows in place (`rows`: the windows' rows, owned here
+// so that copies of the PreparedFrame share them). A pair whose padding is
+// one cell narrower searches the same index and keeps only the candidates in
+// its window (by their cell, `cells`): with the same hash functions that is
+// exactly the candidate set of an index built over the narrower window.
+// Float descriptors: cv::flann::Index (kd-trees) over a clone of the rows,
+// used at the widest level's padding only (a kd-tree search cannot be
+// filtered that way).
+struct PreparedFrame::WindowIndices {
+  using Lsh = cvflann::LshIndex<cvflann::Hamming<unsigned char>>;
+  std::vector<uint8_t> rows;   // binary: the widest level's rows
+  std::vector<uint32_t> cells; // binary: cell (cy << 16 | cx) of each row
+  std::vector<std::unique_ptr<Lsh>>
+      lsh; // binary: per window; null when the window is empty
+  std::vector<std::unique_ptr<cv::flann::Index>>
+      index; // float: per window; null when the window is empty
+};
+
 namespace {
 
 constexpr double kNan = std::numeric_limits<double>::quiet_NaN();
@@ -172,6 +195,114 @@ class FlannSubsets : public SubsetMatcher {
     }
   }
 
+  // A's a_idx against the B keypoints of window w of `bf`'s widest level
+  // (ids bf.windows[kWindowLevels - 1].ids from start[w]) that lie in the
+  // cells `cells`, through the window's prebuilt index. The forward search
+  // (k = 2, ratio test) is FLANN's; the mutual check is exact over the
+  // block's A rows: there are a handful (~7 at the defaults), where building
+  // an index over them costs ~10x the scan. Thread-safe on a shared index:
+  // FLANN's searches only read it.
+  void MatchIndexed(const PreparedFrame &bf, size_t w, const CellRange &cells,
+                    const feature::Descriptors &a, const uint32_t *a_idx,
+                    size_t num_a, std::vector<FeatureMatch> *out) {
+    const feature::Descriptors &b = bf.features->descriptors;
+    const bool binary = a.kind == feature::DescriptorKind::kBinary;
+    const PreparedFrame::Windows &win =
+        bf.windows[PreparedFrame::kWindowLevels - 1];
+    const uint32_t *b_ids = win.ids.data() + win.start[w];
+    const size_t num_b = win.start[w + 1] - win.start[w];
+    if (num_a == 0 || num_b == 0)
+      return;
+    const int k = num_b >= 2 ? 2 : 1;
+    const size_t rb = a.RowBytes();
+    nn_.resize(num_a);
+    if (binary) {
+      // FLANN's LSH candidates, reduced to the best two (by
+      // distance, then index) without the std::set of its KNNUniqueResultSet.
+      PreparedFrame::WindowIndices::Lsh &lsh = *bf.window_indices->lsh[w];
+      for (size_t i = 0; i < num_a; ++i) {
+        Top2 top(k, bf.window_indices->cells.data() + win.start[w], cells);
+        lsh.findNeighbors(top,
+                          a.data.data() + static_cast<size_t>(a_idx[i]) * rb,
+                          lsh_search_);
+        nn_[i] = {top.i[0], top.i[1], static_cast<double>(top.d[0]),
+                  static_cast<double>(top.d[1])};
+      }
+    } else {
+      const cv::Mat qa = Gather(a, a_idx, num_a, &buf_a_);
+      const_cast<cv::flann::Index &>(*bf.window_indices->index[w])
+          .knnSearch(qa, idx_ab_, dist_ab_, k, search_params_);
+      for (size_t i = 0; i < num_a; ++i) {
+        const int r = static_cast<int>(i);
+        nn_[i] = {idx_ab_.at<int>(r, 0), k == 2 ? idx_ab_.at<int>(r, 1) : -1,
+                  Dist(dist_ab_, r, 0), k == 2 ? Dist(dist_ab_, r, 1) : 0.0};
+      }
+    }
+    const double r = rules_.ratio;
+    const double ratio_k = binary ? r : r * r; // FLANN L2 distances are squared
+    const double max_k =
+        rules_.max_distance > 0
+            ? (binary ? rules_.max_distance
+                      : rules_.max_distance * rules_.max_distance)
+            : std::numeric_limits<double>::infinity();
+    const int limit = static_cast<int>(num_b);
+    for (size_t i = 0; i < num_a; ++i) {
+      const Neighbours &nn = nn_[i];
+      if (nn.j1 < 0 || nn.j1 >= limit)
+        continue;
+      if (!(nn.d1 <= max_k))
+        continue;
+      // No second neighbour found (LSH can miss): no competitor, passes.
+      if (r < 1.0 && nn.j2 >= 0 && nn.j2 < limit && !(nn.d1 < ratio_k * nn.d2))
+        continue;
+      const uint32_t bj = b_ids[nn.j1];
+      if (rules_.mutual) {
+        // b's nearest among the block's A rows (ties: the lower position) must
+        // be a.
+        const float dab = DescriptorDistance(a, a_idx[i], b, bj);
+        bool best = true;
+        for (size_t m = 0; m < num_a && best; ++m) {
+          if (m == i)
+            continue;
+          const float d = DescriptorDistance(a, a_idx[m], b, bj);
+          best = d > dab || (d == dab && m > i);
+        }
+        if (!best)
+          continue;
+      }
+      FeatureMatch fm;
+      fm.a = a_idx[i];
+      fm.b = bj;
+      fm.distance = static_cast<float>(binary ? nn.d1 : std::sqrt(nn.d1));
+      out->push_back(fm);
+    }
+  }
+
+  // Window w's index over n rows at `rows` (of the layout of `d`; binary
+  // rows are read in place, so they must outlive the index, float rows are
+  // cloned), with this matcher's parameters.
+  void BuildIndex(const feature::Descriptors &d, const uint8_t *rows, size_t n,
+                  size_t w, PreparedFrame::WindowIndices *out) const {
+    if (d.kind == feature::DescriptorKind::kBinary) {
+      // cvflann reads these as int (cv::flann::LshIndexParams' convention).
+      cvflann::IndexParams params;
+      params["algorithm"] = cvflann::FLANN_INDEX_LSH;
+      params["table_number"] = flann_.lsh_tables;
+      params["key_size"] = flann_.lsh_key_bits;
+      params["multi_probe_level"] = flann_.lsh_multi_probe;
+      const cvflann::Matrix<unsigned char> data(const_cast<uint8_t *>(rows), n,
+                                                static_cast<size_t>(d.dim));
+      out->lsh[w] =
+          std::make_unique<PreparedFrame::WindowIndices::Lsh>(data, params);
+      out->lsh[w]->buildIndex();
+      return;
+    }
+    const cv::Mat data(static_cast<int>(n), d.dim, CV_32F,
+                       const_cast<uint8_t *>(rows));
+    out->index[w] = std::make_unique<cv::flann::Index>();
+    out->index[w]->build(data, kd_params_, cvflann::FLANN_DIST_L2);
+  }
+
  private:
   static cv::Mat Gather(const feature::Descriptors& d, const uint32_t* idx, size_t n, std::vector<uint8_t>* buf) {
     const size_t rb = d.RowBytes();
@@ -196,8 +327,51 @@ class FlannSubsets : public SubsetMatcher {
     index_.knnSearch(query, *idx, *dist, k, search_params_);
   }
 
+  // The best two (distance, then index) of the distinct points offered.
+  // Only points whose cell (cell_of[index]: cy << 16 | cx) is in `cells` count.
+  struct Top2 : public cvflann::ResultSet<int> {
+    Top2(int k, const uint32_t *cell_of, const CellRange &cells)
+        : k(k), cell_of(cell_of), cells(cells) {}
+    bool full() const override { return n >= k; }
+    int worstDist() const override {
+      return n >= k ? d[k - 1] : std::numeric_limits<int>::max();
+    }
+    void addPoint(int dist, int index) override {
+      const int cx = static_cast<int>(cell_of[index] & 0xFFFFu),
+                cy = static_cast<int>(cell_of[index] >> 16);
+      if (cx < cells.cx0 || cx > cells.cx1 || cy < cells.cy0 || cy > cells.cy1)
+        return;
+      if ((n > 0 && i[0] == index) || (n > 1 && i[1] == index))
+        return; // LSH offers a point once per table
+      if (n == 0 || dist < d[0] || (dist == d[0] && index < i[0])) {
+        d[1] = d[0];
+        i[1] = i[0];
+        d[0] = dist;
+        i[0] = index;
+        n = std::min(n + 1, 2);
+      } else if (k == 2 &&
+                 (n == 1 || dist < d[1] || (dist == d[1] && index < i[1]))) {
+        d[1] = dist;
+        i[1] = index;
+        n = 2;
+      }
+    }
+    int k;
+    const uint32_t *cell_of;
+    CellRange cells;
+    int n = 0;
+    int d[2] = {0, 0};
+    int i[2] = {-1, -1};
+  };
+  struct Neighbours {
+    int j1, j2;    // positions in the window, -1 = none
+    double d1, d2; // distances (bits, or squared L2)
+  };
+
   DescriptorMatchRules rules_;
   MatcherOptions::Flann flann_;
+  cvflann::SearchParams lsh_search_;
+  std::vector<Neighbours> nn_;
   cv::flann::LshIndexParams lsh_params_;
   cv::flann::KDTreeIndexParams kd_params_;
   cv::flann::SearchParams search_params_;
@@ -273,9 +447,19 @@ class UnguidedMatcher : public Matcher {
   MatcherOptions options_;
 };
 
+bool SameCamera(const CameraModel &x, const CameraModel &y) {
+  return x.width == y.width && x.height == y.height && x.fx == y.fx &&
+         x.fy == y.fy && x.cx == y.cx && x.cy == y.cy && x.k1 == y.k1 &&
+         x.k2 == y.k2 && x.p1 == y.p1 && x.p2 == y.p2;
+}
+
 struct GuidedWorkspace {
-  std::vector<int> key;
-  std::vector<uint32_t> start, items, fill, owner, b_ids;
+  std::vector<int> key, range_key;
+  std::vector<uint32_t> start, items, fill, owner, by_a, b_ids;
+  // The bounds of the padded image in normalized coordinates for
+  // bounds_pad_px and the camera bounds_camera (the last pair's).
+  double bounds_pad_px = -1, bounds[4] = {0, 0, 0, 0};
+  CameraModel bounds_camera;
   std::vector<DescriptorRun> runs;
   std::vector<FeatureMatch> block_matches, all;
   MatchScratch scratch;
@@ -333,24 +517,34 @@ PutativeMatches GuidedMatcher::Match(const PreparedFrame& a, const PreparedFrame
   // normalized coordinates, lies inside [nx0, nx1] x [ny0, ny1] (bounds of
   // its undistorted border, 2 % wider); outside it no projection is needed.
   const double pad_max = std::max(pad[0], pad[1]);
-  double nx0 = 1e300, nx1 = -1e300, ny0 = 1e300, ny1 = -1e300;
-  for (int k = 0; k <= 16; ++k) {
-    const double u = -0.5 - pad_max + (W + 2 * pad_max) * k / 16.0;
-    const double v = -0.5 - pad_max + (H + 2 * pad_max) * k / 16.0;
-    for (const Eigen::Vector2d& px : {Eigen::Vector2d(u, -0.5 - pad_max), Eigen::Vector2d(u, H - 0.5 + pad_max),
-                                      Eigen::Vector2d(-0.5 - pad_max, v), Eigen::Vector2d(W - 0.5 + pad_max, v)}) {
-      const Eigen::Vector2d n = PixelToNormalizedFast(camera_, px.x(), px.y());
-      nx0 = std::min(nx0, n.x());
-      nx1 = std::max(nx1, n.x());
-      ny0 = std::min(ny0, n.y());
-      ny1 = std::max(ny1, n.y());
+  if (!(ws.bounds_pad_px == pad_max && SameCamera(ws.bounds_camera, camera_))) {
+    double nx0 = 1e300, nx1 = -1e300, ny0 = 1e300, ny1 = -1e300;
+    for (int k = 0; k <= 16; ++k) {
+      const double u = -0.5 - pad_max + (W + 2 * pad_max) * k / 16.0;
+      const double v = -0.5 - pad_max + (H + 2 * pad_max) * k / 16.0;
+      for (const Eigen::Vector2d &px :
+           {Eigen::Vector2d(u, -0.5 - pad_max),
+            Eigen::Vector2d(u, H - 0.5 + pad_max),
+            Eigen::Vector2d(-0.5 - pad_max, v),
+            Eigen::Vector2d(W - 0.5 + pad_max, v)}) {
+        const Eigen::Vector2d n =
+            PixelToNormalizedFast(camera_, px.x(), px.y());
+        nx0 = std::min(nx0, n.x());
+        nx1 = std::max(nx1, n.x());
+        ny0 = std::min(ny0, n.y());
+        ny1 = std::max(ny1, n.y());
+      }
     }
+    const double mx = 0.02 * (nx1 - nx0), my = 0.02 * (ny1 - ny0);
+    ws.bounds[0] = nx0 - mx;
+    ws.bounds[1] = nx1 + mx;
+    ws.bounds[2] = ny0 - my;
+    ws.bounds[3] = ny1 + my;
+    ws.bounds_pad_px = pad_max;
+    ws.bounds_camera = camera_;
   }
-  const double mx = 0.02 * (nx1 - nx0), my = 0.02 * (ny1 - ny0);
-  nx0 -= mx;
-  nx1 += mx;
-  ny0 -= my;
-  ny1 += my;
+  const double nx0 = ws.bounds[0], nx1 = ws.bounds[1], ny0 = ws.bounds[2],
+               ny1 = ws.bounds[3];
   const CameraModel& cm = camera_;
   const double inv_block = 1.0 / block;
   // Undistorted normalized (x, y) of p_in_b, or false if outside the bounds.
@@ -361,26 +555,67 @@ PutativeMatches GuidedMatcher::Match(const PreparedFrame& a, const PreparedFrame
     *y = pb.y() / pb.z();
     return true;
   };
-  auto predict = [&](uint32_t i) {
-    const Eigen::Vector3d& p = a.points_in_world[i];
-    if (!std::isfinite(p.x())) return;
-    double x, y;
-    if (!normalized_in_b(p, &x, &y) || x < nx0 || x > nx1 || y < ny0 || y > ny1) return;
-    // Distortion (as CameraModel::Project, inlined).
-    const double r2 = x * x + y * y;
-    const double rad = 1.0 + r2 * (cm.k1 + cm.k2 * r2);
-    const double qx = cm.fx * (x * rad + 2.0 * cm.p1 * x * y + cm.p2 * (r2 + 2.0 * x * x)) + cm.cx;
-    const double qy = cm.fy * (y * rad + cm.p1 * (r2 + 2.0 * y * y) + 2.0 * cm.p2 * x * y) + cm.cy;
-    const int c = a.on_dtm[i] ? 0 : 1;
-    if (qx < -0.5 - pad[c] || qy < -0.5 - pad[c] || qx > W - 0.5 + pad[c] || qy > H - 0.5 + pad[c]) return;
-    // Block index: truncation is floor for u > 0, and u <= 0 clamps to 0.
-    const double ux = (qx + 0.5) * inv_block, uy = (qy + 0.5) * inv_block;
-    const int bx = ux <= 0 ? 0 : std::min(static_cast<int>(ux), nbx - 1);
-    const int by = uy <= 0 ? 0 : std::min(static_cast<int>(uy), nby - 1);
-    key[i] = c * nblocks + by * nbx + bx;
-    ++start[key[i] + 1];
-    ++candidates;
-    flat_candidates += c;
+  // The keys of A's cell-order positions [m0, m1): branch-free over the
+  // cell-ordered coordinates (so it vectorises), then scattered to key[id].
+  const double *px = a.cell_points.data();
+  const double *py = px + na;
+  const double *pz = py + na;
+  const uint8_t *flat = a.cell_flat.data();
+  std::vector<int> &range_key = ws.range_key;
+  const double R00 = R_bw(0, 0), R01 = R_bw(0, 1), R02 = R_bw(0, 2),
+               R10 = R_bw(1, 0), R11 = R_bw(1, 1), R12 = R_bw(1, 2),
+               R20 = R_bw(2, 0), R21 = R_bw(2, 1), R22 = R_bw(2, 2);
+  const double tx_b = t_bw.x(), ty_b = t_bw.y(), tz_b = t_bw.z();
+  const double lo_u[2] = {-0.5 - pad[0], -0.5 - pad[1]};
+  const double hi_u[2] = {W - 0.5 + pad[0], W - 0.5 + pad[1]};
+  const double hi_v[2] = {H - 0.5 + pad[0], H - 0.5 + pad[1]};
+  const double max_bx = nbx - 1, max_by = nby - 1;
+  auto predict_range = [&](uint32_t m0, uint32_t m1) {
+    const int len = static_cast<int>(m1 - m0);
+    if (len <= 0)
+      return;
+    if (range_key.size() < static_cast<size_t>(len))
+      range_key.resize(len);
+    int *rk = range_key.data();
+    for (int j = 0; j < len; ++j) {
+      const size_t m = m0 + j;
+      const double X = px[m], Y = py[m], Z = pz[m];
+      const double xb = R00 * X + R01 * Y + R02 * Z + tx_b;
+      const double yb = R10 * X + R11 * Y + R12 * Z + ty_b;
+      const double zb = R20 * X + R21 * Y + R22 * Z + tz_b;
+      const bool front = zb > 1e-9; // false for NaN (ray missed the ground)
+      const double inv_z = 1.0 / (front ? zb : 1.0);
+      const double x = xb * inv_z, y = yb * inv_z;
+      const bool in_bounds =
+          front && x >= nx0 && x <= nx1 && y >= ny0 && y <= ny1;
+      // Distortion (as CameraModel::Project, inlined).
+      const double r2 = x * x + y * y;
+      const double rad = 1.0 + r2 * (cm.k1 + cm.k2 * r2);
+      const double qx =
+          cm.fx * (x * rad + 2.0 * cm.p1 * x * y + cm.p2 * (r2 + 2.0 * x * x)) +
+          cm.cx;
+      const double qy =
+          cm.fy * (y * rad + cm.p1 * (r2 + 2.0 * y * y) + 2.0 * cm.p2 * x * y) +
+          cm.cy;
+      const int c = flat[m];
+      const bool inside = in_bounds && qx >= lo_u[c] && qy >= lo_u[c] &&
+                          qx <= hi_u[c] && qy <= hi_v[c];
+      // Block index: floor of u = q + 0.5 in blocks, clamped to the grid.
+      const double ux = inside ? (qx + 0.5) * inv_block : 0.0,
+                   uy = inside ? (qy + 0.5) * inv_block : 0.0;
+      const int bx = static_cast<int>(std::min(std::max(ux, 0.0), max_bx));
+      const int by = static_cast<int>(std::min(std::max(uy, 0.0), max_by));
+      rk[j] = inside ? c * nblocks + by * nbx + bx : -1;
+    }
+    for (int j = 0; j < len; ++j) {
+      const int k = rk[j];
+      if (k < 0)
+        continue;
+      key[a.cell_items[m0 + j]] = k;
+      ++start[k + 1];
+      ++candidates;
+      flat_candidates += k >= nblocks;
+    }
   };
   // Tiles of A whose four lifted corners project (undistorted, normalized)
   // beyond the bounds on one side, by more than the relief parallax
@@ -411,11 +646,11 @@ PutativeMatches GuidedMatcher::Match(const PreparedFrame& a, const PreparedFrame
         if (side == 0) skip = false;
       }
       if (skip) continue;
+      // The tile's cells of one cell row are consecutive in cell order.
+      const int cx0 = tx * TC, cx1 = std::min((tx + 1) * TC, a.grid_cols);
       for (int cy = ty * TC; cy < std::min((ty + 1) * TC, a.grid_rows); ++cy) {
-        for (int cx = tx * TC; cx < std::min((tx + 1) * TC, a.grid_cols); ++cx) {
-          const int cell = cy * a.grid_cols + cx;
-          for (uint32_t m = a.cell_start[cell]; m < a.cell_start[cell + 1]; ++m) predict(a.cell_items[m]);
-        }
+        predict_range(a.cell_start[cy * a.grid_cols + cx0],
+                      a.cell_start[cy * a.grid_cols + cx1]);
       }
     }
   }
@@ -448,7 +683,28 @@ PutativeMatches GuidedMatcher::Match(const PreparedFrame& a, const PreparedFrame
   std::vector<FeatureMatch>& all = ws.all;
   all.clear();
   all.reserve(candidates);
-  const bool windows = brute_force && !b.window_start.empty() && b.window_block_px == block;
+  // B's precomputed windows: the level of each class's padding (-1: none,
+  // gather), checked per block against the cell range.
+  const bool flann_windows =
+      !brute_force && b.window_indices && b.window_block_px == block;
+  const bool bf_windows =
+      brute_force && b.window_block_px == block && !b.windows[0].start.empty();
+  FlannSubsets *flann =
+      brute_force ? nullptr : static_cast<FlannSubsets *>(sm.get());
+  int level[2] = {-1, -1};
+  for (int c = 0; c < 2; ++c) {
+    const int l = static_cast<int>(std::ceil(pad[c] / b.cell_px)) - 1;
+    if (l < 0 || l >= PreparedFrame::kWindowLevels)
+      continue;
+    if (bf_windows)
+      level[c] = l;
+    // FLANN: the widest level's index, filtered; float only at the widest
+    // level.
+    if (flann_windows && (da.kind == feature::DescriptorKind::kBinary ||
+                          l == PreparedFrame::kWindowLevels - 1)) {
+      level[c] = l;
+    }
+  }
   for (int by = 0; by < nby; ++by) {
     for (int bx = 0; bx < nbx; ++bx) {
       block_matches.clear();
@@ -459,17 +715,34 @@ PutativeMatches GuidedMatcher::Match(const PreparedFrame& a, const PreparedFrame
         b_ids.clear();
         runs.clear();
         size_t num_b_block = 0;
-        if (windows && pad[c] == b.window_pad_px) {
+        const CellRange r = PaddedBlockCells(bx, by, block, pad[c], b.cell_px,
+                                             b.grid_cols, b.grid_rows);
+        int l = level[c];
+        if (l >= 0) {
+          const CellRange rl =
+              PaddedBlockCells(bx, by, block, (l + 1) * b.cell_px, b.cell_px,
+                               b.grid_cols, b.grid_rows);
+          if (rl.cx0 != r.cx0 || rl.cx1 != r.cx1 || rl.cy0 != r.cy0 ||
+              rl.cy1 != r.cy1)
+            l = -1;
+        }
+        const int w = by * nbx + bx;
+        if (l >= 0 && !brute_force) {
+          flann->MatchIndexed(b, static_cast<size_t>(w), r, da,
+                              items.data() + start[k], n_a, &block_matches);
+          continue;
+        }
+        if (l >= 0) {
           // The frame's precomputed window of this block.
-          const int w = by * nbx + bx;
-          const uint32_t first = b.window_start[w], last = b.window_start[w + 1];
+          const PreparedFrame::Windows &win = b.windows[l];
+          const uint32_t first = win.start[w], last = win.start[w + 1];
           if (last > first) {
-            runs.push_back({b.window_descriptors.data() + static_cast<size_t>(first) * rb, last - first,
-                            b.window_ids.data() + first, 0});
+            runs.push_back(
+                {win.descriptors.data() + static_cast<size_t>(first) * rb,
+                 last - first, win.ids.data() + first, 0});
           }
           num_b_block = last - first;
         } else {
-          const CellRange r = PaddedBlockCells(bx, by, block, pad[c], b.cell_px, b.grid_cols, b.grid_rows);
           for (int cy = r.cy0; cy <= r.cy1; ++cy) {
             const uint32_t first = b.cell_start[cy * b.grid_cols + r.cx0];
             const uint32_t last = b.cell_start[cy * b.grid_cols + r.cx1 + 1];
@@ -516,13 +789,22 @@ PutativeMatches GuidedMatcher::Match(const PreparedFrame& a, const PreparedFrame
       o = k;
     }
   }
+  // An A keypoint is in one block of one class, so it has at most one match:
+  // ascending A order by a scatter instead of a sort.
+  std::vector<uint32_t> &by_a = ws.by_a;
+  by_a.assign(na, kNone);
   size_t kept = 0;
   for (uint32_t k = 0; k < all.size(); ++k) {
-    if (owner[all[k].b] == k) all[kept++] = all[k];
+    if (owner[all[k].b] == k) {
+      by_a[all[k].a] = k;
+      ++kept;
+    }
   }
-  all.resize(kept);
-  std::sort(all.begin(), all.end(), [](const FeatureMatch& x, const FeatureMatch& y) { return x.a < y.a; });
-  out.matches = all;
+  out.matches.reserve(kept);
+  for (size_t i = 0; i < na; ++i) {
+    if (by_a[i] != kNone)
+      out.matches.push_back(all[by_a[i]]);
+  }
   out.seconds = timer.ElapsedSeconds();
   return out;
 }
@@ -718,6 +1000,16 @@ PreparedFrame PrepareFrame(uint32_t frame, const feature::FeatureSet& features, 
     p.on_dtm[i] = on_dtm ? 1 : 0;
     depths.push_back((p.cam_from_world * hit).z());
   }
+  // The same in cell order, coordinates in three runs (the prediction's loads).
+  p.cell_points.resize(3 * n);
+  p.cell_flat.resize(n);
+  for (size_t m = 0; m < n; ++m) {
+    const uint32_t i = p.cell_items[m];
+    p.cell_points[m] = p.points_in_world[i].x();
+    p.cell_points[n + m] = p.points_in_world[i].y();
+    p.cell_points[2 * n + m] = p.points_in_world[i].z();
+    p.cell_flat[m] = p.on_dtm[i] ? 0 : 1;
+  }
   if (!depths.empty()) {
     std::nth_element(depths.begin(), depths.begin() + depths.size() / 2, depths.end());
     p.median_depth_m = depths[depths.size() / 2];
@@ -739,37 +1031,93 @@ PreparedFrame PrepareFrame(uint32_t frame, const feature::FeatureSet& features, 
       }
     }
   }
-  if (options.kind == MatcherKind::kGuidedBruteForce && features.descriptors.kind == feature::DescriptorKind::kBinary) {
-    const size_t rb = features.descriptors.RowBytes();
+  // B's descriptors in cell order: a window is one contiguous run per cell row.
+  const size_t rb = features.descriptors.RowBytes();
+  p.cell_descriptors.resize(n * rb);
+  for (size_t m = 0; m < n; ++m) {
+    std::memcpy(p.cell_descriptors.data() + m * rb,
+                features.descriptors.data.data() + p.cell_items[m] * rb, rb);
+  }
+  const bool flann = options.kind == MatcherKind::kGuidedFlann;
+  const bool binary =
+      features.descriptors.kind == feature::DescriptorKind::kBinary;
+  if (flann || binary) {
     const int block = options.guided.block_px;
     const int nbx = (camera.width + block - 1) / block, nby = (camera.height + block - 1) / block;
+    const size_t num_windows = static_cast<size_t>(nbx) * nby;
     p.window_block_px = block;
-    p.window_pad_px = options.EffectivePadding();
-    p.window_start.assign(static_cast<size_t>(nbx) * nby + 1, 0);
-    p.window_ids.reserve(3 * n);
-    p.window_descriptors.reserve(3 * n * rb);
-    for (int by = 0; by < nby; ++by) {
-      for (int bx = 0; bx < nbx; ++bx) {
-        const CellRange r = PaddedBlockCells(bx, by, block, p.window_pad_px, p.cell_px, p.grid_cols, p.grid_rows);
-        for (int cy = r.cy0; cy <= r.cy1; ++cy) {
-          const uint32_t first = p.cell_start[cy * p.grid_cols + r.cx0];
-          const uint32_t last = p.cell_start[cy * p.grid_cols + r.cx1 + 1];
-          for (uint32_t m = first; m < last; ++m) {
-            const uint32_t id = p.cell_items[m];
-            p.window_ids.push_back(id);
-            const uint8_t* row = features.descriptors.data.data() + static_cast<size_t>(id) * rb;
-            p.window_descriptors.insert(p.window_descriptors.end(), row, row + rb);
+    for (int l = flann ? PreparedFrame::kWindowLevels - 1 : 0;
+         l < PreparedFrame::kWindowLevels; ++l) {
+      PreparedFrame::Windows &win = p.windows[l];
+      const double pad_px = (l + 1) * p.cell_px;
+      // Pass 1: window sizes; pass 2: ids and rows, one memcpy per cell row.
+      win.start.assign(num_windows + 1, 0);
+      for (int by = 0; by < nby; ++by) {
+        for (int bx = 0; bx < nbx; ++bx) {
+          const CellRange r = PaddedBlockCells(bx, by, block, pad_px, p.cell_px,
+                                               p.grid_cols, p.grid_rows);
+          uint32_t count = 0;
+          for (int cy = r.cy0; cy <= r.cy1; ++cy) {
+            count += p.cell_start[cy * p.grid_cols + r.cx1 + 1] -
+                     p.cell_start[cy * p.grid_cols + r.cx0];
+          }
+          win.start[by * nbx + bx + 1] = win.start[by * nbx + bx] + count;
+        }
+      }
+      // Appended run by run into reserved storage (no zero fill first).
+      const size_t total = win.start.back();
+      win.ids.reserve(total);
+      win.descriptors.reserve(total * rb);
+      for (int by = 0; by < nby; ++by) {
+        for (int bx = 0; bx < nbx; ++bx) {
+          const CellRange r = PaddedBlockCells(bx, by, block, pad_px, p.cell_px,
+                                               p.grid_cols, p.grid_rows);
+          for (int cy = r.cy0; cy <= r.cy1; ++cy) {
+            const uint32_t first = p.cell_start[cy * p.grid_cols + r.cx0];
+            const uint32_t last = p.cell_start[cy * p.grid_cols + r.cx1 + 1];
+            win.ids.insert(win.ids.end(), p.cell_items.begin() + first,
+                           p.cell_items.begin() + last);
+            win.descriptors.insert(
+                win.descriptors.end(),
+                p.cell_descriptors.begin() + static_cast<size_t>(first) * rb,
+                p.cell_descriptors.begin() + static_cast<size_t>(last) * rb);
           }
         }
-        p.window_start[by * nbx + bx + 1] = static_cast<uint32_t>(p.window_ids.size());
       }
     }
-  }
-  if (options.kind == MatcherKind::kGuidedBruteForce) {
-    const size_t rb = features.descriptors.RowBytes();
-    p.cell_descriptors.resize(n * rb);
-    for (size_t m = 0; m < n; ++m) {
-      std::memcpy(p.cell_descriptors.data() + m * rb, features.descriptors.data.data() + p.cell_items[m] * rb, rb);
+    if (flann) {
+      // One index per window of the widest level.
+      PreparedFrame::Windows &win = p.windows[PreparedFrame::kWindowLevels - 1];
+      auto indices = std::make_shared<PreparedFrame::WindowIndices>();
+      if (binary) {
+        indices->lsh.resize(num_windows);
+        indices->cells.resize(win.ids.size());
+        for (size_t m = 0; m < win.ids.size(); ++m) {
+          const uint32_t cell = cell_of[win.ids[m]];
+          indices->cells[m] = (cell / p.grid_cols) << 16 | (cell % p.grid_cols);
+        }
+      } else {
+        indices->index.resize(num_windows);
+      }
+      indices->rows = std::move(win.descriptors);
+      win.descriptors = std::vector<uint8_t>();
+      FlannSubsets builder(options.rules, options.flann);
+      for (size_t w = 0; w < num_windows; ++w) {
+        const uint32_t first = win.start[w], last = win.start[w + 1];
+        if (last == first)
+          continue;
+        ScopedPairRng rng(options.seed ^ 0x57696E646F77ull, frame,
+                          static_cast<uint32_t>(w)); // "Window"
+        builder.BuildIndex(features.descriptors,
+                           indices->rows.data() + first * rb, last - first, w,
+                           indices.get());
+      }
+      if (!binary)
+        indices->rows =
+            std::vector<uint8_t>(); // cloned into the kd-tree indices
+      p.window_indices = std::move(indices);
+      p.cell_descriptors = std::vector<uint8_t>(); // FLANN reads B's rows
+                                                   // through the indices only
     }
   }
   return p;

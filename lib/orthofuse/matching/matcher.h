@@ -15,6 +15,9 @@
 //     (descriptor_match.h) or FLANN; ratio test and mutual check inside the
 //     block; optionally only the homogenize_per_block best matches of a block
 //     are kept; a B keypoint matched from two blocks keeps the better match.
+//     B's padded windows (1 and 2 cells) and, for FLANN, one index per
+//     window are built once per frame (PrepareFrame) and shared by all its
+//     pairs; guided FLANN's mutual check is exact over the block's A points.
 //  4. Padding = max(padding_px, sigma_multiplier * sigma_px) where sigma_px
 //     is the predicted-pixel uncertainty from the two priors' covariances and
 //     the terrain height uncertainty (Matcher::SearchSigmaPx).
@@ -137,6 +140,10 @@ struct PreparedFrame {
   // k = cy * grid_cols + cx.
   int cell_px = 0, grid_cols = 0, grid_rows = 0;
   std::vector<uint32_t> cell_start, cell_items;
+  // Guided only: points_in_world in cell_items order, as three runs (all x,
+  // then all y, then all z), and 1 where the point is on the flat plane.
+  std::vector<double> cell_points;
+  std::vector<uint8_t> cell_flat;
   // Guided brute force only: the descriptor rows in cell_items order, so the
   // B side of a block is a few contiguous runs (one per cell row).
   std::vector<uint8_t> cell_descriptors;
@@ -147,15 +154,30 @@ struct PreparedFrame {
   static constexpr int kTileCells = 4;
   int tile_cols = 0, tile_rows = 0;
   std::vector<Eigen::Vector3d> tile_corners_in_world;
-  // Guided brute force, binary descriptors: for every block of the B role at
-  // the default padding (window_pad_px, blocks of window_block_px), the
-  // padded window's descriptor rows stored contiguously: rows
-  // window_start[k] .. window_start[k+1] of window_descriptors, keypoint ids
-  // in window_ids. Built once per frame (~2.25x the descriptors), it spares
-  // each pair the gathering of the window (other paddings gather).
-  int window_block_px = 0, window_pad_px = 0;
-  std::vector<uint32_t> window_start, window_ids;
-  std::vector<uint8_t> window_descriptors;
+  // Guided brute force with binary descriptors, and guided FLANN: for every
+  // block of the B role (blocks of window_block_px), its padded windows:
+  // the block grown by l + 1 bucket cells on every side (the padding of a
+  // pair, rounded out to cells, is a whole number of cells: at the defaults
+  // 1 cell = 30 px; pairs with a wider baseline need 2), for l <
+  // kWindowLevels. Level l: keypoint ids of window k in
+  // ids[start[k] .. start[k + 1]) (cell order), and (brute force) their
+  // descriptor rows stored contiguously in the same order. Built once per
+  // frame (~2.25x + 4x the descriptors), they spare each pair the gathering
+  // of the window (wider paddings gather). Guided FLANN builds only the
+  // widest level (its index serves the narrower ones, see matcher.cc).
+  static constexpr int kWindowLevels = 2;
+  struct Windows {
+    std::vector<uint32_t> start, ids;
+    std::vector<uint8_t> descriptors;
+  };
+  int window_block_px = 0;
+  Windows windows[kWindowLevels];
+  // Guided FLANN only: one FLANN index (LSH for binary, kd-trees for float
+  // descriptors) per window of the widest level, built once per frame with the
+  // randomness seeded by (MatcherOptions::seed, frame, block), and searched
+  // (read only) by every pair in which the frame is B. Opaque (matcher.cc).
+  struct WindowIndices;
+  std::shared_ptr<const WindowIndices> window_indices;
 };
 
 // Builds the per-frame data. Throws OptionsError on bad options or camera.
