@@ -285,6 +285,47 @@ TEST(Pipeline, ARerunReplacesOutputsAndAFailedRunKeepsThePreviousOnes) {
   EXPECT_FALSE(HasStagingLeft(out));
 }
 
+// Too few frames registered with the first descriptor: extraction, matching
+// and SfM are redone once with the fallback descriptor and its model is kept.
+// Here the first attempt is made to fail (SIFT capped at 8 keypoints per
+// frame: no pair verifies) and the fallback is ORB 2000 (every frame
+// registers), so the test does not depend on which descriptor is stronger.
+TEST(Pipeline, FeatureFallbackRedoesTheSfmWhenTooFewFramesRegister) {
+  const Fixture* f = RenderedFlight();
+  pipeline::PipelineOptions o = TestOptions();
+  o.write_ortho = false;
+  o.write_html_report = false;
+  o.features.kind = feature::FeatureKind::kSift;
+  o.features.max_features = 8;
+  o.fallback_features = feature::ExtractorOptions();  // ORB 2000
+  auto extract_stages = [](const pipeline::PipelineReport& r) {
+    int n = 0;
+    for (const pipeline::StageReport& s : r.stages) n += s.name == "extract";
+    return n;
+  };
+
+  o.feature_fallback_below_registered = 0;  // off
+  const std::string dir = testing::MakeTempDir("pipeline_fallback");
+  const pipeline::PipelineReport off = pipeline::Run(f->dir + "/flight", dir + "/off", o);
+  ASSERT_EQ(off.num_frames, 24u);
+  EXPECT_LT(off.num_registered, 23u);
+  EXPECT_EQ(extract_stages(off), 1);
+
+  o.feature_fallback_below_registered = 0.95;
+  const pipeline::PipelineReport on = pipeline::Run(f->dir + "/flight", dir + "/on", o);
+  EXPECT_EQ(on.num_registered, 24u);
+  EXPECT_LT(on.reprojection_rmse_px, 1.0);
+  EXPECT_EQ(extract_stages(on), 2);
+  EXPECT_GT(on.num_features, 24u * 8u);  // the kept model's features, not the first attempt's
+  const std::string kept = "sift 8 registered " + std::to_string(off.num_registered) +
+                           " / 24 frames; extraction, matching and SfM redone with orb 2000: kept (24 / 24)";
+  EXPECT_THAT(on.warnings, ::testing::Contains(HasSubstr(kept)));
+  EXPECT_THAT(Slurp(dir + "/on/report.json"), HasSubstr("redone with orb 2000: kept"));
+
+  o.feature_fallback_below_registered = 1.5;
+  EXPECT_THAT(o.Validate(), HasSubstr("feature_fallback_below_registered"));
+}
+
 // Without radar0 the terrain is a plane under the GNSS heights; the SfM
 // points then give the ortho its terrain level.
 TEST(Pipeline, WithoutRadarAPlaneAndTheSfmPointsCarryTheOrtho) {

@@ -35,6 +35,10 @@ int RunRun(int argc, char** argv) {
   p.Option("--seed", "N", "random seed of every randomised stage (RANSAC)", "1");
   p.Option("--features", "F", "orb | sift", "orb");
   p.Option("--max-features", "N", "keypoints per frame", "2000");
+  p.Option("--fallback-below", "F",
+           "redo extraction, matching and SfM with SIFT 4000 when fewer than this fraction of the frames "
+           "register with ORB (0 = never)",
+           "0.95");
   p.Option("--gsd", "M", "ortho pixel size, m (0 = native: median ground footprint of a pixel)", "0");
   p.Option("--epsg", "N", "ortho CRS (0 = WGS84 / UTM zone of the origin)", "0");
   p.Option("--plane-agl", "M", "without radar: ground plane M below the median camera height", "50");
@@ -56,6 +60,7 @@ int RunRun(int argc, char** argv) {
     throw UsageError{"option --features: '" + p.Get("--features") + "' is not orb or sift"};
   }
   options.features.max_features = static_cast<int>(p.GetInt("--max-features", 1, 1000000));
+  options.feature_fallback_below_registered = p.GetDouble("--fallback-below", 0, 1);
   options.ortho.gsd_m = p.GetDouble("--gsd", 0, 100);
   options.ortho.epsg = static_cast<int>(p.GetInt("--epsg", 0, 32767));
   options.plane_agl_m = p.GetDouble("--plane-agl", 0.1, 1e4);

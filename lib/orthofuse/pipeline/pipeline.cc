@@ -323,8 +323,17 @@ const char* TerrainSourceName(TerrainSource source) {
   return "none";
 }
 
+feature::ExtractorOptions PipelineOptions::DefaultFallbackFeatures() {
+  feature::ExtractorOptions f;
+  f.kind = feature::FeatureKind::kSift;
+  f.max_features = 4000;
+  return f;
+}
+
 std::string PipelineOptions::Validate() const {
   if (threads < 0) return "threads must be >= 0 (0 = all cores)";
+  if (!(feature_fallback_below_registered >= 0 && feature_fallback_below_registered <= 1))
+    return "feature_fallback_below_registered must be in [0, 1]";
   if (!(plane_agl_m > 0) || !std::isfinite(plane_agl_m))
     return "plane_agl_m must be a positive number of metres";
   if (min_sfm_terrain_points < 1) return "min_sfm_terrain_points must be >= 1";
@@ -333,7 +342,7 @@ std::string PipelineOptions::Validate() const {
       {"features", features.Validate()}, {"pairs", pairs.Validate()},
       {"matching", matching.Validate()}, {"gnss_priors", gnss_priors.Validate()},
       {"sfm", sfm.Validate()},           {"terrain_fusion", terrain_fusion.Validate()},
-      {"ortho", ortho.Validate()},
+      {"ortho", ortho.Validate()},       {"fallback_features", fallback_features.Validate()},
   };
   for (const auto& [name, e] : subs) {
     if (!e.empty()) return std::string(name) + ": " + e;
@@ -648,8 +657,45 @@ PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const
 
   Staging staging(out_dir);
 
+  const PipelineReport before_sfm = report;
   Observations obs = ExtractAndMatch(survey, options, &report);
   SparseModel model = Reconstruct(survey, std::move(obs), options, &report);
+  const size_t num_images = model.summary.num_images;
+  if (options.feature_fallback_below_registered > 0 && survey.precomputed_features.empty() &&
+      options.fallback_features.kind != options.features.kind && num_images > 0 &&
+      static_cast<double>(model.summary.num_registered) <
+          options.feature_fallback_below_registered * static_cast<double>(num_images)) {
+    // One retry with the fallback descriptor. Its report starts from the
+    // state before the first attempt plus the first attempt's stage times
+    // (that time was spent), so counts and warnings are those of the model
+    // kept.
+    PipelineOptions retry = options;
+    retry.features = options.fallback_features;
+    const std::string first = std::string(feature::FeatureKindName(options.features.kind)) + " " +
+                              std::to_string(options.features.max_features);
+    const std::string second = std::string(feature::FeatureKindName(retry.features.kind)) + " " +
+                               std::to_string(retry.features.max_features);
+    const std::string attempt = "features: " + first + " registered " +
+                                std::to_string(model.summary.num_registered) + " / " +
+                                std::to_string(num_images) + " frames; extraction, matching and SfM redone with " +
+                                second;
+    PipelineReport retry_report = before_sfm;
+    retry_report.stages = report.stages;
+    Observations obs2 = ExtractAndMatch(survey, retry, &retry_report);
+    SparseModel model2 = Reconstruct(survey, std::move(obs2), retry, &retry_report);
+    if (model2.summary.num_registered > model.summary.num_registered) {
+      retry_report.warnings.insert(retry_report.warnings.begin() + static_cast<long>(before_sfm.warnings.size()),
+                                   attempt + ": kept (" + std::to_string(model2.summary.num_registered) + " / " +
+                                       std::to_string(num_images) + ")");
+      report = std::move(retry_report);
+      model = std::move(model2);
+    } else {
+      for (size_t i = report.stages.size(); i < retry_report.stages.size(); ++i)
+        report.stages.push_back(retry_report.stages[i]);
+      report.warnings.push_back(attempt + ": not kept (" + std::to_string(model2.summary.num_registered) +
+                                " / " + std::to_string(num_images) + ")");
+    }
+  }
   const sfm::Reconstruction& rec = model.reconstruction;
 
   // DTM under the ortho.

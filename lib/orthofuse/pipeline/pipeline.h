@@ -127,6 +127,18 @@ struct PipelineOptions {
   // least this many (else the survey's terrain / plane is used), points.
   int min_sfm_terrain_points = 200;
 
+  // Feature fallback: when the SfM registers fewer than this fraction of the
+  // frames and `fallback_features` is another descriptor than `features`,
+  // extraction, matching and SfM are redone once with `fallback_features`
+  // and the model that registers more frames is kept (report warnings say
+  // which). For low-texture imagery where ORB finds too few repeatable
+  // corners (seneca's NIR farmland: ORB 2000 registers 30/35, SIFT 4000
+  // 34/35, docs/photos.md). 0 = never; in [0, 1]. Not applied to a survey
+  // with precomputed features.
+  double feature_fallback_below_registered = 0.95;
+  feature::ExtractorOptions fallback_features = DefaultFallbackFeatures();
+  static feature::ExtractorOptions DefaultFallbackFeatures();  // SIFT, 4000 per frame
+
   bool write_ortho = true;  // false: stop after the DTM (no ortho.tif)
   bool write_html_report = true;  // report.html (report/html_report.h) after report.json
   ProgressFn progress;      // may be empty
