@@ -11,10 +11,10 @@ endif()
 
 option(ORTHOFUSE_BUILD_TESTS "Build the unit tests" ON)
 option(ORTHOFUSE_BUILD_BENCH "Build the benchmarks in tools/bench" ON)
-# --- static binary (issue 9): scripts/build_static.sh, cmake/StaticLink.cmake, docs/static.md ---
+# --- static binary (issue 9): scripts/build_static.sh, scripts/cmake/StaticLink.cmake, docs/static.md ---
 option(ORTHOFUSE_STATIC "Link the executables fully static against third_party/build/install" OFF)
 
-list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake /usr/share/cmake/geographiclib)
+list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/scripts/cmake /usr/share/cmake/geographiclib)
 if(ORTHOFUSE_STATIC)  # static binary: prefer .a archives (before the find_package calls)
   include(StaticLink)
 endif()

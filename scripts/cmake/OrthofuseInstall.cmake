@@ -43,7 +43,7 @@ install(EXPORT orthofuseTargets
   FILE orthofuse-targets.cmake
   DESTINATION ${ORTHOFUSE_INSTALL_CMAKEDIR})
 
-configure_package_config_file(${PROJECT_SOURCE_DIR}/cmake/orthofuse-config.cmake.in
+configure_package_config_file(${PROJECT_SOURCE_DIR}/scripts/cmake/orthofuse-config.cmake.in
   ${PROJECT_BINARY_DIR}/orthofuse-config.cmake
   INSTALL_DESTINATION ${ORTHOFUSE_INSTALL_CMAKEDIR})
 write_basic_package_version_file(${PROJECT_BINARY_DIR}/orthofuse-config-version.cmake
@@ -52,5 +52,5 @@ write_basic_package_version_file(${PROJECT_BINARY_DIR}/orthofuse-config-version.
 install(FILES
   ${PROJECT_BINARY_DIR}/orthofuse-config.cmake
   ${PROJECT_BINARY_DIR}/orthofuse-config-version.cmake
-  ${PROJECT_SOURCE_DIR}/cmake/FindOpenCVModules.cmake
+  ${PROJECT_SOURCE_DIR}/scripts/cmake/FindOpenCVModules.cmake
   DESTINATION ${ORTHOFUSE_INSTALL_CMAKEDIR})

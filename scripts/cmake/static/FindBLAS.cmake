@@ -1,4 +1,4 @@
-# ORTHOFUSE_STATIC only (cmake/StaticLink.cmake puts this directory first on
+# ORTHOFUSE_STATIC only (scripts/cmake/StaticLink.cmake puts this directory first on
 # CMAKE_MODULE_PATH): Debian's BLAS as static archives. CMake's FindBLAS
 # cannot find them because its link checks lack the Fortran runtime that the
 # archives need. Debian's libblas.a alternative is ATLAS here as for the
