@@ -54,7 +54,7 @@ SUDO=""; [ "$(id -u)" -eq 0 ] || SUDO="sudo"
 # and build Debian source packages.
 packages=(dpkg-dev libsqlite3-dev libexpat1-dev zlib1g-dev libbrotli-dev libunwind-dev
           libjpeg62-turbo-dev libpng-dev libwebp-dev libzstd-dev liblzma-dev libdeflate-dev
-          libjbig-dev liblerc-dev libblas-dev liblapack-dev)
+          libjbig-dev liblerc-dev libblas-dev liblapack-dev liblapacke-dev)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
@@ -106,36 +106,77 @@ cmake_static=(-G Ninja -DCMAKE_BUILD_TYPE=Release -DBUILD_SHARED_LIBS=OFF
               -DCMAKE_INSTALL_LIBDIR=lib -DCMAKE_PREFIX_PATH="$prefix")
 
 # --- OpenCV: the six modules orthofuse uses, nothing optional ---
+# Configured like Debian's libopencv (debian/rules of the source package and
+# the "General configuration" block libopencv_core.so prints), wherever that
+# changes computed pixels or numbers, so that both binaries give identical
+# outputs (docs/static.md):
+#  - CPU_BASELINE SSE2 without SSE3 (debian/rules) AND OpenCV's default
+#    run-time dispatch list SSE4_1 SSE4_2 AVX FP16 AVX2 AVX512_SKX (Debian's
+#    rules leave it at the default on amd64): the dispatched AVX2 / AVX-512
+#    kernels (GaussianBlur, resize, cvtColor, matchTemplate, ...) round
+#    differently from the SSE2 baseline ones, so a build without them gave a
+#    different ortho.tif;
+#  - Debian's compiler flags (dpkg-buildflags: -O2, not CMake's -O3; -g left
+#    out, it changes no code) as CMAKE_{C,CXX}_FLAGS_RELEASE, like debian/rules;
+#  - LAPACK on (WITH_LAPACK=ON in debian/rules): cv::solve / SVD / gemm go
+#    through LAPACK / CBLAS, here the same ATLAS archives Ceres links
+#    (cmake/static/FindBLAS.cmake: lapack, blas, f77blas, cblas, atlas; the
+#    ATLAS liblapack.a calls ATL_* of libatlas.a) plus the static Fortran
+#    runtime (lapacke.h from liblapacke-dev is only read for declarations).
+# Debian's parallel framework is TBB (no static archive); pthreads here:
+# OpenCV's parallel_for_ ranges give the same results either way.
+opencv_release_flags="-O2 -fstack-protector-strong -Wformat -Werror=format-security -Wdate-time -D_FORTIFY_SOURCE=2 -DNDEBUG"
+opencv_dispatch="SSE4_1;SSE4_2;AVX;FP16;AVX2;AVX512_SKX"
 build_opencv() {
-  [ -f "$stamps/opencv" ] && { log "opencv: reusing $prefix"; return; }
   local dir; dir="$(fetch_source opencv)"
+  local gfortran quadmath
+  gfortran="$(gcc -print-file-name=libgfortran.a)"
+  quadmath="$(gcc -print-file-name=libquadmath.a)"
+  [ -f "$gfortran" ] || die "no static libgfortran.a (apt-get install libgfortran-12-dev)"
+  [ -f /usr/include/lapacke.h ] || die "no /usr/include/lapacke.h (apt-get install liblapacke-dev)"
+  local args=("${cmake_static[@]}"
+    -DBUILD_LIST=core,imgproc,features2d,flann,calib3d,imgcodecs
+    -DCPU_BASELINE=SSE2 -DCPU_BASELINE_DISABLE=SSE3 "-DCPU_DISPATCH=$opencv_dispatch"
+    "-DCMAKE_CXX_FLAGS_RELEASE=$opencv_release_flags" "-DCMAKE_C_FLAGS_RELEASE=$opencv_release_flags"
+    -DBUILD_TESTS=OFF -DBUILD_PERF_TESTS=OFF -DBUILD_EXAMPLES=OFF -DBUILD_DOCS=OFF -DBUILD_INFO_SKIP_TIMESTAMP=ON
+    -DBUILD_opencv_apps=OFF -DBUILD_JAVA=OFF -DBUILD_opencv_python2=OFF -DBUILD_opencv_python3=OFF
+    -DBUILD_ZLIB=OFF -DBUILD_PNG=OFF -DBUILD_JPEG=OFF -DBUILD_TIFF=OFF -DBUILD_WEBP=OFF
+    -DBUILD_OPENJPEG=OFF -DBUILD_JASPER=OFF -DBUILD_OPENEXR=OFF -DBUILD_PROTOBUF=OFF -DBUILD_ITT=OFF
+    -DWITH_TBB=OFF -DWITH_IPP=OFF -DWITH_OPENCL=OFF -DWITH_OPENGL=OFF -DWITH_GDAL=OFF -DWITH_GDCM=OFF
+    -DWITH_OPENEXR=OFF -DWITH_OPENJPEG=OFF -DWITH_JASPER=OFF -DWITH_WEBP=OFF -DWITH_FFMPEG=OFF
+    -DWITH_GSTREAMER=OFF -DWITH_QT=OFF -DWITH_GTK=OFF -DWITH_VA=OFF -DWITH_VA_INTEL=OFF -DWITH_1394=OFF
+    -DWITH_V4L=OFF -DWITH_PROTOBUF=OFF -DWITH_ITT=OFF -DWITH_CAROTENE=OFF
+    -DWITH_LAPACK=ON -DOPENCV_LAPACK_FIND_PACKAGE_ONLY=ON "-DLAPACK_IMPL=LAPACK/Generic"
+    "-DLAPACK_LIBRARIES=$syslib/liblapack.a;$syslib/libblas.a;$syslib/libf77blas.a;$syslib/libcblas.a;$syslib/libatlas.a;$gfortran;$quadmath;m"
+    "-DLAPACK_INCLUDE_DIR=/usr/include;/usr/include/$multiarch" -DLAPACK_CBLAS_H=cblas.h
+    -DLAPACK_LAPACKE_H=lapacke.h
+    -DWITH_EIGEN=ON -DWITH_OPENMP=OFF -DWITH_PTHREADS_PF=ON -DWITH_ADE=OFF -DWITH_QUIRC=OFF
+    -DWITH_IMGCODEC_HDR=ON -DWITH_IMGCODEC_SUNRASTER=ON -DWITH_IMGCODEC_PXM=ON -DWITH_IMGCODEC_PFM=ON
+    -DWITH_PNG=ON -DWITH_JPEG=ON -DWITH_TIFF=ON -DOPENCV_GENERATE_PKGCONFIG=OFF
+    -DZLIB_LIBRARY="$syslib/libz.a" -DZLIB_LIBRARY_RELEASE="$syslib/libz.a"
+    -DPNG_LIBRARY="$syslib/libpng16.a" -DPNG_LIBRARY_RELEASE="$syslib/libpng16.a"
+    -DJPEG_LIBRARY="$syslib/libjpeg.a" -DJPEG_LIBRARY_RELEASE="$syslib/libjpeg.a"
+    -DTIFF_LIBRARY="$syslib/libtiff.a" -DTIFF_LIBRARY_RELEASE="$syslib/libtiff.a")
+  # The stamp records the configuration: a changed one rebuilds from scratch
+  # (a stale CMake cache would keep old CPU / LAPACK decisions).
+  local want; want="$(printf '%s\n' "${args[@]}")"
+  if [ -f "$stamps/opencv" ] && [ "$(cat "$stamps/opencv")" = "$want" ]; then
+    log "opencv: reusing $prefix"; return
+  fi
+  if [ -f "$tp/opencv/CMakeCache.txt" ] && [ "$(cat "$tp/opencv/.ofs-args" 2>/dev/null)" != "$want" ]; then
+    log "opencv: configuration changed, rebuilding $tp/opencv from scratch"
+    rm -rf "$tp/opencv"
+  fi
+  rm -f "$stamps/opencv"
   log "opencv: configuring $dir"
-  # Same CPU baseline as Debian's package (debian/rules: SSE2, no SSE3), but
-  # no run-time dispatched AVX/AVX2/AVX-512 variants (CPU_DISPATCH empty):
-  # that halves the build; OpenCV's 8-bit image paths are bit-exact across
-  # SIMD levels (docs/static.md compares the outputs).
-  cmake -S "$dir" -B "$tp/opencv" "${cmake_static[@]}" \
-    -DBUILD_LIST=core,imgproc,features2d,flann,calib3d,imgcodecs \
-    -DCPU_BASELINE=SSE2 -DCPU_BASELINE_DISABLE=SSE3 -DCPU_DISPATCH= \
-    -DBUILD_TESTS=OFF -DBUILD_PERF_TESTS=OFF -DBUILD_EXAMPLES=OFF -DBUILD_DOCS=OFF \
-    -DBUILD_opencv_apps=OFF -DBUILD_JAVA=OFF -DBUILD_opencv_python2=OFF -DBUILD_opencv_python3=OFF \
-    -DBUILD_ZLIB=OFF -DBUILD_PNG=OFF -DBUILD_JPEG=OFF -DBUILD_TIFF=OFF -DBUILD_WEBP=OFF \
-    -DBUILD_OPENJPEG=OFF -DBUILD_JASPER=OFF -DBUILD_OPENEXR=OFF -DBUILD_PROTOBUF=OFF -DBUILD_ITT=OFF \
-    -DWITH_TBB=OFF -DWITH_IPP=OFF -DWITH_OPENCL=OFF -DWITH_OPENGL=OFF -DWITH_GDAL=OFF -DWITH_GDCM=OFF \
-    -DWITH_OPENEXR=OFF -DWITH_OPENJPEG=OFF -DWITH_JASPER=OFF -DWITH_WEBP=OFF -DWITH_FFMPEG=OFF \
-    -DWITH_GSTREAMER=OFF -DWITH_QT=OFF -DWITH_GTK=OFF -DWITH_VA=OFF -DWITH_VA_INTEL=OFF -DWITH_1394=OFF \
-    -DWITH_V4L=OFF -DWITH_PROTOBUF=OFF -DWITH_ITT=OFF -DWITH_CAROTENE=OFF -DWITH_LAPACK=OFF \
-    -DWITH_EIGEN=ON -DWITH_OPENMP=OFF -DWITH_PTHREADS_PF=ON -DWITH_ADE=OFF -DWITH_QUIRC=OFF \
-    -DWITH_IMGCODEC_HDR=ON -DWITH_IMGCODEC_SUNRASTER=ON -DWITH_IMGCODEC_PXM=ON -DWITH_IMGCODEC_PFM=ON \
-    -DWITH_PNG=ON -DWITH_JPEG=ON -DWITH_TIFF=ON -DOPENCV_GENERATE_PKGCONFIG=OFF \
-    -DZLIB_LIBRARY="$syslib/libz.a" -DZLIB_LIBRARY_RELEASE="$syslib/libz.a" \
-    -DPNG_LIBRARY="$syslib/libpng16.a" -DPNG_LIBRARY_RELEASE="$syslib/libpng16.a" \
-    -DJPEG_LIBRARY="$syslib/libjpeg.a" -DJPEG_LIBRARY_RELEASE="$syslib/libjpeg.a" \
-    -DTIFF_LIBRARY="$syslib/libtiff.a" -DTIFF_LIBRARY_RELEASE="$syslib/libtiff.a" >&2
+  cmake -S "$dir" -B "$tp/opencv" "${args[@]}" >&2
+  echo "$want" > "$tp/opencv/.ofs-args"
+  grep -q "^#define HAVE_LAPACK" "$tp/opencv/cvconfig.h" ||
+    die "opencv: LAPACK not detected (see $tp/opencv/CMakeFiles/CMakeConfigureLog.yaml / CMakeError.log)"
   log "opencv: building (-j$jobs)"
   cmake --build "$tp/opencv" -j "$jobs" >&2
   cmake --install "$tp/opencv" >&2
-  touch "$stamps/opencv"
+  echo "$want" > "$stamps/opencv"
 }
 
 # --- METIS (SuiteSparse's CHOLMOD, through Ceres) ---
