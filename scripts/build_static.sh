@@ -127,6 +127,31 @@ cmake_static=(-G Ninja -DCMAKE_BUILD_TYPE=Release -DBUILD_SHARED_LIBS=OFF
 # OpenCV's parallel_for_ ranges give the same results either way.
 opencv_release_flags="-O2 -fstack-protector-strong -Wformat -Werror=format-security -Wdate-time -D_FORTIFY_SOURCE=2 -DNDEBUG"
 opencv_dispatch="SSE4_1;SSE4_2;AVX;FP16;AVX2;AVX512_SKX"
+# The CPU lines (baseline, dispatch list as requested and as built) of the
+# build information of the configured static OpenCV must equal those of
+# Debian's libopencv_core.so (cv::getBuildInformation(), stored as text in
+# both): a mismatch means different SIMD kernels, so different pixels.
+opencv_cpu_lines() { grep -E "Baseline:|requested:|disabled:|Dispatched code generation:" | tr -s ' '; }
+check_opencv_cpu_config() {
+  local so ours theirs
+  so="$(ls "$syslib"/libopencv_core.so.4* 2>/dev/null | head -n1)"
+  if [ -z "$so" ]; then
+    log "opencv: no Debian libopencv_core.so to compare the CPU configuration with (libopencv-dev not installed)"
+    return
+  fi
+  ours="$(sed -n 's/^"\(.*\)\\n"$/\1/p' "$tp/opencv/modules/core/version_string.inc" | opencv_cpu_lines)"
+  theirs="$(strings "$so" | sed -n '/CPU\/HW features:/,/C\/C++:/p' | opencv_cpu_lines)"
+  if [ "$ours" != "$theirs" ]; then
+    die "opencv: CPU configuration differs from Debian's $so:
+--- static:
+$ours
+--- Debian:
+$theirs"
+  fi
+  log "opencv: CPU baseline and dispatch list as Debian's $(basename "$so"):"
+  echo "$ours" >&2
+}
+
 build_opencv() {
   local dir; dir="$(fetch_source opencv)"
   local gfortran quadmath
@@ -172,7 +197,8 @@ build_opencv() {
   cmake -S "$dir" -B "$tp/opencv" "${args[@]}" >&2
   echo "$want" > "$tp/opencv/.ofs-args"
   grep -q "^#define HAVE_LAPACK" "$tp/opencv/cvconfig.h" ||
-    die "opencv: LAPACK not detected (see $tp/opencv/CMakeFiles/CMakeConfigureLog.yaml / CMakeError.log)"
+    die "opencv: LAPACK not detected (see $tp/opencv/CMakeFiles/CMakeError.log)"
+  check_opencv_cpu_config
   log "opencv: building (-j$jobs)"
   cmake --build "$tp/opencv" -j "$jobs" >&2
   cmake --install "$tp/opencv" >&2
