@@ -13,9 +13,15 @@
 # target. Every finished step leaves a stamp file, so a re-run reuses it.
 # OpenCV takes ~15 min on 2 idle cores; run it niced on a shared machine.
 #
-# Usage: scripts/build_static.sh [--deps-only] [--only STEP] [--jobs N] [--build-dir DIR]
+# At the end it runs the README demo with the static binary and with the
+# normal build's (build/tools/orthofuse/orthofuse, when built) and prints,
+# per output file, whether they are identical (cmp; band checksums for the
+# GeoTIFFs); exit status 1 when one differs.
+#
+# Usage: scripts/build_static.sh [--deps-only] [--only STEP] [--compare] [--jobs N] [--build-dir DIR]
 #   --deps-only  build the third_party archives only, not orthofuse
 #   --only STEP  build one third_party step (opencv, metis, exiv2 or proj) and stop
+#   --compare    only compare the existing static binary with the normal build
 #   --jobs N     parallel compile jobs (default: nproc)
 #   --build-dir  orthofuse static build dir (default: build-static)
 # Docs: docs/static.md.
@@ -24,6 +30,8 @@ here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build_dir="$here/build-static"
 jobs="$(nproc)"
 deps_only=0
+compare_only=0
+start_s=$SECONDS
 only=""
 while [ $# -gt 0 ]; do
   case "$1" in
@@ -31,7 +39,8 @@ while [ $# -gt 0 ]; do
     --only) only="$2"; shift ;;
     --jobs) jobs="$2"; shift ;;
     --build-dir) build_dir="$2"; shift ;;
-    -h|--help) sed -n '2,21p' "$0"; exit 0 ;;
+    --compare) compare_only=1 ;;
+    -h|--help) sed -n '2,27p' "$0"; exit 0 ;;
     *) echo "build_static.sh: unknown argument '$1'" >&2; exit 2 ;;
   esac
   shift
@@ -260,6 +269,44 @@ build_proj() {
   touch "$stamps/proj"
 }
 
+# compare_with_dynamic BIN: the README demo (`orthofuse run
+# data_samples/road24/flight OUT`) with BIN and with the normal build; prints
+# one line per output file. With all threads (the demo as README runs it)
+# the rasters and trajectories; with --threads 1 (deterministic run to run:
+# the normal build's sparse/images.txt and points.ply differ between two
+# multi-threaded runs in their last digits) every file but the report.
+compare_with_dynamic() {
+  local bin="$1" dyn="$here/build/tools/orthofuse/orthofuse" flight="$here/data_samples/road24/flight"
+  if [ ! -x "$dyn" ]; then
+    log "compare: no normal build at $dyn, not compared"
+    return 0
+  fi
+  local tmp status=0 threads f a b line
+  tmp="$(mktemp -d)"
+  for threads in 0 1; do
+    "$bin" run --threads "$threads" "$flight" "$tmp/static$threads" >"$tmp/log" 2>&1 || { cat "$tmp/log" >&2; die "$bin run failed"; }
+    "$dyn" run --threads "$threads" "$flight" "$tmp/dynamic$threads" >"$tmp/log" 2>&1 || { cat "$tmp/log" >&2; die "$dyn run failed"; }
+    for f in $(cd "$tmp/dynamic$threads" && find . -type f ! -name 'report.*' | sed 's|^\./||' | sort); do
+      if [ "$threads" = 0 ]; then
+        case "$f" in ortho.tif|dtm.tif|trajectory.txt|prior_trajectory.txt|prior_sigmas.csv) ;; *) continue ;; esac
+      fi
+      a="$tmp/static$threads/$f"; b="$tmp/dynamic$threads/$f"
+      if cmp -s "$a" "$b"; then line="identical"; else line="DIFFERS"; status=1; fi
+      if [[ "$f" == *.tif ]] && command -v gdalinfo >/dev/null && [ -f "$a" ]; then
+        line="$line (band checksums static $(gdalinfo -checksum "$a" | sed -n 's/.*Checksum=//p' | paste -sd/)"
+        line="$line, normal $(gdalinfo -checksum "$b" | sed -n 's/.*Checksum=//p' | paste -sd/))"
+      fi
+      echo "compare: run --threads $threads: $f: $line"
+    done
+  done
+  rm -rf "$tmp"
+  return "$status"
+}
+
+if [ "$compare_only" -eq 1 ]; then
+  compare_with_dynamic "${ORTHOFUSE_STATIC_BIN:-$build_dir/tools/orthofuse/orthofuse}"
+  exit $?
+fi
 if [ -n "$only" ]; then
   case "$only" in
     opencv|metis|exiv2|proj) "build_$only"; exit 0 ;;
@@ -283,5 +330,11 @@ if ldd "$bin" >/dev/null 2>&1; then
   ldd "$bin" >&2
   die "$bin links shared libraries"
 fi
-log "built $bin ($(du -h "$bin" | cut -f1)): ldd: $(ldd "$bin" 2>&1 | tr -d '\t')"
+stripped="$(mktemp)"
+strip -o "$stripped" "$bin"
+log "built $bin in $((SECONDS - start_s)) s: $(stat -c %s "$bin") bytes ($(stat -c %s "$stripped") stripped);" \
+  "ldd: $(ldd "$bin" 2>&1 | tr -d '\t')"
+rm -f "$stripped"
+compare_with_dynamic "$bin" || { log "the static binary's outputs differ from the normal build's"; echo "$bin"; exit 1; }
+log "README demo outputs identical to the normal build's"
 echo "$bin"
