@@ -1,7 +1,10 @@
 // The static orthofuse binary of scripts/build_static.sh (docs/static.md):
-// `ldd` calls it not a dynamic executable, and it prints what the normal
-// (dynamic) build prints. Skipped when the static binary has not been built
-// (it is not part of every build: OpenCV from source takes ~15 min).
+// `ldd` calls it not a dynamic executable, it prints what the normal
+// (dynamic) build prints, and the README demo (`orthofuse run
+// data_samples/road24/flight`) gives the same outputs with both: decoded
+// ortho / DTM pixels, trajectories, and single-threaded every file. Skipped
+// when the static binary has not been built (it is not part of every build:
+// OpenCV from source takes ~15 min). ~20 s (four demo runs of ~4 s).
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 #include <sys/stat.h>
