@@ -13,9 +13,15 @@
 # target. Every finished step leaves a stamp file, so a re-run reuses it.
 # OpenCV takes ~15 min on 2 idle cores; run it niced on a shared machine.
 #
-# Usage: scripts/build_static.sh [--deps-only] [--only STEP] [--jobs N] [--build-dir DIR]
+# At the end it runs the README demo with the static binary and with the
+# normal build's (build/tools/orthofuse/orthofuse, when built) and prints,
+# per output file, whether they are identical (cmp; band checksums for the
+# GeoTIFFs); exit status 1 when one differs.
+#
+# Usage: scripts/build_static.sh [--deps-only] [--only STEP] [--compare] [--jobs N] [--build-dir DIR]
 #   --deps-only  build the third_party archives only, not orthofuse
 #   --only STEP  build one third_party step (opencv, metis, exiv2 or proj) and stop
+#   --compare    only compare the existing static binary with the normal build
 #   --jobs N     parallel compile jobs (default: nproc)
 #   --build-dir  orthofuse static build dir (default: build-static)
 # Docs: docs/static.md.
@@ -24,6 +30,8 @@ here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build_dir="$here/build-static"
 jobs="$(nproc)"
 deps_only=0
+compare_only=0
+start_s=$SECONDS
 only=""
 while [ $# -gt 0 ]; do
   case "$1" in
@@ -31,7 +39,8 @@ while [ $# -gt 0 ]; do
     --only) only="$2"; shift ;;
     --jobs) jobs="$2"; shift ;;
     --build-dir) build_dir="$2"; shift ;;
-    -h|--help) sed -n '2,21p' "$0"; exit 0 ;;
+    --compare) compare_only=1 ;;
+    -h|--help) sed -n '2,27p' "$0"; exit 0 ;;
     *) echo "build_static.sh: unknown argument '$1'" >&2; exit 2 ;;
   esac
   shift
@@ -54,7 +63,7 @@ SUDO=""; [ "$(id -u)" -eq 0 ] || SUDO="sudo"
 # and build Debian source packages.
 packages=(dpkg-dev libsqlite3-dev libexpat1-dev zlib1g-dev libbrotli-dev libunwind-dev
           libjpeg62-turbo-dev libpng-dev libwebp-dev libzstd-dev liblzma-dev libdeflate-dev
-          libjbig-dev liblerc-dev libblas-dev liblapack-dev)
+          libjbig-dev liblerc-dev libblas-dev liblapack-dev liblapacke-dev)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
@@ -106,36 +115,103 @@ cmake_static=(-G Ninja -DCMAKE_BUILD_TYPE=Release -DBUILD_SHARED_LIBS=OFF
               -DCMAKE_INSTALL_LIBDIR=lib -DCMAKE_PREFIX_PATH="$prefix")
 
 # --- OpenCV: the six modules orthofuse uses, nothing optional ---
+# Configured like Debian's libopencv (debian/rules of the source package and
+# the "General configuration" block libopencv_core.so prints), wherever that
+# changes computed pixels or numbers, so that both binaries give identical
+# outputs (docs/static.md):
+#  - CPU_BASELINE SSE2 without SSE3 (debian/rules) AND OpenCV's default
+#    run-time dispatch list SSE4_1 SSE4_2 AVX FP16 AVX2 AVX512_SKX (Debian's
+#    rules leave it at the default on amd64): the dispatched AVX2 / AVX-512
+#    kernels (GaussianBlur, resize, cvtColor, matchTemplate, ...) round
+#    differently from the SSE2 baseline ones, so a build without them gave a
+#    different ortho.tif;
+#  - Debian's compiler flags (dpkg-buildflags: -O2, not CMake's -O3; -g left
+#    out, it changes no code) as CMAKE_{C,CXX}_FLAGS_RELEASE, like debian/rules;
+#  - LAPACK on (WITH_LAPACK=ON in debian/rules): cv::solve / SVD / gemm go
+#    through LAPACK / CBLAS, here the same ATLAS archives Ceres links
+#    (cmake/static/FindBLAS.cmake: lapack, blas, f77blas, cblas, atlas; the
+#    ATLAS liblapack.a calls ATL_* of libatlas.a) plus the static Fortran
+#    runtime (lapacke.h from liblapacke-dev is only read for declarations).
+# Debian's parallel framework is TBB (no static archive); pthreads here:
+# OpenCV's parallel_for_ ranges give the same results either way.
+opencv_release_flags="-O2 -fstack-protector-strong -Wformat -Werror=format-security -Wdate-time -D_FORTIFY_SOURCE=2 -DNDEBUG"
+opencv_dispatch="SSE4_1;SSE4_2;AVX;FP16;AVX2;AVX512_SKX"
+# The CPU lines (baseline, dispatch list as requested and as built) of the
+# build information of the configured static OpenCV must equal those of
+# Debian's libopencv_core.so (cv::getBuildInformation(), stored as text in
+# both): a mismatch means different SIMD kernels, so different pixels.
+opencv_cpu_lines() { grep -E "Baseline:|requested:|disabled:|Dispatched code generation:" | tr -s ' '; }
+check_opencv_cpu_config() {
+  local so ours theirs
+  so="$(ls "$syslib"/libopencv_core.so.4* 2>/dev/null | head -n1)"
+  if [ -z "$so" ]; then
+    log "opencv: no Debian libopencv_core.so to compare the CPU configuration with (libopencv-dev not installed)"
+    return
+  fi
+  ours="$(sed -n 's/^"\(.*\)\\n"$/\1/p' "$tp/opencv/modules/core/version_string.inc" | opencv_cpu_lines)"
+  theirs="$(strings "$so" | sed -n '/CPU\/HW features:/,/C\/C++:/p' | opencv_cpu_lines)"
+  if [ "$ours" != "$theirs" ]; then
+    die "opencv: CPU configuration differs from Debian's $so:
+--- static:
+$ours
+--- Debian:
+$theirs"
+  fi
+  log "opencv: CPU baseline and dispatch list as Debian's $(basename "$so"):"
+  echo "$ours" >&2
+}
+
 build_opencv() {
-  [ -f "$stamps/opencv" ] && { log "opencv: reusing $prefix"; return; }
   local dir; dir="$(fetch_source opencv)"
+  local gfortran quadmath
+  gfortran="$(gcc -print-file-name=libgfortran.a)"
+  quadmath="$(gcc -print-file-name=libquadmath.a)"
+  [ -f "$gfortran" ] || die "no static libgfortran.a (apt-get install libgfortran-12-dev)"
+  [ -f /usr/include/lapacke.h ] || die "no /usr/include/lapacke.h (apt-get install liblapacke-dev)"
+  local args=("${cmake_static[@]}"
+    -DBUILD_LIST=core,imgproc,features2d,flann,calib3d,imgcodecs
+    -DCPU_BASELINE=SSE2 -DCPU_BASELINE_DISABLE=SSE3 "-DCPU_DISPATCH=$opencv_dispatch"
+    "-DCMAKE_CXX_FLAGS_RELEASE=$opencv_release_flags" "-DCMAKE_C_FLAGS_RELEASE=$opencv_release_flags"
+    -DBUILD_TESTS=OFF -DBUILD_PERF_TESTS=OFF -DBUILD_EXAMPLES=OFF -DBUILD_DOCS=OFF -DBUILD_INFO_SKIP_TIMESTAMP=ON
+    -DBUILD_opencv_apps=OFF -DBUILD_JAVA=OFF -DBUILD_opencv_python2=OFF -DBUILD_opencv_python3=OFF
+    -DBUILD_ZLIB=OFF -DBUILD_PNG=OFF -DBUILD_JPEG=OFF -DBUILD_TIFF=OFF -DBUILD_WEBP=OFF
+    -DBUILD_OPENJPEG=OFF -DBUILD_JASPER=OFF -DBUILD_OPENEXR=OFF -DBUILD_PROTOBUF=OFF -DBUILD_ITT=OFF
+    -DWITH_TBB=OFF -DWITH_IPP=OFF -DWITH_OPENCL=OFF -DWITH_OPENGL=OFF -DWITH_GDAL=OFF -DWITH_GDCM=OFF
+    -DWITH_OPENEXR=OFF -DWITH_OPENJPEG=OFF -DWITH_JASPER=OFF -DWITH_WEBP=OFF -DWITH_FFMPEG=OFF
+    -DWITH_GSTREAMER=OFF -DWITH_QT=OFF -DWITH_GTK=OFF -DWITH_VA=OFF -DWITH_VA_INTEL=OFF -DWITH_1394=OFF
+    -DWITH_V4L=OFF -DWITH_PROTOBUF=OFF -DWITH_ITT=OFF -DWITH_CAROTENE=OFF
+    -DWITH_LAPACK=ON -DOPENCV_LAPACK_FIND_PACKAGE_ONLY=ON "-DLAPACK_IMPL=LAPACK/Generic"
+    "-DLAPACK_LIBRARIES=$syslib/liblapack.a;$syslib/libblas.a;$syslib/libf77blas.a;$syslib/libcblas.a;$syslib/libatlas.a;$gfortran;$quadmath;m"
+    "-DLAPACK_INCLUDE_DIR=/usr/include;/usr/include/$multiarch" -DLAPACK_CBLAS_H=cblas.h
+    -DLAPACK_LAPACKE_H=lapacke.h
+    -DWITH_EIGEN=ON -DWITH_OPENMP=OFF -DWITH_PTHREADS_PF=ON -DWITH_ADE=OFF -DWITH_QUIRC=OFF
+    -DWITH_IMGCODEC_HDR=ON -DWITH_IMGCODEC_SUNRASTER=ON -DWITH_IMGCODEC_PXM=ON -DWITH_IMGCODEC_PFM=ON
+    -DWITH_PNG=ON -DWITH_JPEG=ON -DWITH_TIFF=ON -DOPENCV_GENERATE_PKGCONFIG=OFF
+    -DZLIB_LIBRARY="$syslib/libz.a" -DZLIB_LIBRARY_RELEASE="$syslib/libz.a"
+    -DPNG_LIBRARY="$syslib/libpng16.a" -DPNG_LIBRARY_RELEASE="$syslib/libpng16.a"
+    -DJPEG_LIBRARY="$syslib/libjpeg.a" -DJPEG_LIBRARY_RELEASE="$syslib/libjpeg.a"
+    -DTIFF_LIBRARY="$syslib/libtiff.a" -DTIFF_LIBRARY_RELEASE="$syslib/libtiff.a")
+  # The stamp records the configuration: a changed one rebuilds from scratch
+  # (a stale CMake cache would keep old CPU / LAPACK decisions).
+  local want; want="$(printf '%s\n' "${args[@]}")"
+  if [ -f "$stamps/opencv" ] && [ "$(cat "$stamps/opencv")" = "$want" ]; then
+    log "opencv: reusing $prefix"; return
+  fi
+  if [ -f "$tp/opencv/CMakeCache.txt" ] && [ "$(cat "$tp/opencv/.ofs-args" 2>/dev/null)" != "$want" ]; then
+    log "opencv: configuration changed, rebuilding $tp/opencv from scratch"
+    rm -rf "$tp/opencv"
+  fi
+  rm -f "$stamps/opencv"
   log "opencv: configuring $dir"
-  # Same CPU baseline as Debian's package (debian/rules: SSE2, no SSE3), but
-  # no run-time dispatched AVX/AVX2/AVX-512 variants (CPU_DISPATCH empty):
-  # that halves the build; OpenCV's 8-bit image paths are bit-exact across
-  # SIMD levels (docs/static.md compares the outputs).
-  cmake -S "$dir" -B "$tp/opencv" "${cmake_static[@]}" \
-    -DBUILD_LIST=core,imgproc,features2d,flann,calib3d,imgcodecs \
-    -DCPU_BASELINE=SSE2 -DCPU_BASELINE_DISABLE=SSE3 -DCPU_DISPATCH= \
-    -DBUILD_TESTS=OFF -DBUILD_PERF_TESTS=OFF -DBUILD_EXAMPLES=OFF -DBUILD_DOCS=OFF \
-    -DBUILD_opencv_apps=OFF -DBUILD_JAVA=OFF -DBUILD_opencv_python2=OFF -DBUILD_opencv_python3=OFF \
-    -DBUILD_ZLIB=OFF -DBUILD_PNG=OFF -DBUILD_JPEG=OFF -DBUILD_TIFF=OFF -DBUILD_WEBP=OFF \
-    -DBUILD_OPENJPEG=OFF -DBUILD_JASPER=OFF -DBUILD_OPENEXR=OFF -DBUILD_PROTOBUF=OFF -DBUILD_ITT=OFF \
-    -DWITH_TBB=OFF -DWITH_IPP=OFF -DWITH_OPENCL=OFF -DWITH_OPENGL=OFF -DWITH_GDAL=OFF -DWITH_GDCM=OFF \
-    -DWITH_OPENEXR=OFF -DWITH_OPENJPEG=OFF -DWITH_JASPER=OFF -DWITH_WEBP=OFF -DWITH_FFMPEG=OFF \
-    -DWITH_GSTREAMER=OFF -DWITH_QT=OFF -DWITH_GTK=OFF -DWITH_VA=OFF -DWITH_VA_INTEL=OFF -DWITH_1394=OFF \
-    -DWITH_V4L=OFF -DWITH_PROTOBUF=OFF -DWITH_ITT=OFF -DWITH_CAROTENE=OFF -DWITH_LAPACK=OFF \
-    -DWITH_EIGEN=ON -DWITH_OPENMP=OFF -DWITH_PTHREADS_PF=ON -DWITH_ADE=OFF -DWITH_QUIRC=OFF \
-    -DWITH_IMGCODEC_HDR=ON -DWITH_IMGCODEC_SUNRASTER=ON -DWITH_IMGCODEC_PXM=ON -DWITH_IMGCODEC_PFM=ON \
-    -DWITH_PNG=ON -DWITH_JPEG=ON -DWITH_TIFF=ON -DOPENCV_GENERATE_PKGCONFIG=OFF \
-    -DZLIB_LIBRARY="$syslib/libz.a" -DZLIB_LIBRARY_RELEASE="$syslib/libz.a" \
-    -DPNG_LIBRARY="$syslib/libpng16.a" -DPNG_LIBRARY_RELEASE="$syslib/libpng16.a" \
-    -DJPEG_LIBRARY="$syslib/libjpeg.a" -DJPEG_LIBRARY_RELEASE="$syslib/libjpeg.a" \
-    -DTIFF_LIBRARY="$syslib/libtiff.a" -DTIFF_LIBRARY_RELEASE="$syslib/libtiff.a" >&2
+  cmake -S "$dir" -B "$tp/opencv" "${args[@]}" >&2
+  echo "$want" > "$tp/opencv/.ofs-args"
+  grep -q "^#define HAVE_LAPACK" "$tp/opencv/cvconfig.h" ||
+    die "opencv: LAPACK not detected (see $tp/opencv/CMakeFiles/CMakeError.log)"
+  check_opencv_cpu_config
   log "opencv: building (-j$jobs)"
   cmake --build "$tp/opencv" -j "$jobs" >&2
   cmake --install "$tp/opencv" >&2
-  touch "$stamps/opencv"
+  echo "$want" > "$stamps/opencv"
 }
 
 # --- METIS (SuiteSparse's CHOLMOD, through Ceres) ---
@@ -193,6 +269,44 @@ build_proj() {
   touch "$stamps/proj"
 }
 
+# compare_with_dynamic BIN: the README demo (`orthofuse run
+# data_samples/road24/flight OUT`) with BIN and with the normal build; prints
+# one line per output file. With all threads (the demo as README runs it)
+# the rasters and trajectories; with --threads 1 (deterministic run to run:
+# the normal build's sparse/images.txt and points.ply differ between two
+# multi-threaded runs in their last digits) every file but the report.
+compare_with_dynamic() {
+  local bin="$1" dyn="$here/build/tools/orthofuse/orthofuse" flight="$here/data_samples/road24/flight"
+  if [ ! -x "$dyn" ]; then
+    log "compare: no normal build at $dyn, not compared"
+    return 0
+  fi
+  local tmp status=0 threads f a b line
+  tmp="$(mktemp -d)"
+  for threads in 0 1; do
+    "$bin" run --threads "$threads" "$flight" "$tmp/static$threads" >"$tmp/log" 2>&1 || { cat "$tmp/log" >&2; die "$bin run failed"; }
+    "$dyn" run --threads "$threads" "$flight" "$tmp/dynamic$threads" >"$tmp/log" 2>&1 || { cat "$tmp/log" >&2; die "$dyn run failed"; }
+    for f in $(cd "$tmp/dynamic$threads" && find . -type f ! -name 'report.*' | sed 's|^\./||' | sort); do
+      if [ "$threads" = 0 ]; then
+        case "$f" in ortho.tif|dtm.tif|trajectory.txt|prior_trajectory.txt|prior_sigmas.csv) ;; *) continue ;; esac
+      fi
+      a="$tmp/static$threads/$f"; b="$tmp/dynamic$threads/$f"
+      if cmp -s "$a" "$b"; then line="identical"; else line="DIFFERS"; status=1; fi
+      if [[ "$f" == *.tif ]] && command -v gdalinfo >/dev/null && [ -f "$a" ]; then
+        line="$line (band checksums static $(gdalinfo -checksum "$a" | sed -n 's/.*Checksum=//p' | paste -sd/)"
+        line="$line, normal $(gdalinfo -checksum "$b" | sed -n 's/.*Checksum=//p' | paste -sd/))"
+      fi
+      echo "compare: run --threads $threads: $f: $line"
+    done
+  done
+  rm -rf "$tmp"
+  return "$status"
+}
+
+if [ "$compare_only" -eq 1 ]; then
+  compare_with_dynamic "${ORTHOFUSE_STATIC_BIN:-$build_dir/tools/orthofuse/orthofuse}"
+  exit $?
+fi
 if [ -n "$only" ]; then
   case "$only" in
     opencv|metis|exiv2|proj) "build_$only"; exit 0 ;;
@@ -216,5 +330,11 @@ if ldd "$bin" >/dev/null 2>&1; then
   ldd "$bin" >&2
   die "$bin links shared libraries"
 fi
-log "built $bin ($(du -h "$bin" | cut -f1)): ldd: $(ldd "$bin" 2>&1 | tr -d '\t')"
+stripped="$(mktemp)"
+strip -o "$stripped" "$bin"
+log "built $bin in $((SECONDS - start_s)) s: $(stat -c %s "$bin") bytes ($(stat -c %s "$stripped") stripped);" \
+  "ldd: $(ldd "$bin" 2>&1 | tr -d '\t')"
+rm -f "$stripped"
+compare_with_dynamic "$bin" || { log "the static binary's outputs differ from the normal build's"; echo "$bin"; exit 1; }
+log "README demo outputs identical to the normal build's"
 echo "$bin"
