@@ -9,7 +9,7 @@
 # /etc/apt/sources.list.d/orthofuse-deb-src.sources if missing), builds
 # minimal static archives into third_party/build/ (git-ignored) and installs
 # them into third_party/build/install/, then configures orthofuse with
-# -DORTHOFUSE_STATIC=ON (cmake/StaticLink.cmake) and builds the orthofuse
+# -DORTHOFUSE_STATIC=ON (scripts/cmake/StaticLink.cmake) and builds the orthofuse
 # target. Every finished step leaves a stamp file, so a re-run reuses it.
 # OpenCV takes ~15 min on 2 idle cores; run it niced on a shared machine.
 #
@@ -129,7 +129,7 @@ cmake_static=(-G Ninja -DCMAKE_BUILD_TYPE=Release -DBUILD_SHARED_LIBS=OFF
 #    out, it changes no code) as CMAKE_{C,CXX}_FLAGS_RELEASE, like debian/rules;
 #  - LAPACK on (WITH_LAPACK=ON in debian/rules): cv::solve / SVD / gemm go
 #    through LAPACK / CBLAS, here the same ATLAS archives Ceres links
-#    (cmake/static/FindBLAS.cmake: lapack, blas, f77blas, cblas, atlas; the
+#    (scripts/cmake/static/FindBLAS.cmake: lapack, blas, f77blas, cblas, atlas; the
 #    ATLAS liblapack.a calls ATL_* of libatlas.a) plus the static Fortran
 #    runtime (lapacke.h from liblapacke-dev is only read for declarations).
 # Debian's parallel framework is TBB (no static archive); pthreads here:
