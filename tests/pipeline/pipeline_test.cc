@@ -285,6 +285,27 @@ TEST(Pipeline, ARerunReplacesOutputsAndAFailedRunKeepsThePreviousOnes) {
   EXPECT_FALSE(HasStagingLeft(out));
 }
 
+// Same input and seed on 2 threads, twice: every output but the two report
+// files (they hold timings) is the same to the byte (Ceres runs on one thread
+// by default, CeresSolverOptions::deterministic; its multi-threaded sums
+// differ in the last bits between runs).
+TEST(Pipeline, TwoRunsOnTwoThreadsGiveTheSameBits) {
+  const Fixture* f = RenderedFlight();
+  pipeline::PipelineOptions o = TestOptions();
+  o.write_html_report = false;
+  const std::string dir = testing::MakeTempDir("pipeline_bits");
+  pipeline::Run(f->dir + "/flight", dir + "/a", o);
+  pipeline::Run(f->dir + "/flight", dir + "/b", o);
+  int compared = 0;
+  for (const auto& e : fs::recursive_directory_iterator(dir + "/a")) {
+    if (!e.is_regular_file() || e.path().filename() == "report.json") continue;
+    const std::string rel = fs::relative(e.path(), dir + "/a").string();
+    EXPECT_EQ(Slurp(e.path().string()), Slurp(dir + "/b/" + rel)) << rel;
+    ++compared;
+  }
+  EXPECT_GE(compared, 9);  // ortho, dtm, 2 trajectories, sigmas, points.ply, sparse/ x3
+}
+
 // Too few frames registered with the first descriptor: extraction, matching
 // and SfM are redone once with the fallback descriptor and its model is kept.
 // Here the first attempt is made to fail (SIFT capped at 8 keypoints per

@@ -64,7 +64,7 @@ ceres::Solver::Options ToCeresOptions(const CeresSolverOptions& o, size_t num_va
   s.gradient_tolerance = o.gradient_tolerance;
   s.parameter_tolerance = o.parameter_tolerance;
   if (o.max_solver_time_s > 0) s.max_solver_time_in_seconds = o.max_solver_time_s;
-  s.num_threads = o.num_threads;
+  s.num_threads = o.deterministic ? 1 : o.num_threads;
   s.minimizer_progress_to_stdout = o.print_progress;
   s.logging_type = o.print_progress ? ceres::PER_MINIMIZER_ITERATION : ceres::SILENT;
   return s;

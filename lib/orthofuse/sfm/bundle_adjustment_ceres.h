@@ -23,6 +23,12 @@ struct CeresSolverOptions {
   double parameter_tolerance = 1e-8;  // relative step, > 0
   double max_solver_time_s = 0;       // wall time cap, s; 0 = none
   int num_threads = 2;                // Jacobian evaluation and linear solver, >= 1
+  // Ceres on several threads sums residuals, gradients and the Schur
+  // complement in thread arrival order, so two runs differ in the last bits
+  // (and the mapper's later decisions can amplify that). true: Ceres runs on
+  // one thread whatever num_threads says, so the same input and seed give
+  // the same bits; the mapper's own OpenMP loops still use num_threads.
+  bool deterministic = true;
   bool print_progress = false;        // Ceres' per-iteration log to stdout
 
   std::string Validate() const;
