@@ -347,10 +347,14 @@ TEST(Orthophoto, FramesAreDecodedOnceAndReleasedAfterTheirLastBand) {
   EXPECT_EQ(alive->load(), 0);
   EXPECT_EQ(report.frames_used, frames.size());
   EXPECT_EQ(report.frame_loads, frames.size());
-  EXPECT_LE(static_cast<size_t>(peak->load()), report.band_frames_max);
-  EXPECT_LT(report.band_frames_max, frames.size() / 2) << "peak " << peak->load();
-  std::printf("band window %zu frames of %zu, peak alive %d\n", report.band_frames_max, frames.size(),
-              peak->load());
+  // Alive at once: one band's frames + the next band's first ones (decoded
+  // ahead), never more than the cache holds.
+  EXPECT_LE(static_cast<size_t>(peak->load()), report.frames_alive_max);
+  EXPECT_GE(report.frames_alive_max, report.band_frames_max);
+  EXPECT_LE(report.frames_alive_max, static_cast<size_t>(opt.max_cached_frames));
+  EXPECT_LT(report.frames_alive_max, frames.size() / 2) << "peak " << peak->load();
+  std::printf("band window %zu frames of %zu, %zu alive at once with the next band's, peak alive %d\n",
+              report.band_frames_max, frames.size(), report.frames_alive_max, peak->load());
 }
 
 // Masked pixels (landing gear in view) are never sampled: the frames are

@@ -295,6 +295,7 @@ class TileRowEncoder {
       if (!c) throw std::runtime_error("cannot allocate a deflate compressor");
       compressors_.push_back(c);
       work_.emplace_back(raw_bytes_);
+      deflated_.emplace_back(libdeflate_zlib_compress_bound(c, raw_bytes_));
     }
     std::vector<uint8_t> zeros(raw_bytes_, 0);
     zero_tile_.resize(libdeflate_zlib_compress_bound(compressors_[0], raw_bytes_));
@@ -319,14 +320,17 @@ class TileRowEncoder {
 #pragma omp parallel for schedule(dynamic, 1) num_threads(threads_) reduction(+ : failed)
     for (int k = 0; k < tiles_x; ++k) {
       const int t = omp_get_thread_num();
-      if (!EncodeTile(pixels, width, rows, k * tile_, compressors_[t], work_[t].data(), &(*out)[k])) ++failed;
+      if (!EncodeTile(pixels, width, rows, k * tile_, compressors_[t], work_[t].data(), &deflated_[t],
+                      &(*out)[k])) {
+        ++failed;
+      }
     }
     if (failed) throw std::runtime_error("cannot compress a tile");
   }
 
  private:
   bool EncodeTile(const uint8_t* pixels, int width, int rows, int tx, libdeflate_compressor* c, uint8_t* work,
-                  std::vector<uint8_t>* out) const {
+                  std::vector<uint8_t>* deflated, std::vector<uint8_t>* out) const {
     const int n_in = std::min(tile_, width - tx);
     const size_t in_bytes = static_cast<size_t>(n_in) * pixel_bytes_;
     bool zero = true;
@@ -348,9 +352,11 @@ class TileRowEncoder {
         for (size_t i = row_bytes - 1; i >= pixel_bytes_; --i) row_out[i] -= row_out[i - pixel_bytes_];
       }
     }
-    out->resize(libdeflate_zlib_compress_bound(c, raw_bytes_));
-    const size_t bytes = libdeflate_zlib_compress(c, work, raw_bytes_, out->data(), out->size());
-    out->resize(bytes);
+    // Compressed into the thread's scratch, then copied at its size: a
+    // compress_bound-sized output per tile would zero-fill ~256 KB of fresh
+    // memory per tile and keep it (the overview tiles are held until Finish).
+    const size_t bytes = libdeflate_zlib_compress(c, work, raw_bytes_, deflated->data(), deflated->size());
+    out->assign(deflated->begin(), deflated->begin() + bytes);
     return bytes > 0;
   }
 
@@ -360,7 +366,8 @@ class TileRowEncoder {
   size_t raw_bytes_;
   int threads_;
   std::vector<libdeflate_compressor*> compressors_;
-  std::vector<std::vector<uint8_t>> work_;
+  std::vector<std::vector<uint8_t>> work_;      // per thread: the tile's rows, predicted
+  std::vector<std::vector<uint8_t>> deflated_;  // per thread: compress_bound bytes of output
   std::vector<uint8_t> zero_tile_;
 };
 

@@ -9,6 +9,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <vector>
 
+#include "orthofuse/ortho/huge_pages.h"
 #include "orthofuse/ortho/opencv_frames.h"
 #include "orthofuse/util/error.h"
 
@@ -36,13 +37,14 @@ namespace {
 // Frame-sized pixel buffers, recycled: decoding 84 frames into fresh
 // allocations costs ~1500 page faults each (expensive on virtual machines),
 // so decoded frames go into pooled buffers (huge pages requested) that
-// return to the pool when the last FrameImage using them is dropped. The
+// return to the pool when the last FrameImage using them is dropped; 2 MB
+// aligned (huge_pages.h). The
 // pool holds at most as many buffers as frames were alive at once.
 class BufferPool : public std::enable_shared_from_this<BufferPool> {
  public:
   explicit BufferPool(size_t bytes) : bytes_(bytes) {}
   ~BufferPool() {
-    for (void* p : free_) munmap(p, bytes_);
+    for (void* p : free_) internal::UnmapHugePages(p, bytes_);
   }
   // A buffer whose ownership ends by returning it to the pool.
   std::shared_ptr<uint8_t> Acquire() {
@@ -54,13 +56,7 @@ class BufferPool : public std::enable_shared_from_this<BufferPool> {
         free_.pop_back();
       }
     }
-    if (!p) {
-      p = mmap(nullptr, bytes_, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
-      if (p == MAP_FAILED) throw std::bad_alloc();
-#ifdef MADV_HUGEPAGE
-      madvise(p, bytes_, MADV_HUGEPAGE);
-#endif
-    }
+    if (!p) p = internal::MapHugePages(bytes_);
     std::shared_ptr<BufferPool> self = shared_from_this();
     return std::shared_ptr<uint8_t>(static_cast<uint8_t*>(p), [self](uint8_t* q) { self->Release(q); });
   }
@@ -75,20 +71,23 @@ class BufferPool : public std::enable_shared_from_this<BufferPool> {
   std::vector<void*> free_;
 };
 
-std::vector<uint8_t> ReadFileBytes(const std::string& path) {
-  std::vector<uint8_t> bytes;
+// The file's bytes into *bytes (resized to the file's size). The callers
+// pass a per-thread buffer that is reused: a fresh ~400 KB vector per frame
+// is zero-filled first-touch memory every time (freed memory of a thread's
+// malloc arena goes back to the kernel), ~100 page faults per frame.
+void ReadFileBytes(const std::string& path, std::vector<uint8_t>* bytes) {
   FILE* f = std::fopen(path.c_str(), "rb");
   if (!f) throw InputError(path, 0, "cannot open the frame image");
   std::fseek(f, 0, SEEK_END);
   const long size = std::ftell(f);
   std::fseek(f, 0, SEEK_SET);
+  bytes->clear();
   if (size > 0) {
-    bytes.resize(static_cast<size_t>(size));
-    if (std::fread(bytes.data(), 1, bytes.size(), f) != bytes.size()) bytes.clear();
+    bytes->resize(static_cast<size_t>(size));
+    if (std::fread(bytes->data(), 1, bytes->size(), f) != bytes->size()) bytes->clear();
   }
   std::fclose(f);
-  if (bytes.empty()) throw InputError(path, 0, "cannot read the frame image");
-  return bytes;
+  if (bytes->empty()) throw InputError(path, 0, "cannot read the frame image");
 }
 
 }  // namespace
@@ -103,7 +102,8 @@ FrameSource FramesFromFlight(const CameraSensor& cam) {
   auto pool = std::make_shared<BufferPool>(static_cast<size_t>(width) * height * 3);
   source.load = [paths, width, height, pool](size_t i) {
     const std::string& path = paths->at(i);
-    const std::vector<uint8_t> bytes = ReadFileBytes(path);
+    thread_local std::vector<uint8_t> bytes;  // reused by this thread's next frame
+    ReadFileBytes(path, &bytes);
     std::shared_ptr<uint8_t> buffer = pool->Acquire();
     cv::Mat m(height, width, CV_8UC3, buffer.get());
     cv::imdecode(bytes, cv::IMREAD_COLOR, &m);  // decodes into the buffer when the size matches

@@ -22,6 +22,7 @@
 #include <unordered_map>
 
 #include "orthofuse/ortho/frame_cache.h"
+#include "orthofuse/ortho/huge_pages.h"
 #include "orthofuse/ortho/map_projection.h"
 #include "orthofuse/ortho/opencv_frames.h"
 #include "orthofuse/ortho/parallel.h"
@@ -42,6 +43,8 @@ constexpr int kGsdGrid = 5;          // pixels per axis sampled for the pixel fo
 constexpr double kGsdStepPx = 4;     // finite-difference step for the pixel footprint, px
 constexpr int kVignetteLut = 1024;
 constexpr int kBlockPx = 8;  // cells per side of the blocks tried for the single-frame fast path
+constexpr int kChunkRows = 64;  // rows of a tile per work item (a multiple of kBlockPx)
+static_assert(kChunkRows % kBlockPx == 0, "chunks must hold whole blocks");
 
 bool FinitePose(const Rigid3d& p) {
   return p.translation.allFinite() && p.rotation.coeffs().allFinite() &&
@@ -397,18 +400,12 @@ class Resampler {
 
 template <typename T>
 void* ZeroPageAllocator<T>::AllocateZeroPages(size_t bytes) {
-  if (bytes == 0) return nullptr;
-  void* p = mmap(nullptr, bytes, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
-  if (p == MAP_FAILED) throw std::bad_alloc();
-#ifdef MADV_HUGEPAGE
-  madvise(p, bytes, MADV_HUGEPAGE);  // a hint; failure is harmless
-#endif
-  return p;
+  return internal::MapHugePages(bytes);
 }
 
 template <typename T>
 void ZeroPageAllocator<T>::FreeZeroPages(void* p, size_t bytes) {
-  if (p) munmap(p, bytes);
+  internal::UnmapHugePages(p, bytes);
 }
 
 template struct ZeroPageAllocator<uint8_t>;
@@ -449,7 +446,7 @@ std::string OrthoReport::Summary() const {
   s.precision(3);
   s << "  frames: " << frames_in << " in, " << frames_skipped << " skipped, " << frames_used << " used, "
     << frame_loads << " loads, " << frames_blurred << " pre-blurred, at most " << band_frames_max
-    << " per band\n";
+    << " per band, " << frames_alive_max << " alive at once\n";
   s << "  tiles: " << tiles_processed << " of " << tiles << "; coverage " << 100.0 * coverage
     << " % of the grid, " << (cells_covered ? 100.0 * cells_fast_path / cells_covered : 0.0)
     << " % of the cells by single-frame blocks\n";
@@ -650,10 +647,19 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
       last_band[f] = std::max(last_band[f], static_cast<int>(k) / tiles_x);
     }
   }
+  // Band b's chunks are followed by the decodes of the frames band b + 1
+  // needs first, unless the cache could not hold them beside band b's
+  // (they would be evicted before use and decoded twice).
+  std::vector<char> prefetch_next(num_bands, 0);
   for (int b = 0; b < num_bands; ++b) {
-    size_t alive = 0;
-    for (size_t i = 0; i < n; ++i) alive += first_band[i] <= b && b <= last_band[i];
+    size_t alive = 0, next = 0;
+    for (size_t i = 0; i < n; ++i) {
+      alive += first_band[i] <= b && b <= last_band[i];
+      next += b + 1 < num_bands && first_band[i] == b + 1;  // (untouched frames: first_band = num_bands)
+    }
     report.band_frames_max = std::max(report.band_frames_max, alive);
+    prefetch_next[b] = next > 0 && alive + next <= static_cast<size_t>(options.max_cached_frames);
+    report.frames_alive_max = std::max(report.frames_alive_max, alive + (prefetch_next[b] ? next : 0));
   }
   report.geometry_s = timer.ElapsedSeconds();
   report.geometry_cpu_s = cpu_lap();
@@ -764,6 +770,13 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
   std::atomic<size_t> tiles_done{0};
   std::atomic<size_t> covered_cells{0};
   std::atomic<size_t> fast_cells{0};
+  struct WorkItem {
+    int frame;       // >= 0: decode this frame into the cache
+    int tile;        // else render rows [row0, row1) of this tile of the band
+    int row0, row1;
+  };
+  std::vector<WorkItem> items;
+  std::vector<char> queued(n, 0);  // frame decode already queued
 
   for (int band = 0; band < num_bands; ++band) {
     PixelBuffer& band_rgba = band_rgba_buf[band % 2];
@@ -773,11 +786,49 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
     // Serpentine: odd bands right to left, so the frames used last in a band
     // (the most recent in the LRU order) are the first the next band needs
     // (a cache smaller than a band's frames then re-decodes few of them).
-    internal::ParallelFor(static_cast<long>(tiles_x), threads, 1, [&](long step) {
-      const long k = band % 2 == 0 ? step : tiles_x - 1 - step;
+    // Work items: the band's tiles cut into chunks of kChunkRows rows (a band
+    // has ~8 non-empty tiles of uneven cost; 8x more items than that keep
+    // both threads busy up to the band's end), then the decodes of the
+    // frames the next band needs first, so the thread that runs out of
+    // chunks decodes them while the other finishes its last chunk. Band 0
+    // decodes its own frames first. Chunk rows are multiples of the block
+    // side from the tile's top and the world map is the tile's: the same
+    // pixels as whole tiles.
+    items.clear();
+    auto add_decodes = [&](int b) {
+      for (int step = 0; step < tiles_x; ++step) {
+        const int k = b % 2 == 0 ? step : tiles_x - 1 - step;
+        for (int f : tiles[static_cast<size_t>(b) * tiles_x + k].frames) {
+          if (first_band[f] == b && !queued[f]) {
+            queued[f] = 1;
+            items.push_back({f, -1, 0, 0});
+          }
+        }
+      }
+    };
+    if (band == 0) add_decodes(0);
+    for (int step = 0; step < tiles_x; ++step) {
+      const int k = band % 2 == 0 ? step : tiles_x - 1 - step;
       const Tile& tile = tiles[static_cast<size_t>(band) * tiles_x + k];
+      if (tile.frames.empty()) {
+        if (column_dirty[k]) items.push_back({-1, k, tile.row0, tile.row1});  // clear only
+        continue;
+      }
+      for (int r = tile.row0; r < tile.row1; r += kChunkRows)
+        items.push_back({-1, k, r, std::min(tile.row1, r + kChunkRows)});
+    }
+    if (prefetch_next[band]) add_decodes(band + 1);
+    internal::ParallelFor(static_cast<long>(items.size()), threads, 1, [&](long item_index) {
+      const WorkItem& item = items[item_index];
+      if (item.frame >= 0) {
+        cache.Get(item.frame);  // decoded and cached, idle until a chunk uses it
+        return;
+      }
+      const int k = item.tile;
+      const Tile& tile = tiles[static_cast<size_t>(band) * tiles_x + k];
+      const int row0 = item.row0, row1 = item.row1;  // the chunk's rows
       if (column_dirty[k]) {
-        for (int r = tile.row0; r < tile.row1; ++r) {
+        for (int r = row0; r < row1; ++r) {
           const size_t first = static_cast<size_t>(r - band_row0) * width + tile.col0;
           std::memset(band_rgba.data() + first * 4, 0, static_cast<size_t>(tile.col1 - tile.col0) * 4);
           if (options.keep_source_map) {
@@ -818,7 +869,7 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
       const int m = static_cast<int>(cands.size());
       std::vector<std::vector<double>> iv_lo(m), iv_hi(m);
       for (int j = 0; j < m; ++j)
-        TileRowIntervals(geometry[cands[j].frame].hull_px, tile.row0, tile.row1, kHullMarginPx, &iv_lo[j],
+        TileRowIntervals(geometry[cands[j].frame].hull_px, row0, row1, kHullMarginPx, &iv_lo[j],
                          &iv_hi[j]);
       // World map of the tile at its terrain height.
       const Eigen::Vector3d centre_w = proj.MapToWorld({tile.centre_x, tile.centre_y}, mid_height);
@@ -829,7 +880,7 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
       const double max_tan2 = max_tan * max_tan;
 
       // Column interval of every candidate on every row of the tile.
-      const int tile_rows = tile.row1 - tile.row0;
+      const int tile_rows = row1 - row0;
       std::vector<int> lo_c(static_cast<size_t>(tile_rows) * m), hi_c(static_cast<size_t>(tile_rows) * m);
       for (int r = 0; r < tile_rows; ++r) {
         for (int j = 0; j < m; ++j) {
@@ -875,8 +926,8 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
         wmap.At(col, row, &x, &y);
         const double z = heights.Height(x, y);
         if (!std::isfinite(z)) return;
-        const int* lo = &lo_c[static_cast<size_t>(row - tile.row0) * m];
-        const int* hi = &hi_c[static_cast<size_t>(row - tile.row0) * m];
+        const int* lo = &lo_c[static_cast<size_t>(row - row0) * m];
+        const int* hi = &hi_c[static_cast<size_t>(row - row0) * m];
         int k = 0;
         for (int j : active) {
           if (col < lo[j] || col > hi[j]) continue;
@@ -999,14 +1050,14 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
       std::vector<int> block_cands;
       size_t fast_here = 0;
       std::vector<char> in_block(m);
-      for (int br = tile.row0; br < tile.row1; br += kBlockPx) {
-        const int br1 = std::min(tile.row1, br + kBlockPx) - 1;
+      for (int br = row0; br < row1; br += kBlockPx) {
+        const int br1 = std::min(row1, br + kBlockPx) - 1;
         // Columns any candidate covers in these rows.
         int band_lo = tile.col1, band_hi = tile.col0 - 1;
         for (int r = br; r <= br1; ++r) {
           for (int j = 0; j < m; ++j) {
-            band_lo = std::min(band_lo, lo_c[static_cast<size_t>(r - tile.row0) * m + j]);
-            band_hi = std::max(band_hi, hi_c[static_cast<size_t>(r - tile.row0) * m + j]);
+            band_lo = std::min(band_lo, lo_c[static_cast<size_t>(r - row0) * m + j]);
+            band_hi = std::max(band_hi, hi_c[static_cast<size_t>(r - row0) * m + j]);
           }
         }
         for (int bc = band_lo; bc <= band_hi; bc += kBlockPx) {
@@ -1015,7 +1066,7 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
           std::fill(in_block.begin(), in_block.end(), 0);
           for (int r = br; r <= br1; ++r) {
             for (int j = 0; j < m; ++j) {
-              const size_t i = static_cast<size_t>(r - tile.row0) * m + j;
+              const size_t i = static_cast<size_t>(r - row0) * m + j;
               if (!in_block[j] && lo_c[i] <= bc1 && hi_c[i] >= bc) {
                 in_block[j] = 1;
                 block_cands.push_back(j);
@@ -1098,7 +1149,7 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
       }
       covered_cells += covered_here;
       fast_cells += fast_here;
-      ++tiles_done;
+      if (row0 == tile.row0) ++tiles_done;
     });
     for (int k = 0; k < tiles_x; ++k)
       column_dirty[k] = !tiles[static_cast<size_t>(band) * tiles_x + k].frames.empty();

@@ -13,13 +13,17 @@
 //     and the lens vignetting from the overlaps of reduced frames.
 //  4. Tiles of tile_px^2 cells, rendered a band (one row of tiles) at a
 //     time, top to bottom, into a reused band buffer; the tiles of a band in
-//     parallel. BuildOrthophoto streams each finished band into the GeoTIFF
+//     parallel, cut into chunks of 64 rows (work items much finer than a
+//     band's tiles, so no core idles at the band's end; the same pixels as
+//     whole tiles). BuildOrthophoto streams each finished band into the GeoTIFF
 //     (io::GeoTiffStreamWriter: compression and overviews on another thread,
 //     one band behind), so the full-resolution raster never exists in
 //     memory. Per tile only the frames whose footprint touches it; a frame
 //     is decoded when a tile first needs it and released after the last
-//     band it touches (frame cache, max_cached_frames), so frames alive at
-//     once = the frames of one band (OrthoReport::band_frames_max). Per
+//     band it touches (frame cache, max_cached_frames). The frames the next
+//     band needs first are decoded while the band's last chunks finish
+//     (when the cache holds both), so frames alive at once = the frames of
+//     one band + the next band's new ones (OrthoReport::frames_alive_max). Per
 //     frame, once, at load: Gaussian pre-blur when the output GSD is coarser
 //     than the frame's pixel footprint (anti-aliasing, sigma = 0.5 sqrt(
 //     ratio^2 - 1) px, the blur that brings a pixel-sized footprint to the
@@ -107,7 +111,11 @@ struct OrthoReport {
   size_t frames_used = 0;          // frames that gave at least one output cell
   size_t frame_loads = 0;          // full-resolution decodes (> frames_used when the cache re-loads)
   size_t frames_blurred = 0;       // frames pre-blurred for anti-aliasing
-  size_t band_frames_max = 0;      // most frames touching one band (row of tiles): frames alive at once
+  size_t band_frames_max = 0;      // most frames touching one band (row of tiles)
+  // Most decoded frames alive at once: a band's frames plus the frames the
+  // next band needs first, decoded ahead while the band's last tiles finish
+  // (only when both fit in max_cached_frames).
+  size_t frames_alive_max = 0;
   size_t tiles = 0;                // tiles in the grid
   size_t tiles_processed = 0;      // tiles that some frame touches
   size_t cells_covered = 0;        // cells with data (alpha 255)
