@@ -343,14 +343,24 @@ class TileRowEncoder {
       return true;
     }
     const size_t row_bytes = static_cast<size_t>(tile_) * pixel_bytes_;
+    const size_t pb = pixel_bytes_;
     for (int y = 0; y < tile_; ++y) {
-      uint8_t* row_out = work + y * row_bytes;
-      const size_t copied = y < rows ? in_bytes : 0;
-      if (copied) std::memcpy(row_out, pixels + (static_cast<size_t>(y) * width + tx) * pixel_bytes_, copied);
-      std::memset(row_out + copied, 0, row_bytes - copied);
-      if (predictor_) {
-        for (size_t i = row_bytes - 1; i >= pixel_bytes_; --i) row_out[i] -= row_out[i - pixel_bytes_];
+      uint8_t* __restrict row_out = work + y * row_bytes;
+      const size_t copied = y < rows ? in_bytes : 0;  // >= pb when not 0; the rest of the row is zero
+      const uint8_t* __restrict in = pixels + (static_cast<size_t>(y) * width + tx) * pb;
+      if (!predictor_ || copied == 0) {
+        if (copied) std::memcpy(row_out, in, copied);
+        std::memset(row_out + copied, 0, row_bytes - copied);
+        continue;
       }
+      // Horizontal differencing straight from the input (a forward loop over
+      // two arrays, vectorised): out[i] = in[i] - in[i - pb], the padding
+      // taken as zero.
+      for (size_t i = 0; i < pb; ++i) row_out[i] = in[i];
+      for (size_t i = pb; i < copied; ++i) row_out[i] = static_cast<uint8_t>(in[i] - in[i - pb]);
+      std::memset(row_out + copied, 0, row_bytes - copied);
+      for (size_t i = copied; i < std::min(copied + pb, row_bytes); ++i)
+        row_out[i] = static_cast<uint8_t>(-in[i - pb]);
     }
     // Compressed into the thread's scratch, then copied at its size: a
     // compress_bound-sized output per tile would zero-fill ~256 KB of fresh
