@@ -5,6 +5,7 @@
 #include <geovalues.h>
 #include <libdeflate.h>
 #include <omp.h>
+#include <sys/mman.h>
 #include <tiffio.h>
 #include <unistd.h>
 #include <xtiffio.h>
@@ -278,6 +279,52 @@ void DownsampleUint8Rows(const uint8_t* in, int width, int rows, int bands, uint
   }
 }
 
+// Append-only store of the overview tiles' encodings, held until Finish:
+// blocks of anonymous memory, 2 MB aligned with huge pages requested, so the
+// ~15 MB of a large ortho's overviews are a few page faults instead of one
+// per 4 KB of fresh vector (first touch is what costs on virtual machines).
+class ByteArena {
+ public:
+  ByteArena() = default;
+  ByteArena(const ByteArena&) = delete;
+  ByteArena& operator=(const ByteArena&) = delete;
+  ~ByteArena() {
+    for (const Block& b : blocks_) munmap(b.base, b.size);
+  }
+  // A stable copy of bytes [p, p + n).
+  const uint8_t* Add(const uint8_t* p, size_t n) {
+    if (n == 0) return nullptr;
+    if (blocks_.empty() || blocks_.back().size - blocks_.back().used < n) NewBlock(n);
+    Block& b = blocks_.back();
+    uint8_t* out = b.base + b.used;
+    std::memcpy(out, p, n);
+    b.used += n;
+    return out;
+  }
+
+ private:
+  struct Block {
+    uint8_t* base;
+    size_t size, used;
+  };
+  static constexpr size_t kHuge = size_t{2} << 20;
+  void NewBlock(size_t at_least) {
+    const size_t size = std::max<size_t>(8 * kHuge, (at_least + kHuge - 1) / kHuge * kHuge);
+    void* raw = mmap(nullptr, size + kHuge, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+    if (raw == MAP_FAILED) throw std::bad_alloc();
+    const uintptr_t begin = reinterpret_cast<uintptr_t>(raw);
+    const uintptr_t aligned = (begin + kHuge - 1) / kHuge * kHuge;
+    if (aligned > begin) munmap(raw, aligned - begin);
+    const uintptr_t end = begin + size + kHuge;
+    if (end > aligned + size) munmap(reinterpret_cast<void*>(aligned + size), end - (aligned + size));
+#ifdef MADV_HUGEPAGE
+    madvise(reinterpret_cast<void*>(aligned), size, MADV_HUGEPAGE);  // a hint
+#endif
+    blocks_.push_back({reinterpret_cast<uint8_t*>(aligned), size, 0});
+  }
+  std::vector<Block> blocks_;
+};
+
 // Deflate encoding of the uint8 tiles of one row of tiles, on all threads:
 // the bytes libtiff's own codec would store (zlib stream, horizontal
 // differencing per tile row). An orthophoto's bounding grid is mostly empty
@@ -483,8 +530,12 @@ struct GeoTiffStreamWriter::Impl {
     int rows_in = 0;               // rows received
     std::vector<uint8_t> pending;  // up to `tile` rows, width * bands bytes each
     int pending_rows = 0;
-    std::vector<std::vector<uint8_t>> tiles;  // overviews: encodings, row-major; empty = all-zero tile
+    // Overviews: encodings, row-major, in `arena`; size 0 = the all-zero tile.
+    std::vector<std::pair<const uint8_t*, size_t>> tiles;
     std::vector<uint8_t> reduced;             // scratch: the next level's rows of one chunk
+    // Scratch: one row of encoded tiles. Per level, so that the vectors keep
+    // their capacity from row to row: no fresh memory per tile.
+    std::vector<std::vector<uint8_t>> row_tiles;
   };
 
   std::string path, tmp;
@@ -494,7 +545,7 @@ struct GeoTiffStreamWriter::Impl {
   TiffPtr tif;
   std::unique_ptr<TileRowEncoder> encoder;
   std::vector<StreamLevel> levels;
-  std::vector<std::vector<uint8_t>> row_tiles;  // scratch: one row of encoded tiles
+  ByteArena arena;  // the overview levels' tile encodings
   int threads = 1;
   bool finished = false;
 
@@ -531,6 +582,7 @@ struct GeoTiffStreamWriter::Impl {
   // feed its 2x2 mean to level k + 1.
   void Complete(int k, const uint8_t* pixels, int rows) {
     StreamLevel& l = levels[k];
+    std::vector<std::vector<uint8_t>>& row_tiles = l.row_tiles;
     encoder->Encode(pixels, l.width, rows, &row_tiles);
     if (k == 0) {
       const int tiles_x = static_cast<int>(row_tiles.size());
@@ -543,7 +595,7 @@ struct GeoTiffStreamWriter::Impl {
         }
       }
     } else {
-      for (std::vector<uint8_t>& e : row_tiles) l.tiles.push_back(std::move(e));
+      for (const std::vector<uint8_t>& e : row_tiles) l.tiles.emplace_back(arena.Add(e.data(), e.size()), e.size());
     }
     if (k + 1 < static_cast<int>(levels.size())) {
       const int out_rows = (rows + 1) / 2;
@@ -629,13 +681,16 @@ void GeoTiffStreamWriter::Finish() {
     Impl::StreamLevel& l = m.levels[k];
     SetLevelTags(tif, l.width, l.height, m.shape, std::nullopt, m.options, true);
     for (size_t t = 0; t < l.tiles.size(); ++t) {
-      const std::vector<uint8_t>& e = l.tiles[t].empty() ? m.encoder->zero_tile() : l.tiles[t];
-      if (TIFFWriteRawTile(tif, static_cast<uint32_t>(t), const_cast<uint8_t*>(e.data()),
-                           static_cast<tmsize_t>(e.size())) < 0) {
+      const std::vector<uint8_t>& zero = m.encoder->zero_tile();
+      const bool empty = l.tiles[t].second == 0;
+      const uint8_t* data = empty ? zero.data() : l.tiles[t].first;
+      const size_t size = empty ? zero.size() : l.tiles[t].second;
+      if (TIFFWriteRawTile(tif, static_cast<uint32_t>(t), const_cast<uint8_t*>(data),
+                           static_cast<tmsize_t>(size)) < 0) {
         throw std::runtime_error("cannot write a tile to " + m.tmp);
       }
     }
-    std::vector<std::vector<uint8_t>>().swap(l.tiles);
+    std::vector<std::pair<const uint8_t*, size_t>>().swap(l.tiles);
     if (!TIFFWriteDirectory(tif)) throw std::runtime_error("cannot write a TIFF directory to " + m.tmp);
   }
   TIFFClose(m.tif.release());

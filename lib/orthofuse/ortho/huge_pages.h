@@ -45,6 +45,26 @@ inline void UnmapHugePages(void* p, size_t bytes) {
   if (p) munmap(p, HugePageRoundUp(bytes));
 }
 
+// std::vector allocator on MapHugePages, for large scratch vectors built
+// once per run (fresh memory either way; whole huge pages fault ~500x less).
+template <typename T>
+struct HugePageAllocator {
+  using value_type = T;
+  HugePageAllocator() = default;
+  template <typename U>
+  HugePageAllocator(const HugePageAllocator<U>&) {}
+  T* allocate(size_t n) { return static_cast<T*>(MapHugePages(n * sizeof(T))); }
+  void deallocate(T* p, size_t n) { UnmapHugePages(p, n * sizeof(T)); }
+  template <typename U>
+  bool operator==(const HugePageAllocator<U>&) const {
+    return true;
+  }
+  template <typename U>
+  bool operator!=(const HugePageAllocator<U>&) const {
+    return false;
+  }
+};
+
 }  // namespace internal
 }  // namespace ortho
 }  // namespace orthofuse

@@ -7,6 +7,7 @@
 #include <opencv2/imgproc.hpp>
 #include <sstream>
 
+#include "orthofuse/ortho/huge_pages.h"
 #include "orthofuse/ortho/opencv_frames.h"
 #include "orthofuse/ortho/parallel.h"
 #include "orthofuse/util/error.h"
@@ -227,9 +228,20 @@ IlluminationModel SolveIllumination(const std::vector<IlluminationFrame>& frames
     for (int k = 0; k < K; ++k, rk *= r2) v[k] = rk;
   };
   double rms_before = 0;
+  // The normal equations' entries, the same count every pass: reserved once
+  // at their exact size and reused (a fresh, growing vector per pass was
+  // ~20 MB of new memory per pass, first-touch page faults), in huge pages.
+  std::vector<Eigen::Triplet<double>, internal::HugePageAllocator<Eigen::Triplet<double>>> triplets;
+  {
+    size_t entries = n + K;
+    for (size_t s = 0; s < num_samples; ++s) {
+      const size_t m = begin[s + 1] - begin[s] + K;
+      entries += m * m;
+    }
+    triplets.reserve(entries);
+  }
   for (int it = 0; it < options.irls_iterations; ++it) {
-    std::vector<Eigen::Triplet<double>> triplets;
-    triplets.reserve(num_samples * 64);
+    triplets.clear();
     Eigen::VectorXd rhs = Eigen::VectorXd::Zero(dim);
     double sum_t2 = 0, sum_w = 0;
     for (size_t s = 0; s < num_samples; ++s) {
