@@ -279,6 +279,60 @@ void DownsampleUint8Rows(const uint8_t* in, int width, int rows, int bands, uint
   }
 }
 
+// 2 MB aligned anonymous memory with huge pages requested (size rounded up
+// to 2 MB): a few page faults for a large buffer instead of one per 4 KB.
+void* MapHuge(size_t bytes) {
+  constexpr size_t kHuge = size_t{2} << 20;
+  const size_t size = (bytes + kHuge - 1) / kHuge * kHuge;
+  void* raw = mmap(nullptr, size + kHuge, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+  if (raw == MAP_FAILED) throw std::bad_alloc();
+  const uintptr_t begin = reinterpret_cast<uintptr_t>(raw);
+  const uintptr_t aligned = (begin + kHuge - 1) / kHuge * kHuge;
+  if (aligned > begin) munmap(raw, aligned - begin);
+  const uintptr_t end = begin + size + kHuge;
+  if (end > aligned + size) munmap(reinterpret_cast<void*>(aligned + size), end - (aligned + size));
+#ifdef MADV_HUGEPAGE
+  madvise(reinterpret_cast<void*>(aligned), size, MADV_HUGEPAGE);  // a hint
+#endif
+  return reinterpret_cast<void*>(aligned);
+}
+void UnmapHuge(void* p, size_t bytes) {
+  constexpr size_t kHuge = size_t{2} << 20;
+  if (p) munmap(p, (bytes + kHuge - 1) / kHuge * kHuge);
+}
+
+// std::vector allocator on MapHuge, for the streaming writer's row buffers.
+template <typename T>
+struct HugeAllocator {
+  using value_type = T;
+  HugeAllocator() = default;
+  template <typename U>
+  HugeAllocator(const HugeAllocator<U>&) {}
+  // Below 1 MB (the small overview levels) plain operator new: a huge page
+  // would be 2 MB of memory for a few KB.
+  static constexpr size_t kMinHugeBytes = size_t{1} << 20;
+  T* allocate(size_t n) {
+    if (n * sizeof(T) < kMinHugeBytes) return static_cast<T*>(::operator new(n * sizeof(T)));
+    return static_cast<T*>(MapHuge(n * sizeof(T)));
+  }
+  void deallocate(T* p, size_t n) {
+    if (n * sizeof(T) < kMinHugeBytes) {
+      ::operator delete(p);
+    } else {
+      UnmapHuge(p, n * sizeof(T));
+    }
+  }
+  template <typename U>
+  bool operator==(const HugeAllocator<U>&) const {
+    return true;
+  }
+  template <typename U>
+  bool operator!=(const HugeAllocator<U>&) const {
+    return false;
+  }
+};
+using HugeBytes = std::vector<uint8_t, HugeAllocator<uint8_t>>;
+
 // Append-only store of the overview tiles' encodings, held until Finish:
 // blocks of anonymous memory, 2 MB aligned with huge pages requested, so the
 // ~15 MB of a large ortho's overviews are a few page faults instead of one
@@ -289,7 +343,7 @@ class ByteArena {
   ByteArena(const ByteArena&) = delete;
   ByteArena& operator=(const ByteArena&) = delete;
   ~ByteArena() {
-    for (const Block& b : blocks_) munmap(b.base, b.size);
+    for (const Block& b : blocks_) UnmapHuge(b.base, b.size);
   }
   // A stable copy of bytes [p, p + n).
   const uint8_t* Add(const uint8_t* p, size_t n) {
@@ -310,17 +364,7 @@ class ByteArena {
   static constexpr size_t kHuge = size_t{2} << 20;
   void NewBlock(size_t at_least) {
     const size_t size = std::max<size_t>(8 * kHuge, (at_least + kHuge - 1) / kHuge * kHuge);
-    void* raw = mmap(nullptr, size + kHuge, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
-    if (raw == MAP_FAILED) throw std::bad_alloc();
-    const uintptr_t begin = reinterpret_cast<uintptr_t>(raw);
-    const uintptr_t aligned = (begin + kHuge - 1) / kHuge * kHuge;
-    if (aligned > begin) munmap(raw, aligned - begin);
-    const uintptr_t end = begin + size + kHuge;
-    if (end > aligned + size) munmap(reinterpret_cast<void*>(aligned + size), end - (aligned + size));
-#ifdef MADV_HUGEPAGE
-    madvise(reinterpret_cast<void*>(aligned), size, MADV_HUGEPAGE);  // a hint
-#endif
-    blocks_.push_back({reinterpret_cast<uint8_t*>(aligned), size, 0});
+    blocks_.push_back({static_cast<uint8_t*>(MapHuge(size)), size, 0});
   }
   std::vector<Block> blocks_;
 };
@@ -413,6 +457,9 @@ class TileRowEncoder {
     // compress_bound-sized output per tile would zero-fill ~256 KB of fresh
     // memory per tile and keep it (the overview tiles are held until Finish).
     const size_t bytes = libdeflate_zlib_compress(c, work, raw_bytes_, deflated->data(), deflated->size());
+    // Room for any tile at once (reserved, not touched): the caller's
+    // vectors are reused row after row and never reallocate.
+    if (out->capacity() < deflated->size()) out->reserve(deflated->size());
     out->assign(deflated->begin(), deflated->begin() + bytes);
     return bytes > 0;
   }
@@ -528,11 +575,11 @@ struct GeoTiffStreamWriter::Impl {
   struct StreamLevel {
     int width = 0, height = 0;
     int rows_in = 0;               // rows received
-    std::vector<uint8_t> pending;  // up to `tile` rows, width * bands bytes each
+    HugeBytes pending;  // up to `tile` rows, width * bands bytes each
     int pending_rows = 0;
     // Overviews: encodings, row-major, in `arena`; size 0 = the all-zero tile.
     std::vector<std::pair<const uint8_t*, size_t>> tiles;
-    std::vector<uint8_t> reduced;             // scratch: the next level's rows of one chunk
+    HugeBytes reduced;  // scratch: the next level's rows of one chunk
     // Scratch: one row of encoded tiles. Per level, so that the vectors keep
     // their capacity from row to row: no fresh memory per tile.
     std::vector<std::vector<uint8_t>> row_tiles;
