@@ -281,6 +281,39 @@ TEST(Orthophoto, KeepsOnlyABoundedWindowOfFramesAlive) {
   EXPECT_GT(report.frame_loads, frames.size());
 }
 
+// The next band's first frames are decoded ahead only when the cache holds
+// them beside the current band's: with a cache of exactly one band's frames
+// nothing is decoded ahead (else prefetched frames would be evicted and
+// decoded twice), every frame is still decoded once, the pixels are the same.
+TEST(Orthophoto, DecodeAheadOnlyWhenTheCacheHoldsIt) {
+  const SmallFlight& f = GetSmallFlight();
+  ortho::OrthoOptions opt;
+  opt.threads = 2;
+  opt.tile_px = 64;  // several bands (64-row tiles: one chunk each)
+  ortho::OrthoReport ahead;
+  const ortho::OrthoImage a = Build(f, opt, &ahead);
+  ASSERT_GT(ahead.height, 3 * opt.tile_px);
+  EXPECT_GT(ahead.frames_alive_max, ahead.band_frames_max);  // decodes ahead with the default cache
+  EXPECT_LE(ahead.frames_alive_max, static_cast<size_t>(opt.max_cached_frames));
+  EXPECT_EQ(ahead.frame_loads, f.num_frames());
+  opt.max_cached_frames = static_cast<int>(ahead.band_frames_max);
+  ortho::OrthoReport tight;
+  const ortho::OrthoImage b = Build(f, opt, &tight);
+  EXPECT_EQ(tight.band_frames_max, ahead.band_frames_max);
+  EXPECT_LE(tight.frames_alive_max, static_cast<size_t>(opt.max_cached_frames));
+  EXPECT_EQ(tight.frame_loads, f.num_frames());
+  EXPECT_TRUE(a.rgba == b.rgba);
+  // Tiles of 128 rows (two chunks each) give the same pixels as 64-row
+  // tiles only up to the map interpolation; chunking itself changes nothing:
+  // 1 and 2 threads, any chunk interleaving, the same bytes.
+  opt.max_cached_frames = 48;
+  opt.tile_px = 128;
+  const ortho::OrthoImage c2 = Build(f, opt);
+  opt.threads = 1;
+  const ortho::OrthoImage c1 = Build(f, opt);
+  EXPECT_TRUE(c1.rgba == c2.rgba);
+}
+
 // BuildOrthophoto streams bands into the GeoTIFF: its full-resolution image
 // is exactly ComputeOrthophoto's raster, with the overviews.
 TEST(Orthophoto, StreamedGeoTiffEqualsTheInMemoryOrtho) {
