@@ -251,7 +251,8 @@ void DownsampleUint8Rows(const uint8_t* in, int width, int rows, int bands, uint
           continue;
         }
         if (a == 4 * 255) {
-          for (int b = 0; b < 3; ++b) o[b] = static_cast<uint8_t>((p[b] + p[4 + b] + q[b] + q[4 + b] + 2) / 4);
+          for (int b = 0; b < 3; ++b)
+            o[b] = static_cast<uint8_t>((p[b] + p[4 + b] + q[b] + q[4 + b] + 2) / 4);
           o[3] = 255;
           continue;
         }
@@ -574,7 +575,7 @@ struct GeoTiffStreamWriter::Impl {
   // compressed tiles kept until the full-resolution IFD is written.
   struct StreamLevel {
     int width = 0, height = 0;
-    int rows_in = 0;               // rows received
+    int rows_in = 0;    // rows received
     HugeBytes pending;  // up to `tile` rows, width * bands bytes each
     int pending_rows = 0;
     // Overviews: encodings, row-major, in `arena`; size 0 = the all-zero tile.
@@ -642,7 +643,8 @@ struct GeoTiffStreamWriter::Impl {
         }
       }
     } else {
-      for (const std::vector<uint8_t>& e : row_tiles) l.tiles.emplace_back(arena.Add(e.data(), e.size()), e.size());
+      for (const std::vector<uint8_t>& e : row_tiles)
+        l.tiles.emplace_back(arena.Add(e.data(), e.size()), e.size());
     }
     if (k + 1 < static_cast<int>(levels.size())) {
       const int out_rows = (rows + 1) / 2;

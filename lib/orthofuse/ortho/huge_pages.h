@@ -19,14 +19,17 @@ namespace internal {
 constexpr size_t kHugePageBytes = size_t{2} << 20;
 
 // Bytes actually mapped for a request of `bytes`.
-inline size_t HugePageRoundUp(size_t bytes) { return (bytes + kHugePageBytes - 1) / kHugePageBytes * kHugePageBytes; }
+inline size_t HugePageRoundUp(size_t bytes) {
+  return (bytes + kHugePageBytes - 1) / kHugePageBytes * kHugePageBytes;
+}
 
 // At least `bytes` of zero memory, 2 MB aligned; throws std::bad_alloc.
 // Free with UnmapHugePages(p, bytes) (the same `bytes`).
 inline void* MapHugePages(size_t bytes) {
   if (bytes == 0) return nullptr;
   const size_t size = HugePageRoundUp(bytes);
-  void* raw = mmap(nullptr, size + kHugePageBytes, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+  void* raw =
+      mmap(nullptr, size + kHugePageBytes, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
   if (raw == MAP_FAILED) throw std::bad_alloc();
   const uintptr_t begin = reinterpret_cast<uintptr_t>(raw);
   const uintptr_t aligned = (begin + kHugePageBytes - 1) / kHugePageBytes * kHugePageBytes;

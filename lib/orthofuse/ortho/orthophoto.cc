@@ -42,7 +42,7 @@ constexpr double kHullMarginPx = 4;  // footprint hulls are widened by this (out
 constexpr int kGsdGrid = 5;          // pixels per axis sampled for the pixel footprint
 constexpr double kGsdStepPx = 4;     // finite-difference step for the pixel footprint, px
 constexpr int kVignetteLut = 1024;
-constexpr int kBlockPx = 8;  // cells per side of the blocks tried for the single-frame fast path
+constexpr int kBlockPx = 8;     // cells per side of the blocks tried for the single-frame fast path
 constexpr int kChunkRows = 64;  // rows of a tile per work item (a multiple of kBlockPx)
 static_assert(kChunkRows % kBlockPx == 0, "chunks must hold whole blocks");
 
@@ -771,8 +771,8 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
   std::atomic<size_t> covered_cells{0};
   std::atomic<size_t> fast_cells{0};
   struct WorkItem {
-    int frame;       // >= 0: decode this frame into the cache
-    int tile;        // else render rows [row0, row1) of this tile of the band
+    int frame;  // >= 0: decode this frame into the cache
+    int tile;   // else render rows [row0, row1) of this tile of the band
     int row0, row1;
   };
   std::vector<WorkItem> items;
@@ -869,8 +869,7 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
       const int m = static_cast<int>(cands.size());
       std::vector<std::vector<double>> iv_lo(m), iv_hi(m);
       for (int j = 0; j < m; ++j)
-        TileRowIntervals(geometry[cands[j].frame].hull_px, row0, row1, kHullMarginPx, &iv_lo[j],
-                         &iv_hi[j]);
+        TileRowIntervals(geometry[cands[j].frame].hull_px, row0, row1, kHullMarginPx, &iv_lo[j], &iv_hi[j]);
       // World map of the tile at its terrain height.
       const Eigen::Vector3d centre_w = proj.MapToWorld({tile.centre_x, tile.centre_y}, mid_height);
       double z_ref = terrain.Height(centre_w.x(), centre_w.y());

@@ -80,7 +80,7 @@ struct OrthoOptions {
   bool pre_blur = true;       // anti-aliasing blur of frames whose pixels are finer than the GSD
   double min_view_cos = 0.5;  // cells seen more obliquely (cos of the angle to the vertical) are not used
   int image_margin_px = 0;    // frame border left unused (lens defects), px
-  IlluminationOptions illumination;        // exposure gains and vignetting (enabled by default)
+  IlluminationOptions illumination;  // exposure gains and vignetting (enabled by default)
   // Decoded frames kept in memory (~6 MB each at 1080p): at least the frames
   // touching one band of tiles (OrthoReport::band_frames_max, ~40 on a
   // 1080p flight at native GSD), else frames are decoded more than once.
@@ -102,16 +102,16 @@ struct OrthoOptions {
 
 // What the ortho stage did. Times are wall-clock seconds.
 struct OrthoReport {
-  double gsd_m = 0;                // output pixel side, m
-  io::GeoTransform geo;            // grid position (EPSG, corner, pixel size)
-  int width = 0, height = 0;       // px
-  std::string crs_name;            // e.g. "WGS 84 / UTM zone 32N"
-  size_t frames_in = 0;            // poses given
-  size_t frames_skipped = 0;       // not registered (non-finite pose) or not looking down
-  size_t frames_used = 0;          // frames that gave at least one output cell
-  size_t frame_loads = 0;          // full-resolution decodes (> frames_used when the cache re-loads)
-  size_t frames_blurred = 0;       // frames pre-blurred for anti-aliasing
-  size_t band_frames_max = 0;      // most frames touching one band (row of tiles)
+  double gsd_m = 0;            // output pixel side, m
+  io::GeoTransform geo;        // grid position (EPSG, corner, pixel size)
+  int width = 0, height = 0;   // px
+  std::string crs_name;        // e.g. "WGS 84 / UTM zone 32N"
+  size_t frames_in = 0;        // poses given
+  size_t frames_skipped = 0;   // not registered (non-finite pose) or not looking down
+  size_t frames_used = 0;      // frames that gave at least one output cell
+  size_t frame_loads = 0;      // full-resolution decodes (> frames_used when the cache re-loads)
+  size_t frames_blurred = 0;   // frames pre-blurred for anti-aliasing
+  size_t band_frames_max = 0;  // most frames touching one band (row of tiles)
   // Most decoded frames alive at once: a band's frames plus the frames the
   // next band needs first, decoded ahead while the band's last tiles finish
   // (only when both fit in max_cached_frames).
