@@ -83,7 +83,9 @@ struct OrthoOptions {
   IlluminationOptions illumination;  // exposure gains and vignetting (enabled by default)
   // Decoded frames kept in memory (~6 MB each at 1080p): at least the frames
   // touching one band of tiles (OrthoReport::band_frames_max, ~40 on a
-  // 1080p flight at native GSD), else frames are decoded more than once.
+  // 1080p flight at native GSD), else frames are decoded more than once;
+  // the next band's first frames are decoded ahead only if they fit too
+  // (OrthoReport::frames_alive_max, 45 on the 84-frame 1080p flight).
   int max_cached_frames = 48;
   int threads = 0;                         // worker threads; 0 = all OpenMP threads
   int64_t max_output_pixels = 1000000000;  // refuse larger grids (4 bytes per pixel in memory)
