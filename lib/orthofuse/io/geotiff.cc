@@ -5,6 +5,7 @@
 #include <geovalues.h>
 #include <libdeflate.h>
 #include <omp.h>
+#include <sys/mman.h>
 #include <tiffio.h>
 #include <unistd.h>
 #include <xtiffio.h>
@@ -250,7 +251,8 @@ void DownsampleUint8Rows(const uint8_t* in, int width, int rows, int bands, uint
           continue;
         }
         if (a == 4 * 255) {
-          for (int b = 0; b < 3; ++b) o[b] = static_cast<uint8_t>((p[b] + p[4 + b] + q[b] + q[4 + b] + 2) / 4);
+          for (int b = 0; b < 3; ++b)
+            o[b] = static_cast<uint8_t>((p[b] + p[4 + b] + q[b] + q[4 + b] + 2) / 4);
           o[3] = 255;
           continue;
         }
@@ -278,6 +280,96 @@ void DownsampleUint8Rows(const uint8_t* in, int width, int rows, int bands, uint
   }
 }
 
+// 2 MB aligned anonymous memory with huge pages requested (size rounded up
+// to 2 MB): a few page faults for a large buffer instead of one per 4 KB.
+void* MapHuge(size_t bytes) {
+  constexpr size_t kHuge = size_t{2} << 20;
+  const size_t size = (bytes + kHuge - 1) / kHuge * kHuge;
+  void* raw = mmap(nullptr, size + kHuge, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+  if (raw == MAP_FAILED) throw std::bad_alloc();
+  const uintptr_t begin = reinterpret_cast<uintptr_t>(raw);
+  const uintptr_t aligned = (begin + kHuge - 1) / kHuge * kHuge;
+  if (aligned > begin) munmap(raw, aligned - begin);
+  const uintptr_t end = begin + size + kHuge;
+  if (end > aligned + size) munmap(reinterpret_cast<void*>(aligned + size), end - (aligned + size));
+#ifdef MADV_HUGEPAGE
+  madvise(reinterpret_cast<void*>(aligned), size, MADV_HUGEPAGE);  // a hint
+#endif
+  return reinterpret_cast<void*>(aligned);
+}
+void UnmapHuge(void* p, size_t bytes) {
+  constexpr size_t kHuge = size_t{2} << 20;
+  if (p) munmap(p, (bytes + kHuge - 1) / kHuge * kHuge);
+}
+
+// std::vector allocator on MapHuge, for the streaming writer's row buffers.
+template <typename T>
+struct HugeAllocator {
+  using value_type = T;
+  HugeAllocator() = default;
+  template <typename U>
+  HugeAllocator(const HugeAllocator<U>&) {}
+  // Below 1 MB (the small overview levels) plain operator new: a huge page
+  // would be 2 MB of memory for a few KB.
+  static constexpr size_t kMinHugeBytes = size_t{1} << 20;
+  T* allocate(size_t n) {
+    if (n * sizeof(T) < kMinHugeBytes) return static_cast<T*>(::operator new(n * sizeof(T)));
+    return static_cast<T*>(MapHuge(n * sizeof(T)));
+  }
+  void deallocate(T* p, size_t n) {
+    if (n * sizeof(T) < kMinHugeBytes) {
+      ::operator delete(p);
+    } else {
+      UnmapHuge(p, n * sizeof(T));
+    }
+  }
+  template <typename U>
+  bool operator==(const HugeAllocator<U>&) const {
+    return true;
+  }
+  template <typename U>
+  bool operator!=(const HugeAllocator<U>&) const {
+    return false;
+  }
+};
+using HugeBytes = std::vector<uint8_t, HugeAllocator<uint8_t>>;
+
+// Append-only store of the overview tiles' encodings, held until Finish:
+// blocks of anonymous memory, 2 MB aligned with huge pages requested, so the
+// ~15 MB of a large ortho's overviews are a few page faults instead of one
+// per 4 KB of fresh vector (first touch is what costs on virtual machines).
+class ByteArena {
+ public:
+  ByteArena() = default;
+  ByteArena(const ByteArena&) = delete;
+  ByteArena& operator=(const ByteArena&) = delete;
+  ~ByteArena() {
+    for (const Block& b : blocks_) UnmapHuge(b.base, b.size);
+  }
+  // A stable copy of bytes [p, p + n).
+  const uint8_t* Add(const uint8_t* p, size_t n) {
+    if (n == 0) return nullptr;
+    if (blocks_.empty() || blocks_.back().size - blocks_.back().used < n) NewBlock(n);
+    Block& b = blocks_.back();
+    uint8_t* out = b.base + b.used;
+    std::memcpy(out, p, n);
+    b.used += n;
+    return out;
+  }
+
+ private:
+  struct Block {
+    uint8_t* base;
+    size_t size, used;
+  };
+  static constexpr size_t kHuge = size_t{2} << 20;
+  void NewBlock(size_t at_least) {
+    const size_t size = std::max<size_t>(8 * kHuge, (at_least + kHuge - 1) / kHuge * kHuge);
+    blocks_.push_back({static_cast<uint8_t*>(MapHuge(size)), size, 0});
+  }
+  std::vector<Block> blocks_;
+};
+
 // Deflate encoding of the uint8 tiles of one row of tiles, on all threads:
 // the bytes libtiff's own codec would store (zlib stream, horizontal
 // differencing per tile row). An orthophoto's bounding grid is mostly empty
@@ -295,6 +387,7 @@ class TileRowEncoder {
       if (!c) throw std::runtime_error("cannot allocate a deflate compressor");
       compressors_.push_back(c);
       work_.emplace_back(raw_bytes_);
+      deflated_.emplace_back(libdeflate_zlib_compress_bound(c, raw_bytes_));
     }
     std::vector<uint8_t> zeros(raw_bytes_, 0);
     zero_tile_.resize(libdeflate_zlib_compress_bound(compressors_[0], raw_bytes_));
@@ -319,14 +412,17 @@ class TileRowEncoder {
 #pragma omp parallel for schedule(dynamic, 1) num_threads(threads_) reduction(+ : failed)
     for (int k = 0; k < tiles_x; ++k) {
       const int t = omp_get_thread_num();
-      if (!EncodeTile(pixels, width, rows, k * tile_, compressors_[t], work_[t].data(), &(*out)[k])) ++failed;
+      if (!EncodeTile(pixels, width, rows, k * tile_, compressors_[t], work_[t].data(), &deflated_[t],
+                      &(*out)[k])) {
+        ++failed;
+      }
     }
     if (failed) throw std::runtime_error("cannot compress a tile");
   }
 
  private:
   bool EncodeTile(const uint8_t* pixels, int width, int rows, int tx, libdeflate_compressor* c, uint8_t* work,
-                  std::vector<uint8_t>* out) const {
+                  std::vector<uint8_t>* deflated, std::vector<uint8_t>* out) const {
     const int n_in = std::min(tile_, width - tx);
     const size_t in_bytes = static_cast<size_t>(n_in) * pixel_bytes_;
     bool zero = true;
@@ -339,18 +435,33 @@ class TileRowEncoder {
       return true;
     }
     const size_t row_bytes = static_cast<size_t>(tile_) * pixel_bytes_;
+    const size_t pb = pixel_bytes_;
     for (int y = 0; y < tile_; ++y) {
-      uint8_t* row_out = work + y * row_bytes;
-      const size_t copied = y < rows ? in_bytes : 0;
-      if (copied) std::memcpy(row_out, pixels + (static_cast<size_t>(y) * width + tx) * pixel_bytes_, copied);
-      std::memset(row_out + copied, 0, row_bytes - copied);
-      if (predictor_) {
-        for (size_t i = row_bytes - 1; i >= pixel_bytes_; --i) row_out[i] -= row_out[i - pixel_bytes_];
+      uint8_t* __restrict row_out = work + y * row_bytes;
+      const size_t copied = y < rows ? in_bytes : 0;  // >= pb when not 0; the rest of the row is zero
+      const uint8_t* __restrict in = pixels + (static_cast<size_t>(y) * width + tx) * pb;
+      if (!predictor_ || copied == 0) {
+        if (copied) std::memcpy(row_out, in, copied);
+        std::memset(row_out + copied, 0, row_bytes - copied);
+        continue;
       }
+      // Horizontal differencing straight from the input (a forward loop over
+      // two arrays, vectorised): out[i] = in[i] - in[i - pb], the padding
+      // taken as zero.
+      for (size_t i = 0; i < pb; ++i) row_out[i] = in[i];
+      for (size_t i = pb; i < copied; ++i) row_out[i] = static_cast<uint8_t>(in[i] - in[i - pb]);
+      std::memset(row_out + copied, 0, row_bytes - copied);
+      for (size_t i = copied; i < std::min(copied + pb, row_bytes); ++i)
+        row_out[i] = static_cast<uint8_t>(-in[i - pb]);
     }
-    out->resize(libdeflate_zlib_compress_bound(c, raw_bytes_));
-    const size_t bytes = libdeflate_zlib_compress(c, work, raw_bytes_, out->data(), out->size());
-    out->resize(bytes);
+    // Compressed into the thread's scratch, then copied at its size: a
+    // compress_bound-sized output per tile would zero-fill ~256 KB of fresh
+    // memory per tile and keep it (the overview tiles are held until Finish).
+    const size_t bytes = libdeflate_zlib_compress(c, work, raw_bytes_, deflated->data(), deflated->size());
+    // Room for any tile at once (reserved, not touched): the caller's
+    // vectors are reused row after row and never reallocate.
+    if (out->capacity() < deflated->size()) out->reserve(deflated->size());
+    out->assign(deflated->begin(), deflated->begin() + bytes);
     return bytes > 0;
   }
 
@@ -360,7 +471,8 @@ class TileRowEncoder {
   size_t raw_bytes_;
   int threads_;
   std::vector<libdeflate_compressor*> compressors_;
-  std::vector<std::vector<uint8_t>> work_;
+  std::vector<std::vector<uint8_t>> work_;      // per thread: the tile's rows, predicted
+  std::vector<std::vector<uint8_t>> deflated_;  // per thread: compress_bound bytes of output
   std::vector<uint8_t> zero_tile_;
 };
 
@@ -463,11 +575,15 @@ struct GeoTiffStreamWriter::Impl {
   // compressed tiles kept until the full-resolution IFD is written.
   struct StreamLevel {
     int width = 0, height = 0;
-    int rows_in = 0;               // rows received
-    std::vector<uint8_t> pending;  // up to `tile` rows, width * bands bytes each
+    int rows_in = 0;    // rows received
+    HugeBytes pending;  // up to `tile` rows, width * bands bytes each
     int pending_rows = 0;
-    std::vector<std::vector<uint8_t>> tiles;  // overviews: encodings, row-major; empty = all-zero tile
-    std::vector<uint8_t> reduced;             // scratch: the next level's rows of one chunk
+    // Overviews: encodings, row-major, in `arena`; size 0 = the all-zero tile.
+    std::vector<std::pair<const uint8_t*, size_t>> tiles;
+    HugeBytes reduced;  // scratch: the next level's rows of one chunk
+    // Scratch: one row of encoded tiles. Per level, so that the vectors keep
+    // their capacity from row to row: no fresh memory per tile.
+    std::vector<std::vector<uint8_t>> row_tiles;
   };
 
   std::string path, tmp;
@@ -477,7 +593,7 @@ struct GeoTiffStreamWriter::Impl {
   TiffPtr tif;
   std::unique_ptr<TileRowEncoder> encoder;
   std::vector<StreamLevel> levels;
-  std::vector<std::vector<uint8_t>> row_tiles;  // scratch: one row of encoded tiles
+  ByteArena arena;  // the overview levels' tile encodings
   int threads = 1;
   bool finished = false;
 
@@ -514,6 +630,7 @@ struct GeoTiffStreamWriter::Impl {
   // feed its 2x2 mean to level k + 1.
   void Complete(int k, const uint8_t* pixels, int rows) {
     StreamLevel& l = levels[k];
+    std::vector<std::vector<uint8_t>>& row_tiles = l.row_tiles;
     encoder->Encode(pixels, l.width, rows, &row_tiles);
     if (k == 0) {
       const int tiles_x = static_cast<int>(row_tiles.size());
@@ -526,7 +643,8 @@ struct GeoTiffStreamWriter::Impl {
         }
       }
     } else {
-      for (std::vector<uint8_t>& e : row_tiles) l.tiles.push_back(std::move(e));
+      for (const std::vector<uint8_t>& e : row_tiles)
+        l.tiles.emplace_back(arena.Add(e.data(), e.size()), e.size());
     }
     if (k + 1 < static_cast<int>(levels.size())) {
       const int out_rows = (rows + 1) / 2;
@@ -612,13 +730,16 @@ void GeoTiffStreamWriter::Finish() {
     Impl::StreamLevel& l = m.levels[k];
     SetLevelTags(tif, l.width, l.height, m.shape, std::nullopt, m.options, true);
     for (size_t t = 0; t < l.tiles.size(); ++t) {
-      const std::vector<uint8_t>& e = l.tiles[t].empty() ? m.encoder->zero_tile() : l.tiles[t];
-      if (TIFFWriteRawTile(tif, static_cast<uint32_t>(t), const_cast<uint8_t*>(e.data()),
-                           static_cast<tmsize_t>(e.size())) < 0) {
+      const std::vector<uint8_t>& zero = m.encoder->zero_tile();
+      const bool empty = l.tiles[t].second == 0;
+      const uint8_t* data = empty ? zero.data() : l.tiles[t].first;
+      const size_t size = empty ? zero.size() : l.tiles[t].second;
+      if (TIFFWriteRawTile(tif, static_cast<uint32_t>(t), const_cast<uint8_t*>(data),
+                           static_cast<tmsize_t>(size)) < 0) {
         throw std::runtime_error("cannot write a tile to " + m.tmp);
       }
     }
-    std::vector<std::vector<uint8_t>>().swap(l.tiles);
+    std::vector<std::pair<const uint8_t*, size_t>>().swap(l.tiles);
     if (!TIFFWriteDirectory(tif)) throw std::runtime_error("cannot write a TIFF directory to " + m.tmp);
   }
   TIFFClose(m.tif.release());

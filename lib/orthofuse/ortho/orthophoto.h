@@ -13,13 +13,17 @@
 //     and the lens vignetting from the overlaps of reduced frames.
 //  4. Tiles of tile_px^2 cells, rendered a band (one row of tiles) at a
 //     time, top to bottom, into a reused band buffer; the tiles of a band in
-//     parallel. BuildOrthophoto streams each finished band into the GeoTIFF
+//     parallel, cut into chunks of 64 rows (work items much finer than a
+//     band's tiles, so no core idles at the band's end; the same pixels as
+//     whole tiles). BuildOrthophoto streams each finished band into the GeoTIFF
 //     (io::GeoTiffStreamWriter: compression and overviews on another thread,
 //     one band behind), so the full-resolution raster never exists in
 //     memory. Per tile only the frames whose footprint touches it; a frame
 //     is decoded when a tile first needs it and released after the last
-//     band it touches (frame cache, max_cached_frames), so frames alive at
-//     once = the frames of one band (OrthoReport::band_frames_max). Per
+//     band it touches (frame cache, max_cached_frames). The frames the next
+//     band needs first are decoded while the band's last chunks finish
+//     (when the cache holds both), so frames alive at once = the frames of
+//     one band + the next band's new ones (OrthoReport::frames_alive_max). Per
 //     frame, once, at load: Gaussian pre-blur when the output GSD is coarser
 //     than the frame's pixel footprint (anti-aliasing, sigma = 0.5 sqrt(
 //     ratio^2 - 1) px, the blur that brings a pixel-sized footprint to the
@@ -76,10 +80,12 @@ struct OrthoOptions {
   bool pre_blur = true;       // anti-aliasing blur of frames whose pixels are finer than the GSD
   double min_view_cos = 0.5;  // cells seen more obliquely (cos of the angle to the vertical) are not used
   int image_margin_px = 0;    // frame border left unused (lens defects), px
-  IlluminationOptions illumination;        // exposure gains and vignetting (enabled by default)
+  IlluminationOptions illumination;  // exposure gains and vignetting (enabled by default)
   // Decoded frames kept in memory (~6 MB each at 1080p): at least the frames
   // touching one band of tiles (OrthoReport::band_frames_max, ~40 on a
-  // 1080p flight at native GSD), else frames are decoded more than once.
+  // 1080p flight at native GSD), else frames are decoded more than once;
+  // the next band's first frames are decoded ahead only if they fit too
+  // (OrthoReport::frames_alive_max, 45 on the 84-frame 1080p flight).
   int max_cached_frames = 48;
   int threads = 0;                         // worker threads; 0 = all OpenMP threads
   int64_t max_output_pixels = 1000000000;  // refuse larger grids (4 bytes per pixel in memory)
@@ -98,16 +104,20 @@ struct OrthoOptions {
 
 // What the ortho stage did. Times are wall-clock seconds.
 struct OrthoReport {
-  double gsd_m = 0;                // output pixel side, m
-  io::GeoTransform geo;            // grid position (EPSG, corner, pixel size)
-  int width = 0, height = 0;       // px
-  std::string crs_name;            // e.g. "WGS 84 / UTM zone 32N"
-  size_t frames_in = 0;            // poses given
-  size_t frames_skipped = 0;       // not registered (non-finite pose) or not looking down
-  size_t frames_used = 0;          // frames that gave at least one output cell
-  size_t frame_loads = 0;          // full-resolution decodes (> frames_used when the cache re-loads)
-  size_t frames_blurred = 0;       // frames pre-blurred for anti-aliasing
-  size_t band_frames_max = 0;      // most frames touching one band (row of tiles): frames alive at once
+  double gsd_m = 0;            // output pixel side, m
+  io::GeoTransform geo;        // grid position (EPSG, corner, pixel size)
+  int width = 0, height = 0;   // px
+  std::string crs_name;        // e.g. "WGS 84 / UTM zone 32N"
+  size_t frames_in = 0;        // poses given
+  size_t frames_skipped = 0;   // not registered (non-finite pose) or not looking down
+  size_t frames_used = 0;      // frames that gave at least one output cell
+  size_t frame_loads = 0;      // full-resolution decodes (> frames_used when the cache re-loads)
+  size_t frames_blurred = 0;   // frames pre-blurred for anti-aliasing
+  size_t band_frames_max = 0;  // most frames touching one band (row of tiles)
+  // Most decoded frames alive at once: a band's frames plus the frames the
+  // next band needs first, decoded ahead while the band's last tiles finish
+  // (only when both fit in max_cached_frames).
+  size_t frames_alive_max = 0;
   size_t tiles = 0;                // tiles in the grid
   size_t tiles_processed = 0;      // tiles that some frame touches
   size_t cells_covered = 0;        // cells with data (alpha 255)
