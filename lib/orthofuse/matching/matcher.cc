@@ -1,6 +1,7 @@
 #include "orthofuse/matching/matcher.h"
 
 #include <Eigen/Eigenvalues>
+#include <immintrin.h>
 #include <algorithm>
 #include <cmath>
 #include <cstring>
@@ -41,6 +42,7 @@ struct PreparedFrame::WindowIndices {
 namespace {
 
 constexpr double kNan = std::numeric_limits<double>::quiet_NaN();
+
 
 void CheckInputs(const MatcherOptions& options, const CameraModel& camera) {
   std::string problem = options.Validate();
@@ -455,6 +457,7 @@ bool SameCamera(const CameraModel &x, const CameraModel &y) {
 
 struct GuidedWorkspace {
   std::vector<int> key, range_key;
+  std::vector<uint8_t> tile_skip;  // per tile of a tile row of A
   std::vector<uint32_t> start, items, fill, owner, by_a, b_ids;
   // The bounds of the padded image in normalized coordinates for
   // bounds_pad_px and the camera bounds_camera (the last pair's).
@@ -464,6 +467,152 @@ struct GuidedWorkspace {
   std::vector<FeatureMatch> block_matches, all;
   MatchScratch scratch;
 };
+
+// The prediction of GuidedMatcher::Match for len lifted points of A (cell
+// order): rk[j] = class * nblocks + block of B the point projects into, or
+// -1. Branch-free. Where the CPU has AVX2, four points at a time
+// (PredictBlockKeysAvx2: the same operations in the same order, without FMA,
+// so the same roundings and the same keys as this portable version).
+struct PredictParams {
+  double R[9], t[3];                      // cam_b_from_world, row-major
+  double nx0, nx1, ny0, ny1;              // bounds of the padded image, normalized
+  double k1, k2, p1, p2, fx, fy, cx, cy;  // camera
+  double lo_u[2], hi_u[2], hi_v[2];       // padded image bounds per class, px
+  double inv_block, max_bx, max_by;
+  int nbx, nblocks;
+};
+
+void PredictBlockKeysScalar(const PredictParams &P, const double *px, const double *py, const double *pz,
+                      const uint8_t *flat, int len, int *rk) {
+  const double R00 = P.R[0], R01 = P.R[1], R02 = P.R[2], R10 = P.R[3], R11 = P.R[4], R12 = P.R[5], R20 = P.R[6],
+               R21 = P.R[7], R22 = P.R[8];
+  const double tx_b = P.t[0], ty_b = P.t[1], tz_b = P.t[2];
+  const double nx0 = P.nx0, nx1 = P.nx1, ny0 = P.ny0, ny1 = P.ny1;
+  const double k1 = P.k1, k2 = P.k2, p1 = P.p1, p2 = P.p2, fx = P.fx, fy = P.fy, cx = P.cx, cy = P.cy;
+  const double inv_block = P.inv_block, max_bx = P.max_bx, max_by = P.max_by;
+  const int nbx = P.nbx, nblocks = P.nblocks;
+  const double lo0 = P.lo_u[0], lo1 = P.lo_u[1], hu0 = P.hi_u[0], hu1 = P.hi_u[1], hv0 = P.hi_v[0], hv1 = P.hi_v[1];
+  for (int j = 0; j < len; ++j) {
+    const double X = px[j], Y = py[j], Z = pz[j];
+    const double xb = R00 * X + R01 * Y + R02 * Z + tx_b;
+    const double yb = R10 * X + R11 * Y + R12 * Z + ty_b;
+    const double zb = R20 * X + R21 * Y + R22 * Z + tz_b;
+    const bool front = zb > 1e-9;  // false for NaN (ray missed the ground)
+    const double inv_z = 1.0 / (front ? zb : 1.0);
+    const double x = xb * inv_z, y = yb * inv_z;
+    // Bitwise &: no short circuit, no branch.
+    const bool in_bounds = front & (x >= nx0) & (x <= nx1) & (y >= ny0) & (y <= ny1);
+    // Distortion (as CameraModel::Project, inlined).
+    const double r2 = x * x + y * y;
+    const double rad = 1.0 + r2 * (k1 + k2 * r2);
+    const double qx = fx * (x * rad + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)) + cx;
+    const double qy = fy * (y * rad + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y) + cy;
+    const bool c = flat[j] != 0;
+    const double lo = c ? lo1 : lo0, hu = c ? hu1 : hu0, hv = c ? hv1 : hv0;
+    const bool inside = in_bounds & (qx >= lo) & (qy >= lo) & (qx <= hu) & (qy <= hv);
+    // Block index: floor of u = q + 0.5 in blocks, clamped to the grid.
+    // (Every arithmetic operation unconditional, then selects: GCC does not
+    // speculate floating-point operations into a select.)
+    const double ux_all = (qx + 0.5) * inv_block, uy_all = (qy + 0.5) * inv_block;
+    const double ux = inside ? ux_all : 0.0, uy = inside ? uy_all : 0.0;
+    // std::min(std::max(u, 0.0), max) by value (the reference-returning
+    // std::min/max keep GCC from vectorising).
+    const double ux0 = ux < 0.0 ? 0.0 : ux, uy0 = uy < 0.0 ? 0.0 : uy;
+    const int bx = static_cast<int>(max_bx < ux0 ? max_bx : ux0);
+    const int by = static_cast<int>(max_by < uy0 ? max_by : uy0);
+    rk[j] = inside ? (c ? nblocks : 0) + by * nbx + bx : -1;
+  }
+}
+
+#if defined(__x86_64__) && defined(__GNUC__)
+#define ORTHOFUSE_HAVE_PREDICT_AVX2 1
+__attribute__((target("avx2"))) void PredictBlockKeysAvx2(const PredictParams &P, const double *px,
+                                                           const double *py, const double *pz,
+                                                           const uint8_t *flat, int len, int *rk) {
+  const __m256d R00 = _mm256_set1_pd(P.R[0]), R01 = _mm256_set1_pd(P.R[1]), R02 = _mm256_set1_pd(P.R[2]);
+  const __m256d R10 = _mm256_set1_pd(P.R[3]), R11 = _mm256_set1_pd(P.R[4]), R12 = _mm256_set1_pd(P.R[5]);
+  const __m256d R20 = _mm256_set1_pd(P.R[6]), R21 = _mm256_set1_pd(P.R[7]), R22 = _mm256_set1_pd(P.R[8]);
+  const __m256d tx = _mm256_set1_pd(P.t[0]), ty = _mm256_set1_pd(P.t[1]), tz = _mm256_set1_pd(P.t[2]);
+  const __m256d nx0 = _mm256_set1_pd(P.nx0), nx1 = _mm256_set1_pd(P.nx1), ny0 = _mm256_set1_pd(P.ny0),
+                ny1 = _mm256_set1_pd(P.ny1);
+  const __m256d k1 = _mm256_set1_pd(P.k1), k2 = _mm256_set1_pd(P.k2), p1 = _mm256_set1_pd(P.p1),
+                p2 = _mm256_set1_pd(P.p2);
+  const __m256d fx = _mm256_set1_pd(P.fx), fy = _mm256_set1_pd(P.fy), cx = _mm256_set1_pd(P.cx),
+                cy = _mm256_set1_pd(P.cy);
+  const __m256d lo0 = _mm256_set1_pd(P.lo_u[0]), lo1 = _mm256_set1_pd(P.lo_u[1]);
+  const __m256d hu0 = _mm256_set1_pd(P.hi_u[0]), hu1 = _mm256_set1_pd(P.hi_u[1]);
+  const __m256d hv0 = _mm256_set1_pd(P.hi_v[0]), hv1 = _mm256_set1_pd(P.hi_v[1]);
+  const __m256d inv_block = _mm256_set1_pd(P.inv_block), max_bx = _mm256_set1_pd(P.max_bx),
+                max_by = _mm256_set1_pd(P.max_by);
+  const __m256d zero = _mm256_setzero_pd(), one = _mm256_set1_pd(1.0), two = _mm256_set1_pd(2.0),
+                half = _mm256_set1_pd(0.5), eps = _mm256_set1_pd(1e-9);
+  const __m256d two_p1 = _mm256_mul_pd(two, p1), two_p2 = _mm256_mul_pd(two, p2);
+  const __m128i nbx = _mm_set1_epi32(P.nbx), nblocks = _mm_set1_epi32(P.nblocks), minus1 = _mm_set1_epi32(-1);
+  const __m256i even = _mm256_setr_epi32(0, 2, 4, 6, 0, 2, 4, 6);
+  int j = 0;
+  for (; j + 4 <= len; j += 4) {
+    const __m256d X = _mm256_loadu_pd(px + j), Y = _mm256_loadu_pd(py + j), Z = _mm256_loadu_pd(pz + j);
+    const __m256d xb =
+        _mm256_add_pd(_mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(R00, X), _mm256_mul_pd(R01, Y)), _mm256_mul_pd(R02, Z)), tx);
+    const __m256d yb =
+        _mm256_add_pd(_mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(R10, X), _mm256_mul_pd(R11, Y)), _mm256_mul_pd(R12, Z)), ty);
+    const __m256d zb =
+        _mm256_add_pd(_mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(R20, X), _mm256_mul_pd(R21, Y)), _mm256_mul_pd(R22, Z)), tz);
+    const __m256d front = _mm256_cmp_pd(zb, eps, _CMP_GT_OQ);
+    const __m256d inv_z = _mm256_div_pd(one, _mm256_blendv_pd(one, zb, front));
+    const __m256d x = _mm256_mul_pd(xb, inv_z), y = _mm256_mul_pd(yb, inv_z);
+    __m256d in = _mm256_and_pd(front, _mm256_cmp_pd(x, nx0, _CMP_GE_OQ));
+    in = _mm256_and_pd(in, _mm256_cmp_pd(x, nx1, _CMP_LE_OQ));
+    in = _mm256_and_pd(in, _mm256_cmp_pd(y, ny0, _CMP_GE_OQ));
+    in = _mm256_and_pd(in, _mm256_cmp_pd(y, ny1, _CMP_LE_OQ));
+    const __m256d r2 = _mm256_add_pd(_mm256_mul_pd(x, x), _mm256_mul_pd(y, y));
+    const __m256d rad = _mm256_add_pd(one, _mm256_mul_pd(r2, _mm256_add_pd(k1, _mm256_mul_pd(k2, r2))));
+    const __m256d xy2p1 = _mm256_mul_pd(_mm256_mul_pd(two_p1, x), y);
+    const __m256d xy2p2 = _mm256_mul_pd(_mm256_mul_pd(two_p2, x), y);
+    const __m256d sx = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(x, rad), xy2p1),
+                                     _mm256_mul_pd(p2, _mm256_add_pd(r2, _mm256_mul_pd(_mm256_mul_pd(two, x), x))));
+    const __m256d sy = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(y, rad),
+                                                   _mm256_mul_pd(p1, _mm256_add_pd(r2, _mm256_mul_pd(_mm256_mul_pd(two, y), y)))),
+                                     xy2p2);
+    const __m256d qx = _mm256_add_pd(_mm256_mul_pd(fx, sx), cx);
+    const __m256d qy = _mm256_add_pd(_mm256_mul_pd(fy, sy), cy);
+    int32_t flat4;
+    std::memcpy(&flat4, flat + j, 4);
+    const __m128i c32 = _mm_cmpgt_epi32(_mm_cvtepu8_epi32(_mm_cvtsi32_si128(flat4)), _mm_setzero_si128());
+    const __m256d c = _mm256_castsi256_pd(_mm256_cvtepi32_epi64(c32));
+    const __m256d lo = _mm256_blendv_pd(lo0, lo1, c), hu = _mm256_blendv_pd(hu0, hu1, c),
+                  hv = _mm256_blendv_pd(hv0, hv1, c);
+    in = _mm256_and_pd(in, _mm256_cmp_pd(qx, lo, _CMP_GE_OQ));
+    in = _mm256_and_pd(in, _mm256_cmp_pd(qy, lo, _CMP_GE_OQ));
+    in = _mm256_and_pd(in, _mm256_cmp_pd(qx, hu, _CMP_LE_OQ));
+    in = _mm256_and_pd(in, _mm256_cmp_pd(qy, hv, _CMP_LE_OQ));
+    const __m256d ux = _mm256_and_pd(in, _mm256_mul_pd(_mm256_add_pd(qx, half), inv_block));
+    const __m256d uy = _mm256_and_pd(in, _mm256_mul_pd(_mm256_add_pd(qy, half), inv_block));
+    const __m256d ux0 = _mm256_blendv_pd(ux, zero, _mm256_cmp_pd(ux, zero, _CMP_LT_OQ));
+    const __m256d uy0 = _mm256_blendv_pd(uy, zero, _mm256_cmp_pd(uy, zero, _CMP_LT_OQ));
+    const __m128i bx = _mm256_cvttpd_epi32(_mm256_blendv_pd(ux0, max_bx, _mm256_cmp_pd(max_bx, ux0, _CMP_LT_OQ)));
+    const __m128i by = _mm256_cvttpd_epi32(_mm256_blendv_pd(uy0, max_by, _mm256_cmp_pd(max_by, uy0, _CMP_LT_OQ)));
+    const __m128i key =
+        _mm_add_epi32(_mm_add_epi32(_mm_and_si128(c32, nblocks), _mm_mullo_epi32(by, nbx)), bx);
+    const __m128i in32 =
+        _mm256_castsi256_si128(_mm256_permutevar8x32_epi32(_mm256_castpd_si256(in), even));
+    _mm_storeu_si128(reinterpret_cast<__m128i *>(rk + j), _mm_blendv_epi8(minus1, key, in32));
+  }
+  if (j < len) PredictBlockKeysScalar(P, px + j, py + j, pz + j, flat + j, len - j, rk + j);
+}
+#endif
+
+void PredictBlockKeys(const PredictParams &P, const double *px, const double *py, const double *pz,
+                      const uint8_t *flat, int len, int *rk) {
+#ifdef ORTHOFUSE_HAVE_PREDICT_AVX2
+  static const bool avx2 = __builtin_cpu_supports("avx2");
+  if (avx2) {
+    PredictBlockKeysAvx2(P, px, py, pz, flat, len, rk);
+    return;
+  }
+#endif
+  PredictBlockKeysScalar(P, px, py, pz, flat, len, rk);
+}
 
 class GuidedMatcher : public Matcher {
  public:
@@ -562,14 +711,40 @@ PutativeMatches GuidedMatcher::Match(const PreparedFrame& a, const PreparedFrame
   const double *pz = py + na;
   const uint8_t *flat = a.cell_flat.data();
   std::vector<int> &range_key = ws.range_key;
-  const double R00 = R_bw(0, 0), R01 = R_bw(0, 1), R02 = R_bw(0, 2),
-               R10 = R_bw(1, 0), R11 = R_bw(1, 1), R12 = R_bw(1, 2),
-               R20 = R_bw(2, 0), R21 = R_bw(2, 1), R22 = R_bw(2, 2);
   const double tx_b = t_bw.x(), ty_b = t_bw.y(), tz_b = t_bw.z();
   const double lo_u[2] = {-0.5 - pad[0], -0.5 - pad[1]};
   const double hi_u[2] = {W - 0.5 + pad[0], W - 0.5 + pad[1]};
   const double hi_v[2] = {H - 0.5 + pad[0], H - 0.5 + pad[1]};
   const double max_bx = nbx - 1, max_by = nby - 1;
+  PredictParams pp;
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) pp.R[3 * r + c] = R_bw(r, c);
+  }
+  pp.t[0] = tx_b;
+  pp.t[1] = ty_b;
+  pp.t[2] = tz_b;
+  pp.nx0 = nx0;
+  pp.nx1 = nx1;
+  pp.ny0 = ny0;
+  pp.ny1 = ny1;
+  pp.k1 = cm.k1;
+  pp.k2 = cm.k2;
+  pp.p1 = cm.p1;
+  pp.p2 = cm.p2;
+  pp.fx = cm.fx;
+  pp.fy = cm.fy;
+  pp.cx = cm.cx;
+  pp.cy = cm.cy;
+  for (int c = 0; c < 2; ++c) {
+    pp.lo_u[c] = lo_u[c];
+    pp.hi_u[c] = hi_u[c];
+    pp.hi_v[c] = hi_v[c];
+  }
+  pp.inv_block = inv_block;
+  pp.max_bx = max_bx;
+  pp.max_by = max_by;
+  pp.nbx = nbx;
+  pp.nblocks = nblocks;
   auto predict_range = [&](uint32_t m0, uint32_t m1) {
     const int len = static_cast<int>(m1 - m0);
     if (len <= 0)
@@ -577,36 +752,7 @@ PutativeMatches GuidedMatcher::Match(const PreparedFrame& a, const PreparedFrame
     if (range_key.size() < static_cast<size_t>(len))
       range_key.resize(len);
     int *rk = range_key.data();
-    for (int j = 0; j < len; ++j) {
-      const size_t m = m0 + j;
-      const double X = px[m], Y = py[m], Z = pz[m];
-      const double xb = R00 * X + R01 * Y + R02 * Z + tx_b;
-      const double yb = R10 * X + R11 * Y + R12 * Z + ty_b;
-      const double zb = R20 * X + R21 * Y + R22 * Z + tz_b;
-      const bool front = zb > 1e-9; // false for NaN (ray missed the ground)
-      const double inv_z = 1.0 / (front ? zb : 1.0);
-      const double x = xb * inv_z, y = yb * inv_z;
-      const bool in_bounds =
-          front && x >= nx0 && x <= nx1 && y >= ny0 && y <= ny1;
-      // Distortion (as CameraModel::Project, inlined).
-      const double r2 = x * x + y * y;
-      const double rad = 1.0 + r2 * (cm.k1 + cm.k2 * r2);
-      const double qx =
-          cm.fx * (x * rad + 2.0 * cm.p1 * x * y + cm.p2 * (r2 + 2.0 * x * x)) +
-          cm.cx;
-      const double qy =
-          cm.fy * (y * rad + cm.p1 * (r2 + 2.0 * y * y) + 2.0 * cm.p2 * x * y) +
-          cm.cy;
-      const int c = flat[m];
-      const bool inside = in_bounds && qx >= lo_u[c] && qy >= lo_u[c] &&
-                          qx <= hi_u[c] && qy <= hi_v[c];
-      // Block index: floor of u = q + 0.5 in blocks, clamped to the grid.
-      const double ux = inside ? (qx + 0.5) * inv_block : 0.0,
-                   uy = inside ? (qy + 0.5) * inv_block : 0.0;
-      const int bx = static_cast<int>(std::min(std::max(ux, 0.0), max_bx));
-      const int by = static_cast<int>(std::min(std::max(uy, 0.0), max_by));
-      rk[j] = inside ? c * nblocks + by * nbx + bx : -1;
-    }
+    PredictBlockKeys(pp, px + m0, py + m0, pz + m0, flat + m0, len, rk);
     for (int j = 0; j < len; ++j) {
       const int k = rk[j];
       if (k < 0)
@@ -617,6 +763,17 @@ PutativeMatches GuidedMatcher::Match(const PreparedFrame& a, const PreparedFrame
       flat_candidates += k >= nblocks;
     }
   };
+  uint32_t pend0 = 0, pend1 = 0;  // the range waiting to be predicted
+  auto flush_range = [&]() {
+    predict_range(pend0, pend1);
+    pend0 = pend1 = 0;
+  };
+  auto add_range = [&](uint32_t m0, uint32_t m1) {
+    if (m0 == m1) return;
+    if (m0 != pend1) flush_range();
+    if (pend0 == pend1) pend0 = m0;
+    pend1 = m1;
+  };
   // Tiles of A whose four lifted corners project (undistorted, normalized)
   // beyond the bounds on one side, by more than the relief parallax
   // f * baseline * relief / depth^2 (+ 16 px), cannot have a candidate.
@@ -625,11 +782,12 @@ PutativeMatches GuidedMatcher::Match(const PreparedFrame& a, const PreparedFrame
   const double relief_px = 16.0 + f * baseline_m * a.relief_m / (depth_m * depth_m);
   const double rx = relief_px / cm.fx, ry = relief_px / cm.fy;
   const int ncols = a.tile_cols + 1;
+  std::vector<uint8_t> &tile_skip = ws.tile_skip;
+  tile_skip.resize(a.tile_cols);
   for (int ty = 0; ty < a.tile_rows; ++ty) {
     for (int tx = 0; tx < a.tile_cols; ++tx) {
       bool skip = true;
-      int side = 0;  // bit set of the sides every corner is beyond: 1 left, 2 right, 4 top, 8 bottom
-      side = 15;
+      int side = 15;  // bit set of the sides every corner is beyond: 1 left, 2 right, 4 top, 8 bottom
       for (int k = 0; k < 4 && skip; ++k) {
         const Eigen::Vector3d& p = a.tile_corners_in_world[(ty + k / 2) * ncols + tx + k % 2];
         double x, y;
@@ -645,15 +803,21 @@ PutativeMatches GuidedMatcher::Match(const PreparedFrame& a, const PreparedFrame
         side &= s;
         if (side == 0) skip = false;
       }
-      if (skip) continue;
-      // The tile's cells of one cell row are consecutive in cell order.
-      const int cx0 = tx * TC, cx1 = std::min((tx + 1) * TC, a.grid_cols);
-      for (int cy = ty * TC; cy < std::min((ty + 1) * TC, a.grid_rows); ++cy) {
-        predict_range(a.cell_start[cy * a.grid_cols + cx0],
-                      a.cell_start[cy * a.grid_cols + cx1]);
+      tile_skip[tx] = skip ? 1 : 0;
+    }
+    // The cells of one cell row are consecutive in cell order, across the
+    // tiles of the tile row, and the last cell row's end is the next one's
+    // start: the kept tiles' ranges are merged, so that the prediction runs
+    // over long ranges (it vectorises).
+    for (int cy = ty * TC; cy < std::min((ty + 1) * TC, a.grid_rows); ++cy) {
+      for (int tx = 0; tx < a.tile_cols; ++tx) {
+        if (tile_skip[tx]) continue;
+        const int cx0 = tx * TC, cx1 = std::min((tx + 1) * TC, a.grid_cols);
+        add_range(a.cell_start[cy * a.grid_cols + cx0], a.cell_start[cy * a.grid_cols + cx1]);
       }
     }
   }
+  flush_range();
   std::partial_sum(start.begin(), start.end(), start.begin());
   std::vector<uint32_t>& items = ws.items;
   items.resize(candidates);
