@@ -62,12 +62,9 @@ double LargestEigenvalue(const Eigen::Matrix3d& m) {
 // Jacobian of the radial-tangential model, started at the distorted point
 // (the same fixed point as the camera's numeric-Jacobian iteration, ~1e-12;
 // falls back to it if 10 steps do not converge).
-Eigen::Vector2d PixelToNormalizedFast(const CameraModel& c, double px, double py) {
+// From the start (x, y).
+Eigen::Vector2d PixelToNormalizedNewton(const CameraModel& c, double px, double py, double x, double y) {
   const double xd = (px - c.cx) / c.fx, yd = (py - c.cy) / c.fy;
-  // Start from the first-order radial inverse (saves ~2 Newton steps).
-  const double rd2 = xd * xd + yd * yd;
-  const double inv0 = 1.0 / (1.0 + rd2 * (c.k1 + c.k2 * rd2));
-  double x = xd * inv0, y = yd * inv0;
   for (int it = 0; it < 10; ++it) {
     const double r2 = x * x + y * y;
     const double rad = 1.0 + r2 * (c.k1 + c.k2 * r2);
@@ -86,6 +83,60 @@ Eigen::Vector2d PixelToNormalizedFast(const CameraModel& c, double px, double py
   }
   return c.PixelToNormalized({px, py});
 }
+
+// Started from the first-order radial inverse (saves ~2 Newton steps).
+Eigen::Vector2d PixelToNormalizedFast(const CameraModel& c, double px, double py) {
+  const double xd = (px - c.cx) / c.fx, yd = (py - c.cy) / c.fy;
+  const double rd2 = xd * xd + yd * yd;
+  const double inv0 = 1.0 / (1.0 + rd2 * (c.k1 + c.k2 * rd2));
+  return PixelToNormalizedNewton(c, px, py, xd * inv0, yd * inv0);
+}
+
+bool SameCamera(const CameraModel &x, const CameraModel &y) {
+  return x.width == y.width && x.height == y.height && x.fx == y.fx &&
+         x.fy == y.fy && x.cx == y.cx && x.cy == y.cy && x.k1 == y.k1 &&
+         x.k2 == y.k2 && x.p1 == y.p1 && x.p2 == y.p2;
+}
+
+// The undistortion of every keypoint of a frame (PrepareFrame): Newton's
+// method as PixelToNormalizedFast, started from the bilinear interpolation of
+// the exact solutions on a grid of kStepPx over the image (start error
+// ~1e-7, so one step reaches the tolerance instead of ~3). The grid is built
+// once per thread and camera. Same fixed point and tolerance as
+// PixelToNormalizedFast.
+class UndistortGrid {
+ public:
+  static constexpr int kStepPx = 16;
+  Eigen::Vector2d Undistort(const CameraModel& c, double px, double py) {
+    if (!(cols_ > 0 && SameCamera(c, camera_))) Build(c);
+    const double u = (px + kMarginPx) / kStepPx, v = (py + kMarginPx) / kStepPx;
+    if (!(u >= 0 && v >= 0 && u < cols_ - 1 && v < rows_ - 1)) return PixelToNormalizedFast(c, px, py);
+    const int c0 = static_cast<int>(u), r0 = static_cast<int>(v);
+    const double fu = u - c0, fv = v - r0;
+    const Eigen::Vector2d* n = nodes_.data() + static_cast<size_t>(r0) * cols_ + c0;
+    const Eigen::Vector2d s =
+        (1 - fv) * ((1 - fu) * n[0] + fu * n[1]) + fv * ((1 - fu) * n[cols_] + fu * n[cols_ + 1]);
+    return PixelToNormalizedNewton(c, px, py, s.x(), s.y());
+  }
+
+ private:
+  static constexpr int kMarginPx = 2 * kStepPx;
+  void Build(const CameraModel& c) {
+    camera_ = c;
+    cols_ = (c.width + 2 * kMarginPx) / kStepPx + 2;
+    rows_ = (c.height + 2 * kMarginPx) / kStepPx + 2;
+    nodes_.resize(static_cast<size_t>(cols_) * rows_);
+    for (int r = 0; r < rows_; ++r) {
+      for (int k = 0; k < cols_; ++k) {
+        nodes_[static_cast<size_t>(r) * cols_ + k] =
+            PixelToNormalizedFast(c, k * kStepPx - kMarginPx, r * kStepPx - kMarginPx);
+      }
+    }
+  }
+  CameraModel camera_;
+  int cols_ = 0, rows_ = 0;
+  std::vector<Eigen::Vector2d> nodes_;
+};
 
 // Terrain::Height for the common case (inside the grid, four valid corners:
 // plain bilinear on the cell heights, the same value), inlined because the
@@ -449,11 +500,6 @@ class UnguidedMatcher : public Matcher {
   MatcherOptions options_;
 };
 
-bool SameCamera(const CameraModel &x, const CameraModel &y) {
-  return x.width == y.width && x.height == y.height && x.fx == y.fx &&
-         x.fy == y.fy && x.cx == y.cx && x.cy == y.cy && x.k1 == y.k1 &&
-         x.k2 == y.k2 && x.p1 == y.p1 && x.p2 == y.p2;
-}
 
 struct GuidedWorkspace {
   std::vector<int> key, range_key;
@@ -1116,8 +1162,9 @@ PreparedFrame PrepareFrame(uint32_t frame, const feature::FeatureSet& features, 
   p.lmax_position_var = LargestEigenvalue(prior.covariance.bottomRightCorner<3, 3>());
   const size_t n = features.size();
   p.normalized.resize(n);
+  thread_local UndistortGrid undistort;
   for (size_t i = 0; i < n; ++i) {
-    p.normalized[i] = PixelToNormalizedFast(camera, features.keypoints[i].x, features.keypoints[i].y);
+    p.normalized[i] = undistort.Undistort(camera, features.keypoints[i].x, features.keypoints[i].y);
   }
   if (!IsGuided(options.kind)) return p;
 
