@@ -166,6 +166,15 @@ void ReduceChunk(const float* dist, size_t n, size_t nb, uint32_t row0, bool col
 ORTHOFUSE_CLONES_POPCNT
 void HammingKeysChunk(const uint8_t* a_base, const uint32_t* a_idx, size_t n, const DescriptorRun* runs,
                       size_t num_runs, size_t nb, size_t stride, size_t row_bytes, uint32_t* keys) {
+  // The chunk's A rows are scattered over A's descriptors (and often not in
+  // L1): their loads are issued up front, so that only the first row pair
+  // waits. On a guided block (~7 A rows against ~40 B rows) a waiting row
+  // pair costs about as much as its comparisons.
+  for (size_t i = 0; i < n; ++i) {
+    const uint8_t* r = a_base + static_cast<size_t>(a_idx[i]) * row_bytes;
+    __builtin_prefetch(r);
+    __builtin_prefetch(r + row_bytes - 1);
+  }
   if (row_bytes == 32 && num_runs == 1) {
     // ORB rows, one run (every unguided pair; a guided block's window): two
     // A rows per pass, so each B row is loaded once for both.
