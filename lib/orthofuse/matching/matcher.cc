@@ -1,10 +1,10 @@
 #include "orthofuse/matching/matcher.h"
 
 #include <Eigen/Eigenvalues>
-#include <immintrin.h>
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <immintrin.h>
 #include <numeric>
 #include <sstream>
 
@@ -42,7 +42,6 @@ struct PreparedFrame::WindowIndices {
 namespace {
 
 constexpr double kNan = std::numeric_limits<double>::quiet_NaN();
-
 
 void CheckInputs(const MatcherOptions& options, const CameraModel& camera) {
   std::string problem = options.Validate();
@@ -92,10 +91,9 @@ Eigen::Vector2d PixelToNormalizedFast(const CameraModel& c, double px, double py
   return PixelToNormalizedNewton(c, px, py, xd * inv0, yd * inv0);
 }
 
-bool SameCamera(const CameraModel &x, const CameraModel &y) {
-  return x.width == y.width && x.height == y.height && x.fx == y.fx &&
-         x.fy == y.fy && x.cx == y.cx && x.cy == y.cy && x.k1 == y.k1 &&
-         x.k2 == y.k2 && x.p1 == y.p1 && x.p2 == y.p2;
+bool SameCamera(const CameraModel& x, const CameraModel& y) {
+  return x.width == y.width && x.height == y.height && x.fx == y.fx && x.fy == y.fy && x.cx == y.cx &&
+         x.cy == y.cy && x.k1 == y.k1 && x.k2 == y.k2 && x.p1 == y.p1 && x.p2 == y.p2;
 }
 
 // The undistortion of every keypoint of a frame (PrepareFrame): Newton's
@@ -500,7 +498,6 @@ class UnguidedMatcher : public Matcher {
   MatcherOptions options_;
 };
 
-
 struct GuidedWorkspace {
   std::vector<int> key, range_key;
   std::vector<uint8_t> tile_skip;  // per tile of a tile row of A
@@ -528,16 +525,17 @@ struct PredictParams {
   int nbx, nblocks;
 };
 
-void PredictBlockKeysScalar(const PredictParams &P, const double *px, const double *py, const double *pz,
-                      const uint8_t *flat, int len, int *rk) {
-  const double R00 = P.R[0], R01 = P.R[1], R02 = P.R[2], R10 = P.R[3], R11 = P.R[4], R12 = P.R[5], R20 = P.R[6],
-               R21 = P.R[7], R22 = P.R[8];
+void PredictBlockKeysScalar(const PredictParams& P, const double* px, const double* py, const double* pz,
+                            const uint8_t* flat, int len, int* rk) {
+  const double R00 = P.R[0], R01 = P.R[1], R02 = P.R[2], R10 = P.R[3], R11 = P.R[4], R12 = P.R[5],
+               R20 = P.R[6], R21 = P.R[7], R22 = P.R[8];
   const double tx_b = P.t[0], ty_b = P.t[1], tz_b = P.t[2];
   const double nx0 = P.nx0, nx1 = P.nx1, ny0 = P.ny0, ny1 = P.ny1;
   const double k1 = P.k1, k2 = P.k2, p1 = P.p1, p2 = P.p2, fx = P.fx, fy = P.fy, cx = P.cx, cy = P.cy;
   const double inv_block = P.inv_block, max_bx = P.max_bx, max_by = P.max_by;
   const int nbx = P.nbx, nblocks = P.nblocks;
-  const double lo0 = P.lo_u[0], lo1 = P.lo_u[1], hu0 = P.hi_u[0], hu1 = P.hi_u[1], hv0 = P.hi_v[0], hv1 = P.hi_v[1];
+  const double lo0 = P.lo_u[0], lo1 = P.lo_u[1], hu0 = P.hi_u[0], hu1 = P.hi_u[1], hv0 = P.hi_v[0],
+               hv1 = P.hi_v[1];
   for (int j = 0; j < len; ++j) {
     const double X = px[j], Y = py[j], Z = pz[j];
     const double xb = R00 * X + R01 * Y + R02 * Z + tx_b;
@@ -572,9 +570,9 @@ void PredictBlockKeysScalar(const PredictParams &P, const double *px, const doub
 
 #if defined(__x86_64__) && defined(__GNUC__)
 #define ORTHOFUSE_HAVE_PREDICT_AVX2 1
-__attribute__((target("avx2"))) void PredictBlockKeysAvx2(const PredictParams &P, const double *px,
-                                                           const double *py, const double *pz,
-                                                           const uint8_t *flat, int len, int *rk) {
+__attribute__((target("avx2"))) void PredictBlockKeysAvx2(const PredictParams& P, const double* px,
+                                                          const double* py, const double* pz,
+                                                          const uint8_t* flat, int len, int* rk) {
   const __m256d R00 = _mm256_set1_pd(P.R[0]), R01 = _mm256_set1_pd(P.R[1]), R02 = _mm256_set1_pd(P.R[2]);
   const __m256d R10 = _mm256_set1_pd(P.R[3]), R11 = _mm256_set1_pd(P.R[4]), R12 = _mm256_set1_pd(P.R[5]);
   const __m256d R20 = _mm256_set1_pd(P.R[6]), R21 = _mm256_set1_pd(P.R[7]), R22 = _mm256_set1_pd(P.R[8]);
@@ -598,12 +596,15 @@ __attribute__((target("avx2"))) void PredictBlockKeysAvx2(const PredictParams &P
   int j = 0;
   for (; j + 4 <= len; j += 4) {
     const __m256d X = _mm256_loadu_pd(px + j), Y = _mm256_loadu_pd(py + j), Z = _mm256_loadu_pd(pz + j);
-    const __m256d xb =
-        _mm256_add_pd(_mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(R00, X), _mm256_mul_pd(R01, Y)), _mm256_mul_pd(R02, Z)), tx);
-    const __m256d yb =
-        _mm256_add_pd(_mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(R10, X), _mm256_mul_pd(R11, Y)), _mm256_mul_pd(R12, Z)), ty);
-    const __m256d zb =
-        _mm256_add_pd(_mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(R20, X), _mm256_mul_pd(R21, Y)), _mm256_mul_pd(R22, Z)), tz);
+    const __m256d xb = _mm256_add_pd(
+        _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(R00, X), _mm256_mul_pd(R01, Y)), _mm256_mul_pd(R02, Z)),
+        tx);
+    const __m256d yb = _mm256_add_pd(
+        _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(R10, X), _mm256_mul_pd(R11, Y)), _mm256_mul_pd(R12, Z)),
+        ty);
+    const __m256d zb = _mm256_add_pd(
+        _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(R20, X), _mm256_mul_pd(R21, Y)), _mm256_mul_pd(R22, Z)),
+        tz);
     const __m256d front = _mm256_cmp_pd(zb, eps, _CMP_GT_OQ);
     const __m256d inv_z = _mm256_div_pd(one, _mm256_blendv_pd(one, zb, front));
     const __m256d x = _mm256_mul_pd(xb, inv_z), y = _mm256_mul_pd(yb, inv_z);
@@ -615,11 +616,13 @@ __attribute__((target("avx2"))) void PredictBlockKeysAvx2(const PredictParams &P
     const __m256d rad = _mm256_add_pd(one, _mm256_mul_pd(r2, _mm256_add_pd(k1, _mm256_mul_pd(k2, r2))));
     const __m256d xy2p1 = _mm256_mul_pd(_mm256_mul_pd(two_p1, x), y);
     const __m256d xy2p2 = _mm256_mul_pd(_mm256_mul_pd(two_p2, x), y);
-    const __m256d sx = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(x, rad), xy2p1),
-                                     _mm256_mul_pd(p2, _mm256_add_pd(r2, _mm256_mul_pd(_mm256_mul_pd(two, x), x))));
-    const __m256d sy = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(y, rad),
-                                                   _mm256_mul_pd(p1, _mm256_add_pd(r2, _mm256_mul_pd(_mm256_mul_pd(two, y), y)))),
-                                     xy2p2);
+    const __m256d sx =
+        _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(x, rad), xy2p1),
+                      _mm256_mul_pd(p2, _mm256_add_pd(r2, _mm256_mul_pd(_mm256_mul_pd(two, x), x))));
+    const __m256d sy = _mm256_add_pd(
+        _mm256_add_pd(_mm256_mul_pd(y, rad),
+                      _mm256_mul_pd(p1, _mm256_add_pd(r2, _mm256_mul_pd(_mm256_mul_pd(two, y), y)))),
+        xy2p2);
     const __m256d qx = _mm256_add_pd(_mm256_mul_pd(fx, sx), cx);
     const __m256d qy = _mm256_add_pd(_mm256_mul_pd(fy, sy), cy);
     int32_t flat4;
@@ -636,20 +639,21 @@ __attribute__((target("avx2"))) void PredictBlockKeysAvx2(const PredictParams &P
     const __m256d uy = _mm256_and_pd(in, _mm256_mul_pd(_mm256_add_pd(qy, half), inv_block));
     const __m256d ux0 = _mm256_blendv_pd(ux, zero, _mm256_cmp_pd(ux, zero, _CMP_LT_OQ));
     const __m256d uy0 = _mm256_blendv_pd(uy, zero, _mm256_cmp_pd(uy, zero, _CMP_LT_OQ));
-    const __m128i bx = _mm256_cvttpd_epi32(_mm256_blendv_pd(ux0, max_bx, _mm256_cmp_pd(max_bx, ux0, _CMP_LT_OQ)));
-    const __m128i by = _mm256_cvttpd_epi32(_mm256_blendv_pd(uy0, max_by, _mm256_cmp_pd(max_by, uy0, _CMP_LT_OQ)));
+    const __m128i bx =
+        _mm256_cvttpd_epi32(_mm256_blendv_pd(ux0, max_bx, _mm256_cmp_pd(max_bx, ux0, _CMP_LT_OQ)));
+    const __m128i by =
+        _mm256_cvttpd_epi32(_mm256_blendv_pd(uy0, max_by, _mm256_cmp_pd(max_by, uy0, _CMP_LT_OQ)));
     const __m128i key =
         _mm_add_epi32(_mm_add_epi32(_mm_and_si128(c32, nblocks), _mm_mullo_epi32(by, nbx)), bx);
-    const __m128i in32 =
-        _mm256_castsi256_si128(_mm256_permutevar8x32_epi32(_mm256_castpd_si256(in), even));
-    _mm_storeu_si128(reinterpret_cast<__m128i *>(rk + j), _mm_blendv_epi8(minus1, key, in32));
+    const __m128i in32 = _mm256_castsi256_si128(_mm256_permutevar8x32_epi32(_mm256_castpd_si256(in), even));
+    _mm_storeu_si128(reinterpret_cast<__m128i*>(rk + j), _mm_blendv_epi8(minus1, key, in32));
   }
   if (j < len) PredictBlockKeysScalar(P, px + j, py + j, pz + j, flat + j, len - j, rk + j);
 }
 #endif
 
-void PredictBlockKeys(const PredictParams &P, const double *px, const double *py, const double *pz,
-                      const uint8_t *flat, int len, int *rk) {
+void PredictBlockKeys(const PredictParams& P, const double* px, const double* py, const double* pz,
+                      const uint8_t* flat, int len, int* rk) {
 #ifdef ORTHOFUSE_HAVE_PREDICT_AVX2
   static const bool avx2 = __builtin_cpu_supports("avx2");
   if (avx2) {
@@ -756,7 +760,7 @@ PutativeMatches GuidedMatcher::Match(const PreparedFrame& a, const PreparedFrame
   const double *py = px + na;
   const double *pz = py + na;
   const uint8_t *flat = a.cell_flat.data();
-  std::vector<int> &range_key = ws.range_key;
+  std::vector<int>& range_key = ws.range_key;
   const double tx_b = t_bw.x(), ty_b = t_bw.y(), tz_b = t_bw.z();
   const double lo_u[2] = {-0.5 - pad[0], -0.5 - pad[1]};
   const double hi_u[2] = {W - 0.5 + pad[0], W - 0.5 + pad[1]};
@@ -828,7 +832,7 @@ PutativeMatches GuidedMatcher::Match(const PreparedFrame& a, const PreparedFrame
   const double relief_px = 16.0 + f * baseline_m * a.relief_m / (depth_m * depth_m);
   const double rx = relief_px / cm.fx, ry = relief_px / cm.fy;
   const int ncols = a.tile_cols + 1;
-  std::vector<uint8_t> &tile_skip = ws.tile_skip;
+  std::vector<uint8_t>& tile_skip = ws.tile_skip;
   tile_skip.resize(a.tile_cols);
   for (int ty = 0; ty < a.tile_rows; ++ty) {
     for (int tx = 0; tx < a.tile_cols; ++tx) {
