@@ -922,6 +922,16 @@ PutativeMatches GuidedMatcher::Match(const PreparedFrame& a, const PreparedFrame
   for (int by = 0; by < nby; ++by) {
     for (int bx = 0; bx < nbx; ++bx) {
       block_matches.clear();
+      if (brute_force && bx + 1 < nbx) {
+        // The next block's A rows (scattered over A's descriptors) are
+        // fetched while this block is matched.
+        for (int c = 0; c < 2; ++c) {
+          const int k = c * nblocks + by * nbx + bx + 1;
+          for (uint32_t m = start[k]; m < start[k + 1]; ++m) {
+            __builtin_prefetch(da.data.data() + static_cast<size_t>(items[m]) * rb);
+          }
+        }
+      }
       for (int c = 0; c < 2; ++c) {
         const int k = c * nblocks + by * nbx + bx;
         const uint32_t n_a = start[k + 1] - start[k];
