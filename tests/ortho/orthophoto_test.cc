@@ -233,39 +233,58 @@ TEST(Orthophoto, InterpolatedBlocksStayWithinAFractionOfAPixel) {
               static_cast<double>(within_one) / colour, worst);
 }
 
+// A 40-frame straight strip of 160x90 noise images (cheap: no rendering)
+// whose frame source counts the frames alive: `alive` goes up at each load
+// and down when the last user of that frame lets go; `peak` is its maximum.
+struct CountedNoiseStrip {
+  sim::SimOptions options;
+  sim::SimulatedFlight sim;
+  std::vector<cv::Mat> frames;
+  std::shared_ptr<std::atomic<int>> alive = std::make_shared<std::atomic<int>>(0);
+  std::shared_ptr<std::atomic<int>> peak = std::make_shared<std::atomic<int>>(0);
+  ortho::FrameSource source;
+
+  CountedNoiseStrip() {
+    options.width = 160;
+    options.height = 90;
+    options.num_frames = 40;
+    options.frames_per_strip = 40;
+    options.radar = false;
+    options.seed = 5;
+    sim = sim::Simulate(options);
+    frames.resize(sim.truth.world_from_cam.size());
+    for (size_t i = 0; i < frames.size(); ++i) {
+      frames[i].create(options.height, options.width, CV_8UC3);
+      cv::RNG rng(i + 1);
+      rng.fill(frames[i], cv::RNG::UNIFORM, 20, 230);
+    }
+    source.num_frames = frames.size();
+    source.load = [this, alive = alive, peak = peak](size_t i) {
+      ortho::FrameImage img = ortho::FrameImageFromMat(frames.at(i));
+      const int now = ++*alive;
+      for (int p = *peak; now > p && !peak->compare_exchange_weak(p, now);) {
+      }
+      auto token = std::shared_ptr<void>(nullptr, [alive](void*) { --*alive; });
+      auto owner = img.owner;
+      img.owner = std::shared_ptr<const void>(new int(0), [owner, token](const int* p) { delete p; });
+      return img;
+    };
+  }
+  CountedNoiseStrip(const CountedNoiseStrip&) = delete;  // the loader holds `this`
+  CountedNoiseStrip& operator=(const CountedNoiseStrip&) = delete;
+};
+
 // The frames are loaded on demand and released: on a 40-frame strip with a
 // 3-frame cache, never more than the cache plus the frames of the tiles in
 // flight are alive at once. (Cheap frames: noise images, no rendering.)
 TEST(Orthophoto, KeepsOnlyABoundedWindowOfFramesAlive) {
-  sim::SimOptions o;
-  o.width = 160;
-  o.height = 90;
-  o.num_frames = 40;
-  o.frames_per_strip = 40;
-  o.radar = false;
-  o.seed = 5;
-  const sim::SimulatedFlight s = sim::Simulate(o);
-  std::vector<cv::Mat> frames(s.truth.world_from_cam.size());
-  for (size_t i = 0; i < frames.size(); ++i) {
-    frames[i].create(o.height, o.width, CV_8UC3);
-    cv::RNG rng(i + 1);
-    rng.fill(frames[i], cv::RNG::UNIFORM, 20, 230);
-  }
-  auto alive = std::make_shared<std::atomic<int>>(0);
-  auto peak = std::make_shared<std::atomic<int>>(0);
-  ortho::FrameSource src;
-  src.num_frames = frames.size();
-  src.load = [&frames, alive, peak](size_t i) {
-    ortho::FrameImage img = ortho::FrameImageFromMat(frames.at(i));
-    const int now = ++*alive;
-    for (int p = *peak; now > p && !peak->compare_exchange_weak(p, now);) {
-    }
-    // Counts down when the last user of the frame lets go.
-    auto token = std::shared_ptr<void>(nullptr, [alive](void*) { --*alive; });
-    auto owner = img.owner;
-    img.owner = std::shared_ptr<const void>(new int(0), [owner, token](const int* p) { delete p; });
-    return img;
-  };
+  const CountedNoiseStrip strip;
+  const sim::SimulatedFlight& s = strip.sim;
+  const sim::SimOptions& o = strip.options;
+  const std::vector<cv::Mat>& frames = strip.frames;
+  const ortho::FrameSource& src = strip.source;
+  const std::shared_ptr<std::atomic<int>>& alive = strip.alive;
+  const std::shared_ptr<std::atomic<int>>& peak = strip.peak;
   ortho::OrthoOptions opt;
   opt.max_cached_frames = 3;
   opt.threads = 2;
@@ -342,34 +361,13 @@ TEST(Orthophoto, StreamedGeoTiffEqualsTheInMemoryOrtho) {
 // last band it touches: never more frames alive than one band needs, a
 // fraction of the strip.
 TEST(Orthophoto, FramesAreDecodedOnceAndReleasedAfterTheirLastBand) {
-  sim::SimOptions o;
-  o.width = 160;
-  o.height = 90;
-  o.num_frames = 40;
-  o.frames_per_strip = 40;
-  o.radar = false;
-  o.seed = 5;
-  const sim::SimulatedFlight s = sim::Simulate(o);
-  std::vector<cv::Mat> frames(s.truth.world_from_cam.size());
-  for (size_t i = 0; i < frames.size(); ++i) {
-    frames[i].create(o.height, o.width, CV_8UC3);
-    cv::RNG rng(i + 1);
-    rng.fill(frames[i], cv::RNG::UNIFORM, 20, 230);
-  }
-  auto alive = std::make_shared<std::atomic<int>>(0);
-  auto peak = std::make_shared<std::atomic<int>>(0);
-  ortho::FrameSource src;
-  src.num_frames = frames.size();
-  src.load = [&frames, alive, peak](size_t i) {
-    ortho::FrameImage img = ortho::FrameImageFromMat(frames.at(i));
-    const int now = ++*alive;
-    for (int p = *peak; now > p && !peak->compare_exchange_weak(p, now);) {
-    }
-    auto token = std::shared_ptr<void>(nullptr, [alive](void*) { --*alive; });
-    auto owner = img.owner;
-    img.owner = std::shared_ptr<const void>(new int(0), [owner, token](const int* p) { delete p; });
-    return img;
-  };
+  const CountedNoiseStrip strip;
+  const sim::SimulatedFlight& s = strip.sim;
+  const sim::SimOptions& o = strip.options;
+  const std::vector<cv::Mat>& frames = strip.frames;
+  const ortho::FrameSource& src = strip.source;
+  const std::shared_ptr<std::atomic<int>>& alive = strip.alive;
+  const std::shared_ptr<std::atomic<int>>& peak = strip.peak;
   ortho::OrthoOptions opt;
   opt.threads = 2;
   opt.tile_px = 32;
