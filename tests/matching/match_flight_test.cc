@@ -6,7 +6,9 @@
 #include <gtest/gtest.h>
 #include <omp.h>
 
+#include <array>
 #include <cmath>
+#include <cstring>
 #include <random>
 
 #include "orthofuse/feature/extractor.h"
@@ -189,6 +191,180 @@ TEST_F(MatchFlightTest, GuidedFindsAtLeastAsManyVerifiedInliersAsUnguided) {
   EXPECT_GE(guided.num_inliers, unguided.num_inliers);
   EXPECT_LT(guided.num_comparisons * 10, unguided.num_comparisons);
   EXPECT_LT(guided.num_candidates, unguided.num_candidates);
+}
+
+// Exact equality of two match outputs, field by field.
+void ExpectSameMatches(const std::vector<PairMatches>& x, const std::vector<PairMatches>& y) {
+  ASSERT_EQ(x.size(), y.size());
+  for (size_t k = 0; k < x.size(); ++k) {
+    SCOPED_TRACE(k);
+    ASSERT_EQ(x[k].frame_a, y[k].frame_a);
+    ASSERT_EQ(x[k].frame_b, y[k].frame_b);
+    ASSERT_EQ(x[k].num_candidates, y[k].num_candidates);
+    ASSERT_EQ(x[k].num_putative, y[k].num_putative);
+    ASSERT_EQ(x[k].verified, y[k].verified);
+    ASSERT_EQ(x[k].matches.size(), y[k].matches.size());
+    for (size_t m = 0; m < x[k].matches.size(); ++m) {
+      ASSERT_EQ(x[k].matches[m].a, y[k].matches[m].a);
+      ASSERT_EQ(x[k].matches[m].b, y[k].matches[m].b);
+      ASSERT_EQ(x[k].matches[m].distance, y[k].matches[m].distance);
+    }
+    ASSERT_EQ(x[k].b_from_a_rotation, y[k].b_from_a_rotation);
+    ASSERT_EQ(x[k].b_from_a_direction, y[k].b_from_a_direction);
+  }
+}
+
+// The rendered two-strip flight: frames prepared batch by batch (1, 3 frames)
+// give exactly the matches of all frames prepared at once (batch_frames 0,
+// the schedule before batching), for guided BF and guided FLANN (whose
+// per-frame window indices are seeded by frame, not by schedule).
+TEST_F(MatchFlightTest, BatchedPreparationGivesTheMatchesOfAllFramesAtOnce) {
+  for (MatcherKind kind : {MatcherKind::kGuidedBruteForce, MatcherKind::kGuidedFlann}) {
+    SCOPED_TRACE(MatcherKindName(kind));
+    MatchFlightOptions o;
+    o.matcher.kind = kind;
+    o.batch_frames = 0;
+    MatchFlightStats all_stats;
+    const std::vector<PairMatches> all = Match(o, &all_stats);
+    EXPECT_EQ(all_stats.num_batches, 1u);
+    EXPECT_EQ(all_stats.peak_prepared_frames, f_->features.size());
+    EXPECT_GT(all_stats.num_inliers, 2000u);
+    for (int batch : {1, 3}) {
+      SCOPED_TRACE(batch);
+      o.batch_frames = batch;
+      MatchFlightStats stats;
+      const std::vector<PairMatches> batched = Match(o, &stats);
+      ExpectSameMatches(all, batched);
+      EXPECT_EQ(stats.num_inliers, all_stats.num_inliers);
+      EXPECT_EQ(stats.num_comparisons, all_stats.num_comparisons);
+      EXPECT_GT(stats.num_batches, 1u);
+      EXPECT_LT(stats.peak_prepared_frames, f_->features.size());
+      EXPECT_LT(stats.peak_prepared_bytes, all_stats.peak_prepared_bytes);
+      EXPECT_LT(stats.peak_putative_matches, all_stats.peak_putative_matches);
+    }
+  }
+}
+
+// A lawnmower flight of strips of 10 frames with synthetic features (ground
+// points of the scene with random binary descriptors, projected with the true
+// poses: no rendering, so 3 and 6 strips stay fast). The prepared frames alive
+// are bounded by two strips plus a batch whatever the flight length, the
+// output does not depend on the batch size, and the cross-strip pairs verify.
+struct SyntheticFlight {
+  sim::SimulatedFlight sim;
+  terrain::Terrain dtm;
+  std::vector<feature::FeatureSet> features;
+  std::vector<CameraPrior> priors;
+  std::vector<ImagePair> pairs;
+};
+
+SyntheticFlight MakeSyntheticFlight(int strips, int frames_per_strip) {
+  SyntheticFlight f;
+  sim::SimOptions o;
+  o.num_frames = strips * frames_per_strip;
+  o.frames_per_strip = frames_per_strip;
+  o.width = 320;
+  o.height = 180;
+  o.radar = false;
+  o.seed = 9;
+  f.sim = sim::Simulate(o);
+  const sim::Truth& t = f.sim.truth;
+  terrain::GridGeometry g;
+  g.x0_m = t.grid_x0_m;
+  g.y0_m = t.grid_y0_m;
+  g.cell_m = t.grid_cell_m;
+  g.cols = t.grid_cols;
+  g.rows = t.grid_rows;
+  f.dtm = terrain::Terrain(g, t.grid_height_m);
+  // Ground points on a jittered lattice (~500 in a frame), each with a random
+  // descriptor, both derived from the lattice index; a frame sees those of
+  // the lattice around its footprint.
+  const CameraModel& cam = f.sim.flight.cam.model;
+  const double agl = o.agl_m;
+  const double spacing = agl * std::sqrt(cam.width / cam.fx * cam.height / cam.fy / 500.0);
+  const double radius = 1.5 * agl * std::hypot(0.5 * cam.width / cam.fx, 0.5 * cam.height / cam.fy);
+  f.features.resize(t.world_from_cam.size());
+  for (size_t i = 0; i < f.features.size(); ++i) {
+    const Rigid3d cw = t.world_from_cam[i].Inverse();
+    const Eigen::Vector3d c = t.world_from_cam[i].translation;
+    feature::FeatureSet& fs = f.features[i];
+    fs.descriptors.kind = feature::DescriptorKind::kBinary;
+    fs.descriptors.dim = 32;
+    const long ix0 = std::lround((c.x() - radius) / spacing), ix1 = std::lround((c.x() + radius) / spacing);
+    const long iy0 = std::lround((c.y() - radius) / spacing), iy1 = std::lround((c.y() + radius) / spacing);
+    for (long iy = iy0; iy <= iy1; ++iy) {
+      for (long ix = ix0; ix <= ix1; ++ix) {
+        std::mt19937_64 rng(static_cast<uint64_t>(ix) * 0x9E3779B97F4A7C15ull ^ static_cast<uint64_t>(iy));
+        const double px = (ix + (rng() % 1000) / 1000.0 - 0.5) * spacing;
+        const double py = (iy + (rng() % 1000) / 1000.0 - 0.5) * spacing;
+        const Eigen::Vector3d pc = cw * Eigen::Vector3d(px, py, f.sim.scene->GroundHeight(px, py));
+        Eigen::Vector2d q;
+        if (pc.z() <= 0 || !cam.Project(pc, &q) || q.x() < 0 || q.y() < 0 || q.x() > cam.width - 1 ||
+            q.y() > cam.height - 1) {
+          continue;
+        }
+        feature::Keypoint kp;
+        kp.x = static_cast<float>(q.x());
+        kp.y = static_cast<float>(q.y());
+        kp.size = 7;
+        fs.keypoints.push_back(kp);
+        std::array<uint8_t, 32> d;
+        for (size_t b = 0; b < d.size(); b += 8) {
+          const uint64_t r = rng();
+          std::memcpy(d.data() + b, &r, 8);
+        }
+        d[i % 32] ^= 1;  // not exactly the same bits in every frame
+        fs.descriptors.data.insert(fs.descriptors.data.end(), d.begin(), d.end());
+      }
+    }
+  }
+  f.priors = NoisyPriors(t, 23);
+  f.pairs = SelectPairs(f.priors, cam, Ground{&f.dtm, 0.0}, {});
+  return f;
+}
+
+TEST(MatchFlightWindowTest, PreparedFramesAreBoundedByTwoStripsNotTheFlightLength) {
+  constexpr int kStrip = 10;
+  size_t peak_by_length[2] = {0, 0};
+  for (int strips : {3, 6}) {
+    SCOPED_TRACE(strips);
+    const SyntheticFlight f = MakeSyntheticFlight(strips, kStrip);
+    const Ground ground{&f.dtm, 0.5 * (f.dtm.min_height_m() + f.dtm.max_height_m())};
+    size_t cross = 0;
+    for (const ImagePair& p : f.pairs) cross += f.sim.truth.frame_strip[p.a] != f.sim.truth.frame_strip[p.b];
+    ASSERT_GE(cross, static_cast<size_t>(5 * (strips - 1)));
+    ASSERT_GT(f.features[f.features.size() / 2].size(), 300u);
+    MatchFlightOptions o;
+    o.matcher.guided.homogenize_per_block = 0;  // 6 blocks of 4 would not reach verify.min_inliers
+    o.batch_frames = 0;
+    MatchFlightStats all_stats;
+    const std::vector<PairMatches> all = MatchFlight(f.features, f.priors, f.sim.flight.cam.model, ground, f.pairs,
+                                                     o, &all_stats);
+    EXPECT_EQ(all_stats.peak_prepared_frames, f.features.size());
+    // Real correspondences: most pairs, across strips too, verify.
+    size_t cross_verified = 0;
+    for (const PairMatches& r : all) {
+      cross_verified += r.verified && f.sim.truth.frame_strip[r.frame_a] != f.sim.truth.frame_strip[r.frame_b];
+    }
+    EXPECT_GE(cross_verified, cross * 8 / 10) << "of " << cross;
+    EXPECT_GE(all_stats.num_verified, f.pairs.size() * 8 / 10);
+    for (int batch : {1, 4}) {
+      if (strips == 6 && batch == 1) continue;
+      SCOPED_TRACE(batch);
+      o.batch_frames = batch;
+      MatchFlightStats stats;
+      const std::vector<PairMatches> batched =
+          MatchFlight(f.features, f.priors, f.sim.flight.cam.model, ground, f.pairs, o, &stats);
+      ExpectSameMatches(all, batched);
+      // Alive: the frames with a partner in the next strip (at most two
+      // strips, the turn included) plus one batch.
+      EXPECT_LE(stats.peak_prepared_frames, static_cast<size_t>(2 * kStrip + batch + 2));
+      EXPECT_GE(stats.peak_prepared_frames, static_cast<size_t>(kStrip));
+      if (batch == 4) peak_by_length[strips == 6] = stats.peak_prepared_frames;
+    }
+  }
+  // Twice the flight, the same window (give or take a frame of the turns).
+  EXPECT_LE(peak_by_length[1], peak_by_length[0] + 2);
 }
 
 TEST_F(MatchFlightTest, BadInputsAreRejected) {

@@ -13,11 +13,14 @@
 //    unregistered frames at their prior) for the --ortho variants, and the
 //    total time from reading the flight to the written GeoTIFF.
 // Prints Markdown tables (wall s and process CPU s of every stage; the
-// machine may be shared) and the peak resident memory.
+// machine may be shared), the peak resident memory, and per stage the peak
+// resident memory within it, the resident memory and the malloc'd bytes at
+// its end (the memory lines). --batch-frames sets
+// MatchFlightOptions::batch_frames (0: every frame prepared at once).
 //
 //   paper_bench --data DIR [--name road] [--features orb|sift]
 //               [--variants bf:4,bf:0,flann:4,flann:0,bf-noprior,flann-noprior]
-//               [--ortho bf:4] [--out DIR] [--seed S] [--threads N]
+//               [--ortho bf:4] [--out DIR] [--seed S] [--threads N] [--batch-frames N]
 //               [--max-features N] [--fast T] [--orb-levels N] [--orb-patch PX] [--grid PX]
 //   (extractor options, feature/extractor.h; defaults otherwise)
 //
@@ -31,6 +34,7 @@
 //   paper_bench --data DIR --colmap-ate MODEL_TXT_DIR [--label NAME]
 //       reads COLMAP's images.txt (aligned model, text format) and prints the
 //       registered-frame count and ATE vs the truth, as a Markdown row.
+#include <malloc.h>
 #include <sys/resource.h>
 #include <time.h>
 
@@ -72,10 +76,57 @@ double CpuSeconds() {
   return ts.tv_sec + 1e-9 * ts.tv_nsec;
 }
 
+// Memory per stage. Mark() returns the peak resident set since the previous
+// Mark() (VmHWM of /proc/self/status, then reset by writing 5 to
+// /proc/self/clear_refs) and keeps the overall peak (the reset also resets
+// getrusage's ru_maxrss, so PeakRssMb() takes the larger of the two).
+class MemoryMarks {
+ public:
+  struct Sample {
+    double peak_mb = -1;  // peak RSS since the previous mark (-1: no reset possible)
+    double rss_mb = 0;    // RSS now
+    double heap_mb = 0;   // bytes allocated by malloc and not freed, now
+  };
+  Sample Mark() {
+    Sample s;
+    std::ifstream f("/proc/self/status");
+    std::string line;
+    while (std::getline(f, line)) {
+      if (line.rfind("VmHWM:", 0) == 0) s.peak_mb = std::atof(line.c_str() + 6) / 1024.0;
+      if (line.rfind("VmRSS:", 0) == 0) s.rss_mb = std::atof(line.c_str() + 6) / 1024.0;
+    }
+    overall_mb_ = std::max(overall_mb_, s.peak_mb);
+    const struct mallinfo2 mi = mallinfo2();
+    s.heap_mb = (mi.uordblks + mi.hblkhd) / 1048576.0;
+    std::ofstream clear("/proc/self/clear_refs");
+    clear << "5";
+    clear.flush();
+    if (!clear) s.peak_mb = -1;
+    return s;
+  }
+  double OverallMb() const { return overall_mb_; }
+
+ private:
+  double overall_mb_ = 0;
+};
+MemoryMarks g_memory;
+
 double PeakRssMb() {
+  g_memory.Mark();
   rusage ru;
   getrusage(RUSAGE_SELF, &ru);
-  return ru.ru_maxrss / 1024.0;  // ru_maxrss is in KiB on Linux
+  return std::max(g_memory.OverallMb(), ru.ru_maxrss / 1024.0);  // ru_maxrss is in KiB on Linux
+}
+
+// "name peak/rss/heap" of a stage, MB.
+std::string FmtMemory(const char* name, const MemoryMarks::Sample& s) {
+  char buf[128];
+  if (s.peak_mb < 0) {
+    std::snprintf(buf, sizeof(buf), "%s -/%.0f/%.0f", name, s.rss_mb, s.heap_mb);
+  } else {
+    std::snprintf(buf, sizeof(buf), "%s %.0f/%.0f/%.0f", name, s.peak_mb, s.rss_mb, s.heap_mb);
+  }
+  return buf;
 }
 
 std::string LoadAverage() {
@@ -184,13 +235,14 @@ struct Args {
   std::vector<std::string> ortho{"bf:4"};
   uint64_t seed = 1;
   int threads = 0;
+  int batch_frames = -1;  // MatchFlightOptions::batch_frames; -1: its default
   feature::ExtractorOptions extractor;  // kind from `features`; the flags below override defaults
 };
 
 [[noreturn]] void Usage(int code) {
   std::fprintf(code ? stderr : stdout,
                "usage: paper_bench --data DIR [--name NAME] [--features orb|sift] [--variants V,...]\n"
-               "                   [--ortho V,...|none] [--out DIR] [--seed S] [--threads N]\n"
+               "                   [--ortho V,...|none] [--out DIR] [--seed S] [--threads N] [--batch-frames N]\n"
                "                   [--max-features N] [--fast T] [--orb-levels N] [--orb-patch PX] [--grid PX]\n"
                "       paper_bench --data DIR --colmap-priors OUT_DIR\n"
                "       paper_bench --data DIR --colmap-ate MODEL_TXT_DIR [--label NAME]\n"
@@ -217,6 +269,7 @@ Args Parse(int argc, char** argv) {
     else if (k == "--out") a.out = v;
     else if (k == "--seed") a.seed = std::strtoull(v.c_str(), nullptr, 10);
     else if (k == "--threads") a.threads = std::atoi(v.c_str());
+    else if (k == "--batch-frames") a.batch_frames = std::atoi(v.c_str());
     else if (k == "--colmap-priors") a.colmap_priors = v;
     else if (k == "--colmap-ate") a.colmap_ate = v;
     else if (k == "--label") a.label = v;
@@ -321,6 +374,8 @@ struct VariantResult {
   double ortho_coverage = 0;
   int ortho_w = 0, ortho_h = 0;
   std::string error;  // non-empty if the variant failed
+  matching::MatchFlightStats match_stats;
+  std::vector<std::string> memory;  // FmtMemory of the variant's stages
 };
 
 int RunTables(const Args& args) {
@@ -335,20 +390,25 @@ int RunTables(const Args& args) {
               args.data.c_str(), args.features.c_str(), omp_get_max_threads(), LoadAverage().c_str());
 
   // Shared stages.
+  std::vector<std::string> memory_log;  // per stage: peak within / RSS at the end / malloc'd at the end, MB
+  memory_log.push_back(FmtMemory("start", g_memory.Mark()));
   Stopwatch sw;
   const Flight flight = ReadFlight(args.data + "/flight");
   const Span read_span = sw.Stop();
+  memory_log.push_back(FmtMemory("read", g_memory.Mark()));
   sw = Stopwatch();
   const LocalFrame frame(flight.Origin());
   fusion::FusionReport fusion_report;
   const fusion::FusedTrajectory traj = fusion::FuseFlight(flight, frame, fusion::FusionOptions(), &fusion_report);
   const std::vector<fusion::PoseWithCovariance> cams = fusion::CameraPriors(flight, traj);
   const Span fuse_span = sw.Stop();
+  memory_log.push_back(FmtMemory("fusion", g_memory.Mark()));
   sw = Stopwatch();
   terrain::RadarTerrainReport treport;
   const terrain::Terrain dtm = terrain::BuildRadarTerrain(
       *flight.radar, [&](int64_t t) { return traj.WorldFromBody(t); }, terrain::RadarTerrainOptions(), &treport);
   const Span dtm_span = sw.Stop();
+  memory_log.push_back(FmtMemory("radar DTM", g_memory.Mark()));
 
   const sim::LoadedTruth truth = sim::LoadTruth(args.data + "/truth");
   if (truth.truth.world_from_cam.size() != flight.cam.frames.size()) {
@@ -367,9 +427,11 @@ int RunTables(const Args& args) {
   const double fallback_h = 0.5 * (dtm.min_height_m() + dtm.max_height_m());
   const matching::Ground ground{&dtm, fallback_h};
 
+  memory_log.push_back(FmtMemory("truth + priors", g_memory.Mark()));
   sw = Stopwatch();
   const std::vector<matching::ImagePair> pairs = matching::SelectPairs(mpriors, flight.cam.model, ground, {});
   const Span pairs_span = sw.Stop();
+  memory_log.push_back(FmtMemory("pairs", g_memory.Mark()));
 
   feature::ExtractorOptions eopt = args.extractor;
   if (!feature::ParseFeatureKind(args.features, &eopt.kind)) {
@@ -380,6 +442,12 @@ int RunTables(const Args& args) {
   feature::ExtractionStats es;
   const std::vector<feature::FeatureSet> features = feature::ExtractFlightFeatures(flight, eopt, &es);
   const Span extract_span = sw.Stop();
+  memory_log.push_back(FmtMemory("extraction", g_memory.Mark()));
+  {
+    std::string mem;
+    for (const std::string& m : memory_log) mem += (mem.empty() ? "" : ", ") + m;
+    std::printf("shared memory MB (peak within / RSS at end / malloc'd at end): %s\n", mem.c_str());
+  }
   std::printf("shared: read %s, fuse %s, radar DTM %s, pairs %s (%zu pairs), extraction %s (%.0f features/frame); "
               "wall (CPU) s\n",
               Fmt(read_span).c_str(), Fmt(fuse_span).c_str(), Fmt(dtm_span).c_str(), Fmt(pairs_span).c_str(),
@@ -400,6 +468,7 @@ int RunTables(const Args& args) {
       mopt.seed = args.seed;
       mopt.matcher.kind = v.kind;
       mopt.matcher.guided.homogenize_per_block = v.homogenize;
+      if (args.batch_frames >= 0) mopt.batch_frames = args.batch_frames;
       matching::MatchFlightStats ms;
       sw = Stopwatch();
       const std::vector<matching::PairMatches> matches =
@@ -407,6 +476,8 @@ int RunTables(const Args& args) {
       r.match = sw.Stop();
       r.verified_pairs = ms.num_verified;
       r.inliers = ms.num_inliers;
+      r.match_stats = ms;
+      r.memory.push_back(FmtMemory("matching", g_memory.Mark()));
 
       sfm::IncrementalMapperOptions mo;
       mo.seed = args.seed;
@@ -416,6 +487,7 @@ int RunTables(const Args& args) {
       sfm::IncrementalMapper mapper(mo, terrain_fn);
       const sfm::MapperSummary summary = mapper.Run(matches, &rec);
       r.mapper = sw.Stop();
+      r.memory.push_back(FmtMemory("mapper", g_memory.Mark()));
       r.points = summary.num_points3D;
       r.observations = summary.num_observations;
       r.registered = summary.num_registered;
@@ -434,6 +506,7 @@ int RunTables(const Args& args) {
         const ortho::OrthoReport orep = ortho::BuildOrthophoto(ortho::FramesFromFlight(flight.cam), flight.cam.model,
                                                                world_from_cam, dtm, frame, ortho::OrthoOptions(), tif);
         r.ortho = sw.Stop();
+        r.memory.push_back(FmtMemory("orthophoto", g_memory.Mark()));
         r.has_ortho = true;
         r.ortho_coverage = orep.coverage;
         r.ortho_w = orep.width;
@@ -447,6 +520,14 @@ int RunTables(const Args& args) {
                 VariantLabel(v).c_str(), Fmt(r.match).c_str(), Fmt(r.mapper).c_str(), r.verified_pairs, pairs.size(),
                 r.inliers, r.points, r.registered, flight.cam.frames.size(), 100 * r.ate.trans_rmse_m,
                 r.ate.rot_rmse_deg, r.error.empty() ? "" : "; FAILED: ", r.error.c_str());
+    r.memory.push_back(FmtMemory("variant end", g_memory.Mark()));
+    std::string mem;
+    for (const std::string& m : r.memory) mem += (mem.empty() ? "" : ", ") + m;
+    std::printf("    memory MB (peak within / RSS at end / malloc'd at end): %s; matching: %zu batches, peak %zu "
+                "prepared frames (%.1f MB), %zu putative matches; prepare %.2f s, match %.2f s, verify %.2f s wall\n",
+                mem.c_str(), r.match_stats.num_batches, r.match_stats.peak_prepared_frames,
+                r.match_stats.peak_prepared_bytes / 1e6, r.match_stats.peak_putative_matches,
+                r.match_stats.prepare_seconds, r.match_stats.match_seconds, r.match_stats.verify_seconds);
     std::fflush(stdout);
     results.push_back(r);
   }

@@ -1348,6 +1348,36 @@ PreparedFrame PrepareFrame(uint32_t frame, const feature::FeatureSet& features, 
   return p;
 }
 
+namespace {
+template <typename T>
+size_t VectorBytes(const std::vector<T>& v) {
+  return v.capacity() * sizeof(T);
+}
+}  // namespace
+
+size_t PreparedFrameBytes(const PreparedFrame& p) {
+  size_t bytes = sizeof(PreparedFrame) + VectorBytes(p.normalized) + VectorBytes(p.points_in_world) +
+                 VectorBytes(p.on_dtm) + VectorBytes(p.cell_start) + VectorBytes(p.cell_items) +
+                 VectorBytes(p.cell_points) + VectorBytes(p.cell_flat) + VectorBytes(p.cell_descriptors) +
+                 VectorBytes(p.tile_corners_in_world);
+  for (const PreparedFrame::Windows& w : p.windows) {
+    bytes += VectorBytes(w.start) + VectorBytes(w.ids) + VectorBytes(w.descriptors);
+  }
+  if (p.window_indices) {
+    const PreparedFrame::WindowIndices& wi = *p.window_indices;
+    bytes += VectorBytes(wi.rows) + VectorBytes(wi.cells);
+    for (const auto& lsh : wi.lsh) {
+      if (lsh) bytes += static_cast<size_t>(lsh->usedMemory());
+    }
+    // kd-trees: each holds a clone of its window's rows.
+    const PreparedFrame::Windows& widest = p.windows[PreparedFrame::kWindowLevels - 1];
+    if (!wi.index.empty() && !widest.start.empty() && p.features) {
+      bytes += static_cast<size_t>(widest.start.back()) * p.features->descriptors.RowBytes();
+    }
+  }
+  return bytes;
+}
+
 std::unique_ptr<Matcher> CreateMatcher(const MatcherOptions& options, const CameraModel& camera) {
   CheckInputs(options, camera);
   if (IsGuided(options.kind)) return std::make_unique<GuidedMatcher>(options, camera);

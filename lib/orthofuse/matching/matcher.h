@@ -184,6 +184,11 @@ struct PreparedFrame {
 PreparedFrame PrepareFrame(uint32_t frame, const feature::FeatureSet& features, const CameraPrior& prior,
                            const CameraModel& camera, const Ground& ground, const MatcherOptions& options);
 
+// Heap bytes held by a PreparedFrame (capacities of its arrays; a guided
+// FLANN frame's indices counted by their rows, cells and OpenCV's
+// usedMemory(), which leaves out part of the hash tables / trees).
+size_t PreparedFrameBytes(const PreparedFrame& frame);
+
 // The putative matches of one pair (before geometric verification).
 struct PutativeMatches {
   std::vector<FeatureMatch> matches;  // a = keypoint of A, b = keypoint of B, ascending a
