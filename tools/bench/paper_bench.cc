@@ -16,11 +16,13 @@
 // machine may be shared), the peak resident memory, and per stage the peak
 // resident memory within it, the resident memory and the malloc'd bytes at
 // its end (the memory lines). --batch-frames sets
-// MatchFlightOptions::batch_frames (0: every frame prepared at once).
+// MatchFlightOptions::batch_frames (0: every frame prepared at once);
+// --malloc-trim 1 calls malloc_trim(0) at every stage boundary (how much of
+// the resident memory is freed heap that glibc keeps; the pipeline does not).
 //
 //   paper_bench --data DIR [--name road] [--features orb|sift]
 //               [--variants bf:4,bf:0,flann:4,flann:0,bf-noprior,flann-noprior]
-//               [--ortho bf:4] [--out DIR] [--seed S] [--threads N] [--batch-frames N]
+//               [--ortho bf:4] [--out DIR] [--seed S] [--threads N] [--batch-frames N] [--malloc-trim 0|1]
 //               [--max-features N] [--fast T] [--orb-levels N] [--orb-patch PX] [--grid PX]
 //   (extractor options, feature/extractor.h; defaults otherwise)
 //
@@ -40,6 +42,7 @@
 
 #include <Eigen/Geometry>
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -87,14 +90,24 @@ class MemoryMarks {
     double rss_mb = 0;    // RSS now
     double heap_mb = 0;   // bytes allocated by malloc and not freed, now
   };
+  bool trim = false;  // malloc_trim(0) before reading (see --malloc-trim)
   Sample Mark() {
     Sample s;
+    if (trim) {
+      std::ifstream f("/proc/self/status");  // the peak before trimming
+      std::string line;
+      while (std::getline(f, line)) {
+        if (line.rfind("VmHWM:", 0) == 0) pre_trim_peak_mb_ = std::atof(line.c_str() + 6) / 1024.0;
+      }
+      malloc_trim(0);
+    }
     std::ifstream f("/proc/self/status");
     std::string line;
     while (std::getline(f, line)) {
       if (line.rfind("VmHWM:", 0) == 0) s.peak_mb = std::atof(line.c_str() + 6) / 1024.0;
       if (line.rfind("VmRSS:", 0) == 0) s.rss_mb = std::atof(line.c_str() + 6) / 1024.0;
     }
+    if (trim) s.peak_mb = std::max(s.peak_mb, pre_trim_peak_mb_);
     overall_mb_ = std::max(overall_mb_, s.peak_mb);
     const struct mallinfo2 mi = mallinfo2();
     s.heap_mb = (mi.uordblks + mi.hblkhd) / 1048576.0;
@@ -108,6 +121,7 @@ class MemoryMarks {
 
  private:
   double overall_mb_ = 0;
+  double pre_trim_peak_mb_ = 0;
 };
 MemoryMarks g_memory;
 
@@ -236,6 +250,7 @@ struct Args {
   uint64_t seed = 1;
   int threads = 0;
   int batch_frames = -1;  // MatchFlightOptions::batch_frames; -1: its default
+  bool malloc_trim = false;  // malloc_trim(0) at every memory mark
   feature::ExtractorOptions extractor;  // kind from `features`; the flags below override defaults
 };
 
@@ -243,6 +258,7 @@ struct Args {
   std::fprintf(code ? stderr : stdout,
                "usage: paper_bench --data DIR [--name NAME] [--features orb|sift] [--variants V,...]\n"
                "                   [--ortho V,...|none] [--out DIR] [--seed S] [--threads N] [--batch-frames N]\n"
+               "                   [--malloc-trim 0|1]\n"
                "                   [--max-features N] [--fast T] [--orb-levels N] [--orb-patch PX] [--grid PX]\n"
                "       paper_bench --data DIR --colmap-priors OUT_DIR\n"
                "       paper_bench --data DIR --colmap-ate MODEL_TXT_DIR [--label NAME]\n"
@@ -270,6 +286,7 @@ Args Parse(int argc, char** argv) {
     else if (k == "--seed") a.seed = std::strtoull(v.c_str(), nullptr, 10);
     else if (k == "--threads") a.threads = std::atoi(v.c_str());
     else if (k == "--batch-frames") a.batch_frames = std::atoi(v.c_str());
+    else if (k == "--malloc-trim") a.malloc_trim = v == "1";
     else if (k == "--colmap-priors") a.colmap_priors = v;
     else if (k == "--colmap-ate") a.colmap_ate = v;
     else if (k == "--label") a.label = v;
@@ -375,12 +392,14 @@ struct VariantResult {
   int ortho_w = 0, ortho_h = 0;
   std::string error;  // non-empty if the variant failed
   matching::MatchFlightStats match_stats;
+  std::string verify_breakdown;
   std::vector<std::string> memory;  // FmtMemory of the variant's stages
 };
 
 int RunTables(const Args& args) {
   SetLogLevel(LogLevel::kWarning);
   if (args.threads > 0) omp_set_num_threads(args.threads);
+  g_memory.trim = args.malloc_trim;
   std::vector<Variant> variants;
   for (const std::string& s : args.variants) variants.push_back(ParseVariant(s));
   for (const std::string& s : args.ortho) ParseVariant(s);  // validate early
@@ -477,6 +496,39 @@ int RunTables(const Args& args) {
       r.verified_pairs = ms.num_verified;
       r.inliers = ms.num_inliers;
       r.match_stats = ms;
+      {
+        // Where verification time goes (thread seconds, summed per pair).
+        double sec[2][2] = {{0, 0}, {0, 0}};  // [sequential][verified]
+        size_t cnt[2][2] = {{0, 0}, {0, 0}}, few = 0;
+        for (size_t k = 0; k < matches.size(); ++k) {
+          const int sq = pairs[k].sequential ? 1 : 0, ok = matches[k].verified ? 1 : 0;
+          sec[sq][ok] += matches[k].verify_seconds;
+          ++cnt[sq][ok];
+          few += matches[k].num_putative < static_cast<uint32_t>(mopt.verify.min_inliers);
+        }
+        char buf[512];
+        std::snprintf(buf, sizeof(buf),
+                      "verify thread-s (pairs): sequential verified %.2f (%zu), sequential unverified %.2f (%zu), "
+                      "cross-strip verified %.2f (%zu), cross-strip unverified %.2f (%zu); %zu pairs with fewer "
+                      "putative matches than verify.min_inliers",
+                      sec[1][1], cnt[1][1], sec[1][0], cnt[1][0], sec[0][1], cnt[0][1], sec[0][0], cnt[0][0], few);
+        r.verify_breakdown = buf;
+        // Sequential pairs by frame offset: unverified / all, putative matches per pair, verify thread-s.
+        std::map<uint32_t, std::array<double, 4>> by_offset;
+        for (size_t k = 0; k < matches.size(); ++k) {
+          if (!pairs[k].sequential) continue;
+          std::array<double, 4>& o = by_offset[pairs[k].b - pairs[k].a];
+          o[0] += !matches[k].verified;
+          o[1] += 1;
+          o[2] += matches[k].num_putative;
+          o[3] += matches[k].verify_seconds;
+        }
+        r.verify_breakdown += "; sequential by offset (unverified/pairs, putative per pair, verify thread-s):";
+        for (const auto& [off, o] : by_offset) {
+          std::snprintf(buf, sizeof(buf), " +%u %.0f/%.0f %.0f %.2f", off, o[0], o[1], o[2] / o[1], o[3]);
+          r.verify_breakdown += buf;
+        }
+      }
       r.memory.push_back(FmtMemory("matching", g_memory.Mark()));
 
       sfm::IncrementalMapperOptions mo;
@@ -528,6 +580,7 @@ int RunTables(const Args& args) {
                 mem.c_str(), r.match_stats.num_batches, r.match_stats.peak_prepared_frames,
                 r.match_stats.peak_prepared_bytes / 1e6, r.match_stats.peak_putative_matches,
                 r.match_stats.prepare_seconds, r.match_stats.match_seconds, r.match_stats.verify_seconds);
+    std::printf("    %s\n", r.verify_breakdown.c_str());
     std::fflush(stdout);
     results.push_back(r);
   }
