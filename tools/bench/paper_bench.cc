@@ -18,11 +18,13 @@
 // its end (the memory lines). --batch-frames sets
 // MatchFlightOptions::batch_frames (0: every frame prepared at once);
 // --malloc-trim 1 calls malloc_trim(0) at every stage boundary (how much of
-// the resident memory is freed heap that glibc keeps; the pipeline does not).
+// the resident memory is freed heap that glibc keeps; the pipeline does not);
+// --sequential-window sets PairSelectionOptions::sequential_window.
 //
 //   paper_bench --data DIR [--name road] [--features orb|sift]
 //               [--variants bf:4,bf:0,flann:4,flann:0,bf-noprior,flann-noprior]
 //               [--ortho bf:4] [--out DIR] [--seed S] [--threads N] [--batch-frames N] [--malloc-trim 0|1]
+//               [--sequential-window N]
 //               [--max-features N] [--fast T] [--orb-levels N] [--orb-patch PX] [--grid PX]
 //   (extractor options, feature/extractor.h; defaults otherwise)
 //
@@ -251,6 +253,7 @@ struct Args {
   int threads = 0;
   int batch_frames = -1;  // MatchFlightOptions::batch_frames; -1: its default
   bool malloc_trim = false;  // malloc_trim(0) at every memory mark
+  int sequential_window = -1;  // PairSelectionOptions::sequential_window; -1: its default
   feature::ExtractorOptions extractor;  // kind from `features`; the flags below override defaults
 };
 
@@ -258,7 +261,7 @@ struct Args {
   std::fprintf(code ? stderr : stdout,
                "usage: paper_bench --data DIR [--name NAME] [--features orb|sift] [--variants V,...]\n"
                "                   [--ortho V,...|none] [--out DIR] [--seed S] [--threads N] [--batch-frames N]\n"
-               "                   [--malloc-trim 0|1]\n"
+               "                   [--malloc-trim 0|1] [--sequential-window N]\n"
                "                   [--max-features N] [--fast T] [--orb-levels N] [--orb-patch PX] [--grid PX]\n"
                "       paper_bench --data DIR --colmap-priors OUT_DIR\n"
                "       paper_bench --data DIR --colmap-ate MODEL_TXT_DIR [--label NAME]\n"
@@ -287,6 +290,7 @@ Args Parse(int argc, char** argv) {
     else if (k == "--threads") a.threads = std::atoi(v.c_str());
     else if (k == "--batch-frames") a.batch_frames = std::atoi(v.c_str());
     else if (k == "--malloc-trim") a.malloc_trim = v == "1";
+    else if (k == "--sequential-window") a.sequential_window = std::atoi(v.c_str());
     else if (k == "--colmap-priors") a.colmap_priors = v;
     else if (k == "--colmap-ate") a.colmap_ate = v;
     else if (k == "--label") a.label = v;
@@ -448,7 +452,9 @@ int RunTables(const Args& args) {
 
   memory_log.push_back(FmtMemory("truth + priors", g_memory.Mark()));
   sw = Stopwatch();
-  const std::vector<matching::ImagePair> pairs = matching::SelectPairs(mpriors, flight.cam.model, ground, {});
+  matching::PairSelectionOptions popt;
+  if (args.sequential_window >= 0) popt.sequential_window = args.sequential_window;
+  const std::vector<matching::ImagePair> pairs = matching::SelectPairs(mpriors, flight.cam.model, ground, popt);
   const Span pairs_span = sw.Stop();
   memory_log.push_back(FmtMemory("pairs", g_memory.Mark()));
 
