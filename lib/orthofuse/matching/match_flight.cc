@@ -40,7 +40,7 @@ std::string MatchFlightOptions::Validate() const {
 }
 
 std::string MatchFlightStats::Summary() const {
-  char buf[512];
+  char buf[768];
   std::snprintf(buf, sizeof(buf),
                 "%zu pairs, %zu verified; candidates %zu, comparisons %.4g, putative %zu, inliers %zu (ratio %.3f); "
                 "wall s: prepare %.3f, match %.3f, verify %.3f, total %.3f; CPU s: prepare %.3f, match %.3f, "
