@@ -394,6 +394,7 @@ struct VariantResult {
   bool has_ortho = false;
   double ortho_coverage = 0;
   int ortho_w = 0, ortho_h = 0;
+  size_t ortho_frames_alive_max = 0, ortho_band_frames_max = 0;  // OrthoReport
   std::string error;  // non-empty if the variant failed
   matching::MatchFlightStats match_stats;
   std::string verify_breakdown;
@@ -567,6 +568,8 @@ int RunTables(const Args& args) {
         r.memory.push_back(FmtMemory("orthophoto", g_memory.Mark()));
         r.has_ortho = true;
         r.ortho_coverage = orep.coverage;
+        r.ortho_frames_alive_max = orep.frames_alive_max;
+        r.ortho_band_frames_max = orep.band_frames_max;
         r.ortho_w = orep.width;
         r.ortho_h = orep.height;
       }
@@ -587,6 +590,10 @@ int RunTables(const Args& args) {
                 r.match_stats.peak_prepared_bytes / 1e6, r.match_stats.peak_putative_matches,
                 r.match_stats.prepare_seconds, r.match_stats.match_seconds, r.match_stats.verify_seconds);
     std::printf("    %s\n", r.verify_breakdown.c_str());
+    if (r.has_ortho) {
+      std::printf("    orthophoto %dx%d px: frames alive at most %zu, frames of one band at most %zu\n", r.ortho_w,
+                  r.ortho_h, r.ortho_frames_alive_max, r.ortho_band_frames_max);
+    }
     std::fflush(stdout);
     results.push_back(r);
   }
