@@ -382,6 +382,14 @@ TEST_F(MatchFlightTest, BadInputsAreRejected) {
   o.verify.min_inliers = 2;
   EXPECT_THROW(Match(o), OptionsError);
   o = MatchFlightOptions();
+  o.batch_frames = -1;
+  try {
+    Match(o);
+    FAIL() << "negative batch_frames accepted";
+  } catch (const OptionsError& e) {
+    EXPECT_NE(std::string(e.what()).find("batch_frames"), std::string::npos) << e.what();
+  }
+  o = MatchFlightOptions();
   o.matcher.rules.ratio = 2;
   try {
     Match(o);

@@ -35,7 +35,7 @@ std::string MatchFlightOptions::Validate() const {
   if (!p.empty()) return "matcher." + p;
   p = verify.Validate();
   if (!p.empty()) return "verify." + p;
-  if (batch_frames < 0) return "batch_frames must be >= 0";
+  if (batch_frames < 0) return "batch_frames must be >= 0 (got " + std::to_string(batch_frames) + ")";
   return "";
 }
 
