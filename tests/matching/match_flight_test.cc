@@ -338,13 +338,14 @@ TEST(MatchFlightWindowTest, PreparedFramesAreBoundedByTwoStripsNotTheFlightLengt
     o.matcher.guided.homogenize_per_block = 0;  // 6 blocks of 4 would not reach verify.min_inliers
     o.batch_frames = 0;
     MatchFlightStats all_stats;
-    const std::vector<PairMatches> all = MatchFlight(f.features, f.priors, f.sim.flight.cam.model, ground, f.pairs,
-                                                     o, &all_stats);
+    const std::vector<PairMatches> all =
+        MatchFlight(f.features, f.priors, f.sim.flight.cam.model, ground, f.pairs, o, &all_stats);
     EXPECT_EQ(all_stats.peak_prepared_frames, f.features.size());
     // Real correspondences: most pairs, across strips too, verify.
     size_t cross_verified = 0;
     for (const PairMatches& r : all) {
-      cross_verified += r.verified && f.sim.truth.frame_strip[r.frame_a] != f.sim.truth.frame_strip[r.frame_b];
+      cross_verified +=
+          r.verified && f.sim.truth.frame_strip[r.frame_a] != f.sim.truth.frame_strip[r.frame_b];
     }
     EXPECT_GE(cross_verified, cross * 8 / 10) << "of " << cross;
     EXPECT_GE(all_stats.num_verified, f.pairs.size() * 8 / 10);

@@ -1,8 +1,8 @@
 #include "orthofuse/matching/match_flight.h"
 
+#include <algorithm>
 #include <cstdio>
 #include <ctime>
-#include <algorithm>
 #include <exception>
 #include <limits>
 #include <memory>
@@ -41,14 +41,15 @@ std::string MatchFlightOptions::Validate() const {
 
 std::string MatchFlightStats::Summary() const {
   char buf[768];
-  std::snprintf(buf, sizeof(buf),
-                "%zu pairs, %zu verified; candidates %zu, comparisons %.4g, putative %zu, inliers %zu (ratio %.3f); "
-                "wall s: prepare %.3f, match %.3f, verify %.3f, total %.3f; CPU s: prepare %.3f, match %.3f, "
-                "verify %.3f; %zu batches, peak %zu prepared frames (%.1f MB), %zu putative matches",
-                num_pairs, num_verified, num_candidates, static_cast<double>(num_comparisons), num_putative,
-                num_inliers, InlierRatio(), prepare_seconds, match_seconds, verify_seconds, total_seconds,
-                prepare_cpu_seconds, match_cpu_seconds, verify_cpu_seconds, num_batches, peak_prepared_frames,
-                peak_prepared_bytes / 1e6, peak_putative_matches);
+  std::snprintf(
+      buf, sizeof(buf),
+      "%zu pairs, %zu verified; candidates %zu, comparisons %.4g, putative %zu, inliers %zu (ratio %.3f); "
+      "wall s: prepare %.3f, match %.3f, verify %.3f, total %.3f; CPU s: prepare %.3f, match %.3f, "
+      "verify %.3f; %zu batches, peak %zu prepared frames (%.1f MB), %zu putative matches",
+      num_pairs, num_verified, num_candidates, static_cast<double>(num_comparisons), num_putative,
+      num_inliers, InlierRatio(), prepare_seconds, match_seconds, verify_seconds, total_seconds,
+      prepare_cpu_seconds, match_cpu_seconds, verify_cpu_seconds, num_batches, peak_prepared_frames,
+      peak_prepared_bytes / 1e6, peak_putative_matches);
   return buf;
 }
 
@@ -67,7 +68,8 @@ std::vector<PairMatches> MatchFlight(const std::vector<feature::FeatureSet>& fea
   // its pairs (kNone: in no pair, never prepared).
   constexpr uint32_t kNone = std::numeric_limits<uint32_t>::max();
   std::vector<uint32_t> first_step(nf, kNone), last_step(nf, 0);
-  std::vector<uint32_t> step_start(nf + 1, 0);  // pairs of step j: step_pairs[step_start[j] .. step_start[j + 1])
+  // Pairs of step j: step_pairs[step_start[j] .. step_start[j + 1]).
+  std::vector<uint32_t> step_start(nf + 1, 0);
   for (const ImagePair& p : pairs) {
     if (p.a >= nf || p.b >= nf || p.a == p.b) {
       throw std::invalid_argument("MatchFlight: pair (" + std::to_string(p.a) + ", " + std::to_string(p.b) +
@@ -133,7 +135,8 @@ std::vector<PairMatches> MatchFlight(const std::vector<feature::FeatureSet>& fea
     for (long q = 0; q < nb; ++q) {
       const uint32_t i = batch_frames[q];
       try {
-        prepared[i] = std::make_unique<PreparedFrame>(PrepareFrame(i, features[i], priors[i], camera, ground, mopt));
+        prepared[i] =
+            std::make_unique<PreparedFrame>(PrepareFrame(i, features[i], priors[i], camera, ground, mopt));
         prepared_bytes[i] = PreparedFrameBytes(*prepared[i]);
       } catch (...) {
         errors[q] = std::current_exception();
@@ -194,8 +197,9 @@ std::vector<PairMatches> MatchFlight(const std::vector<feature::FeatureSet>& fea
         }
         Timer vt;
         const Rigid3d b_from_a = priors[p.b].world_from_cam.Inverse() * priors[p.a].world_from_cam;
-        const Verification v = VerifyPair(prepared[p.a]->normalized, prepared[p.b]->normalized, pm.matches, camera,
-                                          options.verify, PairSeed(options.seed, p.a, p.b), &b_from_a);
+        const Verification v =
+            VerifyPair(prepared[p.a]->normalized, prepared[p.b]->normalized, pm.matches, camera,
+                       options.verify, PairSeed(options.seed, p.a, p.b), &b_from_a);
         r.verify_seconds = vt.ElapsedSeconds();
         r.verified = v.verified;
         if (v.verified) {
