@@ -25,7 +25,7 @@
 //   match_bench [--cache DIR] [--frames N] [--width W --height H] [--features
 //   orb,sift]
 //               [--matchers bf,flann,bf-noprior,flann-noprior] [--seed S]
-//               [--repeat N]
+//               [--repeat N] [--batch-frames N] (MatchFlightOptions::batch_frames, 0 = all frames at once)
 //               [--work-width PX] [--max-features N] [--grid PX] [--orb-levels
 //               N] [--fast T]
 #include <algorithm>
@@ -69,6 +69,7 @@ struct Args {
   // the counts; the matching time reported is the best of `repeat` runs
   // (the machine is shared: the minimum is the least disturbed).
   int repeat = 3;
+  int batch_frames = -1;  // MatchFlightOptions::batch_frames; -1: its default
   feature::ExtractorOptions extractor;  // kind set per run from `features`
 };
 
@@ -101,6 +102,7 @@ Args Parse(int argc, char** argv) {
     else if (k == "--features") a.features = SplitList(next());
     else if (k == "--matchers") a.matchers = SplitList(next());
     else if (k == "--repeat") a.repeat = std::max(1, std::atoi(next().c_str()));
+    else if (k == "--batch-frames") a.batch_frames = std::atoi(next().c_str());
     else if (k == "--work-width") a.extractor.orb.max_working_width_px = a.extractor.sift.max_working_width_px = std::atoi(next().c_str());
     else if (k == "--max-features") a.extractor.max_features = std::atoi(next().c_str());
     else if (k == "--grid") a.extractor.grid_cell_px = std::atoi(next().c_str());
@@ -315,6 +317,7 @@ int main(int argc, char** argv) {
     for (const std::string& mname : args.matchers) {
       matching::MatchFlightOptions mopt;
       mopt.seed = args.seed;
+      if (args.batch_frames >= 0) mopt.batch_frames = args.batch_frames;
       if (!matching::ParseMatcherKind(mname, &mopt.matcher.kind)) {
         std::fprintf(stderr, "unknown matcher '%s'\n", mname.c_str());
         return 2;
