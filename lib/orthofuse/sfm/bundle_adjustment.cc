@@ -70,7 +70,197 @@ ceres::Solver::Options ToCeresOptions(const CeresSolverOptions& o, size_t num_va
   return s;
 }
 
+// A camera after the similarity (q_s, t_s, log_s) about `centre`:
+// C' = e^log_s R_s (C - centre) + centre + t_s, R_cw' = R_cw R_s'.
+template <typename T>
+void MovedCamera(const Eigen::Quaterniond& cam_from_world_rotation, const Eigen::Vector3d& projection_center,
+                 const Eigen::Vector3d& centre, const T* q_s, const T* t_s, const T* log_s,
+                 Eigen::Quaternion<T>* q_cw, Eigen::Matrix<T, 3, 1>* t_cw) {
+  using std::exp;
+  const Eigen::Map<const Eigen::Quaternion<T>> qs(q_s);
+  const Eigen::Map<const Eigen::Matrix<T, 3, 1>> ts(t_s);
+  const Eigen::Matrix<T, 3, 1> c =
+      exp(log_s[0]) * (qs * (projection_center - centre).cast<T>()) + centre.cast<T>() + ts;
+  *q_cw = cam_from_world_rotation.cast<T>() * qs.conjugate();
+  *t_cw = -(*q_cw * c);
+}
+
+// The BA's prior terms of one image or point, as functions of the similarity.
+class MovedGnssPrior {
+ public:
+  MovedGnssPrior(const GnssPositionPriorCostFunctor& prior, const Rigid3d& cam_from_world,
+                 const Eigen::Vector3d& centre)
+      : prior_(prior),
+        rotation_(cam_from_world.rotation),
+        center_(cam_from_world.Inverse().translation),
+        centre_(centre) {}
+  template <typename T>
+  bool operator()(const T* q_s, const T* t_s, const T* log_s, T* residuals) const {
+    Eigen::Quaternion<T> q;
+    Eigen::Matrix<T, 3, 1> t;
+    MovedCamera(rotation_, center_, centre_, q_s, t_s, log_s, &q, &t);
+    return prior_(q.coeffs().data(), t.data(), residuals);
+  }
+
+ private:
+  const GnssPositionPriorCostFunctor prior_;
+  const Eigen::Quaterniond rotation_;
+  const Eigen::Vector3d center_, centre_;
+};
+
+class MovedAttitudePrior {
+ public:
+  MovedAttitudePrior(const AttitudePriorCostFunctor& prior, const Rigid3d& cam_from_world,
+                     const Eigen::Vector3d& centre)
+      : prior_(prior),
+        rotation_(cam_from_world.rotation),
+        center_(cam_from_world.Inverse().translation),
+        centre_(centre) {}
+  template <typename T>
+  bool operator()(const T* q_s, const T* t_s, const T* log_s, T* residuals) const {
+    Eigen::Quaternion<T> q;
+    Eigen::Matrix<T, 3, 1> t;
+    MovedCamera(rotation_, center_, centre_, q_s, t_s, log_s, &q, &t);
+    return prior_(q.coeffs().data(), residuals);
+  }
+
+ private:
+  const AttitudePriorCostFunctor prior_;
+  const Eigen::Quaterniond rotation_;
+  const Eigen::Vector3d center_, centre_;
+};
+
+class MovedTerrainResidual {
+ public:
+  MovedTerrainResidual(const HeightAboveTerrainCostFunctor& residual, const Eigen::Vector3d& point,
+                       const Eigen::Vector3d& centre)
+      : residual_(residual), point_(point), centre_(centre) {}
+  template <typename T>
+  bool operator()(const T* q_s, const T* t_s, const T* log_s, T* residuals) const {
+    using std::exp;
+    const Eigen::Map<const Eigen::Quaternion<T>> qs(q_s);
+    const Eigen::Map<const Eigen::Matrix<T, 3, 1>> ts(t_s);
+    const Eigen::Matrix<T, 3, 1> x =
+        exp(log_s[0]) * (qs * (point_ - centre_).cast<T>()) + centre_.cast<T>() + ts;
+    return residual_(x.data(), residuals);
+  }
+
+ private:
+  const HeightAboveTerrainCostFunctor residual_;
+  const Eigen::Vector3d point_, centre_;
+};
+
 }  // namespace
+
+PriorAlignment AlignModelToPriors(const BundleAdjustmentOptions& options, const TerrainHeightFn& terrain,
+                                  Reconstruction* rec) {
+  ORTHOFUSE_CHECK(rec != nullptr, "null reconstruction");
+  PriorAlignment out;
+  const std::vector<image_t> ids = rec->RegisteredImageIds();
+  if (ids.empty()) return out;
+  Eigen::Vector3d centre = Eigen::Vector3d::Zero();
+  for (image_t id : ids) centre += rec->image(id).ProjectionCenter();
+  centre /= static_cast<double>(ids.size());
+
+  double q_s[4] = {0, 0, 0, 1};  // Eigen order x, y, z, w
+  double t_s[3] = {0, 0, 0};
+  double log_s[1] = {0};
+  ceres::Problem::Options problem_options;
+  problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  problem_options.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  ceres::Problem problem(problem_options);
+  ceres::EigenQuaternionManifold quaternion_manifold;
+  problem.AddParameterBlock(q_s, 4, &quaternion_manifold);
+  problem.AddParameterBlock(t_s, 3);
+  problem.AddParameterBlock(log_s, 1);
+  size_t num_positions = 0, num_attitudes = 0;
+  // The same terms and weights as BundleAdjust's priors.
+  for (image_t id : ids) {
+    const Image& im = rec->image(id);
+    const Camera& cam = rec->camera(im.camera_id);
+    if (options.gnss.enabled && im.prior.has_gnss) {
+      const Eigen::Vector3d lever_in_cam = cam.body_from_cam.Inverse() * rec->gnss_lever_arm_in_body();
+      const Eigen::Matrix3d cov =
+          im.prior.antenna_covariance * (options.gnss.sigma_scale * options.gnss.sigma_scale);
+      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<MovedGnssPrior, 3, 4, 3, 1>(new MovedGnssPrior(
+                                   GnssPositionPriorCostFunctor(lever_in_cam, im.prior.antenna_in_world, cov),
+                                   im.cam_from_world, centre)),
+                               nullptr, q_s, t_s, log_s);
+      ++num_positions;
+    } else if (options.gnss.enabled && options.gnss.fused_position_in_gaps && im.prior.has_pose) {
+      const Eigen::Matrix3d cov = im.prior.covariance.bottomRightCorner<3, 3>() *
+                                  (options.gnss.gap_sigma_scale * options.gnss.gap_sigma_scale);
+      problem.AddResidualBlock(
+          new ceres::AutoDiffCostFunction<MovedGnssPrior, 3, 4, 3, 1>(new MovedGnssPrior(
+              GnssPositionPriorCostFunctor(Eigen::Vector3d::Zero(), im.prior.world_from_cam.translation, cov),
+              im.cam_from_world, centre)),
+          nullptr, q_s, t_s, log_s);
+      ++num_positions;
+    }
+    if (options.attitude.enabled && im.prior.has_pose) {
+      const double min_sigma = options.attitude.min_sigma_deg / kDegPerRad;
+      const Eigen::Matrix3d cov = im.prior.covariance.topLeftCorner<3, 3>() *
+                                      (options.attitude.sigma_scale * options.attitude.sigma_scale) +
+                                  Eigen::Matrix3d::Identity() * (min_sigma * min_sigma);
+      problem.AddResidualBlock(
+          new ceres::AutoDiffCostFunction<MovedAttitudePrior, 3, 4, 3, 1>(new MovedAttitudePrior(
+              AttitudePriorCostFunctor(im.prior.world_from_cam.rotation, cov), im.cam_from_world, centre)),
+          nullptr, q_s, t_s, log_s);
+      ++num_attitudes;
+    }
+  }
+  if (!(num_positions >= 3 || (num_positions >= 2 && num_attitudes >= 1))) return out;
+  const std::unique_ptr<ceres::LossFunction> terrain_loss =
+      MakeLoss(options.terrain.loss, options.terrain.loss_scale_sigmas);
+  if (options.terrain.enabled && terrain) {
+    for (point3D_t pid : rec->Point3DIds()) {
+      const Point3D& point = rec->point3D(pid);
+      if (options.terrain.max_triangulation_angle_deg < 180 &&
+          MaxTriangulationAngleDeg(*rec, point) >= options.terrain.max_triangulation_angle_deg) {
+        continue;
+      }
+      double h = 0;
+      Eigen::Vector2d g;
+      if (!TerrainPlaneAt(terrain, point.xyz.x(), point.xyz.y(), options.terrain.gradient_step_m, &h, &g))
+        continue;
+      problem.AddResidualBlock(
+          new ceres::AutoDiffCostFunction<MovedTerrainResidual, 1, 4, 3, 1>(new MovedTerrainResidual(
+              HeightAboveTerrainCostFunctor(point.xyz.head<2>(), h, g, options.terrain.sigma_m), point.xyz,
+              centre)),
+          terrain_loss.get(), q_s, t_s, log_s);
+    }
+  }
+  ceres::Solver::Options solver_options;
+  solver_options.linear_solver_type = ceres::DENSE_QR;
+  solver_options.max_num_iterations = 50;
+  solver_options.function_tolerance = 1e-10;
+  solver_options.parameter_tolerance = 1e-10;
+  solver_options.num_threads = 1;
+  solver_options.logging_type = ceres::SILENT;
+  ceres::Solver::Summary summary;
+  ceres::Solve(solver_options, &problem, &summary);
+  if (!summary.IsSolutionUsable() || !(std::isfinite(log_s[0]) && std::abs(log_s[0]) < 1.0)) return out;
+  const Eigen::Quaterniond r = Eigen::Quaterniond(q_s[3], q_s[0], q_s[1], q_s[2]).normalized();
+  const Eigen::Vector3d t(t_s[0], t_s[1], t_s[2]);
+  const double scale = std::exp(log_s[0]);
+  auto move = [&](const Eigen::Vector3d& x) -> Eigen::Vector3d { return scale * (r * (x - centre)) + centre + t; };
+  for (image_t id : ids) {
+    Image& im = rec->image(id);
+    const Rigid3d world_from_cam = im.world_from_cam();
+    im.cam_from_world = Rigid3d(r * world_from_cam.rotation, move(world_from_cam.translation)).Inverse();
+  }
+  for (point3D_t pid : rec->Point3DIds()) {
+    Point3D& point = rec->point3D(pid);
+    point.xyz = move(point.xyz);
+  }
+  out.applied = true;
+  out.rotation_deg = RotationDistanceRad(r, Eigen::Quaterniond::Identity()) * kDegPerRad;
+  out.translation_m = t.norm();
+  out.scale = scale;
+  out.initial_cost = summary.initial_cost;
+  out.final_cost = summary.final_cost;
+  return out;
+}
 
 const char* LinearSolverName(CeresSolverOptions::LinearSolver solver) {
   using L = CeresSolverOptions::LinearSolver;
@@ -171,6 +361,10 @@ std::string BundleAdjustmentSummary::Summary() const {
     << " it, " << linear_solver << ", cost " << initial_cost << " -> " << final_cost << ", rmse "
     << reprojection_rmse_px << " px, gnss rms " << gnss_residual_rms_m << " m, att rms "
     << attitude_residual_rms_deg << " deg, " << seconds << " s";
+  if (gauge_alignment.applied) {
+    s << "; gauge aligned to the priors first: " << gauge_alignment.rotation_deg << " deg, "
+      << gauge_alignment.translation_m << " m, scale " << gauge_alignment.scale;
+  }
   return s.str();
 }
 
@@ -207,6 +401,12 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config,
   Timer timer;
   BundleAdjustmentSummary summary;
   const double sigma_px = options.reprojection.keypoint_sigma_px;
+  // 0. The gauge first, when the priors alone hold it: all registered images,
+  // none constant (config.Validate: every config image is registered).
+  if (options.gauge.align_to_priors && config.constant_poses().empty() && !config.HasConstantPoints() &&
+      config.images().size() == rec->NumRegisteredImages()) {
+    summary.gauge_alignment = AlignModelToPriors(options, terrain, rec);
+  }
 
   // 1. What enters: poses (config images, then the images of outside
   // observations, held constant) and points, each in increasing id order.

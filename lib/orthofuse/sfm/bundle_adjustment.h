@@ -51,6 +51,7 @@ class BundleAdjustmentConfig {
   bool HasImage(image_t image_id) const { return images_.count(image_id) != 0; }
   bool IsConstantPose(image_t image_id) const { return constant_poses_.count(image_id) != 0; }
   bool IsConstantPoint(point3D_t point3D_id) const { return constant_points_.count(point3D_id) != 0; }
+  bool HasConstantPoints() const { return !constant_points_.empty(); }
   // Only these points (and their observations) enter the problem; by
   // default every point the images observe. See SelectPointsForBundleAdjustment.
   void RestrictToPoints(const std::vector<point3D_t>& point3D_ids) {
@@ -132,9 +133,34 @@ struct BundleAdjustmentOptions {
     double gradient_step_m = 1.0;              // central-difference step of the linearisation, m, > 0
   } terrain;
 
+  struct Gauge {
+    // A BA whose gauge the priors alone fix (every registered image in it,
+    // none held constant, no constant point: the global BA) first moves the
+    // whole model by the similarity (rotation, translation, scale) that
+    // minimises its prior terms (GNSS, gap positions, attitude, terrain;
+    // AlignModelToPriors). The reprojection terms do not change under a
+    // similarity, but Levenberg-Marquardt, which moves every pose and point
+    // separately, follows a rotation of a model hundreds of metres wide only
+    // in small steps: on seneca_subset (plain GPS, 5 m vertical) the global
+    // BA ended its 10 iterations with the block still tilted by 7 deg, the
+    // camera heights 8.0 m RMS off the GPS (50 iterations: 3.6 m, still
+    // moving). Off: the BA starts from the model as it is.
+    bool align_to_priors = true;
+  } gauge;
+
   CeresSolverOptions solver;
 
   std::string Validate() const;
+};
+
+// The similarity AlignModelToPriors applied: new = scale * R (old - centre)
+// + centre + translation, centre = the mean registered camera centre.
+struct PriorAlignment {
+  bool applied = false;  // false: too few priors, or the solve failed
+  double rotation_deg = 0;
+  double translation_m = 0;  // |translation|
+  double scale = 1;
+  double initial_cost = 0, final_cost = 0;  // 0.5 sum |r|^2 of the prior terms
 };
 
 struct BundleAdjustmentSummary {
@@ -157,6 +183,7 @@ struct BundleAdjustmentSummary {
   size_t num_attitude_priors = 0;
   size_t num_terrain_residuals = 0;
   bool intrinsics_refined = false;
+  PriorAlignment gauge_alignment;  // options.gauge.align_to_priors, before the solve
 
   // After the solve, over the terms in the problem.
   double reprojection_rmse_px = 0;
@@ -174,6 +201,16 @@ struct BundleAdjustmentSummary {
 BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config,
                                      const BundleAdjustmentOptions& options, const TerrainHeightFn& terrain,
                                      Reconstruction* rec);
+
+// Moves every registered image and every point of `rec` by the similarity
+// that minimises the prior terms of a BA over all registered images with
+// `options` (GNSS antenna, gap position and attitude priors; the terrain
+// residuals of the points that would get one), solved by Ceres over the 7
+// parameters. Reprojection errors are unchanged: the similarity moves the
+// gauge, not the shape. Not applied (applied = false) when the priors do
+// not fix a similarity: fewer than 3 images with a position prior.
+PriorAlignment AlignModelToPriors(const BundleAdjustmentOptions& options, const TerrainHeightFn& terrain,
+                                  Reconstruction* rec);
 
 // A subset of the points seen by `images` that gives each image at least
 // min_observations_per_image observations where it has them: images are
