@@ -5,6 +5,7 @@
 
 #include <random>
 
+#include "orthofuse/sfm/incremental_mapper.h"
 #include "orthofuse/util/error.h"
 #include "testing/pose_matchers.h"
 
@@ -349,6 +350,113 @@ TEST(BundleAdjust, SelfCalibrationRecoversTheIntrinsics) {
     EXPECT_THAT(b.rec.image(i).world_from_cam(),
                 orthofuse::testing::PoseNear(b.truth_cam_from_world[i].Inverse(), 0.02, 0.02));
   }
+}
+
+// A plain-GPS photo block (issue 8, seneca_subset): GPS metres off (3 m
+// horizontal, 5 m vertical sigma), the heading prior biased by a crabbing
+// fixed-wing's 12 deg, and the model handed to the global BA tilted as a
+// whole (the incremental chains carry a tilt the reprojection errors do not
+// see). The mapper's global BA (10 iterations) must level it: camera heights
+// vs the truth within a fraction of the GPS sigma. Before AlignModelToPriors
+// Levenberg-Marquardt crept along the tilt: after 10 iterations the heights
+// were still 3.7 m RMS off (4.6 m at the start), as seneca's 8 m.
+struct PlainGpsBlock {
+  Block block;
+  Eigen::Vector3d centre = Eigen::Vector3d::Zero();
+};
+
+PlainGpsBlock MakeTiltedPlainGpsBlock(double tilt_deg, double heading_bias_deg, uint64_t seed) {
+  PlainGpsBlock out;
+  out.block = MakeBlock(6, 16, 10.0, 2500, 0.3, seed);
+  Block& b = out.block;
+  std::mt19937_64 rng(seed + 1);
+  std::normal_distribution<double> n(0, 1);
+  const Eigen::Vector3d gps_sigma(3.0, 3.0, 5.0);
+  const double tilt_sigma = 10 * kDeg, yaw_sigma = 5 * kDeg;
+  const Eigen::Quaterniond heading_bias(Eigen::AngleAxisd(heading_bias_deg * kDeg, Eigen::Vector3d::UnitZ()));
+  for (image_t i = 0; i < b.rec.NumImages(); ++i) {
+    ImagePrior& p = b.rec.image(i).prior;
+    p.antenna_in_world += gps_sigma.cwiseProduct(Eigen::Vector3d(n(rng), n(rng), n(rng)));
+    p.antenna_covariance = gps_sigma.cwiseProduct(gps_sigma).asDiagonal();
+    p.world_from_cam.translation = p.antenna_in_world;
+    p.world_from_cam.rotation = heading_bias * p.world_from_cam.rotation;
+    p.covariance.setZero();
+    p.covariance.diagonal() << tilt_sigma * tilt_sigma, tilt_sigma * tilt_sigma, yaw_sigma * yaw_sigma,
+        gps_sigma.cwiseProduct(gps_sigma);
+    out.centre += b.rec.image(i).ProjectionCenter();
+  }
+  out.centre /= b.rec.NumImages();
+  // The whole model (cameras and points) tilted about a horizontal axis
+  // through the block centre, plus small independent errors.
+  const Eigen::Quaterniond tilt(Eigen::AngleAxisd(tilt_deg * kDeg, Eigen::Vector3d(1, 1, 0).normalized()));
+  for (image_t i = 0; i < b.rec.NumImages(); ++i) {
+    const Rigid3d w = b.rec.image(i).world_from_cam();
+    b.rec.image(i).cam_from_world =
+        Rigid3d(tilt * w.rotation, tilt * (w.translation - out.centre) + out.centre).Inverse();
+  }
+  for (point3D_t id : b.rec.Point3DIds()) {
+    Eigen::Vector3d& x = b.rec.point3D(id).xyz;
+    x = tilt * (x - out.centre) + out.centre;
+  }
+  PerturbAll(&b, 0.05, 0.05, 0.05, seed + 2);
+  return out;
+}
+
+double HeightRmsVsTruth(const Block& b) {
+  double sq = 0;
+  for (image_t i = 0; i < b.rec.NumImages(); ++i) {
+    sq += std::pow(b.rec.image(i).ProjectionCenter().z() - b.truth_cam_from_world[i].Inverse().translation.z(),
+                   2);
+  }
+  return std::sqrt(sq / b.rec.NumImages());
+}
+
+TEST(BundleAdjust, LevelsATiltedPlainGpsBlockInTheMappersIterations) {
+  PlainGpsBlock t = MakeTiltedPlainGpsBlock(6.0, 12.0, 21);
+  EXPECT_GT(HeightRmsVsTruth(t.block), 4.0);  // the start: 4.6 m RMS
+  BundleAdjustmentOptions options;
+  options.solver.max_num_iterations = IncrementalMapperOptions().global_ba.max_num_iterations;
+  const BundleAdjustmentSummary s = BundleAdjust(AllImages(t.block.rec), options, TerrainHeightFn(), &t.block.rec);
+  ASSERT_TRUE(s.usable) << s.termination;
+  EXPECT_LT(s.reprojection_rmse_px, 0.5);
+  // GPS noise of 5 m over 96 frames fixes the block's height and tilt to
+  // well under a metre; the positions are 3 m (horizontal) priors.
+  EXPECT_LT(HeightRmsVsTruth(t.block), 1.0) << s.Summary();
+  double sq = 0;
+  for (image_t i = 0; i < t.block.rec.NumImages(); ++i) {
+    const Eigen::Vector3d c = t.block.rec.image(i).ProjectionCenter();
+    sq += (c - t.block.truth_cam_from_world[i].Inverse().translation).head<2>().squaredNorm();
+  }
+  // The 12 deg heading bias at 10 deg (5 x 2) against 6 m (3 x 2) GPS pulls
+  // the block's yaw by a few degrees: 2.7 m here, within the GPS's 3 m.
+  EXPECT_LT(std::sqrt(sq / t.block.rec.NumImages()), 3.0);
+}
+
+// The mechanism: the similarity alone, on the prior terms.
+TEST(AlignModelToPriors, UndoesATiltAndKeepsTheShape) {
+  PlainGpsBlock t = MakeTiltedPlainGpsBlock(6.0, 0.0, 22);
+  Reconstruction& rec = t.block.rec;
+  const double rmse_before = rec.UpdateReprojectionErrors();
+  const Eigen::Vector3d d01 = rec.point3D(1).xyz - rec.point3D(2).xyz;
+  const PriorAlignment a = AlignModelToPriors({}, TerrainHeightFn(), &rec);
+  ASSERT_TRUE(a.applied);
+  EXPECT_NEAR(a.rotation_deg, 6.0, 0.5);
+  EXPECT_NEAR(a.scale, 1.0, 0.01);
+  EXPECT_LT(a.final_cost, a.initial_cost);
+  EXPECT_LT(HeightRmsVsTruth(t.block), 1.0);
+  // A similarity: the reprojection errors and the distances do not change.
+  EXPECT_NEAR(rec.UpdateReprojectionErrors(), rmse_before, 1e-6);
+  EXPECT_NEAR((rec.point3D(1).xyz - rec.point3D(2).xyz).norm(), d01.norm() * a.scale, 1e-6);
+
+  // Too few priors: nothing moves.
+  PlainGpsBlock u = MakeTiltedPlainGpsBlock(6.0, 0.0, 23);
+  for (image_t i = 1; i < u.block.rec.NumImages(); ++i) {
+    u.block.rec.image(i).prior.has_gnss = false;
+    u.block.rec.image(i).prior.has_pose = false;
+  }
+  const Eigen::Vector3d c0 = u.block.rec.image(0).ProjectionCenter();
+  EXPECT_FALSE(AlignModelToPriors({}, TerrainHeightFn(), &u.block.rec).applied);
+  EXPECT_EQ(u.block.rec.image(0).ProjectionCenter(), c0);
 }
 
 }  // namespace
