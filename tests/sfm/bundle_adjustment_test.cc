@@ -405,8 +405,8 @@ PlainGpsBlock MakeTiltedPlainGpsBlock(double tilt_deg, double heading_bias_deg, 
 double HeightRmsVsTruth(const Block& b) {
   double sq = 0;
   for (image_t i = 0; i < b.rec.NumImages(); ++i) {
-    sq += std::pow(b.rec.image(i).ProjectionCenter().z() - b.truth_cam_from_world[i].Inverse().translation.z(),
-                   2);
+    sq += std::pow(
+        b.rec.image(i).ProjectionCenter().z() - b.truth_cam_from_world[i].Inverse().translation.z(), 2);
   }
   return std::sqrt(sq / b.rec.NumImages());
 }
@@ -416,7 +416,8 @@ TEST(BundleAdjust, LevelsATiltedPlainGpsBlockInTheMappersIterations) {
   EXPECT_GT(HeightRmsVsTruth(t.block), 4.0);  // the start: 4.6 m RMS
   BundleAdjustmentOptions options;
   options.solver.max_num_iterations = IncrementalMapperOptions().global_ba.max_num_iterations;
-  const BundleAdjustmentSummary s = BundleAdjust(AllImages(t.block.rec), options, TerrainHeightFn(), &t.block.rec);
+  const BundleAdjustmentSummary s =
+      BundleAdjust(AllImages(t.block.rec), options, TerrainHeightFn(), &t.block.rec);
   ASSERT_TRUE(s.usable) << s.termination;
   EXPECT_LT(s.reprojection_rmse_px, 0.5);
   // GPS noise of 5 m over 96 frames fixes the block's height and tilt to

@@ -243,7 +243,9 @@ PriorAlignment AlignModelToPriors(const BundleAdjustmentOptions& options, const 
   const Eigen::Quaterniond r = Eigen::Quaterniond(q_s[3], q_s[0], q_s[1], q_s[2]).normalized();
   const Eigen::Vector3d t(t_s[0], t_s[1], t_s[2]);
   const double scale = std::exp(log_s[0]);
-  auto move = [&](const Eigen::Vector3d& x) -> Eigen::Vector3d { return scale * (r * (x - centre)) + centre + t; };
+  auto move = [&](const Eigen::Vector3d& x) -> Eigen::Vector3d {
+    return scale * (r * (x - centre)) + centre + t;
+  };
   for (image_t id : ids) {
     Image& im = rec->image(id);
     const Rigid3d world_from_cam = im.world_from_cam();
