@@ -9,7 +9,9 @@
 // + sum over images          |U_att Log(R_wc * R_wc_prior')|^2
 // + sum over weak points     rho_t((z - h_terrain(x, y))^2 / sigma_t^2)
 // The configuration says what is variable; the gauge (7 dof of a similarity)
-// is fixed by the georeferenced priors in a global BA: no image is frozen.
+// is fixed by the georeferenced priors in a global BA: no image is frozen,
+// and the model is first moved onto the priors by that similarity
+// (AlignModelToPriors, options.gauge).
 // A local BA over a window may also hold the images outside it constant.
 //
 //   sfm::BundleAdjustmentConfig config;
@@ -208,7 +210,8 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config,
 // residuals of the points that would get one), solved by Ceres over the 7
 // parameters. Reprojection errors are unchanged: the similarity moves the
 // gauge, not the shape. Not applied (applied = false) when the priors do
-// not fix a similarity: fewer than 3 images with a position prior.
+// not fix a similarity (fewer than 3 images with a position prior, or 2
+// without any attitude prior) or the solve fails.
 PriorAlignment AlignModelToPriors(const BundleAdjustmentOptions& options, const TerrainHeightFn& terrain,
                                   Reconstruction* rec);
 
