@@ -231,7 +231,8 @@ void WriteLevel(TIFF* tif, const Level& level, const RasterView& r, std::optiona
 // (width + 1) / 2 (the last row / column pairs with itself), as Downsample:
 // with alpha (4 bands) colour averaged over pixels with alpha > 0, alpha
 // averaged. Chunks of an even number of rows give the whole-image result.
-void DownsampleUint8Rows(const uint8_t* in, int width, int rows, int bands, uint8_t* out, int threads) {
+void DownsampleUint8Strided(const uint8_t* in, size_t in_stride, int width, int rows, int bands, uint8_t* out,
+                            size_t out_stride, int threads) {
   const int out_w = (width + 1) / 2, out_h = (rows + 1) / 2;
   const bool alpha = bands == 4;
 #pragma omp parallel for schedule(static) num_threads(threads)
@@ -242,9 +243,9 @@ void DownsampleUint8Rows(const uint8_t* in, int width, int rows, int bands, uint
       if (alpha && x1 == 2 * x + 1 && y1 == 2 * y + 1) {
         // A full RGBA 2x2 block all empty (most of an orthophoto's grid) or
         // all opaque: the general loop's result, the short way.
-        const uint8_t* p = in + (static_cast<size_t>(2 * y) * width + 2 * x) * 4;
-        const uint8_t* q = p + static_cast<size_t>(width) * 4;
-        uint8_t* o = out + (static_cast<size_t>(y) * out_w + x) * 4;
+        const uint8_t* p = in + static_cast<size_t>(2 * y) * in_stride + static_cast<size_t>(2 * x) * 4;
+        const uint8_t* q = p + in_stride;
+        uint8_t* o = out + static_cast<size_t>(y) * out_stride + static_cast<size_t>(x) * 4;
         const int a = p[3] + p[7] + q[3] + q[7];
         if (a == 0) {
           std::memset(o, 0, 4);
@@ -261,7 +262,7 @@ void DownsampleUint8Rows(const uint8_t* in, int width, int rows, int bands, uint
       int n_all = 0, n_opaque = 0;
       for (int yy = 2 * y; yy <= y1; ++yy) {
         for (int xx = 2 * x; xx <= x1; ++xx) {
-          const uint8_t* p = in + (static_cast<size_t>(yy) * width + xx) * bands;
+          const uint8_t* p = in + static_cast<size_t>(yy) * in_stride + static_cast<size_t>(xx) * bands;
           ++n_all;
           if (alpha) {
             sum[3] += p[3];
@@ -271,13 +272,18 @@ void DownsampleUint8Rows(const uint8_t* in, int width, int rows, int bands, uint
           for (int b = 0; b < (alpha ? 3 : bands); ++b) sum[b] += p[b];
         }
       }
-      uint8_t* o = out + (static_cast<size_t>(y) * out_w + x) * bands;
+      uint8_t* o = out + static_cast<size_t>(y) * out_stride + static_cast<size_t>(x) * bands;
       for (int b = 0; b < (alpha ? 3 : bands); ++b) {
         o[b] = n_opaque > 0 ? static_cast<uint8_t>((sum[b] + n_opaque / 2) / n_opaque) : 0;
       }
       if (alpha) o[3] = static_cast<uint8_t>((sum[3] + n_all / 2) / n_all);
     }
   }
+}
+
+void DownsampleUint8Rows(const uint8_t* in, int width, int rows, int bands, uint8_t* out, int threads) {
+  DownsampleUint8Strided(in, static_cast<size_t>(width) * bands, width, rows, bands, out,
+                         static_cast<size_t>((width + 1) / 2) * bands, threads);
 }
 
 // 2 MB aligned anonymous memory with huge pages requested (size rounded up
@@ -370,6 +376,56 @@ class ByteArena {
   std::vector<Block> blocks_;
 };
 
+// Encodes the tile at column tx of `rows` rows (stride bytes apart) of a
+// uint8 raster `width` px wide: horizontal differencing (predictor) then a
+// zlib stream; *out empty for an all-zero tile. `work`: tile^2 * pb bytes,
+// `deflated`: compress_bound bytes (scratch).
+bool EncodeUint8Tile(const uint8_t* pixels, int width, int rows, size_t stride, int tx, int tile,
+                     size_t pixel_bytes, bool predictor, libdeflate_compressor* c, uint8_t* work,
+                     std::vector<uint8_t>* deflated, std::vector<uint8_t>* out) {
+  const size_t raw_bytes = static_cast<size_t>(tile) * tile * pixel_bytes;
+  const int n_in = std::min(tile, width - tx);
+  const size_t in_bytes = static_cast<size_t>(n_in) * pixel_bytes;
+  bool zero = true;
+  for (int y = 0; y < rows && zero; ++y) {
+    const uint8_t* row = pixels + static_cast<size_t>(y) * stride + static_cast<size_t>(tx) * pixel_bytes;
+    zero = row[0] == 0 && std::memcmp(row, row + 1, in_bytes - 1) == 0;
+  }
+  if (zero) {
+    out->clear();
+    return true;
+  }
+  const size_t row_bytes = static_cast<size_t>(tile) * pixel_bytes;
+  const size_t pb = pixel_bytes;
+  for (int y = 0; y < tile; ++y) {
+    uint8_t* __restrict row_out = work + y * row_bytes;
+    const size_t copied = y < rows ? in_bytes : 0;  // >= pb when not 0; the rest of the row is zero
+    const uint8_t* __restrict in = pixels + static_cast<size_t>(y) * stride + static_cast<size_t>(tx) * pb;
+    if (!predictor || copied == 0) {
+      if (copied) std::memcpy(row_out, in, copied);
+      std::memset(row_out + copied, 0, row_bytes - copied);
+      continue;
+    }
+    // Horizontal differencing straight from the input (a forward loop over
+    // two arrays, vectorised): out[i] = in[i] - in[i - pb], the padding
+    // taken as zero.
+    for (size_t i = 0; i < pb; ++i) row_out[i] = in[i];
+    for (size_t i = pb; i < copied; ++i) row_out[i] = static_cast<uint8_t>(in[i] - in[i - pb]);
+    std::memset(row_out + copied, 0, row_bytes - copied);
+    for (size_t i = copied; i < std::min(copied + pb, row_bytes); ++i)
+      row_out[i] = static_cast<uint8_t>(-in[i - pb]);
+  }
+  // Compressed into the thread's scratch, then copied at its size: a
+  // compress_bound-sized output per tile would zero-fill ~256 KB of fresh
+  // memory per tile and keep it (the overview tiles are held until Finish).
+  const size_t bytes = libdeflate_zlib_compress(c, work, raw_bytes, deflated->data(), deflated->size());
+  // Room for any tile at once (reserved, not touched): the caller's
+  // vectors are reused row after row and never reallocate.
+  if (out->capacity() < deflated->size()) out->reserve(deflated->size());
+  out->assign(deflated->begin(), deflated->begin() + bytes);
+  return bytes > 0;
+}
+
 // Deflate encoding of the uint8 tiles of one row of tiles, on all threads:
 // the bytes libtiff's own codec would store (zlib stream, horizontal
 // differencing per tile row). An orthophoto's bounding grid is mostly empty
@@ -423,46 +479,8 @@ class TileRowEncoder {
  private:
   bool EncodeTile(const uint8_t* pixels, int width, int rows, int tx, libdeflate_compressor* c, uint8_t* work,
                   std::vector<uint8_t>* deflated, std::vector<uint8_t>* out) const {
-    const int n_in = std::min(tile_, width - tx);
-    const size_t in_bytes = static_cast<size_t>(n_in) * pixel_bytes_;
-    bool zero = true;
-    for (int y = 0; y < rows && zero; ++y) {
-      const uint8_t* row = pixels + (static_cast<size_t>(y) * width + tx) * pixel_bytes_;
-      zero = row[0] == 0 && std::memcmp(row, row + 1, in_bytes - 1) == 0;
-    }
-    if (zero) {
-      out->clear();
-      return true;
-    }
-    const size_t row_bytes = static_cast<size_t>(tile_) * pixel_bytes_;
-    const size_t pb = pixel_bytes_;
-    for (int y = 0; y < tile_; ++y) {
-      uint8_t* __restrict row_out = work + y * row_bytes;
-      const size_t copied = y < rows ? in_bytes : 0;  // >= pb when not 0; the rest of the row is zero
-      const uint8_t* __restrict in = pixels + (static_cast<size_t>(y) * width + tx) * pb;
-      if (!predictor_ || copied == 0) {
-        if (copied) std::memcpy(row_out, in, copied);
-        std::memset(row_out + copied, 0, row_bytes - copied);
-        continue;
-      }
-      // Horizontal differencing straight from the input (a forward loop over
-      // two arrays, vectorised): out[i] = in[i] - in[i - pb], the padding
-      // taken as zero.
-      for (size_t i = 0; i < pb; ++i) row_out[i] = in[i];
-      for (size_t i = pb; i < copied; ++i) row_out[i] = static_cast<uint8_t>(in[i] - in[i - pb]);
-      std::memset(row_out + copied, 0, row_bytes - copied);
-      for (size_t i = copied; i < std::min(copied + pb, row_bytes); ++i)
-        row_out[i] = static_cast<uint8_t>(-in[i - pb]);
-    }
-    // Compressed into the thread's scratch, then copied at its size: a
-    // compress_bound-sized output per tile would zero-fill ~256 KB of fresh
-    // memory per tile and keep it (the overview tiles are held until Finish).
-    const size_t bytes = libdeflate_zlib_compress(c, work, raw_bytes_, deflated->data(), deflated->size());
-    // Room for any tile at once (reserved, not touched): the caller's
-    // vectors are reused row after row and never reallocate.
-    if (out->capacity() < deflated->size()) out->reserve(deflated->size());
-    out->assign(deflated->begin(), deflated->begin() + bytes);
-    return bytes > 0;
+    return EncodeUint8Tile(pixels, width, rows, static_cast<size_t>(width) * pixel_bytes_, tx, tile_,
+                           pixel_bytes_, predictor_, c, work, deflated, out);
   }
 
   int tile_;
@@ -565,6 +583,72 @@ void WriteGeoTiff(const std::string& path, const RasterView& raster, const GeoTr
     TIFF* raw = tif.release();
     TIFFClose(raw);
   });
+}
+
+// ---------------------------------------------------------------------------
+// TiffTileCodec
+
+void DownsampleUint8(const uint8_t* in, size_t in_stride, int width, int rows, int bands, uint8_t* out,
+                     size_t out_stride, int threads) {
+  DownsampleUint8Strided(in, in_stride, width, rows, bands, out, out_stride,
+                         threads > 0 ? threads : std::max(1, omp_get_max_threads()));
+}
+
+TiffTileCodec::TiffTileCodec(int bands, const GeoTiffOptions& options)
+    : tile_(options.tile_size_px), bands_(bands), predictor_(options.predictor) {
+  if (std::string e = options.Validate(); !e.empty()) throw OptionsError("GeoTiffOptions: " + e);
+  if (bands != 1 && bands != 3 && bands != 4) throw OptionsError("TiffTileCodec: 1, 3 or 4 bands");
+  libdeflate_compressor* c = libdeflate_alloc_compressor(options.deflate_level);
+  libdeflate_decompressor* d = libdeflate_alloc_decompressor();
+  if (!c || !d) {
+    if (c) libdeflate_free_compressor(c);
+    if (d) libdeflate_free_decompressor(d);
+    throw std::runtime_error("cannot allocate a deflate (de)compressor");
+  }
+  compressor_ = c;
+  decompressor_ = d;
+  const size_t raw = static_cast<size_t>(tile_) * tile_ * bands_;
+  work_.resize(raw);
+  deflated_.resize(libdeflate_zlib_compress_bound(c, raw));
+}
+
+TiffTileCodec::~TiffTileCodec() {
+  libdeflate_free_compressor(static_cast<libdeflate_compressor*>(compressor_));
+  libdeflate_free_decompressor(static_cast<libdeflate_decompressor*>(decompressor_));
+}
+
+void TiffTileCodec::Encode(const uint8_t* pixels, int width, int rows, size_t stride, int x0,
+                           std::vector<uint8_t>* out) {
+  if (rows < 1 || rows > tile_ || x0 < 0 || x0 >= width)
+    throw OptionsError("TiffTileCodec::Encode: tile outside the raster");
+  if (!EncodeUint8Tile(pixels, width, rows, stride, x0, tile_, bands_, predictor_,
+                       static_cast<libdeflate_compressor*>(compressor_), work_.data(), &deflated_, out)) {
+    throw std::runtime_error("cannot compress a tile");
+  }
+}
+
+void TiffTileCodec::Decode(const uint8_t* data, size_t size, uint8_t* out, size_t stride) {
+  const size_t row_bytes = static_cast<size_t>(tile_) * bands_;
+  if (size == 0) {
+    for (int y = 0; y < tile_; ++y) std::memset(out + y * stride, 0, row_bytes);
+    return;
+  }
+  size_t got = 0;
+  if (libdeflate_zlib_decompress(static_cast<libdeflate_decompressor*>(decompressor_), data, size,
+                                 work_.data(), work_.size(), &got) != LIBDEFLATE_SUCCESS ||
+      got != work_.size()) {
+    throw std::runtime_error("TiffTileCodec::Decode: corrupt tile encoding");
+  }
+  for (int y = 0; y < tile_; ++y) {
+    const uint8_t* in = work_.data() + y * row_bytes;
+    uint8_t* o = out + y * stride;
+    if (!predictor_) {
+      std::memcpy(o, in, row_bytes);
+      continue;
+    }
+    for (size_t i = 0; i < static_cast<size_t>(bands_); ++i) o[i] = in[i];
+    for (size_t i = bands_; i < row_bytes; ++i) o[i] = static_cast<uint8_t>(in[i] + o[i - bands_]);
+  }
 }
 
 // ---------------------------------------------------------------------------
@@ -704,6 +788,59 @@ GeoTiffStreamWriter::~GeoTiffStreamWriter() {
 }
 
 int GeoTiffStreamWriter::rows_appended() const { return impl_->levels[0].rows_in; }
+
+int GeoTiffStreamWriter::num_overview_levels() const { return static_cast<int>(impl_->levels.size()) - 1; }
+
+void GeoTiffStreamWriter::AppendEncodedRows(int rows, const std::vector<EncodedTile>& level0,
+                                            const std::vector<EncodedTile>& level1,
+                                            const uint8_t* level1_pixels) {
+  Impl& m = *impl_;
+  const std::string name = "GeoTiffStreamWriter(" + m.path + ")::AppendEncodedRows: ";
+  if (m.finished) throw OptionsError(name + "after Finish");
+  const int tile = m.options.tile_size_px;
+  Impl::StreamLevel& l0 = m.levels[0];
+  if (l0.rows_in % (2 * tile) != 0 || l0.pending_rows != 0)
+    throw OptionsError(name + "rows so far (" + std::to_string(l0.rows_in) + ") not a multiple of 2 tiles");
+  if (rows != std::min(2 * tile, l0.height - l0.rows_in))
+    throw OptionsError(name + std::to_string(rows) + " rows, expected min(2 tiles, rows left)");
+  const int tiles_x0 = (l0.width + tile - 1) / tile;
+  const int tile_rows0 = (rows + tile - 1) / tile;
+  if (level0.size() != static_cast<size_t>(tiles_x0) * tile_rows0)
+    throw OptionsError(name + "wrong number of full-resolution tiles");
+  const bool overviews = m.levels.size() > 1;
+  if (overviews) {
+    const Impl::StreamLevel& l1 = m.levels[1];
+    if (level1.size() != static_cast<size_t>((l1.width + tile - 1) / tile) || !level1_pixels)
+      throw OptionsError(name + "wrong number of level-1 tiles or no level-1 pixels");
+    if (l1.pending_rows != 0) throw OptionsError(name + "level 1 not at a tile row boundary");
+  } else if (!level1.empty()) {
+    throw OptionsError(name + "level-1 tiles given for a file without overviews");
+  }
+  const int first_tile_row = l0.rows_in / tile;
+  for (int y = 0; y < tile_rows0; ++y) {
+    for (int x = 0; x < tiles_x0; ++x) {
+      const EncodedTile& t = level0[static_cast<size_t>(y) * tiles_x0 + x];
+      const std::vector<uint8_t>& zero = m.encoder->zero_tile();
+      const uint8_t* data = t.size ? t.data : zero.data();
+      const size_t size = t.size ? t.size : zero.size();
+      if (TIFFWriteRawTile(m.tif.get(), static_cast<uint32_t>((first_tile_row + y) * tiles_x0 + x),
+                           const_cast<uint8_t*>(data), static_cast<tmsize_t>(size)) < 0) {
+        throw std::runtime_error("cannot write a tile to " + m.tmp);
+      }
+    }
+  }
+  l0.rows_in += rows;
+  if (!overviews) return;
+  Impl::StreamLevel& l1 = m.levels[1];
+  const int rows1 = (rows + 1) / 2;
+  for (const EncodedTile& t : level1) l1.tiles.emplace_back(m.arena.Add(t.data, t.size), t.size);
+  l1.rows_in += rows1;
+  if (m.levels.size() > 2) {
+    l1.reduced.resize(static_cast<size_t>((rows1 + 1) / 2) * m.RowBytes(2));
+    DownsampleUint8Rows(level1_pixels, l1.width, rows1, m.bands, l1.reduced.data(), m.threads);
+    m.Append(2, l1.reduced.data(), (rows1 + 1) / 2);
+  }
+}
 
 void GeoTiffStreamWriter::AppendRows(const uint8_t* pixels, int rows) {
   Impl& m = *impl_;

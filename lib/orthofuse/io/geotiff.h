@@ -84,6 +84,43 @@ struct GeoTiffOptions {
 void WriteGeoTiff(const std::string& path, const RasterView& raster, const GeoTransform& geo,
                   std::optional<double> nodata = std::nullopt, const GeoTiffOptions& options = {});
 
+// One uint8 TIFF tile encoded exactly as WriteGeoTiff / GeoTiffStreamWriter
+// store it (zlib stream at options.deflate_level, horizontal differencing per
+// tile row when options.predictor), and decoded back: for callers that keep
+// encoded tiles and hand them to GeoTiffStreamWriter::AppendEncodedRows (the
+// ortho tile cache). Not thread-safe: one codec per thread.
+class TiffTileCodec {
+ public:
+  TiffTileCodec(int bands, const GeoTiffOptions& options);
+  ~TiffTileCodec();
+  TiffTileCodec(const TiffTileCodec&) = delete;
+  TiffTileCodec& operator=(const TiffTileCodec&) = delete;
+
+  int tile_size_px() const { return tile_; }
+  // The tile whose top-left pixel is column x0 of the first of `rows` (<=
+  // tile) rows of a raster `width` px wide, `stride` bytes per row; pixels
+  // past the raster's right edge or below `rows` are zero. *out = its
+  // encoding, empty for an all-zero tile.
+  void Encode(const uint8_t* pixels, int width, int rows, size_t stride, int x0, std::vector<uint8_t>* out);
+  // An encoding (size 0 = the all-zero tile) into tile x tile pixels, `stride`
+  // bytes per output row. Throws std::runtime_error on corrupt data.
+  void Decode(const uint8_t* data, size_t size, uint8_t* out, size_t stride);
+
+ private:
+  int tile_, bands_;
+  bool predictor_;
+  void* compressor_ = nullptr;
+  void* decompressor_ = nullptr;
+  std::vector<uint8_t> work_, deflated_;
+};
+
+// The overviews' 2x2 mean of `rows` rows of a uint8 raster `width` px wide
+// into (rows + 1) / 2 rows of (width + 1) / 2 px (strides in bytes): with
+// alpha (4 bands) colour averaged over the pixels with alpha > 0, alpha
+// averaged; the same bytes as the writers' overviews.
+void DownsampleUint8(const uint8_t* in, size_t in_stride, int width, int rows, int bands, uint8_t* out,
+                     size_t out_stride, int threads = 1);
+
 // Streaming writer for 8-bit rasters (the orthophoto) that never holds the
 // full image: rows are appended top to bottom in bands of any height; every
 // completed row of tiles is compressed on all threads and written at once,
@@ -114,6 +151,25 @@ class GeoTiffStreamWriter {
   // The next `rows` rows (row-major, width * bands bytes each). Throws
   // OptionsError past the image height or after Finish().
   void AppendRows(const uint8_t* pixels, int rows);
+  // A pre-encoded encoding of one tile (TiffTileCodec); size 0 = all zero.
+  struct EncodedTile {
+    const uint8_t* data = nullptr;
+    size_t size = 0;
+  };
+  // The next rows = min(2 x tile, height left) rows given as encoded tiles
+  // instead of pixels (an ortho tile cache): `level0` the full-resolution
+  // tiles of those rows, row-major (1 or 2 rows of tiles x tiles across);
+  // `level1` the first overview's row of tiles that they make (the writer
+  // would compute the same from the pixels) and `level1_pixels` its (rows +
+  // 1) / 2 rows of pixels (overview width x bands bytes each), from which
+  // level 2 and coarser are computed. Without overviews, level1 must be empty
+  // and level1_pixels is ignored. Requires the rows appended so far to be a
+  // multiple of 2 x tile (mixing with AppendRows at such boundaries is fine).
+  // Throws OptionsError otherwise or on wrong counts.
+  void AppendEncodedRows(int rows, const std::vector<EncodedTile>& level0,
+                         const std::vector<EncodedTile>& level1, const uint8_t* level1_pixels);
+  int num_overview_levels() const;
+
   // Writes the overviews and moves the file into place. Throws OptionsError
   // when fewer than `height` rows were appended.
   void Finish();

@@ -26,6 +26,7 @@
 #include "orthofuse/ortho/map_projection.h"
 #include "orthofuse/ortho/opencv_frames.h"
 #include "orthofuse/ortho/parallel.h"
+#include "orthofuse/ortho/tile_cache.h"
 #include "orthofuse/util/error.h"
 #include "orthofuse/util/log.h"
 #include "orthofuse/util/timer.h"
@@ -44,6 +45,11 @@ constexpr double kGsdStepPx = 4;     // finite-difference step for the pixel foo
 constexpr int kVignetteLut = 1024;
 constexpr int kBlockPx = 8;     // cells per side of the blocks tried for the single-frame fast path
 constexpr int kChunkRows = 64;  // rows of a tile per work item (a multiple of kBlockPx)
+// Native GSD quantum: 0.5 mm, so that the median footprint of a flight that
+// grows (or a batch of its frames) usually gives the same GSD, i.e. the same
+// grid. The quantised GSD is within 0.25 mm of the median (1.7 % at 1.5 cm).
+constexpr double kGsdQuantumM = 5e-4;
+constexpr double kGsdHysteresis = 0.02;  // with a tile cache, see RenderOrtho
 static_assert(kChunkRows % kBlockPx == 0, "chunks must hold whole blocks");
 
 bool FinitePose(const Rigid3d& p) {
@@ -57,6 +63,8 @@ double Median(std::vector<double> v) {
   std::nth_element(v.begin(), v.begin() + mid, v.end());
   return v[mid];
 }
+
+double QuantiseGsd(double gsd) { return std::max(1.0, std::round(gsd / kGsdQuantumM)) * kGsdQuantumM; }
 
 double SmoothStep(double t) {
   if (t <= 0) return 0;
@@ -434,6 +442,12 @@ std::string OrthoOptions::Validate() const {
     e << "tiff: " << t;
   else if (std::string i = illumination.Validate(); !i.empty())
     e << "illumination: " << i;
+  else if (!(tile_cache_tolerance_gsd >= 0 && tile_cache_tolerance_gsd <= 100))
+    e << "tile_cache_tolerance_gsd must be in [0, 100] px";
+  else if (!(tile_cache_gain_tolerance >= 0 && tile_cache_gain_tolerance <= 1))
+    e << "tile_cache_gain_tolerance must be in [0, 1]";
+  else if (tile_cache && tile_px != 2 * tiff.tile_size_px)
+    e << "tile_px must be 2 x tiff.tile_size_px with a tile_cache";
   return e.str();
 }
 
@@ -481,7 +495,160 @@ namespace {
 struct OrthoSink {
   std::function<void(const io::GeoTransform& geo, int width, int height)> grid;
   std::function<void(int row0, int rows, const uint8_t* rgba, const int32_t* source)> band;
+  // With a tile cache (instead of band): the band's rows as encoded tiles
+  // (GeoTiffStreamWriter::AppendEncodedRows); may be empty (nothing written).
+  std::function<void(int row0, int rows, const std::vector<io::GeoTiffStreamWriter::EncodedTile>& level0,
+                     const std::vector<io::GeoTiffStreamWriter::EncodedTile>& level1, const uint8_t* level1_pixels)>
+      encoded_band;
 };
+
+// ---------------------------------------------------------------------------
+// Tile cache fingerprints (tile_cache.h).
+
+// FNV-1a over the bytes of the values given.
+class Fnv {
+ public:
+  template <typename T>
+  Fnv& Add(const T& v) {
+    const unsigned char* p = reinterpret_cast<const unsigned char*>(&v);
+    for (size_t i = 0; i < sizeof(T); ++i) h_ = (h_ ^ p[i]) * 1099511628211ull;
+    return *this;
+  }
+  uint64_t value() const { return h_; }
+
+ private:
+  uint64_t h_ = 1469598103934665603ull;
+};
+
+// The options and camera parameters that change a tile's pixels.
+uint64_t OptionsHash(const OrthoOptions& o, const CameraModel& cam, const FrameImage& mask) {
+  Fnv h;
+  h.Add(o.tile_px).Add(o.feather_px).Add(o.pre_blur).Add(o.min_view_cos).Add(o.image_margin_px);
+  h.Add(o.block_fast_path).Add(o.interpolate_blocks).Add(o.illumination.enabled);
+  h.Add(o.tiff.tile_size_px).Add(o.tiff.deflate_level).Add(o.tiff.predictor);
+  h.Add(cam.width).Add(cam.height).Add(cam.fx).Add(cam.fy).Add(cam.cx).Add(cam.cy);
+  h.Add(cam.k1).Add(cam.k2).Add(cam.p1).Add(cam.p2);
+  h.Add(mask.width).Add(mask.height);
+  for (int y = 0; y < mask.height; ++y) {
+    const uint8_t* r = mask.Row(y);
+    for (int x = 0; x < mask.width; ++x) h.Add(r[x]);
+  }
+  return h.value();
+}
+
+struct FingerprintContext {
+  const CameraModel& camera;
+  const terrain::Terrain& terrain;
+  const MapProjection& proj;
+  const io::GeoTransform& geo;
+  double gsd;
+  int tile_px;
+  double max_tan;
+  double tolerance_gsd;
+  double gain_tolerance;
+};
+
+// World points of the kTerrainSamples^2 sample grid of a tile (cell
+// centres of a regular grid over it), at the given heights (NaN: none).
+std::vector<Eigen::Vector3d> SamplePoints(const FingerprintContext& c, const Tile& t,
+                                          const std::vector<float>& heights) {
+  constexpr int ns = TileFingerprint::kTerrainSamples;
+  std::vector<Eigen::Vector3d> out(ns * ns);
+  const double mid = 0.5 * (c.terrain.min_height_m() + c.terrain.max_height_m());
+  for (int j = 0; j < ns; ++j) {
+    for (int i = 0; i < ns; ++i) {
+      const double col = t.col0 + (i + 0.5) / ns * (t.col1 - t.col0);
+      const double row = t.row0 + (j + 0.5) / ns * (t.row1 - t.row0);
+      const Eigen::Vector2d en(c.geo.x_min_m + col * c.gsd, c.geo.y_max_m - row * c.gsd);
+      Eigen::Vector3d w = c.proj.MapToWorld(en, mid);
+      w.z() = heights.empty() ? c.terrain.Height(w.x(), w.y()) : heights[j * ns + i];
+      out[j * ns + i] = w;
+    }
+  }
+  return out;
+}
+
+TileFingerprint MakeFingerprint(const FingerprintContext& c, const Tile& t, uint64_t hash,
+                                const std::vector<Rigid3d>& world_from_cam, const IlluminationModel& light,
+                                const std::vector<float>& blur_sigma) {
+  TileFingerprint fp;
+  fp.options_hash = hash;
+  for (int f : t.frames) {
+    TileFingerprint::Frame fr;
+    fr.index = f;
+    fr.world_from_cam = world_from_cam[f];
+    fr.gain = light.gain[f];
+    fr.blur_sigma = blur_sigma[f];
+    fp.frames.push_back(fr);
+  }
+  fp.vignetting = light.vignetting;
+  for (const Eigen::Vector3d& p : SamplePoints(c, t, {})) fp.terrain_heights.push_back(static_cast<float>(p.z()));
+  return fp;
+}
+
+// Whether a tile rendered with `old` may stand for one rendered with `now`
+// (tile_cache.h): same options, frames, and poses / gains / vignetting /
+// terrain within the tolerances.
+bool FingerprintMatches(const FingerprintContext& c, const Tile& t, const TileFingerprint& old,
+                        const TileFingerprint& now, const std::vector<Rigid3d>& world_from_cam) {
+  if (old.options_hash != now.options_hash || old.frames.size() != now.frames.size()) return false;
+  for (size_t q = 0; q < now.frames.size(); ++q) {
+    const TileFingerprint::Frame &a = old.frames[q], &b = now.frames[q];
+    if (a.index != b.index) return false;
+    if (!(std::abs(b.gain / a.gain - 1.0) <= c.gain_tolerance)) return false;
+    if (!(std::abs(b.blur_sigma - a.blur_sigma) <= 0.05f)) return false;
+  }
+  // Vignetting correction over the image (r^2 up to the corners, ~1).
+  {
+    IlluminationModel va, vb;
+    va.vignetting = old.vignetting;
+    vb.vignetting = now.vignetting;
+    if (va.vignetting.size() != vb.vignetting.size()) return false;
+    for (int k = 0; k <= 8; ++k) {
+      const double r2 = 0.15 * k;
+      if (!(std::abs(vb.Vignetting(r2) / va.Vignetting(r2) - 1.0) <= c.gain_tolerance)) return false;
+    }
+  }
+  const double tol_m = c.tolerance_gsd * c.gsd;
+  const std::vector<Eigen::Vector3d> pts = SamplePoints(c, t, now.terrain_heights);
+  // Normalised image radius^2 beyond which a point is outside the frame.
+  double r2_max = 0;
+  for (const Eigen::Vector2d& px : {Eigen::Vector2d(0, 0), Eigen::Vector2d(c.camera.width, c.camera.height)}) {
+    r2_max = std::max(r2_max, Eigen::Vector2d((px.x() - c.camera.cx) / c.camera.fx,
+                                              (px.y() - c.camera.cy) / c.camera.fy)
+                                  .squaredNorm());
+  }
+  r2_max *= 1.2;
+  std::vector<double> tan_max(pts.size(), 0.0);
+  for (size_t q = 0; q < now.frames.size(); ++q) {
+    const Rigid3d& pa = old.frames[q].world_from_cam;
+    const Rigid3d& pb = world_from_cam[now.frames[q].index];
+    const Eigen::Matrix3d ra = pa.rotation.conjugate().toRotationMatrix();
+    const Eigen::Matrix3d rb = pb.rotation.conjugate().toRotationMatrix();
+    for (size_t s = 0; s < pts.size(); ++s) {
+      if (!std::isfinite(pts[s].z())) continue;
+      const Eigen::Vector3d xa = ra * (pts[s] - pa.translation), xb = rb * (pts[s] - pb.translation);
+      if (!(xb.z() > 1e-6)) continue;
+      const Eigen::Vector2d nb = xb.head<2>() / xb.z();
+      if (nb.squaredNorm() > r2_max) continue;  // not seen by the frame (new pose)
+      if (!(xa.z() > 1e-6)) return false;
+      const Eigen::Vector2d na = xa.head<2>() / xa.z();
+      // Ground shift: image shift (normalised) times the depth.
+      if (!((na - nb).norm() * xb.z() <= tol_m)) return false;
+      const Eigen::Vector3d d = pts[s] - pb.translation;
+      const double vertical = std::max(1e-6, -d.z());
+      tan_max[s] = std::min(c.max_tan, std::max(tan_max[s], std::hypot(d.x(), d.y()) / vertical));
+    }
+  }
+  // Terrain: a height change dz moves a point's image by dz tan(view angle).
+  for (size_t s = 0; s < pts.size(); ++s) {
+    const float ha = old.terrain_heights[s], hb = now.terrain_heights[s];
+    if (std::isnan(ha) != std::isnan(hb)) return false;
+    if (std::isnan(ha)) continue;
+    if (!(std::abs(hb - ha) * std::max(tan_max[s], 0.02) <= tol_m)) return false;
+  }
+  return true;
+}
 
 // The ortho stage up to the pixels; sink.band runs on another thread, one
 // band behind the rendering (bands in order). `sink_s` / `sink_cpu_s` get the
@@ -490,7 +657,8 @@ struct OrthoSink {
 void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
                  const std::vector<Rigid3d>& world_from_cam, const terrain::Terrain& terrain,
                  const LocalFrame& frame, const OrthoOptions& options, const OrthoSink& sink,
-                 OrthoReport* report_out, double* sink_s, double* sink_cpu_s) {
+                 OrthoReport* report_out, double* sink_s, double* sink_cpu_s,
+                 const std::vector<bool>* settled = nullptr) {
   Timer total_timer;
   const double cpu_start = CpuSeconds();
   double cpu_mark = cpu_start;
@@ -515,6 +683,11 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
         "ComputeOrthophoto: the camera mask must be 1 channel "
         "of the camera's size");
   }
+  if (settled && settled->size() != world_from_cam.size()) {
+    throw OptionsError("UpdateOrthoTileCache: " + std::to_string(settled->size()) + " settled flags for " +
+                       std::to_string(world_from_cam.size()) + " poses");
+  }
+  OrthoTileCache* const tcache = options.tile_cache;
   const int threads = options.threads > 0 ? options.threads : omp_get_max_threads();
   const size_t n = world_from_cam.size();
   OrthoReport report;
@@ -546,7 +719,11 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
     gsd = Median(footprints);
     if (!std::isfinite(gsd))
       throw OptionsError("ComputeOrthophoto: no frame ray hits the terrain (GSD unknown)");
-    gsd = std::max(1e-4, std::round(gsd * 1e4) * 1e-4);  // 0.1 mm steps
+    gsd = QuantiseGsd(gsd);
+    // Hysteresis with a tile cache: the cached grid's GSD while the median
+    // stays within 2 % of it (a growing flight does not flip the quantum).
+    const double cached = tcache ? tcache->grid_gsd_m() : 0.0;
+    if (cached > 0 && std::abs(gsd / cached - 1.0) <= kGsdHysteresis) gsd = cached;
   }
   double x_min = std::numeric_limits<double>::max(), y_min = x_min;
   double x_max = std::numeric_limits<double>::lowest(), y_max = x_max;
@@ -583,13 +760,22 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
   }
   if (!(x_min < x_max && y_min < y_max))
     throw OptionsError("ComputeOrthophoto: the frames do not see the terrain");
+  // Corners on the global lattice of processing tiles (multiples of tp *
+  // gsd in map coordinates): a flight that grows, and a batch run of the
+  // same data, keep the grid of its tiles (the tile cache's key).
+  const int tp = options.tile_px;
+  const double lattice = tp * gsd;
+  const int64_t lat_x0 = static_cast<int64_t>(std::floor(x_min / lattice));
+  const int64_t lat_y1 = static_cast<int64_t>(std::ceil(y_max / lattice));
+  const int64_t lat_x1 = std::max(lat_x0 + 1, static_cast<int64_t>(std::ceil(x_max / lattice)));
+  const int64_t lat_y0 = std::min(lat_y1 - 1, static_cast<int64_t>(std::floor(y_min / lattice)));
   io::GeoTransform geo;
   geo.epsg = proj.epsg();
   geo.pixel_size_m = gsd;
-  geo.x_min_m = std::floor(x_min / gsd) * gsd;
-  geo.y_max_m = std::ceil(y_max / gsd) * gsd;
-  const double cols_d = std::ceil((x_max - geo.x_min_m) / gsd),
-               rows_d = std::ceil((geo.y_max_m - y_min) / gsd);
+  geo.x_min_m = static_cast<double>(lat_x0) * tp * gsd;
+  geo.y_max_m = static_cast<double>(lat_y1) * tp * gsd;
+  const double cols_d = static_cast<double>(lat_x1 - lat_x0) * tp,
+               rows_d = static_cast<double>(lat_y1 - lat_y0) * tp;
   if (cols_d * rows_d > static_cast<double>(options.max_output_pixels)) {
     std::ostringstream e;
     e << "ComputeOrthophoto: a " << cols_d << " x " << rows_d << " px grid at GSD " << gsd
@@ -606,7 +792,6 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
   }
   // Tiles and their candidate frames: footprint box overlap, then the hull's
   // row intervals within the tile.
-  const int tp = options.tile_px;
   std::vector<Tile> tiles;
   for (int r0 = 0; r0 < height; r0 += tp) {
     for (int c0 = 0; c0 < width; c0 += tp) {
@@ -635,31 +820,27 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
       if (touches) t.frames.push_back(static_cast<int>(i));
     }
   });
-  // Bands of one row of tiles, rendered top to bottom (the GeoTIFF streams
-  // them out); a frame is released after the last band it touches.
   const int tiles_x = (width + tp - 1) / tp, num_bands = (height + tp - 1) / tp;
-  std::vector<char> touched(n, 0);
-  std::vector<int> first_band(n, num_bands), last_band(n, -1);
-  for (size_t k = 0; k < tiles.size(); ++k) {
-    for (int f : tiles[k].frames) {
-      touched[f] = 1;
-      first_band[f] = std::min(first_band[f], static_cast<int>(k) / tiles_x);
-      last_band[f] = std::max(last_band[f], static_cast<int>(k) / tiles_x);
+  // Frames the illumination solve uses: those touching a tile (with a cache
+  // in UpdateOrthoTileCache: a tile that only settled frames touch).
+  std::vector<char> tile_settled(tiles.size(), 1);
+  if (settled) {
+    for (size_t k = 0; k < tiles.size(); ++k) {
+      for (int f : tiles[k].frames) tile_settled[k] = tile_settled[k] && (*settled)[f];
     }
   }
-  // Band b's chunks are followed by the decodes of the frames band b + 1
-  // needs first, unless the cache could not hold them beside band b's
-  // (they would be evicted before use and decoded twice).
-  std::vector<char> prefetch_next(num_bands, 0);
-  for (int b = 0; b < num_bands; ++b) {
-    size_t alive = 0, next = 0;
-    for (size_t i = 0; i < n; ++i) {
-      alive += first_band[i] <= b && b <= last_band[i];
-      next += b + 1 < num_bands && first_band[i] == b + 1;  // (untouched frames: first_band = num_bands)
+  std::vector<char> touched(n, 0);
+  for (size_t k = 0; k < tiles.size(); ++k) {
+    if (!tile_settled[k]) continue;
+    for (int f : tiles[k].frames) touched[f] = 1;
+  }
+  std::vector<float> blur_sigma(n, 0.0f);
+  for (size_t i = 0; i < n; ++i) {
+    const double ratio = gsd / geometry[i].pixel_footprint_m;
+    if (options.pre_blur && std::isfinite(ratio) && ratio > 1.0) {
+      const double sigma = 0.5 * std::sqrt(ratio * ratio - 1.0);
+      if (sigma >= 0.3) blur_sigma[i] = static_cast<float>(std::min(sigma, 20.0));
     }
-    report.band_frames_max = std::max(report.band_frames_max, alive);
-    prefetch_next[b] = next > 0 && alive + next <= static_cast<size_t>(options.max_cached_frames);
-    report.frames_alive_max = std::max(report.frames_alive_max, alive + (prefetch_next[b] ? next : 0));
   }
   report.geometry_s = timer.ElapsedSeconds();
   report.geometry_cpu_s = cpu_lap();
@@ -672,7 +853,9 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
     internal::ParallelFor(static_cast<long>(n), threads, 1, [&](long i) {
       if (!touched[i]) return;
       IlluminationFrame& f = reduced[i];
-      FrameImage img = frames.load_reduced ? frames.load_reduced(i) : FrameImage();
+      FrameImage img = tcache ? tcache->FindReduced(i) : FrameImage();
+      const bool from_cache = !img.empty();
+      if (img.empty() && frames.load_reduced) img = frames.load_reduced(i);
       if (img.empty()) {
         const FrameImage full = frames.load(i);
         if (full.empty()) throw InputError("frame " + std::to_string(i), 0, "the loader returned no image");
@@ -681,6 +864,7 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
                    cv::INTER_AREA);
         img = FrameImageFromMat(small);
       }
+      if (tcache && !from_cache) tcache->StoreReduced(i, img);
       f.usable = true;
       f.world_from_cam = world_from_cam[i];
       f.reduced = img;
@@ -699,9 +883,91 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
       area.y_max_m = std::max(area.y_max_m, geometry[i].world_box.y_max_m);
     }
     light = SolveIllumination(reduced, camera, terrain, area, options.illumination, frames.mask);
+    // Gauge of a cached mosaic (tile_cache.h): one factor that keeps the
+    // geometric mean of the gains of the frames already rendered into the
+    // cache, so that new frames do not shift every old gain.
+    if (tcache) {
+      const std::unordered_map<int, double> old_gain = tcache->RenderedGains();
+      double sum = 0;
+      int count = 0;
+      for (size_t i = 0; i < n; ++i) {
+        auto it = old_gain.find(static_cast<int>(i));
+        if (!touched[i] || it == old_gain.end() || !(it->second > 0) || !(light.gain[i] > 0)) continue;
+        sum += std::log(it->second / light.gain[i]);
+        ++count;
+      }
+      const double log_c = count ? sum / count : 0.0;
+      if (std::abs(log_c) > 1e-12) {
+        report.cache_gain_gauge = std::exp(log_c);
+        for (double& g : light.gain) g *= report.cache_gain_gauge;
+      }
+    }
   }
   report.illumination_s = timer.ElapsedSeconds();
   report.illumination_cpu_s = cpu_lap();
+
+  // Tile cache: per tile with frames, its key and fingerprint; tiles valid
+  // in the cache are not rendered (their frame lists are emptied, so their
+  // frames are not decoded unless another tile needs them), nor tiles an
+  // unsettled frame touches (UpdateOrthoTileCache).
+  enum TileState : char { kEmpty, kRender, kReuse, kSkip };
+  std::vector<char> state(tiles.size(), kEmpty);
+  std::vector<TileKey> keys(tiles.size());
+  std::vector<TileFingerprint> prints(tiles.size());
+  std::vector<const CachedOrthoTile*> cached(tiles.size(), nullptr);
+  std::vector<std::vector<int>> all_frames(tiles.size());
+  for (size_t k = 0; k < tiles.size(); ++k) {
+    if (!tiles[k].frames.empty()) state[k] = kRender;
+    all_frames[k] = tiles[k].frames;
+  }
+  if (tcache) {
+    const uint64_t hash = OptionsHash(options, camera, frames.mask);
+    const FingerprintContext ctx{camera, terrain, proj, geo, gsd, tp, max_tan, options.tile_cache_tolerance_gsd,
+                                 options.tile_cache_gain_tolerance};
+    internal::ParallelFor(static_cast<long>(tiles.size()), threads, 1, [&](long k) {
+      if (state[k] == kEmpty) return;
+      if (!tile_settled[k]) {
+        state[k] = kSkip;
+        return;
+      }
+      const Tile& t = tiles[k];
+      keys[k] = {geo.epsg, std::llround(gsd * 1e7), lat_x0 + t.col0 / tp, lat_y1 - t.row0 / tp};
+      prints[k] = MakeFingerprint(ctx, t, hash, world_from_cam, light, blur_sigma);
+      const CachedOrthoTile* c = tcache->Find(keys[k]);
+      if (c && FingerprintMatches(ctx, t, c->fingerprint, prints[k], world_from_cam)) {
+        state[k] = kReuse;
+        cached[k] = c;
+      }
+    });
+  }
+  for (size_t k = 0; k < tiles.size(); ++k) {
+    if (state[k] == kReuse) ++report.tiles_reused;
+    if (state[k] == kSkip) ++report.tiles_skipped;
+    if (state[k] != kRender) tiles[k].frames.clear();
+  }
+  // Bands of one row of tiles, rendered top to bottom (the GeoTIFF streams
+  // them out); a frame is released after the last band it touches.
+  std::vector<int> first_band(n, num_bands), last_band(n, -1);
+  for (size_t k = 0; k < tiles.size(); ++k) {
+    for (int f : tiles[k].frames) {
+      first_band[f] = std::min(first_band[f], static_cast<int>(k) / tiles_x);
+      last_band[f] = std::max(last_band[f], static_cast<int>(k) / tiles_x);
+    }
+  }
+  // Band b's chunks are followed by the decodes of the frames band b + 1
+  // needs first, unless the cache could not hold them beside band b's
+  // (they would be evicted before use and decoded twice).
+  std::vector<char> prefetch_next(num_bands, 0);
+  for (int b = 0; b < num_bands; ++b) {
+    size_t alive = 0, next = 0;
+    for (size_t i = 0; i < n; ++i) {
+      alive += first_band[i] <= b && b <= last_band[i];
+      next += b + 1 < num_bands && first_band[i] == b + 1;  // (untouched frames: first_band = num_bands)
+    }
+    report.band_frames_max = std::max(report.band_frames_max, alive);
+    prefetch_next[b] = next > 0 && alive + next <= static_cast<size_t>(options.max_cached_frames);
+    report.frames_alive_max = std::max(report.frames_alive_max, alive + (prefetch_next[b] ? next : 0));
+  }
 
   // 4. Tiles, a band of them at a time into a reused buffer.
   timer.Restart();
@@ -721,14 +987,6 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
   }
   std::future<void> sink_done;  // declared after the buffers: waited for before they go
 
-  std::vector<float> blur_sigma(n, 0.0f);
-  for (size_t i = 0; i < n; ++i) {
-    const double ratio = gsd / geometry[i].pixel_footprint_m;
-    if (options.pre_blur && std::isfinite(ratio) && ratio > 1.0) {
-      const double sigma = 0.5 * std::sqrt(ratio * ratio - 1.0);
-      if (sigma >= 0.3) blur_sigma[i] = static_cast<float>(std::min(sigma, 20.0));
-    }
-  }
   std::atomic<size_t> blurred{0};
   internal::LruFrameCache<PreparedFrame> cache(
       static_cast<size_t>(options.max_cached_frames), [&](size_t i) -> std::shared_ptr<const PreparedFrame> {
@@ -770,6 +1028,67 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
   std::atomic<size_t> tiles_done{0};
   std::atomic<size_t> covered_cells{0};
   std::atomic<size_t> fast_cells{0};
+  std::unique_ptr<std::atomic<size_t>[]> tile_cells(new std::atomic<size_t>[tiles.size()]);
+  for (size_t k = 0; k < tiles.size(); ++k) tile_cells[k] = 0;
+
+  // With a tile cache, the sink of a band (on the sink thread): the rendered
+  // tiles encoded (2 x 2 full-resolution TIFF tiles and the level-1 tile of
+  // their 2x2 mean) and stored, the reused ones taken from the cache (their
+  // level-1 pixels decoded for the coarser overviews), then handed over.
+  using EncodedTile = io::GeoTiffStreamWriter::EncodedTile;
+  std::unique_ptr<io::TiffTileCodec> codec;
+  PixelBuffer level1_band;
+  std::vector<EncodedTile> enc0, enc1;
+  std::vector<CachedOrthoTile> band_tiles;  // this band's rendered tiles before they are stored
+  std::atomic<size_t> cache_reused_cells{0};
+  const int tt = options.tiff.tile_size_px;
+  auto cache_band = [&](int band, int band_row0, int band_rows, const uint8_t* rgba) {
+    if (!codec) {
+      codec = std::make_unique<io::TiffTileCodec>(4, options.tiff);
+      level1_band.resize(static_cast<size_t>(width / 2) * (tp / 2) * 4);
+    }
+    const size_t stride0 = static_cast<size_t>(width) * 4, stride1 = static_cast<size_t>(width / 2) * 4;
+    enc0.assign(static_cast<size_t>(2) * 2 * tiles_x, EncodedTile());
+    enc1.assign(tiles_x, EncodedTile());
+    band_tiles.assign(tiles_x, CachedOrthoTile());
+    for (int k = 0; k < tiles_x; ++k) {
+      const size_t ti = static_cast<size_t>(band) * tiles_x + k;
+      const Tile& t = tiles[ti];
+      uint8_t* l1 = level1_band.data() + static_cast<size_t>(t.col0 / 2) * 4;
+      const CachedOrthoTile* src = nullptr;
+      if (state[ti] == kRender) {
+        CachedOrthoTile& c = band_tiles[k];
+        for (int q = 0; q < 4; ++q) {
+          const int sx = q % 2, sy = q / 2;
+          codec->Encode(rgba + static_cast<size_t>(sy) * tt * stride0, width, tt, stride0, t.col0 + sx * tt,
+                        &c.level0[q]);
+        }
+        io::DownsampleUint8(rgba + static_cast<size_t>(t.col0) * 4, stride0, tp, band_rows, 4, l1, stride1, 1);
+        codec->Encode(l1, tt, tt, stride1, 0, &c.level1);
+        c.fingerprint = std::move(prints[ti]);
+        c.cells_covered = tile_cells[ti];
+        src = &c;
+      } else if (state[ti] == kReuse) {
+        src = cached[ti];
+        codec->Decode(src->level1.data(), src->level1.size(), l1, stride1);
+        cache_reused_cells += src->cells_covered;
+      } else {
+        for (int y = 0; y < tp / 2; ++y) std::memset(l1 + y * stride1, 0, static_cast<size_t>(tp / 2) * 4);
+      }
+      if (src) {
+        for (int q = 0; q < 4; ++q) {
+          enc0[static_cast<size_t>(q / 2) * 2 * tiles_x + 2 * k + q % 2] = {src->level0[q].data(),
+                                                                            src->level0[q].size()};
+        }
+        enc1[k] = {src->level1.data(), src->level1.size()};
+      }
+    }
+    if (sink.encoded_band) sink.encoded_band(band_row0, band_rows, enc0, enc1, level1_band.data());
+    for (int k = 0; k < tiles_x; ++k) {
+      const size_t ti = static_cast<size_t>(band) * tiles_x + k;
+      if (state[ti] == kRender) tcache->Store(keys[ti], std::move(band_tiles[k]));
+    }
+  };
   struct WorkItem {
     int frame;  // >= 0: decode this frame into the cache
     int tile;   // else render rows [row0, row1) of this tile of the band
@@ -1147,6 +1466,7 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
         }
       }
       covered_cells += covered_here;
+      tile_cells[static_cast<size_t>(band) * tiles_x + k] += covered_here;
       fast_cells += fast_here;
       if (row0 == tile.row0) ++tiles_done;
     });
@@ -1159,9 +1479,15 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
     if (sink_done.valid()) sink_done.get();  // band - 1 is out: rethrows its error
     const uint8_t* rgba = band_rgba.data();
     const int32_t* source = options.keep_source_map ? band_source.data() : nullptr;
-    sink_done = std::async(std::launch::async, [&sink, band_row0, band_rows, rgba, source] {
-      sink.band(band_row0, band_rows, rgba, source);
-    });
+    if (tcache) {
+      sink_done = std::async(std::launch::async, [&cache_band, band, band_row0, band_rows, rgba] {
+        cache_band(band, band_row0, band_rows, rgba);
+      });
+    } else {
+      sink_done = std::async(std::launch::async, [&sink, band_row0, band_rows, rgba, source] {
+        sink.band(band_row0, band_rows, rgba, source);
+      });
+    }
   }
   // The tiles stage includes the sink work that overlapped the rendering;
   // what remains after the last band is the caller's (sink_s).
@@ -1172,7 +1498,8 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
   *sink_s = sink_timer.ElapsedSeconds();
   *sink_cpu_s = cpu_lap();
 
-  const size_t covered = covered_cells;
+  const size_t covered = covered_cells + cache_reused_cells;
+  report.tiles_rendered = tiles_done;
   for (size_t i = 0; i < n; ++i) {
     bool u = false;
     for (int t = 0; t < threads; ++t) u = u || used_by_thread[t][i];
@@ -1185,7 +1512,8 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
   report.frame_loads = cache.loads();
   report.frames_blurred = blurred;
   report.tiles = tiles.size();
-  report.tiles_processed = tiles_done;
+  report.tiles_processed = tiles_done + report.tiles_reused;
+  if (tcache) report.cache_bytes = tcache->bytes();
   report.cells_covered = covered;
   report.cells_fast_path = fast_cells;
   report.coverage = static_cast<double>(covered) / (static_cast<double>(width) * height);
@@ -1197,9 +1525,29 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
 
 }  // namespace
 
+OrthoReport UpdateOrthoTileCache(const FrameSource& frames, const CameraModel& camera,
+                                 const std::vector<Rigid3d>& world_from_cam, const terrain::Terrain& terrain,
+                                 const LocalFrame& frame, const OrthoOptions& options,
+                                 const std::vector<bool>& settled, OrthoTileCache* cache) {
+  if (!cache) throw OptionsError("UpdateOrthoTileCache: no cache");
+  OrthoOptions opt = options;
+  opt.tile_cache = cache;
+  opt.keep_source_map = false;
+  OrthoSink sink;
+  sink.grid = [](const io::GeoTransform&, int, int) {};
+  double sink_s = 0, sink_cpu_s = 0;
+  OrthoReport report;
+  RenderOrtho(frames, camera, world_from_cam, terrain, frame, opt, sink, &report, &sink_s, &sink_cpu_s, &settled);
+  report.tiles_s += sink_s;
+  report.tiles_cpu_s += sink_cpu_s;
+  return report;
+}
+
 OrthoImage ComputeOrthophoto(const FrameSource& frames, const CameraModel& camera,
                              const std::vector<Rigid3d>& world_from_cam, const terrain::Terrain& terrain,
-                             const LocalFrame& frame, const OrthoOptions& options, OrthoReport* report_out) {
+                             const LocalFrame& frame, const OrthoOptions& options_in, OrthoReport* report_out) {
+  OrthoOptions options = options_in;
+  options.tile_cache = nullptr;  // the cache holds encoded tiles: not for an in-memory image
   OrthoImage image;
   OrthoSink sink;
   sink.grid = [&](const io::GeoTransform& geo, int width, int height) {
@@ -1246,6 +1594,15 @@ OrthoReport BuildOrthophoto(const FrameSource& frames, const CameraModel& camera
     writer = std::make_unique<io::GeoTiffStreamWriter>(out_tif, width, height, 4, geo, options.tiff, 1);
   };
   sink.band = [&](int, int rows, const uint8_t* rgba, const int32_t*) { writer->AppendRows(rgba, rows); };
+  sink.encoded_band = [&](int, int rows, const std::vector<io::GeoTiffStreamWriter::EncodedTile>& level0,
+                          const std::vector<io::GeoTiffStreamWriter::EncodedTile>& level1,
+                          const uint8_t* level1_pixels) {
+    if (writer->num_overview_levels() == 0) {
+      writer->AppendEncodedRows(rows, level0, {}, nullptr);
+    } else {
+      writer->AppendEncodedRows(rows, level0, level1, level1_pixels);
+    }
+  };
   double sink_s = 0, sink_cpu_s = 0;
   RenderOrtho(frames, camera, world_from_cam, terrain, frame, opt, sink, &report, &sink_s, &sink_cpu_s);
   Timer timer;

@@ -72,6 +72,8 @@
 namespace orthofuse {
 namespace ortho {
 
+class OrthoTileCache;  // tile_cache.h
+
 struct OrthoOptions {
   double gsd_m = 0.0;         // output pixel side, m; 0 = median ground footprint of a frame pixel
   int epsg = 0;               // output CRS; 0 = WGS84 / UTM zone of the origin (map_projection.h)
@@ -97,6 +99,15 @@ struct OrthoOptions {
   // GeoTIFF layout: tiled 256 px, deflate level 1 (3x faster than 6 for ~10 % more bytes),
   // predictor, all internal overviews down to one tile.
   io::GeoTiffOptions tiff{256, 1, true, -1};
+  // Tile cache (tile_cache.h; not owned): nullptr = render every tile. With a
+  // cache, BuildOrthophoto renders only the tiles that are missing from it or
+  // whose inputs moved beyond the tolerances below, stores them, and writes
+  // the file from the cached encodings (tile_px must be 2 x tiff.tile_size_px
+  // and tiff.overview_levels != 0). With unchanged inputs the file is the
+  // same bytes as without a cache.
+  OrthoTileCache* tile_cache = nullptr;
+  double tile_cache_tolerance_gsd = 0.2;  // largest ground shift of a cached tile's content, output px
+  double tile_cache_gain_tolerance = 0.005;  // largest relative change of a gain / the vignetting
 
   // Empty if valid, else what is wrong (names the field).
   std::string Validate() const;
@@ -119,7 +130,15 @@ struct OrthoReport {
   // (only when both fit in max_cached_frames).
   size_t frames_alive_max = 0;
   size_t tiles = 0;                // tiles in the grid
-  size_t tiles_processed = 0;      // tiles that some frame touches
+  size_t tiles_processed = 0;      // tiles that some frame touches (rendered or reused)
+  // With a tile cache (OrthoOptions::tile_cache): of the tiles some frame
+  // touches, those copied from the cache, those rendered (and stored), and
+  // (UpdateOrthoTileCache) those skipped because an unsettled frame touches
+  // them; the cache's size after the call; the gain gauge factor applied to
+  // the solved gains (tile_cache.h; 1 without a cache or an empty one).
+  size_t tiles_reused = 0, tiles_rendered = 0, tiles_skipped = 0;
+  size_t cache_bytes = 0;
+  double cache_gain_gauge = 1;
   size_t cells_covered = 0;        // cells with data (alpha 255)
   size_t cells_fast_path = 0;      // of those, resampled by the single-frame block fast path
   double coverage = 0;             // cells_covered / cells of the grid
