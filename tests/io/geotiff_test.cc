@@ -288,6 +288,65 @@ TEST(GeoTiffTest, StreamWriterInUnevenBandsMatchesTheWholeRasterAndReferenceOver
   EXPECT_THAT(GdalInfo(dir + "/stream.tif"), HasSubstr("Overviews: 167x151, 84x76, 42x38, 21x19"));
 }
 
+// Pre-encoded rows (the ortho tile cache's path): tiles encoded with
+// TiffTileCodec and the level-1 pixels from DownsampleUint8, appended
+// every other row pair beside plain AppendRows, give the same file bytes;
+// the codec decodes its encodings back to the pixels.
+TEST(GeoTiffTest, EncodedRowsGiveTheSameFileAsPixelRows) {
+  const std::string dir = testing::MakeTempDir("geotiff");
+  const int w = 256, h = 192;  // multiples of 2 tiles (the ortho lattice)
+  std::vector<uint8_t> rgba = TestRgba(w, h, 5);
+  for (int r = 0; r < 64; ++r) std::fill_n(rgba.begin() + static_cast<size_t>(r) * w * 4, 4 * 64, 0);  // a zero tile
+  GeoTiffOptions opt;
+  opt.tile_size_px = 32;
+  opt.deflate_level = 1;
+  opt.overview_levels = -1;
+  WriteGeoTiff(dir + "/whole.tif", RasterView::Uint8(w, h, 4, rgba.data()), kGeo, std::nullopt, opt);
+  TiffTileCodec codec(4, opt);
+  const int t = opt.tile_size_px, tiles_x = w / t;
+  {
+    GeoTiffStreamWriter stream(dir + "/encoded.tif", w, h, 4, kGeo, opt, 1);
+    ASSERT_EQ(stream.num_overview_levels(), 3);
+    std::vector<std::vector<uint8_t>> e0(2 * tiles_x), e1(tiles_x / 2);
+    std::vector<uint8_t> l1(static_cast<size_t>(w / 2) * t * 4), back(static_cast<size_t>(t) * t * 4);
+    for (int row = 0, pair = 0; row < h; row += 2 * t, ++pair) {
+      const uint8_t* p = rgba.data() + static_cast<size_t>(row) * w * 4;
+      if (pair % 2 == 1) {
+        stream.AppendRows(p, 2 * t);
+        continue;
+      }
+      std::vector<GeoTiffStreamWriter::EncodedTile> r0, r1;
+      for (int y = 0; y < 2; ++y) {
+        for (int x = 0; x < tiles_x; ++x) {
+          std::vector<uint8_t>& e = e0[y * tiles_x + x];
+          codec.Encode(p + static_cast<size_t>(y) * t * w * 4, w, t, static_cast<size_t>(w) * 4, x * t, &e);
+          r0.push_back({e.data(), e.size()});
+          codec.Decode(e.data(), e.size(), back.data(), static_cast<size_t>(t) * 4);
+          for (int yy = 0; yy < t; ++yy) {
+            ASSERT_TRUE(std::equal(back.begin() + yy * t * 4, back.begin() + (yy + 1) * t * 4,
+                                   p + (static_cast<size_t>(y * t + yy) * w + x * t) * 4));
+          }
+        }
+      }
+      DownsampleUint8(p, static_cast<size_t>(w) * 4, w, 2 * t, 4, l1.data(), static_cast<size_t>(w / 2) * 4);
+      for (int x = 0; x < tiles_x / 2; ++x) {
+        codec.Encode(l1.data(), w / 2, t, static_cast<size_t>(w / 2) * 4, x * t, &e1[x]);
+        r1.push_back({e1[x].data(), e1[x].size()});
+      }
+      EXPECT_THROW(stream.AppendEncodedRows(2 * t, r0, {}, l1.data()), OptionsError);  // level 1 missing
+      stream.AppendEncodedRows(2 * t, r0, r1, l1.data());
+    }
+    EXPECT_EQ(stream.rows_appended(), h);
+    stream.Finish();
+  }
+  const std::vector<char> whole = FileBytes(dir + "/whole.tif"), encoded = FileBytes(dir + "/encoded.tif");
+  ASSERT_GT(whole.size(), 1000u);
+  EXPECT_TRUE(whole == encoded) << whole.size() << " vs " << encoded.size() << " bytes";
+  GeoTiffStreamWriter odd(dir + "/odd.tif", w, h, 4, kGeo, opt, 1);
+  odd.AppendRows(rgba.data(), t);  // not at a 2-tile boundary
+  EXPECT_THROW(odd.AppendEncodedRows(2 * t, {}, {}, nullptr), OptionsError);
+}
+
 // Misuse is an OptionsError naming the file; a writer dropped before Finish
 // (an error upstream) leaves no file behind, neither the target nor its
 // temporary, and an existing target is untouched.

@@ -1,7 +1,7 @@
 # One executable for the tests that share the rendered small flight
 # (ortho_fixture.h), one per file for the others.
 orthofuse_add_test(ortho_orthophoto_test
-  SRCS orthophoto_test.cc illumination_test.cc evaluate_test.cc
+  SRCS orthophoto_test.cc illumination_test.cc evaluate_test.cc tile_cache_test.cc
   DEPS orthofuse::ortho orthofuse::sim orthofuse::terrain opencv_core opencv_imgproc)
 orthofuse_add_test(ortho_map_projection_test
   SRCS map_projection_test.cc

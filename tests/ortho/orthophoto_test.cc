@@ -169,17 +169,37 @@ TEST(Orthophoto, DeterministicAcrossThreadsAndCacheSizes) {
   EXPECT_GT(r1.frame_loads, f.num_frames());  // 2 frames do not
   EXPECT_EQ(r1.cells_covered, r2.cells_covered);
   // The tile size only moves the exact/interpolated map corners (< 1e-6 m):
-  // at most a rounding step of one level in a few cells.
+  // at most a rounding step of one level in a few cells. The grid's corners
+  // are on the lattice of tiles, so the 512 px grid holds the 128 px one
+  // (same GSD, origin on the 128 px lattice) with empty cells around it.
   opt.tile_px = 512;
   const ortho::OrthoImage c = Build(f, opt);
-  ASSERT_EQ(c.rgba.size(), a.rgba.size());
-  size_t differ = 0;
+  ASSERT_EQ(c.geo.pixel_size_m, a.geo.pixel_size_m);
+  const double gsd = a.geo.pixel_size_m;
+  const int dx = static_cast<int>(std::lround((a.geo.x_min_m - c.geo.x_min_m) / gsd));
+  const int dy = static_cast<int>(std::lround((c.geo.y_max_m - a.geo.y_max_m) / gsd));
+  ASSERT_TRUE(dx >= 0 && dy >= 0 && dx + a.width <= c.width && dy + a.height <= c.height);
+  EXPECT_EQ(dx % 128, 0);
+  EXPECT_EQ(dy % 128, 0);
+  size_t differ = 0, outside = 0;
   int worst = 0;
-  for (size_t i = 0; i < a.rgba.size(); ++i) {
-    const int d = std::abs(static_cast<int>(a.rgba[i]) - static_cast<int>(c.rgba[i]));
-    differ += d != 0;
-    worst = std::max(worst, d);
+  for (int row = 0; row < c.height; ++row) {
+    for (int col = 0; col < c.width; ++col) {
+      const uint8_t* pc = &c.rgba[(static_cast<size_t>(row) * c.width + col) * 4];
+      const int ra = row - dy, ca = col - dx;
+      if (ra < 0 || ca < 0 || ra >= a.height || ca >= a.width) {
+        outside += pc[3] != 0;
+        continue;
+      }
+      const uint8_t* pa = &a.rgba[(static_cast<size_t>(ra) * a.width + ca) * 4];
+      for (int ch = 0; ch < 4; ++ch) {
+        const int d = std::abs(static_cast<int>(pa[ch]) - static_cast<int>(pc[ch]));
+        differ += d != 0;
+        worst = std::max(worst, d);
+      }
+    }
   }
+  EXPECT_EQ(outside, 0u);
   EXPECT_LE(worst, 1);
   EXPECT_LT(differ, a.rgba.size() / 1000);
 }
@@ -412,15 +432,17 @@ TEST(Orthophoto, CameraMaskIsHonoured) {
     return n;
   };
   ortho::OrthoOptions opt;
-  const ortho::OrthoImage unmasked =
-      ortho::ComputeOrthophoto(src, cam, f.sim.truth.world_from_cam, f.truth_terrain, f.frame, opt);
+  ortho::OrthoReport unmasked_report;
+  const ortho::OrthoImage unmasked = ortho::ComputeOrthophoto(src, cam, f.sim.truth.world_from_cam,
+                                                              f.truth_terrain, f.frame, opt, &unmasked_report);
   src.mask = ortho::FrameImageFromMat(*mask);
   ortho::OrthoReport report;
   const ortho::OrthoImage masked =
       ortho::ComputeOrthophoto(src, cam, f.sim.truth.world_from_cam, f.truth_terrain, f.frame, opt, &report);
   EXPECT_GT(count_magenta(unmasked), 10000u);  // the band is where the best view is
   EXPECT_EQ(count_magenta(masked), 0u);
-  EXPECT_GT(report.coverage, 0.3);  // the neighbours fill in
+  // The neighbours fill in (coverage of the grid, which the tile lattice pads).
+  EXPECT_GT(report.coverage, 0.95 * unmasked_report.coverage) << unmasked_report.coverage;
   // The illumination solve does not see the paint either: the gains are right.
   double worst = 0, mean = 0;
   for (size_t i = 0; i < f.num_frames(); ++i) {

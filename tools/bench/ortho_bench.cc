@@ -6,9 +6,18 @@
 // (geometry, illumination incl. reduced decodes, tiles incl. full decodes,
 // GeoTIFF write). With --evaluate it also reads ortho.tif back and prints
 // geolocation RMS and coverage against the truth.
-//   ortho_bench [--cache DIR] [--frames N] [--seed N] [--runs N] [--gsd M] [--dtm truth|radar]
-//               [--threads N] [--deflate LEVEL] [--cache-frames N] [--tile-px N] [--no-write]
-//               [--sfm-points N] [--no-fast-path] [--evaluate]
+// --warm F (tile cache, tile_cache.h): per run, a cold ortho of all frames,
+// then a tile cache filled by UpdateOrthoTileCache from the first F of the
+// frames with their poses perturbed by --perturb-mm (the stream's
+// provisional poses), then the final ortho of all frames with that cache:
+// wall, CPU, tiles reused / rendered, pixel difference to the cold file.
+// --flight DIR reads the frames of that (read-only) flight folder instead of
+// the bench's own cache (it must be the same simulation: road, --seed,
+// --frames, 1920x1080), outputs in a temp folder.
+//   ortho_bench [--cache DIR] [--flight DIR] [--frames N] [--seed N] [--runs N] [--gsd M]
+//               [--dtm truth|radar] [--threads N] [--deflate LEVEL] [--cache-frames N] [--tile-px N]
+//               [--no-write] [--sfm-points N] [--no-fast-path] [--evaluate]
+//               [--warm F] [--perturb-mm MM] [--tolerance-gsd T]
 #include <omp.h>
 #include <sys/resource.h>
 
@@ -25,6 +34,7 @@
 #include "orthofuse/ortho/evaluate.h"
 #include "orthofuse/ortho/ortho_terrain.h"
 #include "orthofuse/ortho/orthophoto.h"
+#include "orthofuse/ortho/tile_cache.h"
 #include "orthofuse/sensor/flight_io.h"
 #include "orthofuse/sim/simulator.h"
 #include "orthofuse/terrain/radar_terrain.h"
@@ -39,7 +49,8 @@ int Usage() {
       stderr,
       "usage: ortho_bench [--cache DIR] [--frames N] [--seed N] [--runs N] [--gsd M] [--dtm truth|radar]\n"
       "                   [--threads N] [--deflate LEVEL] [--cache-frames N] [--tile-px N] [--no-write]\n"
-      "                   [--sfm-points N] [--no-fast-path] [--evaluate]\n");
+      "                   [--sfm-points N] [--no-fast-path] [--evaluate] [--flight DIR]\n"
+      "                   [--warm F] [--perturb-mm MM] [--tolerance-gsd T]\n");
   return 2;
 }
 
@@ -53,6 +64,114 @@ terrain::Terrain TruthTerrain(const sim::Truth& t) {
   return terrain::Terrain(g, t.grid_height_m);
 }
 
+
+// Pixel difference of two RGBA GeoTIFFs of one grid, over the cells both cover.
+struct PixelDiff {
+  size_t covered = 0, within2 = 0, alpha_mismatch = 0;
+  int max = 0;
+  double mean = 0;
+};
+PixelDiff ComparePixels(const io::GeoTiffRaster& a, const io::GeoTiffRaster& b) {
+  PixelDiff d;
+  if (a.width != b.width || a.height != b.height) {
+    d.max = 256;
+    return d;
+  }
+  double sum = 0;
+  for (size_t c = 0; c + 3 < a.uint8_pixels.size(); c += 4) {
+    const uint8_t *p = &a.uint8_pixels[c], *q = &b.uint8_pixels[c];
+    if ((p[3] == 0) != (q[3] == 0)) ++d.alpha_mismatch;
+    if (p[3] == 0 || q[3] == 0) continue;
+    int m = 0;
+    for (int ch = 0; ch < 3; ++ch) m = std::max(m, std::abs(p[ch] - q[ch]));
+    ++d.covered;
+    d.within2 += m <= 2;
+    d.max = std::max(d.max, m);
+    sum += m;
+  }
+  d.mean = d.covered ? sum / d.covered : 0;
+  return d;
+}
+
+std::string Breakdown(const ortho::OrthoReport& r) {
+  char b[400];
+  std::snprintf(b, sizeof b,
+                "wall %.3f s = geometry %.3f + illumination %.3f + tiles %.3f + write %.3f; cpu %.3f s = "
+                "%.3f + %.3f + %.3f + %.3f",
+                r.total_s, r.geometry_s, r.illumination_s, r.tiles_s, r.write_s, r.total_cpu_s, r.geometry_cpu_s,
+                r.illumination_cpu_s, r.tiles_cpu_s, r.write_cpu_s);
+  return b;
+}
+
+// --warm: cold ortho vs the final ortho with a cache filled from the first
+// `fraction` of the frames at perturbed poses, `runs` times.
+int WarmBench(const Flight& flight, const sim::SimulatedFlight& s, const terrain::Terrain& terrain,
+              const LocalFrame& frame, const ortho::OrthoOptions& opt, const std::string& dir, int runs,
+              double fraction, double perturb_mm, uint64_t seed) {
+  const std::vector<Rigid3d>& poses = s.truth.world_from_cam;
+  const size_t n = poses.size(), part = static_cast<size_t>(std::lround(fraction * n));
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> noise(0.0, 1e-3 * perturb_mm);
+  std::vector<Rigid3d> early(poses.begin(), poses.begin() + part);
+  for (Rigid3d& p : early) {
+    p.translation += Eigen::Vector3d(noise(rng), noise(rng), noise(rng));
+    // The same order of magnitude as an angle: perturb_mm at 50 m.
+    const Eigen::Vector3d w(noise(rng) / 50.0, noise(rng) / 50.0, noise(rng) / 50.0);
+    p.rotation = (Eigen::Quaterniond(Eigen::AngleAxisd(w.norm(), w.norm() > 0 ? w.normalized()
+                                                                               : Eigen::Vector3d::UnitZ())) *
+                  p.rotation)
+                     .normalized();
+  }
+  std::printf("warm: cache from the first %zu of %zu frames, poses perturbed by %.1f mm (sigma per axis, "
+              "and the angle of %.1f mm at 50 m), tolerance %.2f GSD, gains %.3f\n",
+              part, n, perturb_mm, perturb_mm, opt.tile_cache_tolerance_gsd, opt.tile_cache_gain_tolerance);
+  const std::string cold_tif = dir + "/ortho_cold.tif", warm_tif = dir + "/ortho_warm.tif";
+  std::vector<double> cold_wall, cold_cpu, warm_wall, warm_cpu;
+  ortho::OrthoReport last_warm, last_fill;
+  for (int r = 0; r < runs; ++r) {
+    const ortho::OrthoReport cold =
+        ortho::BuildOrthophoto(ortho::FramesFromFlight(flight.cam), flight.cam.model, poses, terrain, frame, opt,
+                               cold_tif);
+    std::printf("run %d cold:  %s\n", r + 1, Breakdown(cold).c_str());
+    ortho::OrthoTileCache cache;
+    ortho::FrameSource first = ortho::FramesFromFlight(flight.cam);
+    first.num_frames = part;
+    const ortho::OrthoReport fill = ortho::UpdateOrthoTileCache(
+        first, flight.cam.model, early, terrain, frame, opt, std::vector<bool>(part, true), &cache);
+    std::printf("run %d fill:  %s; %zu tiles rendered, %.1f MB cached\n", r + 1, Breakdown(fill).c_str(),
+                fill.tiles_rendered, 1e-6 * fill.cache_bytes);
+    ortho::OrthoOptions with = opt;
+    with.tile_cache = &cache;
+    const ortho::OrthoReport w = ortho::BuildOrthophoto(ortho::FramesFromFlight(flight.cam), flight.cam.model,
+                                                        poses, terrain, frame, with, warm_tif);
+    std::printf("run %d final: %s; tiles %zu reused, %zu rendered of %zu; %zu frame loads; gauge %.5f\n", r + 1,
+                Breakdown(w).c_str(), w.tiles_reused, w.tiles_rendered, w.tiles_processed, w.frame_loads,
+                w.cache_gain_gauge);
+    cold_wall.push_back(cold.total_s);
+    cold_cpu.push_back(cold.total_cpu_s);
+    warm_wall.push_back(w.total_s);
+    warm_cpu.push_back(w.total_cpu_s);
+    last_warm = w;
+    last_fill = fill;
+  }
+  auto median = [](std::vector<double> v) {
+    std::sort(v.begin(), v.end());
+    return v[v.size() / 2];
+  };
+  const PixelDiff d = ComparePixels(io::ReadGeoTiff(warm_tif), io::ReadGeoTiff(cold_tif));
+  std::printf("final vs cold pixels: %.4f %% of %zu covered cells within 2 levels, mean %.3f, max %d; "
+              "%zu cells covered in one only\n",
+              d.covered ? 100.0 * d.within2 / d.covered : 0.0, d.covered, d.mean, d.max, d.alpha_mismatch);
+  std::printf("cold  over %d runs: wall median %.3f s, cpu median %.3f s\n", runs, median(cold_wall),
+              median(cold_cpu));
+  std::printf("final over %d runs: wall median %.3f s, cpu median %.3f s (tiles %zu reused, %zu rendered)\n", runs,
+              median(warm_wall), median(warm_cpu), last_warm.tiles_reused, last_warm.tiles_rendered);
+  std::printf("ratio cold / final: wall %.2fx, cpu %.2fx; cache %.1f MB for %zu tiles\n",
+              median(cold_wall) / median(warm_wall), median(cold_cpu) / median(warm_cpu),
+              1e-6 * last_warm.cache_bytes, last_warm.tiles_processed);
+  std::printf("final report:\n%s\n", last_warm.Summary().c_str());
+  return 0;
+}
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -60,7 +179,8 @@ int main(int argc, char** argv) {
   std::string dtm = "truth";
   int frames = 84, runs = 3, threads = 0, deflate = 0, cache_frames = 0, sfm_points = 0, tile_px = 0;
   uint64_t seed = 1;
-  double gsd = 0;
+  double gsd = 0, warm = 0, perturb_mm = 3.0, tolerance_gsd = -1;
+  std::string flight_dir;
   bool evaluate = false, no_write = false, no_fast_path = false;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -92,11 +212,20 @@ int main(int argc, char** argv) {
       tile_px = std::atoi(v);
     else if (a == "--sfm-points")
       sfm_points = std::atoi(v);
+    else if (a == "--flight")
+      flight_dir = v;
+    else if (a == "--warm")
+      warm = std::atof(v);
+    else if (a == "--perturb-mm")
+      perturb_mm = std::atof(v);
+    else if (a == "--tolerance-gsd")
+      tolerance_gsd = std::atof(v);
     else
       return Usage();
   }
   if (dtm != "truth" && dtm != "radar") return Usage();
   if (evaluate && no_write) return Usage();
+  if (warm < 0 || warm >= 1 || (warm > 0 && (no_write || evaluate))) return Usage();
 
   sim::SimOptions o;
   o.scene = sim::SceneKind::kRoad;
@@ -106,11 +235,15 @@ int main(int argc, char** argv) {
   const sim::SimulatedFlight s = sim::Simulate(o);
   std::printf("simulate: %d frames %dx%d road seed %llu in %.2f s\n", frames, o.width, o.height,
               static_cast<unsigned long long>(seed), timer.ElapsedSeconds());
+  if (!flight_dir.empty()) cache = (std::filesystem::temp_directory_path() / "orthofuse_ortho_bench_out").string();
   const std::string stamp_path = cache + "/bench.stamp";
   const std::string stamp = "road " + std::to_string(seed) + " " + std::to_string(frames) + " 1920x1080\n";
   std::string old;
   if (std::ifstream in(stamp_path); in) std::getline(in, old);
-  if (old + "\n" != stamp) {
+  if (!flight_dir.empty()) {
+    std::filesystem::create_directories(cache);
+    std::printf("frames of %s\n", flight_dir.c_str());
+  } else if (old + "\n" != stamp) {
     timer.Restart();
     std::filesystem::remove_all(cache);
     sim::WriteSimulation(s, cache);
@@ -121,7 +254,13 @@ int main(int argc, char** argv) {
   }
   FlightReadOptions ro;
   ro.check_frames = false;
-  const Flight flight = ReadFlight(cache + "/flight", ro);
+  const Flight flight = ReadFlight(flight_dir.empty() ? cache + "/flight" : flight_dir, ro);
+  if (flight.cam.model.width != o.width || flight.cam.model.height != o.height ||
+      flight.cam.frames.size() != s.truth.world_from_cam.size()) {
+    std::fprintf(stderr, "%s: not the simulated flight (%zu frames of %dx%d)\n", flight_dir.c_str(),
+                 flight.cam.frames.size(), flight.cam.model.width, flight.cam.model.height);
+    return 1;
+  }
   const LocalFrame frame(o.origin);
 
   terrain::Terrain terrain;
@@ -200,6 +339,8 @@ int main(int argc, char** argv) {
     getrusage(RUSAGE_SELF, &u);
     return static_cast<long>(u.ru_minflt);
   };
+  if (tolerance_gsd >= 0) opt.tile_cache_tolerance_gsd = tolerance_gsd;
+  if (warm > 0) return WarmBench(flight, s, terrain, frame, opt, cache, runs, warm, perturb_mm, seed);
   for (int r = 0; r < runs; ++r) {
     ortho::OrthoReport rep;
     const long faults0 = minor_faults();

@@ -124,7 +124,8 @@ const uint8_t* LinearToSrgb8Table() {
 
 IlluminationModel SolveIllumination(const std::vector<IlluminationFrame>& frames, const CameraModel& camera,
                                     const terrain::Terrain& terrain, const terrain::Bounds2d& area,
-                                    const IlluminationOptions& options, const FrameImage& mask) {
+                                    const IlluminationOptions& options, const FrameImage& mask,
+                                    const std::vector<double>* fixed_vignetting) {
   if (std::string e = options.Validate(); !e.empty()) throw OptionsError("IlluminationOptions: " + e);
   if (std::string e = camera.Validate(); !e.empty()) throw OptionsError("SolveIllumination: camera: " + e);
   if (!mask.empty() && (mask.width != camera.width || mask.height != camera.height || mask.channels != 1)) {
@@ -134,6 +135,13 @@ IlluminationModel SolveIllumination(const std::vector<IlluminationFrame>& frames
   IlluminationModel model = IlluminationModel::Identity(n);
   if (!options.enabled || n < 2 || !area.Valid() || terrain.empty()) return model;
   const int K = options.vignetting_terms;
+  if (fixed_vignetting && static_cast<int>(fixed_vignetting->size()) != K) {
+    throw OptionsError("SolveIllumination: " + std::to_string(fixed_vignetting->size()) +
+                       " fixed vignetting terms, the options say " + std::to_string(K));
+  }
+  // Fixed vignetting: a prior so stiff that the c_k stay at the given values
+  // (to ~1e-12) and the normal equations solve the gains alone.
+  constexpr double kFixedPrior = 1e12;
 
   // 1. Reduced frames as blurred linear luminance; cameras.
   std::vector<cv::Mat> lum(n);
@@ -285,7 +293,11 @@ IlluminationModel SolveIllumination(const std::vector<IlluminationFrame>& frames
     const double gain_prior = 1.0 / (options.gain_prior_sigma * options.gain_prior_sigma);
     for (size_t i = 0; i < n; ++i)
       triplets.emplace_back(static_cast<int>(i), static_cast<int>(i), gain_prior);
-    for (int k = 0; k < K; ++k) triplets.emplace_back(static_cast<int>(n) + k, static_cast<int>(n) + k, 1e-2);
+    for (int k = 0; k < K; ++k) {
+      const double prior = fixed_vignetting ? kFixedPrior : 1e-2;
+      triplets.emplace_back(static_cast<int>(n) + k, static_cast<int>(n) + k, prior);
+      if (fixed_vignetting) rhs(n + k) += prior * (*fixed_vignetting)[k];
+    }
     Eigen::SparseMatrix<double> hmat(dim, dim);
     hmat.setFromTriplets(triplets.begin(), triplets.end());
     Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> solver(hmat);
@@ -321,7 +333,7 @@ IlluminationModel SolveIllumination(const std::vector<IlluminationFrame>& frames
 
   for (size_t i = 0; i < n; ++i) model.gain[i] = std::exp(theta(i));
   model.vignetting.assign(K, 0.0);
-  for (int k = 0; k < K; ++k) model.vignetting[k] = theta(n + k);
+  for (int k = 0; k < K; ++k) model.vignetting[k] = fixed_vignetting ? (*fixed_vignetting)[k] : theta(n + k);
   model.samples = num_samples;
   model.observations = obs.size();
   model.rms_log_before = rms_before;

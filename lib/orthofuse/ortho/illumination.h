@@ -87,9 +87,14 @@ struct IlluminationFrame {
 // (optional, full-resolution, 0 = unusable pixel) keeps masked pixels out.
 // Throws OptionsError on bad options. With too few overlaps (no sample seen
 // by two frames) it returns the identity model (samples == 0).
+// fixed_vignetting (optional, vignetting_terms values): the c_k are not
+// solved but held at these (the gains are solved given them): the ortho tile
+// cache keeps a lens model once estimated, so that a flight that grows does
+// not move the vignetting of every cached tile (tile_cache.h).
 IlluminationModel SolveIllumination(const std::vector<IlluminationFrame>& frames, const CameraModel& camera,
                                     const terrain::Terrain& terrain, const terrain::Bounds2d& area,
-                                    const IlluminationOptions& options, const FrameImage& mask = FrameImage());
+                                    const IlluminationOptions& options, const FrameImage& mask = FrameImage(),
+                                    const std::vector<double>* fixed_vignetting = nullptr);
 
 // sRGB transfer curve (IEC 61966-2-1): 8-bit code -> linear [0, 1], and a
 // fast linear [0, 1] -> 8-bit code (table of 65536 entries, exact rounding

@@ -45,11 +45,15 @@ constexpr double kGsdStepPx = 4;     // finite-difference step for the pixel foo
 constexpr int kVignetteLut = 1024;
 constexpr int kBlockPx = 8;     // cells per side of the blocks tried for the single-frame fast path
 constexpr int kChunkRows = 64;  // rows of a tile per work item (a multiple of kBlockPx)
-// Native GSD quantum: 0.5 mm, so that the median footprint of a flight that
-// grows (or a batch of its frames) usually gives the same GSD, i.e. the same
-// grid. The quantised GSD is within 0.25 mm of the median (1.7 % at 1.5 cm).
-constexpr double kGsdQuantumM = 5e-4;
-constexpr double kGsdHysteresis = 0.02;  // with a tile cache, see RenderOrtho
+// Native GSD quantum: 1/16 octave (steps of 4.4 %), so that the median
+// footprint of a flight that grows (or a batch of part of its frames, whose
+// median differs by a percent or two) usually gives the same GSD, i.e. the
+// same grid. The quantised GSD is within 2.2 % of the median (a relative
+// step: the same at any GSD; 1.53 cm -> 1.5625 cm = 2^-6 m).
+constexpr double kGsdStepsPerOctave = 16;
+// With a tile cache, the cached grid's GSD is kept while the median stays
+// within 3/4 of a step of it (the quantum does not flip back and forth).
+constexpr double kGsdHysteresisSteps = 0.75;
 static_assert(kChunkRows % kBlockPx == 0, "chunks must hold whole blocks");
 
 bool FinitePose(const Rigid3d& p) {
@@ -64,7 +68,9 @@ double Median(std::vector<double> v) {
   return v[mid];
 }
 
-double QuantiseGsd(double gsd) { return std::max(1.0, std::round(gsd / kGsdQuantumM)) * kGsdQuantumM; }
+double QuantiseGsd(double gsd) {
+  return std::exp2(std::round(std::log2(gsd) * kGsdStepsPerOctave) / kGsdStepsPerOctave);
+}
 
 double SmoothStep(double t) {
   if (t <= 0) return 0;
@@ -604,8 +610,12 @@ bool FingerprintMatches(const FingerprintContext& c, const Tile& t, const TileFi
     va.vignetting = old.vignetting;
     vb.vignetting = now.vignetting;
     if (va.vignetting.size() != vb.vignetting.size()) return false;
+    double r2_corner = 0;
+    for (const Eigen::Vector2d& px : {Eigen::Vector2d(0, 0), Eigen::Vector2d(c.camera.width, c.camera.height)}) {
+      r2_corner = std::max(r2_corner, c.camera.PixelToNormalized(px).squaredNorm());
+    }
     for (int k = 0; k <= 8; ++k) {
-      const double r2 = 0.15 * k;
+      const double r2 = r2_corner * k / 8.0;
       if (!(std::abs(vb.Vignetting(r2) / va.Vignetting(r2) - 1.0) <= c.gain_tolerance)) return false;
     }
   }
@@ -719,12 +729,15 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
     gsd = Median(footprints);
     if (!std::isfinite(gsd))
       throw OptionsError("ComputeOrthophoto: no frame ray hits the terrain (GSD unknown)");
-    gsd = QuantiseGsd(gsd);
+    const double median = gsd;
+    gsd = QuantiseGsd(median);
     // Hysteresis with a tile cache: the cached grid's GSD while the median
-    // stays within 2 % of it (a growing flight does not flip the quantum).
+    // stays near it (a growing flight does not flip the quantum).
     const double cached = tcache ? tcache->grid_gsd_m() : 0.0;
-    if (cached > 0 && std::abs(gsd / cached - 1.0) <= kGsdHysteresis) gsd = cached;
+    if (cached > 0 && std::abs(std::log2(median / cached)) * kGsdStepsPerOctave <= kGsdHysteresisSteps)
+      gsd = cached;
   }
+  if (tcache) tcache->SetGridGsd(gsd);
   double x_min = std::numeric_limits<double>::max(), y_min = x_min;
   double x_max = std::numeric_limits<double>::lowest(), y_max = x_max;
   for (const FrameGeometry& g : geometry) {
@@ -882,7 +895,18 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
       area.x_max_m = std::max(area.x_max_m, geometry[i].world_box.x_max_m);
       area.y_max_m = std::max(area.y_max_m, geometry[i].world_box.y_max_m);
     }
-    light = SolveIllumination(reduced, camera, terrain, area, options.illumination, frames.mask);
+    // With a tile cache the lens vignetting, once estimated, is kept (solved
+    // afresh only when the solve has twice the frames it came from), so that
+    // a growing flight does not move the vignetting of every cached tile.
+    std::vector<double> kept_vignetting;
+    size_t kept_frames = 0;
+    const size_t solve_frames = static_cast<size_t>(std::count(touched.begin(), touched.end(), 1));
+    const bool keep = tcache && tcache->Vignetting(&kept_vignetting, &kept_frames) &&
+                      static_cast<int>(kept_vignetting.size()) == options.illumination.vignetting_terms &&
+                      solve_frames < 2 * kept_frames;
+    light = SolveIllumination(reduced, camera, terrain, area, options.illumination, frames.mask,
+                              keep ? &kept_vignetting : nullptr);
+    if (tcache && !keep && light.samples > 0) tcache->SetVignetting(light.vignetting, solve_frames);
     // Gauge of a cached mosaic (tile_cache.h): one factor that keeps the
     // geometric mean of the gains of the frames already rendered into the
     // cache, so that new frames do not shift every old gain.

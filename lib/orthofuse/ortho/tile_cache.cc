@@ -27,6 +27,16 @@ size_t OrthoTileCache::TilesTouchedBy(int frame) const {
   return count;
 }
 
+std::vector<std::vector<int>> OrthoTileCache::TileFrameLists() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  std::vector<std::vector<int>> out;
+  for (const auto& [key, tile] : tiles_) {
+    out.emplace_back();
+    for (const TileFingerprint::Frame& f : tile.fingerprint.frames) out.back().push_back(f.index);
+  }
+  return out;
+}
+
 size_t OrthoTileCache::bytes() const {
   std::lock_guard<std::mutex> lock(mutex_);
   return tile_bytes_ + reduced_bytes_;
@@ -37,6 +47,9 @@ void OrthoTileCache::Clear() {
   tiles_.clear();
   reduced_.clear();
   rendered_gain_.clear();
+  vignetting_.clear();
+  vignetting_frames_ = 0;
+  has_vignetting_ = false;
   tile_bytes_ = reduced_bytes_ = 0;
   grid_gsd_m_ = 0;
 }
@@ -44,6 +57,11 @@ void OrthoTileCache::Clear() {
 double OrthoTileCache::grid_gsd_m() const {
   std::lock_guard<std::mutex> lock(mutex_);
   return grid_gsd_m_;
+}
+
+void OrthoTileCache::SetGridGsd(double gsd_m) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  grid_gsd_m_ = gsd_m;
 }
 
 const CachedOrthoTile* OrthoTileCache::Find(const TileKey& key) const {
@@ -55,7 +73,6 @@ const CachedOrthoTile* OrthoTileCache::Find(const TileKey& key) const {
 void OrthoTileCache::Store(const TileKey& key, CachedOrthoTile tile) {
   std::lock_guard<std::mutex> lock(mutex_);
   for (const TileFingerprint::Frame& f : tile.fingerprint.frames) rendered_gain_[f.index] = f.gain;
-  grid_gsd_m_ = key.gsd_1e7 * 1e-7;
   tile_bytes_ += tile.bytes();
   auto it = tiles_.find(key);
   if (it != tiles_.end()) {
@@ -69,6 +86,21 @@ void OrthoTileCache::Store(const TileKey& key, CachedOrthoTile tile) {
 std::unordered_map<int, double> OrthoTileCache::RenderedGains() const {
   std::lock_guard<std::mutex> lock(mutex_);
   return rendered_gain_;
+}
+
+bool OrthoTileCache::Vignetting(std::vector<double>* vignetting, size_t* frames) const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (!has_vignetting_) return false;
+  *vignetting = vignetting_;
+  *frames = vignetting_frames_;
+  return true;
+}
+
+void OrthoTileCache::SetVignetting(const std::vector<double>& vignetting, size_t frames) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  vignetting_ = vignetting;
+  vignetting_frames_ = frames;
+  has_vignetting_ = true;
 }
 
 FrameImage OrthoTileCache::FindReduced(size_t frame) const {

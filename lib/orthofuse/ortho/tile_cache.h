@@ -123,19 +123,25 @@ class OrthoTileCache {
 
   size_t num_tiles() const;
   size_t TilesTouchedBy(int frame) const;  // cached tiles whose fingerprint lists the frame
+  std::vector<std::vector<int>> TileFrameLists() const;  // per cached tile its frames (sorted)
   size_t bytes() const;  // encoded tiles + fingerprints + cached reduced frames
   void Clear();
 
-  // GSD (m) of the grid the cache holds tiles of (the latest stored), 0 if
-  // empty: a native GSD within 2 % of it is taken as it (hysteresis, so
+  // GSD (m) of the latest run's grid, 0 if none: a native GSD whose median
+  // is within 3/4 of a quantum step of it is taken as it (hysteresis, so
   // that the quantised GSD does not flip between runs of a growing flight).
   double grid_gsd_m() const;
+  void SetGridGsd(double gsd_m);
 
   // Used by BuildOrthophoto / UpdateOrthoTileCache (orthophoto.cc).
   const CachedOrthoTile* Find(const TileKey& key) const;  // nullptr if absent
   void Store(const TileKey& key, CachedOrthoTile tile);
   // The gain frame i was last rendered with (a tile stored), 0 if none.
   std::unordered_map<int, double> RenderedGains() const;
+  // The vignetting the cache keeps (tile_cache.h) and how many frames the
+  // solve that estimated it used; false if none.
+  bool Vignetting(std::vector<double>* vignetting, size_t* frames) const;
+  void SetVignetting(const std::vector<double>& vignetting, size_t frames);
   // Reduced frames of the illumination solve, by frame index.
   FrameImage FindReduced(size_t frame) const;
   void StoreReduced(size_t frame, const FrameImage& reduced);
@@ -145,6 +151,9 @@ class OrthoTileCache {
   std::map<TileKey, CachedOrthoTile> tiles_;
   std::unordered_map<size_t, FrameImage> reduced_;
   std::unordered_map<int, double> rendered_gain_;
+  std::vector<double> vignetting_;
+  size_t vignetting_frames_ = 0;
+  bool has_vignetting_ = false;
   size_t tile_bytes_ = 0, reduced_bytes_ = 0;
   double grid_gsd_m_ = 0;
 };
