@@ -147,6 +147,9 @@ int WarmBench(const Flight& flight, const sim::SimulatedFlight& s, const terrain
     std::printf("run %d final: %s; tiles %zu reused, %zu rendered of %zu; %zu frame loads; gauge %.5f\n", r + 1,
                 Breakdown(w).c_str(), w.tiles_reused, w.tiles_rendered, w.tiles_processed, w.frame_loads,
                 w.cache_gain_gauge);
+    std::printf("  rendered because: %zu not cached, %zu options, %zu frames, %zu pose, %zu gain, %zu terrain\n",
+                w.cache_miss_absent, w.cache_miss_options, w.cache_miss_frames, w.cache_miss_pose, w.cache_miss_gain,
+                w.cache_miss_terrain);
     cold_wall.push_back(cold.total_s);
     cold_cpu.push_back(cold.total_cpu_s);
     warm_wall.push_back(w.total_s);
@@ -179,7 +182,7 @@ int main(int argc, char** argv) {
   std::string dtm = "truth";
   int frames = 84, runs = 3, threads = 0, deflate = 0, cache_frames = 0, sfm_points = 0, tile_px = 0;
   uint64_t seed = 1;
-  double gsd = 0, warm = 0, perturb_mm = 3.0, tolerance_gsd = -1;
+  double gsd = 0, warm = 0, perturb_mm = 2.0, tolerance_gsd = -1;
   std::string flight_dir;
   bool evaluate = false, no_write = false, no_fast_path = false;
   for (int i = 1; i < argc; ++i) {

@@ -595,28 +595,32 @@ TileFingerprint MakeFingerprint(const FingerprintContext& c, const Tile& t, uint
 // Whether a tile rendered with `old` may stand for one rendered with `now`
 // (tile_cache.h): same options, frames, and poses / gains / vignetting /
 // terrain within the tolerances.
-bool FingerprintMatches(const FingerprintContext& c, const Tile& t, const TileFingerprint& old,
+// Why a cached tile cannot stand for a new render (kNone: it can).
+enum class CacheMiss { kNone, kAbsent, kOptions, kFrames, kPose, kGain, kTerrain };
+
+CacheMiss FingerprintMatches(const FingerprintContext& c, const Tile& t, const TileFingerprint& old,
                         const TileFingerprint& now, const std::vector<Rigid3d>& world_from_cam) {
-  if (old.options_hash != now.options_hash || old.frames.size() != now.frames.size()) return false;
+  if (old.options_hash != now.options_hash) return CacheMiss::kOptions;
+  if (old.frames.size() != now.frames.size()) return CacheMiss::kFrames;
   for (size_t q = 0; q < now.frames.size(); ++q) {
     const TileFingerprint::Frame &a = old.frames[q], &b = now.frames[q];
-    if (a.index != b.index) return false;
-    if (!(std::abs(b.gain / a.gain - 1.0) <= c.gain_tolerance)) return false;
-    if (!(std::abs(b.blur_sigma - a.blur_sigma) <= 0.05f)) return false;
+    if (a.index != b.index) return CacheMiss::kFrames;
+    if (!(std::abs(b.gain / a.gain - 1.0) <= c.gain_tolerance)) return CacheMiss::kGain;
+    if (!(std::abs(b.blur_sigma - a.blur_sigma) <= 0.05f)) return CacheMiss::kPose;
   }
   // Vignetting correction over the image (r^2 up to the corners, ~1).
   {
     IlluminationModel va, vb;
     va.vignetting = old.vignetting;
     vb.vignetting = now.vignetting;
-    if (va.vignetting.size() != vb.vignetting.size()) return false;
+    if (va.vignetting.size() != vb.vignetting.size()) return CacheMiss::kGain;
     double r2_corner = 0;
     for (const Eigen::Vector2d& px : {Eigen::Vector2d(0, 0), Eigen::Vector2d(c.camera.width, c.camera.height)}) {
       r2_corner = std::max(r2_corner, c.camera.PixelToNormalized(px).squaredNorm());
     }
     for (int k = 0; k <= 8; ++k) {
       const double r2 = r2_corner * k / 8.0;
-      if (!(std::abs(vb.Vignetting(r2) / va.Vignetting(r2) - 1.0) <= c.gain_tolerance)) return false;
+      if (!(std::abs(vb.Vignetting(r2) / va.Vignetting(r2) - 1.0) <= c.gain_tolerance)) return CacheMiss::kGain;
     }
   }
   const double tol_m = c.tolerance_gsd * c.gsd;
@@ -641,10 +645,10 @@ bool FingerprintMatches(const FingerprintContext& c, const Tile& t, const TileFi
       if (!(xb.z() > 1e-6)) continue;
       const Eigen::Vector2d nb = xb.head<2>() / xb.z();
       if (nb.squaredNorm() > r2_max) continue;  // not seen by the frame (new pose)
-      if (!(xa.z() > 1e-6)) return false;
+      if (!(xa.z() > 1e-6)) return CacheMiss::kPose;
       const Eigen::Vector2d na = xa.head<2>() / xa.z();
       // Ground shift: image shift (normalised) times the depth.
-      if (!((na - nb).norm() * xb.z() <= tol_m)) return false;
+      if (!((na - nb).norm() * xb.z() <= tol_m)) return CacheMiss::kPose;
       const Eigen::Vector3d d = pts[s] - pb.translation;
       const double vertical = std::max(1e-6, -d.z());
       tan_max[s] = std::min(c.max_tan, std::max(tan_max[s], std::hypot(d.x(), d.y()) / vertical));
@@ -653,11 +657,11 @@ bool FingerprintMatches(const FingerprintContext& c, const Tile& t, const TileFi
   // Terrain: a height change dz moves a point's image by dz tan(view angle).
   for (size_t s = 0; s < pts.size(); ++s) {
     const float ha = old.terrain_heights[s], hb = now.terrain_heights[s];
-    if (std::isnan(ha) != std::isnan(hb)) return false;
+    if (std::isnan(ha) != std::isnan(hb)) return CacheMiss::kTerrain;
     if (std::isnan(ha)) continue;
-    if (!(std::abs(hb - ha) * std::max(tan_max[s], 0.02) <= tol_m)) return false;
+    if (!(std::abs(hb - ha) * std::max(tan_max[s], 0.02) <= tol_m)) return CacheMiss::kTerrain;
   }
-  return true;
+  return CacheMiss::kNone;
 }
 
 // The ortho stage up to the pixels; sink.band runs on another thread, one
@@ -939,6 +943,7 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
   std::vector<TileKey> keys(tiles.size());
   std::vector<TileFingerprint> prints(tiles.size());
   std::vector<const CachedOrthoTile*> cached(tiles.size(), nullptr);
+  std::vector<CacheMiss> miss(tiles.size(), CacheMiss::kNone);
   std::vector<std::vector<int>> all_frames(tiles.size());
   for (size_t k = 0; k < tiles.size(); ++k) {
     if (!tiles[k].frames.empty()) state[k] = kRender;
@@ -958,7 +963,8 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
       keys[k] = {geo.epsg, std::llround(gsd * 1e7), lat_x0 + t.col0 / tp, lat_y1 - t.row0 / tp};
       prints[k] = MakeFingerprint(ctx, t, hash, world_from_cam, light, blur_sigma);
       const CachedOrthoTile* c = tcache->Find(keys[k]);
-      if (c && FingerprintMatches(ctx, t, c->fingerprint, prints[k], world_from_cam)) {
+      miss[k] = c ? FingerprintMatches(ctx, t, c->fingerprint, prints[k], world_from_cam) : CacheMiss::kAbsent;
+      if (miss[k] == CacheMiss::kNone) {
         state[k] = kReuse;
         cached[k] = c;
       }
@@ -967,6 +973,17 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
   for (size_t k = 0; k < tiles.size(); ++k) {
     if (state[k] == kReuse) ++report.tiles_reused;
     if (state[k] == kSkip) ++report.tiles_skipped;
+    if (state[k] == kRender && tcache) {
+      switch (miss[k]) {
+        case CacheMiss::kAbsent: ++report.cache_miss_absent; break;
+        case CacheMiss::kOptions: ++report.cache_miss_options; break;
+        case CacheMiss::kFrames: ++report.cache_miss_frames; break;
+        case CacheMiss::kPose: ++report.cache_miss_pose; break;
+        case CacheMiss::kGain: ++report.cache_miss_gain; break;
+        case CacheMiss::kTerrain: ++report.cache_miss_terrain; break;
+        case CacheMiss::kNone: break;
+      }
+    }
     if (state[k] != kRender) tiles[k].frames.clear();
   }
   // Bands of one row of tiles, rendered top to bottom (the GeoTIFF streams

@@ -146,6 +146,11 @@ struct OrthoReport {
   // the solved gains (tile_cache.h; 1 without a cache or an empty one).
   size_t tiles_reused = 0, tiles_rendered = 0, tiles_skipped = 0;
   size_t cache_bytes = 0;
+  // Why the rendered tiles were not taken from the cache: not in it, other
+  // options, another set of frames, a pose (or pre-blur) moved, a gain or the
+  // vignetting moved, the terrain moved (the first reason found per tile).
+  size_t cache_miss_absent = 0, cache_miss_options = 0, cache_miss_frames = 0, cache_miss_pose = 0,
+         cache_miss_gain = 0, cache_miss_terrain = 0;
   double cache_gain_gauge = 1;
   size_t cells_covered = 0;        // cells with data (alpha 255)
   size_t cells_fast_path = 0;      // of those, resampled by the single-frame block fast path
