@@ -249,8 +249,6 @@ TEST(OrthoTileCache, BatchGridsOfAFlightAndItsFirstHalfShareTheLattice) {
     const double ix = r->geo.x_min_m / lattice, iy = r->geo.y_max_m / lattice;
     EXPECT_NEAR(ix, std::round(ix), 1e-9);
     EXPECT_NEAR(iy, std::round(iy), 1e-9);
-    EXPECT_EQ(r->width % opt.tile_px, 0);
-    EXPECT_EQ(r->height % opt.tile_px, 0);
   }
   EXPECT_LT(half.width * half.height, all.width * all.height);
   // The quantised native GSD: 2^(k / 16) m.

@@ -579,6 +579,8 @@ TileFingerprint MakeFingerprint(const FingerprintContext& c, const Tile& t, uint
                                 const std::vector<float>& blur_sigma) {
   TileFingerprint fp;
   fp.options_hash = hash;
+  fp.cols = t.col1 - t.col0;
+  fp.rows = t.row1 - t.row0;
   for (int f : t.frames) {
     TileFingerprint::Frame fr;
     fr.index = f;
@@ -601,7 +603,8 @@ enum class CacheMiss { kNone, kAbsent, kOptions, kFrames, kPose, kGain, kTerrain
 CacheMiss FingerprintMatches(const FingerprintContext& c, const Tile& t, const TileFingerprint& old,
                         const TileFingerprint& now, const std::vector<Rigid3d>& world_from_cam) {
   if (old.options_hash != now.options_hash) return CacheMiss::kOptions;
-  if (old.frames.size() != now.frames.size()) return CacheMiss::kFrames;
+  if (old.frames.size() != now.frames.size() || old.cols != now.cols || old.rows != now.rows)
+    return CacheMiss::kFrames;
   for (size_t q = 0; q < now.frames.size(); ++q) {
     const TileFingerprint::Frame &a = old.frames[q], &b = now.frames[q];
     if (a.index != b.index) return CacheMiss::kFrames;
@@ -784,15 +787,15 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
   const double lattice = tp * gsd;
   const int64_t lat_x0 = static_cast<int64_t>(std::floor(x_min / lattice));
   const int64_t lat_y1 = static_cast<int64_t>(std::ceil(y_max / lattice));
-  const int64_t lat_x1 = std::max(lat_x0 + 1, static_cast<int64_t>(std::ceil(x_max / lattice)));
-  const int64_t lat_y0 = std::min(lat_y1 - 1, static_cast<int64_t>(std::floor(y_min / lattice)));
   io::GeoTransform geo;
   geo.epsg = proj.epsg();
   geo.pixel_size_m = gsd;
   geo.x_min_m = static_cast<double>(lat_x0) * tp * gsd;
   geo.y_max_m = static_cast<double>(lat_y1) * tp * gsd;
-  const double cols_d = static_cast<double>(lat_x1 - lat_x0) * tp,
-               rows_d = static_cast<double>(lat_y1 - lat_y0) * tp;
+  // The far edges at GSD multiples: the last column / row of tiles may be
+  // partial (its extent is part of the cache's fingerprint).
+  const double cols_d = std::max(1.0, std::ceil((x_max - geo.x_min_m) / gsd)),
+               rows_d = std::max(1.0, std::ceil((geo.y_max_m - y_min) / gsd));
   if (cols_d * rows_d > static_cast<double>(options.max_output_pixels)) {
     std::ostringstream e;
     e << "ComputeOrthophoto: a " << cols_d << " x " << rows_d << " px grid at GSD " << gsd
@@ -1079,47 +1082,59 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
   using EncodedTile = io::GeoTiffStreamWriter::EncodedTile;
   std::unique_ptr<io::TiffTileCodec> codec;
   PixelBuffer level1_band;
+  std::vector<uint8_t> tile_scratch;
   std::vector<EncodedTile> enc0, enc1;
   std::vector<CachedOrthoTile> band_tiles;  // this band's rendered tiles before they are stored
   std::atomic<size_t> cache_reused_cells{0};
   const int tt = options.tiff.tile_size_px;
   auto cache_band = [&](int band, int band_row0, int band_rows, const uint8_t* rgba) {
+    const int width1 = (width + 1) / 2, rows1 = (band_rows + 1) / 2;  // level 1 of this band
+    const size_t stride0 = static_cast<size_t>(width) * 4, stride1 = static_cast<size_t>(width1) * 4;
     if (!codec) {
       codec = std::make_unique<io::TiffTileCodec>(4, options.tiff);
-      level1_band.resize(static_cast<size_t>(width / 2) * (tp / 2) * 4);
+      level1_band.resize(static_cast<size_t>(tp / 2) * stride1);
+      tile_scratch.resize(static_cast<size_t>(tt) * tt * 4);
     }
-    const size_t stride0 = static_cast<size_t>(width) * 4, stride1 = static_cast<size_t>(width / 2) * 4;
-    enc0.assign(static_cast<size_t>(2) * 2 * tiles_x, EncodedTile());
+    const int tiles_x0 = (width + tt - 1) / tt, tile_rows0 = (band_rows + tt - 1) / tt;
+    enc0.assign(static_cast<size_t>(tile_rows0) * tiles_x0, EncodedTile());
     enc1.assign(tiles_x, EncodedTile());
     band_tiles.assign(tiles_x, CachedOrthoTile());
     for (int k = 0; k < tiles_x; ++k) {
       const size_t ti = static_cast<size_t>(band) * tiles_x + k;
       const Tile& t = tiles[ti];
-      uint8_t* l1 = level1_band.data() + static_cast<size_t>(t.col0 / 2) * 4;
+      const int x1 = t.col0 / 2, w1 = std::min(tt, width1 - x1);  // the tile's level-1 columns
+      uint8_t* l1 = level1_band.data() + static_cast<size_t>(x1) * 4;
       const CachedOrthoTile* src = nullptr;
       if (state[ti] == kRender) {
         CachedOrthoTile& c = band_tiles[k];
         for (int q = 0; q < 4; ++q) {
           const int sx = q % 2, sy = q / 2;
-          codec->Encode(rgba + static_cast<size_t>(sy) * tt * stride0, width, tt, stride0, t.col0 + sx * tt,
-                        &c.level0[q]);
+          if (t.col0 + sx * tt >= width || sy * tt >= band_rows) continue;  // past a partial tile's edge
+          codec->Encode(rgba + static_cast<size_t>(sy) * tt * stride0, width, std::min(tt, band_rows - sy * tt),
+                        stride0, t.col0 + sx * tt, &c.level0[q]);
         }
-        io::DownsampleUint8(rgba + static_cast<size_t>(t.col0) * 4, stride0, tp, band_rows, 4, l1, stride1, 1);
-        codec->Encode(l1, tt, tt, stride1, 0, &c.level1);
+        io::DownsampleUint8(rgba + static_cast<size_t>(t.col0) * 4, stride0, t.col1 - t.col0, band_rows, 4, l1,
+                            stride1, 1);
+        codec->Encode(level1_band.data(), width1, rows1, stride1, x1, &c.level1);
         c.fingerprint = std::move(prints[ti]);
         c.cells_covered = tile_cells[ti];
         src = &c;
       } else if (state[ti] == kReuse) {
         src = cached[ti];
-        codec->Decode(src->level1.data(), src->level1.size(), l1, stride1);
+        codec->Decode(src->level1.data(), src->level1.size(), tile_scratch.data(), static_cast<size_t>(tt) * 4);
+        for (int y = 0; y < rows1; ++y)
+          std::memcpy(l1 + y * stride1, tile_scratch.data() + static_cast<size_t>(y) * tt * 4,
+                      static_cast<size_t>(w1) * 4);
         cache_reused_cells += src->cells_covered;
       } else {
-        for (int y = 0; y < tp / 2; ++y) std::memset(l1 + y * stride1, 0, static_cast<size_t>(tp / 2) * 4);
+        for (int y = 0; y < rows1; ++y) std::memset(l1 + y * stride1, 0, static_cast<size_t>(w1) * 4);
       }
       if (src) {
         for (int q = 0; q < 4; ++q) {
-          enc0[static_cast<size_t>(q / 2) * 2 * tiles_x + 2 * k + q % 2] = {src->level0[q].data(),
-                                                                            src->level0[q].size()};
+          const int sx = q % 2, sy = q / 2;
+          if (t.col0 + sx * tt >= width || sy * tt >= band_rows) continue;
+          enc0[static_cast<size_t>(sy) * tiles_x0 + t.col0 / tt + sx] = {src->level0[q].data(),
+                                                                         src->level0[q].size()};
         }
         enc1[k] = {src->level1.data(), src->level1.size()};
       }
@@ -1130,6 +1145,7 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
       if (state[ti] == kRender) tcache->Store(keys[ti], std::move(band_tiles[k]));
     }
   };
+
   struct WorkItem {
     int frame;  // >= 0: decode this frame into the cache
     int tile;   // else render rows [row0, row1) of this tile of the band

@@ -11,12 +11,12 @@
 //     2.2 % of the median, so that a flight that grows or a part of it
 //     usually gets the same GSD; with a tile cache the cached GSD is kept
 //     while the median stays within 3/4 of a step of it); extent = the union
-//     of the footprints within the terrain, widened to the global lattice of
-//     processing tiles (corners at multiples of tile_px * GSD in map
-//     coordinates, so width and height are multiples of tile_px): the same
-//     tiles for a batch run, a stream and any part of the flight (the tile
-//     cache's key, tile_cache.h). The empty margin costs nothing (all-zero
-//     tiles share one encoding).
+//     of the footprints within the terrain, its north-west corner moved out
+//     to the global lattice of processing tiles (multiples of tile_px * GSD
+//     in map coordinates; the far edges at GSD multiples): the same tiles for
+//     a batch run, a stream and any part of the flight (the tile cache's key,
+//     tile_cache.h). The empty margin costs little (all-zero tiles share one
+//     encoding).
 //  3. Illumination normalisation (illumination.h): per-frame exposure gains
 //     and the lens vignetting from the overlaps of reduced frames.
 //  4. Tiles of tile_px^2 cells, rendered a band (one row of tiles) at a

@@ -82,6 +82,7 @@ namespace ortho {
 // What one cached processing tile was rendered from.
 struct TileFingerprint {
   uint64_t options_hash = 0;  // options and camera parameters that change pixels
+  int cols = 0, rows = 0;     // the tile's extent (the grid's last column / row of tiles may be partial)
   struct Frame {
     int index = 0;     // frame index (the order of the poses)
     Rigid3d world_from_cam;
