@@ -359,7 +359,9 @@ TEST_F(HtmlReportTest, OpensInHeadlessChromium) {
       green += p[1] > p[2] + 10 && p[1] > p[0] + 10;
     }
   }
-  EXPECT_GT(green, 50000);
+  // (40000: since the ortho grid's corner sits on the tile lattice, the
+  // thumbnail holds up to a tile of empty margin west and north.)
+  EXPECT_GT(green, 40000);
   if (std::getenv("ORTHOFUSE_KEEP_TEST_DIRS")) std::printf("screenshot: %s\n", shot.c_str());
 }
 

@@ -783,15 +783,19 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
   // Corners on the global lattice of processing tiles (multiples of tp *
   // gsd in map coordinates): a flight that grows, and a batch run of the
   // same data, keep the grid of its tiles (the tile cache's key).
+  // With an explicit GSD and no cache (e.g. a coarse preview, whose
+  // lattice would be hundreds of metres) the corner is on the GSD lattice
+  // only, as before.
   const int tp = options.tile_px;
-  const double lattice = tp * gsd;
+  const bool tile_lattice = options.gsd_m <= 0 || tcache;
+  const double lattice = tile_lattice ? tp * gsd : gsd;
   const int64_t lat_x0 = static_cast<int64_t>(std::floor(x_min / lattice));
   const int64_t lat_y1 = static_cast<int64_t>(std::ceil(y_max / lattice));
   io::GeoTransform geo;
   geo.epsg = proj.epsg();
   geo.pixel_size_m = gsd;
-  geo.x_min_m = static_cast<double>(lat_x0) * tp * gsd;
-  geo.y_max_m = static_cast<double>(lat_y1) * tp * gsd;
+  geo.x_min_m = static_cast<double>(lat_x0) * (tile_lattice ? tp : 1) * gsd;
+  geo.y_max_m = static_cast<double>(lat_y1) * (tile_lattice ? tp : 1) * gsd;
   // The far edges at GSD multiples: the last column / row of tiles may be
   // partial (its extent is part of the cache's fingerprint).
   const double cols_d = std::max(1.0, std::ceil((x_max - geo.x_min_m) / gsd)),
@@ -803,6 +807,7 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
     throw OptionsError(e.str());
   }
   const int width = std::max(1, static_cast<int>(cols_d)), height = std::max(1, static_cast<int>(rows_d));
+
 
   // Footprint hulls in cell coordinates (x = col, y = row).
   for (FrameGeometry& g : geometry) {
