@@ -183,8 +183,10 @@ TEST_F(HtmlReportTest, EverySectionFromACompleteFolder) {
   const double s = 600.0 / std::max(ortho.width, ortho.height);
   const std::vector<cv::Mat> jpegs = EmbeddedImages(html, "image/jpeg");
   ASSERT_EQ(jpegs.size(), 1u);
-  EXPECT_EQ(jpegs[0].cols, std::lround(ortho.width * s));
-  EXPECT_EQ(jpegs[0].rows, std::lround(ortho.height * s));
+  // (Within a pixel: the thumbnail is scaled from an overview, whose size is
+  // the full size halved and rounded up; the tile-lattice grid made it show.)
+  EXPECT_NEAR(jpegs[0].cols, std::lround(ortho.width * s), 1);
+  EXPECT_NEAR(jpegs[0].rows, std::lround(ortho.height * s), 1);
   const std::vector<cv::Mat> pngs = EmbeddedImages(html, "image/png");
   ASSERT_EQ(pngs.size(), 2u);
   const cv::Mat& coverage = pngs[0];
