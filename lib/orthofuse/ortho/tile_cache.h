@@ -7,11 +7,13 @@
 // settled); the final BuildOrthophoto then renders few tiles.
 //
 // Grid: the cache is only meaningful because the output grid is stable
-// (orthophoto.h, step 2): the raster's corners lie on a global lattice of
-// processing tiles (multiples of tile_px * GSD in map coordinates) and the
-// native GSD is quantised, so a flight that only grew keeps the grid of its
-// first part, and a tile is keyed by its lattice position (EPSG, GSD, column,
-// row), not by its place in one raster.
+// (orthophoto.h, step 2): the raster's north-west corner lies on a global
+// lattice of processing tiles (multiples of tile_px * GSD in map
+// coordinates) and the native GSD is quantised (1/16 octave), so a flight
+// that grows keeps the tiles of its first part, and a tile is keyed by its
+// lattice position (EPSG, GSD, column, row), not by its place in one raster.
+// The last row / column of tiles may be partial: its extent is in the
+// fingerprint (it grows with the flight, then it is rendered again).
 //
 // Per processing tile (tile_px = 2 x the TIFF tile side, 512 / 256 by
 // default; required with a cache) the entry holds the 2 x 2 encoded
@@ -20,8 +22,9 @@
 // tile, because the lattice aligns them); level 2 and coarser are rebuilt by
 // the writer from the level-1 pixels, decoded from that tile (a quarter of
 // the pixels, cheap). Encoded bytes only, no raw raster: ~5/4 of the file's
-// share of that tile, a few hundred KB for an imaged 512 px tile, ~100 B for
-// its fingerprint (+ 12 B per frame and 4 B per terrain sample).
+// share of that tile, ~360 KB for an imaged 512 px tile at deflate level 1
+// (84-frame 1080p flight: 51 MB for 143 tiles), ~400 B for its fingerprint
+// (+ 80 B per frame). Kept in memory (no spill to disk).
 //
 // Fingerprint (what the pixels depend on) and when a cached tile is valid:
 //  - grid and options: EPSG, GSD, lattice position, and a hash of every
