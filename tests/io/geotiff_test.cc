@@ -127,8 +127,8 @@ TEST(GeoTiffTest, OverviewsAreNodataAwareMeans) {
   EXPECT_EQ(r.overview, 0);
   // Reading an overview directly: the smallest level with a side >= the
   // request, pixel size scaled, corner unchanged, full size recorded.
-  for (const auto& [min_side, level, width] : {std::tuple{250, 1, 300}, {300, 1, 300}, {100, 2, 150},
-                                               {301, 0, 600}, {5000, 0, 600}}) {
+  for (const auto& [min_side, level, width] :
+       {std::tuple{250, 1, 300}, {300, 1, 300}, {100, 2, 150}, {301, 0, 600}, {5000, 0, 600}}) {
     const GeoTiffRaster l = ReadGeoTiff(path, min_side);
     EXPECT_EQ(l.overview, level) << min_side;
     EXPECT_EQ(l.width, width) << min_side;
@@ -296,7 +296,8 @@ TEST(GeoTiffTest, EncodedRowsGiveTheSameFileAsPixelRows) {
   const std::string dir = testing::MakeTempDir("geotiff");
   const int w = 256, h = 192;  // multiples of 2 tiles (the ortho lattice)
   std::vector<uint8_t> rgba = TestRgba(w, h, 5);
-  for (int r = 0; r < 64; ++r) std::fill_n(rgba.begin() + static_cast<size_t>(r) * w * 4, 4 * 64, 0);  // a zero tile
+  for (int r = 0; r < 64; ++r)
+    std::fill_n(rgba.begin() + static_cast<size_t>(r) * w * 4, 4 * 64, 0);  // a zero tile
   GeoTiffOptions opt;
   opt.tile_size_px = 32;
   opt.deflate_level = 1;

@@ -433,8 +433,8 @@ TEST(Orthophoto, CameraMaskIsHonoured) {
   };
   ortho::OrthoOptions opt;
   ortho::OrthoReport unmasked_report;
-  const ortho::OrthoImage unmasked = ortho::ComputeOrthophoto(src, cam, f.sim.truth.world_from_cam,
-                                                              f.truth_terrain, f.frame, opt, &unmasked_report);
+  const ortho::OrthoImage unmasked = ortho::ComputeOrthophoto(
+      src, cam, f.sim.truth.world_from_cam, f.truth_terrain, f.frame, opt, &unmasked_report);
   src.mask = ortho::FrameImageFromMat(*mask);
   ortho::OrthoReport report;
   const ortho::OrthoImage masked =

@@ -49,8 +49,8 @@ ortho::OrthoReport Build(const SmallFlight& f, const ortho::OrthoOptions& opt, c
                          const std::vector<Rigid3d>& poses, size_t count = 0) {
   if (count == 0) count = poses.size();
   const std::vector<Rigid3d> first(poses.begin(), poses.begin() + count);
-  return ortho::BuildOrthophoto(FirstFrames(f, count), f.sim.flight.cam.model, first, f.truth_terrain, f.frame,
-                                opt, path);
+  return ortho::BuildOrthophoto(FirstFrames(f, count), f.sim.flight.cam.model, first, f.truth_terrain,
+                                f.frame, opt, path);
 }
 
 // Pixel differences of two RGBA rasters of one grid over the cells both cover.
@@ -176,7 +176,8 @@ TEST(OrthoTileCache, MovedOrAddedFrameRendersExactlyItsTiles) {
       if (std::find(frames.begin(), frames.end(), kMoved) == frames.end()) continue;
       for (int i : frames) needed[i] = 1;
     }
-    const ortho::OrthoReport moved = Build(f, opt, dir + "/moved.tif", Shifted(poses, 1.0 * fill.gsd_m, kMoved));
+    const ortho::OrthoReport moved =
+        Build(f, opt, dir + "/moved.tif", Shifted(poses, 1.0 * fill.gsd_m, kMoved));
     EXPECT_EQ(moved.tiles_rendered, touched);
     EXPECT_EQ(moved.tiles_reused, fill.tiles_rendered - touched);
     EXPECT_EQ(moved.frame_loads, static_cast<size_t>(std::count(needed.begin(), needed.end(), 1)));
@@ -229,8 +230,8 @@ TEST(OrthoTileCache, GrowingFlightKeepsTheBatchGridAndReusesMostTiles) {
   // The mosaic keeps the cached tiles' exposure (the gain gauge), a global
   // factor within a percent or so of the batch run's.
   EXPECT_NEAR(final_run.cache_gain_gauge, 1.0, 0.02);
-  EXPECT_GE(d.within2, 0.999 * d.covered) << "max " << d.max << " mean " << d.mean << " gauge "
-                                          << final_run.cache_gain_gauge;
+  EXPECT_GE(d.within2, 0.999 * d.covered)
+      << "max " << d.max << " mean " << d.mean << " gauge " << final_run.cache_gain_gauge;
   EXPECT_EQ(d.alpha_mismatch, 0u);
 }
 
@@ -274,8 +275,8 @@ TEST(OrthoTileCache, UpdateRendersOnlySettledTilesAndTheFinalRunReusesThem) {
   for (size_t i = 0; i < n / 2; ++i) settled[i] = true;  // the first strip
   ortho::OrthoTileCache cache;
   ortho::OrthoOptions opt = SmallTiles();
-  const ortho::OrthoReport up = ortho::UpdateOrthoTileCache(src, f.sim.flight.cam.model, poses, f.truth_terrain,
-                                                            f.frame, opt, settled, &cache);
+  const ortho::OrthoReport up = ortho::UpdateOrthoTileCache(src, f.sim.flight.cam.model, poses,
+                                                            f.truth_terrain, f.frame, opt, settled, &cache);
   EXPECT_GT(up.tiles_rendered, 5u);
   EXPECT_GT(up.tiles_skipped, 5u);
   EXPECT_EQ(up.tiles_reused, 0u);

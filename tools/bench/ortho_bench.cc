@@ -64,7 +64,6 @@ terrain::Terrain TruthTerrain(const sim::Truth& t) {
   return terrain::Terrain(g, t.grid_height_m);
 }
 
-
 // Pixel difference of two RGBA GeoTIFFs of one grid, over the cells both cover.
 struct PixelDiff {
   size_t covered = 0, within2 = 0, alpha_mismatch = 0;
@@ -98,8 +97,8 @@ std::string Breakdown(const ortho::OrthoReport& r) {
   std::snprintf(b, sizeof b,
                 "wall %.3f s = geometry %.3f + illumination %.3f + tiles %.3f + write %.3f; cpu %.3f s = "
                 "%.3f + %.3f + %.3f + %.3f",
-                r.total_s, r.geometry_s, r.illumination_s, r.tiles_s, r.write_s, r.total_cpu_s, r.geometry_cpu_s,
-                r.illumination_cpu_s, r.tiles_cpu_s, r.write_cpu_s);
+                r.total_s, r.geometry_s, r.illumination_s, r.tiles_s, r.write_s, r.total_cpu_s,
+                r.geometry_cpu_s, r.illumination_cpu_s, r.tiles_cpu_s, r.write_cpu_s);
   return b;
 }
 
@@ -117,21 +116,21 @@ int WarmBench(const Flight& flight, const sim::SimulatedFlight& s, const terrain
     p.translation += Eigen::Vector3d(noise(rng), noise(rng), noise(rng));
     // The same order of magnitude as an angle: perturb_mm at 50 m.
     const Eigen::Vector3d w(noise(rng) / 50.0, noise(rng) / 50.0, noise(rng) / 50.0);
-    p.rotation = (Eigen::Quaterniond(Eigen::AngleAxisd(w.norm(), w.norm() > 0 ? w.normalized()
-                                                                               : Eigen::Vector3d::UnitZ())) *
+    p.rotation = (Eigen::Quaterniond(
+                      Eigen::AngleAxisd(w.norm(), w.norm() > 0 ? w.normalized() : Eigen::Vector3d::UnitZ())) *
                   p.rotation)
                      .normalized();
   }
-  std::printf("warm: cache from the first %zu of %zu frames, poses perturbed by %.1f mm (sigma per axis, "
-              "and the angle of %.1f mm at 50 m), tolerance %.2f GSD, gains %.3f\n",
-              part, n, perturb_mm, perturb_mm, opt.tile_cache_tolerance_gsd, opt.tile_cache_gain_tolerance);
+  std::printf(
+      "warm: cache from the first %zu of %zu frames, poses perturbed by %.1f mm (sigma per axis, "
+      "and the angle of %.1f mm at 50 m), tolerance %.2f GSD, gains %.3f\n",
+      part, n, perturb_mm, perturb_mm, opt.tile_cache_tolerance_gsd, opt.tile_cache_gain_tolerance);
   const std::string cold_tif = dir + "/ortho_cold.tif", warm_tif = dir + "/ortho_warm.tif";
   std::vector<double> cold_wall, cold_cpu, warm_wall, warm_cpu;
   ortho::OrthoReport last_warm, last_fill;
   for (int r = 0; r < runs; ++r) {
-    const ortho::OrthoReport cold =
-        ortho::BuildOrthophoto(ortho::FramesFromFlight(flight.cam), flight.cam.model, poses, terrain, frame, opt,
-                               cold_tif);
+    const ortho::OrthoReport cold = ortho::BuildOrthophoto(
+        ortho::FramesFromFlight(flight.cam), flight.cam.model, poses, terrain, frame, opt, cold_tif);
     std::printf("run %d cold:  %s\n", r + 1, Breakdown(cold).c_str());
     ortho::OrthoTileCache cache;
     ortho::FrameSource first = ortho::FramesFromFlight(flight.cam);
@@ -144,12 +143,13 @@ int WarmBench(const Flight& flight, const sim::SimulatedFlight& s, const terrain
     with.tile_cache = &cache;
     const ortho::OrthoReport w = ortho::BuildOrthophoto(ortho::FramesFromFlight(flight.cam), flight.cam.model,
                                                         poses, terrain, frame, with, warm_tif);
-    std::printf("run %d final: %s; tiles %zu reused, %zu rendered of %zu; %zu frame loads; gauge %.5f\n", r + 1,
-                Breakdown(w).c_str(), w.tiles_reused, w.tiles_rendered, w.tiles_processed, w.frame_loads,
-                w.cache_gain_gauge);
-    std::printf("  rendered because: %zu not cached, %zu options, %zu frames, %zu pose, %zu gain, %zu terrain\n",
-                w.cache_miss_absent, w.cache_miss_options, w.cache_miss_frames, w.cache_miss_pose, w.cache_miss_gain,
-                w.cache_miss_terrain);
+    std::printf("run %d final: %s; tiles %zu reused, %zu rendered of %zu; %zu frame loads; gauge %.5f\n",
+                r + 1, Breakdown(w).c_str(), w.tiles_reused, w.tiles_rendered, w.tiles_processed,
+                w.frame_loads, w.cache_gain_gauge);
+    std::printf(
+        "  rendered because: %zu not cached, %zu options, %zu frames, %zu pose, %zu gain, %zu terrain\n",
+        w.cache_miss_absent, w.cache_miss_options, w.cache_miss_frames, w.cache_miss_pose, w.cache_miss_gain,
+        w.cache_miss_terrain);
     cold_wall.push_back(cold.total_s);
     cold_cpu.push_back(cold.total_cpu_s);
     warm_wall.push_back(w.total_s);
@@ -162,13 +162,14 @@ int WarmBench(const Flight& flight, const sim::SimulatedFlight& s, const terrain
     return v[v.size() / 2];
   };
   const PixelDiff d = ComparePixels(io::ReadGeoTiff(warm_tif), io::ReadGeoTiff(cold_tif));
-  std::printf("final vs cold pixels: %.4f %% of %zu covered cells within 2 levels, mean %.3f, max %d; "
-              "%zu cells covered in one only\n",
-              d.covered ? 100.0 * d.within2 / d.covered : 0.0, d.covered, d.mean, d.max, d.alpha_mismatch);
+  std::printf(
+      "final vs cold pixels: %.4f %% of %zu covered cells within 2 levels, mean %.3f, max %d; "
+      "%zu cells covered in one only\n",
+      d.covered ? 100.0 * d.within2 / d.covered : 0.0, d.covered, d.mean, d.max, d.alpha_mismatch);
   std::printf("cold  over %d runs: wall median %.3f s, cpu median %.3f s\n", runs, median(cold_wall),
               median(cold_cpu));
-  std::printf("final over %d runs: wall median %.3f s, cpu median %.3f s (tiles %zu reused, %zu rendered)\n", runs,
-              median(warm_wall), median(warm_cpu), last_warm.tiles_reused, last_warm.tiles_rendered);
+  std::printf("final over %d runs: wall median %.3f s, cpu median %.3f s (tiles %zu reused, %zu rendered)\n",
+              runs, median(warm_wall), median(warm_cpu), last_warm.tiles_reused, last_warm.tiles_rendered);
   std::printf("ratio cold / final: wall %.2fx, cpu %.2fx; cache %.1f MB for %zu tiles\n",
               median(cold_wall) / median(warm_wall), median(cold_cpu) / median(warm_cpu),
               1e-6 * last_warm.cache_bytes, last_warm.tiles_processed);
@@ -238,7 +239,8 @@ int main(int argc, char** argv) {
   const sim::SimulatedFlight s = sim::Simulate(o);
   std::printf("simulate: %d frames %dx%d road seed %llu in %.2f s\n", frames, o.width, o.height,
               static_cast<unsigned long long>(seed), timer.ElapsedSeconds());
-  if (!flight_dir.empty()) cache = (std::filesystem::temp_directory_path() / "orthofuse_ortho_bench_out").string();
+  if (!flight_dir.empty())
+    cache = (std::filesystem::temp_directory_path() / "orthofuse_ortho_bench_out").string();
   const std::string stamp_path = cache + "/bench.stamp";
   const std::string stamp = "road " + std::to_string(seed) + " " + std::to_string(frames) + " 1920x1080\n";
   std::string old;

@@ -189,12 +189,12 @@ struct GeoTiffRaster {
   SampleType type = SampleType::kFloat32;
   GeoTransform geo;
   std::optional<double> nodata;
-  int num_overviews = 0;              // reduced-resolution IFDs found after the first
-  int overview = 0;                   // which was read: 0 = the full image, k = the k-th overview
+  int num_overviews = 0;                // reduced-resolution IFDs found after the first
+  int overview = 0;                     // which was read: 0 = the full image, k = the k-th overview
   int full_width = 0, full_height = 0;  // size of the full image (= width, height when overview == 0)
   double full_pixel_size_m = 0;         // pixel size of the full image
-  std::vector<float> float_pixels;    // type == kFloat32, width * height * bands
-  std::vector<uint8_t> uint8_pixels;  // type == kUint8
+  std::vector<float> float_pixels;      // type == kFloat32, width * height * bands
+  std::vector<uint8_t> uint8_pixels;    // type == kUint8
 
   float FloatAt(int col, int row, int band = 0) const {
     return float_pixels[(static_cast<size_t>(row) * width + col) * bands + band];

@@ -504,7 +504,8 @@ struct OrthoSink {
   // With a tile cache (instead of band): the band's rows as encoded tiles
   // (GeoTiffStreamWriter::AppendEncodedRows); may be empty (nothing written).
   std::function<void(int row0, int rows, const std::vector<io::GeoTiffStreamWriter::EncodedTile>& level0,
-                     const std::vector<io::GeoTiffStreamWriter::EncodedTile>& level1, const uint8_t* level1_pixels)>
+                     const std::vector<io::GeoTiffStreamWriter::EncodedTile>& level1,
+                     const uint8_t* level1_pixels)>
       encoded_band;
 };
 
@@ -590,7 +591,8 @@ TileFingerprint MakeFingerprint(const FingerprintContext& c, const Tile& t, uint
     fp.frames.push_back(fr);
   }
   fp.vignetting = light.vignetting;
-  for (const Eigen::Vector3d& p : SamplePoints(c, t, {})) fp.terrain_heights.push_back(static_cast<float>(p.z()));
+  for (const Eigen::Vector3d& p : SamplePoints(c, t, {}))
+    fp.terrain_heights.push_back(static_cast<float>(p.z()));
   return fp;
 }
 
@@ -601,7 +603,7 @@ TileFingerprint MakeFingerprint(const FingerprintContext& c, const Tile& t, uint
 enum class CacheMiss { kNone, kAbsent, kOptions, kFrames, kPose, kGain, kTerrain };
 
 CacheMiss FingerprintMatches(const FingerprintContext& c, const Tile& t, const TileFingerprint& old,
-                        const TileFingerprint& now, const std::vector<Rigid3d>& world_from_cam) {
+                             const TileFingerprint& now, const std::vector<Rigid3d>& world_from_cam) {
   if (old.options_hash != now.options_hash) return CacheMiss::kOptions;
   if (old.frames.size() != now.frames.size() || old.cols != now.cols || old.rows != now.rows)
     return CacheMiss::kFrames;
@@ -618,22 +620,25 @@ CacheMiss FingerprintMatches(const FingerprintContext& c, const Tile& t, const T
     vb.vignetting = now.vignetting;
     if (va.vignetting.size() != vb.vignetting.size()) return CacheMiss::kGain;
     double r2_corner = 0;
-    for (const Eigen::Vector2d& px : {Eigen::Vector2d(0, 0), Eigen::Vector2d(c.camera.width, c.camera.height)}) {
+    for (const Eigen::Vector2d& px :
+         {Eigen::Vector2d(0, 0), Eigen::Vector2d(c.camera.width, c.camera.height)}) {
       r2_corner = std::max(r2_corner, c.camera.PixelToNormalized(px).squaredNorm());
     }
     for (int k = 0; k <= 8; ++k) {
       const double r2 = r2_corner * k / 8.0;
-      if (!(std::abs(vb.Vignetting(r2) / va.Vignetting(r2) - 1.0) <= c.gain_tolerance)) return CacheMiss::kGain;
+      if (!(std::abs(vb.Vignetting(r2) / va.Vignetting(r2) - 1.0) <= c.gain_tolerance))
+        return CacheMiss::kGain;
     }
   }
   const double tol_m = c.tolerance_gsd * c.gsd;
   const std::vector<Eigen::Vector3d> pts = SamplePoints(c, t, now.terrain_heights);
   // Normalised image radius^2 beyond which a point is outside the frame.
   double r2_max = 0;
-  for (const Eigen::Vector2d& px : {Eigen::Vector2d(0, 0), Eigen::Vector2d(c.camera.width, c.camera.height)}) {
-    r2_max = std::max(r2_max, Eigen::Vector2d((px.x() - c.camera.cx) / c.camera.fx,
-                                              (px.y() - c.camera.cy) / c.camera.fy)
-                                  .squaredNorm());
+  for (const Eigen::Vector2d& px :
+       {Eigen::Vector2d(0, 0), Eigen::Vector2d(c.camera.width, c.camera.height)}) {
+    r2_max = std::max(
+        r2_max, Eigen::Vector2d((px.x() - c.camera.cx) / c.camera.fx, (px.y() - c.camera.cy) / c.camera.fy)
+                    .squaredNorm());
   }
   r2_max *= 1.2;
   std::vector<double> tan_max(pts.size(), 0.0);
@@ -808,7 +813,6 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
   }
   const int width = std::max(1, static_cast<int>(cols_d)), height = std::max(1, static_cast<int>(rows_d));
 
-
   // Footprint hulls in cell coordinates (x = col, y = row).
   for (FrameGeometry& g : geometry) {
     for (const Eigen::Vector2d& en : g.hull_map) {
@@ -959,7 +963,14 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
   }
   if (tcache) {
     const uint64_t hash = OptionsHash(options, camera, frames.mask);
-    const FingerprintContext ctx{camera, terrain, proj, geo, gsd, tp, max_tan, options.tile_cache_tolerance_gsd,
+    const FingerprintContext ctx{camera,
+                                 terrain,
+                                 proj,
+                                 geo,
+                                 gsd,
+                                 tp,
+                                 max_tan,
+                                 options.tile_cache_tolerance_gsd,
                                  options.tile_cache_gain_tolerance};
     internal::ParallelFor(static_cast<long>(tiles.size()), threads, 1, [&](long k) {
       if (state[k] == kEmpty) return;
@@ -971,7 +982,8 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
       keys[k] = {geo.epsg, std::llround(gsd * 1e7), lat_x0 + t.col0 / tp, lat_y1 - t.row0 / tp};
       prints[k] = MakeFingerprint(ctx, t, hash, world_from_cam, light, blur_sigma);
       const CachedOrthoTile* c = tcache->Find(keys[k]);
-      miss[k] = c ? FingerprintMatches(ctx, t, c->fingerprint, prints[k], world_from_cam) : CacheMiss::kAbsent;
+      miss[k] =
+          c ? FingerprintMatches(ctx, t, c->fingerprint, prints[k], world_from_cam) : CacheMiss::kAbsent;
       if (miss[k] == CacheMiss::kNone) {
         state[k] = kReuse;
         cached[k] = c;
@@ -983,13 +995,26 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
     if (state[k] == kSkip) ++report.tiles_skipped;
     if (state[k] == kRender && tcache) {
       switch (miss[k]) {
-        case CacheMiss::kAbsent: ++report.cache_miss_absent; break;
-        case CacheMiss::kOptions: ++report.cache_miss_options; break;
-        case CacheMiss::kFrames: ++report.cache_miss_frames; break;
-        case CacheMiss::kPose: ++report.cache_miss_pose; break;
-        case CacheMiss::kGain: ++report.cache_miss_gain; break;
-        case CacheMiss::kTerrain: ++report.cache_miss_terrain; break;
-        case CacheMiss::kNone: break;
+        case CacheMiss::kAbsent:
+          ++report.cache_miss_absent;
+          break;
+        case CacheMiss::kOptions:
+          ++report.cache_miss_options;
+          break;
+        case CacheMiss::kFrames:
+          ++report.cache_miss_frames;
+          break;
+        case CacheMiss::kPose:
+          ++report.cache_miss_pose;
+          break;
+        case CacheMiss::kGain:
+          ++report.cache_miss_gain;
+          break;
+        case CacheMiss::kTerrain:
+          ++report.cache_miss_terrain;
+          break;
+        case CacheMiss::kNone:
+          break;
       }
     }
     if (state[k] != kRender) tiles[k].frames.clear();
@@ -1115,18 +1140,19 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
         for (int q = 0; q < 4; ++q) {
           const int sx = q % 2, sy = q / 2;
           if (t.col0 + sx * tt >= width || sy * tt >= band_rows) continue;  // past a partial tile's edge
-          codec->Encode(rgba + static_cast<size_t>(sy) * tt * stride0, width, std::min(tt, band_rows - sy * tt),
-                        stride0, t.col0 + sx * tt, &c.level0[q]);
+          codec->Encode(rgba + static_cast<size_t>(sy) * tt * stride0, width,
+                        std::min(tt, band_rows - sy * tt), stride0, t.col0 + sx * tt, &c.level0[q]);
         }
-        io::DownsampleUint8(rgba + static_cast<size_t>(t.col0) * 4, stride0, t.col1 - t.col0, band_rows, 4, l1,
-                            stride1, 1);
+        io::DownsampleUint8(rgba + static_cast<size_t>(t.col0) * 4, stride0, t.col1 - t.col0, band_rows, 4,
+                            l1, stride1, 1);
         codec->Encode(level1_band.data(), width1, rows1, stride1, x1, &c.level1);
         c.fingerprint = std::move(prints[ti]);
         c.cells_covered = tile_cells[ti];
         src = &c;
       } else if (state[ti] == kReuse) {
         src = cached[ti];
-        codec->Decode(src->level1.data(), src->level1.size(), tile_scratch.data(), static_cast<size_t>(tt) * 4);
+        codec->Decode(src->level1.data(), src->level1.size(), tile_scratch.data(),
+                      static_cast<size_t>(tt) * 4);
         for (int y = 0; y < rows1; ++y)
           std::memcpy(l1 + y * stride1, tile_scratch.data() + static_cast<size_t>(y) * tt * 4,
                       static_cast<size_t>(w1) * 4);
@@ -1599,7 +1625,8 @@ OrthoReport UpdateOrthoTileCache(const FrameSource& frames, const CameraModel& c
   sink.grid = [](const io::GeoTransform&, int, int) {};
   double sink_s = 0, sink_cpu_s = 0;
   OrthoReport report;
-  RenderOrtho(frames, camera, world_from_cam, terrain, frame, opt, sink, &report, &sink_s, &sink_cpu_s, &settled);
+  RenderOrtho(frames, camera, world_from_cam, terrain, frame, opt, sink, &report, &sink_s, &sink_cpu_s,
+              &settled);
   report.tiles_s += sink_s;
   report.tiles_cpu_s += sink_cpu_s;
   return report;
@@ -1607,7 +1634,8 @@ OrthoReport UpdateOrthoTileCache(const FrameSource& frames, const CameraModel& c
 
 OrthoImage ComputeOrthophoto(const FrameSource& frames, const CameraModel& camera,
                              const std::vector<Rigid3d>& world_from_cam, const terrain::Terrain& terrain,
-                             const LocalFrame& frame, const OrthoOptions& options_in, OrthoReport* report_out) {
+                             const LocalFrame& frame, const OrthoOptions& options_in,
+                             OrthoReport* report_out) {
   OrthoOptions options = options_in;
   options.tile_cache = nullptr;  // the cache holds encoded tiles: not for an in-memory image
   OrthoImage image;

@@ -114,7 +114,7 @@ struct OrthoOptions {
   // and tiff.overview_levels != 0). With unchanged inputs the file is the
   // same bytes as without a cache.
   OrthoTileCache* tile_cache = nullptr;
-  double tile_cache_tolerance_gsd = 0.2;  // largest ground shift of a cached tile's content, output px
+  double tile_cache_tolerance_gsd = 0.2;     // largest ground shift of a cached tile's content, output px
   double tile_cache_gain_tolerance = 0.005;  // largest relative change of a gain / the vignetting
 
   // Empty if valid, else what is wrong (names the field).
@@ -137,8 +137,8 @@ struct OrthoReport {
   // next band needs first, decoded ahead while the band's last tiles finish
   // (only when both fit in max_cached_frames).
   size_t frames_alive_max = 0;
-  size_t tiles = 0;                // tiles in the grid
-  size_t tiles_processed = 0;      // tiles that some frame touches (rendered or reused)
+  size_t tiles = 0;            // tiles in the grid
+  size_t tiles_processed = 0;  // tiles that some frame touches (rendered or reused)
   // With a tile cache (OrthoOptions::tile_cache): of the tiles some frame
   // touches, those copied from the cache, those rendered (and stored), and
   // (UpdateOrthoTileCache) those skipped because an unsettled frame touches

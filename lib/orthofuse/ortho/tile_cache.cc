@@ -6,9 +6,9 @@ namespace orthofuse {
 namespace ortho {
 
 size_t CachedOrthoTile::bytes() const {
-  size_t b = sizeof(CachedOrthoTile) + level1.size() +
-             fingerprint.frames.size() * sizeof(TileFingerprint::Frame) +
-             fingerprint.vignetting.size() * sizeof(double) + fingerprint.terrain_heights.size() * sizeof(float);
+  size_t b =
+      sizeof(CachedOrthoTile) + level1.size() + fingerprint.frames.size() * sizeof(TileFingerprint::Frame) +
+      fingerprint.vignetting.size() * sizeof(double) + fingerprint.terrain_heights.size() * sizeof(float);
   for (const std::vector<uint8_t>& e : level0) b += e.size();
   return b;
 }
@@ -112,8 +112,8 @@ FrameImage OrthoTileCache::FindReduced(size_t frame) const {
 void OrthoTileCache::StoreReduced(size_t frame, const FrameImage& reduced) {
   if (reduced.empty()) return;
   // Owned, packed copy: the loader's buffer may be a view of something larger.
-  FrameImage copy = FrameImage::Copy(reduced.width, reduced.height, reduced.channels, reduced.data,
-                                     reduced.stride_bytes);
+  FrameImage copy =
+      FrameImage::Copy(reduced.width, reduced.height, reduced.channels, reduced.data, reduced.stride_bytes);
   std::lock_guard<std::mutex> lock(mutex_);
   auto it = reduced_.find(frame);
   if (it != reduced_.end()) reduced_bytes_ -= it->second.stride_bytes * it->second.height;

@@ -87,13 +87,13 @@ struct TileFingerprint {
   uint64_t options_hash = 0;  // options and camera parameters that change pixels
   int cols = 0, rows = 0;     // the tile's extent (the grid's last column / row of tiles may be partial)
   struct Frame {
-    int index = 0;     // frame index (the order of the poses)
+    int index = 0;  // frame index (the order of the poses)
     Rigid3d world_from_cam;
-    double gain = 1;   // illumination gain used (after the gauge)
+    double gain = 1;       // illumination gain used (after the gauge)
     float blur_sigma = 0;  // pre-blur sigma used, px
   };
-  std::vector<Frame> frames;          // sorted by index
-  std::vector<double> vignetting;     // c_1..c_K used
+  std::vector<Frame> frames;           // sorted by index
+  std::vector<double> vignetting;      // c_1..c_K used
   std::vector<float> terrain_heights;  // kTerrainSamples^2 heights over the tile (NaN = none)
   static constexpr int kTerrainSamples = 9;
 };
@@ -126,7 +126,7 @@ class OrthoTileCache {
   OrthoTileCache& operator=(const OrthoTileCache&) = delete;
 
   size_t num_tiles() const;
-  size_t TilesTouchedBy(int frame) const;  // cached tiles whose fingerprint lists the frame
+  size_t TilesTouchedBy(int frame) const;                // cached tiles whose fingerprint lists the frame
   std::vector<std::vector<int>> TileFrameLists() const;  // per cached tile its frames (sorted)
   size_t bytes() const;  // encoded tiles + fingerprints + cached reduced frames
   void Clear();
