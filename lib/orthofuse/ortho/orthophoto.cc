@@ -26,6 +26,7 @@
 #include "orthofuse/ortho/map_projection.h"
 #include "orthofuse/ortho/opencv_frames.h"
 #include "orthofuse/ortho/parallel.h"
+#include "orthofuse/ortho/tile_cache.h"
 #include "orthofuse/util/error.h"
 #include "orthofuse/util/log.h"
 #include "orthofuse/util/timer.h"
@@ -44,6 +45,15 @@ constexpr double kGsdStepPx = 4;     // finite-difference step for the pixel foo
 constexpr int kVignetteLut = 1024;
 constexpr int kBlockPx = 8;     // cells per side of the blocks tried for the single-frame fast path
 constexpr int kChunkRows = 64;  // rows of a tile per work item (a multiple of kBlockPx)
+// Native GSD quantum: 1/16 octave (steps of 4.4 %), so that the median
+// footprint of a flight that grows (or a batch of part of its frames, whose
+// median differs by a percent or two) usually gives the same GSD, i.e. the
+// same grid. The quantised GSD is within 2.2 % of the median (a relative
+// step: the same at any GSD; 1.53 cm -> 1.5625 cm = 2^-6 m).
+constexpr double kGsdStepsPerOctave = 16;
+// With a tile cache, the cached grid's GSD is kept while the median stays
+// within 3/4 of a step of it (the quantum does not flip back and forth).
+constexpr double kGsdHysteresisSteps = 0.75;
 static_assert(kChunkRows % kBlockPx == 0, "chunks must hold whole blocks");
 
 bool FinitePose(const Rigid3d& p) {
@@ -56,6 +66,10 @@ double Median(std::vector<double> v) {
   const size_t mid = v.size() / 2;
   std::nth_element(v.begin(), v.begin() + mid, v.end());
   return v[mid];
+}
+
+double QuantiseGsd(double gsd) {
+  return std::exp2(std::round(std::log2(gsd) * kGsdStepsPerOctave) / kGsdStepsPerOctave);
 }
 
 double SmoothStep(double t) {
@@ -434,6 +448,12 @@ std::string OrthoOptions::Validate() const {
     e << "tiff: " << t;
   else if (std::string i = illumination.Validate(); !i.empty())
     e << "illumination: " << i;
+  else if (!(tile_cache_tolerance_gsd >= 0 && tile_cache_tolerance_gsd <= 100))
+    e << "tile_cache_tolerance_gsd must be in [0, 100] px";
+  else if (!(tile_cache_gain_tolerance >= 0 && tile_cache_gain_tolerance <= 1))
+    e << "tile_cache_gain_tolerance must be in [0, 1]";
+  else if (tile_cache && tile_px != 2 * tiff.tile_size_px)
+    e << "tile_px must be 2 x tiff.tile_size_px with a tile_cache";
   return e.str();
 }
 
@@ -481,7 +501,176 @@ namespace {
 struct OrthoSink {
   std::function<void(const io::GeoTransform& geo, int width, int height)> grid;
   std::function<void(int row0, int rows, const uint8_t* rgba, const int32_t* source)> band;
+  // With a tile cache (instead of band): the band's rows as encoded tiles
+  // (GeoTiffStreamWriter::AppendEncodedRows); may be empty (nothing written).
+  std::function<void(int row0, int rows, const std::vector<io::GeoTiffStreamWriter::EncodedTile>& level0,
+                     const std::vector<io::GeoTiffStreamWriter::EncodedTile>& level1,
+                     const uint8_t* level1_pixels)>
+      encoded_band;
 };
+
+// ---------------------------------------------------------------------------
+// Tile cache fingerprints (tile_cache.h).
+
+// FNV-1a over the bytes of the values given.
+class Fnv {
+ public:
+  template <typename T>
+  Fnv& Add(const T& v) {
+    const unsigned char* p = reinterpret_cast<const unsigned char*>(&v);
+    for (size_t i = 0; i < sizeof(T); ++i) h_ = (h_ ^ p[i]) * 1099511628211ull;
+    return *this;
+  }
+  uint64_t value() const { return h_; }
+
+ private:
+  uint64_t h_ = 1469598103934665603ull;
+};
+
+// The options and camera parameters that change a tile's pixels.
+uint64_t OptionsHash(const OrthoOptions& o, const CameraModel& cam, const FrameImage& mask) {
+  Fnv h;
+  h.Add(o.tile_px).Add(o.feather_px).Add(o.pre_blur).Add(o.min_view_cos).Add(o.image_margin_px);
+  h.Add(o.block_fast_path).Add(o.interpolate_blocks).Add(o.illumination.enabled);
+  h.Add(o.tiff.tile_size_px).Add(o.tiff.deflate_level).Add(o.tiff.predictor);
+  h.Add(cam.width).Add(cam.height).Add(cam.fx).Add(cam.fy).Add(cam.cx).Add(cam.cy);
+  h.Add(cam.k1).Add(cam.k2).Add(cam.p1).Add(cam.p2);
+  h.Add(mask.width).Add(mask.height);
+  for (int y = 0; y < mask.height; ++y) {
+    const uint8_t* r = mask.Row(y);
+    for (int x = 0; x < mask.width; ++x) h.Add(r[x]);
+  }
+  return h.value();
+}
+
+struct FingerprintContext {
+  const CameraModel& camera;
+  const terrain::Terrain& terrain;
+  const MapProjection& proj;
+  const io::GeoTransform& geo;
+  double gsd;
+  int tile_px;
+  double max_tan;
+  double tolerance_gsd;
+  double gain_tolerance;
+};
+
+// World points of the kTerrainSamples^2 sample grid of a tile (cell
+// centres of a regular grid over it), at the given heights (NaN: none).
+std::vector<Eigen::Vector3d> SamplePoints(const FingerprintContext& c, const Tile& t,
+                                          const std::vector<float>& heights) {
+  constexpr int ns = TileFingerprint::kTerrainSamples;
+  std::vector<Eigen::Vector3d> out(ns * ns);
+  const double mid = 0.5 * (c.terrain.min_height_m() + c.terrain.max_height_m());
+  for (int j = 0; j < ns; ++j) {
+    for (int i = 0; i < ns; ++i) {
+      const double col = t.col0 + (i + 0.5) / ns * (t.col1 - t.col0);
+      const double row = t.row0 + (j + 0.5) / ns * (t.row1 - t.row0);
+      const Eigen::Vector2d en(c.geo.x_min_m + col * c.gsd, c.geo.y_max_m - row * c.gsd);
+      Eigen::Vector3d w = c.proj.MapToWorld(en, mid);
+      w.z() = heights.empty() ? c.terrain.Height(w.x(), w.y()) : heights[j * ns + i];
+      out[j * ns + i] = w;
+    }
+  }
+  return out;
+}
+
+TileFingerprint MakeFingerprint(const FingerprintContext& c, const Tile& t, uint64_t hash,
+                                const std::vector<Rigid3d>& world_from_cam, const IlluminationModel& light,
+                                const std::vector<float>& blur_sigma) {
+  TileFingerprint fp;
+  fp.options_hash = hash;
+  fp.cols = t.col1 - t.col0;
+  fp.rows = t.row1 - t.row0;
+  for (int f : t.frames) {
+    TileFingerprint::Frame fr;
+    fr.index = f;
+    fr.world_from_cam = world_from_cam[f];
+    fr.gain = light.gain[f];
+    fr.blur_sigma = blur_sigma[f];
+    fp.frames.push_back(fr);
+  }
+  fp.vignetting = light.vignetting;
+  for (const Eigen::Vector3d& p : SamplePoints(c, t, {}))
+    fp.terrain_heights.push_back(static_cast<float>(p.z()));
+  return fp;
+}
+
+// Whether a tile rendered with `old` may stand for one rendered with `now`
+// (tile_cache.h): same options, frames, and poses / gains / vignetting /
+// terrain within the tolerances.
+// Why a cached tile cannot stand for a new render (kNone: it can).
+enum class CacheMiss { kNone, kAbsent, kOptions, kFrames, kPose, kGain, kTerrain };
+
+CacheMiss FingerprintMatches(const FingerprintContext& c, const Tile& t, const TileFingerprint& old,
+                             const TileFingerprint& now, const std::vector<Rigid3d>& world_from_cam) {
+  if (old.options_hash != now.options_hash) return CacheMiss::kOptions;
+  if (old.frames.size() != now.frames.size() || old.cols != now.cols || old.rows != now.rows)
+    return CacheMiss::kFrames;
+  for (size_t q = 0; q < now.frames.size(); ++q) {
+    const TileFingerprint::Frame &a = old.frames[q], &b = now.frames[q];
+    if (a.index != b.index) return CacheMiss::kFrames;
+    if (!(std::abs(b.gain / a.gain - 1.0) <= c.gain_tolerance)) return CacheMiss::kGain;
+    if (!(std::abs(b.blur_sigma - a.blur_sigma) <= 0.05f)) return CacheMiss::kPose;
+  }
+  // Vignetting correction over the image (r^2 up to the corners, ~1).
+  {
+    IlluminationModel va, vb;
+    va.vignetting = old.vignetting;
+    vb.vignetting = now.vignetting;
+    if (va.vignetting.size() != vb.vignetting.size()) return CacheMiss::kGain;
+    double r2_corner = 0;
+    for (const Eigen::Vector2d& px :
+         {Eigen::Vector2d(0, 0), Eigen::Vector2d(c.camera.width, c.camera.height)}) {
+      r2_corner = std::max(r2_corner, c.camera.PixelToNormalized(px).squaredNorm());
+    }
+    for (int k = 0; k <= 8; ++k) {
+      const double r2 = r2_corner * k / 8.0;
+      if (!(std::abs(vb.Vignetting(r2) / va.Vignetting(r2) - 1.0) <= c.gain_tolerance))
+        return CacheMiss::kGain;
+    }
+  }
+  const double tol_m = c.tolerance_gsd * c.gsd;
+  const std::vector<Eigen::Vector3d> pts = SamplePoints(c, t, now.terrain_heights);
+  // Normalised image radius^2 beyond which a point is outside the frame.
+  double r2_max = 0;
+  for (const Eigen::Vector2d& px :
+       {Eigen::Vector2d(0, 0), Eigen::Vector2d(c.camera.width, c.camera.height)}) {
+    r2_max = std::max(
+        r2_max, Eigen::Vector2d((px.x() - c.camera.cx) / c.camera.fx, (px.y() - c.camera.cy) / c.camera.fy)
+                    .squaredNorm());
+  }
+  r2_max *= 1.2;
+  std::vector<double> tan_max(pts.size(), 0.0);
+  for (size_t q = 0; q < now.frames.size(); ++q) {
+    const Rigid3d& pa = old.frames[q].world_from_cam;
+    const Rigid3d& pb = world_from_cam[now.frames[q].index];
+    const Eigen::Matrix3d ra = pa.rotation.conjugate().toRotationMatrix();
+    const Eigen::Matrix3d rb = pb.rotation.conjugate().toRotationMatrix();
+    for (size_t s = 0; s < pts.size(); ++s) {
+      if (!std::isfinite(pts[s].z())) continue;
+      const Eigen::Vector3d xa = ra * (pts[s] - pa.translation), xb = rb * (pts[s] - pb.translation);
+      if (!(xb.z() > 1e-6)) continue;
+      const Eigen::Vector2d nb = xb.head<2>() / xb.z();
+      if (nb.squaredNorm() > r2_max) continue;  // not seen by the frame (new pose)
+      if (!(xa.z() > 1e-6)) return CacheMiss::kPose;
+      const Eigen::Vector2d na = xa.head<2>() / xa.z();
+      // Ground shift: image shift (normalised) times the depth.
+      if (!((na - nb).norm() * xb.z() <= tol_m)) return CacheMiss::kPose;
+      const Eigen::Vector3d d = pts[s] - pb.translation;
+      const double vertical = std::max(1e-6, -d.z());
+      tan_max[s] = std::min(c.max_tan, std::max(tan_max[s], std::hypot(d.x(), d.y()) / vertical));
+    }
+  }
+  // Terrain: a height change dz moves a point's image by dz tan(view angle).
+  for (size_t s = 0; s < pts.size(); ++s) {
+    const float ha = old.terrain_heights[s], hb = now.terrain_heights[s];
+    if (std::isnan(ha) != std::isnan(hb)) return CacheMiss::kTerrain;
+    if (std::isnan(ha)) continue;
+    if (!(std::abs(hb - ha) * std::max(tan_max[s], 0.02) <= tol_m)) return CacheMiss::kTerrain;
+  }
+  return CacheMiss::kNone;
+}
 
 // The ortho stage up to the pixels; sink.band runs on another thread, one
 // band behind the rendering (bands in order). `sink_s` / `sink_cpu_s` get the
@@ -490,7 +679,8 @@ struct OrthoSink {
 void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
                  const std::vector<Rigid3d>& world_from_cam, const terrain::Terrain& terrain,
                  const LocalFrame& frame, const OrthoOptions& options, const OrthoSink& sink,
-                 OrthoReport* report_out, double* sink_s, double* sink_cpu_s) {
+                 OrthoReport* report_out, double* sink_s, double* sink_cpu_s,
+                 const std::vector<bool>* settled = nullptr) {
   Timer total_timer;
   const double cpu_start = CpuSeconds();
   double cpu_mark = cpu_start;
@@ -515,6 +705,11 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
         "ComputeOrthophoto: the camera mask must be 1 channel "
         "of the camera's size");
   }
+  if (settled && settled->size() != world_from_cam.size()) {
+    throw OptionsError("UpdateOrthoTileCache: " + std::to_string(settled->size()) + " settled flags for " +
+                       std::to_string(world_from_cam.size()) + " poses");
+  }
+  OrthoTileCache* const tcache = options.tile_cache;
   const int threads = options.threads > 0 ? options.threads : omp_get_max_threads();
   const size_t n = world_from_cam.size();
   OrthoReport report;
@@ -546,8 +741,15 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
     gsd = Median(footprints);
     if (!std::isfinite(gsd))
       throw OptionsError("ComputeOrthophoto: no frame ray hits the terrain (GSD unknown)");
-    gsd = std::max(1e-4, std::round(gsd * 1e4) * 1e-4);  // 0.1 mm steps
+    const double median = gsd;
+    gsd = QuantiseGsd(median);
+    // Hysteresis with a tile cache: the cached grid's GSD while the median
+    // stays near it (a growing flight does not flip the quantum).
+    const double cached = tcache ? tcache->grid_gsd_m() : 0.0;
+    if (cached > 0 && std::abs(std::log2(median / cached)) * kGsdStepsPerOctave <= kGsdHysteresisSteps)
+      gsd = cached;
   }
+  if (tcache) tcache->SetGridGsd(gsd);
   double x_min = std::numeric_limits<double>::max(), y_min = x_min;
   double x_max = std::numeric_limits<double>::lowest(), y_max = x_max;
   for (const FrameGeometry& g : geometry) {
@@ -583,13 +785,26 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
   }
   if (!(x_min < x_max && y_min < y_max))
     throw OptionsError("ComputeOrthophoto: the frames do not see the terrain");
+  // Corners on the global lattice of processing tiles (multiples of tp *
+  // gsd in map coordinates): a flight that grows, and a batch run of the
+  // same data, keep the grid of its tiles (the tile cache's key).
+  // With an explicit GSD and no cache (e.g. a coarse preview, whose
+  // lattice would be hundreds of metres) the corner is on the GSD lattice
+  // only, as before.
+  const int tp = options.tile_px;
+  const bool tile_lattice = options.gsd_m <= 0 || tcache;
+  const double lattice = tile_lattice ? tp * gsd : gsd;
+  const int64_t lat_x0 = static_cast<int64_t>(std::floor(x_min / lattice));
+  const int64_t lat_y1 = static_cast<int64_t>(std::ceil(y_max / lattice));
   io::GeoTransform geo;
   geo.epsg = proj.epsg();
   geo.pixel_size_m = gsd;
-  geo.x_min_m = std::floor(x_min / gsd) * gsd;
-  geo.y_max_m = std::ceil(y_max / gsd) * gsd;
-  const double cols_d = std::ceil((x_max - geo.x_min_m) / gsd),
-               rows_d = std::ceil((geo.y_max_m - y_min) / gsd);
+  geo.x_min_m = static_cast<double>(lat_x0) * (tile_lattice ? tp : 1) * gsd;
+  geo.y_max_m = static_cast<double>(lat_y1) * (tile_lattice ? tp : 1) * gsd;
+  // The far edges at GSD multiples: the last column / row of tiles may be
+  // partial (its extent is part of the cache's fingerprint).
+  const double cols_d = std::max(1.0, std::ceil((x_max - geo.x_min_m) / gsd)),
+               rows_d = std::max(1.0, std::ceil((geo.y_max_m - y_min) / gsd));
   if (cols_d * rows_d > static_cast<double>(options.max_output_pixels)) {
     std::ostringstream e;
     e << "ComputeOrthophoto: a " << cols_d << " x " << rows_d << " px grid at GSD " << gsd
@@ -606,7 +821,6 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
   }
   // Tiles and their candidate frames: footprint box overlap, then the hull's
   // row intervals within the tile.
-  const int tp = options.tile_px;
   std::vector<Tile> tiles;
   for (int r0 = 0; r0 < height; r0 += tp) {
     for (int c0 = 0; c0 < width; c0 += tp) {
@@ -635,14 +849,181 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
       if (touches) t.frames.push_back(static_cast<int>(i));
     }
   });
+  const int tiles_x = (width + tp - 1) / tp, num_bands = (height + tp - 1) / tp;
+  // Frames the illumination solve uses: those touching a tile (with a cache
+  // in UpdateOrthoTileCache: a tile that only settled frames touch).
+  std::vector<char> tile_settled(tiles.size(), 1);
+  if (settled) {
+    for (size_t k = 0; k < tiles.size(); ++k) {
+      for (int f : tiles[k].frames) tile_settled[k] = tile_settled[k] && (*settled)[f];
+    }
+  }
+  std::vector<char> touched(n, 0);
+  for (size_t k = 0; k < tiles.size(); ++k) {
+    if (!tile_settled[k]) continue;
+    for (int f : tiles[k].frames) touched[f] = 1;
+  }
+  std::vector<float> blur_sigma(n, 0.0f);
+  for (size_t i = 0; i < n; ++i) {
+    const double ratio = gsd / geometry[i].pixel_footprint_m;
+    if (options.pre_blur && std::isfinite(ratio) && ratio > 1.0) {
+      const double sigma = 0.5 * std::sqrt(ratio * ratio - 1.0);
+      if (sigma >= 0.3) blur_sigma[i] = static_cast<float>(std::min(sigma, 20.0));
+    }
+  }
+  report.geometry_s = timer.ElapsedSeconds();
+  report.geometry_cpu_s = cpu_lap();
+
+  // 3. Illumination.
+  timer.Restart();
+  IlluminationModel light = IlluminationModel::Identity(n);
+  if (options.illumination.enabled) {
+    std::vector<IlluminationFrame> reduced(n);
+    internal::ParallelFor(static_cast<long>(n), threads, 1, [&](long i) {
+      if (!touched[i]) return;
+      IlluminationFrame& f = reduced[i];
+      FrameImage img = tcache ? tcache->FindReduced(i) : FrameImage();
+      const bool from_cache = !img.empty();
+      if (img.empty() && frames.load_reduced) img = frames.load_reduced(i);
+      if (img.empty()) {
+        const FrameImage full = frames.load(i);
+        if (full.empty()) throw InputError("frame " + std::to_string(i), 0, "the loader returned no image");
+        cv::Mat small;
+        cv::resize(MatView(full), small, cv::Size((full.width + 7) / 8, (full.height + 7) / 8), 0, 0,
+                   cv::INTER_AREA);
+        img = FrameImageFromMat(small);
+      }
+      if (tcache && !from_cache) tcache->StoreReduced(i, img);
+      f.usable = true;
+      f.world_from_cam = world_from_cam[i];
+      f.reduced = img;
+      f.x_min_m = geometry[i].world_box.x_min_m;
+      f.y_min_m = geometry[i].world_box.y_min_m;
+      f.x_max_m = geometry[i].world_box.x_max_m;
+      f.y_max_m = geometry[i].world_box.y_max_m;
+    });
+    terrain::Bounds2d area{std::numeric_limits<double>::max(), std::numeric_limits<double>::max(),
+                           std::numeric_limits<double>::lowest(), std::numeric_limits<double>::lowest()};
+    for (size_t i = 0; i < n; ++i) {
+      if (!touched[i]) continue;
+      area.x_min_m = std::min(area.x_min_m, geometry[i].world_box.x_min_m);
+      area.y_min_m = std::min(area.y_min_m, geometry[i].world_box.y_min_m);
+      area.x_max_m = std::max(area.x_max_m, geometry[i].world_box.x_max_m);
+      area.y_max_m = std::max(area.y_max_m, geometry[i].world_box.y_max_m);
+    }
+    // With a tile cache the lens vignetting, once estimated, is kept (solved
+    // afresh only when the solve has twice the frames it came from), so that
+    // a growing flight does not move the vignetting of every cached tile.
+    std::vector<double> kept_vignetting;
+    size_t kept_frames = 0;
+    const size_t solve_frames = static_cast<size_t>(std::count(touched.begin(), touched.end(), 1));
+    const bool keep = tcache && tcache->Vignetting(&kept_vignetting, &kept_frames) &&
+                      static_cast<int>(kept_vignetting.size()) == options.illumination.vignetting_terms &&
+                      solve_frames < 2 * kept_frames;
+    light = SolveIllumination(reduced, camera, terrain, area, options.illumination, frames.mask,
+                              keep ? &kept_vignetting : nullptr);
+    if (tcache && !keep && light.samples > 0) tcache->SetVignetting(light.vignetting, solve_frames);
+    // Gauge of a cached mosaic (tile_cache.h): one factor that keeps the
+    // geometric mean of the gains of the frames already rendered into the
+    // cache, so that new frames do not shift every old gain.
+    if (tcache) {
+      const std::unordered_map<int, double> old_gain = tcache->RenderedGains();
+      double sum = 0;
+      int count = 0;
+      for (size_t i = 0; i < n; ++i) {
+        auto it = old_gain.find(static_cast<int>(i));
+        if (!touched[i] || it == old_gain.end() || !(it->second > 0) || !(light.gain[i] > 0)) continue;
+        sum += std::log(it->second / light.gain[i]);
+        ++count;
+      }
+      const double log_c = count ? sum / count : 0.0;
+      if (std::abs(log_c) > 1e-12) {
+        report.cache_gain_gauge = std::exp(log_c);
+        for (double& g : light.gain) g *= report.cache_gain_gauge;
+      }
+    }
+  }
+  report.illumination_s = timer.ElapsedSeconds();
+  report.illumination_cpu_s = cpu_lap();
+
+  // Tile cache: per tile with frames, its key and fingerprint; tiles valid
+  // in the cache are not rendered (their frame lists are emptied, so their
+  // frames are not decoded unless another tile needs them), nor tiles an
+  // unsettled frame touches (UpdateOrthoTileCache).
+  enum TileState : char { kEmpty, kRender, kReuse, kSkip };
+  std::vector<char> state(tiles.size(), kEmpty);
+  std::vector<TileKey> keys(tiles.size());
+  std::vector<TileFingerprint> prints(tiles.size());
+  std::vector<const CachedOrthoTile*> cached(tiles.size(), nullptr);
+  std::vector<CacheMiss> miss(tiles.size(), CacheMiss::kNone);
+  std::vector<std::vector<int>> all_frames(tiles.size());
+  for (size_t k = 0; k < tiles.size(); ++k) {
+    if (!tiles[k].frames.empty()) state[k] = kRender;
+    all_frames[k] = tiles[k].frames;
+  }
+  if (tcache) {
+    const uint64_t hash = OptionsHash(options, camera, frames.mask);
+    const FingerprintContext ctx{camera,
+                                 terrain,
+                                 proj,
+                                 geo,
+                                 gsd,
+                                 tp,
+                                 max_tan,
+                                 options.tile_cache_tolerance_gsd,
+                                 options.tile_cache_gain_tolerance};
+    internal::ParallelFor(static_cast<long>(tiles.size()), threads, 1, [&](long k) {
+      if (state[k] == kEmpty) return;
+      if (!tile_settled[k]) {
+        state[k] = kSkip;
+        return;
+      }
+      const Tile& t = tiles[k];
+      keys[k] = {geo.epsg, std::llround(gsd * 1e7), lat_x0 + t.col0 / tp, lat_y1 - t.row0 / tp};
+      prints[k] = MakeFingerprint(ctx, t, hash, world_from_cam, light, blur_sigma);
+      const CachedOrthoTile* c = tcache->Find(keys[k]);
+      miss[k] =
+          c ? FingerprintMatches(ctx, t, c->fingerprint, prints[k], world_from_cam) : CacheMiss::kAbsent;
+      if (miss[k] == CacheMiss::kNone) {
+        state[k] = kReuse;
+        cached[k] = c;
+      }
+    });
+  }
+  for (size_t k = 0; k < tiles.size(); ++k) {
+    if (state[k] == kReuse) ++report.tiles_reused;
+    if (state[k] == kSkip) ++report.tiles_skipped;
+    if (state[k] == kRender && tcache) {
+      switch (miss[k]) {
+        case CacheMiss::kAbsent:
+          ++report.cache_miss_absent;
+          break;
+        case CacheMiss::kOptions:
+          ++report.cache_miss_options;
+          break;
+        case CacheMiss::kFrames:
+          ++report.cache_miss_frames;
+          break;
+        case CacheMiss::kPose:
+          ++report.cache_miss_pose;
+          break;
+        case CacheMiss::kGain:
+          ++report.cache_miss_gain;
+          break;
+        case CacheMiss::kTerrain:
+          ++report.cache_miss_terrain;
+          break;
+        case CacheMiss::kNone:
+          break;
+      }
+    }
+    if (state[k] != kRender) tiles[k].frames.clear();
+  }
   // Bands of one row of tiles, rendered top to bottom (the GeoTIFF streams
   // them out); a frame is released after the last band it touches.
-  const int tiles_x = (width + tp - 1) / tp, num_bands = (height + tp - 1) / tp;
-  std::vector<char> touched(n, 0);
   std::vector<int> first_band(n, num_bands), last_band(n, -1);
   for (size_t k = 0; k < tiles.size(); ++k) {
     for (int f : tiles[k].frames) {
-      touched[f] = 1;
       first_band[f] = std::min(first_band[f], static_cast<int>(k) / tiles_x);
       last_band[f] = std::max(last_band[f], static_cast<int>(k) / tiles_x);
     }
@@ -661,47 +1042,6 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
     prefetch_next[b] = next > 0 && alive + next <= static_cast<size_t>(options.max_cached_frames);
     report.frames_alive_max = std::max(report.frames_alive_max, alive + (prefetch_next[b] ? next : 0));
   }
-  report.geometry_s = timer.ElapsedSeconds();
-  report.geometry_cpu_s = cpu_lap();
-
-  // 3. Illumination.
-  timer.Restart();
-  IlluminationModel light = IlluminationModel::Identity(n);
-  if (options.illumination.enabled) {
-    std::vector<IlluminationFrame> reduced(n);
-    internal::ParallelFor(static_cast<long>(n), threads, 1, [&](long i) {
-      if (!touched[i]) return;
-      IlluminationFrame& f = reduced[i];
-      FrameImage img = frames.load_reduced ? frames.load_reduced(i) : FrameImage();
-      if (img.empty()) {
-        const FrameImage full = frames.load(i);
-        if (full.empty()) throw InputError("frame " + std::to_string(i), 0, "the loader returned no image");
-        cv::Mat small;
-        cv::resize(MatView(full), small, cv::Size((full.width + 7) / 8, (full.height + 7) / 8), 0, 0,
-                   cv::INTER_AREA);
-        img = FrameImageFromMat(small);
-      }
-      f.usable = true;
-      f.world_from_cam = world_from_cam[i];
-      f.reduced = img;
-      f.x_min_m = geometry[i].world_box.x_min_m;
-      f.y_min_m = geometry[i].world_box.y_min_m;
-      f.x_max_m = geometry[i].world_box.x_max_m;
-      f.y_max_m = geometry[i].world_box.y_max_m;
-    });
-    terrain::Bounds2d area{std::numeric_limits<double>::max(), std::numeric_limits<double>::max(),
-                           std::numeric_limits<double>::lowest(), std::numeric_limits<double>::lowest()};
-    for (size_t i = 0; i < n; ++i) {
-      if (!touched[i]) continue;
-      area.x_min_m = std::min(area.x_min_m, geometry[i].world_box.x_min_m);
-      area.y_min_m = std::min(area.y_min_m, geometry[i].world_box.y_min_m);
-      area.x_max_m = std::max(area.x_max_m, geometry[i].world_box.x_max_m);
-      area.y_max_m = std::max(area.y_max_m, geometry[i].world_box.y_max_m);
-    }
-    light = SolveIllumination(reduced, camera, terrain, area, options.illumination, frames.mask);
-  }
-  report.illumination_s = timer.ElapsedSeconds();
-  report.illumination_cpu_s = cpu_lap();
 
   // 4. Tiles, a band of them at a time into a reused buffer.
   timer.Restart();
@@ -721,14 +1061,6 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
   }
   std::future<void> sink_done;  // declared after the buffers: waited for before they go
 
-  std::vector<float> blur_sigma(n, 0.0f);
-  for (size_t i = 0; i < n; ++i) {
-    const double ratio = gsd / geometry[i].pixel_footprint_m;
-    if (options.pre_blur && std::isfinite(ratio) && ratio > 1.0) {
-      const double sigma = 0.5 * std::sqrt(ratio * ratio - 1.0);
-      if (sigma >= 0.3) blur_sigma[i] = static_cast<float>(std::min(sigma, 20.0));
-    }
-  }
   std::atomic<size_t> blurred{0};
   internal::LruFrameCache<PreparedFrame> cache(
       static_cast<size_t>(options.max_cached_frames), [&](size_t i) -> std::shared_ptr<const PreparedFrame> {
@@ -770,6 +1102,81 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
   std::atomic<size_t> tiles_done{0};
   std::atomic<size_t> covered_cells{0};
   std::atomic<size_t> fast_cells{0};
+  std::unique_ptr<std::atomic<size_t>[]> tile_cells(new std::atomic<size_t>[tiles.size()]);
+  for (size_t k = 0; k < tiles.size(); ++k) tile_cells[k] = 0;
+
+  // With a tile cache, the sink of a band (on the sink thread): the rendered
+  // tiles encoded (2 x 2 full-resolution TIFF tiles and the level-1 tile of
+  // their 2x2 mean) and stored, the reused ones taken from the cache (their
+  // level-1 pixels decoded for the coarser overviews), then handed over.
+  using EncodedTile = io::GeoTiffStreamWriter::EncodedTile;
+  std::unique_ptr<io::TiffTileCodec> codec;
+  PixelBuffer level1_band;
+  std::vector<uint8_t> tile_scratch;
+  std::vector<EncodedTile> enc0, enc1;
+  std::vector<CachedOrthoTile> band_tiles;  // this band's rendered tiles before they are stored
+  std::atomic<size_t> cache_reused_cells{0};
+  const int tt = options.tiff.tile_size_px;
+  auto cache_band = [&](int band, int band_row0, int band_rows, const uint8_t* rgba) {
+    const int width1 = (width + 1) / 2, rows1 = (band_rows + 1) / 2;  // level 1 of this band
+    const size_t stride0 = static_cast<size_t>(width) * 4, stride1 = static_cast<size_t>(width1) * 4;
+    if (!codec) {
+      codec = std::make_unique<io::TiffTileCodec>(4, options.tiff);
+      level1_band.resize(static_cast<size_t>(tp / 2) * stride1);
+      tile_scratch.resize(static_cast<size_t>(tt) * tt * 4);
+    }
+    const int tiles_x0 = (width + tt - 1) / tt, tile_rows0 = (band_rows + tt - 1) / tt;
+    enc0.assign(static_cast<size_t>(tile_rows0) * tiles_x0, EncodedTile());
+    enc1.assign(tiles_x, EncodedTile());
+    band_tiles.assign(tiles_x, CachedOrthoTile());
+    for (int k = 0; k < tiles_x; ++k) {
+      const size_t ti = static_cast<size_t>(band) * tiles_x + k;
+      const Tile& t = tiles[ti];
+      const int x1 = t.col0 / 2, w1 = std::min(tt, width1 - x1);  // the tile's level-1 columns
+      uint8_t* l1 = level1_band.data() + static_cast<size_t>(x1) * 4;
+      const CachedOrthoTile* src = nullptr;
+      if (state[ti] == kRender) {
+        CachedOrthoTile& c = band_tiles[k];
+        for (int q = 0; q < 4; ++q) {
+          const int sx = q % 2, sy = q / 2;
+          if (t.col0 + sx * tt >= width || sy * tt >= band_rows) continue;  // past a partial tile's edge
+          codec->Encode(rgba + static_cast<size_t>(sy) * tt * stride0, width,
+                        std::min(tt, band_rows - sy * tt), stride0, t.col0 + sx * tt, &c.level0[q]);
+        }
+        io::DownsampleUint8(rgba + static_cast<size_t>(t.col0) * 4, stride0, t.col1 - t.col0, band_rows, 4,
+                            l1, stride1, 1);
+        codec->Encode(level1_band.data(), width1, rows1, stride1, x1, &c.level1);
+        c.fingerprint = std::move(prints[ti]);
+        c.cells_covered = tile_cells[ti];
+        src = &c;
+      } else if (state[ti] == kReuse) {
+        src = cached[ti];
+        codec->Decode(src->level1.data(), src->level1.size(), tile_scratch.data(),
+                      static_cast<size_t>(tt) * 4);
+        for (int y = 0; y < rows1; ++y)
+          std::memcpy(l1 + y * stride1, tile_scratch.data() + static_cast<size_t>(y) * tt * 4,
+                      static_cast<size_t>(w1) * 4);
+        cache_reused_cells += src->cells_covered;
+      } else {
+        for (int y = 0; y < rows1; ++y) std::memset(l1 + y * stride1, 0, static_cast<size_t>(w1) * 4);
+      }
+      if (src) {
+        for (int q = 0; q < 4; ++q) {
+          const int sx = q % 2, sy = q / 2;
+          if (t.col0 + sx * tt >= width || sy * tt >= band_rows) continue;
+          enc0[static_cast<size_t>(sy) * tiles_x0 + t.col0 / tt + sx] = {src->level0[q].data(),
+                                                                         src->level0[q].size()};
+        }
+        enc1[k] = {src->level1.data(), src->level1.size()};
+      }
+    }
+    if (sink.encoded_band) sink.encoded_band(band_row0, band_rows, enc0, enc1, level1_band.data());
+    for (int k = 0; k < tiles_x; ++k) {
+      const size_t ti = static_cast<size_t>(band) * tiles_x + k;
+      if (state[ti] == kRender) tcache->Store(keys[ti], std::move(band_tiles[k]));
+    }
+  };
+
   struct WorkItem {
     int frame;  // >= 0: decode this frame into the cache
     int tile;   // else render rows [row0, row1) of this tile of the band
@@ -1147,6 +1554,7 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
         }
       }
       covered_cells += covered_here;
+      tile_cells[static_cast<size_t>(band) * tiles_x + k] += covered_here;
       fast_cells += fast_here;
       if (row0 == tile.row0) ++tiles_done;
     });
@@ -1159,9 +1567,15 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
     if (sink_done.valid()) sink_done.get();  // band - 1 is out: rethrows its error
     const uint8_t* rgba = band_rgba.data();
     const int32_t* source = options.keep_source_map ? band_source.data() : nullptr;
-    sink_done = std::async(std::launch::async, [&sink, band_row0, band_rows, rgba, source] {
-      sink.band(band_row0, band_rows, rgba, source);
-    });
+    if (tcache) {
+      sink_done = std::async(std::launch::async, [&cache_band, band, band_row0, band_rows, rgba] {
+        cache_band(band, band_row0, band_rows, rgba);
+      });
+    } else {
+      sink_done = std::async(std::launch::async, [&sink, band_row0, band_rows, rgba, source] {
+        sink.band(band_row0, band_rows, rgba, source);
+      });
+    }
   }
   // The tiles stage includes the sink work that overlapped the rendering;
   // what remains after the last band is the caller's (sink_s).
@@ -1172,7 +1586,8 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
   *sink_s = sink_timer.ElapsedSeconds();
   *sink_cpu_s = cpu_lap();
 
-  const size_t covered = covered_cells;
+  const size_t covered = covered_cells + cache_reused_cells;
+  report.tiles_rendered = tiles_done;
   for (size_t i = 0; i < n; ++i) {
     bool u = false;
     for (int t = 0; t < threads; ++t) u = u || used_by_thread[t][i];
@@ -1185,7 +1600,8 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
   report.frame_loads = cache.loads();
   report.frames_blurred = blurred;
   report.tiles = tiles.size();
-  report.tiles_processed = tiles_done;
+  report.tiles_processed = tiles_done + report.tiles_reused;
+  if (tcache) report.cache_bytes = tcache->bytes();
   report.cells_covered = covered;
   report.cells_fast_path = fast_cells;
   report.coverage = static_cast<double>(covered) / (static_cast<double>(width) * height);
@@ -1197,9 +1613,31 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
 
 }  // namespace
 
+OrthoReport UpdateOrthoTileCache(const FrameSource& frames, const CameraModel& camera,
+                                 const std::vector<Rigid3d>& world_from_cam, const terrain::Terrain& terrain,
+                                 const LocalFrame& frame, const OrthoOptions& options,
+                                 const std::vector<bool>& settled, OrthoTileCache* cache) {
+  if (!cache) throw OptionsError("UpdateOrthoTileCache: no cache");
+  OrthoOptions opt = options;
+  opt.tile_cache = cache;
+  opt.keep_source_map = false;
+  OrthoSink sink;
+  sink.grid = [](const io::GeoTransform&, int, int) {};
+  double sink_s = 0, sink_cpu_s = 0;
+  OrthoReport report;
+  RenderOrtho(frames, camera, world_from_cam, terrain, frame, opt, sink, &report, &sink_s, &sink_cpu_s,
+              &settled);
+  report.tiles_s += sink_s;
+  report.tiles_cpu_s += sink_cpu_s;
+  return report;
+}
+
 OrthoImage ComputeOrthophoto(const FrameSource& frames, const CameraModel& camera,
                              const std::vector<Rigid3d>& world_from_cam, const terrain::Terrain& terrain,
-                             const LocalFrame& frame, const OrthoOptions& options, OrthoReport* report_out) {
+                             const LocalFrame& frame, const OrthoOptions& options_in,
+                             OrthoReport* report_out) {
+  OrthoOptions options = options_in;
+  options.tile_cache = nullptr;  // the cache holds encoded tiles: not for an in-memory image
   OrthoImage image;
   OrthoSink sink;
   sink.grid = [&](const io::GeoTransform& geo, int width, int height) {
@@ -1246,6 +1684,15 @@ OrthoReport BuildOrthophoto(const FrameSource& frames, const CameraModel& camera
     writer = std::make_unique<io::GeoTiffStreamWriter>(out_tif, width, height, 4, geo, options.tiff, 1);
   };
   sink.band = [&](int, int rows, const uint8_t* rgba, const int32_t*) { writer->AppendRows(rgba, rows); };
+  sink.encoded_band = [&](int, int rows, const std::vector<io::GeoTiffStreamWriter::EncodedTile>& level0,
+                          const std::vector<io::GeoTiffStreamWriter::EncodedTile>& level1,
+                          const uint8_t* level1_pixels) {
+    if (writer->num_overview_levels() == 0) {
+      writer->AppendEncodedRows(rows, level0, {}, nullptr);
+    } else {
+      writer->AppendEncodedRows(rows, level0, level1, level1_pixels);
+    }
+  };
   double sink_s = 0, sink_cpu_s = 0;
   RenderOrtho(frames, camera, world_from_cam, terrain, frame, opt, sink, &report, &sink_s, &sink_cpu_s);
   Timer timer;

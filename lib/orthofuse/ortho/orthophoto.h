@@ -7,8 +7,16 @@
 //     intersected with the terrain), its map bounding box and the median
 //     ground footprint of its pixels.
 //  2. Output grid: GSD = options.gsd_m, or the median pixel footprint over
-//     all frames ("native" GSD); extent = the union of the footprints within
-//     the terrain, snapped to multiples of the GSD.
+//     all frames ("native" GSD) quantised to 1/16 octave (2^(k/16) m: within
+//     2.2 % of the median, so that a flight that grows or a part of it
+//     usually gets the same GSD; with a tile cache the cached GSD is kept
+//     while the median stays within 3/4 of a step of it); extent = the union
+//     of the footprints within the terrain, its north-west corner moved out
+//     to the global lattice of processing tiles (multiples of tile_px * GSD
+//     in map coordinates; the far edges at GSD multiples): the same tiles for
+//     a batch run, a stream and any part of the flight (the tile cache's key,
+//     tile_cache.h). The empty margin costs little (all-zero tiles share one
+//     encoding).
 //  3. Illumination normalisation (illumination.h): per-frame exposure gains
 //     and the lens vignetting from the overlaps of reduced frames.
 //  4. Tiles of tile_px^2 cells, rendered a band (one row of tiles) at a
@@ -72,6 +80,8 @@
 namespace orthofuse {
 namespace ortho {
 
+class OrthoTileCache;  // tile_cache.h
+
 struct OrthoOptions {
   double gsd_m = 0.0;         // output pixel side, m; 0 = median ground footprint of a frame pixel
   int epsg = 0;               // output CRS; 0 = WGS84 / UTM zone of the origin (map_projection.h)
@@ -97,6 +107,15 @@ struct OrthoOptions {
   // GeoTIFF layout: tiled 256 px, deflate level 1 (3x faster than 6 for ~10 % more bytes),
   // predictor, all internal overviews down to one tile.
   io::GeoTiffOptions tiff{256, 1, true, -1};
+  // Tile cache (tile_cache.h; not owned): nullptr = render every tile. With a
+  // cache, BuildOrthophoto renders only the tiles that are missing from it or
+  // whose inputs moved beyond the tolerances below, stores them, and writes
+  // the file from the cached encodings (tile_px must be 2 x tiff.tile_size_px
+  // and tiff.overview_levels != 0). With unchanged inputs the file is the
+  // same bytes as without a cache.
+  OrthoTileCache* tile_cache = nullptr;
+  double tile_cache_tolerance_gsd = 0.2;     // largest ground shift of a cached tile's content, output px
+  double tile_cache_gain_tolerance = 0.005;  // largest relative change of a gain / the vignetting
 
   // Empty if valid, else what is wrong (names the field).
   std::string Validate() const;
@@ -118,8 +137,21 @@ struct OrthoReport {
   // next band needs first, decoded ahead while the band's last tiles finish
   // (only when both fit in max_cached_frames).
   size_t frames_alive_max = 0;
-  size_t tiles = 0;                // tiles in the grid
-  size_t tiles_processed = 0;      // tiles that some frame touches
+  size_t tiles = 0;            // tiles in the grid
+  size_t tiles_processed = 0;  // tiles that some frame touches (rendered or reused)
+  // With a tile cache (OrthoOptions::tile_cache): of the tiles some frame
+  // touches, those copied from the cache, those rendered (and stored), and
+  // (UpdateOrthoTileCache) those skipped because an unsettled frame touches
+  // them; the cache's size after the call; the gain gauge factor applied to
+  // the solved gains (tile_cache.h; 1 without a cache or an empty one).
+  size_t tiles_reused = 0, tiles_rendered = 0, tiles_skipped = 0;
+  size_t cache_bytes = 0;
+  // Why the rendered tiles were not taken from the cache: not in it, other
+  // options, another set of frames, a pose (or pre-blur) moved, a gain or the
+  // vignetting moved, the terrain moved (the first reason found per tile).
+  size_t cache_miss_absent = 0, cache_miss_options = 0, cache_miss_frames = 0, cache_miss_pose = 0,
+         cache_miss_gain = 0, cache_miss_terrain = 0;
+  double cache_gain_gauge = 1;
   size_t cells_covered = 0;        // cells with data (alpha 255)
   size_t cells_fast_path = 0;      // of those, resampled by the single-frame block fast path
   double coverage = 0;             // cells_covered / cells of the grid
