@@ -93,6 +93,12 @@ struct Options {
   std::string Check() const;
 };
 
+// A 4x4 row-major rigid transform (p_to = T * p_from), like the flight
+// format's T_BS.
+struct Transform {
+  double m[16] = {1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1};
+};
+
 struct StageTiming {
   std::string name;
   double wall_s = 0;  // s
@@ -129,13 +135,28 @@ struct Result {
   // "assemble"), and the CPU time that background extraction took, s.
   int frames_extracted_live = 0;
   double stream_extract_cpu_s = 0;
+  // Streaming with provisional passes (StreamConfig::provisional_every_frames):
+  // the passes used, in order (a pass started but not yet used when Finish()
+  // was called is abandoned and not listed).
+  struct ProvisionalPass {
+    int frames = 0;          // the checkpoint: frames [0, frames)
+    double wall_s = 0;       // the pass on the worker thread (reconstruction + tiles), s
+    double cpu_s = 0;        // its CPU time (one thread), s
+    double tiles_wall_s = 0;  // of wall_s, filling the tile cache, s
+    int registered = 0;      // frames registered by its SfM
+    int warm_started = 0;    // of them, started from the previous pass's pose
+    size_t pairs_matched = 0, pairs_reused = 0;
+    size_t tiles_rendered = 0, tiles_reused = 0, tiles_skipped = 0;
+    std::vector<StageTiming> stages;    // fuse, terrain, match, sfm, dtm, tiles (wall only)
+    std::vector<Transform> world_from_cam;  // per frame of the checkpoint: SfM, else the prior
+  };
+  std::vector<ProvisionalPass> provisional_passes;
+  double finish_wait_s = 0;   // of finish_wall_s: waiting for the provisional worker, s
+  int frames_warm_started = 0;  // Finish()'s SfM: frames started at the last pass's pose
+  // Finish()'s ortho with the tile cache: tiles copied from it / rendered.
+  size_t tiles_reused = 0, tiles_rendered = 0;
 };
 
-// A 4x4 row-major rigid transform (p_to = T * p_from), like the flight
-// format's T_BS.
-struct Transform {
-  double m[16] = {1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1};
-};
 
 // Sensor set-up of a stream: what the sensor.yaml files of a flight folder
 // hold (docs/flight_format.md). Body frame = IMU frame.
@@ -194,6 +215,29 @@ struct StreamConfig {
   // arrives (the batch extraction, frame by frame: same features), so that
   // Finish() does not extract them. false: Finish() extracts every frame.
   bool extract_while_streaming = true;
+  // Provisional passes (only with extract_while_streaming: they use the
+  // features extracted during the flight; off without it): a background worker
+  // reconstructs the flight so far at every multiple of this many frames
+  // (fuse, terrain, matching of the new pairs, SfM warm-started from the
+  // previous pass, DTM), so that Finish() starts its SfM from the last
+  // pass's poses and its ortho from the tiles those passes rendered. 0 = no
+  // passes (Finish() does everything, as before). Checkpoint N uses frames
+  // [0, N) and the samples up to 0.5 s after frame N-1; it is used (its
+  // tiles rendered, its poses the next start) once settle_frames more
+  // frames have arrived, and Finish() waits for every pass so used, so the
+  // result depends on the pushed data only, not on thread timing.
+  int provisional_every_frames = 12;  // frames, 0 or >= 4
+  // A pass renders the ortho tiles that only frames at least this many frames
+  // older than its checkpoint touch (their poses have settled), and is used
+  // once this many frames have arrived after its checkpoint. In [1, provisional_every_frames].
+  int provisional_settle_frames = 6;
+  // The ortho tile cache (ortho/tile_cache.h) the passes fill and Finish()'s
+  // ortho reuses: a tile is re-rendered when its content would move by more
+  // than this many output pixels (pose or terrain change), or its frames'
+  // illumination gains changed by more than tile_gain_tolerance (relative).
+  bool ortho_tile_cache = true;
+  double tile_tolerance_gsd = 0.2;      // output px, > 0
+  double tile_gain_tolerance = 0.005;  // relative, > 0
 
   // "" if valid, else what is wrong (names the field).
   std::string Check() const;
@@ -239,6 +283,8 @@ struct StreamStatus {
   int frames_extracted = 0;        // frames whose features the background extractor has
   double extract_cpu_s = 0;        // CPU time of the background extractor so far, s
   std::string last_extract_error;  // the last frame it could not extract (Finish() retries it)
+  int provisional_passes = 0;          // provisional passes completed (used or not yet)
+  std::string last_provisional_error;  // why the last pass failed ("" = none; Finish() does not need it)
 };
 
 // The pipeline facade. One Pipeline runs one batch job or one stream at a

@@ -100,6 +100,9 @@ typedef struct orthofuse_result {
   double finish_wall_s; /* streaming: wall time of orthofuse_stream_finish, s */
   int num_previews;
   int frames_extracted_live; /* streaming: frames whose features were extracted during the stream */
+  int num_provisional_passes; /* streaming: provisional passes used by finish */
+  int frames_warm_started;    /* streaming: finish's SfM frames started at the last pass's pose */
+  size_t tiles_reused, tiles_rendered; /* streaming with the tile cache: finish's ortho tiles */
   size_t num_warnings; /* orthofuse_result_warning(p, i) */
 } orthofuse_result;
 orthofuse_status orthofuse_get_result(const orthofuse_pipeline* p, orthofuse_result* out);
@@ -132,6 +135,14 @@ typedef struct orthofuse_stream_config {
   double preview_gsd_m;
   double preview_agl_m;
   int extract_while_streaming; /* 1 (default): features extracted as frames arrive; 0: in finish */
+  /* Provisional passes during the stream (StreamConfig::provisional_every_frames; 0 = none, else >= 4;
+     only with extract_while_streaming), their settle lag (in [1, provisional_every_frames]), and the
+     ortho tile cache they fill for finish (1 = on) with its tolerances (> 0). */
+  int provisional_every_frames;
+  int provisional_settle_frames;
+  int ortho_tile_cache;
+  double tile_tolerance_gsd;  /* output px */
+  double tile_gain_tolerance; /* relative */
 } orthofuse_stream_config;
 /* Fills *config with the C++ defaults (identity transforms, no radar). */
 void orthofuse_stream_config_init(orthofuse_stream_config* config);

@@ -8,7 +8,7 @@ target_link_libraries(orthofuse_sfm_test_scene PUBLIC orthofuse::sfm orthofuse::
 orthofuse_add_test(sfm_test
   SRCS absolute_pose_test.cc bundle_adjustment_test.cc cost_functions_test.cc incremental_mapper_test.cc
        reconstruction_io_test.cc reconstruction_test.cc sensor_priors_test.cc terrain_prior_test.cc
-       track_builder_test.cc triangulation_test.cc
+       track_builder_test.cc triangulation_test.cc warm_start_test.cc
   DEPS orthofuse_sfm_test_scene orthofuse::sfm orthofuse::ortho Ceres::ceres)
 
 # The `orthofuse sfm` command, run as a program.

@@ -5,8 +5,14 @@
 // batch Run() of the same folder for comparison: the stage breakdown inside
 // Finish(), peak RSS of each (VmHWM, reset between them), registered frames,
 // ATE against TRUTH/camera_poses.txt when --truth is given, and the orthos'
-// size, georeferencing and pixel difference (on an overview).
+// size, georeferencing and pixel difference (on an overview of at least
+// --compare-px px, default 4096). With provisional passes (--every K, default
+// the StreamConfig default; 0 = none; --settle W; --no-cache; --tol GSD) it
+// prints each pass used (wall, CPU, stages, tiles) and how far each frame's
+// pose in a pass still was from its final pose, by the number of frames that
+// followed it in that pass (the settling of the poses that W is chosen by).
 //   api_stream_bench FLIGHT OUT [--speed X] [--preview-every N] [--no-batch] [--truth DIR]
+//                    [--every K] [--settle W] [--no-cache] [--tol GSD] [--compare-px N]
 //   (--speed 1 = real time, 0 = as fast as possible; default 4)
 #include <cmath>
 #include <cstdio>
@@ -17,6 +23,7 @@
 #include <string>
 #include <thread>
 
+#include "orthofuse/api/convert.h"
 #include "orthofuse/api/replay.h"
 #include "orthofuse/io/geotiff.h"
 #include "orthofuse/ortho/tum.h"
@@ -97,6 +104,11 @@ int main(int argc, char** argv) {
   int preview_every = 10;
   bool batch = true;
   std::string truth_dir;
+  orthofuse::StreamConfig defaults;
+  int every = defaults.provisional_every_frames, settle = defaults.provisional_settle_frames;
+  bool cache = true;
+  double tol = defaults.tile_tolerance_gsd;
+  int compare_px = 4096;
   for (int i = 3; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--speed" && i + 1 < argc) {
@@ -107,6 +119,16 @@ int main(int argc, char** argv) {
       batch = false;
     } else if (a == "--truth" && i + 1 < argc) {
       truth_dir = argv[++i];
+    } else if (a == "--every" && i + 1 < argc) {
+      every = std::atoi(argv[++i]);
+    } else if (a == "--settle" && i + 1 < argc) {
+      settle = std::atoi(argv[++i]);
+    } else if (a == "--no-cache") {
+      cache = false;
+    } else if (a == "--tol" && i + 1 < argc) {
+      tol = std::atof(argv[++i]);
+    } else if (a == "--compare-px" && i + 1 < argc) {
+      compare_px = std::atoi(argv[++i]);
     } else {
       std::fprintf(stderr, "api_stream_bench: unknown argument '%s'\n", a.c_str());
       return 2;
@@ -126,9 +148,15 @@ int main(int argc, char** argv) {
     orthofuse::StreamConfig config = orthofuse::StreamConfigFromFlight(flight_dir);
     config.output_dir = out + "/stream";
     config.preview_every_frames = preview_every;
-    std::printf("api_stream_bench: %s, %zu frames %dx%d, speed %.1fx, preview every %d frames, load %.1f\n",
-                flight_dir.c_str(), flight.cam.frames.size(), flight.cam.model.width, flight.cam.model.height,
-                speed, preview_every, LoadAverage());
+    config.provisional_every_frames = every;
+    config.provisional_settle_frames = settle;
+    config.ortho_tile_cache = cache;
+    config.tile_tolerance_gsd = tol;
+    std::printf(
+        "api_stream_bench: %s, %zu frames %dx%d, speed %.1fx, preview every %d frames, provisional every %d "
+        "(settle %d, tile cache %s, tolerance %.2f GSD), load %.1f\n",
+        flight_dir.c_str(), flight.cam.frames.size(), flight.cam.model.width, flight.cam.model.height, speed,
+        preview_every, every, settle, cache ? "on" : "off", tol, LoadAverage());
     orthofuse::Timer stream_timer;
     const double cpu0 = CpuSeconds();
     pipeline.Start(config);
@@ -161,6 +189,52 @@ int main(int argc, char** argv) {
     }
     std::printf("  (stages sum %.2f s CPU; the rest of Finish() %.2f s CPU)\n", stages_cpu,
                 cpu_finish - stages_cpu);
+    std::printf("  Finish(): waited %.2f s for the provisional worker; SfM warm-started %d frames; ortho tiles "
+                "reused %zu, rendered %zu (%.1f %% reused)\n",
+                r.finish_wait_s, r.frames_warm_started, r.tiles_reused, r.tiles_rendered,
+                r.tiles_reused + r.tiles_rendered
+                    ? 100.0 * r.tiles_reused / double(r.tiles_reused + r.tiles_rendered)
+                    : 0.0);
+    std::printf("provisional passes used: %zu (%d completed, last error '%s')\n", r.provisional_passes.size(),
+                st.provisional_passes, st.last_provisional_error.c_str());
+    double pass_wall = 0, pass_cpu = 0;
+    for (const orthofuse::Result::ProvisionalPass& pp : r.provisional_passes) {
+      std::printf("  pass %3d frames: %5.2f s wall %5.2f s CPU, %d registered (%d warm), pairs %zu new %zu reused, "
+                  "tiles %zu rendered %zu reused %zu skipped;",
+                  pp.frames, pp.wall_s, pp.cpu_s, pp.registered, pp.warm_started, pp.pairs_matched,
+                  pp.pairs_reused, pp.tiles_rendered, pp.tiles_reused, pp.tiles_skipped);
+      for (const orthofuse::StageTiming& s : pp.stages) std::printf(" %s %.2f", s.name.c_str(), s.wall_s);
+      std::printf("\n");
+      pass_wall += pp.wall_s;
+      pass_cpu += pp.cpu_s;
+    }
+    std::printf("  passes total %.2f s wall, %.2f s CPU\n", pass_wall, pass_cpu);
+    if (!r.provisional_passes.empty() && !r.trajectory_path.empty()) {
+      // Settling: frame i of a pass at N frames was followed by N - 1 - i
+      // frames in it; its pose vs the final one, as a ground shift in output
+      // pixels (position change / GSD + rotation change x focal length).
+      const orthofuse::ortho::TumTrajectory fin = orthofuse::ortho::ReadTumTrajectory(r.trajectory_path);
+      const double gsd = r.ortho_gsd_m, f = flight.cam.model.fx;
+      const int max_age = 24;
+      std::vector<double> dp(max_age + 1, 0), dr(max_age + 1, 0), gs(max_age + 1, 0);
+      for (const orthofuse::Result::ProvisionalPass& pp : r.provisional_passes) {
+        for (int i = 0; i < pp.frames && i < static_cast<int>(fin.poses.size()); ++i) {
+          const int age = std::min(max_age, pp.frames - 1 - i);
+          const orthofuse::Rigid3d a = orthofuse::api::RigidFromTransform(pp.world_from_cam[i], "pass pose");
+          const orthofuse::Rigid3d& b = fin.poses[i].world_from_x;
+          const double p = (a.translation - b.translation).norm(), q = a.rotation.angularDistance(b.rotation);
+          dp[age] = std::max(dp[age], p);
+          dr[age] = std::max(dr[age], q * 180 / M_PI);
+          gs[age] = std::max(gs[age], p / gsd + q * f);
+        }
+      }
+      std::printf("  pose in a pass vs final, max over passes, by frames after it in the pass "
+                  "(ground shift in output px, GSD %.4f m, f %.0f px):\n",
+                  gsd, f);
+      for (int a = 0; a <= max_age; ++a) {
+        std::printf("    %2d%s: %.4f m %.4f deg %.3f px\n", a, a == max_age ? "+" : " ", dp[a], dr[a], gs[a]);
+      }
+    }
     orthofuse::ortho::TumTrajectory truth;
     if (!truth_dir.empty()) {
       truth = orthofuse::ortho::ReadTumTrajectory(truth_dir + "/camera_poses.txt");
@@ -194,8 +268,8 @@ int main(int argc, char** argv) {
       }
       std::printf("  trajectories: %zu common poses, max camera-centre difference %.6f m\n", n, max_dp);
       if (!r.ortho_path.empty() && !rb.ortho_path.empty()) {
-        const orthofuse::io::GeoTiffRaster os = orthofuse::io::ReadGeoTiff(r.ortho_path, 1024);
-        const orthofuse::io::GeoTiffRaster ob = orthofuse::io::ReadGeoTiff(rb.ortho_path, 1024);
+        const orthofuse::io::GeoTiffRaster os = orthofuse::io::ReadGeoTiff(r.ortho_path, compare_px);
+        const orthofuse::io::GeoTiffRaster ob = orthofuse::io::ReadGeoTiff(rb.ortho_path, compare_px);
         std::printf(
             "  ortho: stream %dx%d EPSG:%d x_min %.3f y_max %.3f px %.4f m; batch %dx%d EPSG:%d x_min %.3f "
             "y_max %.3f px %.4f m\n",
@@ -204,15 +278,35 @@ int main(int argc, char** argv) {
         if (os.width == ob.width && os.height == ob.height && os.bands == ob.bands &&
             !os.uint8_pixels.empty() && os.uint8_pixels.size() == ob.uint8_pixels.size()) {
           double sum = 0;
-          size_t cnt = 0, differ = 0;
+          size_t cnt = 0, differ = 0, within2 = 0, covered = 0, alpha_differ = 0;
+          const int bands = os.bands;
           for (size_t i = 0; i < os.uint8_pixels.size(); ++i) {
             const int d = std::abs(int(os.uint8_pixels[i]) - int(ob.uint8_pixels[i]));
             sum += d;
             differ += d > 0;
             ++cnt;
           }
+          // Per covered pixel (alpha 255 in both): the largest colour difference.
+          double sum_cov = 0;
+          for (size_t px = 0; bands == 4 && px * 4 + 3 < os.uint8_pixels.size(); ++px) {
+            const uint8_t as = os.uint8_pixels[px * 4 + 3], ab = ob.uint8_pixels[px * 4 + 3];
+            if (as != ab) ++alpha_differ;
+            if (as != 255 || ab != 255) continue;
+            int m = 0;
+            for (int c = 0; c < 3; ++c) {
+              const int d = std::abs(int(os.uint8_pixels[px * 4 + c]) - int(ob.uint8_pixels[px * 4 + c]));
+              m = std::max(m, d);
+              sum_cov += d;
+            }
+            ++covered;
+            within2 += m <= 2;
+          }
           std::printf("  ortho overview %dx%d: mean |difference| %.4f DN, %zu of %zu samples differ\n",
                       os.width, os.height, sum / cnt, differ, cnt);
+          std::printf("  covered pixels: %zu, %.3f %% within 2 DN in every band, mean |difference| %.4f DN; "
+                      "alpha differs at %zu pixels\n",
+                      covered, covered ? 100.0 * within2 / covered : 0.0, covered ? sum_cov / (3.0 * covered) : 0.0,
+                      alpha_differ);
         }
       }
     }

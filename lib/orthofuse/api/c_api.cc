@@ -197,6 +197,10 @@ orthofuse_status orthofuse_get_result(const orthofuse_pipeline* p, orthofuse_res
   out->finish_wall_s = r.finish_wall_s;
   out->num_previews = r.num_previews;
   out->frames_extracted_live = r.frames_extracted_live;
+  out->num_provisional_passes = static_cast<int>(r.provisional_passes.size());
+  out->frames_warm_started = r.frames_warm_started;
+  out->tiles_reused = r.tiles_reused;
+  out->tiles_rendered = r.tiles_rendered;
   out->num_warnings = r.warnings.size();
   g_last_error.clear();
   return ORTHOFUSE_OK;
@@ -237,6 +241,11 @@ void orthofuse_stream_config_init(orthofuse_stream_config* config) {
   config->preview_gsd_m = d.preview_gsd_m;
   config->preview_agl_m = d.preview_agl_m;
   config->extract_while_streaming = d.extract_while_streaming ? 1 : 0;
+  config->provisional_every_frames = d.provisional_every_frames;
+  config->provisional_settle_frames = d.provisional_settle_frames;
+  config->ortho_tile_cache = d.ortho_tile_cache ? 1 : 0;
+  config->tile_tolerance_gsd = d.tile_tolerance_gsd;
+  config->tile_gain_tolerance = d.tile_gain_tolerance;
 }
 
 static orthofuse_status StartStream(orthofuse_pipeline* p, const orthofuse::StreamConfig& config) {
@@ -291,6 +300,11 @@ orthofuse_status orthofuse_stream_start(orthofuse_pipeline* p, const orthofuse_s
   s.preview_gsd_m = c->preview_gsd_m;
   s.preview_agl_m = c->preview_agl_m;
   s.extract_while_streaming = c->extract_while_streaming != 0;
+  s.provisional_every_frames = c->provisional_every_frames;
+  s.provisional_settle_frames = c->provisional_settle_frames;
+  s.ortho_tile_cache = c->ortho_tile_cache != 0;
+  s.tile_tolerance_gsd = c->tile_tolerance_gsd;
+  s.tile_gain_tolerance = c->tile_gain_tolerance;
   return StartStream(p, s);
 }
 

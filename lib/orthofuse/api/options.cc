@@ -108,6 +108,17 @@ std::string StreamConfig::Check() const {
   if (preview_every_frames < 0) return "StreamConfig.preview_every_frames must be >= 0 (0 = no preview)";
   if (!Positive(preview_gsd_m)) return "StreamConfig.preview_gsd_m must be > 0 m";
   if (!Positive(preview_agl_m)) return "StreamConfig.preview_agl_m must be > 0 m";
+  if (provisional_every_frames != 0 && provisional_every_frames < 4) {
+    return "StreamConfig.provisional_every_frames must be 0 (no provisional passes) or >= 4, got " +
+           std::to_string(provisional_every_frames);
+  }
+  if (provisional_every_frames > 0 &&
+      (provisional_settle_frames < 1 || provisional_settle_frames > provisional_every_frames)) {
+    return "StreamConfig.provisional_settle_frames must be within [1, provisional_every_frames], got " +
+           std::to_string(provisional_settle_frames);
+  }
+  if (!Positive(tile_tolerance_gsd)) return "StreamConfig.tile_tolerance_gsd must be > 0 output px";
+  if (!Positive(tile_gain_tolerance)) return "StreamConfig.tile_gain_tolerance must be > 0";
   return "";
 }
 

@@ -9,8 +9,11 @@
 #include <condition_variable>
 #include <cstdio>
 #include <ctime>
+#include <deque>
 #include <filesystem>
+#include <limits>
 #include <mutex>
+#include <optional>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -32,7 +35,12 @@
 
 #include "orthofuse/feature/extractor.h"
 #include "orthofuse/matching/matcher.h"
+#include "orthofuse/ortho/frame_image.h"
 #include "orthofuse/pipeline/pipeline.h"
+#if __has_include("orthofuse/ortho/tile_cache.h")
+#include "orthofuse/ortho/tile_cache.h"
+#define ORTHOFUSE_API_HAVE_TILE_CACHE 1
+#endif
 #endif
 
 namespace orthofuse {
@@ -108,6 +116,8 @@ Result ToResult(const pipeline::PipelineReport& r, const std::string& out_dir) {
   out.ortho_height = r.ortho_height;
   out.total_wall_s = r.total_wall_s;
   out.total_cpu_s = r.total_cpu_s;
+  out.tiles_reused = r.ortho_tiles_reused;
+  out.tiles_rendered = r.ortho_tiles_rendered;
   for (const pipeline::StageReport& s : r.stages) out.stages.push_back({s.name, s.wall_s, s.cpu_s});
   out.warnings = r.warnings;
   out.outputs = r.outputs;
@@ -150,10 +160,61 @@ void CheckFinite(const double* v, int n, const std::string& what, int64_t t_ns) 
   }
 }
 
+// The first `frames` frames of `f` and its samples up to t_end_ns (a
+// provisional pass's input: a function of the pushed data only).
+Flight CropFlight(const Flight& f, size_t frames, int64_t t_end_ns) {
+  Flight c;
+  c.name = f.name;
+  c.root = f.root;
+  c.origin_hint = f.origin_hint;
+  c.notes = f.notes;
+  c.cam = f.cam;
+  c.cam.frames.resize(std::min(frames, f.cam.frames.size()));
+  c.imu.rate_hz = f.imu.rate_hz;
+  c.imu.noise = f.imu.noise;
+  for (const ImuSample& s : f.imu.samples) {
+    if (s.t_ns > t_end_ns) break;
+    c.imu.samples.push_back(s);
+  }
+  c.gnss.rate_hz = f.gnss.rate_hz;
+  c.gnss.lever_arm_m = f.gnss.lever_arm_m;
+  c.gnss.antenna_baseline_m = f.gnss.antenna_baseline_m;
+  for (const GnssSample& s : f.gnss.samples) {
+    if (s.t_ns > t_end_ns) break;
+    c.gnss.samples.push_back(s);
+  }
+  if (f.radar) {
+    RadarSensor r = *f.radar;
+    size_t n = 0;
+    while (n < r.scans.size() && r.scans[n].t_ns <= t_end_ns) ++n;
+    r.scans.resize(n);
+    r.points.resize(n ? r.scans.back().end : 0);
+    c.radar = std::move(r);
+  }
+  c.warnings = f.warnings;
+  return c;
+}
+
+// Samples after frame N-1 a provisional pass at checkpoint N waits for
+// (and takes): the fusion's and the radar DTM's view of the last frames.
+constexpr int64_t kCheckpointMarginNs = 500'000'000;
+
 #ifdef ORTHOFUSE_API_HAVE_PIPELINE
 struct FeatureSlot {
   bool done = false;
   feature::FeatureSet features;
+};
+
+// A provisional pass computed (SfM, DTM) but not yet used: it is used once
+// provisional_settle_frames more frames have arrived (then its settled tiles
+// are rendered into the cache and its poses become Finish()'s start).
+struct PendingPass {
+  int frames = 0;
+  pipeline::ProvisionalPass pass;
+  CameraSensor cam;                   // model, data_dir, frames [0, frames)
+  LocalFrame frame{GeodeticPoint{}};  // world frame of the poses
+  std::vector<std::optional<Rigid3d>> poses;  // registered frames' poses (the next warm start)
+  Result::ProvisionalPass info;
 };
 #else
 struct FeatureSlot {
@@ -196,12 +257,58 @@ struct Pipeline::Impl {
   double extract_cpu_s = 0;           // extractor thread CPU so far, s
   std::string last_extract_error;
 
+  // Frame times as pushed (PushFramePixels frames join `flight` only once the
+  // spooler has written them). Guarded by `mu`.
+  size_t frames_pushed = 0;
+  int64_t last_frame_t_ns = std::numeric_limits<int64_t>::min();
+  int64_t last_radar_t_ns = std::numeric_limits<int64_t>::min();  // also scans without returns
+
+  // Spooler: PushFramePixels hands its (converted) pixels to this thread,
+  // which encodes them into frames_dir and appends the frame. At most
+  // kMaxSpooled frames wait (the pusher blocks beyond). Guarded by `mu`.
+  struct SpoolItem {
+    int64_t t_ns = 0;
+    std::string name;
+    cv::Mat pixels;
+  };
+  static constexpr size_t kMaxSpooled = 4;
+  std::thread spooler;
+  std::condition_variable wake_spooler, spool_space;
+  std::deque<SpoolItem> spool;
+  bool spool_busy = false;  // an item taken, not yet appended
+  bool stop_spooler = false;
+  std::string spool_error;  // the first frame that could not be written (Finish throws it)
+
+  // Provisional passes (StreamConfig::provisional_every_frames). The worker
+  // takes checkpoints in order, none skipped; Finish() sets `finishing` and
+  // waits for the work its frame count makes due. Guarded by `mu` unless noted.
+  std::thread provisional;
+  std::condition_variable wake_provisional;
+  bool finishing = false;         // Finish: do what is due, then return
+  bool stop_provisional = false;  // destructor / Start: return now
+  std::atomic<bool> cancel_pass{false};  // the pass being computed will not be used
+  int next_checkpoint = 0;        // frames of the next checkpoint
+  int computing = 0;              // checkpoint being computed (0 = none)
+  int64_t provisional_wait_t_ns = std::numeric_limits<int64_t>::max();  // samples it waits for
+  int provisional_done = 0;
+  std::string last_provisional_error;
+  std::vector<Result::ProvisionalPass> used_passes;
+  std::vector<std::optional<Rigid3d>> used_poses;  // of the last used pass: Finish's warm start
+#ifdef ORTHOFUSE_API_HAVE_PIPELINE
+  std::optional<PendingPass> pending;
+  pipeline::PairMatchCache match_cache;  // worker only
+#ifdef ORTHOFUSE_API_HAVE_TILE_CACHE
+  std::unique_ptr<ortho::OrthoTileCache> tile_cache;  // worker, then Finish
+#endif
+#endif
+
   void RequireRunning(const char* call) const {
     if (!running || stopping) {
       throw OptionsError(std::string("Pipeline::") + call + ": no stream is running (call Start first)");
     }
   }
 
+  // The preview worker and the extractor (Finish and the destructor).
   void StopWorker() {
     {
       std::lock_guard<std::mutex> lock(mu);
@@ -214,6 +321,83 @@ struct Pipeline::Impl {
     if (worker.joinable()) worker.join();
     if (extractor.joinable()) extractor.join();  // after the frame it is on (tens of ms)
   }
+
+  // Waits until every spooled frame is written and appended, then stops the
+  // spooler (Finish).
+  void DrainSpooler() {
+    {
+      std::unique_lock<std::mutex> lock(mu);
+      spool_space.wait(lock, [&] { return spool.empty() && !spool_busy; });
+      stop_spooler = true;
+    }
+    wake_spooler.notify_all();
+    if (spooler.joinable()) spooler.join();
+  }
+
+  // Everything, without waiting for due work (the destructor).
+  void StopAll() {
+    StopWorker();
+    {
+      std::lock_guard<std::mutex> lock(mu);
+      stop_provisional = true;
+      stop_spooler = true;
+      spool.clear();
+    }
+    cancel_pass = true;
+    wake_provisional.notify_all();
+    wake_spooler.notify_all();
+    spool_space.notify_all();
+    if (provisional.joinable()) provisional.join();  // after the stage it is in
+    if (spooler.joinable()) spooler.join();
+  }
+
+  void SpoolerLoop() {
+    for (;;) {
+      SpoolItem item;
+      {
+        std::unique_lock<std::mutex> lock(mu);
+        wake_spooler.wait(lock, [&] { return stop_spooler || !spool.empty(); });
+        if (spool.empty()) return;  // stop_spooler, all written
+        item = std::move(spool.front());
+        spool.pop_front();
+        spool_busy = true;
+      }
+      spool_space.notify_all();
+      const std::string dst = frames_dir + "/" + item.name;
+      std::string error;
+      try {
+        const bool png = config.encode_png;
+        std::vector<int> params;
+        if (png) {
+          params = {cv::IMWRITE_PNG_COMPRESSION, 1};  // fast; frames are transient
+        } else {
+          params = {cv::IMWRITE_JPEG_QUALITY, 95};
+        }
+        WriteFileAtomically(dst, [&](const std::string& tmp) {
+          std::vector<uint8_t> bytes;
+          if (!cv::imencode(png ? ".png" : ".jpg", item.pixels, bytes, params))
+            throw std::runtime_error("cannot encode frame " + dst);
+          std::FILE* f = std::fopen(tmp.c_str(), "wb");
+          if (!f) throw std::runtime_error("cannot write " + tmp);
+          const size_t n = std::fwrite(bytes.data(), 1, bytes.size(), f);
+          if (std::fclose(f) != 0 || n != bytes.size()) throw std::runtime_error("cannot write " + tmp);
+        });
+      } catch (const std::exception& e) {
+        error = e.what();
+      }
+      item.pixels.release();
+      if (error.empty()) {
+        AppendFrame(item.t_ns, item.name);
+      }
+      {
+        std::lock_guard<std::mutex> lock(mu);
+        if (!error.empty() && spool_error.empty()) spool_error = error;
+        spool_busy = false;
+      }
+      spool_space.notify_all();
+    }
+  }
+
 
   // The extractor thread: frames in arrival order, one at a time on this
   // thread (one OpenMP thread), exactly as the batch "extract" stage would
@@ -250,10 +434,185 @@ struct Pipeline::Impl {
         frames_extracted += slot.done ? 1 : 0;
         features[index] = std::move(slot);
       }
+      wake_provisional.notify_all();
       if (!error.empty()) last_extract_error = error;
     }
 #endif
   }
+
+  // ---- Provisional passes -------------------------------------------------
+
+  enum class Task { kNone, kConfirm, kCompute };
+
+  // What the provisional worker can do now (under `mu`): use the pending
+  // pass once settle_frames frames followed its checkpoint; compute the next
+  // checkpoint once its frames, their features and the samples up to 0.5 s
+  // after its last frame are in. When finishing, only what will be used
+  // (checkpoint + settle_frames <= the frames pushed).
+  Task NextTask() {
+    const int frames = static_cast<int>(flight.cam.frames.size());
+    const int settle = config.provisional_settle_frames;
+#ifdef ORTHOFUSE_API_HAVE_PIPELINE
+    if (pending && frames >= pending->frames + settle) return Task::kConfirm;
+    if (pending) return Task::kNone;  // (finishing: a pass that will not be used)
+#endif
+    const int n = next_checkpoint;
+    if (n <= 0 || frames < n) return Task::kNone;
+    if (finishing && n + settle > frames) return Task::kNone;
+    for (int i = 0; i < n; ++i) {
+      if (!features[i].done) return Task::kNone;  // Finish extracts the rest, then wakes the worker
+    }
+    const int64_t t_end = flight.cam.frames[n - 1].t_ns + kCheckpointMarginNs;
+    const bool covered = (!flight.imu.samples.empty() && flight.imu.samples.back().t_ns >= t_end) &&
+                         (!flight.gnss.samples.empty() && flight.gnss.samples.back().t_ns >= t_end) &&
+                         (!flight.radar || last_radar_t_ns >= t_end);
+    if (!covered && !finishing) {
+      provisional_wait_t_ns = t_end;  // the sample pushes wake the worker from then on
+      return Task::kNone;
+    }
+    provisional_wait_t_ns = std::numeric_limits<int64_t>::max();
+    return Task::kCompute;
+  }
+
+  // A sample at t_ns was pushed (under `mu`).
+  void SamplePushed(int64_t t_ns) {
+    if (t_ns >= provisional_wait_t_ns) wake_provisional.notify_all();
+  }
+
+  void ProvisionalLoop() {
+#ifdef ORTHOFUSE_API_HAVE_PIPELINE
+    const int k = config.provisional_every_frames;
+    const int settle = config.provisional_settle_frames;
+    pipeline::PipelineOptions p = ToPipelineOptions(options);
+    // One thread: the extractor and the preview share the other core, and
+    // the pass's CPU time is this thread's.
+    p.threads = 1;
+    p.progress = nullptr;
+    omp_set_num_threads(1);
+    std::vector<std::optional<Rigid3d>> warm;  // the last computed pass's registered poses
+    for (;;) {
+      Task task = Task::kNone;
+      Flight snapshot;
+      std::vector<feature::FeatureSet> feats;
+      int n = 0;
+      {
+        std::unique_lock<std::mutex> lock(mu);
+        wake_provisional.wait(lock, [&] {
+          if (stop_provisional) return true;
+          task = NextTask();
+          return task != Task::kNone || finishing;
+        });
+        if (stop_provisional || task == Task::kNone) return;
+        if (task == Task::kCompute) {
+          n = next_checkpoint;
+          snapshot = CropFlight(flight, n, flight.cam.frames[n - 1].t_ns + kCheckpointMarginNs);
+          feats.reserve(n);
+          for (int i = 0; i < n; ++i) feats.push_back(features[i].features);
+          computing = n;
+          cancel_pass = false;
+        }
+      }
+      if (task == Task::kConfirm) {
+        ConfirmPending(p, settle);
+        continue;
+      }
+      // Compute checkpoint n.
+      const Timer wall;
+      const double cpu0 = ThreadCpuSeconds();
+      std::optional<PendingPass> result;
+      std::string error;
+      try {
+        pipeline::PipelineReport rep;
+        pipeline::Survey survey = pipeline::FlightSurvey(std::move(snapshot), p, &rep);
+        if (!cancel_pass) {
+          survey.precomputed_features = std::move(feats);
+          survey.known_world_from_cam = warm;
+          PendingPass pp;
+          pp.pass = pipeline::RunProvisionalPass(survey, p, &match_cache, &rep);
+          if (cancel_pass) throw std::runtime_error("cancelled: it would not be used");
+          pp.frames = n;
+          pp.cam = survey.flight.cam;
+          pp.frame = survey.frame;
+          // The next start: the settled frames only (a pose still moving
+          // would be only partly corrected by the warm-started BA).
+          pp.poses.assign(std::max(0, n - settle), std::nullopt);
+          for (int i = 0; i + settle < n; ++i) {
+            if (pp.pass.registered[i]) pp.poses[i] = pp.pass.world_from_cam[i];
+          }
+          Result::ProvisionalPass& info = pp.info;
+          info.frames = n;
+          info.registered = static_cast<int>(pp.pass.sfm.num_registered);
+          info.warm_started = static_cast<int>(pp.pass.sfm.num_warm_started);
+          info.pairs_matched = pp.pass.pairs_matched;
+          info.pairs_reused = pp.pass.pairs_reused;
+          for (const pipeline::StageReport& st : rep.stages) info.stages.push_back({st.name, st.wall_s, 0.0});
+          for (const Rigid3d& r : pp.pass.world_from_cam) info.world_from_cam.push_back(api::TransformFromRigid(r));
+          info.wall_s = wall.ElapsedSeconds();
+          info.cpu_s = ThreadCpuSeconds() - cpu0;
+          warm = pp.poses;
+          result = std::move(pp);
+        }
+      } catch (const std::exception& e) {
+        error = e.what();
+      }
+      std::lock_guard<std::mutex> lock(mu);
+      computing = 0;
+      next_checkpoint = n + k;  // in order, none skipped (a failed pass is not retried)
+      if (!error.empty()) {
+        last_provisional_error = "provisional pass at " + std::to_string(n) + " frames: " + error;
+      } else if (result) {
+        ++provisional_done;
+        last_provisional_error.clear();
+        pending = std::move(result);
+      }
+    }
+#endif
+  }
+
+#ifdef ORTHOFUSE_API_HAVE_PIPELINE
+  // Uses the pending pass: renders the tiles its settled frames (older than
+  // its checkpoint by settle_frames) alone touch into the cache; its poses
+  // become Finish()'s warm start.
+  void ConfirmPending(const pipeline::PipelineOptions& p, int settle) {
+    PendingPass& pp = *pending;  // only this thread changes `pending` while running
+    const Timer wall;
+    const double cpu0 = ThreadCpuSeconds();
+    std::string error;
+#ifdef ORTHOFUSE_API_HAVE_TILE_CACHE
+    if (tile_cache) {
+      try {
+        std::vector<bool> settled(pp.frames, false);
+        for (int i = 0; i + settle < pp.frames; ++i) settled[i] = true;
+        ortho::OrthoOptions oopt = p.ortho;
+        oopt.threads = 1;
+        oopt.tile_cache_tolerance_gsd = config.tile_tolerance_gsd;
+        oopt.tile_cache_gain_tolerance = config.tile_gain_tolerance;
+        const ortho::OrthoReport r = ortho::UpdateOrthoTileCache(
+            ortho::FramesFromFlight(pp.cam), pp.cam.model, pp.pass.world_from_cam, pp.pass.dtm, pp.frame, oopt,
+            settled, tile_cache.get());
+        pp.info.tiles_rendered = r.tiles_rendered;
+        pp.info.tiles_reused = r.tiles_reused;
+        pp.info.tiles_skipped = r.tiles_skipped;
+      } catch (const std::exception& e) {
+        error = e.what();
+      }
+    }
+#else
+    (void)p;
+    (void)settle;
+#endif
+    pp.info.tiles_wall_s = wall.ElapsedSeconds();
+    pp.info.stages.push_back({"tiles", pp.info.tiles_wall_s, 0.0});
+    pp.info.wall_s += pp.info.tiles_wall_s;
+    pp.info.cpu_s += ThreadCpuSeconds() - cpu0;
+    std::lock_guard<std::mutex> lock(mu);
+    if (!error.empty())
+      last_provisional_error = "tile cache at " + std::to_string(pp.frames) + " frames: " + error;
+    used_passes.push_back(std::move(pp.info));
+    used_poses = std::move(pp.poses);
+    pending.reset();
+  }
+#endif
 
   void WorkerLoop() {
     int sequence = 0;
@@ -313,6 +672,7 @@ struct Pipeline::Impl {
     ++frames_since_preview;
     wake.notify_all();
     wake_extractor.notify_all();
+    wake_provisional.notify_all();
   }
 
   // Validates the time of the next frame (under frame_mu); returns its
@@ -320,15 +680,22 @@ struct Pipeline::Impl {
   int64_t NextFrameTime(int64_t t_ns, size_t* index) {
     std::lock_guard<std::mutex> lock(mu);
     RequireRunning("PushFrame");
+    if (!spool_error.empty()) throw std::runtime_error("stream: an earlier frame was not written: " + spool_error);
     const int64_t t = t_ns + config.camera.time_offset_ns;
-    if (!flight.cam.frames.empty() && t <= flight.cam.frames.back().t_ns) {
+    if (frames_pushed > 0 && t <= last_frame_t_ns) {
       throw InputError("<stream>", 0,
                        "frame at t_ns " + std::to_string(t_ns) + " is not after the previous frame (t_ns " +
-                           std::to_string(flight.cam.frames.back().t_ns - config.camera.time_offset_ns) +
-                           ")");
+                           std::to_string(last_frame_t_ns - config.camera.time_offset_ns) + ")");
     }
-    *index = flight.cam.frames.size();
+    *index = frames_pushed;
     return t;
+  }
+
+  // The frame at t (from NextFrameTime) is accepted (under frame_mu).
+  void FrameAccepted(int64_t t) {
+    std::lock_guard<std::mutex> lock(mu);
+    ++frames_pushed;
+    last_frame_t_ns = t;
   }
 };
 
@@ -338,12 +705,12 @@ Pipeline::Pipeline(Options options) : impl_(std::make_unique<Impl>()) {
 }
 
 Pipeline::~Pipeline() {
-  if (impl_) impl_->StopWorker();
+  if (impl_) impl_->StopAll();
 }
 Pipeline::Pipeline(Pipeline&&) noexcept = default;
 Pipeline& Pipeline::operator=(Pipeline&& other) noexcept {
   if (this != &other) {
-    if (impl_) impl_->StopWorker();
+    if (impl_) impl_->StopAll();
     impl_ = std::move(other.impl_);
   }
   return *this;
@@ -368,8 +735,7 @@ void Pipeline::Start(const StreamConfig& config) {
     std::lock_guard<std::mutex> lock(s.mu);
     if (s.running) throw OptionsError("Pipeline::Start: a stream is already running (call Finish first)");
   }
-  if (s.worker.joinable()) s.worker.join();
-  if (s.extractor.joinable()) s.extractor.join();
+  s.StopAll();  // threads of an earlier stream (all stopped by its Finish; joined here)
   s.config = config;
   s.work_dir = Absolute(config.work_dir.empty() ? config.output_dir + "/stream" : config.work_dir);
   s.flight_dir = s.work_dir + "/flight";
@@ -403,11 +769,39 @@ void Pipeline::Start(const StreamConfig& config) {
   s.extract_cpu_s = 0;
   s.last_extract_error.clear();
   s.stop_extractor = !s.config.extract_while_streaming;
+  s.frames_pushed = 0;
+  s.last_frame_t_ns = std::numeric_limits<int64_t>::min();
+  s.last_radar_t_ns = std::numeric_limits<int64_t>::min();
+  s.spool.clear();
+  s.spool_busy = false;
+  s.stop_spooler = false;
+  s.spool_error.clear();
+  s.finishing = false;
+  s.stop_provisional = false;
+  s.cancel_pass = false;
+  const bool provisional = s.config.extract_while_streaming && s.config.provisional_every_frames > 0;
+  s.next_checkpoint = provisional ? s.config.provisional_every_frames : 0;
+  s.computing = 0;
+  s.provisional_wait_t_ns = std::numeric_limits<int64_t>::max();
+  s.provisional_done = 0;
+  s.last_provisional_error.clear();
+  s.used_passes.clear();
+  s.used_poses.clear();
+#ifdef ORTHOFUSE_API_HAVE_PIPELINE
+  s.pending.reset();
+  s.match_cache.clear();
+#ifdef ORTHOFUSE_API_HAVE_TILE_CACHE
+  s.tile_cache.reset();
+  if (provisional && s.config.ortho_tile_cache) s.tile_cache = std::make_unique<ortho::OrthoTileCache>();
+#endif
+#endif
   s.running = true;
   s.since_start.Restart();
   s.worker = std::thread([&s] { s.WorkerLoop(); });
+  s.spooler = std::thread([&s] { s.SpoolerLoop(); });
 #ifdef ORTHOFUSE_API_HAVE_PIPELINE
   if (s.config.extract_while_streaming) s.extractor = std::thread([&s] { s.ExtractorLoop(); });
+  if (provisional) s.provisional = std::thread([&s] { s.ProvisionalLoop(); });
 #endif
 }
 
@@ -428,6 +822,7 @@ void Pipeline::PushImu(const ImuReading& sample) {
   out.gyro_radps = Eigen::Vector3d(sample.gyro_radps[0], sample.gyro_radps[1], sample.gyro_radps[2]);
   out.accel_mps2 = Eigen::Vector3d(sample.accel_mps2[0], sample.accel_mps2[1], sample.accel_mps2[2]);
   v.push_back(out);
+  s.SamplePushed(sample.t_ns);
 }
 
 void Pipeline::PushGnss(const GnssReading& sample) {
@@ -465,6 +860,7 @@ void Pipeline::PushGnss(const GnssReading& sample) {
   out.heading_deg = sample.heading_deg;
   out.sigma_heading_deg = sample.sigma_heading_deg;
   v.push_back(out);
+  s.SamplePushed(sample.t_ns);
 }
 
 void Pipeline::PushRadarScan(int64_t t_ns, const RadarReturn* points, size_t num_points) {
@@ -489,6 +885,8 @@ void Pipeline::PushRadarScan(int64_t t_ns, const RadarReturn* points, size_t num
                      "radar scan at t_ns " + std::to_string(t_ns) + " is not after the previous one (t_ns " +
                          std::to_string(r.scans.back().t_ns) + ")");
   }
+  s.last_radar_t_ns = t_ns;
+  s.SamplePushed(t_ns);
   if (num_points == 0) return;  // nothing to record (the format has one row per return)
   if (r.points.size() + num_points > UINT32_MAX) throw InputError("<stream>", 0, "too many radar returns");
   RadarScan scan;
@@ -529,6 +927,12 @@ void Pipeline::PushFrame(int64_t t_ns, const std::string& image_path) {
     if (!ec) fs::rename(dst + ".tmp", dst, ec);
     if (ec)
       throw InputError(image_path, 0, "cannot copy the frame into " + s.frames_dir + ": " + ec.message());
+  }
+  s.FrameAccepted(t);
+  {
+    // Frames join the flight in push order: after the spooled pixel frames.
+    std::unique_lock<std::mutex> lock(s.mu);
+    s.spool_space.wait(lock, [&] { return s.spool.empty() && !s.spool_busy; });
   }
   s.AppendFrame(t, name);
 }
@@ -579,23 +983,19 @@ void Pipeline::PushFramePixels(int64_t t_ns, const uint8_t* pixels, int width, i
     out = view;
   }
   const std::string ext = s.config.encode_png ? ".png" : ".jpg";
-  const std::string name = FrameFileName(index, ext);
-  const std::string dst = s.frames_dir + "/" + name;
-  std::vector<int> params;
-  if (s.config.encode_png) {
-    params = {cv::IMWRITE_PNG_COMPRESSION, 1};  // fast; frames are transient
-  } else {
-    params = {cv::IMWRITE_JPEG_QUALITY, 95};
+  Impl::SpoolItem item;
+  item.t_ns = t;
+  item.name = FrameFileName(index, ext);
+  // Our own copy (cvtColor made one); the spooler thread encodes it.
+  item.pixels = code >= 0 ? out : out.clone();
+  {
+    std::unique_lock<std::mutex> lock(s.mu);
+    s.spool_space.wait(lock, [&] { return s.spool.size() < Impl::kMaxSpooled || s.stop_spooler; });
+    if (s.stop_spooler) throw OptionsError("Pipeline::PushFramePixels: no stream is running (call Start first)");
+    s.spool.push_back(std::move(item));
   }
-  WriteFileAtomically(dst, [&](const std::string& tmp) {
-    std::vector<uint8_t> bytes;
-    if (!cv::imencode(ext, out, bytes, params)) throw std::runtime_error("cannot encode frame " + dst);
-    std::FILE* f = std::fopen(tmp.c_str(), "wb");
-    if (!f) throw std::runtime_error("cannot write " + tmp);
-    const size_t n = std::fwrite(bytes.data(), 1, bytes.size(), f);
-    if (std::fclose(f) != 0 || n != bytes.size()) throw std::runtime_error("cannot write " + tmp);
-  });
-  s.AppendFrame(t, name);
+  s.FrameAccepted(t);
+  s.wake_spooler.notify_all();
 }
 
 StreamStatus Pipeline::Status() const {
@@ -615,6 +1015,8 @@ StreamStatus Pipeline::Status() const {
   st.frames_extracted = s.frames_extracted;
   st.extract_cpu_s = s.extract_cpu_s;
   st.last_extract_error = s.last_extract_error;
+  st.provisional_passes = s.provisional_done;
+  st.last_provisional_error = s.last_provisional_error;
   return st;
 }
 
@@ -625,48 +1027,41 @@ Result Pipeline::Finish() {
     std::lock_guard<std::mutex> lock(s.mu);
     s.RequireRunning("Finish");
   }
-  Flight flight;
-  std::vector<FeatureSlot> slots;
-  int previews = 0;
-  double extract_cpu_s = 0;
-  {
-    std::lock_guard<std::mutex> frame_lock(s.frame_mu);  // no frame half pushed
-    s.StopWorker();  // later pushes throw OptionsError
-    std::lock_guard<std::mutex> lock(s.mu);
-    flight = std::move(s.flight);
-    s.flight = Flight();
-    slots = std::move(s.features);
-    s.features.clear();
-    previews = s.previews;
-    extract_cpu_s = s.extract_cpu_s;
-    s.running = false;
-  }
-  if (flight.cam.frames.empty()) throw InputError("<stream>", 0, "no frame was pushed");
+  std::lock_guard<std::mutex> frame_lock(s.frame_mu);  // no frame half pushed
+  s.StopWorker();  // preview and extractor; later pushes throw OptionsError
+  s.DrainSpooler();
 #ifdef ORTHOFUSE_API_HAVE_PIPELINE
   const pipeline::PipelineOptions p = ToPipelineOptions(s.options);
-  if (std::string e = p.Validate(); !e.empty()) throw OptionsError(e);
-  // "assemble": the flight folder on disk (the sensor files; the frames are
-  // there already) and the features of the frames the extractor did not
-  // reach, extracted in parallel now.
+  if (std::string e = p.Validate(); !e.empty()) {
+    s.StopAll();
+    s.running = false;
+    throw OptionsError(e);
+  }
+  // "assemble": the features of the frames the extractor did not reach,
+  // extracted in parallel now (the flight itself is in memory: no folder is
+  // written or read back).
   Timer assemble_timer;
   const double assemble_cpu0 = ProcessCpuSeconds();
-  WriteFlight(flight, s.flight_dir);
-  int live = 0;
-  std::vector<feature::FeatureSet> features;
-  if (s.config.extract_while_streaming) {
-    Flight rest;
-    rest.cam = flight.cam;
+  std::string spool_error;
+  Flight rest;
+  std::vector<size_t> missing;
+  {
+    std::lock_guard<std::mutex> lock(s.mu);
+    spool_error = s.spool_error;
+    rest.cam = s.flight.cam;
     rest.cam.frames.clear();
-    std::vector<size_t> missing;
-    for (size_t i = 0; i < slots.size(); ++i) {
-      if (slots[i].done) {
-        ++live;
-      } else {
-        missing.push_back(i);
-        rest.cam.frames.push_back(flight.cam.frames[i]);
+    if (s.config.extract_while_streaming) {
+      for (size_t i = 0; i < s.features.size(); ++i) {
+        if (!s.features[i].done) {
+          missing.push_back(i);
+          rest.cam.frames.push_back(s.flight.cam.frames[i]);
+        }
       }
     }
-    std::vector<feature::FeatureSet> extracted;
+  }
+  std::vector<feature::FeatureSet> extracted;
+  try {
+    if (!spool_error.empty()) throw std::runtime_error("stream: a frame could not be written: " + spool_error);
     if (!missing.empty()) {
       const int saved_threads = omp_get_max_threads();
       if (p.threads > 0) omp_set_num_threads(p.threads);
@@ -678,32 +1073,97 @@ Result Pipeline::Finish() {
       }
       omp_set_num_threads(saved_threads);
     }
+  } catch (...) {
+    s.StopAll();
+    std::lock_guard<std::mutex> lock(s.mu);
+    s.running = false;
+    throw;
+  }
+  const StageTiming assemble{"assemble", assemble_timer.ElapsedSeconds(), ProcessCpuSeconds() - assemble_cpu0};
+
+  // The provisional worker: the checkpoints this frame count makes due
+  // (those with settle_frames frames after them), then it returns; a pass
+  // that would not be used is abandoned.
+  Timer wait_timer;
+  const double wait_cpu0 = ProcessCpuSeconds();
+  {
+    std::lock_guard<std::mutex> lock(s.mu);
+    for (size_t k = 0; k < missing.size(); ++k) {
+      s.features[missing[k]].features = std::move(extracted[k]);
+      s.features[missing[k]].done = true;
+    }
+    s.finishing = true;
+    const int frames = static_cast<int>(s.flight.cam.frames.size());
+    if (s.computing > 0 && s.computing + s.config.provisional_settle_frames > frames) s.cancel_pass = true;
+  }
+  s.wake_provisional.notify_all();
+  if (s.provisional.joinable()) s.provisional.join();
+  const StageTiming wait{"provisional", wait_timer.ElapsedSeconds(), ProcessCpuSeconds() - wait_cpu0};
+
+  Flight flight;
+  std::vector<FeatureSlot> slots;
+  std::vector<Result::ProvisionalPass> passes;
+  std::vector<std::optional<Rigid3d>> warm;
+  int previews = 0;
+  double extract_cpu_s = 0;
+  int live = 0;
+  {
+    std::lock_guard<std::mutex> lock(s.mu);
+    flight = std::move(s.flight);
+    s.flight = Flight();
+    slots = std::move(s.features);
+    s.features.clear();
+    previews = s.previews;
+    extract_cpu_s = s.extract_cpu_s;
+    live = s.frames_extracted;
+    passes = std::move(s.used_passes);
+    warm = std::move(s.used_poses);
+    s.pending.reset();
+    s.match_cache.clear();
+    s.running = false;
+  }
+#ifdef ORTHOFUSE_API_HAVE_TILE_CACHE
+  std::unique_ptr<ortho::OrthoTileCache> cache = std::move(s.tile_cache);
+#endif
+  if (flight.cam.frames.empty()) throw InputError("<stream>", 0, "no frame was pushed");
+  std::vector<feature::FeatureSet> features;
+  if (s.config.extract_while_streaming) {
     features.resize(slots.size());
     for (size_t i = 0; i < slots.size(); ++i) features[i] = std::move(slots[i].features);
-    for (size_t k = 0; k < missing.size(); ++k) features[missing[k]] = std::move(extracted[k]);
   }
   slots.clear();
   slots.shrink_to_fit();
-  const StageTiming assemble{"assemble", assemble_timer.ElapsedSeconds(),
-                             ProcessCpuSeconds() - assemble_cpu0};
 
   pipeline::PipelineReport report;
   report.input = s.flight_dir;
-  pipeline::Survey survey = pipeline::LoadFlightSurvey(s.flight_dir, p, &report);
-  if (!features.empty()) {
-    if (features.size() != survey.flight.cam.frames.size()) {
-      throw std::runtime_error("stream: " + std::to_string(features.size()) + " feature sets for " +
-                               std::to_string(survey.flight.cam.frames.size()) + " frames read back");
-    }
-    survey.precomputed_features = std::move(features);
+  pipeline::PipelineOptions run = p;
+#ifdef ORTHOFUSE_API_HAVE_TILE_CACHE
+  if (cache) {
+    run.ortho.tile_cache = cache.get();
+    run.ortho.tile_cache_tolerance_gsd = s.config.tile_tolerance_gsd;
+    run.ortho.tile_cache_gain_tolerance = s.config.tile_gain_tolerance;
   }
+#endif
+  pipeline::Survey survey = pipeline::FlightSurvey(std::move(flight), run, &report);
+  survey.precomputed_features = std::move(features);
+  survey.known_world_from_cam = std::move(warm);
   Result r =
-      ToResult(pipeline::RunSurvey(survey, s.config.output_dir, p, std::move(report)), s.config.output_dir);
+      ToResult(pipeline::RunSurvey(survey, s.config.output_dir, run, std::move(report)), s.config.output_dir);
+  r.stages.insert(r.stages.begin(), wait);
   r.stages.insert(r.stages.begin(), assemble);
   r.frames_extracted_live = live;
   r.stream_extract_cpu_s = extract_cpu_s;
+  r.provisional_passes = std::move(passes);
+  r.finish_wait_s = wait.wall_s;
+  for (const auto& k : survey.known_world_from_cam) r.frames_warm_started += k ? 1 : 0;
 #else
+  {
+    std::lock_guard<std::mutex> lock(s.mu);
+    s.running = false;
+  }
+  s.StopAll();
   Result r = RunBatch(s.options, s.flight_dir, s.config.output_dir);  // throws: no pipeline module
+  int previews = 0;
 #endif
   r.num_previews = previews;
   r.finish_wall_s = timer.ElapsedSeconds();

@@ -437,8 +437,6 @@ Survey LoadFlightSurvey(const std::string& flight_dir, const PipelineOptions& op
                         PipelineReport* report) {
   if (std::string e = options.Validate(); !e.empty()) throw OptionsError("PipelineOptions: " + e);
   const ThreadScope threads(options.threads);
-  Survey survey;
-  survey.kind = "flight";
   if (report) {
     report->input = flight_dir;
     report->kind = "flight";
@@ -447,12 +445,24 @@ Survey LoadFlightSurvey(const std::string& flight_dir, const PipelineOptions& op
   Stage read("read", options, report);
   FlightReadOptions read_options;
   read_options.check_frames = true;
-  survey.flight = ReadFlight(flight_dir, read_options);
+  Flight flight = ReadFlight(flight_dir, read_options);
+  read.End(std::to_string(flight.cam.frames.size()) + " frames " + std::to_string(flight.cam.model.width) + "x" +
+           std::to_string(flight.cam.model.height) + (flight.radar ? ", radar" : ", no radar"));
+  return FlightSurvey(std::move(flight), options, report);
+}
+
+Survey FlightSurvey(Flight flight, const PipelineOptions& options, PipelineReport* report) {
+  if (std::string e = options.Validate(); !e.empty()) throw OptionsError("PipelineOptions: " + e);
+  const ThreadScope threads(options.threads);
+  Survey survey;
+  survey.kind = "flight";
+  if (report) {
+    if (report->input.empty()) report->input = flight.root;
+    report->kind = "flight";
+  }
+  survey.flight = std::move(flight);
   survey.frame = LocalFrame(survey.flight.Origin());
   for (const std::string& w : survey.flight.warnings) survey.warnings.push_back(w);
-  read.End(std::to_string(survey.flight.cam.frames.size()) + " frames " +
-           std::to_string(survey.flight.cam.model.width) + "x" +
-           std::to_string(survey.flight.cam.model.height) + (survey.flight.radar ? ", radar" : ", no radar"));
 
   Stage fuse("fuse", options, report);
   fusion::FusionReport fusion_report;
@@ -582,7 +592,10 @@ SparseModel Reconstruct(const Survey& survey, Observations&& observations, const
     terrain_fn = [t](double x, double y) { return t->Height(x, y); };
   }
   sfm::IncrementalMapper mapper(mopt, terrain_fn);
-  model.summary = mapper.Run(observations.matches, &model.reconstruction);
+  model.summary = survey.known_world_from_cam.empty()
+                      ? mapper.Run(observations.matches, &model.reconstruction)
+                      : mapper.RunWarmStarted(observations.matches, survey.known_world_from_cam,
+                                              &model.reconstruction);
   observations.matches.clear();
   observations.matches.shrink_to_fit();
 
@@ -616,7 +629,10 @@ SparseModel Reconstruct(const Survey& survey, Observations&& observations, const
   char buf[256];
   std::snprintf(buf, sizeof(buf), "registered %zu / %zu frames, %zu points, track %.2f, reprojection %.3f px",
                 s.num_registered, s.num_images, s.num_points3D, s.mean_track_length, s.reprojection_rmse_px);
-  stage.End(buf);
+  std::string summary = buf;
+  if (!survey.known_world_from_cam.empty())
+    summary += ", " + std::to_string(s.num_warm_started) + " warm-started";
+  stage.End(summary);
   return model;
 }
 
@@ -632,6 +648,106 @@ std::vector<Rigid3d> FramePoses(const Survey& survey, const sfm::Reconstruction&
     }
   }
   return poses;
+}
+
+terrain::Terrain OrthoDtm(const Survey& survey, const sfm::Reconstruction& rec, const PipelineOptions& options,
+                          PipelineReport* report) {
+  PipelineReport scratch;
+  PipelineReport& r = report ? *report : scratch;
+  std::vector<Eigen::Vector3d> points;
+  points.reserve(rec.NumPoints3D());
+  for (const sfm::point3D_t id : rec.Point3DIds()) points.push_back(rec.point3D(id).xyz);
+  terrain::Terrain dtm;
+  if (survey.terrain_from_sfm || survey.terrain.empty() || survey.terrain_source == TerrainSource::kPlane) {
+    const std::vector<Eigen::Vector3d> inliers = RobustHeightInliers(points, 6.0, 3.0);
+    if (inliers.size() >= static_cast<size_t>(options.min_sfm_terrain_points)) {
+      terrain::GridOptions grid;
+      grid.cell_m = 1.0;
+      grid.ground_percentile = 30.0;
+      grid.max_fill_distance_m = 60.0;  // sparse points: fill out to the footprint edges
+      grid.margin_m = 30.0;
+      terrain::GridReport gr;
+      dtm = terrain::Terrain::FromPoints(inliers, grid, &gr);
+      r.ortho_terrain = "SfM points gridded (" + std::to_string(gr.points_used) + " of " +
+                             std::to_string(points.size()) + " points, " + std::to_string(gr.cells_measured) +
+                             " cells measured)";
+    }
+    if (dtm.empty() || dtm.NumValidCells() == 0) {
+      if (survey.terrain.empty())
+        throw std::runtime_error("no terrain for the ortho: no SfM points and no plane");
+      dtm = survey.terrain;
+      r.ortho_terrain = std::string(TerrainSourceName(survey.terrain_source)) +
+                             " (too few SfM points: " + std::to_string(points.size()) + ")";
+      r.warnings.push_back("dtm: " + r.ortho_terrain);
+    }
+  } else {
+    ortho::TerrainFusionReport fr;
+    dtm = ortho::FuseTerrainWithPoints(survey.terrain, points, options.terrain_fusion, &fr);
+    char buf[256];
+    std::snprintf(buf, sizeof(buf),
+                  "%s fused with %zu of %zu SfM points (offset %.3f m, residual rms %.3f -> %.3f m)",
+                  TerrainSourceName(survey.terrain_source), fr.points_kept, fr.points_in, fr.global_offset_m,
+                  fr.rms_residual_before_m, fr.rms_residual_after_m);
+    r.ortho_terrain = buf;
+    r.terrain_points_kept = fr.points_kept;
+    r.terrain_offset_m = fr.global_offset_m;
+    r.terrain_residual_before_m = fr.rms_residual_before_m;
+    r.terrain_residual_after_m = fr.rms_residual_after_m;
+  }
+  return dtm;
+}
+
+ProvisionalPass RunProvisionalPass(const Survey& survey, const PipelineOptions& options, PairMatchCache* cache,
+                                   PipelineReport* report) {
+  if (std::string e = options.Validate(); !e.empty()) throw OptionsError("PipelineOptions: " + e);
+  ORTHOFUSE_CHECK(cache != nullptr, "null pair cache");
+  const ThreadScope threads(options.threads);
+  const Flight& flight = survey.flight;
+  if (survey.camera_priors.size() != flight.cam.frames.size() ||
+      survey.precomputed_features.size() != flight.cam.frames.size()) {
+    throw OptionsError("RunProvisionalPass: the survey needs one prior and one feature set per frame");
+  }
+  ProvisionalPass pass;
+
+  // Matching: only the selected pairs no earlier pass matched.
+  Stage match("match", options, report);
+  const std::vector<matching::CameraPrior> priors = MatchingPriors(survey);
+  const matching::Ground ground{survey.terrain.empty() ? nullptr : &survey.terrain, survey.ground_height_m};
+  const std::vector<matching::ImagePair> pairs =
+      matching::SelectPairs(priors, flight.cam.model, ground, options.pairs);
+  std::vector<matching::ImagePair> todo;
+  for (const matching::ImagePair& p : pairs) {
+    if (cache->count({p.a, p.b}) == 0) todo.push_back(p);
+  }
+  matching::MatchFlightOptions mopt = options.matching;
+  mopt.seed = options.seed;
+  matching::MatchFlightStats ms;
+  std::vector<matching::PairMatches> fresh =
+      matching::MatchFlight(survey.precomputed_features, priors, flight.cam.model, ground, todo, mopt, &ms);
+  for (matching::PairMatches& m : fresh) {
+    const std::pair<uint32_t, uint32_t> key{m.frame_a, m.frame_b};
+    (*cache)[key] = std::move(m);
+  }
+  Observations obs;
+  obs.features = survey.precomputed_features;
+  obs.matches.reserve(pairs.size());
+  for (const matching::ImagePair& p : pairs) obs.matches.push_back(cache->at({p.a, p.b}));
+  pass.pairs_matched = todo.size();
+  pass.pairs_reused = pairs.size() - todo.size();
+  match.End(std::to_string(pairs.size()) + " pairs, " + std::to_string(todo.size()) + " matched now");
+
+  SparseModel model = Reconstruct(survey, std::move(obs), options, report);
+  pass.sfm = model.summary;
+  pass.world_from_cam = FramePoses(survey, model.reconstruction);
+  pass.registered.assign(flight.cam.frames.size(), false);
+  for (size_t i = 0; i < pass.registered.size() && i < model.reconstruction.NumImages(); ++i)
+    pass.registered[i] = model.reconstruction.image(static_cast<sfm::image_t>(i)).registered;
+
+  Stage dtm_stage("dtm", options, report);
+  PipelineReport dtm_report;
+  pass.dtm = OrthoDtm(survey, model.reconstruction, options, &dtm_report);
+  dtm_stage.End(dtm_report.ortho_terrain);
+  return pass;
 }
 
 PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const PipelineOptions& options,
@@ -700,46 +816,7 @@ PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const
 
   // DTM under the ortho.
   Stage dtm_stage("dtm", options, &report);
-  std::vector<Eigen::Vector3d> points;
-  points.reserve(rec.NumPoints3D());
-  for (const sfm::point3D_t id : rec.Point3DIds()) points.push_back(rec.point3D(id).xyz);
-  terrain::Terrain dtm;
-  if (survey.terrain_from_sfm || survey.terrain.empty() || survey.terrain_source == TerrainSource::kPlane) {
-    const std::vector<Eigen::Vector3d> inliers = RobustHeightInliers(points, 6.0, 3.0);
-    if (inliers.size() >= static_cast<size_t>(options.min_sfm_terrain_points)) {
-      terrain::GridOptions grid;
-      grid.cell_m = 1.0;
-      grid.ground_percentile = 30.0;
-      grid.max_fill_distance_m = 60.0;  // sparse points: fill out to the footprint edges
-      grid.margin_m = 30.0;
-      terrain::GridReport gr;
-      dtm = terrain::Terrain::FromPoints(inliers, grid, &gr);
-      report.ortho_terrain = "SfM points gridded (" + std::to_string(gr.points_used) + " of " +
-                             std::to_string(points.size()) + " points, " + std::to_string(gr.cells_measured) +
-                             " cells measured)";
-    }
-    if (dtm.empty() || dtm.NumValidCells() == 0) {
-      if (survey.terrain.empty())
-        throw std::runtime_error("no terrain for the ortho: no SfM points and no plane");
-      dtm = survey.terrain;
-      report.ortho_terrain = std::string(TerrainSourceName(survey.terrain_source)) +
-                             " (too few SfM points: " + std::to_string(points.size()) + ")";
-      report.warnings.push_back("dtm: " + report.ortho_terrain);
-    }
-  } else {
-    ortho::TerrainFusionReport fr;
-    dtm = ortho::FuseTerrainWithPoints(survey.terrain, points, options.terrain_fusion, &fr);
-    char buf[256];
-    std::snprintf(buf, sizeof(buf),
-                  "%s fused with %zu of %zu SfM points (offset %.3f m, residual rms %.3f -> %.3f m)",
-                  TerrainSourceName(survey.terrain_source), fr.points_kept, fr.points_in, fr.global_offset_m,
-                  fr.rms_residual_before_m, fr.rms_residual_after_m);
-    report.ortho_terrain = buf;
-    report.terrain_points_kept = fr.points_kept;
-    report.terrain_offset_m = fr.global_offset_m;
-    report.terrain_residual_before_m = fr.rms_residual_before_m;
-    report.terrain_residual_after_m = fr.rms_residual_after_m;
-  }
+  const terrain::Terrain dtm = OrthoDtm(survey, rec, options, &report);
   terrain::WriteDtmGeoTiff(staging.Path("dtm.tif"), dtm, survey.frame);
   dtm_stage.End(report.ortho_terrain);
 
@@ -758,6 +835,10 @@ PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const
     report.ortho_width = orep.width;
     report.ortho_height = orep.height;
     report.ortho_coverage = orep.coverage;
+#if __has_include("orthofuse/ortho/tile_cache.h")
+    report.ortho_tiles_reused = orep.tiles_reused;
+    report.ortho_tiles_rendered = orep.tiles_rendered;
+#endif
     char buf[256];
     std::snprintf(buf, sizeof(buf), "%d x %d px at %.4f m, EPSG:%d, %zu frames used", orep.width, orep.height,
                   orep.gsd_m, orep.geo.epsg, orep.frames_used);

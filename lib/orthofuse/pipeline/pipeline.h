@@ -30,6 +30,8 @@
 #include <cstdio>
 #include <functional>
 #include <limits>
+#include <map>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -86,6 +88,11 @@ struct Survey {
   // "extract" stage then extracts them. They must be what the extract stage
   // would give with the run's options (ExtractFlightFeatures frame by frame).
   std::vector<feature::FeatureSet> precomputed_features;
+  // SfM warm start (the streaming API: the poses of its last provisional
+  // pass), one per flight.cam.frames entry or shorter, or empty: frame i with
+  // a value is registered at that world_from_cam without PnP or local BA
+  // (sfm::IncrementalMapper::RunWarmStarted); the global BA refines all.
+  std::vector<std::optional<Rigid3d>> known_world_from_cam;
 };
 
 // Progress of a run: sent at the start (fraction 0) and at the end
@@ -176,6 +183,9 @@ struct PipelineReport {
   double prior_position_change_rms_m = 0;  // |SfM - prior| camera centres, registered frames
   bool self_calibrated = false;
   double ortho_coverage = 0;  // covered cells / cells of the ortho grid
+  // With a tile cache (options.ortho.tile_cache): ortho tiles copied from it
+  // and rendered (0 without one).
+  size_t ortho_tiles_reused = 0, ortho_tiles_rendered = 0;
   // The ortho DTM from a survey terrain + SfM points (FuseTerrainWithPoints):
   // points kept, their median height above the terrain, RMS residual
   // before / after the fusion, m. Zero when the DTM came from the points alone.
@@ -209,6 +219,11 @@ Survey LoadFlightSurvey(const std::string& flight_dir, const PipelineOptions& op
 // (created if missing).
 PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const PipelineOptions& options,
                          PipelineReport report = {});
+
+// Stages "fuse" and "terrain" on a flight already in memory (the streaming
+// API builds it from the pushed samples; its frames must exist, already
+// checked). LoadFlightSurvey is stage "read" (ReadFlight) and this.
+Survey FlightSurvey(Flight flight, const PipelineOptions& options, PipelineReport* report = nullptr);
 
 // A flight folder (has cam0/) or a folder of geotagged photos
 // (photo::LoadPhotoSurvey, or the loader installed below). Throws InputError
@@ -251,6 +266,43 @@ SparseModel Reconstruct(const Survey& survey, Observations&& observations, const
 // world_from_cam of every frame: the SfM estimate where registered, else
 // the frame's prior.
 std::vector<Rigid3d> FramePoses(const Survey& survey, const sfm::Reconstruction& rec);
+
+// Stage "dtm": the terrain the ortho is draped on (the survey's terrain
+// fused with the SfM points, or the points gridded when there is no radar).
+// Fills report's ortho_terrain / terrain_* fields and warnings (may be null).
+terrain::Terrain OrthoDtm(const Survey& survey, const sfm::Reconstruction& rec, const PipelineOptions& options,
+                          PipelineReport* report = nullptr);
+
+// ---- Streaming: the provisional passes of orthofuse::Pipeline -------------
+//
+// During a flight the streaming API reconstructs the frames so far at fixed
+// frame-count checkpoints: fuse + terrain (FlightSurvey), matching of the
+// pairs not matched by an earlier pass, SfM warm-started from the previous
+// pass, the ortho DTM. The pass gives the poses the next pass (and Finish)
+// start from, and those of the frames that have settled fill the ortho tile
+// cache. Finish re-matches everything with the final priors.
+
+// Pairs matched by earlier passes, by (frame_a, frame_b). A pass matches
+// only the selected pairs that are not in it (those involving the new frames,
+// and the few that the refined priors newly select), so the matching cost
+// of a pass is bounded by the new frames.
+using PairMatchCache = std::map<std::pair<uint32_t, uint32_t>, matching::PairMatches>;
+
+struct ProvisionalPass {
+  std::vector<Rigid3d> world_from_cam;  // per frame: SfM where registered, else the prior
+  std::vector<bool> registered;         // per frame
+  terrain::Terrain dtm;                 // the ortho DTM of this pass
+  sfm::MapperSummary sfm;
+  size_t pairs_matched = 0;  // matched by this pass
+  size_t pairs_reused = 0;   // from the cache
+};
+
+// One pass over `survey` (from FlightSurvey, with precomputed_features and
+// the previous pass's poses in known_world_from_cam). `cache` is read and
+// extended; the stages "match", "sfm" and "dtm" are appended to `report`
+// (may be null). Writes no file. Throws like RunSurvey.
+ProvisionalPass RunProvisionalPass(const Survey& survey, const PipelineOptions& options, PairMatchCache* cache,
+                                   PipelineReport* report = nullptr);
 
 // Plain progress lines ("[3/9] extract  ...") on `out` (stderr by default):
 // the CLI's progress output, behind ProgressFn so that a TTY bar can

@@ -678,6 +678,40 @@ struct IncrementalMapper::State {
     summary.self_calibrated = config.intrinsics.Any();
     summary.global_ba_seconds += timer.ElapsedSeconds();
   }
+
+  // ---- Warm start (RunWarmStarted) ----------------------------------------
+  const std::vector<std::optional<Rigid3d>>* known = nullptr;
+
+  // If frame `id` has a known pose: registers it there (no PnP, no local BA
+  // count), adds its keypoints' observations to the existing points of their
+  // tracks that reproject within the triangulation threshold, triangulates
+  // the tracks it completes, and returns true. Else false (Run registers it).
+  bool RegisterKnownPose(image_t id) {
+    if (known == nullptr || id >= known->size() || !(*known)[id]) return false;
+    Timer timer;
+    Image& im = rec->image(id);
+    im.cam_from_world = (*known)[id]->Inverse();
+    rec->RegisterImage(id);
+    const double max_err = o.triangulation.max_reprojection_error_px;
+    for (point2D_t k = 0; k < im.points2D.size(); ++k) {
+      const track_t t = im.points2D[k].track_id;
+      if (t == kInvalidTrackId || im.points2D[k].HasPoint3D()) continue;
+      const point3D_t pid = PointOfTrack(t);
+      if (pid == kInvalidPoint3DId) continue;
+      if (ReprojectionErrorPx({id, k}, rec->point3D(pid).xyz) <= max_err) rec->AddObservation(pid, {id, k});
+    }
+    summary.registration_seconds += timer.ElapsedSeconds();
+    summary.kind[id] = RegistrationKind::kSeededAtPrior;
+    ++summary.num_warm_started;
+    registered_order.push_back(id);
+    timer.Restart();
+    Triangulate(id);
+    summary.triangulation_seconds += timer.ElapsedSeconds();
+    // The next frame's PnP starts from its prior shifted like this frame's.
+    last_pnp = id;
+    UpdatePriorOffset();
+    return true;
+  }
 };
 
 IncrementalMapper::IncrementalMapper(const IncrementalMapperOptions& options, TerrainHeightFn terrain)
@@ -693,6 +727,7 @@ MapperSummary IncrementalMapper::Run(const std::vector<matching::PairMatches>& m
   }
   Timer total;
   State st(options_, terrain_, rec);
+  st.known = known_;
   MapperSummary& sum = st.summary;
   st.matches = &matches;
   st.chain_of.assign(rec->NumImages(), -1);
@@ -741,6 +776,10 @@ MapperSummary IncrementalMapper::Run(const std::vector<matching::PairMatches>& m
   sum.frame_seconds.assign(rec->NumImages(), 0.0);
   for (image_t id = 0; id < rec->NumImages(); ++id) {
     const Timer frame_timer;
+    if (st.RegisterKnownPose(id)) {  // RunWarmStarted
+      sum.frame_seconds[id] = frame_timer.ElapsedSeconds();
+      continue;
+    }
     Timer timer;
     const RegistrationKind kind = st.RegisterImage(id);
     sum.registration_seconds += timer.ElapsedSeconds();
@@ -823,6 +862,23 @@ MapperSummary IncrementalMapper::Run(const std::vector<matching::PairMatches>& m
   sum.attitude_residual_rms_deg = n_att ? std::sqrt(sum_att / n_att) : 0.0;
   sum.total_seconds = total.ElapsedSeconds();
   return sum;
+}
+
+MapperSummary IncrementalMapper::RunWarmStarted(const std::vector<matching::PairMatches>& matches,
+                                               const std::vector<std::optional<Rigid3d>>& known_world_from_cam,
+                                               Reconstruction* rec) {
+  for (size_t i = 0; i < known_world_from_cam.size(); ++i) {
+    const std::optional<Rigid3d>& p = known_world_from_cam[i];
+    if (p && !(p->translation.allFinite() && p->rotation.coeffs().allFinite())) {
+      throw InputError("<warm start>", 0, "known pose of image " + std::to_string(i) + " is not finite");
+    }
+  }
+  struct Reset {  // known_ only for this call, also when Run throws
+    const std::vector<std::optional<Rigid3d>>*& p;
+    ~Reset() { p = nullptr; }
+  } reset{known_};
+  known_ = &known_world_from_cam;
+  return Run(matches, rec);
 }
 
 }  // namespace sfm

@@ -43,6 +43,7 @@
 
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -184,6 +185,9 @@ struct MapperSummary {
   double total_seconds = 0;
   BundleAdjustmentSummary last_global_ba;
 
+  // Of the registered frames: registered at a known pose (RunWarmStarted).
+  size_t num_warm_started = 0;
+
   std::vector<RegistrationKind> kind;  // per image, as registered in the sequential pass
   // Per image, wall time of its sequential step: registration, triangulation
   // and the local BA it triggered (the streaming cost per frame), s.
@@ -206,10 +210,27 @@ class IncrementalMapper {
   // rec (see BuildTracks), or if rec already has registered images.
   MapperSummary Run(const std::vector<matching::PairMatches>& matches, Reconstruction* rec);
 
+  // Warm start (the streaming API's provisional passes and Finish, which
+  // reconstruct a growing flight again and again): the frames i with
+  // known_world_from_cam[i] set (a shorter vector leaves the rest unknown)
+  // are registered at that pose in the sequential pass, with no PnP and no
+  // local BA for them: the observations of their keypoints that reproject
+  // within triangulation.max_reprojection_error_px join the existing points,
+  // and the tracks they complete are triangulated as usual. The other frames
+  // are registered as in Run (their local BAs count only them), and the
+  // global BA and the final checks are Run's, over all frames, so a known
+  // pose is only a starting point. They are counted in
+  // MapperSummary::num_warm_started and reported as kSeededAtPrior in `kind`.
+  // Same errors as Run; known poses must be finite.
+  MapperSummary RunWarmStarted(const std::vector<matching::PairMatches>& matches,
+                               const std::vector<std::optional<Rigid3d>>& known_world_from_cam,
+                               Reconstruction* rec);
+
  private:
   struct State;
   IncrementalMapperOptions options_;
   TerrainHeightFn terrain_;
+  const std::vector<std::optional<Rigid3d>>* known_ = nullptr;  // RunWarmStarted, during the call
 };
 
 }  // namespace sfm
