@@ -145,6 +145,10 @@ struct Result {
     double tiles_wall_s = 0;  // of wall_s, filling the tile cache, s
     int registered = 0;      // frames registered by its SfM
     int warm_started = 0;    // of them, started from the previous pass's pose
+    // Frames whose pose settled (older than settle_frames, moved less than
+    // tile_tolerance_gsd output px since the previous pass): the tiles only
+    // they touch were rendered into the cache.
+    int settled_frames = 0;
     size_t pairs_matched = 0, pairs_reused = 0;
     size_t tiles_rendered = 0, tiles_reused = 0, tiles_skipped = 0;
     std::vector<StageTiming> stages;    // fuse, terrain, match, sfm, dtm, tiles (wall only)
@@ -235,7 +239,7 @@ struct StreamConfig {
   // ortho reuses: a tile is re-rendered when its content would move by more
   // than this many output pixels (pose or terrain change), or its frames'
   // illumination gains changed by more than tile_gain_tolerance (relative).
-  bool ortho_tile_cache = true;
+  bool ortho_tile_cache = false;
   double tile_tolerance_gsd = 0.2;      // output px, > 0
   double tile_gain_tolerance = 0.005;  // relative, > 0
 

@@ -32,6 +32,37 @@ long ReportCount(const std::string& report_path, const std::string& key) {
   return std::stol(text.substr(at + needle.size()));
 }
 
+// Full-resolution RGBA orthos on the same grid: of the pixels covered
+// (alpha 255) in both, the fraction whose bands all differ by <= 2 DN, and
+// the mean absolute difference over their colour bands, DN.
+struct OrthoDiff {
+  size_t covered = 0;
+  double within2 = 0;
+  double mean_abs = 0;
+};
+OrthoDiff CompareOrthos(const io::GeoTiffRaster& a, const io::GeoTiffRaster& b) {
+  OrthoDiff d;
+  if (a.bands != 4 || b.bands != 4 || a.uint8_pixels.size() != b.uint8_pixels.size()) return d;
+  size_t ok = 0;
+  double sum = 0;
+  for (size_t px = 0; px * 4 + 3 < a.uint8_pixels.size(); ++px) {
+    if (a.uint8_pixels[px * 4 + 3] != 255 || b.uint8_pixels[px * 4 + 3] != 255) continue;
+    int worst = 0;
+    for (int c = 0; c < 3; ++c) {
+      const int e = std::abs(int(a.uint8_pixels[px * 4 + c]) - int(b.uint8_pixels[px * 4 + c]));
+      worst = std::max(worst, e);
+      sum += e;
+    }
+    ++d.covered;
+    ok += worst <= 2;
+  }
+  if (d.covered) {
+    d.within2 = double(ok) / d.covered;
+    d.mean_abs = sum / (3.0 * d.covered);
+  }
+  return d;
+}
+
 double StageCpu(const Result& r, const std::string& name) {
   for (const StageTiming& s : r.stages) {
     if (s.name == name) return s.cpu_s;
@@ -57,6 +88,10 @@ TEST(ApiStreamVsBatch, SameRegistrationTrajectoryAndOrtho) {
   StreamConfig config = StreamConfigFromFlight(flight_dir);
   config.output_dir = dir + "/stream";
   config.preview_every_frames = 8;
+  // Provisional passes at 6, 12, 18 frames (24 is not used: fewer than 3
+  // frames follow it), each using its frames older than 3 from its checkpoint.
+  config.provisional_every_frames = 6;
+  config.provisional_settle_frames = 3;
   live.Start(config);
   const Flight flight = ReadFlight(flight_dir);
   // The first half is paced by the background extractor (each frame's
@@ -102,14 +137,32 @@ TEST(ApiStreamVsBatch, SameRegistrationTrajectoryAndOrtho) {
   EXPECT_NEAR(s.reprojection_rmse_px, b.reprojection_rmse_px, 0.02);
   EXPECT_GT(s.finish_wall_s, 0);
 
-  // Trajectories: frame by frame within 5 mm / 0.01 deg.
+  // Provisional passes: the three checkpoints used, in order, and Finish()'s
+  // SfM warm-started from the last one's settled frames (18 - 3).
+  ASSERT_EQ(s.provisional_passes.size(), 3u);
+  for (size_t k = 0; k < 3; ++k) {
+    EXPECT_EQ(s.provisional_passes[k].frames, 6 * static_cast<int>(k + 1));
+    EXPECT_GE(s.provisional_passes[k].registered, 6 * static_cast<int>(k + 1) - 1);
+  }
+  EXPECT_GT(s.provisional_passes[2].warm_started, 0);
+  EXPECT_GT(s.provisional_passes[2].pairs_reused, 0u);
+  EXPECT_EQ(s.frames_warm_started, 15);
+
+  // Trajectories: frame by frame within 1 cm / 0.015 deg (the warm-started
+  // SfM's model differs from the cold one by its point set: 5-8 mm on a few
+  // frames, with the same accuracy against the truth: sfm warm_start_test).
   const ortho::TumTrajectory tb = ortho::ReadTumTrajectory(b.trajectory_path);
   const ortho::TumTrajectory ts = ortho::ReadTumTrajectory(s.trajectory_path);
   ASSERT_EQ(ts.poses.size(), tb.poses.size());
+  double max_dp = 0, max_dr = 0;
   for (size_t i = 0; i < tb.poses.size(); ++i) {
     EXPECT_EQ(ts.poses[i].t_ns, tb.poses[i].t_ns);
-    EXPECT_THAT(ts.poses[i].world_from_x, testing::PoseNear(tb.poses[i].world_from_x, 0.005, 0.01)) << i;
+    EXPECT_THAT(ts.poses[i].world_from_x, testing::PoseNear(tb.poses[i].world_from_x, 0.01, 0.015)) << i;
+    max_dp = std::max(max_dp, (ts.poses[i].world_from_x.translation - tb.poses[i].world_from_x.translation).norm());
+    max_dr = std::max(max_dr, ts.poses[i].world_from_x.rotation.angularDistance(tb.poses[i].world_from_x.rotation) *
+                                  180 / M_PI);
   }
+
 
   // Orthos: same grid and georeferencing.
   ASSERT_FALSE(b.ortho_path.empty());
@@ -123,6 +176,14 @@ TEST(ApiStreamVsBatch, SameRegistrationTrajectoryAndOrtho) {
   EXPECT_NEAR(os.geo.y_max_m, ob.geo.y_max_m, 1e-6);
   EXPECT_DOUBLE_EQ(os.geo.pixel_size_m, ob.geo.pixel_size_m);
   EXPECT_EQ(s.ortho_width, b.ortho_width);
+  // Pixels (no tile cache: the StreamConfig default): the batch ortho but for
+  // the sub-centimetre pose differences (measured: 99.94 % of the covered
+  // pixels within 2 DN, mean |difference| 0.07 DN).
+  const OrthoDiff od = CompareOrthos(os, ob);
+  EXPECT_GT(od.covered, size_t(os.width) * os.height / 4);
+  EXPECT_GE(od.within2, 0.999);
+  EXPECT_LE(od.mean_abs, 0.2);
+  EXPECT_EQ(s.tiles_reused, 0u);  // no cache
   // With extract_while_streaming off, Finish() extracts every frame itself
   // (the "extract" stage does the batch's work) and the result is the same.
   Pipeline off(options);
@@ -142,9 +203,12 @@ TEST(ApiStreamVsBatch, SameRegistrationTrajectoryAndOrtho) {
 
   std::printf(
       "stream vs batch: %zu/%zu registered, Finish() %.2f s after the last frame (batch run %.2f s), %d "
-      "previews, %d frames extracted live\n",
-      s.num_registered, s.num_frames, s.finish_wall_s, b.total_wall_s, s.num_previews,
-      s.frames_extracted_live);
+      "previews, %d frames extracted live, %zu provisional passes; trajectory max difference %.4f m / %.4f deg; "
+      "ortho tiles %zu reused / %zu rendered, covered pixels %.4f %% within 2 DN, mean "
+      "|difference| %.3f DN\n",
+      s.num_registered, s.num_frames, s.finish_wall_s, b.total_wall_s, s.num_previews, s.frames_extracted_live,
+      s.provisional_passes.size(), max_dp, max_dr, s.tiles_reused, s.tiles_rendered,
+      100 * od.within2, od.mean_abs);
 }
 
 }  // namespace

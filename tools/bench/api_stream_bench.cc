@@ -7,18 +7,19 @@
 // ATE against TRUTH/camera_poses.txt when --truth is given, and the orthos'
 // size, georeferencing and pixel difference (on an overview of at least
 // --compare-px px, default 4096). With provisional passes (--every K, default
-// the StreamConfig default; 0 = none; --settle W; --no-cache; --tol GSD) it
+// the StreamConfig default; 0 = none; --settle W; --cache / --no-cache; --tol GSD) it
 // prints each pass used (wall, CPU, stages, tiles) and how far each frame's
 // pose in a pass still was from its final pose, by the number of frames that
 // followed it in that pass (the settling of the poses that W is chosen by).
 //   api_stream_bench FLIGHT OUT [--speed X] [--preview-every N] [--no-batch] [--truth DIR]
-//                    [--every K] [--settle W] [--no-cache] [--tol GSD] [--compare-px N]
+//                    [--every K] [--settle W] [--cache | --no-cache] [--tol GSD] [--compare-px N]
 //   (--speed 1 = real time, 0 = as fast as possible; default 4)
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <ctime>
+#include <algorithm>
 #include <map>
 #include <string>
 #include <thread>
@@ -106,7 +107,7 @@ int main(int argc, char** argv) {
   std::string truth_dir;
   orthofuse::StreamConfig defaults;
   int every = defaults.provisional_every_frames, settle = defaults.provisional_settle_frames;
-  bool cache = true;
+  bool cache = defaults.ortho_tile_cache;
   double tol = defaults.tile_tolerance_gsd;
   int compare_px = 4096;
   for (int i = 3; i < argc; ++i) {
@@ -125,6 +126,8 @@ int main(int argc, char** argv) {
       settle = std::atoi(argv[++i]);
     } else if (a == "--no-cache") {
       cache = false;
+    } else if (a == "--cache") {
+      cache = true;
     } else if (a == "--tol" && i + 1 < argc) {
       tol = std::atof(argv[++i]);
     } else if (a == "--compare-px" && i + 1 < argc) {
@@ -200,9 +203,9 @@ int main(int argc, char** argv) {
     double pass_wall = 0, pass_cpu = 0;
     for (const orthofuse::Result::ProvisionalPass& pp : r.provisional_passes) {
       std::printf("  pass %3d frames: %5.2f s wall %5.2f s CPU, %d registered (%d warm), pairs %zu new %zu reused, "
-                  "tiles %zu rendered %zu reused %zu skipped;",
+                  "%d settled, tiles %zu rendered %zu reused %zu skipped;",
                   pp.frames, pp.wall_s, pp.cpu_s, pp.registered, pp.warm_started, pp.pairs_matched,
-                  pp.pairs_reused, pp.tiles_rendered, pp.tiles_reused, pp.tiles_skipped);
+                  pp.pairs_reused, pp.settled_frames, pp.tiles_rendered, pp.tiles_reused, pp.tiles_skipped);
       for (const orthofuse::StageTiming& s : pp.stages) std::printf(" %s %.2f", s.name.c_str(), s.wall_s);
       std::printf("\n");
       pass_wall += pp.wall_s;
@@ -227,6 +230,36 @@ int main(int argc, char** argv) {
           dr[age] = std::max(dr[age], q * 180 / M_PI);
           gs[age] = std::max(gs[age], p / gsd + q * f);
         }
+      }
+      if (!truth_dir.empty()) {
+        const orthofuse::ortho::TumTrajectory tr =
+            orthofuse::ortho::ReadTumTrajectory(truth_dir + "/camera_poses.txt");
+        for (const orthofuse::Result::ProvisionalPass& pp : r.provisional_passes) {
+          double sq = 0, rq = 0;
+          int n = 0;
+          for (int i = 0; i < pp.frames && i < static_cast<int>(tr.poses.size()); ++i) {
+            const orthofuse::Rigid3d a = orthofuse::api::RigidFromTransform(pp.world_from_cam[i], "pass pose");
+            sq += (a.translation - tr.poses[i].world_from_x.translation).squaredNorm();
+            const double q = a.rotation.angularDistance(tr.poses[i].world_from_x.rotation) * 180 / M_PI;
+            rq += q * q;
+            ++n;
+          }
+          std::printf("  pass %d vs truth: RMS %.4f m, rotation RMS %.4f deg\n", pp.frames, std::sqrt(sq / n),
+                      std::sqrt(rq / n));
+        }
+      }
+      // Per pass: its settled frames (older than --settle) vs their final poses.
+      for (const orthofuse::Result::ProvisionalPass& pp : r.provisional_passes) {
+        std::vector<double> shift;
+        for (int i = 0; i + settle < pp.frames && i < static_cast<int>(fin.poses.size()); ++i) {
+          const orthofuse::Rigid3d a = orthofuse::api::RigidFromTransform(pp.world_from_cam[i], "pass pose");
+          const orthofuse::Rigid3d& b = fin.poses[i].world_from_x;
+          shift.push_back((a.translation - b.translation).norm() / gsd + a.rotation.angularDistance(b.rotation) * f);
+        }
+        if (shift.empty()) continue;
+        std::sort(shift.begin(), shift.end());
+        std::printf("  pass %d: its %zu settled frames vs final: ground shift median %.3f px, 90 %% %.3f px, max %.3f px\n",
+                    pp.frames, shift.size(), shift[shift.size() / 2], shift[shift.size() * 9 / 10], shift.back());
       }
       std::printf("  pose in a pass vs final, max over passes, by frames after it in the pass "
                   "(ground shift in output px, GSD %.4f m, f %.0f px):\n",

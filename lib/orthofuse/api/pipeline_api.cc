@@ -211,6 +211,10 @@ struct FeatureSlot {
 struct PendingPass {
   int frames = 0;
   pipeline::ProvisionalPass pass;
+  // Per frame: its pose has settled (older than settle_frames and moved by
+  // less than tile_tolerance_gsd output px since the previous pass); only
+  // tiles that settled frames alone touch are rendered into the cache.
+  std::vector<bool> settled;
   CameraSensor cam;                   // model, data_dir, frames [0, frames)
   LocalFrame frame{GeodeticPoint{}};  // world frame of the poses
   std::vector<std::optional<Rigid3d>> poses;  // registered frames' poses (the next warm start)
@@ -490,6 +494,7 @@ struct Pipeline::Impl {
     p.progress = nullptr;
     omp_set_num_threads(1);
     std::vector<std::optional<Rigid3d>> warm;  // the last computed pass's registered poses
+    std::vector<Rigid3d> previous;             // the last computed pass's poses, all frames
     for (;;) {
       Task task = Task::kNone;
       Flight snapshot;
@@ -539,7 +544,10 @@ struct Pipeline::Impl {
           for (int i = 0; i + settle < n; ++i) {
             if (pp.pass.registered[i]) pp.poses[i] = pp.pass.world_from_cam[i];
           }
+          pp.settled = SettledFrames(pp.pass, previous, pp.cam.model, n - settle);
+          previous = pp.pass.world_from_cam;
           Result::ProvisionalPass& info = pp.info;
+          info.settled_frames = static_cast<int>(std::count(pp.settled.begin(), pp.settled.end(), true));
           info.frames = n;
           info.registered = static_cast<int>(pp.pass.sfm.num_registered);
           info.warm_started = static_cast<int>(pp.pass.sfm.num_warm_started);
@@ -570,10 +578,34 @@ struct Pipeline::Impl {
   }
 
 #ifdef ORTHOFUSE_API_HAVE_PIPELINE
+  // Frames [0, old_frames) whose pose in `pass` is within tile_tolerance_gsd
+  // output pixels of their pose in the previous pass (the ground shift of a
+  // position change at the frame's GSD over the pass DTM, plus the rotation
+  // change times the focal length): poses still moving (the first strip's
+  // attitude before the next strip ties it: 2-6 px on the 84-frame flight)
+  // would make the tiles rendered with them invalid at Finish.
+  std::vector<bool> SettledFrames(const pipeline::ProvisionalPass& pass, const std::vector<Rigid3d>& previous,
+                                  const CameraModel& cam, int old_frames) const {
+    std::vector<bool> settled(pass.world_from_cam.size(), false);
+    const double f = 0.5 * (cam.fx + cam.fy);
+    for (int i = 0; i < old_frames && i < static_cast<int>(previous.size()); ++i) {
+      if (!pass.registered[i]) continue;
+      const Rigid3d& a = pass.world_from_cam[i];
+      const Rigid3d& b = previous[i];
+      const double ground = pass.dtm.Height(a.translation.x(), a.translation.y());
+      const double h = std::isfinite(ground) ? a.translation.z() - ground : 0;
+      if (!(h > 0)) continue;
+      const double shift_px = (a.translation - b.translation).norm() / (h / f) + a.rotation.angularDistance(b.rotation) * f;
+      settled[i] = shift_px < config.tile_tolerance_gsd;
+    }
+    return settled;
+  }
+
   // Uses the pending pass: renders the tiles its settled frames (older than
   // its checkpoint by settle_frames) alone touch into the cache; its poses
   // become Finish()'s warm start.
   void ConfirmPending(const pipeline::PipelineOptions& p, int settle) {
+    (void)settle;  // (in pp.settled)
     PendingPass& pp = *pending;  // only this thread changes `pending` while running
     const Timer wall;
     const double cpu0 = ThreadCpuSeconds();
@@ -581,8 +613,7 @@ struct Pipeline::Impl {
 #ifdef ORTHOFUSE_API_HAVE_TILE_CACHE
     if (tile_cache) {
       try {
-        std::vector<bool> settled(pp.frames, false);
-        for (int i = 0; i + settle < pp.frames; ++i) settled[i] = true;
+        const std::vector<bool>& settled = pp.settled;
         ortho::OrthoOptions oopt = p.ortho;
         oopt.threads = 1;
         oopt.tile_cache_tolerance_gsd = config.tile_tolerance_gsd;
