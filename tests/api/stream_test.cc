@@ -211,5 +211,68 @@ TEST(ApiStreamVsBatch, SameRegistrationTrajectoryAndOrtho) {
       100 * od.within2, od.mean_abs);
 }
 
+// Two identical streams pushed as fast as possible (the worker lagging
+// behind the pushes, so that Finish() runs the due passes itself) give the
+// same result bit for bit: the checkpoints are taken in order, none skipped,
+// and a pass is used only when settle_frames frames followed it. The tile
+// cache is on (a fixed GSD: the native one changes by more than the cache's
+// 2 % hysteresis as the flight grows, 0.1015 -> 0.1065 m here, and a new GSD
+// is a new grid), so its contents are part of what must not depend on timing.
+// (Finish() reused none of the passes' tiles here, even at 3 px: not done,
+// docs/api.md.)
+TEST(ApiStreamProvisional, DeterministicCheckpointsAndTileCache) {
+  const std::string flight_dir = testing::SourceDir() + "/data_samples/road24/flight";
+  const std::string dir = testing::MakeTempDir("api_stream_determinism");
+  const Flight flight = ReadFlight(flight_dir);
+  Options options;
+  options.seed = 3;
+  options.gsd_m = 0.12;
+  auto stream = [&](const std::string& out) {
+    Pipeline live(options);
+    StreamConfig config = StreamConfigFromFlight(flight_dir);
+    config.output_dir = out;
+    config.preview_every_frames = 0;
+    config.provisional_every_frames = 6;
+    config.provisional_settle_frames = 3;
+    config.ortho_tile_cache = true;
+    config.tile_tolerance_gsd = 3.0;
+    live.Start(config);
+    std::thread producer([&] { api::ReplayFlight(flight, live); });
+    producer.join();
+    return live.Finish();
+  };
+  const Result a = stream(dir + "/a");
+  const Result b = stream(dir + "/b");
+  ASSERT_EQ(a.provisional_passes.size(), 3u);
+  ASSERT_EQ(b.provisional_passes.size(), 3u);
+  for (size_t k = 0; k < 3; ++k) {
+    EXPECT_EQ(a.provisional_passes[k].frames, b.provisional_passes[k].frames);
+    EXPECT_EQ(a.provisional_passes[k].registered, b.provisional_passes[k].registered);
+    EXPECT_EQ(a.provisional_passes[k].tiles_rendered, b.provisional_passes[k].tiles_rendered);
+  }
+  EXPECT_EQ(a.frames_warm_started, 15);
+  size_t pass_tiles = 0;
+  for (const Result::ProvisionalPass& p : a.provisional_passes) pass_tiles += p.tiles_rendered;
+  EXPECT_GT(pass_tiles, 0u);
+  EXPECT_EQ(a.tiles_reused, b.tiles_reused);
+  EXPECT_EQ(a.tiles_rendered, b.tiles_rendered);
+  EXPECT_EQ(a.num_points3D, b.num_points3D);
+  auto text = [](const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    std::stringstream ss;
+    ss << in.rdbuf();
+    return ss.str();
+  };
+  const std::string ta = text(a.trajectory_path);
+  EXPECT_GT(ta.size(), 24u * 40);
+  EXPECT_EQ(ta, text(b.trajectory_path));
+  const io::GeoTiffRaster oa = io::ReadGeoTiff(a.ortho_path), ob = io::ReadGeoTiff(b.ortho_path);
+  ASSERT_FALSE(oa.uint8_pixels.empty());
+  EXPECT_EQ(oa.width, ob.width);
+  EXPECT_TRUE(oa.uint8_pixels == ob.uint8_pixels);
+  std::printf("two streams: %zu passes, Finish() %.2f / %.2f s, tiles %zu reused / %zu rendered\n",
+              a.provisional_passes.size(), a.finish_wall_s, b.finish_wall_s, a.tiles_reused, a.tiles_rendered);
+}
+
 }  // namespace
 }  // namespace orthofuse
