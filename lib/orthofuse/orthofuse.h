@@ -243,6 +243,12 @@ struct StreamConfig {
   double tile_tolerance_gsd = 0.2;      // output px, > 0
   double tile_gain_tolerance = 0.005;  // relative, > 0
 
+  // Finish() also writes the pushed samples into work_dir/flight (the
+  // flight folder format, next to the frames already there), after the
+  // outputs: a recording of the stream. Off: the run uses the data in memory
+  // and writes no sensor file.
+  bool keep_flight_folder = false;
+
   // "" if valid, else what is wrong (names the field).
   std::string Check() const;
 };

@@ -143,6 +143,7 @@ typedef struct orthofuse_stream_config {
   int ortho_tile_cache;
   double tile_tolerance_gsd;  /* output px */
   double tile_gain_tolerance; /* relative */
+  int keep_flight_folder;     /* 1: finish also writes the pushed samples as a flight folder in work_dir */
 } orthofuse_stream_config;
 /* Fills *config with the C++ defaults (identity transforms, no radar). */
 void orthofuse_stream_config_init(orthofuse_stream_config* config);

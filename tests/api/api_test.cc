@@ -90,6 +90,19 @@ TEST(ApiStreamConfig, CheckNamesTheBadField) {
   EXPECT_THAT(check([](StreamConfig& x) { x.origin_latitude_deg = 95; }), HasSubstr("origin_latitude_deg"));
   EXPECT_THAT(check([](StreamConfig& x) { x.preview_every_frames = -1; }), HasSubstr("preview_every_frames"));
   EXPECT_THAT(check([](StreamConfig& x) { x.preview_gsd_m = 0; }), HasSubstr("preview_gsd_m"));
+  EXPECT_THAT(check([](StreamConfig& x) { x.provisional_every_frames = 2; }),
+              HasSubstr("provisional_every_frames"));
+  EXPECT_THAT(check([](StreamConfig& x) { x.provisional_settle_frames = 13; }),
+              HasSubstr("provisional_settle_frames"));
+  EXPECT_THAT(check([](StreamConfig& x) { x.provisional_settle_frames = 0; }),
+              HasSubstr("provisional_settle_frames"));
+  EXPECT_EQ(check([](StreamConfig& x) {
+              x.provisional_every_frames = 0;
+              x.provisional_settle_frames = 0;  // unused without passes
+            }),
+            "");
+  EXPECT_THAT(check([](StreamConfig& x) { x.tile_tolerance_gsd = 0; }), HasSubstr("tile_tolerance_gsd"));
+  EXPECT_THAT(check([](StreamConfig& x) { x.tile_gain_tolerance = -1; }), HasSubstr("tile_gain_tolerance"));
   Pipeline p;
   StreamConfig bad = c;
   bad.camera.height = -4;
@@ -171,6 +184,7 @@ TEST(ApiStream, AssemblesTheFlightThatWasPushed) {
   StreamConfig c = StreamConfigFromFlight(Road24());
   c.output_dir = testing::MakeTempDir("api_assemble");
   c.preview_every_frames = 0;
+  c.keep_flight_folder = true;
   Pipeline p;
   p.Start(c);
   std::thread producer([&] { api::ReplayFlight(original, p); });
@@ -304,6 +318,9 @@ TEST(ApiStream, PixelFramesAreEncodedLosslessly) {
   p.PushFramePixels(5, rgb.data, 640, 360, rgb.step[0], PixelFormat::kRgb8);
   EXPECT_THROW(p.PushFramePixels(6, rgb.data, 320, 360, rgb.step[0], PixelFormat::kRgb8), InputError);
   EXPECT_THROW(p.PushFramePixels(6, rgb.data, 640, 360, 100, PixelFormat::kRgb8), OptionsError);
+  // The spooler thread writes the frame; Status().frames counts it once written.
+  for (int i = 0; i < 3000 && p.Status().frames < 1; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  ASSERT_EQ(p.Status().frames, 1);
   const cv::Mat back = cv::imread(c.output_dir + "/stream/flight/cam0/data/000000.png", cv::IMREAD_COLOR);
   ASSERT_EQ(back.size(), rgb.size());
   for (int y = 0; y < 360; y += 7) {
@@ -356,11 +373,16 @@ TEST(ApiStream, PreviewGrowsAndIsGeoreferenced) {
     }
     const StreamStatus st = p.Status();
     ASSERT_EQ(st.previews, want) << st.last_preview_error;
-    widths.push_back(io::ReadGeoTiff(c.output_dir + "/preview.tif").width);
+    // Covered pixels (the raster's size moves in steps of the ortho's
+    // processing-tile lattice, so it may not grow with every batch).
+    const io::GeoTiffRaster pr = io::ReadGeoTiff(c.output_dir + "/preview.tif");
+    int covered = 0;
+    for (size_t i = 3; pr.bands == 4 && i < pr.uint8_pixels.size(); i += 4) covered += pr.uint8_pixels[i] > 0;
+    widths.push_back(covered);
   };
   api::ReplayFlight(flight, p, replay);
   ASSERT_EQ(widths.size(), 3u);
-  EXPECT_GT(widths[1], widths[0]);  // the strip grows east/north with the frames
+  EXPECT_GT(widths[1], widths[0]);  // the strip grows with the frames
   EXPECT_GT(widths[2], widths[1]);
   {
     std::lock_guard<std::mutex> lock(mu);

@@ -1175,11 +1175,14 @@ Result Pipeline::Finish() {
     run.ortho.tile_cache_gain_tolerance = s.config.tile_gain_tolerance;
   }
 #endif
+  std::optional<Flight> recording;
+  if (s.config.keep_flight_folder) recording = flight;
   pipeline::Survey survey = pipeline::FlightSurvey(std::move(flight), run, &report);
   survey.precomputed_features = std::move(features);
   survey.known_world_from_cam = std::move(warm);
   Result r =
       ToResult(pipeline::RunSurvey(survey, s.config.output_dir, run, std::move(report)), s.config.output_dir);
+  if (recording) WriteFlight(*recording, s.flight_dir);  // StreamConfig::keep_flight_folder
   r.stages.insert(r.stages.begin(), wait);
   r.stages.insert(r.stages.begin(), assemble);
   r.frames_extracted_live = live;
