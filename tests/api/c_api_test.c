@@ -5,6 +5,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 #include <sys/stat.h>
 
 #include "orthofuse/orthofuse_c.h"
@@ -123,6 +124,11 @@ int main(int argc, char** argv) {
     CHECK(orthofuse_push_frame_pixels(p, 3000, pixels, 640, 360, 640 * 3, 3) == ORTHOFUSE_OK);
     CHECK_ERROR(orthofuse_push_frame_pixels(p, 4000, pixels, 320, 360, 640 * 3, 3), ORTHOFUSE_ERROR_INPUT,
                 "320x360");
+  }
+  /* The pixel frame is written by the stream's spooler thread; it counts once written. */
+  for (int i = 0; i < 3000 && orthofuse_stream_frames(p) < 1; ++i) {
+    const struct timespec ms = {0, 1000000};
+    nanosleep(&ms, NULL);
   }
   CHECK(orthofuse_stream_frames(p) == 1);
   snprintf(path, sizeof path, "%s/stream_c/stream/flight/cam0/data/000000.png", out);
