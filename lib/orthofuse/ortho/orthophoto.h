@@ -7,8 +7,16 @@
 //     intersected with the terrain), its map bounding box and the median
 //     ground footprint of its pixels.
 //  2. Output grid: GSD = options.gsd_m, or the median pixel footprint over
-//     all frames ("native" GSD); extent = the union of the footprints within
-//     the terrain, snapped to multiples of the GSD.
+//     all frames ("native" GSD) quantised to 1/16 octave (2^(k/16) m: within
+//     2.2 % of the median, so that a flight that grows or a part of it
+//     usually gets the same GSD; with a tile cache the cached GSD is kept
+//     while the median stays within 3/4 of a step of it); extent = the union
+//     of the footprints within the terrain, widened to the global lattice of
+//     processing tiles (corners at multiples of tile_px * GSD in map
+//     coordinates, so width and height are multiples of tile_px): the same
+//     tiles for a batch run, a stream and any part of the flight (the tile
+//     cache's key, tile_cache.h). The empty margin costs nothing (all-zero
+//     tiles share one encoding).
 //  3. Illumination normalisation (illumination.h): per-frame exposure gains
 //     and the lens vignetting from the overlaps of reduced frames.
 //  4. Tiles of tile_px^2 cells, rendered a band (one row of tiles) at a
@@ -138,6 +146,11 @@ struct OrthoReport {
   // the solved gains (tile_cache.h; 1 without a cache or an empty one).
   size_t tiles_reused = 0, tiles_rendered = 0, tiles_skipped = 0;
   size_t cache_bytes = 0;
+  // Why the rendered tiles were not taken from the cache: not in it, other
+  // options, another set of frames, a pose (or pre-blur) moved, a gain or the
+  // vignetting moved, the terrain moved (the first reason found per tile).
+  size_t cache_miss_absent = 0, cache_miss_options = 0, cache_miss_frames = 0, cache_miss_pose = 0,
+         cache_miss_gain = 0, cache_miss_terrain = 0;
   double cache_gain_gauge = 1;
   size_t cells_covered = 0;        // cells with data (alpha 255)
   size_t cells_fast_path = 0;      // of those, resampled by the single-frame block fast path
