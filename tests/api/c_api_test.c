@@ -1,6 +1,7 @@
 /* The C API from C11: error codes and messages on every error path, and a
  * successful batch run and stream (when the pipeline module is built).
  *   c_api_test FLIGHT_DIR OUT_DIR        exit 0 = all checks passed */
+#define _POSIX_C_SOURCE 199309L /* nanosleep */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
