@@ -139,28 +139,27 @@ struct Result {
   // the passes used, in order (a pass started but not yet used when Finish()
   // was called is abandoned and not listed).
   struct ProvisionalPass {
-    int frames = 0;          // the checkpoint: frames [0, frames)
-    double wall_s = 0;       // the pass on the worker thread (reconstruction + tiles), s
-    double cpu_s = 0;        // its CPU time (one thread), s
+    int frames = 0;           // the checkpoint: frames [0, frames)
+    double wall_s = 0;        // the pass on the worker thread (reconstruction + tiles), s
+    double cpu_s = 0;         // its CPU time (one thread), s
     double tiles_wall_s = 0;  // of wall_s, filling the tile cache, s
-    int registered = 0;      // frames registered by its SfM
-    int warm_started = 0;    // of them, started from the previous pass's pose
+    int registered = 0;       // frames registered by its SfM
+    int warm_started = 0;     // of them, started from the previous pass's pose
     // Frames whose pose settled (older than settle_frames, moved less than
     // tile_tolerance_gsd output px since the previous pass): the tiles only
     // they touch were rendered into the cache.
     int settled_frames = 0;
     size_t pairs_matched = 0, pairs_reused = 0;
     size_t tiles_rendered = 0, tiles_reused = 0, tiles_skipped = 0;
-    std::vector<StageTiming> stages;    // fuse, terrain, match, sfm, dtm, tiles (wall only)
+    std::vector<StageTiming> stages;        // fuse, terrain, match, sfm, dtm, tiles (wall only)
     std::vector<Transform> world_from_cam;  // per frame of the checkpoint: SfM, else the prior
   };
   std::vector<ProvisionalPass> provisional_passes;
-  double finish_wait_s = 0;   // of finish_wall_s: waiting for the provisional worker, s
+  double finish_wait_s = 0;     // of finish_wall_s: waiting for the provisional worker, s
   int frames_warm_started = 0;  // Finish()'s SfM: frames started at the last pass's pose
   // Finish()'s ortho with the tile cache: tiles copied from it / rendered.
   size_t tiles_reused = 0, tiles_rendered = 0;
 };
-
 
 // Sensor set-up of a stream: what the sensor.yaml files of a flight folder
 // hold (docs/flight_format.md). Body frame = IMU frame.
@@ -240,7 +239,7 @@ struct StreamConfig {
   // than this many output pixels (pose or terrain change), or its frames'
   // illumination gains changed by more than tile_gain_tolerance (relative).
   bool ortho_tile_cache = false;
-  double tile_tolerance_gsd = 0.2;      // output px, > 0
+  double tile_tolerance_gsd = 0.2;     // output px, > 0
   double tile_gain_tolerance = 0.005;  // relative, > 0
 
   // Finish() also writes the pushed samples into work_dir/flight (the
@@ -293,7 +292,7 @@ struct StreamStatus {
   int frames_extracted = 0;        // frames whose features the background extractor has
   double extract_cpu_s = 0;        // CPU time of the background extractor so far, s
   std::string last_extract_error;  // the last frame it could not extract (Finish() retries it)
-  int provisional_passes = 0;          // provisional passes completed (used or not yet)
+  int provisional_passes = 0;      // provisional passes completed (used or not yet)
   std::string last_provisional_error;  // why the last pass failed ("" = none; Finish() does not need it)
 };
 

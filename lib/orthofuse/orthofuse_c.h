@@ -100,8 +100,8 @@ typedef struct orthofuse_result {
   double finish_wall_s; /* streaming: wall time of orthofuse_stream_finish, s */
   int num_previews;
   int frames_extracted_live; /* streaming: frames whose features were extracted during the stream */
-  int num_provisional_passes; /* streaming: provisional passes used by finish */
-  int frames_warm_started;    /* streaming: finish's SfM frames started at the last pass's pose */
+  int num_provisional_passes;          /* streaming: provisional passes used by finish */
+  int frames_warm_started;             /* streaming: finish's SfM frames started at the last pass's pose */
   size_t tiles_reused, tiles_rendered; /* streaming with the tile cache: finish's ortho tiles */
   size_t num_warnings; /* orthofuse_result_warning(p, i) */
 } orthofuse_result;

@@ -319,7 +319,8 @@ TEST(ApiStream, PixelFramesAreEncodedLosslessly) {
   EXPECT_THROW(p.PushFramePixels(6, rgb.data, 320, 360, rgb.step[0], PixelFormat::kRgb8), InputError);
   EXPECT_THROW(p.PushFramePixels(6, rgb.data, 640, 360, 100, PixelFormat::kRgb8), OptionsError);
   // The spooler thread writes the frame; Status().frames counts it once written.
-  for (int i = 0; i < 3000 && p.Status().frames < 1; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  for (int i = 0; i < 3000 && p.Status().frames < 1; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
   ASSERT_EQ(p.Status().frames, 1);
   const cv::Mat back = cv::imread(c.output_dir + "/stream/flight/cam0/data/000000.png", cv::IMREAD_COLOR);
   ASSERT_EQ(back.size(), rgb.size());

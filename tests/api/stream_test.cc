@@ -158,11 +158,12 @@ TEST(ApiStreamVsBatch, SameRegistrationTrajectoryAndOrtho) {
   for (size_t i = 0; i < tb.poses.size(); ++i) {
     EXPECT_EQ(ts.poses[i].t_ns, tb.poses[i].t_ns);
     EXPECT_THAT(ts.poses[i].world_from_x, testing::PoseNear(tb.poses[i].world_from_x, 0.01, 0.015)) << i;
-    max_dp = std::max(max_dp, (ts.poses[i].world_from_x.translation - tb.poses[i].world_from_x.translation).norm());
-    max_dr = std::max(max_dr, ts.poses[i].world_from_x.rotation.angularDistance(tb.poses[i].world_from_x.rotation) *
-                                  180 / M_PI);
+    max_dp = std::max(max_dp,
+                      (ts.poses[i].world_from_x.translation - tb.poses[i].world_from_x.translation).norm());
+    max_dr = std::max(
+        max_dr,
+        ts.poses[i].world_from_x.rotation.angularDistance(tb.poses[i].world_from_x.rotation) * 180 / M_PI);
   }
-
 
   // Orthos: same grid and georeferencing.
   ASSERT_FALSE(b.ortho_path.empty());
@@ -203,11 +204,12 @@ TEST(ApiStreamVsBatch, SameRegistrationTrajectoryAndOrtho) {
 
   std::printf(
       "stream vs batch: %zu/%zu registered, Finish() %.2f s after the last frame (batch run %.2f s), %d "
-      "previews, %d frames extracted live, %zu provisional passes; trajectory max difference %.4f m / %.4f deg; "
+      "previews, %d frames extracted live, %zu provisional passes; trajectory max difference %.4f m / %.4f "
+      "deg; "
       "ortho tiles %zu reused / %zu rendered, covered pixels %.4f %% within 2 DN, mean "
       "|difference| %.3f DN\n",
-      s.num_registered, s.num_frames, s.finish_wall_s, b.total_wall_s, s.num_previews, s.frames_extracted_live,
-      s.provisional_passes.size(), max_dp, max_dr, s.tiles_reused, s.tiles_rendered,
+      s.num_registered, s.num_frames, s.finish_wall_s, b.total_wall_s, s.num_previews,
+      s.frames_extracted_live, s.provisional_passes.size(), max_dp, max_dr, s.tiles_reused, s.tiles_rendered,
       100 * od.within2, od.mean_abs);
 }
 
@@ -271,7 +273,8 @@ TEST(ApiStreamProvisional, DeterministicCheckpointsAndTileCache) {
   EXPECT_EQ(oa.width, ob.width);
   EXPECT_TRUE(oa.uint8_pixels == ob.uint8_pixels);
   std::printf("two streams: %zu passes, Finish() %.2f / %.2f s, tiles %zu reused / %zu rendered\n",
-              a.provisional_passes.size(), a.finish_wall_s, b.finish_wall_s, a.tiles_reused, a.tiles_rendered);
+              a.provisional_passes.size(), a.finish_wall_s, b.finish_wall_s, a.tiles_reused,
+              a.tiles_rendered);
 }
 
 }  // namespace

@@ -102,8 +102,8 @@ TEST(IncrementalMapperWarmStart, AWrongKnownPoseIsOnlyPartlyCorrected) {
   for (image_t id = 0; id < static_cast<image_t>(n); ++id) known[id] = cold.image(id).world_from_cam();
   const image_t moved = 10;
   known[moved]->translation += Eigen::Vector3d(0.05, 0, 0);
-  known[moved]->rotation =
-      Eigen::Quaterniond(Eigen::AngleAxisd(0.1 * M_PI / 180, Eigen::Vector3d::UnitX())) * known[moved]->rotation;
+  known[moved]->rotation = Eigen::Quaterniond(Eigen::AngleAxisd(0.1 * M_PI / 180, Eigen::Vector3d::UnitX())) *
+                           known[moved]->rotation;
   Reconstruction warm = scene.MakeReconstruction();
   const MapperSummary ws = mapper.RunWarmStarted(scene.obs.matches, known, &warm);
   EXPECT_EQ(ws.num_warm_started, static_cast<size_t>(n));
@@ -122,7 +122,8 @@ TEST(IncrementalMapperWarmStart, RejectsANonFiniteKnownPose) {
   std::vector<std::optional<Rigid3d>> known(2);
   known[1] = Rigid3d();
   known[1]->translation.x() = std::nan("");
-  EXPECT_THROW(IncrementalMapper(IncrementalMapperOptions{}, scene.terrain).RunWarmStarted(scene.obs.matches, known, &rec),
+  EXPECT_THROW(IncrementalMapper(IncrementalMapperOptions{}, scene.terrain)
+                   .RunWarmStarted(scene.obs.matches, known, &rec),
                InputError);
 }
 

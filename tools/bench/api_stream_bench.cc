@@ -14,12 +14,12 @@
 //   api_stream_bench FLIGHT OUT [--speed X] [--preview-every N] [--no-batch] [--truth DIR]
 //                    [--every K] [--settle W] [--cache | --no-cache] [--tol GSD] [--compare-px N]
 //   (--speed 1 = real time, 0 = as fast as possible; default 4)
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <ctime>
-#include <algorithm>
 #include <map>
 #include <string>
 #include <thread>
@@ -192,20 +192,21 @@ int main(int argc, char** argv) {
     }
     std::printf("  (stages sum %.2f s CPU; the rest of Finish() %.2f s CPU)\n", stages_cpu,
                 cpu_finish - stages_cpu);
-    std::printf("  Finish(): waited %.2f s for the provisional worker; SfM warm-started %d frames; ortho tiles "
-                "reused %zu, rendered %zu (%.1f %% reused)\n",
-                r.finish_wait_s, r.frames_warm_started, r.tiles_reused, r.tiles_rendered,
-                r.tiles_reused + r.tiles_rendered
-                    ? 100.0 * r.tiles_reused / double(r.tiles_reused + r.tiles_rendered)
-                    : 0.0);
+    std::printf(
+        "  Finish(): waited %.2f s for the provisional worker; SfM warm-started %d frames; ortho tiles "
+        "reused %zu, rendered %zu (%.1f %% reused)\n",
+        r.finish_wait_s, r.frames_warm_started, r.tiles_reused, r.tiles_rendered,
+        r.tiles_reused + r.tiles_rendered ? 100.0 * r.tiles_reused / double(r.tiles_reused + r.tiles_rendered)
+                                          : 0.0);
     std::printf("provisional passes used: %zu (%d completed, last error '%s')\n", r.provisional_passes.size(),
                 st.provisional_passes, st.last_provisional_error.c_str());
     double pass_wall = 0, pass_cpu = 0;
     for (const orthofuse::Result::ProvisionalPass& pp : r.provisional_passes) {
-      std::printf("  pass %3d frames: %5.2f s wall %5.2f s CPU, %d registered (%d warm), pairs %zu new %zu reused, "
-                  "%d settled, tiles %zu rendered %zu reused %zu skipped;",
-                  pp.frames, pp.wall_s, pp.cpu_s, pp.registered, pp.warm_started, pp.pairs_matched,
-                  pp.pairs_reused, pp.settled_frames, pp.tiles_rendered, pp.tiles_reused, pp.tiles_skipped);
+      std::printf(
+          "  pass %3d frames: %5.2f s wall %5.2f s CPU, %d registered (%d warm), pairs %zu new %zu reused, "
+          "%d settled, tiles %zu rendered %zu reused %zu skipped;",
+          pp.frames, pp.wall_s, pp.cpu_s, pp.registered, pp.warm_started, pp.pairs_matched, pp.pairs_reused,
+          pp.settled_frames, pp.tiles_rendered, pp.tiles_reused, pp.tiles_skipped);
       for (const orthofuse::StageTiming& s : pp.stages) std::printf(" %s %.2f", s.name.c_str(), s.wall_s);
       std::printf("\n");
       pass_wall += pp.wall_s;
@@ -238,7 +239,8 @@ int main(int argc, char** argv) {
           double sq = 0, rq = 0;
           int n = 0;
           for (int i = 0; i < pp.frames && i < static_cast<int>(tr.poses.size()); ++i) {
-            const orthofuse::Rigid3d a = orthofuse::api::RigidFromTransform(pp.world_from_cam[i], "pass pose");
+            const orthofuse::Rigid3d a =
+                orthofuse::api::RigidFromTransform(pp.world_from_cam[i], "pass pose");
             sq += (a.translation - tr.poses[i].world_from_x.translation).squaredNorm();
             const double q = a.rotation.angularDistance(tr.poses[i].world_from_x.rotation) * 180 / M_PI;
             rq += q * q;
@@ -254,16 +256,20 @@ int main(int argc, char** argv) {
         for (int i = 0; i + settle < pp.frames && i < static_cast<int>(fin.poses.size()); ++i) {
           const orthofuse::Rigid3d a = orthofuse::api::RigidFromTransform(pp.world_from_cam[i], "pass pose");
           const orthofuse::Rigid3d& b = fin.poses[i].world_from_x;
-          shift.push_back((a.translation - b.translation).norm() / gsd + a.rotation.angularDistance(b.rotation) * f);
+          shift.push_back((a.translation - b.translation).norm() / gsd +
+                          a.rotation.angularDistance(b.rotation) * f);
         }
         if (shift.empty()) continue;
         std::sort(shift.begin(), shift.end());
-        std::printf("  pass %d: its %zu settled frames vs final: ground shift median %.3f px, 90 %% %.3f px, max %.3f px\n",
-                    pp.frames, shift.size(), shift[shift.size() / 2], shift[shift.size() * 9 / 10], shift.back());
+        std::printf(
+            "  pass %d: its %zu settled frames vs final: ground shift median %.3f px, 90 %% %.3f px, max "
+            "%.3f px\n",
+            pp.frames, shift.size(), shift[shift.size() / 2], shift[shift.size() * 9 / 10], shift.back());
       }
-      std::printf("  pose in a pass vs final, max over passes, by frames after it in the pass "
-                  "(ground shift in output px, GSD %.4f m, f %.0f px):\n",
-                  gsd, f);
+      std::printf(
+          "  pose in a pass vs final, max over passes, by frames after it in the pass "
+          "(ground shift in output px, GSD %.4f m, f %.0f px):\n",
+          gsd, f);
       for (int a = 0; a <= max_age; ++a) {
         std::printf("    %2d%s: %.4f m %.4f deg %.3f px\n", a, a == max_age ? "+" : " ", dp[a], dr[a], gs[a]);
       }
@@ -336,10 +342,11 @@ int main(int argc, char** argv) {
           }
           std::printf("  ortho overview %dx%d: mean |difference| %.4f DN, %zu of %zu samples differ\n",
                       os.width, os.height, sum / cnt, differ, cnt);
-          std::printf("  covered pixels: %zu, %.3f %% within 2 DN in every band, mean |difference| %.4f DN; "
-                      "alpha differs at %zu pixels\n",
-                      covered, covered ? 100.0 * within2 / covered : 0.0, covered ? sum_cov / (3.0 * covered) : 0.0,
-                      alpha_differ);
+          std::printf(
+              "  covered pixels: %zu, %.3f %% within 2 DN in every band, mean |difference| %.4f DN; "
+              "alpha differs at %zu pixels\n",
+              covered, covered ? 100.0 * within2 / covered : 0.0, covered ? sum_cov / (3.0 * covered) : 0.0,
+              alpha_differ);
         }
       }
     }

@@ -13,10 +13,10 @@
 #include <filesystem>
 #include <limits>
 #include <mutex>
-#include <optional>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+#include <optional>
 #include <stdexcept>
 #include <thread>
 #include <utility>
@@ -215,8 +215,8 @@ struct PendingPass {
   // less than tile_tolerance_gsd output px since the previous pass); only
   // tiles that settled frames alone touch are rendered into the cache.
   std::vector<bool> settled;
-  CameraSensor cam;                   // model, data_dir, frames [0, frames)
-  LocalFrame frame{GeodeticPoint{}};  // world frame of the poses
+  CameraSensor cam;                           // model, data_dir, frames [0, frames)
+  LocalFrame frame{GeodeticPoint{}};          // world frame of the poses
   std::vector<std::optional<Rigid3d>> poses;  // registered frames' poses (the next warm start)
   Result::ProvisionalPass info;
 };
@@ -288,11 +288,11 @@ struct Pipeline::Impl {
   // waits for the work its frame count makes due. Guarded by `mu` unless noted.
   std::thread provisional;
   std::condition_variable wake_provisional;
-  bool finishing = false;         // Finish: do what is due, then return
-  bool stop_provisional = false;  // destructor / Start: return now
+  bool finishing = false;                // Finish: do what is due, then return
+  bool stop_provisional = false;         // destructor / Start: return now
   std::atomic<bool> cancel_pass{false};  // the pass being computed will not be used
-  int next_checkpoint = 0;        // frames of the next checkpoint
-  int computing = 0;              // checkpoint being computed (0 = none)
+  int next_checkpoint = 0;               // frames of the next checkpoint
+  int computing = 0;                     // checkpoint being computed (0 = none)
   int64_t provisional_wait_t_ns = std::numeric_limits<int64_t>::max();  // samples it waits for
   int provisional_done = 0;
   std::string last_provisional_error;
@@ -401,7 +401,6 @@ struct Pipeline::Impl {
       spool_space.notify_all();
     }
   }
-
 
   // The extractor thread: frames in arrival order, one at a time on this
   // thread (one OpenMP thread), exactly as the batch "extract" stage would
@@ -554,7 +553,8 @@ struct Pipeline::Impl {
           info.pairs_matched = pp.pass.pairs_matched;
           info.pairs_reused = pp.pass.pairs_reused;
           for (const pipeline::StageReport& st : rep.stages) info.stages.push_back({st.name, st.wall_s, 0.0});
-          for (const Rigid3d& r : pp.pass.world_from_cam) info.world_from_cam.push_back(api::TransformFromRigid(r));
+          for (const Rigid3d& r : pp.pass.world_from_cam)
+            info.world_from_cam.push_back(api::TransformFromRigid(r));
           info.wall_s = wall.ElapsedSeconds();
           info.cpu_s = ThreadCpuSeconds() - cpu0;
           warm = pp.poses;
@@ -595,7 +595,8 @@ struct Pipeline::Impl {
       const double ground = pass.dtm.Height(a.translation.x(), a.translation.y());
       const double h = std::isfinite(ground) ? a.translation.z() - ground : 0;
       if (!(h > 0)) continue;
-      const double shift_px = (a.translation - b.translation).norm() / (h / f) + a.rotation.angularDistance(b.rotation) * f;
+      const double shift_px =
+          (a.translation - b.translation).norm() / (h / f) + a.rotation.angularDistance(b.rotation) * f;
       settled[i] = shift_px < config.tile_tolerance_gsd;
     }
     return settled;
@@ -605,7 +606,7 @@ struct Pipeline::Impl {
   // its checkpoint by settle_frames) alone touch into the cache; its poses
   // become Finish()'s warm start.
   void ConfirmPending(const pipeline::PipelineOptions& p, int settle) {
-    (void)settle;  // (in pp.settled)
+    (void)settle;                // (in pp.settled)
     PendingPass& pp = *pending;  // only this thread changes `pending` while running
     const Timer wall;
     const double cpu0 = ThreadCpuSeconds();
@@ -618,9 +619,9 @@ struct Pipeline::Impl {
         oopt.threads = 1;
         oopt.tile_cache_tolerance_gsd = config.tile_tolerance_gsd;
         oopt.tile_cache_gain_tolerance = config.tile_gain_tolerance;
-        const ortho::OrthoReport r = ortho::UpdateOrthoTileCache(
-            ortho::FramesFromFlight(pp.cam), pp.cam.model, pp.pass.world_from_cam, pp.pass.dtm, pp.frame, oopt,
-            settled, tile_cache.get());
+        const ortho::OrthoReport r =
+            ortho::UpdateOrthoTileCache(ortho::FramesFromFlight(pp.cam), pp.cam.model, pp.pass.world_from_cam,
+                                        pp.pass.dtm, pp.frame, oopt, settled, tile_cache.get());
         pp.info.tiles_rendered = r.tiles_rendered;
         pp.info.tiles_reused = r.tiles_reused;
         pp.info.tiles_skipped = r.tiles_skipped;
@@ -711,7 +712,8 @@ struct Pipeline::Impl {
   int64_t NextFrameTime(int64_t t_ns, size_t* index) {
     std::lock_guard<std::mutex> lock(mu);
     RequireRunning("PushFrame");
-    if (!spool_error.empty()) throw std::runtime_error("stream: an earlier frame was not written: " + spool_error);
+    if (!spool_error.empty())
+      throw std::runtime_error("stream: an earlier frame was not written: " + spool_error);
     const int64_t t = t_ns + config.camera.time_offset_ns;
     if (frames_pushed > 0 && t <= last_frame_t_ns) {
       throw InputError("<stream>", 0,
@@ -1022,7 +1024,8 @@ void Pipeline::PushFramePixels(int64_t t_ns, const uint8_t* pixels, int width, i
   {
     std::unique_lock<std::mutex> lock(s.mu);
     s.spool_space.wait(lock, [&] { return s.spool.size() < Impl::kMaxSpooled || s.stop_spooler; });
-    if (s.stop_spooler) throw OptionsError("Pipeline::PushFramePixels: no stream is running (call Start first)");
+    if (s.stop_spooler)
+      throw OptionsError("Pipeline::PushFramePixels: no stream is running (call Start first)");
     s.spool.push_back(std::move(item));
   }
   s.FrameAccepted(t);
@@ -1092,7 +1095,8 @@ Result Pipeline::Finish() {
   }
   std::vector<feature::FeatureSet> extracted;
   try {
-    if (!spool_error.empty()) throw std::runtime_error("stream: a frame could not be written: " + spool_error);
+    if (!spool_error.empty())
+      throw std::runtime_error("stream: a frame could not be written: " + spool_error);
     if (!missing.empty()) {
       const int saved_threads = omp_get_max_threads();
       if (p.threads > 0) omp_set_num_threads(p.threads);
@@ -1110,7 +1114,8 @@ Result Pipeline::Finish() {
     s.running = false;
     throw;
   }
-  const StageTiming assemble{"assemble", assemble_timer.ElapsedSeconds(), ProcessCpuSeconds() - assemble_cpu0};
+  const StageTiming assemble{"assemble", assemble_timer.ElapsedSeconds(),
+                             ProcessCpuSeconds() - assemble_cpu0};
 
   // The provisional worker: the checkpoints this frame count makes due
   // (those with settle_frames frames after them), then it returns; a pass

@@ -446,8 +446,8 @@ Survey LoadFlightSurvey(const std::string& flight_dir, const PipelineOptions& op
   FlightReadOptions read_options;
   read_options.check_frames = true;
   Flight flight = ReadFlight(flight_dir, read_options);
-  read.End(std::to_string(flight.cam.frames.size()) + " frames " + std::to_string(flight.cam.model.width) + "x" +
-           std::to_string(flight.cam.model.height) + (flight.radar ? ", radar" : ", no radar"));
+  read.End(std::to_string(flight.cam.frames.size()) + " frames " + std::to_string(flight.cam.model.width) +
+           "x" + std::to_string(flight.cam.model.height) + (flight.radar ? ", radar" : ", no radar"));
   return FlightSurvey(std::move(flight), options, report);
 }
 
@@ -592,10 +592,10 @@ SparseModel Reconstruct(const Survey& survey, Observations&& observations, const
     terrain_fn = [t](double x, double y) { return t->Height(x, y); };
   }
   sfm::IncrementalMapper mapper(mopt, terrain_fn);
-  model.summary = survey.known_world_from_cam.empty()
-                      ? mapper.Run(observations.matches, &model.reconstruction)
-                      : mapper.RunWarmStarted(observations.matches, survey.known_world_from_cam,
-                                              &model.reconstruction);
+  model.summary =
+      survey.known_world_from_cam.empty()
+          ? mapper.Run(observations.matches, &model.reconstruction)
+          : mapper.RunWarmStarted(observations.matches, survey.known_world_from_cam, &model.reconstruction);
   observations.matches.clear();
   observations.matches.shrink_to_fit();
 
@@ -650,8 +650,8 @@ std::vector<Rigid3d> FramePoses(const Survey& survey, const sfm::Reconstruction&
   return poses;
 }
 
-terrain::Terrain OrthoDtm(const Survey& survey, const sfm::Reconstruction& rec, const PipelineOptions& options,
-                          PipelineReport* report) {
+terrain::Terrain OrthoDtm(const Survey& survey, const sfm::Reconstruction& rec,
+                          const PipelineOptions& options, PipelineReport* report) {
   PipelineReport scratch;
   PipelineReport& r = report ? *report : scratch;
   std::vector<Eigen::Vector3d> points;
@@ -669,15 +669,15 @@ terrain::Terrain OrthoDtm(const Survey& survey, const sfm::Reconstruction& rec, 
       terrain::GridReport gr;
       dtm = terrain::Terrain::FromPoints(inliers, grid, &gr);
       r.ortho_terrain = "SfM points gridded (" + std::to_string(gr.points_used) + " of " +
-                             std::to_string(points.size()) + " points, " + std::to_string(gr.cells_measured) +
-                             " cells measured)";
+                        std::to_string(points.size()) + " points, " + std::to_string(gr.cells_measured) +
+                        " cells measured)";
     }
     if (dtm.empty() || dtm.NumValidCells() == 0) {
       if (survey.terrain.empty())
         throw std::runtime_error("no terrain for the ortho: no SfM points and no plane");
       dtm = survey.terrain;
       r.ortho_terrain = std::string(TerrainSourceName(survey.terrain_source)) +
-                             " (too few SfM points: " + std::to_string(points.size()) + ")";
+                        " (too few SfM points: " + std::to_string(points.size()) + ")";
       r.warnings.push_back("dtm: " + r.ortho_terrain);
     }
   } else {
@@ -697,8 +697,8 @@ terrain::Terrain OrthoDtm(const Survey& survey, const sfm::Reconstruction& rec, 
   return dtm;
 }
 
-ProvisionalPass RunProvisionalPass(const Survey& survey, const PipelineOptions& options, PairMatchCache* cache,
-                                   PipelineReport* report) {
+ProvisionalPass RunProvisionalPass(const Survey& survey, const PipelineOptions& options,
+                                   PairMatchCache* cache, PipelineReport* report) {
   if (std::string e = options.Validate(); !e.empty()) throw OptionsError("PipelineOptions: " + e);
   ORTHOFUSE_CHECK(cache != nullptr, "null pair cache");
   const ThreadScope threads(options.threads);

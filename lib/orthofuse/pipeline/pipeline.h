@@ -270,8 +270,8 @@ std::vector<Rigid3d> FramePoses(const Survey& survey, const sfm::Reconstruction&
 // Stage "dtm": the terrain the ortho is draped on (the survey's terrain
 // fused with the SfM points, or the points gridded when there is no radar).
 // Fills report's ortho_terrain / terrain_* fields and warnings (may be null).
-terrain::Terrain OrthoDtm(const Survey& survey, const sfm::Reconstruction& rec, const PipelineOptions& options,
-                          PipelineReport* report = nullptr);
+terrain::Terrain OrthoDtm(const Survey& survey, const sfm::Reconstruction& rec,
+                          const PipelineOptions& options, PipelineReport* report = nullptr);
 
 // ---- Streaming: the provisional passes of orthofuse::Pipeline -------------
 //
@@ -301,8 +301,8 @@ struct ProvisionalPass {
 // the previous pass's poses in known_world_from_cam). `cache` is read and
 // extended; the stages "match", "sfm" and "dtm" are appended to `report`
 // (may be null). Writes no file. Throws like RunSurvey.
-ProvisionalPass RunProvisionalPass(const Survey& survey, const PipelineOptions& options, PairMatchCache* cache,
-                                   PipelineReport* report = nullptr);
+ProvisionalPass RunProvisionalPass(const Survey& survey, const PipelineOptions& options,
+                                   PairMatchCache* cache, PipelineReport* report = nullptr);
 
 // Plain progress lines ("[3/9] extract  ...") on `out` (stderr by default):
 // the CLI's progress output, behind ProgressFn so that a TTY bar can

@@ -864,9 +864,9 @@ MapperSummary IncrementalMapper::Run(const std::vector<matching::PairMatches>& m
   return sum;
 }
 
-MapperSummary IncrementalMapper::RunWarmStarted(const std::vector<matching::PairMatches>& matches,
-                                               const std::vector<std::optional<Rigid3d>>& known_world_from_cam,
-                                               Reconstruction* rec) {
+MapperSummary IncrementalMapper::RunWarmStarted(
+    const std::vector<matching::PairMatches>& matches,
+    const std::vector<std::optional<Rigid3d>>& known_world_from_cam, Reconstruction* rec) {
   for (size_t i = 0; i < known_world_from_cam.size(); ++i) {
     const std::optional<Rigid3d>& p = known_world_from_cam[i];
     if (p && !(p->translation.allFinite() && p->rotation.coeffs().allFinite())) {
