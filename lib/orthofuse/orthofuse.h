@@ -229,7 +229,13 @@ struct StreamConfig {
   // tiles rendered, its poses the next start) once settle_frames more
   // frames have arrived, and Finish() waits for every pass so used, so the
   // result depends on the pushed data only, not on thread timing.
-  int provisional_every_frames = 12;  // frames, 0 or >= 4
+  // Default 0: measured on the 84-frame 1080p flight (quiet, api_stream_bench
+  // --every 12 vs 0, docs/api.md), passes every 12 frames made Finish() 1.0 s
+  // slower (the wait for the last pass) and saved nothing, because the tile
+  // cache reuses no tile yet (the first strip's poses move when the second
+  // joins) and the warm start leaves the global BA's cost. 12 is the
+  // smallest interval that keeps up at 4x real time.
+  int provisional_every_frames = 0;  // frames, 0 or >= 4
   // A pass renders the ortho tiles that only frames at least this many frames
   // older than its checkpoint touch (their poses have settled), and is used
   // once this many frames have arrived after its checkpoint. In [1, provisional_every_frames].

@@ -92,9 +92,15 @@ TEST(ApiStreamConfig, CheckNamesTheBadField) {
   EXPECT_THAT(check([](StreamConfig& x) { x.preview_gsd_m = 0; }), HasSubstr("preview_gsd_m"));
   EXPECT_THAT(check([](StreamConfig& x) { x.provisional_every_frames = 2; }),
               HasSubstr("provisional_every_frames"));
-  EXPECT_THAT(check([](StreamConfig& x) { x.provisional_settle_frames = 13; }),
+  EXPECT_THAT(check([](StreamConfig& x) {
+                x.provisional_every_frames = 12;
+                x.provisional_settle_frames = 13;
+              }),
               HasSubstr("provisional_settle_frames"));
-  EXPECT_THAT(check([](StreamConfig& x) { x.provisional_settle_frames = 0; }),
+  EXPECT_THAT(check([](StreamConfig& x) {
+                x.provisional_every_frames = 12;
+                x.provisional_settle_frames = 0;
+              }),
               HasSubstr("provisional_settle_frames"));
   EXPECT_EQ(check([](StreamConfig& x) {
               x.provisional_every_frames = 0;

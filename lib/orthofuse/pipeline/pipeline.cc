@@ -88,8 +88,11 @@ class Stage {
   Stage(const std::string& name, const PipelineOptions& options, PipelineReport* report,
         const std::string& message = "")
       : name_(name), options_(options), report_(report), cpu0_(ProcessCpuSeconds()) {
-    if (report_ && report_->start_steady_ns == 0) report_->start_steady_ns = SteadyNowNs();
-    start_ns_ = report_ ? report_->start_steady_ns : SteadyNowNs();
+    // The stage's own clock starts after the run's (start_steady_ns), on the
+    // same clock, so the stages' walls never sum to more than the total.
+    stage_start_ns_ = SteadyNowNs();
+    if (report_ && report_->start_steady_ns == 0) report_->start_steady_ns = stage_start_ns_;
+    start_ns_ = report_ ? report_->start_steady_ns : stage_start_ns_;
     Send(0.0, message);
   }
   // Progress within the stage.
@@ -107,7 +110,7 @@ class Stage {
   void End(const std::string& summary) {
     StageReport s;
     s.name = name_;
-    s.wall_s = timer_.ElapsedSeconds();
+    s.wall_s = 1e-9 * static_cast<double>(SteadyNowNs() - stage_start_ns_);
     s.cpu_s = ProcessCpuSeconds() - cpu0_;
     s.summary = summary.substr(0, summary.find('\n'));  // one line
     if (report_) report_->stages.push_back(s);
@@ -118,9 +121,9 @@ class Stage {
   std::string name_;
   const PipelineOptions& options_;
   PipelineReport* report_;
-  Timer timer_;
   double cpu0_;
-  int64_t start_ns_ = 0;
+  int64_t start_ns_ = 0;        // the run's start (Progress::elapsed_s)
+  int64_t stage_start_ns_ = 0;  // this stage's start
 };
 
 // Sets the OpenMP thread count for the lifetime of the object (0 = leave).
