@@ -13,6 +13,7 @@
 #include "orthofuse/report/html_report.h"
 #include "orthofuse/photo/photo_survey.h"
 
+#include <malloc.h>
 #include <omp.h>
 #include <signal.h>
 #include <time.h>
@@ -601,6 +602,14 @@ SparseModel Reconstruct(const Survey& survey, Observations&& observations, const
           : mapper.RunWarmStarted(observations.matches, survey.known_world_from_cam, &model.reconstruction);
   observations.matches.clear();
   observations.matches.shrink_to_fit();
+#ifdef __GLIBC__
+  // The global BA's Ceres problem (residual blocks, Jacobian, Schur
+  // structures) is freed by now, but glibc keeps the pages: 822 MB resident
+  // for 353 MB in use after the mapper on 1000 frames (docs/scaling.md).
+  // Returning them before the ortho lowered paper_bench's peak on that
+  // flight from 1215 to 856 MB (--malloc-trim 1); results are unchanged.
+  malloc_trim(0);
+#endif
 
   const sfm::MapperSummary& s = model.summary;
   if (report) {
