@@ -7,6 +7,7 @@
 #include <cmath>
 #include <memory>
 #include <sstream>
+#include <type_traits>
 #include <unordered_map>
 #include <unordered_set>
 #include <vector>
@@ -86,10 +87,11 @@ void MovedCamera(const Eigen::Quaterniond& cam_from_world_rotation, const Eigen:
 }
 
 // The BA's prior terms of one image or point, as functions of the similarity.
-class MovedGnssPrior {
+// A camera prior (GNSS position or attitude) evaluated at the moved camera.
+template <typename Prior>
+class MovedCameraPrior {
  public:
-  MovedGnssPrior(const GnssPositionPriorCostFunctor& prior, const Rigid3d& cam_from_world,
-                 const Eigen::Vector3d& centre)
+  MovedCameraPrior(const Prior& prior, const Rigid3d& cam_from_world, const Eigen::Vector3d& centre)
       : prior_(prior),
         rotation_(cam_from_world.rotation),
         center_(cam_from_world.Inverse().translation),
@@ -99,36 +101,20 @@ class MovedGnssPrior {
     Eigen::Quaternion<T> q;
     Eigen::Matrix<T, 3, 1> t;
     MovedCamera(rotation_, center_, centre_, q_s, t_s, log_s, &q, &t);
-    return prior_(q.coeffs().data(), t.data(), residuals);
+    if constexpr (std::is_same_v<Prior, AttitudePriorCostFunctor>) {
+      return prior_(q.coeffs().data(), residuals);  // the attitude prior sees only the rotation
+    } else {
+      return prior_(q.coeffs().data(), t.data(), residuals);
+    }
   }
 
  private:
-  const GnssPositionPriorCostFunctor prior_;
+  const Prior prior_;
   const Eigen::Quaterniond rotation_;
   const Eigen::Vector3d center_, centre_;
 };
-
-class MovedAttitudePrior {
- public:
-  MovedAttitudePrior(const AttitudePriorCostFunctor& prior, const Rigid3d& cam_from_world,
-                     const Eigen::Vector3d& centre)
-      : prior_(prior),
-        rotation_(cam_from_world.rotation),
-        center_(cam_from_world.Inverse().translation),
-        centre_(centre) {}
-  template <typename T>
-  bool operator()(const T* q_s, const T* t_s, const T* log_s, T* residuals) const {
-    Eigen::Quaternion<T> q;
-    Eigen::Matrix<T, 3, 1> t;
-    MovedCamera(rotation_, center_, centre_, q_s, t_s, log_s, &q, &t);
-    return prior_(q.coeffs().data(), residuals);
-  }
-
- private:
-  const AttitudePriorCostFunctor prior_;
-  const Eigen::Quaterniond rotation_;
-  const Eigen::Vector3d center_, centre_;
-};
+using MovedGnssPrior = MovedCameraPrior<GnssPositionPriorCostFunctor>;
+using MovedAttitudePrior = MovedCameraPrior<AttitudePriorCostFunctor>;
 
 class MovedTerrainResidual {
  public:
