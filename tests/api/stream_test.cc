@@ -12,6 +12,7 @@
 
 #include "orthofuse/api/replay.h"
 #include "orthofuse/io/geotiff.h"
+#include "orthofuse/ortho/evaluate.h"
 #include "orthofuse/ortho/tum.h"
 #include "orthofuse/orthofuse.h"
 #include "orthofuse/sensor/flight_io.h"
@@ -30,37 +31,6 @@ long ReportCount(const std::string& report_path, const std::string& key) {
   const size_t at = text.find(needle);
   if (at == std::string::npos) return -1;
   return std::stol(text.substr(at + needle.size()));
-}
-
-// Full-resolution RGBA orthos on the same grid: of the pixels covered
-// (alpha 255) in both, the fraction whose bands all differ by <= 2 DN, and
-// the mean absolute difference over their colour bands, DN.
-struct OrthoDiff {
-  size_t covered = 0;
-  double within2 = 0;
-  double mean_abs = 0;
-};
-OrthoDiff CompareOrthos(const io::GeoTiffRaster& a, const io::GeoTiffRaster& b) {
-  OrthoDiff d;
-  if (a.bands != 4 || b.bands != 4 || a.uint8_pixels.size() != b.uint8_pixels.size()) return d;
-  size_t ok = 0;
-  double sum = 0;
-  for (size_t px = 0; px * 4 + 3 < a.uint8_pixels.size(); ++px) {
-    if (a.uint8_pixels[px * 4 + 3] != 255 || b.uint8_pixels[px * 4 + 3] != 255) continue;
-    int worst = 0;
-    for (int c = 0; c < 3; ++c) {
-      const int e = std::abs(int(a.uint8_pixels[px * 4 + c]) - int(b.uint8_pixels[px * 4 + c]));
-      worst = std::max(worst, e);
-      sum += e;
-    }
-    ++d.covered;
-    ok += worst <= 2;
-  }
-  if (d.covered) {
-    d.within2 = double(ok) / d.covered;
-    d.mean_abs = sum / (3.0 * d.covered);
-  }
-  return d;
 }
 
 double StageCpu(const Result& r, const std::string& name) {
@@ -180,9 +150,10 @@ TEST(ApiStreamVsBatch, SameRegistrationTrajectoryAndOrtho) {
   // Pixels (no tile cache: the StreamConfig default): the batch ortho but for
   // the sub-centimetre pose differences (measured: 99.94 % of the covered
   // pixels within 2 DN, mean |difference| 0.07 DN).
-  const OrthoDiff od = CompareOrthos(os, ob);
+  const ortho::RgbaDifference od = ortho::CompareRgba(os, ob);
+  ASSERT_TRUE(od.comparable);
   EXPECT_GT(od.covered, size_t(os.width) * os.height / 4);
-  EXPECT_GE(od.within2, 0.999);
+  EXPECT_GE(od.WithinTwoFraction(), 0.999);
   EXPECT_LE(od.mean_abs, 0.2);
   EXPECT_EQ(s.tiles_reused, 0u);  // no cache
   // With extract_while_streaming off, Finish() extracts every frame itself
@@ -210,7 +181,7 @@ TEST(ApiStreamVsBatch, SameRegistrationTrajectoryAndOrtho) {
       "|difference| %.3f DN\n",
       s.num_registered, s.num_frames, s.finish_wall_s, b.total_wall_s, s.num_previews,
       s.frames_extracted_live, s.provisional_passes.size(), max_dp, max_dr, s.tiles_reused, s.tiles_rendered,
-      100 * od.within2, od.mean_abs);
+      100 * od.WithinTwoFraction(), od.mean_abs);
 }
 
 // Two identical streams pushed as fast as possible (the worker lagging

@@ -175,5 +175,31 @@ TEST(Evaluate, SeamsNeedTheSourceMap) {
   EXPECT_THROW(ortho::EvaluateSeams(SmallOrtho(), {}, {}), OptionsError);
 }
 
+
+// CompareRgba on a 3 x 1 raster pair with known differences: a covered cell
+// off by (1, 5, 0), an identical covered cell, and a cell covered in one only.
+TEST(Evaluate, CompareRgbaCountsKnownDifferences) {
+  io::GeoTiffRaster a, b;
+  for (io::GeoTiffRaster* r : {&a, &b}) {
+    r->width = 3;
+    r->height = 1;
+    r->bands = 4;
+    r->type = io::SampleType::kUint8;
+  }
+  a.uint8_pixels = {10, 20, 30, 255, 7, 7, 7, 255, 0, 0, 0, 0};
+  b.uint8_pixels = {11, 25, 30, 255, 7, 7, 7, 255, 9, 9, 9, 255};
+  const ortho::RgbaDifference d = ortho::CompareRgba(a, b);
+  ASSERT_TRUE(d.comparable);
+  EXPECT_EQ(d.covered, 2u);
+  EXPECT_EQ(d.alpha_mismatch, 1u);
+  EXPECT_EQ(d.within2, 1u);  // the identical cell; the other is 5 off in G
+  EXPECT_EQ(d.max, 5);
+  EXPECT_DOUBLE_EQ(d.mean_max, 2.5);        // (5 + 0) / 2
+  EXPECT_DOUBLE_EQ(d.mean_abs, 6.0 / 6.0);  // (1 + 5 + 0 + 0 + 0 + 0) / 6 bands
+  EXPECT_DOUBLE_EQ(d.WithinTwoFraction(), 0.5);
+  b.width = 2;  // another grid: nothing compared
+  EXPECT_FALSE(ortho::CompareRgba(a, b).comparable);
+}
+
 }  // namespace
 }  // namespace orthofuse

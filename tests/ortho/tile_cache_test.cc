@@ -16,6 +16,7 @@
 
 #include "ortho/ortho_fixture.h"
 #include "orthofuse/io/geotiff.h"
+#include "orthofuse/ortho/evaluate.h"
 #include "orthofuse/ortho/orthophoto.h"
 #include "testing/pose_matchers.h"
 
@@ -51,31 +52,6 @@ ortho::OrthoReport Build(const SmallFlight& f, const ortho::OrthoOptions& opt, c
   const std::vector<Rigid3d> first(poses.begin(), poses.begin() + count);
   return ortho::BuildOrthophoto(FirstFrames(f, count), f.sim.flight.cam.model, first, f.truth_terrain,
                                 f.frame, opt, path);
-}
-
-// Pixel differences of two RGBA rasters of one grid over the cells both cover.
-struct PixelDiff {
-  size_t covered = 0, within2 = 0;
-  int max = 0;
-  double mean = 0;
-  size_t alpha_mismatch = 0;
-};
-PixelDiff Compare(const io::GeoTiffRaster& a, const io::GeoTiffRaster& b) {
-  PixelDiff d;
-  double sum = 0;
-  for (size_t c = 0; c + 3 < a.uint8_pixels.size(); c += 4) {
-    const uint8_t *p = &a.uint8_pixels[c], *q = &b.uint8_pixels[c];
-    if ((p[3] == 0) != (q[3] == 0)) ++d.alpha_mismatch;
-    if (p[3] == 0 || q[3] == 0) continue;
-    int m = 0;
-    for (int ch = 0; ch < 3; ++ch) m = std::max(m, std::abs(p[ch] - q[ch]));
-    ++d.covered;
-    d.within2 += m <= 2;
-    d.max = std::max(d.max, m);
-    sum += m;
-  }
-  d.mean = d.covered ? sum / d.covered : 0;
-  return d;
 }
 
 std::vector<Rigid3d> Shifted(std::vector<Rigid3d> poses, double metres, size_t only = SIZE_MAX) {
@@ -146,10 +122,10 @@ TEST(OrthoTileCache, SmallPoseChangesReuseTilesWithinAFewLevels) {
   EXPECT_TRUE(FileBytes(dir + "/warm.tif") == FileBytes(dir + "/fill.tif"));
   ortho::OrthoOptions plain = SmallTiles();
   Build(f, plain, dir + "/cold.tif", moved);
-  const PixelDiff d = Compare(io::ReadGeoTiff(dir + "/warm.tif"), io::ReadGeoTiff(dir + "/cold.tif"));
+  const ortho::RgbaDifference d = ortho::CompareRgba(io::ReadGeoTiff(dir + "/warm.tif"), io::ReadGeoTiff(dir + "/cold.tif"));
   ASSERT_GT(d.covered, 100000u);
-  EXPECT_GE(d.within2, 0.99 * d.covered) << "max " << d.max << " mean " << d.mean;
-  EXPECT_LT(d.mean, 0.6);
+  EXPECT_GE(d.within2, 0.99 * d.covered) << "max " << d.max << " mean " << d.mean_max;
+  EXPECT_LT(d.mean_max, 0.6);
   EXPECT_LE(d.max, 16);
   EXPECT_LT(d.alpha_mismatch, 0.001 * d.covered);
 }
@@ -225,13 +201,13 @@ TEST(OrthoTileCache, GrowingFlightKeepsTheBatchGridAndReusesMostTiles) {
   EXPECT_EQ(final_run.tiles_rendered, touched_by_new);
   EXPECT_GT(final_run.tiles_reused, early.tiles_rendered / 3);
   EXPECT_EQ(final_run.tiles_reused + final_run.tiles_rendered, cold.tiles_processed);
-  const PixelDiff d = Compare(io::ReadGeoTiff(dir + "/final.tif"), io::ReadGeoTiff(dir + "/cold.tif"));
+  const ortho::RgbaDifference d = ortho::CompareRgba(io::ReadGeoTiff(dir + "/final.tif"), io::ReadGeoTiff(dir + "/cold.tif"));
   ASSERT_GT(d.covered, 100000u);
   // The mosaic keeps the cached tiles' exposure (the gain gauge), a global
   // factor within a percent or so of the batch run's.
   EXPECT_NEAR(final_run.cache_gain_gauge, 1.0, 0.02);
   EXPECT_GE(d.within2, 0.999 * d.covered)
-      << "max " << d.max << " mean " << d.mean << " gauge " << final_run.cache_gain_gauge;
+      << "max " << d.max << " mean " << d.mean_max << " gauge " << final_run.cache_gain_gauge;
   EXPECT_EQ(d.alpha_mismatch, 0u);
 }
 

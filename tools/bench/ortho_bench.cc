@@ -64,34 +64,6 @@ terrain::Terrain TruthTerrain(const sim::Truth& t) {
   return terrain::Terrain(g, t.grid_height_m);
 }
 
-// Pixel difference of two RGBA GeoTIFFs of one grid, over the cells both cover.
-struct PixelDiff {
-  size_t covered = 0, within2 = 0, alpha_mismatch = 0;
-  int max = 0;
-  double mean = 0;
-};
-PixelDiff ComparePixels(const io::GeoTiffRaster& a, const io::GeoTiffRaster& b) {
-  PixelDiff d;
-  if (a.width != b.width || a.height != b.height) {
-    d.max = 256;
-    return d;
-  }
-  double sum = 0;
-  for (size_t c = 0; c + 3 < a.uint8_pixels.size(); c += 4) {
-    const uint8_t *p = &a.uint8_pixels[c], *q = &b.uint8_pixels[c];
-    if ((p[3] == 0) != (q[3] == 0)) ++d.alpha_mismatch;
-    if (p[3] == 0 || q[3] == 0) continue;
-    int m = 0;
-    for (int ch = 0; ch < 3; ++ch) m = std::max(m, std::abs(p[ch] - q[ch]));
-    ++d.covered;
-    d.within2 += m <= 2;
-    d.max = std::max(d.max, m);
-    sum += m;
-  }
-  d.mean = d.covered ? sum / d.covered : 0;
-  return d;
-}
-
 std::string Breakdown(const ortho::OrthoReport& r) {
   char b[400];
   std::snprintf(b, sizeof b,
@@ -161,11 +133,12 @@ int WarmBench(const Flight& flight, const sim::SimulatedFlight& s, const terrain
     std::sort(v.begin(), v.end());
     return v[v.size() / 2];
   };
-  const PixelDiff d = ComparePixels(io::ReadGeoTiff(warm_tif), io::ReadGeoTiff(cold_tif));
+  const ortho::RgbaDifference d = ortho::CompareRgba(io::ReadGeoTiff(warm_tif), io::ReadGeoTiff(cold_tif));
   std::printf(
       "final vs cold pixels: %.4f %% of %zu covered cells within 2 levels, mean %.3f, max %d; "
       "%zu cells covered in one only\n",
-      d.covered ? 100.0 * d.within2 / d.covered : 0.0, d.covered, d.mean, d.max, d.alpha_mismatch);
+      100.0 * d.WithinTwoFraction(), d.covered, d.mean_max, d.max, d.alpha_mismatch);
+  if (!d.comparable) std::printf("  (the two rasters differ in size: not compared)\n");
   std::printf("cold  over %d runs: wall median %.3f s, cpu median %.3f s\n", runs, median(cold_wall),
               median(cold_cpu));
   std::printf("final over %d runs: wall median %.3f s, cpu median %.3f s (tiles %zu reused, %zu rendered)\n",

@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <cstdlib>
 #include <limits>
 #include <map>
 #include <memory>
@@ -572,6 +573,37 @@ AteResult EvaluateTrajectory(const TumTrajectory& estimate, const sim::Truth& tr
   result.rms_vertical_m = std::sqrt(sv / m);
   result.rms_rotation_deg = std::sqrt(sr / m);
   return result;
+}
+
+RgbaDifference CompareRgba(const io::GeoTiffRaster& a, const io::GeoTiffRaster& b) {
+  RgbaDifference d;
+  if (a.bands != 4 || b.bands != 4 || a.type != io::SampleType::kUint8 || b.type != io::SampleType::kUint8 ||
+      a.width != b.width || a.height != b.height || a.uint8_pixels.size() != b.uint8_pixels.size()) {
+    return d;
+  }
+  d.comparable = true;
+  double sum_max = 0, sum_abs = 0;
+  for (size_t c = 0; c + 3 < a.uint8_pixels.size(); c += 4) {
+    const uint8_t* p = &a.uint8_pixels[c];
+    const uint8_t* q = &b.uint8_pixels[c];
+    if ((p[3] == 0) != (q[3] == 0)) ++d.alpha_mismatch;
+    if (p[3] == 0 || q[3] == 0) continue;
+    int m = 0;
+    for (int ch = 0; ch < 3; ++ch) {
+      const int e = std::abs(int(p[ch]) - int(q[ch]));
+      m = std::max(m, e);
+      sum_abs += e;
+    }
+    ++d.covered;
+    d.within2 += m <= 2;
+    d.max = std::max(d.max, m);
+    sum_max += m;
+  }
+  if (d.covered) {
+    d.mean_max = sum_max / d.covered;
+    d.mean_abs = sum_abs / (3.0 * d.covered);
+  }
+  return d;
 }
 
 }  // namespace ortho

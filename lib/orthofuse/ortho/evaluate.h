@@ -154,5 +154,20 @@ SeamResult EvaluateSeams(const OrthoImage& ortho, const std::vector<float>& trut
 AteResult EvaluateTrajectory(const TumTrajectory& estimate, const sim::Truth& truth,
                              const LocalFrame& truth_frame);
 
+// Pixel differences of two uint8 RGBA rasters of one grid (e.g. a stream's
+// and a batch's ortho, a cached and a cold render), over the cells both
+// cover (alpha != 0); per cell the largest difference over R, G, B.
+struct RgbaDifference {
+  bool comparable = false;    // both 4-band uint8 of the same size (else nothing was compared)
+  size_t covered = 0;         // cells covered in both
+  size_t alpha_mismatch = 0;  // cells covered in one only
+  size_t within2 = 0;         // covered cells whose bands all differ by <= 2 DN
+  int max = 0;                // largest band difference, DN
+  double mean_max = 0;        // mean over covered cells of the largest band difference, DN
+  double mean_abs = 0;        // mean absolute difference over the covered cells' colour bands, DN
+  double WithinTwoFraction() const { return covered ? static_cast<double>(within2) / covered : 0.0; }
+};
+RgbaDifference CompareRgba(const io::GeoTiffRaster& a, const io::GeoTiffRaster& b);
+
 }  // namespace ortho
 }  // namespace orthofuse
