@@ -14,6 +14,7 @@
 #include "orthofuse/feature/extractor.h"
 #include "orthofuse/sim/simulator.h"
 #include "orthofuse/util/error.h"
+#include "testing/truth_terrain.h"
 
 namespace orthofuse {
 namespace matching {
@@ -85,13 +86,7 @@ class MatchFlightTest : public ::testing::Test {
     o.seed = 5;
     f_->sim = sim::Simulate(o);
     const sim::Truth& t = f_->sim.truth;
-    terrain::GridGeometry g;
-    g.x0_m = t.grid_x0_m;
-    g.y0_m = t.grid_y0_m;
-    g.cell_m = t.grid_cell_m;
-    g.cols = t.grid_cols;
-    g.rows = t.grid_rows;
-    f_->dtm = terrain::Terrain(g, t.grid_height_m);
+    f_->dtm = testing::TruthTerrain(t);
     feature::ExtractorOptions eo;
     eo.max_features = 1000;
     f_->features = feature::ExtractFeaturesBatch(
@@ -269,13 +264,7 @@ SyntheticFlight MakeSyntheticFlight(int strips, int frames_per_strip) {
   o.seed = 9;
   f.sim = sim::Simulate(o);
   const sim::Truth& t = f.sim.truth;
-  terrain::GridGeometry g;
-  g.x0_m = t.grid_x0_m;
-  g.y0_m = t.grid_y0_m;
-  g.cell_m = t.grid_cell_m;
-  g.cols = t.grid_cols;
-  g.rows = t.grid_rows;
-  f.dtm = terrain::Terrain(g, t.grid_height_m);
+  f.dtm = testing::TruthTerrain(t);
   // Ground points on a jittered lattice (~500 in a frame), each with a random
   // descriptor, both derived from the lattice index; a frame sees those of
   // the lattice around its footprint.

@@ -13,20 +13,10 @@
 #include "orthofuse/ortho/opencv_frames.h"
 #include "orthofuse/sim/simulator.h"
 #include "orthofuse/terrain/terrain.h"
+#include "testing/truth_terrain.h"
 
 namespace orthofuse {
 namespace testing {
-
-// Terrain from the simulator's truth grid.
-inline terrain::Terrain TruthTerrain(const sim::Truth& t) {
-  terrain::GridGeometry g;
-  g.x0_m = t.grid_x0_m;
-  g.y0_m = t.grid_y0_m;
-  g.cell_m = t.grid_cell_m;
-  g.cols = t.grid_cols;
-  g.rows = t.grid_rows;
-  return terrain::Terrain(g, t.grid_height_m);
-}
 
 class SmallFlight {
  public:
