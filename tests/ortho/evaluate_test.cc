@@ -175,7 +175,6 @@ TEST(Evaluate, SeamsNeedTheSourceMap) {
   EXPECT_THROW(ortho::EvaluateSeams(SmallOrtho(), {}, {}), OptionsError);
 }
 
-
 // CompareRgba on a 3 x 1 raster pair with known differences: a covered cell
 // off by (1, 5, 0), an identical covered cell, and a cell covered in one only.
 TEST(Evaluate, CompareRgbaCountsKnownDifferences) {

@@ -122,7 +122,8 @@ TEST(OrthoTileCache, SmallPoseChangesReuseTilesWithinAFewLevels) {
   EXPECT_TRUE(FileBytes(dir + "/warm.tif") == FileBytes(dir + "/fill.tif"));
   ortho::OrthoOptions plain = SmallTiles();
   Build(f, plain, dir + "/cold.tif", moved);
-  const ortho::RgbaDifference d = ortho::CompareRgba(io::ReadGeoTiff(dir + "/warm.tif"), io::ReadGeoTiff(dir + "/cold.tif"));
+  const ortho::RgbaDifference d =
+      ortho::CompareRgba(io::ReadGeoTiff(dir + "/warm.tif"), io::ReadGeoTiff(dir + "/cold.tif"));
   ASSERT_GT(d.covered, 100000u);
   EXPECT_GE(d.within2, 0.99 * d.covered) << "max " << d.max << " mean " << d.mean_max;
   EXPECT_LT(d.mean_max, 0.6);
@@ -201,7 +202,8 @@ TEST(OrthoTileCache, GrowingFlightKeepsTheBatchGridAndReusesMostTiles) {
   EXPECT_EQ(final_run.tiles_rendered, touched_by_new);
   EXPECT_GT(final_run.tiles_reused, early.tiles_rendered / 3);
   EXPECT_EQ(final_run.tiles_reused + final_run.tiles_rendered, cold.tiles_processed);
-  const ortho::RgbaDifference d = ortho::CompareRgba(io::ReadGeoTiff(dir + "/final.tif"), io::ReadGeoTiff(dir + "/cold.tif"));
+  const ortho::RgbaDifference d =
+      ortho::CompareRgba(io::ReadGeoTiff(dir + "/final.tif"), io::ReadGeoTiff(dir + "/cold.tif"));
   ASSERT_GT(d.covered, 100000u);
   // The mosaic keeps the cached tiles' exposure (the gain gauge), a global
   // factor within a percent or so of the batch run's.

@@ -10,8 +10,6 @@
 // staging folder and leaves the previous outputs untouched; the staging
 // folder of a killed run (its process gone) is removed by the next run.
 #include "orthofuse/pipeline/pipeline.h"
-#include "orthofuse/report/html_report.h"
-#include "orthofuse/photo/photo_survey.h"
 
 #include <malloc.h>
 #include <omp.h>
@@ -35,6 +33,8 @@
 #include "orthofuse/feature/extractor.h"
 #include "orthofuse/fusion/fusion.h"
 #include "orthofuse/ortho/frame_image.h"
+#include "orthofuse/photo/photo_survey.h"
+#include "orthofuse/report/html_report.h"
 #include "orthofuse/sensor/flight_io.h"
 #include "orthofuse/sfm/reconstruction_io.h"
 #include "orthofuse/terrain/dtm_geotiff.h"
