@@ -7,12 +7,12 @@
 // ATE against TRUTH/camera_poses.txt when --truth is given, and the orthos'
 // size, georeferencing and pixel difference (on an overview of at least
 // --compare-px px, default 4096). With provisional passes (--every K, default
-// the StreamConfig default; 0 = none; --settle W; --cache / --no-cache; --tol GSD) it
+// the StreamConfig default; 0 = none; --settle W; --cache / --no-cache; --tol GSD; --gain-tol relative) it
 // prints each pass used (wall, CPU, stages, tiles) and how far each frame's
 // pose in a pass still was from its final pose, by the number of frames that
 // followed it in that pass (the settling of the poses that W is chosen by).
 //   api_stream_bench FLIGHT OUT [--speed X] [--preview-every N] [--no-batch] [--truth DIR]
-//                    [--every K] [--settle W] [--cache | --no-cache] [--tol GSD] [--compare-px N]
+//                    [--every K] [--settle W] [--cache | --no-cache] [--tol GSD] [--gain-tol R] [--compare-px N]
 //   (--speed 1 = real time, 0 = as fast as possible; default 4)
 #include <algorithm>
 #include <cmath>
@@ -109,6 +109,7 @@ int main(int argc, char** argv) {
   int every = defaults.provisional_every_frames, settle = defaults.provisional_settle_frames;
   bool cache = defaults.ortho_tile_cache;
   double tol = defaults.tile_tolerance_gsd;
+  double gain_tol = defaults.tile_gain_tolerance;
   int compare_px = 4096;
   for (int i = 3; i < argc; ++i) {
     const std::string a = argv[i];
@@ -130,6 +131,8 @@ int main(int argc, char** argv) {
       cache = true;
     } else if (a == "--tol" && i + 1 < argc) {
       tol = std::atof(argv[++i]);
+    } else if (a == "--gain-tol" && i + 1 < argc) {
+      gain_tol = std::atof(argv[++i]);
     } else if (a == "--compare-px" && i + 1 < argc) {
       compare_px = std::atoi(argv[++i]);
     } else {
@@ -155,6 +158,7 @@ int main(int argc, char** argv) {
     config.provisional_settle_frames = settle;
     config.ortho_tile_cache = cache;
     config.tile_tolerance_gsd = tol;
+  config.tile_gain_tolerance = gain_tol;
     std::printf(
         "api_stream_bench: %s, %zu frames %dx%d, speed %.1fx, preview every %d frames, provisional every %d "
         "(settle %d, tile cache %s, tolerance %.2f GSD), load %.1f\n",

@@ -847,13 +847,19 @@ PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const
     report.ortho_width = orep.width;
     report.ortho_height = orep.height;
     report.ortho_coverage = orep.coverage;
-#if __has_include("orthofuse/ortho/tile_cache.h")
     report.ortho_tiles_reused = orep.tiles_reused;
     report.ortho_tiles_rendered = orep.tiles_rendered;
-#endif
-    char buf[256];
-    std::snprintf(buf, sizeof(buf), "%d x %d px at %.4f m, EPSG:%d, %zu frames used", orep.width, orep.height,
-                  orep.gsd_m, orep.geo.epsg, orep.frames_used);
+    char buf[512];
+    int n = std::snprintf(buf, sizeof(buf), "%d x %d px at %.4f m, EPSG:%d, %zu frames used", orep.width,
+                          orep.height, orep.gsd_m, orep.geo.epsg, orep.frames_used);
+    if (oopt.tile_cache && n > 0 && n < static_cast<int>(sizeof(buf))) {
+      // Why cached tiles were not reused (OrthoReport::cache_miss_*).
+      std::snprintf(buf + n, sizeof(buf) - n,
+                    "; tile cache: %zu reused, %zu rendered (not cached %zu, options %zu, frames %zu, pose %zu, "
+                    "gain %zu, terrain %zu)",
+                    orep.tiles_reused, orep.tiles_rendered, orep.cache_miss_absent, orep.cache_miss_options,
+                    orep.cache_miss_frames, orep.cache_miss_pose, orep.cache_miss_gain, orep.cache_miss_terrain);
+    }
     ortho_stage.End(buf);
   }
 
