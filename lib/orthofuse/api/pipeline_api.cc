@@ -36,11 +36,8 @@
 #include "orthofuse/feature/extractor.h"
 #include "orthofuse/matching/matcher.h"
 #include "orthofuse/ortho/frame_image.h"
-#include "orthofuse/pipeline/pipeline.h"
-#if __has_include("orthofuse/ortho/tile_cache.h")
 #include "orthofuse/ortho/tile_cache.h"
-#define ORTHOFUSE_API_HAVE_TILE_CACHE 1
-#endif
+#include "orthofuse/pipeline/pipeline.h"
 #endif
 
 namespace orthofuse {
@@ -301,9 +298,7 @@ struct Pipeline::Impl {
 #ifdef ORTHOFUSE_API_HAVE_PIPELINE
   std::optional<PendingPass> pending;
   pipeline::PairMatchCache match_cache;  // worker only
-#ifdef ORTHOFUSE_API_HAVE_TILE_CACHE
   std::unique_ptr<ortho::OrthoTileCache> tile_cache;  // worker, then Finish
-#endif
 #endif
 
   void RequireRunning(const char* call) const {
@@ -611,7 +606,6 @@ struct Pipeline::Impl {
     const Timer wall;
     const double cpu0 = ThreadCpuSeconds();
     std::string error;
-#ifdef ORTHOFUSE_API_HAVE_TILE_CACHE
     if (tile_cache) {
       try {
         const std::vector<bool>& settled = pp.settled;
@@ -629,10 +623,6 @@ struct Pipeline::Impl {
         error = e.what();
       }
     }
-#else
-    (void)p;
-    (void)settle;
-#endif
     pp.info.tiles_wall_s = wall.ElapsedSeconds();
     pp.info.stages.push_back({"tiles", pp.info.tiles_wall_s, 0.0});
     pp.info.wall_s += pp.info.tiles_wall_s;
@@ -823,10 +813,8 @@ void Pipeline::Start(const StreamConfig& config) {
 #ifdef ORTHOFUSE_API_HAVE_PIPELINE
   s.pending.reset();
   s.match_cache.clear();
-#ifdef ORTHOFUSE_API_HAVE_TILE_CACHE
   s.tile_cache.reset();
   if (provisional && s.config.ortho_tile_cache) s.tile_cache = std::make_unique<ortho::OrthoTileCache>();
-#endif
 #endif
   s.running = true;
   s.since_start.Restart();
@@ -1158,9 +1146,7 @@ Result Pipeline::Finish() {
     s.match_cache.clear();
     s.running = false;
   }
-#ifdef ORTHOFUSE_API_HAVE_TILE_CACHE
   std::unique_ptr<ortho::OrthoTileCache> cache = std::move(s.tile_cache);
-#endif
   if (flight.cam.frames.empty()) throw InputError("<stream>", 0, "no frame was pushed");
   std::vector<feature::FeatureSet> features;
   if (s.config.extract_while_streaming) {
@@ -1173,13 +1159,11 @@ Result Pipeline::Finish() {
   pipeline::PipelineReport report;
   report.input = s.flight_dir;
   pipeline::PipelineOptions run = p;
-#ifdef ORTHOFUSE_API_HAVE_TILE_CACHE
   if (cache) {
     run.ortho.tile_cache = cache.get();
     run.ortho.tile_cache_tolerance_gsd = s.config.tile_tolerance_gsd;
     run.ortho.tile_cache_gain_tolerance = s.config.tile_gain_tolerance;
   }
-#endif
   std::optional<Flight> recording;
   if (s.config.keep_flight_folder) recording = flight;
   pipeline::Survey survey = pipeline::FlightSurvey(std::move(flight), run, &report);
