@@ -337,10 +337,15 @@ TEST_F(HtmlReportTest, OpensInHeadlessChromium) {
   const std::string shot = testing::MakeTempDir("html_report_shot") + "/shot.png";
   std::string log;
   const int rc = RunShell(
+      // 4000 px tall: the ortho thumbnail starts ~2000 px down and must be
+      // whole in the shot (at 2400 px only its top was, and a few px of
+      // layout shift once left 21499 green pixels). --virtual-time-budget:
+      // the shot waits until the page and its embedded images have settled.
       "timeout 120 chromium --headless --no-sandbox --disable-gpu --hide-scrollbars "
+      "--run-all-compositor-stages-before-draw --virtual-time-budget=10000 "
       "--enable-logging=stderr --v=0 --user-data-dir=" +
           fs::path(shot).parent_path().string() + "/profile --screenshot=" + shot +
-          " --window-size=1200,2400 file://" + fs::absolute(r.path).string(),
+          " --window-size=1200,4000 file://" + fs::absolute(r.path).string(),
       &log);
   ASSERT_EQ(rc, 0) << log;
   EXPECT_THAT(log, Not(HasSubstr("Uncaught")));
@@ -349,7 +354,7 @@ TEST_F(HtmlReportTest, OpensInHeadlessChromium) {
   const cv::Mat img = cv::imread(shot, cv::IMREAD_COLOR);
   ASSERT_FALSE(img.empty()) << log;
   EXPECT_EQ(img.cols, 1200);
-  EXPECT_EQ(img.rows, 2400);
+  EXPECT_EQ(img.rows, 4000);
   cv::Scalar mean, stddev;
   cv::meanStdDev(img, mean, stddev);
   EXPECT_GT(stddev[1], 20.0);  // text, charts and the ortho: far from a blank page
@@ -361,9 +366,10 @@ TEST_F(HtmlReportTest, OpensInHeadlessChromium) {
       green += p[1] > p[2] + 10 && p[1] > p[0] + 10;
     }
   }
-  // (40000: since the ortho grid's corner sits on the tile lattice, the
-  // thumbnail holds up to a tile of empty margin west and north.)
-  EXPECT_GT(green, 40000);
+  // (168707 measured with the whole thumbnail in the shot; it holds up to a
+  // tile of empty margin west and north since the ortho grid's corner sits
+  // on the tile lattice.)
+  EXPECT_GT(green, 100000) << "screenshot " << shot;
   if (std::getenv("ORTHOFUSE_KEEP_TEST_DIRS")) std::printf("screenshot: %s\n", shot.c_str());
 }
 
