@@ -6,6 +6,7 @@
 #include <array>
 #include <cmath>
 #include <memory>
+#include <optional>
 #include <sstream>
 #include <type_traits>
 #include <unordered_map>
@@ -86,6 +87,63 @@ void MovedCamera(const Eigen::Quaterniond& cam_from_world_rotation, const Eigen:
   *t_cw = -(*q_cw * c);
 }
 
+// The BA's prior terms of one image or point, with their weights, as both
+// BundleAdjust and AlignModelToPriors add them (one definition, so the
+// alignment always minimises exactly the BA's prior cost).
+enum class PositionPriorKind { kNone, kGnss, kGap };
+// The GNSS antenna prior, or in a GNSS gap the fused camera centre (the
+// antenna prior's functor with a zero lever arm).
+std::optional<GnssPositionPriorCostFunctor> PositionPrior(const BundleAdjustmentOptions& options,
+                                                          const Reconstruction& rec, const Image& im,
+                                                          PositionPriorKind* kind) {
+  *kind = PositionPriorKind::kNone;
+  if (!options.gnss.enabled) return std::nullopt;
+  if (im.prior.has_gnss) {
+    const Camera& cam = rec.camera(im.camera_id);
+    const Eigen::Vector3d lever_in_cam = cam.body_from_cam.Inverse() * rec.gnss_lever_arm_in_body();
+    const Eigen::Matrix3d cov =
+        im.prior.antenna_covariance * (options.gnss.sigma_scale * options.gnss.sigma_scale);
+    *kind = PositionPriorKind::kGnss;
+    return GnssPositionPriorCostFunctor(lever_in_cam, im.prior.antenna_in_world, cov);
+  }
+  if (options.gnss.fused_position_in_gaps && im.prior.has_pose) {
+    const Eigen::Matrix3d cov = im.prior.covariance.bottomRightCorner<3, 3>() *
+                                (options.gnss.gap_sigma_scale * options.gnss.gap_sigma_scale);
+    *kind = PositionPriorKind::kGap;
+    return GnssPositionPriorCostFunctor(Eigen::Vector3d::Zero(), im.prior.world_from_cam.translation, cov);
+  }
+  return std::nullopt;
+}
+
+std::optional<AttitudePriorCostFunctor> AttitudePrior(const BundleAdjustmentOptions& options,
+                                                      const Image& im) {
+  if (!options.attitude.enabled || !im.prior.has_pose) return std::nullopt;
+  const double min_sigma = options.attitude.min_sigma_deg / kDegPerRad;
+  const Eigen::Matrix3d cov = im.prior.covariance.topLeftCorner<3, 3>() *
+                                  (options.attitude.sigma_scale * options.attitude.sigma_scale) +
+                              Eigen::Matrix3d::Identity() * (min_sigma * min_sigma);
+  return AttitudePriorCostFunctor(im.prior.world_from_cam.rotation, cov);
+}
+
+// The height-above-terrain residual of a weakly triangulated point (none for
+// a well triangulated one, or where the terrain has no plane). Only with
+// options.terrain.enabled and a terrain.
+std::optional<HeightAboveTerrainCostFunctor> TerrainResidual(const BundleAdjustmentOptions& options,
+                                                             const TerrainHeightFn& terrain,
+                                                             const Reconstruction& rec,
+                                                             const Point3D& point) {
+  if (options.terrain.max_triangulation_angle_deg < 180 &&
+      MaxTriangulationAngleDeg(rec, point) >= options.terrain.max_triangulation_angle_deg) {
+    return std::nullopt;
+  }
+  double h = 0;
+  Eigen::Vector2d g;
+  if (!TerrainPlaneAt(terrain, point.xyz.x(), point.xyz.y(), options.terrain.gradient_step_m, &h, &g)) {
+    return std::nullopt;
+  }
+  return HeightAboveTerrainCostFunctor(point.xyz.head<2>(), h, g, options.terrain.sigma_m);
+}
+
 // The BA's prior terms of one image or point, as functions of the similarity.
 // A camera prior (GNSS position or attitude) evaluated at the moved camera.
 template <typename Prior>
@@ -163,35 +221,17 @@ PriorAlignment AlignModelToPriors(const BundleAdjustmentOptions& options, const 
   // The same terms and weights as BundleAdjust's priors.
   for (image_t id : ids) {
     const Image& im = rec->image(id);
-    const Camera& cam = rec->camera(im.camera_id);
-    if (options.gnss.enabled && im.prior.has_gnss) {
-      const Eigen::Vector3d lever_in_cam = cam.body_from_cam.Inverse() * rec->gnss_lever_arm_in_body();
-      const Eigen::Matrix3d cov =
-          im.prior.antenna_covariance * (options.gnss.sigma_scale * options.gnss.sigma_scale);
-      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<MovedGnssPrior, 3, 4, 3, 1>(new MovedGnssPrior(
-                                   GnssPositionPriorCostFunctor(lever_in_cam, im.prior.antenna_in_world, cov),
-                                   im.cam_from_world, centre)),
+    PositionPriorKind kind;
+    if (const auto prior = PositionPrior(options, *rec, im, &kind)) {
+      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<MovedGnssPrior, 3, 4, 3, 1>(
+                                   new MovedGnssPrior(*prior, im.cam_from_world, centre)),
                                nullptr, q_s, t_s, log_s);
       ++num_positions;
-    } else if (options.gnss.enabled && options.gnss.fused_position_in_gaps && im.prior.has_pose) {
-      const Eigen::Matrix3d cov = im.prior.covariance.bottomRightCorner<3, 3>() *
-                                  (options.gnss.gap_sigma_scale * options.gnss.gap_sigma_scale);
-      problem.AddResidualBlock(
-          new ceres::AutoDiffCostFunction<MovedGnssPrior, 3, 4, 3, 1>(new MovedGnssPrior(
-              GnssPositionPriorCostFunctor(Eigen::Vector3d::Zero(), im.prior.world_from_cam.translation, cov),
-              im.cam_from_world, centre)),
-          nullptr, q_s, t_s, log_s);
-      ++num_positions;
     }
-    if (options.attitude.enabled && im.prior.has_pose) {
-      const double min_sigma = options.attitude.min_sigma_deg / kDegPerRad;
-      const Eigen::Matrix3d cov = im.prior.covariance.topLeftCorner<3, 3>() *
-                                      (options.attitude.sigma_scale * options.attitude.sigma_scale) +
-                                  Eigen::Matrix3d::Identity() * (min_sigma * min_sigma);
-      problem.AddResidualBlock(
-          new ceres::AutoDiffCostFunction<MovedAttitudePrior, 3, 4, 3, 1>(new MovedAttitudePrior(
-              AttitudePriorCostFunctor(im.prior.world_from_cam.rotation, cov), im.cam_from_world, centre)),
-          nullptr, q_s, t_s, log_s);
+    if (const auto prior = AttitudePrior(options, im)) {
+      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<MovedAttitudePrior, 3, 4, 3, 1>(
+                                   new MovedAttitudePrior(*prior, im.cam_from_world, centre)),
+                               nullptr, q_s, t_s, log_s);
       ++num_attitudes;
     }
   }
@@ -201,19 +241,11 @@ PriorAlignment AlignModelToPriors(const BundleAdjustmentOptions& options, const 
   if (options.terrain.enabled && terrain) {
     for (point3D_t pid : rec->Point3DIds()) {
       const Point3D& point = rec->point3D(pid);
-      if (options.terrain.max_triangulation_angle_deg < 180 &&
-          MaxTriangulationAngleDeg(*rec, point) >= options.terrain.max_triangulation_angle_deg) {
-        continue;
+      if (const auto residual = TerrainResidual(options, terrain, *rec, point)) {
+        problem.AddResidualBlock(new ceres::AutoDiffCostFunction<MovedTerrainResidual, 1, 4, 3, 1>(
+                                     new MovedTerrainResidual(*residual, point.xyz, centre)),
+                                 terrain_loss.get(), q_s, t_s, log_s);
       }
-      double h = 0;
-      Eigen::Vector2d g;
-      if (!TerrainPlaneAt(terrain, point.xyz.x(), point.xyz.y(), options.terrain.gradient_step_m, &h, &g))
-        continue;
-      problem.AddResidualBlock(
-          new ceres::AutoDiffCostFunction<MovedTerrainResidual, 1, 4, 3, 1>(new MovedTerrainResidual(
-              HeightAboveTerrainCostFunctor(point.xyz.head<2>(), h, g, options.terrain.sigma_m), point.xyz,
-              centre)),
-          terrain_loss.get(), q_s, t_s, log_s);
     }
   }
   ceres::Solver::Options solver_options;
@@ -345,10 +377,10 @@ std::string BundleAdjustmentSummary::Summary() const {
   s.precision(4);
   s << "BA: " << num_variable_images << " images (+" << num_constant_images << " const), "
     << num_variable_points << " points, " << num_reprojection_residuals << " obs, " << num_gnss_priors
-    << " gnss (+" << num_gap_position_priors << " gap), " << num_attitude_priors << " att, " << num_terrain_residuals << " terrain; " << iterations
-    << " it, " << linear_solver << ", cost " << initial_cost << " -> " << final_cost << ", rmse "
-    << reprojection_rmse_px << " px, gnss rms " << gnss_residual_rms_m << " m, att rms "
-    << attitude_residual_rms_deg << " deg, " << seconds << " s";
+    << " gnss (+" << num_gap_position_priors << " gap), " << num_attitude_priors << " att, "
+    << num_terrain_residuals << " terrain; " << iterations << " it, " << linear_solver << ", cost "
+    << initial_cost << " -> " << final_cost << ", rmse " << reprojection_rmse_px << " px, gnss rms "
+    << gnss_residual_rms_m << " m, att rms " << attitude_residual_rms_deg << " deg, " << seconds << " s";
   if (gauge_alignment.applied) {
     s << "; gauge aligned to the priors first: " << gauge_alignment.rotation_deg << " deg, "
       << gauge_alignment.translation_m << " m, scale " << gauge_alignment.scale;
@@ -535,30 +567,20 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config,
   for (size_t i = 0; i < pose_ids.size(); ++i) {
     if (pose_constant[i]) continue;
     const Image& im = rec->image(pose_ids[i]);
-    const Camera& cam = rec->camera(im.camera_id);
-    if (options.gnss.enabled && im.prior.has_gnss) {
-      const Eigen::Vector3d lever_in_cam = cam.body_from_cam.Inverse() * rec->gnss_lever_arm_in_body();
-      const Eigen::Matrix3d cov =
-          im.prior.antenna_covariance * (options.gnss.sigma_scale * options.gnss.sigma_scale);
-      problem.AddResidualBlock(
-          GnssPositionPriorCostFunctor::Create(lever_in_cam, im.prior.antenna_in_world, cov), nullptr,
-          q_of(i), t_of(i));
-      ++num_variable_with_gnss;
-    } else if (options.gnss.enabled && options.gnss.fused_position_in_gaps && im.prior.has_pose) {
-      // The camera centre: the antenna prior's functor with a zero lever arm.
-      const Eigen::Matrix3d cov = im.prior.covariance.bottomRightCorner<3, 3>() *
-                                  (options.gnss.gap_sigma_scale * options.gnss.gap_sigma_scale);
-      problem.AddResidualBlock(GnssPositionPriorCostFunctor::Create(Eigen::Vector3d::Zero(),
-                                                                    im.prior.world_from_cam.translation, cov),
+    PositionPriorKind kind;
+    if (const auto prior = PositionPrior(options, *rec, im, &kind)) {
+      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<GnssPositionPriorCostFunctor, 3, 4, 3>(
+                                   new GnssPositionPriorCostFunctor(*prior)),
                                nullptr, q_of(i), t_of(i));
-      ++summary.num_gap_position_priors;
+      if (kind == PositionPriorKind::kGnss) {
+        ++num_variable_with_gnss;
+      } else {
+        ++summary.num_gap_position_priors;
+      }
     }
-    if (options.attitude.enabled && im.prior.has_pose) {
-      const double min_sigma = options.attitude.min_sigma_deg / kDegPerRad;
-      const Eigen::Matrix3d cov = im.prior.covariance.topLeftCorner<3, 3>() *
-                                      (options.attitude.sigma_scale * options.attitude.sigma_scale) +
-                                  Eigen::Matrix3d::Identity() * (min_sigma * min_sigma);
-      problem.AddResidualBlock(AttitudePriorCostFunctor::Create(im.prior.world_from_cam.rotation, cov),
+    if (const auto prior = AttitudePrior(options, im)) {
+      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<AttitudePriorCostFunctor, 3, 4>(
+                                   new AttitudePriorCostFunctor(*prior)),
                                nullptr, q_of(i));
       ++num_variable_with_attitude;
     }
@@ -571,18 +593,11 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config,
   if (options.terrain.enabled && terrain) {
     for (size_t i = 0; i < point_ids.size(); ++i) {
       if (!point_used[i] || config.IsConstantPoint(point_ids[i])) continue;
-      const Point3D& point = rec->point3D(point_ids[i]);
-      if (options.terrain.max_triangulation_angle_deg < 180 &&
-          MaxTriangulationAngleDeg(*rec, point) >= options.terrain.max_triangulation_angle_deg) {
-        continue;
-      }
-      double h = 0;
-      Eigen::Vector2d g;
-      if (!TerrainPlaneAt(terrain, point.xyz.x(), point.xyz.y(), options.terrain.gradient_step_m, &h, &g))
-        continue;
-      problem.AddResidualBlock(
-          HeightAboveTerrainCostFunctor::Create(point.xyz.head<2>(), h, g, options.terrain.sigma_m),
-          terrain_loss.get(), x_of(i));
+      const auto residual = TerrainResidual(options, terrain, *rec, rec->point3D(point_ids[i]));
+      if (!residual) continue;
+      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<HeightAboveTerrainCostFunctor, 1, 3>(
+                                   new HeightAboveTerrainCostFunctor(*residual)),
+                               terrain_loss.get(), x_of(i));
       terrain_points.push_back(i);
     }
   }
