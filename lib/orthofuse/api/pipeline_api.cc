@@ -512,7 +512,7 @@ struct Pipeline::Impl {
         }
       }
       if (task == Task::kConfirm) {
-        ConfirmPending(p, settle);
+        ConfirmPending(p);
         continue;
       }
       // Compute checkpoint n.
@@ -600,8 +600,7 @@ struct Pipeline::Impl {
   // Uses the pending pass: renders the tiles its settled frames (older than
   // its checkpoint by settle_frames) alone touch into the cache; its poses
   // become Finish()'s warm start.
-  void ConfirmPending(const pipeline::PipelineOptions& p, int settle) {
-    (void)settle;                // (in pp.settled)
+  void ConfirmPending(const pipeline::PipelineOptions& p) {
     PendingPass& pp = *pending;  // only this thread changes `pending` while running
     const Timer wall;
     const double cpu0 = ThreadCpuSeconds();
