@@ -5,6 +5,9 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <deque>
 #include <memory>
 #include <optional>
 #include <sstream>
@@ -173,6 +176,27 @@ class MovedCameraPrior {
 };
 using MovedGnssPrior = MovedCameraPrior<GnssPositionPriorCostFunctor>;
 using MovedAttitudePrior = MovedCameraPrior<AttitudePriorCostFunctor>;
+
+// The height-above-terrain residual with a second, identically zero
+// component. Ceres' Schur eliminators are compiled for fixed block sizes
+// (rows x point x pose = 2 x 3 x 3 here) and are only used when every row
+// block that holds a point has the same number of rows: a single 1-row
+// terrain residual among the 2-row reprojection errors made the global BA
+// fall back to the dynamic-size eliminator ("Schur structure d,d,d"), whose
+// linear solves took 3x longer on road84. The padding adds 0 to the cost
+// and a zero row to the Jacobian: the same problem.
+class PaddedTerrainResidual {
+ public:
+  explicit PaddedTerrainResidual(const HeightAboveTerrainCostFunctor& residual) : residual_(residual) {}
+  template <typename T>
+  bool operator()(const T* point_in_world, T* residuals) const {
+    residuals[1] = T(0);
+    return residual_(point_in_world, residuals);
+  }
+
+ private:
+  const HeightAboveTerrainCostFunctor residual_;
+};
 
 class MovedTerrainResidual {
  public:
@@ -380,7 +404,10 @@ std::string BundleAdjustmentSummary::Summary() const {
     << " gnss (+" << num_gap_position_priors << " gap), " << num_attitude_priors << " att, "
     << num_terrain_residuals << " terrain; " << iterations << " it, " << linear_solver << ", cost "
     << initial_cost << " -> " << final_cost << ", rmse " << reprojection_rmse_px << " px, gnss rms "
-    << gnss_residual_rms_m << " m, att rms " << attitude_residual_rms_deg << " deg, " << seconds << " s";
+    << gnss_residual_rms_m << " m, att rms " << attitude_residual_rms_deg << " deg, " << seconds
+    << " s (align " << alignment_seconds << ", setup " << setup_seconds << ", preprocess "
+    << preprocessor_seconds << ", evaluate " << evaluation_seconds << ", linear " << linear_solver_seconds
+    << ", stats " << statistics_seconds << "); " << termination;
   if (gauge_alignment.applied) {
     s << "; gauge aligned to the priors first: " << gauge_alignment.rotation_deg << " deg, "
       << gauge_alignment.translation_m << " m, scale " << gauge_alignment.scale;
@@ -427,6 +454,7 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config,
       config.images().size() == rec->NumRegisteredImages()) {
     summary.gauge_alignment = AlignModelToPriors(options, terrain, rec);
   }
+  summary.alignment_seconds = timer.ElapsedSeconds();
 
   // 1. What enters: poses (config images, then the images of outside
   // observations, held constant) and points, each in increasing id order.
@@ -472,9 +500,26 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config,
   auto t_of = [&](size_t i) { return &poses[7 * i + 4]; };
   auto x_of = [&](size_t i) { return &points[3 * i]; };
 
+  // The cost functions live here, not in the problem (declared before it,
+  // so they outlive it): the reprojection errors, one per observation, in
+  // one deque (tens of thousands of them: one allocation per block and
+  // Ceres' per-function reference count otherwise cost as much as a
+  // Levenberg-Marquardt iteration of the global BA), the rest one by one.
+  std::deque<ReprojectionErrorCostFunction> reprojection_costs;
+  std::vector<std::unique_ptr<ceres::CostFunction>> other_costs;
+  auto own = [&other_costs](ceres::CostFunction* f) {
+    other_costs.emplace_back(f);
+    return f;
+  };
   ceres::Problem::Options problem_options;
+  problem_options.cost_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
   problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
   problem_options.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  // The blocks are disjoint slices of `poses` and `points`, each residual's
+  // blocks distinct and of the sizes its cost function declares: Ceres'
+  // checks for aliasing and duplicate blocks (a map search per block of
+  // every residual) would find nothing.
+  problem_options.disable_all_safety_checks = true;
   ceres::Problem problem(problem_options);
   const std::unique_ptr<ceres::LossFunction> reprojection_loss = MakeLoss(
       options.reprojection.loss, options.reprojection.loss_scale_px / options.reprojection.keypoint_sigma_px);
@@ -522,13 +567,13 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config,
       return;
     }
     if (refine_intrinsics) {
-      problem.AddResidualBlock(ReprojectionErrorWithIntrinsicsCostFunctor::Create(p2d.xy, sigma_px),
+      problem.AddResidualBlock(own(ReprojectionErrorWithIntrinsicsCostFunctor::Create(p2d.xy, sigma_px)),
                                reprojection_loss.get(), q_of(pose), t_of(pose), x_of(pt),
                                intrinsics[im.camera_id - 1].data());
     } else {
-      problem.AddResidualBlock(
-          ReprojectionErrorCostFunction::Create(rec->camera(im.camera_id).model, p2d.xy, sigma_px),
-          reprojection_loss.get(), q_of(pose), t_of(pose), x_of(pt));
+      reprojection_costs.emplace_back(rec->camera(im.camera_id).model, p2d.xy, sigma_px);
+      problem.AddResidualBlock(&reprojection_costs.back(), reprojection_loss.get(), q_of(pose), t_of(pose),
+                               x_of(pt));
     }
     ++summary.num_reprojection_residuals;
     point_used[pt] = 1;
@@ -569,8 +614,8 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config,
     const Image& im = rec->image(pose_ids[i]);
     PositionPriorKind kind;
     if (const auto prior = PositionPrior(options, *rec, im, &kind)) {
-      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<GnssPositionPriorCostFunctor, 3, 4, 3>(
-                                   new GnssPositionPriorCostFunctor(*prior)),
+      problem.AddResidualBlock(own(new ceres::AutoDiffCostFunction<GnssPositionPriorCostFunctor, 3, 4, 3>(
+                                   new GnssPositionPriorCostFunctor(*prior))),
                                nullptr, q_of(i), t_of(i));
       if (kind == PositionPriorKind::kGnss) {
         ++num_variable_with_gnss;
@@ -579,8 +624,8 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config,
       }
     }
     if (const auto prior = AttitudePrior(options, im)) {
-      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<AttitudePriorCostFunctor, 3, 4>(
-                                   new AttitudePriorCostFunctor(*prior)),
+      problem.AddResidualBlock(own(new ceres::AutoDiffCostFunction<AttitudePriorCostFunctor, 3, 4>(
+                                   new AttitudePriorCostFunctor(*prior))),
                                nullptr, q_of(i));
       ++num_variable_with_attitude;
     }
@@ -595,9 +640,9 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config,
       if (!point_used[i] || config.IsConstantPoint(point_ids[i])) continue;
       const auto residual = TerrainResidual(options, terrain, *rec, rec->point3D(point_ids[i]));
       if (!residual) continue;
-      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<HeightAboveTerrainCostFunctor, 1, 3>(
-                                   new HeightAboveTerrainCostFunctor(*residual)),
-                               terrain_loss.get(), x_of(i));
+      problem.AddResidualBlock(
+          own(new ceres::AutoDiffCostFunction<PaddedTerrainResidual, 2, 3>(new PaddedTerrainResidual(*residual))),
+          terrain_loss.get(), x_of(i));
       terrain_points.push_back(i);
     }
   }
@@ -645,7 +690,15 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config,
   summary.linear_solver = ceres::LinearSolverTypeToString(solver_options.linear_solver_type);
 
   ceres::Solver::Summary ceres_summary;
+  summary.setup_seconds = timer.ElapsedSeconds() - summary.alignment_seconds;
+  if (std::getenv("BAFAST_PROGRESS")) { solver_options.minimizer_progress_to_stdout = true; solver_options.logging_type = ceres::PER_MINIMIZER_ITERATION; }
   if (problem.NumResidualBlocks() > 0) ceres::Solve(solver_options, &problem, &ceres_summary);
+  if (std::getenv("BAFAST_REPORT")) std::fprintf(stderr, "%s\n", ceres_summary.FullReport().c_str());
+  summary.preprocessor_seconds = ceres_summary.preprocessor_time_in_seconds;
+  summary.evaluation_seconds =
+      ceres_summary.residual_evaluation_time_in_seconds + ceres_summary.jacobian_evaluation_time_in_seconds;
+  summary.linear_solver_seconds = ceres_summary.linear_solver_time_in_seconds;
+  const double solved_at = timer.ElapsedSeconds();
   summary.usable = ceres_summary.IsSolutionUsable();
   summary.termination = ceres_summary.message;
   summary.iterations = static_cast<int>(ceres_summary.iterations.size());
@@ -713,6 +766,7 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config,
   }
   summary.terrain_residual_rms_m = terrain_points.empty() ? 0.0 : std::sqrt(sum_t / terrain_points.size());
   summary.seconds = timer.ElapsedSeconds();
+  summary.statistics_seconds = summary.seconds - solved_at;
   return summary;
 }
 

@@ -171,6 +171,12 @@ struct BundleAdjustmentSummary {
   int iterations = 0;
   double initial_cost = 0, final_cost = 0;  // 0.5 sum |r|^2 with robust losses
   double seconds = 0;
+  // Where `seconds` went: the gauge alignment, building the problem (and the
+  // prior / terrain terms), Ceres' preprocessing (ordering, Schur structure),
+  // its residual + Jacobian evaluations, its linear solves, and the residual
+  // statistics after the solve.
+  double alignment_seconds = 0, setup_seconds = 0, preprocessor_seconds = 0, evaluation_seconds = 0,
+         linear_solver_seconds = 0, statistics_seconds = 0;
   std::string linear_solver;  // the one used
   std::string gauge;          // "priors" or "constant poses"
 

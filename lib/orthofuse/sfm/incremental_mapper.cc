@@ -3,6 +3,7 @@
 #include <Eigen/Eigenvalues>
 #include <Eigen/Geometry>
 #include <algorithm>
+#include <cstdlib>
 #include <cmath>
 #include <iterator>
 #include <limits>
@@ -622,10 +623,16 @@ struct IncrementalMapper::State {
     for (image_t id : window) gnss += rec->image(id).prior.has_gnss ? 1 : 0;
     if (gnss < 3 && outside.empty()) config.SetConstantPose(window.front());
     const BundleAdjustmentOptions ba = BaOptions(o.local_ba.max_num_iterations);
+    const double select_s = timer.ElapsedSeconds();
     const BundleAdjustmentSummary s = BundleAdjust(config, ba, terrain, rec);
-    ORTHOFUSE_LOG(kDebug, "sfm: local " << s.Summary());
+    Timer step;
     if (subset.size() < seen.size()) RefinePoints(Difference(seen, subset), ba, terrain, 3, o.num_threads, rec);
-    FilterPoints(seen);
+    const double refine_s = step.ElapsedSeconds();
+    step.Restart();
+    const size_t removed = FilterPoints(seen);
+    ORTHOFUSE_LOG(kDebug, "sfm: local: select " << select_s << " s, refine " << refine_s << " s, filter "
+                                                << step.ElapsedSeconds() << " s (" << removed << " removed); "
+                                                << s.Summary());
     UpdatePriorOffset();
     ++summary.num_local_ba;
     summary.local_ba_seconds += timer.ElapsedSeconds();
@@ -656,23 +663,31 @@ struct IncrementalMapper::State {
     for (image_t id : ids) gnss += rec->image(id).prior.has_gnss ? 1 : 0;
     if (gnss < 3) config.SetConstantPose(ids.front());  // no georeference: the first frame holds the gauge
     BundleAdjustmentOptions ba = BaOptions(o.global_ba.max_num_iterations);
+    if (const char* f = std::getenv("BAFAST_FTOL")) ba.solver.function_tolerance = std::atof(f);
     // Nadir frames at a constant height above ground see the same image for
     // (f, ground depth) and (f (1 + e), depth (1 + e)): the GNSS fixes the
     // cameras but not the ground. The terrain on every point does.
     if (config.intrinsics.focal_length) ba.terrain.max_triangulation_angle_deg = 180;
     for (int round = 0; round < o.global_ba.rounds; ++round) {
+      Timer step;
       const std::vector<point3D_t> all = rec->Point3DIds();
       std::vector<point3D_t> subset;
       if (o.global_ba.observations_per_image > 0) {
         subset = SelectPointsForBundleAdjustment(*rec, ids, o.global_ba.observations_per_image);
         config.RestrictToPoints(subset);
       }
+      const double select_s = step.ElapsedSeconds();
       summary.last_global_ba = BundleAdjust(config, ba, terrain, rec);
-      ORTHOFUSE_LOG(kDebug, "sfm: global " << summary.last_global_ba.Summary());
+      step.Restart();
       if (o.global_ba.observations_per_image > 0) {
         RefinePoints(Difference(all, subset), ba, terrain, o.global_ba.point_iterations, o.num_threads, rec);
       }
+      const double refine_s = step.ElapsedSeconds();
+      step.Restart();
       const size_t removed = FilterPoints(all);
+      ORTHOFUSE_LOG(kDebug, "sfm: global round " << round << ": select " << select_s << " s, refine " << refine_s
+                                                 << " s, filter " << step.ElapsedSeconds() << " s (" << removed
+                                                 << " removed); " << summary.last_global_ba.Summary());
       if (removed == 0) break;
     }
     summary.self_calibrated = config.intrinsics.Any();
