@@ -2,8 +2,10 @@
 
 #include <ceres/gradient_checker.h>
 #include <ceres/manifold.h>
+#include <ceres/product_manifold.h>
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <memory>
 #include <random>
 #include <vector>
@@ -137,6 +139,53 @@ TEST(ReprojectionErrorCostFunction, MatchesTheAutodiffFunctor) {
     double* partial[3] = {nullptr, nullptr, Ja[2]};
     ASSERT_TRUE(analytic->Evaluate(params, ra, partial));
     for (int k = 0; k < 6; ++k) EXPECT_NEAR(Ja[2][k], Jb[2][k], 1e-7 * (1 + std::abs(Jb[2][k])));
+  }
+}
+
+// The pose-block version (what BA adds) equals the three-block one: the same
+// residual, its 2 x 7 pose Jacobian the quaternion and translation
+// Jacobians side by side; and it passes the gradient checker.
+TEST(PoseReprojectionErrorCostFunction, EqualsTheThreeBlockCostFunction) {
+  const CameraModel cam = SurveyCamera();
+  std::mt19937_64 rng(13);
+  for (int i = 0; i < 20; ++i) {
+    Geometry s = RandomGeometry(&rng);
+    const Eigen::Vector2d observed(800 + 3 * i, 450 + i);
+    const PoseReprojectionErrorCostFunction pose_cost(cam, observed, 0.7);
+    const ReprojectionErrorCostFunction three(cam, observed, 0.7);
+    double pose[7];
+    std::copy(s.cam_from_world.rotation.coeffs().data(), s.cam_from_world.rotation.coeffs().data() + 4, pose);
+    std::copy(s.cam_from_world.translation.data(), s.cam_from_world.translation.data() + 3, pose + 4);
+    const double* p2[2] = {pose, s.point.data()};
+    const double* p3[3] = {pose, pose + 4, s.point.data()};
+    double ra[2], rb[2], J_pose[14], J_point_a[6], J_q[8], J_t[6], J_point_b[6];
+    double* ja[2] = {J_pose, J_point_a};
+    double* jb[3] = {J_q, J_t, J_point_b};
+    ASSERT_TRUE(pose_cost.Evaluate(p2, ra, ja));
+    ASSERT_TRUE(three.Evaluate(p3, rb, jb));
+    EXPECT_EQ(ra[0], rb[0]);
+    EXPECT_EQ(ra[1], rb[1]);
+    for (int r = 0; r < 2; ++r) {
+      for (int k = 0; k < 4; ++k) EXPECT_EQ(J_pose[7 * r + k], J_q[4 * r + k]) << r << " " << k;
+      for (int k = 0; k < 3; ++k) EXPECT_EQ(J_pose[7 * r + 4 + k], J_t[3 * r + k]) << r << " " << k;
+      for (int k = 0; k < 3; ++k) EXPECT_EQ(J_point_a[3 * r + k], J_point_b[3 * r + k]);
+    }
+    // Residuals only, and the point Jacobian alone.
+    double rc[2];
+    ASSERT_TRUE(pose_cost.Evaluate(p2, rc, nullptr));
+    EXPECT_EQ(rc[0], ra[0]);
+    EXPECT_EQ(rc[1], ra[1]);
+    double J_point_c[6];
+    double* partial[2] = {nullptr, J_point_c};
+    ASSERT_TRUE(pose_cost.Evaluate(p2, rc, partial));
+    for (int k = 0; k < 6; ++k) EXPECT_EQ(J_point_c[k], J_point_b[k]);
+    ceres::ProductManifold<ceres::EigenQuaternionManifold, ceres::EuclideanManifold<3>> pose_manifold;
+    std::vector<const ceres::Manifold*> manifolds = {&pose_manifold, nullptr};
+    ceres::NumericDiffOptions numeric;
+    numeric.ridders_relative_initial_step_size = 1e-4;  // as ExpectGradientsMatch
+    ceres::GradientChecker checker(&pose_cost, &manifolds, numeric);
+    ceres::GradientChecker::ProbeResults results;
+    EXPECT_TRUE(checker.Probe(p2, 1e-6, &results)) << results.error_log;
   }
 }
 

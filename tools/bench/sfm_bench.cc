@@ -11,6 +11,7 @@
 //   sfm_bench [--frames 84,250,500] [--features 2000] [--threads 2] [--seed 1] [--repeat 1]
 //             [--local-interval N] [--local-window N] [--local-iterations N] [--local-constant N]
 //             [--global-iterations N] [--global-rounds N] [--local-obs N] [--global-obs N]
+//             [--global-ftol X] [--local-ftol X]
 //             [--attitude-scale X] [--no-attitude 1] [--gnss-scale X] [--gnss rtk|single]
 //   (mapper options; defaults otherwise). SFM_BENCH_DEBUG=1 prints every BA.
 //
@@ -177,6 +178,7 @@ int RunOnFlight(const std::string& flight_dir, const std::string& truth_dir, int
   mo.seed = seed;
   double best_wall = 1e30, best_cpu = 1e30;
   sfm::MapperSummary last;
+  std::vector<std::optional<Rigid3d>> known;  // the last run's registered poses
   for (int r = 0; r < repeat; ++r) {
     sfm::Reconstruction rec = sfm::MakeReconstruction(flight, fs, priors);
     sfm::IncrementalMapper mapper(mo, terrain);
@@ -188,9 +190,11 @@ int RunOnFlight(const std::string& flight_dir, const std::string& truth_dir, int
     best_cpu = std::min(best_cpu, cpu_s);
     std::vector<Rigid3d> poses;
     std::vector<bool> reg;
+    known.clear();
     for (const sfm::Image& im : rec.images()) {
       poses.push_back(im.world_from_cam());
       reg.push_back(im.registered);
+      known.push_back(im.registered ? std::optional<Rigid3d>(im.world_from_cam()) : std::nullopt);
     }
     const PoseErrorStats e = PoseErrorsOf(poses, reg, truth_poses);
     std::printf(
@@ -205,6 +209,30 @@ int RunOnFlight(const std::string& flight_dir, const std::string& truth_dir, int
     last = m;
   }
   std::printf("best of %d: mapper + BA %.3f s wall, %.3f s CPU\n", repeat, best_wall, best_cpu);
+  // Warm start: every frame at the last run's pose (RunWarmStarted, as the
+  // streaming Finish after a provisional pass over the whole flight): the
+  // global BA starts at its optimum and should stop after few iterations.
+  if (!known.empty()) {
+    sfm::Reconstruction rec = sfm::MakeReconstruction(flight, fs, priors);
+    sfm::IncrementalMapper mapper(mo, terrain);
+    const double cpu0 = CpuSeconds();
+    Timer wall;
+    const sfm::MapperSummary m = mapper.RunWarmStarted(matches, known, &rec);
+    const double wall_s = wall.ElapsedSeconds(), cpu_s = CpuSeconds() - cpu0;
+    std::vector<Rigid3d> poses;
+    std::vector<bool> reg;
+    for (const sfm::Image& im : rec.images()) {
+      poses.push_back(im.world_from_cam());
+      reg.push_back(im.registered);
+    }
+    const PoseErrorStats e = PoseErrorsOf(poses, reg, truth_poses);
+    const sfm::BundleAdjustmentSummary& g = m.last_global_ba;
+    std::printf(
+        "warm start (all %zu frames at the last run's poses): mapper + BA %.3f s wall, %.3f s CPU | global BA "
+        "%.3f s, %d iterations (%s) | %zu/%zu registered, reproj %.3f px | %.2f cm / %.4f deg RMSE\n",
+        m.num_warm_started, wall_s, cpu_s, m.global_ba_seconds, g.iterations, g.termination.c_str(),
+        m.num_registered, m.num_images, m.reprojection_rmse_px, 100 * e.position_rmse_m, e.rotation_rmse_deg);
+  }
   std::printf("sequential step per frame (last run), mean ms per bin of %d frames:\n ", bin);
   for (size_t b = 0; b < last.frame_seconds.size(); b += bin) {
     const size_t e = std::min(last.frame_seconds.size(), b + bin);
@@ -251,6 +279,10 @@ int main(int argc, char** argv) {
       mo.local_ba.max_num_iterations = std::atoi(argv[i + 1]);
     else if (!std::strcmp(argv[i], "--global-iterations"))
       mo.global_ba.max_num_iterations = std::atoi(argv[i + 1]);
+    else if (!std::strcmp(argv[i], "--global-ftol"))
+      mo.global_ba.function_tolerance = std::atof(argv[i + 1]);
+    else if (!std::strcmp(argv[i], "--local-ftol"))
+      mo.ba.solver.function_tolerance = std::atof(argv[i + 1]);
     else if (!std::strcmp(argv[i], "--global-rounds"))
       mo.global_ba.rounds = std::atoi(argv[i + 1]);
     else if (!std::strcmp(argv[i], "--local-constant"))
@@ -279,6 +311,7 @@ int main(int argc, char** argv) {
           "usage: sfm_bench [--frames 84,250,500] [--features N] [--threads N] [--seed N] [--repeat N]\n"
           "                 [--local-interval N] [--local-window N] [--local-iterations N] [--local-constant N]\n"
           "                 [--global-iterations N] [--global-rounds N] [--local-obs N] [--global-obs N]\n"
+          "                 [--global-ftol X] [--local-ftol X]\n"
           "                 [--attitude-scale X] [--no-attitude 1] [--gnss-scale X] [--gnss rtk|single]\n"
           "       sfm_bench --flight DIR --truth DIR [--features N] [--repeat N] [--bin N] (mapper options)\n");
       return 2;

@@ -1,12 +1,11 @@
 #include "orthofuse/sfm/bundle_adjustment.h"
 
 #include <ceres/ceres.h>
+#include <ceres/product_manifold.h>
 
 #include <algorithm>
 #include <array>
 #include <cmath>
-#include <cstdio>
-#include <cstdlib>
 #include <deque>
 #include <memory>
 #include <optional>
@@ -176,6 +175,24 @@ class MovedCameraPrior {
 };
 using MovedGnssPrior = MovedCameraPrior<GnssPositionPriorCostFunctor>;
 using MovedAttitudePrior = MovedCameraPrior<AttitudePriorCostFunctor>;
+
+// A cost functor of (q, t, ...) or (q, ...) on the pose block [q, t].
+template <typename Functor>
+struct OnPose {
+  Functor f;
+  template <typename T>
+  bool operator()(const T* pose, T* residuals) const {
+    if constexpr (std::is_same_v<Functor, AttitudePriorCostFunctor>) {
+      return f(pose, residuals);
+    } else {
+      return f(pose, pose + 4, residuals);
+    }
+  }
+  template <typename T>
+  bool operator()(const T* pose, const T* point, const T* intrinsics, T* residuals) const {
+    return f(pose, pose + 4, point, intrinsics, residuals);
+  }
+};
 
 // The height-above-terrain residual with a second, identically zero
 // component. Ceres' Schur eliminators are compiled for fixed block sizes
@@ -496,8 +513,8 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config,
     const Eigen::Vector3d& xyz = rec->point3D(point_ids[i]).xyz;
     std::copy(xyz.data(), xyz.data() + 3, &points[3 * i]);
   }
-  auto q_of = [&](size_t i) { return &poses[7 * i]; };
-  auto t_of = [&](size_t i) { return &poses[7 * i + 4]; };
+  // Each pose is one parameter block of 7 (PoseReprojectionErrorCostFunction).
+  auto pose_of = [&](size_t i) { return &poses[7 * i]; };
   auto x_of = [&](size_t i) { return &points[3 * i]; };
 
   // The cost functions live here, not in the problem (declared before it,
@@ -505,7 +522,7 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config,
   // one deque (tens of thousands of them: one allocation per block and
   // Ceres' per-function reference count otherwise cost as much as a
   // Levenberg-Marquardt iteration of the global BA), the rest one by one.
-  std::deque<ReprojectionErrorCostFunction> reprojection_costs;
+  std::deque<PoseReprojectionErrorCostFunction> reprojection_costs;
   std::vector<std::unique_ptr<ceres::CostFunction>> other_costs;
   auto own = [&other_costs](ceres::CostFunction* f) {
     other_costs.emplace_back(f);
@@ -525,7 +542,7 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config,
       options.reprojection.loss, options.reprojection.loss_scale_px / options.reprojection.keypoint_sigma_px);
   const std::unique_ptr<ceres::LossFunction> terrain_loss =
       MakeLoss(options.terrain.loss, options.terrain.loss_scale_sigmas);
-  ceres::EigenQuaternionManifold quaternion_manifold;
+  ceres::ProductManifold<ceres::EigenQuaternionManifold, ceres::EuclideanManifold<3>> pose_manifold;
 
   // Intrinsics blocks (only when refined).
   const bool refine_intrinsics = config.intrinsics.Any();
@@ -551,12 +568,8 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config,
   std::vector<char> pose_constant(pose_ids.size(), 0);
   for (size_t i = 0; i < pose_ids.size(); ++i) {
     pose_constant[i] = !config.HasImage(pose_ids[i]) || config.IsConstantPose(pose_ids[i]);
-    problem.AddParameterBlock(q_of(i), 4, &quaternion_manifold);
-    problem.AddParameterBlock(t_of(i), 3);
-    if (pose_constant[i]) {
-      problem.SetParameterBlockConstant(q_of(i));
-      problem.SetParameterBlockConstant(t_of(i));
-    }
+    problem.AddParameterBlock(pose_of(i), 7, &pose_manifold);
+    if (pose_constant[i]) problem.SetParameterBlockConstant(pose_of(i));
   }
   std::vector<char> point_used(point_ids.size(), 0);
   auto add_observation = [&](const Image& im, size_t pose, const Point2D& p2d) {
@@ -567,13 +580,14 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config,
       return;
     }
     if (refine_intrinsics) {
-      problem.AddResidualBlock(own(ReprojectionErrorWithIntrinsicsCostFunctor::Create(p2d.xy, sigma_px)),
-                               reprojection_loss.get(), q_of(pose), t_of(pose), x_of(pt),
-                               intrinsics[im.camera_id - 1].data());
+      problem.AddResidualBlock(
+          own(new ceres::AutoDiffCostFunction<OnPose<ReprojectionErrorWithIntrinsicsCostFunctor>, 2, 7, 3,
+                                              kNumIntrinsics>(
+              new OnPose<ReprojectionErrorWithIntrinsicsCostFunctor>{{p2d.xy, sigma_px}})),
+          reprojection_loss.get(), pose_of(pose), x_of(pt), intrinsics[im.camera_id - 1].data());
     } else {
       reprojection_costs.emplace_back(rec->camera(im.camera_id).model, p2d.xy, sigma_px);
-      problem.AddResidualBlock(&reprojection_costs.back(), reprojection_loss.get(), q_of(pose), t_of(pose),
-                               x_of(pt));
+      problem.AddResidualBlock(&reprojection_costs.back(), reprojection_loss.get(), pose_of(pose), x_of(pt));
     }
     ++summary.num_reprojection_residuals;
     point_used[pt] = 1;
@@ -614,9 +628,9 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config,
     const Image& im = rec->image(pose_ids[i]);
     PositionPriorKind kind;
     if (const auto prior = PositionPrior(options, *rec, im, &kind)) {
-      problem.AddResidualBlock(own(new ceres::AutoDiffCostFunction<GnssPositionPriorCostFunctor, 3, 4, 3>(
-                                   new GnssPositionPriorCostFunctor(*prior))),
-                               nullptr, q_of(i), t_of(i));
+      problem.AddResidualBlock(own(new ceres::AutoDiffCostFunction<OnPose<GnssPositionPriorCostFunctor>, 3, 7>(
+                                   new OnPose<GnssPositionPriorCostFunctor>{*prior})),
+                               nullptr, pose_of(i));
       if (kind == PositionPriorKind::kGnss) {
         ++num_variable_with_gnss;
       } else {
@@ -624,9 +638,9 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config,
       }
     }
     if (const auto prior = AttitudePrior(options, im)) {
-      problem.AddResidualBlock(own(new ceres::AutoDiffCostFunction<AttitudePriorCostFunctor, 3, 4>(
-                                   new AttitudePriorCostFunctor(*prior))),
-                               nullptr, q_of(i));
+      problem.AddResidualBlock(own(new ceres::AutoDiffCostFunction<OnPose<AttitudePriorCostFunctor>, 3, 7>(
+                                   new OnPose<AttitudePriorCostFunctor>{*prior})),
+                               nullptr, pose_of(i));
       ++num_variable_with_attitude;
     }
   }
@@ -678,10 +692,7 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config,
   for (size_t i = 0; i < point_ids.size(); ++i) {
     if (point_used[i]) ordering->AddElementToGroup(x_of(i), 0);
   }
-  for (size_t i = 0; i < pose_ids.size(); ++i) {
-    ordering->AddElementToGroup(q_of(i), 1);
-    ordering->AddElementToGroup(t_of(i), 1);
-  }
+  for (size_t i = 0; i < pose_ids.size(); ++i) ordering->AddElementToGroup(pose_of(i), 1);
   for (auto& block : intrinsics) {
     if (refine_intrinsics && problem.HasParameterBlock(block.data()))
       ordering->AddElementToGroup(block.data(), 1);
@@ -691,9 +702,7 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config,
 
   ceres::Solver::Summary ceres_summary;
   summary.setup_seconds = timer.ElapsedSeconds() - summary.alignment_seconds;
-  if (std::getenv("BAFAST_PROGRESS")) { solver_options.minimizer_progress_to_stdout = true; solver_options.logging_type = ceres::PER_MINIMIZER_ITERATION; }
   if (problem.NumResidualBlocks() > 0) ceres::Solve(solver_options, &problem, &ceres_summary);
-  if (std::getenv("BAFAST_REPORT")) std::fprintf(stderr, "%s\n", ceres_summary.FullReport().c_str());
   summary.preprocessor_seconds = ceres_summary.preprocessor_time_in_seconds;
   summary.evaluation_seconds =
       ceres_summary.residual_evaluation_time_in_seconds + ceres_summary.jacobian_evaluation_time_in_seconds;
@@ -715,9 +724,9 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config,
     for (size_t i = 0; i < pose_ids.size(); ++i) {
       if (pose_constant[i]) continue;
       Rigid3d& T = rec->image(pose_ids[i]).cam_from_world;
-      T.rotation.coeffs() = Eigen::Map<const Eigen::Vector4d>(q_of(i));
+      T.rotation.coeffs() = Eigen::Map<const Eigen::Vector4d>(pose_of(i));
       T.rotation.normalize();
-      T.translation = Eigen::Map<const Eigen::Vector3d>(t_of(i));
+      T.translation = Eigen::Map<const Eigen::Vector3d>(pose_of(i) + 4);
     }
     for (size_t i = 0; i < point_ids.size(); ++i) {
       if (point_used[i]) rec->point3D(point_ids[i]).xyz = Eigen::Map<const Eigen::Vector3d>(x_of(i));

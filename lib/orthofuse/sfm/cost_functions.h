@@ -207,6 +207,38 @@ class ReprojectionErrorCostFunction : public ceres::SizedCostFunction<2, 4, 3, 3
   const double inv_sigma_;
 };
 
+// The same residual with the pose as one block of 7, [q (x, y, z, w), t]
+// (on the product of the quaternion and Euclidean manifolds, tangent 6):
+// what the bundle adjustment uses. Ceres' Schur eliminator then handles one
+// 6-dof camera block per observation (the fixed-size 2 x 3 x 6 kernels)
+// instead of two 3-dof ones, each pair of which is a separate block of the
+// reduced camera matrix. Residual 2, blocks 7, 3; values and Jacobians are
+// ReprojectionErrorCostFunction's.
+class PoseReprojectionErrorCostFunction : public ceres::SizedCostFunction<2, 7, 3> {
+ public:
+  PoseReprojectionErrorCostFunction(const CameraModel& camera, const Eigen::Vector2d& observed_px,
+                                    double sigma_px)
+      : error_(camera, observed_px, sigma_px) {}
+
+  bool Evaluate(double const* const* parameters, double* residuals, double** jacobians) const override {
+    const double* params[3] = {parameters[0], parameters[0] + 4, parameters[1]};
+    if (jacobians == nullptr) return error_.Evaluate(params, residuals, nullptr);
+    double J_q[8], J_t[6];
+    double* jac[3] = {jacobians[0] ? J_q : nullptr, jacobians[0] ? J_t : nullptr, jacobians[1]};
+    if (!error_.Evaluate(params, residuals, jac)) return false;
+    if (jacobians[0] != nullptr) {
+      for (int r = 0; r < 2; ++r) {
+        for (int k = 0; k < 4; ++k) jacobians[0][7 * r + k] = J_q[4 * r + k];
+        for (int k = 0; k < 3; ++k) jacobians[0][7 * r + 4 + k] = J_t[3 * r + k];
+      }
+    }
+    return true;
+  }
+
+ private:
+  const ReprojectionErrorCostFunction error_;
+};
+
 // Reprojection error with the intrinsics as a parameter block (self-
 // calibration). Residual 2, blocks 4, 3, 3, 8.
 class ReprojectionErrorWithIntrinsicsCostFunctor {

@@ -3,7 +3,6 @@
 #include <Eigen/Eigenvalues>
 #include <Eigen/Geometry>
 #include <algorithm>
-#include <cstdlib>
 #include <cmath>
 #include <iterator>
 #include <limits>
@@ -90,6 +89,11 @@ std::string IncrementalMapperOptions::Validate() const {
     e << "global_ba.max_num_iterations must be >= 1";
   else if (global_ba.rounds < 1)
     e << "global_ba.rounds must be >= 1";
+  else if (!(global_ba.function_tolerance > 0))
+    e << "global_ba.function_tolerance must be > 0";
+  else if (!(global_ba.min_removed_fraction_for_next_round >= 0 &&
+             global_ba.min_removed_fraction_for_next_round < 1))
+    e << "global_ba.min_removed_fraction_for_next_round must be in [0, 1)";
   else if (global_ba.min_images_for_self_calibration < 1)
     e << "global_ba.min_images_for_self_calibration must be >= 1";
   else if (global_ba.min_points_for_self_calibration < 1)
@@ -663,7 +667,7 @@ struct IncrementalMapper::State {
     for (image_t id : ids) gnss += rec->image(id).prior.has_gnss ? 1 : 0;
     if (gnss < 3) config.SetConstantPose(ids.front());  // no georeference: the first frame holds the gauge
     BundleAdjustmentOptions ba = BaOptions(o.global_ba.max_num_iterations);
-    if (const char* f = std::getenv("BAFAST_FTOL")) ba.solver.function_tolerance = std::atof(f);
+    ba.solver.function_tolerance = o.global_ba.function_tolerance;
     // Nadir frames at a constant height above ground see the same image for
     // (f, ground depth) and (f (1 + e), depth (1 + e)): the GNSS fixes the
     // cameras but not the ground. The terrain on every point does.
@@ -684,11 +688,15 @@ struct IncrementalMapper::State {
       }
       const double refine_s = step.ElapsedSeconds();
       step.Restart();
+      const size_t observations = rec->ComputeNumObservations();
       const size_t removed = FilterPoints(all);
       ORTHOFUSE_LOG(kDebug, "sfm: global round " << round << ": select " << select_s << " s, refine " << refine_s
                                                  << " s, filter " << step.ElapsedSeconds() << " s (" << removed
-                                                 << " removed); " << summary.last_global_ba.Summary());
-      if (removed == 0) break;
+                                                 << " of " << observations << " observations removed); "
+                                                 << summary.last_global_ba.Summary());
+      if (removed == 0 ||
+          static_cast<double>(removed) <= o.global_ba.min_removed_fraction_for_next_round * observations)
+        break;
     }
     summary.self_calibrated = config.intrinsics.Any();
     summary.global_ba_seconds += timer.ElapsedSeconds();

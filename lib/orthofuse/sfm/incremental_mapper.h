@@ -111,7 +111,11 @@ struct IncrementalMapperOptions {
     bool enabled = true;
     int interval_images = 8;     // run after this many new registered frames, >= 1
     int window_images = 10;      // variable frames: the last ones registered, >= 1
-    int max_num_iterations = 3;  // >= 1
+    // Levenberg-Marquardt iterations. road84 (sfm_bench --flight, real
+    // matches): the first lowers a window's cost by ~900, the second by
+    // ~0.7, the third by ~0.007 (of ~1000-2000); 2 and 3 give the same
+    // trajectory within 0.01 cm / 0.0001 deg of the truth error.
+    int max_num_iterations = 2;  // >= 1
     // Points in the BA: enough for this many observations per window frame
     // (0 = all); the others are refined afterwards with the poses fixed.
     int observations_per_image = 300;  // >= 0
@@ -122,7 +126,21 @@ struct IncrementalMapperOptions {
 
   struct GlobalBa {
     int max_num_iterations = 10;       // per round, >= 1
+    // Relative cost change that ends a round (Ceres' function_tolerance;
+    // ba.solver's is for the local BAs). Looser is not safe: on road84 the
+    // iterations lower the cost (~6900) by 1020, 3.6, 0.16, 0.005, and 1e-4
+    // (stopping after the second) gave the same truth error (1.37 vs
+    // 1.39 cm); but a 24-frame flight with an unmatched frame
+    // (IncrementalMapper.UnmatchedFrameKeepsItsPriorAndIsFlagged) crept
+    // along a weak direction in small steps: 3.27 cm at 1e-6 and 1e-5,
+    // 3.65 at 3e-5, 5.31 at 1e-4.
+    double function_tolerance = 1e-6;  // > 0
     int rounds = 2;                    // BA, remove outliers, BA again..., >= 1
+    // Another round only if the outlier removal took more than this fraction
+    // of the observations: the robust loss has already bounded the pull of
+    // a few, and a round costs as much as the first (road84 warm-started
+    // from its own solution: 2 of 82533 removed, a second round of 0.3 s).
+    double min_removed_fraction_for_next_round = 1e-3;  // [0, 1)
     int observations_per_image = 600;  // as local_ba.observations_per_image, >= 0
     int point_iterations = 4;          // structure-only Gauss-Newton steps of the other points, >= 1
     // Self-calibration (refined only in the global BA, and only when the
