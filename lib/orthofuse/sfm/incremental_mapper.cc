@@ -672,6 +672,13 @@ struct IncrementalMapper::State {
     // (f, ground depth) and (f (1 + e), depth (1 + e)): the GNSS fixes the
     // cameras but not the ground. The terrain on every point does.
     if (config.intrinsics.focal_length) ba.terrain.max_triangulation_angle_deg = 180;
+    // Every point first refined at the current poses (structure only, each
+    // point apart, on num_threads threads: ~10 ms on road84). A warm-started
+    // run triangulates points from the known poses with no BA after, and the
+    // global BA spent an iteration moving them (road84 warm-started from its
+    // own solution: 4 -> 3 iterations, global BA 0.73 -> 0.41 s; the cold
+    // run keeps its 4).
+    RefinePoints(rec->Point3DIds(), ba, terrain, o.global_ba.point_iterations, o.num_threads, rec);
     for (int round = 0; round < o.global_ba.rounds; ++round) {
       Timer step;
       const std::vector<point3D_t> all = rec->Point3DIds();
