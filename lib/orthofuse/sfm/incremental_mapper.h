@@ -26,7 +26,8 @@
 //     so the cost per frame stays flat;
 //  5. at the end a global BA of all frames, the gauge fixed by the GNSS and
 //     attitude priors (no frozen frame), optionally with self-calibration of
-//     the intrinsics, repeated after outlier removal.
+//     the intrinsics, repeated after outlier removal (when it removed more
+//     than a small fraction of the observations).
 //  Both BAs adjust the poses with a subset of the points that gives every
 //  frame observations_per_image observations (SelectPointsForBundleAdjustment:
 //  the longest tracks); the other points are then refined with the poses
