@@ -1,8 +1,8 @@
 # ortho: orthophoto generation, the ortho terrain, and evaluation against
 # simulator truth (evaluate.cc, the one user of orthofuse::sim here).
 orthofuse_add_library(ortho
-  SRCS frame_image.cc map_projection.cc illumination.cc ortho_terrain.cc orthophoto.cc tile_cache.cc tum.cc
-    evaluate.cc
+  SRCS frame_image.cc frame_prefetch.cc map_projection.cc illumination.cc ortho_terrain.cc orthophoto.cc
+    tile_cache.cc tum.cc evaluate.cc
   PUBLIC_DEPS orthofuse::terrain orthofuse::sim orthofuse::io orthofuse::sensor orthofuse::geometry orthofuse::util
     Eigen3::Eigen
   PRIVATE_DEPS opencv_core opencv_imgproc opencv_imgcodecs OpenMP::OpenMP_CXX)

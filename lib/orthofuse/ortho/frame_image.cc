@@ -90,6 +90,42 @@ void ReadFileBytes(const std::string& path, std::vector<uint8_t>* bytes) {
   if (bytes->empty()) throw InputError(path, 0, "cannot read the frame image");
 }
 
+// Lets cv::imdecode decode straight into a pooled buffer: a Mat with this
+// allocator gets `buffer` from Mat::create when the image fits (once), and
+// OpenCV's own allocation otherwise (an exception here makes Mat::create
+// fall back to the default allocator). Decoding into an empty Mat with it,
+// rather than into a header over the buffer, tells a failed decode apart:
+// imdecode leaves its output untouched when the data has no known format or
+// no readable header, so a header over the buffer would come back
+// "decoded", holding the buffer's previous pixels.
+class BufferMatAllocator : public cv::MatAllocator {
+ public:
+  BufferMatAllocator(uint8_t* buffer, size_t bytes) : buffer_(buffer), bytes_(bytes) {}
+  cv::UMatData* allocate(int dims, const int* sizes, int type, void* data0, size_t* step, cv::AccessFlag,
+                         cv::UMatUsageFlags) const override {
+    if (data0 || used_) throw std::bad_alloc();
+    size_t total = CV_ELEM_SIZE(type);
+    for (int i = dims - 1; i >= 0; --i) {
+      if (step) step[i] = total;
+      total *= static_cast<size_t>(sizes[i]);
+    }
+    if (total > bytes_) throw std::bad_alloc();
+    used_ = true;
+    auto* u = new cv::UMatData(this);
+    u->data = u->origdata = buffer_;
+    u->size = total;
+    u->flags |= cv::UMatData::USER_ALLOCATED;
+    return u;
+  }
+  bool allocate(cv::UMatData* u, cv::AccessFlag, cv::UMatUsageFlags) const override { return u != nullptr; }
+  void deallocate(cv::UMatData* u) const override { delete u; }  // the buffer belongs to the pool
+
+ private:
+  uint8_t* buffer_;
+  size_t bytes_;
+  mutable bool used_ = false;
+};
+
 }  // namespace
 
 FrameSource FramesFromFlight(const CameraSensor& cam) {
@@ -105,7 +141,9 @@ FrameSource FramesFromFlight(const CameraSensor& cam) {
     thread_local std::vector<uint8_t> bytes;  // reused by this thread's next frame
     ReadFileBytes(path, &bytes);
     std::shared_ptr<uint8_t> buffer = pool->Acquire();
-    cv::Mat m(height, width, CV_8UC3, buffer.get());
+    BufferMatAllocator allocator(buffer.get(), static_cast<size_t>(width) * height * 3);
+    cv::Mat m;  // declared after the allocator: released before it
+    m.allocator = &allocator;
     cv::imdecode(bytes, cv::IMREAD_COLOR, &m);  // decodes into the buffer when the size matches
     if (m.empty()) throw InputError(path, 0, "cannot decode the frame image");
     if (m.cols != width || m.rows != height) {
@@ -121,7 +159,8 @@ FrameSource FramesFromFlight(const CameraSensor& cam) {
     if (m.data == buffer.get()) {
       f.data = buffer.get();
       f.owner = buffer;
-    } else {  // decoded elsewhere (e.g. a grey JPEG converted): keep OpenCV's buffer
+    } else {  // decoded elsewhere (e.g. rotated by its EXIF orientation): keep OpenCV's buffer
+      m.allocator = nullptr;  // copies of the header must not name the allocator on this stack
       f = FrameImageFromMat(m);
     }
     return f;

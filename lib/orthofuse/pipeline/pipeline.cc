@@ -33,6 +33,8 @@
 #include "orthofuse/feature/extractor.h"
 #include "orthofuse/fusion/fusion.h"
 #include "orthofuse/ortho/frame_image.h"
+#include "orthofuse/ortho/frame_prefetch.h"
+#include "orthofuse/ortho/tile_cache.h"
 #include "orthofuse/photo/photo_survey.h"
 #include "orthofuse/report/html_report.h"
 #include "orthofuse/sensor/flight_io.h"
@@ -199,6 +201,49 @@ std::vector<matching::CameraPrior> MatchingPriors(const Survey& survey) {
     priors[i].covariance = survey.camera_priors[i].covariance;
   }
   return priors;
+}
+
+// The ortho's frame decodes (a quarter of its CPU on 1080p JPEGs) started
+// before the SfM, whose Ceres solves keep one core busy: a low-priority
+// thread decodes the illumination solve's reduced frames, then the full
+// frames north first (the order the ortho renders its bands in, from the
+// prior poses), into a window of at most the ortho's frame cache
+// (ortho::FramePrefetcher). nullptr when there is no idle core to use
+// (--threads 1, one core), no ortho, or the source cannot be opened (the
+// ortho stage then reports it as without a prefetch).
+std::unique_ptr<ortho::FramePrefetcher> StartFramePrefetch(const Survey& survey,
+                                                           const PipelineOptions& options) {
+  if (!options.write_ortho) return nullptr;
+  const int threads = options.threads > 0 ? options.threads : omp_get_max_threads();
+  if (threads < 2 || options.ortho.max_cached_frames < 1) return nullptr;
+  const CameraSensor& cam = survey.flight.cam;
+  if (cam.frames.empty() || survey.camera_priors.size() != cam.frames.size()) return nullptr;
+  ortho::FrameSource source;
+  try {
+    source = ortho::FramesFromFlight(cam);
+  } catch (const std::exception&) {
+    return nullptr;
+  }
+  std::vector<Rigid3d> priors(survey.camera_priors.size());
+  for (size_t i = 0; i < priors.size(); ++i) priors[i] = survey.camera_priors[i].world_from_x;
+  std::function<double(double, double)> ground;
+  if (!survey.terrain.empty()) {
+    const terrain::Terrain* t = &survey.terrain;
+    ground = [t](double x, double y) { return t->Height(x, y); };
+  }
+  const std::vector<size_t> order =
+      ortho::NorthFirstFrameOrder(cam.model, priors, ground, survey.ground_height_m);
+  // Reduced frames the tile cache already holds (streaming) are not decoded
+  // by the ortho: not prefetched either.
+  std::vector<size_t> reduced;
+  if (options.ortho.illumination.enabled) {
+    for (size_t i : order) {
+      if (!options.ortho.tile_cache || options.ortho.tile_cache->FindReduced(i).empty()) reduced.push_back(i);
+    }
+  }
+  ortho::FramePrefetchOptions popt;
+  popt.window = static_cast<size_t>(options.ortho.max_cached_frames);
+  return std::make_unique<ortho::FramePrefetcher>(std::move(source), order, std::move(reduced), popt);
 }
 
 std::string JsonString(const std::string& s) {
@@ -787,6 +832,9 @@ PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const
 
   const PipelineReport before_sfm = report;
   Observations obs = ExtractAndMatch(survey, options, &report);
+  // Decodes the ortho's first frames during the SfM (stopped and joined when
+  // it goes out of scope, also on an exception).
+  std::unique_ptr<ortho::FramePrefetcher> prefetch = StartFramePrefetch(survey, options);
   SparseModel model = Reconstruct(survey, std::move(obs), options, &report);
   const size_t num_images = model.summary.num_images;
   if (options.feature_fallback_below_registered > 0 && survey.precomputed_features.empty() &&
@@ -839,9 +887,15 @@ PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const
     const CameraModel& camera = rec.NumCameras() > 0 ? rec.cameras().front().model : survey.flight.cam.model;
     ortho::OrthoOptions oopt = options.ortho;
     if (options.threads > 0) oopt.threads = options.threads;
+    const ortho::FrameSource frames =
+        prefetch ? prefetch->source() : ortho::FramesFromFlight(survey.flight.cam);
     const ortho::OrthoReport orep =
-        ortho::BuildOrthophoto(ortho::FramesFromFlight(survey.flight.cam), camera, poses, dtm, survey.frame,
-                               oopt, staging.Path("ortho.tif"));
+        ortho::BuildOrthophoto(frames, camera, poses, dtm, survey.frame, oopt, staging.Path("ortho.tif"));
+    ortho::FramePrefetchStats pstats;
+    if (prefetch) {
+      prefetch->Stop();
+      pstats = prefetch->stats();
+    }
     report.ortho_gsd_m = orep.gsd_m;
     report.ortho_epsg = orep.geo.epsg;
     report.ortho_width = orep.width;
@@ -859,6 +913,13 @@ PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const
                     "gain %zu, terrain %zu)",
                     orep.tiles_reused, orep.tiles_rendered, orep.cache_miss_absent, orep.cache_miss_options,
                     orep.cache_miss_frames, orep.cache_miss_pose, orep.cache_miss_gain, orep.cache_miss_terrain);
+    }
+    n = static_cast<int>(std::strlen(buf));
+    if (prefetch && n < static_cast<int>(sizeof(buf))) {
+      // Decodes that the prefetch thread did (mostly during the sfm stage).
+      std::snprintf(buf + n, sizeof(buf) - n, "; prefetched %zu of %zu full and %zu of %zu reduced decodes",
+                    pstats.full_handed, pstats.full_handed + pstats.full_self, pstats.reduced_handed,
+                    pstats.reduced_handed + pstats.reduced_self);
     }
     ortho_stage.End(buf);
   }
