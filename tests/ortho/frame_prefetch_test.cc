@@ -62,7 +62,7 @@ bool SamePixels(const ortho::FrameImage& a, const ortho::FrameImage& b) {
   return cv::norm(ortho::MatView(a), ortho::MatView(b), cv::NORM_INF) == 0.0;
 }
 
-// Polls `done` for up to 10 s (the prefetch thread runs at a lower priority).
+// Polls `done` for up to 10 s (a loaded machine may run the thread late).
 template <typename Pred>
 bool WaitFor(Pred done) {
   const auto end = Clock::now() + std::chrono::seconds(10);

@@ -27,6 +27,7 @@ namespace {
 
 namespace fs = std::filesystem;
 using ::testing::HasSubstr;
+using ::testing::Not;
 
 sim::SimOptions SampleOptions() {
   sim::SimOptions o;  // scripts/make_sample.sh
@@ -304,6 +305,37 @@ TEST(Pipeline, TwoRunsOnTwoThreadsGiveTheSameBits) {
     ++compared;
   }
   EXPECT_GE(compared, 9);  // ortho, dtm, 2 trajectories, sigmas, points.ply, sparse/ x3
+}
+
+// The ortho's frames decoded ahead during the SfM (two threads: the
+// prefetch runs on the idle core) or by the ortho itself (one thread: no
+// prefetch thread): the same bytes in every output.
+TEST(Pipeline, FramesPrefetchedDuringTheSfmGiveTheSameBitsAsNoPrefetch) {
+  const Fixture* f = RenderedFlight();
+  pipeline::PipelineOptions o = TestOptions();
+  o.write_html_report = false;
+  const std::string dir = testing::MakeTempDir("pipeline_prefetch");
+  auto ortho_summary = [](const pipeline::PipelineReport& r) {
+    for (const pipeline::StageReport& s : r.stages) {
+      if (s.name == "ortho") return s.summary;
+    }
+    return std::string();
+  };
+  o.threads = 2;
+  const std::string two = ortho_summary(pipeline::Run(f->dir + "/flight", dir + "/two", o));
+  o.threads = 1;
+  const std::string one = ortho_summary(pipeline::Run(f->dir + "/flight", dir + "/one", o));
+  EXPECT_THAT(two, HasSubstr("prefetched "));
+  EXPECT_THAT(two, HasSubstr(" of 24 reduced decodes"));  // every frame's reduced load went through it
+  EXPECT_THAT(one, Not(HasSubstr("prefetched")));
+  int compared = 0;
+  for (const auto& e : fs::recursive_directory_iterator(dir + "/two")) {
+    if (!e.is_regular_file() || e.path().filename() == "report.json") continue;
+    const std::string rel = fs::relative(e.path(), dir + "/two").string();
+    EXPECT_EQ(Slurp(e.path().string()), Slurp(dir + "/one/" + rel)) << rel;
+    ++compared;
+  }
+  EXPECT_GE(compared, 9);
 }
 
 // Too few frames registered with the first descriptor: extraction, matching

@@ -48,3 +48,7 @@ target_link_libraries(paper_bench PRIVATE orthofuse::sfm orthofuse::ortho orthof
 target_link_libraries(api_stream_bench PRIVATE orthofuse::ortho orthofuse::io)
 # match_bench's check of the unguided baselines against cv::BFMatcher / cv::FlannBasedMatcher.
 target_link_libraries(match_bench PRIVATE opencv_features2d opencv_flann opencv_core)
+
+# Two builds of `orthofuse run` alternated on one input: stage walls, peak RSS, same-bytes check.
+add_executable(cli_compare_bench cli_compare_bench.cc)
+target_link_libraries(cli_compare_bench PRIVATE orthofuse::report orthofuse::util)

@@ -204,8 +204,8 @@ std::vector<matching::CameraPrior> MatchingPriors(const Survey& survey) {
 }
 
 // The ortho's frame decodes (a quarter of its CPU on 1080p JPEGs) started
-// before the SfM, whose Ceres solves keep one core busy: a low-priority
-// thread decodes the illumination solve's reduced frames, then the full
+// before the SfM, whose Ceres solves keep one core busy: a thread decodes
+// the illumination solve's reduced frames, then the full
 // frames north first (the order the ortho renders its bands in, from the
 // prior poses), into a window of at most the ortho's frame cache
 // (ortho::FramePrefetcher). nullptr when there is no idle core to use
