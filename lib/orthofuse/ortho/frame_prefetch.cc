@@ -9,6 +9,7 @@
 #include <cmath>
 #include <condition_variable>
 #include <cstdint>
+#include <ctime>
 #include <exception>
 #include <limits>
 #include <mutex>
@@ -61,6 +62,12 @@ void LowerThreadPriority(int increment) {
 #else
   (void)increment;
 #endif
+}
+
+double ThreadCpuSeconds() {
+  timespec t{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return static_cast<double>(t.tv_sec) + 1e-9 * static_cast<double>(t.tv_nsec);
 }
 
 }  // namespace
@@ -148,6 +155,7 @@ struct FramePrefetcher::State : std::enable_shared_from_this<FramePrefetcher::St
       k.slot[i] = Slot::kReady;
       k.held[i] = std::move(f);
     }
+    stats.thread_cpu_s = ThreadCpuSeconds();
     stats.full_alive_max = std::max(stats.full_alive_max, full_alive);
     stats.bytes_alive_max = std::max(stats.bytes_alive_max, bytes_alive);
     lock.unlock();

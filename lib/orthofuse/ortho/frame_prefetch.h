@@ -59,6 +59,7 @@ struct FramePrefetchStats {
   size_t full_self = 0, reduced_self = 0;        // loader calls that decoded the frame themselves
   size_t full_alive_max = 0;                     // most prefetched full frames alive at once
   size_t bytes_alive_max = 0;                    // most prefetched pixel bytes alive at once
+  double thread_cpu_s = 0;                       // CPU time of the prefetch thread so far
 };
 
 class FramePrefetcher {
