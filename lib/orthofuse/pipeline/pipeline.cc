@@ -835,7 +835,14 @@ PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const
   // Decodes the ortho's first frames during the SfM (stopped and joined when
   // it goes out of scope, also on an exception).
   std::unique_ptr<ortho::FramePrefetcher> prefetch = StartFramePrefetch(survey, options);
-  SparseModel model = Reconstruct(survey, std::move(obs), options, &report);
+  // Meanwhile the SfM stage leaves that thread a core: its OpenMP loops
+  // (point refinement between the BAs) on two threads waited at their
+  // barriers for a worker sharing its core with the decodes (road84: SfM
+  // 1.57 s against 1.20 s without a prefetch; on one thread 1.25 s). The
+  // results do not depend on the thread count.
+  PipelineOptions sfm_options = options;
+  if (prefetch) sfm_options.threads = std::max(1, omp_get_max_threads() - 1);
+  SparseModel model = Reconstruct(survey, std::move(obs), sfm_options, &report);
   const size_t num_images = model.summary.num_images;
   if (options.feature_fallback_below_registered > 0 && survey.precomputed_features.empty() &&
       options.fallback_features.kind != options.features.kind && num_images > 0 &&
@@ -847,6 +854,8 @@ PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const
     // kept.
     PipelineOptions retry = options;
     retry.features = options.fallback_features;
+    PipelineOptions retry_sfm = retry;
+    retry_sfm.threads = sfm_options.threads;
     const std::string first = std::string(feature::FeatureKindName(options.features.kind)) + " " +
                               std::to_string(options.features.max_features);
     const std::string second = std::string(feature::FeatureKindName(retry.features.kind)) + " " +
@@ -858,7 +867,7 @@ PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const
     PipelineReport retry_report = before_sfm;
     retry_report.stages = report.stages;
     Observations obs2 = ExtractAndMatch(survey, retry, &retry_report);
-    SparseModel model2 = Reconstruct(survey, std::move(obs2), retry, &retry_report);
+    SparseModel model2 = Reconstruct(survey, std::move(obs2), retry_sfm, &retry_report);
     if (model2.summary.num_registered > model.summary.num_registered) {
       retry_report.warnings.insert(retry_report.warnings.begin() + static_cast<long>(before_sfm.warnings.size()),
                                    attempt + ": kept (" + std::to_string(model2.summary.num_registered) + " / " +
