@@ -45,10 +45,10 @@ struct FramePrefetchOptions {
   size_t max_bytes = size_t{512} << 20;  // most prefetched pixel bytes alive at once
   // The thread's niceness above its creator's (Linux: per thread); 0 = the
   // creator's priority. Raising it barely spares the stage it overlaps but
-  // starves the thread on a loaded machine (road84, load ~9, medians of 6:
-  // SfM 1.18 s without a prefetch, 1.42 s with +10, 1.57 s with 0; full
-  // frames prefetched 23 / 84 with +10, 84 / 84 with 0; ortho 3.50, 3.29,
-  // 2.53 s; docs/pipeline.md, "Frame prefetch").
+  // starves the thread on a loaded machine (road84, load ~9, medians of 6,
+  // the SfM on two threads: SfM 1.18 s without a prefetch, 1.42 s with +10,
+  // 1.57 s with 0; full frames prefetched 23 / 84 with +10, 84 / 84 with 0;
+  // ortho 3.50, 3.29, 2.53 s; docs/pipeline.md, "Frame prefetch").
   int nice_increment = 0;
 };
 

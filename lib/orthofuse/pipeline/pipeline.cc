@@ -927,8 +927,8 @@ PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const
     if (prefetch && n < static_cast<int>(sizeof(buf))) {
       // Decodes that the prefetch thread did (mostly during the sfm stage).
       std::snprintf(buf + n, sizeof(buf) - n,
-                    "; prefetched %zu of %zu full and %zu of %zu reduced decodes (%.2f CPU-s)", pstats.full_handed,
-                    pstats.full_handed + pstats.full_self, pstats.reduced_handed,
+                    "; prefetched %zu of %zu full and %zu of %zu reduced decodes (%.2f CPU-s)",
+                    pstats.full_handed, pstats.full_handed + pstats.full_self, pstats.reduced_handed,
                     pstats.reduced_handed + pstats.reduced_self, pstats.thread_cpu_s);
     }
     ortho_stage.End(buf);

@@ -216,7 +216,10 @@ Survey LoadFlightSurvey(const std::string& flight_dir, const PipelineOptions& op
                         PipelineReport* report = nullptr);
 
 // Extraction, matching, SfM, DTM, ortho and report.json into out_dir
-// (created if missing).
+// (created if missing). With two or more threads and an ortho to make, the
+// ortho's frames are decoded during the SfM on a thread of their own
+// (ortho::FramePrefetcher, frame_prefetch.h; the sfm stage then runs on one
+// thread fewer); the outputs are the same bytes either way.
 PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const PipelineOptions& options,
                          PipelineReport report = {});
 
