@@ -220,26 +220,44 @@ struct StreamConfig {
   bool extract_while_streaming = true;
   // Provisional passes (only with extract_while_streaming: they use the
   // features extracted during the flight; off without it): a background worker
-  // reconstructs the flight so far at every multiple of this many frames
-  // (fuse, terrain, matching of the new pairs, SfM warm-started from the
-  // previous pass, DTM), so that Finish() starts its SfM from the last
-  // pass's poses and its ortho from the tiles those passes rendered. 0 = no
-  // passes (Finish() does everything, as before). Checkpoint N uses frames
-  // [0, N) and the samples up to 0.5 s after frame N-1; it is used (its
-  // tiles rendered, its poses the next start) once settle_frames more
+  // processes the flight so far at every multiple of this many frames: fuse,
+  // terrain and matching of the pairs not matched yet (and, with
+  // provisional_sfm, SfM warm-started from the previous pass, DTM and the
+  // ortho tile cache), so that Finish() matches only the pairs of the last
+  // frames (and, with provisional_sfm, starts its SfM from the last pass's
+  // poses and its ortho from the tiles those passes rendered). 0 = no passes
+  // (Finish() does everything). Checkpoint N uses frames [0, N) and the
+  // samples up to 0.5 s after frame N-1; it is used (its pairs join the cache,
+  // its tiles rendered, its poses the next start) once settle_frames more
   // frames have arrived, and Finish() waits for every pass so used, so the
   // result depends on the pushed data only, not on thread timing.
-  // Default 0: measured on the 84-frame 1080p flight (quiet, api_stream_bench
-  // --every 12 vs 0, docs/api.md), passes every 12 frames made Finish() 1.0 s
-  // slower (the wait for the last pass) and saved nothing, because the tile
-  // cache reuses no tile yet (the first strip's poses move when the second
-  // joins) and the warm start leaves the global BA's cost. 12 is the
-  // smallest interval that keeps up at 4x real time.
-  int provisional_every_frames = 0;  // frames, 0 or >= 4
+  // Default 12, matching only: on the 84-frame 1080p flight (docs/api.md)
+  // the passes take 0.15-0.5 s each on one thread (their fuse and terrain are
+  // over the flight so far: O(flight) per pass, ~4 s at 1000 frames, within
+  // the 12 s that 12 frames take at real time), and Finish()'s matching drops
+  // from all 560 pairs to the 117 of its last frames. With SfM, passes every
+  // 12 frames made Finish() ~1 s slower (the wait for the last pass) and
+  // saved nothing: the tile cache reuses no tile yet on that flight (the first
+  // strip's poses move until the last strip ties them) and the warm start
+  // leaves the global BA's cost. 12 is the smallest interval at which SfM
+  // passes keep up at 4x real time.
+  int provisional_every_frames = 12;  // frames, 0 or >= 4
   // A pass renders the ortho tiles that only frames at least this many frames
   // older than its checkpoint touch (their poses have settled), and is used
   // once this many frames have arrived after its checkpoint. In [1, provisional_every_frames].
   int provisional_settle_frames = 6;
+  // What a pass does: true = fuse, terrain, matching of the new pairs, SfM,
+  // DTM (and the tile cache); false = fuse, terrain and matching only (no
+  // poses: no warm start, no tiles), a fraction of the cost, so that the
+  // passes keep up and Finish() matches only the pairs of the last frames.
+  bool provisional_sfm = false;
+  // Finish() (and every pass) takes a pair a pass matched when neither
+  // frame's prior has since moved by more than this (image px: the prior's
+  // position change over the ground footprint of a pixel plus its rotation
+  // change times the focal length, pipeline::PriorShiftPx); others are
+  // matched again with the final priors. 0: only pairs whose priors are
+  // exactly the final ones (the batch's matches, bit for bit). >= 0.
+  double match_reuse_tolerance_px = 1.0;
   // The ortho tile cache (ortho/tile_cache.h) the passes fill and Finish()'s
   // ortho reuses: a tile is re-rendered when its content would move by more
   // than this many output pixels (pose or terrain change), or its frames'

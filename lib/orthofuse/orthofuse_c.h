@@ -140,6 +140,8 @@ typedef struct orthofuse_stream_config {
      ortho tile cache they fill for finish (1 = on) with its tolerances (> 0). */
   int provisional_every_frames;
   int provisional_settle_frames;
+  int provisional_sfm;             /* 1 (default): passes also run SfM; 0: fuse, terrain, matching only */
+  double match_reuse_tolerance_px; /* finish reuses a pass's pair matches within this prior shift, >= 0 */
   int ortho_tile_cache;
   double tile_tolerance_gsd;  /* output px */
   double tile_gain_tolerance; /* relative */

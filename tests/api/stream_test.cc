@@ -62,6 +62,11 @@ TEST(ApiStreamVsBatch, SameRegistrationTrajectoryAndOrtho) {
   // frames follow it), each using its frames older than 3 from its checkpoint.
   config.provisional_every_frames = 6;
   config.provisional_settle_frames = 3;
+  config.provisional_sfm = true;  // SfM in the passes: Finish() warm-starts
+  // Finish() re-matches every pair whose priors moved at all since a pass
+  // matched it (they all have, a little): the batch's matches exactly.
+  // ApiStreamMatchOnly covers the reuse.
+  config.match_reuse_tolerance_px = 0;
   live.Start(config);
   const Flight flight = ReadFlight(flight_dir);
   // The first half is paced by the background extractor (each frame's
@@ -115,7 +120,8 @@ TEST(ApiStreamVsBatch, SameRegistrationTrajectoryAndOrtho) {
     EXPECT_GE(s.provisional_passes[k].registered, 6 * static_cast<int>(k + 1) - 1);
   }
   EXPECT_GT(s.provisional_passes[2].warm_started, 0);
-  EXPECT_GT(s.provisional_passes[2].pairs_reused, 0u);
+  EXPECT_GT(s.provisional_passes[2].pairs_matched, 0u);
+  EXPECT_EQ(ReportCount(s.report_path, "pairs_reused"), 0);
   EXPECT_EQ(s.frames_warm_started, 15);
 
   // Trajectories: frame by frame within 1 cm / 0.015 deg (the warm-started
@@ -207,6 +213,7 @@ TEST(ApiStreamProvisional, DeterministicCheckpointsAndTileCache) {
     config.preview_every_frames = 0;
     config.provisional_every_frames = 6;
     config.provisional_settle_frames = 3;
+    config.provisional_sfm = true;
     config.ortho_tile_cache = true;
     config.tile_tolerance_gsd = 3.0;
     live.Start(config);
@@ -246,6 +253,92 @@ TEST(ApiStreamProvisional, DeterministicCheckpointsAndTileCache) {
   std::printf("two streams: %zu passes, Finish() %.2f / %.2f s, tiles %zu reused / %zu rendered\n",
               a.provisional_passes.size(), a.finish_wall_s, b.finish_wall_s, a.tiles_reused,
               a.tiles_rendered);
+}
+
+// Matching-only passes (provisional_sfm = false, the StreamConfig default):
+// the passes match the pairs of the frames so far; Finish() takes those whose
+// priors moved by at most match_reuse_tolerance_px since, and matches the
+// rest. Two identical streams pushed as fast as possible (Finish() runs the
+// due passes) give the same bits, and the result is the batch's but for the
+// reused pairs' matches.
+TEST(ApiStreamMatchOnly, FinishReusesThePassesPairsDeterministically) {
+  const std::string flight_dir = testing::SourceDir() + "/data_samples/road24/flight";
+  const std::string dir = testing::MakeTempDir("api_stream_match_only");
+  const Flight flight = ReadFlight(flight_dir);
+  Options options;
+  options.seed = 3;
+  Pipeline batch(options);
+  const Result b = batch.Run(flight_dir, dir + "/batch");
+  auto stream = [&](const std::string& out, double tolerance_px) {
+    Pipeline live(options);
+    StreamConfig config = StreamConfigFromFlight(flight_dir);
+    config.output_dir = out;
+    config.preview_every_frames = 0;
+    config.provisional_every_frames = 6;
+    config.provisional_settle_frames = 3;
+    config.provisional_sfm = false;
+    config.match_reuse_tolerance_px = tolerance_px;
+    live.Start(config);
+    std::thread producer([&] { api::ReplayFlight(flight, live); });
+    producer.join();
+    return live.Finish();
+  };
+  StreamConfig defaults;
+  EXPECT_FALSE(defaults.provisional_sfm);
+  const Result s1 = stream(dir + "/a", defaults.match_reuse_tolerance_px);
+  const Result s2 = stream(dir + "/b", defaults.match_reuse_tolerance_px);
+  // Checkpoints 6, 12, 18 used (24 has no 3 frames after it); no poses.
+  ASSERT_EQ(s1.provisional_passes.size(), 3u);
+  for (size_t k = 0; k < 3; ++k) {
+    EXPECT_EQ(s1.provisional_passes[k].frames, 6 * static_cast<int>(k + 1));
+    EXPECT_EQ(s1.provisional_passes[k].registered, 0);
+    EXPECT_GT(s1.provisional_passes[k].pairs_matched, 0u);
+  }
+  EXPECT_EQ(s1.frames_warm_started, 0);
+  const long pairs = ReportCount(b.report_path, "pairs");
+  const long reused = ReportCount(s1.report_path, "pairs_reused");
+  EXPECT_EQ(ReportCount(s1.report_path, "pairs"), pairs);
+  EXPECT_GT(reused, pairs / 4);  // measured: see the printout
+  EXPECT_LT(reused, pairs);      // the last frames' pairs are new
+  EXPECT_EQ(ReportCount(s2.report_path, "pairs_reused"), reused);
+
+  auto text = [](const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    std::stringstream ss;
+    ss << in.rdbuf();
+    return ss.str();
+  };
+  EXPECT_EQ(text(s1.trajectory_path), text(s2.trajectory_path));
+  const io::GeoTiffRaster o1 = io::ReadGeoTiff(s1.ortho_path), o2 = io::ReadGeoTiff(s2.ortho_path);
+  ASSERT_FALSE(o1.uint8_pixels.empty());
+  EXPECT_TRUE(o1.uint8_pixels == o2.uint8_pixels);
+
+  // Against the batch: the same registration, poses within 1 cm / 0.015 deg.
+  EXPECT_EQ(s1.num_registered, b.num_registered);
+  const ortho::TumTrajectory tb = ortho::ReadTumTrajectory(b.trajectory_path);
+  const ortho::TumTrajectory ts = ortho::ReadTumTrajectory(s1.trajectory_path);
+  ASSERT_EQ(ts.poses.size(), tb.poses.size());
+  double max_dp = 0;
+  for (size_t i = 0; i < tb.poses.size(); ++i) {
+    EXPECT_THAT(ts.poses[i].world_from_x, testing::PoseNear(tb.poses[i].world_from_x, 0.01, 0.015)) << i;
+    max_dp = std::max(max_dp,
+                      (ts.poses[i].world_from_x.translation - tb.poses[i].world_from_x.translation).norm());
+  }
+  const io::GeoTiffRaster ob = io::ReadGeoTiff(b.ortho_path);
+  const ortho::RgbaDifference od = ortho::CompareRgba(o1, ob);
+  ASSERT_TRUE(od.comparable);
+  EXPECT_GE(od.WithinTwoFraction(), 0.998);
+  EXPECT_LE(od.mean_abs, 0.2);
+
+  // Tolerance 0: nothing reused (every prior moved a little), the batch's
+  // matches.
+  const Result exact = stream(dir + "/exact", 0);
+  EXPECT_EQ(ReportCount(exact.report_path, "pairs_reused"), 0);
+  EXPECT_EQ(ReportCount(exact.report_path, "matches"), ReportCount(b.report_path, "matches"));
+  std::printf(
+      "match-only passes: Finish() reused %ld of %ld pairs (%.2f s after the last frame), trajectory max "
+      "difference to the batch %.4f m, ortho %.4f %% within 2 DN, mean |difference| %.3f DN\n",
+      reused, pairs, s1.finish_wall_s, max_dp, 100 * od.WithinTwoFraction(), od.mean_abs);
 }
 
 }  // namespace

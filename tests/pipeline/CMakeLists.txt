@@ -8,3 +8,6 @@ orthofuse_add_test(pipeline_cli_test
   DEPS orthofuse::geometry orthofuse::util)
 target_compile_definitions(pipeline_cli_test PRIVATE ORTHOFUSE_BIN="$<TARGET_FILE:orthofuse>")
 add_dependencies(pipeline_cli_test orthofuse)
+orthofuse_add_test(match_reuse_test
+  SRCS match_reuse_test.cc
+  DEPS orthofuse::pipeline orthofuse::sensor)

@@ -13,6 +13,9 @@
 // followed it in that pass (the settling of the poses that W is chosen by).
 //   api_stream_bench FLIGHT OUT [--speed X] [--preview-every N] [--no-batch] [--truth DIR]
 //                    [--every K] [--settle W] [--cache | --no-cache] [--tol GSD] [--gain-tol R] [--compare-px N]
+//                    [--match-only] [--reuse-tol PX]
+//   (--match-only: passes fuse, build the terrain and match only; --reuse-tol:
+//   StreamConfig::match_reuse_tolerance_px)
 //   (--speed 1 = real time, 0 = as fast as possible; default 4)
 #include <algorithm>
 #include <cmath>
@@ -110,6 +113,8 @@ int main(int argc, char** argv) {
   bool cache = defaults.ortho_tile_cache;
   double tol = defaults.tile_tolerance_gsd;
   double gain_tol = defaults.tile_gain_tolerance;
+  bool pass_sfm = defaults.provisional_sfm;
+  double reuse_tol = defaults.match_reuse_tolerance_px;
   int compare_px = 4096;
   for (int i = 3; i < argc; ++i) {
     const std::string a = argv[i];
@@ -133,6 +138,10 @@ int main(int argc, char** argv) {
       tol = std::atof(argv[++i]);
     } else if (a == "--gain-tol" && i + 1 < argc) {
       gain_tol = std::atof(argv[++i]);
+    } else if (a == "--match-only") {
+      pass_sfm = false;
+    } else if (a == "--reuse-tol" && i + 1 < argc) {
+      reuse_tol = std::atof(argv[++i]);
     } else if (a == "--compare-px" && i + 1 < argc) {
       compare_px = std::atoi(argv[++i]);
     } else {
@@ -157,6 +166,8 @@ int main(int argc, char** argv) {
     config.provisional_every_frames = every;
     config.provisional_settle_frames = settle;
     config.ortho_tile_cache = cache;
+    config.provisional_sfm = pass_sfm;
+    config.match_reuse_tolerance_px = reuse_tol;
     config.tile_tolerance_gsd = tol;
   config.tile_gain_tolerance = gain_tol;
     std::printf(
@@ -226,6 +237,7 @@ int main(int argc, char** argv) {
       const int max_age = 24;
       std::vector<double> dp(max_age + 1, 0), dr(max_age + 1, 0), gs(max_age + 1, 0);
       for (const orthofuse::Result::ProvisionalPass& pp : r.provisional_passes) {
+        if (pp.world_from_cam.size() < static_cast<size_t>(pp.frames)) continue;  // matching-only pass: no poses
         for (int i = 0; i < pp.frames && i < static_cast<int>(fin.poses.size()); ++i) {
           const int age = std::min(max_age, pp.frames - 1 - i);
           const orthofuse::Rigid3d a = orthofuse::api::RigidFromTransform(pp.world_from_cam[i], "pass pose");
@@ -240,6 +252,7 @@ int main(int argc, char** argv) {
         const orthofuse::ortho::TumTrajectory tr =
             orthofuse::ortho::ReadTumTrajectory(truth_dir + "/camera_poses.txt");
         for (const orthofuse::Result::ProvisionalPass& pp : r.provisional_passes) {
+          if (pp.world_from_cam.size() < static_cast<size_t>(pp.frames)) continue;  // matching-only pass: no poses
           double sq = 0, rq = 0;
           int n = 0;
           for (int i = 0; i < pp.frames && i < static_cast<int>(tr.poses.size()); ++i) {
@@ -256,6 +269,7 @@ int main(int argc, char** argv) {
       }
       // Per pass: its settled frames (older than --settle) vs their final poses.
       for (const orthofuse::Result::ProvisionalPass& pp : r.provisional_passes) {
+        if (pp.world_from_cam.size() < static_cast<size_t>(pp.frames)) continue;  // matching-only pass: no poses
         std::vector<double> shift;
         for (int i = 0; i + settle < pp.frames && i < static_cast<int>(fin.poses.size()); ++i) {
           const orthofuse::Rigid3d a = orthofuse::api::RigidFromTransform(pp.world_from_cam[i], "pass pose");

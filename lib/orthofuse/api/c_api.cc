@@ -243,6 +243,8 @@ void orthofuse_stream_config_init(orthofuse_stream_config* config) {
   config->extract_while_streaming = d.extract_while_streaming ? 1 : 0;
   config->provisional_every_frames = d.provisional_every_frames;
   config->provisional_settle_frames = d.provisional_settle_frames;
+  config->provisional_sfm = d.provisional_sfm ? 1 : 0;
+  config->match_reuse_tolerance_px = d.match_reuse_tolerance_px;
   config->ortho_tile_cache = d.ortho_tile_cache ? 1 : 0;
   config->tile_tolerance_gsd = d.tile_tolerance_gsd;
   config->tile_gain_tolerance = d.tile_gain_tolerance;
@@ -303,6 +305,8 @@ orthofuse_status orthofuse_stream_start(orthofuse_pipeline* p, const orthofuse_s
   s.extract_while_streaming = c->extract_while_streaming != 0;
   s.provisional_every_frames = c->provisional_every_frames;
   s.provisional_settle_frames = c->provisional_settle_frames;
+  s.provisional_sfm = c->provisional_sfm != 0;
+  s.match_reuse_tolerance_px = c->match_reuse_tolerance_px;
   s.ortho_tile_cache = c->ortho_tile_cache != 0;
   s.tile_tolerance_gsd = c->tile_tolerance_gsd;
   s.tile_gain_tolerance = c->tile_gain_tolerance;

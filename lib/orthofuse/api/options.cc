@@ -118,6 +118,9 @@ std::string StreamConfig::Check() const {
            std::to_string(provisional_settle_frames);
   }
   if (!Positive(tile_tolerance_gsd)) return "StreamConfig.tile_tolerance_gsd must be > 0 output px";
+  if (!(match_reuse_tolerance_px >= 0) || !std::isfinite(match_reuse_tolerance_px)) {
+    return "StreamConfig.match_reuse_tolerance_px must be >= 0 px (0 = reuse only unchanged pairs)";
+  }
   if (!Positive(tile_gain_tolerance)) return "StreamConfig.tile_gain_tolerance must be > 0";
   return "";
 }

@@ -526,25 +526,28 @@ struct Pipeline::Impl {
         if (!cancel_pass) {
           survey.precomputed_features = std::move(feats);
           survey.known_world_from_cam = warm;
+          survey.match_reuse_tolerance_px = config.match_reuse_tolerance_px;
           PendingPass pp;
-          pp.pass = pipeline::RunProvisionalPass(survey, p, &match_cache, &rep);
+          pp.pass = pipeline::RunProvisionalPass(survey, p, match_cache, &rep, config.provisional_sfm);
           if (cancel_pass) throw std::runtime_error("cancelled: it would not be used");
           pp.frames = n;
           pp.cam = survey.flight.cam;
           pp.frame = survey.frame;
-          // The next start: the settled frames only (a pose still moving
-          // would be only partly corrected by the warm-started BA).
-          pp.poses.assign(std::max(0, n - settle), std::nullopt);
-          for (int i = 0; i + settle < n; ++i) {
-            if (pp.pass.registered[i]) pp.poses[i] = pp.pass.world_from_cam[i];
-          }
-          pp.settled = SettledFrames(pp.pass, previous, pp.cam.model, n - settle);
-          previous = pp.pass.world_from_cam;
           Result::ProvisionalPass& info = pp.info;
-          info.settled_frames = static_cast<int>(std::count(pp.settled.begin(), pp.settled.end(), true));
+          if (config.provisional_sfm) {
+            // The next start: the settled frames only (a pose still moving
+            // would be only partly corrected by the warm-started BA).
+            pp.poses.assign(std::max(0, n - settle), std::nullopt);
+            for (int i = 0; i + settle < n; ++i) {
+              if (pp.pass.registered[i]) pp.poses[i] = pp.pass.world_from_cam[i];
+            }
+            pp.settled = SettledFrames(pp.pass, previous, pp.cam.model, n - settle);
+            previous = pp.pass.world_from_cam;
+            info.settled_frames = static_cast<int>(std::count(pp.settled.begin(), pp.settled.end(), true));
+            info.registered = static_cast<int>(pp.pass.sfm.num_registered);
+            info.warm_started = static_cast<int>(pp.pass.sfm.num_warm_started);
+          }
           info.frames = n;
-          info.registered = static_cast<int>(pp.pass.sfm.num_registered);
-          info.warm_started = static_cast<int>(pp.pass.sfm.num_warm_started);
           info.pairs_matched = pp.pass.pairs_matched;
           info.pairs_reused = pp.pass.pairs_reused;
           for (const pipeline::StageReport& st : rep.stages) info.stages.push_back({st.name, st.wall_s, 0.0});
@@ -552,7 +555,7 @@ struct Pipeline::Impl {
             info.world_from_cam.push_back(api::TransformFromRigid(r));
           info.wall_s = wall.ElapsedSeconds();
           info.cpu_s = ThreadCpuSeconds() - cpu0;
-          warm = pp.poses;
+          if (config.provisional_sfm) warm = pp.poses;
           result = std::move(pp);
         }
       } catch (const std::exception& e) {
@@ -597,15 +600,18 @@ struct Pipeline::Impl {
     return settled;
   }
 
-  // Uses the pending pass: renders the tiles its settled frames (older than
-  // its checkpoint by settle_frames) alone touch into the cache; its poses
-  // become Finish()'s warm start.
+  // Uses the pending pass: its matched pairs join the pair cache (Finish
+  // reuses them); with SfM, it renders the tiles its settled frames (older
+  // than its checkpoint by settle_frames) alone touch into the tile cache and
+  // its poses become Finish()'s warm start.
   void ConfirmPending(const pipeline::PipelineOptions& p) {
     PendingPass& pp = *pending;  // only this thread changes `pending` while running
     const Timer wall;
     const double cpu0 = ThreadCpuSeconds();
     std::string error;
-    if (tile_cache) {
+    for (auto& [key, entry] : pp.pass.new_pairs) match_cache[key] = std::move(entry);
+    pp.pass.new_pairs.clear();
+    if (tile_cache && config.provisional_sfm) {
       try {
         const std::vector<bool>& settled = pp.settled;
         ortho::OrthoOptions oopt = p.ortho;
@@ -1130,6 +1136,7 @@ Result Pipeline::Finish() {
   int previews = 0;
   double extract_cpu_s = 0;
   int live = 0;
+  pipeline::PairMatchCache matched_pairs;  // of the used passes
   {
     std::lock_guard<std::mutex> lock(s.mu);
     flight = std::move(s.flight);
@@ -1142,6 +1149,7 @@ Result Pipeline::Finish() {
     passes = std::move(s.used_passes);
     warm = std::move(s.used_poses);
     s.pending.reset();
+    matched_pairs = std::move(s.match_cache);
     s.match_cache.clear();
     s.running = false;
   }
@@ -1168,6 +1176,10 @@ Result Pipeline::Finish() {
   pipeline::Survey survey = pipeline::FlightSurvey(std::move(flight), run, &report);
   survey.precomputed_features = std::move(features);
   survey.known_world_from_cam = std::move(warm);
+  if (!matched_pairs.empty()) {
+    survey.matched_pairs = &matched_pairs;
+    survey.match_reuse_tolerance_px = s.config.match_reuse_tolerance_px;
+  }
   Result r =
       ToResult(pipeline::RunSurvey(survey, s.config.output_dir, run, std::move(report)), s.config.output_dir);
   if (recording) WriteFlight(*recording, s.flight_dir);  // StreamConfig::keep_flight_folder

@@ -300,6 +300,32 @@ class Staging {
 
 }  // namespace
 
+double PriorShiftPx(const Rigid3d& before, const Rigid3d& now, double focal_px, double height_m) {
+  const double moved_m = (now.translation - before.translation).norm();
+  const double turned_rad = now.rotation.angularDistance(before.rotation);
+  if (moved_m == 0 && turned_rad == 0) return 0;
+  if (!(height_m > 0) || !(focal_px > 0)) return std::numeric_limits<double>::infinity();
+  return moved_m / (height_m / focal_px) + turned_rad * focal_px;
+}
+
+const matching::PairMatches* ReusablePair(const Survey& survey, const PairMatchCache& cache, uint32_t a,
+                                          uint32_t b, double tolerance_px) {
+  const auto it = cache.find({a, b});
+  if (it == cache.end()) return nullptr;
+  const CameraModel& cam = survey.flight.cam.model;
+  const double focal_px = 0.5 * (cam.fx + cam.fy);
+  auto within = [&](uint32_t frame, const Rigid3d& then) {
+    const Rigid3d& now = survey.camera_priors.at(frame).world_from_x;
+    const Eigen::Vector3d& c = now.translation;
+    double ground = survey.terrain.empty() ? std::numeric_limits<double>::quiet_NaN()
+                                           : survey.terrain.Height(c.x(), c.y());
+    if (!std::isfinite(ground)) ground = survey.ground_height_m;
+    return PriorShiftPx(then, now, focal_px, c.z() - ground) <= tolerance_px;
+  };
+  if (!within(a, it->second.prior_a) || !within(b, it->second.prior_b)) return nullptr;
+  return &it->second.matches;
+}
+
 std::mutex& PhotoLoaderMutex() {
   static std::mutex m;
   return m;
@@ -375,6 +401,7 @@ std::string PipelineReport::ToJson() const {
   j << "  \"features\": " << num_features << ",\n";
   j << "  \"pairs\": " << num_pairs << ",\n";
   j << "  \"verified_pairs\": " << num_verified_pairs << ",\n";
+  j << "  \"pairs_reused\": " << num_pairs_reused << ",\n";
   j << "  \"matches\": " << num_matches << ",\n";
   j << "  \"points3D\": " << num_points3D << ",\n";
   j << "  \"mean_track_length\": " << JsonNumber(mean_track_length) << ",\n";
@@ -559,14 +586,48 @@ Observations ExtractAndMatch(const Survey& survey, const PipelineOptions& option
   matching::MatchFlightOptions mopt = options.matching;
   mopt.seed = options.seed;
   matching::MatchFlightStats ms;
-  obs.matches = matching::MatchFlight(obs.features, priors, flight.cam.model, ground, pairs, mopt, &ms);
+  // Pairs a provisional pass matched with (nearly) these priors are taken
+  // from it; the rest are matched now, and the two merged in `pairs` order.
+  std::vector<const matching::PairMatches*> reused(pairs.size(), nullptr);
+  std::vector<matching::ImagePair> todo;
+  for (size_t i = 0; i < pairs.size(); ++i) {
+    if (survey.matched_pairs) {
+      reused[i] = ReusablePair(survey, *survey.matched_pairs, pairs[i].a, pairs[i].b,
+                               survey.match_reuse_tolerance_px);
+    }
+    if (!reused[i]) todo.push_back(pairs[i]);
+  }
+  std::vector<matching::PairMatches> fresh =
+      matching::MatchFlight(obs.features, priors, flight.cam.model, ground, todo, mopt, &ms);
+  const size_t num_reused = pairs.size() - todo.size();
+  if (num_reused == 0) {
+    obs.matches = std::move(fresh);
+  } else {
+    obs.matches.reserve(pairs.size());
+    size_t next = 0;
+    for (size_t i = 0; i < pairs.size(); ++i) {
+      if (reused[i]) {
+        obs.matches.push_back(*reused[i]);
+        ++ms.num_pairs;
+        if (reused[i]->verified) {
+          ++ms.num_verified;
+          ms.num_inliers += reused[i]->matches.size();
+        }
+      } else {
+        obs.matches.push_back(std::move(fresh.at(next++)));
+      }
+    }
+  }
   if (report) {
     report->num_pairs = ms.num_pairs;
     report->num_verified_pairs = ms.num_verified;
     report->num_matches = ms.num_inliers;
+    report->num_pairs_reused = num_reused;
   }
-  match.End(std::to_string(pairs.size()) + " pairs, " + std::to_string(ms.num_verified) + " verified, " +
-            std::to_string(ms.num_inliers) + " matches");
+  std::string summary = std::to_string(pairs.size()) + " pairs, " + std::to_string(ms.num_verified) +
+                        " verified, " + std::to_string(ms.num_inliers) + " matches";
+  if (survey.matched_pairs) summary += ", " + std::to_string(num_reused) + " reused from the stream";
+  match.End(summary);
   return obs;
 }
 
@@ -710,9 +771,8 @@ terrain::Terrain OrthoDtm(const Survey& survey, const sfm::Reconstruction& rec,
 }
 
 ProvisionalPass RunProvisionalPass(const Survey& survey, const PipelineOptions& options,
-                                   PairMatchCache* cache, PipelineReport* report) {
+                                   const PairMatchCache& cache, PipelineReport* report, bool reconstruct) {
   if (std::string e = options.Validate(); !e.empty()) throw OptionsError("PipelineOptions: " + e);
-  ORTHOFUSE_CHECK(cache != nullptr, "null pair cache");
   const ThreadScope threads(options.threads);
   const Flight& flight = survey.flight;
   if (survey.camera_priors.size() != flight.cam.frames.size() ||
@@ -729,7 +789,7 @@ ProvisionalPass RunProvisionalPass(const Survey& survey, const PipelineOptions& 
       matching::SelectPairs(priors, flight.cam.model, ground, options.pairs);
   std::vector<matching::ImagePair> todo;
   for (const matching::ImagePair& p : pairs) {
-    if (cache->count({p.a, p.b}) == 0) todo.push_back(p);
+    if (!ReusablePair(survey, cache, p.a, p.b, survey.match_reuse_tolerance_px)) todo.push_back(p);
   }
   matching::MatchFlightOptions mopt = options.matching;
   mopt.seed = options.seed;
@@ -737,16 +797,23 @@ ProvisionalPass RunProvisionalPass(const Survey& survey, const PipelineOptions& 
   std::vector<matching::PairMatches> fresh =
       matching::MatchFlight(survey.precomputed_features, priors, flight.cam.model, ground, todo, mopt, &ms);
   for (matching::PairMatches& m : fresh) {
-    const std::pair<uint32_t, uint32_t> key{m.frame_a, m.frame_b};
-    (*cache)[key] = std::move(m);
+    CachedPairMatches& entry = pass.new_pairs[{m.frame_a, m.frame_b}];
+    entry.prior_a = priors.at(m.frame_a).world_from_cam;
+    entry.prior_b = priors.at(m.frame_b).world_from_cam;
+    entry.matches = std::move(m);
   }
-  Observations obs;
-  obs.features = survey.precomputed_features;
-  obs.matches.reserve(pairs.size());
-  for (const matching::ImagePair& p : pairs) obs.matches.push_back(cache->at({p.a, p.b}));
   pass.pairs_matched = todo.size();
   pass.pairs_reused = pairs.size() - todo.size();
   match.End(std::to_string(pairs.size()) + " pairs, " + std::to_string(todo.size()) + " matched now");
+  if (!reconstruct) return pass;  // matching only: no poses, no DTM
+  Observations obs;
+  obs.features = survey.precomputed_features;
+  obs.matches.reserve(pairs.size());
+  for (const matching::ImagePair& p : pairs) {
+    const auto fresh_it = pass.new_pairs.find({p.a, p.b});
+    obs.matches.push_back(fresh_it != pass.new_pairs.end() ? fresh_it->second.matches
+                                                           : cache.at({p.a, p.b}).matches);
+  }
 
   SparseModel model = Reconstruct(survey, std::move(obs), options, report);
   pass.sfm = model.summary;

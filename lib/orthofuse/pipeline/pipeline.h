@@ -57,6 +57,18 @@ namespace pipeline {
 enum class TerrainSource { kRadar, kPlane, kNone };
 const char* TerrainSourceName(TerrainSource source);  // "radar", "plane", "none"
 
+// Pairs matched by earlier passes, by (frame_a, frame_b), with the priors
+// they were matched with. A pass (and Finish) matches only the selected pairs
+// that are not in it (those involving the new frames, and the few that the
+// refined priors newly select) or whose priors have since moved by more
+// than the reuse tolerance (PriorShiftPx), so the matching cost of a pass is
+// bounded by the new frames.
+struct CachedPairMatches {
+  matching::PairMatches matches;
+  Rigid3d prior_a, prior_b;  // world_from_cam of frame_a / frame_b when matched
+};
+using PairMatchCache = std::map<std::pair<uint32_t, uint32_t>, CachedPairMatches>;
+
 // Input of the stages after the sensor front end.
 struct Survey {
   std::string kind;  // "flight" or "photos"
@@ -93,6 +105,14 @@ struct Survey {
   // a value is registered at that world_from_cam without PnP or local BA
   // (sfm::IncrementalMapper::RunWarmStarted); the global BA refines all.
   std::vector<std::optional<Rigid3d>> known_world_from_cam;
+  // Pairs matched before (the streaming API's provisional passes; not
+  // owned, may be null): the "match" stage takes a selected pair from it
+  // when neither frame's prior moved by more than match_reuse_tolerance_px
+  // since (ReusablePair) and matches the others. 0: only pairs matched with
+  // exactly these priors are taken (the result is then the batch's, bit for
+  // bit).
+  const PairMatchCache* matched_pairs = nullptr;
+  double match_reuse_tolerance_px = 0;
 };
 
 // Progress of a run: sent at the start (fraction 0) and at the end
@@ -177,6 +197,7 @@ struct PipelineReport {
   size_t num_features = 0;                 // keypoints over all frames
   size_t num_pairs = 0;                    // selected image pairs
   size_t num_verified_pairs = 0;           // pairs with a verified relative pose
+  size_t num_pairs_reused = 0;             // of num_pairs: taken from Survey::matched_pairs
   size_t num_matches = 0;                  // verified matches over all pairs
   double mean_track_length = 0;            // observations per 3D point
   double attitude_residual_rms_deg = 0;    // SfM attitude vs the fused priors, registered frames
@@ -282,11 +303,21 @@ terrain::Terrain OrthoDtm(const Survey& survey, const sfm::Reconstruction& rec,
 // start from, and those of the frames that have settled fill the ortho tile
 // cache. Finish re-matches everything with the final priors.
 
-// Pairs matched by earlier passes, by (frame_a, frame_b). A pass matches
-// only the selected pairs that are not in it (those involving the new frames,
-// and the few that the refined priors newly select), so the matching cost
-// of a pass is bounded by the new frames.
-using PairMatchCache = std::map<std::pair<uint32_t, uint32_t>, matching::PairMatches>;
+
+// How far (image px) a change of a camera prior from `before` to `now` moves
+// what the guided matcher predicts: the position change over the ground
+// footprint of a pixel (height `height_m` above the ground, focal length
+// `focal_px`) plus the rotation change times the focal length. Infinite when
+// the height is not positive.
+double PriorShiftPx(const Rigid3d& before, const Rigid3d& now, double focal_px, double height_m);
+
+// Where `cache` holds pair (a, b) matched with priors that moved by at most
+// `tolerance_px` (PriorShiftPx, at the camera heights above `survey`'s
+// ground) to the survey's priors: the cached matches; else null. A cache
+// entry matched with exactly the survey's priors is what matching the pair
+// now would give (MatchFlight seeds every pair by its frames).
+const matching::PairMatches* ReusablePair(const Survey& survey, const PairMatchCache& cache, uint32_t a,
+                                          uint32_t b, double tolerance_px);
 
 struct ProvisionalPass {
   std::vector<Rigid3d> world_from_cam;  // per frame: SfM where registered, else the prior
@@ -295,14 +326,21 @@ struct ProvisionalPass {
   sfm::MapperSummary sfm;
   size_t pairs_matched = 0;  // matched by this pass
   size_t pairs_reused = 0;   // from the cache
+  // The pairs this pass matched (not taken from the cache), with the priors
+  // used: the caller merges them into its cache once it uses the pass (a
+  // pass computed but not used must leave no trace in the result).
+  PairMatchCache new_pairs;
 };
 
 // One pass over `survey` (from FlightSurvey, with precomputed_features and
-// the previous pass's poses in known_world_from_cam). `cache` is read and
-// extended; the stages "match", "sfm" and "dtm" are appended to `report`
-// (may be null). Writes no file. Throws like RunSurvey.
+// the previous pass's poses in known_world_from_cam). A selected pair is
+// taken from `cache` when ReusablePair allows (survey.match_reuse_tolerance_px),
+// else matched now (into the pass's new_pairs). The stages "match", "sfm" and "dtm" are appended to `report`
+// (may be null). reconstruct = false: matching only (the pass's poses,
+// registered flags and DTM stay empty). Writes no file. Throws like RunSurvey.
 ProvisionalPass RunProvisionalPass(const Survey& survey, const PipelineOptions& options,
-                                   PairMatchCache* cache, PipelineReport* report = nullptr);
+                                   const PairMatchCache& cache, PipelineReport* report = nullptr,
+                                   bool reconstruct = true);
 
 // Plain progress lines ("[3/9] extract  ...") on `out` (stderr by default):
 // the CLI's progress output, behind ProgressFn so that a TTY bar can
