@@ -3,6 +3,11 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
+#include <limits>
+#include <random>
+#include <string>
+#include <vector>
 
 #include "orthofuse/util/error.h"
 
@@ -67,6 +72,45 @@ TEST(CsvFile, ErrorsNameFileLineAndColumn) {
   EXPECT_THROW(csv.ExpectFields(3), InputError);
   EXPECT_STREQ(InputError("f", 4, "bad").what(), "f:4: bad");
   EXPECT_STREQ(InputError("f", 0, "bad").what(), "f: bad");
+}
+
+}  // namespace
+}  // namespace orthofuse
+
+namespace orthofuse {
+namespace {
+
+// AppendFixed / AppendInt write what printf writes, digit for digit: the
+// COLMAP text outputs changed from printf to them and must not change.
+TEST(AppendFixed, WritesWhatPrintfWrites) {
+  std::mt19937_64 rng(7);
+  std::uniform_real_distribution<double> unit(-1.0, 1.0);
+  std::vector<double> values = {0.0,      -0.0,     0.5,         1.5,     2.5,       0.00005, -0.00005,
+                                0.000049, 1e-300,   -1e-300,     1e300,   -123.45675, 1919.99995,
+                                359.5,    0.123456, 1234567.0625, 1e-5,   99999.99995};
+  for (int i = 0; i < 20000; ++i) values.push_back(unit(rng) * std::pow(10.0, (i % 12) - 3));
+  for (int i = 0; i < 2000; ++i) values.push_back(std::round(unit(rng) * 1e6) / 1e4 + 0.00005);  // ties
+  values.push_back(std::numeric_limits<double>::infinity());
+  values.push_back(-std::numeric_limits<double>::infinity());
+  values.push_back(std::numeric_limits<double>::quiet_NaN());
+  values.push_back(std::numeric_limits<double>::max());
+  for (int decimals : {0, 4, 6, 10, 17}) {
+    for (double v : values) {
+      std::string got = "x";
+      AppendFixed(&got, v, decimals);
+      char want[512];
+      std::snprintf(want, sizeof(want), "x%.*f", decimals, v);
+      ASSERT_EQ(got, want) << "decimals " << decimals;
+    }
+  }
+  for (long long v : {0LL, -1LL, 1LL, 26248LL, -9223372036854775807LL - 1, 9223372036854775807LL}) {
+    std::string got;
+    AppendInt(&got, v);
+    EXPECT_EQ(got, std::to_string(v));
+  }
+  std::string u;
+  AppendUint(&u, 18446744073709551615ULL);
+  EXPECT_EQ(u, "18446744073709551615");
 }
 
 }  // namespace

@@ -7,6 +7,7 @@
 
 #include "orthofuse/fusion/priors.h"
 #include "orthofuse/util/file.h"
+#include "orthofuse/util/text.h"
 
 namespace orthofuse {
 namespace sfm {
@@ -98,19 +99,26 @@ void WriteColmapText(const Reconstruction& rec, const std::string& dir) {
                  "#   POINTS2D[] as (X, Y, POINT3D_ID)\n"
                  "# Number of images: %zu, mean observations per image: %.6f\n",
                  n_reg, n_reg ? static_cast<double>(n_obs) / n_reg : 0.0);
+    std::string line;
     for (const Image& im : rec.images()) {
       if (!im.registered) continue;
       const Eigen::Quaterniond& q = im.cam_from_world.rotation;
       const Eigen::Vector3d& t = im.cam_from_world.translation;
       std::fprintf(f, "%u %.15g %.15g %.15g %.15g %.10f %.10f %.10f %u %s\n", im.image_id + 1, q.w(), q.x(),
                    q.y(), q.z(), t.x(), t.y(), t.z(), im.camera_id, im.name.c_str());
-      bool first = true;
+      // The points' line ("%.4f %.4f %lld" each, space-separated) built with
+      // to_chars: printf's format parsing was most of the report stage.
+      line.clear();
       for (const Point2D& p : im.points2D) {
-        std::fprintf(f, first ? "%.4f %.4f %lld" : " %.4f %.4f %lld", p.xy.x() + 0.5, p.xy.y() + 0.5,
-                     p.HasPoint3D() ? static_cast<long long>(p.point3D_id) : -1LL);
-        first = false;
+        if (!line.empty()) line += ' ';
+        AppendFixed(&line, p.xy.x() + 0.5, 4);
+        line += ' ';
+        AppendFixed(&line, p.xy.y() + 0.5, 4);
+        line += ' ';
+        AppendInt(&line, p.HasPoint3D() ? static_cast<long long>(p.point3D_id) : -1LL);
       }
-      std::fprintf(f, "\n");
+      line += '\n';
+      std::fwrite(line.data(), 1, line.size(), f);
     }
     out.Close();
   });
@@ -122,13 +130,31 @@ void WriteColmapText(const Reconstruction& rec, const std::string& dir) {
                  "#   POINT3D_ID, X, Y, Z, R, G, B, ERROR, TRACK[] as (IMAGE_ID, POINT2D_IDX)\n"
                  "# Number of points: %zu, mean track length: %.6f\n",
                  rec.NumPoints3D(), rec.ComputeMeanTrackLength());
+    // "%llu %.6f %.6f %.6f %u %u %u %.6f" and " %u %u" per track element,
+    // built with to_chars (as images.txt).
+    std::string line;
     for (point3D_t id : rec.Point3DIds()) {
       const Point3D& p = rec.point3D(id);
-      std::fprintf(f, "%llu %.6f %.6f %.6f %u %u %u %.6f", static_cast<unsigned long long>(id), p.xyz.x(),
-                   p.xyz.y(), p.xyz.z(), p.color[0], p.color[1], p.color[2],
-                   p.error_px < 0 ? 0.0 : p.error_px);
-      for (const TrackElement& e : p.track) std::fprintf(f, " %u %u", e.image_id + 1, e.point2D_idx);
-      std::fprintf(f, "\n");
+      line.clear();
+      AppendUint(&line, static_cast<unsigned long long>(id));
+      for (int k = 0; k < 3; ++k) {
+        line += ' ';
+        AppendFixed(&line, p.xyz[k], 6);
+      }
+      for (int k = 0; k < 3; ++k) {
+        line += ' ';
+        AppendUint(&line, p.color[k]);
+      }
+      line += ' ';
+      AppendFixed(&line, p.error_px < 0 ? 0.0 : p.error_px, 6);
+      for (const TrackElement& e : p.track) {
+        line += ' ';
+        AppendUint(&line, e.image_id + 1);
+        line += ' ';
+        AppendUint(&line, e.point2D_idx);
+      }
+      line += '\n';
+      std::fwrite(line.data(), 1, line.size(), f);
     }
     out.Close();
   });

@@ -12,6 +12,31 @@
 
 namespace orthofuse {
 
+void AppendFixed(std::string* out, double v, int decimals) {
+  char buf[400];  // %.17f of the largest double: 309 digits + sign + point + 17
+  if (!std::isfinite(v)) {
+    // to_chars writes "inf" / "nan" like printf, but printf's "-nan" sign is
+    // the bit's: take printf's word for the rare non-finite value.
+    const int n = std::snprintf(buf, sizeof(buf), "%.*f", decimals, v);
+    out->append(buf, static_cast<size_t>(n));
+    return;
+  }
+  const std::to_chars_result r = std::to_chars(buf, buf + sizeof(buf), v, std::chars_format::fixed, decimals);
+  out->append(buf, static_cast<size_t>(r.ptr - buf));
+}
+
+void AppendInt(std::string* out, long long v) {
+  char buf[24];
+  const std::to_chars_result r = std::to_chars(buf, buf + sizeof(buf), v);
+  out->append(buf, static_cast<size_t>(r.ptr - buf));
+}
+
+void AppendUint(std::string* out, unsigned long long v) {
+  char buf[24];
+  const std::to_chars_result r = std::to_chars(buf, buf + sizeof(buf), v);
+  out->append(buf, static_cast<size_t>(r.ptr - buf));
+}
+
 std::string ReadTextFile(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw InputError(path, 0, "cannot open file");

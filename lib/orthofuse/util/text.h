@@ -18,6 +18,14 @@ std::string_view Trim(std::string_view s);
 bool ParseDouble(std::string_view s, double* out);
 bool ParseInt64(std::string_view s, int64_t* out);
 
+// Appends v as printf("%.*f", decimals, v) would write it (std::to_chars:
+// the same correctly rounded digits, several times faster than printf for
+// the text outputs' millions of numbers). decimals in [0, 17].
+void AppendFixed(std::string* out, double v, int decimals);
+// Appends v in decimal, as printf("%lld" / "%llu").
+void AppendInt(std::string* out, long long v);
+void AppendUint(std::string* out, unsigned long long v);
+
 // Splits on ',' (fields are trimmed). Reuses the vector's storage.
 void SplitComma(std::string_view line, std::vector<std::string_view>* fields);
 
