@@ -33,6 +33,8 @@
 #include "orthofuse/feature/extractor.h"
 #include "orthofuse/fusion/fusion.h"
 #include "orthofuse/ortho/frame_image.h"
+#include "orthofuse/ortho/frame_prefetch.h"
+#include "orthofuse/ortho/tile_cache.h"
 #include "orthofuse/photo/photo_survey.h"
 #include "orthofuse/report/html_report.h"
 #include "orthofuse/sensor/flight_io.h"
@@ -201,6 +203,49 @@ std::vector<matching::CameraPrior> MatchingPriors(const Survey& survey) {
   return priors;
 }
 
+// The ortho's frame decodes (a quarter of its CPU on 1080p JPEGs) started
+// before the SfM, whose Ceres solves keep one core busy: a thread decodes
+// the illumination solve's reduced frames, then the full
+// frames north first (the order the ortho renders its bands in, from the
+// prior poses), into a window of at most the ortho's frame cache
+// (ortho::FramePrefetcher). nullptr when there is no idle core to use
+// (--threads 1, one core), no ortho, or the source cannot be opened (the
+// ortho stage then reports it as without a prefetch).
+std::unique_ptr<ortho::FramePrefetcher> StartFramePrefetch(const Survey& survey,
+                                                           const PipelineOptions& options) {
+  if (!options.write_ortho) return nullptr;
+  const int threads = options.threads > 0 ? options.threads : omp_get_max_threads();
+  if (threads < 2 || options.ortho.max_cached_frames < 1) return nullptr;
+  const CameraSensor& cam = survey.flight.cam;
+  if (cam.frames.empty() || survey.camera_priors.size() != cam.frames.size()) return nullptr;
+  ortho::FrameSource source;
+  try {
+    source = ortho::FramesFromFlight(cam);
+  } catch (const std::exception&) {
+    return nullptr;
+  }
+  std::vector<Rigid3d> priors(survey.camera_priors.size());
+  for (size_t i = 0; i < priors.size(); ++i) priors[i] = survey.camera_priors[i].world_from_x;
+  std::function<double(double, double)> ground;
+  if (!survey.terrain.empty()) {
+    const terrain::Terrain* t = &survey.terrain;
+    ground = [t](double x, double y) { return t->Height(x, y); };
+  }
+  const std::vector<size_t> order =
+      ortho::NorthFirstFrameOrder(cam.model, priors, ground, survey.ground_height_m);
+  // Reduced frames the tile cache already holds (streaming) are not decoded
+  // by the ortho: not prefetched either.
+  std::vector<size_t> reduced;
+  if (options.ortho.illumination.enabled) {
+    for (size_t i : order) {
+      if (!options.ortho.tile_cache || options.ortho.tile_cache->FindReduced(i).empty()) reduced.push_back(i);
+    }
+  }
+  ortho::FramePrefetchOptions popt;
+  popt.window = static_cast<size_t>(options.ortho.max_cached_frames);
+  return std::make_unique<ortho::FramePrefetcher>(std::move(source), order, std::move(reduced), popt);
+}
+
 std::string JsonString(const std::string& s) {
   std::string o = "\"";
   for (const char c : s) {
@@ -300,6 +345,32 @@ class Staging {
 
 }  // namespace
 
+double PriorShiftPx(const Rigid3d& before, const Rigid3d& now, double focal_px, double height_m) {
+  const double moved_m = (now.translation - before.translation).norm();
+  const double turned_rad = now.rotation.angularDistance(before.rotation);
+  if (moved_m == 0 && turned_rad == 0) return 0;
+  if (!(height_m > 0) || !(focal_px > 0)) return std::numeric_limits<double>::infinity();
+  return moved_m / (height_m / focal_px) + turned_rad * focal_px;
+}
+
+const matching::PairMatches* ReusablePair(const Survey& survey, const PairMatchCache& cache, uint32_t a,
+                                          uint32_t b, double tolerance_px) {
+  const auto it = cache.find({a, b});
+  if (it == cache.end()) return nullptr;
+  const CameraModel& cam = survey.flight.cam.model;
+  const double focal_px = 0.5 * (cam.fx + cam.fy);
+  auto within = [&](uint32_t frame, const Rigid3d& then) {
+    const Rigid3d& now = survey.camera_priors.at(frame).world_from_x;
+    const Eigen::Vector3d& c = now.translation;
+    double ground = survey.terrain.empty() ? std::numeric_limits<double>::quiet_NaN()
+                                           : survey.terrain.Height(c.x(), c.y());
+    if (!std::isfinite(ground)) ground = survey.ground_height_m;
+    return PriorShiftPx(then, now, focal_px, c.z() - ground) <= tolerance_px;
+  };
+  if (!within(a, it->second.prior_a) || !within(b, it->second.prior_b)) return nullptr;
+  return &it->second.matches;
+}
+
 std::mutex& PhotoLoaderMutex() {
   static std::mutex m;
   return m;
@@ -375,6 +446,7 @@ std::string PipelineReport::ToJson() const {
   j << "  \"features\": " << num_features << ",\n";
   j << "  \"pairs\": " << num_pairs << ",\n";
   j << "  \"verified_pairs\": " << num_verified_pairs << ",\n";
+  j << "  \"pairs_reused\": " << num_pairs_reused << ",\n";
   j << "  \"matches\": " << num_matches << ",\n";
   j << "  \"points3D\": " << num_points3D << ",\n";
   j << "  \"mean_track_length\": " << JsonNumber(mean_track_length) << ",\n";
@@ -559,14 +631,48 @@ Observations ExtractAndMatch(const Survey& survey, const PipelineOptions& option
   matching::MatchFlightOptions mopt = options.matching;
   mopt.seed = options.seed;
   matching::MatchFlightStats ms;
-  obs.matches = matching::MatchFlight(obs.features, priors, flight.cam.model, ground, pairs, mopt, &ms);
+  // Pairs a provisional pass matched with (nearly) these priors are taken
+  // from it; the rest are matched now, and the two merged in `pairs` order.
+  std::vector<const matching::PairMatches*> reused(pairs.size(), nullptr);
+  std::vector<matching::ImagePair> todo;
+  for (size_t i = 0; i < pairs.size(); ++i) {
+    if (survey.matched_pairs) {
+      reused[i] = ReusablePair(survey, *survey.matched_pairs, pairs[i].a, pairs[i].b,
+                               survey.match_reuse_tolerance_px);
+    }
+    if (!reused[i]) todo.push_back(pairs[i]);
+  }
+  std::vector<matching::PairMatches> fresh =
+      matching::MatchFlight(obs.features, priors, flight.cam.model, ground, todo, mopt, &ms);
+  const size_t num_reused = pairs.size() - todo.size();
+  if (num_reused == 0) {
+    obs.matches = std::move(fresh);
+  } else {
+    obs.matches.reserve(pairs.size());
+    size_t next = 0;
+    for (size_t i = 0; i < pairs.size(); ++i) {
+      if (reused[i]) {
+        obs.matches.push_back(*reused[i]);
+        ++ms.num_pairs;
+        if (reused[i]->verified) {
+          ++ms.num_verified;
+          ms.num_inliers += reused[i]->matches.size();
+        }
+      } else {
+        obs.matches.push_back(std::move(fresh.at(next++)));
+      }
+    }
+  }
   if (report) {
     report->num_pairs = ms.num_pairs;
     report->num_verified_pairs = ms.num_verified;
     report->num_matches = ms.num_inliers;
+    report->num_pairs_reused = num_reused;
   }
-  match.End(std::to_string(pairs.size()) + " pairs, " + std::to_string(ms.num_verified) + " verified, " +
-            std::to_string(ms.num_inliers) + " matches");
+  std::string summary = std::to_string(pairs.size()) + " pairs, " + std::to_string(ms.num_verified) +
+                        " verified, " + std::to_string(ms.num_inliers) + " matches";
+  if (survey.matched_pairs) summary += ", " + std::to_string(num_reused) + " reused from the stream";
+  match.End(summary);
   return obs;
 }
 
@@ -710,9 +816,8 @@ terrain::Terrain OrthoDtm(const Survey& survey, const sfm::Reconstruction& rec,
 }
 
 ProvisionalPass RunProvisionalPass(const Survey& survey, const PipelineOptions& options,
-                                   PairMatchCache* cache, PipelineReport* report) {
+                                   const PairMatchCache& cache, PipelineReport* report, bool reconstruct) {
   if (std::string e = options.Validate(); !e.empty()) throw OptionsError("PipelineOptions: " + e);
-  ORTHOFUSE_CHECK(cache != nullptr, "null pair cache");
   const ThreadScope threads(options.threads);
   const Flight& flight = survey.flight;
   if (survey.camera_priors.size() != flight.cam.frames.size() ||
@@ -729,7 +834,7 @@ ProvisionalPass RunProvisionalPass(const Survey& survey, const PipelineOptions& 
       matching::SelectPairs(priors, flight.cam.model, ground, options.pairs);
   std::vector<matching::ImagePair> todo;
   for (const matching::ImagePair& p : pairs) {
-    if (cache->count({p.a, p.b}) == 0) todo.push_back(p);
+    if (!ReusablePair(survey, cache, p.a, p.b, survey.match_reuse_tolerance_px)) todo.push_back(p);
   }
   matching::MatchFlightOptions mopt = options.matching;
   mopt.seed = options.seed;
@@ -737,16 +842,23 @@ ProvisionalPass RunProvisionalPass(const Survey& survey, const PipelineOptions& 
   std::vector<matching::PairMatches> fresh =
       matching::MatchFlight(survey.precomputed_features, priors, flight.cam.model, ground, todo, mopt, &ms);
   for (matching::PairMatches& m : fresh) {
-    const std::pair<uint32_t, uint32_t> key{m.frame_a, m.frame_b};
-    (*cache)[key] = std::move(m);
+    CachedPairMatches& entry = pass.new_pairs[{m.frame_a, m.frame_b}];
+    entry.prior_a = priors.at(m.frame_a).world_from_cam;
+    entry.prior_b = priors.at(m.frame_b).world_from_cam;
+    entry.matches = std::move(m);
   }
-  Observations obs;
-  obs.features = survey.precomputed_features;
-  obs.matches.reserve(pairs.size());
-  for (const matching::ImagePair& p : pairs) obs.matches.push_back(cache->at({p.a, p.b}));
   pass.pairs_matched = todo.size();
   pass.pairs_reused = pairs.size() - todo.size();
   match.End(std::to_string(pairs.size()) + " pairs, " + std::to_string(todo.size()) + " matched now");
+  if (!reconstruct) return pass;  // matching only: no poses, no DTM
+  Observations obs;
+  obs.features = survey.precomputed_features;
+  obs.matches.reserve(pairs.size());
+  for (const matching::ImagePair& p : pairs) {
+    const auto fresh_it = pass.new_pairs.find({p.a, p.b});
+    obs.matches.push_back(fresh_it != pass.new_pairs.end() ? fresh_it->second.matches
+                                                           : cache.at({p.a, p.b}).matches);
+  }
 
   SparseModel model = Reconstruct(survey, std::move(obs), options, report);
   pass.sfm = model.summary;
@@ -787,7 +899,17 @@ PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const
 
   const PipelineReport before_sfm = report;
   Observations obs = ExtractAndMatch(survey, options, &report);
-  SparseModel model = Reconstruct(survey, std::move(obs), options, &report);
+  // Decodes the ortho's first frames during the SfM (stopped and joined when
+  // it goes out of scope, also on an exception).
+  std::unique_ptr<ortho::FramePrefetcher> prefetch = StartFramePrefetch(survey, options);
+  // Meanwhile the SfM stage leaves that thread a core: its OpenMP loops
+  // (point refinement between the BAs) on two threads waited at their
+  // barriers for a worker sharing its core with the decodes (road84: SfM
+  // 1.57 s against 1.20 s without a prefetch; on one thread 1.25 s). The
+  // results do not depend on the thread count.
+  PipelineOptions sfm_options = options;
+  if (prefetch) sfm_options.threads = std::max(1, omp_get_max_threads() - 1);
+  SparseModel model = Reconstruct(survey, std::move(obs), sfm_options, &report);
   const size_t num_images = model.summary.num_images;
   if (options.feature_fallback_below_registered > 0 && survey.precomputed_features.empty() &&
       options.fallback_features.kind != options.features.kind && num_images > 0 &&
@@ -799,6 +921,8 @@ PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const
     // kept.
     PipelineOptions retry = options;
     retry.features = options.fallback_features;
+    PipelineOptions retry_sfm = retry;
+    retry_sfm.threads = sfm_options.threads;
     const std::string first = std::string(feature::FeatureKindName(options.features.kind)) + " " +
                               std::to_string(options.features.max_features);
     const std::string second = std::string(feature::FeatureKindName(retry.features.kind)) + " " +
@@ -810,7 +934,7 @@ PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const
     PipelineReport retry_report = before_sfm;
     retry_report.stages = report.stages;
     Observations obs2 = ExtractAndMatch(survey, retry, &retry_report);
-    SparseModel model2 = Reconstruct(survey, std::move(obs2), retry, &retry_report);
+    SparseModel model2 = Reconstruct(survey, std::move(obs2), retry_sfm, &retry_report);
     if (model2.summary.num_registered > model.summary.num_registered) {
       retry_report.warnings.insert(retry_report.warnings.begin() + static_cast<long>(before_sfm.warnings.size()),
                                    attempt + ": kept (" + std::to_string(model2.summary.num_registered) + " / " +
@@ -839,9 +963,15 @@ PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const
     const CameraModel& camera = rec.NumCameras() > 0 ? rec.cameras().front().model : survey.flight.cam.model;
     ortho::OrthoOptions oopt = options.ortho;
     if (options.threads > 0) oopt.threads = options.threads;
+    const ortho::FrameSource frames =
+        prefetch ? prefetch->source() : ortho::FramesFromFlight(survey.flight.cam);
     const ortho::OrthoReport orep =
-        ortho::BuildOrthophoto(ortho::FramesFromFlight(survey.flight.cam), camera, poses, dtm, survey.frame,
-                               oopt, staging.Path("ortho.tif"));
+        ortho::BuildOrthophoto(frames, camera, poses, dtm, survey.frame, oopt, staging.Path("ortho.tif"));
+    ortho::FramePrefetchStats pstats;
+    if (prefetch) {
+      prefetch->Stop();
+      pstats = prefetch->stats();
+    }
     report.ortho_gsd_m = orep.gsd_m;
     report.ortho_epsg = orep.geo.epsg;
     report.ortho_width = orep.width;
@@ -859,6 +989,14 @@ PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const
                     "gain %zu, terrain %zu)",
                     orep.tiles_reused, orep.tiles_rendered, orep.cache_miss_absent, orep.cache_miss_options,
                     orep.cache_miss_frames, orep.cache_miss_pose, orep.cache_miss_gain, orep.cache_miss_terrain);
+    }
+    n = static_cast<int>(std::strlen(buf));
+    if (prefetch && n < static_cast<int>(sizeof(buf))) {
+      // Decodes that the prefetch thread did (mostly during the sfm stage).
+      std::snprintf(buf + n, sizeof(buf) - n,
+                    "; prefetched %zu of %zu full and %zu of %zu reduced decodes (%.2f CPU-s)",
+                    pstats.full_handed, pstats.full_handed + pstats.full_self, pstats.reduced_handed,
+                    pstats.reduced_handed + pstats.reduced_self, pstats.thread_cpu_s);
     }
     ortho_stage.End(buf);
   }
