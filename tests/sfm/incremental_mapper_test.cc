@@ -167,6 +167,11 @@ TEST(IncrementalMapper, TerrainDepthStartsWeakPoints) {
   EXPECT_EQ(s.kind[2], RegistrationKind::kPnp);
   EXPECT_EQ(s.num_registered, 12u);
   EXPECT_GT(s.last_global_ba.num_terrain_residuals, 0u);
+  // With the terrain residuals (padded to 2 rows) among the reprojection
+  // errors and each pose one 6-dof block, Ceres keeps its fixed-size Schur
+  // eliminator: 2 rows, 3 point dofs, 6 pose dofs. A 1-row terrain residual
+  // gives "d,d,d", split rotation / translation blocks "2,3,3".
+  EXPECT_EQ(s.last_global_ba.schur_structure, "2,3,6") << s.last_global_ba.Summary();
 
   Reconstruction without = scene.MakeReconstruction();
   const MapperSummary n = IncrementalMapper(options, TerrainHeightFn()).Run(scene.obs.matches, &without);
@@ -394,6 +399,14 @@ TEST(IncrementalMapper, RejectsBadOptionsAndAUsedReconstruction) {
   bad = IncrementalMapperOptions();
   bad.registration.pnp.confidence = 1.5;
   EXPECT_THAT(bad.Validate(), ::testing::HasSubstr("registration.pnp.confidence"));
+  bad = IncrementalMapperOptions();
+  bad.global_ba.function_tolerance = 0;
+  EXPECT_THAT(bad.Validate(), ::testing::HasSubstr("global_ba.function_tolerance"));
+  bad = IncrementalMapperOptions();
+  bad.global_ba.min_removed_fraction_for_next_round = 1;
+  EXPECT_THAT(bad.Validate(), ::testing::HasSubstr("global_ba.min_removed_fraction_for_next_round"));
+  bad.global_ba.min_removed_fraction_for_next_round = -0.1;
+  EXPECT_THAT(bad.Validate(), ::testing::HasSubstr("global_ba.min_removed_fraction_for_next_round"));
   EXPECT_EQ(IncrementalMapperOptions().Validate(), "");
 }
 

@@ -198,13 +198,15 @@ int RunOnFlight(const std::string& flight_dir, const std::string& truth_dir, int
     }
     const PoseErrorStats e = PoseErrorsOf(poses, reg, truth_poses);
     std::printf(
-        "run %d: mapper + BA %.3f s wall, %.3f s CPU | tracks %.3f, register %.3f, triangulate %.3f, local BA %.3f "
-        "(%d), global BA %.3f | %zu/%zu registered (%zu PnP), %zu points, %zu obs, track %.2f, reproj %.3f px | "
-        "%.2f cm / %.4f deg RMSE (max %.2f cm / %.4f deg), sim3 %.2f cm\n",
-        r, wall_s, cpu_s, m.tracks_seconds, m.registration_seconds, m.triangulation_seconds, m.local_ba_seconds,
-        m.num_local_ba, m.global_ba_seconds, m.num_registered, m.num_images, m.num_registered_pnp,
-        m.num_points3D, m.num_observations, m.mean_track_length, m.reprojection_rmse_px, 100 * e.position_rmse_m,
+        "run %d: mapper + BA %.3f s wall, %.3f s CPU | tracks %.3f, register %.3f, triangulate %.3f, "
+        "local BA %.3f (%d), global BA %.3f (%d rounds, %d it) | %zu/%zu registered (%zu PnP), %zu points, "
+        "%zu obs, track %.2f, reproj %.3f px | %.2f cm / %.4f deg RMSE (max %.2f cm / %.4f deg), sim3 %.2f cm\n",
+        r, wall_s, cpu_s, m.tracks_seconds, m.registration_seconds, m.triangulation_seconds,
+        m.local_ba_seconds, m.num_local_ba, m.global_ba_seconds, m.num_global_ba_rounds,
+        m.global_ba_iterations, m.num_registered, m.num_images, m.num_registered_pnp, m.num_points3D,
+        m.num_observations, m.mean_track_length, m.reprojection_rmse_px, 100 * e.position_rmse_m,
         e.rotation_rmse_deg, 100 * e.max_position_m, e.max_rotation_deg, 100 * e.aligned_rmse_m);
+    std::printf("  last global %s\n", m.last_global_ba.Summary().c_str());
     std::fflush(stdout);
     last = m;
   }
@@ -228,10 +230,13 @@ int RunOnFlight(const std::string& flight_dir, const std::string& truth_dir, int
     const PoseErrorStats e = PoseErrorsOf(poses, reg, truth_poses);
     const sfm::BundleAdjustmentSummary& g = m.last_global_ba;
     std::printf(
-        "warm start (all %zu frames at the last run's poses): mapper + BA %.3f s wall, %.3f s CPU | global BA "
-        "%.3f s, %d iterations (%s) | %zu/%zu registered, reproj %.3f px | %.2f cm / %.4f deg RMSE\n",
-        m.num_warm_started, wall_s, cpu_s, m.global_ba_seconds, g.iterations, g.termination.c_str(),
-        m.num_registered, m.num_images, m.reprojection_rmse_px, 100 * e.position_rmse_m, e.rotation_rmse_deg);
+        "warm start (all %zu frames at the last run's poses): mapper + BA %.3f s wall, %.3f s CPU | global "
+        "BA "
+        "%.3f s, %d rounds, %d iterations (last: %s) | %zu/%zu registered, reproj %.3f px | %.2f cm / %.4f "
+        "deg RMSE\n",
+        m.num_warm_started, wall_s, cpu_s, m.global_ba_seconds, m.num_global_ba_rounds,
+        m.global_ba_iterations, g.termination.c_str(), m.num_registered, m.num_images, m.reprojection_rmse_px,
+        100 * e.position_rmse_m, e.rotation_rmse_deg);
   }
   std::printf("sequential step per frame (last run), mean ms per bin of %d frames:\n ", bin);
   for (size_t b = 0; b < last.frame_seconds.size(); b += bin) {

@@ -419,12 +419,13 @@ std::string BundleAdjustmentSummary::Summary() const {
   s << "BA: " << num_variable_images << " images (+" << num_constant_images << " const), "
     << num_variable_points << " points, " << num_reprojection_residuals << " obs, " << num_gnss_priors
     << " gnss (+" << num_gap_position_priors << " gap), " << num_attitude_priors << " att, "
-    << num_terrain_residuals << " terrain; " << iterations << " it, " << linear_solver << ", cost "
-    << initial_cost << " -> " << final_cost << ", rmse " << reprojection_rmse_px << " px, gnss rms "
-    << gnss_residual_rms_m << " m, att rms " << attitude_residual_rms_deg << " deg, " << seconds
-    << " s (align " << alignment_seconds << ", setup " << setup_seconds << ", preprocess "
-    << preprocessor_seconds << ", evaluate " << evaluation_seconds << ", linear " << linear_solver_seconds
-    << ", stats " << statistics_seconds << "); " << termination;
+    << num_terrain_residuals << " terrain; " << iterations << " it, " << linear_solver
+    << (schur_structure.empty() ? "" : " " + schur_structure) << ", cost " << initial_cost << " -> "
+    << final_cost << ", rmse " << reprojection_rmse_px << " px, gnss rms " << gnss_residual_rms_m
+    << " m, att rms " << attitude_residual_rms_deg << " deg, " << seconds << " s (align " << alignment_seconds
+    << ", setup " << setup_seconds << ", preprocess " << preprocessor_seconds << ", evaluate "
+    << evaluation_seconds << ", linear " << linear_solver_seconds << ", stats " << statistics_seconds << "); "
+    << termination;
   if (gauge_alignment.applied) {
     s << "; gauge aligned to the priors first: " << gauge_alignment.rotation_deg << " deg, "
       << gauge_alignment.translation_m << " m, scale " << gauge_alignment.scale;
@@ -707,6 +708,7 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config,
   summary.evaluation_seconds =
       ceres_summary.residual_evaluation_time_in_seconds + ceres_summary.jacobian_evaluation_time_in_seconds;
   summary.linear_solver_seconds = ceres_summary.linear_solver_time_in_seconds;
+  summary.schur_structure = ceres_summary.schur_structure_used;
   const double solved_at = timer.ElapsedSeconds();
   summary.usable = ceres_summary.IsSolutionUsable();
   summary.termination = ceres_summary.message;

@@ -178,6 +178,10 @@ struct BundleAdjustmentSummary {
   double alignment_seconds = 0, setup_seconds = 0, preprocessor_seconds = 0, evaluation_seconds = 0,
          linear_solver_seconds = 0, statistics_seconds = 0;
   std::string linear_solver;  // the one used
+  // The Schur eliminator Ceres ran, "rows,point,camera" block sizes (e.g.
+  // "2,3,6": the fixed-size kernels; "d,d,d": the dynamic-size fallback);
+  // empty for non-Schur solvers or an empty problem.
+  std::string schur_structure;
   std::string gauge;          // "priors" or "constant poses"
 
   size_t num_variable_images = 0;

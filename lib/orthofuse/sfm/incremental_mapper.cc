@@ -125,7 +125,8 @@ std::string MapperSummary::Summary() const {
     << " m, attitude prior residual RMS " << attitude_residual_rms_deg << " deg"
     << (self_calibrated ? ", self-calibrated" : "") << "\n"
     << "tracks " << num_tracks << " (" << num_conflicting_tracks << " conflicting split), local BAs "
-    << num_local_ba << "\n"
+    << num_local_ba << ", global BA rounds " << num_global_ba_rounds << " (" << global_ba_iterations
+    << " iterations)\n"
     << "time: tracks " << tracks_seconds << " s, registration " << registration_seconds
     << " s, triangulation " << triangulation_seconds << " s, local BA " << local_ba_seconds
     << " s, global BA " << global_ba_seconds << " s, total " << total_seconds << " s\n";
@@ -689,6 +690,8 @@ struct IncrementalMapper::State {
       }
       const double select_s = step.ElapsedSeconds();
       summary.last_global_ba = BundleAdjust(config, ba, terrain, rec);
+      ++summary.num_global_ba_rounds;
+      summary.global_ba_iterations += summary.last_global_ba.iterations;
       step.Restart();
       if (o.global_ba.observations_per_image > 0) {
         RefinePoints(Difference(all, subset), ba, terrain, o.global_ba.point_iterations, o.num_threads, rec);

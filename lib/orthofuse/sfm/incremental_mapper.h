@@ -196,6 +196,8 @@ struct MapperSummary {
 
   // Work and time.
   int num_local_ba = 0;
+  int num_global_ba_rounds = 0;  // global BA rounds run (<= global_ba.rounds)
+  int global_ba_iterations = 0;  // Levenberg-Marquardt iterations over those rounds
   double tracks_seconds = 0;
   double registration_seconds = 0;  // PnP + seeding
   double triangulation_seconds = 0;
