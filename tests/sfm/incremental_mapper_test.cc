@@ -191,6 +191,37 @@ TEST(IncrementalMapper, TerrainDepthStartsWeakPoints) {
   EXPECT_LT(height_rmse(with), 0.2);
 }
 
+// The global BA repeats after the outlier removal only when it removed more
+// than global_ba.min_removed_fraction_for_next_round of the observations.
+// A 1 px reprojection filter (the keypoint noise is of that order) makes
+// every removal take some.
+TEST(IncrementalMapper, GlobalBaRepeatsOnlyWhenTheRemovalTookEnough) {
+  testing::SfmSceneOptions so = RoadScene(sim::GnssMode::kRtk, 9);
+  so.sim.num_frames = 12;
+  so.sim.frames_per_strip = 12;
+  so.sim.rtk_float_s = 0;
+  so.sim.gnss_dropout_s = 0;
+  so.observations.features_per_frame = 600;
+  const testing::SfmScene scene = testing::MakeSfmScene(so);
+  IncrementalMapperOptions options;
+  options.filter.max_reprojection_error_px = 1.0;
+  options.global_ba.rounds = 3;
+  options.global_ba.min_removed_fraction_for_next_round = 0;  // any removal
+  Reconstruction every = scene.MakeReconstruction();
+  const MapperSummary a = IncrementalMapper(options, scene.terrain).Run(scene.obs.matches, &every);
+  EXPECT_GE(a.num_global_ba_rounds, 2);
+  EXPECT_LE(a.num_global_ba_rounds, 3);
+  EXPECT_GT(a.global_ba_iterations, a.last_global_ba.iterations);
+
+  options.global_ba.min_removed_fraction_for_next_round = 0.5;  // far more than the filter takes
+  Reconstruction once = scene.MakeReconstruction();
+  const MapperSummary b = IncrementalMapper(options, scene.terrain).Run(scene.obs.matches, &once);
+  EXPECT_EQ(b.num_global_ba_rounds, 1);
+  EXPECT_EQ(b.global_ba_iterations, b.last_global_ba.iterations);
+  EXPECT_GT(b.global_ba_iterations, 0);
+  EXPECT_EQ(b.num_registered, a.num_registered);
+}
+
 // A wrong calibration (0.2 % focal, radial distortion, principal point):
 // with self-calibration the global BA recovers it and the poses, which the
 // wrong model otherwise biases (a focal error trades against height).
