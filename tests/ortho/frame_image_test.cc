@@ -10,6 +10,7 @@
 #include <thread>
 #include <vector>
 
+#include "ortho/noise_frames.h"
 #include "orthofuse/ortho/frame_cache.h"
 #include "orthofuse/ortho/opencv_frames.h"
 #include "orthofuse/util/error.h"
@@ -20,29 +21,9 @@ namespace {
 
 using ::testing::HasSubstr;
 
-cv::Mat Noise(int w, int h, int seed) {
-  cv::Mat m(h, w, CV_8UC3);
-  cv::RNG rng(seed);
-  rng.fill(m, cv::RNG::UNIFORM, 0, 256);
-  return m;
-}
-
-CameraSensor WriteFrames(const std::string& dir, int n, int w, int h) {
-  CameraSensor cam;
-  cam.model.width = w;
-  cam.model.height = h;
-  cam.data_dir = dir;
-  for (int i = 0; i < n; ++i) {
-    const std::string name = std::to_string(i) + ".png";
-    cv::imwrite(dir + "/" + name, Noise(w, h, i));
-    cam.frames.push_back({static_cast<int64_t>(i), name});
-  }
-  return cam;
-}
-
 TEST(FrameImage, FramesFromFlightDecodesFromDisk) {
   const std::string dir = testing::MakeTempDir("frames");
-  const CameraSensor cam = WriteFrames(dir, 3, 64, 40);
+  const CameraSensor cam = testing::WriteNoiseFrames(dir, 3, 64, 40, "png");
   const ortho::FrameSource src = ortho::FramesFromFlight(cam);
   ASSERT_EQ(src.num_frames, 3u);
   for (size_t i = 0; i < 3; ++i) {
@@ -50,7 +31,7 @@ TEST(FrameImage, FramesFromFlightDecodesFromDisk) {
     ASSERT_EQ(f.width, 64);
     ASSERT_EQ(f.height, 40);
     ASSERT_EQ(f.channels, 3);
-    const cv::Mat expected = Noise(64, 40, static_cast<int>(i));
+    const cv::Mat expected = testing::NoiseImage(64, 40, static_cast<int>(i));
     EXPECT_EQ(cv::norm(ortho::MatView(f), expected, cv::NORM_INF), 0.0);  // PNG: lossless
     const ortho::FrameImage r = src.load_reduced(i);
     EXPECT_EQ(r.width, 8);
@@ -62,7 +43,7 @@ TEST(FrameImage, FramesFromFlightDecodesFromDisk) {
 // Decoded frames go into recycled buffers: the second frame reuses the first's.
 TEST(FrameImage, DecodeBuffersAreRecycled) {
   const std::string dir = testing::MakeTempDir("frames");
-  const ortho::FrameSource src = ortho::FramesFromFlight(WriteFrames(dir, 2, 64, 40));
+  const ortho::FrameSource src = ortho::FramesFromFlight(testing::WriteNoiseFrames(dir, 2, 64, 40, "png"));
   const uint8_t* first = nullptr;
   {
     const ortho::FrameImage a = src.load(0);
@@ -72,12 +53,12 @@ TEST(FrameImage, DecodeBuffersAreRecycled) {
   EXPECT_EQ(b.data, first);
   const ortho::FrameImage c = src.load(0);  // b still alive: a new buffer
   EXPECT_NE(c.data, b.data);
-  EXPECT_EQ(cv::norm(ortho::MatView(b), Noise(64, 40, 1), cv::NORM_INF), 0.0);
+  EXPECT_EQ(cv::norm(ortho::MatView(b), testing::NoiseImage(64, 40, 1), cv::NORM_INF), 0.0);
 }
 
 TEST(FrameImage, ErrorsNameTheFile) {
   const std::string dir = testing::MakeTempDir("frames");
-  CameraSensor cam = WriteFrames(dir, 2, 64, 40);
+  CameraSensor cam = testing::WriteNoiseFrames(dir, 2, 64, 40, "png");
   cam.model.width = 80;  // the files are 64 wide
   cam.frames.push_back({2, "missing.png"});
   const ortho::FrameSource src = ortho::FramesFromFlight(cam);
@@ -109,7 +90,7 @@ TEST(FrameImage, ErrorsNameTheFile) {
 }
 
 TEST(FrameImage, CopyAndMatAdapters) {
-  const cv::Mat m = Noise(7, 5, 3);
+  const cv::Mat m = testing::NoiseImage(7, 5, 3);
   const ortho::FrameImage wrapped = ortho::FrameImageFromMat(m);
   EXPECT_EQ(wrapped.data, m.data);  // no copy
   const ortho::FrameImage copy = ortho::FrameImage::Copy(7, 5, 3, m.data, m.step[0]);

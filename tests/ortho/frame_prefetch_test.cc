@@ -20,6 +20,7 @@
 #include <thread>
 #include <vector>
 
+#include "ortho/noise_frames.h"
 #include "orthofuse/ortho/opencv_frames.h"
 #include "orthofuse/util/error.h"
 #include "testing/pose_matchers.h"
@@ -29,27 +30,6 @@ namespace {
 
 using ::testing::HasSubstr;
 using Clock = std::chrono::steady_clock;
-
-cv::Mat Noise(int w, int h, int seed) {
-  cv::Mat m(h, w, CV_8UC3);
-  cv::RNG rng(seed);
-  rng.fill(m, cv::RNG::UNIFORM, 0, 256);
-  return m;
-}
-
-// n JPEG frames (the reduced loader decodes JPEGs at 1/8 in the DCT domain).
-CameraSensor WriteFrames(const std::string& dir, int n, int w, int h) {
-  CameraSensor cam;
-  cam.model.width = w;
-  cam.model.height = h;
-  cam.data_dir = dir;
-  for (int i = 0; i < n; ++i) {
-    const std::string name = std::to_string(i) + ".jpg";
-    cv::imwrite(dir + "/" + name, Noise(w, h, i));
-    cam.frames.push_back({static_cast<int64_t>(i), name});
-  }
-  return cam;
-}
 
 std::vector<size_t> Iota(size_t n) {
   std::vector<size_t> v(n);
@@ -98,7 +78,7 @@ CountingSource Counting(ortho::FrameSource base) {
 TEST(FramePrefetcher, SamePixelsAsThePlainSourceInAnyRequestOrder) {
   const std::string dir = testing::MakeTempDir("prefetch");
   const int n = 12;
-  const ortho::FrameSource plain = ortho::FramesFromFlight(WriteFrames(dir, n, 96, 64));
+  const ortho::FrameSource plain = ortho::FramesFromFlight(testing::WriteNoiseFrames(dir, n, 96, 64, "jpg"));
   std::vector<ortho::FrameImage> want(n), want_reduced(n);
   for (int i = 0; i < n; ++i) {
     want[i] = plain.load(i);
@@ -148,7 +128,8 @@ TEST(FramePrefetcher, SamePixelsAsThePlainSourceInAnyRequestOrder) {
 TEST(FramePrefetcher, BoundsItsWindowCountingFramesInUse) {
   const std::string dir = testing::MakeTempDir("prefetch");
   const int n = 10;
-  CountingSource counted = Counting(ortho::FramesFromFlight(WriteFrames(dir, n, 64, 48)));
+  CountingSource counted =
+      Counting(ortho::FramesFromFlight(testing::WriteNoiseFrames(dir, n, 64, 48, "jpg")));
   ortho::FramePrefetchOptions po;
   po.window = 3;
   ortho::FramePrefetcher prefetch(counted.source, Iota(n), {}, po);
@@ -181,7 +162,8 @@ TEST(FramePrefetcher, BoundsItsWindowCountingFramesInUse) {
   ortho::FramePrefetchOptions pb;
   pb.window = 8;
   pb.max_bytes = 2 * frame_bytes;
-  ortho::FramePrefetcher by_bytes(ortho::FramesFromFlight(WriteFrames(dir, n, 64, 48)), Iota(n), {}, pb);
+  ortho::FramePrefetcher by_bytes(ortho::FramesFromFlight(testing::WriteNoiseFrames(dir, n, 64, 48, "jpg")),
+                                  Iota(n), {}, pb);
   ASSERT_TRUE(WaitFor([&] { return by_bytes.stats().full_decoded == 2; }));
   std::this_thread::sleep_for(std::chrono::milliseconds(100));
   EXPECT_EQ(by_bytes.stats().full_decoded, 2u);
@@ -191,7 +173,7 @@ TEST(FramePrefetcher, BoundsItsWindowCountingFramesInUse) {
 TEST(FramePrefetcher, AnUndecodableFrameIsReportedByItsLoaderCall) {
   const std::string dir = testing::MakeTempDir("prefetch");
   const int n = 5;
-  CameraSensor cam = WriteFrames(dir, n, 64, 48);
+  CameraSensor cam = testing::WriteNoiseFrames(dir, n, 64, 48, "jpg");
   std::ofstream(dir + "/2.jpg") << "not a JPEG";
   const ortho::FrameSource plain = ortho::FramesFromFlight(cam);
   // The plain source too (it used to return the pooled buffer's previous
@@ -236,7 +218,7 @@ TEST(FramePrefetcher, ARequestWaitsForTheDecodeInProgress) {
     entered = true;
     cv.notify_all();
     cv.wait(lock, [&] { return release; });
-    const cv::Mat m = Noise(8, 4, static_cast<int>(i));
+    const cv::Mat m = testing::NoiseImage(8, 4, static_cast<int>(i));
     return ortho::FrameImageFromMat(m);
   };
   ortho::FramePrefetcher prefetch(slow, {1}, {}, {});
@@ -254,7 +236,7 @@ TEST(FramePrefetcher, ARequestWaitsForTheDecodeInProgress) {
   cv.notify_all();
   request.join();
   EXPECT_EQ(loads, 1);  // not decoded again by the request
-  EXPECT_TRUE(SamePixels(got, ortho::FrameImageFromMat(Noise(8, 4, 1))));
+  EXPECT_TRUE(SamePixels(got, ortho::FrameImageFromMat(testing::NoiseImage(8, 4, 1))));
   EXPECT_EQ(prefetch.stats().full_handed, 1u);
 }
 
@@ -268,7 +250,7 @@ TEST(FramePrefetcher, DroppedMidPrefetchStopsCleanly) {
   slow.load = [&loads](size_t i) {
     ++loads;
     std::this_thread::sleep_for(std::chrono::milliseconds(30));
-    return ortho::FrameImageFromMat(Noise(8, 4, static_cast<int>(i)));
+    return ortho::FrameImageFromMat(testing::NoiseImage(8, 4, static_cast<int>(i)));
   };
   ortho::FrameSource after;
   double destroy_s = 0;
@@ -288,7 +270,7 @@ TEST(FramePrefetcher, DroppedMidPrefetchStopsCleanly) {
   std::this_thread::sleep_for(std::chrono::milliseconds(100));
   EXPECT_EQ(loads, at_stop);  // the thread is gone
   // The frames it held were dropped: asked now, frame 0 is decoded again.
-  EXPECT_TRUE(SamePixels(after.load(0), ortho::FrameImageFromMat(Noise(8, 4, 0))));
+  EXPECT_TRUE(SamePixels(after.load(0), ortho::FrameImageFromMat(testing::NoiseImage(8, 4, 0))));
   EXPECT_EQ(loads, at_stop + 1);
 }
 
@@ -296,7 +278,7 @@ TEST(FramePrefetcher, RejectsASourceWithoutLoaderAndAnEmptyWindow) {
   EXPECT_THROW(ortho::FramePrefetcher(ortho::FrameSource(), {}, {}, {}), OptionsError);
   ortho::FrameSource s;
   s.num_frames = 1;
-  s.load = [](size_t) { return ortho::FrameImageFromMat(Noise(4, 4, 0)); };
+  s.load = [](size_t) { return ortho::FrameImageFromMat(testing::NoiseImage(4, 4, 0)); };
   ortho::FramePrefetchOptions po;
   po.window = 0;
   EXPECT_THROW(ortho::FramePrefetcher(s, {0}, {}, po), OptionsError);
