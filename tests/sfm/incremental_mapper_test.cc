@@ -192,9 +192,9 @@ TEST(IncrementalMapper, TerrainDepthStartsWeakPoints) {
 }
 
 // The global BA repeats after the outlier removal only when it removed more
-// than global_ba.min_removed_fraction_for_next_round of the observations.
-// A 1 px reprojection filter (the keypoint noise is of that order) makes
-// every removal take some.
+// than global_ba.min_removed_fraction_for_next_round of the observations
+// (or any, after a round that did not converge). A 1 px reprojection filter
+// (the keypoint noise is of that order) makes every removal take some.
 TEST(IncrementalMapper, GlobalBaRepeatsOnlyWhenTheRemovalTookEnough) {
   testing::SfmSceneOptions so = RoadScene(sim::GnssMode::kRtk, 9);
   so.sim.num_frames = 12;
@@ -217,9 +217,17 @@ TEST(IncrementalMapper, GlobalBaRepeatsOnlyWhenTheRemovalTookEnough) {
   Reconstruction once = scene.MakeReconstruction();
   const MapperSummary b = IncrementalMapper(options, scene.terrain).Run(scene.obs.matches, &once);
   EXPECT_EQ(b.num_global_ba_rounds, 1);
+  EXPECT_TRUE(b.last_global_ba.converged) << b.last_global_ba.termination;
   EXPECT_EQ(b.global_ba_iterations, b.last_global_ba.iterations);
   EXPECT_GT(b.global_ba_iterations, 0);
   EXPECT_EQ(b.num_registered, a.num_registered);
+
+  // A round stopped at its iteration cap is followed by another.
+  options.global_ba.max_num_iterations = 1;
+  Reconstruction capped = scene.MakeReconstruction();
+  const MapperSummary c = IncrementalMapper(options, scene.terrain).Run(scene.obs.matches, &capped);
+  EXPECT_EQ(c.num_global_ba_rounds, 3);
+  EXPECT_FALSE(c.last_global_ba.converged);
 }
 
 // A wrong calibration (0.2 % focal, radial distortion, principal point):

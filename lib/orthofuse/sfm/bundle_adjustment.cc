@@ -711,6 +711,7 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config,
   summary.schur_structure = ceres_summary.schur_structure_used;
   const double solved_at = timer.ElapsedSeconds();
   summary.usable = ceres_summary.IsSolutionUsable();
+  summary.converged = ceres_summary.termination_type == ceres::CONVERGENCE;
   summary.termination = ceres_summary.message;
   summary.iterations = static_cast<int>(ceres_summary.iterations.size());
   summary.initial_cost = ceres_summary.initial_cost;

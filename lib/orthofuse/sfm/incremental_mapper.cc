@@ -704,7 +704,8 @@ struct IncrementalMapper::State {
                                                  << " s, filter " << step.ElapsedSeconds() << " s (" << removed
                                                  << " of " << observations << " observations removed); "
                                                  << summary.last_global_ba.Summary());
-      if (removed == 0 ||
+      if (removed == 0) break;
+      if (summary.last_global_ba.converged &&
           static_cast<double>(removed) <= o.global_ba.min_removed_fraction_for_next_round * observations)
         break;
     }

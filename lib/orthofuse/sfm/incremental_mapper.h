@@ -112,11 +112,15 @@ struct IncrementalMapperOptions {
     bool enabled = true;
     int interval_images = 8;     // run after this many new registered frames, >= 1
     int window_images = 10;      // variable frames: the last ones registered, >= 1
-    // Levenberg-Marquardt iterations. road84 (sfm_bench --flight, real
-    // matches): the first lowers a window's cost by ~900, the second by
-    // ~0.7, the third by ~0.007 (of ~1000-2000); 2 and 3 give the same
-    // trajectory within 0.01 cm / 0.0001 deg of the truth error.
-    int max_num_iterations = 2;  // >= 1
+    // Levenberg-Marquardt iterations. On road84 (sfm_bench --flight, real
+    // matches) 2 would do: the first lowers a window's cost by ~900, the
+    // second by ~0.7, the third by ~0.007 (of ~1000-2000), and 2 and 3 give
+    // the same trajectory within 0.01 cm / 0.0001 deg of the truth error.
+    // Not on real photos: mirafiori_p4m_rtk's windows (attitude priors ~3 deg
+    // off) were still far from their optimum (cost 2992 -> 445 after 2, 323
+    // after 3), the next frames' PnP failed more often and one frame ended
+    // with 9 points, unregistered (32 / 33 instead of 33 / 33).
+    int max_num_iterations = 3;  // >= 1
     // Points in the BA: enough for this many observations per window frame
     // (0 = all); the others are refined afterwards with the poses fixed.
     int observations_per_image = 300;  // >= 0
@@ -141,6 +145,10 @@ struct IncrementalMapperOptions {
     // of the observations: the robust loss has already bounded the pull of
     // a few, and a round costs as much as the first (road84 warm-started
     // from its own solution: 2 of 82533 removed, a second round of 0.3 s).
+    // A round that stopped at max_num_iterations without converging is
+    // followed by another whenever the removal took any (as before this
+    // option): the photo flights' global BAs are still moving then
+    // (mirafiori_p4m_rtk: 10 iterations, then 7 more in the second round).
     double min_removed_fraction_for_next_round = 1e-3;  // [0, 1)
     int observations_per_image = 600;  // as local_ba.observations_per_image, >= 0
     int point_iterations = 4;          // structure-only Gauss-Newton steps of the other points, >= 1
