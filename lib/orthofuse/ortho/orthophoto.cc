@@ -21,6 +21,7 @@
 #include <sstream>
 #include <unordered_map>
 
+#include "orthofuse/ortho/block_projection.h"
 #include "orthofuse/ortho/frame_cache.h"
 #include "orthofuse/ortho/huge_pages.h"
 #include "orthofuse/ortho/map_projection.h"
@@ -290,38 +291,23 @@ struct Tile {
   std::vector<int> frames;            // candidate frames
 };
 
-// A candidate frame of a tile, flattened for the per-cell loop.
-struct Candidate {
+// A candidate frame of a tile, flattened for the per-cell loop: its pose
+// (cam_from_world rotation, centre), pixels and gain.
+struct Candidate : internal::FramePose {
   int frame = 0;
-  double r[9];  // cam_from_world rotation, row-major
-  double cx = 0, cy = 0, cz = 0;
   const uint8_t* pixels = nullptr;
   size_t stride = 0;
   float inv_gain = 1;
 };
 
-struct Projection {
-  double u = 0, v = 0, r2 = 0, range = 0;
-};
+using Projection = internal::PixelPos;
 
 class Resampler {
  public:
   Resampler(const CameraModel& camera, const FrameImage& mask, int margin_px, const IlluminationModel& light)
-      : cam_(camera), mask_(mask) {
-    u_min_ = margin_px;
-    v_min_ = margin_px;
-    u_max_ = camera.width - 1.0 - margin_px;
-    v_max_ = camera.height - 1.0 - margin_px;
-    // Largest undistorted radius in the image (corners), with some room: beyond
-    // it the distortion polynomial is not trusted (it may fold back).
-    double r2 = 0;
-    for (const Eigen::Vector2d& p : {Eigen::Vector2d(-0.5, -0.5), Eigen::Vector2d(camera.width - 0.5, -0.5),
-                                     Eigen::Vector2d(-0.5, camera.height - 0.5),
-                                     Eigen::Vector2d(camera.width - 0.5, camera.height - 0.5)}) {
-      r2 = std::max(r2, camera.PixelToNormalized(p).squaredNorm());
-    }
-    r2_limit_ = 1.44 * r2;
-    vig_scale_ = (kVignetteLut - 1) / r2_limit_;
+      : cam_(camera), mask_(mask), proj_(camera, margin_px) {
+    const double r2_limit = proj_.r2_limit();
+    vig_scale_ = (kVignetteLut - 1) / r2_limit;
     inv_vignetting_.resize(kVignetteLut + 1);
     for (int i = 0; i <= kVignetteLut; ++i) {
       inv_vignetting_[i] =
@@ -336,25 +322,8 @@ class Resampler {
   }
 
   bool Project(const Candidate& c, double x, double y, double z, Projection* out) const {
-    const double dx = x - c.cx, dy = y - c.cy, dz = z - c.cz;
-    const double pz = c.r[6] * dx + c.r[7] * dy + c.r[8] * dz;
-    if (pz <= 1e-6) return false;
-    const double inv = 1.0 / pz;
-    const double xn = (c.r[0] * dx + c.r[1] * dy + c.r[2] * dz) * inv;
-    const double yn = (c.r[3] * dx + c.r[4] * dy + c.r[5] * dz) * inv;
-    const double r2 = xn * xn + yn * yn;
-    if (r2 > r2_limit_) return false;
-    const double radial = 1.0 + r2 * (cam_.k1 + cam_.k2 * r2);
-    const double xd = xn * radial + 2.0 * cam_.p1 * xn * yn + cam_.p2 * (r2 + 2.0 * xn * xn);
-    const double yd = yn * radial + cam_.p1 * (r2 + 2.0 * yn * yn) + 2.0 * cam_.p2 * xn * yn;
-    const double u = cam_.fx * xd + cam_.cx, v = cam_.fy * yd + cam_.cy;
-    if (!(u >= u_min_ && u <= u_max_ && v >= v_min_ && v <= v_max_)) return false;
-    if (!mask_.empty() && !Unmasked(u, v)) return false;
-    out->u = u;
-    out->v = v;
-    out->r2 = r2;
-    out->range = std::sqrt(dx * dx + dy * dy + dz * dz);
-    return true;
+    if (!proj_.Project(c, x, y, z, out)) return false;
+    return mask_.empty() || Unmasked(out->u, out->v);
   }
 
   // All four bilinear taps of (u, v) are usable pixels of the mask.
@@ -367,9 +336,7 @@ class Resampler {
   }
 
   // Distance (px) of a projection from the usable image border.
-  double EdgeDistancePx(const Projection& p) const {
-    return std::min(std::min(p.u - u_min_, u_max_ - p.u), std::min(p.v - v_min_, v_max_ - p.v));
-  }
+  double EdgeDistancePx(const Projection& p) const { return proj_.EdgeDistancePx(p); }
 
   // Bilinear BGR sample -> linear RGB, normalised for gain and vignetting.
   void Sample(const Candidate& c, const Projection& p, float rgb[3]) const {
@@ -394,6 +361,25 @@ class Resampler {
     }
   }
 
+  // A row of n cells of frame c at positions start + k step (k = 0 .. n - 1),
+  // sampled and encoded as Sample and ToSrgb do, written as RGBA (alpha 255).
+  void SampleRowToSrgb(const Candidate& c, const Projection& start, const Projection& step, int n,
+                       uint8_t* o) const {
+    for (int i = 0; i < n; ++i, o += 4) {
+      const double k = i;
+      Projection p;
+      p.u = start.u + k * step.u;
+      p.v = start.v + k * step.v;
+      p.r2 = start.r2 + k * step.r2;
+      float rgb[3];
+      Sample(c, p, rgb);
+      o[0] = ToSrgb(rgb[0]);
+      o[1] = ToSrgb(rgb[1]);
+      o[2] = ToSrgb(rgb[2]);
+      o[3] = 255;
+    }
+  }
+
   uint8_t ToSrgb(float linear) const {
     if (!(linear > 0.0f)) return 0;
     if (linear >= 1.0f) return 255;
@@ -403,8 +389,8 @@ class Resampler {
  private:
   const CameraModel& cam_;
   const FrameImage& mask_;
-  double u_min_, v_min_, u_max_, v_max_;
-  double r2_limit_, vig_scale_;
+  internal::PointProjector proj_;
+  double vig_scale_;
   std::vector<float> inv_vignetting_;
   float lin16_[255 * 16 + 1];
   const uint8_t* to_srgb_;
@@ -469,7 +455,10 @@ std::string OrthoReport::Summary() const {
     << " per band, " << frames_alive_max << " alive at once\n";
   s << "  tiles: " << tiles_processed << " of " << tiles << "; coverage " << 100.0 * coverage
     << " % of the grid, " << (cells_covered ? 100.0 * cells_fast_path / cells_covered : 0.0)
-    << " % of the cells by single-frame blocks\n";
+    << " % of the cells by single-frame blocks, " << (cells_covered ? 100.0 * cells_pair_path / cells_covered : 0.0)
+    << " % by two-frame blocks; " << (cells_covered ? 100.0 * cells_interpolated / cells_covered : 0.0)
+    << " % interpolated, " << blocks_exact_fallback << " blocks projected per cell (check > "
+    << internal::kMaxInterpolationErrorPx << " px)\n";
   s << "  illumination: " << illumination.samples << " samples, " << illumination.observations
     << " observations, log-intensity rms " << illumination.rms_log_before << " -> "
     << illumination.rms_log_after;
@@ -1102,6 +1091,9 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
   std::atomic<size_t> tiles_done{0};
   std::atomic<size_t> covered_cells{0};
   std::atomic<size_t> fast_cells{0};
+  std::atomic<size_t> pair_cells{0};
+  std::atomic<size_t> interp_cells{0};
+  std::atomic<size_t> fallback_blocks{0};
   std::unique_ptr<std::atomic<size_t>[]> tile_cells(new std::atomic<size_t>[tiles.size()]);
   for (size_t k = 0; k < tiles.size(); ++k) tile_cells[k] = 0;
 
@@ -1299,7 +1291,7 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
       }
       std::vector<double> t2(m);
       std::vector<int> order_c(m);
-      size_t covered_here = 0;
+      size_t covered_here = 0, fallback_here = 0;
 
       auto put = [&](int row, int col, const float rgb[3], int frame_id) {
         const size_t cell = static_cast<size_t>(row - band_row0) * width + col;
@@ -1406,55 +1398,112 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
         put(row, col, rgb, ca.frame);
       };
 
-      // Fast path for a block of cells [c0, c1] x [r0, r1]: if one frame A is
-      // the best-scored at the four corners against every candidate of the
-      // block, every other frame's seam is farther than half the feather plus
-      // the block diagonal, and A's image border farther than the feather
-      // plus the diagonal, then the full procedure gives A alone (lambda = 1)
-      // in every cell of the block (score differences and border distances
-      // change by at most the diagonal across the block), so only A is
-      // projected there.
+      // Blocks of kBlockPx^2 cells [c0, c1] x [r0, r1] that the corners
+      // prove need one frame A, or only the pair A, B, everywhere in the
+      // block (classify_block); the cells of those skip the ranking of the
+      // candidates. Score differences and border distances change by at most
+      // the diagonal across the block (first order, 1.25 x margin for the
+      // terrain's slope), so:
+      //  - single frame: A is the best-scored at the four corners against
+      //    every candidate of the block, every other frame's seam is farther
+      //    than half the feather plus the diagonal, and A's image border
+      //    farther than the feather plus the diagonal: the full procedure
+      //    gives A alone (lambda = 1) in every cell;
+      //  - pair: {A, B} are the two best-scored at the four corners (in
+      //    either order), every other frame's seam with either of them is
+      //    farther than the diagonal (it never ranks in the first two), and
+      //    both image borders farther than the feather plus the diagonal
+      //    (both see every cell, edge weight 1): the full procedure blends
+      //    the better of the two with the other by the seam's smoothstep in
+      //    every cell (lambda = 1 where B is beyond the feather, as there).
       const double diag_m = 1.25 * std::sqrt(2.0) * (kBlockPx + 1) * gsd;
-      auto block_frame = [&](int c0, int r0, int c1, int r1, const std::vector<int>& block_cands) -> int {
-        if (!options.block_fast_path || !frames.mask.empty() || block_cands.empty()) return -1;
-        int a = -1;
+      struct BlockPlan {
+        int a = -1, b = -1;    // b < 0: single frame
+        Projection pa[4], pb[4];  // exact corner projections of A and B
+      };
+      auto classify_block = [&](int c0, int r0, int c1, int r1, const std::vector<int>& block_cands,
+                                BlockPlan* plan) -> bool {
+        if (!options.block_fast_path || !frames.mask.empty() || block_cands.empty()) return false;
+        bool single_ok = true, pair_ok = block_cands.size() >= 2;
+        int a0 = -1, b0 = -1;  // corner 0's best and second
         const int cc[4] = {c0, c1, c0, c1}, rr[4] = {r0, r0, r1, r1};
         for (int q = 0; q < 4; ++q) {
           double x, y;
           wmap.At(cc[q], rr[q], &x, &y);
           const double z = heights.Height(x, y);
-          if (!std::isfinite(z)) return -1;
-          int best = -1;
-          double best_t2 = std::numeric_limits<double>::infinity();
+          if (!std::isfinite(z)) return false;
+          int best = -1, second = -1;
           for (int j : block_cands) {
             const Candidate& c = cands[j];
             const double dx = x - c.cx, dy = y - c.cy, dz = c.cz - z;
             const double h2 = dx * dx + dy * dy;
-            if (!(dz > 0) || h2 > max_tan2 * dz * dz) return -1;
+            if (!(dz > 0) || h2 > max_tan2 * dz * dz) return false;
             t2[j] = h2 / (dz * dz);
-            if (t2[j] < best_t2) {
-              best_t2 = t2[j];
+            if (best < 0 || t2[j] < t2[best]) {
+              second = best;
               best = j;
+            } else if (second < 0 || t2[j] < t2[second]) {
+              second = j;
             }
           }
-          if (a >= 0 && best != a) return -1;
-          a = best;
-          Projection pa;
-          if (!resampler.Project(cands[a], x, y, z, &pa)) return -1;
-          if (resampler.EdgeDistancePx(pa) * pa.range * inv_fx < feather_m + diag_m) return -1;
-          const double tan_a = std::sqrt(t2[a]);
+          if (q == 0) {
+            a0 = best;
+            b0 = second;
+          }
+          single_ok = single_ok && best == a0;
+          pair_ok = pair_ok && ((best == a0 && second == b0) || (best == b0 && second == a0));
+          if (!single_ok && !pair_ok) return false;
+          // Corner projections of frames a0 and b0 (whichever ranks first here).
+          Projection pbest, psecond;
+          if (!resampler.Project(cands[best], x, y, z, &pbest)) return false;
+          const double edge_best = resampler.EdgeDistancePx(pbest) * pbest.range * inv_fx;
+          single_ok = single_ok && edge_best >= feather_m + diag_m;
+          if (pair_ok) {
+            pair_ok = edge_best >= feather_m + diag_m && resampler.Project(cands[second], x, y, z, &psecond) &&
+                      resampler.EdgeDistancePx(psecond) * psecond.range * inv_fx >= feather_m + diag_m;
+          }
+          if (!single_ok && !pair_ok) return false;
+          const double tan_best = std::sqrt(t2[best]);
+          const double tan_second = second >= 0 ? std::sqrt(t2[second]) : 0.0;
           for (int j : block_cands) {
-            if (j != a && seam_distance(cands[a], cands[j], x, y, z, tan_a, std::sqrt(t2[j])) <
-                              0.5 * feather_m + diag_m) {
-              return -1;
+            if (j == best || (!single_ok && !pair_ok)) continue;
+            const double tan_j = std::sqrt(t2[j]);
+            const double s_best = seam_distance(cands[best], cands[j], x, y, z, tan_best, tan_j);
+            single_ok = single_ok && s_best >= 0.5 * feather_m + diag_m;
+            if (pair_ok && j != second) {
+              pair_ok = s_best >= diag_m &&
+                        seam_distance(cands[second], cands[j], x, y, z, tan_second, tan_j) >= diag_m;
             }
           }
+          if (!single_ok && !pair_ok) return false;
+          plan->pa[q] = best == a0 ? pbest : psecond;
+          if (pair_ok) plan->pb[q] = best == a0 ? psecond : pbest;
         }
-        return a;
+        plan->a = a0;
+        plan->b = single_ok ? -1 : b0;
+        return true;
+      };
+      // The exact projection of a (fractional) cell into frame c.
+      auto exact_at = [&](const Candidate& c) {
+        return [&](double col, double row, Projection* p) {
+          double x, y;
+          wmap.At(col, row, &x, &y);
+          const double z = heights.Height(x, y);
+          return std::isfinite(z) && resampler.Project(c, x, y, z, p);
+        };
+      };
+      // Frame c's interpolant over the block if its check points are within
+      // the bound (internal::BlockInterpolationError), else false.
+      auto checked_interpolant = [&](const Candidate& c, int c0, int r0, int c1, int r1, const Projection p[4],
+                                     internal::BlockInterpolant* out) {
+        *out = internal::BlockInterpolant(c0, r0, c1, r1, p);
+        if (internal::BlockInterpolationError(*out, exact_at(c)) <= internal::kMaxInterpolationErrorPx) return true;
+        ++fallback_here;
+        return false;
       };
 
       std::vector<int> block_cands;
-      size_t fast_here = 0;
+      size_t fast_here = 0, pair_here = 0, interp_here = 0;
       std::vector<char> in_block(m);
       for (int br = row0; br < row1; br += kBlockPx) {
         const int br1 = std::min(row1, br + kBlockPx) - 1;
@@ -1479,83 +1528,131 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
               }
             }
           }
-          const int a = block_frame(bc, br, bc1, br1, block_cands);
-          if (a >= 0 && options.interpolate_blocks) {
-            // Exact projections at the four corners, bilinear inside: across
-            // 8 cells (~0.3 m) the cell -> pixel map is affine to well under
-            // 0.01 px except where the block straddles a kink of the bilinear
-            // DTM (a DTM cell edge), where the height is interpolated linearly
-            // instead: the shift is the kink's height error times the tangent
-            // of the view angle, a few mm, ~0.1 GSD at most.
-            const Candidate& ca = cands[a];
-            Projection pc[4];
-            bool ok = true;
-            const int cc[4] = {bc, bc1, bc, bc1}, rr[4] = {br, br, br1, br1};
-            for (int q = 0; q < 4 && ok; ++q) {
-              double x, y;
-              wmap.At(cc[q], rr[q], &x, &y);
-              const double z = heights.Height(x, y);
-              ok = std::isfinite(z) && resampler.Project(ca, x, y, z, &pc[q]);
+          const size_t block_cells = static_cast<size_t>(br1 - br + 1) * (bc1 - bc + 1);
+          BlockPlan plan;
+          if (!classify_block(bc, br, bc1, br1, block_cands, &plan)) {
+            for (int r = br; r <= br1; ++r) {
+              for (int c = bc; c <= bc1; ++c) slow_cell(r, c, block_cands);
             }
-            if (ok) {
-              const double inv_w = bc1 > bc ? 1.0 / (bc1 - bc) : 0.0,
-                           inv_h = br1 > br ? 1.0 / (br1 - br) : 0.0;
+            continue;
+          }
+          const Candidate& ca = cands[plan.a];
+          internal::BlockInterpolant ia, ib;
+          if (plan.b < 0) {
+            // Single frame: positions interpolated from the corners (when the
+            // check allows), else projected per cell.
+            if (options.interpolate_blocks && checked_interpolant(ca, bc, br, bc1, br1, plan.pa, &ia)) {
               for (int r = br; r <= br1; ++r) {
-                const double fy = (r - br) * inv_h;
-                // Left and right edges of the row, then along it.
                 Projection left, step;
-                left.u = pc[0].u + fy * (pc[2].u - pc[0].u);
-                left.v = pc[0].v + fy * (pc[2].v - pc[0].v);
-                left.r2 = pc[0].r2 + fy * (pc[2].r2 - pc[0].r2);
-                step.u = (pc[1].u + fy * (pc[3].u - pc[1].u) - left.u) * inv_w;
-                step.v = (pc[1].v + fy * (pc[3].v - pc[1].v) - left.v) * inv_w;
-                step.r2 = (pc[1].r2 + fy * (pc[3].r2 - pc[1].r2) - left.r2) * inv_w;
-                for (int c = bc; c <= bc1; ++c) {
-                  const double k = c - bc;
-                  Projection p;
-                  p.u = left.u + k * step.u;
-                  p.v = left.v + k * step.v;
-                  p.r2 = left.r2 + k * step.r2;
-                  float rgb[3];
-                  resampler.Sample(ca, p, rgb);
-                  put(r, c, rgb, ca.frame);
+                ia.Row(r, &left, &step);
+                uint8_t* o = band_rgba.data() + (static_cast<size_t>(r - band_row0) * width + bc) * 4;
+                resampler.SampleRowToSrgb(ca, left, step, bc1 - bc + 1, o);
+                if (options.keep_source_map) {
+                  std::fill_n(band_source.begin() + static_cast<size_t>(r - band_row0) * width + bc,
+                              bc1 - bc + 1, ca.frame);
                 }
               }
-              fast_here += static_cast<size_t>(br1 - br + 1) * (bc1 - bc + 1);
-              used[ca.frame] = 1;
-              continue;
-            }
-          }
-          if (a >= 0) {
-            const Candidate& ca = cands[a];
-            for (int r = br; r <= br1; ++r) {
-              for (int c = bc; c <= bc1; ++c) {
-                double x, y;
-                wmap.At(c, r, &x, &y);
-                const double z = heights.Height(x, y);
-                Projection pa;
-                if (!std::isfinite(z) || !resampler.Project(ca, x, y, z, &pa)) {
-                  slow_cell(r, c, block_cands);  // cannot happen with finite
-                                                 // corners; stay exact anyway
-                  continue;
+              covered_here += block_cells;
+              interp_here += block_cells;
+              fast_here += block_cells;
+            } else {
+              for (int r = br; r <= br1; ++r) {
+                for (int c = bc; c <= bc1; ++c) {
+                  double x, y;
+                  wmap.At(c, r, &x, &y);
+                  const double z = heights.Height(x, y);
+                  Projection pa;
+                  if (!std::isfinite(z) || !resampler.Project(ca, x, y, z, &pa)) {
+                    slow_cell(r, c, block_cands);  // cannot happen with finite
+                                                   // corners; stay exact anyway
+                    continue;
+                  }
+                  float rgb[3];
+                  resampler.Sample(ca, pa, rgb);
+                  put(r, c, rgb, ca.frame);
+                  ++fast_here;
                 }
-                float rgb[3];
-                resampler.Sample(ca, pa, rgb);
-                put(r, c, rgb, ca.frame);
-                ++fast_here;
               }
             }
             used[ca.frame] = 1;
             continue;
           }
+          // Pair: per cell the two scores (exact), the better one first, the
+          // seam weight; positions of both frames interpolated (when both
+          // checks allow), else projected per cell.
+          const Candidate& cb = cands[plan.b];
+          const bool interp = options.interpolate_blocks &&
+                              checked_interpolant(ca, bc, br, bc1, br1, plan.pa, &ia) &&
+                              checked_interpolant(cb, bc, br, bc1, br1, plan.pb, &ib);
+          bool used_a = false, used_b = false;
           for (int r = br; r <= br1; ++r) {
-            for (int c = bc; c <= bc1; ++c) slow_cell(r, c, block_cands);
+            Projection la, sa, lb, sb;
+            if (interp) {
+              ia.Row(r, &la, &sa);
+              ib.Row(r, &lb, &sb);
+            }
+            for (int c = bc; c <= bc1; ++c) {
+              double x, y;
+              wmap.At(c, r, &x, &y);
+              const double z = heights.Height(x, y);
+              const double dza = ca.cz - z, dzb = cb.cz - z;
+              Projection pa, pb;
+              if (interp) {
+                const double k = c - bc;
+                pa.u = la.u + k * sa.u;
+                pa.v = la.v + k * sa.v;
+                pa.r2 = la.r2 + k * sa.r2;
+                pb.u = lb.u + k * sb.u;
+                pb.v = lb.v + k * sb.v;
+                pb.r2 = lb.r2 + k * sb.r2;
+              }
+              if (!std::isfinite(z) || !(dza > 0) || !(dzb > 0) ||
+                  (!interp && !(resampler.Project(ca, x, y, z, &pa) && resampler.Project(cb, x, y, z, &pb)))) {
+                slow_cell(r, c, block_cands);  // cannot happen with finite corners; stay exact anyway
+                continue;
+              }
+              const double dxa = x - ca.cx, dya = y - ca.cy, dxb = x - cb.cx, dyb = y - cb.cy;
+              const double t2a = (dxa * dxa + dya * dya) / (dza * dza),
+                           t2b = (dxb * dxb + dyb * dyb) / (dzb * dzb);
+              // The better-scored first (ties: the earlier candidate, as the ranking).
+              const bool a_first = t2a < t2b || (t2a == t2b && plan.a < plan.b);
+              const Candidate& c1st = a_first ? ca : cb;
+              const Candidate& c2nd = a_first ? cb : ca;
+              const Projection& p1st = a_first ? pa : pb;
+              const Projection& p2nd = a_first ? pb : pa;
+              double lambda = 1.0;
+              if (feather_m > 0) {
+                const double s = seam_distance(c1st, c2nd, x, y, z, std::sqrt(a_first ? t2a : t2b),
+                                               std::sqrt(a_first ? t2b : t2a));
+                lambda = SmoothStep(0.5 + s * inv_feather);
+              }
+              float rgb[3];
+              if (lambda < 1.0) {
+                float rgb_1[3], rgb_2[3];
+                resampler.Sample(c1st, p1st, rgb_1);
+                resampler.Sample(c2nd, p2nd, rgb_2);
+                const float l = static_cast<float>(lambda);
+                for (int ch = 0; ch < 3; ++ch) rgb[ch] = l * rgb_1[ch] + (1 - l) * rgb_2[ch];
+                used_a = used_b = true;
+              } else {
+                resampler.Sample(c1st, p1st, rgb);
+                (a_first ? used_a : used_b) = true;
+              }
+              put(r, c, rgb, lambda >= 0.5 ? c1st.frame : c2nd.frame);
+              ++pair_here;
+              interp_here += interp;
+            }
           }
+          if (used_a) used[ca.frame] = 1;
+          if (used_b) used[cb.frame] = 1;
         }
       }
       covered_cells += covered_here;
       tile_cells[static_cast<size_t>(band) * tiles_x + k] += covered_here;
       fast_cells += fast_here;
+      pair_cells += pair_here;
+      interp_cells += interp_here;
+      fallback_blocks += fallback_here;
       if (row0 == tile.row0) ++tiles_done;
     });
     for (int k = 0; k < tiles_x; ++k)
@@ -1604,6 +1701,9 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
   if (tcache) report.cache_bytes = tcache->bytes();
   report.cells_covered = covered;
   report.cells_fast_path = fast_cells;
+  report.cells_pair_path = pair_cells;
+  report.cells_interpolated = interp_cells;
+  report.blocks_exact_fallback = fallback_blocks;
   report.coverage = static_cast<double>(covered) / (static_cast<double>(width) * height);
   report.illumination = light;
   report.total_s = total_timer.ElapsedSeconds();

@@ -154,6 +154,10 @@ struct OrthoReport {
   double cache_gain_gauge = 1;
   size_t cells_covered = 0;        // cells with data (alpha 255)
   size_t cells_fast_path = 0;      // of those, resampled by the single-frame block fast path
+  size_t cells_pair_path = 0;      // by the two-frame (seam) blocks
+  // Cells whose frame positions were interpolated inside a block (both
+  // paths), and blocks whose interpolation check failed (projected per cell).
+  size_t cells_interpolated = 0, blocks_exact_fallback = 0;
   double coverage = 0;             // cells_covered / cells of the grid
   IlluminationModel illumination;  // solved gains and vignetting
   double geometry_s = 0;           // frame footprints, GSD, grid, tile order
