@@ -14,9 +14,16 @@
 // --flight DIR reads the frames of that (read-only) flight folder instead of
 // the bench's own cache (it must be the same simulation: road, --seed,
 // --frames, 1920x1080), outputs in a temp folder.
+// --frames-in-memory decodes every frame once before the runs and serves
+// them from memory: the tiles stage is then the rendering alone (no JPEG
+// decodes), the part orthophoto.cc's per-cell code costs.
+// --no-interpolation projects every cell exactly (OrthoOptions::interpolate_blocks).
+// --compare REF.tif compares the last run's ortho.tif with REF.tif (e.g. the
+// same command of another build): covered cells within 1 and 2 DN, max.
 //   ortho_bench [--cache DIR] [--flight DIR] [--frames N] [--seed N] [--runs N] [--gsd M]
 //               [--dtm truth|radar] [--threads N] [--deflate LEVEL] [--cache-frames N] [--tile-px N]
-//               [--no-write] [--sfm-points N] [--no-fast-path] [--evaluate]
+//               [--no-write] [--sfm-points N] [--no-fast-path] [--no-interpolation] [--evaluate]
+//               [--frames-in-memory] [--compare REF.tif] [--out TIF]
 //               [--warm F] [--perturb-mm MM] [--tolerance-gsd T]
 #include <omp.h>
 #include <sys/resource.h>
@@ -49,7 +56,8 @@ int Usage() {
       stderr,
       "usage: ortho_bench [--cache DIR] [--frames N] [--seed N] [--runs N] [--gsd M] [--dtm truth|radar]\n"
       "                   [--threads N] [--deflate LEVEL] [--cache-frames N] [--tile-px N] [--no-write]\n"
-      "                   [--sfm-points N] [--no-fast-path] [--evaluate] [--flight DIR]\n"
+      "                   [--sfm-points N] [--no-fast-path] [--no-interpolation] [--evaluate] [--flight DIR]\n"
+      "                   [--frames-in-memory] [--compare REF.tif] [--out TIF]\n"
       "                   [--warm F] [--perturb-mm MM] [--tolerance-gsd T]\n");
   return 2;
 }
@@ -158,11 +166,16 @@ int main(int argc, char** argv) {
   uint64_t seed = 1;
   double gsd = 0, warm = 0, perturb_mm = 2.0, tolerance_gsd = -1;
   std::string flight_dir;
-  bool evaluate = false, no_write = false, no_fast_path = false;
+  bool evaluate = false, no_write = false, no_fast_path = false, in_memory = false, no_interp = false;
+  std::string compare_tif, out_tif;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--evaluate" || a == "--no-write" || a == "--no-fast-path") {
       (a == "--evaluate" ? evaluate : a == "--no-write" ? no_write : no_fast_path) = true;
+      continue;
+    }
+    if (a == "--frames-in-memory" || a == "--no-interpolation") {
+      (a == "--frames-in-memory" ? in_memory : no_interp) = true;
       continue;
     }
     if (i + 1 >= argc) return Usage();
@@ -197,11 +210,15 @@ int main(int argc, char** argv) {
       perturb_mm = std::atof(v);
     else if (a == "--tolerance-gsd")
       tolerance_gsd = std::atof(v);
+    else if (a == "--compare")
+      compare_tif = v;
+    else if (a == "--out")
+      out_tif = v;
     else
       return Usage();
   }
   if (dtm != "truth" && dtm != "radar") return Usage();
-  if (evaluate && no_write) return Usage();
+  if ((evaluate || !compare_tif.empty()) && no_write) return Usage();
   if (warm < 0 || warm >= 1 || (warm > 0 && (no_write || evaluate))) return Usage();
 
   sim::SimOptions o;
@@ -301,7 +318,19 @@ int main(int argc, char** argv) {
   if (cache_frames > 0) opt.max_cached_frames = cache_frames;
   if (tile_px > 0) opt.tile_px = tile_px;
   opt.block_fast_path = !no_fast_path;
-  const std::string out = cache + "/ortho.tif";
+  opt.interpolate_blocks = !no_interp;
+  const std::string out = out_tif.empty() ? cache + "/ortho.tif" : out_tif;
+  // The frames: decoded per use from the files (as the pipeline), or once
+  // before the runs (--frames-in-memory).
+  ortho::FrameSource source = ortho::FramesFromFlight(flight.cam);
+  std::vector<ortho::FrameImage> decoded;
+  if (in_memory) {
+    timer.Restart();
+    decoded.resize(source.num_frames);
+    for (size_t i = 0; i < decoded.size(); ++i) decoded[i] = source.load(i);
+    source.load = [&decoded](size_t i) { return decoded.at(i); };
+    std::printf("frames in memory: %zu decoded in %.2f s\n", decoded.size(), timer.ElapsedSeconds());
+  }
   std::printf("threads: %d\n", threads > 0 ? threads : omp_get_max_threads());
   double best = 1e30;
   ortho::OrthoReport best_report;
@@ -323,11 +352,9 @@ int main(int argc, char** argv) {
     ortho::OrthoReport rep;
     const long faults0 = minor_faults();
     if (no_write) {
-      ortho::ComputeOrthophoto(ortho::FramesFromFlight(flight.cam), flight.cam.model, s.truth.world_from_cam,
-                               terrain, frame, opt, &rep);
+      ortho::ComputeOrthophoto(source, flight.cam.model, s.truth.world_from_cam, terrain, frame, opt, &rep);
     } else {
-      rep = ortho::BuildOrthophoto(ortho::FramesFromFlight(flight.cam), flight.cam.model,
-                                   s.truth.world_from_cam, terrain, frame, opt, out);
+      rep = ortho::BuildOrthophoto(source, flight.cam.model, s.truth.world_from_cam, terrain, frame, opt, out);
     }
     std::printf(
         "run %d: wall %.3f s = geometry %.3f + illumination %.3f + tiles %.3f + write %.3f; cpu %.3f s = "
@@ -353,6 +380,29 @@ int main(int argc, char** argv) {
               1e-6 * best_report.cells_covered);
   if (!no_write) std::printf("; file %.1f MB", 1e-6 * std::filesystem::file_size(out));
   std::printf("\n");
+
+  if (!compare_tif.empty()) {
+    const io::GeoTiffRaster a = io::ReadGeoTiff(out), b = io::ReadGeoTiff(compare_tif);
+    const ortho::RgbaDifference d = ortho::CompareRgba(a, b);
+    if (!d.comparable) {
+      std::printf("compare with %s: not comparable (size or bands differ)\n", compare_tif.c_str());
+    } else {
+      // Within 1 DN (CompareRgba counts within 2): all colour bands of a cell covered in both.
+      size_t within1 = 0;
+      for (size_t i = 0; i + 3 < a.uint8_pixels.size(); i += 4) {
+        if (a.uint8_pixels[i + 3] == 0 || b.uint8_pixels[i + 3] == 0) continue;
+        int m = 0;
+        for (int ch = 0; ch < 3; ++ch)
+          m = std::max(m, std::abs(static_cast<int>(a.uint8_pixels[i + ch]) - b.uint8_pixels[i + ch]));
+        within1 += m <= 1;
+      }
+      std::printf(
+          "compare with %s: %zu covered cells, %.5f %% within 1 DN, %.5f %% within 2 DN, max %d DN, mean of "
+          "the largest band difference %.4f DN; %zu cells covered in one only\n",
+          compare_tif.c_str(), d.covered, d.covered ? 100.0 * within1 / d.covered : 0.0,
+          100.0 * d.WithinTwoFraction(), d.max, d.mean_max, d.alpha_mismatch);
+    }
+  }
 
   if (evaluate) {
     timer.Restart();

@@ -353,8 +353,7 @@ class Resampler {
     const uint8_t* q0 = c.pixels + static_cast<size_t>(y0) * c.stride + 3 * static_cast<size_t>(x0);
     const uint8_t* q1 = q0 + c.stride;
     const float w00 = (1 - ax) * (1 - ay), w10 = ax * (1 - ay), w01 = (1 - ax) * ay, w11 = ax * ay;
-    const int vi = std::min(kVignetteLut, static_cast<int>(p.r2 * vig_scale_));
-    const float k = c.inv_gain * inv_vignetting_[vi];
+    const float k = c.inv_gain * inv_vignetting_[VignetteIndex(p.r2)];
     for (int ch = 0; ch < 3; ++ch) {
       const float s = w00 * q0[ch] + w10 * q0[3 + ch] + w01 * q1[ch] + w11 * q1[3 + ch];
       rgb[2 - ch] = lin16_[static_cast<int>(s * 16.0f + 0.5f)] * k;  // BGR -> RGB
@@ -362,23 +361,45 @@ class Resampler {
   }
 
   // A row of n cells of frame c at positions start + k step (k = 0 .. n - 1),
-  // sampled and encoded as Sample and ToSrgb do, written as RGBA (alpha 255).
+  // sampled and encoded as Sample and ToSrgb do (the same arithmetic, the
+  // same bytes), written as RGBA (alpha 255). r2 is linear along the row, so
+  // when the vignetting table index is the same at both ends (almost always:
+  // 1024 steps over the image) gain x vignetting is one factor for the row.
   void SampleRowToSrgb(const Candidate& c, const Projection& start, const Projection& step, int n,
                        uint8_t* o) const {
+    const double r2_end = start.r2 + (n - 1) * step.r2;
+    const double r2_lo = std::min(start.r2, r2_end), r2_hi = std::max(start.r2, r2_end);
+    const int vi_lo = VignetteIndex(r2_lo * (1 - 1e-12) - 1e-300),
+              vi_hi = VignetteIndex(r2_hi * (1 + 1e-12) + 1e-300);
+    const float k_row = c.inv_gain * inv_vignetting_[VignetteIndex(start.r2)];
+    const bool k_const = vi_lo == vi_hi;
+    const int x_last = cam_.width - 2, y_last = cam_.height - 2;
     for (int i = 0; i < n; ++i, o += 4) {
       const double k = i;
-      Projection p;
-      p.u = start.u + k * step.u;
-      p.v = start.v + k * step.v;
-      p.r2 = start.r2 + k * step.r2;
-      float rgb[3];
-      Sample(c, p, rgb);
-      o[0] = ToSrgb(rgb[0]);
-      o[1] = ToSrgb(rgb[1]);
-      o[2] = ToSrgb(rgb[2]);
+      const double u = start.u + k * step.u, v = start.v + k * step.v;
+      int x0 = static_cast<int>(u), y0 = static_cast<int>(v);
+      float ax = static_cast<float>(u - x0), ay = static_cast<float>(v - y0);
+      if (x0 > x_last) {
+        x0 = x_last;
+        ax = 1.0f;
+      }
+      if (y0 > y_last) {
+        y0 = y_last;
+        ay = 1.0f;
+      }
+      const uint8_t* q0 = c.pixels + static_cast<size_t>(y0) * c.stride + 3 * static_cast<size_t>(x0);
+      const uint8_t* q1 = q0 + c.stride;
+      const float w00 = (1 - ax) * (1 - ay), w10 = ax * (1 - ay), w01 = (1 - ax) * ay, w11 = ax * ay;
+      const float kv = k_const ? k_row : c.inv_gain * inv_vignetting_[VignetteIndex(start.r2 + k * step.r2)];
+      for (int ch = 0; ch < 3; ++ch) {
+        const float s = w00 * q0[ch] + w10 * q0[3 + ch] + w01 * q1[ch] + w11 * q1[3 + ch];
+        o[2 - ch] = ToSrgb(lin16_[static_cast<int>(s * 16.0f + 0.5f)] * kv);  // BGR -> RGB
+      }
       o[3] = 255;
     }
   }
+
+  int VignetteIndex(double r2) const { return std::min(kVignetteLut, static_cast<int>(r2 * vig_scale_)); }
 
   uint8_t ToSrgb(float linear) const {
     if (!(linear > 0.0f)) return 0;
@@ -1421,12 +1442,28 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
         int a = -1, b = -1;    // b < 0: single frame
         Projection pa[4], pb[4];  // exact corner projections of A and B
       };
+      // Per candidate at the corner being classified: tan of the view angle,
+      // 1 / height above the cell, and the gradient of tan over the ground
+      // (seam_distance's terms, computed once per candidate, not per pair).
+      std::vector<double> q_tan(m), q_inv_dz(m), q_gx(m), q_gy(m);
+      // seam_distance(a, j) >= dist without its square root and division:
+      // (tan_j - tan_a) >= dist |grad tan_j - grad tan_a|, whose norm is at
+      // most 1/dz_a + 1/dz_j (each gradient's norm is 1/dz): most far frames
+      // pass on that bound alone.
+      auto seam_at_least = [&](int a, int j, double dist) {
+        const double diff = q_tan[j] - q_tan[a];
+        if (!(diff >= 0)) return false;
+        if (diff >= dist * (q_inv_dz[a] + q_inv_dz[j])) return true;
+        const double gx = q_gx[j] - q_gx[a], gy = q_gy[j] - q_gy[a];
+        return diff * diff >= dist * dist * std::max(gx * gx + gy * gy, 1e-18);
+      };
       auto classify_block = [&](int c0, int r0, int c1, int r1, const std::vector<int>& block_cands,
                                 BlockPlan* plan) -> bool {
         if (!options.block_fast_path || !frames.mask.empty() || block_cands.empty()) return false;
         bool single_ok = true, pair_ok = block_cands.size() >= 2;
         int a0 = -1, b0 = -1;  // corner 0's best and second
         const int cc[4] = {c0, c1, c0, c1}, rr[4] = {r0, r0, r1, r1};
+        const double single_seam = 0.5 * feather_m + diag_m, border = feather_m + diag_m;
         for (int q = 0; q < 4; ++q) {
           double x, y;
           wmap.At(cc[q], rr[q], &x, &y);
@@ -1438,11 +1475,16 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
             const double dx = x - c.cx, dy = y - c.cy, dz = c.cz - z;
             const double h2 = dx * dx + dy * dy;
             if (!(dz > 0) || h2 > max_tan2 * dz * dz) return false;
-            t2[j] = h2 / (dz * dz);
-            if (best < 0 || t2[j] < t2[best]) {
+            const double inv_dz = 1.0 / dz, h = std::sqrt(h2);
+            const double g = inv_dz / std::max(h, 1e-6);
+            q_tan[j] = h * inv_dz;
+            q_inv_dz[j] = inv_dz;
+            q_gx[j] = dx * g;
+            q_gy[j] = dy * g;
+            if (best < 0 || q_tan[j] < q_tan[best]) {
               second = best;
               best = j;
-            } else if (second < 0 || t2[j] < t2[second]) {
+            } else if (second < 0 || q_tan[j] < q_tan[second]) {
               second = j;
             }
           }
@@ -1453,27 +1495,22 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
           single_ok = single_ok && best == a0;
           pair_ok = pair_ok && ((best == a0 && second == b0) || (best == b0 && second == a0));
           if (!single_ok && !pair_ok) return false;
-          // Corner projections of frames a0 and b0 (whichever ranks first here).
+          // Other frames' seams: beyond half a feather plus the diagonal from
+          // A (single), beyond the diagonal from both A and B (pair).
+          for (int j : block_cands) {
+            if (j == best) continue;
+            single_ok = single_ok && seam_at_least(best, j, single_seam);
+            if (pair_ok && j != second) pair_ok = seam_at_least(best, j, diag_m) && seam_at_least(second, j, diag_m);
+            if (!single_ok && !pair_ok) return false;
+          }
+          // Corner projections of frames a0 and b0 (whichever ranks first here), borders.
           Projection pbest, psecond;
           if (!resampler.Project(cands[best], x, y, z, &pbest)) return false;
           const double edge_best = resampler.EdgeDistancePx(pbest) * pbest.range * inv_fx;
-          single_ok = single_ok && edge_best >= feather_m + diag_m;
+          single_ok = single_ok && edge_best >= border;
           if (pair_ok) {
-            pair_ok = edge_best >= feather_m + diag_m && resampler.Project(cands[second], x, y, z, &psecond) &&
-                      resampler.EdgeDistancePx(psecond) * psecond.range * inv_fx >= feather_m + diag_m;
-          }
-          if (!single_ok && !pair_ok) return false;
-          const double tan_best = std::sqrt(t2[best]);
-          const double tan_second = second >= 0 ? std::sqrt(t2[second]) : 0.0;
-          for (int j : block_cands) {
-            if (j == best || (!single_ok && !pair_ok)) continue;
-            const double tan_j = std::sqrt(t2[j]);
-            const double s_best = seam_distance(cands[best], cands[j], x, y, z, tan_best, tan_j);
-            single_ok = single_ok && s_best >= 0.5 * feather_m + diag_m;
-            if (pair_ok && j != second) {
-              pair_ok = s_best >= diag_m &&
-                        seam_distance(cands[second], cands[j], x, y, z, tan_second, tan_j) >= diag_m;
-            }
+            pair_ok = edge_best >= border && resampler.Project(cands[second], x, y, z, &psecond) &&
+                      resampler.EdgeDistancePx(psecond) * psecond.range * inv_fx >= border;
           }
           if (!single_ok && !pair_ok) return false;
           plan->pa[q] = best == a0 ? pbest : psecond;
