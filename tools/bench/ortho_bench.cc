@@ -20,6 +20,7 @@
 // --no-interpolation projects every cell exactly (OrthoOptions::interpolate_blocks).
 // --compare REF.tif compares the last run's ortho.tif with REF.tif (e.g. the
 // same command of another build): covered cells within 1 and 2 DN, max.
+// ortho_bench --compare-only A.tif B.tif does only that (no simulation).
 //   ortho_bench [--cache DIR] [--flight DIR] [--frames N] [--seed N] [--runs N] [--gsd M]
 //               [--dtm truth|radar] [--threads N] [--deflate LEVEL] [--cache-frames N] [--tile-px N]
 //               [--no-write] [--sfm-points N] [--no-fast-path] [--no-interpolation] [--evaluate]
@@ -80,6 +81,30 @@ std::string Breakdown(const ortho::OrthoReport& r) {
                 r.total_s, r.geometry_s, r.illumination_s, r.tiles_s, r.write_s, r.total_cpu_s,
                 r.geometry_cpu_s, r.illumination_cpu_s, r.tiles_cpu_s, r.write_cpu_s);
   return b;
+}
+
+// Prints how the RGBA GeoTIFF `a` differs from `b` over the cells covered in
+// both: fractions within 1 and 2 DN (all colour bands), the largest difference.
+void PrintComparison(const std::string& a_path, const std::string& b_path) {
+  const io::GeoTiffRaster a = io::ReadGeoTiff(a_path), b = io::ReadGeoTiff(b_path);
+  const ortho::RgbaDifference d = ortho::CompareRgba(a, b);
+  if (!d.comparable) {
+    std::printf("compare %s with %s: not comparable (size or bands differ)\n", a_path.c_str(), b_path.c_str());
+    return;
+  }
+  size_t within1 = 0;  // CompareRgba counts within 2
+  for (size_t i = 0; i + 3 < a.uint8_pixels.size(); i += 4) {
+    if (a.uint8_pixels[i + 3] == 0 || b.uint8_pixels[i + 3] == 0) continue;
+    int m = 0;
+    for (int ch = 0; ch < 3; ++ch)
+      m = std::max(m, std::abs(static_cast<int>(a.uint8_pixels[i + ch]) - b.uint8_pixels[i + ch]));
+    within1 += m <= 1;
+  }
+  std::printf(
+      "compare %s with %s: %zu covered cells, %.5f %% within 1 DN, %.5f %% within 2 DN, max %d DN, mean of "
+      "the largest band difference %.4f DN; %zu cells covered in one only\n",
+      a_path.c_str(), b_path.c_str(), d.covered, d.covered ? 100.0 * within1 / d.covered : 0.0,
+      100.0 * d.WithinTwoFraction(), d.max, d.mean_max, d.alpha_mismatch);
 }
 
 // --warm: cold ortho vs the final ortho with a cache filled from the first
@@ -160,6 +185,10 @@ int WarmBench(const Flight& flight, const sim::SimulatedFlight& s, const terrain
 }  // namespace
 
 int main(int argc, char** argv) {
+  if (argc == 4 && std::string(argv[1]) == "--compare-only") {
+    PrintComparison(argv[2], argv[3]);
+    return 0;
+  }
   std::string cache = (std::filesystem::temp_directory_path() / "orthofuse_ortho_bench").string();
   std::string dtm = "truth";
   int frames = 84, runs = 3, threads = 0, deflate = 0, cache_frames = 0, sfm_points = 0, tile_px = 0;
@@ -381,28 +410,7 @@ int main(int argc, char** argv) {
   if (!no_write) std::printf("; file %.1f MB", 1e-6 * std::filesystem::file_size(out));
   std::printf("\n");
 
-  if (!compare_tif.empty()) {
-    const io::GeoTiffRaster a = io::ReadGeoTiff(out), b = io::ReadGeoTiff(compare_tif);
-    const ortho::RgbaDifference d = ortho::CompareRgba(a, b);
-    if (!d.comparable) {
-      std::printf("compare with %s: not comparable (size or bands differ)\n", compare_tif.c_str());
-    } else {
-      // Within 1 DN (CompareRgba counts within 2): all colour bands of a cell covered in both.
-      size_t within1 = 0;
-      for (size_t i = 0; i + 3 < a.uint8_pixels.size(); i += 4) {
-        if (a.uint8_pixels[i + 3] == 0 || b.uint8_pixels[i + 3] == 0) continue;
-        int m = 0;
-        for (int ch = 0; ch < 3; ++ch)
-          m = std::max(m, std::abs(static_cast<int>(a.uint8_pixels[i + ch]) - b.uint8_pixels[i + ch]));
-        within1 += m <= 1;
-      }
-      std::printf(
-          "compare with %s: %zu covered cells, %.5f %% within 1 DN, %.5f %% within 2 DN, max %d DN, mean of "
-          "the largest band difference %.4f DN; %zu cells covered in one only\n",
-          compare_tif.c_str(), d.covered, d.covered ? 100.0 * within1 / d.covered : 0.0,
-          100.0 * d.WithinTwoFraction(), d.max, d.mean_max, d.alpha_mismatch);
-    }
-  }
+  if (!compare_tif.empty()) PrintComparison(out, compare_tif);
 
   if (evaluate) {
     timer.Restart();

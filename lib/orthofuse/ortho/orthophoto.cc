@@ -338,26 +338,36 @@ class Resampler {
   // Distance (px) of a projection from the usable image border.
   double EdgeDistancePx(const Projection& p) const { return proj_.EdgeDistancePx(p); }
 
-  // Bilinear BGR sample -> linear RGB, normalised for gain and vignetting.
-  void Sample(const Candidate& c, const Projection& p, float rgb[3]) const {
-    int x0 = static_cast<int>(p.u), y0 = static_cast<int>(p.v);
-    float ax = static_cast<float>(p.u - x0), ay = static_cast<float>(p.v - y0);
-    if (x0 >= cam_.width - 1) {
+  // Bilinear BGR sample at (u, v) in fixed point: the position in 1/256 px
+  // (the weights' error < 0.002 px), weights summing to 2^16, the result
+  // per channel (B, G, R) as the sRGB code in 1/16 levels (rounded), the
+  // index of lin16_. Positions at the last column / row take the last pixel.
+  void Taps16(const Candidate& c, double u, double v, int s16[3]) const {
+    const int ui = static_cast<int>(u * 256.0 + 0.5), vi = static_cast<int>(v * 256.0 + 0.5);
+    int x0 = ui >> 8, y0 = vi >> 8, wx = ui & 255, wy = vi & 255;
+    if (x0 > cam_.width - 2) {
       x0 = cam_.width - 2;
-      ax = 1.0f;
+      wx = 256;
     }
-    if (y0 >= cam_.height - 1) {
+    if (y0 > cam_.height - 2) {
       y0 = cam_.height - 2;
-      ay = 1.0f;
+      wy = 256;
     }
     const uint8_t* q0 = c.pixels + static_cast<size_t>(y0) * c.stride + 3 * static_cast<size_t>(x0);
     const uint8_t* q1 = q0 + c.stride;
-    const float w00 = (1 - ax) * (1 - ay), w10 = ax * (1 - ay), w01 = (1 - ax) * ay, w11 = ax * ay;
-    const float k = c.inv_gain * inv_vignetting_[VignetteIndex(p.r2)];
+    const int w00 = (256 - wx) * (256 - wy), w10 = wx * (256 - wy), w01 = (256 - wx) * wy, w11 = wx * wy;
     for (int ch = 0; ch < 3; ++ch) {
-      const float s = w00 * q0[ch] + w10 * q0[3 + ch] + w01 * q1[ch] + w11 * q1[3 + ch];
-      rgb[2 - ch] = lin16_[static_cast<int>(s * 16.0f + 0.5f)] * k;  // BGR -> RGB
+      // 16 x sum / 2^16, rounded.
+      s16[ch] = (w00 * q0[ch] + w10 * q0[3 + ch] + w01 * q1[ch] + w11 * q1[3 + ch] + 2048) >> 12;
     }
+  }
+
+  // Bilinear BGR sample -> linear RGB, normalised for gain and vignetting.
+  void Sample(const Candidate& c, const Projection& p, float rgb[3]) const {
+    int s16[3];
+    Taps16(c, p.u, p.v, s16);
+    const float k = c.inv_gain * inv_vignetting_[VignetteIndex(p.r2)];
+    for (int ch = 0; ch < 3; ++ch) rgb[2 - ch] = lin16_[s16[ch]] * k;  // BGR -> RGB
   }
 
   // A row of n cells of frame c at positions start + k step (k = 0 .. n - 1),
@@ -373,28 +383,14 @@ class Resampler {
               vi_hi = VignetteIndex(r2_hi * (1 + 1e-12) + 1e-300);
     const float k_row = c.inv_gain * inv_vignetting_[VignetteIndex(start.r2)];
     const bool k_const = vi_lo == vi_hi;
-    const int x_last = cam_.width - 2, y_last = cam_.height - 2;
     for (int i = 0; i < n; ++i, o += 4) {
       const double k = i;
-      const double u = start.u + k * step.u, v = start.v + k * step.v;
-      int x0 = static_cast<int>(u), y0 = static_cast<int>(v);
-      float ax = static_cast<float>(u - x0), ay = static_cast<float>(v - y0);
-      if (x0 > x_last) {
-        x0 = x_last;
-        ax = 1.0f;
-      }
-      if (y0 > y_last) {
-        y0 = y_last;
-        ay = 1.0f;
-      }
-      const uint8_t* q0 = c.pixels + static_cast<size_t>(y0) * c.stride + 3 * static_cast<size_t>(x0);
-      const uint8_t* q1 = q0 + c.stride;
-      const float w00 = (1 - ax) * (1 - ay), w10 = ax * (1 - ay), w01 = (1 - ax) * ay, w11 = ax * ay;
+      int s16[3];
+      Taps16(c, start.u + k * step.u, start.v + k * step.v, s16);
       const float kv = k_const ? k_row : c.inv_gain * inv_vignetting_[VignetteIndex(start.r2 + k * step.r2)];
-      for (int ch = 0; ch < 3; ++ch) {
-        const float s = w00 * q0[ch] + w10 * q0[3 + ch] + w01 * q1[ch] + w11 * q1[3 + ch];
-        o[2 - ch] = ToSrgb(lin16_[static_cast<int>(s * 16.0f + 0.5f)] * kv);  // BGR -> RGB
-      }
+      o[0] = ToSrgb(lin16_[s16[2]] * kv);  // BGR -> RGB
+      o[1] = ToSrgb(lin16_[s16[1]] * kv);
+      o[2] = ToSrgb(lin16_[s16[0]] * kv);
       o[3] = 255;
     }
   }
@@ -1541,29 +1537,30 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
 
       std::vector<int> block_cands;
       size_t fast_here = 0, pair_here = 0, interp_here = 0;
-      std::vector<char> in_block(m);
+      std::vector<int> rows_lo(m), rows_hi(m);
       for (int br = row0; br < row1; br += kBlockPx) {
         const int br1 = std::min(row1, br + kBlockPx) - 1;
-        // Columns any candidate covers in these rows.
+        // Per candidate the columns it covers in any of these rows (the hull
+        // is convex: one interval), and those of all candidates.
         int band_lo = tile.col1, band_hi = tile.col0 - 1;
-        for (int r = br; r <= br1; ++r) {
-          for (int j = 0; j < m; ++j) {
-            band_lo = std::min(band_lo, lo_c[static_cast<size_t>(r - row0) * m + j]);
-            band_hi = std::max(band_hi, hi_c[static_cast<size_t>(r - row0) * m + j]);
+        for (int j = 0; j < m; ++j) {
+          int lo = tile.col1, hi = tile.col0 - 1;
+          for (int r = br; r <= br1; ++r) {
+            const size_t i = static_cast<size_t>(r - row0) * m + j;
+            if (lo_c[i] > hi_c[i]) continue;
+            lo = std::min(lo, lo_c[i]);
+            hi = std::max(hi, hi_c[i]);
           }
+          rows_lo[j] = lo;
+          rows_hi[j] = hi;
+          band_lo = std::min(band_lo, lo);
+          band_hi = std::max(band_hi, hi);
         }
         for (int bc = band_lo; bc <= band_hi; bc += kBlockPx) {
           const int bc1 = std::min(band_hi, bc + kBlockPx - 1);
           block_cands.clear();
-          std::fill(in_block.begin(), in_block.end(), 0);
-          for (int r = br; r <= br1; ++r) {
-            for (int j = 0; j < m; ++j) {
-              const size_t i = static_cast<size_t>(r - row0) * m + j;
-              if (!in_block[j] && lo_c[i] <= bc1 && hi_c[i] >= bc) {
-                in_block[j] = 1;
-                block_cands.push_back(j);
-              }
-            }
+          for (int j = 0; j < m; ++j) {
+            if (rows_lo[j] <= bc1 && rows_hi[j] >= bc) block_cands.push_back(j);
           }
           const size_t block_cells = static_cast<size_t>(br1 - br + 1) * (bc1 - bc + 1);
           BlockPlan plan;
@@ -1659,9 +1656,16 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
               const Projection& p2nd = a_first ? pb : pa;
               double lambda = 1.0;
               if (feather_m > 0) {
-                const double s = seam_distance(c1st, c2nd, x, y, z, std::sqrt(a_first ? t2a : t2b),
-                                               std::sqrt(a_first ? t2b : t2a));
-                lambda = SmoothStep(0.5 + s * inv_feather);
+                // The seam weight, unless the second frame is beyond the
+                // bound on the seam's distance that gives lambda = 1 anyway
+                // (slow_cell's reach: |grad(tan_2 - tan_1)| <= 1/dz_1 + 1/dz_2).
+                const double t2_1 = a_first ? t2a : t2b, t2_2 = a_first ? t2b : t2a;
+                const double tan_1 = std::sqrt(t2_1);
+                const double reach = tan_1 + 0.5 * feather_m * (1.0 / dza + 1.0 / dzb);
+                if (t2_2 < reach * reach) {
+                  const double s = seam_distance(c1st, c2nd, x, y, z, tan_1, std::sqrt(t2_2));
+                  lambda = SmoothStep(0.5 + s * inv_feather);
+                }
               }
               float rgb[3];
               if (lambda < 1.0) {
