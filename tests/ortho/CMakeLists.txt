@@ -20,3 +20,6 @@ orthofuse_add_test(ortho_cli_test
   DEPS orthofuse::ortho orthofuse::sim)
 target_compile_definitions(ortho_cli_test PRIVATE ORTHOFUSE_BIN="$<TARGET_FILE:orthofuse>")
 add_dependencies(ortho_cli_test orthofuse)
+orthofuse_add_test(ortho_block_projection_test
+  SRCS block_projection_test.cc
+  DEPS orthofuse::ortho orthofuse::terrain)

@@ -204,8 +204,9 @@ TEST(Orthophoto, DeterministicAcrossThreadsAndCacheSizes) {
   EXPECT_LT(differ, a.rgba.size() / 1000);
 }
 
-// The single-frame block fast path is an optimisation only: bit-identical
-// output with and without it, with and without feathering.
+// The block paths (single-frame blocks, two-frame seam blocks) are an
+// optimisation only: with exact per-cell projections, bit-identical output
+// with and without them, with and without feathering.
 TEST(Orthophoto, BlockFastPathChangesNothing) {
   const SmallFlight& f = GetSmallFlight();
   for (double feather : {16.0, 0.0}) {
@@ -213,9 +214,17 @@ TEST(Orthophoto, BlockFastPathChangesNothing) {
     opt.feather_px = feather;
     opt.keep_source_map = true;
     opt.interpolate_blocks = false;
-    const ortho::OrthoImage fast = Build(f, opt);
+    ortho::OrthoReport report;
+    const ortho::OrthoImage fast = Build(f, opt, &report);
+    // Both block paths are exercised: single-frame blocks, and (with
+    // feathering) the two-frame blocks along the seams.
+    EXPECT_GT(report.cells_fast_path, report.cells_covered / 5) << "feather " << feather;
+    if (feather > 0) EXPECT_GT(report.cells_pair_path, report.cells_covered / 20);
+    EXPECT_EQ(report.cells_interpolated, 0u);
     opt.block_fast_path = false;
-    const ortho::OrthoImage slow = Build(f, opt);
+    ortho::OrthoReport slow_report;
+    const ortho::OrthoImage slow = Build(f, opt, &slow_report);
+    EXPECT_EQ(slow_report.cells_fast_path + slow_report.cells_pair_path, 0u);
     EXPECT_TRUE(fast.rgba == slow.rgba) << "feather " << feather;
     EXPECT_TRUE(fast.source_frame == slow.source_frame) << "feather " << feather;
   }
@@ -234,6 +243,7 @@ TEST(Orthophoto, InterpolatedBlocksStayWithinAFractionOfAPixel) {
   const ortho::OrthoImage exact = Build(f, opt);
   ASSERT_EQ(fast.rgba.size(), exact.rgba.size());
   EXPECT_GT(report.cells_fast_path, report.cells_covered / 5);  // the path is exercised
+  EXPECT_GT(report.cells_interpolated, report.cells_covered / 3);
   EXPECT_TRUE(fast.source_frame == exact.source_frame);
   size_t within_one = 0, colour = 0;
   int worst = 0;
@@ -251,6 +261,52 @@ TEST(Orthophoto, InterpolatedBlocksStayWithinAFractionOfAPixel) {
   EXPECT_LE(worst, 2);
   std::printf("interpolated blocks: %.5f of the colour samples within one level, worst %d\n",
               static_cast<double>(within_one) / colour, worst);
+}
+
+// Over terrain with kerbs (1 m steps every 6 m across the flight) the
+// interpolation check sends the blocks that straddle a step to the exact
+// path: some blocks fall back, and the interpolated ortho stays within a
+// level of the exact one almost everywhere (same cells, same sources).
+TEST(Orthophoto, InterpolationFallsBackToExactOverTerrainSteps) {
+  const SmallFlight& f = GetSmallFlight();
+  const terrain::Terrain& t = f.truth_terrain;
+  std::vector<float> h = t.heights();
+  const terrain::GridGeometry& g = t.geometry();
+  for (int r = 0; r < g.rows; ++r) {
+    for (int c = 0; c < g.cols; ++c) {
+      if (std::fmod(std::abs(g.CellX(c)), 6.0) < 3.0) h[g.Index(c, r)] += 1.0f;
+    }
+  }
+  const terrain::Terrain kerbs(g, h);
+  ortho::OrthoOptions opt;
+  opt.keep_source_map = true;
+  ortho::OrthoReport report;
+  const ortho::OrthoImage fast = ortho::ComputeOrthophoto(f.Source(), f.sim.flight.cam.model,
+                                                          f.sim.truth.world_from_cam, kerbs, f.frame, opt, &report);
+  opt.interpolate_blocks = false;
+  const ortho::OrthoImage exact = ortho::ComputeOrthophoto(f.Source(), f.sim.flight.cam.model,
+                                                           f.sim.truth.world_from_cam, kerbs, f.frame, opt);
+  ASSERT_EQ(fast.rgba.size(), exact.rgba.size());
+  EXPECT_GT(report.blocks_exact_fallback, 10u);
+  EXPECT_GT(report.cells_interpolated, report.cells_covered / 10);
+  EXPECT_TRUE(fast.source_frame == exact.source_frame);
+  size_t within_one = 0, colour = 0, alpha_differs = 0;
+  int worst = 0;
+  for (size_t i = 0; i < fast.rgba.size(); ++i) {
+    const int d = std::abs(static_cast<int>(fast.rgba[i]) - static_cast<int>(exact.rgba[i]));
+    if (i % 4 == 3) {
+      alpha_differs += d != 0;
+      continue;
+    }
+    ++colour;
+    within_one += d <= 1;
+    worst = std::max(worst, d);
+  }
+  EXPECT_EQ(alpha_differs, 0u);
+  EXPECT_GT(static_cast<double>(within_one) / colour, 0.999) << within_one << " of " << colour;
+  EXPECT_LE(worst, 1);
+  std::printf("terrain steps: %zu blocks projected per cell, %.5f of the colour samples within one level, worst %d\n",
+              report.blocks_exact_fallback, static_cast<double>(within_one) / colour, worst);
 }
 
 // A 40-frame straight strip of 160x90 noise images (cheap: no rendering)

@@ -13,10 +13,12 @@
 // angle) / GSD; strong distortion near the image border bends the map. So
 // the interpolation is checked, not assumed: BlockInterpolationError
 // projects five more points exactly (the block centre and its edge
-// midpoints, where a bilinear interpolant of a smooth map errs most, and
-// where a single kink line through the block shows) and the caller
-// interpolates only if all five are within kMaxInterpolationErrorPx of the
-// interpolant; else every cell of the block is projected exactly.
+// midpoints, where a bilinear interpolant of a smooth map errs most), and
+// TerrainKinkError bounds the terrain's departure from a bilinear surface
+// over the block (its kinks may lie between the check points) which, times
+// the image motion per metre of height, bounds the terrain's part of the
+// error. The caller interpolates only if both are within
+// kMaxInterpolationErrorPx; else every cell of the block is projected exactly.
 //
 //   internal::PointProjector proj(camera, margin_px);
 //   internal::PixelPos corners[4];  // (c0,r0) (c1,r0) (c0,r1) (c1,r1), exact
@@ -193,6 +195,57 @@ double BlockInterpolationError(const BlockInterpolant& b, Exact&& exact) {
     if (!exact(pts[q][0], pts[q][1], &e)) return std::numeric_limits<double>::infinity();
     const PixelPos i = b.At(pts[q][0], pts[q][1]);
     worst = std::max(worst, std::max(std::abs(i.u - e.u), std::abs(i.v - e.v)));
+  }
+  return worst;
+}
+
+// Largest |terrain height - the bilinear interpolant of the corner heights|
+// (m) over a block: the terrain (bilinear in DTM cells of `cell_m`, nodes at
+// x0 + i cell_m, y0 + j cell_m) departs from a bilinear surface only
+// through its kinks on the DTM grid lines, and the difference of two
+// bilinear surfaces over a sub-rectangle peaks at its corners, so the
+// largest departure is at the DTM nodes inside the block or where the grid
+// lines cross its edges (evaluated over the block's world bounding box: the
+// map is north-up, the world nearly so). corner_x/y/z: the corners' world
+// position and height, in BlockInterpolant's order. 0 when no grid line
+// crosses the block (one DTM cell: nothing between the check points).
+// Times |d(u, v) / dz| it bounds the terrain's part of the interpolation
+// error, wherever between the five check points the kinks lie.
+template <typename HeightAt>
+double TerrainKinkError(const double corner_x[4], const double corner_y[4], const double corner_z[4],
+                        double x0, double y0, double cell_m, HeightAt&& height) {
+  const double x_lo = std::min(std::min(corner_x[0], corner_x[1]), std::min(corner_x[2], corner_x[3]));
+  const double x_hi = std::max(std::max(corner_x[0], corner_x[1]), std::max(corner_x[2], corner_x[3]));
+  const double y_lo = std::min(std::min(corner_y[0], corner_y[1]), std::min(corner_y[2], corner_y[3]));
+  const double y_hi = std::max(std::max(corner_y[0], corner_y[1]), std::max(corner_y[2], corner_y[3]));
+  const int i0 = static_cast<int>(std::ceil((x_lo - x0) / cell_m)), i1 = static_cast<int>(std::floor((x_hi - x0) / cell_m));
+  const int j0 = static_cast<int>(std::ceil((y_lo - y0) / cell_m)), j1 = static_cast<int>(std::floor((y_hi - y0) / cell_m));
+  if (i0 > i1 && j0 > j1) return 0;  // inside one DTM cell
+  // World -> block coordinates (fx, fy) in [0, 1]^2, affine from corners 0, 1, 2.
+  const double ax = corner_x[1] - corner_x[0], ay = corner_y[1] - corner_y[0];
+  const double bx = corner_x[2] - corner_x[0], by = corner_y[2] - corner_y[0];
+  const double det = ax * by - ay * bx;
+  auto departure = [&](double x, double y) {
+    double fx = 0, fy = 0;
+    if (std::abs(det) > 0) {
+      const double dx = x - corner_x[0], dy = y - corner_y[0];
+      fx = std::clamp((dx * by - dy * bx) / det, 0.0, 1.0);
+      fy = std::clamp((ax * dy - ay * dx) / det, 0.0, 1.0);
+    }
+    const double zi = (1 - fy) * ((1 - fx) * corner_z[0] + fx * corner_z[1]) +
+                      fy * ((1 - fx) * corner_z[2] + fx * corner_z[3]);
+    const double z = height(x, y);
+    return std::isfinite(z) ? std::abs(z - zi) : std::numeric_limits<double>::infinity();
+  };
+  double worst = 0;
+  for (int i = i0; i <= i1; ++i) {  // vertical grid lines: their crossings of the box's edges, nodes
+    const double x = x0 + i * cell_m;
+    worst = std::max(worst, std::max(departure(x, y_lo), departure(x, y_hi)));
+    for (int j = j0; j <= j1; ++j) worst = std::max(worst, departure(x, y0 + j * cell_m));
+  }
+  for (int j = j0; j <= j1; ++j) {  // horizontal grid lines
+    const double y = y0 + j * cell_m;
+    worst = std::max(worst, std::max(departure(x_lo, y), departure(x_hi, y)));
   }
   return worst;
 }

@@ -1527,12 +1527,31 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
       };
       // Frame c's interpolant over the block if its check points are within
       // the bound (internal::BlockInterpolationError), else false.
+      const terrain::GridGeometry& dtm = terrain.geometry();
       auto checked_interpolant = [&](const Candidate& c, int c0, int r0, int c1, int r1, const Projection p[4],
                                      internal::BlockInterpolant* out) {
         *out = internal::BlockInterpolant(c0, r0, c1, r1, p);
-        if (internal::BlockInterpolationError(*out, exact_at(c)) <= internal::kMaxInterpolationErrorPx) return true;
-        ++fallback_here;
-        return false;
+        bool ok = internal::BlockInterpolationError(*out, exact_at(c)) <= internal::kMaxInterpolationErrorPx;
+        if (ok) {
+          // The terrain's kinks between the check points: its departure from
+          // the corners' bilinear surface times the image motion per metre.
+          double x[4], y[4], z[4];
+          const int cc[4] = {c0, c1, c0, c1}, rr[4] = {r0, r0, r1, r1};
+          for (int q = 0; q < 4; ++q) {
+            wmap.At(cc[q], rr[q], &x[q], &y[q]);
+            z[q] = heights.Height(x[q], y[q]);
+          }
+          const double dz = internal::TerrainKinkError(x, y, z, dtm.x0_m, dtm.y0_m, dtm.cell_m,
+                                                       [&](double wx, double wy) { return heights.Height(wx, wy); });
+          if (dz > 0) {
+            constexpr double kStepM = 0.5;
+            Projection up;
+            ok = resampler.Project(c, x[0], y[0], z[0] + kStepM, &up) &&
+                 dz * std::hypot(up.u - p[0].u, up.v - p[0].v) / kStepM <= internal::kMaxInterpolationErrorPx;
+          }
+        }
+        if (!ok) ++fallback_here;
+        return ok;
       };
 
       std::vector<int> block_cands;
