@@ -397,10 +397,12 @@ class Resampler {
 
   int VignetteIndex(double r2) const { return std::min(kVignetteLut, static_cast<int>(r2 * vig_scale_)); }
 
+  // Linear -> sRGB code: 0 at or below 0 (and NaN), 255 at or above 1 (the
+  // table's ends), without branches.
   uint8_t ToSrgb(float linear) const {
-    if (!(linear > 0.0f)) return 0;
-    if (linear >= 1.0f) return 255;
-    return to_srgb_[static_cast<int>(linear * 65535.0f + 0.5f)];
+    float l = linear > 0.0f ? linear : 0.0f;
+    l = l < 1.0f ? l : 1.0f;
+    return to_srgb_[static_cast<int>(l * 65535.0f + 0.5f)];
   }
 
  private:
@@ -513,6 +515,51 @@ struct OrthoSink {
                      const std::vector<io::GeoTiffStreamWriter::EncodedTile>& level1,
                      const uint8_t* level1_pixels)>
       encoded_band;
+};
+
+// Band buffers kept between the orthos of a process (a stream's previews
+// and passes, then its final ortho; a bench's runs), all zero: a fresh
+// buffer's pages are faulted in and zeroed by the kernel on first touch
+// (two ~20 MB buffers on the 84-frame road flight), a pooled one was
+// cleared by the last ortho where it wrote. The largest kMaxPooled are
+// kept (one ortho's two bands).
+class BandBufferPool {
+ public:
+  static BandBufferPool& Instance() {
+    static BandBufferPool pool;
+    return pool;
+  }
+  // An all-zero buffer of at least `bytes` (its size() may be larger).
+  PixelBuffer Take(size_t bytes) {
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      int best = -1;  // the smallest pooled buffer that is large enough
+      for (int i = 0; i < static_cast<int>(free_.size()); ++i) {
+        if (free_[i].size() >= bytes && (best < 0 || free_[i].size() < free_[best].size())) best = i;
+      }
+      if (best >= 0) {
+        PixelBuffer b = std::move(free_[best]);
+        free_.erase(free_.begin() + best);
+        return b;
+      }
+    }
+    PixelBuffer b;
+    b.resize(bytes);  // fresh zero pages
+    return b;
+  }
+  // Takes back an all-zero buffer.
+  void Give(PixelBuffer&& b) {
+    std::lock_guard<std::mutex> lock(mu_);
+    free_.push_back(std::move(b));
+    std::sort(free_.begin(), free_.end(),
+              [](const PixelBuffer& x, const PixelBuffer& y) { return x.size() > y.size(); });
+    if (free_.size() > kMaxPooled) free_.resize(kMaxPooled);
+  }
+
+ private:
+  static constexpr size_t kMaxPooled = 2;
+  std::mutex mu_;
+  std::vector<PixelBuffer> free_;
 };
 
 // ---------------------------------------------------------------------------
@@ -1055,13 +1102,16 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
   const int band_rows_max = std::min(tp, height);
   // Two band buffers: band b is rendered while band b - 1 goes through the
   // sink (compression) on another thread, filling the cores' idle time at
-  // the end of each band. Zero pages at first; a tile column that held
-  // pixels is cleared before the buffer is reused.
+  // the end of each band. All zero at first (from the process's pool, else
+  // fresh pages); a tile column that held pixels is cleared before the
+  // buffer is reused, and at the end before it goes back to the pool.
   PixelBuffer band_rgba_buf[2];
   std::vector<int32_t> band_source_buf[2];
   std::vector<char> column_dirty_buf[2];
+  std::vector<int> dirty_rows_buf[2];
   for (int b = 0; b < 2; ++b) {
-    band_rgba_buf[b].resize(static_cast<size_t>(width) * band_rows_max * 4);
+    dirty_rows_buf[b].assign(tiles_x, 0);
+    band_rgba_buf[b] = BandBufferPool::Instance().Take(static_cast<size_t>(width) * band_rows_max * 4);
     if (options.keep_source_map) band_source_buf[b].assign(static_cast<size_t>(width) * band_rows_max, -1);
     column_dirty_buf[b].assign(tiles_x, 0);
   }
@@ -1715,8 +1765,15 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
       fallback_blocks += fallback_here;
       if (row0 == tile.row0) ++tiles_done;
     });
-    for (int k = 0; k < tiles_x; ++k)
-      column_dirty[k] = !tiles[static_cast<size_t>(band) * tiles_x + k].frames.empty();
+    const int rows_now = std::min(height, band_row0 + tp) - band_row0;
+    for (int k = 0; k < tiles_x; ++k) {
+      const bool wrote = !tiles[static_cast<size_t>(band) * tiles_x + k].frames.empty();
+      // Leading rows of the buffer that may hold pixels in this column (a
+      // partial last band clears and writes only its own rows).
+      int& d = dirty_rows_buf[band % 2][k];
+      d = wrote ? std::max(d, rows_now) : (column_dirty[k] && d <= rows_now ? 0 : d);
+      column_dirty[k] = wrote;
+    }
     for (size_t i = 0; i < n; ++i) {
       if (last_band[i] == band) cache.Release(i);
     }
@@ -1740,6 +1797,17 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
   report.tiles_cpu_s = cpu_lap();
   Timer sink_timer;
   if (sink_done.valid()) sink_done.get();
+  // The band buffers back to the pool, cleared where they hold pixels.
+  for (int b = 0; b < 2; ++b) {
+    for (int k = 0; k < tiles_x; ++k) {
+      const Tile& t = tiles[k];
+      for (int r = 0; r < dirty_rows_buf[b][k]; ++r) {
+        std::memset(band_rgba_buf[b].data() + (static_cast<size_t>(r) * width + t.col0) * 4, 0,
+                    static_cast<size_t>(t.col1 - t.col0) * 4);
+      }
+    }
+    BandBufferPool::Instance().Give(std::move(band_rgba_buf[b]));
+  }
   *sink_s = sink_timer.ElapsedSeconds();
   *sink_cpu_s = cpu_lap();
 
