@@ -204,6 +204,16 @@ TEST(Orthophoto, DeterministicAcrossThreadsAndCacheSizes) {
   EXPECT_LT(differ, a.rgba.size() / 1000);
 }
 
+// Cells whose source frame (largest blend weight) differs between two orthos
+// of the same grid: with interpolated seam distances only cells on a seam
+// (both weights ~1/2) may flip.
+size_t SourceMismatches(const ortho::OrthoImage& a, const ortho::OrthoImage& b) {
+  size_t n = 0;
+  for (size_t i = 0; i < a.source_frame.size() && i < b.source_frame.size(); ++i)
+    n += a.source_frame[i] != b.source_frame[i];
+  return n + (a.source_frame.size() != b.source_frame.size() ? 1000000000 : 0);
+}
+
 // The block paths (single-frame blocks, two-frame seam blocks) are an
 // optimisation only: with exact per-cell projections, bit-identical output
 // with and without them, with and without feathering.
@@ -231,8 +241,8 @@ TEST(Orthophoto, BlockFastPathChangesNothing) {
 }
 
 // Interpolating pixel positions inside the fast-path blocks moves samples by
-// far less than a pixel: the same cells and sources, colours within two
-// levels at most, almost all within one (a rounding step).
+// far less than a pixel: the same cells, the same sources but on seams,
+// colours within two levels at most, almost all within one (a rounding step).
 TEST(Orthophoto, InterpolatedBlocksStayWithinAFractionOfAPixel) {
   const SmallFlight& f = GetSmallFlight();
   ortho::OrthoOptions opt;
@@ -244,7 +254,7 @@ TEST(Orthophoto, InterpolatedBlocksStayWithinAFractionOfAPixel) {
   ASSERT_EQ(fast.rgba.size(), exact.rgba.size());
   EXPECT_GT(report.cells_fast_path, report.cells_covered / 5);  // the path is exercised
   EXPECT_GT(report.cells_interpolated, report.cells_covered / 3);
-  EXPECT_TRUE(fast.source_frame == exact.source_frame);
+  EXPECT_LT(SourceMismatches(fast, exact), report.cells_covered / 1000);
   size_t within_one = 0, colour = 0;
   int worst = 0;
   for (size_t i = 0; i < fast.rgba.size(); ++i) {
@@ -266,7 +276,8 @@ TEST(Orthophoto, InterpolatedBlocksStayWithinAFractionOfAPixel) {
 // Over terrain with kerbs (1 m steps every 6 m across the flight) the
 // interpolation check sends the blocks that straddle a step to the exact
 // path: some blocks fall back, and the interpolated ortho stays within a
-// level of the exact one almost everywhere (same cells, same sources).
+// level of the exact one almost everywhere (same cells, same sources but on
+// seams).
 TEST(Orthophoto, InterpolationFallsBackToExactOverTerrainSteps) {
   const SmallFlight& f = GetSmallFlight();
   const terrain::Terrain& t = f.truth_terrain;
@@ -289,7 +300,7 @@ TEST(Orthophoto, InterpolationFallsBackToExactOverTerrainSteps) {
   ASSERT_EQ(fast.rgba.size(), exact.rgba.size());
   EXPECT_GT(report.blocks_exact_fallback, 10u);
   EXPECT_GT(report.cells_interpolated, report.cells_covered / 10);
-  EXPECT_TRUE(fast.source_frame == exact.source_frame);
+  EXPECT_LT(SourceMismatches(fast, exact), report.cells_covered / 1000);
   size_t within_one = 0, colour = 0, alpha_differs = 0;
   int worst = 0;
   for (size_t i = 0; i < fast.rgba.size(); ++i) {

@@ -172,23 +172,30 @@ class BlockInterpolant {
 // one cell wide or high that are not corners). `exact(col, row, &pos)` is the
 // exact projection of the (fractional) cell; +infinity if it fails at a
 // check point (the frame does not see it: no interpolation there).
-template <typename Exact>
-double BlockInterpolationError(const BlockInterpolant& b, Exact&& exact) {
-  const double cm = 0.5 * (b.c0() + b.c1()), rm = 0.5 * (b.r0() + b.r1());
-  const bool wide = b.c1() > b.c0(), high = b.r1() > b.r0();
-  double pts[5][2];
+// The check points of the block [c0, c1] x [r0, r1] (fractional cells):
+// its centre and edge midpoints, those that are not corners. Returns how many.
+inline int BlockCheckPoints(int c0, int r0, int c1, int r1, double pts[5][2]) {
+  const double cm = 0.5 * (c0 + c1), rm = 0.5 * (r0 + r1);
+  const bool wide = c1 > c0, high = r1 > r0;
   int n = 0;
   if (wide && high) {
     pts[n][0] = cm, pts[n++][1] = rm;
-    pts[n][0] = b.c0(), pts[n++][1] = rm;
-    pts[n][0] = b.c1(), pts[n++][1] = rm;
+    pts[n][0] = c0, pts[n++][1] = rm;
+    pts[n][0] = c1, pts[n++][1] = rm;
   }
   if (wide) {
-    pts[n][0] = cm, pts[n++][1] = b.r0();
-    pts[n][0] = cm, pts[n++][1] = b.r1();
+    pts[n][0] = cm, pts[n++][1] = r0;
+    pts[n][0] = cm, pts[n++][1] = r1;
   } else if (high) {
-    pts[n][0] = b.c0(), pts[n++][1] = rm;
+    pts[n][0] = c0, pts[n++][1] = rm;
   }
+  return n;
+}
+
+template <typename Exact>
+double BlockInterpolationError(const BlockInterpolant& b, Exact&& exact) {
+  double pts[5][2];
+  const int n = BlockCheckPoints(b.c0(), b.r0(), b.c1(), b.r1(), pts);
   double worst = 0;
   for (int q = 0; q < n; ++q) {
     PixelPos e;

@@ -56,6 +56,9 @@ constexpr double kGsdStepsPerOctave = 16;
 // within 3/4 of a step of it (the quantum does not flip back and forth).
 constexpr double kGsdHysteresisSteps = 0.75;
 static_assert(kChunkRows % kBlockPx == 0, "chunks must hold whole blocks");
+// Largest error of the interpolated seam distance in two-frame blocks at the
+// check points, output px (a blend weight error < 1.5 x this / feather_px).
+constexpr double kMaxSeamErrorGsd = 0.02;
 
 bool FinitePose(const Rigid3d& p) {
   return p.translation.allFinite() && p.rotation.coeffs().allFinite() &&
@@ -1487,6 +1490,7 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
       struct BlockPlan {
         int a = -1, b = -1;    // b < 0: single frame
         Projection pa[4], pb[4];  // exact corner projections of A and B
+        double s_ab[4];           // pair: signed seam distance (m) at the corners, > 0 where A scores better
       };
       // Per candidate at the corner being classified: tan of the view angle,
       // 1 / height above the cell, and the gradient of tan over the ground
@@ -1560,7 +1564,10 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
           }
           if (!single_ok && !pair_ok) return false;
           plan->pa[q] = best == a0 ? pbest : psecond;
-          if (pair_ok) plan->pb[q] = best == a0 ? psecond : pbest;
+          if (pair_ok) {
+            plan->pb[q] = best == a0 ? psecond : pbest;
+            plan->s_ab[q] = seam_distance(cands[a0], cands[b0], x, y, z, q_tan[a0], q_tan[b0]);
+          }
         }
         plan->a = a0;
         plan->b = single_ok ? -1 : b0;
@@ -1607,6 +1614,7 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
       std::vector<int> block_cands;
       size_t fast_here = 0, pair_here = 0, interp_here = 0;
       std::vector<int> rows_lo(m), rows_hi(m);
+      double check_pts[5][2];
       for (int br = row0; br < row1; br += kBlockPx) {
         const int br1 = std::min(row1, br + kBlockPx) - 1;
         // Per candidate the columns it covers in any of these rows (the hull
@@ -1688,6 +1696,77 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
                               checked_interpolant(ca, bc, br, bc1, br1, plan.pa, &ia) &&
                               checked_interpolant(cb, bc, br, bc1, br1, plan.pb, &ib);
           bool used_a = false, used_b = false;
+          // With interpolated positions, the seam distance too: it is as
+          // smooth (a ratio of the two views' geometry), checked at the same
+          // points against kMaxSeamErrorGsd (a lambda error < 0.003).
+          bool interp_seam = interp;
+          for (int q = 0, n = interp ? internal::BlockCheckPoints(bc, br, bc1, br1, check_pts) : 0;
+               q < n && interp_seam; ++q) {
+            double x, y;
+            wmap.At(check_pts[q][0], check_pts[q][1], &x, &y);
+            const double z = heights.Height(x, y);
+            const double dza = ca.cz - z, dzb = cb.cz - z;
+            if (!std::isfinite(z) || !(dza > 0) || !(dzb > 0)) {
+              interp_seam = false;
+              break;
+            }
+            const double exact = seam_distance(ca, cb, x, y, z, std::hypot(x - ca.cx, y - ca.cy) / dza,
+                                               std::hypot(x - cb.cx, y - cb.cy) / dzb);
+            const double fx = bc1 > bc ? (check_pts[q][0] - bc) / (bc1 - bc) : 0.0;
+            const double fy = br1 > br ? (check_pts[q][1] - br) / (br1 - br) : 0.0;
+            const double interpolated = (1 - fy) * ((1 - fx) * plan.s_ab[0] + fx * plan.s_ab[1]) +
+                                        fy * ((1 - fx) * plan.s_ab[2] + fx * plan.s_ab[3]);
+            interp_seam = std::abs(interpolated - exact) <= kMaxSeamErrorGsd * gsd;
+          }
+          if (interp_seam) {
+            const double inv_w = bc1 > bc ? 1.0 / (bc1 - bc) : 0.0, inv_h = br1 > br ? 1.0 / (br1 - br) : 0.0;
+            for (int r = br; r <= br1; ++r) {
+              Projection la, sa, lb, sb;
+              ia.Row(r, &la, &sa);
+              ib.Row(r, &lb, &sb);
+              const double fy = (r - br) * inv_h;
+              const double sl = plan.s_ab[0] + fy * (plan.s_ab[2] - plan.s_ab[0]);
+              const double ss = (plan.s_ab[1] + fy * (plan.s_ab[3] - plan.s_ab[1]) - sl) * inv_w;
+              for (int c = bc; c <= bc1; ++c) {
+                const double k = c - bc;
+                const double sab = sl + k * ss;
+                const bool a_first = sab >= 0;
+                const Candidate& c1st = a_first ? ca : cb;
+                const Candidate& c2nd = a_first ? cb : ca;
+                const Projection& l1 = a_first ? la : lb;
+                const Projection& s1 = a_first ? sa : sb;
+                Projection p1;
+                p1.u = l1.u + k * s1.u;
+                p1.v = l1.v + k * s1.v;
+                p1.r2 = l1.r2 + k * s1.r2;
+                const double lambda = feather_m > 0 ? SmoothStep(0.5 + std::abs(sab) * inv_feather) : 1.0;
+                float rgb[3];
+                if (lambda < 1.0) {
+                  const Projection& l2 = a_first ? lb : la;
+                  const Projection& s2 = a_first ? sb : sa;
+                  Projection p2;
+                  p2.u = l2.u + k * s2.u;
+                  p2.v = l2.v + k * s2.v;
+                  p2.r2 = l2.r2 + k * s2.r2;
+                  float rgb_1[3], rgb_2[3];
+                  resampler.Sample(c1st, p1, rgb_1);
+                  resampler.Sample(c2nd, p2, rgb_2);
+                  const float l = static_cast<float>(lambda);
+                  for (int ch = 0; ch < 3; ++ch) rgb[ch] = l * rgb_1[ch] + (1 - l) * rgb_2[ch];
+                  used_a = used_b = true;
+                } else {
+                  resampler.Sample(c1st, p1, rgb);
+                  (a_first ? used_a : used_b) = true;
+                }
+                put(r, c, rgb, lambda >= 0.5 ? c1st.frame : c2nd.frame);
+              }
+            }
+            pair_here += block_cells;
+            interp_here += block_cells;
+            if (used_a) used[ca.frame] = 1;
+            if (used_b) used[cb.frame] = 1;
+            continue;
+          }
           for (int r = br; r <= br1; ++r) {
             Projection la, sa, lb, sb;
             if (interp) {
