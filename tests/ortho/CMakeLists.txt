@@ -23,3 +23,6 @@ add_dependencies(ortho_cli_test orthofuse)
 orthofuse_add_test(ortho_block_projection_test
   SRCS block_projection_test.cc
   DEPS orthofuse::ortho orthofuse::terrain)
+orthofuse_add_test(ortho_frame_prefetch_test
+  SRCS frame_prefetch_test.cc
+  DEPS orthofuse::ortho opencv_core opencv_imgcodecs)
