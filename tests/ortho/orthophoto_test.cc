@@ -229,7 +229,9 @@ TEST(Orthophoto, BlockFastPathChangesNothing) {
     // Both block paths are exercised: single-frame blocks, and (with
     // feathering) the two-frame blocks along the seams.
     EXPECT_GT(report.cells_fast_path, report.cells_covered / 5) << "feather " << feather;
-    if (feather > 0) EXPECT_GT(report.cells_pair_path, report.cells_covered / 20);
+    if (feather > 0) {
+      EXPECT_GT(report.cells_pair_path, report.cells_covered / 20);
+    }
     EXPECT_EQ(report.cells_interpolated, 0u);
     opt.block_fast_path = false;
     ortho::OrthoReport slow_report;
@@ -318,6 +320,74 @@ TEST(Orthophoto, InterpolationFallsBackToExactOverTerrainSteps) {
   EXPECT_LE(worst, 1);
   std::printf("terrain steps: %zu blocks projected per cell, %.5f of the colour samples within one level, worst %d\n",
               report.blocks_exact_fallback, static_cast<double>(within_one) / colour, worst);
+}
+
+// Frames of flat, distinct colours (neighbours in a strip differ in blue
+// and red, the two strips in green): every blend weight shows in the pixel,
+// where rendered frames of the same ground would hide a weight error. The
+// two-frame blocks near an image border ("faded": the seam's smoothstep
+// times the better-scored frame's edge weight, per cell) against the full
+// per-cell procedure: bit-identical with exact projections; interpolated,
+// within a level or two (a weight error < 0.01) in every cell. With the
+// default 16 px feather a faded block's better frame is nearly never within
+// the feather of its border (the block needs the diagonal, ~16 px, to see
+// every cell): it is the other frame that nears its border; a 48 px feather
+// has blocks whose better frame fades out too.
+TEST(Orthophoto, FadedPairBlocksBlendAsTheFullProcedure) {
+  const SmallFlight& f = GetSmallFlight();
+  const CameraModel& cam = f.sim.flight.cam.model;
+  ortho::FrameSource flat;
+  flat.num_frames = f.num_frames();
+  flat.load = [&cam](size_t i) {
+    const double b = i % 2 ? 230 : 25, g = (i / 8) % 2 ? 230 : 25, r = (i / 2) % 2 ? 230 : 25;
+    return ortho::FrameImageFromMat(cv::Mat(cam.height, cam.width, CV_8UC3, cv::Scalar(b, g, r)));
+  };
+  auto build = [&](const ortho::OrthoOptions& opt, ortho::OrthoReport* report) {
+    return ortho::ComputeOrthophoto(flat, cam, f.sim.truth.world_from_cam, f.truth_terrain, f.frame, opt, report);
+  };
+  for (double feather : {16.0, 48.0}) {
+    ortho::OrthoOptions opt;
+    opt.feather_px = feather;
+    opt.keep_source_map = true;
+    opt.interpolate_blocks = false;
+    ortho::OrthoReport blocks_report, full_report, interp_report;
+    const ortho::OrthoImage blocks = build(opt, &blocks_report);
+    // The faded blocks are exercised, and are a part of the pair blocks.
+    EXPECT_GT(blocks_report.cells_pair_faded, blocks_report.cells_covered / 100) << "feather " << feather;
+    EXPECT_LT(blocks_report.cells_pair_faded, blocks_report.cells_pair_path) << "feather " << feather;
+    opt.block_fast_path = false;
+    const ortho::OrthoImage full = build(opt, &full_report);
+    EXPECT_EQ(full_report.cells_pair_path + full_report.cells_pair_faded, 0u);
+    EXPECT_TRUE(blocks.rgba == full.rgba) << "feather " << feather;
+    EXPECT_TRUE(blocks.source_frame == full.source_frame) << "feather " << feather;
+    opt.block_fast_path = true;
+    opt.interpolate_blocks = true;
+    const ortho::OrthoImage interp = build(opt, &interp_report);
+    EXPECT_GT(interp_report.cells_pair_faded, interp_report.cells_covered / 100) << "feather " << feather;
+    EXPECT_GT(interp_report.cells_interpolated, interp_report.cells_covered / 3) << "feather " << feather;
+    ASSERT_EQ(interp.rgba.size(), full.rgba.size());
+    // Blended cells (a colour between two frames') differ from the full
+    // procedure only by the interpolation's weight error.
+    size_t blended = 0, differ = 0;
+    int worst = 0;
+    for (size_t i = 0; i < full.rgba.size(); i += 4) {
+      int d = 0;
+      for (int ch = 0; ch < 4; ++ch) {
+        d = std::max(d, std::abs(static_cast<int>(interp.rgba[i + ch]) - static_cast<int>(full.rgba[i + ch])));
+      }
+      const uint8_t* p = &full.rgba[i];
+      blended += p[3] && ((p[0] > 40 && p[0] < 215) || (p[1] > 40 && p[1] < 215) || (p[2] > 40 && p[2] < 215));
+      differ += d != 0;
+      worst = std::max(worst, d);
+    }
+    EXPECT_GT(blended, full_report.cells_covered / 50) << "feather " << feather;  // seams and fades are there
+    EXPECT_LE(worst, 2) << "feather " << feather;
+    EXPECT_LT(SourceMismatches(interp, full), interp_report.cells_covered / 1000) << "feather " << feather;
+    std::printf("flat frames, feather %.0f px: %.2f %% of the cells in faded pair blocks (%.2f %% pair), %zu blended, "
+                "%zu differ when interpolated, worst %d\n",
+                feather, 100.0 * interp_report.cells_pair_faded / interp_report.cells_covered,
+                100.0 * interp_report.cells_pair_path / interp_report.cells_covered, blended, differ, worst);
+  }
 }
 
 // A 40-frame straight strip of 160x90 noise images (cheap: no rendering)

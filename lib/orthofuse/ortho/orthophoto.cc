@@ -59,6 +59,12 @@ static_assert(kChunkRows % kBlockPx == 0, "chunks must hold whole blocks");
 // Largest error of the interpolated seam distance in two-frame blocks at the
 // check points, output px (a blend weight error < 1.5 x this / feather_px).
 constexpr double kMaxSeamErrorGsd = 0.02;
+// In a faded pair block (a border within the feather) the blend is not
+// symmetric across the seam (only the better-scored frame's edge weight
+// counts), so which frame is first must be exact: cells whose interpolated
+// seam distance is within this (GSD, twice the checked bound) of 0 take the
+// full per-cell procedure.
+constexpr double kFadedSeamSignMarginGsd = 2 * kMaxSeamErrorGsd;
 
 bool FinitePose(const Rigid3d& p) {
   return p.translation.allFinite() && p.rotation.coeffs().allFinite() &&
@@ -478,7 +484,8 @@ std::string OrthoReport::Summary() const {
   s << "  tiles: " << tiles_processed << " of " << tiles << "; coverage " << 100.0 * coverage
     << " % of the grid, " << (cells_covered ? 100.0 * cells_fast_path / cells_covered : 0.0)
     << " % of the cells by single-frame blocks, " << (cells_covered ? 100.0 * cells_pair_path / cells_covered : 0.0)
-    << " % by two-frame blocks; " << (cells_covered ? 100.0 * cells_interpolated / cells_covered : 0.0)
+    << " % by two-frame blocks (" << (cells_covered ? 100.0 * cells_pair_faded / cells_covered : 0.0)
+    << " % with an edge fade); " << (cells_covered ? 100.0 * cells_interpolated / cells_covered : 0.0)
     << " % interpolated, " << blocks_exact_fallback << " blocks projected per cell (check > "
     << internal::kMaxInterpolationErrorPx << " px)\n";
   s << "  illumination: " << illumination.samples << " samples, " << illumination.observations
@@ -1162,6 +1169,7 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
   std::atomic<size_t> covered_cells{0};
   std::atomic<size_t> fast_cells{0};
   std::atomic<size_t> pair_cells{0};
+  std::atomic<size_t> faded_cells{0};
   std::atomic<size_t> interp_cells{0};
   std::atomic<size_t> fallback_blocks{0};
   std::unique_ptr<std::atomic<size_t>[]> tile_cells(new std::atomic<size_t>[tiles.size()]);
@@ -1387,6 +1395,13 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
         return (tan_c - tan_a) / std::max(std::sqrt(gx * gx + gy * gy), 1e-9);
       };
 
+      // A's edge weight at a projection: smoothstep of its distance (m) from
+      // the usable image border over the feather (slow_cell's edge_w).
+      auto edge_weight = [&](const Projection& p) {
+        const double edge_m = resampler.EdgeDistancePx(p) * p.range * inv_fx;
+        return edge_m >= feather_m ? 1.0 : SmoothStep(edge_m * inv_feather);
+      };
+
       // The full per-cell procedure: candidates whose row interval holds the
       // cell ranked lazily by tan^2 (selection: usually one or two needed).
       auto slow_cell = [&](int row, int col, const std::vector<int>& active) {
@@ -1477,20 +1492,29 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
       //  - single frame: A is the best-scored at the four corners against
       //    every candidate of the block, every other frame's seam is farther
       //    than half the feather plus the diagonal, and A's image border
-      //    farther than the feather plus the diagonal: the full procedure
-      //    gives A alone (lambda = 1) in every cell;
+      //    farther than the feather plus the diagonal (or than the diagonal
+      //    when A is the block's only candidate: no frame to fade to, the
+      //    full procedure never fades it): the full procedure gives A alone
+      //    (lambda = 1) in every cell;
       //  - pair: {A, B} are the two best-scored at the four corners (in
       //    either order), every other frame's seam with either of them is
       //    farther than the diagonal (it never ranks in the first two), and
-      //    both image borders farther than the feather plus the diagonal
-      //    (both see every cell, edge weight 1): the full procedure blends
-      //    the better of the two with the other by the seam's smoothstep in
-      //    every cell (lambda = 1 where B is beyond the feather, as there).
+      //    both image borders farther than the diagonal (both see every
+      //    cell): the full procedure blends the better of the two with the
+      //    other by the seam's smoothstep times the better one's edge weight
+      //    in every cell (lambda = 1 where B is beyond the feather and the
+      //    border too, as there). Where a border is within the feather plus
+      //    the diagonal at a corner the block is "faded": the edge weight is
+      //    computed per cell (else it is 1 everywhere), and since it makes
+      //    the blend asymmetric across the seam, cells whose interpolated
+      //    seam distance is too close to 0 for its sign to be sure take the
+      //    full procedure.
       const double diag_m = 1.25 * std::sqrt(2.0) * (kBlockPx + 1) * gsd;
       struct BlockPlan {
         int a = -1, b = -1;    // b < 0: single frame
         Projection pa[4], pb[4];  // exact corner projections of A and B
         double s_ab[4];           // pair: signed seam distance (m) at the corners, > 0 where A scores better
+        bool faded = false;       // pair: a border within the feather plus the diagonal (edge weight per cell)
       };
       // Per candidate at the corner being classified: tan of the view angle,
       // 1 / height above the cell, and the gradient of tan over the ground
@@ -1557,10 +1581,16 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
           Projection pbest, psecond;
           if (!resampler.Project(cands[best], x, y, z, &pbest)) return false;
           const double edge_best = resampler.EdgeDistancePx(pbest) * pbest.range * inv_fx;
-          single_ok = single_ok && edge_best >= border;
+          // A frame alone in the block fades nowhere (there is no frame to
+          // fade to): it only has to see every cell.
+          single_ok = single_ok && edge_best >= (block_cands.size() == 1 ? diag_m : border);
           if (pair_ok) {
-            pair_ok = edge_best >= border && resampler.Project(cands[second], x, y, z, &psecond) &&
-                      resampler.EdgeDistancePx(psecond) * psecond.range * inv_fx >= border;
+            // Both see every cell; near a border the cell's edge weight is
+            // computed per cell (faded).
+            const bool seen = edge_best >= diag_m && resampler.Project(cands[second], x, y, z, &psecond);
+            const double edge_second = seen ? resampler.EdgeDistancePx(psecond) * psecond.range * inv_fx : 0.0;
+            pair_ok = seen && edge_second >= diag_m;
+            plan->faded = plan->faded || edge_best < border || edge_second < border;
           }
           if (!single_ok && !pair_ok) return false;
           plan->pa[q] = best == a0 ? pbest : psecond;
@@ -1612,7 +1642,7 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
       };
 
       std::vector<int> block_cands;
-      size_t fast_here = 0, pair_here = 0, interp_here = 0;
+      size_t fast_here = 0, pair_here = 0, faded_here = 0, interp_here = 0;
       std::vector<int> rows_lo(m), rows_hi(m);
       double check_pts[5][2];
       for (int br = row0; br < row1; br += kBlockPx) {
@@ -1720,6 +1750,8 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
           }
           if (interp_seam) {
             const double inv_w = bc1 > bc ? 1.0 / (bc1 - bc) : 0.0, inv_h = br1 > br ? 1.0 / (br1 - br) : 0.0;
+            const double sign_margin = kFadedSeamSignMarginGsd * gsd;
+            size_t block_pair_cells = 0;
             for (int r = br; r <= br1; ++r) {
               Projection la, sa, lb, sb;
               ia.Row(r, &la, &sa);
@@ -1730,6 +1762,11 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
               for (int c = bc; c <= bc1; ++c) {
                 const double k = c - bc;
                 const double sab = sl + k * ss;
+                if (plan.faded && std::abs(sab) < sign_margin) {
+                  slow_cell(r, c, block_cands);  // the first frame's edge weight: exact order
+                  continue;
+                }
+                ++block_pair_cells;
                 const bool a_first = sab >= 0;
                 const Candidate& c1st = a_first ? ca : cb;
                 const Candidate& c2nd = a_first ? cb : ca;
@@ -1739,7 +1776,11 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
                 p1.u = l1.u + k * s1.u;
                 p1.v = l1.v + k * s1.v;
                 p1.r2 = l1.r2 + k * s1.r2;
-                const double lambda = feather_m > 0 ? SmoothStep(0.5 + std::abs(sab) * inv_feather) : 1.0;
+                double lambda = feather_m > 0 ? SmoothStep(0.5 + std::abs(sab) * inv_feather) : 1.0;
+                if (plan.faded && feather_m > 0) {
+                  p1.range = l1.range + k * s1.range;
+                  lambda *= edge_weight(p1);
+                }
                 float rgb[3];
                 if (lambda < 1.0) {
                   const Projection& l2 = a_first ? lb : la;
@@ -1748,12 +1789,13 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
                   p2.u = l2.u + k * s2.u;
                   p2.v = l2.v + k * s2.v;
                   p2.r2 = l2.r2 + k * s2.r2;
-                  float rgb_1[3], rgb_2[3];
-                  resampler.Sample(c1st, p1, rgb_1);
+                  float rgb_1[3] = {0, 0, 0}, rgb_2[3];
+                  if (lambda > 0) resampler.Sample(c1st, p1, rgb_1);
                   resampler.Sample(c2nd, p2, rgb_2);
                   const float l = static_cast<float>(lambda);
                   for (int ch = 0; ch < 3; ++ch) rgb[ch] = l * rgb_1[ch] + (1 - l) * rgb_2[ch];
-                  used_a = used_b = true;
+                  if (lambda > 0) (a_first ? used_a : used_b) = true;
+                  (a_first ? used_b : used_a) = true;
                 } else {
                   resampler.Sample(c1st, p1, rgb);
                   (a_first ? used_a : used_b) = true;
@@ -1761,8 +1803,9 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
                 put(r, c, rgb, lambda >= 0.5 ? c1st.frame : c2nd.frame);
               }
             }
-            pair_here += block_cells;
-            interp_here += block_cells;
+            pair_here += block_pair_cells;
+            interp_here += block_pair_cells;
+            if (plan.faded) faded_here += block_pair_cells;
             if (used_a) used[ca.frame] = 1;
             if (used_b) used[cb.frame] = 1;
             continue;
@@ -1805,8 +1848,9 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
               double lambda = 1.0;
               if (feather_m > 0) {
                 // The seam weight, unless the second frame is beyond the
-                // bound on the seam's distance that gives lambda = 1 anyway
-                // (slow_cell's reach: |grad(tan_2 - tan_1)| <= 1/dz_1 + 1/dz_2).
+                // bound on the seam's distance that gives 1 anyway
+                // (slow_cell's reach: |grad(tan_2 - tan_1)| <= 1/dz_1 + 1/dz_2),
+                // times the first frame's edge weight near its border.
                 const double t2_1 = a_first ? t2a : t2b, t2_2 = a_first ? t2b : t2a;
                 const double tan_1 = std::sqrt(t2_1);
                 const double reach = tan_1 + 0.5 * feather_m * (1.0 / dza + 1.0 / dzb);
@@ -1814,21 +1858,32 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
                   const double s = seam_distance(c1st, c2nd, x, y, z, tan_1, std::sqrt(t2_2));
                   lambda = SmoothStep(0.5 + s * inv_feather);
                 }
+                if (plan.faded) {
+                  Projection p1 = p1st;
+                  if (interp) {
+                    const Projection& l1 = a_first ? la : lb;
+                    const Projection& s1 = a_first ? sa : sb;
+                    p1.range = l1.range + (c - bc) * s1.range;
+                  }
+                  lambda *= edge_weight(p1);
+                }
               }
               float rgb[3];
               if (lambda < 1.0) {
-                float rgb_1[3], rgb_2[3];
-                resampler.Sample(c1st, p1st, rgb_1);
+                float rgb_1[3] = {0, 0, 0}, rgb_2[3];
+                if (lambda > 0) resampler.Sample(c1st, p1st, rgb_1);
                 resampler.Sample(c2nd, p2nd, rgb_2);
                 const float l = static_cast<float>(lambda);
                 for (int ch = 0; ch < 3; ++ch) rgb[ch] = l * rgb_1[ch] + (1 - l) * rgb_2[ch];
-                used_a = used_b = true;
+                if (lambda > 0) (a_first ? used_a : used_b) = true;
+                (a_first ? used_b : used_a) = true;
               } else {
                 resampler.Sample(c1st, p1st, rgb);
                 (a_first ? used_a : used_b) = true;
               }
               put(r, c, rgb, lambda >= 0.5 ? c1st.frame : c2nd.frame);
               ++pair_here;
+              faded_here += plan.faded;
               interp_here += interp;
             }
           }
@@ -1840,6 +1895,7 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
       tile_cells[static_cast<size_t>(band) * tiles_x + k] += covered_here;
       fast_cells += fast_here;
       pair_cells += pair_here;
+      faded_cells += faded_here;
       interp_cells += interp_here;
       fallback_blocks += fallback_here;
       if (row0 == tile.row0) ++tiles_done;
@@ -1909,6 +1965,7 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
   report.cells_covered = covered;
   report.cells_fast_path = fast_cells;
   report.cells_pair_path = pair_cells;
+  report.cells_pair_faded = faded_cells;
   report.cells_interpolated = interp_cells;
   report.blocks_exact_fallback = fallback_blocks;
   report.coverage = static_cast<double>(covered) / (static_cast<double>(width) * height);

@@ -53,8 +53,15 @@
 //     it), at A's border it reaches 0, so no seam shows as a step.
 //     Blocks of 8 x 8 cells whose four corners prove that one frame wins
 //     everywhere in the block without blending (score and border margins
-//     larger than the feather plus the block diagonal) skip the ranking and
-//     project only that frame: the same result, ~2x faster per cell.
+//     larger than the feather plus the block diagonal), or that only the
+//     pair A, B matters everywhere in it (the two best-scored at the
+//     corners, every other seam farther than the diagonal, both borders
+//     farther than the diagonal; within the feather of a border A's edge
+//     weight per cell), skip the ranking: the same result with exact
+//     projections. Inside them the pixel positions
+//     (and a pair's seam distance) are interpolated from the corners when a
+//     per-block check bounds the error by 0.02 px (block_projection.h),
+//     else projected per cell.
 //  6. Output: RGB + alpha (255 where a frame covers the cell, 0 elsewhere).
 //
 //   ortho::OrthoOptions opt;                         // opt.Validate() == "" when usable
@@ -100,9 +107,11 @@ struct OrthoOptions {
   int threads = 0;                         // worker threads; 0 = all OpenMP threads
   int64_t max_output_pixels = 1000000000;  // refuse larger grids (4 bytes per pixel in memory)
   bool keep_source_map = false;            // fill OrthoImage::source_frame (4 bytes per pixel, tests / QA)
-  bool block_fast_path = true;  // single-frame 8x8 blocks away from seams (same result; false for tests)
-  // In those blocks, pixel positions interpolated between exact projections
-  // at the block corners (< 0.1 GSD from exact; false: every cell exact).
+  bool block_fast_path = true;  // single- and two-frame 8x8 blocks (same result; false for tests)
+  // In those blocks, pixel positions (and seam distances) interpolated
+  // between exact values at the block corners where a check at five points
+  // and the terrain's kinks bound the error by 0.02 px (block_projection.h;
+  // false: every cell exact).
   bool interpolate_blocks = true;
   // GeoTIFF layout: tiled 256 px, deflate level 1 (3x faster than 6 for ~10 % more bytes),
   // predictor, all internal overviews down to one tile.
@@ -155,6 +164,7 @@ struct OrthoReport {
   size_t cells_covered = 0;        // cells with data (alpha 255)
   size_t cells_fast_path = 0;      // of those, resampled by the single-frame block fast path
   size_t cells_pair_path = 0;      // by the two-frame (seam) blocks
+  size_t cells_pair_faded = 0;     // of those, in blocks near a border (edge weight per cell)
   // Cells whose frame positions were interpolated inside a block (both
   // paths), and blocks whose interpolation check failed (projected per cell).
   size_t cells_interpolated = 0, blocks_exact_fallback = 0;
