@@ -204,8 +204,19 @@ TEST(Orthophoto, DeterministicAcrossThreadsAndCacheSizes) {
   EXPECT_LT(differ, a.rgba.size() / 1000);
 }
 
-// The single-frame block fast path is an optimisation only: bit-identical
-// output with and without it, with and without feathering.
+// Cells whose source frame (largest blend weight) differs between two orthos
+// of the same grid: with interpolated seam distances only cells on a seam
+// (both weights ~1/2) may flip.
+size_t SourceMismatches(const ortho::OrthoImage& a, const ortho::OrthoImage& b) {
+  size_t n = 0;
+  for (size_t i = 0; i < a.source_frame.size() && i < b.source_frame.size(); ++i)
+    n += a.source_frame[i] != b.source_frame[i];
+  return n + (a.source_frame.size() != b.source_frame.size() ? 1000000000 : 0);
+}
+
+// The block paths (single-frame blocks, two-frame seam blocks) are an
+// optimisation only: with exact per-cell projections, bit-identical output
+// with and without them, with and without feathering.
 TEST(Orthophoto, BlockFastPathChangesNothing) {
   const SmallFlight& f = GetSmallFlight();
   for (double feather : {16.0, 0.0}) {
@@ -213,17 +224,27 @@ TEST(Orthophoto, BlockFastPathChangesNothing) {
     opt.feather_px = feather;
     opt.keep_source_map = true;
     opt.interpolate_blocks = false;
-    const ortho::OrthoImage fast = Build(f, opt);
+    ortho::OrthoReport report;
+    const ortho::OrthoImage fast = Build(f, opt, &report);
+    // Both block paths are exercised: single-frame blocks, and (with
+    // feathering) the two-frame blocks along the seams.
+    EXPECT_GT(report.cells_fast_path, report.cells_covered / 5) << "feather " << feather;
+    if (feather > 0) {
+      EXPECT_GT(report.cells_pair_path, report.cells_covered / 20);
+    }
+    EXPECT_EQ(report.cells_interpolated, 0u);
     opt.block_fast_path = false;
-    const ortho::OrthoImage slow = Build(f, opt);
+    ortho::OrthoReport slow_report;
+    const ortho::OrthoImage slow = Build(f, opt, &slow_report);
+    EXPECT_EQ(slow_report.cells_fast_path + slow_report.cells_pair_path, 0u);
     EXPECT_TRUE(fast.rgba == slow.rgba) << "feather " << feather;
     EXPECT_TRUE(fast.source_frame == slow.source_frame) << "feather " << feather;
   }
 }
 
 // Interpolating pixel positions inside the fast-path blocks moves samples by
-// far less than a pixel: the same cells and sources, colours within two
-// levels at most, almost all within one (a rounding step).
+// far less than a pixel: the same cells, the same sources but on seams,
+// colours within two levels at most, almost all within one (a rounding step).
 TEST(Orthophoto, InterpolatedBlocksStayWithinAFractionOfAPixel) {
   const SmallFlight& f = GetSmallFlight();
   ortho::OrthoOptions opt;
@@ -234,7 +255,8 @@ TEST(Orthophoto, InterpolatedBlocksStayWithinAFractionOfAPixel) {
   const ortho::OrthoImage exact = Build(f, opt);
   ASSERT_EQ(fast.rgba.size(), exact.rgba.size());
   EXPECT_GT(report.cells_fast_path, report.cells_covered / 5);  // the path is exercised
-  EXPECT_TRUE(fast.source_frame == exact.source_frame);
+  EXPECT_GT(report.cells_interpolated, report.cells_covered / 3);
+  EXPECT_LT(SourceMismatches(fast, exact), report.cells_covered / 1000);
   size_t within_one = 0, colour = 0;
   int worst = 0;
   for (size_t i = 0; i < fast.rgba.size(); ++i) {
@@ -251,6 +273,121 @@ TEST(Orthophoto, InterpolatedBlocksStayWithinAFractionOfAPixel) {
   EXPECT_LE(worst, 2);
   std::printf("interpolated blocks: %.5f of the colour samples within one level, worst %d\n",
               static_cast<double>(within_one) / colour, worst);
+}
+
+// Over terrain with kerbs (1 m steps every 6 m across the flight) the
+// interpolation check sends the blocks that straddle a step to the exact
+// path: some blocks fall back, and the interpolated ortho stays within a
+// level of the exact one almost everywhere (same cells, same sources but on
+// seams).
+TEST(Orthophoto, InterpolationFallsBackToExactOverTerrainSteps) {
+  const SmallFlight& f = GetSmallFlight();
+  const terrain::Terrain& t = f.truth_terrain;
+  std::vector<float> h = t.heights();
+  const terrain::GridGeometry& g = t.geometry();
+  for (int r = 0; r < g.rows; ++r) {
+    for (int c = 0; c < g.cols; ++c) {
+      if (std::fmod(std::abs(g.CellX(c)), 6.0) < 3.0) h[g.Index(c, r)] += 1.0f;
+    }
+  }
+  const terrain::Terrain kerbs(g, h);
+  ortho::OrthoOptions opt;
+  opt.keep_source_map = true;
+  ortho::OrthoReport report;
+  const ortho::OrthoImage fast = ortho::ComputeOrthophoto(f.Source(), f.sim.flight.cam.model,
+                                                          f.sim.truth.world_from_cam, kerbs, f.frame, opt, &report);
+  opt.interpolate_blocks = false;
+  const ortho::OrthoImage exact = ortho::ComputeOrthophoto(f.Source(), f.sim.flight.cam.model,
+                                                           f.sim.truth.world_from_cam, kerbs, f.frame, opt);
+  ASSERT_EQ(fast.rgba.size(), exact.rgba.size());
+  EXPECT_GT(report.blocks_exact_fallback, 10u);
+  EXPECT_GT(report.cells_interpolated, report.cells_covered / 10);
+  EXPECT_LT(SourceMismatches(fast, exact), report.cells_covered / 1000);
+  size_t within_one = 0, colour = 0, alpha_differs = 0;
+  int worst = 0;
+  for (size_t i = 0; i < fast.rgba.size(); ++i) {
+    const int d = std::abs(static_cast<int>(fast.rgba[i]) - static_cast<int>(exact.rgba[i]));
+    if (i % 4 == 3) {
+      alpha_differs += d != 0;
+      continue;
+    }
+    ++colour;
+    within_one += d <= 1;
+    worst = std::max(worst, d);
+  }
+  EXPECT_EQ(alpha_differs, 0u);
+  EXPECT_GT(static_cast<double>(within_one) / colour, 0.999) << within_one << " of " << colour;
+  EXPECT_LE(worst, 1);
+  std::printf("terrain steps: %zu blocks projected per cell, %.5f of the colour samples within one level, worst %d\n",
+              report.blocks_exact_fallback, static_cast<double>(within_one) / colour, worst);
+}
+
+// Frames of flat, distinct colours (neighbours in a strip differ in blue
+// and red, the two strips in green): every blend weight shows in the pixel,
+// where rendered frames of the same ground would hide a weight error. The
+// two-frame blocks near an image border ("faded": the seam's smoothstep
+// times the better-scored frame's edge weight, per cell) against the full
+// per-cell procedure: bit-identical with exact projections; interpolated,
+// within a level or two (a weight error < 0.01) in every cell. With the
+// default 16 px feather a faded block's better frame is nearly never within
+// the feather of its border (the block needs the diagonal, ~16 px, to see
+// every cell): it is the other frame that nears its border; a 48 px feather
+// has blocks whose better frame fades out too.
+TEST(Orthophoto, FadedPairBlocksBlendAsTheFullProcedure) {
+  const SmallFlight& f = GetSmallFlight();
+  const CameraModel& cam = f.sim.flight.cam.model;
+  ortho::FrameSource flat;
+  flat.num_frames = f.num_frames();
+  flat.load = [&cam](size_t i) {
+    const double b = i % 2 ? 230 : 25, g = (i / 8) % 2 ? 230 : 25, r = (i / 2) % 2 ? 230 : 25;
+    return ortho::FrameImageFromMat(cv::Mat(cam.height, cam.width, CV_8UC3, cv::Scalar(b, g, r)));
+  };
+  auto build = [&](const ortho::OrthoOptions& opt, ortho::OrthoReport* report) {
+    return ortho::ComputeOrthophoto(flat, cam, f.sim.truth.world_from_cam, f.truth_terrain, f.frame, opt, report);
+  };
+  for (double feather : {16.0, 48.0}) {
+    ortho::OrthoOptions opt;
+    opt.feather_px = feather;
+    opt.keep_source_map = true;
+    opt.interpolate_blocks = false;
+    ortho::OrthoReport blocks_report, full_report, interp_report;
+    const ortho::OrthoImage blocks = build(opt, &blocks_report);
+    // The faded blocks are exercised, and are a part of the pair blocks.
+    EXPECT_GT(blocks_report.cells_pair_faded, blocks_report.cells_covered / 100) << "feather " << feather;
+    EXPECT_LT(blocks_report.cells_pair_faded, blocks_report.cells_pair_path) << "feather " << feather;
+    opt.block_fast_path = false;
+    const ortho::OrthoImage full = build(opt, &full_report);
+    EXPECT_EQ(full_report.cells_pair_path + full_report.cells_pair_faded, 0u);
+    EXPECT_TRUE(blocks.rgba == full.rgba) << "feather " << feather;
+    EXPECT_TRUE(blocks.source_frame == full.source_frame) << "feather " << feather;
+    opt.block_fast_path = true;
+    opt.interpolate_blocks = true;
+    const ortho::OrthoImage interp = build(opt, &interp_report);
+    EXPECT_GT(interp_report.cells_pair_faded, interp_report.cells_covered / 100) << "feather " << feather;
+    EXPECT_GT(interp_report.cells_interpolated, interp_report.cells_covered / 3) << "feather " << feather;
+    ASSERT_EQ(interp.rgba.size(), full.rgba.size());
+    // Blended cells (a colour between two frames') differ from the full
+    // procedure only by the interpolation's weight error.
+    size_t blended = 0, differ = 0;
+    int worst = 0;
+    for (size_t i = 0; i < full.rgba.size(); i += 4) {
+      int d = 0;
+      for (int ch = 0; ch < 4; ++ch) {
+        d = std::max(d, std::abs(static_cast<int>(interp.rgba[i + ch]) - static_cast<int>(full.rgba[i + ch])));
+      }
+      const uint8_t* p = &full.rgba[i];
+      blended += p[3] && ((p[0] > 40 && p[0] < 215) || (p[1] > 40 && p[1] < 215) || (p[2] > 40 && p[2] < 215));
+      differ += d != 0;
+      worst = std::max(worst, d);
+    }
+    EXPECT_GT(blended, full_report.cells_covered / 50) << "feather " << feather;  // seams and fades are there
+    EXPECT_LE(worst, 2) << "feather " << feather;
+    EXPECT_LT(SourceMismatches(interp, full), interp_report.cells_covered / 1000) << "feather " << feather;
+    std::printf("flat frames, feather %.0f px: %.2f %% of the cells in faded pair blocks (%.2f %% pair), %zu blended, "
+                "%zu differ when interpolated, worst %d\n",
+                feather, 100.0 * interp_report.cells_pair_faded / interp_report.cells_covered,
+                100.0 * interp_report.cells_pair_path / interp_report.cells_covered, blended, differ, worst);
+  }
 }
 
 // A 40-frame straight strip of 160x90 noise images (cheap: no rendering)

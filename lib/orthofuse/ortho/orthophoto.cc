@@ -21,6 +21,7 @@
 #include <sstream>
 #include <unordered_map>
 
+#include "orthofuse/ortho/block_projection.h"
 #include "orthofuse/ortho/frame_cache.h"
 #include "orthofuse/ortho/huge_pages.h"
 #include "orthofuse/ortho/map_projection.h"
@@ -55,6 +56,15 @@ constexpr double kGsdStepsPerOctave = 16;
 // within 3/4 of a step of it (the quantum does not flip back and forth).
 constexpr double kGsdHysteresisSteps = 0.75;
 static_assert(kChunkRows % kBlockPx == 0, "chunks must hold whole blocks");
+// Largest error of the interpolated seam distance in two-frame blocks at the
+// check points, output px (a blend weight error < 1.5 x this / feather_px).
+constexpr double kMaxSeamErrorGsd = 0.02;
+// In a faded pair block (a border within the feather) the blend is not
+// symmetric across the seam (only the better-scored frame's edge weight
+// counts), so which frame is first must be exact: cells whose interpolated
+// seam distance is within this (GSD, twice the checked bound) of 0 take the
+// full per-cell procedure.
+constexpr double kFadedSeamSignMarginGsd = 2 * kMaxSeamErrorGsd;
 
 bool FinitePose(const Rigid3d& p) {
   return p.translation.allFinite() && p.rotation.coeffs().allFinite() &&
@@ -290,38 +300,23 @@ struct Tile {
   std::vector<int> frames;            // candidate frames
 };
 
-// A candidate frame of a tile, flattened for the per-cell loop.
-struct Candidate {
+// A candidate frame of a tile, flattened for the per-cell loop: its pose
+// (cam_from_world rotation, centre), pixels and gain.
+struct Candidate : internal::FramePose {
   int frame = 0;
-  double r[9];  // cam_from_world rotation, row-major
-  double cx = 0, cy = 0, cz = 0;
   const uint8_t* pixels = nullptr;
   size_t stride = 0;
   float inv_gain = 1;
 };
 
-struct Projection {
-  double u = 0, v = 0, r2 = 0, range = 0;
-};
+using Projection = internal::PixelPos;
 
 class Resampler {
  public:
   Resampler(const CameraModel& camera, const FrameImage& mask, int margin_px, const IlluminationModel& light)
-      : cam_(camera), mask_(mask) {
-    u_min_ = margin_px;
-    v_min_ = margin_px;
-    u_max_ = camera.width - 1.0 - margin_px;
-    v_max_ = camera.height - 1.0 - margin_px;
-    // Largest undistorted radius in the image (corners), with some room: beyond
-    // it the distortion polynomial is not trusted (it may fold back).
-    double r2 = 0;
-    for (const Eigen::Vector2d& p : {Eigen::Vector2d(-0.5, -0.5), Eigen::Vector2d(camera.width - 0.5, -0.5),
-                                     Eigen::Vector2d(-0.5, camera.height - 0.5),
-                                     Eigen::Vector2d(camera.width - 0.5, camera.height - 0.5)}) {
-      r2 = std::max(r2, camera.PixelToNormalized(p).squaredNorm());
-    }
-    r2_limit_ = 1.44 * r2;
-    vig_scale_ = (kVignetteLut - 1) / r2_limit_;
+      : cam_(camera), mask_(mask), proj_(camera, margin_px) {
+    const double r2_limit = proj_.r2_limit();
+    vig_scale_ = (kVignetteLut - 1) / r2_limit;
     inv_vignetting_.resize(kVignetteLut + 1);
     for (int i = 0; i <= kVignetteLut; ++i) {
       inv_vignetting_[i] =
@@ -336,25 +331,8 @@ class Resampler {
   }
 
   bool Project(const Candidate& c, double x, double y, double z, Projection* out) const {
-    const double dx = x - c.cx, dy = y - c.cy, dz = z - c.cz;
-    const double pz = c.r[6] * dx + c.r[7] * dy + c.r[8] * dz;
-    if (pz <= 1e-6) return false;
-    const double inv = 1.0 / pz;
-    const double xn = (c.r[0] * dx + c.r[1] * dy + c.r[2] * dz) * inv;
-    const double yn = (c.r[3] * dx + c.r[4] * dy + c.r[5] * dz) * inv;
-    const double r2 = xn * xn + yn * yn;
-    if (r2 > r2_limit_) return false;
-    const double radial = 1.0 + r2 * (cam_.k1 + cam_.k2 * r2);
-    const double xd = xn * radial + 2.0 * cam_.p1 * xn * yn + cam_.p2 * (r2 + 2.0 * xn * xn);
-    const double yd = yn * radial + cam_.p1 * (r2 + 2.0 * yn * yn) + 2.0 * cam_.p2 * xn * yn;
-    const double u = cam_.fx * xd + cam_.cx, v = cam_.fy * yd + cam_.cy;
-    if (!(u >= u_min_ && u <= u_max_ && v >= v_min_ && v <= v_max_)) return false;
-    if (!mask_.empty() && !Unmasked(u, v)) return false;
-    out->u = u;
-    out->v = v;
-    out->r2 = r2;
-    out->range = std::sqrt(dx * dx + dy * dy + dz * dz);
-    return true;
+    if (!proj_.Project(c, x, y, z, out)) return false;
+    return mask_.empty() || Unmasked(out->u, out->v);
   }
 
   // All four bilinear taps of (u, v) are usable pixels of the mask.
@@ -367,44 +345,80 @@ class Resampler {
   }
 
   // Distance (px) of a projection from the usable image border.
-  double EdgeDistancePx(const Projection& p) const {
-    return std::min(std::min(p.u - u_min_, u_max_ - p.u), std::min(p.v - v_min_, v_max_ - p.v));
+  double EdgeDistancePx(const Projection& p) const { return proj_.EdgeDistancePx(p); }
+
+  // Bilinear BGR sample at (u, v) in fixed point: the position in 1/256 px
+  // (the weights' error < 0.002 px), weights summing to 2^16, the result
+  // per channel (B, G, R) as the sRGB code in 1/16 levels (rounded), the
+  // index of lin16_. Positions at the last column / row take the last pixel.
+  void Taps16(const Candidate& c, double u, double v, int s16[3]) const {
+    const int ui = static_cast<int>(u * 256.0 + 0.5), vi = static_cast<int>(v * 256.0 + 0.5);
+    int x0 = ui >> 8, y0 = vi >> 8, wx = ui & 255, wy = vi & 255;
+    if (x0 > cam_.width - 2) {
+      x0 = cam_.width - 2;
+      wx = 256;
+    }
+    if (y0 > cam_.height - 2) {
+      y0 = cam_.height - 2;
+      wy = 256;
+    }
+    const uint8_t* q0 = c.pixels + static_cast<size_t>(y0) * c.stride + 3 * static_cast<size_t>(x0);
+    const uint8_t* q1 = q0 + c.stride;
+    const int w00 = (256 - wx) * (256 - wy), w10 = wx * (256 - wy), w01 = (256 - wx) * wy, w11 = wx * wy;
+    for (int ch = 0; ch < 3; ++ch) {
+      // 16 x sum / 2^16, rounded.
+      s16[ch] = (w00 * q0[ch] + w10 * q0[3 + ch] + w01 * q1[ch] + w11 * q1[3 + ch] + 2048) >> 12;
+    }
   }
 
   // Bilinear BGR sample -> linear RGB, normalised for gain and vignetting.
   void Sample(const Candidate& c, const Projection& p, float rgb[3]) const {
-    int x0 = static_cast<int>(p.u), y0 = static_cast<int>(p.v);
-    float ax = static_cast<float>(p.u - x0), ay = static_cast<float>(p.v - y0);
-    if (x0 >= cam_.width - 1) {
-      x0 = cam_.width - 2;
-      ax = 1.0f;
-    }
-    if (y0 >= cam_.height - 1) {
-      y0 = cam_.height - 2;
-      ay = 1.0f;
-    }
-    const uint8_t* q0 = c.pixels + static_cast<size_t>(y0) * c.stride + 3 * static_cast<size_t>(x0);
-    const uint8_t* q1 = q0 + c.stride;
-    const float w00 = (1 - ax) * (1 - ay), w10 = ax * (1 - ay), w01 = (1 - ax) * ay, w11 = ax * ay;
-    const int vi = std::min(kVignetteLut, static_cast<int>(p.r2 * vig_scale_));
-    const float k = c.inv_gain * inv_vignetting_[vi];
-    for (int ch = 0; ch < 3; ++ch) {
-      const float s = w00 * q0[ch] + w10 * q0[3 + ch] + w01 * q1[ch] + w11 * q1[3 + ch];
-      rgb[2 - ch] = lin16_[static_cast<int>(s * 16.0f + 0.5f)] * k;  // BGR -> RGB
+    int s16[3];
+    Taps16(c, p.u, p.v, s16);
+    const float k = c.inv_gain * inv_vignetting_[VignetteIndex(p.r2)];
+    for (int ch = 0; ch < 3; ++ch) rgb[2 - ch] = lin16_[s16[ch]] * k;  // BGR -> RGB
+  }
+
+  // A row of n cells of frame c at positions start + k step (k = 0 .. n - 1),
+  // sampled and encoded as Sample and ToSrgb do (the same arithmetic, the
+  // same bytes), written as RGBA (alpha 255). r2 is linear along the row, so
+  // when the vignetting table index is the same at both ends (almost always:
+  // 1024 steps over the image) gain x vignetting is one factor for the row.
+  void SampleRowToSrgb(const Candidate& c, const Projection& start, const Projection& step, int n,
+                       uint8_t* o) const {
+    const double r2_end = start.r2 + (n - 1) * step.r2;
+    const double r2_lo = std::min(start.r2, r2_end), r2_hi = std::max(start.r2, r2_end);
+    const int vi_lo = VignetteIndex(r2_lo * (1 - 1e-12) - 1e-300),
+              vi_hi = VignetteIndex(r2_hi * (1 + 1e-12) + 1e-300);
+    const float k_row = c.inv_gain * inv_vignetting_[VignetteIndex(start.r2)];
+    const bool k_const = vi_lo == vi_hi;
+    for (int i = 0; i < n; ++i, o += 4) {
+      const double k = i;
+      int s16[3];
+      Taps16(c, start.u + k * step.u, start.v + k * step.v, s16);
+      const float kv = k_const ? k_row : c.inv_gain * inv_vignetting_[VignetteIndex(start.r2 + k * step.r2)];
+      o[0] = ToSrgb(lin16_[s16[2]] * kv);  // BGR -> RGB
+      o[1] = ToSrgb(lin16_[s16[1]] * kv);
+      o[2] = ToSrgb(lin16_[s16[0]] * kv);
+      o[3] = 255;
     }
   }
 
+  int VignetteIndex(double r2) const { return std::min(kVignetteLut, static_cast<int>(r2 * vig_scale_)); }
+
+  // Linear -> sRGB code: 0 at or below 0 (and NaN), 255 at or above 1 (the
+  // table's ends), without branches.
   uint8_t ToSrgb(float linear) const {
-    if (!(linear > 0.0f)) return 0;
-    if (linear >= 1.0f) return 255;
-    return to_srgb_[static_cast<int>(linear * 65535.0f + 0.5f)];
+    float l = linear > 0.0f ? linear : 0.0f;
+    l = l < 1.0f ? l : 1.0f;
+    return to_srgb_[static_cast<int>(l * 65535.0f + 0.5f)];
   }
 
  private:
   const CameraModel& cam_;
   const FrameImage& mask_;
-  double u_min_, v_min_, u_max_, v_max_;
-  double r2_limit_, vig_scale_;
+  internal::PointProjector proj_;
+  double vig_scale_;
   std::vector<float> inv_vignetting_;
   float lin16_[255 * 16 + 1];
   const uint8_t* to_srgb_;
@@ -469,7 +483,11 @@ std::string OrthoReport::Summary() const {
     << " per band, " << frames_alive_max << " alive at once\n";
   s << "  tiles: " << tiles_processed << " of " << tiles << "; coverage " << 100.0 * coverage
     << " % of the grid, " << (cells_covered ? 100.0 * cells_fast_path / cells_covered : 0.0)
-    << " % of the cells by single-frame blocks\n";
+    << " % of the cells by single-frame blocks, " << (cells_covered ? 100.0 * cells_pair_path / cells_covered : 0.0)
+    << " % by two-frame blocks (" << (cells_covered ? 100.0 * cells_pair_faded / cells_covered : 0.0)
+    << " % with an edge fade); " << (cells_covered ? 100.0 * cells_interpolated / cells_covered : 0.0)
+    << " % interpolated, " << blocks_exact_fallback << " blocks projected per cell (check > "
+    << internal::kMaxInterpolationErrorPx << " px)\n";
   s << "  illumination: " << illumination.samples << " samples, " << illumination.observations
     << " observations, log-intensity rms " << illumination.rms_log_before << " -> "
     << illumination.rms_log_after;
@@ -507,6 +525,51 @@ struct OrthoSink {
                      const std::vector<io::GeoTiffStreamWriter::EncodedTile>& level1,
                      const uint8_t* level1_pixels)>
       encoded_band;
+};
+
+// Band buffers kept between the orthos of a process (a stream's previews
+// and passes, then its final ortho; a bench's runs), all zero: a fresh
+// buffer's pages are faulted in and zeroed by the kernel on first touch
+// (two ~20 MB buffers on the 84-frame road flight), a pooled one was
+// cleared by the last ortho where it wrote. The largest kMaxPooled are
+// kept (one ortho's two bands).
+class BandBufferPool {
+ public:
+  static BandBufferPool& Instance() {
+    static BandBufferPool pool;
+    return pool;
+  }
+  // An all-zero buffer of at least `bytes` (its size() may be larger).
+  PixelBuffer Take(size_t bytes) {
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      int best = -1;  // the smallest pooled buffer that is large enough
+      for (int i = 0; i < static_cast<int>(free_.size()); ++i) {
+        if (free_[i].size() >= bytes && (best < 0 || free_[i].size() < free_[best].size())) best = i;
+      }
+      if (best >= 0) {
+        PixelBuffer b = std::move(free_[best]);
+        free_.erase(free_.begin() + best);
+        return b;
+      }
+    }
+    PixelBuffer b;
+    b.resize(bytes);  // fresh zero pages
+    return b;
+  }
+  // Takes back an all-zero buffer.
+  void Give(PixelBuffer&& b) {
+    std::lock_guard<std::mutex> lock(mu_);
+    free_.push_back(std::move(b));
+    std::sort(free_.begin(), free_.end(),
+              [](const PixelBuffer& x, const PixelBuffer& y) { return x.size() > y.size(); });
+    if (free_.size() > kMaxPooled) free_.resize(kMaxPooled);
+  }
+
+ private:
+  static constexpr size_t kMaxPooled = 2;
+  std::mutex mu_;
+  std::vector<PixelBuffer> free_;
 };
 
 // ---------------------------------------------------------------------------
@@ -1049,13 +1112,16 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
   const int band_rows_max = std::min(tp, height);
   // Two band buffers: band b is rendered while band b - 1 goes through the
   // sink (compression) on another thread, filling the cores' idle time at
-  // the end of each band. Zero pages at first; a tile column that held
-  // pixels is cleared before the buffer is reused.
+  // the end of each band. All zero at first (from the process's pool, else
+  // fresh pages); a tile column that held pixels is cleared before the
+  // buffer is reused, and at the end before it goes back to the pool.
   PixelBuffer band_rgba_buf[2];
   std::vector<int32_t> band_source_buf[2];
   std::vector<char> column_dirty_buf[2];
+  std::vector<int> dirty_rows_buf[2];
   for (int b = 0; b < 2; ++b) {
-    band_rgba_buf[b].resize(static_cast<size_t>(width) * band_rows_max * 4);
+    dirty_rows_buf[b].assign(tiles_x, 0);
+    band_rgba_buf[b] = BandBufferPool::Instance().Take(static_cast<size_t>(width) * band_rows_max * 4);
     if (options.keep_source_map) band_source_buf[b].assign(static_cast<size_t>(width) * band_rows_max, -1);
     column_dirty_buf[b].assign(tiles_x, 0);
   }
@@ -1102,6 +1168,10 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
   std::atomic<size_t> tiles_done{0};
   std::atomic<size_t> covered_cells{0};
   std::atomic<size_t> fast_cells{0};
+  std::atomic<size_t> pair_cells{0};
+  std::atomic<size_t> faded_cells{0};
+  std::atomic<size_t> interp_cells{0};
+  std::atomic<size_t> fallback_blocks{0};
   std::unique_ptr<std::atomic<size_t>[]> tile_cells(new std::atomic<size_t>[tiles.size()]);
   for (size_t k = 0; k < tiles.size(); ++k) tile_cells[k] = 0;
 
@@ -1299,7 +1369,7 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
       }
       std::vector<double> t2(m);
       std::vector<int> order_c(m);
-      size_t covered_here = 0;
+      size_t covered_here = 0, fallback_here = 0;
 
       auto put = [&](int row, int col, const float rgb[3], int frame_id) {
         const size_t cell = static_cast<size_t>(row - band_row0) * width + col;
@@ -1323,6 +1393,13 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
         const double rc = std::max(std::sqrt(dxc * dxc + dyc * dyc), 1e-6);
         const double gx = dxc / (rc * dz_c) - dxa / (ra * dz_a), gy = dyc / (rc * dz_c) - dya / (ra * dz_a);
         return (tan_c - tan_a) / std::max(std::sqrt(gx * gx + gy * gy), 1e-9);
+      };
+
+      // A's edge weight at a projection: smoothstep of its distance (m) from
+      // the usable image border over the feather (slow_cell's edge_w).
+      auto edge_weight = [&](const Projection& p) {
+        const double edge_m = resampler.EdgeDistancePx(p) * p.range * inv_fx;
+        return edge_m >= feather_m ? 1.0 : SmoothStep(edge_m * inv_feather);
       };
 
       // The full per-cell procedure: candidates whose row interval holds the
@@ -1406,160 +1483,432 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
         put(row, col, rgb, ca.frame);
       };
 
-      // Fast path for a block of cells [c0, c1] x [r0, r1]: if one frame A is
-      // the best-scored at the four corners against every candidate of the
-      // block, every other frame's seam is farther than half the feather plus
-      // the block diagonal, and A's image border farther than the feather
-      // plus the diagonal, then the full procedure gives A alone (lambda = 1)
-      // in every cell of the block (score differences and border distances
-      // change by at most the diagonal across the block), so only A is
-      // projected there.
+      // Blocks of kBlockPx^2 cells [c0, c1] x [r0, r1] that the corners
+      // prove need one frame A, or only the pair A, B, everywhere in the
+      // block (classify_block); the cells of those skip the ranking of the
+      // candidates. Score differences and border distances change by at most
+      // the diagonal across the block (first order, 1.25 x margin for the
+      // terrain's slope), so:
+      //  - single frame: A is the best-scored at the four corners against
+      //    every candidate of the block, every other frame's seam is farther
+      //    than half the feather plus the diagonal, and A's image border
+      //    farther than the feather plus the diagonal (or than the diagonal
+      //    when A is the block's only candidate: no frame to fade to, the
+      //    full procedure never fades it): the full procedure gives A alone
+      //    (lambda = 1) in every cell;
+      //  - pair: {A, B} are the two best-scored at the four corners (in
+      //    either order), every other frame's seam with either of them is
+      //    farther than the diagonal (it never ranks in the first two), and
+      //    both image borders farther than the diagonal (both see every
+      //    cell): the full procedure blends the better of the two with the
+      //    other by the seam's smoothstep times the better one's edge weight
+      //    in every cell (lambda = 1 where B is beyond the feather and the
+      //    border too, as there). Where a border is within the feather plus
+      //    the diagonal at a corner the block is "faded": the edge weight is
+      //    computed per cell (else it is 1 everywhere), and since it makes
+      //    the blend asymmetric across the seam, cells whose interpolated
+      //    seam distance is too close to 0 for its sign to be sure take the
+      //    full procedure.
       const double diag_m = 1.25 * std::sqrt(2.0) * (kBlockPx + 1) * gsd;
-      auto block_frame = [&](int c0, int r0, int c1, int r1, const std::vector<int>& block_cands) -> int {
-        if (!options.block_fast_path || !frames.mask.empty() || block_cands.empty()) return -1;
-        int a = -1;
+      struct BlockPlan {
+        int a = -1, b = -1;    // b < 0: single frame
+        Projection pa[4], pb[4];  // exact corner projections of A and B
+        double s_ab[4];           // pair: signed seam distance (m) at the corners, > 0 where A scores better
+        bool faded = false;       // pair: a border within the feather plus the diagonal (edge weight per cell)
+      };
+      // Per candidate at the corner being classified: tan of the view angle,
+      // 1 / height above the cell, and the gradient of tan over the ground
+      // (seam_distance's terms, computed once per candidate, not per pair).
+      std::vector<double> q_tan(m), q_inv_dz(m), q_gx(m), q_gy(m);
+      // seam_distance(a, j) >= dist without its square root and division:
+      // (tan_j - tan_a) >= dist |grad tan_j - grad tan_a|, whose norm is at
+      // most 1/dz_a + 1/dz_j (each gradient's norm is 1/dz): most far frames
+      // pass on that bound alone.
+      auto seam_at_least = [&](int a, int j, double dist) {
+        const double diff = q_tan[j] - q_tan[a];
+        if (!(diff >= 0)) return false;
+        if (diff >= dist * (q_inv_dz[a] + q_inv_dz[j])) return true;
+        const double gx = q_gx[j] - q_gx[a], gy = q_gy[j] - q_gy[a];
+        return diff * diff >= dist * dist * std::max(gx * gx + gy * gy, 1e-18);
+      };
+      auto classify_block = [&](int c0, int r0, int c1, int r1, const std::vector<int>& block_cands,
+                                BlockPlan* plan) -> bool {
+        if (!options.block_fast_path || !frames.mask.empty() || block_cands.empty()) return false;
+        bool single_ok = true, pair_ok = block_cands.size() >= 2;
+        int a0 = -1, b0 = -1;  // corner 0's best and second
         const int cc[4] = {c0, c1, c0, c1}, rr[4] = {r0, r0, r1, r1};
+        const double single_seam = 0.5 * feather_m + diag_m, border = feather_m + diag_m;
         for (int q = 0; q < 4; ++q) {
           double x, y;
           wmap.At(cc[q], rr[q], &x, &y);
           const double z = heights.Height(x, y);
-          if (!std::isfinite(z)) return -1;
-          int best = -1;
-          double best_t2 = std::numeric_limits<double>::infinity();
+          if (!std::isfinite(z)) return false;
+          int best = -1, second = -1;
           for (int j : block_cands) {
             const Candidate& c = cands[j];
             const double dx = x - c.cx, dy = y - c.cy, dz = c.cz - z;
             const double h2 = dx * dx + dy * dy;
-            if (!(dz > 0) || h2 > max_tan2 * dz * dz) return -1;
-            t2[j] = h2 / (dz * dz);
-            if (t2[j] < best_t2) {
-              best_t2 = t2[j];
+            if (!(dz > 0) || h2 > max_tan2 * dz * dz) return false;
+            const double inv_dz = 1.0 / dz, h = std::sqrt(h2);
+            const double g = inv_dz / std::max(h, 1e-6);
+            q_tan[j] = h * inv_dz;
+            q_inv_dz[j] = inv_dz;
+            q_gx[j] = dx * g;
+            q_gy[j] = dy * g;
+            if (best < 0 || q_tan[j] < q_tan[best]) {
+              second = best;
               best = j;
+            } else if (second < 0 || q_tan[j] < q_tan[second]) {
+              second = j;
             }
           }
-          if (a >= 0 && best != a) return -1;
-          a = best;
-          Projection pa;
-          if (!resampler.Project(cands[a], x, y, z, &pa)) return -1;
-          if (resampler.EdgeDistancePx(pa) * pa.range * inv_fx < feather_m + diag_m) return -1;
-          const double tan_a = std::sqrt(t2[a]);
+          if (q == 0) {
+            a0 = best;
+            b0 = second;
+          }
+          single_ok = single_ok && best == a0;
+          pair_ok = pair_ok && ((best == a0 && second == b0) || (best == b0 && second == a0));
+          if (!single_ok && !pair_ok) return false;
+          // Other frames' seams: beyond half a feather plus the diagonal from
+          // A (single), beyond the diagonal from both A and B (pair).
           for (int j : block_cands) {
-            if (j != a && seam_distance(cands[a], cands[j], x, y, z, tan_a, std::sqrt(t2[j])) <
-                              0.5 * feather_m + diag_m) {
-              return -1;
-            }
+            if (j == best) continue;
+            single_ok = single_ok && seam_at_least(best, j, single_seam);
+            if (pair_ok && j != second) pair_ok = seam_at_least(best, j, diag_m) && seam_at_least(second, j, diag_m);
+            if (!single_ok && !pair_ok) return false;
+          }
+          // Corner projections of frames a0 and b0 (whichever ranks first here), borders.
+          Projection pbest, psecond;
+          if (!resampler.Project(cands[best], x, y, z, &pbest)) return false;
+          const double edge_best = resampler.EdgeDistancePx(pbest) * pbest.range * inv_fx;
+          // A frame alone in the block fades nowhere (there is no frame to
+          // fade to): it only has to see every cell.
+          single_ok = single_ok && edge_best >= (block_cands.size() == 1 ? diag_m : border);
+          if (pair_ok) {
+            // Both see every cell; near a border the cell's edge weight is
+            // computed per cell (faded).
+            const bool seen = edge_best >= diag_m && resampler.Project(cands[second], x, y, z, &psecond);
+            const double edge_second = seen ? resampler.EdgeDistancePx(psecond) * psecond.range * inv_fx : 0.0;
+            pair_ok = seen && edge_second >= diag_m;
+            plan->faded = plan->faded || edge_best < border || edge_second < border;
+          }
+          if (!single_ok && !pair_ok) return false;
+          plan->pa[q] = best == a0 ? pbest : psecond;
+          if (pair_ok) {
+            plan->pb[q] = best == a0 ? psecond : pbest;
+            plan->s_ab[q] = seam_distance(cands[a0], cands[b0], x, y, z, q_tan[a0], q_tan[b0]);
           }
         }
-        return a;
+        plan->a = a0;
+        plan->b = single_ok ? -1 : b0;
+        return true;
+      };
+      // The exact projection of a (fractional) cell into frame c.
+      auto exact_at = [&](const Candidate& c) {
+        return [&](double col, double row, Projection* p) {
+          double x, y;
+          wmap.At(col, row, &x, &y);
+          const double z = heights.Height(x, y);
+          return std::isfinite(z) && resampler.Project(c, x, y, z, p);
+        };
+      };
+      // Frame c's interpolant over the block if its check points are within
+      // the bound (internal::BlockInterpolationError), else false.
+      const terrain::GridGeometry& dtm = terrain.geometry();
+      auto checked_interpolant = [&](const Candidate& c, int c0, int r0, int c1, int r1, const Projection p[4],
+                                     internal::BlockInterpolant* out) {
+        *out = internal::BlockInterpolant(c0, r0, c1, r1, p);
+        bool ok = internal::BlockInterpolationError(*out, exact_at(c)) <= internal::kMaxInterpolationErrorPx;
+        if (ok) {
+          // The terrain's kinks between the check points: its departure from
+          // the corners' bilinear surface times the image motion per metre.
+          double x[4], y[4], z[4];
+          const int cc[4] = {c0, c1, c0, c1}, rr[4] = {r0, r0, r1, r1};
+          for (int q = 0; q < 4; ++q) {
+            wmap.At(cc[q], rr[q], &x[q], &y[q]);
+            z[q] = heights.Height(x[q], y[q]);
+          }
+          const double dz = internal::TerrainKinkError(x, y, z, dtm.x0_m, dtm.y0_m, dtm.cell_m,
+                                                       [&](double wx, double wy) { return heights.Height(wx, wy); });
+          if (dz > 0) {
+            constexpr double kStepM = 0.5;
+            Projection up;
+            ok = resampler.Project(c, x[0], y[0], z[0] + kStepM, &up) &&
+                 dz * std::hypot(up.u - p[0].u, up.v - p[0].v) / kStepM <= internal::kMaxInterpolationErrorPx;
+          }
+        }
+        if (!ok) ++fallback_here;
+        return ok;
       };
 
       std::vector<int> block_cands;
-      size_t fast_here = 0;
-      std::vector<char> in_block(m);
+      size_t fast_here = 0, pair_here = 0, faded_here = 0, interp_here = 0;
+      std::vector<int> rows_lo(m), rows_hi(m);
+      double check_pts[5][2];
       for (int br = row0; br < row1; br += kBlockPx) {
         const int br1 = std::min(row1, br + kBlockPx) - 1;
-        // Columns any candidate covers in these rows.
+        // Per candidate the columns it covers in any of these rows (the hull
+        // is convex: one interval), and those of all candidates.
         int band_lo = tile.col1, band_hi = tile.col0 - 1;
-        for (int r = br; r <= br1; ++r) {
-          for (int j = 0; j < m; ++j) {
-            band_lo = std::min(band_lo, lo_c[static_cast<size_t>(r - row0) * m + j]);
-            band_hi = std::max(band_hi, hi_c[static_cast<size_t>(r - row0) * m + j]);
+        for (int j = 0; j < m; ++j) {
+          int lo = tile.col1, hi = tile.col0 - 1;
+          for (int r = br; r <= br1; ++r) {
+            const size_t i = static_cast<size_t>(r - row0) * m + j;
+            if (lo_c[i] > hi_c[i]) continue;
+            lo = std::min(lo, lo_c[i]);
+            hi = std::max(hi, hi_c[i]);
           }
+          rows_lo[j] = lo;
+          rows_hi[j] = hi;
+          band_lo = std::min(band_lo, lo);
+          band_hi = std::max(band_hi, hi);
         }
         for (int bc = band_lo; bc <= band_hi; bc += kBlockPx) {
           const int bc1 = std::min(band_hi, bc + kBlockPx - 1);
           block_cands.clear();
-          std::fill(in_block.begin(), in_block.end(), 0);
-          for (int r = br; r <= br1; ++r) {
-            for (int j = 0; j < m; ++j) {
-              const size_t i = static_cast<size_t>(r - row0) * m + j;
-              if (!in_block[j] && lo_c[i] <= bc1 && hi_c[i] >= bc) {
-                in_block[j] = 1;
-                block_cands.push_back(j);
-              }
-            }
+          for (int j = 0; j < m; ++j) {
+            if (rows_lo[j] <= bc1 && rows_hi[j] >= bc) block_cands.push_back(j);
           }
-          const int a = block_frame(bc, br, bc1, br1, block_cands);
-          if (a >= 0 && options.interpolate_blocks) {
-            // Exact projections at the four corners, bilinear inside: across
-            // 8 cells (~0.3 m) the cell -> pixel map is affine to well under
-            // 0.01 px except where the block straddles a kink of the bilinear
-            // DTM (a DTM cell edge), where the height is interpolated linearly
-            // instead: the shift is the kink's height error times the tangent
-            // of the view angle, a few mm, ~0.1 GSD at most.
-            const Candidate& ca = cands[a];
-            Projection pc[4];
-            bool ok = true;
-            const int cc[4] = {bc, bc1, bc, bc1}, rr[4] = {br, br, br1, br1};
-            for (int q = 0; q < 4 && ok; ++q) {
-              double x, y;
-              wmap.At(cc[q], rr[q], &x, &y);
-              const double z = heights.Height(x, y);
-              ok = std::isfinite(z) && resampler.Project(ca, x, y, z, &pc[q]);
-            }
-            if (ok) {
-              const double inv_w = bc1 > bc ? 1.0 / (bc1 - bc) : 0.0,
-                           inv_h = br1 > br ? 1.0 / (br1 - br) : 0.0;
-              for (int r = br; r <= br1; ++r) {
-                const double fy = (r - br) * inv_h;
-                // Left and right edges of the row, then along it.
-                Projection left, step;
-                left.u = pc[0].u + fy * (pc[2].u - pc[0].u);
-                left.v = pc[0].v + fy * (pc[2].v - pc[0].v);
-                left.r2 = pc[0].r2 + fy * (pc[2].r2 - pc[0].r2);
-                step.u = (pc[1].u + fy * (pc[3].u - pc[1].u) - left.u) * inv_w;
-                step.v = (pc[1].v + fy * (pc[3].v - pc[1].v) - left.v) * inv_w;
-                step.r2 = (pc[1].r2 + fy * (pc[3].r2 - pc[1].r2) - left.r2) * inv_w;
-                for (int c = bc; c <= bc1; ++c) {
-                  const double k = c - bc;
-                  Projection p;
-                  p.u = left.u + k * step.u;
-                  p.v = left.v + k * step.v;
-                  p.r2 = left.r2 + k * step.r2;
-                  float rgb[3];
-                  resampler.Sample(ca, p, rgb);
-                  put(r, c, rgb, ca.frame);
-                }
-              }
-              fast_here += static_cast<size_t>(br1 - br + 1) * (bc1 - bc + 1);
-              used[ca.frame] = 1;
-              continue;
-            }
-          }
-          if (a >= 0) {
-            const Candidate& ca = cands[a];
+          const size_t block_cells = static_cast<size_t>(br1 - br + 1) * (bc1 - bc + 1);
+          BlockPlan plan;
+          if (!classify_block(bc, br, bc1, br1, block_cands, &plan)) {
             for (int r = br; r <= br1; ++r) {
-              for (int c = bc; c <= bc1; ++c) {
-                double x, y;
-                wmap.At(c, r, &x, &y);
-                const double z = heights.Height(x, y);
-                Projection pa;
-                if (!std::isfinite(z) || !resampler.Project(ca, x, y, z, &pa)) {
-                  slow_cell(r, c, block_cands);  // cannot happen with finite
-                                                 // corners; stay exact anyway
-                  continue;
+              for (int c = bc; c <= bc1; ++c) slow_cell(r, c, block_cands);
+            }
+            continue;
+          }
+          const Candidate& ca = cands[plan.a];
+          internal::BlockInterpolant ia, ib;
+          if (plan.b < 0) {
+            // Single frame: positions interpolated from the corners (when the
+            // check allows), else projected per cell.
+            if (options.interpolate_blocks && checked_interpolant(ca, bc, br, bc1, br1, plan.pa, &ia)) {
+              for (int r = br; r <= br1; ++r) {
+                Projection left, step;
+                ia.Row(r, &left, &step);
+                uint8_t* o = band_rgba.data() + (static_cast<size_t>(r - band_row0) * width + bc) * 4;
+                resampler.SampleRowToSrgb(ca, left, step, bc1 - bc + 1, o);
+                if (options.keep_source_map) {
+                  std::fill_n(band_source.begin() + static_cast<size_t>(r - band_row0) * width + bc,
+                              bc1 - bc + 1, ca.frame);
                 }
-                float rgb[3];
-                resampler.Sample(ca, pa, rgb);
-                put(r, c, rgb, ca.frame);
-                ++fast_here;
+              }
+              covered_here += block_cells;
+              interp_here += block_cells;
+              fast_here += block_cells;
+            } else {
+              for (int r = br; r <= br1; ++r) {
+                for (int c = bc; c <= bc1; ++c) {
+                  double x, y;
+                  wmap.At(c, r, &x, &y);
+                  const double z = heights.Height(x, y);
+                  Projection pa;
+                  if (!std::isfinite(z) || !resampler.Project(ca, x, y, z, &pa)) {
+                    slow_cell(r, c, block_cands);  // cannot happen with finite
+                                                   // corners; stay exact anyway
+                    continue;
+                  }
+                  float rgb[3];
+                  resampler.Sample(ca, pa, rgb);
+                  put(r, c, rgb, ca.frame);
+                  ++fast_here;
+                }
               }
             }
             used[ca.frame] = 1;
             continue;
           }
-          for (int r = br; r <= br1; ++r) {
-            for (int c = bc; c <= bc1; ++c) slow_cell(r, c, block_cands);
+          // Pair: per cell the two scores (exact), the better one first, the
+          // seam weight; positions of both frames interpolated (when both
+          // checks allow), else projected per cell.
+          const Candidate& cb = cands[plan.b];
+          const bool interp = options.interpolate_blocks &&
+                              checked_interpolant(ca, bc, br, bc1, br1, plan.pa, &ia) &&
+                              checked_interpolant(cb, bc, br, bc1, br1, plan.pb, &ib);
+          bool used_a = false, used_b = false;
+          // With interpolated positions, the seam distance too: it is as
+          // smooth (a ratio of the two views' geometry), checked at the same
+          // points against kMaxSeamErrorGsd (a lambda error < 0.003).
+          bool interp_seam = interp;
+          for (int q = 0, n = interp ? internal::BlockCheckPoints(bc, br, bc1, br1, check_pts) : 0;
+               q < n && interp_seam; ++q) {
+            double x, y;
+            wmap.At(check_pts[q][0], check_pts[q][1], &x, &y);
+            const double z = heights.Height(x, y);
+            const double dza = ca.cz - z, dzb = cb.cz - z;
+            if (!std::isfinite(z) || !(dza > 0) || !(dzb > 0)) {
+              interp_seam = false;
+              break;
+            }
+            const double exact = seam_distance(ca, cb, x, y, z, std::hypot(x - ca.cx, y - ca.cy) / dza,
+                                               std::hypot(x - cb.cx, y - cb.cy) / dzb);
+            const double fx = bc1 > bc ? (check_pts[q][0] - bc) / (bc1 - bc) : 0.0;
+            const double fy = br1 > br ? (check_pts[q][1] - br) / (br1 - br) : 0.0;
+            const double interpolated = (1 - fy) * ((1 - fx) * plan.s_ab[0] + fx * plan.s_ab[1]) +
+                                        fy * ((1 - fx) * plan.s_ab[2] + fx * plan.s_ab[3]);
+            interp_seam = std::abs(interpolated - exact) <= kMaxSeamErrorGsd * gsd;
           }
+          if (interp_seam) {
+            const double inv_w = bc1 > bc ? 1.0 / (bc1 - bc) : 0.0, inv_h = br1 > br ? 1.0 / (br1 - br) : 0.0;
+            const double sign_margin = kFadedSeamSignMarginGsd * gsd;
+            size_t block_pair_cells = 0;
+            for (int r = br; r <= br1; ++r) {
+              Projection la, sa, lb, sb;
+              ia.Row(r, &la, &sa);
+              ib.Row(r, &lb, &sb);
+              const double fy = (r - br) * inv_h;
+              const double sl = plan.s_ab[0] + fy * (plan.s_ab[2] - plan.s_ab[0]);
+              const double ss = (plan.s_ab[1] + fy * (plan.s_ab[3] - plan.s_ab[1]) - sl) * inv_w;
+              for (int c = bc; c <= bc1; ++c) {
+                const double k = c - bc;
+                const double sab = sl + k * ss;
+                if (plan.faded && std::abs(sab) < sign_margin) {
+                  slow_cell(r, c, block_cands);  // the first frame's edge weight: exact order
+                  continue;
+                }
+                ++block_pair_cells;
+                const bool a_first = sab >= 0;
+                const Candidate& c1st = a_first ? ca : cb;
+                const Candidate& c2nd = a_first ? cb : ca;
+                const Projection& l1 = a_first ? la : lb;
+                const Projection& s1 = a_first ? sa : sb;
+                Projection p1;
+                p1.u = l1.u + k * s1.u;
+                p1.v = l1.v + k * s1.v;
+                p1.r2 = l1.r2 + k * s1.r2;
+                double lambda = feather_m > 0 ? SmoothStep(0.5 + std::abs(sab) * inv_feather) : 1.0;
+                if (plan.faded && feather_m > 0) {
+                  p1.range = l1.range + k * s1.range;
+                  lambda *= edge_weight(p1);
+                }
+                float rgb[3];
+                if (lambda < 1.0) {
+                  const Projection& l2 = a_first ? lb : la;
+                  const Projection& s2 = a_first ? sb : sa;
+                  Projection p2;
+                  p2.u = l2.u + k * s2.u;
+                  p2.v = l2.v + k * s2.v;
+                  p2.r2 = l2.r2 + k * s2.r2;
+                  float rgb_1[3] = {0, 0, 0}, rgb_2[3];
+                  if (lambda > 0) resampler.Sample(c1st, p1, rgb_1);
+                  resampler.Sample(c2nd, p2, rgb_2);
+                  const float l = static_cast<float>(lambda);
+                  for (int ch = 0; ch < 3; ++ch) rgb[ch] = l * rgb_1[ch] + (1 - l) * rgb_2[ch];
+                  if (lambda > 0) (a_first ? used_a : used_b) = true;
+                  (a_first ? used_b : used_a) = true;
+                } else {
+                  resampler.Sample(c1st, p1, rgb);
+                  (a_first ? used_a : used_b) = true;
+                }
+                put(r, c, rgb, lambda >= 0.5 ? c1st.frame : c2nd.frame);
+              }
+            }
+            pair_here += block_pair_cells;
+            interp_here += block_pair_cells;
+            if (plan.faded) faded_here += block_pair_cells;
+            if (used_a) used[ca.frame] = 1;
+            if (used_b) used[cb.frame] = 1;
+            continue;
+          }
+          for (int r = br; r <= br1; ++r) {
+            Projection la, sa, lb, sb;
+            if (interp) {
+              ia.Row(r, &la, &sa);
+              ib.Row(r, &lb, &sb);
+            }
+            for (int c = bc; c <= bc1; ++c) {
+              double x, y;
+              wmap.At(c, r, &x, &y);
+              const double z = heights.Height(x, y);
+              const double dza = ca.cz - z, dzb = cb.cz - z;
+              Projection pa, pb;
+              if (interp) {
+                const double k = c - bc;
+                pa.u = la.u + k * sa.u;
+                pa.v = la.v + k * sa.v;
+                pa.r2 = la.r2 + k * sa.r2;
+                pb.u = lb.u + k * sb.u;
+                pb.v = lb.v + k * sb.v;
+                pb.r2 = lb.r2 + k * sb.r2;
+              }
+              if (!std::isfinite(z) || !(dza > 0) || !(dzb > 0) ||
+                  (!interp && !(resampler.Project(ca, x, y, z, &pa) && resampler.Project(cb, x, y, z, &pb)))) {
+                slow_cell(r, c, block_cands);  // cannot happen with finite corners; stay exact anyway
+                continue;
+              }
+              const double dxa = x - ca.cx, dya = y - ca.cy, dxb = x - cb.cx, dyb = y - cb.cy;
+              const double t2a = (dxa * dxa + dya * dya) / (dza * dza),
+                           t2b = (dxb * dxb + dyb * dyb) / (dzb * dzb);
+              // The better-scored first (ties: the earlier candidate, as the ranking).
+              const bool a_first = t2a < t2b || (t2a == t2b && plan.a < plan.b);
+              const Candidate& c1st = a_first ? ca : cb;
+              const Candidate& c2nd = a_first ? cb : ca;
+              const Projection& p1st = a_first ? pa : pb;
+              const Projection& p2nd = a_first ? pb : pa;
+              double lambda = 1.0;
+              if (feather_m > 0) {
+                // The seam weight, unless the second frame is beyond the
+                // bound on the seam's distance that gives 1 anyway
+                // (slow_cell's reach: |grad(tan_2 - tan_1)| <= 1/dz_1 + 1/dz_2),
+                // times the first frame's edge weight near its border.
+                const double t2_1 = a_first ? t2a : t2b, t2_2 = a_first ? t2b : t2a;
+                const double tan_1 = std::sqrt(t2_1);
+                const double reach = tan_1 + 0.5 * feather_m * (1.0 / dza + 1.0 / dzb);
+                if (t2_2 < reach * reach) {
+                  const double s = seam_distance(c1st, c2nd, x, y, z, tan_1, std::sqrt(t2_2));
+                  lambda = SmoothStep(0.5 + s * inv_feather);
+                }
+                if (plan.faded) {
+                  Projection p1 = p1st;
+                  if (interp) {
+                    const Projection& l1 = a_first ? la : lb;
+                    const Projection& s1 = a_first ? sa : sb;
+                    p1.range = l1.range + (c - bc) * s1.range;
+                  }
+                  lambda *= edge_weight(p1);
+                }
+              }
+              float rgb[3];
+              if (lambda < 1.0) {
+                float rgb_1[3] = {0, 0, 0}, rgb_2[3];
+                if (lambda > 0) resampler.Sample(c1st, p1st, rgb_1);
+                resampler.Sample(c2nd, p2nd, rgb_2);
+                const float l = static_cast<float>(lambda);
+                for (int ch = 0; ch < 3; ++ch) rgb[ch] = l * rgb_1[ch] + (1 - l) * rgb_2[ch];
+                if (lambda > 0) (a_first ? used_a : used_b) = true;
+                (a_first ? used_b : used_a) = true;
+              } else {
+                resampler.Sample(c1st, p1st, rgb);
+                (a_first ? used_a : used_b) = true;
+              }
+              put(r, c, rgb, lambda >= 0.5 ? c1st.frame : c2nd.frame);
+              ++pair_here;
+              faded_here += plan.faded;
+              interp_here += interp;
+            }
+          }
+          if (used_a) used[ca.frame] = 1;
+          if (used_b) used[cb.frame] = 1;
         }
       }
       covered_cells += covered_here;
       tile_cells[static_cast<size_t>(band) * tiles_x + k] += covered_here;
       fast_cells += fast_here;
+      pair_cells += pair_here;
+      faded_cells += faded_here;
+      interp_cells += interp_here;
+      fallback_blocks += fallback_here;
       if (row0 == tile.row0) ++tiles_done;
     });
-    for (int k = 0; k < tiles_x; ++k)
-      column_dirty[k] = !tiles[static_cast<size_t>(band) * tiles_x + k].frames.empty();
+    const int rows_now = std::min(height, band_row0 + tp) - band_row0;
+    for (int k = 0; k < tiles_x; ++k) {
+      const bool wrote = !tiles[static_cast<size_t>(band) * tiles_x + k].frames.empty();
+      // Leading rows of the buffer that may hold pixels in this column (a
+      // partial last band clears and writes only its own rows).
+      int& d = dirty_rows_buf[band % 2][k];
+      d = wrote ? std::max(d, rows_now) : (column_dirty[k] && d <= rows_now ? 0 : d);
+      column_dirty[k] = wrote;
+    }
     for (size_t i = 0; i < n; ++i) {
       if (last_band[i] == band) cache.Release(i);
     }
@@ -1583,6 +1932,17 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
   report.tiles_cpu_s = cpu_lap();
   Timer sink_timer;
   if (sink_done.valid()) sink_done.get();
+  // The band buffers back to the pool, cleared where they hold pixels.
+  for (int b = 0; b < 2; ++b) {
+    for (int k = 0; k < tiles_x; ++k) {
+      const Tile& t = tiles[k];
+      for (int r = 0; r < dirty_rows_buf[b][k]; ++r) {
+        std::memset(band_rgba_buf[b].data() + (static_cast<size_t>(r) * width + t.col0) * 4, 0,
+                    static_cast<size_t>(t.col1 - t.col0) * 4);
+      }
+    }
+    BandBufferPool::Instance().Give(std::move(band_rgba_buf[b]));
+  }
   *sink_s = sink_timer.ElapsedSeconds();
   *sink_cpu_s = cpu_lap();
 
@@ -1604,6 +1964,10 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
   if (tcache) report.cache_bytes = tcache->bytes();
   report.cells_covered = covered;
   report.cells_fast_path = fast_cells;
+  report.cells_pair_path = pair_cells;
+  report.cells_pair_faded = faded_cells;
+  report.cells_interpolated = interp_cells;
+  report.blocks_exact_fallback = fallback_blocks;
   report.coverage = static_cast<double>(covered) / (static_cast<double>(width) * height);
   report.illumination = light;
   report.total_s = total_timer.ElapsedSeconds();
