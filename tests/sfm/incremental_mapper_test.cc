@@ -167,6 +167,11 @@ TEST(IncrementalMapper, TerrainDepthStartsWeakPoints) {
   EXPECT_EQ(s.kind[2], RegistrationKind::kPnp);
   EXPECT_EQ(s.num_registered, 12u);
   EXPECT_GT(s.last_global_ba.num_terrain_residuals, 0u);
+  // With the terrain residuals (padded to 2 rows) among the reprojection
+  // errors and each pose one 6-dof block, Ceres keeps its fixed-size Schur
+  // eliminator: 2 rows, 3 point dofs, 6 pose dofs. A 1-row terrain residual
+  // gives "d,d,d", split rotation / translation blocks "2,3,3".
+  EXPECT_EQ(s.last_global_ba.schur_structure, "2,3,6") << s.last_global_ba.Summary();
 
   Reconstruction without = scene.MakeReconstruction();
   const MapperSummary n = IncrementalMapper(options, TerrainHeightFn()).Run(scene.obs.matches, &without);
@@ -184,6 +189,45 @@ TEST(IncrementalMapper, TerrainDepthStartsWeakPoints) {
   EXPECT_LT(height_rmse(with), 0.7 * height_rmse(without))
       << height_rmse(with) << " vs " << height_rmse(without);
   EXPECT_LT(height_rmse(with), 0.2);
+}
+
+// The global BA repeats after the outlier removal only when it removed more
+// than global_ba.min_removed_fraction_for_next_round of the observations
+// (or any, after a round that did not converge). A 1 px reprojection filter
+// (the keypoint noise is of that order) makes every removal take some.
+TEST(IncrementalMapper, GlobalBaRepeatsOnlyWhenTheRemovalTookEnough) {
+  testing::SfmSceneOptions so = RoadScene(sim::GnssMode::kRtk, 9);
+  so.sim.num_frames = 12;
+  so.sim.frames_per_strip = 12;
+  so.sim.rtk_float_s = 0;
+  so.sim.gnss_dropout_s = 0;
+  so.observations.features_per_frame = 600;
+  const testing::SfmScene scene = testing::MakeSfmScene(so);
+  IncrementalMapperOptions options;
+  options.filter.max_reprojection_error_px = 1.0;
+  options.global_ba.rounds = 3;
+  options.global_ba.min_removed_fraction_for_next_round = 0;  // any removal
+  Reconstruction every = scene.MakeReconstruction();
+  const MapperSummary a = IncrementalMapper(options, scene.terrain).Run(scene.obs.matches, &every);
+  EXPECT_GE(a.num_global_ba_rounds, 2);
+  EXPECT_LE(a.num_global_ba_rounds, 3);
+  EXPECT_GT(a.global_ba_iterations, a.last_global_ba.iterations);
+
+  options.global_ba.min_removed_fraction_for_next_round = 0.5;  // far more than the filter takes
+  Reconstruction once = scene.MakeReconstruction();
+  const MapperSummary b = IncrementalMapper(options, scene.terrain).Run(scene.obs.matches, &once);
+  EXPECT_EQ(b.num_global_ba_rounds, 1);
+  EXPECT_TRUE(b.last_global_ba.converged) << b.last_global_ba.termination;
+  EXPECT_EQ(b.global_ba_iterations, b.last_global_ba.iterations);
+  EXPECT_GT(b.global_ba_iterations, 0);
+  EXPECT_EQ(b.num_registered, a.num_registered);
+
+  // A round stopped at its iteration cap is followed by another.
+  options.global_ba.max_num_iterations = 1;
+  Reconstruction capped = scene.MakeReconstruction();
+  const MapperSummary c = IncrementalMapper(options, scene.terrain).Run(scene.obs.matches, &capped);
+  EXPECT_EQ(c.num_global_ba_rounds, 3);
+  EXPECT_FALSE(c.last_global_ba.converged);
 }
 
 // A wrong calibration (0.2 % focal, radial distortion, principal point):
@@ -394,6 +438,14 @@ TEST(IncrementalMapper, RejectsBadOptionsAndAUsedReconstruction) {
   bad = IncrementalMapperOptions();
   bad.registration.pnp.confidence = 1.5;
   EXPECT_THAT(bad.Validate(), ::testing::HasSubstr("registration.pnp.confidence"));
+  bad = IncrementalMapperOptions();
+  bad.global_ba.function_tolerance = 0;
+  EXPECT_THAT(bad.Validate(), ::testing::HasSubstr("global_ba.function_tolerance"));
+  bad = IncrementalMapperOptions();
+  bad.global_ba.min_removed_fraction_for_next_round = 1;
+  EXPECT_THAT(bad.Validate(), ::testing::HasSubstr("global_ba.min_removed_fraction_for_next_round"));
+  bad.global_ba.min_removed_fraction_for_next_round = -0.1;
+  EXPECT_THAT(bad.Validate(), ::testing::HasSubstr("global_ba.min_removed_fraction_for_next_round"));
   EXPECT_EQ(IncrementalMapperOptions().Validate(), "");
 }
 

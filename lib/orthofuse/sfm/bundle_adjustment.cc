@@ -1,10 +1,12 @@
 #include "orthofuse/sfm/bundle_adjustment.h"
 
 #include <ceres/ceres.h>
+#include <ceres/product_manifold.h>
 
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <deque>
 #include <memory>
 #include <optional>
 #include <sstream>
@@ -173,6 +175,45 @@ class MovedCameraPrior {
 };
 using MovedGnssPrior = MovedCameraPrior<GnssPositionPriorCostFunctor>;
 using MovedAttitudePrior = MovedCameraPrior<AttitudePriorCostFunctor>;
+
+// A cost functor of (q, t, ...) or (q, ...) on the pose block [q, t].
+template <typename Functor>
+struct OnPose {
+  Functor f;
+  template <typename T>
+  bool operator()(const T* pose, T* residuals) const {
+    if constexpr (std::is_same_v<Functor, AttitudePriorCostFunctor>) {
+      return f(pose, residuals);
+    } else {
+      return f(pose, pose + 4, residuals);
+    }
+  }
+  template <typename T>
+  bool operator()(const T* pose, const T* point, const T* intrinsics, T* residuals) const {
+    return f(pose, pose + 4, point, intrinsics, residuals);
+  }
+};
+
+// The height-above-terrain residual with a second, identically zero
+// component. Ceres' Schur eliminators are compiled for fixed block sizes
+// (rows x point x pose = 2 x 3 x 3 here) and are only used when every row
+// block that holds a point has the same number of rows: a single 1-row
+// terrain residual among the 2-row reprojection errors made the global BA
+// fall back to the dynamic-size eliminator ("Schur structure d,d,d"), whose
+// linear solves took 3x longer on road84. The padding adds 0 to the cost
+// and a zero row to the Jacobian: the same problem.
+class PaddedTerrainResidual {
+ public:
+  explicit PaddedTerrainResidual(const HeightAboveTerrainCostFunctor& residual) : residual_(residual) {}
+  template <typename T>
+  bool operator()(const T* point_in_world, T* residuals) const {
+    residuals[1] = T(0);
+    return residual_(point_in_world, residuals);
+  }
+
+ private:
+  const HeightAboveTerrainCostFunctor residual_;
+};
 
 class MovedTerrainResidual {
  public:
@@ -378,9 +419,13 @@ std::string BundleAdjustmentSummary::Summary() const {
   s << "BA: " << num_variable_images << " images (+" << num_constant_images << " const), "
     << num_variable_points << " points, " << num_reprojection_residuals << " obs, " << num_gnss_priors
     << " gnss (+" << num_gap_position_priors << " gap), " << num_attitude_priors << " att, "
-    << num_terrain_residuals << " terrain; " << iterations << " it, " << linear_solver << ", cost "
-    << initial_cost << " -> " << final_cost << ", rmse " << reprojection_rmse_px << " px, gnss rms "
-    << gnss_residual_rms_m << " m, att rms " << attitude_residual_rms_deg << " deg, " << seconds << " s";
+    << num_terrain_residuals << " terrain; " << iterations << " it, " << linear_solver
+    << (schur_structure.empty() ? "" : " " + schur_structure) << ", cost " << initial_cost << " -> "
+    << final_cost << ", rmse " << reprojection_rmse_px << " px, gnss rms " << gnss_residual_rms_m
+    << " m, att rms " << attitude_residual_rms_deg << " deg, " << seconds << " s (align " << alignment_seconds
+    << ", setup " << setup_seconds << ", preprocess " << preprocessor_seconds << ", evaluate "
+    << evaluation_seconds << ", linear " << linear_solver_seconds << ", stats " << statistics_seconds << "); "
+    << termination;
   if (gauge_alignment.applied) {
     s << "; gauge aligned to the priors first: " << gauge_alignment.rotation_deg << " deg, "
       << gauge_alignment.translation_m << " m, scale " << gauge_alignment.scale;
@@ -427,6 +472,7 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config,
       config.images().size() == rec->NumRegisteredImages()) {
     summary.gauge_alignment = AlignModelToPriors(options, terrain, rec);
   }
+  summary.alignment_seconds = timer.ElapsedSeconds();
 
   // 1. What enters: poses (config images, then the images of outside
   // observations, held constant) and points, each in increasing id order.
@@ -468,19 +514,36 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config,
     const Eigen::Vector3d& xyz = rec->point3D(point_ids[i]).xyz;
     std::copy(xyz.data(), xyz.data() + 3, &points[3 * i]);
   }
-  auto q_of = [&](size_t i) { return &poses[7 * i]; };
-  auto t_of = [&](size_t i) { return &poses[7 * i + 4]; };
+  // Each pose is one parameter block of 7 (PoseReprojectionErrorCostFunction).
+  auto pose_of = [&](size_t i) { return &poses[7 * i]; };
   auto x_of = [&](size_t i) { return &points[3 * i]; };
 
+  // The cost functions live here, not in the problem (declared before it,
+  // so they outlive it): the reprojection errors, one per observation, in
+  // one deque (tens of thousands of them: one allocation per block and
+  // Ceres' per-function reference count otherwise cost as much as a
+  // Levenberg-Marquardt iteration of the global BA), the rest one by one.
+  std::deque<PoseReprojectionErrorCostFunction> reprojection_costs;
+  std::vector<std::unique_ptr<ceres::CostFunction>> other_costs;
+  auto own = [&other_costs](ceres::CostFunction* f) {
+    other_costs.emplace_back(f);
+    return f;
+  };
   ceres::Problem::Options problem_options;
+  problem_options.cost_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
   problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
   problem_options.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  // The blocks are disjoint slices of `poses` and `points`, each residual's
+  // blocks distinct and of the sizes its cost function declares: Ceres'
+  // checks for aliasing and duplicate blocks (a map search per block of
+  // every residual) would find nothing.
+  problem_options.disable_all_safety_checks = true;
   ceres::Problem problem(problem_options);
   const std::unique_ptr<ceres::LossFunction> reprojection_loss = MakeLoss(
       options.reprojection.loss, options.reprojection.loss_scale_px / options.reprojection.keypoint_sigma_px);
   const std::unique_ptr<ceres::LossFunction> terrain_loss =
       MakeLoss(options.terrain.loss, options.terrain.loss_scale_sigmas);
-  ceres::EigenQuaternionManifold quaternion_manifold;
+  ceres::ProductManifold<ceres::EigenQuaternionManifold, ceres::EuclideanManifold<3>> pose_manifold;
 
   // Intrinsics blocks (only when refined).
   const bool refine_intrinsics = config.intrinsics.Any();
@@ -506,12 +569,8 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config,
   std::vector<char> pose_constant(pose_ids.size(), 0);
   for (size_t i = 0; i < pose_ids.size(); ++i) {
     pose_constant[i] = !config.HasImage(pose_ids[i]) || config.IsConstantPose(pose_ids[i]);
-    problem.AddParameterBlock(q_of(i), 4, &quaternion_manifold);
-    problem.AddParameterBlock(t_of(i), 3);
-    if (pose_constant[i]) {
-      problem.SetParameterBlockConstant(q_of(i));
-      problem.SetParameterBlockConstant(t_of(i));
-    }
+    problem.AddParameterBlock(pose_of(i), 7, &pose_manifold);
+    if (pose_constant[i]) problem.SetParameterBlockConstant(pose_of(i));
   }
   std::vector<char> point_used(point_ids.size(), 0);
   auto add_observation = [&](const Image& im, size_t pose, const Point2D& p2d) {
@@ -522,13 +581,14 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config,
       return;
     }
     if (refine_intrinsics) {
-      problem.AddResidualBlock(ReprojectionErrorWithIntrinsicsCostFunctor::Create(p2d.xy, sigma_px),
-                               reprojection_loss.get(), q_of(pose), t_of(pose), x_of(pt),
-                               intrinsics[im.camera_id - 1].data());
-    } else {
       problem.AddResidualBlock(
-          ReprojectionErrorCostFunction::Create(rec->camera(im.camera_id).model, p2d.xy, sigma_px),
-          reprojection_loss.get(), q_of(pose), t_of(pose), x_of(pt));
+          own(new ceres::AutoDiffCostFunction<OnPose<ReprojectionErrorWithIntrinsicsCostFunctor>, 2, 7, 3,
+                                              kNumIntrinsics>(
+              new OnPose<ReprojectionErrorWithIntrinsicsCostFunctor>{{p2d.xy, sigma_px}})),
+          reprojection_loss.get(), pose_of(pose), x_of(pt), intrinsics[im.camera_id - 1].data());
+    } else {
+      reprojection_costs.emplace_back(rec->camera(im.camera_id).model, p2d.xy, sigma_px);
+      problem.AddResidualBlock(&reprojection_costs.back(), reprojection_loss.get(), pose_of(pose), x_of(pt));
     }
     ++summary.num_reprojection_residuals;
     point_used[pt] = 1;
@@ -569,9 +629,9 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config,
     const Image& im = rec->image(pose_ids[i]);
     PositionPriorKind kind;
     if (const auto prior = PositionPrior(options, *rec, im, &kind)) {
-      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<GnssPositionPriorCostFunctor, 3, 4, 3>(
-                                   new GnssPositionPriorCostFunctor(*prior)),
-                               nullptr, q_of(i), t_of(i));
+      problem.AddResidualBlock(own(new ceres::AutoDiffCostFunction<OnPose<GnssPositionPriorCostFunctor>, 3, 7>(
+                                   new OnPose<GnssPositionPriorCostFunctor>{*prior})),
+                               nullptr, pose_of(i));
       if (kind == PositionPriorKind::kGnss) {
         ++num_variable_with_gnss;
       } else {
@@ -579,9 +639,9 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config,
       }
     }
     if (const auto prior = AttitudePrior(options, im)) {
-      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<AttitudePriorCostFunctor, 3, 4>(
-                                   new AttitudePriorCostFunctor(*prior)),
-                               nullptr, q_of(i));
+      problem.AddResidualBlock(own(new ceres::AutoDiffCostFunction<OnPose<AttitudePriorCostFunctor>, 3, 7>(
+                                   new OnPose<AttitudePriorCostFunctor>{*prior})),
+                               nullptr, pose_of(i));
       ++num_variable_with_attitude;
     }
   }
@@ -595,9 +655,9 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config,
       if (!point_used[i] || config.IsConstantPoint(point_ids[i])) continue;
       const auto residual = TerrainResidual(options, terrain, *rec, rec->point3D(point_ids[i]));
       if (!residual) continue;
-      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<HeightAboveTerrainCostFunctor, 1, 3>(
-                                   new HeightAboveTerrainCostFunctor(*residual)),
-                               terrain_loss.get(), x_of(i));
+      problem.AddResidualBlock(
+          own(new ceres::AutoDiffCostFunction<PaddedTerrainResidual, 2, 3>(new PaddedTerrainResidual(*residual))),
+          terrain_loss.get(), x_of(i));
       terrain_points.push_back(i);
     }
   }
@@ -633,10 +693,7 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config,
   for (size_t i = 0; i < point_ids.size(); ++i) {
     if (point_used[i]) ordering->AddElementToGroup(x_of(i), 0);
   }
-  for (size_t i = 0; i < pose_ids.size(); ++i) {
-    ordering->AddElementToGroup(q_of(i), 1);
-    ordering->AddElementToGroup(t_of(i), 1);
-  }
+  for (size_t i = 0; i < pose_ids.size(); ++i) ordering->AddElementToGroup(pose_of(i), 1);
   for (auto& block : intrinsics) {
     if (refine_intrinsics && problem.HasParameterBlock(block.data()))
       ordering->AddElementToGroup(block.data(), 1);
@@ -645,8 +702,16 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config,
   summary.linear_solver = ceres::LinearSolverTypeToString(solver_options.linear_solver_type);
 
   ceres::Solver::Summary ceres_summary;
+  summary.setup_seconds = timer.ElapsedSeconds() - summary.alignment_seconds;
   if (problem.NumResidualBlocks() > 0) ceres::Solve(solver_options, &problem, &ceres_summary);
+  summary.preprocessor_seconds = ceres_summary.preprocessor_time_in_seconds;
+  summary.evaluation_seconds =
+      ceres_summary.residual_evaluation_time_in_seconds + ceres_summary.jacobian_evaluation_time_in_seconds;
+  summary.linear_solver_seconds = ceres_summary.linear_solver_time_in_seconds;
+  summary.schur_structure = ceres_summary.schur_structure_used;
+  const double solved_at = timer.ElapsedSeconds();
   summary.usable = ceres_summary.IsSolutionUsable();
+  summary.converged = ceres_summary.termination_type == ceres::CONVERGENCE;
   summary.termination = ceres_summary.message;
   summary.iterations = static_cast<int>(ceres_summary.iterations.size());
   summary.initial_cost = ceres_summary.initial_cost;
@@ -662,9 +727,9 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config,
     for (size_t i = 0; i < pose_ids.size(); ++i) {
       if (pose_constant[i]) continue;
       Rigid3d& T = rec->image(pose_ids[i]).cam_from_world;
-      T.rotation.coeffs() = Eigen::Map<const Eigen::Vector4d>(q_of(i));
+      T.rotation.coeffs() = Eigen::Map<const Eigen::Vector4d>(pose_of(i));
       T.rotation.normalize();
-      T.translation = Eigen::Map<const Eigen::Vector3d>(t_of(i));
+      T.translation = Eigen::Map<const Eigen::Vector3d>(pose_of(i) + 4);
     }
     for (size_t i = 0; i < point_ids.size(); ++i) {
       if (point_used[i]) rec->point3D(point_ids[i]).xyz = Eigen::Map<const Eigen::Vector3d>(x_of(i));
@@ -713,6 +778,7 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config,
   }
   summary.terrain_residual_rms_m = terrain_points.empty() ? 0.0 : std::sqrt(sum_t / terrain_points.size());
   summary.seconds = timer.ElapsedSeconds();
+  summary.statistics_seconds = summary.seconds - solved_at;
   return summary;
 }
 

@@ -167,11 +167,22 @@ struct PriorAlignment {
 
 struct BundleAdjustmentSummary {
   bool usable = false;      // Ceres returned a usable solution
+  bool converged = false;   // Ceres stopped on a tolerance (not on max_num_iterations)
   std::string termination;  // Ceres' message
   int iterations = 0;
   double initial_cost = 0, final_cost = 0;  // 0.5 sum |r|^2 with robust losses
   double seconds = 0;
+  // Where `seconds` went: the gauge alignment, building the problem (and the
+  // prior / terrain terms), Ceres' preprocessing (ordering, Schur structure),
+  // its residual + Jacobian evaluations, its linear solves, and the residual
+  // statistics after the solve.
+  double alignment_seconds = 0, setup_seconds = 0, preprocessor_seconds = 0, evaluation_seconds = 0,
+         linear_solver_seconds = 0, statistics_seconds = 0;
   std::string linear_solver;  // the one used
+  // The Schur eliminator Ceres ran, "rows,point,camera" block sizes (e.g.
+  // "2,3,6": the fixed-size kernels; "d,d,d": the dynamic-size fallback);
+  // empty for non-Schur solvers or an empty problem.
+  std::string schur_structure;
   std::string gauge;          // "priors" or "constant poses"
 
   size_t num_variable_images = 0;

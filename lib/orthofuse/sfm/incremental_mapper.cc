@@ -89,6 +89,11 @@ std::string IncrementalMapperOptions::Validate() const {
     e << "global_ba.max_num_iterations must be >= 1";
   else if (global_ba.rounds < 1)
     e << "global_ba.rounds must be >= 1";
+  else if (!(global_ba.function_tolerance > 0))
+    e << "global_ba.function_tolerance must be > 0";
+  else if (!(global_ba.min_removed_fraction_for_next_round >= 0 &&
+             global_ba.min_removed_fraction_for_next_round < 1))
+    e << "global_ba.min_removed_fraction_for_next_round must be in [0, 1)";
   else if (global_ba.min_images_for_self_calibration < 1)
     e << "global_ba.min_images_for_self_calibration must be >= 1";
   else if (global_ba.min_points_for_self_calibration < 1)
@@ -120,7 +125,8 @@ std::string MapperSummary::Summary() const {
     << " m, attitude prior residual RMS " << attitude_residual_rms_deg << " deg"
     << (self_calibrated ? ", self-calibrated" : "") << "\n"
     << "tracks " << num_tracks << " (" << num_conflicting_tracks << " conflicting split), local BAs "
-    << num_local_ba << "\n"
+    << num_local_ba << ", global BA rounds " << num_global_ba_rounds << " (" << global_ba_iterations
+    << " iterations)\n"
     << "time: tracks " << tracks_seconds << " s, registration " << registration_seconds
     << " s, triangulation " << triangulation_seconds << " s, local BA " << local_ba_seconds
     << " s, global BA " << global_ba_seconds << " s, total " << total_seconds << " s\n";
@@ -622,10 +628,16 @@ struct IncrementalMapper::State {
     for (image_t id : window) gnss += rec->image(id).prior.has_gnss ? 1 : 0;
     if (gnss < 3 && outside.empty()) config.SetConstantPose(window.front());
     const BundleAdjustmentOptions ba = BaOptions(o.local_ba.max_num_iterations);
+    const double select_s = timer.ElapsedSeconds();
     const BundleAdjustmentSummary s = BundleAdjust(config, ba, terrain, rec);
-    ORTHOFUSE_LOG(kDebug, "sfm: local " << s.Summary());
+    Timer step;
     if (subset.size() < seen.size()) RefinePoints(Difference(seen, subset), ba, terrain, 3, o.num_threads, rec);
-    FilterPoints(seen);
+    const double refine_s = step.ElapsedSeconds();
+    step.Restart();
+    const size_t removed = FilterPoints(seen);
+    ORTHOFUSE_LOG(kDebug, "sfm: local: select " << select_s << " s, refine " << refine_s << " s, filter "
+                                                << step.ElapsedSeconds() << " s (" << removed << " removed); "
+                                                << s.Summary());
     UpdatePriorOffset();
     ++summary.num_local_ba;
     summary.local_ba_seconds += timer.ElapsedSeconds();
@@ -656,24 +668,46 @@ struct IncrementalMapper::State {
     for (image_t id : ids) gnss += rec->image(id).prior.has_gnss ? 1 : 0;
     if (gnss < 3) config.SetConstantPose(ids.front());  // no georeference: the first frame holds the gauge
     BundleAdjustmentOptions ba = BaOptions(o.global_ba.max_num_iterations);
+    ba.solver.function_tolerance = o.global_ba.function_tolerance;
     // Nadir frames at a constant height above ground see the same image for
     // (f, ground depth) and (f (1 + e), depth (1 + e)): the GNSS fixes the
     // cameras but not the ground. The terrain on every point does.
     if (config.intrinsics.focal_length) ba.terrain.max_triangulation_angle_deg = 180;
+    // Every point first refined at the current poses (structure only, each
+    // point apart, on num_threads threads: ~10 ms on road84). A warm-started
+    // run triangulates points from the known poses with no BA after, and the
+    // global BA spent an iteration moving them (road84 warm-started from its
+    // own solution: 4 -> 3 iterations, global BA 0.73 -> 0.41 s; the cold
+    // run keeps its 4).
+    RefinePoints(rec->Point3DIds(), ba, terrain, o.global_ba.point_iterations, o.num_threads, rec);
     for (int round = 0; round < o.global_ba.rounds; ++round) {
+      Timer step;
       const std::vector<point3D_t> all = rec->Point3DIds();
       std::vector<point3D_t> subset;
       if (o.global_ba.observations_per_image > 0) {
         subset = SelectPointsForBundleAdjustment(*rec, ids, o.global_ba.observations_per_image);
         config.RestrictToPoints(subset);
       }
+      const double select_s = step.ElapsedSeconds();
       summary.last_global_ba = BundleAdjust(config, ba, terrain, rec);
-      ORTHOFUSE_LOG(kDebug, "sfm: global " << summary.last_global_ba.Summary());
+      ++summary.num_global_ba_rounds;
+      summary.global_ba_iterations += summary.last_global_ba.iterations;
+      step.Restart();
       if (o.global_ba.observations_per_image > 0) {
         RefinePoints(Difference(all, subset), ba, terrain, o.global_ba.point_iterations, o.num_threads, rec);
       }
+      const double refine_s = step.ElapsedSeconds();
+      step.Restart();
+      const size_t observations = rec->ComputeNumObservations();
       const size_t removed = FilterPoints(all);
+      ORTHOFUSE_LOG(kDebug, "sfm: global round " << round << ": select " << select_s << " s, refine " << refine_s
+                                                 << " s, filter " << step.ElapsedSeconds() << " s (" << removed
+                                                 << " of " << observations << " observations removed); "
+                                                 << summary.last_global_ba.Summary());
       if (removed == 0) break;
+      if (summary.last_global_ba.converged &&
+          static_cast<double>(removed) <= o.global_ba.min_removed_fraction_for_next_round * observations)
+        break;
     }
     summary.self_calibrated = config.intrinsics.Any();
     summary.global_ba_seconds += timer.ElapsedSeconds();

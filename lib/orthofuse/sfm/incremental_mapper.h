@@ -26,7 +26,8 @@
 //     so the cost per frame stays flat;
 //  5. at the end a global BA of all frames, the gauge fixed by the GNSS and
 //     attitude priors (no frozen frame), optionally with self-calibration of
-//     the intrinsics, repeated after outlier removal.
+//     the intrinsics, repeated after outlier removal (when it removed more
+//     than a small fraction of the observations).
 //  Both BAs adjust the poses with a subset of the points that gives every
 //  frame observations_per_image observations (SelectPointsForBundleAdjustment:
 //  the longest tracks); the other points are then refined with the poses
@@ -111,6 +112,14 @@ struct IncrementalMapperOptions {
     bool enabled = true;
     int interval_images = 8;     // run after this many new registered frames, >= 1
     int window_images = 10;      // variable frames: the last ones registered, >= 1
+    // Levenberg-Marquardt iterations. On road84 (sfm_bench --flight, real
+    // matches) 2 would do: the first lowers a window's cost by ~900, the
+    // second by ~0.7, the third by ~0.007 (of ~1000-2000), and 2 and 3 give
+    // the same trajectory within 0.01 cm / 0.0001 deg of the truth error.
+    // Not on real photos: mirafiori_p4m_rtk's windows (attitude priors ~3 deg
+    // off) were still far from their optimum (cost 2992 -> 445 after 2, 323
+    // after 3), the next frames' PnP failed more often and one frame ended
+    // with 9 points, unregistered (32 / 33 instead of 33 / 33).
     int max_num_iterations = 3;  // >= 1
     // Points in the BA: enough for this many observations per window frame
     // (0 = all); the others are refined afterwards with the poses fixed.
@@ -122,7 +131,25 @@ struct IncrementalMapperOptions {
 
   struct GlobalBa {
     int max_num_iterations = 10;       // per round, >= 1
+    // Relative cost change that ends a round (Ceres' function_tolerance;
+    // ba.solver's is for the local BAs). Looser is not safe: on road84 the
+    // iterations lower the cost (~6900) by 1020, 3.6, 0.16, 0.005, and 1e-4
+    // (stopping after the second) gave the same truth error (1.37 vs
+    // 1.39 cm); but a 24-frame flight with an unmatched frame
+    // (IncrementalMapper.UnmatchedFrameKeepsItsPriorAndIsFlagged) crept
+    // along a weak direction in small steps: 3.27 cm at 1e-6 and 1e-5,
+    // 3.65 at 3e-5, 5.31 at 1e-4.
+    double function_tolerance = 1e-6;  // > 0
     int rounds = 2;                    // BA, remove outliers, BA again..., >= 1
+    // Another round only if the outlier removal took more than this fraction
+    // of the observations: the robust loss has already bounded the pull of
+    // a few, and a round costs as much as the first (road84 warm-started
+    // from its own solution: 2 of 82533 removed, a second round of 0.3 s).
+    // A round that stopped at max_num_iterations without converging is
+    // followed by another whenever the removal took any (as before this
+    // option): the photo flights' global BAs are still moving then
+    // (mirafiori_p4m_rtk: 10 iterations, then 7 more in the second round).
+    double min_removed_fraction_for_next_round = 1e-3;  // [0, 1)
     int observations_per_image = 600;  // as local_ba.observations_per_image, >= 0
     int point_iterations = 4;          // structure-only Gauss-Newton steps of the other points, >= 1
     // Self-calibration (refined only in the global BA, and only when the
@@ -177,6 +204,8 @@ struct MapperSummary {
 
   // Work and time.
   int num_local_ba = 0;
+  int num_global_ba_rounds = 0;  // global BA rounds run (<= global_ba.rounds)
+  int global_ba_iterations = 0;  // Levenberg-Marquardt iterations over those rounds
   double tracks_seconds = 0;
   double registration_seconds = 0;  // PnP + seeding
   double triangulation_seconds = 0;
