@@ -12,9 +12,12 @@
 // pose in a pass still was from its final pose, by the number of frames that
 // followed it in that pass (the settling of the poses that W is chosen by).
 //   api_stream_bench FLIGHT OUT [--speed X] [--preview-every N] [--no-batch] [--truth DIR]
-//                    [--every K] [--settle W] [--cache | --no-cache] [--tol GSD] [--gain-tol R] [--compare-px N]
-//                    [--match-only] [--reuse-tol PX]
-//   (--match-only: passes fuse, build the terrain and match only; --reuse-tol:
+//                    [--every K] [--settle W] [--cache | --no-cache] [--tol GSD] [--gain-tol R] [--compare-px
+//                    N]
+//                    [--match-only | --pass-sfm] [--reuse-tol PX]
+//   (--match-only: passes fuse, build the terrain and match only, the
+//   StreamConfig default; --pass-sfm: passes also run the warm-started SfM
+//   and the ortho DTM, StreamConfig::provisional_sfm; --reuse-tol:
 //   StreamConfig::match_reuse_tolerance_px)
 //   (--speed 1 = real time, 0 = as fast as possible; default 4)
 #include <algorithm>
@@ -100,7 +103,11 @@ void PrintAte(const char* label, const std::string& path, const orthofuse::ortho
 
 int main(int argc, char** argv) {
   if (argc < 3) {
-    std::fprintf(stderr, "usage: api_stream_bench FLIGHT OUT [--speed X] [--preview-every N] [--no-batch]\n");
+    std::fprintf(
+        stderr,
+        "usage: api_stream_bench FLIGHT OUT [--speed X] [--preview-every N] [--no-batch] [--truth DIR]\n"
+        "       [--every K] [--settle W] [--cache | --no-cache] [--tol GSD] [--gain-tol R] [--compare-px N]\n"
+        "       [--match-only | --pass-sfm] [--reuse-tol PX]\n");
     return 2;
   }
   const std::string flight_dir = argv[1], out = argv[2];
@@ -140,6 +147,8 @@ int main(int argc, char** argv) {
       gain_tol = std::atof(argv[++i]);
     } else if (a == "--match-only") {
       pass_sfm = false;
+    } else if (a == "--pass-sfm") {
+      pass_sfm = true;
     } else if (a == "--reuse-tol" && i + 1 < argc) {
       reuse_tol = std::atof(argv[++i]);
     } else if (a == "--compare-px" && i + 1 < argc) {
@@ -155,8 +164,8 @@ int main(int argc, char** argv) {
     orthofuse::Options stream_options = options;
     stream_options.progress = [](const orthofuse::Progress& p) {
       if (p.stage == "preview") {
-        std::printf("  preview %d at %.2f s: %d frames pushed, %s\n", p.stage_index, p.elapsed_s, p.frames_received,
-                    p.message.c_str());
+        std::printf("  preview %d at %.2f s: %d frames pushed, %s\n", p.stage_index, p.elapsed_s,
+                    p.frames_received, p.message.c_str());
       }
     };
     orthofuse::Pipeline pipeline(stream_options);
@@ -169,12 +178,13 @@ int main(int argc, char** argv) {
     config.provisional_sfm = pass_sfm;
     config.match_reuse_tolerance_px = reuse_tol;
     config.tile_tolerance_gsd = tol;
-  config.tile_gain_tolerance = gain_tol;
+    config.tile_gain_tolerance = gain_tol;
     std::printf(
         "api_stream_bench: %s, %zu frames %dx%d, speed %.1fx, preview every %d frames, provisional every %d "
-        "(settle %d, tile cache %s, tolerance %.2f GSD), load %.1f\n",
+        "(settle %d, %s, tile cache %s, tolerance %.2f GSD), load %.1f\n",
         flight_dir.c_str(), flight.cam.frames.size(), flight.cam.model.width, flight.cam.model.height, speed,
-        preview_every, every, settle, cache ? "on" : "off", tol, LoadAverage());
+        preview_every, every, settle, pass_sfm ? "SfM passes" : "matching-only passes", cache ? "on" : "off",
+        tol, LoadAverage());
     orthofuse::Timer stream_timer;
     const double cpu0 = CpuSeconds();
     pipeline.Start(config);
@@ -237,7 +247,8 @@ int main(int argc, char** argv) {
       const int max_age = 24;
       std::vector<double> dp(max_age + 1, 0), dr(max_age + 1, 0), gs(max_age + 1, 0);
       for (const orthofuse::Result::ProvisionalPass& pp : r.provisional_passes) {
-        if (pp.world_from_cam.size() < static_cast<size_t>(pp.frames)) continue;  // matching-only pass: no poses
+        if (pp.world_from_cam.size() < static_cast<size_t>(pp.frames))
+          continue;  // matching-only pass: no poses
         for (int i = 0; i < pp.frames && i < static_cast<int>(fin.poses.size()); ++i) {
           const int age = std::min(max_age, pp.frames - 1 - i);
           const orthofuse::Rigid3d a = orthofuse::api::RigidFromTransform(pp.world_from_cam[i], "pass pose");
@@ -252,7 +263,8 @@ int main(int argc, char** argv) {
         const orthofuse::ortho::TumTrajectory tr =
             orthofuse::ortho::ReadTumTrajectory(truth_dir + "/camera_poses.txt");
         for (const orthofuse::Result::ProvisionalPass& pp : r.provisional_passes) {
-          if (pp.world_from_cam.size() < static_cast<size_t>(pp.frames)) continue;  // matching-only pass: no poses
+          if (pp.world_from_cam.size() < static_cast<size_t>(pp.frames))
+            continue;  // matching-only pass: no poses
           double sq = 0, rq = 0;
           int n = 0;
           for (int i = 0; i < pp.frames && i < static_cast<int>(tr.poses.size()); ++i) {
@@ -269,7 +281,8 @@ int main(int argc, char** argv) {
       }
       // Per pass: its settled frames (older than --settle) vs their final poses.
       for (const orthofuse::Result::ProvisionalPass& pp : r.provisional_passes) {
-        if (pp.world_from_cam.size() < static_cast<size_t>(pp.frames)) continue;  // matching-only pass: no poses
+        if (pp.world_from_cam.size() < static_cast<size_t>(pp.frames))
+          continue;  // matching-only pass: no poses
         std::vector<double> shift;
         for (int i = 0; i + settle < pp.frames && i < static_cast<int>(fin.poses.size()); ++i) {
           const orthofuse::Rigid3d a = orthofuse::api::RigidFromTransform(pp.world_from_cam[i], "pass pose");
