@@ -218,6 +218,15 @@ struct StreamConfig {
   // arrives (the batch extraction, frame by frame: same features), so that
   // Finish() does not extract them. false: Finish() extracts every frame.
   bool extract_while_streaming = true;
+  // The extractor thread also decodes each frame as Finish()'s ortho will
+  // (full and 1/8 reduced) and keeps the latest this many full frames (and
+  // 8x as many reduced copies, 1/64 of the bytes each): Finish()'s ortho and
+  // its frame prefetch take them instead of decoding them again (the same
+  // pixels, so the same output). Memory: width x height x 3 bytes per frame
+  // (6.2 MB at 1080p). On the 84-frame 1080p flight the ortho then decodes
+  // only the frames before the last strip (docs/api.md). 0 = off; only with
+  // extract_while_streaming. >= 0.
+  int decode_ahead_frames = 40;
   // Provisional passes (only with extract_while_streaming: they use the
   // features extracted during the flight; off without it): a background worker
   // processes the flight so far at every multiple of this many frames: fuse,

@@ -135,12 +135,13 @@ typedef struct orthofuse_stream_config {
   double preview_gsd_m;
   double preview_agl_m;
   int extract_while_streaming; /* 1 (default): features extracted as frames arrive; 0: in finish */
+  int decode_ahead_frames;     /* the latest frames kept decoded for finish's ortho (default 40; 0 = off) */
   /* Provisional passes during the stream (StreamConfig::provisional_every_frames; 0 = none, else >= 4;
      only with extract_while_streaming), their settle lag (in [1, provisional_every_frames]), and the
      ortho tile cache they fill for finish (1 = on) with its tolerances (> 0). */
   int provisional_every_frames;
   int provisional_settle_frames;
-  int provisional_sfm;             /* 1 (default): passes also run SfM; 0: fuse, terrain, matching only */
+  int provisional_sfm;             /* 0 (default): passes fuse, build the terrain and match only; 1: also SfM */
   double match_reuse_tolerance_px; /* finish reuses a pass's pair matches within this prior shift, >= 0 */
   int ortho_tile_cache;
   double tile_tolerance_gsd;  /* output px */

@@ -341,5 +341,61 @@ TEST(ApiStreamMatchOnly, FinishReusesThePassesPairsDeterministically) {
       reused, pairs, s1.finish_wall_s, max_dp, 100 * od.WithinTwoFraction(), od.mean_abs);
 }
 
+// Frames decoded during the stream (decode_ahead_frames) are the ortho's own
+// decodes: the same outputs as a stream that decodes none, and the ortho
+// stage reports how many it took (the last 8 full frames, every reduced one:
+// 8 x 8 >= 24).
+TEST(ApiStream, FramesDecodedAheadGiveTheSameOrtho) {
+  const std::string flight_dir = testing::SourceDir() + "/data_samples/road24/flight";
+  const std::string dir = testing::MakeTempDir("api_stream_decode_ahead");
+  const Flight flight = ReadFlight(flight_dir);
+  Options options;
+  options.seed = 3;
+  options.threads = 2;  // with the frame prefetch, which takes them too
+  auto stream = [&](const std::string& out, int decode_ahead) {
+    Pipeline live(options);
+    StreamConfig config = StreamConfigFromFlight(flight_dir);
+    config.output_dir = out;
+    config.preview_every_frames = 0;
+    config.decode_ahead_frames = decode_ahead;
+    live.Start(config);
+    // Paced by the extractor (it decodes a frame after extracting it), so
+    // that it reaches every frame before Finish() and the count is exact.
+    api::ReplayOptions replay;
+    replay.after_frame = [&](size_t i) {
+      const auto end = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+      while (live.Status().frames_extracted < static_cast<int>(i) + 1 &&
+             std::chrono::steady_clock::now() < end) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(2));
+      }
+    };
+    std::thread producer([&] { api::ReplayFlight(flight, live, replay); });
+    producer.join();
+    return live.Finish();
+  };
+  EXPECT_EQ(StreamConfig().decode_ahead_frames, 40);
+  const Result none = stream(dir + "/none", 0);
+  const Result ahead = stream(dir + "/ahead", 8);
+  auto text = [](const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    std::stringstream ss;
+    ss << in.rdbuf();
+    return ss.str();
+  };
+  EXPECT_EQ(text(none.trajectory_path), text(ahead.trajectory_path));
+  const io::GeoTiffRaster a = io::ReadGeoTiff(none.ortho_path), b = io::ReadGeoTiff(ahead.ortho_path);
+  ASSERT_FALSE(a.uint8_pixels.empty());
+  EXPECT_TRUE(a.uint8_pixels == b.uint8_pixels);
+  const std::string report = text(ahead.report_path);
+  EXPECT_NE(report.find("8 full and 24 reduced frames decoded during the stream"), std::string::npos)
+      << report;
+  EXPECT_EQ(text(none.report_path).find("decoded during the stream"), std::string::npos);
+
+  StreamConfig bad = StreamConfigFromFlight(flight_dir);
+  bad.output_dir = dir + "/bad";
+  bad.decode_ahead_frames = -1;
+  EXPECT_THAT(bad.Check(), ::testing::HasSubstr("decode_ahead_frames"));
+}
+
 }  // namespace
 }  // namespace orthofuse

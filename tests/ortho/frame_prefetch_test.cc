@@ -284,6 +284,30 @@ TEST(FramePrefetcher, RejectsASourceWithoutLoaderAndAnEmptyWindow) {
   EXPECT_THROW(ortho::FramePrefetcher(s, {0}, {}, po), OptionsError);
 }
 
+// Frames decoded earlier are handed over once, in place of the wrapped
+// loaders' decode; the others (and a second request) come from the wrapped
+// source; a null DecodedFrames leaves the source as it is.
+TEST(WithDecodedFrames, HandsEachDecodedFrameOverOnce) {
+  const std::string dir = testing::MakeTempDir("decoded_frames");
+  const ortho::FrameSource plain = ortho::FramesFromFlight(testing::WriteNoiseFrames(dir, 3, 32, 16, "jpg"));
+  auto decoded = std::make_shared<ortho::DecodedFrames>();
+  // Marked pixels (not frame 1's), so the test sees which path served it.
+  const ortho::FrameImage marked = ortho::FrameImageFromMat(testing::NoiseImage(32, 16, 99));
+  decoded->full[1] = marked;
+  decoded->reduced[2] = ortho::FrameImageFromMat(testing::NoiseImage(4, 2, 98));
+  const ortho::FrameSource src = ortho::WithDecodedFrames(plain, decoded);
+  EXPECT_TRUE(SamePixels(src.load(1), marked));
+  EXPECT_TRUE(SamePixels(src.load(1), plain.load(1)));  // taken once: now decoded
+  EXPECT_TRUE(SamePixels(src.load(0), plain.load(0)));
+  EXPECT_TRUE(SamePixels(src.load_reduced(2), ortho::FrameImageFromMat(testing::NoiseImage(4, 2, 98))));
+  EXPECT_TRUE(SamePixels(src.load_reduced(2), plain.load_reduced(2)));
+  EXPECT_EQ(decoded->full_taken, 1u);
+  EXPECT_EQ(decoded->reduced_taken, 1u);
+  EXPECT_TRUE(decoded->full.empty());
+  const ortho::FrameSource same = ortho::WithDecodedFrames(plain, nullptr);
+  EXPECT_TRUE(SamePixels(same.load(2), plain.load(2)));
+}
+
 // Nadir cameras (camera z down, x east, y south) at 60 m over z = 0, a
 // 100 x 50 px camera with f = 100 px: the footprint reaches 0.25 * 60 = 15 m
 // north of the centre. Frame 3 is tilted

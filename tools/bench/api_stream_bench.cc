@@ -14,10 +14,11 @@
 //   api_stream_bench FLIGHT OUT [--speed X] [--preview-every N] [--no-batch] [--truth DIR]
 //                    [--every K] [--settle W] [--cache | --no-cache] [--tol GSD] [--gain-tol R] [--compare-px
 //                    N]
-//                    [--match-only | --pass-sfm] [--reuse-tol PX]
+//                    [--match-only | --pass-sfm] [--reuse-tol PX] [--decode-ahead N]
 //   (--match-only: passes fuse, build the terrain and match only, the
 //   StreamConfig default; --pass-sfm: passes also run the warm-started SfM
-//   and the ortho DTM, StreamConfig::provisional_sfm; --reuse-tol:
+//   and the ortho DTM, StreamConfig::provisional_sfm; --decode-ahead:
+//   StreamConfig::decode_ahead_frames; --reuse-tol:
 //   StreamConfig::match_reuse_tolerance_px)
 //   (--speed 1 = real time, 0 = as fast as possible; default 4)
 #include <algorithm>
@@ -107,7 +108,7 @@ int main(int argc, char** argv) {
         stderr,
         "usage: api_stream_bench FLIGHT OUT [--speed X] [--preview-every N] [--no-batch] [--truth DIR]\n"
         "       [--every K] [--settle W] [--cache | --no-cache] [--tol GSD] [--gain-tol R] [--compare-px N]\n"
-        "       [--match-only | --pass-sfm] [--reuse-tol PX]\n");
+        "       [--match-only | --pass-sfm] [--reuse-tol PX] [--decode-ahead N]\n");
     return 2;
   }
   const std::string flight_dir = argv[1], out = argv[2];
@@ -121,6 +122,7 @@ int main(int argc, char** argv) {
   double tol = defaults.tile_tolerance_gsd;
   double gain_tol = defaults.tile_gain_tolerance;
   bool pass_sfm = defaults.provisional_sfm;
+  int decode_ahead = defaults.decode_ahead_frames;
   double reuse_tol = defaults.match_reuse_tolerance_px;
   int compare_px = 4096;
   for (int i = 3; i < argc; ++i) {
@@ -149,6 +151,8 @@ int main(int argc, char** argv) {
       pass_sfm = false;
     } else if (a == "--pass-sfm") {
       pass_sfm = true;
+    } else if (a == "--decode-ahead" && i + 1 < argc) {
+      decode_ahead = std::atoi(argv[++i]);
     } else if (a == "--reuse-tol" && i + 1 < argc) {
       reuse_tol = std::atof(argv[++i]);
     } else if (a == "--compare-px" && i + 1 < argc) {
@@ -176,6 +180,7 @@ int main(int argc, char** argv) {
     config.provisional_settle_frames = settle;
     config.ortho_tile_cache = cache;
     config.provisional_sfm = pass_sfm;
+    config.decode_ahead_frames = decode_ahead;
     config.match_reuse_tolerance_px = reuse_tol;
     config.tile_tolerance_gsd = tol;
     config.tile_gain_tolerance = gain_tol;

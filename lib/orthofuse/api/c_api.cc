@@ -244,6 +244,7 @@ void orthofuse_stream_config_init(orthofuse_stream_config* config) {
   config->provisional_every_frames = d.provisional_every_frames;
   config->provisional_settle_frames = d.provisional_settle_frames;
   config->provisional_sfm = d.provisional_sfm ? 1 : 0;
+  config->decode_ahead_frames = d.decode_ahead_frames;
   config->match_reuse_tolerance_px = d.match_reuse_tolerance_px;
   config->ortho_tile_cache = d.ortho_tile_cache ? 1 : 0;
   config->tile_tolerance_gsd = d.tile_tolerance_gsd;
@@ -306,6 +307,7 @@ orthofuse_status orthofuse_stream_start(orthofuse_pipeline* p, const orthofuse_s
   s.provisional_every_frames = c->provisional_every_frames;
   s.provisional_settle_frames = c->provisional_settle_frames;
   s.provisional_sfm = c->provisional_sfm != 0;
+  s.decode_ahead_frames = c->decode_ahead_frames;
   s.match_reuse_tolerance_px = c->match_reuse_tolerance_px;
   s.ortho_tile_cache = c->ortho_tile_cache != 0;
   s.tile_tolerance_gsd = c->tile_tolerance_gsd;

@@ -106,6 +106,10 @@ std::string StreamConfig::Check() const {
     }
   }
   if (preview_every_frames < 0) return "StreamConfig.preview_every_frames must be >= 0 (0 = no preview)";
+  if (decode_ahead_frames < 0) {
+    return "StreamConfig.decode_ahead_frames must be >= 0 (0 = off), got " +
+           std::to_string(decode_ahead_frames);
+  }
   if (!Positive(preview_gsd_m)) return "StreamConfig.preview_gsd_m must be > 0 m";
   if (!Positive(preview_agl_m)) return "StreamConfig.preview_agl_m must be > 0 m";
   if (provisional_every_frames != 0 && provisional_every_frames < 4) {

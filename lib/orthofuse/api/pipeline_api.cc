@@ -36,6 +36,7 @@
 #include "orthofuse/feature/extractor.h"
 #include "orthofuse/matching/matcher.h"
 #include "orthofuse/ortho/frame_image.h"
+#include "orthofuse/ortho/frame_prefetch.h"
 #include "orthofuse/ortho/tile_cache.h"
 #include "orthofuse/pipeline/pipeline.h"
 #endif
@@ -257,6 +258,13 @@ struct Pipeline::Impl {
   int frames_extracted = 0;           // slots with done = true
   double extract_cpu_s = 0;           // extractor thread CPU so far, s
   std::string last_extract_error;
+#ifdef ORTHOFUSE_API_HAVE_PIPELINE
+  // The latest frames decoded for Finish()'s ortho by the extractor thread
+  // (StreamConfig::decode_ahead_frames; null when 0). Guarded by its own
+  // mutex; decoded_order (extractor thread only): their indices, oldest first.
+  std::shared_ptr<ortho::DecodedFrames> decoded;
+  std::deque<size_t> decoded_order;
+#endif
 
   // Frame times as pushed (PushFramePixels frames join `flight` only once the
   // spooler has written them). Guarded by `mu`.
@@ -297,7 +305,7 @@ struct Pipeline::Impl {
   std::vector<std::optional<Rigid3d>> used_poses;  // of the last used pass: Finish's warm start
 #ifdef ORTHOFUSE_API_HAVE_PIPELINE
   std::optional<PendingPass> pending;
-  pipeline::PairMatchCache match_cache;  // worker only
+  pipeline::PairMatchCache match_cache;               // worker only
   std::unique_ptr<ortho::OrthoTileCache> tile_cache;  // worker, then Finish
 #endif
 
@@ -427,16 +435,47 @@ struct Pipeline::Impl {
       } catch (const std::exception& e) {
         error = e.what();
       }
-      std::lock_guard<std::mutex> lock(mu);
-      if (index < features.size()) {
-        frames_extracted += slot.done ? 1 : 0;
-        features[index] = std::move(slot);
+      {
+        std::lock_guard<std::mutex> lock(mu);
+        if (index < features.size()) {
+          frames_extracted += slot.done ? 1 : 0;
+          features[index] = std::move(slot);
+        }
+        wake_provisional.notify_all();
+        if (!error.empty()) last_extract_error = error;
       }
-      wake_provisional.notify_all();
-      if (!error.empty()) last_extract_error = error;
+      if (decoded) DecodeAhead(one.cam, index);
     }
 #endif
   }
+
+#ifdef ORTHOFUSE_API_HAVE_PIPELINE
+  // Decodes frame `index` (the only frame of `cam`) as Finish()'s ortho will
+  // (ortho::FramesFromFlight: full and 1/8 reduced) into `decoded`, keeping
+  // the latest decode_ahead_frames full frames and 8x as many reduced ones
+  // (1/64 of the bytes). A frame that fails is left to the ortho, which
+  // decodes it again and reports the error naming the file.
+  void DecodeAhead(const CameraSensor& cam, size_t index) {
+    ortho::FrameImage full, reduced;
+    try {
+      const ortho::FrameSource src = ortho::FramesFromFlight(cam);
+      full = src.load(0);
+      if (src.load_reduced) reduced = src.load_reduced(0);
+    } catch (const std::exception&) {
+      return;
+    }
+    const size_t keep = static_cast<size_t>(config.decode_ahead_frames);
+    std::lock_guard<std::mutex> lock(decoded->mu);
+    decoded->full[index] = std::move(full);
+    if (!reduced.empty()) decoded->reduced[index] = std::move(reduced);
+    decoded_order.push_back(index);
+    if (decoded_order.size() > keep) decoded->full.erase(decoded_order[decoded_order.size() - keep - 1]);
+    while (decoded_order.size() > 8 * keep) {
+      decoded->reduced.erase(decoded_order.front());
+      decoded_order.pop_front();
+    }
+  }
+#endif
 
   // ---- Provisional passes -------------------------------------------------
 
@@ -820,6 +859,11 @@ void Pipeline::Start(const StreamConfig& config) {
   s.match_cache.clear();
   s.tile_cache.reset();
   if (provisional && s.config.ortho_tile_cache) s.tile_cache = std::make_unique<ortho::OrthoTileCache>();
+  s.decoded.reset();
+  s.decoded_order.clear();
+  if (s.config.extract_while_streaming && s.config.decode_ahead_frames > 0) {
+    s.decoded = std::make_shared<ortho::DecodedFrames>();
+  }
 #endif
   s.running = true;
   s.since_start.Restart();
@@ -1176,6 +1220,8 @@ Result Pipeline::Finish() {
   pipeline::Survey survey = pipeline::FlightSurvey(std::move(flight), run, &report);
   survey.precomputed_features = std::move(features);
   survey.known_world_from_cam = std::move(warm);
+  survey.decoded_frames = std::move(s.decoded);  // the extractor has stopped
+  s.decoded_order.clear();
   if (!matched_pairs.empty()) {
     survey.matched_pairs = &matched_pairs;
     survey.match_reuse_tolerance_px = s.config.match_reuse_tolerance_px;

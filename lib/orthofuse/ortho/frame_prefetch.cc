@@ -14,6 +14,7 @@
 #include <limits>
 #include <mutex>
 #include <thread>
+#include <unordered_map>
 #include <utility>
 
 #include "orthofuse/util/error.h"
@@ -280,6 +281,33 @@ void FramePrefetcher::Stop() {
 FramePrefetchStats FramePrefetcher::stats() const {
   std::lock_guard<std::mutex> lock(state_->mutex);
   return state_->stats;
+}
+
+FrameSource WithDecodedFrames(FrameSource source, std::shared_ptr<DecodedFrames> decoded) {
+  if (!decoded) return source;
+  // Takes frame i out of `map` (under decoded->mu), or returns an empty image.
+  auto take = [](DecodedFrames& d, std::unordered_map<size_t, FrameImage>& map, size_t* taken, size_t i) {
+    std::lock_guard<std::mutex> lock(d.mu);
+    const auto it = map.find(i);
+    if (it == map.end()) return FrameImage();
+    FrameImage f = std::move(it->second);
+    map.erase(it);
+    ++*taken;
+    return f;
+  };
+  if (source.load) {
+    source.load = [decoded, take, load = std::move(source.load)](size_t i) {
+      FrameImage f = take(*decoded, decoded->full, &decoded->full_taken, i);
+      return f.empty() ? load(i) : f;
+    };
+  }
+  if (source.load_reduced) {
+    source.load_reduced = [decoded, take, load = std::move(source.load_reduced)](size_t i) {
+      FrameImage f = take(*decoded, decoded->reduced, &decoded->reduced_taken, i);
+      return f.empty() ? load(i) : f;
+    };
+  }
+  return source;
 }
 
 std::vector<size_t> NorthFirstFrameOrder(const CameraModel& camera,

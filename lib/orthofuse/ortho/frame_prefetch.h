@@ -31,6 +31,8 @@
 #include <cstddef>
 #include <functional>
 #include <memory>
+#include <mutex>
+#include <unordered_map>
 #include <vector>
 
 #include "orthofuse/geometry/rigid3.h"
@@ -87,6 +89,25 @@ class FramePrefetcher {
   struct State;
   std::shared_ptr<State> state_;
 };
+
+// Frames decoded before the ortho stage was reached (the streaming API
+// decodes the latest frames as they arrive, while the cores are idle
+// between frames), for WithDecodedFrames to hand over instead of decoding
+// them again. Filled by the producer under `mu`; full and reduced by frame
+// index (FrameSource::load / load_reduced).
+struct DecodedFrames {
+  std::mutex mu;
+  std::unordered_map<size_t, FrameImage> full, reduced;
+  size_t full_taken = 0, reduced_taken = 0;  // handed over by WithDecodedFrames' loaders
+};
+
+// `source` whose loaders take frame i from `decoded` when it holds it (once:
+// the entry is removed, so the frame's memory then lives as long as the
+// caller's use of it) and else call the wrapped loaders. The frames in
+// `decoded` must be the wrapped loaders' own pixels (decoded by them), so
+// that the output does not depend on what was decoded ahead. `decoded` null:
+// `source` unchanged.
+FrameSource WithDecodedFrames(FrameSource source, std::shared_ptr<DecodedFrames> decoded);
 
 // Frames in the order an ortho rendered north to south first needs them:
 // by the northmost ground point of the frame's four image corners (rays from

@@ -220,7 +220,7 @@ std::unique_ptr<ortho::FramePrefetcher> StartFramePrefetch(const Survey& survey,
   if (cam.frames.empty() || survey.camera_priors.size() != cam.frames.size()) return nullptr;
   ortho::FrameSource source;
   try {
-    source = ortho::FramesFromFlight(cam);
+    source = ortho::WithDecodedFrames(ortho::FramesFromFlight(cam), survey.decoded_frames);
   } catch (const std::exception&) {
     return nullptr;
   }
@@ -927,18 +927,18 @@ PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const
                               std::to_string(options.features.max_features);
     const std::string second = std::string(feature::FeatureKindName(retry.features.kind)) + " " +
                                std::to_string(retry.features.max_features);
-    const std::string attempt = "features: " + first + " registered " +
-                                std::to_string(model.summary.num_registered) + " / " +
-                                std::to_string(num_images) + " frames; extraction, matching and SfM redone with " +
-                                second;
+    const std::string attempt =
+        "features: " + first + " registered " + std::to_string(model.summary.num_registered) + " / " +
+        std::to_string(num_images) + " frames; extraction, matching and SfM redone with " + second;
     PipelineReport retry_report = before_sfm;
     retry_report.stages = report.stages;
     Observations obs2 = ExtractAndMatch(survey, retry, &retry_report);
     SparseModel model2 = Reconstruct(survey, std::move(obs2), retry_sfm, &retry_report);
     if (model2.summary.num_registered > model.summary.num_registered) {
-      retry_report.warnings.insert(retry_report.warnings.begin() + static_cast<long>(before_sfm.warnings.size()),
-                                   attempt + ": kept (" + std::to_string(model2.summary.num_registered) + " / " +
-                                       std::to_string(num_images) + ")");
+      retry_report.warnings.insert(
+          retry_report.warnings.begin() + static_cast<long>(before_sfm.warnings.size()),
+          attempt + ": kept (" + std::to_string(model2.summary.num_registered) + " / " +
+              std::to_string(num_images) + ")");
       report = std::move(retry_report);
       model = std::move(model2);
     } else {
@@ -964,7 +964,9 @@ PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const
     ortho::OrthoOptions oopt = options.ortho;
     if (options.threads > 0) oopt.threads = options.threads;
     const ortho::FrameSource frames =
-        prefetch ? prefetch->source() : ortho::FramesFromFlight(survey.flight.cam);
+        prefetch
+            ? prefetch->source()
+            : ortho::WithDecodedFrames(ortho::FramesFromFlight(survey.flight.cam), survey.decoded_frames);
     const ortho::OrthoReport orep =
         ortho::BuildOrthophoto(frames, camera, poses, dtm, survey.frame, oopt, staging.Path("ortho.tif"));
     ortho::FramePrefetchStats pstats;
@@ -984,11 +986,12 @@ PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const
                           orep.height, orep.gsd_m, orep.geo.epsg, orep.frames_used);
     if (oopt.tile_cache && n > 0 && n < static_cast<int>(sizeof(buf))) {
       // Why cached tiles were not reused (OrthoReport::cache_miss_*).
-      std::snprintf(buf + n, sizeof(buf) - n,
-                    "; tile cache: %zu reused, %zu rendered (not cached %zu, options %zu, frames %zu, pose %zu, "
-                    "gain %zu, terrain %zu)",
-                    orep.tiles_reused, orep.tiles_rendered, orep.cache_miss_absent, orep.cache_miss_options,
-                    orep.cache_miss_frames, orep.cache_miss_pose, orep.cache_miss_gain, orep.cache_miss_terrain);
+      std::snprintf(
+          buf + n, sizeof(buf) - n,
+          "; tile cache: %zu reused, %zu rendered (not cached %zu, options %zu, frames %zu, pose %zu, "
+          "gain %zu, terrain %zu)",
+          orep.tiles_reused, orep.tiles_rendered, orep.cache_miss_absent, orep.cache_miss_options,
+          orep.cache_miss_frames, orep.cache_miss_pose, orep.cache_miss_gain, orep.cache_miss_terrain);
     }
     n = static_cast<int>(std::strlen(buf));
     if (prefetch && n < static_cast<int>(sizeof(buf))) {
@@ -997,6 +1000,12 @@ PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const
                     "; prefetched %zu of %zu full and %zu of %zu reduced decodes (%.2f CPU-s)",
                     pstats.full_handed, pstats.full_handed + pstats.full_self, pstats.reduced_handed,
                     pstats.reduced_handed + pstats.reduced_self, pstats.thread_cpu_s);
+    }
+    n = static_cast<int>(std::strlen(buf));
+    if (survey.decoded_frames && n < static_cast<int>(sizeof(buf))) {
+      std::lock_guard<std::mutex> lock(survey.decoded_frames->mu);
+      std::snprintf(buf + n, sizeof(buf) - n, "; %zu full and %zu reduced frames decoded during the stream",
+                    survey.decoded_frames->full_taken, survey.decoded_frames->reduced_taken);
     }
     ortho_stage.End(buf);
   }
@@ -1050,7 +1059,8 @@ PipelineReport Run(const std::string& input_dir, const std::string& out_dir, con
     custom = PhotoLoader();
   }
   if (!custom && !photo::IsPhotoFolder(input_dir)) {
-    throw InputError(input_dir, 0, "neither a flight folder (no cam0/) nor a folder of photos (no .jpg/.tif/.png)");
+    throw InputError(input_dir, 0,
+                     "neither a flight folder (no cam0/) nor a folder of photos (no .jpg/.tif/.png)");
   }
   const ThreadScope threads(options.threads);
   report.kind = "photos";

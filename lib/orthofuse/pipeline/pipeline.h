@@ -31,6 +31,7 @@
 #include <functional>
 #include <limits>
 #include <map>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -41,6 +42,7 @@
 #include "orthofuse/geometry/rigid3.h"
 #include "orthofuse/matching/match_flight.h"
 #include "orthofuse/matching/pair_selection.h"
+#include "orthofuse/ortho/frame_prefetch.h"
 #include "orthofuse/ortho/ortho_terrain.h"
 #include "orthofuse/ortho/orthophoto.h"
 #include "orthofuse/sensor/flight.h"
@@ -113,6 +115,12 @@ struct Survey {
   // bit).
   const PairMatchCache* matched_pairs = nullptr;
   double match_reuse_tolerance_px = 0;
+  // Frames decoded before the run (the streaming API: the latest frames,
+  // decoded as they arrived), or null: the ortho stage's frame source
+  // (and its prefetch) takes them instead of decoding them again
+  // (ortho::WithDecodedFrames). They must be what
+  // ortho::FramesFromFlight(flight.cam) decodes, so the output is the same.
+  std::shared_ptr<ortho::DecodedFrames> decoded_frames;
 };
 
 // Progress of a run: sent at the start (fraction 0) and at the end
@@ -166,9 +174,9 @@ struct PipelineOptions {
   feature::ExtractorOptions fallback_features = DefaultFallbackFeatures();
   static feature::ExtractorOptions DefaultFallbackFeatures();  // SIFT, 4000 per frame
 
-  bool write_ortho = true;  // false: stop after the DTM (no ortho.tif)
+  bool write_ortho = true;        // false: stop after the DTM (no ortho.tif)
   bool write_html_report = true;  // report.html (report/html_report.h) after report.json
-  ProgressFn progress;      // may be empty
+  ProgressFn progress;            // may be empty
 
   // Empty if valid, else what is wrong (names the field).
   std::string Validate() const;
@@ -305,7 +313,6 @@ terrain::Terrain OrthoDtm(const Survey& survey, const sfm::Reconstruction& rec,
 // pass, the ortho DTM. The pass gives the poses the next pass (and Finish)
 // start from, and those of the frames that have settled fill the ortho tile
 // cache. Finish re-matches everything with the final priors.
-
 
 // How far (image px) a change of a camera prior from `before` to `now` moves
 // what the guided matcher predicts: the position change over the ground
