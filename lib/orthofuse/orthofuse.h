@@ -223,10 +223,12 @@ struct StreamConfig {
   // 8x as many reduced copies, 1/64 of the bytes each): Finish()'s ortho and
   // its frame prefetch take them instead of decoding them again (the same
   // pixels, so the same output). Memory: width x height x 3 bytes per frame
-  // (6.2 MB at 1080p). On the 84-frame 1080p flight the ortho then decodes
-  // only the frames before the last strip (docs/api.md). 0 = off; only with
-  // extract_while_streaming. >= 0.
+  // (6.2 MB at 1080p), at most decode_ahead_max_mb in all (fewer frames
+  // of larger cameras: 4K keeps 10). On the 84-frame 1080p flight Finish()
+  // then decodes only the frames before the last strip, during its SfM
+  // (docs/api.md). 0 = off; only with extract_while_streaming. >= 0.
   int decode_ahead_frames = 40;
+  int decode_ahead_max_mb = 256;  // MB (2^20 bytes) of full frames kept, >= 1
   // Provisional passes (only with extract_while_streaming: they use the
   // features extracted during the flight; off without it): a background worker
   // processes the flight so far at every multiple of this many frames: fuse,

@@ -344,7 +344,7 @@ TEST(ApiStreamMatchOnly, FinishReusesThePassesPairsDeterministically) {
 // Frames decoded during the stream (decode_ahead_frames) are the ortho's own
 // decodes: the same outputs as a stream that decodes none, and the ortho
 // stage reports how many it took (the last 8 full frames, every reduced one:
-// 8 x 8 >= 24).
+// 8 x 8 >= 24; with decode_ahead_max_mb fewer).
 TEST(ApiStream, FramesDecodedAheadGiveTheSameOrtho) {
   const std::string flight_dir = testing::SourceDir() + "/data_samples/road24/flight";
   const std::string dir = testing::MakeTempDir("api_stream_decode_ahead");
@@ -352,12 +352,13 @@ TEST(ApiStream, FramesDecodedAheadGiveTheSameOrtho) {
   Options options;
   options.seed = 3;
   options.threads = 2;  // with the frame prefetch, which takes them too
-  auto stream = [&](const std::string& out, int decode_ahead) {
+  auto stream = [&](const std::string& out, int decode_ahead, int max_mb = 256) {
     Pipeline live(options);
     StreamConfig config = StreamConfigFromFlight(flight_dir);
     config.output_dir = out;
     config.preview_every_frames = 0;
     config.decode_ahead_frames = decode_ahead;
+    config.decode_ahead_max_mb = max_mb;
     live.Start(config);
     // Paced by the extractor (it decodes a frame after extracting it), so
     // that it reaches every frame before Finish() and the count is exact.
@@ -390,11 +391,19 @@ TEST(ApiStream, FramesDecodedAheadGiveTheSameOrtho) {
   EXPECT_NE(report.find("8 full and 24 reduced frames decoded during the stream"), std::string::npos)
       << report;
   EXPECT_EQ(text(none.report_path).find("decoded during the stream"), std::string::npos);
+  // A 1 MB cap keeps one 640x360 frame (0.66 MB) and 8 reduced copies.
+  const Result capped = stream(dir + "/capped", 8, 1);
+  EXPECT_TRUE(io::ReadGeoTiff(capped.ortho_path).uint8_pixels == a.uint8_pixels);
+  EXPECT_NE(text(capped.report_path).find("1 full and 8 reduced frames decoded during the stream"),
+            std::string::npos);
 
   StreamConfig bad = StreamConfigFromFlight(flight_dir);
   bad.output_dir = dir + "/bad";
   bad.decode_ahead_frames = -1;
   EXPECT_THAT(bad.Check(), ::testing::HasSubstr("decode_ahead_frames"));
+  bad.decode_ahead_frames = 40;
+  bad.decode_ahead_max_mb = 0;
+  EXPECT_THAT(bad.Check(), ::testing::HasSubstr("decode_ahead_max_mb"));
 }
 
 }  // namespace

@@ -110,6 +110,9 @@ std::string StreamConfig::Check() const {
     return "StreamConfig.decode_ahead_frames must be >= 0 (0 = off), got " +
            std::to_string(decode_ahead_frames);
   }
+  if (decode_ahead_max_mb < 1) {
+    return "StreamConfig.decode_ahead_max_mb must be >= 1 MB, got " + std::to_string(decode_ahead_max_mb);
+  }
   if (!Positive(preview_gsd_m)) return "StreamConfig.preview_gsd_m must be > 0 m";
   if (!Positive(preview_agl_m)) return "StreamConfig.preview_agl_m must be > 0 m";
   if (provisional_every_frames != 0 && provisional_every_frames < 4) {

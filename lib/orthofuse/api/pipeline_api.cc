@@ -452,9 +452,10 @@ struct Pipeline::Impl {
 #ifdef ORTHOFUSE_API_HAVE_PIPELINE
   // Decodes frame `index` (the only frame of `cam`) as Finish()'s ortho will
   // (ortho::FramesFromFlight: full and 1/8 reduced) into `decoded`, keeping
-  // the latest decode_ahead_frames full frames and 8x as many reduced ones
-  // (1/64 of the bytes). A frame that fails is left to the ortho, which
-  // decodes it again and reports the error naming the file.
+  // the latest decode_ahead_frames full frames (fewer when they would exceed
+  // decode_ahead_max_mb; at least one) and 8x as many reduced ones (1/64 of
+  // the bytes). A frame that fails is left to the ortho, which decodes it
+  // again and reports the error naming the file.
   void DecodeAhead(const CameraSensor& cam, size_t index) {
     ortho::FrameImage full, reduced;
     try {
@@ -464,7 +465,10 @@ struct Pipeline::Impl {
     } catch (const std::exception&) {
       return;
     }
-    const size_t keep = static_cast<size_t>(config.decode_ahead_frames);
+    const size_t frame_bytes = std::max<size_t>(1, full.stride_bytes * static_cast<size_t>(full.height));
+    const size_t keep =
+        std::max<size_t>(1, std::min(static_cast<size_t>(config.decode_ahead_frames),
+                                     (static_cast<size_t>(config.decode_ahead_max_mb) << 20) / frame_bytes));
     std::lock_guard<std::mutex> lock(decoded->mu);
     decoded->full[index] = std::move(full);
     if (!reduced.empty()) decoded->reduced[index] = std::move(reduced);
