@@ -6,8 +6,6 @@
 
 #include <chrono>
 #include <cmath>
-#include <fstream>
-#include <sstream>
 #include <thread>
 
 #include "orthofuse/api/replay.h"
@@ -16,6 +14,7 @@
 #include "orthofuse/ortho/tum.h"
 #include "orthofuse/orthofuse.h"
 #include "orthofuse/sensor/flight_io.h"
+#include "orthofuse/util/text.h"
 #include "testing/pose_matchers.h"
 
 namespace orthofuse {
@@ -23,14 +22,37 @@ namespace {
 
 // An integer field of report.json ("features": 4800), -1 when absent.
 long ReportCount(const std::string& report_path, const std::string& key) {
-  std::ifstream in(report_path);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  const std::string text = ss.str();
+  const std::string text = ReadTextFile(report_path);
   const std::string needle = "\"" + key + "\": ";
   const size_t at = text.find(needle);
   if (at == std::string::npos) return -1;
   return std::stol(text.substr(at + needle.size()));
+}
+
+// Waits (up to 30 s) until the background extractor has extracted `frames`
+// frames.
+void WaitForExtractor(const Pipeline& live, int frames) {
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+  while (live.Status().frames_extracted < frames && std::chrono::steady_clock::now() < deadline) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  }
+}
+
+// Streams `flight` from a producer thread into a new Pipeline started with
+// `config` and returns Finish()'s result. Each of the first `paced_frames`
+// frames waits for the extractor before the next is pushed; the others are
+// pushed as fast as possible.
+Result StreamFlight(const Options& options, const Flight& flight, const StreamConfig& config,
+                    int paced_frames = 0) {
+  Pipeline live(options);
+  live.Start(config);
+  api::ReplayOptions replay;
+  replay.after_frame = [&](size_t frame) {
+    if (static_cast<int>(frame) < paced_frames) WaitForExtractor(live, static_cast<int>(frame) + 1);
+  };
+  std::thread producer([&] { api::ReplayFlight(flight, live, replay); });
+  producer.join();
+  return live.Finish();
 }
 
 double StageCpu(const Result& r, const std::string& name) {
@@ -75,12 +97,7 @@ TEST(ApiStreamVsBatch, SameRegistrationTrajectoryAndOrtho) {
   // reached: both paths feed the same run.
   api::ReplayOptions replay;
   replay.after_frame = [&](size_t frame) {
-    if (frame >= 12) return;
-    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(30);
-    while (live.Status().frames_extracted < static_cast<int>(frame) + 1 &&
-           std::chrono::steady_clock::now() < deadline) {
-      std::this_thread::sleep_for(std::chrono::milliseconds(2));
-    }
+    if (frame < 12) WaitForExtractor(live, static_cast<int>(frame) + 1);
   };
   std::thread producer([&] { api::ReplayFlight(flight, live, replay); });
   producer.join();
@@ -207,7 +224,6 @@ TEST(ApiStreamProvisional, DeterministicCheckpointsAndTileCache) {
   options.seed = 3;
   options.gsd_m = 0.12;
   auto stream = [&](const std::string& out) {
-    Pipeline live(options);
     StreamConfig config = StreamConfigFromFlight(flight_dir);
     config.output_dir = out;
     config.preview_every_frames = 0;
@@ -216,10 +232,7 @@ TEST(ApiStreamProvisional, DeterministicCheckpointsAndTileCache) {
     config.provisional_sfm = true;
     config.ortho_tile_cache = true;
     config.tile_tolerance_gsd = 3.0;
-    live.Start(config);
-    std::thread producer([&] { api::ReplayFlight(flight, live); });
-    producer.join();
-    return live.Finish();
+    return StreamFlight(options, flight, config);
   };
   const Result a = stream(dir + "/a");
   const Result b = stream(dir + "/b");
@@ -237,15 +250,9 @@ TEST(ApiStreamProvisional, DeterministicCheckpointsAndTileCache) {
   EXPECT_EQ(a.tiles_reused, b.tiles_reused);
   EXPECT_EQ(a.tiles_rendered, b.tiles_rendered);
   EXPECT_EQ(a.num_points3D, b.num_points3D);
-  auto text = [](const std::string& path) {
-    std::ifstream in(path, std::ios::binary);
-    std::stringstream ss;
-    ss << in.rdbuf();
-    return ss.str();
-  };
-  const std::string ta = text(a.trajectory_path);
+  const std::string ta = ReadTextFile(a.trajectory_path);
   EXPECT_GT(ta.size(), 24u * 40);
-  EXPECT_EQ(ta, text(b.trajectory_path));
+  EXPECT_EQ(ta, ReadTextFile(b.trajectory_path));
   const io::GeoTiffRaster oa = io::ReadGeoTiff(a.ortho_path), ob = io::ReadGeoTiff(b.ortho_path);
   ASSERT_FALSE(oa.uint8_pixels.empty());
   EXPECT_EQ(oa.width, ob.width);
@@ -270,7 +277,6 @@ TEST(ApiStreamMatchOnly, FinishReusesThePassesPairsDeterministically) {
   Pipeline batch(options);
   const Result b = batch.Run(flight_dir, dir + "/batch");
   auto stream = [&](const std::string& out, double tolerance_px) {
-    Pipeline live(options);
     StreamConfig config = StreamConfigFromFlight(flight_dir);
     config.output_dir = out;
     config.preview_every_frames = 0;
@@ -278,10 +284,7 @@ TEST(ApiStreamMatchOnly, FinishReusesThePassesPairsDeterministically) {
     config.provisional_settle_frames = 3;
     config.provisional_sfm = false;
     config.match_reuse_tolerance_px = tolerance_px;
-    live.Start(config);
-    std::thread producer([&] { api::ReplayFlight(flight, live); });
-    producer.join();
-    return live.Finish();
+    return StreamFlight(options, flight, config);
   };
   StreamConfig defaults;
   EXPECT_FALSE(defaults.provisional_sfm);
@@ -302,13 +305,7 @@ TEST(ApiStreamMatchOnly, FinishReusesThePassesPairsDeterministically) {
   EXPECT_LT(reused, pairs);      // the last frames' pairs are new
   EXPECT_EQ(ReportCount(s2.report_path, "pairs_reused"), reused);
 
-  auto text = [](const std::string& path) {
-    std::ifstream in(path, std::ios::binary);
-    std::stringstream ss;
-    ss << in.rdbuf();
-    return ss.str();
-  };
-  EXPECT_EQ(text(s1.trajectory_path), text(s2.trajectory_path));
+  EXPECT_EQ(ReadTextFile(s1.trajectory_path), ReadTextFile(s2.trajectory_path));
   const io::GeoTiffRaster o1 = io::ReadGeoTiff(s1.ortho_path), o2 = io::ReadGeoTiff(s2.ortho_path);
   ASSERT_FALSE(o1.uint8_pixels.empty());
   EXPECT_TRUE(o1.uint8_pixels == o2.uint8_pixels);
@@ -353,48 +350,30 @@ TEST(ApiStream, FramesDecodedAheadGiveTheSameOrtho) {
   options.seed = 3;
   options.threads = 2;  // with the frame prefetch, which takes them too
   auto stream = [&](const std::string& out, int decode_ahead, int max_mb = 256) {
-    Pipeline live(options);
     StreamConfig config = StreamConfigFromFlight(flight_dir);
     config.output_dir = out;
     config.preview_every_frames = 0;
     config.decode_ahead_frames = decode_ahead;
     config.decode_ahead_max_mb = max_mb;
-    live.Start(config);
     // Paced by the extractor (it decodes a frame after extracting it), so
     // that it reaches every frame before Finish() and the count is exact.
-    api::ReplayOptions replay;
-    replay.after_frame = [&](size_t i) {
-      const auto end = std::chrono::steady_clock::now() + std::chrono::seconds(30);
-      while (live.Status().frames_extracted < static_cast<int>(i) + 1 &&
-             std::chrono::steady_clock::now() < end) {
-        std::this_thread::sleep_for(std::chrono::milliseconds(2));
-      }
-    };
-    std::thread producer([&] { api::ReplayFlight(flight, live, replay); });
-    producer.join();
-    return live.Finish();
+    return StreamFlight(options, flight, config, static_cast<int>(flight.cam.frames.size()));
   };
   EXPECT_EQ(StreamConfig().decode_ahead_frames, 40);
   const Result none = stream(dir + "/none", 0);
   const Result ahead = stream(dir + "/ahead", 8);
-  auto text = [](const std::string& path) {
-    std::ifstream in(path, std::ios::binary);
-    std::stringstream ss;
-    ss << in.rdbuf();
-    return ss.str();
-  };
-  EXPECT_EQ(text(none.trajectory_path), text(ahead.trajectory_path));
+  EXPECT_EQ(ReadTextFile(none.trajectory_path), ReadTextFile(ahead.trajectory_path));
   const io::GeoTiffRaster a = io::ReadGeoTiff(none.ortho_path), b = io::ReadGeoTiff(ahead.ortho_path);
   ASSERT_FALSE(a.uint8_pixels.empty());
   EXPECT_TRUE(a.uint8_pixels == b.uint8_pixels);
-  const std::string report = text(ahead.report_path);
+  const std::string report = ReadTextFile(ahead.report_path);
   EXPECT_NE(report.find("8 full and 24 reduced frames decoded during the stream"), std::string::npos)
       << report;
-  EXPECT_EQ(text(none.report_path).find("decoded during the stream"), std::string::npos);
+  EXPECT_EQ(ReadTextFile(none.report_path).find("decoded during the stream"), std::string::npos);
   // A 1 MB cap keeps one 640x360 frame (0.66 MB) and 8 reduced copies.
   const Result capped = stream(dir + "/capped", 8, 1);
   EXPECT_TRUE(io::ReadGeoTiff(capped.ortho_path).uint8_pixels == a.uint8_pixels);
-  EXPECT_NE(text(capped.report_path).find("1 full and 8 reduced frames decoded during the stream"),
+  EXPECT_NE(ReadTextFile(capped.report_path).find("1 full and 8 reduced frames decoded during the stream"),
             std::string::npos);
 
   StreamConfig bad = StreamConfigFromFlight(flight_dir);

@@ -444,7 +444,7 @@ struct Pipeline::Impl {
         wake_provisional.notify_all();
         if (!error.empty()) last_extract_error = error;
       }
-      if (decoded) DecodeAhead(one.cam, index);
+      if (decoded) DecodeAhead(std::move(one.cam), index);
     }
 #endif
   }
@@ -456,7 +456,8 @@ struct Pipeline::Impl {
   // decode_ahead_max_mb; at least one) and 8x as many reduced ones (1/64 of
   // the bytes). A frame that fails is left to the ortho, which decodes it
   // again and reports the error naming the file.
-  void DecodeAhead(const CameraSensor& cam, size_t index) {
+  void DecodeAhead(CameraSensor cam, size_t index) {
+    cam.mask_path.clear();  // the loaders do not use it: FramesFromFlight would read it per frame
     ortho::FrameImage full, reduced;
     try {
       const ortho::FrameSource src = ortho::FramesFromFlight(cam);
