@@ -17,6 +17,7 @@
 #include "orthofuse/ortho/map_projection.h"
 #include "orthofuse/sim/simulator.h"
 #include "orthofuse/util/error.h"
+#include "orthofuse/util/text.h"
 #include "testing/pose_matchers.h"
 
 namespace orthofuse {
@@ -512,6 +513,45 @@ TEST(Orthophoto, StreamedGeoTiffEqualsTheInMemoryOrtho) {
   EXPECT_EQ(report.frame_loads, f.num_frames());  // the default cache holds a band's frames
   EXPECT_LE(report.band_frames_max, f.num_frames());
   EXPECT_GT(report.band_frames_max, 0u);
+}
+
+// With tile_px = 2 x the TIFF tile, BuildOrthophoto encodes the tiles inside
+// its rendering loop (orthophoto.cc, step 4): the file must be byte for byte
+// what the GeoTIFF writer makes of the in-memory ortho's rows (its own
+// compression and overviews), with and without overviews, also with several
+// bands and a partial last band and tile column.
+TEST(Orthophoto, TilesEncodedWhileRenderingGiveTheWritersBytes) {
+  const SmallFlight& f = GetSmallFlight();
+  const std::string dir = testing::MakeTempDir("ortho");
+  struct Case {
+    int tile_px, tiff_tile, overview_levels;
+  };
+  for (const Case c : {Case{64, 32, -1}, Case{64, 32, 0}, Case{512, 256, -1}}) {
+    SCOPED_TRACE("tile_px " + std::to_string(c.tile_px) + ", overviews " + std::to_string(c.overview_levels));
+    ortho::OrthoOptions opt;
+    opt.tile_px = c.tile_px;
+    opt.tiff.tile_size_px = c.tiff_tile;
+    opt.tiff.overview_levels = c.overview_levels;
+    const ortho::OrthoImage mem = Build(f, opt);
+    const std::string streamed = dir + "/streamed.tif", written = dir + "/written.tif";
+    const ortho::OrthoReport report = ortho::BuildOrthophoto(
+        f.Source(), f.sim.flight.cam.model, f.sim.truth.world_from_cam, f.truth_terrain, f.frame, opt, streamed);
+    ASSERT_EQ(report.width, mem.width);
+    if (c.tile_px == 64) {
+      ASSERT_GT(report.height, 4 * c.tile_px);
+      ASSERT_NE(report.height % c.tile_px, 0);  // a partial last band
+      ASSERT_NE(report.width % c.tile_px, 0);   // and tile column
+    }
+    {
+      io::GeoTiffStreamWriter w(written, mem.width, mem.height, 4, mem.geo, opt.tiff);
+      w.AppendRows(mem.rgba.data(), mem.height);
+      w.Finish();
+    }
+    const std::string a = ReadTextFile(streamed), b = ReadTextFile(written);  // binary-safe
+    ASSERT_GT(a.size(), 10000u);
+    EXPECT_TRUE(a == b) << a.size() << " vs " << b.size() << " bytes";
+    EXPECT_EQ(io::ReadGeoTiff(streamed).num_overviews > 0, c.overview_levels != 0);
+  }
 }
 
 // With the default cache every frame is decoded once and released after the

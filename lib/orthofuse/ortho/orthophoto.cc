@@ -1175,75 +1175,104 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
   std::unique_ptr<std::atomic<size_t>[]> tile_cells(new std::atomic<size_t>[tiles.size()]);
   for (size_t k = 0; k < tiles.size(); ++k) tile_cells[k] = 0;
 
-  // With a tile cache, the sink of a band (on the sink thread): the rendered
-  // tiles encoded (2 x 2 full-resolution TIFF tiles and the level-1 tile of
-  // their 2x2 mean) and stored, the reused ones taken from the cache (their
-  // level-1 pixels decoded for the coarser overviews), then handed over.
+  // Encoding in the rendering's loop (a tile cache, or a GeoTIFF sink that
+  // takes encoded tiles, when tile_px = 2 x the TIFF tile): band b's tiles
+  // are encoded (2 x 2 full-resolution TIFF tiles and the level-1 tile of
+  // their 2x2 mean, or taken from the cache with their level-1 pixels
+  // decoded for the coarser overviews) by work items of band b + 1's loop,
+  // one per tile column, beside its rendering chunks, on the same threads.
+  // A separate compression thread one band behind (the sink's AppendRows)
+  // was the bottleneck: deflate costs about what the rendering does (road84:
+  // ~0.9 vs ~1.0 CPU-s), so the rendering threads waited for it at every
+  // band. The sink thread then only hands the encodings over (the writer
+  // computes level 2 and coarser from the level-1 pixels: 1/16 of the
+  // work). Two sets of encodings, one per band parity: band b's are filled
+  // while band b - 1's are written.
   using EncodedTile = io::GeoTiffStreamWriter::EncodedTile;
-  std::unique_ptr<io::TiffTileCodec> codec;
-  PixelBuffer level1_band;
-  std::vector<uint8_t> tile_scratch;
-  std::vector<EncodedTile> enc0, enc1;
-  std::vector<CachedOrthoTile> band_tiles;  // this band's rendered tiles before they are stored
-  std::atomic<size_t> cache_reused_cells{0};
   const int tt = options.tiff.tile_size_px;
-  auto cache_band = [&](int band, int band_row0, int band_rows, const uint8_t* rgba) {
-    const int width1 = (width + 1) / 2, rows1 = (band_rows + 1) / 2;  // level 1 of this band
-    const size_t stride0 = static_cast<size_t>(width) * 4, stride1 = static_cast<size_t>(width1) * 4;
-    if (!codec) {
-      codec = std::make_unique<io::TiffTileCodec>(4, options.tiff);
-      level1_band.resize(static_cast<size_t>(tp / 2) * stride1);
-      tile_scratch.resize(static_cast<size_t>(tt) * tt * 4);
+  const bool encode_tiles = (tcache || sink.encoded_band) && tp == 2 * tt;
+  const bool encode_level1 = tcache || options.tiff.overview_levels != 0;
+  struct EncodedBand {
+    std::vector<CachedOrthoTile> tiles;  // per tile column: the rendered tiles' encodings
+    PixelBuffer level1;                  // the band's level-1 pixels
+  };
+  EncodedBand encoded[2];
+  std::vector<std::unique_ptr<io::TiffTileCodec>> codecs;  // per thread
+  std::vector<std::vector<uint8_t>> codec_scratch;         // per thread: one decoded tile
+  std::vector<EncodedTile> enc0, enc1;                     // the sink thread's
+  std::atomic<size_t> cache_reused_cells{0};
+  if (encode_tiles) {
+    for (int t = 0; t < threads; ++t) {
+      codecs.push_back(std::make_unique<io::TiffTileCodec>(4, options.tiff));
+      codec_scratch.emplace_back(static_cast<size_t>(tt) * tt * 4);
     }
+    for (EncodedBand& e : encoded) e.level1.resize(static_cast<size_t>(tp / 2) * ((width + 1) / 2) * 4);
+  }
+  const int width1 = (width + 1) / 2;  // level 1
+  const size_t stride0 = static_cast<size_t>(width) * 4, stride1 = static_cast<size_t>(width1) * 4;
+  auto band_rows_of = [&](int band) { return std::min(height, band * tp + tp) - band * tp; };
+  // Tile column k of band `band` (its pixels in band_rgba_buf[band % 2]) into
+  // encoded[band % 2], on the calling thread's codec.
+  auto encode_tile = [&](int band, int k) {
+    const int thread = omp_get_thread_num();
+    io::TiffTileCodec& codec = *codecs[thread];
+    EncodedBand& e = encoded[band % 2];
+    const uint8_t* rgba = band_rgba_buf[band % 2].data();
+    const int band_rows = band_rows_of(band), rows1 = (band_rows + 1) / 2;
+    const size_t ti = static_cast<size_t>(band) * tiles_x + k;
+    const Tile& t = tiles[ti];
+    const int x1 = t.col0 / 2, w1 = std::min(tt, width1 - x1);  // the tile's level-1 columns
+    uint8_t* l1 = e.level1.data() + static_cast<size_t>(x1) * 4;
+    if (state[ti] == kRender) {
+      CachedOrthoTile& c = e.tiles[k];
+      for (int q = 0; q < 4; ++q) {
+        const int sx = q % 2, sy = q / 2;
+        if (t.col0 + sx * tt >= width || sy * tt >= band_rows) continue;  // past a partial tile's edge
+        codec.Encode(rgba + static_cast<size_t>(sy) * tt * stride0, width, std::min(tt, band_rows - sy * tt),
+                     stride0, t.col0 + sx * tt, &c.level0[q]);
+      }
+      if (encode_level1) {
+        io::DownsampleUint8(rgba + static_cast<size_t>(t.col0) * 4, stride0, t.col1 - t.col0, band_rows, 4, l1,
+                            stride1, 1);
+        codec.Encode(e.level1.data(), width1, rows1, stride1, x1, &c.level1);
+      }
+      if (tcache) c.fingerprint = std::move(prints[ti]);
+      c.cells_covered = tile_cells[ti];
+    } else if (state[ti] == kReuse) {
+      const CachedOrthoTile* src = cached[ti];
+      uint8_t* scratch = codec_scratch[thread].data();
+      codec.Decode(src->level1.data(), src->level1.size(), scratch, static_cast<size_t>(tt) * 4);
+      for (int y = 0; y < rows1; ++y)
+        std::memcpy(l1 + y * stride1, scratch + static_cast<size_t>(y) * tt * 4, static_cast<size_t>(w1) * 4);
+      cache_reused_cells += src->cells_covered;
+    } else if (encode_level1) {
+      for (int y = 0; y < rows1; ++y) std::memset(l1 + y * stride1, 0, static_cast<size_t>(w1) * 4);
+    }
+  };
+  // Band `band`'s encodings to the sink and the cache (on the sink thread).
+  auto emit_band = [&](int band) {
+    EncodedBand& e = encoded[band % 2];
+    const int band_row0 = band * tp, band_rows = band_rows_of(band);
     const int tiles_x0 = (width + tt - 1) / tt, tile_rows0 = (band_rows + tt - 1) / tt;
     enc0.assign(static_cast<size_t>(tile_rows0) * tiles_x0, EncodedTile());
     enc1.assign(tiles_x, EncodedTile());
-    band_tiles.assign(tiles_x, CachedOrthoTile());
     for (int k = 0; k < tiles_x; ++k) {
       const size_t ti = static_cast<size_t>(band) * tiles_x + k;
       const Tile& t = tiles[ti];
-      const int x1 = t.col0 / 2, w1 = std::min(tt, width1 - x1);  // the tile's level-1 columns
-      uint8_t* l1 = level1_band.data() + static_cast<size_t>(x1) * 4;
-      const CachedOrthoTile* src = nullptr;
-      if (state[ti] == kRender) {
-        CachedOrthoTile& c = band_tiles[k];
-        for (int q = 0; q < 4; ++q) {
-          const int sx = q % 2, sy = q / 2;
-          if (t.col0 + sx * tt >= width || sy * tt >= band_rows) continue;  // past a partial tile's edge
-          codec->Encode(rgba + static_cast<size_t>(sy) * tt * stride0, width,
-                        std::min(tt, band_rows - sy * tt), stride0, t.col0 + sx * tt, &c.level0[q]);
-        }
-        io::DownsampleUint8(rgba + static_cast<size_t>(t.col0) * 4, stride0, t.col1 - t.col0, band_rows, 4,
-                            l1, stride1, 1);
-        codec->Encode(level1_band.data(), width1, rows1, stride1, x1, &c.level1);
-        c.fingerprint = std::move(prints[ti]);
-        c.cells_covered = tile_cells[ti];
-        src = &c;
-      } else if (state[ti] == kReuse) {
-        src = cached[ti];
-        codec->Decode(src->level1.data(), src->level1.size(), tile_scratch.data(),
-                      static_cast<size_t>(tt) * 4);
-        for (int y = 0; y < rows1; ++y)
-          std::memcpy(l1 + y * stride1, tile_scratch.data() + static_cast<size_t>(y) * tt * 4,
-                      static_cast<size_t>(w1) * 4);
-        cache_reused_cells += src->cells_covered;
-      } else {
-        for (int y = 0; y < rows1; ++y) std::memset(l1 + y * stride1, 0, static_cast<size_t>(w1) * 4);
+      const CachedOrthoTile* src = state[ti] == kRender ? &e.tiles[k] : state[ti] == kReuse ? cached[ti] : nullptr;
+      if (!src) continue;
+      for (int q = 0; q < 4; ++q) {
+        const int sx = q % 2, sy = q / 2;
+        if (t.col0 + sx * tt >= width || sy * tt >= band_rows) continue;
+        enc0[static_cast<size_t>(sy) * tiles_x0 + t.col0 / tt + sx] = {src->level0[q].data(), src->level0[q].size()};
       }
-      if (src) {
-        for (int q = 0; q < 4; ++q) {
-          const int sx = q % 2, sy = q / 2;
-          if (t.col0 + sx * tt >= width || sy * tt >= band_rows) continue;
-          enc0[static_cast<size_t>(sy) * tiles_x0 + t.col0 / tt + sx] = {src->level0[q].data(),
-                                                                         src->level0[q].size()};
-        }
-        enc1[k] = {src->level1.data(), src->level1.size()};
-      }
+      enc1[k] = {src->level1.data(), src->level1.size()};
     }
-    if (sink.encoded_band) sink.encoded_band(band_row0, band_rows, enc0, enc1, level1_band.data());
+    if (!encode_level1) enc1.clear();
+    if (sink.encoded_band) sink.encoded_band(band_row0, band_rows, enc0, enc1, e.level1.data());
     for (int k = 0; k < tiles_x; ++k) {
       const size_t ti = static_cast<size_t>(band) * tiles_x + k;
-      if (state[ti] == kRender) tcache->Store(keys[ti], std::move(band_tiles[k]));
+      if (state[ti] == kRender && tcache) tcache->Store(keys[ti], std::move(e.tiles[k]));
     }
   };
 
@@ -1255,7 +1284,10 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
   std::vector<WorkItem> items;
   std::vector<char> queued(n, 0);  // frame decode already queued
 
-  for (int band = 0; band < num_bands; ++band) {
+  constexpr int kEncodeItem = -2;  // WorkItem::frame of an encoding item
+  const int loop_bands = num_bands + (encode_tiles ? 1 : 0);  // + the last band's encoding
+  for (int band = 0; band < loop_bands; ++band) {
+    const bool render = band < num_bands;
     PixelBuffer& band_rgba = band_rgba_buf[band % 2];
     std::vector<int32_t>& band_source = band_source_buf[band % 2];
     std::vector<char>& column_dirty = column_dirty_buf[band % 2];
@@ -1272,6 +1304,11 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
     // side from the tile's top and the world map is the tile's: the same
     // pixels as whole tiles.
     items.clear();
+    // The previous band's encodings first: the largest items (~4 ms each).
+    if (encode_tiles && band > 0) {
+      encoded[(band - 1) % 2].tiles.assign(tiles_x, CachedOrthoTile());
+      for (int k = 0; k < tiles_x; ++k) items.push_back({kEncodeItem, k, 0, 0});
+    }
     auto add_decodes = [&](int b) {
       for (int step = 0; step < tiles_x; ++step) {
         const int k = b % 2 == 0 ? step : tiles_x - 1 - step;
@@ -1284,7 +1321,7 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
       }
     };
     if (band == 0) add_decodes(0);
-    for (int step = 0; step < tiles_x; ++step) {
+    for (int step = 0; step < tiles_x && render; ++step) {
       const int k = band % 2 == 0 ? step : tiles_x - 1 - step;
       const Tile& tile = tiles[static_cast<size_t>(band) * tiles_x + k];
       if (tile.frames.empty()) {
@@ -1294,9 +1331,13 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
       for (int r = tile.row0; r < tile.row1; r += kChunkRows)
         items.push_back({-1, k, r, std::min(tile.row1, r + kChunkRows)});
     }
-    if (prefetch_next[band]) add_decodes(band + 1);
+    if (render && prefetch_next[band]) add_decodes(band + 1);
     internal::ParallelFor(static_cast<long>(items.size()), threads, 1, [&](long item_index) {
       const WorkItem& item = items[item_index];
+      if (item.frame == kEncodeItem) {
+        encode_tile(band - 1, item.tile);
+        return;
+      }
       if (item.frame >= 0) {
         cache.Get(item.frame);  // decoded and cached, idle until a chunk uses it
         return;
@@ -1900,6 +1941,14 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
       fallback_blocks += fallback_here;
       if (row0 == tile.row0) ++tiles_done;
     });
+    if (encode_tiles) {
+      // Band - 2's encodings are out (their set is band's); band - 1's go.
+      if (band > 0) {
+        if (sink_done.valid()) sink_done.get();  // rethrows its error
+        sink_done = std::async(std::launch::async, [&emit_band, band] { emit_band(band - 1); });
+      }
+      if (!render) break;
+    }
     const int rows_now = std::min(height, band_row0 + tp) - band_row0;
     for (int k = 0; k < tiles_x; ++k) {
       const bool wrote = !tiles[static_cast<size_t>(band) * tiles_x + k].frames.empty();
@@ -1912,19 +1961,14 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
     for (size_t i = 0; i < n; ++i) {
       if (last_band[i] == band) cache.Release(i);
     }
-    const int band_rows = std::min(height, band_row0 + tp) - band_row0;
+    if (encode_tiles) continue;
+    const int band_rows = band_rows_of(band);
     if (sink_done.valid()) sink_done.get();  // band - 1 is out: rethrows its error
     const uint8_t* rgba = band_rgba.data();
     const int32_t* source = options.keep_source_map ? band_source.data() : nullptr;
-    if (tcache) {
-      sink_done = std::async(std::launch::async, [&cache_band, band, band_row0, band_rows, rgba] {
-        cache_band(band, band_row0, band_rows, rgba);
-      });
-    } else {
-      sink_done = std::async(std::launch::async, [&sink, band_row0, band_rows, rgba, source] {
-        sink.band(band_row0, band_rows, rgba, source);
-      });
-    }
+    sink_done = std::async(std::launch::async, [&sink, band_row0, band_rows, rgba, source] {
+      sink.band(band_row0, band_rows, rgba, source);
+    });
   }
   // The tiles stage includes the sink work that overlapped the rendering;
   // what remains after the last band is the caller's (sink_s).

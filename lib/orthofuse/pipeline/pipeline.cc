@@ -43,6 +43,7 @@
 #include "orthofuse/util/error.h"
 #include "orthofuse/util/file.h"
 #include "orthofuse/util/log.h"
+#include "orthofuse/util/text.h"
 #include "orthofuse/util/timer.h"
 
 namespace orthofuse {
@@ -981,33 +982,32 @@ PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const
     report.ortho_coverage = orep.coverage;
     report.ortho_tiles_reused = orep.tiles_reused;
     report.ortho_tiles_rendered = orep.tiles_rendered;
-    char buf[512];
-    int n = std::snprintf(buf, sizeof(buf), "%d x %d px at %.4f m, EPSG:%d, %zu frames used", orep.width,
-                          orep.height, orep.gsd_m, orep.geo.epsg, orep.frames_used);
-    if (oopt.tile_cache && n > 0 && n < static_cast<int>(sizeof(buf))) {
+    std::string summary = StrPrintf("%d x %d px at %.4f m, EPSG:%d, %zu frames used", orep.width, orep.height,
+                                    orep.gsd_m, orep.geo.epsg, orep.frames_used);
+    // Where the stage's time went (OrthoReport: the tiles include the
+    // compression, which runs in the rendering's loop).
+    summary += StrPrintf("; wall s: geometry %.2f, illumination %.2f, tiles %.2f, write %.2f",
+                         orep.geometry_s, orep.illumination_s, orep.tiles_s, orep.write_s);
+    if (oopt.tile_cache) {
       // Why cached tiles were not reused (OrthoReport::cache_miss_*).
-      std::snprintf(
-          buf + n, sizeof(buf) - n,
+      summary += StrPrintf(
           "; tile cache: %zu reused, %zu rendered (not cached %zu, options %zu, frames %zu, pose %zu, "
           "gain %zu, terrain %zu)",
           orep.tiles_reused, orep.tiles_rendered, orep.cache_miss_absent, orep.cache_miss_options,
           orep.cache_miss_frames, orep.cache_miss_pose, orep.cache_miss_gain, orep.cache_miss_terrain);
     }
-    n = static_cast<int>(std::strlen(buf));
-    if (prefetch && n < static_cast<int>(sizeof(buf))) {
+    if (prefetch) {
       // Decodes that the prefetch thread did (mostly during the sfm stage).
-      std::snprintf(buf + n, sizeof(buf) - n,
-                    "; prefetched %zu of %zu full and %zu of %zu reduced decodes (%.2f CPU-s)",
-                    pstats.full_handed, pstats.full_handed + pstats.full_self, pstats.reduced_handed,
-                    pstats.reduced_handed + pstats.reduced_self, pstats.thread_cpu_s);
+      summary += StrPrintf("; prefetched %zu of %zu full and %zu of %zu reduced decodes (%.2f CPU-s)",
+                           pstats.full_handed, pstats.full_handed + pstats.full_self, pstats.reduced_handed,
+                           pstats.reduced_handed + pstats.reduced_self, pstats.thread_cpu_s);
     }
-    n = static_cast<int>(std::strlen(buf));
-    if (survey.decoded_frames && n < static_cast<int>(sizeof(buf))) {
+    if (survey.decoded_frames) {
       std::lock_guard<std::mutex> lock(survey.decoded_frames->mu);
-      std::snprintf(buf + n, sizeof(buf) - n, "; %zu full and %zu reduced frames decoded during the stream",
-                    survey.decoded_frames->full_taken, survey.decoded_frames->reduced_taken);
+      summary += StrPrintf("; %zu full and %zu reduced frames decoded during the stream",
+                           survey.decoded_frames->full_taken, survey.decoded_frames->reduced_taken);
     }
-    ortho_stage.End(buf);
+    ortho_stage.End(summary);
   }
 
   // Trajectories, model, points, report.

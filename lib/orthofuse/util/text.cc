@@ -1,6 +1,7 @@
 #include "orthofuse/util/text.h"
 
 #include <cerrno>
+#include <cstdarg>
 #include <charconv>
 #include <cmath>
 #include <cstdio>
@@ -48,6 +49,21 @@ std::string ReadTextFile(const std::string& path) {
   in.seekg(0, std::ios::beg);
   if (size > 0 && !in.read(text.data(), size)) throw InputError(path, 0, "cannot read file");
   return text;
+}
+
+std::string StrPrintf(const char* format, ...) {
+  char small[256];
+  va_list args;
+  va_start(args, format);
+  const int n = std::vsnprintf(small, sizeof(small), format, args);
+  va_end(args);
+  if (n < 0) return std::string();
+  if (static_cast<size_t>(n) < sizeof(small)) return std::string(small, static_cast<size_t>(n));
+  std::string out(static_cast<size_t>(n), '\0');
+  va_start(args, format);
+  std::vsnprintf(out.data(), out.size() + 1, format, args);
+  va_end(args);
+  return out;
 }
 
 std::string_view Trim(std::string_view s) {

@@ -26,6 +26,9 @@ void AppendFixed(std::string* out, double v, int decimals);
 void AppendInt(std::string* out, long long v);
 void AppendUint(std::string* out, unsigned long long v);
 
+// printf into a std::string (any length).
+std::string StrPrintf(const char* format, ...) __attribute__((format(printf, 1, 2)));
+
 // Splits on ',' (fields are trimmed). Reuses the vector's storage.
 void SplitComma(std::string_view line, std::vector<std::string_view>* fields);
 
