@@ -10,6 +10,10 @@ if(TARGET orthofuse_pipeline)
     SRCS stream_test.cc
     DEPS orthofuse::orthofuse orthofuse::ortho orthofuse::io orthofuse::sensor)
 endif()
+orthofuse_add_test(api_preview_test
+  SRCS preview_test.cc
+  DEPS orthofuse::orthofuse orthofuse_testing_sim orthofuse::ortho orthofuse::io orthofuse::sensor
+       orthofuse::fusion orthofuse::terrain)
 
 add_executable(c_api_test c_api_test.c)
 set_target_properties(c_api_test PROPERTIES C_STANDARD 11 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)

@@ -687,6 +687,7 @@ struct Pipeline::Impl {
 
   void WorkerLoop() {
     int sequence = 0;
+    api::IncrementalPreview preview;  // this stream's previews: each renders what changed since the last
     for (;;) {
       Flight snapshot;
       {
@@ -706,7 +707,7 @@ struct Pipeline::Impl {
       p.stage_index = sequence++;
       p.frames_received = frames;
       try {
-        const api::PreviewReport r = api::BuildPreview(std::move(snapshot), config, out_tif, &cancel_preview);
+        const api::PreviewReport r = preview.Build(std::move(snapshot), config, out_tif, &cancel_preview);
         {
           std::lock_guard<std::mutex> lock(mu);
           ++previews;
@@ -715,8 +716,11 @@ struct Pipeline::Impl {
         p.fraction = 1;
         p.preview_path = out_tif;
         p.message = std::to_string(r.frames_used) + " of " + std::to_string(frames) + " frames, " +
-                    std::to_string(r.width) + "x" + std::to_string(r.height) + " px, terrain " + r.terrain +
-                    ", " + std::to_string(r.wall_s) + " s";
+                    std::to_string(r.width) + "x" + std::to_string(r.height) + " px, tiles " +
+                    std::to_string(r.tiles_rendered) + " rendered " + std::to_string(r.tiles_reused) + " reused of " +
+                    std::to_string(r.tiles) + " (new " + std::to_string(r.miss_absent) + ", frames " + std::to_string(r.miss_frames) + ", pose " + std::to_string(r.miss_pose) + ", terrain " + std::to_string(r.miss_terrain) + "), " + std::to_string(r.frame_loads) + " frames decoded, terrain " +
+                    r.terrain + ", " + std::to_string(r.wall_s) + " s (fuse " + std::to_string(r.fuse_s) +
+                    " terrain " + std::to_string(r.terrain_s) + " ortho " + std::to_string(r.ortho_s) + ")";
       } catch (const api::PreviewCancelled&) {
         return;  // Finish or the destructor: no callback for an abandoned preview
       } catch (const std::exception& e) {

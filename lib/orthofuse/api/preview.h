@@ -1,12 +1,40 @@
 // Internal: the streaming preview ortho (a quick look at the frames so far).
+//
+// Two ways to build it:
+//  - BuildPreview: from scratch (fusion, radar DTM of every scan, every frame
+//    decoded, the whole grid rendered): its cost grows with the flight.
+//  - IncrementalPreview::Build (what the stream's preview worker uses): the
+//    same steps, but the state of the previous previews is kept so that a
+//    preview costs what changed since the last one, not the flight length:
+//     * ortho: an ortho tile cache (tile_cache.h) on a fine lattice of 64 px
+//       processing tiles (32 m at the default 0.5 m GSD; 32 px TIFF tiles),
+//       pose tolerance 0.5 output px; only tiles whose frames / poses /
+//       terrain changed are rendered, and only the frames they need are
+//       decoded (the new frames and their neighbours on those tiles);
+//     * terrain: a kept radar DTM (same lattice and gridding as the batch
+//       DTM) merged with the DTM of a window of scans: the scans since the
+//       last preview plus the scans of the last kOverlapPathM metres of path
+//       before them (context for the gridding's neighbourhood filters and
+//       fill at the window's trailing edge). Cells the new scans measured
+//       take the window's value; cells only the overlap scans measured keep
+//       the kept value (gridded earlier with their full neighbourhood);
+//       cells the kept grid has not measured take the window's value (also
+//       its fill). The window is bounded by path length, not by the flight.
+//     * fusion stays over all samples (~10 ms per 100 frames).
+//    The first Build of an instance (or after a change of origin / camera /
+//    GSD) is a from-scratch build on the same grid: the reference the later,
+//    incremental builds are compared with (preview_test.cc).
 #pragma once
 
 #include <atomic>
+#include <cstddef>
+#include <memory>
 #include <stdexcept>
 #include <string>
 
 #include "orthofuse/orthofuse.h"
 #include "orthofuse/sensor/flight.h"
+#include "orthofuse/terrain/terrain.h"
 
 namespace orthofuse {
 namespace api {
@@ -17,6 +45,24 @@ struct PreviewReport {
   std::string terrain;        // "radar (N returns)" or "plane ..."
   int width = 0, height = 0;  // px
   double wall_s = 0;
+  // Steps (wall s): fusion + camera priors, terrain, ortho (geometry, decode,
+  // render, write).
+  double fuse_s = 0, terrain_s = 0, ortho_s = 0;
+  size_t frame_loads = 0;     // frames decoded
+  size_t tiles = 0;           // processing tiles in the grid
+  size_t tiles_processed = 0;  // of those, tiles some frame touches
+  // IncrementalPreview: of the tiles processed, rendered now and copied from
+  // the cache (BuildPreview: every processed tile rendered, none reused).
+  size_t tiles_rendered = 0, tiles_reused = 0;
+  // Why the rendered tiles were not reused (OrthoReport::cache_miss_*): not
+  // cached yet, another set of frames (a new frame touches them), a pose or
+  // the terrain moved beyond the tolerance.
+  size_t miss_absent = 0, miss_frames = 0, miss_pose = 0, miss_terrain = 0, miss_other = 0;
+  size_t scans_gridded = 0;   // radar scans whose returns were gridded for this preview
+  // IncrementalPreview: of those, scans gridded before whose poses the
+  // fusion has since moved (their kept cells were stale), 0 if none.
+  size_t scans_regridded = 0;
+  bool incremental = false;   // built on a previous preview's state
 };
 
 // Fuses the samples of `flight` (frames after the last IMU sample left out),
@@ -32,6 +78,38 @@ struct PreviewCancelled : std::runtime_error {
 };
 PreviewReport BuildPreview(Flight flight, const StreamConfig& config, const std::string& out_tif,
                            const std::atomic<bool>* cancel = nullptr);
+
+// Previews of one growing flight (see the top of this file). Build takes the
+// flight so far (each call's flight must extend the previous one: the same
+// origin, frames and scans appended) and behaves as BuildPreview otherwise
+// (same errors, same cancellation; a failed or cancelled build leaves the
+// kept state usable). Deterministic: the same sequence of flights gives the
+// same files. Not thread-safe (one Build at a time).
+class IncrementalPreview {
+ public:
+  IncrementalPreview();
+  ~IncrementalPreview();
+  IncrementalPreview(const IncrementalPreview&) = delete;
+  IncrementalPreview& operator=(const IncrementalPreview&) = delete;
+
+  PreviewReport Build(Flight flight, const StreamConfig& config, const std::string& out_tif,
+                      const std::atomic<bool>* cancel = nullptr);
+
+  // The kept radar DTM (empty before the first radar grid): what the last
+  // Build draped the frames over (tests compare it with the batch DTM).
+  terrain::Terrain KeptTerrain() const;
+  // Tiles in the kept ortho tile cache.
+  size_t CachedTiles() const;
+
+  static constexpr int kTilePx = 64;             // processing tile side (TIFF tiles 32 px)
+  static constexpr double kToleranceGsd = 0.5;   // tile cache pose / terrain tolerance, output px
+  static constexpr double kOverlapPathM = 80.0;  // terrain window's overlap before the new scans, m of path
+
+  struct State;
+
+ private:
+  std::unique_ptr<State> state_;
+};
 
 }  // namespace api
 }  // namespace orthofuse
