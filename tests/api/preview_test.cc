@@ -258,6 +258,32 @@ TEST_F(PreviewTest, Deterministic) {
   }
 }
 
+// ExtendFlight appends what a snapshot lacks: the same samples as a copy.
+TEST_F(PreviewTest, ExtendFlightEqualsACopy) {
+  Flight snap;
+  for (size_t k : {1, 7, 8, 25, 40}) {
+    const Flight grown = FlightUntilFrame(*flight_, k);
+    api::ExtendFlight(grown, &snap);
+    ASSERT_EQ(snap.cam.frames.size(), k);
+    EXPECT_EQ(snap.cam.frames.back().filename, grown.cam.frames.back().filename);
+    ASSERT_EQ(snap.imu.samples.size(), grown.imu.samples.size());
+    EXPECT_EQ(snap.imu.samples.back().t_ns, grown.imu.samples.back().t_ns);
+    ASSERT_EQ(snap.gnss.samples.size(), grown.gnss.samples.size());
+    ASSERT_TRUE(snap.radar.has_value());
+    ASSERT_EQ(snap.radar->scans.size(), grown.radar->scans.size());
+    ASSERT_EQ(snap.radar->points.size(), grown.radar->points.size());
+    EXPECT_EQ(snap.radar->points.back().x, grown.radar->points.back().x);
+    EXPECT_EQ(snap.radar->scans.back().end, grown.radar->scans.back().end);
+    EXPECT_EQ(snap.cam.model.width, grown.cam.model.width);
+    EXPECT_EQ(snap.Origin().lat_deg, grown.Origin().lat_deg);
+  }
+  // Not an extension (fewer frames): copied whole.
+  const Flight shorter = FlightUntilFrame(*flight_, 10);
+  api::ExtendFlight(shorter, &snap);
+  EXPECT_EQ(snap.cam.frames.size(), 10u);
+  EXPECT_EQ(snap.radar->points.size(), shorter.radar->points.size());
+}
+
 // Errors: not enough data yet throws (and the kept state stays usable);
 // cancellation throws PreviewCancelled and writes nothing; an unreadable frame
 // names its file.

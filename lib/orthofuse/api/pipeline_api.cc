@@ -688,8 +688,8 @@ struct Pipeline::Impl {
   void WorkerLoop() {
     int sequence = 0;
     api::IncrementalPreview preview;  // this stream's previews: each renders what changed since the last
+    Flight snapshot;                  // the flight so far, extended by what arrived since (not copied whole)
     for (;;) {
-      Flight snapshot;
       {
         std::unique_lock<std::mutex> lock(mu);
         wake.wait(lock, [&] {
@@ -698,7 +698,7 @@ struct Pipeline::Impl {
         });
         if (stopping) return;
         frames_since_preview = 0;
-        snapshot = flight;  // samples are small; frames are file names
+        api::ExtendFlight(flight, &snapshot);
       }
       const int frames = static_cast<int>(snapshot.cam.frames.size());
       const std::string out_tif = Absolute(config.output_dir) + "/preview.tif";
@@ -707,7 +707,7 @@ struct Pipeline::Impl {
       p.stage_index = sequence++;
       p.frames_received = frames;
       try {
-        const api::PreviewReport r = preview.Build(std::move(snapshot), config, out_tif, &cancel_preview);
+        const api::PreviewReport r = preview.Build(snapshot, config, out_tif, &cancel_preview);
         {
           std::lock_guard<std::mutex> lock(mu);
           ++previews;
@@ -718,9 +718,9 @@ struct Pipeline::Impl {
         p.message = std::to_string(r.frames_used) + " of " + std::to_string(frames) + " frames, " +
                     std::to_string(r.width) + "x" + std::to_string(r.height) + " px, tiles " +
                     std::to_string(r.tiles_rendered) + " rendered " + std::to_string(r.tiles_reused) + " reused of " +
-                    std::to_string(r.tiles) + " (new " + std::to_string(r.miss_absent) + ", frames " + std::to_string(r.miss_frames) + ", pose " + std::to_string(r.miss_pose) + ", terrain " + std::to_string(r.miss_terrain) + "), " + std::to_string(r.frame_loads) + " frames decoded, terrain " +
+                    std::to_string(r.tiles) + " (new " + std::to_string(r.miss_absent) + ", frames " + std::to_string(r.miss_frames) + ", pose " + std::to_string(r.miss_pose) + ", terrain " + std::to_string(r.miss_terrain) + "), " + std::to_string(r.frame_loads) + " frames loaded (" + std::to_string(r.frames_decoded) + " decoded), terrain " +
                     r.terrain + ", " + std::to_string(r.wall_s) + " s (fuse " + std::to_string(r.fuse_s) +
-                    " terrain " + std::to_string(r.terrain_s) + " ortho " + std::to_string(r.ortho_s) + ")";
+                    " terrain " + std::to_string(r.terrain_s) + " ortho " + std::to_string(r.ortho_s) + ": geometry " + std::to_string(r.ortho_geometry_s) + " tiles " + std::to_string(r.ortho_tiles_s) + " write " + std::to_string(r.ortho_write_s) + ")";
       } catch (const api::PreviewCancelled&) {
         return;  // Finish or the destructor: no callback for an abandoned preview
       } catch (const std::exception& e) {

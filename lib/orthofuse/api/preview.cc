@@ -2,7 +2,10 @@
 
 #include <algorithm>
 #include <cmath>
+#include <functional>
 #include <limits>
+#include <mutex>
+#include <unordered_map>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <optional>
@@ -31,6 +34,45 @@ struct IncrementalPreview::State {
   int reduction = 0;  // fixed at the first build (a change would re-render every tile)
 
   ortho::OrthoTileCache tiles;
+
+  // Decoded (reduced) frames, by file path, least recently used evicted
+  // beyond kDecodedBytes: a re-rendered tile needs every frame that touches
+  // it, mostly the recent ones, and on repeated coverage old ones too.
+  struct Decoded {
+    ortho::FrameImage image;
+    uint64_t last_use = 0;
+  };
+  std::mutex decoded_mu;
+  std::unordered_map<std::string, Decoded> decoded;
+  size_t decoded_bytes = 0;
+  uint64_t decoded_clock = 0;
+  size_t decoded_hits = 0;  // loads served from `decoded` in the current build
+  static constexpr size_t kDecodedBytes = size_t{32} << 20;
+
+  ortho::FrameImage Load(const std::string& path, const std::function<ortho::FrameImage()>& decode) {
+    {
+      std::lock_guard<std::mutex> lock(decoded_mu);
+      auto it = decoded.find(path);
+      if (it != decoded.end()) {
+        it->second.last_use = ++decoded_clock;
+        ++decoded_hits;
+        return it->second.image;
+      }
+    }
+    ortho::FrameImage img = decode();
+    const size_t bytes = img.stride_bytes * img.height;
+    std::lock_guard<std::mutex> lock(decoded_mu);
+    while (!decoded.empty() && decoded_bytes + bytes > kDecodedBytes) {
+      auto oldest = decoded.begin();
+      for (auto it = decoded.begin(); it != decoded.end(); ++it) {
+        if (it->second.last_use < oldest->second.last_use) oldest = it;
+      }
+      decoded_bytes -= oldest->second.image.stride_bytes * oldest->second.image.height;
+      decoded.erase(oldest);
+    }
+    if (bytes <= kDecodedBytes && decoded.emplace(path, Decoded{img, ++decoded_clock}).second) decoded_bytes += bytes;
+    return img;
+  }
 
   // Kept radar DTM: heights on the radar grid's lattice (cell centres on
   // multiples of cell_m), and per cell whether scans whose returns fall in it
@@ -85,9 +127,13 @@ int ImreadFlag(int f) {
 
 // The scans [begin, end) of `radar` as a sensor of their own (points copied).
 RadarSensor ScanRange(const RadarSensor& radar, size_t begin, size_t end) {
-  RadarSensor s = radar;
-  s.points.clear();
-  s.scans.clear();
+  RadarSensor s;
+  s.body_from_radar = radar.body_from_radar;
+  s.rate_hz = radar.rate_hz;
+  s.fov_azimuth_deg = radar.fov_azimuth_deg;
+  s.fov_elevation_deg = radar.fov_elevation_deg;
+  s.min_range_m = radar.min_range_m;
+  s.max_range_m = radar.max_range_m;
   for (size_t i = begin; i < end; ++i) {
     const RadarScan& sc = radar.scans[i];
     if (sc.begin > sc.end || sc.end > radar.points.size())
@@ -297,7 +343,7 @@ terrain::Terrain PreviewRadarTerrain(const Flight& flight, const fusion::FusedTr
   return terrain::Terrain(st->geometry, st->heights);
 }
 
-PreviewReport Build(Flight flight, const StreamConfig& config, const std::string& out_tif,
+PreviewReport Build(const Flight& in, const StreamConfig& config, const std::string& out_tif,
                     const std::atomic<bool>* cancel, IncrementalPreview::State* st) {
   Timer timer;
   const auto check_cancel = [cancel] {
@@ -305,7 +351,16 @@ PreviewReport Build(Flight flight, const StreamConfig& config, const std::string
   };
   PreviewReport report;
   report.incremental = st != nullptr && st->gsd_m > 0;
-  if (flight.imu.samples.size() < 2) throw std::runtime_error("preview: fewer than 2 IMU samples so far");
+  if (in.imu.samples.size() < 2) throw std::runtime_error("preview: fewer than 2 IMU samples so far");
+  // What the fusion and the camera priors read, without the radar returns
+  // (the bulk of a long flight; the terrain reads them from `in`).
+  Flight flight;
+  flight.name = in.name;
+  flight.root = in.root;
+  flight.origin_hint = in.origin_hint;
+  flight.cam = in.cam;
+  flight.imu = in.imu;
+  flight.gnss = in.gnss;
   // Frames the IMU does not cover yet cannot be fused.
   const int64_t imu_begin = flight.imu.samples.front().t_ns, imu_end = flight.imu.samples.back().t_ns;
   auto& frames = flight.cam.frames;
@@ -334,6 +389,11 @@ PreviewReport Build(Flight flight, const StreamConfig& config, const std::string
         st->origin.lat_deg != o.lat_deg || st->origin.lon_deg != o.lon_deg || st->origin.height_m != o.height_m) {
       // A different flight or preview grid: start again.
       st->tiles.Clear();
+      {
+        std::lock_guard<std::mutex> lock(st->decoded_mu);
+        st->decoded.clear();
+        st->decoded_bytes = 0;
+      }
       st->geometry = terrain::GridGeometry();
       st->heights.clear();
       st->measured.clear();
@@ -352,7 +412,7 @@ PreviewReport Build(Flight flight, const StreamConfig& config, const std::string
   check_cancel();
   const Timer terrain_timer;
   // Terrain: the radar so far, else a plane below the cameras.
-  terrain::Terrain dtm = PreviewRadarTerrain(flight, traj, st, &report);
+  terrain::Terrain dtm = PreviewRadarTerrain(in, traj, st, &report);
   if (dtm.empty() || dtm.NumValidCells() == 0) {
     std::vector<double> z;
     terrain::Bounds2d b{1e300, 1e300, -1e300, -1e300};
@@ -391,14 +451,19 @@ PreviewReport Build(Flight flight, const StreamConfig& config, const std::string
   source.num_frames = frames.size();
   std::vector<std::string> paths;
   for (size_t i = 0; i < frames.size(); ++i) paths.push_back(flight.cam.FramePath(i));
-  source.load = [paths, f, camera, check_cancel](size_t i) {
-    check_cancel();
-    cv::Mat m = cv::imread(paths[i], ImreadFlag(f));
-    if (m.empty()) throw InputError(paths[i], 0, "unreadable frame");
+  const auto decode = [f, camera](const std::string& path) {
+    cv::Mat m = cv::imread(path, ImreadFlag(f));
+    if (m.empty()) throw InputError(path, 0, "unreadable frame");
     if (m.cols != camera.width || m.rows != camera.height) {
       cv::resize(m, m, cv::Size(camera.width, camera.height), 0, 0, cv::INTER_AREA);
     }
     return ortho::FrameImageFromMat(m);
+  };
+  if (st != nullptr) st->decoded_hits = 0;
+  source.load = [paths, decode, check_cancel, st](size_t i) {
+    check_cancel();
+    if (st == nullptr) return decode(paths[i]);
+    return st->Load(paths[i], [&] { return decode(paths[i]); });
   };
   if (!flight.cam.mask_path.empty()) {
     cv::Mat mask = cv::imread(flight.cam.mask_path, cv::IMREAD_GRAYSCALE);
@@ -425,6 +490,11 @@ PreviewReport Build(Flight flight, const StreamConfig& config, const std::string
   report.width = r.width;
   report.height = r.height;
   report.frame_loads = r.frame_loads;
+  if (st != nullptr) report.frames_decoded = r.frame_loads - st->decoded_hits;
+  else report.frames_decoded = r.frame_loads;
+  report.ortho_geometry_s = r.geometry_s;
+  report.ortho_tiles_s = r.tiles_s;
+  report.ortho_write_s = r.write_s;
   report.tiles = r.tiles;
   report.tiles_processed = r.tiles_processed;
   report.tiles_rendered = st != nullptr ? r.tiles_rendered : r.tiles_processed;
@@ -442,15 +512,41 @@ PreviewReport Build(Flight flight, const StreamConfig& config, const std::string
 
 PreviewReport BuildPreview(Flight flight, const StreamConfig& config, const std::string& out_tif,
                            const std::atomic<bool>* cancel) {
-  return Build(std::move(flight), config, out_tif, cancel, nullptr);
+  return Build(flight, config, out_tif, cancel, nullptr);
 }
 
 IncrementalPreview::IncrementalPreview() : state_(std::make_unique<State>()) {}
 IncrementalPreview::~IncrementalPreview() = default;
 
-PreviewReport IncrementalPreview::Build(Flight flight, const StreamConfig& config, const std::string& out_tif,
-                                        const std::atomic<bool>* cancel) {
-  return api::Build(std::move(flight), config, out_tif, cancel, state_.get());
+PreviewReport IncrementalPreview::Build(const Flight& flight, const StreamConfig& config,
+                                        const std::string& out_tif, const std::atomic<bool>* cancel) {
+  return api::Build(flight, config, out_tif, cancel, state_.get());
+}
+
+void ExtendFlight(const Flight& grown, Flight* snapshot) {
+  const bool prefix = snapshot->cam.frames.size() <= grown.cam.frames.size() &&
+                      snapshot->imu.samples.size() <= grown.imu.samples.size() &&
+                      snapshot->gnss.samples.size() <= grown.gnss.samples.size() &&
+                      snapshot->radar.has_value() <= grown.radar.has_value() &&
+                      (!snapshot->radar || (snapshot->radar->points.size() <= grown.radar->points.size() &&
+                                            snapshot->radar->scans.size() <= grown.radar->scans.size()));
+  if (!prefix || (snapshot->cam.frames.empty() && snapshot->imu.samples.empty())) {
+    *snapshot = grown;
+    return;
+  }
+  const auto append = [](const auto& from, auto* to) { to->insert(to->end(), from.begin() + to->size(), from.end()); };
+  // The sensors' settings are fixed for a stream (StreamConfig): only the samples grow.
+  append(grown.cam.frames, &snapshot->cam.frames);
+  append(grown.imu.samples, &snapshot->imu.samples);
+  append(grown.gnss.samples, &snapshot->gnss.samples);
+  if (grown.radar) {
+    if (!snapshot->radar) {
+      snapshot->radar = grown.radar;  // (once: its settings and its returns so far)
+    } else {
+      append(grown.radar->points, &snapshot->radar->points);
+      append(grown.radar->scans, &snapshot->radar->scans);
+    }
+  }
 }
 
 terrain::Terrain IncrementalPreview::KeptTerrain() const {

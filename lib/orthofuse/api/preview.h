@@ -48,7 +48,13 @@ struct PreviewReport {
   // Steps (wall s): fusion + camera priors, terrain, ortho (geometry, decode,
   // render, write).
   double fuse_s = 0, terrain_s = 0, ortho_s = 0;
-  size_t frame_loads = 0;     // frames decoded
+  // Of ortho_s (OrthoReport): frame footprints and grid; frame decodes and
+  // rendering (+ the cached tiles' checks); the GeoTIFF write.
+  double ortho_geometry_s = 0, ortho_tiles_s = 0, ortho_write_s = 0;
+  size_t frame_loads = 0;     // frames the ortho loaded
+  // Of those, decoded from their files (IncrementalPreview keeps the latest
+  // decoded frames, up to 32 MB; BuildPreview decodes every load).
+  size_t frames_decoded = 0;
   size_t tiles = 0;           // processing tiles in the grid
   size_t tiles_processed = 0;  // of those, tiles some frame touches
   // IncrementalPreview: of the tiles processed, rendered now and copied from
@@ -85,6 +91,13 @@ PreviewReport BuildPreview(Flight flight, const StreamConfig& config, const std:
 // (same errors, same cancellation; a failed or cancelled build leaves the
 // kept state usable). Deterministic: the same sequence of flights gives the
 // same files. Not thread-safe (one Build at a time).
+// Brings `snapshot` up to `grown` (the same flight with more samples, frames
+// and scans appended) by appending what it lacks: O(new data), where a copy
+// of the flight (~20 B per radar return) is O(flight). The sensors' settings
+// are taken at the first call (a stream's are fixed at Start); anything that
+// is not an extension (a shorter vector) is copied whole.
+void ExtendFlight(const Flight& grown, Flight* snapshot);
+
 class IncrementalPreview {
  public:
   IncrementalPreview();
@@ -92,7 +105,7 @@ class IncrementalPreview {
   IncrementalPreview(const IncrementalPreview&) = delete;
   IncrementalPreview& operator=(const IncrementalPreview&) = delete;
 
-  PreviewReport Build(Flight flight, const StreamConfig& config, const std::string& out_tif,
+  PreviewReport Build(const Flight& flight, const StreamConfig& config, const std::string& out_tif,
                       const std::atomic<bool>* cancel = nullptr);
 
   // The kept radar DTM (empty before the first radar grid): what the last
