@@ -170,7 +170,9 @@ TEST_F(PreviewTest, IncrementalMatchesFromScratchAndRendersOnlyWhatChanged) {
         EXPECT_LT(r.tiles_rendered, r.tiles_processed);
         EXPECT_EQ(r.tiles_rendered, r.miss_absent + r.miss_frames + r.miss_terrain);
       }
-      if (k == n) EXPECT_LT(r.frame_loads, ref.frame_loads);
+      if (k == n) {
+        EXPECT_LT(r.frame_loads, ref.frame_loads);
+      }
     }
   }
   // Later previews render a bounded number of tiles while the grid grows.

@@ -715,12 +715,7 @@ struct Pipeline::Impl {
         }
         p.fraction = 1;
         p.preview_path = out_tif;
-        p.message = std::to_string(r.frames_used) + " of " + std::to_string(frames) + " frames, " +
-                    std::to_string(r.width) + "x" + std::to_string(r.height) + " px, tiles " +
-                    std::to_string(r.tiles_rendered) + " rendered " + std::to_string(r.tiles_reused) + " reused of " +
-                    std::to_string(r.tiles) + " (new " + std::to_string(r.miss_absent) + ", frames " + std::to_string(r.miss_frames) + ", pose " + std::to_string(r.miss_pose) + ", terrain " + std::to_string(r.miss_terrain) + "), " + std::to_string(r.frame_loads) + " frames loaded (" + std::to_string(r.frames_decoded) + " decoded), terrain " +
-                    r.terrain + ", " + std::to_string(r.wall_s) + " s (fuse " + std::to_string(r.fuse_s) +
-                    " terrain " + std::to_string(r.terrain_s) + " ortho " + std::to_string(r.ortho_s) + ": geometry " + std::to_string(r.ortho_geometry_s) + " tiles " + std::to_string(r.ortho_tiles_s) + " write " + std::to_string(r.ortho_write_s) + ")";
+        p.message = std::to_string(r.frames_used) + " of " + std::to_string(frames) + " frames, " + r.Summary();
       } catch (const api::PreviewCancelled&) {
         return;  // Finish or the destructor: no callback for an abandoned preview
       } catch (const std::exception& e) {

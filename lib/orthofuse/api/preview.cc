@@ -20,6 +20,7 @@
 #include "orthofuse/terrain/point_filters.h"
 #include "orthofuse/terrain/radar_terrain.h"
 #include "orthofuse/util/error.h"
+#include "orthofuse/util/text.h"
 #include "orthofuse/util/timer.h"
 
 namespace orthofuse {
@@ -509,6 +510,16 @@ PreviewReport Build(const Flight& in, const StreamConfig& config, const std::str
 }
 
 }  // namespace
+
+std::string PreviewReport::Summary() const {
+  return StrPrintf(
+      "%dx%d px, tiles %zu rendered %zu reused of %zu (misses: new %zu, frames %zu, pose %zu, terrain %zu), "
+      "%zu frames loaded (%zu decoded), terrain %s, %.3f s (fuse %.3f, terrain %.3f, ortho %.3f: geometry %.3f, "
+      "tiles %.3f, write %.3f)",
+      width, height, tiles_rendered, tiles_reused, tiles, miss_absent, miss_frames, miss_pose, miss_terrain,
+      frame_loads, frames_decoded, terrain.c_str(), wall_s, fuse_s, terrain_s, ortho_s, ortho_geometry_s,
+      ortho_tiles_s, ortho_write_s);
+}
 
 PreviewReport BuildPreview(Flight flight, const StreamConfig& config, const std::string& out_tif,
                            const std::atomic<bool>* cancel) {

@@ -8,7 +8,7 @@
 //    preview costs what changed since the last one, not the flight length:
 //     * ortho: an ortho tile cache (tile_cache.h) on a fine lattice of 64 px
 //       processing tiles (32 m at the default 0.5 m GSD; 32 px TIFF tiles),
-//       pose tolerance 0.5 output px; only tiles whose frames / poses /
+//       pose tolerance 0.25 output px; only tiles whose frames / poses /
 //       terrain changed are rendered, and only the frames they need are
 //       decoded (the new frames and their neighbours on those tiles);
 //     * terrain: a kept radar DTM (same lattice and gridding as the batch
@@ -20,7 +20,16 @@
 //       the kept value (gridded earlier with their full neighbourhood);
 //       cells the kept grid has not measured take the window's value (also
 //       its fill). The window is bounded by path length, not by the flight.
-//     * fusion stays over all samples (~10 ms per 100 frames).
+//       Scans whose body pose (sampled every 8th scan) the current fusion
+//       moved by more than 0.1 m at a return 60 m away (the smoother after a
+//       GNSS outage or a turn) are gridded again from there on.
+//     * frames: the latest decoded (reduced) frames are kept, 32 MB by file
+//       path, least recently used evicted: a tile rendered again needs all
+//       its frames, and on repeated coverage those are not only the new ones.
+//     * fusion stays over all samples (O(flight), ~0.05-0.1 s at 400 frames
+//       on a loaded machine), and the ortho's frame footprints are computed
+//       for every frame each time (orthophoto.cc, ~0.1 s at 400 frames):
+//       the two parts that still grow with the flight.
 //    The first Build of an instance (or after a change of origin / camera /
 //    GSD) is a from-scratch build on the same grid: the reference the later,
 //    incremental builds are compared with (preview_test.cc).
@@ -69,6 +78,10 @@ struct PreviewReport {
   // fusion has since moved (their kept cells were stale), 0 if none.
   size_t scans_regridded = 0;
   bool incremental = false;   // built on a previous preview's state
+
+  // One line: "WxH px, tiles R rendered U reused of T (new, frames, pose,
+  // terrain misses), L frames loaded (D decoded), terrain ..., S s (steps)".
+  std::string Summary() const;
 };
 
 // Fuses the samples of `flight` (frames after the last IMU sample left out),
@@ -115,7 +128,7 @@ class IncrementalPreview {
   size_t CachedTiles() const;
 
   static constexpr int kTilePx = 64;             // processing tile side (TIFF tiles 32 px)
-  static constexpr double kToleranceGsd = 0.5;   // tile cache pose / terrain tolerance, output px
+  static constexpr double kToleranceGsd = 0.25;  // tile cache pose / terrain tolerance, output px
   static constexpr double kOverlapPathM = 80.0;  // terrain window's overlap before the new scans, m of path
 
   struct State;
