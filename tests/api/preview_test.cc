@@ -10,6 +10,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <mutex>
 #include <optional>
 #include <thread>
 #include <vector>
@@ -328,6 +329,57 @@ TEST_F(PreviewTest, Errors) {
   const ortho::RgbaDifference d = ortho::CompareRgba(a, b);
   ASSERT_TRUE(d.comparable);
   EXPECT_LT(d.mean_abs, 1.0);
+}
+
+// The stream's preview worker (ExtendFlight + IncrementalPreview under the
+// real threads): two streams of the same pushes, each waiting for the
+// preview every 8 frames, write the same preview bytes each time, and the
+// later previews reuse tiles (their progress messages say so).
+TEST_F(PreviewTest, StreamPreviewsAreDeterministicAndIncremental) {
+  const auto stream = [&](const std::string& tag, std::vector<std::string>* messages) {
+    std::vector<std::vector<uint8_t>> files;
+    std::mutex mu;
+    Options o;
+    o.progress = [&](const Progress& pr) {
+      if (pr.stage != "preview" || pr.preview_path.empty()) return;
+      std::lock_guard<std::mutex> lock(mu);
+      messages->push_back(pr.message);
+    };
+    Pipeline p(o);
+    StreamConfig c = StreamConfigFromFlight(*dir_ + "/flight");
+    c.output_dir = *dir_ + "/stream_" + tag;
+    c.preview_every_frames = 8;
+    c.provisional_every_frames = 0;
+    c.extract_while_streaming = false;
+    p.Start(c);
+    api::ReplayOptions replay;
+    replay.after_frame = [&](size_t f) {
+      if ((f + 1) % 8 != 0) return;
+      const int want = static_cast<int>((f + 1) / 8);
+      const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+      while (p.Status().previews < want && p.Status().last_preview_error.empty() &&
+             std::chrono::steady_clock::now() < deadline) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(5));
+      }
+      ASSERT_EQ(p.Status().previews, want) << p.Status().last_preview_error;
+      files.push_back(FileBytes(c.output_dir + "/preview.tif"));
+    };
+    api::ReplayFlight(*flight_, p, replay);
+    return files;
+  };
+  std::vector<std::string> m1, m2;
+  const std::vector<std::vector<uint8_t>> a = stream("a", &m1), b = stream("b", &m2);
+  ASSERT_EQ(a.size(), 5u);
+  ASSERT_EQ(b.size(), 5u);
+  for (size_t i = 0; i < a.size(); ++i) {
+    EXPECT_GT(a[i].size(), 1000u);
+    EXPECT_TRUE(a[i] == b[i]) << "preview " << i;
+  }
+  ASSERT_EQ(m1.size(), 5u);
+  EXPECT_THAT(m1[0], HasSubstr(" 0 reused"));
+  EXPECT_THAT(m1[4], ::testing::Not(HasSubstr(" 0 reused")));
+  EXPECT_THAT(m1[4], HasSubstr("kept grid"));
+  std::printf("last stream preview: %s\n", m1[4].c_str());
 }
 
 // In a stream, a preview that cannot be built is reported in
