@@ -246,6 +246,35 @@ TEST_F(PreviewTest, KeptTerrainMatchesTheDtmOfAllScans) {
   EXPECT_LT(p99, 0.7);
 }
 
+// Without radar: a plane below the cameras (its height follows their median,
+// which moves less than the terrain tolerance here), later previews reuse
+// tiles too.
+TEST_F(PreviewTest, WithoutRadarOnAPlane) {
+  const StreamConfig c = Config();
+  api::IncrementalPreview inc;
+  for (size_t k : {8, 16, 24}) {
+    Flight snap = FlightUntilFrame(*flight_, k);
+    snap.radar.reset();
+    const api::PreviewReport r = inc.Build(snap, c, *dir_ + "/plane_inc.tif");
+    api::IncrementalPreview fresh;
+    const api::PreviewReport ref = fresh.Build(snap, c, *dir_ + "/plane_ref.tif");
+    EXPECT_THAT(r.terrain, HasSubstr("plane"));
+    EXPECT_EQ(r.miss_terrain, 0u);
+    if (k > 8 && r.miss_pose == 0) {
+      EXPECT_GT(r.tiles_reused, 0u);
+    }
+    const auto [x, y] =
+        CommonExtent(io::ReadGeoTiff(*dir_ + "/plane_inc.tif"), io::ReadGeoTiff(*dir_ + "/plane_ref.tif"));
+    const ortho::RgbaDifference d = ortho::CompareRgba(x, y);
+    std::printf("no radar, %zu frames: %zu of %zu tiles rendered, vs scratch mean %.3f DN, %.4f within 2 DN\n", k,
+                r.tiles_rendered, r.tiles_processed, d.mean_abs, d.WithinTwoFraction());
+    ASSERT_TRUE(d.comparable);
+    EXPECT_GT(d.covered, 20000u);
+    EXPECT_LT(d.mean_abs, 1.0);
+    EXPECT_GT(d.WithinTwoFraction(), 0.95);
+  }
+}
+
 // The same sequence of flights gives the same files.
 TEST_F(PreviewTest, Deterministic) {
   const StreamConfig c = Config();
