@@ -151,7 +151,8 @@ TEST(PoseReprojectionErrorCostFunction, EqualsTheThreeBlockCostFunction) {
   for (int i = 0; i < 20; ++i) {
     Geometry s = RandomGeometry(&rng);
     const Eigen::Vector2d observed(800 + 3 * i, 450 + i);
-    const PoseReprojectionErrorCostFunction pose_cost(cam, observed, 0.7);
+    const PinholeOpenCv pinhole = PinholeOpenCv::Of(cam);
+    const PoseReprojectionErrorCostFunction pose_cost(pinhole, observed, 0.7);
     const ReprojectionErrorCostFunction three(cam, observed, 0.7);
     double pose[7];
     std::copy(s.cam_from_world.rotation.coeffs().data(), s.cam_from_world.rotation.coeffs().data() + 4, pose);

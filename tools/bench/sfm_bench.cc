@@ -12,6 +12,10 @@
 //             [--local-interval N] [--local-window N] [--local-iterations N] [--local-constant N]
 //             [--global-iterations N] [--global-rounds N] [--local-obs N] [--global-obs N]
 //             [--global-ftol X] [--local-ftol X]
+//             [--linear-solver auto|dense_schur|sparse_schur|iterative_schur] [--dense-schur-max N]
+//             [--ceres-progress 1] (Ceres' per-iteration log of every BA)
+//             [--local-radius X] [--global-radius X] (Levenberg-Marquardt's first trust region radius)
+//             [--local-stop X] [--global-stop X] (local_ba / global_ba.stop_relative_decrease)
 //             [--attitude-scale X] [--no-attitude 1] [--gnss-scale X] [--gnss rtk|single]
 //   (mapper options; defaults otherwise). SFM_BENCH_DEBUG=1 prints every BA.
 //
@@ -302,7 +306,30 @@ int main(int argc, char** argv) {
       mo.ba.attitude.enabled = std::atoi(argv[i + 1]) == 0;
     else if (!std::strcmp(argv[i], "--gnss-scale"))
       mo.ba.gnss.sigma_scale = std::atof(argv[i + 1]);
-    else if (!std::strcmp(argv[i], "--flight"))
+    else if (!std::strcmp(argv[i], "--local-radius"))
+      mo.local_ba.initial_trust_region_radius = std::atof(argv[i + 1]);
+    else if (!std::strcmp(argv[i], "--global-radius"))
+      mo.global_ba.initial_trust_region_radius = std::atof(argv[i + 1]);
+    else if (!std::strcmp(argv[i], "--local-stop"))
+      mo.local_ba.stop_relative_decrease = std::atof(argv[i + 1]);
+    else if (!std::strcmp(argv[i], "--global-stop"))
+      mo.global_ba.stop_relative_decrease = std::atof(argv[i + 1]);
+    else if (!std::strcmp(argv[i], "--ceres-progress"))
+      mo.ba.solver.print_progress = std::atoi(argv[i + 1]) != 0;
+    else if (!std::strcmp(argv[i], "--dense-schur-max"))
+      mo.ba.solver.dense_schur_max_images = std::atoi(argv[i + 1]);
+    else if (!std::strcmp(argv[i], "--linear-solver")) {
+      using L = sfm::CeresSolverOptions::LinearSolver;
+      const std::string v = argv[i + 1];
+      if (v == "auto") mo.ba.solver.linear_solver = L::kAuto;
+      else if (v == "dense_schur") mo.ba.solver.linear_solver = L::kDenseSchur;
+      else if (v == "sparse_schur") mo.ba.solver.linear_solver = L::kSparseSchur;
+      else if (v == "iterative_schur") mo.ba.solver.linear_solver = L::kIterativeSchur;
+      else {
+        std::fprintf(stderr, "sfm_bench: --linear-solver must be auto, dense_schur, sparse_schur or iterative_schur (got %s)\n", v.c_str());
+        return 2;
+      }
+    } else if (!std::strcmp(argv[i], "--flight"))
       flight_dir = argv[i + 1];
     else if (!std::strcmp(argv[i], "--truth"))
       truth_dir = argv[i + 1];
@@ -316,7 +343,9 @@ int main(int argc, char** argv) {
           "usage: sfm_bench [--frames 84,250,500] [--features N] [--threads N] [--seed N] [--repeat N]\n"
           "                 [--local-interval N] [--local-window N] [--local-iterations N] [--local-constant N]\n"
           "                 [--global-iterations N] [--global-rounds N] [--local-obs N] [--global-obs N]\n"
-          "                 [--global-ftol X] [--local-ftol X]\n"
+          "                 [--global-ftol X] [--local-ftol X] [--linear-solver auto|dense_schur|sparse_schur|iterative_schur]\n"
+          "                 [--dense-schur-max N] [--ceres-progress 1]\n"
+          "                 [--local-radius X] [--global-radius X] [--local-stop X] [--global-stop X]\n"
           "                 [--attitude-scale X] [--no-attitude 1] [--gnss-scale X] [--gnss rtk|single]\n"
           "       sfm_bench --flight DIR --truth DIR [--features N] [--repeat N] [--bin N] (mapper options)\n");
       return 2;

@@ -68,11 +68,29 @@ ceres::Solver::Options ToCeresOptions(const CeresSolverOptions& o, size_t num_va
   s.gradient_tolerance = o.gradient_tolerance;
   s.parameter_tolerance = o.parameter_tolerance;
   if (o.max_solver_time_s > 0) s.max_solver_time_in_seconds = o.max_solver_time_s;
+  s.initial_trust_region_radius = o.initial_trust_region_radius;
+  s.max_trust_region_radius = std::max(s.max_trust_region_radius, o.initial_trust_region_radius);
   s.num_threads = o.deterministic ? 1 : o.num_threads;
   s.minimizer_progress_to_stdout = o.print_progress;
   s.logging_type = o.print_progress ? ceres::PER_MINIMIZER_ITERATION : ceres::SILENT;
   return s;
 }
+
+// Ends the solve after a successful step, from the second on, that lowered
+// the cost by at most `fraction` of it (CeresSolverOptions::stop_relative_decrease).
+class StopOnSmallDecrease : public ceres::IterationCallback {
+ public:
+  explicit StopOnSmallDecrease(double fraction) : fraction_(fraction) {}
+  ceres::CallbackReturnType operator()(const ceres::IterationSummary& s) override {
+    if (s.iteration >= 2 && s.step_is_successful && s.cost_change <= fraction_ * s.cost) {
+      return ceres::SOLVER_TERMINATE_SUCCESSFULLY;
+    }
+    return ceres::SOLVER_CONTINUE;
+  }
+
+ private:
+  const double fraction_;
+};
 
 // A camera after the similarity (q_s, t_s, log_s) about `centre`:
 // C' = e^log_s R_s (C - centre) + centre + t_s, R_cw' = R_cw R_s'.
@@ -364,6 +382,10 @@ std::string CeresSolverOptions::Validate() const {
     e << "gradient_tolerance must be > 0";
   else if (!(parameter_tolerance > 0))
     e << "parameter_tolerance must be > 0";
+  else if (!(initial_trust_region_radius > 0))
+    e << "initial_trust_region_radius must be > 0";
+  else if (!(stop_relative_decrease >= 0 && stop_relative_decrease < 1))
+    e << "stop_relative_decrease must be in [0, 1)";
   else if (!(max_solver_time_s >= 0))
     e << "max_solver_time_s must be >= 0";
   else if (num_threads < 1)
@@ -566,6 +588,10 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config,
       IntrinsicsToParams(rec->cameras()[c].model, intrinsics[c].data());
   }
 
+  // The fixed intrinsics the reprojection errors refer to, one per camera.
+  std::vector<PinholeOpenCv> pinholes(rec->NumCameras());
+  for (size_t c = 0; c < rec->NumCameras(); ++c) pinholes[c] = PinholeOpenCv::Of(rec->cameras()[c].model);
+
   std::vector<char> pose_constant(pose_ids.size(), 0);
   for (size_t i = 0; i < pose_ids.size(); ++i) {
     pose_constant[i] = !config.HasImage(pose_ids[i]) || config.IsConstantPose(pose_ids[i]);
@@ -587,7 +613,7 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config,
               new OnPose<ReprojectionErrorWithIntrinsicsCostFunctor>{{p2d.xy, sigma_px}})),
           reprojection_loss.get(), pose_of(pose), x_of(pt), intrinsics[im.camera_id - 1].data());
     } else {
-      reprojection_costs.emplace_back(rec->camera(im.camera_id).model, p2d.xy, sigma_px);
+      reprojection_costs.emplace_back(pinholes[im.camera_id - 1], p2d.xy, sigma_px);
       problem.AddResidualBlock(&reprojection_costs.back(), reprojection_loss.get(), pose_of(pose), x_of(pt));
     }
     ++summary.num_reprojection_residuals;
@@ -701,6 +727,8 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config,
   solver_options.linear_solver_ordering = ordering;
   summary.linear_solver = ceres::LinearSolverTypeToString(solver_options.linear_solver_type);
 
+  StopOnSmallDecrease stop(options.solver.stop_relative_decrease);
+  if (options.solver.stop_relative_decrease > 0) solver_options.callbacks.push_back(&stop);
   ceres::Solver::Summary ceres_summary;
   summary.setup_seconds = timer.ElapsedSeconds() - summary.alignment_seconds;
   if (problem.NumResidualBlocks() > 0) ceres::Solve(solver_options, &problem, &ceres_summary);
@@ -711,7 +739,8 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config,
   summary.schur_structure = ceres_summary.schur_structure_used;
   const double solved_at = timer.ElapsedSeconds();
   summary.usable = ceres_summary.IsSolutionUsable();
-  summary.converged = ceres_summary.termination_type == ceres::CONVERGENCE;
+  summary.converged = ceres_summary.termination_type == ceres::CONVERGENCE ||
+                      ceres_summary.termination_type == ceres::USER_SUCCESS;
   summary.termination = ceres_summary.message;
   summary.iterations = static_cast<int>(ceres_summary.iterations.size());
   summary.initial_cost = ceres_summary.initial_cost;

@@ -167,7 +167,7 @@ struct PriorAlignment {
 
 struct BundleAdjustmentSummary {
   bool usable = false;      // Ceres returned a usable solution
-  bool converged = false;   // Ceres stopped on a tolerance (not on max_num_iterations)
+  bool converged = false;   // Ceres stopped on a tolerance or stop_relative_decrease (not on max_num_iterations)
   std::string termination;  // Ceres' message
   int iterations = 0;
   double initial_cost = 0, final_cost = 0;  // 0.5 sum |r|^2 with robust losses

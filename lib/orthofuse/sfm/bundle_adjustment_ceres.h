@@ -22,6 +22,15 @@ struct CeresSolverOptions {
   double gradient_tolerance = 1e-10;  // > 0
   double parameter_tolerance = 1e-8;  // relative step, > 0
   double max_solver_time_s = 0;       // wall time cap, s; 0 = none
+  // Levenberg-Marquardt's first trust region radius (Ceres' default 1e4; the
+  // damping is diag(J'J) / radius, and the radius grows x3 per good step).
+  double initial_trust_region_radius = 1e4;  // > 0
+  // Stop once a step after the first lowered the cost by less than this
+  // fraction of it (0 = off: only Ceres' tolerances and max_num_iterations).
+  // Unlike function_tolerance, which Ceres tests on the next candidate step
+  // (its linear solve and cost evaluation done, then discarded), this keeps
+  // the step just taken and computes no further one.
+  double stop_relative_decrease = 0;  // [0, 1)
   int num_threads = 2;                // Jacobian evaluation and linear solver, >= 1
   // Ceres on several threads sums residuals, gradients and the Schur
   // complement in thread arrival order, so two runs differ in the last bits

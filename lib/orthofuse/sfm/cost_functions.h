@@ -116,6 +116,12 @@ class ReprojectionErrorCostFunctor {
   const double inv_sigma_;
 };
 
+// The fixed intrinsics of the analytic reprojection errors below, pixels.
+struct PinholeOpenCv {
+  double fx = 0, fy = 0, cx = 0, cy = 0, k1 = 0, k2 = 0, p1 = 0, p2 = 0;
+  static PinholeOpenCv Of(const CameraModel& c) { return {c.fx, c.fy, c.cx, c.cy, c.k1, c.k2, c.p1, c.p2}; }
+};
+
 // The same residual as ReprojectionErrorCostFunctor with analytic
 // Jacobians (what the bundle adjustment uses: ~3x faster than the dual
 // numbers). For the Eigen quaternion q = (v, w) Eigen evaluates
@@ -125,20 +131,73 @@ class ReprojectionErrorCostFunctor {
 // with p = RX + t, x = p_x / p_z, y = p_y / p_z and the radial-tangential
 // Jacobian D = d(xd, yd)/d(x, y), d(u, v)/dp = diag(fx, fy) D
 // [[1/p_z, 0, -x/p_z], [0, 1/p_z, -y/p_z]]. Tested against the functor.
+// The Jacobians J_q (2 x 4), J_t (2 x 3) and J_X (2 x 3) are row-major with
+// row strides q_stride, t_stride and 3; each may be null.
+inline void EvaluateReprojectionError(const PinholeOpenCv& k, const Eigen::Vector2d& observed_px,
+                                      double inv_sigma, const double* rotation, const double* translation,
+                                      const double* point, double* residuals, double* J_q_out, int q_stride,
+                                      double* J_t_out, int t_stride, double* J_X_out) {
+  const Eigen::Map<const Eigen::Quaterniond> q(rotation);
+  const Eigen::Map<const Eigen::Vector3d> t(translation);
+  const Eigen::Map<const Eigen::Vector3d> X(point);
+  const Eigen::Vector3d v = q.vec();
+  const double w = q.w();
+  const Eigen::Vector3d vxX = v.cross(X);
+  const Eigen::Vector3d RX = X + 2.0 * w * vxX + 2.0 * v.cross(vxX);
+  const Eigen::Vector3d p = RX + t;
+  const double iz = 1.0 / p.z();
+  const double x = p.x() * iz, y = p.y() * iz;
+  const double r2 = x * x + y * y;
+  const double radial = 1.0 + r2 * (k.k1 + k.k2 * r2);
+  const double xd = x * radial + 2.0 * k.p1 * x * y + k.p2 * (r2 + 2.0 * x * x);
+  const double yd = y * radial + k.p1 * (r2 + 2.0 * y * y) + 2.0 * k.p2 * x * y;
+  residuals[0] = (k.fx * xd + k.cx - observed_px.x()) * inv_sigma;
+  residuals[1] = (k.fy * yd + k.cy - observed_px.y()) * inv_sigma;
+  if (J_q_out == nullptr && J_t_out == nullptr && J_X_out == nullptr) return;
+
+  const double dradial = 2.0 * (k.k1 + 2.0 * k.k2 * r2);  // d radial / d(x or y), divided by x or y
+  Eigen::Matrix2d D;
+  D(0, 0) = radial + x * x * dradial + 2.0 * k.p1 * y + 6.0 * k.p2 * x;
+  D(0, 1) = x * y * dradial + 2.0 * k.p1 * x + 2.0 * k.p2 * y;
+  D(1, 0) = x * y * dradial + 2.0 * k.p1 * x + 2.0 * k.p2 * y;
+  D(1, 1) = radial + y * y * dradial + 6.0 * k.p1 * y + 2.0 * k.p2 * x;
+  Eigen::Matrix<double, 2, 3> dxy_dp;
+  dxy_dp << iz, 0, -x * iz, 0, iz, -y * iz;
+  Eigen::Matrix<double, 2, 3> J = D * dxy_dp;
+  J.row(0) *= k.fx * inv_sigma;
+  J.row(1) *= k.fy * inv_sigma;
+
+  using Stride = Eigen::OuterStride<>;
+  if (J_q_out != nullptr) {
+    Eigen::Matrix<double, 3, 4> dRX_dq;
+    Eigen::Matrix3d skew_X;
+    skew_X << 0, -X.z(), X.y(), X.z(), 0, -X.x(), -X.y(), X.x(), 0;
+    dRX_dq.leftCols<3>() = -2.0 * w * skew_X + 2.0 * (v.dot(X) * Eigen::Matrix3d::Identity() +
+                                                      v * X.transpose() - 2.0 * X * v.transpose());
+    dRX_dq.col(3) = 2.0 * vxX;
+    Eigen::Map<Eigen::Matrix<double, 2, 4, Eigen::RowMajor>, 0, Stride> J_q(J_q_out, Stride(q_stride));
+    J_q = J * dRX_dq;
+  }
+  if (J_t_out != nullptr) {
+    Eigen::Map<Eigen::Matrix<double, 2, 3, Eigen::RowMajor>, 0, Stride> J_t(J_t_out, Stride(t_stride));
+    J_t = J;
+  }
+  if (J_X_out != nullptr) {
+    // d(RX)/dX = I + 2 w [v]x + 2 [v]x^2 (the rotation matrix for a unit q).
+    Eigen::Matrix3d skew_v;
+    skew_v << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
+    const Eigen::Matrix3d R = Eigen::Matrix3d::Identity() + 2.0 * w * skew_v + 2.0 * skew_v * skew_v;
+    Eigen::Map<Eigen::Matrix<double, 2, 3, Eigen::RowMajor>> J_X(J_X_out);
+    J_X = J * R;
+  }
+}
+
+// EvaluateReprojectionError on the three blocks q, t, X. Residual 2, blocks 4, 3, 3.
 class ReprojectionErrorCostFunction : public ceres::SizedCostFunction<2, 4, 3, 3> {
  public:
   ReprojectionErrorCostFunction(const CameraModel& camera, const Eigen::Vector2d& observed_px,
                                 double sigma_px)
-      : fx_(camera.fx),
-        fy_(camera.fy),
-        cx_(camera.cx),
-        cy_(camera.cy),
-        k1_(camera.k1),
-        k2_(camera.k2),
-        p1_(camera.p1),
-        p2_(camera.p2),
-        observed_px_(observed_px),
-        inv_sigma_(1.0 / sigma_px) {}
+      : camera_(PinholeOpenCv::Of(camera)), observed_px_(observed_px), inv_sigma_(1.0 / sigma_px) {}
 
   static ceres::CostFunction* Create(const CameraModel& camera, const Eigen::Vector2d& observed_px,
                                      double sigma_px) {
@@ -146,63 +205,16 @@ class ReprojectionErrorCostFunction : public ceres::SizedCostFunction<2, 4, 3, 3
   }
 
   bool Evaluate(double const* const* parameters, double* residuals, double** jacobians) const override {
-    const Eigen::Map<const Eigen::Quaterniond> q(parameters[0]);
-    const Eigen::Map<const Eigen::Vector3d> t(parameters[1]);
-    const Eigen::Map<const Eigen::Vector3d> X(parameters[2]);
-    const Eigen::Vector3d v = q.vec();
-    const double w = q.w();
-    const Eigen::Vector3d vxX = v.cross(X);
-    const Eigen::Vector3d RX = X + 2.0 * w * vxX + 2.0 * v.cross(vxX);
-    const Eigen::Vector3d p = RX + t;
-    const double iz = 1.0 / p.z();
-    const double x = p.x() * iz, y = p.y() * iz;
-    const double r2 = x * x + y * y;
-    const double radial = 1.0 + r2 * (k1_ + k2_ * r2);
-    const double xd = x * radial + 2.0 * p1_ * x * y + p2_ * (r2 + 2.0 * x * x);
-    const double yd = y * radial + p1_ * (r2 + 2.0 * y * y) + 2.0 * p2_ * x * y;
-    residuals[0] = (fx_ * xd + cx_ - observed_px_.x()) * inv_sigma_;
-    residuals[1] = (fy_ * yd + cy_ - observed_px_.y()) * inv_sigma_;
-    if (jacobians == nullptr) return true;
-
-    const double dradial = 2.0 * (k1_ + 2.0 * k2_ * r2);  // d radial / d(x or y), divided by x or y
-    Eigen::Matrix2d D;
-    D(0, 0) = radial + x * x * dradial + 2.0 * p1_ * y + 6.0 * p2_ * x;
-    D(0, 1) = x * y * dradial + 2.0 * p1_ * x + 2.0 * p2_ * y;
-    D(1, 0) = x * y * dradial + 2.0 * p1_ * x + 2.0 * p2_ * y;
-    D(1, 1) = radial + y * y * dradial + 6.0 * p1_ * y + 2.0 * p2_ * x;
-    Eigen::Matrix<double, 2, 3> dxy_dp;
-    dxy_dp << iz, 0, -x * iz, 0, iz, -y * iz;
-    Eigen::Matrix<double, 2, 3> J = D * dxy_dp;
-    J.row(0) *= fx_ * inv_sigma_;
-    J.row(1) *= fy_ * inv_sigma_;
-
-    if (jacobians[0] != nullptr) {
-      Eigen::Matrix<double, 3, 4> dRX_dq;
-      Eigen::Matrix3d skew_X;
-      skew_X << 0, -X.z(), X.y(), X.z(), 0, -X.x(), -X.y(), X.x(), 0;
-      dRX_dq.leftCols<3>() = -2.0 * w * skew_X + 2.0 * (v.dot(X) * Eigen::Matrix3d::Identity() +
-                                                        v * X.transpose() - 2.0 * X * v.transpose());
-      dRX_dq.col(3) = 2.0 * vxX;
-      Eigen::Map<Eigen::Matrix<double, 2, 4, Eigen::RowMajor>> J_q(jacobians[0]);
-      J_q = J * dRX_dq;
-    }
-    if (jacobians[1] != nullptr) {
-      Eigen::Map<Eigen::Matrix<double, 2, 3, Eigen::RowMajor>> J_t(jacobians[1]);
-      J_t = J;
-    }
-    if (jacobians[2] != nullptr) {
-      // d(RX)/dX = I + 2 w [v]x + 2 [v]x^2 (the rotation matrix for a unit q).
-      Eigen::Matrix3d skew_v;
-      skew_v << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
-      const Eigen::Matrix3d R = Eigen::Matrix3d::Identity() + 2.0 * w * skew_v + 2.0 * skew_v * skew_v;
-      Eigen::Map<Eigen::Matrix<double, 2, 3, Eigen::RowMajor>> J_X(jacobians[2]);
-      J_X = J * R;
-    }
+    double* J_q = jacobians ? jacobians[0] : nullptr;
+    double* J_t = jacobians ? jacobians[1] : nullptr;
+    double* J_X = jacobians ? jacobians[2] : nullptr;
+    EvaluateReprojectionError(camera_, observed_px_, inv_sigma_, parameters[0], parameters[1], parameters[2],
+                              residuals, J_q, 4, J_t, 3, J_X);
     return true;
   }
 
  private:
-  const double fx_, fy_, cx_, cy_, k1_, k2_, p1_, p2_;
+  const PinholeOpenCv camera_;
   const Eigen::Vector2d observed_px_;
   const double inv_sigma_;
 };
@@ -213,30 +225,28 @@ class ReprojectionErrorCostFunction : public ceres::SizedCostFunction<2, 4, 3, 3
 // 6-dof camera block per observation (the fixed-size 2 x 3 x 6 kernels)
 // instead of two 3-dof ones, each pair of which is a separate block of the
 // reduced camera matrix. Residual 2, blocks 7, 3; values and Jacobians are
-// ReprojectionErrorCostFunction's.
+// ReprojectionErrorCostFunction's. It refers to `camera` (which must outlive
+// it: the bundle adjustment holds one per camera) instead of holding a copy,
+// so that the tens of thousands of them of a global BA take 72 bytes each.
 class PoseReprojectionErrorCostFunction : public ceres::SizedCostFunction<2, 7, 3> {
  public:
-  PoseReprojectionErrorCostFunction(const CameraModel& camera, const Eigen::Vector2d& observed_px,
+  PoseReprojectionErrorCostFunction(const PinholeOpenCv& camera, const Eigen::Vector2d& observed_px,
                                     double sigma_px)
-      : error_(camera, observed_px, sigma_px) {}
+      : camera_(&camera), observed_px_(observed_px), inv_sigma_(1.0 / sigma_px) {}
+  PoseReprojectionErrorCostFunction(PinholeOpenCv&&, const Eigen::Vector2d&, double) = delete;
 
   bool Evaluate(double const* const* parameters, double* residuals, double** jacobians) const override {
-    const double* params[3] = {parameters[0], parameters[0] + 4, parameters[1]};
-    if (jacobians == nullptr) return error_.Evaluate(params, residuals, nullptr);
-    double J_q[8], J_t[6];
-    double* jac[3] = {jacobians[0] ? J_q : nullptr, jacobians[0] ? J_t : nullptr, jacobians[1]};
-    if (!error_.Evaluate(params, residuals, jac)) return false;
-    if (jacobians[0] != nullptr) {
-      for (int r = 0; r < 2; ++r) {
-        for (int k = 0; k < 4; ++k) jacobians[0][7 * r + k] = J_q[4 * r + k];
-        for (int k = 0; k < 3; ++k) jacobians[0][7 * r + 4 + k] = J_t[3 * r + k];
-      }
-    }
+    double* J_pose = jacobians ? jacobians[0] : nullptr;
+    double* J_X = jacobians ? jacobians[1] : nullptr;
+    EvaluateReprojectionError(*camera_, observed_px_, inv_sigma_, parameters[0], parameters[0] + 4,
+                              parameters[1], residuals, J_pose, 7, J_pose ? J_pose + 4 : nullptr, 7, J_X);
     return true;
   }
 
  private:
-  const ReprojectionErrorCostFunction error_;
+  const PinholeOpenCv* camera_;
+  const Eigen::Vector2d observed_px_;
+  const double inv_sigma_;
 };
 
 // Reprojection error with the intrinsics as a parameter block (self-

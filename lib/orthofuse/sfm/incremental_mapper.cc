@@ -79,6 +79,10 @@ std::string IncrementalMapperOptions::Validate() const {
     e << "local_ba.window_images must be >= 1";
   else if (local_ba.max_num_iterations < 1)
     e << "local_ba.max_num_iterations must be >= 1";
+  else if (!(local_ba.initial_trust_region_radius > 0))
+    e << "local_ba.initial_trust_region_radius must be > 0";
+  else if (!(local_ba.stop_relative_decrease >= 0 && local_ba.stop_relative_decrease < 1))
+    e << "local_ba.stop_relative_decrease must be in [0, 1)";
   else if (local_ba.observations_per_image < 0)
     e << "local_ba.observations_per_image must be >= 0";
   else if (global_ba.observations_per_image < 0)
@@ -91,6 +95,10 @@ std::string IncrementalMapperOptions::Validate() const {
     e << "global_ba.rounds must be >= 1";
   else if (!(global_ba.function_tolerance > 0))
     e << "global_ba.function_tolerance must be > 0";
+  else if (!(global_ba.initial_trust_region_radius > 0))
+    e << "global_ba.initial_trust_region_radius must be > 0";
+  else if (!(global_ba.stop_relative_decrease >= 0 && global_ba.stop_relative_decrease < 1))
+    e << "global_ba.stop_relative_decrease must be in [0, 1)";
   else if (!(global_ba.min_removed_fraction_for_next_round >= 0 &&
              global_ba.min_removed_fraction_for_next_round < 1))
     e << "global_ba.min_removed_fraction_for_next_round must be in [0, 1)";
@@ -627,7 +635,9 @@ struct IncrementalMapper::State {
     size_t gnss = 0;
     for (image_t id : window) gnss += rec->image(id).prior.has_gnss ? 1 : 0;
     if (gnss < 3 && outside.empty()) config.SetConstantPose(window.front());
-    const BundleAdjustmentOptions ba = BaOptions(o.local_ba.max_num_iterations);
+    BundleAdjustmentOptions ba = BaOptions(o.local_ba.max_num_iterations);
+    ba.solver.initial_trust_region_radius = o.local_ba.initial_trust_region_radius;
+    ba.solver.stop_relative_decrease = o.local_ba.stop_relative_decrease;
     const double select_s = timer.ElapsedSeconds();
     const BundleAdjustmentSummary s = BundleAdjust(config, ba, terrain, rec);
     Timer step;
@@ -669,6 +679,8 @@ struct IncrementalMapper::State {
     if (gnss < 3) config.SetConstantPose(ids.front());  // no georeference: the first frame holds the gauge
     BundleAdjustmentOptions ba = BaOptions(o.global_ba.max_num_iterations);
     ba.solver.function_tolerance = o.global_ba.function_tolerance;
+    ba.solver.initial_trust_region_radius = o.global_ba.initial_trust_region_radius;
+    ba.solver.stop_relative_decrease = o.global_ba.stop_relative_decrease;
     // Nadir frames at a constant height above ground see the same image for
     // (f, ground depth) and (f (1 + e), depth (1 + e)): the GNSS fixes the
     // cameras but not the ground. The terrain on every point does.

@@ -121,6 +121,10 @@ struct IncrementalMapperOptions {
     // after 3), the next frames' PnP failed more often and one frame ended
     // with 9 points, unregistered (32 / 33 instead of 33 / 33).
     int max_num_iterations = 3;  // >= 1
+    // Levenberg-Marquardt's first trust region radius and the early stop
+    // (CeresSolverOptions; these override ba.solver's for the local BAs).
+    double initial_trust_region_radius = 1e4;  // > 0
+    double stop_relative_decrease = 1e-2;      // [0, 1)
     // Points in the BA: enough for this many observations per window frame
     // (0 = all); the others are refined afterwards with the poses fixed.
     int observations_per_image = 300;  // >= 0
@@ -140,6 +144,9 @@ struct IncrementalMapperOptions {
     // along a weak direction in small steps: 3.27 cm at 1e-6 and 1e-5,
     // 3.65 at 3e-5, 5.31 at 1e-4.
     double function_tolerance = 1e-6;  // > 0
+    // As local_ba's, for the global BA.
+    double initial_trust_region_radius = 1e6;  // > 0
+    double stop_relative_decrease = 1e-4;      // [0, 1)
     int rounds = 2;                    // BA, remove outliers, BA again..., >= 1
     // Another round only if the outlier removal took more than this fraction
     // of the observations: the robust loss has already bounded the pull of
@@ -167,8 +174,10 @@ struct IncrementalMapperOptions {
     int min_image_observations = 20;         // frames with fewer 3D points at the end are unregistered, >= 0
   } filter;
 
-  // Terms, weights and solver of every BA (max_num_iterations and num_threads
-  // are overridden by local_ba / global_ba and num_threads).
+  // Terms, weights and solver of every BA (max_num_iterations,
+  // initial_trust_region_radius, stop_relative_decrease and num_threads are
+  // overridden by local_ba / global_ba and num_threads, function_tolerance
+  // by global_ba in the global BA).
   BundleAdjustmentOptions ba;
 
   std::string Validate() const;
