@@ -864,7 +864,17 @@ size_t RefinePoints(const std::vector<point3D_t>& ids, const BundleAdjustmentOpt
   }
   const int n = static_cast<int>(points.size());
   const Reconstruction& crec = *rec;
-#pragma omp parallel for num_threads(num_threads) schedule(dynamic, 64)
+  std::vector<PinholeOpenCv> pinholes(crec.NumCameras());
+  for (size_t c = 0; c < crec.NumCameras(); ++c) pinholes[c] = PinholeOpenCv::Of(crec.cameras()[c].model);
+  const double inv_sigma = 1.0 / sigma_px;
+  // A second thread only for enough points (the global BA's tens of
+  // thousands, not a local window's few thousand: ~1 ms of work, less than
+  // the wake-up, and libgomp's worker then spins for milliseconds after the
+  // loop, a core taken from the frame prefetch or the other stages).
+  // The points are independent: the same bits on any number of threads.
+  constexpr int kMinPointsPerThread = 8192;
+  const int threads = std::max(1, std::min(num_threads, n / kMinPointsPerThread));
+#pragma omp parallel for num_threads(threads) schedule(dynamic, 64)
   for (int i = 0; i < n; ++i) {
     Point3D& point = *points[i];
     const bool weak =
@@ -880,14 +890,14 @@ size_t RefinePoints(const std::vector<point3D_t>& ids, const BundleAdjustmentOpt
           ok = false;
           break;
         }
-        const ReprojectionErrorCostFunction cost(crec.camera(im.camera_id).model,
-                                                 im.points2D[e.point2D_idx].xy, sigma_px);
-        const double* params[3] = {im.cam_from_world.rotation.coeffs().data(),
-                                   im.cam_from_world.translation.data(), point.xyz.data()};
+        // ReprojectionErrorCostFunction's residual and point Jacobian (a
+        // cost function object per observation allocated Ceres' block-size
+        // vector each time: 0.3 M mallocs in road84's global refinement).
         double r[2];
         double J[6];
-        double* jac[3] = {nullptr, nullptr, J};
-        cost.Evaluate(params, r, jac);
+        EvaluateReprojectionError(pinholes[im.camera_id - 1], im.points2D[e.point2D_idx].xy, inv_sigma,
+                                  im.cam_from_world.rotation.coeffs().data(), im.cam_from_world.translation.data(),
+                                  point.xyz.data(), r, nullptr, 4, nullptr, 3, J);
         const Eigen::Map<const Eigen::Matrix<double, 2, 3, Eigen::RowMajor>> Jm(J);
         const Eigen::Map<const Eigen::Vector2d> rv(r);
         const double w = weight(loss.get(), rv.squaredNorm());

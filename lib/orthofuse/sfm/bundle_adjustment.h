@@ -240,8 +240,9 @@ std::vector<point3D_t> SelectPointsForBundleAdjustment(const Reconstruction& rec
 // Structure-only adjustment: each point separately, poses and intrinsics
 // fixed, by iteratively reweighted Gauss-Newton on its reprojection errors
 // (the loss of options.reprojection) plus, for weak points, the terrain
-// residual of options.terrain. Points are independent, so this runs on
-// num_threads threads. Returns the number of points refined.
+// residual of options.terrain. Points are independent, so this runs on up
+// to num_threads threads (one per 8192 points: fewer is not worth a thread).
+// Returns the number of points refined.
 size_t RefinePoints(const std::vector<point3D_t>& point3D_ids, const BundleAdjustmentOptions& options,
                     const TerrainHeightFn& terrain, int iterations, int num_threads, Reconstruction* rec);
 
