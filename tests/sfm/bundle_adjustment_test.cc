@@ -460,6 +460,112 @@ TEST(AlignModelToPriors, UndoesATiltAndKeepsTheShape) {
   EXPECT_EQ(u.block.rec.image(0).ProjectionCenter(), c0);
 }
 
+// CeresSolverOptions::stop_relative_decrease ends the solve after the step
+// (from the second on) that lowered the cost by less than that fraction of
+// it, keeping that step: fewer iterations than Ceres' function tolerance,
+// the same solution within a fraction of a millimetre.
+TEST(BundleAdjust, StopsOnceAStepBarelyLowersTheCost) {
+  Block b = MakeBlock(2, 8, 8.0, 500, 0.3, 31);
+  PerturbAll(&b, 0.3, 0.3, 0.5, 32);
+  BundleAdjustmentOptions options;
+  options.solver.function_tolerance = 1e-12;
+  options.solver.parameter_tolerance = 1e-14;
+  Reconstruction full = b.rec;
+  const BundleAdjustmentSummary f = BundleAdjust(AllImages(full), options, TerrainHeightFn(), &full);
+  options.solver.stop_relative_decrease = 1e-4;
+  Reconstruction stopped = b.rec;
+  const BundleAdjustmentSummary s = BundleAdjust(AllImages(stopped), options, TerrainHeightFn(), &stopped);
+  EXPECT_TRUE(s.usable);
+  EXPECT_TRUE(s.converged) << s.termination;
+  EXPECT_THAT(s.termination, ::testing::HasSubstr("User callback"));
+  EXPECT_GE(s.iterations, 3);  // iteration 0 and at least two steps
+  EXPECT_LT(s.iterations, f.iterations) << f.termination;
+  EXPECT_LT(s.final_cost, f.final_cost * (1 + 1e-4));
+  for (image_t i = 0; i < b.rec.NumImages(); ++i) {
+    EXPECT_THAT(stopped.image(i).world_from_cam(),
+                orthofuse::testing::PoseNear(full.image(i).world_from_cam(), 1e-3, 1e-3));
+  }
+  // Off (0), the same start gives the full solve's bits.
+  options.solver.stop_relative_decrease = 0;
+  Reconstruction again = b.rec;
+  const BundleAdjustmentSummary a = BundleAdjust(AllImages(again), options, TerrainHeightFn(), &again);
+  EXPECT_EQ(a.iterations, f.iterations);
+  EXPECT_EQ(again.image(3).cam_from_world.translation, full.image(3).cam_from_world.translation);
+}
+
+// Levenberg-Marquardt's damping diag(J'J) / radius: a block shifted as a
+// whole is held by the GNSS priors alone (1 m sigma here: information ~1
+// per camera against ~1e5 of reprojection on the diagonal), so from Ceres'
+// 1e4 the steps along that direction are damped ~10-fold and the solve
+// crawls; from 1e6 (the global BA's radius) it converges in fewer steps, to
+// the same solution (measured: 9 iterations against 5).
+TEST(BundleAdjust, ALargerFirstTrustRegionConvergesInFewerSteps) {
+  Block b = MakeBlock(2, 8, 8.0, 500, 0.3, 33);
+  const Eigen::Vector3d shift(0.6, -0.4, 0.5);
+  for (image_t i = 0; i < b.rec.NumImages(); ++i) {
+    Image& im = b.rec.image(i);
+    im.prior.antenna_covariance = Eigen::Matrix3d::Identity();
+    Rigid3d w = im.world_from_cam();
+    w.translation += shift;
+    im.cam_from_world = w.Inverse();
+  }
+  for (point3D_t id : b.rec.Point3DIds()) b.rec.point3D(id).xyz += shift;
+  BundleAdjustmentOptions options;
+  options.gauge.align_to_priors = false;  // LM moves the block itself
+  options.gnss.sigma_scale = 1.0;
+  options.solver.function_tolerance = 1e-10;
+  Reconstruction small = b.rec, large = b.rec;
+  options.solver.initial_trust_region_radius = 1e4;
+  const BundleAdjustmentSummary s = BundleAdjust(AllImages(small), options, TerrainHeightFn(), &small);
+  options.solver.initial_trust_region_radius = 1e6;
+  const BundleAdjustmentSummary l = BundleAdjust(AllImages(large), options, TerrainHeightFn(), &large);
+  EXPECT_TRUE(s.converged && l.converged) << s.termination << " / " << l.termination;
+  EXPECT_LT(l.iterations + 2, s.iterations);
+  EXPECT_NEAR(l.final_cost, s.final_cost, 1e-6 * s.final_cost);
+  for (image_t i = 0; i < b.rec.NumImages(); ++i) {
+    EXPECT_THAT(large.image(i).world_from_cam(),
+                orthofuse::testing::PoseNear(small.image(i).world_from_cam(), 1e-3, 1e-3));
+  }
+}
+
+TEST(BundleAdjust, RejectsBadTrustRegionAndStopOptions) {
+  Block b = MakeBlock(1, 4, 8.0, 100, 0.3, 35);
+  BundleAdjustmentOptions options;
+  options.solver.initial_trust_region_radius = 0;
+  EXPECT_THAT([&] { BundleAdjust(AllImages(b.rec), options, TerrainHeightFn(), &b.rec); },
+              ::testing::ThrowsMessage<OptionsError>(::testing::HasSubstr("initial_trust_region_radius must be > 0")));
+  options.solver.initial_trust_region_radius = 1e4;
+  options.solver.stop_relative_decrease = 1.0;
+  EXPECT_THAT([&] { BundleAdjust(AllImages(b.rec), options, TerrainHeightFn(), &b.rec); },
+              ::testing::ThrowsMessage<OptionsError>(::testing::HasSubstr("stop_relative_decrease must be in [0, 1)")));
+  IncrementalMapperOptions mo;
+  mo.global_ba.stop_relative_decrease = -1;
+  EXPECT_THAT(mo.Validate(), ::testing::HasSubstr("global_ba.stop_relative_decrease"));
+  mo = IncrementalMapperOptions();
+  mo.local_ba.initial_trust_region_radius = 0;
+  EXPECT_THAT(mo.Validate(), ::testing::HasSubstr("local_ba.initial_trust_region_radius"));
+}
+
+// From 8192 points RefinePoints takes a second thread; the points are
+// independent, so 1 and 2 threads give the same bits.
+TEST(RefinePoints, TheSameBitsOnOneAndTwoThreads) {
+  Block b = MakeBlock(2, 8, 8.0, 9000, 0.3, 36);
+  std::mt19937_64 rng(37);
+  std::normal_distribution<double> n(0, 0.3);
+  for (point3D_t id : b.rec.Point3DIds()) b.rec.point3D(id).xyz += Eigen::Vector3d(n(rng), n(rng), n(rng));
+  Reconstruction one = b.rec, two = b.rec;
+  EXPECT_EQ(RefinePoints(one.Point3DIds(), {}, TerrainHeightFn(), 4, 1, &one), 9000u);
+  EXPECT_EQ(RefinePoints(two.Point3DIds(), {}, TerrainHeightFn(), 4, 2, &two), 9000u);
+  double sq = 0;
+  for (point3D_t id : one.Point3DIds()) {
+    ASSERT_EQ(one.point3D(id).xyz, two.point3D(id).xyz) << id;
+    sq += (one.point3D(id).xyz - b.truth_points[id - 1]).squaredNorm();
+  }
+  const double rms = std::sqrt(sq / one.NumPoints3D());
+  EXPECT_LT(rms, 0.05);  // 0.3 px noise at 50 m: centimetres, not the 0.5 m start
+  EXPECT_GT(rms, 1e-4);
+}
+
 }  // namespace
 }  // namespace sfm
 }  // namespace orthofuse

@@ -112,8 +112,8 @@ struct IncrementalMapperOptions {
     bool enabled = true;
     int interval_images = 8;     // run after this many new registered frames, >= 1
     int window_images = 10;      // variable frames: the last ones registered, >= 1
-    // Levenberg-Marquardt iterations. On road84 (sfm_bench --flight, real
-    // matches) 2 would do: the first lowers a window's cost by ~900, the
+    // Levenberg-Marquardt iterations (at most: see stop_relative_decrease).
+    // On road84 (sfm_bench --flight, real matches) 2 would do: the first lowers a window's cost by ~900, the
     // second by ~0.7, the third by ~0.007 (of ~1000-2000), and 2 and 3 give
     // the same trajectory within 0.01 cm / 0.0001 deg of the truth error.
     // Not on real photos: mirafiori_p4m_rtk's windows (attitude priors ~3 deg
@@ -123,6 +123,11 @@ struct IncrementalMapperOptions {
     int max_num_iterations = 3;  // >= 1
     // Levenberg-Marquardt's first trust region radius and the early stop
     // (CeresSolverOptions; these override ba.solver's for the local BAs).
+    // A window whose second step lowered its cost by less than 1 % stops
+    // there: 9 of road84's 10 windows (second step 2e-4..4e-3 of the cost,
+    // third ~1e-5), none of mirafiori's (same 33 / 33 and 6379 points as 3
+    // steps). The radius stays Ceres' 1e4: at 1e6 mirafiori's first window
+    // (cost 2992) had all 3 steps rejected and 31 / 33 frames registered.
     double initial_trust_region_radius = 1e4;  // > 0
     double stop_relative_decrease = 1e-2;      // [0, 1)
     // Points in the BA: enough for this many observations per window frame
@@ -135,16 +140,19 @@ struct IncrementalMapperOptions {
 
   struct GlobalBa {
     int max_num_iterations = 10;       // per round, >= 1
-    // Relative cost change that ends a round (Ceres' function_tolerance;
-    // ba.solver's is for the local BAs). Looser is not safe: on road84 the
-    // iterations lower the cost (~6900) by 1020, 3.6, 0.16, 0.005, and 1e-4
-    // (stopping after the second) gave the same truth error (1.37 vs
-    // 1.39 cm); but a 24-frame flight with an unmatched frame
-    // (IncrementalMapper.UnmatchedFrameKeepsItsPriorAndIsFlagged) crept
-    // along a weak direction in small steps: 3.27 cm at 1e-6 and 1e-5,
-    // 3.65 at 3e-5, 5.31 at 1e-4.
+    // Relative cost change of the next candidate step that ends a round
+    // (Ceres' function_tolerance; ba.solver's is for the local BAs).
     double function_tolerance = 1e-6;  // > 0
-    // As local_ba's, for the global BA.
+    // As local_ba's, for the global BA. At Ceres' radius 1e4 the damping
+    // diag(J'J) / radius held back the weak directions: road84 took 3 steps
+    // and a discarded fourth candidate (cost 7118 -> 6898.4 -> 6895.34 ->
+    // 6895.18), and a 24-frame flight with an unmatched frame
+    // (IncrementalMapper.UnmatchedFrameKeepsItsPriorAndIsFlagged) crept
+    // along one in small steps, so that a looser tolerance stopped early:
+    // 3.27 cm at 1e-6, 5.31 cm at 1e-4. From 1e6 two steps reach 6895.18 on
+    // road84 (the second lowers the cost by 1.2e-5 of it: the stop keeps it
+    // and computes no third), and the 24 frames end at 3.25 cm with a stop
+    // of 0, 1e-5, 1e-4 or 1e-3.
     double initial_trust_region_radius = 1e6;  // > 0
     double stop_relative_decrease = 1e-4;      // [0, 1)
     int rounds = 2;                    // BA, remove outliers, BA again..., >= 1
