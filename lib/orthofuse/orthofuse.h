@@ -150,6 +150,10 @@ struct Result {
     // they touch were rendered into the cache.
     int settled_frames = 0;
     size_t pairs_matched = 0, pairs_reused = 0;
+    // Features it loaded (resident or spilled, StreamConfig::resident_feature_frames):
+    // matching only, the frames of the pairs it matched; with SfM, all frames.
+    int frames_loaded = 0;
+    size_t feature_bytes_loaded = 0;
     size_t tiles_rendered = 0, tiles_reused = 0, tiles_skipped = 0;
     std::vector<StageTiming> stages;        // fuse, terrain, match, sfm, dtm, tiles (wall only)
     std::vector<Transform> world_from_cam;  // per frame of the checkpoint: SfM, else the prior
@@ -159,6 +163,16 @@ struct Result {
   int frames_warm_started = 0;  // Finish()'s SfM: frames started at the last pass's pose
   // Finish()'s ortho with the tile cache: tiles copied from it / rendered.
   size_t tiles_reused = 0, tiles_rendered = 0;
+  // Streaming with extract_while_streaming: the peak bytes of features
+  // (keypoints + descriptors) the stream held in memory (the resident window,
+  // StreamConfig::resident_feature_frames, plus what Finish() extracted
+  // itself), and, separately, the peak a provisional pass loaded for itself
+  // (matching-only: the frames of the pairs it matched; SfM: all frames).
+  // Finish() itself then holds all frames' features (its matching and SfM).
+  size_t stream_feature_bytes_resident_max = 0;
+  size_t stream_feature_bytes_pass_max = 0;
+  int stream_feature_frames_spilled = 0;   // frames whose features went to the spill file
+  double stream_feature_spill_read_s = 0;  // of finish_wall_s: reading them back, s
 };
 
 // Sensor set-up of a stream: what the sensor.yaml files of a flight folder
@@ -229,6 +243,15 @@ struct StreamConfig {
   // (docs/api.md). 0 = off; only with extract_while_streaming. >= 0.
   int decode_ahead_frames = 40;
   int decode_ahead_max_mb = 256;  // MB (2^20 bytes) of full frames kept, >= 1
+  // Features of the frames extracted during the stream: the latest this many
+  // frames' stay in memory; older ones go to one append-only spill file in
+  // work_dir (features.spill, written by the extractor thread, deleted by
+  // Finish() and the destructor), read back (page cache) by the provisional
+  // passes (a matching-only pass loads the frames of the pairs it matches
+  // now; an SfM pass all) and by Finish(). ORB: ~105 kB per 1080p frame, so
+  // 3000 frames hold ~6.7 MB instead of ~315 MB. The result is the same bit
+  // for bit. 0 = keep all in memory. >= 0.
+  int resident_feature_frames = 64;
   // Provisional passes (only with extract_while_streaming: they use the
   // features extracted during the flight; off without it): a background worker
   // processes the flight so far at every multiple of this many frames: fuse,

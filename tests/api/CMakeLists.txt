@@ -8,7 +8,7 @@ if(TARGET orthofuse_pipeline)
   target_compile_definitions(api_test PRIVATE ORTHOFUSE_API_HAVE_PIPELINE=1)
   orthofuse_add_test(api_stream_test
     SRCS stream_test.cc
-    DEPS orthofuse::orthofuse orthofuse::ortho orthofuse::io orthofuse::sensor)
+    DEPS orthofuse::orthofuse orthofuse::ortho orthofuse::io orthofuse::sensor orthofuse::feature)
 endif()
 
 add_executable(c_api_test c_api_test.c)

@@ -6,9 +6,12 @@
 
 #include <chrono>
 #include <cmath>
+#include <filesystem>
 #include <thread>
 
+#include "orthofuse/api/feature_spill.h"
 #include "orthofuse/api/replay.h"
+#include "orthofuse/feature/extractor.h"
 #include "orthofuse/io/geotiff.h"
 #include "orthofuse/ortho/evaluate.h"
 #include "orthofuse/ortho/tum.h"
@@ -383,6 +386,191 @@ TEST(ApiStream, FramesDecodedAheadGiveTheSameOrtho) {
   bad.decode_ahead_frames = 40;
   bad.decode_ahead_max_mb = 0;
   EXPECT_THAT(bad.Check(), ::testing::HasSubstr("decode_ahead_max_mb"));
+}
+
+// The feature spill file: records read back are the bytes written (binary
+// and float descriptors, an empty set), in any order; a record that does not
+// match its entry, a file cut short and a folder that does not exist give
+// errors naming the file; Remove() deletes it.
+TEST(ApiFeatureSpill, RoundTripAndErrorsNameTheFile) {
+  const std::string dir = testing::MakeTempDir("api_feature_spill");
+  const std::string path = dir + "/features.spill";
+  feature::FeatureSet orb, sift, empty;
+  for (int i = 0; i < 300; ++i) {
+    orb.keypoints.push_back({0.5f + i, 1.25f * i, 31.f, static_cast<float>(i % 360), 1e-3f * i, i % 2});
+  }
+  orb.descriptors.kind = feature::DescriptorKind::kBinary;
+  orb.descriptors.dim = 32;
+  for (int i = 0; i < 300 * 32; ++i) orb.descriptors.data.push_back(static_cast<uint8_t>(i * 7 + 3));
+  sift.keypoints.assign(orb.keypoints.begin(), orb.keypoints.begin() + 5);
+  sift.descriptors.kind = feature::DescriptorKind::kFloat32;
+  sift.descriptors.dim = 128;
+  sift.descriptors.data.resize(5 * 128 * sizeof(float));
+  for (size_t i = 0; i < sift.descriptors.data.size(); ++i) sift.descriptors.data[i] = static_cast<uint8_t>(i);
+  EXPECT_EQ(api::FeatureBytes(orb), 300u * (24 + 32));
+
+  api::FeatureSpill spill;
+  spill.Open(path);
+  const api::FeatureSpill::Entry eo = spill.Append(orb);
+  const api::FeatureSpill::Entry es = spill.Append(sift);
+  const api::FeatureSpill::Entry ee = spill.Append(empty);
+  EXPECT_EQ(eo.offset, 0u);
+  EXPECT_EQ(eo.bytes, 24u + api::FeatureBytes(orb));
+  EXPECT_EQ(es.offset, eo.bytes);
+  EXPECT_EQ(spill.size(), eo.bytes + es.bytes + ee.bytes);
+  EXPECT_EQ(std::filesystem::file_size(path), spill.size());
+  auto same = [](const feature::FeatureSet& a, const feature::FeatureSet& b) {
+    return a.keypoints.size() == b.keypoints.size() &&
+           std::memcmp(a.keypoints.data(), b.keypoints.data(), a.keypoints.size() * sizeof(feature::Keypoint)) ==
+               0 &&
+           a.descriptors.kind == b.descriptors.kind && a.descriptors.dim == b.descriptors.dim &&
+           a.descriptors.data == b.descriptors.data;
+  };
+  EXPECT_TRUE(same(spill.Read(es), sift));
+  EXPECT_TRUE(same(spill.Read(eo), orb));
+  EXPECT_TRUE(same(spill.Read(ee), empty));
+  EXPECT_FALSE(same(spill.Read(es), orb));
+
+  api::FeatureSpill::Entry wrong = es;
+  wrong.offset += 24;  // inside a record
+  try {
+    spill.Read(wrong);
+    ADD_FAILURE() << "no error";
+  } catch (const std::runtime_error& e) {
+    EXPECT_THAT(e.what(), ::testing::HasSubstr(path));
+    EXPECT_THAT(e.what(), ::testing::HasSubstr("corrupt"));
+  }
+  std::filesystem::resize_file(path, eo.bytes + 100);  // the second record cut short
+  try {
+    spill.Read(es);
+    ADD_FAILURE() << "no error";
+  } catch (const std::runtime_error& e) {
+    EXPECT_THAT(e.what(), ::testing::HasSubstr(path));
+    EXPECT_THAT(e.what(), ::testing::HasSubstr("record at offset " + std::to_string(es.offset)));
+    EXPECT_THAT(e.what(), ::testing::HasSubstr("ends at byte " + std::to_string(eo.bytes + 100)));
+  }
+  spill.Remove();
+  EXPECT_FALSE(std::filesystem::exists(path));
+  EXPECT_FALSE(spill.is_open());
+
+  api::FeatureSpill nowhere;
+  EXPECT_THAT([&] { nowhere.Open(dir + "/missing/features.spill"); },
+              ::testing::ThrowsMessage<std::runtime_error>(::testing::HasSubstr(dir + "/missing/features.spill")));
+}
+
+// StreamConfig::resident_feature_frames: a stream that keeps the features of
+// its latest 8 frames in memory and spills the others gives the result of one
+// that keeps them all, bit for bit (poses, ortho; matching-only passes, which
+// load the frames of the pairs they match, and SfM passes, which load all),
+// and its resident peak is at most 8 frames' features where the other's is
+// the whole flight's. The spill file is gone after Finish().
+TEST(ApiStreamSpill, BoundedResidentFeaturesSameResult) {
+  const std::string flight_dir = testing::SourceDir() + "/data_samples/road24/flight";
+  const std::string dir = testing::MakeTempDir("api_stream_spill");
+  const Flight flight = ReadFlight(flight_dir);
+  const int frames = static_cast<int>(flight.cam.frames.size());
+  Options options;
+  options.seed = 3;
+  // The per-frame feature bytes, extracted as the stream extracts them.
+  feature::ExtractorOptions eopt;
+  eopt.max_features = options.max_features;
+  const std::vector<feature::FeatureSet> feats = feature::ExtractFlightFeatures(flight, eopt);
+  ASSERT_EQ(static_cast<int>(feats.size()), frames);
+  size_t total = 0, largest = 0, smallest = SIZE_MAX;
+  for (const feature::FeatureSet& f : feats) {
+    total += api::FeatureBytes(f);
+    largest = std::max(largest, api::FeatureBytes(f));
+    smallest = std::min(smallest, api::FeatureBytes(f));
+  }
+  ASSERT_GT(smallest, 1000u);
+
+  auto stream = [&](const std::string& out, int window, bool pass_sfm) {
+    StreamConfig config = StreamConfigFromFlight(flight_dir);
+    config.output_dir = out;
+    config.preview_every_frames = 0;
+    config.provisional_every_frames = 6;
+    config.provisional_settle_frames = 3;
+    config.provisional_sfm = pass_sfm;
+    config.resident_feature_frames = window;
+    // Matching-only: a pass re-matches every pair whose priors moved by more
+    // than the reuse tolerance since (at the default 1 px, on this short
+    // flight, nearly all of them: every frame's features are then loaded);
+    // at 1000 px it matches only the new frames' pairs and loads only the
+    // frames in them.
+    if (!pass_sfm) config.match_reuse_tolerance_px = 1000;
+    // Paced by the extractor: every frame extracted (and the older ones
+    // spilled) during the stream.
+    return StreamFlight(options, flight, config, frames);
+  };
+  EXPECT_EQ(StreamConfig().resident_feature_frames, 64);
+  for (const bool pass_sfm : {false, true}) {
+    SCOPED_TRACE(pass_sfm ? "SfM passes" : "matching-only passes");
+    const std::string tag = pass_sfm ? "sfm" : "match";
+    const Result all = stream(dir + "/all_" + tag, 0, pass_sfm);
+    const Result windowed = stream(dir + "/w8_" + tag, 8, pass_sfm);
+    EXPECT_FALSE(std::filesystem::exists(dir + "/w8_" + tag + "/stream/features.spill"));
+    EXPECT_EQ(all.frames_extracted_live, frames);
+    EXPECT_EQ(windowed.frames_extracted_live, frames);
+    EXPECT_EQ(all.stream_feature_frames_spilled, 0);
+    EXPECT_EQ(windowed.stream_feature_frames_spilled, frames - 8);
+    EXPECT_EQ(all.stream_feature_bytes_resident_max, total);
+    EXPECT_LE(windowed.stream_feature_bytes_resident_max, 8 * largest);
+    EXPECT_GE(windowed.stream_feature_bytes_resident_max, 8 * smallest);
+    EXPECT_GT(windowed.stream_feature_spill_read_s, 0);
+    EXPECT_EQ(all.stream_feature_spill_read_s, 0);
+    // The passes loaded the same features either way: an SfM pass all its
+    // frames, a matching-only pass those of the pairs it matched (the new
+    // frames and their partners: fewer than all from the second pass on).
+    ASSERT_EQ(windowed.provisional_passes.size(), all.provisional_passes.size());
+    ASSERT_EQ(windowed.provisional_passes.size(), 3u);
+    size_t pass_max = 0;
+    for (size_t k = 0; k < all.provisional_passes.size(); ++k) {
+      const Result::ProvisionalPass& w = windowed.provisional_passes[k];
+      const Result::ProvisionalPass& a = all.provisional_passes[k];
+      EXPECT_EQ(w.frames, 6 * static_cast<int>(k + 1));
+      EXPECT_EQ(w.pairs_matched, a.pairs_matched);
+      EXPECT_EQ(w.registered, a.registered);
+      EXPECT_EQ(w.frames_loaded, a.frames_loaded);
+      EXPECT_EQ(w.feature_bytes_loaded, a.feature_bytes_loaded);
+      size_t first_n = 0;
+      for (int i = 0; i < w.frames; ++i) first_n += api::FeatureBytes(feats[i]);
+      if (pass_sfm) {
+        EXPECT_EQ(w.frames_loaded, w.frames);
+        EXPECT_EQ(w.feature_bytes_loaded, first_n);
+      } else {
+        EXPECT_GE(w.frames_loaded, 6);  // at least the new frames
+        if (k > 0) {
+          EXPECT_LT(w.frames_loaded, w.frames);
+          EXPECT_LT(w.feature_bytes_loaded, first_n);
+        }
+      }
+      pass_max = std::max(pass_max, w.feature_bytes_loaded);
+    }
+    // The peak also counts a pass started and abandoned by Finish().
+    EXPECT_GE(windowed.stream_feature_bytes_pass_max, pass_max);
+    EXPECT_LE(windowed.stream_feature_bytes_pass_max, total);
+    EXPECT_EQ(ReportCount(windowed.report_path, "matches"), ReportCount(all.report_path, "matches"));
+    EXPECT_EQ(ReportCount(windowed.report_path, "pairs_reused"), ReportCount(all.report_path, "pairs_reused"));
+    EXPECT_GE(windowed.num_registered, 20u);
+    const std::string traj = ReadTextFile(all.trajectory_path);
+    EXPECT_GT(traj.size(), 24u * 40);
+    EXPECT_EQ(ReadTextFile(windowed.trajectory_path), traj);
+    const io::GeoTiffRaster oa = io::ReadGeoTiff(all.ortho_path), ow = io::ReadGeoTiff(windowed.ortho_path);
+    ASSERT_FALSE(oa.uint8_pixels.empty());
+    EXPECT_TRUE(oa.uint8_pixels == ow.uint8_pixels);
+    std::printf(
+        "%s: resident feature peak %zu kB with 8 frames resident, %zu kB with all (largest frame %zu kB); "
+        "passes loaded %d/%d/%d frames (at most %zu kB); %d frames spilled, read back in %.4f s\n",
+        tag.c_str(), windowed.stream_feature_bytes_resident_max >> 10, all.stream_feature_bytes_resident_max >> 10,
+        largest >> 10, windowed.provisional_passes[0].frames_loaded, windowed.provisional_passes[1].frames_loaded,
+        windowed.provisional_passes[2].frames_loaded, windowed.stream_feature_bytes_pass_max >> 10,
+        windowed.stream_feature_frames_spilled, windowed.stream_feature_spill_read_s);
+  }
+
+  StreamConfig bad = StreamConfigFromFlight(flight_dir);
+  bad.output_dir = dir + "/bad";
+  bad.resident_feature_frames = -1;
+  EXPECT_THAT(bad.Check(), ::testing::HasSubstr("resident_feature_frames"));
 }
 
 }  // namespace

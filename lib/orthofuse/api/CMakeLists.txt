@@ -6,9 +6,13 @@ if(TARGET orthofuse_pipeline)
   find_package(OpenMP REQUIRED)
   list(APPEND _api_private_deps orthofuse::pipeline orthofuse::feature OpenMP::OpenMP_CXX)
 endif()
+set(_api_srcs options.cc preview.cc pipeline_api.cc c_api.cc replay.cc)
+if(TARGET orthofuse_pipeline)
+  list(APPEND _api_srcs feature_spill.cc)  # the stream's feature spill store (features come with the pipeline)
+endif()
 find_package(Threads REQUIRED)
 orthofuse_add_library(api
-  SRCS options.cc preview.cc pipeline_api.cc c_api.cc replay.cc
+  SRCS ${_api_srcs}
   PUBLIC_DEPS orthofuse::util
   PRIVATE_DEPS ${_api_private_deps})
 target_compile_definitions(orthofuse_api PRIVATE ORTHOFUSE_VERSION_STRING="${PROJECT_VERSION}")

@@ -113,6 +113,10 @@ std::string StreamConfig::Check() const {
   if (decode_ahead_max_mb < 1) {
     return "StreamConfig.decode_ahead_max_mb must be >= 1 MB, got " + std::to_string(decode_ahead_max_mb);
   }
+  if (resident_feature_frames < 0) {
+    return "StreamConfig.resident_feature_frames must be >= 0 (0 = keep all in memory), got " +
+           std::to_string(resident_feature_frames);
+  }
   if (!Positive(preview_gsd_m)) return "StreamConfig.preview_gsd_m must be > 0 m";
   if (!Positive(preview_agl_m)) return "StreamConfig.preview_agl_m must be > 0 m";
   if (provisional_every_frames != 0 && provisional_every_frames < 4) {

@@ -33,6 +33,7 @@
 #ifdef ORTHOFUSE_API_HAVE_PIPELINE
 #include <omp.h>
 
+#include "orthofuse/api/feature_spill.h"
 #include "orthofuse/feature/extractor.h"
 #include "orthofuse/matching/matcher.h"
 #include "orthofuse/ortho/frame_image.h"
@@ -200,7 +201,9 @@ constexpr int64_t kCheckpointMarginNs = 500'000'000;
 #ifdef ORTHOFUSE_API_HAVE_PIPELINE
 struct FeatureSlot {
   bool done = false;
-  feature::FeatureSet features;
+  feature::FeatureSet features;  // empty once spilled
+  bool spilled = false;          // features are in the spill file at `entry`
+  api::FeatureSpill::Entry entry;
 };
 
 // A provisional pass computed (SfM, DTM) but not yet used: it is used once
@@ -264,6 +267,19 @@ struct Pipeline::Impl {
   // mutex; decoded_order (extractor thread only): their indices, oldest first.
   std::shared_ptr<ortho::DecodedFrames> decoded;
   std::deque<size_t> decoded_order;
+  // Features of frames older than resident_feature_frames (before the
+  // latest extracted frame) go to `spill` (open only with a window; the
+  // extractor appends, anyone reads; removed by Finish and the destructor).
+  // next_spill (extractor thread only): the oldest frame not yet considered.
+  // The figures below are guarded by `mu`.
+  api::FeatureSpill spill;
+  size_t next_spill = 0;
+  bool spill_failed = false;                 // an append failed: no more spilling
+  std::string spill_error;                   // why (a Finish() warning)
+  size_t feature_bytes_resident = 0;         // in `features`
+  size_t feature_bytes_resident_max = 0;     // its peak
+  size_t feature_bytes_pass_max = 0;         // the most a provisional pass loaded
+  int frames_spilled = 0;
 #endif
 
   // Frame times as pushed (PushFramePixels frames join `flight` only once the
@@ -435,10 +451,12 @@ struct Pipeline::Impl {
       } catch (const std::exception& e) {
         error = e.what();
       }
+      SpillBefore(index);  // first: at most resident_feature_frames frames in memory
       {
         std::lock_guard<std::mutex> lock(mu);
         if (index < features.size()) {
           frames_extracted += slot.done ? 1 : 0;
+          AddResident(FeatureBytes(slot.features));
           features[index] = std::move(slot);
         }
         wake_provisional.notify_all();
@@ -450,6 +468,76 @@ struct Pipeline::Impl {
   }
 
 #ifdef ORTHOFUSE_API_HAVE_PIPELINE
+  static size_t FeatureBytes(const feature::FeatureSet& f) { return api::FeatureBytes(f); }
+
+  // Under `mu`: `bytes` more features in `features`.
+  void AddResident(size_t bytes) {
+    feature_bytes_resident += bytes;
+    feature_bytes_resident_max = std::max(feature_bytes_resident_max, feature_bytes_resident);
+  }
+
+  // The extractor, before it stores frame `index`: appends the features of
+  // the frames older than the window before it (index - resident_feature_frames
+  // and earlier) to the spill file and drops them from memory. The record is
+  // written from a copy taken under `mu` (`features` may grow meanwhile), the
+  // slot switched to the file under `mu` once written: readers see either.
+  // A frame whose extraction failed has no features (Finish extracts it). An
+  // append that fails stops the spilling (the features stay in memory; the
+  // result is the same) and becomes a Finish() warning naming the file.
+  void SpillBefore(size_t index) {
+    const size_t window = static_cast<size_t>(config.resident_feature_frames);
+    if (window == 0 || !spill.is_open()) return;
+    while (next_spill + window <= index) {
+      const size_t j = next_spill++;
+      feature::FeatureSet copy;
+      {
+        std::lock_guard<std::mutex> lock(mu);
+        if (spill_failed) return;
+        if (j >= features.size() || !features[j].done || features[j].spilled) continue;
+        copy = features[j].features;
+      }
+      api::FeatureSpill::Entry entry;
+      try {
+        entry = spill.Append(copy);
+      } catch (const std::exception& e) {
+        std::lock_guard<std::mutex> lock(mu);
+        spill_failed = true;
+        spill_error = std::string(e.what()) + " (the features of the later frames stayed in memory)";
+        last_extract_error = spill_error;
+        return;
+      }
+      std::lock_guard<std::mutex> lock(mu);
+      FeatureSlot& slot = features[j];
+      feature_bytes_resident -= FeatureBytes(slot.features);
+      slot.features = feature::FeatureSet();
+      slot.spilled = true;
+      slot.entry = entry;
+      ++frames_spilled;
+    }
+  }
+
+  // The features of `frames` into (*out)[i] (a provisional pass's
+  // pipeline::FeatureLoader): resident ones copied under `mu`, spilled ones
+  // read from the file outside it. Adds the frames and bytes loaded to *info.
+  void LoadFeatures(const std::vector<uint32_t>& frames, std::vector<feature::FeatureSet>* out,
+                    Result::ProvisionalPass* info) {
+    std::vector<std::pair<uint32_t, api::FeatureSpill::Entry>> from_file;
+    {
+      std::lock_guard<std::mutex> lock(mu);
+      for (const uint32_t i : frames) {
+        const FeatureSlot& slot = features.at(i);
+        if (slot.spilled) {
+          from_file.emplace_back(i, slot.entry);
+        } else {
+          (*out)[i] = slot.features;
+        }
+      }
+    }
+    for (const auto& [i, entry] : from_file) (*out)[i] = spill.Read(entry);
+    info->frames_loaded += static_cast<int>(frames.size());
+    for (const uint32_t i : frames) info->feature_bytes_loaded += FeatureBytes((*out)[i]);
+  }
+
   // Decodes frame `index` (the only frame of `cam`) as Finish()'s ortho will
   // (ortho::FramesFromFlight: full and 1/8 reduced) into `decoded`, keeping
   // the latest decode_ahead_frames full frames (fewer when they would exceed
@@ -536,7 +624,6 @@ struct Pipeline::Impl {
     for (;;) {
       Task task = Task::kNone;
       Flight snapshot;
-      std::vector<feature::FeatureSet> feats;
       int n = 0;
       {
         std::unique_lock<std::mutex> lock(mu);
@@ -549,8 +636,6 @@ struct Pipeline::Impl {
         if (task == Task::kCompute) {
           n = next_checkpoint;
           snapshot = CropFlight(flight, n, flight.cam.frames[n - 1].t_ns + kCheckpointMarginNs);
-          feats.reserve(n);
-          for (int i = 0; i < n; ++i) feats.push_back(features[i].features);
           computing = n;
           cancel_pass = false;
         }
@@ -564,20 +649,28 @@ struct Pipeline::Impl {
       const double cpu0 = ThreadCpuSeconds();
       std::optional<PendingPass> result;
       std::string error;
+      Result::ProvisionalPass loaded;  // features this pass loaded (it holds them until it returns)
       try {
         pipeline::PipelineReport rep;
         pipeline::Survey survey = pipeline::FlightSurvey(std::move(snapshot), p, &rep);
         if (!cancel_pass) {
-          survey.precomputed_features = std::move(feats);
+          // The features come from the loader: the frames of the pairs
+          // matched now (matching only) or all (SfM), resident or spilled.
           survey.known_world_from_cam = warm;
           survey.match_reuse_tolerance_px = config.match_reuse_tolerance_px;
+          const pipeline::FeatureLoader load = [&](const std::vector<uint32_t>& frames,
+                                                   std::vector<feature::FeatureSet>* out) {
+            LoadFeatures(frames, out, &loaded);
+          };
           PendingPass pp;
-          pp.pass = pipeline::RunProvisionalPass(survey, p, match_cache, &rep, config.provisional_sfm);
+          pp.pass = pipeline::RunProvisionalPass(survey, p, match_cache, &rep, config.provisional_sfm, load);
           if (cancel_pass) throw std::runtime_error("cancelled: it would not be used");
           pp.frames = n;
           pp.cam = survey.flight.cam;
           pp.frame = survey.frame;
           Result::ProvisionalPass& info = pp.info;
+          info.frames_loaded = loaded.frames_loaded;
+          info.feature_bytes_loaded = loaded.feature_bytes_loaded;
           if (config.provisional_sfm) {
             // The next start: the settled frames only (a pose still moving
             // would be only partly corrected by the warm-started BA).
@@ -606,6 +699,7 @@ struct Pipeline::Impl {
         error = e.what();
       }
       std::lock_guard<std::mutex> lock(mu);
+      feature_bytes_pass_max = std::max(feature_bytes_pass_max, loaded.feature_bytes_loaded);
       computing = 0;
       next_checkpoint = n + k;  // in order, none skipped (a failed pass is not retried)
       if (!error.empty()) {
@@ -869,6 +963,17 @@ void Pipeline::Start(const StreamConfig& config) {
   if (s.config.extract_while_streaming && s.config.decode_ahead_frames > 0) {
     s.decoded = std::make_shared<ortho::DecodedFrames>();
   }
+  s.spill.Remove();
+  s.next_spill = 0;
+  s.spill_failed = false;
+  s.spill_error.clear();
+  s.feature_bytes_resident = 0;
+  s.feature_bytes_resident_max = 0;
+  s.feature_bytes_pass_max = 0;
+  s.frames_spilled = 0;
+  if (s.config.extract_while_streaming && s.config.resident_feature_frames > 0) {
+    s.spill.Open(s.work_dir + "/features.spill");  // throws naming the file
+  }
 #endif
   s.running = true;
   s.since_start.Restart();
@@ -1110,6 +1215,7 @@ Result Pipeline::Finish() {
   const pipeline::PipelineOptions p = ToPipelineOptions(s.options);
   if (std::string e = p.Validate(); !e.empty()) {
     s.StopAll();
+    s.spill.Remove();
     s.running = false;
     throw OptionsError(e);
   }
@@ -1152,6 +1258,7 @@ Result Pipeline::Finish() {
     }
   } catch (...) {
     s.StopAll();
+    s.spill.Remove();
     std::lock_guard<std::mutex> lock(s.mu);
     s.running = false;
     throw;
@@ -1167,6 +1274,7 @@ Result Pipeline::Finish() {
   {
     std::lock_guard<std::mutex> lock(s.mu);
     for (size_t k = 0; k < missing.size(); ++k) {
+      s.AddResident(Impl::FeatureBytes(extracted[k]));
       s.features[missing[k]].features = std::move(extracted[k]);
       s.features[missing[k]].done = true;
     }
@@ -1185,6 +1293,9 @@ Result Pipeline::Finish() {
   int previews = 0;
   double extract_cpu_s = 0;
   int live = 0;
+  size_t resident_max = 0, pass_max = 0;
+  int spilled = 0;
+  std::string spill_warning;
   pipeline::PairMatchCache matched_pairs;  // of the used passes
   {
     std::lock_guard<std::mutex> lock(s.mu);
@@ -1195,6 +1306,11 @@ Result Pipeline::Finish() {
     previews = s.previews;
     extract_cpu_s = s.extract_cpu_s;
     live = s.frames_extracted;
+    resident_max = s.feature_bytes_resident_max;
+    pass_max = s.feature_bytes_pass_max;
+    spilled = s.frames_spilled;
+    spill_warning = s.spill_error;
+    s.feature_bytes_resident = 0;
     passes = std::move(s.used_passes);
     warm = std::move(s.used_poses);
     s.pending.reset();
@@ -1203,12 +1319,27 @@ Result Pipeline::Finish() {
     s.running = false;
   }
   std::unique_ptr<ortho::OrthoTileCache> cache = std::move(s.tile_cache);
-  if (flight.cam.frames.empty()) throw InputError("<stream>", 0, "no frame was pushed");
+  if (flight.cam.frames.empty()) {
+    s.spill.Remove();
+    throw InputError("<stream>", 0, "no frame was pushed");
+  }
+  // The features: resident ones moved, spilled ones read back (every
+  // thread has stopped: the file is Finish's alone), then the file removed.
+  Timer spill_timer;
   std::vector<feature::FeatureSet> features;
   if (s.config.extract_while_streaming) {
     features.resize(slots.size());
-    for (size_t i = 0; i < slots.size(); ++i) features[i] = std::move(slots[i].features);
+    try {
+      for (size_t i = 0; i < slots.size(); ++i) {
+        features[i] = slots[i].spilled ? s.spill.Read(slots[i].entry) : std::move(slots[i].features);
+      }
+    } catch (...) {
+      s.spill.Remove();
+      throw;
+    }
   }
+  s.spill.Remove();
+  const double spill_read_s = spilled > 0 ? spill_timer.ElapsedSeconds() : 0.0;
   slots.clear();
   slots.shrink_to_fit();
 
@@ -1231,6 +1362,7 @@ Result Pipeline::Finish() {
     survey.matched_pairs = &matched_pairs;
     survey.match_reuse_tolerance_px = s.config.match_reuse_tolerance_px;
   }
+  if (!spill_warning.empty()) report.warnings.push_back("stream: " + spill_warning);
   Result r =
       ToResult(pipeline::RunSurvey(survey, s.config.output_dir, run, std::move(report)), s.config.output_dir);
   if (recording) WriteFlight(*recording, s.flight_dir);  // StreamConfig::keep_flight_folder
@@ -1240,6 +1372,10 @@ Result Pipeline::Finish() {
   r.stream_extract_cpu_s = extract_cpu_s;
   r.provisional_passes = std::move(passes);
   r.finish_wait_s = wait.wall_s;
+  r.stream_feature_bytes_resident_max = resident_max;
+  r.stream_feature_bytes_pass_max = pass_max;
+  r.stream_feature_frames_spilled = spilled;
+  r.stream_feature_spill_read_s = spill_read_s;
   for (const auto& k : survey.known_world_from_cam) r.frames_warm_started += k ? 1 : 0;
 #else
   {

@@ -816,12 +816,13 @@ terrain::Terrain OrthoDtm(const Survey& survey, const sfm::Reconstruction& rec,
 }
 
 ProvisionalPass RunProvisionalPass(const Survey& survey, const PipelineOptions& options,
-                                   const PairMatchCache& cache, PipelineReport* report, bool reconstruct) {
+                                   const PairMatchCache& cache, PipelineReport* report, bool reconstruct,
+                                   const FeatureLoader& load_features) {
   if (std::string e = options.Validate(); !e.empty()) throw OptionsError("PipelineOptions: " + e);
   const ThreadScope threads(options.threads);
   const Flight& flight = survey.flight;
   if (survey.camera_priors.size() != flight.cam.frames.size() ||
-      survey.precomputed_features.size() != flight.cam.frames.size()) {
+      (!load_features && survey.precomputed_features.size() != flight.cam.frames.size())) {
     throw OptionsError("RunProvisionalPass: the survey needs one prior and one feature set per frame");
   }
   ProvisionalPass pass;
@@ -839,8 +840,23 @@ ProvisionalPass RunProvisionalPass(const Survey& survey, const PipelineOptions& 
   matching::MatchFlightOptions mopt = options.matching;
   mopt.seed = options.seed;
   matching::MatchFlightStats ms;
+  // With a loader: the features of the frames of `todo` only (MatchFlight
+  // reads no other frame's).
+  std::vector<feature::FeatureSet> loaded;
+  std::vector<bool> is_loaded;
+  if (load_features) {
+    loaded.resize(flight.cam.frames.size());
+    is_loaded.assign(loaded.size(), false);
+    for (const matching::ImagePair& p : todo) is_loaded[p.a] = is_loaded[p.b] = true;
+    std::vector<uint32_t> frames;
+    for (uint32_t i = 0; i < is_loaded.size(); ++i) {
+      if (is_loaded[i]) frames.push_back(i);
+    }
+    load_features(frames, &loaded);
+  }
+  const std::vector<feature::FeatureSet>& features = load_features ? loaded : survey.precomputed_features;
   std::vector<matching::PairMatches> fresh =
-      matching::MatchFlight(survey.precomputed_features, priors, flight.cam.model, ground, todo, mopt, &ms);
+      matching::MatchFlight(features, priors, flight.cam.model, ground, todo, mopt, &ms);
   for (matching::PairMatches& m : fresh) {
     CachedPairMatches& entry = pass.new_pairs[{m.frame_a, m.frame_b}];
     entry.prior_a = priors.at(m.frame_a).world_from_cam;
@@ -852,7 +868,16 @@ ProvisionalPass RunProvisionalPass(const Survey& survey, const PipelineOptions& 
   match.End(std::to_string(pairs.size()) + " pairs, " + std::to_string(todo.size()) + " matched now");
   if (!reconstruct) return pass;  // matching only: no poses, no DTM
   Observations obs;
-  obs.features = survey.precomputed_features;
+  if (load_features) {
+    std::vector<uint32_t> rest;
+    for (uint32_t i = 0; i < is_loaded.size(); ++i) {
+      if (!is_loaded[i]) rest.push_back(i);
+    }
+    load_features(rest, &loaded);
+    obs.features = std::move(loaded);
+  } else {
+    obs.features = survey.precomputed_features;
+  }
   obs.matches.reserve(pairs.size());
   for (const matching::ImagePair& p : pairs) {
     const auto fresh_it = pass.new_pairs.find({p.a, p.b});

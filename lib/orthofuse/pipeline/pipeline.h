@@ -342,15 +342,24 @@ struct ProvisionalPass {
   PairMatchCache new_pairs;
 };
 
+// Fills (*features)[i] (features has one entry per frame) for every frame i
+// of `frames` (ascending) with what the extract stage would give: the
+// streaming API's spilled features, loaded only when a pass needs them.
+using FeatureLoader =
+    std::function<void(const std::vector<uint32_t>& frames, std::vector<feature::FeatureSet>* features)>;
+
 // One pass over `survey` (from FlightSurvey, with precomputed_features and
 // the previous pass's poses in known_world_from_cam). A selected pair is
 // taken from `cache` when ReusablePair allows (survey.match_reuse_tolerance_px),
 // else matched now (into the pass's new_pairs). The stages "match", "sfm" and "dtm" are appended to `report`
 // (may be null). reconstruct = false: matching only (the pass's poses,
 // registered flags and DTM stay empty). Writes no file. Throws like RunSurvey.
+// With `load_features`, survey.precomputed_features may be empty: the pass
+// loads the features of the frames of the pairs it matches now (and, with
+// reconstruct, then those of all frames).
 ProvisionalPass RunProvisionalPass(const Survey& survey, const PipelineOptions& options,
                                    const PairMatchCache& cache, PipelineReport* report = nullptr,
-                                   bool reconstruct = true);
+                                   bool reconstruct = true, const FeatureLoader& load_features = nullptr);
 
 // Plain progress lines ("[3/9] extract  ...") on `out` (stderr by default):
 // the CLI's progress output, behind ProgressFn so that a TTY bar can
