@@ -173,6 +173,9 @@ struct Result {
   size_t stream_feature_bytes_pass_max = 0;
   int stream_feature_frames_spilled = 0;   // frames whose features went to the spill file
   double stream_feature_spill_read_s = 0;  // of finish_wall_s: reading them back, s
+  // Bytes of the pairs the used provisional passes matched (kept in memory
+  // for Finish() to reuse: O(flight), docs/api.md "Stream memory").
+  size_t stream_match_cache_bytes = 0;
 };
 
 // Sensor set-up of a stream: what the sensor.yaml files of a flight folder

@@ -15,11 +15,13 @@
 //                    [--every K] [--settle W] [--cache | --no-cache] [--tol GSD] [--gain-tol R] [--compare-px
 //                    N]
 //                    [--match-only | --pass-sfm] [--reuse-tol PX] [--decode-ahead N]
+//                    [--resident-features N]
 //   (--match-only: passes fuse, build the terrain and match only, the
 //   StreamConfig default; --pass-sfm: passes also run the warm-started SfM
 //   and the ortho DTM, StreamConfig::provisional_sfm; --decode-ahead:
 //   StreamConfig::decode_ahead_frames; --reuse-tol:
-//   StreamConfig::match_reuse_tolerance_px)
+//   StreamConfig::match_reuse_tolerance_px; --resident-features:
+//   StreamConfig::resident_feature_frames, 0 = all in memory)
 //   (--speed 1 = real time, 0 = as fast as possible; default 4)
 #include <algorithm>
 #include <cmath>
@@ -108,7 +110,7 @@ int main(int argc, char** argv) {
         stderr,
         "usage: api_stream_bench FLIGHT OUT [--speed X] [--preview-every N] [--no-batch] [--truth DIR]\n"
         "       [--every K] [--settle W] [--cache | --no-cache] [--tol GSD] [--gain-tol R] [--compare-px N]\n"
-        "       [--match-only | --pass-sfm] [--reuse-tol PX] [--decode-ahead N]\n");
+        "       [--match-only | --pass-sfm] [--reuse-tol PX] [--decode-ahead N] [--resident-features N]\n");
     return 2;
   }
   const std::string flight_dir = argv[1], out = argv[2];
@@ -124,6 +126,7 @@ int main(int argc, char** argv) {
   bool pass_sfm = defaults.provisional_sfm;
   int decode_ahead = defaults.decode_ahead_frames;
   double reuse_tol = defaults.match_reuse_tolerance_px;
+  int resident_features = defaults.resident_feature_frames;
   int compare_px = 4096;
   for (int i = 3; i < argc; ++i) {
     const std::string a = argv[i];
@@ -153,6 +156,8 @@ int main(int argc, char** argv) {
       pass_sfm = true;
     } else if (a == "--decode-ahead" && i + 1 < argc) {
       decode_ahead = std::atoi(argv[++i]);
+    } else if (a == "--resident-features" && i + 1 < argc) {
+      resident_features = std::atoi(argv[++i]);
     } else if (a == "--reuse-tol" && i + 1 < argc) {
       reuse_tol = std::atof(argv[++i]);
     } else if (a == "--compare-px" && i + 1 < argc) {
@@ -182,6 +187,7 @@ int main(int argc, char** argv) {
     config.provisional_sfm = pass_sfm;
     config.decode_ahead_frames = decode_ahead;
     config.match_reuse_tolerance_px = reuse_tol;
+    config.resident_feature_frames = resident_features;
     config.tile_tolerance_gsd = tol;
     config.tile_gain_tolerance = gain_tol;
     std::printf(
@@ -215,6 +221,24 @@ int main(int argc, char** argv) {
     std::printf("  %d frames extracted live, %d in Finish(); peak RSS (stream + Finish) %.0f MB\n",
                 r.frames_extracted_live, static_cast<int>(r.num_frames) - r.frames_extracted_live,
                 stream_peak_mb);
+    std::printf(
+        "  features: resident peak %.2f MB (window %d frames%s), a pass loaded at most %.2f MB; %d frames "
+        "spilled, read back by Finish() in %.4f s\n",
+        r.stream_feature_bytes_resident_max / 1048576.0, resident_features,
+        resident_features == 0 ? ": all in memory" : "", r.stream_feature_bytes_pass_max / 1048576.0,
+        r.stream_feature_frames_spilled, r.stream_feature_spill_read_s);
+    // What stays O(flight) in the stream (at the last push): the samples
+    // (the final fusion and radar DTM use all) and the pair-match cache.
+    const double mb = 1048576.0, nf = std::max(1, st.frames);
+    const double imu_mb = st.imu_samples * sizeof(orthofuse::ImuSample) / mb;
+    const double gnss_mb = st.gnss_samples * sizeof(orthofuse::GnssSample) / mb;
+    const double radar_mb =
+        (st.radar_points * sizeof(orthofuse::RadarPoint) + st.radar_scans * sizeof(orthofuse::RadarScan)) / mb;
+    std::printf(
+        "  O(flight) in memory: radar %zu returns %.2f MB (%.1f kB/frame), IMU %.2f MB (%.1f kB/frame), GNSS "
+        "%.2f MB (%.1f kB/frame), pair-match cache %.2f MB (%.1f kB/frame)\n",
+        st.radar_points, radar_mb, 1024 * radar_mb / nf, imu_mb, 1024 * imu_mb / nf, gnss_mb, 1024 * gnss_mb / nf,
+        r.stream_match_cache_bytes / mb, r.stream_match_cache_bytes / 1024.0 / nf);
     double stages_cpu = 0;
     for (const orthofuse::StageTiming& s : r.stages) {
       std::printf("  %-8s %6.2f s wall %6.2f s CPU\n", s.name.c_str(), s.wall_s, s.cpu_s);
@@ -234,9 +258,10 @@ int main(int argc, char** argv) {
     for (const orthofuse::Result::ProvisionalPass& pp : r.provisional_passes) {
       std::printf(
           "  pass %3d frames: %5.2f s wall %5.2f s CPU, %d registered (%d warm), pairs %zu new %zu reused, "
-          "%d settled, tiles %zu rendered %zu reused %zu skipped;",
+          "%d settled, tiles %zu rendered %zu reused %zu skipped, features of %d frames loaded (%.2f MB);",
           pp.frames, pp.wall_s, pp.cpu_s, pp.registered, pp.warm_started, pp.pairs_matched, pp.pairs_reused,
-          pp.settled_frames, pp.tiles_rendered, pp.tiles_reused, pp.tiles_skipped);
+          pp.settled_frames, pp.tiles_rendered, pp.tiles_reused, pp.tiles_skipped, pp.frames_loaded,
+          pp.feature_bytes_loaded / 1048576.0);
       for (const orthofuse::StageTiming& s : pp.stages) std::printf(" %s %.2f", s.name.c_str(), s.wall_s);
       std::printf("\n");
       pass_wall += pp.wall_s;

@@ -1376,6 +1376,9 @@ Result Pipeline::Finish() {
   r.stream_feature_bytes_pass_max = pass_max;
   r.stream_feature_frames_spilled = spilled;
   r.stream_feature_spill_read_s = spill_read_s;
+  for (const auto& [key, entry] : matched_pairs) {
+    r.stream_match_cache_bytes += sizeof(key) + sizeof(entry) + entry.matches.matches.capacity() * sizeof(matching::FeatureMatch);
+  }
   for (const auto& k : survey.known_world_from_cam) r.frames_warm_started += k ? 1 : 0;
 #else
   {
