@@ -172,7 +172,9 @@ struct Result {
   size_t stream_feature_bytes_resident_max = 0;
   size_t stream_feature_bytes_pass_max = 0;
   int stream_feature_frames_spilled = 0;   // frames whose features went to the spill file
-  double stream_feature_spill_read_s = 0;  // of finish_wall_s: reading them back, s
+  // Finish() reading them back, s, on a helper thread while it fuses and
+  // builds the terrain (on its critical path only when longer than those).
+  double stream_feature_spill_read_s = 0;
   // Bytes of the pairs the used provisional passes matched (kept in memory
   // for Finish() to reuse: O(flight), docs/api.md "Stream memory").
   size_t stream_match_cache_bytes = 0;

@@ -406,7 +406,8 @@ TEST(ApiFeatureSpill, RoundTripAndErrorsNameTheFile) {
   sift.descriptors.kind = feature::DescriptorKind::kFloat32;
   sift.descriptors.dim = 128;
   sift.descriptors.data.resize(5 * 128 * sizeof(float));
-  for (size_t i = 0; i < sift.descriptors.data.size(); ++i) sift.descriptors.data[i] = static_cast<uint8_t>(i);
+  for (size_t i = 0; i < sift.descriptors.data.size(); ++i)
+    sift.descriptors.data[i] = static_cast<uint8_t>(i);
   EXPECT_EQ(api::FeatureBytes(orb), 300u * (24 + 32));
 
   api::FeatureSpill spill;
@@ -421,8 +422,8 @@ TEST(ApiFeatureSpill, RoundTripAndErrorsNameTheFile) {
   EXPECT_EQ(std::filesystem::file_size(path), spill.size());
   auto same = [](const feature::FeatureSet& a, const feature::FeatureSet& b) {
     return a.keypoints.size() == b.keypoints.size() &&
-           std::memcmp(a.keypoints.data(), b.keypoints.data(), a.keypoints.size() * sizeof(feature::Keypoint)) ==
-               0 &&
+           std::memcmp(a.keypoints.data(), b.keypoints.data(),
+                       a.keypoints.size() * sizeof(feature::Keypoint)) == 0 &&
            a.descriptors.kind == b.descriptors.kind && a.descriptors.dim == b.descriptors.dim &&
            a.descriptors.data == b.descriptors.data;
   };
@@ -454,8 +455,9 @@ TEST(ApiFeatureSpill, RoundTripAndErrorsNameTheFile) {
   EXPECT_FALSE(spill.is_open());
 
   api::FeatureSpill nowhere;
-  EXPECT_THAT([&] { nowhere.Open(dir + "/missing/features.spill"); },
-              ::testing::ThrowsMessage<std::runtime_error>(::testing::HasSubstr(dir + "/missing/features.spill")));
+  EXPECT_THAT(
+      [&] { nowhere.Open(dir + "/missing/features.spill"); },
+      ::testing::ThrowsMessage<std::runtime_error>(::testing::HasSubstr(dir + "/missing/features.spill")));
 }
 
 // StreamConfig::resident_feature_frames: a stream that keeps the features of
@@ -550,7 +552,8 @@ TEST(ApiStreamSpill, BoundedResidentFeaturesSameResult) {
     EXPECT_GE(windowed.stream_feature_bytes_pass_max, pass_max);
     EXPECT_LE(windowed.stream_feature_bytes_pass_max, total);
     EXPECT_EQ(ReportCount(windowed.report_path, "matches"), ReportCount(all.report_path, "matches"));
-    EXPECT_EQ(ReportCount(windowed.report_path, "pairs_reused"), ReportCount(all.report_path, "pairs_reused"));
+    EXPECT_EQ(ReportCount(windowed.report_path, "pairs_reused"),
+              ReportCount(all.report_path, "pairs_reused"));
     EXPECT_GE(windowed.num_registered, 20u);
     const std::string traj = ReadTextFile(all.trajectory_path);
     EXPECT_GT(traj.size(), 24u * 40);
@@ -561,8 +564,9 @@ TEST(ApiStreamSpill, BoundedResidentFeaturesSameResult) {
     std::printf(
         "%s: resident feature peak %zu kB with 8 frames resident, %zu kB with all (largest frame %zu kB); "
         "passes loaded %d/%d/%d frames (at most %zu kB); %d frames spilled, read back in %.4f s\n",
-        tag.c_str(), windowed.stream_feature_bytes_resident_max >> 10, all.stream_feature_bytes_resident_max >> 10,
-        largest >> 10, windowed.provisional_passes[0].frames_loaded, windowed.provisional_passes[1].frames_loaded,
+        tag.c_str(), windowed.stream_feature_bytes_resident_max >> 10,
+        all.stream_feature_bytes_resident_max >> 10, largest >> 10,
+        windowed.provisional_passes[0].frames_loaded, windowed.provisional_passes[1].frames_loaded,
         windowed.provisional_passes[2].frames_loaded, windowed.stream_feature_bytes_pass_max >> 10,
         windowed.stream_feature_frames_spilled, windowed.stream_feature_spill_read_s);
   }
@@ -571,6 +575,36 @@ TEST(ApiStreamSpill, BoundedResidentFeaturesSameResult) {
   bad.output_dir = dir + "/bad";
   bad.resident_feature_frames = -1;
   EXPECT_THAT(bad.Check(), ::testing::HasSubstr("resident_feature_frames"));
+}
+
+// A spill file that went bad under the stream (here: cut to nothing) makes
+// Finish() throw, naming the file; the file is removed all the same.
+TEST(ApiStreamSpill, DamagedSpillFileFailsFinishNamingIt) {
+  const std::string flight_dir = testing::SourceDir() + "/data_samples/road24/flight";
+  const std::string dir = testing::MakeTempDir("api_stream_spill_damaged");
+  const Flight flight = ReadFlight(flight_dir);
+  const int frames = static_cast<int>(flight.cam.frames.size());
+  StreamConfig config = StreamConfigFromFlight(flight_dir);
+  config.output_dir = dir + "/out";
+  config.preview_every_frames = 0;
+  config.provisional_every_frames = 0;
+  config.resident_feature_frames = 4;
+  Options options;
+  Pipeline live(options);
+  live.Start(config);
+  api::ReplayOptions replay;
+  replay.after_frame = [&](size_t frame) { WaitForExtractor(live, static_cast<int>(frame) + 1); };
+  api::ReplayFlight(flight, live, replay);
+  ASSERT_EQ(live.Status().frames_extracted, frames);
+  const std::string spill = dir + "/out/stream/features.spill";
+  ASSERT_TRUE(std::filesystem::exists(spill));
+  // frames - 4 records of ~80 kB each (road24: 640x360 frames)
+  EXPECT_GT(std::filesystem::file_size(spill), static_cast<uintmax_t>(frames - 4) * 10000);
+  std::filesystem::resize_file(spill, 0);
+  EXPECT_THAT([&] { live.Finish(); }, ::testing::ThrowsMessage<std::runtime_error>(::testing::HasSubstr(
+                                          "cannot read the feature spill file " + spill)));
+  EXPECT_FALSE(std::filesystem::exists(spill));
+  EXPECT_FALSE(live.Status().running);
 }
 
 }  // namespace

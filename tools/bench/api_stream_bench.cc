@@ -233,12 +233,13 @@ int main(int argc, char** argv) {
     const double imu_mb = st.imu_samples * sizeof(orthofuse::ImuSample) / mb;
     const double gnss_mb = st.gnss_samples * sizeof(orthofuse::GnssSample) / mb;
     const double radar_mb =
-        (st.radar_points * sizeof(orthofuse::RadarPoint) + st.radar_scans * sizeof(orthofuse::RadarScan)) / mb;
+        (st.radar_points * sizeof(orthofuse::RadarPoint) + st.radar_scans * sizeof(orthofuse::RadarScan)) /
+        mb;
     std::printf(
         "  O(flight) in memory: radar %zu returns %.2f MB (%.1f kB/frame), IMU %.2f MB (%.1f kB/frame), GNSS "
         "%.2f MB (%.1f kB/frame), pair-match cache %.2f MB (%.1f kB/frame)\n",
-        st.radar_points, radar_mb, 1024 * radar_mb / nf, imu_mb, 1024 * imu_mb / nf, gnss_mb, 1024 * gnss_mb / nf,
-        r.stream_match_cache_bytes / mb, r.stream_match_cache_bytes / 1024.0 / nf);
+        st.radar_points, radar_mb, 1024 * radar_mb / nf, imu_mb, 1024 * imu_mb / nf, gnss_mb,
+        1024 * gnss_mb / nf, r.stream_match_cache_bytes / mb, r.stream_match_cache_bytes / 1024.0 / nf);
     double stages_cpu = 0;
     for (const orthofuse::StageTiming& s : r.stages) {
       std::printf("  %-8s %6.2f s wall %6.2f s CPU\n", s.name.c_str(), s.wall_s, s.cpu_s);

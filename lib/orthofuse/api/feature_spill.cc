@@ -56,7 +56,8 @@ FeatureSpill::Entry FeatureSpill::Append(const feature::FeatureSet& f) {
   h.kind = static_cast<uint32_t>(f.descriptors.kind);
   h.dim = f.descriptors.dim;
   h.descriptor_bytes = f.descriptors.data.size();
-  if (f.keypoints.size() > UINT32_MAX) throw std::runtime_error("feature spill file " + path_ + ": too many keypoints");
+  if (f.keypoints.size() > UINT32_MAX)
+    throw std::runtime_error("feature spill file " + path_ + ": too many keypoints");
   struct Part {
     const void* data;
     size_t bytes;
@@ -96,9 +97,9 @@ void ReadAt(int fd, const std::string& path, uint64_t record, void* dst, size_t 
     const ssize_t n = ::pread(fd, p, bytes, static_cast<off_t>(at));
     if (n < 0 && errno == EINTR) continue;
     if (n <= 0) {
-      throw std::runtime_error("cannot read the feature spill file " + path + ": the record at offset " +
-                               std::to_string(record) + ": " +
-                               (n < 0 ? Errno() : "the file ends at byte " + std::to_string(at) + " (truncated?)"));
+      throw std::runtime_error(
+          "cannot read the feature spill file " + path + ": the record at offset " + std::to_string(record) +
+          ": " + (n < 0 ? Errno() : "the file ends at byte " + std::to_string(at) + " (truncated?)"));
     }
     p += n;
     bytes -= static_cast<size_t>(n);
@@ -112,19 +113,21 @@ feature::FeatureSet FeatureSpill::Read(const Entry& e) const {
   if (fd_ < 0) throw std::runtime_error("feature spill file: not open");
   RecordHeader h;
   ReadAt(fd_, path_, e.offset, &h, sizeof(h), e.offset);
-  const uint64_t expected = sizeof(h) + uint64_t{h.keypoints} * sizeof(feature::Keypoint) + h.descriptor_bytes;
+  const uint64_t expected =
+      sizeof(h) + uint64_t{h.keypoints} * sizeof(feature::Keypoint) + h.descriptor_bytes;
   if (h.magic != kMagic || expected != e.bytes ||
       (h.kind != static_cast<uint32_t>(feature::DescriptorKind::kFloat32) &&
        h.kind != static_cast<uint32_t>(feature::DescriptorKind::kBinary))) {
-    throw std::runtime_error("feature spill file " + path_ + ": the record at offset " + std::to_string(e.offset) +
-                             " is corrupt (overwritten while the stream ran?)");
+    throw std::runtime_error("feature spill file " + path_ + ": the record at offset " +
+                             std::to_string(e.offset) + " is corrupt (overwritten while the stream ran?)");
   }
   feature::FeatureSet f;
   f.keypoints.resize(h.keypoints);
   f.descriptors.kind = static_cast<feature::DescriptorKind>(h.kind);
   f.descriptors.dim = h.dim;
   f.descriptors.data.resize(h.descriptor_bytes);
-  ReadAt(fd_, path_, e.offset, f.keypoints.data(), f.keypoints.size() * sizeof(feature::Keypoint), e.offset + sizeof(h));
+  ReadAt(fd_, path_, e.offset, f.keypoints.data(), f.keypoints.size() * sizeof(feature::Keypoint),
+         e.offset + sizeof(h));
   ReadAt(fd_, path_, e.offset, f.descriptors.data.data(), f.descriptors.data.size(),
          e.offset + sizeof(h) + f.keypoints.size() * sizeof(feature::Keypoint));
   return f;

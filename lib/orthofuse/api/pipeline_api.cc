@@ -10,6 +10,7 @@
 #include <cstdio>
 #include <ctime>
 #include <deque>
+#include <exception>
 #include <filesystem>
 #include <limits>
 #include <mutex>
@@ -274,11 +275,11 @@ struct Pipeline::Impl {
   // The figures below are guarded by `mu`.
   api::FeatureSpill spill;
   size_t next_spill = 0;
-  bool spill_failed = false;                 // an append failed: no more spilling
-  std::string spill_error;                   // why (a Finish() warning)
-  size_t feature_bytes_resident = 0;         // in `features`
-  size_t feature_bytes_resident_max = 0;     // its peak
-  size_t feature_bytes_pass_max = 0;         // the most a provisional pass loaded
+  bool spill_failed = false;              // an append failed: no more spilling
+  std::string spill_error;                // why (a Finish() warning)
+  size_t feature_bytes_resident = 0;      // in `features`
+  size_t feature_bytes_resident_max = 0;  // its peak
+  size_t feature_bytes_pass_max = 0;      // the most a provisional pass loaded
   int frames_spilled = 0;
 #endif
 
@@ -1324,24 +1325,45 @@ Result Pipeline::Finish() {
     throw InputError("<stream>", 0, "no frame was pushed");
   }
   // The features: resident ones moved, spilled ones read back (every
-  // thread has stopped: the file is Finish's alone), then the file removed.
-  Timer spill_timer;
+  // thread has stopped: the file is Finish's alone) on a helper thread while
+  // this one builds the survey (fuse, terrain: no features needed), then the
+  // file removed. road84-300, 236 frames spilled: 69 ms of reading at load 7,
+  // hidden behind ~0.5 s of fuse + terrain.
   std::vector<feature::FeatureSet> features;
+  double spill_read_s = 0;
+  std::exception_ptr spill_read_error;
+  std::thread spill_reader;
+  struct JoinOnExit {
+    std::thread& t;
+    ~JoinOnExit() {
+      if (t.joinable()) t.join();
+    }
+  } spill_reader_guard{spill_reader};
   if (s.config.extract_while_streaming) {
     features.resize(slots.size());
-    try {
-      for (size_t i = 0; i < slots.size(); ++i) {
-        features[i] = slots[i].spilled ? s.spill.Read(slots[i].entry) : std::move(slots[i].features);
+    auto unspill = [&] {
+      const Timer t;
+      try {
+        for (size_t i = 0; i < slots.size(); ++i) {
+          features[i] = slots[i].spilled ? s.spill.Read(slots[i].entry) : std::move(slots[i].features);
+        }
+      } catch (...) {
+        spill_read_error = std::current_exception();
       }
-    } catch (...) {
-      s.spill.Remove();
-      throw;
+      spill_read_s = t.ElapsedSeconds();
+    };
+    if (spilled > 0) {
+      spill_reader = std::thread(unspill);
+    } else {
+      unspill();
     }
   }
-  s.spill.Remove();
-  const double spill_read_s = spilled > 0 ? spill_timer.ElapsedSeconds() : 0.0;
-  slots.clear();
-  slots.shrink_to_fit();
+  auto join_spill_reader = [&] {
+    if (spill_reader.joinable()) spill_reader.join();
+    s.spill.Remove();
+    slots.clear();
+    slots.shrink_to_fit();
+  };
 
   pipeline::PipelineReport report;
   report.input = s.flight_dir;
@@ -1353,7 +1375,17 @@ Result Pipeline::Finish() {
   }
   std::optional<Flight> recording;
   if (s.config.keep_flight_folder) recording = flight;
-  pipeline::Survey survey = pipeline::FlightSurvey(std::move(flight), run, &report);
+  pipeline::Survey survey = [&] {
+    try {
+      return pipeline::FlightSurvey(std::move(flight), run, &report);
+    } catch (...) {
+      join_spill_reader();
+      throw;
+    }
+  }();
+  join_spill_reader();
+  if (spill_read_error) std::rethrow_exception(spill_read_error);
+  if (spilled == 0) spill_read_s = 0;
   survey.precomputed_features = std::move(features);
   survey.known_world_from_cam = std::move(warm);
   survey.decoded_frames = std::move(s.decoded);  // the extractor has stopped
@@ -1377,7 +1409,8 @@ Result Pipeline::Finish() {
   r.stream_feature_frames_spilled = spilled;
   r.stream_feature_spill_read_s = spill_read_s;
   for (const auto& [key, entry] : matched_pairs) {
-    r.stream_match_cache_bytes += sizeof(key) + sizeof(entry) + entry.matches.matches.capacity() * sizeof(matching::FeatureMatch);
+    r.stream_match_cache_bytes +=
+        sizeof(key) + sizeof(entry) + entry.matches.matches.capacity() * sizeof(matching::FeatureMatch);
   }
   for (const auto& k : survey.known_world_from_cam) r.frames_warm_started += k ? 1 : 0;
 #else
