@@ -1327,8 +1327,8 @@ Result Pipeline::Finish() {
   // The features: resident ones moved, spilled ones read back (every
   // thread has stopped: the file is Finish's alone) on a helper thread while
   // this one builds the survey (fuse, terrain: no features needed), then the
-  // file removed. road84-300, 236 frames spilled: 69 ms of reading at load 7,
-  // hidden behind ~0.5 s of fuse + terrain.
+  // file removed. A 300-frame road flight, 236 frames spilled: 69 ms of
+  // reading at load 7, behind ~1 s of fuse + terrain.
   std::vector<feature::FeatureSet> features;
   double spill_read_s = 0;
   std::exception_ptr spill_read_error;
