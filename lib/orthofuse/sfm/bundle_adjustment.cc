@@ -68,11 +68,29 @@ ceres::Solver::Options ToCeresOptions(const CeresSolverOptions& o, size_t num_va
   s.gradient_tolerance = o.gradient_tolerance;
   s.parameter_tolerance = o.parameter_tolerance;
   if (o.max_solver_time_s > 0) s.max_solver_time_in_seconds = o.max_solver_time_s;
+  s.initial_trust_region_radius = o.initial_trust_region_radius;
+  s.max_trust_region_radius = std::max(s.max_trust_region_radius, o.initial_trust_region_radius);
   s.num_threads = o.deterministic ? 1 : o.num_threads;
   s.minimizer_progress_to_stdout = o.print_progress;
   s.logging_type = o.print_progress ? ceres::PER_MINIMIZER_ITERATION : ceres::SILENT;
   return s;
 }
+
+// Ends the solve after a successful step, from the second on, that lowered
+// the cost by at most `fraction` of it (CeresSolverOptions::stop_relative_decrease).
+class StopOnSmallDecrease : public ceres::IterationCallback {
+ public:
+  explicit StopOnSmallDecrease(double fraction) : fraction_(fraction) {}
+  ceres::CallbackReturnType operator()(const ceres::IterationSummary& s) override {
+    if (s.iteration >= 2 && s.step_is_successful && s.cost_change <= fraction_ * s.cost) {
+      return ceres::SOLVER_TERMINATE_SUCCESSFULLY;
+    }
+    return ceres::SOLVER_CONTINUE;
+  }
+
+ private:
+  const double fraction_;
+};
 
 // A camera after the similarity (q_s, t_s, log_s) about `centre`:
 // C' = e^log_s R_s (C - centre) + centre + t_s, R_cw' = R_cw R_s'.
@@ -364,6 +382,10 @@ std::string CeresSolverOptions::Validate() const {
     e << "gradient_tolerance must be > 0";
   else if (!(parameter_tolerance > 0))
     e << "parameter_tolerance must be > 0";
+  else if (!(initial_trust_region_radius > 0))
+    e << "initial_trust_region_radius must be > 0";
+  else if (!(stop_relative_decrease >= 0 && stop_relative_decrease < 1))
+    e << "stop_relative_decrease must be in [0, 1)";
   else if (!(max_solver_time_s >= 0))
     e << "max_solver_time_s must be >= 0";
   else if (num_threads < 1)
@@ -566,6 +588,10 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config,
       IntrinsicsToParams(rec->cameras()[c].model, intrinsics[c].data());
   }
 
+  // The fixed intrinsics the reprojection errors refer to, one per camera.
+  std::vector<PinholeOpenCv> pinholes(rec->NumCameras());
+  for (size_t c = 0; c < rec->NumCameras(); ++c) pinholes[c] = PinholeOpenCv::Of(rec->cameras()[c].model);
+
   std::vector<char> pose_constant(pose_ids.size(), 0);
   for (size_t i = 0; i < pose_ids.size(); ++i) {
     pose_constant[i] = !config.HasImage(pose_ids[i]) || config.IsConstantPose(pose_ids[i]);
@@ -587,7 +613,7 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config,
               new OnPose<ReprojectionErrorWithIntrinsicsCostFunctor>{{p2d.xy, sigma_px}})),
           reprojection_loss.get(), pose_of(pose), x_of(pt), intrinsics[im.camera_id - 1].data());
     } else {
-      reprojection_costs.emplace_back(rec->camera(im.camera_id).model, p2d.xy, sigma_px);
+      reprojection_costs.emplace_back(pinholes[im.camera_id - 1], p2d.xy, sigma_px);
       problem.AddResidualBlock(&reprojection_costs.back(), reprojection_loss.get(), pose_of(pose), x_of(pt));
     }
     ++summary.num_reprojection_residuals;
@@ -701,6 +727,8 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config,
   solver_options.linear_solver_ordering = ordering;
   summary.linear_solver = ceres::LinearSolverTypeToString(solver_options.linear_solver_type);
 
+  StopOnSmallDecrease stop(options.solver.stop_relative_decrease);
+  if (options.solver.stop_relative_decrease > 0) solver_options.callbacks.push_back(&stop);
   ceres::Solver::Summary ceres_summary;
   summary.setup_seconds = timer.ElapsedSeconds() - summary.alignment_seconds;
   if (problem.NumResidualBlocks() > 0) ceres::Solve(solver_options, &problem, &ceres_summary);
@@ -711,7 +739,8 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentConfig& config,
   summary.schur_structure = ceres_summary.schur_structure_used;
   const double solved_at = timer.ElapsedSeconds();
   summary.usable = ceres_summary.IsSolutionUsable();
-  summary.converged = ceres_summary.termination_type == ceres::CONVERGENCE;
+  summary.converged = ceres_summary.termination_type == ceres::CONVERGENCE ||
+                      ceres_summary.termination_type == ceres::USER_SUCCESS;
   summary.termination = ceres_summary.message;
   summary.iterations = static_cast<int>(ceres_summary.iterations.size());
   summary.initial_cost = ceres_summary.initial_cost;
@@ -835,7 +864,17 @@ size_t RefinePoints(const std::vector<point3D_t>& ids, const BundleAdjustmentOpt
   }
   const int n = static_cast<int>(points.size());
   const Reconstruction& crec = *rec;
-#pragma omp parallel for num_threads(num_threads) schedule(dynamic, 64)
+  std::vector<PinholeOpenCv> pinholes(crec.NumCameras());
+  for (size_t c = 0; c < crec.NumCameras(); ++c) pinholes[c] = PinholeOpenCv::Of(crec.cameras()[c].model);
+  const double inv_sigma = 1.0 / sigma_px;
+  // A second thread only for enough points (the global BA's tens of
+  // thousands, not a local window's few thousand: ~1 ms of work, less than
+  // the wake-up, and libgomp's worker then spins for milliseconds after the
+  // loop, a core taken from the frame prefetch or the other stages).
+  // The points are independent: the same bits on any number of threads.
+  constexpr int kMinPointsPerThread = 8192;
+  const int threads = std::max(1, std::min(num_threads, n / kMinPointsPerThread));
+#pragma omp parallel for num_threads(threads) schedule(dynamic, 64)
   for (int i = 0; i < n; ++i) {
     Point3D& point = *points[i];
     const bool weak =
@@ -851,14 +890,14 @@ size_t RefinePoints(const std::vector<point3D_t>& ids, const BundleAdjustmentOpt
           ok = false;
           break;
         }
-        const ReprojectionErrorCostFunction cost(crec.camera(im.camera_id).model,
-                                                 im.points2D[e.point2D_idx].xy, sigma_px);
-        const double* params[3] = {im.cam_from_world.rotation.coeffs().data(),
-                                   im.cam_from_world.translation.data(), point.xyz.data()};
+        // ReprojectionErrorCostFunction's residual and point Jacobian (a
+        // cost function object per observation allocated Ceres' block-size
+        // vector each time: 0.3 M mallocs in road84's global refinement).
         double r[2];
         double J[6];
-        double* jac[3] = {nullptr, nullptr, J};
-        cost.Evaluate(params, r, jac);
+        EvaluateReprojectionError(pinholes[im.camera_id - 1], im.points2D[e.point2D_idx].xy, inv_sigma,
+                                  im.cam_from_world.rotation.coeffs().data(), im.cam_from_world.translation.data(),
+                                  point.xyz.data(), r, nullptr, 4, nullptr, 3, J);
         const Eigen::Map<const Eigen::Matrix<double, 2, 3, Eigen::RowMajor>> Jm(J);
         const Eigen::Map<const Eigen::Vector2d> rv(r);
         const double w = weight(loss.get(), rv.squaredNorm());
