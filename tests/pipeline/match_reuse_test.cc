@@ -9,6 +9,7 @@
 
 #include "orthofuse/pipeline/pipeline.h"
 #include "orthofuse/sensor/flight_io.h"
+#include "orthofuse/util/text.h"
 #include "testing/pose_matchers.h"
 
 namespace orthofuse {
@@ -146,6 +147,29 @@ TEST(MatchReuse, PairsWhosePriorsMovedBeyondTheToleranceAreMatchedAgain) {
   pipeline::PipelineReport loose;
   pipeline::ExtractAndMatch(finish, o, &loose);
   EXPECT_EQ(loose.num_pairs_reused, s.plain.matches.size());
+}
+
+// RunSurvey on a survey given up (the stream's Finish()) moves its
+// precomputed features into the matching and frees them after the SfM, with
+// the same outputs as RunSurvey on a survey the caller keeps.
+TEST(RunSurvey, AGivenUpSurveyYieldsItsFeaturesAndTheSameOutputs) {
+  const SampleSurvey& s = Sample();
+  pipeline::PipelineOptions o = TestOptions();
+  o.write_html_report = false;
+  const std::string dir = testing::MakeTempDir("runsurvey");
+  const pipeline::Survey kept = s.survey;
+  const pipeline::PipelineReport a = pipeline::RunSurvey(kept, dir + "/kept", o);
+  pipeline::Survey given = s.survey;
+  const pipeline::PipelineReport b = pipeline::RunSurvey(std::move(given), dir + "/given", o);
+  EXPECT_EQ(kept.precomputed_features.size(), kept.flight.cam.frames.size());  // untouched
+  EXPECT_TRUE(given.precomputed_features.empty());                             // moved out and freed
+  EXPECT_EQ(given.camera_priors.size(), kept.camera_priors.size());            // the rest left as it was
+  EXPECT_EQ(a.num_registered, b.num_registered);
+  EXPECT_GT(b.num_features, 0u);
+  EXPECT_EQ(a.num_features, b.num_features);
+  for (const char* name : {"trajectory.txt", "ortho.tif", "dtm.tif"}) {
+    EXPECT_TRUE(ReadTextFile(dir + "/kept/" + name) == ReadTextFile(dir + "/given/" + name)) << name;
+  }
 }
 
 }  // namespace

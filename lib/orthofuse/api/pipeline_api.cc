@@ -1394,8 +1394,11 @@ Result Pipeline::Finish() {
     survey.match_reuse_tolerance_px = s.config.match_reuse_tolerance_px;
   }
   if (!spill_warning.empty()) report.warnings.push_back("stream: " + spill_warning);
-  Result r =
-      ToResult(pipeline::RunSurvey(survey, s.config.output_dir, run, std::move(report)), s.config.output_dir);
+  int warm_started = 0;
+  for (const auto& k : survey.known_world_from_cam) warm_started += k ? 1 : 0;
+  // The survey is given up: its features are freed once the SfM has them.
+  Result r = ToResult(pipeline::RunSurvey(std::move(survey), s.config.output_dir, run, std::move(report)),
+                      s.config.output_dir);
   if (recording) WriteFlight(*recording, s.flight_dir);  // StreamConfig::keep_flight_folder
   r.stages.insert(r.stages.begin(), wait);
   r.stages.insert(r.stages.begin(), assemble);
@@ -1411,7 +1414,7 @@ Result Pipeline::Finish() {
     r.stream_match_cache_bytes +=
         sizeof(key) + sizeof(entry) + entry.matches.matches.capacity() * sizeof(matching::FeatureMatch);
   }
-  for (const auto& k : survey.known_world_from_cam) r.frames_warm_started += k ? 1 : 0;
+  r.frames_warm_started = warm_started;
 #else
   {
     std::lock_guard<std::mutex> lock(s.mu);

@@ -589,7 +589,23 @@ Survey FlightSurvey(Flight flight, const PipelineOptions& options, PipelineRepor
   return survey;
 }
 
+namespace {
+
+// ExtractAndMatch, taking the precomputed features from *consumable (the
+// survey's own, moved) when it is given.
+Observations ExtractAndMatchImpl(const Survey& survey, std::vector<feature::FeatureSet>* consumable,
+                                 const PipelineOptions& options, PipelineReport* report);
+
+}  // namespace
+
 Observations ExtractAndMatch(const Survey& survey, const PipelineOptions& options, PipelineReport* report) {
+  return ExtractAndMatchImpl(survey, nullptr, options, report);
+}
+
+namespace {
+
+Observations ExtractAndMatchImpl(const Survey& survey, std::vector<feature::FeatureSet>* consumable,
+                                 const PipelineOptions& options, PipelineReport* report) {
   if (std::string e = options.Validate(); !e.empty()) throw OptionsError("PipelineOptions: " + e);
   const ThreadScope threads(options.threads);
   const Flight& flight = survey.flight;
@@ -607,13 +623,18 @@ Observations ExtractAndMatch(const Survey& survey, const PipelineOptions& option
   Stage extract("extract", options, report,
                 std::to_string(flight.cam.frames.size()) + " frames, " + feature::FeatureKindName(eopt.kind));
   feature::ExtractionStats es;
-  if (!survey.precomputed_features.empty()) {
+  const bool precomputed = !survey.precomputed_features.empty();
+  if (precomputed) {
     if (survey.precomputed_features.size() != flight.cam.frames.size()) {
       throw OptionsError("Survey: " + std::to_string(survey.precomputed_features.size()) +
                          " precomputed feature sets for " + std::to_string(flight.cam.frames.size()) +
                          " frames");
     }
-    obs.features = survey.precomputed_features;
+    if (consumable) {
+      obs.features = std::move(*consumable);
+    } else {
+      obs.features = survey.precomputed_features;
+    }
     es.num_frames = obs.features.size();
     for (const feature::FeatureSet& f : obs.features) es.num_features += f.size();
   } else {
@@ -622,7 +643,7 @@ Observations ExtractAndMatch(const Survey& survey, const PipelineOptions& option
   if (report) report->num_features = es.num_features;
   extract.End(std::to_string(es.num_features) + " " + feature::FeatureKindName(eopt.kind) + " features in " +
               std::to_string(es.num_frames) + " frames" +
-              (survey.precomputed_features.empty() ? "" : " (precomputed)"));
+              (precomputed ? " (precomputed)" : ""));
 
   Stage match("match", options, report);
   const std::vector<matching::CameraPrior> priors = MatchingPriors(survey);
@@ -676,6 +697,8 @@ Observations ExtractAndMatch(const Survey& survey, const PipelineOptions& option
   match.End(summary);
   return obs;
 }
+
+}  // namespace
 
 SparseModel Reconstruct(const Survey& survey, Observations&& observations, const PipelineOptions& options,
                         PipelineReport* report) {
@@ -900,8 +923,27 @@ ProvisionalPass RunProvisionalPass(const Survey& survey, const PipelineOptions& 
   return pass;
 }
 
+namespace {
+
+PipelineReport RunSurveyImpl(const Survey& survey, std::vector<feature::FeatureSet>* consumable,
+                             const std::string& out_dir, const PipelineOptions& options, PipelineReport report);
+
+}  // namespace
+
 PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const PipelineOptions& options,
                          PipelineReport report) {
+  return RunSurveyImpl(survey, nullptr, out_dir, options, std::move(report));
+}
+
+PipelineReport RunSurvey(Survey&& survey, const std::string& out_dir, const PipelineOptions& options,
+                         PipelineReport report) {
+  return RunSurveyImpl(survey, &survey.precomputed_features, out_dir, options, std::move(report));
+}
+
+namespace {
+
+PipelineReport RunSurveyImpl(const Survey& survey, std::vector<feature::FeatureSet>* consumable,
+                             const std::string& out_dir, const PipelineOptions& options, PipelineReport report) {
   if (std::string e = options.Validate(); !e.empty()) throw OptionsError("PipelineOptions: " + e);
   if (out_dir.empty()) throw OptionsError("RunSurvey: out_dir is empty");
   const ThreadScope threads(options.threads);
@@ -924,7 +966,9 @@ PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const
   Staging staging(out_dir);
 
   const PipelineReport before_sfm = report;
-  Observations obs = ExtractAndMatch(survey, options, &report);
+  // (Read before the features may be moved out of the survey.)
+  const bool precomputed = !survey.precomputed_features.empty();
+  Observations obs = ExtractAndMatchImpl(survey, consumable, options, &report);
   // Decodes the ortho's first frames during the SfM (stopped and joined when
   // it goes out of scope, also on an exception).
   std::unique_ptr<ortho::FramePrefetcher> prefetch = StartFramePrefetch(survey, options);
@@ -937,7 +981,7 @@ PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const
   if (prefetch) sfm_options.threads = std::max(1, omp_get_max_threads() - 1);
   SparseModel model = Reconstruct(survey, std::move(obs), sfm_options, &report);
   const size_t num_images = model.summary.num_images;
-  if (options.feature_fallback_below_registered > 0 && survey.precomputed_features.empty() &&
+  if (options.feature_fallback_below_registered > 0 && !precomputed &&
       options.fallback_features.kind != options.features.kind && num_images > 0 &&
       static_cast<double>(model.summary.num_registered) <
           options.feature_fallback_below_registered * static_cast<double>(num_images)) {
@@ -1063,6 +1107,8 @@ PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const
   staging.Commit();
   return report;
 }
+
+}  // namespace
 
 PipelineReport Run(const std::string& input_dir, const std::string& out_dir, const PipelineOptions& options) {
   if (std::string e = options.Validate(); !e.empty()) throw OptionsError("PipelineOptions: " + e);

@@ -251,6 +251,12 @@ Survey LoadFlightSurvey(const std::string& flight_dir, const PipelineOptions& op
 // thread fewer); the outputs are the same bytes either way.
 PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const PipelineOptions& options,
                          PipelineReport report = {});
+// The same for a survey the caller gives up: its precomputed_features are
+// moved into the matching (no second copy) and freed once the SfM has taken
+// their keypoints, so they are not held during the ortho (~100 kB per 1080p
+// frame: a stream's Finish()). The other fields are left as they were.
+PipelineReport RunSurvey(Survey&& survey, const std::string& out_dir, const PipelineOptions& options,
+                         PipelineReport report = {});
 
 // Stages "fuse" and "terrain" on a flight already in memory (the streaming
 // API builds it from the pushed samples; its frames must exist, already
