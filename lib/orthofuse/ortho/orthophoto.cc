@@ -1767,6 +1767,27 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
                               checked_interpolant(ca, bc, br, bc1, br1, plan.pa, &ia) &&
                               checked_interpolant(cb, bc, br, bc1, br1, plan.pb, &ib);
           bool used_a = false, used_b = false;
+          // Cell (r, c) of the pair: the better-scored frame (a when a_first)
+          // at p1 with weight lambda, the other at second()'s projection,
+          // computed only when it contributes (lambda < 1).
+          auto blend = [&](int r, int c, double lambda, bool a_first, const Projection& p1, auto&& second) {
+            const Candidate& c1st = a_first ? ca : cb;
+            const Candidate& c2nd = a_first ? cb : ca;
+            float rgb[3];
+            if (lambda < 1.0) {
+              float rgb_1[3] = {0, 0, 0}, rgb_2[3];
+              if (lambda > 0) resampler.Sample(c1st, p1, rgb_1);
+              resampler.Sample(c2nd, second(), rgb_2);
+              const float l = static_cast<float>(lambda);
+              for (int ch = 0; ch < 3; ++ch) rgb[ch] = l * rgb_1[ch] + (1 - l) * rgb_2[ch];
+              if (lambda > 0) (a_first ? used_a : used_b) = true;
+              (a_first ? used_b : used_a) = true;
+            } else {
+              resampler.Sample(c1st, p1, rgb);
+              (a_first ? used_a : used_b) = true;
+            }
+            put(r, c, rgb, lambda >= 0.5 ? c1st.frame : c2nd.frame);
+          };
           // With interpolated positions, the seam distance too: it is as
           // smooth (a ratio of the two views' geometry), checked at the same
           // points against kMaxSeamErrorGsd (a lambda error < 0.003).
@@ -1809,8 +1830,6 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
                 }
                 ++block_pair_cells;
                 const bool a_first = sab >= 0;
-                const Candidate& c1st = a_first ? ca : cb;
-                const Candidate& c2nd = a_first ? cb : ca;
                 const Projection& l1 = a_first ? la : lb;
                 const Projection& s1 = a_first ? sa : sb;
                 Projection p1;
@@ -1822,26 +1841,15 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
                   p1.range = l1.range + k * s1.range;
                   lambda *= edge_weight(p1);
                 }
-                float rgb[3];
-                if (lambda < 1.0) {
+                blend(r, c, lambda, a_first, p1, [&] {
                   const Projection& l2 = a_first ? lb : la;
                   const Projection& s2 = a_first ? sb : sa;
                   Projection p2;
                   p2.u = l2.u + k * s2.u;
                   p2.v = l2.v + k * s2.v;
                   p2.r2 = l2.r2 + k * s2.r2;
-                  float rgb_1[3] = {0, 0, 0}, rgb_2[3];
-                  if (lambda > 0) resampler.Sample(c1st, p1, rgb_1);
-                  resampler.Sample(c2nd, p2, rgb_2);
-                  const float l = static_cast<float>(lambda);
-                  for (int ch = 0; ch < 3; ++ch) rgb[ch] = l * rgb_1[ch] + (1 - l) * rgb_2[ch];
-                  if (lambda > 0) (a_first ? used_a : used_b) = true;
-                  (a_first ? used_b : used_a) = true;
-                } else {
-                  resampler.Sample(c1st, p1, rgb);
-                  (a_first ? used_a : used_b) = true;
-                }
-                put(r, c, rgb, lambda >= 0.5 ? c1st.frame : c2nd.frame);
+                  return p2;
+                });
               }
             }
             pair_here += block_pair_cells;
@@ -1909,20 +1917,7 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
                   lambda *= edge_weight(p1);
                 }
               }
-              float rgb[3];
-              if (lambda < 1.0) {
-                float rgb_1[3] = {0, 0, 0}, rgb_2[3];
-                if (lambda > 0) resampler.Sample(c1st, p1st, rgb_1);
-                resampler.Sample(c2nd, p2nd, rgb_2);
-                const float l = static_cast<float>(lambda);
-                for (int ch = 0; ch < 3; ++ch) rgb[ch] = l * rgb_1[ch] + (1 - l) * rgb_2[ch];
-                if (lambda > 0) (a_first ? used_a : used_b) = true;
-                (a_first ? used_b : used_a) = true;
-              } else {
-                resampler.Sample(c1st, p1st, rgb);
-                (a_first ? used_a : used_b) = true;
-              }
-              put(r, c, rgb, lambda >= 0.5 ? c1st.frame : c2nd.frame);
+              blend(r, c, lambda, a_first, p1st, [&]() -> const Projection& { return p2nd; });
               ++pair_here;
               faded_here += plan.faded;
               interp_here += interp;
