@@ -1944,20 +1944,19 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
       }
       if (!render) break;
     }
-    const int rows_now = std::min(height, band_row0 + tp) - band_row0;
+    const int band_rows = band_rows_of(band);
     for (int k = 0; k < tiles_x; ++k) {
       const bool wrote = !tiles[static_cast<size_t>(band) * tiles_x + k].frames.empty();
       // Leading rows of the buffer that may hold pixels in this column (a
       // partial last band clears and writes only its own rows).
       int& d = dirty_rows_buf[band % 2][k];
-      d = wrote ? std::max(d, rows_now) : (column_dirty[k] && d <= rows_now ? 0 : d);
+      d = wrote ? std::max(d, band_rows) : (column_dirty[k] && d <= band_rows ? 0 : d);
       column_dirty[k] = wrote;
     }
     for (size_t i = 0; i < n; ++i) {
       if (last_band[i] == band) cache.Release(i);
     }
     if (encode_tiles) continue;
-    const int band_rows = band_rows_of(band);
     if (sink_done.valid()) sink_done.get();  // band - 1 is out: rethrows its error
     const uint8_t* rgba = band_rgba.data();
     const int32_t* source = options.keep_source_map ? band_source.data() : nullptr;
