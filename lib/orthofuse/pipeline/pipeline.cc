@@ -594,17 +594,6 @@ namespace {
 // ExtractAndMatch, taking the precomputed features from *consumable (the
 // survey's own, moved) when it is given.
 Observations ExtractAndMatchImpl(const Survey& survey, std::vector<feature::FeatureSet>* consumable,
-                                 const PipelineOptions& options, PipelineReport* report);
-
-}  // namespace
-
-Observations ExtractAndMatch(const Survey& survey, const PipelineOptions& options, PipelineReport* report) {
-  return ExtractAndMatchImpl(survey, nullptr, options, report);
-}
-
-namespace {
-
-Observations ExtractAndMatchImpl(const Survey& survey, std::vector<feature::FeatureSet>* consumable,
                                  const PipelineOptions& options, PipelineReport* report) {
   if (std::string e = options.Validate(); !e.empty()) throw OptionsError("PipelineOptions: " + e);
   const ThreadScope threads(options.threads);
@@ -699,6 +688,10 @@ Observations ExtractAndMatchImpl(const Survey& survey, std::vector<feature::Feat
 }
 
 }  // namespace
+
+Observations ExtractAndMatch(const Survey& survey, const PipelineOptions& options, PipelineReport* report) {
+  return ExtractAndMatchImpl(survey, nullptr, options, report);
+}
 
 SparseModel Reconstruct(const Survey& survey, Observations&& observations, const PipelineOptions& options,
                         PipelineReport* report) {
@@ -925,23 +918,8 @@ ProvisionalPass RunProvisionalPass(const Survey& survey, const PipelineOptions& 
 
 namespace {
 
-PipelineReport RunSurveyImpl(const Survey& survey, std::vector<feature::FeatureSet>* consumable,
-                             const std::string& out_dir, const PipelineOptions& options, PipelineReport report);
-
-}  // namespace
-
-PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const PipelineOptions& options,
-                         PipelineReport report) {
-  return RunSurveyImpl(survey, nullptr, out_dir, options, std::move(report));
-}
-
-PipelineReport RunSurvey(Survey&& survey, const std::string& out_dir, const PipelineOptions& options,
-                         PipelineReport report) {
-  return RunSurveyImpl(survey, &survey.precomputed_features, out_dir, options, std::move(report));
-}
-
-namespace {
-
+// RunSurvey; consumable: the survey's own precomputed features, moved into
+// the matching (RunSurvey(Survey&&)), else null.
 PipelineReport RunSurveyImpl(const Survey& survey, std::vector<feature::FeatureSet>* consumable,
                              const std::string& out_dir, const PipelineOptions& options, PipelineReport report) {
   if (std::string e = options.Validate(); !e.empty()) throw OptionsError("PipelineOptions: " + e);
@@ -1109,6 +1087,16 @@ PipelineReport RunSurveyImpl(const Survey& survey, std::vector<feature::FeatureS
 }
 
 }  // namespace
+
+PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const PipelineOptions& options,
+                         PipelineReport report) {
+  return RunSurveyImpl(survey, nullptr, out_dir, options, std::move(report));
+}
+
+PipelineReport RunSurvey(Survey&& survey, const std::string& out_dir, const PipelineOptions& options,
+                         PipelineReport report) {
+  return RunSurveyImpl(survey, &survey.precomputed_features, out_dir, options, std::move(report));
+}
 
 PipelineReport Run(const std::string& input_dir, const std::string& out_dir, const PipelineOptions& options) {
   if (std::string e = options.Validate(); !e.empty()) throw OptionsError("PipelineOptions: " + e);
