@@ -175,9 +175,19 @@ struct Result {
   // Finish() reading them back, s, on a helper thread while it fuses and
   // builds the terrain (on its critical path only when longer than those).
   double stream_feature_spill_read_s = 0;
-  // Bytes of the pairs the used provisional passes matched (kept in memory
-  // for Finish() to reuse: O(flight), docs/api.md "Stream memory").
+  // The pair cache (the pairs the used provisional passes matched, for the
+  // later passes and Finish() to reuse; docs/api.md "Stream memory"):
+  // its bytes at Finish() as if every pair's matches were in memory (what
+  // resident_pair_frames = 0 holds), the peak it held in memory (keys,
+  // priors and match counts of all pairs, the matches of the resident
+  // window's), the pairs whose matches went to the spill file
+  // (StreamConfig::resident_pair_frames), the file's size, and the time
+  // reading spilled matches back (SfM passes and Finish()'s match stage), s.
   size_t stream_match_cache_bytes = 0;
+  size_t stream_match_cache_bytes_resident_max = 0;
+  size_t stream_match_pairs_spilled = 0;
+  size_t stream_match_spill_file_bytes = 0;
+  double stream_match_spill_read_s = 0;
 };
 
 // Sensor set-up of a stream: what the sensor.yaml files of a flight folder
@@ -257,6 +267,17 @@ struct StreamConfig {
   // 3000 frames hold ~6.7 MB instead of ~315 MB. The result is the same bit
   // for bit. 0 = keep all in memory. >= 0.
   int resident_feature_frames = 64;
+  // The pair cache of the provisional passes (the pairs they matched, which
+  // the later passes and Finish() reuse): the matches of the pairs whose
+  // later frame is among the latest this many frames of the last used pass
+  // stay in memory; older pairs' go to one append-only spill file in
+  // work_dir (pairs.spill, written and read by the provisional worker, read
+  // by Finish()'s match stage, deleted by Finish() and the destructor),
+  // leaving in memory their keys, priors and match counts (what a pass's
+  // reuse decision reads). ~11 kB per frame of matches on a 1080p road
+  // flight (~33 MB at 3000 frames) against ~1.3 kB left per frame. The
+  // result is the same bit for bit. 0 = keep all in memory. >= 0.
+  int resident_pair_frames = 64;
   // Provisional passes (only with extract_while_streaming: they use the
   // features extracted during the flight; off without it): a background worker
   // processes the flight so far at every multiple of this many frames: fuse,

@@ -138,6 +138,7 @@ typedef struct orthofuse_stream_config {
   int decode_ahead_frames;     /* the latest frames kept decoded for finish's ortho (default 40; 0 = off) */
   int decode_ahead_max_mb;     /* ... at most this many MB of them (default 256, >= 1) */
   int resident_feature_frames; /* features of the latest frames kept in memory, older spilled (default 64; 0 = all) */
+  int resident_pair_frames;    /* the pair cache's matches of the latest frames kept in memory (default 64; 0 = all) */
   /* Provisional passes during the stream (StreamConfig::provisional_every_frames; 0 = none, else >= 4;
      only with extract_while_streaming), their settle lag (in [1, provisional_every_frames]), and the
      ortho tile cache they fill for finish (1 = on) with its tolerances (> 0). */

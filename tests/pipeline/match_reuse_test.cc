@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -81,10 +82,12 @@ TEST(MatchReuse, APassMatchesEveryPairOnceAndFinishTakesThemAsTheyWere) {
   EXPECT_TRUE(pass.world_from_cam.empty());  // no SfM
   ASSERT_EQ(pass.new_pairs.size(), s.plain.matches.size());
   for (const matching::PairMatches& m : s.plain.matches) {
-    const auto it = pass.new_pairs.find({m.frame_a, m.frame_b});
-    ASSERT_NE(it, pass.new_pairs.end());
-    ExpectSameMatches(it->second.matches, m);
-    EXPECT_EQ(it->second.prior_a.translation, s.survey.camera_priors[m.frame_a].world_from_x.translation);
+    const pipeline::CachedPairMatches* e = pass.new_pairs.Find(m.frame_a, m.frame_b);
+    ASSERT_NE(e, nullptr);
+    ASSERT_TRUE(e->matches);
+    ExpectSameMatches(*e->matches, m);
+    EXPECT_EQ(e->num_matches, m.matches.size());
+    EXPECT_EQ(e->prior_a.translation, s.survey.camera_priors[m.frame_a].world_from_x.translation);
   }
 
   // A second pass over the same data takes every pair from the cache.
@@ -107,22 +110,27 @@ TEST(MatchReuse, APassMatchesEveryPairOnceAndFinishTakesThemAsTheyWere) {
 TEST(MatchReuse, PairsWhosePriorsMovedBeyondTheToleranceAreMatchedAgain) {
   const SampleSurvey& s = Sample();
   const pipeline::PipelineOptions o = TestOptions();
-  pipeline::PairMatchCache cache = pipeline::RunProvisionalPass(s.survey, o, {}, nullptr, false).new_pairs;
+  const pipeline::PairMatchCache matched =
+      pipeline::RunProvisionalPass(s.survey, o, {}, nullptr, false).new_pairs;
 
   // Frame 5's prior, as the cache remembers it, 0.5 m off (several px at
   // the sample's pixel footprint); every other entry's content is replaced by
   // a marker (no matches), so that a reused entry is recognisable.
   const uint32_t moved = 5;
   size_t with_moved = 0;
-  for (auto& [key, entry] : cache) {
-    if (key.first == moved) entry.prior_a.translation.x() += 0.5;
-    if (key.second == moved) entry.prior_b.translation.x() += 0.5;
+  pipeline::PairMatchCache cache;
+  for (const auto& [key, entry] : matched.pairs()) {
+    Rigid3d prior_a = entry.prior_a, prior_b = entry.prior_b;
+    matching::PairMatches m = *entry.matches;
+    if (key.first == moved) prior_a.translation.x() += 0.5;
+    if (key.second == moved) prior_b.translation.x() += 0.5;
     if (key.first == moved || key.second == moved) {
       ++with_moved;
     } else {
-      entry.matches.matches.clear();
-      entry.matches.verified = false;
+      m.matches.clear();
+      m.verified = false;
     }
+    cache.Put(std::move(m), prior_a, prior_b);
   }
   ASSERT_GT(with_moved, 2u);
 
@@ -147,6 +155,111 @@ TEST(MatchReuse, PairsWhosePriorsMovedBeyondTheToleranceAreMatchedAgain) {
   pipeline::PipelineReport loose;
   pipeline::ExtractAndMatch(finish, o, &loose);
   EXPECT_EQ(loose.num_pairs_reused, s.plain.matches.size());
+}
+
+// PairMatchCache::SpillBefore moves the matches of the pairs whose later
+// frame is before a given frame out of memory (here into a vector standing
+// for the stream's spill file), keeping their priors and match counts: a
+// matching-only pass decides reuse without reading them back; Finish()'s
+// match stage and an SfM pass read them through the cache's reader and give
+// what the resident cache gives.
+TEST(MatchReuse, SpilledPairsAreReadBackOnlyWhenTheirMatchesAreNeeded) {
+  const SampleSurvey& s = Sample();
+  const pipeline::PipelineOptions o = TestOptions();
+  const pipeline::PairMatchCache resident = pipeline::RunProvisionalPass(s.survey, o, {}, nullptr, false).new_pairs;
+  pipeline::PairMatchCache cache;
+  for (const auto& [key, e] : resident.pairs()) cache.Put(*e.matches, e.prior_a, e.prior_b);
+  ASSERT_EQ(cache.size(), resident.size());
+  std::vector<matching::PairMatches> store;
+  std::vector<pipeline::PairMatchCache::Key> reads;
+  cache.set_reader([&](const pipeline::PairMatchCache::Key& key, const pipeline::PairMatchCache::Place& place) {
+    reads.push_back(key);
+    EXPECT_EQ(place.bytes, 7u);
+    return store.at(place.offset);
+  });
+  const pipeline::PairMatchCache::Writer write = [&](const matching::PairMatches& m) {
+    store.push_back(m);
+    return pipeline::PairMatchCache::Place{store.size() - 1, 7};
+  };
+  const size_t bytes0 = cache.ResidentBytes();
+  EXPECT_EQ(cache.num_spilled(), 0u);
+  EXPECT_GE(bytes0, cache.AllResidentBytes());  // capacity >= size
+  const uint32_t cut = 12;
+  size_t expected = 0, freed = 0;
+  for (const auto& [key, e] : cache.pairs()) {
+    if (key.second < cut) {
+      ++expected;
+      freed += sizeof(matching::PairMatches) + e.matches->matches.capacity() * sizeof(matching::FeatureMatch);
+    }
+  }
+  ASSERT_GT(expected, 10u);
+  ASSERT_LT(expected, cache.size());
+  EXPECT_EQ(cache.SpillBefore(cut, write), expected);
+  EXPECT_EQ(store.size(), expected);
+  EXPECT_EQ(cache.num_spilled(), expected);
+  EXPECT_EQ(cache.ResidentBytes(), bytes0 - freed);
+  EXPECT_EQ(cache.SpillBefore(cut, write), 0u);  // nothing more before that frame
+  for (const auto& [key, e] : cache.pairs()) {
+    const pipeline::CachedPairMatches& r = *resident.Find(key.first, key.second);
+    EXPECT_EQ(static_cast<bool>(e.matches), key.second >= cut);
+    EXPECT_EQ(e.num_matches, r.matches->matches.size());
+    EXPECT_EQ(e.prior_a.translation, r.prior_a.translation);
+    EXPECT_EQ(e.prior_b.rotation.coeffs(), r.prior_b.rotation.coeffs());
+  }
+  EXPECT_TRUE(reads.empty());
+
+  // A matching-only pass takes every pair without reading any back.
+  const pipeline::ProvisionalPass again = pipeline::RunProvisionalPass(s.survey, o, cache, nullptr, false);
+  EXPECT_EQ(again.pairs_reused, resident.size());
+  EXPECT_TRUE(reads.empty());
+
+  // Finish()'s match stage: the observations of the resident cache; the
+  // spilled pairs read back once each.
+  pipeline::Survey with_resident = s.survey, with_spilled = s.survey;
+  with_resident.matched_pairs = &resident;
+  with_spilled.matched_pairs = &cache;
+  const pipeline::Observations a = pipeline::ExtractAndMatch(with_resident, o);
+  const pipeline::Observations b = pipeline::ExtractAndMatch(with_spilled, o);
+  ASSERT_EQ(a.matches.size(), b.matches.size());
+  for (size_t i = 0; i < a.matches.size(); ++i) ExpectSameMatches(a.matches[i], b.matches[i]);
+  EXPECT_EQ(reads.size(), expected);
+  // An SfM pass: the same poses.
+  reads.clear();
+  const pipeline::ProvisionalPass sfm_a = pipeline::RunProvisionalPass(s.survey, o, resident, nullptr, true);
+  const pipeline::ProvisionalPass sfm_b = pipeline::RunProvisionalPass(s.survey, o, cache, nullptr, true);
+  EXPECT_EQ(reads.size(), expected);
+  ASSERT_EQ(sfm_a.world_from_cam.size(), s.survey.camera_priors.size());
+  ASSERT_EQ(sfm_b.world_from_cam.size(), sfm_a.world_from_cam.size());
+  EXPECT_GE(sfm_a.sfm.num_registered, 20u);
+  for (size_t i = 0; i < sfm_a.world_from_cam.size(); ++i) {
+    EXPECT_EQ(sfm_a.world_from_cam[i].translation, sfm_b.world_from_cam[i].translation) << i;
+    EXPECT_EQ(sfm_a.world_from_cam[i].rotation.coeffs(), sfm_b.world_from_cam[i].rotation.coeffs()) << i;
+  }
+
+  // A spilled pair matched again is resident again.
+  const pipeline::PairMatchCache::Key first = cache.pairs().begin()->first;
+  ASSERT_LT(first.second, cut);
+  const pipeline::CachedPairMatches& r = *resident.Find(first.first, first.second);
+  cache.Put(*r.matches, r.prior_a, r.prior_b);
+  EXPECT_EQ(cache.num_spilled(), expected - 1);
+  EXPECT_TRUE(cache.Find(first.first, first.second)->matches);
+
+  // A writer that fails on its third pair: the two before stay spilled, that
+  // one and the later ones resident; a later call spills them.
+  const size_t rest = cache.size() - cache.num_spilled();
+  int calls = 0;
+  EXPECT_THROW(cache.SpillBefore(1000,
+                                 [&](const matching::PairMatches& m) {
+                                   if (++calls == 3) throw std::runtime_error("disk full");
+                                   return write(m);
+                                 }),
+               std::runtime_error);
+  EXPECT_EQ(cache.num_spilled(), expected - 1 + 2);
+  EXPECT_EQ(cache.SpillBefore(1000, write), rest - 2);
+  EXPECT_EQ(cache.num_spilled(), cache.size());
+  EXPECT_EQ(cache.ResidentBytes(),
+            cache.size() * (sizeof(pipeline::PairMatchCache::Key) + sizeof(pipeline::CachedPairMatches)));
+  for (const auto& [key, e] : resident.pairs()) ExpectSameMatches(cache.Matches(key.first, key.second), *e.matches);
 }
 
 // RunSurvey on a survey given up (the stream's Finish()) moves its

@@ -247,6 +247,7 @@ void orthofuse_stream_config_init(orthofuse_stream_config* config) {
   config->decode_ahead_frames = d.decode_ahead_frames;
   config->decode_ahead_max_mb = d.decode_ahead_max_mb;
   config->resident_feature_frames = d.resident_feature_frames;
+  config->resident_pair_frames = d.resident_pair_frames;
   config->match_reuse_tolerance_px = d.match_reuse_tolerance_px;
   config->ortho_tile_cache = d.ortho_tile_cache ? 1 : 0;
   config->tile_tolerance_gsd = d.tile_tolerance_gsd;
@@ -312,6 +313,7 @@ orthofuse_status orthofuse_stream_start(orthofuse_pipeline* p, const orthofuse_s
   s.decode_ahead_frames = c->decode_ahead_frames;
   s.decode_ahead_max_mb = c->decode_ahead_max_mb;
   s.resident_feature_frames = c->resident_feature_frames;
+  s.resident_pair_frames = c->resident_pair_frames;
   s.match_reuse_tolerance_px = c->match_reuse_tolerance_px;
   s.ortho_tile_cache = c->ortho_tile_cache != 0;
   s.tile_tolerance_gsd = c->tile_tolerance_gsd;

@@ -117,6 +117,10 @@ std::string StreamConfig::Check() const {
     return "StreamConfig.resident_feature_frames must be >= 0 (0 = keep all in memory), got " +
            std::to_string(resident_feature_frames);
   }
+  if (resident_pair_frames < 0) {
+    return "StreamConfig.resident_pair_frames must be >= 0 (0 = keep all in memory), got " +
+           std::to_string(resident_pair_frames);
+  }
   if (!Positive(preview_gsd_m)) return "StreamConfig.preview_gsd_m must be > 0 m";
   if (!Positive(preview_agl_m)) return "StreamConfig.preview_agl_m must be > 0 m";
   if (provisional_every_frames != 0 && provisional_every_frames < 4) {

@@ -35,6 +35,7 @@
 #include <omp.h>
 
 #include "orthofuse/api/feature_spill.h"
+#include "orthofuse/api/pair_spill.h"
 #include "orthofuse/feature/extractor.h"
 #include "orthofuse/matching/matcher.h"
 #include "orthofuse/ortho/frame_image.h"
@@ -323,6 +324,14 @@ struct Pipeline::Impl {
 #ifdef ORTHOFUSE_API_HAVE_PIPELINE
   std::optional<PendingPass> pending;
   pipeline::PairMatchCache match_cache;               // worker only
+  // The matches of cached pairs older than resident_pair_frames (before the
+  // last used pass's checkpoint) go to `pair_spill` (open only with a window
+  // and provisional passes; written and read by the worker, then read by
+  // Finish; removed by Finish and the destructor). Worker only, then Finish.
+  api::PairSpill pair_spill;
+  std::string pair_spill_error;       // an append failed: no more spilling (a Finish() warning)
+  size_t pair_cache_bytes_max = 0;    // the peak of match_cache.ResidentBytes()
+  double pair_spill_read_s = 0;       // reading spilled matches back
   std::unique_ptr<ortho::OrthoTileCache> tile_cache;  // worker, then Finish
 #endif
 
@@ -739,6 +748,24 @@ struct Pipeline::Impl {
     return settled;
   }
 
+  // The cache's peak is taken with the new pairs in; then the matches of
+  // the pairs whose later frame is older than resident_pair_frames before
+  // `frames` go to the spill file (an append that fails stops the spilling:
+  // the pairs stay in memory, the result is the same, Finish() warns).
+  void SpillOldPairs(int frames) {
+    pair_cache_bytes_max = std::max(pair_cache_bytes_max, match_cache.ResidentBytes());
+    const int window = config.resident_pair_frames;
+    if (!pair_spill.is_open() || !pair_spill_error.empty() || window <= 0 || frames <= window) return;
+    try {
+      match_cache.SpillBefore(static_cast<uint32_t>(frames - window), [&](const matching::PairMatches& m) {
+        const api::PairSpill::Entry e = pair_spill.Append(m);
+        return pipeline::PairMatchCache::Place{e.offset, e.bytes};
+      });
+    } catch (const std::exception& e) {
+      pair_spill_error = std::string(e.what()) + " (the later pairs stayed in memory)";
+    }
+  }
+
   // Uses the pending pass: its matched pairs join the pair cache (Finish
   // reuses them); with SfM, it renders the tiles its settled frames (older
   // than its checkpoint by settle_frames) alone touch into the tile cache and
@@ -748,8 +775,8 @@ struct Pipeline::Impl {
     const Timer wall;
     const double cpu0 = ThreadCpuSeconds();
     std::string error;
-    for (auto& [key, entry] : pp.pass.new_pairs) match_cache[key] = std::move(entry);
-    pp.pass.new_pairs.clear();
+    match_cache.Merge(std::move(pp.pass.new_pairs));
+    SpillOldPairs(pp.frames);
     if (tile_cache && config.provisional_sfm) {
       try {
         const std::vector<bool>& settled = pp.settled;
@@ -956,6 +983,20 @@ void Pipeline::Start(const StreamConfig& config) {
 #ifdef ORTHOFUSE_API_HAVE_PIPELINE
   s.pending.reset();
   s.match_cache.clear();
+  s.pair_spill.Remove();
+  s.pair_spill_error.clear();
+  s.pair_cache_bytes_max = 0;
+  s.pair_spill_read_s = 0;
+  if (provisional && s.config.resident_pair_frames > 0) {
+    s.pair_spill.Open(s.work_dir + "/pairs.spill");  // throws naming the file
+    s.match_cache.set_reader([&s](const pipeline::PairMatchCache::Key& key,
+                                  const pipeline::PairMatchCache::Place& place) {
+      const Timer t;
+      matching::PairMatches m = s.pair_spill.Read(key.first, key.second, {place.offset, place.bytes});
+      s.pair_spill_read_s += t.ElapsedSeconds();  // the worker's, then Finish's (one at a time)
+      return m;
+    });
+  }
   s.tile_cache.reset();
   if (provisional && s.config.ortho_tile_cache) s.tile_cache = std::make_unique<ortho::OrthoTileCache>();
   s.decoded.reset();
@@ -1209,6 +1250,14 @@ Result Pipeline::Finish() {
     s.RequireRunning("Finish");
   }
   std::lock_guard<std::mutex> frame_lock(s.frame_mu);  // no frame half pushed
+#ifdef ORTHOFUSE_API_HAVE_PIPELINE
+  // The pair spill file is removed on every way out (each joins the
+  // provisional worker first).
+  struct RemoveOnExit {
+    api::PairSpill& f;
+    ~RemoveOnExit() { f.Remove(); }
+  } pair_spill_guard{s.pair_spill};
+#endif
   s.StopWorker();  // preview and extractor; later pushes throw OptionsError
   s.DrainSpooler();
 #ifdef ORTHOFUSE_API_HAVE_PIPELINE
@@ -1394,6 +1443,7 @@ Result Pipeline::Finish() {
     survey.match_reuse_tolerance_px = s.config.match_reuse_tolerance_px;
   }
   if (!spill_warning.empty()) report.warnings.push_back("stream: " + spill_warning);
+  if (!s.pair_spill_error.empty()) report.warnings.push_back("stream: " + s.pair_spill_error);
   int warm_started = 0;
   for (const auto& k : survey.known_world_from_cam) warm_started += k ? 1 : 0;
   // The survey is given up: its features are freed once the SfM has them.
@@ -1410,10 +1460,11 @@ Result Pipeline::Finish() {
   r.stream_feature_bytes_pass_max = pass_max;
   r.stream_feature_frames_spilled = spilled;
   r.stream_feature_spill_read_s = spill_read_s;
-  for (const auto& [key, entry] : matched_pairs) {
-    r.stream_match_cache_bytes +=
-        sizeof(key) + sizeof(entry) + entry.matches.matches.capacity() * sizeof(matching::FeatureMatch);
-  }
+  r.stream_match_cache_bytes = matched_pairs.AllResidentBytes();
+  r.stream_match_cache_bytes_resident_max = s.pair_cache_bytes_max;
+  r.stream_match_pairs_spilled = matched_pairs.num_spilled();
+  r.stream_match_spill_file_bytes = s.pair_spill.size();
+  r.stream_match_spill_read_s = s.pair_spill_read_s;
   r.frames_warm_started = warm_started;
 #else
   {

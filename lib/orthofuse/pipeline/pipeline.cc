@@ -28,6 +28,7 @@
 #include <mutex>
 #include <optional>
 #include <sstream>
+#include <stdexcept>
 #include <utility>
 
 #include "orthofuse/feature/extractor.h"
@@ -354,10 +355,110 @@ double PriorShiftPx(const Rigid3d& before, const Rigid3d& now, double focal_px, 
   return moved_m / (height_m / focal_px) + turned_rad * focal_px;
 }
 
-const matching::PairMatches* ReusablePair(const Survey& survey, const PairMatchCache& cache, uint32_t a,
-                                          uint32_t b, double tolerance_px) {
-  const auto it = cache.find({a, b});
-  if (it == cache.end()) return nullptr;
+namespace {
+
+size_t EntryBytes(const CachedPairMatches& e) {
+  size_t bytes = sizeof(PairMatchCache::Key) + sizeof(CachedPairMatches);
+  if (e.matches) {
+    bytes += sizeof(matching::PairMatches) + e.matches->matches.capacity() * sizeof(matching::FeatureMatch);
+  }
+  return bytes;
+}
+
+}  // namespace
+
+void PairMatchCache::Put(matching::PairMatches m, const Rigid3d& prior_a, const Rigid3d& prior_b) {
+  const Key key{m.frame_a, m.frame_b};
+  const auto [it, inserted] = pairs_.try_emplace(key);
+  CachedPairMatches& e = it->second;
+  const bool was_resident = !inserted && e.matches;
+  if (!inserted) {
+    resident_bytes_ -= EntryBytes(e);
+    if (!e.matches) --num_spilled_;
+  }
+  e.prior_a = prior_a;
+  e.prior_b = prior_b;
+  e.num_matches = static_cast<uint32_t>(m.matches.size());
+  e.matches = std::make_unique<matching::PairMatches>(std::move(m));
+  e.spill_offset = e.spill_bytes = 0;
+  resident_bytes_ += EntryBytes(e);
+  if (!was_resident) resident_keys_.push_back(key);
+}
+
+void PairMatchCache::Merge(PairMatchCache&& other) {
+  for (auto& [key, e] : other.pairs_) {
+    if (!e.matches) throw std::logic_error("PairMatchCache::Merge: a spilled entry");
+    Put(std::move(*e.matches), e.prior_a, e.prior_b);
+  }
+  other.clear();
+}
+
+const CachedPairMatches* PairMatchCache::Find(uint32_t a, uint32_t b) const {
+  const auto it = pairs_.find({a, b});
+  return it == pairs_.end() ? nullptr : &it->second;
+}
+
+matching::PairMatches PairMatchCache::Matches(uint32_t a, uint32_t b) const {
+  const CachedPairMatches& e = pairs_.at({a, b});
+  if (e.matches) return *e.matches;
+  if (!reader_) throw std::logic_error("PairMatchCache: a spilled pair and no reader");
+  return reader_({a, b}, Place{e.spill_offset, e.spill_bytes});
+}
+
+size_t PairMatchCache::SpillBefore(uint32_t frame, const Writer& write) {
+  size_t moved = 0;
+  std::vector<Key> keep;
+  std::sort(resident_keys_.begin(), resident_keys_.end());  // key order: the file's order is the flight's
+  size_t i = 0;
+  try {
+    for (; i < resident_keys_.size(); ++i) {
+      const Key& key = resident_keys_[i];
+      CachedPairMatches& e = pairs_.at(key);
+      if (key.second >= frame) {
+        keep.push_back(key);
+        continue;
+      }
+      const Place place = write(*e.matches);
+      resident_bytes_ -= EntryBytes(e);
+      e.matches.reset();
+      e.spill_offset = place.offset;
+      e.spill_bytes = place.bytes;
+      resident_bytes_ += EntryBytes(e);
+      ++num_spilled_;
+      ++moved;
+    }
+  } catch (...) {
+    keep.insert(keep.end(), resident_keys_.begin() + static_cast<std::ptrdiff_t>(i), resident_keys_.end());
+    resident_keys_ = std::move(keep);
+    throw;
+  }
+  resident_keys_ = std::move(keep);
+  return moved;
+}
+
+void PairMatchCache::clear() {
+  pairs_.clear();
+  reader_ = nullptr;
+  resident_keys_.clear();
+  resident_keys_.shrink_to_fit();
+  resident_bytes_ = 0;
+  num_spilled_ = 0;
+}
+
+size_t PairMatchCache::AllResidentBytes() const {
+  size_t bytes = resident_bytes_;
+  for (const auto& [key, e] : pairs_) {
+    if (!e.matches) {
+      bytes += sizeof(matching::PairMatches) + size_t{e.num_matches} * sizeof(matching::FeatureMatch);
+    }
+  }
+  return bytes;
+}
+
+const CachedPairMatches* ReusablePair(const Survey& survey, const PairMatchCache& cache, uint32_t a, uint32_t b,
+                                      double tolerance_px) {
+  const CachedPairMatches* entry = cache.Find(a, b);
+  if (!entry) return nullptr;
   const CameraModel& cam = survey.flight.cam.model;
   const double focal_px = 0.5 * (cam.fx + cam.fy);
   auto within = [&](uint32_t frame, const Rigid3d& then) {
@@ -368,8 +469,8 @@ const matching::PairMatches* ReusablePair(const Survey& survey, const PairMatchC
     if (!std::isfinite(ground)) ground = survey.ground_height_m;
     return PriorShiftPx(then, now, focal_px, c.z() - ground) <= tolerance_px;
   };
-  if (!within(a, it->second.prior_a) || !within(b, it->second.prior_b)) return nullptr;
-  return &it->second.matches;
+  if (!within(a, entry->prior_a) || !within(b, entry->prior_b)) return nullptr;
+  return entry;
 }
 
 std::mutex& PhotoLoaderMutex() {
@@ -644,7 +745,7 @@ Observations ExtractAndMatchImpl(const Survey& survey, std::vector<feature::Feat
   matching::MatchFlightStats ms;
   // Pairs a provisional pass matched with (nearly) these priors are taken
   // from it; the rest are matched now, and the two merged in `pairs` order.
-  std::vector<const matching::PairMatches*> reused(pairs.size(), nullptr);
+  std::vector<const CachedPairMatches*> reused(pairs.size(), nullptr);
   std::vector<matching::ImagePair> todo;
   for (size_t i = 0; i < pairs.size(); ++i) {
     if (survey.matched_pairs) {
@@ -663,11 +764,12 @@ Observations ExtractAndMatchImpl(const Survey& survey, std::vector<feature::Feat
     size_t next = 0;
     for (size_t i = 0; i < pairs.size(); ++i) {
       if (reused[i]) {
-        obs.matches.push_back(*reused[i]);
+        // Resident: a copy; spilled: read back (the same bytes).
+        obs.matches.push_back(survey.matched_pairs->Matches(pairs[i].a, pairs[i].b));
         ++ms.num_pairs;
-        if (reused[i]->verified) {
+        if (obs.matches.back().verified) {
           ++ms.num_verified;
-          ms.num_inliers += reused[i]->matches.size();
+          ms.num_inliers += obs.matches.back().matches.size();
         }
       } else {
         obs.matches.push_back(std::move(fresh.at(next++)));
@@ -875,10 +977,9 @@ ProvisionalPass RunProvisionalPass(const Survey& survey, const PipelineOptions& 
   std::vector<matching::PairMatches> fresh =
       matching::MatchFlight(features, priors, flight.cam.model, ground, todo, mopt, &ms);
   for (matching::PairMatches& m : fresh) {
-    CachedPairMatches& entry = pass.new_pairs[{m.frame_a, m.frame_b}];
-    entry.prior_a = priors.at(m.frame_a).world_from_cam;
-    entry.prior_b = priors.at(m.frame_b).world_from_cam;
-    entry.matches = std::move(m);
+    const Rigid3d& prior_a = priors.at(m.frame_a).world_from_cam;
+    const Rigid3d& prior_b = priors.at(m.frame_b).world_from_cam;
+    pass.new_pairs.Put(std::move(m), prior_a, prior_b);
   }
   pass.pairs_matched = todo.size();
   pass.pairs_reused = pairs.size() - todo.size();
@@ -897,9 +998,8 @@ ProvisionalPass RunProvisionalPass(const Survey& survey, const PipelineOptions& 
   }
   obs.matches.reserve(pairs.size());
   for (const matching::ImagePair& p : pairs) {
-    const auto fresh_it = pass.new_pairs.find({p.a, p.b});
-    obs.matches.push_back(fresh_it != pass.new_pairs.end() ? fresh_it->second.matches
-                                                           : cache.at({p.a, p.b}).matches);
+    const CachedPairMatches* fresh_entry = pass.new_pairs.Find(p.a, p.b);
+    obs.matches.push_back(fresh_entry ? *fresh_entry->matches : cache.Matches(p.a, p.b));  // (spilled: read back)
   }
 
   SparseModel model = Reconstruct(survey, std::move(obs), options, report);

@@ -65,11 +65,69 @@ const char* TerrainSourceName(TerrainSource source);  // "radar", "plane", "none
 // refined priors newly select) or whose priors have since moved by more
 // than the reuse tolerance (PriorShiftPx), so the matching cost of a pass is
 // bounded by the new frames.
+// The matches of a pair may leave memory (SpillBefore: the streaming API's
+// pair spill file, StreamConfig::resident_pair_frames): its entry then keeps
+// only what the reuse decision needs (the priors, the match count) and where
+// the matches went; the cache's reader brings them back, the same bytes, when
+// a stage needs them (Matches).
 struct CachedPairMatches {
-  matching::PairMatches matches;
   Rigid3d prior_a, prior_b;  // world_from_cam of frame_a / frame_b when matched
+  uint32_t num_matches = 0;  // verified inliers (matches->matches.size(), also once spilled)
+  std::unique_ptr<matching::PairMatches> matches;  // null once spilled
+  uint64_t spill_offset = 0, spill_bytes = 0;      // once spilled: its record (the reader's)
 };
-using PairMatchCache = std::map<std::pair<uint32_t, uint32_t>, CachedPairMatches>;
+
+class PairMatchCache {
+ public:
+  using Key = std::pair<uint32_t, uint32_t>;  // (frame_a, frame_b)
+  using Map = std::map<Key, CachedPairMatches>;
+  struct Place {  // where spilled matches went
+    uint64_t offset = 0, bytes = 0;
+  };
+  // Stores a pair's matches out of memory (throws on an I/O error).
+  using Writer = std::function<Place(const matching::PairMatches&)>;
+  // Reads back what a Writer stored for `key` (throws on an I/O error or a
+  // damaged record, naming the file).
+  using Reader = std::function<matching::PairMatches(const Key& key, const Place& place)>;
+
+  // Adds pair (m.frame_a, m.frame_b) matched with these priors, resident,
+  // replacing the cache's entry of that pair (a spilled record of it is then
+  // unused).
+  void Put(matching::PairMatches m, const Rigid3d& prior_a, const Rigid3d& prior_b);
+  // Put of every entry of `other` (all resident); `other` is left empty.
+  void Merge(PairMatchCache&& other);
+  const CachedPairMatches* Find(uint32_t a, uint32_t b) const;  // null when absent
+  // A copy of pair (a, b)'s matches: the resident ones, or read back through
+  // the reader. Throws std::out_of_range when the pair is absent, and what
+  // the reader throws.
+  matching::PairMatches Matches(uint32_t a, uint32_t b) const;
+  // Moves the matches of the resident pairs whose frame_b < `frame` out of
+  // memory through `write` (in key order) and returns how many. Throws what
+  // `write` throws: that pair and the later ones stay resident, the ones
+  // written before stay spilled.
+  size_t SpillBefore(uint32_t frame, const Writer& write);
+  void set_reader(Reader reader) { reader_ = std::move(reader); }
+
+  const Map& pairs() const { return pairs_; }
+  size_t size() const { return pairs_.size(); }
+  bool empty() const { return pairs_.empty(); }
+  void clear();  // also the reader
+  size_t num_spilled() const { return num_spilled_; }  // entries whose matches are out of memory
+  // Bytes held in memory: keys + entries (each sizeof(Key) +
+  // sizeof(CachedPairMatches)) + resident matches (sizeof(PairMatches) +
+  // capacity x sizeof(FeatureMatch)); map nodes' own pointers not counted.
+  size_t ResidentBytes() const { return resident_bytes_; }
+  // What ResidentBytes would be with every pair resident (spilled ones
+  // counted at their match count).
+  size_t AllResidentBytes() const;
+
+ private:
+  Map pairs_;
+  Reader reader_;
+  std::vector<Key> resident_keys_;  // of the resident entries, in the order they became resident
+  size_t resident_bytes_ = 0;
+  size_t num_spilled_ = 0;
+};
 
 // Input of the stages after the sensor front end.
 struct Survey {
@@ -329,11 +387,12 @@ double PriorShiftPx(const Rigid3d& before, const Rigid3d& now, double focal_px, 
 
 // Where `cache` holds pair (a, b) matched with priors that moved by at most
 // `tolerance_px` (PriorShiftPx, at the camera heights above `survey`'s
-// ground) to the survey's priors: the cached matches; else null. A cache
-// entry matched with exactly the survey's priors is what matching the pair
-// now would give (MatchFlight seeds every pair by its frames).
-const matching::PairMatches* ReusablePair(const Survey& survey, const PairMatchCache& cache, uint32_t a,
-                                          uint32_t b, double tolerance_px);
+// ground) to the survey's priors: the cache entry (its matches, resident or
+// spilled, from cache.Matches(a, b)); else null. A cache entry matched with
+// exactly the survey's priors is what matching the pair now would give
+// (MatchFlight seeds every pair by its frames). Reads no spilled matches.
+const CachedPairMatches* ReusablePair(const Survey& survey, const PairMatchCache& cache, uint32_t a, uint32_t b,
+                                      double tolerance_px);
 
 struct ProvisionalPass {
   std::vector<Rigid3d> world_from_cam;  // per frame: SfM where registered, else the prior
