@@ -9,6 +9,9 @@ if(TARGET orthofuse_pipeline)
   orthofuse_add_test(api_stream_test
     SRCS stream_test.cc
     DEPS orthofuse::orthofuse orthofuse::ortho orthofuse::io orthofuse::sensor orthofuse::feature)
+  orthofuse_add_test(api_pair_spill_test
+    SRCS pair_spill_test.cc
+    DEPS orthofuse::orthofuse orthofuse::matching orthofuse::sensor)
 endif()
 orthofuse_add_test(api_preview_test
   SRCS preview_test.cc
