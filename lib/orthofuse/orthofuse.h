@@ -274,9 +274,10 @@ struct StreamConfig {
   // work_dir (pairs.spill, written and read by the provisional worker, read
   // by Finish()'s match stage, deleted by Finish() and the destructor),
   // leaving in memory their keys, priors and match counts (what a pass's
-  // reuse decision reads). ~11 kB per frame of matches on a 1080p road
-  // flight (~33 MB at 3000 frames) against ~1.3 kB left per frame. The
-  // result is the same bit for bit. 0 = keep all in memory. >= 0.
+  // reuse decision reads: 168 B per pair). 1080p road flights: 11.4 kB per
+  // frame in all (84 frames, 2 strips) to 20 kB (300 frames, 8 strips;
+  // ~60 MB at 3000 frames), of which ~1.4 kB per frame stays. The result is
+  // the same bit for bit. 0 = keep all in memory. >= 0.
   int resident_pair_frames = 64;
   // Provisional passes (only with extract_while_streaming: they use the
   // features extracted during the flight; off without it): a background worker

@@ -175,7 +175,7 @@ TEST(ApiStreamPairSpill, BoundedResidentPairsSameResult) {
     // The peak is taken after a pass's pairs join, before the old ones
     // leave: after the last pass's (18 frames), the matches of the pairs
     // after frame 8 (those before spilled at 12 frames) plus every pair's
-    // key, priors and count (~150 B; on these 640x360 frames the pairs have
+    // key, priors and count (168 B; on these 640x360 frames the pairs have
     // ~30 matches, ~500 B each).
     EXPECT_LT(windowed.stream_match_cache_bytes_resident_max,
               all.stream_match_cache_bytes_resident_max * 17 / 20);

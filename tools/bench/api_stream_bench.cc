@@ -15,13 +15,14 @@
 //                    [--every K] [--settle W] [--cache | --no-cache] [--tol GSD] [--gain-tol R] [--compare-px
 //                    N]
 //                    [--match-only | --pass-sfm] [--reuse-tol PX] [--decode-ahead N]
-//                    [--resident-features N]
+//                    [--resident-features N] [--resident-pairs N]
 //   (--match-only: passes fuse, build the terrain and match only, the
 //   StreamConfig default; --pass-sfm: passes also run the warm-started SfM
 //   and the ortho DTM, StreamConfig::provisional_sfm; --decode-ahead:
 //   StreamConfig::decode_ahead_frames; --reuse-tol:
 //   StreamConfig::match_reuse_tolerance_px; --resident-features:
-//   StreamConfig::resident_feature_frames, 0 = all in memory)
+//   StreamConfig::resident_feature_frames, 0 = all in memory; --resident-pairs:
+//   StreamConfig::resident_pair_frames, 0 = all in memory)
 //   (--speed 1 = real time, 0 = as fast as possible; default 4)
 #include <algorithm>
 #include <cmath>
@@ -127,6 +128,7 @@ int main(int argc, char** argv) {
   int decode_ahead = defaults.decode_ahead_frames;
   double reuse_tol = defaults.match_reuse_tolerance_px;
   int resident_features = defaults.resident_feature_frames;
+  int resident_pairs = defaults.resident_pair_frames;
   int compare_px = 4096;
   for (int i = 3; i < argc; ++i) {
     const std::string a = argv[i];
@@ -158,6 +160,8 @@ int main(int argc, char** argv) {
       decode_ahead = std::atoi(argv[++i]);
     } else if (a == "--resident-features" && i + 1 < argc) {
       resident_features = std::atoi(argv[++i]);
+    } else if (a == "--resident-pairs" && i + 1 < argc) {
+      resident_pairs = std::atoi(argv[++i]);
     } else if (a == "--reuse-tol" && i + 1 < argc) {
       reuse_tol = std::atof(argv[++i]);
     } else if (a == "--compare-px" && i + 1 < argc) {
@@ -188,6 +192,7 @@ int main(int argc, char** argv) {
     config.decode_ahead_frames = decode_ahead;
     config.match_reuse_tolerance_px = reuse_tol;
     config.resident_feature_frames = resident_features;
+    config.resident_pair_frames = resident_pairs;
     config.tile_tolerance_gsd = tol;
     config.tile_gain_tolerance = gain_tol;
     std::printf(
@@ -228,7 +233,8 @@ int main(int argc, char** argv) {
         resident_features == 0 ? ": all in memory" : "", r.stream_feature_bytes_pass_max / 1048576.0,
         r.stream_feature_frames_spilled, r.stream_feature_spill_read_s);
     // What stays O(flight) in the stream (at the last push): the samples
-    // (the final fusion and radar DTM use all) and the pair-match cache.
+    // (the final fusion and radar DTM use all) and the pair-match cache's
+    // keys, priors and counts (its matches beyond the window spilled).
     const double mb = 1048576.0, nf = std::max(1, st.frames);
     const double imu_mb = st.imu_samples * sizeof(orthofuse::ImuSample) / mb;
     const double gnss_mb = st.gnss_samples * sizeof(orthofuse::GnssSample) / mb;
@@ -237,9 +243,17 @@ int main(int argc, char** argv) {
         mb;
     std::printf(
         "  O(flight) in memory: radar %zu returns %.2f MB (%.1f kB/frame), IMU %.2f MB (%.1f kB/frame), GNSS "
-        "%.2f MB (%.1f kB/frame), pair-match cache %.2f MB (%.1f kB/frame)\n",
+        "%.2f MB (%.1f kB/frame), pair-match cache resident peak %.2f MB (%.1f kB/frame; all in memory "
+        "%.2f MB, %.1f kB/frame)\n",
         st.radar_points, radar_mb, 1024 * radar_mb / nf, imu_mb, 1024 * imu_mb / nf, gnss_mb,
-        1024 * gnss_mb / nf, r.stream_match_cache_bytes / mb, r.stream_match_cache_bytes / 1024.0 / nf);
+        1024 * gnss_mb / nf, r.stream_match_cache_bytes_resident_max / mb,
+        r.stream_match_cache_bytes_resident_max / 1024.0 / nf, r.stream_match_cache_bytes / mb,
+        r.stream_match_cache_bytes / 1024.0 / nf);
+    std::printf(
+        "  pairs: window %d frames%s; %zu pairs spilled (file %.2f MB), read back in %.4f s (SfM passes + "
+        "Finish())\n",
+        resident_pairs, resident_pairs == 0 ? ": all in memory" : "", r.stream_match_pairs_spilled,
+        r.stream_match_spill_file_bytes / mb, r.stream_match_spill_read_s);
     double stages_cpu = 0;
     for (const orthofuse::StageTiming& s : r.stages) {
       std::printf("  %-8s %6.2f s wall %6.2f s CPU\n", s.name.c_str(), s.wall_s, s.cpu_s);
