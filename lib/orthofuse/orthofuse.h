@@ -155,6 +155,12 @@ struct Result {
     int frames_loaded = 0;
     size_t feature_bytes_loaded = 0;
     size_t tiles_rendered = 0, tiles_reused = 0, tiles_skipped = 0;
+    // Its radar terrain: a kept grid updated with the scans since the last
+    // pass and the last 80 m of path before them, and each run of scans
+    // whose poses this pass's fusion moved (with its own overlap): the
+    // scans whose returns it gridded (counted once per window), of
+    // radar_scans so far, and the moved ones.
+    size_t radar_scans_gridded = 0, radar_scans = 0, radar_scans_regridded = 0;
     std::vector<StageTiming> stages;        // fuse, terrain, match, sfm, dtm, tiles (wall only)
     std::vector<Transform> world_from_cam;  // per frame of the checkpoint: SfM, else the prior
   };
@@ -178,6 +184,11 @@ struct Result {
   // Bytes of the pairs the used provisional passes matched (kept in memory
   // for Finish() to reuse: O(flight), docs/api.md "Stream memory").
   size_t stream_match_cache_bytes = 0;
+  // Radar returns in memory during the stream (StreamConfig::resident_radar_scans):
+  // the peak count (20 bytes each), and the scans whose returns went to the
+  // spill file (Finish() reads them back once).
+  size_t stream_radar_points_resident_max = 0;
+  size_t stream_radar_scans_spilled = 0;
 };
 
 // Sensor set-up of a stream: what the sensor.yaml files of a flight folder
@@ -248,6 +259,17 @@ struct StreamConfig {
   // (docs/api.md). 0 = off; only with extract_while_streaming. >= 0.
   int decode_ahead_frames = 40;
   int decode_ahead_max_mb = 256;  // MB (2^20 bytes) of full frames kept, >= 1
+  // Radar returns of the latest this many scans stay in memory; older
+  // scans' go to one append-only spill file in work_dir (radar.spill,
+  // written by PushRadarScan, deleted by Finish() and the destructor), read
+  // back (page cache) by the preview's and the provisional passes' kept
+  // radar grids (a window of recent scans; older ones only when the fusion
+  // moved their poses) and once by Finish(). ~5 kB per scan on the
+  // simulated flights (250 returns at 20 bytes), ~50 kB per second at 10 Hz:
+  // the bulk of a stream's samples (docs/api.md "Stream memory"). 600 =
+  // 60 s at 10 Hz. The result is the same bit for bit. 0 = keep all in
+  // memory. >= 0.
+  int resident_radar_scans = 600;
   // Features of the frames extracted during the stream: the latest this many
   // frames' stay in memory; older ones go to one append-only spill file in
   // work_dir (features.spill, written by the extractor thread, deleted by

@@ -8,8 +8,11 @@ if(TARGET orthofuse_pipeline)
   target_compile_definitions(api_test PRIVATE ORTHOFUSE_API_HAVE_PIPELINE=1)
   orthofuse_add_test(api_stream_test
     SRCS stream_test.cc
-    DEPS orthofuse::orthofuse orthofuse::ortho orthofuse::io orthofuse::sensor orthofuse::feature)
+    DEPS orthofuse::orthofuse orthofuse_testing_sim orthofuse::ortho orthofuse::io orthofuse::sensor orthofuse::feature)
 endif()
+orthofuse_add_test(api_radar_store_test
+  SRCS radar_store_test.cc
+  DEPS orthofuse::orthofuse orthofuse_testing_sim orthofuse::sensor)
 orthofuse_add_test(api_preview_test
   SRCS preview_test.cc
   DEPS orthofuse::orthofuse orthofuse_testing_sim orthofuse::ortho orthofuse::io orthofuse::sensor

@@ -19,6 +19,7 @@
 #include "orthofuse/sensor/flight_io.h"
 #include "orthofuse/util/text.h"
 #include "testing/pose_matchers.h"
+#include "testing/synthetic_flight.h"
 
 namespace orthofuse {
 namespace {
@@ -605,6 +606,167 @@ TEST(ApiStreamSpill, DamagedSpillFileFailsFinishNamingIt) {
                                           "cannot read the feature spill file " + spill)));
   EXPECT_FALSE(std::filesystem::exists(spill));
   EXPECT_FALSE(live.Status().running);
+}
+
+// The radar returns beyond a window of scans go to a spill file and are read
+// back by the previews, the provisional passes' kept grid and Finish(): the
+// same result, bit for bit, as with all of them in memory, and only a
+// window of returns resident. The passes' terrain reads a window of scans.
+TEST(ApiStreamSpill, BoundedResidentRadarSameResult) {
+  const std::string flight_dir = testing::SourceDir() + "/data_samples/road24/flight";
+  const std::string dir = testing::MakeTempDir("api_stream_radar_spill");
+  const Flight flight = ReadFlight(flight_dir);
+  ASSERT_TRUE(flight.radar.has_value());
+  const size_t scans = flight.radar->scans.size(), returns = flight.radar->points.size();
+  ASSERT_GT(scans, 150u);
+  size_t largest = 0;
+  for (const RadarScan& sc : flight.radar->scans) largest = std::max<size_t>(largest, sc.end - sc.begin);
+  Options options;
+  options.seed = 3;
+  auto stream = [&](const std::string& out, int window) {
+    StreamConfig config = StreamConfigFromFlight(flight_dir);
+    config.output_dir = out;
+    config.preview_every_frames = 4;
+    config.provisional_every_frames = 6;
+    config.provisional_settle_frames = 3;
+    config.resident_radar_scans = window;
+    return StreamFlight(options, flight, config, static_cast<int>(flight.cam.frames.size()));
+  };
+  EXPECT_EQ(StreamConfig().resident_radar_scans, 600);
+  const Result all = stream(dir + "/all", 0);
+  const Result windowed = stream(dir + "/w16", 16);
+  EXPECT_FALSE(std::filesystem::exists(dir + "/w16/stream/radar.spill"));
+  EXPECT_EQ(all.stream_radar_scans_spilled, 0u);
+  EXPECT_EQ(all.stream_radar_points_resident_max, returns);
+  EXPECT_EQ(windowed.stream_radar_scans_spilled, scans - 16);
+  EXPECT_LE(windowed.stream_radar_points_resident_max, 17 * largest);
+  EXPECT_GT(windowed.stream_radar_points_resident_max, 0u);
+  EXPECT_LT(windowed.stream_radar_points_resident_max * 5, returns);
+  EXPECT_GE(windowed.num_previews, 1);
+
+  // The passes gridded the same scans either way (on this short flight the
+  // window's 80 m overlap reaches back to the start: see
+  // PassesGridAWindowOfScans for a longer one).
+  ASSERT_EQ(windowed.provisional_passes.size(), 3u);
+  for (size_t k = 0; k < windowed.provisional_passes.size(); ++k) {
+    const Result::ProvisionalPass& w = windowed.provisional_passes[k];
+    const Result::ProvisionalPass& a = all.provisional_passes[k];
+    EXPECT_EQ(w.radar_scans_gridded, a.radar_scans_gridded);
+    EXPECT_EQ(w.radar_scans, a.radar_scans);
+    EXPECT_EQ(w.pairs_matched, a.pairs_matched);
+    EXPECT_GT(w.radar_scans_gridded, 0u);
+  }
+  EXPECT_EQ(ReportCount(windowed.report_path, "matches"), ReportCount(all.report_path, "matches"));
+  const std::string traj = ReadTextFile(all.trajectory_path);
+  EXPECT_GT(traj.size(), 24u * 40);
+  EXPECT_EQ(ReadTextFile(windowed.trajectory_path), traj);
+  EXPECT_EQ(ReadTextFile(windowed.dtm_path), ReadTextFile(all.dtm_path));
+  const io::GeoTiffRaster oa = io::ReadGeoTiff(all.ortho_path), ow = io::ReadGeoTiff(windowed.ortho_path);
+  ASSERT_FALSE(oa.uint8_pixels.empty());
+  EXPECT_TRUE(oa.uint8_pixels == ow.uint8_pixels);
+  std::printf("radar: %zu returns in %zu scans; resident peak %zu with 16 scans resident; passes gridded %zu/%zu, "
+              "%zu/%zu, %zu/%zu scans\n",
+              returns, scans, windowed.stream_radar_points_resident_max,
+              windowed.provisional_passes[0].radar_scans_gridded, windowed.provisional_passes[0].radar_scans,
+              windowed.provisional_passes[1].radar_scans_gridded, windowed.provisional_passes[1].radar_scans,
+              windowed.provisional_passes[2].radar_scans_gridded, windowed.provisional_passes[2].radar_scans);
+
+  StreamConfig bad = StreamConfigFromFlight(flight_dir);
+  bad.output_dir = dir + "/bad";
+  bad.resident_radar_scans = -1;
+  EXPECT_THAT(bad.Check(), ::testing::HasSubstr("resident_radar_scans"));
+}
+
+// A radar spill file that went bad under the stream makes Finish() throw,
+// naming the file; the file is removed all the same.
+TEST(ApiStreamSpill, DamagedRadarSpillFileFailsFinishNamingIt) {
+  const std::string flight_dir = testing::SourceDir() + "/data_samples/road24/flight";
+  const std::string dir = testing::MakeTempDir("api_stream_radar_spill_damaged");
+  const Flight flight = ReadFlight(flight_dir);
+  StreamConfig config = StreamConfigFromFlight(flight_dir);
+  config.output_dir = dir + "/out";
+  config.preview_every_frames = 0;
+  config.provisional_every_frames = 0;
+  config.resident_radar_scans = 8;
+  Pipeline live(Options{});
+  live.Start(config);
+  api::ReplayFlight(flight, live, api::ReplayOptions{});
+  const std::string spill = dir + "/out/stream/radar.spill";
+  ASSERT_TRUE(std::filesystem::exists(spill));
+  // Every scan's returns but the last 8 scans'.
+  EXPECT_EQ(std::filesystem::file_size(spill),
+            flight.radar->scans[flight.radar->scans.size() - 8].begin * sizeof(RadarPoint));
+  std::filesystem::resize_file(spill, 1000);
+  EXPECT_THAT([&] { live.Finish(); }, ::testing::ThrowsMessage<std::runtime_error>(::testing::HasSubstr(
+                                          "cannot read the radar spill file " + spill)));
+  EXPECT_FALSE(std::filesystem::exists(spill));
+  EXPECT_FALSE(live.Status().running);
+}
+
+// On a longer strip, each provisional pass's terrain reads the scans since
+// the last pass and ~80 m of path before them, not every scan so far: the
+// pass cost stays flat as the flight grows. The stream's result still
+// matches the batch's.
+TEST(ApiStreamProvisional, PassesGridAWindowOfScans) {
+  testing::SmallFlightSpec spec;
+  spec.seed = 5;
+  spec.frames = 40;
+  spec.width = 640;  // ORB's defaults find too few keypoints in 320x180 frames
+  spec.height = 360;
+  spec.radar_points_per_scan = 100;
+  const std::string root = testing::WriteSmallFlight(testing::SmallFlight(spec), "api_stream_pass_window");
+  const std::string flight_dir = root + "/flight";
+  const Flight flight = ReadFlight(flight_dir);
+  Options options;
+  options.seed = 3;
+  StreamConfig config = StreamConfigFromFlight(flight_dir);
+  config.output_dir = root + "/stream";
+  config.preview_every_frames = 0;
+  config.provisional_every_frames = 6;
+  config.provisional_settle_frames = 3;
+  config.resident_radar_scans = 32;
+  const Result r = StreamFlight(options, flight, config, static_cast<int>(flight.cam.frames.size()));
+  ASSERT_EQ(r.provisional_passes.size(), 6u);  // 6 ... 36 (the pass at 36 has 4 frames after it)
+  EXPECT_EQ(r.num_registered, 40u);
+  size_t gridded = 0, scans = 0;
+  for (size_t k = 0; k < r.provisional_passes.size(); ++k) {
+    const Result::ProvisionalPass& p = r.provisional_passes[k];
+    SCOPED_TRACE("pass at " + std::to_string(p.frames) + " frames");
+    EXPECT_GT(p.radar_scans_gridded, 0u);
+    if (k == 0) {
+      EXPECT_EQ(p.radar_scans_gridded, p.radar_scans);
+      continue;
+    }
+    const size_t fresh = p.radar_scans - r.provisional_passes[k - 1].radar_scans;
+    EXPECT_GT(fresh, 0u);
+    // The new scans with an overlap of at most max(64, 2 x new) scans, and
+    // the scans gridded again because the fusion moved them, each run with
+    // its overlap.
+    EXPECT_LE(p.radar_scans_gridded, fresh + std::max<size_t>(64, 2 * fresh) + 3 * p.radar_scans_regridded + 64);
+    gridded += p.radar_scans_gridded;
+    scans += p.radar_scans;
+  }
+  // Flat: the last pass reads no more scans than the third did, while the
+  // scans so far doubled; under half of them.
+  const Result::ProvisionalPass &third = r.provisional_passes[2], &last = r.provisional_passes.back();
+  EXPECT_GT(last.radar_scans, 2 * third.radar_scans - 100);
+  EXPECT_LE(last.radar_scans_gridded, third.radar_scans_gridded + third.radar_scans_gridded / 10);
+  EXPECT_LT(2 * last.radar_scans_gridded, last.radar_scans);
+  EXPECT_GT(r.stream_radar_scans_spilled, 0u);
+  std::printf("passes after the first gridded %zu scans where all scans each time would be %zu\n", gridded, scans);
+
+  Pipeline batch(options);
+  const Result b = batch.Run(flight_dir, root + "/batch");
+  EXPECT_EQ(ReadTextFile(r.dtm_path), ReadTextFile(b.dtm_path));  // Finish's terrain: all the returns
+  const ortho::TumTrajectory bt = ortho::ReadTumTrajectory(b.trajectory_path);
+  const ortho::TumTrajectory st = ortho::ReadTumTrajectory(r.trajectory_path);
+  ASSERT_EQ(bt.poses.size(), st.poses.size());
+  ASSERT_EQ(bt.poses.size(), 40u);
+  double worst = 0;
+  for (size_t i = 0; i < bt.poses.size(); ++i) {
+    worst = std::max(worst, (bt.poses[i].world_from_x.translation - st.poses[i].world_from_x.translation).norm());
+  }
+  EXPECT_LT(worst, 0.01);  // m: the passes' matches (kept-grid terrain) vs the batch's
 }
 
 }  // namespace

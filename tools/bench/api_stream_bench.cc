@@ -15,13 +15,14 @@
 //                    [--every K] [--settle W] [--cache | --no-cache] [--tol GSD] [--gain-tol R] [--compare-px
 //                    N]
 //                    [--match-only | --pass-sfm] [--reuse-tol PX] [--decode-ahead N]
-//                    [--resident-features N]
+//                    [--resident-features N] [--resident-radar N]
 //   (--match-only: passes fuse, build the terrain and match only, the
 //   StreamConfig default; --pass-sfm: passes also run the warm-started SfM
 //   and the ortho DTM, StreamConfig::provisional_sfm; --decode-ahead:
 //   StreamConfig::decode_ahead_frames; --reuse-tol:
 //   StreamConfig::match_reuse_tolerance_px; --resident-features:
-//   StreamConfig::resident_feature_frames, 0 = all in memory)
+//   StreamConfig::resident_feature_frames, 0 = all in memory; --resident-radar:
+//   StreamConfig::resident_radar_scans, 0 = all in memory)
 //   (--speed 1 = real time, 0 = as fast as possible; default 4)
 #include <algorithm>
 #include <cmath>
@@ -110,7 +111,8 @@ int main(int argc, char** argv) {
         stderr,
         "usage: api_stream_bench FLIGHT OUT [--speed X] [--preview-every N] [--no-batch] [--truth DIR]\n"
         "       [--every K] [--settle W] [--cache | --no-cache] [--tol GSD] [--gain-tol R] [--compare-px N]\n"
-        "       [--match-only | --pass-sfm] [--reuse-tol PX] [--decode-ahead N] [--resident-features N]\n");
+        "       [--match-only | --pass-sfm] [--reuse-tol PX] [--decode-ahead N] [--resident-features N]\n"
+        "       [--resident-radar N]\n");
     return 2;
   }
   const std::string flight_dir = argv[1], out = argv[2];
@@ -127,6 +129,7 @@ int main(int argc, char** argv) {
   int decode_ahead = defaults.decode_ahead_frames;
   double reuse_tol = defaults.match_reuse_tolerance_px;
   int resident_features = defaults.resident_feature_frames;
+  int resident_radar = defaults.resident_radar_scans;
   int compare_px = 4096;
   for (int i = 3; i < argc; ++i) {
     const std::string a = argv[i];
@@ -158,6 +161,8 @@ int main(int argc, char** argv) {
       decode_ahead = std::atoi(argv[++i]);
     } else if (a == "--resident-features" && i + 1 < argc) {
       resident_features = std::atoi(argv[++i]);
+    } else if (a == "--resident-radar" && i + 1 < argc) {
+      resident_radar = std::atoi(argv[++i]);
     } else if (a == "--reuse-tol" && i + 1 < argc) {
       reuse_tol = std::atof(argv[++i]);
     } else if (a == "--compare-px" && i + 1 < argc) {
@@ -188,6 +193,7 @@ int main(int argc, char** argv) {
     config.decode_ahead_frames = decode_ahead;
     config.match_reuse_tolerance_px = reuse_tol;
     config.resident_feature_frames = resident_features;
+    config.resident_radar_scans = resident_radar;
     config.tile_tolerance_gsd = tol;
     config.tile_gain_tolerance = gain_tol;
     std::printf(
@@ -232,13 +238,18 @@ int main(int argc, char** argv) {
     const double mb = 1048576.0, nf = std::max(1, st.frames);
     const double imu_mb = st.imu_samples * sizeof(orthofuse::ImuSample) / mb;
     const double gnss_mb = st.gnss_samples * sizeof(orthofuse::GnssSample) / mb;
-    const double radar_mb =
-        (st.radar_points * sizeof(orthofuse::RadarPoint) + st.radar_scans * sizeof(orthofuse::RadarScan)) /
-        mb;
+    // The radar returns: a window in memory, the rest spilled; the scan
+    // records (time, range: 16 B in the flight, 16 B in the store's table)
+    // stay.
+    const double radar_records_mb = st.radar_scans * 2 * sizeof(orthofuse::RadarScan) / mb;
+    std::printf("  radar: %zu returns (%.2f MB), at most %zu in memory (%.2f MB; window %d scans), %zu scans spilled\n",
+                st.radar_points, st.radar_points * sizeof(orthofuse::RadarPoint) / mb,
+                r.stream_radar_points_resident_max, r.stream_radar_points_resident_max * sizeof(orthofuse::RadarPoint) / mb,
+                resident_radar, r.stream_radar_scans_spilled);
     std::printf(
-        "  O(flight) in memory: radar %zu returns %.2f MB (%.1f kB/frame), IMU %.2f MB (%.1f kB/frame), GNSS "
+        "  O(flight) in memory: radar scan records %.2f MB (%.2f kB/frame), IMU %.2f MB (%.1f kB/frame), GNSS "
         "%.2f MB (%.1f kB/frame), pair-match cache %.2f MB (%.1f kB/frame)\n",
-        st.radar_points, radar_mb, 1024 * radar_mb / nf, imu_mb, 1024 * imu_mb / nf, gnss_mb,
+        radar_records_mb, 1024 * radar_records_mb / nf, imu_mb, 1024 * imu_mb / nf, gnss_mb,
         1024 * gnss_mb / nf, r.stream_match_cache_bytes / mb, r.stream_match_cache_bytes / 1024.0 / nf);
     double stages_cpu = 0;
     for (const orthofuse::StageTiming& s : r.stages) {
@@ -259,10 +270,11 @@ int main(int argc, char** argv) {
     for (const orthofuse::Result::ProvisionalPass& pp : r.provisional_passes) {
       std::printf(
           "  pass %3d frames: %5.2f s wall %5.2f s CPU, %d registered (%d warm), pairs %zu new %zu reused, "
-          "%d settled, tiles %zu rendered %zu reused %zu skipped, features of %d frames loaded (%.2f MB);",
+          "%d settled, tiles %zu rendered %zu reused %zu skipped, features of %d frames loaded (%.2f MB), "
+          "radar scans gridded %zu of %zu (%zu again);",
           pp.frames, pp.wall_s, pp.cpu_s, pp.registered, pp.warm_started, pp.pairs_matched, pp.pairs_reused,
           pp.settled_frames, pp.tiles_rendered, pp.tiles_reused, pp.tiles_skipped, pp.frames_loaded,
-          pp.feature_bytes_loaded / 1048576.0);
+          pp.feature_bytes_loaded / 1048576.0, pp.radar_scans_gridded, pp.radar_scans, pp.radar_scans_regridded);
       for (const orthofuse::StageTiming& s : pp.stages) std::printf(" %s %.2f", s.name.c_str(), s.wall_s);
       std::printf("\n");
       pass_wall += pp.wall_s;

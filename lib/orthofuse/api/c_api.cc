@@ -237,6 +237,7 @@ void orthofuse_stream_config_init(orthofuse_stream_config* config) {
   config->fov_elevation_deg = d.radar.fov_elevation_deg;
   config->min_range_m = d.radar.min_range_m;
   config->max_range_m = d.radar.max_range_m;
+  config->resident_radar_scans = d.resident_radar_scans;
   config->preview_every_frames = d.preview_every_frames;
   config->preview_gsd_m = d.preview_gsd_m;
   config->preview_agl_m = d.preview_agl_m;
@@ -302,6 +303,7 @@ orthofuse_status orthofuse_stream_start(orthofuse_pipeline* p, const orthofuse_s
   s.radar.fov_elevation_deg = c->fov_elevation_deg;
   s.radar.min_range_m = c->min_range_m;
   s.radar.max_range_m = c->max_range_m;
+  s.resident_radar_scans = c->resident_radar_scans;
   s.preview_every_frames = c->preview_every_frames;
   s.preview_gsd_m = c->preview_gsd_m;
   s.preview_agl_m = c->preview_agl_m;

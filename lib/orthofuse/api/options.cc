@@ -106,6 +106,10 @@ std::string StreamConfig::Check() const {
     }
   }
   if (preview_every_frames < 0) return "StreamConfig.preview_every_frames must be >= 0 (0 = no preview)";
+  if (resident_radar_scans < 0) {
+    return "StreamConfig.resident_radar_scans must be >= 0 (0 = keep all in memory), got " +
+           std::to_string(resident_radar_scans);
+  }
   if (decode_ahead_frames < 0) {
     return "StreamConfig.decode_ahead_frames must be >= 0 (0 = off), got " +
            std::to_string(decode_ahead_frames);

@@ -23,7 +23,9 @@
 #include <utility>
 
 #include "orthofuse/api/convert.h"
+#include "orthofuse/api/kept_radar_grid.h"
 #include "orthofuse/api/preview.h"
+#include "orthofuse/api/radar_store.h"
 #include "orthofuse/orthofuse.h"
 #include "orthofuse/sensor/flight_io.h"
 #include "orthofuse/sensor/image_header.h"
@@ -184,11 +186,13 @@ Flight CropFlight(const Flight& f, size_t frames, int64_t t_end_ns) {
     c.gnss.samples.push_back(s);
   }
   if (f.radar) {
+    // The stream's radar holds the scan records; their returns are in the
+    // RadarStore (points empty): a pass reads the ones its kept grid needs.
     RadarSensor r = *f.radar;
     size_t n = 0;
     while (n < r.scans.size() && r.scans[n].t_ns <= t_end_ns) ++n;
     r.scans.resize(n);
-    r.points.resize(n ? r.scans.back().end : 0);
+    if (!r.points.empty()) r.points.resize(n ? r.scans.back().end : 0);
     c.radar = std::move(r);
   }
   c.warnings = f.warnings;
@@ -242,7 +246,11 @@ struct Pipeline::Impl {
   bool stopping = false;
   StreamConfig config;
   std::string work_dir, flight_dir, frames_dir;
-  Flight flight;  // samples and frames so far (frames as files in frames_dir)
+  Flight flight;  // samples and frames so far (frames as files in frames_dir; radar: scan records only)
+  // The radar returns (StreamConfig::resident_radar_scans): the latest
+  // scans' in memory, older ones in work_dir/radar.spill; indexed by
+  // flight.radar->scans. Thread-safe (its own mutex).
+  api::RadarStore radar_store;
   int frames_since_preview = 0;
   std::atomic<bool> cancel_preview{false};  // Finish: abandon a preview in progress
   int previews = 0;
@@ -622,6 +630,27 @@ struct Pipeline::Impl {
     omp_set_num_threads(1);
     std::vector<std::optional<Rigid3d>> warm;  // the last computed pass's registered poses
     std::vector<Rigid3d> previous;             // the last computed pass's poses, all frames
+    // The passes' radar terrain: a kept grid each pass updates with the
+    // scans since the last (kept_radar_grid.h), so that a pass reads a
+    // window of returns, not the flight's. Passes run in checkpoint order,
+    // none skipped: the grid depends on the pushed data only. A pass's
+    // terrain only guides its matching (a height error dh moves a predicted
+    // match by ~f * baseline * dh / H^2: ~2.3 px per 0.1 m at 1080p, 50 m,
+    // 40 m baseline, inside the blocks' 30 px padding), so scans are
+    // gridded again only when the fusion moved them by 0.3 m at 60 m
+    // (~0.3 deg), not at the preview's 0.1 m: early in a flight the smoothed
+    // tilt moves by ~0.1 deg at every pass.
+    api::KeptRadarGrid grid(/*pose_moved_m=*/0.3);
+    api::KeptRadarGrid::UpdateReport ur;  // of the pass being computed
+    const pipeline::RadarTerrainFn kept_terrain = [&](const RadarSensor& radar, const terrain::BodyPoseAt& pose,
+                                                      int64_t pose_end_t_ns, std::string* summary) {
+      const api::ScanReader read = [&](size_t b, size_t e) { return radar_store.Range(radar, radar.scans, b, e); };
+      terrain::Terrain t = grid.Update(radar, read, pose, pose_end_t_ns, p.terrain, &ur);
+      *summary = "kept radar grid: " + std::to_string(ur.scans_gridded) + " scans (" +
+                 std::to_string(ur.scans_regridded) + " again), " + std::to_string(ur.window_returns) +
+                 " returns gridded now";
+      return t;
+    };
     for (;;) {
       Task task = Task::kNone;
       Flight snapshot;
@@ -651,9 +680,11 @@ struct Pipeline::Impl {
       std::optional<PendingPass> result;
       std::string error;
       Result::ProvisionalPass loaded;  // features this pass loaded (it holds them until it returns)
+      ur = api::KeptRadarGrid::UpdateReport();
+      const size_t radar_scans = snapshot.radar ? snapshot.radar->scans.size() : 0;
       try {
         pipeline::PipelineReport rep;
-        pipeline::Survey survey = pipeline::FlightSurvey(std::move(snapshot), p, &rep);
+        pipeline::Survey survey = pipeline::FlightSurvey(std::move(snapshot), p, &rep, kept_terrain);
         if (!cancel_pass) {
           // The features come from the loader: the frames of the pairs
           // matched now (matching only) or all (SfM), resident or spilled.
@@ -670,6 +701,9 @@ struct Pipeline::Impl {
           pp.cam = survey.flight.cam;
           pp.frame = survey.frame;
           Result::ProvisionalPass& info = pp.info;
+          info.radar_scans_gridded = ur.scans_gridded;
+          info.radar_scans = radar_scans;
+          info.radar_scans_regridded = ur.scans_regridded;
           info.frames_loaded = loaded.frames_loaded;
           info.feature_bytes_loaded = loaded.feature_bytes_loaded;
           if (config.provisional_sfm) {
@@ -802,7 +836,11 @@ struct Pipeline::Impl {
       p.stage_index = sequence++;
       p.frames_received = frames;
       try {
-        const api::PreviewReport r = preview.Build(snapshot, config, out_tif, &cancel_preview);
+        const api::ScanReader read = [&](size_t b, size_t e) {
+          return radar_store.Range(*snapshot.radar, snapshot.radar->scans, b, e);
+        };
+        const api::PreviewReport r =
+            preview.Build(snapshot, config, out_tif, &cancel_preview, snapshot.radar ? read : api::ScanReader());
         {
           std::lock_guard<std::mutex> lock(mu);
           ++previews;
@@ -920,6 +958,8 @@ void Pipeline::Start(const StreamConfig& config) {
     if (ec) throw InputError(config.camera.mask_path, 0, "cannot copy the camera mask: " + ec.message());
     s.config.camera.mask_path = mask_copy;
   }
+  s.radar_store.Remove();
+  if (s.config.has_radar) s.radar_store.Open(s.work_dir + "/radar.spill", s.config.resident_radar_scans);  // throws naming it
   s.flight = api::EmptyFlightFromConfig(s.config, s.frames_dir);
   s.flight.root = s.flight_dir;
   s.frames_since_preview = 0;
@@ -1068,15 +1108,17 @@ void Pipeline::PushRadarScan(int64_t t_ns, const RadarReturn* points, size_t num
   s.last_radar_t_ns = t_ns;
   s.SamplePushed(t_ns);
   if (num_points == 0) return;  // nothing to record (the format has one row per return)
-  if (r.points.size() + num_points > UINT32_MAX) throw InputError("<stream>", 0, "too many radar returns");
-  RadarScan scan;
-  scan.t_ns = t_ns;
-  scan.begin = static_cast<uint32_t>(r.points.size());
+  const size_t stored = s.radar_store.num_points();
+  if (stored + num_points > UINT32_MAX) throw InputError("<stream>", 0, "too many radar returns");
+  std::vector<RadarPoint> returns(num_points);
   for (size_t i = 0; i < num_points; ++i) {
     const RadarReturn& p = points[i];
-    r.points.push_back({p.x_m, p.y_m, p.z_m, p.doppler_mps, p.snr_db});
+    returns[i] = {p.x_m, p.y_m, p.z_m, p.doppler_mps, p.snr_db};
   }
-  scan.end = static_cast<uint32_t>(r.points.size());
+  RadarScan scan;
+  scan.t_ns = t_ns;
+  scan.begin = static_cast<uint32_t>(s.radar_store.Append(returns.data(), returns.size()));
+  scan.end = static_cast<uint32_t>(scan.begin + num_points);
   r.scans.push_back(scan);
 }
 
@@ -1189,7 +1231,7 @@ StreamStatus Pipeline::Status() const {
   st.gnss_samples = s.flight.gnss.samples.size();
   if (s.flight.radar) {
     st.radar_scans = s.flight.radar->scans.size();
-    st.radar_points = s.flight.radar->points.size();
+    st.radar_points = s.radar_store.num_points();
   }
   st.previews = s.previews;
   st.last_preview_error = s.last_preview_error;
@@ -1216,6 +1258,7 @@ Result Pipeline::Finish() {
   if (std::string e = p.Validate(); !e.empty()) {
     s.StopAll();
     s.spill.Remove();
+    s.radar_store.Remove();
     s.running = false;
     throw OptionsError(e);
   }
@@ -1259,6 +1302,7 @@ Result Pipeline::Finish() {
   } catch (...) {
     s.StopAll();
     s.spill.Remove();
+    s.radar_store.Remove();
     std::lock_guard<std::mutex> lock(s.mu);
     s.running = false;
     throw;
@@ -1321,8 +1365,27 @@ Result Pipeline::Finish() {
   std::unique_ptr<ortho::OrthoTileCache> cache = std::move(s.tile_cache);
   if (flight.cam.frames.empty()) {
     s.spill.Remove();
+    s.radar_store.Remove();
     throw InputError("<stream>", 0, "no frame was pushed");
   }
+  // The radar returns: the resident scans' copied, the spilled ones' read
+  // back (every thread has stopped), then the file removed. The batch
+  // stages take the flight with all its returns, as a flight folder's.
+  const size_t radar_resident_max = s.radar_store.resident_points_max();
+  const size_t radar_spilled = s.radar_store.spilled_scans();
+  const std::string radar_spill_error = s.radar_store.spill_error();
+  if (flight.radar) {
+    try {
+      RadarSensor all = s.radar_store.Range(*flight.radar, flight.radar->scans, 0, flight.radar->scans.size());
+      s.radar_store.Remove();
+      flight.radar = std::move(all);
+    } catch (...) {
+      s.spill.Remove();
+      s.radar_store.Remove();
+      throw;
+    }
+  }
+  s.radar_store.Remove();
   // The features: resident ones moved, spilled ones read back (every
   // thread has stopped: the file is Finish's alone) on a helper thread while
   // this one builds the survey (fuse, terrain: no features needed), then the
@@ -1360,6 +1423,7 @@ Result Pipeline::Finish() {
   auto join_spill_reader = [&] {
     if (spill_reader.joinable()) spill_reader.join();
     s.spill.Remove();
+    s.radar_store.Remove();
     slots.clear();
     slots.shrink_to_fit();
   };
@@ -1394,6 +1458,7 @@ Result Pipeline::Finish() {
     survey.match_reuse_tolerance_px = s.config.match_reuse_tolerance_px;
   }
   if (!spill_warning.empty()) report.warnings.push_back("stream: " + spill_warning);
+  if (!radar_spill_error.empty()) report.warnings.push_back("stream: " + radar_spill_error);
   int warm_started = 0;
   for (const auto& k : survey.known_world_from_cam) warm_started += k ? 1 : 0;
   // The survey is given up: its features are freed once the SfM has them.
@@ -1410,6 +1475,8 @@ Result Pipeline::Finish() {
   r.stream_feature_bytes_pass_max = pass_max;
   r.stream_feature_frames_spilled = spilled;
   r.stream_feature_spill_read_s = spill_read_s;
+  r.stream_radar_points_resident_max = radar_resident_max;
+  r.stream_radar_scans_spilled = radar_spilled;
   for (const auto& [key, entry] : matched_pairs) {
     r.stream_match_cache_bytes +=
         sizeof(key) + sizeof(entry) + entry.matches.matches.capacity() * sizeof(matching::FeatureMatch);

@@ -12,6 +12,7 @@
 #include <stdexcept>
 #include <vector>
 
+#include "orthofuse/api/kept_radar_grid.h"
 #include "orthofuse/fusion/fusion.h"
 #include "orthofuse/ortho/frame_image.h"
 #include "orthofuse/ortho/opencv_frames.h"
@@ -75,27 +76,8 @@ struct IncrementalPreview::State {
     return img;
   }
 
-  // Kept radar DTM: heights on the radar grid's lattice (cell centres on
-  // multiples of cell_m), and per cell whether scans whose returns fall in it
-  // were gridded with their neighbourhood (measured) or it was only filled.
-  terrain::GridGeometry geometry;
-  std::vector<float> heights;
-  std::vector<uint16_t> measured;  // per cell the gated returns of the scans that measured it (0 = filled only)
-  size_t scans_done = 0;  // scans [0, scans_done) are in the kept grid
-  size_t window_returns = 0;  // gated returns of the last window gridded
-  terrain::Bounds2d point_bounds;  // extent of the filtered returns gridded so far
-  // Body poses the gridded scans were transformed with, every kPoseSampleScans-th
-  // scan (and each window's last): where the fusion of a later snapshot moves
-  // them (the smoother after a GNSS outage, a turn), the kept cells are stale
-  // and those scans are gridded again.
-  struct PoseSample {
-    size_t scan = 0;
-    Rigid3d world_from_body;
-  };
-  std::vector<PoseSample> pose_samples;
-  static constexpr size_t kPoseSampleScans = 8;
-  static constexpr double kPoseMovedM = 0.1;      // a return kSlantRangeM away moves this much: stale
-  static constexpr double kSlantRangeM = 60.0;   // m (50 m AGL, 35 deg off nadir)
+  // The kept radar DTM (kept_radar_grid.h).
+  KeptRadarGrid grid;
 };
 
 namespace {
@@ -126,87 +108,12 @@ int ImreadFlag(int f) {
   }
 }
 
-// The scans [begin, end) of `radar` as a sensor of their own (points copied).
-RadarSensor ScanRange(const RadarSensor& radar, size_t begin, size_t end) {
-  RadarSensor s;
-  s.body_from_radar = radar.body_from_radar;
-  s.rate_hz = radar.rate_hz;
-  s.fov_azimuth_deg = radar.fov_azimuth_deg;
-  s.fov_elevation_deg = radar.fov_elevation_deg;
-  s.min_range_m = radar.min_range_m;
-  s.max_range_m = radar.max_range_m;
-  for (size_t i = begin; i < end; ++i) {
-    const RadarScan& sc = radar.scans[i];
-    if (sc.begin > sc.end || sc.end > radar.points.size())
-      throw InputError("radar0", 0, "scan " + std::to_string(i) + " indexes points outside the returns");
-    RadarScan out{sc.t_ns, static_cast<uint32_t>(s.points.size()), 0};
-    s.points.insert(s.points.end(), radar.points.begin() + sc.begin, radar.points.begin() + sc.end);
-    out.end = static_cast<uint32_t>(s.points.size());
-    s.scans.push_back(out);
-  }
-  return s;
-}
-
-// Lattice index of a grid's first cell centre (cell centres on multiples of cell_m).
-int64_t LatticeX(const terrain::GridGeometry& g) { return std::llround(g.x0_m / g.cell_m); }
-int64_t LatticeY(const terrain::GridGeometry& g) { return std::llround(g.y0_m / g.cell_m); }
-
-// Merges the window DTM `w` (new_measured: cells the new scans' returns fall
-// in) into the kept grid of `st` (see preview.h).
-void MergeIntoKept(const terrain::Terrain& w, const std::vector<uint16_t>& new_measured,
-                   IncrementalPreview::State* st) {
-  const terrain::GridGeometry& g = w.geometry();
-  if (st->heights.empty()) {
-    st->geometry = g;
-    st->heights = w.heights();
-    st->measured.assign(g.NumCells(), 0);
-    for (size_t i = 0; i < g.NumCells(); ++i) st->measured[i] = std::isfinite(st->heights[i]) ? new_measured[i] : 0;
-    return;
-  }
-  terrain::GridGeometry& k = st->geometry;
-  const int64_t kx0 = LatticeX(k), ky0 = LatticeY(k), wx0 = LatticeX(g), wy0 = LatticeY(g);
-  const int64_t ux0 = std::min(kx0, wx0), uy0 = std::min(ky0, wy0);
-  const int64_t ux1 = std::max(kx0 + k.cols, wx0 + g.cols), uy1 = std::max(ky0 + k.rows, wy0 + g.rows);
-  if (ux0 != kx0 || uy0 != ky0 || ux1 != kx0 + k.cols || uy1 != ky0 + k.rows) {
-    // Grow the kept grid to the union of both extents.
-    terrain::GridGeometry u = k;
-    u.x0_m = ux0 * k.cell_m;
-    u.y0_m = uy0 * k.cell_m;
-    u.cols = static_cast<int>(ux1 - ux0);
-    u.rows = static_cast<int>(uy1 - uy0);
-    std::vector<float> h(u.NumCells(), std::numeric_limits<float>::quiet_NaN());
-    std::vector<uint16_t> m(u.NumCells(), 0);
-    const int dc = static_cast<int>(kx0 - ux0), dr = static_cast<int>(ky0 - uy0);
-    for (int r = 0; r < k.rows; ++r) {
-      std::copy_n(st->heights.begin() + k.Index(0, r), k.cols, h.begin() + u.Index(dc, r + dr));
-      std::copy_n(st->measured.begin() + k.Index(0, r), k.cols, m.begin() + u.Index(dc, r + dr));
-    }
-    k = u;
-    st->heights = std::move(h);
-    st->measured = std::move(m);
-  }
-  const int dc = static_cast<int>(wx0 - LatticeX(k)), dr = static_cast<int>(wy0 - LatticeY(k));
-  for (int r = 0; r < g.rows; ++r) {
-    for (int c = 0; c < g.cols; ++c) {
-      const float v = w.CellHeight(c, r);
-      if (!std::isfinite(v)) continue;
-      const size_t wi = g.Index(c, r), ki = k.Index(c + dc, r + dr);
-      const uint32_t n_new = new_measured[wi], n_kept = st->measured[ki];
-      if (n_kept == 0) {
-        st->heights[ki] = v;  // the window's value (measured or filled) where the kept grid has none or a fill
-      } else if (n_new > 0) {
-        st->heights[ki] = v;  // measured by the new scans, with their neighbourhood in the window
-      }
-      st->measured[ki] = static_cast<uint16_t>(std::min<uint32_t>(65535, n_kept + n_new));
-    }
-  }
-}
-
 // The radar DTM for the preview: all scans (st == nullptr), else the kept
-// grid updated with the window of new scans. Empty terrain when there is no
-// radar or too few returns so far.
+// grid updated with the window of new scans, their returns from `read` (or,
+// when it is empty, from flight.radar's points). Empty terrain when there is
+// no radar or too few returns so far.
 terrain::Terrain PreviewRadarTerrain(const Flight& flight, const fusion::FusedTrajectory& traj,
-                                     IncrementalPreview::State* st, PreviewReport* report) {
+                                     IncrementalPreview::State* st, const ScanReader& read, PreviewReport* report) {
   if (!flight.radar || flight.radar->scans.empty()) return terrain::Terrain();
   const RadarSensor& radar = *flight.radar;
   const terrain::BodyPoseAt pose = [&](int64_t t) -> std::optional<Rigid3d> {
@@ -226,126 +133,18 @@ terrain::Terrain PreviewRadarTerrain(const Flight& flight, const fusion::FusedTr
     }
   }
 
-  // Window: the new scans the trajectory covers (scans are in time order;
-  // the ones after its end wait for the next preview), and before them the
-  // scans of the last kOverlapPathM metres of path (bounded in count too, for
-  // a hovering aircraft).
-  const size_t n = radar.scans.size();
-  if (st->scans_done > n) {  // not an extension of the flight the grid was built from
-    st->geometry = terrain::GridGeometry();
-    st->heights.clear();
-    st->measured.clear();
-    st->scans_done = 0;
-    st->window_returns = 0;
-    st->pose_samples.clear();
-  }
-  // Rewind to the first sampled scan whose pose the current fusion moved.
-  for (size_t i = 0; i < st->pose_samples.size(); ++i) {
-    const IncrementalPreview::State::PoseSample& ps = st->pose_samples[i];
-    const std::optional<Rigid3d> now = pose(radar.scans[ps.scan].t_ns);
-    const double moved =
-        now ? (now->translation - ps.world_from_body.translation).norm() +
-                  now->rotation.angularDistance(ps.world_from_body.rotation) * IncrementalPreview::State::kSlantRangeM
-            : std::numeric_limits<double>::infinity();
-    if (moved > IncrementalPreview::State::kPoseMovedM) {
-      const size_t rewound = i > 0 ? st->pose_samples[i - 1].scan + 1 : 0;
-      report->scans_regridded = st->scans_done - rewound;
-      st->scans_done = rewound;
-      st->pose_samples.resize(i > 0 ? i : 0);
-      break;
-    }
-  }
-  size_t end = st->scans_done;
-  while (end < n && radar.scans[end].t_ns <= traj.end_t_ns()) ++end;
-  if (end > st->scans_done) {
-    size_t begin = st->scans_done;
-    double path_m = 0;
-    std::optional<Eigen::Vector3d> last;
-    const size_t max_overlap = std::max<size_t>(64, 2 * (end - st->scans_done));
-    while (begin > 0 && st->scans_done - begin < max_overlap) {
-      const std::optional<Rigid3d> p = pose(radar.scans[begin - 1].t_ns);
-      if (!p) break;
-      if (last) path_m += (p->translation - *last).norm();
-      if (path_m > IncrementalPreview::kOverlapPathM) break;
-      last = p->translation;
-      --begin;
-    }
-    try {
-      terrain::RadarTerrainReport rr_old, rr_new;
-      std::vector<Eigen::Vector3d> points =
-          terrain::RadarPointsInWorld(ScanRange(radar, begin, st->scans_done), pose, options.gating, &rr_old);
-      const std::vector<Eigen::Vector3d> fresh =
-          terrain::RadarPointsInWorld(ScanRange(radar, st->scans_done, end), pose, options.gating, &rr_new);
-      points.insert(points.end(), fresh.begin(), fresh.end());
-      // As BuildRadarTerrain (radar_terrain.cc) from here on.
-      points = terrain::VoxelDownsample(points, options.voxel_m);
-      if (options.remove_outliers && points.size() > static_cast<size_t>(options.outliers.neighbors)) {
-        const std::vector<bool> keep = terrain::StatisticalInliers(points, options.outliers);
-        size_t k = 0;
-        for (size_t i = 0; i < points.size(); ++i) {
-          if (keep[i]) points[k++] = points[i];
-        }
-        points.resize(k);
-      }
-      // The window's grid: its points' extent grown by the fill reach (cells
-      // within reach of the window's points that the window would otherwise
-      // leave out and a later window may not reach), within the extent of all
-      // points so far (as the DTM of all scans: no fill beyond it).
-      terrain::GridOptions grid = options.grid;
-      terrain::Bounds2d b{std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity(),
-                          -std::numeric_limits<double>::infinity(), -std::numeric_limits<double>::infinity()};
-      for (const Eigen::Vector3d& p : points) {
-        if (!p.allFinite()) continue;
-        b = {std::min(b.x_min_m, p.x()), std::min(b.y_min_m, p.y()), std::max(b.x_max_m, p.x()),
-             std::max(b.y_max_m, p.y())};
-      }
-      if (b.Valid()) {
-        terrain::Bounds2d& all = st->point_bounds;
-        all = st->heights.empty() ? b
-                                  : terrain::Bounds2d{std::min(all.x_min_m, b.x_min_m), std::min(all.y_min_m, b.y_min_m),
-                                                      std::max(all.x_max_m, b.x_max_m), std::max(all.y_max_m, b.y_max_m)};
-        const double m = grid.max_fill_distance_m;
-        grid.bounds = {std::max(all.x_min_m, b.x_min_m - m), std::max(all.y_min_m, b.y_min_m - m),
-                       std::min(all.x_max_m, b.x_max_m + m), std::min(all.y_max_m, b.y_max_m + m)};
-        // FromPoints needs a non-degenerate rectangle; a single point keeps its own bounds.
-        if (!(grid.bounds.x_min_m < grid.bounds.x_max_m && grid.bounds.y_min_m < grid.bounds.y_max_m))
-          grid.bounds = terrain::Bounds2d{0, 0, -1, -1};
-      }
-      const terrain::Terrain w = terrain::Terrain::FromPoints(points, grid);
-      if (!w.empty() && w.NumValidCells() > 0) {
-        std::vector<uint16_t> new_measured(w.geometry().NumCells(), 0);
-        for (const Eigen::Vector3d& p : fresh) {
-          int c, r;
-          if (w.geometry().CellOf(p.x(), p.y(), &c, &r)) {
-            uint16_t& m = new_measured[w.geometry().Index(c, r)];
-            m = static_cast<uint16_t>(std::min(65535, m + 1));
-          }
-        }
-        MergeIntoKept(w, new_measured, st);
-        st->window_returns = rr_old.points_gated + rr_new.points_gated;
-        report->scans_gridded = end - begin;
-        for (size_t i = st->scans_done; i < end; ++i) {
-          if ((i % IncrementalPreview::State::kPoseSampleScans == 0 || i + 1 == end) && pose(radar.scans[i].t_ns))
-            st->pose_samples.push_back({i, *pose(radar.scans[i].t_ns)});
-        }
-        st->scans_done = end;
-      } else if (!st->heights.empty()) {
-        st->scans_done = end;  // nothing usable in the window: keep the grid as it is
-      }
-    } catch (const std::exception&) {
-      // Too few returns in the window: with a kept grid, skip these scans;
-      // without one, wait for more (the plane below meanwhile).
-      if (!st->heights.empty()) st->scans_done = end;
-    }
-  }
-  if (st->heights.empty()) return terrain::Terrain();
-  report->terrain = "radar, kept grid (" + std::to_string(report->scans_gridded) + " scans, " +
-                    std::to_string(report->scans_gridded ? st->window_returns : 0) + " returns gridded now)";
-  return terrain::Terrain(st->geometry, st->heights);
+  KeptRadarGrid::UpdateReport ur;
+  const ScanReader reader = read ? read : ScanReader([&radar](size_t b, size_t e) { return ScanRange(radar, b, e); });
+  terrain::Terrain dtm = st->grid.Update(radar, reader, pose, traj.end_t_ns(), options, &ur);
+  report->scans_gridded = ur.scans_gridded;
+  report->scans_regridded = ur.scans_regridded;
+  if (dtm.empty()) return dtm;
+  report->terrain = "radar, kept grid (" + std::to_string(ur.scans_gridded) + " scans, " +
+                    std::to_string(ur.window_returns) + " returns gridded now)";
+  return dtm;
 }
-
 PreviewReport Build(const Flight& in, const StreamConfig& config, const std::string& out_tif,
-                    const std::atomic<bool>* cancel, IncrementalPreview::State* st) {
+                    const std::atomic<bool>* cancel, IncrementalPreview::State* st, const ScanReader& read) {
   Timer timer;
   const auto check_cancel = [cancel] {
     if (cancel != nullptr && cancel->load(std::memory_order_relaxed)) throw PreviewCancelled();
@@ -395,12 +194,7 @@ PreviewReport Build(const Flight& in, const StreamConfig& config, const std::str
         st->decoded.clear();
         st->decoded_bytes = 0;
       }
-      st->geometry = terrain::GridGeometry();
-      st->heights.clear();
-      st->measured.clear();
-      st->scans_done = 0;
-      st->window_returns = 0;
-      st->pose_samples.clear();
+      st->grid.Reset();
       st->reduction = 0;
       st->origin = o;
       st->camera_width = full.width;
@@ -413,7 +207,7 @@ PreviewReport Build(const Flight& in, const StreamConfig& config, const std::str
   check_cancel();
   const Timer terrain_timer;
   // Terrain: the radar so far, else a plane below the cameras.
-  terrain::Terrain dtm = PreviewRadarTerrain(in, traj, st, &report);
+  terrain::Terrain dtm = PreviewRadarTerrain(in, traj, st, read, &report);
   if (dtm.empty() || dtm.NumValidCells() == 0) {
     std::vector<double> z;
     terrain::Bounds2d b{1e300, 1e300, -1e300, -1e300};
@@ -523,15 +317,16 @@ std::string PreviewReport::Summary() const {
 
 PreviewReport BuildPreview(Flight flight, const StreamConfig& config, const std::string& out_tif,
                            const std::atomic<bool>* cancel) {
-  return Build(flight, config, out_tif, cancel, nullptr);
+  return Build(flight, config, out_tif, cancel, nullptr, nullptr);
 }
 
 IncrementalPreview::IncrementalPreview() : state_(std::make_unique<State>()) {}
 IncrementalPreview::~IncrementalPreview() = default;
 
 PreviewReport IncrementalPreview::Build(const Flight& flight, const StreamConfig& config,
-                                        const std::string& out_tif, const std::atomic<bool>* cancel) {
-  return api::Build(flight, config, out_tif, cancel, state_.get());
+                                        const std::string& out_tif, const std::atomic<bool>* cancel,
+                                        const ScanReader& read) {
+  return api::Build(flight, config, out_tif, cancel, state_.get(), read);
 }
 
 void ExtendFlight(const Flight& grown, Flight* snapshot) {
@@ -560,10 +355,7 @@ void ExtendFlight(const Flight& grown, Flight* snapshot) {
   }
 }
 
-terrain::Terrain IncrementalPreview::KeptTerrain() const {
-  if (state_->heights.empty()) return terrain::Terrain();
-  return terrain::Terrain(state_->geometry, state_->heights);
-}
+terrain::Terrain IncrementalPreview::KeptTerrain() const { return state_->grid.Current(); }
 
 size_t IncrementalPreview::CachedTiles() const { return state_->tiles.num_tiles(); }
 

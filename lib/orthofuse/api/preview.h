@@ -11,18 +11,12 @@
 //       pose tolerance 0.25 output px; only tiles whose frames / poses /
 //       terrain changed are rendered, and only the frames they need are
 //       decoded (the new frames and their neighbours on those tiles);
-//     * terrain: a kept radar DTM (same lattice and gridding as the batch
-//       DTM) merged with the DTM of a window of scans: the scans since the
-//       last preview plus the scans of the last kOverlapPathM metres of path
-//       before them (context for the gridding's neighbourhood filters and
-//       fill at the window's trailing edge). Cells the new scans measured
-//       take the window's value; cells only the overlap scans measured keep
-//       the kept value (gridded earlier with their full neighbourhood);
-//       cells the kept grid has not measured take the window's value (also
-//       its fill). The window is bounded by path length, not by the flight.
-//       Scans whose body pose (sampled every 8th scan) the current fusion
-//       moved by more than 0.1 m at a return 60 m away (the smoother after a
-//       GNSS outage or a turn) are gridded again from there on.
+//     * terrain: a kept radar DTM (kept_radar_grid.h): the grid so far
+//       merged with the DTM of a window of scans (the new ones and the last
+//       80 m of path before them), bounded by path length, not by the
+//       flight; scans whose poses the fusion moved are gridded again. The
+//       returns come from a ScanReader (the stream's RadarStore: only the
+//       latest scans are in memory) or from the flight's points.
 //     * frames: the latest decoded (reduced) frames are kept, 32 MB by file
 //       path, least recently used evicted: a tile rendered again needs all
 //       its frames, and on repeated coverage those are not only the new ones.
@@ -41,6 +35,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "orthofuse/api/kept_radar_grid.h"
 #include "orthofuse/orthofuse.h"
 #include "orthofuse/sensor/flight.h"
 #include "orthofuse/terrain/terrain.h"
@@ -118,8 +113,10 @@ class IncrementalPreview {
   IncrementalPreview(const IncrementalPreview&) = delete;
   IncrementalPreview& operator=(const IncrementalPreview&) = delete;
 
+  // `read`: the returns of the flight's radar scans (flight.radar then
+  // needs only its settings and scan records); empty: flight.radar->points.
   PreviewReport Build(const Flight& flight, const StreamConfig& config, const std::string& out_tif,
-                      const std::atomic<bool>* cancel = nullptr);
+                      const std::atomic<bool>* cancel = nullptr, const ScanReader& read = nullptr);
 
   // The kept radar DTM (empty before the first radar grid): what the last
   // Build draped the frames over (tests compare it with the batch DTM).
@@ -129,7 +126,6 @@ class IncrementalPreview {
 
   static constexpr int kTilePx = 64;             // processing tile side (TIFF tiles 32 px)
   static constexpr double kToleranceGsd = 0.25;  // tile cache pose / terrain tolerance, output px
-  static constexpr double kOverlapPathM = 80.0;  // terrain window's overlap before the new scans, m of path
 
   struct State;
 

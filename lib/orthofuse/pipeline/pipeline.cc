@@ -529,6 +529,11 @@ Survey LoadFlightSurvey(const std::string& flight_dir, const PipelineOptions& op
 }
 
 Survey FlightSurvey(Flight flight, const PipelineOptions& options, PipelineReport* report) {
+  return FlightSurvey(std::move(flight), options, report, nullptr);
+}
+
+Survey FlightSurvey(Flight flight, const PipelineOptions& options, PipelineReport* report,
+                    const RadarTerrainFn& radar_terrain) {
   if (std::string e = options.Validate(); !e.empty()) throw OptionsError("PipelineOptions: " + e);
   const ThreadScope threads(options.threads);
   Survey survey;
@@ -556,22 +561,26 @@ Survey FlightSurvey(Flight flight, const PipelineOptions& options, PipelineRepor
   Stage ter("terrain", options, report);
   std::string what;
   if (survey.flight.radar) {
-    terrain::RadarTerrainReport terrain_report;
-    survey.terrain = terrain::BuildRadarTerrain(
-        *survey.flight.radar,
-        [&](int64_t t_ns) -> std::optional<Rigid3d> {
-          if (!trajectory.Covers(t_ns)) return std::nullopt;
-          return trajectory.WorldFromBody(t_ns);
-        },
-        options.terrain, &terrain_report);
+    const terrain::BodyPoseAt pose = [&](int64_t t_ns) -> std::optional<Rigid3d> {
+      if (!trajectory.Covers(t_ns)) return std::nullopt;
+      return trajectory.WorldFromBody(t_ns);
+    };
+    std::string summary;
+    if (radar_terrain) {
+      survey.terrain = radar_terrain(*survey.flight.radar, pose, trajectory.end_t_ns(), &summary);
+    } else {
+      terrain::RadarTerrainReport terrain_report;
+      survey.terrain = terrain::BuildRadarTerrain(*survey.flight.radar, pose, options.terrain, &terrain_report);
+      summary = terrain_report.Summary();
+    }
     if (!survey.terrain.empty() && survey.terrain.NumValidCells() > 0) {
       survey.terrain_source = TerrainSource::kRadar;
       survey.ground_height_m = 0.5 * (survey.terrain.min_height_m() + survey.terrain.max_height_m());
-      what = "radar DTM: " + terrain_report.Summary();
+      what = "radar DTM: " + summary;
     } else {
       survey.terrain = {};
-      survey.warnings.push_back("terrain: no radar return survived gating and filtering (" +
-                                terrain_report.Summary() + "); a plane is used instead");
+      survey.warnings.push_back("terrain: no radar return survived gating and filtering (" + summary +
+                                "); a plane is used instead");
     }
   }
   if (survey.terrain_source != TerrainSource::kRadar) {

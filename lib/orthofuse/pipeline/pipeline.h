@@ -263,6 +263,19 @@ PipelineReport RunSurvey(Survey&& survey, const std::string& out_dir, const Pipe
 // checked). LoadFlightSurvey is stage "read" (ReadFlight) and this.
 Survey FlightSurvey(Flight flight, const PipelineOptions& options, PipelineReport* report = nullptr);
 
+// The radar terrain of the "terrain" stage built another way than
+// terrain::BuildRadarTerrain over flight.radar's returns (the streaming API's
+// provisional passes: a kept grid updated with the latest scans, whose
+// returns are mostly in a spill file, not in flight.radar->points). Gets the
+// flight's radar (settings and scan records), the fused body pose at a time
+// (nullopt outside the trajectory) and the trajectory's end; sets *summary
+// (the stage's log line). An empty terrain or one without valid cells falls
+// back to the plane, as BuildRadarTerrain's would.
+using RadarTerrainFn = std::function<terrain::Terrain(const RadarSensor& radar, const terrain::BodyPoseAt& pose,
+                                                      int64_t pose_end_t_ns, std::string* summary)>;
+Survey FlightSurvey(Flight flight, const PipelineOptions& options, PipelineReport* report,
+                    const RadarTerrainFn& radar_terrain);
+
 // A flight folder (has cam0/) or a folder of geotagged photos
 // (photo::LoadPhotoSurvey, or the loader installed below). Throws InputError
 // naming the folder when it does not exist or is neither.

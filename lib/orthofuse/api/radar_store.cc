@@ -1,0 +1,211 @@
+// RadarStore (radar_store.h): spilled scans are raw RadarPoint records
+// written with pwrite at the end of the file, read with pread, each scan's
+// bytes checked against the CRC-32 taken when it was written.
+#include "orthofuse/api/radar_store.h"
+
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <array>
+#include <cerrno>
+#include <cstring>
+#include <stdexcept>
+#include <type_traits>
+
+#include "orthofuse/util/error.h"
+
+namespace orthofuse {
+namespace api {
+
+namespace {
+
+static_assert(std::is_trivially_copyable<RadarPoint>::value, "returns are stored raw");
+static_assert(sizeof(RadarPoint) == 20, "the spill layout assumes 20-byte returns");
+
+std::string Errno() { return std::strerror(errno); }
+
+// CRC-32 (IEEE 802.3, reflected, as zlib's).
+uint32_t Crc32(const void* data, size_t bytes) {
+  static const std::array<uint32_t, 256> table = [] {
+    std::array<uint32_t, 256> t{};
+    for (uint32_t i = 0; i < 256; ++i) {
+      uint32_t c = i;
+      for (int k = 0; k < 8; ++k) c = (c & 1) ? 0xEDB88320u ^ (c >> 1) : c >> 1;
+      t[i] = c;
+    }
+    return t;
+  }();
+  uint32_t c = 0xFFFFFFFFu;
+  const auto* p = static_cast<const unsigned char*>(data);
+  for (size_t i = 0; i < bytes; ++i) c = table[(c ^ p[i]) & 0xFF] ^ (c >> 8);
+  return c ^ 0xFFFFFFFFu;
+}
+
+}  // namespace
+
+RadarStore::~RadarStore() { Remove(); }
+
+void RadarStore::Open(const std::string& spill_path, size_t resident_scans) {
+  Remove();
+  std::lock_guard<std::mutex> lock(mu_);
+  window_ = resident_scans;
+  if (window_ > 0) {
+    const int fd = ::open(spill_path.c_str(), O_RDWR | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+    if (fd < 0) throw std::runtime_error("cannot create the radar spill file " + spill_path + ": " + Errno());
+    fd_ = fd;
+  }
+  path_ = spill_path;
+}
+
+size_t RadarStore::Append(const RadarPoint* points, size_t n) {
+  std::lock_guard<std::mutex> lock(mu_);
+  const size_t first = num_points_;
+  resident_.emplace_back(points, points + n);
+  num_points_ += n;
+  resident_points_ += n;
+  resident_points_max_ = std::max(resident_points_max_, resident_points_);
+  while (window_ > 0 && !spill_failed_ && resident_.size() > window_) {
+    if (!SpillOldest()) break;
+  }
+  return first;
+}
+
+bool RadarStore::SpillOldest() {
+  const std::vector<RadarPoint>& scan = resident_.front();
+  const size_t bytes = scan.size() * sizeof(RadarPoint);
+  const char* p = reinterpret_cast<const char*>(scan.data());
+  uint64_t at = file_end_;
+  size_t left = bytes;
+  while (left > 0) {
+    const ssize_t w = ::pwrite(fd_, p, left, static_cast<off_t>(at));
+    if (w < 0 && errno == EINTR) continue;
+    if (w <= 0) {
+      spill_failed_ = true;
+      spill_error_ = "cannot write the radar spill file " + path_ + " at offset " + std::to_string(at) + ": " +
+                     (w < 0 ? Errno() : "nothing written") + " (the later radar returns stayed in memory)";
+      return false;
+    }
+    p += w;
+    left -= static_cast<size_t>(w);
+    at += static_cast<uint64_t>(w);
+  }
+  Spilled s;
+  s.offset = file_end_;
+  s.points = static_cast<uint32_t>(scan.size());
+  s.crc = Crc32(scan.data(), bytes);
+  spilled_.push_back(s);
+  file_end_ = at;
+  resident_points_ -= scan.size();
+  resident_.pop_front();
+  return true;
+}
+
+void RadarStore::ReadSpilled(size_t scan, RadarPoint* out) const {
+  const Spilled& s = spilled_[scan];
+  const size_t bytes = size_t{s.points} * sizeof(RadarPoint);
+  char* p = reinterpret_cast<char*>(out);
+  uint64_t at = s.offset;
+  size_t left = bytes;
+  while (left > 0) {
+    const ssize_t r = ::pread(fd_, p, left, static_cast<off_t>(at));
+    if (r < 0 && errno == EINTR) continue;
+    if (r <= 0) {
+      throw std::runtime_error("cannot read the radar spill file " + path_ + ": scan " + std::to_string(scan) +
+                               " at offset " + std::to_string(s.offset) + ": " +
+                               (r < 0 ? Errno() : "the file ends at byte " + std::to_string(at) + " (truncated?)"));
+    }
+    p += r;
+    left -= static_cast<size_t>(r);
+    at += static_cast<uint64_t>(r);
+  }
+  if (Crc32(out, bytes) != s.crc) {
+    throw std::runtime_error("radar spill file " + path_ + ": scan " + std::to_string(scan) + " at offset " +
+                             std::to_string(s.offset) + " is corrupt (overwritten while the stream ran?)");
+  }
+}
+
+RadarSensor RadarStore::Range(const RadarSensor& settings, const std::vector<RadarScan>& scans, size_t first_scan,
+                              size_t last_scan) const {
+  RadarSensor out;
+  out.body_from_radar = settings.body_from_radar;
+  out.rate_hz = settings.rate_hz;
+  out.fov_azimuth_deg = settings.fov_azimuth_deg;
+  out.fov_elevation_deg = settings.fov_elevation_deg;
+  out.min_range_m = settings.min_range_m;
+  out.max_range_m = settings.max_range_m;
+  std::lock_guard<std::mutex> lock(mu_);
+  const size_t stored = spilled_.size() + resident_.size();
+  if (first_scan > last_scan || last_scan > stored || last_scan > scans.size()) {
+    throw InputError("radar0", 0,
+                     "scans [" + std::to_string(first_scan) + ", " + std::to_string(last_scan) + ") requested, " +
+                         std::to_string(std::min(stored, scans.size())) + " stored");
+  }
+  size_t total = 0;
+  for (size_t i = first_scan; i < last_scan; ++i) total += scans[i].end - scans[i].begin;
+  out.points.resize(total);
+  out.scans.reserve(last_scan - first_scan);
+  size_t at = 0;
+  for (size_t i = first_scan; i < last_scan; ++i) {
+    const size_t n = i < spilled_.size() ? spilled_[i].points : resident_[i - spilled_.size()].size();
+    if (scans[i].end < scans[i].begin || scans[i].end - scans[i].begin != n) {
+      throw InputError("radar0", 0,
+                       "scan " + std::to_string(i) + " records " + std::to_string(scans[i].end - scans[i].begin) +
+                           " returns, the store holds " + std::to_string(n));
+    }
+    if (i < spilled_.size()) {
+      ReadSpilled(i, out.points.data() + at);
+    } else {
+      const std::vector<RadarPoint>& r = resident_[i - spilled_.size()];
+      std::copy(r.begin(), r.end(), out.points.begin() + static_cast<std::ptrdiff_t>(at));
+    }
+    out.scans.push_back({scans[i].t_ns, static_cast<uint32_t>(at), static_cast<uint32_t>(at + n)});
+    at += n;
+  }
+  return out;
+}
+
+size_t RadarStore::num_points() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return num_points_;
+}
+size_t RadarStore::num_scans() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return spilled_.size() + resident_.size();
+}
+size_t RadarStore::resident_points() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return resident_points_;
+}
+size_t RadarStore::resident_points_max() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return resident_points_max_;
+}
+size_t RadarStore::spilled_scans() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return spilled_.size();
+}
+std::string RadarStore::spill_error() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return spill_error_;
+}
+
+void RadarStore::Remove() {
+  std::lock_guard<std::mutex> lock(mu_);
+  if (fd_ >= 0) {
+    ::close(fd_);
+    fd_ = -1;
+    ::unlink(path_.c_str());
+  }
+  window_ = 0;
+  file_end_ = 0;
+  spilled_.clear();
+  resident_.clear();
+  num_points_ = resident_points_ = resident_points_max_ = 0;
+  spill_failed_ = false;
+  spill_error_.clear();
+}
+
+}  // namespace api
+}  // namespace orthofuse
