@@ -238,7 +238,9 @@ TEST_F(PreviewTest, KeptTerrainMatchesTheDtmOfAllScans) {
               "p99 %.3f m, max %.3f m\n",
               both, only_all, only_kept, median, p99, diff.back());
   // Measured (previews every 5 frames): 33958 cells in both, 593 only in
-  // the DTM of all scans (edge fill), median 0.016 m, p99 0.50 m. Without
+  // the DTM of all scans (edge fill), median 0.016 m, p99 0.50 m; since
+  // session 8 (stale scans gridded again run by run, not from the first
+  // moved one to the end) 33960, 591, median 0.017 m, p99 0.52 m. Without
   // re-gridding the scans whose poses the fusion moved: median 0.03 m, p99
   // 0.74 m; a kept grid one cell off: median ~0.2 m.
   EXPECT_LT(only_all, both / 40);
