@@ -103,6 +103,17 @@ typedef struct orthofuse_result {
   int num_provisional_passes;          /* streaming: provisional passes used by finish */
   int frames_warm_started;             /* streaming: finish's SfM frames started at the last pass's pose */
   size_t tiles_reused, tiles_rendered; /* streaming with the tile cache: finish's ortho tiles */
+  /* Streaming (orthofuse::Result, docs/api.md "Stream memory"): finish's wait
+   * for the provisional worker, the background extractor's CPU time, and
+   * what the stream held in memory: the peak of its features (bytes) and
+   * radar returns (count, 20 bytes each), the frames / radar scans whose
+   * features / returns went to the work folder's spill files, and the pair
+   * cache's bytes. */
+  double finish_wait_s, stream_extract_cpu_s;
+  size_t stream_feature_bytes_resident_max;
+  int stream_feature_frames_spilled;
+  size_t stream_radar_points_resident_max, stream_radar_scans_spilled;
+  size_t stream_match_cache_bytes;
   size_t num_warnings; /* orthofuse_result_warning(p, i) */
 } orthofuse_result;
 orthofuse_status orthofuse_get_result(const orthofuse_pipeline* p, orthofuse_result* out);

@@ -48,6 +48,86 @@ static int FileExists(const char* path) {
   return stat(path, &s) == 0;
 }
 
+#ifdef ORTHOFUSE_API_HAVE_PIPELINE
+/* Opens flight_dir/sensor/data.csv and skips its header line. */
+static FILE* OpenCsv(const char* flight_dir, const char* sensor) {
+  char path[4096], line[512];
+  snprintf(path, sizeof path, "%s/%s/data.csv", flight_dir, sensor);
+  FILE* f = fopen(path, "r");
+  if (f != NULL && fgets(line, sizeof line, f) == NULL) {
+    fclose(f);
+    return NULL;
+  }
+  return f;
+}
+
+/* Pushes a flight folder's samples and frames into the running stream the
+ * way a ground station would: every IMU, GNSS and radar sample (radar rows
+ * grouped into scans by timestamp), then the frames by file path. Returns
+ * the number of calls that failed (their messages printed). */
+static int ReplayFlightFromC(orthofuse_pipeline* p, const char* flight_dir) {
+  int failed = 0;
+  char line[512];
+  FILE* f = OpenCsv(flight_dir, "imu0");
+  if (f == NULL) return 1;
+  while (fgets(line, sizeof line, f)) {
+    long long t;
+    double g[3], a[3];
+    if (sscanf(line, "%lld,%lf,%lf,%lf,%lf,%lf,%lf", &t, &g[0], &g[1], &g[2], &a[0], &a[1], &a[2]) != 7) continue;
+    failed += orthofuse_push_imu(p, (int64_t)t, g, a) != ORTHOFUSE_OK;
+  }
+  fclose(f);
+  if ((f = OpenCsv(flight_dir, "gnss0")) == NULL) return failed + 1;
+  while (fgets(line, sizeof line, f)) {
+    long long t;
+    double lat, lon, h, sig[3], heading, sigma_heading;
+    int fix;
+    if (sscanf(line, "%lld,%lf,%lf,%lf,%lf,%lf,%lf,%lf,%lf,%d", &t, &lat, &lon, &h, &sig[0], &sig[1], &sig[2], &heading,
+               &sigma_heading, &fix) != 10)
+      continue;
+    failed += orthofuse_push_gnss(p, (int64_t)t, lat, lon, h, sig, heading, sigma_heading, fix) != ORTHOFUSE_OK;
+  }
+  fclose(f);
+  if ((f = OpenCsv(flight_dir, "radar0")) == NULL) return failed + 1;
+  float* scan = NULL;
+  size_t n = 0, cap = 0;
+  long long scan_t = -1;
+  for (;;) {
+    long long t = -1;
+    float v[5];
+    const int more = fgets(line, sizeof line, f) != NULL;
+    if (more && sscanf(line, "%lld,%f,%f,%f,%f,%f", &t, &v[0], &v[1], &v[2], &v[3], &v[4]) != 6) continue;
+    if ((!more || t != scan_t) && n > 0) {
+      failed += orthofuse_push_radar_scan(p, (int64_t)scan_t, scan, n) != ORTHOFUSE_OK;
+      n = 0;
+    }
+    if (!more) break;
+    scan_t = t;
+    if (n == cap) {
+      cap = cap ? 2 * cap : 256;
+      scan = (float*)realloc(scan, cap * 5 * sizeof(float));
+      if (scan == NULL) return failed + 1;
+    }
+    memcpy(scan + 5 * n++, v, sizeof v);
+  }
+  free(scan);
+  fclose(f);
+  if ((f = OpenCsv(flight_dir, "cam0")) == NULL) return failed + 1;
+  while (fgets(line, sizeof line, f)) {
+    long long t;
+    char name[256], path[4096];
+    if (sscanf(line, "%lld,%255[^\r\n]", &t, name) != 2) continue;
+    snprintf(path, sizeof path, "%s/cam0/data/%s", flight_dir, name);
+    if (orthofuse_push_frame(p, (int64_t)t, path) != ORTHOFUSE_OK) {
+      fprintf(stderr, "push_frame %s: %s\n", path, orthofuse_last_error(p));
+      ++failed;
+    }
+  }
+  fclose(f);
+  return failed;
+}
+#endif
+
 int main(int argc, char** argv) {
   if (argc != 3) {
     fprintf(stderr, "usage: c_api_test FLIGHT_DIR OUT_DIR\n");
@@ -161,6 +241,37 @@ int main(int argc, char** argv) {
     CHECK(g_progress_calls > 0);
     printf("c_api_test: batch run: %zu of %zu frames registered, ortho %dx%d px, %.2f s\n", r.num_registered,
            r.num_frames, r.ortho_width, r.ortho_height, r.total_wall_s);
+  }
+
+  /* The same flight streamed from C: the batch's registration, and the
+   * stream's figures (the sample's 742 radar scans exceed the default
+   * window of 600: the oldest went to the spill file). */
+  const size_t batch_registered = r.num_registered;
+  snprintf(path, sizeof path, "%s/stream_ok", out);
+  CHECK(orthofuse_stream_start_from_flight(p, flight, path) == ORTHOFUSE_OK);
+  CHECK(ReplayFlightFromC(p, flight) == 0);
+  CHECK(orthofuse_stream_frames(p) == 24);
+  if (orthofuse_stream_finish(p) != ORTHOFUSE_OK) {
+    fprintf(stderr, "stream finish failed: %s\n", orthofuse_last_error(p));
+    ++g_failures;
+  } else {
+    CHECK(orthofuse_get_result(p, &r) == ORTHOFUSE_OK);
+    CHECK(r.num_frames == 24);
+    CHECK(r.num_registered == batch_registered);
+    CHECK(FileExists(r.ortho_path));
+    CHECK(r.finish_wall_s > 0);
+    CHECK(r.finish_wait_s >= 0 && r.finish_wait_s <= r.finish_wall_s);
+    CHECK(r.frames_extracted_live >= 0 && r.frames_extracted_live <= 24);
+    CHECK(r.stream_feature_bytes_resident_max > 24 * 1000);
+    CHECK(r.stream_feature_frames_spilled == 0); /* 24 frames: within the default window of 64 */
+    CHECK(r.stream_radar_scans_spilled == 742 - 600);
+    CHECK(r.stream_radar_points_resident_max > 0 && r.stream_radar_points_resident_max < 43911);
+    snprintf(path, sizeof path, "%s/stream_ok/stream/radar.spill", out);
+    CHECK(!FileExists(path)); /* removed by finish */
+    printf("c_api_test: stream: %zu of %zu frames registered (batch %zu), finish %.2f s, radar %zu returns resident "
+           "at most, %zu scans spilled\n",
+           r.num_registered, r.num_frames, batch_registered, r.finish_wall_s, r.stream_radar_points_resident_max,
+           r.stream_radar_scans_spilled);
   }
 #else
   CHECK_ERROR(orthofuse_run(p, flight, path), ORTHOFUSE_ERROR_RUNTIME, "without the pipeline");

@@ -201,6 +201,13 @@ orthofuse_status orthofuse_get_result(const orthofuse_pipeline* p, orthofuse_res
   out->frames_warm_started = r.frames_warm_started;
   out->tiles_reused = r.tiles_reused;
   out->tiles_rendered = r.tiles_rendered;
+  out->finish_wait_s = r.finish_wait_s;
+  out->stream_extract_cpu_s = r.stream_extract_cpu_s;
+  out->stream_feature_bytes_resident_max = r.stream_feature_bytes_resident_max;
+  out->stream_feature_frames_spilled = r.stream_feature_frames_spilled;
+  out->stream_radar_points_resident_max = r.stream_radar_points_resident_max;
+  out->stream_radar_scans_spilled = r.stream_radar_scans_spilled;
+  out->stream_match_cache_bytes = r.stream_match_cache_bytes;
   out->num_warnings = r.warnings.size();
   g_last_error.clear();
   return ORTHOFUSE_OK;
