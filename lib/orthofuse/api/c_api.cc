@@ -201,6 +201,15 @@ orthofuse_status orthofuse_get_result(const orthofuse_pipeline* p, orthofuse_res
   out->frames_warm_started = r.frames_warm_started;
   out->tiles_reused = r.tiles_reused;
   out->tiles_rendered = r.tiles_rendered;
+  out->finish_wait_s = r.finish_wait_s;
+  out->stream_extract_cpu_s = r.stream_extract_cpu_s;
+  out->stream_feature_bytes_resident_max = r.stream_feature_bytes_resident_max;
+  out->stream_feature_frames_spilled = r.stream_feature_frames_spilled;
+  out->stream_radar_points_resident_max = r.stream_radar_points_resident_max;
+  out->stream_radar_scans_spilled = r.stream_radar_scans_spilled;
+  out->stream_match_cache_bytes = r.stream_match_cache_bytes;
+  out->stream_match_cache_bytes_resident_max = r.stream_match_cache_bytes_resident_max;
+  out->stream_match_pairs_spilled = r.stream_match_pairs_spilled;
   out->num_warnings = r.warnings.size();
   g_last_error.clear();
   return ORTHOFUSE_OK;
@@ -237,6 +246,7 @@ void orthofuse_stream_config_init(orthofuse_stream_config* config) {
   config->fov_elevation_deg = d.radar.fov_elevation_deg;
   config->min_range_m = d.radar.min_range_m;
   config->max_range_m = d.radar.max_range_m;
+  config->resident_radar_scans = d.resident_radar_scans;
   config->preview_every_frames = d.preview_every_frames;
   config->preview_gsd_m = d.preview_gsd_m;
   config->preview_agl_m = d.preview_agl_m;
@@ -303,6 +313,7 @@ orthofuse_status orthofuse_stream_start(orthofuse_pipeline* p, const orthofuse_s
   s.radar.fov_elevation_deg = c->fov_elevation_deg;
   s.radar.min_range_m = c->min_range_m;
   s.radar.max_range_m = c->max_range_m;
+  s.resident_radar_scans = c->resident_radar_scans;
   s.preview_every_frames = c->preview_every_frames;
   s.preview_gsd_m = c->preview_gsd_m;
   s.preview_agl_m = c->preview_agl_m;
