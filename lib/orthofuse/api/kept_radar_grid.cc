@@ -21,13 +21,7 @@ int64_t LatticeY(const terrain::GridGeometry& g) { return std::llround(g.y0_m / 
 }  // namespace
 
 RadarSensor ScanRange(const RadarSensor& radar, size_t begin, size_t end) {
-  RadarSensor s;
-  s.body_from_radar = radar.body_from_radar;
-  s.rate_hz = radar.rate_hz;
-  s.fov_azimuth_deg = radar.fov_azimuth_deg;
-  s.fov_elevation_deg = radar.fov_elevation_deg;
-  s.min_range_m = radar.min_range_m;
-  s.max_range_m = radar.max_range_m;
+  RadarSensor s = RadarSettings(radar);
   for (size_t i = begin; i < end; ++i) {
     const RadarScan& sc = radar.scans[i];
     if (sc.begin > sc.end || sc.end > radar.points.size())

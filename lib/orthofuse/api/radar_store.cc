@@ -128,13 +128,7 @@ void RadarStore::ReadSpilled(size_t scan, RadarPoint* out) const {
 
 RadarSensor RadarStore::Range(const RadarSensor& settings, const std::vector<RadarScan>& scans, size_t first_scan,
                               size_t last_scan) const {
-  RadarSensor out;
-  out.body_from_radar = settings.body_from_radar;
-  out.rate_hz = settings.rate_hz;
-  out.fov_azimuth_deg = settings.fov_azimuth_deg;
-  out.fov_elevation_deg = settings.fov_elevation_deg;
-  out.min_range_m = settings.min_range_m;
-  out.max_range_m = settings.max_range_m;
+  RadarSensor out = RadarSettings(settings);
   std::lock_guard<std::mutex> lock(mu_);
   const size_t stored = spilled_.size() + resident_.size();
   if (first_scan > last_scan || last_scan > stored || last_scan > scans.size()) {

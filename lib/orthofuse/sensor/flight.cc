@@ -18,6 +18,17 @@ const char* GnssFixName(GnssFix fix) {
 
 bool GnssSample::has_heading() const { return std::isfinite(heading_deg) && std::isfinite(sigma_heading_deg); }
 
+RadarSensor RadarSettings(const RadarSensor& radar) {
+  RadarSensor s;
+  s.body_from_radar = radar.body_from_radar;
+  s.rate_hz = radar.rate_hz;
+  s.fov_azimuth_deg = radar.fov_azimuth_deg;
+  s.fov_elevation_deg = radar.fov_elevation_deg;
+  s.min_range_m = radar.min_range_m;
+  s.max_range_m = radar.max_range_m;
+  return s;
+}
+
 GeodeticPoint Flight::Origin() const {
   if (origin_hint) return *origin_hint;
   for (const GnssSample& s : gnss.samples) {

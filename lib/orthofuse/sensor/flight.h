@@ -101,6 +101,11 @@ struct RadarSensor {
   std::vector<RadarScan> scans;
 };
 
+// The sensor's set-up (extrinsics, rate, field of view, range limits)
+// without its returns and scans: the start of a sensor holding a subset of
+// them (the stream's windows of scans).
+RadarSensor RadarSettings(const RadarSensor& radar);
+
 struct Flight {
   std::string name;
   std::string root;  // absolute path of the flight folder ("" for in-memory flights)
