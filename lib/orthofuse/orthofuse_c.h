@@ -108,12 +108,14 @@ typedef struct orthofuse_result {
    * what the stream held in memory: the peak of its features (bytes) and
    * radar returns (count, 20 bytes each), the frames / radar scans whose
    * features / returns went to the work folder's spill files, and the pair
-   * cache's bytes. */
+   * cache's bytes (as if all in memory), its resident peak and the pairs
+   * whose matches were spilled (resident_pair_frames). */
   double finish_wait_s, stream_extract_cpu_s;
   size_t stream_feature_bytes_resident_max;
   int stream_feature_frames_spilled;
   size_t stream_radar_points_resident_max, stream_radar_scans_spilled;
   size_t stream_match_cache_bytes;
+  size_t stream_match_cache_bytes_resident_max, stream_match_pairs_spilled;
   size_t num_warnings; /* orthofuse_result_warning(p, i) */
 } orthofuse_result;
 orthofuse_status orthofuse_get_result(const orthofuse_pipeline* p, orthofuse_result* out);
@@ -150,6 +152,7 @@ typedef struct orthofuse_stream_config {
   int decode_ahead_frames;     /* the latest frames kept decoded for finish's ortho (default 40; 0 = off) */
   int decode_ahead_max_mb;     /* ... at most this many MB of them (default 256, >= 1) */
   int resident_feature_frames; /* features of the latest frames kept in memory, older spilled (default 64; 0 = all) */
+  int resident_pair_frames;    /* the pair cache's matches of the latest frames kept in memory (default 64; 0 = all) */
   /* Provisional passes during the stream (StreamConfig::provisional_every_frames; 0 = none, else >= 4;
      only with extract_while_streaming), their settle lag (in [1, provisional_every_frames]), and the
      ortho tile cache they fill for finish (1 = on) with its tolerances (> 0). */

@@ -9,6 +9,9 @@ if(TARGET orthofuse_pipeline)
   orthofuse_add_test(api_stream_test
     SRCS stream_test.cc
     DEPS orthofuse::orthofuse orthofuse_testing_sim orthofuse::ortho orthofuse::io orthofuse::sensor orthofuse::feature)
+  orthofuse_add_test(api_pair_spill_test
+    SRCS pair_spill_test.cc
+    DEPS orthofuse::orthofuse orthofuse::matching orthofuse::sensor)
 endif()
 orthofuse_add_test(api_radar_store_test
   SRCS radar_store_test.cc
