@@ -51,9 +51,9 @@ std::string ErrorOf(const std::function<void()>& f) {
 
 TEST(ApiPairSpill, Crc32IsTheIeeeCrc) {
   // The standard check value of CRC-32/ISO-HDLC (zlib's crc32).
-  EXPECT_EQ(api::Crc32("123456789", 9), 0xCBF43926u);
-  EXPECT_EQ(api::Crc32("6789", 4, api::Crc32("12345", 5)), 0xCBF43926u);  // continued
-  EXPECT_EQ(api::Crc32("", 0), 0u);
+  EXPECT_EQ(Crc32("123456789", 9), 0xCBF43926u);
+  EXPECT_EQ(Crc32("6789", 4, Crc32("12345", 5)), 0xCBF43926u);  // continued
+  EXPECT_EQ(Crc32("", 0), 0u);
 }
 
 TEST(ApiPairSpill, RoundTripAndErrorsNameTheFile) {

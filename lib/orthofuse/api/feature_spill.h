@@ -11,6 +11,7 @@
 #include <string>
 
 #include "orthofuse/feature/types.h"
+#include "orthofuse/util/append_file.h"
 
 namespace orthofuse {
 namespace api {
@@ -27,16 +28,15 @@ class FeatureSpill {
     uint64_t bytes = 0;   // record size: header + keypoints + descriptors
   };
 
-  FeatureSpill() = default;
-  ~FeatureSpill();  // Remove()
+  FeatureSpill() = default;  // the destructor removes the file
   FeatureSpill(const FeatureSpill&) = delete;
   FeatureSpill& operator=(const FeatureSpill&) = delete;
 
   // Creates (truncates) `path`. Throws std::runtime_error naming it.
-  void Open(const std::string& path);
-  bool is_open() const { return fd_ >= 0; }
-  const std::string& path() const { return path_; }
-  uint64_t size() const { return end_; }  // bytes written so far (the writer's view)
+  void Open(const std::string& path) { file_.Open(path); }
+  bool is_open() const { return file_.is_open(); }
+  const std::string& path() const { return file_.path(); }
+  uint64_t size() const { return file_.size(); }  // bytes written so far (the writer's view)
 
   // Appends `f` (one writer thread at a time). Throws std::runtime_error
   // naming the file on an I/O error; the file then stays as it was before
@@ -48,12 +48,10 @@ class FeatureSpill {
   feature::FeatureSet Read(const Entry& e) const;
 
   // Closes and deletes the file (no other thread may use it); no-op when not open.
-  void Remove();
+  void Remove() { file_.Remove(); }
 
  private:
-  int fd_ = -1;
-  std::string path_;
-  uint64_t end_ = 0;
+  AppendFile file_{"feature spill file"};
 };
 
 }  // namespace api

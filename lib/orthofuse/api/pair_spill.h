@@ -15,13 +15,10 @@
 #include <string>
 
 #include "orthofuse/matching/types.h"
+#include "orthofuse/util/append_file.h"
 
 namespace orthofuse {
 namespace api {
-
-// CRC-32 (IEEE 802.3, reflected, as zlib's crc32) of `bytes` at `data`,
-// continuing from `crc` (0 to start).
-uint32_t Crc32(const void* data, size_t bytes, uint32_t crc = 0);
 
 class PairSpill {
  public:
@@ -31,16 +28,15 @@ class PairSpill {
     uint64_t bytes = 0;   // record size: header + matches
   };
 
-  PairSpill() = default;
-  ~PairSpill();  // Remove()
+  PairSpill() = default;  // the destructor removes the file
   PairSpill(const PairSpill&) = delete;
   PairSpill& operator=(const PairSpill&) = delete;
 
   // Creates (truncates) `path`. Throws std::runtime_error naming it.
-  void Open(const std::string& path);
-  bool is_open() const { return fd_ >= 0; }
-  const std::string& path() const { return path_; }
-  uint64_t size() const { return end_; }  // bytes written so far
+  void Open(const std::string& path) { file_.Open(path); }
+  bool is_open() const { return file_.is_open(); }
+  const std::string& path() const { return file_.path(); }
+  uint64_t size() const { return file_.size(); }  // bytes written so far
 
   // Appends `m` (one writer thread at a time). Throws std::runtime_error
   // naming the file on an I/O error; the next append then writes at the
@@ -53,12 +49,10 @@ class PairSpill {
   matching::PairMatches Read(uint32_t a, uint32_t b, const Entry& e) const;
 
   // Closes and deletes the file (no other thread may use it); no-op when not open.
-  void Remove();
+  void Remove() { file_.Remove(); }
 
  private:
-  int fd_ = -1;
-  std::string path_;
-  uint64_t end_ = 0;
+  AppendFile file_{"pair spill file"};
 };
 
 }  // namespace api

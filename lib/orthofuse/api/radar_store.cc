@@ -1,17 +1,11 @@
-// RadarStore (radar_store.h): spilled scans are raw RadarPoint records
-// written with pwrite at the end of the file, read with pread, each scan's
-// bytes checked against the CRC-32 taken when it was written.
+// RadarStore (radar_store.h): spilled scans are raw RadarPoint records in an
+// AppendFile, each scan's bytes checked against the CRC-32 taken when it
+// was written.
 #include "orthofuse/api/radar_store.h"
 
-#include <fcntl.h>
-#include <sys/stat.h>
-#include <unistd.h>
-
 #include <algorithm>
-#include <array>
-#include <cerrno>
-#include <cstring>
 #include <stdexcept>
+#include <string>
 #include <type_traits>
 
 #include "orthofuse/util/error.h"
@@ -24,25 +18,6 @@ namespace {
 static_assert(std::is_trivially_copyable<RadarPoint>::value, "returns are stored raw");
 static_assert(sizeof(RadarPoint) == 20, "the spill layout assumes 20-byte returns");
 
-std::string Errno() { return std::strerror(errno); }
-
-// CRC-32 (IEEE 802.3, reflected, as zlib's).
-uint32_t Crc32(const void* data, size_t bytes) {
-  static const std::array<uint32_t, 256> table = [] {
-    std::array<uint32_t, 256> t{};
-    for (uint32_t i = 0; i < 256; ++i) {
-      uint32_t c = i;
-      for (int k = 0; k < 8; ++k) c = (c & 1) ? 0xEDB88320u ^ (c >> 1) : c >> 1;
-      t[i] = c;
-    }
-    return t;
-  }();
-  uint32_t c = 0xFFFFFFFFu;
-  const auto* p = static_cast<const unsigned char*>(data);
-  for (size_t i = 0; i < bytes; ++i) c = table[(c ^ p[i]) & 0xFF] ^ (c >> 8);
-  return c ^ 0xFFFFFFFFu;
-}
-
 }  // namespace
 
 RadarStore::~RadarStore() { Remove(); }
@@ -51,11 +26,7 @@ void RadarStore::Open(const std::string& spill_path, size_t resident_scans) {
   Remove();
   std::lock_guard<std::mutex> lock(mu_);
   window_ = resident_scans;
-  if (window_ > 0) {
-    const int fd = ::open(spill_path.c_str(), O_RDWR | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-    if (fd < 0) throw std::runtime_error("cannot create the radar spill file " + spill_path + ": " + Errno());
-    fd_ = fd;
-  }
+  if (window_ > 0) file_.Open(spill_path);
   path_ = spill_path;
 }
 
@@ -75,28 +46,17 @@ size_t RadarStore::Append(const RadarPoint* points, size_t n) {
 bool RadarStore::SpillOldest() {
   const std::vector<RadarPoint>& scan = resident_.front();
   const size_t bytes = scan.size() * sizeof(RadarPoint);
-  const char* p = reinterpret_cast<const char*>(scan.data());
-  uint64_t at = file_end_;
-  size_t left = bytes;
-  while (left > 0) {
-    const ssize_t w = ::pwrite(fd_, p, left, static_cast<off_t>(at));
-    if (w < 0 && errno == EINTR) continue;
-    if (w <= 0) {
-      spill_failed_ = true;
-      spill_error_ = "cannot write the radar spill file " + path_ + " at offset " + std::to_string(at) + ": " +
-                     (w < 0 ? Errno() : "nothing written") + " (the later radar returns stayed in memory)";
-      return false;
-    }
-    p += w;
-    left -= static_cast<size_t>(w);
-    at += static_cast<uint64_t>(w);
-  }
   Spilled s;
-  s.offset = file_end_;
+  try {
+    s.offset = file_.Append({{scan.data(), bytes}});
+  } catch (const std::exception& e) {
+    spill_failed_ = true;
+    spill_error_ = std::string(e.what()) + " (the later radar returns stayed in memory)";
+    return false;
+  }
   s.points = static_cast<uint32_t>(scan.size());
   s.crc = Crc32(scan.data(), bytes);
   spilled_.push_back(s);
-  file_end_ = at;
   resident_points_ -= scan.size();
   resident_.pop_front();
   return true;
@@ -105,21 +65,7 @@ bool RadarStore::SpillOldest() {
 void RadarStore::ReadSpilled(size_t scan, RadarPoint* out) const {
   const Spilled& s = spilled_[scan];
   const size_t bytes = size_t{s.points} * sizeof(RadarPoint);
-  char* p = reinterpret_cast<char*>(out);
-  uint64_t at = s.offset;
-  size_t left = bytes;
-  while (left > 0) {
-    const ssize_t r = ::pread(fd_, p, left, static_cast<off_t>(at));
-    if (r < 0 && errno == EINTR) continue;
-    if (r <= 0) {
-      throw std::runtime_error("cannot read the radar spill file " + path_ + ": scan " + std::to_string(scan) +
-                               " at offset " + std::to_string(s.offset) + ": " +
-                               (r < 0 ? Errno() : "the file ends at byte " + std::to_string(at) + " (truncated?)"));
-    }
-    p += r;
-    left -= static_cast<size_t>(r);
-    at += static_cast<uint64_t>(r);
-  }
+  file_.Read(s.offset, out, bytes, "scan " + std::to_string(scan) + " at offset " + std::to_string(s.offset));
   if (Crc32(out, bytes) != s.crc) {
     throw std::runtime_error("radar spill file " + path_ + ": scan " + std::to_string(scan) + " at offset " +
                              std::to_string(s.offset) + " is corrupt (overwritten while the stream ran?)");
@@ -187,13 +133,8 @@ std::string RadarStore::spill_error() const {
 
 void RadarStore::Remove() {
   std::lock_guard<std::mutex> lock(mu_);
-  if (fd_ >= 0) {
-    ::close(fd_);
-    fd_ = -1;
-    ::unlink(path_.c_str());
-  }
+  file_.Remove();
   window_ = 0;
-  file_end_ = 0;
   spilled_.clear();
   resident_.clear();
   num_points_ = resident_points_ = resident_points_max_ = 0;

@@ -25,6 +25,7 @@
 #include <vector>
 
 #include "orthofuse/sensor/flight.h"
+#include "orthofuse/util/append_file.h"
 
 namespace orthofuse {
 namespace api {
@@ -82,10 +83,9 @@ class RadarStore {
   void ReadSpilled(size_t scan, RadarPoint* out) const;
 
   mutable std::mutex mu_;
-  int fd_ = -1;
+  AppendFile file_{"radar spill file"};
   std::string path_;
   size_t window_ = 0;
-  uint64_t file_end_ = 0;
   std::vector<Spilled> spilled_;                  // scans [0, spilled_.size()) are in the file
   std::deque<std::vector<RadarPoint>> resident_;  // scans [spilled_.size(), num_scans)
   size_t num_points_ = 0, resident_points_ = 0, resident_points_max_ = 0;
