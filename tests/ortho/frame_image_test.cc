@@ -121,6 +121,52 @@ TEST(LruFrameCache, EvictsLeastRecentlyUsedIdleFrames) {
   EXPECT_EQ(cache.loads(), 4u);
 }
 
+// With a NextUse oracle the cache evicts the idle frame needed furthest
+// ahead (Belady): on the cyclic sequence 0 1 2 0 1 2 0 1 2 with room for 2,
+// LRU evicts exactly the frame needed next and loads on every access (9),
+// Belady loads 0 1 2, then 1 (evicting 0, next at 6, rather than 2, next at
+// 5), 0, 2: 6 loads, the optimum.
+TEST(LruFrameCache, WithNextUseEvictsTheFrameNeededFurthestAhead) {
+  const std::vector<size_t> seq = {0, 1, 2, 0, 1, 2, 0, 1, 2};
+  size_t pos = 0;  // index in seq of the access being made
+  auto next_use = [&](size_t frame) {
+    for (size_t p = pos; p < seq.size(); ++p) {
+      if (seq[p] == frame) return p;
+    }
+    return Cache::kNever;
+  };
+  std::vector<size_t> loaded;
+  auto loader = [&](size_t i) {
+    loaded.push_back(i);
+    return std::make_shared<const int>(static_cast<int>(i));
+  };
+  Cache belady(2, loader, next_use);
+  for (pos = 0; pos < seq.size(); ++pos) EXPECT_EQ(*belady.Get(seq[pos]), static_cast<int>(seq[pos]));
+  EXPECT_EQ(belady.loads(), 6u);
+  EXPECT_EQ(loaded, (std::vector<size_t>{0, 1, 2, 1, 0, 2}));
+  EXPECT_LE(belady.size(), 2u);
+  loaded.clear();
+  Cache lru(2, loader);
+  for (pos = 0; pos < seq.size(); ++pos) lru.Get(seq[pos]);
+  EXPECT_EQ(lru.loads(), 9u);
+  // Frames in use stay whatever their next use; among equal next uses
+  // (here: never again) the least recently used goes first.
+  pos = seq.size();
+  Cache held(2, loader, next_use);
+  Cache::Ptr p0 = held.Get(0), p1 = held.Get(1);
+  held.Get(2);
+  EXPECT_EQ(held.size(), 3u);  // 0 and 1 in use
+  p1.reset();
+  p0.reset();
+  held.Get(2);  // a hit; 0, 1, 2 idle, none needed again: 0 (least recent) goes
+  EXPECT_EQ(held.size(), 2u);
+  loaded.clear();
+  held.Get(1);
+  EXPECT_TRUE(loaded.empty());
+  held.Get(0);
+  EXPECT_EQ(loaded, (std::vector<size_t>{0}));
+}
+
 TEST(LruFrameCache, NeverEvictsFramesInUse) {
   Cache cache(1, [](size_t i) { return std::make_shared<const int>(static_cast<int>(i)); });
   const Cache::Ptr a = cache.Get(0), b = cache.Get(1), c = cache.Get(2);

@@ -402,11 +402,13 @@ struct CountedNoiseStrip {
   std::shared_ptr<std::atomic<int>> peak = std::make_shared<std::atomic<int>>(0);
   ortho::FrameSource source;
 
-  CountedNoiseStrip() {
+  // One strip of 40 frames by default; frames_per_strip < num_frames: a
+  // lawnmower of several strips (diagonal: the road scene's field azimuth).
+  explicit CountedNoiseStrip(int num_frames = 40, int frames_per_strip = 40) {
     options.width = 160;
     options.height = 90;
-    options.num_frames = 40;
-    options.frames_per_strip = 40;
+    options.num_frames = num_frames;
+    options.frames_per_strip = frames_per_strip;
     options.radar = false;
     options.seed = 5;
     sim = sim::Simulate(options);
@@ -583,6 +585,61 @@ TEST(Orthophoto, FramesAreDecodedOnceAndReleasedAfterTheirLastBand) {
   EXPECT_LT(report.frames_alive_max, frames.size() / 2) << "peak " << peak->load();
   std::printf("band window %zu frames of %zu, %zu alive at once with the next band's, peak alive %d\n",
               report.band_frames_max, frames.size(), report.frames_alive_max, peak->load());
+}
+
+// Strips that cross the bands (4 diagonal strips of the road scene's field
+// azimuth): a band meets every strip and a frame spans several bands. The
+// cache keeps the frames needed soonest (Belady, from the tiles' frame
+// lists): a cache of frames_live_max (the most frames needed both at or
+// before and at or after one tile) decodes every frame once, and a cache of
+// half of it decodes far fewer times than the least-recently-used policy
+// did (main before Belady: 626 loads of these 120 frames with 28; 476 now).
+TEST(Orthophoto, TheFrameCacheEvictsTheFrameNeededLastAcrossStrips) {
+  const CountedNoiseStrip strips(120, 30);
+  const sim::SimulatedFlight& s = strips.sim;
+  ortho::OrthoOptions opt;
+  opt.threads = 1;
+  opt.tile_px = 64;
+  opt.illumination.enabled = false;
+  opt.max_cached_frames = 1000;
+  auto run = [&](ortho::OrthoReport* report) {
+    return ortho::ComputeOrthophoto(strips.source, s.flight.cam.model, s.truth.world_from_cam,
+                                    testing::TruthTerrain(s.truth), LocalFrame(strips.options.origin), opt,
+                                    report);
+  };
+  ortho::OrthoReport all;
+  const ortho::OrthoImage ref = run(&all);
+  EXPECT_EQ(all.frames_used, strips.frames.size());
+  EXPECT_EQ(all.frame_loads, all.frames_used);
+  ASSERT_GT(all.frames_live_max, 0u);
+  EXPECT_LE(all.frames_live_max, all.band_frames_max);
+  EXPECT_LT(all.frames_live_max, all.frames_used / 2);
+  opt.max_cached_frames = static_cast<int>(all.frames_live_max);
+  *strips.peak = 0;
+  ortho::OrthoReport live;
+  const ortho::OrthoImage a = run(&live);
+  EXPECT_EQ(live.frames_live_max, all.frames_live_max);
+  EXPECT_EQ(live.frame_loads, live.frames_used);
+  EXPECT_LE(strips.peak->load(), opt.max_cached_frames);
+  EXPECT_TRUE(a.rgba == ref.rgba);
+  opt.max_cached_frames = static_cast<int>(all.frames_live_max / 2);
+  *strips.peak = 0;
+  ortho::OrthoReport half;
+  const ortho::OrthoImage b = run(&half);
+  EXPECT_GT(half.frame_loads, half.frames_used);
+  EXPECT_LE(half.frame_loads, 520u);  // LRU: 626
+  EXPECT_TRUE(b.rgba == ref.rgba);
+  // Two threads: the same pixels; each frame still once with the live
+  // frames plus the frames of the other thread's tile.
+  opt.threads = 2;
+  opt.max_cached_frames = static_cast<int>(2 * all.frames_live_max);
+  ortho::OrthoReport two;
+  const ortho::OrthoImage c = run(&two);
+  EXPECT_EQ(two.frame_loads, two.frames_used);
+  EXPECT_TRUE(c.rgba == ref.rgba);
+  std::printf("%zu frames, %zu per band, %zu live: loads %zu with a cache of %zu, %zu with %zu\n",
+              all.frames_used, all.band_frames_max, all.frames_live_max, live.frame_loads, all.frames_live_max,
+              half.frame_loads, all.frames_live_max / 2);
 }
 
 // Masked pixels (landing gear in view) are never sampled: the frames are

@@ -1,15 +1,22 @@
-// Internal to the ortho module: a thread-safe LRU cache of decoded,
+// Internal to the ortho module: a thread-safe cache of decoded,
 // pre-processed frames, so the tiles in flight find their frames without
 // decoding them again and at most about `capacity` frames are alive.
+// Eviction: least recently used, or, with a NextUse oracle (the ortho knows
+// every tile's frames before it renders), the idle frame needed furthest in
+// the future first (Belady's policy: the fewest loads for a given capacity
+// on a known access sequence), least recently used among equals.
 #pragma once
 
 #include <cstddef>
+#include <algorithm>
 #include <functional>
 #include <future>
 #include <list>
 #include <memory>
 #include <mutex>
 #include <unordered_map>
+#include <utility>
+#include <vector>
 
 namespace orthofuse {
 namespace ortho {
@@ -20,10 +27,17 @@ class LruFrameCache {
  public:
   using Ptr = std::shared_ptr<const Value>;
   using Loader = std::function<Ptr(size_t)>;
+  // When frame i is next needed (any increasing scale, e.g. the position of
+  // its next tile in the render order); kNever: not again. Called under the
+  // cache's lock, so it must not call the cache.
+  using NextUse = std::function<size_t(size_t)>;
+  static constexpr size_t kNever = static_cast<size_t>(-1);
 
   // capacity >= 1: frames kept when nobody uses them. Frames in use are never
   // evicted, so the cache may exceed capacity while more are in use.
-  LruFrameCache(size_t capacity, Loader loader) : capacity_(capacity), loader_(std::move(loader)) {}
+  // next_use empty: least recently used first.
+  LruFrameCache(size_t capacity, Loader loader, NextUse next_use = nullptr)
+      : capacity_(capacity), loader_(std::move(loader)), next_use_(std::move(next_use)) {}
 
   // Like Get, but returns nullptr at once if another thread is loading frame
   // i (so a caller needing several frames can load others meanwhile and
@@ -114,31 +128,55 @@ class LruFrameCache {
     std::list<size_t>::iterator position;
   };
 
-  // Drops least recently used frames that are loaded and not in use.
-  void EvictLocked() {
-    for (auto it = order_.end(); entries_.size() > capacity_ && it != order_.begin();) {
-      --it;
-      auto e = entries_.find(*it);
-      const std::shared_future<Ptr>& f = e->second.value;
-      const bool ready = f.wait_for(std::chrono::seconds(0)) == std::future_status::ready;
-      // use_count 1: only the future holds the frame. A failed load is removed
-      // by its loader.
-      bool idle = false;
-      if (ready) {
-        try {
-          idle = f.get().use_count() == 1;
-        } catch (...) {
-          idle = false;
-        }
-      }
-      if (!idle) continue;
-      it = order_.erase(it);
-      entries_.erase(e);
+  // Whether entry e is loaded and nobody uses it (use_count 1: only the
+  // future holds the frame; a failed load is removed by its loader).
+  static bool Idle(const Entry& e) {
+    const std::shared_future<Ptr>& f = e.value;
+    if (f.wait_for(std::chrono::seconds(0)) != std::future_status::ready) return false;
+    try {
+      return f.get().use_count() == 1;
+    } catch (...) {
+      return false;
     }
   }
 
+  // Drops idle frames while more than capacity are cached: least recently
+  // used first, or with next_use_ the furthest next use first (least
+  // recently used among equal ones).
+  void EvictLocked() {
+    if (entries_.size() <= capacity_) return;
+    if (!next_use_) {
+      for (auto it = order_.end(); entries_.size() > capacity_ && it != order_.begin();) {
+        --it;
+        auto e = entries_.find(*it);
+        if (!Idle(e->second)) continue;
+        it = order_.erase(it);
+        entries_.erase(e);
+      }
+      return;
+    }
+    // Idle frames by next use, furthest first; stable: the LRU order (least
+    // recent first) decides among equal next uses.
+    victims_.clear();
+    for (auto it = order_.end(); it != order_.begin();) {
+      --it;
+      auto e = entries_.find(*it);
+      if (Idle(e->second)) victims_.push_back({next_use_(*it), it});
+    }
+    std::stable_sort(victims_.begin(), victims_.end(),
+                     [](const Victim& a, const Victim& b) { return a.first > b.first; });
+    for (size_t v = 0; v < victims_.size() && entries_.size() > capacity_; ++v) {
+      entries_.erase(*victims_[v].second);
+      order_.erase(victims_[v].second);
+    }
+  }
+
+  using Victim = std::pair<size_t, std::list<size_t>::iterator>;  // (next use, position in order_)
+
   size_t capacity_;
   Loader loader_;
+  NextUse next_use_;
+  std::vector<Victim> victims_;  // EvictLocked's scratch
   mutable std::mutex mutex_;
   std::list<size_t> order_;  // most recently used first
   std::unordered_map<size_t, Entry> entries_;

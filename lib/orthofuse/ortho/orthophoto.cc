@@ -480,7 +480,8 @@ std::string OrthoReport::Summary() const {
   s.precision(3);
   s << "  frames: " << frames_in << " in, " << frames_skipped << " skipped, " << frames_used << " used, "
     << frame_loads << " loads, " << frames_blurred << " pre-blurred, at most " << band_frames_max
-    << " per band, " << frames_alive_max << " alive at once\n";
+    << " per band, " << frames_alive_max << " alive at once, " << frames_live_max
+    << " needed before and after a tile (the cache that decodes each once)\n";
   s << "  tiles: " << tiles_processed << " of " << tiles << "; coverage " << 100.0 * coverage
     << " % of the grid, " << (cells_covered ? 100.0 * cells_fast_path / cells_covered : 0.0)
     << " % of the cells by single-frame blocks, " << (cells_covered ? 100.0 * cells_pair_path / cells_covered : 0.0)
@@ -1091,6 +1092,37 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
       last_band[f] = std::max(last_band[f], static_cast<int>(k) / tiles_x);
     }
   }
+  // The render order (bands top to bottom, serpentine within a band: odd
+  // bands right to left) as positions band * tiles_x + step; per frame the
+  // positions of the tiles that need it, increasing. The frame cache evicts
+  // the idle frame whose next use is furthest (Belady), not the least
+  // recently used one: on a flight whose strips cross the bands (diagonal
+  // strips: a band meets every strip) a band's frames do not fit the cache
+  // and LRU evicts frames the next tiles need.
+  auto tile_at = [&](int band, int step) { return band * tiles_x + (band % 2 == 0 ? step : tiles_x - 1 - step); };
+  std::vector<std::vector<uint32_t>> uses(n);
+  for (int b = 0; b < num_bands; ++b) {
+    for (int step = 0; step < tiles_x; ++step) {
+      for (int f : tiles[static_cast<size_t>(tile_at(b, step))].frames)
+        uses[f].push_back(static_cast<uint32_t>(b * tiles_x + step));
+    }
+  }
+  // Smallest cache that decodes every frame once in this order on one
+  // thread: most frames needed both at or before and at or after a tile
+  // (Belady keeps them all; frames with no further use go first).
+  {
+    std::vector<int> delta(static_cast<size_t>(num_bands) * tiles_x + 1, 0);
+    for (size_t i = 0; i < n; ++i) {
+      if (uses[i].empty()) continue;
+      ++delta[uses[i].front()];
+      --delta[uses[i].back() + 1];
+    }
+    int live = 0;
+    for (size_t p = 0; p + 1 < delta.size(); ++p) {
+      live += delta[p];
+      report.frames_live_max = std::max(report.frames_live_max, static_cast<size_t>(live));
+    }
+  }
   // Band b's chunks are followed by the decodes of the frames band b + 1
   // needs first, unless the cache could not hold them beside band b's
   // (they would be evicted before use and decoded twice).
@@ -1128,6 +1160,17 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
   std::future<void> sink_done;  // declared after the buffers: waited for before they go
 
   std::atomic<size_t> blurred{0};
+  // The render position: the first tile of the band with chunks not yet
+  // done (chunks_left per step of the current band). A frame's next use is
+  // its first tile at or after it.
+  std::atomic<uint32_t> render_pos{0};
+  std::unique_ptr<std::atomic<int>[]> chunks_left(new std::atomic<int>[tiles_x]);
+  std::mutex render_pos_mu;
+  auto next_use = [&](size_t i) -> size_t {
+    const std::vector<uint32_t>& u = uses[i];
+    const auto it = std::lower_bound(u.begin(), u.end(), render_pos.load(std::memory_order_relaxed));
+    return it == u.end() ? internal::LruFrameCache<PreparedFrame>::kNever : *it;
+  };
   internal::LruFrameCache<PreparedFrame> cache(
       static_cast<size_t>(options.max_cached_frames), [&](size_t i) -> std::shared_ptr<const PreparedFrame> {
         auto p = std::make_shared<PreparedFrame>();
@@ -1156,7 +1199,8 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
           ++blurred;
         }
         return p;
-      });
+      },
+      next_use);
 
   const Resampler resampler(camera, frames.mask, options.image_margin_px, light);
   const TerrainSampler heights(terrain);
@@ -1324,12 +1368,20 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
     for (int step = 0; step < tiles_x && render; ++step) {
       const int k = band % 2 == 0 ? step : tiles_x - 1 - step;
       const Tile& tile = tiles[static_cast<size_t>(band) * tiles_x + k];
+      chunks_left[step] = 0;
       if (tile.frames.empty()) {
         if (column_dirty[k]) items.push_back({-1, k, tile.row0, tile.row1});  // clear only
         continue;
       }
-      for (int r = tile.row0; r < tile.row1; r += kChunkRows)
+      for (int r = tile.row0; r < tile.row1; r += kChunkRows) {
         items.push_back({-1, k, r, std::min(tile.row1, r + kChunkRows)});
+        ++chunks_left[step];
+      }
+    }
+    if (render) {
+      int step = 0;
+      while (step < tiles_x && chunks_left[step] == 0) ++step;
+      render_pos = static_cast<uint32_t>(band * tiles_x + step);
     }
     if (render && prefetch_next[band]) add_decodes(band + 1);
     internal::ParallelFor(static_cast<long>(items.size()), threads, 1, [&](long item_index) {
@@ -1935,6 +1987,15 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
       interp_cells += interp_here;
       fallback_blocks += fallback_here;
       if (row0 == tile.row0) ++tiles_done;
+      // The chunk is done: the render position moves past the tiles with
+      // no chunk left.
+      const int step = band % 2 == 0 ? k : tiles_x - 1 - k;
+      if (--chunks_left[step] == 0) {
+        std::lock_guard<std::mutex> lock(render_pos_mu);
+        int s = static_cast<int>(render_pos.load() - static_cast<uint32_t>(band * tiles_x));
+        while (s < tiles_x && chunks_left[s] == 0) ++s;
+        render_pos = static_cast<uint32_t>(band * tiles_x + s);
+      }
     });
     if (encode_tiles) {
       // Band - 2's encodings are out (their set is band's); band - 1's go.

@@ -146,6 +146,10 @@ struct OrthoReport {
   // next band needs first, decoded ahead while the band's last tiles finish
   // (only when both fit in max_cached_frames).
   size_t frames_alive_max = 0;
+  // Smallest max_cached_frames that decodes every frame once (one thread):
+  // most frames needed both at or before and at or after one tile of the
+  // render order (the cache keeps the frames needed soonest, Belady).
+  size_t frames_live_max = 0;
   size_t tiles = 0;            // tiles in the grid
   size_t tiles_processed = 0;  // tiles that some frame touches (rendered or reused)
   // With a tile cache (OrthoOptions::tile_cache): of the tiles some frame
