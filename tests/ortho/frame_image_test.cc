@@ -150,7 +150,7 @@ TEST(LruFrameCache, WithNextUseEvictsTheFrameNeededFurthestAhead) {
   for (pos = 0; pos < seq.size(); ++pos) lru.Get(seq[pos]);
   EXPECT_EQ(lru.loads(), 9u);
   // Frames in use stay whatever their next use; among equal next uses
-  // (here: never again) the least recently used goes first.
+  // (here: never again) the most recently used goes first.
   pos = seq.size();
   Cache held(2, loader, next_use);
   Cache::Ptr p0 = held.Get(0), p1 = held.Get(1);
@@ -158,13 +158,14 @@ TEST(LruFrameCache, WithNextUseEvictsTheFrameNeededFurthestAhead) {
   EXPECT_EQ(held.size(), 3u);  // 0 and 1 in use
   p1.reset();
   p0.reset();
-  held.Get(2);  // a hit; 0, 1, 2 idle, none needed again: 0 (least recent) goes
+  held.Get(2);  // a hit; 0, 1, 2 idle, none needed again: 2 (the most recent) goes
   EXPECT_EQ(held.size(), 2u);
   loaded.clear();
   held.Get(1);
-  EXPECT_TRUE(loaded.empty());
   held.Get(0);
-  EXPECT_EQ(loaded, (std::vector<size_t>{0}));
+  EXPECT_TRUE(loaded.empty());
+  held.Get(2);
+  EXPECT_EQ(loaded, (std::vector<size_t>{2}));
 }
 
 TEST(LruFrameCache, NeverEvictsFramesInUse) {

@@ -7,6 +7,8 @@
 #include <atomic>
 #include <cmath>
 #include <cstdio>
+#include <fstream>
+#include <iterator>
 #include <sstream>
 #include <stdexcept>
 
@@ -404,9 +406,9 @@ struct CountedNoiseStrip {
 
   // One strip of 40 frames by default; frames_per_strip < num_frames: a
   // lawnmower of several strips (diagonal: the road scene's field azimuth).
-  explicit CountedNoiseStrip(int num_frames = 40, int frames_per_strip = 40) {
-    options.width = 160;
-    options.height = 90;
+  explicit CountedNoiseStrip(int num_frames = 40, int frames_per_strip = 40, int width = 160) {
+    options.width = width;
+    options.height = width * 9 / 16;
     options.num_frames = num_frames;
     options.frames_per_strip = frames_per_strip;
     options.radar = false;
@@ -587,13 +589,19 @@ TEST(Orthophoto, FramesAreDecodedOnceAndReleasedAfterTheirLastBand) {
               report.band_frames_max, frames.size(), report.frames_alive_max, peak->load());
 }
 
+// The bytes of a file (empty if it cannot be read).
+std::string FileBytes(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+}
+
 // Strips that cross the bands (4 diagonal strips of the road scene's field
 // azimuth): a band meets every strip and a frame spans several bands. The
 // cache keeps the frames needed soonest (Belady, from the tiles' frame
 // lists): a cache of frames_live_max (the most frames needed both at or
 // before and at or after one tile) decodes every frame once, and a cache of
 // half of it decodes far fewer times than the least-recently-used policy
-// did (main before Belady: 626 loads of these 120 frames with 28; 476 now).
+// did (main before Belady: 626 loads of these 120 frames with 28; 299 now).
 TEST(Orthophoto, TheFrameCacheEvictsTheFrameNeededLastAcrossStrips) {
   const CountedNoiseStrip strips(120, 30);
   const sim::SimulatedFlight& s = strips.sim;
@@ -627,7 +635,7 @@ TEST(Orthophoto, TheFrameCacheEvictsTheFrameNeededLastAcrossStrips) {
   ortho::OrthoReport half;
   const ortho::OrthoImage b = run(&half);
   EXPECT_GT(half.frame_loads, half.frames_used);
-  EXPECT_LE(half.frame_loads, 520u);  // LRU: 626
+  EXPECT_LE(half.frame_loads, 400u);  // LRU: 626
   EXPECT_TRUE(b.rgba == ref.rgba);
   // Two threads: the same pixels; each frame still once with the live
   // frames plus the frames of the other thread's tile.
@@ -640,6 +648,59 @@ TEST(Orthophoto, TheFrameCacheEvictsTheFrameNeededLastAcrossStrips) {
   std::printf("%zu frames, %zu per band, %zu live: loads %zu with a cache of %zu, %zu with %zu\n",
               all.frames_used, all.band_frames_max, all.frames_live_max, live.frame_loads, all.frames_live_max,
               half.frame_loads, all.frames_live_max / 2);
+}
+
+// Bands rendered in groups (TileRenderOrder) when the cache cannot hold a
+// band's frames and a simulation of it decodes fewer so; the group's extra
+// band buffers come out of the frame cache. Same pixels, and the same file
+// bytes from the encoding loop (tile_px = 2 x the TIFF tile), as one band at
+// a time. (480 px frames: a band buffer is ~2 frames, so a group pays off.)
+TEST(Orthophoto, BandsRenderedInGroupsGiveTheSamePixelsAndFile) {
+  const CountedNoiseStrip strips(120, 30, 480);
+  const sim::SimulatedFlight& s = strips.sim;
+  ortho::OrthoOptions opt;
+  opt.threads = 2;
+  opt.tile_px = 64;
+  opt.tiff.tile_size_px = 32;
+  opt.illumination.enabled = false;
+  opt.max_cached_frames = 1000;
+  const terrain::Terrain terrain = testing::TruthTerrain(s.truth);
+  const LocalFrame frame(strips.options.origin);
+  ortho::OrthoReport one;
+  const ortho::OrthoImage ref =
+      ortho::ComputeOrthophoto(strips.source, s.flight.cam.model, s.truth.world_from_cam, terrain, frame, opt, &one);
+  EXPECT_EQ(one.band_group, 1);
+  EXPECT_EQ(one.frame_loads, one.frames_used);
+  const std::string dir = testing::MakeTempDir("ortho_groups");
+  ortho::BuildOrthophoto(strips.source, s.flight.cam.model, s.truth.world_from_cam, terrain, frame, opt,
+                         dir + "/one.tif");
+  opt.max_cached_frames = 28;  // half a band's frames (57)
+  ortho::OrthoReport grouped;
+  const ortho::OrthoImage a = ortho::ComputeOrthophoto(strips.source, s.flight.cam.model, s.truth.world_from_cam,
+                                                       terrain, frame, opt, &grouped);
+  EXPECT_EQ(grouped.band_group, 2);
+  EXPECT_LT(grouped.cache_frames, 28u);  // two more band buffers, ~2 frames each
+  EXPECT_GE(grouped.cache_frames, 20u);
+  EXPECT_LT(grouped.frame_loads_simulated, grouped.frame_loads_simulated_band);
+  EXPECT_GT(grouped.frame_loads, grouped.frames_used);
+  EXPECT_TRUE(a.rgba == ref.rgba);
+  const ortho::OrthoReport built = ortho::BuildOrthophoto(strips.source, s.flight.cam.model, s.truth.world_from_cam,
+                                                          terrain, frame, opt, dir + "/grouped.tif");
+  EXPECT_EQ(built.band_group, 2);
+  const std::string one_tif = FileBytes(dir + "/one.tif");
+  EXPECT_GT(one_tif.size(), 10000u);
+  EXPECT_TRUE(one_tif == FileBytes(dir + "/grouped.tif"));
+  opt.threads = 1;
+  opt.tiff.tile_size_px = 256;  // rows to the writer (AppendRows), not encoded tiles
+  const ortho::OrthoReport rows = ortho::BuildOrthophoto(strips.source, s.flight.cam.model, s.truth.world_from_cam,
+                                                         terrain, frame, opt, dir + "/rows.tif");
+  EXPECT_EQ(rows.band_group, 2);
+  opt.max_cached_frames = 1000;
+  ortho::BuildOrthophoto(strips.source, s.flight.cam.model, s.truth.world_from_cam, terrain, frame, opt,
+                         dir + "/rows_one.tif");
+  const std::string rows_tif = FileBytes(dir + "/rows.tif");
+  EXPECT_GT(rows_tif.size(), 10000u);
+  EXPECT_TRUE(rows_tif == FileBytes(dir + "/rows_one.tif"));
 }
 
 // Masked pixels (landing gear in view) are never sampled: the frames are

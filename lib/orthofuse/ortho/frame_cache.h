@@ -4,7 +4,9 @@
 // Eviction: least recently used, or, with a NextUse oracle (the ortho knows
 // every tile's frames before it renders), the idle frame needed furthest in
 // the future first (Belady's policy: the fewest loads for a given capacity
-// on a known access sequence), least recently used among equals.
+// on a known access sequence), the most recently used among equals (the
+// frames of one tile, needed again by its next chunk in the same order: the
+// one used last is needed last).
 #pragma once
 
 #include <cstddef>
@@ -141,7 +143,7 @@ class LruFrameCache {
   }
 
   // Drops idle frames while more than capacity are cached: least recently
-  // used first, or with next_use_ the furthest next use first (least
+  // used first, or with next_use_ the furthest next use first (most
   // recently used among equal ones).
   void EvictLocked() {
     if (entries_.size() <= capacity_) return;
@@ -155,11 +157,10 @@ class LruFrameCache {
       }
       return;
     }
-    // Idle frames by next use, furthest first; stable: the LRU order (least
-    // recent first) decides among equal next uses.
+    // Idle frames by next use, furthest first; stable: the recency order
+    // (most recent first) decides among equal next uses.
     victims_.clear();
-    for (auto it = order_.end(); it != order_.begin();) {
-      --it;
+    for (auto it = order_.begin(); it != order_.end(); ++it) {
       auto e = entries_.find(*it);
       if (Idle(e->second)) victims_.push_back({next_use_(*it), it});
     }

@@ -46,6 +46,7 @@ constexpr double kGsdStepPx = 4;     // finite-difference step for the pixel foo
 constexpr int kVignetteLut = 1024;
 constexpr int kBlockPx = 8;     // cells per side of the blocks tried for the single-frame fast path
 constexpr int kChunkRows = 64;  // rows of a tile per work item (a multiple of kBlockPx)
+constexpr int kMaxBandGroup = 4;  // most bands rendered together (TileRenderOrder)
 // Native GSD quantum: 1/16 octave (steps of 4.4 %), so that the median
 // footprint of a flight that grows (or a batch of part of its frames, whose
 // median differs by a percent or two) usually gives the same GSD, i.e. the
@@ -481,7 +482,9 @@ std::string OrthoReport::Summary() const {
   s << "  frames: " << frames_in << " in, " << frames_skipped << " skipped, " << frames_used << " used, "
     << frame_loads << " loads, " << frames_blurred << " pre-blurred, at most " << band_frames_max
     << " per band, " << frames_alive_max << " alive at once, " << frames_live_max
-    << " needed before and after a tile (the cache that decodes each once)\n";
+    << " needed before and after a tile (the cache that decodes each once); bands rendered " << band_group
+    << " at a time with a cache of " << cache_frames << ", simulated loads " << frame_loads_simulated
+    << " (one band at a time " << frame_loads_simulated_band << ")\n";
   s << "  tiles: " << tiles_processed << " of " << tiles << "; coverage " << 100.0 * coverage
     << " % of the grid, " << (cells_covered ? 100.0 * cells_fast_path / cells_covered : 0.0)
     << " % of the cells by single-frame blocks, " << (cells_covered ? 100.0 * cells_pair_path / cells_covered : 0.0)
@@ -734,6 +737,79 @@ CacheMiss FingerprintMatches(const FingerprintContext& c, const Tile& t, const T
     if (!(std::abs(hb - ha) * std::max(tan_max[s], 0.02) <= tol_m)) return CacheMiss::kTerrain;
   }
   return CacheMiss::kNone;
+}
+
+// The render order of the tiles (indices band * tiles_x + column) in groups
+// of `group` bands, top to bottom: within a group column by column (even
+// groups west to east, odd ones back), down and up a column alternately.
+// group 1: bands top to bottom, serpentine. A group's bands are rendered
+// together (one work list), so a frame that spans several bands is used
+// by all of them while it is cached.
+std::vector<int> TileRenderOrder(int tiles_x, int num_bands, int group) {
+  std::vector<int> order;
+  order.reserve(static_cast<size_t>(tiles_x) * num_bands);
+  for (int g = 0; g * group < num_bands; ++g) {
+    const int band0 = g * group, bands = std::min(group, num_bands - band0);
+    for (int step = 0; step < tiles_x; ++step) {
+      const int k = g % 2 == 0 ? step : tiles_x - 1 - step;
+      for (int h = 0; h < bands; ++h) {
+        const int band = band0 + (step % 2 == 0 ? h : bands - 1 - h);
+        order.push_back(band * tiles_x + k);
+      }
+    }
+  }
+  return order;
+}
+
+// Per frame the positions in `order` of the tiles that need it, increasing.
+std::vector<std::vector<uint32_t>> FrameUses(const std::vector<Tile>& tiles, const std::vector<int>& order,
+                                             size_t num_frames) {
+  std::vector<std::vector<uint32_t>> uses(num_frames);
+  for (size_t p = 0; p < order.size(); ++p) {
+    for (int f : tiles[static_cast<size_t>(order[p])].frames) uses[f].push_back(static_cast<uint32_t>(p));
+  }
+  return uses;
+}
+
+// Decodes of a cache of `capacity` frames that evicts the frame needed
+// furthest ahead (Belady) on one thread, tile by tile in `order`: the
+// frames of the tile being rendered stay, frames not needed again go first.
+size_t SimulatedLoads(const std::vector<Tile>& tiles, const std::vector<int>& order,
+                      const std::vector<std::vector<uint32_t>>& uses, size_t capacity) {
+  constexpr uint32_t kNever = std::numeric_limits<uint32_t>::max();
+  std::vector<size_t> next(uses.size(), 0);  // per frame: index in uses of its next use
+  std::vector<int> cached;
+  std::vector<char> in_cache(uses.size(), 0);
+  size_t loads = 0;
+  for (size_t p = 0; p < order.size(); ++p) {
+    const std::vector<int>& fr = tiles[static_cast<size_t>(order[p])].frames;
+    for (int f : fr) {
+      ++next[f];
+      if (!in_cache[f]) {
+        in_cache[f] = 1;
+        cached.push_back(f);
+        ++loads;
+      }
+    }
+    while (cached.size() > capacity) {
+      // The frame needed furthest ahead, not one of this tile's.
+      size_t victim = cached.size();
+      uint32_t far = 0;
+      for (size_t c = 0; c < cached.size(); ++c) {
+        const int f = cached[c];
+        const uint32_t u = next[f] < uses[f].size() ? uses[f][next[f]] : kNever;
+        if (std::find(fr.begin(), fr.end(), f) != fr.end()) continue;
+        if (victim == cached.size() || u > far) {
+          victim = c;
+          far = u;
+        }
+      }
+      if (victim == cached.size()) break;  // the tile alone exceeds the cache
+      in_cache[cached[victim]] = 0;
+      cached.erase(cached.begin() + static_cast<long>(victim));
+    }
+  }
+  return loads;
 }
 
 // The ortho stage up to the pixels; sink.band runs on another thread, one
@@ -1083,35 +1159,86 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
     }
     if (state[k] != kRender) tiles[k].frames.clear();
   }
-  // Bands of one row of tiles, rendered top to bottom (the GeoTIFF streams
-  // them out); a frame is released after the last band it touches.
-  std::vector<int> first_band(n, num_bands), last_band(n, -1);
-  for (size_t k = 0; k < tiles.size(); ++k) {
-    for (int f : tiles[k].frames) {
-      first_band[f] = std::min(first_band[f], static_cast<int>(k) / tiles_x);
-      last_band[f] = std::max(last_band[f], static_cast<int>(k) / tiles_x);
+  // Bands of one row of tiles, streamed top to bottom into the GeoTIFF.
+  // band_frames_max: the most frames touching one band.
+  {
+    std::vector<int> first_band(n, num_bands), last_band(n, -1);
+    for (size_t k = 0; k < tiles.size(); ++k) {
+      for (int f : tiles[k].frames) {
+        first_band[f] = std::min(first_band[f], static_cast<int>(k) / tiles_x);
+        last_band[f] = std::max(last_band[f], static_cast<int>(k) / tiles_x);
+      }
+    }
+    for (int b = 0; b < num_bands; ++b) {
+      size_t alive = 0;
+      for (size_t i = 0; i < n; ++i) alive += first_band[i] <= b && b <= last_band[i];
+      report.band_frames_max = std::max(report.band_frames_max, alive);
     }
   }
-  // The render order (bands top to bottom, serpentine within a band: odd
-  // bands right to left) as positions band * tiles_x + step; per frame the
-  // positions of the tiles that need it, increasing. The frame cache evicts
-  // the idle frame whose next use is furthest (Belady), not the least
-  // recently used one: on a flight whose strips cross the bands (diagonal
-  // strips: a band meets every strip) a band's frames do not fit the cache
-  // and LRU evicts frames the next tiles need.
-  auto tile_at = [&](int band, int step) { return band * tiles_x + (band % 2 == 0 ? step : tiles_x - 1 - step); };
-  std::vector<std::vector<uint32_t>> uses(n);
-  for (int b = 0; b < num_bands; ++b) {
-    for (int step = 0; step < tiles_x; ++step) {
-      for (int f : tiles[static_cast<size_t>(tile_at(b, step))].frames)
-        uses[f].push_back(static_cast<uint32_t>(b * tiles_x + step));
+  // Render order and frame cache. The cache evicts the idle frame needed
+  // furthest ahead (Belady, from the tiles' frame lists in render order),
+  // not the least recently used one: on a flight whose strips cross the
+  // bands (diagonal strips: a band meets every strip) a band's frames do not
+  // fit the cache, and LRU evicted frames the next tiles need. Bands are
+  // rendered in groups of band_group (TileRenderOrder: column by column
+  // within a group, so a frame spanning several bands is used by all of
+  // them while it is cached) when a simulation of the cache (one thread,
+  // tile by tile) decodes fewer frames so. A group's bands need their own
+  // buffers (two sets, as for single bands: one renders while the other
+  // goes out), paid for by the frame cache: its capacity drops by the
+  // extra buffers' bytes in frames, so the memory bound (max_cached_frames
+  // frames + two bands) holds.
+  const size_t frame_bytes = static_cast<size_t>(camera.width) * camera.height * 3;
+  const size_t band_bytes =
+      static_cast<size_t>(width) * std::min(tp, height) * (4 + (options.keep_source_map ? 4 : 0));
+  size_t touched_frames = 0;
+  {
+    std::vector<char> t(n, 0);
+    for (const Tile& tile : tiles) {
+      for (int f : tile.frames) t[f] = 1;
     }
+    touched_frames = static_cast<size_t>(std::count(t.begin(), t.end(), 1));
+  }
+  int band_group = 1;
+  size_t cache_frames = static_cast<size_t>(options.max_cached_frames);
+  std::vector<int> order = TileRenderOrder(tiles_x, num_bands, 1);
+  std::vector<std::vector<uint32_t>> uses = FrameUses(tiles, order, n);
+  {
+    size_t best = SimulatedLoads(tiles, order, uses, cache_frames);
+    report.frame_loads_simulated_band = best;
+    for (int h = 2; h <= kMaxBandGroup && h <= num_bands && best > touched_frames; ++h) {
+      const size_t extra = (2 * static_cast<size_t>(h) - 2) * band_bytes;
+      const size_t extra_frames = (extra + frame_bytes - 1) / frame_bytes;
+      if (extra_frames >= static_cast<size_t>(options.max_cached_frames)) break;
+      const size_t cap = static_cast<size_t>(options.max_cached_frames) - extra_frames;
+      std::vector<int> o = TileRenderOrder(tiles_x, num_bands, h);
+      std::vector<std::vector<uint32_t>> u = FrameUses(tiles, o, n);
+      const size_t loads = SimulatedLoads(tiles, o, u, cap);
+      if (loads < best) {
+        best = loads;
+        band_group = h;
+        cache_frames = cap;
+        order = std::move(o);
+        uses = std::move(u);
+      }
+    }
+    report.frame_loads_simulated = best;
+  }
+  report.band_group = band_group;
+  report.cache_frames = cache_frames;
+  const int num_groups = (num_bands + band_group - 1) / band_group;
+  // Per group, its first position in `order`; per tile, its position.
+  std::vector<size_t> group_pos(num_groups + 1, order.size());
+  std::vector<uint32_t> pos_of_tile(tiles.size(), 0);
+  for (size_t p = order.size(); p-- > 0;) {
+    pos_of_tile[order[p]] = static_cast<uint32_t>(p);
+    group_pos[order[p] / tiles_x / band_group] = p;
   }
   // Smallest cache that decodes every frame once in this order on one
   // thread: most frames needed both at or before and at or after a tile
   // (Belady keeps them all; frames with no further use go first).
   {
-    std::vector<int> delta(static_cast<size_t>(num_bands) * tiles_x + 1, 0);
+    std::vector<int> delta(order.size() + 1, 0);
     for (size_t i = 0; i < n; ++i) {
       if (uses[i].empty()) continue;
       ++delta[uses[i].front()];
@@ -1123,19 +1250,25 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
       report.frames_live_max = std::max(report.frames_live_max, static_cast<size_t>(live));
     }
   }
-  // Band b's chunks are followed by the decodes of the frames band b + 1
-  // needs first, unless the cache could not hold them beside band b's
-  // (they would be evicted before use and decoded twice).
-  std::vector<char> prefetch_next(num_bands, 0);
-  for (int b = 0; b < num_bands; ++b) {
+  // A frame is released after the last group it touches. Group g's chunks
+  // are followed by the decodes of the frames group g + 1 needs first,
+  // unless the cache could not hold them beside group g's (they would be
+  // evicted before use and decoded twice).
+  std::vector<int> first_group(n, num_groups), last_group(n, -1);
+  for (size_t i = 0; i < n; ++i) {
+    if (uses[i].empty()) continue;
+    first_group[i] = order[uses[i].front()] / tiles_x / band_group;
+    last_group[i] = order[uses[i].back()] / tiles_x / band_group;
+  }
+  std::vector<char> prefetch_next(num_groups, 0);
+  for (int g = 0; g < num_groups; ++g) {
     size_t alive = 0, next = 0;
     for (size_t i = 0; i < n; ++i) {
-      alive += first_band[i] <= b && b <= last_band[i];
-      next += b + 1 < num_bands && first_band[i] == b + 1;  // (untouched frames: first_band = num_bands)
+      alive += first_group[i] <= g && g <= last_group[i];
+      next += g + 1 < num_groups && first_group[i] == g + 1;  // (untouched frames: first_group = num_groups)
     }
-    report.band_frames_max = std::max(report.band_frames_max, alive);
-    prefetch_next[b] = next > 0 && alive + next <= static_cast<size_t>(options.max_cached_frames);
-    report.frames_alive_max = std::max(report.frames_alive_max, alive + (prefetch_next[b] ? next : 0));
+    prefetch_next[g] = next > 0 && alive + next <= cache_frames;
+    report.frames_alive_max = std::max(report.frames_alive_max, alive + (prefetch_next[g] ? next : 0));
   }
 
   // 4. Tiles, a band of them at a time into a reused buffer.
@@ -1147,11 +1280,14 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
   // the end of each band. All zero at first (from the process's pool, else
   // fresh pages); a tile column that held pixels is cleared before the
   // buffer is reused, and at the end before it goes back to the pool.
-  PixelBuffer band_rgba_buf[2];
-  std::vector<int32_t> band_source_buf[2];
-  std::vector<char> column_dirty_buf[2];
-  std::vector<int> dirty_rows_buf[2];
-  for (int b = 0; b < 2; ++b) {
+  // With groups of bands: two sets of band_group buffers; band b's is
+  // slot b % slots.
+  const int slots = 2 * band_group;
+  std::vector<PixelBuffer> band_rgba_buf(slots);
+  std::vector<std::vector<int32_t>> band_source_buf(slots);
+  std::vector<std::vector<char>> column_dirty_buf(slots);
+  std::vector<std::vector<int>> dirty_rows_buf(slots);
+  for (int b = 0; b < slots; ++b) {
     dirty_rows_buf[b].assign(tiles_x, 0);
     band_rgba_buf[b] = BandBufferPool::Instance().Take(static_cast<size_t>(width) * band_rows_max * 4);
     if (options.keep_source_map) band_source_buf[b].assign(static_cast<size_t>(width) * band_rows_max, -1);
@@ -1164,7 +1300,8 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
   // done (chunks_left per step of the current band). A frame's next use is
   // its first tile at or after it.
   std::atomic<uint32_t> render_pos{0};
-  std::unique_ptr<std::atomic<int>[]> chunks_left(new std::atomic<int>[tiles_x]);
+  const size_t group_tiles_max = static_cast<size_t>(tiles_x) * band_group;
+  std::unique_ptr<std::atomic<int>[]> chunks_left(new std::atomic<int>[group_tiles_max]);
   std::mutex render_pos_mu;
   auto next_use = [&](size_t i) -> size_t {
     const std::vector<uint32_t>& u = uses[i];
@@ -1172,7 +1309,7 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
     return it == u.end() ? internal::LruFrameCache<PreparedFrame>::kNever : *it;
   };
   internal::LruFrameCache<PreparedFrame> cache(
-      static_cast<size_t>(options.max_cached_frames), [&](size_t i) -> std::shared_ptr<const PreparedFrame> {
+      cache_frames, [&](size_t i) -> std::shared_ptr<const PreparedFrame> {
         auto p = std::make_shared<PreparedFrame>();
         p->source = frames.load(i);
         const FrameImage& f = p->source;
@@ -1240,7 +1377,7 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
     std::vector<CachedOrthoTile> tiles;  // per tile column: the rendered tiles' encodings
     PixelBuffer level1;                  // the band's level-1 pixels
   };
-  EncodedBand encoded[2];
+  std::vector<EncodedBand> encoded(slots);
   std::vector<std::unique_ptr<io::TiffTileCodec>> codecs;  // per thread
   std::vector<std::vector<uint8_t>> codec_scratch;         // per thread: one decoded tile
   std::vector<EncodedTile> enc0, enc1;                     // the sink thread's
@@ -1255,13 +1392,13 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
   const int width1 = (width + 1) / 2;  // level 1
   const size_t stride0 = static_cast<size_t>(width) * 4, stride1 = static_cast<size_t>(width1) * 4;
   auto band_rows_of = [&](int band) { return std::min(height, band * tp + tp) - band * tp; };
-  // Tile column k of band `band` (its pixels in band_rgba_buf[band % 2]) into
-  // encoded[band % 2], on the calling thread's codec.
+  // Tile column k of band `band` (its pixels in band_rgba_buf[band % slots])
+  // into encoded[band % slots], on the calling thread's codec.
   auto encode_tile = [&](int band, int k) {
     const int thread = omp_get_thread_num();
     io::TiffTileCodec& codec = *codecs[thread];
-    EncodedBand& e = encoded[band % 2];
-    const uint8_t* rgba = band_rgba_buf[band % 2].data();
+    EncodedBand& e = encoded[band % slots];
+    const uint8_t* rgba = band_rgba_buf[band % slots].data();
     const int band_rows = band_rows_of(band), rows1 = (band_rows + 1) / 2;
     const size_t ti = static_cast<size_t>(band) * tiles_x + k;
     const Tile& t = tiles[ti];
@@ -1295,7 +1432,7 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
   };
   // Band `band`'s encodings to the sink and the cache (on the sink thread).
   auto emit_band = [&](int band) {
-    EncodedBand& e = encoded[band % 2];
+    EncodedBand& e = encoded[band % slots];
     const int band_row0 = band * tp, band_rows = band_rows_of(band);
     const int tiles_x0 = (width + tt - 1) / tt, tile_rows0 = (band_rows + tt - 1) / tt;
     enc0.assign(static_cast<size_t>(tile_rows0) * tiles_x0, EncodedTile());
@@ -1322,80 +1459,89 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
 
   struct WorkItem {
     int frame;  // >= 0: decode this frame into the cache
-    int tile;   // else render rows [row0, row1) of this tile of the band
+    int tile;   // else render rows [row0, row1) of this tile column of the band
     int row0, row1;
+    int band;
   };
   std::vector<WorkItem> items;
   std::vector<char> queued(n, 0);  // frame decode already queued
 
   constexpr int kEncodeItem = -2;  // WorkItem::frame of an encoding item
-  const int loop_bands = num_bands + (encode_tiles ? 1 : 0);  // + the last band's encoding
-  for (int band = 0; band < loop_bands; ++band) {
-    const bool render = band < num_bands;
-    PixelBuffer& band_rgba = band_rgba_buf[band % 2];
-    std::vector<int32_t>& band_source = band_source_buf[band % 2];
-    std::vector<char>& column_dirty = column_dirty_buf[band % 2];
-    const int band_row0 = band * tp;
-    // Serpentine: odd bands right to left, so the frames used last in a band
-    // (the most recent in the LRU order) are the first the next band needs
-    // (a cache smaller than a band's frames then re-decodes few of them).
-    // Work items: the band's tiles cut into chunks of kChunkRows rows (a band
+  const int loop_groups = num_groups + (encode_tiles ? 1 : 0);  // + the last group's encoding
+  for (int group = 0; group < loop_groups; ++group) {
+    const bool render = group < num_groups;
+    const int group_band0 = group * band_group;
+    const int group_band1 = render ? std::min(num_bands, group_band0 + band_group) : group_band0;
+    const size_t pos0 = render ? group_pos[group] : order.size(), pos1 = render ? group_pos[group + 1] : pos0;
+    // Tiles in render order (TileRenderOrder; single bands: serpentine, odd
+    // bands right to left, so the frames used last in a band are the first
+    // the next band needs).
+    // Work items: the group's tiles cut into chunks of kChunkRows rows (a band
     // has ~8 non-empty tiles of uneven cost; 8x more items than that keep
     // both threads busy up to the band's end), then the decodes of the
-    // frames the next band needs first, so the thread that runs out of
-    // chunks decodes them while the other finishes its last chunk. Band 0
+    // frames the next group needs first, so the thread that runs out of
+    // chunks decodes them while the other finishes its last chunk. Group 0
     // decodes its own frames first. Chunk rows are multiples of the block
     // side from the tile's top and the world map is the tile's: the same
     // pixels as whole tiles.
     items.clear();
-    // The previous band's encodings first: the largest items (~4 ms each).
-    if (encode_tiles && band > 0) {
-      encoded[(band - 1) % 2].tiles.assign(tiles_x, CachedOrthoTile());
-      for (int k = 0; k < tiles_x; ++k) items.push_back({kEncodeItem, k, 0, 0});
+    // The previous group's encodings first: the largest items (~4 ms each).
+    if (encode_tiles && group > 0) {
+      for (int b = group_band0 - band_group; b < std::min(group_band0, num_bands); ++b) {
+        encoded[b % slots].tiles.assign(tiles_x, CachedOrthoTile());
+        for (int k = 0; k < tiles_x; ++k) items.push_back({kEncodeItem, k, 0, 0, b});
+      }
     }
-    auto add_decodes = [&](int b) {
-      for (int step = 0; step < tiles_x; ++step) {
-        const int k = b % 2 == 0 ? step : tiles_x - 1 - step;
-        for (int f : tiles[static_cast<size_t>(b) * tiles_x + k].frames) {
-          if (first_band[f] == b && !queued[f]) {
+    // (At most a cache of them: more would be evicted before their use.)
+    auto add_decodes = [&](int g) {
+      size_t added = 0;
+      for (size_t p = group_pos[g]; p < group_pos[g + 1]; ++p) {
+        for (int f : tiles[static_cast<size_t>(order[p])].frames) {
+          if (first_group[f] == g && !queued[f] && added++ < cache_frames) {
             queued[f] = 1;
-            items.push_back({f, -1, 0, 0});
+            items.push_back({f, -1, 0, 0, -1});
           }
         }
       }
     };
-    if (band == 0) add_decodes(0);
-    for (int step = 0; step < tiles_x && render; ++step) {
-      const int k = band % 2 == 0 ? step : tiles_x - 1 - step;
-      const Tile& tile = tiles[static_cast<size_t>(band) * tiles_x + k];
-      chunks_left[step] = 0;
+    if (group == 0 && render) add_decodes(0);
+    for (size_t p = pos0; p < pos1; ++p) {
+      const Tile& tile = tiles[static_cast<size_t>(order[p])];
+      const int band = order[p] / tiles_x, k = order[p] % tiles_x;
+      chunks_left[p - pos0] = 0;
       if (tile.frames.empty()) {
-        if (column_dirty[k]) items.push_back({-1, k, tile.row0, tile.row1});  // clear only
+        if (column_dirty_buf[band % slots][k]) items.push_back({-1, k, tile.row0, tile.row1, band});  // clear only
         continue;
       }
       for (int r = tile.row0; r < tile.row1; r += kChunkRows) {
-        items.push_back({-1, k, r, std::min(tile.row1, r + kChunkRows)});
-        ++chunks_left[step];
+        items.push_back({-1, k, r, std::min(tile.row1, r + kChunkRows), band});
+        ++chunks_left[p - pos0];
       }
     }
     if (render) {
-      int step = 0;
-      while (step < tiles_x && chunks_left[step] == 0) ++step;
-      render_pos = static_cast<uint32_t>(band * tiles_x + step);
+      size_t p = pos0;
+      while (p < pos1 && chunks_left[p - pos0] == 0) ++p;
+      render_pos = static_cast<uint32_t>(p);
     }
-    if (render && prefetch_next[band]) add_decodes(band + 1);
+    if (render && prefetch_next[group]) add_decodes(group + 1);
     internal::ParallelFor(static_cast<long>(items.size()), threads, 1, [&](long item_index) {
       const WorkItem& item = items[item_index];
       if (item.frame == kEncodeItem) {
-        encode_tile(band - 1, item.tile);
+        encode_tile(item.band, item.tile);
         return;
       }
       if (item.frame >= 0) {
         cache.Get(item.frame);  // decoded and cached, idle until a chunk uses it
         return;
       }
+      const int band = item.band;
+      PixelBuffer& band_rgba = band_rgba_buf[band % slots];
+      std::vector<int32_t>& band_source = band_source_buf[band % slots];
+      std::vector<char>& column_dirty = column_dirty_buf[band % slots];
+      const int band_row0 = band * tp;
       const int k = item.tile;
-      const Tile& tile = tiles[static_cast<size_t>(band) * tiles_x + k];
+      const size_t tile_index = static_cast<size_t>(band) * tiles_x + k;
+      const Tile& tile = tiles[tile_index];
       const int row0 = item.row0, row1 = item.row1;  // the chunk's rows
       if (column_dirty[k]) {
         for (int r = row0; r < row1; ++r) {
@@ -1989,40 +2135,47 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
       if (row0 == tile.row0) ++tiles_done;
       // The chunk is done: the render position moves past the tiles with
       // no chunk left.
-      const int step = band % 2 == 0 ? k : tiles_x - 1 - k;
-      if (--chunks_left[step] == 0) {
+      if (--chunks_left[pos_of_tile[tile_index] - pos0] == 0) {
         std::lock_guard<std::mutex> lock(render_pos_mu);
-        int s = static_cast<int>(render_pos.load() - static_cast<uint32_t>(band * tiles_x));
-        while (s < tiles_x && chunks_left[s] == 0) ++s;
-        render_pos = static_cast<uint32_t>(band * tiles_x + s);
+        size_t p = render_pos.load();
+        while (p < pos1 && chunks_left[p - pos0] == 0) ++p;
+        render_pos = static_cast<uint32_t>(p);
       }
     });
     if (encode_tiles) {
-      // Band - 2's encodings are out (their set is band's); band - 1's go.
-      if (band > 0) {
+      // Group - 2's encodings are out (their set is group's); group - 1's go.
+      if (group > 0) {
         if (sink_done.valid()) sink_done.get();  // rethrows its error
-        sink_done = std::async(std::launch::async, [&emit_band, band] { emit_band(band - 1); });
+        const int b0 = group_band0 - band_group, b1 = std::min(group_band0, num_bands);
+        sink_done = std::async(std::launch::async, [&emit_band, b0, b1] {
+          for (int b = b0; b < b1; ++b) emit_band(b);
+        });
       }
       if (!render) break;
     }
-    const int band_rows = band_rows_of(band);
-    for (int k = 0; k < tiles_x; ++k) {
-      const bool wrote = !tiles[static_cast<size_t>(band) * tiles_x + k].frames.empty();
-      // Leading rows of the buffer that may hold pixels in this column (a
-      // partial last band clears and writes only its own rows).
-      int& d = dirty_rows_buf[band % 2][k];
-      d = wrote ? std::max(d, band_rows) : (column_dirty[k] && d <= band_rows ? 0 : d);
-      column_dirty[k] = wrote;
+    for (int band = group_band0; band < group_band1; ++band) {
+      const int band_rows = band_rows_of(band);
+      std::vector<char>& column_dirty = column_dirty_buf[band % slots];
+      for (int k = 0; k < tiles_x; ++k) {
+        const bool wrote = !tiles[static_cast<size_t>(band) * tiles_x + k].frames.empty();
+        // Leading rows of the buffer that may hold pixels in this column (a
+        // partial last band clears and writes only its own rows).
+        int& d = dirty_rows_buf[band % slots][k];
+        d = wrote ? std::max(d, band_rows) : (column_dirty[k] && d <= band_rows ? 0 : d);
+        column_dirty[k] = wrote;
+      }
     }
     for (size_t i = 0; i < n; ++i) {
-      if (last_band[i] == band) cache.Release(i);
+      if (last_group[i] == group) cache.Release(i);
     }
     if (encode_tiles) continue;
-    if (sink_done.valid()) sink_done.get();  // band - 1 is out: rethrows its error
-    const uint8_t* rgba = band_rgba.data();
-    const int32_t* source = options.keep_source_map ? band_source.data() : nullptr;
-    sink_done = std::async(std::launch::async, [&sink, band_row0, band_rows, rgba, source] {
-      sink.band(band_row0, band_rows, rgba, source);
+    if (sink_done.valid()) sink_done.get();  // group - 1 is out: rethrows its error
+    sink_done = std::async(std::launch::async, [&, group_band0, group_band1] {
+      for (int band = group_band0; band < group_band1; ++band) {
+        const uint8_t* rgba = band_rgba_buf[band % slots].data();
+        const int32_t* source = options.keep_source_map ? band_source_buf[band % slots].data() : nullptr;
+        sink.band(band * tp, band_rows_of(band), rgba, source);
+      }
     });
   }
   // The tiles stage includes the sink work that overlapped the rendering;
@@ -2032,7 +2185,7 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
   Timer sink_timer;
   if (sink_done.valid()) sink_done.get();
   // The band buffers back to the pool, cleared where they hold pixels.
-  for (int b = 0; b < 2; ++b) {
+  for (int b = 0; b < slots; ++b) {
     for (int k = 0; k < tiles_x; ++k) {
       const Tile& t = tiles[k];
       for (int r = 0; r < dirty_rows_buf[b][k]; ++r) {

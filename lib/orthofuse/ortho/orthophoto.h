@@ -150,6 +150,15 @@ struct OrthoReport {
   // most frames needed both at or before and at or after one tile of the
   // render order (the cache keeps the frames needed soonest, Belady).
   size_t frames_live_max = 0;
+  // Bands rendered together (1: one band at a time; more when the frame
+  // cache cannot hold a band's frames and a simulation of it decodes fewer
+  // frames so) and the frame cache's capacity then (max_cached_frames less
+  // the extra band buffers' bytes in frames).
+  int band_group = 1;
+  size_t cache_frames = 0;
+  // Simulated decodes (one thread, tile by tile): one band at a time, and
+  // with band_group.
+  size_t frame_loads_simulated_band = 0, frame_loads_simulated = 0;
   size_t tiles = 0;            // tiles in the grid
   size_t tiles_processed = 0;  // tiles that some frame touches (rendered or reused)
   // With a tile cache (OrthoOptions::tile_cache): of the tiles some frame
