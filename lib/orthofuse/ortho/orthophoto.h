@@ -28,10 +28,15 @@
 //     one band behind), so the full-resolution raster never exists in
 //     memory. Per tile only the frames whose footprint touches it; a frame
 //     is decoded when a tile first needs it and released after the last
-//     band it touches (frame cache, max_cached_frames). The frames the next
-//     band needs first are decoded while the band's last chunks finish
-//     (when the cache holds both), so frames alive at once = the frames of
-//     one band + the next band's new ones (OrthoReport::frames_alive_max). Per
+//     band it touches (frame cache, max_cached_frames; when full it drops
+//     the frame needed furthest ahead, known from the tiles' frame lists).
+//     The frames the next band needs first are decoded while the band's
+//     last chunks finish (when the cache holds both), so frames alive at
+//     once = the frames of one band + the next band's new ones
+//     (OrthoReport::frames_alive_max). When the cache cannot hold a band's
+//     frames (strips across the bands), bands may be rendered in groups,
+//     column by column (OrthoReport::band_group), with the group's extra
+//     band buffers taken off the cache's capacity. Per
 //     frame, once, at load: Gaussian pre-blur when the output GSD is coarser
 //     than the frame's pixel footprint (anti-aliasing, sigma = 0.5 sqrt(
 //     ratio^2 - 1) px, the blur that brings a pixel-sized footprint to the
@@ -103,6 +108,9 @@ struct OrthoOptions {
   // 1080p flight at native GSD), else frames are decoded more than once;
   // the next band's first frames are decoded ahead only if they fit too
   // (OrthoReport::frames_alive_max, 45 on the 84-frame 1080p flight).
+  // With fewer, the frame needed furthest ahead goes first (a diagonal
+  // 8-strip 300-frame flight: 143 frames per band, 702 decodes with 48; see
+  // docs/ortho.md, "Frame decodes when strips cross the bands").
   int max_cached_frames = 48;
   int threads = 0;                         // worker threads; 0 = all OpenMP threads
   int64_t max_output_pixels = 1000000000;  // refuse larger grids (4 bytes per pixel in memory)
