@@ -780,11 +780,13 @@ size_t SimulatedLoads(const std::vector<Tile>& tiles, const std::vector<int>& or
   std::vector<size_t> next(uses.size(), 0);  // per frame: index in uses of its next use
   std::vector<int> cached;
   std::vector<char> in_cache(uses.size(), 0);
+  std::vector<size_t> tile_of(uses.size(), 0);  // per frame: 1 + the last tile position that needs it
   size_t loads = 0;
   for (size_t p = 0; p < order.size(); ++p) {
     const std::vector<int>& fr = tiles[static_cast<size_t>(order[p])].frames;
     for (int f : fr) {
       ++next[f];
+      tile_of[f] = p + 1;
       if (!in_cache[f]) {
         in_cache[f] = 1;
         cached.push_back(f);
@@ -798,7 +800,7 @@ size_t SimulatedLoads(const std::vector<Tile>& tiles, const std::vector<int>& or
       for (size_t c = 0; c < cached.size(); ++c) {
         const int f = cached[c];
         const uint32_t u = next[f] < uses[f].size() ? uses[f][next[f]] : kNever;
-        if (std::find(fr.begin(), fr.end(), f) != fr.end()) continue;
+        if (tile_of[f] == p + 1) continue;
         if (victim == cached.size() || u > far) {
           victim = c;
           far = u;

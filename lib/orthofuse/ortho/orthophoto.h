@@ -152,11 +152,12 @@ struct OrthoReport {
   size_t band_frames_max = 0;  // most frames touching one band (row of tiles)
   // Most decoded frames alive at once: a band's frames plus the frames the
   // next band needs first, decoded ahead while the band's last tiles finish
-  // (only when both fit in max_cached_frames).
+  // (only when both fit in max_cached_frames). With band_group > 1: the
+  // frames of a group of bands (more than the cache, which then re-decodes).
   size_t frames_alive_max = 0;
-  // Smallest max_cached_frames that decodes every frame once (one thread):
-  // most frames needed both at or before and at or after one tile of the
-  // render order (the cache keeps the frames needed soonest, Belady).
+  // Smallest max_cached_frames that decodes every frame once (one thread)
+  // in the render order used: most frames needed both at or before and at
+  // or after one tile of it (the cache keeps the frames needed soonest).
   size_t frames_live_max = 0;
   // Bands rendered together (1: one band at a time; more when the frame
   // cache cannot hold a band's frames and a simulation of it decodes fewer
