@@ -176,7 +176,7 @@ int main(int argc, char** argv) {
   orthofuse_stream_config_init(&config);
   CHECK(config.body_from_cam[0] == 1.0 && config.body_from_cam[1] == 0.0 && config.imu_rate_hz == 200);
   CHECK(config.decode_ahead_frames == 40 && config.decode_ahead_max_mb == 256 && config.provisional_sfm == 0 && config.provisional_every_frames == 12 &&
-        config.resident_feature_frames == 64);
+        config.resident_feature_frames == 64 && config.resident_pair_frames == 64);
   CHECK_ERROR(orthofuse_stream_start(p, &config), ORTHOFUSE_ERROR_NULL, "output_dir");
   config.output_dir = out;
   CHECK_ERROR(orthofuse_stream_start(p, &config), ORTHOFUSE_ERROR_OPTIONS, "camera.width");
@@ -266,6 +266,9 @@ int main(int argc, char** argv) {
     CHECK(r.stream_feature_frames_spilled == 0); /* 24 frames: within the default window of 64 */
     CHECK(r.stream_radar_scans_spilled == 742 - 600);
     CHECK(r.stream_radar_points_resident_max > 0 && r.stream_radar_points_resident_max < 43911);
+    /* The pass at 12 frames used (at 18): its pairs cached, none older than the default 64 frames. */
+    CHECK(r.stream_match_cache_bytes > 0 && r.stream_match_pairs_spilled == 0);
+    CHECK(r.stream_match_cache_bytes_resident_max == r.stream_match_cache_bytes);
     snprintf(path, sizeof path, "%s/stream_ok/stream/radar.spill", out);
     CHECK(!FileExists(path)); /* removed by finish */
     printf("c_api_test: stream: %zu of %zu frames registered (batch %zu), finish %.2f s, radar %zu returns resident "

@@ -208,6 +208,8 @@ orthofuse_status orthofuse_get_result(const orthofuse_pipeline* p, orthofuse_res
   out->stream_radar_points_resident_max = r.stream_radar_points_resident_max;
   out->stream_radar_scans_spilled = r.stream_radar_scans_spilled;
   out->stream_match_cache_bytes = r.stream_match_cache_bytes;
+  out->stream_match_cache_bytes_resident_max = r.stream_match_cache_bytes_resident_max;
+  out->stream_match_pairs_spilled = r.stream_match_pairs_spilled;
   out->num_warnings = r.warnings.size();
   g_last_error.clear();
   return ORTHOFUSE_OK;
@@ -255,6 +257,7 @@ void orthofuse_stream_config_init(orthofuse_stream_config* config) {
   config->decode_ahead_frames = d.decode_ahead_frames;
   config->decode_ahead_max_mb = d.decode_ahead_max_mb;
   config->resident_feature_frames = d.resident_feature_frames;
+  config->resident_pair_frames = d.resident_pair_frames;
   config->match_reuse_tolerance_px = d.match_reuse_tolerance_px;
   config->ortho_tile_cache = d.ortho_tile_cache ? 1 : 0;
   config->tile_tolerance_gsd = d.tile_tolerance_gsd;
@@ -321,6 +324,7 @@ orthofuse_status orthofuse_stream_start(orthofuse_pipeline* p, const orthofuse_s
   s.decode_ahead_frames = c->decode_ahead_frames;
   s.decode_ahead_max_mb = c->decode_ahead_max_mb;
   s.resident_feature_frames = c->resident_feature_frames;
+  s.resident_pair_frames = c->resident_pair_frames;
   s.match_reuse_tolerance_px = c->match_reuse_tolerance_px;
   s.ortho_tile_cache = c->ortho_tile_cache != 0;
   s.tile_tolerance_gsd = c->tile_tolerance_gsd;
