@@ -28,10 +28,15 @@
 //     one band behind), so the full-resolution raster never exists in
 //     memory. Per tile only the frames whose footprint touches it; a frame
 //     is decoded when a tile first needs it and released after the last
-//     band it touches (frame cache, max_cached_frames). The frames the next
-//     band needs first are decoded while the band's last chunks finish
-//     (when the cache holds both), so frames alive at once = the frames of
-//     one band + the next band's new ones (OrthoReport::frames_alive_max). Per
+//     band it touches (frame cache, max_cached_frames; when full it drops
+//     the frame needed furthest ahead, known from the tiles' frame lists).
+//     The frames the next band needs first are decoded while the band's
+//     last chunks finish (when the cache holds both), so frames alive at
+//     once = the frames of one band + the next band's new ones
+//     (OrthoReport::frames_alive_max). When the cache cannot hold a band's
+//     frames (strips across the bands), bands may be rendered in groups,
+//     column by column (OrthoReport::band_group), with the group's extra
+//     band buffers taken off the cache's capacity. Per
 //     frame, once, at load: Gaussian pre-blur when the output GSD is coarser
 //     than the frame's pixel footprint (anti-aliasing, sigma = 0.5 sqrt(
 //     ratio^2 - 1) px, the blur that brings a pixel-sized footprint to the
@@ -103,6 +108,9 @@ struct OrthoOptions {
   // 1080p flight at native GSD), else frames are decoded more than once;
   // the next band's first frames are decoded ahead only if they fit too
   // (OrthoReport::frames_alive_max, 45 on the 84-frame 1080p flight).
+  // With fewer, the frame needed furthest ahead goes first (a diagonal
+  // 8-strip 300-frame flight: 143 frames per band, 702 decodes with 48; see
+  // docs/ortho.md, "Frame decodes when strips cross the bands").
   int max_cached_frames = 48;
   int threads = 0;                         // worker threads; 0 = all OpenMP threads
   int64_t max_output_pixels = 1000000000;  // refuse larger grids (4 bytes per pixel in memory)
@@ -144,8 +152,22 @@ struct OrthoReport {
   size_t band_frames_max = 0;  // most frames touching one band (row of tiles)
   // Most decoded frames alive at once: a band's frames plus the frames the
   // next band needs first, decoded ahead while the band's last tiles finish
-  // (only when both fit in max_cached_frames).
+  // (only when both fit in max_cached_frames). With band_group > 1: the
+  // frames of a group of bands (more than the cache, which then re-decodes).
   size_t frames_alive_max = 0;
+  // Smallest max_cached_frames that decodes every frame once (one thread)
+  // in the render order used: most frames needed both at or before and at
+  // or after one tile of it (the cache keeps the frames needed soonest).
+  size_t frames_live_max = 0;
+  // Bands rendered together (1: one band at a time; more when the frame
+  // cache cannot hold a band's frames and a simulation of it decodes fewer
+  // frames so) and the frame cache's capacity then (max_cached_frames less
+  // the extra band buffers' bytes in frames).
+  int band_group = 1;
+  size_t cache_frames = 0;
+  // Simulated decodes (one thread, tile by tile): one band at a time, and
+  // with band_group.
+  size_t frame_loads_simulated_band = 0, frame_loads_simulated = 0;
   size_t tiles = 0;            // tiles in the grid
   size_t tiles_processed = 0;  // tiles that some frame touches (rendered or reused)
   // With a tile cache (OrthoOptions::tile_cache): of the tiles some frame
