@@ -7,6 +7,7 @@
 #include <atomic>
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <iterator>
 #include <sstream>
@@ -895,6 +896,56 @@ TEST(Orthophoto, FrameLoaderErrorsPropagateWithTheFrame) {
     // Either frame 7's error or the empty image of another frame, whichever a thread met first.
     EXPECT_THAT(e.what(), ::testing::AnyOf(HasSubstr("7.jpg"), HasSubstr("the loader returned no image")));
   }
+}
+
+// A frame source that fails from some load on (a preview cancelled by
+// Finish(), a disk that went away) while BuildOrthophoto encodes tiles in
+// its rendering loop: the exception must leave BuildOrthophoto only after
+// the sink thread (writing the previous band's tiles, reading that band's
+// level-1 pixels) has stopped, not free those buffers under it. Before
+// session 8 the encodings were declared after the sink's future, so the
+// unwinding freed them first: the stream's preview crashed once in
+// io::DownsampleUint8Strided reading an unmapped huge page. Every load from
+// the K-th on throws at once, so the rethrow follows the previous band's
+// hand-over to the sink within microseconds; over many runs at different K
+// the old order crashed (SIGSEGV). No output file, no temporary is left.
+TEST(Orthophoto, AFailingFrameSourceStopsTheEncodingSinkFirst) {
+  const SmallFlight& f = GetSmallFlight();
+  const std::string dir = testing::MakeTempDir("ortho_failing_source");
+  ortho::OrthoOptions opt;
+  opt.tile_px = 64;  // tiles encoded in the rendering loop (2 x the TIFF tile)
+  opt.tiff.tile_size_px = 32;
+  opt.threads = 2;
+  opt.max_cached_frames = 2;  // frames loaded again band after band: loads in every band
+  const std::string path = dir + "/ortho.tif";
+  const ortho::OrthoReport full = ortho::BuildOrthophoto(
+      f.Source(), f.sim.flight.cam.model, f.sim.truth.world_from_cam, f.truth_terrain, f.frame, opt, path);
+  ASSERT_GT(full.height, 6 * opt.tile_px);
+  ASSERT_GT(full.frame_loads, 3 * f.num_frames());
+  std::filesystem::remove(path);
+  int failures = 0;
+  // (The number of loads varies a little with the threads' timing: the
+  // cutoffs stay in the first half.)
+  for (size_t k = 2; k < full.frame_loads / 2; k += std::max<size_t>(1, full.frame_loads / 80)) {
+    std::atomic<size_t> loads{0};
+    ortho::FrameSource failing = f.Source();
+    const auto load = failing.load;
+    failing.load = [&loads, load, k](size_t i) {
+      if (loads++ >= k) throw std::runtime_error("source gone");
+      return load(i);
+    };
+    try {
+      ortho::BuildOrthophoto(failing, f.sim.flight.cam.model, f.sim.truth.world_from_cam, f.truth_terrain, f.frame,
+                             opt, path);
+      ADD_FAILURE() << "no throw at load " << k;
+    } catch (const std::exception& e) {
+      ++failures;
+      EXPECT_THAT(e.what(), HasSubstr("source gone"));
+    }
+    EXPECT_FALSE(std::filesystem::exists(path));
+  }
+  EXPECT_GE(failures, 30);
+  for (const auto& entry : std::filesystem::directory_iterator(dir)) ADD_FAILURE() << "left behind: " << entry.path();
 }
 
 TEST(Orthophoto, EstimateGsdIsTheMedianPixelFootprint) {

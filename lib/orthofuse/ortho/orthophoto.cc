@@ -1295,7 +1295,7 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
     if (options.keep_source_map) band_source_buf[b].assign(static_cast<size_t>(width) * band_rows_max, -1);
     column_dirty_buf[b].assign(tiles_x, 0);
   }
-  std::future<void> sink_done;  // declared after the buffers: waited for before they go
+  std::future<void> sink_done;  // declared after the buffers: waited for before they go (and see WaitForSink)
 
   std::atomic<size_t> blurred{0};
   // The render position: the first tile of the band with chunks not yet
@@ -1470,6 +1470,17 @@ void RenderOrtho(const FrameSource& frames, const CameraModel& camera,
 
   constexpr int kEncodeItem = -2;  // WorkItem::frame of an encoding item
   const int loop_groups = num_groups + (encode_tiles ? 1 : 0);  // + the last group's encoding
+  // An exception leaving the loop (a frame that cannot be loaded, a
+  // cancelled preview) unwinds the locals declared after sink_done first;
+  // the sink's task uses them (the encodings and their level-1 pixels, the
+  // tile states, emit_band itself), so it is waited for here, before they
+  // go. (Before: the unwinding freed the encodings under the sink thread.)
+  struct WaitForSink {
+    std::future<void>& done;
+    ~WaitForSink() {
+      if (done.valid()) done.wait();
+    }
+  } wait_for_sink{sink_done};
   for (int group = 0; group < loop_groups; ++group) {
     const bool render = group < num_groups;
     const int group_band0 = group * band_group;
