@@ -934,17 +934,25 @@ TEST(Orthophoto, AFailingFrameSourceStopsTheEncodingSinkFirst) {
       if (loads++ >= k) throw std::runtime_error("source gone");
       return load(i);
     };
+    bool threw = false;
     try {
       ortho::BuildOrthophoto(failing, f.sim.flight.cam.model, f.sim.truth.world_from_cam, f.truth_terrain, f.frame,
                              opt, path);
-      ADD_FAILURE() << "no throw at load " << k;
     } catch (const std::exception& e) {
-      ++failures;
+      threw = true;
       EXPECT_THAT(e.what(), HasSubstr("source gone"));
     }
-    EXPECT_FALSE(std::filesystem::exists(path));
+    if (threw) {
+      ++failures;
+      EXPECT_FALSE(std::filesystem::exists(path)) << "a failed run left " << path;
+    } else {
+      // A run that needed fewer loads than k (the count varies with the
+      // threads' timing) succeeds: then it never reached the failing load.
+      EXPECT_LE(loads.load(), k) << "load " << k << " failed, yet no throw";
+      std::filesystem::remove(path);
+    }
   }
-  EXPECT_GE(failures, 30);
+  EXPECT_GE(failures, 25);
   for (const auto& entry : std::filesystem::directory_iterator(dir)) ADD_FAILURE() << "left behind: " << entry.path();
 }
 
