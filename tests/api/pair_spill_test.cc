@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <fstream>
 #include <thread>
+#include <vector>
 
 #include "orthofuse/api/pair_spill.h"
 #include "orthofuse/api/replay.h"
@@ -54,6 +55,25 @@ TEST(ApiPairSpill, Crc32IsTheIeeeCrc) {
   EXPECT_EQ(Crc32("123456789", 9), 0xCBF43926u);
   EXPECT_EQ(Crc32("6789", 4, Crc32("12345", 5)), 0xCBF43926u);  // continued
   EXPECT_EQ(Crc32("", 0), 0u);
+  // The 8-bytes-per-step loop against the bit-by-bit definition, at every
+  // length and alignment around its step (and a long buffer), continued
+  // from an odd split.
+  auto bitwise = [](const unsigned char* p, size_t n) {
+    uint32_t c = 0xFFFFFFFFu;
+    for (size_t i = 0; i < n; ++i) {
+      c ^= p[i];
+      for (int k = 0; k < 8; ++k) c = (c & 1) ? 0xEDB88320u ^ (c >> 1) : c >> 1;
+    }
+    return ~c;
+  };
+  std::vector<unsigned char> bytes(100000);
+  uint32_t x = 12345;
+  for (unsigned char& b : bytes) b = static_cast<unsigned char>((x = x * 1103515245u + 12345u) >> 16);
+  for (size_t offset = 0; offset < 8; ++offset) {
+    for (size_t n = 0; n < 40; ++n) ASSERT_EQ(Crc32(bytes.data() + offset, n), bitwise(bytes.data() + offset, n));
+  }
+  EXPECT_EQ(Crc32(bytes.data(), bytes.size()), bitwise(bytes.data(), bytes.size()));
+  EXPECT_EQ(Crc32(bytes.data() + 37, bytes.size() - 37, Crc32(bytes.data(), 37)), bitwise(bytes.data(), bytes.size()));
 }
 
 TEST(ApiPairSpill, RoundTripAndErrorsNameTheFile) {

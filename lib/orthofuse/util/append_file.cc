@@ -15,26 +15,44 @@ namespace {
 
 std::string Errno() { return std::strerror(errno); }
 
-const std::array<uint32_t, 256>& CrcTable() {
-  static const std::array<uint32_t, 256> table = [] {
-    std::array<uint32_t, 256> t{};
+// Slicing-by-8 tables (Kounavis and Berry, "A systematic approach to
+// building high performance software-based CRC generators", ISCC 2005):
+// t[0] is the byte-at-a-time table, t[k][i] the CRC of byte i followed by k
+// zero bytes, so that 8 bytes are folded per step (~4x the byte loop: a
+// 1080p-class stream's radar read-back checks ~8 MB per 84 frames).
+using CrcTables = std::array<std::array<uint32_t, 256>, 8>;
+const CrcTables& Tables() {
+  static const CrcTables tables = [] {
+    CrcTables t{};
     for (uint32_t i = 0; i < 256; ++i) {
       uint32_t c = i;
       for (int k = 0; k < 8; ++k) c = (c & 1) ? 0xEDB88320u ^ (c >> 1) : c >> 1;
-      t[i] = c;
+      t[0][i] = c;
+    }
+    for (int k = 1; k < 8; ++k) {
+      for (uint32_t i = 0; i < 256; ++i) t[k][i] = (t[k - 1][i] >> 8) ^ t[0][t[k - 1][i] & 0xffu];
     }
     return t;
   }();
-  return table;
+  return tables;
+}
+
+uint32_t LoadLittleEndian32(const unsigned char* p) {
+  return uint32_t{p[0]} | uint32_t{p[1]} << 8 | uint32_t{p[2]} << 16 | uint32_t{p[3]} << 24;
 }
 
 }  // namespace
 
 uint32_t Crc32(const void* data, size_t bytes, uint32_t crc) {
-  const std::array<uint32_t, 256>& t = CrcTable();
+  const CrcTables& t = Tables();
   const unsigned char* p = static_cast<const unsigned char*>(data);
   uint32_t c = ~crc;
-  for (size_t i = 0; i < bytes; ++i) c = t[(c ^ p[i]) & 0xffu] ^ (c >> 8);
+  for (; bytes >= 8; bytes -= 8, p += 8) {
+    const uint32_t one = LoadLittleEndian32(p) ^ c, two = LoadLittleEndian32(p + 4);
+    c = t[7][one & 0xffu] ^ t[6][(one >> 8) & 0xffu] ^ t[5][(one >> 16) & 0xffu] ^ t[4][one >> 24] ^
+        t[3][two & 0xffu] ^ t[2][(two >> 8) & 0xffu] ^ t[1][(two >> 16) & 0xffu] ^ t[0][two >> 24];
+  }
+  for (; bytes > 0; --bytes, ++p) c = t[0][(c ^ *p) & 0xffu] ^ (c >> 8);
   return ~c;
 }
 
