@@ -199,6 +199,7 @@ struct Result {
   // spill file (Finish() reads them back once).
   size_t stream_radar_points_resident_max = 0;
   size_t stream_radar_scans_spilled = 0;
+  double stream_radar_read_s = 0;  // Finish() collecting them all (memory + spill file, CRC checked), s
 };
 
 // Sensor set-up of a stream: what the sensor.yaml files of a flight folder

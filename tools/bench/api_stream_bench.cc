@@ -248,10 +248,11 @@ int main(int argc, char** argv) {
     // records (time, range: 16 B in the flight, 16 B in the store's table)
     // stay.
     const double radar_records_mb = st.radar_scans * 2 * sizeof(orthofuse::RadarScan) / mb;
-    std::printf("  radar: %zu returns (%.2f MB), at most %zu in memory (%.2f MB; window %d scans), %zu scans spilled\n",
+    std::printf("  radar: %zu returns (%.2f MB), at most %zu in memory (%.2f MB; window %d scans), %zu scans spilled, "
+                "read back by Finish() in %.4f s\n",
                 st.radar_points, st.radar_points * sizeof(orthofuse::RadarPoint) / mb,
                 r.stream_radar_points_resident_max, r.stream_radar_points_resident_max * sizeof(orthofuse::RadarPoint) / mb,
-                resident_radar, r.stream_radar_scans_spilled);
+                resident_radar, r.stream_radar_scans_spilled, r.stream_radar_read_s);
     std::printf(
         "  O(flight) in memory: radar scan records %.2f MB (%.2f kB/frame), IMU %.2f MB (%.1f kB/frame), GNSS "
         "%.2f MB (%.1f kB/frame), pair-match cache resident peak %.2f MB (%.1f kB/frame; all in memory "

@@ -1423,6 +1423,7 @@ Result Pipeline::Finish() {
   const size_t radar_resident_max = s.radar_store.resident_points_max();
   const size_t radar_spilled = s.radar_store.spilled_scans();
   const std::string radar_spill_error = s.radar_store.spill_error();
+  const Timer radar_read_timer;
   if (flight.radar) {
     try {
       RadarSensor all = s.radar_store.Range(*flight.radar, flight.radar->scans, 0, flight.radar->scans.size());
@@ -1435,6 +1436,7 @@ Result Pipeline::Finish() {
     }
   }
   s.radar_store.Remove();
+  const double radar_read_s = radar_read_timer.ElapsedSeconds();
   // The features: resident ones moved, spilled ones read back (every
   // thread has stopped: the file is Finish's alone) on a helper thread while
   // this one builds the survey (fuse, terrain: no features needed), then the
@@ -1527,6 +1529,7 @@ Result Pipeline::Finish() {
   r.stream_feature_spill_read_s = spill_read_s;
   r.stream_radar_points_resident_max = radar_resident_max;
   r.stream_radar_scans_spilled = radar_spilled;
+  r.stream_radar_read_s = radar_read_s;
   r.stream_match_cache_bytes = matched_pairs.AllResidentBytes();
   r.stream_match_cache_bytes_resident_max = s.pair_cache_bytes_max;
   r.stream_match_pairs_spilled = matched_pairs.num_spilled();
