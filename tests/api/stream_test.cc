@@ -769,5 +769,48 @@ TEST(ApiStreamProvisional, PassesGridAWindowOfScans) {
   EXPECT_LT(worst, 0.01);  // m: the passes' matches (kept-grid terrain) vs the batch's
 }
 
+// Too few frames registered with the first descriptor: the batch redoes
+// extraction, matching and SfM with the fallback descriptor
+// (PipelineOptions::feature_fallback_below_registered, SIFT 4000); Finish()
+// does the same from the stream's frames, although its features were
+// extracted during the stream and the passes matched pairs with them. Before
+// session 8 a stream skipped the fallback (its features were precomputed)
+// and kept the failed model. Here the first attempt is made to fail: ORB
+// capped at 8 keypoints per frame, no pair verifies.
+TEST(ApiStreamVsBatch, FinishFallsBackToTheSecondDescriptorAsTheBatchDoes) {
+  const std::string flight_dir = testing::SourceDir() + "/data_samples/road24/flight";
+  const std::string dir = testing::MakeTempDir("api_stream_fallback");
+  const Flight flight = ReadFlight(flight_dir);
+  Options options;
+  options.seed = 3;
+  options.max_features = 8;
+  Pipeline batch(options);
+  const Result b = batch.Run(flight_dir, dir + "/batch");
+  StreamConfig config = StreamConfigFromFlight(flight_dir);
+  config.output_dir = dir + "/stream";
+  config.preview_every_frames = 0;
+  config.provisional_every_frames = 6;
+  config.provisional_settle_frames = 3;
+  const Result r = StreamFlight(options, flight, config, static_cast<int>(flight.cam.frames.size()));
+  EXPECT_EQ(b.num_registered, 24u);
+  EXPECT_EQ(r.num_registered, b.num_registered);
+  const std::string kept = "orb 8 registered ";
+  const std::string redone = "extraction, matching and SfM redone with sift 4000: kept (24 / 24)";
+  for (const Result* res : {&b, &r}) {
+    EXPECT_THAT(res->warnings, ::testing::Contains(::testing::AllOf(::testing::HasSubstr(kept), ::testing::HasSubstr(redone))));
+  }
+  EXPECT_EQ(r.frames_extracted_live, 24);  // the ORB features it extracted during the stream
+  const ortho::TumTrajectory bt = ortho::ReadTumTrajectory(b.trajectory_path);
+  const ortho::TumTrajectory st = ortho::ReadTumTrajectory(r.trajectory_path);
+  ASSERT_EQ(bt.poses.size(), st.poses.size());
+  double worst = 0;
+  for (size_t i = 0; i < bt.poses.size(); ++i) {
+    worst = std::max(worst, (bt.poses[i].world_from_x.translation - st.poses[i].world_from_x.translation).norm());
+  }
+  EXPECT_LT(worst, 0.01);  // m
+  std::printf("ORB 8 -> SIFT 4000: batch %zu / 24, stream %zu / 24 registered; cameras within %.4f m\n",
+              b.num_registered, r.num_registered, worst);
+}
+
 }  // namespace
 }  // namespace orthofuse

@@ -702,9 +702,12 @@ Survey FlightSurvey(Flight flight, const PipelineOptions& options, PipelineRepor
 namespace {
 
 // ExtractAndMatch, taking the precomputed features from *consumable (the
-// survey's own, moved) when it is given.
+// survey's own, moved) when it is given. from_frames: extract every frame
+// and match every pair now, ignoring the survey's precomputed features and
+// matched pairs (the feature fallback of a streamed survey: those were made
+// with the first descriptor).
 Observations ExtractAndMatchImpl(const Survey& survey, std::vector<feature::FeatureSet>* consumable,
-                                 const PipelineOptions& options, PipelineReport* report) {
+                                 const PipelineOptions& options, PipelineReport* report, bool from_frames = false) {
   if (std::string e = options.Validate(); !e.empty()) throw OptionsError("PipelineOptions: " + e);
   const ThreadScope threads(options.threads);
   const Flight& flight = survey.flight;
@@ -722,7 +725,7 @@ Observations ExtractAndMatchImpl(const Survey& survey, std::vector<feature::Feat
   Stage extract("extract", options, report,
                 std::to_string(flight.cam.frames.size()) + " frames, " + feature::FeatureKindName(eopt.kind));
   feature::ExtractionStats es;
-  const bool precomputed = !survey.precomputed_features.empty();
+  const bool precomputed = !from_frames && !survey.precomputed_features.empty();
   if (precomputed) {
     if (survey.precomputed_features.size() != flight.cam.frames.size()) {
       throw OptionsError("Survey: " + std::to_string(survey.precomputed_features.size()) +
@@ -756,8 +759,9 @@ Observations ExtractAndMatchImpl(const Survey& survey, std::vector<feature::Feat
   // from it; the rest are matched now, and the two merged in `pairs` order.
   std::vector<const CachedPairMatches*> reused(pairs.size(), nullptr);
   std::vector<matching::ImagePair> todo;
+  const bool reuse = survey.matched_pairs && !from_frames;
   for (size_t i = 0; i < pairs.size(); ++i) {
-    if (survey.matched_pairs) {
+    if (reuse) {
       reused[i] = ReusablePair(survey, *survey.matched_pairs, pairs[i].a, pairs[i].b,
                                survey.match_reuse_tolerance_px);
     }
@@ -793,7 +797,7 @@ Observations ExtractAndMatchImpl(const Survey& survey, std::vector<feature::Feat
   }
   std::string summary = std::to_string(pairs.size()) + " pairs, " + std::to_string(ms.num_verified) +
                         " verified, " + std::to_string(ms.num_inliers) + " matches";
-  if (survey.matched_pairs) summary += ", " + std::to_string(num_reused) + " reused from the stream";
+  if (reuse) summary += ", " + std::to_string(num_reused) + " reused from the stream";
   match.End(summary);
   return obs;
 }
@@ -1068,7 +1072,7 @@ PipelineReport RunSurveyImpl(const Survey& survey, std::vector<feature::FeatureS
   if (prefetch) sfm_options.threads = std::max(1, omp_get_max_threads() - 1);
   SparseModel model = Reconstruct(survey, std::move(obs), sfm_options, &report);
   const size_t num_images = model.summary.num_images;
-  if (options.feature_fallback_below_registered > 0 && !precomputed &&
+  if (options.feature_fallback_below_registered > 0 &&
       options.fallback_features.kind != options.features.kind && num_images > 0 &&
       static_cast<double>(model.summary.num_registered) <
           options.feature_fallback_below_registered * static_cast<double>(num_images)) {
@@ -1089,7 +1093,9 @@ PipelineReport RunSurveyImpl(const Survey& survey, std::vector<feature::FeatureS
         std::to_string(num_images) + " frames; extraction, matching and SfM redone with " + second;
     PipelineReport retry_report = before_sfm;
     retry_report.stages = report.stages;
-    Observations obs2 = ExtractAndMatch(survey, retry, &retry_report);
+    // A streamed survey's features and pairs came with the first
+    // descriptor: the retry extracts and matches from the frames.
+    Observations obs2 = ExtractAndMatchImpl(survey, nullptr, retry, &retry_report, /*from_frames=*/precomputed);
     SparseModel model2 = Reconstruct(survey, std::move(obs2), retry_sfm, &retry_report);
     if (model2.summary.num_registered > model.summary.num_registered) {
       retry_report.warnings.insert(

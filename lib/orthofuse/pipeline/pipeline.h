@@ -226,8 +226,10 @@ struct PipelineOptions {
   // and the model that registers more frames is kept (report warnings say
   // which). For low-texture imagery where ORB finds too few repeatable
   // corners (seneca's NIR farmland: ORB 2000 registers 30/35, SIFT 4000
-  // 34/35, docs/photos.md). 0 = never; in [0, 1]. Not applied to a survey
-  // with precomputed features.
+  // 34/35, docs/photos.md). 0 = never; in [0, 1]. A survey with
+  // precomputed features (a stream's) then extracts and matches every frame
+  // with the fallback (its precomputed features and cached pairs are the
+  // first descriptor's).
   double feature_fallback_below_registered = 0.95;
   feature::ExtractorOptions fallback_features = DefaultFallbackFeatures();
   static feature::ExtractorOptions DefaultFallbackFeatures();  // SIFT, 4000 per frame
