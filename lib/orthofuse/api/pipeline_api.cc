@@ -1292,22 +1292,26 @@ Result Pipeline::Finish() {
     s.RequireRunning("Finish");
   }
   std::lock_guard<std::mutex> frame_lock(s.frame_mu);  // no frame half pushed
+  // The spill files (and the radar returns in memory) go on every way out.
+  // Each way out has joined the threads that use them by then: the
+  // provisional worker (StopAll or the wait below) and the feature reader
+  // (its guard is declared later, so destroyed first).
+  struct RemoveSpillsOnExit {
+    Impl& s;
+    ~RemoveSpillsOnExit() {
+      s.radar_store.Remove();
 #ifdef ORTHOFUSE_API_HAVE_PIPELINE
-  // The pair spill file is removed on every way out (each joins the
-  // provisional worker first).
-  struct RemoveOnExit {
-    api::PairSpill& f;
-    ~RemoveOnExit() { f.Remove(); }
-  } pair_spill_guard{s.pair_spill};
+      s.spill.Remove();
+      s.pair_spill.Remove();
 #endif
+    }
+  } spill_guard{s};
   s.StopWorker();  // preview and extractor; later pushes throw OptionsError
   s.DrainSpooler();
 #ifdef ORTHOFUSE_API_HAVE_PIPELINE
   const pipeline::PipelineOptions p = ToPipelineOptions(s.options);
   if (std::string e = p.Validate(); !e.empty()) {
     s.StopAll();
-    s.spill.Remove();
-    s.radar_store.Remove();
     s.running = false;
     throw OptionsError(e);
   }
@@ -1350,8 +1354,6 @@ Result Pipeline::Finish() {
     }
   } catch (...) {
     s.StopAll();
-    s.spill.Remove();
-    s.radar_store.Remove();
     std::lock_guard<std::mutex> lock(s.mu);
     s.running = false;
     throw;
@@ -1413,27 +1415,18 @@ Result Pipeline::Finish() {
   }
   std::unique_ptr<ortho::OrthoTileCache> cache = std::move(s.tile_cache);
   if (flight.cam.frames.empty()) {
-    s.spill.Remove();
-    s.radar_store.Remove();
     throw InputError("<stream>", 0, "no frame was pushed");
   }
   // The radar returns: the resident scans' copied, the spilled ones' read
-  // back (every thread has stopped), then the file removed. The batch
-  // stages take the flight with all its returns, as a flight folder's.
+  // back (every thread has stopped), then the store emptied and its file
+  // removed. The batch stages take the flight with all its returns, as a
+  // flight folder's.
   const size_t radar_resident_max = s.radar_store.resident_points_max();
   const size_t radar_spilled = s.radar_store.spilled_scans();
   const std::string radar_spill_error = s.radar_store.spill_error();
   const Timer radar_read_timer;
   if (flight.radar) {
-    try {
-      RadarSensor all = s.radar_store.Range(*flight.radar, flight.radar->scans, 0, flight.radar->scans.size());
-      s.radar_store.Remove();
-      flight.radar = std::move(all);
-    } catch (...) {
-      s.spill.Remove();
-      s.radar_store.Remove();
-      throw;
-    }
+    flight.radar = s.radar_store.Range(*flight.radar, flight.radar->scans, 0, flight.radar->scans.size());
   }
   s.radar_store.Remove();
   const double radar_read_s = radar_read_timer.ElapsedSeconds();
@@ -1474,7 +1467,6 @@ Result Pipeline::Finish() {
   auto join_spill_reader = [&] {
     if (spill_reader.joinable()) spill_reader.join();
     s.spill.Remove();
-    s.radar_store.Remove();
     slots.clear();
     slots.shrink_to_fit();
   };
