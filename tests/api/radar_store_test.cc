@@ -41,10 +41,10 @@ RadarSensor Settings() {
 std::vector<RadarScan> Fill(api::RadarStore* store, size_t n) {
   std::vector<RadarScan> scans;
   for (size_t s = 0; s < n; ++s) {
-    const std::vector<RadarPoint> v = ScanReturns(s);
-    const size_t first = store->Append(v.data(), v.size());
+    std::vector<RadarPoint> v = ScanReturns(s);
+    const size_t n = v.size(), first = store->Append(std::move(v));
     scans.push_back({static_cast<int64_t>(1000 + 100 * s), static_cast<uint32_t>(first),
-                     static_cast<uint32_t>(first + v.size())});
+                     static_cast<uint32_t>(first + n)});
   }
   return scans;
 }

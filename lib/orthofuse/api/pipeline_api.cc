@@ -1158,7 +1158,7 @@ void Pipeline::PushRadarScan(int64_t t_ns, const RadarReturn* points, size_t num
   }
   RadarScan scan;
   scan.t_ns = t_ns;
-  scan.begin = static_cast<uint32_t>(s.radar_store.Append(returns.data(), returns.size()));
+  scan.begin = static_cast<uint32_t>(s.radar_store.Append(std::move(returns)));
   scan.end = static_cast<uint32_t>(scan.begin + num_points);
   r.scans.push_back(scan);
 }

@@ -7,6 +7,7 @@
 #include <stdexcept>
 #include <string>
 #include <type_traits>
+#include <utility>
 
 #include "orthofuse/util/error.h"
 
@@ -27,13 +28,12 @@ void RadarStore::Open(const std::string& spill_path, size_t resident_scans) {
   std::lock_guard<std::mutex> lock(mu_);
   window_ = resident_scans;
   if (window_ > 0) file_.Open(spill_path);
-  path_ = spill_path;
 }
 
-size_t RadarStore::Append(const RadarPoint* points, size_t n) {
+size_t RadarStore::Append(std::vector<RadarPoint> returns) {
   std::lock_guard<std::mutex> lock(mu_);
-  const size_t first = num_points_;
-  resident_.emplace_back(points, points + n);
+  const size_t first = num_points_, n = returns.size();
+  resident_.push_back(std::move(returns));
   num_points_ += n;
   resident_points_ += n;
   resident_points_max_ = std::max(resident_points_max_, resident_points_);
@@ -62,12 +62,12 @@ bool RadarStore::SpillOldest() {
   return true;
 }
 
-void RadarStore::ReadSpilled(size_t scan, RadarPoint* out) const {
-  const Spilled& s = spilled_[scan];
+// (Without the lock: `s` is a copy, the record below the file's end.)
+void RadarStore::ReadSpilled(size_t scan, const Spilled& s, RadarPoint* out) const {
   const size_t bytes = size_t{s.points} * sizeof(RadarPoint);
   file_.Read(s.offset, out, bytes, "scan " + std::to_string(scan) + " at offset " + std::to_string(s.offset));
   if (Crc32(out, bytes) != s.crc) {
-    throw std::runtime_error("radar spill file " + path_ + ": scan " + std::to_string(scan) + " at offset " +
+    throw std::runtime_error("radar spill file " + file_.path() + ": scan " + std::to_string(scan) + " at offset " +
                              std::to_string(s.offset) + " is corrupt (overwritten while the stream ran?)");
   }
 }
@@ -75,7 +75,10 @@ void RadarStore::ReadSpilled(size_t scan, RadarPoint* out) const {
 RadarSensor RadarStore::Range(const RadarSensor& settings, const std::vector<RadarScan>& scans, size_t first_scan,
                               size_t last_scan) const {
   RadarSensor out = RadarSettings(settings);
-  std::lock_guard<std::mutex> lock(mu_);
+  // Under the lock: the checks, the resident scans' returns and the spilled
+  // scans' records; the file is read after it.
+  std::vector<std::pair<size_t, Spilled>> from_file;  // (scan, record)
+  std::unique_lock<std::mutex> lock(mu_);
   const size_t stored = spilled_.size() + resident_.size();
   if (first_scan > last_scan || last_scan > stored || last_scan > scans.size()) {
     throw InputError("radar0", 0,
@@ -95,13 +98,17 @@ RadarSensor RadarStore::Range(const RadarSensor& settings, const std::vector<Rad
                            " returns, the store holds " + std::to_string(n));
     }
     if (i < spilled_.size()) {
-      ReadSpilled(i, out.points.data() + at);
+      from_file.emplace_back(i, spilled_[i]);
     } else {
       const std::vector<RadarPoint>& r = resident_[i - spilled_.size()];
       std::copy(r.begin(), r.end(), out.points.begin() + static_cast<std::ptrdiff_t>(at));
     }
     out.scans.push_back({scans[i].t_ns, static_cast<uint32_t>(at), static_cast<uint32_t>(at + n)});
     at += n;
+  }
+  lock.unlock();
+  for (const auto& [i, record] : from_file) {
+    ReadSpilled(i, record, out.points.data() + out.scans[i - first_scan].begin);
   }
   return out;
 }

@@ -46,14 +46,15 @@ class RadarStore {
   // spills the scans beyond the window. An I/O error while spilling stops
   // the spilling (the returns stay in memory, the result is the same) and is
   // kept for spill_error(). Returns the index of the scan's first return.
-  size_t Append(const RadarPoint* points, size_t n);
+  size_t Append(std::vector<RadarPoint> returns);
 
   // Returns [begin, end) of scans [first_scan, last_scan) as the sensor
   // `settings` (its fields other than points and scans) with those scans
   // only, rebased to index its own points: what terrain::BuildRadarTerrain
   // and RadarPointsInWorld take. `scans` are the flight's scan records
   // (times and point ranges of this store). Any thread, also while the
-  // writer appends. Throws std::runtime_error naming the file on an I/O
+  // writer appends (the file is read outside the store's lock: a reader
+  // does not hold up the writer). Throws std::runtime_error naming the file on an I/O
   // error or a scan whose bytes fail their check, InputError on a scan
   // range outside the store.
   RadarSensor Range(const RadarSensor& settings, const std::vector<RadarScan>& scans, size_t first_scan,
@@ -65,7 +66,6 @@ class RadarStore {
   size_t resident_points_max() const;
   size_t spilled_scans() const;
   std::string spill_error() const;  // why spilling stopped ("" = it did not)
-  const std::string& path() const { return path_; }
 
   // Closes and deletes the file (no other thread may use the store); keeps
   // nothing. No-op when not open.
@@ -80,11 +80,10 @@ class RadarStore {
   // Appends the oldest resident scan to the file and drops it from memory
   // (under mu_); false (and spill_error_ set) on an I/O error.
   bool SpillOldest();
-  void ReadSpilled(size_t scan, RadarPoint* out) const;
+  void ReadSpilled(size_t scan, const Spilled& s, RadarPoint* out) const;
 
   mutable std::mutex mu_;
   AppendFile file_{"radar spill file"};
-  std::string path_;
   size_t window_ = 0;
   std::vector<Spilled> spilled_;                  // scans [0, spilled_.size()) are in the file
   std::deque<std::vector<RadarPoint>> resident_;  // scans [spilled_.size(), num_scans)
