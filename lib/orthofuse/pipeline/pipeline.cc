@@ -629,10 +629,6 @@ Survey LoadFlightSurvey(const std::string& flight_dir, const PipelineOptions& op
   return FlightSurvey(std::move(flight), options, report);
 }
 
-Survey FlightSurvey(Flight flight, const PipelineOptions& options, PipelineReport* report) {
-  return FlightSurvey(std::move(flight), options, report, nullptr);
-}
-
 Survey FlightSurvey(Flight flight, const PipelineOptions& options, PipelineReport* report,
                     const RadarTerrainFn& radar_terrain) {
   if (std::string e = options.Validate(); !e.empty()) throw OptionsError("PipelineOptions: " + e);

@@ -318,11 +318,6 @@ PipelineReport RunSurvey(const Survey& survey, const std::string& out_dir, const
 PipelineReport RunSurvey(Survey&& survey, const std::string& out_dir, const PipelineOptions& options,
                          PipelineReport report = {});
 
-// Stages "fuse" and "terrain" on a flight already in memory (the streaming
-// API builds it from the pushed samples; its frames must exist, already
-// checked). LoadFlightSurvey is stage "read" (ReadFlight) and this.
-Survey FlightSurvey(Flight flight, const PipelineOptions& options, PipelineReport* report = nullptr);
-
 // The radar terrain of the "terrain" stage built another way than
 // terrain::BuildRadarTerrain over flight.radar's returns (the streaming API's
 // provisional passes: a kept grid updated with the latest scans, whose
@@ -333,8 +328,13 @@ Survey FlightSurvey(Flight flight, const PipelineOptions& options, PipelineRepor
 // back to the plane, as BuildRadarTerrain's would.
 using RadarTerrainFn = std::function<terrain::Terrain(const RadarSensor& radar, const terrain::BodyPoseAt& pose,
                                                       int64_t pose_end_t_ns, std::string* summary)>;
-Survey FlightSurvey(Flight flight, const PipelineOptions& options, PipelineReport* report,
-                    const RadarTerrainFn& radar_terrain);
+
+// Stages "fuse" and "terrain" on a flight already in memory (the streaming
+// API builds it from the pushed samples; its frames must exist, already
+// checked), the radar terrain by `radar_terrain` when given.
+// LoadFlightSurvey is stage "read" (ReadFlight) and this.
+Survey FlightSurvey(Flight flight, const PipelineOptions& options, PipelineReport* report = nullptr,
+                    const RadarTerrainFn& radar_terrain = nullptr);
 
 // A flight folder (has cam0/) or a folder of geotagged photos
 // (photo::LoadPhotoSurvey, or the loader installed below). Throws InputError
