@@ -129,14 +129,7 @@ size_t KeptRadarGrid::GridWindow(const RadarSensor& radar, const ScanReader& rea
     points.insert(points.end(), fresh.begin(), fresh.end());
     // As BuildRadarTerrain (radar_terrain.cc) from here on.
     points = terrain::VoxelDownsample(points, options.voxel_m);
-    if (options.remove_outliers && points.size() > static_cast<size_t>(options.outliers.neighbors)) {
-      const std::vector<bool> keep = terrain::StatisticalInliers(points, options.outliers);
-      size_t k = 0;
-      for (size_t i = 0; i < points.size(); ++i) {
-        if (keep[i]) points[k++] = points[i];
-      }
-      points.resize(k);
-    }
+    if (options.remove_outliers) terrain::RemoveStatisticalOutliers(&points, options.outliers);
     // The window's grid: its points' extent grown by the fill reach (cells
     // within reach of the window's points that the window would otherwise
     // leave out and a later window may not reach), within the extent of all

@@ -281,5 +281,17 @@ std::vector<bool> StatisticalInliers(const std::vector<Eigen::Vector3d>& points,
   return keep;
 }
 
+size_t RemoveStatisticalOutliers(std::vector<Eigen::Vector3d>* points, const OutlierOptions& options) {
+  if (points->size() <= static_cast<size_t>(options.neighbors)) return 0;
+  const std::vector<bool> keep = StatisticalInliers(*points, options);
+  size_t n = 0;
+  for (size_t i = 0; i < points->size(); ++i) {
+    if (keep[i]) (*points)[n++] = (*points)[i];
+  }
+  const size_t removed = points->size() - n;
+  points->resize(n);
+  return removed;
+}
+
 }  // namespace terrain
 }  // namespace orthofuse

@@ -46,5 +46,10 @@ struct OutlierOptions {
 std::vector<bool> StatisticalInliers(const std::vector<Eigen::Vector3d>& points,
                                      const OutlierOptions& options);
 
+// Drops the statistical outliers from *points (order kept) when there are
+// more points than options.neighbors (else keeps all); returns how many
+// went. Throws OptionsError on bad options.
+size_t RemoveStatisticalOutliers(std::vector<Eigen::Vector3d>* points, const OutlierOptions& options);
+
 }  // namespace terrain
 }  // namespace orthofuse

@@ -167,15 +167,7 @@ Terrain BuildRadarTerrain(const RadarSensor& radar, const BodyPoseAt& world_from
   report.voxel_s = stage.ElapsedSeconds();
 
   stage.Restart();
-  if (options.remove_outliers && points.size() > static_cast<size_t>(options.outliers.neighbors)) {
-    const std::vector<bool> keep = StatisticalInliers(points, options.outliers);
-    size_t n = 0;
-    for (size_t i = 0; i < points.size(); ++i) {
-      if (keep[i]) points[n++] = points[i];
-    }
-    report.outliers_removed = points.size() - n;
-    points.resize(n);
-  }
+  if (options.remove_outliers) report.outliers_removed = RemoveStatisticalOutliers(&points, options.outliers);
   report.outliers_s = stage.ElapsedSeconds();
 
   stage.Restart();
