@@ -200,6 +200,13 @@ struct Result {
   size_t stream_radar_points_resident_max = 0;
   size_t stream_radar_scans_spilled = 0;
   double stream_radar_read_s = 0;  // Finish() collecting them all (memory + spill file, CRC checked), s
+  // IMU samples in memory during the stream (StreamConfig::resident_imu_seconds):
+  // the peak count (56 bytes each), the samples spilled, Finish() reading
+  // them all back (s), and the most IMU samples a provisional pass fused.
+  size_t stream_imu_samples_resident_max = 0;
+  size_t stream_imu_samples_spilled = 0;
+  double stream_imu_read_s = 0;
+  size_t stream_imu_samples_pass_max = 0;
 };
 
 // Sensor set-up of a stream: what the sensor.yaml files of a flight folder
@@ -281,6 +288,18 @@ struct StreamConfig {
   // 60 s at 10 Hz. The result is the same bit for bit. 0 = keep all in
   // memory. >= 0.
   int resident_radar_scans = 600;
+  // IMU samples during the stream: those of the latest resident_imu_seconds
+  // of flight stay in memory; older ones go to one append-only spill file in
+  // work_dir (imu.spill, blocks of 200 samples with a CRC-32 each, deleted
+  // by Finish() and the destructor), read back once by Finish() (its fusion
+  // runs over all the samples: the same result bit for bit). ~12 kB per
+  // second at 200 Hz. With it, the provisional passes and the previews fuse
+  // a window (fusion::WindowedFusion: restarted from a kept forward state at
+  // least resident_imu_seconds / 2 before their last sample, bit-exact with
+  // the full fusion there); the frames before that keep the priors of the
+  // last fusion that had them in its window (docs/api.md "Stream memory").
+  // 0 = keep all in memory and fuse all the samples every time. >= 0.
+  double resident_imu_seconds = 120;
   // Features of the frames extracted during the stream: the latest this many
   // frames' stay in memory; older ones go to one append-only spill file in
   // work_dir (features.spill, written by the extractor thread, deleted by

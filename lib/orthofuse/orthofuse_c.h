@@ -145,6 +145,7 @@ typedef struct orthofuse_stream_config {
   double body_from_radar[16];
   double radar_rate_hz, fov_azimuth_deg, fov_elevation_deg, min_range_m, max_range_m;
   int resident_radar_scans; /* radar returns of the latest scans kept in memory, older spilled (default 600; 0 = all) */
+  double resident_imu_seconds; /* IMU samples of the latest seconds kept in memory, older spilled; the passes fuse half of it (default 120; 0 = all) */
   int preview_every_frames; /* 0 = no preview */
   double preview_gsd_m;
   double preview_agl_m;

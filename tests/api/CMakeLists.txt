@@ -16,6 +16,9 @@ endif()
 orthofuse_add_test(api_radar_store_test
   SRCS radar_store_test.cc
   DEPS orthofuse::orthofuse orthofuse_testing_sim orthofuse::sensor)
+orthofuse_add_test(api_imu_store_test
+  SRCS imu_store_test.cc
+  DEPS orthofuse::orthofuse orthofuse_testing_sim orthofuse::sensor)
 orthofuse_add_test(api_preview_test
   SRCS preview_test.cc
   DEPS orthofuse::orthofuse orthofuse_testing_sim orthofuse::ortho orthofuse::io orthofuse::sensor

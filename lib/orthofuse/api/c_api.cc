@@ -247,6 +247,7 @@ void orthofuse_stream_config_init(orthofuse_stream_config* config) {
   config->min_range_m = d.radar.min_range_m;
   config->max_range_m = d.radar.max_range_m;
   config->resident_radar_scans = d.resident_radar_scans;
+  config->resident_imu_seconds = d.resident_imu_seconds;
   config->preview_every_frames = d.preview_every_frames;
   config->preview_gsd_m = d.preview_gsd_m;
   config->preview_agl_m = d.preview_agl_m;
@@ -314,6 +315,7 @@ orthofuse_status orthofuse_stream_start(orthofuse_pipeline* p, const orthofuse_s
   s.radar.min_range_m = c->min_range_m;
   s.radar.max_range_m = c->max_range_m;
   s.resident_radar_scans = c->resident_radar_scans;
+  s.resident_imu_seconds = c->resident_imu_seconds;
   s.preview_every_frames = c->preview_every_frames;
   s.preview_gsd_m = c->preview_gsd_m;
   s.preview_agl_m = c->preview_agl_m;

@@ -110,6 +110,10 @@ std::string StreamConfig::Check() const {
     return "StreamConfig.resident_radar_scans must be >= 0 (0 = keep all in memory), got " +
            std::to_string(resident_radar_scans);
   }
+  if (!std::isfinite(resident_imu_seconds) || resident_imu_seconds < 0) {
+    return "StreamConfig.resident_imu_seconds must be >= 0 (0 = keep all in memory), got " +
+           std::to_string(resident_imu_seconds);
+  }
   if (decode_ahead_frames < 0) {
     return "StreamConfig.decode_ahead_frames must be >= 0 (0 = off), got " +
            std::to_string(decode_ahead_frames);

@@ -25,7 +25,9 @@
 #include "orthofuse/api/convert.h"
 #include "orthofuse/api/kept_radar_grid.h"
 #include "orthofuse/api/preview.h"
+#include "orthofuse/api/imu_store.h"
 #include "orthofuse/api/radar_store.h"
+#include "orthofuse/fusion/windowed_fusion.h"
 #include "orthofuse/orthofuse.h"
 #include "orthofuse/sensor/flight_io.h"
 #include "orthofuse/sensor/image_header.h"
@@ -164,7 +166,8 @@ void CheckFinite(const double* v, int n, const std::string& what, int64_t t_ns) 
 }
 
 // The first `frames` frames of `f` and its samples up to t_end_ns (a
-// provisional pass's input: a function of the pushed data only).
+// provisional pass's input: a function of the pushed data only). The
+// stream's IMU samples are in its ImuStore (the pass adds a window of them).
 Flight CropFlight(const Flight& f, size_t frames, int64_t t_end_ns) {
   Flight c;
   c.name = f.name;
@@ -252,6 +255,11 @@ struct Pipeline::Impl {
   // scans' in memory, older ones in work_dir/radar.spill; indexed by
   // flight.radar->scans. Thread-safe (its own mutex).
   api::RadarStore radar_store;
+  // The IMU samples (StreamConfig::resident_imu_seconds): the latest in
+  // memory, older ones in work_dir/imu.spill; flight.imu holds the settings
+  // only. Thread-safe (its own mutex).
+  api::ImuStore imu_store;
+  size_t imu_pass_max = 0;  // the most IMU samples a provisional pass fused (under `mu`)
   int frames_since_preview = 0;
   std::atomic<bool> cancel_preview{false};  // Finish: abandon a preview in progress
   int previews = 0;
@@ -611,7 +619,7 @@ struct Pipeline::Impl {
       if (!features[i].done) return Task::kNone;  // Finish extracts the rest, then wakes the worker
     }
     const int64_t t_end = flight.cam.frames[n - 1].t_ns + kCheckpointMarginNs;
-    const bool covered = (!flight.imu.samples.empty() && flight.imu.samples.back().t_ns >= t_end) &&
+    const bool covered = (!imu_store.empty() && imu_store.last_t_ns() >= t_end) &&
                          (!flight.gnss.samples.empty() && flight.gnss.samples.back().t_ns >= t_end) &&
                          (!flight.radar || last_radar_t_ns >= t_end);
     if (!covered && !finishing) {
@@ -650,6 +658,19 @@ struct Pipeline::Impl {
     // (~0.3 deg), not at the preview's 0.1 m: early in a flight the smoothed
     // tilt moves by ~0.1 deg at every pass.
     api::KeptRadarGrid grid(/*pose_moved_m=*/0.3);
+    // The passes' fusion: a window of samples from a kept forward state
+    // (fusion::WindowedFusion; all samples when resident_imu_seconds is 0).
+    fusion::WindowedFusion fusion(config.resident_imu_seconds / 2);
+    const pipeline::FuseFn fuse = [&](const Flight& f, const LocalFrame& frame, fusion::FusionReport* report) {
+      pipeline::FusedPoses out;
+      for (std::optional<fusion::PoseWithCovariance>& c : fusion.Fuse(f, frame, p.fusion, report)) {
+        if (!c) throw std::runtime_error("a frame has no fused prior pose");
+        out.camera_priors.push_back(std::move(*c));
+      }
+      out.body_pose = [&](int64_t t) { return fusion.BodyPose(t); };
+      out.end_t_ns = fusion.end_t_ns();
+      return out;
+    };
     api::KeptRadarGrid::UpdateReport ur;  // of the pass being computed
     const pipeline::RadarTerrainFn kept_terrain = [&](const RadarSensor& radar, const terrain::BodyPoseAt& pose,
                                                       int64_t pose_end_t_ns, std::string* summary) {
@@ -674,7 +695,10 @@ struct Pipeline::Impl {
         if (stop_provisional || task == Task::kNone) return;
         if (task == Task::kCompute) {
           n = next_checkpoint;
-          snapshot = CropFlight(flight, n, flight.cam.frames[n - 1].t_ns + kCheckpointMarginNs);
+          const int64_t t_end = flight.cam.frames[n - 1].t_ns + kCheckpointMarginNs;
+          snapshot = CropFlight(flight, n, t_end);
+          snapshot.imu.samples = imu_store.Range(fusion.ImuNeededFrom(), t_end);
+          imu_pass_max = std::max(imu_pass_max, snapshot.imu.samples.size());
           computing = n;
           cancel_pass = false;
         }
@@ -693,7 +717,7 @@ struct Pipeline::Impl {
       const size_t radar_scans = snapshot.radar ? snapshot.radar->scans.size() : 0;
       try {
         pipeline::PipelineReport rep;
-        pipeline::Survey survey = pipeline::FlightSurvey(std::move(snapshot), p, &rep, kept_terrain);
+        pipeline::Survey survey = pipeline::FlightSurvey(std::move(snapshot), p, &rep, kept_terrain, fuse);
         if (!cancel_pass) {
           // The features come from the loader: the frames of the pairs
           // matched now (matching only) or all (SfM), resident or spilled.
@@ -856,6 +880,14 @@ struct Pipeline::Impl {
         frames_since_preview = 0;
         api::ExtendFlight(flight, &snapshot);
       }
+      // The window of IMU samples the preview's fusion needs.
+      try {
+        snapshot.imu.samples = imu_store.Range(preview.ImuNeededFrom());
+      } catch (const std::exception& e) {
+        std::lock_guard<std::mutex> lock(mu);
+        last_preview_error = e.what();
+        continue;
+      }
       const int frames = static_cast<int>(snapshot.cam.frames.size());
       const std::string out_tif = Absolute(config.output_dir) + "/preview.tif";
       Progress p;
@@ -985,6 +1017,8 @@ void Pipeline::Start(const StreamConfig& config) {
     if (ec) throw InputError(config.camera.mask_path, 0, "cannot copy the camera mask: " + ec.message());
     s.config.camera.mask_path = mask_copy;
   }
+  s.imu_store.Open(s.work_dir + "/imu.spill", s.config.resident_imu_seconds);  // throws naming it
+  s.imu_pass_max = 0;
   s.radar_store.Remove();
   if (s.config.has_radar) s.radar_store.Open(s.work_dir + "/radar.spill", s.config.resident_radar_scans);  // throws naming it
   s.flight = api::EmptyFlightFromConfig(s.config, s.frames_dir);
@@ -1072,17 +1106,16 @@ void Pipeline::PushImu(const ImuReading& sample) {
   CheckFinite(sample.accel_mps2, 3, "IMU sample", sample.t_ns);
   std::lock_guard<std::mutex> lock(s.mu);
   s.RequireRunning("PushImu");
-  auto& v = s.flight.imu.samples;
-  if (!v.empty() && sample.t_ns <= v.back().t_ns) {
+  if (!s.imu_store.empty() && sample.t_ns <= s.imu_store.last_t_ns()) {
     throw InputError("<stream>", 0,
                      "IMU sample at t_ns " + std::to_string(sample.t_ns) +
-                         " is not after the previous one (t_ns " + std::to_string(v.back().t_ns) + ")");
+                         " is not after the previous one (t_ns " + std::to_string(s.imu_store.last_t_ns()) + ")");
   }
   ImuSample out;
   out.t_ns = sample.t_ns;
   out.gyro_radps = Eigen::Vector3d(sample.gyro_radps[0], sample.gyro_radps[1], sample.gyro_radps[2]);
   out.accel_mps2 = Eigen::Vector3d(sample.accel_mps2[0], sample.accel_mps2[1], sample.accel_mps2[2]);
-  v.push_back(out);
+  s.imu_store.Append(out);
   s.SamplePushed(sample.t_ns);
 }
 
@@ -1268,7 +1301,7 @@ StreamStatus Pipeline::Status() const {
   StreamStatus st;
   st.running = s.running;
   st.frames = static_cast<int>(s.flight.cam.frames.size());
-  st.imu_samples = s.flight.imu.samples.size();
+  st.imu_samples = s.imu_store.size();
   st.gnss_samples = s.flight.gnss.samples.size();
   if (s.flight.radar) {
     st.radar_scans = s.flight.radar->scans.size();
@@ -1300,6 +1333,7 @@ Result Pipeline::Finish() {
     Impl& s;
     ~RemoveSpillsOnExit() {
       s.radar_store.Remove();
+      s.imu_store.Remove();
 #ifdef ORTHOFUSE_API_HAVE_PIPELINE
       s.spill.Remove();
       s.pair_spill.Remove();
@@ -1430,6 +1464,15 @@ Result Pipeline::Finish() {
   }
   s.radar_store.Remove();
   const double radar_read_s = radar_read_timer.ElapsedSeconds();
+  // The IMU samples: all of them (the resident ones and the spilled ones,
+  // CRC checked) for the batch fusion, then the store emptied.
+  const size_t imu_resident_max = s.imu_store.resident_max();
+  const size_t imu_spilled = s.imu_store.spilled();
+  const std::string imu_spill_error = s.imu_store.spill_error();
+  const Timer imu_read_timer;
+  flight.imu.samples = s.imu_store.Range();
+  s.imu_store.Remove();
+  const double imu_read_s = imu_read_timer.ElapsedSeconds();
   // The features: resident ones moved, spilled ones read back (every
   // thread has stopped: the file is Finish's alone) on a helper thread while
   // this one builds the survey (fuse, terrain: no features needed), then the
@@ -1502,6 +1545,7 @@ Result Pipeline::Finish() {
   }
   if (!spill_warning.empty()) report.warnings.push_back("stream: " + spill_warning);
   if (!radar_spill_error.empty()) report.warnings.push_back("stream: " + radar_spill_error);
+  if (!imu_spill_error.empty()) report.warnings.push_back("stream: " + imu_spill_error);
   if (!s.pair_spill_error.empty()) report.warnings.push_back("stream: " + s.pair_spill_error);
   int warm_started = 0;
   for (const auto& k : survey.known_world_from_cam) warm_started += k ? 1 : 0;
@@ -1522,6 +1566,10 @@ Result Pipeline::Finish() {
   r.stream_radar_points_resident_max = radar_resident_max;
   r.stream_radar_scans_spilled = radar_spilled;
   r.stream_radar_read_s = radar_read_s;
+  r.stream_imu_samples_resident_max = imu_resident_max;
+  r.stream_imu_samples_spilled = imu_spilled;
+  r.stream_imu_read_s = imu_read_s;
+  r.stream_imu_samples_pass_max = s.imu_pass_max;
   r.stream_match_cache_bytes = matched_pairs.AllResidentBytes();
   r.stream_match_cache_bytes_resident_max = s.pair_cache_bytes_max;
   r.stream_match_pairs_spilled = matched_pairs.num_spilled();

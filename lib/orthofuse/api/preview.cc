@@ -14,6 +14,7 @@
 
 #include "orthofuse/api/kept_radar_grid.h"
 #include "orthofuse/fusion/fusion.h"
+#include "orthofuse/fusion/windowed_fusion.h"
 #include "orthofuse/ortho/frame_image.h"
 #include "orthofuse/ortho/opencv_frames.h"
 #include "orthofuse/ortho/orthophoto.h"
@@ -78,6 +79,8 @@ struct IncrementalPreview::State {
 
   // The kept radar DTM (kept_radar_grid.h).
   KeptRadarGrid grid;
+  // The fusion of a window of samples (null until the first build).
+  std::unique_ptr<fusion::WindowedFusion> fusion;
 };
 
 namespace {
@@ -112,14 +115,10 @@ int ImreadFlag(int f) {
 // grid updated with the window of new scans, their returns from `read` (or,
 // when it is empty, from flight.radar's points). Empty terrain when there is
 // no radar or too few returns so far.
-terrain::Terrain PreviewRadarTerrain(const Flight& flight, const fusion::FusedTrajectory& traj,
+terrain::Terrain PreviewRadarTerrain(const Flight& flight, const terrain::BodyPoseAt& pose, int64_t pose_end_t_ns,
                                      IncrementalPreview::State* st, const ScanReader& read, PreviewReport* report) {
   if (!flight.radar || flight.radar->scans.empty()) return terrain::Terrain();
   const RadarSensor& radar = *flight.radar;
-  const terrain::BodyPoseAt pose = [&](int64_t t) -> std::optional<Rigid3d> {
-    if (!traj.Covers(t)) return std::nullopt;
-    return traj.WorldFromBody(t);
-  };
   const terrain::RadarTerrainOptions options;
   if (st == nullptr) {
     try {
@@ -135,7 +134,7 @@ terrain::Terrain PreviewRadarTerrain(const Flight& flight, const fusion::FusedTr
 
   KeptRadarGrid::UpdateReport ur;
   const ScanReader reader = read ? read : ScanReader([&radar](size_t b, size_t e) { return ScanRange(radar, b, e); });
-  terrain::Terrain dtm = st->grid.Update(radar, reader, pose, traj.end_t_ns(), options, &ur);
+  terrain::Terrain dtm = st->grid.Update(radar, reader, pose, pose_end_t_ns, options, &ur);
   report->scans_gridded = ur.scans_gridded;
   report->scans_regridded = ur.scans_regridded;
   if (dtm.empty()) return dtm;
@@ -161,24 +160,52 @@ PreviewReport Build(const Flight& in, const StreamConfig& config, const std::str
   flight.cam = in.cam;
   flight.imu = in.imu;
   flight.gnss = in.gnss;
-  // Frames the IMU does not cover yet cannot be fused.
+  // Frames the IMU does not cover yet cannot be fused (a windowed fusion's
+  // samples start at its kept state: the frames before have kept priors).
+  const double window_s = config.resident_imu_seconds / 2;
+  const GeodeticPoint origin = flight.Origin();
+  const bool same_origin = st != nullptr && st->gsd_m > 0 && st->origin.lat_deg == origin.lat_deg &&
+                           st->origin.lon_deg == origin.lon_deg && st->origin.height_m == origin.height_m;
+  if (st != nullptr && (!st->fusion || st->fusion->window_s() != window_s || !same_origin))
+    st->fusion = std::make_unique<fusion::WindowedFusion>(window_s);
+  const bool windowed = st != nullptr && st->fusion->ImuNeededFrom() != std::numeric_limits<int64_t>::min();
   const int64_t imu_begin = flight.imu.samples.front().t_ns, imu_end = flight.imu.samples.back().t_ns;
   auto& frames = flight.cam.frames;
   frames.erase(std::remove_if(frames.begin(), frames.end(),
-                              [&](const CameraFrame& f) { return f.t_ns <= imu_begin || f.t_ns > imu_end; }),
+                              [&](const CameraFrame& f) { return (!windowed && f.t_ns <= imu_begin) || f.t_ns > imu_end; }),
                frames.end());
   if (frames.empty()) throw std::runtime_error("preview: no frame within the IMU samples so far");
 
   check_cancel();
   const LocalFrame frame(flight.Origin());
-  const fusion::FusedTrajectory traj = fusion::FuseFlight(flight, frame, fusion::FusionOptions{}, nullptr);
-  frames.erase(std::remove_if(frames.begin(), frames.end(),
-                              [&](const CameraFrame& f) { return !traj.Covers(f.t_ns); }),
-               frames.end());
-  if (frames.empty()) throw std::runtime_error("preview: no frame within the fused trajectory yet");
+  fusion::FusedTrajectory full_traj;  // BuildPreview's
+  std::vector<std::optional<fusion::PoseWithCovariance>> priors;
+  if (st != nullptr) {
+    priors = st->fusion->Fuse(flight, frame, fusion::FusionOptions{}, nullptr);
+  } else {
+    full_traj = fusion::FuseFlight(flight, frame, fusion::FusionOptions{}, nullptr);
+    for (const CameraFrame& f : frames) {
+      if (full_traj.Covers(f.t_ns)) priors.push_back(fusion::SensorPose(full_traj, f.t_ns, flight.cam.body_from_cam));
+      else priors.emplace_back();
+    }
+  }
+  const fusion::FusedTrajectory& traj = st != nullptr ? st->fusion->trajectory() : full_traj;
+  const terrain::BodyPoseAt pose = [&](int64_t t) -> std::optional<Rigid3d> {
+    if (st != nullptr) return st->fusion->BodyPose(t);
+    if (!full_traj.Covers(t)) return std::nullopt;
+    return full_traj.WorldFromBody(t);
+  };
   std::vector<Rigid3d> world_from_cam;
-  for (const fusion::PoseWithCovariance& p : fusion::CameraPriors(flight, traj))
-    world_from_cam.push_back(p.world_from_x);
+  {
+    std::vector<CameraFrame> with_prior;
+    for (size_t i = 0; i < frames.size(); ++i) {
+      if (!priors[i]) continue;
+      with_prior.push_back(frames[i]);
+      world_from_cam.push_back(priors[i]->world_from_x);
+    }
+    frames = std::move(with_prior);
+  }
+  if (frames.empty()) throw std::runtime_error("preview: no frame within the fused trajectory yet");
   report.frames_used = static_cast<int>(world_from_cam.size());
   report.fuse_s = timer.ElapsedSeconds();
 
@@ -207,7 +234,7 @@ PreviewReport Build(const Flight& in, const StreamConfig& config, const std::str
   check_cancel();
   const Timer terrain_timer;
   // Terrain: the radar so far, else a plane below the cameras.
-  terrain::Terrain dtm = PreviewRadarTerrain(in, traj, st, read, &report);
+  terrain::Terrain dtm = PreviewRadarTerrain(in, pose, traj.end_t_ns(), st, read, &report);
   if (dtm.empty() || dtm.NumValidCells() == 0) {
     std::vector<double> z;
     terrain::Bounds2d b{1e300, 1e300, -1e300, -1e300};
@@ -358,6 +385,10 @@ void ExtendFlight(const Flight& grown, Flight* snapshot) {
 terrain::Terrain IncrementalPreview::KeptTerrain() const { return state_->grid.Current(); }
 
 size_t IncrementalPreview::CachedTiles() const { return state_->tiles.num_tiles(); }
+
+int64_t IncrementalPreview::ImuNeededFrom() const {
+  return state_->fusion ? state_->fusion->ImuNeededFrom() : std::numeric_limits<int64_t>::min();
+}
 
 }  // namespace api
 }  // namespace orthofuse

@@ -20,16 +20,20 @@
 //     * frames: the latest decoded (reduced) frames are kept, 32 MB by file
 //       path, least recently used evicted: a tile rendered again needs all
 //       its frames, and on repeated coverage those are not only the new ones.
-//     * fusion stays over all samples (O(flight), ~0.05-0.1 s at 400 frames
-//       on a loaded machine), and the ortho's frame footprints are computed
-//       for every frame each time (orthophoto.cc, ~0.1 s at 400 frames):
-//       the two parts that still grow with the flight.
+//     * fusion: a window of samples (fusion::WindowedFusion, restarted from
+//       a kept forward state at least StreamConfig::resident_imu_seconds / 2
+//       before the last sample; the frames before it keep the priors of the
+//       last fusion that had them; all samples when it is 0);
+//     * the ortho's frame footprints are still computed for every frame each
+//       time (orthophoto.cc, ~0.1 s at 400 frames): the part that still
+//       grows with the flight.
 //    The first Build of an instance (or after a change of origin / camera /
 //    GSD) is a from-scratch build on the same grid: the reference the later,
 //    incremental builds are compared with (preview_test.cc).
 #pragma once
 
 #include <atomic>
+#include <cstdint>
 #include <cstddef>
 #include <memory>
 #include <stdexcept>
@@ -123,6 +127,9 @@ class IncrementalPreview {
   terrain::Terrain KeptTerrain() const;
   // Tiles in the kept ortho tile cache.
   size_t CachedTiles() const;
+  // The next Build's fusion reads the IMU samples from this time on (earlier
+  // ones may be left out of its flight; min(): all).
+  int64_t ImuNeededFrom() const;
 
   static constexpr int kTilePx = 64;             // processing tile side (TIFF tiles 32 px)
   static constexpr double kToleranceGsd = 0.25;  // tile cache pose / terrain tolerance, output px

@@ -409,6 +409,18 @@ class GnssUpdater {
   GnssUpdater(const Flight& flight, const FusionOptions& o, FusionReport* report)
       : lever_arm_m_(flight.gnss.lever_arm_m), o_(o), report_(report) {}
 
+  // The gating streaks (ForwardState).
+  void SaveTo(ForwardState* s) const {
+    s->position_streak = position_streak_;
+    s->heading_streak = heading_streak_;
+    s->streak_start_ns = streak_start_ns_;
+  }
+  void RestoreFrom(const ForwardState& s) {
+    position_streak_ = s.position_streak;
+    heading_streak_ = s.heading_streak;
+    streak_start_ns_ = s.streak_start_ns;
+  }
+
   void Update(const Fix& fix, size_t fix_index, size_t skip_heading_index, int64_t t_node_ns,
               const Vector3d& gyro_unbiased, NavState* x, ErrorCovariance* p) {
     const double dt = Seconds(fix.t_ns - t_node_ns);
@@ -541,8 +553,17 @@ std::string FlightFilePath(const Flight& flight, const std::string& relative) {
   return "<in-memory flight '" + flight.name + "'>/" + relative;
 }
 
-FusedTrajectory FuseFlight(const Flight& flight, const LocalFrame& frame, const FusionOptions& options,
-                           FusionReport* report_out) {
+namespace {
+
+bool SameSample(const ImuSample& a, const ImuSample& b) {
+  return a.t_ns == b.t_ns && a.gyro_radps == b.gyro_radps && a.accel_mps2 == b.accel_mps2;
+}
+
+// FuseFlight (from == nullptr) or its continuation from a kept forward
+// state (FuseFlightFrom); captures the states keep_at_ns asks for.
+FusedTrajectory Fuse(const Flight& flight, const LocalFrame& frame, const FusionOptions& options,
+                     const ForwardState* from, const std::vector<int64_t>& keep_at_ns,
+                     std::vector<ForwardState>* kept, FusionReport* report_out) {
   const std::string problem = options.Validate();
   if (!problem.empty()) throw OptionsError("FusionOptions: " + problem);
   FusionReport local_report;
@@ -555,7 +576,8 @@ FusedTrajectory FuseFlight(const Flight& flight, const LocalFrame& frame, const 
   CheckImu(flight.imu, imu_file);
   const auto& frames = flight.cam.frames;
   if (!frames.empty()) {
-    if (frames.front().t_ns < imu.front().t_ns) {
+    // (A continuation only covers its window: the frames before it were fused before.)
+    if (from == nullptr && frames.front().t_ns < imu.front().t_ns) {
       throw InputError(imu_file, 0,
                        "no IMU samples before the first frame: the IMU starts at " + Sec(imu.front().t_ns) +
                            ", the first frame is at " + Sec(frames.front().t_ns));
@@ -572,15 +594,47 @@ FusedTrajectory FuseFlight(const Flight& flight, const LocalFrame& frame, const 
          "GNSS gap of " + Num(g.duration_s(), 2) + " s from " + Sec(g.begin_t_ns) + ": coasting on the IMU");
   }
 
-  const Start start = Initialise(flight, fixes, options, gnss_file, report);
+  Start start;
+  if (from == nullptr) {
+    start = Initialise(flight, fixes, options, gnss_file, report);
+  } else {
+    // The kept node's sample must be in this flight, bit for bit, and its
+    // fixes the same (the flight extends the one the state was taken from).
+    const auto it = std::lower_bound(imu.begin(), imu.end(), from->t_ns,
+                                     [](const ImuSample& s, int64_t t) { return s.t_ns < t; });
+    if (it == imu.end() || !SameSample(*it, from->sample) || it + 1 == imu.end()) {
+      throw InputError(imu_file, 0,
+                       "FuseFlightFrom: the IMU samples do not hold the kept state's sample at " + Sec(from->t_ns) +
+                           " (or nothing after it)");
+    }
+    if (from->next_fix > fixes.size() || from->fixes_before_ns != (from->next_fix > 0 ? fixes[from->next_fix - 1].t_ns : 0)) {
+      throw InputError(gnss_file, 0,
+                       "FuseFlightFrom: the GNSS fixes are not those the kept state at " + Sec(from->t_ns) +
+                           " was fused with");
+    }
+    start.imu_index = static_cast<size_t>(it - imu.begin());
+    start.heading_fix_index = from->heading_fix_index;
+    start.x = from->x;
+    start.p = from->p;
+    const FusionReport& r = from->report;
+    report->gnss_used = r.gnss_used;
+    report->gnss_rejected = r.gnss_rejected;
+    report->gnss_rejected_t_ns = r.gnss_rejected_t_ns;
+    report->gating_resets = r.gating_resets;
+    report->heading_used = r.heading_used;
+    report->heading_rejected = r.heading_rejected;
+    report->heading_rejected_t_ns = r.heading_rejected_t_ns;
+    report->imu_gaps = r.imu_gaps;
+    report->init_attitude_source = r.init_attitude_source;
+  }
   const size_t j0 = start.imu_index;
-  if (!frames.empty() && frames.front().t_ns < imu[j0].t_ns) {
+  if (from == nullptr && !frames.empty() && frames.front().t_ns < imu[j0].t_ns) {
     throw InputError(gnss_file, 0,
                      "the filter can only start at " + Sec(imu[j0].t_ns) +
                          " (first usable GNSS fix and yaw), after the first frame at " +
                          Sec(frames.front().t_ns));
   }
-  if (flight.radar && !flight.radar->scans.empty() &&
+  if (from == nullptr && flight.radar && !flight.radar->scans.empty() &&
       (flight.radar->scans.front().t_ns < imu[j0].t_ns ||
        flight.radar->scans.back().t_ns > imu.back().t_ns)) {
     Warn(report, "some radar scans lie outside the fused time range [" + Sec(imu[j0].t_ns) + ", " +
@@ -598,32 +652,41 @@ FusedTrajectory FuseFlight(const Flight& flight, const LocalFrame& frame, const 
   report->imu_samples = static_cast<int>(n);
   report->start_t_ns = imu[j0].t_ns;
   report->end_t_ns = imu.back().t_ns;
-  report->gnss_outside = static_cast<int>(start.fix_index);
-  ++report->gnss_used;  // the initialising fix
-  if (start.heading_fix_index == start.fix_index) ++report->heading_used;
+  if (from == nullptr) {
+    report->gnss_outside = static_cast<int>(start.fix_index);
+    ++report->gnss_used;  // the initialising fix
+    if (start.heading_fix_index == start.fix_index) ++report->heading_used;
+  } else {
+    report->gnss_outside = from->report.gnss_outside;
+  }
 
   // ---------------------------------------------------------------- forward
   Timer timer;
   std::vector<FusedTrajectory::Sample> samples(n);
   std::vector<ForwardNode> nodes;
   nodes.reserve(static_cast<size_t>((imu.back().t_ns - imu[j0].t_ns) / std::max<int64_t>(node_ns, 1)) +
-                fixes.size() + 2);
+                fixes.size() - (from ? from->next_fix : 0) + 2);
   NavState x = start.x;
   ErrorCovariance p = start.p;
   samples[0] = ToSample(imu[j0].t_ns, x);
-  Vector3d floor_var = FloorVariance(fixes[start.fix_index], options.gnss);
+  Vector3d floor_var = from ? from->floor_var_m2 : FloorVariance(fixes[start.fix_index], options.gnss);
   {
     ForwardNode& first = nodes.emplace_back();
     first.imu_index = j0;
-    first.x_pred = first.x_upd = x;
-    first.p_pred.Pack(p);
+    first.x_pred = from ? from->x_pred : x;
+    first.x_upd = x;
+    first.p_pred.Pack(from ? from->p_pred : p);
     first.p_upd.Pack(p);
     first.floor_var_m2 = floor_var;
   }
   GnssUpdater updater(flight, options, report);
-  size_t next_fix = start.fix_index + 1;
+  if (from) updater.RestoreFrom(*from);
+  size_t next_fix = from ? from->next_fix : start.fix_index + 1;
+  // At a node the covariance block has just ended: a continuation starts as a run does.
   Transition step, block = Transition::Identity();
   int64_t t_node = imu[j0].t_ns, t_block = imu[j0].t_ns;
+  size_t next_keep = 0;
+  while (next_keep < keep_at_ns.size() && keep_at_ns[next_keep] <= imu[j0].t_ns) ++next_keep;
   for (size_t j = j0; j + 1 < imu.size(); ++j) {
     const ImuSample& a = imu[j];
     const ImuSample& b = imu[j + 1];
@@ -650,6 +713,11 @@ FusedTrajectory FuseFlight(const Flight& flight, const LocalFrame& frame, const 
       const Vector3d gyro_unbiased = b.gyro_radps - x.gyro_bias_radps;
       if (measurement) floor_var.setZero();
       int fused = 0;
+      // A kept state: not at the last sample, whose node depends on where
+      // this run's samples end (a longer run has no node there, or another one).
+      const bool keep = kept != nullptr && next_keep < keep_at_ns.size() && b.t_ns >= keep_at_ns[next_keep] && !last;
+      ErrorCovariance p_pred;
+      if (keep) p_pred = p;
       for (; next_fix < fixes.size() && fixes[next_fix].t_ns <= boundary; ++next_fix) {
         updater.Update(fixes[next_fix], next_fix, start.heading_fix_index, b.t_ns, gyro_unbiased, &x, &p);
         floor_var += FloorVariance(fixes[next_fix], options.gnss);
@@ -660,6 +728,23 @@ FusedTrajectory FuseFlight(const Flight& flight, const LocalFrame& frame, const 
       node.p_upd.Pack(p);
       node.floor_var_m2 = floor_var;
       t_node = b.t_ns;
+      if (keep) {
+        ForwardState& st = kept->emplace_back();
+        st.t_ns = b.t_ns;
+        st.sample = b;
+        st.x_pred = node.x_pred;
+        st.x = x;
+        st.p_pred = p_pred;
+        st.p = p;
+        st.floor_var_m2 = floor_var;
+        st.next_fix = next_fix;
+        st.fixes_before_ns = next_fix > 0 ? fixes[next_fix - 1].t_ns : 0;
+        st.heading_fix_index = start.heading_fix_index;
+        updater.SaveTo(&st);
+        st.report = *report;
+        st.report.warnings.clear();
+        while (next_keep < keep_at_ns.size() && keep_at_ns[next_keep] <= b.t_ns) ++next_keep;
+      }
     }
     samples[j + 1 - j0] = ToSample(b.t_ns, x);
   }
@@ -758,6 +843,21 @@ FusedTrajectory FuseFlight(const Flight& flight, const LocalFrame& frame, const 
   report->smoothed = true;
   report->smoother_seconds = timer.ElapsedSeconds();
   return FusedTrajectory(std::move(samples), std::move(out_nodes), true);
+}
+
+}  // namespace
+
+FusedTrajectory FuseFlight(const Flight& flight, const LocalFrame& frame, const FusionOptions& options,
+                           FusionReport* report) {
+  return Fuse(flight, frame, options, nullptr, {}, nullptr, report);
+}
+
+FusedTrajectory FuseFlightFrom(const Flight& flight, const LocalFrame& frame, const FusionOptions& options,
+                               const ForwardState* from, const std::vector<int64_t>& keep_at_ns,
+                               std::vector<ForwardState>* kept, FusionReport* report) {
+  if (!std::is_sorted(keep_at_ns.begin(), keep_at_ns.end()))
+    throw OptionsError("FuseFlightFrom: keep_at_ns must be in increasing order");
+  return Fuse(flight, frame, options, from, keep_at_ns, kept, report);
 }
 
 }  // namespace fusion

@@ -630,7 +630,7 @@ Survey LoadFlightSurvey(const std::string& flight_dir, const PipelineOptions& op
 }
 
 Survey FlightSurvey(Flight flight, const PipelineOptions& options, PipelineReport* report,
-                    const RadarTerrainFn& radar_terrain) {
+                    const RadarTerrainFn& radar_terrain, const FuseFn& fuse_fn) {
   if (std::string e = options.Validate(); !e.empty()) throw OptionsError("PipelineOptions: " + e);
   const ThreadScope threads(options.threads);
   Survey survey;
@@ -645,9 +645,15 @@ Survey FlightSurvey(Flight flight, const PipelineOptions& options, PipelineRepor
 
   Stage fuse("fuse", options, report);
   fusion::FusionReport fusion_report;
-  const fusion::FusedTrajectory trajectory =
-      fusion::FuseFlight(survey.flight, survey.frame, options.fusion, &fusion_report);
-  survey.camera_priors = fusion::CameraPriors(survey.flight, trajectory);
+  fusion::FusedTrajectory trajectory;
+  FusedPoses fused;
+  if (fuse_fn) {
+    fused = fuse_fn(survey.flight, survey.frame, &fusion_report);
+    survey.camera_priors = std::move(fused.camera_priors);
+  } else {
+    trajectory = fusion::FuseFlight(survey.flight, survey.frame, options.fusion, &fusion_report);
+    survey.camera_priors = fusion::CameraPriors(survey.flight, trajectory);
+  }
   for (const std::string& w : fusion_report.warnings) survey.warnings.push_back("fusion: " + w);
   if (report) {
     report->gnss_used = fusion_report.gnss_used;
@@ -658,13 +664,13 @@ Survey FlightSurvey(Flight flight, const PipelineOptions& options, PipelineRepor
   Stage ter("terrain", options, report);
   std::string what;
   if (survey.flight.radar) {
-    const terrain::BodyPoseAt pose = [&](int64_t t_ns) -> std::optional<Rigid3d> {
+    const terrain::BodyPoseAt pose = fuse_fn ? fused.body_pose : [&](int64_t t_ns) -> std::optional<Rigid3d> {
       if (!trajectory.Covers(t_ns)) return std::nullopt;
       return trajectory.WorldFromBody(t_ns);
     };
     std::string summary;
     if (radar_terrain) {
-      survey.terrain = radar_terrain(*survey.flight.radar, pose, trajectory.end_t_ns(), &summary);
+      survey.terrain = radar_terrain(*survey.flight.radar, pose, fuse_fn ? fused.end_t_ns : trajectory.end_t_ns(), &summary);
     } else {
       terrain::RadarTerrainReport terrain_report;
       survey.terrain = terrain::BuildRadarTerrain(*survey.flight.radar, pose, options.terrain, &terrain_report);

@@ -333,8 +333,19 @@ using RadarTerrainFn = std::function<terrain::Terrain(const RadarSensor& radar, 
 // API builds it from the pushed samples; its frames must exist, already
 // checked), the radar terrain by `radar_terrain` when given.
 // LoadFlightSurvey is stage "read" (ReadFlight) and this.
+//
+// `fuse`, when given, does the "fuse" stage instead of fusion::FuseFlight
+// over all of flight.imu (the streaming API's provisional passes fuse a
+// window: fusion::WindowedFusion): one camera prior per frame, the body
+// pose at a time (nullopt where there is none) and the trajectory's end.
+struct FusedPoses {
+  std::vector<fusion::PoseWithCovariance> camera_priors;
+  terrain::BodyPoseAt body_pose;
+  int64_t end_t_ns = 0;
+};
+using FuseFn = std::function<FusedPoses(const Flight& flight, const LocalFrame& frame, fusion::FusionReport* report)>;
 Survey FlightSurvey(Flight flight, const PipelineOptions& options, PipelineReport* report = nullptr,
-                    const RadarTerrainFn& radar_terrain = nullptr);
+                    const RadarTerrainFn& radar_terrain = nullptr, const FuseFn& fuse = nullptr);
 
 // A flight folder (has cam0/) or a folder of geotagged photos
 // (photo::LoadPhotoSurvey, or the loader installed below). Throws InputError
