@@ -163,6 +163,12 @@ struct Result {
     size_t radar_scans_gridded = 0, radar_scans = 0, radar_scans_regridded = 0;
     std::vector<StageTiming> stages;        // fuse, terrain, match, sfm, dtm, tiles (wall only)
     std::vector<Transform> world_from_cam;  // per frame of the checkpoint: SfM, else the prior
+    // Its fusion (StreamConfig::resident_imu_seconds): the IMU samples it
+    // fused (a window from a kept forward state, or all so far) and the
+    // camera prior of each frame it matched with (before the window: the
+    // last earlier pass's that had the frame in its window).
+    size_t imu_samples_fused = 0;
+    std::vector<Transform> prior_world_from_cam;
   };
   std::vector<ProvisionalPass> provisional_passes;
   double finish_wait_s = 0;     // of finish_wall_s: waiting for the provisional worker, s

@@ -197,6 +197,53 @@ TEST_F(PreviewTest, IncrementalMatchesFromScratchAndRendersOnlyWhatChanged) {
   EXPECT_GT(d.WithinTwoFraction(), 0.95);
 }
 
+// Previews whose fusion reads a window of samples (resident_imu_seconds
+// 30: fused from a kept state >= 15 s before the last sample; the flight
+// given only the samples from ImuNeededFrom() on, as the stream does)
+// against previews fusing all the samples: the same until the fusion first
+// restarts from a kept state (after the turn that settles the attitude:
+// windowed_fusion.h), then the same frames placed and a close image (the
+// frames before the window keep the priors of the last fusion that had
+// them): < 0.5 DN mean difference (measured 0.05) where the priors frozen
+// before the turn gave 1-3 DN, and garbage poses would give tens.
+TEST_F(PreviewTest, WindowedFusionGivesClosePreviews) {
+  StreamConfig windowed = Config(), all = Config();
+  windowed.resident_imu_seconds = 30;
+  all.resident_imu_seconds = 0;
+  api::IncrementalPreview w, a;
+  const size_t n = flight_->cam.frames.size();
+  size_t last_samples = 0;
+  for (size_t k = 8; k <= n; k += 8) {
+    Flight snap = FlightUntilFrame(*flight_, k);
+    const std::string tif_a = *dir_ + "/all_" + std::to_string(k) + ".tif";
+    const api::PreviewReport ra = a.Build(snap, all, tif_a);
+    const int64_t from = w.ImuNeededFrom();
+    auto& v = snap.imu.samples;
+    v.erase(v.begin(), std::lower_bound(v.begin(), v.end(), from,
+                                        [](const ImuSample& x, int64_t t) { return x.t_ns < t; }));
+    last_samples = v.size();
+    const std::string tif_w = *dir_ + "/windowed_" + std::to_string(k) + ".tif";
+    const api::PreviewReport rw = w.Build(snap, windowed, tif_w);
+    EXPECT_EQ(rw.frames_used, ra.frames_used);
+    const auto [x, y] = CommonExtent(io::ReadGeoTiff(tif_w), io::ReadGeoTiff(tif_a));
+    const ortho::RgbaDifference d = ortho::CompareRgba(x, y);
+    std::printf("%zu frames, %zu IMU samples given from %.1f s: %zu covered, %zu alpha mismatch, mean %.3f DN, "
+                "%.4f within 2 DN\n",
+                k, v.size(), 1e-9 * static_cast<double>(v.front().t_ns - flight_->imu.samples.front().t_ns),
+                d.covered, d.alpha_mismatch, d.mean_abs, d.WithinTwoFraction());
+    ASSERT_TRUE(d.comparable);
+    EXPECT_GT(d.covered, 20000u);
+    if (k <= 24) {
+      EXPECT_EQ(d.max, 0);
+    } else {
+      EXPECT_LT(d.alpha_mismatch, d.covered / 1000);
+      EXPECT_LT(d.mean_abs, 0.5);
+    }
+  }
+  // The last preview was given (and fused) about half the flight's samples.
+  EXPECT_LT(last_samples * 10, flight_->imu.samples.size() * 6);
+}
+
 // The kept radar DTM (windows merged) against the DTM of all scans at once.
 TEST_F(PreviewTest, KeptTerrainMatchesTheDtmOfAllScans) {
   const StreamConfig c = Config();

@@ -9,7 +9,9 @@
 #include <filesystem>
 #include <thread>
 
+#include "orthofuse/api/convert.h"
 #include "orthofuse/api/feature_spill.h"
+#include "orthofuse/fusion/fusion.h"
 #include "orthofuse/api/replay.h"
 #include "orthofuse/feature/extractor.h"
 #include "orthofuse/io/geotiff.h"
@@ -701,6 +703,165 @@ TEST(ApiStreamSpill, DamagedRadarSpillFileFailsFinishNamingIt) {
                                           "cannot read the radar spill file " + spill)));
   EXPECT_FALSE(std::filesystem::exists(spill));
   EXPECT_FALSE(live.Status().running);
+}
+
+// The IMU samples beyond a window of seconds go to a spill file and are read
+// back by Finish(): the same result, bit for bit, as with all of them in
+// memory, and only a window of samples resident. The previews fuse a window.
+TEST(ApiStreamSpill, BoundedResidentImuSameResult) {
+  const std::string flight_dir = testing::SourceDir() + "/data_samples/road24/flight";
+  const std::string dir = testing::MakeTempDir("api_stream_imu_spill");
+  const Flight flight = ReadFlight(flight_dir);
+  const size_t samples = flight.imu.samples.size();
+  ASSERT_GT(samples, 7000u);  // 37 s at 200 Hz
+  Options options;
+  options.seed = 3;
+  auto stream = [&](const std::string& out, double window_s) {
+    StreamConfig config = StreamConfigFromFlight(flight_dir);
+    config.output_dir = out;
+    config.preview_every_frames = 4;
+    config.provisional_every_frames = 0;
+    config.resident_imu_seconds = window_s;
+    return StreamFlight(options, flight, config, static_cast<int>(flight.cam.frames.size()));
+  };
+  EXPECT_EQ(StreamConfig().resident_imu_seconds, 120);
+  const Result all = stream(dir + "/all", 0);
+  const Result windowed = stream(dir + "/w4", 4);
+  EXPECT_FALSE(std::filesystem::exists(dir + "/w4/stream/imu.spill"));
+  EXPECT_EQ(all.stream_imu_samples_spilled, 0u);
+  EXPECT_EQ(all.stream_imu_samples_resident_max, samples);
+  // Whole blocks of 200 older than 4 s (800 samples) before the latest sample.
+  EXPECT_GE(windowed.stream_imu_samples_spilled, samples - 800 - 200);
+  EXPECT_LE(windowed.stream_imu_samples_spilled, samples - 800);
+  EXPECT_LE(windowed.stream_imu_samples_resident_max, 800u + 200u + 1u);
+  EXPECT_GE(windowed.num_previews, 1);
+  const std::string traj = ReadTextFile(all.trajectory_path);
+  EXPECT_GT(traj.size(), 24u * 40);
+  EXPECT_EQ(ReadTextFile(windowed.trajectory_path), traj);
+  EXPECT_EQ(ReadTextFile(dir + "/w4/prior_trajectory.txt"), ReadTextFile(dir + "/all/prior_trajectory.txt"));
+  EXPECT_EQ(ReadTextFile(windowed.dtm_path), ReadTextFile(all.dtm_path));
+  const io::GeoTiffRaster oa = io::ReadGeoTiff(all.ortho_path), ow = io::ReadGeoTiff(windowed.ortho_path);
+  ASSERT_FALSE(oa.uint8_pixels.empty());
+  EXPECT_TRUE(oa.uint8_pixels == ow.uint8_pixels);
+  std::printf("IMU: %zu samples, resident peak %zu with a 4 s window, %zu spilled, read back in %.4f s\n", samples,
+              windowed.stream_imu_samples_resident_max, windowed.stream_imu_samples_spilled, windowed.stream_imu_read_s);
+
+  StreamConfig bad = StreamConfigFromFlight(flight_dir);
+  bad.output_dir = dir + "/bad";
+  bad.resident_imu_seconds = -1;
+  EXPECT_THAT(bad.Check(), ::testing::HasSubstr("resident_imu_seconds"));
+}
+
+// An IMU spill file that went bad under the stream makes Finish() throw,
+// naming the file; the file is removed all the same.
+TEST(ApiStreamSpill, DamagedImuSpillFileFailsFinishNamingIt) {
+  const std::string flight_dir = testing::SourceDir() + "/data_samples/road24/flight";
+  const std::string dir = testing::MakeTempDir("api_stream_imu_spill_damaged");
+  const Flight flight = ReadFlight(flight_dir);
+  StreamConfig config = StreamConfigFromFlight(flight_dir);
+  config.output_dir = dir + "/out";
+  config.preview_every_frames = 0;
+  config.provisional_every_frames = 0;
+  config.resident_imu_seconds = 2;
+  Pipeline live(Options{});
+  live.Start(config);
+  api::ReplayFlight(flight, live, api::ReplayOptions{});
+  const std::string spill = dir + "/out/stream/imu.spill";
+  ASSERT_TRUE(std::filesystem::exists(spill));
+  EXPECT_GT(std::filesystem::file_size(spill), (flight.imu.samples.size() - 600) * 56);
+  std::filesystem::resize_file(spill, 1000);
+  EXPECT_THAT([&] { live.Finish(); }, ::testing::ThrowsMessage<std::runtime_error>(::testing::HasSubstr(
+                                          "cannot read the IMU spill file " + spill)));
+  EXPECT_FALSE(std::filesystem::exists(spill));
+  EXPECT_FALSE(live.Status().running);
+}
+
+// Provisional passes with an IMU window shorter than the flight: each pass
+// fuses a window of samples (from a kept forward state), not the flight;
+// the priors it matched with equal, bit for bit, the full fusion's over the
+// same samples for the frames in its window, and stay within 5 mm / 0.05
+// deg of them before it (measured 0.23 mm, 0.014 deg); the stream's result
+// still matches the batch's.
+TEST(ApiStreamProvisional, PassesFuseAWindowOfSamples) {
+  testing::SmallFlightSpec spec;
+  spec.seed = 5;
+  spec.frames = 40;
+  spec.strips = 2;
+  spec.width = 640;
+  spec.height = 360;
+  spec.radar_points_per_scan = 100;
+  const std::string root = testing::WriteSmallFlight(testing::SmallFlight(spec), "api_stream_pass_imu_window");
+  const std::string flight_dir = root + "/flight";
+  const Flight flight = ReadFlight(flight_dir);
+  Options options;
+  options.seed = 3;
+  StreamConfig config = StreamConfigFromFlight(flight_dir);
+  config.output_dir = root + "/stream";
+  config.preview_every_frames = 0;
+  config.provisional_every_frames = 6;
+  config.provisional_settle_frames = 3;
+  config.resident_imu_seconds = 20;  // the passes fuse from >= 10 s before their last sample
+  const Result r = StreamFlight(options, flight, config, static_cast<int>(flight.cam.frames.size()));
+  ASSERT_EQ(r.provisional_passes.size(), 6u);
+  EXPECT_EQ(r.num_registered, 40u);
+  EXPECT_GT(r.stream_imu_samples_spilled, 0u);
+  // Until the first turn settles the attitude the passes fuse from the start
+  // (windowed_fusion.h), then a window: the last passes fuse under 60 %.
+  for (const Result::ProvisionalPass& p : r.provisional_passes) std::printf("pass at %d frames fused %zu IMU samples\n", p.frames, p.imu_samples_fused);
+  EXPECT_LE(r.stream_imu_samples_pass_max, flight.imu.samples.size());
+  EXPECT_LT(r.provisional_passes.back().imu_samples_fused * 10, flight.imu.samples.size() * 6);
+  double in_window_m = 0, before_m = 0, before_deg = 0;
+  size_t before_frames = 0;
+  for (const Result::ProvisionalPass& p : r.provisional_passes) {
+    SCOPED_TRACE("pass at " + std::to_string(p.frames) + " frames");
+    // The pass's input: the frames so far and the samples up to 0.5 s after the last.
+    Flight crop = flight;
+    const int64_t t_end = flight.cam.frames[p.frames - 1].t_ns + 500'000'000;
+    crop.cam.frames.resize(p.frames);
+    crop.imu.samples.erase(std::upper_bound(crop.imu.samples.begin(), crop.imu.samples.end(), t_end,
+                                            [](int64_t t, const ImuSample& s) { return t < s.t_ns; }),
+                           crop.imu.samples.end());
+    crop.gnss.samples.erase(std::upper_bound(crop.gnss.samples.begin(), crop.gnss.samples.end(), t_end,
+                                             [](int64_t t, const GnssSample& s) { return t < s.t_ns; }),
+                            crop.gnss.samples.end());
+    const LocalFrame frame(crop.Origin());
+    const fusion::FusedTrajectory full = fusion::FuseFlight(crop, frame, fusion::FusionOptions(), nullptr);
+    const std::vector<fusion::PoseWithCovariance> cams = fusion::CameraPriors(crop, full);
+    ASSERT_EQ(p.prior_world_from_cam.size(), cams.size());
+    EXPECT_LE(p.imu_samples_fused, crop.imu.samples.size());
+    const int64_t window_start = t_end - 10'000'000'000LL;
+    for (size_t i = 0; i < cams.size(); ++i) {
+      const Rigid3d got = api::RigidFromTransform(p.prior_world_from_cam[i], "pass");
+      const double dm = (got.translation - cams[i].world_from_x.translation).norm();
+      if (crop.cam.frames[i].t_ns >= window_start) {
+        in_window_m = std::max(in_window_m, dm);
+      } else {
+        ++before_frames;
+        before_m = std::max(before_m, dm);
+        before_deg = std::max(before_deg, got.rotation.angularDistance(cams[i].world_from_x.rotation) * 180 / M_PI);
+      }
+    }
+  }
+  std::printf("pass priors vs the full fusion: in the window %.2g m; before it (%zu frame-passes) %.2f mm, %.3f deg; "
+              "at most %zu of %zu IMU samples fused by a pass\n",
+              in_window_m, before_frames, 1e3 * before_m, before_deg, r.stream_imu_samples_pass_max,
+              flight.imu.samples.size());
+  EXPECT_LT(in_window_m, 1e-9);  // (Transform round trip: the same to rounding)
+  EXPECT_GT(before_frames, 20u);
+  EXPECT_LT(before_m, 0.005);
+  EXPECT_LT(before_deg, 0.05);
+
+  Pipeline batch(options);
+  const Result b = batch.Run(flight_dir, root + "/batch");
+  EXPECT_EQ(ReadTextFile(root + "/stream/prior_trajectory.txt"), ReadTextFile(root + "/batch/prior_trajectory.txt"));
+  const ortho::TumTrajectory bt = ortho::ReadTumTrajectory(b.trajectory_path);
+  const ortho::TumTrajectory st = ortho::ReadTumTrajectory(r.trajectory_path);
+  ASSERT_EQ(bt.poses.size(), st.poses.size());
+  double worst = 0;
+  for (size_t i = 0; i < bt.poses.size(); ++i) {
+    worst = std::max(worst, (bt.poses[i].world_from_x.translation - st.poses[i].world_from_x.translation).norm());
+  }
+  EXPECT_LT(worst, 0.01);
 }
 
 // On a longer strip, each provisional pass's terrain reads the scans since

@@ -221,6 +221,8 @@ TEST(WindowedFusion, EqualsFullFusionOnTheWindowAndCloseBefore) {
       ++windowed;
       EXPECT_LE(wf.trajectory().start_t_ns(), end - 20'000'000'000LL);
       EXPECT_GE(wf.trajectory().start_t_ns(), end - 36'000'000'000LL);  // window + step + 8 s
+      // A settled restart point (forward tilt sigma < 0.25 deg).
+      EXPECT_LT(wf.trajectory().nodes().front().covariance_after(0, 0), std::pow(0.25 * M_PI / 180, 2));
     }
     const std::vector<PoseWithCovariance> cams = CameraPriors(crop, full);
     ASSERT_EQ(priors.size(), cams.size());
@@ -251,10 +253,10 @@ TEST(WindowedFusion, EqualsFullFusionOnTheWindowAndCloseBefore) {
   EXPECT_GE(windowed, 3);
   EXPECT_GT(worst_m, 0.0);  // (the record is not the full smoother's)
   EXPECT_LT(worst_m, 0.01);
-  // The first strip's attitude settles only after the first turn (~30 s):
-  // its frames' record, frozen by a 20 s window before that, is off by up to
-  // 0.28 deg; frames after it by < 0.005 deg.
-  EXPECT_LT(worst_deg, 0.4);
+  // The first strip's attitude settles only after the first turn: frozen by
+  // a 20 s window before it, its frames' record was off by up to 0.28 deg;
+  // with restarts only from settled states (windowed_fusion.h) < 0.005 deg.
+  EXPECT_LT(worst_deg, 0.01);
   EXPECT_LT(late_deg, 0.005);
   std::printf("priors before the window vs the full fusion: at most %.2f mm, %.4f deg (after 34 s: %.4f deg)\n",
               1e3 * worst_m, worst_deg, late_deg);

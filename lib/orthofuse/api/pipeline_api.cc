@@ -753,6 +753,9 @@ struct Pipeline::Impl {
             info.warm_started = static_cast<int>(pp.pass.sfm.num_warm_started);
           }
           info.frames = n;
+          info.imu_samples_fused = fusion.trajectory().samples().size();
+          for (const fusion::PoseWithCovariance& c : survey.camera_priors)
+            info.prior_world_from_cam.push_back(api::TransformFromRigid(c.world_from_x));
           info.pairs_matched = pp.pass.pairs_matched;
           info.pairs_reused = pp.pass.pairs_reused;
           for (const pipeline::StageReport& st : rep.stages) info.stages.push_back({st.name, st.wall_s, 0.0});

@@ -1,13 +1,15 @@
 #include "orthofuse/fusion/windowed_fusion.h"
 
 #include <algorithm>
+#include <cmath>
 #include <limits>
 
 namespace orthofuse {
 namespace fusion {
 
-WindowedFusion::WindowedFusion(double window_s)
+WindowedFusion::WindowedFusion(double window_s, double settled_sigma_deg)
     : window_s_(window_s),
+      settled_sigma_deg_(settled_sigma_deg),
       window_ns_(static_cast<int64_t>(window_s * 1e9)),
       step_ns_(std::max<int64_t>(static_cast<int64_t>(window_s * 1e9) / 4, 1)) {}
 
@@ -30,10 +32,14 @@ std::vector<std::optional<PoseWithCovariance>> WindowedFusion::Fuse(const Flight
   }
   if (flight.imu.samples.empty()) FuseFlight(flight, frame, options, report);  // throws naming the IMU file
   const int64_t end = flight.imu.samples.back().t_ns;
-  // The latest kept state at least a window before the end.
   const ForwardState* from = nullptr;
+  // The latest kept state at least a window before the end whose attitude
+  // has settled (see the header).
+  const double max_var = std::pow(settled_sigma_deg_ * M_PI / 180, 2);
   for (const ForwardState& s : states_) {
-    if (s.t_ns <= end - window_ns_) from = &s;
+    const bool settled = s.p(kTheta, kTheta) < max_var && s.p(kTheta + 1, kTheta + 1) < max_var &&
+                         s.p(kTheta + 2, kTheta + 2) < max_var;
+    if (s.t_ns <= end - window_ns_ && settled) from = &s;
   }
   // New states at the multiples of the step after the latest kept one.
   std::vector<int64_t> keep_at;

@@ -9,11 +9,20 @@
 // over all the samples so far on that interval. Before the window, the
 // camera priors and body poses come from a kept record of the earlier
 // fusions: each frame's prior (~0.4 kB) as the last Fuse whose window held
-// it gave it, and the body pose every 0.1 s of flight (64 B: 0.6 kB per
+// it gave it, and the body pose every 0.1 s of flight (64 B: 3.8 kB per
 // minute) likewise, interpolated between (slerp, linear position: < 2 mm
-// at 10 m/s with 1 m/s^2). The smoother's influence decays over seconds, so
-// those differ from the full smoother's at Finish by a few mm (measured in
-// docs/api.md "Stream memory").
+// at 10 m/s with 1 m/s^2).
+//
+// Later data changes the smoothed states before a kept state t_k only
+// through the smoothed state at t_k, by at most about the forward filter's
+// uncertainty there. Before the first turn the tilt is barely observable
+// (forward roll / pitch sigma ~0.56 deg on the simulated road flights, 0.05
+// deg after the turn), and a record frozen then is off by up to 0.3-0.8 deg
+// from the final smoother's; so a kept state is used as a restart point
+// only once its attitude sigma is below settled_sigma_deg (0.25 deg): until
+// the first turn a Fuse runs from the start (O(flight) as before), then
+// from a window. A flight that never settles (no turn, hovering) is fused
+// whole every time, as without a window.
 //
 // Deterministic: the same sequence of flights gives the same results (a
 // stream's passes: a function of the pushed data only). window_s = 0:
@@ -33,7 +42,7 @@ namespace fusion {
 
 class WindowedFusion {
  public:
-  explicit WindowedFusion(double window_s = 0);
+  explicit WindowedFusion(double window_s = 0, double settled_sigma_deg = kSettledSigmaDeg);
 
   // Fuses `flight` (the previous call's flight extended: the same frames,
   // fixes and samples, more appended; its IMU samples from ImuNeededFrom()
@@ -59,6 +68,9 @@ class WindowedFusion {
   size_t KeptBytes() const;
 
   static constexpr int64_t kHistoryStepNs = 100'000'000;  // body pose record: every 0.1 s
+  // A kept state is a restart point only once the forward filter's attitude
+  // sigma (roll, pitch and yaw) there is below this (see the top).
+  static constexpr double kSettledSigmaDeg = 0.25;
 
  private:
   struct PoseRecord {
@@ -67,6 +79,7 @@ class WindowedFusion {
     Eigen::Vector3d p_in_world;
   };
   double window_s_;
+  double settled_sigma_deg_;
   int64_t window_ns_, step_ns_;
   std::vector<ForwardState> states_;  // increasing in time
   std::vector<std::pair<int64_t, PoseWithCovariance>> priors_;  // by frame time, increasing
