@@ -15,7 +15,7 @@
 //                    [--every K] [--settle W] [--cache | --no-cache] [--tol GSD] [--gain-tol R] [--compare-px
 //                    N]
 //                    [--match-only | --pass-sfm] [--reuse-tol PX] [--decode-ahead N]
-//                    [--resident-features N] [--resident-radar N] [--resident-pairs N]
+//                    [--resident-features N] [--resident-radar N] [--resident-pairs N] [--resident-imu S]
 //   (--match-only: passes fuse, build the terrain and match only, the
 //   StreamConfig default; --pass-sfm: passes also run the warm-started SfM
 //   and the ortho DTM, StreamConfig::provisional_sfm; --decode-ahead:
@@ -23,7 +23,9 @@
 //   StreamConfig::match_reuse_tolerance_px; --resident-features:
 //   StreamConfig::resident_feature_frames, 0 = all in memory; --resident-radar:
 //   StreamConfig::resident_radar_scans, 0 = all in memory; --resident-pairs:
-//   StreamConfig::resident_pair_frames, 0 = all in memory)
+//   StreamConfig::resident_pair_frames, 0 = all in memory; --resident-imu:
+//   StreamConfig::resident_imu_seconds, 0 = all in memory and the passes /
+//   previews fuse all samples)
 //   (--speed 1 = real time, 0 = as fast as possible; default 4)
 #include <algorithm>
 #include <cmath>
@@ -132,6 +134,7 @@ int main(int argc, char** argv) {
   int resident_features = defaults.resident_feature_frames;
   int resident_radar = defaults.resident_radar_scans;
   int resident_pairs = defaults.resident_pair_frames;
+  double resident_imu = defaults.resident_imu_seconds;
   int compare_px = 4096;
   for (int i = 3; i < argc; ++i) {
     const std::string a = argv[i];
@@ -165,6 +168,8 @@ int main(int argc, char** argv) {
       resident_features = std::atoi(argv[++i]);
     } else if (a == "--resident-radar" && i + 1 < argc) {
       resident_radar = std::atoi(argv[++i]);
+    } else if (a == "--resident-imu" && i + 1 < argc) {
+      resident_imu = std::atof(argv[++i]);
     } else if (a == "--resident-pairs" && i + 1 < argc) {
       resident_pairs = std::atoi(argv[++i]);
     } else if (a == "--reuse-tol" && i + 1 < argc) {
@@ -199,6 +204,7 @@ int main(int argc, char** argv) {
     config.resident_feature_frames = resident_features;
     config.resident_radar_scans = resident_radar;
     config.resident_pair_frames = resident_pairs;
+    config.resident_imu_seconds = resident_imu;
     config.tile_tolerance_gsd = tol;
     config.tile_gain_tolerance = gain_tol;
     std::printf(
@@ -242,7 +248,7 @@ int main(int argc, char** argv) {
     // (the final fusion and radar DTM use all) and the pair-match cache's
     // keys, priors and counts (its matches beyond the window spilled).
     const double mb = 1048576.0, nf = std::max(1, st.frames);
-    const double imu_mb = st.imu_samples * sizeof(orthofuse::ImuSample) / mb;
+    const double imu_mb = r.stream_imu_samples_resident_max * sizeof(orthofuse::ImuSample) / mb;
     const double gnss_mb = st.gnss_samples * sizeof(orthofuse::GnssSample) / mb;
     // The radar returns: a window in memory, the rest spilled; the scan
     // records (time, range: 16 B in the flight, 16 B in the store's table)
@@ -253,8 +259,52 @@ int main(int argc, char** argv) {
                 st.radar_points, st.radar_points * sizeof(orthofuse::RadarPoint) / mb,
                 r.stream_radar_points_resident_max, r.stream_radar_points_resident_max * sizeof(orthofuse::RadarPoint) / mb,
                 resident_radar, r.stream_radar_scans_spilled, r.stream_radar_read_s);
+    {
+      // The IMU: a window in memory (StreamConfig::resident_imu_seconds), the
+      // rest spilled; the passes' fusion (stage "fuse") over a window.
+      double fuse_wall = 0, fuse_last = 0;
+      for (const orthofuse::Result::ProvisionalPass& pp : r.provisional_passes) {
+        for (const orthofuse::StageTiming& s : pp.stages) {
+          if (s.name == "fuse") {
+            fuse_wall += s.wall_s;
+            fuse_last = s.wall_s;
+          }
+        }
+      }
+      const size_t last_fused = r.provisional_passes.empty() ? 0 : r.provisional_passes.back().imu_samples_fused;
+      std::printf(
+          "  IMU: %zu samples (%.2f MB), resident peak %zu (%.2f MB; window %.0f s%s), %zu spilled, read back by "
+          "Finish() in %.4f s; passes fused at most %zu samples given, the last pass %zu; passes' fuse stage %.3f s "
+          "wall in all (last %.3f s)\n",
+          st.imu_samples, st.imu_samples * sizeof(orthofuse::ImuSample) / mb, r.stream_imu_samples_resident_max,
+          imu_mb, resident_imu, resident_imu == 0 ? ": all in memory" : "", r.stream_imu_samples_spilled,
+          r.stream_imu_read_s, r.stream_imu_samples_pass_max, last_fused, fuse_wall, fuse_last);
+      // The priors the passes matched with vs Finish()'s (the full smoother's):
+      // frames in a pass's window differ as with a full fusion (data after the
+      // checkpoint); before it, the kept record.
+      const std::string prior_path = config.output_dir + "/prior_trajectory.txt";
+      const orthofuse::ortho::TumTrajectory fin = orthofuse::ortho::ReadTumTrajectory(prior_path);
+      double dm = 0, dd = 0, old_m = 0, old_d = 0;
+      for (const orthofuse::Result::ProvisionalPass& pp : r.provisional_passes) {
+        for (size_t i = 0; i < pp.prior_world_from_cam.size() && i < fin.poses.size(); ++i) {
+          const orthofuse::Rigid3d a = orthofuse::api::RigidFromTransform(pp.prior_world_from_cam[i], "pass prior");
+          const orthofuse::Rigid3d& b = fin.poses[i].world_from_x;
+          const double m = (a.translation - b.translation).norm(), d = a.rotation.angularDistance(b.rotation) * 180 / M_PI;
+          dm = std::max(dm, m);
+          dd = std::max(dd, d);
+          // Frames more than 90 s before the pass's last frame (before its window at the default 120 s).
+          if (flight.cam.frames[pp.frames - 1].t_ns - flight.cam.frames[i].t_ns > 90'000'000'000LL) {
+            old_m = std::max(old_m, m);
+            old_d = std::max(old_d, d);
+          }
+        }
+      }
+      std::printf("  passes' priors vs Finish()'s: at most %.2f mm, %.4f deg; frames > 90 s before the pass: %.2f mm, "
+                  "%.4f deg\n",
+                  1e3 * dm, dd, 1e3 * old_m, old_d);
+    }
     std::printf(
-        "  O(flight) in memory: radar scan records %.2f MB (%.2f kB/frame), IMU %.2f MB (%.1f kB/frame), GNSS "
+        "  O(flight) in memory: radar scan records %.2f MB (%.2f kB/frame), IMU resident %.2f MB (%.1f kB/frame), GNSS "
         "%.2f MB (%.1f kB/frame), pair-match cache resident peak %.2f MB (%.1f kB/frame; all in memory "
         "%.2f MB, %.1f kB/frame)\n",
         radar_records_mb, 1024 * radar_records_mb / nf, imu_mb, 1024 * imu_mb / nf, gnss_mb,
