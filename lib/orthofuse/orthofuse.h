@@ -301,9 +301,11 @@ struct StreamConfig {
   // runs over all the samples: the same result bit for bit). ~12 kB per
   // second at 200 Hz. With it, the provisional passes and the previews fuse
   // a window (fusion::WindowedFusion: restarted from a kept forward state at
-  // least resident_imu_seconds / 2 before their last sample, bit-exact with
-  // the full fusion there); the frames before that keep the priors of the
-  // last fusion that had them in its window (docs/api.md "Stream memory").
+  // least resident_imu_seconds / 2 before their last sample whose attitude
+  // has settled, i.e. after the first turn; bit-exact with the full fusion
+  // there); the frames before that keep the priors of the last fusion that
+  // had them in its window (300-frame flight: within 0.01 mm / 0.003 deg of
+  // Finish()'s; passes' fuse stage 0.33x; docs/api.md "Stream memory").
   // 0 = keep all in memory and fuse all the samples every time. >= 0.
   double resident_imu_seconds = 120;
   // Features of the frames extracted during the stream: the latest this many

@@ -684,6 +684,7 @@ struct Pipeline::Impl {
     for (;;) {
       Task task = Task::kNone;
       Flight snapshot;
+      int64_t snapshot_end_t_ns = 0;
       int n = 0;
       {
         std::unique_lock<std::mutex> lock(mu);
@@ -695,10 +696,8 @@ struct Pipeline::Impl {
         if (stop_provisional || task == Task::kNone) return;
         if (task == Task::kCompute) {
           n = next_checkpoint;
-          const int64_t t_end = flight.cam.frames[n - 1].t_ns + kCheckpointMarginNs;
-          snapshot = CropFlight(flight, n, t_end);
-          snapshot.imu.samples = imu_store.Range(fusion.ImuNeededFrom(), t_end);
-          imu_pass_max = std::max(imu_pass_max, snapshot.imu.samples.size());
+          snapshot_end_t_ns = flight.cam.frames[n - 1].t_ns + kCheckpointMarginNs;
+          snapshot = CropFlight(flight, n, snapshot_end_t_ns);
           computing = n;
           cancel_pass = false;
         }
@@ -715,7 +714,12 @@ struct Pipeline::Impl {
       Result::ProvisionalPass loaded;  // features this pass loaded (it holds them until it returns)
       ur = api::KeptRadarGrid::UpdateReport();
       const size_t radar_scans = snapshot.radar ? snapshot.radar->scans.size() : 0;
+      size_t imu_samples = 0;
       try {
+        // The window of IMU samples its fusion needs (outside `mu`: older
+        // ones may come from the spill file).
+        snapshot.imu.samples = imu_store.Range(fusion.ImuNeededFrom(), snapshot_end_t_ns);
+        imu_samples = snapshot.imu.samples.size();
         pipeline::PipelineReport rep;
         pipeline::Survey survey = pipeline::FlightSurvey(std::move(snapshot), p, &rep, kept_terrain, fuse);
         if (!cancel_pass) {
@@ -771,6 +775,7 @@ struct Pipeline::Impl {
       }
       std::lock_guard<std::mutex> lock(mu);
       feature_bytes_pass_max = std::max(feature_bytes_pass_max, loaded.feature_bytes_loaded);
+      imu_pass_max = std::max(imu_pass_max, imu_samples);
       computing = 0;
       next_checkpoint = n + k;  // in order, none skipped (a failed pass is not retried)
       if (!error.empty()) {
