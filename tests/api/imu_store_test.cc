@@ -98,7 +98,8 @@ TEST(ApiImuStore, DamagedOrTruncatedFileIsAnErrorNamingIt) {
                   ::testing::HasSubstr("IMU spill file " + path), ::testing::HasSubstr("corrupt"))));
   std::filesystem::resize_file(path, 500 * api::ImuStore::kSampleBytes);
   EXPECT_THAT([&] { store.Range(Sample(700).t_ns); },
-              ::testing::ThrowsMessage<std::runtime_error>(::testing::HasSubstr("cannot read the IMU spill file " + path)));
+              ::testing::ThrowsMessage<std::runtime_error>(
+                  ::testing::HasSubstr("cannot read the IMU spill file " + path)));
 }
 
 }  // namespace

@@ -51,9 +51,9 @@ bool Same(const FusedTrajectory::Sample& a, const FusedTrajectory::Sample& b) {
          a.p_in_world == b.p_in_world && a.v_in_world == b.v_in_world;
 }
 bool Same(const FusedTrajectory::Node& a, const FusedTrajectory::Node& b) {
-  return a.t_ns == b.t_ns && a.covariance_before == b.covariance_before && a.covariance_after == b.covariance_after &&
-         a.velocity_sigma_mps == b.velocity_sigma_mps && a.gyro_bias_radps == b.gyro_bias_radps &&
-         a.accel_bias_mps2 == b.accel_bias_mps2;
+  return a.t_ns == b.t_ns && a.covariance_before == b.covariance_before &&
+         a.covariance_after == b.covariance_after && a.velocity_sigma_mps == b.velocity_sigma_mps &&
+         a.gyro_bias_radps == b.gyro_bias_radps && a.accel_bias_mps2 == b.accel_bias_mps2;
 }
 
 // Every sample and node of `window` equals the one of `full` at its time;
@@ -153,7 +153,8 @@ TEST(FuseFlightFrom, GatingStreakCarriesOver) {
   auto& g = flight.gnss.samples;
   size_t k = g.size() * 3 / 10;
   while (g[k].fix != GnssFix::kRtkFixed) ++k;
-  for (size_t i = k; i < k + 6; ++i) g[i].position = frame.ToGeodetic(frame.ToEnu(g[i].position) + Eigen::Vector3d(20, 0, 0));
+  for (size_t i = k; i < k + 6; ++i)
+    g[i].position = frame.ToGeodetic(frame.ToEnu(g[i].position) + Eigen::Vector3d(20, 0, 0));
   const int64_t t_keep = g[k + 2].t_ns;  // the node of the third bad fix (streak 3)
   const int64_t t_end = g[k].t_ns + 20'000'000'000LL;
   FusionReport full_report;
@@ -184,14 +185,15 @@ TEST(FuseFlightFrom, RejectsAFlightWithoutTheKeptSample) {
   const LocalFrame frame(s.flight.Origin());
   const int64_t t0 = s.flight.imu.samples.front().t_ns;
   std::vector<ForwardState> kept;
-  FuseFlightFrom(Crop(s.flight, t0 + 20'000'000'000LL), frame, FusionOptions(), nullptr, {t0 + 10'000'000'000LL},
-                 &kept, nullptr);
+  FuseFlightFrom(Crop(s.flight, t0 + 20'000'000'000LL), frame, FusionOptions(), nullptr,
+                 {t0 + 10'000'000'000LL}, &kept, nullptr);
   ASSERT_EQ(kept.size(), 1u);
   Flight other = Crop(s.flight, t0 + 30'000'000'000LL, kept[0].t_ns);
   other.imu.samples.front().gyro_radps.x() += 1e-9;
   EXPECT_THAT([&] { FuseFlightFrom(other, frame, FusionOptions(), &kept[0], {}, nullptr, nullptr); },
               ::testing::ThrowsMessage<InputError>(::testing::HasSubstr("kept state's sample")));
-  EXPECT_THROW(FuseFlightFrom(s.flight, frame, FusionOptions(), nullptr, {5, 3}, &kept, nullptr), OptionsError);
+  EXPECT_THROW(FuseFlightFrom(s.flight, frame, FusionOptions(), nullptr, {5, 3}, &kept, nullptr),
+               OptionsError);
 }
 
 // A flight fused as it grows, every 8 s, with a 20 s window: each Fuse
@@ -258,8 +260,9 @@ TEST(WindowedFusion, EqualsFullFusionOnTheWindowAndCloseBefore) {
   // with restarts only from settled states (windowed_fusion.h) < 0.005 deg.
   EXPECT_LT(worst_deg, 0.01);
   EXPECT_LT(late_deg, 0.005);
-  std::printf("priors before the window vs the full fusion: at most %.2f mm, %.4f deg (after 34 s: %.4f deg)\n",
-              1e3 * worst_m, worst_deg, late_deg);
+  std::printf(
+      "priors before the window vs the full fusion: at most %.2f mm, %.4f deg (after 34 s: %.4f deg)\n",
+      1e3 * worst_m, worst_deg, late_deg);
 }
 
 }  // namespace

@@ -99,8 +99,8 @@ std::vector<ImuSample> ImuStore::Range(int64_t from_ns, int64_t to_ns) const {
     bytes.resize(size_t{b.samples} * kSampleBytes);
     file_.Read(b.offset, bytes.data(), bytes.size(), "block at offset " + std::to_string(b.offset));
     if (Crc32(bytes.data(), bytes.size()) != b.crc) {
-      throw std::runtime_error("IMU spill file " + file_.path() + ": the block at offset " + std::to_string(b.offset) +
-                               " is corrupt (overwritten while the stream ran?)");
+      throw std::runtime_error("IMU spill file " + file_.path() + ": the block at offset " +
+                               std::to_string(b.offset) + " is corrupt (overwritten while the stream ran?)");
     }
     for (size_t i = 0; i < b.samples; ++i) {
       const ImuSample s = Decode(bytes.data() + i * kSampleBytes);
@@ -119,7 +119,8 @@ std::vector<ImuSample> ImuStore::Range(int64_t from_ns, int64_t to_ns) const {
       file_.Read(b.offset, bytes.data(), bytes.size(), "block at offset " + std::to_string(b.offset));
       if (Crc32(bytes.data(), bytes.size()) != b.crc) {
         throw std::runtime_error("IMU spill file " + file_.path() + ": the block at offset " +
-                                 std::to_string(b.offset) + " is corrupt (overwritten while the stream ran?)");
+                                 std::to_string(b.offset) +
+                                 " is corrupt (overwritten while the stream ran?)");
       }
       for (size_t i = 0; i < b.samples; ++i) {
         const ImuSample s = Decode(bytes.data() + i * kSampleBytes);

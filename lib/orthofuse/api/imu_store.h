@@ -50,13 +50,13 @@ class ImuStore {
   std::vector<ImuSample> Range(int64_t from_ns = std::numeric_limits<int64_t>::min(),
                                int64_t to_ns = std::numeric_limits<int64_t>::max()) const;
 
-  size_t size() const;             // samples appended so far
+  size_t size() const;  // samples appended so far
   bool empty() const { return size() == 0; }
-  int64_t last_t_ns() const;       // of the latest sample (min() when empty)
-  size_t resident() const;         // samples in memory
-  size_t resident_max() const;     // its peak
-  size_t spilled() const;          // samples in the file
-  double read_s() const;           // time spent reading the file back so far
+  int64_t last_t_ns() const;        // of the latest sample (min() when empty)
+  size_t resident() const;          // samples in memory
+  size_t resident_max() const;      // its peak
+  size_t spilled() const;           // samples in the file
+  double read_s() const;            // time spent reading the file back so far
   std::string spill_error() const;  // why spilling stopped ("" = it did not)
 
   // Closes and deletes the file (no other thread may use the store); keeps
@@ -78,8 +78,8 @@ class ImuStore {
   mutable std::mutex mu_;
   AppendFile file_{"IMU spill file"};
   int64_t window_ns_ = 0;
-  std::vector<Block> blocks_;          // the spilled samples, oldest first
-  std::deque<ImuSample> resident_;     // the samples after them
+  std::vector<Block> blocks_;       // the spilled samples, oldest first
+  std::deque<ImuSample> resident_;  // the samples after them
   size_t size_ = 0, spilled_ = 0, resident_max_ = 0;
   mutable double read_s_ = 0;
   bool spill_failed_ = false;

@@ -886,6 +886,7 @@ struct Pipeline::Impl {
         });
         if (stopping) return;
         frames_since_preview = 0;
+        snapshot.imu.samples.clear();  // (the stream's are in imu_store: the rest stays an extension)
         api::ExtendFlight(flight, &snapshot);
       }
       // The window of IMU samples the preview's fusion needs.

@@ -172,7 +172,9 @@ PreviewReport Build(const Flight& in, const StreamConfig& config, const std::str
   const int64_t imu_begin = flight.imu.samples.front().t_ns, imu_end = flight.imu.samples.back().t_ns;
   auto& frames = flight.cam.frames;
   frames.erase(std::remove_if(frames.begin(), frames.end(),
-                              [&](const CameraFrame& f) { return (!windowed && f.t_ns <= imu_begin) || f.t_ns > imu_end; }),
+                              [&](const CameraFrame& f) {
+                                return (!windowed && f.t_ns <= imu_begin) || f.t_ns > imu_end;
+                              }),
                frames.end());
   if (frames.empty()) throw std::runtime_error("preview: no frame within the IMU samples so far");
 

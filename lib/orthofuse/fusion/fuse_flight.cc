@@ -607,7 +607,8 @@ FusedTrajectory Fuse(const Flight& flight, const LocalFrame& frame, const Fusion
                        "FuseFlightFrom: the IMU samples do not hold the kept state's sample at " + Sec(from->t_ns) +
                            " (or nothing after it)");
     }
-    if (from->next_fix > fixes.size() || from->fixes_before_ns != (from->next_fix > 0 ? fixes[from->next_fix - 1].t_ns : 0)) {
+    if (from->next_fix > fixes.size() ||
+        from->fixes_before_ns != (from->next_fix > 0 ? fixes[from->next_fix - 1].t_ns : 0)) {
       throw InputError(gnss_file, 0,
                        "FuseFlightFrom: the GNSS fixes are not those the kept state at " + Sec(from->t_ns) +
                            " was fused with");

@@ -19,7 +19,8 @@ int64_t WindowedFusion::ImuNeededFrom() const {
   return states_.front().t_ns;
 }
 
-std::vector<std::optional<PoseWithCovariance>> WindowedFusion::Fuse(const Flight& flight, const LocalFrame& frame,
+std::vector<std::optional<PoseWithCovariance>> WindowedFusion::Fuse(const Flight& flight,
+                                                                    const LocalFrame& frame,
                                                                     const FusionOptions& options,
                                                                     FusionReport* report) {
   const auto& frames = flight.cam.frames;
@@ -51,8 +52,9 @@ std::vector<std::optional<PoseWithCovariance>> WindowedFusion::Fuse(const Flight
 
   // Only states at or after `from` are needed again (the next end is later).
   const int64_t from_t = from ? from->t_ns : std::numeric_limits<int64_t>::min();
-  states_.erase(std::remove_if(states_.begin(), states_.end(), [&](const ForwardState& s) { return s.t_ns < from_t; }),
-                states_.end());
+  states_.erase(
+      std::remove_if(states_.begin(), states_.end(), [&](const ForwardState& s) { return s.t_ns < from_t; }),
+      states_.end());
   for (ForwardState& s : kept) {
     if (states_.empty() || s.t_ns > states_.back().t_ns) states_.push_back(std::move(s));
   }
@@ -89,7 +91,8 @@ std::vector<std::optional<PoseWithCovariance>> WindowedFusion::Fuse(const Flight
 
 std::optional<Rigid3d> WindowedFusion::BodyPose(int64_t t_ns) const {
   if (trajectory_.Covers(t_ns)) return trajectory_.WorldFromBody(t_ns);
-  if (history_.empty() || t_ns < history_.front().t_ns || t_ns > trajectory_.start_t_ns()) return std::nullopt;
+  if (history_.empty() || t_ns < history_.front().t_ns || t_ns > trajectory_.start_t_ns())
+    return std::nullopt;
   auto b = std::lower_bound(history_.begin(), history_.end(), t_ns,
                             [](const PoseRecord& r, int64_t t) { return r.t_ns < t; });
   if (b == history_.end()) return std::nullopt;

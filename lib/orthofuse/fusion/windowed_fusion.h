@@ -81,7 +81,7 @@ class WindowedFusion {
   double window_s_;
   double settled_sigma_deg_;
   int64_t window_ns_, step_ns_;
-  std::vector<ForwardState> states_;  // increasing in time
+  std::vector<ForwardState> states_;                            // increasing in time
   std::vector<std::pair<int64_t, PoseWithCovariance>> priors_;  // by frame time, increasing
   std::vector<PoseRecord> history_;
   FusedTrajectory trajectory_;
