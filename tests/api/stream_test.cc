@@ -753,7 +753,8 @@ TEST(ApiStreamSpill, BoundedResidentImuSameResult) {
 }
 
 // An IMU spill file that went bad under the stream makes Finish() throw,
-// naming the file; the file is removed all the same.
+// naming the file; the file is removed all the same (and by the destructor
+// of a stream never finished).
 TEST(ApiStreamSpill, DamagedImuSpillFileFailsFinishNamingIt) {
   const std::string flight_dir = testing::SourceDir() + "/data_samples/road24/flight";
   const std::string dir = testing::MakeTempDir("api_stream_imu_spill_damaged");
@@ -763,10 +764,18 @@ TEST(ApiStreamSpill, DamagedImuSpillFileFailsFinishNamingIt) {
   config.preview_every_frames = 0;
   config.provisional_every_frames = 0;
   config.resident_imu_seconds = 2;
+  const std::string spill = dir + "/out/stream/imu.spill";
+  {
+    // A stream abandoned without Finish(): the destructor removes the file.
+    Pipeline abandoned(Options{});
+    abandoned.Start(config);
+    api::ReplayFlight(flight, abandoned, api::ReplayOptions{});
+    ASSERT_TRUE(std::filesystem::exists(spill));
+  }
+  EXPECT_FALSE(std::filesystem::exists(spill));
   Pipeline live(Options{});
   live.Start(config);
   api::ReplayFlight(flight, live, api::ReplayOptions{});
-  const std::string spill = dir + "/out/stream/imu.spill";
   ASSERT_TRUE(std::filesystem::exists(spill));
   EXPECT_GT(std::filesystem::file_size(spill), (flight.imu.samples.size() - 600) * 56);
   std::filesystem::resize_file(spill, 1000);

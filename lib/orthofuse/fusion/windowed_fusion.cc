@@ -36,15 +36,12 @@ std::vector<std::optional<PoseWithCovariance>> WindowedFusion::Fuse(const Flight
   const ForwardState* from = nullptr;
   // The latest kept state at least a window before the end whose attitude
   // has settled (see the header).
-  const double max_var = std::pow(settled_sigma_deg_ * M_PI / 180, 2);
   for (const ForwardState& s : states_) {
-    const bool settled = s.p(kTheta, kTheta) < max_var && s.p(kTheta + 1, kTheta + 1) < max_var &&
-                         s.p(kTheta + 2, kTheta + 2) < max_var;
-    if (s.t_ns <= end - window_ns_ && settled) from = &s;
+    if (s.t_ns <= end - window_ns_) from = &s;
   }
   // New states at the multiples of the step after the latest kept one.
   std::vector<int64_t> keep_at;
-  int64_t t = states_.empty() ? flight.imu.samples.front().t_ns : states_.back().t_ns;
+  int64_t t = std::max(flight.imu.samples.front().t_ns, captured_until_ns_);
   t = (t / step_ns_ + 1) * step_ns_;
   for (; t < end; t += step_ns_) keep_at.push_back(t);
   std::vector<ForwardState> kept;
@@ -55,8 +52,14 @@ std::vector<std::optional<PoseWithCovariance>> WindowedFusion::Fuse(const Flight
   states_.erase(
       std::remove_if(states_.begin(), states_.end(), [&](const ForwardState& s) { return s.t_ns < from_t; }),
       states_.end());
+  // Only settled states are kept: a state's covariance does not change, so
+  // one that has not settled never will.
+  const double max_var = std::pow(settled_sigma_deg_ * M_PI / 180, 2);
   for (ForwardState& s : kept) {
-    if (states_.empty() || s.t_ns > states_.back().t_ns) states_.push_back(std::move(s));
+    captured_until_ns_ = std::max(captured_until_ns_, s.t_ns);
+    const bool settled = s.p(kTheta, kTheta) < max_var && s.p(kTheta + 1, kTheta + 1) < max_var &&
+                         s.p(kTheta + 2, kTheta + 2) < max_var;
+    if (settled && (states_.empty() || s.t_ns > states_.back().t_ns)) states_.push_back(std::move(s));
   }
 
   // The record: this window's poses replace the earlier fusions' from its start.

@@ -31,6 +31,7 @@
 #pragma once
 
 #include <cstdint>
+#include <limits>
 #include <optional>
 #include <utility>
 #include <vector>
@@ -81,7 +82,9 @@ class WindowedFusion {
   double window_s_;
   double settled_sigma_deg_;
   int64_t window_ns_, step_ns_;
-  std::vector<ForwardState> states_;                            // increasing in time
+  std::vector<ForwardState> states_;  // the settled ones, increasing in time
+  int64_t captured_until_ns_ =
+      std::numeric_limits<int64_t>::min();                      // the latest state taken (settled or not)
   std::vector<std::pair<int64_t, PoseWithCovariance>> priors_;  // by frame time, increasing
   std::vector<PoseRecord> history_;
   FusedTrajectory trajectory_;
