@@ -349,6 +349,22 @@ struct StreamConfig {
   bool ortho_tile_cache = false;
   double tile_tolerance_gsd = 0.2;     // output px, > 0
   double tile_gain_tolerance = 0.005;  // relative, > 0
+  // Bounded passes and Finish() (needs provisional_sfm; meant with
+  // ortho_tile_cache): > 0 holds the frames no longer tied to the latest
+  // this many frames at their poses of the last pass, through the passes'
+  // and Finish()'s global BAs (pipeline::FramesToHoldFixed: a known pose,
+  // older than the latest hold_fixed_recent_frames, no verified pair with
+  // one of them), and Finish() drapes the ortho on the passes' kept radar
+  // grid (with its final fusion) instead of gridding every return again. So
+  // the BA of a pass and of Finish() covers the frames still tied to the
+  // end of the flight (the last strip and the one beside it), the held
+  // frames keep their poses exactly and the tiles only they touch are
+  // reused: Finish()'s cost follows that window, not the flight. The
+  // result is no longer the batch's: a held frame misses the corrections
+  // later strips would have brought (docs/api.md "Bounded Finish" gives
+  // the differences measured). 0 (default): every BA adjusts every frame
+  // and Finish() re-grids the radar: the batch result. >= 0.
+  int hold_fixed_recent_frames = 0;
 
   // Finish() also writes the pushed samples into work_dir/flight (the
   // flight folder format, next to the frames already there), after the

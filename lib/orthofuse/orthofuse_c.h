@@ -163,6 +163,7 @@ typedef struct orthofuse_stream_config {
   int ortho_tile_cache;
   double tile_tolerance_gsd;  /* output px */
   double tile_gain_tolerance; /* relative */
+  int hold_fixed_recent_frames; /* bounded finish: frames not tied to the latest N held at their pass poses (0 = off) */
   int keep_flight_folder;     /* 1: finish also writes the pushed samples as a flight folder in work_dir */
 } orthofuse_stream_config;
 /* Fills *config with the C++ defaults (identity transforms, no radar). */

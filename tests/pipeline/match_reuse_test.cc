@@ -55,6 +55,29 @@ void ExpectSameMatches(const matching::PairMatches& a, const matching::PairMatch
   EXPECT_EQ(a.b_from_a_direction, b.b_from_a_direction);
 }
 
+// FramesToHoldFixed: known, older than the latest `recent`, and no verified
+// pair with one of them.
+TEST(FramesToHoldFixed, KnownOldFramesWithoutAVerifiedPairToTheLatest) {
+  const size_t n = 10;
+  std::vector<std::optional<Rigid3d>> known(8, Rigid3d());
+  known[5].reset();  // not warm-started: never held
+  auto pair = [](uint32_t a, uint32_t b, bool verified) {
+    matching::PairMatches m;
+    m.frame_a = a;
+    m.frame_b = b;
+    m.verified = verified;
+    return m;
+  };
+  const std::vector<matching::PairMatches> matches = {pair(0, 1, true), pair(2, 8, true), pair(3, 9, false),
+                                                      pair(6, 7, true), pair(4, 5, true)};
+  const std::vector<bool> held = pipeline::FramesToHoldFixed(n, known, matches, 3);  // latest: 7, 8, 9
+  const std::vector<bool> expected = {true, true, false, true, true, false, false, false, false, false};
+  EXPECT_EQ(held, expected);
+  EXPECT_EQ(pipeline::FramesToHoldFixed(n, known, matches, 0), std::vector<bool>(n, false));
+  // recent >= the frames: none held.
+  EXPECT_EQ(pipeline::FramesToHoldFixed(n, known, matches, 12), std::vector<bool>(n, false));
+}
+
 TEST(PriorShiftPx, PositionOverThePixelFootprintPlusRotationTimesFocal) {
   const Rigid3d a;
   Rigid3d b = a;

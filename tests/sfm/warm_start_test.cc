@@ -116,6 +116,62 @@ TEST(IncrementalMapperWarmStart, AWrongKnownPoseIsOnlyPartlyCorrected) {
   EXPECT_LE(dr, 0.05);
 }
 
+// held_fixed (the streaming API's bounded Finish): the first 16 of 26
+// warm-started frames keep their known poses bit for bit, the global BA
+// adjusts the other 32 (with the held ones that see their points as
+// constants, so no alignment to the priors), and the free frames come out as
+// accurate as in the cold run. On this 48-frame strip the held frames are
+// the pass's, whose errors they keep: within 3 cm / 0.05 deg of the truth.
+TEST(IncrementalMapperWarmStart, HeldFramesKeepTheirPosesAndTheBaAdjustsTheOthers) {
+  const int n = 48, prefix = 32, settle = 6, held_n = 16;
+  const testing::SfmScene scene = RtkRoad(n);
+  IncrementalMapper mapper(IncrementalMapperOptions{}, scene.terrain);
+  Reconstruction cold = scene.MakeReconstruction();
+  const MapperSummary cs = mapper.Run(scene.obs.matches, &cold);
+  Reconstruction pass = scene.MakeReconstruction();
+  mapper.Run(MatchesBefore(scene.obs.matches, prefix), &pass);
+  std::vector<std::optional<Rigid3d>> known(prefix - settle);
+  for (image_t id = 0; id < static_cast<image_t>(prefix - settle); ++id) {
+    ASSERT_TRUE(pass.image(id).registered);
+    known[id] = pass.image(id).world_from_cam();
+  }
+  std::vector<bool> held(held_n, true);
+  Reconstruction warm = scene.MakeReconstruction();
+  const MapperSummary ws = mapper.RunWarmStarted(scene.obs.matches, known, &warm, held);
+
+  EXPECT_EQ(ws.num_registered, static_cast<size_t>(n));
+  EXPECT_EQ(ws.num_warm_started, static_cast<size_t>(prefix - settle));
+  EXPECT_EQ(ws.num_held_fixed, static_cast<size_t>(held_n));
+  for (image_t id = 0; id < static_cast<image_t>(held_n); ++id) {
+    // (The model stores cam_from_world: the known pose inverted, bit for bit.)
+    const Rigid3d c = warm.image(id).cam_from_world, k = known[id]->Inverse();
+    EXPECT_EQ(c.translation, k.translation) << id;
+    EXPECT_EQ(c.rotation.coeffs(), k.rotation.coeffs()) << id;
+  }
+  // The free warm-started frames were adjusted (not left at the pass's poses).
+  double moved = 0;
+  for (image_t id = held_n; id < static_cast<image_t>(prefix - settle); ++id) {
+    moved = std::max(moved, (warm.image(id).world_from_cam().translation - known[id]->translation).norm());
+  }
+  EXPECT_GT(moved, 1e-5);
+  const BundleAdjustmentSummary& ba = ws.last_global_ba;
+  EXPECT_EQ(ba.num_variable_images, static_cast<size_t>(n - held_n));
+  EXPECT_GT(ba.num_constant_images, 0u);
+  EXPECT_LE(ba.num_constant_images, static_cast<size_t>(held_n));
+  EXPECT_EQ(ba.gauge, "constant poses");
+  EXPECT_LT(ba.num_reprojection_residuals, cs.last_global_ba.num_reprojection_residuals);
+
+  std::vector<image_t> free_ids;
+  for (image_t id = held_n; id < static_cast<image_t>(n); ++id) free_ids.push_back(id);
+  const PoseErrors we = ComputePoseErrors(warm, scene.sim.truth.world_from_cam);
+  const PoseErrors ce = ComputePoseErrors(cold, scene.sim.truth.world_from_cam);
+  EXPECT_LE(we.position_rmse_m, 0.03);
+  EXPECT_LE(we.rotation_rmse_deg, 0.05);
+  EXPECT_NEAR(we.position_rmse_m, ce.position_rmse_m, 0.005);
+  RecordProperty("warm_position_rmse_m", std::to_string(we.position_rmse_m));
+  RecordProperty("cold_position_rmse_m", std::to_string(ce.position_rmse_m));
+}
+
 TEST(IncrementalMapperWarmStart, RejectsANonFiniteKnownPose) {
   const testing::SfmScene scene = RtkRoad(8);
   Reconstruction rec = scene.MakeReconstruction();

@@ -15,7 +15,7 @@
 //                    [--every K] [--settle W] [--cache | --no-cache] [--tol GSD] [--gain-tol R] [--compare-px
 //                    N]
 //                    [--match-only | --pass-sfm] [--reuse-tol PX] [--decode-ahead N]
-//                    [--resident-features N] [--resident-radar N] [--resident-pairs N]
+//                    [--resident-features N] [--resident-radar N] [--resident-pairs N] [--hold N]
 //   (--match-only: passes fuse, build the terrain and match only, the
 //   StreamConfig default; --pass-sfm: passes also run the warm-started SfM
 //   and the ortho DTM, StreamConfig::provisional_sfm; --decode-ahead:
@@ -23,7 +23,8 @@
 //   StreamConfig::match_reuse_tolerance_px; --resident-features:
 //   StreamConfig::resident_feature_frames, 0 = all in memory; --resident-radar:
 //   StreamConfig::resident_radar_scans, 0 = all in memory; --resident-pairs:
-//   StreamConfig::resident_pair_frames, 0 = all in memory)
+//   StreamConfig::resident_pair_frames, 0 = all in memory; --hold:
+//   StreamConfig::hold_fixed_recent_frames, the bounded Finish, with --pass-sfm)
 //   (--speed 1 = real time, 0 = as fast as possible; default 4)
 #include <algorithm>
 #include <cmath>
@@ -127,6 +128,7 @@ int main(int argc, char** argv) {
   double tol = defaults.tile_tolerance_gsd;
   double gain_tol = defaults.tile_gain_tolerance;
   bool pass_sfm = defaults.provisional_sfm;
+  int hold = defaults.hold_fixed_recent_frames;
   int decode_ahead = defaults.decode_ahead_frames;
   double reuse_tol = defaults.match_reuse_tolerance_px;
   int resident_features = defaults.resident_feature_frames;
@@ -159,6 +161,8 @@ int main(int argc, char** argv) {
       pass_sfm = false;
     } else if (a == "--pass-sfm") {
       pass_sfm = true;
+    } else if (a == "--hold" && i + 1 < argc) {
+      hold = std::atoi(argv[++i]);
     } else if (a == "--decode-ahead" && i + 1 < argc) {
       decode_ahead = std::atoi(argv[++i]);
     } else if (a == "--resident-features" && i + 1 < argc) {
@@ -194,6 +198,7 @@ int main(int argc, char** argv) {
     config.provisional_settle_frames = settle;
     config.ortho_tile_cache = cache;
     config.provisional_sfm = pass_sfm;
+    config.hold_fixed_recent_frames = hold;
     config.decode_ahead_frames = decode_ahead;
     config.match_reuse_tolerance_px = reuse_tol;
     config.resident_feature_frames = resident_features;

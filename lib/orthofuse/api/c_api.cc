@@ -262,6 +262,7 @@ void orthofuse_stream_config_init(orthofuse_stream_config* config) {
   config->ortho_tile_cache = d.ortho_tile_cache ? 1 : 0;
   config->tile_tolerance_gsd = d.tile_tolerance_gsd;
   config->tile_gain_tolerance = d.tile_gain_tolerance;
+  config->hold_fixed_recent_frames = d.hold_fixed_recent_frames;
   config->keep_flight_folder = d.keep_flight_folder ? 1 : 0;
 }
 
@@ -329,6 +330,7 @@ orthofuse_status orthofuse_stream_start(orthofuse_pipeline* p, const orthofuse_s
   s.ortho_tile_cache = c->ortho_tile_cache != 0;
   s.tile_tolerance_gsd = c->tile_tolerance_gsd;
   s.tile_gain_tolerance = c->tile_gain_tolerance;
+  s.hold_fixed_recent_frames = c->hold_fixed_recent_frames;
   s.keep_flight_folder = c->keep_flight_folder != 0;
   return StartStream(p, s);
 }

@@ -137,6 +137,14 @@ std::string StreamConfig::Check() const {
            std::to_string(provisional_settle_frames);
   }
   if (!Positive(tile_tolerance_gsd)) return "StreamConfig.tile_tolerance_gsd must be > 0 output px";
+  if (hold_fixed_recent_frames < 0) {
+    return "StreamConfig.hold_fixed_recent_frames must be >= 0 (0 = off), got " +
+           std::to_string(hold_fixed_recent_frames);
+  }
+  if (hold_fixed_recent_frames > 0 && (!provisional_sfm || provisional_every_frames == 0 || !extract_while_streaming)) {
+    return "StreamConfig.hold_fixed_recent_frames needs provisional passes with SfM (provisional_sfm, "
+           "provisional_every_frames > 0, extract_while_streaming)";
+  }
   if (!(match_reuse_tolerance_px >= 0) || !std::isfinite(match_reuse_tolerance_px)) {
     return "StreamConfig.match_reuse_tolerance_px must be >= 0 px (0 = reuse only unchanged pairs)";
   }

@@ -341,7 +341,14 @@ struct Pipeline::Impl {
   size_t pair_cache_bytes_max = 0;    // the peak of match_cache.ResidentBytes()
   double pair_spill_read_s = 0;       // reading spilled matches back
   std::unique_ptr<ortho::OrthoTileCache> tile_cache;  // worker, then Finish
+  // The passes' radar terrain (ProvisionalLoop), then, with
+  // hold_fixed_recent_frames, Finish()'s. Worker, then Finish.
+  std::unique_ptr<api::KeptRadarGrid> pass_grid;
 #endif
+
+  // How far a scan of the passes' kept grid may have moved before it is
+  // gridded again (at a return 60 m away): see ProvisionalLoop.
+  double PassGridPoseMovedM() const { return config.hold_fixed_recent_frames > 0 ? 0.05 : 0.3; }
 
   void RequireRunning(const char* call) const {
     if (!running || stopping) {
@@ -649,7 +656,11 @@ struct Pipeline::Impl {
     // gridded again only when the fusion moved them by 0.3 m at 60 m
     // (~0.3 deg), not at the preview's 0.1 m: early in a flight the smoothed
     // tilt moves by ~0.1 deg at every pass.
-    api::KeptRadarGrid grid(/*pose_moved_m=*/0.3);
+    //
+    // With hold_fixed_recent_frames the grid is also Finish()'s terrain, the
+    // one the ortho is draped on: scans are gridded again from 0.05 m
+    // (PassGridPoseMovedM).
+    api::KeptRadarGrid& grid = *pass_grid;
     api::KeptRadarGrid::UpdateReport ur;  // of the pass being computed
     const pipeline::RadarTerrainFn kept_terrain = [&](const RadarSensor& radar, const terrain::BodyPoseAt& pose,
                                                       int64_t pose_end_t_ns, std::string* summary) {
@@ -698,6 +709,7 @@ struct Pipeline::Impl {
           // The features come from the loader: the frames of the pairs
           // matched now (matching only) or all (SfM), resident or spilled.
           survey.known_world_from_cam = warm;
+          survey.hold_fixed_recent_frames = config.hold_fixed_recent_frames;
           survey.match_reuse_tolerance_px = config.match_reuse_tolerance_px;
           const pipeline::FeatureLoader load = [&](const std::vector<uint32_t>& frames,
                                                    std::vector<feature::FeatureSet>* out) {
@@ -1039,6 +1051,7 @@ void Pipeline::Start(const StreamConfig& config) {
   }
   s.tile_cache.reset();
   if (provisional && s.config.ortho_tile_cache) s.tile_cache = std::make_unique<ortho::OrthoTileCache>();
+  s.pass_grid = std::make_unique<api::KeptRadarGrid>(s.PassGridPoseMovedM());
   s.decoded.reset();
   s.decoded_order.clear();
   if (s.config.extract_while_streaming && s.config.decode_ahead_frames > 0) {
@@ -1424,12 +1437,25 @@ Result Pipeline::Finish() {
   const size_t radar_resident_max = s.radar_store.resident_points_max();
   const size_t radar_spilled = s.radar_store.spilled_scans();
   const std::string radar_spill_error = s.radar_store.spill_error();
+  // Bounded (hold_fixed_recent_frames): the passes' kept grid, updated with
+  // the final fusion, reads the scans it grids from the store instead.
+  const bool bounded = s.config.hold_fixed_recent_frames > 0;
   const Timer radar_read_timer;
-  if (flight.radar) {
+  if (flight.radar && !bounded) {
     flight.radar = s.radar_store.Range(*flight.radar, flight.radar->scans, 0, flight.radar->scans.size());
+    s.radar_store.Remove();
   }
-  s.radar_store.Remove();
   const double radar_read_s = radar_read_timer.ElapsedSeconds();
+  api::KeptRadarGrid::UpdateReport grid_report;
+  const pipeline::RadarTerrainFn kept_terrain = [&](const RadarSensor& radar, const terrain::BodyPoseAt& pose,
+                                                    int64_t pose_end_t_ns, std::string* summary) {
+    const api::ScanReader read = [&](size_t b, size_t e) { return s.radar_store.Range(radar, radar.scans, b, e); };
+    terrain::Terrain t = s.pass_grid->Update(radar, read, pose, pose_end_t_ns, p.terrain, &grid_report);
+    *summary = "kept radar grid of the passes: " + std::to_string(grid_report.scans_gridded) + " scans (" +
+               std::to_string(grid_report.scans_regridded) + " again), " +
+               std::to_string(grid_report.window_returns) + " returns gridded now";
+    return t;
+  };
   // The features: resident ones moved, spilled ones read back (every
   // thread has stopped: the file is Finish's alone) on a helper thread while
   // this one builds the survey (fuse, terrain: no features needed), then the
@@ -1483,17 +1509,20 @@ Result Pipeline::Finish() {
   if (s.config.keep_flight_folder) recording = flight;
   pipeline::Survey survey = [&] {
     try {
-      return pipeline::FlightSurvey(std::move(flight), run, &report);
+      return bounded ? pipeline::FlightSurvey(std::move(flight), run, &report, kept_terrain)
+                     : pipeline::FlightSurvey(std::move(flight), run, &report);
     } catch (...) {
       join_spill_reader();
       throw;
     }
   }();
   join_spill_reader();
+  s.radar_store.Remove();
   if (spill_read_error) std::rethrow_exception(spill_read_error);
   if (spilled == 0) spill_read_s = 0;
   survey.precomputed_features = std::move(features);
   survey.known_world_from_cam = std::move(warm);
+  survey.hold_fixed_recent_frames = s.config.hold_fixed_recent_frames;
   survey.decoded_frames = std::move(s.decoded);  // the extractor has stopped
   s.decoded_order.clear();
   if (!matched_pairs.empty()) {

@@ -830,10 +830,15 @@ SparseModel Reconstruct(const Survey& survey, Observations&& observations, const
     terrain_fn = [t](double x, double y) { return t->Height(x, y); };
   }
   sfm::IncrementalMapper mapper(mopt, terrain_fn);
-  model.summary =
-      survey.known_world_from_cam.empty()
-          ? mapper.Run(observations.matches, &model.reconstruction)
-          : mapper.RunWarmStarted(observations.matches, survey.known_world_from_cam, &model.reconstruction);
+  std::vector<bool> held;
+  if (!survey.known_world_from_cam.empty() && survey.hold_fixed_recent_frames > 0) {
+    held = FramesToHoldFixed(survey.flight.cam.frames.size(), survey.known_world_from_cam, observations.matches,
+                             survey.hold_fixed_recent_frames);
+  }
+  model.summary = survey.known_world_from_cam.empty()
+                      ? mapper.Run(observations.matches, &model.reconstruction)
+                      : mapper.RunWarmStarted(observations.matches, survey.known_world_from_cam,
+                                              &model.reconstruction, held);
   observations.matches.clear();
   observations.matches.shrink_to_fit();
 #ifdef __GLIBC__
@@ -878,8 +883,23 @@ SparseModel Reconstruct(const Survey& survey, Observations&& observations, const
   std::string summary = buf;
   if (!survey.known_world_from_cam.empty())
     summary += ", " + std::to_string(s.num_warm_started) + " warm-started";
+  if (s.num_held_fixed > 0) summary += ", " + std::to_string(s.num_held_fixed) + " held fixed";
   stage.End(summary);
   return model;
+}
+
+std::vector<bool> FramesToHoldFixed(size_t num_frames, const std::vector<std::optional<Rigid3d>>& known,
+                                    const std::vector<matching::PairMatches>& matches, int recent) {
+  std::vector<bool> held(num_frames, false);
+  if (recent <= 0) return held;
+  const size_t first_recent = num_frames > static_cast<size_t>(recent) ? num_frames - recent : 0;
+  for (size_t i = 0; i < first_recent && i < known.size(); ++i) held[i] = known[i].has_value();
+  for (const matching::PairMatches& m : matches) {
+    if (!m.verified || m.frame_a >= num_frames || m.frame_b >= num_frames) continue;
+    if (m.frame_b >= first_recent) held[m.frame_a] = false;
+    if (m.frame_a >= first_recent) held[m.frame_b] = false;
+  }
+  return held;
 }
 
 std::vector<Rigid3d> FramePoses(const Survey& survey, const sfm::Reconstruction& rec) {

@@ -165,6 +165,12 @@ struct Survey {
   // a value is registered at that world_from_cam without PnP or local BA
   // (sfm::IncrementalMapper::RunWarmStarted); the global BA refines all.
   std::vector<std::optional<Rigid3d>> known_world_from_cam;
+  // With a warm start: > 0 holds the frames FramesToHoldFixed picks at
+  // their known poses through the global BA (the streaming API's bounded
+  // passes and Finish, StreamConfig::hold_fixed_recent_frames): its cost
+  // then follows the frames still tied to the latest ones, not the flight.
+  // 0: the global BA refines all.
+  int hold_fixed_recent_frames = 0;
   // Pairs matched before (the streaming API's provisional passes; not
   // owned, may be null): the "match" stage takes a selected pair from it
   // when neither frame's prior moved by more than match_reuse_tolerance_px
@@ -376,6 +382,14 @@ SparseModel Reconstruct(const Survey& survey, Observations&& observations, const
 
 // world_from_cam of every frame: the SfM estimate where registered, else
 // the frame's prior.
+// The frames of a warm-started reconstruction that the SfM holds at their
+// known poses: a known pose, older than the latest `recent` of num_frames
+// frames, and no verified pair in `matches` with one of those. (Their
+// tracks can still reach the latest frames through a frame that pairs with
+// them: that one is free, and the held frame a constant of the BA.)
+std::vector<bool> FramesToHoldFixed(size_t num_frames, const std::vector<std::optional<Rigid3d>>& known,
+                                    const std::vector<matching::PairMatches>& matches, int recent);
+
 std::vector<Rigid3d> FramePoses(const Survey& survey, const sfm::Reconstruction& rec);
 
 // Stage "dtm": the terrain the ortho is draped on (the survey's terrain

@@ -604,7 +604,10 @@ struct IncrementalMapper::State {
     const size_t n = std::min(registered_order.size(), static_cast<size_t>(o.local_ba.window_images));
     const std::vector<image_t> window(registered_order.end() - n, registered_order.end());
     BundleAdjustmentConfig config;
-    for (image_t id : window) config.AddImage(id);
+    for (image_t id : window) {
+      config.AddImage(id);
+      if (HeldFixed(id)) config.SetConstantPose(id);
+    }
     const std::vector<point3D_t> seen = PointsSeenBy(window);
     const std::vector<point3D_t> subset =
         o.local_ba.observations_per_image > 0
@@ -653,14 +656,37 @@ struct IncrementalMapper::State {
     summary.local_ba_seconds += timer.ElapsedSeconds();
   }
 
+  // RunWarmStarted's held_fixed: frame `id` keeps its known pose in the global BA.
+  bool HeldFixed(image_t id) const {
+    return held_fixed != nullptr && known != nullptr && id < held_fixed->size() && (*held_fixed)[id] &&
+           id < known->size() && (*known)[id];
+  }
+
   void GlobalBa() {
     Timer timer;
-    const std::vector<image_t> ids = rec->RegisteredImageIds();
-    if (ids.empty()) return;
+    std::vector<image_t> ids, held;  // free / held fixed registered frames
+    for (image_t id : rec->RegisteredImageIds()) (HeldFixed(id) ? held : ids).push_back(id);
+    if (ids.empty() && held.empty()) return;
+    summary.num_held_fixed = held.size();
     BundleAdjustmentConfig config;
     for (image_t id : ids) config.AddImage(id);
+    // With held frames, only the points the free frames see enter (the
+    // subset below, or all of those), and the held frames observing them
+    // are constants: the problem is the free frames' neighbourhood.
+    const auto add_held_observers = [&](const std::vector<point3D_t>& points) {
+      for (point3D_t pid : points) {
+        for (const TrackElement& e : rec->point3D(pid).track) {
+          if (!config.HasImage(e.image_id) && HeldFixed(e.image_id) && rec->image(e.image_id).registered) {
+            config.AddImage(e.image_id);
+            config.SetConstantPose(e.image_id);
+          }
+        }
+      }
+    };
     const IntrinsicsRefinement& sc = o.global_ba.self_calibration;
-    if (sc.Any()) {
+    if (sc.Any() && !held.empty()) {
+      summary.self_calibration_note = "frames held fixed (bounded warm start): intrinsics kept";
+    } else if (sc.Any()) {
       if (ids.size() < static_cast<size_t>(o.global_ba.min_images_for_self_calibration)) {
         summary.self_calibration_note = "too few registered frames for self-calibration";
       } else if (rec->NumPoints3D() < static_cast<size_t>(o.global_ba.min_points_for_self_calibration)) {
@@ -676,7 +702,8 @@ struct IncrementalMapper::State {
     }
     size_t gnss = 0;
     for (image_t id : ids) gnss += rec->image(id).prior.has_gnss ? 1 : 0;
-    if (gnss < 3) config.SetConstantPose(ids.front());  // no georeference: the first frame holds the gauge
+    // No georeference: the first frame holds the gauge (held frames hold it when there are any).
+    if (gnss < 3 && held.empty()) config.SetConstantPose(ids.front());
     BundleAdjustmentOptions ba = BaOptions(o.global_ba.max_num_iterations);
     ba.solver.function_tolerance = o.global_ba.function_tolerance;
     ba.solver.initial_trust_region_radius = o.global_ba.initial_trust_region_radius;
@@ -692,20 +719,24 @@ struct IncrementalMapper::State {
     // own solution: 4 -> 3 iterations, global BA 0.73 -> 0.41 s; the cold
     // run keeps its 4).
     RefinePoints(rec->Point3DIds(), ba, terrain, o.global_ba.point_iterations, o.num_threads, rec);
-    for (int round = 0; round < o.global_ba.rounds; ++round) {
+    for (int round = 0; round < o.global_ba.rounds && !ids.empty(); ++round) {
       Timer step;
       const std::vector<point3D_t> all = rec->Point3DIds();
       std::vector<point3D_t> subset;
       if (o.global_ba.observations_per_image > 0) {
         subset = SelectPointsForBundleAdjustment(*rec, ids, o.global_ba.observations_per_image);
         config.RestrictToPoints(subset);
+      } else if (!held.empty()) {
+        subset = PointsSeenBy(ids);
+        config.RestrictToPoints(subset);
       }
+      if (!held.empty()) add_held_observers(subset);
       const double select_s = step.ElapsedSeconds();
       summary.last_global_ba = BundleAdjust(config, ba, terrain, rec);
       ++summary.num_global_ba_rounds;
       summary.global_ba_iterations += summary.last_global_ba.iterations;
       step.Restart();
-      if (o.global_ba.observations_per_image > 0) {
+      if (o.global_ba.observations_per_image > 0 || !held.empty()) {
         RefinePoints(Difference(all, subset), ba, terrain, o.global_ba.point_iterations, o.num_threads, rec);
       }
       const double refine_s = step.ElapsedSeconds();
@@ -727,6 +758,7 @@ struct IncrementalMapper::State {
 
   // ---- Warm start (RunWarmStarted) ----------------------------------------
   const std::vector<std::optional<Rigid3d>>* known = nullptr;
+  const std::vector<bool>* held_fixed = nullptr;
 
   // If frame `id` has a known pose: registers it there (no PnP, no local BA
   // count), adds its keypoints' observations to the existing points of their
@@ -774,6 +806,7 @@ MapperSummary IncrementalMapper::Run(const std::vector<matching::PairMatches>& m
   Timer total;
   State st(options_, terrain_, rec);
   st.known = known_;
+  st.held_fixed = held_fixed_;
   MapperSummary& sum = st.summary;
   st.matches = &matches;
   st.chain_of.assign(rec->NumImages(), -1);
@@ -912,18 +945,23 @@ MapperSummary IncrementalMapper::Run(const std::vector<matching::PairMatches>& m
 
 MapperSummary IncrementalMapper::RunWarmStarted(
     const std::vector<matching::PairMatches>& matches,
-    const std::vector<std::optional<Rigid3d>>& known_world_from_cam, Reconstruction* rec) {
+    const std::vector<std::optional<Rigid3d>>& known_world_from_cam, Reconstruction* rec,
+    const std::vector<bool>& held_fixed) {
   for (size_t i = 0; i < known_world_from_cam.size(); ++i) {
     const std::optional<Rigid3d>& p = known_world_from_cam[i];
     if (p && !(p->translation.allFinite() && p->rotation.coeffs().allFinite())) {
       throw InputError("<warm start>", 0, "known pose of image " + std::to_string(i) + " is not finite");
     }
   }
-  struct Reset {  // known_ only for this call, also when Run throws
-    const std::vector<std::optional<Rigid3d>>*& p;
-    ~Reset() { p = nullptr; }
-  } reset{known_};
+  struct Reset {  // known_ and held_fixed_ only for this call, also when Run throws
+    IncrementalMapper* m;
+    ~Reset() {
+      m->known_ = nullptr;
+      m->held_fixed_ = nullptr;
+    }
+  } reset{this};
   known_ = &known_world_from_cam;
+  held_fixed_ = &held_fixed;
   return Run(matches, rec);
 }
 

@@ -233,6 +233,8 @@ struct MapperSummary {
 
   // Of the registered frames: registered at a known pose (RunWarmStarted).
   size_t num_warm_started = 0;
+  // Of those: held at that pose through the global BA (RunWarmStarted's held_fixed).
+  size_t num_held_fixed = 0;
 
   std::vector<RegistrationKind> kind;  // per image, as registered in the sequential pass
   // Per image, wall time of its sequential step: registration, triangulation
@@ -268,15 +270,26 @@ class IncrementalMapper {
   // pose is only a starting point. They are counted in
   // MapperSummary::num_warm_started and reported as kSeededAtPrior in `kind`.
   // Same errors as Run; known poses must be finite.
+  //
+  // held_fixed (a shorter vector leaves the rest free): frames i with a
+  // known pose and held_fixed[i] keep exactly that pose through the global
+  // BA (the streaming API's bounded Finish: frames no longer tied to the
+  // latest ones, pipeline::FramesToHoldFixed). The global BA then adjusts
+  // the other registered frames and the points they see, with the held
+  // frames observing those points as constants (their gauge: no alignment
+  // to the priors, no self-calibration); the points only held frames see
+  // are refined with the poses fixed, as all points are. So its cost follows
+  // the free frames, not the flight. Counted in MapperSummary::num_held_fixed.
   MapperSummary RunWarmStarted(const std::vector<matching::PairMatches>& matches,
                                const std::vector<std::optional<Rigid3d>>& known_world_from_cam,
-                               Reconstruction* rec);
+                               Reconstruction* rec, const std::vector<bool>& held_fixed = {});
 
  private:
   struct State;
   IncrementalMapperOptions options_;
   TerrainHeightFn terrain_;
   const std::vector<std::optional<Rigid3d>>* known_ = nullptr;  // RunWarmStarted, during the call
+  const std::vector<bool>* held_fixed_ = nullptr;                 // idem
 };
 
 }  // namespace sfm
