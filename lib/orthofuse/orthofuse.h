@@ -145,6 +145,7 @@ struct Result {
     double tiles_wall_s = 0;  // of wall_s, filling the tile cache, s
     int registered = 0;       // frames registered by its SfM
     int warm_started = 0;     // of them, started from the previous pass's pose
+    int held_fixed = 0;       // of those, held at that pose (hold_fixed_recent_frames)
     // Frames whose pose settled (older than settle_frames, moved less than
     // tile_tolerance_gsd output px since the previous pass): the tiles only
     // they touch were rendered into the cache.
@@ -167,6 +168,7 @@ struct Result {
   std::vector<ProvisionalPass> provisional_passes;
   double finish_wait_s = 0;     // of finish_wall_s: waiting for the provisional worker, s
   int frames_warm_started = 0;  // Finish()'s SfM: frames started at the last pass's pose
+  int frames_held_fixed = 0;    // of them, held there (StreamConfig::hold_fixed_recent_frames)
   // Finish()'s ortho with the tile cache: tiles copied from it / rendered.
   size_t tiles_reused = 0, tiles_rendered = 0;
   // Streaming with extract_while_streaming: the peak bytes of features

@@ -176,7 +176,8 @@ int main(int argc, char** argv) {
   orthofuse_stream_config_init(&config);
   CHECK(config.body_from_cam[0] == 1.0 && config.body_from_cam[1] == 0.0 && config.imu_rate_hz == 200);
   CHECK(config.decode_ahead_frames == 40 && config.decode_ahead_max_mb == 256 && config.provisional_sfm == 0 && config.provisional_every_frames == 12 &&
-        config.resident_feature_frames == 64 && config.resident_pair_frames == 64);
+        config.resident_feature_frames == 64 && config.resident_pair_frames == 64 &&
+        config.hold_fixed_recent_frames == 0);
   CHECK_ERROR(orthofuse_stream_start(p, &config), ORTHOFUSE_ERROR_NULL, "output_dir");
   config.output_dir = out;
   CHECK_ERROR(orthofuse_stream_start(p, &config), ORTHOFUSE_ERROR_OPTIONS, "camera.width");

@@ -769,6 +769,108 @@ TEST(ApiStreamProvisional, PassesGridAWindowOfScans) {
   EXPECT_LT(worst, 0.01);  // m: the passes' matches (kept-grid terrain) vs the batch's
 }
 
+// The bounded Finish (StreamConfig::hold_fixed_recent_frames) on a 3-strip
+// flight: the passes and Finish() hold the frames tied across strips and no
+// longer paired with the latest 12 at their last pass's poses (bit for bit),
+// Finish() reuses the tiles only those touch, and the result stays as
+// accurate as the batch's against the truth (it is not the batch's: the held
+// frames miss what the later frames would have corrected).
+TEST(ApiStreamBounded, HeldFramesKeepThePassPosesAndTheirTilesAreReused) {
+  testing::SmallFlightSpec spec;
+  spec.seed = 5;
+  spec.frames = 60;
+  spec.strips = 3;
+  spec.width = 640;
+  spec.height = 360;
+  spec.radar_points_per_scan = 100;
+  const sim::SimulatedFlight sim = testing::SmallFlight(spec);
+  const std::string root = testing::WriteSmallFlight(sim, "api_stream_bounded");
+  const std::string flight_dir = root + "/flight";
+  const Flight flight = ReadFlight(flight_dir);
+  Options options;
+  options.seed = 3;
+  options.gsd_m = 0.12;  // fixed: the tile cache's grid (see DeterministicCheckpointsAndTileCache)
+  StreamConfig config = StreamConfigFromFlight(flight_dir);
+  config.output_dir = root + "/stream";
+  config.preview_every_frames = 0;
+  config.provisional_every_frames = 6;
+  config.provisional_settle_frames = 3;
+  config.provisional_sfm = true;
+  config.ortho_tile_cache = true;
+  config.hold_fixed_recent_frames = 12;
+  // The illumination solve is global: on this short flight the last strip
+  // moves the first strip's gains by 2-5 % (at the default 0.5 % no tile
+  // would be reused; on the 300-frame flight of docs/api.md none moved).
+  config.tile_gain_tolerance = 0.05;
+  {
+    StreamConfig bad = config;
+    bad.hold_fixed_recent_frames = -1;
+    EXPECT_THAT(bad.Check(), ::testing::HasSubstr("hold_fixed_recent_frames must be >= 0"));
+    bad.hold_fixed_recent_frames = 12;
+    bad.provisional_sfm = false;
+    EXPECT_THAT(bad.Check(), ::testing::HasSubstr("hold_fixed_recent_frames needs provisional passes with SfM"));
+    EXPECT_EQ(config.Check(), "");
+    EXPECT_EQ(StreamConfig().hold_fixed_recent_frames, 0);  // off: the batch result
+  }
+  const Result r = StreamFlight(options, flight, config, static_cast<int>(flight.cam.frames.size()));
+  ASSERT_EQ(r.num_registered, 60u);
+  ASSERT_GE(r.provisional_passes.size(), 8u);
+  const Result::ProvisionalPass& last = r.provisional_passes.back();
+  EXPECT_GT(last.held_fixed, 0);
+  // Finish(): the first strip and part of the second held, the last strip free.
+  EXPECT_GE(r.frames_held_fixed, 20);
+  EXPECT_LE(r.frames_held_fixed, 40);
+  EXPECT_LE(r.frames_held_fixed, r.frames_warm_started);
+  EXPECT_GT(r.tiles_reused, 0u);
+  EXPECT_GT(4 * r.tiles_reused, r.tiles_rendered);  // over a fifth of the tiles
+  // A frame held at Finish() is where the last used pass put it (to the
+  // trajectory file's micrometres); the free ones moved.
+  const ortho::TumTrajectory st = ortho::ReadTumTrajectory(r.trajectory_path);
+  ASSERT_EQ(st.poses.size(), 60u);
+  int at_pass_pose = 0;
+  for (size_t i = 0; i < last.world_from_cam.size(); ++i) {
+    const double* m = last.world_from_cam[i].m;  // 4x4 row-major
+    const Eigen::Vector3d t(m[3], m[7], m[11]);
+    if ((t - st.poses[i].world_from_x.translation).cwiseAbs().maxCoeff() <= 1e-6) ++at_pass_pose;
+  }
+  EXPECT_GE(at_pass_pose, r.frames_held_fixed);
+  EXPECT_LT(at_pass_pose, static_cast<int>(last.world_from_cam.size()));
+
+  Pipeline batch(options);
+  const Result b = batch.Run(flight_dir, root + "/batch");
+  ASSERT_EQ(b.num_registered, 60u);
+  EXPECT_EQ(b.frames_held_fixed, 0);
+  const LocalFrame frame(sim.flight.Origin());
+  const ortho::AteResult as = ortho::EvaluateTrajectory(st, sim.truth, frame);
+  const ortho::AteResult ab = ortho::EvaluateTrajectory(ortho::ReadTumTrajectory(b.trajectory_path), sim.truth, frame);
+  ASSERT_EQ(as.matched, 60u);
+  EXPECT_LE(as.rms_m, 0.03);
+  EXPECT_LE(as.rms_m, ab.rms_m + 0.005);
+  EXPECT_LE(as.rms_rotation_deg, ab.rms_rotation_deg + 0.01);
+  // The orthos against the truth texture (their grids differ: the kept
+  // grid's DTM has another extent than the batch's).
+  struct Quality {
+    ortho::GeolocationResult g;
+    ortho::CoverageResult c;
+  };
+  auto quality = [&](const std::string& tif) {
+    const ortho::OrthoImage img = ortho::OrthoFromGeoTiff(io::ReadGeoTiff(tif), tif);
+    const ortho::MapProjection proj(frame, img.geo.epsg);
+    return Quality{ortho::EvaluateGeolocation(img, proj, *sim.scene, {}),
+                   ortho::EvaluateCoverage(img, proj, *sim.scene, sim.flight.cam.model, sim.truth.world_from_cam, 4)};
+  };
+  const Quality qs = quality(r.ortho_path), qb = quality(b.ortho_path);
+  EXPECT_GE(qs.g.patches_used, 100u);
+  EXPECT_LE(qs.g.rms_px, qb.g.rms_px + 0.3);
+  EXPECT_GE(qs.c.fraction, qb.c.fraction - 0.01);
+  std::printf(
+      "bounded Finish: %d of %d warm-started frames held, tiles %zu reused / %zu rendered, Finish() %.2f s; "
+      "ATE %.4f m / %.4f deg (batch %.4f m / %.4f deg); ortho geolocation %.3f GSD (batch %.3f), coverage "
+      "%.4f (batch %.4f)\n",
+      r.frames_held_fixed, r.frames_warm_started, r.tiles_reused, r.tiles_rendered, r.finish_wall_s, as.rms_m,
+      as.rms_rotation_deg, ab.rms_m, ab.rms_rotation_deg, qs.g.rms_px, qb.g.rms_px, qs.c.fraction, qb.c.fraction);
+}
+
 // Too few frames registered with the first descriptor: the batch redoes
 // extraction, matching and SfM with the fallback descriptor
 // (PipelineOptions::feature_fallback_below_registered, SIFT 4000); Finish()

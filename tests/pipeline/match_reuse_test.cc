@@ -55,12 +55,14 @@ void ExpectSameMatches(const matching::PairMatches& a, const matching::PairMatch
   EXPECT_EQ(a.b_from_a_direction, b.b_from_a_direction);
 }
 
-// FramesToHoldFixed: known, older than the latest `recent`, and no verified
-// pair with one of them.
-TEST(FramesToHoldFixed, KnownOldFramesWithoutAVerifiedPairToTheLatest) {
-  const size_t n = 10;
-  std::vector<std::optional<Rigid3d>> known(8, Rigid3d());
-  known[5].reset();  // not warm-started: never held
+// FramesToHoldFixed: known, older than the latest `recent`, no verified
+// pair with one of them, and tied across strips (a verified pair more than
+// the sequential window apart) or older than 8 x recent.
+TEST(FramesToHoldFixed, KnownOldTiedFramesWithoutAVerifiedPairToTheLatest) {
+  const size_t n = 40;
+  const int recent = 3, sequential = 2;  // latest: 37, 38, 39; free while younger than 40 - 24 = 16
+  std::vector<std::optional<Rigid3d>> known(36, Rigid3d());
+  known[20].reset();  // not warm-started: never held
   auto pair = [](uint32_t a, uint32_t b, bool verified) {
     matching::PairMatches m;
     m.frame_a = a;
@@ -68,14 +70,27 @@ TEST(FramesToHoldFixed, KnownOldFramesWithoutAVerifiedPairToTheLatest) {
     m.verified = verified;
     return m;
   };
-  const std::vector<matching::PairMatches> matches = {pair(0, 1, true), pair(2, 8, true), pair(3, 9, false),
-                                                      pair(6, 7, true), pair(4, 5, true)};
-  const std::vector<bool> held = pipeline::FramesToHoldFixed(n, known, matches, 3);  // latest: 7, 8, 9
-  const std::vector<bool> expected = {true, true, false, true, true, false, false, false, false, false};
+  const std::vector<matching::PairMatches> matches = {
+      pair(0, 1, true),    // old: held
+      pair(17, 30, true),  // tied across strips: held
+      pair(18, 19, true),  // sequential only, young: free
+      pair(20, 33, true),  // 33 tied (20 unknown)
+      pair(21, 38, true),  // paired with a latest frame: free
+      pair(22, 39, false), // unverified: neither tied nor paired
+      pair(5, 36, true),   // 36 has no known pose
+  };
+  const std::vector<bool> held = pipeline::FramesToHoldFixed(n, known, matches, recent, sequential);
+  std::vector<bool> expected(n, false);
+  for (int i = 0; i < 16; ++i) expected[i] = true;
+  expected[17] = expected[30] = expected[33] = true;
   EXPECT_EQ(held, expected);
-  EXPECT_EQ(pipeline::FramesToHoldFixed(n, known, matches, 0), std::vector<bool>(n, false));
+  EXPECT_EQ(pipeline::FramesToHoldFixed(n, known, matches, 0, sequential), std::vector<bool>(n, false));
+  // A sequential window of 13: 17-30 and 20-33 (13 apart) are no ties.
+  std::vector<bool> wide = expected;
+  wide[17] = wide[30] = wide[33] = false;
+  EXPECT_EQ(pipeline::FramesToHoldFixed(n, known, matches, recent, 13), wide);
   // recent >= the frames: none held.
-  EXPECT_EQ(pipeline::FramesToHoldFixed(n, known, matches, 12), std::vector<bool>(n, false));
+  EXPECT_EQ(pipeline::FramesToHoldFixed(n, known, matches, 40, sequential), std::vector<bool>(n, false));
 }
 
 TEST(PriorShiftPx, PositionOverThePixelFootprintPlusRotationTimesFocal) {

@@ -279,9 +279,9 @@ int main(int argc, char** argv) {
     std::printf("  (stages sum %.2f s CPU; the rest of Finish() %.2f s CPU)\n", stages_cpu,
                 cpu_finish - stages_cpu);
     std::printf(
-        "  Finish(): waited %.2f s for the provisional worker; SfM warm-started %d frames; ortho tiles "
-        "reused %zu, rendered %zu (%.1f %% reused)\n",
-        r.finish_wait_s, r.frames_warm_started, r.tiles_reused, r.tiles_rendered,
+        "  Finish(): waited %.2f s for the provisional worker; SfM warm-started %d frames (%d held fixed); ortho "
+        "tiles reused %zu, rendered %zu (%.1f %% reused)\n",
+        r.finish_wait_s, r.frames_warm_started, r.frames_held_fixed, r.tiles_reused, r.tiles_rendered,
         r.tiles_reused + r.tiles_rendered ? 100.0 * r.tiles_reused / double(r.tiles_reused + r.tiles_rendered)
                                           : 0.0);
     std::printf("provisional passes used: %zu (%d completed, last error '%s')\n", r.provisional_passes.size(),

@@ -111,6 +111,7 @@ Result ToResult(const pipeline::PipelineReport& r, const std::string& out_dir) {
   out.kind = r.kind;
   out.num_frames = r.num_frames;
   out.num_registered = r.num_registered;
+  out.frames_held_fixed = static_cast<int>(r.num_held_fixed);
   out.num_points3D = r.num_points3D;
   out.reprojection_rmse_px = r.reprojection_rmse_px;
   out.ortho_gsd_m = r.ortho_gsd_m;
@@ -739,6 +740,7 @@ struct Pipeline::Impl {
             info.settled_frames = static_cast<int>(std::count(pp.settled.begin(), pp.settled.end(), true));
             info.registered = static_cast<int>(pp.pass.sfm.num_registered);
             info.warm_started = static_cast<int>(pp.pass.sfm.num_warm_started);
+            info.held_fixed = static_cast<int>(pp.pass.sfm.num_held_fixed);
           }
           info.frames = n;
           info.pairs_matched = pp.pass.pairs_matched;

@@ -833,7 +833,7 @@ SparseModel Reconstruct(const Survey& survey, Observations&& observations, const
   std::vector<bool> held;
   if (!survey.known_world_from_cam.empty() && survey.hold_fixed_recent_frames > 0) {
     held = FramesToHoldFixed(survey.flight.cam.frames.size(), survey.known_world_from_cam, observations.matches,
-                             survey.hold_fixed_recent_frames);
+                             survey.hold_fixed_recent_frames, options.pairs.sequential_window);
   }
   model.summary = survey.known_world_from_cam.empty()
                       ? mapper.Run(observations.matches, &model.reconstruction)
@@ -854,6 +854,7 @@ SparseModel Reconstruct(const Survey& survey, Observations&& observations, const
   if (report) {
     report->num_frames = s.num_images;
     report->num_registered = s.num_registered;
+    report->num_held_fixed = s.num_held_fixed;
     report->num_points3D = s.num_points3D;
     report->mean_track_length = s.mean_track_length;
     report->reprojection_rmse_px = s.reprojection_rmse_px;
@@ -889,11 +890,21 @@ SparseModel Reconstruct(const Survey& survey, Observations&& observations, const
 }
 
 std::vector<bool> FramesToHoldFixed(size_t num_frames, const std::vector<std::optional<Rigid3d>>& known,
-                                    const std::vector<matching::PairMatches>& matches, int recent) {
+                                    const std::vector<matching::PairMatches>& matches, int recent,
+                                    int sequential_window) {
   std::vector<bool> held(num_frames, false);
   if (recent <= 0) return held;
-  const size_t first_recent = num_frames > static_cast<size_t>(recent) ? num_frames - recent : 0;
-  for (size_t i = 0; i < first_recent && i < known.size(); ++i) held[i] = known[i].has_value();
+  const auto first_of = [&](size_t latest) { return num_frames > latest ? num_frames - latest : 0; };
+  const size_t first_recent = first_of(static_cast<size_t>(recent));
+  const size_t first_young = first_of(static_cast<size_t>(recent) * kHoldFixedMaxFreeFactor);
+  std::vector<bool> crossed(num_frames, false);  // a verified pair beyond the sequential window
+  for (const matching::PairMatches& m : matches) {
+    if (!m.verified || m.frame_a >= num_frames || m.frame_b >= num_frames) continue;
+    const uint32_t lo = std::min(m.frame_a, m.frame_b), hi = std::max(m.frame_a, m.frame_b);
+    if (hi - lo > static_cast<uint32_t>(std::max(sequential_window, 0))) crossed[lo] = crossed[hi] = true;
+  }
+  for (size_t i = 0; i < first_recent && i < known.size(); ++i)
+    held[i] = known[i].has_value() && (crossed[i] || i < first_young);
   for (const matching::PairMatches& m : matches) {
     if (!m.verified || m.frame_a >= num_frames || m.frame_b >= num_frames) continue;
     if (m.frame_b >= first_recent) held[m.frame_a] = false;

@@ -262,6 +262,7 @@ struct PipelineReport {
   std::vector<StageReport> stages;
   size_t num_frames = 0;
   size_t num_registered = 0;
+  size_t num_held_fixed = 0;  // warm-started frames the SfM held at their poses (Survey::hold_fixed_recent_frames)
   size_t num_points3D = 0;
   double reprojection_rmse_px = 0;
   double gnss_residual_rms_m = 0;
@@ -384,11 +385,21 @@ SparseModel Reconstruct(const Survey& survey, Observations&& observations, const
 // the frame's prior.
 // The frames of a warm-started reconstruction that the SfM holds at their
 // known poses: a known pose, older than the latest `recent` of num_frames
-// frames, and no verified pair in `matches` with one of those. (Their
-// tracks can still reach the latest frames through a frame that pairs with
-// them: that one is free, and the held frame a constant of the BA.)
+// frames, no verified pair in `matches` with one of those, and tied across
+// strips already (a verified pair more than sequential_window frames apart)
+// or older than the latest kHoldFixedMaxFreeFactor x recent frames. (The
+// tracks of a held frame can still reach the latest frames through a frame
+// that pairs with them: that one is free, the held one a constant of the BA.)
+// Why the cross-strip tie: a single straight strip does not fix its roll
+// about the flight line (the camera centres leave it free; only the
+// attitude priors hold it), the next strip does. A frame held before that
+// strip came by would keep its roll error, and hold its neighbours' back
+// when the strip does come (300-frame 8-strip sim, recent 36 without this
+// rule: ATE 2.6 cm against the batch's 1.3).
+constexpr int kHoldFixedMaxFreeFactor = 8;
 std::vector<bool> FramesToHoldFixed(size_t num_frames, const std::vector<std::optional<Rigid3d>>& known,
-                                    const std::vector<matching::PairMatches>& matches, int recent);
+                                    const std::vector<matching::PairMatches>& matches, int recent,
+                                    int sequential_window);
 
 std::vector<Rigid3d> FramePoses(const Survey& survey, const sfm::Reconstruction& rec);
 
