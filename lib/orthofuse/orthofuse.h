@@ -145,6 +145,7 @@ struct Result {
     double tiles_wall_s = 0;  // of wall_s, filling the tile cache, s
     int registered = 0;       // frames registered by its SfM
     int warm_started = 0;     // of them, started from the previous pass's pose
+    int held_fixed = 0;       // of those, held at that pose (hold_fixed_recent_frames)
     // Frames whose pose settled (older than settle_frames, moved less than
     // tile_tolerance_gsd output px since the previous pass): the tiles only
     // they touch were rendered into the cache.
@@ -173,6 +174,7 @@ struct Result {
   std::vector<ProvisionalPass> provisional_passes;
   double finish_wait_s = 0;     // of finish_wall_s: waiting for the provisional worker, s
   int frames_warm_started = 0;  // Finish()'s SfM: frames started at the last pass's pose
+  int frames_held_fixed = 0;    // of them, held there (StreamConfig::hold_fixed_recent_frames)
   // Finish()'s ortho with the tile cache: tiles copied from it / rendered.
   size_t tiles_reused = 0, tiles_rendered = 0;
   // Streaming with extract_while_streaming: the peak bytes of features
@@ -376,6 +378,22 @@ struct StreamConfig {
   bool ortho_tile_cache = false;
   double tile_tolerance_gsd = 0.2;     // output px, > 0
   double tile_gain_tolerance = 0.005;  // relative, > 0
+  // Bounded passes and Finish() (needs provisional_sfm; meant with
+  // ortho_tile_cache): > 0 holds the frames no longer tied to the latest
+  // this many frames at their poses of the last pass, through the passes'
+  // and Finish()'s global BAs (pipeline::FramesToHoldFixed: a known pose,
+  // older than the latest hold_fixed_recent_frames, no verified pair with
+  // one of them), and Finish() drapes the ortho on the passes' kept radar
+  // grid (with its final fusion) instead of gridding every return again. So
+  // the BA of a pass and of Finish() covers the frames still tied to the
+  // end of the flight (the last strip and the one beside it), the held
+  // frames keep their poses exactly and the tiles only they touch are
+  // reused: Finish()'s cost follows that window, not the flight. The
+  // result is no longer the batch's: a held frame misses the corrections
+  // later strips would have brought (docs/api.md "Bounded Finish" gives
+  // the differences measured). 0 (default): every BA adjusts every frame
+  // and Finish() re-grids the radar: the batch result. >= 0.
+  int hold_fixed_recent_frames = 0;
 
   // Finish() also writes the pushed samples into work_dir/flight (the
   // flight folder format, next to the frames already there), after the

@@ -16,6 +16,7 @@
 //                    N]
 //                    [--match-only | --pass-sfm] [--reuse-tol PX] [--decode-ahead N]
 //                    [--resident-features N] [--resident-radar N] [--resident-pairs N] [--resident-imu S]
+//                    [--hold N]
 //   (--match-only: passes fuse, build the terrain and match only, the
 //   StreamConfig default; --pass-sfm: passes also run the warm-started SfM
 //   and the ortho DTM, StreamConfig::provisional_sfm; --decode-ahead:
@@ -25,7 +26,8 @@
 //   StreamConfig::resident_radar_scans, 0 = all in memory; --resident-pairs:
 //   StreamConfig::resident_pair_frames, 0 = all in memory; --resident-imu:
 //   StreamConfig::resident_imu_seconds, 0 = all in memory and the passes /
-//   previews fuse all samples)
+//   previews fuse all samples; --hold: StreamConfig::hold_fixed_recent_frames,
+//   the bounded Finish, with --pass-sfm)
 //   (--speed 1 = real time, 0 = as fast as possible; default 4)
 #include <algorithm>
 #include <cmath>
@@ -129,6 +131,7 @@ int main(int argc, char** argv) {
   double tol = defaults.tile_tolerance_gsd;
   double gain_tol = defaults.tile_gain_tolerance;
   bool pass_sfm = defaults.provisional_sfm;
+  int hold = defaults.hold_fixed_recent_frames;
   int decode_ahead = defaults.decode_ahead_frames;
   double reuse_tol = defaults.match_reuse_tolerance_px;
   int resident_features = defaults.resident_feature_frames;
@@ -162,6 +165,8 @@ int main(int argc, char** argv) {
       pass_sfm = false;
     } else if (a == "--pass-sfm") {
       pass_sfm = true;
+    } else if (a == "--hold" && i + 1 < argc) {
+      hold = std::atoi(argv[++i]);
     } else if (a == "--decode-ahead" && i + 1 < argc) {
       decode_ahead = std::atoi(argv[++i]);
     } else if (a == "--resident-features" && i + 1 < argc) {
@@ -199,6 +204,7 @@ int main(int argc, char** argv) {
     config.provisional_settle_frames = settle;
     config.ortho_tile_cache = cache;
     config.provisional_sfm = pass_sfm;
+    config.hold_fixed_recent_frames = hold;
     config.decode_ahead_frames = decode_ahead;
     config.match_reuse_tolerance_px = reuse_tol;
     config.resident_feature_frames = resident_features;
@@ -324,9 +330,9 @@ int main(int argc, char** argv) {
     std::printf("  (stages sum %.2f s CPU; the rest of Finish() %.2f s CPU)\n", stages_cpu,
                 cpu_finish - stages_cpu);
     std::printf(
-        "  Finish(): waited %.2f s for the provisional worker; SfM warm-started %d frames; ortho tiles "
-        "reused %zu, rendered %zu (%.1f %% reused)\n",
-        r.finish_wait_s, r.frames_warm_started, r.tiles_reused, r.tiles_rendered,
+        "  Finish(): waited %.2f s for the provisional worker; SfM warm-started %d frames (%d held fixed); ortho "
+        "tiles reused %zu, rendered %zu (%.1f %% reused)\n",
+        r.finish_wait_s, r.frames_warm_started, r.frames_held_fixed, r.tiles_reused, r.tiles_rendered,
         r.tiles_reused + r.tiles_rendered ? 100.0 * r.tiles_reused / double(r.tiles_reused + r.tiles_rendered)
                                           : 0.0);
     std::printf("provisional passes used: %zu (%d completed, last error '%s')\n", r.provisional_passes.size(),

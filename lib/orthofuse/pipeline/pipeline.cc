@@ -836,10 +836,15 @@ SparseModel Reconstruct(const Survey& survey, Observations&& observations, const
     terrain_fn = [t](double x, double y) { return t->Height(x, y); };
   }
   sfm::IncrementalMapper mapper(mopt, terrain_fn);
-  model.summary =
-      survey.known_world_from_cam.empty()
-          ? mapper.Run(observations.matches, &model.reconstruction)
-          : mapper.RunWarmStarted(observations.matches, survey.known_world_from_cam, &model.reconstruction);
+  std::vector<bool> held;
+  if (!survey.known_world_from_cam.empty() && survey.hold_fixed_recent_frames > 0) {
+    held = FramesToHoldFixed(survey.flight.cam.frames.size(), survey.known_world_from_cam, observations.matches,
+                             survey.hold_fixed_recent_frames, options.pairs.sequential_window);
+  }
+  model.summary = survey.known_world_from_cam.empty()
+                      ? mapper.Run(observations.matches, &model.reconstruction)
+                      : mapper.RunWarmStarted(observations.matches, survey.known_world_from_cam,
+                                              &model.reconstruction, held);
   observations.matches.clear();
   observations.matches.shrink_to_fit();
 #ifdef __GLIBC__
@@ -855,6 +860,7 @@ SparseModel Reconstruct(const Survey& survey, Observations&& observations, const
   if (report) {
     report->num_frames = s.num_images;
     report->num_registered = s.num_registered;
+    report->num_held_fixed = s.num_held_fixed;
     report->num_points3D = s.num_points3D;
     report->mean_track_length = s.mean_track_length;
     report->reprojection_rmse_px = s.reprojection_rmse_px;
@@ -884,8 +890,33 @@ SparseModel Reconstruct(const Survey& survey, Observations&& observations, const
   std::string summary = buf;
   if (!survey.known_world_from_cam.empty())
     summary += ", " + std::to_string(s.num_warm_started) + " warm-started";
+  if (s.num_held_fixed > 0) summary += ", " + std::to_string(s.num_held_fixed) + " held fixed";
   stage.End(summary);
   return model;
+}
+
+std::vector<bool> FramesToHoldFixed(size_t num_frames, const std::vector<std::optional<Rigid3d>>& known,
+                                    const std::vector<matching::PairMatches>& matches, int recent,
+                                    int sequential_window) {
+  std::vector<bool> held(num_frames, false);
+  if (recent <= 0) return held;
+  const auto first_of = [&](size_t latest) { return num_frames > latest ? num_frames - latest : 0; };
+  const size_t first_recent = first_of(static_cast<size_t>(recent));
+  const size_t first_young = first_of(static_cast<size_t>(recent) * kHoldFixedMaxFreeFactor);
+  std::vector<bool> crossed(num_frames, false);  // a verified pair beyond the sequential window
+  for (const matching::PairMatches& m : matches) {
+    if (!m.verified || m.frame_a >= num_frames || m.frame_b >= num_frames) continue;
+    const uint32_t lo = std::min(m.frame_a, m.frame_b), hi = std::max(m.frame_a, m.frame_b);
+    if (hi - lo > static_cast<uint32_t>(std::max(sequential_window, 0))) crossed[lo] = crossed[hi] = true;
+  }
+  for (size_t i = 0; i < first_recent && i < known.size(); ++i)
+    held[i] = known[i].has_value() && (crossed[i] || i < first_young);
+  for (const matching::PairMatches& m : matches) {
+    if (!m.verified || m.frame_a >= num_frames || m.frame_b >= num_frames) continue;
+    if (m.frame_b >= first_recent) held[m.frame_a] = false;
+    if (m.frame_a >= first_recent) held[m.frame_b] = false;
+  }
+  return held;
 }
 
 std::vector<Rigid3d> FramePoses(const Survey& survey, const sfm::Reconstruction& rec) {

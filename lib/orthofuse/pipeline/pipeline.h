@@ -165,6 +165,12 @@ struct Survey {
   // a value is registered at that world_from_cam without PnP or local BA
   // (sfm::IncrementalMapper::RunWarmStarted); the global BA refines all.
   std::vector<std::optional<Rigid3d>> known_world_from_cam;
+  // With a warm start: > 0 holds the frames FramesToHoldFixed picks at
+  // their known poses through the global BA (the streaming API's bounded
+  // passes and Finish, StreamConfig::hold_fixed_recent_frames): its cost
+  // then follows the frames still tied to the latest ones, not the flight.
+  // 0: the global BA refines all.
+  int hold_fixed_recent_frames = 0;
   // Pairs matched before (the streaming API's provisional passes; not
   // owned, may be null): the "match" stage takes a selected pair from it
   // when neither frame's prior moved by more than match_reuse_tolerance_px
@@ -256,6 +262,7 @@ struct PipelineReport {
   std::vector<StageReport> stages;
   size_t num_frames = 0;
   size_t num_registered = 0;
+  size_t num_held_fixed = 0;  // warm-started frames the SfM held at their poses (Survey::hold_fixed_recent_frames)
   size_t num_points3D = 0;
   double reprojection_rmse_px = 0;
   double gnss_residual_rms_m = 0;
@@ -387,6 +394,24 @@ SparseModel Reconstruct(const Survey& survey, Observations&& observations, const
 
 // world_from_cam of every frame: the SfM estimate where registered, else
 // the frame's prior.
+// The frames of a warm-started reconstruction that the SfM holds at their
+// known poses: a known pose, older than the latest `recent` of num_frames
+// frames, no verified pair in `matches` with one of those, and tied across
+// strips already (a verified pair more than sequential_window frames apart)
+// or older than the latest kHoldFixedMaxFreeFactor x recent frames. (The
+// tracks of a held frame can still reach the latest frames through a frame
+// that pairs with them: that one is free, the held one a constant of the BA.)
+// Why the cross-strip tie: a single straight strip does not fix its roll
+// about the flight line (the camera centres leave it free; only the
+// attitude priors hold it), the next strip does. A frame held before that
+// strip came by would keep its roll error, and hold its neighbours' back
+// when the strip does come (300-frame 8-strip sim, recent 36 without this
+// rule: ATE 2.6 cm against the batch's 1.3).
+constexpr int kHoldFixedMaxFreeFactor = 8;
+std::vector<bool> FramesToHoldFixed(size_t num_frames, const std::vector<std::optional<Rigid3d>>& known,
+                                    const std::vector<matching::PairMatches>& matches, int recent,
+                                    int sequential_window);
+
 std::vector<Rigid3d> FramePoses(const Survey& survey, const sfm::Reconstruction& rec);
 
 // Stage "dtm": the terrain the ortho is draped on (the survey's terrain
