@@ -1030,6 +1030,8 @@ TEST(ApiStreamBounded, HeldFramesKeepThePassPosesAndTheirTilesAreReused) {
                    ortho::EvaluateCoverage(img, proj, *sim.scene, sim.flight.cam.model, sim.truth.world_from_cam, 4)};
   };
   const Quality qs = quality(r.ortho_path), qb = quality(b.ortho_path);
+  const std::vector<uint8_t> os_pixels = io::ReadGeoTiff(r.ortho_path).uint8_pixels;
+  ASSERT_FALSE(os_pixels.empty());
   EXPECT_GE(qs.g.patches_used, 100u);
   EXPECT_LE(qs.g.rms_px, qb.g.rms_px + 0.3);
   EXPECT_GE(qs.c.fraction, qb.c.fraction - 0.01);
@@ -1039,6 +1041,16 @@ TEST(ApiStreamBounded, HeldFramesKeepThePassPosesAndTheirTilesAreReused) {
       "%.4f (batch %.4f)\n",
       r.frames_held_fixed, r.frames_warm_started, r.tiles_reused, r.tiles_rendered, r.finish_wall_s, as.rms_m,
       as.rms_rotation_deg, ab.rms_m, ab.rms_rotation_deg, qs.g.rms_px, qb.g.rms_px, qs.c.fraction, qb.c.fraction);
+
+  // The same stream pushed as fast as possible (the extractor and the
+  // passes lag behind, Finish() waits for the due ones): the same bytes.
+  // What is held depends on the pushed data only.
+  config.output_dir = root + "/stream_fast";
+  const Result f = StreamFlight(options, flight, config);
+  EXPECT_EQ(f.frames_held_fixed, r.frames_held_fixed);
+  EXPECT_EQ(f.tiles_reused, r.tiles_reused);
+  EXPECT_EQ(ReadTextFile(f.trajectory_path), ReadTextFile(r.trajectory_path));
+  EXPECT_TRUE(io::ReadGeoTiff(f.ortho_path).uint8_pixels == os_pixels);
 }
 
 // Too few frames registered with the first descriptor: the batch redoes
