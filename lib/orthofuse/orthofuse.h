@@ -309,6 +309,8 @@ struct StreamConfig {
   // had them in its window (300-frame flight: within 0.01 mm / 0.003 deg of
   // Finish()'s; passes' fuse stage 0.33x; docs/api.md "Stream memory").
   // 0 = keep all in memory and fuse all the samples every time. >= 0.
+  // With hold_fixed_recent_frames the passes fuse all the samples (read
+  // back from the spill file), the previews a window.
   double resident_imu_seconds = 120;
   // Features of the frames extracted during the stream: the latest this many
   // frames' stay in memory; older ones go to one append-only spill file in
@@ -391,8 +393,9 @@ struct StreamConfig {
   // reused: Finish()'s cost follows that window, not the flight. The
   // result is no longer the batch's: a held frame misses the corrections
   // later strips would have brought (docs/api.md "Bounded Finish" gives
-  // the differences measured). 0 (default): every BA adjusts every frame
-  // and Finish() re-grids the radar: the batch result. >= 0.
+  // the differences measured). Its passes fuse all the IMU samples (see
+  // resident_imu_seconds). 0 (default): every BA adjusts every frame and
+  // Finish() re-grids the radar: the batch result. >= 0.
   int hold_fixed_recent_frames = 0;
 
   // Finish() also writes the pushed samples into work_dir/flight (the

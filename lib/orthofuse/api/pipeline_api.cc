@@ -672,7 +672,14 @@ struct Pipeline::Impl {
     api::KeptRadarGrid& grid = *pass_grid;
     // The passes' fusion: a window of samples from a kept forward state
     // (fusion::WindowedFusion; all samples when resident_imu_seconds is 0).
-    fusion::WindowedFusion fusion(config.resident_imu_seconds / 2);
+    // With hold_fixed_recent_frames, all samples (read back from the IMU
+    // store: resident memory stays bounded, a pass's fusion is O(flight)):
+    // Finish() drapes the ortho on this grid with its full fusion, and the
+    // windowed fusion's kept record of old scans' poses differs from that
+    // by more than the 0.05 m the grid re-grids at (300-frame flight: 168
+    // scans gridded again at Finish(), 46 more tiles rendered, 98 instead
+    // of 143 reused).
+    fusion::WindowedFusion fusion(config.hold_fixed_recent_frames > 0 ? 0.0 : config.resident_imu_seconds / 2);
     const pipeline::FuseFn fuse = [&](const Flight& f, const LocalFrame& frame, fusion::FusionReport* report) {
       pipeline::FusedPoses out;
       for (std::optional<fusion::PoseWithCovariance>& c : fusion.Fuse(f, frame, p.fusion, report)) {
