@@ -36,6 +36,20 @@ std::vector<matching::PairMatches> MatchesBefore(const std::vector<matching::Pai
   return out;
 }
 
+// The poses a provisional pass over frames [0, prefix) gives its settled
+// frames (all but its last `settle`, as the streaming API takes them); the
+// unregistered ones unset.
+std::vector<std::optional<Rigid3d>> PassPoses(const testing::SfmScene& scene, IncrementalMapper& mapper,
+                                              int prefix, int settle) {
+  Reconstruction pass = scene.MakeReconstruction();
+  mapper.Run(MatchesBefore(scene.obs.matches, prefix), &pass);
+  std::vector<std::optional<Rigid3d>> known(prefix - settle);
+  for (image_t id = 0; id < static_cast<image_t>(prefix - settle); ++id) {
+    if (pass.image(id).registered) known[id] = pass.image(id).world_from_cam();
+  }
+  return known;
+}
+
 // A provisional pass over the first 2/3 of the flight, then the whole flight
 // warm-started from that pass's poses of its settled frames (all but its
 // last 6, as the streaming API does): same registration, every camera within
@@ -52,12 +66,7 @@ TEST(IncrementalMapperWarmStart, EqualsTheColdRunAndSkipsTheKnownFrames) {
   Reconstruction cold = scene.MakeReconstruction();
   const MapperSummary cs = mapper.Run(scene.obs.matches, &cold);
 
-  Reconstruction pass = scene.MakeReconstruction();
-  mapper.Run(MatchesBefore(scene.obs.matches, prefix), &pass);
-  std::vector<std::optional<Rigid3d>> known(prefix - settle);
-  for (image_t id = 0; id < static_cast<image_t>(prefix - settle); ++id) {
-    if (pass.image(id).registered) known[id] = pass.image(id).world_from_cam();
-  }
+  const std::vector<std::optional<Rigid3d>> known = PassPoses(scene, mapper, prefix, settle);
   Reconstruction warm = scene.MakeReconstruction();
   const MapperSummary ws = mapper.RunWarmStarted(scene.obs.matches, known, &warm);
 
@@ -128,13 +137,8 @@ TEST(IncrementalMapperWarmStart, HeldFramesKeepTheirPosesAndTheBaAdjustsTheOther
   IncrementalMapper mapper(IncrementalMapperOptions{}, scene.terrain);
   Reconstruction cold = scene.MakeReconstruction();
   const MapperSummary cs = mapper.Run(scene.obs.matches, &cold);
-  Reconstruction pass = scene.MakeReconstruction();
-  mapper.Run(MatchesBefore(scene.obs.matches, prefix), &pass);
-  std::vector<std::optional<Rigid3d>> known(prefix - settle);
-  for (image_t id = 0; id < static_cast<image_t>(prefix - settle); ++id) {
-    ASSERT_TRUE(pass.image(id).registered);
-    known[id] = pass.image(id).world_from_cam();
-  }
+  const std::vector<std::optional<Rigid3d>> known = PassPoses(scene, mapper, prefix, settle);
+  for (const std::optional<Rigid3d>& k : known) ASSERT_TRUE(k.has_value());
   std::vector<bool> held(held_n, true);
   Reconstruction warm = scene.MakeReconstruction();
   const MapperSummary ws = mapper.RunWarmStarted(scene.obs.matches, known, &warm, held);
