@@ -1183,6 +1183,10 @@ PipelineReport RunSurveyImpl(const Survey& survey, std::vector<feature::FeatureS
     // compression, which runs in the rendering's loop).
     summary += StrPrintf("; wall s: geometry %.2f, illumination %.2f, tiles %.2f, write %.2f",
                          orep.geometry_s, orep.illumination_s, orep.tiles_s, orep.write_s);
+    // Full-resolution frame loads of the render (a frame loaded again after
+    // its eviction counts again) and what the cache simulation predicted.
+    summary += StrPrintf("; frame loads %zu (simulated %zu, bands of %d, cache %zu frames)", orep.frame_loads,
+                         orep.frame_loads_simulated, orep.band_group, orep.cache_frames);
     if (oopt.tile_cache) {
       // Why cached tiles were not reused (OrthoReport::cache_miss_*).
       summary += StrPrintf(
