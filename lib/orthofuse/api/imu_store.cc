@@ -96,16 +96,7 @@ std::vector<ImuSample> ImuStore::Range(int64_t from_ns, int64_t to_ns) const {
   const Timer timer;
   std::vector<uint8_t> bytes;
   for (const Block& b : blocks) {
-    bytes.resize(size_t{b.samples} * kSampleBytes);
-    file_.Read(b.offset, bytes.data(), bytes.size(), "block at offset " + std::to_string(b.offset));
-    if (Crc32(bytes.data(), bytes.size()) != b.crc) {
-      throw std::runtime_error("IMU spill file " + file_.path() + ": the block at offset " +
-                               std::to_string(b.offset) + " is corrupt (overwritten while the stream ran?)");
-    }
-    for (size_t i = 0; i < b.samples; ++i) {
-      const ImuSample s = Decode(bytes.data() + i * kSampleBytes);
-      if (s.t_ns >= from_ns && s.t_ns <= to_ns) out.push_back(s);
-    }
+    AppendBlock(b, from_ns, to_ns, std::numeric_limits<int64_t>::min(), &bytes, &out);
   }
   std::lock_guard<std::mutex> lock(mu_);
   read_s_ += timer.ElapsedSeconds();
@@ -114,24 +105,27 @@ std::vector<ImuSample> ImuStore::Range(int64_t from_ns, int64_t to_ns) const {
   const int64_t after = out.empty() ? std::numeric_limits<int64_t>::min() : out.back().t_ns;
   for (const Block& b : blocks_) {
     if (b.first_t_ns > blocks.back().last_t_ns && b.first_t_ns <= to_ns) {
-      // Spilled while we read: rare; read it too (under the lock).
-      bytes.resize(size_t{b.samples} * kSampleBytes);
-      file_.Read(b.offset, bytes.data(), bytes.size(), "block at offset " + std::to_string(b.offset));
-      if (Crc32(bytes.data(), bytes.size()) != b.crc) {
-        throw std::runtime_error("IMU spill file " + file_.path() + ": the block at offset " +
-                                 std::to_string(b.offset) +
-                                 " is corrupt (overwritten while the stream ran?)");
-      }
-      for (size_t i = 0; i < b.samples; ++i) {
-        const ImuSample s = Decode(bytes.data() + i * kSampleBytes);
-        if (s.t_ns > after && s.t_ns >= from_ns && s.t_ns <= to_ns) out.push_back(s);
-      }
+      AppendBlock(b, from_ns, to_ns, after, &bytes, &out);  // spilled while we read: rare; under the lock
     }
   }
   for (const ImuSample& s : resident_) {
     if (s.t_ns > after && s.t_ns >= from_ns && s.t_ns <= to_ns) out.push_back(s);
   }
   return out;
+}
+
+void ImuStore::AppendBlock(const Block& b, int64_t from_ns, int64_t to_ns, int64_t after_ns,
+                           std::vector<uint8_t>* bytes, std::vector<ImuSample>* out) const {
+  bytes->resize(size_t{b.samples} * kSampleBytes);
+  file_.Read(b.offset, bytes->data(), bytes->size(), "block at offset " + std::to_string(b.offset));
+  if (Crc32(bytes->data(), bytes->size()) != b.crc) {
+    throw std::runtime_error("IMU spill file " + file_.path() + ": the block at offset " + std::to_string(b.offset) +
+                             " is corrupt (overwritten while the stream ran?)");
+  }
+  for (size_t i = 0; i < b.samples; ++i) {
+    const ImuSample s = Decode(bytes->data() + i * kSampleBytes);
+    if (s.t_ns > after_ns && s.t_ns >= from_ns && s.t_ns <= to_ns) out->push_back(s);
+  }
 }
 
 size_t ImuStore::size() const {

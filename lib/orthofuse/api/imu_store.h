@@ -74,6 +74,10 @@ class ImuStore {
     int64_t first_t_ns = 0, last_t_ns = 0;
   };
   bool SpillOldestBlock();  // under mu_
+  // Reads block b back (bytes: scratch), checks its CRC, and appends its
+  // samples with from_ns <= t_ns <= to_ns and t_ns > after_ns to *out.
+  void AppendBlock(const Block& b, int64_t from_ns, int64_t to_ns, int64_t after_ns, std::vector<uint8_t>* bytes,
+                   std::vector<ImuSample>* out) const;
 
   mutable std::mutex mu_;
   AppendFile file_{"IMU spill file"};
