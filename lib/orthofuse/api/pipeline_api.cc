@@ -359,6 +359,24 @@ struct Pipeline::Impl {
   // gridded again (at a return 60 m away): see ProvisionalLoop.
   double PassGridPoseMovedM() const { return config.hold_fixed_recent_frames > 0 ? 0.05 : 0.3; }
 
+#ifdef ORTHOFUSE_API_HAVE_PIPELINE
+  // pass_grid as FlightSurvey's radar terrain: updated with the scans it
+  // needs, read from radar_store; *report receives the update's figures,
+  // the stage summary starts with `label`.
+  pipeline::RadarTerrainFn PassGridTerrain(const terrain::RadarTerrainOptions& options,
+                                           api::KeptRadarGrid::UpdateReport* report, std::string label) {
+    return [this, &options, report, label](const RadarSensor& radar, const terrain::BodyPoseAt& pose,
+                                           int64_t pose_end_t_ns, std::string* summary) {
+      const api::ScanReader read = [&](size_t b, size_t e) { return radar_store.Range(radar, radar.scans, b, e); };
+      terrain::Terrain t = pass_grid->Update(radar, read, pose, pose_end_t_ns, options, report);
+      *summary = label + ": " + std::to_string(report->scans_gridded) + " scans (" +
+                 std::to_string(report->scans_regridded) + " again), " + std::to_string(report->window_returns) +
+                 " returns gridded now";
+      return t;
+    };
+  }
+#endif
+
   void RequireRunning(const char* call) const {
     if (!running || stopping) {
       throw OptionsError(std::string("Pipeline::") + call + ": no stream is running (call Start first)");
@@ -669,7 +687,8 @@ struct Pipeline::Impl {
     // With hold_fixed_recent_frames the grid is also Finish()'s terrain, the
     // one the ortho is draped on: scans are gridded again from 0.05 m
     // (PassGridPoseMovedM).
-    api::KeptRadarGrid& grid = *pass_grid;
+    api::KeptRadarGrid::UpdateReport ur;  // of the pass being computed
+    const pipeline::RadarTerrainFn kept_terrain = PassGridTerrain(p.terrain, &ur, "kept radar grid");
     // The passes' fusion: a window of samples from a kept forward state
     // (fusion::WindowedFusion; all samples when resident_imu_seconds is 0).
     // With hold_fixed_recent_frames, all samples (read back from the IMU
@@ -689,16 +708,6 @@ struct Pipeline::Impl {
       out.body_pose = [&](int64_t t) { return fusion.BodyPose(t); };
       out.end_t_ns = fusion.end_t_ns();
       return out;
-    };
-    api::KeptRadarGrid::UpdateReport ur;  // of the pass being computed
-    const pipeline::RadarTerrainFn kept_terrain = [&](const RadarSensor& radar, const terrain::BodyPoseAt& pose,
-                                                      int64_t pose_end_t_ns, std::string* summary) {
-      const api::ScanReader read = [&](size_t b, size_t e) { return radar_store.Range(radar, radar.scans, b, e); };
-      terrain::Terrain t = grid.Update(radar, read, pose, pose_end_t_ns, p.terrain, &ur);
-      *summary = "kept radar grid: " + std::to_string(ur.scans_gridded) + " scans (" +
-                 std::to_string(ur.scans_regridded) + " again), " + std::to_string(ur.window_returns) +
-                 " returns gridded now";
-      return t;
     };
     for (;;) {
       Task task = Task::kNone;
@@ -1508,15 +1517,7 @@ Result Pipeline::Finish() {
   s.imu_store.Remove();
   const double imu_read_s = imu_read_timer.ElapsedSeconds();
   api::KeptRadarGrid::UpdateReport grid_report;
-  const pipeline::RadarTerrainFn kept_terrain = [&](const RadarSensor& radar, const terrain::BodyPoseAt& pose,
-                                                    int64_t pose_end_t_ns, std::string* summary) {
-    const api::ScanReader read = [&](size_t b, size_t e) { return s.radar_store.Range(radar, radar.scans, b, e); };
-    terrain::Terrain t = s.pass_grid->Update(radar, read, pose, pose_end_t_ns, p.terrain, &grid_report);
-    *summary = "kept radar grid of the passes: " + std::to_string(grid_report.scans_gridded) + " scans (" +
-               std::to_string(grid_report.scans_regridded) + " again), " +
-               std::to_string(grid_report.window_returns) + " returns gridded now";
-    return t;
-  };
+  const pipeline::RadarTerrainFn kept_terrain = bounded ? s.PassGridTerrain(p.terrain, &grid_report, "kept radar grid of the passes") : nullptr;
   // The features: resident ones moved, spilled ones read back (every
   // thread has stopped: the file is Finish's alone) on a helper thread while
   // this one builds the survey (fuse, terrain: no features needed), then the
@@ -1570,8 +1571,7 @@ Result Pipeline::Finish() {
   if (s.config.keep_flight_folder) recording = flight;
   pipeline::Survey survey = [&] {
     try {
-      return bounded ? pipeline::FlightSurvey(std::move(flight), run, &report, kept_terrain)
-                     : pipeline::FlightSurvey(std::move(flight), run, &report);
+      return pipeline::FlightSurvey(std::move(flight), run, &report, kept_terrain);
     } catch (...) {
       join_spill_reader();
       throw;
