@@ -903,19 +903,17 @@ std::vector<bool> FramesToHoldFixed(size_t num_frames, const std::vector<std::op
   const auto first_of = [&](size_t latest) { return num_frames > latest ? num_frames - latest : 0; };
   const size_t first_recent = first_of(static_cast<size_t>(recent));
   const size_t first_young = first_of(static_cast<size_t>(recent) * kHoldFixedMaxFreeFactor);
-  std::vector<bool> crossed(num_frames, false);  // a verified pair beyond the sequential window
+  // Per frame, from its verified pairs: one beyond the sequential window,
+  // one with a latest frame.
+  std::vector<bool> crossed(num_frames, false), tied_to_latest(num_frames, false);
   for (const matching::PairMatches& m : matches) {
     if (!m.verified || m.frame_a >= num_frames || m.frame_b >= num_frames) continue;
     const uint32_t lo = std::min(m.frame_a, m.frame_b), hi = std::max(m.frame_a, m.frame_b);
     if (hi - lo > static_cast<uint32_t>(std::max(sequential_window, 0))) crossed[lo] = crossed[hi] = true;
+    if (hi >= first_recent) tied_to_latest[lo] = true;
   }
   for (size_t i = 0; i < first_recent && i < known.size(); ++i)
-    held[i] = known[i].has_value() && (crossed[i] || i < first_young);
-  for (const matching::PairMatches& m : matches) {
-    if (!m.verified || m.frame_a >= num_frames || m.frame_b >= num_frames) continue;
-    if (m.frame_b >= first_recent) held[m.frame_a] = false;
-    if (m.frame_a >= first_recent) held[m.frame_b] = false;
-  }
+    held[i] = known[i].has_value() && !tied_to_latest[i] && (crossed[i] || i < first_young);
   return held;
 }
 
