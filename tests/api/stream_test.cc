@@ -61,6 +61,18 @@ Result StreamFlight(const Options& options, const Flight& flight, const StreamCo
   return live.Finish();
 }
 
+// Two runs that must give the same bytes: the trajectory (of the 24-frame
+// sample at least), the DTM and the ortho's pixels.
+void ExpectSameOutputs(const Result& expected, const Result& actual) {
+  const std::string traj = ReadTextFile(expected.trajectory_path);
+  EXPECT_GT(traj.size(), 24u * 40);
+  EXPECT_EQ(ReadTextFile(actual.trajectory_path), traj);
+  EXPECT_EQ(ReadTextFile(actual.dtm_path), ReadTextFile(expected.dtm_path));
+  const io::GeoTiffRaster e = io::ReadGeoTiff(expected.ortho_path), a = io::ReadGeoTiff(actual.ortho_path);
+  ASSERT_FALSE(e.uint8_pixels.empty());
+  EXPECT_TRUE(e.uint8_pixels == a.uint8_pixels);
+}
+
 double StageCpu(const Result& r, const std::string& name) {
   for (const StageTiming& s : r.stages) {
     if (s.name == name) return s.cpu_s;
@@ -558,12 +570,7 @@ TEST(ApiStreamSpill, BoundedResidentFeaturesSameResult) {
     EXPECT_EQ(ReportCount(windowed.report_path, "pairs_reused"),
               ReportCount(all.report_path, "pairs_reused"));
     EXPECT_GE(windowed.num_registered, 20u);
-    const std::string traj = ReadTextFile(all.trajectory_path);
-    EXPECT_GT(traj.size(), 24u * 40);
-    EXPECT_EQ(ReadTextFile(windowed.trajectory_path), traj);
-    const io::GeoTiffRaster oa = io::ReadGeoTiff(all.ortho_path), ow = io::ReadGeoTiff(windowed.ortho_path);
-    ASSERT_FALSE(oa.uint8_pixels.empty());
-    EXPECT_TRUE(oa.uint8_pixels == ow.uint8_pixels);
+    ExpectSameOutputs(all, windowed);
     std::printf(
         "%s: resident feature peak %zu kB with 8 frames resident, %zu kB with all (largest frame %zu kB); "
         "passes loaded %d/%d/%d frames (at most %zu kB); %d frames spilled, read back in %.4f s\n",
@@ -659,13 +666,7 @@ TEST(ApiStreamSpill, BoundedResidentRadarSameResult) {
     EXPECT_GT(w.radar_scans_gridded, 0u);
   }
   EXPECT_EQ(ReportCount(windowed.report_path, "matches"), ReportCount(all.report_path, "matches"));
-  const std::string traj = ReadTextFile(all.trajectory_path);
-  EXPECT_GT(traj.size(), 24u * 40);
-  EXPECT_EQ(ReadTextFile(windowed.trajectory_path), traj);
-  EXPECT_EQ(ReadTextFile(windowed.dtm_path), ReadTextFile(all.dtm_path));
-  const io::GeoTiffRaster oa = io::ReadGeoTiff(all.ortho_path), ow = io::ReadGeoTiff(windowed.ortho_path);
-  ASSERT_FALSE(oa.uint8_pixels.empty());
-  EXPECT_TRUE(oa.uint8_pixels == ow.uint8_pixels);
+  ExpectSameOutputs(all, windowed);
   std::printf("radar: %zu returns in %zu scans; resident peak %zu with 16 scans resident; passes gridded %zu/%zu, "
               "%zu/%zu, %zu/%zu scans\n",
               returns, scans, windowed.stream_radar_points_resident_max,
@@ -735,14 +736,8 @@ TEST(ApiStreamSpill, BoundedResidentImuSameResult) {
   EXPECT_LE(windowed.stream_imu_samples_spilled, samples - 800);
   EXPECT_LE(windowed.stream_imu_samples_resident_max, 800u + 200u + 1u);
   EXPECT_GE(windowed.num_previews, 1);
-  const std::string traj = ReadTextFile(all.trajectory_path);
-  EXPECT_GT(traj.size(), 24u * 40);
-  EXPECT_EQ(ReadTextFile(windowed.trajectory_path), traj);
+  ExpectSameOutputs(all, windowed);
   EXPECT_EQ(ReadTextFile(dir + "/w4/prior_trajectory.txt"), ReadTextFile(dir + "/all/prior_trajectory.txt"));
-  EXPECT_EQ(ReadTextFile(windowed.dtm_path), ReadTextFile(all.dtm_path));
-  const io::GeoTiffRaster oa = io::ReadGeoTiff(all.ortho_path), ow = io::ReadGeoTiff(windowed.ortho_path);
-  ASSERT_FALSE(oa.uint8_pixels.empty());
-  EXPECT_TRUE(oa.uint8_pixels == ow.uint8_pixels);
   std::printf("IMU: %zu samples, resident peak %zu with a 4 s window, %zu spilled, read back in %.4f s\n", samples,
               windowed.stream_imu_samples_resident_max, windowed.stream_imu_samples_spilled, windowed.stream_imu_read_s);
 
